@@ -1,0 +1,149 @@
+//! Eigenvalue analysis of the sampled closed loop: the nominal ZOH plant in feedback with the
+//! controller exactly as it runs (velocity estimator, observer, flatness references, gain).
+//!
+//! The loop matrix is not re-derived by hand: it is read off the real [`Controller::step`] by
+//! feeding it unit perturbations of the joint state (plant state + controller state) with a zero
+//! reference. The loop is linear (saturation is lifted for the analysis), so these columns are the
+//! exact one-sample transition matrix of what runs. The torque computed from the sample at `k` is
+//! applied over `[k, k+1)` (no extra computation delay). Encoder quantisation and friction are
+//! nonlinear and not part of it. Force mode adds the flat-output integrator, whose `y` state is a
+//! pure integral (eigenvalue 1 in free space), so the analysis is done in position mode, which has
+//! the same observer and feedback loop.
+
+use crate::controller::{Controller, ControllerConfig, Measurement, Mode};
+use crate::error::CoreError;
+use crate::gains::Pole;
+use crate::linalg::eigenvalues;
+use crate::model::Params;
+use nalgebra::{Complex, DMatrix, Vector4};
+
+/// The one-sample transition matrix of the sampled closed loop (state: plant x, then controller).
+pub fn sampled_closed_loop(cfg: &ControllerConfig, nominal: &Params) -> Result<DMatrix<f64>, CoreError> {
+    let mut cfg = cfg.clone();
+    cfg.mode = Mode::Position;
+    cfg.torque_limit_nm = f64::MAX;
+    let proto = Controller::new(&cfg, nominal)?;
+    let d = nominal.discretize(cfg.ts_s)?;
+    let nc = proto.state_len();
+    let n = 4 + nc;
+    let mut m = DMatrix::zeros(n, n);
+    let mut z = vec![0.0; n];
+    let mut cs = vec![0.0; nc];
+    for j in 0..n {
+        z.iter_mut().for_each(|v| *v = 0.0);
+        z[j] = 1.0;
+        let mut c = proto.clone();
+        c.set_state(&z[4..]);
+        let x = Vector4::new(z[0], z[1], z[2], z[3]);
+        let out = c.step(&Measurement { q1: x[0], q2: x[2], dq1: x[1], dq2: x[3] }, &[0.0; 5]);
+        let xn = d.phi * x + d.gamma * out.u;
+        c.state(&mut cs);
+        for i in 0..4 {
+            m[(i, j)] = xn[i];
+        }
+        for i in 0..nc {
+            m[(4 + i, j)] = cs[i];
+        }
+    }
+    Ok(m)
+}
+
+/// Spectral radius of the sampled closed loop (< 1: stable).
+pub fn spectral_radius(cfg: &ControllerConfig, nominal: &Params) -> Result<f64, CoreError> {
+    let m = sampled_closed_loop(cfg, nominal)?;
+    let ev = eigenvalues(&m).ok_or(CoreError::Numerical("eigenvalues did not converge"))?;
+    Ok(ev.iter().map(|z| z.norm()).fold(0.0, f64::max))
+}
+
+/// The sampled closed loop's eigenvalues mapped to equivalent continuous poles `ln(z)/Ts`
+/// (rad/s), sorted by real part; eigenvalues at 0 (pure delays) are left out.
+pub fn closed_loop_poles(cfg: &ControllerConfig, nominal: &Params) -> Result<Vec<Pole>, CoreError> {
+    let m = sampled_closed_loop(cfg, nominal)?;
+    let ev = eigenvalues(&m).ok_or(CoreError::Numerical("eigenvalues did not converge"))?;
+    Ok(to_s_plane(&ev, cfg.ts_s))
+}
+
+fn to_s_plane(ev: &[Complex<f64>], ts: f64) -> Vec<Pole> {
+    let mut out: Vec<Pole> = ev
+        .iter()
+        .filter(|z| z.norm() > 1e-9)
+        .map(|z| {
+            let s = z.ln() / ts;
+            Pole { re: s.re, im: if s.im.abs() < 1e-6 { 0.0 } else { s.im } }
+        })
+        .collect();
+    out.sort_by(|a, b| a.re.total_cmp(&b.re).then(a.im.total_cmp(&b.im)));
+    out
+}
+
+/// Poles of the plant with state feedback alone and exact states, sampled: `ln(eig(Phi - Gamma K))/Ts`.
+pub fn sampled_state_feedback_poles(cfg: &ControllerConfig, nominal: &Params) -> Result<Vec<Pole>, CoreError> {
+    let c = Controller::new(cfg, nominal)?;
+    let d = nominal.discretize(cfg.ts_s)?;
+    let cl = d.phi - d.gamma * c.gain().transpose();
+    let ev = eigenvalues(&DMatrix::from_fn(4, 4, |i, j| cl[(i, j)]))
+        .ok_or(CoreError::Numerical("eigenvalues did not converge"))?;
+    Ok(to_s_plane(&ev, cfg.ts_s))
+}
+
+/// Result of [`max_stable_bandwidth`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StableRange {
+    /// Smallest bandwidth scanned, rad/s.
+    pub scanned_from: f64,
+    /// Largest bandwidth scanned, rad/s.
+    pub scanned_to: f64,
+    /// Largest g such that every g' in `[scanned_from, g]` is stable, rad/s; `None` if even the
+    /// smallest is unstable.
+    pub max_stable: Option<f64>,
+    /// True if the whole scanned range is stable (the limit lies beyond `scanned_to`).
+    pub beyond_range: bool,
+}
+
+/// The largest DOb bandwidth up to which the sampled loop is stable, from `g_from` on: a
+/// logarithmic scan (64 points) then bisection on the first crossing to 0.1 %.
+pub fn max_stable_bandwidth(
+    cfg: &ControllerConfig,
+    nominal: &Params,
+    g_from: f64,
+    g_to: f64,
+) -> Result<StableRange, CoreError> {
+    crate::error::positive("g_from", g_from)?;
+    crate::error::positive("g_to", g_to)?;
+    if g_to <= g_from {
+        return Err(CoreError::OutOfRange { what: "g_to", rule: "must exceed g_from", value: g_to });
+    }
+    let rho = |g: f64| -> Result<f64, CoreError> {
+        let mut c = cfg.clone();
+        c.dob_bandwidth_rad_s = g;
+        spectral_radius(&c, nominal)
+    };
+    let stable = |g: f64| rho(g).map(|r| r < 1.0);
+    let mut range = StableRange { scanned_from: g_from, scanned_to: g_to, max_stable: None, beyond_range: false };
+    if !stable(g_from)? {
+        return Ok(range);
+    }
+    let n = 64;
+    let ratio = (g_to / g_from).powf(1.0 / n as f64);
+    let mut lo = g_from;
+    for i in 1..=n {
+        let g = g_from * ratio.powi(i);
+        if !stable(g)? {
+            let mut hi = g;
+            while (hi - lo) / lo > 1e-3 {
+                let mid = 0.5 * (lo + hi);
+                if stable(mid)? {
+                    lo = mid
+                } else {
+                    hi = mid
+                }
+            }
+            range.max_stable = Some(lo);
+            return Ok(range);
+        }
+        lo = g;
+    }
+    range.max_stable = Some(g_to);
+    range.beyond_range = true;
+    Ok(range)
+}

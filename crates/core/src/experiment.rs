@@ -1,0 +1,276 @@
+//! An experiment as data: nominal model, truth plant, controller, reference, disturbances over
+//! time, duration and named metric windows. The paper's scenarios are instances of this type,
+//! kept as files in `scenarios/` and parsed by the same code as user files (crate
+//! `sea-experiment`); this module only defines and validates the data (no parsing, no IO).
+
+use crate::controller::ControllerConfig;
+use crate::error::{finite, non_negative, positive, CoreError};
+use crate::model::Params;
+use crate::plant::{ExternalTorque, PlantConfig};
+use crate::reference::Reference;
+
+/// Which side of the spring a disturbance torque acts on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum Side {
+    /// Motor side (matched disturbance).
+    Motor,
+    /// Link side (mismatched disturbance).
+    #[default]
+    Link,
+}
+
+/// A torque profile over time, N m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields))]
+pub enum Profile {
+    /// A constant torque from `t0_s` to `t1_s` (e.g. a hung weight), with raised-cosine ramps.
+    Constant {
+        /// Start, s.
+        t0_s: f64,
+        /// End, s.
+        t1_s: f64,
+        /// Torque, N m.
+        torque_nm: f64,
+        /// Ramp-on and ramp-off duration, s.
+        #[cfg_attr(feature = "serde", serde(default))]
+        ramp_s: f64,
+    },
+    /// A hand push: a half-sine bump from `t0_s` to `t1_s` peaking at `torque_nm`.
+    Push {
+        /// Start, s.
+        t0_s: f64,
+        /// End, s.
+        t1_s: f64,
+        /// Peak torque, N m (sign gives the direction).
+        torque_nm: f64,
+    },
+    /// Hand push and pull: `torque_nm sin(2 pi f (t - t0))` from `t0_s` to `t1_s`.
+    PushPull {
+        /// Start, s.
+        t0_s: f64,
+        /// End, s.
+        t1_s: f64,
+        /// Amplitude, N m.
+        torque_nm: f64,
+        /// Frequency, Hz.
+        frequency_hz: f64,
+    },
+    /// A short rectangular impulse of `torque_nm` lasting `duration_s` from `t0_s`.
+    Pulse {
+        /// Start, s.
+        t0_s: f64,
+        /// Duration, s.
+        duration_s: f64,
+        /// Torque, N m.
+        torque_nm: f64,
+    },
+}
+
+impl Profile {
+    /// Torque at time `t_s`, N m.
+    pub fn torque(&self, t: f64) -> f64 {
+        use std::f64::consts::PI;
+        match *self {
+            Profile::Constant { t0_s, t1_s, torque_nm, ramp_s } => {
+                if t < t0_s || t >= t1_s {
+                    return 0.0;
+                }
+                let r = ramp_s.min((t1_s - t0_s) / 2.0);
+                let edge = (t - t0_s).min(t1_s - t);
+                if r > 0.0 && edge < r {
+                    torque_nm * 0.5 * (1.0 - (PI * edge / r).cos())
+                } else {
+                    torque_nm
+                }
+            }
+            Profile::Push { t0_s, t1_s, torque_nm } => {
+                if t < t0_s || t >= t1_s {
+                    0.0
+                } else {
+                    torque_nm * (PI * (t - t0_s) / (t1_s - t0_s)).sin()
+                }
+            }
+            Profile::PushPull { t0_s, t1_s, torque_nm, frequency_hz } => {
+                if t < t0_s || t >= t1_s {
+                    0.0
+                } else {
+                    torque_nm * (2.0 * PI * frequency_hz * (t - t0_s)).sin()
+                }
+            }
+            Profile::Pulse { t0_s, duration_s, torque_nm } => {
+                if t >= t0_s && t < t0_s + duration_s {
+                    torque_nm
+                } else {
+                    0.0
+                }
+            }
+        }
+    }
+
+    fn validate(&self) -> Result<(), CoreError> {
+        let span = |t0: f64, t1: f64| -> Result<(), CoreError> {
+            non_negative("disturbances[].t0_s", t0)?;
+            finite("disturbances[].t1_s", t1)?;
+            if t1 <= t0 {
+                return Err(CoreError::OutOfRange { what: "disturbances[].t1_s", rule: "must be after t0_s", value: t1 });
+            }
+            Ok(())
+        };
+        match *self {
+            Profile::Constant { t0_s, t1_s, torque_nm, ramp_s } => {
+                span(t0_s, t1_s)?;
+                finite("disturbances[].torque_nm", torque_nm)?;
+                non_negative("disturbances[].ramp_s", ramp_s)?;
+            }
+            Profile::Push { t0_s, t1_s, torque_nm } => {
+                span(t0_s, t1_s)?;
+                finite("disturbances[].torque_nm", torque_nm)?;
+            }
+            Profile::PushPull { t0_s, t1_s, torque_nm, frequency_hz } => {
+                span(t0_s, t1_s)?;
+                finite("disturbances[].torque_nm", torque_nm)?;
+                positive("disturbances[].frequency_hz", frequency_hz)?;
+            }
+            Profile::Pulse { t0_s, duration_s, torque_nm } => {
+                non_negative("disturbances[].t0_s", t0_s)?;
+                positive("disturbances[].duration_s", duration_s)?;
+                finite("disturbances[].torque_nm", torque_nm)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// An external torque acting on one side.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct Disturbance {
+    /// Motor or link side.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub side: Side,
+    /// What it does over time.
+    pub profile: Profile,
+    /// Free-text label shown in plots (e.g. "hand push").
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub label: String,
+}
+
+/// Sum of all disturbances at time `t`.
+pub fn external_torque(ds: &[Disturbance], t: f64) -> ExternalTorque {
+    let mut e = ExternalTorque::default();
+    for d in ds {
+        let v = d.profile.torque(t);
+        match d.side {
+            Side::Motor => e.motor_nm += v,
+            Side::Link => e.link_nm += v,
+        }
+    }
+    e
+}
+
+/// A named time window over which metrics are reported separately.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct Window {
+    /// Name, e.g. "friction" or "load".
+    pub name: String,
+    /// Start, s.
+    pub t0_s: f64,
+    /// End, s.
+    pub t1_s: f64,
+}
+
+/// A sweep over observer bandwidths (paper fig. 5 and 7).
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct Sweep {
+    /// DOb bandwidths to run, rad/s.
+    pub dob_bandwidths_rad_s: Vec<f64>,
+}
+
+/// A complete experiment.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct Experiment {
+    /// Short identifier, e.g. `fig4`.
+    pub name: String,
+    /// One line: what it shows.
+    pub description: String,
+    /// Longer notes: what the paper shows, and unit decisions.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub notes: String,
+    /// Run length, s.
+    pub duration_s: f64,
+    /// The controller's nominal model.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub nominal: Params,
+    /// The truth plant.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub plant: PlantConfig,
+    /// The controller.
+    pub controller: ControllerConfig,
+    /// The reference (rad for position mode, N m for force mode).
+    pub reference: Reference,
+    /// External torques over time.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub disturbances: Vec<Disturbance>,
+    /// Named metric windows.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub windows: Vec<Window>,
+    /// Optional DOb bandwidth sweep.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub sweep: Option<Sweep>,
+    /// The run counts as unstable if |q1| or |q2| exceeds this, rad.
+    #[cfg_attr(feature = "serde", serde(default = "default_bound"))]
+    pub divergence_bound_rad: f64,
+}
+
+fn default_bound() -> f64 {
+    20.0
+}
+
+/// Upper bound on a run's length, s (keeps memory and time of one run bounded).
+pub const MAX_DURATION_S: f64 = 3600.0;
+
+impl Experiment {
+    /// Checks the whole experiment; the error names the offending field.
+    pub fn validate(&self) -> Result<(), CoreError> {
+        positive("duration_s", self.duration_s)?;
+        if self.duration_s > MAX_DURATION_S {
+            return Err(CoreError::OutOfRange { what: "duration_s", rule: "must be at most 3600", value: self.duration_s });
+        }
+        self.nominal.validate()?;
+        self.plant.validate()?;
+        self.controller.validate()?;
+        self.reference.validate()?;
+        for d in &self.disturbances {
+            d.profile.validate()?;
+        }
+        for w in &self.windows {
+            non_negative("windows[].t0_s", w.t0_s)?;
+            finite("windows[].t1_s", w.t1_s)?;
+            if w.t1_s <= w.t0_s {
+                return Err(CoreError::OutOfRange { what: "windows[].t1_s", rule: "must be after t0_s", value: w.t1_s });
+            }
+        }
+        if let Some(s) = &self.sweep {
+            for g in &s.dob_bandwidths_rad_s {
+                positive("sweep.dob_bandwidths_rad_s[]", *g)?;
+            }
+        }
+        positive("divergence_bound_rad", self.divergence_bound_rad)?;
+        Ok(())
+    }
+
+    /// Number of samples in the run.
+    pub fn samples(&self) -> u64 {
+        (self.duration_s / self.controller.ts_s).round() as u64
+    }
+}

@@ -1,0 +1,39 @@
+//! # sea-core
+//!
+//! The one implementation of the unified robust motion controller for series elastic actuators
+//! (E. Sariyildiz, G. Chen, H. Yu, "A Unified Robust Motion Controller Design for Series Elastic
+//! Actuators"), and a truth plant to test it against.
+//!
+//! Pure: no IO, no clock, no threads, no allocation in [`Controller::step`]. Every numeric entry
+//! point returns `Result`/`Option` on bad input instead of panicking.
+//!
+//! Data flows one way: measurement -> velocity estimate -> disturbance observer -> flatness
+//! references -> state feedback -> torque.
+//!
+//! ```
+//! use sea_core::{model::Params, gains::{acker_continuous, Pole}};
+//! let p = Params::paper();
+//! let k = acker_continuous(&p.a(), &p.b(), &[Pole::real(-100.0); 4]).unwrap();
+//! assert!((k[0] + 0.1056).abs() < 5e-5);
+//! ```
+
+pub mod analysis;
+pub mod controller;
+pub mod error;
+pub mod experiment;
+pub mod flatness;
+pub mod gains;
+pub mod linalg;
+pub mod metrics;
+pub mod model;
+pub mod observer;
+pub mod plant;
+pub mod reference;
+pub mod rng;
+pub mod sim;
+pub mod velocity;
+
+pub use controller::{Controller, ControllerConfig, Law, Measurement, Mode, Output};
+pub use error::CoreError;
+pub use experiment::Experiment;
+pub use sim::{Sample, Simulation};

@@ -1,0 +1,87 @@
+//! Small numerical helpers: exact zero-order-hold discretisation via the augmented matrix
+//! exponential (nalgebra's scaling-and-squaring Pade approximant, Higham 2005).
+
+use nalgebra::{DMatrix, Dim, OMatrix, SMatrix};
+
+/// Exact ZOH discretisation of `x' = A x + G w` with `w` held over `ts`:
+/// returns `(Phi, Gamma)` with `Phi = e^{A ts}` and `Gamma = int_0^ts e^{A s} ds G`.
+///
+/// Uses `exp([[A, G], [0, 0]] ts) = [[Phi, Gamma], [0, I]]`.
+pub fn zoh<const N: usize, const M: usize>(
+    a: &SMatrix<f64, N, N>,
+    g: &SMatrix<f64, N, M>,
+    ts: f64,
+) -> (SMatrix<f64, N, N>, SMatrix<f64, N, M>) {
+    let mut aug = DMatrix::<f64>::zeros(N + M, N + M);
+    aug.view_mut((0, 0), (N, N)).copy_from(a);
+    aug.view_mut((0, N), (N, M)).copy_from(g);
+    let e = (aug * ts).exp();
+    let phi = SMatrix::<f64, N, N>::from_fn(|i, j| e[(i, j)]);
+    let gam = SMatrix::<f64, N, M>::from_fn(|i, j| e[(i, N + j)]);
+    (phi, gam)
+}
+
+/// Spectral radius (largest eigenvalue modulus) of a square matrix, `None` if the eigenvalue
+/// iteration fails or the matrix holds a non-finite entry.
+pub fn spectral_radius<D: Dim>(m: &OMatrix<f64, D, D>) -> Option<f64>
+where
+    nalgebra::DefaultAllocator: nalgebra::allocator::Allocator<D, D>,
+{
+    let d = DMatrix::from_iterator(m.nrows(), m.ncols(), m.iter().copied());
+    eigenvalues(&d).map(|ev| ev.iter().map(|z| z.norm()).fold(0.0, f64::max))
+}
+
+/// Complex eigenvalues of a real square matrix, `None` on non-finite input or failure.
+pub fn eigenvalues(m: &DMatrix<f64>) -> Option<Vec<nalgebra::Complex<f64>>> {
+    if m.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let schur = nalgebra::linalg::Schur::try_new(m.clone(), f64::EPSILON, 10_000)?;
+    let ev = schur.complex_eigenvalues();
+    let mut v: Vec<_> = ev.iter().copied().collect();
+    v.sort_by(|a, b| a.re.total_cmp(&b.re).then(a.im.total_cmp(&b.im)));
+    Some(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix2, Matrix2x1};
+
+    #[test]
+    fn zoh_of_a_rotation_is_a_rotation() {
+        // x' = [[0, w], [-w, 0]] x: Phi is a rotation by w ts.
+        let w = 3.0;
+        let a = Matrix2::new(0.0, w, -w, 0.0);
+        let (phi, gam) = zoh(&a, &Matrix2x1::new(0.0, 1.0), 0.7);
+        let (s, c) = (w * 0.7).sin_cos();
+        assert!((phi - Matrix2::new(c, s, -s, c)).norm() < 1e-14);
+        // Gamma = A^{-1} (Phi - I) G
+        let expect = a.try_inverse().unwrap() * (phi - Matrix2::identity()) * Matrix2x1::new(0.0, 1.0);
+        assert!((gam - expect).norm() < 1e-14);
+    }
+
+    #[test]
+    fn zoh_of_a_double_integrator_is_exact() {
+        let a = Matrix2::new(0.0, 1.0, 0.0, 0.0);
+        let (phi, gam) = zoh(&a, &Matrix2x1::new(0.0, 1.0), 0.25);
+        assert!((phi - Matrix2::new(1.0, 0.25, 0.0, 1.0)).norm() < 1e-15);
+        assert!((gam - Matrix2x1::new(0.25 * 0.25 / 2.0, 0.25)).norm() < 1e-15);
+    }
+
+    #[test]
+    fn zoh_of_a_stiff_diagonal_matches_scalar_exponentials() {
+        let a = Matrix2::new(-1e5, 0.0, 0.0, -1.0);
+        let (phi, gam) = zoh(&a, &Matrix2x1::new(1.0, 1.0), 1e-3);
+        assert!((phi[(0, 0)] - (-100.0f64).exp()).abs() < 1e-300_f64.max(1e-40));
+        assert!((phi[(1, 1)] - (-1e-3f64).exp()).abs() < 1e-12);
+        assert!((gam[0] - (1.0 - (-100.0f64).exp()) / 1e5).abs() < 1e-17);
+    }
+
+    #[test]
+    fn spectral_radius_of_known_matrices() {
+        let m = Matrix2::new(0.0, 2.0, -2.0, 0.0);
+        assert!((spectral_radius(&m).unwrap() - 2.0).abs() < 1e-12);
+        assert!(spectral_radius(&Matrix2::new(f64::NAN, 0.0, 0.0, 1.0)).is_none());
+    }
+}

@@ -1,0 +1,382 @@
+//! Second-order disturbance observers (paper eq. 5-17) behind one trait.
+//!
+//! Both estimate the matched disturbance `tau_m` (motor side) and the mismatched disturbance
+//! `tau_mis` (link side) in N m, with their first two time derivatives, from the state used by the
+//! controller and the torque applied over the last sample.
+//!
+//! * [`PaperDob`]: the paper's continuous observer (eq. 11-13), discretised exactly per channel
+//!   with a zero-order hold on its inputs. Faithful, but the sampled loop loses stability at a few
+//!   hundred rad/s at 2 kHz (see [`crate::analysis`]).
+//! * [`DigitalDob`]: measures the disturbance over the last sample from the exact discrete model,
+//!   `d = Gamma_d^+ (x[k] - Phi x[k-1] - Gamma u[k-1])`, then tracks it and its two derivatives with a
+//!   third-order observer whose three poles sit at `exp(-g Ts)`.
+//!
+//! Bandwidth: both use a triple pole at `-g` (`L1 = 3g, L2 = 3g^2, L3 = g^3` in the paper's form).
+//! The transfer from true to estimated disturbance is `(3g s^2 + 3g^2 s + g^3)/(s+g)^3`, whose
+//! -3 dB point is about 3.9 g ([`estimate_bandwidth_3db`]).
+
+use crate::error::{positive, CoreError};
+use crate::gains::{observer_gain_discrete, Pole};
+use crate::linalg::zoh;
+use crate::model::{Discrete, Params};
+use nalgebra::{DMatrix, DVector, Matrix2x4, Matrix3, Matrix3x2, Matrix4, Vector3, Vector4};
+
+/// Which observer runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum ObserverKind {
+    /// The paper's continuous observer, eq. 11-13, ZOH-discretised ([`PaperDob`]).
+    Paper,
+    /// Discrete-time design stable at the paper's bandwidths ([`DigitalDob`]).
+    #[default]
+    Digital,
+}
+
+impl ObserverKind {
+    /// Lower-case name as used in files and on the command line.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ObserverKind::Paper => "paper",
+            ObserverKind::Digital => "digital",
+        }
+    }
+}
+
+/// Disturbance estimates, torque units: `[value (N m), d/dt (N m/s), d2/dt2 (N m/s^2)]`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Estimate {
+    /// Matched disturbance `tau_m` on the motor side and its derivatives.
+    pub matched: [f64; 3],
+    /// Mismatched disturbance `tau_mis` on the link side and its derivatives.
+    pub mismatched: [f64; 3],
+}
+
+/// The common interface of the disturbance observers.
+pub trait DisturbanceObserver {
+    /// Starts with zero estimates at state `x`.
+    fn reset(&mut self, x: &Vector4<f64>);
+    /// Feeds the state `x[k]` and the torque `u[k-1]` applied over the last sample; returns the
+    /// estimates at sample k. Must not allocate.
+    fn update(&mut self, x: &Vector4<f64>, u_prev: f64) -> Estimate;
+    /// Number of internal states (for the sampled-loop analysis).
+    fn state_len(&self) -> usize;
+    /// Writes the internal state to `out[..state_len()]`.
+    fn state(&self, out: &mut [f64]);
+    /// Reads the internal state from `s[..state_len()]`.
+    fn set_state(&mut self, s: &[f64]);
+}
+
+/// The -3 dB bandwidth (rad/s) of the estimate for the triple-pole design at `g`: the frequency
+/// where `|(3g s^2 + 3g^2 s + g^3)/(s+g)^3| = 1/sqrt(2)`, found by bisection.
+pub fn estimate_bandwidth_3db(g: f64) -> f64 {
+    let mag = |w: f64| {
+        let s = nalgebra::Complex::new(0.0, w);
+        let num = s * s * (3.0 * g) + s * (3.0 * g * g) + g * g * g;
+        let den = (s + g).powi(3);
+        (num / den).norm()
+    };
+    let (mut lo, mut hi) = (g * 0.1, g * 100.0);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if mag(mid) > std::f64::consts::FRAC_1_SQRT_2 {
+            lo = mid
+        } else {
+            hi = mid
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// The paper's observer (eq. 11-13), per state channel, exactly discretised with ZOH inputs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PaperDob {
+    l: Vector3<f64>,
+    phi: Matrix3<f64>,
+    gam: Matrix3x2<f64>,
+    a: Matrix4<f64>,
+    b: Vector4<f64>,
+    m: [f64; 2],
+    /// `z[channel]`, channel = state index 0..4.
+    z: [Vector3<f64>; 4],
+    x_prev: Vector4<f64>,
+}
+
+impl PaperDob {
+    /// Observer with triple pole at `-g` (rad/s) for the nominal model at sample time `ts_s`.
+    pub fn new(p: &Params, g: f64, ts_s: f64) -> Result<Self, CoreError> {
+        positive("dob_bandwidth_rad_s", g)?;
+        positive("ts_s", ts_s)?;
+        let l = Vector3::new(3.0 * g, 3.0 * g * g, g * g * g);
+        // z' = M z + N [f, x], f = (A x + b u)_i
+        let m = Matrix3::new(-l[0], 1.0, 0.0, -l[1], 0.0, 1.0, -l[2], 0.0, 0.0);
+        let n = Matrix3x2::new(
+            l[0],
+            l[0] * l[0] - l[1],
+            l[1],
+            l[1] * l[0] - l[2],
+            l[2],
+            l[2] * l[0],
+        );
+        let (phi, gam) = zoh(&m, &n, ts_s);
+        Ok(Self {
+            l,
+            phi,
+            gam,
+            a: p.a(),
+            b: p.b(),
+            m: [p.m1, p.m2],
+            z: [Vector3::zeros(); 4],
+            x_prev: Vector4::zeros(),
+        })
+    }
+
+    /// All four channels' estimates of `tau_dis` (acceleration units, eq. 4), for diagnostics:
+    /// channels 0 and 2 carry no disturbance in the model and show measurement inconsistency.
+    pub fn tau_dis_all(&self, x: &Vector4<f64>) -> Vector4<f64> {
+        Vector4::from_fn(|i, _| self.z[i][0] - self.l[0] * x[i])
+    }
+}
+
+impl DisturbanceObserver for PaperDob {
+    fn reset(&mut self, x: &Vector4<f64>) {
+        for i in 0..4 {
+            self.z[i] = self.l * x[i];
+        }
+        self.x_prev = *x;
+    }
+
+    fn update(&mut self, x: &Vector4<f64>, u_prev: f64) -> Estimate {
+        let f = self.a * self.x_prev + self.b * u_prev;
+        for i in 0..4 {
+            let w = nalgebra::Vector2::new(f[i], self.x_prev[i]);
+            self.z[i] = self.phi * self.z[i] + self.gam * w;
+        }
+        self.x_prev = *x;
+        let est = |ch: usize, m: f64| {
+            [
+                m * (self.z[ch][0] - self.l[0] * x[ch]),
+                m * (self.z[ch][1] - self.l[1] * x[ch]),
+                m * (self.z[ch][2] - self.l[2] * x[ch]),
+            ]
+        };
+        Estimate { matched: est(1, self.m[0]), mismatched: est(3, self.m[1]) }
+    }
+
+    fn state_len(&self) -> usize {
+        16
+    }
+
+    fn state(&self, out: &mut [f64]) {
+        for i in 0..4 {
+            out[3 * i..3 * i + 3].copy_from_slice(self.z[i].as_slice());
+            out[12 + i] = self.x_prev[i];
+        }
+    }
+
+    fn set_state(&mut self, s: &[f64]) {
+        for i in 0..4 {
+            self.z[i] = Vector3::new(s[3 * i], s[3 * i + 1], s[3 * i + 2]);
+            self.x_prev[i] = s[12 + i];
+        }
+    }
+}
+
+/// Discrete-time observer: exact one-sample disturbance measurement, then a third-order tracker.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DigitalDob {
+    model: Discrete,
+    pinv: Matrix2x4<f64>,
+    f: Matrix3<f64>,
+    h: Vector3<f64>,
+    gain: Vector3<f64>,
+    /// Tracker states `[d, d', d'']` for matched and mismatched.
+    xi: [Vector3<f64>; 2],
+    x_prev: Vector4<f64>,
+}
+
+impl DigitalDob {
+    /// Observer with its three tracker poles at `exp(-g Ts)` for the nominal model.
+    pub fn new(p: &Params, g: f64, ts_s: f64) -> Result<Self, CoreError> {
+        positive("dob_bandwidth_rad_s", g)?;
+        let model = p.discretize(ts_s)?;
+        let gd = model.gamma_d;
+        let pinv = (gd.transpose() * gd)
+            .try_inverse()
+            .ok_or(CoreError::Numerical("Gamma_d has no left inverse"))?
+            * gd.transpose();
+        let t = ts_s;
+        let f = Matrix3::new(1.0, t, t * t / 2.0, 0.0, 1.0, t, 0.0, 0.0, 1.0);
+        // The measurement is the mean of d over the last sample: d - d' T/2 + d'' T^2/6 at t_k.
+        let h = Vector3::new(1.0, -t / 2.0, t * t / 6.0);
+        let z = (-g * t).exp();
+        let fd = DMatrix::from_fn(3, 3, |i, j| f[(i, j)]);
+        let hd = DVector::from_fn(3, |i, _| h[i]);
+        let l = observer_gain_discrete(&fd, &hd, &[Pole::real(z); 3])?;
+        Ok(Self {
+            model,
+            pinv,
+            f,
+            h,
+            gain: Vector3::new(l[0], l[1], l[2]),
+            xi: [Vector3::zeros(); 2],
+            x_prev: Vector4::zeros(),
+        })
+    }
+}
+
+impl DisturbanceObserver for DigitalDob {
+    fn reset(&mut self, x: &Vector4<f64>) {
+        self.xi = [Vector3::zeros(); 2];
+        self.x_prev = *x;
+    }
+
+    fn update(&mut self, x: &Vector4<f64>, u_prev: f64) -> Estimate {
+        let r = x - self.model.phi * self.x_prev - self.model.gamma * u_prev;
+        let d = self.pinv * r;
+        for c in 0..2 {
+            let pred = self.f * self.xi[c];
+            let innov = d[c] - self.h.dot(&pred);
+            self.xi[c] = pred + self.gain * innov;
+        }
+        self.x_prev = *x;
+        Estimate {
+            matched: [self.xi[0][0], self.xi[0][1], self.xi[0][2]],
+            mismatched: [self.xi[1][0], self.xi[1][1], self.xi[1][2]],
+        }
+    }
+
+    fn state_len(&self) -> usize {
+        10
+    }
+
+    fn state(&self, out: &mut [f64]) {
+        out[0..3].copy_from_slice(self.xi[0].as_slice());
+        out[3..6].copy_from_slice(self.xi[1].as_slice());
+        out[6..10].copy_from_slice(self.x_prev.as_slice());
+    }
+
+    fn set_state(&mut self, s: &[f64]) {
+        self.xi[0] = Vector3::new(s[0], s[1], s[2]);
+        self.xi[1] = Vector3::new(s[3], s[4], s[5]);
+        self.x_prev = Vector4::new(s[6], s[7], s[8], s[9]);
+    }
+}
+
+/// One of the observers, chosen at run time without boxing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AnyObserver {
+    /// See [`PaperDob`].
+    Paper(PaperDob),
+    /// See [`DigitalDob`].
+    Digital(DigitalDob),
+}
+
+impl AnyObserver {
+    /// Builds the observer of the given kind.
+    pub fn new(kind: ObserverKind, p: &Params, g: f64, ts_s: f64) -> Result<Self, CoreError> {
+        Ok(match kind {
+            ObserverKind::Paper => AnyObserver::Paper(PaperDob::new(p, g, ts_s)?),
+            ObserverKind::Digital => AnyObserver::Digital(DigitalDob::new(p, g, ts_s)?),
+        })
+    }
+    fn inner(&mut self) -> &mut dyn DisturbanceObserver {
+        match self {
+            AnyObserver::Paper(o) => o,
+            AnyObserver::Digital(o) => o,
+        }
+    }
+    fn inner_ref(&self) -> &dyn DisturbanceObserver {
+        match self {
+            AnyObserver::Paper(o) => o,
+            AnyObserver::Digital(o) => o,
+        }
+    }
+}
+
+impl DisturbanceObserver for AnyObserver {
+    fn reset(&mut self, x: &Vector4<f64>) {
+        self.inner().reset(x)
+    }
+    fn update(&mut self, x: &Vector4<f64>, u_prev: f64) -> Estimate {
+        self.inner().update(x, u_prev)
+    }
+    fn state_len(&self) -> usize {
+        self.inner_ref().state_len()
+    }
+    fn state(&self, out: &mut [f64]) {
+        self.inner_ref().state(out)
+    }
+    fn set_state(&mut self, s: &[f64]) {
+        self.inner().set_state(s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Drive the nominal discrete plant open loop with a known smooth disturbance and check that
+    /// both observers converge to it (value and derivatives).
+    fn converges(kind: ObserverKind, g: f64, tol: f64, dtol: f64) {
+        let p = Params::paper();
+        let ts = 5e-4;
+        let d = p.discretize(ts).unwrap();
+        let mut obs = AnyObserver::new(kind, &p, g, ts).unwrap();
+        let mut x = Vector4::zeros();
+        obs.reset(&x);
+        // A slow ramp + sine on both sides (torques, N m).
+        let dist = |t: f64| [1e-3 * (1.0 + t), 2e-3 * (2.0 * t).sin()];
+        let ddist = |t: f64| [1e-3, 4e-3 * (2.0 * t).cos()];
+        let mut est = Estimate::default();
+        let n = 4000;
+        for k in 0..n {
+            let t = k as f64 * ts;
+            let u = 0.01 * (5.0 * t).sin();
+            // ZOH on d at the interval midpoint (the disturbance the exact model sees).
+            let dm = dist(t + ts / 2.0);
+            x = d.phi * x + d.gamma * u + d.gamma_d * nalgebra::Vector2::new(dm[0], dm[1]);
+            est = obs.update(&x, u);
+        }
+        let t = n as f64 * ts;
+        let want = dist(t);
+        let dwant = ddist(t);
+        assert!((est.matched[0] - want[0]).abs() < tol, "{kind:?} matched {:?} vs {want:?}", est.matched);
+        assert!((est.mismatched[0] - want[1]).abs() < tol, "{kind:?} mis {:?} vs {want:?}", est.mismatched);
+        assert!((est.mismatched[1] - dwant[1]).abs() < dtol, "{kind:?} mis' {:?} vs {dwant:?}", est.mismatched);
+    }
+
+    #[test]
+    fn paper_observer_tracks_a_known_disturbance() {
+        // The ZOH on A x + b u makes the paper's form less exact between samples.
+        converges(ObserverKind::Paper, 200.0, 2e-4, f64::INFINITY);
+    }
+
+    #[test]
+    fn digital_observer_tracks_a_known_disturbance() {
+        converges(ObserverKind::Digital, 200.0, 2e-5, 5e-3);
+        converges(ObserverKind::Digital, 750.0, 2e-5, 5e-3);
+    }
+
+    #[test]
+    fn state_round_trips() {
+        let p = Params::paper();
+        for kind in [ObserverKind::Paper, ObserverKind::Digital] {
+            let mut o = AnyObserver::new(kind, &p, 300.0, 5e-4).unwrap();
+            o.reset(&Vector4::new(0.1, 0.2, 0.3, 0.4));
+            o.update(&Vector4::new(0.2, 0.1, 0.0, 0.5), 0.01);
+            let mut s = vec![0.0; o.state_len()];
+            o.state(&mut s);
+            let mut o2 = AnyObserver::new(kind, &p, 300.0, 5e-4).unwrap();
+            o2.set_state(&s);
+            assert_eq!(o, o2);
+        }
+    }
+
+    #[test]
+    fn estimate_bandwidth_is_about_four_times_g() {
+        let r = estimate_bandwidth_3db(700.0) / 700.0;
+        assert!((r - 3.90).abs() < 0.01, "{r}");
+        assert!(AnyObserver::new(ObserverKind::Paper, &Params::paper(), -1.0, 5e-4).is_err());
+    }
+}

@@ -1,0 +1,209 @@
+//! A closed-loop run: truth plant + controller + reference + disturbances, one sample at a time.
+//! This is what the CLI, the browser and the tests run; the server runs the same controller
+//! against a rig instead of a [`TruthPlant`].
+
+use crate::controller::{Controller, Measurement, Mode};
+use crate::error::CoreError;
+use crate::experiment::{external_torque, Disturbance, Experiment};
+use crate::model::Params;
+use crate::plant::{ExternalTorque, TruthPlant};
+use crate::reference::Reference;
+
+/// Everything recorded about one sample (SI units). Column names: [`Sample::FIELDS`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Sample {
+    /// Time, s.
+    pub t: f64,
+    /// Reference value (q2_des in rad, or F_des in N m).
+    pub r: f64,
+    /// True motor angle, rad.
+    pub q1: f64,
+    /// True motor velocity, rad/s.
+    pub dq1: f64,
+    /// True link angle, rad.
+    pub q2: f64,
+    /// True link velocity, rad/s.
+    pub dq2: f64,
+    /// Measured (quantised) motor angle, rad.
+    pub q1_meas: f64,
+    /// Measured (quantised) link angle, rad.
+    pub q2_meas: f64,
+    /// Motor velocity the controller used, rad/s.
+    pub dq1_est: f64,
+    /// Link velocity the controller used, rad/s.
+    pub dq2_est: f64,
+    /// State reference q1_ref, rad.
+    pub q1_ref: f64,
+    /// State reference q2_ref, rad.
+    pub q2_ref: f64,
+    /// Torque command, N m.
+    pub u: f64,
+    /// Feed-forward torque, N m.
+    pub u_ref: f64,
+    /// Estimated matched disturbance, N m.
+    pub tau_m_hat: f64,
+    /// Estimated mismatched disturbance, N m.
+    pub tau_mis_hat: f64,
+    /// True matched disturbance, N m.
+    pub tau_m_true: f64,
+    /// True mismatched disturbance, N m.
+    pub tau_mis_true: f64,
+    /// True spring force, N m.
+    pub spring_force: f64,
+    /// Flat output y.
+    pub y: f64,
+    /// External torque on the link (disturbance profiles + user push), N m.
+    pub ext_link: f64,
+    /// Environment (contact) torque on the link, N m.
+    pub contact: f64,
+    /// Tracking error: q2 - q2_des (position, rad) or F_spring - F_des (force, N m).
+    pub error: f64,
+}
+
+impl Sample {
+    /// Column names, in the order of [`Sample::values`].
+    pub const FIELDS: [&'static str; 23] = [
+        "t", "r", "q1", "dq1", "q2", "dq2", "q1_meas", "q2_meas", "dq1_est", "dq2_est", "q1_ref",
+        "q2_ref", "u", "u_ref", "tau_m_hat", "tau_mis_hat", "tau_m_true", "tau_mis_true",
+        "spring_force", "y", "ext_link", "contact", "error",
+    ];
+
+    /// The values in the order of [`Sample::FIELDS`].
+    pub fn values(&self) -> [f64; 23] {
+        [
+            self.t, self.r, self.q1, self.dq1, self.q2, self.dq2, self.q1_meas, self.q2_meas,
+            self.dq1_est, self.dq2_est, self.q1_ref, self.q2_ref, self.u, self.u_ref,
+            self.tau_m_hat, self.tau_mis_hat, self.tau_m_true, self.tau_mis_true,
+            self.spring_force, self.y, self.ext_link, self.contact, self.error,
+        ]
+    }
+}
+
+/// A user push on the link: `torque_nm` until sample `until`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Push {
+    torque_nm: f64,
+    until: u64,
+}
+
+/// A closed-loop simulation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Simulation {
+    plant: TruthPlant,
+    controller: Controller,
+    reference: Reference,
+    disturbances: Vec<Disturbance>,
+    nominal: Params,
+    ts_s: f64,
+    k: u64,
+    push: Push,
+    bound: f64,
+    diverged: bool,
+}
+
+impl Simulation {
+    /// Builds the run described by `e` (validated first).
+    pub fn new(e: &Experiment) -> Result<Self, CoreError> {
+        e.validate()?;
+        let plant = TruthPlant::new(&e.plant)?;
+        let mut controller = Controller::new(&e.controller, &e.nominal)?;
+        let x = plant.state();
+        controller.reset(&Measurement { q1: x[0], q2: x[2], dq1: 0.0, dq2: 0.0 });
+        Ok(Self {
+            plant,
+            controller,
+            reference: e.reference.clone(),
+            disturbances: e.disturbances.clone(),
+            nominal: e.nominal,
+            ts_s: e.controller.ts_s,
+            k: 0,
+            push: Push::default(),
+            bound: e.divergence_bound_rad,
+            diverged: false,
+        })
+    }
+
+    /// Time of the next sample, s.
+    pub fn time(&self) -> f64 {
+        self.k as f64 * self.ts_s
+    }
+    /// Samples taken so far.
+    pub fn samples_done(&self) -> u64 {
+        self.k
+    }
+    /// True once the state left the divergence bound or became non-finite; the run then holds
+    /// zero torque.
+    pub fn diverged(&self) -> bool {
+        self.diverged
+    }
+    /// The controller.
+    pub fn controller(&self) -> &Controller {
+        &self.controller
+    }
+    /// The truth plant.
+    pub fn plant(&self) -> &TruthPlant {
+        &self.plant
+    }
+
+    /// Applies `torque_nm` to the link for `duration_s` from now (replaces any running push).
+    pub fn push_link(&mut self, torque_nm: f64, duration_s: f64) -> Result<(), CoreError> {
+        crate::error::finite("push torque_nm", torque_nm)?;
+        crate::error::non_negative("push duration_s", duration_s)?;
+        let n = (duration_s / self.ts_s).round() as u64;
+        self.push = Push { torque_nm, until: self.k + n };
+        Ok(())
+    }
+
+    /// Advances one sample: sense, control, apply torque over the sample.
+    pub fn step(&mut self) -> Sample {
+        let t = self.time();
+        let r = self.reference.eval(t);
+        let mut ext: ExternalTorque = external_torque(&self.disturbances, t);
+        if self.k < self.push.until {
+            ext.link_nm += self.push.torque_nm;
+        }
+        let x = self.plant.state();
+        let sensed = self.plant.sense();
+        let m = Measurement { q1: sensed.q1, q2: sensed.q2, dq1: x[1], dq2: x[3] };
+        let out = self.controller.step(&m, &r);
+        let u = if self.diverged { 0.0 } else { out.u };
+        let dist = self.plant.true_disturbance(&self.nominal, u, &ext);
+        let spring = self.plant.spring_torque(&x);
+        let contact = self.plant.contact_torque(&x);
+        self.plant.advance(u, &ext, self.ts_s);
+        let xn = self.plant.state();
+        if !(xn[0].abs() <= self.bound && xn[2].abs() <= self.bound) || xn.iter().any(|v| !v.is_finite()) {
+            self.diverged = true;
+        }
+        self.k += 1;
+        let error = match self.controller.config().mode {
+            Mode::Position => x[2] - r[0],
+            Mode::Force => spring - r[0],
+        };
+        Sample {
+            t,
+            r: r[0],
+            q1: x[0],
+            dq1: x[1],
+            q2: x[2],
+            dq2: x[3],
+            q1_meas: sensed.q1,
+            q2_meas: sensed.q2,
+            dq1_est: out.x[1],
+            dq2_est: out.x[3],
+            q1_ref: out.x_ref[0],
+            q2_ref: out.x_ref[2],
+            u,
+            u_ref: out.u_ref,
+            tau_m_hat: out.estimate.matched[0],
+            tau_mis_hat: out.estimate.mismatched[0],
+            tau_m_true: dist[0],
+            tau_mis_true: dist[1],
+            spring_force: spring,
+            y: out.flat[0],
+            ext_link: ext.link_nm,
+            contact,
+            error,
+        }
+    }
+}
