@@ -192,7 +192,7 @@ impl Controller {
         let observer = AnyObserver::new(cfg.observer, nominal, cfg.dob_bandwidth_rad_s, cfg.ts_s)?;
         let bw = match cfg.velocity {
             VelocitySource::FilteredDifference { bandwidth_rad_s } => bandwidth_rad_s,
-            VelocitySource::Measured => 1.0,
+            VelocitySource::Measured => 2000.0, // unused; fast so it does not mask the loop's spectral radius
         };
         let fd = FilteredDifference::new(bw, cfg.ts_s)?;
         // y'' = -(b2/m2) y' + c, with c = (F - tau_mis)/(k m2) held over the sample.
@@ -254,7 +254,12 @@ impl Controller {
         };
         let p = &self.nominal;
         let flat = match self.cfg.mode {
-            Mode::Position => flat_output_position(p, reference),
+            Mode::Position => {
+                let f = flat_output_position(p, reference);
+                // Track the flat output so that a live switch to force mode starts where we are.
+                self.y = Vector2::new(f[0], f[1]);
+                f
+            }
             Mode::Force => {
                 let f = flat_output_force(p, self.y[0], self.y[1], reference, &used);
                 let c = f[2] + p.b2 / p.m2 * self.y[1];
