@@ -110,7 +110,8 @@ impl Profile {
         }
     }
 
-    fn validate(&self) -> Result<(), CoreError> {
+    /// Checks every field; errors name the field (`disturbances[]` stands for the list index).
+    pub fn validate(&self) -> Result<(), CoreError> {
         let span = |t0: f64, t1: f64| -> Result<(), CoreError> {
             non_negative("disturbances[].t0_s", t0)?;
             finite("disturbances[].t1_s", t1)?;

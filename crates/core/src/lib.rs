@@ -33,6 +33,8 @@ pub mod rng;
 pub mod sim;
 pub mod velocity;
 
+/// Re-exported so users name the same matrix types.
+pub use nalgebra;
 pub use controller::{Controller, ControllerConfig, Law, Measurement, Mode, Output};
 pub use error::CoreError;
 pub use experiment::Experiment;

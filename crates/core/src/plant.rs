@@ -41,7 +41,8 @@ impl Friction {
         };
         (self.coulomb_nm + s) * (v / self.smoothing_rad_s).tanh() + self.viscous_nms * v
     }
-    fn validate(&self) -> Result<(), CoreError> {
+    /// Checks every field; errors name the field.
+    pub fn validate(&self) -> Result<(), CoreError> {
         non_negative("friction.coulomb_nm", self.coulomb_nm)?;
         non_negative("friction.stiction_nm", self.stiction_nm)?;
         non_negative("friction.stribeck_rad_s", self.stribeck_rad_s)?;
@@ -87,7 +88,8 @@ impl Contact {
         -(layer(self.position_rad, self.soft_stiffness_nm_rad, self.soft_damping_nms)
             + layer(self.wall_rad, self.wall_stiffness_nm_rad, self.wall_damping_nms))
     }
-    fn validate(&self) -> Result<(), CoreError> {
+    /// Checks every field; errors name the field.
+    pub fn validate(&self) -> Result<(), CoreError> {
         finite("contact.position_rad", self.position_rad)?;
         non_negative("contact.soft_stiffness_nm_rad", self.soft_stiffness_nm_rad)?;
         non_negative("contact.soft_damping_nms", self.soft_damping_nms)?;

@@ -207,3 +207,27 @@ impl Simulation {
         }
     }
 }
+
+/// Runs `e` to the end, calling `on_sample` for every sample, and returns the metrics.
+/// A run that diverges stops early and is reported with `stable = false`.
+pub fn run(e: &Experiment, mut on_sample: impl FnMut(&Sample)) -> Result<crate::metrics::Metrics, CoreError> {
+    let mut sim = Simulation::new(e)?;
+    let mut acc = crate::metrics::MetricsAccumulator::new(e.duration_s, &e.windows);
+    for _ in 0..e.samples() {
+        let s = sim.step();
+        acc.push(&s);
+        on_sample(&s);
+        if sim.diverged() {
+            acc.mark_unstable();
+            break;
+        }
+    }
+    Ok(acc.finish())
+}
+
+/// `e` with the control law replaced (for PRC/DFC comparisons on the identical disturbance).
+pub fn with_law(e: &Experiment, law: crate::controller::Law) -> Experiment {
+    let mut e = e.clone();
+    e.controller.law = law;
+    e
+}

@@ -1,0 +1,113 @@
+//! # sea-experiment
+//!
+//! One file format for experiments (JSON), used by the CLI, the browser and the server. The
+//! paper's scenarios are files in the repository's `scenarios/` folder, compiled in and parsed by
+//! exactly the same [`from_json`] as user files.
+//!
+//! Errors name the field: `controller.poles[2]: must be negative, got 50`. Unknown fields are
+//! errors, so a typo is never silently ignored.
+//!
+//! ```
+//! let e = sea_experiment::builtin("fig4").unwrap();
+//! assert_eq!(e.controller.poles.len(), 4);
+//! let bad = sea_experiment::to_json(&e).replace("\"poles\": [\n      -100.0", "\"poles\": [\n      50.0");
+//! let err = sea_experiment::from_json(&bad).unwrap_err();
+//! assert_eq!(err.to_string(), "controller.poles[0]: must be negative, got 50");
+//! ```
+
+mod validate;
+
+use sea_core::Experiment;
+use thiserror::Error;
+
+/// Why a file was refused.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum LoadError {
+    /// The text is not valid JSON or does not match the format.
+    #[error("{path}: {message}")]
+    Format {
+        /// Field path, e.g. `controller.poles[2]` (`.` for the whole document).
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A value is out of its range.
+    #[error("{path}: {message}")]
+    Invalid {
+        /// Field path.
+        path: String,
+        /// The rule and the value, e.g. `must be negative, got 50`.
+        message: String,
+    },
+}
+
+impl LoadError {
+    /// The field path of the error.
+    pub fn path(&self) -> &str {
+        match self {
+            LoadError::Format { path, .. } | LoadError::Invalid { path, .. } => path,
+        }
+    }
+}
+
+/// Largest accepted file, bytes.
+pub const MAX_FILE_BYTES: usize = 1 << 20;
+
+/// Parses and validates an experiment.
+pub fn from_json(text: &str) -> Result<Experiment, LoadError> {
+    if text.len() > MAX_FILE_BYTES {
+        return Err(LoadError::Format {
+            path: ".".into(),
+            message: format!("file is {} bytes, at most {MAX_FILE_BYTES} accepted", text.len()),
+        });
+    }
+    let de = &mut serde_json::Deserializer::from_str(text);
+    let e: Experiment = serde_path_to_error::deserialize(de).map_err(|err| {
+        let path = err.path().to_string();
+        LoadError::Format { path, message: clean(err.inner().to_string()) }
+    })?;
+    validate::experiment(&e)?;
+    Ok(e)
+}
+
+/// serde_json messages end in " at line L column C"; keep that, it helps.
+fn clean(s: String) -> String {
+    s
+}
+
+/// Serialises an experiment as pretty JSON (what [`from_json`] reads back identically).
+pub fn to_json(e: &Experiment) -> String {
+    serde_json::to_string_pretty(e).expect("experiment types always serialise")
+}
+
+macro_rules! builtins {
+    ($($name:literal),* $(,)?) => {
+        /// Names of the built-in scenarios, in display order.
+        pub fn builtin_names() -> &'static [&'static str] {
+            &[$($name),*]
+        }
+        fn builtin_text(name: &str) -> Option<&'static str> {
+            match name {
+                $($name => Some(include_str!(concat!("../../../scenarios/", $name, ".json"))),)*
+                _ => None,
+            }
+        }
+    };
+}
+
+builtins!("nominal", "fig4", "fig5", "fig6-1hz", "fig6-5hz", "fig7", "fig8-1hz", "fig8-5hz");
+
+/// A built-in scenario by name (`None` if there is no such scenario).
+pub fn builtin(name: &str) -> Option<Experiment> {
+    builtin_text(name).map(|t| from_json(t).unwrap_or_else(|e| panic!("scenarios/{name}.json: {e}")))
+}
+
+/// The raw file text of a built-in scenario.
+pub fn builtin_source(name: &str) -> Option<&'static str> {
+    builtin_text(name)
+}
+
+/// `(name, description)` of every built-in scenario.
+pub fn builtin_list() -> Vec<(&'static str, String)> {
+    builtin_names().iter().map(|n| (*n, builtin(n).map(|e| e.description).unwrap_or_default())).collect()
+}
