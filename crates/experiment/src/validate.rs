@@ -116,5 +116,8 @@ pub fn experiment(e: &Experiment) -> Result<(), LoadError> {
         }
     }
     // Catch-all: whatever the core checks beyond the above.
-    e.validate().map_err(|err| at(err, "", ""))
+    e.validate().map_err(|err| at(err, "", ""))?;
+    // The gain and observer designs must succeed for this nominal model (e.g. controllable).
+    sea_core::Controller::new(&e.controller, &e.nominal).map_err(|err| at(err, "", "controller"))?;
+    Ok(())
 }
