@@ -1,0 +1,42 @@
+//! Runs the golden cases natively on the build host (tests/golden/cases.rs) with sea-core's
+//! `Simulation`, and writes their telemetry as little-endian f64 to OUT_DIR; the wasm tests compare
+//! the browser's run against these bit for bit.
+
+use std::io::Write;
+
+include!("tests/golden/cases.rs");
+
+fn main() {
+    println!("cargo:rerun-if-changed=tests/golden/cases.rs");
+    println!("cargo:rerun-if-changed=build.rs");
+    let out = std::path::PathBuf::from(std::env::var("OUT_DIR").expect("OUT_DIR"));
+    for c in CASES {
+        let mut e = sea_experiment::builtin(c.scenario).expect("golden scenario exists");
+        e.duration_s = c.duration_s;
+        for law in laws(c, e.controller.law.name()) {
+            let mut e = e.clone();
+            e.controller.law = if law == "dfc" {
+                sea_core::Law::Dfc
+            } else {
+                sea_core::Law::Prc
+            };
+            let mut sim = sea_core::Simulation::new(&e).expect("golden scenario builds");
+            let n = e.samples();
+            let mut bytes = Vec::with_capacity(n as usize * FIELD_COUNT * 8);
+            for k in 0..n {
+                for &(at, torque, dur) in c.pushes {
+                    if at == k {
+                        sim.push_link(torque, dur).expect("push");
+                    }
+                }
+                for v in sim.step().values() {
+                    bytes.extend_from_slice(&v.to_le_bytes());
+                }
+            }
+            let p = out.join(format!("golden_{}_{}.bin", c.name, law));
+            std::fs::File::create(&p)
+                .and_then(|mut f| f.write_all(&bytes))
+                .expect("write golden");
+        }
+    }
+}

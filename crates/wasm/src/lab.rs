@@ -1,0 +1,406 @@
+//! The lab without any JavaScript: one or two [`Simulation`]s of the same experiment, their
+//! metrics, telemetry buffers and CSV. Pure Rust so it is tested natively and in the browser alike;
+//! `lib.rs` only wraps it for wasm-bindgen.
+
+use sea_core::analysis::{
+    closed_loop_poles, max_stable_bandwidth, sampled_state_feedback_poles, spectral_radius,
+};
+use sea_core::controller::Law;
+use sea_core::metrics::MetricsAccumulator;
+use sea_core::{Experiment, Sample, Simulation};
+use serde_json::{json, Map, Value};
+
+/// Number of telemetry fields per sample.
+pub const NF: usize = Sample::FIELDS.len();
+
+/// Keys of the lab config that are not part of the experiment JSON.
+pub const LAB_KEYS: [&str; 3] = ["compare", "history_s", "lab"];
+
+/// Default cap on the recorded history (for the CSV), s.
+pub const DEFAULT_HISTORY_S: f64 = 120.0;
+
+/// Scan range of the stable-bandwidth analysis, rad/s.
+pub const SCAN_FROM: f64 = 1.0;
+/// Upper end of the scan, rad/s.
+pub const SCAN_TO: f64 = 5000.0;
+
+/// Lab options found beside the experiment in the config JSON.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabOptions {
+    /// Run PRC and DFC twins on the identical disturbance.
+    pub compare: bool,
+    /// Longest history kept for the CSV, s.
+    pub history_s: f64,
+}
+
+impl Default for LabOptions {
+    fn default() -> Self {
+        Self {
+            compare: false,
+            history_s: DEFAULT_HISTORY_S,
+        }
+    }
+}
+
+/// Parses an experiment JSON with the project's loader (the same one the CLI uses).
+pub fn parse_experiment(json: &str) -> Result<Experiment, String> {
+    crate::load::from_json(json)
+}
+
+/// Splits a lab config (experiment JSON plus lab keys) into the experiment and the options.
+pub fn parse_config(json: &str) -> Result<(Experiment, LabOptions), String> {
+    let v: Value =
+        serde_json::from_str(json).map_err(|e| format!("config is not valid JSON: {e}"))?;
+    let Value::Object(mut obj) = v else {
+        return Err("config must be a JSON object (an experiment)".into());
+    };
+    let mut opt = LabOptions::default();
+    if let Some(c) = obj.remove("compare") {
+        opt.compare = c
+            .as_bool()
+            .ok_or_else(|| format!("compare: must be true or false, got {c}"))?;
+    }
+    if let Some(h) = obj.remove("history_s") {
+        let x = h.as_f64().filter(|x| x.is_finite() && *x > 0.0);
+        opt.history_s =
+            x.ok_or_else(|| format!("history_s: must be a positive number, got {h}"))?;
+    }
+    obj.remove("lab"); // free-form page state (ignored here, kept by the page)
+    let e = parse_experiment(&Value::Object(obj).to_string())?;
+    Ok((e, opt))
+}
+
+/// One simulated plant + controller with its metrics and buffers.
+#[derive(Debug, Clone)]
+pub struct Twin {
+    /// "prc" or "dfc".
+    pub label: String,
+    sim: Simulation,
+    acc: MetricsAccumulator,
+    /// The last batch, row-major `[n][NF]`.
+    batch: Vec<f64>,
+    /// Recorded history, row-major, at most `cap` rows (oldest dropped first).
+    history: Vec<f64>,
+    /// Rows dropped from the front of the history so far.
+    dropped: u64,
+    last: [f64; NF],
+}
+
+impl Twin {
+    fn new(e: &Experiment, label: &str) -> Result<Self, String> {
+        let sim = Simulation::new(e).map_err(|err| err.to_string())?;
+        Ok(Self {
+            label: label.to_string(),
+            sim,
+            acc: MetricsAccumulator::new(e.duration_s, &e.windows),
+            batch: Vec::new(),
+            history: Vec::new(),
+            dropped: 0,
+            last: [0.0; NF],
+        })
+    }
+
+    fn step(&mut self) -> Sample {
+        let s = self.sim.step();
+        self.acc.push(&s);
+        if self.sim.diverged() {
+            self.acc.mark_unstable();
+        }
+        s
+    }
+}
+
+/// The lab: the experiment and its twins, stepped in lockstep.
+#[derive(Debug, Clone)]
+pub struct LabCore {
+    experiment: Experiment,
+    options: LabOptions,
+    twins: Vec<Twin>,
+    total: u64,
+    cap_rows: usize,
+}
+
+impl LabCore {
+    /// Builds the lab from a config JSON (experiment + lab keys).
+    pub fn from_json(json: &str) -> Result<Self, String> {
+        let (e, o) = parse_config(json)?;
+        Self::new(e, o)
+    }
+
+    /// Builds the lab from an experiment and options.
+    pub fn new(experiment: Experiment, options: LabOptions) -> Result<Self, String> {
+        let mut twins = Vec::new();
+        if options.compare {
+            for law in [Law::Prc, Law::Dfc] {
+                let mut e = experiment.clone();
+                e.controller.law = law;
+                twins.push(Twin::new(&e, law.name())?);
+            }
+        } else {
+            twins.push(Twin::new(&experiment, experiment.controller.law.name())?);
+        }
+        let total = experiment.samples();
+        let cap_rows = ((options.history_s / experiment.controller.ts_s).round() as u64).max(1);
+        let cap_rows = cap_rows.min(total.max(1)) as usize;
+        Ok(Self {
+            experiment,
+            options,
+            twins,
+            total,
+            cap_rows,
+        })
+    }
+
+    /// The experiment as parsed.
+    pub fn experiment(&self) -> &Experiment {
+        &self.experiment
+    }
+    /// The lab options.
+    pub fn options(&self) -> &LabOptions {
+        &self.options
+    }
+    /// The twins.
+    pub fn twins(&self) -> &[Twin] {
+        &self.twins
+    }
+    /// Samples in the whole run.
+    pub fn total_samples(&self) -> u64 {
+        self.total
+    }
+    /// Samples done so far.
+    pub fn samples_done(&self) -> u64 {
+        self.twins[0].sim.samples_done()
+    }
+    /// True when the run has reached its duration.
+    pub fn done(&self) -> bool {
+        self.samples_done() >= self.total
+    }
+    /// Time of the next sample, s.
+    pub fn time(&self) -> f64 {
+        self.twins[0].sim.time()
+    }
+
+    /// Advances every twin by up to `n` samples (never past the run's end); returns how many.
+    pub fn step(&mut self, n: u32) -> u32 {
+        let left = self.total.saturating_sub(self.samples_done());
+        let n = (n as u64).min(left) as usize;
+        let cap = self.cap_rows;
+        for tw in &mut self.twins {
+            tw.batch.clear();
+            tw.batch.reserve(n * NF);
+            for _ in 0..n {
+                let v = tw.step().values();
+                tw.batch.extend_from_slice(&v);
+                tw.last = v;
+            }
+            tw.history.extend_from_slice(&tw.batch);
+            let rows = tw.history.len() / NF;
+            if rows > cap {
+                // Drop in chunks so that long free-play runs do not shift the buffer every call.
+                let drop = (rows - cap).max(cap / 8).min(rows);
+                tw.history.drain(..drop * NF);
+                tw.dropped += drop as u64;
+            }
+        }
+        n as u32
+    }
+
+    /// Applies a push on the link of every twin: `torque_nm` for `duration_s` from now.
+    pub fn push(&mut self, torque_nm: f64, duration_s: f64) -> Result<(), String> {
+        for tw in &mut self.twins {
+            tw.sim
+                .push_link(torque_nm, duration_s)
+                .map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
+
+    /// Index of the twin `label` or a numeric index.
+    pub fn twin_index(&self, which: &str) -> Result<usize, String> {
+        if let Some(i) = self.twins.iter().position(|t| t.label == which) {
+            return Ok(i);
+        }
+        match which.parse::<usize>() {
+            Ok(i) if i < self.twins.len() => Ok(i),
+            _ => Err(format!(
+                "no twin `{which}`; twins are {}",
+                self.twins
+                    .iter()
+                    .map(|t| t.label.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )),
+        }
+    }
+
+    /// Index of a field of [`Sample::FIELDS`].
+    pub fn field_index(field: &str) -> Result<usize, String> {
+        Sample::FIELDS
+            .iter()
+            .position(|f| *f == field)
+            .ok_or_else(|| {
+                format!(
+                    "no field `{field}`; fields are {}",
+                    Sample::FIELDS.join(", ")
+                )
+            })
+    }
+
+    /// One field of the last batch of twin `i`.
+    pub fn series(&self, i: usize, field: usize) -> Vec<f64> {
+        self.twins[i]
+            .batch
+            .chunks_exact(NF)
+            .map(|r| r[field])
+            .collect()
+    }
+
+    /// The last batch of twin `i`, row-major `[n][NF]`.
+    pub fn batch(&self, i: usize) -> &[f64] {
+        &self.twins[i].batch
+    }
+
+    /// The latest sample of twin `i`.
+    pub fn last(&self, i: usize) -> [f64; NF] {
+        self.twins[i].last
+    }
+
+    /// The recorded history of twin `i`, row-major.
+    pub fn history(&self, i: usize) -> &[f64] {
+        &self.twins[i].history
+    }
+
+    /// Rows dropped from the front of the history of twin `i` (history longer than the cap).
+    pub fn dropped(&self, i: usize) -> u64 {
+        self.twins[i].dropped
+    }
+
+    /// True if twin `i` left the divergence bound.
+    pub fn diverged(&self, i: usize) -> bool {
+        self.twins[i].sim.diverged()
+    }
+
+    /// Metrics of every twin as a JSON object keyed by twin label.
+    pub fn metrics_json(&self) -> String {
+        let mut m = Map::new();
+        for tw in &self.twins {
+            m.insert(
+                tw.label.clone(),
+                serde_json::to_value(tw.acc.finish()).unwrap_or(Value::Null),
+            );
+        }
+        Value::Object(m).to_string()
+    }
+
+    /// The recorded history of twin `i` as CSV, header = [`Sample::FIELDS`].
+    pub fn csv(&self, i: usize) -> String {
+        let h = &self.twins[i].history;
+        let mut s = String::with_capacity(h.len() * 12 + 200);
+        s.push_str(&Sample::FIELDS.join(","));
+        s.push('\n');
+        for row in h.chunks_exact(NF) {
+            for (j, v) in row.iter().enumerate() {
+                if j > 0 {
+                    s.push(',');
+                }
+                // Shortest representation that round-trips.
+                s.push_str(&format!("{v}"));
+            }
+            s.push('\n');
+        }
+        s
+    }
+}
+
+/// Stability analysis of an experiment's controller on its nominal model, as JSON:
+/// the largest stable DOb bandwidth (from [`SCAN_FROM`] to [`SCAN_TO`]), the spectral radius and
+/// the equivalent continuous poles of the sampled closed loop, and the state-feedback-only poles.
+pub fn analysis_json(e: &Experiment) -> Result<String, String> {
+    let cfg = &e.controller;
+    let nom = &e.nominal;
+    let err = |x: sea_core::CoreError| x.to_string();
+    let range = max_stable_bandwidth(cfg, nom, SCAN_FROM, SCAN_TO).map_err(err)?;
+    let rho = spectral_radius(cfg, nom).map_err(err)?;
+    let poles = closed_loop_poles(cfg, nom).map_err(err)?;
+    let sf = sampled_state_feedback_poles(cfg, nom).map_err(err)?;
+    let gain = sea_core::Controller::new(cfg, nom).map_err(err)?.gain();
+    let p = |v: &[sea_core::gains::Pole]| -> Vec<Value> {
+        v.iter().map(|p| json!({"re": p.re, "im": p.im})).collect()
+    };
+    Ok(json!({
+        "observer": cfg.observer.name(),
+        "dob_bandwidth_rad_s": cfg.dob_bandwidth_rad_s,
+        "ts_s": cfg.ts_s,
+        "spectral_radius": rho,
+        "stable": rho < 1.0,
+        "max_stable_bandwidth": {
+            "scanned_from": range.scanned_from,
+            "scanned_to": range.scanned_to,
+            "max_stable": range.max_stable,
+            "beyond_range": range.beyond_range,
+        },
+        "closed_loop_poles": p(&poles),
+        "state_feedback_poles": p(&sf),
+        "gain": [gain[0], gain[1], gain[2], gain[3]],
+        "note": "sampled closed loop on the nominal model, position-mode loop, exact linear analysis; \
+                 encoder quantisation, friction and saturation are not part of it",
+    })
+    .to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn base() -> String {
+        crate::load::builtin_source("fig4").unwrap().to_string()
+    }
+
+    #[test]
+    fn compare_twins_share_the_disturbance_and_differ_in_law() {
+        let mut cfg: Value = serde_json::from_str(&base()).unwrap();
+        cfg["compare"] = Value::Bool(true);
+        let mut lab = LabCore::from_json(&cfg.to_string()).unwrap();
+        assert_eq!(lab.twins().len(), 2);
+        lab.step(100);
+        lab.push(1e-3, 0.05).unwrap();
+        let n = lab.step(200);
+        assert_eq!(n, 200);
+        let ext = LabCore::field_index("ext_link").unwrap();
+        assert_eq!(lab.series(0, ext), lab.series(1, ext));
+        assert!(lab.series(0, ext).iter().any(|v| *v != 0.0));
+        let m: Value = serde_json::from_str(&lab.metrics_json()).unwrap();
+        assert!(m["prc"]["rms_error"].is_number() && m["dfc"]["rms_error"].is_number());
+        let csv = lab.csv(1);
+        assert!(csv.starts_with("t,r,q1,"));
+        assert_eq!(csv.lines().count(), 301);
+    }
+
+    #[test]
+    fn bad_configs_are_refused_with_a_message() {
+        assert!(LabCore::from_json("not json").unwrap_err().contains("JSON"));
+        assert!(LabCore::from_json("[1]").unwrap_err().contains("object"));
+        let mut cfg: Value = serde_json::from_str(&base()).unwrap();
+        cfg["controller"]["poles"][2] = json!(50.0);
+        let e = LabCore::from_json(&cfg.to_string()).unwrap_err();
+        assert!(e.contains("pole") || e.contains("negative"), "{e}");
+        let mut cfg: Value = serde_json::from_str(&base()).unwrap();
+        cfg["compare"] = json!("yes");
+        assert!(LabCore::from_json(&cfg.to_string())
+            .unwrap_err()
+            .contains("compare"));
+    }
+
+    #[test]
+    fn run_stops_at_the_duration_and_analysis_answers() {
+        let mut cfg: Value = serde_json::from_str(&base()).unwrap();
+        cfg["duration_s"] = json!(0.01);
+        let mut lab = LabCore::from_json(&cfg.to_string()).unwrap();
+        assert_eq!(lab.step(1000), 20);
+        assert!(lab.done());
+        assert_eq!(lab.step(10), 0);
+        let a: Value = serde_json::from_str(&analysis_json(lab.experiment()).unwrap()).unwrap();
+        assert!(a["spectral_radius"].as_f64().unwrap() > 0.0);
+        assert_eq!(a["gain"].as_array().unwrap().len(), 4);
+    }
+}

@@ -1,0 +1,222 @@
+//! # sea-wasm
+//!
+//! The browser lab's binding to `sea-core`: a thin wasm-bindgen layer over [`lab::LabCore`], which
+//! runs exactly the [`sea_core::Simulation`] (controller + truth plant) that the CLI runs. No
+//! control law lives here.
+//!
+//! JavaScript API (ES module from `wasm-bindgen --target web`):
+//!
+//! ```js
+//! import init, { Lab, scenarios, scenario, analyze, fields } from './pkg/sea_wasm.js';
+//! await init();
+//! const lab = new Lab(JSON.stringify({ ...experiment, compare: true })); // throws Error on bad input
+//! const n = lab.step(200);                  // advance every twin by up to 200 samples
+//! const q2 = lab.series('prc', 'q2');       // Float64Array, the last batch
+//! lab.push(2e-3, 0.1);                      // 2 mN m on the link for 0.1 s, on every twin
+//! JSON.parse(lab.metrics());                // {prc: Metrics, dfc: Metrics}
+//! ```
+//!
+//! Errors come back as JS exceptions (`Error` with the message, naming the field); a panic (a bug)
+//! is logged to the console by the hook installed on first use.
+
+pub mod lab;
+pub mod load;
+
+use js_sys::{Array, Float64Array};
+use lab::{LabCore, NF};
+use sea_core::Sample;
+use wasm_bindgen::prelude::*;
+
+/// Logs panics to the browser console (once per module instance).
+fn hook() {
+    #[cfg(target_arch = "wasm32")]
+    {
+        static ONCE: std::sync::Once = std::sync::Once::new();
+        ONCE.call_once(|| {
+            std::panic::set_hook(Box::new(|info| {
+                web_sys::console::error_1(&JsValue::from_str(&format!(
+                    "sea-wasm panicked: {info}"
+                )));
+            }));
+        });
+    }
+}
+
+fn err(msg: String) -> JsError {
+    JsError::new(&msg)
+}
+
+/// Installs the panic hook (also done on first use of any entry point).
+#[wasm_bindgen(js_name = installPanicHook)]
+pub fn install_panic_hook() {
+    hook();
+}
+
+/// A running lab: one experiment, one twin (its own law) or two (`compare`: PRC and DFC on the
+/// identical disturbance and pushes).
+#[wasm_bindgen]
+pub struct Lab {
+    core: LabCore,
+}
+
+#[wasm_bindgen]
+impl Lab {
+    /// Builds the lab from a config: an experiment JSON (the format of `scenarios/*.json`) plus the
+    /// optional lab keys `compare` (bool) and `history_s` (s of history kept for the CSV), and a
+    /// free-form `lab` object that is ignored. Throws with a message naming the field.
+    #[wasm_bindgen(constructor)]
+    pub fn new(config_json: &str) -> Result<Lab, JsError> {
+        hook();
+        LabCore::from_json(config_json)
+            .map(|core| Lab { core })
+            .map_err(err)
+    }
+
+    /// Advances every twin by up to `n` samples (never past the run's end); returns how many.
+    pub fn step(&mut self, n: u32) -> u32 {
+        self.core.step(n)
+    }
+
+    /// One field (a name of [`fields`]) of the last batch of twin `twin` ("prc", "dfc" or an index).
+    pub fn series(&self, twin: &str, field: &str) -> Result<Float64Array, JsError> {
+        let i = self.core.twin_index(twin).map_err(err)?;
+        let f = LabCore::field_index(field).map_err(err)?;
+        Ok(Float64Array::from(&self.core.series(i, f)[..]))
+    }
+
+    /// The whole last batch of twin `twin`, row-major: `n` rows of `fields().length` values.
+    pub fn batch(&self, twin: &str) -> Result<Float64Array, JsError> {
+        let i = self.core.twin_index(twin).map_err(err)?;
+        Ok(Float64Array::from(self.core.batch(i)))
+    }
+
+    /// The latest sample of twin `twin` (one value per field).
+    pub fn last(&self, twin: &str) -> Result<Float64Array, JsError> {
+        let i = self.core.twin_index(twin).map_err(err)?;
+        Ok(Float64Array::from(&self.core.last(i)[..]))
+    }
+
+    /// Pushes the link of every twin with `torque_nm` for `duration_s` from now (0 ends a push).
+    pub fn push(&mut self, torque_nm: f64, duration_s: f64) -> Result<(), JsError> {
+        self.core.push(torque_nm, duration_s).map_err(err)
+    }
+
+    /// Metrics per twin as JSON: `{"prc": Metrics, "dfc": Metrics}` (sea-core's `Metrics`).
+    pub fn metrics(&self) -> String {
+        self.core.metrics_json()
+    }
+
+    /// Stability analysis of this lab's controller, as JSON (see [`analyze`]).
+    pub fn analysis(&self) -> Result<String, JsError> {
+        lab::analysis_json(self.core.experiment()).map_err(err)
+    }
+
+    /// The recorded run of twin `twin` as CSV (header = [`fields`]).
+    pub fn csv(&self, twin: &str) -> Result<String, JsError> {
+        let i = self.core.twin_index(twin).map_err(err)?;
+        Ok(self.core.csv(i))
+    }
+
+    /// The experiment as normalised JSON (what the loader reads back identically).
+    pub fn experiment(&self) -> String {
+        load::to_json(self.core.experiment())
+    }
+
+    /// Twin labels, in order.
+    pub fn twins(&self) -> Array {
+        self.core
+            .twins()
+            .iter()
+            .map(|t| JsValue::from_str(&t.label))
+            .collect()
+    }
+
+    /// True if twin `twin` left the divergence bound (it then holds zero torque).
+    pub fn diverged(&self, twin: &str) -> Result<bool, JsError> {
+        let i = self.core.twin_index(twin).map_err(err)?;
+        Ok(self.core.diverged(i))
+    }
+
+    /// Time of the next sample, s.
+    pub fn time(&self) -> f64 {
+        self.core.time()
+    }
+
+    /// Samples done so far.
+    #[wasm_bindgen(js_name = samplesDone)]
+    pub fn samples_done(&self) -> f64 {
+        self.core.samples_done() as f64
+    }
+
+    /// Samples in the whole run.
+    #[wasm_bindgen(js_name = totalSamples)]
+    pub fn total_samples(&self) -> f64 {
+        self.core.total_samples() as f64
+    }
+
+    /// Sample time, s.
+    #[wasm_bindgen(js_name = sampleTime)]
+    pub fn sample_time(&self) -> f64 {
+        self.core.experiment().controller.ts_s
+    }
+
+    /// True when the run reached its duration.
+    pub fn done(&self) -> bool {
+        self.core.done()
+    }
+}
+
+/// Telemetry field names, in the order of `batch()` rows and of the CSV columns.
+#[wasm_bindgen]
+pub fn fields() -> Array {
+    Sample::FIELDS
+        .iter()
+        .map(|f| JsValue::from_str(f))
+        .collect()
+}
+
+/// Number of telemetry fields.
+#[wasm_bindgen(js_name = fieldCount)]
+pub fn field_count() -> usize {
+    NF
+}
+
+/// The built-in scenarios as JSON: `[{"name": .., "description": ..}, ..]`.
+#[wasm_bindgen]
+pub fn scenarios() -> String {
+    hook();
+    let v: Vec<serde_json::Value> = load::builtin_list()
+        .into_iter()
+        .map(|(n, d)| serde_json::json!({"name": n, "description": d}))
+        .collect();
+    serde_json::Value::Array(v).to_string()
+}
+
+/// The experiment JSON of a built-in scenario (throws for an unknown name).
+#[wasm_bindgen]
+pub fn scenario(name: &str) -> Result<String, JsError> {
+    hook();
+    load::builtin_source(name)
+        .map(str::to_string)
+        .ok_or_else(|| err(format!("no built-in scenario `{name}`")))
+}
+
+/// Parses and validates a config (experiment JSON plus lab keys); returns the normalised
+/// experiment JSON or throws with a message naming the field.
+#[wasm_bindgen]
+pub fn validate(config_json: &str) -> Result<String, JsError> {
+    hook();
+    lab::parse_config(config_json)
+        .map(|(e, _)| load::to_json(&e))
+        .map_err(err)
+}
+
+/// Stability analysis of a config's controller on its nominal model, as JSON: spectral radius and
+/// `stable` of the sampled closed loop, the largest stable DOb bandwidth, closed-loop poles
+/// (equivalent continuous, rad/s), state-feedback-only sampled poles and the gain K.
+#[wasm_bindgen]
+pub fn analyze(config_json: &str) -> Result<String, JsError> {
+    hook();
+    let (e, _) = lab::parse_config(config_json).map_err(err)?;
+    lab::analysis_json(&e).map_err(err)
+}

@@ -1,0 +1,212 @@
+//! In the browser (headless Chromium): the wasm build gives the telemetry of the native build
+//! (bit for bit until the first libm difference, then within [`TOLERANCE`]) (goldens computed on the build host by build.rs), and the JS-facing API refuses bad
+//! configs with messages. Run with `cargo test -p sea-wasm --target wasm32-unknown-unknown` (runner
+//! in .cargo/config.toml) or `wasm-pack test --headless --chrome crates/wasm`.
+#![cfg(target_arch = "wasm32")]
+
+use sea_wasm::{analyze, fields, scenario, scenarios, validate, Lab};
+use serde_json::Value;
+use wasm_bindgen::{JsCast, JsValue};
+use wasm_bindgen_test::*;
+
+wasm_bindgen_test_configure!(run_in_browser);
+
+include!("golden/cases.rs");
+
+/// Largest difference allowed between wasm and native, relative to each field's largest magnitude
+/// over the run. Not 0: sea-core calls `f64::exp/sin/cos/tanh/ln/powf`, which are glibc's on the
+/// native host but Rust's libm port in wasm32, and these differ in the last bit now and then (the
+/// first difference is one ulp in `exp` of the step prefilter); friction then amplifies it. With a
+/// target-independent libm in sea-core the runs would be bit-identical and this could be 0.
+const TOLERANCE: f64 = 1e-9;
+
+/// Fields that must match exactly: time, and the encoder readings (an ulp must never flip a count
+/// in these cases, or the runs would part ways).
+const EXACT_FIELDS: [&str; 3] = ["t", "q1_meas", "q2_meas"];
+
+fn golden(name: &str, law: &str) -> &'static [u8] {
+    macro_rules! g {
+        ($($n:literal / $l:literal),*) => {
+            match (name, law) {
+                $(($n, $l) => include_bytes!(concat!(env!("OUT_DIR"), "/golden_", $n, "_", $l, ".bin")).as_slice(),)*
+                _ => panic!("no golden {name}/{law}"),
+            }
+        };
+    }
+    g!(
+        "fig4" / "prc",
+        "fig4" / "dfc",
+        "fig7" / "prc",
+        "fig6" / "prc"
+    )
+}
+
+fn message(e: wasm_bindgen::JsError) -> String {
+    let v: JsValue = e.into();
+    let e: js_sys::Error = v.dyn_into().expect("a JS Error");
+    e.message().into()
+}
+
+fn config(c: &Case) -> String {
+    let mut v: Value =
+        serde_json::from_str(&scenario(c.scenario).map_err(message).unwrap()).unwrap();
+    v["duration_s"] = c.duration_s.into();
+    if c.compare {
+        v["compare"] = true.into();
+    }
+    v.to_string()
+}
+
+#[wasm_bindgen_test]
+fn wasm_telemetry_equals_native() {
+    assert_eq!(fields().length() as usize, FIELD_COUNT);
+    for c in CASES {
+        let mut lab = Lab::new(&config(c)).map_err(message).unwrap();
+        let labels: Vec<String> = lab.twins().iter().map(|v| v.as_string().unwrap()).collect();
+        let own = labels[0].clone();
+        assert_eq!(labels, laws(c, &own), "{}", c.name);
+        let total = lab.total_samples() as u64;
+        let mut got: Vec<Vec<f64>> = vec![Vec::new(); labels.len()];
+        let mut done = 0u64;
+        // Uneven chunks so that batching cannot matter; pushes at their exact sample.
+        let mut chunk = 1u32;
+        while done < total {
+            let next_push = c.pushes.iter().map(|p| p.0).filter(|&a| a >= done).min();
+            if let Some(&(_, torque, dur)) = c.pushes.iter().find(|p| p.0 == done) {
+                lab.push(torque, dur).map_err(message).unwrap();
+            }
+            let mut n = chunk as u64;
+            if let Some(a) = next_push.filter(|&a| a > done) {
+                n = n.min(a - done);
+            }
+            let k = lab.step(n as u32) as u64;
+            assert!(k > 0);
+            for (i, l) in labels.iter().enumerate() {
+                got[i].extend(lab.batch(l).map_err(message).unwrap().to_vec());
+            }
+            done += k;
+            chunk = (chunk * 3 + 1) % 997 + 1;
+        }
+        assert!(lab.done());
+        for (i, l) in labels.iter().enumerate() {
+            let g = golden(c.name, l);
+            assert_eq!(g.len(), got[i].len() * 8, "{}/{l}: length", c.name);
+            let native: Vec<f64> = g
+                .chunks_exact(8)
+                .map(|w| f64::from_le_bytes(w.try_into().unwrap()))
+                .collect();
+            let mut scale = [0f64; FIELD_COUNT];
+            for (j, v) in native.iter().enumerate() {
+                scale[j % FIELD_COUNT] = scale[j % FIELD_COUNT].max(v.abs());
+            }
+            let mut first = None;
+            let mut worst = [0f64; FIELD_COUNT];
+            for j in 0..native.len() {
+                if native[j].to_bits() != got[i][j].to_bits() && first.is_none() {
+                    first = Some(j / FIELD_COUNT);
+                }
+                let f = j % FIELD_COUNT;
+                worst[f] = worst[f].max((native[j] - got[i][j]).abs() / scale[f].max(1e-300));
+            }
+            let (wf, wv) =
+                worst
+                    .iter()
+                    .enumerate()
+                    .fold((0, 0.0), |a, (f, &v)| if v > a.1 { (f, v) } else { a });
+            let rows = native.len() / FIELD_COUNT;
+            web_sys::console::log_1(
+                &format!(
+                    "{}/{l}: {} of {rows} samples bit-identical before the first difference; worst relative difference {wv:.2e} ({})",
+                    c.name,
+                    first.unwrap_or(rows),
+                    sea_core::Sample::FIELDS[wf]
+                )
+                .into(),
+            );
+            for f in EXACT_FIELDS {
+                let k = sea_wasm::lab::LabCore::field_index(f).unwrap();
+                assert_eq!(worst[k], 0.0, "{}/{l}: field {f} must be identical", c.name);
+            }
+            assert!(
+                wv <= TOLERANCE,
+                "{}/{l}: {} differs by {wv:e} of its scale",
+                c.name,
+                sea_core::Sample::FIELDS[wf]
+            );
+        }
+    }
+}
+
+#[wasm_bindgen_test]
+fn bad_configs_throw_errors_with_the_field() {
+    let fig4: Value = serde_json::from_str(&scenario("fig4").map_err(message).unwrap()).unwrap();
+    let with = |f: &dyn Fn(&mut Value)| {
+        let mut v = fig4.clone();
+        f(&mut v);
+        v.to_string()
+    };
+    let cases: Vec<(String, &str)> = vec![
+        ("not json".into(), "JSON"),
+        ("[1, 2]".into(), "object"),
+        (
+            with(&|v| v["controller"]["poles"][2] = 50.0.into()),
+            "controller.poles[2]",
+        ),
+        (
+            with(&|v| v["controller"]["dob_bandwidth_rad_s"] = (-1.0).into()),
+            "dob_bandwidth_rad_s",
+        ),
+        (with(&|v| v["duration_s"] = "long".into()), "duration_s"),
+        (with(&|v| v["controller"]["typo"] = 1.into()), "typo"),
+        (with(&|v| v["compare"] = "yes".into()), "compare"),
+    ];
+    for (cfg, needle) in cases {
+        let e = message(
+            Lab::new(&cfg)
+                .err()
+                .unwrap_or_else(|| panic!("accepted: {needle}")),
+        );
+        assert!(e.contains(needle), "message `{e}` should name `{needle}`");
+        assert!(validate(&cfg).is_err());
+        assert!(analyze(&cfg).is_err());
+    }
+    assert!(scenario("fig99").is_err());
+    let mut lab = Lab::new(&fig4.to_string()).map_err(message).unwrap();
+    assert!(message(lab.push(f64::NAN, 0.1).unwrap_err()).contains("torque"));
+    assert!(message(lab.series("prc", "nope").unwrap_err()).contains("nope"));
+    assert!(message(lab.series("dfc", "q2").unwrap_err()).contains("dfc"));
+}
+
+#[wasm_bindgen_test]
+fn scenarios_metrics_and_analysis_answer() {
+    let list: Value = serde_json::from_str(&scenarios()).unwrap();
+    let names: Vec<&str> = list
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["name"].as_str().unwrap())
+        .collect();
+    for n in [
+        "fig4", "fig5", "fig6-1hz", "fig6-5hz", "fig7", "fig8-1hz", "fig8-5hz",
+    ] {
+        assert!(names.contains(&n), "{n} in {names:?}");
+    }
+    let mut v: Value = serde_json::from_str(&scenario("fig4").map_err(message).unwrap()).unwrap();
+    v["duration_s"] = 0.5.into();
+    v["compare"] = true.into();
+    let mut lab = Lab::new(&v.to_string()).map_err(message).unwrap();
+    while lab.step(333) > 0 {}
+    let m: Value = serde_json::from_str(&lab.metrics()).unwrap();
+    assert_eq!(m["prc"]["samples"], 1000);
+    assert_eq!(m["dfc"]["samples"], 1000);
+    let a: Value = serde_json::from_str(&lab.analysis().map_err(message).unwrap()).unwrap();
+    assert_eq!(a["stable"], true);
+    assert!(a["max_stable_bandwidth"]["max_stable"].as_f64().unwrap() > 700.0);
+    assert!(!a["closed_loop_poles"].as_array().unwrap().is_empty());
+    let csv = lab.csv("dfc").map_err(message).unwrap();
+    assert_eq!(
+        csv.lines().next().unwrap(),
+        sea_core::Sample::FIELDS.join(",")
+    );
+    assert_eq!(csv.lines().count(), 1001);
+}
