@@ -1,0 +1,92 @@
+//! The `sea` binary end to end: outputs, CSV, and one-line errors with exit code 2.
+
+use std::process::Command;
+
+fn sea(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_sea")).args(args).output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn gains_prints_the_papers_k() {
+    let (code, out, _) = sea(&["gains", "--poles=-100,-100,-100,-100"]);
+    assert_eq!(code, 0);
+    assert!(out.contains("K = [-0.1056 0.0007 0.1119 -0.0006]"), "{out}");
+    let (code, out, _) = sea(&["gains", "--poles=-75,-75,-100,-100", "--json"]);
+    assert_eq!(code, 0);
+    let j: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let k: Vec<f64> = j["K"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let printed = [-0.1345, 0.0006, 0.1380, -0.0006];
+    for (a, b) in k.iter().zip(printed) {
+        assert_eq!((a * 1e4).round() / 1e4, b);
+    }
+}
+
+#[test]
+fn run_writes_csv_and_json_metrics() {
+    let dir = std::env::temp_dir().join(format!("sea-cli-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("run.csv");
+    let (code, out, err) = sea(&["run", "nominal", "--json", "--out", csv.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let j: serde_json::Value = serde_json::from_str(&out).unwrap();
+    for key in ["rms_error", "max_abs_error", "steady_state_error", "control_effort", "u_noise", "estimate_error_matched", "estimate_error_mismatched", "stable", "windows"] {
+        assert!(j.get(key).is_some(), "missing {key}: {out}");
+    }
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next().unwrap(), sea_core::Sample::FIELDS.join(","));
+    assert_eq!(lines.count(), 10_000, "5 s at 2 kHz");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_input_is_one_line_and_exit_code_2() {
+    let dir = std::env::temp_dir().join(format!("sea-cli-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.json");
+    let mut v: serde_json::Value = serde_json::from_str(sea_experiment::builtin_source("fig4").unwrap()).unwrap();
+    v["controller"]["poles"][2] = 50.0.into();
+    std::fs::write(&bad, v.to_string()).unwrap();
+    let bad_s = bad.to_str().unwrap().to_string();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["run", "fig99"], "unknown scenario \"fig99\""),
+        (vec!["gains", "--poles=50,-1,-1,-1"], "pole: must be negative, got 50"),
+        (vec!["gains", "--poles=nan,-1,-1,-1"], "must be finite"),
+        (vec!["run", "fig4", "--dob-bandwidth", "NaN"], "--dob-bandwidth: must be finite"),
+        (vec!["run", "fig4", "--controller", "pid"], "expected prc or dfc"),
+        (vec!["check", "/nonexistent/file.json"], "cannot read /nonexistent/file.json"),
+        (vec!["check", &bad_s], "controller.poles[2]: must be negative, got 50"),
+        (vec!["run", "fig4", "--bogus"], "unknown option --bogus"),
+        (vec!["frobnicate"], "unknown command"),
+    ];
+    for (args, want) in cases {
+        let (code, out, err) = sea(&args);
+        assert_eq!(code, 2, "{args:?}: {out}{err}");
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains(want), "{args:?}: want {want:?} in {err:?}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn compare_and_stability_report() {
+    let dir = std::env::temp_dir().join(format!("sea-cli-cmp-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let svg = dir.join("fig.svg");
+    let (code, out, err) = sea(&["compare", "nominal", "--plot", svg.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("PRC/DFC"), "{out}");
+    assert!(std::fs::read_to_string(&svg).unwrap().starts_with("<svg"));
+    let (code, out, _) = sea(&["stability", "--observer", "paper", "--velocity-bandwidth", "300"]);
+    assert_eq!(code, 0);
+    assert!(out.contains("largest stable DOb bandwidth: 184.6"), "{out}");
+    let (code, out, _) = sea(&["scenarios"]);
+    assert_eq!(code, 0);
+    assert_eq!(out.lines().count(), sea_experiment::builtin_names().len());
+    std::fs::remove_dir_all(&dir).ok();
+}
