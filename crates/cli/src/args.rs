@@ -14,7 +14,11 @@ pub struct Args {
 impl Args {
     /// Parses `raw` given the option names that take a value and the bare flags.
     pub fn parse(raw: &[String], valued: &[&str], flags: &[&str]) -> Result<Self> {
-        let mut a = Args { positional: vec![], opts: BTreeMap::new(), flags: vec![] };
+        let mut a = Args {
+            positional: vec![],
+            opts: BTreeMap::new(),
+            flags: vec![],
+        };
         let mut it = raw.iter().peekable();
         while let Some(arg) = it.next() {
             if let Some(body) = arg.strip_prefix("--") {
@@ -25,7 +29,10 @@ impl Args {
                 if valued.contains(&key.as_str()) {
                     let v = match inline {
                         Some(v) => v,
-                        None => it.next().cloned().ok_or_else(|| anyhow!("--{key} needs a value"))?,
+                        None => it
+                            .next()
+                            .cloned()
+                            .ok_or_else(|| anyhow!("--{key} needs a value"))?,
                     };
                     if a.opts.insert(key.clone(), v).is_some() {
                         bail!("--{key} given twice");
@@ -51,7 +58,10 @@ impl Args {
         match self.get(k) {
             None => Ok(None),
             Some(s) => {
-                let v: f64 = s.trim().parse().map_err(|_| anyhow!("--{k}: not a number: {s:?}"))?;
+                let v: f64 = s
+                    .trim()
+                    .parse()
+                    .map_err(|_| anyhow!("--{k}: not a number: {s:?}"))?;
                 if !v.is_finite() {
                     bail!("--{k}: must be finite, got {s}");
                 }
@@ -67,7 +77,9 @@ pub fn poles(s: &str) -> Result<Vec<sea_core::gains::Pole>> {
         .map(|p| {
             let p = p.trim();
             let parse = |t: &str| -> Result<f64> {
-                let v: f64 = t.parse().map_err(|_| anyhow!("--poles: not a number: {p:?}"))?;
+                let v: f64 = t
+                    .parse()
+                    .map_err(|_| anyhow!("--poles: not a number: {p:?}"))?;
                 if !v.is_finite() {
                     bail!("--poles: must be finite, got {p}");
                 }
@@ -78,9 +90,16 @@ pub fn poles(s: &str) -> Result<Vec<sea_core::gains::Pole>> {
                 let bytes = body.as_bytes();
                 let idx = (1..bytes.len())
                     .rev()
-                    .find(|&i| (bytes[i] == b'+' || bytes[i] == b'-') && bytes[i - 1] != b'e' && bytes[i - 1] != b'E')
+                    .find(|&i| {
+                        (bytes[i] == b'+' || bytes[i] == b'-')
+                            && bytes[i - 1] != b'e'
+                            && bytes[i - 1] != b'E'
+                    })
                     .ok_or_else(|| anyhow!("--poles: bad complex pole {p:?} (write -75+20j)"))?;
-                Ok(sea_core::gains::Pole { re: parse(&body[..idx])?, im: parse(&body[idx..])? })
+                Ok(sea_core::gains::Pole {
+                    re: parse(&body[..idx])?,
+                    im: parse(&body[idx..])?,
+                })
             } else {
                 Ok(sea_core::gains::Pole::real(parse(p)?))
             }
@@ -94,10 +113,16 @@ mod tests {
 
     #[test]
     fn parses_options_flags_and_poles() {
-        let raw: Vec<String> = ["fig4", "--poles=-1,-2,-3+4j,-3-4j", "--json", "--out", "x.csv"]
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
+        let raw: Vec<String> = [
+            "fig4",
+            "--poles=-1,-2,-3+4j,-3-4j",
+            "--json",
+            "--out",
+            "x.csv",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
         let a = Args::parse(&raw, &["poles", "out"], &["json"]).unwrap();
         assert_eq!(a.positional, vec!["fig4"]);
         assert!(a.flag("json"));

@@ -67,7 +67,8 @@ fn dispatch(raw: &[String]) -> Result<()> {
         "show" => {
             let a = Args::parse(rest, &[], &[])?;
             let name = one_positional(&a, "SCENARIO")?;
-            let src = sea_experiment::builtin_source(&name).ok_or_else(|| unknown_scenario(&name))?;
+            let src =
+                sea_experiment::builtin_source(&name).ok_or_else(|| unknown_scenario(&name))?;
             print!("{src}");
             Ok(())
         }
@@ -75,7 +76,13 @@ fn dispatch(raw: &[String]) -> Result<()> {
             let a = Args::parse(rest, &[], &[])?;
             let path = one_positional(&a, "FILE")?;
             let e = load_file(&path)?;
-            println!("{path}: ok ({}, {} s, {} mode, {} samples)", e.name, e.duration_s, mode_name(&e), e.samples());
+            println!(
+                "{path}: ok ({}, {} s, {} mode, {} samples)",
+                e.name,
+                e.duration_s,
+                mode_name(&e),
+                e.samples()
+            );
             Ok(())
         }
         "run" => {
@@ -108,7 +115,10 @@ fn one_positional(a: &Args, what: &str) -> Result<String> {
 }
 
 fn unknown_scenario(name: &str) -> anyhow::Error {
-    anyhow!("unknown scenario {name:?}; known: {}", sea_experiment::builtin_names().join(", "))
+    anyhow!(
+        "unknown scenario {name:?}; known: {}",
+        sea_experiment::builtin_names().join(", ")
+    )
 }
 
 fn load_file(path: &str) -> Result<Experiment> {
@@ -170,25 +180,41 @@ fn design(a: &Args) -> Result<GainDesign> {
 
 fn fmt_poles(p: &[Pole]) -> String {
     p.iter()
-        .map(|p| if p.im == 0.0 { format!("{:.2}", p.re) } else { format!("{:.2}{:+.2}j", p.re, p.im) })
+        .map(|p| {
+            if p.im == 0.0 {
+                format!("{:.2}", p.re)
+            } else {
+                format!("{:.2}{:+.2}j", p.re, p.im)
+            }
+        })
         .collect::<Vec<_>>()
         .join(", ")
 }
 
 fn poles_json(p: &[Pole]) -> serde_json::Value {
-    serde_json::Value::Array(p.iter().map(|p| serde_json::json!({"re": p.re, "im": p.im})).collect())
+    serde_json::Value::Array(
+        p.iter()
+            .map(|p| serde_json::json!({"re": p.re, "im": p.im}))
+            .collect(),
+    )
 }
 
 fn gains(a: &Args) -> Result<()> {
     let poles = args::poles(a.get("poles").ok_or_else(|| anyhow!("missing --poles"))?)?;
-    let cfg = ControllerConfig { poles: poles.clone(), gain_design: design(a)?, ..ControllerConfig::default() };
+    let cfg = ControllerConfig {
+        poles: poles.clone(),
+        gain_design: design(a)?,
+        ..ControllerConfig::default()
+    };
     let nominal = sea_core::model::Params::paper();
     let c = sea_core::Controller::new(&cfg, &nominal).map_err(|e| anyhow!("{e}"))?;
     let k = c.gain();
     let cl = nominal.a() - nominal.b() * k.transpose();
-    let ev = sea_core::linalg::eigenvalues(&nalgebra_dyn(&cl)).ok_or_else(|| anyhow!("eigenvalues failed"))?;
+    let ev = sea_core::linalg::eigenvalues(&nalgebra_dyn(&cl))
+        .ok_or_else(|| anyhow!("eigenvalues failed"))?;
     let cont: Vec<Pole> = ev.iter().map(|z| Pole { re: z.re, im: z.im }).collect();
-    let sampled = analysis::sampled_state_feedback_poles(&cfg, &nominal).map_err(|e| anyhow!("{e}"))?;
+    let sampled =
+        analysis::sampled_state_feedback_poles(&cfg, &nominal).map_err(|e| anyhow!("{e}"))?;
     if a.flag("json") {
         let j = serde_json::json!({
             "poles": poles_json(&poles), "design": format!("{:?}", cfg.gain_design).to_lowercase(),
@@ -198,9 +224,16 @@ fn gains(a: &Args) -> Result<()> {
         println!("{j}");
     } else {
         println!("K = [{:.4} {:.4} {:.4} {:.4}]", k[0], k[1], k[2], k[3]);
-        println!("K (full precision) = [{:e}, {:e}, {:e}, {:e}]", k[0], k[1], k[2], k[3]);
+        println!(
+            "K (full precision) = [{:e}, {:e}, {:e}, {:e}]",
+            k[0], k[1], k[2], k[3]
+        );
         println!("eig(A - bK)                     = {}", fmt_poles(&cont));
-        println!("sampled at Ts = {} s, ln(eig)/Ts = {}", cfg.ts_s, fmt_poles(&sampled));
+        println!(
+            "sampled at Ts = {} s, ln(eig)/Ts = {}",
+            cfg.ts_s,
+            fmt_poles(&sampled)
+        );
     }
     Ok(())
 }
@@ -223,7 +256,7 @@ fn run_with_progress(e: &Experiment, label: &str, mut f: impl FnMut(&Sample)) ->
     let m = sim::run(e, |s| {
         f(s);
         i += 1;
-        if i % 2000 == 0 {
+        if i.is_multiple_of(2000) {
             bar.set_position(i);
         }
     })
@@ -251,13 +284,20 @@ fn metrics_json(e: &Experiment, m: &Metrics) -> serde_json::Value {
     obj.insert("scenario".into(), e.name.clone().into());
     obj.insert("controller".into(), e.controller.law.name().into());
     obj.insert("observer".into(), e.controller.observer.name().into());
-    obj.insert("dob_bandwidth_rad_s".into(), e.controller.dob_bandwidth_rad_s.into());
+    obj.insert(
+        "dob_bandwidth_rad_s".into(),
+        e.controller.dob_bandwidth_rad_s.into(),
+    );
     obj.insert("mode".into(), mode_name(e).into());
     j
 }
 
 fn print_metrics(e: &Experiment, m: &Metrics) {
-    let unit = if mode_name(e) == "force" { "N m" } else { "rad" };
+    let unit = if mode_name(e) == "force" {
+        "N m"
+    } else {
+        "rad"
+    };
     println!(
         "{} ({}, {} observer, g = {} rad/s, {} mode, errors in {unit})",
         e.name,
@@ -269,10 +309,16 @@ fn print_metrics(e: &Experiment, m: &Metrics) {
     println!("  stable              {}", m.stable);
     println!("  rms error           {:.4e}", m.rms_error);
     println!("  max |error|         {:.4e}", m.max_abs_error);
-    println!("  steady-state error  {:.4e} (mean, last 1 s), p2p {:.4e}", m.steady_state_error, m.steady_state_p2p);
+    println!(
+        "  steady-state error  {:.4e} (mean, last 1 s), p2p {:.4e}",
+        m.steady_state_error, m.steady_state_p2p
+    );
     println!("  control effort      {:.4e} N m rms", m.control_effort);
     println!("  u_noise             {:.4e} N m (std of du)", m.u_noise);
-    println!("  estimate error      matched {:.4e}, mismatched {:.4e} N m rms", m.estimate_error_matched, m.estimate_error_mismatched);
+    println!(
+        "  estimate error      matched {:.4e}, mismatched {:.4e} N m rms",
+        m.estimate_error_matched, m.estimate_error_mismatched
+    );
     for w in &m.windows {
         println!(
             "  window {:<10} [{:>5.1}, {:>5.1}) s  rms {:.4e}  max {:.4e}  mean {:.4e}  p2p {:.4e}",
@@ -317,8 +363,16 @@ fn compare(a: &Args) -> Result<()> {
     let (ep, ed) = (sim::with_law(&e, Law::Prc), sim::with_law(&e, Law::Dfc));
     let keep = a.get("plot").is_some();
     let (mut rp, mut rd) = (Vec::new(), Vec::new());
-    let mp = run_with_progress(&ep, "prc", |s| if keep { rp.push(*s) })?;
-    let md = run_with_progress(&ed, "dfc", |s| if keep { rd.push(*s) })?;
+    let mp = run_with_progress(&ep, "prc", |s| {
+        if keep {
+            rp.push(*s)
+        }
+    })?;
+    let md = run_with_progress(&ed, "dfc", |s| {
+        if keep {
+            rd.push(*s)
+        }
+    })?;
     if let Some(path) = a.get("plot") {
         plot::compare_svg(path, &e, &rp, &rd)?;
     }
@@ -328,17 +382,34 @@ fn compare(a: &Args) -> Result<()> {
         return Ok(());
     }
     println!("{} — {}", e.name, e.description);
-    println!("{:<28} {:>12} {:>12} {:>10}", "metric", "PRC", "DFC", "PRC/DFC");
-    let row = |name: &str, p: f64, d: f64| println!("{name:<28} {p:>12.4e} {d:>12.4e} {:>10.3}", ratio(p, d));
+    println!(
+        "{:<28} {:>12} {:>12} {:>10}",
+        "metric", "PRC", "DFC", "PRC/DFC"
+    );
+    let row = |name: &str, p: f64, d: f64| {
+        println!("{name:<28} {p:>12.4e} {d:>12.4e} {:>10.3}", ratio(p, d))
+    };
     row("rms error", mp.rms_error, md.rms_error);
     row("max |error|", mp.max_abs_error, md.max_abs_error);
-    row("steady-state error", mp.steady_state_error, md.steady_state_error);
+    row(
+        "steady-state error",
+        mp.steady_state_error,
+        md.steady_state_error,
+    );
     row("steady-state p2p", mp.steady_state_p2p, md.steady_state_p2p);
     row("control effort (N m)", mp.control_effort, md.control_effort);
     row("u_noise (N m)", mp.u_noise, md.u_noise);
     for (wp, wd) in mp.windows.iter().zip(&md.windows) {
-        row(&format!("window {} rms", wp.name), wp.rms_error, wd.rms_error);
-        row(&format!("window {} mean", wp.name), wp.mean_error, wd.mean_error);
+        row(
+            &format!("window {} rms", wp.name),
+            wp.rms_error,
+            wd.rms_error,
+        );
+        row(
+            &format!("window {} mean", wp.name),
+            wp.mean_error,
+            wd.mean_error,
+        );
     }
     println!("{:<28} {:>12} {:>12}", "stable", mp.stable, md.stable);
     if let Some(path) = a.get("plot") {
@@ -352,7 +423,11 @@ fn sweep(a: &Args) -> Result<()> {
     let gs: Vec<f64> = match a.get("bandwidths") {
         Some(s) => s
             .split(',')
-            .map(|t| t.trim().parse::<f64>().map_err(|_| anyhow!("--bandwidths: not a number: {t:?}")))
+            .map(|t| {
+                t.trim()
+                    .parse::<f64>()
+                    .map_err(|_| anyhow!("--bandwidths: not a number: {t:?}"))
+            })
             .collect::<Result<_>>()?,
         None => e
             .sweep
@@ -367,7 +442,8 @@ fn sweep(a: &Args) -> Result<()> {
         }
         let mut eg = e.clone();
         eg.controller.dob_bandwidth_rad_s = g;
-        let rho = analysis::spectral_radius(&eg.controller, &eg.nominal).map_err(|err| anyhow!("{err}"))?;
+        let rho = analysis::spectral_radius(&eg.controller, &eg.nominal)
+            .map_err(|err| anyhow!("{err}"))?;
         let m = run_with_progress(&eg, &format!("g={g}"), |_| {})?;
         rows.push((g, rho, m));
     }
@@ -384,15 +460,29 @@ fn sweep(a: &Args) -> Result<()> {
         println!("{}", serde_json::Value::Array(j));
         return Ok(());
     }
-    println!("{} ({}, {} observer) — DOb bandwidth sweep", e.name, e.controller.law.name(), e.controller.observer.name());
-    let wnames: Vec<String> = rows.first().map(|r| r.2.windows.iter().map(|w| w.name.clone()).collect()).unwrap_or_default();
-    print!("{:>8} {:>8} {:>7} {:>11} {:>11} {:>11}", "g rad/s", "rho", "stable", "rms err", "ss p2p", "u_noise");
+    println!(
+        "{} ({}, {} observer) — DOb bandwidth sweep",
+        e.name,
+        e.controller.law.name(),
+        e.controller.observer.name()
+    );
+    let wnames: Vec<String> = rows
+        .first()
+        .map(|r| r.2.windows.iter().map(|w| w.name.clone()).collect())
+        .unwrap_or_default();
+    print!(
+        "{:>8} {:>8} {:>7} {:>11} {:>11} {:>11}",
+        "g rad/s", "rho", "stable", "rms err", "ss p2p", "u_noise"
+    );
     for w in &wnames {
         print!(" {:>11}", format!("rms {w}"));
     }
     println!(" {:>11}", "est err mis");
     for (g, rho, m) in &rows {
-        print!("{g:>8} {rho:>8.5} {:>7} {:>11.4e} {:>11.4e} {:>11.4e}", m.stable, m.rms_error, m.steady_state_p2p, m.u_noise);
+        print!(
+            "{g:>8} {rho:>8.5} {:>7} {:>11.4e} {:>11.4e} {:>11.4e}",
+            m.stable, m.rms_error, m.steady_state_p2p, m.u_noise
+        );
         for w in &m.windows {
             print!(" {:>11.4e}", w.rms_error);
         }
@@ -424,7 +514,9 @@ fn stability(a: &Args) -> Result<()> {
     let r = analysis::max_stable_bandwidth(&cfg, &nominal, 1.0, max).map_err(|e| anyhow!("{e}"))?;
     let vel = match cfg.velocity {
         VelocitySource::Measured => "exact velocities".to_string(),
-        VelocitySource::FilteredDifference { bandwidth_rad_s } => format!("filtered-difference velocity, {bandwidth_rad_s} rad/s"),
+        VelocitySource::FilteredDifference { bandwidth_rad_s } => {
+            format!("filtered-difference velocity, {bandwidth_rad_s} rad/s")
+        }
     };
     if a.flag("json") {
         let j = serde_json::json!({
@@ -443,8 +535,13 @@ fn stability(a: &Args) -> Result<()> {
     );
     match (r.max_stable, r.beyond_range) {
         (None, _) => println!("  unstable already at g = {} rad/s", r.scanned_from),
-        (Some(g), true) => println!("  stable for every g in [{}, {g}] rad/s (the limit lies beyond)", r.scanned_from),
-        (Some(g), false) => println!("  largest stable DOb bandwidth: {g:.1} rad/s (sampled-loop spectral radius crosses 1)"),
+        (Some(g), true) => println!(
+            "  stable for every g in [{}, {g}] rad/s (the limit lies beyond)",
+            r.scanned_from
+        ),
+        (Some(g), false) => println!(
+            "  largest stable DOb bandwidth: {g:.1} rad/s (sampled-loop spectral radius crosses 1)"
+        ),
     }
     Ok(())
 }

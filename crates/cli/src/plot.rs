@@ -9,18 +9,31 @@ use sea_core::Experiment;
 /// disturbance estimate against the truth, one panel each.
 pub fn compare_svg(path: &str, e: &Experiment, prc: &[Sample], dfc: &[Sample]) -> Result<()> {
     if !path.ends_with(".svg") {
-        return Err(anyhow!("--plot: only .svg output is supported, got {path:?}"));
+        return Err(anyhow!(
+            "--plot: only .svg output is supported, got {path:?}"
+        ));
     }
     let force = matches!(e.controller.mode, sea_core::Mode::Force);
     let root = SVGBackend::new(path, (1000, 900)).into_drawing_area();
     root.fill(&WHITE).map_err(|err| anyhow!("{err}"))?;
     let panels = root.split_evenly((3, 1));
     let t_end = e.duration_s;
-    let main: fn(&Sample) -> f64 = if force { |s| s.spring_force * 1e3 } else { |s| s.q2 };
-    let main_label = if force { "spring force (mN m)" } else { "q2 (rad)" };
+    let main: fn(&Sample) -> f64 = if force {
+        |s| s.spring_force * 1e3
+    } else {
+        |s| s.q2
+    };
+    let main_label = if force {
+        "spring force (mN m)"
+    } else {
+        "q2 (rad)"
+    };
     let r_of: fn(&Sample) -> f64 = if force { |s| s.r * 1e3 } else { |s| s.r };
     type Series<'a> = (&'a str, &'a [Sample], fn(&Sample) -> f64, RGBColor);
-    let draw = |area: &DrawingArea<SVGBackend, plotters::coord::Shift>, title: &str, series: &[Series]| -> Result<()> {
+    let draw = |area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
+                title: &str,
+                series: &[Series]|
+     -> Result<()> {
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
         for (_, rows, f, _) in series {
             for s in rows.iter() {
@@ -31,7 +44,7 @@ pub fn compare_svg(path: &str, e: &Experiment, prc: &[Sample], dfc: &[Sample]) -
                 }
             }
         }
-        if !(lo < hi) {
+        if lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less) {
             lo -= 1.0;
             hi += 1.0;
         }
@@ -43,12 +56,19 @@ pub fn compare_svg(path: &str, e: &Experiment, prc: &[Sample], dfc: &[Sample]) -
             .y_label_area_size(70)
             .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))
             .map_err(|err| anyhow!("{err}"))?;
-        chart.configure_mesh().x_desc("t (s)").draw().map_err(|err| anyhow!("{err}"))?;
+        chart
+            .configure_mesh()
+            .x_desc("t (s)")
+            .draw()
+            .map_err(|err| anyhow!("{err}"))?;
         for (name, rows, f, color) in series {
             let step = (rows.len() / 4000).max(1);
             let c = *color;
             chart
-                .draw_series(LineSeries::new(rows.iter().step_by(step).map(|s| (s.t, f(s))), c.stroke_width(1)))
+                .draw_series(LineSeries::new(
+                    rows.iter().step_by(step).map(|s| (s.t, f(s))),
+                    c.stroke_width(1),
+                ))
                 .map_err(|err| anyhow!("{err}"))?
                 .label(*name)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
@@ -64,13 +84,29 @@ pub fn compare_svg(path: &str, e: &Experiment, prc: &[Sample], dfc: &[Sample]) -
     let blue = RGBColor(31, 119, 180);
     let red = RGBColor(214, 39, 40);
     let grey = RGBColor(90, 90, 90);
-    draw(&panels[0], &format!("{}: {main_label}", e.name), &[("reference", prc, r_of, grey), ("PRC", prc, main, blue), ("DFC", dfc, main, red)])?;
-    draw(&panels[1], "motor torque u (N m)", &[("PRC", prc, |s| s.u, blue), ("DFC", dfc, |s| s.u, red)])?;
+    draw(
+        &panels[0],
+        &format!("{}: {main_label}", e.name),
+        &[
+            ("reference", prc, r_of, grey),
+            ("PRC", prc, main, blue),
+            ("DFC", dfc, main, red),
+        ],
+    )?;
+    draw(
+        &panels[1],
+        "motor torque u (N m)",
+        &[("PRC", prc, |s| s.u, blue), ("DFC", dfc, |s| s.u, red)],
+    )?;
     draw(
         &panels[2],
         "mismatched disturbance (N m): estimate vs truth (PRC run)",
-        &[("true", prc, |s| s.tau_mis_true, grey), ("estimate", prc, |s| s.tau_mis_hat, blue)],
+        &[
+            ("true", prc, |s| s.tau_mis_true, grey),
+            ("estimate", prc, |s| s.tau_mis_hat, blue),
+        ],
     )?;
-    root.present().map_err(|err| anyhow!("cannot write {path}: {err}"))?;
+    root.present()
+        .map_err(|err| anyhow!("cannot write {path}: {err}"))?;
     Ok(())
 }

@@ -3,7 +3,10 @@
 use std::process::Command;
 
 fn sea(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_sea")).args(args).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_sea"))
+        .args(args)
+        .output()
+        .unwrap();
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stdout).into_owned(),
@@ -19,7 +22,12 @@ fn gains_prints_the_papers_k() {
     let (code, out, _) = sea(&["gains", "--poles=-75,-75,-100,-100", "--json"]);
     assert_eq!(code, 0);
     let j: serde_json::Value = serde_json::from_str(&out).unwrap();
-    let k: Vec<f64> = j["K"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let k: Vec<f64> = j["K"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
     let printed = [-0.1345, 0.0006, 0.1380, -0.0006];
     for (a, b) in k.iter().zip(printed) {
         assert_eq!((a * 1e4).round() / 1e4, b);
@@ -34,7 +42,17 @@ fn run_writes_csv_and_json_metrics() {
     let (code, out, err) = sea(&["run", "nominal", "--json", "--out", csv.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
     let j: serde_json::Value = serde_json::from_str(&out).unwrap();
-    for key in ["rms_error", "max_abs_error", "steady_state_error", "control_effort", "u_noise", "estimate_error_matched", "estimate_error_mismatched", "stable", "windows"] {
+    for key in [
+        "rms_error",
+        "max_abs_error",
+        "steady_state_error",
+        "control_effort",
+        "u_noise",
+        "estimate_error_matched",
+        "estimate_error_mismatched",
+        "stable",
+        "windows",
+    ] {
         assert!(j.get(key).is_some(), "missing {key}: {out}");
     }
     let text = std::fs::read_to_string(&csv).unwrap();
@@ -49,18 +67,34 @@ fn bad_input_is_one_line_and_exit_code_2() {
     let dir = std::env::temp_dir().join(format!("sea-cli-bad-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let bad = dir.join("bad.json");
-    let mut v: serde_json::Value = serde_json::from_str(sea_experiment::builtin_source("fig4").unwrap()).unwrap();
+    let mut v: serde_json::Value =
+        serde_json::from_str(sea_experiment::builtin_source("fig4").unwrap()).unwrap();
     v["controller"]["poles"][2] = 50.0.into();
     std::fs::write(&bad, v.to_string()).unwrap();
     let bad_s = bad.to_str().unwrap().to_string();
     let cases: Vec<(Vec<&str>, &str)> = vec![
         (vec!["run", "fig99"], "unknown scenario \"fig99\""),
-        (vec!["gains", "--poles=50,-1,-1,-1"], "pole: must be negative, got 50"),
+        (
+            vec!["gains", "--poles=50,-1,-1,-1"],
+            "pole: must be negative, got 50",
+        ),
         (vec!["gains", "--poles=nan,-1,-1,-1"], "must be finite"),
-        (vec!["run", "fig4", "--dob-bandwidth", "NaN"], "--dob-bandwidth: must be finite"),
-        (vec!["run", "fig4", "--controller", "pid"], "expected prc or dfc"),
-        (vec!["check", "/nonexistent/file.json"], "cannot read /nonexistent/file.json"),
-        (vec!["check", &bad_s], "controller.poles[2]: must be negative, got 50"),
+        (
+            vec!["run", "fig4", "--dob-bandwidth", "NaN"],
+            "--dob-bandwidth: must be finite",
+        ),
+        (
+            vec!["run", "fig4", "--controller", "pid"],
+            "expected prc or dfc",
+        ),
+        (
+            vec!["check", "/nonexistent/file.json"],
+            "cannot read /nonexistent/file.json",
+        ),
+        (
+            vec!["check", &bad_s],
+            "controller.poles[2]: must be negative, got 50",
+        ),
         (vec!["run", "fig4", "--bogus"], "unknown option --bogus"),
         (vec!["frobnicate"], "unknown command"),
     ];
@@ -82,7 +116,13 @@ fn compare_and_stability_report() {
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("PRC/DFC"), "{out}");
     assert!(std::fs::read_to_string(&svg).unwrap().starts_with("<svg"));
-    let (code, out, _) = sea(&["stability", "--observer", "paper", "--velocity-bandwidth", "300"]);
+    let (code, out, _) = sea(&[
+        "stability",
+        "--observer",
+        "paper",
+        "--velocity-bandwidth",
+        "300",
+    ]);
     assert_eq!(code, 0);
     assert!(out.contains("largest stable DOb bandwidth: 184.6"), "{out}");
     let (code, out, _) = sea(&["scenarios"]);

@@ -18,7 +18,10 @@ use crate::model::Params;
 use nalgebra::{Complex, DMatrix, Vector4};
 
 /// The one-sample transition matrix of the sampled closed loop (state: plant x, then controller).
-pub fn sampled_closed_loop(cfg: &ControllerConfig, nominal: &Params) -> Result<DMatrix<f64>, CoreError> {
+pub fn sampled_closed_loop(
+    cfg: &ControllerConfig,
+    nominal: &Params,
+) -> Result<DMatrix<f64>, CoreError> {
     let mut cfg = cfg.clone();
     cfg.mode = Mode::Position;
     cfg.torque_limit_nm = f64::MAX;
@@ -35,7 +38,15 @@ pub fn sampled_closed_loop(cfg: &ControllerConfig, nominal: &Params) -> Result<D
         let mut c = proto.clone();
         c.set_state(&z[4..]);
         let x = Vector4::new(z[0], z[1], z[2], z[3]);
-        let out = c.step(&Measurement { q1: x[0], q2: x[2], dq1: x[1], dq2: x[3] }, &[0.0; 5]);
+        let out = c.step(
+            &Measurement {
+                q1: x[0],
+                q2: x[2],
+                dq1: x[1],
+                dq2: x[3],
+            },
+            &[0.0; 5],
+        );
         let xn = d.phi * x + d.gamma * out.u;
         c.state(&mut cs);
         for i in 0..4 {
@@ -69,7 +80,10 @@ fn to_s_plane(ev: &[Complex<f64>], ts: f64) -> Vec<Pole> {
         .filter(|z| z.norm() > 1e-9)
         .map(|z| {
             let s = z.ln() / ts;
-            Pole { re: s.re, im: if s.im.abs() < 1e-6 { 0.0 } else { s.im } }
+            Pole {
+                re: s.re,
+                im: if s.im.abs() < 1e-6 { 0.0 } else { s.im },
+            }
         })
         .collect();
     out.sort_by(|a, b| a.re.total_cmp(&b.re).then(a.im.total_cmp(&b.im)));
@@ -77,7 +91,10 @@ fn to_s_plane(ev: &[Complex<f64>], ts: f64) -> Vec<Pole> {
 }
 
 /// Poles of the plant with state feedback alone and exact states, sampled: `ln(eig(Phi - Gamma K))/Ts`.
-pub fn sampled_state_feedback_poles(cfg: &ControllerConfig, nominal: &Params) -> Result<Vec<Pole>, CoreError> {
+pub fn sampled_state_feedback_poles(
+    cfg: &ControllerConfig,
+    nominal: &Params,
+) -> Result<Vec<Pole>, CoreError> {
     let c = Controller::new(cfg, nominal)?;
     let d = nominal.discretize(cfg.ts_s)?;
     let cl = d.phi - d.gamma * c.gain().transpose();
@@ -111,7 +128,11 @@ pub fn max_stable_bandwidth(
     crate::error::positive("g_from", g_from)?;
     crate::error::positive("g_to", g_to)?;
     if g_to <= g_from {
-        return Err(CoreError::OutOfRange { what: "g_to", rule: "must exceed g_from", value: g_to });
+        return Err(CoreError::OutOfRange {
+            what: "g_to",
+            rule: "must exceed g_from",
+            value: g_to,
+        });
     }
     let rho = |g: f64| -> Result<f64, CoreError> {
         let mut c = cfg.clone();
@@ -119,7 +140,12 @@ pub fn max_stable_bandwidth(
         spectral_radius(&c, nominal)
     };
     let stable = |g: f64| rho(g).map(|r| r < 1.0);
-    let mut range = StableRange { scanned_from: g_from, scanned_to: g_to, max_stable: None, beyond_range: false };
+    let mut range = StableRange {
+        scanned_from: g_from,
+        scanned_to: g_to,
+        max_stable: None,
+        beyond_range: false,
+    };
     if !stable(g_from)? {
         return Ok(range);
     }

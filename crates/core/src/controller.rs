@@ -168,7 +168,10 @@ impl ControllerConfig {
     pub fn validate(&self) -> Result<(), CoreError> {
         crate::gains::validate_continuous_poles(&self.poles)?;
         if self.poles.len() != 4 {
-            return Err(CoreError::PoleCount { expected: 4, got: self.poles.len() });
+            return Err(CoreError::PoleCount {
+                expected: 4,
+                got: self.poles.len(),
+            });
         }
         positive("dob_bandwidth_rad_s", self.dob_bandwidth_rad_s)?;
         positive("torque_limit_nm", self.torque_limit_nm)?;
@@ -315,7 +318,8 @@ impl Controller {
 
     /// Changes the torque limit live (N m, positive and finite).
     pub fn set_torque_limit(&mut self, limit_nm: f64) -> Result<(), CoreError> {
-        self.cfg.torque_limit_nm = positive("torque_limit_nm", finite("torque_limit_nm", limit_nm)?)?;
+        self.cfg.torque_limit_nm =
+            positive("torque_limit_nm", finite("torque_limit_nm", limit_nm)?)?;
         Ok(())
     }
 }

@@ -24,7 +24,9 @@ pub enum CoreError {
         value: f64,
     },
     /// The pair (A, b) is not controllable, so no gain places the poles.
-    #[error("model is not controllable (controllability matrix rank-deficient, rcond {rcond:.3e})")]
+    #[error(
+        "model is not controllable (controllability matrix rank-deficient, rcond {rcond:.3e})"
+    )]
     Uncontrollable {
         /// Reciprocal condition estimate of the scaled controllability matrix.
         rcond: f64,
@@ -60,7 +62,11 @@ pub fn positive(what: &'static str, value: f64) -> Result<f64, CoreError> {
     if value > 0.0 {
         Ok(value)
     } else {
-        Err(CoreError::OutOfRange { what, rule: "must be positive", value })
+        Err(CoreError::OutOfRange {
+            what,
+            rule: "must be positive",
+            value,
+        })
     }
 }
 
@@ -70,6 +76,10 @@ pub fn non_negative(what: &'static str, value: f64) -> Result<f64, CoreError> {
     if value >= 0.0 {
         Ok(value)
     } else {
-        Err(CoreError::OutOfRange { what, rule: "must not be negative", value })
+        Err(CoreError::OutOfRange {
+            what,
+            rule: "must not be negative",
+            value,
+        })
     }
 }

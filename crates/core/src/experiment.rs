@@ -24,7 +24,10 @@ pub enum Side {
 /// A torque profile over time, N m.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "serde", serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields))]
+#[cfg_attr(
+    feature = "serde",
+    serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)
+)]
 pub enum Profile {
     /// A constant torque from `t0_s` to `t1_s` (e.g. a hung weight), with raised-cosine ramps.
     Constant {
@@ -74,7 +77,12 @@ impl Profile {
     pub fn torque(&self, t: f64) -> f64 {
         use std::f64::consts::PI;
         match *self {
-            Profile::Constant { t0_s, t1_s, torque_nm, ramp_s } => {
+            Profile::Constant {
+                t0_s,
+                t1_s,
+                torque_nm,
+                ramp_s,
+            } => {
                 if t < t0_s || t >= t1_s {
                     return 0.0;
                 }
@@ -86,21 +94,34 @@ impl Profile {
                     torque_nm
                 }
             }
-            Profile::Push { t0_s, t1_s, torque_nm } => {
+            Profile::Push {
+                t0_s,
+                t1_s,
+                torque_nm,
+            } => {
                 if t < t0_s || t >= t1_s {
                     0.0
                 } else {
                     torque_nm * (PI * (t - t0_s) / (t1_s - t0_s)).sin()
                 }
             }
-            Profile::PushPull { t0_s, t1_s, torque_nm, frequency_hz } => {
+            Profile::PushPull {
+                t0_s,
+                t1_s,
+                torque_nm,
+                frequency_hz,
+            } => {
                 if t < t0_s || t >= t1_s {
                     0.0
                 } else {
                     torque_nm * (2.0 * PI * frequency_hz * (t - t0_s)).sin()
                 }
             }
-            Profile::Pulse { t0_s, duration_s, torque_nm } => {
+            Profile::Pulse {
+                t0_s,
+                duration_s,
+                torque_nm,
+            } => {
                 if t >= t0_s && t < t0_s + duration_s {
                     torque_nm
                 } else {
@@ -116,26 +137,48 @@ impl Profile {
             non_negative("disturbances[].t0_s", t0)?;
             finite("disturbances[].t1_s", t1)?;
             if t1 <= t0 {
-                return Err(CoreError::OutOfRange { what: "disturbances[].t1_s", rule: "must be after t0_s", value: t1 });
+                return Err(CoreError::OutOfRange {
+                    what: "disturbances[].t1_s",
+                    rule: "must be after t0_s",
+                    value: t1,
+                });
             }
             Ok(())
         };
         match *self {
-            Profile::Constant { t0_s, t1_s, torque_nm, ramp_s } => {
+            Profile::Constant {
+                t0_s,
+                t1_s,
+                torque_nm,
+                ramp_s,
+            } => {
                 span(t0_s, t1_s)?;
                 finite("disturbances[].torque_nm", torque_nm)?;
                 non_negative("disturbances[].ramp_s", ramp_s)?;
             }
-            Profile::Push { t0_s, t1_s, torque_nm } => {
+            Profile::Push {
+                t0_s,
+                t1_s,
+                torque_nm,
+            } => {
                 span(t0_s, t1_s)?;
                 finite("disturbances[].torque_nm", torque_nm)?;
             }
-            Profile::PushPull { t0_s, t1_s, torque_nm, frequency_hz } => {
+            Profile::PushPull {
+                t0_s,
+                t1_s,
+                torque_nm,
+                frequency_hz,
+            } => {
                 span(t0_s, t1_s)?;
                 finite("disturbances[].torque_nm", torque_nm)?;
                 positive("disturbances[].frequency_hz", frequency_hz)?;
             }
-            Profile::Pulse { t0_s, duration_s, torque_nm } => {
+            Profile::Pulse {
+                t0_s,
+                duration_s,
+                torque_nm,
+            } => {
                 non_negative("disturbances[].t0_s", t0_s)?;
                 positive("disturbances[].duration_s", duration_s)?;
                 finite("disturbances[].torque_nm", torque_nm)?;
@@ -245,7 +288,11 @@ impl Experiment {
     pub fn validate(&self) -> Result<(), CoreError> {
         positive("duration_s", self.duration_s)?;
         if self.duration_s > MAX_DURATION_S {
-            return Err(CoreError::OutOfRange { what: "duration_s", rule: "must be at most 3600", value: self.duration_s });
+            return Err(CoreError::OutOfRange {
+                what: "duration_s",
+                rule: "must be at most 3600",
+                value: self.duration_s,
+            });
         }
         self.nominal.validate()?;
         self.plant.validate()?;
@@ -258,7 +305,11 @@ impl Experiment {
             non_negative("windows[].t0_s", w.t0_s)?;
             finite("windows[].t1_s", w.t1_s)?;
             if w.t1_s <= w.t0_s {
-                return Err(CoreError::OutOfRange { what: "windows[].t1_s", rule: "must be after t0_s", value: w.t1_s });
+                return Err(CoreError::OutOfRange {
+                    what: "windows[].t1_s",
+                    rule: "must be after t0_s",
+                    value: w.t1_s,
+                });
             }
         }
         if let Some(s) = &self.sweep {

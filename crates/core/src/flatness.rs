@@ -35,7 +35,13 @@ pub fn flat_output_position(p: &Params, q2_des: &[f64; 5]) -> [f64; 5] {
 
 /// Force mode (eq. 37-38): `y'' = (F - tau_mis - b2 k y') / (k m2)` and its two derivatives,
 /// given `y, y'` (integrated by the caller) and the force reference `[F, F', F'']`.
-pub fn flat_output_force(p: &Params, y: f64, dy: f64, f_des: &[f64; 5], est: &Estimate) -> [f64; 5] {
+pub fn flat_output_force(
+    p: &Params,
+    y: f64,
+    dy: f64,
+    f_des: &[f64; 5],
+    est: &Estimate,
+) -> [f64; 5] {
     let c = p.k * p.m2;
     let kb = p.b2 * p.k;
     let ddy = (f_des[0] - est.mismatched[0] - kb * dy) / c;
@@ -55,9 +61,19 @@ mod tests {
         let p = Params::paper();
         let y_of = |t: f64| -> [f64; 6] {
             // y = t^5 so derivatives up to the 5th exist.
-            [t.powi(5), 5.0 * t.powi(4), 20.0 * t.powi(3), 60.0 * t * t, 120.0 * t, 120.0]
+            [
+                t.powi(5),
+                5.0 * t.powi(4),
+                20.0 * t.powi(3),
+                60.0 * t * t,
+                120.0 * t,
+                120.0,
+            ]
         };
-        let est = Estimate { matched: [2e-3, 0.0, 0.0], mismatched: [-1e-3, 0.0, 0.0] };
+        let est = Estimate {
+            matched: [2e-3, 0.0, 0.0],
+            mismatched: [-1e-3, 0.0, 0.0],
+        };
         let t = 0.3;
         let y = y_of(t);
         let (x, u) = references(&p, &[y[0], y[1], y[2], y[3], y[4]], &est);
@@ -67,14 +83,22 @@ mod tests {
         let tau = p.e() * nalgebra::Vector2::new(est.matched[0], est.mismatched[0]);
         let rhs = p.a() * x + p.b() * u + tau;
         for i in 0..4 {
-            assert!((xd[i] - rhs[i]).abs() <= 1e-9 * rhs[i].abs().max(1.0), "row {i}: {} vs {}", xd[i], rhs[i]);
+            assert!(
+                (xd[i] - rhs[i]).abs() <= 1e-9 * rhs[i].abs().max(1.0),
+                "row {i}: {} vs {}",
+                xd[i],
+                rhs[i]
+            );
         }
     }
 
     #[test]
     fn force_mode_spring_force_matches_the_demand() {
         let p = Params::paper();
-        let est = Estimate { matched: [0.0; 3], mismatched: [3e-3, 0.0, 0.0] };
+        let est = Estimate {
+            matched: [0.0; 3],
+            mismatched: [3e-3, 0.0, 0.0],
+        };
         let y = flat_output_force(&p, 0.1, 0.2, &[0.01, 0.0, 0.0, 0.0, 0.0], &est);
         let (x, _) = references(&p, &y, &est);
         let spring = p.k * (x[0] - x[2]);

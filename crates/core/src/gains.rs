@@ -73,7 +73,11 @@ pub fn validate_continuous_poles(poles: &[Pole]) -> Result<(), CoreError> {
         crate::error::finite("pole", p.re)?;
         crate::error::finite("pole", p.im)?;
         if p.re >= 0.0 {
-            return Err(CoreError::OutOfRange { what: "pole", rule: "must be negative", value: p.re });
+            return Err(CoreError::OutOfRange {
+                what: "pole",
+                rule: "must be negative",
+                value: p.re,
+            });
         }
     }
     monic_poly(poles).map(|_| ())
@@ -162,17 +166,29 @@ pub fn acker_dyn(
 ) -> Result<DVector<f64>, CoreError> {
     let n = a.nrows();
     if poles.len() != n {
-        return Err(CoreError::PoleCount { expected: n, got: poles.len() });
+        return Err(CoreError::PoleCount {
+            expected: n,
+            got: poles.len(),
+        });
     }
     if a.iter().chain(b.iter()).any(|v| !v.is_finite()) {
-        return Err(CoreError::NotFinite { what: "model", value: f64::NAN });
+        return Err(CoreError::NotFinite {
+            what: "model",
+            value: f64::NAN,
+        });
     }
     for p in poles {
         crate::error::finite("pole", p.re)?;
         crate::error::finite("pole", p.im)?;
     }
     let s = crate::error::positive("time_scale", time_scale)?;
-    let scaled: Vec<Pole> = poles.iter().map(|p| Pole { re: p.re / s, im: p.im / s }).collect();
+    let scaled: Vec<Pole> = poles
+        .iter()
+        .map(|p| Pole {
+            re: p.re / s,
+            im: p.im / s,
+        })
+        .collect();
     let coeffs = monic_poly(&scaled)?;
     let d = balance(&(a / s));
     let dinv = d.map(|v| 1.0 / v);
@@ -193,14 +209,17 @@ pub fn acker_dyn(
     }
     let sv = ctrb.clone().svd(false, false).singular_values;
     let rcond = sv.min() / sv.max();
-    if !(rcond > 1e-12) {
+    if rcond.is_nan() || rcond <= 1e-12 {
         return Err(CoreError::Uncontrollable { rcond });
     }
     // w^T = e_n^T Ct^-1, with Ct = M S^-1  =>  w = s_n * (M^T)^-1 e_n.
     let mut en = DVector::zeros(n);
     en[n - 1] = 1.0;
     let lu = ctrb.transpose().full_piv_lu();
-    let w = lu.solve(&en).ok_or(CoreError::Numerical("controllability LU"))? / colscale[n - 1];
+    let w = lu
+        .solve(&en)
+        .ok_or(CoreError::Numerical("controllability LU"))?
+        / colscale[n - 1];
     // phi(At) by Horner.
     let mut phi = DMatrix::identity(n, n) * coeffs[n];
     for c in coeffs[..n].iter().rev() {
@@ -214,7 +233,10 @@ pub fn acker_dyn(
     Ok(k)
 }
 
-fn to_dyn<const N: usize>(a: &SMatrix<f64, N, N>, b: &SVector<f64, N>) -> (DMatrix<f64>, DVector<f64>) {
+fn to_dyn<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    b: &SVector<f64, N>,
+) -> (DMatrix<f64>, DVector<f64>) {
     (
         DMatrix::from_fn(N, N, |i, j| a[(i, j)]),
         DVector::from_fn(N, |i, _| b[i]),
@@ -272,16 +294,32 @@ mod tests {
     use crate::linalg::eigenvalues;
     use crate::model::Params;
 
-    fn placed(a: &nalgebra::Matrix4<f64>, b: &nalgebra::Vector4<f64>, k: &nalgebra::Vector4<f64>) -> Vec<Complex<f64>> {
+    fn placed(
+        a: &nalgebra::Matrix4<f64>,
+        b: &nalgebra::Vector4<f64>,
+        k: &nalgebra::Vector4<f64>,
+    ) -> Vec<Complex<f64>> {
         let cl = a - b * k.transpose();
         eigenvalues(&DMatrix::from_fn(4, 4, |i, j| cl[(i, j)])).unwrap()
     }
 
     const PAPER: [([f64; 4], [f64; 4]); 4] = [
-        ([-100.0, -100.0, -100.0, -100.0], [-0.1056, 0.0007, 0.1119, -0.0006]),
-        ([-50.0, -50.0, -50.0, -50.0], [-0.1936, 0.0003, 0.1940, -0.0003]),
-        ([-75.0, -75.0, -100.0, -100.0], [-0.1345, 0.0006, 0.1380, -0.0006]),
-        ([-120.0, -120.0, -125.0, -125.0], [-0.0445, 0.0009, 0.0587, -0.0006]),
+        (
+            [-100.0, -100.0, -100.0, -100.0],
+            [-0.1056, 0.0007, 0.1119, -0.0006],
+        ),
+        (
+            [-50.0, -50.0, -50.0, -50.0],
+            [-0.1936, 0.0003, 0.1940, -0.0003],
+        ),
+        (
+            [-75.0, -75.0, -100.0, -100.0],
+            [-0.1345, 0.0006, 0.1380, -0.0006],
+        ),
+        (
+            [-120.0, -120.0, -125.0, -125.0],
+            [-0.0445, 0.0009, 0.0587, -0.0006],
+        ),
     ];
 
     #[test]
@@ -302,10 +340,21 @@ mod tests {
         let p = Params::paper();
         let cases: Vec<Vec<Pole>> = vec![
             vec![Pole::real(-100.0); 4],
-            vec![Pole::real(-75.0), Pole::real(-75.0), Pole::real(-100.0), Pole::real(-100.0)],
             vec![
-                Pole { re: -80.0, im: 60.0 },
-                Pole { re: -80.0, im: -60.0 },
+                Pole::real(-75.0),
+                Pole::real(-75.0),
+                Pole::real(-100.0),
+                Pole::real(-100.0),
+            ],
+            vec![
+                Pole {
+                    re: -80.0,
+                    im: 60.0,
+                },
+                Pole {
+                    re: -80.0,
+                    im: -60.0,
+                },
                 Pole::real(-300.0),
                 Pole::real(-40.0),
             ],
@@ -316,16 +365,14 @@ mod tests {
             let mut want: Vec<Complex<f64>> = poles.iter().map(|p| p.c()).collect();
             want.sort_by(|a, b| a.re.total_cmp(&b.re).then(a.im.total_cmp(&b.im)));
             // Repeated poles are sensitive (error ~ eps^(1/m)); distinct ones must be tight.
-            let tol = if poles.windows(2).all(|w| w[0] != w[1]) { 1e-6 } else { 1e-2 };
+            let tol = if poles.windows(2).all(|w| w[0] != w[1]) {
+                1e-6
+            } else {
+                1e-2
+            };
             for (e, w) in ev.iter().zip(&want) {
                 assert!((e - w).norm() / w.norm() < tol, "{ev:?} vs {want:?}");
             }
-            // The characteristic polynomial matches to high relative accuracy whatever the multiplicity.
-            let cl = p.a() - p.b() * k.transpose();
-            let dm = DMatrix::from_fn(4, 4, |i, j| cl[(i, j)]);
-            let charp = monic_poly(&poles).unwrap();
-            let det = (DMatrix::<f64>::identity(4, 4) * 1.0 - &dm / 1.0).determinant(); // smoke: finite
-            assert!(det.is_finite() && charp.len() == 5);
         }
     }
 
@@ -333,13 +380,21 @@ mod tests {
     fn discrete_design_places_the_sampled_poles() {
         let p = Params::paper();
         let d = p.discretize(5e-4).unwrap();
-        let poles = [Pole::real(-75.0), Pole::real(-80.0), Pole::real(-100.0), Pole::real(-120.0)];
+        let poles = [
+            Pole::real(-75.0),
+            Pole::real(-80.0),
+            Pole::real(-100.0),
+            Pole::real(-120.0),
+        ];
         let k = acker_discrete(&d.phi, &d.gamma, &poles, 5e-4).unwrap();
         let ev = placed(&d.phi, &d.gamma, &k);
         let mut want: Vec<f64> = poles.iter().map(|p| (p.re * 5e-4).exp()).collect();
         want.sort_by(f64::total_cmp);
         for (e, w) in ev.iter().zip(&want) {
-            assert!((e.re - w).abs() < 1e-8 && e.im.abs() < 1e-8, "{ev:?} vs {want:?}");
+            assert!(
+                (e.re - w).abs() < 1e-8 && e.im.abs() < 1e-8,
+                "{ev:?} vs {want:?}"
+            );
         }
     }
 
@@ -352,7 +407,15 @@ mod tests {
             (vec![Pole::real(0.0); 4], "negative"),
             (vec![Pole::real(f64::NAN); 4], "finite"),
             (vec![Pole::real(-1.0); 3], "expected 4"),
-            (vec![Pole { re: -1.0, im: 1.0 }, Pole::real(-1.0), Pole::real(-2.0), Pole::real(-3.0)], "conjugate"),
+            (
+                vec![
+                    Pole { re: -1.0, im: 1.0 },
+                    Pole::real(-1.0),
+                    Pole::real(-2.0),
+                    Pole::real(-3.0),
+                ],
+                "conjugate",
+            ),
         ];
         for (poles, msg) in bad {
             let e = acker_continuous(&a, &b, &poles).unwrap_err();

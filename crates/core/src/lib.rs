@@ -33,9 +33,9 @@ pub mod rng;
 pub mod sim;
 pub mod velocity;
 
-/// Re-exported so users name the same matrix types.
-pub use nalgebra;
 pub use controller::{Controller, ControllerConfig, Law, Measurement, Mode, Output};
 pub use error::CoreError;
 pub use experiment::Experiment;
+/// Re-exported so users name the same matrix types.
+pub use nalgebra;
 pub use sim::{Sample, Simulation};

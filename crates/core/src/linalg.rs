@@ -57,7 +57,8 @@ mod tests {
         let (s, c) = (w * 0.7).sin_cos();
         assert!((phi - Matrix2::new(c, s, -s, c)).norm() < 1e-14);
         // Gamma = A^{-1} (Phi - I) G
-        let expect = a.try_inverse().unwrap() * (phi - Matrix2::identity()) * Matrix2x1::new(0.0, 1.0);
+        let expect =
+            a.try_inverse().unwrap() * (phi - Matrix2::identity()) * Matrix2x1::new(0.0, 1.0);
         assert!((gam - expect).norm() < 1e-14);
     }
 

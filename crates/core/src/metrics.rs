@@ -127,7 +127,10 @@ impl MetricsAccumulator {
             u_prev: None,
             em: Acc::default(),
             emis: Acc::default(),
-            windows: windows.iter().map(|w| (w.clone(), Acc::default())).collect(),
+            windows: windows
+                .iter()
+                .map(|w| (w.clone(), Acc::default()))
+                .collect(),
             stable: true,
         }
     }

@@ -32,7 +32,13 @@ impl Default for Params {
 impl Params {
     /// The paper's Table I values with the two fitted dampings that reproduce its printed gains.
     pub const fn paper() -> Self {
-        Self { m1: 2.2e-6, m2: 4.0e-6, k: 0.14, b1: 1.12e-4, b2: 1.0e-4 }
+        Self {
+            m1: 2.2e-6,
+            m2: 4.0e-6,
+            k: 0.14,
+            b1: 1.12e-4,
+            b2: 1.0e-4,
+        }
     }
 
     /// Checks that inertias and stiffness are positive and dampings not negative.
@@ -49,10 +55,22 @@ impl Params {
     pub fn a(&self) -> Matrix4<f64> {
         let Self { m1, m2, k, b1, b2 } = *self;
         Matrix4::new(
-            0.0, 1.0, 0.0, 0.0, //
-            -k / m1, -b1 / m1, k / m1, 0.0, //
-            0.0, 0.0, 0.0, 1.0, //
-            k / m2, 0.0, -k / m2, -b2 / m2,
+            0.0,
+            1.0,
+            0.0,
+            0.0, //
+            -k / m1,
+            -b1 / m1,
+            k / m1,
+            0.0, //
+            0.0,
+            0.0,
+            0.0,
+            1.0, //
+            k / m2,
+            0.0,
+            -k / m2,
+            -b2 / m2,
         )
     }
 

@@ -160,7 +160,10 @@ impl DisturbanceObserver for PaperDob {
                 m * (self.z[ch][2] - self.l[2] * x[ch]),
             ]
         };
-        Estimate { matched: est(1, self.m[0]), mismatched: est(3, self.m[1]) }
+        Estimate {
+            matched: est(1, self.m[0]),
+            mismatched: est(3, self.m[1]),
+        }
     }
 
     fn state_len(&self) -> usize {
@@ -341,9 +344,21 @@ mod tests {
         let t = n as f64 * ts;
         let want = dist(t);
         let dwant = ddist(t);
-        assert!((est.matched[0] - want[0]).abs() < tol, "{kind:?} matched {:?} vs {want:?}", est.matched);
-        assert!((est.mismatched[0] - want[1]).abs() < tol, "{kind:?} mis {:?} vs {want:?}", est.mismatched);
-        assert!((est.mismatched[1] - dwant[1]).abs() < dtol, "{kind:?} mis' {:?} vs {dwant:?}", est.mismatched);
+        assert!(
+            (est.matched[0] - want[0]).abs() < tol,
+            "{kind:?} matched {:?} vs {want:?}",
+            est.matched
+        );
+        assert!(
+            (est.mismatched[0] - want[1]).abs() < tol,
+            "{kind:?} mis {:?} vs {want:?}",
+            est.mismatched
+        );
+        assert!(
+            (est.mismatched[1] - dwant[1]).abs() < dtol,
+            "{kind:?} mis' {:?} vs {dwant:?}",
+            est.mismatched
+        );
     }
 
     #[test]

@@ -85,8 +85,15 @@ impl Contact {
                 0.0
             }
         };
-        -(layer(self.position_rad, self.soft_stiffness_nm_rad, self.soft_damping_nms)
-            + layer(self.wall_rad, self.wall_stiffness_nm_rad, self.wall_damping_nms))
+        -(layer(
+            self.position_rad,
+            self.soft_stiffness_nm_rad,
+            self.soft_damping_nms,
+        ) + layer(
+            self.wall_rad,
+            self.wall_stiffness_nm_rad,
+            self.wall_damping_nms,
+        ))
     }
     /// Checks every field; errors name the field.
     pub fn validate(&self) -> Result<(), CoreError> {
@@ -223,7 +230,11 @@ impl TruthPlant {
     /// A plant at its initial state.
     pub fn new(cfg: &PlantConfig) -> Result<Self, CoreError> {
         cfg.validate()?;
-        Ok(Self { cfg: cfg.clone(), x: Vector4::from(cfg.initial_state), rng: Rng::new(cfg.noise_seed) })
+        Ok(Self {
+            cfg: cfg.clone(),
+            x: Vector4::from(cfg.initial_state),
+            rng: Rng::new(cfg.noise_seed),
+        })
     }
 
     /// The configuration.
@@ -319,7 +330,8 @@ impl TruthPlant {
                 f64::INFINITY
             }
         };
-        tc(&self.cfg.motor_friction, self.cfg.params.m1).min(tc(&self.cfg.link_friction, self.cfg.params.m2))
+        tc(&self.cfg.motor_friction, self.cfg.params.m1)
+            .min(tc(&self.cfg.link_friction, self.cfg.params.m2))
     }
 }
 
@@ -358,7 +370,11 @@ mod tests {
         for _ in 0..20_000 {
             p.advance(0.0, &ExternalTorque::default(), 5e-4);
         }
-        assert!(((energy(&p) - e0) / e0).abs() < 1e-6, "{} vs {e0}", energy(&p));
+        assert!(
+            ((energy(&p) - e0) / e0).abs() < 1e-6,
+            "{} vs {e0}",
+            energy(&p)
+        );
     }
 
     /// The stiff contact is resolved: halving the substep changes the trajectory very little.
@@ -367,7 +383,13 @@ mod tests {
         let run = |substeps: u32| {
             let cfg = PlantConfig {
                 substeps,
-                motor_friction: Friction { coulomb_nm: 1e-3, stiction_nm: 1.5e-3, stribeck_rad_s: 0.5, smoothing_rad_s: 0.05, viscous_nms: 0.0 },
+                motor_friction: Friction {
+                    coulomb_nm: 1e-3,
+                    stiction_nm: 1.5e-3,
+                    stribeck_rad_s: 0.5,
+                    smoothing_rad_s: 0.05,
+                    viscous_nms: 0.0,
+                },
                 contact: Some(Contact {
                     position_rad: 0.01,
                     soft_stiffness_nm_rad: 0.5,
@@ -391,12 +413,25 @@ mod tests {
 
     #[test]
     fn true_disturbance_is_zero_on_the_nominal_plant() {
-        let cfg = PlantConfig { initial_state: [0.1, 1.0, 0.05, -2.0], ..PlantConfig::default() };
+        let cfg = PlantConfig {
+            initial_state: [0.1, 1.0, 0.05, -2.0],
+            ..PlantConfig::default()
+        };
         let p = TruthPlant::new(&cfg).unwrap();
         let d = p.true_disturbance(&Params::paper(), 0.03, &ExternalTorque::default());
         assert!(d[0].abs() < 1e-15 && d[1].abs() < 1e-15, "{d:?}");
-        let d = p.true_disturbance(&Params::paper(), 0.03, &ExternalTorque { motor_nm: 0.0, link_nm: 2e-3 });
-        assert!((d[1] + 2e-3).abs() < 1e-12, "external link torque is -tau_mis: {d:?}");
+        let d = p.true_disturbance(
+            &Params::paper(),
+            0.03,
+            &ExternalTorque {
+                motor_nm: 0.0,
+                link_nm: 2e-3,
+            },
+        );
+        assert!(
+            (d[1] + 2e-3).abs() < 1e-12,
+            "external link torque is -tau_mis: {d:?}"
+        );
     }
 
     #[test]

@@ -10,7 +10,10 @@ pub type Derivatives = [f64; 5];
 /// A reference signal (rad in position mode, N m in force mode).
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "serde", serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields))]
+#[cfg_attr(
+    feature = "serde",
+    serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)
+)]
 pub enum Reference {
     /// A constant.
     Constant {
@@ -95,7 +98,11 @@ fn filtered_step(tau: f64, w: f64) -> Derivatives {
 /// C4-smooth 0 -> 1 envelope over `[0, t]` (degree-9 smoothstep) and its derivatives.
 fn envelope(tau: f64, t: f64) -> Derivatives {
     if t <= 0.0 || tau >= t {
-        return if tau >= 0.0 { [1.0, 0.0, 0.0, 0.0, 0.0] } else { [0.0; 5] };
+        return if tau >= 0.0 {
+            [1.0, 0.0, 0.0, 0.0, 0.0]
+        } else {
+            [0.0; 5]
+        };
     }
     if tau <= 0.0 {
         return [0.0; 5];
@@ -138,7 +145,13 @@ fn product(a: &Derivatives, b: &Derivatives) -> Derivatives {
 
 fn sine_derivs(amp: f64, w: f64, phase: f64) -> Derivatives {
     let (s, c) = phase.sin_cos();
-    [amp * s, amp * w * c, -amp * w * w * s, -amp * w.powi(3) * c, amp * w.powi(4) * s]
+    [
+        amp * s,
+        amp * w * c,
+        -amp * w * w * s,
+        -amp * w.powi(3) * c,
+        amp * w.powi(4) * s,
+    ]
 }
 
 impl Reference {
@@ -146,10 +159,15 @@ impl Reference {
     pub fn eval(&self, t_s: f64) -> Derivatives {
         match self {
             Reference::Constant { value } => [*value, 0.0, 0.0, 0.0, 0.0],
-            Reference::Step { t0_s, amplitude, prefilter_rad_s } => {
-                filtered_step(t_s - t0_s, *prefilter_rad_s).map(|v| v * amplitude)
-            }
-            Reference::Staircase { steps, prefilter_rad_s } => {
+            Reference::Step {
+                t0_s,
+                amplitude,
+                prefilter_rad_s,
+            } => filtered_step(t_s - t0_s, *prefilter_rad_s).map(|v| v * amplitude),
+            Reference::Staircase {
+                steps,
+                prefilter_rad_s,
+            } => {
                 let mut out = [0.0; 5];
                 let mut prev = 0.0;
                 for [t0, level] in steps {
@@ -164,18 +182,34 @@ impl Reference {
                 }
                 out
             }
-            Reference::Sine { t0_s, amplitude, frequency_hz, offset, fade_in_s } => {
+            Reference::Sine {
+                t0_s,
+                amplitude,
+                frequency_hz,
+                offset,
+                fade_in_s,
+            } => {
                 let tau = t_s - t0_s;
                 let mut out = if tau <= 0.0 {
                     [0.0; 5]
                 } else {
                     let w = 2.0 * PI * frequency_hz;
-                    product(&envelope(tau, *fade_in_s), &sine_derivs(*amplitude, w, w * tau))
+                    product(
+                        &envelope(tau, *fade_in_s),
+                        &sine_derivs(*amplitude, w, w * tau),
+                    )
                 };
                 out[0] += offset;
                 out
             }
-            Reference::Chirp { t0_s, amplitude, f0_hz, f1_hz, duration_s, fade_in_s } => {
+            Reference::Chirp {
+                t0_s,
+                amplitude,
+                f0_hz,
+                f1_hz,
+                duration_s,
+                fade_in_s,
+            } => {
                 let tau = t_s - t0_s;
                 if tau <= 0.0 || tau >= *duration_s {
                     return [0.0; 5];
@@ -200,7 +234,13 @@ impl Reference {
                 let fade_in = envelope(tau, *fade_in_s);
                 let fade_out = envelope(duration_s - tau, *fade_in_s);
                 // d/dt of fade_out(T - tau) flips the sign of odd derivatives.
-                let fade_out = [fade_out[0], -fade_out[1], fade_out[2], -fade_out[3], fade_out[4]];
+                let fade_out = [
+                    fade_out[0],
+                    -fade_out[1],
+                    fade_out[2],
+                    -fade_out[3],
+                    fade_out[4],
+                ];
                 let env = product(&fade_in, &fade_out);
                 product(&env, &sin_d.map(|v| v * amplitude))
             }
@@ -223,12 +263,19 @@ impl Reference {
             Reference::Constant { value } => {
                 finite("reference.value", *value)?;
             }
-            Reference::Step { t0_s, amplitude, prefilter_rad_s } => {
+            Reference::Step {
+                t0_s,
+                amplitude,
+                prefilter_rad_s,
+            } => {
                 non_negative("reference.t0_s", *t0_s)?;
                 finite("reference.amplitude", *amplitude)?;
                 positive("reference.prefilter_rad_s", *prefilter_rad_s)?;
             }
-            Reference::Staircase { steps, prefilter_rad_s } => {
+            Reference::Staircase {
+                steps,
+                prefilter_rad_s,
+            } => {
                 positive("reference.prefilter_rad_s", *prefilter_rad_s)?;
                 let mut last = f64::NEG_INFINITY;
                 for [t, level] in steps {
@@ -244,14 +291,27 @@ impl Reference {
                     last = *t;
                 }
             }
-            Reference::Sine { t0_s, amplitude, frequency_hz, offset, fade_in_s } => {
+            Reference::Sine {
+                t0_s,
+                amplitude,
+                frequency_hz,
+                offset,
+                fade_in_s,
+            } => {
                 non_negative("reference.t0_s", *t0_s)?;
                 finite("reference.amplitude", *amplitude)?;
                 positive("reference.frequency_hz", *frequency_hz)?;
                 finite("reference.offset", *offset)?;
                 non_negative("reference.fade_in_s", *fade_in_s)?;
             }
-            Reference::Chirp { t0_s, amplitude, f0_hz, f1_hz, duration_s, fade_in_s } => {
+            Reference::Chirp {
+                t0_s,
+                amplitude,
+                f0_hz,
+                f1_hz,
+                duration_s,
+                fade_in_s,
+            } => {
                 non_negative("reference.t0_s", *t0_s)?;
                 finite("reference.amplitude", *amplitude)?;
                 positive("reference.f0_hz", *f0_hz)?;
@@ -290,7 +350,11 @@ mod tests {
             for d in 0..4 {
                 let num = (b[d] - a[d]) / (2.0 * h);
                 let scale = c[d + 1].abs().max(1e-3 * r.eval(t)[0].abs().max(1.0));
-                assert!((num - c[d + 1]).abs() <= 1e-4 * scale.max(1.0), "{r:?} t={t} d={d}: {num} vs {}", c[d + 1]);
+                assert!(
+                    (num - c[d + 1]).abs() <= 1e-4 * scale.max(1.0),
+                    "{r:?} t={t} d={d}: {num} vs {}",
+                    c[d + 1]
+                );
             }
         }
     }
@@ -298,10 +362,30 @@ mod tests {
     #[test]
     fn derivatives_are_consistent() {
         let cases = vec![
-            Reference::Step { t0_s: 1.0, amplitude: 0.32, prefilter_rad_s: 40.0 },
-            Reference::Staircase { steps: vec![[1.0, 0.5], [2.0, -0.25]], prefilter_rad_s: 30.0 },
-            Reference::Sine { t0_s: 0.5, amplitude: 0.16, frequency_hz: 1.0, offset: 0.1, fade_in_s: 0.3 },
-            Reference::Chirp { t0_s: 0.2, amplitude: 0.1, f0_hz: 0.5, f1_hz: 3.0, duration_s: 2.0, fade_in_s: 0.2 },
+            Reference::Step {
+                t0_s: 1.0,
+                amplitude: 0.32,
+                prefilter_rad_s: 40.0,
+            },
+            Reference::Staircase {
+                steps: vec![[1.0, 0.5], [2.0, -0.25]],
+                prefilter_rad_s: 30.0,
+            },
+            Reference::Sine {
+                t0_s: 0.5,
+                amplitude: 0.16,
+                frequency_hz: 1.0,
+                offset: 0.1,
+                fade_in_s: 0.3,
+            },
+            Reference::Chirp {
+                t0_s: 0.2,
+                amplitude: 0.1,
+                f0_hz: 0.5,
+                f1_hz: 3.0,
+                duration_s: 2.0,
+                fade_in_s: 0.2,
+            },
         ];
         for r in &cases {
             check_derivatives(r, &[0.3, 0.6, 1.05, 1.3, 1.7, 2.05, 2.1, 2.5]);
@@ -312,7 +396,11 @@ mod tests {
 
     #[test]
     fn step_settles_and_envelope_is_smooth_at_its_ends() {
-        let r = Reference::Step { t0_s: 0.0, amplitude: 2.0, prefilter_rad_s: 50.0 };
+        let r = Reference::Step {
+            t0_s: 0.0,
+            amplitude: 2.0,
+            prefilter_rad_s: 50.0,
+        };
         let v = r.eval(2.0);
         assert!((v[0] - 2.0).abs() < 1e-12 && v[1].abs() < 1e-12);
         assert_eq!(r.eval(-1.0), [0.0; 5]);
@@ -321,10 +409,14 @@ mod tests {
         for d in 1..5 {
             assert!(e0[d].abs() < 1e-4 && e1[d].abs() < 1e-4, "{e0:?} {e1:?}");
         }
-        assert!(
-            Reference::Sine { t0_s: 0.0, amplitude: 1.0, frequency_hz: -1.0, offset: 0.0, fade_in_s: 0.0 }
-                .validate()
-                .is_err()
-        );
+        assert!(Reference::Sine {
+            t0_s: 0.0,
+            amplitude: 1.0,
+            frequency_hz: -1.0,
+            offset: 0.0,
+            fade_in_s: 0.0
+        }
+        .validate()
+        .is_err());
     }
 }

@@ -63,18 +63,57 @@ pub struct Sample {
 impl Sample {
     /// Column names, in the order of [`Sample::values`].
     pub const FIELDS: [&'static str; 23] = [
-        "t", "r", "q1", "dq1", "q2", "dq2", "q1_meas", "q2_meas", "dq1_est", "dq2_est", "q1_ref",
-        "q2_ref", "u", "u_ref", "tau_m_hat", "tau_mis_hat", "tau_m_true", "tau_mis_true",
-        "spring_force", "y", "ext_link", "contact", "error",
+        "t",
+        "r",
+        "q1",
+        "dq1",
+        "q2",
+        "dq2",
+        "q1_meas",
+        "q2_meas",
+        "dq1_est",
+        "dq2_est",
+        "q1_ref",
+        "q2_ref",
+        "u",
+        "u_ref",
+        "tau_m_hat",
+        "tau_mis_hat",
+        "tau_m_true",
+        "tau_mis_true",
+        "spring_force",
+        "y",
+        "ext_link",
+        "contact",
+        "error",
     ];
 
     /// The values in the order of [`Sample::FIELDS`].
     pub fn values(&self) -> [f64; 23] {
         [
-            self.t, self.r, self.q1, self.dq1, self.q2, self.dq2, self.q1_meas, self.q2_meas,
-            self.dq1_est, self.dq2_est, self.q1_ref, self.q2_ref, self.u, self.u_ref,
-            self.tau_m_hat, self.tau_mis_hat, self.tau_m_true, self.tau_mis_true,
-            self.spring_force, self.y, self.ext_link, self.contact, self.error,
+            self.t,
+            self.r,
+            self.q1,
+            self.dq1,
+            self.q2,
+            self.dq2,
+            self.q1_meas,
+            self.q2_meas,
+            self.dq1_est,
+            self.dq2_est,
+            self.q1_ref,
+            self.q2_ref,
+            self.u,
+            self.u_ref,
+            self.tau_m_hat,
+            self.tau_mis_hat,
+            self.tau_m_true,
+            self.tau_mis_true,
+            self.spring_force,
+            self.y,
+            self.ext_link,
+            self.contact,
+            self.error,
         ]
     }
 }
@@ -108,7 +147,12 @@ impl Simulation {
         let plant = TruthPlant::new(&e.plant)?;
         let mut controller = Controller::new(&e.controller, &e.nominal)?;
         let x = plant.state();
-        controller.reset(&Measurement { q1: x[0], q2: x[2], dq1: 0.0, dq2: 0.0 });
+        controller.reset(&Measurement {
+            q1: x[0],
+            q2: x[2],
+            dq1: 0.0,
+            dq2: 0.0,
+        });
         Ok(Self {
             plant,
             controller,
@@ -150,7 +194,10 @@ impl Simulation {
         crate::error::finite("push torque_nm", torque_nm)?;
         crate::error::non_negative("push duration_s", duration_s)?;
         let n = (duration_s / self.ts_s).round() as u64;
-        self.push = Push { torque_nm, until: self.k + n };
+        self.push = Push {
+            torque_nm,
+            until: self.k + n,
+        };
         Ok(())
     }
 
@@ -164,7 +211,12 @@ impl Simulation {
         }
         let x = self.plant.state();
         let sensed = self.plant.sense();
-        let m = Measurement { q1: sensed.q1, q2: sensed.q2, dq1: x[1], dq2: x[3] };
+        let m = Measurement {
+            q1: sensed.q1,
+            q2: sensed.q2,
+            dq1: x[1],
+            dq2: x[3],
+        };
         let out = self.controller.step(&m, &r);
         let u = if self.diverged { 0.0 } else { out.u };
         let dist = self.plant.true_disturbance(&self.nominal, u, &ext);
@@ -172,7 +224,9 @@ impl Simulation {
         let contact = self.plant.contact_torque(&x);
         self.plant.advance(u, &ext, self.ts_s);
         let xn = self.plant.state();
-        if !(xn[0].abs() <= self.bound && xn[2].abs() <= self.bound) || xn.iter().any(|v| !v.is_finite()) {
+        if !(xn[0].abs() <= self.bound && xn[2].abs() <= self.bound)
+            || xn.iter().any(|v| !v.is_finite())
+        {
             self.diverged = true;
         }
         self.k += 1;
@@ -210,7 +264,10 @@ impl Simulation {
 
 /// Runs `e` to the end, calling `on_sample` for every sample, and returns the metrics.
 /// A run that diverges stops early and is reported with `stable = false`.
-pub fn run(e: &Experiment, mut on_sample: impl FnMut(&Sample)) -> Result<crate::metrics::Metrics, CoreError> {
+pub fn run(
+    e: &Experiment,
+    mut on_sample: impl FnMut(&Sample),
+) -> Result<crate::metrics::Metrics, CoreError> {
     let mut sim = Simulation::new(e)?;
     let mut acc = crate::metrics::MetricsAccumulator::new(e.duration_s, &e.windows);
     for _ in 0..e.samples() {

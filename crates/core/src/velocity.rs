@@ -6,7 +6,10 @@ use crate::error::{positive, CoreError};
 /// Where the controller's velocities come from.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "serde", serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields))]
+#[cfg_attr(
+    feature = "serde",
+    serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)
+)]
 pub enum VelocitySource {
     /// The measurement carries exact velocities (ideal sensors; simulation only).
     Measured,
@@ -19,7 +22,9 @@ pub enum VelocitySource {
 
 impl Default for VelocitySource {
     fn default() -> Self {
-        VelocitySource::FilteredDifference { bandwidth_rad_s: 1000.0 }
+        VelocitySource::FilteredDifference {
+            bandwidth_rad_s: 1000.0,
+        }
     }
 }
 
@@ -47,7 +52,12 @@ impl FilteredDifference {
     pub fn new(bandwidth_rad_s: f64, ts_s: f64) -> Result<Self, CoreError> {
         positive("velocity bandwidth", bandwidth_rad_s)?;
         positive("ts_s", ts_s)?;
-        Ok(Self { a: (-bandwidth_rad_s * ts_s).exp(), ts_s, q_prev: 0.0, v: 0.0 })
+        Ok(Self {
+            a: (-bandwidth_rad_s * ts_s).exp(),
+            ts_s,
+            q_prev: 0.0,
+            v: 0.0,
+        })
     }
     /// Starts from rest at position `q`.
     pub fn reset(&mut self, q: f64) {

@@ -58,13 +58,19 @@ pub fn from_json(text: &str) -> Result<Experiment, LoadError> {
     if text.len() > MAX_FILE_BYTES {
         return Err(LoadError::Format {
             path: ".".into(),
-            message: format!("file is {} bytes, at most {MAX_FILE_BYTES} accepted", text.len()),
+            message: format!(
+                "file is {} bytes, at most {MAX_FILE_BYTES} accepted",
+                text.len()
+            ),
         });
     }
     let de = &mut serde_json::Deserializer::from_str(text);
     let e: Experiment = serde_path_to_error::deserialize(de).map_err(|err| {
         let path = err.path().to_string();
-        LoadError::Format { path, message: clean(err.inner().to_string()) }
+        LoadError::Format {
+            path,
+            message: clean(err.inner().to_string()),
+        }
     })?;
     validate::experiment(&e)?;
     Ok(e)
@@ -99,7 +105,8 @@ builtins!("nominal", "fig4", "fig5", "fig6-1hz", "fig6-5hz", "fig7", "fig8-1hz",
 
 /// A built-in scenario by name (`None` if there is no such scenario).
 pub fn builtin(name: &str) -> Option<Experiment> {
-    builtin_text(name).map(|t| from_json(t).unwrap_or_else(|e| panic!("scenarios/{name}.json: {e}")))
+    builtin_text(name)
+        .map(|t| from_json(t).unwrap_or_else(|e| panic!("scenarios/{name}.json: {e}")))
 }
 
 /// The raw file text of a built-in scenario.
@@ -109,5 +116,8 @@ pub fn builtin_source(name: &str) -> Option<&'static str> {
 
 /// `(name, description)` of every built-in scenario.
 pub fn builtin_list() -> Vec<(&'static str, String)> {
-    builtin_names().iter().map(|n| (*n, builtin(n).map(|e| e.description).unwrap_or_default())).collect()
+    builtin_names()
+        .iter()
+        .map(|n| (*n, builtin(n).map(|e| e.description).unwrap_or_default()))
+        .collect()
 }

@@ -17,7 +17,10 @@ fn at(e: CoreError, from: &str, to: &str) -> LoadError {
             path: rebase(what, from, to),
             message: format!("{rule}, got {value}"),
         },
-        other => LoadError::Invalid { path: to.to_string(), message: other.to_string() },
+        other => LoadError::Invalid {
+            path: to.to_string(),
+            message: other.to_string(),
+        },
     }
 }
 
@@ -44,7 +47,10 @@ fn reference(r: &Reference, path: &str) -> Result<(), LoadError> {
             for (i, [t, level]) in steps.iter().enumerate() {
                 let p = format!("{path}.steps[{i}]");
                 if !t.is_finite() || !level.is_finite() {
-                    return Err(LoadError::Invalid { path: p, message: format!("must be finite, got [{t}, {level}]") });
+                    return Err(LoadError::Invalid {
+                        path: p,
+                        message: format!("must be finite, got [{t}, {level}]"),
+                    });
                 }
                 if *t < 0.0 || *t <= last {
                     return Err(LoadError::Invalid {
@@ -64,26 +70,42 @@ fn reference(r: &Reference, path: &str) -> Result<(), LoadError> {
 pub fn experiment(e: &Experiment) -> Result<(), LoadError> {
     let top = |r: Result<(), CoreError>| r.map_err(|err| at(err, "", ""));
     if e.name.trim().is_empty() {
-        return Err(LoadError::Invalid { path: "name".into(), message: "must not be empty".into() });
+        return Err(LoadError::Invalid {
+            path: "name".into(),
+            message: "must not be empty".into(),
+        });
     }
     top(sea_core::error::positive("duration_s", e.duration_s).map(|_| ()))?;
     e.nominal.validate().map_err(|err| at(err, "", "nominal"))?;
     let p = &e.plant;
-    p.params.validate().map_err(|err| at(err, "", "plant.params"))?;
-    p.motor_friction.validate().map_err(|err| at(err, "friction", "plant.motor_friction"))?;
-    p.link_friction.validate().map_err(|err| at(err, "friction", "plant.link_friction"))?;
+    p.params
+        .validate()
+        .map_err(|err| at(err, "", "plant.params"))?;
+    p.motor_friction
+        .validate()
+        .map_err(|err| at(err, "friction", "plant.motor_friction"))?;
+    p.link_friction
+        .validate()
+        .map_err(|err| at(err, "friction", "plant.link_friction"))?;
     if let Some(c) = &p.contact {
-        c.validate().map_err(|err| at(err, "contact", "plant.contact"))?;
+        c.validate()
+            .map_err(|err| at(err, "contact", "plant.contact"))?;
     }
     p.validate().map_err(|err| at(err, "plant", "plant"))?;
     let c = &e.controller;
     for (i, pole) in c.poles.iter().enumerate() {
         let path = format!("controller.poles[{i}]");
         if !pole.re.is_finite() || !pole.im.is_finite() {
-            return Err(LoadError::Invalid { path, message: format!("must be finite, got {pole}") });
+            return Err(LoadError::Invalid {
+                path,
+                message: format!("must be finite, got {pole}"),
+            });
         }
         if pole.re >= 0.0 {
-            return Err(LoadError::Invalid { path, message: format!("must be negative, got {pole}") });
+            return Err(LoadError::Invalid {
+                path,
+                message: format!("must be negative, got {pole}"),
+            });
         }
     }
     if c.poles.len() != 4 {
@@ -95,7 +117,9 @@ pub fn experiment(e: &Experiment) -> Result<(), LoadError> {
     c.validate().map_err(|err| at(err, "", "controller"))?;
     reference(&e.reference, "reference")?;
     for (i, d) in e.disturbances.iter().enumerate() {
-        d.profile.validate().map_err(|err| at(err, "disturbances[]", &format!("disturbances[{i}].profile")))?;
+        d.profile
+            .validate()
+            .map_err(|err| at(err, "disturbances[]", &format!("disturbances[{i}].profile")))?;
     }
     for (i, w) in e.windows.iter().enumerate() {
         if !(w.t0_s >= 0.0 && w.t1_s.is_finite() && w.t1_s > w.t0_s) {
@@ -118,6 +142,7 @@ pub fn experiment(e: &Experiment) -> Result<(), LoadError> {
     // Catch-all: whatever the core checks beyond the above.
     e.validate().map_err(|err| at(err, "", ""))?;
     // The gain and observer designs must succeed for this nominal model (e.g. controllable).
-    sea_core::Controller::new(&e.controller, &e.nominal).map_err(|err| at(err, "", "controller"))?;
+    sea_core::Controller::new(&e.controller, &e.nominal)
+        .map_err(|err| at(err, "", "controller"))?;
     Ok(())
 }

@@ -15,27 +15,46 @@ fn nominal_step_is_tracked_within_one_percent_by_both_laws() {
     let e = builtin("nominal").unwrap();
     for law in [Law::Prc, Law::Dfc] {
         let m = run(&with_law(&e, law), |_| {}).unwrap();
-        assert!(m.max_abs_error < 0.01 * 0.32, "{law:?}: {}", m.max_abs_error);
+        assert!(
+            m.max_abs_error < 0.01 * 0.32,
+            "{law:?}: {}",
+            m.max_abs_error
+        );
     }
 }
 
 #[test]
 fn fig4_and_fig6_prc_error_in_disturbance_windows_is_below_a_fifth_of_dfc() {
-    for (name, windows) in [("fig4", &["friction", "hand", "after"][..]), ("fig6-1hz", &["load"][..]), ("fig6-5hz", &["load"][..])] {
+    for (name, windows) in [
+        ("fig4", &["friction", "hand", "after"][..]),
+        ("fig6-1hz", &["load"][..]),
+        ("fig6-5hz", &["load"][..]),
+    ] {
         let e = builtin(name).unwrap();
         let p = run(&with_law(&e, Law::Prc), |_| {}).unwrap();
         let d = run(&with_law(&e, Law::Dfc), |_| {}).unwrap();
         for w in windows {
             let (pw, dw) = (p.window(w).unwrap(), d.window(w).unwrap());
-            assert!(pw.rms_error <= dw.rms_error / 5.0, "{name} {w}: PRC {} vs DFC {}", pw.rms_error, dw.rms_error);
+            assert!(
+                pw.rms_error <= dw.rms_error / 5.0,
+                "{name} {w}: PRC {} vs DFC {}",
+                pw.rms_error,
+                dw.rms_error
+            );
         }
     }
     // DFC sits at a friction steady-state error in fig4 that PRC removes (window means).
     let e = builtin("fig4").unwrap();
     let d = run(&with_law(&e, Law::Dfc), |_| {}).unwrap();
     let p = run(&with_law(&e, Law::Prc), |_| {}).unwrap();
-    let (dm, pm) = (d.window("friction").unwrap().mean_error, p.window("friction").unwrap().mean_error);
-    assert!(dm.abs() > 0.02 && pm.abs() < dm.abs() / 20.0, "DFC mean {dm}, PRC mean {pm}");
+    let (dm, pm) = (
+        d.window("friction").unwrap().mean_error,
+        p.window("friction").unwrap().mean_error,
+    );
+    assert!(
+        dm.abs() > 0.02 && pm.abs() < dm.abs() / 20.0,
+        "DFC mean {dm}, PRC mean {pm}"
+    );
 }
 
 #[test]
@@ -48,22 +67,40 @@ fn fig7_force_error_falls_and_noise_rises_with_bandwidth_up_to_500() {
         let m = run(&eg, |_| {}).unwrap();
         assert!(m.stable);
         if let Some((err, noise)) = last {
-            assert!(m.rms_error < err, "g={g}: rms {} not below {err}", m.rms_error);
-            assert!(m.u_noise > noise, "g={g}: u_noise {} not above {noise}", m.u_noise);
+            assert!(
+                m.rms_error < err,
+                "g={g}: rms {} not below {err}",
+                m.rms_error
+            );
+            assert!(
+                m.u_noise > noise,
+                "g={g}: u_noise {} not above {noise}",
+                m.u_noise
+            );
         }
         last = Some((m.rms_error, m.u_noise));
     }
 }
 
 fn cfg(observer: ObserverKind, velocity: VelocitySource, poles: [f64; 4]) -> ControllerConfig {
-    ControllerConfig { observer, velocity, poles: poles.iter().map(|&p| Pole::real(p)).collect(), ..ControllerConfig::default() }
+    ControllerConfig {
+        observer,
+        velocity,
+        poles: poles.iter().map(|&p| Pole::real(p)).collect(),
+        ..ControllerConfig::default()
+    }
 }
 
 #[test]
 fn digital_observer_is_stable_at_the_papers_bandwidths_and_the_papers_form_has_a_limit() {
     let p = Params::paper();
-    let f1000 = VelocitySource::FilteredDifference { bandwidth_rad_s: 1000.0 };
-    for (poles, g) in [([-100.0; 4], 700.0), ([-75.0, -75.0, -100.0, -100.0], 750.0)] {
+    let f1000 = VelocitySource::FilteredDifference {
+        bandwidth_rad_s: 1000.0,
+    };
+    for (poles, g) in [
+        ([-100.0; 4], 700.0),
+        ([-75.0, -75.0, -100.0, -100.0], 750.0),
+    ] {
         for vel in [VelocitySource::Measured, f1000] {
             let mut c = cfg(ObserverKind::Digital, vel, poles);
             c.dob_bandwidth_rad_s = g;
@@ -72,7 +109,9 @@ fn digital_observer_is_stable_at_the_papers_bandwidths_and_the_papers_form_has_a
         }
     }
     // Velocity filter inside the loop limits both designs (the numbers in docs/results.md).
-    let f300 = VelocitySource::FilteredDifference { bandwidth_rad_s: 300.0 };
+    let f300 = VelocitySource::FilteredDifference {
+        bandwidth_rad_s: 300.0,
+    };
     let lim = |o, v| max_stable_bandwidth(&cfg(o, v, [-100.0; 4]), &p, 1.0, 5000.0).unwrap();
     let paper_exact = lim(ObserverKind::Paper, VelocitySource::Measured);
     assert!(!paper_exact.beyond_range);
@@ -90,11 +129,23 @@ fn digital_observer_is_stable_at_the_papers_bandwidths_and_the_papers_form_has_a
 fn golden_metrics_are_pinned() {
     let close = |a: f64, b: f64| ((a - b) / b).abs() < 1e-12;
     let m = run(&builtin("fig4").unwrap(), |_| {}).unwrap();
-    assert!(close(m.rms_error, 0.0033842003970347683), "{:?}", m.rms_error);
+    assert!(
+        close(m.rms_error, 0.0033842003970347683),
+        "{:?}",
+        m.rms_error
+    );
     assert!(close(m.u_noise, 0.017540752111286733), "{:?}", m.u_noise);
-    assert!(close(m.windows[0].rms_error, 0.0038503509043166955), "{:?}", m.windows[0].rms_error);
+    assert!(
+        close(m.windows[0].rms_error, 0.0038503509043166955),
+        "{:?}",
+        m.windows[0].rms_error
+    );
     let m = run(&builtin("fig7").unwrap(), |_| {}).unwrap();
-    assert!(close(m.rms_error, 0.00039255908337644616), "{:?}", m.rms_error);
+    assert!(
+        close(m.rms_error, 0.00039255908337644616),
+        "{:?}",
+        m.rms_error
+    );
     assert!(close(m.u_noise, 0.0011220444307609334), "{:?}", m.u_noise);
 }
 
@@ -106,5 +157,8 @@ fn runs_are_deterministic() {
     let mut b = Vec::new();
     run(&e, |s| a.push(s.values())).unwrap();
     run(&e, |s| b.push(s.values())).unwrap();
-    assert!(a.iter().zip(&b).all(|(x, y)| x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits())));
+    assert!(a
+        .iter()
+        .zip(&b)
+        .all(|(x, y)| x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits())));
 }

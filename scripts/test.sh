@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Installs what is missing, then runs every test: Rust unit/integration/doc tests, lint and doc
+# checks, the architecture boundary checks, the Python cross-check, the wasm tests in headless
+# Chromium and the browser end-to-end tests. Exits non-zero on the first failure.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+
+step() { printf '\n\033[1m== %s\033[0m\n' "$*"; }
+export CARGO_TERM_COLOR=never
+
+step "format"
+cargo fmt --all --check
+
+step "clippy (warnings are errors)"
+cargo clippy --workspace --all-targets -- -D warnings
+
+step "docs (warnings are errors)"
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --quiet
+
+step "boundaries: sea-core stays pure"
+deps=$(cargo tree -p sea-core -e normal --prefix none | awk '{print $1}' | sort -u)
+for banned in tokio serde_json axum wasm-bindgen web-sys; do
+  if grep -qx "$banned" <<<"$deps"; then echo "sea-core must not depend on $banned" >&2; exit 1; fi
+done
+if grep -rnE 'std::(time|thread|fs|net|io)|println!|eprintln!' crates/core/src; then
+  echo "sea-core must not do IO, use a clock or threads" >&2; exit 1
+fi
+echo "ok"
+
+step "Rust tests (native)"
+cargo test --workspace --exclude sea-wasm
+
+step "cross-check against python-control / scipy"
+cargo build --quiet --release -p sea-cli
+python3 scripts/crosscheck.py target/release/sea
+
+if [ -f scripts/test-web.sh ]; then
+  step "wasm tests in headless Chromium, browser end-to-end tests"
+  bash scripts/test-web.sh
+fi
+step "all tests passed"
