@@ -1,0 +1,530 @@
+//! The gateway: a pacing thread that owns the [`Rig`], and an IO thread (tokio current-thread
+//! runtime, tokio-tungstenite) that owns the WebSocket. They talk through two channels; the
+//! pacing thread never blocks on the network.
+
+use crate::pacing::{wait_until, Schedule};
+use crate::rig::{Overrun, Rig};
+use futures_util::{SinkExt, StreamExt};
+use sea_protocol::gateway::{
+    Cmd, GatewayHello, GatewayToServer, Meas, RigInfo, RunInfo, ServerToGateway,
+};
+use sea_protocol::{parse, MAX_TRANSPORT_FRAME, PROTOCOL_VERSION};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
+use std::sync::mpsc::{self, RecvTimeoutError};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+use tokio::sync::{mpsc as tmpsc, watch};
+use tokio_tungstenite::tungstenite::protocol::WebSocketConfig;
+use tokio_tungstenite::tungstenite::Message;
+
+/// A CatchUp rig more than this many samples behind resynchronises (skips).
+const CATCH_UP_WINDOW: u64 = 2000;
+
+/// How long the pacing thread waits for the command of a sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CommandWait {
+    /// Real time: until the next tick (the rule: hold the last torque for at most one
+    /// sample, then zero).
+    #[default]
+    OneSample,
+    /// Simulation only: wait up to the watchdog time for each command, so that a stall of the
+    /// machine does not change the simulated run. Refused for rigs that skip ticks (hardware).
+    Lockstep,
+}
+
+/// Where and how to connect.
+#[derive(Debug, Clone)]
+pub struct GatewayConfig {
+    /// Server endpoint, `ws://host:port/ws/gateway`.
+    pub url: String,
+    /// Gateway token, if the server requires one.
+    pub token: Option<String>,
+    /// Reconnect after the connection is lost.
+    pub reconnect: bool,
+    /// Longest wait between reconnection attempts.
+    pub max_backoff: Duration,
+    /// How long to wait for each command.
+    pub command_wait: CommandWait,
+}
+
+impl GatewayConfig {
+    /// Defaults for `url`: reconnect with backoff up to 2 s, real-time command wait.
+    pub fn new(url: &str) -> Self {
+        Self {
+            url: url.to_string(),
+            token: None,
+            reconnect: true,
+            max_backoff: Duration::from_secs(2),
+            command_wait: CommandWait::OneSample,
+        }
+    }
+}
+
+/// Counters shared with whoever runs the gateway (all cumulative).
+#[derive(Debug, Default)]
+pub struct Stats {
+    /// Ticks run.
+    pub samples: AtomicU64,
+    /// Valid commands applied.
+    pub cmds: AtomicU64,
+    /// Samples whose command did not arrive in time while connected.
+    pub missed: AtomicU64,
+    /// Ticks the pacing thread woke up more than half a sample late.
+    pub late: AtomicU64,
+    /// Commands that arrived after their sample (discarded).
+    pub stale_cmds: AtomicU64,
+    /// Watchdog trips (enabled rig switched off for lack of commands).
+    pub watchdog_trips: AtomicU64,
+    /// Longest run of consecutive samples with non-zero torque and no fresh command (safety
+    /// invariant: at most 1).
+    pub max_unconfirmed_nonzero: AtomicU64,
+    /// Torque applied in the last sample (f64 bits).
+    pub torque_bits: AtomicU64,
+    /// Rig power stage on.
+    pub enabled: AtomicBool,
+    /// Connected to the server (after welcome).
+    pub connected: AtomicBool,
+    /// Successful connections so far.
+    pub connections: AtomicU64,
+    /// `error` messages received from the server.
+    pub server_errors: AtomicU64,
+    /// Last sequence number sent.
+    pub last_seq: AtomicU64,
+}
+
+impl Stats {
+    /// Torque applied in the last sample, N m.
+    pub fn torque_nm(&self) -> f64 {
+        f64::from_bits(self.torque_bits.load(Relaxed))
+    }
+}
+
+enum Ctl {
+    Cmd(Cmd),
+    Run(RunInfo),
+    Connected,
+    Disconnected,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum StopKind {
+    Running,
+    Graceful,
+    Kill,
+}
+
+/// A running gateway (pacing thread + IO thread).
+pub struct Gateway {
+    stats: Arc<Stats>,
+    stop_rt: Arc<AtomicBool>,
+    stop_io: watch::Sender<StopKind>,
+    rt: Option<JoinHandle<()>>,
+    io: Option<JoinHandle<()>>,
+}
+
+/// Starts the gateway for `rig`.
+pub fn spawn(cfg: GatewayConfig, rig: Box<dyn Rig>) -> anyhow::Result<Gateway> {
+    if cfg.command_wait == CommandWait::Lockstep && rig.overrun() == Overrun::Skip {
+        anyhow::bail!("lockstep command wait is for simulated rigs only");
+    }
+    let stats = Arc::new(Stats::default());
+    let stop_rt = Arc::new(AtomicBool::new(false));
+    let (stop_io, stop_rx) = watch::channel(StopKind::Running);
+    let (ctl_tx, ctl_rx) = mpsc::channel();
+    let (meas_tx, meas_rx) = tmpsc::unbounded_channel();
+    let info = rig.info();
+    let rt = {
+        let (stats, stop) = (stats.clone(), stop_rt.clone());
+        let wait = cfg.command_wait;
+        std::thread::Builder::new()
+            .name("sea-gw-rt".into())
+            .spawn(move || pacing_loop(rig, wait, ctl_rx, meas_tx, stats, stop))?
+    };
+    let io = {
+        let stats = stats.clone();
+        std::thread::Builder::new()
+            .name("sea-gw-io".into())
+            .spawn(move || {
+                let rt = tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()
+                    .expect("tokio runtime");
+                rt.block_on(io_loop(cfg, info, meas_rx, ctl_tx, stats, stop_rx));
+            })?
+    };
+    Ok(Gateway {
+        stats,
+        stop_rt,
+        stop_io,
+        rt: Some(rt),
+        io: Some(io),
+    })
+}
+
+impl Gateway {
+    /// Live counters.
+    pub fn stats(&self) -> &Arc<Stats> {
+        &self.stats
+    }
+
+    /// Closes the connection cleanly (close frame), then stops pacing with zero torque.
+    pub fn shutdown(mut self) {
+        self.finish(StopKind::Graceful);
+    }
+
+    /// Drops the connection without a close frame, as if the process died; the pacing thread
+    /// stops too.
+    pub fn kill(mut self) {
+        self.finish(StopKind::Kill);
+    }
+
+    fn finish(&mut self, kind: StopKind) {
+        let _ = self.stop_io.send(kind);
+        if let Some(io) = self.io.take() {
+            let _ = io.join();
+        }
+        self.stop_rt.store(true, Relaxed);
+        if let Some(rt) = self.rt.take() {
+            let _ = rt.join();
+        }
+    }
+}
+
+impl Drop for Gateway {
+    fn drop(&mut self) {
+        self.finish(StopKind::Graceful);
+    }
+}
+
+/// The pacing thread: tick, read, send, wait for the command, apply it under the safety rules.
+fn pacing_loop(
+    mut rig: Box<dyn Rig>,
+    wait: CommandWait,
+    ctl_rx: mpsc::Receiver<Ctl>,
+    meas_tx: tmpsc::UnboundedSender<Meas>,
+    stats: Arc<Stats>,
+    stop: Arc<AtomicBool>,
+) {
+    let info = rig.info();
+    let ts = Duration::from_secs_f64(info.ts_s);
+    let watchdog = Duration::from_secs_f64(info.watchdog_s);
+    let watchdog_samples = (info.watchdog_s / info.ts_s).ceil().max(1.0) as u64;
+    let lim = info.torque_limit_nm;
+    let policy = rig.overrun();
+    let start = Instant::now();
+    let sched = Schedule::new(start + ts, ts);
+    let (mut k, mut torque, mut enabled, mut connected) = (0u64, 0.0f64, false, false);
+    let (mut missed, mut late, mut consecutive_missed, mut unconfirmed) = (0u64, 0u64, 0u64, 0u64);
+    let mut last_valid: Option<(u64, Instant)> = None;
+    rig.disable();
+    while !stop.load(Relaxed) {
+        let deadline = sched.tick(k);
+        wait_until(deadline);
+        let now = Instant::now();
+        if now > deadline + ts / 2 {
+            late += 1;
+        }
+        let current = sched.current(now);
+        if current > k && (policy == Overrun::Skip || current - k > CATCH_UP_WINDOW) {
+            k = current;
+        }
+        let seq = k;
+        let applied = torque;
+        let counts = rig.read_counts(seq);
+        let sent_at = Instant::now();
+        if connected {
+            let t_us = sent_at.duration_since(start).as_micros() as u64;
+            let _ = meas_tx.send(Meas {
+                seq,
+                t_us,
+                q1: counts.q1,
+                q2: counts.q2,
+                applied_nm: applied,
+                missed,
+                late,
+            });
+        }
+        let wait_end = match (wait, policy) {
+            (CommandWait::Lockstep, _) => sent_at + watchdog,
+            (_, Overrun::Skip) => sched.tick(k + 1),
+            (_, Overrun::CatchUp) => sched.tick(k + 1).max(sent_at + ts),
+        };
+        let mut got: Option<Cmd> = None;
+        loop {
+            let timeout = if connected {
+                wait_end.saturating_duration_since(Instant::now())
+            } else {
+                Duration::ZERO
+            };
+            match ctl_rx.recv_timeout(timeout) {
+                Ok(Ctl::Cmd(c)) if c.seq == seq => {
+                    got = Some(c);
+                    break;
+                }
+                Ok(Ctl::Cmd(_)) => {
+                    stats.stale_cmds.fetch_add(1, Relaxed);
+                }
+                Ok(Ctl::Run(r)) => rig.run(&r),
+                Ok(Ctl::Connected) => connected = true,
+                Ok(Ctl::Disconnected) => {
+                    connected = false;
+                    torque = 0.0;
+                    if enabled {
+                        rig.disable();
+                        enabled = false;
+                    }
+                    rig.write_torque(0.0);
+                }
+                Err(RecvTimeoutError::Timeout) => break,
+                Err(RecvTimeoutError::Disconnected) => {
+                    if !connected {
+                        break;
+                    }
+                    connected = false;
+                }
+            }
+        }
+        let now = Instant::now();
+        match got {
+            Some(c) => {
+                consecutive_missed = 0;
+                last_valid = Some((seq, now));
+                if c.enable && !enabled {
+                    rig.enable();
+                    enabled = true;
+                } else if !c.enable && enabled {
+                    rig.disable();
+                    enabled = false;
+                }
+                torque = if enabled && c.torque_nm.is_finite() {
+                    c.torque_nm.clamp(-lim, lim)
+                } else {
+                    0.0
+                };
+                stats.cmds.fetch_add(1, Relaxed);
+            }
+            None => {
+                if connected {
+                    missed += 1;
+                }
+                consecutive_missed += 1;
+                if consecutive_missed >= 2 {
+                    torque = 0.0;
+                }
+            }
+        }
+        let watchdog_ok = last_valid.is_some_and(|(s, t)| {
+            seq - s <= watchdog_samples
+                && (policy == Overrun::CatchUp || now.duration_since(t) <= watchdog)
+        });
+        if !watchdog_ok {
+            torque = 0.0;
+            if enabled {
+                rig.disable();
+                enabled = false;
+                stats.watchdog_trips.fetch_add(1, Relaxed);
+            }
+        }
+        if torque != 0.0 && got.is_none() {
+            unconfirmed += 1;
+            stats
+                .max_unconfirmed_nonzero
+                .fetch_max(unconfirmed, Relaxed);
+        } else {
+            unconfirmed = 0;
+        }
+        rig.write_torque(torque);
+        stats.torque_bits.store(torque.to_bits(), Relaxed);
+        stats.enabled.store(enabled, Relaxed);
+        stats.missed.store(missed, Relaxed);
+        stats.late.store(late, Relaxed);
+        stats.last_seq.store(seq, Relaxed);
+        stats.samples.fetch_add(1, Relaxed);
+        k += 1;
+    }
+    rig.write_torque(0.0);
+    rig.disable();
+    stats.torque_bits.store(0.0f64.to_bits(), Relaxed);
+    stats.enabled.store(false, Relaxed);
+}
+
+/// `host:port` of a `ws://` URL.
+fn authority(url: &str) -> anyhow::Result<String> {
+    let rest = url
+        .strip_prefix("ws://")
+        .ok_or_else(|| anyhow::anyhow!("only ws:// URLs are supported: {url}"))?;
+    let auth = rest.split('/').next().unwrap_or_default();
+    if auth.is_empty() {
+        anyhow::bail!("no host in {url}");
+    }
+    Ok(if auth.contains(':') {
+        auth.to_string()
+    } else {
+        format!("{auth}:80")
+    })
+}
+
+type Ws = tokio_tungstenite::WebSocketStream<tokio::net::TcpStream>;
+
+async fn connect(cfg: &GatewayConfig, info: &RigInfo) -> anyhow::Result<Ws> {
+    let stream = tokio::net::TcpStream::connect(authority(&cfg.url)?).await?;
+    stream.set_nodelay(true)?;
+    let wcfg = WebSocketConfig::default()
+        .max_message_size(Some(MAX_TRANSPORT_FRAME))
+        .max_frame_size(Some(MAX_TRANSPORT_FRAME));
+    let (mut ws, _) =
+        tokio_tungstenite::client_async_with_config(cfg.url.as_str(), stream, Some(wcfg)).await?;
+    let hello = GatewayToServer::Hello(GatewayHello {
+        protocol: PROTOCOL_VERSION,
+        token: cfg.token.clone(),
+        rig: info.clone(),
+    });
+    ws.send(Message::Text(serde_json::to_string(&hello)?.into()))
+        .await?;
+    loop {
+        match ws.next().await {
+            Some(Ok(Message::Text(t))) => {
+                match parse::<ServerToGateway>(t.as_str(), MAX_TRANSPORT_FRAME) {
+                    Ok(ServerToGateway::Welcome(_)) => return Ok(ws),
+                    Ok(ServerToGateway::Error(e)) => {
+                        anyhow::bail!("server refused: {:?}: {}", e.code, e.message)
+                    }
+                    Ok(other) => anyhow::bail!("expected welcome, got {other:?}"),
+                    Err(e) => anyhow::bail!("bad welcome: {e}"),
+                }
+            }
+            Some(Ok(Message::Close(_))) | None => anyhow::bail!("closed during handshake"),
+            Some(Ok(_)) => {}
+            Some(Err(e)) => return Err(e.into()),
+        }
+    }
+}
+
+async fn io_loop(
+    cfg: GatewayConfig,
+    info: RigInfo,
+    mut meas_rx: tmpsc::UnboundedReceiver<Meas>,
+    ctl_tx: mpsc::Sender<Ctl>,
+    stats: Arc<Stats>,
+    mut stop: watch::Receiver<StopKind>,
+) {
+    let mut backoff = Duration::from_millis(100);
+    loop {
+        if *stop.borrow() != StopKind::Running {
+            return;
+        }
+        let attempt = tokio::select! {
+            r = tokio::time::timeout(Duration::from_secs(3), connect(&cfg, &info)) => r.map_err(anyhow::Error::from).and_then(|r| r),
+            _ = stop.changed() => return,
+        };
+        match attempt {
+            Ok(mut ws) => {
+                backoff = Duration::from_millis(100);
+                while meas_rx.try_recv().is_ok() {}
+                stats.connected.store(true, Relaxed);
+                stats.connections.fetch_add(1, Relaxed);
+                let _ = ctl_tx.send(Ctl::Connected);
+                let ended = session(&mut ws, &mut meas_rx, &ctl_tx, &stats, &mut stop).await;
+                stats.connected.store(false, Relaxed);
+                let _ = ctl_tx.send(Ctl::Disconnected);
+                match ended {
+                    Some(StopKind::Kill) => return, // dropping `ws` closes the socket without a close frame
+                    Some(_) => {
+                        let _ =
+                            tokio::time::timeout(Duration::from_millis(500), ws.close(None)).await;
+                        return;
+                    }
+                    None => eprintln!("sea-gateway: connection to {} lost", cfg.url),
+                }
+            }
+            Err(e) => eprintln!("sea-gateway: connect to {} failed: {e:#}", cfg.url),
+        }
+        if !cfg.reconnect {
+            // Stay alive (pacing with zero torque) until told to stop.
+            let _ = stop.changed().await;
+            return;
+        }
+        tokio::select! {
+            _ = tokio::time::sleep(backoff) => {}
+            _ = stop.changed() => return,
+        }
+        backoff = (backoff * 2).min(cfg.max_backoff);
+    }
+}
+
+/// One connected session; returns `Some(kind)` if told to stop, `None` if the connection ended.
+async fn session(
+    ws: &mut Ws,
+    meas_rx: &mut tmpsc::UnboundedReceiver<Meas>,
+    ctl_tx: &mpsc::Sender<Ctl>,
+    stats: &Stats,
+    stop: &mut watch::Receiver<StopKind>,
+) -> Option<StopKind> {
+    loop {
+        tokio::select! {
+            m = meas_rx.recv() => {
+                let m = m?;
+                let text = serde_json::to_string(&GatewayToServer::Meas(m)).expect("meas serialises");
+                if ws.send(Message::Text(text.into())).await.is_err() {
+                    return None;
+                }
+            }
+            msg = ws.next() => match msg {
+                Some(Ok(Message::Text(t))) => match parse::<ServerToGateway>(t.as_str(), MAX_TRANSPORT_FRAME) {
+                    Ok(ServerToGateway::Cmd(c)) => { let _ = ctl_tx.send(Ctl::Cmd(c)); }
+                    Ok(ServerToGateway::Run(r)) => { let _ = ctl_tx.send(Ctl::Run(r)); }
+                    Ok(ServerToGateway::Error(e)) => {
+                        stats.server_errors.fetch_add(1, Relaxed);
+                        eprintln!("sea-gateway: server error {:?}: {}", e.code, e.message);
+                    }
+                    Ok(ServerToGateway::Welcome(_)) => {}
+                    Err(e) => eprintln!("sea-gateway: bad frame from server: {e}"),
+                },
+                Some(Ok(Message::Close(_))) | None | Some(Err(_)) => return None,
+                Some(Ok(_)) => {}
+            },
+            _ = stop.changed() => return Some(*stop.borrow()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn authority_of_urls() {
+        assert_eq!(
+            authority("ws://127.0.0.1:8080/ws/gateway").unwrap(),
+            "127.0.0.1:8080"
+        );
+        assert_eq!(authority("ws://localhost/ws").unwrap(), "localhost:80");
+        assert!(authority("wss://x/y").is_err());
+    }
+
+    /// With no server, the gateway paces, applies zero torque and keeps the rig disabled.
+    #[test]
+    fn no_server_means_zero_torque() {
+        let rig = crate::SimRig::new(
+            &sea_core::plant::PlantConfig::default(),
+            "t",
+            5e-4,
+            0.2,
+            0.01,
+        )
+        .unwrap();
+        let mut cfg = GatewayConfig::new("ws://127.0.0.1:9/ws/gateway");
+        cfg.reconnect = false;
+        let g = spawn(cfg, Box::new(rig)).unwrap();
+        let t0 = Instant::now();
+        while g.stats().samples.load(Relaxed) < 20 && t0.elapsed() < Duration::from_secs(20) {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert!(g.stats().samples.load(Relaxed) >= 20);
+        assert_eq!(g.stats().torque_nm(), 0.0);
+        assert!(!g.stats().enabled.load(Relaxed));
+        assert_eq!(g.stats().cmds.load(Relaxed), 0);
+        g.shutdown();
+    }
+}

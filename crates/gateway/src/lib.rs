@@ -1,0 +1,21 @@
+//! # sea-gateway
+//!
+//! The process next to the actuator. It paces the sampling at the rig's `Ts` on its own thread,
+//! reads the encoders, sends each measurement to the server over WebSocket (protocol v1,
+//! `docs/protocol.md`) and applies the torque command that comes back, enforcing its own safety
+//! whatever the server does:
+//!
+//! - every torque is clamped to the rig's limit, a non-finite torque is zero;
+//! - a command that misses its sample: the previous torque is held for that one sample, then zero;
+//! - watchdog: no valid command for `watchdog_s` (default 10 ms) -> zero torque, rig disabled;
+//! - connection lost -> zero torque, rig disabled, reconnect with backoff.
+//!
+//! Hardware plugs in through the [`Rig`] trait ([`rig`]); [`SimRig`] is the simulated one, built on
+//! the core's truth plant.
+
+pub mod client;
+pub mod pacing;
+pub mod rig;
+
+pub use client::{spawn, Gateway, GatewayConfig, Stats};
+pub use rig::{Counts, Overrun, Rig, SimRig};

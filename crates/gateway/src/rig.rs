@@ -1,0 +1,206 @@
+//! The actuator behind the gateway.
+//!
+//! # Adding hardware
+//!
+//! Implement [`Rig`] for your DAQ board (read the two encoder counters, write the motor torque
+//! through the amplifier's analogue input, switch the power stage), return [`Overrun::Skip`], and
+//! add a `--rig NAME` arm in `src/main.rs` (`hardware_rig`). Everything else (pacing, protocol,
+//! watchdog, torque limit) is shared.
+
+use anyhow::Context;
+use sea_core::experiment::{external_torque, Disturbance};
+use sea_core::plant::{ExternalTorque, PlantConfig, TruthPlant};
+use sea_core::Experiment;
+use sea_protocol::gateway::{RigInfo, RigKind, RunInfo};
+use std::f64::consts::PI;
+
+/// Encoder counts of one read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Counts {
+    /// Motor encoder, counts.
+    pub q1: i64,
+    /// Link encoder, counts.
+    pub q2: i64,
+}
+
+/// What the pacing thread does after it woke up more than one sample late.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Overrun {
+    /// Physical time passed: skip the lost ticks (sequence numbers jump). Hardware.
+    Skip,
+    /// Simulated time is a sample count: run the lost ticks back to back, so a stall of the
+    /// machine is a stall of the simulated world and no sample is lost. Simulation.
+    CatchUp,
+}
+
+/// An actuator with two encoders and a torque input.
+pub trait Rig: Send {
+    /// Identity and parameters, sent in the hello.
+    fn info(&self) -> RigInfo;
+    /// Reads both encoders at tick `seq`. A simulated rig first advances its plant over the
+    /// previous sample with the torque written during it.
+    fn read_counts(&mut self, seq: u64) -> Counts;
+    /// Applies `torque_nm` from now on (already clamped and finite; zero while disabled).
+    fn write_torque(&mut self, torque_nm: f64);
+    /// Switches the power stage on.
+    fn enable(&mut self);
+    /// Switches the power stage off (torque zero).
+    fn disable(&mut self);
+    /// A run started or ended; a simulated rig plays its disturbances, hardware ignores it.
+    fn run(&mut self, _info: &RunInfo) {}
+    /// See [`Overrun`].
+    fn overrun(&self) -> Overrun {
+        Overrun::Skip
+    }
+}
+
+/// A simulated rig: the core's [`TruthPlant`], one sample per tick.
+#[derive(Debug, Clone)]
+pub struct SimRig {
+    plant: TruthPlant,
+    info: RigInfo,
+    torque_nm: f64,
+    enabled: bool,
+    prev_seq: Option<u64>,
+    run: Option<(u64, Vec<Disturbance>)>,
+}
+
+impl SimRig {
+    /// A simulated rig with `plant`. Encoder resolutions come from the plant config (8192/4096
+    /// when it has exact positions).
+    pub fn new(
+        plant: &PlantConfig,
+        name: &str,
+        ts_s: f64,
+        torque_limit_nm: f64,
+        watchdog_s: f64,
+    ) -> anyhow::Result<Self> {
+        let mut cfg = plant.clone();
+        if cfg.motor_counts_per_rev == 0 {
+            cfg.motor_counts_per_rev = 8192;
+        }
+        if cfg.link_counts_per_rev == 0 {
+            cfg.link_counts_per_rev = 4096;
+        }
+        let info = RigInfo {
+            name: name.to_string(),
+            kind: RigKind::Sim,
+            motor_counts_per_rev: cfg.motor_counts_per_rev,
+            link_counts_per_rev: cfg.link_counts_per_rev,
+            ts_s,
+            torque_limit_nm,
+            watchdog_s,
+        };
+        use sea_protocol::Validate;
+        info.validate()
+            .map_err(|e| anyhow::anyhow!("{}", e.message))?;
+        let plant = TruthPlant::new(&cfg).context("plant config")?;
+        Ok(Self {
+            plant,
+            info,
+            torque_nm: 0.0,
+            enabled: false,
+            prev_seq: None,
+            run: None,
+        })
+    }
+
+    /// A simulated rig with the truth plant, sample time and torque limit of experiment `e`.
+    pub fn from_experiment(e: &Experiment, watchdog_s: f64) -> anyhow::Result<Self> {
+        Self::new(
+            &e.plant,
+            &format!("sim-{}", e.name),
+            e.controller.ts_s,
+            e.controller.torque_limit_nm,
+            watchdog_s,
+        )
+    }
+
+    /// The truth plant (exact state, for tests).
+    pub fn plant(&self) -> &TruthPlant {
+        &self.plant
+    }
+
+    fn external(&self, seq: u64) -> ExternalTorque {
+        match &self.run {
+            Some((seq0, d)) if seq >= *seq0 => {
+                external_torque(d, (seq - seq0) as f64 * self.info.ts_s)
+            }
+            _ => ExternalTorque::default(),
+        }
+    }
+}
+
+fn to_counts(q: f64, counts_per_rev: u32) -> i64 {
+    (q * counts_per_rev as f64 / (2.0 * PI)).round() as i64
+}
+
+impl Rig for SimRig {
+    fn info(&self) -> RigInfo {
+        self.info.clone()
+    }
+
+    fn read_counts(&mut self, seq: u64) -> Counts {
+        if let Some(prev) = self.prev_seq {
+            let u = if self.enabled { self.torque_nm } else { 0.0 };
+            let ext = self.external(prev);
+            // After a resynchronisation (more than the catch-up window behind) the lost samples
+            // are integrated with the held torque.
+            for _ in prev..seq.max(prev + 1) {
+                self.plant.advance(u, &ext, self.info.ts_s);
+            }
+        }
+        self.prev_seq = Some(seq);
+        let s = self.plant.sense();
+        Counts {
+            q1: to_counts(s.q1, self.info.motor_counts_per_rev),
+            q2: to_counts(s.q2, self.info.link_counts_per_rev),
+        }
+    }
+
+    fn write_torque(&mut self, torque_nm: f64) {
+        self.torque_nm = torque_nm;
+    }
+
+    fn enable(&mut self) {
+        self.enabled = true;
+    }
+
+    fn disable(&mut self) {
+        self.enabled = false;
+        self.torque_nm = 0.0;
+    }
+
+    fn run(&mut self, info: &RunInfo) {
+        self.run = info
+            .run_id
+            .as_ref()
+            .map(|_| (info.seq0, info.disturbances.clone()));
+    }
+
+    fn overrun(&self) -> Overrun {
+        Overrun::CatchUp
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sim_rig_counts_follow_the_plant() {
+        let cfg = PlantConfig {
+            initial_state: [0.1, 0.0, 0.05, 0.0],
+            ..PlantConfig::default()
+        };
+        let mut r = SimRig::new(&cfg, "t", 5e-4, 0.2, 0.01).unwrap();
+        let c = r.read_counts(0);
+        assert_eq!(c.q1, (0.1 * 8192.0 / (2.0 * PI)).round() as i64);
+        assert_eq!(c.q2, (0.05 * 4096.0 / (2.0 * PI)).round() as i64);
+        r.enable();
+        r.write_torque(0.01);
+        let x0 = r.plant().state();
+        r.read_counts(1);
+        assert!(r.plant().state()[1] > x0[1], "torque accelerated the motor");
+    }
+}

@@ -1,0 +1,283 @@
+//! Gateway <-> server messages (`/ws/gateway`).
+
+use crate::error::{ErrorCode, ErrorMsg, ProtoError};
+use crate::limits::{in_range, text, Validate};
+use crate::PROTOCOL_VERSION;
+use serde::{Deserialize, Serialize};
+
+/// Largest encoder value accepted, counts.
+pub const MAX_COUNTS: i64 = 1 << 31;
+/// Largest encoder resolution accepted, counts/rev.
+pub const MAX_COUNTS_PER_REV: u32 = 1 << 24;
+
+/// Simulated or real actuator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RigKind {
+    /// A simulated rig (plays the run's disturbances on its truth plant).
+    Sim,
+    /// Real hardware.
+    Hardware,
+}
+
+/// Rig identity and parameters, sent in the gateway's hello.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigInfo {
+    /// Rig identity, 1..64 characters.
+    pub name: String,
+    /// Simulated or hardware.
+    pub kind: RigKind,
+    /// Motor encoder resolution, counts/rev.
+    pub motor_counts_per_rev: u32,
+    /// Link encoder resolution, counts/rev.
+    pub link_counts_per_rev: u32,
+    /// Sample time the gateway paces, s.
+    pub ts_s: f64,
+    /// The gateway clamps every command to this, N m.
+    pub torque_limit_nm: f64,
+    /// The gateway zeroes torque after this long without a valid command, s.
+    pub watchdog_s: f64,
+}
+
+impl Validate for RigInfo {
+    fn validate(&self) -> Result<(), ProtoError> {
+        text("rig.name", &self.name, 64)?;
+        for (what, c) in [
+            ("rig.motor_counts_per_rev", self.motor_counts_per_rev),
+            ("rig.link_counts_per_rev", self.link_counts_per_rev),
+        ] {
+            if c == 0 || c > MAX_COUNTS_PER_REV {
+                return Err(ProtoError::new(
+                    ErrorCode::OutOfRange,
+                    format!("{what}: must be 1..={MAX_COUNTS_PER_REV}, got {c}"),
+                ));
+            }
+        }
+        in_range("rig.ts_s", self.ts_s, 1e-4, 1e-2, false)?;
+        in_range("rig.torque_limit_nm", self.torque_limit_nm, 0.0, 10.0, true)?;
+        in_range("rig.watchdog_s", self.watchdog_s, 0.0, 1.0, true)?;
+        Ok(())
+    }
+}
+
+/// First frame from the gateway.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GatewayHello {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub protocol: u32,
+    /// Gateway token, if the server requires one.
+    #[serde(default)]
+    pub token: Option<String>,
+    /// The rig.
+    pub rig: RigInfo,
+}
+
+/// One sample from the gateway.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Meas {
+    /// Sample number, +1 per tick.
+    pub seq: u64,
+    /// Gateway monotonic clock at the read, microseconds since the gateway started.
+    pub t_us: u64,
+    /// Motor encoder, counts.
+    pub q1: i64,
+    /// Link encoder, counts.
+    pub q2: i64,
+    /// Torque applied over the previous sample, N m.
+    pub applied_nm: f64,
+    /// Cumulative samples whose command did not arrive in time.
+    pub missed: u64,
+    /// Cumulative ticks the pacing thread woke up late.
+    pub late: u64,
+}
+
+/// Messages the gateway sends.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum GatewayToServer {
+    /// Handshake (first frame).
+    Hello(GatewayHello),
+    /// A measurement (every sample).
+    Meas(Meas),
+}
+
+impl Validate for GatewayToServer {
+    fn validate(&self) -> Result<(), ProtoError> {
+        match self {
+            GatewayToServer::Hello(h) => {
+                if h.protocol != PROTOCOL_VERSION {
+                    return Err(ProtoError::new(
+                        ErrorCode::Version,
+                        format!(
+                            "protocol {} not supported (server speaks {PROTOCOL_VERSION})",
+                            h.protocol
+                        ),
+                    ));
+                }
+                if let Some(t) = &h.token {
+                    if t.len() > 256 {
+                        return Err(ProtoError::new(
+                            ErrorCode::OutOfRange,
+                            "token: at most 256 characters",
+                        ));
+                    }
+                }
+                h.rig.validate()
+            }
+            GatewayToServer::Meas(m) => {
+                for (what, c) in [("q1", m.q1), ("q2", m.q2)] {
+                    if c.abs() > MAX_COUNTS {
+                        return Err(ProtoError::new(
+                            ErrorCode::OutOfRange,
+                            format!("{what}: |counts| must be <= 2^31, got {c}"),
+                        ));
+                    }
+                }
+                in_range("applied_nm", m.applied_nm, -10.0, 10.0, false)?;
+                Ok(())
+            }
+        }
+    }
+}
+
+/// Server's reply to the gateway's hello.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Welcome {
+    /// Protocol version.
+    pub protocol: u32,
+    /// Session identifier of this gateway connection.
+    pub session: String,
+    /// Server name and version.
+    pub server: String,
+}
+
+/// Torque command, the reply to every measurement.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Cmd {
+    /// The `seq` of the measurement it answers.
+    pub seq: u64,
+    /// Motor torque to apply until the next sample, N m.
+    pub torque_nm: f64,
+    /// Power stage on.
+    pub enable: bool,
+}
+
+/// A run starts (`run_id` set) or ends (`run_id` null).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunInfo {
+    /// The run that starts, or `None` when it ended.
+    pub run_id: Option<String>,
+    /// Sample at which run time is 0.
+    pub seq0: u64,
+    /// The experiment's external torques (a sim rig plays them).
+    #[serde(default)]
+    pub disturbances: Vec<sea_core::experiment::Disturbance>,
+}
+
+/// Messages the server sends to the gateway.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum ServerToGateway {
+    /// Handshake accepted.
+    Welcome(Welcome),
+    /// Torque command.
+    Cmd(Cmd),
+    /// Run start/end.
+    Run(RunInfo),
+    /// Error reply.
+    Error(ErrorMsg),
+}
+
+impl Validate for ServerToGateway {
+    fn validate(&self) -> Result<(), ProtoError> {
+        match self {
+            ServerToGateway::Cmd(c) => {
+                crate::limits::finite("torque_nm", c.torque_nm)?;
+                Ok(())
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{parse, MAX_GATEWAY_FRAME};
+
+    const HELLO: &str = r#"{"type":"hello","protocol":1,"token":null,
+ "rig":{"name":"sim-fig4","kind":"sim","motor_counts_per_rev":2048,"link_counts_per_rev":1024,
+        "ts_s":0.0005,"torque_limit_nm":0.2,"watchdog_s":0.01}}"#;
+
+    fn code(text: &str) -> Option<ErrorCode> {
+        parse::<GatewayToServer>(text, MAX_GATEWAY_FRAME)
+            .err()
+            .map(|e| e.code)
+    }
+
+    /// The examples of docs/protocol.md parse; one table of bad frames, one check.
+    #[test]
+    fn examples_and_bad_frames() {
+        assert_eq!(code(HELLO), None);
+        let meas = r#"{"type":"meas","seq":1234,"t_us":617000,"q1":105,"q2":52,"applied_nm":0.0132,"missed":3,"late":1}"#;
+        assert_eq!(code(meas), None);
+        let cmd: ServerToGateway = parse(
+            r#"{"type":"cmd","seq":1234,"torque_nm":0.0131,"enable":true}"#,
+            4096,
+        )
+        .unwrap();
+        assert!(matches!(
+            cmd,
+            ServerToGateway::Cmd(Cmd {
+                seq: 1234,
+                enable: true,
+                ..
+            })
+        ));
+        let cases: &[(&str, ErrorCode)] = &[
+            ("not json", ErrorCode::Malformed),
+            (r#"{"type":"nope"}"#, ErrorCode::Malformed),
+            (
+                r#"{"type":"meas","seq":1,"t_us":0,"q1":0,"q2":0,"applied_nm":0,"missed":0,"late":0,"x":1}"#,
+                ErrorCode::Malformed,
+            ),
+            (
+                r#"{"type":"meas","seq":1,"t_us":0,"q1":0,"q2":0,"applied_nm":1e999,"missed":0,"late":0}"#,
+                ErrorCode::Malformed,
+            ),
+            (
+                r#"{"type":"meas","seq":1,"t_us":0,"q1":0,"q2":0,"applied_nm":NaN,"missed":0,"late":0}"#,
+                ErrorCode::Malformed,
+            ),
+            (
+                r#"{"type":"meas","seq":1,"t_us":0,"q1":99999999999,"q2":0,"applied_nm":0,"missed":0,"late":0}"#,
+                ErrorCode::OutOfRange,
+            ),
+            (
+                r#"{"type":"meas","seq":-1,"t_us":0,"q1":0,"q2":0,"applied_nm":0,"missed":0,"late":0}"#,
+                ErrorCode::Malformed,
+            ),
+            (
+                &HELLO.replace("\"protocol\":1", "\"protocol\":2"),
+                ErrorCode::Version,
+            ),
+            (&HELLO.replace("0.0005", "5"), ErrorCode::OutOfRange),
+            (&HELLO.replace("2048", "0"), ErrorCode::OutOfRange),
+            (&HELLO.replace("sim-fig4", ""), ErrorCode::OutOfRange),
+        ];
+        for (text, want) in cases {
+            assert_eq!(code(text), Some(*want), "{text}");
+        }
+        let big = format!(
+            "{{\"type\":\"meas\",\"pad\":\"{}\"}}",
+            "x".repeat(MAX_GATEWAY_FRAME)
+        );
+        assert_eq!(code(&big), Some(ErrorCode::TooLarge));
+    }
+}

@@ -1,0 +1,711 @@
+//! Browser <-> server messages (`/ws/ui`).
+
+use crate::error::{ErrorCode, ErrorMsg, ProtoError};
+use crate::gateway::RigInfo;
+use crate::limits::{finite, in_range, text, Validate};
+use crate::PROTOCOL_VERSION;
+use sea_core::controller::GainDesign;
+use sea_core::gains::Pole;
+use sea_core::observer::ObserverKind;
+use sea_core::{ControllerConfig, Experiment, Law, Mode};
+use serde::{Deserialize, Serialize};
+
+/// Largest `id` a command may carry (2^53, exact in JavaScript).
+pub const MAX_ID: u64 = 1 << 53;
+
+/// First frame from a browser.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UiHello {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub protocol: u32,
+    /// Operator or viewer token.
+    #[serde(default)]
+    pub token: Option<String>,
+    /// Display name, 1..64 characters.
+    #[serde(default)]
+    pub name: Option<String>,
+}
+
+/// Optional changes to an experiment's controller and duration for one run.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Overrides {
+    /// PRC or DFC.
+    #[serde(default)]
+    pub law: Option<Law>,
+    /// Position or force.
+    #[serde(default)]
+    pub mode: Option<Mode>,
+    /// Paper or digital observer.
+    #[serde(default)]
+    pub observer: Option<ObserverKind>,
+    /// Gain design.
+    #[serde(default)]
+    pub gain_design: Option<GainDesign>,
+    /// Four closed-loop poles, rad/s.
+    #[serde(default)]
+    pub poles: Option<Vec<Pole>>,
+    /// DOb bandwidth, rad/s.
+    #[serde(default)]
+    pub dob_bandwidth_rad_s: Option<f64>,
+    /// Torque limit, N m.
+    #[serde(default)]
+    pub torque_limit_nm: Option<f64>,
+    /// Run length, s.
+    #[serde(default)]
+    pub duration_s: Option<f64>,
+}
+
+impl Overrides {
+    /// Writes the overrides into `e` (validate `e` afterwards).
+    pub fn apply(&self, e: &mut Experiment) {
+        let c = &mut e.controller;
+        if let Some(v) = self.law {
+            c.law = v;
+        }
+        if let Some(v) = self.mode {
+            c.mode = v;
+        }
+        if let Some(v) = self.observer {
+            c.observer = v;
+        }
+        if let Some(v) = self.gain_design {
+            c.gain_design = v;
+        }
+        if let Some(v) = &self.poles {
+            c.poles = v.clone();
+        }
+        if let Some(v) = self.dob_bandwidth_rad_s {
+            c.dob_bandwidth_rad_s = v;
+        }
+        if let Some(v) = self.torque_limit_nm {
+            c.torque_limit_nm = v;
+        }
+        if let Some(v) = self.duration_s {
+            e.duration_s = v;
+        }
+    }
+}
+
+impl Validate for Overrides {
+    fn validate(&self) -> Result<(), ProtoError> {
+        if let Some(p) = &self.poles {
+            if p.len() != 4 {
+                return Err(ProtoError::new(
+                    ErrorCode::OutOfRange,
+                    format!("overrides.poles: need 4 poles, got {}", p.len()),
+                ));
+            }
+            for q in p {
+                finite("overrides.poles[].re", q.re)?;
+                finite("overrides.poles[].im", q.im)?;
+            }
+        }
+        if let Some(g) = self.dob_bandwidth_rad_s {
+            in_range("overrides.dob_bandwidth_rad_s", g, 0.0, 1e5, true)?;
+        }
+        if let Some(t) = self.torque_limit_nm {
+            in_range("overrides.torque_limit_nm", t, 0.0, 10.0, true)?;
+        }
+        if let Some(d) = self.duration_s {
+            in_range("overrides.duration_s", d, 0.0, 3600.0, true)?;
+        }
+        Ok(())
+    }
+}
+
+/// Messages a browser sends. Every command may carry a client-chosen `id`, echoed in the reply.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum UiToServer {
+    /// Handshake (first frame).
+    Hello(UiHello),
+    /// Take control (or queue a request).
+    Acquire {
+        /// Client-chosen id.
+        #[serde(default)]
+        id: Option<u64>,
+    },
+    /// Give control up.
+    Release {
+        /// Client-chosen id.
+        #[serde(default)]
+        id: Option<u64>,
+    },
+    /// Give control to another operator.
+    Handover {
+        /// Client-chosen id.
+        #[serde(default)]
+        id: Option<u64>,
+        /// Client id of the new holder.
+        to: u64,
+    },
+    /// `disabled` -> `ready`.
+    Arm {
+        /// Client-chosen id.
+        #[serde(default)]
+        id: Option<u64>,
+    },
+    /// `ready` -> `enabled`.
+    Enable {
+        /// Client-chosen id.
+        #[serde(default)]
+        id: Option<u64>,
+    },
+    /// -> `disabled`.
+    Disable {
+        /// Client-chosen id.
+        #[serde(default)]
+        id: Option<u64>,
+    },
+    /// Any operator: end the run, -> `disabled`.
+    Stop {
+        /// Client-chosen id.
+        #[serde(default)]
+        id: Option<u64>,
+    },
+    /// `fault` -> `disabled`.
+    Reset {
+        /// Client-chosen id.
+        #[serde(default)]
+        id: Option<u64>,
+    },
+    /// Start a recorded run.
+    StartRun {
+        /// Client-chosen id.
+        #[serde(default)]
+        id: Option<u64>,
+        /// A built-in name (string) or an experiment object.
+        experiment: serde_json::Value,
+        /// Optional changes.
+        #[serde(default)]
+        overrides: Option<Overrides>,
+    },
+    /// End the run; the drive holds.
+    StopRun {
+        /// Client-chosen id.
+        #[serde(default)]
+        id: Option<u64>,
+    },
+    /// Liveness.
+    Ping {
+        /// Client-chosen id.
+        #[serde(default)]
+        id: Option<u64>,
+    },
+}
+
+impl UiToServer {
+    /// The message's type name as on the wire.
+    pub fn name(&self) -> &'static str {
+        match self {
+            UiToServer::Hello(_) => "hello",
+            UiToServer::Acquire { .. } => "acquire",
+            UiToServer::Release { .. } => "release",
+            UiToServer::Handover { .. } => "handover",
+            UiToServer::Arm { .. } => "arm",
+            UiToServer::Enable { .. } => "enable",
+            UiToServer::Disable { .. } => "disable",
+            UiToServer::Stop { .. } => "stop",
+            UiToServer::Reset { .. } => "reset",
+            UiToServer::StartRun { .. } => "start_run",
+            UiToServer::StopRun { .. } => "stop_run",
+            UiToServer::Ping { .. } => "ping",
+        }
+    }
+
+    /// The command's `id`, if any.
+    pub fn id(&self) -> Option<u64> {
+        match self {
+            UiToServer::Hello(_) => None,
+            UiToServer::Acquire { id }
+            | UiToServer::Release { id }
+            | UiToServer::Handover { id, .. }
+            | UiToServer::Arm { id }
+            | UiToServer::Enable { id }
+            | UiToServer::Disable { id }
+            | UiToServer::Stop { id }
+            | UiToServer::Reset { id }
+            | UiToServer::StartRun { id, .. }
+            | UiToServer::StopRun { id }
+            | UiToServer::Ping { id } => *id,
+        }
+    }
+}
+
+impl Validate for UiToServer {
+    fn validate(&self) -> Result<(), ProtoError> {
+        if let Some(id) = self.id() {
+            if id > MAX_ID {
+                return Err(ProtoError::new(
+                    ErrorCode::OutOfRange,
+                    "id: must be <= 2^53",
+                ));
+            }
+        }
+        match self {
+            UiToServer::Hello(h) => {
+                if h.protocol != PROTOCOL_VERSION {
+                    return Err(ProtoError::new(
+                        ErrorCode::Version,
+                        format!(
+                            "protocol {} not supported (server speaks {PROTOCOL_VERSION})",
+                            h.protocol
+                        ),
+                    ));
+                }
+                if let Some(n) = &h.name {
+                    text("name", n, 64)?;
+                }
+                if let Some(t) = &h.token {
+                    if t.len() > 256 {
+                        return Err(ProtoError::new(
+                            ErrorCode::OutOfRange,
+                            "token: at most 256 characters",
+                        ));
+                    }
+                }
+                Ok(())
+            }
+            UiToServer::StartRun {
+                experiment,
+                overrides,
+                ..
+            } => {
+                match experiment {
+                    serde_json::Value::String(s) => text("experiment", s, 64)?,
+                    serde_json::Value::Object(_) => {}
+                    _ => {
+                        return Err(ProtoError::new(
+                            ErrorCode::Malformed,
+                            "experiment: must be a name or an object",
+                        ))
+                    }
+                }
+                if let Some(o) = overrides {
+                    o.validate()?;
+                }
+                Ok(())
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// Drive state (like CiA 402).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum DriveState {
+    /// Power stage off, torque zero.
+    #[default]
+    Disabled,
+    /// Power stage on, torque zero.
+    Ready,
+    /// Loop closed.
+    Enabled,
+    /// Something went wrong: torque zero until `reset`.
+    Fault,
+}
+
+/// Role of a browser connection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    /// Sees telemetry only.
+    Viewer,
+    /// May hold control.
+    Operator,
+}
+
+/// Why the drive faulted.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fault {
+    /// `gateway_lost`, `stale_measurement`, `link_limit`, `velocity_limit`, `torque_limit`, `not_finite`.
+    pub code: String,
+    /// Human-readable detail.
+    pub message: String,
+}
+
+/// A connected client, as shown to others.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClientRef {
+    /// Client id.
+    pub id: u64,
+    /// Display name.
+    pub name: String,
+}
+
+/// Gateway part of the status.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GatewayStatus {
+    /// A gateway is connected.
+    pub connected: bool,
+    /// Its hello.
+    #[serde(default)]
+    pub rig: Option<RigInfo>,
+    /// Session id.
+    #[serde(default)]
+    pub session: Option<String>,
+    /// Last measurement's seq.
+    #[serde(default)]
+    pub seq: u64,
+    /// Measurements received this session.
+    #[serde(default)]
+    pub samples: u64,
+    /// Measurements rejected or not answered by the server.
+    #[serde(default)]
+    pub server_missed: u64,
+    /// The gateway's own missed-command count.
+    #[serde(default)]
+    pub gateway_missed: u64,
+    /// The gateway's late ticks.
+    #[serde(default)]
+    pub late_ticks: u64,
+    /// Samples the gateway skipped (gaps in seq).
+    #[serde(default)]
+    pub seq_gaps: u64,
+}
+
+/// Control lock part of the status.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlStatus {
+    /// Who holds control.
+    pub holder: Option<ClientRef>,
+    /// Pending requests.
+    #[serde(default)]
+    pub requests: Vec<ClientRef>,
+}
+
+/// The running run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunStatus {
+    /// Run id.
+    pub id: String,
+    /// Experiment name.
+    pub experiment: String,
+    /// Run time, s.
+    pub t_s: f64,
+    /// Run length, s.
+    pub duration_s: f64,
+    /// Samples recorded so far.
+    pub samples: u64,
+}
+
+/// Software limits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Limits {
+    /// Torque, N m.
+    pub torque_nm: f64,
+    /// Link angle, rad.
+    pub link_rad: f64,
+    /// Velocity (motor and link), rad/s.
+    pub velocity_rad_s: f64,
+}
+
+/// Full server status.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Status {
+    /// Drive state.
+    pub drive: DriveState,
+    /// Fault reason while in `fault`.
+    pub fault: Option<Fault>,
+    /// Gateway.
+    pub gateway: GatewayStatus,
+    /// Control lock.
+    pub control: ControlStatus,
+    /// Running run.
+    pub run: Option<RunStatus>,
+    /// Controller settings in use.
+    pub settings: ControllerConfig,
+    /// Software limits.
+    pub limits: Limits,
+    /// UI connections.
+    pub viewers: usize,
+}
+
+/// Server's reply to a browser's hello.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UiWelcome {
+    /// Protocol version.
+    pub protocol: u32,
+    /// This connection's id.
+    pub client_id: u64,
+    /// Granted role.
+    pub role: Role,
+    /// Display name.
+    pub name: String,
+    /// Built-in experiment names.
+    pub experiments: Vec<String>,
+    /// Samples per telemetry batch.
+    pub batch_len: usize,
+    /// Telemetry columns (besides `seq`).
+    pub columns: Vec<String>,
+    /// Current status.
+    pub status: Status,
+}
+
+/// Telemetry columns besides `seq`, in order.
+pub const COLUMNS: [&str; 15] = [
+    "t",
+    "r",
+    "q1",
+    "q2",
+    "dq1",
+    "dq2",
+    "q1_ref",
+    "q2_ref",
+    "u",
+    "u_ref",
+    "tau_m_hat",
+    "tau_mis_hat",
+    "spring_force",
+    "y",
+    "error",
+];
+
+/// One loop sample as the server records and streams it (SI units).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LoopSample {
+    /// Gateway sample number.
+    pub seq: u64,
+    /// The values of [`COLUMNS`], in order.
+    pub values: [f64; 15],
+}
+
+/// A batch of consecutive samples, columnar.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Batch {
+    /// Run id, or `None` outside a run.
+    pub run: Option<String>,
+    /// Number of samples.
+    pub n: usize,
+    /// Sample numbers.
+    pub seq: Vec<u64>,
+    /// Run time (or `seq * ts` outside a run), s.
+    pub t: Vec<f64>,
+    /// Reference.
+    pub r: Vec<f64>,
+    /// Measured motor angle, rad.
+    pub q1: Vec<f64>,
+    /// Measured link angle, rad.
+    pub q2: Vec<f64>,
+    /// Motor velocity estimate, rad/s.
+    pub dq1: Vec<f64>,
+    /// Link velocity estimate, rad/s.
+    pub dq2: Vec<f64>,
+    /// State reference q1, rad.
+    pub q1_ref: Vec<f64>,
+    /// State reference q2, rad.
+    pub q2_ref: Vec<f64>,
+    /// Torque command, N m.
+    pub u: Vec<f64>,
+    /// Feed-forward torque, N m.
+    pub u_ref: Vec<f64>,
+    /// Matched disturbance estimate, N m.
+    pub tau_m_hat: Vec<f64>,
+    /// Mismatched disturbance estimate, N m.
+    pub tau_mis_hat: Vec<f64>,
+    /// Spring force from the measurement, N m.
+    pub spring_force: Vec<f64>,
+    /// Flat output.
+    pub y: Vec<f64>,
+    /// Tracking error.
+    pub error: Vec<f64>,
+}
+
+impl Batch {
+    /// A batch from samples.
+    pub fn from_samples(run: Option<String>, samples: &[LoopSample]) -> Self {
+        let col = |i: usize| samples.iter().map(|s| s.values[i]).collect::<Vec<f64>>();
+        Batch {
+            run,
+            n: samples.len(),
+            seq: samples.iter().map(|s| s.seq).collect(),
+            t: col(0),
+            r: col(1),
+            q1: col(2),
+            q2: col(3),
+            dq1: col(4),
+            dq2: col(5),
+            q1_ref: col(6),
+            q2_ref: col(7),
+            u: col(8),
+            u_ref: col(9),
+            tau_m_hat: col(10),
+            tau_mis_hat: col(11),
+            spring_force: col(12),
+            y: col(13),
+            error: col(14),
+        }
+    }
+}
+
+/// One audit-log entry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LogEntry {
+    /// Wall-clock time, ms since the Unix epoch.
+    pub t_unix_ms: u64,
+    /// Who: `name#id`, `server` or `gateway`.
+    pub who: String,
+    /// Command or event.
+    pub cmd: String,
+    /// What happened (`accepted`, `refused: ...`, transition).
+    pub detail: String,
+}
+
+/// Messages the server sends to browsers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum ServerToUi {
+    /// Handshake accepted.
+    Welcome(UiWelcome),
+    /// Status snapshot.
+    Status(Status),
+    /// Telemetry batch.
+    Telemetry(Batch),
+    /// Dropped for not keeping up; the connection closes.
+    Lagged {
+        /// Batches skipped.
+        skipped: u64,
+    },
+    /// Command accepted.
+    Ack {
+        /// The command's id.
+        #[serde(default)]
+        id: Option<u64>,
+        /// The command's type.
+        cmd: String,
+        /// Detail (run id for `start_run`).
+        #[serde(default)]
+        message: String,
+    },
+    /// Someone asks the holder for control.
+    ControlRequest {
+        /// Who asks.
+        from: ClientRef,
+    },
+    /// Audit log entry.
+    Log(LogEntry),
+    /// A run ended.
+    RunEnded {
+        /// Run id.
+        run_id: String,
+        /// `completed`, `stopped`, `fault`, `disabled`, `gateway_lost`.
+        reason: String,
+        /// Samples recorded.
+        samples: u64,
+    },
+    /// Error reply.
+    Error(ErrorMsg),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{parse, MAX_UI_FRAME};
+
+    fn code(text: &str) -> Option<ErrorCode> {
+        parse::<UiToServer>(text, MAX_UI_FRAME)
+            .err()
+            .map(|e| e.code)
+    }
+
+    #[test]
+    fn commands_parse_and_bad_ones_are_refused() {
+        let ok = [
+            r#"{"type":"hello","protocol":1,"token":"3f9a","name":"alice"}"#,
+            r#"{"type":"hello","protocol":1}"#,
+            r#"{"type":"acquire","id":1}"#,
+            r#"{"type":"release"}"#,
+            r#"{"type":"handover","to":14}"#,
+            r#"{"type":"arm"}"#,
+            r#"{"type":"enable","id":2}"#,
+            r#"{"type":"start_run","id":3,"experiment":"fig4","overrides":{"law":"dfc","dob_bandwidth_rad_s":500,"poles":[-100,-100,{"re":-90,"im":10},{"re":-90,"im":-10}]}}"#,
+            r#"{"type":"start_run","experiment":{"name":"x"}}"#,
+            r#"{"type":"stop_run"}"#,
+            r#"{"type":"stop"}"#,
+            r#"{"type":"reset"}"#,
+            r#"{"type":"ping","id":9}"#,
+        ];
+        for t in ok {
+            assert_eq!(code(t), None, "{t}");
+        }
+        let bad: &[(&str, ErrorCode)] = &[
+            (r#"{"type":"hello","protocol":0}"#, ErrorCode::Version),
+            (
+                r#"{"type":"hello","protocol":1,"name":""}"#,
+                ErrorCode::OutOfRange,
+            ),
+            (
+                r#"{"type":"enable","id":1,"extra":true}"#,
+                ErrorCode::Malformed,
+            ),
+            (r#"{"type":"enable","id":-1}"#, ErrorCode::Malformed),
+            (
+                r#"{"type":"enable","id":9007199254740993}"#,
+                ErrorCode::OutOfRange,
+            ),
+            (
+                r#"{"type":"start_run","experiment":3}"#,
+                ErrorCode::Malformed,
+            ),
+            (
+                r#"{"type":"start_run","experiment":"fig4","overrides":{"dob_bandwidth_rad_s":-1}}"#,
+                ErrorCode::OutOfRange,
+            ),
+            (
+                r#"{"type":"start_run","experiment":"fig4","overrides":{"dob_bandwidth_rad_s":1e999}}"#,
+                ErrorCode::Malformed,
+            ),
+            (
+                r#"{"type":"start_run","experiment":"fig4","overrides":{"poles":[-1]}}"#,
+                ErrorCode::OutOfRange,
+            ),
+            (
+                r#"{"type":"start_run","experiment":"fig4","overrides":{"bogus":1}}"#,
+                ErrorCode::Malformed,
+            ),
+            (r#"[1,2]"#, ErrorCode::Malformed),
+        ];
+        for (t, want) in bad {
+            assert_eq!(code(t), Some(*want), "{t}");
+        }
+    }
+
+    #[test]
+    fn server_messages_round_trip() {
+        let b = Batch::from_samples(
+            Some("r1".into()),
+            &[LoopSample {
+                seq: 5,
+                values: [1.0; 15],
+            }],
+        );
+        let text = serde_json::to_string(&ServerToUi::Telemetry(b.clone())).unwrap();
+        assert!(text.starts_with(r#"{"type":"telemetry""#), "{text}");
+        let back: ServerToUi = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, ServerToUi::Telemetry(b));
+        let e = ServerToUi::Error(ErrorMsg {
+            id: Some(7),
+            seq: None,
+            code: ErrorCode::Forbidden,
+            message: "no".into(),
+        });
+        let text = serde_json::to_string(&e).unwrap();
+        assert_eq!(
+            text,
+            r#"{"type":"error","id":7,"code":"forbidden","message":"no"}"#
+        );
+    }
+}
