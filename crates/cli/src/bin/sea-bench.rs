@@ -1,0 +1,51 @@
+//! Benchmarks (not tests): `cargo run --release -p sea-cli --bin sea-bench`.
+//! Reports the median of repeated measurements; numbers go to docs/results.md with this command.
+
+use sea_core::controller::{Controller, Measurement};
+use sea_core::sim;
+use std::hint::black_box;
+use std::time::Instant;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() {
+    let e = sea_experiment::builtin("fig4").expect("fig4");
+    // Controller::step alone (PRC, digital observer), on a synthetic measurement stream.
+    let mut c = Controller::new(&e.controller, &e.nominal).expect("controller");
+    let n = 1_000_000;
+    let mut per_step = Vec::new();
+    for _ in 0..7 {
+        let t = Instant::now();
+        for i in 0..n {
+            let x = (i % 1000) as f64 * 1e-4;
+            let m = Measurement { q1: x, q2: 0.9 * x, dq1: 0.0, dq2: 0.0 };
+            black_box(c.step(black_box(&m), &[0.32, 0.0, 0.0, 0.0, 0.0]));
+        }
+        per_step.push(t.elapsed().as_secs_f64() / n as f64 * 1e9);
+    }
+    println!("Controller::step (PRC, digital DOb): {:.1} ns median of 7 x {n}", median(per_step));
+    for name in ["fig4", "fig6-5hz", "fig7", "fig8-5hz"] {
+        let e = sea_experiment::builtin(name).expect("scenario");
+        let mut times = Vec::new();
+        for _ in 0..5 {
+            let t = Instant::now();
+            black_box(sim::run(&e, |s| {
+                black_box(s);
+            }))
+            .expect("run");
+            times.push(t.elapsed().as_secs_f64());
+        }
+        let m = median(times);
+        println!(
+            "{name:<9} {:>5.1} s simulated ({} samples, {} RK4 substeps): {:>7.1} ms median of 5, {:>6.0}x real time",
+            e.duration_s,
+            e.samples(),
+            e.plant.substeps,
+            m * 1e3,
+            e.duration_s / m
+        );
+    }
+}
