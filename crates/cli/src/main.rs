@@ -22,13 +22,13 @@ commands:
         state-feedback gain K, continuous and sampled closed-loop poles
   scenarios                      list the built-in scenarios
   check FILE                     validate an experiment file
-  run SCENARIO|--file FILE [--controller prc|dfc] [--observer paper|digital]
+  run SCENARIO|--file FILE [--controller prc|dfc] [--observer paper|digital|encoder]
         [--dob-bandwidth G] [--poles ...] [--out run.csv] [--json]
   compare SCENARIO|--file FILE [same overrides] [--plot out.svg] [--json]
         PRC and DFC on the identical disturbance, side by side
   sweep SCENARIO|--file FILE [--bandwidths=G1,G2,..] [--json]
         PRC over the scenario's DOb bandwidth sweep
-  stability [--poles ...] [--observer paper|digital] [--velocity-bandwidth W | --exact-velocity]
+  stability [--poles ...] [--observer paper|digital|encoder] [--velocity-bandwidth W | --exact-velocity]
         [--design continuous|discrete] [--max G] [--json]
         largest DOb bandwidth with a stable sampled loop (eigenvalue analysis)
   show SCENARIO                  print a built-in scenario as an experiment file";
@@ -166,7 +166,8 @@ fn observer(o: &str) -> Result<ObserverKind> {
     match o {
         "paper" => Ok(ObserverKind::Paper),
         "digital" => Ok(ObserverKind::Digital),
-        _ => bail!("--observer: expected paper or digital, got {o:?}"),
+        "encoder" => Ok(ObserverKind::Encoder),
+        _ => bail!("--observer: expected paper, digital or encoder, got {o:?}"),
     }
 }
 

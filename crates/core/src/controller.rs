@@ -192,11 +192,12 @@ impl Controller {
                 acker_discrete(&d.phi, &d.gamma, &cfg.poles, cfg.ts_s)?
             }
         };
-        let observer = AnyObserver::new(cfg.observer, nominal, cfg.dob_bandwidth_rad_s, cfg.ts_s)?;
         let bw = match cfg.velocity {
             VelocitySource::FilteredDifference { bandwidth_rad_s } => bandwidth_rad_s,
             VelocitySource::Measured => 2000.0, // unused; fast so it does not mask the loop's spectral radius
         };
+        let observer =
+            AnyObserver::new(cfg.observer, nominal, cfg.dob_bandwidth_rad_s, bw, cfg.ts_s)?;
         let fd = FilteredDifference::new(bw, cfg.ts_s)?;
         // y'' = -(b2/m2) y' + c, with c = (F - tau_mis)/(k m2) held over the sample.
         let (y_phi, y_gam) = zoh(
@@ -249,11 +250,18 @@ impl Controller {
             VelocitySource::Measured => (m.dq1, m.dq2),
             VelocitySource::FilteredDifference { .. } => (v1, v2),
         };
-        let x = Vector4::new(m.q1, dq1, m.q2, dq2);
+        let mut x = Vector4::new(m.q1, dq1, m.q2, dq2);
         let estimate = self.observer.update(&x, self.u_prev);
+        if let Some([v1, v2]) = estimate.velocity {
+            x[1] = v1;
+            x[3] = v2;
+        }
         let used = match self.cfg.law {
             Law::Prc => estimate,
-            Law::Dfc => Estimate::default(),
+            Law::Dfc => Estimate {
+                velocity: estimate.velocity,
+                ..Estimate::default()
+            },
         };
         let p = &self.nominal;
         let flat = match self.cfg.mode {

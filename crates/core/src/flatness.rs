@@ -73,6 +73,7 @@ mod tests {
         let est = Estimate {
             matched: [2e-3, 0.0, 0.0],
             mismatched: [-1e-3, 0.0, 0.0],
+            velocity: None,
         };
         let t = 0.3;
         let y = y_of(t);
@@ -98,6 +99,7 @@ mod tests {
         let est = Estimate {
             matched: [0.0; 3],
             mismatched: [3e-3, 0.0, 0.0],
+            velocity: None,
         };
         let y = flat_output_force(&p, 0.1, 0.2, &[0.01, 0.0, 0.0, 0.0, 0.0], &est);
         let (x, _) = references(&p, &y, &est);

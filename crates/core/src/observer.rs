@@ -10,6 +10,11 @@
 //! * [`DigitalDob`]: measures the disturbance over the last sample from the exact discrete model,
 //!   `d = Gamma_d^+ (x[k] - Phi x[k-1] - Gamma u[k-1])`, then tracks it and its two derivatives with a
 //!   third-order observer whose three poles sit at `exp(-g Ts)`.
+//! * [`EncoderDob`]: driven by encoder positions only. Per side, one extended-state observer on
+//!   `[q, q', tau, tau', tau'']` measures its own position and takes the other side's position and
+//!   the torque as inputs; it estimates the velocities together with the disturbances, so no
+//!   differentiated encoder signal enters the loop. Its disturbance poles sit at `exp(-g Ts)`, its
+//!   two kinematic poles at `exp(-max(g, w_v) Ts)` with `w_v` the configured velocity bandwidth.
 //!
 //! Bandwidth: both use a triple pole at `-g` (`L1 = 3g, L2 = 3g^2, L3 = g^3` in the paper's form).
 //! The transfer from true to estimated disturbance is `(3g s^2 + 3g^2 s + g^3)/(s+g)^3`, whose
@@ -19,7 +24,9 @@ use crate::error::{positive, CoreError};
 use crate::gains::{observer_gain_discrete, Pole};
 use crate::linalg::zoh;
 use crate::model::{Discrete, Params};
-use nalgebra::{DMatrix, DVector, Matrix2x4, Matrix3, Matrix3x2, Matrix4, Vector3, Vector4};
+use nalgebra::{
+    DMatrix, DVector, Matrix2x4, Matrix3, Matrix3x2, Matrix4, SMatrix, SVector, Vector3, Vector4,
+};
 
 /// Which observer runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -31,6 +38,8 @@ pub enum ObserverKind {
     /// Discrete-time design stable at the paper's bandwidths ([`DigitalDob`]).
     #[default]
     Digital,
+    /// Position-only extended-state observer that also estimates the velocities ([`EncoderDob`]).
+    Encoder,
 }
 
 impl ObserverKind {
@@ -39,6 +48,7 @@ impl ObserverKind {
         match self {
             ObserverKind::Paper => "paper",
             ObserverKind::Digital => "digital",
+            ObserverKind::Encoder => "encoder",
         }
     }
 }
@@ -50,6 +60,9 @@ pub struct Estimate {
     pub matched: [f64; 3],
     /// Mismatched disturbance `tau_mis` on the link side and its derivatives.
     pub mismatched: [f64; 3],
+    /// Velocities `[q1', q2']` (rad/s) if the observer estimates them ([`EncoderDob`]); the
+    /// controller then uses these instead of its velocity source.
+    pub velocity: Option<[f64; 2]>,
 }
 
 /// The common interface of the disturbance observers.
@@ -163,6 +176,7 @@ impl DisturbanceObserver for PaperDob {
         Estimate {
             matched: est(1, self.m[0]),
             mismatched: est(3, self.m[1]),
+            velocity: None,
         }
     }
 
@@ -246,6 +260,7 @@ impl DisturbanceObserver for DigitalDob {
         Estimate {
             matched: [self.xi[0][0], self.xi[0][1], self.xi[0][2]],
             mismatched: [self.xi[1][0], self.xi[1][1], self.xi[1][2]],
+            velocity: None,
         }
     }
 
@@ -266,6 +281,128 @@ impl DisturbanceObserver for DigitalDob {
     }
 }
 
+/// One side of [`EncoderDob`]: states `[q, q', tau, tau', tau'']`, inputs `[u, q_other]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Eso {
+    phi: SMatrix<f64, 5, 5>,
+    gam: SMatrix<f64, 5, 2>,
+    gain: SVector<f64, 5>,
+    s: SVector<f64, 5>,
+}
+
+impl Eso {
+    /// `m q'' = -b q' - k q + k q_other + c u - tau`, `c` = 1 on the motor side, 0 on the link.
+    fn new(m: f64, b: f64, k: f64, c: f64, g: f64, gv: f64, ts: f64) -> Result<Self, CoreError> {
+        let mut a = SMatrix::<f64, 5, 5>::zeros();
+        a[(0, 1)] = 1.0;
+        a[(1, 0)] = -k / m;
+        a[(1, 1)] = -b / m;
+        a[(1, 2)] = -1.0 / m;
+        a[(2, 3)] = 1.0;
+        a[(3, 4)] = 1.0;
+        let mut bm = SMatrix::<f64, 5, 2>::zeros();
+        bm[(1, 0)] = c / m;
+        bm[(1, 1)] = k / m;
+        let (phi, gam) = zoh(&a, &bm, ts);
+        let zg = (-g * ts).exp();
+        let zv = (-g.max(gv) * ts).exp();
+        // Place the poles in sample-scaled coordinates (q, q' Ts, tau Ts^2/m, ...: every state in
+        // rad moved per sample), where the observability matrix is well conditioned; scale back.
+        let scale = SVector::<f64, 5>::from([
+            1.0,
+            1.0 / ts,
+            m / ts.powi(2),
+            m / ts.powi(3),
+            m / ts.powi(4),
+        ]);
+        let phis = DMatrix::from_fn(5, 5, |i, j| phi[(i, j)] * scale[j] / scale[i]);
+        let h = DVector::from_fn(5, |i, _| if i == 0 { 1.0 } else { 0.0 });
+        let poles = [
+            Pole::real(zv),
+            Pole::real(zv),
+            Pole::real(zg),
+            Pole::real(zg),
+            Pole::real(zg),
+        ];
+        let l = observer_gain_discrete(&phis, &h, &poles)?;
+        let gain = SVector::<f64, 5>::from_fn(|i, _| l[i] * scale[i]);
+        Ok(Self {
+            phi,
+            gam,
+            gain,
+            s: SVector::zeros(),
+        })
+    }
+
+    fn update(&mut self, q: f64, w_prev: nalgebra::Vector2<f64>) {
+        let pred = self.phi * self.s + self.gam * w_prev;
+        self.s = pred + self.gain * (q - pred[0]);
+    }
+}
+
+/// Position-only observer: two [`Eso`]s, one per side of the spring.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EncoderDob {
+    motor: Eso,
+    link: Eso,
+    q_prev: [f64; 2],
+}
+
+impl EncoderDob {
+    /// Disturbance poles at `exp(-g Ts)`, kinematic poles at `exp(-max(g, velocity_rad_s) Ts)`.
+    pub fn new(p: &Params, g: f64, velocity_rad_s: f64, ts_s: f64) -> Result<Self, CoreError> {
+        positive("dob_bandwidth_rad_s", g)?;
+        positive("velocity bandwidth", velocity_rad_s)?;
+        positive("ts_s", ts_s)?;
+        p.validate()?;
+        Ok(Self {
+            motor: Eso::new(p.m1, p.b1, p.k, 1.0, g, velocity_rad_s, ts_s)?,
+            link: Eso::new(p.m2, p.b2, p.k, 0.0, g, velocity_rad_s, ts_s)?,
+            q_prev: [0.0; 2],
+        })
+    }
+}
+
+impl DisturbanceObserver for EncoderDob {
+    fn reset(&mut self, x: &Vector4<f64>) {
+        self.motor.s = SVector::from([x[0], x[1], 0.0, 0.0, 0.0]);
+        self.link.s = SVector::from([x[2], x[3], 0.0, 0.0, 0.0]);
+        self.q_prev = [x[0], x[2]];
+    }
+
+    fn update(&mut self, x: &Vector4<f64>, u_prev: f64) -> Estimate {
+        // The other side's position over the last sample: the mean of its two ends (both measured).
+        let q1m = 0.5 * (self.q_prev[0] + x[0]);
+        let q2m = 0.5 * (self.q_prev[1] + x[2]);
+        self.motor.update(x[0], nalgebra::Vector2::new(u_prev, q2m));
+        self.link.update(x[2], nalgebra::Vector2::new(0.0, q1m));
+        self.q_prev = [x[0], x[2]];
+        let (m, l) = (&self.motor.s, &self.link.s);
+        Estimate {
+            matched: [m[2], m[3], m[4]],
+            mismatched: [l[2], l[3], l[4]],
+            velocity: Some([m[1], l[1]]),
+        }
+    }
+
+    fn state_len(&self) -> usize {
+        12
+    }
+
+    fn state(&self, out: &mut [f64]) {
+        out[0..5].copy_from_slice(self.motor.s.as_slice());
+        out[5..10].copy_from_slice(self.link.s.as_slice());
+        out[10] = self.q_prev[0];
+        out[11] = self.q_prev[1];
+    }
+
+    fn set_state(&mut self, s: &[f64]) {
+        self.motor.s = SVector::from_column_slice(&s[0..5]);
+        self.link.s = SVector::from_column_slice(&s[5..10]);
+        self.q_prev = [s[10], s[11]];
+    }
+}
+
 /// One of the observers, chosen at run time without boxing.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum AnyObserver {
@@ -273,26 +410,40 @@ pub enum AnyObserver {
     Paper(PaperDob),
     /// See [`DigitalDob`].
     Digital(DigitalDob),
+    /// See [`EncoderDob`].
+    Encoder(EncoderDob),
 }
 
 impl AnyObserver {
-    /// Builds the observer of the given kind.
-    pub fn new(kind: ObserverKind, p: &Params, g: f64, ts_s: f64) -> Result<Self, CoreError> {
+    /// Builds the observer of the given kind; `velocity_rad_s` sets the kinematic poles of
+    /// [`EncoderDob`] and is ignored by the others.
+    pub fn new(
+        kind: ObserverKind,
+        p: &Params,
+        g: f64,
+        velocity_rad_s: f64,
+        ts_s: f64,
+    ) -> Result<Self, CoreError> {
         Ok(match kind {
             ObserverKind::Paper => AnyObserver::Paper(PaperDob::new(p, g, ts_s)?),
             ObserverKind::Digital => AnyObserver::Digital(DigitalDob::new(p, g, ts_s)?),
+            ObserverKind::Encoder => {
+                AnyObserver::Encoder(EncoderDob::new(p, g, velocity_rad_s, ts_s)?)
+            }
         })
     }
     fn inner(&mut self) -> &mut dyn DisturbanceObserver {
         match self {
             AnyObserver::Paper(o) => o,
             AnyObserver::Digital(o) => o,
+            AnyObserver::Encoder(o) => o,
         }
     }
     fn inner_ref(&self) -> &dyn DisturbanceObserver {
         match self {
             AnyObserver::Paper(o) => o,
             AnyObserver::Digital(o) => o,
+            AnyObserver::Encoder(o) => o,
         }
     }
 }
@@ -325,7 +476,7 @@ mod tests {
         let p = Params::paper();
         let ts = 5e-4;
         let d = p.discretize(ts).unwrap();
-        let mut obs = AnyObserver::new(kind, &p, g, ts).unwrap();
+        let mut obs = AnyObserver::new(kind, &p, g, 1000.0, ts).unwrap();
         let mut x = Vector4::zeros();
         obs.reset(&x);
         // A slow ramp + sine on both sides (torques, N m).
@@ -374,15 +525,25 @@ mod tests {
     }
 
     #[test]
+    fn encoder_observer_tracks_a_known_disturbance_from_positions_only() {
+        converges(ObserverKind::Encoder, 200.0, 2e-5, 5e-3);
+        converges(ObserverKind::Encoder, 750.0, 2e-5, 5e-3);
+    }
+
+    #[test]
     fn state_round_trips() {
         let p = Params::paper();
-        for kind in [ObserverKind::Paper, ObserverKind::Digital] {
-            let mut o = AnyObserver::new(kind, &p, 300.0, 5e-4).unwrap();
+        for kind in [
+            ObserverKind::Paper,
+            ObserverKind::Digital,
+            ObserverKind::Encoder,
+        ] {
+            let mut o = AnyObserver::new(kind, &p, 300.0, 1000.0, 5e-4).unwrap();
             o.reset(&Vector4::new(0.1, 0.2, 0.3, 0.4));
             o.update(&Vector4::new(0.2, 0.1, 0.0, 0.5), 0.01);
             let mut s = vec![0.0; o.state_len()];
             o.state(&mut s);
-            let mut o2 = AnyObserver::new(kind, &p, 300.0, 5e-4).unwrap();
+            let mut o2 = AnyObserver::new(kind, &p, 300.0, 1000.0, 5e-4).unwrap();
             o2.set_state(&s);
             assert_eq!(o, o2);
         }
@@ -392,6 +553,8 @@ mod tests {
     fn estimate_bandwidth_is_about_four_times_g() {
         let r = estimate_bandwidth_3db(700.0) / 700.0;
         assert!((r - 3.90).abs() < 0.01, "{r}");
-        assert!(AnyObserver::new(ObserverKind::Paper, &Params::paper(), -1.0, 5e-4).is_err());
+        assert!(
+            AnyObserver::new(ObserverKind::Paper, &Params::paper(), -1.0, 1000.0, 5e-4).is_err()
+        );
     }
 }

@@ -162,3 +162,44 @@ fn runs_are_deterministic() {
         .zip(&b)
         .all(|(x, y)| x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits())));
 }
+
+/// With the paper's literal 2048/1024-count encoders the digital observer at 700 rad/s chatters
+/// on quantisation noise; the position-only encoder observer keeps PRC working there.
+#[test]
+fn encoder_observer_copes_with_2048_1024_counts_at_700_rad_s() {
+    let mut e = builtin("fig4").unwrap();
+    e.plant.motor_counts_per_rev = 2048;
+    e.plant.link_counts_per_rev = 1024;
+    let digital = run(&e, |_| {}).unwrap();
+    let mut enc = e.clone();
+    enc.controller.observer = ObserverKind::Encoder;
+    let prc = run(&enc, |_| {}).unwrap();
+    let dfc = run(&with_law(&enc, Law::Dfc), |_| {}).unwrap();
+    let (p, d) = (
+        prc.window("friction").unwrap().rms_error,
+        dfc.window("friction").unwrap().rms_error,
+    );
+    assert!(p < d / 5.0, "friction window: PRC {p} vs DFC {d}");
+    assert!(
+        prc.u_noise < digital.u_noise / 4.0,
+        "u_noise encoder {} vs digital {}",
+        prc.u_noise,
+        digital.u_noise
+    );
+    assert!(
+        prc.rms_error < digital.rms_error / 5.0,
+        "rms encoder {} vs digital {}",
+        prc.rms_error,
+        digital.rms_error
+    );
+    let c = cfg(
+        ObserverKind::Encoder,
+        VelocitySource::default(),
+        [-100.0; 4],
+    );
+    assert!(
+        max_stable_bandwidth(&c, &Params::paper(), 1.0, 5000.0)
+            .unwrap()
+            .beyond_range
+    );
+}

@@ -21,12 +21,20 @@ fn main() {
         let t = Instant::now();
         for i in 0..n {
             let x = (i % 1000) as f64 * 1e-4;
-            let m = Measurement { q1: x, q2: 0.9 * x, dq1: 0.0, dq2: 0.0 };
+            let m = Measurement {
+                q1: x,
+                q2: 0.9 * x,
+                dq1: 0.0,
+                dq2: 0.0,
+            };
             black_box(c.step(black_box(&m), &[0.32, 0.0, 0.0, 0.0, 0.0]));
         }
         per_step.push(t.elapsed().as_secs_f64() / n as f64 * 1e9);
     }
-    println!("Controller::step (PRC, digital DOb): {:.1} ns median of 7 x {n}", median(per_step));
+    println!(
+        "Controller::step (PRC, digital DOb): {:.1} ns median of 7 x {n}",
+        median(per_step)
+    );
     for name in ["fig4", "fig6-5hz", "fig7", "fig8-5hz"] {
         let e = sea_experiment::builtin(name).expect("scenario");
         let mut times = Vec::new();
