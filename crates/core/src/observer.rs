@@ -405,6 +405,7 @@ impl DisturbanceObserver for EncoderDob {
 
 /// One of the observers, chosen at run time without boxing.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[allow(clippy::large_enum_variant)] // one per controller; boxing would allocate
 pub enum AnyObserver {
     /// See [`PaperDob`].
     Paper(PaperDob),
