@@ -95,5 +95,29 @@ with tempfile.NamedTemporaryFile(suffix=".csv") as f:
 q2_sea = np.array([float(r["q2"]) for r in rows])
 diff = np.max(np.abs(q2_sea - q2))
 check("nominal DFC trajectory q2 vs scipy re-implementation", len(rows) == n and diff < 1e-6, f"{n} samples, max |diff| {diff:.2e} rad")
+# The committed JSON Schema accepts every scenario file and rejects a typo'd field.
+import glob
+import os
+
+import jsonschema
+
+root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+schema = json.load(open(os.path.join(root, "schema", "experiment.schema.json")))
+files = sorted(glob.glob(os.path.join(root, "scenarios", "*.json")))
+bad = []
+for f in files:
+    try:
+        jsonschema.validate(json.load(open(f)), schema)
+    except jsonschema.ValidationError as err:
+        bad.append(f"{os.path.basename(f)}: {err.message}")
+check("scenario files valid against schema/experiment.schema.json", not bad and len(files) == 8, "; ".join(bad) or f"{len(files)} files")
+typo = json.load(open(files[0]))
+typo["controller"]["polse"] = 1
+try:
+    jsonschema.validate(typo, schema)
+    rejected = False
+except jsonschema.ValidationError:
+    rejected = True
+check("schema rejects an unknown field", rejected, "controller.polse")
 print(f"{passes} passed, {failures} failed")
 sys.exit(1 if failures else 0)

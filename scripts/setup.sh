@@ -39,8 +39,8 @@ if [ -f web/package-lock.json ]; then
 fi
 
 # Python, test-only: the independent cross-check of gains and a trajectory.
-if ! python3 -c 'import control, scipy' >/dev/null 2>&1; then
-  say "pip install control scipy (test-only cross-check)"
-  python3 -m pip install -q control scipy
+if ! python3 -c "import control, scipy, jsonschema" >/dev/null 2>&1; then
+  say "pip install control scipy jsonschema (test-only cross-check)"
+  python3 -m pip install -q control scipy jsonschema
 fi
 say "tools ready"

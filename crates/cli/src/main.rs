@@ -31,7 +31,8 @@ commands:
   stability [--poles ...] [--observer paper|digital|encoder] [--velocity-bandwidth W | --exact-velocity]
         [--design continuous|discrete] [--max G] [--json]
         largest DOb bandwidth with a stable sampled loop (eigenvalue analysis)
-  show SCENARIO                  print a built-in scenario as an experiment file";
+  show SCENARIO                  print a built-in scenario as an experiment file
+  schema                         print the JSON Schema of experiment files";
 
 fn main() {
     let raw: Vec<String> = std::env::args().skip(1).collect();
@@ -70,6 +71,11 @@ fn dispatch(raw: &[String]) -> Result<()> {
             let src =
                 sea_experiment::builtin_source(&name).ok_or_else(|| unknown_scenario(&name))?;
             print!("{src}");
+            Ok(())
+        }
+        "schema" => {
+            Args::parse(rest, &[], &[])?;
+            print!("{}", sea_experiment::schema());
             Ok(())
         }
         "check" => {

@@ -130,3 +130,18 @@ fn compare_and_stability_report() {
     assert_eq!(out.lines().count(), sea_experiment::builtin_names().len());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn committed_schema_is_up_to_date() {
+    let (code, out, _) = sea(&["schema"]);
+    assert_eq!(code, 0);
+    let committed = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../schema/experiment.schema.json"
+    ))
+    .unwrap();
+    assert!(
+        out == committed,
+        "schema/experiment.schema.json is stale: run `cargo run -q -p sea-cli --bin sea -- schema > schema/experiment.schema.json`"
+    );
+}

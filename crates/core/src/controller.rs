@@ -14,6 +14,7 @@ use nalgebra::{Matrix2, Vector2, Vector4};
 /// What is controlled.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum Mode {
     /// Link position q2 tracks the reference (rad), eq. 35-36.
@@ -26,6 +27,7 @@ pub enum Mode {
 /// Which control law.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum Law {
     /// The paper's proposed robust controller: flatness references with disturbance estimates.
@@ -48,6 +50,7 @@ impl Law {
 /// How the state-feedback gain is designed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum GainDesign {
     /// The paper's continuous Ackermann design (reproduces the printed K); the sampled loop's
@@ -61,6 +64,7 @@ pub enum GainDesign {
 /// Everything that defines a controller.
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct ControllerConfig {
     /// Position or force control.

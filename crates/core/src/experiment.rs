@@ -12,6 +12,7 @@ use crate::reference::Reference;
 /// Which side of the spring a disturbance torque acts on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum Side {
     /// Motor side (matched disturbance).
@@ -24,6 +25,7 @@ pub enum Side {
 /// A torque profile over time, N m.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[cfg_attr(
     feature = "serde",
     serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)
@@ -191,6 +193,7 @@ impl Profile {
 /// An external torque acting on one side.
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct Disturbance {
     /// Motor or link side.
@@ -219,6 +222,7 @@ pub fn external_torque(ds: &[Disturbance], t: f64) -> ExternalTorque {
 /// A named time window over which metrics are reported separately.
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct Window {
     /// Name, e.g. "friction" or "load".
@@ -232,6 +236,7 @@ pub struct Window {
 /// A sweep over observer bandwidths (paper fig. 5 and 7).
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct Sweep {
     /// DOb bandwidths to run, rad/s.
@@ -241,8 +246,15 @@ pub struct Sweep {
 /// A complete experiment.
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct Experiment {
+    /// Optional address of the JSON Schema, for editors (ignored by the loader).
+    #[cfg_attr(
+        feature = "serde",
+        serde(rename = "$schema", default, skip_serializing_if = "Option::is_none")
+    )]
+    pub schema: Option<String>,
     /// Short identifier, e.g. `fig4`.
     pub name: String,
     /// One line: what it shows.

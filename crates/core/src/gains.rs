@@ -8,7 +8,9 @@ use nalgebra::{Complex, DMatrix, DVector, SMatrix, SVector};
 /// A closed-loop pole, rad/s in continuous time (or a point of the z-plane for discrete designs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(from = "PoleRepr", into = "PoleRepr"))]
+#[cfg_attr(feature = "schema", schemars(with = "PoleRepr"))]
 pub struct Pole {
     /// Real part.
     pub re: f64,
@@ -19,6 +21,7 @@ pub struct Pole {
 /// Serialised form of a pole: a bare number for a real pole, `{"re": .., "im": ..}` otherwise.
 #[cfg(feature = "serde")]
 #[derive(serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(untagged)]
 enum PoleRepr {
     Real(f64),

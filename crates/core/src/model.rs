@@ -9,6 +9,7 @@ use nalgebra::{Matrix4, Matrix4x2, Vector4};
 /// State `x = [q1, q1', q2, q2']` (motor angle, motor velocity, link angle, link velocity).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct Params {
     /// Motor-side inertia m1, kg m^2.

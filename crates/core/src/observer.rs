@@ -31,6 +31,7 @@ use nalgebra::{
 /// Which observer runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum ObserverKind {
     /// The paper's continuous observer, eq. 11-13, ZOH-discretised ([`PaperDob`]).

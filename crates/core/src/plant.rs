@@ -14,6 +14,7 @@ use nalgebra::Vector4;
 /// must resolve `m / (fs / v_eps)` (see [`TruthPlant::stiffest_time_constant_s`]).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct Friction {
     /// Coulomb level fc, N m.
@@ -58,6 +59,7 @@ impl Friction {
 /// stiff wall (metal) from `wall_rad`. Each acts only while penetrated and only pushes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct Contact {
     /// Link angle where the soft layer starts, rad.
@@ -117,6 +119,7 @@ impl Contact {
 /// Everything about the truth plant.
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct PlantConfig {
     /// True physical parameters (may differ from the controller's nominal model).

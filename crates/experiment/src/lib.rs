@@ -81,6 +81,13 @@ fn clean(s: String) -> String {
     s
 }
 
+/// The JSON Schema of the experiment format, generated from the Rust types (pretty JSON).
+#[cfg(feature = "schema")]
+pub fn schema() -> String {
+    let s = schemars::schema_for!(Experiment);
+    serde_json::to_string_pretty(&s).expect("schemas serialise") + "\n"
+}
+
 /// Serialises an experiment as pretty JSON (what [`from_json`] reads back identically).
 pub fn to_json(e: &Experiment) -> String {
     serde_json::to_string_pretty(e).expect("experiment types always serialise")
