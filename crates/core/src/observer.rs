@@ -341,7 +341,7 @@ impl Eso {
     }
 }
 
-/// Position-only observer: two [`Eso`]s, one per side of the spring.
+/// Position-only observer: two extended-state observers, one per side of the spring.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EncoderDob {
     motor: Eso,
