@@ -102,8 +102,8 @@ pub fn compare_svg(path: &str, e: &Experiment, prc: &[Sample], dfc: &[Sample]) -
         &panels[2],
         "mismatched disturbance (N m): estimate vs truth (PRC run)",
         &[
-            ("true", prc, |s| s.tau_mis_true, grey),
             ("estimate", prc, |s| s.tau_mis_hat, blue),
+            ("true", prc, |s| s.tau_mis_true, RGBColor(0, 0, 0)),
         ],
     )?;
     root.present()
