@@ -20,6 +20,8 @@ use tokio_tungstenite::tungstenite::Message;
 
 /// A CatchUp rig more than this many samples behind resynchronises (skips).
 const CATCH_UP_WINDOW: u64 = 2000;
+/// In [`CommandWait::Lockstep`], how long a sample waits for its command.
+pub const LOCKSTEP_WAIT: Duration = Duration::from_secs(1);
 
 /// How long the pacing thread waits for the command of a sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -28,8 +30,10 @@ pub enum CommandWait {
     /// sample, then zero).
     #[default]
     OneSample,
-    /// Simulation only: wait up to the watchdog time for each command, so that a stall of the
-    /// machine does not change the simulated run. Refused for rigs that skip ticks (hardware).
+    /// Simulation only: wait up to [`LOCKSTEP_WAIT`] for each command, so that a stall of the
+    /// machine (or a slow debug build) does not change the simulated run: the simulated world
+    /// waits for the controller. The watchdog then counts samples only. Refused for rigs that
+    /// skip ticks (hardware).
     Lockstep,
 }
 
@@ -246,7 +250,7 @@ fn pacing_loop(
             });
         }
         let wait_end = match (wait, policy) {
-            (CommandWait::Lockstep, _) => sent_at + watchdog,
+            (CommandWait::Lockstep, _) => sent_at + LOCKSTEP_WAIT,
             (_, Overrun::Skip) => sched.tick(k + 1),
             (_, Overrun::CatchUp) => sched.tick(k + 1).max(sent_at + ts),
         };

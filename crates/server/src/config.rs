@@ -1,0 +1,115 @@
+//! Server configuration: tokens, directories, software limits, timeouts.
+
+use sea_core::model::Params;
+use sea_core::ControllerConfig;
+use sea_protocol::ui::Limits;
+use std::hash::{BuildHasher, Hasher};
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Everything the server needs to start.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// Token that grants the operator role.
+    pub operator_token: String,
+    /// If set, viewers must present it.
+    pub viewer_token: Option<String>,
+    /// If set, the gateway must present it.
+    pub gateway_token: Option<String>,
+    /// Where runs are recorded (`<id>.csv` + `<id>.json`) and the audit log is appended.
+    pub runs_dir: PathBuf,
+    /// The built page.
+    pub web_dir: PathBuf,
+    /// Software limits (torque, link angle, velocity).
+    pub limits: Limits,
+    /// No measurement for this long while `ready`/`enabled` -> fault.
+    pub stale: Duration,
+    /// The control holder loses control after this long without a command.
+    pub operator_idle: Duration,
+    /// Controller used to hold position while enabled outside a run.
+    pub hold: ControllerConfig,
+    /// Nominal model of the hold controller.
+    pub nominal: Params,
+    /// A viewer whose send takes longer than this is dropped.
+    pub viewer_send_timeout: Duration,
+    /// Telemetry batches buffered per viewer before it counts as lagging.
+    pub telemetry_capacity: usize,
+    /// Print the audit log to stderr.
+    pub log_stderr: bool,
+}
+
+impl Config {
+    /// Defaults: generated operator token, `runs/`, `web/dist`, limits 0.2 N m, 3 rad, 300 rad/s,
+    /// stale 250 ms, idle 300 s, the fig4 controller for holding.
+    pub fn new() -> Self {
+        let (hold, nominal) = match sea_experiment::builtin("fig4") {
+            Some(e) => (e.controller, e.nominal),
+            None => (ControllerConfig::default(), Params::default()),
+        };
+        Self {
+            operator_token: generate_token(),
+            viewer_token: None,
+            gateway_token: None,
+            runs_dir: PathBuf::from("runs"),
+            web_dir: PathBuf::from("web/dist"),
+            limits: Limits {
+                torque_nm: 0.2,
+                link_rad: 3.0,
+                velocity_rad_s: 300.0,
+            },
+            stale: Duration::from_millis(250),
+            operator_idle: Duration::from_secs(300),
+            hold,
+            nominal,
+            viewer_send_timeout: Duration::from_secs(2),
+            telemetry_capacity: 64,
+            log_stderr: true,
+        }
+    }
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// 128 random bits as hex, from the OS-seeded keys of `RandomState` (no extra dependency).
+pub fn generate_token() -> String {
+    let word = || {
+        let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+        h.write_u128(
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .unwrap_or_default()
+                .as_nanos(),
+        );
+        h.finish()
+    };
+    format!("{:016x}{:016x}", word(), word())
+}
+
+/// Compares tokens without an early exit (no timing side channel on the content).
+pub fn token_eq(a: &str, b: &str) -> bool {
+    let (a, b) = (a.as_bytes(), b.as_bytes());
+    let mut diff = a.len() ^ b.len();
+    for i in 0..a.len().max(b.len()) {
+        diff |= (*a.get(i).unwrap_or(&0) ^ *b.get(i).unwrap_or(&0)) as usize;
+    }
+    diff == 0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tokens() {
+        let (a, b) = (generate_token(), generate_token());
+        assert_eq!(a.len(), 32);
+        assert_ne!(a, b);
+        assert!(token_eq(&a, &a.clone()));
+        assert!(!token_eq(&a, &b));
+        assert!(!token_eq("abc", "abcd"));
+    }
+}

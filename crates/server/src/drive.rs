@@ -1,0 +1,812 @@
+//! The loop and the drive state machine (like CiA 402): disabled -> ready -> enabled, and fault
+//! from anywhere, left only by an explicit reset. Pure logic behind one mutex: the gateway handler
+//! calls [`Core::on_meas`] once per sample, UI handlers call [`Core::command`], the supervisor
+//! calls [`Core::supervise`]. Nothing here blocks or does IO; samples leave through an unbounded
+//! channel ([`Flow`]) to the telemetry and recorder tasks.
+
+use crate::config::Config;
+use crate::control::{Acquire, ControlLock};
+use crate::recorder::RunMeta;
+use sea_core::plant::counts_to_rad;
+use sea_core::reference::Reference;
+use sea_core::{Controller, Measurement, Mode};
+use sea_protocol::gateway::{Cmd, GatewayHello, Meas, RigInfo, RunInfo};
+use sea_protocol::ui::{
+    ClientRef, DriveState, Fault, GatewayStatus, LogEntry, LoopSample, Role, RunStatus, ServerToUi,
+    Status, UiToServer,
+};
+use sea_protocol::{ErrorCode, ProtoError};
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::time::Instant;
+use tokio::sync::mpsc;
+
+/// One loop sample with what the recorder adds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Record {
+    /// The sample.
+    pub sample: LoopSample,
+    /// Gateway timestamp, us.
+    pub t_us: u64,
+    /// Raw motor counts.
+    pub q1_counts: i64,
+    /// Raw link counts.
+    pub q2_counts: i64,
+}
+
+/// What leaves the loop, in loop order.
+#[derive(Debug)]
+pub enum Flow {
+    /// A sample.
+    Record(Record),
+    /// A run starts with the next record.
+    RunStart(Box<RunMeta>),
+    /// The run ended after the previous record.
+    RunEnd {
+        /// Run id.
+        id: String,
+        /// Why.
+        reason: String,
+        /// Samples in the run.
+        samples: u64,
+    },
+    /// An audit-log line.
+    Audit(String),
+}
+
+/// A run validated and built, waiting for its first sample.
+#[derive(Debug, Clone)]
+pub struct PendingRun {
+    /// Meta (seq0 filled in at start).
+    pub meta: RunMeta,
+    /// The run's controller.
+    pub controller: Controller,
+    /// The run's reference.
+    pub reference: Reference,
+    /// External torques (sent to a sim rig).
+    pub disturbances: Vec<sea_core::experiment::Disturbance>,
+    /// Length in samples.
+    pub duration_samples: u64,
+}
+
+#[derive(Debug, Clone)]
+struct ActiveRun {
+    id: String,
+    experiment: String,
+    seq0: u64,
+    duration_samples: u64,
+    samples: u64,
+    mode: Mode,
+}
+
+#[derive(Debug, Clone)]
+struct GatewaySession {
+    session: String,
+    rig: RigInfo,
+    last_seq: Option<u64>,
+    samples: u64,
+    server_missed: u64,
+    gateway_missed: u64,
+    late_ticks: u64,
+    seq_gaps: u64,
+    last_meas: Instant,
+    q: Option<(f64, f64)>,
+}
+
+/// A connected UI client.
+#[derive(Debug, Clone)]
+pub struct Client {
+    /// Id and name.
+    pub who: ClientRef,
+    /// Role.
+    pub role: Role,
+    /// Direct messages (serialised JSON).
+    pub tx: mpsc::Sender<Arc<str>>,
+}
+
+/// Reply to one measurement.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeasReply {
+    /// Send this `run` message first, if any.
+    pub run: Option<RunInfo>,
+    /// The command.
+    pub cmd: Cmd,
+}
+
+/// The loop's state.
+pub struct Core {
+    cfg: Arc<Config>,
+    drive: DriveState,
+    fault: Option<Fault>,
+    gw: Option<GatewaySession>,
+    sessions: u64,
+    hold_proto: Controller,
+    ctl: Option<Controller>,
+    reference: Reference,
+    last_r: f64,
+    run: Option<ActiveRun>,
+    pending: Option<Box<PendingRun>>,
+    gw_run_msg: Option<RunInfo>,
+    over_torque: u32,
+    lock: ControlLock,
+    clients: HashMap<u64, Client>,
+    flow: mpsc::UnboundedSender<Flow>,
+    outbox: Vec<ServerToUi>,
+    changed: bool,
+}
+
+/// Consecutive samples with |u_unsat| over 10x the limit before a torque-limit fault.
+pub const OVER_TORQUE_SAMPLES: u32 = 20;
+
+fn err(code: ErrorCode, msg: impl Into<String>) -> ProtoError {
+    ProtoError::new(code, msg)
+}
+
+impl Core {
+    /// A core in `disabled`, no gateway.
+    pub fn new(cfg: Arc<Config>, flow: mpsc::UnboundedSender<Flow>) -> anyhow::Result<Self> {
+        let hold_proto = Controller::new(&cfg.hold, &cfg.nominal)?;
+        Ok(Self {
+            cfg,
+            drive: DriveState::Disabled,
+            fault: None,
+            gw: None,
+            sessions: 0,
+            hold_proto,
+            ctl: None,
+            reference: Reference::Constant { value: 0.0 },
+            last_r: 0.0,
+            run: None,
+            pending: None,
+            gw_run_msg: None,
+            over_torque: 0,
+            lock: ControlLock::default(),
+            clients: HashMap::new(),
+            flow,
+            outbox: Vec::new(),
+            changed: false,
+        })
+    }
+
+    /// Drive state.
+    pub fn drive(&self) -> DriveState {
+        self.drive
+    }
+
+    /// The connected rig.
+    pub fn rig(&self) -> Option<&RigInfo> {
+        self.gw.as_ref().map(|g| &g.rig)
+    }
+
+    /// Takes the events to broadcast and whether the status changed.
+    pub fn take_events(&mut self) -> (Vec<ServerToUi>, bool) {
+        (
+            std::mem::take(&mut self.outbox),
+            std::mem::replace(&mut self.changed, false),
+        )
+    }
+
+    /// Records an audit-log entry (broadcast as `log`, appended to the audit log).
+    pub fn log(&mut self, who: &str, cmd: &str, detail: &str) {
+        let e = LogEntry {
+            t_unix_ms: crate::unix_ms(),
+            who: who.into(),
+            cmd: cmd.into(),
+            detail: detail.into(),
+        };
+        let line = format!("{} {} {} {}", e.t_unix_ms, e.who, e.cmd, e.detail);
+        if self.cfg.log_stderr {
+            eprintln!("sea-server: {line}");
+        }
+        let _ = self.flow.send(Flow::Audit(line));
+        self.outbox.push(ServerToUi::Log(e));
+    }
+
+    /// Full status.
+    pub fn status(&self) -> Status {
+        let gateway = match &self.gw {
+            None => GatewayStatus::default(),
+            Some(g) => GatewayStatus {
+                connected: true,
+                rig: Some(g.rig.clone()),
+                session: Some(g.session.clone()),
+                seq: g.last_seq.unwrap_or(0),
+                samples: g.samples,
+                server_missed: g.server_missed,
+                gateway_missed: g.gateway_missed,
+                late_ticks: g.late_ticks,
+                seq_gaps: g.seq_gaps,
+            },
+        };
+        let ts = self.gw.as_ref().map_or(self.cfg.hold.ts_s, |g| g.rig.ts_s);
+        let run = self.run.as_ref().map(|r| RunStatus {
+            id: r.id.clone(),
+            experiment: r.experiment.clone(),
+            t_s: r.samples as f64 * ts,
+            duration_s: r.duration_samples as f64 * ts,
+            samples: r.samples,
+        });
+        let settings = self
+            .ctl
+            .as_ref()
+            .map_or_else(|| self.cfg.hold.clone(), |c| c.config().clone());
+        Status {
+            drive: self.drive,
+            fault: self.fault.clone(),
+            gateway,
+            control: self.lock.status(),
+            run,
+            settings,
+            limits: self.cfg.limits,
+            viewers: self.clients.len(),
+        }
+    }
+
+    // ----- gateway -----
+
+    /// A gateway said hello; `Err(busy)` if one is connected already.
+    pub fn gateway_connect(
+        &mut self,
+        hello: &GatewayHello,
+        now: Instant,
+    ) -> Result<String, ProtoError> {
+        if let Some(g) = &self.gw {
+            return Err(err(
+                ErrorCode::Busy,
+                format!("gateway {} ({}) is connected", g.rig.name, g.session),
+            ));
+        }
+        self.sessions += 1;
+        let session = format!("g{}", self.sessions);
+        self.gw = Some(GatewaySession {
+            session: session.clone(),
+            rig: hello.rig.clone(),
+            last_seq: None,
+            samples: 0,
+            server_missed: 0,
+            gateway_missed: 0,
+            late_ticks: 0,
+            seq_gaps: 0,
+            last_meas: now,
+            q: None,
+        });
+        self.log(
+            "gateway",
+            "connect",
+            &format!("{} rig {} ({:?})", session, hello.rig.name, hello.rig.kind),
+        );
+        self.changed = true;
+        Ok(session)
+    }
+
+    /// The gateway connection `session` ended.
+    pub fn gateway_lost(&mut self, session: &str) {
+        if self.gw.as_ref().is_none_or(|g| g.session != session) {
+            return;
+        }
+        self.gw = None;
+        self.log("gateway", "disconnect", session);
+        if matches!(self.drive, DriveState::Ready | DriveState::Enabled) {
+            self.enter_fault(
+                "gateway_lost",
+                "the gateway connection was lost",
+                "gateway_lost",
+            );
+        }
+        self.pending = None;
+        self.changed = true;
+    }
+
+    /// A measurement that could not be used (counted as missed by the server).
+    pub fn meas_rejected(&mut self) {
+        if let Some(g) = self.gw.as_mut() {
+            g.server_missed += 1;
+        }
+    }
+
+    /// One sample: measurement in, command out.
+    pub fn on_meas(&mut self, m: &Meas, now: Instant) -> Result<MeasReply, ProtoError> {
+        let Some(g) = self.gw.as_mut() else {
+            return Err(err(ErrorCode::Internal, "no gateway session"));
+        };
+        if let Some(last) = g.last_seq {
+            if m.seq <= last {
+                g.server_missed += 1;
+                return Err(err(
+                    ErrorCode::StaleSeq,
+                    format!("seq {} after {last}", m.seq),
+                ));
+            }
+            g.seq_gaps += m.seq - last - 1;
+        }
+        g.last_seq = Some(m.seq);
+        g.samples += 1;
+        g.gateway_missed = m.missed;
+        g.late_ticks = m.late;
+        g.last_meas = now;
+        let (mcpr, lcpr, ts) = (
+            g.rig.motor_counts_per_rev,
+            g.rig.link_counts_per_rev,
+            g.rig.ts_s,
+        );
+        let (q1, q2) = (counts_to_rad(m.q1, mcpr), counts_to_rad(m.q2, lcpr));
+        g.q = Some((q1, q2));
+        let mut run_msg = self.gw_run_msg.take();
+        let meas = Measurement {
+            q1,
+            q2,
+            dq1: 0.0,
+            dq2: 0.0,
+        };
+
+        if self.drive == DriveState::Enabled && self.run.is_none() {
+            if let Some(p) = self.pending.take() {
+                let mut p = *p;
+                p.controller.reset(&meas);
+                p.meta.seq0 = Some(m.seq);
+                let id = p.meta.id.clone();
+                self.run = Some(ActiveRun {
+                    id: id.clone(),
+                    experiment: p.meta.experiment.clone(),
+                    seq0: m.seq,
+                    duration_samples: p.duration_samples,
+                    samples: 0,
+                    mode: p.controller.config().mode,
+                });
+                run_msg = Some(RunInfo {
+                    run_id: Some(id.clone()),
+                    seq0: m.seq,
+                    disturbances: p.disturbances,
+                });
+                self.ctl = Some(p.controller);
+                self.reference = p.reference;
+                self.over_torque = 0;
+                let who = p.meta.operator.clone();
+                let _ = self.flow.send(Flow::RunStart(Box::new(p.meta)));
+                self.log(&who, "run_start", &format!("{id} at seq {}", m.seq));
+                self.changed = true;
+            }
+        }
+
+        let t_run = self.run.as_ref().map(|r| (m.seq - r.seq0) as f64 * ts);
+        let mut v = [0.0; 15];
+        v[0] = t_run.unwrap_or(m.seq as f64 * ts);
+        v[2] = q1;
+        v[3] = q2;
+        v[12] = self.cfg.nominal.k * (q1 - q2);
+        let mut cmd = Cmd {
+            seq: m.seq,
+            torque_nm: 0.0,
+            enable: matches!(self.drive, DriveState::Ready | DriveState::Enabled),
+        };
+        if self.drive == DriveState::Enabled {
+            if let Some(ctl) = self.ctl.as_mut() {
+                let r = self.reference.eval(t_run.unwrap_or(0.0));
+                let out = ctl.step(&meas, &r);
+                let lim = ctl.config().torque_limit_nm;
+                let vlim = self.cfg.limits.velocity_rad_s;
+                let mode = ctl.config().mode;
+                self.last_r = r[0];
+                v[1] = r[0];
+                v[4] = out.x[1];
+                v[5] = out.x[3];
+                v[6] = out.x_ref[0];
+                v[7] = out.x_ref[2];
+                v[8] = out.u;
+                v[9] = out.u_ref;
+                v[10] = out.estimate.matched[0];
+                v[11] = out.estimate.mismatched[0];
+                v[12] = out.spring_force;
+                v[13] = out.flat[0];
+                v[14] = match mode {
+                    Mode::Position => q2 - r[0],
+                    Mode::Force => out.spring_force - r[0],
+                };
+                self.over_torque = if out.u_unsat.abs() > 10.0 * lim {
+                    self.over_torque + 1
+                } else {
+                    0
+                };
+                let fault = if out.fault
+                    || !out.u_unsat.is_finite()
+                    || v.iter().any(|x| !x.is_finite())
+                {
+                    Some((
+                        "not_finite",
+                        "a non-finite value appeared in the controller".to_string(),
+                    ))
+                } else if q2.abs() > self.cfg.limits.link_rad {
+                    Some((
+                        "link_limit",
+                        format!(
+                            "|q2| = {:.4} rad over the limit {}",
+                            q2.abs(),
+                            self.cfg.limits.link_rad
+                        ),
+                    ))
+                } else if out.x[1].abs() > vlim || out.x[3].abs() > vlim {
+                    Some((
+                        "velocity_limit",
+                        format!(
+                            "velocity {:.1}/{:.1} rad/s over the limit {vlim}",
+                            out.x[1], out.x[3]
+                        ),
+                    ))
+                } else if self.over_torque >= OVER_TORQUE_SAMPLES {
+                    Some(("torque_limit", format!("unsaturated torque {:.3} N m over 10x the limit for {OVER_TORQUE_SAMPLES} samples", out.u_unsat)))
+                } else {
+                    None
+                };
+                match fault {
+                    Some((code, msg)) => {
+                        v[8] = 0.0;
+                        v.iter_mut()
+                            .filter(|x| !x.is_finite())
+                            .for_each(|x| *x = 0.0);
+                        self.record(m, v);
+                        self.enter_fault(code, &msg, "fault");
+                        cmd.torque_nm = 0.0;
+                        cmd.enable = false;
+                        return Ok(MeasReply {
+                            run: run_msg.or(self.gw_run_msg.take()),
+                            cmd,
+                        });
+                    }
+                    None => cmd.torque_nm = out.u,
+                }
+            }
+        }
+        self.record(m, v);
+        if let Some(r) = &self.run {
+            if r.samples >= r.duration_samples {
+                self.end_run("completed");
+                self.hold_last_reference();
+            }
+        }
+        let run = match (run_msg, self.gw_run_msg.take()) {
+            (Some(a), None) => Some(a),
+            (None, b) => b,
+            (Some(_), Some(b)) => Some(b), // a run that started and ended on the same sample
+        };
+        Ok(MeasReply { run, cmd })
+    }
+
+    fn record(&mut self, m: &Meas, values: [f64; 15]) {
+        if let Some(r) = self.run.as_mut() {
+            r.samples += 1;
+        }
+        let rec = Record {
+            sample: LoopSample { seq: m.seq, values },
+            t_us: m.t_us,
+            q1_counts: m.q1,
+            q2_counts: m.q2,
+        };
+        let _ = self.flow.send(Flow::Record(rec));
+    }
+
+    fn hold_last_reference(&mut self) {
+        self.reference = Reference::Constant { value: self.last_r };
+    }
+
+    fn end_run(&mut self, reason: &str) {
+        self.pending = None;
+        if let Some(r) = self.run.take() {
+            let _ = self.flow.send(Flow::RunEnd {
+                id: r.id.clone(),
+                reason: reason.into(),
+                samples: r.samples,
+            });
+            self.gw_run_msg = Some(RunInfo {
+                run_id: None,
+                seq0: r.seq0,
+                disturbances: Vec::new(),
+            });
+            self.log(
+                "server",
+                "run_end",
+                &format!(
+                    "{} {reason} after {} samples ({:?} mode)",
+                    r.id, r.samples, r.mode
+                ),
+            );
+            self.changed = true;
+        }
+    }
+
+    fn enter_fault(&mut self, code: &str, message: &str, run_reason: &str) {
+        self.end_run(run_reason);
+        self.drive = DriveState::Fault;
+        self.fault = Some(Fault {
+            code: code.into(),
+            message: message.into(),
+        });
+        self.ctl = None;
+        self.log("server", "fault", &format!("{code}: {message}"));
+        self.changed = true;
+    }
+
+    /// Periodic checks: stale measurements, idle operator.
+    pub fn supervise(&mut self, now: Instant) {
+        if let Some(g) = &self.gw {
+            let age = now.duration_since(g.last_meas);
+            if matches!(self.drive, DriveState::Ready | DriveState::Enabled) && age > self.cfg.stale
+            {
+                let msg = format!("no measurement for {} ms", age.as_millis());
+                self.enter_fault("stale_measurement", &msg, "fault");
+            }
+        }
+        if let Some(who) = self.lock.expire(now, self.cfg.operator_idle) {
+            self.log(
+                &format!("{}#{}", who.name, who.id),
+                "release",
+                "idle timeout",
+            );
+            self.changed = true;
+        }
+    }
+
+    /// The server is stopping: end the run (its files are completed) and disable.
+    pub fn shutdown(&mut self) {
+        self.end_run("server_stopped");
+        if self.drive != DriveState::Fault {
+            self.drive = DriveState::Disabled;
+        }
+        self.ctl = None;
+        self.changed = true;
+    }
+
+    // ----- clients -----
+
+    /// Registers a UI client.
+    pub fn add_client(&mut self, c: Client) {
+        self.clients.insert(c.who.id, c);
+        self.changed = true;
+    }
+
+    /// Removes a UI client (releases control if it held it).
+    pub fn remove_client(&mut self, id: u64) {
+        if let Some(c) = self.clients.remove(&id) {
+            if self.lock.disconnected(id) {
+                self.log(&format!("{}#{}", c.who.name, id), "release", "disconnected");
+            }
+        }
+        self.changed = true;
+    }
+
+    fn direct(&self, id: u64, msg: &ServerToUi) {
+        if let (Some(c), Ok(t)) = (self.clients.get(&id), serde_json::to_string(msg)) {
+            let _ = c.tx.try_send(Arc::from(t));
+        }
+    }
+
+    /// Commits a prepared run (validated outside the lock).
+    pub fn start_run(
+        &mut self,
+        who: &ClientRef,
+        role: Role,
+        p: PendingRun,
+        now: Instant,
+    ) -> Result<String, ProtoError> {
+        let cmd = UiToServer::StartRun {
+            id: None,
+            experiment: serde_json::Value::Null,
+            overrides: None,
+        };
+        self.authorize(who, role, &cmd, now)?;
+        if self.drive != DriveState::Enabled {
+            return Err(err(
+                ErrorCode::InvalidState,
+                format!("start_run needs drive enabled (is {:?})", self.drive),
+            ));
+        }
+        if self.run.is_some() || self.pending.is_some() {
+            return Err(err(
+                ErrorCode::InvalidState,
+                "a run is already going; stop_run first",
+            ));
+        }
+        let id = p.meta.id.clone();
+        self.pending = Some(Box::new(p));
+        self.changed = true;
+        Ok(id)
+    }
+
+    fn authorize(
+        &mut self,
+        who: &ClientRef,
+        role: Role,
+        cmd: &UiToServer,
+        now: Instant,
+    ) -> Result<(), ProtoError> {
+        let open = matches!(cmd, UiToServer::Ping { .. });
+        if open {
+            self.lock.touch(who.id, now);
+            return Ok(());
+        }
+        if role != Role::Operator {
+            return Err(err(
+                ErrorCode::Forbidden,
+                "viewers cannot send control commands",
+            ));
+        }
+        let needs_lock = !matches!(cmd, UiToServer::Acquire { .. } | UiToServer::Stop { .. });
+        if needs_lock && !self.lock.is_holder(who.id) {
+            let holder = self
+                .lock
+                .holder()
+                .map_or("nobody".to_string(), |h| format!("{}#{}", h.name, h.id));
+            return Err(err(
+                ErrorCode::Forbidden,
+                format!(
+                    "{} needs control, held by {holder}; acquire first",
+                    cmd.name()
+                ),
+            ));
+        }
+        self.lock.touch(who.id, now);
+        Ok(())
+    }
+
+    /// A UI command (all but `hello` and `start_run`); every one is logged with who sent it.
+    pub fn command(
+        &mut self,
+        who: &ClientRef,
+        role: Role,
+        cmd: &UiToServer,
+        now: Instant,
+    ) -> Result<String, ProtoError> {
+        let r = self.command_inner(who, role, cmd, now);
+        if !matches!(cmd, UiToServer::Ping { .. }) {
+            let detail = match &r {
+                Ok(m) if m.is_empty() => "accepted".to_string(),
+                Ok(m) => format!("accepted: {m}"),
+                Err(e) => format!("refused: {:?}: {}", e.code, e.message),
+            };
+            self.log(&format!("{}#{}", who.name, who.id), cmd.name(), &detail);
+        }
+        r
+    }
+
+    fn command_inner(
+        &mut self,
+        who: &ClientRef,
+        role: Role,
+        cmd: &UiToServer,
+        now: Instant,
+    ) -> Result<String, ProtoError> {
+        self.authorize(who, role, cmd, now)?;
+        use DriveState::*;
+        let state = |d: DriveState, what: &str| {
+            err(
+                ErrorCode::InvalidState,
+                format!("{what} not allowed in state {d:?}"),
+            )
+        };
+        let msg = match cmd {
+            UiToServer::Ping { .. } => String::new(),
+            UiToServer::Acquire { .. } => match self.lock.acquire(who.clone(), now) {
+                Acquire::Granted => {
+                    self.changed = true;
+                    "granted".into()
+                }
+                Acquire::Queued { holder } => {
+                    self.direct(holder.id, &ServerToUi::ControlRequest { from: who.clone() });
+                    self.changed = true;
+                    return Err(err(
+                        ErrorCode::Forbidden,
+                        format!(
+                            "control is held by {}#{}; request passed on",
+                            holder.name, holder.id
+                        ),
+                    ));
+                }
+            },
+            UiToServer::Release { .. } => {
+                self.lock.release(who.id);
+                self.changed = true;
+                String::new()
+            }
+            UiToServer::Handover { to, .. } => {
+                let target = self
+                    .clients
+                    .get(to)
+                    .filter(|c| c.role == Role::Operator)
+                    .map(|c| c.who.clone());
+                let Some(target) = target else {
+                    return Err(err(
+                        ErrorCode::OutOfRange,
+                        format!("to: no connected operator with id {to}"),
+                    ));
+                };
+                self.lock.handover(who.id, target.clone(), now);
+                self.changed = true;
+                format!("to {}#{}", target.name, target.id)
+            }
+            UiToServer::Arm { .. } => match self.drive {
+                Disabled => {
+                    if self.gw.is_none() {
+                        return Err(err(ErrorCode::NoGateway, "arm needs a connected gateway"));
+                    }
+                    self.drive = Ready;
+                    self.changed = true;
+                    String::new()
+                }
+                Ready => String::new(),
+                d => return Err(state(d, "arm")),
+            },
+            UiToServer::Enable { .. } => match self.drive {
+                Ready => {
+                    let Some((q1, q2)) = self.gw.as_ref().and_then(|g| g.q) else {
+                        return Err(err(
+                            ErrorCode::NoGateway,
+                            "enable needs a measurement from the gateway",
+                        ));
+                    };
+                    let mut c = self.hold_proto.clone();
+                    c.reset(&Measurement {
+                        q1,
+                        q2,
+                        dq1: 0.0,
+                        dq2: 0.0,
+                    });
+                    self.ctl = Some(c);
+                    self.reference = Reference::Constant { value: q2 };
+                    self.last_r = q2;
+                    self.over_torque = 0;
+                    self.drive = Enabled;
+                    self.changed = true;
+                    format!("holding q2 = {q2:.5} rad")
+                }
+                Enabled => String::new(),
+                d => return Err(state(d, "enable")),
+            },
+            UiToServer::Disable { .. } => match self.drive {
+                Ready | Enabled => {
+                    self.end_run("disabled");
+                    self.drive = Disabled;
+                    self.ctl = None;
+                    self.changed = true;
+                    String::new()
+                }
+                Disabled => String::new(),
+                d => return Err(state(d, "disable")),
+            },
+            UiToServer::Stop { .. } => {
+                self.end_run("stopped");
+                if self.drive != Fault {
+                    self.drive = Disabled;
+                    self.ctl = None;
+                }
+                self.changed = true;
+                String::new()
+            }
+            UiToServer::Reset { .. } => match self.drive {
+                Fault => {
+                    self.drive = Disabled;
+                    self.fault = None;
+                    self.changed = true;
+                    String::new()
+                }
+                d => return Err(state(d, "reset")),
+            },
+            UiToServer::StopRun { .. } => {
+                if self.run.is_none() && self.pending.is_none() {
+                    return Err(err(ErrorCode::InvalidState, "no run is going"));
+                }
+                self.end_run("stopped");
+                self.hold_last_reference();
+                String::new()
+            }
+            UiToServer::Hello(_) => {
+                return Err(err(ErrorCode::HelloRequired, "hello only once, first"))
+            }
+            UiToServer::StartRun { .. } => {
+                return Err(err(
+                    ErrorCode::Internal,
+                    "start_run goes through prepare_run",
+                ))
+            }
+        };
+        Ok(msg)
+    }
+}

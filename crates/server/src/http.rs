@@ -1,0 +1,150 @@
+//! REST endpoints and the static page.
+
+use crate::recorder::{list, valid_id};
+use crate::AppState;
+use axum::extract::{Path, State};
+use axum::http::{header, HeaderValue, StatusCode};
+use axum::response::{Html, IntoResponse, Response};
+use axum::Json;
+use std::sync::Arc;
+
+/// The one error type of the REST handlers.
+#[derive(Debug)]
+pub enum AppError {
+    /// 404 with a message.
+    NotFound(String),
+    /// 500 with a message.
+    Internal(String),
+}
+
+impl IntoResponse for AppError {
+    fn into_response(self) -> Response {
+        let (code, msg) = match self {
+            AppError::NotFound(m) => (StatusCode::NOT_FOUND, m),
+            AppError::Internal(m) => (StatusCode::INTERNAL_SERVER_ERROR, m),
+        };
+        (code, Json(serde_json::json!({ "error": msg }))).into_response()
+    }
+}
+
+/// `GET /api/health`.
+pub async fn health() -> Json<serde_json::Value> {
+    Json(serde_json::json!({
+        "ok": true,
+        "protocol": sea_protocol::PROTOCOL_VERSION,
+        "server": format!("sea-server {}", env!("CARGO_PKG_VERSION")),
+    }))
+}
+
+/// `GET /api/status`: the same object as the `status` message.
+pub async fn status(State(s): State<Arc<AppState>>) -> Json<sea_protocol::ui::Status> {
+    Json(s.core().status())
+}
+
+/// `GET /api/runs`: recorded runs, newest first.
+pub async fn runs(
+    State(s): State<Arc<AppState>>,
+) -> Result<Json<Vec<crate::recorder::RunMeta>>, AppError> {
+    let dir = s.cfg.runs_dir.clone();
+    tokio::task::spawn_blocking(move || list(&dir))
+        .await
+        .map(Json)
+        .map_err(|e| AppError::Internal(e.to_string()))
+}
+
+/// `GET /api/experiments`: built-in experiment names and descriptions.
+pub async fn experiments() -> Json<serde_json::Value> {
+    let list: Vec<_> = sea_experiment::builtin_list()
+        .into_iter()
+        .map(|(n, d)| serde_json::json!({"name": n, "description": d}))
+        .collect();
+    Json(serde_json::Value::Array(list))
+}
+
+/// `GET /api/runs/{id}.csv` (samples) or `/api/runs/{id}.json` (settings and summary).
+pub async fn run_file(
+    State(s): State<Arc<AppState>>,
+    Path(file): Path<String>,
+) -> Result<Response, AppError> {
+    let (id, ext, ctype) = if let Some(id) = file.strip_suffix(".csv") {
+        (id, "csv", "text/csv; charset=utf-8")
+    } else if let Some(id) = file.strip_suffix(".json") {
+        (id, "json", "application/json")
+    } else {
+        return Err(AppError::NotFound(format!(
+            "{file}: ask for <id>.csv or <id>.json"
+        )));
+    };
+    if !valid_id(id) {
+        return Err(AppError::NotFound(format!("{id}: not a run id")));
+    }
+    let path = s.cfg.runs_dir.join(format!("{id}.{ext}"));
+    let body = tokio::fs::read(&path)
+        .await
+        .map_err(|_| AppError::NotFound(format!("no run {id}")))?;
+    let disposition = format!("attachment; filename=\"{id}.{ext}\"");
+    Ok((
+        [
+            (header::CONTENT_TYPE, HeaderValue::from_static(ctype)),
+            (
+                header::CONTENT_DISPOSITION,
+                HeaderValue::from_str(&disposition)
+                    .unwrap_or(HeaderValue::from_static("attachment")),
+            ),
+            (header::CACHE_CONTROL, HeaderValue::from_static("no-cache")),
+        ],
+        body,
+    )
+        .into_response())
+}
+
+/// The page shown when the web directory does not exist.
+pub fn missing_page(dir: &std::path::Path) -> String {
+    format!(
+        "<!doctype html><meta charset=utf-8><title>sea-lab server</title>\
+<h1>sea-lab server is running</h1>\
+<p>The page is not built: <code>{}</code> does not exist. Build the web page (see <code>web/README.md</code>) \
+or start the server with <code>--web-dir DIR</code>.</p>\
+<p>The server itself works: <a href=/api/health>/api/health</a>, <a href=/api/status>/api/status</a>, \
+<a href=/api/runs>/api/runs</a>, WebSockets at <code>/ws/ui</code> and <code>/ws/gateway</code> (docs/protocol.md).</p>",
+        dir.display()
+    )
+}
+
+/// Static files from `dir` with gzip and cache headers (`no-cache` for HTML, an hour for the
+/// rest), or the "not built" page if `dir` is missing.
+pub fn static_service(dir: &std::path::Path) -> axum::Router {
+    use tower_http::compression::CompressionLayer;
+    use tower_http::services::ServeDir;
+    use tower_http::set_header::SetResponseHeaderLayer;
+    if !dir.is_dir() {
+        let page = missing_page(dir);
+        return axum::Router::new().fallback(move || {
+            let page = page.clone();
+            async move {
+                (
+                    StatusCode::OK,
+                    [(header::CACHE_CONTROL, "no-cache")],
+                    Html(page),
+                )
+            }
+        });
+    }
+    let cache =
+        SetResponseHeaderLayer::if_not_present(header::CACHE_CONTROL, |res: &Response<_>| {
+            let html = res
+                .headers()
+                .get(header::CONTENT_TYPE)
+                .and_then(|v| v.to_str().ok())
+                .is_some_and(|v| v.starts_with("text/html"));
+            Some(HeaderValue::from_static(if html {
+                "no-cache"
+            } else {
+                "public, max-age=3600"
+            }))
+        });
+    axum::Router::new()
+        .fallback_service(ServeDir::new(dir).append_index_html_on_directories(true))
+        .layer(cache)
+        .layer(CompressionLayer::new())
+}

@@ -1,0 +1,271 @@
+//! Run recording, off the loop's hot path: a plain thread receives every sample of a run through
+//! a channel and writes `<runs>/<id>.csv`, with the run's settings in `<runs>/<id>.json`. The list
+//! of runs is read back from the directory, so runs survive a restart.
+
+use crate::drive::Record;
+use sea_core::ControllerConfig;
+use sea_protocol::gateway::RigInfo;
+use sea_protocol::ui::{Overrides, ServerToUi, COLUMNS};
+use serde::{Deserialize, Serialize};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use tokio::sync::broadcast;
+
+/// Everything about one run except its samples (`<id>.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunMeta {
+    /// Run id (file stem).
+    pub id: String,
+    /// Experiment name.
+    pub experiment: String,
+    /// Experiment description.
+    pub description: String,
+    /// Who started it (`name#id`).
+    pub operator: String,
+    /// The rig it ran on.
+    pub rig: Option<RigInfo>,
+    /// Controller settings used.
+    pub settings: ControllerConfig,
+    /// The full experiment (overrides applied), `sea-experiment` JSON.
+    pub experiment_json: serde_json::Value,
+    /// The overrides the operator gave.
+    pub overrides: Option<Overrides>,
+    /// Sample time, s.
+    pub ts_s: f64,
+    /// First sample's seq.
+    pub seq0: Option<u64>,
+    /// Start, ms since the Unix epoch.
+    pub started_unix_ms: u64,
+    /// End, ms since the Unix epoch (None while running, or if the server died).
+    pub ended_unix_ms: Option<u64>,
+    /// `completed`, `stopped`, `fault`, `disabled`, `gateway_lost`.
+    pub end_reason: Option<String>,
+    /// Samples in the CSV.
+    pub samples: u64,
+    /// CSV columns.
+    pub columns: Vec<String>,
+}
+
+/// What the recorder thread is told.
+#[derive(Debug)]
+pub enum RecMsg {
+    /// A run starts.
+    Start(Box<RunMeta>),
+    /// One sample of the running run.
+    Record(Record),
+    /// The run ended.
+    End {
+        /// Run id.
+        id: String,
+        /// Why.
+        reason: String,
+        /// Samples the loop counted.
+        samples: u64,
+    },
+    /// A line for the audit log.
+    Audit(String),
+}
+
+/// CSV header columns.
+pub fn csv_columns() -> Vec<String> {
+    let mut c = vec![
+        "seq".to_string(),
+        "t_gateway_us".into(),
+        "q1_counts".into(),
+        "q2_counts".into(),
+    ];
+    c.extend(COLUMNS.iter().map(|s| s.to_string()));
+    c
+}
+
+struct Current {
+    meta: RunMeta,
+    csv: BufWriter<File>,
+    rows: u64,
+}
+
+/// Starts the recorder thread; `events` gets a `run_ended` message once a run's files are complete.
+pub fn spawn(dir: PathBuf, events: broadcast::Sender<Arc<str>>) -> std::sync::mpsc::Sender<RecMsg> {
+    let (tx, rx) = std::sync::mpsc::channel::<RecMsg>();
+    std::thread::Builder::new()
+        .name("sea-recorder".into())
+        .spawn(move || {
+            if let Err(e) = std::fs::create_dir_all(&dir) {
+                eprintln!("sea-server: cannot create runs dir {}: {e}", dir.display());
+            }
+            let mut cur: Option<Current> = None;
+            while let Ok(m) = rx.recv() {
+                match m {
+                    RecMsg::Start(meta) => {
+                        if let Some(c) = cur.take() {
+                            finish(&dir, c, "interrupted", &events);
+                        }
+                        match File::create(dir.join(format!("{}.csv", meta.id))) {
+                            Ok(f) => {
+                                let mut csv = BufWriter::with_capacity(1 << 16, f);
+                                let _ = writeln!(csv, "{}", csv_columns().join(","));
+                                let _ = write_meta(&dir, &meta);
+                                cur = Some(Current { meta: *meta, csv, rows: 0 });
+                            }
+                            Err(e) => eprintln!("sea-server: cannot record run {}: {e}", meta.id),
+                        }
+                    }
+                    RecMsg::Record(r) => {
+                        if let Some(c) = cur.as_mut() {
+                            let _ = write_row(&mut c.csv, &r);
+                            c.rows += 1;
+                        }
+                    }
+                    RecMsg::End { id, reason, samples } => {
+                        if let Some(c) = cur.take() {
+                            if c.meta.id == id {
+                                if c.rows != samples {
+                                    eprintln!("sea-server: run {id}: loop counted {samples} samples, recorder {}", c.rows);
+                                }
+                                finish(&dir, c, &reason, &events);
+                            } else {
+                                cur = Some(c);
+                            }
+                        }
+                    }
+                    RecMsg::Audit(line) => {
+                        let f = std::fs::OpenOptions::new().create(true).append(true).open(dir.join("audit.log"));
+                        if let Ok(mut f) = f {
+                            let _ = writeln!(f, "{line}");
+                        }
+                    }
+                }
+            }
+            if let Some(c) = cur.take() {
+                finish(&dir, c, "server_stopped", &events);
+            }
+        })
+        .expect("spawn recorder thread");
+    tx
+}
+
+fn write_row(w: &mut impl Write, r: &Record) -> std::io::Result<()> {
+    write!(
+        w,
+        "{},{},{},{}",
+        r.sample.seq, r.t_us, r.q1_counts, r.q2_counts
+    )?;
+    for v in r.sample.values {
+        write!(w, ",{v}")?;
+    }
+    writeln!(w)
+}
+
+fn write_meta(dir: &Path, meta: &RunMeta) -> std::io::Result<()> {
+    let tmp = dir.join(format!("{}.json.tmp", meta.id));
+    std::fs::write(
+        &tmp,
+        serde_json::to_vec_pretty(meta).map_err(std::io::Error::other)?,
+    )?;
+    std::fs::rename(tmp, dir.join(format!("{}.json", meta.id)))
+}
+
+fn finish(dir: &Path, mut c: Current, reason: &str, events: &broadcast::Sender<Arc<str>>) {
+    let _ = c.csv.flush();
+    c.meta.samples = c.rows;
+    c.meta.end_reason = Some(reason.to_string());
+    c.meta.ended_unix_ms = Some(crate::unix_ms());
+    if let Err(e) = write_meta(dir, &c.meta) {
+        eprintln!("sea-server: cannot write {}.json: {e}", c.meta.id);
+    }
+    let msg = ServerToUi::RunEnded {
+        run_id: c.meta.id.clone(),
+        reason: reason.to_string(),
+        samples: c.rows,
+    };
+    if let Ok(t) = serde_json::to_string(&msg) {
+        let _ = events.send(Arc::from(t));
+    }
+}
+
+/// All runs in `dir`, newest first.
+pub fn list(dir: &Path) -> Vec<RunMeta> {
+    let mut out: Vec<RunMeta> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| e.path().extension().is_some_and(|x| x == "json"))
+        .filter_map(|e| std::fs::read(e.path()).ok())
+        .filter_map(|b| serde_json::from_slice(&b).ok())
+        .collect();
+    out.sort_by(|a: &RunMeta, b| {
+        b.started_unix_ms
+            .cmp(&a.started_unix_ms)
+            .then(b.id.cmp(&a.id))
+    });
+    out
+}
+
+/// True if `id` is a safe file stem (no path tricks).
+pub fn valid_id(id: &str) -> bool {
+    !id.is_empty()
+        && id.len() <= 128
+        && id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+}
+
+/// A fresh run id `YYYYMMDD-HHMMSS-<name>[-n]` not yet used in `dir`.
+pub fn new_id(dir: &Path, name: &str) -> String {
+    let name: String = name
+        .chars()
+        .take(32)
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let base = format!("{}-{name}", civil_stamp(crate::unix_ms() / 1000));
+    let mut id = base.clone();
+    let mut n = 1;
+    while dir.join(format!("{id}.json")).exists() || dir.join(format!("{id}.csv")).exists() {
+        n += 1;
+        id = format!("{base}-{n}");
+    }
+    id
+}
+
+/// `YYYYMMDD-HHMMSS` (UTC) of a Unix time (days-from-civil inverse, H. Hinnant).
+fn civil_stamp(secs: u64) -> String {
+    let days = (secs / 86_400) as i64;
+    let rem = secs % 86_400;
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stamps_and_ids() {
+        assert_eq!(civil_stamp(0), "19700101-000000");
+        assert_eq!(civil_stamp(1_796_000_000), "20261130-005320");
+        assert!(valid_id("20261213-070102-fig4"));
+        assert!(!valid_id("../etc"));
+        assert!(!valid_id("a.b"));
+    }
+}

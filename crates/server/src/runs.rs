@@ -1,0 +1,98 @@
+//! Turning a `start_run` request into a validated, built run (outside the loop's lock: the
+//! stability analysis takes milliseconds).
+
+use crate::config::Config;
+use crate::drive::PendingRun;
+use crate::recorder::{csv_columns, new_id, RunMeta};
+use sea_core::Controller;
+use sea_protocol::gateway::RigInfo;
+use sea_protocol::ui::Overrides;
+use sea_protocol::{ErrorCode, ProtoError};
+
+fn settings(msg: impl Into<String>) -> ProtoError {
+    ProtoError::new(ErrorCode::InvalidSettings, msg)
+}
+
+/// Loads the experiment (built-in name or object), applies the overrides, validates it against
+/// the rig and the server's limits, refuses an unstable sampled loop, builds the controller.
+pub fn prepare_run(
+    cfg: &Config,
+    rig: &RigInfo,
+    experiment: &serde_json::Value,
+    overrides: Option<&Overrides>,
+    operator: &str,
+) -> Result<PendingRun, ProtoError> {
+    let mut e = match experiment {
+        serde_json::Value::String(name) => sea_experiment::builtin(name).ok_or_else(|| {
+            settings(format!(
+                "experiment: no built-in named {name:?} (known: {})",
+                sea_experiment::builtin_names().join(", ")
+            ))
+        })?,
+        serde_json::Value::Object(_) => sea_experiment::from_json(&experiment.to_string())
+            .map_err(|e| settings(format!("experiment: {e}")))?,
+        _ => {
+            return Err(ProtoError::new(
+                ErrorCode::Malformed,
+                "experiment: must be a name or an object",
+            ))
+        }
+    };
+    if let Some(o) = overrides {
+        o.apply(&mut e);
+    }
+    e.validate().map_err(|err| settings(err.to_string()))?;
+    let c = &e.controller;
+    if (c.ts_s - rig.ts_s).abs() > 1e-12 {
+        return Err(ProtoError::new(
+            ErrorCode::OutOfRange,
+            format!(
+                "controller.ts_s: {} s differs from the rig's {} s",
+                c.ts_s, rig.ts_s
+            ),
+        ));
+    }
+    let tlim = rig.torque_limit_nm.min(cfg.limits.torque_nm);
+    if c.torque_limit_nm > tlim * (1.0 + 1e-12) {
+        return Err(ProtoError::new(
+            ErrorCode::OutOfRange,
+            format!(
+                "controller.torque_limit_nm: {} N m over the rig/server limit {tlim} N m",
+                c.torque_limit_nm
+            ),
+        ));
+    }
+    let rho = sea_core::analysis::spectral_radius(c, &e.nominal)
+        .map_err(|err| settings(err.to_string()))?;
+    if rho.is_nan() || rho >= 1.0 {
+        return Err(ProtoError::new(
+            ErrorCode::Unstable,
+            format!("sampled closed loop unstable: spectral radius {rho:.6} >= 1 (law {}, g = {} rad/s)", c.law.name(), c.dob_bandwidth_rad_s),
+        ));
+    }
+    let controller = Controller::new(c, &e.nominal).map_err(|err| settings(err.to_string()))?;
+    let meta = RunMeta {
+        id: new_id(&cfg.runs_dir, &e.name),
+        experiment: e.name.clone(),
+        description: e.description.clone(),
+        operator: operator.to_string(),
+        rig: Some(rig.clone()),
+        settings: c.clone(),
+        experiment_json: serde_json::to_value(&e).unwrap_or_default(),
+        overrides: overrides.cloned(),
+        ts_s: c.ts_s,
+        seq0: None,
+        started_unix_ms: crate::unix_ms(),
+        ended_unix_ms: None,
+        end_reason: None,
+        samples: 0,
+        columns: csv_columns(),
+    };
+    Ok(PendingRun {
+        meta,
+        controller,
+        reference: e.reference.clone(),
+        disturbances: e.disturbances.clone(),
+        duration_samples: e.samples(),
+    })
+}

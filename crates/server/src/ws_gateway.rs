@@ -1,0 +1,155 @@
+//! `/ws/gateway`: the loop. One task per connection reads a measurement, steps the controller
+//! under the core lock, and writes the command back at once; everything else happens elsewhere.
+
+use crate::config::token_eq;
+use crate::AppState;
+use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::State;
+use axum::response::Response;
+use sea_protocol::gateway::{GatewayToServer, ServerToGateway, Welcome};
+use sea_protocol::{
+    parse, ErrorCode, ErrorMsg, ProtoError, RateLimiter, MAX_GATEWAY_FRAME, MAX_TRANSPORT_FRAME,
+    PROTOCOL_VERSION,
+};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// How long a new connection has to say hello.
+pub const HELLO_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// Upgrade handler.
+pub async fn handler(ws: WebSocketUpgrade, State(state): State<Arc<AppState>>) -> Response {
+    ws.max_message_size(MAX_TRANSPORT_FRAME)
+        .max_frame_size(MAX_TRANSPORT_FRAME)
+        .on_upgrade(move |s| run(s, state))
+}
+
+async fn send(ws: &mut WebSocket, msg: &ServerToGateway) -> bool {
+    match serde_json::to_string(msg) {
+        Ok(t) => ws.send(Message::Text(t.into())).await.is_ok(),
+        Err(_) => false,
+    }
+}
+
+fn error(e: &ProtoError, seq: Option<u64>) -> ServerToGateway {
+    ServerToGateway::Error(ErrorMsg::from_error(e, None, seq))
+}
+
+async fn run(mut ws: WebSocket, state: Arc<AppState>) {
+    let hello = match tokio::time::timeout(HELLO_TIMEOUT, ws.recv()).await {
+        Ok(Some(Ok(Message::Text(t)))) => parse::<GatewayToServer>(t.as_str(), MAX_GATEWAY_FRAME),
+        Ok(Some(Ok(_))) => Err(ProtoError::new(
+            ErrorCode::HelloRequired,
+            "first frame must be a text hello",
+        )),
+        _ => return,
+    };
+    let hello = match hello {
+        Ok(GatewayToServer::Hello(h)) => h,
+        Ok(_) => {
+            send(
+                &mut ws,
+                &error(
+                    &ProtoError::new(ErrorCode::HelloRequired, "first message must be hello"),
+                    None,
+                ),
+            )
+            .await;
+            return;
+        }
+        Err(e) => {
+            send(&mut ws, &error(&e, None)).await;
+            return;
+        }
+    };
+    if let Some(want) = &state.cfg.gateway_token {
+        if !hello.token.as_deref().is_some_and(|t| token_eq(t, want)) {
+            send(
+                &mut ws,
+                &error(
+                    &ProtoError::new(ErrorCode::Unauthorized, "wrong or missing gateway token"),
+                    None,
+                ),
+            )
+            .await;
+            return;
+        }
+    }
+    let session = match state.with_core(|c| c.gateway_connect(&hello, Instant::now())) {
+        Ok(s) => s,
+        Err(e) => {
+            send(&mut ws, &error(&e, None)).await;
+            return;
+        }
+    };
+    let welcome = ServerToGateway::Welcome(Welcome {
+        protocol: PROTOCOL_VERSION,
+        session: session.clone(),
+        server: format!("sea-server {}", env!("CARGO_PKG_VERSION")),
+    });
+    if send(&mut ws, &welcome).await {
+        serve_loop(&mut ws, &state).await;
+    }
+    state.with_core(|c| c.gateway_lost(&session));
+}
+
+async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
+    let mut rate = RateLimiter::gateway(Instant::now());
+    while let Some(msg) = ws.recv().await {
+        let text = match msg {
+            Ok(Message::Text(t)) => t,
+            Ok(Message::Binary(_)) => {
+                state.with_core(|c| c.meas_rejected());
+                let e = ProtoError::new(
+                    ErrorCode::Malformed,
+                    "binary frames are not used in protocol 1",
+                );
+                if !send(ws, &error(&e, None)).await {
+                    return;
+                }
+                continue;
+            }
+            Ok(Message::Close(_)) | Err(_) => return,
+            Ok(_) => continue,
+        };
+        let now = Instant::now();
+        if !rate.allow(now) {
+            state.with_core(|c| c.meas_rejected());
+            if rate.refused() > 10_000 {
+                return;
+            }
+            let e = ProtoError::new(ErrorCode::RateLimited, "more than 4000 measurements/s");
+            if !send(ws, &error(&e, None)).await {
+                return;
+            }
+            continue;
+        }
+        let reply = match parse::<GatewayToServer>(text.as_str(), MAX_GATEWAY_FRAME) {
+            Ok(GatewayToServer::Meas(m)) => state
+                .with_core(|c| c.on_meas(&m, now))
+                .map_err(|e| (e, Some(m.seq))),
+            Ok(GatewayToServer::Hello(_)) => Err((
+                ProtoError::new(ErrorCode::HelloRequired, "hello only once"),
+                None,
+            )),
+            Err(e) => {
+                state.with_core(|c| c.meas_rejected());
+                Err((e, None))
+            }
+        };
+        let ok = match reply {
+            Ok(r) => {
+                if let Some(run) = r.run {
+                    if !send(ws, &ServerToGateway::Run(run)).await {
+                        return;
+                    }
+                }
+                send(ws, &ServerToGateway::Cmd(r.cmd)).await
+            }
+            Err((e, seq)) => send(ws, &error(&e, seq)).await,
+        };
+        if !ok {
+            return;
+        }
+    }
+}

@@ -1,0 +1,291 @@
+//! `/ws/ui`: browsers. A reader loop (hello, roles, commands) and a writer task (direct replies,
+//! events, telemetry) per connection. A viewer that cannot keep up is told it lagged and dropped;
+//! it never slows the loop, which only ever touches the broadcast channel.
+
+use crate::config::token_eq;
+use crate::drive::Client;
+use crate::AppState;
+use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::State;
+use axum::response::Response;
+use futures_util::stream::{SplitSink, StreamExt};
+use futures_util::SinkExt;
+use sea_protocol::ui::{ClientRef, Role, ServerToUi, UiHello, UiToServer, UiWelcome, COLUMNS};
+use sea_protocol::{
+    parse, ErrorCode, ErrorMsg, ProtoError, RateLimiter, BATCH_LEN, MAX_TRANSPORT_FRAME,
+    MAX_UI_FRAME, PROTOCOL_VERSION,
+};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio::sync::{broadcast, mpsc};
+
+/// Upgrade handler.
+pub async fn handler(ws: WebSocketUpgrade, State(state): State<Arc<AppState>>) -> Response {
+    ws.max_message_size(MAX_TRANSPORT_FRAME)
+        .max_frame_size(MAX_TRANSPORT_FRAME)
+        .on_upgrade(move |s| run(s, state))
+}
+
+fn to_text(msg: &ServerToUi) -> Arc<str> {
+    Arc::from(serde_json::to_string(msg).unwrap_or_else(|_| {
+        r#"{"type":"error","code":"internal","message":"serialisation"}"#.into()
+    }))
+}
+
+fn error_msg(e: &ProtoError, id: Option<u64>) -> Arc<str> {
+    to_text(&ServerToUi::Error(ErrorMsg::from_error(e, id, None)))
+}
+
+/// Best-effort `id` of a frame that failed to parse, for the error reply.
+fn guess_id(text: &str) -> Option<u64> {
+    serde_json::from_str::<serde_json::Value>(text)
+        .ok()?
+        .get("id")?
+        .as_u64()
+}
+
+fn authorize(state: &AppState, h: &UiHello) -> Result<Role, ProtoError> {
+    let cfg = &state.cfg;
+    match h.token.as_deref() {
+        Some(t) if token_eq(t, &cfg.operator_token) => Ok(Role::Operator),
+        Some(t) if cfg.viewer_token.as_deref().is_some_and(|v| token_eq(t, v)) => Ok(Role::Viewer),
+        None if cfg.viewer_token.is_none() => Ok(Role::Viewer),
+        _ => Err(ProtoError::new(
+            ErrorCode::Unauthorized,
+            "wrong or missing token",
+        )),
+    }
+}
+
+async fn run(mut ws: WebSocket, state: Arc<AppState>) {
+    let first = match tokio::time::timeout(Duration::from_secs(5), ws.recv()).await {
+        Ok(Some(Ok(Message::Text(t)))) => parse::<UiToServer>(t.as_str(), MAX_UI_FRAME),
+        Ok(Some(Ok(_))) => Err(ProtoError::new(
+            ErrorCode::HelloRequired,
+            "first frame must be a text hello",
+        )),
+        _ => return,
+    };
+    let hello = match first {
+        Ok(UiToServer::Hello(h)) => h,
+        Ok(_) => {
+            let e = ProtoError::new(ErrorCode::HelloRequired, "first message must be hello");
+            let _ = ws
+                .send(Message::Text(error_msg(&e, None).to_string().into()))
+                .await;
+            return;
+        }
+        Err(e) => {
+            let _ = ws
+                .send(Message::Text(error_msg(&e, None).to_string().into()))
+                .await;
+            return;
+        }
+    };
+    let role = match authorize(&state, &hello) {
+        Ok(r) => r,
+        Err(e) => {
+            let _ = ws
+                .send(Message::Text(error_msg(&e, None).to_string().into()))
+                .await;
+            return;
+        }
+    };
+    let id = state.next_client_id();
+    let who = ClientRef {
+        id,
+        name: hello.name.clone().unwrap_or_else(|| format!("client-{id}")),
+    };
+    let (direct_tx, direct_rx) = mpsc::channel::<Arc<str>>(256);
+    // Subscribe before the welcome so that nothing published after its status is missed.
+    let telemetry_rx = state.telemetry.subscribe();
+    let events_rx = state.events.subscribe();
+    let status = state.with_core(|c| {
+        c.add_client(Client {
+            who: who.clone(),
+            role,
+            tx: direct_tx.clone(),
+        });
+        c.status()
+    });
+    let welcome = ServerToUi::Welcome(UiWelcome {
+        protocol: PROTOCOL_VERSION,
+        client_id: id,
+        role,
+        name: who.name.clone(),
+        experiments: sea_experiment::builtin_names()
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+        batch_len: BATCH_LEN,
+        columns: COLUMNS.iter().map(|s| s.to_string()).collect(),
+        status,
+    });
+    let _ = direct_tx.try_send(to_text(&welcome));
+    let (sink, mut stream) = ws.split();
+    let mut writer = tokio::spawn(writer(
+        sink,
+        direct_rx,
+        telemetry_rx,
+        events_rx,
+        state.cfg.viewer_send_timeout,
+    ));
+    let mut rate = RateLimiter::ui(Instant::now());
+    loop {
+        tokio::select! {
+            _ = &mut writer => break,
+            msg = stream.next() => {
+                let text = match msg {
+                    Some(Ok(Message::Text(t))) => t,
+                    Some(Ok(Message::Binary(_))) => {
+                        let e = ProtoError::new(ErrorCode::Malformed, "binary frames are not used in protocol 1");
+                        let _ = direct_tx.try_send(error_msg(&e, None));
+                        continue;
+                    }
+                    Some(Ok(Message::Close(_))) | None | Some(Err(_)) => break,
+                    Some(Ok(_)) => continue,
+                };
+                let now = Instant::now();
+                if !rate.allow(now) {
+                    if rate.refused() > 100 {
+                        break;
+                    }
+                    let e = ProtoError::new(ErrorCode::RateLimited, "more than 50 messages/s");
+                    let _ = direct_tx.try_send(error_msg(&e, guess_id(text.as_str())));
+                    continue;
+                }
+                let reply = handle(&state, &who, role, text.as_str(), now).await;
+                let _ = direct_tx.try_send(reply);
+            }
+        }
+    }
+    writer.abort();
+    state.with_core(|c| c.remove_client(id));
+}
+
+async fn handle(
+    state: &Arc<AppState>,
+    who: &ClientRef,
+    role: Role,
+    text: &str,
+    now: Instant,
+) -> Arc<str> {
+    let cmd = match parse::<UiToServer>(text, MAX_UI_FRAME) {
+        Ok(c) => c,
+        Err(e) => return error_msg(&e, guess_id(text)),
+    };
+    let id = cmd.id();
+    let result = match &cmd {
+        UiToServer::StartRun {
+            experiment,
+            overrides,
+            ..
+        } => start_run(state, who, role, experiment, overrides.as_ref(), now).await,
+        other => state.with_core(|c| c.command(who, role, other, now)),
+    };
+    match result {
+        Ok(message) => to_text(&ServerToUi::Ack {
+            id,
+            cmd: cmd.name().to_string(),
+            message,
+        }),
+        Err(e) => error_msg(&e, id),
+    }
+}
+
+async fn start_run(
+    state: &Arc<AppState>,
+    who: &ClientRef,
+    role: Role,
+    experiment: &serde_json::Value,
+    overrides: Option<&sea_protocol::ui::Overrides>,
+    now: Instant,
+) -> Result<String, ProtoError> {
+    let who_s = format!("{}#{}", who.name, who.id);
+    let log_refusal = |e: ProtoError| {
+        state.with_core(|c| {
+            c.log(
+                &who_s,
+                "start_run",
+                &format!("refused: {:?}: {}", e.code, e.message),
+            )
+        });
+        e
+    };
+    // Cheap checks first, under the lock; then the analysis off the lock and off the runtime.
+    let rig = {
+        let c = state.core();
+        if role != Role::Operator {
+            drop(c);
+            return Err(log_refusal(ProtoError::new(
+                ErrorCode::Forbidden,
+                "viewers cannot send control commands",
+            )));
+        }
+        c.rig().cloned()
+    };
+    let Some(rig) = rig else {
+        return Err(log_refusal(ProtoError::new(
+            ErrorCode::NoGateway,
+            "start_run needs a connected gateway",
+        )));
+    };
+    let (cfg, exp, ov, op) = (
+        state.cfg.clone(),
+        experiment.clone(),
+        overrides.cloned(),
+        who_s.clone(),
+    );
+    let prepared = tokio::task::spawn_blocking(move || {
+        crate::runs::prepare_run(&cfg, &rig, &exp, ov.as_ref(), &op)
+    })
+    .await
+    .unwrap_or_else(|e| Err(ProtoError::new(ErrorCode::Internal, e.to_string())));
+    let pending = prepared.map_err(log_refusal)?;
+    let r = state.with_core(|c| c.start_run(who, role, pending, now));
+    match r {
+        Ok(id) => {
+            state.with_core(|c| c.log(&who_s, "start_run", &format!("accepted: {id}")));
+            Ok(id)
+        }
+        Err(e) => Err(log_refusal(e)),
+    }
+}
+
+async fn writer(
+    mut sink: SplitSink<WebSocket, Message>,
+    mut direct: mpsc::Receiver<Arc<str>>,
+    mut telemetry: broadcast::Receiver<Arc<str>>,
+    mut events: broadcast::Receiver<Arc<str>>,
+    timeout: Duration,
+) {
+    let lagged = |n: u64| to_text(&ServerToUi::Lagged { skipped: n });
+    loop {
+        let text: Arc<str> = tokio::select! {
+            biased;
+            d = direct.recv() => match d { Some(t) => t, None => return },
+            e = events.recv() => match e {
+                Ok(t) => t,
+                Err(broadcast::error::RecvError::Lagged(n)) => {
+                    let _ = tokio::time::timeout(timeout, sink.send(Message::Text(lagged(n).to_string().into()))).await;
+                    return;
+                }
+                Err(broadcast::error::RecvError::Closed) => return,
+            },
+            t = telemetry.recv() => match t {
+                Ok(t) => t,
+                Err(broadcast::error::RecvError::Lagged(n)) => {
+                    let _ = tokio::time::timeout(timeout, sink.send(Message::Text(lagged(n).to_string().into()))).await;
+                    let _ = tokio::time::timeout(timeout, sink.close()).await;
+                    return;
+                }
+                Err(broadcast::error::RecvError::Closed) => return,
+            },
+        };
+        match tokio::time::timeout(timeout, sink.send(Message::Text(text.to_string().into()))).await
+        {
+            Ok(Ok(())) => {}
+            _ => return,
+        }
+    }
+}
