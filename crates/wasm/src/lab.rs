@@ -84,6 +84,8 @@ pub struct Twin {
     /// Rows dropped from the front of the history so far.
     dropped: u64,
     last: [f64; NF],
+    /// Metrics stopped (the run diverged).
+    frozen: bool,
 }
 
 impl Twin {
@@ -97,14 +99,21 @@ impl Twin {
             history: Vec::new(),
             dropped: 0,
             last: [0.0; NF],
+            frozen: false,
         })
     }
 
+    /// One sample. Metrics are accumulated exactly as `sea_core::sim::run` does (which the CLI
+    /// uses): up to and including the sample where the run diverges, then frozen. The simulation
+    /// itself keeps going (zero torque) so that the page can show what happens.
     fn step(&mut self) -> Sample {
         let s = self.sim.step();
-        self.acc.push(&s);
-        if self.sim.diverged() {
-            self.acc.mark_unstable();
+        if !self.frozen {
+            self.acc.push(&s);
+            if self.sim.diverged() {
+                self.acc.mark_unstable();
+                self.frozen = true;
+            }
         }
         s
     }

@@ -1,0 +1,64 @@
+#!/usr/bin/env bash
+# Builds the browser lab into web/dist: npm packages (uPlot; wasm-opt from binaryen@132), the
+# sea-wasm crate for wasm32 with the `wasm` profile, wasm-bindgen --target web, optional wasm-opt,
+# then copies the static files. Downloads nothing but from crates.io and npm.
+#
+#   bash scripts/build-web.sh            # build
+#   SEA_WASM_OPT=0 bash scripts/build-web.sh   # skip wasm-opt
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$PWD
+WEB=$ROOT/web
+DIST=$WEB/dist
+BINDGEN_VERSION=0.2.130
+export PATH="$HOME/.cargo/bin:$PATH"
+
+step() { printf '\n== %s\n' "$*"; }
+
+step "npm packages (web/)"
+if [ -d "$WEB/node_modules/uplot" ] && [ -d "$WEB/node_modules/playwright-core" ] && [ -d "$WEB/node_modules/binaryen" ] \
+   && [ "$WEB/node_modules/.package-lock.json" -nt "$WEB/package-lock.json" ]; then
+  echo "node_modules up to date"
+else
+  (cd "$WEB" && npm ci --no-audit --no-fund)
+fi
+
+step "wasm32 target and wasm-bindgen-cli $BINDGEN_VERSION"
+if ! rustup target list --installed 2>/dev/null | grep -q '^wasm32-unknown-unknown$'; then
+  rustup target add wasm32-unknown-unknown
+fi
+if [ "$(wasm-bindgen --version 2>/dev/null || true)" != "wasm-bindgen $BINDGEN_VERSION" ]; then
+  echo "installing wasm-bindgen-cli $BINDGEN_VERSION from crates.io (slow, once)"
+  cargo install wasm-bindgen-cli --version "$BINDGEN_VERSION"
+fi
+wasm-bindgen --version
+
+step "cargo build -p sea-wasm --target wasm32-unknown-unknown --profile wasm"
+cargo build -p sea-wasm --target wasm32-unknown-unknown --profile wasm
+TARGET_DIR=$(cargo metadata --format-version 1 --no-deps | node -e 'let s="";process.stdin.on("data",d=>s+=d).on("end",()=>console.log(JSON.parse(s).target_directory))')
+WASM=$TARGET_DIR/wasm32-unknown-unknown/wasm/sea_wasm.wasm
+
+step "wasm-bindgen --target web -> web/dist/pkg"
+rm -rf "$DIST"
+mkdir -p "$DIST/pkg" "$DIST/vendor"
+wasm-bindgen --target web --no-typescript --out-dir "$DIST/pkg" "$WASM"
+
+if [ "${SEA_WASM_OPT:-1}" != "0" ]; then
+  step "wasm-opt -Oz (binaryen@132 from npm; never Debian's)"
+  OPT=$WEB/node_modules/.bin/wasm-opt
+  "$OPT" --version
+  "$OPT" -Oz --enable-bulk-memory --enable-nontrapping-float-to-int --enable-sign-ext --enable-mutable-globals \
+    "$DIST/pkg/sea_wasm_bg.wasm" -o "$DIST/pkg/sea_wasm_bg.opt.wasm"
+  mv "$DIST/pkg/sea_wasm_bg.opt.wasm" "$DIST/pkg/sea_wasm_bg.wasm"
+fi
+
+step "static files"
+cp -r "$WEB/src/." "$DIST/"
+cp "$WEB/node_modules/uplot/dist/uPlot.esm.js" "$WEB/node_modules/uplot/dist/uPlot.min.css" "$DIST/vendor/"
+cp "$WEB/node_modules/uplot/LICENSE" "$DIST/vendor/uPlot.LICENSE" 2>/dev/null || true
+
+RAW=$(wc -c < "$DIST/pkg/sea_wasm_bg.wasm")
+GZ=$(gzip -9 -c "$DIST/pkg/sea_wasm_bg.wasm" | wc -c)
+ALLGZ=$(cd "$DIST" && find . -type f \( -name '*.js' -o -name '*.wasm' -o -name '*.css' -o -name '*.html' -o -name '*.svg' -o -name '*.webmanifest' \) -print0 | xargs -0 cat | gzip -9 | wc -c)
+step "done: web/dist"
+echo "wasm: $RAW bytes, $GZ bytes gzip -9; whole page (js+wasm+css+html, concatenated) $ALLGZ bytes gzip -9"

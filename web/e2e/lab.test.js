@@ -1,0 +1,216 @@
+// End-to-end tests of the browser lab: web/dist served on 127.0.0.1 (port 0), the system Chromium
+// through playwright-core, node's built-in test runner. Run `node --test e2e/` in web/ after
+// `bash scripts/build-web.sh`. Screenshots go to artifacts/ at the repository root.
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import { execFileSync } from 'node:child_process';
+import { mkdirSync, readFileSync } from 'node:fs';
+import { fileURLToPath } from 'node:url';
+import { serve } from './server.js';
+import { launch } from './browser.js';
+import { fmtNum } from '../src/config.js';
+
+const ROOT = fileURLToPath(new URL('../../', import.meta.url));
+const ART = process.env.SEA_ARTIFACTS || `${ROOT}artifacts/`;
+mkdirSync(ART, { recursive: true });
+const FIELDS = ['t', 'r', 'q1', 'dq1', 'q2', 'dq2', 'q1_meas', 'q2_meas', 'dq1_est', 'dq2_est', 'q1_ref', 'q2_ref', 'u',
+  'u_ref', 'tau_m_hat', 'tau_mis_hat', 'tau_m_true', 'tau_mis_true', 'spring_force', 'y', 'ext_link', 'contact', 'error'];
+// wasm and native libm differ in the last bit now and then (see crates/wasm/tests/web.rs); over the
+// 25 s of fig4 this grows to ~1e-9 of the error scale in the metrics (a window's mean error, itself
+// near 0, then differs by ~1e-6 of its value). So: full-precision values within 1e-6 of
+// max(|value|, the run's max |error|), and the shown (4-digit) text exactly equal.
+const REL_TOL = 1e-6;
+
+let server; let url; let browser;
+const problems = [];
+
+before(async () => {
+  ({ server, url } = await serve());
+  browser = await launch();
+});
+after(async () => {
+  await browser?.close();
+  server?.close();
+});
+
+async function open(hash = '', viewport = { width: 1400, height: 1000 }) {
+  const page = await browser.newPage({ viewport, acceptDownloads: true });
+  page.on('console', (m) => { if (m.type() === 'error' || m.type() === 'warning') problems.push(`${m.type()}: ${m.text()}`); });
+  page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
+  page.on('requestfailed', (r) => problems.push(`request failed: ${r.url()}`));
+  page.on('response', (r) => { if (r.status() >= 400) problems.push(`HTTP ${r.status()}: ${r.url()}`); });
+  await page.goto(url + hash);
+  await page.waitForSelector('body[data-ready="1"]', { timeout: 15000 });
+  return page;
+}
+const waitDone = (page, timeout = 120000) => page.waitForSelector('#runstate.done', { timeout });
+const q2 = async (page) => Number(await page.locator('#q2-readout').getAttribute('data-value'));
+
+function cli(args) {
+  const out = execFileSync('cargo', ['run', '-q', '--release', '-p', 'sea-cli', '--bin', 'sea', '--', ...args], {
+    cwd: ROOT, encoding: 'utf8', stdio: ['ignore', 'pipe', 'inherit'], maxBuffer: 1 << 26,
+  });
+  return JSON.parse(out);
+}
+
+async function shownMetrics(page) {
+  return page.$$eval('#metrics-table td[data-key]', (tds) => tds.map((td) => ({
+    twin: td.dataset.twin, key: td.dataset.key, text: td.textContent, value: JSON.parse(td.dataset.value),
+  })));
+}
+function pick(obj, key) { return key.split('.').reduce((o, k) => o[k], obj); }
+
+test('page is ready fast and fig4 runs to the end with the metrics of the CLI', async () => {
+  const t0 = Date.now();
+  const page = await open('#s=fig4');
+  const ready = await page.evaluate(() => performance.getEntriesByName('sea-first-plot')[0]?.startTime);
+  console.log(`# page ready (first plot drawn) ${ready?.toFixed(0)} ms after navigation start (${Date.now() - t0} ms wall incl. browser)`);
+  assert.ok(ready < 3000, `ready in ${ready} ms`);
+  await page.selectOption('#speed', 'max');
+  await page.click('#exp-fig4');
+  await waitDone(page);
+  await page.screenshot({ path: `${ART}fig4-done.png`, fullPage: true });
+  const shown = await shownMetrics(page);
+  assert.ok(shown.length >= 20, 'metrics table is shown');
+  const expected = { prc: cli(['run', 'fig4', '--json']), dfc: cli(['compare', 'fig4', '--json']).dfc };
+  assert.equal(expected.prc.controller, 'prc');
+  for (const m of shown) {
+    const want = pick(expected[m.twin], m.key);
+    if (typeof want === 'number') {
+      const scale = Math.max(Math.abs(want), /error/.test(m.key) ? expected[m.twin].max_abs_error : 0, 1e-300);
+      assert.ok(Math.abs(m.value - want) <= REL_TOL * scale,
+        `${m.twin} ${m.key}: page ${m.value}, CLI ${want}`);
+      assert.equal(m.text, fmtNum(want), `${m.twin} ${m.key} as shown`);
+    } else {
+      assert.deepEqual(m.value, want, `${m.twin} ${m.key}`);
+    }
+  }
+  console.log(`# ${shown.length} metric cells equal the CLI's (sea run/compare fig4 --json)`);
+  await page.close();
+});
+
+test('dragging the link pushes it and q2 moves', async () => {
+  const page = await open('#s=fig4&law=dfc&dur=3600&win=5');
+  await page.waitForFunction(() => parseFloat(document.getElementById('clock').textContent.slice(4)) > 0.5);
+  const before = await q2(page);
+  const box = await page.locator('#sea').boundingBox();
+  const tip = await page.$eval('#sea', (c) => ({ x: Number(c.dataset.tipX), y: Number(c.dataset.tipY) }));
+  await page.mouse.move(box.x + tip.x, box.y + tip.y);
+  await page.mouse.down();
+  for (let i = 1; i <= 10; i++) { await page.mouse.move(box.x + tip.x + 12 * i, box.y + tip.y + 2 * i); await page.waitForTimeout(30); }
+  await page.waitForTimeout(700);
+  const during = await q2(page);
+  await page.screenshot({ path: `${ART}drag.png` });
+  await page.mouse.up();
+  console.log(`# q2 before drag ${before.toFixed(4)} rad, while dragging ${during.toFixed(4)} rad`);
+  assert.ok(during - before > 0.02, `q2 moved by ${during - before} rad`);
+  // the keyboard pushes too
+  await page.focus('#sea');
+  const k0 = await q2(page);
+  for (let i = 0; i < 4; i++) { await page.keyboard.press('ArrowLeft'); await page.waitForTimeout(150); }
+  assert.ok(Math.abs((await q2(page)) - k0) > 0.005, 'arrow keys push the link');
+  await page.close();
+});
+
+test('a shared URL brings the same settings and the same run back', async () => {
+  const page = await open('#s=fig6-1hz&speed=max');
+  await page.fill('#c-g', '500'); await page.press('#c-g', 'Enter');
+  await page.fill('#c-poles', '-80, -80, -90, -90'); await page.press('#c-poles', 'Enter');
+  await page.fill('#c-amp', '0.1'); await page.press('#c-amp', 'Enter');
+  await page.fill('#c-freq', '2'); await page.press('#c-freq', 'Enter');
+  await page.selectOption('#c-law', 'prc');
+  await page.fill('#c-dur', '10'); await page.press('#c-dur', 'Enter');
+  await page.fill('#c-m2x', '1.3'); await page.press('#c-m2x', 'Enter');
+  await page.click('#restart');
+  await waitDone(page);
+  const shared = page.url();
+  for (const s of ['g=500', 'poles=', 'amp=0.1', 'freq=2', 'law=prc', 'dur=10', 'm2x=1.3', 'speed=max']) assert.ok(shared.includes(s), `${s} in ${shared}`);
+  const metricsA = await page.textContent('#metrics-json');
+  await page.close();
+
+  const b = await open(shared.slice(url.length));
+  const val = (id) => b.inputValue(id);
+  assert.equal(await val('#c-g'), '500');
+  assert.equal(await val('#c-poles'), '-80, -80, -90, -90');
+  assert.equal(await val('#c-amp'), '0.1');
+  assert.equal(await val('#c-freq'), '2');
+  assert.equal(await val('#c-law'), 'prc');
+  assert.equal(await val('#c-dur'), '10');
+  assert.equal(await val('#c-m2x'), '1.3');
+  assert.equal(await val('#speed'), 'max');
+  assert.equal(await val('#c-obs'), 'digital');
+  await waitDone(b);
+  assert.equal(await b.textContent('#metrics-json'), metricsA, 'the shared link reproduces the run exactly');
+  await b.screenshot({ path: `${ART}shared-url.png`, fullPage: true });
+  await b.close();
+});
+
+test('CSV download has the telemetry header and one row per sample', async () => {
+  const page = await open('#s=fig4&dur=2&speed=max');
+  await waitDone(page);
+  for (const twin of ['prc', 'dfc']) {
+    const [dl] = await Promise.all([page.waitForEvent('download'), page.click(`#csv-${twin}`)]);
+    assert.equal(dl.suggestedFilename(), `fig4-${twin}.csv`);
+    const text = readFileSync(await dl.path(), 'utf8');
+    const lines = text.trimEnd().split('\n');
+    assert.equal(lines[0], FIELDS.join(','));
+    assert.equal(lines.length - 1, 4000, 'rows = 2 s / 0.5 ms');
+    assert.equal(lines[4000].split(',').length, FIELDS.length);
+    assert.equal(Number(lines[4000].split(',')[0]), 3999 * 0.0005);
+  }
+  // saving the experiment gives a file the loader reads back
+  const [dl] = await Promise.all([page.waitForEvent('download'), page.click('#save-json')]);
+  const saved = JSON.parse(readFileSync(await dl.path(), 'utf8'));
+  assert.equal(saved.name, 'fig4');
+  assert.equal(saved.duration_s, 2);
+  saved.name = 'mine'; saved.controller.dob_bandwidth_rad_s = 321;
+  await page.setInputFiles('#load-json', { name: 'mine.json', mimeType: 'application/json', buffer: Buffer.from(JSON.stringify(saved)) });
+  await page.waitForFunction(() => document.getElementById('c-g').value === '321');
+  assert.match(await page.textContent('#file-msg'), /loaded mine\.json/);
+  const bad = { ...saved, controller: { ...saved.controller, poles: [-1, -2, 50, -3] } };
+  await page.setInputFiles('#load-json', { name: 'bad.json', mimeType: 'application/json', buffer: Buffer.from(JSON.stringify(bad)) });
+  await page.waitForFunction(() => document.getElementById('file-msg').classList.contains('error'));
+  assert.match(await page.textContent('#file-msg'), /controller\.poles\[2\]/);
+  await page.close();
+});
+
+test('invalid input is refused next to the field; an unstable bandwidth needs "run anyway"', async () => {
+  const page = await open('#s=fig4');
+  await page.fill('#c-poles', '-100, -100, 50, -100'); await page.press('#c-poles', 'Enter');
+  assert.match(await page.textContent('#e-poles'), /negative/);
+  assert.equal(await page.getAttribute('#c-poles', 'aria-invalid'), 'true');
+  await page.fill('#c-g', 'abc'); await page.press('#c-g', 'Enter');
+  assert.match(await page.textContent('#e-g'), /number/);
+  await page.fill('#c-g', 'NaN'); await page.press('#c-g', 'Enter');
+  assert.match(await page.textContent('#e-g'), /finite|number/);
+  await page.fill('#c-dur', '-3'); await page.press('#c-dur', 'Enter');
+  assert.match(await page.textContent('#e-dur'), /positive/);
+  assert.ok(!page.url().includes('dur=-3'), 'refused values do not reach the URL');
+  await page.selectOption('#c-obs', 'paper');
+  await page.fill('#c-g', '1500'); await page.press('#c-g', 'Enter');
+  assert.match(await page.textContent('#e-g'), /unstable/);
+  assert.ok(await page.isVisible('#anyway-box'));
+  assert.match(await page.textContent('#runstate'), /blocked/);
+  await page.screenshot({ path: `${ART}unstable-warning.png`, fullPage: true });
+  await page.check('#c-anyway');
+  await page.selectOption('#speed', 'max');
+  await page.waitForFunction(() => /diverged|done/.test(document.getElementById('runstate').textContent), null, { timeout: 60000 });
+  await page.screenshot({ path: `${ART}unstable-run.png`, fullPage: true });
+  await page.close();
+});
+
+test('phone-sized layout, help panel, force mode, no console errors', async () => {
+  const page = await open('#s=fig7', { width: 390, height: 844 });
+  await page.waitForTimeout(800);
+  const overflow = await page.evaluate(() => document.documentElement.scrollWidth - window.innerWidth);
+  assert.ok(overflow <= 1, `no horizontal scroll on a phone (${overflow}px)`);
+  await page.screenshot({ path: `${ART}phone-fig7.png`, fullPage: true });
+  await page.click('#help-open');
+  assert.ok(await page.isVisible('#help'));
+  await page.click('#help-next');
+  await page.screenshot({ path: `${ART}help.png` });
+  await page.keyboard.press('Escape');
+  assert.ok(!(await page.isVisible('#help')));
+  await page.close();
+  assert.deepEqual(problems, [], 'no console errors or warnings, no failed requests');
+});

@@ -1,0 +1,34 @@
+// A tiny static file server for web/dist (tests and local use): `node e2e/server.js [port]`.
+import http from 'node:http';
+import { readFile } from 'node:fs/promises';
+import { extname, join, normalize, sep } from 'node:path';
+import { fileURLToPath } from 'node:url';
+
+const TYPES = {
+  '.html': 'text/html; charset=utf-8', '.js': 'text/javascript; charset=utf-8', '.css': 'text/css; charset=utf-8',
+  '.wasm': 'application/wasm', '.json': 'application/json', '.svg': 'image/svg+xml', '.webmanifest': 'application/manifest+json',
+};
+export const DIST = fileURLToPath(new URL('../dist/', import.meta.url));
+
+/** Serves `root` on 127.0.0.1:`port` (0 = any free port); resolves to {server, url}. */
+export function serve(root = DIST, port = 0) {
+  const server = http.createServer(async (req, res) => {
+    try {
+      const path = decodeURIComponent(new URL(req.url, 'http://x').pathname);
+      const file = normalize(join(root, path.endsWith('/') ? path + 'index.html' : path));
+      if (!file.startsWith(normalize(root + sep)) && file !== normalize(root)) throw Object.assign(new Error('outside'), { code: 'ENOENT' });
+      const body = await readFile(file);
+      res.writeHead(200, { 'content-type': TYPES[extname(file)] || 'application/octet-stream', 'cache-control': 'no-cache' });
+      res.end(body);
+    } catch (e) {
+      res.writeHead(e.code === 'ENOENT' || e.code === 'EISDIR' ? 404 : 500, { 'content-type': 'text/plain' });
+      res.end('not found');
+    }
+  });
+  return new Promise((resolve) => server.listen(port, '127.0.0.1', () => resolve({ server, url: `http://127.0.0.1:${server.address().port}/` })));
+}
+
+if (process.argv[1] === fileURLToPath(import.meta.url)) {
+  const { url } = await serve(DIST, Number(process.argv[2] || 8080));
+  console.log(`serving ${DIST} at ${url}`);
+}
