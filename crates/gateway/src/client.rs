@@ -237,7 +237,8 @@ fn pacing_loop(
         let applied = torque;
         let counts = rig.read_counts(seq);
         let sent_at = Instant::now();
-        if connected {
+        let sent = connected;
+        if sent {
             let t_us = sent_at.duration_since(start).as_micros() as u64;
             let _ = meas_tx.send(Meas {
                 seq,
@@ -256,7 +257,7 @@ fn pacing_loop(
         };
         let mut got: Option<Cmd> = None;
         loop {
-            let timeout = if connected {
+            let timeout = if sent && connected {
                 wait_end.saturating_duration_since(Instant::now())
             } else {
                 Duration::ZERO
@@ -309,7 +310,7 @@ fn pacing_loop(
                 stats.cmds.fetch_add(1, Relaxed);
             }
             None => {
-                if connected {
+                if sent {
                     missed += 1;
                 }
                 consecutive_missed += 1;

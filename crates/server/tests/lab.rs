@@ -264,3 +264,348 @@ fn fig4_matches_offline_simulation() {
     assert!(ro > 1e-3, "the run did something: rms {ro}");
     gw.shutdown();
 }
+
+fn status(srv: &ServerHandle) -> sea_protocol::ui::Status {
+    srv.state.core().status()
+}
+
+/// Kill the gateway mid-run: the server goes to fault (gateway_lost), the run's recording is
+/// complete up to the last sample, and the server still serves.
+#[test]
+fn gateway_killed_mid_run_faults_and_keeps_recording() {
+    let _s = serial();
+    let srv = server(|_| {});
+    let e = sea_experiment::builtin("fig4").unwrap();
+    let gw = gateway(&srv, &e, CommandWait::OneSample);
+    block_on(async {
+        let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+        let id = start(&mut op, &e).await;
+        wait_for("run samples", 30, || {
+            status(&srv).run.is_some_and(|r| r.samples > 1000)
+        });
+        gw.kill();
+        let st = op
+            .until(|m| m["type"] == "status" && m["drive"] == "fault", 20)
+            .await;
+        assert_eq!(st["fault"]["code"], "gateway_lost");
+        let end = op.until(|m| m["type"] == "run_ended", 20).await;
+        assert_eq!(end["run_id"], json!(id));
+        assert_eq!(end["reason"], "gateway_lost");
+        let n = end["samples"].as_u64().unwrap();
+        assert!(n > 1000);
+        let (_, rows) = fetch_csv(&srv, &id).await;
+        assert_eq!(rows.len() as u64, n, "recording kept every sample");
+        let meta: Value = serde_json::from_str(
+            http_get(&srv, &format!("/api/runs/{id}.json"))
+                .await
+                .split("\r\n\r\n")
+                .nth(1)
+                .unwrap(),
+        )
+        .unwrap();
+        assert_eq!(meta["end_reason"], "gateway_lost");
+        assert!(http_get(&srv, "/api/health").await.contains("\"ok\":true"));
+        // A fault needs an explicit reset, even with a gateway back.
+        let r = op.cmd(json!({"type":"arm"})).await;
+        assert_eq!(r["code"], "invalid_state");
+        op.ok(json!({"type":"reset"})).await;
+        assert_eq!(status(&srv).drive, sea_protocol::ui::DriveState::Disabled);
+    });
+}
+
+/// Stop the server mid-run: the sim gateway applies zero torque with its rig disabled, and never
+/// held a torque without a fresh command for more than one sample.
+#[test]
+fn server_stopped_gateway_goes_to_zero_torque() {
+    let _s = serial();
+    let srv = server(|_| {});
+    let e = short_fig4();
+    let gw = gateway(&srv, &e, CommandWait::OneSample);
+    block_on(async {
+        let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+        start(&mut op, &e).await;
+    });
+    let st = gw.stats().clone();
+    wait_for("torque applied", 30, || {
+        st.torque_nm() != 0.0 && st.enabled.load(Relaxed)
+    });
+    srv.stop();
+    wait_for("gateway disconnected with zero torque", 30, || {
+        !st.connected.load(Relaxed) && st.torque_nm() == 0.0 && !st.enabled.load(Relaxed)
+    });
+    assert!(
+        st.max_unconfirmed_nonzero.load(Relaxed) <= 1,
+        "held torque for at most one sample"
+    );
+    let s0 = st.samples.load(Relaxed);
+    wait_for("pacing goes on", 30, || st.samples.load(Relaxed) > s0 + 20);
+    assert_eq!(st.torque_nm(), 0.0);
+    gw.shutdown();
+}
+
+/// A raw gateway sends malformed, oversized, NaN, out-of-range, repeated and wrong-version frames:
+/// each gets an error reply with the right code and the loop answers the next good measurement.
+/// Then a browser does the same on /ws/ui.
+#[test]
+fn bad_messages_get_error_replies_and_the_loop_goes_on() {
+    let srv = server(|_| {});
+    block_on(async {
+        let mut gw = Ui::raw(&srv.gateway_url()).await;
+        let rig = json!({"name":"raw","kind":"sim","motor_counts_per_rev":8192,"link_counts_per_rev":4096,
+                         "ts_s":0.0005,"torque_limit_nm":0.2,"watchdog_s":0.01});
+        let hello = json!({"type":"hello","protocol":1,"rig":rig});
+        gw.send(Message::Text(hello.to_string().into()))
+            .await
+            .unwrap();
+        let mut g = Ui {
+            ws: gw,
+            id: 0,
+            next_cmd: 0,
+        };
+        let w = g.until(|_| true, 10).await;
+        assert_eq!(w["type"], "welcome");
+        let meas = |seq: u64| {
+            json!({"type":"meas","seq":seq,"t_us":seq*500,"q1":3,"q2":1,"applied_nm":0.0,"missed":0,"late":0}).to_string()
+        };
+        let mut seq = 0;
+        let bad: Vec<(String, &str)> = vec![
+            ("not json".into(), "malformed"),
+            (
+                format!("{{\"type\":\"meas\",\"pad\":\"{}\"}}", "x".repeat(5000)),
+                "too_large",
+            ),
+            (
+                meas(1).replace("\"applied_nm\":0.0", "\"applied_nm\":NaN"),
+                "malformed",
+            ),
+            (
+                meas(1).replace("\"applied_nm\":0.0", "\"applied_nm\":1e999"),
+                "malformed",
+            ),
+            (
+                meas(1).replace("\"q1\":3", "\"q1\":9999999999999"),
+                "out_of_range",
+            ),
+            (
+                meas(1).replace("\"applied_nm\":0.0", "\"applied_nm\":50"),
+                "out_of_range",
+            ),
+            (hello.to_string(), "hello_required"),
+            (meas(0), "stale_seq"),
+        ];
+        for (frame, code) in &bad {
+            seq += 1;
+            g.send_text(meas(seq)).await;
+            let c = g.until(|_| true, 10).await;
+            assert_eq!(
+                (c["type"].as_str(), c["seq"].as_u64()),
+                (Some("cmd"), Some(seq)),
+                "{c}"
+            );
+            g.send_text(frame.clone()).await;
+            let r = g.until(|_| true, 10).await;
+            assert_eq!(
+                (r["type"].as_str(), r["code"].as_str()),
+                (Some("error"), Some(*code)),
+                "{frame:.80} -> {r}"
+            );
+        }
+        g.ws.send(Message::Binary(vec![1u8, 2, 3].into()))
+            .await
+            .unwrap();
+        assert_eq!(g.until(|_| true, 10).await["code"], "malformed");
+        seq += 1;
+        g.send_text(meas(seq)).await;
+        assert_eq!(g.until(|_| true, 10).await["seq"], json!(seq));
+        assert!(status(&srv).gateway.server_missed >= 8);
+
+        // Browsers.
+        let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+        op.ok(json!({"type":"acquire"})).await;
+        let ui_bad: Vec<(String, &str)> = vec![
+            ("{".into(), "malformed"),
+            (r#"{"type":"launch_missiles","id":5}"#.into(), "malformed"),
+            (format!(r#"{{"type":"ping","pad":"{}"}}"#, "x".repeat(70_000)), "too_large"),
+            (r#"{"type":"start_run","id":6,"experiment":"fig4","overrides":{"dob_bandwidth_rad_s":NaN}}"#.into(), "malformed"),
+            (r#"{"type":"start_run","id":7,"experiment":"fig4","overrides":{"dob_bandwidth_rad_s":-5}}"#.into(), "out_of_range"),
+            (r#"{"type":"start_run","id":8,"experiment":"fig4","overrides":{"torque_limit_nm":5}}"#.into(), "out_of_range"),
+            (r#"{"type":"start_run","id":9,"experiment":"no-such"}"#.into(), "invalid_settings"),
+            (r#"{"type":"start_run","id":10,"experiment":"fig4","overrides":{"observer":"paper","dob_bandwidth_rad_s":2000}}"#.into(), "unstable"),
+            (r#"{"type":"start_run","id":11,"experiment":"fig4"}"#.into(), "invalid_state"),
+            (r#"{"type":"enable","id":12}"#.into(), "invalid_state"),
+            (r#"{"type":"handover","id":13,"to":999}"#.into(), "out_of_range"),
+            (r#"{"type":"hello","protocol":1}"#.into(), "hello_required"),
+        ];
+        for (frame, code) in &ui_bad {
+            op.send_text(frame.clone()).await;
+            let r = op
+                .until(|m| m["type"] == "error" || m["type"] == "ack", 30)
+                .await;
+            assert_eq!(r["code"].as_str(), Some(*code), "{frame:.80} -> {r}");
+        }
+        op.ok(json!({"type":"ping"})).await;
+        for (hello, code) in [
+            (json!({"type":"hello","protocol":2}), "version"),
+            (json!({"type":"acquire"}), "hello_required"),
+            (
+                json!({"type":"hello","protocol":1,"token":"wrong-token"}),
+                "unauthorized",
+            ),
+        ] {
+            let mut c = Ui {
+                ws: Ui::raw(&srv.ui_url()).await,
+                id: 0,
+                next_cmd: 0,
+            };
+            c.send_text(hello.to_string()).await;
+            assert_eq!(c.until(|_| true, 10).await["code"], code);
+            assert!(c.next().await.is_none(), "closed after {code}");
+        }
+        // The loop still answers.
+        seq += 1;
+        g.send_text(meas(seq)).await;
+        assert_eq!(g.until(|m| m["type"] == "cmd", 10).await["seq"], json!(seq));
+    });
+}
+
+/// Viewers see everything and control nothing; every refusal is logged with who sent it.
+#[test]
+fn viewers_cannot_send_control_commands() {
+    let srv = server(|_| {});
+    block_on(async {
+        let mut v = Ui::connect(&srv.ui_url(), None, "mallory").await;
+        for cmd in [
+            "acquire", "release", "arm", "enable", "disable", "stop", "reset", "stop_run",
+        ] {
+            let r = v.cmd(json!({"type":cmd})).await;
+            assert_eq!(r["code"], "forbidden", "{cmd}: {r}");
+            let log = v.until(|m| m["type"] == "log" && m["cmd"] == cmd, 10).await;
+            assert_eq!(log["who"], format!("mallory#{}", v.id));
+            assert!(log["detail"].as_str().unwrap().starts_with("refused"));
+        }
+        let r = v.cmd(json!({"type":"start_run","experiment":"fig4"})).await;
+        assert_eq!(r["code"], "forbidden");
+        v.ok(json!({"type":"ping"})).await;
+        assert!(status(&srv).control.holder.is_none());
+    });
+}
+
+/// Two operators race for control: exactly one wins each round; the holder hands over; an idle
+/// holder loses control.
+#[test]
+fn two_operators_racing_for_the_lock_one_wins() {
+    let srv = server(|c| c.operator_idle = Duration::from_millis(300));
+    block_on(async {
+        let t = srv.operator_token.clone();
+        let mut a = Ui::connect(&srv.ui_url(), Some(&t), "alice").await;
+        let mut b = Ui::connect(&srv.ui_url(), Some(&t), "bob").await;
+        for round in 0..5 {
+            let (ra, rb) = tokio::join!(
+                a.cmd(json!({"type":"acquire"})),
+                b.cmd(json!({"type":"acquire"}))
+            );
+            let wins = [&ra, &rb].iter().filter(|r| r["type"] == "ack").count();
+            assert_eq!(wins, 1, "round {round}: {ra} {rb}");
+            let loser = if ra["type"] == "ack" { &rb } else { &ra };
+            assert_eq!(loser["code"], "forbidden");
+            let holder = status(&srv).control.holder.unwrap().id;
+            let w = if holder == a.id { &mut a } else { &mut b };
+            w.ok(json!({"type":"release"})).await;
+        }
+        a.ok(json!({"type":"acquire"})).await;
+        let r = b.cmd(json!({"type":"arm"})).await;
+        assert_eq!(r["code"], "forbidden", "only the holder commands");
+        let bid = b.id;
+        a.ok(json!({"type":"handover","to":bid})).await;
+        assert_eq!(status(&srv).control.holder.unwrap().id, bid);
+        // Idle: bob sends nothing; he loses control.
+        wait_for("idle timeout", 20, || status(&srv).control.holder.is_none());
+        let _ = &mut b;
+    });
+}
+
+/// 30 viewers read telemetry, one more never reads: the run's recording has every sample, in
+/// order, and the readers got telemetry.
+#[test]
+fn load_many_viewers_one_never_reads_recording_complete() {
+    let _s = serial();
+    let srv = server(|c| c.viewer_send_timeout = Duration::from_millis(500));
+    let e = short_fig4();
+    let gw = gateway(&srv, &e, CommandWait::Lockstep);
+    let (id, frames) = block_on(async {
+        // The one that never reads: a tiny receive buffer, never polled.
+        let sock = tokio::net::TcpSocket::new_v4().unwrap();
+        sock.set_recv_buffer_size(4096).unwrap();
+        let stream = sock.connect(srv.addr).await.unwrap();
+        let (mut stuck, _) = tokio_tungstenite::client_async(srv.ui_url(), stream)
+            .await
+            .unwrap();
+        stuck
+            .send(Message::Text(
+                json!({"type":"hello","protocol":1}).to_string().into(),
+            ))
+            .await
+            .unwrap();
+        let mut readers = Vec::new();
+        for i in 0..30 {
+            let mut ws = Ui::raw(&srv.ui_url()).await;
+            ws.send(Message::Text(
+                json!({"type":"hello","protocol":1,"name":format!("v{i}")})
+                    .to_string()
+                    .into(),
+            ))
+            .await
+            .unwrap();
+            readers.push(tokio::spawn(async move {
+                let mut telemetry = 0u64;
+                while let Some(Ok(m)) = ws.next().await {
+                    if let Message::Text(t) = m {
+                        let t = t.as_str();
+                        if t.starts_with(r#"{"type":"telemetry""#) {
+                            telemetry += 1;
+                        } else if t.starts_with(r#"{"type":"run_ended""#)
+                            || t.starts_with(r#"{"type":"lagged""#)
+                        {
+                            break;
+                        }
+                    }
+                }
+                telemetry
+            }));
+        }
+        wait_for("31 viewers", 30, || status(&srv).viewers >= 31);
+        let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+        let id = start(&mut op, &e).await;
+        let end = op.until(|m| m["type"] == "run_ended", 90).await;
+        assert_eq!(end["samples"], json!(e.samples()));
+        let mut frames = Vec::new();
+        for r in readers {
+            frames.push(
+                tokio::time::timeout(Duration::from_secs(30), r)
+                    .await
+                    .unwrap()
+                    .unwrap(),
+            );
+        }
+        drop(stuck);
+        (id, frames)
+    });
+    let (h, rows) = block_on(fetch_csv(&srv, &id));
+    assert_eq!(
+        rows.len() as u64,
+        e.samples(),
+        "no sample lost from the recording"
+    );
+    let cs = col(&h, "seq");
+    assert!(
+        rows.windows(2).all(|w| w[1][cs] == w[0][cs] + 1.0),
+        "in order, no gaps"
+    );
+    let got = frames.iter().filter(|&&n| n > 0).count();
+    eprintln!(
+        "load: telemetry frames per reader {frames:?}; gateway missed {}",
+        gw.stats().missed.load(Relaxed)
+    );
+    assert!(got >= 25, "{got} of 30 readers got telemetry");
+    gw.shutdown();
+}
