@@ -118,7 +118,9 @@ pub struct StableRange {
 }
 
 /// The largest DOb bandwidth up to which the sampled loop is stable, from `g_from` on: a
-/// logarithmic scan (64 points) then bisection on the first crossing to 0.1 %.
+/// logarithmic scan in 1 % steps, then bisection on the first crossing to 0.1 %: the first loss of
+/// stability as g grows (the eigenvalues are computed after balancing; without it the badly scaled
+/// loop matrix gave spurious crossings).
 pub fn max_stable_bandwidth(
     cfg: &ControllerConfig,
     nominal: &Params,
@@ -149,7 +151,7 @@ pub fn max_stable_bandwidth(
     if !stable(g_from)? {
         return Ok(range);
     }
-    let n = 64;
+    let n = ((g_to / g_from).ln() / 1.01f64.ln()).ceil().max(1.0) as i32;
     let ratio = (g_to / g_from).powf(1.0 / n as f64);
     let mut lo = g_from;
     for i in 1..=n {
@@ -172,4 +174,91 @@ pub fn max_stable_bandwidth(
     range.max_stable = Some(g_to);
     range.beyond_range = true;
     Ok(range)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::observer::ObserverKind;
+    use crate::velocity::VelocitySource;
+
+    /// Growth rate of `M^k x` over many steps: an eigen-solver-free estimate of the spectral radius.
+    fn growth_rate(m: &DMatrix<f64>) -> f64 {
+        let n = m.nrows();
+        let mut x = nalgebra::DVector::from_fn(n, |i, _| 1.0 + (i as f64 * 0.37).sin());
+        let mut log_growth = 0.0;
+        let steps = 40_000;
+        for k in 0..steps {
+            x = m * x;
+            let nrm = x.norm();
+            if k >= steps / 2 {
+                log_growth += nrm.ln();
+            }
+            x /= nrm;
+        }
+        (log_growth / (steps / 2) as f64).exp()
+    }
+
+    #[test]
+    fn spectral_radius_agrees_with_the_growth_of_the_loop() {
+        let p = Params::paper();
+        let cases = [
+            (ObserverKind::Paper, VelocitySource::Measured, 1000.0),
+            (ObserverKind::Paper, VelocitySource::Measured, 1650.0),
+            (
+                ObserverKind::Paper,
+                VelocitySource::FilteredDifference {
+                    bandwidth_rad_s: 300.0,
+                },
+                250.0,
+            ),
+            (
+                ObserverKind::Digital,
+                VelocitySource::FilteredDifference {
+                    bandwidth_rad_s: 1000.0,
+                },
+                700.0,
+            ),
+            (
+                ObserverKind::Encoder,
+                VelocitySource::FilteredDifference {
+                    bandwidth_rad_s: 1000.0,
+                },
+                750.0,
+            ),
+        ];
+        for (observer, velocity, g) in cases {
+            let cfg = ControllerConfig {
+                observer,
+                velocity,
+                dob_bandwidth_rad_s: g,
+                ..ControllerConfig::default()
+            };
+            let rho = spectral_radius(&cfg, &p).unwrap();
+            let grow = growth_rate(&sampled_closed_loop(&cfg, &p).unwrap());
+            assert!(
+                (rho - grow).abs() < 2e-4,
+                "{observer:?} {velocity:?} g={g}: eig {rho} vs growth {grow}"
+            );
+        }
+    }
+
+    #[test]
+    fn sampled_state_feedback_poles_match_the_known_values() {
+        // NOTES.md: design -100 x4 lands at about -246, -70 +/- 49j, -61 rad/s.
+        let poles =
+            sampled_state_feedback_poles(&ControllerConfig::default(), &Params::paper()).unwrap();
+        let want = [
+            (-245.9, 0.0),
+            (-70.37, -48.67),
+            (-70.37, 48.67),
+            (-60.79, 0.0),
+        ];
+        for (p, (re, im)) in poles.iter().zip(want) {
+            assert!(
+                (p.re - re).abs() < 0.05 && (p.im - im).abs() < 0.05,
+                "{poles:?}"
+            );
+        }
+    }
 }

@@ -110,53 +110,6 @@ pub fn monic_poly(poles: &[Pole]) -> Result<Vec<f64>, CoreError> {
     Ok(out)
 }
 
-/// Power-of-two diagonal balancing (Parlett-Reinsch): returns `d` with `D^-1 A D` balanced.
-fn balance(a: &DMatrix<f64>) -> DVector<f64> {
-    let n = a.nrows();
-    let mut d = DVector::from_element(n, 1.0);
-    let mut m = a.clone();
-    for _ in 0..100 {
-        let mut done = true;
-        for i in 0..n {
-            let (mut c, mut r) = (0.0, 0.0);
-            for j in 0..n {
-                if j != i {
-                    c += m[(j, i)].abs();
-                    r += m[(i, j)].abs();
-                }
-            }
-            if c == 0.0 || r == 0.0 {
-                continue;
-            }
-            let mut f = 1.0;
-            let s = c + r;
-            let (mut cc, mut rr) = (c, r);
-            while cc < rr / 2.0 {
-                cc *= 2.0;
-                rr /= 2.0;
-                f *= 2.0;
-            }
-            while cc >= rr * 2.0 {
-                cc /= 2.0;
-                rr *= 2.0;
-                f /= 2.0;
-            }
-            if (cc + rr) < 0.95 * s {
-                done = false;
-                d[i] *= f;
-                for j in 0..n {
-                    m[(i, j)] /= f;
-                    m[(j, i)] *= f;
-                }
-            }
-        }
-        if done {
-            break;
-        }
-    }
-    d
-}
-
 /// Ackermann's formula for `eig(A - b K) = poles`, any order, careful scaling.
 ///
 /// `time_scale` divides the system and the poles (eigenvalues scale linearly) so that the
@@ -193,7 +146,7 @@ pub fn acker_dyn(
         })
         .collect();
     let coeffs = monic_poly(&scaled)?;
-    let d = balance(&(a / s));
+    let d = crate::linalg::balance(&(a / s));
     let dinv = d.map(|v| 1.0 / v);
     let at = DMatrix::from_fn(n, n, |i, j| a[(i, j)] * d[j] * dinv[i] / s);
     let bt = DVector::from_fn(n, |i, _| b[i] * dinv[i] / s);

@@ -1,7 +1,7 @@
 //! Small numerical helpers: exact zero-order-hold discretisation via the augmented matrix
 //! exponential (nalgebra's scaling-and-squaring Pade approximant, Higham 2005).
 
-use nalgebra::{DMatrix, Dim, OMatrix, SMatrix};
+use nalgebra::{DMatrix, DVector, Dim, OMatrix, SMatrix};
 
 /// Exact ZOH discretisation of `x' = A x + G w` with `w` held over `ts`:
 /// returns `(Phi, Gamma)` with `Phi = e^{A ts}` and `Gamma = int_0^ts e^{A s} ds G`.
@@ -31,16 +31,71 @@ where
     eigenvalues(&d).map(|ev| ev.iter().map(|z| z.norm()).fold(0.0, f64::max))
 }
 
-/// Complex eigenvalues of a real square matrix, `None` on non-finite input or failure.
+/// Complex eigenvalues of a real square matrix, `None` on non-finite input or failure. The matrix
+/// is balanced first (a diagonal similarity, exact in floating point), which matters for the
+/// badly scaled sampled closed loops (entries from 1e-6 to 1e6).
 pub fn eigenvalues(m: &DMatrix<f64>) -> Option<Vec<nalgebra::Complex<f64>>> {
     if m.iter().any(|v| !v.is_finite()) {
         return None;
     }
-    let schur = nalgebra::linalg::Schur::try_new(m.clone(), f64::EPSILON, 10_000)?;
+    let d = balance(m);
+    let n = m.nrows();
+    let b = DMatrix::from_fn(n, n, |i, j| m[(i, j)] * d[j] / d[i]);
+    // The QR iteration occasionally stalls at the tightest tolerance; retry looser, then unbalanced.
+    let schur = nalgebra::linalg::Schur::try_new(b.clone(), f64::EPSILON, 10_000)
+        .or_else(|| nalgebra::linalg::Schur::try_new(b, 4.0 * f64::EPSILON, 100_000))
+        .or_else(|| nalgebra::linalg::Schur::try_new(m.clone(), f64::EPSILON, 100_000))?;
     let ev = schur.complex_eigenvalues();
     let mut v: Vec<_> = ev.iter().copied().collect();
     v.sort_by(|a, b| a.re.total_cmp(&b.re).then(a.im.total_cmp(&b.im)));
     Some(v)
+}
+
+/// Power-of-two diagonal balancing (Parlett-Reinsch): returns `d` with `D^-1 A D` balanced.
+pub fn balance(a: &DMatrix<f64>) -> DVector<f64> {
+    let n = a.nrows();
+    let mut d = DVector::from_element(n, 1.0);
+    let mut m = a.clone();
+    for _ in 0..100 {
+        let mut done = true;
+        for i in 0..n {
+            let (mut c, mut r) = (0.0, 0.0);
+            for j in 0..n {
+                if j != i {
+                    c += m[(j, i)].abs();
+                    r += m[(i, j)].abs();
+                }
+            }
+            if c == 0.0 || r == 0.0 {
+                continue;
+            }
+            let mut f = 1.0;
+            let s = c + r;
+            let (mut cc, mut rr) = (c, r);
+            while cc < rr / 2.0 {
+                cc *= 2.0;
+                rr /= 2.0;
+                f *= 2.0;
+            }
+            while cc >= rr * 2.0 {
+                cc /= 2.0;
+                rr *= 2.0;
+                f /= 2.0;
+            }
+            if (cc + rr) < 0.95 * s {
+                done = false;
+                d[i] *= f;
+                for j in 0..n {
+                    m[(i, j)] /= f;
+                    m[(j, i)] *= f;
+                }
+            }
+        }
+        if done {
+            break;
+        }
+    }
+    d
 }
 
 #[cfg(test)]

@@ -27,14 +27,27 @@ static A: Counting = Counting;
 
 #[test]
 fn controller_step_does_not_allocate() {
-    for observer in [ObserverKind::Paper, ObserverKind::Digital, ObserverKind::Encoder] {
+    for observer in [
+        ObserverKind::Paper,
+        ObserverKind::Digital,
+        ObserverKind::Encoder,
+    ] {
         for mode in [Mode::Position, Mode::Force] {
-            let cfg = ControllerConfig { observer, mode, ..ControllerConfig::default() };
+            let cfg = ControllerConfig {
+                observer,
+                mode,
+                ..ControllerConfig::default()
+            };
             let mut c = Controller::new(&cfg, &Params::paper()).unwrap();
             let before = ALLOCS.load(Ordering::SeqCst);
             for i in 0..10_000 {
                 let q = (i as f64 * 1e-3).sin() * 0.1;
-                let m = Measurement { q1: q, q2: 0.9 * q, dq1: 0.0, dq2: 0.0 };
+                let m = Measurement {
+                    q1: q,
+                    q2: 0.9 * q,
+                    dq1: 0.0,
+                    dq2: 0.0,
+                };
                 std::hint::black_box(c.step(&m, &[0.01, 0.0, 0.0, 0.0, 0.0]));
             }
             let after = ALLOCS.load(Ordering::SeqCst);
