@@ -2,7 +2,7 @@
 //! runtime, tokio-tungstenite) that owns the WebSocket. They talk through two channels; the
 //! pacing thread never blocks on the network.
 
-use crate::pacing::{wait_until, Schedule};
+use crate::pacing::{wait_until, Histogram, Schedule};
 use crate::rig::{Overrun, Rig};
 use futures_util::{SinkExt, StreamExt};
 use sea_protocol::gateway::{
@@ -95,6 +95,12 @@ pub struct Stats {
     pub server_errors: AtomicU64,
     /// Last sequence number sent.
     pub last_seq: AtomicU64,
+    /// Ticks skipped after a stall (sequence gaps), for rigs that skip.
+    pub skipped: AtomicU64,
+    /// Round trip measurement sent -> its command back on the pacing thread.
+    pub rtt: Histogram,
+    /// How late the pacing thread woke up after each tick's deadline.
+    pub wake_late: Histogram,
 }
 
 impl Stats {
@@ -226,11 +232,15 @@ fn pacing_loop(
         let deadline = sched.tick(k);
         wait_until(deadline);
         let now = Instant::now();
+        stats
+            .wake_late
+            .record(now.saturating_duration_since(deadline));
         if now > deadline + ts / 2 {
             late += 1;
         }
         let current = sched.current(now);
         if current > k && (policy == Overrun::Skip || current - k > CATCH_UP_WINDOW) {
+            stats.skipped.fetch_add(current - k, Relaxed);
             k = current;
         }
         let seq = k;
@@ -264,6 +274,7 @@ fn pacing_loop(
             };
             match ctl_rx.recv_timeout(timeout) {
                 Ok(Ctl::Cmd(c)) if c.seq == seq => {
+                    stats.rtt.record(sent_at.elapsed());
                     got = Some(c);
                     break;
                 }

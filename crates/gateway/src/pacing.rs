@@ -56,3 +56,106 @@ mod tests {
         wait_until(Instant::now() + Duration::from_micros(300));
     }
 }
+
+/// A lock-free histogram of durations with 1 us buckets up to 20 ms (and an overflow bucket),
+/// for round trips and wake-up lateness.
+#[derive(Debug)]
+pub struct Histogram {
+    buckets: Vec<std::sync::atomic::AtomicU64>,
+    max_ns: std::sync::atomic::AtomicU64,
+}
+
+impl Default for Histogram {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Histogram {
+    const N: usize = 20_001;
+
+    /// Empty.
+    pub fn new() -> Self {
+        Self {
+            buckets: (0..Self::N).map(|_| Default::default()).collect(),
+            max_ns: Default::default(),
+        }
+    }
+
+    /// Adds one value.
+    pub fn record(&self, d: Duration) {
+        use std::sync::atomic::Ordering::Relaxed;
+        let us = (d.as_micros() as usize).min(Self::N - 1);
+        self.buckets[us].fetch_add(1, Relaxed);
+        self.max_ns.fetch_max(d.as_nanos() as u64, Relaxed);
+    }
+
+    /// Number of values.
+    pub fn count(&self) -> u64 {
+        self.buckets
+            .iter()
+            .map(|b| b.load(std::sync::atomic::Ordering::Relaxed))
+            .sum()
+    }
+
+    /// The `q`-quantile (0..=1), to 1 us (the overflow bucket reads as 20 ms).
+    pub fn quantile(&self, q: f64) -> Duration {
+        let counts: Vec<u64> = self
+            .buckets
+            .iter()
+            .map(|b| b.load(std::sync::atomic::Ordering::Relaxed))
+            .collect();
+        let total: u64 = counts.iter().sum();
+        if total == 0 {
+            return Duration::ZERO;
+        }
+        let rank = ((q.clamp(0.0, 1.0) * total as f64).ceil() as u64).max(1);
+        let mut seen = 0;
+        for (us, c) in counts.iter().enumerate() {
+            seen += c;
+            if seen >= rank {
+                return Duration::from_micros(us as u64);
+            }
+        }
+        Duration::from_micros((Self::N - 1) as u64)
+    }
+
+    /// Largest value recorded.
+    pub fn max(&self) -> Duration {
+        Duration::from_nanos(self.max_ns.load(std::sync::atomic::Ordering::Relaxed))
+    }
+
+    /// Empties the histogram (not atomic as a whole: call it between measurements).
+    pub fn reset(&self) {
+        use std::sync::atomic::Ordering::Relaxed;
+        self.buckets.iter().for_each(|b| b.store(0, Relaxed));
+        self.max_ns.store(0, Relaxed);
+    }
+
+    /// Values at or above `d`.
+    pub fn count_at_least(&self, d: Duration) -> u64 {
+        let from = (d.as_micros() as usize).min(Self::N - 1);
+        self.buckets[from..]
+            .iter()
+            .map(|b| b.load(std::sync::atomic::Ordering::Relaxed))
+            .sum()
+    }
+}
+
+#[cfg(test)]
+mod histogram_tests {
+    use super::*;
+
+    #[test]
+    fn quantiles() {
+        let h = Histogram::new();
+        for us in 1..=100 {
+            h.record(Duration::from_micros(us));
+        }
+        assert_eq!(h.count(), 100);
+        assert_eq!(h.quantile(0.5), Duration::from_micros(50));
+        assert_eq!(h.quantile(0.99), Duration::from_micros(99));
+        assert_eq!(h.max(), Duration::from_micros(100));
+        assert_eq!(h.count_at_least(Duration::from_micros(91)), 10);
+    }
+}

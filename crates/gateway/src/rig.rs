@@ -63,6 +63,7 @@ pub struct SimRig {
     enabled: bool,
     prev_seq: Option<u64>,
     run: Option<(u64, Vec<Disturbance>)>,
+    overrun: Overrun,
 }
 
 impl SimRig {
@@ -102,6 +103,7 @@ impl SimRig {
             enabled: false,
             prev_seq: None,
             run: None,
+            overrun: Overrun::CatchUp,
         })
     }
 
@@ -114,6 +116,12 @@ impl SimRig {
             e.controller.torque_limit_nm,
             watchdog_s,
         )
+    }
+
+    /// Makes the simulated rig behave like hardware after a stall ([`Overrun::Skip`]: lost ticks
+    /// are integrated with the held torque and the sequence jumps), e.g. for latency benchmarks.
+    pub fn set_overrun(&mut self, overrun: Overrun) {
+        self.overrun = overrun;
     }
 
     /// The truth plant (exact state, for tests).
@@ -179,7 +187,7 @@ impl Rig for SimRig {
     }
 
     fn overrun(&self) -> Overrun {
-        Overrun::CatchUp
+        self.overrun
     }
 }
 

@@ -233,6 +233,7 @@ impl ServerHandle {
             .spawn(move || {
                 let rt = match tokio::runtime::Builder::new_multi_thread()
                     .worker_threads(2)
+                    .thread_name("sea-srv-worker")
                     .enable_all()
                     .build()
                 {

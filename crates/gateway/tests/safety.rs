@@ -1,0 +1,131 @@
+//! The gateway's own safety against a misbehaving server on 127.0.0.1: torque clamped to the
+//! rig's limit, late commands discarded, a torque held for at most one sample, the watchdog
+//! switching the rig off when commands stop. Asserts on counts only.
+
+use futures_util::{SinkExt, StreamExt};
+use sea_gateway::{spawn, Counts, GatewayConfig, Rig, SimRig};
+use sea_protocol::gateway::{RigInfo, RunInfo};
+use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio_tungstenite::tungstenite::Message;
+
+/// A sim rig that remembers the largest torque ever written.
+struct Spy {
+    inner: SimRig,
+    max_abs_bits: Arc<AtomicU64>,
+}
+
+impl Rig for Spy {
+    fn info(&self) -> RigInfo {
+        self.inner.info()
+    }
+    fn read_counts(&mut self, seq: u64) -> Counts {
+        self.inner.read_counts(seq)
+    }
+    fn write_torque(&mut self, t: f64) {
+        let m = f64::from_bits(self.max_abs_bits.load(Relaxed)).max(t.abs());
+        self.max_abs_bits.store(m.to_bits(), Relaxed);
+        self.inner.write_torque(t)
+    }
+    fn enable(&mut self) {
+        self.inner.enable()
+    }
+    fn disable(&mut self) {
+        self.inner.disable()
+    }
+    fn run(&mut self, info: &RunInfo) {
+        self.inner.run(info)
+    }
+    fn overrun(&self) -> sea_gateway::Overrun {
+        self.inner.overrun()
+    }
+}
+
+/// Phase A (100 samples): commands of 5 N m (over the 0.2 N m limit). Phase B (100): commands
+/// for the wrong sample. Phase C: silence on an open connection.
+async fn bad_server(listener: tokio::net::TcpListener) {
+    let (stream, _) = listener.accept().await.unwrap();
+    stream.set_nodelay(true).unwrap();
+    let mut ws = tokio_tungstenite::accept_async(stream).await.unwrap();
+    let _hello = ws.next().await;
+    let welcome = r#"{"type":"welcome","protocol":1,"session":"x","server":"fake"}"#;
+    ws.send(Message::Text(welcome.into())).await.unwrap();
+    let mut n = 0u64;
+    while let Some(Ok(m)) = ws.next().await {
+        let Message::Text(t) = m else { continue };
+        let v: serde_json::Value = serde_json::from_str(t.as_str()).unwrap();
+        let seq = v["seq"].as_u64().unwrap();
+        n += 1;
+        let reply = match n {
+            0..=100 => format!(r#"{{"type":"cmd","seq":{seq},"torque_nm":5.0,"enable":true}}"#),
+            101..=200 => format!(
+                r#"{{"type":"cmd","seq":{},"torque_nm":0.1,"enable":true}}"#,
+                seq - 1
+            ),
+            _ => continue,
+        };
+        if ws.send(Message::Text(reply.into())).await.is_err() {
+            return;
+        }
+    }
+}
+
+#[test]
+fn gateway_protects_the_rig_from_a_bad_server() {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let listener = rt
+        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
+        .unwrap();
+    let url = format!("ws://{}/ws/gateway", listener.local_addr().unwrap());
+    let server = std::thread::spawn(move || rt.block_on(bad_server(listener)));
+    let max_abs = Arc::new(AtomicU64::new(0));
+    let plant = sea_core::plant::PlantConfig::default();
+    let rig = Spy {
+        inner: SimRig::new(&plant, "spy", 5e-4, 0.2, 0.01).unwrap(),
+        max_abs_bits: max_abs.clone(),
+    };
+    let mut cfg = GatewayConfig::new(&url);
+    cfg.reconnect = false;
+    let g = spawn(cfg, Box::new(rig)).unwrap();
+    let st = g.stats().clone();
+    let t0 = Instant::now();
+    while st.watchdog_trips.load(Relaxed) == 0 || st.stale_cmds.load(Relaxed) < 100 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "timed out; stats {st:?}"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let s0 = st.samples.load(Relaxed);
+    while st.samples.load(Relaxed) < s0 + 50 {
+        assert!(t0.elapsed() < Duration::from_secs(60), "pacing stopped");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert_eq!(
+        st.cmds.load(Relaxed),
+        100,
+        "only commands for the right sample are applied"
+    );
+    assert_eq!(
+        f64::from_bits(max_abs.load(Relaxed)),
+        0.2,
+        "clamped to the rig's limit"
+    );
+    assert!(
+        st.max_unconfirmed_nonzero.load(Relaxed) <= 1,
+        "torque held at most one sample"
+    );
+    assert!(st.missed.load(Relaxed) >= 100);
+    assert_eq!(st.torque_nm(), 0.0);
+    assert!(!st.enabled.load(Relaxed), "watchdog switched the rig off");
+    assert!(
+        st.connected.load(Relaxed),
+        "the connection itself is still open"
+    );
+    g.kill();
+    let _ = server.join();
+}

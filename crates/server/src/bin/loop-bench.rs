@@ -1,0 +1,271 @@
+//! `loop-bench`: loopback latency of the remote loop at 2 kHz, next to a pacing-only baseline
+//! measured in the same run (this VM stalls, so the baseline is what the loop is judged against).
+//!
+//! ```text
+//! cargo run --release -p sea-server --bin loop-bench -- [--seconds 20] [--viewers 50]
+//! ```
+//! Phases, each `--seconds` long: (1) a thread that only paces 2 kHz ticks; (2) server + sim
+//! gateway (hardware-like: ticks lost in a stall are skipped) running fig4 with no viewer;
+//! (3) the same with `--viewers` telemetry viewers connected and reading, plus one that never
+//! reads. A deadline is missed when the command of a sample is not back on the gateway's pacing
+//! thread before the next tick, or the tick was skipped. Round trip: measurement handed to the
+//! IO thread -> its command back on the pacing thread.
+
+use futures_util::{SinkExt, StreamExt};
+use sea_gateway::client::Stats;
+use sea_gateway::pacing::{wait_until, Histogram, Schedule};
+use sea_gateway::{GatewayConfig, Overrun, SimRig};
+use sea_server::{Config, ServerHandle};
+use serde_json::json;
+use std::sync::atomic::Ordering::Relaxed;
+use std::time::{Duration, Instant};
+use tokio_tungstenite::tungstenite::Message;
+
+const TS: Duration = Duration::from_micros(500);
+
+struct Phase {
+    name: String,
+    ticks: u64,
+    hist: Vec<Duration>,
+    max: Duration,
+    missed: u64,
+    skipped: u64,
+    late: u64,
+    cpu_us_per_sample: Option<f64>,
+}
+
+fn print(phases: &[Phase]) {
+    println!("| phase | ticks | p50 | p99 | p99.9 | max | missed deadlines | of which skipped | late wake-ups (> Ts/2) | server CPU per sample |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    for p in phases {
+        let cpu = p
+            .cpu_us_per_sample
+            .map_or("-".to_string(), |c| format!("{c:.1} us"));
+        println!(
+            "| {} | {} | {} us | {} us | {} us | {:.1} ms | {} ({:.2} %) | {} | {} | {cpu} |",
+            p.name,
+            p.ticks,
+            p.hist[0].as_micros(),
+            p.hist[1].as_micros(),
+            p.hist[2].as_micros(),
+            p.max.as_secs_f64() * 1e3,
+            p.missed,
+            100.0 * p.missed as f64 / p.ticks.max(1) as f64,
+            p.skipped,
+            p.late,
+        );
+    }
+}
+
+fn quantiles(h: &Histogram) -> Vec<Duration> {
+    vec![h.quantile(0.5), h.quantile(0.99), h.quantile(0.999)]
+}
+
+/// Pacing only: the same sleep-then-spin wait, nothing else.
+fn baseline(secs: f64) -> Phase {
+    let h = Histogram::new();
+    let start = Instant::now();
+    let sched = Schedule::new(start + TS, TS);
+    let end = start + Duration::from_secs_f64(secs);
+    let (mut k, mut ticks, mut skipped, mut missed, mut late) = (0u64, 0u64, 0u64, 0u64, 0u64);
+    while Instant::now() < end {
+        let deadline = sched.tick(k);
+        wait_until(deadline);
+        let now = Instant::now();
+        let lateness = now.saturating_duration_since(deadline);
+        h.record(lateness);
+        ticks += 1;
+        if lateness > TS / 2 {
+            late += 1;
+        }
+        if lateness >= TS {
+            missed += 1;
+        }
+        let current = sched.current(now);
+        if current > k {
+            skipped += current - k;
+            missed += current - k;
+            k = current;
+        }
+        k += 1;
+    }
+    Phase {
+        name: "pacing only (wake-up lateness)".into(),
+        ticks: ticks + skipped,
+        hist: quantiles(&h),
+        max: h.max(),
+        missed,
+        skipped,
+        late,
+        cpu_us_per_sample: None,
+    }
+}
+
+/// CPU time (us) of the server's threads (tokio workers named `sea-srv-worker`, the recorder).
+fn server_cpu_us() -> Option<f64> {
+    let tick = 100.0; // USER_HZ on Linux
+    let mut total = 0.0;
+    for t in std::fs::read_dir("/proc/self/task").ok()?.flatten() {
+        let comm = std::fs::read_to_string(t.path().join("comm")).unwrap_or_default();
+        if !(comm.starts_with("sea-srv") || comm.starts_with("sea-recorder")) {
+            continue;
+        }
+        let stat = std::fs::read_to_string(t.path().join("stat")).ok()?;
+        let after = stat.rsplit_once(')')?.1;
+        let f: Vec<&str> = after.split_whitespace().collect();
+        let (u, s): (f64, f64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
+        total += (u + s) / tick * 1e6;
+    }
+    Some(total)
+}
+
+fn measure(name: &str, stats: &Stats, secs: f64) -> Phase {
+    stats.rtt.reset();
+    let (s0, m0, k0, l0) = (
+        stats.samples.load(Relaxed),
+        stats.missed.load(Relaxed),
+        stats.skipped.load(Relaxed),
+        stats.late.load(Relaxed),
+    );
+    let c0 = server_cpu_us();
+    std::thread::sleep(Duration::from_secs_f64(secs));
+    let (s1, m1, k1, l1) = (
+        stats.samples.load(Relaxed),
+        stats.missed.load(Relaxed),
+        stats.skipped.load(Relaxed),
+        stats.late.load(Relaxed),
+    );
+    let c1 = server_cpu_us();
+    let samples = s1 - s0;
+    Phase {
+        name: name.into(),
+        ticks: samples + (k1 - k0),
+        hist: quantiles(&stats.rtt),
+        max: stats.rtt.max(),
+        missed: (m1 - m0) + (k1 - k0),
+        skipped: k1 - k0,
+        late: l1 - l0,
+        cpu_us_per_sample: c0.zip(c1).map(|(a, b)| (b - a) / samples.max(1) as f64),
+    }
+}
+
+type Ws =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+async fn ui(url: &str, token: Option<&str>, name: &str) -> anyhow::Result<Ws> {
+    let (mut ws, _) = tokio_tungstenite::connect_async(url).await?;
+    let hello = json!({"type":"hello","protocol":1,"token":token,"name":name});
+    ws.send(Message::Text(hello.to_string().into())).await?;
+    Ok(ws)
+}
+
+async fn command(ws: &mut Ws, v: serde_json::Value) -> anyhow::Result<()> {
+    let id = v["id"].clone();
+    ws.send(Message::Text(v.to_string().into())).await?;
+    while let Some(m) = ws.next().await {
+        if let Message::Text(t) = m? {
+            let r: serde_json::Value = serde_json::from_str(t.as_str())?;
+            if r["id"] == id && (r["type"] == "ack" || r["type"] == "error") {
+                anyhow::ensure!(r["type"] == "ack", "{v} -> {r}");
+                return Ok(());
+            }
+        }
+    }
+    anyhow::bail!("closed")
+}
+
+fn main() -> anyhow::Result<()> {
+    let (mut secs, mut viewers) = (20.0f64, 50usize);
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--seconds" => secs = args.next().unwrap_or_default().parse()?,
+            "--viewers" => viewers = args.next().unwrap_or_default().parse()?,
+            "--bench" => {}
+            other => anyhow::bail!(
+                "unknown argument {other}; usage: loop-bench [--seconds S] [--viewers N]"
+            ),
+        }
+    }
+    eprintln!("loop-bench: {secs} s per phase, {viewers} viewers in phase 3");
+    let mut phases = vec![baseline(secs)];
+
+    let mut cfg = Config::new();
+    cfg.runs_dir = std::env::temp_dir().join(format!("sea-loop-bench-{}", std::process::id()));
+    cfg.web_dir = cfg.runs_dir.join("no-web");
+    cfg.log_stderr = false;
+    let runs_dir = cfg.runs_dir.clone();
+    let srv = ServerHandle::spawn(cfg, "127.0.0.1:0".parse()?)?;
+    let e = sea_experiment::builtin("fig4").ok_or_else(|| anyhow::anyhow!("no fig4"))?;
+    let mut rig = SimRig::from_experiment(&e, 0.01)?;
+    rig.set_overrun(Overrun::Skip);
+    let gw = sea_gateway::spawn(GatewayConfig::new(&srv.gateway_url()), Box::new(rig))?;
+    let stats = gw.stats().clone();
+    let t0 = Instant::now();
+    while stats.cmds.load(Relaxed) < 100 {
+        anyhow::ensure!(
+            t0.elapsed() < Duration::from_secs(20),
+            "gateway did not connect"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .thread_name("bench-clients")
+        .enable_all()
+        .build()?;
+    let ui_url = srv.ui_url();
+    let token = srv.operator_token.clone();
+    let run_s = 2.0 * secs + 10.0;
+    let _op = rt.block_on(async {
+        let mut op = ui(&ui_url, Some(&token), "bench").await?;
+        command(&mut op, json!({"type":"acquire","id":1})).await?;
+        command(&mut op, json!({"type":"arm","id":2})).await?;
+        command(&mut op, json!({"type":"enable","id":3})).await?;
+        let ov = json!({"duration_s": run_s});
+        command(
+            &mut op,
+            json!({"type":"start_run","id":4,"experiment":"fig4","overrides":ov}),
+        )
+        .await?;
+        anyhow::Ok(op)
+    })?;
+    std::thread::sleep(Duration::from_secs(1));
+    phases.push(measure("loop, 0 viewers (round trip)", &stats, secs));
+
+    let received = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let _stuck = rt.block_on(async {
+        let mut tasks = Vec::new();
+        for i in 0..viewers {
+            let mut ws = ui(&ui_url, None, &format!("v{i}")).await?;
+            let n = received.clone();
+            tasks.push(tokio::spawn(async move {
+                while let Some(Ok(m)) = ws.next().await {
+                    if let Message::Text(t) = m {
+                        n.fetch_add(t.len() as u64, Relaxed);
+                    }
+                }
+            }));
+        }
+        ui(&ui_url, None, "never-reads").await
+    })?;
+    std::thread::sleep(Duration::from_secs(1));
+    let b0 = received.load(Relaxed);
+    phases.push(measure(
+        &format!("loop, {viewers} viewers + 1 never reading (round trip)"),
+        &stats,
+        secs,
+    ));
+    let mb_s = (received.load(Relaxed) - b0) as f64 / secs / 1e6;
+    let st = srv.state.core().status();
+    print(&phases);
+    println!();
+    println!(
+        "viewers received {mb_s:.2} MB/s in total; viewers connected at the end: {}; drive {:?}; gateway samples {} (server missed {}, seq gaps {})",
+        st.viewers, st.drive, st.gateway.samples, st.gateway.server_missed, st.gateway.seq_gaps
+    );
+    gw.shutdown();
+    srv.stop();
+    let _ = std::fs::remove_dir_all(runs_dir);
+    Ok(())
+}
