@@ -203,3 +203,19 @@ fn encoder_observer_copes_with_2048_1024_counts_at_700_rad_s() {
             .beyond_range
     );
 }
+
+/// The integrator does not decide the result: 10 RK4 substeps (the scenarios' setting) and 40
+/// give the same metrics (fig4's friction limit cycle to 3 %, fig7's contact to 0.1 %).
+#[test]
+fn metrics_do_not_depend_on_the_integrator_substeps() {
+    for (name, tol) in [("fig4", 0.03), ("fig7", 1e-3)] {
+        let e = builtin(name).unwrap();
+        assert_eq!(e.plant.substeps, 10);
+        let mut fine = e.clone();
+        fine.plant.substeps = 40;
+        let (a, b) = (run(&e, |_| {}).unwrap(), run(&fine, |_| {}).unwrap());
+        for (x, y, what) in [(a.rms_error, b.rms_error, "rms"), (a.u_noise, b.u_noise, "u_noise")] {
+            assert!(((x - y) / y).abs() < tol, "{name} {what}: {x} (10 substeps) vs {y} (40)");
+        }
+    }
+}
