@@ -105,10 +105,17 @@ fn gateway_protects_the_rig_from_a_bad_server() {
         assert!(t0.elapsed() < Duration::from_secs(60), "pacing stopped");
         std::thread::sleep(Duration::from_millis(5));
     }
+    // Phase A's commands count unless one came back after its sample (a stall): then it is
+    // stale too. Phase B's never count.
+    let (cmds, stale) = (st.cmds.load(Relaxed), st.stale_cmds.load(Relaxed));
+    assert!(
+        cmds <= 100 && cmds > 0,
+        "only commands for the right sample are applied: {cmds}"
+    );
     assert_eq!(
-        st.cmds.load(Relaxed),
-        100,
-        "only commands for the right sample are applied"
+        cmds + stale,
+        200,
+        "every command is either applied or discarded as stale"
     );
     assert_eq!(
         f64::from_bits(max_abs.load(Relaxed)),
