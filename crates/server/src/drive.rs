@@ -7,6 +7,7 @@
 use crate::config::Config;
 use crate::control::{Acquire, ControlLock};
 use crate::recorder::RunMeta;
+use crate::Frame;
 use sea_core::plant::counts_to_rad;
 use sea_core::reference::Reference;
 use sea_core::{Controller, Measurement, Mode};
@@ -101,7 +102,7 @@ pub struct Client {
     /// Role.
     pub role: Role,
     /// Direct messages (serialised JSON).
-    pub tx: mpsc::Sender<Arc<str>>,
+    pub tx: mpsc::Sender<Frame>,
 }
 
 /// Reply to one measurement.
@@ -575,7 +576,7 @@ impl Core {
 
     fn direct(&self, id: u64, msg: &ServerToUi) {
         if let (Some(c), Ok(t)) = (self.clients.get(&id), serde_json::to_string(msg)) {
-            let _ = c.tx.try_send(Arc::from(t));
+            let _ = c.tx.try_send(Frame::from(t));
         }
     }
 

@@ -31,6 +31,9 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 use tokio::sync::{broadcast, mpsc};
 
+/// A serialised text frame, shared between receivers without copying.
+pub type Frame = axum::extract::ws::Utf8Bytes;
+
 /// Milliseconds since the Unix epoch.
 pub fn unix_ms() -> u64 {
     std::time::SystemTime::now()
@@ -45,9 +48,9 @@ pub struct AppState {
     pub cfg: Arc<Config>,
     core: Mutex<Core>,
     /// Serialised telemetry batches.
-    pub telemetry: broadcast::Sender<Arc<str>>,
+    pub telemetry: broadcast::Sender<Frame>,
     /// Serialised events (status, log, run_ended) for every UI client.
-    pub events: broadcast::Sender<Arc<str>>,
+    pub events: broadcast::Sender<Frame>,
     next_client: AtomicU64,
 }
 
@@ -98,7 +101,7 @@ impl AppState {
     /// Serialises once and sends to every UI client.
     pub fn publish(&self, msg: &ServerToUi) {
         if let Ok(t) = serde_json::to_string(msg) {
-            let _ = self.events.send(Arc::from(t));
+            let _ = self.events.send(Frame::from(t));
         }
     }
 
@@ -111,7 +114,7 @@ impl AppState {
 /// Batches samples for the viewers and forwards run samples to the recorder, in loop order.
 async fn flow_task(
     mut rx: mpsc::UnboundedReceiver<Flow>,
-    telemetry: broadcast::Sender<Arc<str>>,
+    telemetry: broadcast::Sender<Frame>,
     rec: std::sync::mpsc::Sender<recorder::RecMsg>,
 ) {
     let mut buf: Vec<LoopSample> = Vec::with_capacity(BATCH_LEN);
@@ -120,7 +123,7 @@ async fn flow_task(
         if !buf.is_empty() {
             let msg = ServerToUi::Telemetry(Batch::from_samples(run.clone(), buf));
             if let Ok(t) = serde_json::to_string(&msg) {
-                let _ = telemetry.send(Arc::from(t));
+                let _ = telemetry.send(Frame::from(t));
             }
             buf.clear();
         }

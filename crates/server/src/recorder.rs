@@ -3,6 +3,7 @@
 //! of runs is read back from the directory, so runs survive a restart.
 
 use crate::drive::Record;
+use crate::Frame;
 use sea_core::ControllerConfig;
 use sea_protocol::gateway::RigInfo;
 use sea_protocol::ui::{Overrides, ServerToUi, COLUMNS};
@@ -10,7 +11,6 @@ use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use tokio::sync::broadcast;
 
 /// Everything about one run except its samples (`<id>.json`).
@@ -87,7 +87,7 @@ struct Current {
 }
 
 /// Starts the recorder thread; `events` gets a `run_ended` message once a run's files are complete.
-pub fn spawn(dir: PathBuf, events: broadcast::Sender<Arc<str>>) -> std::sync::mpsc::Sender<RecMsg> {
+pub fn spawn(dir: PathBuf, events: broadcast::Sender<Frame>) -> std::sync::mpsc::Sender<RecMsg> {
     let (tx, rx) = std::sync::mpsc::channel::<RecMsg>();
     std::thread::Builder::new()
         .name("sea-recorder".into())
@@ -167,7 +167,7 @@ fn write_meta(dir: &Path, meta: &RunMeta) -> std::io::Result<()> {
     std::fs::rename(tmp, dir.join(format!("{}.json", meta.id)))
 }
 
-fn finish(dir: &Path, mut c: Current, reason: &str, events: &broadcast::Sender<Arc<str>>) {
+fn finish(dir: &Path, mut c: Current, reason: &str, events: &broadcast::Sender<Frame>) {
     let _ = c.csv.flush();
     c.meta.samples = c.rows;
     c.meta.end_reason = Some(reason.to_string());
@@ -181,7 +181,7 @@ fn finish(dir: &Path, mut c: Current, reason: &str, events: &broadcast::Sender<A
         samples: c.rows,
     };
     if let Ok(t) = serde_json::to_string(&msg) {
-        let _ = events.send(Arc::from(t));
+        let _ = events.send(Frame::from(t));
     }
 }
 

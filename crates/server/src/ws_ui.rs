@@ -5,6 +5,7 @@
 use crate::config::token_eq;
 use crate::drive::Client;
 use crate::AppState;
+use crate::Frame;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::State;
 use axum::response::Response;
@@ -26,13 +27,13 @@ pub async fn handler(ws: WebSocketUpgrade, State(state): State<Arc<AppState>>) -
         .on_upgrade(move |s| run(s, state))
 }
 
-fn to_text(msg: &ServerToUi) -> Arc<str> {
-    Arc::from(serde_json::to_string(msg).unwrap_or_else(|_| {
+fn to_text(msg: &ServerToUi) -> Frame {
+    Frame::from(serde_json::to_string(msg).unwrap_or_else(|_| {
         r#"{"type":"error","code":"internal","message":"serialisation"}"#.into()
     }))
 }
 
-fn error_msg(e: &ProtoError, id: Option<u64>) -> Arc<str> {
+fn error_msg(e: &ProtoError, id: Option<u64>) -> Frame {
     to_text(&ServerToUi::Error(ErrorMsg::from_error(e, id, None)))
 }
 
@@ -70,24 +71,18 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
         Ok(UiToServer::Hello(h)) => h,
         Ok(_) => {
             let e = ProtoError::new(ErrorCode::HelloRequired, "first message must be hello");
-            let _ = ws
-                .send(Message::Text(error_msg(&e, None).to_string().into()))
-                .await;
+            let _ = ws.send(Message::Text(error_msg(&e, None))).await;
             return;
         }
         Err(e) => {
-            let _ = ws
-                .send(Message::Text(error_msg(&e, None).to_string().into()))
-                .await;
+            let _ = ws.send(Message::Text(error_msg(&e, None))).await;
             return;
         }
     };
     let role = match authorize(&state, &hello) {
         Ok(r) => r,
         Err(e) => {
-            let _ = ws
-                .send(Message::Text(error_msg(&e, None).to_string().into()))
-                .await;
+            let _ = ws.send(Message::Text(error_msg(&e, None))).await;
             return;
         }
     };
@@ -96,7 +91,7 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
         id,
         name: hello.name.clone().unwrap_or_else(|| format!("client-{id}")),
     };
-    let (direct_tx, direct_rx) = mpsc::channel::<Arc<str>>(256);
+    let (direct_tx, direct_rx) = mpsc::channel::<Frame>(256);
     // Subscribe before the welcome so that nothing published after its status is missed.
     let telemetry_rx = state.telemetry.subscribe();
     let events_rx = state.events.subscribe();
@@ -169,7 +164,7 @@ async fn handle(
     role: Role,
     text: &str,
     now: Instant,
-) -> Arc<str> {
+) -> Frame {
     let cmd = match parse::<UiToServer>(text, MAX_UI_FRAME) {
         Ok(c) => c,
         Err(e) => return error_msg(&e, guess_id(text)),
@@ -254,20 +249,20 @@ async fn start_run(
 
 async fn writer(
     mut sink: SplitSink<WebSocket, Message>,
-    mut direct: mpsc::Receiver<Arc<str>>,
-    mut telemetry: broadcast::Receiver<Arc<str>>,
-    mut events: broadcast::Receiver<Arc<str>>,
+    mut direct: mpsc::Receiver<Frame>,
+    mut telemetry: broadcast::Receiver<Frame>,
+    mut events: broadcast::Receiver<Frame>,
     timeout: Duration,
 ) {
     let lagged = |n: u64| to_text(&ServerToUi::Lagged { skipped: n });
     loop {
-        let text: Arc<str> = tokio::select! {
+        let text: Frame = tokio::select! {
             biased;
             d = direct.recv() => match d { Some(t) => t, None => return },
             e = events.recv() => match e {
                 Ok(t) => t,
                 Err(broadcast::error::RecvError::Lagged(n)) => {
-                    let _ = tokio::time::timeout(timeout, sink.send(Message::Text(lagged(n).to_string().into()))).await;
+                    let _ = tokio::time::timeout(timeout, sink.send(Message::Text(lagged(n)))).await;
                     return;
                 }
                 Err(broadcast::error::RecvError::Closed) => return,
@@ -275,15 +270,14 @@ async fn writer(
             t = telemetry.recv() => match t {
                 Ok(t) => t,
                 Err(broadcast::error::RecvError::Lagged(n)) => {
-                    let _ = tokio::time::timeout(timeout, sink.send(Message::Text(lagged(n).to_string().into()))).await;
+                    let _ = tokio::time::timeout(timeout, sink.send(Message::Text(lagged(n)))).await;
                     let _ = tokio::time::timeout(timeout, sink.close()).await;
                     return;
                 }
                 Err(broadcast::error::RecvError::Closed) => return,
             },
         };
-        match tokio::time::timeout(timeout, sink.send(Message::Text(text.to_string().into()))).await
-        {
+        match tokio::time::timeout(timeout, sink.send(Message::Text(text))).await {
             Ok(Ok(())) => {}
             _ => return,
         }

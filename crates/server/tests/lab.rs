@@ -284,11 +284,25 @@ fn gateway_killed_mid_run_faults_and_keeps_recording() {
             status(&srv).run.is_some_and(|r| r.samples > 1000)
         });
         gw.kill();
-        let st = op
-            .until(|m| m["type"] == "status" && m["drive"] == "fault", 20)
-            .await;
+        // The fault status and run_ended come from different tasks: either may come first.
+        let (mut st, mut end) = (None, None);
+        while st.is_none() || end.is_none() {
+            let m = op
+                .until(
+                    |m| {
+                        (m["type"] == "status" && m["drive"] == "fault") || m["type"] == "run_ended"
+                    },
+                    20,
+                )
+                .await;
+            if m["type"] == "status" {
+                st.get_or_insert(m);
+            } else {
+                end = Some(m);
+            }
+        }
+        let (st, end) = (st.unwrap(), end.unwrap());
         assert_eq!(st["fault"]["code"], "gateway_lost");
-        let end = op.until(|m| m["type"] == "run_ended", 20).await;
         assert_eq!(end["run_id"], json!(id));
         assert_eq!(end["reason"], "gateway_lost");
         let n = end["samples"].as_u64().unwrap();

@@ -1,0 +1,58 @@
+#!/usr/bin/env bash
+# Build and start the remote lab on this machine: sea-server on 127.0.0.1 and a simulated
+# gateway (sea-gateway --sim) connected to it. Prints the page URL and the operator token.
+#
+#   scripts/run-lab.sh                  # port 8080, experiment fig4's plant, release build
+#   PORT=9000 EXPERIMENT=fig6-1hz scripts/run-lab.sh
+#   SEA_OPERATOR_TOKEN=... scripts/run-lab.sh   # fixed token (else a random one)
+#
+# Ctrl-C stops both. Runs are recorded under runs/ (gitignored). See docs/server.md.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+PORT="${PORT:-8080}"
+EXPERIMENT="${EXPERIMENT:-fig4}"
+PROFILE="${PROFILE:-release}"
+WEB_DIR="${WEB_DIR:-web/dist}"
+RUNS_DIR="${RUNS_DIR:-runs}"
+
+if [[ -z "${SEA_OPERATOR_TOKEN:-}" ]]; then
+  SEA_OPERATOR_TOKEN="$(od -An -tx1 -N16 /dev/urandom | tr -d ' \n')"
+fi
+export SEA_OPERATOR_TOKEN
+
+echo "building sea-server and sea-gateway ($PROFILE)..." >&2
+cargo build --profile "$PROFILE" -p sea-server -p sea-gateway --bin sea-server --bin sea-gateway >&2
+BIN="target/$PROFILE"
+[[ "$PROFILE" == "dev" ]] && BIN="target/debug"
+
+pids=()
+cleanup() {
+  for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done
+  wait 2>/dev/null || true
+}
+trap cleanup EXIT INT TERM
+
+"$BIN/sea-server" --addr "127.0.0.1:$PORT" --web-dir "$WEB_DIR" --runs-dir "$RUNS_DIR" &
+pids+=($!)
+
+# Wait for the server to answer (bounded).
+for _ in $(seq 1 100); do
+  if (exec 3<>"/dev/tcp/127.0.0.1/$PORT") 2>/dev/null; then break; fi
+  sleep 0.1
+done
+
+"$BIN/sea-gateway" --sim --experiment "$EXPERIMENT" --server "ws://127.0.0.1:$PORT/ws/gateway" &
+pids+=($!)
+
+cat <<MSG
+
+  sea-lab is running
+    page:            http://127.0.0.1:$PORT/
+    operator token:  $SEA_OPERATOR_TOKEN
+    gateway:         sea-gateway --sim --experiment $EXPERIMENT (pid ${pids[1]})
+    REST:            http://127.0.0.1:$PORT/api/status  /api/runs
+  Ctrl-C stops both.
+
+MSG
+wait -n "${pids[@]}"
