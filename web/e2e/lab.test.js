@@ -199,6 +199,21 @@ test('invalid input is refused next to the field; an unstable bandwidth needs "r
   await page.close();
 });
 
+test('works offline once loaded (service worker)', async () => {
+  const ctx = await browser.newContext({ viewport: { width: 1200, height: 900 } });
+  const page = await ctx.newPage();
+  page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
+  await page.goto(url + '#s=fig5');
+  await page.waitForSelector('body[data-ready="1"]');
+  await page.evaluate(() => navigator.serviceWorker.ready);
+  await page.waitForTimeout(300);
+  await ctx.setOffline(true);
+  await page.reload();
+  await page.waitForSelector('body[data-ready="1"]', { timeout: 15000 });
+  assert.equal(await page.inputValue('#c-poles'), '-50, -50, -50, -50');
+  await ctx.close();
+});
+
 test('phone-sized layout, help panel, force mode, no console errors', async () => {
   const page = await open('#s=fig7', { width: 390, height: 844 });
   await page.waitForTimeout(800);

@@ -406,6 +406,8 @@ async function main() {
   fromURL();
   restart(true);
   requestAnimationFrame(frame);
+  // Offline once loaded (not where service workers are unavailable, e.g. file://).
+  if ('serviceWorker' in navigator && window.isSecureContext) navigator.serviceWorker.register('sw.js').catch(() => {});
 }
 
 window.addEventListener('error', (ev) => formMsg(`error: ${ev.message}`));

@@ -19,7 +19,17 @@ fn main() {
             let us = t.elapsed().as_secs_f64() * 1e6 / lab.total_samples() as f64;
             best = best.min(us);
         }
-        out.push(format!("\"{}\": {best:.3}", if compare { "prc_and_dfc_us_per_sample" } else { "prc_us_per_sample" }));
+        out.push(format!(
+            "\"{}\": {best:.3}",
+            if compare {
+                "prc_and_dfc_us_per_sample"
+            } else {
+                "prc_us_per_sample"
+            }
+        ));
     }
-    println!("{{\"target\": \"native\", \"scenario\": \"fig4\", {}}}", out.join(", "));
+    println!(
+        "{{\"target\": \"native\", \"scenario\": \"fig4\", {}}}",
+        out.join(", ")
+    );
 }

@@ -1,0 +1,20 @@
+// Offline support: network first (so a rebuilt lab is picked up at once), the cache when offline.
+const CACHE = 'sea-lab-v1';
+const CORE = ['./', 'index.html', 'app.js', 'config.js', 'plots.js', 'drawing.js', 'style.css',
+  'vendor/uPlot.esm.js', 'vendor/uPlot.min.css', 'pkg/sea_wasm.js', 'pkg/sea_wasm_bg.wasm'];
+
+self.addEventListener('install', (ev) => {
+  ev.waitUntil(caches.open(CACHE).then((c) => c.addAll(CORE)).then(() => self.skipWaiting()));
+});
+self.addEventListener('activate', (ev) => {
+  ev.waitUntil(caches.keys().then((ks) => Promise.all(ks.filter((k) => k !== CACHE).map((k) => caches.delete(k))))
+    .then(() => self.clients.claim()));
+});
+self.addEventListener('fetch', (ev) => {
+  const req = ev.request;
+  if (req.method !== 'GET' || new URL(req.url).origin !== self.location.origin) return;
+  ev.respondWith(fetch(req).then((res) => {
+    if (res.ok) { const copy = res.clone(); caches.open(CACHE).then((c) => c.put(req, copy)); }
+    return res;
+  }).catch(() => caches.match(req, { ignoreSearch: true }).then((r) => r || Promise.reject(new Error('offline')))));
+});
