@@ -59,6 +59,19 @@ async function shownMetrics(page) {
   })));
 }
 function pick(obj, key) { return key.split('.').reduce((o, k) => o[k], obj); }
+function checkAgainstCli(shown, expected) {
+  for (const m of shown) {
+    assert.ok(expected[m.twin], `CLI result for ${m.twin}`);
+    const want = pick(expected[m.twin], m.key);
+    if (typeof want === 'number') {
+      const scale = Math.max(Math.abs(want), /error/.test(m.key) ? expected[m.twin].max_abs_error : 0, 1e-300);
+      assert.ok(Math.abs(m.value - want) <= REL_TOL * scale, `${m.twin} ${m.key}: page ${m.value}, CLI ${want}`);
+      assert.equal(m.text, fmtNum(want), `${m.twin} ${m.key} as shown`);
+    } else {
+      assert.deepEqual(m.value, want, `${m.twin} ${m.key}`);
+    }
+  }
+}
 
 test('page is ready fast and fig4 runs to the end with the metrics of the CLI', async () => {
   const t0 = Date.now();
@@ -74,18 +87,20 @@ test('page is ready fast and fig4 runs to the end with the metrics of the CLI', 
   assert.ok(shown.length >= 20, 'metrics table is shown');
   const expected = { prc: cli(['run', 'fig4', '--json']), dfc: cli(['compare', 'fig4', '--json']).dfc };
   assert.equal(expected.prc.controller, 'prc');
-  for (const m of shown) {
-    const want = pick(expected[m.twin], m.key);
-    if (typeof want === 'number') {
-      const scale = Math.max(Math.abs(want), /error/.test(m.key) ? expected[m.twin].max_abs_error : 0, 1e-300);
-      assert.ok(Math.abs(m.value - want) <= REL_TOL * scale,
-        `${m.twin} ${m.key}: page ${m.value}, CLI ${want}`);
-      assert.equal(m.text, fmtNum(want), `${m.twin} ${m.key} as shown`);
-    } else {
-      assert.deepEqual(m.value, want, `${m.twin} ${m.key}`);
-    }
-  }
+  checkAgainstCli(shown, expected);
   console.log(`# ${shown.length} metric cells equal the CLI's (sea run/compare fig4 --json)`);
+  await page.close();
+});
+
+test('fig5 as a bandwidth sweep shows the metrics of `sea sweep fig5 --json`', async () => {
+  const page = await open('#s=fig5&law=sweep&speed=max');
+  await waitDone(page);
+  await page.screenshot({ path: `${ART}fig5-sweep.png`, fullPage: true });
+  const shown = await shownMetrics(page);
+  const expected = Object.fromEntries(cli(['sweep', 'fig5', '--json']).map((m) => [`g${m.dob_bandwidth_rad_s}`, m]));
+  assert.deepEqual([...new Set(shown.map((m) => m.twin))], Object.keys(expected));
+  checkAgainstCli(shown, expected);
+  console.log(`# ${shown.length} metric cells equal the CLI's (sea sweep fig5 --json)`);
   await page.close();
 });
 

@@ -2,7 +2,7 @@
 // simulation happens in sea-core (WebAssembly); this file only moves numbers around.
 import init, { Lab, scenarios, scenario, validate, analyze, fields as wasmFields } from './pkg/sea_wasm.js';
 import { CONTROLS, CONTROL, controlForPath, encodeState, decodeState, refUnit, fmtNum } from './config.js';
-import { Plots } from './plots.js';
+import { Plots, twinColor } from './plots.js';
 import { SeaDrawing } from './drawing.js';
 
 const $ = (id) => document.getElementById(id);
@@ -17,7 +17,7 @@ const st = {
   speed: '1', window: 'run', anyway: false, running: false, unstable: false, analysis: null,
 };
 let FIELDS = {}; let NF = 0;
-let lab = null; let plots = null; let drawing = null; let twins = [];
+let lab = null; let plots = null; let drawing = null; let twins = []; let drawn = [];
 let acc = 0; let lastFrame = 0; let doneShown = false; let readyMark = false;
 const drag = { active: false, row: 0, angle: 0, torque: 0 };
 
@@ -32,8 +32,8 @@ function clearErrors() { for (const c of CONTROLS) fieldError(c.key, ''); $('for
 function formMsg(msg) { $('form-msg').textContent = msg; }
 function fileMsg(msg, error = false) { const m = $('file-msg'); m.textContent = msg; m.classList.toggle('error', error); }
 function isFree(e) { return e.duration_s >= 600; }
-function configJson(e = st.exp, compare = st.lab.compare) {
-  return JSON.stringify({ ...e, compare, history_s: Math.min(e.duration_s, 120) });
+function configJson(e = st.exp, labOpt = st.lab) {
+  return JSON.stringify({ ...e, compare: !!labOpt.compare, sweep_twins: !!labOpt.sweep, history_s: Math.min(e.duration_s, 120) });
 }
 
 // ---- form ----------------------------------------------------------------------------------
@@ -45,6 +45,7 @@ function fillForm() {
     el.value = c.get(st.exp, st.lab);
     fieldError(c.key, '');
   }
+  $('c-law').querySelector('option[value="sweep"]').disabled = !(st.exp.sweep?.dob_bandwidths_rad_s?.length);
   const kind = st.exp.reference.kind;
   for (const f of document.querySelectorAll('#controls .field[data-for]')) f.hidden = !f.dataset.for.split(' ').includes(kind);
   for (const u of document.querySelectorAll('#controls .unit')) u.textContent = refUnit(st.exp).name;
@@ -65,7 +66,7 @@ function fillForm() {
 function change(key, value) {
   const cand = clone(st.exp); const labOpt = { ...st.lab };
   try { CONTROL[key].set(cand, value, labOpt); } catch (err) { fieldError(key, err.message); return false; }
-  try { validate(configJson(cand, labOpt.compare)); } catch (err) {
+  try { validate(configJson(cand, labOpt)); } catch (err) {
     const msg = String(err.message || err);
     const target = controlForPath(msg.split(':')[0]) || key;
     fieldError(target, msg);
@@ -108,7 +109,9 @@ function restart(run = true) {
   twins = Array.from(lab.twins());
   const win = st.window === 'run' && isFree(st.exp) ? '10' : st.window;
   plots = new Plots($('plots'), { twins, fields: FIELDS, mode: st.exp.controller.mode, ts: lab.sampleTime(), total: lab.totalSamples(), window: win });
-  drawing.layout(twins);
+  // The drawing shows at most two actuators (a sweep: the lowest and the highest g).
+  drawn = twins.length <= 2 ? twins : [twins[0], twins[twins.length - 1]];
+  drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t))));
   acc = 0; doneShown = false;
   $('metrics').replaceChildren();
   renderCaption();
@@ -166,7 +169,7 @@ function frame(now) {
 }
 
 function drawState() {
-  const states = twins.map((t) => {
+  const states = drawn.map((t) => {
     const v = lab.last(t);
     const pos = st.exp.controller.mode === 'position';
     return { q1: v[FIELDS.q1], q2: v[FIELDS.q2], r: pos ? v[FIELDS.r] : null, force: v[FIELDS.spring_force], ext: v[FIELDS.ext_link],
@@ -175,7 +178,7 @@ function drawState() {
   drawing.draw(states, { active: drag.active, torque: drag.torque });
   const q2 = states[0].q2;
   $('clock').textContent = `t = ${lab.time().toFixed(3)} s`;
-  const r = $('q2-readout'); r.dataset.value = String(q2); r.textContent = `q2 (${twins[0].toUpperCase()}) = ${q2.toFixed(4)} rad`;
+  const r = $('q2-readout'); r.dataset.value = String(q2); r.textContent = `q2 (${drawn[0].toUpperCase()}) = ${q2.toFixed(4)} rad`;
   const c = $('sea');
   const tip = drawing.tip(0, q2); c.dataset.tipX = tip.x.toFixed(1); c.dataset.tipY = tip.y.toFixed(1);
 }
@@ -248,7 +251,7 @@ function loadExperimentText(text, source) {
   const compare = typeof obj.compare === 'boolean' ? obj.compare : true;
   delete obj.compare; delete obj.history_s; delete obj.lab;
   st.base = 'custom'; st.custom = JSON.parse(norm); st.baseExp = clone(st.custom); st.exp = clone(st.custom);
-  st.baseCompare = compare; st.lab = { compare }; st.anyway = false;
+  st.baseCompare = compare; st.lab = { compare, sweep: false }; st.anyway = false;
   fillForm();
   restart(true);
   fileMsg(`loaded ${source}`);
@@ -265,7 +268,7 @@ function loadBase(name) {
   st.base = name; st.custom = null;
   st.baseExp = JSON.parse(scenario(name));
   st.exp = clone(st.baseExp);
-  st.baseCompare = true; st.lab = { compare: true };
+  st.baseCompare = true; st.lab = { compare: true, sweep: false };
 }
 
 function fromURL() {
@@ -275,13 +278,13 @@ function fromURL() {
     if (d.base === 'custom') {
       validate(JSON.stringify(d.custom));
       st.base = 'custom'; st.custom = d.custom; st.baseExp = clone(d.custom); st.exp = clone(d.custom);
-      st.baseCompare = true; st.lab = { compare: true };
+      st.baseCompare = true; st.lab = { compare: true, sweep: false };
     } else loadBase(d.base);
   } catch (err) { formMsg(`unknown experiment in the link (${err.message}); showing fig4`); loadBase('fig4'); }
   const bad = [];
   for (const [k, v] of d.overrides) {
     const cand = clone(st.exp); const labOpt = { ...st.lab };
-    try { CONTROL[k].set(cand, v, labOpt); validate(configJson(cand, labOpt.compare)); st.exp = cand; st.lab = labOpt; } catch (err) { bad.push(`${k}: ${err.message}`); }
+    try { CONTROL[k].set(cand, v, labOpt); validate(configJson(cand, labOpt)); st.exp = cand; st.lab = labOpt; } catch (err) { bad.push(`${k}: ${err.message}`); }
   }
   st.speed = ['0.1', '0.25', '0.5', '1', '2', '5', '10', 'max'].includes(d.speed) ? d.speed : '1';
   st.window = d.window && ['run', '2', '5', '10', '30'].includes(d.window) ? d.window : 'run';
@@ -298,7 +301,7 @@ function pointer(ev) {
   return { x: ev.clientX - r.left, y: ev.clientY - r.top };
 }
 function applyDrag() {
-  const q2 = lab.last(twins[Math.min(drag.row, twins.length - 1)])[FIELDS.q2];
+  const q2 = lab.last(drawn[Math.min(drag.row, drawn.length - 1)])[FIELDS.q2];
   drag.torque = Math.max(-TMAX, Math.min(TMAX, KD * (drag.angle - q2)));
   // Re-issued every frame; lasts a little longer than a frame so it is continuous.
   const dur = st.speed === 'max' ? 0.05 : Math.max(0.05, 0.1 * Number(st.speed));
@@ -402,7 +405,7 @@ async function main() {
   window.addEventListener('hashchange', () => { if (location.hash !== '#' + encodeState(st, st.baseExp, st.exp)) { fromURL(); restart(true); } });
   setupDrag();
   new ResizeObserver(() => { if (plots) plots.resize($('plots').clientWidth); }).observe($('plots'));
-  new ResizeObserver(() => { if (drawing && twins.length) { drawing.layout(twins); if (lab) drawState(); } }).observe($('sea'));
+  new ResizeObserver(() => { if (drawing && drawn.length) { drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t)))); if (lab) drawState(); } }).observe($('sea'));
   fromURL();
   restart(true);
   requestAnimationFrame(frame);

@@ -80,12 +80,13 @@ function defaultReference(kind, e, old) {
  * `lab` holds page-only options: {compare}.
  */
 export const CONTROLS = [
-  { key: 'law', get: (e, lab) => (lab.compare ? 'compare' : e.controller.law),
+  { key: 'law', get: (e, lab) => (lab.sweep ? 'sweep' : lab.compare ? 'compare' : e.controller.law),
     set: (e, v, lab) => {
-      if (!['compare', 'prc', 'dfc'].includes(v)) throw new Error('compare, prc or dfc');
+      if (!['compare', 'prc', 'dfc', 'sweep'].includes(v)) throw new Error('compare, prc, dfc or sweep');
+      if (v === 'sweep' && !(e.sweep?.dob_bandwidths_rad_s?.length)) throw new Error('this experiment has no bandwidth sweep');
       lab.compare = v === 'compare';
-      if (v !== 'compare') e.controller.law = v;
-      else e.controller.law = 'prc';
+      lab.sweep = v === 'sweep';
+      e.controller.law = v === 'dfc' ? 'dfc' : 'prc';
     } },
   { key: 'mode', get: (e) => e.controller.mode,
     set: (e, v) => {
@@ -186,7 +187,7 @@ export function encodeState(st, baseExp, curExp) {
   const p = new URLSearchParams();
   if (st.base === 'custom') p.set('x', b64url(JSON.stringify(st.custom)));
   else p.set('s', st.base);
-  const baseLab = { compare: st.baseCompare };
+  const baseLab = { compare: st.baseCompare, sweep: false };
   for (const c of CONTROLS) {
     const a = c.get(baseExp, baseLab);
     const b = c.get(curExp, st.lab);

@@ -1,7 +1,7 @@
 // The SEA drawn from the simulated state: motor disk (pointer at q1), spring, link hub with its arm
 // at q2, the reference as a ghost arm, an optional sponge/metal wall, and the push as an arrow.
 // Angles are drawn as they are (0 = arm straight up, positive = clockwise).
-import { COLORS } from './plots.js';
+import { COLORS, twinColor } from './plots.js';
 
 export class SeaDrawing {
   constructor(canvas) {
@@ -11,7 +11,8 @@ export class SeaDrawing {
   }
 
   /** Layout for `n` twins; returns nothing. Call when the number of twins changes or on resize. */
-  layout(labels) {
+  layout(labels, colors = null) {
+    this.colors = colors;
     const dpr = window.devicePixelRatio || 1;
     const w = this.c.clientWidth || 640;
     const h = Math.round((w * 300) / 640);
@@ -57,7 +58,7 @@ export class SeaDrawing {
     this.rows.forEach((row, i) => {
       const s = states[i];
       if (!s) return;
-      const col = COLORS[row.label] || '#555';
+      const col = this.colors ? this.colors[i] : twinColor(row.label, i);
       const { motor, hub, r, arm } = row;
       // contact environment: angles >= position_rad are the sponge, >= wall_rad metal
       if (s.contact) {

@@ -4,6 +4,9 @@ import uPlot from './vendor/uPlot.esm.js';
 
 const MAXB = 1400;
 export const COLORS = { prc: '#1f6fd1', dfc: '#e07b00', ref: '#222222', true: '#2a9d3a', push: '#9b59b6' };
+const PALETTE = ['#7fb3e6', '#3d8bd9', '#1f5fb0', '#123f7a', '#0a2247', '#5e3c99', '#b2182b', '#1b7837'];
+/** Colour of a twin: PRC blue, DFC orange, sweep twins light (low g) to dark (high g). */
+export function twinColor(label, i) { return COLORS[label] || PALETTE[i % PALETTE.length]; }
 
 /** Envelope buffer for a set of columns, sharing one x. */
 class Envelope {
@@ -67,7 +70,7 @@ export class Plots {
     this.fields = fields;
     this.twins = twins;
     const first = twins[0];
-    const tw = (f, scale = 1, unit = '') => twins.map((l) => ({ label: `${f} ${l.toUpperCase()}${unit}`, twin: l, field: f, scale, color: COLORS[l] }));
+    const tw = (f, scale = 1, unit = '') => twins.map((l, i) => ({ label: `${f} ${l.toUpperCase()}${unit}`, twin: l, field: f, scale, color: twinColor(l, i) }));
     const one = (f, label, color, scale = 1, dash) => ({ label, twin: first, field: f, scale, color, dash });
     const force = mode === 'force';
     this.defs = [
@@ -77,8 +80,8 @@ export class Plots {
       ...(force ? [{ id: 'q2', title: 'Link angle q2 (rad)', series: tw('q2') }] : []),
       { id: 'u', title: 'Motor torque u (mN m)', series: tw('u', 1e3) },
       { id: 'dist', title: `Disturbances (mN m), ${first.toUpperCase()}: estimated vs true`,
-        series: [one('tau_m_hat', 'τm est', '#1f6fd1', 1e3), one('tau_m_true', 'τm true', '#8fb8ea', 1e3, [4, 3]),
-          one('tau_mis_hat', 'τmis est', '#c0392b', 1e3), one('tau_mis_true', 'τmis true', '#e8a29a', 1e3, [4, 3]),
+        series: [one('tau_m_hat', 'τm est', '#1f6fd1', 1e3), one('tau_m_true', 'τm true', '#0b3d91', 1e3, [4, 3]),
+          one('tau_mis_hat', 'τmis est', '#c0392b', 1e3), one('tau_mis_true', 'τmis true', '#6e0f0f', 1e3, [4, 3]),
           one('ext_link', 'push + load', COLORS.push, 1e3, [2, 2])] },
       { id: 'y', title: 'Flat output y', series: tw('y') },
     ];

@@ -14,7 +14,7 @@ use serde_json::{json, Map, Value};
 pub const NF: usize = Sample::FIELDS.len();
 
 /// Keys of the lab config that are not part of the experiment JSON.
-pub const LAB_KEYS: [&str; 3] = ["compare", "history_s", "lab"];
+pub const LAB_KEYS: [&str; 4] = ["compare", "sweep_twins", "history_s", "lab"];
 
 /// Default cap on the recorded history (for the CSV), s.
 pub const DEFAULT_HISTORY_S: f64 = 120.0;
@@ -29,6 +29,8 @@ pub const SCAN_TO: f64 = 5000.0;
 pub struct LabOptions {
     /// Run PRC and DFC twins on the identical disturbance.
     pub compare: bool,
+    /// Run one twin per DOb bandwidth of the experiment's `sweep` (its own law), labelled `g<value>`.
+    pub sweep_twins: bool,
     /// Longest history kept for the CSV, s.
     pub history_s: f64,
 }
@@ -37,6 +39,7 @@ impl Default for LabOptions {
     fn default() -> Self {
         Self {
             compare: false,
+            sweep_twins: false,
             history_s: DEFAULT_HISTORY_S,
         }
     }
@@ -59,6 +62,14 @@ pub fn parse_config(json: &str) -> Result<(Experiment, LabOptions), String> {
         opt.compare = c
             .as_bool()
             .ok_or_else(|| format!("compare: must be true or false, got {c}"))?;
+    }
+    if let Some(c) = obj.remove("sweep_twins") {
+        opt.sweep_twins = c
+            .as_bool()
+            .ok_or_else(|| format!("sweep_twins: must be true or false, got {c}"))?;
+    }
+    if opt.compare && opt.sweep_twins {
+        return Err("compare and sweep_twins: choose one".into());
     }
     if let Some(h) = obj.remove("history_s") {
         let x = h.as_f64().filter(|x| x.is_finite() && *x > 0.0);
@@ -139,7 +150,27 @@ impl LabCore {
     /// Builds the lab from an experiment and options.
     pub fn new(experiment: Experiment, options: LabOptions) -> Result<Self, String> {
         let mut twins = Vec::new();
-        if options.compare {
+        if options.sweep_twins {
+            let gs = experiment
+                .sweep
+                .as_ref()
+                .map(|s| s.dob_bandwidths_rad_s.clone())
+                .unwrap_or_default();
+            if gs.is_empty() {
+                return Err("sweep_twins: the experiment has no sweep.dob_bandwidths_rad_s".into());
+            }
+            if gs.len() > 8 {
+                return Err(format!(
+                    "sweep_twins: at most 8 bandwidths, got {}",
+                    gs.len()
+                ));
+            }
+            for g in gs {
+                let mut e = experiment.clone();
+                e.controller.dob_bandwidth_rad_s = g;
+                twins.push(Twin::new(&e, &format!("g{g}"))?);
+            }
+        } else if options.compare {
             for law in [Law::Prc, Law::Dfc] {
                 let mut e = experiment.clone();
                 e.controller.law = law;
@@ -383,6 +414,27 @@ mod tests {
         let csv = lab.csv(1);
         assert!(csv.starts_with("t,r,q1,"));
         assert_eq!(csv.lines().count(), 301);
+    }
+
+    #[test]
+    fn sweep_twins_run_one_bandwidth_each() {
+        let mut cfg: Value =
+            serde_json::from_str(crate::load::builtin_source("fig5").unwrap()).unwrap();
+        cfg["sweep_twins"] = Value::Bool(true);
+        cfg["duration_s"] = json!(0.1);
+        let mut lab = LabCore::from_json(&cfg.to_string()).unwrap();
+        let labels: Vec<&str> = lab.twins().iter().map(|t| t.label.as_str()).collect();
+        assert_eq!(labels, ["g50", "g100", "g200", "g400", "g700"]);
+        assert_eq!(lab.step(1000), 200);
+        cfg["compare"] = Value::Bool(true);
+        assert!(LabCore::from_json(&cfg.to_string())
+            .unwrap_err()
+            .contains("choose one"));
+        let mut cfg: Value = serde_json::from_str(&base()).unwrap();
+        cfg["sweep_twins"] = Value::Bool(true);
+        assert!(LabCore::from_json(&cfg.to_string())
+            .unwrap_err()
+            .contains("no sweep"));
     }
 
     #[test]

@@ -62,8 +62,9 @@ pub struct Lab {
 #[wasm_bindgen]
 impl Lab {
     /// Builds the lab from a config: an experiment JSON (the format of `scenarios/*.json`) plus the
-    /// optional lab keys `compare` (bool) and `history_s` (s of history kept for the CSV), and a
-    /// free-form `lab` object that is ignored. Throws with a message naming the field.
+    /// optional lab keys `compare` (bool: PRC and DFC twins), `sweep_twins` (bool: one twin per
+    /// bandwidth of the experiment's `sweep`, labelled `g<value>`), `history_s` (s of history kept
+    /// for the CSV), and a free-form `lab` object that is ignored. Throws with a message naming the field.
     #[wasm_bindgen(constructor)]
     pub fn new(config_json: &str) -> Result<Lab, JsError> {
         hook();
