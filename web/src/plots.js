@@ -113,6 +113,19 @@ export class Plots {
         axes: [{ size: 30 }, { size: 56, values: (u, vals) => vals.map((v) => +v.toPrecision(3)) }],
       };
       if (window === 'run') opts.scales.x = { time: false, range: () => [0, total * ts] };
+      if (force && d.id === 'track' && twins.length > 1) {
+        // DFC cannot hold a force in contact and runs into the torque limit; scale to the
+        // reference and the first twin (PRC) so that the staircase stays readable.
+        opts.scales.y = { range: (u) => {
+          let lo = Infinity, hi = -Infinity;
+          for (const k of [1, 2]) for (const v of u.data[k] || []) if (v != null) { if (v < lo) lo = v; if (v > hi) hi = v; }
+          if (!(hi >= lo)) return [0, 1];
+          const pad = Math.max((hi - lo) * 0.1, 1e-3);
+          return [lo - pad, hi + pad];
+        } };
+        d.title += ' (scaled to the reference and PRC; DFC may run off the scale)';
+        h.textContent = d.title;
+      }
       d.u = new uPlot(opts, d.env.data(), div);
       this.plots.push(d);
     }
