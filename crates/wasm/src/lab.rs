@@ -78,7 +78,30 @@ pub fn parse_config(json: &str) -> Result<(Experiment, LabOptions), String> {
     }
     obj.remove("lab"); // free-form page state (ignored here, kept by the page)
     let e = parse_experiment(&Value::Object(obj).to_string())?;
+    sweep_bandwidths(&e, &opt)?;
     Ok((e, opt))
+}
+
+/// The bandwidths of the sweep twins (empty unless `sweep_twins`); errors if there are none.
+fn sweep_bandwidths(e: &Experiment, opt: &LabOptions) -> Result<Vec<f64>, String> {
+    if !opt.sweep_twins {
+        return Ok(Vec::new());
+    }
+    let gs = e
+        .sweep
+        .as_ref()
+        .map(|s| s.dob_bandwidths_rad_s.clone())
+        .unwrap_or_default();
+    if gs.is_empty() {
+        return Err("sweep_twins: the experiment has no sweep.dob_bandwidths_rad_s".into());
+    }
+    if gs.len() > 8 {
+        return Err(format!(
+            "sweep_twins: at most 8 bandwidths, got {}",
+            gs.len()
+        ));
+    }
+    Ok(gs)
 }
 
 /// One simulated plant + controller with its metrics and buffers.
@@ -151,20 +174,7 @@ impl LabCore {
     pub fn new(experiment: Experiment, options: LabOptions) -> Result<Self, String> {
         let mut twins = Vec::new();
         if options.sweep_twins {
-            let gs = experiment
-                .sweep
-                .as_ref()
-                .map(|s| s.dob_bandwidths_rad_s.clone())
-                .unwrap_or_default();
-            if gs.is_empty() {
-                return Err("sweep_twins: the experiment has no sweep.dob_bandwidths_rad_s".into());
-            }
-            if gs.len() > 8 {
-                return Err(format!(
-                    "sweep_twins: at most 8 bandwidths, got {}",
-                    gs.len()
-                ));
-            }
+            let gs = sweep_bandwidths(&experiment, &options)?;
             for g in gs {
                 let mut e = experiment.clone();
                 e.controller.dob_bandwidth_rad_s = g;

@@ -159,6 +159,8 @@ fn bad_configs_throw_errors_with_the_field() {
         (with(&|v| v["duration_s"] = "long".into()), "duration_s"),
         (with(&|v| v["controller"]["typo"] = 1.into()), "typo"),
         (with(&|v| v["compare"] = "yes".into()), "compare"),
+        (with(&|v| v["sweep_twins"] = true.into()), "sweep"),
+        (with(&|v| v["history_s"] = (-1.0).into()), "history_s"),
     ];
     for (cfg, needle) in cases {
         let e = message(
@@ -204,6 +206,16 @@ fn scenarios_metrics_and_analysis_answer() {
     assert!(a["max_stable_bandwidth"]["max_stable"].as_f64().unwrap() > 700.0);
     assert!(!a["closed_loop_poles"].as_array().unwrap().is_empty());
     let csv = lab.csv("dfc").map_err(message).unwrap();
+    // one twin per bandwidth of the sweep
+    let mut v: Value = serde_json::from_str(&scenario("fig7").map_err(message).unwrap()).unwrap();
+    v["duration_s"] = 0.05.into();
+    v["sweep_twins"] = true.into();
+    let mut sw = Lab::new(&v.to_string()).map_err(message).unwrap();
+    let labels: Vec<String> = sw.twins().iter().map(|x| x.as_string().unwrap()).collect();
+    assert_eq!(labels, ["g100", "g200", "g350", "g500", "g750"]);
+    assert_eq!(sw.step(1000), 100);
+    let m: Value = serde_json::from_str(&sw.metrics()).unwrap();
+    assert_eq!(m["g750"]["samples"], 100);
     assert_eq!(
         csv.lines().next().unwrap(),
         sea_core::Sample::FIELDS.join(",")
