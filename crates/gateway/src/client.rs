@@ -97,6 +97,9 @@ pub struct Stats {
     pub last_seq: AtomicU64,
     /// Ticks skipped after a stall (sequence gaps), for rigs that skip.
     pub skipped: AtomicU64,
+    /// Samples whose command was not applied by the sample's nominal deadline (the next tick of
+    /// the ideal schedule), plus skipped ticks: the real-time figure, whatever the wait policy.
+    pub deadline_missed: AtomicU64,
     /// Round trip measurement sent -> its command back on the pacing thread.
     pub rtt: Histogram,
     /// How late the pacing thread woke up after each tick's deadline.
@@ -241,6 +244,7 @@ fn pacing_loop(
         let current = sched.current(now);
         if current > k && (policy == Overrun::Skip || current - k > CATCH_UP_WINDOW) {
             stats.skipped.fetch_add(current - k, Relaxed);
+            stats.deadline_missed.fetch_add(current - k, Relaxed);
             k = current;
         }
         let seq = k;
@@ -302,6 +306,9 @@ fn pacing_loop(
             }
         }
         let now = Instant::now();
+        if sent && (got.is_none() || now > sched.tick(seq + 1)) {
+            stats.deadline_missed.fetch_add(1, Relaxed);
+        }
         match got {
             Some(c) => {
                 consecutive_missed = 0;

@@ -1,8 +1,8 @@
 //! The loop and the drive state machine (like CiA 402): disabled -> ready -> enabled, and fault
 //! from anywhere, left only by an explicit reset. Pure logic behind one mutex: the gateway handler
 //! calls [`Core::on_meas`] once per sample, UI handlers call [`Core::command`], the supervisor
-//! calls [`Core::supervise`]. Nothing here blocks or does IO; samples leave through an unbounded
-//! channel ([`Flow`]) to the telemetry and recorder tasks.
+//! calls [`Core::supervise`]. Nothing here blocks or does IO; samples leave through a queue
+//! ([`Flow`], drained every few ms by the telemetry task, which feeds the recorder).
 
 use crate::config::Config;
 use crate::control::{Acquire, ControlLock};
@@ -131,10 +131,13 @@ pub struct Core {
     over_torque: u32,
     lock: ControlLock,
     clients: HashMap<u64, Client>,
-    flow: mpsc::UnboundedSender<Flow>,
+    flow: Vec<Flow>,
     outbox: Vec<ServerToUi>,
     changed: bool,
 }
+
+/// Largest gap in the gateway's sequence numbers tolerated while enabled (samples).
+pub const MAX_SEQ_GAP: u64 = 4;
 
 /// Consecutive samples with |u_unsat| over 10x the limit before a torque-limit fault.
 pub const OVER_TORQUE_SAMPLES: u32 = 20;
@@ -145,7 +148,7 @@ fn err(code: ErrorCode, msg: impl Into<String>) -> ProtoError {
 
 impl Core {
     /// A core in `disabled`, no gateway.
-    pub fn new(cfg: Arc<Config>, flow: mpsc::UnboundedSender<Flow>) -> anyhow::Result<Self> {
+    pub fn new(cfg: Arc<Config>) -> anyhow::Result<Self> {
         let hold_proto = Controller::new(&cfg.hold, &cfg.nominal)?;
         Ok(Self {
             cfg,
@@ -163,7 +166,7 @@ impl Core {
             over_torque: 0,
             lock: ControlLock::default(),
             clients: HashMap::new(),
-            flow,
+            flow: Vec::with_capacity(1024),
             outbox: Vec::new(),
             changed: false,
         })
@@ -177,6 +180,12 @@ impl Core {
     /// The connected rig.
     pub fn rig(&self) -> Option<&RigInfo> {
         self.gw.as_ref().map(|g| &g.rig)
+    }
+
+    /// Moves what left the loop since the last call into `out` (which should be empty), in loop
+    /// order. Polled by the telemetry task, so the loop never wakes another thread per sample.
+    pub fn take_flow(&mut self, out: &mut Vec<Flow>) {
+        std::mem::swap(&mut self.flow, out);
     }
 
     /// Takes the events to broadcast and whether the status changed.
@@ -199,7 +208,7 @@ impl Core {
         if self.cfg.log_stderr {
             eprintln!("sea-server: {line}");
         }
-        let _ = self.flow.send(Flow::Audit(line));
+        self.flow.push(Flow::Audit(line));
         self.outbox.push(ServerToUi::Log(e));
     }
 
@@ -320,6 +329,7 @@ impl Core {
             }
             g.seq_gaps += m.seq - last - 1;
         }
+        let gap = g.last_seq.map_or(0, |last| m.seq - last - 1);
         g.last_seq = Some(m.seq);
         g.samples += 1;
         g.gateway_missed = m.missed;
@@ -363,7 +373,7 @@ impl Core {
                 self.reference = p.reference;
                 self.over_torque = 0;
                 let who = p.meta.operator.clone();
-                let _ = self.flow.send(Flow::RunStart(Box::new(p.meta)));
+                self.flow.push(Flow::RunStart(Box::new(p.meta)));
                 self.log(&who, "run_start", &format!("{id} at seq {}", m.seq));
                 self.changed = true;
             }
@@ -380,6 +390,18 @@ impl Core {
             torque_nm: 0.0,
             enable: matches!(self.drive, DriveState::Ready | DriveState::Enabled),
         };
+        if self.drive == DriveState::Enabled && gap > MAX_SEQ_GAP {
+            // The controller's velocity estimate and observer assume one sample between
+            // measurements; after a longer gap their state is meaningless.
+            self.record(m, v);
+            let msg = format!("the gateway skipped {gap} samples (more than {MAX_SEQ_GAP})");
+            self.enter_fault("stale_measurement", &msg, "fault");
+            cmd.enable = false;
+            return Ok(MeasReply {
+                run: run_msg.or(self.gw_run_msg.take()),
+                cmd,
+            });
+        }
         if self.drive == DriveState::Enabled {
             if let Some(ctl) = self.ctl.as_mut() {
                 let r = self.reference.eval(t_run.unwrap_or(0.0));
@@ -482,7 +504,7 @@ impl Core {
             q1_counts: m.q1,
             q2_counts: m.q2,
         };
-        let _ = self.flow.send(Flow::Record(rec));
+        self.flow.push(Flow::Record(rec));
     }
 
     fn hold_last_reference(&mut self) {
@@ -492,7 +514,7 @@ impl Core {
     fn end_run(&mut self, reason: &str) {
         self.pending = None;
         if let Some(r) = self.run.take() {
-            let _ = self.flow.send(Flow::RunEnd {
+            self.flow.push(Flow::RunEnd {
                 id: r.id.clone(),
                 reason: reason.into(),
                 samples: r.samples,
@@ -743,7 +765,29 @@ impl Core {
                             "enable needs a measurement from the gateway",
                         ));
                     };
+                    let rig = self
+                        .gw
+                        .as_ref()
+                        .map(|g| g.rig.clone())
+                        .expect("checked above");
+                    if (rig.ts_s - self.cfg.hold.ts_s).abs() > 1e-12 {
+                        return Err(err(
+                            ErrorCode::OutOfRange,
+                            format!(
+                                "rig ts_s {} s differs from the hold controller's {} s",
+                                rig.ts_s, self.cfg.hold.ts_s
+                            ),
+                        ));
+                    }
                     let mut c = self.hold_proto.clone();
+                    let lim = self
+                        .cfg
+                        .hold
+                        .torque_limit_nm
+                        .min(rig.torque_limit_nm)
+                        .min(self.cfg.limits.torque_nm);
+                    c.set_torque_limit(lim)
+                        .map_err(|e| err(ErrorCode::OutOfRange, e.to_string()))?;
                     c.reset(&Measurement {
                         q1,
                         q2,

@@ -29,7 +29,7 @@ use std::net::SocketAddr;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
-use tokio::sync::{broadcast, mpsc};
+use tokio::sync::broadcast;
 
 /// A serialised text frame, shared between receivers without copying.
 pub type Frame = axum::extract::ws::Utf8Bytes;
@@ -59,10 +59,9 @@ impl AppState {
     /// supervisor task). Must be called inside a tokio runtime.
     pub fn start(cfg: Config) -> anyhow::Result<Arc<Self>> {
         let cfg = Arc::new(cfg);
-        let (flow_tx, flow_rx) = mpsc::unbounded_channel();
         let (telemetry, _) = broadcast::channel(cfg.telemetry_capacity.max(1));
         let (events, _) = broadcast::channel(1024);
-        let core = Core::new(cfg.clone(), flow_tx)?;
+        let core = Core::new(cfg.clone())?;
         let state = Arc::new(Self {
             cfg: cfg.clone(),
             core: Mutex::new(core),
@@ -71,7 +70,11 @@ impl AppState {
             next_client: AtomicU64::new(1),
         });
         let rec = recorder::spawn(cfg.runs_dir.clone(), state.events.clone());
-        tokio::spawn(flow_task(flow_rx, state.telemetry.clone(), rec));
+        tokio::spawn(flow_task(
+            Arc::downgrade(&state),
+            state.telemetry.clone(),
+            rec,
+        ));
         tokio::spawn(supervisor(Arc::downgrade(&state)));
         Ok(state)
     }
@@ -111,9 +114,10 @@ impl AppState {
     }
 }
 
-/// Batches samples for the viewers and forwards run samples to the recorder, in loop order.
+/// Every [`FLOW_POLL`]: drains the loop's queue, batches samples for the viewers and forwards run
+/// samples to the recorder, in loop order.
 async fn flow_task(
-    mut rx: mpsc::UnboundedReceiver<Flow>,
+    state: std::sync::Weak<AppState>,
     telemetry: broadcast::Sender<Frame>,
     rec: std::sync::mpsc::Sender<recorder::RecMsg>,
 ) {
@@ -128,41 +132,54 @@ async fn flow_task(
             buf.clear();
         }
     };
-    while let Some(f) = rx.recv().await {
-        match f {
-            Flow::Record(r) => {
-                buf.push(r.sample);
-                if run.is_some() {
-                    let _ = rec.send(recorder::RecMsg::Record(r));
+    let mut tick = tokio::time::interval(FLOW_POLL);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut items: Vec<Flow> = Vec::with_capacity(1024);
+    loop {
+        tick.tick().await;
+        match state.upgrade() {
+            Some(s) => s.core().take_flow(&mut items),
+            None => return,
+        }
+        for f in items.drain(..) {
+            match f {
+                Flow::Record(r) => {
+                    buf.push(r.sample);
+                    if run.is_some() {
+                        let _ = rec.send(recorder::RecMsg::Record(r));
+                    }
+                    if buf.len() >= BATCH_LEN {
+                        flush(&mut buf, &run);
+                    }
                 }
-                if buf.len() >= BATCH_LEN {
+                Flow::RunStart(meta) => {
                     flush(&mut buf, &run);
+                    run = Some(meta.id.clone());
+                    let _ = rec.send(recorder::RecMsg::Start(meta));
                 }
-            }
-            Flow::RunStart(meta) => {
-                flush(&mut buf, &run);
-                run = Some(meta.id.clone());
-                let _ = rec.send(recorder::RecMsg::Start(meta));
-            }
-            Flow::RunEnd {
-                id,
-                reason,
-                samples,
-            } => {
-                flush(&mut buf, &run);
-                run = None;
-                let _ = rec.send(recorder::RecMsg::End {
+                Flow::RunEnd {
                     id,
                     reason,
                     samples,
-                });
-            }
-            Flow::Audit(line) => {
-                let _ = rec.send(recorder::RecMsg::Audit(line));
+                } => {
+                    flush(&mut buf, &run);
+                    run = None;
+                    let _ = rec.send(recorder::RecMsg::End {
+                        id,
+                        reason,
+                        samples,
+                    });
+                }
+                Flow::Audit(line) => {
+                    let _ = rec.send(recorder::RecMsg::Audit(line));
+                }
             }
         }
     }
 }
+
+/// How often the telemetry task drains the loop's queue.
+pub const FLOW_POLL: Duration = Duration::from_millis(5);
 
 /// Every 50 ms: stale measurements and idle operators; every 500 ms: a status broadcast.
 async fn supervisor(state: std::sync::Weak<AppState>) {

@@ -5,7 +5,8 @@
 //! cargo run --release -p sea-server --bin loop-bench -- [--seconds 20] [--viewers 50]
 //! ```
 //! Phases, each `--seconds` long: (1) a thread that only paces 2 kHz ticks; (2) server + sim
-//! gateway (hardware-like: ticks lost in a stall are skipped) running fig4 with no viewer;
+//! gateway (hardware-like: ticks lost in a stall are skipped) running fig4's plant and controller
+//! on a 0.05 rad 1 Hz sine (recorded) with no viewer;
 //! (3) the same with `--viewers` telemetry viewers connected and reading, plus one that never
 //! reads. A deadline is missed when the command of a sample is not back on the gateway's pacing
 //! thread before the next tick, or the tick was skipped. Round trip: measurement handed to the
@@ -14,7 +15,7 @@
 use futures_util::{SinkExt, StreamExt};
 use sea_gateway::client::Stats;
 use sea_gateway::pacing::{wait_until, Histogram, Schedule};
-use sea_gateway::{GatewayConfig, Overrun, SimRig};
+use sea_gateway::{GatewayConfig, SimRig};
 use sea_server::{Config, ServerHandle};
 use serde_json::json;
 use std::sync::atomic::Ordering::Relaxed;
@@ -123,7 +124,7 @@ fn measure(name: &str, stats: &Stats, secs: f64) -> Phase {
     stats.rtt.reset();
     let (s0, m0, k0, l0) = (
         stats.samples.load(Relaxed),
-        stats.missed.load(Relaxed),
+        stats.deadline_missed.load(Relaxed),
         stats.skipped.load(Relaxed),
         stats.late.load(Relaxed),
     );
@@ -131,7 +132,7 @@ fn measure(name: &str, stats: &Stats, secs: f64) -> Phase {
     std::thread::sleep(Duration::from_secs_f64(secs));
     let (s1, m1, k1, l1) = (
         stats.samples.load(Relaxed),
-        stats.missed.load(Relaxed),
+        stats.deadline_missed.load(Relaxed),
         stats.skipped.load(Relaxed),
         stats.late.load(Relaxed),
     );
@@ -142,7 +143,7 @@ fn measure(name: &str, stats: &Stats, secs: f64) -> Phase {
         ticks: samples + (k1 - k0),
         hist: quantiles(&stats.rtt),
         max: stats.rtt.max(),
-        missed: (m1 - m0) + (k1 - k0),
+        missed: m1 - m0,
         skipped: k1 - k0,
         late: l1 - l0,
         cpu_us_per_sample: c0.zip(c1).map(|(a, b)| (b - a) / samples.max(1) as f64),
@@ -197,8 +198,10 @@ fn main() -> anyhow::Result<()> {
     let runs_dir = cfg.runs_dir.clone();
     let srv = ServerHandle::spawn(cfg, "127.0.0.1:0".parse()?)?;
     let e = sea_experiment::builtin("fig4").ok_or_else(|| anyhow::anyhow!("no fig4"))?;
-    let mut rig = SimRig::from_experiment(&e, 0.01)?;
-    rig.set_overrun(Overrun::Skip);
+    // CatchUp: a stall of this VM pauses the simulated world instead of letting the held torque
+    // act for the whole stall (which on this VM drives the plant into a limit fault); the
+    // deadline count below treats every late tick as missed either way.
+    let rig = SimRig::from_experiment(&e, 0.01)?;
     let gw = sea_gateway::spawn(GatewayConfig::new(&srv.gateway_url()), Box::new(rig))?;
     let stats = gw.stats().clone();
     let t0 = Instant::now();
@@ -216,18 +219,27 @@ fn main() -> anyhow::Result<()> {
         .build()?;
     let ui_url = srv.ui_url();
     let token = srv.operator_token.clone();
-    let run_s = 2.0 * secs + 10.0;
+    // fig4's plant and controller tracking a gentle 1 Hz sine: a stall of this VM with the torque
+    // held (as on hardware, nobody can zero it while the gateway is stalled) must not throw the
+    // rig into a velocity-limit fault mid-measurement.
+    let mut bench_e = e.clone();
+    bench_e.name = "bench-sine".into();
+    bench_e.duration_s = 2.0 * secs + 10.0;
+    bench_e.reference = sea_core::reference::Reference::Sine {
+        t0_s: 0.2,
+        amplitude: 0.05,
+        frequency_hz: 1.0,
+        offset: 0.0,
+        fade_in_s: 0.5,
+    };
+    bench_e.windows.clear();
+    let exp = serde_json::to_value(&bench_e)?;
     let _op = rt.block_on(async {
         let mut op = ui(&ui_url, Some(&token), "bench").await?;
         command(&mut op, json!({"type":"acquire","id":1})).await?;
         command(&mut op, json!({"type":"arm","id":2})).await?;
         command(&mut op, json!({"type":"enable","id":3})).await?;
-        let ov = json!({"duration_s": run_s});
-        command(
-            &mut op,
-            json!({"type":"start_run","id":4,"experiment":"fig4","overrides":ov}),
-        )
-        .await?;
+        command(&mut op, json!({"type":"start_run","id":4,"experiment":exp})).await?;
         anyhow::Ok(op)
     })?;
     std::thread::sleep(Duration::from_secs(1));
@@ -264,6 +276,9 @@ fn main() -> anyhow::Result<()> {
         "viewers received {mb_s:.2} MB/s in total; viewers connected at the end: {}; drive {:?}; gateway samples {} (server missed {}, seq gaps {})",
         st.viewers, st.drive, st.gateway.samples, st.gateway.server_missed, st.gateway.seq_gaps
     );
+    if let Some(f) = &st.fault {
+        println!("fault during the bench: {}: {}", f.code, f.message);
+    }
     gw.shutdown();
     srv.stop();
     let _ = std::fs::remove_dir_all(runs_dir);
