@@ -9,7 +9,7 @@ use sea_protocol::gateway::{
     Cmd, GatewayHello, GatewayToServer, Meas, RigInfo, RunInfo, ServerToGateway,
 };
 use sea_protocol::{parse, MAX_TRANSPORT_FRAME, PROTOCOL_VERSION};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering::Relaxed};
 use std::sync::mpsc::{self, RecvTimeoutError};
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -50,6 +50,21 @@ pub struct GatewayConfig {
     pub max_backoff: Duration,
     /// How long to wait for each command.
     pub command_wait: CommandWait,
+    /// Who owns the socket.
+    pub transport: Transport,
+}
+
+/// Who owns the WebSocket.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Transport {
+    /// The pacing thread itself, with blocking tungstenite (the protocol core of
+    /// tokio-tungstenite) and a connector thread for (re)connecting: no thread handoff in the
+    /// loop. `loop-bench` measured p50 ~40 us here against ~120 us for [`Transport::Threaded`].
+    #[default]
+    Direct,
+    /// A tokio-tungstenite IO thread; the pacing thread talks to it through channels and never
+    /// touches the network (two thread handoffs per sample).
+    Threaded,
 }
 
 impl GatewayConfig {
@@ -61,6 +76,7 @@ impl GatewayConfig {
             reconnect: true,
             max_backoff: Duration::from_secs(2),
             command_wait: CommandWait::OneSample,
+            transport: Transport::Direct,
         }
     }
 }
@@ -113,7 +129,8 @@ impl Stats {
     }
 }
 
-enum Ctl {
+/// What the pacing thread hears from its link to the server.
+pub(crate) enum Ctl {
     Cmd(Cmd),
     Run(RunInfo),
     Connected,
@@ -121,16 +138,55 @@ enum Ctl {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum StopKind {
+pub(crate) enum StopKind {
     Running,
     Graceful,
     Kill,
 }
 
-/// A running gateway (pacing thread + IO thread).
+impl StopKind {
+    fn from_u8(v: u8) -> Self {
+        match v {
+            0 => StopKind::Running,
+            1 => StopKind::Graceful,
+            _ => StopKind::Kill,
+        }
+    }
+}
+
+/// The pacing thread's side of the connection.
+pub(crate) trait Link {
+    /// Sends a measurement; false if there is no connection.
+    fn send(&mut self, m: &Meas) -> bool;
+    /// Next event, waiting at most `timeout` (zero: only what is already there).
+    fn recv(&mut self, timeout: Duration) -> Option<Ctl>;
+    /// The pacing thread is stopping.
+    fn stop(&mut self, kind: StopKind);
+}
+
+/// Threaded transport: the IO thread owns the socket.
+struct ThreadedLink {
+    meas_tx: tmpsc::UnboundedSender<Meas>,
+    ctl_rx: mpsc::Receiver<Ctl>,
+}
+
+impl Link for ThreadedLink {
+    fn send(&mut self, m: &Meas) -> bool {
+        self.meas_tx.send(*m).is_ok()
+    }
+    fn recv(&mut self, timeout: Duration) -> Option<Ctl> {
+        match self.ctl_rx.recv_timeout(timeout) {
+            Ok(c) => Some(c),
+            Err(RecvTimeoutError::Timeout) | Err(RecvTimeoutError::Disconnected) => None,
+        }
+    }
+    fn stop(&mut self, _kind: StopKind) {}
+}
+
+/// A running gateway (pacing thread + IO or connector thread).
 pub struct Gateway {
     stats: Arc<Stats>,
-    stop_rt: Arc<AtomicBool>,
+    stop: Arc<AtomicU8>,
     stop_io: watch::Sender<StopKind>,
     rt: Option<JoinHandle<()>>,
     io: Option<JoinHandle<()>>,
@@ -141,34 +197,42 @@ pub fn spawn(cfg: GatewayConfig, rig: Box<dyn Rig>) -> anyhow::Result<Gateway> {
     if cfg.command_wait == CommandWait::Lockstep && rig.overrun() == Overrun::Skip {
         anyhow::bail!("lockstep command wait is for simulated rigs only");
     }
+    authority(&cfg.url)?;
     let stats = Arc::new(Stats::default());
-    let stop_rt = Arc::new(AtomicBool::new(false));
+    let stop = Arc::new(AtomicU8::new(0));
     let (stop_io, stop_rx) = watch::channel(StopKind::Running);
-    let (ctl_tx, ctl_rx) = mpsc::channel();
-    let (meas_tx, meas_rx) = tmpsc::unbounded_channel();
     let info = rig.info();
+    let wait = cfg.command_wait;
+    let (link, io): (Box<dyn Link + Send>, JoinHandle<()>) = match cfg.transport {
+        Transport::Threaded => {
+            let (ctl_tx, ctl_rx) = mpsc::channel();
+            let (meas_tx, meas_rx) = tmpsc::unbounded_channel();
+            let stats = stats.clone();
+            let io = std::thread::Builder::new()
+                .name("sea-gw-io".into())
+                .spawn(move || {
+                    let rt = tokio::runtime::Builder::new_current_thread()
+                        .enable_all()
+                        .build()
+                        .expect("tokio runtime");
+                    rt.block_on(io_loop(cfg, info, meas_rx, ctl_tx, stats, stop_rx));
+                })?;
+            (Box::new(ThreadedLink { meas_tx, ctl_rx }), io)
+        }
+        Transport::Direct => {
+            let (link, connector) = crate::direct::start(cfg, info, stats.clone(), stop.clone())?;
+            (Box::new(link), connector)
+        }
+    };
     let rt = {
-        let (stats, stop) = (stats.clone(), stop_rt.clone());
-        let wait = cfg.command_wait;
+        let (stats, stop) = (stats.clone(), stop.clone());
         std::thread::Builder::new()
             .name("sea-gw-rt".into())
-            .spawn(move || pacing_loop(rig, wait, ctl_rx, meas_tx, stats, stop))?
-    };
-    let io = {
-        let stats = stats.clone();
-        std::thread::Builder::new()
-            .name("sea-gw-io".into())
-            .spawn(move || {
-                let rt = tokio::runtime::Builder::new_current_thread()
-                    .enable_all()
-                    .build()
-                    .expect("tokio runtime");
-                rt.block_on(io_loop(cfg, info, meas_rx, ctl_tx, stats, stop_rx));
-            })?
+            .spawn(move || pacing_loop(rig, wait, link, stats, stop))?
     };
     Ok(Gateway {
         stats,
-        stop_rt,
+        stop,
         stop_io,
         rt: Some(rt),
         io: Some(io),
@@ -193,11 +257,16 @@ impl Gateway {
     }
 
     fn finish(&mut self, kind: StopKind) {
+        let code = match kind {
+            StopKind::Running => return,
+            StopKind::Graceful => 1,
+            StopKind::Kill => 2,
+        };
+        let _ = self.stop.compare_exchange(0, code, Relaxed, Relaxed);
         let _ = self.stop_io.send(kind);
         if let Some(io) = self.io.take() {
             let _ = io.join();
         }
-        self.stop_rt.store(true, Relaxed);
         if let Some(rt) = self.rt.take() {
             let _ = rt.join();
         }
@@ -214,10 +283,9 @@ impl Drop for Gateway {
 fn pacing_loop(
     mut rig: Box<dyn Rig>,
     wait: CommandWait,
-    ctl_rx: mpsc::Receiver<Ctl>,
-    meas_tx: tmpsc::UnboundedSender<Meas>,
+    mut link: Box<dyn Link + Send>,
     stats: Arc<Stats>,
-    stop: Arc<AtomicBool>,
+    stop: Arc<AtomicU8>,
 ) {
     let info = rig.info();
     let ts = Duration::from_secs_f64(info.ts_s);
@@ -231,7 +299,7 @@ fn pacing_loop(
     let (mut missed, mut late, mut consecutive_missed, mut unconfirmed) = (0u64, 0u64, 0u64, 0u64);
     let mut last_valid: Option<(u64, Instant)> = None;
     rig.disable();
-    while !stop.load(Relaxed) {
+    while stop.load(Relaxed) == 0 {
         let deadline = sched.tick(k);
         wait_until(deadline);
         let now = Instant::now();
@@ -251,10 +319,10 @@ fn pacing_loop(
         let applied = torque;
         let counts = rig.read_counts(seq);
         let sent_at = Instant::now();
-        let sent = connected;
-        if sent {
+        let mut sent = false;
+        if connected {
             let t_us = sent_at.duration_since(start).as_micros() as u64;
-            let _ = meas_tx.send(Meas {
+            sent = link.send(&Meas {
                 seq,
                 t_us,
                 q1: counts.q1,
@@ -276,18 +344,18 @@ fn pacing_loop(
             } else {
                 Duration::ZERO
             };
-            match ctl_rx.recv_timeout(timeout) {
-                Ok(Ctl::Cmd(c)) if c.seq == seq => {
+            match link.recv(timeout) {
+                Some(Ctl::Cmd(c)) if c.seq == seq => {
                     stats.rtt.record(sent_at.elapsed());
                     got = Some(c);
                     break;
                 }
-                Ok(Ctl::Cmd(_)) => {
+                Some(Ctl::Cmd(_)) => {
                     stats.stale_cmds.fetch_add(1, Relaxed);
                 }
-                Ok(Ctl::Run(r)) => rig.run(&r),
-                Ok(Ctl::Connected) => connected = true,
-                Ok(Ctl::Disconnected) => {
+                Some(Ctl::Run(r)) => rig.run(&r),
+                Some(Ctl::Connected) => connected = true,
+                Some(Ctl::Disconnected) => {
                     connected = false;
                     torque = 0.0;
                     if enabled {
@@ -296,13 +364,7 @@ fn pacing_loop(
                     }
                     rig.write_torque(0.0);
                 }
-                Err(RecvTimeoutError::Timeout) => break,
-                Err(RecvTimeoutError::Disconnected) => {
-                    if !connected {
-                        break;
-                    }
-                    connected = false;
-                }
+                None => break,
             }
         }
         let now = Instant::now();
@@ -368,12 +430,13 @@ fn pacing_loop(
     }
     rig.write_torque(0.0);
     rig.disable();
+    link.stop(StopKind::from_u8(stop.load(Relaxed)));
     stats.torque_bits.store(0.0f64.to_bits(), Relaxed);
     stats.enabled.store(false, Relaxed);
 }
 
 /// `host:port` of a `ws://` URL.
-fn authority(url: &str) -> anyhow::Result<String> {
+pub(crate) fn authority(url: &str) -> anyhow::Result<String> {
     let rest = url
         .strip_prefix("ws://")
         .ok_or_else(|| anyhow::anyhow!("only ws:// URLs are supported: {url}"))?;

@@ -14,8 +14,9 @@
 //! the core's truth plant.
 
 pub mod client;
+mod direct;
 pub mod pacing;
 pub mod rig;
 
-pub use client::{spawn, Gateway, GatewayConfig, Stats};
+pub use client::{spawn, CommandWait, Gateway, GatewayConfig, Stats, Transport};
 pub use rig::{Counts, Overrun, Rig, SimRig};

@@ -3,7 +3,7 @@
 //! switching the rig off when commands stop. Asserts on counts only.
 
 use futures_util::{SinkExt, StreamExt};
-use sea_gateway::{spawn, Counts, GatewayConfig, Rig, SimRig};
+use sea_gateway::{spawn, Counts, GatewayConfig, Rig, SimRig, Transport};
 use sea_protocol::gateway::{RigInfo, RunInfo};
 use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
 use std::sync::Arc;
@@ -73,6 +73,12 @@ async fn bad_server(listener: tokio::net::TcpListener) {
 
 #[test]
 fn gateway_protects_the_rig_from_a_bad_server() {
+    for transport in [Transport::Direct, Transport::Threaded] {
+        protects(transport);
+    }
+}
+
+fn protects(transport: Transport) {
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -90,6 +96,7 @@ fn gateway_protects_the_rig_from_a_bad_server() {
     };
     let mut cfg = GatewayConfig::new(&url);
     cfg.reconnect = false;
+    cfg.transport = transport;
     let g = spawn(cfg, Box::new(rig)).unwrap();
     let st = g.stats().clone();
     let t0 = Instant::now();

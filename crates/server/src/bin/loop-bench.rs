@@ -2,7 +2,7 @@
 //! measured in the same run (this VM stalls, so the baseline is what the loop is judged against).
 //!
 //! ```text
-//! cargo run --release -p sea-server --bin loop-bench -- [--seconds 20] [--viewers 50]
+//! cargo run --release -p sea-server --bin loop-bench -- [--seconds 20] [--viewers 50] [--transport direct|threaded]
 //! ```
 //! Phases, each `--seconds` long: (1) a thread that only paces 2 kHz ticks; (2) server + sim
 //! gateway (hardware-like: ticks lost in a stall are skipped) running fig4's plant and controller
@@ -150,6 +150,78 @@ fn measure(name: &str, stats: &Stats, secs: f64) -> Phase {
     }
 }
 
+/// Transport floor: a raw synchronous WebSocket client on the pacing thread itself (no thread
+/// handoff), speaking the gateway protocol to the server with the drive disabled.
+fn raw_client(url: &str, secs: f64) -> anyhow::Result<Phase> {
+    use tokio_tungstenite::tungstenite;
+    let addr = url
+        .trim_start_matches("ws://")
+        .split('/')
+        .next()
+        .unwrap_or_default()
+        .to_string();
+    let stream = std::net::TcpStream::connect(addr)?;
+    stream.set_nodelay(true)?;
+    let (mut ws, _) =
+        tungstenite::client::client(url, stream).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let rig = json!({"name":"raw","kind":"sim","motor_counts_per_rev":8192,"link_counts_per_rev":4096,
+                     "ts_s":0.0005,"torque_limit_nm":0.2,"watchdog_s":0.01});
+    ws.send(Message::Text(
+        json!({"type":"hello","protocol":1,"rig":rig})
+            .to_string()
+            .into(),
+    ))?;
+    ws.read()?; // welcome
+    ws.get_ref()
+        .set_read_timeout(Some(Duration::from_millis(100)))?;
+    let h = Histogram::new();
+    let start = Instant::now();
+    let sched = Schedule::new(start + TS, TS);
+    let end = start + Duration::from_secs_f64(secs);
+    let (mut k, mut ticks, mut missed, mut late) = (0u64, 0u64, 0u64, 0u64);
+    while Instant::now() < end {
+        let deadline = sched.tick(k);
+        wait_until(deadline);
+        if Instant::now() > deadline + TS / 2 {
+            late += 1;
+        }
+        let sent = Instant::now();
+        let m = json!({"type":"meas","seq":k,"t_us":0,"q1":0,"q2":0,"applied_nm":0.0,"missed":0,"late":0});
+        ws.send(Message::Text(m.to_string().into()))?;
+        loop {
+            if let Message::Text(t) = ws.read()? {
+                if t.as_str().starts_with(r#"{"type":"cmd""#) {
+                    break;
+                }
+            }
+        }
+        let now = Instant::now();
+        h.record(now - sent);
+        if now > sched.tick(k + 1) {
+            missed += 1;
+        }
+        ticks += 1;
+        let current = sched.current(Instant::now());
+        if current > k {
+            missed += current - k;
+            ticks += current - k;
+            k = current;
+        }
+        k += 1;
+    }
+    let _ = ws.close(None);
+    Ok(Phase {
+        name: "raw sync client on the pacing thread, drive disabled (round trip)".into(),
+        ticks,
+        hist: quantiles(&h),
+        max: h.max(),
+        missed,
+        skipped: 0,
+        late,
+        cpu_us_per_sample: None,
+    })
+}
+
 type Ws =
     tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
 
@@ -177,18 +249,26 @@ async fn command(ws: &mut Ws, v: serde_json::Value) -> anyhow::Result<()> {
 
 fn main() -> anyhow::Result<()> {
     let (mut secs, mut viewers) = (20.0f64, 50usize);
+    let mut transport = sea_gateway::Transport::Direct;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
             "--seconds" => secs = args.next().unwrap_or_default().parse()?,
             "--viewers" => viewers = args.next().unwrap_or_default().parse()?,
+            "--transport" => {
+                transport = match args.next().as_deref() {
+                    Some("direct") => sea_gateway::Transport::Direct,
+                    Some("threaded") => sea_gateway::Transport::Threaded,
+                    other => anyhow::bail!("--transport direct|threaded, got {other:?}"),
+                }
+            }
             "--bench" => {}
             other => anyhow::bail!(
                 "unknown argument {other}; usage: loop-bench [--seconds S] [--viewers N]"
             ),
         }
     }
-    eprintln!("loop-bench: {secs} s per phase, {viewers} viewers in phase 3");
+    eprintln!("loop-bench: {secs} s per phase, {viewers} viewers in the last phase, gateway transport {transport:?}");
     let mut phases = vec![baseline(secs)];
 
     let mut cfg = Config::new();
@@ -197,12 +277,23 @@ fn main() -> anyhow::Result<()> {
     cfg.log_stderr = false;
     let runs_dir = cfg.runs_dir.clone();
     let srv = ServerHandle::spawn(cfg, "127.0.0.1:0".parse()?)?;
+    phases.push(raw_client(&srv.gateway_url(), secs)?);
+    let t0 = Instant::now();
+    while srv.state.core().status().gateway.connected {
+        anyhow::ensure!(
+            t0.elapsed() < Duration::from_secs(10),
+            "raw client did not disconnect"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
     let e = sea_experiment::builtin("fig4").ok_or_else(|| anyhow::anyhow!("no fig4"))?;
     // CatchUp: a stall of this VM pauses the simulated world instead of letting the held torque
     // act for the whole stall (which on this VM drives the plant into a limit fault); the
     // deadline count below treats every late tick as missed either way.
     let rig = SimRig::from_experiment(&e, 0.01)?;
-    let gw = sea_gateway::spawn(GatewayConfig::new(&srv.gateway_url()), Box::new(rig))?;
+    let mut gcfg = GatewayConfig::new(&srv.gateway_url());
+    gcfg.transport = transport;
+    let gw = sea_gateway::spawn(gcfg, Box::new(rig))?;
     let stats = gw.stats().clone();
     let t0 = Instant::now();
     while stats.cmds.load(Relaxed) < 100 {
