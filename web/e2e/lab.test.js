@@ -182,6 +182,13 @@ test('CSV download has the telemetry header and one row per sample', async () =>
   await page.setInputFiles('#load-json', { name: 'mine.json', mimeType: 'application/json', buffer: Buffer.from(JSON.stringify(saved)) });
   await page.waitForFunction(() => document.getElementById('c-g').value === '321');
   assert.match(await page.textContent('#file-msg'), /loaded mine\.json/);
+  // a loaded file travels inline in the link
+  const link = page.url();
+  assert.ok(link.includes('#x='), link);
+  const p2 = await open(link.slice(url.length));
+  assert.equal(await p2.inputValue('#c-g'), '321');
+  assert.match(await p2.textContent('#caption'), /mine/);
+  await p2.close();
   const bad = { ...saved, controller: { ...saved.controller, poles: [-1, -2, 50, -3] } };
   await page.setInputFiles('#load-json', { name: 'bad.json', mimeType: 'application/json', buffer: Buffer.from(JSON.stringify(bad)) });
   await page.waitForFunction(() => document.getElementById('file-msg').classList.contains('error'));

@@ -19,6 +19,12 @@ pub const LAB_KEYS: [&str; 4] = ["compare", "sweep_twins", "history_s", "lab"];
 /// Default cap on the recorded history (for the CSV), s.
 pub const DEFAULT_HISTORY_S: f64 = 120.0;
 
+/// Most history rows kept over all twins together (bounds memory: 23 f64 per row).
+pub const MAX_HISTORY_ROWS: u64 = 1_000_000;
+
+/// Most samples one [`LabCore::step`] call advances (bounds the batch buffers); callers loop.
+pub const MAX_BATCH: u32 = 200_000;
+
 /// Scan range of the stable-bandwidth analysis, rad/s.
 pub const SCAN_FROM: f64 = 1.0;
 /// Upper end of the scan, rad/s.
@@ -52,6 +58,13 @@ pub fn parse_experiment(json: &str) -> Result<Experiment, String> {
 
 /// Splits a lab config (experiment JSON plus lab keys) into the experiment and the options.
 pub fn parse_config(json: &str) -> Result<(Experiment, LabOptions), String> {
+    if json.len() > 2 * sea_experiment::MAX_FILE_BYTES {
+        return Err(format!(
+            "config is {} bytes, at most {} accepted",
+            json.len(),
+            2 * sea_experiment::MAX_FILE_BYTES
+        ));
+    }
     let v: Value =
         serde_json::from_str(json).map_err(|e| format!("config is not valid JSON: {e}"))?;
     let Value::Object(mut obj) = v else {
@@ -190,8 +203,13 @@ impl LabCore {
             twins.push(Twin::new(&experiment, experiment.controller.law.name())?);
         }
         let total = experiment.samples();
+        if twins.is_empty() {
+            return Err("no twin to run".into());
+        }
         let cap_rows = ((options.history_s / experiment.controller.ts_s).round() as u64).max(1);
-        let cap_rows = cap_rows.min(total.max(1)) as usize;
+        let cap_rows = cap_rows
+            .min(total.max(1))
+            .min(MAX_HISTORY_ROWS / twins.len() as u64) as usize;
         Ok(Self {
             experiment,
             options,
@@ -230,10 +248,11 @@ impl LabCore {
         self.twins[0].sim.time()
     }
 
-    /// Advances every twin by up to `n` samples (never past the run's end); returns how many.
+    /// Advances every twin by up to `n` samples (never past the run's end, at most [`MAX_BATCH`]
+    /// per call); returns how many.
     pub fn step(&mut self, n: u32) -> u32 {
         let left = self.total.saturating_sub(self.samples_done());
-        let n = (n as u64).min(left) as usize;
+        let n = (n.min(MAX_BATCH) as u64).min(left) as usize;
         let cap = self.cap_rows;
         for tw in &mut self.twins {
             tw.batch.clear();

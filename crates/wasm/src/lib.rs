@@ -73,7 +73,8 @@ impl Lab {
             .map_err(err)
     }
 
-    /// Advances every twin by up to `n` samples (never past the run's end); returns how many.
+    /// Advances every twin by up to `n` samples (never past the run's end, at most 200 000 per
+    /// call); returns how many.
     pub fn step(&mut self, n: u32) -> u32 {
         self.core.step(n)
     }
