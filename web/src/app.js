@@ -368,13 +368,17 @@ async function main() {
   $('restart').addEventListener('click', () => restart(true));
   $('speed').addEventListener('change', (ev) => { st.speed = ev.target.value; acc = 0; updateURL(); });
   $('window').addEventListener('change', (ev) => { st.window = ev.target.value; restart(st.running); });
-  $('free-play').addEventListener('click', () => {
-    if (isFree(st.exp)) return;
-    $('c-dur').value = String(FREE_PLAY_S);
+  const freePlay = () => {
+    const preset = $('free-preset').value;
+    if (preset) { loadBase(preset); st.anyway = false; $('free-preset').value = ''; }
+    else if (isFree(st.exp)) { st.running = true; setRunState(); return; }
     if (st.window === 'run') { st.window = '10'; $('window').value = '10'; }
-    change('dur', String(FREE_PLAY_S));
-    st.running = true; setRunState();
-  });
+    fillForm();
+    $('c-dur').value = String(FREE_PLAY_S);
+    if (change('dur', String(FREE_PLAY_S))) { st.running = !(st.unstable && !st.anyway); setRunState(); }
+  };
+  $('free-play').addEventListener('click', freePlay);
+  $('free-preset').addEventListener('change', freePlay);
   $('save-json').addEventListener('click', () => download(`${st.exp.name}.json`, validate(JSON.stringify(st.exp)), 'application/json'));
   $('load-json').addEventListener('change', async (ev) => {
     const f = ev.target.files[0]; if (f) loadExperimentText(await f.text(), f.name); ev.target.value = '';
