@@ -95,6 +95,8 @@ export class Plots {
       const div = document.createElement('div');
       div.className = 'plot';
       div.id = `plot-${d.id}`;
+      div.setAttribute('role', 'figure');
+      div.setAttribute('aria-label', `${d.title}: ${d.series.map((x) => x.label).join(', ')} against time (values under the cursor in the legend)`);
       const h = document.createElement('h3');
       h.textContent = d.title;
       div.append(h);
