@@ -166,6 +166,12 @@ impl Lab {
     pub fn done(&self) -> bool {
         self.core.done()
     }
+
+    /// The built-in scenarios (static: `Lab.scenarios()`), same as [`scenarios`].
+    #[wasm_bindgen(js_name = scenarios)]
+    pub fn scenarios_static() -> String {
+        scenarios()
+    }
 }
 
 /// Telemetry field names, in the order of `batch()` rows and of the CSV columns.

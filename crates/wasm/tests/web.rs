@@ -182,6 +182,7 @@ fn bad_configs_throw_errors_with_the_field() {
 #[wasm_bindgen_test]
 fn scenarios_metrics_and_analysis_answer() {
     let list: Value = serde_json::from_str(&scenarios()).unwrap();
+    assert_eq!(Lab::scenarios_static(), scenarios());
     let names: Vec<&str> = list
         .as_array()
         .unwrap()
