@@ -623,3 +623,76 @@ fn load_many_viewers_one_never_reads_recording_complete() {
     assert!(got >= 25, "{got} of 30 readers got telemetry");
     gw.shutdown();
 }
+
+async fn http_get_with(srv: &ServerHandle, path: &str, headers: &str) -> String {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let mut s = tokio::net::TcpStream::connect(srv.addr).await.unwrap();
+    let req = format!("GET {path} HTTP/1.1\r\nHost: x\r\n{headers}Connection: close\r\n\r\n");
+    s.write_all(req.as_bytes()).await.unwrap();
+    let mut out = Vec::new();
+    s.read_to_end(&mut out).await.unwrap();
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+/// REST endpoints, run-file names that try to escape, the static page with gzip and cache
+/// headers, and the placeholder page when the page is not built.
+#[test]
+fn rest_and_static_page() {
+    let web = std::env::temp_dir().join(format!("sea-server-web-{}", std::process::id()));
+    std::fs::create_dir_all(&web).unwrap();
+    std::fs::write(
+        web.join("index.html"),
+        "<!doctype html><title>sea-lab</title>hello page",
+    )
+    .unwrap();
+    std::fs::write(web.join("app.js"), "console.log('x');\n".repeat(100)).unwrap();
+    let dir = web.clone();
+    let srv = server(move |c| c.web_dir = dir);
+    block_on(async {
+        let h = http_get(&srv, "/api/health").await;
+        assert!(
+            h.starts_with("HTTP/1.1 200") && h.contains("\"protocol\":1"),
+            "{h}"
+        );
+        let s = http_get(&srv, "/api/status").await;
+        assert!(s.contains("\"drive\":\"disabled\""), "{s}");
+        assert!(http_get(&srv, "/api/runs").await.ends_with("[]"));
+        assert!(http_get(&srv, "/api/experiments")
+            .await
+            .contains("\"fig4\""));
+        for bad in [
+            "/api/runs/..%2F..%2Fetc%2Fpasswd.csv",
+            "/api/runs/x.txt",
+            "/api/runs/nope.csv",
+        ] {
+            assert!(
+                http_get(&srv, bad).await.starts_with("HTTP/1.1 404"),
+                "{bad}"
+            );
+        }
+        let page = http_get(&srv, "/").await;
+        assert!(
+            page.contains("hello page")
+                && page
+                    .to_ascii_lowercase()
+                    .contains("cache-control: no-cache"),
+            "{page}"
+        );
+        let js = http_get_with(&srv, "/app.js", "Accept-Encoding: gzip\r\n")
+            .await
+            .to_ascii_lowercase();
+        assert!(
+            js.contains("content-encoding: gzip") && js.contains("max-age=3600"),
+            "{js:.400}"
+        );
+    });
+    let bare = server(|_| {});
+    block_on(async {
+        let page = http_get(&bare, "/").await;
+        assert!(
+            page.starts_with("HTTP/1.1 200") && page.contains("not built"),
+            "{page}"
+        );
+    });
+    let _ = std::fs::remove_dir_all(web);
+}
