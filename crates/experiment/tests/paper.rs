@@ -214,8 +214,14 @@ fn metrics_do_not_depend_on_the_integrator_substeps() {
         let mut fine = e.clone();
         fine.plant.substeps = 40;
         let (a, b) = (run(&e, |_| {}).unwrap(), run(&fine, |_| {}).unwrap());
-        for (x, y, what) in [(a.rms_error, b.rms_error, "rms"), (a.u_noise, b.u_noise, "u_noise")] {
-            assert!(((x - y) / y).abs() < tol, "{name} {what}: {x} (10 substeps) vs {y} (40)");
+        for (x, y, what) in [
+            (a.rms_error, b.rms_error, "rms"),
+            (a.u_noise, b.u_noise, "u_noise"),
+        ] {
+            assert!(
+                ((x - y) / y).abs() < tol,
+                "{name} {what}: {x} (10 substeps) vs {y} (40)"
+            );
         }
     }
 }
