@@ -13,8 +13,6 @@ import { fmtNum } from '../src/config.js';
 const ROOT = fileURLToPath(new URL('../../', import.meta.url));
 const ART = process.env.SEA_ARTIFACTS || `${ROOT}artifacts/`;
 mkdirSync(ART, { recursive: true });
-const FIELDS = ['t', 'r', 'q1', 'dq1', 'q2', 'dq2', 'q1_meas', 'q2_meas', 'dq1_est', 'dq2_est', 'q1_ref', 'q2_ref', 'u',
-  'u_ref', 'tau_m_hat', 'tau_mis_hat', 'tau_m_true', 'tau_mis_true', 'spring_force', 'y', 'ext_link', 'contact', 'error'];
 // wasm and native libm differ in the last bit now and then (see crates/wasm/tests/web.rs); over the
 // 25 s of fig4 this grows to ~1e-9 of the error scale in the metrics (a window's mean error, itself
 // near 0, then differs by ~1e-6 of its value). So: full-precision values within 1e-6 of
@@ -163,6 +161,10 @@ test('a shared URL brings the same settings and the same run back', async () => 
 test('CSV download has the telemetry header and one row per sample', async () => {
   const page = await open('#s=fig4&dur=2&speed=max');
   await waitDone(page);
+  // sea_core::Sample::FIELDS, as the wasm module exports it
+  const FIELDS = await page.evaluate(async () => (await import('./pkg/sea_wasm.js')).fields());
+  assert.equal(FIELDS.length, 23);
+  assert.deepEqual(FIELDS.slice(0, 5), ['t', 'r', 'q1', 'dq1', 'q2']);
   for (const twin of ['prc', 'dfc']) {
     const [dl] = await Promise.all([page.waitForEvent('download'), page.click(`#csv-${twin}`)]);
     assert.equal(dl.suggestedFilename(), `fig4-${twin}.csv`);
