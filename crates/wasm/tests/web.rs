@@ -14,10 +14,11 @@ wasm_bindgen_test_configure!(run_in_browser);
 include!("golden/cases.rs");
 
 /// Largest difference allowed between wasm and native, relative to each field's largest magnitude
-/// over the run. Not 0: sea-core calls `f64::exp/sin/cos/tanh/ln/powf`, which are glibc's on the
-/// native host but Rust's libm port in wasm32, and these differ in the last bit now and then (the
-/// first difference is one ulp in `exp` of the step prefilter); friction then amplifies it. With a
-/// target-independent libm in sea-core the runs would be bit-identical and this could be 0.
+/// over the run. Not 0, for two reasons only (see docs/browser.md, "Needs from core"): sea-core
+/// calls `f64::exp/sin/cos/tanh/ln/powf`, which are glibc's on the native host but Rust's libm port
+/// in wasm32; and nalgebra multiplies the 6x6 `DMatrix` of `linalg::zoh` with matrixmultiply, which
+/// uses an FMA kernel natively. Both differ in the last bit; friction then amplifies it. With both
+/// removed the runs were bit-identical (measured), and this should become 0.
 const TOLERANCE: f64 = 1e-9;
 
 /// Fields that must match exactly: time, and the encoder readings (an ulp must never flip a count
