@@ -263,6 +263,19 @@ fn fig4_matches_offline_simulation() {
     }
     assert!(ro > 1e-3, "the run did something: rms {ro}");
     gw.shutdown();
+    // Runs survive a restart: a new server on the same directory lists and serves it.
+    let dir = srv.state.cfg.runs_dir.clone();
+    srv.stop();
+    let again = server(move |c| c.runs_dir = dir);
+    block_on(async {
+        let list = http_get(&again, "/api/runs").await;
+        assert!(
+            list.contains(&format!("\"id\":\"{id}\""))
+                && list.contains("\"end_reason\":\"completed\""),
+            "{list:.300}"
+        );
+        assert_eq!(fetch_csv(&again, &id).await.1.len() as u64, e.samples());
+    });
 }
 
 fn status(srv: &ServerHandle) -> sea_protocol::ui::Status {
