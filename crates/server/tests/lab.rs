@@ -225,6 +225,14 @@ fn fig4_matches_offline_simulation() {
     let id = block_on(async {
         let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
         let id = start(&mut op, &e).await;
+        let batch = op
+            .until(|m| m["type"] == "telemetry" && m["run"] == json!(id), 30)
+            .await;
+        let n = batch["n"].as_u64().unwrap() as usize;
+        assert!(n > 0 && n <= 50);
+        for c in sea_protocol::ui::COLUMNS.iter().chain(["seq"].iter()) {
+            assert_eq!(batch[*c].as_array().map(|a| a.len()), Some(n), "column {c}");
+        }
         let end = op
             .until(|m| m["type"] == "run_ended" && m["run_id"] == json!(id), 60)
             .await;
@@ -708,4 +716,38 @@ fn rest_and_static_page() {
         );
     });
     let _ = std::fs::remove_dir_all(web);
+}
+
+/// With a viewer token configured, watching needs it; the operator token still works.
+#[test]
+fn viewer_token_when_configured() {
+    let srv = server(|c| c.viewer_token = Some("viewer-secret".into()));
+    block_on(async {
+        for (token, want) in [
+            (None, Some("unauthorized")),
+            (Some("nope"), Some("unauthorized")),
+        ] {
+            let mut c = Ui {
+                ws: Ui::raw(&srv.ui_url()).await,
+                id: 0,
+                next_cmd: 0,
+            };
+            c.send_text(json!({"type":"hello","protocol":1,"token":token}).to_string())
+                .await;
+            assert_eq!(c.until(|_| true, 10).await["code"].as_str(), want);
+        }
+        let mut v = Ui {
+            ws: Ui::raw(&srv.ui_url()).await,
+            id: 0,
+            next_cmd: 0,
+        };
+        v.send_text(json!({"type":"hello","protocol":1,"token":"viewer-secret"}).to_string())
+            .await;
+        assert_eq!(
+            v.until(|m| m["type"] == "welcome", 10).await["role"],
+            "viewer"
+        );
+        let mut o = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+        o.ok(json!({"type":"acquire"})).await;
+    });
 }
