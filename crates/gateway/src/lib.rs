@@ -17,6 +17,7 @@ pub mod client;
 mod direct;
 pub mod pacing;
 pub mod rig;
+mod threaded;
 
 pub use client::{spawn, CommandWait, Gateway, GatewayConfig, Stats, Transport};
 pub use rig::{Counts, Overrun, Rig, SimRig};

@@ -17,6 +17,7 @@
 pub mod error;
 pub mod gateway;
 pub mod limits;
+pub mod status;
 pub mod ui;
 
 pub use error::{ErrorCode, ErrorMsg, ProtoError};

@@ -1,14 +1,17 @@
 //! Browser <-> server messages (`/ws/ui`).
 
 use crate::error::{ErrorCode, ErrorMsg, ProtoError};
-use crate::gateway::RigInfo;
 use crate::limits::{finite, in_range, text, Validate};
 use crate::PROTOCOL_VERSION;
 use sea_core::controller::GainDesign;
 use sea_core::gains::Pole;
 use sea_core::observer::ObserverKind;
-use sea_core::{ControllerConfig, Experiment, Law, Mode};
+use sea_core::{Experiment, Law, Mode};
 use serde::{Deserialize, Serialize};
+
+pub use crate::status::{
+    ClientRef, ControlStatus, DriveState, Fault, GatewayStatus, Limits, Role, RunStatus, Status,
+};
 
 /// Largest `id` a command may carry (2^53, exact in JavaScript).
 pub const MAX_ID: u64 = 1 << 53;
@@ -291,144 +294,6 @@ impl Validate for UiToServer {
             _ => Ok(()),
         }
     }
-}
-
-/// Drive state (like CiA 402).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum DriveState {
-    /// Power stage off, torque zero.
-    #[default]
-    Disabled,
-    /// Power stage on, torque zero.
-    Ready,
-    /// Loop closed.
-    Enabled,
-    /// Something went wrong: torque zero until `reset`.
-    Fault,
-}
-
-/// Role of a browser connection.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Role {
-    /// Sees telemetry only.
-    Viewer,
-    /// May hold control.
-    Operator,
-}
-
-/// Why the drive faulted.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Fault {
-    /// `gateway_lost`, `stale_measurement`, `link_limit`, `velocity_limit`, `torque_limit`, `not_finite`.
-    pub code: String,
-    /// Human-readable detail.
-    pub message: String,
-}
-
-/// A connected client, as shown to others.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ClientRef {
-    /// Client id.
-    pub id: u64,
-    /// Display name.
-    pub name: String,
-}
-
-/// Gateway part of the status.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GatewayStatus {
-    /// A gateway is connected.
-    pub connected: bool,
-    /// Its hello.
-    #[serde(default)]
-    pub rig: Option<RigInfo>,
-    /// Session id.
-    #[serde(default)]
-    pub session: Option<String>,
-    /// Last measurement's seq.
-    #[serde(default)]
-    pub seq: u64,
-    /// Measurements received this session.
-    #[serde(default)]
-    pub samples: u64,
-    /// Measurements rejected or not answered by the server.
-    #[serde(default)]
-    pub server_missed: u64,
-    /// The gateway's own missed-command count.
-    #[serde(default)]
-    pub gateway_missed: u64,
-    /// The gateway's late ticks.
-    #[serde(default)]
-    pub late_ticks: u64,
-    /// Samples the gateway skipped (gaps in seq).
-    #[serde(default)]
-    pub seq_gaps: u64,
-}
-
-/// Control lock part of the status.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ControlStatus {
-    /// Who holds control.
-    pub holder: Option<ClientRef>,
-    /// Pending requests.
-    #[serde(default)]
-    pub requests: Vec<ClientRef>,
-}
-
-/// The running run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RunStatus {
-    /// Run id.
-    pub id: String,
-    /// Experiment name.
-    pub experiment: String,
-    /// Run time, s.
-    pub t_s: f64,
-    /// Run length, s.
-    pub duration_s: f64,
-    /// Samples recorded so far.
-    pub samples: u64,
-}
-
-/// Software limits.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Limits {
-    /// Torque, N m.
-    pub torque_nm: f64,
-    /// Link angle, rad.
-    pub link_rad: f64,
-    /// Velocity (motor and link), rad/s.
-    pub velocity_rad_s: f64,
-}
-
-/// Full server status.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Status {
-    /// Drive state.
-    pub drive: DriveState,
-    /// Fault reason while in `fault`.
-    pub fault: Option<Fault>,
-    /// Gateway.
-    pub gateway: GatewayStatus,
-    /// Control lock.
-    pub control: ControlStatus,
-    /// Running run.
-    pub run: Option<RunStatus>,
-    /// Controller settings in use.
-    pub settings: ControllerConfig,
-    /// Software limits.
-    pub limits: Limits,
-    /// UI connections.
-    pub viewers: usize,
 }
 
 /// Server's reply to a browser's hello.

@@ -1,0 +1,280 @@
+//! UI side of the core: clients, the control lock and the operator commands.
+
+use super::*;
+
+impl Core {
+    /// Registers a UI client.
+    pub fn add_client(&mut self, c: Client) {
+        self.clients.insert(c.who.id, c);
+        self.changed = true;
+    }
+
+    /// Removes a UI client (releases control if it held it).
+    pub fn remove_client(&mut self, id: u64) {
+        if let Some(c) = self.clients.remove(&id) {
+            if self.lock.disconnected(id) {
+                self.log(&format!("{}#{}", c.who.name, id), "release", "disconnected");
+            }
+        }
+        self.changed = true;
+    }
+
+    fn direct(&self, id: u64, msg: &ServerToUi) {
+        if let (Some(c), Ok(t)) = (self.clients.get(&id), serde_json::to_string(msg)) {
+            let _ = c.tx.try_send(Frame::from(t));
+        }
+    }
+
+    /// Commits a prepared run (validated outside the lock).
+    pub fn start_run(
+        &mut self,
+        who: &ClientRef,
+        role: Role,
+        p: PendingRun,
+        now: Instant,
+    ) -> Result<String, ProtoError> {
+        let cmd = UiToServer::StartRun {
+            id: None,
+            experiment: serde_json::Value::Null,
+            overrides: None,
+        };
+        self.authorize(who, role, &cmd, now)?;
+        if self.drive != DriveState::Enabled {
+            return Err(err(
+                ErrorCode::InvalidState,
+                format!("start_run needs drive enabled (is {:?})", self.drive),
+            ));
+        }
+        if self.run.is_some() || self.pending.is_some() {
+            return Err(err(
+                ErrorCode::InvalidState,
+                "a run is already going; stop_run first",
+            ));
+        }
+        let id = p.meta.id.clone();
+        self.pending = Some(Box::new(p));
+        self.changed = true;
+        Ok(id)
+    }
+
+    fn authorize(
+        &mut self,
+        who: &ClientRef,
+        role: Role,
+        cmd: &UiToServer,
+        now: Instant,
+    ) -> Result<(), ProtoError> {
+        let open = matches!(cmd, UiToServer::Ping { .. });
+        if open {
+            self.lock.touch(who.id, now);
+            return Ok(());
+        }
+        if role != Role::Operator {
+            return Err(err(
+                ErrorCode::Forbidden,
+                "viewers cannot send control commands",
+            ));
+        }
+        let needs_lock = !matches!(cmd, UiToServer::Acquire { .. } | UiToServer::Stop { .. });
+        if needs_lock && !self.lock.is_holder(who.id) {
+            let holder = self
+                .lock
+                .holder()
+                .map_or("nobody".to_string(), |h| format!("{}#{}", h.name, h.id));
+            return Err(err(
+                ErrorCode::Forbidden,
+                format!(
+                    "{} needs control, held by {holder}; acquire first",
+                    cmd.name()
+                ),
+            ));
+        }
+        self.lock.touch(who.id, now);
+        Ok(())
+    }
+
+    /// A UI command (all but `hello` and `start_run`); every one is logged with who sent it.
+    pub fn command(
+        &mut self,
+        who: &ClientRef,
+        role: Role,
+        cmd: &UiToServer,
+        now: Instant,
+    ) -> Result<String, ProtoError> {
+        let r = self.command_inner(who, role, cmd, now);
+        if !matches!(cmd, UiToServer::Ping { .. }) {
+            let detail = match &r {
+                Ok(m) if m.is_empty() => "accepted".to_string(),
+                Ok(m) => format!("accepted: {m}"),
+                Err(e) => format!("refused: {:?}: {}", e.code, e.message),
+            };
+            self.log(&format!("{}#{}", who.name, who.id), cmd.name(), &detail);
+        }
+        r
+    }
+
+    fn command_inner(
+        &mut self,
+        who: &ClientRef,
+        role: Role,
+        cmd: &UiToServer,
+        now: Instant,
+    ) -> Result<String, ProtoError> {
+        self.authorize(who, role, cmd, now)?;
+        use DriveState::*;
+        let state = |d: DriveState, what: &str| {
+            err(
+                ErrorCode::InvalidState,
+                format!("{what} not allowed in state {d:?}"),
+            )
+        };
+        let msg = match cmd {
+            UiToServer::Ping { .. } => String::new(),
+            UiToServer::Acquire { .. } => match self.lock.acquire(who.clone(), now) {
+                Acquire::Granted => {
+                    self.changed = true;
+                    "granted".into()
+                }
+                Acquire::Queued { holder } => {
+                    self.direct(holder.id, &ServerToUi::ControlRequest { from: who.clone() });
+                    self.changed = true;
+                    return Err(err(
+                        ErrorCode::Forbidden,
+                        format!(
+                            "control is held by {}#{}; request passed on",
+                            holder.name, holder.id
+                        ),
+                    ));
+                }
+            },
+            UiToServer::Release { .. } => {
+                self.lock.release(who.id);
+                self.changed = true;
+                String::new()
+            }
+            UiToServer::Handover { to, .. } => {
+                let target = self
+                    .clients
+                    .get(to)
+                    .filter(|c| c.role == Role::Operator)
+                    .map(|c| c.who.clone());
+                let Some(target) = target else {
+                    return Err(err(
+                        ErrorCode::OutOfRange,
+                        format!("to: no connected operator with id {to}"),
+                    ));
+                };
+                self.lock.handover(who.id, target.clone(), now);
+                self.changed = true;
+                format!("to {}#{}", target.name, target.id)
+            }
+            UiToServer::Arm { .. } => match self.drive {
+                Disabled => {
+                    if self.gw.is_none() {
+                        return Err(err(ErrorCode::NoGateway, "arm needs a connected gateway"));
+                    }
+                    self.drive = Ready;
+                    self.changed = true;
+                    String::new()
+                }
+                Ready => String::new(),
+                d => return Err(state(d, "arm")),
+            },
+            UiToServer::Enable { .. } => match self.drive {
+                Ready => {
+                    let Some((q1, q2)) = self.gw.as_ref().and_then(|g| g.q) else {
+                        return Err(err(
+                            ErrorCode::NoGateway,
+                            "enable needs a measurement from the gateway",
+                        ));
+                    };
+                    let rig = self
+                        .gw
+                        .as_ref()
+                        .map(|g| g.rig.clone())
+                        .expect("checked above");
+                    if (rig.ts_s - self.cfg.hold.ts_s).abs() > 1e-12 {
+                        return Err(err(
+                            ErrorCode::OutOfRange,
+                            format!(
+                                "rig ts_s {} s differs from the hold controller's {} s",
+                                rig.ts_s, self.cfg.hold.ts_s
+                            ),
+                        ));
+                    }
+                    let mut c = self.hold_proto.clone();
+                    let lim = self
+                        .cfg
+                        .hold
+                        .torque_limit_nm
+                        .min(rig.torque_limit_nm)
+                        .min(self.cfg.limits.torque_nm);
+                    c.set_torque_limit(lim)
+                        .map_err(|e| err(ErrorCode::OutOfRange, e.to_string()))?;
+                    c.reset(&Measurement {
+                        q1,
+                        q2,
+                        dq1: 0.0,
+                        dq2: 0.0,
+                    });
+                    self.ctl = Some(c);
+                    self.reference = Reference::Constant { value: q2 };
+                    self.last_r = q2;
+                    self.over_torque = 0;
+                    self.drive = Enabled;
+                    self.changed = true;
+                    format!("holding q2 = {q2:.5} rad")
+                }
+                Enabled => String::new(),
+                d => return Err(state(d, "enable")),
+            },
+            UiToServer::Disable { .. } => match self.drive {
+                Ready | Enabled => {
+                    self.end_run("disabled");
+                    self.drive = Disabled;
+                    self.ctl = None;
+                    self.changed = true;
+                    String::new()
+                }
+                Disabled => String::new(),
+                d => return Err(state(d, "disable")),
+            },
+            UiToServer::Stop { .. } => {
+                self.end_run("stopped");
+                if self.drive != Fault {
+                    self.drive = Disabled;
+                    self.ctl = None;
+                }
+                self.changed = true;
+                String::new()
+            }
+            UiToServer::Reset { .. } => match self.drive {
+                Fault => {
+                    self.drive = Disabled;
+                    self.fault = None;
+                    self.changed = true;
+                    String::new()
+                }
+                d => return Err(state(d, "reset")),
+            },
+            UiToServer::StopRun { .. } => {
+                if self.run.is_none() && self.pending.is_none() {
+                    return Err(err(ErrorCode::InvalidState, "no run is going"));
+                }
+                self.end_run("stopped");
+                self.hold_last_reference();
+                String::new()
+            }
+            UiToServer::Hello(_) => {
+                return Err(err(ErrorCode::HelloRequired, "hello only once, first"))
+            }
+            UiToServer::StartRun { .. } => {
+                return Err(err(
+                    ErrorCode::Internal,
+                    "start_run goes through prepare_run",
+                ))
+            }
+        };
+        Ok(msg)
+    }
+}
