@@ -462,6 +462,14 @@ pub enum ServerToUi {
     },
     /// Audit log entry.
     Log(LogEntry),
+    /// A run started (its first sample is the next telemetry batch with this `run`).
+    RunStarted {
+        /// Run id.
+        run_id: String,
+        /// The experiment as run (overrides applied), `sea-experiment` JSON: what the page
+        /// simulates as the prediction.
+        experiment: serde_json::Value,
+    },
     /// A run ended.
     RunEnded {
         /// Run id.

@@ -225,6 +225,10 @@ fn fig4_matches_offline_simulation() {
     let id = block_on(async {
         let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
         let id = start(&mut op, &e).await;
+        let started = op.until(|m| m["type"] == "run_started", 30).await;
+        assert_eq!(started["run_id"], json!(id));
+        let as_run: Experiment = serde_json::from_value(started["experiment"].clone()).unwrap();
+        assert_eq!(as_run, e, "run_started carries the experiment as run");
         let batch = op
             .until(|m| m["type"] == "telemetry" && m["run"] == json!(id), 30)
             .await;

@@ -375,6 +375,10 @@ impl Core {
                 self.reference = p.reference;
                 self.over_torque = 0;
                 let who = p.meta.operator.clone();
+                self.outbox.push(ServerToUi::RunStarted {
+                    run_id: id.clone(),
+                    experiment: p.meta.experiment_json.clone(),
+                });
                 self.flow.push(Flow::RunStart(Box::new(p.meta)));
                 self.log(&who, "run_start", &format!("{id} at seq {}", m.seq));
                 self.changed = true;
