@@ -15,14 +15,17 @@ export class SeaDrawing {
     this.colors = colors;
     const dpr = window.devicePixelRatio || 1;
     const w = this.c.clientWidth || 640;
-    const h = Math.round((w * 300) / 640);
+    // Taller for two actuators, and on narrow screens.
+    const ratio = (labels.length > 1 ? 0.56 : 0.42) * (w < 500 ? 1.25 : 1);
+    const h = Math.round(w * ratio);
+    this.c.style.aspectRatio = `${w} / ${h}`;
     this.c.width = Math.round(w * dpr);
     this.c.height = Math.round(h * dpr);
     this.ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
     this.w = w; this.h = h;
     const n = labels.length;
     this.rows = labels.map((label, i) => {
-      const cy = (h * (i + 0.72)) / n;
+      const cy = (h * (i + 0.66)) / n;
       const scale = Math.min(1, 1.15 / n + 0.1);
       return { label, motor: { x: w * 0.16, y: cy }, hub: { x: w * 0.58, y: cy }, r: 26 * scale + 6, arm: h * (0.62 / n) };
     });
