@@ -149,8 +149,7 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
                     let _ = direct_tx.try_send(error_msg(&e, guess_id(text.as_str())));
                     continue;
                 }
-                let reply = handle(&state, &who, role, text.as_str(), now).await;
-                let _ = direct_tx.try_send(reply);
+                handle(&state, &who, role, text.as_str(), now, &direct_tx).await;
             }
         }
     }
@@ -158,36 +157,65 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
     state.with_core(|c| c.remove_client(id));
 }
 
+fn reply(id: Option<u64>, cmd: &str, r: &Result<String, ProtoError>) -> Frame {
+    match r {
+        Ok(message) => to_text(&ServerToUi::Ack {
+            id,
+            cmd: cmd.to_string(),
+            message: message.clone(),
+        }),
+        Err(e) => error_msg(e, id),
+    }
+}
+
+/// Handles one frame and queues its reply. A reply to an accepted command is queued while the
+/// core is still locked, so it reaches the client before anything the command causes (its log
+/// entry, the status, a run's `run_started`): the writer prefers direct replies.
 async fn handle(
     state: &Arc<AppState>,
     who: &ClientRef,
     role: Role,
     text: &str,
     now: Instant,
-) -> Frame {
+    tx: &mpsc::Sender<Frame>,
+) {
     let cmd = match parse::<UiToServer>(text, MAX_UI_FRAME) {
         Ok(c) => c,
-        Err(e) => return error_msg(&e, guess_id(text)),
+        Err(e) => {
+            let _ = tx.try_send(error_msg(&e, guess_id(text)));
+            return;
+        }
     };
     let id = cmd.id();
-    let result = match &cmd {
+    match &cmd {
         UiToServer::StartRun {
             experiment,
             overrides,
             ..
-        } => start_run(state, who, role, experiment, overrides.as_ref(), now).await,
-        other => state.with_core(|c| c.command(who, role, other, now)),
-    };
-    match result {
-        Ok(message) => to_text(&ServerToUi::Ack {
-            id,
-            cmd: cmd.name().to_string(),
-            message,
+        } => {
+            if let Err(e) = start_run(
+                state,
+                who,
+                role,
+                experiment,
+                overrides.as_ref(),
+                now,
+                id,
+                tx,
+            )
+            .await
+            {
+                let _ = tx.try_send(error_msg(&e, id));
+            }
+        }
+        other => state.with_core(|c| {
+            let r = c.command(who, role, other, now);
+            let _ = tx.try_send(reply(id, other.name(), &r));
         }),
-        Err(e) => error_msg(&e, id),
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 async fn start_run(
     state: &Arc<AppState>,
     who: &ClientRef,
@@ -195,7 +223,9 @@ async fn start_run(
     experiment: &serde_json::Value,
     overrides: Option<&sea_protocol::ui::Overrides>,
     now: Instant,
-) -> Result<String, ProtoError> {
+    id: Option<u64>,
+    tx: &mpsc::Sender<Frame>,
+) -> Result<(), ProtoError> {
     let who_s = format!("{}#{}", who.name, who.id);
     let log_refusal = |e: ProtoError| {
         state.with_core(|c| {
@@ -237,14 +267,15 @@ async fn start_run(
     .await
     .unwrap_or_else(|e| Err(ProtoError::new(ErrorCode::Internal, e.to_string())));
     let pending = prepared.map_err(log_refusal)?;
-    let r = state.with_core(|c| c.start_run(who, role, pending, now));
-    match r {
-        Ok(id) => {
-            state.with_core(|c| c.log(&who_s, "start_run", &format!("accepted: {id}")));
-            Ok(id)
+    let r = state.with_core(|c| {
+        let r = c.start_run(who, role, pending, now);
+        if let Ok(run_id) = &r {
+            let _ = tx.try_send(reply(id, "start_run", &r));
+            c.log(&who_s, "start_run", &format!("accepted: {run_id}"));
         }
-        Err(e) => Err(log_refusal(e)),
-    }
+        r
+    });
+    r.map(|_| ()).map_err(log_refusal)
 }
 
 async fn writer(

@@ -516,9 +516,24 @@ fn viewers_cannot_send_control_commands() {
         for cmd in [
             "acquire", "release", "arm", "enable", "disable", "stop", "reset", "stop_run",
         ] {
-            let r = v.cmd(json!({"type":cmd})).await;
+            // The reply and the broadcast log entry travel separately: either may come first.
+            v.send_text(json!({"type":cmd,"id":77}).to_string()).await;
+            let (mut reply, mut log) = (None, None);
+            while reply.is_none() || log.is_none() {
+                let m = v
+                    .until(
+                        |m| m["id"] == json!(77) || (m["type"] == "log" && m["cmd"] == cmd),
+                        10,
+                    )
+                    .await;
+                if m["type"] == "log" {
+                    log = Some(m);
+                } else {
+                    reply = Some(m);
+                }
+            }
+            let (r, log) = (reply.unwrap(), log.unwrap());
             assert_eq!(r["code"], "forbidden", "{cmd}: {r}");
-            let log = v.until(|m| m["type"] == "log" && m["cmd"] == cmd, 10).await;
             assert_eq!(log["who"], format!("mallory#{}", v.id));
             assert!(log["detail"].as_str().unwrap().starts_with("refused"));
         }
