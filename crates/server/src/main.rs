@@ -114,7 +114,7 @@ fn main() -> anyhow::Result<()> {
         // gateway's watchdog zeroes the torque).
         tokio::select! {
             r = sea_server::serve(listener, state.clone(), std::future::pending()) => r?,
-            _ = tokio::signal::ctrl_c() => {
+            _ = shutdown_signal() => {
                 eprintln!("sea-server: shutting down");
                 state.with_core(|c| c.shutdown());
                 tokio::time::sleep(Duration::from_millis(300)).await;
@@ -122,4 +122,27 @@ fn main() -> anyhow::Result<()> {
         }
         anyhow::Ok(())
     })
+}
+
+/// Ctrl-C or SIGTERM (what `kill` and scripts/run-lab.sh send).
+async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
 }

@@ -68,6 +68,9 @@ pub enum RecMsg {
     Audit(String),
 }
 
+/// The CSV is flushed every this many rows (50 ms at 2 kHz).
+pub const FLUSH_EVERY: u64 = 100;
+
 /// CSV header columns.
 pub fn csv_columns() -> Vec<String> {
     let mut c = vec![
@@ -116,6 +119,10 @@ pub fn spawn(dir: PathBuf, events: broadcast::Sender<Frame>) -> std::sync::mpsc:
                         if let Some(c) = cur.as_mut() {
                             let _ = write_row(&mut c.csv, &r);
                             c.rows += 1;
+                            // At most 50 ms of samples are lost if the process is killed.
+                            if c.rows % FLUSH_EVERY == 0 {
+                                let _ = c.csv.flush();
+                            }
                         }
                     }
                     RecMsg::End { id, reason, samples } => {
