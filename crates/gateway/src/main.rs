@@ -92,13 +92,17 @@ fn main() -> anyhow::Result<()> {
     loop {
         std::thread::sleep(Duration::from_secs(10));
         eprintln!(
-            "sea-gateway: connected {} samples {} cmds {} missed {} late {} watchdog trips {}",
+            "sea-gateway: connected {} samples {} cmds {} missed {} late {} watchdog trips {} \
+             round trip p50 {} us p99 {} us max {} us",
             stats.connected.load(Relaxed),
             stats.samples.load(Relaxed),
             stats.cmds.load(Relaxed),
             stats.missed.load(Relaxed),
             stats.late.load(Relaxed),
-            stats.watchdog_trips.load(Relaxed)
+            stats.watchdog_trips.load(Relaxed),
+            stats.rtt.quantile(0.5).as_micros(),
+            stats.rtt.quantile(0.99).as_micros(),
+            stats.rtt.max().as_micros(),
         );
     }
 }
