@@ -16,6 +16,10 @@ use std::time::{Duration, Instant};
 use tokio_tungstenite::tungstenite::{self, protocol::WebSocketConfig, Message, WebSocket};
 
 /// A send that blocks longer than this (the server stopped reading) counts as a lost connection.
+///
+/// A send can only block once the kernel's send buffer (tens of KiB, hundreds of measurements) is
+/// full, i.e. long after the missing commands made the pacing thread zero the torque (one sample)
+/// and the watchdog disable the rig (10 ms): blocking here never holds a torque.
 pub const WRITE_TIMEOUT: Duration = Duration::from_millis(50);
 /// Connect and handshake timeout.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(2);
