@@ -82,6 +82,8 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
             return;
         }
     };
+    // Whatever ends this task (close, error, even a panic), the session ends with it.
+    let guard = OnDrop(Some(|| state.with_core(|c| c.gateway_lost(&session))));
     let welcome = ServerToGateway::Welcome(Welcome {
         protocol: PROTOCOL_VERSION,
         session: session.clone(),
@@ -90,7 +92,7 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
     if send(&mut ws, &welcome).await {
         serve_loop(&mut ws, &state).await;
     }
-    state.with_core(|c| c.gateway_lost(&session));
+    drop(guard);
 }
 
 async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
@@ -150,6 +152,17 @@ async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
         };
         if !ok {
             return;
+        }
+    }
+}
+
+/// Runs its closure when dropped (also while unwinding).
+pub(crate) struct OnDrop<F: FnOnce()>(pub(crate) Option<F>);
+
+impl<F: FnOnce()> Drop for OnDrop<F> {
+    fn drop(&mut self) {
+        if let Some(f) = self.0.take() {
+            f();
         }
     }
 }

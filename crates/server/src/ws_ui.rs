@@ -117,18 +117,20 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
         status,
     });
     let _ = direct_tx.try_send(to_text(&welcome));
+    let st = state.clone();
+    let guard = crate::ws_gateway::OnDrop(Some(move || st.with_core(|c| c.remove_client(id))));
     let (sink, mut stream) = ws.split();
-    let mut writer = tokio::spawn(writer(
+    let mut writer = AbortOnDrop(tokio::spawn(writer(
         sink,
         direct_rx,
         telemetry_rx,
         events_rx,
         state.cfg.viewer_send_timeout,
-    ));
+    )));
     let mut rate = RateLimiter::ui(Instant::now());
     loop {
         tokio::select! {
-            _ = &mut writer => break,
+            _ = &mut writer.0 => break,
             msg = stream.next() => {
                 let text = match msg {
                     Some(Ok(Message::Text(t))) => t,
@@ -153,8 +155,7 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
             }
         }
     }
-    writer.abort();
-    state.with_core(|c| c.remove_client(id));
+    drop(guard);
 }
 
 fn reply(id: Option<u64>, cmd: &str, r: &Result<String, ProtoError>) -> Frame {
@@ -312,5 +313,14 @@ async fn writer(
             Ok(Ok(())) => {}
             _ => return,
         }
+    }
+}
+
+/// Aborts the task when dropped, so a reader that ends for any reason takes its writer along.
+struct AbortOnDrop(tokio::task::JoinHandle<()>);
+
+impl Drop for AbortOnDrop {
+    fn drop(&mut self) {
+        self.0.abort();
     }
 }
