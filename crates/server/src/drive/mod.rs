@@ -23,6 +23,8 @@ use std::time::Instant;
 use tokio::sync::mpsc;
 
 mod commands;
+#[cfg(test)]
+mod tests;
 
 /// One loop sample with what the recorder adds.
 #[derive(Debug, Clone, Copy, PartialEq)]
