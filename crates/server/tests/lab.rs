@@ -579,7 +579,7 @@ fn two_operators_racing_for_the_lock_one_wins() {
 }
 
 /// 30 viewers read telemetry, one more never reads: the run's recording has every sample, in
-/// order, and the readers got telemetry.
+/// order, the readers got telemetry, and the server dropped the one that never reads.
 #[test]
 fn load_many_viewers_one_never_reads_recording_complete() {
     let _s = serial();
@@ -640,6 +640,17 @@ fn load_many_viewers_one_never_reads_recording_complete() {
                     .unwrap()
                     .unwrap(),
             );
+        }
+        // The readers are gone; the operator is connected; the one that never read has been
+        // dropped by the server (send timeout) although its socket is still open.
+        let t0 = Instant::now();
+        while status(&srv).viewers > 1 {
+            assert!(
+                t0.elapsed() < Duration::from_secs(30),
+                "stuck viewer never dropped: {}",
+                status(&srv).viewers
+            );
+            tokio::time::sleep(Duration::from_millis(20)).await;
         }
         drop(stuck);
         (id, frames)
