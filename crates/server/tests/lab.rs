@@ -483,6 +483,23 @@ fn bad_messages_get_error_replies_and_the_loop_goes_on() {
             assert_eq!(r["code"].as_str(), Some(*code), "{frame:.80} -> {r}");
         }
         op.ok(json!({"type":"ping"})).await;
+        // Rate: a burst of 140 pings; the bucket holds 100 (minus what this test used so far).
+        for i in 0..140 {
+            op.send_text(json!({"type":"ping","id":1000 + i}).to_string())
+                .await;
+        }
+        let (mut acks, mut limited) = (0, 0);
+        while acks + limited < 140 {
+            let m = op
+                .until(|m| m["id"].as_u64().is_some_and(|id| id >= 1000), 30)
+                .await;
+            match m["type"].as_str() {
+                Some("ack") => acks += 1,
+                _ if m["code"] == "rate_limited" => limited += 1,
+                _ => panic!("{m}"),
+            }
+        }
+        assert!(acks >= 50 && limited >= 1, "acks {acks} limited {limited}");
         for (hello, code) in [
             (json!({"type":"hello","protocol":2}), "version"),
             (json!({"type":"acquire"}), "hello_required"),
