@@ -13,11 +13,9 @@ import { fmtNum } from '../src/config.js';
 const ROOT = fileURLToPath(new URL('../../', import.meta.url));
 const ART = process.env.SEA_ARTIFACTS || `${ROOT}artifacts/`;
 mkdirSync(ART, { recursive: true });
-// wasm and native libm differ in the last bit now and then (see crates/wasm/tests/web.rs); over the
-// 25 s of fig4 this grows to ~1e-9 of the error scale in the metrics (a window's mean error, itself
-// near 0, then differs by ~1e-6 of its value). So: full-precision values within 1e-6 of
-// max(|value|, the run's max |error|), and the shown (4-digit) text exactly equal.
-const REL_TOL = 1e-6;
+// sea-core computes with libm and fixed-size matrices, so the wasm run is bit-identical to the
+// native CLI (crates/wasm/tests/web.rs checks every sample): metrics must be exactly equal.
+const REL_TOL = 0;
 
 let server; let url; let browser;
 const problems = [];

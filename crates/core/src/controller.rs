@@ -204,7 +204,7 @@ impl Controller {
             AnyObserver::new(cfg.observer, nominal, cfg.dob_bandwidth_rad_s, bw, cfg.ts_s)?;
         let fd = FilteredDifference::new(bw, cfg.ts_s)?;
         // y'' = -(b2/m2) y' + c, with c = (F - tau_mis)/(k m2) held over the sample.
-        let (y_phi, y_gam) = zoh(
+        let (y_phi, y_gam) = zoh::<2, 1, 3>(
             &Matrix2::new(0.0, 1.0, 0.0, -nominal.b2 / nominal.m2),
             &Vector2::new(0.0, 1.0),
             cfg.ts_s,

@@ -91,7 +91,7 @@ impl Profile {
                 let r = ramp_s.min((t1_s - t0_s) / 2.0);
                 let edge = (t - t0_s).min(t1_s - t);
                 if r > 0.0 && edge < r {
-                    torque_nm * 0.5 * (1.0 - (PI * edge / r).cos())
+                    torque_nm * 0.5 * (1.0 - crate::math::cos(PI * edge / r))
                 } else {
                     torque_nm
                 }
@@ -104,7 +104,7 @@ impl Profile {
                 if t < t0_s || t >= t1_s {
                     0.0
                 } else {
-                    torque_nm * (PI * (t - t0_s) / (t1_s - t0_s)).sin()
+                    torque_nm * crate::math::sin(PI * (t - t0_s) / (t1_s - t0_s))
                 }
             }
             Profile::PushPull {
@@ -116,7 +116,7 @@ impl Profile {
                 if t < t0_s || t >= t1_s {
                     0.0
                 } else {
-                    torque_nm * (2.0 * PI * frequency_hz * (t - t0_s)).sin()
+                    torque_nm * crate::math::sin(2.0 * PI * frequency_hz * (t - t0_s))
                 }
             }
             Profile::Pulse {

@@ -224,8 +224,12 @@ pub fn acker_discrete<const N: usize>(
     let z: Vec<Pole> = poles
         .iter()
         .map(|p| {
-            let z = (p.c() * ts_s).exp();
-            Pole { re: z.re, im: z.im }
+            let r = crate::math::exp(p.re * ts_s);
+            let (s, c) = crate::math::sin_cos(p.im * ts_s);
+            Pole {
+                re: r * c,
+                im: r * s,
+            }
         })
         .collect();
     let (ad, bd) = to_dyn(phi, gamma);

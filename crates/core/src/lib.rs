@@ -24,6 +24,7 @@ pub mod experiment;
 pub mod flatness;
 pub mod gains;
 pub mod linalg;
+pub mod math;
 pub mod metrics;
 pub mod model;
 pub mod observer;

@@ -1,23 +1,30 @@
 //! Small numerical helpers: exact zero-order-hold discretisation via the augmented matrix
 //! exponential (nalgebra's scaling-and-squaring Pade approximant, Higham 2005).
 
-use nalgebra::{DMatrix, DVector, Dim, OMatrix, SMatrix};
+use nalgebra::{Const, DMatrix, DVector, Dim, DimMin, OMatrix, SMatrix};
 
 /// Exact ZOH discretisation of `x' = A x + G w` with `w` held over `ts`:
 /// returns `(Phi, Gamma)` with `Phi = e^{A ts}` and `Gamma = int_0^ts e^{A s} ds G`.
 ///
-/// Uses `exp([[A, G], [0, 0]] ts) = [[Phi, Gamma], [0, I]]`.
-pub fn zoh<const N: usize, const M: usize>(
+/// Uses `exp([[A, G], [0, 0]] ts) = [[Phi, Gamma], [0, I]]`, with `K = N + M` (checked at compile
+/// time). The augmented matrix is a fixed-size one on purpose: nalgebra multiplies dynamic
+/// matrices above 5x5 with a kernel chosen at run time (FMA or not), which would make native and
+/// WebAssembly results differ in the last bits.
+pub fn zoh<const N: usize, const M: usize, const K: usize>(
     a: &SMatrix<f64, N, N>,
     g: &SMatrix<f64, N, M>,
     ts: f64,
-) -> (SMatrix<f64, N, N>, SMatrix<f64, N, M>) {
-    let mut aug = DMatrix::<f64>::zeros(N + M, N + M);
-    aug.view_mut((0, 0), (N, N)).copy_from(a);
-    aug.view_mut((0, N), (N, M)).copy_from(g);
+) -> (SMatrix<f64, N, N>, SMatrix<f64, N, M>)
+where
+    Const<K>: DimMin<Const<K>, Output = Const<K>>,
+{
+    const { assert!(K == N + M, "zoh: K must equal N + M") };
+    let mut aug = SMatrix::<f64, K, K>::zeros();
+    aug.fixed_view_mut::<N, N>(0, 0).copy_from(a);
+    aug.fixed_view_mut::<N, M>(0, N).copy_from(g);
     let e = (aug * ts).exp();
-    let phi = SMatrix::<f64, N, N>::from_fn(|i, j| e[(i, j)]);
-    let gam = SMatrix::<f64, N, M>::from_fn(|i, j| e[(i, N + j)]);
+    let phi = e.fixed_view::<N, N>(0, 0).into_owned();
+    let gam = e.fixed_view::<N, M>(0, N).into_owned();
     (phi, gam)
 }
 
@@ -108,7 +115,7 @@ mod tests {
         // x' = [[0, w], [-w, 0]] x: Phi is a rotation by w ts.
         let w = 3.0;
         let a = Matrix2::new(0.0, w, -w, 0.0);
-        let (phi, gam) = zoh(&a, &Matrix2x1::new(0.0, 1.0), 0.7);
+        let (phi, gam) = zoh::<2, 1, 3>(&a, &Matrix2x1::new(0.0, 1.0), 0.7);
         let (s, c) = (w * 0.7).sin_cos();
         assert!((phi - Matrix2::new(c, s, -s, c)).norm() < 1e-14);
         // Gamma = A^{-1} (Phi - I) G
@@ -120,7 +127,7 @@ mod tests {
     #[test]
     fn zoh_of_a_double_integrator_is_exact() {
         let a = Matrix2::new(0.0, 1.0, 0.0, 0.0);
-        let (phi, gam) = zoh(&a, &Matrix2x1::new(0.0, 1.0), 0.25);
+        let (phi, gam) = zoh::<2, 1, 3>(&a, &Matrix2x1::new(0.0, 1.0), 0.25);
         assert!((phi - Matrix2::new(1.0, 0.25, 0.0, 1.0)).norm() < 1e-15);
         assert!((gam - Matrix2x1::new(0.25 * 0.25 / 2.0, 0.25)).norm() < 1e-15);
     }
@@ -128,7 +135,7 @@ mod tests {
     #[test]
     fn zoh_of_a_stiff_diagonal_matches_scalar_exponentials() {
         let a = Matrix2::new(-1e5, 0.0, 0.0, -1.0);
-        let (phi, gam) = zoh(&a, &Matrix2x1::new(1.0, 1.0), 1e-3);
+        let (phi, gam) = zoh::<2, 1, 3>(&a, &Matrix2x1::new(1.0, 1.0), 1e-3);
         assert!((phi[(0, 0)] - (-100.0f64).exp()).abs() < 1e-300_f64.max(1e-40));
         assert!((phi[(1, 1)] - (-1e-3f64).exp()).abs() < 1e-12);
         assert!((gam[0] - (1.0 - (-100.0f64).exp()) / 1e5).abs() < 1e-17);

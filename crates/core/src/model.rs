@@ -95,7 +95,7 @@ impl Params {
         let mut g = nalgebra::Matrix4x3::zeros();
         g.set_column(0, &self.b());
         g.fixed_view_mut::<4, 2>(0, 1).copy_from(&self.e());
-        let (phi, gam) = zoh(&self.a(), &g, ts_s);
+        let (phi, gam) = zoh::<4, 3, 7>(&self.a(), &g, ts_s);
         Ok(Discrete {
             phi,
             gamma: gam.column(0).into_owned(),

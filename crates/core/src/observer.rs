@@ -132,7 +132,7 @@ impl PaperDob {
             l[2],
             l[2] * l[0],
         );
-        let (phi, gam) = zoh(&m, &n, ts_s);
+        let (phi, gam) = zoh::<3, 2, 5>(&m, &n, ts_s);
         Ok(Self {
             l,
             phi,
@@ -227,7 +227,7 @@ impl DigitalDob {
         let f = Matrix3::new(1.0, t, t * t / 2.0, 0.0, 1.0, t, 0.0, 0.0, 1.0);
         // The measurement is the mean of d over the last sample: d - d' T/2 + d'' T^2/6 at t_k.
         let h = Vector3::new(1.0, -t / 2.0, t * t / 6.0);
-        let z = (-g * t).exp();
+        let z = crate::math::exp(-g * t);
         let fd = DMatrix::from_fn(3, 3, |i, j| f[(i, j)]);
         let hd = DVector::from_fn(3, |i, _| h[i]);
         let l = observer_gain_discrete(&fd, &hd, &[Pole::real(z); 3])?;
@@ -304,9 +304,9 @@ impl Eso {
         let mut bm = SMatrix::<f64, 5, 2>::zeros();
         bm[(1, 0)] = c / m;
         bm[(1, 1)] = k / m;
-        let (phi, gam) = zoh(&a, &bm, ts);
-        let zg = (-g * ts).exp();
-        let zv = (-g.max(gv) * ts).exp();
+        let (phi, gam) = zoh::<5, 2, 7>(&a, &bm, ts);
+        let zg = crate::math::exp(-g * ts);
+        let zv = crate::math::exp(-g.max(gv) * ts);
         // Place the poles in sample-scaled coordinates (q, q' Ts, tau Ts^2/m, ...: every state in
         // rad moved per sample), where the observability matrix is well conditioned; scale back.
         let scale = SVector::<f64, 5>::from([

@@ -36,11 +36,12 @@ impl Friction {
             return self.viscous_nms * v;
         }
         let s = if self.stribeck_rad_s > 0.0 {
-            (self.stiction_nm - self.coulomb_nm) * (-(v / self.stribeck_rad_s).powi(2)).exp()
+            (self.stiction_nm - self.coulomb_nm)
+                * crate::math::exp(-(v / self.stribeck_rad_s).powi(2))
         } else {
             0.0
         };
-        (self.coulomb_nm + s) * (v / self.smoothing_rad_s).tanh() + self.viscous_nms * v
+        (self.coulomb_nm + s) * crate::math::tanh(v / self.smoothing_rad_s) + self.viscous_nms * v
     }
     /// Checks every field; errors name the field.
     pub fn validate(&self) -> Result<(), CoreError> {

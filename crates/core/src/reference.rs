@@ -83,7 +83,7 @@ fn filtered_step(tau: f64, w: f64) -> Derivatives {
         return [0.0; 5];
     }
     let x = w * tau;
-    let e = (-x).exp();
+    let e = crate::math::exp(-x);
     let w4 = w.powi(4);
     let t2 = tau * tau;
     let t3 = t2 * tau;
@@ -145,7 +145,7 @@ fn product(a: &Derivatives, b: &Derivatives) -> Derivatives {
 }
 
 fn sine_derivs(amp: f64, w: f64, phase: f64) -> Derivatives {
-    let (s, c) = phase.sin_cos();
+    let (s, c) = crate::math::sin_cos(phase);
     [
         amp * s,
         amp * w * c,
@@ -223,7 +223,7 @@ impl Reference {
                     2.0 * PI * c,
                 ];
                 // Faa di Bruno for sin(phase) up to the 4th derivative (phase''' = 0).
-                let (s, co) = ph[0].sin_cos();
+                let (s, co) = crate::math::sin_cos(ph[0]);
                 let (p1, p2) = (ph[1], ph[2]);
                 let sin_d = [
                     s,

@@ -54,7 +54,7 @@ impl FilteredDifference {
         positive("velocity bandwidth", bandwidth_rad_s)?;
         positive("ts_s", ts_s)?;
         Ok(Self {
-            a: (-bandwidth_rad_s * ts_s).exp(),
+            a: crate::math::exp(-bandwidth_rad_s * ts_s),
             ts_s,
             q_prev: 0.0,
             v: 0.0,

@@ -130,23 +130,23 @@ fn golden_metrics_are_pinned() {
     let close = |a: f64, b: f64| ((a - b) / b).abs() < 1e-12;
     let m = run(&builtin("fig4").unwrap(), |_| {}).unwrap();
     assert!(
-        close(m.rms_error, 0.0033842003970347683),
+        close(m.rms_error, 0.0033842003970069793),
         "{:?}",
         m.rms_error
     );
     assert!(close(m.u_noise, 0.017540752111286733), "{:?}", m.u_noise);
     assert!(
-        close(m.windows[0].rms_error, 0.0038503509043166955),
+        close(m.windows[0].rms_error, 0.0038503509043130092),
         "{:?}",
         m.windows[0].rms_error
     );
     let m = run(&builtin("fig7").unwrap(), |_| {}).unwrap();
     assert!(
-        close(m.rms_error, 0.00039255908337644616),
+        close(m.rms_error, 0.0003925590826016057),
         "{:?}",
         m.rms_error
     );
-    assert!(close(m.u_noise, 0.0011220444307609334), "{:?}", m.u_noise);
+    assert!(close(m.u_noise, 0.0011220444307609354), "{:?}", m.u_noise);
 }
 
 /// Determinism: two runs of the same experiment are identical bit for bit.

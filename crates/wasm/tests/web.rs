@@ -1,5 +1,5 @@
 //! In the browser (headless Chromium): the wasm build gives the telemetry of the native build
-//! (bit for bit until the first libm difference, then within [`TOLERANCE`]) (goldens computed on the build host by build.rs), and the JS-facing API refuses bad
+//! bit for bit (goldens computed on the build host by build.rs), and the JS-facing API refuses bad
 //! configs with messages. Run with `cargo test -p sea-wasm --target wasm32-unknown-unknown` (runner
 //! in .cargo/config.toml) or `wasm-pack test --headless --chrome crates/wasm`.
 #![cfg(target_arch = "wasm32")]
@@ -12,18 +12,6 @@ use wasm_bindgen_test::*;
 wasm_bindgen_test_configure!(run_in_browser);
 
 include!("golden/cases.rs");
-
-/// Largest difference allowed between wasm and native, relative to each field's largest magnitude
-/// over the run. Not 0, for two reasons only (see docs/browser.md, "Needs from core"): sea-core
-/// calls `f64::exp/sin/cos/tanh/ln/powf`, which are glibc's on the native host but Rust's libm port
-/// in wasm32; and nalgebra multiplies the 6x6 `DMatrix` of `linalg::zoh` with matrixmultiply, which
-/// uses an FMA kernel natively. Both differ in the last bit; friction then amplifies it. With both
-/// removed the runs were bit-identical (measured), and this should become 0.
-const TOLERANCE: f64 = 1e-9;
-
-/// Fields that must match exactly: time, and the encoder readings (an ulp must never flip a count
-/// in these cases, or the runs would part ways).
-const EXACT_FIELDS: [&str; 3] = ["t", "q1_meas", "q2_meas"];
 
 fn golden(name: &str, law: &str) -> &'static [u8] {
     macro_rules! g {
@@ -124,14 +112,12 @@ fn wasm_telemetry_equals_native() {
                 )
                 .into(),
             );
-            for f in EXACT_FIELDS {
-                let k = sea_wasm::lab::LabCore::field_index(f).unwrap();
-                assert_eq!(worst[k], 0.0, "{}/{l}: field {f} must be identical", c.name);
-            }
+            // sea-core uses libm and fixed-size matrices, so nothing may differ, not even a bit.
             assert!(
-                wv <= TOLERANCE,
-                "{}/{l}: {} differs by {wv:e} of its scale",
+                first.is_none(),
+                "{}/{l}: sample {} differs from native (worst {wv:e} of scale, field {})",
                 c.name,
+                first.unwrap_or(0),
                 sea_core::Sample::FIELDS[wf]
             );
         }
