@@ -328,6 +328,29 @@ impl Controller {
         self.u_prev = s[6 + n];
     }
 
+    /// Takes over the running state of `old` so that settings can change mid-run without a jump:
+    /// the velocity filters, the force-mode flat-output integrator and the last torque always; the
+    /// observer's state when its design (kind, bandwidth, velocity bandwidth, sample time, nominal
+    /// model) is unchanged, otherwise the observer restarts from zero estimates at the current
+    /// state estimate.
+    pub fn continue_from(&mut self, old: &Controller) {
+        self.vel = old.vel;
+        self.y = old.y;
+        self.u_prev = old.u_prev;
+        let same_observer = old.cfg.observer == self.cfg.observer
+            && old.cfg.dob_bandwidth_rad_s == self.cfg.dob_bandwidth_rad_s
+            && old.cfg.velocity == self.cfg.velocity
+            && old.cfg.ts_s == self.cfg.ts_s
+            && old.nominal == self.nominal;
+        if same_observer {
+            self.observer = old.observer;
+        } else {
+            let [q1, v1] = old.vel[0].state();
+            let [q2, v2] = old.vel[1].state();
+            self.observer.reset(&Vector4::new(q1, v1, q2, v2));
+        }
+    }
+
     /// Changes the torque limit live (N m, positive and finite).
     pub fn set_torque_limit(&mut self, limit_nm: f64) -> Result<(), CoreError> {
         self.cfg.torque_limit_nm =

@@ -189,6 +189,33 @@ impl Simulation {
         &self.plant
     }
 
+    /// Changes the controller mid-run (poles, bandwidth, observer, law, mode, torque limit, ...):
+    /// the new one continues from the old one's state ([`Controller::continue_from`]). On error
+    /// nothing changes.
+    pub fn set_controller(
+        &mut self,
+        cfg: &crate::controller::ControllerConfig,
+    ) -> Result<(), CoreError> {
+        if cfg.ts_s != self.ts_s {
+            return Err(CoreError::OutOfRange {
+                what: "ts_s",
+                rule: "cannot change during a run",
+                value: cfg.ts_s,
+            });
+        }
+        let mut next = Controller::new(cfg, &self.nominal)?;
+        next.continue_from(&self.controller);
+        self.controller = next;
+        Ok(())
+    }
+
+    /// Replaces the reference mid-run (validated first; on error nothing changes).
+    pub fn set_reference(&mut self, r: &Reference) -> Result<(), CoreError> {
+        r.validate()?;
+        self.reference = r.clone();
+        Ok(())
+    }
+
     /// Applies `torque_nm` to the link for `duration_s` from now (replaces any running push).
     pub fn push_link(&mut self, torque_nm: f64, duration_s: f64) -> Result<(), CoreError> {
         crate::error::finite("push torque_nm", torque_nm)?;
@@ -280,6 +307,66 @@ pub fn run(
         }
     }
     Ok(acc.finish())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::controller::{ControllerConfig, Law};
+    use crate::reference::Reference;
+
+    fn step_experiment() -> Experiment {
+        Experiment {
+            schema: None,
+            name: "t".into(),
+            description: String::new(),
+            notes: String::new(),
+            duration_s: 2.0,
+            nominal: Params::paper(),
+            plant: crate::plant::PlantConfig::default(),
+            controller: ControllerConfig::default(),
+            reference: Reference::Step {
+                t0_s: 0.1,
+                amplitude: 0.2,
+                prefilter_rad_s: 20.0,
+            },
+            disturbances: vec![],
+            windows: vec![],
+            sweep: None,
+            divergence_bound_rad: 20.0,
+        }
+    }
+
+    #[test]
+    fn settings_change_mid_run_without_a_jump_and_bad_ones_are_refused() {
+        let e = step_experiment();
+        let mut a = Simulation::new(&e).unwrap();
+        let mut b = Simulation::new(&e).unwrap();
+        for _ in 0..1000 {
+            a.step();
+            b.step();
+        }
+        // Same settings again: the run continues exactly as if nothing happened.
+        b.set_controller(&e.controller).unwrap();
+        for _ in 0..1000 {
+            assert_eq!(a.step(), b.step());
+        }
+        // New poles and bandwidth: torque stays continuous (no restart transient).
+        let mut cfg = e.controller.clone();
+        cfg.dob_bandwidth_rad_s = 300.0;
+        cfg.poles = vec![crate::gains::Pole::real(-80.0); 4];
+        let before = b.step().u;
+        b.set_controller(&cfg).unwrap();
+        let after = b.step().u;
+        assert!((after - before).abs() < 1e-3, "{before} -> {after}");
+        let mut bad = cfg.clone();
+        bad.poles[0] = crate::gains::Pole::real(5.0);
+        assert!(b.set_controller(&bad).is_err());
+        assert_eq!(b.controller().config(), &cfg);
+        cfg.law = Law::Dfc;
+        cfg.ts_s = 1e-3;
+        assert!(b.set_controller(&cfg).is_err());
+    }
 }
 
 /// `e` with the control law replaced (for PRC/DFC comparisons on the identical disturbance).
