@@ -309,6 +309,13 @@ pub fn run(
     Ok(acc.finish())
 }
 
+/// `e` with the control law replaced (for PRC/DFC comparisons on the identical disturbance).
+pub fn with_law(e: &Experiment, law: crate::controller::Law) -> Experiment {
+    let mut e = e.clone();
+    e.controller.law = law;
+    e
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -367,11 +374,4 @@ mod tests {
         cfg.ts_s = 1e-3;
         assert!(b.set_controller(&cfg).is_err());
     }
-}
-
-/// `e` with the control law replaced (for PRC/DFC comparisons on the identical disturbance).
-pub fn with_law(e: &Experiment, law: crate::controller::Law) -> Experiment {
-    let mut e = e.clone();
-    e.controller.law = law;
-    e
 }
