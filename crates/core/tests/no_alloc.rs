@@ -7,14 +7,22 @@ use sea_core::model::Params;
 use sea_core::observer::ObserverKind;
 use sea_core::Controller;
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Only the test's own thread counts (the harness's threads allocate when they like).
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        if COUNTING.with(|c| c.get()) {
+            ALLOCS.fetch_add(1, Ordering::SeqCst);
+        }
         unsafe { System.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
@@ -40,6 +48,7 @@ fn controller_step_does_not_allocate() {
             };
             let mut c = Controller::new(&cfg, &Params::paper()).unwrap();
             let before = ALLOCS.load(Ordering::SeqCst);
+            COUNTING.with(|c| c.set(true));
             for i in 0..10_000 {
                 let q = (i as f64 * 1e-3).sin() * 0.1;
                 let m = Measurement {
@@ -50,6 +59,7 @@ fn controller_step_does_not_allocate() {
                 };
                 std::hint::black_box(c.step(&m, &[0.01, 0.0, 0.0, 0.0, 0.0]));
             }
+            COUNTING.with(|c| c.set(false));
             let after = ALLOCS.load(Ordering::SeqCst);
             assert_eq!(after - before, 0, "{observer:?} {mode:?} allocated");
         }
