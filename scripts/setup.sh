@@ -6,10 +6,12 @@ cd "$(dirname "$0")/.."
 
 say() { printf '\033[1m[setup]\033[0m %s\n' "$*"; }
 
-# Debian: headless Chromium and its driver for the wasm and end-to-end tests.
+# Debian: headless Chromium and its driver for the wasm and end-to-end tests, Firefox ESR for the
+# cross-browser end-to-end test.
 missing=()
 command -v chromium >/dev/null 2>&1 || missing+=(chromium)
 command -v chromedriver >/dev/null 2>&1 || missing+=(chromium-driver)
+command -v firefox-esr >/dev/null 2>&1 || missing+=(firefox-esr)
 if [ ${#missing[@]} -gt 0 ]; then
   say "apt-get install ${missing[*]}"
   apt-get update -qq
