@@ -36,6 +36,8 @@ pub struct Config {
     pub telemetry_capacity: usize,
     /// Print the audit log to stderr.
     pub log_stderr: bool,
+    /// Most UI connections at once; more are refused with `busy`.
+    pub max_clients: usize,
 }
 
 impl Config {
@@ -64,6 +66,7 @@ impl Config {
             viewer_send_timeout: Duration::from_secs(2),
             telemetry_capacity: 64,
             log_stderr: true,
+            max_clients: 256,
         }
     }
 }

@@ -95,14 +95,21 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
     // Subscribe before the welcome so that nothing published after its status is missed.
     let telemetry_rx = state.telemetry.subscribe();
     let events_rx = state.events.subscribe();
-    let status = state.with_core(|c| {
+    let added = state.with_core(|c| {
         c.add_client(Client {
             who: who.clone(),
             role,
             tx: direct_tx.clone(),
-        });
-        c.status()
+        })
+        .map(|()| c.status())
     });
+    let status = match added {
+        Ok(s) => s,
+        Err(e) => {
+            let _ = ws.send(Message::Text(error_msg(&e, None))).await;
+            return;
+        }
+    };
     let welcome = ServerToUi::Welcome(UiWelcome {
         protocol: PROTOCOL_VERSION,
         client_id: id,

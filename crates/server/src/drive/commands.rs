@@ -3,10 +3,17 @@
 use super::*;
 
 impl Core {
-    /// Registers a UI client.
-    pub fn add_client(&mut self, c: Client) {
+    /// Registers a UI client; `Err(busy)` when `max_clients` are connected.
+    pub fn add_client(&mut self, c: Client) -> Result<(), ProtoError> {
+        if self.clients.len() >= self.cfg.max_clients {
+            return Err(err(
+                ErrorCode::Busy,
+                format!("{} clients connected, the limit", self.clients.len()),
+            ));
+        }
         self.clients.insert(c.who.id, c);
         self.changed = true;
+        Ok(())
     }
 
     /// Removes a UI client (releases control if it held it).

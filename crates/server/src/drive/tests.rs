@@ -63,7 +63,8 @@ fn core() -> Core {
             who: who(id),
             role,
             tx,
-        });
+        })
+        .unwrap();
     }
     c.command(
         &who(OP),
