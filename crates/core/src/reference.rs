@@ -258,7 +258,8 @@ impl Reference {
         }
     }
 
-    /// Checks every number; `path` prefixes error messages (e.g. `reference.parts[1]`).
+    /// Checks every number; errors name the field as `reference.<field>` (the experiment loader
+    /// adds the full path, e.g. `reference.parts[1].t0_s`).
     pub fn validate(&self) -> Result<(), CoreError> {
         match self {
             Reference::Constant { value } => {

@@ -76,11 +76,6 @@ pub fn from_json(text: &str) -> Result<Experiment, LoadError> {
     Ok(e)
 }
 
-/// serde_json messages end in " at line L column C"; keep that, it helps.
-fn clean(s: String) -> String {
-    s
-}
-
 /// The JSON Schema of the experiment format, generated from the Rust types (pretty JSON).
 #[cfg(feature = "schema")]
 pub fn schema() -> String {
