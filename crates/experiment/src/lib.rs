@@ -69,7 +69,7 @@ pub fn from_json(text: &str) -> Result<Experiment, LoadError> {
         let path = err.path().to_string();
         LoadError::Format {
             path,
-            message: clean(err.inner().to_string()),
+            message: err.inner().to_string(),
         }
     })?;
     validate::experiment(&e)?;
