@@ -3,6 +3,7 @@
 //! ```text
 //! sea-gateway --sim [--experiment fig4] [--server ws://127.0.0.1:8080/ws/gateway]
 //!             [--watchdog-ms 10] [--torque-limit NM] [--name NAME] [--token T] [--no-reconnect]
+//!             [--lockstep] [--transport direct|threaded]
 //! sea-gateway --rig NAME ...      # hardware: see crates/gateway/src/rig.rs ("Adding hardware")
 //! ```
 //! The token may also come from `SEA_GATEWAY_TOKEN`.
@@ -12,7 +13,7 @@ use sea_gateway::{spawn, GatewayConfig, Rig, SimRig};
 use std::time::Duration;
 
 const USAGE: &str = "usage: sea-gateway (--sim [--experiment NAME] | --rig NAME) [--server URL] [--watchdog-ms MS] \
-[--torque-limit NM] [--name NAME] [--token TOKEN] [--no-reconnect] [--lockstep]";
+[--torque-limit NM] [--name NAME] [--token TOKEN] [--no-reconnect] [--lockstep] [--transport direct|threaded]";
 
 /// Hardware rigs compiled into this binary. Add yours here (and implement `Rig` for it).
 fn hardware_rig(name: &str) -> anyhow::Result<Box<dyn Rig>> {
@@ -26,6 +27,7 @@ fn main() -> anyhow::Result<()> {
     let (mut watchdog_ms, mut torque_limit, mut name) = (10.0f64, None::<f64>, None::<String>);
     let mut token = std::env::var("SEA_GATEWAY_TOKEN").ok();
     let (mut reconnect, mut lockstep) = (true, false);
+    let mut transport = sea_gateway::Transport::Direct;
     while let Some(a) = args.next() {
         let mut val = |what: &str| {
             args.next()
@@ -46,6 +48,13 @@ fn main() -> anyhow::Result<()> {
             "--token" => token = Some(val("--token")?),
             "--no-reconnect" => reconnect = false,
             "--lockstep" => lockstep = true,
+            "--transport" => {
+                transport = match val("--transport")?.as_str() {
+                    "direct" => sea_gateway::Transport::Direct,
+                    "threaded" => sea_gateway::Transport::Threaded,
+                    other => bail!("--transport direct|threaded, got {other:?}"),
+                }
+            }
             "-h" | "--help" => {
                 println!("{USAGE}");
                 return Ok(());
@@ -79,6 +88,7 @@ fn main() -> anyhow::Result<()> {
     cfg.token = token;
     cfg.reconnect = reconnect;
     cfg.max_backoff = Duration::from_secs(2);
+    cfg.transport = transport;
     if lockstep {
         cfg.command_wait = sea_gateway::client::CommandWait::Lockstep;
     }

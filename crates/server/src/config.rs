@@ -44,9 +44,9 @@ impl Config {
     /// Defaults: generated operator token, `runs/`, `web/dist`, limits 0.2 N m, 3 rad, 300 rad/s,
     /// stale 250 ms, idle 300 s, the fig4 controller for holding.
     pub fn new() -> Self {
-        let (hold, nominal) = match sea_experiment::builtin("fig4") {
-            Some(e) => (e.controller, e.nominal),
-            None => (ControllerConfig::default(), Params::default()),
+        let (hold, nominal) = match crate::runs::builtin("fig4") {
+            Ok(e) => (e.controller, e.nominal),
+            Err(_) => (ControllerConfig::default(), Params::default()),
         };
         Self {
             operator_token: generate_token(),

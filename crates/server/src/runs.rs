@@ -13,6 +13,17 @@ fn settings(msg: impl Into<String>) -> ProtoError {
     ProtoError::new(ErrorCode::InvalidSettings, msg)
 }
 
+/// A built-in experiment, without `sea_experiment::builtin`'s panic on a broken scenario file.
+pub fn builtin(name: &str) -> Result<sea_core::Experiment, ProtoError> {
+    let text = sea_experiment::builtin_source(name).ok_or_else(|| {
+        settings(format!(
+            "experiment: no built-in named {name:?} (known: {})",
+            sea_experiment::builtin_names().join(", ")
+        ))
+    })?;
+    sea_experiment::from_json(text).map_err(|e| settings(format!("scenarios/{name}.json: {e}")))
+}
+
 /// Loads the experiment (built-in name or object), applies the overrides, validates it against
 /// the rig and the server's limits, refuses an unstable sampled loop, builds the controller.
 pub fn prepare_run(
@@ -23,12 +34,7 @@ pub fn prepare_run(
     operator: &str,
 ) -> Result<PendingRun, ProtoError> {
     let mut e = match experiment {
-        serde_json::Value::String(name) => sea_experiment::builtin(name).ok_or_else(|| {
-            settings(format!(
-                "experiment: no built-in named {name:?} (known: {})",
-                sea_experiment::builtin_names().join(", ")
-            ))
-        })?,
+        serde_json::Value::String(name) => builtin(name)?,
         serde_json::Value::Object(_) => sea_experiment::from_json(&experiment.to_string())
             .map_err(|e| settings(format!("experiment: {e}")))?,
         _ => {
