@@ -23,7 +23,24 @@ fn main() {
             let mut sim = sea_core::Simulation::new(&e).expect("golden scenario builds");
             let n = e.samples();
             let mut bytes = Vec::with_capacity(n as usize * FIELD_COUNT * 8);
+            let mut cur = e.clone();
             for k in 0..n {
+                for &(at, key, patch) in c.live {
+                    if at == k {
+                        let mut v: serde_json::Value =
+                            serde_json::from_str(&sea_experiment::to_json(&cur)).expect("json");
+                        merge(&mut v[key], &serde_json::from_str(patch).expect("patch"));
+                        cur = sea_experiment::from_json(&v.to_string()).expect("live change valid");
+                        if key == "controller" {
+                            if c.compare {
+                                cur.controller.law = e.controller.law;
+                            }
+                            sim.set_controller(&cur.controller).expect("set_controller");
+                        } else {
+                            sim.set_reference(&cur.reference).expect("set_reference");
+                        }
+                    }
+                }
                 for &(at, torque, dur) in c.pushes {
                     if at == k {
                         sim.push_link(torque, dur).expect("push");

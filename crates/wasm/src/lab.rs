@@ -5,7 +5,7 @@
 use sea_core::analysis::{
     closed_loop_poles, max_stable_bandwidth, sampled_state_feedback_poles, spectral_radius,
 };
-use sea_core::controller::Law;
+use sea_core::controller::{ControllerConfig, Law};
 use sea_core::metrics::MetricsAccumulator;
 use sea_core::{Experiment, Sample, Simulation};
 use serde_json::{json, Map, Value};
@@ -117,11 +117,46 @@ fn sweep_bandwidths(e: &Experiment, opt: &LabOptions) -> Result<Vec<f64>, String
     Ok(gs)
 }
 
+/// What a twin keeps of its own when the lab's controller settings change live.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Pin {
+    /// Nothing: the twin runs the lab's controller as given.
+    None,
+    /// Its law (PRC/DFC twins of `compare`).
+    Law(Law),
+    /// Its DOb bandwidth, rad/s (sweep twins).
+    Bandwidth(f64),
+}
+
+impl Pin {
+    fn apply(self, cfg: &mut ControllerConfig) {
+        match self {
+            Pin::None => {}
+            Pin::Law(l) => cfg.law = l,
+            Pin::Bandwidth(g) => cfg.dob_bandwidth_rad_s = g,
+        }
+    }
+}
+
+/// A live settings change applied by [`LabCore::set_controller_json`] or
+/// [`LabCore::set_reference_json`]: at which sample and what.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiveChange {
+    /// Samples done when the change took effect (it applies from this sample on).
+    pub at_sample: u64,
+    /// Run time of that sample, s.
+    pub t_s: f64,
+    /// `"controller"` or `"reference"`.
+    pub what: &'static str,
+}
+
 /// One simulated plant + controller with its metrics and buffers.
 #[derive(Debug, Clone)]
 pub struct Twin {
     /// "prc" or "dfc".
     pub label: String,
+    /// What this twin keeps of its own across live controller changes.
+    pub pin: Pin,
     sim: Simulation,
     acc: MetricsAccumulator,
     /// The last batch, row-major `[n][NF]`.
@@ -136,10 +171,11 @@ pub struct Twin {
 }
 
 impl Twin {
-    fn new(e: &Experiment, label: &str) -> Result<Self, String> {
+    fn new(e: &Experiment, label: &str, pin: Pin) -> Result<Self, String> {
         let sim = Simulation::new(e).map_err(|err| err.to_string())?;
         Ok(Self {
             label: label.to_string(),
+            pin,
             sim,
             acc: MetricsAccumulator::new(e.duration_s, &e.windows),
             batch: Vec::new(),
@@ -174,6 +210,7 @@ pub struct LabCore {
     twins: Vec<Twin>,
     total: u64,
     cap_rows: usize,
+    changes: Vec<LiveChange>,
 }
 
 impl LabCore {
@@ -191,16 +228,20 @@ impl LabCore {
             for g in gs {
                 let mut e = experiment.clone();
                 e.controller.dob_bandwidth_rad_s = g;
-                twins.push(Twin::new(&e, &format!("g{g}"))?);
+                twins.push(Twin::new(&e, &format!("g{g}"), Pin::Bandwidth(g))?);
             }
         } else if options.compare {
             for law in [Law::Prc, Law::Dfc] {
                 let mut e = experiment.clone();
                 e.controller.law = law;
-                twins.push(Twin::new(&e, law.name())?);
+                twins.push(Twin::new(&e, law.name(), Pin::Law(law))?);
             }
         } else {
-            twins.push(Twin::new(&experiment, experiment.controller.law.name())?);
+            twins.push(Twin::new(
+                &experiment,
+                experiment.controller.law.name(),
+                Pin::None,
+            )?);
         }
         let total = experiment.samples();
         if twins.is_empty() {
@@ -216,6 +257,7 @@ impl LabCore {
             twins,
             total,
             cap_rows,
+            changes: Vec::new(),
         })
     }
 
@@ -272,6 +314,93 @@ impl LabCore {
             }
         }
         n as u32
+    }
+
+    /// The live settings changes so far, in order.
+    pub fn changes(&self) -> &[LiveChange] {
+        &self.changes
+    }
+
+    /// The experiment with one top-level key (`controller` or `reference`) replaced by `json`,
+    /// parsed and validated by the project's loader (errors name the field, e.g.
+    /// `controller.poles[2]: ...`; unknown fields are refused).
+    fn with_replaced(&self, key: &str, json: &str) -> Result<Experiment, String> {
+        if json.len() > sea_experiment::MAX_FILE_BYTES {
+            return Err(format!("{key}: {} bytes, too large", json.len()));
+        }
+        let v: Value =
+            serde_json::from_str(json).map_err(|e| format!("{key}: not valid JSON: {e}"))?;
+        if !v.is_object() {
+            return Err(format!("{key}: must be a JSON object, got {v}"));
+        }
+        let mut whole: Value = serde_json::from_str(&crate::load::to_json(&self.experiment))
+            .map_err(|e| format!("internal: experiment does not round-trip: {e}"))?;
+        whole[key] = v;
+        parse_experiment(&whole.to_string())
+    }
+
+    /// Changes the controller settings of every twin mid-run (poles, DOb bandwidth, observer,
+    /// torque limit, gain design, velocity source, mode): `json` has the shape of the experiment's
+    /// `controller` object. PRC/DFC twins keep their own law and sweep twins their own bandwidth.
+    /// Each twin continues from its running state (`sea_core::Simulation::set_controller`). On any
+    /// error (message naming the field) nothing changes in any twin.
+    pub fn set_controller_json(&mut self, json: &str) -> Result<(), String> {
+        let e = self.with_replaced("controller", json)?;
+        if e.controller.ts_s != self.experiment.controller.ts_s {
+            return Err(format!(
+                "controller.ts_s: cannot change during a run (is {}, got {})",
+                self.experiment.controller.ts_s, e.controller.ts_s
+            ));
+        }
+        self.apply_all(|tw| {
+            let mut c = e.controller.clone();
+            tw.pin.apply(&mut c);
+            tw.sim
+                .set_controller(&c)
+                .map_err(|err| format!("controller: {err}"))
+        })?;
+        self.experiment.controller = e.controller;
+        self.note("controller");
+        Ok(())
+    }
+
+    /// Changes the reference of every twin mid-run: `json` has the shape of the experiment's
+    /// `reference` object (`{"kind": "step", ...}`). On error nothing changes.
+    pub fn set_reference_json(&mut self, json: &str) -> Result<(), String> {
+        let e = self.with_replaced("reference", json)?;
+        self.apply_all(|tw| {
+            tw.sim
+                .set_reference(&e.reference)
+                .map_err(|err| format!("reference: {err}"))
+        })?;
+        self.experiment.reference = e.reference;
+        self.note("reference");
+        Ok(())
+    }
+
+    /// Runs `f` on every twin; if one fails, every twin's simulation is put back as it was.
+    fn apply_all(
+        &mut self,
+        mut f: impl FnMut(&mut Twin) -> Result<(), String>,
+    ) -> Result<(), String> {
+        let saved: Vec<Simulation> = self.twins.iter().map(|t| t.sim.clone()).collect();
+        for i in 0..self.twins.len() {
+            if let Err(e) = f(&mut self.twins[i]) {
+                for (tw, s) in self.twins.iter_mut().zip(saved) {
+                    tw.sim = s;
+                }
+                return Err(e);
+            }
+        }
+        Ok(())
+    }
+
+    fn note(&mut self, what: &'static str) {
+        self.changes.push(LiveChange {
+            at_sample: self.samples_done(),
+            t_s: self.time(),
+            what,
+        });
     }
 
     /// Applies a push on the link of every twin: `torque_nm` for `duration_s` from now.
@@ -479,6 +608,77 @@ mod tests {
         assert!(LabCore::from_json(&cfg.to_string())
             .unwrap_err()
             .contains("compare"));
+    }
+
+    #[test]
+    fn live_controller_change_equals_native_set_controller_and_keeps_pins() {
+        let mut cfg: Value = serde_json::from_str(&base()).unwrap();
+        cfg["duration_s"] = json!(1.0);
+        cfg["compare"] = Value::Bool(true);
+        let mut lab = LabCore::from_json(&cfg.to_string()).unwrap();
+        let e = lab.experiment().clone();
+        let mut natives: Vec<Simulation> = [Law::Prc, Law::Dfc]
+            .iter()
+            .map(|&l| {
+                let mut e = e.clone();
+                e.controller.law = l;
+                Simulation::new(&e).unwrap()
+            })
+            .collect();
+        lab.step(700);
+        for s in &mut natives {
+            for _ in 0..700 {
+                s.step();
+            }
+        }
+        let mut c = serde_json::to_value(&e.controller).unwrap();
+        c["dob_bandwidth_rad_s"] = json!(250.0);
+        c["torque_limit_nm"] = json!(0.04);
+        c["law"] = json!("dfc"); // ignored: twins keep their law
+        lab.set_controller_json(&c.to_string()).unwrap();
+        assert_eq!(lab.changes()[0].at_sample, 700);
+        for (s, l) in natives.iter_mut().zip([Law::Prc, Law::Dfc]) {
+            let mut cc: sea_core::ControllerConfig = serde_json::from_value(c.clone()).unwrap();
+            cc.law = l;
+            s.set_controller(&cc).unwrap();
+        }
+        lab.step(300);
+        let t = LabCore::field_index("u").unwrap();
+        for (i, s) in natives.iter_mut().enumerate() {
+            let mut last = [0.0; NF];
+            for _ in 0..300 {
+                last = s.step().values();
+            }
+            assert_eq!(lab.last(i)[t].to_bits(), last[t].to_bits());
+            assert_eq!(lab.last(i), last);
+        }
+        assert_eq!(lab.experiment().controller.dob_bandwidth_rad_s, 250.0);
+        // refused: nothing changes
+        c["poles"][0] = json!(3.0);
+        let err = lab.set_controller_json(&c.to_string()).unwrap_err();
+        assert!(err.contains("controller.poles[0]"), "{err}");
+        assert_eq!(lab.changes().len(), 1);
+        // sweep twins keep their bandwidth
+        let mut cfg: Value =
+            serde_json::from_str(crate::load::builtin_source("fig5").unwrap()).unwrap();
+        cfg["sweep_twins"] = Value::Bool(true);
+        let mut sw = LabCore::from_json(&cfg.to_string()).unwrap();
+        sw.step(10);
+        let mut c = serde_json::to_value(&sw.experiment().controller).unwrap();
+        c["torque_limit_nm"] = json!(0.05);
+        sw.set_controller_json(&c.to_string()).unwrap();
+        let gs: Vec<f64> = sw
+            .twins()
+            .iter()
+            .map(|t| t.sim.controller().config().dob_bandwidth_rad_s)
+            .collect();
+        assert_eq!(gs, [50.0, 100.0, 200.0, 400.0, 700.0]);
+        let mut r = serde_json::to_value(&sw.experiment().reference).unwrap();
+        r["kind"] = json!("nope");
+        assert!(sw
+            .set_reference_json(&r.to_string())
+            .unwrap_err()
+            .contains("reference"));
     }
 
     #[test]

@@ -103,6 +103,34 @@ impl Lab {
         self.core.push(torque_nm, duration_s).map_err(err)
     }
 
+    /// Changes the controller settings live, from the next sample on, in every twin: `json` has
+    /// the shape of the experiment's `controller` object (unknown fields refused). PRC/DFC twins
+    /// keep their own law, sweep twins their own bandwidth; each continues from its running state.
+    /// Throws with a message naming the field (e.g. `controller.poles[2]: ...`); then nothing
+    /// changed.
+    #[wasm_bindgen(js_name = setController)]
+    pub fn set_controller(&mut self, json: &str) -> Result<(), JsError> {
+        self.core.set_controller_json(json).map_err(err)
+    }
+
+    /// Changes the reference live in every twin: `json` has the shape of the experiment's
+    /// `reference` object. Throws with a message naming the field; then nothing changed.
+    #[wasm_bindgen(js_name = setReference)]
+    pub fn set_reference(&mut self, json: &str) -> Result<(), JsError> {
+        self.core.set_reference_json(json).map_err(err)
+    }
+
+    /// The live changes so far as JSON: `[{"at_sample": .., "t_s": .., "what": "controller"}, ..]`.
+    pub fn changes(&self) -> String {
+        let v: Vec<serde_json::Value> = self
+            .core
+            .changes()
+            .iter()
+            .map(|c| serde_json::json!({"at_sample": c.at_sample, "t_s": c.t_s, "what": c.what}))
+            .collect();
+        serde_json::Value::Array(v).to_string()
+    }
+
     /// Metrics per twin as JSON: `{"prc": Metrics, "dfc": Metrics}` (sea-core's `Metrics`).
     pub fn metrics(&self) -> String {
         self.core.metrics_json()

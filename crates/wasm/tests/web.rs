@@ -26,7 +26,9 @@ fn golden(name: &str, law: &str) -> &'static [u8] {
         "fig4" / "prc",
         "fig4" / "dfc",
         "fig7" / "prc",
-        "fig6" / "prc"
+        "fig6" / "prc",
+        "live" / "prc",
+        "live" / "dfc"
     )
 }
 
@@ -60,7 +62,24 @@ fn wasm_telemetry_equals_native() {
         // Uneven chunks so that batching cannot matter; pushes at their exact sample.
         let mut chunk = 1u32;
         while done < total {
-            let next_push = c.pushes.iter().map(|p| p.0).filter(|&a| a >= done).min();
+            let next_push = c
+                .pushes
+                .iter()
+                .map(|p| p.0)
+                .chain(c.live.iter().map(|l| l.0))
+                .filter(|&a| a >= done)
+                .min();
+            for &(_, key, patch) in c.live.iter().filter(|l| l.0 == done) {
+                // What the page does: the current settings object with the changed fields.
+                let mut v: Value = serde_json::from_str(&lab.experiment()).unwrap();
+                merge(&mut v[key], &serde_json::from_str(patch).unwrap());
+                let json = v[key].to_string();
+                if key == "controller" {
+                    lab.set_controller(&json).map_err(message).unwrap();
+                } else {
+                    lab.set_reference(&json).map_err(message).unwrap();
+                }
+            }
             if let Some(&(_, torque, dur)) = c.pushes.iter().find(|p| p.0 == done) {
                 lab.push(torque, dur).map_err(message).unwrap();
             }
@@ -77,6 +96,17 @@ fn wasm_telemetry_equals_native() {
             chunk = (chunk * 3 + 1) % 997 + 1;
         }
         assert!(lab.done());
+        let changes: Value = serde_json::from_str(&lab.changes()).unwrap();
+        assert_eq!(
+            changes.as_array().unwrap().len(),
+            c.live.len(),
+            "{}",
+            c.name
+        );
+        for (ch, l) in changes.as_array().unwrap().iter().zip(c.live) {
+            assert_eq!(ch["at_sample"], l.0);
+            assert_eq!(ch["what"], l.1);
+        }
         for (i, l) in labels.iter().enumerate() {
             let g = golden(c.name, l);
             assert_eq!(g.len(), got[i].len() * 8, "{}/{l}: length", c.name);
@@ -164,6 +194,54 @@ fn bad_configs_throw_errors_with_the_field() {
     assert!(message(lab.push(f64::NAN, 0.1).unwrap_err()).contains("torque"));
     assert!(message(lab.series("prc", "nope").unwrap_err()).contains("nope"));
     assert!(message(lab.series("dfc", "q2").unwrap_err()).contains("dfc"));
+    // live changes: refused with the field named, nothing changed
+    let ctl = fig4["controller"].clone();
+    let bad: Vec<(Value, &str)> = vec![
+        (
+            {
+                let mut c = ctl.clone();
+                c["poles"][1] = 5.0.into();
+                c
+            },
+            "controller.poles[1]",
+        ),
+        (
+            {
+                let mut c = ctl.clone();
+                c["typo"] = 1.into();
+                c
+            },
+            "typo",
+        ),
+        (
+            {
+                let mut c = ctl.clone();
+                c["dob_bandwidth_rad_s"] = "fast".into();
+                c
+            },
+            "dob_bandwidth_rad_s",
+        ),
+        (
+            {
+                let mut c = ctl.clone();
+                c["ts_s"] = 1e-3.into();
+                c
+            },
+            "ts_s",
+        ),
+        (Value::from(3), "object"),
+    ];
+    lab.step(100);
+    let before = lab.experiment();
+    for (c, needle) in bad {
+        let e = message(lab.set_controller(&c.to_string()).unwrap_err());
+        assert!(e.contains(needle), "message `{e}` should name `{needle}`");
+    }
+    let e = message(lab.set_reference("{\"kind\":\"sine\"}").unwrap_err());
+    assert!(e.contains("reference"), "{e}");
+    assert!(message(lab.set_controller("{").unwrap_err()).contains("JSON"));
+    assert_eq!(lab.experiment(), before);
+    assert_eq!(lab.changes(), "[]");
 }
 
 #[wasm_bindgen_test]

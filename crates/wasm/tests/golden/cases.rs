@@ -14,16 +14,27 @@ struct Case {
     compare: bool,
     /// User pushes.
     pushes: &'static [(u64, f64, f64)],
+    /// Live settings changes `(at_sample, key, patch)`: before sample `at_sample`, the experiment's
+    /// `key` object (`"controller"` or `"reference"`) is merged with the JSON `patch` and applied to
+    /// the running simulation (`Simulation::set_controller` / `set_reference`; twins keep their law).
+    live: &'static [(u64, &'static str, &'static str)],
 }
 
 /// The cases.
 const CASES: &[Case] = &[
     // Step at 5 s, friction, encoders, the hand from 11 s cut off; a user push at 5.5 s.
-    Case { name: "fig4", scenario: "fig4", duration_s: 6.0, compare: true, pushes: &[(11_000, 3e-3, 0.2)] },
+    Case { name: "fig4", scenario: "fig4", duration_s: 6.0, compare: true, pushes: &[(11_000, 3e-3, 0.2)], live: &[] },
     // Force mode in contact (sponge then metal).
-    Case { name: "fig7", scenario: "fig7", duration_s: 4.0, compare: false, pushes: &[] },
+    Case { name: "fig7", scenario: "fig7", duration_s: 4.0, compare: false, pushes: &[], live: &[] },
     // Sine tracking with a weight.
-    Case { name: "fig6", scenario: "fig6-5hz", duration_s: 3.0, compare: false, pushes: &[(1_000, -2e-3, 0.1)] },
+    Case { name: "fig6", scenario: "fig6-5hz", duration_s: 3.0, compare: false, pushes: &[(1_000, -2e-3, 0.1)], live: &[] },
+    // fig4 as twins, settings changed mid-run: bandwidth and poles, then the observer and the
+    // torque limit, then the reference (a bigger step, later).
+    Case { name: "live", scenario: "fig4", duration_s: 7.0, compare: true, pushes: &[(9_000, 2e-3, 0.1)], live: &[
+        (4_000, "controller", r#"{"dob_bandwidth_rad_s": 300.0, "poles": [-70.0, -70.0, -90.0, -90.0]}"#),
+        (10_500, "controller", r#"{"observer": "paper", "torque_limit_nm": 0.05}"#),
+        (12_001, "reference", r#"{"t0_s": 6.2, "amplitude": 0.8}"#),
+    ] },
 ];
 
 /// Telemetry fields per sample.
@@ -32,4 +43,16 @@ const FIELD_COUNT: usize = 23;
 /// Twin labels of a case.
 fn laws(c: &Case, own: &str) -> Vec<String> {
     if c.compare { vec!["prc".into(), "dfc".into()] } else { vec![own.to_string()] }
+}
+
+/// JSON merge: every key of `patch` replaces the same key of `base` (objects merged recursively).
+fn merge(base: &mut serde_json::Value, patch: &serde_json::Value) {
+    match (base, patch) {
+        (serde_json::Value::Object(b), serde_json::Value::Object(p)) => {
+            for (k, v) in p {
+                merge(b.entry(k.clone()).or_insert(serde_json::Value::Null), v);
+            }
+        }
+        (b, p) => *b = p.clone(),
+    }
 }
