@@ -473,7 +473,13 @@ mod tests {
             0.01,
         )
         .unwrap();
-        let mut cfg = GatewayConfig::new("ws://127.0.0.1:9/ws/gateway");
+        // A port nobody listens on: bound, then released.
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let mut cfg = GatewayConfig::new(&format!("ws://127.0.0.1:{port}/ws/gateway"));
         cfg.reconnect = false;
         let g = spawn(cfg, Box::new(rig)).unwrap();
         let t0 = Instant::now();
