@@ -146,6 +146,12 @@ pub const MAX_SEQ_GAP: u64 = 4;
 /// Consecutive samples with |u_unsat| over 10x the limit before a torque-limit fault.
 pub const OVER_TORQUE_SAMPLES: u32 = 20;
 
+/// The `run` message to send with this sample: the later of what was pending when the sample
+/// came in and what the sample caused (a run that started and ended on the same sample: ended).
+fn latest(before: Option<RunInfo>, after: Option<RunInfo>) -> Option<RunInfo> {
+    after.or(before)
+}
+
 fn err(code: ErrorCode, msg: impl Into<String>) -> ProtoError {
     ProtoError::new(code, msg)
 }
@@ -406,7 +412,7 @@ impl Core {
             self.enter_fault("stale_measurement", &msg, "fault");
             cmd.enable = false;
             return Ok(MeasReply {
-                run: run_msg.or(self.gw_run_msg.take()),
+                run: latest(run_msg, self.gw_run_msg.take()),
                 cmd,
             });
         }
@@ -479,7 +485,7 @@ impl Core {
                         cmd.torque_nm = 0.0;
                         cmd.enable = false;
                         return Ok(MeasReply {
-                            run: run_msg.or(self.gw_run_msg.take()),
+                            run: latest(run_msg, self.gw_run_msg.take()),
                             cmd,
                         });
                     }
@@ -494,11 +500,7 @@ impl Core {
                 self.hold_last_reference();
             }
         }
-        let run = match (run_msg, self.gw_run_msg.take()) {
-            (Some(a), None) => Some(a),
-            (None, b) => b,
-            (Some(_), Some(b)) => Some(b), // a run that started and ended on the same sample
-        };
+        let run = latest(run_msg, self.gw_run_msg.take());
         Ok(MeasReply { run, cmd })
     }
 
