@@ -21,7 +21,46 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
     REAL_TIME.lock().unwrap_or_else(|p| p.into_inner())
 }
 
-fn server(tweak: impl FnOnce(&mut Config)) -> ServerHandle {
+/// A test server; its runs directory goes away with it unless handed on.
+struct Srv {
+    h: Option<ServerHandle>,
+    dir: Option<std::path::PathBuf>,
+}
+
+impl std::ops::Deref for Srv {
+    type Target = ServerHandle;
+    fn deref(&self) -> &ServerHandle {
+        self.h.as_ref().expect("running")
+    }
+}
+
+impl Srv {
+    /// Stops the server (every connection cut).
+    fn stop(mut self) {
+        if let Some(h) = self.h.take() {
+            h.stop();
+        }
+    }
+    /// Stops the server and keeps its runs directory for the next one.
+    fn stop_keeping_runs(mut self) -> std::path::PathBuf {
+        let dir = self.dir.take().expect("dir");
+        self.stop();
+        dir
+    }
+}
+
+impl Drop for Srv {
+    fn drop(&mut self) {
+        if let Some(h) = self.h.take() {
+            h.stop();
+        }
+        if let Some(d) = self.dir.take() {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    }
+}
+
+fn server(tweak: impl FnOnce(&mut Config)) -> Srv {
     let mut cfg = Config::new();
     let n = DIRS.fetch_add(1, Relaxed);
     cfg.runs_dir = std::env::temp_dir().join(format!("sea-server-test-{}-{n}", std::process::id()));
@@ -29,7 +68,11 @@ fn server(tweak: impl FnOnce(&mut Config)) -> ServerHandle {
     cfg.web_dir = cfg.runs_dir.join("no-web");
     cfg.log_stderr = false;
     tweak(&mut cfg);
-    ServerHandle::spawn(cfg, "127.0.0.1:0".parse().unwrap()).unwrap()
+    let dir = Some(cfg.runs_dir.clone());
+    Srv {
+        h: Some(ServerHandle::spawn(cfg, "127.0.0.1:0".parse().unwrap()).unwrap()),
+        dir,
+    }
 }
 
 /// fig4 compressed into 3 s: step at 0.2 s, the hand pushes and pulls from 1.5 s.
@@ -276,8 +319,7 @@ fn fig4_matches_offline_simulation() {
     assert!(ro > 1e-3, "the run did something: rms {ro}");
     gw.shutdown();
     // Runs survive a restart: a new server on the same directory lists and serves it.
-    let dir = srv.state.cfg.runs_dir.clone();
-    srv.stop();
+    let dir = srv.stop_keeping_runs();
     let again = server(move |c| c.runs_dir = dir);
     block_on(async {
         let list = http_get(&again, "/api/runs").await;
