@@ -221,6 +221,43 @@ test('invalid input is refused next to the field; an unstable bandwidth needs "r
   await page.close();
 });
 
+test('changing the bandwidth mid-run applies live: the run goes on, no restart', async () => {
+  const page = await open('#s=fig4&speed=5');
+  const t = async () => Number(await page.locator('#clock').getAttribute('data-t'));
+  await page.waitForFunction(() => Number(document.querySelector('#clock').dataset.t) > 5.5, null, { timeout: 15000 });
+  const runs = await page.evaluate(() => document.body.dataset.runs);
+  const t1 = await t();
+  await page.fill('#c-g', '300');
+  await page.press('#c-g', 'Enter');
+  await page.waitForSelector('#live-log li[data-key="g"]', { timeout: 5000 });
+  const at = Number(await page.locator('#live-log li').first().getAttribute('data-t'));
+  assert.ok(at >= t1, `change applied at ${at} s, after ${t1} s (not at a restart)`);
+  await page.waitForTimeout(500);
+  const t2 = await t();
+  assert.ok(t2 > at + 0.5, `t keeps increasing after the change: ${at} -> ${t2}`);
+  assert.equal(await page.evaluate(() => document.body.dataset.runs), runs, 'the run was not restarted');
+  assert.match(page.url(), /g=300/, 'the new setting is in the URL');
+  assert.match(await page.textContent('#analysis'), /g for these poles/);
+  // a structural change still restarts
+  await page.fill('#c-m2x', '1.2');
+  await page.press('#c-m2x', 'Enter');
+  await page.waitForFunction((r) => document.body.dataset.runs !== r, runs, { timeout: 5000 });
+  assert.equal(await page.locator('#live-log li').count(), 0);
+  // live again after the restart, then look at the marks on the plots
+  await page.waitForFunction(() => Number(document.querySelector('#clock').dataset.t) > 6, null, { timeout: 15000 });
+  await page.fill('#c-poles', '-60, -60, -70, -70');
+  await page.press('#c-poles', 'Enter');
+  await page.waitForSelector('#live-log li[data-key="poles"]', { timeout: 5000 });
+  await page.waitForFunction(() => Number(document.querySelector('#clock').dataset.t) > 8, null, { timeout: 15000 });
+  await page.fill('#c-amp', '0.5');
+  await page.press('#c-amp', 'Enter');
+  await page.waitForSelector('#live-log li[data-key="amp"]', { timeout: 5000 });
+  await page.waitForFunction(() => Number(document.querySelector('#clock').dataset.t) > 11, null, { timeout: 15000 });
+  assert.equal(await page.locator('#live-log li').count(), 2);
+  await page.screenshot({ path: `${ART}live-settings.png`, fullPage: true });
+  await page.close();
+});
+
 test('works offline once loaded (service worker)', async () => {
   const ctx = await browser.newContext({ viewport: { width: 1200, height: 900 } });
   const page = await ctx.newPage();

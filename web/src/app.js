@@ -62,8 +62,53 @@ function fillForm() {
   }
 }
 
-/** A setting changed: check it (field, then whole experiment, then stability) and restart. */
+// Settings that change a running simulation live (sea-core's Simulation::set_controller /
+// set_reference through Lab.setController / setReference); everything else restarts the run.
+const LIVE_CTL = new Set(['poles', 'design', 'obs', 'g', 'vel', 'tlim']);
+const LIVE_REF = new Set(['ref', 'amp', 'freq', 'offset', 't0', 'steps', 'pre']);
+
+/**
+ * Applies a valid candidate live if a run is going and the setting allows it (and the candidate is
+ * stable, or "run anyway" is ticked). Returns true if applied, false to restart instead.
+ */
+function applyLive(key, cand, labOpt) {
+  if (!lab || lab.done() || lab.samplesDone() === 0 || !(LIVE_CTL.has(key) || LIVE_REF.has(key))) return false;
+  if (LIVE_CTL.has(key)) {
+    let a = null;
+    try { a = JSON.parse(analyze(configJson(cand, labOpt))); } catch { return false; }
+    if (!a.stable && !st.anyway) return false; // restart: blocked behind "run anyway"
+  }
+  const before = CONTROL[key].get(st.exp, st.lab);
+  try {
+    if (LIVE_CTL.has(key)) lab.setController(JSON.stringify(cand.controller));
+    else lab.setReference(JSON.stringify(cand.reference));
+  } catch (err) {
+    const msg = String(err.message || err);
+    fieldError(controlForPath(msg.split(':')[0]) || key, msg);
+    return true;
+  }
+  st.exp = cand; st.lab = labOpt;
+  fillForm();
+  updateAnalysis();
+  updateURL();
+  const t = lab.time();
+  const label = `${key} ${before} → ${CONTROL[key].get(st.exp, st.lab)}`;
+  plots.mark(t, key);
+  const li = document.createElement('li');
+  li.dataset.t = String(t); li.dataset.key = key;
+  li.textContent = `t = ${t.toFixed(3)} s: ${label} (live, the run goes on)`;
+  $('live-log').append(li);
+  $('live-log').hidden = false;
+  return true;
+}
+
+/**
+ * A setting changed: check it (field, then whole experiment, then stability); apply it live to a
+ * running simulation where possible, else restart.
+ */
 function change(key, value) {
+  // Enter and then blur both report a change: the second (same value) must not restart the run.
+  if (lab && !lab.done() && CONTROL[key].get(st.exp, st.lab) === String(value).trim()) { fieldError(key, ''); return true; }
   const cand = clone(st.exp); const labOpt = { ...st.lab };
   try { CONTROL[key].set(cand, value, labOpt); } catch (err) { fieldError(key, err.message); return false; }
   try { validate(configJson(cand, labOpt)); } catch (err) {
@@ -73,6 +118,7 @@ function change(key, value) {
     if (target !== key) fieldError(key, `refused: see ${target}`);
     return false;
   }
+  if (applyLive(key, cand, labOpt)) return true;
   st.exp = cand; st.lab = labOpt;
   if (key === 'g' || key === 'poles' || key === 'obs' || key === 'design' || key === 'vel') st.anyway = false;
   fillForm();
@@ -114,6 +160,8 @@ function restart(run = true) {
   drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t))));
   acc = 0; doneShown = false;
   $('metrics').replaceChildren();
+  $('live-log').replaceChildren(); $('live-log').hidden = true;
+  document.body.dataset.runs = String(Number(document.body.dataset.runs || 0) + 1);
   renderCaption();
   renderCsvButtons();
   updateURL();
@@ -178,6 +226,7 @@ function drawState() {
   drawing.draw(states, { active: drag.active, torque: drag.torque });
   const q2 = states[0].q2;
   $('clock').textContent = `t = ${lab.time().toFixed(3)} s`;
+  $('clock').dataset.t = String(lab.time());
   const r = $('q2-readout'); r.dataset.value = String(q2); r.textContent = `q2 (${drawn[0].toUpperCase()}) = ${q2.toFixed(4)} rad`;
   const c = $('sea');
   const tip = drawing.tip(0, q2); c.dataset.tipX = tip.x.toFixed(1); c.dataset.tipY = tip.y.toFixed(1);

@@ -3,7 +3,7 @@
 import uPlot from './vendor/uPlot.esm.js';
 
 const MAXB = 1400;
-export const COLORS = { prc: '#1f6fd1', dfc: '#e07b00', ref: '#222222', true: '#2a9d3a', push: '#9b59b6' };
+export const COLORS = { prc: '#1f6fd1', dfc: '#e07b00', ref: '#222222', true: '#2a9d3a', push: '#9b59b6', mark: '#2a9d3a' };
 const PALETTE = ['#7fb3e6', '#3d8bd9', '#1f5fb0', '#123f7a', '#0a2247', '#5e3c99', '#b2182b', '#1b7837'];
 /** Colour of a twin: PRC blue, DFC orange, sweep twins light (low g) to dark (high g). */
 export function twinColor(label, i) { return COLORS[label] || PALETTE[i % PALETTE.length]; }
@@ -91,6 +91,24 @@ export class Plots {
     container.replaceChildren();
     this.plots = [];
     this.width = Math.max(280, container.clientWidth - 24);
+    this.marks = [];
+    const marks = this.marks;
+    // Live settings changes: a dashed vertical line at the time they took effect, labelled.
+    const drawMarks = (u) => {
+      if (!marks.length) return;
+      const { ctx } = u; const { top, height, left, width } = u.bbox;
+      ctx.save();
+      ctx.strokeStyle = COLORS.mark; ctx.fillStyle = COLORS.mark; ctx.lineWidth = 1.5 * devicePixelRatio;
+      ctx.setLineDash([5 * devicePixelRatio, 4 * devicePixelRatio]);
+      ctx.font = `${11 * devicePixelRatio}px system-ui, sans-serif`;
+      marks.forEach((m, i) => {
+        const x = u.valToPos(m.t, 'x', true);
+        if (!(x >= left && x <= left + width)) return;
+        ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, top + height); ctx.stroke();
+        if (u.root.parentElement?.id === 'plot-track') ctx.fillText(m.label, x + 3 * devicePixelRatio, top + (12 + 12 * (i % 3)) * devicePixelRatio);
+      });
+      ctx.restore();
+    };
     for (const d of this.defs) {
       const div = document.createElement('div');
       div.className = 'plot';
@@ -113,6 +131,7 @@ export class Plots {
           ...d.series.map((s) => ({ label: s.label, stroke: s.color, width: 1.25, dash: s.dash, spanGaps: false,
             value: (u, v) => (v == null ? '–' : (+v.toPrecision(4)).toString()) }))],
         axes: [{ size: 30 }, { size: 56, values: (u, vals) => vals.map((v) => +v.toPrecision(3)) }],
+        hooks: { draw: [drawMarks] },
       };
       if (window === 'run') opts.scales.x = { time: false, range: () => [0, total * ts] };
       if (force && d.id === 'track' && twins.length > 1) {
@@ -150,6 +169,12 @@ export class Plots {
       }
     }
     if (n > 0) this.dirty = true;
+  }
+
+  /** Marks a live settings change at run time `t` (s) with a short `label` on every plot. */
+  mark(t, label) {
+    this.marks.push({ t, label });
+    this.dirty = true;
   }
 
   redraw() {
