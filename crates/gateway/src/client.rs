@@ -295,6 +295,7 @@ fn pacing_loop(
     let (mut k, mut torque, mut enabled, mut connected) = (0u64, 0.0f64, false, false);
     let (mut missed, mut late, mut consecutive_missed, mut unconfirmed) = (0u64, 0u64, 0u64, 0u64);
     let mut last_valid: Option<(u64, Instant)> = None;
+    let mut last_rtt: Option<Duration> = None;
     rig.disable();
     while stop.load(Relaxed) == 0 {
         let deadline = sched.tick(k);
@@ -327,6 +328,7 @@ fn pacing_loop(
                 applied_nm: applied,
                 missed,
                 late,
+                rtt_us: last_rtt.map(|d| d.as_micros() as u64),
             });
         }
         let wait_end = match (wait, policy) {
@@ -335,6 +337,7 @@ fn pacing_loop(
             (_, Overrun::CatchUp) => sched.tick(k + 1).max(sent_at + ts),
         };
         let mut got: Option<Cmd> = None;
+        last_rtt = None;
         loop {
             let timeout = if sent && connected {
                 wait_end.saturating_duration_since(Instant::now())
@@ -343,7 +346,9 @@ fn pacing_loop(
             };
             match link.recv(timeout) {
                 Some(Ctl::Cmd(c)) if c.seq == seq => {
-                    stats.rtt.record(sent_at.elapsed());
+                    let rtt = sent_at.elapsed();
+                    stats.rtt.record(rtt);
+                    last_rtt = Some(rtt);
                     got = Some(c);
                     break;
                 }

@@ -92,6 +92,10 @@ pub struct Meas {
     pub missed: u64,
     /// Cumulative ticks the pacing thread woke up late.
     pub late: u64,
+    /// Round trip of the previous sample as the gateway measured it (measurement sent -> its
+    /// command back), microseconds; absent if that sample had no command.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rtt_us: Option<u64>,
 }
 
 /// Messages the gateway sends.
@@ -227,6 +231,10 @@ mod tests {
         assert_eq!(code(HELLO), None);
         let meas = r#"{"type":"meas","seq":1234,"t_us":617000,"q1":105,"q2":52,"applied_nm":0.0132,"missed":3,"late":1}"#;
         assert_eq!(code(meas), None);
+        assert_eq!(
+            code(&meas.replace("\"late\":1", "\"late\":1,\"rtt_us\":41")),
+            None
+        );
         let cmd: ServerToGateway = parse(
             r#"{"type":"cmd","seq":1234,"torque_nm":0.0131,"enable":true}"#,
             4096,

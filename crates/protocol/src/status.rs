@@ -79,6 +79,10 @@ pub struct GatewayStatus {
     /// Samples the gateway skipped (gaps in seq).
     #[serde(default)]
     pub seq_gaps: u64,
+    /// Round trip reported by the gateway over the last status period (~500 ms):
+    /// `[p50, p99, max]` in microseconds; null before any.
+    #[serde(default)]
+    pub rtt_us: Option<[u64; 3]>,
 }
 
 /// Control lock part of the status.

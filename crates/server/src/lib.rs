@@ -192,7 +192,11 @@ async fn supervisor(state: std::sync::Weak<AppState>) {
         s.with_core(|c| c.supervise(Instant::now()));
         n += 1;
         if n.is_multiple_of(10) {
-            let st = s.core().status();
+            let st = {
+                let mut c = s.core();
+                c.roll_rtt();
+                c.status()
+            };
             s.publish(&ServerToUi::Status(st));
         }
     }

@@ -88,6 +88,7 @@ struct ActiveRun {
 struct GatewaySession {
     session: String,
     rig: RigInfo,
+    rtt: RttWindow,
     last_seq: Option<u64>,
     samples: u64,
     server_missed: u64,
@@ -138,6 +139,53 @@ pub struct Core {
     flow: Vec<Flow>,
     outbox: Vec<ServerToUi>,
     changed: bool,
+}
+
+/// The gateway's reported round trips over one status period: 1 us buckets up to 5 ms.
+#[derive(Debug, Clone)]
+struct RttWindow {
+    buckets: Vec<u32>,
+    max: u64,
+    last: Option<[u64; 3]>,
+}
+
+impl Default for RttWindow {
+    fn default() -> Self {
+        Self {
+            buckets: vec![0; 5001],
+            max: 0,
+            last: None,
+        }
+    }
+}
+
+impl RttWindow {
+    fn record(&mut self, us: u64) {
+        self.buckets[(us as usize).min(5000)] += 1;
+        self.max = self.max.max(us);
+    }
+
+    /// Ends the period: `last` becomes its `[p50, p99, max]`.
+    fn roll(&mut self) {
+        let n: u64 = self.buckets.iter().map(|&c| c as u64).sum();
+        if n == 0 {
+            return;
+        }
+        let q = |f: f64| {
+            let rank = ((f * n as f64).ceil() as u64).max(1);
+            let mut seen = 0;
+            for (us, &c) in self.buckets.iter().enumerate() {
+                seen += c as u64;
+                if seen >= rank {
+                    return us as u64;
+                }
+            }
+            5000
+        };
+        self.last = Some([q(0.5), q(0.99), self.max]);
+        self.buckets.iter_mut().for_each(|c| *c = 0);
+        self.max = 0;
+    }
 }
 
 /// Largest gap in the gateway's sequence numbers tolerated while enabled (samples).
@@ -236,6 +284,7 @@ impl Core {
                 gateway_missed: g.gateway_missed,
                 late_ticks: g.late_ticks,
                 seq_gaps: g.seq_gaps,
+                rtt_us: g.rtt.last,
             },
         };
         let ts = self.gw.as_ref().map_or(self.cfg.hold.ts_s, |g| g.rig.ts_s);
@@ -287,6 +336,7 @@ impl Core {
             gateway_missed: 0,
             late_ticks: 0,
             seq_gaps: 0,
+            rtt: RttWindow::default(),
             last_meas: now,
             q: None,
         });
@@ -343,6 +393,9 @@ impl Core {
         g.last_seq = Some(m.seq);
         g.samples += 1;
         g.gateway_missed = m.missed;
+        if let Some(r) = m.rtt_us {
+            g.rtt.record(r);
+        }
         g.late_ticks = m.late;
         g.last_meas = now;
         let (mcpr, lcpr, ts) = (
@@ -556,6 +609,13 @@ impl Core {
         self.ctl = None;
         self.log("server", "fault", &format!("{code}: {message}"));
         self.changed = true;
+    }
+
+    /// Ends the round-trip statistics period (called with each periodic status).
+    pub fn roll_rtt(&mut self) {
+        if let Some(g) = self.gw.as_mut() {
+            g.rtt.roll();
+        }
     }
 
     /// Periodic checks: stale measurements, idle operator.

@@ -25,6 +25,7 @@ fn meas(seq: u64, q2_counts: i64) -> Meas {
         applied_nm: 0.0,
         missed: 0,
         late: 0,
+        rtt_us: Some(40 + seq % 7),
     }
 }
 
@@ -259,4 +260,10 @@ fn enabled_holds_position_with_the_controller() {
     c.take_flow(&mut flow);
     let records = flow.iter().filter(|f| matches!(f, Flow::Record(_))).count();
     assert_eq!(records, 200, "every sample leaves the loop");
+    c.roll_rtt();
+    assert_eq!(
+        c.status().gateway.rtt_us,
+        Some([43, 46, 46]),
+        "round trips reported by the gateway"
+    );
 }
