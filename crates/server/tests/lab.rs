@@ -637,7 +637,7 @@ fn two_operators_racing_for_the_lock_one_wins() {
     });
 }
 
-/// 30 viewers read telemetry, one more never reads: the run's recording has every sample, in
+/// 50 viewers read telemetry, one more never reads: the run's recording has every sample, in
 /// order, the readers got telemetry, and the server dropped the one that never reads.
 #[test]
 fn load_many_viewers_one_never_reads_recording_complete() {
@@ -660,7 +660,7 @@ fn load_many_viewers_one_never_reads_recording_complete() {
             .await
             .unwrap();
         let mut readers = Vec::new();
-        for i in 0..30 {
+        for i in 0..50 {
             let mut ws = Ui::raw(&srv.ui_url()).await;
             ws.send(Message::Text(
                 json!({"type":"hello","protocol":1,"name":format!("v{i}")})
@@ -686,7 +686,7 @@ fn load_many_viewers_one_never_reads_recording_complete() {
                 telemetry
             }));
         }
-        wait_for("31 viewers", 30, || status(&srv).viewers >= 31);
+        wait_for("51 viewers", 30, || status(&srv).viewers >= 51);
         let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
         let id = start(&mut op, &e).await;
         let end = op.until(|m| m["type"] == "run_ended", 90).await;
@@ -730,7 +730,7 @@ fn load_many_viewers_one_never_reads_recording_complete() {
         "load: telemetry frames per reader {frames:?}; gateway missed {}",
         gw.stats().missed.load(Relaxed)
     );
-    assert!(got >= 25, "{got} of 30 readers got telemetry");
+    assert!(got >= 45, "{got} of 50 readers got telemetry");
     gw.shutdown();
 }
 
