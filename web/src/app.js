@@ -4,6 +4,7 @@ import init, { Lab, scenarios, scenario, validate, analyze, fields as wasmFields
 import { CONTROLS, CONTROL, controlForPath, encodeState, decodeState, refUnit, fmtNum } from './config.js';
 import { Plots, twinColor } from './plots.js';
 import { SeaDrawing } from './drawing.js';
+import { Rig, detectServer } from './rig.js';
 
 const $ = (id) => document.getElementById(id);
 const clone = (o) => JSON.parse(JSON.stringify(o));
@@ -18,6 +19,7 @@ const st = {
 };
 let FIELDS = {}; let NF = 0;
 let lab = null; let plots = null; let drawing = null; let twins = []; let drawn = [];
+let rig = null; let rigShown = false;
 let acc = 0; let lastFrame = 0; let doneShown = false; let readyMark = false;
 const drag = { active: false, row: 0, angle: 0, torque: 0 };
 
@@ -189,7 +191,20 @@ function consume() {
   plots.append(batches, NF);
 }
 
+function showTab(rigTab) {
+  rigShown = rigTab;
+  $('rig').hidden = !rigTab; document.querySelector('main').hidden = rigTab;
+  $('tab-rig').setAttribute('aria-pressed', String(rigTab)); $('tab-rig').setAttribute('aria-selected', String(rigTab));
+  $('tab-sim').setAttribute('aria-pressed', String(!rigTab)); $('tab-sim').setAttribute('aria-selected', String(!rigTab));
+  if (rigTab) {
+    if (st.running) { st.running = false; setRunState(); } // the simulation waits while the rig is shown
+    rig.show();
+    rig.resize($('rig-plots').clientWidth);
+  }
+}
+
 function frame(now) {
+  if (rigShown) { rig.frame(); lastFrame = now; requestAnimationFrame(frame); return; }
   const dt = Math.min(0.1, (now - (lastFrame || now)) / 1000);
   lastFrame = now;
   if (lab && st.running && !lab.done()) {
@@ -394,6 +409,7 @@ function toggleRun() {
 // ---- start ---------------------------------------------------------------------------------
 
 async function main() {
+  const wantRig = new URLSearchParams(location.hash.slice(1)).get('tab') === 'rig';
   await init();
   const names = wasmFields(); NF = names.length;
   names.forEach((n, i) => { FIELDS[n] = i; });
@@ -462,6 +478,16 @@ async function main() {
   fromURL();
   restart(true);
   requestAnimationFrame(frame);
+  // Rig mode when served by sea-server.
+  if (await detectServer()) {
+    rig = new Rig({ Lab, FIELDS, NF });
+    window.seaRig = rig; // for tests and the console
+    $('tabs').hidden = false;
+    $('tab-rig').addEventListener('click', () => showTab(true));
+    $('tab-sim').addEventListener('click', () => showTab(false));
+    new ResizeObserver(() => { if (rigShown) rig.resize($('rig-plots').clientWidth); }).observe($('rig-plots'));
+    if (wantRig) showTab(true);
+  }
   // Offline once loaded (not where service workers are unavailable, e.g. file://).
   if ('serviceWorker' in navigator && window.isSecureContext) navigator.serviceWorker.register('sw.js').catch(() => {});
 }

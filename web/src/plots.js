@@ -3,7 +3,7 @@
 import uPlot from './vendor/uPlot.esm.js';
 
 const MAXB = 1400;
-export const COLORS = { prc: '#1f6fd1', dfc: '#e07b00', ref: '#222222', true: '#2a9d3a', push: '#9b59b6', mark: '#2a9d3a' };
+export const COLORS = { prc: '#1f6fd1', dfc: '#e07b00', ref: '#222222', true: '#2a9d3a', push: '#9b59b6', mark: '#2a9d3a', rig: '#c0392b', sim: '#1f6fd1' };
 const PALETTE = ['#7fb3e6', '#3d8bd9', '#1f5fb0', '#123f7a', '#0a2247', '#5e3c99', '#b2182b', '#1b7837'];
 /** Colour of a twin: PRC blue, DFC orange, sweep twins light (low g) to dark (high g). */
 export function twinColor(label, i) { return COLORS[label] || PALETTE[i % PALETTE.length]; }

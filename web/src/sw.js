@@ -1,6 +1,6 @@
 // Offline support: network first (so a rebuilt lab is picked up at once), the cache when offline.
-const CACHE = 'sea-lab-v1';
-const CORE = ['./', 'index.html', 'app.js', 'config.js', 'plots.js', 'drawing.js', 'style.css',
+const CACHE = 'sea-lab-v2';
+const CORE = ['./', 'index.html', 'app.js', 'config.js', 'plots.js', 'drawing.js', 'rig.js', 'style.css',
   'vendor/uPlot.esm.js', 'vendor/uPlot.min.css', 'pkg/sea_wasm.js', 'pkg/sea_wasm_bg.wasm'];
 
 self.addEventListener('install', (ev) => {
@@ -12,7 +12,10 @@ self.addEventListener('activate', (ev) => {
 });
 self.addEventListener('fetch', (ev) => {
   const req = ev.request;
-  if (req.method !== 'GET' || new URL(req.url).origin !== self.location.origin) return;
+  const u = new URL(req.url);
+  if (req.method !== 'GET' || u.origin !== self.location.origin) return;
+  if (/\/(api|ws)\//.test(u.pathname)) return; // the server's live API is never cached
+
   ev.respondWith(fetch(req).then((res) => {
     if (res.ok) { const copy = res.clone(); caches.open(CACHE).then((c) => c.put(req, copy)); }
     return res;

@@ -1,0 +1,313 @@
+// Rig mode: when the page is served by sea-server, a "Rig" tab connects to /ws/ui (docs/protocol.md,
+// "Browser protocol"), shows the connection, the drive state and who operates, plots the rig's
+// telemetry live, and draws the wasm simulation of the same run (the experiment of `run_started`)
+// on top as a prediction, so that the model error is seen. Operators (token) can take control and
+// send the documented commands; viewers see everything, their control buttons are disabled.
+import { Plots } from './plots.js';
+import { fmtNum } from './config.js';
+
+const $ = (id) => document.getElementById(id);
+const PROTOCOL = 1;
+const TWINS = ['rig', 'sim'];
+// Commands with a button: [type, label, who may press it]. 'any' = any operator, 'holder' = the
+// operator holding control.
+const COMMANDS = [
+  ['acquire', 'Take control', 'any'], ['release', 'Release', 'holder'], ['arm', 'Arm', 'holder'],
+  ['enable', 'Enable', 'holder'], ['disable', 'Disable', 'holder'], ['reset', 'Reset fault', 'holder'],
+  ['stop', 'STOP', 'any'],
+];
+
+/** True if the page is served by sea-server (GET api/health answers {ok: true}). */
+export async function detectServer() {
+  try {
+    const ctl = new AbortController();
+    const timer = setTimeout(() => ctl.abort(), 2000);
+    const r = await fetch('api/health', { cache: 'no-store', signal: ctl.signal });
+    clearTimeout(timer);
+    if (!r.ok) return false;
+    const h = await r.json();
+    return h && h.ok === true && h.protocol === PROTOCOL;
+  } catch { return false; }
+}
+
+/**
+ * The Rig tab. `Lab` is the wasm class (for the prediction), `FIELDS` maps sea-core's sample
+ * field names to indices, `NF` their number.
+ */
+export class Rig {
+  constructor({ Lab, FIELDS, NF }) {
+    this.Lab = Lab; this.FIELDS = FIELDS; this.NF = NF;
+    this.ws = null; this.role = null; this.clientId = null; this.status = null; this.columns = [];
+    this.pending = new Map(); this.nextId = 1;
+    this.plots = null; this.epoch = undefined; this.frozen = false;
+    this.sim = null; this.simRun = null; this.simErr = '';
+    this.samples = 0; this.errSum = 0; this.errN = 0;
+    this.ts = 5e-4;
+    this.buildControls();
+    $('rig-connect').addEventListener('click', () => this.connect());
+    $('rig-disconnect').addEventListener('click', () => this.close('closed by you'));
+    $('rig-token').addEventListener('keydown', (ev) => { if (ev.key === 'Enter') { ev.preventDefault(); this.connect(); } });
+    $('rig-live').addEventListener('click', () => this.newPlots(null, null));
+    this.render();
+  }
+
+  buildControls() {
+    const box = $('rig-cmds');
+    for (const [type, label] of COMMANDS) {
+      const wrap = document.createElement('span'); wrap.className = 'cmd';
+      const b = document.createElement('button'); b.type = 'button'; b.id = `rig-${type}`; b.textContent = label; b.dataset.cmd = type;
+      if (type === 'stop') b.classList.add('stop');
+      b.addEventListener('click', () => this.command(type));
+      const e = document.createElement('span'); e.className = 'err'; e.id = `rig-err-${type}`; e.setAttribute('role', 'status');
+      wrap.append(b, e); box.append(wrap);
+    }
+    $('rig-start_run').addEventListener('click', () => {
+      const overrides = {};
+      const law = $('rig-law').value; if (law) overrides.law = law;
+      const g = $('rig-g').value.trim();
+      if (g !== '') {
+        const v = Number(g);
+        if (!(Number.isFinite(v) && v > 0)) { this.showErr('start_run', 'g must be a positive number'); return; }
+        overrides.dob_bandwidth_rad_s = v;
+      }
+      const dur = $('rig-dur').value.trim();
+      if (dur !== '') {
+        const v = Number(dur);
+        if (!(Number.isFinite(v) && v > 0)) { this.showErr('start_run', 'duration must be a positive number'); return; }
+        overrides.duration_s = v;
+      }
+      this.command('start_run', { experiment: $('rig-exp').value, ...(Object.keys(overrides).length ? { overrides } : {}) });
+    });
+    $('rig-stop_run').addEventListener('click', () => this.command('stop_run'));
+  }
+
+  /** Shown: connect as a viewer unless already connected. */
+  show() { if (!this.ws) this.connect(); }
+
+  setConn(state, text) {
+    const c = $('rig-conn'); c.dataset.state = state; c.textContent = text;
+  }
+
+  connect() {
+    this.close(null);
+    $('rig-err-connect').textContent = '';
+    const token = $('rig-token').value.trim() || null;
+    const name = $('rig-name').value.trim().slice(0, 64) || 'browser';
+    const proto = location.protocol === 'https:' ? 'wss:' : 'ws:';
+    const base = location.pathname.replace(/[^/]*$/, '');
+    let ws;
+    try { ws = new WebSocket(`${proto}//${location.host}${base}ws/ui`); } catch (err) { this.setConn('closed', `cannot connect: ${err.message}`); return; }
+    this.ws = ws;
+    this.setConn('connecting', 'connecting…');
+    ws.onopen = () => ws.send(JSON.stringify({ type: 'hello', protocol: PROTOCOL, token, name }));
+    ws.onmessage = (ev) => { if (this.ws === ws) this.onMessage(JSON.parse(ev.data)); };
+    ws.onclose = (ev) => {
+      if (this.ws !== ws) return;
+      this.ws = null; this.role = null;
+      for (const p of this.pending.values()) this.showErr(p.type, 'connection closed');
+      this.pending.clear();
+      this.setConn('closed', `disconnected${ev.reason ? `: ${ev.reason}` : ''}${this.closeWhy ? ` (${this.closeWhy})` : ''}`);
+      this.closeWhy = '';
+      this.render();
+      if (this.reconnect) { this.reconnect = false; setTimeout(() => { if (!this.ws) this.connect(); }, 500); }
+    };
+    ws.onerror = () => {};
+  }
+
+  close(why) {
+    if (!this.ws) return;
+    const ws = this.ws; this.ws = null; this.role = null;
+    try { ws.close(); } catch { /* already closed */ }
+    if (why) this.setConn('closed', why);
+    this.render();
+  }
+
+  /** Sends a command; its ack or error lands next to its button. */
+  command(type, fields = {}) {
+    const ws = this.ws;
+    this.showErr(type, '');
+    if (!ws || ws.readyState !== WebSocket.OPEN) { this.showErr(type, 'not connected'); return; }
+    const id = this.nextId++;
+    this.pending.set(id, { type });
+    ws.send(JSON.stringify({ type, id, ...fields }));
+  }
+
+  showErr(type, msg, ok = false) {
+    const e = $(`rig-err-${type}`); if (!e) return;
+    e.textContent = msg; e.classList.toggle('ok', ok);
+  }
+
+  onMessage(m) {
+    switch (m.type) {
+      case 'welcome': {
+        this.role = m.role; this.clientId = m.client_id; this.columns = m.columns;
+        this.setConn('connected', `connected as ${m.name} (#${m.client_id})`);
+        const sel = $('rig-exp'); const cur = sel.value; sel.replaceChildren();
+        for (const n of m.experiments) { const o = document.createElement('option'); o.value = n; o.textContent = n; sel.append(o); }
+        if (m.experiments.includes(cur)) sel.value = cur;
+        this.onStatus(m.status);
+        break;
+      }
+      case 'status': this.onStatus(m); break;
+      case 'telemetry': this.onTelemetry(m); break;
+      case 'run_started': this.startPrediction(m.run_id, m.experiment); this.log(`run ${m.run_id} started (${m.experiment?.name ?? ''})`); break;
+      case 'run_ended':
+        this.log(`run ${m.run_id} ended: ${m.reason}, ${m.samples} samples`, `api/runs/${encodeURIComponent(m.run_id)}.csv`);
+        if (this.epoch === m.run_id) { this.frozen = true; this.plots?.finish(); }
+        break;
+      case 'ack': {
+        const p = this.pending.get(m.id); this.pending.delete(m.id);
+        if (p) this.showErr(p.type, m.message ? `ok: ${m.message}` : 'ok', true);
+        break;
+      }
+      case 'error': {
+        const p = m.id != null ? this.pending.get(m.id) : null;
+        if (p) { this.pending.delete(m.id); this.showErr(p.type, `${m.code}: ${m.message}`); }
+        else if (!this.role) $('rig-err-connect').textContent = `${m.code}: ${m.message}`;
+        else this.log(`server error ${m.code}: ${m.message}`);
+        break;
+      }
+      case 'control_request': this.log(`${m.from.name}#${m.from.id} asks for control`); break;
+      case 'log': this.log(`${m.who} ${m.cmd}${m.detail ? `: ${m.detail}` : ''}`, null, m.t_unix_ms); break;
+      case 'lagged':
+        this.closeWhy = `the server dropped this view after ${m.skipped} batches behind; reconnecting`;
+        this.reconnect = true;
+        break;
+      default: break;
+    }
+  }
+
+  onStatus(s) {
+    this.status = s;
+    if (s.gateway?.rig?.ts_s) this.ts = s.gateway.rig.ts_s;
+    this.render();
+  }
+
+  /** Status panel and which buttons are enabled. */
+  render() {
+    const s = this.status;
+    const set = (id, text, cls = '') => { const e = $(id); e.textContent = text; e.className = cls; };
+    const op = this.role === 'operator';
+    const holder = s?.control?.holder;
+    const mine = op && holder && holder.id === this.clientId;
+    $('rig-role').textContent = this.role ? `role: ${this.role}${mine ? ', you hold control' : ''}` : '';
+    $('rig-status').dataset.drive = s?.drive ?? '';
+    set('rig-drive', s ? s.drive : '–', s ? `drive-${s.drive}` : '');
+    set('rig-fault', s?.fault ? `${s.fault.code}: ${s.fault.message}` : 'none', s?.fault ? 'bad' : '');
+    const g = s?.gateway;
+    set('rig-gateway', !g ? '–' : g.connected ? `connected (${g.rig?.name ?? g.session ?? 'rig'}), ${g.samples} samples, missed ${g.server_missed}/${g.gateway_missed}` : 'not connected', g && !g.connected ? 'bad' : '');
+    const req = s?.control?.requests?.length ? `; waiting: ${s.control.requests.map((r) => `${r.name}#${r.id}`).join(', ')}` : '';
+    set('rig-holder', !s ? '–' : holder ? `${holder.name}#${holder.id}${req}` : `nobody${req}`);
+    set('rig-run', !s ? '–' : s.run ? `${s.run.id} (${s.run.experiment}) t = ${fmtNum(s.run.t_s)} / ${fmtNum(s.run.duration_s)} s` : 'none');
+    set('rig-viewers', s ? String(s.viewers) : '–');
+    const connected = !!this.ws && !!this.role;
+    for (const [type, , who] of COMMANDS) {
+      const b = $(`rig-${type}`);
+      const allowed = connected && op && (who === 'any' ? (type !== 'acquire' || !mine) : mine);
+      b.disabled = !allowed;
+      b.title = !connected ? 'not connected' : !op ? 'viewers cannot control the rig (enter the operator token)' : !allowed ? (type === 'acquire' ? 'you hold control' : 'take control first') : '';
+    }
+    for (const id of ['rig-start_run', 'rig-stop_run']) {
+      const b = $(id); b.disabled = !(connected && mine);
+      b.title = b.disabled ? (!op ? 'viewers cannot control the rig' : 'take control first') : '';
+    }
+    $('rig-disconnect').disabled = !this.ws;
+  }
+
+  log(text, href = null, tms = Date.now()) {
+    const ol = $('rig-log');
+    const li = document.createElement('li');
+    li.textContent = `${new Date(tms).toLocaleTimeString()} ${text}`;
+    if (href) { const a = document.createElement('a'); a.href = href; a.textContent = ' CSV'; a.download = ''; li.append(a); }
+    ol.prepend(li);
+    while (ol.children.length > 40) ol.lastChild.remove();
+  }
+
+  startPrediction(runId, experiment) {
+    if (this.sim) { this.sim.free(); this.sim = null; }
+    this.simRun = runId; this.simExp = experiment; this.simErr = ''; this.errSum = 0; this.errN = 0;
+    try {
+      this.sim = new this.Lab(JSON.stringify({ ...experiment, history_s: 1 }));
+      this.ts = this.sim.sampleTime();
+    } catch (err) { this.simErr = String(err.message || err); }
+    this.mode = experiment?.controller?.mode === 'force' ? 'force' : 'position';
+    this.newPlots(runId, experiment);
+    $('rig-prediction').textContent = this.simErr ? `prediction unavailable: ${this.simErr}` : `prediction: wasm simulation of ${experiment.name} (${experiment.controller.law.toUpperCase()}, g = ${experiment.controller.dob_bandwidth_rad_s} rad/s)`;
+  }
+
+  newPlots(epoch, experiment) {
+    if (this.plots) this.plots.destroy();
+    this.epoch = epoch; this.epochSamples = 0; this.frozen = false;
+    const run = epoch != null && experiment;
+    const total = run ? Math.round(experiment.duration_s / this.ts) : Math.round(10 / this.ts);
+    this.plots = new Plots($('rig-plots'), { twins: TWINS, fields: this.FIELDS, mode: run ? this.mode : 'position', ts: this.ts, total, window: run ? 'run' : '10' });
+    $('rig-live').hidden = true;
+  }
+
+  onTelemetry(m) {
+    const n = m.n | 0;
+    if (n <= 0) return;
+    this.samples += n;
+    const cnt = $('rig-samples');
+    cnt.dataset.count = String(this.samples); cnt.dataset.q2 = String(m.q2[n - 1]);
+    cnt.textContent = `${this.samples} samples received, q2 = ${Number(m.q2[n - 1]).toFixed(4)} rad`;
+    const run = m.run ?? null;
+    if (run !== this.epoch) {
+      if (run == null) {
+        // Idle samples after a run's plots were set up: either late ones from before the run
+        // (dropped) or the run is over (its plots stay on screen until "back to live view").
+        if (this.epoch != null) {
+          if (this.epochSamples > 0) { this.frozen = true; $('rig-live').hidden = false; }
+          return;
+        }
+        this.newPlots(null, null);
+      } else if (run === this.simRun && this.simExp) {
+        this.newPlots(run, this.simExp);
+      } else {
+        // joined mid-run: no prediction (it needs the run from its first sample)
+        if (this.sim) { this.sim.free(); this.sim = null; }
+        this.simRun = run; this.simExp = null; this.mode = 'position';
+        $('rig-prediction').textContent = 'prediction: none (this view joined the run after its start)';
+        this.newPlots(run, { duration_s: this.status?.run?.duration_s || 60 });
+      }
+    }
+    this.epochSamples += n;
+    const { FIELDS, NF } = this;
+    const rig = new Float64Array(n * NF).fill(NaN);
+    for (const c of this.columns) {
+      const f = FIELDS[c]; const col = m[c];
+      if (f === undefined || !col) continue;
+      for (let i = 0; i < n; i++) rig[i * NF + f] = col[i] == null ? NaN : col[i];
+    }
+    const sim = new Float64Array(n * NF).fill(NaN);
+    if (run != null && this.sim && run === this.simRun) {
+      // Step the prediction up to the rig's last sample; match rows by sample index (the gateway
+      // may skip ticks).
+      const last = Math.round(m.t[n - 1] / this.ts);
+      const s0 = this.sim.samplesDone();
+      const need = last + 1 - s0;
+      if (need > 0) {
+        this.sim.step(need);
+        const b = this.sim.batch('0'); const got = b.length / NF;
+        const ef = this.mode === 'force' ? FIELDS.spring_force : FIELDS.q2;
+        for (let i = 0; i < n; i++) {
+          const j = Math.round(m.t[i] / this.ts) - s0;
+          if (j < 0 || j >= got) continue;
+          sim.set(b.subarray(j * NF, (j + 1) * NF), i * NF);
+          const d = rig[i * NF + ef] - b[j * NF + ef];
+          if (Number.isFinite(d)) { this.errSum += d * d; this.errN++; }
+        }
+      }
+      const unit = this.mode === 'force' ? 'N m' : 'rad';
+      const me = $('rig-model-error');
+      me.dataset.value = String(this.errN ? Math.sqrt(this.errSum / this.errN) : NaN);
+      me.textContent = this.errN ? `model error (rig − prediction, ${this.mode === 'force' ? 'spring force' : 'q2'}) rms ${fmtNum(Math.sqrt(this.errSum / this.errN))} ${unit} over ${this.errN} samples` : '';
+    }
+    this.plots.append([rig, sim], NF);
+  }
+
+  /** Called every animation frame while the tab is shown. */
+  frame() { if (this.plots) this.plots.redraw(); }
+
+  resize(w) { if (this.plots) this.plots.resize(w); }
+}
