@@ -31,10 +31,13 @@ after(async () => {
 
 async function open(hash = '', viewport = { width: 1400, height: 1000 }) {
   const page = await browser.newPage({ viewport, acceptDownloads: true });
-  page.on('console', (m) => { if (m.type() === 'error' || m.type() === 'warning') problems.push(`${m.type()}: ${m.text()}`); });
+  // The page probes api/health once to find out whether sea-server serves it (Rig tab); from this
+  // static server that is a 404 (and Chromium logs it): expected, not a problem.
+  const probe = (u) => /\/api\/health$/.test(u || '');
+  page.on('console', (m) => { if ((m.type() === 'error' || m.type() === 'warning') && !probe(m.location()?.url)) problems.push(`${m.type()}: ${m.text()}`); });
   page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
-  page.on('requestfailed', (r) => problems.push(`request failed: ${r.url()}`));
-  page.on('response', (r) => { if (r.status() >= 400) problems.push(`HTTP ${r.status()}: ${r.url()}`); });
+  page.on('requestfailed', (r) => { if (!probe(r.url())) problems.push(`request failed: ${r.url()}`); });
+  page.on('response', (r) => { if (r.status() >= 400 && !probe(r.url())) problems.push(`HTTP ${r.status()}: ${r.url()}`); });
   await page.goto(url + hash);
   await page.waitForSelector('body[data-ready="1"]', { timeout: 15000 });
   return page;

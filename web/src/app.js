@@ -110,7 +110,10 @@ function applyLive(key, cand, labOpt) {
  */
 function change(key, value) {
   // Enter and then blur both report a change: the second (same value) must not restart the run.
-  if (lab && !lab.done() && CONTROL[key].get(st.exp, st.lab) === String(value).trim()) { fieldError(key, ''); return true; }
+  if (lab && !lab.done() && CONTROL[key].get(st.exp, st.lab) === String(value).trim()) {
+    if (!$(`e-${key}`)?.classList.contains('warn')) fieldError(key, ''); // keep a stability warning
+    return true;
+  }
   const cand = clone(st.exp); const labOpt = { ...st.lab };
   try { CONTROL[key].set(cand, value, labOpt); } catch (err) { fieldError(key, err.message); return false; }
   try { validate(configJson(cand, labOpt)); } catch (err) {
@@ -486,6 +489,8 @@ async function main() {
     $('tab-rig').addEventListener('click', () => showTab(true));
     $('tab-sim').addEventListener('click', () => showTab(false));
     new ResizeObserver(() => { if (rigShown) rig.resize($('rig-plots').clientWidth); }).observe($('rig-plots'));
+    // The paper experiments and free play belong to the simulation: they switch back to it.
+    for (const id of ['experiments', 'free-play', 'free-preset']) $(id).addEventListener('click', (ev) => { if (rigShown && ev.target.closest('button, select')) showTab(false); }, true);
     if (wantRig) showTab(true);
   }
   // Offline once loaded (not where service workers are unavailable, e.g. file://).
