@@ -100,6 +100,12 @@ test('Rig tab from sea-server: a viewer sees the connection and live telemetry b
   await page.waitForFunction(() => /forbidden/.test(document.getElementById('rig-err-enable').textContent), null, { timeout: 5000 });
   assert.equal(await page.textContent('#rig-drive'), 'disabled');
   await page.screenshot({ path: `${ART}rig-viewer.png`, fullPage: true });
+  await page.setViewportSize({ width: 390, height: 844 });
+  await page.waitForTimeout(300);
+  const overflow = await page.evaluate(() => document.documentElement.scrollWidth - window.innerWidth);
+  await page.screenshot({ path: `${ART}rig-phone.png`, fullPage: true });
+  if (overflow > 1) console.log("# wide:", await page.evaluate(() => [...document.querySelectorAll("body *")].filter((e) => e.getBoundingClientRect().right > window.innerWidth + 1).slice(0, 8).map((e) => `${e.tagName}#${e.id}`).join(" ")));
+  assert.ok(overflow <= 1, `no horizontal scroll on a phone (${overflow}px)`);
   await page.close();
 });
 

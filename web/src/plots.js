@@ -70,7 +70,8 @@ export class Plots {
     this.fields = fields;
     this.twins = twins;
     const first = twins[0];
-    const tw = (f, scale = 1, unit = '') => twins.map((l, i) => ({ label: `${f} ${l.toUpperCase()}${unit}`, twin: l, field: f, scale, color: twinColor(l, i) }));
+    // A prediction (Rig mode's 'sim' twin) is drawn dashed on top of the measured line.
+    const tw = (f, scale = 1, unit = '') => twins.map((l, i) => ({ label: `${f} ${l.toUpperCase()}${unit}`, twin: l, field: f, scale, color: twinColor(l, i), dash: l === 'sim' ? [5, 4] : undefined }));
     const one = (f, label, color, scale = 1, dash) => ({ label, twin: first, field: f, scale, color, dash });
     const force = mode === 'force';
     this.defs = [
