@@ -75,6 +75,7 @@ const LIVE_REF = new Set(['ref', 'amp', 'freq', 'offset', 't0', 'steps', 'pre'])
  */
 function applyLive(key, cand, labOpt) {
   if (!lab || lab.done() || lab.samplesDone() === 0 || !(LIVE_CTL.has(key) || LIVE_REF.has(key))) return false;
+  if (key === 'g' && labOpt.sweep) return false; // sweep twins keep their own g: nothing to change live
   if (LIVE_CTL.has(key)) {
     let a = null;
     try { a = JSON.parse(analyze(configJson(cand, labOpt))); } catch { return false; }
