@@ -652,6 +652,15 @@ mod tests {
             assert_eq!(lab.last(i)[t].to_bits(), last[t].to_bits());
             assert_eq!(lab.last(i), last);
         }
+        // and the change matters: the same twin without it ends elsewhere
+        let mut plain = e.clone();
+        plain.controller.law = Law::Prc;
+        let mut plain = Simulation::new(&plain).unwrap();
+        let mut last = [0.0; NF];
+        for _ in 0..1000 {
+            last = plain.step().values();
+        }
+        assert_ne!(lab.last(0), last);
         assert_eq!(lab.experiment().controller.dob_bandwidth_rad_s, 250.0);
         // refused: nothing changes
         c["poles"][0] = json!(3.0);
