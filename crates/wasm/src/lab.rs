@@ -613,7 +613,7 @@ mod tests {
     #[test]
     fn live_controller_change_equals_native_set_controller_and_keeps_pins() {
         let mut cfg: Value = serde_json::from_str(&base()).unwrap();
-        cfg["duration_s"] = json!(1.0);
+        cfg["duration_s"] = json!(6.0);
         cfg["compare"] = Value::Bool(true);
         let mut lab = LabCore::from_json(&cfg.to_string()).unwrap();
         let e = lab.experiment().clone();
@@ -625,9 +625,9 @@ mod tests {
                 Simulation::new(&e).unwrap()
             })
             .collect();
-        lab.step(700);
+        lab.step(10_400); // mid-step (the step is at 5 s)
         for s in &mut natives {
-            for _ in 0..700 {
+            for _ in 0..10_400 {
                 s.step();
             }
         }
@@ -636,7 +636,7 @@ mod tests {
         c["torque_limit_nm"] = json!(0.04);
         c["law"] = json!("dfc"); // ignored: twins keep their law
         lab.set_controller_json(&c.to_string()).unwrap();
-        assert_eq!(lab.changes()[0].at_sample, 700);
+        assert_eq!(lab.changes()[0].at_sample, 10_400);
         for (s, l) in natives.iter_mut().zip([Law::Prc, Law::Dfc]) {
             let mut cc: sea_core::ControllerConfig = serde_json::from_value(c.clone()).unwrap();
             cc.law = l;
@@ -657,10 +657,12 @@ mod tests {
         plain.controller.law = Law::Prc;
         let mut plain = Simulation::new(&plain).unwrap();
         let mut last = [0.0; NF];
-        for _ in 0..1000 {
+        for _ in 0..10_700 {
             last = plain.step().values();
         }
-        assert_ne!(lab.last(0), last);
+        assert_eq!(lab.last(0)[0], last[0], "same sample time");
+        let u = LabCore::field_index("u").unwrap();
+        assert_ne!(lab.last(0)[u], last[u]);
         assert_eq!(lab.experiment().controller.dob_bandwidth_rad_s, 250.0);
         // refused: nothing changes
         c["poles"][0] = json!(3.0);
