@@ -68,6 +68,13 @@ pub fn prepare_run(
             ),
         ));
     }
+    if c.velocity == sea_core::velocity::VelocitySource::Measured {
+        // The rig has encoders only: "measured" velocities would be zero and the loop undamped.
+        return Err(settings(
+            "controller.velocity: the rig measures positions only; use \"filtered_difference\" (or the encoder observer)"
+                .to_string(),
+        ));
+    }
     let rho = sea_core::analysis::spectral_radius(c, &e.nominal)
         .map_err(|err| settings(err.to_string()))?;
     if rho.is_nan() || rho >= 1.0 {

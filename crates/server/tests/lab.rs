@@ -512,6 +512,7 @@ fn bad_messages_get_error_replies_and_the_loop_goes_on() {
             (r#"{"type":"start_run","id":8,"experiment":"fig4","overrides":{"torque_limit_nm":5}}"#.into(), "out_of_range"),
             (r#"{"type":"start_run","id":9,"experiment":"no-such"}"#.into(), "invalid_settings"),
             (r#"{"type":"start_run","id":10,"experiment":"fig4","overrides":{"observer":"paper","dob_bandwidth_rad_s":2000}}"#.into(), "unstable"),
+            (r#"{"type":"start_run","id":14,"experiment":"nominal"}"#.into(), "invalid_settings"),
             (r#"{"type":"start_run","id":11,"experiment":"fig4"}"#.into(), "invalid_state"),
             (r#"{"type":"enable","id":12}"#.into(), "invalid_state"),
             (r#"{"type":"handover","id":13,"to":999}"#.into(), "out_of_range"),
