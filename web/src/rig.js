@@ -145,6 +145,7 @@ export class Rig {
         const sel = $('rig-exp'); const cur = sel.value; sel.replaceChildren();
         for (const n of m.experiments) { const o = document.createElement('option'); o.value = n; o.textContent = n; sel.append(o); }
         if (m.experiments.includes(cur)) sel.value = cur;
+        else if (m.experiments.includes('fig4')) sel.value = 'fig4';
         this.onStatus(m.status);
         break;
       }

@@ -115,8 +115,14 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
         client_id: id,
         role,
         name: who.name.clone(),
+        // Only what the rig can run: it has encoders only, so no `measured` velocities.
         experiments: sea_experiment::builtin_names()
             .iter()
+            .filter(|n| {
+                sea_experiment::builtin(n).is_some_and(|e| {
+                    e.controller.velocity != sea_core::velocity::VelocitySource::Measured
+                })
+            })
             .map(|s| s.to_string())
             .collect(),
         batch_len: BATCH_LEN,
