@@ -88,7 +88,8 @@ pub struct ControllerConfig {
     /// Sample time, s.
     #[cfg_attr(feature = "serde", serde(default = "default_ts"))]
     pub ts_s: f64,
-    /// Where velocities come from.
+    /// Where velocities come from. The `encoder` observer estimates its own velocities and uses
+    /// the filter bandwidth for its two kinematic poles (2000 rad/s with `measured`).
     #[cfg_attr(feature = "serde", serde(default))]
     pub velocity: VelocitySource,
 }
