@@ -2,7 +2,6 @@
 
 use crate::error::{ErrorCode, ErrorMsg, ProtoError};
 use crate::limits::{in_range, text, Validate};
-use crate::PROTOCOL_VERSION;
 use serde::{Deserialize, Serialize};
 
 /// Largest encoder value accepted, counts.
@@ -65,7 +64,7 @@ impl Validate for RigInfo {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GatewayHello {
-    /// Protocol version ([`PROTOCOL_VERSION`]).
+    /// Protocol version ([`PROTOCOL_VERSION`](crate::PROTOCOL_VERSION)).
     pub protocol: u32,
     /// Gateway token, if the server requires one.
     #[serde(default)]
@@ -112,15 +111,7 @@ impl Validate for GatewayToServer {
     fn validate(&self) -> Result<(), ProtoError> {
         match self {
             GatewayToServer::Hello(h) => {
-                if h.protocol != PROTOCOL_VERSION {
-                    return Err(ProtoError::new(
-                        ErrorCode::Version,
-                        format!(
-                            "protocol {} not supported (server speaks {PROTOCOL_VERSION})",
-                            h.protocol
-                        ),
-                    ));
-                }
+                crate::check_version(h.protocol)?;
                 if let Some(t) = &h.token {
                     if t.len() > 256 {
                         return Err(ProtoError::new(

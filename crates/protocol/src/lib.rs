@@ -25,6 +25,18 @@ pub use limits::{parse, RateLimiter, Validate};
 
 /// The protocol version this crate speaks; `hello.protocol` must equal it.
 pub const PROTOCOL_VERSION: u32 = 1;
+/// Checks a `hello`'s protocol version (`version` error otherwise); both endpoints use it.
+pub fn check_version(protocol: u32) -> Result<(), ProtoError> {
+    if protocol == PROTOCOL_VERSION {
+        Ok(())
+    } else {
+        Err(ProtoError::new(
+            ErrorCode::Version,
+            format!("protocol {protocol} not supported (server speaks {PROTOCOL_VERSION})"),
+        ))
+    }
+}
+
 /// Largest browser frame accepted, bytes (larger gets `too_large`).
 pub const MAX_UI_FRAME: usize = 64 * 1024;
 /// Largest gateway frame accepted, bytes (larger gets `too_large`).

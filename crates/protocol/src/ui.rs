@@ -2,7 +2,6 @@
 
 use crate::error::{ErrorCode, ErrorMsg, ProtoError};
 use crate::limits::{finite, in_range, text, Validate};
-use crate::PROTOCOL_VERSION;
 use sea_core::controller::GainDesign;
 use sea_core::gains::Pole;
 use sea_core::observer::ObserverKind;
@@ -20,7 +19,7 @@ pub const MAX_ID: u64 = 1 << 53;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct UiHello {
-    /// Protocol version ([`PROTOCOL_VERSION`]).
+    /// Protocol version ([`PROTOCOL_VERSION`](crate::PROTOCOL_VERSION)).
     pub protocol: u32,
     /// Operator or viewer token.
     #[serde(default)]
@@ -249,15 +248,7 @@ impl Validate for UiToServer {
         }
         match self {
             UiToServer::Hello(h) => {
-                if h.protocol != PROTOCOL_VERSION {
-                    return Err(ProtoError::new(
-                        ErrorCode::Version,
-                        format!(
-                            "protocol {} not supported (server speaks {PROTOCOL_VERSION})",
-                            h.protocol
-                        ),
-                    ));
-                }
+                crate::check_version(h.protocol)?;
                 if let Some(n) = &h.name {
                     text("name", n, 64)?;
                 }
