@@ -10,7 +10,6 @@ cd "$(dirname "$0")/.."
 ROOT=$PWD
 WEB=$ROOT/web
 DIST=$WEB/dist
-BINDGEN_VERSION=0.2.130
 export PATH="$HOME/.cargo/bin:$PATH"
 
 step() { printf '\n== %s\n' "$*"; }
@@ -23,14 +22,8 @@ else
   (cd "$WEB" && npm ci --no-audit --no-fund)
 fi
 
-step "wasm32 target and wasm-bindgen-cli $BINDGEN_VERSION"
-if ! rustup target list --installed 2>/dev/null | grep -q '^wasm32-unknown-unknown$'; then
-  rustup target add wasm32-unknown-unknown
-fi
-if [ "$(wasm-bindgen --version 2>/dev/null || true)" != "wasm-bindgen $BINDGEN_VERSION" ]; then
-  echo "installing wasm-bindgen-cli $BINDGEN_VERSION from crates.io (slow, once)"
-  cargo install wasm-bindgen-cli --version "$BINDGEN_VERSION"
-fi
+step "wasm32 target and wasm-bindgen-cli (the version crates/wasm pins)"
+bash "$ROOT/scripts/wasm-tools.sh"
 wasm-bindgen --version
 
 step "cargo build -p sea-wasm --target wasm32-unknown-unknown --profile wasm"

@@ -19,18 +19,7 @@ if [ ${#missing[@]} -gt 0 ]; then
 fi
 
 # Rust: the wasm target and wasm-bindgen-cli pinned to the crate's wasm-bindgen version.
-if ! rustup target list --installed | grep -qx wasm32-unknown-unknown; then
-  say "rustup target add wasm32-unknown-unknown"
-  rustup target add wasm32-unknown-unknown
-fi
-wb=$(sed -n 's/^wasm-bindgen = { *version = "=\([0-9.]*\)".*/\1/p; s/^wasm-bindgen = "=\([0-9.]*\)".*/\1/p' crates/wasm/Cargo.toml | head -n1)
-if [ -z "$wb" ]; then echo "setup: cannot read the pinned wasm-bindgen version from crates/wasm/Cargo.toml" >&2; exit 1; fi
-have=$(wasm-bindgen --version 2>/dev/null | awk '{print $2}' || true)
-if [ "$have" != "$wb" ]; then
-  say "cargo install wasm-bindgen-cli $wb (takes ~5 min once)"
-  # No --locked: its lockfile pins a crate version the registry no longer serves.
-  cargo install wasm-bindgen-cli --version "$wb"
-fi
+bash scripts/wasm-tools.sh
 
 # npm packages of the page (uPlot, playwright-core, binaryen's wasm-opt), from the lockfile.
 if [ -f web/package-lock.json ]; then
