@@ -21,6 +21,12 @@ fi
 # Rust: the wasm target and wasm-bindgen-cli pinned to the crate's wasm-bindgen version.
 bash scripts/wasm-tools.sh
 
+# Rust: the Cortex-M7 target (sea-core without std, the device firmware).
+if ! rustup target list --installed | grep -qx thumbv7em-none-eabihf; then
+  say "rustup target add thumbv7em-none-eabihf"
+  rustup target add thumbv7em-none-eabihf
+fi
+
 # npm packages of the page (uPlot, playwright-core, binaryen's wasm-opt), from the lockfile.
 if [ -f web/package-lock.json ]; then
   if [ ! -d web/node_modules ] || [ web/package-lock.json -nt web/node_modules/.package-lock.json ]; then

@@ -28,6 +28,12 @@ if grep -rnE 'std::(time|thread|fs|net|io)|println!|eprintln!' crates/core/src; 
 fi
 echo "ok"
 
+step "sea-core without std: thumbv7em, wasm32, host (build), core tests without the std feature"
+for target in thumbv7em-none-eabihf wasm32-unknown-unknown ""; do
+  cargo build --quiet -p sea-core --no-default-features ${target:+--target "$target"}
+done
+cargo test --quiet -p sea-core --no-default-features
+
 step "Rust tests (native)"
 cargo test --workspace --exclude sea-wasm
 

@@ -15,6 +15,7 @@ use crate::error::CoreError;
 use crate::gains::Pole;
 use crate::linalg::eigenvalues;
 use crate::model::Params;
+use alloc::{vec, vec::Vec};
 use nalgebra::{Complex, DMatrix, Vector4};
 
 /// The one-sample transition matrix of the sampled closed loop (state: plant x, then controller).
@@ -151,11 +152,12 @@ pub fn max_stable_bandwidth(
     if !stable(g_from)? {
         return Ok(range);
     }
-    let n = ((g_to / g_from).ln() / 1.01f64.ln()).ceil().max(1.0) as i32;
-    let ratio = (g_to / g_from).powf(1.0 / n as f64);
+    let n =
+        crate::math::ceil(crate::math::ln(g_to / g_from) / crate::math::ln(1.01)).max(1.0) as i32;
+    let ratio = crate::math::powf(g_to / g_from, 1.0 / n as f64);
     let mut lo = g_from;
     for i in 1..=n {
-        let g = g_from * ratio.powi(i);
+        let g = g_from * crate::math::powi(ratio, i);
         if !stable(g)? {
             let mut hi = g;
             while (hi - lo) / lo > 1e-3 {

@@ -9,6 +9,7 @@ use crate::model::Params;
 use crate::observer::{AnyObserver, DisturbanceObserver, Estimate, ObserverKind};
 use crate::reference::Derivatives;
 use crate::velocity::{FilteredDifference, VelocitySource};
+use alloc::{vec, vec::Vec};
 use nalgebra::{Matrix2, Vector2, Vector4};
 
 /// What is controlled.
@@ -94,6 +95,7 @@ pub struct ControllerConfig {
     pub velocity: VelocitySource,
 }
 
+#[cfg(feature = "serde")]
 fn default_ts() -> f64 {
     5e-4
 }

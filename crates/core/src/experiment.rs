@@ -8,6 +8,7 @@ use crate::error::{finite, non_negative, positive, CoreError};
 use crate::model::Params;
 use crate::plant::{ExternalTorque, PlantConfig};
 use crate::reference::Reference;
+use alloc::{string::String, vec::Vec};
 
 /// Which side of the spring a disturbance torque acts on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -77,7 +78,7 @@ pub enum Profile {
 impl Profile {
     /// Torque at time `t_s`, N m.
     pub fn torque(&self, t: f64) -> f64 {
-        use std::f64::consts::PI;
+        use core::f64::consts::PI;
         match *self {
             Profile::Constant {
                 t0_s,
@@ -288,6 +289,7 @@ pub struct Experiment {
     pub divergence_bound_rad: f64,
 }
 
+#[cfg(feature = "serde")]
 fn default_bound() -> f64 {
     20.0
 }
@@ -335,6 +337,6 @@ impl Experiment {
 
     /// Number of samples in the run.
     pub fn samples(&self) -> u64 {
-        (self.duration_s / self.controller.ts_s).round() as u64
+        crate::math::round(self.duration_s / self.controller.ts_s) as u64
     }
 }

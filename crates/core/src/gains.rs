@@ -3,6 +3,7 @@
 //! not lose digits; the controllability matrix is solved by LU, never inverted.
 
 use crate::error::CoreError;
+use alloc::{vec, vec::Vec};
 use nalgebra::{Complex, DMatrix, DVector, SMatrix, SVector};
 
 /// A closed-loop pole, rad/s in continuous time (or a point of the z-plane for discrete designs).
@@ -58,10 +59,14 @@ impl Pole {
     pub fn c(&self) -> Complex<f64> {
         Complex::new(self.re, self.im)
     }
+    /// |p|, by `libm`'s `hypot` on every target (`Complex::norm` would use the platform's).
+    pub fn magnitude(&self) -> f64 {
+        crate::math::hypot(self.re, self.im)
+    }
 }
 
-impl std::fmt::Display for Pole {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+impl core::fmt::Display for Pole {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         if self.im == 0.0 {
             write!(f, "{}", self.re)
         } else {
@@ -89,7 +94,7 @@ pub fn validate_continuous_poles(poles: &[Pole]) -> Result<(), CoreError> {
 /// Coefficients `[c0, c1, .., c_{n-1}, 1]` of `prod (s - p_i)`; `Err` unless conjugate-closed.
 pub fn monic_poly(poles: &[Pole]) -> Result<Vec<f64>, CoreError> {
     let mut c = vec![Complex::new(1.0, 0.0)];
-    let scale = poles.iter().map(|p| p.c().norm()).fold(1.0, f64::max);
+    let scale = poles.iter().map(|p| p.magnitude()).fold(1.0, f64::max);
     for p in poles {
         let mut next = vec![Complex::new(0.0, 0.0); c.len() + 1];
         for (i, ci) in c.iter().enumerate() {
@@ -101,7 +106,7 @@ pub fn monic_poly(poles: &[Pole]) -> Result<Vec<f64>, CoreError> {
     let n = poles.len() as i32;
     let mut out = Vec::with_capacity(c.len());
     for (i, ci) in c.iter().enumerate() {
-        let mag = scale.powi(n - i as i32);
+        let mag = crate::math::powi(scale, n - i as i32);
         if ci.im.abs() > 1e-9 * mag {
             return Err(CoreError::NotConjugate);
         }
@@ -207,7 +212,7 @@ pub fn acker_continuous<const N: usize>(
 ) -> Result<SVector<f64, N>, CoreError> {
     validate_continuous_poles(poles)?;
     let (ad, bd) = to_dyn(a, b);
-    let scale = poles.iter().map(|p| p.c().norm()).fold(0.0, f64::max);
+    let scale = poles.iter().map(|p| p.magnitude()).fold(0.0, f64::max);
     let k = acker_dyn(&ad, &bd, poles, scale)?;
     Ok(SVector::from_fn(|i, _| k[i]))
 }
@@ -253,6 +258,7 @@ mod tests {
     use super::*;
     use crate::linalg::eigenvalues;
     use crate::model::Params;
+    use alloc::string::ToString;
 
     fn placed(
         a: &nalgebra::Matrix4<f64>,

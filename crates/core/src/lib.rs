@@ -17,10 +17,17 @@
 //! assert!((k[0] + 0.1056).abs() < 5e-5);
 //! ```
 
+#![no_std]
+
+extern crate alloc;
+#[cfg(any(feature = "std", test))]
+extern crate std;
+
 pub mod analysis;
 pub mod controller;
 pub mod error;
 pub mod experiment;
+pub mod expm;
 pub mod flatness;
 pub mod gains;
 pub mod linalg;

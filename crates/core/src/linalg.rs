@@ -1,6 +1,8 @@
 //! Small numerical helpers: exact zero-order-hold discretisation via the augmented matrix
-//! exponential (nalgebra's scaling-and-squaring Pade approximant, Higham 2005).
+//! exponential (nalgebra's scaling-and-squaring Pade approximant, Higham 2005, in [`crate::expm`]
+//! so that it builds without `std`).
 
+use alloc::vec::Vec;
 use nalgebra::{Const, DMatrix, DVector, Dim, DimMin, OMatrix, SMatrix};
 
 /// Exact ZOH discretisation of `x' = A x + G w` with `w` held over `ts`:
@@ -22,7 +24,7 @@ where
     let mut aug = SMatrix::<f64, K, K>::zeros();
     aug.fixed_view_mut::<N, N>(0, 0).copy_from(a);
     aug.fixed_view_mut::<N, M>(0, N).copy_from(g);
-    let e = (aug * ts).exp();
+    let e = crate::expm::expm(&(aug * ts));
     let phi = e.fixed_view::<N, N>(0, 0).into_owned();
     let gam = e.fixed_view::<N, M>(0, N).into_owned();
     (phi, gam)

@@ -33,3 +33,84 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 pub fn tanh(x: f64) -> f64 {
     libm::tanh(x)
 }
+/// sqrt(x^2 + y^2) without undue overflow.
+#[inline]
+pub fn hypot(x: f64, y: f64) -> f64 {
+    libm::hypot(x, y)
+}
+/// Base-2 logarithm.
+#[inline]
+pub fn log2(x: f64) -> f64 {
+    libm::log2(x)
+}
+/// Square root (correctly rounded by IEEE 754 in `libm` and in `std`, so the same bits as
+/// `f64::sqrt`).
+#[inline]
+pub fn sqrt(x: f64) -> f64 {
+    libm::sqrt(x)
+}
+/// x^y.
+#[inline]
+pub fn powf(x: f64, y: f64) -> f64 {
+    libm::pow(x, y)
+}
+/// Rounds half away from zero (exact, same bits as `f64::round`).
+#[inline]
+pub fn round(x: f64) -> f64 {
+    libm::round(x)
+}
+/// Smallest integer not below `x` (exact, same bits as `f64::ceil`).
+#[inline]
+pub fn ceil(x: f64) -> f64 {
+    libm::ceil(x)
+}
+/// x^n by binary powering: the very multiplications, in the same order, that `f64::powi` does
+/// (LLVM expands a constant exponent into this square-and-multiply chain and calls compiler-rt's
+/// `__powidf2`, the same loop, for a variable one), so results keep their bits without `std`.
+#[inline]
+pub fn powi(x: f64, n: i32) -> f64 {
+    let mut base = x;
+    let mut e = n.unsigned_abs();
+    let mut acc = 1.0;
+    loop {
+        if e & 1 != 0 {
+            acc *= base;
+        }
+        e >>= 1;
+        if e == 0 {
+            break;
+        }
+        base *= base;
+    }
+    if n < 0 {
+        1.0 / acc
+    } else {
+        acc
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+
+    /// `powi` and the standard library's agree bit for bit on a spread of bases and exponents.
+    #[test]
+    fn powi_matches_std_bit_for_bit() {
+        let mut x = 0.1234567_f64;
+        for _ in 0..200 {
+            for n in -7..=9 {
+                assert_eq!(
+                    super::powi(x, n).to_bits(),
+                    std::hint::black_box(x)
+                        .powi(std::hint::black_box(n))
+                        .to_bits(),
+                    "{x}^{n}"
+                );
+            }
+            x = x * 1.37 + 0.011;
+            if x > 1e3 {
+                x = -x * 1e-4;
+            }
+        }
+    }
+}

@@ -2,6 +2,7 @@
 
 use crate::experiment::Window;
 use crate::sim::Sample;
+use alloc::{string::String, vec::Vec};
 
 /// Error statistics over one window.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -80,7 +81,7 @@ impl Acc {
         if self.n == 0 {
             0.0
         } else {
-            (self.sum2 / self.n as f64).sqrt()
+            crate::math::sqrt(self.sum2 / self.n as f64)
         }
     }
     fn mean(&self) -> f64 {
@@ -95,7 +96,7 @@ impl Acc {
         if self.n == 0 {
             0.0
         } else {
-            (self.sum2 / self.n as f64 - m * m).max(0.0).sqrt()
+            crate::math::sqrt((self.sum2 / self.n as f64 - m * m).max(0.0))
         }
     }
 }

@@ -93,7 +93,7 @@ pub fn estimate_bandwidth_3db(g: f64) -> f64 {
     let (mut lo, mut hi) = (g * 0.1, g * 100.0);
     for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
-        if mag(mid) > std::f64::consts::FRAC_1_SQRT_2 {
+        if mag(mid) > core::f64::consts::FRAC_1_SQRT_2 {
             lo = mid
         } else {
             hi = mid
@@ -312,9 +312,9 @@ impl Eso {
         let scale = SVector::<f64, 5>::from([
             1.0,
             1.0 / ts,
-            m / ts.powi(2),
-            m / ts.powi(3),
-            m / ts.powi(4),
+            m / crate::math::powi(ts, 2),
+            m / crate::math::powi(ts, 3),
+            m / crate::math::powi(ts, 4),
         ]);
         let phis = DMatrix::from_fn(5, 5, |i, j| phi[(i, j)] * scale[j] / scale[i]);
         let h = DVector::from_fn(5, |i, _| if i == 0 { 1.0 } else { 0.0 });
@@ -471,6 +471,7 @@ impl DisturbanceObserver for AnyObserver {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use alloc::vec;
 
     /// Drive the nominal discrete plant open loop with a known smooth disturbance and check that
     /// both observers converge to it (value and derivatives).

@@ -37,7 +37,7 @@ impl Friction {
         }
         let s = if self.stribeck_rad_s > 0.0 {
             (self.stiction_nm - self.coulomb_nm)
-                * crate::math::exp(-(v / self.stribeck_rad_s).powi(2))
+                * crate::math::exp(-crate::math::powi(v / self.stribeck_rad_s, 2))
         } else {
             0.0
         };
@@ -344,13 +344,13 @@ pub fn quantise(q: f64, counts_per_rev: u32) -> f64 {
     if counts_per_rev == 0 {
         return q;
     }
-    let res = 2.0 * std::f64::consts::PI / counts_per_rev as f64;
-    (q / res).round() * res
+    let res = 2.0 * core::f64::consts::PI / counts_per_rev as f64;
+    crate::math::round(q / res) * res
 }
 
 /// Encoder counts to radians.
 pub fn counts_to_rad(counts: i64, counts_per_rev: u32) -> f64 {
-    counts as f64 * 2.0 * std::f64::consts::PI / counts_per_rev.max(1) as f64
+    counts as f64 * 2.0 * core::f64::consts::PI / counts_per_rev.max(1) as f64
 }
 
 #[cfg(test)]

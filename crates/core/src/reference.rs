@@ -2,7 +2,8 @@
 //! flatness references (eq. 31-38) need. Evaluation is a pure function of time and never allocates.
 
 use crate::error::{finite, non_negative, positive, CoreError};
-use std::f64::consts::PI;
+use alloc::vec::Vec;
+use core::f64::consts::PI;
 
 /// Value and derivatives `[r, r', r'', r''', r'''']` at one instant.
 pub type Derivatives = [f64; 5];
@@ -84,7 +85,7 @@ fn filtered_step(tau: f64, w: f64) -> Derivatives {
     }
     let x = w * tau;
     let e = crate::math::exp(-x);
-    let w4 = w.powi(4);
+    let w4 = crate::math::powi(w, 4);
     let t2 = tau * tau;
     let t3 = t2 * tau;
     [
@@ -119,9 +120,9 @@ fn envelope(tau: f64, t: f64) -> Derivatives {
             for j in 0..d {
                 f *= (n - j) as f64;
             }
-            acc += cn * f * x.powi((n - d) as i32);
+            acc += cn * f * crate::math::powi(x, (n - d) as i32);
         }
-        *o = acc / t.powi(d as i32);
+        *o = acc / crate::math::powi(t, d as i32);
     }
     out
 }
@@ -150,8 +151,8 @@ fn sine_derivs(amp: f64, w: f64, phase: f64) -> Derivatives {
         amp * s,
         amp * w * c,
         -amp * w * w * s,
-        -amp * w.powi(3) * c,
-        amp * w.powi(4) * s,
+        -amp * crate::math::powi(w, 3) * c,
+        amp * crate::math::powi(w, 4) * s,
     ]
 }
 
@@ -229,8 +230,8 @@ impl Reference {
                     s,
                     co * p1,
                     -s * p1 * p1 + co * p2,
-                    -co * p1.powi(3) - 3.0 * s * p1 * p2,
-                    s * p1.powi(4) - 6.0 * co * p1 * p1 * p2 - 3.0 * s * p2 * p2,
+                    -co * crate::math::powi(p1, 3) - 3.0 * s * p1 * p2,
+                    s * crate::math::powi(p1, 4) - 6.0 * co * p1 * p1 * p2 - 3.0 * s * p2 * p2,
                 ];
                 let fade_in = envelope(tau, *fade_in_s);
                 let fade_out = envelope(duration_s - tau, *fade_in_s);
@@ -341,6 +342,7 @@ impl Reference {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use alloc::vec;
 
     /// Every derivative must be the numerical derivative of the one below it.
     fn check_derivatives(r: &Reference, times: &[f64]) {

@@ -25,7 +25,8 @@ impl Rng {
     /// Standard normal sample.
     pub fn normal(&mut self) -> f64 {
         let (u1, u2) = (self.uniform(), self.uniform());
-        (-2.0 * crate::math::ln(u1)).sqrt() * crate::math::cos(2.0 * std::f64::consts::PI * u2)
+        crate::math::sqrt(-2.0 * crate::math::ln(u1))
+            * crate::math::cos(2.0 * core::f64::consts::PI * u2)
     }
 }
 

@@ -8,6 +8,7 @@ use crate::experiment::{external_torque, Disturbance, Experiment};
 use crate::model::Params;
 use crate::plant::{ExternalTorque, TruthPlant};
 use crate::reference::Reference;
+use alloc::vec::Vec;
 
 /// Everything recorded about one sample (SI units). Column names: [`Sample::FIELDS`].
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -220,7 +221,7 @@ impl Simulation {
     pub fn push_link(&mut self, torque_nm: f64, duration_s: f64) -> Result<(), CoreError> {
         crate::error::finite("push torque_nm", torque_nm)?;
         crate::error::non_negative("push duration_s", duration_s)?;
-        let n = (duration_s / self.ts_s).round() as u64;
+        let n = crate::math::round(duration_s / self.ts_s) as u64;
         self.push = Push {
             torque_nm,
             until: self.k + n,
@@ -321,6 +322,7 @@ mod tests {
     use super::*;
     use crate::controller::{ControllerConfig, Law};
     use crate::reference::Reference;
+    use alloc::{string::String, vec};
 
     fn step_experiment() -> Experiment {
         Experiment {
