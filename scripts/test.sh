@@ -33,6 +33,7 @@ for target in thumbv7em-none-eabihf wasm32-unknown-unknown ""; do
   cargo build --quiet -p sea-core --no-default-features ${target:+--target "$target"}
 done
 cargo test --quiet -p sea-core --no-default-features
+cargo build --quiet -p sea-device --no-default-features --target thumbv7em-none-eabihf
 
 step "Rust tests (native)"
 cargo test --workspace --exclude sea-wasm
