@@ -21,6 +21,13 @@ fi
 # Rust: the wasm target and wasm-bindgen-cli pinned to the crate's wasm-bindgen version.
 bash scripts/wasm-tools.sh
 
+# Debian: QEMU's Arm system emulator for the device firmware test (mps2-an500, a Cortex-M7).
+if ! command -v qemu-system-arm >/dev/null 2>&1; then
+  say "apt-get install qemu-system-arm"
+  apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends qemu-system-arm >/dev/null
+fi
+
 # Rust: the Cortex-M7 target (sea-core without std, the device firmware).
 if ! rustup target list --installed | grep -qx thumbv7em-none-eabihf; then
   say "rustup target add thumbv7em-none-eabihf"

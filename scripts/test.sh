@@ -35,6 +35,9 @@ done
 cargo test --quiet -p sea-core --no-default-features
 cargo build --quiet -p sea-device --no-default-features --target thumbv7em-none-eabihf
 
+step "device firmware in QEMU (Cortex-M7, mps2-an500) against the native run, bit for bit"
+bash scripts/test-firmware.sh
+
 step "Rust tests (native)"
 cargo test --workspace --exclude sea-wasm
 

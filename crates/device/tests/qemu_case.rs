@@ -1,0 +1,30 @@
+//! The QEMU firmware's golden case (firmware/qemu/src/case.rs, Rust values because the firmware
+//! has no JSON parser) is exactly scenarios/fig4.json as sea-experiment parses it.
+
+extern crate alloc;
+
+#[allow(dead_code)]
+#[path = "../../../firmware/qemu/src/case.rs"]
+mod case;
+
+#[test]
+fn firmware_case_is_fig4_exactly() {
+    let e = sea_experiment::builtin("fig4").unwrap();
+    let c = case::fig4();
+    assert_eq!(c.nominal, e.nominal);
+    assert_eq!(c.plant, e.plant);
+    assert_eq!(c.controller, e.controller);
+    assert_eq!(c.reference, e.reference);
+    assert_eq!(c.disturbances, e.disturbances);
+    assert!(case::SECONDS <= e.duration_s);
+}
+
+#[test]
+fn firmware_bad_settings_are_each_refused_by_the_core() {
+    let c = case::fig4();
+    for bad in case::bad_controllers(&c.controller) {
+        let core_refuses = bad.validate().is_err();
+        let ts_differs = bad.ts_s != c.controller.ts_s;
+        assert!(core_refuses != ts_differs, "{bad:?}");
+    }
+}
