@@ -100,7 +100,7 @@ impl Board for QemuBoard {
 /// Stack painting: the words below the stack pointer at entry get a pattern; the lowest one
 /// overwritten at the end is the high-water mark.
 const PAINT: u32 = 0x5EA5_5EA5;
-const PAINT_BYTES: usize = 32 * 1024;
+const PAINT_BYTES: usize = 96 * 1024;
 
 extern "C" {
     static _stack_start: u32;
@@ -124,7 +124,8 @@ fn paint_stack() {
     }
 }
 
-/// Bytes of stack ever used since [`paint_stack`] (within the painted window).
+/// Deepest stack use since [`paint_stack`], bytes from the top of the stack (so `main`'s own
+/// frame included); `PAINT_BYTES` means "at least that" (the whole window was overwritten).
 fn stack_high_water() -> usize {
     let low = stack_top() - PAINT_BYTES;
     let mut p = low;
@@ -290,10 +291,30 @@ fn main() -> ! {
     out::text("# Device<QemuBoard, 32> (in main's frame, bytes): ");
     out::dec(core::mem::size_of::<Device<QemuBoard, 32>>() as u64);
     out::nl();
-    out::text("# stack high-water mark (bytes): start-up ");
+    // The loop's parts alone (after the digest, so the compared output is unaffected): ticks
+    // with the world frozen, then the plant alone.
+    paint_stack();
+    for _ in 0..200 {
+        let _ = dev.tick();
+    }
+    let stack_tick = stack_high_water();
+    paint_stack();
+    for _ in 0..200 {
+        dev.board_mut().sim.advance();
+    }
+    let stack_plant = stack_high_water();
+    out::text("# stack depth of main's frame (bytes): ");
+    out::dec((stack_top() - cortex_m::register::msp::read() as usize) as u64);
+    out::nl();
+    out::text("# stack high-water mark from the top (bytes): start-up ");
     out::dec(stack_start as u64);
     out::text(", control loop ");
     out::dec(stack_loop as u64);
+    out::text(" (Device::tick alone ");
+    out::dec(stack_tick as u64);
+    out::text(", plant advance alone ");
+    out::dec(stack_plant as u64);
+    out::text(")");
     out::nl();
     if cmdline_has(b"panic-demo") {
         // The panic path, on request: a panic with the power stage on must switch it off.
