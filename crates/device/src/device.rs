@@ -280,9 +280,9 @@ impl<B: Board, const N: usize> Device<B, N> {
         }
         self.heartbeat();
         let u = self.limit(torque_nm);
-        if self.board.write_torque(u).is_err() {
+        if let Err(e) = self.board.write_torque(u) {
             self.fault(Fault::TorqueWrite);
-            return Err(DeviceError::Board(BoardError(0)));
+            return Err(DeviceError::Board(e));
         }
         self.u = u;
         self.host_seq = Some(current);

@@ -236,6 +236,16 @@ fn board_failures_fault_the_device() {
         assert_eq!(dev.state(), State::Fault(fault));
         assert!(!dev.board().output().1, "power off");
     }
+    // A host torque the board cannot write: the board's code, and the fault.
+    let mut dev = device(&e, 0.01);
+    dev.start_host().unwrap();
+    dev.tick().unwrap();
+    dev.board_mut().inject(Some(SimFailure::Write));
+    assert_eq!(
+        dev.host_torque(0, 0.01),
+        Err(DeviceError::Board(SIM_FAILURE))
+    );
+    assert_eq!(dev.state(), State::Fault(Fault::TorqueWrite));
     // A start that cannot read the encoders does not start.
     let mut dev = device(&e, 0.0);
     dev.board_mut().inject(Some(SimFailure::Read));
