@@ -17,11 +17,53 @@ use crate::linalg::eigenvalues;
 use crate::model::Params;
 use nalgebra::{Complex, DMatrix, Vector4};
 
-/// The one-sample transition matrix of the sampled closed loop (state: plant x, then controller).
-pub fn sampled_closed_loop(
-    cfg: &ControllerConfig,
-    nominal: &Params,
-) -> Result<DMatrix<f64>, CoreError> {
+/// The sampled closed loop with its inputs and outputs, read off [`Controller::step`]:
+/// `z[k+1] = M z[k] + B w[k]`, `y[k] = C z[k] + D w[k]`, with the joint state `z` (plant x, then
+/// the controller's state), the inputs `w` and outputs `y` indexed by the constants below.
+///
+/// The disturbances are torques held over the sample (exact ZOH, `Gamma_d`); the reference input
+/// is the value of `q2_des` and its four time derivatives at sample k, as the controller receives
+/// them. The outputs are read at sample k, before the plant moves.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SampledLoop {
+    /// One-sample transition matrix M (n x n).
+    pub transition: DMatrix<f64>,
+    /// Input matrix B (n x [`SampledLoop::INPUTS`]).
+    pub input: DMatrix<f64>,
+    /// Output matrix C ([`SampledLoop::OUTPUTS`] x n).
+    pub output: DMatrix<f64>,
+    /// Feed-through D ([`SampledLoop::OUTPUTS`] x [`SampledLoop::INPUTS`]).
+    pub feedthrough: DMatrix<f64>,
+    /// Sample time, s.
+    pub ts_s: f64,
+}
+
+impl SampledLoop {
+    /// Input: matched (motor-side) disturbance torque `tau_m`, N m.
+    pub const MOTOR_DISTURBANCE: usize = 0;
+    /// Input: mismatched (link-side) disturbance torque `tau_mis`, N m.
+    pub const LINK_DISTURBANCE: usize = 1;
+    /// Input: `q2_des` (rad); its i-th derivative is input `REFERENCE + i`, i = 0..=4.
+    pub const REFERENCE: usize = 2;
+    /// Number of inputs.
+    pub const INPUTS: usize = 7;
+    /// Output: link angle q2, rad.
+    pub const LINK_ANGLE: usize = 0;
+    /// Output: tracking error `q2 - q2_des`, rad (the sign of [`crate::sim::Sample::error`]).
+    pub const ERROR: usize = 1;
+    /// Output: estimate of `tau_m`, N m.
+    pub const MOTOR_ESTIMATE: usize = 2;
+    /// Output: estimate of `tau_mis`, N m.
+    pub const LINK_ESTIMATE: usize = 3;
+    /// Output: motor torque u, N m (unsaturated).
+    pub const TORQUE: usize = 4;
+    /// Number of outputs.
+    pub const OUTPUTS: usize = 5;
+}
+
+/// The sampled closed loop of `cfg` on the nominal model, with inputs and outputs
+/// ([`SampledLoop`]); position mode, saturation lifted (see the module doc).
+pub fn sampled_loop(cfg: &ControllerConfig, nominal: &Params) -> Result<SampledLoop, CoreError> {
     let mut cfg = cfg.clone();
     cfg.mode = Mode::Position;
     cfg.torque_limit_nm = f64::MAX;
@@ -29,12 +71,25 @@ pub fn sampled_closed_loop(
     let d = nominal.discretize(cfg.ts_s)?;
     let nc = proto.state_len();
     let n = 4 + nc;
-    let mut m = DMatrix::zeros(n, n);
+    let (ni, no) = (SampledLoop::INPUTS, SampledLoop::OUTPUTS);
+    let mut lp = SampledLoop {
+        transition: DMatrix::zeros(n, n),
+        input: DMatrix::zeros(n, ni),
+        output: DMatrix::zeros(no, n),
+        feedthrough: DMatrix::zeros(no, ni),
+        ts_s: cfg.ts_s,
+    };
     let mut z = vec![0.0; n];
     let mut cs = vec![0.0; nc];
-    for j in 0..n {
+    // Columns 0..n: unit joint states, zero reference; n..n+5: unit reference derivatives.
+    for j in 0..n + 5 {
         z.iter_mut().for_each(|v| *v = 0.0);
-        z[j] = 1.0;
+        let mut r = [0.0; 5];
+        if j < n {
+            z[j] = 1.0;
+        } else {
+            r[j - n] = 1.0;
+        }
         let mut c = proto.clone();
         c.set_state(&z[4..]);
         let x = Vector4::new(z[0], z[1], z[2], z[3]);
@@ -45,18 +100,46 @@ pub fn sampled_closed_loop(
                 dq1: x[1],
                 dq2: x[3],
             },
-            &[0.0; 5],
+            &r,
         );
         let xn = d.phi * x + d.gamma * out.u;
         c.state(&mut cs);
+        let y = [
+            x[2],
+            x[2] - r[0],
+            out.estimate.matched[0],
+            out.estimate.mismatched[0],
+            out.u,
+        ];
+        let (mut next, mut outs) = if j < n {
+            (lp.transition.column_mut(j), lp.output.column_mut(j))
+        } else {
+            let col = SampledLoop::REFERENCE + j - n;
+            (lp.input.column_mut(col), lp.feedthrough.column_mut(col))
+        };
         for i in 0..4 {
-            m[(i, j)] = xn[i];
+            next[i] = xn[i];
         }
         for i in 0..nc {
-            m[(4 + i, j)] = cs[i];
+            next[4 + i] = cs[i];
+        }
+        for (i, v) in y.iter().enumerate() {
+            outs[i] = *v;
         }
     }
-    Ok(m)
+    for i in 0..4 {
+        lp.input[(i, SampledLoop::MOTOR_DISTURBANCE)] = d.gamma_d[(i, 0)];
+        lp.input[(i, SampledLoop::LINK_DISTURBANCE)] = d.gamma_d[(i, 1)];
+    }
+    Ok(lp)
+}
+
+/// The one-sample transition matrix of the sampled closed loop (state: plant x, then controller).
+pub fn sampled_closed_loop(
+    cfg: &ControllerConfig,
+    nominal: &Params,
+) -> Result<DMatrix<f64>, CoreError> {
+    Ok(sampled_loop(cfg, nominal)?.transition)
 }
 
 /// Spectral radius of the sampled closed loop (< 1: stable).

@@ -17,13 +17,17 @@
 //! assert!((k[0] + 0.1056).abs() < 5e-5);
 //! ```
 
+extern crate alloc;
+
 pub mod analysis;
 pub mod controller;
 pub mod error;
 pub mod experiment;
 pub mod flatness;
+pub mod frequency;
 pub mod gains;
 pub mod linalg;
+pub mod locus;
 pub mod math;
 pub mod metrics;
 pub mod model;

@@ -33,3 +33,18 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 pub fn tanh(x: f64) -> f64 {
     libm::tanh(x)
 }
+/// Square root.
+#[inline]
+pub fn sqrt(x: f64) -> f64 {
+    libm::sqrt(x)
+}
+/// `sqrt(x^2 + y^2)` without undue overflow (the modulus of `x + jy`).
+#[inline]
+pub fn hypot(x: f64, y: f64) -> f64 {
+    libm::hypot(x, y)
+}
+/// Four-quadrant arctangent of `y / x`, in `(-pi, pi]` (the argument of `x + jy`).
+#[inline]
+pub fn atan2(y: f64, x: f64) -> f64 {
+    libm::atan2(y, x)
+}
