@@ -1,6 +1,7 @@
 //! `sea`: the paper's experiments offline. Every bad input gives a one-line error and exit code 2.
 
 mod args;
+mod design;
 mod plot;
 
 use anyhow::{anyhow, bail, Context, Result};
@@ -31,6 +32,12 @@ commands:
   stability [--poles ...] [--observer paper|digital|encoder] [--velocity-bandwidth W | --exact-velocity]
         [--design continuous|discrete] [--max G] [--json]
         largest DOb bandwidth with a stable sampled loop (eigenvalue analysis)
+  bode SCENARIO|--file FILE [--law prc,dfc] [--responses R1,..] [--from W] [--to W] [--points N]
+        [--observer ..] [--dob-bandwidth G] [--poles ...] [--json [--matrices]] [--plot bode.svg]
+        frequency responses of the sampled closed loop (disturbance -> error, reference -> q2, ...)
+  locus SCENARIO|--file FILE [--law prc,dfc] [--from G] [--to G] [--points N] [same overrides]
+        [--json] [--plot locus.svg]
+        DOb root locus: sampled-loop eigenvalues as g sweeps, unit-circle crossings
   show SCENARIO                  print a built-in scenario as an experiment file
   schema                         print the JSON Schema of experiment files";
 
@@ -108,6 +115,12 @@ fn dispatch(raw: &[String]) -> Result<()> {
             &["poles", "observer", "velocity-bandwidth", "design", "max"],
             &["exact-velocity", "json"],
         )?),
+        "bode" => design::bode(&Args::parse(
+            rest,
+            &design::BODE_VALUED,
+            &["json", "matrices"],
+        )?),
+        "locus" => design::locus(&Args::parse(rest, &design::LOCUS_VALUED, &["json"])?),
         other => bail!("unknown command {other:?} (try `sea help`)"),
     }
 }

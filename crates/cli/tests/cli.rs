@@ -145,3 +145,50 @@ fn committed_schema_is_up_to_date() {
         "schema/experiment.schema.json is stale: run `cargo run -q -p sea-cli --bin sea -- schema > schema/experiment.schema.json`"
     );
 }
+
+#[test]
+fn bode_and_locus_report_json_and_svg_and_refuse_bad_input() {
+    let (code, out, err) = sea(&["bode", "fig4", "--json", "--points", "7", "--matrices"]);
+    assert_eq!(code, 0, "{err}");
+    let j: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(j["frequencies_rad_s"].as_array().unwrap().len(), 7);
+    let r = &j["responses"]["link_disturbance_to_error"];
+    let (p, d) = (
+        r["prc"]["magnitude"][0].as_f64().unwrap(),
+        r["dfc"]["magnitude"][0].as_f64().unwrap(),
+    );
+    assert!(p < 0.01 * d, "PRC {p} vs DFC {d} at 1 rad/s");
+    assert!(j["matrices"]["prc"]["M"].as_array().unwrap().len() > 4);
+    let (code, out, err) = sea(&["locus", "fig4", "--json", "--law", "prc", "--points", "12"]);
+    assert_eq!(code, 0, "{err}");
+    let j: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(j["prc"]["points"].as_array().unwrap().len(), 12);
+    let g = j["prc"]["crossings"][0]["g_rad_s"].as_f64().unwrap();
+    assert!((1000.0..1200.0).contains(&g), "crossing at {g}");
+    let dir = std::env::temp_dir().join(format!("sea-cli-bode-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let svg = dir.join("bode.svg");
+    let (code, _, err) = sea(&[
+        "bode",
+        "fig4",
+        "--points",
+        "20",
+        "--plot",
+        svg.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
+    for bad in [
+        &["bode", "fig4", "--to", "1e5"][..],
+        &["bode", "fig4", "--law", "pid"],
+        &["bode", "fig4", "--points", "1"],
+        &["bode", "fig4", "--responses", "nope"],
+        &["locus", "fig4", "--from", "0"],
+        &["locus", "fig4", "--from", "100", "--to", "10"],
+    ] {
+        let (code, _, err) = sea(bad);
+        assert_eq!(code, 2, "{bad:?}");
+        assert_eq!(err.lines().count(), 1, "{bad:?}: {err}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
