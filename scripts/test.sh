@@ -34,6 +34,7 @@ cargo test --workspace --exclude sea-wasm
 step "cross-check against python-control / scipy"
 cargo build --quiet --release -p sea-cli
 python3 scripts/crosscheck.py target/release/sea
+python3 scripts/crosscheck_design.py target/release/sea
 
 if [ -f scripts/test-web.sh ]; then
   step "wasm tests in headless Chromium, browser end-to-end tests"
