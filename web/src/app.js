@@ -5,6 +5,8 @@ import { CONTROLS, CONTROL, controlForPath, encodeState, decodeState, refUnit, f
 import { Plots, twinColor } from './plots.js';
 import { SeaDrawing } from './drawing.js';
 import { Rig, detectServer } from './rig.js';
+import { designView, designLocus, designLoop } from './pkg/sea_wasm.js';
+import { DesignView } from './design.js';
 
 const $ = (id) => document.getElementById(id);
 const clone = (o) => JSON.parse(JSON.stringify(o));
@@ -20,6 +22,7 @@ const st = {
 let FIELDS = {}; let NF = 0;
 let lab = null; let plots = null; let drawing = null; let twins = []; let drawn = [];
 let rig = null; let rigShown = false;
+let design = null; // the design view (design.js): poles, eigenvalues, locus, Bode
 let acc = 0; let lastFrame = 0; let doneShown = false; let readyMark = false;
 const drag = { active: false, row: 0, angle: 0, torque: 0 };
 
@@ -148,6 +151,7 @@ function updateAnalysis() {
   $('anyway-box').hidden = !st.unstable;
   $('c-anyway').checked = st.anyway;
   if (st.unstable) fieldError('g', `the sampled loop is unstable at g = ${fmtNum(a.dob_bandwidth_rad_s)} rad/s (largest stable: ${lim}); tick "run anyway" to see it diverge`, true);
+  design?.update();
 }
 
 // ---- runs ----------------------------------------------------------------------------------
@@ -480,6 +484,8 @@ async function main() {
   new ResizeObserver(() => { if (plots) plots.resize($('plots').clientWidth); }).observe($('plots'));
   new ResizeObserver(() => { if (drawing && drawn.length) { drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t)))); if (lab) drawState(); } }).observe($('sea'));
   fromURL();
+  design = new DesignView($('design'), { designView, designLocus, designLoop, getConfig: () => configJson(), apply: (key, value) => change(key, value) });
+  window.seaDesign = design; // for tests and the console
   restart(true);
   requestAnimationFrame(frame);
   // Rig mode when served by sea-server.

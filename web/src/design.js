@@ -1,0 +1,390 @@
+// Design view: the four design poles in the s-plane (draggable, keyboard too), the sampled loop's
+// equivalent poles, the z-plane eigenvalues with the DOb root locus (g draggable along it), and
+// the Bode curves of disturbance -> error for PRC and DFC. Every number comes from sea-core in
+// WebAssembly (designView / designLocus / designLoop): the sampled loop that actually runs.
+import { pythonScript } from './design-export.js';
+
+const NS = 'http://www.w3.org/2000/svg';
+export const BODE_POINTS = 200; // the page's grid: `sea bode --points 200` gives the same frequencies
+const LOCUS_POINTS = 60;
+const G_MIN = 1; const G_MAX = 5000;
+const COMMIT_MS = 200; // during a drag the running simulation takes new settings at most this often
+const RESPONSES = [
+  ['link_disturbance_to_error', 'link disturbance τmis → error'],
+  ['motor_disturbance_to_error', 'motor disturbance τm → error'],
+  ['reference_to_output', 'reference → q2'],
+  ['link_estimate_over_disturbance', 'estimate / true τmis'],
+  ['motor_estimate_over_disturbance', 'estimate / true τm'],
+];
+
+function el(name, attrs = {}, parent = null) {
+  const e = document.createElementNS(NS, name);
+  for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, String(v));
+  if (parent) parent.append(e);
+  return e;
+}
+const round = (v) => Math.round(v * 10) / 10;
+const fmt = (v) => (Math.abs(v) >= 1e4 || (Math.abs(v) < 1e-3 && v !== 0) ? v.toExponential(3) : String(+v.toPrecision(4)));
+/** The pole list as the Poles field writes it: `-100, -60+40j, -60-40j, -80`. */
+export function polesText(poles) {
+  return poles.map((p) => (p.im ? `${p.re}${p.im < 0 ? '-' : '+'}${Math.abs(p.im)}j` : `${p.re}`)).join(', ');
+}
+function normPoles(list) { return list.map((p) => (typeof p === 'number' ? { re: p, im: 0 } : { re: p.re, im: p.im || 0 })); }
+
+/** Axes mapping for one SVG panel. */
+class Axes {
+  constructor(svg, w, h, pad) { this.svg = svg; this.w = w; this.h = h; this.pad = pad; }
+  set(x0, x1, y0, y1, logx = false) { Object.assign(this, { x0, x1, y0, y1, logx }); }
+  X(x) { const { pad, w } = this; const f = this.logx ? (Math.log(x) - Math.log(this.x0)) / (Math.log(this.x1) - Math.log(this.x0)) : (x - this.x0) / (this.x1 - this.x0); return pad.l + f * (w - pad.l - pad.r); }
+  Y(y) { const { pad, h } = this; return pad.t + (1 - (y - this.y0) / (this.y1 - this.y0)) * (h - pad.t - pad.b); }
+  invX(px) { const { pad, w } = this; const f = (px - pad.l) / (w - pad.l - pad.r); return this.logx ? Math.exp(Math.log(this.x0) + f * (Math.log(this.x1) - Math.log(this.x0))) : this.x0 + f * (this.x1 - this.x0); }
+  invY(py) { const { pad, h } = this; return this.y0 + (1 - (py - pad.t) / (h - pad.t - pad.b)) * (this.y1 - this.y0); }
+  /** Pointer event -> data coordinates (the SVG scales with its box). */
+  at(ev) {
+    const r = this.svg.getBoundingClientRect();
+    return { x: this.invX(((ev.clientX - r.left) / r.width) * this.w), y: this.invY(((ev.clientY - r.top) / r.height) * this.h) };
+  }
+  frame(g, xlabel, ylabel) {
+    el('rect', { x: this.pad.l, y: this.pad.t, width: this.w - this.pad.l - this.pad.r, height: this.h - this.pad.t - this.pad.b, class: 'd-frame' }, g);
+    el('text', { x: (this.w + this.pad.l - this.pad.r) / 2, y: this.h - 4, class: 'd-label', 'text-anchor': 'middle' }, g).textContent = xlabel;
+    const t = el('text', { x: 12, y: (this.h + this.pad.t - this.pad.b) / 2, class: 'd-label', 'text-anchor': 'middle', transform: `rotate(-90 12 ${(this.h + this.pad.t - this.pad.b) / 2})` }, g);
+    t.textContent = ylabel;
+  }
+  ticks(g, xs, ys, fx = fmt, fy = fmt) {
+    for (const x of xs) {
+      el('line', { x1: this.X(x), x2: this.X(x), y1: this.pad.t, y2: this.h - this.pad.b, class: 'd-grid' }, g);
+      el('text', { x: this.X(x), y: this.h - this.pad.b + 13, class: 'd-tick', 'text-anchor': 'middle' }, g).textContent = fx(x);
+    }
+    for (const y of ys) {
+      el('line', { x1: this.pad.l, x2: this.w - this.pad.r, y1: this.Y(y), y2: this.Y(y), class: 'd-grid' }, g);
+      el('text', { x: this.pad.l - 4, y: this.Y(y) + 4, class: 'd-tick', 'text-anchor': 'end' }, g).textContent = fy(y);
+    }
+  }
+}
+function niceTicks(a, b, n = 5) {
+  const span = b - a; const step0 = span / n; const mag = 10 ** Math.floor(Math.log10(step0));
+  const step = [1, 2, 5, 10].map((m) => m * mag).find((s) => s >= step0) || mag * 10;
+  const out = []; for (let v = Math.ceil(a / step) * step; v <= b + 1e-9 * span; v += step) out.push(+v.toPrecision(12));
+  return out;
+}
+
+export class DesignView {
+  /**
+   * @param root the section to fill
+   * @param api {designView, designLocus, designLoop, getConfig, apply(key, value), sim()}
+   */
+  constructor(root, api) {
+    this.root = root; this.api = api;
+    this.poles = []; this.g = 700; this.data = null; this.locus = null; this.locusKey = '';
+    this.dragging = null; this.lastCommit = 0; this.commitTimer = 0; this.selected = 0;
+    this.updateMs = []; this.zoomZ = true; this.response = RESPONSES[0][0]; this.showPhase = false;
+    this.build();
+  }
+
+  build() {
+    const r = this.root;
+    r.innerHTML = `
+<h2>Design view <span class="d-sub">computed from the sampled loop that runs (sea-core in WebAssembly)</span></h2>
+<p class="d-hint">Drag a design pole (a conjugate pair moves together; a real pole stays real). Keyboard: Tab to a pole,
+ ←/→ move it (Shift: finely), ↑/↓ change the imaginary part of a pair, <kbd>c</kbd> joins a real pole with the nearest other
+ real one into a complex pair, <kbd>r</kbd> splits a pair back into two real poles. The running simulation takes the new K live.</p>
+<div class="d-grid3">
+  <figure class="d-fig"><figcaption>s-plane: design poles <span class="d-key d-design">●</span>, sampled loop's equivalent poles
+    ln(z)/Ts <span class="d-key d-sampled">×</span>, stable region shaded</figcaption><svg id="d-splane" viewBox="0 0 420 300" role="group" aria-label="s-plane with the design poles"></svg></figure>
+  <figure class="d-fig"><figcaption>z-plane: eigenvalues of the sampled loop (PRC) at g <span class="d-key d-sampled">●</span>, DOb root locus
+    for g = ${G_MIN}…${G_MAX} rad/s (blue low g → red high g); drag along it to set g.
+    <button type="button" id="d-zoom" aria-pressed="true">zoom near z = 1</button></figcaption>
+    <svg id="d-zplane" viewBox="0 0 420 300" role="img" aria-label="z-plane with the unit circle and the DOb root locus"></svg>
+    <label class="d-g">g <input type="range" id="d-g" min="0" max="1" step="0.001" aria-label="DOb bandwidth g (logarithmic)"> <output id="d-g-out"></output> rad/s</label></figure>
+  <figure class="d-fig d-wide"><figcaption>Bode: <select id="d-resp" aria-label="Response">${RESPONSES.map(([k, t]) => `<option value="${k}">${t}</option>`).join('')}</select>
+    <span class="d-key d-prc">PRC</span> <span class="d-key d-dfc">DFC</span> (dashed: g)
+    <label><input type="checkbox" id="d-phase"> phase</label></figcaption>
+    <svg id="d-bode" viewBox="0 0 860 260" role="img" aria-label="Bode magnitude of the selected response, PRC and DFC"></svg></figure>
+</div>
+<div class="d-readout" aria-live="polite">
+  <div>K = <output id="d-K"></output></div>
+  <div id="d-stab"></div>
+  <div id="d-cross"></div>
+  <div>Design view updated in <output id="d-ms">–</output> (last drag step; median of the drag)</div>
+</div>
+<div class="d-tools"><button type="button" id="d-export">Export python-control script</button>
+  <span id="d-msg" class="msg" role="status"></span></div>`;
+    this.s = new Axes(r.querySelector('#d-splane'), 420, 300, { l: 44, r: 8, t: 8, b: 30 });
+    this.z = new Axes(r.querySelector('#d-zplane'), 420, 300, { l: 44, r: 8, t: 8, b: 30 });
+    this.b = new Axes(r.querySelector('#d-bode'), 860, 260, { l: 54, r: 10, t: 8, b: 30 });
+    this.b.logx = true;
+    r.querySelector('#d-zoom').addEventListener('click', (ev) => { this.zoomZ = !this.zoomZ; ev.target.setAttribute('aria-pressed', String(this.zoomZ)); this.drawZ(); });
+    r.querySelector('#d-resp').addEventListener('change', (ev) => { this.response = ev.target.value; this.drawBode(); });
+    r.querySelector('#d-phase').addEventListener('change', (ev) => { this.showPhase = ev.target.checked; this.drawBode(); });
+    const gIn = r.querySelector('#d-g');
+    gIn.addEventListener('input', () => this.setG(Math.round(G_MIN * (G_MAX / G_MIN) ** Number(gIn.value)), true));
+    gIn.addEventListener('change', () => this.commit(true));
+    r.querySelector('#d-export').addEventListener('click', () => this.exportPython());
+    this.setupSDrag(); this.setupZDrag();
+    // The view belongs to the simulation: hidden with it while the Rig tab is shown.
+    const main = document.querySelector('main');
+    if (main) new MutationObserver(() => { this.root.hidden = main.hidden; }).observe(main, { attributes: true, attributeFilter: ['hidden'] });
+  }
+
+  /** Settings changed in the app (form, URL, experiment): take them over and redraw. */
+  update() {
+    if (this.dragging) return;
+    const exp = JSON.parse(this.api.getConfig());
+    this.poles = normPoles(exp.controller.poles);
+    this.g = exp.controller.dob_bandwidth_rad_s;
+    this.recompute();
+    this.refreshLocus();
+    this.scaleS();
+    this.drawAll();
+  }
+
+  config() {
+    const c = JSON.parse(this.api.getConfig());
+    c.controller.poles = this.poles.map((p) => (p.im ? { re: p.re, im: p.im } : p.re));
+    c.controller.dob_bandwidth_rad_s = this.g;
+    return JSON.stringify(c);
+  }
+
+  recompute() {
+    const t0 = performance.now();
+    try { this.data = JSON.parse(this.api.designView(this.config(), BODE_POINTS)); this.error = ''; } catch (err) { this.error = String(err.message || err); }
+    const ms = performance.now() - t0;
+    if (this.dragging) this.updateMs.push(ms);
+    this.lastMs = ms;
+  }
+
+  refreshLocus() {
+    const c = JSON.parse(this.config()); delete c.controller.dob_bandwidth_rad_s; delete c.controller.law;
+    const key = JSON.stringify(c.controller) + JSON.stringify(c.nominal);
+    if (key === this.locusKey) return;
+    this.locusKey = key;
+    try { this.locus = JSON.parse(this.api.designLocus(this.config(), G_MIN, G_MAX, LOCUS_POINTS)); } catch (err) { this.locus = null; this.error = String(err.message || err); }
+  }
+
+  /** Sends the current poles / g to the app (the live-settings path), throttled during a drag. */
+  commit(now = false) {
+    clearTimeout(this.commitTimer);
+    const go = () => {
+      this.lastCommit = performance.now();
+      const cur = JSON.parse(this.api.getConfig()).controller;
+      const want = polesText(this.poles);
+      if (polesText(normPoles(cur.poles)) !== want) this.api.apply('poles', want);
+      if (cur.dob_bandwidth_rad_s !== this.g) this.api.apply('g', String(this.g));
+      this.root.dataset.commits = String(Number(this.root.dataset.commits || 0) + 1);
+    };
+    const wait = COMMIT_MS - (performance.now() - this.lastCommit);
+    if (now || wait <= 0) go(); else this.commitTimer = setTimeout(go, wait);
+  }
+
+  // ---- poles ----------------------------------------------------------------------------------
+
+  partner(i) {
+    const p = this.poles[i];
+    if (!p.im) return -1;
+    let best = -1; let d = Infinity;
+    this.poles.forEach((q, j) => { if (j !== i && q.im && Math.sign(q.im) !== Math.sign(p.im)) { const dd = Math.abs(q.re - p.re) + Math.abs(q.im + p.im); if (dd < d) { d = dd; best = j; } } });
+    return best;
+  }
+  movePole(i, re, im) {
+    re = Math.min(-1, round(re));
+    const p = this.poles[i]; const j = this.partner(i);
+    if (j < 0) { p.re = re; return; }
+    const a = Math.max(0.1, round(Math.abs(im))); const s = Math.sign(p.im) || 1;
+    p.re = re; p.im = s * a; this.poles[j].re = re; this.poles[j].im = -s * a;
+  }
+  joinComplex(i) {
+    const p = this.poles[i]; if (p.im) return false;
+    let best = -1; let d = Infinity;
+    this.poles.forEach((q, j) => { if (j !== i && !q.im && Math.abs(q.re - p.re) < d) { d = Math.abs(q.re - p.re); best = j; } });
+    if (best < 0) return false;
+    const re = round((p.re + this.poles[best].re) / 2); const im = Math.max(0.1, round(0.3 * Math.abs(re)));
+    p.re = re; p.im = im; this.poles[best].re = re; this.poles[best].im = -im;
+    return true;
+  }
+  splitReal(i) {
+    const j = this.partner(i); if (j < 0) return false;
+    const re = this.poles[i].re; this.poles[i].im = 0; this.poles[j].im = 0; this.poles[j].re = re;
+    return true;
+  }
+  poleChanged(final) {
+    this.recompute();
+    if (final) { this.refreshLocus(); this.scaleS(); }
+    this.drawAll();
+    this.commit(final);
+  }
+
+  setupSDrag() {
+    const svg = this.s.svg;
+    svg.addEventListener('pointerdown', (ev) => {
+      const t = ev.target.closest('[data-pole]'); if (!t) return;
+      this.dragging = { kind: 'pole', i: Number(t.dataset.pole) }; this.updateMs = []; this.selected = this.dragging.i;
+      svg.setPointerCapture(ev.pointerId); ev.preventDefault();
+    });
+    svg.addEventListener('pointermove', (ev) => {
+      if (this.dragging?.kind !== 'pole') return;
+      const { x, y } = this.s.at(ev); this.movePole(this.dragging.i, x, y); this.poleChanged(false);
+    });
+    const end = () => { if (this.dragging?.kind !== 'pole') return; this.dragging = null; this.poleChanged(true); this.reportMs(); };
+    svg.addEventListener('pointerup', end); svg.addEventListener('pointercancel', end);
+    svg.addEventListener('keydown', (ev) => {
+      const t = ev.target.closest('[data-pole]'); if (!t) return;
+      const i = Number(t.dataset.pole); const p = this.poles[i]; const f = ev.shiftKey ? 1.01 : 1.05;
+      let done = true;
+      if (ev.key === 'ArrowLeft') this.movePole(i, p.re * f, p.im);
+      else if (ev.key === 'ArrowRight') this.movePole(i, p.re / f, p.im);
+      else if (ev.key === 'ArrowUp' && p.im) this.movePole(i, p.re, Math.abs(p.im) * f + 0.5);
+      else if (ev.key === 'ArrowDown' && p.im) this.movePole(i, p.re, Math.abs(p.im) / f);
+      else if (ev.key === 'c') done = this.joinComplex(i);
+      else if (ev.key === 'r') done = this.splitReal(i);
+      else done = false;
+      if (!done) return;
+      ev.preventDefault(); this.selected = i; this.poleChanged(true);
+      this.s.svg.querySelector(`[data-pole="${i}"]`)?.focus();
+    });
+  }
+
+  // ---- g along the locus ----------------------------------------------------------------------
+
+  setG(g, live) {
+    this.g = Math.max(G_MIN, Math.min(G_MAX, g));
+    this.recompute(); this.drawAll();
+    if (live) this.commit(false);
+  }
+  setupZDrag() {
+    const svg = this.z.svg;
+    const pick = (ev) => {
+      if (!this.locus) return;
+      const { x, y } = this.z.at(ev);
+      let best = null; let d = Infinity;
+      for (const p of this.locus.points) for (const [re, im] of p.z) { const dd = (re - x) ** 2 + (im - y) ** 2; if (dd < d) { d = dd; best = p.g_rad_s; } }
+      if (best != null) this.setG(Math.round(best), true);
+    };
+    svg.addEventListener('pointerdown', (ev) => { this.dragging = { kind: 'g' }; this.updateMs = []; svg.setPointerCapture(ev.pointerId); pick(ev); ev.preventDefault(); });
+    svg.addEventListener('pointermove', (ev) => { if (this.dragging?.kind === 'g') pick(ev); });
+    const end = () => { if (this.dragging?.kind !== 'g') return; this.dragging = null; this.commit(true); this.reportMs(); this.drawAll(); };
+    svg.addEventListener('pointerup', end); svg.addEventListener('pointercancel', end);
+  }
+
+  reportMs() {
+    const v = [...this.updateMs].sort((a, b) => a - b);
+    if (!v.length) return;
+    const med = v[Math.floor(v.length / 2)];
+    this.root.querySelector('#d-ms').textContent = `${this.lastMs.toFixed(1)} ms; median ${med.toFixed(1)} ms over ${v.length} steps`;
+    this.root.dataset.medianMs = med.toFixed(2);
+  }
+
+  // ---- drawing --------------------------------------------------------------------------------
+
+  scaleS() {
+    const d = this.poles.map((p) => Math.abs(p.re));
+    const sp = (this.data?.sampled.prc.s || []).filter((p) => Math.abs(p.re) < 3 * Math.max(...d)).map((p) => Math.abs(p.re));
+    const xmax = 1.3 * Math.max(50, ...d, ...sp);
+    const imax = Math.max(...this.poles.map((p) => Math.abs(p.im)), ...(this.data?.sampled.prc.s || []).filter((p) => Math.abs(p.re) < xmax).map((p) => Math.abs(p.im)));
+    const ymax = Math.max(0.5 * xmax, 1.3 * imax);
+    this.s.set(-xmax, 0.12 * xmax, -ymax, ymax);
+  }
+
+  drawAll() {
+    this.drawS(); this.drawZ(); this.drawBode(); this.drawReadout();
+  }
+
+  drawS() {
+    const A = this.s; const svg = A.svg; svg.replaceChildren();
+    const g = el('g', {}, svg);
+    el('rect', { x: A.X(A.x0), y: A.Y(A.y1), width: A.X(0) - A.X(A.x0), height: A.Y(A.y0) - A.Y(A.y1), class: 'd-stable' }, g);
+    A.ticks(g, niceTicks(A.x0, A.x1), niceTicks(A.y0, A.y1));
+    A.frame(g, 'Re s (rad/s)', 'Im s (rad/s)');
+    el('line', { x1: A.X(0), x2: A.X(0), y1: A.Y(A.y0), y2: A.Y(A.y1), class: 'd-axis' }, g);
+    el('line', { x1: A.X(A.x0), x2: A.X(A.x1), y1: A.Y(0), y2: A.Y(0), class: 'd-axis' }, g);
+    const inView = (p) => p.re >= A.x0 && p.re <= A.x1 && p.im >= A.y0 && p.im <= A.y1;
+    const sp = this.data?.sampled.prc.s || [];
+    for (const p of sp.filter(inView)) {
+      const x = A.X(p.re); const y = A.Y(p.im);
+      el('path', { d: `M${x - 4},${y - 4}L${x + 4},${y + 4}M${x - 4},${y + 4}L${x + 4},${y - 4}`, class: 'd-sampled-x' }, g);
+    }
+    const out = sp.length - sp.filter(inView).length;
+    if (out) el('text', { x: A.pad.l + 4, y: A.pad.t + 12, class: 'd-tick' }, g).textContent = `${out} faster loop poles (observer, filters) left of the view`;
+    this.poles.forEach((p, i) => {
+      const c = el('circle', { cx: A.X(p.re), cy: A.Y(p.im), r: 7, class: 'd-pole' + (i === this.selected ? ' sel' : ''), 'data-pole': i, tabindex: 0,
+        role: 'slider', 'aria-label': `design pole ${i + 1}: ${p.im ? `${p.re} ${p.im < 0 ? '−' : '+'} ${Math.abs(p.im)}j` : p.re} rad/s${p.im ? ' (conjugate pair)' : ' (real)'}`,
+        'aria-valuenow': p.re, 'aria-valuetext': `${p.re}${p.im ? ` ± ${Math.abs(p.im)}j` : ''} rad/s` }, g);
+      c.dataset.re = String(p.re); c.dataset.im = String(p.im);
+    });
+  }
+
+  drawZ() {
+    const A = this.z; const svg = A.svg; svg.replaceChildren();
+    const g = el('g', {}, svg);
+    if (this.zoomZ) A.set(0.55, 1.1, -0.28, 0.28); else A.set(-1.4, 1.4, -1.05, 1.05);
+    A.ticks(g, niceTicks(A.x0, A.x1, 4), niceTicks(A.y0, A.y1, 4));
+    A.frame(g, 'Re z', 'Im z');
+    const clip = el('clipPath', { id: 'd-zclip' }, g);
+    el('rect', { x: A.pad.l, y: A.pad.t, width: A.w - A.pad.l - A.pad.r, height: A.h - A.pad.t - A.pad.b }, clip);
+    const inner = el('g', { 'clip-path': 'url(#d-zclip)' }, g);
+    let d = '';
+    for (let k = 0; k <= 720; k++) { const t = (k / 720) * 2 * Math.PI; d += `${k ? 'L' : 'M'}${A.X(Math.cos(t)).toFixed(1)},${A.Y(Math.sin(t)).toFixed(1)}`; }
+    el('path', { d: d + 'Z', class: 'd-unit' }, inner);
+    if (this.locus) {
+      const n = this.locus.points.length;
+      this.locus.points.forEach((p, k) => {
+        const f = k / (n - 1); const col = `rgb(${Math.round(40 + 200 * f)},70,${Math.round(240 - 200 * f)})`;
+        for (const [re, im] of p.z) el('circle', { cx: A.X(re), cy: A.Y(im), r: 1.6, fill: col, class: 'd-locus' }, inner);
+      });
+    }
+    for (const [re, im] of this.data?.sampled.prc.z || []) el('circle', { cx: A.X(re), cy: A.Y(im), r: 4.5, class: 'd-eig' }, inner);
+    const gIn = this.root.querySelector('#d-g');
+    gIn.value = String(Math.log(this.g / G_MIN) / Math.log(G_MAX / G_MIN));
+    this.root.querySelector('#d-g-out').textContent = String(this.g);
+  }
+
+  drawBode() {
+    const A = this.b; const svg = A.svg; svg.replaceChildren();
+    const dat = this.data; if (!dat) return;
+    const w = dat.frequencies_rad_s; const r = dat.responses[this.response];
+    const phase = this.showPhase;
+    const val = (law) => (phase ? r[law].phase_deg : r[law].magnitude.map((m) => 20 * Math.log10(Math.max(m, 1e-300))));
+    const ys = [...val('prc'), ...val('dfc')].filter(Number.isFinite);
+    let lo = Math.min(...ys); let hi = Math.max(...ys);
+    if (!(hi > lo)) { lo -= 1; hi += 1; }
+    const pad = 0.06 * (hi - lo);
+    A.set(w[0], w[w.length - 1], lo - pad, hi + pad, true);
+    const g = el('g', {}, svg);
+    const dec = []; for (let v = 1; v <= w[w.length - 1]; v *= 10) dec.push(v);
+    A.ticks(g, dec, niceTicks(A.y0, A.y1));
+    A.frame(g, 'ω (rad/s), up to Nyquist π/Ts', phase ? 'phase (deg)' : `|H| (dB ${r.unit})`);
+    for (const law of ['dfc', 'prc']) {
+      const v = val(law);
+      const d = w.map((x, i) => `${i ? 'L' : 'M'}${A.X(x).toFixed(2)},${A.Y(v[i]).toFixed(2)}`).join('');
+      const p = el('path', { d, class: `d-curve d-${law}` }, g);
+      p.dataset.law = law;
+    }
+    if (this.g >= w[0] && this.g <= w[w.length - 1]) el('line', { x1: A.X(this.g), x2: A.X(this.g), y1: A.pad.t, y2: A.h - A.pad.b, class: 'd-gline' }, g);
+  }
+
+  drawReadout() {
+    const d = this.data; const R = this.root;
+    R.dataset.poles = polesText(this.poles); R.dataset.g = String(this.g);
+    if (!d) { R.querySelector('#d-stab').textContent = this.error; return; }
+    R.querySelector('#d-K').textContent = `[${d.K.map((k) => k.toFixed(4)).join(', ')}]`;
+    R.querySelector('#d-K').dataset.k = JSON.stringify(d.K);
+    const s = d.sampled;
+    R.querySelector('#d-stab').textContent = `g = ${this.g} rad/s: spectral radius PRC ${s.prc.spectral_radius.toFixed(5)} (${s.prc.stable ? 'stable' : 'UNSTABLE'}), `
+      + `DFC ${s.dfc.spectral_radius.toFixed(5)} (${s.dfc.stable ? 'stable' : 'UNSTABLE'}).${this.error ? ` ${this.error}` : ''}`;
+    const cr = this.locus?.crossings || [];
+    R.querySelector('#d-cross').textContent = !this.locus ? '' : cr.length
+      ? `DOb root locus (PRC): ${cr.map((c) => `${c.loses_stability ? 'leaves' : 'enters'} the unit circle at g = ${c.g_rad_s.toFixed(1)} rad/s`).join('; ')}.`
+      : `DOb root locus (PRC): no unit-circle crossing for g = ${G_MIN}…${G_MAX} rad/s (${this.locus.points[0].spectral_radius < 1 ? 'stable' : 'unstable'} throughout).`;
+  }
+
+  exportPython() {
+    let loop;
+    try { loop = JSON.parse(this.api.designLoop(this.config())); } catch (err) { this.root.querySelector('#d-msg').textContent = `export failed: ${err.message}`; return; }
+    const text = pythonScript(loop, this.data);
+    this.lastExport = text;
+    const url = URL.createObjectURL(new Blob([text], { type: 'text/x-python' }));
+    const a = document.createElement('a'); a.href = url; a.download = 'sea_design.py';
+    document.body.append(a); a.click(); a.remove();
+    setTimeout(() => URL.revokeObjectURL(url), 5000);
+    this.root.querySelector('#d-msg').textContent = 'sea_design.py: run it with python3 (needs python-control, numpy, scipy)';
+  }
+}
