@@ -510,7 +510,7 @@ mod tests {
         // M = diag(1, 0.5, ..): z = 1 (w = 0) is an eigenvalue.
         let n = 3;
         let mut lp = SampledLoop {
-            transition: DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.5, 0.25])),
+            transition: DMatrix::from_diagonal(&DVector::from_vec(alloc::vec![1.0, 0.5, 0.25])),
             input: DMatrix::from_element(n, SampledLoop::INPUTS, 1.0),
             output: DMatrix::from_element(SampledLoop::OUTPUTS, n, 1.0),
             feedthrough: DMatrix::zeros(SampledLoop::OUTPUTS, SampledLoop::INPUTS),
