@@ -325,11 +325,17 @@ export class DesignView {
     for (let k = 0; k <= 720; k++) { const t = (k / 720) * 2 * Math.PI; d += `${k ? 'L' : 'M'}${A.X(Math.cos(t)).toFixed(1)},${A.Y(Math.sin(t)).toFixed(1)}`; }
     el('path', { d: d + 'Z', class: 'd-unit' }, inner);
     if (this.locus) {
-      const n = this.locus.points.length;
-      this.locus.points.forEach((p, k) => {
-        const f = k / (n - 1); const col = `rgb(${Math.round(40 + 200 * f)},70,${Math.round(240 - 200 * f)})`;
-        for (const [re, im] of p.z) el('circle', { cx: A.X(re), cy: A.Y(im), r: 1.6, fill: col, class: 'd-locus' }, inner);
-      });
+      // The locus layer (about 1300 dots) only changes with the locus or the zoom: built once, reused.
+      if (this.locusLayer?.locus !== this.locus || this.locusLayer?.zoom !== this.zoomZ) {
+        const layer = el('g', { class: 'd-locus-layer' });
+        const n = this.locus.points.length;
+        this.locus.points.forEach((p, k) => {
+          const f = k / (n - 1); const col = `rgb(${Math.round(40 + 200 * f)},70,${Math.round(240 - 200 * f)})`;
+          for (const [re, im] of p.z) el('circle', { cx: A.X(re), cy: A.Y(im), r: 1.6, fill: col, class: 'd-locus' }, layer);
+        });
+        this.locusLayer = { locus: this.locus, zoom: this.zoomZ, layer };
+      }
+      inner.append(this.locusLayer.layer);
     }
     for (const [re, im] of this.data?.sampled.prc.z || []) el('circle', { cx: A.X(re), cy: A.Y(im), r: 4.5, class: 'd-eig' }, inner);
     const gIn = this.root.querySelector('#d-g');

@@ -252,24 +252,12 @@ fn bode_svg(
     let (w0, w1) = (w[0], w[w.len() - 1]);
     let db = |m: f64| 20.0 * m.max(1e-300).log10();
     let range = |f: &dyn Fn(&Bode, usize) -> f64| {
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for (_, b, _) in curves {
-            for bb in b {
-                for i in 0..w.len() {
-                    let v = f(bb, i);
-                    if v.is_finite() {
-                        lo = lo.min(v);
-                        hi = hi.max(v);
-                    }
-                }
-            }
-        }
-        if lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less) {
-            lo -= 1.0;
-            hi += 1.0;
-        }
-        let pad = 0.05 * (hi - lo);
-        (lo - pad, hi + pad)
+        crate::plot::padded_range(
+            curves
+                .iter()
+                .flat_map(|(_, b, _)| b.iter())
+                .flat_map(|bb| (0..w.len()).map(move |i| f(bb, i))),
+        )
     };
     let panel = |area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
                  title: &str,

@@ -5,6 +5,21 @@ use plotters::prelude::*;
 use sea_core::sim::Sample;
 use sea_core::Experiment;
 
+/// The range of the finite values, padded by 5 % (one unit either side if there is no spread).
+pub fn padded_range(values: impl IntoIterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.into_iter().filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less) {
+        lo -= 1.0;
+        hi += 1.0;
+    }
+    let pad = 0.05 * (hi - lo);
+    (lo - pad, hi + pad)
+}
+
 /// Draws reference, PRC and DFC (position or spring force), the torques, and the mismatched
 /// disturbance estimate against the truth, one panel each.
 pub fn compare_svg(path: &str, e: &Experiment, prc: &[Sample], dfc: &[Sample]) -> Result<()> {
@@ -34,27 +49,13 @@ pub fn compare_svg(path: &str, e: &Experiment, prc: &[Sample], dfc: &[Sample]) -
                 title: &str,
                 series: &[Series]|
      -> Result<()> {
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for (_, rows, f, _) in series {
-            for s in rows.iter() {
-                let v = f(s);
-                if v.is_finite() {
-                    lo = lo.min(v);
-                    hi = hi.max(v);
-                }
-            }
-        }
-        if lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less) {
-            lo -= 1.0;
-            hi += 1.0;
-        }
-        let pad = 0.05 * (hi - lo);
+        let (lo, hi) = padded_range(series.iter().flat_map(|(_, rows, f, _)| rows.iter().map(f)));
         let mut chart = ChartBuilder::on(area)
             .caption(title, ("sans-serif", 18))
             .margin(8)
             .x_label_area_size(28)
             .y_label_area_size(70)
-            .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))
+            .build_cartesian_2d(0.0..t_end, lo..hi)
             .map_err(|err| anyhow!("{err}"))?;
         chart
             .configure_mesh()
