@@ -121,7 +121,7 @@ test('keyboard: a real pole becomes a conjugate pair and moves as a pair; K stil
   await page.close();
 });
 
-test('Bode curves equal `sea bode --json` at sampled frequencies, numbers and drawn path; g dragged along the locus', async () => {
+test('Bode curves equal `sea bode --json` bit for bit at every frequency, and the drawn path; g dragged along the locus', async () => {
   const page = await open('#s=fig6-1hz&g=500');
   const data = await page.evaluate(() => window.seaDesign.data);
   const poles = await page.locator('#c-poles').inputValue();
@@ -129,10 +129,11 @@ test('Bode curves equal `sea bode --json` at sampled frequencies, numbers and dr
   assert.deepEqual(data.frequencies_rad_s, cliJ.frequencies_rad_s, 'the same frequency grid');
   for (const name of Object.keys(cliJ.responses)) {
     for (const law of ['prc', 'dfc']) {
-      for (const i of [0, 37, 99, 150, 199]) {
+      for (let i = 0; i < 200; i++) {
         for (const q of ['magnitude', 'phase_deg']) {
+          // sea-core's fixed-order solve and libm: the wasm page and the native CLI agree bit for bit.
           const a = data.responses[name][law][q][i]; const b = cliJ.responses[name][law][q][i];
-          assert.ok(rel(a, b) <= 1e-12 || Math.abs(a - b) <= 1e-12, `${name} ${law} ${q}[${i}]: page ${a}, CLI ${b}`);
+          assert.equal(a, b, `${name} ${law} ${q}[${i}]: page ${a}, CLI ${b}`);
         }
       }
     }
