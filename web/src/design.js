@@ -90,7 +90,7 @@ export class DesignView {
  real one into a complex pair, <kbd>r</kbd> splits a pair back into two real poles. The running simulation takes the new K live.</p>
 <div class="d-grid3">
   <figure class="d-fig"><figcaption>s-plane: design poles <span class="d-key d-design">●</span>, sampled loop's equivalent poles
-    ln(z)/Ts <span class="d-key d-sampled">×</span>, stable region shaded</figcaption><svg id="d-splane" viewBox="0 0 420 300" role="group" aria-label="s-plane with the design poles"></svg></figure>
+    ln(z)/Ts <span class="d-key d-sampled">×</span>, state feedback alone sampled <span class="d-key d-sfk">□</span>, stable region shaded</figcaption><svg id="d-splane" viewBox="0 0 420 300" role="group" aria-label="s-plane with the design poles"></svg></figure>
   <figure class="d-fig"><figcaption>z-plane: eigenvalues of the sampled loop (PRC) at g <span class="d-key d-sampled">●</span>, DOb root locus
     for g = ${G_MIN}…${G_MAX} rad/s (blue low g → red high g); drag along it to set g.
     <button type="button" id="d-zoom" aria-pressed="true">zoom near z = 1</button></figcaption>
@@ -301,6 +301,10 @@ export class DesignView {
     for (const p of sp.filter(inView)) {
       const x = A.X(p.re); const y = A.Y(p.im);
       el('path', { d: `M${x - 4},${y - 4}L${x + 4},${y + 4}M${x - 4},${y + 4}L${x + 4},${y - 4}`, class: 'd-sampled-x' }, g);
+    }
+    // The state feedback alone, sampled (exact states, no observer): where ZOH moves the design poles.
+    for (const p of (this.data?.state_feedback_poles || []).filter(inView)) {
+      el('rect', { x: A.X(p.re) - 4, y: A.Y(p.im) - 4, width: 8, height: 8, class: 'd-sf' }, g);
     }
     const out = sp.length - sp.filter(inView).length;
     if (out) el('text', { x: A.pad.l + 4, y: A.pad.t + 12, class: 'd-tick' }, g).textContent = `${out} faster loop poles (observer, filters) left of the view`;
