@@ -118,6 +118,11 @@ test('keyboard: a real pole becomes a conjugate pair and moves as a pair; K stil
   assert.deepEqual(JSON.parse(await page.locator('#d-K').getAttribute('data-k')), want.K);
   await page.keyboard.press('r'); // and back to two real poles
   await page.waitForFunction(() => window.seaDesign.poles.every((p) => p.im === 0), null, { timeout: T });
+  // The same with the mouse: the buttons act on the selected pole.
+  await page.click('#d-pair');
+  await page.waitForFunction(() => window.seaDesign.poles.filter((p) => p.im !== 0).length === 2, null, { timeout: T });
+  await page.click('#d-real');
+  await page.waitForFunction(() => window.seaDesign.poles.every((p) => p.im === 0), null, { timeout: T });
   await page.close();
 });
 

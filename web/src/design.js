@@ -107,7 +107,9 @@ export class DesignView {
   <div id="d-cross"></div>
   <div>Design view updated in <output id="d-ms">–</output> (last drag step; median of the drag)</div>
 </div>
-<div class="d-tools"><button type="button" id="d-export">Export python-control script</button>
+<div class="d-tools"><button type="button" id="d-pair" title="Join the selected real pole with the nearest other real pole into a complex pair (key c)">Selected pole: make a complex pair</button>
+  <button type="button" id="d-real" title="Split the selected complex pair into two real poles (key r)">make real</button>
+  <button type="button" id="d-export">Export python-control script</button>
   <span id="d-msg" class="msg" role="status"></span></div>`;
     this.s = new Axes(r.querySelector('#d-splane'), 420, 300, { l: 44, r: 8, t: 8, b: 30 });
     this.z = new Axes(r.querySelector('#d-zplane'), 420, 300, { l: 44, r: 8, t: 8, b: 30 });
@@ -120,6 +122,8 @@ export class DesignView {
     gIn.addEventListener('input', () => this.setG(Math.round(G_MIN * (G_MAX / G_MIN) ** Number(gIn.value)), true));
     gIn.addEventListener('change', () => this.commit(true));
     r.querySelector('#d-export').addEventListener('click', () => this.exportPython());
+    r.querySelector('#d-pair').addEventListener('click', () => { if (this.joinComplex(this.selected)) this.poleChanged(true); });
+    r.querySelector('#d-real').addEventListener('click', () => { if (this.splitReal(this.selected)) this.poleChanged(true); });
     this.setupSDrag(); this.setupZDrag();
     // The view belongs to the simulation: hidden with it while the Rig tab is shown.
     const main = document.querySelector('main');
