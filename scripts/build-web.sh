@@ -15,7 +15,7 @@ export PATH="$HOME/.cargo/bin:$PATH"
 step() { printf '\n== %s\n' "$*"; }
 
 step "npm packages (web/)"
-if [ -d "$WEB/node_modules/uplot" ] && [ -d "$WEB/node_modules/playwright-core" ] && [ -d "$WEB/node_modules/binaryen" ] \
+if [ -d "$WEB/node_modules/uplot" ] && [ -d "$WEB/node_modules/playwright-core" ] && [ -d "$WEB/node_modules/binaryen" ] && [ -d "$WEB/node_modules/axe-core" ] \
    && [ "$WEB/node_modules/.package-lock.json" -nt "$WEB/package-lock.json" ]; then
   echo "node_modules up to date"
 else

@@ -1,4 +1,5 @@
 // System Chromium through playwright-core (never downloads a browser).
+import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
 
 export const CHROMIUM = process.env.CHROMIUM || '/usr/bin/chromium';
@@ -8,4 +9,46 @@ export function launch() {
     args: ['--no-sandbox', '--disable-gpu', '--disable-background-networking', '--disable-component-update',
       '--disable-sync', '--no-first-run', '--disable-dev-shm-usage'],
   });
+}
+
+/**
+ * Waits (bounded) until the page has no horizontal scroll at its current viewport. On timeout,
+ * fails naming the elements that stick out. Layout may take a while on a busy machine: this waits
+ * for the condition, never for a fixed time.
+ */
+export async function waitNoHorizontalScroll(page, what, timeout = 30000) {
+  try {
+    await page.waitForFunction(() => document.documentElement.scrollWidth - window.innerWidth <= 1, null, { timeout, polling: 100 });
+  } catch {
+    const info = await page.evaluate(() => ({
+      overflow: document.documentElement.scrollWidth - window.innerWidth,
+      wide: [...document.querySelectorAll('body *')].filter((e) => e.getBoundingClientRect().right > window.innerWidth + 1)
+        .slice(0, 10).map((e) => `${e.tagName}#${e.id}.${e.className}`).join(' '),
+    }));
+    throw new Error(`${what}: horizontal scroll of ${info.overflow}px after ${timeout} ms; wide: ${info.wide}`);
+  }
+}
+
+/** Polls `fn` (in node) until it returns a truthy value, at most `timeout` ms; returns that value. */
+export async function until(fn, what, timeout = 30000, every = 50) {
+  const t0 = Date.now();
+  for (;;) {
+    const v = await fn();
+    if (v) return v;
+    if (Date.now() - t0 > timeout) throw new Error(`timeout (${timeout} ms) waiting for ${what}`);
+    await new Promise((r) => setTimeout(r, every));
+  }
+}
+
+const AXE = fileURLToPath(new URL('../node_modules/axe-core/axe.min.js', import.meta.url));
+/**
+ * Runs axe-core (npm `axe-core`, injected into the page) and returns the violations of impact
+ * critical or serious, as short strings (rule: targets).
+ */
+export async function axeSerious(page) {
+  await page.addScriptTag({ path: AXE });
+  const v = await page.evaluate(async () => (await window.axe.run(document, { resultTypes: ['violations'] })).violations
+    .filter((x) => x.impact === 'critical' || x.impact === 'serious')
+    .map((x) => `${x.impact} ${x.id}: ${x.nodes.slice(0, 4).map((n) => n.target.join(' ')).join(', ')}`));
+  return v;
 }

@@ -25,15 +25,16 @@ test('Firefox: the page runs, gives the metrics of Chromium bit for bit, no cons
     page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
     await page.setViewport({ width: 1300, height: 900 });
     await page.goto(url + HASH);
-    await page.waitForSelector('body[data-ready="1"]', { timeout: 30000 });
+    await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
     await page.waitForSelector('#runstate.done', { timeout: 120000 });
     const fromFirefox = await page.$eval('#metrics-json', (e) => e.textContent);
     // a push from the keyboard works too
     await page.goto(url + '#s=fig4&law=dfc&dur=3600&win=5');
-    await page.waitForSelector('body[data-ready="1"]');
+    await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
     await page.focus('#sea');
     const q0 = Number(await page.$eval('#q2-readout', (e) => e.dataset.value));
-    for (let i = 0; i < 4; i++) { await page.keyboard.press('ArrowRight'); await new Promise((r) => setTimeout(r, 150)); }
+    for (let i = 0; i < 4; i++) await page.keyboard.press('ArrowRight');
+    await page.waitForFunction((q0) => Number(document.getElementById('q2-readout').dataset.value) - q0 > 0.005, { timeout: 30000 }, q0).catch(() => {});
     const q1 = Number(await page.$eval('#q2-readout', (e) => e.dataset.value));
     assert.ok(q1 - q0 > 0.005, `q2 moved ${q1 - q0} rad in Firefox`);
     await page.screenshot({ path: `${ART}firefox.png` });

@@ -11,12 +11,15 @@ const clone = (o) => JSON.parse(JSON.stringify(o));
 const KD = 0.03; // N m/rad: drag stiffness between the pointer and the link
 const TMAX = 0.01; // N m: largest push from the pointer
 const KEY_PUSH = 0.003; // N m: arrow-key push
-const FREE_PLAY_S = 3600;
+const STEP_MAX = 4096; // samples per Lab.step call (sea-wasm's MAX_BATCH)
+const CSV_CHUNK = 4096; // rows per Lab.csvChunk call (sea-wasm's MAX_CSV_CHUNK_ROWS)
 
 const st = {
   base: 'fig4', custom: null, baseExp: null, baseCompare: true, exp: null, lab: { compare: true },
   speed: '1', window: 'run', anyway: false, running: false, unstable: false, analysis: null,
+  free: false, linkBad: [], exporting: false,
 };
+let wasm = null; // the module's exports (memory), for the memory check
 let FIELDS = {}; let NF = 0;
 let lab = null; let plots = null; let drawing = null; let twins = []; let drawn = [];
 let rig = null; let rigShown = false;
@@ -33,10 +36,21 @@ function fieldError(key, msg, warn = false) {
 function clearErrors() { for (const c of CONTROLS) fieldError(c.key, ''); $('form-msg').textContent = ''; }
 function formMsg(msg) { $('form-msg').textContent = msg; }
 function fileMsg(msg, error = false) { const m = $('file-msg'); m.textContent = msg; m.classList.toggle('error', error); }
-function isFree(e) { return e.duration_s >= 600; }
+/** Free play: the run has no end (an `endless` lab; metrics would cover the experiment's duration). */
+function isFree() { return st.free; }
 function configJson(e = st.exp, labOpt = st.lab) {
-  return JSON.stringify({ ...e, compare: !!labOpt.compare, sweep_twins: !!labOpt.sweep, history_s: Math.min(e.duration_s, 120) });
+  // History for the CSV: the whole run (free play: as much as fits); sea-wasm caps it at 48 MiB over all twins.
+  return JSON.stringify({ ...e, compare: !!labOpt.compare, sweep_twins: !!labOpt.sweep, history_s: st.free ? 3600 : e.duration_s, endless: st.free });
 }
+/** A message about the link the page was opened with; it stays until dismissed or another experiment is chosen. */
+function linkMsg(msg) {
+  const m = $('link-msg');
+  m.querySelector('span').textContent = msg;
+  m.hidden = !msg;
+}
+/** Field errors for values the link carried but the page refused (kept across restarts). */
+function forgetLink() { st.linkBad = []; linkMsg(''); }
+function showLinkErrors() { for (const [k, msg] of st.linkBad) fieldError(k, msg); }
 
 // ---- form ----------------------------------------------------------------------------------
 
@@ -47,6 +61,7 @@ function fillForm() {
     el.value = c.get(st.exp, st.lab);
     fieldError(c.key, '');
   }
+  showLinkErrors();
   $('c-law').querySelector('option[value="sweep"]').disabled = !(st.exp.sweep?.dob_bandwidths_rad_s?.length);
   const kind = st.exp.reference.kind;
   for (const f of document.querySelectorAll('#controls .field[data-for]')) f.hidden = !f.dataset.for.split(' ').includes(kind);
@@ -110,6 +125,7 @@ function applyLive(key, cand, labOpt) {
  * running simulation where possible, else restart.
  */
 function change(key, value) {
+  st.linkBad = st.linkBad.filter(([k]) => k !== key); // the user set it: the link's refused value is moot
   // Enter and then blur both report a change: the second (same value) must not restart the run.
   if (lab && !lab.done() && CONTROL[key].get(st.exp, st.lab) === String(value).trim()) {
     if (!$(`e-${key}`)?.classList.contains('warn')) fieldError(key, ''); // keep a stability warning
@@ -157,10 +173,11 @@ function restart(run = true) {
   if (plots) { plots.destroy(); plots = null; }
   clearErrors();
   updateAnalysis();
+  showLinkErrors();
   try { lab = new Lab(configJson()); } catch (err) { formMsg(`cannot run: ${err.message}`); return; }
   twins = Array.from(lab.twins());
-  const win = st.window === 'run' && isFree(st.exp) ? '10' : st.window;
-  plots = new Plots($('plots'), { twins, fields: FIELDS, mode: st.exp.controller.mode, ts: lab.sampleTime(), total: lab.totalSamples(), window: win });
+  const win = st.window === 'run' && isFree() ? '10' : st.window;
+  plots = new Plots($('plots'), { twins, fields: FIELDS, mode: st.exp.controller.mode, ts: lab.sampleTime(), total: lab.totalSamples(), window: win, yHint: yHints(st.exp) });
   // The drawing shows at most two actuators (a sweep: the lowest and the highest g).
   drawn = twins.length <= 2 ? twins : [twins[0], twins[twins.length - 1]];
   drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t))));
@@ -177,6 +194,19 @@ function restart(run = true) {
   plots.redraw();
 }
 
+/** The range the reference will cover (plot units: rad, or mN m in force mode), as the track plot's starting scale. */
+function yHints(e) {
+  const r = e.reference; const f = e.controller.mode === 'force' ? 1e3 : 1;
+  let v = [0];
+  if (r.kind === 'step') v = [0, r.amplitude];
+  else if (r.kind === 'sine') v = [(r.offset ?? 0) - r.amplitude, (r.offset ?? 0) + r.amplitude];
+  else if (r.kind === 'staircase') v = [0, ...r.steps.map((x) => x[1])];
+  else if (r.kind === 'constant') v = [0, r.value];
+  v = v.filter(Number.isFinite).map((x) => x * f);
+  const lo = Math.min(...v); const hi = Math.max(...v);
+  return hi > lo ? { track: [lo, hi] } : {};
+}
+
 function setRunState() {
   const rs = $('runstate');
   rs.className = '';
@@ -187,7 +217,7 @@ function setRunState() {
   if (st.unstable && !st.anyway) { rs.textContent = 'blocked: unstable setting (tick "run anyway")'; rs.className = 'diverged'; return; }
   const div = twins.filter((t) => lab.diverged(t));
   if (div.length) { rs.textContent = `diverged: ${div.join(', ')}`; rs.className = 'diverged'; }
-  else rs.textContent = st.running ? (isFree(st.exp) ? 'free play' : 'running') : 'paused';
+  else rs.textContent = st.running ? (isFree() ? 'free play' : 'running') : 'paused';
 }
 
 function consume() {
@@ -197,13 +227,13 @@ function consume() {
 
 function showTab(rigTab) {
   rigShown = rigTab;
-  $('rig').hidden = !rigTab; document.querySelector('main').hidden = rigTab;
-  $('tab-rig').setAttribute('aria-pressed', String(rigTab)); $('tab-rig').setAttribute('aria-selected', String(rigTab));
-  $('tab-sim').setAttribute('aria-pressed', String(!rigTab)); $('tab-sim').setAttribute('aria-selected', String(!rigTab));
+  $('rig').hidden = !rigTab; $('sim').hidden = rigTab;
+  $('tab-rig').setAttribute('aria-selected', String(rigTab));
+  $('tab-sim').setAttribute('aria-selected', String(!rigTab));
   if (rigTab) {
     if (st.running) { st.running = false; setRunState(); } // the simulation waits while the rig is shown
     rig.show();
-    rig.resize($('rig-plots').clientWidth);
+    rig.resize();
   }
 }
 
@@ -211,7 +241,7 @@ function frame(now) {
   if (rigShown) { rig.frame(); lastFrame = now; requestAnimationFrame(frame); return; }
   const dt = Math.min(0.1, (now - (lastFrame || now)) / 1000);
   lastFrame = now;
-  if (lab && st.running && !lab.done()) {
+  if (lab && st.running && !lab.done() && !st.exporting) {
     if (drag.active) applyDrag();
     const ts = lab.sampleTime();
     if (st.speed === 'max') {
@@ -221,7 +251,7 @@ function frame(now) {
       acc += (dt * Number(st.speed)) / ts;
       let n = Math.floor(acc); acc -= n;
       n = Math.min(n, 40000);
-      if (n > 0) { lab.step(n); consume(); }
+      while (n > 0) { const k = lab.step(Math.min(n, STEP_MAX)); if (k === 0) break; consume(); n -= k; }
     }
     if (lab.done()) { st.running = false; plots.finish(); }
     setRunState();
@@ -257,49 +287,94 @@ function renderCaption() {
   const e = st.exp; const cap = $('caption');
   cap.replaceChildren();
   const h = document.createElement('h2');
-  h.textContent = isFree(e) ? `Free play (from ${st.base === 'custom' ? e.name : st.base})` : `${e.name}: ${e.description}`;
+  h.textContent = isFree() ? `Free play (from ${st.base === 'custom' ? e.name : st.base})` : `${e.name}: ${e.description}`;
   cap.append(h);
   if (e.notes) { const p = document.createElement('p'); p.textContent = e.notes; cap.append(p); }
-  for (const b of document.querySelectorAll('#experiments button')) b.setAttribute('aria-pressed', String(b.dataset.name === st.base && !isFree(e)));
-  $('free-play').setAttribute('aria-pressed', String(isFree(e)));
+  for (const b of document.querySelectorAll('#experiments button')) b.setAttribute('aria-pressed', String(b.dataset.name === st.base && !isFree()));
+  $('free-play').setAttribute('aria-pressed', String(isFree()));
 }
 
+// [key, label, torque-valued (shown in mN m like the plots)]; errors are torques in force mode.
 const METRIC_ROWS = [
-  ['stable', 'stable'], ['rms_error', 'rms error'], ['max_abs_error', 'max |error|'], ['steady_state_error', 'steady-state error (last 1 s)'],
-  ['steady_state_p2p', 'steady-state p2p'], ['control_effort', 'control effort (N m rms)'], ['u_noise', 'u noise (N m)'],
-  ['estimate_error_matched', 'estimate error τm (N m)'], ['estimate_error_mismatched', 'estimate error τmis (N m)'], ['samples', 'samples'],
+  ['stable', 'did not diverge'], ['rms_error', 'rms error', 'err'], ['max_abs_error', 'max |error|', 'err'], ['steady_state_error', 'steady-state error (last 1 s)', 'err'],
+  ['steady_state_p2p', 'steady-state p2p (last 1 s)', 'err'], ['control_effort', 'control effort (mN m rms)', true], ['u_noise', 'u noise (mN m)', true],
+  ['estimate_error_matched', 'estimate error τm (mN m)', true], ['estimate_error_mismatched', 'estimate error τmis (mN m)', true], ['samples', 'samples'],
 ];
+const STABLE_NOTE = '"did not diverge" (the metrics key "stable") only says the run stayed inside the divergence bound; '
+  + 'a run can still oscillate (limit cycle) or chatter at the torque limit: see the next row and the steady-state p2p.';
 
 function renderMetrics() {
   const m = JSON.parse(lab.metrics());
-  const unit = st.exp.controller.mode === 'force' ? 'N m' : 'rad';
+  const force = st.exp.controller.mode === 'force';
+  const unit = force ? 'mN m' : 'rad';
   const t = document.createElement('table'); t.id = 'metrics-table';
   const cap = document.createElement('caption'); cap.textContent = `Measured (errors in ${unit})`; t.append(cap);
   const head = t.insertRow(); head.append(th('metric'), ...twins.map((l) => th(l.toUpperCase())));
-  const row = (label, key, get) => {
+  const row = (label, key, get, torque) => {
     const r = t.insertRow(); r.insertCell().textContent = label;
+    const scale = torque === true || (torque === 'err' && force) ? 1e3 : 1;
     for (const l of twins) {
       const v = get(m[l]); const c = r.insertCell();
-      c.textContent = fmtNum(v); c.dataset.twin = l; c.dataset.key = key; c.dataset.value = JSON.stringify(v);
+      c.textContent = fmtNum(typeof v === 'number' ? v * scale : v); c.dataset.twin = l; c.dataset.key = key;
+      c.dataset.value = JSON.stringify(v); c.dataset.scale = String(scale);
     }
+    return r;
   };
-  for (const [k, label] of METRIC_ROWS) row(label, k, (x) => x[k]);
+  for (const [k, label, torque] of METRIC_ROWS) {
+    const r = row(label, k, (x) => x[k], torque);
+    if (k === 'stable') { r.title = STABLE_NOTE; r.cells[0].textContent += ' ⓘ'; }
+  }
+  // Flags what "did not diverge" does not say: a steady oscillation, or chatter at the torque limit.
+  const span = (() => { const h = yHints(st.exp).track; return h ? (h[1] - h[0]) / (force ? 1e3 : 1) : 0; })();
+  const flags = t.insertRow(); flags.insertCell().textContent = 'oscillation or chatter';
+  flags.title = 'oscillates: steady-state p2p over 5 % of the reference span; chatter: u noise over 25 % of the torque limit';
+  for (const l of twins) {
+    const x = m[l]; const f = [];
+    if (span > 0 && x.steady_state_p2p > 0.05 * span) f.push(`oscillates (p2p ${fmtNum(x.steady_state_p2p * (force ? 1e3 : 1))})`);
+    if (x.u_noise > 0.25 * st.exp.controller.torque_limit_nm) f.push(`chatter (u noise ${fmtNum(x.u_noise * 1e3)} mN m)`);
+    const c = flags.insertCell(); c.textContent = f.length ? f.join(', ') : 'no'; c.className = f.length ? 'flag' : '';
+  }
   (m[twins[0]].windows || []).forEach((w, i) => {
-    row(`window ${w.name} [${w.t0_s}, ${w.t1_s}) s rms`, `windows.${i}.rms_error`, (x) => x.windows[i].rms_error);
-    row(`window ${w.name} mean`, `windows.${i}.mean_error`, (x) => x.windows[i].mean_error);
+    row(`window ${w.name} [${w.t0_s}, ${w.t1_s}) s rms`, `windows.${i}.rms_error`, (x) => x.windows[i].rms_error, 'err');
+    row(`window ${w.name} mean`, `windows.${i}.mean_error`, (x) => x.windows[i].mean_error, 'err');
   });
   const pre = document.createElement('details');
   pre.innerHTML = '<summary>metrics JSON</summary>';
   const code = document.createElement('pre'); code.id = 'metrics-json'; code.textContent = JSON.stringify(m, null, 1); pre.append(code);
-  $('metrics').replaceChildren(t, pre);
+  // The table scrolls inside its box on a narrow screen (a sweep has 5 columns); the page never does.
+  const wrap = document.createElement('div'); wrap.className = 'table-wrap'; wrap.append(t);
+  wrap.tabIndex = 0; wrap.setAttribute('role', 'region'); wrap.setAttribute('aria-label', 'Measured metrics (the table scrolls sideways on a narrow screen)');
+  $('metrics').replaceChildren(wrap, pre);
 }
 function th(s) { const e = document.createElement('th'); e.textContent = s; return e; }
 
-function download(name, text, type) {
-  const url = URL.createObjectURL(new Blob([text], { type }));
+function download(name, text, type) { downloadBlob(name, new Blob([text], { type })); }
+function downloadBlob(name, blob) {
+  const url = URL.createObjectURL(blob);
   const a = document.createElement('a'); a.href = url; a.download = name;
   document.body.append(a); a.click(); a.remove();
   setTimeout(() => URL.revokeObjectURL(url), 5000);
+}
+
+/**
+ * The CSV of twin `l`, streamed: chunks of CSV_CHUNK rows from the wasm history, each turned into a
+ * Blob at once, so neither wasm memory nor the JS heap ever holds the whole file; the run pauses
+ * while the rows are read (the history would move on), and the page stays responsive between chunks.
+ */
+async function downloadCsv(l, button) {
+  if (st.exporting || !lab) return;
+  st.exporting = true; button.disabled = true;
+  const myLab = lab; const parts = [];
+  try {
+    for (let from = 0; ; from += CSV_CHUNK) {
+      if (lab !== myLab) return; // restarted meanwhile
+      const c = myLab.csvChunk(l, from, CSV_CHUNK);
+      if (!c) break;
+      parts.push(new Blob([c]));
+      await new Promise((r) => setTimeout(r, 0));
+    }
+    downloadBlob(`${st.exp.name}-${l}.csv`, new Blob(parts, { type: 'text/csv' }));
+  } finally { st.exporting = false; button.disabled = false; }
 }
 
 function renderCsvButtons() {
@@ -307,7 +382,7 @@ function renderCsvButtons() {
   for (const l of twins) {
     const b = document.createElement('button'); b.type = 'button'; b.id = `csv-${l}`;
     b.textContent = `CSV ${l.toUpperCase()}`; b.title = 'Download the samples run so far (one row per 0.5 ms sample)';
-    b.addEventListener('click', () => download(`${st.exp.name}-${l}.csv`, lab.csv(l), 'text/csv'));
+    b.addEventListener('click', () => downloadCsv(l, b));
     box.append(b);
   }
 }
@@ -319,7 +394,7 @@ function loadExperimentText(text, source) {
   const compare = typeof obj.compare === 'boolean' ? obj.compare : true;
   delete obj.compare; delete obj.history_s; delete obj.lab;
   st.base = 'custom'; st.custom = JSON.parse(norm); st.baseExp = clone(st.custom); st.exp = clone(st.custom);
-  st.baseCompare = compare; st.lab = { compare, sweep: false }; st.anyway = false;
+  st.baseCompare = compare; st.lab = { compare, sweep: false }; st.anyway = false; st.free = false; forgetLink();
   fillForm();
   restart(true);
   fileMsg(`loaded ${source}`);
@@ -341,25 +416,33 @@ function loadBase(name) {
 
 function fromURL() {
   let d;
-  try { d = decodeState(location.hash.slice(1)); } catch (err) { d = decodeState(''); formMsg(`could not read the link: ${err.message}`); }
+  const msgs = [];
+  st.linkBad = [];
+  try { d = decodeState(location.hash.slice(1)); } catch (err) { d = decodeState(''); msgs.push(`could not read the link: ${err.message}`); }
   try {
     if (d.base === 'custom') {
       validate(JSON.stringify(d.custom));
       st.base = 'custom'; st.custom = d.custom; st.baseExp = clone(d.custom); st.exp = clone(d.custom);
       st.baseCompare = true; st.lab = { compare: true, sweep: false };
     } else loadBase(d.base);
-  } catch (err) { formMsg(`unknown experiment in the link (${err.message}); showing fig4`); loadBase('fig4'); }
+  } catch (err) { msgs.push(`unknown experiment in the link (${err.message}); showing fig4`); loadBase('fig4'); }
   const bad = [];
   for (const [k, v] of d.overrides) {
     const cand = clone(st.exp); const labOpt = { ...st.lab };
-    try { CONTROL[k].set(cand, v, labOpt); validate(configJson(cand, labOpt)); st.exp = cand; st.lab = labOpt; } catch (err) { bad.push(`${k}: ${err.message}`); }
+    try { CONTROL[k].set(cand, v, labOpt); validate(configJson(cand, labOpt)); st.exp = cand; st.lab = labOpt; } catch (err) {
+      const m = String(err.message || err);
+      bad.push(`${k}=${v}: ${m}`);
+      st.linkBad.push([k, `the link's value "${v}" was refused (${m}); using ${CONTROL[k].get(st.exp, st.lab)}`]);
+    }
   }
+  st.free = d.free;
   st.speed = ['0.1', '0.25', '0.5', '1', '2', '5', '10', 'max'].includes(d.speed) ? d.speed : '1';
   st.window = d.window && ['run', '2', '5', '10', '30'].includes(d.window) ? d.window : 'run';
   st.anyway = d.anyway;
   $('speed').value = st.speed; $('window').value = st.window;
   fillForm();
-  if (bad.length) formMsg(`ignored from the link: ${bad.join('; ')}`);
+  if (bad.length) msgs.push(`ignored from the link: ${bad.join('; ')}`);
+  linkMsg(msgs.join(' '));
 }
 
 // ---- drag and keys -------------------------------------------------------------------------
@@ -414,7 +497,9 @@ function toggleRun() {
 
 async function main() {
   const wantRig = new URLSearchParams(location.hash.slice(1)).get('tab') === 'rig';
-  await init();
+  wasm = await init();
+  window.seaLab = { wasmBytes: () => wasm.memory.buffer.byteLength }; // for tests and the console
+  $('link-msg-close').addEventListener('click', forgetLink);
   const names = wasmFields(); NF = names.length;
   names.forEach((n, i) => { FIELDS[n] = i; });
   drawing = new SeaDrawing($('sea'));
@@ -422,7 +507,7 @@ async function main() {
   for (const s of JSON.parse(scenarios())) {
     const b = document.createElement('button'); b.type = 'button'; b.textContent = s.name; b.dataset.name = s.name;
     b.id = `exp-${s.name}`; b.title = s.description;
-    b.addEventListener('click', () => { loadBase(s.name); st.anyway = false; st.window = 'run'; $('window').value = 'run'; fillForm(); restart(true); });
+    b.addEventListener('click', () => { loadBase(s.name); st.anyway = false; st.free = false; forgetLink(); st.window = 'run'; $('window').value = 'run'; fillForm(); restart(true); });
     nav.append(b);
   }
   for (const c of CONTROLS) {
@@ -439,12 +524,12 @@ async function main() {
   $('window').addEventListener('change', (ev) => { st.window = ev.target.value; restart(st.running); });
   const freePlay = () => {
     const preset = $('free-preset').value;
-    if (preset) { loadBase(preset); st.anyway = false; $('free-preset').value = ''; }
-    else if (isFree(st.exp)) { st.running = true; setRunState(); return; }
+    if (preset) { loadBase(preset); st.anyway = false; $('free-preset').value = ''; forgetLink(); }
+    else if (isFree() && lab) { st.running = !(st.unstable && !st.anyway); setRunState(); return; }
     if (st.window === 'run') { st.window = '10'; $('window').value = '10'; }
+    st.free = true; // an endless run of the current settings (or the preset)
     fillForm();
-    $('c-dur').value = String(FREE_PLAY_S);
-    if (change('dur', String(FREE_PLAY_S))) { st.running = !(st.unstable && !st.anyway); setRunState(); }
+    restart(true);
   };
   $('free-play').addEventListener('click', freePlay);
   $('free-preset').addEventListener('change', freePlay);
@@ -477,7 +562,6 @@ async function main() {
   $('help-close').addEventListener('click', () => help.close());
   window.addEventListener('hashchange', () => { if (location.hash !== '#' + encodeState(st, st.baseExp, st.exp)) { fromURL(); restart(true); } });
   setupDrag();
-  new ResizeObserver(() => { if (plots) plots.resize($('plots').clientWidth); }).observe($('plots'));
   new ResizeObserver(() => { if (drawing && drawn.length) { drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t)))); if (lab) drawState(); } }).observe($('sea'));
   fromURL();
   restart(true);
@@ -489,7 +573,6 @@ async function main() {
     $('tabs').hidden = false;
     $('tab-rig').addEventListener('click', () => showTab(true));
     $('tab-sim').addEventListener('click', () => showTab(false));
-    new ResizeObserver(() => { if (rigShown) rig.resize($('rig-plots').clientWidth); }).observe($('rig-plots'));
     // The paper experiments and free play belong to the simulation: they switch back to it.
     for (const id of ['experiments', 'free-play', 'free-preset']) $(id).addEventListener('click', (ev) => { if (rigShown && ev.target.closest('button, select')) showTab(false); }, true);
     if (wantRig) showTab(true);

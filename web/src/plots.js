@@ -4,8 +4,9 @@ import uPlot from './vendor/uPlot.esm.js';
 
 const MAXB = 1400;
 export const COLORS = { prc: '#1f6fd1', dfc: '#e07b00', ref: '#222222', true: '#2a9d3a', push: '#9b59b6', mark: '#2a9d3a', rig: '#c0392b', sim: '#1f6fd1' };
-const PALETTE = ['#7fb3e6', '#3d8bd9', '#1f5fb0', '#123f7a', '#0a2247', '#5e3c99', '#b2182b', '#1b7837'];
-/** Colour of a twin: PRC blue, DFC orange, sweep twins light (low g) to dark (high g). */
+// Sweep twins: distinct hues (Okabe-Ito, colour-blind safe), not shades of one colour.
+const PALETTE = ['#009e73', '#0072b2', '#d55e00', '#cc79a7', '#56b4e9', '#e69f00', '#000000', '#999933'];
+/** Colour of a twin: PRC blue, DFC orange, sweep twins one distinct hue each (low g first). */
 export function twinColor(label, i) { return COLORS[label] || PALETTE[i % PALETTE.length]; }
 
 /** Envelope buffer for a set of columns, sharing one x. */
@@ -58,6 +59,12 @@ class Envelope {
   }
 }
 const LIM = 1e6;
+/** Width available inside `el` (its content box), px; at least 160. */
+function contentWidth(el) {
+  const cs = getComputedStyle(el);
+  const w = el.clientWidth - parseFloat(cs.paddingLeft || '0') - parseFloat(cs.paddingRight || '0');
+  return Math.max(160, Math.floor(w || 0));
+}
 function fin(v) { return Number.isFinite(v) && Math.abs(v) < LIM ? v : null; }
 
 /**
@@ -65,7 +72,12 @@ function fin(v) { return Number.isFinite(v) && Math.abs(v) < LIM ? v : null; }
  * mode. `append(batches)` adds samples; `redraw()` pushes data to uPlot.
  */
 export class Plots {
-  constructor(container, { twins, fields, mode, ts, total, window }) {
+  /**
+   * `yHint`: {plot id: [lo, hi]} the y range a plot starts with (the scale the run will have, so
+   * that flat lines at the start are not read on an arbitrary 0..100 axis); `omit`: fields with no
+   * data here (a rig has no true disturbances), left out of the plots.
+   */
+  constructor(container, { twins, fields, mode, ts, total, window, yHint = {}, omit = [] }) {
     this.container = container;
     this.fields = fields;
     this.twins = twins;
@@ -83,15 +95,17 @@ export class Plots {
       { id: 'dist', title: `Disturbances (mN m), ${first.toUpperCase()}: estimated vs true`,
         series: [one('tau_m_hat', 'τm est', '#1f6fd1', 1e3), one('tau_m_true', 'τm true', '#0b3d91', 1e3, [4, 3]),
           one('tau_mis_hat', 'τmis est', '#c0392b', 1e3), one('tau_mis_true', 'τmis true', '#6e0f0f', 1e3, [4, 3]),
-          one('ext_link', 'push + load', COLORS.push, 1e3, [2, 2])] },
+          one('ext_link', 'push + load', COLORS.push, 1e3, [2, 2])].filter((x) => !omit.includes(x.field)) },
       { id: 'y', title: 'Flat output y', series: tw('y') },
     ];
+    // The reference is drawn last, on top of the lines that track it (dashed, so they show through).
+    for (const d of this.defs) d.series.sort((a, b) => (a.field === 'r') - (b.field === 'r'));
     const samples = window === 'run' ? total : Math.round(Number(window) / ts);
     this.bucket = Math.max(1, Math.ceil(samples / MAXB));
     this.maxB = Math.ceil(samples / this.bucket) + 2;
     container.replaceChildren();
     this.plots = [];
-    this.width = Math.max(280, container.clientWidth - 24);
+    this.width = contentWidth(container);
     this.marks = [];
     const marks = this.marks;
     // Live settings changes: a dashed vertical line at the time they took effect, labelled.
@@ -106,7 +120,12 @@ export class Plots {
         const x = u.valToPos(m.t, 'x', true);
         if (!(x >= left && x <= left + width)) return;
         ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, top + height); ctx.stroke();
-        if (u.root.parentElement?.id === 'plot-track') ctx.fillText(m.label, x + 3 * devicePixelRatio, top + (12 + 12 * (i % 3)) * devicePixelRatio);
+        if (u.root.parentElement?.id === 'plot-track') {
+          // right of the line, or left of it near the right edge, so the label is never cut off
+          const w = ctx.measureText(m.label).width; const gap = 3 * devicePixelRatio;
+          const tx = x + gap + w > left + width ? x - gap - w : x + gap;
+          ctx.fillText(m.label, Math.max(left, tx), top + (12 + 12 * (i % 3)) * devicePixelRatio);
+        }
       });
       ctx.restore();
     };
@@ -117,7 +136,12 @@ export class Plots {
       div.setAttribute('role', 'figure');
       div.setAttribute('aria-label', `${d.title}: ${d.series.map((x) => x.label).join(', ')} against time (values under the cursor in the legend)`);
       const h = document.createElement('h3');
-      h.textContent = d.title;
+      const title = document.createElement('span'); title.textContent = d.title; h.append(title);
+      const png = document.createElement('button');
+      png.type = 'button'; png.className = 'plot-png'; png.textContent = 'PNG';
+      png.title = `Save "${d.title}" as a PNG image`; png.setAttribute('aria-label', png.title);
+      png.addEventListener('click', () => this.savePng(d));
+      h.append(' ', png);
       div.append(h);
       container.append(div);
       d.cols = d.series.map((s) => ({ twin: twins.indexOf(s.twin), f: fields[s.field], scale: s.scale }));
@@ -131,27 +155,45 @@ export class Plots {
         series: [{ label: 't (s)', value: (u, v) => (v == null ? '–' : v.toFixed(3)) },
           ...d.series.map((s) => ({ label: s.label, stroke: s.color, width: 1.25, dash: s.dash, spanGaps: false,
             value: (u, v) => (v == null ? '–' : (+v.toPrecision(4)).toString()) }))],
-        axes: [{ size: 30 }, { size: 56, values: (u, vals) => vals.map((v) => +v.toPrecision(3)) }],
+        // y axis as wide as its longest label (e.g. "-0.00025"), so no label is cut off
+        axes: [{ size: 30 }, { values: (u, vals) => vals.map((v) => +v.toPrecision(3)),
+          size: (u, vals) => (vals ? Math.max(36, 12 + 7.2 * Math.max(...vals.map((v) => String(v).length))) : 48) }],
         hooks: { draw: [drawMarks] },
       };
       if (window === 'run') opts.scales.x = { time: false, range: () => [0, total * ts] };
+      // y: the data's range, never narrower than the hint (the scale the run will have) or a
+      // minimal span (so that a flat line near zero is not read on a 0..100 axis).
+      const hint = yHint[d.id]; const minSpan = d.id === 'track' || d.id === 'q2' || d.id === 'y' ? 1e-3 : 0.5;
+      opts.scales.y = { range: (u, lo, hi) => {
+        if (!(hi >= lo)) { lo = hint ? hint[0] : -minSpan; hi = hint ? hint[1] : minSpan; }
+        if (hint) { lo = Math.min(lo, hint[0]); hi = Math.max(hi, hint[1]); }
+        if (hi - lo < minSpan) { const c = (hi + lo) / 2; lo = c - minSpan / 2; hi = c + minSpan / 2; }
+        const pad = (hi - lo) * 0.06;
+        return [lo - pad, hi + pad];
+      } };
       if (force && d.id === 'track' && twins.length > 1) {
         // DFC cannot hold a force in contact and runs into the torque limit; scale to the
         // reference and the first twin (PRC) so that the staircase stays readable.
         opts.scales.y = { range: (u) => {
           let lo = Infinity, hi = -Infinity;
-          for (const k of [1, 2]) for (const v of u.data[k] || []) if (v != null) { if (v < lo) lo = v; if (v > hi) hi = v; }
+          for (const k of [1, d.series.length]) for (const v of u.data[k] || []) if (v != null) { if (v < lo) lo = v; if (v > hi) hi = v; }
+          if (hint) { lo = Math.min(lo, hint[0]); hi = Math.max(hi, hint[1]); }
           if (!(hi >= lo)) return [0, 1];
           const pad = Math.max((hi - lo) * 0.1, 1e-3);
           return [lo - pad, hi + pad];
         } };
         d.title += ' (scaled to the reference and PRC; DFC may run off the scale)';
-        h.textContent = d.title;
+        title.textContent = d.title;
       }
       d.u = new uPlot(opts, d.env.data(), div);
       this.plots.push(d);
     }
     this.dirty = true;
+    // Follow the container's width, whenever and however often it changes (a phone rotating, a
+    // panel opening, a slow first layout): the plots are sized from their container, never from a
+    // width captured once.
+    this.ro = typeof ResizeObserver === 'undefined' ? null : new ResizeObserver(() => this.resize());
+    this.ro?.observe(container);
   }
 
   /** Appends the rows of one batch per twin (row-major Float64Arrays of nf values). */
@@ -184,6 +226,29 @@ export class Plots {
     this.dirty = false;
   }
 
+  /** Downloads plot `d` (its canvas with the title and the legend's labels) as a PNG. */
+  savePng(d) {
+    const src = d.u.ctx.canvas; const dpr = devicePixelRatio || 1;
+    const head = 24 * dpr; const c = document.createElement('canvas');
+    c.width = src.width; c.height = src.height + 2 * head;
+    const x = c.getContext('2d');
+    x.fillStyle = '#fff'; x.fillRect(0, 0, c.width, c.height);
+    x.fillStyle = '#1b1f24'; x.font = `${13 * dpr}px sans-serif`; x.fillText(d.title, 8 * dpr, 16 * dpr);
+    x.drawImage(src, 0, head);
+    let lx = 8 * dpr;
+    d.series.forEach((s, i) => {
+      if (!d.u.series[i + 1].show) return;
+      x.fillStyle = s.color; x.fillRect(lx, src.height + head + 8 * dpr, 14 * dpr, 3 * dpr);
+      x.fillStyle = '#1b1f24'; x.fillText(s.label, lx + 18 * dpr, src.height + head + 14 * dpr);
+      lx += (26 + 7 * s.label.length) * dpr;
+    });
+    c.toBlob((b) => {
+      if (!b) return;
+      const a = document.createElement('a'); a.href = URL.createObjectURL(b); a.download = `sea-lab-${d.id}.png`;
+      document.body.append(a); a.click(); a.remove(); setTimeout(() => URL.revokeObjectURL(a.href), 5000);
+    }, 'image/png');
+  }
+
   /** Flush partial buckets (at the end of a run). */
   finish() {
     for (const d of this.plots) d.env.flush();
@@ -191,12 +256,18 @@ export class Plots {
     this.redraw();
   }
 
-  resize(width) {
-    this.width = Math.max(280, width - 24);
-    for (const d of this.plots) d.u.setSize({ width: this.width, height: d.u.height });
+  /** Fits the plots to the container's content width (called by the ResizeObserver; the argument is ignored). */
+  resize() {
+    if (this.destroyed || this.container.clientWidth === 0) return; // hidden: keep the size until shown
+    const w = contentWidth(this.container);
+    if (w === this.width) return;
+    this.width = w;
+    for (const d of this.plots) d.u.setSize({ width: w, height: d.u.height });
   }
 
   destroy() {
+    this.destroyed = true;
+    this.ro?.disconnect();
     for (const d of this.plots) d.u.destroy();
     this.container.replaceChildren();
   }

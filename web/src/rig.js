@@ -241,7 +241,8 @@ export class Rig {
     this.epoch = epoch; this.epochSamples = 0; this.frozen = false;
     const run = epoch != null && experiment;
     const total = run ? Math.round(experiment.duration_s / this.ts) : Math.round(10 / this.ts);
-    this.plots = new Plots($('rig-plots'), { twins: TWINS, fields: this.FIELDS, mode: run ? this.mode : 'position', ts: this.ts, total, window: run ? 'run' : '10' });
+    this.plots = new Plots($('rig-plots'), { twins: TWINS, fields: this.FIELDS, mode: run ? this.mode : 'position', ts: this.ts, total, window: run ? 'run' : '10',
+      omit: ['tau_m_true', 'tau_mis_true'] }); // a rig cannot know the true disturbances
     $('rig-live').hidden = true;
   }
 
@@ -285,12 +286,14 @@ export class Rig {
       // Step the prediction up to the rig's last sample; match rows by sample index (the gateway
       // may skip ticks).
       const last = Math.round(m.t[n - 1] / this.ts);
-      const s0 = this.sim.samplesDone();
-      const need = last + 1 - s0;
-      if (need > 0) {
-        this.sim.step(need);
-        const b = this.sim.batch('0'); const got = b.length / NF;
-        const ef = this.mode === 'force' ? FIELDS.spring_force : FIELDS.q2;
+      let s0 = this.sim.samplesDone();
+      let need = last + 1 - s0;
+      const ef = this.mode === 'force' ? FIELDS.spring_force : FIELDS.q2;
+      // Lab.step advances at most 4096 samples a call: step in slices, matching rows in each.
+      while (need > 0) {
+        const got = this.sim.step(Math.min(need, 4096));
+        if (got === 0) break;
+        const b = this.sim.batch('0');
         for (let i = 0; i < n; i++) {
           const j = Math.round(m.t[i] / this.ts) - s0;
           if (j < 0 || j >= got) continue;
@@ -298,6 +301,7 @@ export class Rig {
           const d = rig[i * NF + ef] - b[j * NF + ef];
           if (Number.isFinite(d)) { this.errSum += d * d; this.errN++; }
         }
+        s0 += got; need -= got;
       }
       const unit = this.mode === 'force' ? 'N m' : 'rad';
       const me = $('rig-model-error');
@@ -310,5 +314,6 @@ export class Rig {
   /** Called every animation frame while the tab is shown. */
   frame() { if (this.plots) this.plots.redraw(); }
 
-  resize(w) { if (this.plots) this.plots.resize(w); }
+  /** Refits the plots to their container (they also follow it by themselves). */
+  resize() { if (this.plots) this.plots.resize(); }
 }

@@ -14,16 +14,26 @@ use serde_json::{json, Map, Value};
 pub const NF: usize = Sample::FIELDS.len();
 
 /// Keys of the lab config that are not part of the experiment JSON.
-pub const LAB_KEYS: [&str; 4] = ["compare", "sweep_twins", "history_s", "lab"];
+pub const LAB_KEYS: [&str; 5] = ["compare", "sweep_twins", "history_s", "endless", "lab"];
 
 /// Default cap on the recorded history (for the CSV), s.
 pub const DEFAULT_HISTORY_S: f64 = 120.0;
 
-/// Most history rows kept over all twins together (bounds memory: 23 f64 per row).
-pub const MAX_HISTORY_ROWS: u64 = 1_000_000;
+/// Bytes of recorded history a lab keeps over all its twins together (48 MiB). With the batch
+/// buffers ([`MAX_BATCH`]) and one CSV chunk ([`MAX_CSV_CHUNK_ROWS`]) this bounds what a lab holds
+/// in wasm memory, however long it runs (docs/browser.md states the page's bound).
+pub const MAX_HISTORY_BYTES: usize = 48 << 20;
 
-/// Most samples one [`LabCore::step`] call advances (bounds the batch buffers); callers loop.
-pub const MAX_BATCH: u32 = 200_000;
+/// Most history rows kept over all twins together: [`MAX_HISTORY_BYTES`] / (23 f64 per row).
+pub const MAX_HISTORY_ROWS: u64 = (MAX_HISTORY_BYTES / (NF * 8)) as u64;
+
+/// Most samples one [`LabCore::step`] call advances (bounds the batch buffers: 4096 rows of 23
+/// f64 = 754 KB per twin); callers loop.
+pub const MAX_BATCH: u32 = 4096;
+
+/// Most rows [`LabCore::csv_chunk`] formats at once (a chunk is at most ~1.7 MB of text), so that a
+/// CSV export never needs the whole file in wasm memory: the page streams the chunks into a Blob.
+pub const MAX_CSV_CHUNK_ROWS: usize = 4096;
 
 /// Scan range of the stable-bandwidth analysis, rad/s.
 pub const SCAN_FROM: f64 = 1.0;
@@ -39,6 +49,8 @@ pub struct LabOptions {
     pub sweep_twins: bool,
     /// Longest history kept for the CSV, s.
     pub history_s: f64,
+    /// Never ends (free play): the run goes on past `duration_s`; metrics cover `duration_s`.
+    pub endless: bool,
 }
 
 impl Default for LabOptions {
@@ -47,6 +59,7 @@ impl Default for LabOptions {
             compare: false,
             sweep_twins: false,
             history_s: DEFAULT_HISTORY_S,
+            endless: false,
         }
     }
 }
@@ -88,6 +101,11 @@ pub fn parse_config(json: &str) -> Result<(Experiment, LabOptions), String> {
         let x = h.as_f64().filter(|x| x.is_finite() && *x > 0.0);
         opt.history_s =
             x.ok_or_else(|| format!("history_s: must be a positive number, got {h}"))?;
+    }
+    if let Some(c) = obj.remove("endless") {
+        opt.endless = c
+            .as_bool()
+            .ok_or_else(|| format!("endless: must be true or false, got {c}"))?;
     }
     obj.remove("lab"); // free-form page state (ignored here, kept by the page)
     let e = parse_experiment(&Value::Object(obj).to_string())?;
@@ -161,26 +179,38 @@ pub struct Twin {
     acc: MetricsAccumulator,
     /// The last batch, row-major `[n][NF]`.
     batch: Vec<f64>,
-    /// Recorded history, row-major, at most `cap` rows (oldest dropped first).
+    /// Recorded history, row-major: a ring of at most `cap` rows, allocated once (oldest
+    /// overwritten first); `head` is the row of the oldest sample once the ring is full.
     history: Vec<f64>,
-    /// Rows dropped from the front of the history so far.
+    head: usize,
+    cap: usize,
+    /// Rows overwritten (dropped from the front of the history) so far.
     dropped: u64,
+    /// Samples over which metrics are accumulated (the experiment's duration).
+    metric_samples: u64,
     last: [f64; NF],
     /// Metrics stopped (the run diverged).
     frozen: bool,
 }
 
 impl Twin {
-    fn new(e: &Experiment, label: &str, pin: Pin) -> Result<Self, String> {
+    fn new(e: &Experiment, label: &str, pin: Pin, cap: usize) -> Result<Self, String> {
         let sim = Simulation::new(e).map_err(|err| err.to_string())?;
+        let mut history = Vec::new();
+        history
+            .try_reserve_exact(cap * NF)
+            .map_err(|_| format!("cannot allocate {cap} rows of history"))?;
         Ok(Self {
             label: label.to_string(),
             pin,
             sim,
             acc: MetricsAccumulator::new(e.duration_s, &e.windows),
             batch: Vec::new(),
-            history: Vec::new(),
+            history,
+            head: 0,
+            cap,
             dropped: 0,
+            metric_samples: e.samples(),
             last: [0.0; NF],
             frozen: false,
         })
@@ -191,7 +221,7 @@ impl Twin {
     /// itself keeps going (zero torque) so that the page can show what happens.
     fn step(&mut self) -> Sample {
         let s = self.sim.step();
-        if !self.frozen {
+        if !self.frozen && self.sim.samples_done() <= self.metric_samples {
             self.acc.push(&s);
             if self.sim.diverged() {
                 self.acc.mark_unstable();
@@ -199,6 +229,33 @@ impl Twin {
             }
         }
         s
+    }
+
+    /// Appends one row to the history ring (overwrites the oldest when full).
+    fn record(&mut self, v: &[f64; NF]) {
+        if self.history.len() < self.cap * NF {
+            self.history.extend_from_slice(v);
+        } else {
+            let at = self.head * NF;
+            self.history[at..at + NF].copy_from_slice(v);
+            self.head = (self.head + 1) % self.cap;
+            self.dropped += 1;
+        }
+    }
+
+    /// Rows in the history.
+    fn rows(&self) -> usize {
+        self.history.len() / NF
+    }
+
+    /// Row `k` of the history, oldest first.
+    fn row(&self, k: usize) -> &[f64] {
+        let r = if self.history.len() < self.cap * NF {
+            k
+        } else {
+            (self.head + k) % self.cap
+        };
+        &self.history[r * NF..(r + 1) * NF]
     }
 }
 
@@ -209,7 +266,6 @@ pub struct LabCore {
     options: LabOptions,
     twins: Vec<Twin>,
     total: u64,
-    cap_rows: usize,
     changes: Vec<LiveChange>,
 }
 
@@ -222,41 +278,56 @@ impl LabCore {
 
     /// Builds the lab from an experiment and options.
     pub fn new(experiment: Experiment, options: LabOptions) -> Result<Self, String> {
+        let total = if options.endless {
+            u64::MAX
+        } else {
+            experiment.samples()
+        };
+        let n_twins = if options.sweep_twins {
+            sweep_bandwidths(&experiment, &options)?.len()
+        } else if options.compare {
+            2
+        } else {
+            1
+        } as u64;
+        // History rows per twin: history_s, at most the run, at most the byte budget shared.
+        let cap = ((options.history_s / experiment.controller.ts_s).round() as u64).max(1);
+        let run = if options.endless {
+            u64::MAX
+        } else {
+            experiment.samples().max(1)
+        };
+        let cap = cap.min(run).min(MAX_HISTORY_ROWS / n_twins) as usize;
         let mut twins = Vec::new();
         if options.sweep_twins {
             let gs = sweep_bandwidths(&experiment, &options)?;
             for g in gs {
                 let mut e = experiment.clone();
                 e.controller.dob_bandwidth_rad_s = g;
-                twins.push(Twin::new(&e, &format!("g{g}"), Pin::Bandwidth(g))?);
+                twins.push(Twin::new(&e, &format!("g{g}"), Pin::Bandwidth(g), cap)?);
             }
         } else if options.compare {
             for law in [Law::Prc, Law::Dfc] {
                 let mut e = experiment.clone();
                 e.controller.law = law;
-                twins.push(Twin::new(&e, law.name(), Pin::Law(law))?);
+                twins.push(Twin::new(&e, law.name(), Pin::Law(law), cap)?);
             }
         } else {
             twins.push(Twin::new(
                 &experiment,
                 experiment.controller.law.name(),
                 Pin::None,
+                cap,
             )?);
         }
-        let total = experiment.samples();
         if twins.is_empty() {
             return Err("no twin to run".into());
         }
-        let cap_rows = ((options.history_s / experiment.controller.ts_s).round() as u64).max(1);
-        let cap_rows = cap_rows
-            .min(total.max(1))
-            .min(MAX_HISTORY_ROWS / twins.len() as u64) as usize;
         Ok(Self {
             experiment,
             options,
             twins,
             total,
-            cap_rows,
             changes: Vec::new(),
         })
     }
@@ -273,7 +344,7 @@ impl LabCore {
     pub fn twins(&self) -> &[Twin] {
         &self.twins
     }
-    /// Samples in the whole run.
+    /// Samples in the whole run (`u64::MAX` for an endless lab).
     pub fn total_samples(&self) -> u64 {
         self.total
     }
@@ -295,22 +366,14 @@ impl LabCore {
     pub fn step(&mut self, n: u32) -> u32 {
         let left = self.total.saturating_sub(self.samples_done());
         let n = (n.min(MAX_BATCH) as u64).min(left) as usize;
-        let cap = self.cap_rows;
         for tw in &mut self.twins {
             tw.batch.clear();
-            tw.batch.reserve(n * NF);
+            tw.batch.reserve_exact(n * NF); // at most MAX_BATCH rows: the batch stays bounded
             for _ in 0..n {
                 let v = tw.step().values();
                 tw.batch.extend_from_slice(&v);
+                tw.record(&v);
                 tw.last = v;
-            }
-            tw.history.extend_from_slice(&tw.batch);
-            let rows = tw.history.len() / NF;
-            if rows > cap {
-                // Drop in chunks so that long free-play runs do not shift the buffer every call.
-                let drop = (rows - cap).max(cap / 8).min(rows);
-                tw.history.drain(..drop * NF);
-                tw.dropped += drop as u64;
             }
         }
         n as u32
@@ -463,9 +526,19 @@ impl LabCore {
         self.twins[i].last
     }
 
-    /// The recorded history of twin `i`, row-major.
-    pub fn history(&self, i: usize) -> &[f64] {
-        &self.twins[i].history
+    /// Rows in the recorded history of twin `i`.
+    pub fn history_rows(&self, i: usize) -> usize {
+        self.twins[i].rows()
+    }
+
+    /// Row `k` (0 = oldest kept) of the recorded history of twin `i`.
+    pub fn history_row(&self, i: usize, k: usize) -> &[f64] {
+        self.twins[i].row(k)
+    }
+
+    /// Bytes the history of twin `i` holds (allocated once, at the lab's start).
+    pub fn history_bytes(&self, i: usize) -> usize {
+        self.twins[i].history.capacity() * 8
     }
 
     /// Rows dropped from the front of the history of twin `i` (history longer than the cap).
@@ -490,19 +563,43 @@ impl LabCore {
         Value::Object(m).to_string()
     }
 
-    /// The recorded history of twin `i` as CSV, header = [`Sample::FIELDS`].
+    /// The recorded history of twin `i` as CSV, header = [`Sample::FIELDS`] (the whole file at
+    /// once, for tests and small runs; the page streams [`Self::csv_chunk`]s instead).
     pub fn csv(&self, i: usize) -> String {
-        let h = &self.twins[i].history;
-        let mut s = String::with_capacity(h.len() * 12 + 200);
-        s.push_str(&Sample::FIELDS.join(","));
-        s.push('\n');
-        for row in h.chunks_exact(NF) {
-            for (j, v) in row.iter().enumerate() {
+        let mut s = String::new();
+        let mut k = 0;
+        loop {
+            let c = self.csv_chunk(i, k, MAX_CSV_CHUNK_ROWS);
+            if c.is_empty() {
+                return s;
+            }
+            s.push_str(&c);
+            k += MAX_CSV_CHUNK_ROWS;
+        }
+    }
+
+    /// Rows `from..from + max_rows` (at most [`MAX_CSV_CHUNK_ROWS`]) of the history of twin `i`
+    /// as CSV text, preceded by the header when `from == 0`; empty past the end. Concatenated in
+    /// order, the chunks are the whole CSV.
+    pub fn csv_chunk(&self, i: usize, from: usize, max_rows: usize) -> String {
+        use std::fmt::Write as _;
+        let tw = &self.twins[i];
+        let to = tw
+            .rows()
+            .min(from.saturating_add(max_rows.min(MAX_CSV_CHUNK_ROWS)));
+        // ~23 values of up to ~20 characters a row: reserved once, so the text never reallocates.
+        let mut s = String::with_capacity((to.saturating_sub(from) + 1) * NF * 24);
+        if from == 0 {
+            s.push_str(&Sample::FIELDS.join(","));
+            s.push('\n');
+        }
+        for k in from..to {
+            for (j, v) in tw.row(k).iter().enumerate() {
                 if j > 0 {
                     s.push(',');
                 }
                 // Shortest representation that round-trips.
-                s.push_str(&format!("{v}"));
+                let _ = write!(s, "{v}");
             }
             s.push('\n');
         }
@@ -625,7 +722,10 @@ mod tests {
                 Simulation::new(&e).unwrap()
             })
             .collect();
-        lab.step(10_400); // mid-step (the step is at 5 s)
+        let mut done = 0;
+        while done < 10_400 {
+            done += lab.step(10_400 - done); // mid-step (the step is at 5 s); at most MAX_BATCH a call
+        }
         for s in &mut natives {
             for _ in 0..10_400 {
                 s.step();
@@ -690,6 +790,97 @@ mod tests {
             .set_reference_json(&r.to_string())
             .unwrap_err()
             .contains("reference"));
+    }
+
+    #[test]
+    fn history_is_a_bounded_ring_and_the_csv_chunks_make_the_whole_file() {
+        let mut cfg: Value = serde_json::from_str(&base()).unwrap();
+        cfg["compare"] = Value::Bool(true);
+        cfg["duration_s"] = json!(1.0);
+        cfg["history_s"] = json!(0.1); // 200 rows per twin
+        let mut lab = LabCore::from_json(&cfg.to_string()).unwrap();
+        let mut all = Vec::new();
+        while lab.step(37) > 0 {
+            all.extend_from_slice(lab.batch(0));
+        }
+        assert_eq!(lab.history_rows(0), 200);
+        assert_eq!(lab.dropped(0), 1800);
+        assert_eq!(
+            lab.history_bytes(0),
+            200 * NF * 8,
+            "allocated once, never grown"
+        );
+        // the ring holds exactly the last 200 samples, oldest first
+        for k in 0..200 {
+            assert_eq!(
+                lab.history_row(0, k),
+                &all[(1800 + k) * NF..(1801 + k) * NF]
+            );
+        }
+        let whole = lab.csv(0);
+        let mut chunks = String::new();
+        let mut from = 0;
+        loop {
+            let c = lab.csv_chunk(0, from, 33);
+            if c.is_empty() {
+                break;
+            }
+            chunks.push_str(&c);
+            from += 33;
+        }
+        assert_eq!(whole, chunks);
+        assert_eq!(whole.lines().count(), 201);
+        let first: f64 = whole
+            .lines()
+            .nth(1)
+            .unwrap()
+            .split(',')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert_eq!(first, 1800.0 * 0.0005);
+    }
+
+    #[test]
+    fn history_stays_within_the_byte_budget_for_every_shape() {
+        for (key, twins) in [("compare", 2usize), ("sweep_twins", 5), ("", 1)] {
+            let mut cfg: Value =
+                serde_json::from_str(crate::load::builtin_source("fig5").unwrap()).unwrap();
+            if !key.is_empty() {
+                cfg[key] = Value::Bool(true);
+            }
+            cfg["endless"] = Value::Bool(true);
+            cfg["history_s"] = json!(1e9);
+            let lab = LabCore::from_json(&cfg.to_string()).unwrap();
+            assert_eq!(lab.twins().len(), twins);
+            let bytes: usize = (0..twins).map(|i| lab.history_bytes(i)).sum();
+            assert!(bytes <= MAX_HISTORY_BYTES, "{key}: {bytes} bytes");
+            assert!(
+                bytes > MAX_HISTORY_BYTES - twins * NF * 8,
+                "{key}: the budget is used"
+            );
+        }
+    }
+
+    #[test]
+    fn an_endless_lab_runs_past_its_duration_with_the_metrics_of_the_duration() {
+        let mut cfg: Value = serde_json::from_str(&base()).unwrap();
+        cfg["duration_s"] = json!(0.5);
+        let mut plain = LabCore::from_json(&cfg.to_string()).unwrap();
+        while plain.step(4096) > 0 {}
+        cfg["endless"] = Value::Bool(true);
+        let mut free = LabCore::from_json(&cfg.to_string()).unwrap();
+        for _ in 0..3 {
+            assert_eq!(free.step(1000), 1000);
+        }
+        assert!(!free.done());
+        assert_eq!(free.samples_done(), 3000);
+        assert_eq!(free.metrics_json(), plain.metrics_json());
+        cfg["endless"] = json!("yes");
+        assert!(LabCore::from_json(&cfg.to_string())
+            .unwrap_err()
+            .contains("endless"));
     }
 
     #[test]

@@ -64,7 +64,8 @@ impl Lab {
     /// Builds the lab from a config: an experiment JSON (the format of `scenarios/*.json`) plus the
     /// optional lab keys `compare` (bool: PRC and DFC twins), `sweep_twins` (bool: one twin per
     /// bandwidth of the experiment's `sweep`, labelled `g<value>`), `history_s` (s of history kept
-    /// for the CSV), and a free-form `lab` object that is ignored. Throws with a message naming the field.
+    /// for the CSV, within a 48 MiB budget over all twins), `endless` (bool: free play, runs past
+    /// `duration_s`), and a free-form `lab` object that is ignored. Throws with a message naming the field.
     #[wasm_bindgen(constructor)]
     pub fn new(config_json: &str) -> Result<Lab, JsError> {
         hook();
@@ -73,8 +74,8 @@ impl Lab {
             .map_err(err)
     }
 
-    /// Advances every twin by up to `n` samples (never past the run's end, at most 200 000 per
-    /// call); returns how many.
+    /// Advances every twin by up to `n` samples (never past the run's end, at most
+    /// [`lab::MAX_BATCH`] = 4096 per call, so the batch buffers stay small); returns how many.
     pub fn step(&mut self, n: u32) -> u32 {
         self.core.step(n)
     }
@@ -145,6 +146,27 @@ impl Lab {
     pub fn csv(&self, twin: &str) -> Result<String, JsError> {
         let i = self.core.twin_index(twin).map_err(err)?;
         Ok(self.core.csv(i))
+    }
+
+    /// Rows of twin `twin`'s recorded history (what the CSV holds below its header).
+    #[wasm_bindgen(js_name = historyRows)]
+    pub fn history_rows(&self, twin: &str) -> Result<f64, JsError> {
+        let i = self.core.twin_index(twin).map_err(err)?;
+        Ok(self.core.history_rows(i) as f64)
+    }
+
+    /// Rows `from..from + max_rows` (at most 4096) of twin `twin`'s CSV, with the header when
+    /// `from` is 0; empty past the end. The page joins the chunks in a Blob, so an export never
+    /// holds the whole file in wasm memory.
+    #[wasm_bindgen(js_name = csvChunk)]
+    pub fn csv_chunk(&self, twin: &str, from: f64, max_rows: u32) -> Result<String, JsError> {
+        let i = self.core.twin_index(twin).map_err(err)?;
+        let from = if from.is_finite() && from > 0.0 {
+            from as usize
+        } else {
+            0
+        };
+        Ok(self.core.csv_chunk(i, from, max_rows as usize))
     }
 
     /// The experiment as normalised JSON (what the loader reads back identically).
