@@ -132,6 +132,30 @@ test('Rig tab: an operator takes control, runs fig4 and sees the prediction on t
   console.log(`# rig vs wasm prediction, fig4 6 s: q2 rms difference ${err.toExponential(3)} rad (${await page.textContent('#rig-model-error')})`);
   assert.ok(Number.isFinite(err) && err < 0.02, `model error ${err} rad`);
   await page.screenshot({ path: `${ART}rig-operator.png`, fullPage: true });
+  assert.ok(await page.isVisible('#rig-steps'), 'the operator sees the guided sequence');
+  assert.equal(await page.locator('#rig-steps li.done').count(), 3, 'control, armed, enabled: done');
+
+  // The run left the link near 0.3 rad. A second run starts where the link is: no snap back to 0,
+  // and the prediction starts from the same state.
+  const q2Now = Number(await page.getAttribute('#rig-samples', 'data-q2'));
+  assert.ok(q2Now > 0.1, `the first run left the link at ${q2Now} rad`);
+  await page.uncheck('#rig-from-here');
+  await page.fill('#rig-dur', '2');
+  await page.click('#rig-start_run');
+  await page.waitForFunction(() => /refused: the link is at/.test(document.getElementById('rig-err-start_run').textContent), null, { timeout: 30000 });
+  await page.check('#rig-from-here');
+  const logN = await page.locator('#rig-log li').count();
+  await page.click('#rig-start_run');
+  await ok('start_run');
+  await page.waitForFunction((n) => document.querySelectorAll('#rig-log li').length > n + 1 && /completed/.test(document.getElementById('rig-log').firstElementChild.textContent), logN, { timeout: 90000 });
+  const r = await page.evaluate(() => ({ ...document.getElementById('rig-samples').dataset }));
+  const stray = Math.max(Math.abs(Number(r.runQ2Max) - Number(r.runQ2Start)), Math.abs(Number(r.runQ2Min) - Number(r.runQ2Start)));
+  const err2 = await page.evaluate(() => Number(document.getElementById('rig-model-error').dataset.value));
+  console.log(`# second run from q2 = ${Number(r.runQ2Start).toFixed(4)} rad: the link strayed ${stray.toExponential(2)} rad; model error ${err2.toExponential(3)} rad`);
+  assert.ok(stray < 0.05, `the link stayed where it was (strayed ${stray} rad; a snap to 0 would be ${r.runQ2Start} rad)`);
+  assert.ok(Number.isFinite(err2) && err2 < 0.02, `the prediction started from the same state (model error ${err2} rad)`);
+  assert.match(await page.textContent('#rig-prediction'), /fig4/);
+  await page.screenshot({ path: `${ART}rig-from-here.png`, fullPage: true });
   await page.click('#rig-stop');
   await ok('stop');
   await page.waitForFunction(() => document.getElementById('rig-drive').textContent === 'disabled', null, { timeout: 30000 });

@@ -10,7 +10,8 @@ const $ = (id) => document.getElementById(id);
 const clone = (o) => JSON.parse(JSON.stringify(o));
 const KD = 0.03; // N m/rad: drag stiffness between the pointer and the link
 const TMAX = 0.01; // N m: largest push from the pointer
-const KEY_PUSH = 0.003; // N m: arrow-key push
+const KEY_PUSH = 0.008; // N m: arrow-key push (for KEY_PUSH_S; a drag pushes up to TMAX)
+const KEY_PUSH_S = 0.5;
 const STEP_MAX = 4096; // samples per Lab.step call (sea-wasm's MAX_BATCH)
 const CSV_CHUNK = 4096; // rows per Lab.csvChunk call (sea-wasm's MAX_CSV_CHUNK_ROWS)
 
@@ -289,12 +290,37 @@ function renderCaption() {
   const h = document.createElement('h2');
   h.textContent = isFree() ? `Free play (from ${st.base === 'custom' ? e.name : st.base})` : `${e.name}: ${e.description}`;
   cap.append(h);
-  if (e.notes) { const p = document.createElement('p'); p.textContent = e.notes; cap.append(p); }
+  if (e.notes) renderNotes(cap, e.notes);
   for (const b of document.querySelectorAll('#experiments button')) b.setAttribute('aria-pressed', String(b.dataset.name === st.base && !isFree()));
   $('free-play').setAttribute('aria-pressed', String(isFree()));
 }
 
 // [key, label, torque-valued (shown in mN m like the plots)]; errors are torques in force mode.
+// The sentences every paper scenario repeats (units, disturbance scale, encoders) go into one
+// folded "units, disturbances, encoders" note; the rest is the caption, its first sentence shown.
+const COMMON_NOTE = /^(Units:|The paper's disturbance magnitudes|Encoders:|with 2048\/1024 counts)/;
+function renderNotes(cap, notes) {
+  const sentences = notes.split(/(?<=\.)\s+(?=[A-Z])/); // "fig. 7" and "0.107" stay whole
+  const own = []; const common = [];
+  for (const x of sentences) (COMMON_NOTE.test(x.trim()) ? common : own).push(x.trim());
+  const text = (parent, str) => {
+    // file names of the repository as code, not as prose
+    for (const part of str.split(/(\b[\w./-]+\.md\b(?: section \d+)?)/)) {
+      if (!part) continue;
+      if (/\.md\b/.test(part)) { const c = document.createElement('code'); c.textContent = part; parent.append(c); } else parent.append(part);
+    }
+  };
+  const p = document.createElement('p'); text(p, own[0] || ''); cap.append(p);
+  const more = own.slice(1).join(' ');
+  if (more || common.length) {
+    const d = document.createElement('details'); d.className = 'more';
+    const sm = document.createElement('summary'); sm.textContent = 'more about this experiment'; d.append(sm);
+    if (more) { const q = document.createElement('p'); text(q, more); d.append(q); }
+    if (common.length) { const q = document.createElement('p'); q.className = 'msg'; text(q, common.join(' ')); d.append(q); }
+    cap.append(d);
+  }
+}
+
 const METRIC_ROWS = [
   ['stable', 'did not diverge'], ['rms_error', 'rms error', 'err'], ['max_abs_error', 'max |error|', 'err'], ['steady_state_error', 'steady-state error (last 1 s)', 'err'],
   ['steady_state_p2p', 'steady-state p2p (last 1 s)', 'err'], ['control_effort', 'control effort (mN m rms)', true], ['u_noise', 'u noise (mN m)', true],
@@ -481,7 +507,7 @@ function setupDrag() {
   c.addEventListener('keydown', (ev) => {
     if (!lab) return;
     if (ev.key === 'ArrowRight' || ev.key === 'ArrowLeft') {
-      lab.push(ev.key === 'ArrowRight' ? KEY_PUSH : -KEY_PUSH, 0.3); ev.preventDefault();
+      lab.push(ev.key === 'ArrowRight' ? KEY_PUSH : -KEY_PUSH, KEY_PUSH_S); ev.preventDefault();
     } else if (ev.key === ' ') { toggleRun(); ev.preventDefault(); }
   });
 }
@@ -568,7 +594,7 @@ async function main() {
   requestAnimationFrame(frame);
   // Rig mode when served by sea-server.
   if (await detectServer()) {
-    rig = new Rig({ Lab, FIELDS, NF });
+    rig = new Rig({ Lab, FIELDS, NF, scenario });
     window.seaRig = rig; // for tests and the console
     $('tabs').hidden = false;
     $('tab-rig').addEventListener('click', () => showTab(true));

@@ -25,9 +25,10 @@ export class SeaDrawing {
     this.w = w; this.h = h;
     const n = labels.length;
     this.rows = labels.map((label, i) => {
-      const cy = (h * (i + 0.66)) / n;
+      // the arm (and its tip circle) stays inside the row even pointing straight up
+      const cy = (h * (i + 0.7)) / n;
       const scale = Math.min(1, 1.15 / n + 0.1);
-      return { label, motor: { x: w * 0.16, y: cy }, hub: { x: w * 0.58, y: cy }, r: 26 * scale + 6, arm: h * (0.62 / n) };
+      return { label, motor: { x: w * 0.16, y: cy }, hub: { x: w * 0.58, y: cy }, r: 26 * scale + 6, arm: h * (0.55 / n) };
     });
   }
 
@@ -75,6 +76,10 @@ export class SeaDrawing {
         ctx.beginPath(); ctx.moveTo(hub.x, hub.y); ctx.arc(hub.x, hub.y, arm * 1.08, a1, a2); ctx.closePath(); ctx.fill();
         ctx.strokeStyle = '#59606b'; ctx.lineWidth = 2;
         ctx.beginPath(); ctx.moveTo(hub.x, hub.y); ctx.lineTo(hub.x + arm * 1.08 * Math.cos(a1), hub.y + arm * 1.08 * Math.sin(a1)); ctx.stroke();
+        // name the environment where it is drawn
+        ctx.fillStyle = '#59606b'; ctx.font = '11px system-ui, sans-serif';
+        const am = (a1 + a2) / 2;
+        ctx.fillText(c.wall_rad > c.position_rad ? 'sponge, then wall' : 'wall', hub.x + arm * 1.1 * Math.cos(am) + 4, hub.y + arm * 1.1 * Math.sin(am));
       }
       // spring between motor and hub: zigzag, stretched by the deflection, coloured by force
       const defl = s.q1 - s.q2;
@@ -129,9 +134,10 @@ export class SeaDrawing {
       ctx.fillText(`q2 ${s.q2.toFixed(3)} rad`, hub.x + 22, hub.y + 4);
       ctx.fillText(`spring ${(s.force * 1e3).toFixed(2)} mN m`, (x0 + x1) / 2 - 40, motor.y + 22);
     });
+    // the push, top centre: clear of the twin labels (left), the motor labels and the wall (right)
     if (push && push.active) {
       ctx.fillStyle = COLORS.push; ctx.font = 'bold 12px system-ui, sans-serif';
-      ctx.fillText(`pushing ${(push.torque * 1e3).toFixed(2)} mN m`, 8, h - 8);
+      ctx.fillText(`pushing ${(push.torque * 1e3).toFixed(2)} mN m`, w * 0.24, 14);
     }
   }
 }

@@ -9,6 +9,7 @@ import { fmtNum } from './config.js';
 const $ = (id) => document.getElementById(id);
 const PROTOCOL = 1;
 const TWINS = ['rig', 'sim'];
+const START_TOL = 0.01; // rad: a link further than this from 0 is "not at the start"
 // Commands with a button: [type, label, who may press it]. 'any' = any operator, 'holder' = the
 // operator holding control.
 const COMMANDS = [
@@ -35,8 +36,10 @@ export async function detectServer() {
  * field names to indices, `NF` their number.
  */
 export class Rig {
-  constructor({ Lab, FIELDS, NF }) {
-    this.Lab = Lab; this.FIELDS = FIELDS; this.NF = NF;
+  constructor({ Lab, FIELDS, NF, scenario = null }) {
+    this.Lab = Lab; this.FIELDS = FIELDS; this.NF = NF; this.scenario = scenario;
+    this.q1 = null; this.q2 = null; // the rig's last measured positions
+    this.run = null; // {id, q2Start, min, max} of the run being plotted
     this.ws = null; this.role = null; this.clientId = null; this.status = null; this.columns = [];
     this.pending = new Map(); this.nextId = 1;
     this.plots = null; this.epoch = undefined; this.frozen = false;
@@ -76,9 +79,35 @@ export class Rig {
         if (!(Number.isFinite(v) && v > 0)) { this.showErr('start_run', 'duration must be a positive number'); return; }
         overrides.duration_s = v;
       }
-      this.command('start_run', { experiment: $('rig-exp').value, ...(Object.keys(overrides).length ? { overrides } : {}) });
+      const experiment = this.startExperiment($('rig-exp').value);
+      if (experiment === null) return;
+      this.command('start_run', { experiment, ...(Object.keys(overrides).length ? { overrides } : {}) });
     });
     $('rig-stop_run').addEventListener('click', () => this.command('stop_run'));
+  }
+
+  /**
+   * What to send as the run's experiment. A paper experiment starts at rest at q2 = 0; if the link
+   * is elsewhere (a previous run left it at 0.3 rad), the controller would step it back at once.
+   * "Start where the link is" (default) sends the experiment with its reference offset by the
+   * measured q2 (a sum of a constant and the original) and the plant's initial state set to the
+   * measured positions, so the run and its wasm prediction both start from where the link is.
+   * Unticked, a start away from 0 is refused here with the reason. Returns null when refused.
+   */
+  startExperiment(name) {
+    const q2 = this.q2; const q1 = this.q1 ?? q2;
+    if (q2 == null || !this.scenario || Math.abs(q2) <= START_TOL) return name;
+    let e;
+    try { e = JSON.parse(this.scenario(name)); } catch { return name; }
+    if (e.controller?.mode === 'force') return name; // a force reference does not depend on where the link is
+    if (!$('rig-from-here').checked) {
+      this.showErr('start_run', `refused: the link is at ${q2.toFixed(3)} rad and ${name} starts at rest at 0 rad: the controller would step it by ${q2.toFixed(3)} rad at once. Tick "start where the link is", or bring the link to 0 first.`);
+      return null;
+    }
+    e.reference = { kind: 'sum', parts: [{ kind: 'constant', value: q2 }, e.reference] };
+    e.plant.initial_state = [q1, 0, q2, 0];
+    e.description = `${e.description} (started where the link was: q2 = ${q2.toFixed(4)} rad, reference offset by it)`;
+    return e;
   }
 
   /** Shown: connect as a viewer unless already connected. */
@@ -213,6 +242,22 @@ export class Rig {
       b.title = b.disabled ? (!op ? 'viewers cannot control the rig' : 'take control first') : '';
     }
     $('rig-disconnect').disabled = !this.ws;
+    this.renderSteps(connected && op, mine, s);
+  }
+
+  /** The operator's order as a guided sequence: done steps ticked, the next one marked. */
+  renderSteps(op, mine, s) {
+    const ol = $('rig-steps'); if (!ol) return;
+    const drive = s?.drive;
+    const done = [mine, mine && (drive === 'ready' || drive === 'enabled'), mine && drive === 'enabled', mine && !!s?.run];
+    const next = op ? done.indexOf(false) : -1;
+    ol.hidden = !op;
+    [...ol.children].forEach((li, i) => {
+      li.classList.toggle('done', done[i]);
+      if (i === next) li.setAttribute('aria-current', 'step'); else li.removeAttribute('aria-current');
+    });
+    if (drive === 'fault' && mine) $('rig-steps-note').textContent = 'Fault: press "Reset fault", then Arm and Enable again.';
+    else $('rig-steps-note').textContent = '';
   }
 
   log(text, href = null, tms = Date.now()) {
@@ -252,6 +297,13 @@ export class Rig {
     this.samples += n;
     const cnt = $('rig-samples');
     cnt.dataset.count = String(this.samples); cnt.dataset.q2 = String(m.q2[n - 1]);
+    this.q2 = Number(m.q2[n - 1]); if (m.q1) this.q1 = Number(m.q1[n - 1]);
+    if (m.run != null) {
+      // how far the link strays from where the run started (a start "from here" must not snap it)
+      if (!this.run || this.run.id !== m.run) this.run = { id: m.run, q2Start: Number(m.q2[0]), min: Infinity, max: -Infinity };
+      for (let i = 0; i < n; i++) { const v = Number(m.q2[i]); if (v < this.run.min) this.run.min = v; if (v > this.run.max) this.run.max = v; }
+      Object.assign(cnt.dataset, { run: m.run, runQ2Start: String(this.run.q2Start), runQ2Min: String(this.run.min), runQ2Max: String(this.run.max) });
+    }
     cnt.textContent = `${this.samples} samples received, q2 = ${Number(m.q2[n - 1]).toFixed(4)} rad`;
     const run = m.run ?? null;
     if (run !== this.epoch) {
