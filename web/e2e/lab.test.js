@@ -87,6 +87,12 @@ test('fig4 runs to the end with the metrics of the CLI', async () => {
   assert.equal(expected.prc.controller, 'prc');
   checkAgainstCli(shown, expected);
   console.log(`# ${shown.length} metric cells equal the CLI's (sea run/compare fig4 --json)`);
+  // step-response figures of the 0.32 rad step at 5 s (PRC reaches it; DFC is held off by friction)
+  const fig = await page.$$eval('#metrics-table tr', (rs) => rs.filter((r) => /rise time|overshoot|settling/.test(r.cells[0].textContent)).map((r) => [...r.cells].map((c) => c.textContent)));
+  assert.equal(fig.length, 3, JSON.stringify(fig));
+  const rise = Number(fig[0][1]);
+  assert.ok(rise > 0.05 && rise < 1, `PRC rise time ${rise} s`);
+  console.log(`# step figures: ${fig.map((r) => r.join(' | ')).join('; ')}`);
   await page.close();
 });
 
@@ -99,6 +105,10 @@ test('fig5 as a bandwidth sweep shows the metrics of `sea sweep fig5 --json`', a
   assert.deepEqual([...new Set(shown.map((m) => m.twin))], Object.keys(expected));
   checkAgainstCli(shown, expected);
   console.log(`# ${shown.length} metric cells equal the CLI's (sea sweep fig5 --json)`);
+  // the point of fig5: error and noise against g; the g field does not pretend to be one value
+  assert.ok(await page.isVisible('#plot-sweep'), 'error/noise-vs-g chart');
+  assert.ok(await page.isDisabled('#c-g'));
+  assert.match(await page.inputValue('#c-g'), /per twin: 50, 100, 200, 400, 700/);
   await page.close();
 });
 

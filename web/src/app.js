@@ -2,7 +2,7 @@
 // simulation happens in sea-core (WebAssembly); this file only moves numbers around.
 import init, { Lab, scenarios, scenario, validate, analyze, fields as wasmFields } from './pkg/sea_wasm.js';
 import { CONTROLS, CONTROL, controlForPath, encodeState, decodeState, refUnit, fmtNum } from './config.js';
-import { Plots, twinColor } from './plots.js';
+import { Plots, twinColor, sweepChart } from './plots.js';
 import { SeaDrawing } from './drawing.js';
 import { Rig, detectServer } from './rig.js';
 
@@ -12,7 +12,11 @@ const KD = 0.03; // N m/rad: drag stiffness between the pointer and the link
 const TMAX = 0.01; // N m: largest push from the pointer
 const KEY_PUSH = 0.008; // N m: arrow-key push (for KEY_PUSH_S; a drag pushes up to TMAX)
 const KEY_PUSH_S = 0.5;
+// Paper figures that are a bandwidth sweep: their button runs the sweep the caption describes
+// (a link #s=fig5 still opens PRC vs DFC; #s=fig5&law=sweep is the sweep).
+const SWEEP_FIGURES = new Set(['fig5']);
 const STEP_MAX = 4096; // samples per Lab.step call (sea-wasm's MAX_BATCH)
+const MAX_SLICE_MS = 8; // ms of simulation per frame at max speed
 const CSV_CHUNK = 4096; // rows per Lab.csvChunk call (sea-wasm's MAX_CSV_CHUNK_ROWS)
 
 const st = {
@@ -24,7 +28,7 @@ let wasm = null; // the module's exports (memory), for the memory check
 let FIELDS = {}; let NF = 0;
 let lab = null; let plots = null; let drawing = null; let twins = []; let drawn = [];
 let rig = null; let rigShown = false;
-let acc = 0; let lastFrame = 0; let doneShown = false; let readyMark = false;
+let acc = 0; let lastFrame = 0; let lastPlot = 0; let doneShown = false; let readyMark = false;
 const drag = { active: false, row: 0, angle: 0, torque: 0 };
 
 // ---- helpers -------------------------------------------------------------------------------
@@ -64,6 +68,9 @@ function fillForm() {
   }
   showLinkErrors();
   $('c-law').querySelector('option[value="sweep"]').disabled = !(st.exp.sweep?.dob_bandwidths_rad_s?.length);
+  // In a sweep every twin has its own g: the field does not apply (it would still read 300).
+  $('c-g').disabled = !!st.lab.sweep;
+  if (st.lab.sweep) $('c-g').value = `per twin: ${(st.exp.sweep?.dob_bandwidths_rad_s || []).join(', ')}`;
   const kind = st.exp.reference.kind;
   for (const f of document.querySelectorAll('#controls .field[data-for]')) f.hidden = !f.dataset.for.split(' ').includes(kind);
   for (const u of document.querySelectorAll('#controls .unit')) u.textContent = refUnit(st.exp).name;
@@ -183,6 +190,7 @@ function restart(run = true) {
   drawn = twins.length <= 2 ? twins : [twins[0], twins[twins.length - 1]];
   drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t))));
   acc = 0; doneShown = false;
+  startStepRecord();
   $('metrics').replaceChildren();
   $('live-log').replaceChildren(); $('live-log').hidden = true;
   document.body.dataset.runs = String(Number(document.body.dataset.runs || 0) + 1);
@@ -224,6 +232,38 @@ function setRunState() {
 function consume() {
   const batches = twins.map((t) => lab.batch(t));
   plots.append(batches, NF);
+  if (stepRec) recordStep(batches);
+}
+
+// Step-response figures of a step reference in position mode: the tracked output of each twin is
+// kept from the step for STEP_WIN_S (at most 4 s: 8000 samples a twin) and read when the run ends.
+const STEP_WIN_S = 4;
+let stepRec = null;
+function startStepRecord() {
+  const r = st.exp.reference; const e = st.exp;
+  stepRec = r.kind === 'step' && e.controller.mode === 'position' && r.amplitude !== 0 && r.t0_s + 0.5 < e.duration_s && !st.free
+    ? { t0: r.t0_s, a: r.amplitude, t1: Math.min(r.t0_s + STEP_WIN_S, e.duration_s), t: [], q: twins.map(() => []) } : null;
+}
+function recordStep(batches) {
+  const n = batches[0].length / NF;
+  for (let i = 0; i < n; i++) {
+    const t = batches[0][i * NF + FIELDS.t];
+    if (t < stepRec.t0 || t >= stepRec.t1) continue;
+    stepRec.t.push(t);
+    batches.forEach((b, k) => stepRec.q[k].push(b[i * NF + FIELDS.q2]));
+  }
+}
+/** Rise time 10-90 %, overshoot and 2 % settling time of twin k's recorded step (null if not reached). */
+function stepFigures(k) {
+  const { t, q, a, t0 } = stepRec; const y = q[k];
+  if (!y.length) return null;
+  const at = (f) => { for (let i = 0; i < y.length; i++) if ((y[i] - f * a) * Math.sign(a) >= 0) return t[i]; return null; };
+  const t10 = at(0.1); const t90 = at(0.9);
+  let peak = 0; for (const v of y) peak = Math.max(peak, v / a);
+  let settle = null;
+  for (let i = y.length - 1; i >= 0; i--) if (Math.abs(y[i] - a) > 0.02 * Math.abs(a)) { settle = i + 1 < y.length ? t[i + 1] - t0 : null; break; }
+  if (settle === null && Math.abs(y[0] - a) <= 0.02 * Math.abs(a)) settle = 0;
+  return { rise: t10 != null && t90 != null ? t90 - t10 : null, overshoot: Math.max(0, (peak - 1) * 100), settle };
 }
 
 function showTab(rigTab) {
@@ -246,8 +286,10 @@ function frame(now) {
     if (drag.active) applyDrag();
     const ts = lab.sampleTime();
     if (st.speed === 'max') {
+      // Work in slices: at most ~8 ms of simulation a frame, so a click or a key is answered in
+      // the next frame whatever the speed.
       const t0 = performance.now();
-      while (performance.now() - t0 < 14 && !lab.done()) { if (lab.step(1000) === 0) break; consume(); }
+      while (performance.now() - t0 < MAX_SLICE_MS && !lab.done()) { if (lab.step(500) === 0) break; consume(); }
     } else {
       acc += (dt * Number(st.speed)) / ts;
       let n = Math.floor(acc); acc -= n;
@@ -259,7 +301,9 @@ function frame(now) {
   }
   if (lab) {
     drawState();
-    plots.redraw();
+    // At max speed the plots are redrawn at ~10 Hz (the drawing every frame): redrawing five
+    // plots every frame is what made the page slow to answer.
+    if (st.speed !== 'max' || !st.running || now - lastPlot > 100 || lab.done()) { plots.redraw(); lastPlot = now; }
     if (!readyMark) { readyMark = true; performance.mark('sea-first-plot'); document.body.dataset.ready = '1'; }
     if (lab.done() && !doneShown) { doneShown = true; renderMetrics(); setRunState(); }
   }
@@ -348,7 +392,7 @@ function renderMetrics() {
   };
   for (const [k, label, torque] of METRIC_ROWS) {
     const r = row(label, k, (x) => x[k], torque);
-    if (k === 'stable') { r.title = STABLE_NOTE; r.cells[0].textContent += ' ⓘ'; }
+    if (k === 'stable') { r.title = STABLE_NOTE; r.cells[0].textContent += ' (?)'; }
   }
   // Flags what "did not diverge" does not say: a steady oscillation, or chatter at the torque limit.
   const span = (() => { const h = yHints(st.exp).track; return h ? (h[1] - h[0]) / (force ? 1e3 : 1) : 0; })();
@@ -359,6 +403,16 @@ function renderMetrics() {
     if (span > 0 && x.steady_state_p2p > 0.05 * span) f.push(`oscillates (p2p ${fmtNum(x.steady_state_p2p * (force ? 1e3 : 1))})`);
     if (x.u_noise > 0.25 * st.exp.controller.torque_limit_nm) f.push(`chatter (u noise ${fmtNum(x.u_noise * 1e3)} mN m)`);
     const c = flags.insertCell(); c.textContent = f.length ? f.join(', ') : 'no'; c.className = f.length ? 'flag' : '';
+  }
+  if (stepRec) {
+    const f = twins.map((l, k) => stepFigures(k));
+    const srow = (label, get) => {
+      const r = t.insertRow(); r.insertCell().textContent = label;
+      f.forEach((x) => { const c = r.insertCell(); const v = x && get(x); c.textContent = v == null ? `not within ${STEP_WIN_S} s` : fmtNum(+v.toPrecision(4)); });
+    };
+    srow(`step at ${stepRec.t0} s: rise time 10-90 % (s)`, (x) => x.rise);
+    srow('overshoot (%)', (x) => x.overshoot);
+    srow(`settling time 2 % (s, within ${fmtNum(stepRec.t1 - stepRec.t0)} s)`, (x) => x.settle);
   }
   (m[twins[0]].windows || []).forEach((w, i) => {
     row(`window ${w.name} [${w.t0_s}, ${w.t1_s}) s rms`, `windows.${i}.rms_error`, (x) => x.windows[i].rms_error, 'err');
@@ -371,6 +425,12 @@ function renderMetrics() {
   const wrap = document.createElement('div'); wrap.className = 'table-wrap'; wrap.append(t);
   wrap.tabIndex = 0; wrap.setAttribute('role', 'region'); wrap.setAttribute('aria-label', 'Measured metrics (the table scrolls sideways on a narrow screen)');
   $('metrics').replaceChildren(wrap, pre);
+  if (st.lab.sweep && twins.length > 1) {
+    const gs = twins.map((l) => Number(l.slice(1)));
+    const k = force ? 1e3 : 1;
+    sweepChart($('metrics'), { gs, error: twins.map((l) => m[l].rms_error * k), noise: twins.map((l) => m[l].u_noise * 1e3),
+      errorLabel: `rms error (${unit})`, width: $('metrics').clientWidth });
+  }
 }
 function th(s) { const e = document.createElement('th'); e.textContent = s; return e; }
 
@@ -533,7 +593,11 @@ async function main() {
   for (const s of JSON.parse(scenarios())) {
     const b = document.createElement('button'); b.type = 'button'; b.textContent = s.name; b.dataset.name = s.name;
     b.id = `exp-${s.name}`; b.title = s.description;
-    b.addEventListener('click', () => { loadBase(s.name); st.anyway = false; st.free = false; forgetLink(); st.window = 'run'; $('window').value = 'run'; fillForm(); restart(true); });
+    b.addEventListener('click', () => {
+      loadBase(s.name); st.anyway = false; st.free = false; forgetLink(); st.window = 'run'; $('window').value = 'run';
+      if (SWEEP_FIGURES.has(s.name)) CONTROL.law.set(st.exp, 'sweep', st.lab); // the figure is the sweep
+      fillForm(); restart(true);
+    });
     nav.append(b);
   }
   for (const c of CONTROLS) {

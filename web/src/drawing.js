@@ -26,9 +26,9 @@ export class SeaDrawing {
     const n = labels.length;
     this.rows = labels.map((label, i) => {
       // the arm (and its tip circle) stays inside the row even pointing straight up
-      const cy = (h * (i + 0.7)) / n;
+      const cy = (h * (i + 0.62)) / n;
       const scale = Math.min(1, 1.15 / n + 0.1);
-      return { label, motor: { x: w * 0.16, y: cy }, hub: { x: w * 0.58, y: cy }, r: 26 * scale + 6, arm: h * (0.55 / n) };
+      return { label, motor: { x: w * 0.16, y: cy }, hub: { x: w * 0.58, y: cy }, r: 26 * scale + 6, arm: h * (0.5 / n) };
     });
   }
 
