@@ -325,6 +325,17 @@ test('free play has no end: it runs past the experiment duration', async () => {
   await page.close();
 });
 
+test('overlay: the previous run stays on the track plot, grey, under the next one', async () => {
+  const page = await open('#s=fig4&dur=6&speed=max');
+  await waitDone(page);
+  await page.check('#overlay');
+  await page.fill('#c-g', '100'); await page.press('#c-g', 'Enter'); // a finished run: restarts
+  await waitDone(page);
+  assert.match(await page.textContent('#plot-track .u-legend'), /previous run \(q2 PRC\)/);
+  await page.screenshot({ path: `${ART}overlay.png` });
+  await page.close();
+});
+
 // docs/browser.md states this bound: the page's wasm memory stays under it whatever the use.
 const WASM_BOUND = 64 * 2 ** 20;
 test('wasm memory stays under the stated bound: long free play, a CSV export, switching experiments', async () => {

@@ -10,7 +10,7 @@ import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { randomBytes } from 'node:crypto';
-import { launch, waitNoHorizontalScroll } from './browser.js';
+import { launch, waitNoHorizontalScroll, axeSerious } from './browser.js';
 
 const ROOT = fileURLToPath(new URL('../../', import.meta.url));
 const ART = process.env.SEA_ARTIFACTS || `${ROOT}artifacts/`;
@@ -99,6 +99,7 @@ test('Rig tab from sea-server: a viewer sees the connection and live telemetry b
   await page.waitForFunction(() => /forbidden/.test(document.getElementById('rig-err-enable').textContent), null, { timeout: 30000 });
   assert.equal(await page.textContent('#rig-drive'), 'disabled');
   await page.screenshot({ path: `${ART}rig-viewer.png`, fullPage: true });
+  assert.deepEqual(await axeSerious(page), [], 'axe-core: no critical or serious violations on the Rig tab');
   await page.setViewportSize({ width: 390, height: 844 });
   // The layout follows the viewport (CSS that cannot overflow); the plots refit to their container.
   await waitNoHorizontalScroll(page, 'Rig tab on a phone');

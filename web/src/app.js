@@ -178,6 +178,8 @@ function updateAnalysis() {
 
 function restart(run = true) {
   if (lab) { lab.free(); lab = null; }
+  // "overlay previous run": the tracked output of the run being replaced, grey under the new one
+  const ghost = $('overlay').checked && plots ? plots.trackOf() : null;
   if (plots) { plots.destroy(); plots = null; }
   clearErrors();
   updateAnalysis();
@@ -185,7 +187,7 @@ function restart(run = true) {
   try { lab = new Lab(configJson()); } catch (err) { formMsg(`cannot run: ${err.message}`); return; }
   twins = Array.from(lab.twins());
   const win = st.window === 'run' && isFree() ? '10' : st.window;
-  plots = new Plots($('plots'), { twins, fields: FIELDS, mode: st.exp.controller.mode, ts: lab.sampleTime(), total: lab.totalSamples(), window: win, yHint: yHints(st.exp) });
+  plots = new Plots($('plots'), { twins, fields: FIELDS, mode: st.exp.controller.mode, ts: lab.sampleTime(), total: lab.totalSamples(), window: win, yHint: yHints(st.exp), ghost });
   // The drawing shows at most two actuators (a sweep: the lowest and the highest g).
   drawn = twins.length <= 2 ? twins : [twins[0], twins[twins.length - 1]];
   drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t))));
@@ -339,7 +341,6 @@ function renderCaption() {
   $('free-play').setAttribute('aria-pressed', String(isFree()));
 }
 
-// [key, label, torque-valued (shown in mN m like the plots)]; errors are torques in force mode.
 // The sentences every paper scenario repeats (units, disturbance scale, encoders) go into one
 // folded "units, disturbances, encoders" note; the rest is the caption, its first sentence shown.
 const COMMON_NOTE = /^(Units:|The paper's disturbance magnitudes|Encoders:|with 2048\/1024 counts)/;
@@ -365,6 +366,7 @@ function renderNotes(cap, notes) {
   }
 }
 
+// [key, label, torque-valued (shown in mN m like the plots)]; errors are torques in force mode.
 const METRIC_ROWS = [
   ['stable', 'did not diverge'], ['rms_error', 'rms error', 'err'], ['max_abs_error', 'max |error|', 'err'], ['steady_state_error', 'steady-state error (last 1 s)', 'err'],
   ['steady_state_p2p', 'steady-state p2p (last 1 s)', 'err'], ['control_effort', 'control effort (mN m rms)', true], ['u_noise', 'u noise (mN m)', true],

@@ -77,7 +77,7 @@ export class Plots {
    * that flat lines at the start are not read on an arbitrary 0..100 axis); `omit`: fields with no
    * data here (a rig has no true disturbances), left out of the plots.
    */
-  constructor(container, { twins, fields, mode, ts, total, window, yHint = {}, omit = [] }) {
+  constructor(container, { twins, fields, mode, ts, total, window, yHint = {}, omit = [], ghost = null }) {
     this.container = container;
     this.fields = fields;
     this.twins = twins;
@@ -98,6 +98,8 @@ export class Plots {
           one('ext_link', 'push + load', COLORS.push, 1e3, [2, 2])].filter((x) => !omit.includes(x.field)) },
       { id: 'y', title: 'Flat output y', series: tw('y') },
     ];
+    // The previous run's tracked output, grey and dotted under this run's lines ("overlay previous run").
+    if (ghost) { this.defs[0].series.unshift({ label: `previous run (${ghost.label})`, ghost: true, color: '#8a8f98', dash: [2, 3] }); this.ghost = ghost; }
     // The reference is drawn last, on top of the lines that track it (dashed, so they show through).
     for (const d of this.defs) d.series.sort((a, b) => (a.field === 'r') - (b.field === 'r'));
     const samples = window === 'run' ? total : Math.round(Number(window) / ts);
@@ -147,9 +149,10 @@ export class Plots {
       h.append(' ', png);
       div.append(h);
       container.append(div);
-      d.cols = d.series.map((s) => ({ twin: twins.indexOf(s.twin), f: fields[s.field], scale: s.scale }));
-      d.env = new Envelope(d.series.length, this.bucket, this.maxB);
-      d.vals = new Float64Array(d.series.length);
+      d.live = d.series.filter((x) => !x.ghost);
+      d.cols = d.live.map((s) => ({ twin: twins.indexOf(s.twin), f: fields[s.field], scale: s.scale }));
+      d.env = new Envelope(d.live.length, this.bucket, this.maxB);
+      d.vals = new Float64Array(d.live.length);
       const opts = {
         width: this.width, height: d.id === 'track' ? 190 : 140,
         scales: { x: { time: false } },
@@ -179,7 +182,8 @@ export class Plots {
         // reference and the first twin (PRC) so that the staircase stays readable.
         opts.scales.y = { range: (u) => {
           let lo = Infinity, hi = -Infinity;
-          for (const k of [1, d.series.length]) for (const v of u.data[k] || []) if (v != null) { if (v < lo) lo = v; if (v > hi) hi = v; }
+          const first = d.series.findIndex((x) => !x.ghost && x.field !== 'r') + 1;
+          for (const k of [first, d.series.length]) for (const v of u.data[k] || []) if (v != null) { if (v < lo) lo = v; if (v > hi) hi = v; }
           if (hint) { lo = Math.min(lo, hint[0]); hi = Math.max(hi, hint[1]); }
           if (!(hi >= lo)) return [0, 1];
           const pad = Math.max((hi - lo) * 0.1, 1e-3);
@@ -188,7 +192,7 @@ export class Plots {
         d.title += ' (scaled to the reference and PRC; DFC may run off the scale)';
         title.textContent = d.title;
       }
-      d.u = new uPlot(opts, d.env.data(), div);
+      d.u = new uPlot(opts, this.data(d), div);
       this.plots.push(d);
     }
     this.dirty = true;
@@ -225,8 +229,31 @@ export class Plots {
 
   redraw() {
     if (!this.dirty) return;
-    for (const d of this.plots) d.u.setData(d.env.data());
+    for (const d of this.plots) d.u.setData(this.data(d));
     this.dirty = false;
+  }
+
+  /** uPlot data of plot `d`: the envelope, with the previous run (if overlaid) interpolated at its x. */
+  data(d) {
+    const data = d.env.data();
+    if (!this.ghost || d.id !== 'track') return data;
+    const { x: gx, y: gy } = this.ghost; const xs = data[0]; const out = new Array(xs.length);
+    let j = 0;
+    for (let i = 0; i < xs.length; i++) {
+      const t = xs[i];
+      while (j + 1 < gx.length && gx[j + 1] < t) j++;
+      const v = j + 1 < gx.length && gx[j] <= t ? gy[j] + ((gy[j + 1] - gy[j]) * (t - gx[j])) / ((gx[j + 1] - gx[j]) || 1) : NaN;
+      out[i] = Number.isFinite(v) ? v : null;
+    }
+    return [xs, out, ...data.slice(1)];
+  }
+
+  /** The tracked output of the first twin so far ({x, y, label}), to overlay on the next run. */
+  trackOf() {
+    const d = this.plots[0]; const data = d.env.data();
+    const k = d.live.findIndex((x) => x.field !== 'r');
+    if (k < 0 || !data[0].length) return null;
+    return { x: Float64Array.from(data[0]), y: Float64Array.from(data[k + 1], (v) => (v == null ? NaN : v)), label: d.live[k].label };
   }
 
   /** Downloads plot `d` (its canvas with the title and the legend's labels) as a PNG. */
@@ -240,7 +267,7 @@ export class Plots {
     x.drawImage(src, 0, head);
     let lx = 8 * dpr;
     d.series.forEach((s, i) => {
-      if (!d.u.series[i + 1].show) return;
+      if (!d.u.series[i + 1]?.show) return;
       x.fillStyle = s.color; x.fillRect(lx, src.height + head + 8 * dpr, 14 * dpr, 3 * dpr);
       x.fillStyle = '#1b1f24'; x.fillText(s.label, lx + 18 * dpr, src.height + head + 14 * dpr);
       lx += (26 + 7 * s.label.length) * dpr;
