@@ -333,6 +333,12 @@ test('overlay: the previous run stays on the track plot, grey, under the next on
   await waitDone(page);
   assert.match(await page.textContent('#plot-track .u-legend'), /previous run \(q2 PRC\)/);
   await page.screenshot({ path: `${ART}overlay.png` });
+  // a plot saved as PNG
+  const [dl] = await Promise.all([page.waitForEvent('download', { timeout: 30000 }), page.click('#plot-track .plot-png')]);
+  assert.equal(dl.suggestedFilename(), 'sea-lab-track.png');
+  const png = readFileSync(await dl.path());
+  assert.deepEqual([...png.subarray(1, 4)].map((c) => String.fromCharCode(c)).join(''), 'PNG');
+  assert.ok(png.length > 2000, `${png.length} bytes`);
   await page.close();
 });
 

@@ -134,8 +134,9 @@ function applyLive(key, cand, labOpt) {
  */
 function change(key, value) {
   st.linkBad = st.linkBad.filter(([k]) => k !== key); // the user set it: the link's refused value is moot
-  // Enter and then blur both report a change: the second (same value) must not restart the run.
-  if (lab && !lab.done() && CONTROL[key].get(st.exp, st.lab) === String(value).trim()) {
+  // Enter and then blur both report a change: the second (same value) must not restart the run,
+  // nor restart a finished one (that replaced the plots under the user's next click).
+  if (lab && CONTROL[key].get(st.exp, st.lab) === String(value).trim()) {
     if (!$(`e-${key}`)?.classList.contains('warn')) fieldError(key, ''); // keep a stability warning
     return true;
   }
