@@ -2,7 +2,7 @@
 // simulation happens in sea-core (WebAssembly); this file only moves numbers around.
 import init, { Lab, scenarios, scenario, validate, analyze, fields as wasmFields } from './pkg/sea_wasm.js';
 import { CONTROLS, CONTROL, controlForPath, encodeState, decodeState, refUnit, fmtNum } from './config.js';
-import { Plots, twinColor } from './plots.js';
+import { Plots, twinColor, sweepChart } from './plots.js';
 import { SeaDrawing } from './drawing.js';
 import { Rig, detectServer } from './rig.js';
 import { designView, designLocus, designLoop } from './pkg/sea_wasm.js';
@@ -12,18 +12,26 @@ const $ = (id) => document.getElementById(id);
 const clone = (o) => JSON.parse(JSON.stringify(o));
 const KD = 0.03; // N m/rad: drag stiffness between the pointer and the link
 const TMAX = 0.01; // N m: largest push from the pointer
-const KEY_PUSH = 0.003; // N m: arrow-key push
-const FREE_PLAY_S = 3600;
+const KEY_PUSH = 0.008; // N m: arrow-key push (for KEY_PUSH_S; a drag pushes up to TMAX)
+const KEY_PUSH_S = 0.5;
+// Paper figures that are a bandwidth sweep: their button runs the sweep the caption describes
+// (a link #s=fig5 still opens PRC vs DFC; #s=fig5&law=sweep is the sweep).
+const SWEEP_FIGURES = new Set(['fig5']);
+const STEP_MAX = 4096; // samples per Lab.step call (sea-wasm's MAX_BATCH)
+const MAX_SLICE_MS = 8; // ms of simulation per frame at max speed
+const CSV_CHUNK = 4096; // rows per Lab.csvChunk call (sea-wasm's MAX_CSV_CHUNK_ROWS)
 
 const st = {
   base: 'fig4', custom: null, baseExp: null, baseCompare: true, exp: null, lab: { compare: true },
   speed: '1', window: 'run', anyway: false, running: false, unstable: false, analysis: null,
+  free: false, linkBad: [], exporting: false,
 };
+let wasm = null; // the module's exports (memory), for the memory check
 let FIELDS = {}; let NF = 0;
 let lab = null; let plots = null; let drawing = null; let twins = []; let drawn = [];
 let rig = null; let rigShown = false;
 let design = null; // the design view (design.js): poles, eigenvalues, locus, Bode
-let acc = 0; let lastFrame = 0; let doneShown = false; let readyMark = false;
+let acc = 0; let lastFrame = 0; let lastPlot = 0; let doneShown = false; let readyMark = false;
 const drag = { active: false, row: 0, angle: 0, torque: 0 };
 
 // ---- helpers -------------------------------------------------------------------------------
@@ -36,10 +44,21 @@ function fieldError(key, msg, warn = false) {
 function clearErrors() { for (const c of CONTROLS) fieldError(c.key, ''); $('form-msg').textContent = ''; }
 function formMsg(msg) { $('form-msg').textContent = msg; }
 function fileMsg(msg, error = false) { const m = $('file-msg'); m.textContent = msg; m.classList.toggle('error', error); }
-function isFree(e) { return e.duration_s >= 600; }
+/** Free play: the run has no end (an `endless` lab; metrics would cover the experiment's duration). */
+function isFree() { return st.free; }
 function configJson(e = st.exp, labOpt = st.lab) {
-  return JSON.stringify({ ...e, compare: !!labOpt.compare, sweep_twins: !!labOpt.sweep, history_s: Math.min(e.duration_s, 120) });
+  // History for the CSV: the whole run (free play: as much as fits); sea-wasm caps it at 48 MiB over all twins.
+  return JSON.stringify({ ...e, compare: !!labOpt.compare, sweep_twins: !!labOpt.sweep, history_s: st.free ? 3600 : e.duration_s, endless: st.free });
 }
+/** A message about the link the page was opened with; it stays until dismissed or another experiment is chosen. */
+function linkMsg(msg) {
+  const m = $('link-msg');
+  m.querySelector('span').textContent = msg;
+  m.hidden = !msg;
+}
+/** Field errors for values the link carried but the page refused (kept across restarts). */
+function forgetLink() { st.linkBad = []; linkMsg(''); }
+function showLinkErrors() { for (const [k, msg] of st.linkBad) fieldError(k, msg); }
 
 // ---- form ----------------------------------------------------------------------------------
 
@@ -50,7 +69,11 @@ function fillForm() {
     el.value = c.get(st.exp, st.lab);
     fieldError(c.key, '');
   }
+  showLinkErrors();
   $('c-law').querySelector('option[value="sweep"]').disabled = !(st.exp.sweep?.dob_bandwidths_rad_s?.length);
+  // In a sweep every twin has its own g: the field does not apply (it would still read 300).
+  $('c-g').disabled = !!st.lab.sweep;
+  if (st.lab.sweep) $('c-g').value = `per twin: ${(st.exp.sweep?.dob_bandwidths_rad_s || []).join(', ')}`;
   const kind = st.exp.reference.kind;
   for (const f of document.querySelectorAll('#controls .field[data-for]')) f.hidden = !f.dataset.for.split(' ').includes(kind);
   for (const u of document.querySelectorAll('#controls .unit')) u.textContent = refUnit(st.exp).name;
@@ -113,8 +136,10 @@ function applyLive(key, cand, labOpt) {
  * running simulation where possible, else restart.
  */
 function change(key, value) {
-  // Enter and then blur both report a change: the second (same value) must not restart the run.
-  if (lab && !lab.done() && CONTROL[key].get(st.exp, st.lab) === String(value).trim()) {
+  st.linkBad = st.linkBad.filter(([k]) => k !== key); // the user set it: the link's refused value is moot
+  // Enter and then blur both report a change: the second (same value) must not restart the run,
+  // nor restart a finished one (that replaced the plots under the user's next click).
+  if (lab && CONTROL[key].get(st.exp, st.lab) === String(value).trim()) {
     if (!$(`e-${key}`)?.classList.contains('warn')) fieldError(key, ''); // keep a stability warning
     return true;
   }
@@ -158,17 +183,21 @@ function updateAnalysis() {
 
 function restart(run = true) {
   if (lab) { lab.free(); lab = null; }
+  // "overlay previous run": the tracked output of the run being replaced, grey under the new one
+  const ghost = $('overlay').checked && plots ? plots.trackOf() : null;
   if (plots) { plots.destroy(); plots = null; }
   clearErrors();
   updateAnalysis();
+  showLinkErrors();
   try { lab = new Lab(configJson()); } catch (err) { formMsg(`cannot run: ${err.message}`); return; }
   twins = Array.from(lab.twins());
-  const win = st.window === 'run' && isFree(st.exp) ? '10' : st.window;
-  plots = new Plots($('plots'), { twins, fields: FIELDS, mode: st.exp.controller.mode, ts: lab.sampleTime(), total: lab.totalSamples(), window: win });
+  const win = st.window === 'run' && isFree() ? '10' : st.window;
+  plots = new Plots($('plots'), { twins, fields: FIELDS, mode: st.exp.controller.mode, ts: lab.sampleTime(), total: lab.totalSamples(), window: win, yHint: yHints(st.exp), ghost });
   // The drawing shows at most two actuators (a sweep: the lowest and the highest g).
   drawn = twins.length <= 2 ? twins : [twins[0], twins[twins.length - 1]];
   drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t))));
   acc = 0; doneShown = false;
+  startStepRecord();
   $('metrics').replaceChildren();
   $('live-log').replaceChildren(); $('live-log').hidden = true;
   document.body.dataset.runs = String(Number(document.body.dataset.runs || 0) + 1);
@@ -181,6 +210,19 @@ function restart(run = true) {
   plots.redraw();
 }
 
+/** The range the reference will cover (plot units: rad, or mN m in force mode), as the track plot's starting scale. */
+function yHints(e) {
+  const r = e.reference; const f = e.controller.mode === 'force' ? 1e3 : 1;
+  let v = [0];
+  if (r.kind === 'step') v = [0, r.amplitude];
+  else if (r.kind === 'sine') v = [(r.offset ?? 0) - r.amplitude, (r.offset ?? 0) + r.amplitude];
+  else if (r.kind === 'staircase') v = [0, ...r.steps.map((x) => x[1])];
+  else if (r.kind === 'constant') v = [0, r.value];
+  v = v.filter(Number.isFinite).map((x) => x * f);
+  const lo = Math.min(...v); const hi = Math.max(...v);
+  return hi > lo ? { track: [lo, hi] } : {};
+}
+
 function setRunState() {
   const rs = $('runstate');
   rs.className = '';
@@ -191,23 +233,55 @@ function setRunState() {
   if (st.unstable && !st.anyway) { rs.textContent = 'blocked: unstable setting (tick "run anyway")'; rs.className = 'diverged'; return; }
   const div = twins.filter((t) => lab.diverged(t));
   if (div.length) { rs.textContent = `diverged: ${div.join(', ')}`; rs.className = 'diverged'; }
-  else rs.textContent = st.running ? (isFree(st.exp) ? 'free play' : 'running') : 'paused';
+  else rs.textContent = st.running ? (isFree() ? 'free play' : 'running') : 'paused';
 }
 
 function consume() {
   const batches = twins.map((t) => lab.batch(t));
   plots.append(batches, NF);
+  if (stepRec) recordStep(batches);
+}
+
+// Step-response figures of a step reference in position mode: the tracked output of each twin is
+// kept from the step for STEP_WIN_S (at most 4 s: 8000 samples a twin) and read when the run ends.
+const STEP_WIN_S = 4;
+let stepRec = null;
+function startStepRecord() {
+  const r = st.exp.reference; const e = st.exp;
+  stepRec = r.kind === 'step' && e.controller.mode === 'position' && r.amplitude !== 0 && r.t0_s + 0.5 < e.duration_s && !st.free
+    ? { t0: r.t0_s, a: r.amplitude, t1: Math.min(r.t0_s + STEP_WIN_S, e.duration_s), t: [], q: twins.map(() => []) } : null;
+}
+function recordStep(batches) {
+  const n = batches[0].length / NF;
+  for (let i = 0; i < n; i++) {
+    const t = batches[0][i * NF + FIELDS.t];
+    if (t < stepRec.t0 || t >= stepRec.t1) continue;
+    stepRec.t.push(t);
+    batches.forEach((b, k) => stepRec.q[k].push(b[i * NF + FIELDS.q2]));
+  }
+}
+/** Rise time 10-90 %, overshoot and 2 % settling time of twin k's recorded step (null if not reached). */
+function stepFigures(k) {
+  const { t, q, a, t0 } = stepRec; const y = q[k];
+  if (!y.length) return null;
+  const at = (f) => { for (let i = 0; i < y.length; i++) if ((y[i] - f * a) * Math.sign(a) >= 0) return t[i]; return null; };
+  const t10 = at(0.1); const t90 = at(0.9);
+  let peak = 0; for (const v of y) peak = Math.max(peak, v / a);
+  let settle = null;
+  for (let i = y.length - 1; i >= 0; i--) if (Math.abs(y[i] - a) > 0.02 * Math.abs(a)) { settle = i + 1 < y.length ? t[i + 1] - t0 : null; break; }
+  if (settle === null && Math.abs(y[0] - a) <= 0.02 * Math.abs(a)) settle = 0;
+  return { rise: t10 != null && t90 != null ? t90 - t10 : null, overshoot: Math.max(0, (peak - 1) * 100), settle };
 }
 
 function showTab(rigTab) {
   rigShown = rigTab;
-  $('rig').hidden = !rigTab; document.querySelector('main').hidden = rigTab;
-  $('tab-rig').setAttribute('aria-pressed', String(rigTab)); $('tab-rig').setAttribute('aria-selected', String(rigTab));
-  $('tab-sim').setAttribute('aria-pressed', String(!rigTab)); $('tab-sim').setAttribute('aria-selected', String(!rigTab));
+  $('rig').hidden = !rigTab; $('sim').hidden = rigTab;
+  $('tab-rig').setAttribute('aria-selected', String(rigTab));
+  $('tab-sim').setAttribute('aria-selected', String(!rigTab));
   if (rigTab) {
     if (st.running) { st.running = false; setRunState(); } // the simulation waits while the rig is shown
     rig.show();
-    rig.resize($('rig-plots').clientWidth);
+    rig.resize();
   }
 }
 
@@ -215,24 +289,28 @@ function frame(now) {
   if (rigShown) { rig.frame(); lastFrame = now; requestAnimationFrame(frame); return; }
   const dt = Math.min(0.1, (now - (lastFrame || now)) / 1000);
   lastFrame = now;
-  if (lab && st.running && !lab.done()) {
+  if (lab && st.running && !lab.done() && !st.exporting) {
     if (drag.active) applyDrag();
     const ts = lab.sampleTime();
     if (st.speed === 'max') {
+      // Work in slices: at most ~8 ms of simulation a frame, so a click or a key is answered in
+      // the next frame whatever the speed.
       const t0 = performance.now();
-      while (performance.now() - t0 < 14 && !lab.done()) { if (lab.step(1000) === 0) break; consume(); }
+      while (performance.now() - t0 < MAX_SLICE_MS && !lab.done()) { if (lab.step(500) === 0) break; consume(); }
     } else {
       acc += (dt * Number(st.speed)) / ts;
       let n = Math.floor(acc); acc -= n;
       n = Math.min(n, 40000);
-      if (n > 0) { lab.step(n); consume(); }
+      while (n > 0) { const k = lab.step(Math.min(n, STEP_MAX)); if (k === 0) break; consume(); n -= k; }
     }
     if (lab.done()) { st.running = false; plots.finish(); }
     setRunState();
   }
   if (lab) {
     drawState();
-    plots.redraw();
+    // At max speed the plots are redrawn at ~10 Hz (the drawing every frame): redrawing five
+    // plots every frame is what made the page slow to answer.
+    if (st.speed !== 'max' || !st.running || now - lastPlot > 100 || lab.done()) { plots.redraw(); lastPlot = now; }
     if (!readyMark) { readyMark = true; performance.mark('sea-first-plot'); document.body.dataset.ready = '1'; }
     if (lab.done() && !doneShown) { doneShown = true; renderMetrics(); setRunState(); }
   }
@@ -261,49 +339,135 @@ function renderCaption() {
   const e = st.exp; const cap = $('caption');
   cap.replaceChildren();
   const h = document.createElement('h2');
-  h.textContent = isFree(e) ? `Free play (from ${st.base === 'custom' ? e.name : st.base})` : `${e.name}: ${e.description}`;
+  h.textContent = isFree() ? `Free play (from ${st.base === 'custom' ? e.name : st.base})` : `${e.name}: ${e.description}`;
   cap.append(h);
-  if (e.notes) { const p = document.createElement('p'); p.textContent = e.notes; cap.append(p); }
-  for (const b of document.querySelectorAll('#experiments button')) b.setAttribute('aria-pressed', String(b.dataset.name === st.base && !isFree(e)));
-  $('free-play').setAttribute('aria-pressed', String(isFree(e)));
+  if (e.notes) renderNotes(cap, e.notes);
+  for (const b of document.querySelectorAll('#experiments button')) b.setAttribute('aria-pressed', String(b.dataset.name === st.base && !isFree()));
+  $('free-play').setAttribute('aria-pressed', String(isFree()));
 }
 
+// The sentences every paper scenario repeats (units, disturbance scale, encoders) go into one
+// folded "units, disturbances, encoders" note; the rest is the caption, its first sentence shown.
+const COMMON_NOTE = /^(Units:|The paper's disturbance magnitudes|Encoders:|with 2048\/1024 counts)/;
+function renderNotes(cap, notes) {
+  const sentences = notes.split(/(?<=\.)\s+(?=[A-Z])/); // "fig. 7" and "0.107" stay whole
+  const own = []; const common = [];
+  for (const x of sentences) (COMMON_NOTE.test(x.trim()) ? common : own).push(x.trim());
+  const text = (parent, str) => {
+    // file names of the repository as code, not as prose
+    for (const part of str.split(/(\b[\w./-]+\.md\b(?: section \d+)?)/)) {
+      if (!part) continue;
+      if (/\.md\b/.test(part)) { const c = document.createElement('code'); c.textContent = part; parent.append(c); } else parent.append(part);
+    }
+  };
+  const p = document.createElement('p'); text(p, own[0] || ''); cap.append(p);
+  const more = own.slice(1).join(' ');
+  if (more || common.length) {
+    const d = document.createElement('details'); d.className = 'more';
+    const sm = document.createElement('summary'); sm.textContent = 'more about this experiment'; d.append(sm);
+    if (more) { const q = document.createElement('p'); text(q, more); d.append(q); }
+    if (common.length) { const q = document.createElement('p'); q.className = 'msg'; text(q, common.join(' ')); d.append(q); }
+    cap.append(d);
+  }
+}
+
+// [key, label, torque-valued (shown in mN m like the plots)]; errors are torques in force mode.
 const METRIC_ROWS = [
-  ['stable', 'stable'], ['rms_error', 'rms error'], ['max_abs_error', 'max |error|'], ['steady_state_error', 'steady-state error (last 1 s)'],
-  ['steady_state_p2p', 'steady-state p2p'], ['control_effort', 'control effort (N m rms)'], ['u_noise', 'u noise (N m)'],
-  ['estimate_error_matched', 'estimate error τm (N m)'], ['estimate_error_mismatched', 'estimate error τmis (N m)'], ['samples', 'samples'],
+  ['stable', 'did not diverge'], ['rms_error', 'rms error', 'err'], ['max_abs_error', 'max |error|', 'err'], ['steady_state_error', 'steady-state error (last 1 s)', 'err'],
+  ['steady_state_p2p', 'steady-state p2p (last 1 s)', 'err'], ['control_effort', 'control effort (mN m rms)', true], ['u_noise', 'u noise (mN m)', true],
+  ['estimate_error_matched', 'estimate error τm (mN m)', true], ['estimate_error_mismatched', 'estimate error τmis (mN m)', true], ['samples', 'samples'],
 ];
+const STABLE_NOTE = '"did not diverge" (the metrics key "stable") only says the run stayed inside the divergence bound; '
+  + 'a run can still oscillate (limit cycle) or chatter at the torque limit: see the next row and the steady-state p2p.';
 
 function renderMetrics() {
   const m = JSON.parse(lab.metrics());
-  const unit = st.exp.controller.mode === 'force' ? 'N m' : 'rad';
+  const force = st.exp.controller.mode === 'force';
+  const unit = force ? 'mN m' : 'rad';
   const t = document.createElement('table'); t.id = 'metrics-table';
   const cap = document.createElement('caption'); cap.textContent = `Measured (errors in ${unit})`; t.append(cap);
   const head = t.insertRow(); head.append(th('metric'), ...twins.map((l) => th(l.toUpperCase())));
-  const row = (label, key, get) => {
+  const row = (label, key, get, torque) => {
     const r = t.insertRow(); r.insertCell().textContent = label;
+    const scale = torque === true || (torque === 'err' && force) ? 1e3 : 1;
     for (const l of twins) {
       const v = get(m[l]); const c = r.insertCell();
-      c.textContent = fmtNum(v); c.dataset.twin = l; c.dataset.key = key; c.dataset.value = JSON.stringify(v);
+      c.textContent = fmtNum(typeof v === 'number' ? v * scale : v); c.dataset.twin = l; c.dataset.key = key;
+      c.dataset.value = JSON.stringify(v); c.dataset.scale = String(scale);
     }
+    return r;
   };
-  for (const [k, label] of METRIC_ROWS) row(label, k, (x) => x[k]);
+  for (const [k, label, torque] of METRIC_ROWS) {
+    const r = row(label, k, (x) => x[k], torque);
+    if (k === 'stable') { r.title = STABLE_NOTE; r.cells[0].textContent += ' (?)'; }
+  }
+  // Flags what "did not diverge" does not say: a steady oscillation, or chatter at the torque limit.
+  const span = (() => { const h = yHints(st.exp).track; return h ? (h[1] - h[0]) / (force ? 1e3 : 1) : 0; })();
+  const flags = t.insertRow(); flags.insertCell().textContent = 'oscillation or chatter';
+  flags.title = 'oscillates: steady-state p2p over 5 % of the reference span; chatter: u noise over 25 % of the torque limit';
+  for (const l of twins) {
+    const x = m[l]; const f = [];
+    if (span > 0 && x.steady_state_p2p > 0.05 * span) f.push(`oscillates (p2p ${fmtNum(x.steady_state_p2p * (force ? 1e3 : 1))})`);
+    if (x.u_noise > 0.25 * st.exp.controller.torque_limit_nm) f.push(`chatter (u noise ${fmtNum(x.u_noise * 1e3)} mN m)`);
+    const c = flags.insertCell(); c.textContent = f.length ? f.join(', ') : 'no'; c.className = f.length ? 'flag' : '';
+  }
+  if (stepRec) {
+    const f = twins.map((l, k) => stepFigures(k));
+    const srow = (label, get) => {
+      const r = t.insertRow(); r.insertCell().textContent = label;
+      f.forEach((x) => { const c = r.insertCell(); const v = x && get(x); c.textContent = v == null ? `not within ${STEP_WIN_S} s` : fmtNum(+v.toPrecision(4)); });
+    };
+    srow(`step at ${stepRec.t0} s: rise time 10-90 % (s)`, (x) => x.rise);
+    srow('overshoot (%)', (x) => x.overshoot);
+    srow(`settling time 2 % (s, within ${fmtNum(stepRec.t1 - stepRec.t0)} s)`, (x) => x.settle);
+  }
   (m[twins[0]].windows || []).forEach((w, i) => {
-    row(`window ${w.name} [${w.t0_s}, ${w.t1_s}) s rms`, `windows.${i}.rms_error`, (x) => x.windows[i].rms_error);
-    row(`window ${w.name} mean`, `windows.${i}.mean_error`, (x) => x.windows[i].mean_error);
+    row(`window ${w.name} [${w.t0_s}, ${w.t1_s}) s rms`, `windows.${i}.rms_error`, (x) => x.windows[i].rms_error, 'err');
+    row(`window ${w.name} mean`, `windows.${i}.mean_error`, (x) => x.windows[i].mean_error, 'err');
   });
   const pre = document.createElement('details');
   pre.innerHTML = '<summary>metrics JSON</summary>';
   const code = document.createElement('pre'); code.id = 'metrics-json'; code.textContent = JSON.stringify(m, null, 1); pre.append(code);
-  $('metrics').replaceChildren(t, pre);
+  // The table scrolls inside its box on a narrow screen (a sweep has 5 columns); the page never does.
+  const wrap = document.createElement('div'); wrap.className = 'table-wrap'; wrap.append(t);
+  wrap.tabIndex = 0; wrap.setAttribute('role', 'region'); wrap.setAttribute('aria-label', 'Measured metrics (the table scrolls sideways on a narrow screen)');
+  $('metrics').replaceChildren(wrap, pre);
+  if (st.lab.sweep && twins.length > 1) {
+    const gs = twins.map((l) => Number(l.slice(1)));
+    const k = force ? 1e3 : 1;
+    sweepChart($('metrics'), { gs, error: twins.map((l) => m[l].rms_error * k), noise: twins.map((l) => m[l].u_noise * 1e3),
+      errorLabel: `rms error (${unit})`, width: $('metrics').clientWidth });
+  }
 }
 function th(s) { const e = document.createElement('th'); e.textContent = s; return e; }
 
-function download(name, text, type) {
-  const url = URL.createObjectURL(new Blob([text], { type }));
+function download(name, text, type) { downloadBlob(name, new Blob([text], { type })); }
+function downloadBlob(name, blob) {
+  const url = URL.createObjectURL(blob);
   const a = document.createElement('a'); a.href = url; a.download = name;
   document.body.append(a); a.click(); a.remove();
   setTimeout(() => URL.revokeObjectURL(url), 5000);
+}
+
+/**
+ * The CSV of twin `l`, streamed: chunks of CSV_CHUNK rows from the wasm history, each turned into a
+ * Blob at once, so neither wasm memory nor the JS heap ever holds the whole file; the run pauses
+ * while the rows are read (the history would move on), and the page stays responsive between chunks.
+ */
+async function downloadCsv(l, button) {
+  if (st.exporting || !lab) return;
+  st.exporting = true; button.disabled = true;
+  const myLab = lab; const parts = [];
+  try {
+    for (let from = 0; ; from += CSV_CHUNK) {
+      if (lab !== myLab) return; // restarted meanwhile
+      const c = myLab.csvChunk(l, from, CSV_CHUNK);
+      if (!c) break;
+      parts.push(new Blob([c]));
+      await new Promise((r) => setTimeout(r, 0));
+    }
+    downloadBlob(`${st.exp.name}-${l}.csv`, new Blob(parts, { type: 'text/csv' }));
+  } finally { st.exporting = false; button.disabled = false; }
 }
 
 function renderCsvButtons() {
@@ -311,7 +475,7 @@ function renderCsvButtons() {
   for (const l of twins) {
     const b = document.createElement('button'); b.type = 'button'; b.id = `csv-${l}`;
     b.textContent = `CSV ${l.toUpperCase()}`; b.title = 'Download the samples run so far (one row per 0.5 ms sample)';
-    b.addEventListener('click', () => download(`${st.exp.name}-${l}.csv`, lab.csv(l), 'text/csv'));
+    b.addEventListener('click', () => downloadCsv(l, b));
     box.append(b);
   }
 }
@@ -323,7 +487,7 @@ function loadExperimentText(text, source) {
   const compare = typeof obj.compare === 'boolean' ? obj.compare : true;
   delete obj.compare; delete obj.history_s; delete obj.lab;
   st.base = 'custom'; st.custom = JSON.parse(norm); st.baseExp = clone(st.custom); st.exp = clone(st.custom);
-  st.baseCompare = compare; st.lab = { compare, sweep: false }; st.anyway = false;
+  st.baseCompare = compare; st.lab = { compare, sweep: false }; st.anyway = false; st.free = false; forgetLink();
   fillForm();
   restart(true);
   fileMsg(`loaded ${source}`);
@@ -345,25 +509,33 @@ function loadBase(name) {
 
 function fromURL() {
   let d;
-  try { d = decodeState(location.hash.slice(1)); } catch (err) { d = decodeState(''); formMsg(`could not read the link: ${err.message}`); }
+  const msgs = [];
+  st.linkBad = [];
+  try { d = decodeState(location.hash.slice(1)); } catch (err) { d = decodeState(''); msgs.push(`could not read the link: ${err.message}`); }
   try {
     if (d.base === 'custom') {
       validate(JSON.stringify(d.custom));
       st.base = 'custom'; st.custom = d.custom; st.baseExp = clone(d.custom); st.exp = clone(d.custom);
       st.baseCompare = true; st.lab = { compare: true, sweep: false };
     } else loadBase(d.base);
-  } catch (err) { formMsg(`unknown experiment in the link (${err.message}); showing fig4`); loadBase('fig4'); }
+  } catch (err) { msgs.push(`unknown experiment in the link (${err.message}); showing fig4`); loadBase('fig4'); }
   const bad = [];
   for (const [k, v] of d.overrides) {
     const cand = clone(st.exp); const labOpt = { ...st.lab };
-    try { CONTROL[k].set(cand, v, labOpt); validate(configJson(cand, labOpt)); st.exp = cand; st.lab = labOpt; } catch (err) { bad.push(`${k}: ${err.message}`); }
+    try { CONTROL[k].set(cand, v, labOpt); validate(configJson(cand, labOpt)); st.exp = cand; st.lab = labOpt; } catch (err) {
+      const m = String(err.message || err);
+      bad.push(`${k}=${v}: ${m}`);
+      st.linkBad.push([k, `the link's value "${v}" was refused (${m}); using ${CONTROL[k].get(st.exp, st.lab)}`]);
+    }
   }
+  st.free = d.free;
   st.speed = ['0.1', '0.25', '0.5', '1', '2', '5', '10', 'max'].includes(d.speed) ? d.speed : '1';
   st.window = d.window && ['run', '2', '5', '10', '30'].includes(d.window) ? d.window : 'run';
   st.anyway = d.anyway;
   $('speed').value = st.speed; $('window').value = st.window;
   fillForm();
-  if (bad.length) formMsg(`ignored from the link: ${bad.join('; ')}`);
+  if (bad.length) msgs.push(`ignored from the link: ${bad.join('; ')}`);
+  linkMsg(msgs.join(' '));
 }
 
 // ---- drag and keys -------------------------------------------------------------------------
@@ -402,7 +574,7 @@ function setupDrag() {
   c.addEventListener('keydown', (ev) => {
     if (!lab) return;
     if (ev.key === 'ArrowRight' || ev.key === 'ArrowLeft') {
-      lab.push(ev.key === 'ArrowRight' ? KEY_PUSH : -KEY_PUSH, 0.3); ev.preventDefault();
+      lab.push(ev.key === 'ArrowRight' ? KEY_PUSH : -KEY_PUSH, KEY_PUSH_S); ev.preventDefault();
     } else if (ev.key === ' ') { toggleRun(); ev.preventDefault(); }
   });
 }
@@ -418,7 +590,9 @@ function toggleRun() {
 
 async function main() {
   const wantRig = new URLSearchParams(location.hash.slice(1)).get('tab') === 'rig';
-  await init();
+  wasm = await init();
+  window.seaLab = { wasmBytes: () => wasm.memory.buffer.byteLength }; // for tests and the console
+  $('link-msg-close').addEventListener('click', forgetLink);
   const names = wasmFields(); NF = names.length;
   names.forEach((n, i) => { FIELDS[n] = i; });
   drawing = new SeaDrawing($('sea'));
@@ -426,7 +600,11 @@ async function main() {
   for (const s of JSON.parse(scenarios())) {
     const b = document.createElement('button'); b.type = 'button'; b.textContent = s.name; b.dataset.name = s.name;
     b.id = `exp-${s.name}`; b.title = s.description;
-    b.addEventListener('click', () => { loadBase(s.name); st.anyway = false; st.window = 'run'; $('window').value = 'run'; fillForm(); restart(true); });
+    b.addEventListener('click', () => {
+      loadBase(s.name); st.anyway = false; st.free = false; forgetLink(); st.window = 'run'; $('window').value = 'run';
+      if (SWEEP_FIGURES.has(s.name)) CONTROL.law.set(st.exp, 'sweep', st.lab); // the figure is the sweep
+      fillForm(); restart(true);
+    });
     nav.append(b);
   }
   for (const c of CONTROLS) {
@@ -443,12 +621,12 @@ async function main() {
   $('window').addEventListener('change', (ev) => { st.window = ev.target.value; restart(st.running); });
   const freePlay = () => {
     const preset = $('free-preset').value;
-    if (preset) { loadBase(preset); st.anyway = false; $('free-preset').value = ''; }
-    else if (isFree(st.exp)) { st.running = true; setRunState(); return; }
+    if (preset) { loadBase(preset); st.anyway = false; $('free-preset').value = ''; forgetLink(); }
+    else if (isFree() && lab) { st.running = !(st.unstable && !st.anyway); setRunState(); return; }
     if (st.window === 'run') { st.window = '10'; $('window').value = '10'; }
+    st.free = true; // an endless run of the current settings (or the preset)
     fillForm();
-    $('c-dur').value = String(FREE_PLAY_S);
-    if (change('dur', String(FREE_PLAY_S))) { st.running = !(st.unstable && !st.anyway); setRunState(); }
+    restart(true);
   };
   $('free-play').addEventListener('click', freePlay);
   $('free-preset').addEventListener('change', freePlay);
@@ -481,7 +659,6 @@ async function main() {
   $('help-close').addEventListener('click', () => help.close());
   window.addEventListener('hashchange', () => { if (location.hash !== '#' + encodeState(st, st.baseExp, st.exp)) { fromURL(); restart(true); } });
   setupDrag();
-  new ResizeObserver(() => { if (plots) plots.resize($('plots').clientWidth); }).observe($('plots'));
   new ResizeObserver(() => { if (drawing && drawn.length) { drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t)))); if (lab) drawState(); } }).observe($('sea'));
   fromURL();
   design = new DesignView($('design'), { designView, designLocus, designLoop, getConfig: () => configJson(), apply: (key, value) => change(key, value) });
@@ -490,12 +667,11 @@ async function main() {
   requestAnimationFrame(frame);
   // Rig mode when served by sea-server.
   if (await detectServer()) {
-    rig = new Rig({ Lab, FIELDS, NF });
+    rig = new Rig({ Lab, FIELDS, NF, scenario });
     window.seaRig = rig; // for tests and the console
     $('tabs').hidden = false;
     $('tab-rig').addEventListener('click', () => showTab(true));
     $('tab-sim').addEventListener('click', () => showTab(false));
-    new ResizeObserver(() => { if (rigShown) rig.resize($('rig-plots').clientWidth); }).observe($('rig-plots'));
     // The paper experiments and free play belong to the simulation: they switch back to it.
     for (const id of ['experiments', 'free-play', 'free-preset']) $(id).addEventListener('click', (ev) => { if (rigShown && ev.target.closest('button, select')) showTab(false); }, true);
     if (wantRig) showTab(true);
