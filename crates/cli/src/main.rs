@@ -1,6 +1,7 @@
 //! `sea`: the paper's experiments offline. Every bad input gives a one-line error and exit code 2.
 
 mod args;
+mod identify;
 mod plot;
 
 use anyhow::{anyhow, bail, Context, Result};
@@ -18,8 +19,8 @@ use std::io::Write;
 const USAGE: &str = "usage: sea <command> [options]
 
 commands:
-  gains --poles=P1,P2,P3,P4 [--design continuous|discrete] [--json]
-        state-feedback gain K, continuous and sampled closed-loop poles
+  gains --poles=P1,P2,P3,P4 [--design continuous|discrete] [--file FILE] [--json]
+        state-feedback gain K, continuous and sampled closed-loop poles (nominal of FILE or the paper's)
   scenarios                      list the built-in scenarios
   check FILE                     validate an experiment file
   run SCENARIO|--file FILE [--controller prc|dfc] [--observer paper|digital|encoder]
@@ -29,7 +30,7 @@ commands:
   sweep SCENARIO|--file FILE [--bandwidths=G1,G2,..] [--json]
         PRC over the scenario's DOb bandwidth sweep
   stability [--poles ...] [--observer paper|digital|encoder] [--velocity-bandwidth W | --exact-velocity]
-        [--design continuous|discrete] [--max G] [--json]
+        [--design continuous|discrete] [--max G] [--file FILE] [--json]
         largest DOb bandwidth with a stable sampled loop (eigenvalue analysis)
   show SCENARIO                  print a built-in scenario as an experiment file
   schema                         print the JSON Schema of experiment files";
@@ -48,16 +49,16 @@ fn main() {
 
 fn dispatch(raw: &[String]) -> Result<()> {
     let Some((cmd, rest)) = raw.split_first() else {
-        println!("{USAGE}");
+        println!("{USAGE}\n{}", identify::USAGE);
         return Ok(());
     };
     const OVERRIDES: [&str; 5] = ["file", "controller", "observer", "dob-bandwidth", "poles"];
     match cmd.as_str() {
         "-h" | "--help" | "help" => {
-            println!("{USAGE}");
+            println!("{USAGE}\n{}", identify::USAGE);
             Ok(())
         }
-        "gains" => gains(&Args::parse(rest, &["poles", "design"], &["json"])?),
+        "gains" => gains(&Args::parse(rest, &["poles", "design", "file"], &["json"])?),
         "scenarios" => {
             Args::parse(rest, &[], &[])?;
             for (n, d) in sea_experiment::builtin_list() {
@@ -103,13 +104,29 @@ fn dispatch(raw: &[String]) -> Result<()> {
             let v: Vec<&str> = OVERRIDES.iter().copied().chain(["bandwidths"]).collect();
             sweep(&Args::parse(rest, &v, &["json"])?)
         }
+        "identify" => identify::dispatch(rest),
         "stability" => stability(&Args::parse(
             rest,
-            &["poles", "observer", "velocity-bandwidth", "design", "max"],
+            &[
+                "poles",
+                "observer",
+                "velocity-bandwidth",
+                "design",
+                "max",
+                "file",
+            ],
             &["exact-velocity", "json"],
         )?),
         other => bail!("unknown command {other:?} (try `sea help`)"),
     }
+}
+
+/// The nominal model of `--file FILE` (e.g. written by `sea identify --write`), else the paper's.
+fn nominal_of(a: &Args) -> Result<sea_core::model::Params> {
+    Ok(match a.get("file") {
+        Some(path) => load_file(path)?.nominal,
+        None => sea_core::model::Params::paper(),
+    })
 }
 
 fn one_positional(a: &Args, what: &str) -> Result<String> {
@@ -213,7 +230,7 @@ fn gains(a: &Args) -> Result<()> {
         gain_design: design(a)?,
         ..ControllerConfig::default()
     };
-    let nominal = sea_core::model::Params::paper();
+    let nominal = nominal_of(a)?;
     let c = sea_core::Controller::new(&cfg, &nominal).map_err(|e| anyhow!("{e}"))?;
     let k = c.gain();
     let cl = nominal.a() - nominal.b() * k.transpose();
@@ -517,7 +534,7 @@ fn stability(a: &Args) -> Result<()> {
         ..ControllerConfig::default()
     };
     let max = a.f64("max")?.unwrap_or(5000.0);
-    let nominal = sea_core::model::Params::paper();
+    let nominal = nominal_of(a)?;
     let r = analysis::max_stable_bandwidth(&cfg, &nominal, 1.0, max).map_err(|e| anyhow!("{e}"))?;
     let vel = match cfg.velocity {
         VelocitySource::Measured => "exact velocities".to_string(),

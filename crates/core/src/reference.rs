@@ -4,6 +4,9 @@
 use crate::error::{finite, non_negative, positive, CoreError};
 use std::f64::consts::PI;
 
+/// Most components a [`Reference::Multisine`] may have (bounds the work of one sample).
+pub const MAX_MULTISINE_COMPONENTS: usize = 1000;
+
 /// Value and derivatives `[r, r', r'', r''', r'''']` at one instant.
 pub type Derivatives = [f64; 5];
 
@@ -66,6 +69,22 @@ pub enum Reference {
         f1_hz: f64,
         /// Sweep duration, s.
         duration_s: f64,
+        /// Fade-in duration, s.
+        #[cfg_attr(feature = "serde", serde(default))]
+        fade_in_s: f64,
+    },
+    /// A periodic multisine from `t0_s`, faded in like [`Reference::Sine`]:
+    /// `sum_i a_i sin(2 pi h_i (t - t0) / period_s + phi_i)` with `components[i] = [h_i, a_i,
+    /// phi_i]` (integer harmonic, amplitude, phase in rad). The identification experiment's
+    /// excitation (`sea identify design`): every component repeats exactly each period, so the
+    /// frequency response is read at the excited harmonics without leakage.
+    Multisine {
+        /// Start time, s.
+        t0_s: f64,
+        /// Period, s (the frequency resolution is 1 / period_s).
+        period_s: f64,
+        /// `[harmonic, amplitude, phase_rad]` per component; harmonics are positive integers.
+        components: Vec<[f64; 3]>,
         /// Fade-in duration, s.
         #[cfg_attr(feature = "serde", serde(default))]
         fade_in_s: f64,
@@ -245,6 +264,26 @@ impl Reference {
                 let env = product(&fade_in, &fade_out);
                 product(&env, &sin_d.map(|v| v * amplitude))
             }
+            Reference::Multisine {
+                t0_s,
+                period_s,
+                components,
+                fade_in_s,
+            } => {
+                let tau = t_s - t0_s;
+                if tau <= 0.0 {
+                    return [0.0; 5];
+                }
+                let mut sum = [0.0; 5];
+                for [h, a, phi] in components {
+                    let w = 2.0 * PI * h / period_s;
+                    let v = sine_derivs(*a, w, w * tau + phi);
+                    for i in 0..5 {
+                        sum[i] += v[i];
+                    }
+                }
+                product(&envelope(tau, *fade_in_s), &sum)
+            }
             Reference::Sum { parts } => {
                 let mut out = [0.0; 5];
                 for p in parts {
@@ -328,6 +367,35 @@ impl Reference {
                     });
                 }
             }
+            Reference::Multisine {
+                t0_s,
+                period_s,
+                components,
+                fade_in_s,
+            } => {
+                non_negative("reference.t0_s", *t0_s)?;
+                positive("reference.period_s", *period_s)?;
+                non_negative("reference.fade_in_s", *fade_in_s)?;
+                if components.is_empty() || components.len() > MAX_MULTISINE_COMPONENTS {
+                    return Err(CoreError::OutOfRange {
+                        what: "reference.components",
+                        rule: "must have 1..=1000 components",
+                        value: components.len() as f64,
+                    });
+                }
+                for [h, a, phi] in components {
+                    positive("reference.components[].harmonic", *h)?;
+                    if *h != libm::round(*h) || *h > 1e6 {
+                        return Err(CoreError::OutOfRange {
+                            what: "reference.components[].harmonic",
+                            rule: "must be a whole number at most 1e6",
+                            value: *h,
+                        });
+                    }
+                    finite("reference.components[].amplitude", *a)?;
+                    finite("reference.components[].phase_rad", *phi)?;
+                }
+            }
             Reference::Sum { parts } => {
                 for p in parts {
                     p.validate()?;
@@ -387,6 +455,12 @@ mod tests {
                 f1_hz: 3.0,
                 duration_s: 2.0,
                 fade_in_s: 0.2,
+            },
+            Reference::Multisine {
+                t0_s: 0.1,
+                period_s: 2.0,
+                components: vec![[1.0, 0.1, 0.3], [3.0, 0.05, -1.0], [7.0, 0.01, 2.0]],
+                fade_in_s: 0.5,
             },
         ];
         for r in &cases {

@@ -1,0 +1,338 @@
+//! `sea identify`: design the identification experiment, and fit the nominal model (m1, m2, k,
+//! b1, b2, Coulomb friction) with 95 % intervals from a run's u, q1, q2 (crate sea-ident).
+
+use crate::args::Args;
+use anyhow::{anyhow, bail, Context, Result};
+use plotters::prelude::*;
+use sea_core::Experiment;
+use sea_ident::design::{design, DesignSpec};
+use sea_ident::fit::{fit, Excitation, Fit, FitOptions, NAMES, UNITS};
+use sea_ident::frf::{self, Frf};
+
+/// Usage lines for `sea help`.
+pub const USAGE: &str = "  identify design [--out FILE] [--from FILE] [--torque-limit NM] [--link-range RAD]
+        [--f-max HZ] [--periods N] [--seed N]
+        write the identification experiment (multisine under a gentle loop; `sea run --file` runs it)
+  identify RUN.csv [--experiment FILE] [--json] [--plot ident.svg] [--write FILE]
+        [--friction-smoothing V] [--no-friction]
+        fit m1, m2, k, b1, b2, Coulomb friction with 95 % intervals from u, q1, q2; FRF vs model;
+        --write: the experiment with the fitted `nominal`";
+
+/// Entry point of `sea identify ...`.
+pub fn dispatch(rest: &[String]) -> Result<()> {
+    if rest.first().map(String::as_str) == Some("design") {
+        return design_cmd(&Args::parse(
+            &rest[1..],
+            &[
+                "out",
+                "from",
+                "torque-limit",
+                "link-range",
+                "f-max",
+                "periods",
+                "seed",
+            ],
+            &[],
+        )?);
+    }
+    fit_cmd(&Args::parse(
+        rest,
+        &["experiment", "plot", "write", "friction-smoothing"],
+        &["json", "no-friction"],
+    )?)
+}
+
+fn load(path: &str) -> Result<Experiment> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {path}"))?;
+    sea_experiment::from_json(&text).map_err(|e| anyhow!("{path}: {e}"))
+}
+
+fn design_cmd(a: &Args) -> Result<()> {
+    if !a.positional.is_empty() {
+        bail!("identify design takes no positional arguments");
+    }
+    let mut s = DesignSpec::default();
+    if let Some(path) = a.get("from") {
+        let e = load(path)?;
+        s.nominal = e.nominal;
+        s.plant = e.plant;
+        s.torque_limit_nm = e.controller.torque_limit_nm;
+    }
+    if let Some(v) = a.f64("torque-limit")? {
+        s.torque_limit_nm = v;
+    }
+    if let Some(v) = a.f64("link-range")? {
+        s.link_range_rad = v;
+    }
+    s.f_max_hz = a.f64("f-max")?.or(s.f_max_hz);
+    if let Some(v) = a.get("periods") {
+        s.periods = v
+            .parse()
+            .map_err(|_| anyhow!("--periods: not a whole number: {v:?}"))?;
+    }
+    if let Some(v) = a.get("seed") {
+        s.phase_seed = v
+            .parse()
+            .map_err(|_| anyhow!("--seed: not a whole number: {v:?}"))?;
+    }
+    let d = design(&s).map_err(|e| anyhow!("{e}"))?;
+    let text = sea_experiment::to_json(&d.experiment) + "\n";
+    // What we write must load back through the same loader as every experiment file.
+    sea_experiment::from_json(&text).map_err(|e| anyhow!("designed file does not load: {e}"))?;
+    match a.get("out") {
+        Some(path) => {
+            std::fs::write(path, &text).with_context(|| format!("cannot write {path}"))?;
+            eprintln!(
+                "wrote {path}: {:.1} s, feed-forward peak {:.4} N m (limit {}), link peak {:.3} rad, crest factor {:.2}",
+                d.experiment.duration_s,
+                d.peak_torque_nm,
+                d.experiment.controller.torque_limit_nm,
+                d.peak_link_rad,
+                d.crest_factor
+            );
+        }
+        None => print!("{text}"),
+    }
+    Ok(())
+}
+
+fn fit_cmd(a: &Args) -> Result<()> {
+    let [csv_path] = a.positional.as_slice() else {
+        bail!("usage: sea identify RUN.csv [--experiment FILE] (or `sea identify design`)");
+    };
+    let text =
+        std::fs::read_to_string(csv_path).with_context(|| format!("cannot read {csv_path}"))?;
+    let run = sea_ident::csv::parse(&text).map_err(|e| anyhow!("{csv_path}: {e}"))?;
+    let exp = a.get("experiment").map(load).transpose()?;
+    let mut opts = match &exp {
+        Some(e) => FitOptions::for_experiment(e).map_err(|err| anyhow!("{err}"))?,
+        None => FitOptions::default(),
+    };
+    if let Some(e) = &exp {
+        if (e.controller.ts_s - run.ts_s).abs() > 1e-6 * run.ts_s {
+            bail!(
+                "{csv_path}: sample time {} s differs from the experiment's {} s",
+                run.ts_s,
+                e.controller.ts_s
+            );
+        }
+    }
+    if let Some(v) = a.f64("friction-smoothing")? {
+        opts.friction_smoothing_rad_s = v;
+    }
+    opts.fit_friction = !a.flag("no-friction");
+    let f = fit(&run, &opts).map_err(|e| anyhow!("{csv_path}: {e}"))?;
+    let response = match &exp {
+        Some(e) => Some(
+            frf::measure(&run, &Excitation::of(e).map_err(|err| anyhow!("{err}"))?)
+                .map_err(|err| anyhow!("{csv_path}: {err}"))?,
+        ),
+        None => None,
+    };
+    if let Some(path) = a.get("write") {
+        let mut out = exp
+            .clone()
+            .unwrap_or_else(|| sea_experiment::builtin("nominal").expect("built-in nominal"));
+        out.nominal = f.params;
+        let text = sea_experiment::to_json(&out) + "\n";
+        sea_experiment::from_json(&text).map_err(|e| anyhow!("fitted nominal refused: {e}"))?;
+        std::fs::write(path, text).with_context(|| format!("cannot write {path}"))?;
+    }
+    if let Some(path) = a.get("plot") {
+        let (Some(r), Some(e)) = (&response, &exp) else {
+            bail!("--plot needs --experiment (the FRF is read at the multisine's harmonics)");
+        };
+        plot_frf(path, r, &f, &e.nominal, run.ts_s)?;
+    }
+    if a.flag("json") {
+        println!("{}", to_json(&f, response.as_ref(), run.ts_s)?);
+    } else {
+        print_fit(&f, response.as_ref());
+        if let Some(p) = a.get("write") {
+            println!("  wrote {p} with the fitted nominal");
+        }
+        if let Some(p) = a.get("plot") {
+            println!("  wrote {p}");
+        }
+    }
+    Ok(())
+}
+
+fn to_json(f: &Fit, r: Option<&Frf>, ts_s: f64) -> Result<serde_json::Value> {
+    let mut j = serde_json::Map::new();
+    for (i, n) in NAMES.iter().enumerate() {
+        let e = &f.estimates[i];
+        j.insert(
+            n.to_string(),
+            serde_json::json!({"value": e.value, "std": e.std, "ci95": e.ci95, "unit": UNITS[i]}),
+        );
+    }
+    j.insert("nominal".into(), serde_json::to_value(f.params)?);
+    j.insert(
+        "fit".into(),
+        serde_json::json!({
+            "samples": f.samples,
+            "rms_motor_nm": f.rms_motor_nm,
+            "rms_link_nm": f.rms_link_nm,
+            "hac_lag": f.hac_lag,
+            "condition": f.condition,
+            "filter_cutoff_hz": f.options.filter_cutoff_hz,
+            "friction_smoothing_rad_s": f.options.friction_smoothing_rad_s,
+            "first_sample": f.options.start,
+        }),
+    );
+    if let Some(r) = r {
+        let mut pts = Vec::new();
+        for p in &r.points {
+            let (m1, m2) = frf::model(&f.params, ts_s, p.f_hz).map_err(|e| anyhow!("{e}"))?;
+            pts.push(serde_json::json!({
+                "f_hz": p.f_hz, "q1": p.q1, "q1_std": p.q1_std, "q2": p.q2, "q2_std": p.q2_std,
+                "model_q1": m1, "model_q2": m2,
+            }));
+        }
+        j.insert(
+            "frf".into(),
+            serde_json::json!({"periods": r.periods, "points": pts}),
+        );
+    }
+    Ok(serde_json::Value::Object(j))
+}
+
+fn print_fit(f: &Fit, r: Option<&Frf>) {
+    println!(
+        "identify: {} samples, filter {:.0} Hz, residual rms {:.2e} / {:.2e} N m (motor / link), Newey-West lag {}",
+        f.samples, f.options.filter_cutoff_hz, f.rms_motor_nm, f.rms_link_nm, f.hac_lag
+    );
+    for (i, n) in NAMES.iter().enumerate() {
+        let e = &f.estimates[i];
+        println!(
+            "  {n:<17} {:>11.4e}  +/- {:>9.2e}  95% [{:>11.4e}, {:>11.4e}]  {}",
+            e.value, e.std, e.ci95[0], e.ci95[1], UNITS[i]
+        );
+    }
+    println!(
+        "  nominal section: {}",
+        serde_json::to_string(&f.params).expect("params serialise")
+    );
+    if let Some(r) = r {
+        let worst = r
+            .points
+            .iter()
+            .map(|p| p.q2_std / frf::abs(p.q2))
+            .fold(0.0, f64::max);
+        println!(
+            "  FRF: {} harmonics {:.1} .. {:.1} Hz over {} periods, largest relative std of q2/u {:.1} %",
+            r.points.len(),
+            r.points.first().map(|p| p.f_hz).unwrap_or(0.0),
+            r.points.last().map(|p| p.f_hz).unwrap_or(0.0),
+            r.periods,
+            100.0 * worst
+        );
+    }
+}
+
+fn db(x: f64) -> f64 {
+    20.0 * x.max(1e-300).log10()
+}
+
+/// Bode magnitude of q1/u and q2/u: the measured FRF with +/- 2 std bars, the fitted model and the
+/// prior model.
+fn plot_frf(path: &str, r: &Frf, f: &Fit, prior: &sea_core::model::Params, ts: f64) -> Result<()> {
+    if !path.ends_with(".svg") {
+        bail!("--plot: only .svg output is supported, got {path:?}");
+    }
+    let err = |e: &dyn std::fmt::Display| anyhow!("{path}: {e}");
+    let (flo, fhi) = (
+        r.points.first().map(|p| p.f_hz).unwrap_or(1.0) * 0.8,
+        r.points.last().map(|p| p.f_hz).unwrap_or(100.0) * 1.25,
+    );
+    let grid: Vec<f64> = (0..400)
+        .map(|i| flo * (fhi / flo).powf(i as f64 / 399.0))
+        .collect();
+    let curve = |p: &sea_core::model::Params, which: usize| -> Vec<(f64, f64)> {
+        grid.iter()
+            .filter_map(|&fr| {
+                frf::model(p, ts, fr)
+                    .ok()
+                    .map(|(a, b)| (fr, db(frf::abs(if which == 1 { a } else { b }))))
+            })
+            .collect()
+    };
+    let root = SVGBackend::new(path, (900, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let panels = root.split_evenly((2, 1));
+    let blue = RGBColor(31, 119, 180);
+    let grey = RGBColor(140, 140, 140);
+    for (k, area) in panels.iter().enumerate() {
+        let which = k + 1;
+        let meas: Vec<(f64, f64, f64)> = r
+            .points
+            .iter()
+            .map(|p| {
+                let z = if which == 1 { p.q1 } else { p.q2 };
+                let s = if which == 1 { p.q1_std } else { p.q2_std };
+                (p.f_hz, frf::abs(z), s)
+            })
+            .collect();
+        let fitted = curve(&f.params, which);
+        let prior_c = curve(prior, which);
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for &(_, m, _) in &meas {
+            lo = lo.min(db(m));
+            hi = hi.max(db(m));
+        }
+        for &(_, v) in fitted.iter() {
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+        let (lo, hi) = (lo - 10.0, hi + 5.0);
+        let mut chart = ChartBuilder::on(area)
+            .caption(
+                format!("|q{which} / u| (dB rad/(N m)): measured +/- 2 std, fitted model, prior"),
+                ("sans-serif", 16),
+            )
+            .margin(8)
+            .x_label_area_size(28)
+            .y_label_area_size(60)
+            .build_cartesian_2d((flo..fhi).log_scale(), lo..hi)
+            .map_err(|e| err(&e))?;
+        chart
+            .configure_mesh()
+            .x_desc("f (Hz)")
+            .draw()
+            .map_err(|e| err(&e))?;
+        chart
+            .draw_series(LineSeries::new(prior_c, grey.stroke_width(1)))
+            .map_err(|e| err(&e))?
+            .label("prior (nominal of the experiment)")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
+        chart
+            .draw_series(LineSeries::new(fitted, BLACK.stroke_width(2)))
+            .map_err(|e| err(&e))?
+            .label("fitted model")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+        chart
+            .draw_series(meas.iter().map(|&(fr, m, s)| {
+                let top = db(m + 2.0 * s);
+                let bot = if m > 2.0 * s { db(m - 2.0 * s) } else { lo };
+                PathElement::new(vec![(fr, bot), (fr, top)], blue.stroke_width(1))
+            }))
+            .map_err(|e| err(&e))?;
+        chart
+            .draw_series(
+                meas.iter()
+                    .map(|&(fr, m, _)| Circle::new((fr, db(m)), 3, blue.filled())),
+            )
+            .map_err(|e| err(&e))?
+            .label("measured FRF")
+            .legend(move |(x, y)| Circle::new((x + 10, y), 3, blue.filled()));
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| err(&e))?;
+    }
+    root.present().map_err(|e| err(&e))?;
+    Ok(())
+}
