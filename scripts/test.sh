@@ -35,6 +35,9 @@ step "cross-check against python-control / scipy"
 cargo build --quiet --release -p sea-cli
 python3 scripts/crosscheck.py target/release/sea
 
+step "identification cross-check against scipy least_squares"
+python3 scripts/crosscheck_ident.py target/release/sea
+
 if [ -f scripts/test-web.sh ]; then
   step "wasm tests in headless Chromium, browser end-to-end tests"
   bash scripts/test-web.sh
