@@ -302,3 +302,53 @@ fn measured_frf_matches_the_true_model_within_its_uncertainty() {
     }
     println!("worst relative deviation {worst:.4}");
 }
+
+/// Exact positions, no friction: the discretisation is exact for the held torque, so the fit
+/// returns the truth to 1e-3 relative. With 2048/1024-count encoders ordinary least squares is
+/// biased by the quantisation in the regressors; the periodic instruments remove that bias.
+#[test]
+fn exact_data_are_fitted_exactly_and_instruments_remove_the_quantisation_bias() {
+    let paper = Params::paper();
+    let exact = truth(paper, [0.0, 0.0], [0, 0], 0.0, 1);
+    let d = design(&DesignSpec {
+        plant: exact.clone(),
+        periods: 4,
+        ..DesignSpec::default()
+    })
+    .unwrap();
+    let mut o = FitOptions::for_experiment(&d.experiment).unwrap();
+    o.fit_friction = false;
+    let f = fit(&simulate(&d.experiment), &o).unwrap();
+    let t = truth_vector(&exact);
+    for i in 0..5 {
+        let rel = f.estimates[i].value / t[i] - 1.0;
+        println!("  exact: {:<3} {:+.2e}", NAMES[i], rel);
+        assert!(rel.abs() < 1e-3, "{}: {rel:e}", NAMES[i]);
+    }
+    let quantised = truth(paper, [0.0, 0.0], [2048, 1024], 2e-4, 1);
+    let d = design(&DesignSpec {
+        plant: quantised,
+        periods: 6,
+        ..DesignSpec::default()
+    })
+    .unwrap();
+    let run = simulate(&d.experiment);
+    let iv_opts = FitOptions {
+        fit_friction: false,
+        ..FitOptions::for_experiment(&d.experiment).unwrap()
+    };
+    let ls_opts = FitOptions {
+        period_samples: None,
+        ..iv_opts.clone()
+    };
+    let (iv, ls) = (fit(&run, &iv_opts).unwrap(), fit(&run, &ls_opts).unwrap());
+    let err = |f: &sea_ident::fit::Fit, i: usize| f.estimates[i].value / t[i] - 1.0;
+    println!(
+        "  2048/1024, m2 error: least squares {:+.3} %, instruments {:+.3} %",
+        100.0 * err(&ls, 1),
+        100.0 * err(&iv, 1)
+    );
+    assert!(err(&ls, 1) < -0.005, "least squares should be biased low");
+    assert!(err(&iv, 1).abs() < 0.4 * err(&ls, 1).abs());
+    assert!(iv.estimates[1].covers(t[1]));
+}
