@@ -1,10 +1,11 @@
 // The page: wires the form, the URL, the drawing and the plots to the wasm Lab. All control and
 // simulation happens in sea-core (WebAssembly); this file only moves numbers around.
-import init, { Lab, scenarios, scenario, validate, analyze, fields as wasmFields } from './pkg/sea_wasm.js';
+import init, { Lab, scenarios, scenario, validate, analyze, fields as wasmFields, identDesign, identSimulate } from './pkg/sea_wasm.js';
 import { CONTROLS, CONTROL, controlForPath, encodeState, decodeState, refUnit, fmtNum } from './config.js';
 import { Plots, twinColor } from './plots.js';
 import { SeaDrawing } from './drawing.js';
 import { Rig, detectServer } from './rig.js';
+import { mountIdent } from './ident.js';
 
 const $ = (id) => document.getElementById(id);
 const clone = (o) => JSON.parse(JSON.stringify(o));
@@ -477,6 +478,8 @@ async function main() {
   $('help-close').addEventListener('click', () => help.close());
   window.addEventListener('hashchange', () => { if (location.hash !== '#' + encodeState(st, st.baseExp, st.exp)) { fromURL(); restart(true); } });
   setupDrag();
+  mountIdent($('ident'), { identDesign, identSimulate,
+    useNominal: (p) => loadExperimentText(JSON.stringify({ ...st.exp, nominal: p }), 'the identified nominal model') });
   new ResizeObserver(() => { if (plots) plots.resize($('plots').clientWidth); }).observe($('plots'));
   new ResizeObserver(() => { if (drawing && drawn.length) { drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t)))); if (lab) drawState(); } }).observe($('sea'));
   fromURL();

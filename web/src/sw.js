@@ -1,6 +1,6 @@
 // Offline support: network first (so a rebuilt lab is picked up at once), the cache when offline.
 const CACHE = 'sea-lab-v2';
-const CORE = ['./', 'index.html', 'app.js', 'config.js', 'plots.js', 'drawing.js', 'rig.js', 'style.css',
+const CORE = ['./', 'index.html', 'app.js', 'config.js', 'plots.js', 'drawing.js', 'rig.js', 'ident.js', 'style.css',
   'vendor/uPlot.esm.js', 'vendor/uPlot.min.css', 'pkg/sea_wasm.js', 'pkg/sea_wasm_bg.wasm'];
 
 self.addEventListener('install', (ev) => {

@@ -159,43 +159,8 @@ fn fit_cmd(a: &Args) -> Result<()> {
 }
 
 fn to_json(f: &Fit, r: Option<&Frf>, ts_s: f64) -> Result<serde_json::Value> {
-    let mut j = serde_json::Map::new();
-    for (i, n) in NAMES.iter().enumerate() {
-        let e = &f.estimates[i];
-        j.insert(
-            n.to_string(),
-            serde_json::json!({"value": e.value, "std": e.std, "ci95": e.ci95, "unit": UNITS[i]}),
-        );
-    }
-    j.insert("nominal".into(), serde_json::to_value(f.params)?);
-    j.insert(
-        "fit".into(),
-        serde_json::json!({
-            "samples": f.samples,
-            "rms_motor_nm": f.rms_motor_nm,
-            "rms_link_nm": f.rms_link_nm,
-            "hac_lag": f.hac_lag,
-            "condition": f.condition,
-            "filter_cutoff_hz": f.options.filter_cutoff_hz,
-            "friction_smoothing_rad_s": f.options.friction_smoothing_rad_s,
-            "first_sample": f.options.start,
-        }),
-    );
-    if let Some(r) = r {
-        let mut pts = Vec::new();
-        for p in &r.points {
-            let (m1, m2) = frf::model(&f.params, ts_s, p.f_hz).map_err(|e| anyhow!("{e}"))?;
-            pts.push(serde_json::json!({
-                "f_hz": p.f_hz, "q1": p.q1, "q1_std": p.q1_std, "q2": p.q2, "q2_std": p.q2_std,
-                "model_q1": m1, "model_q2": m2,
-            }));
-        }
-        j.insert(
-            "frf".into(),
-            serde_json::json!({"periods": r.periods, "points": pts}),
-        );
-    }
-    Ok(serde_json::Value::Object(j))
+    let report = sea_ident::report::Report::new(f, r, ts_s).map_err(|e| anyhow!("{e}"))?;
+    Ok(serde_json::to_value(report)?)
 }
 
 fn print_fit(f: &Fit, r: Option<&Frf>) {

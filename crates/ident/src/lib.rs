@@ -34,6 +34,7 @@ pub mod design;
 pub mod filter;
 pub mod fit;
 pub mod frf;
+pub mod report;
 
 use thiserror::Error;
 

@@ -19,6 +19,7 @@
 //! Errors come back as JS exceptions (`Error` with the message, naming the field); a panic (a bug)
 //! is logged to the console by the hook installed on first use.
 
+pub mod ident;
 pub mod lab;
 pub mod load;
 

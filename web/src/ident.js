@@ -1,0 +1,143 @@
+// Identification in the simulation lab: the user sets a truth plant, the page designs the
+// identification experiment (sea-ident, in wasm), runs it on the simulator, fits m1, m2, k, b1,
+// b2 and the Coulomb levels with 95 % intervals from u, q1, q2 only, and shows fitted against
+// true and the measured FRF against the fitted and the true model. The fitted model can become
+// the lab's nominal model.
+
+const PARAMS = [
+  ['m1', 'm1', 'kg m²'], ['m2', 'm2', 'kg m²'], ['k', 'k', 'N m/rad'], ['b1', 'b1', 'N m s/rad'],
+  ['b2', 'b2', 'N m s/rad'], ['coulomb1_nm', 'Coulomb, motor', 'N m'], ['coulomb2_nm', 'Coulomb, link', 'N m'],
+];
+const INPUTS = [
+  ['m1', 'm1 (kg m²)', (p) => p.params.m1, (p, v) => { p.params.m1 = v; }],
+  ['m2', 'm2 (kg m²)', (p) => p.params.m2, (p, v) => { p.params.m2 = v; }],
+  ['k', 'k (N m/rad)', (p) => p.params.k, (p, v) => { p.params.k = v; }],
+  ['b1', 'b1 (N m s/rad)', (p) => p.params.b1, (p, v) => { p.params.b1 = v; }],
+  ['b2', 'b2 (N m s/rad)', (p) => p.params.b2, (p, v) => { p.params.b2 = v; }],
+  ['fc1', 'Coulomb motor (N m)', (p) => p.motor_friction.coulomb_nm, (p, v) => { p.motor_friction.coulomb_nm = v; p.motor_friction.stiction_nm = v; }],
+  ['fc2', 'Coulomb link (N m)', (p) => p.link_friction.coulomb_nm, (p, v) => { p.link_friction.coulomb_nm = v; p.link_friction.stiction_nm = v; }],
+  ['cpr1', 'motor counts/rev', (p) => p.motor_counts_per_rev, (p, v) => { p.motor_counts_per_rev = Math.round(v); }],
+  ['cpr2', 'link counts/rev', (p) => p.link_counts_per_rev, (p, v) => { p.link_counts_per_rev = Math.round(v); }],
+  ['noise', 'noise (rad)', (p) => p.noise_rad, (p, v) => { p.noise_rad = v; }],
+];
+
+const fmt = (v) => (v === 0 ? '0' : Math.abs(v) >= 1e-2 && Math.abs(v) < 1e3 ? v.toPrecision(4) : v.toExponential(3));
+const abs = (z) => Math.hypot(z[0], z[1]);
+const db = (x) => 20 * Math.log10(Math.max(x, 1e-300));
+
+function el(tag, attrs = {}, ...kids) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) if (k === 'text') e.textContent = v; else e.setAttribute(k, v);
+  e.append(...kids);
+  return e;
+}
+
+/** Draws |q1/u| and |q2/u| (dB) against log f: measured +/- 2 std, fitted model, true model. */
+function drawFrf(canvas, report, trueFrf) {
+  const pts = report.frf.points;
+  const ctx = canvas.getContext('2d');
+  const W = canvas.width, H = canvas.height;
+  ctx.clearRect(0, 0, W, H);
+  ctx.font = '12px system-ui, sans-serif';
+  const f0 = pts[0].f_hz * 0.8, f1 = pts[pts.length - 1].f_hz * 1.25;
+  const L = 48, R = 8, panelH = H / 2;
+  const x = (f) => L + (W - L - R) * Math.log(f / f0) / Math.log(f1 / f0);
+  [['q1', 'model_q1', 1], ['q2', 'model_q2', 3]].forEach(([key, mk, ti], p) => {
+    const top = p * panelH + 18, bot = (p + 1) * panelH - 22;
+    const vals = pts.flatMap((q) => [db(abs(q[key])), db(abs(q[mk]))]).concat(trueFrf.map((t) => db(Math.hypot(t[ti], t[ti + 1]))));
+    const lo = Math.min(...vals) - 6, hi = Math.max(...vals) + 3;
+    const y = (v) => bot - (bot - top) * (v - lo) / (hi - lo);
+    ctx.strokeStyle = '#d5d9e0'; ctx.fillStyle = '#5b6470'; ctx.lineWidth = 1;
+    ctx.strokeRect(L, top, W - L - R, bot - top);
+    for (const f of [1, 10, 100, 1000]) if (f >= f0 && f <= f1) {
+      ctx.beginPath(); ctx.moveTo(x(f), top); ctx.lineTo(x(f), bot); ctx.stroke(); ctx.fillText(`${f} Hz`, x(f) - 12, bot + 14);
+    }
+    ctx.fillText(`${Math.round(hi)} dB`, 2, top + 10); ctx.fillText(`${Math.round(lo)} dB`, 2, bot);
+    ctx.fillStyle = '#1b1f24'; ctx.fillText(`|${key} / u|: measured ± 2σ (blue), fitted model (black), true plant (grey, dashed)`, L + 4, top - 5);
+    const line = (xy, color, dash) => {
+      ctx.strokeStyle = color; ctx.setLineDash(dash); ctx.lineWidth = 1.5; ctx.beginPath();
+      xy.forEach(([a, b], i) => (i ? ctx.lineTo(x(a), y(b)) : ctx.moveTo(x(a), y(b)))); ctx.stroke(); ctx.setLineDash([]);
+    };
+    line(trueFrf.map((t) => [t[0], db(Math.hypot(t[ti], t[ti + 1]))]), '#8c8c8c', [5, 4]);
+    line(pts.map((q) => [q.f_hz, db(abs(q[mk]))]), '#1b1f24', []);
+    ctx.strokeStyle = '#1f6fd1'; ctx.fillStyle = '#1f6fd1';
+    for (const q of pts) {
+      const m = abs(q[key]), s = q[`${key}_std`];
+      ctx.beginPath(); ctx.moveTo(x(q.f_hz), y(db(m + 2 * s))); ctx.lineTo(x(q.f_hz), y(m > 2 * s ? db(m - 2 * s) : lo)); ctx.stroke();
+      ctx.beginPath(); ctx.arc(x(q.f_hz), y(db(m)), 2.5, 0, 2 * Math.PI); ctx.fill();
+    }
+  });
+}
+
+/**
+ * Mounts the identification panel in `root`.
+ * @param {HTMLElement} root
+ * @param {{identDesign: Function, identSimulate: Function, useNominal: (p: object) => void}} api
+ */
+export function mountIdent(root, { identDesign, identSimulate, useNominal }) {
+  const base = JSON.parse(identDesign('{}'));
+  const plant = structuredClone(base.plant);
+  const form = el('div', { class: 'ident-inputs' });
+  for (const [key, label, get] of INPUTS) {
+    const input = el('input', { id: `ident-${key}`, inputmode: 'decimal', size: '9', value: String(get(plant)) });
+    form.append(el('label', {}, `${label} `, input));
+  }
+  const run = el('button', { type: 'button', id: 'ident-run', class: 'primary', text: 'Identify' });
+  const use = el('button', { type: 'button', id: 'ident-use', text: 'Use the fitted model as nominal', disabled: '' });
+  const save = el('button', { type: 'button', id: 'ident-save', text: 'Save the identification experiment' });
+  const msg = el('span', { id: 'ident-msg', class: 'msg', role: 'status' });
+  const table = el('table', { id: 'ident-table', class: 'ident-table' });
+  const canvas = el('canvas', { id: 'ident-frf', width: '720', height: '420', 'aria-label': 'Measured FRF against the fitted and the true model' });
+  root.append(el('details', { id: 'ident-details' },
+    el('summary', { text: 'Identify the model of a simulated actuator (m1, m2, k, b1, b2, friction from u, q1, q2)' }),
+    el('p', { class: 'msg', text: 'Set the truth plant; the page designs the identification experiment (a multisine link reference under a gentle DFC loop, 10 s), runs it here, and fits the parameters with 95 % intervals from the torque and the two encoder positions only (docs/identification.md). The intervals cover noise, not the method\'s small deterministic errors, so with fine encoders (8192/4096) they can miss the truth by a fraction of a percent. The measured FRF leaves the linear model where Coulomb friction matters (the slow components).' }),
+    form, el('div', { class: 'runbar' }, run, use, save, msg), table, canvas));
+  let fitted = null;
+  const experiment = () => {
+    const p = structuredClone(plant);
+    for (const [key, label, , set] of INPUTS) {
+      const v = Number($id(`ident-${key}`).value);
+      if (!Number.isFinite(v) || v < 0) throw new Error(`${label}: must be a non-negative number`);
+      set(p, v);
+    }
+    return identDesign(JSON.stringify({ plant: p }));
+  };
+  const $id = (id) => root.querySelector(`#${id}`);
+  run.addEventListener('click', () => {
+    msg.textContent = 'running the identification experiment…'; run.disabled = true;
+    setTimeout(() => {
+      try {
+        const t0 = performance.now();
+        const out = JSON.parse(identSimulate(experiment()));
+        fitted = out.report.nominal;
+        show(out, performance.now() - t0);
+        use.disabled = false;
+      } catch (e) {
+        msg.textContent = `error: ${e.message || e}`; table.replaceChildren(); root.dataset.state = 'error';
+      } finally { run.disabled = false; }
+    }, 0);
+  });
+  const show = (out, ms) => {
+    const r = out.report;
+    table.replaceChildren(el('tr', {}, ...['parameter', 'true', 'fitted', '95 % interval', 'error', 'interval holds truth'].map((h) => el('th', { text: h }))));
+    for (const [key, label, unit] of PARAMS) {
+      const p = r[key], t = out.truth[key];
+      const err = t ? `${(100 * (p.value / t - 1)).toFixed(2)} %` : '–';
+      const ok = p.ci95[0] <= t && t <= p.ci95[1];
+      table.append(el('tr', { 'data-param': key, 'data-fit': String(p.value), 'data-truth': String(t), 'data-covered': String(ok) },
+        el('td', { text: `${label} (${unit})` }), el('td', { text: fmt(t) }), el('td', { text: fmt(p.value) }),
+        el('td', { text: `[${fmt(p.ci95[0])}, ${fmt(p.ci95[1])}]` }), el('td', { text: err }), el('td', { text: ok ? 'yes' : 'no' })));
+    }
+    drawFrf(canvas, r, out.true_frf);
+    msg.textContent = `fitted from ${r.fit.samples} samples in ${Math.round(ms)} ms (filter ${Math.round(r.fit.filter_cutoff_hz)} Hz, FRF over ${r.frf.periods} periods)`;
+    root.dataset.state = 'done';
+  };
+  use.addEventListener('click', () => { if (fitted) useNominal(fitted); });
+  save.addEventListener('click', () => {
+    try {
+      const text = experiment();
+      const a = el('a', { href: URL.createObjectURL(new Blob([text], { type: 'application/json' })), download: 'ident.json' });
+      a.click(); setTimeout(() => URL.revokeObjectURL(a.href), 1000);
+    } catch (e) { msg.textContent = `error: ${e.message || e}`; }
+  });
+}
