@@ -1,11 +1,11 @@
 // The page: wires the form, the URL, the drawing and the plots to the wasm Lab. All control and
 // simulation happens in sea-core (WebAssembly); this file only moves numbers around.
-import init, { Lab, scenarios, scenario, validate, analyze, fields as wasmFields, identDesign, identSimulate } from './pkg/sea_wasm.js';
+import init, { Lab, scenarios, scenario, validate, analyze, fields as wasmFields, identDesign, identSimulate, identCsv } from './pkg/sea_wasm.js';
 import { CONTROLS, CONTROL, controlForPath, encodeState, decodeState, refUnit, fmtNum } from './config.js';
 import { Plots, twinColor } from './plots.js';
 import { SeaDrawing } from './drawing.js';
 import { Rig, detectServer } from './rig.js';
-import { mountIdent } from './ident.js';
+import { mountIdent, mountIdentRig } from './ident.js';
 
 const $ = (id) => document.getElementById(id);
 const clone = (o) => JSON.parse(JSON.stringify(o));
@@ -489,6 +489,7 @@ async function main() {
   if (await detectServer()) {
     rig = new Rig({ Lab, FIELDS, NF });
     window.seaRig = rig; // for tests and the console
+    mountIdentRig($('rig-ident'), { rig, identDesign, identCsv, scenario });
     $('tabs').hidden = false;
     $('tab-rig').addEventListener('click', () => showTab(true));
     $('tab-sim').addEventListener('click', () => showTab(false));

@@ -53,7 +53,7 @@ function drawFrf(canvas, report, trueFrf) {
       ctx.beginPath(); ctx.moveTo(x(f), top); ctx.lineTo(x(f), bot); ctx.stroke(); ctx.fillText(`${f} Hz`, x(f) - 12, bot + 14);
     }
     ctx.fillText(`${Math.round(hi)} dB`, 2, top + 10); ctx.fillText(`${Math.round(lo)} dB`, 2, bot);
-    ctx.fillStyle = '#1b1f24'; ctx.fillText(`|${key} / u|: measured ± 2σ (blue), fitted model (black), true plant (grey, dashed)`, L + 4, top - 5);
+    ctx.fillStyle = '#1b1f24'; ctx.fillText(`|${key} / u|: measured ± 2σ (blue), fitted model (black)${trueFrf.length ? ', true plant (grey, dashed)' : ''}`, L + 4, top - 5);
     const line = (xy, color, dash) => {
       ctx.strokeStyle = color; ctx.setLineDash(dash); ctx.lineWidth = 1.5; ctx.beginPath();
       xy.forEach(([a, b], i) => (i ? ctx.lineTo(x(a), y(b)) : ctx.moveTo(x(a), y(b)))); ctx.stroke(); ctx.setLineDash([]);
@@ -139,5 +139,64 @@ export function mountIdent(root, { identDesign, identSimulate, useNominal }) {
       const a = el('a', { href: URL.createObjectURL(new Blob([text], { type: 'application/json' })), download: 'ident.json' });
       a.click(); setTimeout(() => URL.revokeObjectURL(a.href), 1000);
     } catch (e) { msg.textContent = `error: ${e.message || e}`; }
+  });
+}
+
+/**
+ * The identification flow on the Rig tab: the operator runs the identification experiment on the
+ * rig (a normal experiment object in `start_run`), the page fits the run's recording
+ * (`api/runs/ID.csv`, u and the encoder positions q1, q2) in wasm, shows the fit and the FRF
+ * against the fitted model, and starts the next run with the identified nominal model.
+ * @param {HTMLElement} root
+ * @param {{rig: object, identDesign: Function, identCsv: Function, scenario: Function}} api
+ */
+export function mountIdentRig(root, { rig, identDesign, identCsv, scenario }) {
+  const runBtn = el('button', { type: 'button', id: 'rig-ident-run', text: 'Run the identification experiment' });
+  const nextBtn = el('button', { type: 'button', id: 'rig-ident-next', text: 'Start the selected experiment with the identified nominal', disabled: '' });
+  const msg = el('span', { id: 'rig-ident-msg', class: 'msg', role: 'status' });
+  const table = el('table', { id: 'rig-ident-table', class: 'ident-table' });
+  const canvas = el('canvas', { id: 'rig-ident-frf', width: '720', height: '420', 'aria-label': 'Rig FRF against the fitted model' });
+  canvas.hidden = true;
+  root.append(el('h3', { text: 'Identification' }),
+    el('p', { class: 'msg', text: 'Runs a multisine link reference under a gentle DFC loop (10 s, link within ±0.5 rad, feed-forward within 40 % of the torque limit), then fits m1, m2, k, b1, b2 and Coulomb friction with 95 % intervals from the recorded torque and encoder positions.' }),
+    el('div', { class: 'runbar' }, runBtn, nextBtn, msg), table, canvas);
+  let design = null; let runId = null; let fitted = null;
+  const orig = rig.onMessage.bind(rig);
+  rig.onMessage = (m) => {
+    orig(m);
+    if (m.type === 'run_started' && design && m.experiment?.name === design.name && runId === 'pending') runId = m.run_id;
+    if (m.type === 'run_ended' && m.run_id === runId) fit(m);
+  };
+  const fit = async (m) => {
+    if (m.reason !== 'completed') { msg.textContent = `the identification run ended early (${m.reason}): no fit`; root.dataset.state = 'error'; return; }
+    msg.textContent = 'fitting the recorded run…';
+    try {
+      const res = await fetch(`api/runs/${encodeURIComponent(m.run_id)}.csv`);
+      if (!res.ok) throw new Error(`HTTP ${res.status} for the run's CSV`);
+      const r = JSON.parse(identCsv(await res.text(), JSON.stringify(design)));
+      fitted = r.nominal;
+      table.replaceChildren(el('tr', {}, ...['parameter', 'fitted', '95 % interval'].map((h) => el('th', { text: h }))));
+      for (const [key, label, unit] of PARAMS) {
+        const p = r[key];
+        table.append(el('tr', { 'data-param': key, 'data-fit': String(p.value), 'data-lo': String(p.ci95[0]), 'data-hi': String(p.ci95[1]) },
+          el('td', { text: `${label} (${unit})` }), el('td', { text: fmt(p.value) }), el('td', { text: `[${fmt(p.ci95[0])}, ${fmt(p.ci95[1])}]` })));
+      }
+      canvas.hidden = false;
+      drawFrf(canvas, r, []);
+      msg.textContent = `run ${m.run_id}: fitted from ${r.fit.samples} samples (FRF over ${r.frf.periods} periods)`;
+      nextBtn.disabled = false; root.dataset.state = 'done';
+    } catch (e) { msg.textContent = `error: ${e.message || e}`; root.dataset.state = 'error'; }
+  };
+  runBtn.addEventListener('click', () => {
+    design = JSON.parse(identDesign('{}')); runId = 'pending'; root.dataset.state = 'running';
+    msg.textContent = 'identification run requested';
+    rig.command('start_run', { experiment: design });
+  });
+  nextBtn.addEventListener('click', () => {
+    if (!fitted) return;
+    const name = document.getElementById('rig-exp')?.value || 'fig4';
+    const e = JSON.parse(scenario(name));
+    rig.command('start_run', { experiment: { ...e, nominal: fitted } });
+    msg.textContent = `started ${name} with the identified nominal (m1 ${fmt(fitted.m1)}, m2 ${fmt(fitted.m2)}, k ${fmt(fitted.k)})`;
   });
 }

@@ -1,0 +1,86 @@
+// The remote lab for the Rig e2e tests: sea-server and sea-gateway --sim on 127.0.0.1 port 0
+// (binaries from `cargo build --release -p sea-server -p sea-gateway`, which scripts/test-web.sh
+// runs first; or SEA_SERVER_BIN / SEA_GATEWAY_BIN), and the page opened from the server in the
+// system Chromium. Every wait is bounded; both processes are killed at the end, also on failure.
+import assert from 'node:assert/strict';
+import { spawn } from 'node:child_process';
+import { existsSync, mkdirSync, mkdtempSync, rmSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { fileURLToPath } from 'node:url';
+import { randomBytes } from 'node:crypto';
+import { launch } from './browser.js';
+
+export const ROOT = fileURLToPath(new URL('../../', import.meta.url));
+export const ART = process.env.SEA_ARTIFACTS || `${ROOT}artifacts/`;
+mkdirSync(ART, { recursive: true });
+const SERVER = process.env.SEA_SERVER_BIN || `${ROOT}target/release/sea-server`;
+const GATEWAY = process.env.SEA_GATEWAY_BIN || `${ROOT}target/release/sea-gateway`;
+
+const procs = [];
+const killAll = () => { for (const p of procs) if (p.exitCode === null && p.signalCode === null) { try { p.kill('SIGKILL'); } catch { /* gone */ } } };
+process.on('exit', killAll);
+
+function start(bin, args, env = {}) {
+  const p = spawn(bin, args, { cwd: ROOT, env: { ...process.env, ...env }, stdio: ['ignore', 'pipe', 'pipe'] });
+  procs.push(p);
+  p.out = ''; p.err = '';
+  p.stdout.on('data', (d) => { p.out += d; });
+  p.stderr.on('data', (d) => { p.err += d; });
+  return p;
+}
+
+/** Resolves with the first match of `re` in the process's stdout, or rejects after `ms`. */
+function waitOutput(p, re, ms) {
+  return new Promise((resolve, reject) => {
+    const timer = setTimeout(() => { clearInterval(iv); reject(new Error(`timeout waiting for ${re} (stdout: ${p.out}, stderr: ${p.err})`)); }, ms);
+    const iv = setInterval(() => {
+      const m = p.out.match(re);
+      if (m) { clearTimeout(timer); clearInterval(iv); resolve(m); }
+      if (p.exitCode !== null) { clearTimeout(timer); clearInterval(iv); reject(new Error(`exited ${p.exitCode}: ${p.err}`)); }
+    }, 20);
+  });
+}
+
+async function stop(p) {
+  if (p.exitCode !== null || p.signalCode !== null) return;
+  const gone = new Promise((r) => p.once('exit', r));
+  p.kill('SIGTERM');
+  await Promise.race([gone, new Promise((r) => setTimeout(r, 3000))]);
+  if (p.exitCode === null && p.signalCode === null) p.kill('SIGKILL');
+}
+
+/**
+ * Starts the server, the sim gateway (`gatewayArgs` added after `--sim --experiment fig4`) and
+ * the browser. Returns `{url, token, browser, problems, open(hash), close()}`; `problems`
+ * collects console errors and warnings, page errors and HTTP errors of every opened page.
+ */
+export async function startLab(gatewayArgs = []) {
+  for (const b of [SERVER, GATEWAY]) assert.ok(existsSync(b), `${b} missing: cargo build --release -p sea-server -p sea-gateway`);
+  const token = randomBytes(16).toString('hex');
+  const runsDir = mkdtempSync(join(tmpdir(), 'sea-rig-e2e-'));
+  const srv = start(SERVER, ['--addr', '127.0.0.1:0', '--web-dir', 'web/dist', '--runs-dir', runsDir, '--quiet'], { SEA_OPERATOR_TOKEN: token });
+  const m = await waitOutput(srv, /listening on (http:\/\/127\.0\.0\.1:\d+)\//, 15000);
+  const url = `${m[1]}/`;
+  start(GATEWAY, ['--sim', '--experiment', 'fig4', ...gatewayArgs, '--server', `${url.replace('http', 'ws')}ws/gateway`, '--no-reconnect']);
+  const browser = await launch();
+  const problems = [];
+  return {
+    url, token, browser, problems,
+    async open(hash) {
+      const page = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
+      page.on('console', (m) => { if (m.type() === 'error' || m.type() === 'warning') problems.push(`${m.type()}: ${m.text()}`); });
+      page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
+      page.on('response', (r) => { if (r.status() >= 400) problems.push(`HTTP ${r.status()}: ${r.url()}`); });
+      await page.goto(url + hash);
+      await page.waitForSelector('body[data-ready="1"]', { timeout: 15000 });
+      return page;
+    },
+    async close() {
+      await browser.close().catch(() => {});
+      await Promise.all(procs.map(stop));
+      killAll();
+      rmSync(runsDir, { recursive: true, force: true });
+    },
+  };
+}
