@@ -7,8 +7,8 @@ import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import { startLab, ART } from './rig-lab.js';
 
-let lab; let TOKEN; let problems;
-before(async () => { lab = await startLab(['--lockstep']); TOKEN = lab.token; problems = lab.problems; });
+let lab; let problems;
+before(async () => { lab = await startLab(['--lockstep']); problems = lab.problems; });
 after(async () => { await lab?.close(); });
 const open = (hash) => lab.open(hash);
 
@@ -19,17 +19,7 @@ const BOUND = { m1: 0.02, m2: 0.02, k: 0.02, b1: 0.15, b2: 0.15, coulomb1_nm: 0.
 
 test('Rig tab: the operator identifies the sim rig and starts fig4 with the identified nominal', async () => {
   const page = await open('#tab=rig');
-  await page.waitForSelector('#rig-conn[data-state="connected"]', { timeout: 10000 });
-  await page.fill('#rig-name', 'ident-e2e');
-  await page.fill('#rig-token', TOKEN);
-  await page.click('#rig-connect');
-  await page.waitForFunction(() => /operator/.test(document.getElementById('rig-role').textContent), null, { timeout: 5000 });
-  const ok = (c) => page.waitForFunction((c) => /^ok/.test(document.getElementById(`rig-err-${c}`).textContent), c, { timeout: 5000 });
-  for (const c of ['acquire', 'arm', 'enable']) {
-    await page.waitForFunction((c) => !document.getElementById(`rig-${c}`).disabled, c, { timeout: 5000 });
-    await page.click(`#rig-${c}`);
-    await ok(c);
-  }
+  const ok = await lab.operate(page, 'ident-e2e');
   await page.click('#rig-ident-run');
   await ok('start_run');
   // 10 s of run plus the fit; generous for a loaded machine.

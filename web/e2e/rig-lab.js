@@ -52,7 +52,7 @@ async function stop(p) {
 
 /**
  * Starts the server, the sim gateway (`gatewayArgs` added after `--sim --experiment fig4`) and
- * the browser. Returns `{url, token, browser, problems, open(hash), close()}`; `problems`
+ * the browser. Returns `{url, token, browser, problems, open(hash), operate(page, name), close()}`; `problems`
  * collects console errors and warnings, page errors and HTTP errors of every opened page.
  */
 export async function startLab(gatewayArgs = []) {
@@ -75,6 +75,24 @@ export async function startLab(gatewayArgs = []) {
       await page.goto(url + hash);
       await page.waitForSelector('body[data-ready="1"]', { timeout: 15000 });
       return page;
+    },
+    /**
+     * Connects `page` (Rig tab) as the operator `name`, takes control, arms and enables the
+     * drive. Returns `ok(cmd)`: waits until the reply beside the command's button says ok.
+     */
+    async operate(page, name) {
+      await page.waitForSelector('#rig-conn[data-state="connected"]', { timeout: 10000 });
+      await page.fill('#rig-name', name);
+      await page.fill('#rig-token', token);
+      await page.click('#rig-connect');
+      await page.waitForFunction(() => /operator/.test(document.getElementById('rig-role').textContent), null, { timeout: 5000 });
+      const ok = (c) => page.waitForFunction((c) => /^ok/.test(document.getElementById(`rig-err-${c}`).textContent), c, { timeout: 5000 });
+      for (const c of ['acquire', 'arm', 'enable']) {
+        await page.waitForFunction((c) => !document.getElementById(`rig-${c}`).disabled, c, { timeout: 5000 });
+        await page.click(`#rig-${c}`);
+        await ok(c);
+      }
+      return ok;
     },
     async close() {
       await browser.close().catch(() => {});

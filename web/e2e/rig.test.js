@@ -5,8 +5,8 @@ import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import { startLab, ART } from './rig-lab.js';
 
-let lab; let TOKEN; let problems;
-before(async () => { lab = await startLab(); TOKEN = lab.token; problems = lab.problems; });
+let lab; let problems;
+before(async () => { lab = await startLab(); problems = lab.problems; });
 after(async () => { await lab?.close(); });
 const open = (hash) => lab.open(hash);
 const count = (page) => page.evaluate(() => Number(document.getElementById('rig-samples').dataset.count));
@@ -41,17 +41,7 @@ test('Rig tab from sea-server: a viewer sees the connection and live telemetry b
 
 test('Rig tab: an operator takes control, runs fig4 and sees the prediction on top', async () => {
   const page = await open('#tab=rig');
-  await page.waitForSelector('#rig-conn[data-state="connected"]', { timeout: 10000 });
-  await page.fill('#rig-name', 'e2e');
-  await page.fill('#rig-token', TOKEN);
-  await page.click('#rig-connect');
-  await page.waitForFunction(() => /operator/.test(document.getElementById('rig-role').textContent), null, { timeout: 5000 });
-  const ok = (c) => page.waitForFunction((c) => /^ok/.test(document.getElementById(`rig-err-${c}`).textContent), c, { timeout: 5000 });
-  for (const c of ['acquire', 'arm', 'enable']) {
-    await page.waitForFunction((c) => !document.getElementById(`rig-${c}`).disabled, c, { timeout: 5000 });
-    await page.click(`#rig-${c}`);
-    await ok(c);
-  }
+  const ok = await lab.operate(page, 'e2e');
   assert.match(await page.textContent('#rig-holder'), /e2e/);
   await page.selectOption('#rig-exp', 'fig4');
   await page.fill('#rig-dur', '6');

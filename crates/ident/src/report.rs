@@ -4,7 +4,7 @@
 //! response beside every measured point.
 
 use crate::fit::{Estimate, Fit, NAMES, UNITS};
-use crate::frf::{self, Frf};
+use crate::frf::{self, Frf, FrfPoint};
 use crate::IdentError;
 use sea_core::model::Params;
 use std::collections::BTreeMap;
@@ -48,19 +48,12 @@ pub struct FitSummary {
 /// A measured FRF point with the fitted model's response.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct FrfRow {
-    /// Frequency, Hz.
-    pub f_hz: f64,
-    /// Measured `q1/u`, `[re, im]`.
-    pub q1: [f64; 2],
-    /// Its standard error.
-    pub q1_std: f64,
-    /// Measured `q2/u`, `[re, im]`.
-    pub q2: [f64; 2],
-    /// Its standard error.
-    pub q2_std: f64,
-    /// Fitted model `q1/u`.
+    /// The measured point (`f_hz`, `q1`, `q1_std`, `q2`, `q2_std`).
+    #[serde(flatten)]
+    pub measured: FrfPoint,
+    /// Fitted model `q1/u`, `[re, im]`.
     pub model_q1: [f64; 2],
-    /// Fitted model `q2/u`.
+    /// Fitted model `q2/u`, `[re, im]`.
     pub model_q2: [f64; 2],
 }
 
@@ -114,11 +107,7 @@ impl Report {
                 for p in &r.points {
                     let (model_q1, model_q2) = frf::model(&fit.params, ts_s, p.f_hz)?;
                     points.push(FrfRow {
-                        f_hz: p.f_hz,
-                        q1: p.q1,
-                        q1_std: p.q1_std,
-                        q2: p.q2,
-                        q2_std: p.q2_std,
+                        measured: *p,
                         model_q1,
                         model_q2,
                     });

@@ -89,9 +89,9 @@ pub fn simulate_json(json: &str) -> Result<String, String> {
     let p = &e.plant;
     let mut true_frf = Vec::new();
     for pt in report.frf.iter().flat_map(|r| &r.points) {
-        let (a, b) =
-            sea_ident::frf::model(&p.params, run.ts_s, pt.f_hz).map_err(|e| e.to_string())?;
-        true_frf.push([pt.f_hz, a[0], a[1], b[0], b[1]]);
+        let (a, b) = sea_ident::frf::model(&p.params, run.ts_s, pt.measured.f_hz)
+            .map_err(|e| e.to_string())?;
+        true_frf.push([pt.measured.f_hz, a[0], a[1], b[0], b[1]]);
     }
     let out = Simulated {
         truth: Truth {
