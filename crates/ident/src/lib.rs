@@ -20,13 +20,13 @@
 //! ```
 //! use sea_ident::{design::{design, DesignSpec}, fit::{fit, FitOptions}, RunData};
 //! let mut e = design(&DesignSpec { periods: 3, ..DesignSpec::default() }).unwrap().experiment;
-//! e.plant.params.m2 = 4.4e-6; // the truth differs from the prior guess
+//! e.plant.params.m2 = 5.0e-6; // a truth of our own (the prior is the paper's 4.0e-6)
 //! let mut run = RunData::default();
 //! sea_core::sim::run(&e, |s| run.push(s.u, s.q1_meas, s.q2_meas)).unwrap();
 //! run.ts_s = e.controller.ts_s;
 //! let opts = FitOptions::for_experiment(&e).unwrap();
 //! let f = fit(&run, &opts).unwrap();
-//! assert!((f.params.m2 / 4.4e-6 - 1.0).abs() < 0.02);
+//! assert!((f.params.m2 / 5.0e-6 - 1.0).abs() < 0.02);
 //! ```
 
 pub mod csv;
