@@ -1,12 +1,13 @@
 // The page: wires the form, the URL, the drawing and the plots to the wasm Lab. All control and
 // simulation happens in sea-core (WebAssembly); this file only moves numbers around.
-import init, { Lab, scenarios, scenario, validate, analyze, fields as wasmFields } from './pkg/sea_wasm.js';
+import init, { Lab, scenarios, scenario, validate, analyze, fields as wasmFields, identDesign, identSimulate, identCsv } from './pkg/sea_wasm.js';
 import { CONTROLS, CONTROL, controlForPath, encodeState, decodeState, refUnit, fmtNum } from './config.js';
 import { Plots, twinColor, sweepChart } from './plots.js';
 import { SeaDrawing } from './drawing.js';
 import { Rig, detectServer } from './rig.js';
 import { designView, designLocus, designLoop } from './pkg/sea_wasm.js';
 import { DesignView } from './design.js';
+import { mountIdent, mountIdentRig } from './ident.js';
 
 const $ = (id) => document.getElementById(id);
 const clone = (o) => JSON.parse(JSON.stringify(o));
@@ -659,6 +660,8 @@ async function main() {
   $('help-close').addEventListener('click', () => help.close());
   window.addEventListener('hashchange', () => { if (location.hash !== '#' + encodeState(st, st.baseExp, st.exp)) { fromURL(); restart(true); } });
   setupDrag();
+  mountIdent($('ident'), { identDesign, identSimulate,
+    useNominal: (p) => loadExperimentText(JSON.stringify({ ...st.exp, nominal: p }), 'the identified nominal model') });
   new ResizeObserver(() => { if (drawing && drawn.length) { drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t)))); if (lab) drawState(); } }).observe($('sea'));
   fromURL();
   design = new DesignView($('design'), { designView, designLocus, designLoop, getConfig: () => configJson(), apply: (key, value) => change(key, value) });
@@ -669,6 +672,7 @@ async function main() {
   if (await detectServer()) {
     rig = new Rig({ Lab, FIELDS, NF, scenario });
     window.seaRig = rig; // for tests and the console
+    mountIdentRig($('rig-ident'), { rig, identDesign, identCsv, scenario });
     $('tabs').hidden = false;
     $('tab-rig').addEventListener('click', () => showTab(true));
     $('tab-sim').addEventListener('click', () => showTab(false));

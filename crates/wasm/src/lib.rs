@@ -20,6 +20,7 @@
 //! is logged to the console by the hook installed on first use.
 
 pub mod design;
+pub mod ident;
 pub mod lab;
 pub mod load;
 
