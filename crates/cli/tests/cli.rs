@@ -190,6 +190,7 @@ fn bode_and_locus_report_json_and_svg_and_refuse_bad_input() {
         assert_eq!(code, 2, "{bad:?}");
         assert_eq!(err.lines().count(), 1, "{bad:?}: {err}");
     }
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 /// `sea identify` end to end: design a file, run it with `sea run --file`, fit the run, write the
