@@ -20,6 +20,11 @@ if [[ -z "${SEA_OPERATOR_TOKEN:-}" ]]; then
   SEA_OPERATOR_TOKEN="$(od -An -tx1 -N16 /dev/urandom | tr -d ' \n')"
 fi
 export SEA_OPERATOR_TOKEN
+# The server requires a gateway token; one shared by both processes (never printed).
+if [[ -z "${SEA_GATEWAY_TOKEN:-}" ]]; then
+  SEA_GATEWAY_TOKEN="$(od -An -tx1 -N16 /dev/urandom | tr -d ' \n')"
+fi
+export SEA_GATEWAY_TOKEN
 
 echo "building sea-server and sea-gateway ($PROFILE)..." >&2
 cargo build --profile "$PROFILE" -p sea-server -p sea-gateway --bin sea-server --bin sea-gateway >&2

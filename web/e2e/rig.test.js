@@ -18,6 +18,7 @@ mkdirSync(ART, { recursive: true });
 const SERVER = process.env.SEA_SERVER_BIN || `${ROOT}target/release/sea-server`;
 const GATEWAY = process.env.SEA_GATEWAY_BIN || `${ROOT}target/release/sea-gateway`;
 const TOKEN = randomBytes(16).toString('hex');
+const GATEWAY_TOKEN = randomBytes(16).toString('hex'); // sea-server requires one by default
 
 const procs = [];
 let url; let browser; let runsDir;
@@ -57,10 +58,10 @@ async function stop(p) {
 before(async () => {
   for (const b of [SERVER, GATEWAY]) assert.ok(existsSync(b), `${b} missing: cargo build --release -p sea-server -p sea-gateway`);
   runsDir = mkdtempSync(join(tmpdir(), 'sea-rig-e2e-'));
-  const srv = start(SERVER, ['--addr', '127.0.0.1:0', '--web-dir', 'web/dist', '--runs-dir', runsDir, '--quiet'], { SEA_OPERATOR_TOKEN: TOKEN });
+  const srv = start(SERVER, ['--addr', '127.0.0.1:0', '--web-dir', 'web/dist', '--runs-dir', runsDir, '--quiet'], { SEA_OPERATOR_TOKEN: TOKEN, SEA_GATEWAY_TOKEN: GATEWAY_TOKEN });
   const m = await waitOutput(srv, /listening on (http:\/\/127\.0\.0\.1:\d+)\//, 15000);
   url = `${m[1]}/`;
-  start(GATEWAY, ['--sim', '--experiment', 'fig4', '--server', `${url.replace('http', 'ws')}ws/gateway`, '--no-reconnect']);
+  start(GATEWAY, ['--sim', '--experiment', 'fig4', '--server', `${url.replace('http', 'ws')}ws/gateway`, '--no-reconnect'], { SEA_GATEWAY_TOKEN: GATEWAY_TOKEN });
   browser = await launch();
 });
 after(async () => {

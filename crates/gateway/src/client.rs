@@ -5,7 +5,7 @@
 
 use crate::pacing::{wait_until, Histogram, Schedule};
 use crate::rig::{Overrun, Rig};
-use sea_protocol::gateway::{Cmd, Meas, RunInfo};
+use sea_protocol::gateway::{Cmd, GatewayToServer, Meas, RigFault, RunInfo, MAX_FAULT_MESSAGE};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering::Relaxed};
 use std::sync::mpsc::{self, RecvTimeoutError};
 use std::sync::Arc;
@@ -111,6 +111,10 @@ pub struct Stats {
     /// Samples whose command was not applied by the sample's nominal deadline (the next tick of
     /// the ideal schedule), plus skipped ticks: the real-time figure, whatever the wait policy.
     pub deadline_missed: AtomicU64,
+    /// Rig errors (a failed read, write or switch), each one a gateway fault.
+    pub rig_faults: AtomicU64,
+    /// A rig fault is latched: zero torque, rig off, until the server answers `enable: false`.
+    pub faulted: AtomicBool,
     /// Round trip measurement sent -> its command back on the pacing thread.
     pub rtt: Histogram,
     /// How late the pacing thread woke up after each tick's deadline.
@@ -153,6 +157,8 @@ impl StopKind {
 pub(crate) trait Link {
     /// Sends a measurement; false if there is no connection.
     fn send(&mut self, m: &Meas) -> bool;
+    /// Reports a rig fault; false if there is no connection.
+    fn send_fault(&mut self, f: &RigFault) -> bool;
     /// Next event, waiting at most `timeout` (zero: only what is already there).
     fn recv(&mut self, timeout: Duration) -> Option<Ctl>;
     /// The pacing thread is stopping.
@@ -161,13 +167,16 @@ pub(crate) trait Link {
 
 /// Threaded transport: the IO thread owns the socket.
 struct ThreadedLink {
-    meas_tx: tmpsc::UnboundedSender<Meas>,
+    meas_tx: tmpsc::UnboundedSender<GatewayToServer>,
     ctl_rx: mpsc::Receiver<Ctl>,
 }
 
 impl Link for ThreadedLink {
     fn send(&mut self, m: &Meas) -> bool {
-        self.meas_tx.send(*m).is_ok()
+        self.meas_tx.send(GatewayToServer::Meas(*m)).is_ok()
+    }
+    fn send_fault(&mut self, f: &RigFault) -> bool {
+        self.meas_tx.send(GatewayToServer::Fault(f.clone())).is_ok()
     }
     fn recv(&mut self, timeout: Duration) -> Option<Ctl> {
         match self.ctl_rx.recv_timeout(timeout) {
@@ -296,7 +305,10 @@ fn pacing_loop(
     let (mut missed, mut late, mut consecutive_missed, mut unconfirmed) = (0u64, 0u64, 0u64, 0u64);
     let mut last_valid: Option<(u64, Instant)> = None;
     let mut last_rtt: Option<Duration> = None;
-    rig.disable();
+    let mut fault = FaultLatch::default();
+    if let Err(e) = rig.disable() {
+        fault.trip(&mut *rig, &stats, 0, &e);
+    }
     while stop.load(Relaxed) == 0 {
         let deadline = sched.tick(k);
         wait_until(deadline);
@@ -315,21 +327,32 @@ fn pacing_loop(
         }
         let seq = k;
         let applied = torque;
-        let counts = rig.read_counts(seq);
+        let counts = match rig.read_counts(seq) {
+            Ok(c) => Some(c),
+            Err(e) => {
+                fault.trip(&mut *rig, &stats, seq, &e);
+                torque = 0.0;
+                enabled = false;
+                None
+            }
+        };
         let sent_at = Instant::now();
         let mut sent = false;
         if connected {
-            let t_us = sent_at.duration_since(start).as_micros() as u64;
-            sent = link.send(&Meas {
-                seq,
-                t_us,
-                q1: counts.q1,
-                q2: counts.q2,
-                applied_nm: applied,
-                missed,
-                late,
-                rtt_us: last_rtt.map(|d| d.as_micros() as u64),
-            });
+            fault.report(&mut *link);
+            if let Some(counts) = counts {
+                let t_us = sent_at.duration_since(start).as_micros() as u64;
+                sent = link.send(&Meas {
+                    seq,
+                    t_us,
+                    q1: counts.q1,
+                    q2: counts.q2,
+                    applied_nm: applied,
+                    missed,
+                    late,
+                    rtt_us: last_rtt.map(|d| d.as_micros() as u64),
+                });
+            }
         }
         let wait_end = match (wait, policy) {
             (CommandWait::Lockstep, _) => sent_at + LOCKSTEP_WAIT,
@@ -359,12 +382,17 @@ fn pacing_loop(
                 Some(Ctl::Connected) => connected = true,
                 Some(Ctl::Disconnected) => {
                     connected = false;
+                    fault.reported = false;
                     torque = 0.0;
                     if enabled {
-                        rig.disable();
                         enabled = false;
+                        if let Err(e) = rig.disable() {
+                            fault.trip(&mut *rig, &stats, seq, &e);
+                        }
                     }
-                    rig.write_torque(0.0);
+                    if let Err(e) = rig.write_torque(0.0) {
+                        fault.trip(&mut *rig, &stats, seq, &e);
+                    }
                 }
                 None => break,
             }
@@ -377,12 +405,18 @@ fn pacing_loop(
             Some(c) => {
                 consecutive_missed = 0;
                 last_valid = Some((seq, now));
-                if c.enable && !enabled {
-                    rig.enable();
-                    enabled = true;
-                } else if !c.enable && enabled {
-                    rig.disable();
+                fault.acknowledge(&c);
+                let want = c.enable && fault.active.is_none();
+                if want && !enabled {
+                    match rig.enable() {
+                        Ok(()) => enabled = true,
+                        Err(e) => fault.trip(&mut *rig, &stats, seq, &e),
+                    }
+                } else if !want && enabled {
                     enabled = false;
+                    if let Err(e) = rig.disable() {
+                        fault.trip(&mut *rig, &stats, seq, &e);
+                    }
                 }
                 torque = if enabled && c.torque_nm.is_finite() {
                     c.torque_nm.clamp(-lim, lim)
@@ -408,10 +442,16 @@ fn pacing_loop(
         if !watchdog_ok {
             torque = 0.0;
             if enabled {
-                rig.disable();
                 enabled = false;
                 stats.watchdog_trips.fetch_add(1, Relaxed);
+                if let Err(e) = rig.disable() {
+                    fault.trip(&mut *rig, &stats, seq, &e);
+                }
             }
+        }
+        if fault.active.is_some() {
+            torque = 0.0;
+            enabled = false;
         }
         if torque != 0.0 && got.is_none() {
             unconfirmed += 1;
@@ -421,20 +461,80 @@ fn pacing_loop(
         } else {
             unconfirmed = 0;
         }
-        rig.write_torque(torque);
+        if let Err(e) = rig.write_torque(torque) {
+            fault.trip(&mut *rig, &stats, seq, &e);
+            torque = 0.0;
+            enabled = false;
+        }
         stats.torque_bits.store(torque.to_bits(), Relaxed);
         stats.enabled.store(enabled, Relaxed);
+        stats.faulted.store(fault.active.is_some(), Relaxed);
         stats.missed.store(missed, Relaxed);
         stats.late.store(late, Relaxed);
         stats.last_seq.store(seq, Relaxed);
         stats.samples.fetch_add(1, Relaxed);
         k += 1;
     }
-    rig.write_torque(0.0);
-    rig.disable();
+    let _ = rig.write_torque(0.0);
+    let _ = rig.disable();
     link.stop(StopKind::from_u8(stop.load(Relaxed)));
     stats.torque_bits.store(0.0f64.to_bits(), Relaxed);
     stats.enabled.store(false, Relaxed);
+}
+
+/// The gateway's rig-fault latch: set by any rig error, reported to the server once per
+/// connection, cleared only by a command with `enable: false` for a later sample than the fault
+/// (the server has faulted its drive and an operator must reset it before enabling again).
+#[derive(Debug, Default)]
+struct FaultLatch {
+    active: Option<RigFault>,
+    reported: bool,
+}
+
+impl FaultLatch {
+    /// A rig call failed at `seq`: zero torque and power stage off (their own errors ignored,
+    /// there is nothing more to do), latched and counted once.
+    fn trip(&mut self, rig: &mut dyn Rig, stats: &Stats, seq: u64, e: &anyhow::Error) {
+        let _ = rig.write_torque(0.0);
+        let _ = rig.disable();
+        if self.active.is_none() {
+            stats.rig_faults.fetch_add(1, Relaxed);
+            self.active = Some(RigFault {
+                seq,
+                message: fault_message(e),
+            });
+            self.reported = false;
+        }
+    }
+
+    /// Sends the latched fault if it has not been sent on this connection.
+    fn report(&mut self, link: &mut dyn Link) {
+        if let (Some(f), false) = (&self.active, self.reported) {
+            self.reported = link.send_fault(f);
+        }
+    }
+
+    /// A command arrived: `enable: false` after the reported fault clears it.
+    fn acknowledge(&mut self, c: &Cmd) {
+        if self
+            .active
+            .as_ref()
+            .is_some_and(|f| self.reported && !c.enable && c.seq > f.seq)
+        {
+            self.active = None;
+            self.reported = false;
+        }
+    }
+}
+
+/// `e` as a protocol fault message: printable, 1..=[`MAX_FAULT_MESSAGE`] characters.
+fn fault_message(e: &anyhow::Error) -> String {
+    let s: String = format!("rig: {e:#}")
+        .chars()
+        .map(|c| if c.is_control() { ' ' } else { c })
+        .take(MAX_FAULT_MESSAGE)
+        .collect();
+    s
 }
 
 /// `host:port` of a `ws://` URL.

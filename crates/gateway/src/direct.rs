@@ -3,7 +3,9 @@
 //! handoff. A connector thread makes (and remakes) connections and hands them over.
 
 use crate::client::{authority, Ctl, GatewayConfig, Link, Stats, StopKind};
-use sea_protocol::gateway::{GatewayHello, GatewayToServer, Meas, RigInfo, ServerToGateway};
+use sea_protocol::gateway::{
+    GatewayHello, GatewayToServer, Meas, RigFault, RigInfo, ServerToGateway,
+};
 use sea_protocol::{parse, MAX_TRANSPORT_FRAME, PROTOCOL_VERSION};
 use std::collections::VecDeque;
 use std::io::ErrorKind;
@@ -170,12 +172,12 @@ impl DirectLink {
     }
 }
 
-impl Link for DirectLink {
-    fn send(&mut self, m: &Meas) -> bool {
+impl DirectLink {
+    fn send_msg(&mut self, msg: &GatewayToServer) -> bool {
         let Some(ws) = self.ws.as_mut() else {
             return false;
         };
-        let text = serde_json::to_string(&GatewayToServer::Meas(*m)).expect("meas serialises");
+        let text = serde_json::to_string(msg).expect("gateway messages serialise");
         match ws.send(Message::Text(text.into())) {
             Ok(()) => true,
             Err(_) => {
@@ -184,6 +186,16 @@ impl Link for DirectLink {
                 false
             }
         }
+    }
+}
+
+impl Link for DirectLink {
+    fn send(&mut self, m: &Meas) -> bool {
+        self.send_msg(&GatewayToServer::Meas(*m))
+    }
+
+    fn send_fault(&mut self, f: &RigFault) -> bool {
+        self.send_msg(&GatewayToServer::Fault(f.clone()))
     }
 
     fn recv(&mut self, timeout: Duration) -> Option<Ctl> {

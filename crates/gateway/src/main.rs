@@ -6,95 +6,111 @@
 //!             [--lockstep] [--transport direct|threaded]
 //! sea-gateway --rig NAME ...      # hardware: see crates/gateway/src/rig.rs ("Adding hardware")
 //! ```
-//! The token may also come from `SEA_GATEWAY_TOKEN`.
+//! The token may also come from `SEA_GATEWAY_TOKEN` (the server prints it at start).
 
 use anyhow::{bail, Context};
+use clap::Parser;
 use sea_gateway::{spawn, GatewayConfig, Rig, SimRig};
 use std::time::Duration;
-
-const USAGE: &str = "usage: sea-gateway (--sim [--experiment NAME] | --rig NAME) [--server URL] [--watchdog-ms MS] \
-[--torque-limit NM] [--name NAME] [--token TOKEN] [--no-reconnect] [--lockstep] [--transport direct|threaded]";
 
 /// Hardware rigs compiled into this binary. Add yours here (and implement `Rig` for it).
 fn hardware_rig(name: &str) -> anyhow::Result<Box<dyn Rig>> {
     bail!("no hardware rig named {name:?} is compiled in; implement sea_gateway::Rig for your board and add it in crates/gateway/src/main.rs (hardware_rig)")
 }
 
+/// Who owns the WebSocket (see `sea_gateway::Transport`).
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum TransportArg {
+    /// The pacing thread itself (blocking tungstenite).
+    Direct,
+    /// A tokio IO thread behind channels.
+    Threaded,
+}
+
+/// The process next to the actuator: paces the rig at its sample time and exchanges one
+/// measurement and one command per sample with a sea-lab server.
+#[derive(Debug, Parser)]
+#[command(name = "sea-gateway", version)]
+#[command(group(clap::ArgGroup::new("which").required(true).args(["sim", "rig"])))]
+struct Args {
+    /// A simulated rig (the core's truth plant of the experiment).
+    #[arg(long)]
+    sim: bool,
+    /// A hardware rig compiled into this binary.
+    #[arg(long, value_name = "NAME")]
+    rig: Option<String>,
+    /// Built-in experiment whose plant and limits the simulated rig uses.
+    #[arg(long, default_value = "fig4", value_name = "NAME")]
+    experiment: String,
+    /// Server endpoint.
+    #[arg(
+        long,
+        default_value = "ws://127.0.0.1:8080/ws/gateway",
+        value_name = "URL"
+    )]
+    server: String,
+    /// Zero torque and switch the rig off after this long without a valid command.
+    #[arg(long, default_value_t = 10.0, value_name = "MS")]
+    watchdog_ms: f64,
+    /// Torque limit the gateway clamps every command to (default: the experiment's).
+    #[arg(long, value_name = "NM")]
+    torque_limit: Option<f64>,
+    /// Rig name shown to operators (default sim-EXPERIMENT).
+    #[arg(long)]
+    name: Option<String>,
+    /// Gateway token (the server prints it at start).
+    #[arg(long, env = "SEA_GATEWAY_TOKEN", hide_env_values = true)]
+    token: Option<String>,
+    /// Exit the connection for good when it is lost.
+    #[arg(long)]
+    no_reconnect: bool,
+    /// Simulation only: wait for each command (the simulated world waits for the controller).
+    #[arg(long)]
+    lockstep: bool,
+    /// Who owns the socket.
+    #[arg(long, value_enum, default_value = "direct")]
+    transport: TransportArg,
+}
+
 fn main() -> anyhow::Result<()> {
-    let mut args = std::env::args().skip(1);
-    let (mut sim, mut rig_name, mut experiment) = (false, None::<String>, "fig4".to_string());
-    let mut server = "ws://127.0.0.1:8080/ws/gateway".to_string();
-    let (mut watchdog_ms, mut torque_limit, mut name) = (10.0f64, None::<f64>, None::<String>);
-    let mut token = std::env::var("SEA_GATEWAY_TOKEN").ok();
-    let (mut reconnect, mut lockstep) = (true, false);
-    let mut transport = sea_gateway::Transport::Direct;
-    while let Some(a) = args.next() {
-        let mut val = |what: &str| {
-            args.next()
-                .with_context(|| format!("{what} needs a value\n{USAGE}"))
-        };
-        match a.as_str() {
-            "--sim" => sim = true,
-            "--rig" => rig_name = Some(val("--rig")?),
-            "--experiment" => experiment = val("--experiment")?,
-            "--server" => server = val("--server")?,
-            "--watchdog-ms" => {
-                watchdog_ms = val("--watchdog-ms")?.parse().context("--watchdog-ms")?
-            }
-            "--torque-limit" => {
-                torque_limit = Some(val("--torque-limit")?.parse().context("--torque-limit")?)
-            }
-            "--name" => name = Some(val("--name")?),
-            "--token" => token = Some(val("--token")?),
-            "--no-reconnect" => reconnect = false,
-            "--lockstep" => lockstep = true,
-            "--transport" => {
-                transport = match val("--transport")?.as_str() {
-                    "direct" => sea_gateway::Transport::Direct,
-                    "threaded" => sea_gateway::Transport::Threaded,
-                    other => bail!("--transport direct|threaded, got {other:?}"),
-                }
-            }
-            "-h" | "--help" => {
-                println!("{USAGE}");
-                return Ok(());
-            }
-            other => bail!("unknown argument {other:?}\n{USAGE}"),
-        }
-    }
-    let rig: Box<dyn Rig> = match (sim, rig_name) {
+    let a = Args::parse();
+    let rig: Box<dyn Rig> = match (a.sim, a.rig.as_deref()) {
         (true, None) => {
-            let e = sea_experiment::builtin(&experiment).with_context(|| {
+            let e = sea_experiment::builtin(&a.experiment).with_context(|| {
                 format!(
-                    "no built-in experiment {experiment:?}; known: {:?}",
+                    "no built-in experiment {:?}; known: {:?}",
+                    a.experiment,
                     sea_experiment::builtin_names()
                 )
             })?;
-            let limit = torque_limit.unwrap_or(e.controller.torque_limit_nm);
-            let n = name.unwrap_or_else(|| format!("sim-{}", e.name));
+            let limit = a.torque_limit.unwrap_or(e.controller.torque_limit_nm);
+            let n = a.name.clone().unwrap_or_else(|| format!("sim-{}", e.name));
             Box::new(SimRig::new(
                 &e.plant,
                 &n,
                 e.controller.ts_s,
                 limit,
-                watchdog_ms / 1000.0,
+                a.watchdog_ms / 1000.0,
             )?)
         }
-        (false, Some(r)) => hardware_rig(&r)?,
-        _ => bail!("give exactly one of --sim or --rig NAME\n{USAGE}"),
+        (false, Some(r)) => hardware_rig(r)?,
+        _ => bail!("give exactly one of --sim or --rig NAME"),
     };
     let info = rig.info();
-    let mut cfg = GatewayConfig::new(&server);
-    cfg.token = token;
-    cfg.reconnect = reconnect;
+    let mut cfg = GatewayConfig::new(&a.server);
+    cfg.token = a.token.clone();
+    cfg.reconnect = !a.no_reconnect;
     cfg.max_backoff = Duration::from_secs(2);
-    cfg.transport = transport;
-    if lockstep {
+    cfg.transport = match a.transport {
+        TransportArg::Direct => sea_gateway::Transport::Direct,
+        TransportArg::Threaded => sea_gateway::Transport::Threaded,
+    };
+    if a.lockstep {
         cfg.command_wait = sea_gateway::client::CommandWait::Lockstep;
     }
     eprintln!(
-        "sea-gateway: rig {} ({:?}), Ts {} s, torque limit {} N m, watchdog {} ms -> {server}",
-        info.name, info.kind, info.ts_s, info.torque_limit_nm, watchdog_ms
+        "sea-gateway: rig {} ({:?}), Ts {} s, torque limit {} N m, watchdog {} ms -> {}",
+        info.name, info.kind, info.ts_s, info.torque_limit_nm, a.watchdog_ms, a.server
     );
     let g = spawn(cfg, rig)?;
     let stats = g.stats().clone();
@@ -103,13 +119,15 @@ fn main() -> anyhow::Result<()> {
         std::thread::sleep(Duration::from_secs(10));
         eprintln!(
             "sea-gateway: connected {} samples {} cmds {} missed {} late {} watchdog trips {} \
-             round trip p50 {} us p99 {} us max {} us",
+             rig faults {} (latched {}) round trip p50 {} us p99 {} us max {} us",
             stats.connected.load(Relaxed),
             stats.samples.load(Relaxed),
             stats.cmds.load(Relaxed),
             stats.missed.load(Relaxed),
             stats.late.load(Relaxed),
             stats.watchdog_trips.load(Relaxed),
+            stats.rig_faults.load(Relaxed),
+            stats.faulted.load(Relaxed),
             stats.rtt.quantile(0.5).as_micros(),
             stats.rtt.quantile(0.99).as_micros(),
             stats.rtt.max().as_micros(),

@@ -6,6 +6,11 @@
 //! through the amplifier's analogue input, switch the power stage), return [`Overrun::Skip`], and
 //! add a `--rig NAME` arm in `src/main.rs` (`hardware_rig`). Everything else (pacing, protocol,
 //! watchdog, torque limit) is shared.
+//!
+//! Every call that touches hardware returns a `Result`: a failed read, write or switch (a serial
+//! timeout, a DAQ error) makes the pacing thread fault: it writes zero torque, switches the power
+//! stage off, reports `fault` to the server (which faults the drive) and keeps the rig disabled
+//! until the server has answered with `enable: false`. A rig never has to retry by itself.
 
 use anyhow::Context;
 use sea_core::experiment::{external_torque, Disturbance};
@@ -38,14 +43,16 @@ pub trait Rig: Send {
     /// Identity and parameters, sent in the hello.
     fn info(&self) -> RigInfo;
     /// Reads both encoders at tick `seq`. A simulated rig first advances its plant over the
-    /// previous sample with the torque written during it.
-    fn read_counts(&mut self, seq: u64) -> Counts;
-    /// Applies `torque_nm` from now on (already clamped and finite; zero while disabled).
-    fn write_torque(&mut self, torque_nm: f64);
-    /// Switches the power stage on.
-    fn enable(&mut self);
-    /// Switches the power stage off (torque zero).
-    fn disable(&mut self);
+    /// previous sample with the torque written during it. An error faults the gateway.
+    fn read_counts(&mut self, seq: u64) -> anyhow::Result<Counts>;
+    /// Applies `torque_nm` from now on (already clamped and finite; zero while disabled). An
+    /// error faults the gateway.
+    fn write_torque(&mut self, torque_nm: f64) -> anyhow::Result<()>;
+    /// Switches the power stage on. An error faults the gateway.
+    fn enable(&mut self) -> anyhow::Result<()>;
+    /// Switches the power stage off (torque zero). Called on every fault path too; an error is
+    /// reported, and the gateway keeps writing zero torque.
+    fn disable(&mut self) -> anyhow::Result<()>;
     /// A run started or ended; a simulated rig plays its disturbances, hardware ignores it.
     fn run(&mut self, _info: &RunInfo) {}
     /// See [`Overrun`].
@@ -148,7 +155,7 @@ impl Rig for SimRig {
         self.info.clone()
     }
 
-    fn read_counts(&mut self, seq: u64) -> Counts {
+    fn read_counts(&mut self, seq: u64) -> anyhow::Result<Counts> {
         if let Some(prev) = self.prev_seq {
             let u = if self.enabled { self.torque_nm } else { 0.0 };
             let ext = self.external(prev);
@@ -160,23 +167,26 @@ impl Rig for SimRig {
         }
         self.prev_seq = Some(seq);
         let s = self.plant.sense();
-        Counts {
+        Ok(Counts {
             q1: to_counts(s.q1, self.info.motor_counts_per_rev),
             q2: to_counts(s.q2, self.info.link_counts_per_rev),
-        }
+        })
     }
 
-    fn write_torque(&mut self, torque_nm: f64) {
+    fn write_torque(&mut self, torque_nm: f64) -> anyhow::Result<()> {
         self.torque_nm = torque_nm;
+        Ok(())
     }
 
-    fn enable(&mut self) {
+    fn enable(&mut self) -> anyhow::Result<()> {
         self.enabled = true;
+        Ok(())
     }
 
-    fn disable(&mut self) {
+    fn disable(&mut self) -> anyhow::Result<()> {
         self.enabled = false;
         self.torque_nm = 0.0;
+        Ok(())
     }
 
     fn run(&mut self, info: &RunInfo) {
@@ -202,13 +212,13 @@ mod tests {
             ..PlantConfig::default()
         };
         let mut r = SimRig::new(&cfg, "t", 5e-4, 0.2, 0.01).unwrap();
-        let c = r.read_counts(0);
+        let c = r.read_counts(0).unwrap();
         assert_eq!(c.q1, (0.1 * 8192.0 / (2.0 * PI)).round() as i64);
         assert_eq!(c.q2, (0.05 * 4096.0 / (2.0 * PI)).round() as i64);
-        r.enable();
-        r.write_torque(0.01);
+        r.enable().unwrap();
+        r.write_torque(0.01).unwrap();
         let x0 = r.plant().state();
-        r.read_counts(1);
+        r.read_counts(1).unwrap();
         assert!(r.plant().state()[1] > x0[1], "torque accelerated the motor");
     }
 }

@@ -3,7 +3,7 @@
 
 use crate::client::{authority, Ctl, GatewayConfig, Stats, StopKind};
 use futures_util::{SinkExt, StreamExt};
-use sea_protocol::gateway::{GatewayHello, GatewayToServer, Meas, RigInfo, ServerToGateway};
+use sea_protocol::gateway::{GatewayHello, GatewayToServer, RigInfo, ServerToGateway};
 use sea_protocol::{parse, MAX_TRANSPORT_FRAME, PROTOCOL_VERSION};
 use std::sync::atomic::Ordering::Relaxed;
 use std::sync::mpsc;
@@ -52,7 +52,7 @@ async fn connect(cfg: &GatewayConfig, info: &RigInfo) -> anyhow::Result<Ws> {
 pub(crate) async fn io_loop(
     cfg: GatewayConfig,
     info: RigInfo,
-    mut meas_rx: tmpsc::UnboundedReceiver<Meas>,
+    mut meas_rx: tmpsc::UnboundedReceiver<GatewayToServer>,
     ctl_tx: mpsc::Sender<Ctl>,
     stats: Arc<Stats>,
     mut stop: watch::Receiver<StopKind>,
@@ -104,7 +104,7 @@ pub(crate) async fn io_loop(
 /// One connected session; returns `Some(kind)` if told to stop, `None` if the connection ended.
 async fn session(
     ws: &mut Ws,
-    meas_rx: &mut tmpsc::UnboundedReceiver<Meas>,
+    meas_rx: &mut tmpsc::UnboundedReceiver<GatewayToServer>,
     ctl_tx: &mpsc::Sender<Ctl>,
     stats: &Stats,
     stop: &mut watch::Receiver<StopKind>,
@@ -113,7 +113,7 @@ async fn session(
         tokio::select! {
             m = meas_rx.recv() => {
                 let m = m?;
-                let text = serde_json::to_string(&GatewayToServer::Meas(m)).expect("meas serialises");
+                let text = serde_json::to_string(&m).expect("gateway messages serialise");
                 if ws.send(Message::Text(text.into())).await.is_err() {
                     return None;
                 }

@@ -20,18 +20,18 @@ impl Rig for Spy {
     fn info(&self) -> RigInfo {
         self.inner.info()
     }
-    fn read_counts(&mut self, seq: u64) -> Counts {
+    fn read_counts(&mut self, seq: u64) -> anyhow::Result<Counts> {
         self.inner.read_counts(seq)
     }
-    fn write_torque(&mut self, t: f64) {
+    fn write_torque(&mut self, t: f64) -> anyhow::Result<()> {
         let m = f64::from_bits(self.max_abs_bits.load(Relaxed)).max(t.abs());
         self.max_abs_bits.store(m.to_bits(), Relaxed);
         self.inner.write_torque(t)
     }
-    fn enable(&mut self) {
+    fn enable(&mut self) -> anyhow::Result<()> {
         self.inner.enable()
     }
-    fn disable(&mut self) {
+    fn disable(&mut self) -> anyhow::Result<()> {
         self.inner.disable()
     }
     fn run(&mut self, info: &RunInfo) {
@@ -142,4 +142,136 @@ fn protects(transport: Transport) {
     );
     g.kill();
     let _ = server.join();
+}
+
+/// A sim rig whose next encoder read fails once `fail` is set.
+struct Flaky {
+    inner: SimRig,
+    fail: Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl Rig for Flaky {
+    fn info(&self) -> RigInfo {
+        self.inner.info()
+    }
+    fn read_counts(&mut self, seq: u64) -> anyhow::Result<Counts> {
+        if self.fail.swap(false, Relaxed) {
+            anyhow::bail!("injected encoder read error");
+        }
+        self.inner.read_counts(seq)
+    }
+    fn write_torque(&mut self, t: f64) -> anyhow::Result<()> {
+        self.inner.write_torque(t)
+    }
+    fn enable(&mut self) -> anyhow::Result<()> {
+        self.inner.enable()
+    }
+    fn disable(&mut self) -> anyhow::Result<()> {
+        self.inner.disable()
+    }
+    fn overrun(&self) -> sea_gateway::Overrun {
+        self.inner.overrun()
+    }
+}
+
+/// What the fault server saw.
+#[derive(Debug, Default)]
+struct FaultSeen {
+    fault: Option<String>,
+    /// Measurements after the fault report (commands said `enable: true`) with torque applied.
+    applied_while_faulted: u64,
+    /// Measurements after the acknowledgement with torque applied again.
+    applied_after_ack: u64,
+}
+
+/// Commands 0.1 N m enabled; sets `fail` after 50 samples; after the fault report keeps
+/// commanding enabled for 50 samples (must be ignored), answers `enable: false` once, then
+/// enabled again.
+async fn fault_server(
+    listener: tokio::net::TcpListener,
+    fail: Arc<std::sync::atomic::AtomicBool>,
+) -> FaultSeen {
+    let (stream, _) = listener.accept().await.unwrap();
+    stream.set_nodelay(true).unwrap();
+    let mut ws = tokio_tungstenite::accept_async(stream).await.unwrap();
+    let _hello = ws.next().await;
+    let welcome = r#"{"type":"welcome","protocol":1,"session":"x","server":"fake"}"#;
+    ws.send(Message::Text(welcome.into())).await.unwrap();
+    let (mut seen, mut n, mut after) = (FaultSeen::default(), 0u64, 0u64);
+    while let Some(Ok(m)) = ws.next().await {
+        let Message::Text(t) = m else { continue };
+        let v: serde_json::Value = serde_json::from_str(t.as_str()).unwrap();
+        if v["type"] == "fault" {
+            seen.fault = v["message"].as_str().map(String::from);
+            continue;
+        }
+        let seq = v["seq"].as_u64().unwrap();
+        n += 1;
+        if n == 50 {
+            fail.store(true, Relaxed);
+        }
+        let mut enable = true;
+        if seen.fault.is_some() {
+            after += 1;
+            let applied = v["applied_nm"].as_f64().unwrap() != 0.0;
+            match after {
+                1..=50 => seen.applied_while_faulted += applied as u64,
+                51 => enable = false,
+                52..=100 => seen.applied_after_ack += applied as u64,
+                _ => return seen,
+            }
+        }
+        let reply = format!(r#"{{"type":"cmd","seq":{seq},"torque_nm":0.1,"enable":{enable}}}"#);
+        if ws.send(Message::Text(reply.into())).await.is_err() {
+            break;
+        }
+    }
+    seen
+}
+
+/// A failing rig read faults the gateway: zero torque and rig off, one `fault` report, enable
+/// commands ignored until the server answered `enable: false`.
+#[test]
+fn rig_error_faults_the_gateway() {
+    for transport in [Transport::Direct, Transport::Threaded] {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        let listener = rt
+            .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
+            .unwrap();
+        let url = format!("ws://{}/ws/gateway", listener.local_addr().unwrap());
+        let fail = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let f2 = fail.clone();
+        let server = std::thread::spawn(move || rt.block_on(fault_server(listener, f2)));
+        let plant = sea_core::plant::PlantConfig::default();
+        let rig = Flaky {
+            inner: SimRig::new(&plant, "flaky", 5e-4, 0.2, 0.01).unwrap(),
+            fail,
+        };
+        let mut cfg = GatewayConfig::new(&url);
+        cfg.reconnect = false;
+        cfg.transport = transport;
+        // Lockstep: the phases are counted in samples, whatever the machine's load.
+        cfg.command_wait = sea_gateway::CommandWait::Lockstep;
+        let g = spawn(cfg, Box::new(rig)).unwrap();
+        let st = g.stats().clone();
+        let t0 = Instant::now();
+        while !server.is_finished() {
+            assert!(t0.elapsed() < Duration::from_secs(60), "timed out: {st:?}");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let seen = server.join().unwrap();
+        assert_eq!(st.rig_faults.load(Relaxed), 1, "{transport:?}");
+        assert!(
+            seen.fault
+                .as_deref()
+                .is_some_and(|m| m.contains("injected encoder read error")),
+            "{transport:?}: {seen:?}"
+        );
+        assert_eq!(seen.applied_while_faulted, 0, "{transport:?}: {seen:?}");
+        assert!(seen.applied_after_ack > 0, "{transport:?}: {seen:?}");
+        g.kill();
+    }
 }

@@ -97,6 +97,21 @@ pub struct Meas {
     pub rtt_us: Option<u64>,
 }
 
+/// The rig failed (a read, write or power-stage switch returned an error). The gateway has
+/// already written zero torque and switched the power stage off; it stays off until a command
+/// with `enable: false` arrives. Sent once per fault, instead of that sample's measurement.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigFault {
+    /// The tick at which the rig failed.
+    pub seq: u64,
+    /// What failed, 1..=200 characters.
+    pub message: String,
+}
+
+/// Longest [`RigFault::message`], characters.
+pub const MAX_FAULT_MESSAGE: usize = 200;
+
 /// Messages the gateway sends.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
@@ -105,6 +120,8 @@ pub enum GatewayToServer {
     Hello(GatewayHello),
     /// A measurement (every sample).
     Meas(Meas),
+    /// The rig failed (see [`RigFault`]).
+    Fault(RigFault),
 }
 
 impl Validate for GatewayToServer {
@@ -134,6 +151,7 @@ impl Validate for GatewayToServer {
                 in_range("applied_nm", m.applied_nm, -10.0, 10.0, false)?;
                 Ok(())
             }
+            GatewayToServer::Fault(f) => text("fault.message", &f.message, MAX_FAULT_MESSAGE),
         }
     }
 }
@@ -225,6 +243,12 @@ mod tests {
         assert_eq!(
             code(&meas.replace("\"late\":1", "\"late\":1,\"rtt_us\":41")),
             None
+        );
+        let fault = r#"{"type":"fault","seq":7,"message":"serial read timed out"}"#;
+        assert_eq!(code(fault), None);
+        assert_eq!(
+            code(&fault.replace("serial read timed out", "")),
+            Some(ErrorCode::OutOfRange)
         );
         let cmd: ServerToGateway = parse(
             r#"{"type":"cmd","seq":1234,"torque_nm":0.0131,"enable":true}"#,

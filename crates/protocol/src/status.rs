@@ -83,6 +83,15 @@ pub struct GatewayStatus {
     /// `[p50, p99, max]` in microseconds; null before any.
     #[serde(default)]
     pub rtt_us: Option<[u64; 3]>,
+    /// The gateway's address as the server sees it (`ip:port`), to check before `arm`.
+    #[serde(default)]
+    pub peer: Option<String>,
+    /// It presented the gateway token (false only when the server takes any gateway).
+    #[serde(default)]
+    pub authenticated: bool,
+    /// When it connected, ms since the Unix epoch.
+    #[serde(default)]
+    pub connected_unix_ms: Option<u64>,
 }
 
 /// Control lock part of the status.
@@ -144,4 +153,8 @@ pub struct Status {
     pub limits: Limits,
     /// UI connections.
     pub viewers: usize,
+    /// Control commands refused to viewers since the server started (each one is answered to
+    /// that viewer only; the audit log gets a periodic count, not a line each).
+    #[serde(default)]
+    pub viewer_refusals: u64,
 }

@@ -14,7 +14,8 @@ pub struct Config {
     pub operator_token: String,
     /// If set, viewers must present it.
     pub viewer_token: Option<String>,
-    /// If set, the gateway must present it.
+    /// If set (the default: generated), the gateway must present it. `None` takes any gateway
+    /// (tests of the protocol only; `sea-server` always has one).
     pub gateway_token: Option<String>,
     /// Where runs are recorded (`<id>.csv` + `<id>.json`) and the audit log is appended.
     pub runs_dir: PathBuf,
@@ -34,8 +35,10 @@ pub struct Config {
     pub viewer_send_timeout: Duration,
     /// Telemetry batches buffered per viewer before it counts as lagging.
     pub telemetry_capacity: usize,
-    /// Print the audit log to stderr.
+    /// Print the audit log to stderr (through [`crate::logging::Log`], never blocking).
     pub log_stderr: bool,
+    /// Where the log goes instead of stderr (tests).
+    pub log_target: Option<crate::logging::LogTarget>,
     /// Most UI connections at once; more are refused with `busy`.
     pub max_clients: usize,
 }
@@ -51,7 +54,7 @@ impl Config {
         Self {
             operator_token: generate_token(),
             viewer_token: None,
-            gateway_token: None,
+            gateway_token: Some(generate_token()),
             runs_dir: PathBuf::from("runs"),
             web_dir: PathBuf::from("web/dist"),
             limits: Limits {
@@ -66,6 +69,7 @@ impl Config {
             viewer_send_timeout: Duration::from_secs(2),
             telemetry_capacity: 64,
             log_stderr: true,
+            log_target: None,
             max_clients: 256,
         }
     }

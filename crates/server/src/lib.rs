@@ -15,6 +15,7 @@ pub mod config;
 pub mod control;
 pub mod drive;
 pub mod http;
+pub mod logging;
 pub mod recorder;
 pub mod runs;
 pub mod ws_gateway;
@@ -62,6 +63,7 @@ impl AppState {
         let (telemetry, _) = broadcast::channel(cfg.telemetry_capacity.max(1));
         let (events, _) = broadcast::channel(1024);
         let core = Core::new(cfg.clone())?;
+        let log = core.logger().clone();
         let state = Arc::new(Self {
             cfg: cfg.clone(),
             core: Mutex::new(core),
@@ -69,7 +71,7 @@ impl AppState {
             events,
             next_client: AtomicU64::new(1),
         });
-        let rec = recorder::spawn(cfg.runs_dir.clone(), state.events.clone());
+        let rec = recorder::spawn(cfg.runs_dir.clone(), state.events.clone(), log);
         tokio::spawn(flow_task(
             Arc::downgrade(&state),
             state.telemetry.clone(),
@@ -228,9 +230,12 @@ pub async fn serve(
     let listener = listener.tap_io(|t| {
         let _ = t.set_nodelay(true);
     });
-    axum::serve(listener, app(state))
-        .with_graceful_shutdown(shutdown)
-        .await
+    axum::serve(
+        listener,
+        app(state).into_make_service_with_connect_info::<SocketAddr>(),
+    )
+    .with_graceful_shutdown(shutdown)
+    .await
 }
 
 /// A server on its own thread and runtime (2 workers), for tests and benchmarks. Dropping or
@@ -240,6 +245,8 @@ pub struct ServerHandle {
     pub addr: SocketAddr,
     /// The operator token in use.
     pub operator_token: String,
+    /// The gateway token in use (`None`: the server takes any gateway).
+    pub gateway_token: Option<String>,
     /// The state (for inspection).
     pub state: Arc<AppState>,
     stop: Option<tokio::sync::oneshot::Sender<()>>,
@@ -252,6 +259,7 @@ impl ServerHandle {
         let (tx, rx) = std::sync::mpsc::channel();
         let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
         let token = cfg.operator_token.clone();
+        let gateway_token = cfg.gateway_token.clone();
         let thread = std::thread::Builder::new()
             .name("sea-server".into())
             .spawn(move || {
@@ -294,6 +302,7 @@ impl ServerHandle {
         Ok(Self {
             addr,
             operator_token: token,
+            gateway_token,
             state,
             stop: Some(stop_tx),
             thread: Some(thread),

@@ -90,29 +90,37 @@ struct Current {
 }
 
 /// Starts the recorder thread; `events` gets a `run_ended` message once a run's files are complete.
-pub fn spawn(dir: PathBuf, events: broadcast::Sender<Frame>) -> std::sync::mpsc::Sender<RecMsg> {
+pub fn spawn(
+    dir: PathBuf,
+    events: broadcast::Sender<Frame>,
+    log: crate::logging::Log,
+) -> std::sync::mpsc::Sender<RecMsg> {
     let (tx, rx) = std::sync::mpsc::channel::<RecMsg>();
     std::thread::Builder::new()
         .name("sea-recorder".into())
         .spawn(move || {
             if let Err(e) = std::fs::create_dir_all(&dir) {
-                eprintln!("sea-server: cannot create runs dir {}: {e}", dir.display());
+                log.line(format!("cannot create runs dir {}: {e}", dir.display()));
             }
             let mut cur: Option<Current> = None;
             while let Ok(m) = rx.recv() {
                 match m {
                     RecMsg::Start(meta) => {
                         if let Some(c) = cur.take() {
-                            finish(&dir, c, "interrupted", &events);
+                            finish(&dir, c, "interrupted", &events, &log);
                         }
                         match File::create(dir.join(format!("{}.csv", meta.id))) {
                             Ok(f) => {
                                 let mut csv = BufWriter::with_capacity(1 << 16, f);
                                 let _ = writeln!(csv, "{}", csv_columns().join(","));
                                 let _ = write_meta(&dir, &meta);
-                                cur = Some(Current { meta: *meta, csv, rows: 0 });
+                                cur = Some(Current {
+                                    meta: *meta,
+                                    csv,
+                                    rows: 0,
+                                });
                             }
-                            Err(e) => eprintln!("sea-server: cannot record run {}: {e}", meta.id),
+                            Err(e) => log.line(format!("cannot record run {}: {e}", meta.id)),
                         }
                     }
                     RecMsg::Record(r) => {
@@ -125,20 +133,30 @@ pub fn spawn(dir: PathBuf, events: broadcast::Sender<Frame>) -> std::sync::mpsc:
                             }
                         }
                     }
-                    RecMsg::End { id, reason, samples } => {
+                    RecMsg::End {
+                        id,
+                        reason,
+                        samples,
+                    } => {
                         if let Some(c) = cur.take() {
                             if c.meta.id == id {
                                 if c.rows != samples {
-                                    eprintln!("sea-server: run {id}: loop counted {samples} samples, recorder {}", c.rows);
+                                    log.line(format!(
+                                        "run {id}: loop counted {samples} samples, recorder {}",
+                                        c.rows
+                                    ));
                                 }
-                                finish(&dir, c, &reason, &events);
+                                finish(&dir, c, &reason, &events, &log);
                             } else {
                                 cur = Some(c);
                             }
                         }
                     }
                     RecMsg::Audit(line) => {
-                        let f = std::fs::OpenOptions::new().create(true).append(true).open(dir.join("audit.log"));
+                        let f = std::fs::OpenOptions::new()
+                            .create(true)
+                            .append(true)
+                            .open(dir.join("audit.log"));
                         if let Ok(mut f) = f {
                             let _ = writeln!(f, "{line}");
                         }
@@ -146,7 +164,7 @@ pub fn spawn(dir: PathBuf, events: broadcast::Sender<Frame>) -> std::sync::mpsc:
                 }
             }
             if let Some(c) = cur.take() {
-                finish(&dir, c, "server_stopped", &events);
+                finish(&dir, c, "server_stopped", &events, &log);
             }
         })
         .expect("spawn recorder thread");
@@ -174,13 +192,19 @@ fn write_meta(dir: &Path, meta: &RunMeta) -> std::io::Result<()> {
     std::fs::rename(tmp, dir.join(format!("{}.json", meta.id)))
 }
 
-fn finish(dir: &Path, mut c: Current, reason: &str, events: &broadcast::Sender<Frame>) {
+fn finish(
+    dir: &Path,
+    mut c: Current,
+    reason: &str,
+    events: &broadcast::Sender<Frame>,
+    log: &crate::logging::Log,
+) {
     let _ = c.csv.flush();
     c.meta.samples = c.rows;
     c.meta.end_reason = Some(reason.to_string());
     c.meta.ended_unix_ms = Some(crate::unix_ms());
     if let Err(e) = write_meta(dir, &c.meta) {
-        eprintln!("sea-server: cannot write {}.json: {e}", c.meta.id);
+        log.line(format!("cannot write {}.json: {e}", c.meta.id));
     }
     let msg = ServerToUi::RunEnded {
         run_id: c.meta.id.clone(),

@@ -2,8 +2,10 @@
 //! under the core lock, and writes the command back at once; everything else happens elsewhere.
 
 use crate::config::token_eq;
+use crate::drive::GatewayIdentity;
 use crate::AppState;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::ConnectInfo;
 use axum::extract::State;
 use axum::response::Response;
 use sea_protocol::gateway::{GatewayToServer, ServerToGateway, Welcome};
@@ -11,6 +13,7 @@ use sea_protocol::{
     parse, ErrorCode, ErrorMsg, ProtoError, RateLimiter, MAX_GATEWAY_FRAME, MAX_TRANSPORT_FRAME,
     PROTOCOL_VERSION,
 };
+use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -18,10 +21,15 @@ use std::time::{Duration, Instant};
 pub const HELLO_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// Upgrade handler.
-pub async fn handler(ws: WebSocketUpgrade, State(state): State<Arc<AppState>>) -> Response {
+pub async fn handler(
+    ws: WebSocketUpgrade,
+    peer: Option<axum::Extension<ConnectInfo<SocketAddr>>>,
+    State(state): State<Arc<AppState>>,
+) -> Response {
+    let peer = peer.map(|axum::Extension(ConnectInfo(a))| a.to_string());
     ws.max_message_size(MAX_TRANSPORT_FRAME)
         .max_frame_size(MAX_TRANSPORT_FRAME)
-        .on_upgrade(move |s| run(s, state))
+        .on_upgrade(move |s| run(s, state, peer))
 }
 
 async fn send(ws: &mut WebSocket, msg: &ServerToGateway) -> bool {
@@ -35,7 +43,7 @@ fn error(e: &ProtoError, seq: Option<u64>) -> ServerToGateway {
     ServerToGateway::Error(ErrorMsg::from_error(e, None, seq))
 }
 
-async fn run(mut ws: WebSocket, state: Arc<AppState>) {
+async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<String>) {
     let hello = match tokio::time::timeout(HELLO_TIMEOUT, ws.recv()).await {
         Ok(Some(Ok(Message::Text(t)))) => parse::<GatewayToServer>(t.as_str(), MAX_GATEWAY_FRAME),
         Ok(Some(Ok(_))) => Err(ProtoError::new(
@@ -62,6 +70,10 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
             return;
         }
     };
+    let identity = GatewayIdentity {
+        peer,
+        authenticated: state.cfg.gateway_token.is_some(),
+    };
     if let Some(want) = &state.cfg.gateway_token {
         if !hello.token.as_deref().is_some_and(|t| token_eq(t, want)) {
             send(
@@ -75,7 +87,7 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
             return;
         }
     }
-    let session = match state.with_core(|c| c.gateway_connect(&hello, Instant::now())) {
+    let session = match state.with_core(|c| c.gateway_connect(&hello, identity, Instant::now())) {
         Ok(s) => s,
         Err(e) => {
             send(&mut ws, &error(&e, None)).await;
@@ -130,6 +142,10 @@ async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
             Ok(GatewayToServer::Meas(m)) => state
                 .with_core(|c| c.on_meas(&m, now))
                 .map_err(|e| (e, Some(m.seq))),
+            Ok(GatewayToServer::Fault(f)) => {
+                state.with_core(|c| c.rig_fault(&f));
+                continue;
+            }
             Ok(GatewayToServer::Hello(_)) => Err((
                 ProtoError::new(ErrorCode::HelloRequired, "hello only once"),
                 None,

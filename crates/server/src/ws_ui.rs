@@ -243,11 +243,15 @@ async fn start_run(
     let who_s = format!("{}#{}", who.name, who.id);
     let log_refusal = |e: ProtoError| {
         state.with_core(|c| {
-            c.log(
-                &who_s,
-                "start_run",
-                &format!("refused: {:?}: {}", e.code, e.message),
-            )
+            if role == Role::Viewer {
+                c.viewer_refused();
+            } else {
+                c.log(
+                    &who_s,
+                    "start_run",
+                    &format!("refused: {:?}: {}", e.code, e.message),
+                )
+            }
         });
         e
     };

@@ -292,6 +292,7 @@ fn main() -> anyhow::Result<()> {
     // deadline count below treats every late tick as missed either way.
     let rig = SimRig::from_experiment(&e, 0.01)?;
     let mut gcfg = GatewayConfig::new(&srv.gateway_url());
+    gcfg.token = srv.gateway_token.clone();
     gcfg.transport = transport;
     let gw = sea_gateway::spawn(gcfg, Box::new(rig))?;
     let stats = gw.stats().clone();

@@ -16,6 +16,11 @@ impl Core {
         Ok(())
     }
 
+    /// A viewer's command was refused (see [`Core::command`]).
+    pub fn viewer_refused(&mut self) {
+        self.viewer_refusals += 1;
+    }
+
     /// Removes a UI client (releases control if it held it).
     pub fn remove_client(&mut self, id: u64) {
         if let Some(c) = self.clients.remove(&id) {
@@ -109,7 +114,11 @@ impl Core {
         now: Instant,
     ) -> Result<String, ProtoError> {
         let r = self.command_inner(who, role, cmd, now);
-        if !matches!(cmd, UiToServer::Ping { .. }) {
+        if role == Role::Viewer && r.is_err() {
+            // Answered to that viewer only; counted, not logged or broadcast one by one, so a
+            // flood of them cannot delay anyone else's events or fill the audit log.
+            self.viewer_refused();
+        } else if !matches!(cmd, UiToServer::Ping { .. }) {
             let detail = match &r {
                 Ok(m) if m.is_empty() => "accepted".to_string(),
                 Ok(m) => format!("accepted: {m}"),

@@ -11,7 +11,7 @@ use crate::Frame;
 use sea_core::plant::counts_to_rad;
 use sea_core::reference::Reference;
 use sea_core::{Controller, Measurement, Mode};
-use sea_protocol::gateway::{Cmd, GatewayHello, Meas, RigInfo, RunInfo};
+use sea_protocol::gateway::{Cmd, GatewayHello, Meas, RigFault, RigInfo, RunInfo};
 use sea_protocol::ui::{
     ClientRef, DriveState, Fault, GatewayStatus, LogEntry, LoopSample, Role, RunStatus, ServerToUi,
     Status, UiToServer,
@@ -84,9 +84,20 @@ struct ActiveRun {
     mode: Mode,
 }
 
+/// Who a gateway connection is, as the server saw it (shown to operators before `arm`).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct GatewayIdentity {
+    /// Remote address, `ip:port`.
+    pub peer: Option<String>,
+    /// It presented the gateway token.
+    pub authenticated: bool,
+}
+
 #[derive(Debug, Clone)]
 struct GatewaySession {
     session: String,
+    identity: GatewayIdentity,
+    connected_unix_ms: u64,
     rig: RigInfo,
     rtt: RttWindow,
     last_seq: Option<u64>,
@@ -122,6 +133,7 @@ pub struct MeasReply {
 /// The loop's state.
 pub struct Core {
     cfg: Arc<Config>,
+    logger: crate::logging::Log,
     drive: DriveState,
     fault: Option<Fault>,
     gw: Option<GatewaySession>,
@@ -139,7 +151,13 @@ pub struct Core {
     flow: Vec<Flow>,
     outbox: Vec<ServerToUi>,
     changed: bool,
+    viewer_refusals: u64,
+    /// `(count, when)` of the last periodic viewer-refusal line in the audit log.
+    refusals_logged: (u64, Option<Instant>),
 }
+
+/// How often refused viewer commands are summed up in the audit log (at most).
+pub const REFUSAL_SUMMARY: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// The gateway's reported round trips over one status period: 1 us buckets up to 5 ms.
 #[derive(Debug, Clone)]
@@ -208,7 +226,13 @@ impl Core {
     /// A core in `disabled`, no gateway.
     pub fn new(cfg: Arc<Config>) -> anyhow::Result<Self> {
         let hold_proto = Controller::new(&cfg.hold, &cfg.nominal)?;
+        let target = cfg.log_stderr.then(|| {
+            cfg.log_target
+                .clone()
+                .unwrap_or_else(crate::logging::LogTarget::stderr)
+        });
         Ok(Self {
+            logger: crate::logging::Log::start(target),
             cfg,
             drive: DriveState::Disabled,
             fault: None,
@@ -227,7 +251,14 @@ impl Core {
             flow: Vec::with_capacity(1024),
             outbox: Vec::new(),
             changed: false,
+            viewer_refusals: 0,
+            refusals_logged: (0, None),
         })
+    }
+
+    /// The human log (non-blocking), for the rest of the server.
+    pub fn logger(&self) -> &crate::logging::Log {
+        &self.logger
     }
 
     /// Drive state.
@@ -262,11 +293,12 @@ impl Core {
             cmd: cmd.into(),
             detail: detail.into(),
         };
-        let line = format!("{} {} {} {}", e.t_unix_ms, e.who, e.cmd, e.detail);
-        if self.cfg.log_stderr {
-            eprintln!("sea-server: {line}");
+        self.logger
+            .line(format!("{} {} {}", e.who, e.cmd, e.detail));
+        // One JSON object per line: names and details may contain spaces.
+        if let Ok(line) = serde_json::to_string(&e) {
+            self.flow.push(Flow::Audit(line));
         }
-        self.flow.push(Flow::Audit(line));
         self.outbox.push(ServerToUi::Log(e));
     }
 
@@ -285,6 +317,9 @@ impl Core {
                 late_ticks: g.late_ticks,
                 seq_gaps: g.seq_gaps,
                 rtt_us: g.rtt.last,
+                peer: g.identity.peer.clone(),
+                authenticated: g.identity.authenticated,
+                connected_unix_ms: Some(g.connected_unix_ms),
             },
         };
         let ts = self.gw.as_ref().map_or(self.cfg.hold.ts_s, |g| g.rig.ts_s);
@@ -308,6 +343,7 @@ impl Core {
             settings,
             limits: self.cfg.limits,
             viewers: self.clients.len(),
+            viewer_refusals: self.viewer_refusals,
         }
     }
 
@@ -317,6 +353,7 @@ impl Core {
     pub fn gateway_connect(
         &mut self,
         hello: &GatewayHello,
+        identity: GatewayIdentity,
         now: Instant,
     ) -> Result<String, ProtoError> {
         if let Some(g) = &self.gw {
@@ -327,8 +364,16 @@ impl Core {
         }
         self.sessions += 1;
         let session = format!("g{}", self.sessions);
+        let from = identity.peer.clone().unwrap_or_else(|| "?".into());
+        let auth = if identity.authenticated {
+            "token"
+        } else {
+            "no token"
+        };
         self.gw = Some(GatewaySession {
             session: session.clone(),
+            identity,
+            connected_unix_ms: crate::unix_ms(),
             rig: hello.rig.clone(),
             last_seq: None,
             samples: 0,
@@ -343,7 +388,10 @@ impl Core {
         self.log(
             "gateway",
             "connect",
-            &format!("{} rig {} ({:?})", session, hello.rig.name, hello.rig.kind),
+            &format!(
+                "{} rig {} ({:?}) from {from} ({auth})",
+                session, hello.rig.name, hello.rig.kind
+            ),
         );
         self.changed = true;
         Ok(session)
@@ -365,6 +413,18 @@ impl Core {
         }
         self.pending = None;
         self.changed = true;
+    }
+
+    /// The gateway reported a rig error (it has already zeroed the torque and switched the rig
+    /// off): the drive faults whatever its state, so nothing enables it before an operator's
+    /// `reset`.
+    pub fn rig_fault(&mut self, f: &RigFault) {
+        if self.gw.is_none() {
+            return;
+        }
+        if self.drive != DriveState::Fault {
+            self.enter_fault("rig_fault", &f.message, "fault");
+        }
     }
 
     /// A measurement that could not be used (counted as missed by the server).
@@ -627,6 +687,18 @@ impl Core {
                 let msg = format!("no measurement for {} ms", age.as_millis());
                 self.enter_fault("stale_measurement", &msg, "fault");
             }
+        }
+        let (logged, at) = self.refusals_logged;
+        if self.viewer_refusals > logged
+            && at.is_none_or(|t| now.duration_since(t) >= REFUSAL_SUMMARY)
+        {
+            let detail = format!(
+                "{} viewer commands refused ({} since start)",
+                self.viewer_refusals - logged,
+                self.viewer_refusals
+            );
+            self.log("server", "viewer_refusals", &detail);
+            self.refusals_logged = (self.viewer_refusals, Some(now));
         }
         if let Some(who) = self.lock.expire(now, self.cfg.operator_idle) {
             self.log(

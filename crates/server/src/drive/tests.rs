@@ -50,6 +50,7 @@ fn core() -> Core {
             token: None,
             rig,
         },
+        GatewayIdentity::default(),
         now,
     )
     .unwrap();
@@ -244,6 +245,21 @@ fn faults_zero_the_torque_and_need_a_reset() {
         ErrorCode::StaleSeq
     );
     assert_eq!(c.status().gateway.server_missed, 1);
+    // A rig error reported by the gateway faults the drive from any state.
+    for state in [DriveState::Disabled, DriveState::Ready, DriveState::Enabled] {
+        let mut c = core();
+        reach(&mut c, state);
+        c.rig_fault(&RigFault {
+            seq: 1,
+            message: "rig: encoder read timed out".into(),
+        });
+        assert_eq!(c.drive(), DriveState::Fault, "from {state:?}");
+        let f = c.status().fault.unwrap();
+        assert_eq!(f.code, "rig_fault");
+        assert!(f.message.contains("encoder read timed out"));
+        let r = c.on_meas(&meas(1, 0), now).unwrap();
+        assert_eq!((r.cmd.torque_nm, r.cmd.enable), (0.0, false));
+    }
 }
 
 #[test]

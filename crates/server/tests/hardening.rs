@@ -1,0 +1,138 @@
+//! Regression tests for the attacks of the hardening review (docs/server.md, "Attacks measured"):
+//! server + simulated gateway on 127.0.0.1 port 0, bounded in count and time, asserting on counts
+//! and states only.
+
+mod common;
+
+use common::*;
+use sea_gateway::client::CommandWait;
+use serde_json::json;
+use std::io::Write;
+use std::sync::mpsc;
+use std::time::Duration;
+
+/// A log writer that blocks on its first write until the test ends (a paused terminal, a pipe
+/// nobody reads).
+struct Stuck(mpsc::Receiver<()>);
+
+impl Write for Stuck {
+    fn write(&mut self, _: &[u8]) -> std::io::Result<usize> {
+        let _ = self.0.recv();
+        Err(std::io::Error::other("released"))
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// A log writer whose every write fails (a closed stderr).
+struct Closed;
+
+impl Write for Closed {
+    fn write(&mut self, _: &[u8]) -> std::io::Result<usize> {
+        Err(std::io::Error::from(std::io::ErrorKind::BrokenPipe))
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Err(std::io::Error::from(std::io::ErrorKind::BrokenPipe))
+    }
+}
+
+/// Item 1: with the log's writer blocked for good, and then failing on every write, the loop
+/// keeps answering, the operator's commands are acknowledged, and nothing panics.
+#[test]
+fn a_blocked_or_closed_log_never_stops_the_loop() {
+    let _s = serial();
+    let (_release, rx) = mpsc::channel::<()>();
+    for target in [
+        sea_server::logging::LogTarget::new(Stuck(rx)),
+        sea_server::logging::LogTarget::new(Closed),
+    ] {
+        let srv = server(move |c| {
+            c.log_stderr = true;
+            c.log_target = Some(target);
+        });
+        let e = short_fig4();
+        let gw = gateway(&srv, &e, CommandWait::Lockstep);
+        block_on(async {
+            let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+            // Every command is logged (80: within the 100-command burst of the rate limit).
+            for _ in 0..80 {
+                op.ok(json!({"type":"acquire"})).await;
+            }
+            let s0 = status(&srv).gateway.samples;
+            wait_for("samples keep arriving", 30, || {
+                status(&srv).gateway.samples > s0 + 1000
+            });
+            op.ok(json!({"type":"release"})).await;
+            assert!(http_get(&srv, "/api/status").await.contains("\"drive\""));
+        });
+        let (written, _, _) = srv.state.core().logger().counts();
+        assert_eq!(written, 0, "the log never got a line out");
+        gw.shutdown();
+    }
+}
+
+/// Item 2: 30 viewers flood forbidden commands; each refusal goes to its viewer only (counted in
+/// the status, summed up in the audit log), none reaches the operator, whose own command is
+/// answered.
+#[test]
+fn viewer_refusals_go_to_that_viewer_only() {
+    let srv = server(|_| {});
+    let (viewers, per) = (30usize, 60usize);
+    block_on(async {
+        let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+        let mut tasks = Vec::new();
+        for i in 0..viewers {
+            let url = srv.ui_url();
+            tasks.push(tokio::spawn(async move {
+                let mut v = Ui::connect(&url, None, &format!("v{i}")).await;
+                let mut forbidden = 0;
+                for _ in 0..per {
+                    let r = v.cmd(json!({"type":"arm"})).await;
+                    assert_eq!(r["code"], "forbidden", "{r}");
+                    forbidden += 1;
+                }
+                forbidden
+            }));
+        }
+        let mut total = 0;
+        for t in tasks {
+            total += t.await.unwrap();
+        }
+        assert_eq!(total, viewers * per);
+        assert_eq!(status(&srv).viewer_refusals, total as u64);
+        // The operator's next event is its own reply: nothing of the flood was queued for it.
+        op.send_text(json!({"type":"acquire","id":1}).to_string())
+            .await;
+        loop {
+            let m = op.next().await.expect("operator still connected");
+            assert!(
+                m["type"] != "log"
+                    || m["who"]
+                        .as_str()
+                        .is_some_and(|w| w.starts_with("op#") || w == "server"),
+                "a viewer's refusal reached the operator: {m}"
+            );
+            if m["id"] == json!(1) {
+                assert_eq!(m["type"], "ack");
+                break;
+            }
+        }
+    });
+    // The audit log has the operator's line and at most a summary, not one line per refusal.
+    let t0 = std::time::Instant::now();
+    let audit = srv.state.cfg.runs_dir.join("audit.log");
+    while !audit.exists() && t0.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let lines = std::fs::read_to_string(&audit).unwrap_or_default();
+    assert!(
+        lines.lines().count() < 10,
+        "{} audit lines",
+        lines.lines().count()
+    );
+    for l in lines.lines() {
+        let v: serde_json::Value = serde_json::from_str(l).expect("audit lines are JSON");
+        assert!(v["who"].is_string() && v["cmd"].is_string(), "{l}");
+    }
+}
