@@ -2,8 +2,9 @@
 
 use crate::recorder::{list, valid_id};
 use crate::AppState;
-use axum::extract::{Path, State};
+use axum::extract::{Path, Request, State};
 use axum::http::{header, HeaderValue, StatusCode};
+use axum::middleware::Next;
 use axum::response::{Html, IntoResponse, Response};
 use axum::Json;
 use std::sync::Arc;
@@ -13,6 +14,8 @@ use std::sync::Arc;
 pub enum AppError {
     /// 404 with a message.
     NotFound(String),
+    /// 401: the viewer token (or an operator token) is required.
+    Unauthorized,
     /// 500 with a message.
     Internal(String),
 }
@@ -21,6 +24,10 @@ impl IntoResponse for AppError {
     fn into_response(self) -> Response {
         let (code, msg) = match self {
             AppError::NotFound(m) => (StatusCode::NOT_FOUND, m),
+            AppError::Unauthorized => (
+                StatusCode::UNAUTHORIZED,
+                "this lab needs a token: Authorization: Bearer TOKEN or ?token=TOKEN".into(),
+            ),
             AppError::Internal(m) => (StatusCode::INTERNAL_SERVER_ERROR, m),
         };
         (code, Json(serde_json::json!({ "error": msg }))).into_response()
@@ -61,10 +68,67 @@ pub async fn experiments() -> Json<serde_json::Value> {
     Json(serde_json::Value::Array(list))
 }
 
-/// `GET /api/runs/{id}.csv` (samples) or `/api/runs/{id}.json` (settings and summary).
+/// The token of a REST request: `Authorization: Bearer TOKEN`, else `?token=TOKEN` (for links).
+pub fn request_token(req: &Request) -> Option<String> {
+    let bearer = req
+        .headers()
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .map(|t| t.trim().to_string());
+    bearer.or_else(|| {
+        req.uri().query()?.split('&').find_map(|kv| {
+            let t = kv.strip_prefix("token=")?;
+            Some(percent_decode(t))
+        })
+    })
+}
+
+fn percent_decode(s: &str) -> String {
+    let b = s.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        let hex = |c: u8| (c as char).to_digit(16);
+        match (
+            b[i],
+            b.get(i + 1).copied().and_then(hex),
+            b.get(i + 2).copied().and_then(hex),
+        ) {
+            (b'%', Some(h), Some(l)) => {
+                out.push((h * 16 + l) as u8);
+                i += 3;
+            }
+            (c, _, _) => {
+                out.push(c);
+                i += 1;
+            }
+        }
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+/// Middleware for the routes that show lab data (status, runs, run files): the same rule as
+/// `/ws/ui` (with a viewer token configured, a viewer or operator token is needed).
+pub async fn require_viewer(
+    State(s): State<Arc<AppState>>,
+    req: Request,
+    next: Next,
+) -> Result<Response, AppError> {
+    let token = request_token(&req);
+    if crate::ws_ui::may_watch(&s, token.as_deref()) {
+        Ok(next.run(req).await)
+    } else {
+        Err(AppError::Unauthorized)
+    }
+}
+
+/// `GET /api/runs/{id}.csv` (samples) or `/api/runs/{id}.json` (settings and summary), streamed
+/// from the file (never read whole into memory; ranges supported).
 pub async fn run_file(
     State(s): State<Arc<AppState>>,
     Path(file): Path<String>,
+    req: Request,
 ) -> Result<Response, AppError> {
     let (id, ext, ctype) = if let Some(id) = file.strip_suffix(".csv") {
         (id, "csv", "text/csv; charset=utf-8")
@@ -79,23 +143,26 @@ pub async fn run_file(
         return Err(AppError::NotFound(format!("{id}: not a run id")));
     }
     let path = s.cfg.runs_dir.join(format!("{id}.{ext}"));
-    let body = tokio::fs::read(&path)
-        .await
-        .map_err(|_| AppError::NotFound(format!("no run {id}")))?;
-    let disposition = format!("attachment; filename=\"{id}.{ext}\"");
-    Ok((
-        [
-            (header::CONTENT_TYPE, HeaderValue::from_static(ctype)),
-            (
-                header::CONTENT_DISPOSITION,
-                HeaderValue::from_str(&disposition)
-                    .unwrap_or(HeaderValue::from_static("attachment")),
-            ),
-            (header::CACHE_CONTROL, HeaderValue::from_static("no-cache")),
-        ],
-        body,
+    if !tokio::fs::metadata(&path).await.is_ok_and(|m| m.is_file()) {
+        return Err(AppError::NotFound(format!("no run {id}")));
+    }
+    use tower::ServiceExt;
+    let mut res = tower_http::services::ServeFile::new_with_mime(
+        &path,
+        &ctype.parse().unwrap_or(mime::TEXT_PLAIN),
     )
-        .into_response())
+    .oneshot(req)
+    .await
+    .map_err(|e| AppError::Internal(e.to_string()))?
+    .map(axum::body::Body::new);
+    let disposition = format!("attachment; filename=\"{id}.{ext}\"");
+    let h = res.headers_mut();
+    h.insert(
+        header::CONTENT_DISPOSITION,
+        HeaderValue::from_str(&disposition).unwrap_or(HeaderValue::from_static("attachment")),
+    );
+    h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
+    Ok(res)
 }
 
 /// The page shown when the web directory does not exist.

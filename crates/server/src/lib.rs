@@ -208,14 +208,21 @@ async fn supervisor(state: std::sync::Weak<AppState>) {
 pub fn app(state: Arc<AppState>) -> axum::Router {
     use axum::routing::get;
     let web = http::static_service(&state.cfg.web_dir);
+    // Lab data: the same access rule as /ws/ui.
+    let data = axum::Router::new()
+        .route("/api/status", get(http::status))
+        .route("/api/runs", get(http::runs))
+        .route("/api/runs/{file}", get(http::run_file))
+        .route_layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            http::require_viewer,
+        ));
     axum::Router::new()
         .route("/ws/gateway", get(ws_gateway::handler))
         .route("/ws/ui", get(ws_ui::handler))
         .route("/api/health", get(http::health))
-        .route("/api/status", get(http::status))
-        .route("/api/runs", get(http::runs))
-        .route("/api/runs/{file}", get(http::run_file))
         .route("/api/experiments", get(http::experiments))
+        .merge(data)
         .fallback_service(web)
         .with_state(state)
 }

@@ -45,6 +45,19 @@ fn guess_id(text: &str) -> Option<u64> {
         .as_u64()
 }
 
+/// True if `token` may see lab data (REST): anyone when no viewer token is configured, else the
+/// viewer or the operator token.
+pub fn may_watch(state: &AppState, token: Option<&str>) -> bool {
+    let cfg = &state.cfg;
+    match token {
+        None => cfg.viewer_token.is_none(),
+        Some(t) => {
+            token_eq(t, &cfg.operator_token)
+                || cfg.viewer_token.as_deref().is_none_or(|v| token_eq(t, v))
+        }
+    }
+}
+
 fn authorize(state: &AppState, h: &UiHello) -> Result<Role, ProtoError> {
     let cfg = &state.cfg;
     match h.token.as_deref() {

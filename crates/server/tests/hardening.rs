@@ -136,3 +136,85 @@ fn viewer_refusals_go_to_that_viewer_only() {
         assert!(v["who"].is_string() && v["cmd"].is_string(), "{l}");
     }
 }
+
+/// Resident memory of this process (the in-process server's), bytes.
+fn rss() -> u64 {
+    let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    s.lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        .map_or(0, |kb| kb * 1024)
+}
+
+/// Item 3: with a viewer token configured every route that shows lab data needs it (header or
+/// query), and run files are streamed: four parallel downloads of a 256 MiB CSV, each read only
+/// to its first 64 KiB, do not bring the file into memory.
+#[test]
+fn rest_needs_the_viewer_token_and_downloads_stream() {
+    let srv = server(|c| c.viewer_token = Some("viewer-secret".into()));
+    let dir = srv.state.cfg.runs_dir.clone();
+    std::fs::create_dir_all(&dir).unwrap();
+    let id = "20260101-000000-big";
+    let f = std::fs::File::create(dir.join(format!("{id}.csv"))).unwrap();
+    f.set_len(256 << 20).unwrap(); // sparse: no disk used
+    std::fs::write(dir.join(format!("{id}.json")), "{}").unwrap();
+    block_on(async {
+        for path in [
+            "/api/status".to_string(),
+            "/api/runs".into(),
+            format!("/api/runs/{id}.json"),
+        ] {
+            let no = http_get(&srv, &path).await;
+            assert!(no.starts_with("HTTP/1.1 401"), "{path}: {no:.200}");
+            let bad = http_get_with(&srv, &path, "Authorization: Bearer nope\r\n").await;
+            assert!(bad.starts_with("HTTP/1.1 401"), "{path}: {bad:.200}");
+            for ok in [
+                http_get_with(&srv, &path, "Authorization: Bearer viewer-secret\r\n").await,
+                http_get_with(
+                    &srv,
+                    &path,
+                    &format!("Authorization: Bearer {}\r\n", srv.operator_token),
+                )
+                .await,
+                http_get(&srv, &format!("{path}?token=viewer-secret")).await,
+            ] {
+                assert!(ok.starts_with("HTTP/1.1 200"), "{path}: {ok:.200}");
+            }
+        }
+        assert!(http_get(&srv, "/api/health")
+            .await
+            .starts_with("HTTP/1.1 200"));
+
+        use tokio::io::{AsyncReadExt, AsyncWriteExt};
+        let before = rss();
+        let mut held = Vec::new();
+        for _ in 0..4 {
+            let mut s = tokio::net::TcpStream::connect(srv.addr).await.unwrap();
+            let req =
+                format!("GET /api/runs/{id}.csv?token=viewer-secret HTTP/1.1\r\nHost: x\r\n\r\n");
+            s.write_all(req.as_bytes()).await.unwrap();
+            let mut buf = vec![0u8; 64 << 10];
+            let mut got = 0;
+            while got < buf.len() {
+                let n = s.read(&mut buf[got..]).await.unwrap();
+                assert!(n > 0, "closed early");
+                got += n;
+            }
+            let head = String::from_utf8_lossy(&buf[..200]).to_string();
+            assert!(head.starts_with("HTTP/1.1 200"), "{head}");
+            assert!(
+                head.to_ascii_lowercase()
+                    .contains("content-length: 268435456"),
+                "{head}"
+            );
+            held.push(s);
+        }
+        let grown = rss().saturating_sub(before);
+        assert!(
+            grown < 64 << 20,
+            "server memory grew by {} MiB for 4 held downloads of 256 MiB",
+            grown >> 20
+        );
+        drop(held);
+    });
+}
