@@ -148,6 +148,10 @@ pub enum UiToServer {
         /// Client-chosen id.
         #[serde(default)]
         id: Option<u64>,
+        /// The gateway session the operator checked (`status.gateway.session`); if given and
+        /// another gateway is connected now, `arm` is refused.
+        #[serde(default)]
+        session: Option<String>,
     },
     /// `ready` -> `enabled`.
     Enable {
@@ -183,6 +187,10 @@ pub enum UiToServer {
         /// Optional changes.
         #[serde(default)]
         overrides: Option<Overrides>,
+        /// The run may go on without an operator connected (else the deadman stops it and
+        /// disables the drive a grace period after control is lost).
+        #[serde(default)]
+        unattended: bool,
     },
     /// End the run; the drive holds.
     StopRun {
@@ -224,7 +232,7 @@ impl UiToServer {
             UiToServer::Acquire { id }
             | UiToServer::Release { id }
             | UiToServer::Handover { id, .. }
-            | UiToServer::Arm { id }
+            | UiToServer::Arm { id, .. }
             | UiToServer::Enable { id }
             | UiToServer::Disable { id }
             | UiToServer::Stop { id }
@@ -262,6 +270,9 @@ impl Validate for UiToServer {
                 }
                 Ok(())
             }
+            UiToServer::Arm {
+                session: Some(s), ..
+            } => text("session", s, 32),
             UiToServer::StartRun {
                 experiment,
                 overrides,

@@ -41,6 +41,10 @@ pub struct Config {
     pub log_target: Option<crate::logging::LogTarget>,
     /// Most UI connections at once; more are refused with `busy`.
     pub max_clients: usize,
+    /// A gateway connection must say hello within this.
+    pub gateway_hello_timeout: Duration,
+    /// A gateway connection that sends no measurement for this long is dropped (its slot freed).
+    pub gateway_silence: Duration,
 }
 
 impl Config {
@@ -71,6 +75,8 @@ impl Config {
             log_stderr: true,
             log_target: None,
             max_clients: 256,
+            gateway_hello_timeout: Duration::from_secs(5),
+            gateway_silence: Duration::from_secs(2),
         }
     }
 }

@@ -15,10 +15,7 @@ use sea_protocol::{
 };
 use std::net::SocketAddr;
 use std::sync::Arc;
-use std::time::{Duration, Instant};
-
-/// How long a new connection has to say hello.
-pub const HELLO_TIMEOUT: Duration = Duration::from_secs(5);
+use std::time::Instant;
 
 /// Upgrade handler.
 pub async fn handler(
@@ -44,7 +41,7 @@ fn error(e: &ProtoError, seq: Option<u64>) -> ServerToGateway {
 }
 
 async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<String>) {
-    let hello = match tokio::time::timeout(HELLO_TIMEOUT, ws.recv()).await {
+    let hello = match tokio::time::timeout(state.cfg.gateway_hello_timeout, ws.recv()).await {
         Ok(Some(Ok(Message::Text(t)))) => parse::<GatewayToServer>(t.as_str(), MAX_GATEWAY_FRAME),
         Ok(Some(Ok(_))) => Err(ProtoError::new(
             ErrorCode::HelloRequired,
@@ -109,7 +106,23 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<String>) {
 
 async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
     let mut rate = RateLimiter::gateway(Instant::now());
-    while let Some(msg) = ws.recv().await {
+    loop {
+        // A gateway that holds the slot without measuring is dropped (a rogue, or a stuck one).
+        let msg = match tokio::time::timeout(state.cfg.gateway_silence, ws.recv()).await {
+            Ok(Some(m)) => m,
+            Ok(None) => return,
+            Err(_) => {
+                let e = ProtoError::new(
+                    ErrorCode::Busy,
+                    format!(
+                        "no measurement for {} ms: dropped",
+                        state.cfg.gateway_silence.as_millis()
+                    ),
+                );
+                let _ = send(ws, &error(&e, None)).await;
+                return;
+            }
+        };
         let text = match msg {
             Ok(Message::Text(t)) => t,
             Ok(Message::Binary(_)) => {

@@ -218,3 +218,71 @@ fn rest_needs_the_viewer_token_and_downloads_stream() {
         drop(held);
     });
 }
+
+/// A raw gateway hello for `name` with `token`.
+fn gateway_hello(name: &str, token: Option<&str>) -> String {
+    json!({"type":"hello","protocol":1,"token":token,"rig":{"name":name,"kind":"sim",
+        "motor_counts_per_rev":8192,"link_counts_per_rev":4096,"ts_s":0.0005,
+        "torque_limit_nm":0.2,"watchdog_s":0.01}})
+    .to_string()
+}
+
+/// Item 4: the default server requires a gateway token; a gateway that says hello and then
+/// sends no measurement is dropped, so the real one gets the slot; the operator sees the
+/// gateway's identity (session, peer) before `arm`, and `arm` pinned to another session is
+/// refused.
+#[test]
+fn rogue_gateways_cannot_hold_the_rig() {
+    let _s = serial();
+    let srv = server(|c| c.gateway_silence = Duration::from_millis(300));
+    let token = srv
+        .gateway_token
+        .clone()
+        .expect("a gateway token by default");
+    block_on(async {
+        // No token: refused.
+        let mut rogue = Ui {
+            ws: Ui::raw(&srv.gateway_url()).await,
+            id: 0,
+            next_cmd: 0,
+        };
+        rogue.send_text(gateway_hello("sim-fig4", None)).await;
+        assert_eq!(rogue.until(|_| true, 10).await["code"], "unauthorized");
+        // With the token but silent: welcomed, then dropped.
+        let mut silent = Ui {
+            ws: Ui::raw(&srv.gateway_url()).await,
+            id: 0,
+            next_cmd: 0,
+        };
+        silent
+            .send_text(gateway_hello("sim-fig4", Some(&token)))
+            .await;
+        assert_eq!(silent.until(|_| true, 10).await["type"], "welcome");
+        let dropped = silent.until(|m| m["type"] == "error", 20).await;
+        assert_eq!(dropped["code"], "busy", "{dropped}");
+        assert!(silent.next().await.is_none(), "closed");
+    });
+    wait_for("slot freed", 20, || !status(&srv).gateway.connected);
+    let e = short_fig4();
+    let gw = gateway(&srv, &e, CommandWait::Lockstep);
+    let st = status(&srv).gateway;
+    let session = st.session.clone().unwrap();
+    assert!(st.authenticated);
+    assert!(
+        st.peer
+            .as_deref()
+            .is_some_and(|p| p.starts_with("127.0.0.1:")),
+        "{st:?}"
+    );
+    block_on(async {
+        let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+        op.ok(json!({"type":"acquire"})).await;
+        let r = op.cmd(json!({"type":"arm","session":"g999"})).await;
+        assert_eq!(r["code"], "invalid_state", "{r}");
+        let r = op.ok(json!({"type":"arm","session":session})).await;
+        let m = r["message"].as_str().unwrap();
+        assert!(m.contains(&session) && m.contains("127.0.0.1:"), "{m}");
+        op.ok(json!({"type":"disable"})).await;
+    });
+    gw.shutdown();
+}

@@ -49,6 +49,7 @@ impl Core {
             id: None,
             experiment: serde_json::Value::Null,
             overrides: None,
+            unattended: false,
         };
         self.authorize(who, role, &cmd, now)?;
         if self.drive != DriveState::Enabled {
@@ -184,14 +185,36 @@ impl Core {
                 self.changed = true;
                 format!("to {}#{}", target.name, target.id)
             }
-            UiToServer::Arm { .. } => match self.drive {
+            UiToServer::Arm { session, .. } => match self.drive {
                 Disabled => {
-                    if self.gw.is_none() {
+                    let Some(g) = &self.gw else {
                         return Err(err(ErrorCode::NoGateway, "arm needs a connected gateway"));
+                    };
+                    if let Some(want) = session.as_deref().filter(|s| *s != g.session) {
+                        return Err(err(
+                            ErrorCode::InvalidState,
+                            format!(
+                                "the connected gateway is session {}, not {want}: check it",
+                                g.session
+                            ),
+                        ));
                     }
+                    // Who is armed goes into the reply and the audit log.
+                    let msg = format!(
+                        "rig {} ({:?}), session {}, from {}, {}",
+                        g.rig.name,
+                        g.rig.kind,
+                        g.session,
+                        g.identity.peer.as_deref().unwrap_or("?"),
+                        if g.identity.authenticated {
+                            "gateway token"
+                        } else {
+                            "no gateway token"
+                        }
+                    );
                     self.drive = Ready;
                     self.changed = true;
-                    String::new()
+                    msg
                 }
                 Ready => String::new(),
                 d => return Err(state(d, "arm")),
