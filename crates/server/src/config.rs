@@ -41,6 +41,18 @@ pub struct Config {
     pub log_target: Option<crate::logging::LogTarget>,
     /// Most UI connections at once; more are refused with `busy`.
     pub max_clients: usize,
+    /// TCP connections served at once (default: 1024, or less to stay 64 under the soft
+    /// descriptor limit); see [`crate::listen`].
+    pub max_connections: usize,
+    /// Connections beyond `max_connections` that may only open `/ws/gateway`.
+    pub gateway_reserve: usize,
+    /// Connections one peer IP may hold.
+    pub max_connections_per_ip: usize,
+    /// A second listener that serves only `/ws/gateway` (a path no browser can crowd).
+    pub gateway_addr: Option<std::net::SocketAddr>,
+    /// An HTTP request's headers (and a keep-alive connection's next request) must arrive
+    /// within this.
+    pub header_read_timeout: Duration,
     /// A gateway connection must say hello within this.
     pub gateway_hello_timeout: Duration,
     /// A gateway connection that sends no measurement for this long is dropped (its slot freed).
@@ -75,6 +87,11 @@ impl Config {
             log_stderr: true,
             log_target: None,
             max_clients: 256,
+            max_connections: crate::listen::fd_budget(4).unwrap_or(1024).min(1024),
+            gateway_reserve: 4,
+            max_connections_per_ip: 256,
+            gateway_addr: None,
+            header_read_timeout: Duration::from_secs(10),
             gateway_hello_timeout: Duration::from_secs(5),
             gateway_silence: Duration::from_secs(2),
         }

@@ -15,6 +15,7 @@ pub mod config;
 pub mod control;
 pub mod drive;
 pub mod http;
+pub mod listen;
 pub mod logging;
 pub mod recorder;
 pub mod runs;
@@ -52,6 +53,8 @@ pub struct AppState {
     pub telemetry: broadcast::Sender<Frame>,
     /// Serialised events (status, log, run_ended) for every UI client.
     pub events: broadcast::Sender<Frame>,
+    /// TCP connection counters of the accept loop.
+    pub conns: Arc<listen::ConnStats>,
     next_client: AtomicU64,
 }
 
@@ -69,6 +72,7 @@ impl AppState {
             core: Mutex::new(core),
             telemetry,
             events,
+            conns: Arc::default(),
             next_client: AtomicU64::new(1),
         });
         let rec = recorder::spawn(cfg.runs_dir.clone(), state.events.clone(), log);
@@ -227,21 +231,45 @@ pub fn app(state: Arc<AppState>) -> axum::Router {
         .with_state(state)
 }
 
-/// Serves [`app`] on `listener` with TCP_NODELAY on every connection until `shutdown` resolves.
+/// Serves [`app`] on `listener` (TCP_NODELAY, the limits of [`listen`]) until `shutdown`
+/// resolves.
 pub async fn serve(
     listener: tokio::net::TcpListener,
     state: Arc<AppState>,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
-    use axum::serve::ListenerExt;
-    let listener = listener.tap_io(|t| {
-        let _ = t.set_nodelay(true);
-    });
-    axum::serve(
+    let limits = listen::ListenLimits {
+        max_connections: state.cfg.max_connections,
+        gateway_reserve: state.cfg.gateway_reserve,
+        max_per_ip: state.cfg.max_connections_per_ip,
+        header_read_timeout: state.cfg.header_read_timeout,
+    };
+    let stats = state.conns.clone();
+    listen::serve(listener, app(state), limits, stats, shutdown).await
+}
+
+/// Serves only `/ws/gateway` on `listener` (the gateway's own port, `Config::gateway_addr`):
+/// at most 4 connections, no browser routes.
+pub async fn serve_gateway_port(
+    listener: tokio::net::TcpListener,
+    state: Arc<AppState>,
+) -> std::io::Result<()> {
+    let limits = listen::ListenLimits {
+        max_connections: 4,
+        gateway_reserve: 0,
+        max_per_ip: 4,
+        header_read_timeout: state.cfg.header_read_timeout,
+    };
+    let router = axum::Router::new()
+        .route("/ws/gateway", axum::routing::get(ws_gateway::handler))
+        .with_state(state);
+    listen::serve(
         listener,
-        app(state).into_make_service_with_connect_info::<SocketAddr>(),
+        router,
+        limits,
+        Arc::default(),
+        std::future::pending(),
     )
-    .with_graceful_shutdown(shutdown)
     .await
 }
 
@@ -250,6 +278,8 @@ pub async fn serve(
 pub struct ServerHandle {
     /// Bound address.
     pub addr: SocketAddr,
+    /// The gateway's own listener, if `Config::gateway_addr` was set.
+    pub gateway_addr: Option<SocketAddr>,
     /// The operator token in use.
     pub operator_token: String,
     /// The gateway token in use (`None`: the server takes any gateway).
@@ -285,14 +315,22 @@ impl ServerHandle {
                 rt.block_on(async move {
                     let started = async {
                         let listener = tokio::net::TcpListener::bind(addr).await?;
+                        let gw = match cfg.gateway_addr {
+                            Some(a) => Some(tokio::net::TcpListener::bind(a).await?),
+                            None => None,
+                        };
                         let state = AppState::start(cfg)?;
-                        anyhow::Ok((listener, state))
+                        anyhow::Ok((listener, gw, state))
                     }
                     .await;
                     match started {
-                        Ok((listener, state)) => {
+                        Ok((listener, gw, state)) => {
                             let local = listener.local_addr().expect("bound");
-                            let _ = tx.send(Ok((local, state.clone())));
+                            let gw_local = gw.as_ref().and_then(|l| l.local_addr().ok());
+                            if let Some(gw) = gw {
+                                tokio::spawn(serve_gateway_port(gw, state.clone()));
+                            }
+                            let _ = tx.send(Ok((local, gw_local, state.clone())));
                             let server =
                                 tokio::spawn(serve(listener, state, std::future::pending()));
                             let _ = stop_rx.await;
@@ -305,9 +343,10 @@ impl ServerHandle {
                 });
                 rt.shutdown_timeout(Duration::from_secs(1));
             })?;
-        let (addr, state) = rx.recv()??;
+        let (addr, gateway_addr, state) = rx.recv()??;
         Ok(Self {
             addr,
+            gateway_addr,
             operator_token: token,
             gateway_token,
             state,

@@ -19,6 +19,10 @@ struct Args {
     /// Address to listen on.
     #[arg(long, default_value = "127.0.0.1:8080")]
     addr: SocketAddr,
+    /// Also serve `/ws/gateway`, and only that, on this address: a path for the rig that no
+    /// browser connection can crowd (bind it to loopback or the rig's network).
+    #[arg(long, value_name = "ADDR")]
+    gateway_addr: Option<SocketAddr>,
     /// The built page.
     #[arg(long, default_value = "web/dist", value_name = "DIR")]
     web_dir: PathBuf,
@@ -89,6 +93,7 @@ fn main() -> anyhow::Result<()> {
     }
     cfg.viewer_token = env("SEA_VIEWER_TOKEN");
     cfg.web_dir = a.web_dir.clone();
+    cfg.gateway_addr = a.gateway_addr;
     cfg.runs_dir = a.runs_dir.clone();
     cfg.stale = Duration::from_millis(a.stale_ms);
     cfg.operator_idle = Duration::from_secs(a.operator_idle_s);
@@ -129,6 +134,14 @@ fn main() -> anyhow::Result<()> {
             .await
             .with_context(|| format!("bind {addr}"))?;
         let local = listener.local_addr()?;
+        let gw_listener = match cfg.gateway_addr {
+            Some(g) => Some(
+                tokio::net::TcpListener::bind(g)
+                    .await
+                    .with_context(|| format!("bind {g}"))?,
+            ),
+            None => None,
+        };
         let web = cfg.web_dir.clone();
         let (token, gw_token) = (cfg.operator_token.clone(), cfg.gateway_token.clone());
         let open_viewers = cfg.viewer_token.is_none();
@@ -143,6 +156,13 @@ fn main() -> anyhow::Result<()> {
             }
         );
         say!("  gateway: ws://{local}/ws/gateway");
+        if let Some(l) = gw_listener {
+            say!(
+                "  gateway (reserved port): ws://{}/ws/gateway",
+                l.local_addr()?
+            );
+            tokio::spawn(sea_server::serve_gateway_port(l, state.clone()));
+        }
         if op_generated {
             say!("  operator token (generated): {token}");
         } else {

@@ -286,3 +286,118 @@ fn rogue_gateways_cannot_hold_the_rig() {
     });
     gw.shutdown();
 }
+
+/// Reads until the server closes the socket (EOF or reset); false if it is still open after
+/// `secs`.
+async fn closed_by_server(s: &mut tokio::net::TcpStream, secs: u64) -> bool {
+    use tokio::io::AsyncReadExt;
+    let mut buf = [0u8; 4096];
+    let f = async {
+        loop {
+            match s.read(&mut buf).await {
+                Ok(0) | Err(_) => return,
+                Ok(_) => {}
+            }
+        }
+    };
+    tokio::time::timeout(Duration::from_secs(secs), f)
+        .await
+        .is_ok()
+}
+
+/// `GET path` from source address `from`.
+async fn http_get_from(srv: &sea_server::ServerHandle, from: &str, path: &str) -> String {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let sock = tokio::net::TcpSocket::new_v4().unwrap();
+    sock.bind(format!("{from}:0").parse().unwrap()).unwrap();
+    let mut s = sock.connect(srv.addr).await.unwrap();
+    let req = format!("GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+    s.write_all(req.as_bytes()).await.unwrap();
+    let mut out = Vec::new();
+    let _ = s.read_to_end(&mut out).await;
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+/// Item 5: a slowloris connection is closed at the header-read timeout; one peer holding idle
+/// connections gets only its share (the rest are closed at once), REST from another address
+/// still answers, and the gateway reaches its own port.
+#[test]
+fn slowloris_and_idle_floods_are_bounded() {
+    let _s = serial();
+    let srv = server(|c| {
+        c.header_read_timeout = Duration::from_millis(500);
+        c.max_connections = 40;
+        c.max_connections_per_ip = 20;
+        c.gateway_addr = Some("127.0.0.1:0".parse().unwrap());
+    });
+    block_on(async {
+        use tokio::io::AsyncWriteExt;
+        let mut slow = tokio::net::TcpStream::connect(srv.addr).await.unwrap();
+        slow.write_all(b"GET /api/health HTTP/1.1\r\nHo")
+            .await
+            .unwrap();
+        assert!(closed_by_server(&mut slow, 20).await, "slowloris held");
+
+        let mut idle = Vec::new();
+        for _ in 0..60 {
+            idle.push(tokio::net::TcpStream::connect(srv.addr).await.unwrap());
+        }
+        wait_for("per-peer refusals", 20, || {
+            srv.state
+                .conns
+                .per_ip_refused
+                .load(std::sync::atomic::Ordering::Relaxed)
+                >= 40
+        });
+        let rest = http_get_from(&srv, "127.0.0.2", "/api/health").await;
+        assert!(rest.starts_with("HTTP/1.1 200"), "{rest:.200}");
+        let e = short_fig4();
+        let mut cfg = sea_gateway::GatewayConfig::new(&format!(
+            "ws://{}/ws/gateway",
+            srv.gateway_addr.unwrap()
+        ));
+        cfg.token = srv.gateway_token.clone();
+        cfg.reconnect = false;
+        cfg.command_wait = CommandWait::Lockstep;
+        let rig = sea_gateway::SimRig::from_experiment(&e, 0.01).unwrap();
+        let gw = sea_gateway::spawn(cfg, Box::new(rig)).unwrap();
+        wait_for("gateway on its own port", 20, || {
+            status(&srv).gateway.samples > 10
+        });
+        // The idle ones are closed too, at the header-read timeout.
+        for s in idle.iter_mut() {
+            assert!(closed_by_server(s, 20).await, "idle connection held");
+        }
+        gw.shutdown();
+    });
+}
+
+/// Item 5: with every normal slot held, REST gets 503 on a reserved slot and the gateway still
+/// connects through one.
+#[test]
+fn the_gateway_has_reserved_slots() {
+    let _s = serial();
+    let srv = server(|c| {
+        c.max_connections = 6;
+        c.gateway_reserve = 2;
+    });
+    block_on(async {
+        let mut held = Vec::new();
+        for _ in 0..6 {
+            held.push(tokio::net::TcpStream::connect(srv.addr).await.unwrap());
+        }
+        wait_for("slots taken", 20, || {
+            srv.state
+                .conns
+                .open
+                .load(std::sync::atomic::Ordering::Relaxed)
+                >= 6
+        });
+        let r = http_get(&srv, "/api/health").await;
+        assert!(r.starts_with("HTTP/1.1 503"), "{r:.200}");
+        let e = short_fig4();
+        let gw = gateway(&srv, &e, CommandWait::Lockstep);
+        gw.shutdown();
+        drop(held);
+    });
+}

@@ -1,0 +1,221 @@
+//! The accept loop: HTTP/1 with a header-read timeout (slowloris), a connection limit below the
+//! process's file-descriptor limit, and a few connections held in reserve for the gateway, so a
+//! flood of idle connections can neither exhaust the descriptors nor keep the rig out.
+//!
+//! Every accepted socket is counted for as long as it lives (a WebSocket keeps its count after the
+//! upgrade), in total and per peer IP. A peer with `max_per_ip` sockets open has further ones
+//! closed at once, so one client cannot take every slot. Up to `max_connections` sockets are
+//! served normally; the next `gateway_reserve` ones may only open `/ws/gateway` (anything else
+//! gets `503`); beyond that a socket is closed at once. For a gateway path no client can crowd,
+//! give the gateway its own listener (`sea-server --gateway-addr`), served by the same loop with
+//! only `/ws/gateway` on it.
+
+use axum::extract::ConnectInfo;
+use axum::http::{Request, Response, StatusCode};
+use hyper::body::Incoming;
+use hyper_util::rt::{TokioIo, TokioTimer};
+use std::collections::HashMap;
+use std::net::IpAddr;
+use std::pin::Pin;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering::Relaxed};
+use std::sync::Arc;
+use std::task::{Context, Poll};
+use std::time::Duration;
+use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
+use tokio::net::TcpStream;
+
+/// Connection counters (for the status and the tests).
+#[derive(Debug, Default)]
+pub struct ConnStats {
+    /// Sockets open now.
+    pub open: AtomicUsize,
+    /// Sockets closed at once because every slot, the reserve included, was taken.
+    pub refused: AtomicU64,
+    /// Requests refused with 503 on a reserved (gateway-only) slot.
+    pub reserved_refused: AtomicU64,
+    /// Sockets closed at once because their peer had `max_per_ip` open.
+    pub per_ip_refused: AtomicU64,
+    per_ip: std::sync::Mutex<HashMap<IpAddr, usize>>,
+}
+
+impl ConnStats {
+    fn per_ip(&self) -> std::sync::MutexGuard<'_, HashMap<IpAddr, usize>> {
+        self.per_ip.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+/// The largest `max_connections` that leaves room under the soft `RLIMIT_NOFILE` (read from
+/// `/proc/self/limits`; `None` where that is not available) for the runs, the log and the
+/// runtime: the limit minus 64, minus the gateway reserve.
+pub fn fd_budget(reserve: usize) -> Option<usize> {
+    let limits = std::fs::read_to_string("/proc/self/limits").ok()?;
+    let line = limits.lines().find(|l| l.starts_with("Max open files"))?;
+    let soft: usize = line.split_whitespace().nth(3)?.parse().ok()?;
+    Some(soft.saturating_sub(64 + reserve).max(1))
+}
+
+/// A counted socket: the count drops when the socket does.
+struct Counted {
+    io: TcpStream,
+    ip: IpAddr,
+    stats: Arc<ConnStats>,
+}
+
+impl Drop for Counted {
+    fn drop(&mut self) {
+        self.stats.open.fetch_sub(1, Relaxed);
+        let mut m = self.stats.per_ip();
+        if let Some(n) = m.get_mut(&self.ip) {
+            *n -= 1;
+            if *n == 0 {
+                m.remove(&self.ip);
+            }
+        }
+    }
+}
+
+impl AsyncRead for Counted {
+    fn poll_read(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &mut ReadBuf<'_>,
+    ) -> Poll<std::io::Result<()>> {
+        Pin::new(&mut self.io).poll_read(cx, buf)
+    }
+}
+
+impl AsyncWrite for Counted {
+    fn poll_write(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &[u8],
+    ) -> Poll<std::io::Result<usize>> {
+        Pin::new(&mut self.io).poll_write(cx, buf)
+    }
+    fn poll_flush(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<std::io::Result<()>> {
+        Pin::new(&mut self.io).poll_flush(cx)
+    }
+    fn poll_shutdown(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<std::io::Result<()>> {
+        Pin::new(&mut self.io).poll_shutdown(cx)
+    }
+    fn poll_write_vectored(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        bufs: &[std::io::IoSlice<'_>],
+    ) -> Poll<std::io::Result<usize>> {
+        Pin::new(&mut self.io).poll_write_vectored(cx, bufs)
+    }
+    fn is_write_vectored(&self) -> bool {
+        self.io.is_write_vectored()
+    }
+}
+
+/// Limits of the accept loop.
+#[derive(Debug, Clone, Copy)]
+pub struct ListenLimits {
+    /// Sockets served normally.
+    pub max_connections: usize,
+    /// Further sockets that may only open `/ws/gateway`.
+    pub gateway_reserve: usize,
+    /// Sockets one peer IP may have open.
+    pub max_per_ip: usize,
+    /// A request's headers must arrive within this (also the idle limit between requests).
+    pub header_read_timeout: Duration,
+}
+
+/// Serves `router` on `listener` until `shutdown` resolves.
+pub async fn serve(
+    listener: tokio::net::TcpListener,
+    router: axum::Router,
+    limits: ListenLimits,
+    stats: Arc<ConnStats>,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    let mut http = hyper::server::conn::http1::Builder::new();
+    http.timer(TokioTimer::new())
+        .header_read_timeout(limits.header_read_timeout)
+        .keep_alive(true);
+    let http = Arc::new(http);
+    tokio::pin!(shutdown);
+    loop {
+        let (sock, peer) = tokio::select! {
+            r = listener.accept() => match r {
+                Ok(x) => x,
+                // Out of descriptors (EMFILE) or a connection reset before accept: wait a little
+                // instead of spinning.
+                Err(_) => {
+                    tokio::time::sleep(Duration::from_millis(20)).await;
+                    continue;
+                }
+            },
+            _ = &mut shutdown => return Ok(()),
+        };
+        let n = stats.open.fetch_add(1, Relaxed);
+        let ip = peer.ip();
+        let from_peer = {
+            let mut m = stats.per_ip();
+            let c = m.entry(ip).or_insert(0);
+            *c += 1;
+            *c
+        };
+        let io = Counted {
+            io: sock,
+            ip,
+            stats: stats.clone(),
+        };
+        if from_peer > limits.max_per_ip {
+            stats.per_ip_refused.fetch_add(1, Relaxed);
+            drop(io);
+            continue;
+        }
+        if n >= limits.max_connections + limits.gateway_reserve {
+            stats.refused.fetch_add(1, Relaxed);
+            drop(io);
+            continue;
+        }
+        let _ = io.io.set_nodelay(true);
+        let reserved = n >= limits.max_connections;
+        let (router, http, stats) = (router.clone(), http.clone(), stats.clone());
+        tokio::spawn(async move {
+            let svc = hyper::service::service_fn(move |mut req: Request<Incoming>| {
+                let router = router.clone();
+                let stats = stats.clone();
+                async move {
+                    if reserved && req.uri().path() != "/ws/gateway" {
+                        stats.reserved_refused.fetch_add(1, Relaxed);
+                        let mut res = Response::new(axum::body::Body::from(
+                            "the server is at its connection limit\n",
+                        ));
+                        *res.status_mut() = StatusCode::SERVICE_UNAVAILABLE;
+                        return Ok::<_, std::convert::Infallible>(res);
+                    }
+                    req.extensions_mut().insert(ConnectInfo(peer));
+                    use tower::ServiceExt;
+                    router.oneshot(req).await
+                }
+            });
+            let _ = http
+                .serve_connection(TokioIo::new(io), svc)
+                .with_upgrades()
+                .await;
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_budget_leaves_room_under_the_fd_limit() {
+        if let Some(b) = fd_budget(4) {
+            let soft: usize = std::fs::read_to_string("/proc/self/limits")
+                .unwrap()
+                .lines()
+                .find(|l| l.starts_with("Max open files"))
+                .and_then(|l| l.split_whitespace().nth(3)?.parse().ok())
+                .unwrap();
+            assert!(b + 4 < soft, "{b} + 4 < {soft}");
+        }
+    }
+}
