@@ -41,6 +41,8 @@ pub struct Config {
     pub log_target: Option<crate::logging::LogTarget>,
     /// Most UI connections at once; more are refused with `busy`.
     pub max_clients: usize,
+    /// Of `max_clients`, places only operators may take.
+    pub operator_reserve: usize,
     /// TCP connections served at once (default: 1024, or less to stay 64 under the soft
     /// descriptor limit); see [`crate::listen`].
     pub max_connections: usize,
@@ -87,6 +89,7 @@ impl Config {
             log_stderr: true,
             log_target: None,
             max_clients: 256,
+            operator_reserve: 16,
             max_connections: crate::listen::fd_budget(4).unwrap_or(1024).min(1024),
             gateway_reserve: 4,
             max_connections_per_ip: 256,

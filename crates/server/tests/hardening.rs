@@ -401,3 +401,31 @@ fn the_gateway_has_reserved_slots() {
         drop(held);
     });
 }
+
+/// Item 6: viewers filling the client limit leave the operators' reserve free.
+#[test]
+fn viewers_cannot_lock_operators_out() {
+    let srv = server(|c| {
+        c.max_clients = 10;
+        c.operator_reserve = 2;
+    });
+    block_on(async {
+        let mut viewers = Vec::new();
+        for i in 0..8 {
+            viewers.push(Ui::connect(&srv.ui_url(), None, &format!("v{i}")).await);
+        }
+        let mut extra = Ui {
+            ws: Ui::raw(&srv.ui_url()).await,
+            id: 0,
+            next_cmd: 0,
+        };
+        extra
+            .send_text(json!({"type":"hello","protocol":1}).to_string())
+            .await;
+        assert_eq!(extra.until(|_| true, 10).await["code"], "busy");
+        let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+        op.ok(json!({"type":"acquire"})).await;
+        let _op2 = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op2").await;
+        assert_eq!(status(&srv).viewers, 10);
+    });
+}

@@ -3,12 +3,24 @@
 use super::*;
 
 impl Core {
-    /// Registers a UI client; `Err(busy)` when `max_clients` are connected.
+    /// Registers a UI client; `Err(busy)` when `max_clients` are connected, or for a viewer
+    /// when only the `operator_reserve` places are left (viewers cannot lock operators out).
     pub fn add_client(&mut self, c: Client) -> Result<(), ProtoError> {
-        if self.clients.len() >= self.cfg.max_clients {
+        let limit = match c.role {
+            Role::Operator => self.cfg.max_clients,
+            Role::Viewer => self
+                .cfg
+                .max_clients
+                .saturating_sub(self.cfg.operator_reserve),
+        };
+        if self.clients.len() >= limit {
             return Err(err(
                 ErrorCode::Busy,
-                format!("{} clients connected, the limit", self.clients.len()),
+                format!(
+                    "{} clients connected, the limit for a {:?}",
+                    self.clients.len(),
+                    c.role
+                ),
             ));
         }
         self.clients.insert(c.who.id, c);
