@@ -55,6 +55,12 @@ pub struct Config {
     /// An HTTP request's headers (and a keep-alive connection's next request) must arrive
     /// within this.
     pub header_read_timeout: Duration,
+    /// Host names (besides IP literals and `localhost`) under which the server may be reached,
+    /// e.g. the proxy's public name; other `Host` headers get `403` (DNS rebinding).
+    pub allowed_hosts: Vec<String>,
+    /// Page origins (besides the server's own) that may open `/ws/ui`, e.g.
+    /// `https://lab.example.org` behind a proxy.
+    pub allowed_origins: Vec<String>,
     /// A gateway connection must say hello within this.
     pub gateway_hello_timeout: Duration,
     /// A gateway connection that sends no measurement for this long is dropped (its slot freed).
@@ -95,6 +101,8 @@ impl Config {
             max_connections_per_ip: 256,
             gateway_addr: None,
             header_read_timeout: Duration::from_secs(10),
+            allowed_hosts: Vec::new(),
+            allowed_origins: Vec::new(),
             gateway_hello_timeout: Duration::from_secs(5),
             gateway_silence: Duration::from_secs(2),
         }

@@ -16,6 +16,8 @@ pub enum AppError {
     NotFound(String),
     /// 401: the viewer token (or an operator token) is required.
     Unauthorized,
+    /// 429: too many failed authentications from this peer.
+    Throttled,
     /// 500 with a message.
     Internal(String),
 }
@@ -24,6 +26,10 @@ impl IntoResponse for AppError {
     fn into_response(self) -> Response {
         let (code, msg) = match self {
             AppError::NotFound(m) => (StatusCode::NOT_FOUND, m),
+            AppError::Throttled => (
+                StatusCode::TOO_MANY_REQUESTS,
+                "too many failed authentications: wait".into(),
+            ),
             AppError::Unauthorized => (
                 StatusCode::UNAUTHORIZED,
                 "this lab needs a token: Authorization: Bearer TOKEN or ?token=TOKEN".into(),
@@ -116,10 +122,21 @@ pub async fn require_viewer(
     next: Next,
 ) -> Result<Response, AppError> {
     let token = request_token(&req);
-    if crate::ws_ui::may_watch(&s, token.as_deref()) {
-        Ok(next.run(req).await)
-    } else {
-        Err(AppError::Unauthorized)
+    let peer = crate::guard::peer_of(&req).map(|a| a.ip());
+    let r = s.authenticate(peer, "rest", || {
+        if crate::ws_ui::may_watch(&s, token.as_deref()) {
+            Ok(())
+        } else {
+            Err(sea_protocol::ProtoError::new(
+                sea_protocol::ErrorCode::Unauthorized,
+                "token",
+            ))
+        }
+    });
+    match r {
+        Ok(()) => Ok(next.run(req).await),
+        Err(e) if e.code == sea_protocol::ErrorCode::RateLimited => Err(AppError::Throttled),
+        Err(_) => Err(AppError::Unauthorized),
     }
 }
 

@@ -14,6 +14,7 @@
 pub mod config;
 pub mod control;
 pub mod drive;
+pub mod guard;
 pub mod http;
 pub mod listen;
 pub mod logging;
@@ -27,7 +28,7 @@ pub use config::Config;
 use drive::{Core, Flow};
 use sea_protocol::ui::{Batch, LoopSample, ServerToUi};
 use sea_protocol::BATCH_LEN;
-use std::net::SocketAddr;
+use std::net::{IpAddr, SocketAddr};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -55,6 +56,8 @@ pub struct AppState {
     pub events: broadcast::Sender<Frame>,
     /// TCP connection counters of the accept loop.
     pub conns: Arc<listen::ConnStats>,
+    /// Failed authentications per peer.
+    pub auth: Mutex<guard::AuthThrottle>,
     next_client: AtomicU64,
 }
 
@@ -73,6 +76,7 @@ impl AppState {
             telemetry,
             events,
             conns: Arc::default(),
+            auth: Mutex::default(),
             next_client: AtomicU64::new(1),
         });
         let rec = recorder::spawn(cfg.runs_dir.clone(), state.events.clone(), log);
@@ -112,6 +116,31 @@ impl AppState {
         if let Ok(t) = serde_json::to_string(msg) {
             let _ = self.events.send(Frame::from(t));
         }
+    }
+
+    /// Checks `token_ok` for a peer under the failed-authentication throttle: a peer that failed
+    /// too often lately is refused (`rate_limited`) whatever it presents; a failure is counted and
+    /// logged (`auth_failed`, with the peer and what it tried to open).
+    pub fn authenticate<R>(
+        &self,
+        peer: Option<IpAddr>,
+        what: &str,
+        check: impl FnOnce() -> Result<R, sea_protocol::ProtoError>,
+    ) -> Result<R, sea_protocol::ProtoError> {
+        let now = Instant::now();
+        let lock = || self.auth.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(ip) = peer {
+            lock().check(ip, now)?;
+        }
+        let r = check();
+        if r.is_err() {
+            if let Some(ip) = peer {
+                lock().failed(ip, now);
+            }
+            let from = peer.map_or("?".to_string(), |p| p.to_string());
+            self.with_core(|c| c.log("server", "auth_failed", &format!("{what} from {from}")));
+        }
+        r
     }
 
     /// A fresh client id.
@@ -228,6 +257,10 @@ pub fn app(state: Arc<AppState>) -> axum::Router {
         .route("/api/experiments", get(http::experiments))
         .merge(data)
         .fallback_service(web)
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            guard::check_request,
+        ))
         .with_state(state)
 }
 

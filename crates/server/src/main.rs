@@ -23,6 +23,14 @@ struct Args {
     /// browser connection can crowd (bind it to loopback or the rig's network).
     #[arg(long, value_name = "ADDR")]
     gateway_addr: Option<SocketAddr>,
+    /// A host name the server may be reached under (besides IP literals and localhost), e.g. the
+    /// proxy's public name; repeatable. Other Host headers get 403 (DNS rebinding).
+    #[arg(long, value_name = "NAME")]
+    allowed_host: Vec<String>,
+    /// A page origin besides the server's own that may use it, e.g. https://lab.example.org;
+    /// repeatable.
+    #[arg(long, value_name = "ORIGIN")]
+    allowed_origin: Vec<String>,
     /// The built page.
     #[arg(long, default_value = "web/dist", value_name = "DIR")]
     web_dir: PathBuf,
@@ -94,6 +102,8 @@ fn main() -> anyhow::Result<()> {
     cfg.viewer_token = env("SEA_VIEWER_TOKEN");
     cfg.web_dir = a.web_dir.clone();
     cfg.gateway_addr = a.gateway_addr;
+    cfg.allowed_hosts = a.allowed_host.clone();
+    cfg.allowed_origins = a.allowed_origin.clone();
     cfg.runs_dir = a.runs_dir.clone();
     cfg.stale = Duration::from_millis(a.stale_ms);
     cfg.operator_idle = Duration::from_secs(a.operator_idle_s);

@@ -23,7 +23,7 @@ pub async fn handler(
     peer: Option<axum::Extension<ConnectInfo<SocketAddr>>>,
     State(state): State<Arc<AppState>>,
 ) -> Response {
-    let peer = peer.map(|axum::Extension(ConnectInfo(a))| a.to_string());
+    let peer = peer.map(|axum::Extension(ConnectInfo(a))| a);
     ws.max_message_size(MAX_TRANSPORT_FRAME)
         .max_frame_size(MAX_TRANSPORT_FRAME)
         .on_upgrade(move |s| run(s, state, peer))
@@ -40,7 +40,7 @@ fn error(e: &ProtoError, seq: Option<u64>) -> ServerToGateway {
     ServerToGateway::Error(ErrorMsg::from_error(e, None, seq))
 }
 
-async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<String>) {
+async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<SocketAddr>) {
     let hello = match tokio::time::timeout(state.cfg.gateway_hello_timeout, ws.recv()).await {
         Ok(Some(Ok(Message::Text(t)))) => parse::<GatewayToServer>(t.as_str(), MAX_GATEWAY_FRAME),
         Ok(Some(Ok(_))) => Err(ProtoError::new(
@@ -68,21 +68,20 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<String>) {
         }
     };
     let identity = GatewayIdentity {
-        peer,
+        peer: peer.map(|p| p.to_string()),
         authenticated: state.cfg.gateway_token.is_some(),
     };
-    if let Some(want) = &state.cfg.gateway_token {
-        if !hello.token.as_deref().is_some_and(|t| token_eq(t, want)) {
-            send(
-                &mut ws,
-                &error(
-                    &ProtoError::new(ErrorCode::Unauthorized, "wrong or missing gateway token"),
-                    None,
-                ),
-            )
-            .await;
-            return;
+    let authed = state.authenticate(peer.map(|p| p.ip()), "gateway", || {
+        match &state.cfg.gateway_token {
+            Some(want) if !hello.token.as_deref().is_some_and(|t| token_eq(t, want)) => Err(
+                ProtoError::new(ErrorCode::Unauthorized, "wrong or missing gateway token"),
+            ),
+            _ => Ok(()),
         }
+    });
+    if let Err(e) = authed {
+        send(&mut ws, &error(&e, None)).await;
+        return;
     }
     let session = match state.with_core(|c| c.gateway_connect(&hello, identity, Instant::now())) {
         Ok(s) => s,

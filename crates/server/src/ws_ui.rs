@@ -7,6 +7,7 @@ use crate::drive::Client;
 use crate::AppState;
 use crate::Frame;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::ConnectInfo;
 use axum::extract::State;
 use axum::response::Response;
 use futures_util::stream::{SplitSink, StreamExt};
@@ -16,15 +17,21 @@ use sea_protocol::{
     parse, ErrorCode, ErrorMsg, ProtoError, RateLimiter, BATCH_LEN, MAX_TRANSPORT_FRAME,
     MAX_UI_FRAME, PROTOCOL_VERSION,
 };
+use std::net::{IpAddr, SocketAddr};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::sync::{broadcast, mpsc};
 
 /// Upgrade handler.
-pub async fn handler(ws: WebSocketUpgrade, State(state): State<Arc<AppState>>) -> Response {
+pub async fn handler(
+    ws: WebSocketUpgrade,
+    peer: Option<axum::Extension<ConnectInfo<SocketAddr>>>,
+    State(state): State<Arc<AppState>>,
+) -> Response {
+    let peer = peer.map(|axum::Extension(ConnectInfo(a))| a.ip());
     ws.max_message_size(MAX_TRANSPORT_FRAME)
         .max_frame_size(MAX_TRANSPORT_FRAME)
-        .on_upgrade(move |s| run(s, state))
+        .on_upgrade(move |s| run(s, state, peer))
 }
 
 fn to_text(msg: &ServerToUi) -> Frame {
@@ -71,7 +78,7 @@ fn authorize(state: &AppState, h: &UiHello) -> Result<Role, ProtoError> {
     }
 }
 
-async fn run(mut ws: WebSocket, state: Arc<AppState>) {
+async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>) {
     let first = match tokio::time::timeout(Duration::from_secs(5), ws.recv()).await {
         Ok(Some(Ok(Message::Text(t)))) => parse::<UiToServer>(t.as_str(), MAX_UI_FRAME),
         Ok(Some(Ok(_))) => Err(ProtoError::new(
@@ -92,7 +99,7 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
             return;
         }
     };
-    let role = match authorize(&state, &hello) {
+    let role = match state.authenticate(peer, "ui", || authorize(&state, &hello)) {
         Ok(r) => r,
         Err(e) => {
             let _ = ws.send(Message::Text(error_msg(&e, None))).await;

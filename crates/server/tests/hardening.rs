@@ -166,8 +166,12 @@ fn rest_needs_the_viewer_token_and_downloads_stream() {
         ] {
             let no = http_get(&srv, &path).await;
             assert!(no.starts_with("HTTP/1.1 401"), "{path}: {no:.200}");
-            let bad = http_get_with(&srv, &path, "Authorization: Bearer nope\r\n").await;
-            assert!(bad.starts_with("HTTP/1.1 401"), "{path}: {bad:.200}");
+            if path == "/api/runs" {
+                // (Five failures from one address and it is throttled: see
+                // origin_host_and_token_guessing.)
+                let bad = http_get_with(&srv, &path, "Authorization: Bearer nope\r\n").await;
+                assert!(bad.starts_with("HTTP/1.1 401"), "{path}: {bad:.200}");
+            }
             for ok in [
                 http_get_with(&srv, &path, "Authorization: Bearer viewer-secret\r\n").await,
                 http_get_with(
@@ -190,8 +194,10 @@ fn rest_needs_the_viewer_token_and_downloads_stream() {
         let mut held = Vec::new();
         for _ in 0..4 {
             let mut s = tokio::net::TcpStream::connect(srv.addr).await.unwrap();
-            let req =
-                format!("GET /api/runs/{id}.csv?token=viewer-secret HTTP/1.1\r\nHost: x\r\n\r\n");
+            let req = format!(
+                "GET /api/runs/{id}.csv?token=viewer-secret HTTP/1.1\r\nHost: {}\r\n\r\n",
+                srv.addr
+            );
             s.write_all(req.as_bytes()).await.unwrap();
             let mut buf = vec![0u8; 64 << 10];
             let mut got = 0;
@@ -311,7 +317,10 @@ async fn http_get_from(srv: &sea_server::ServerHandle, from: &str, path: &str) -
     let sock = tokio::net::TcpSocket::new_v4().unwrap();
     sock.bind(format!("{from}:0").parse().unwrap()).unwrap();
     let mut s = sock.connect(srv.addr).await.unwrap();
-    let req = format!("GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+    let req = format!(
+        "GET {path} HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n\r\n",
+        srv.addr
+    );
     s.write_all(req.as_bytes()).await.unwrap();
     let mut out = Vec::new();
     let _ = s.read_to_end(&mut out).await;
@@ -427,5 +436,80 @@ fn viewers_cannot_lock_operators_out() {
         op.ok(json!({"type":"acquire"})).await;
         let _op2 = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op2").await;
         assert_eq!(status(&srv).viewers, 10);
+    });
+}
+
+/// A `/ws/ui` hello with `token` from source address `from`; the first reply.
+async fn hello_from(srv: &sea_server::ServerHandle, from: &str, token: &str) -> serde_json::Value {
+    let sock = tokio::net::TcpSocket::new_v4().unwrap();
+    sock.bind(format!("{from}:0").parse().unwrap()).unwrap();
+    let stream = tokio_tungstenite::MaybeTlsStream::Plain(sock.connect(srv.addr).await.unwrap());
+    let (ws, _) = tokio_tungstenite::client_async(srv.ui_url(), stream)
+        .await
+        .unwrap();
+    let mut c = Ui {
+        ws,
+        id: 0,
+        next_cmd: 0,
+    };
+    c.send_text(json!({"type":"hello","protocol":1,"token":token}).to_string())
+        .await;
+    c.until(|_| true, 10).await
+}
+
+/// Item 7: a foreign Origin or Host is refused with 403 (the operator token does not help);
+/// token guessing from one address is throttled after 5 failures (even the right token is then
+/// refused from there, not from another address), and each failure is in the audit log.
+#[test]
+fn origin_host_and_token_guessing() {
+    let srv = server(|c| c.viewer_token = Some("viewer-secret".into()));
+    block_on(async {
+        use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+        let mut req = srv.ui_url().into_client_request().unwrap();
+        req.headers_mut()
+            .insert("Origin", "http://evil.example".parse().unwrap());
+        let r = tokio_tungstenite::connect_async(req).await;
+        assert!(
+            matches!(&r, Err(tokio_tungstenite::tungstenite::Error::Http(res)) if res.status() == 403),
+            "{r:?}"
+        );
+        let mut req = srv.ui_url().into_client_request().unwrap();
+        let own = format!("http://{}", srv.addr);
+        req.headers_mut().insert("Origin", own.parse().unwrap());
+        assert!(
+            tokio_tungstenite::connect_async(req).await.is_ok(),
+            "own origin"
+        );
+        let r = http_get_with(&srv, "/api/health", "").await;
+        assert!(r.starts_with("HTTP/1.1 200"), "{r:.100}");
+        use tokio::io::{AsyncReadExt, AsyncWriteExt};
+        let mut s = tokio::net::TcpStream::connect(srv.addr).await.unwrap();
+        s.write_all(b"GET /api/health HTTP/1.1\r\nHost: evil.example\r\nConnection: close\r\n\r\n")
+            .await
+            .unwrap();
+        let mut out = String::new();
+        let _ = s.read_to_string(&mut out).await;
+        assert!(out.starts_with("HTTP/1.1 403"), "{out:.100}");
+
+        let mut codes = Vec::new();
+        for i in 0..20 {
+            let r = hello_from(&srv, "127.0.0.1", &format!("guess-{i}")).await;
+            codes.push(r["code"].as_str().unwrap_or("").to_string());
+        }
+        let unauthorized = codes.iter().filter(|c| *c == "unauthorized").count();
+        assert_eq!(unauthorized, 5, "{codes:?}");
+        assert!(codes[5..].iter().all(|c| c == "rate_limited"), "{codes:?}");
+        let r = hello_from(&srv, "127.0.0.1", &srv.operator_token).await;
+        assert_eq!(r["code"], "rate_limited", "{r}");
+        let r = hello_from(&srv, "127.0.0.2", &srv.operator_token).await;
+        assert_eq!(r["type"], "welcome", "{r}");
+    });
+    let audit = srv.state.cfg.runs_dir.join("audit.log");
+    wait_for("auth failures in the audit log", 20, || {
+        std::fs::read_to_string(&audit)
+            .unwrap_or_default()
+            .matches("auth_failed")
+            .count()
+            >= 5
     });
 }

@@ -1,0 +1,176 @@
+//! Who may talk to the server at all: the `Host` and `Origin` checks (DNS rebinding, foreign
+//! pages), the throttle on failed authentications per peer IP, and the security headers of every
+//! response.
+
+use crate::AppState;
+use axum::extract::{ConnectInfo, Request, State};
+use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+use sea_protocol::{ErrorCode, ProtoError};
+use std::collections::HashMap;
+use std::net::{IpAddr, SocketAddr};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Failed authentications a peer may make at once (the bucket's size).
+pub const AUTH_BURST: f64 = 5.0;
+/// ... and how fast it refills: one try per this.
+pub const AUTH_REFILL: Duration = Duration::from_secs(10);
+/// Peers tracked at most (the fullest buckets are forgotten first).
+const MAX_PEERS: usize = 4096;
+
+/// The host part of a `Host` header value (`name`, `1.2.3.4`, `[::1]`), without the port.
+fn host_name(h: &str) -> &str {
+    if let Some(rest) = h.strip_prefix('[') {
+        return rest.split(']').next().unwrap_or("");
+    }
+    h.rsplit_once(':').map_or(h, |(n, _)| n)
+}
+
+/// True if `host` (a `Host` header value) names this server: an IP literal (DNS rebinding needs a
+/// name), `localhost`, or one of `allowed` (names, compared without the port, case-insensitive).
+pub fn host_ok(host: &str, allowed: &[String]) -> bool {
+    let name = host_name(host);
+    name.parse::<IpAddr>().is_ok()
+        || name.eq_ignore_ascii_case("localhost")
+        || allowed.iter().any(|a| a.eq_ignore_ascii_case(name))
+}
+
+/// True if a request from a page at `origin` may use the server reached as `host`: same origin
+/// (`http://HOST` or `https://HOST`), or one of `allowed` (exact, e.g. `https://lab.example.org`).
+pub fn origin_ok(origin: &str, host: &str, allowed: &[String]) -> bool {
+    let same = origin
+        .strip_prefix("http://")
+        .or_else(|| origin.strip_prefix("https://"))
+        .is_some_and(|o| o.eq_ignore_ascii_case(host));
+    same || allowed.iter().any(|a| a == origin)
+}
+
+fn header<'a>(h: &'a HeaderMap, name: header::HeaderName) -> Option<&'a str> {
+    h.get(name).and_then(|v| v.to_str().ok())
+}
+
+/// Middleware on every route: `Host` must name this server and `Origin`, when a browser sends
+/// one, must be this server's (or configured) — else `403`, logged. Adds the security headers.
+pub async fn check_request(State(s): State<Arc<AppState>>, req: Request, next: Next) -> Response {
+    let h = req.headers();
+    let host = header(h, header::HOST).unwrap_or("");
+    let refusal = if !host_ok(host, &s.cfg.allowed_hosts) {
+        Some(format!("Host {host:?} is not this server"))
+    } else {
+        header(h, header::ORIGIN)
+            .filter(|o| !origin_ok(o, host, &s.cfg.allowed_origins))
+            .map(|o| format!("Origin {o:?} may not use this server"))
+    };
+    if let Some(why) = refusal {
+        let peer = peer_of(&req).map_or("?".to_string(), |p| p.to_string());
+        s.with_core(|c| c.log("server", "refused_request", &format!("{why} (from {peer})")));
+        return (StatusCode::FORBIDDEN, why).into_response();
+    }
+    let mut res = next.run(req).await;
+    let h = res.headers_mut();
+    for (k, v) in [
+        (header::X_CONTENT_TYPE_OPTIONS, "nosniff"),
+        (header::X_FRAME_OPTIONS, "DENY"),
+        (header::REFERRER_POLICY, "no-referrer"),
+        (
+            header::CONTENT_SECURITY_POLICY,
+            "default-src 'self'; script-src 'self' 'wasm-unsafe-eval'; style-src 'self' \
+             'unsafe-inline'; img-src 'self' data: blob:; connect-src 'self'; \
+             frame-ancestors 'none'; base-uri 'none'; form-action 'none'",
+        ),
+    ] {
+        h.entry(k).or_insert(HeaderValue::from_static(v));
+    }
+    res
+}
+
+/// The peer address the accept loop recorded.
+pub fn peer_of(req: &Request) -> Option<SocketAddr> {
+    req.extensions()
+        .get::<ConnectInfo<SocketAddr>>()
+        .map(|ConnectInfo(a)| *a)
+}
+
+/// Failed authentications per peer IP: a token bucket each.
+#[derive(Debug, Default)]
+pub struct AuthThrottle {
+    peers: HashMap<IpAddr, (f64, Instant)>,
+    /// Attempts refused because their peer's bucket was empty.
+    pub throttled: u64,
+    /// Failed authentications.
+    pub failed: u64,
+}
+
+impl AuthThrottle {
+    fn tokens(&mut self, ip: IpAddr, now: Instant) -> &mut (f64, Instant) {
+        let e = self.peers.entry(ip).or_insert((AUTH_BURST, now));
+        let dt = now.saturating_duration_since(e.1).as_secs_f64();
+        e.0 = (e.0 + dt / AUTH_REFILL.as_secs_f64()).min(AUTH_BURST);
+        e.1 = now;
+        e
+    }
+
+    /// `Err(rate_limited)` if `ip` failed too often lately (checked before the token is).
+    pub fn check(&mut self, ip: IpAddr, now: Instant) -> Result<(), ProtoError> {
+        if self.tokens(ip, now).0 < 1.0 {
+            self.throttled += 1;
+            return Err(ProtoError::new(
+                ErrorCode::RateLimited,
+                format!(
+                    "too many failed authentications from {ip}: wait {} s",
+                    AUTH_REFILL.as_secs()
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// `ip` presented a wrong token.
+    pub fn failed(&mut self, ip: IpAddr, now: Instant) {
+        self.failed += 1;
+        let t = self.tokens(ip, now);
+        t.0 = (t.0 - 1.0).max(0.0);
+        if self.peers.len() > MAX_PEERS {
+            self.peers.retain(|_, (t, _)| *t < AUTH_BURST);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hosts_origins_and_the_throttle() {
+        let none: Vec<String> = Vec::new();
+        let lab = vec!["lab.example.org".to_string()];
+        for (h, want) in [
+            ("127.0.0.1:8080", true),
+            ("[::1]:8080", true),
+            ("localhost:8080", true),
+            ("10.0.0.5", true),
+            ("evil.example:8080", false),
+            ("", false),
+        ] {
+            assert_eq!(host_ok(h, &none), want, "{h}");
+        }
+        assert!(host_ok("LAB.example.org", &lab));
+        assert!(origin_ok("http://127.0.0.1:8080", "127.0.0.1:8080", &none));
+        assert!(!origin_ok("http://evil.example", "127.0.0.1:8080", &none));
+        assert!(!origin_ok("http://127.0.0.1:9999", "127.0.0.1:8080", &none));
+        let o = vec!["https://lab.example.org".to_string()];
+        assert!(origin_ok("https://lab.example.org", "127.0.0.1:8080", &o));
+
+        let (mut t, now) = (AuthThrottle::default(), Instant::now());
+        let ip: IpAddr = "127.0.0.1".parse().unwrap();
+        for _ in 0..AUTH_BURST as usize {
+            assert!(t.check(ip, now).is_ok());
+            t.failed(ip, now);
+        }
+        assert_eq!(t.check(ip, now).unwrap_err().code, ErrorCode::RateLimited);
+        assert!(t.check("127.0.0.2".parse().unwrap(), now).is_ok());
+        assert!(t.check(ip, now + AUTH_REFILL).is_ok(), "refilled");
+    }
+}
