@@ -47,7 +47,7 @@ pub fn origin_ok(origin: &str, host: &str, allowed: &[String]) -> bool {
     same || allowed.iter().any(|a| a == origin)
 }
 
-fn header<'a>(h: &'a HeaderMap, name: header::HeaderName) -> Option<&'a str> {
+fn header(h: &HeaderMap, name: header::HeaderName) -> Option<&str> {
     h.get(name).and_then(|v| v.to_str().ok())
 }
 
