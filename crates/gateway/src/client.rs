@@ -104,6 +104,8 @@ pub struct Stats {
     pub connections: AtomicU64,
     /// `error` messages received from the server.
     pub server_errors: AtomicU64,
+    /// Frames from the server that did not parse (discarded).
+    pub bad_frames: AtomicU64,
     /// Last sequence number sent.
     pub last_seq: AtomicU64,
     /// Ticks skipped after a stall (sequence gaps), for rigs that skip.

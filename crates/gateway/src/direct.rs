@@ -1,6 +1,14 @@
-//! Direct transport: the pacing thread owns a blocking WebSocket (tungstenite, the protocol core
-//! of tokio-tungstenite) and reads its command with a socket timeout, so a sample costs no thread
-//! handoff. A connector thread makes (and remakes) connections and hands them over.
+//! Direct transport: the pacing thread owns a WebSocket (tungstenite, the protocol core of
+//! tokio-tungstenite) on a non-blocking socket and polls it for its command until the sample's
+//! deadline, so a sample costs no thread handoff. A connector thread makes (and remakes)
+//! connections and hands them over.
+//!
+//! Why polling and not a socket timeout: the kernel rounds `SO_RCVTIMEO` up to its tick (4 ms at
+//! `HZ=250`), so a sub-millisecond read timeout against a silent server stretched each sample to
+//! ~8 ms and a torque was held ~16 ms instead of one sample. The wait here spins (re-reading)
+//! for the first [`SPIN_READ`] — where a command normally arrives, so its latency is that of a
+//! blocking read — and then sleeps in steps of at most [`POLL_STEP`] (high-resolution sleeps),
+//! ending within about one step of the deadline.
 
 use crate::client::{authority, Ctl, GatewayConfig, Link, Stats, StopKind};
 use sea_protocol::gateway::{
@@ -17,12 +25,18 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 use tokio_tungstenite::tungstenite::{self, protocol::WebSocketConfig, Message, WebSocket};
 
-/// A send that blocks longer than this (the server stopped reading) counts as a lost connection.
+/// Frames that cannot be written for longer than this (the server stopped reading) count as a
+/// lost connection.
 ///
-/// A send can only block once the kernel's send buffer (tens of KiB, hundreds of measurements) is
-/// full, i.e. long after the missing commands made the pacing thread zero the torque (one sample)
-/// and the watchdog disable the rig (10 ms): blocking here never holds a torque.
+/// Writing can only stall once the kernel's send buffer (tens of KiB, hundreds of measurements)
+/// is full, i.e. long after the missing commands made the pacing thread zero the torque (one
+/// sample) and the watchdog disable the rig (10 ms). The socket never blocks: a stalled frame
+/// waits in tungstenite's buffer and is flushed on the next calls.
 pub const WRITE_TIMEOUT: Duration = Duration::from_millis(50);
+/// How long the command wait re-reads the socket without sleeping.
+pub const SPIN_READ: Duration = Duration::from_micros(200);
+/// Longest sleep between two reads after [`SPIN_READ`].
+pub const POLL_STEP: Duration = Duration::from_micros(50);
 /// Connect and handshake timeout.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(2);
 
@@ -35,7 +49,7 @@ pub(crate) struct DirectLink {
     lost_tx: mpsc::Sender<()>,
     pending: VecDeque<Ctl>,
     stats: Arc<Stats>,
-    read_timeout: Option<Duration>,
+    write_stall: Option<Instant>,
 }
 
 /// Starts the connector thread.
@@ -57,7 +71,7 @@ pub(crate) fn start(
         lost_tx,
         pending: VecDeque::new(),
         stats,
-        read_timeout: None,
+        write_stall: None,
     };
     Ok((link, connector))
 }
@@ -159,14 +173,14 @@ fn connect(cfg: &GatewayConfig, info: &RigInfo) -> anyhow::Result<Ws> {
             _ => {}
         }
     }
-    ws.get_ref().set_write_timeout(Some(WRITE_TIMEOUT))?;
+    ws.get_ref().set_nonblocking(true)?;
     Ok(ws)
 }
 
 impl DirectLink {
     fn lost(&mut self) {
         self.ws = None;
-        self.read_timeout = None;
+        self.write_stall = None;
         self.stats.connected.store(false, Relaxed);
         let _ = self.lost_tx.send(());
     }
@@ -179,12 +193,70 @@ impl DirectLink {
         };
         let text = serde_json::to_string(msg).expect("gateway messages serialise");
         match ws.send(Message::Text(text.into())) {
-            Ok(()) => true,
+            Ok(()) => {
+                self.write_stall = None;
+                true
+            }
+            // Queued in tungstenite's buffer; flushed by later calls.
+            Err(tungstenite::Error::Io(e)) if e.kind() == ErrorKind::WouldBlock => self.stalled(),
             Err(_) => {
                 self.lost();
                 self.pending.push_back(Ctl::Disconnected);
                 false
             }
+        }
+    }
+
+    /// Writing would block: still connected unless it has for [`WRITE_TIMEOUT`].
+    fn stalled(&mut self) -> bool {
+        let since = *self.write_stall.get_or_insert_with(Instant::now);
+        if since.elapsed() > WRITE_TIMEOUT {
+            self.lost();
+            self.pending.push_back(Ctl::Disconnected);
+            return false;
+        }
+        true
+    }
+
+    /// One non-blocking read: `Ok(Some)` an event, `Ok(None)` nothing yet, `Err(())` lost.
+    fn poll_once(&mut self) -> Result<Option<Ctl>, ()> {
+        let Some(ws) = self.ws.as_mut() else {
+            return Err(());
+        };
+        if self.write_stall.is_some() {
+            match ws.flush() {
+                Ok(()) => self.write_stall = None,
+                Err(tungstenite::Error::Io(e)) if e.kind() == ErrorKind::WouldBlock => {
+                    if !self.stalled() {
+                        return Err(());
+                    }
+                }
+                Err(_) => return Err(()),
+            }
+        }
+        let Some(ws) = self.ws.as_mut() else {
+            return Err(());
+        };
+        match ws.read() {
+            Ok(Message::Text(t)) => {
+                match parse::<ServerToGateway>(t.as_str(), MAX_TRANSPORT_FRAME) {
+                    Ok(ServerToGateway::Cmd(c)) => Ok(Some(Ctl::Cmd(c))),
+                    Ok(ServerToGateway::Run(r)) => Ok(Some(Ctl::Run(r))),
+                    Ok(ServerToGateway::Error(_)) => {
+                        self.stats.server_errors.fetch_add(1, Relaxed);
+                        Ok(None)
+                    }
+                    Ok(ServerToGateway::Welcome(_)) => Ok(None),
+                    Err(_) => {
+                        self.stats.bad_frames.fetch_add(1, Relaxed);
+                        Ok(None)
+                    }
+                }
+            }
+            Ok(Message::Close(_)) => Err(()),
+            Ok(_) => Ok(None),
+            Err(tungstenite::Error::Io(e)) if e.kind() == ErrorKind::WouldBlock => Ok(None),
+            Err(_) => Err(()),
         }
     }
 }
@@ -208,49 +280,28 @@ impl Link for DirectLink {
             self.stats.connected.store(true, Relaxed);
             return Some(Ctl::Connected);
         }
-        let deadline = Instant::now() + timeout;
+        let start = Instant::now();
+        let deadline = start + timeout;
         loop {
-            let t = deadline
-                .saturating_duration_since(Instant::now())
-                .max(Duration::from_micros(1));
-            let ws = self.ws.as_mut()?;
-            if self.read_timeout != Some(t) {
-                if ws.get_ref().set_read_timeout(Some(t)).is_err() {
-                    self.lost();
-                    return Some(Ctl::Disconnected);
-                }
-                self.read_timeout = Some(t);
-            }
-            match ws.read() {
-                Ok(Message::Text(t)) => {
-                    match parse::<ServerToGateway>(t.as_str(), MAX_TRANSPORT_FRAME) {
-                        Ok(ServerToGateway::Cmd(c)) => return Some(Ctl::Cmd(c)),
-                        Ok(ServerToGateway::Run(r)) => return Some(Ctl::Run(r)),
-                        Ok(ServerToGateway::Error(e)) => {
-                            self.stats.server_errors.fetch_add(1, Relaxed);
-                            eprintln!("sea-gateway: server error {:?}: {}", e.code, e.message);
-                        }
-                        Ok(ServerToGateway::Welcome(_)) => {}
-                        Err(e) => eprintln!("sea-gateway: bad frame from server: {e}"),
+            match self.poll_once() {
+                Ok(Some(c)) => return Some(c),
+                Ok(None) => {}
+                Err(()) => {
+                    if self.ws.is_some() {
+                        self.lost();
                     }
-                }
-                Ok(Message::Close(_)) => {
-                    self.lost();
-                    return Some(Ctl::Disconnected);
-                }
-                Ok(_) => {}
-                Err(tungstenite::Error::Io(e))
-                    if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) =>
-                {
-                    return None;
-                }
-                Err(_) => {
-                    self.lost();
+                    self.pending.clear();
                     return Some(Ctl::Disconnected);
                 }
             }
-            if Instant::now() >= deadline {
+            let now = Instant::now();
+            if now >= deadline {
                 return None;
+            }
+            if now.duration_since(start) < SPIN_READ {
+                std::hint::spin_loop();
+            } else {
+                std::thread::sleep(POLL_STEP.min(deadline - now));
             }
         }
     }
@@ -258,6 +309,7 @@ impl Link for DirectLink {
     fn stop(&mut self, kind: StopKind) {
         if let Some(mut ws) = self.ws.take() {
             if kind == StopKind::Graceful {
+                let _ = ws.get_ref().set_nonblocking(false);
                 let _ = ws
                     .get_ref()
                     .set_read_timeout(Some(Duration::from_millis(100)));

@@ -275,3 +275,117 @@ fn rig_error_faults_the_gateway() {
         g.kill();
     }
 }
+
+/// A sim rig that records when each torque write happened.
+struct Clocked {
+    inner: SimRig,
+    writes: Arc<std::sync::Mutex<Vec<(Instant, f64)>>>,
+}
+
+impl Rig for Clocked {
+    fn info(&self) -> RigInfo {
+        self.inner.info()
+    }
+    fn read_counts(&mut self, seq: u64) -> anyhow::Result<Counts> {
+        self.inner.read_counts(seq)
+    }
+    fn write_torque(&mut self, t: f64) -> anyhow::Result<()> {
+        if let Ok(mut w) = self.writes.lock() {
+            if w.len() < 100_000 {
+                w.push((Instant::now(), t));
+            }
+        }
+        self.inner.write_torque(t)
+    }
+    fn enable(&mut self) -> anyhow::Result<()> {
+        self.inner.enable()
+    }
+    fn disable(&mut self) -> anyhow::Result<()> {
+        self.inner.disable()
+    }
+}
+
+/// Answers 200 measurements with 0.1 N m enabled, then reads on and answers nothing.
+async fn silent_server(listener: tokio::net::TcpListener) {
+    let (stream, _) = listener.accept().await.unwrap();
+    stream.set_nodelay(true).unwrap();
+    let mut ws = tokio_tungstenite::accept_async(stream).await.unwrap();
+    let _hello = ws.next().await;
+    let welcome = r#"{"type":"welcome","protocol":1,"session":"x","server":"fake"}"#;
+    ws.send(Message::Text(welcome.into())).await.unwrap();
+    let mut n = 0u64;
+    while let Some(Ok(m)) = ws.next().await {
+        let Message::Text(t) = m else { continue };
+        let v: serde_json::Value = serde_json::from_str(t.as_str()).unwrap();
+        n += 1;
+        if n <= 200 {
+            let seq = v["seq"].as_u64().unwrap();
+            let reply = format!(r#"{{"type":"cmd","seq":{seq},"torque_nm":0.1,"enable":true}}"#);
+            if ws.send(Message::Text(reply.into())).await.is_err() {
+                return;
+            }
+        }
+    }
+}
+
+/// Against a server that falls silent, the one-sample hold holds in wall time too: the ticks go
+/// on at the sample rate (median interval under 4 samples; a 4 ms kernel tick in the command
+/// wait made it ~8 ms), and the torque is zeroed after one sample without a command.
+#[test]
+fn silent_server_ticks_on_time() {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let listener = rt
+        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
+        .unwrap();
+    let url = format!("ws://{}/ws/gateway", listener.local_addr().unwrap());
+    let server = std::thread::spawn(move || rt.block_on(silent_server(listener)));
+    let writes = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let rig = Clocked {
+        inner: SimRig::new(
+            &sea_core::plant::PlantConfig::default(),
+            "c",
+            5e-4,
+            0.2,
+            0.01,
+        )
+        .unwrap(),
+        writes: writes.clone(),
+    };
+    let mut cfg = GatewayConfig::new(&url);
+    cfg.reconnect = false;
+    let g = spawn(cfg, Box::new(rig)).unwrap();
+    let st = g.stats().clone();
+    let t0 = Instant::now();
+    // Commands came (torque applied), then 400 samples of silence.
+    while st.cmds.load(Relaxed) < 100 || st.missed.load(Relaxed) < 400 {
+        assert!(t0.elapsed() < Duration::from_secs(60), "timed out: {st:?}");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    g.kill();
+    let _ = server.join();
+    let w = writes.lock().unwrap().clone();
+    let last_nonzero = w
+        .iter()
+        .rposition(|&(_, t)| t != 0.0)
+        .expect("torque applied");
+    let silent: Vec<Duration> = w[last_nonzero..]
+        .windows(2)
+        .map(|p| p[1].0.duration_since(p[0].0))
+        .collect();
+    assert!(silent.len() >= 300, "{} silent ticks", silent.len());
+    let mut sorted = silent.clone();
+    sorted.sort();
+    let median = sorted[sorted.len() / 2];
+    eprintln!(
+        "silent server: median tick {median:?}, p90 {:?}, max {:?}; the torque after its last command \
+         was held {:?}",
+        sorted[sorted.len() * 9 / 10],
+        sorted.last().unwrap(),
+        silent[0]
+    );
+    assert!(median < Duration::from_millis(2), "median tick {median:?}");
+    assert!(st.max_unconfirmed_nonzero.load(Relaxed) <= 1);
+}
