@@ -21,6 +21,9 @@ pub struct Config {
     pub runs_dir: PathBuf,
     /// The built page.
     pub web_dir: PathBuf,
+    /// Disk budget of the runs directory: the oldest finished runs are deleted (and the audit
+    /// log says so) to stay under it, with room for the run that starts.
+    pub runs_budget_bytes: u64,
     /// Software limits (torque, link angle, velocity).
     pub limits: Limits,
     /// No measurement for this long while `ready`/`enabled` -> fault.
@@ -81,6 +84,7 @@ impl Config {
             gateway_token: Some(generate_token()),
             runs_dir: PathBuf::from("runs"),
             web_dir: PathBuf::from("web/dist"),
+            runs_budget_bytes: 10 << 30,
             limits: Limits {
                 torque_nm: 0.2,
                 link_rad: 3.0,

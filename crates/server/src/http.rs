@@ -54,15 +54,20 @@ pub async fn status(State(s): State<Arc<AppState>>) -> Json<sea_protocol::ui::St
     Json(s.core().status())
 }
 
-/// `GET /api/runs`: recorded runs, newest first.
-pub async fn runs(
-    State(s): State<Arc<AppState>>,
-) -> Result<Json<Vec<crate::recorder::RunMeta>>, AppError> {
+/// `GET /api/runs`: recorded runs, newest first; the disk budget and what the runs use in the
+/// headers `X-Sea-Runs-Budget-Bytes` and `X-Sea-Runs-Used-Bytes` (older runs are deleted to stay
+/// under the budget, see `retention.rs`).
+pub async fn runs(State(s): State<Arc<AppState>>) -> Result<Response, AppError> {
     let dir = s.cfg.runs_dir.clone();
-    tokio::task::spawn_blocking(move || list(&dir))
-        .await
-        .map(Json)
-        .map_err(|e| AppError::Internal(e.to_string()))
+    let (runs, used) =
+        tokio::task::spawn_blocking(move || (list(&dir), crate::retention::used_bytes(&dir)))
+            .await
+            .map_err(|e| AppError::Internal(e.to_string()))?;
+    let mut res = Json(runs).into_response();
+    let h = res.headers_mut();
+    h.insert("x-sea-runs-budget-bytes", s.cfg.runs_budget_bytes.into());
+    h.insert("x-sea-runs-used-bytes", used.into());
+    Ok(res)
 }
 
 /// `GET /api/experiments`: built-in experiment names and descriptions.

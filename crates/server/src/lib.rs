@@ -19,6 +19,7 @@ pub mod http;
 pub mod listen;
 pub mod logging;
 pub mod recorder;
+pub mod retention;
 pub mod runs;
 pub mod ws_gateway;
 pub mod ws_ui;
@@ -79,7 +80,18 @@ impl AppState {
             auth: Mutex::default(),
             next_client: AtomicU64::new(1),
         });
-        let rec = recorder::spawn(cfg.runs_dir.clone(), state.events.clone(), log);
+        let weak = Arc::downgrade(&state);
+        let rec = recorder::spawn(
+            cfg.runs_dir.clone(),
+            cfg.runs_budget_bytes,
+            state.events.clone(),
+            log,
+            move |cmd: &str, detail: &str| {
+                if let Some(s) = weak.upgrade() {
+                    s.with_core(|c| c.log("server", cmd, detail));
+                }
+            },
+        );
         tokio::spawn(flow_task(
             Arc::downgrade(&state),
             state.telemetry.clone(),

@@ -68,7 +68,8 @@ pub enum RecMsg {
     Audit(String),
 }
 
-/// The CSV is flushed every this many rows (50 ms at 2 kHz).
+/// The CSV is flushed whenever the recorder has drained its queue (every batch the telemetry
+/// task forwards, i.e. every [`crate::FLOW_POLL`]), and at least every this many rows.
 pub const FLUSH_EVERY: u64 = 100;
 
 /// CSV header columns.
@@ -92,8 +93,10 @@ struct Current {
 /// Starts the recorder thread; `events` gets a `run_ended` message once a run's files are complete.
 pub fn spawn(
     dir: PathBuf,
+    budget: u64,
     events: broadcast::Sender<Frame>,
     log: crate::logging::Log,
+    audit: impl Fn(&str, &str) + Send + 'static,
 ) -> std::sync::mpsc::Sender<RecMsg> {
     let (tx, rx) = std::sync::mpsc::channel::<RecMsg>();
     std::thread::Builder::new()
@@ -102,13 +105,43 @@ pub fn spawn(
             if let Err(e) = std::fs::create_dir_all(&dir) {
                 log.line(format!("cannot create runs dir {}: {e}", dir.display()));
             }
+            for r in crate::retention::repair(&dir) {
+                audit("repair", &format!("{}: cut by a crash; {} samples kept from the CSV ({} bytes of a torn row cut)", r.id, r.samples, r.cut));
+            }
+            let prune = |room: u64, keep: Option<&str>| {
+                for (id, bytes) in crate::retention::prune(&dir, budget, room, keep) {
+                    audit("prune", &format!("{id} ({} MiB) deleted: the runs directory keeps under {} MiB", bytes >> 20, budget >> 20));
+                }
+            };
+            prune(0, None);
             let mut cur: Option<Current> = None;
-            while let Ok(m) = rx.recv() {
+            let mut dirty = false;
+            loop {
+                let m = if dirty {
+                    match rx.try_recv() {
+                        Ok(m) => m,
+                        Err(std::sync::mpsc::TryRecvError::Empty) => {
+                            // Queue drained: what arrived is on disk before waiting again.
+                            if let Some(c) = cur.as_mut() {
+                                let _ = c.csv.flush();
+                            }
+                            dirty = false;
+                            continue;
+                        }
+                        Err(std::sync::mpsc::TryRecvError::Disconnected) => break,
+                    }
+                } else {
+                    match rx.recv() {
+                        Ok(m) => m,
+                        Err(_) => break,
+                    }
+                };
                 match m {
                     RecMsg::Start(meta) => {
                         if let Some(c) = cur.take() {
                             finish(&dir, c, "interrupted", &events, &log);
                         }
+                        prune(crate::retention::expected_bytes(&meta), None);
                         match File::create(dir.join(format!("{}.csv", meta.id))) {
                             Ok(f) => {
                                 let mut csv = BufWriter::with_capacity(1 << 16, f);
@@ -127,6 +160,7 @@ pub fn spawn(
                         if let Some(c) = cur.as_mut() {
                             let _ = write_row(&mut c.csv, &r);
                             c.rows += 1;
+                            dirty = true;
                             // At most 50 ms of samples are lost if the process is killed.
                             if c.rows % FLUSH_EVERY == 0 {
                                 let _ = c.csv.flush();
@@ -183,7 +217,8 @@ fn write_row(w: &mut impl Write, r: &Record) -> std::io::Result<()> {
     writeln!(w)
 }
 
-fn write_meta(dir: &Path, meta: &RunMeta) -> std::io::Result<()> {
+/// Writes `<dir>/<id>.json` atomically (temporary file, then rename).
+pub fn write_meta(dir: &Path, meta: &RunMeta) -> std::io::Result<()> {
     let tmp = dir.join(format!("{}.json.tmp", meta.id));
     std::fs::write(
         &tmp,

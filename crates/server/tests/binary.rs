@@ -63,3 +63,83 @@ fn closed_stderr_kills_nothing() {
     );
     let _ = std::fs::remove_dir_all(runs);
 }
+
+/// Starts the server binary on `runs`; returns it and its address.
+fn start_server(runs: &std::path::Path) -> (KillOnDrop, String) {
+    let mut child = KillOnDrop(
+        Command::new(env!("CARGO_BIN_EXE_sea-server"))
+            .args(["--addr", "127.0.0.1:0", "--quiet", "--runs-dir"])
+            .arg(runs)
+            .env("SEA_OPERATOR_TOKEN", "operator-secret-1")
+            .env("SEA_GATEWAY_TOKEN", "gateway-secret-1")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let out = BufReader::new(child.0.stdout.take().unwrap());
+    for line in out.lines() {
+        let line = line.unwrap();
+        if let Some(rest) = line.strip_prefix("sea-server listening on http://") {
+            return (child, rest.trim_end_matches('/').to_string());
+        }
+    }
+    panic!("no listening line");
+}
+
+/// kill -9 of the server mid-run: on restart the run is listed with the samples of its CSV
+/// (`end_reason: server_crashed`), and at most a few poll periods of samples were lost (the
+/// recorder flushes whenever its queue is drained).
+#[test]
+fn kill_9_mid_run_loses_little_and_the_run_is_repaired() {
+    let runs = std::env::temp_dir().join(format!("sea-server-kill9-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&runs);
+    let (mut srv, addr) = start_server(&runs);
+    let e = common::short_fig4();
+    let rig = sea_gateway::SimRig::from_experiment(&e, 0.01).unwrap();
+    let mut cfg = sea_gateway::GatewayConfig::new(&format!("ws://{addr}/ws/gateway"));
+    cfg.token = Some("gateway-secret-1".into());
+    cfg.reconnect = false;
+    cfg.command_wait = sea_gateway::client::CommandWait::Lockstep;
+    let gw = sea_gateway::spawn(cfg, Box::new(rig)).unwrap();
+    let st = gw.stats().clone();
+    use std::sync::atomic::Ordering::Relaxed;
+    let id = common::block_on(async {
+        let mut op = Ui::connect(
+            &format!("ws://{addr}/ws/ui"),
+            Some("operator-secret-1"),
+            "op",
+        )
+        .await;
+        let id = common::start(&mut op, &e).await;
+        let c0 = st.cmds.load(Relaxed);
+        common::wait_for("run samples", 60, || st.cmds.load(Relaxed) > c0 + 3000);
+        id
+    });
+    // Lockstep: the server has answered every measurement but (at most) the last one sent.
+    srv.0.kill().unwrap();
+    let _ = srv.0.wait();
+    let last_sent = st.last_seq.load(Relaxed);
+    gw.kill();
+    let (_srv2, addr2) = start_server(&runs);
+    let meta: serde_json::Value = common::block_on(async {
+        use tokio::io::{AsyncReadExt, AsyncWriteExt};
+        let mut s = tokio::net::TcpStream::connect(&addr2).await.unwrap();
+        let req = format!(
+            "GET /api/runs/{id}.json HTTP/1.1\r\nHost: {addr2}\r\nConnection: close\r\n\r\n"
+        );
+        s.write_all(req.as_bytes()).await.unwrap();
+        let mut out = String::new();
+        s.read_to_string(&mut out).await.unwrap();
+        serde_json::from_str(out.split("\r\n\r\n").nth(1).unwrap()).unwrap()
+    });
+    assert_eq!(meta["end_reason"], "server_crashed", "{meta}");
+    let samples = meta["samples"].as_u64().unwrap();
+    let seq0 = meta["seq0"].as_u64().unwrap();
+    let csv = std::fs::read_to_string(runs.join(format!("{id}.csv"))).unwrap();
+    assert_eq!(csv.lines().count() as u64, samples + 1, "header + samples");
+    let lost = (last_sent + 1 - seq0).saturating_sub(samples);
+    eprintln!("kill -9 mid-run: {samples} samples kept, {lost} lost");
+    assert!(lost <= 100, "{lost} samples lost (documented bound 100)");
+    let _ = std::fs::remove_dir_all(runs);
+}

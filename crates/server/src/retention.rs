@@ -1,0 +1,221 @@
+//! What happens to recorded runs over time: a run cut by a crash is repaired from its CSV when
+//! the server starts, and the oldest finished runs are deleted to keep the runs directory under
+//! its disk budget. Both run on the recorder thread.
+
+use crate::recorder::RunMeta;
+use std::fs::{File, OpenOptions};
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+
+/// Bytes a CSV row takes, about (measured: ~254), for the room a new run needs.
+pub const ROW_BYTES: u64 = 260;
+
+/// What [`repair`] did to one run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Repaired {
+    /// Run id.
+    pub id: String,
+    /// Complete rows found in the CSV (now its `samples`).
+    pub samples: u64,
+    /// Bytes of a torn last line cut off.
+    pub cut: u64,
+}
+
+/// Complete data rows of a CSV (lines after the header that end in a newline), and the length of
+/// the file up to the last one.
+fn complete_rows(path: &Path) -> std::io::Result<(u64, u64)> {
+    let mut r = BufReader::with_capacity(1 << 16, File::open(path)?);
+    let (mut lines, mut good_len, mut buf) = (0u64, 0u64, Vec::new());
+    loop {
+        buf.clear();
+        let n = r.read_until(b'\n', &mut buf)?;
+        if n == 0 || buf.last() != Some(&b'\n') {
+            break;
+        }
+        lines += 1;
+        good_len += n as u64;
+    }
+    Ok((lines.saturating_sub(1), good_len))
+}
+
+/// Every run in `dir` whose JSON has no end (the server died while recording it): its sample
+/// count is taken from the CSV's complete rows, a torn last row is cut, `end_reason` becomes
+/// `server_crashed` and `ended_unix_ms` the CSV's last write. Call before anything records.
+pub fn repair(dir: &Path) -> Vec<Repaired> {
+    let mut out = Vec::new();
+    for mut meta in crate::recorder::list(dir) {
+        if meta.ended_unix_ms.is_some() || !crate::recorder::valid_id(&meta.id) {
+            continue;
+        }
+        let csv = dir.join(format!("{}.csv", meta.id));
+        let (samples, cut) = match complete_rows(&csv) {
+            Ok((rows, good)) => {
+                let len = std::fs::metadata(&csv).map_or(good, |m| m.len());
+                if len > good {
+                    if let Ok(f) = OpenOptions::new().write(true).open(&csv) {
+                        let _ = f.set_len(good);
+                    }
+                }
+                (rows, len - good.min(len))
+            }
+            Err(_) => (0, 0),
+        };
+        let ended = std::fs::metadata(&csv)
+            .and_then(|m| m.modified())
+            .ok()
+            .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+            .map_or(meta.started_unix_ms, |d| d.as_millis() as u64);
+        meta.samples = samples;
+        meta.end_reason = Some("server_crashed".into());
+        meta.ended_unix_ms = Some(ended.max(meta.started_unix_ms));
+        if crate::recorder::write_meta(dir, &meta).is_ok() {
+            out.push(Repaired {
+                id: meta.id.clone(),
+                samples,
+                cut,
+            });
+        }
+    }
+    out
+}
+
+/// Bytes of run `id`'s files.
+fn run_bytes(dir: &Path, id: &str) -> u64 {
+    ["csv", "json"]
+        .iter()
+        .filter_map(|e| std::fs::metadata(dir.join(format!("{id}.{e}"))).ok())
+        .map(|m| m.len())
+        .sum()
+}
+
+/// Bytes of every run in `dir` (CSV and JSON).
+pub fn used_bytes(dir: &Path) -> u64 {
+    crate::recorder::list(dir)
+        .iter()
+        .map(|m| run_bytes(dir, &m.id))
+        .sum()
+}
+
+/// Deletes the oldest finished runs (never `keep`, the one being recorded) until the runs take at
+/// most `budget - room` bytes. Returns the runs deleted with their sizes, oldest first.
+pub fn prune(dir: &Path, budget: u64, room: u64, keep: Option<&str>) -> Vec<(String, u64)> {
+    let mut runs: Vec<RunMeta> = crate::recorder::list(dir);
+    runs.reverse(); // oldest first
+    let sizes: Vec<u64> = runs.iter().map(|m| run_bytes(dir, &m.id)).collect();
+    let mut used: u64 = sizes.iter().sum();
+    let target = budget.saturating_sub(room);
+    let mut gone = Vec::new();
+    for (m, size) in runs.iter().zip(sizes) {
+        if used <= target {
+            break;
+        }
+        if Some(m.id.as_str()) == keep || m.ended_unix_ms.is_none() {
+            continue;
+        }
+        for e in ["csv", "json"] {
+            let _ = std::fs::remove_file(dir.join(format!("{}.{e}", m.id)));
+        }
+        used = used.saturating_sub(size);
+        gone.push((m.id.clone(), size));
+    }
+    gone
+}
+
+/// Samples a run of `meta` will record (from its experiment's duration), for [`prune`]'s room.
+pub fn expected_bytes(meta: &RunMeta) -> u64 {
+    let d = meta
+        .experiment_json
+        .get("duration_s")
+        .and_then(|v| v.as_f64())
+        .unwrap_or(0.0);
+    if meta.ts_s > 0.0 && d.is_finite() && d > 0.0 {
+        (d / meta.ts_s) as u64 * ROW_BYTES
+    } else {
+        0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn meta(id: &str, started: u64, ended: Option<u64>) -> RunMeta {
+        RunMeta {
+            id: id.into(),
+            experiment: "fig4".into(),
+            description: String::new(),
+            operator: "op#1".into(),
+            rig: None,
+            settings: sea_core::ControllerConfig::default(),
+            experiment_json: serde_json::json!({"duration_s": 1.0}),
+            overrides: None,
+            ts_s: 5e-4,
+            seq0: Some(0),
+            started_unix_ms: started,
+            ended_unix_ms: ended,
+            end_reason: ended.map(|_| "completed".into()),
+            samples: 0,
+            columns: Vec::new(),
+        }
+    }
+
+    fn tmp(name: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("sea-retention-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn a_crashed_run_is_repaired_from_its_csv() {
+        let d = tmp("repair");
+        crate::recorder::write_meta(&d, &meta("r1", 1000, None)).unwrap();
+        std::fs::write(d.join("r1.csv"), "seq,t\n0,1\n1,2\n2,3\n3,").unwrap();
+        crate::recorder::write_meta(&d, &meta("r0", 500, Some(900))).unwrap();
+        let r = repair(&d);
+        assert_eq!(
+            r,
+            vec![Repaired {
+                id: "r1".into(),
+                samples: 3,
+                cut: 2
+            }]
+        );
+        let m = &crate::recorder::list(&d)[0];
+        assert_eq!(
+            (m.samples, m.end_reason.as_deref()),
+            (3, Some("server_crashed"))
+        );
+        assert!(m.ended_unix_ms.is_some());
+        assert_eq!(
+            std::fs::read_to_string(d.join("r1.csv")).unwrap(),
+            "seq,t\n0,1\n1,2\n2,3\n"
+        );
+        assert!(repair(&d).is_empty(), "repaired once");
+        let _ = std::fs::remove_dir_all(d);
+    }
+
+    #[test]
+    fn the_oldest_finished_runs_go_first() {
+        let d = tmp("prune");
+        for (i, id) in ["a", "b", "c"].iter().enumerate() {
+            crate::recorder::write_meta(&d, &meta(id, 1000 * (i as u64 + 1), Some(1))).unwrap();
+            std::fs::write(d.join(format!("{id}.csv")), vec![b'x'; 10_000]).unwrap();
+        }
+        crate::recorder::write_meta(&d, &meta("live", 5000, None)).unwrap();
+        std::fs::write(d.join("live.csv"), vec![b'x'; 10_000]).unwrap();
+        let used = used_bytes(&d);
+        assert!(used > 40_000);
+        // Room for 15 kB more under a 40 kB budget: a and b go, c and the live run stay.
+        let gone = prune(&d, 40_000, 15_000, Some("live"));
+        let ids: Vec<&str> = gone.iter().map(|(i, _)| i.as_str()).collect();
+        assert_eq!(ids, ["a", "b"]);
+        let left: Vec<String> = crate::recorder::list(&d)
+            .into_iter()
+            .map(|m| m.id)
+            .collect();
+        assert_eq!(left, ["live", "c"]);
+        assert_eq!(expected_bytes(&meta("x", 0, None)), 2000 * ROW_BYTES);
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
