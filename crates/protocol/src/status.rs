@@ -119,6 +119,9 @@ pub struct RunStatus {
     pub duration_s: f64,
     /// Samples recorded so far.
     pub samples: u64,
+    /// Started as unattended: it goes on without an operator in control.
+    #[serde(default)]
+    pub unattended: bool,
 }
 
 /// Software limits.
@@ -157,4 +160,8 @@ pub struct Status {
     /// that viewer only; the audit log gets a periodic count, not a line each).
     #[serde(default)]
     pub viewer_refusals: u64,
+    /// The deadman is counting: nobody holds control while the drive is ready/enabled (and the
+    /// run, if any, is not unattended); at 0 s the run is stopped and the drive disabled.
+    #[serde(default)]
+    pub deadman_s: Option<f64>,
 }

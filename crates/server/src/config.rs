@@ -64,6 +64,9 @@ pub struct Config {
     /// Page origins (besides the server's own) that may open `/ws/ui`, e.g.
     /// `https://lab.example.org` behind a proxy.
     pub allowed_origins: Vec<String>,
+    /// The deadman's grace: nobody in control this long while ready/enabled (and no unattended
+    /// run) -> run stopped, drive disabled.
+    pub deadman_grace: Duration,
     /// A gateway connection must say hello within this.
     pub gateway_hello_timeout: Duration,
     /// A gateway connection that sends no measurement for this long is dropped (its slot freed).
@@ -107,6 +110,7 @@ impl Config {
             header_read_timeout: Duration::from_secs(10),
             allowed_hosts: Vec::new(),
             allowed_origins: Vec::new(),
+            deadman_grace: Duration::from_secs(5),
             gateway_hello_timeout: Duration::from_secs(5),
             gateway_silence: Duration::from_secs(2),
         }

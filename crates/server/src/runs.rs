@@ -107,5 +107,6 @@ pub fn prepare_run(
         reference: e.reference.clone(),
         disturbances: e.disturbances.clone(),
         duration_samples: e.samples(),
+        unattended: false,
     })
 }

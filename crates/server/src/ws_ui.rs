@@ -225,6 +225,7 @@ async fn handle(
         UiToServer::StartRun {
             experiment,
             overrides,
+            unattended,
             ..
         } => {
             if let Err(e) = start_run(
@@ -232,7 +233,7 @@ async fn handle(
                 who,
                 role,
                 experiment,
-                overrides.as_ref(),
+                (overrides.as_ref(), *unattended),
                 now,
                 id,
                 tx,
@@ -255,7 +256,7 @@ async fn start_run(
     who: &ClientRef,
     role: Role,
     experiment: &serde_json::Value,
-    overrides: Option<&sea_protocol::ui::Overrides>,
+    (overrides, unattended): (Option<&sea_protocol::ui::Overrides>, bool),
     now: Instant,
     id: Option<u64>,
     tx: &mpsc::Sender<Frame>,
@@ -304,7 +305,8 @@ async fn start_run(
     })
     .await
     .unwrap_or_else(|e| Err(ProtoError::new(ErrorCode::Internal, e.to_string())));
-    let pending = prepared.map_err(log_refusal)?;
+    let mut pending = prepared.map_err(log_refusal)?;
+    pending.unattended = unattended;
     let r = state.with_core(|c| {
         let r = c.start_run(who, role, pending, now);
         if let Ok(run_id) = &r {

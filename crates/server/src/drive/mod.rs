@@ -72,6 +72,8 @@ pub struct PendingRun {
     pub disturbances: Vec<sea_core::experiment::Disturbance>,
     /// Length in samples.
     pub duration_samples: u64,
+    /// Goes on without an operator in control (no deadman).
+    pub unattended: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -82,6 +84,7 @@ struct ActiveRun {
     duration_samples: u64,
     samples: u64,
     mode: Mode,
+    unattended: bool,
 }
 
 /// Who a gateway connection is, as the server saw it (shown to operators before `arm`).
@@ -152,6 +155,7 @@ pub struct Core {
     outbox: Vec<ServerToUi>,
     changed: bool,
     viewer_refusals: u64,
+    deadman_since: Option<Instant>,
     /// `(count, when)` of the last periodic viewer-refusal line in the audit log.
     refusals_logged: (u64, Option<Instant>),
 }
@@ -252,6 +256,7 @@ impl Core {
             outbox: Vec::new(),
             changed: false,
             viewer_refusals: 0,
+            deadman_since: None,
             refusals_logged: (0, None),
         })
     }
@@ -329,6 +334,7 @@ impl Core {
             t_s: r.samples as f64 * ts,
             duration_s: r.duration_samples as f64 * ts,
             samples: r.samples,
+            unattended: r.unattended,
         });
         let settings = self
             .ctl
@@ -344,6 +350,12 @@ impl Core {
             limits: self.cfg.limits,
             viewers: self.clients.len(),
             viewer_refusals: self.viewer_refusals,
+            deadman_s: self.deadman_since.map(|t| {
+                self.cfg
+                    .deadman_grace
+                    .saturating_sub(t.elapsed())
+                    .as_secs_f64()
+            }),
         }
     }
 
@@ -486,6 +498,7 @@ impl Core {
                     duration_samples: p.duration_samples,
                     samples: 0,
                     mode: p.controller.config().mode,
+                    unattended: p.unattended,
                 });
                 run_msg = Some(RunInfo {
                     run_id: Some(id.clone()),
@@ -678,7 +691,38 @@ impl Core {
         }
     }
 
-    /// Periodic checks: stale measurements, idle operator.
+    /// The deadman: while the drive is ready or enabled and nobody holds control (the operator
+    /// disconnected, idled out or released), unless the run (running or about to start) is
+    /// unattended, it counts `deadman_grace`; then the run is stopped and the drive disabled.
+    fn deadman(&mut self, now: Instant) {
+        let unattended = self.run.as_ref().map(|r| r.unattended).unwrap_or(false)
+            || self.pending.as_ref().is_some_and(|p| p.unattended);
+        let armed = matches!(self.drive, DriveState::Ready | DriveState::Enabled);
+        if !armed || unattended || self.lock.holder().is_some() {
+            if self.deadman_since.take().is_some() {
+                self.changed = true;
+            }
+            return;
+        }
+        let since = *self.deadman_since.get_or_insert_with(|| {
+            self.changed = true;
+            now
+        });
+        if now.duration_since(since) >= self.cfg.deadman_grace {
+            self.deadman_since = None;
+            self.end_run("operator_lost");
+            self.drive = DriveState::Disabled;
+            self.ctl = None;
+            let msg = format!(
+                "nobody in control for {} s: run stopped, drive disabled",
+                self.cfg.deadman_grace.as_secs_f64()
+            );
+            self.log("server", "deadman", &msg);
+            self.changed = true;
+        }
+    }
+
+    /// Periodic checks: stale measurements, idle operator, the deadman.
     pub fn supervise(&mut self, now: Instant) {
         if let Some(g) = &self.gw {
             let age = now.duration_since(g.last_meas);
@@ -708,6 +752,7 @@ impl Core {
             );
             self.changed = true;
         }
+        self.deadman(now);
     }
 
     /// The server is stopping: end the run (its files are completed) and disable.

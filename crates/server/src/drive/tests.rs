@@ -283,3 +283,65 @@ fn enabled_holds_position_with_the_controller() {
         "round trips reported by the gateway"
     );
 }
+
+/// The deadman: nobody in control while enabled -> after the grace the run stops and the drive
+/// is disabled; an unattended run goes on.
+#[test]
+fn deadman_stops_and_disables_unless_unattended() {
+    let now = Instant::now();
+    let grace = Config::new().deadman_grace.as_secs_f64();
+    let later = |s: f64| now + Duration::from_secs_f64(s);
+    // A measurement then the supervisor at time `t` (sample `k`).
+    let tick = |c: &mut Core, k: u64, t: f64| {
+        c.on_meas(&meas(k, 0), later(t)).unwrap();
+        c.supervise(later(t));
+    };
+    // The operator disconnects while enabled.
+    let mut c = core();
+    reach(&mut c, DriveState::Enabled);
+    c.remove_client(OP);
+    tick(&mut c, 1, 0.1);
+    assert!(c.status().deadman_s.is_some(), "counting");
+    tick(&mut c, 2, 0.1 + grace / 2.0);
+    assert_eq!(c.drive(), DriveState::Enabled, "within the grace");
+    tick(&mut c, 3, 0.2 + grace);
+    assert_eq!(c.drive(), DriveState::Disabled);
+    assert!(c.status().deadman_s.is_none());
+    let (events, _) = c.take_events();
+    assert!(events
+        .iter()
+        .any(|e| matches!(e, ServerToUi::Log(l) if l.cmd == "deadman")));
+    // Control comes back within the grace: nothing happens.
+    let mut c = core();
+    reach(&mut c, DriveState::Ready);
+    let op = UiToServer::Release { id: None };
+    c.command(&who(OP), Role::Operator, &op, now).unwrap();
+    tick(&mut c, 1, 0.1);
+    let acq = UiToServer::Acquire { id: None };
+    c.command(&who(OP), Role::Operator, &acq, later(0.2))
+        .unwrap();
+    tick(&mut c, 2, 0.3 + grace);
+    assert_eq!(c.drive(), DriveState::Ready);
+    // An unattended run goes on without anyone in control.
+    let mut c = core();
+    reach(&mut c, DriveState::Enabled);
+    let rig = c.rig().cloned().unwrap();
+    let mut p = crate::runs::prepare_run(
+        &c.cfg.clone(),
+        &rig,
+        &serde_json::json!("fig4"),
+        None,
+        "c1#1",
+    )
+    .unwrap();
+    p.unattended = true;
+    c.start_run(&who(OP), Role::Operator, p, now).unwrap();
+    c.on_meas(&meas(1, 0), now).unwrap();
+    assert!(c.status().run.is_some_and(|r| r.unattended));
+    c.remove_client(OP);
+    for k in 2..10 {
+        tick(&mut c, k, k as f64 * grace);
+    }
+    assert_eq!(c.drive(), DriveState::Enabled);
+    assert!(c.status().run.is_some(), "the unattended run goes on");
+}
