@@ -6,6 +6,8 @@ use serde::{Deserialize, Serialize};
 
 /// Largest encoder value accepted, counts.
 pub const MAX_COUNTS: i64 = 1 << 31;
+/// Largest `seq` accepted (2^53: 142 000 years at 2 kHz).
+pub const MAX_SEQ: u64 = 1 << 53;
 /// Largest encoder resolution accepted, counts/rev.
 pub const MAX_COUNTS_PER_REV: u32 = 1 << 24;
 
@@ -140,6 +142,13 @@ impl Validate for GatewayToServer {
                 h.rig.validate()
             }
             GatewayToServer::Meas(m) => {
+                // A seq near 2^64 would leave no room after it (every later one "stale").
+                if m.seq > MAX_SEQ {
+                    return Err(ProtoError::new(
+                        ErrorCode::OutOfRange,
+                        format!("seq: must be <= 2^53, got {}", m.seq),
+                    ));
+                }
                 for (what, c) in [("q1", m.q1), ("q2", m.q2)] {
                     if c.abs() > MAX_COUNTS {
                         return Err(ProtoError::new(
@@ -285,6 +294,10 @@ mod tests {
             (
                 r#"{"type":"meas","seq":-1,"t_us":0,"q1":0,"q2":0,"applied_nm":0,"missed":0,"late":0}"#,
                 ErrorCode::Malformed,
+            ),
+            (
+                r#"{"type":"meas","seq":18446744073709551615,"t_us":0,"q1":0,"q2":0,"applied_nm":0,"missed":0,"late":0}"#,
+                ErrorCode::OutOfRange,
             ),
             (
                 &HELLO.replace("\"protocol\":1", "\"protocol\":2"),

@@ -63,13 +63,21 @@ pub fn text(what: &str, s: &str, max: usize) -> Result<(), ProtoError> {
             format!("{what}: must have 1..={max} characters, got {n}"),
         ));
     }
-    if s.chars().any(char::is_control) {
+    if s.chars().any(|c| c.is_control() || is_invisible_format(c)) {
         return Err(ProtoError::new(
             ErrorCode::OutOfRange,
-            format!("{what}: must not contain control characters"),
+            format!("{what}: must not contain control, bidi or invisible characters"),
         ));
     }
     Ok(())
+}
+
+/// Bidi overrides and isolates, zero-width and other invisible format characters: they make a
+/// name look like another one (or reorder what follows it in a log line).
+pub fn is_invisible_format(c: char) -> bool {
+    matches!(c,
+        '\u{00AD}' | '\u{061C}' | '\u{180E}' | '\u{200B}'..='\u{200F}' | '\u{202A}'..='\u{202E}'
+        | '\u{2060}'..='\u{2064}' | '\u{2066}'..='\u{206F}' | '\u{FEFF}' | '\u{FFF9}'..='\u{FFFB}')
 }
 
 /// Token bucket: `rate_per_s` sustained, `burst` at once.

@@ -188,15 +188,14 @@ pub async fn run_file(
 }
 
 /// The page shown when the web directory does not exist.
-pub fn missing_page(dir: &std::path::Path) -> String {
-    format!(
+pub fn missing_page() -> String {
+    String::from(
         "<!doctype html><meta charset=utf-8><title>sea-lab server</title>\
 <h1>sea-lab server is running</h1>\
-<p>The page is not built: <code>{}</code> does not exist. Build the web page (see <code>web/README.md</code>) \
-or start the server with <code>--web-dir DIR</code>.</p>\
+<p>The page is not built: the web directory given with <code>--web-dir</code> (default <code>web/dist</code>) does not exist. \
+Build the web page (see <code>web/README.md</code>) or start the server with <code>--web-dir DIR</code>.</p>\
 <p>The server itself works: <a href=/api/health>/api/health</a>, <a href=/api/status>/api/status</a>, \
 <a href=/api/runs>/api/runs</a>, WebSockets at <code>/ws/ui</code> and <code>/ws/gateway</code> (docs/protocol.md).</p>",
-        dir.display()
     )
 }
 
@@ -207,7 +206,7 @@ pub fn static_service(dir: &std::path::Path) -> axum::Router {
     use tower_http::services::ServeDir;
     use tower_http::set_header::SetResponseHeaderLayer;
     if !dir.is_dir() {
-        let page = missing_page(dir);
+        let page = missing_page();
         return axum::Router::new().fallback(move || {
             let page = page.clone();
             async move {

@@ -98,6 +98,16 @@ pub fn spawn(
     log: crate::logging::Log,
     audit: impl Fn(&str, &str) + Send + 'static,
 ) -> std::sync::mpsc::Sender<RecMsg> {
+    // Before anything is listed or recorded: repair what a crash left.
+    for r in crate::retention::repair(&dir) {
+        audit(
+            "repair",
+            &format!(
+                "{}: cut by a crash; {} samples kept from the CSV ({} bytes of a torn row cut)",
+                r.id, r.samples, r.cut
+            ),
+        );
+    }
     let (tx, rx) = std::sync::mpsc::channel::<RecMsg>();
     std::thread::Builder::new()
         .name("sea-recorder".into())
@@ -105,12 +115,16 @@ pub fn spawn(
             if let Err(e) = std::fs::create_dir_all(&dir) {
                 log.line(format!("cannot create runs dir {}: {e}", dir.display()));
             }
-            for r in crate::retention::repair(&dir) {
-                audit("repair", &format!("{}: cut by a crash; {} samples kept from the CSV ({} bytes of a torn row cut)", r.id, r.samples, r.cut));
-            }
             let prune = |room: u64, keep: Option<&str>| {
                 for (id, bytes) in crate::retention::prune(&dir, budget, room, keep) {
-                    audit("prune", &format!("{id} ({} MiB) deleted: the runs directory keeps under {} MiB", bytes >> 20, budget >> 20));
+                    audit(
+                        "prune",
+                        &format!(
+                            "{id} ({} MiB) deleted: the runs directory keeps under {} MiB",
+                            bytes >> 20,
+                            budget >> 20
+                        ),
+                    );
                 }
             };
             prune(0, None);

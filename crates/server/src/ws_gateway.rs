@@ -135,7 +135,13 @@ async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
                 }
                 continue;
             }
-            Ok(Message::Close(_)) | Err(_) => return,
+            Err(e) => {
+                if let Some(f) = too_big(&e) {
+                    let _ = ws.send(Message::Close(Some(f))).await;
+                }
+                return;
+            }
+            Ok(Message::Close(_)) => return,
             Ok(_) => continue,
         };
         let now = Instant::now();
@@ -182,6 +188,16 @@ async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
             return;
         }
     }
+}
+
+/// The close frame for a read error that was a frame over the transport limit (1009, "message
+/// too big"), so the peer learns why it was cut; `None` for other errors.
+pub(crate) fn too_big(e: &axum::Error) -> Option<axum::extract::ws::CloseFrame> {
+    let s = e.to_string();
+    (s.contains("too long") || s.contains("Space limit")).then(|| axum::extract::ws::CloseFrame {
+        code: 1009,
+        reason: format!("frames are limited to {MAX_TRANSPORT_FRAME} bytes").into(),
+    })
 }
 
 /// Runs its closure when dropped (also while unwinding).

@@ -107,7 +107,7 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>) {
         }
     };
     let id = state.next_client_id();
-    let who = ClientRef {
+    let mut who = ClientRef {
         id,
         name: hello.name.clone().unwrap_or_else(|| format!("client-{id}")),
     };
@@ -121,10 +121,13 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>) {
             role,
             tx: direct_tx.clone(),
         })
-        .map(|()| c.status())
+        .map(|name| (name, c.status()))
     });
     let status = match added {
-        Ok(s) => s,
+        Ok((name, s)) => {
+            who.name = name;
+            s
+        }
         Err(e) => {
             let _ = ws.send(Message::Text(error_msg(&e, None))).await;
             return;
@@ -153,8 +156,11 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>) {
     let st = state.clone();
     let guard = crate::ws_gateway::OnDrop(Some(move || st.with_core(|c| c.remove_client(id))));
     let (sink, mut stream) = ws.split();
+    let (close_tx, close_rx) = tokio::sync::oneshot::channel();
+    let mut close_tx = Some(close_tx);
     let mut writer = AbortOnDrop(tokio::spawn(writer(
         sink,
+        close_rx,
         direct_rx,
         telemetry_rx,
         events_rx,
@@ -172,7 +178,14 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>) {
                         let _ = direct_tx.try_send(error_msg(&e, None));
                         continue;
                     }
-                    Some(Ok(Message::Close(_))) | None | Some(Err(_)) => break,
+                    Some(Err(e)) => {
+                        if let Some(f) = crate::ws_gateway::too_big(&e) {
+                            let _ = close_tx.take().map(|c| c.send(f));
+                            let _ = tokio::time::timeout(state.cfg.viewer_send_timeout, &mut writer.0).await;
+                        }
+                        break;
+                    }
+                    Some(Ok(Message::Close(_))) | None => break,
                     Some(Ok(_)) => continue,
                 };
                 let now = Instant::now();
@@ -320,6 +333,7 @@ async fn start_run(
 
 async fn writer(
     mut sink: SplitSink<WebSocket, Message>,
+    mut close: tokio::sync::oneshot::Receiver<axum::extract::ws::CloseFrame>,
     mut direct: mpsc::Receiver<Frame>,
     mut telemetry: broadcast::Receiver<Frame>,
     mut events: broadcast::Receiver<Frame>,
@@ -329,6 +343,12 @@ async fn writer(
     loop {
         let text: Frame = tokio::select! {
             biased;
+            c = &mut close => {
+                if let Ok(f) = c {
+                    let _ = tokio::time::timeout(timeout, sink.send(Message::Close(Some(f)))).await;
+                }
+                return;
+            }
             d = direct.recv() => match d { Some(t) => t, None => return },
             e = events.recv() => match e {
                 Ok(t) => t,

@@ -68,7 +68,15 @@ fn closed_stderr_kills_nothing() {
 fn start_server(runs: &std::path::Path) -> (KillOnDrop, String) {
     let mut child = KillOnDrop(
         Command::new(env!("CARGO_BIN_EXE_sea-server"))
-            .args(["--addr", "127.0.0.1:0", "--quiet", "--runs-dir"])
+            // A stalled machine must not fault the run (stale measurement) before the kill.
+            .args([
+                "--addr",
+                "127.0.0.1:0",
+                "--quiet",
+                "--stale-ms",
+                "10000",
+                "--runs-dir",
+            ])
             .arg(runs)
             .env("SEA_OPERATOR_TOKEN", "operator-secret-1")
             .env("SEA_GATEWAY_TOKEN", "gateway-secret-1")
@@ -104,6 +112,7 @@ fn kill_9_mid_run_loses_little_and_the_run_is_repaired() {
     let gw = sea_gateway::spawn(cfg, Box::new(rig)).unwrap();
     let st = gw.stats().clone();
     use std::sync::atomic::Ordering::Relaxed;
+    common::wait_for("gateway connected", 30, || st.cmds.load(Relaxed) > 10);
     let id = common::block_on(async {
         let mut op = Ui::connect(
             &format!("ws://{addr}/ws/ui"),

@@ -513,3 +513,103 @@ fn origin_host_and_token_guessing() {
             >= 5
     });
 }
+
+/// Item 11: names are unique and free of bidi/invisible characters; an oversized frame gets a
+/// 1009 close frame; the placeholder page shows no path; every response has the security
+/// headers.
+#[test]
+fn names_frames_headers() {
+    let srv = server(|_| {});
+    block_on(async {
+        let a = Ui::connect(&srv.ui_url(), None, "alice").await;
+        let mut b = Ui::raw(&srv.ui_url()).await;
+        use futures_util::{SinkExt, StreamExt};
+        use tokio_tungstenite::tungstenite::Message;
+        b.send(Message::Text(
+            json!({"type":"hello","protocol":1,"name":"Alice"})
+                .to_string()
+                .into(),
+        ))
+        .await
+        .unwrap();
+        let mut b = Ui {
+            ws: b,
+            id: 0,
+            next_cmd: 1,
+        };
+        let w = b.until(|m| m["type"] == "welcome", 10).await;
+        assert_eq!(w["name"], "Alice (2)");
+        drop(a);
+        let mut c = Ui {
+            ws: Ui::raw(&srv.ui_url()).await,
+            id: 0,
+            next_cmd: 1,
+        };
+        c.send_text(json!({"type":"hello","protocol":1,"name":"admin\u{202E}nimda"}).to_string())
+            .await;
+        assert_eq!(c.until(|_| true, 10).await["code"], "out_of_range");
+
+        let mut big = Ui::raw(&srv.ui_url()).await;
+        big.send(Message::Text(
+            json!({"type":"hello","protocol":1}).to_string().into(),
+        ))
+        .await
+        .unwrap();
+        let pad = "x".repeat(sea_protocol::MAX_TRANSPORT_FRAME + 10);
+        let _ = big.send(Message::Text(pad.into())).await;
+        let mut code = None;
+        while let Ok(Some(m)) = tokio::time::timeout(Duration::from_secs(20), big.next()).await {
+            match m {
+                Ok(Message::Close(f)) => {
+                    code = f.map(|f| u16::from(f.code));
+                    break;
+                }
+                Ok(_) => {}
+                Err(_) => break,
+            }
+        }
+        assert_eq!(code, Some(1009));
+
+        let page = http_get(&srv, "/").await;
+        assert!(page.contains("not built"), "{page:.300}");
+        let dir = srv.state.cfg.runs_dir.display().to_string();
+        assert!(!page.contains(&dir), "the page shows a path");
+        let low = page.to_ascii_lowercase();
+        for h in [
+            "content-security-policy: default-src 'self'",
+            "frame-ancestors 'none'",
+            "x-content-type-options: nosniff",
+            "x-frame-options: deny",
+        ] {
+            assert!(low.contains(h), "{h} missing: {page:.600}");
+        }
+    });
+}
+
+/// Item 11: 200 viewers connecting and leaving, three times: the server's memory after the third
+/// round is within 16 MiB of the first (a leak per connection would grow each round).
+#[test]
+fn viewers_leave_no_memory_behind() {
+    let srv = server(|_| {});
+    let mut after = Vec::new();
+    for _ in 0..3 {
+        block_on(async {
+            let mut vs = Vec::new();
+            for i in 0..200 {
+                vs.push(Ui::connect(&srv.ui_url(), None, &format!("v{i}")).await);
+            }
+            drop(vs);
+        });
+        wait_for("viewers gone", 30, || status(&srv).viewers == 0);
+        after.push(rss());
+    }
+    eprintln!(
+        "RSS after each round of 200 viewers: {} MiB",
+        after
+            .iter()
+            .map(|b| (b >> 20).to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    assert!(after[2] < after[0] + (16 << 20), "{after:?}");
+}

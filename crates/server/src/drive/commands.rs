@@ -3,9 +3,11 @@
 use super::*;
 
 impl Core {
-    /// Registers a UI client; `Err(busy)` when `max_clients` are connected, or for a viewer
-    /// when only the `operator_reserve` places are left (viewers cannot lock operators out).
-    pub fn add_client(&mut self, c: Client) -> Result<(), ProtoError> {
+    /// Registers a UI client under a name no other connected client has (`alice`, then
+    /// `alice (2)`, ...), which it returns; `Err(busy)` when `max_clients` are connected, or for a
+    /// viewer when only the `operator_reserve` places are left (viewers cannot lock operators
+    /// out).
+    pub fn add_client(&mut self, mut c: Client) -> Result<String, ProtoError> {
         let limit = match c.role {
             Role::Operator => self.cfg.max_clients,
             Role::Viewer => self
@@ -23,9 +25,21 @@ impl Core {
                 ),
             ));
         }
+        let taken = |n: &str| {
+            self.clients
+                .values()
+                .any(|o| o.who.name.to_lowercase() == n.to_lowercase())
+        };
+        let base = c.who.name.clone();
+        let mut k = 1;
+        while taken(&c.who.name) {
+            k += 1;
+            c.who.name = format!("{base} ({k})");
+        }
+        let name = c.who.name.clone();
         self.clients.insert(c.who.id, c);
         self.changed = true;
-        Ok(())
+        Ok(name)
     }
 
     /// A viewer's command was refused (see [`Core::command`]).
