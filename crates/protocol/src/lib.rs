@@ -45,3 +45,5 @@ pub const MAX_GATEWAY_FRAME: usize = 4 * 1024;
 pub const MAX_TRANSPORT_FRAME: usize = 1 << 20;
 /// Samples per telemetry batch.
 pub const BATCH_LEN: usize = 50;
+/// Longest token in a hello, bytes (a signed per-user token is ~200-300).
+pub const MAX_TOKEN: usize = 1024;

@@ -261,10 +261,10 @@ impl Validate for UiToServer {
                     text("name", n, 64)?;
                 }
                 if let Some(t) = &h.token {
-                    if t.len() > 256 {
+                    if t.len() > crate::MAX_TOKEN {
                         return Err(ProtoError::new(
                             ErrorCode::OutOfRange,
-                            "token: at most 256 characters",
+                            "token: at most 1024 characters",
                         ));
                     }
                 }

@@ -67,6 +67,10 @@ pub struct Config {
     /// The deadman's grace: nobody in control this long while ready/enabled (and no unattended
     /// run) -> run stopped, drive disabled.
     pub deadman_grace: Duration,
+    /// Secret for per-user signed tokens ([`crate::tokens`]); `None`: only the static tokens.
+    pub token_secret: Option<Vec<u8>>,
+    /// The revocation list of signed tokens (default `<runs_dir>/revoked.txt`).
+    pub revoked_file: Option<PathBuf>,
     /// A gateway connection must say hello within this.
     pub gateway_hello_timeout: Duration,
     /// A gateway connection that sends no measurement for this long is dropped (its slot freed).
@@ -111,6 +115,8 @@ impl Config {
             allowed_hosts: Vec::new(),
             allowed_origins: Vec::new(),
             deadman_grace: Duration::from_secs(5),
+            token_secret: None,
+            revoked_file: None,
             gateway_hello_timeout: Duration::from_secs(5),
             gateway_silence: Duration::from_secs(2),
         }

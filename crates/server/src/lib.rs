@@ -21,6 +21,7 @@ pub mod logging;
 pub mod recorder;
 pub mod retention;
 pub mod runs;
+pub mod tokens;
 pub mod ws_gateway;
 pub mod ws_ui;
 
@@ -59,6 +60,8 @@ pub struct AppState {
     pub conns: Arc<listen::ConnStats>,
     /// Failed authentications per peer.
     pub auth: Mutex<guard::AuthThrottle>,
+    /// Revoked signed tokens.
+    pub revoked: Mutex<tokens::Revoked>,
     next_client: AtomicU64,
 }
 
@@ -78,6 +81,7 @@ impl AppState {
             events,
             conns: Arc::default(),
             auth: Mutex::default(),
+            revoked: Mutex::default(),
             next_client: AtomicU64::new(1),
         });
         let weak = Arc::downgrade(&state);
@@ -153,6 +157,26 @@ impl AppState {
             self.with_core(|c| c.log("server", "auth_failed", &format!("{what} from {from}")));
         }
         r
+    }
+
+    /// The revocation list's path.
+    pub fn revoked_path(&self) -> std::path::PathBuf {
+        self.cfg
+            .revoked_file
+            .clone()
+            .unwrap_or_else(|| self.cfg.runs_dir.join("revoked.txt"))
+    }
+
+    /// Verifies a signed token (`None` if `token` is not one or no secret is configured).
+    pub fn signed(&self, token: &str) -> Option<Result<tokens::Claims, tokens::TokenError>> {
+        let secret = self.cfg.token_secret.as_deref()?;
+        if !token.starts_with(tokens::PREFIX) {
+            return None;
+        }
+        let revoked = self.revoked.lock().unwrap_or_else(|p| p.into_inner());
+        Some(tokens::verify(secret, token, unix_ms() / 1000, |j| {
+            revoked.contains(j)
+        }))
     }
 
     /// A fresh client id.
@@ -238,6 +262,25 @@ async fn supervisor(state: std::sync::Weak<AppState>) {
         let Some(s) = state.upgrade() else { return };
         s.with_core(|c| c.supervise(Instant::now()));
         n += 1;
+        if n.is_multiple_of(20) && s.cfg.token_secret.is_some() {
+            // Once a second: a changed revocation list, and expired tokens, drop connections.
+            let path = s.revoked_path();
+            let r = tokio::task::spawn_blocking({
+                let s = s.clone();
+                move || {
+                    let mut r = s.revoked.lock().unwrap_or_else(|p| p.into_inner());
+                    r.reload(&path);
+                }
+            });
+            let _ = r.await;
+            let now_s = unix_ms() / 1000;
+            let revoked = s
+                .revoked
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .snapshot();
+            s.with_core(|c| c.drop_tokens(now_s, |j| revoked.contains(j)));
+        }
         if n.is_multiple_of(10) {
             let st = {
                 let mut c = s.core();

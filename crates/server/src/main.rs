@@ -8,6 +8,13 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
 
+/// Prints a line to stdout; a closed stdout is not a reason to stop.
+macro_rules! say {
+    ($($t:tt)*) => {{
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
 /// The remote lab's server: the page, the gateway's loop, operators and viewers, recordings.
 #[derive(Debug, Parser)]
 #[command(name = "sea-server", version)]
@@ -16,6 +23,12 @@ use std::time::Duration;
 are printed), SEA_VIEWER_TOKEN (else anyone may watch)"
 )]
 struct Args {
+    /// Admin commands (signed tokens); without one, the server runs.
+    #[command(subcommand)]
+    cmd: Option<Cmd>,
+    /// Secret for per-user signed tokens (at least 16 bytes); enables them.
+    #[arg(long, value_name = "FILE")]
+    token_secret_file: Option<PathBuf>,
     /// Address to listen on.
     #[arg(long, default_value = "127.0.0.1:8080")]
     addr: SocketAddr,
@@ -66,6 +79,153 @@ struct Args {
     quiet: bool,
 }
 
+#[derive(Debug, clap::Subcommand)]
+enum Cmd {
+    /// Per-user signed tokens (docs/server.md, "Per-user tokens").
+    Token {
+        #[command(subcommand)]
+        cmd: TokenCmd,
+    },
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum RoleArg {
+    Operator,
+    Viewer,
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum TokenCmd {
+    /// Prints a new signed token (and its id, for revocation).
+    Issue {
+        /// The server's secret.
+        #[arg(long, value_name = "FILE")]
+        secret_file: PathBuf,
+        /// Role it grants.
+        #[arg(long, value_enum)]
+        role: RoleArg,
+        /// The holder's name, shown to everyone.
+        #[arg(long)]
+        name: String,
+        /// Valid for this long from --not-before: 90s, 30m, 2h, 7d (or seconds).
+        #[arg(long, default_value = "2h", value_parser = parse_secs)]
+        valid_for: u64,
+        /// Not valid before this Unix time, s (default now).
+        #[arg(long, value_name = "UNIX_S")]
+        not_before: Option<u64>,
+    },
+    /// Revokes a token by its id: the server drops its connections within a second.
+    Revoke {
+        /// The id `issue` printed.
+        jti: String,
+        /// The server's runs directory (the list is `<runs-dir>/revoked.txt`).
+        #[arg(long, default_value = "runs", value_name = "DIR")]
+        runs_dir: PathBuf,
+    },
+    /// Writes a new random secret (32 bytes, hex) to FILE, readable by the owner only.
+    Secret {
+        /// Where.
+        file: PathBuf,
+    },
+}
+
+fn parse_secs(s: &str) -> Result<u64, String> {
+    let (num, mult) = match s.chars().last() {
+        Some('s') => (&s[..s.len() - 1], 1),
+        Some('m') => (&s[..s.len() - 1], 60),
+        Some('h') => (&s[..s.len() - 1], 3600),
+        Some('d') => (&s[..s.len() - 1], 86_400),
+        _ => (s, 1),
+    };
+    num.parse::<u64>()
+        .ok()
+        .and_then(|n| n.checked_mul(mult))
+        .filter(|&n| n > 0)
+        .ok_or_else(|| format!("{s:?}: a duration like 90s, 30m, 2h, 7d"))
+}
+
+fn read_secret(f: &PathBuf) -> anyhow::Result<Vec<u8>> {
+    let s = read_token(f)?.into_bytes();
+    if s.len() < sea_server::tokens::MIN_SECRET {
+        bail!(
+            "{}: the secret must have at least {} bytes",
+            f.display(),
+            sea_server::tokens::MIN_SECRET
+        );
+    }
+    Ok(s)
+}
+
+fn token_cmd(cmd: TokenCmd) -> anyhow::Result<()> {
+    use sea_server::tokens;
+    match cmd {
+        TokenCmd::Issue {
+            secret_file,
+            role,
+            name,
+            valid_for,
+            not_before,
+        } => {
+            sea_protocol::limits::text("name", &name, 64)
+                .map_err(|e| anyhow::anyhow!("{}", e.message))?;
+            let nbf = not_before.unwrap_or(sea_server::unix_ms() / 1000);
+            let claims = tokens::Claims {
+                role: match role {
+                    RoleArg::Operator => sea_protocol::ui::Role::Operator,
+                    RoleArg::Viewer => sea_protocol::ui::Role::Viewer,
+                },
+                name,
+                nbf,
+                exp: nbf.saturating_add(valid_for),
+                jti: tokens::random_hex(),
+            };
+            let t = tokens::issue(&read_secret(&secret_file)?, &claims);
+            say!("{t}");
+            let _ = writeln!(
+                std::io::stderr(),
+                "id {} ({:?} {}, valid {}..{} Unix s)",
+                claims.jti,
+                claims.role,
+                claims.name,
+                claims.nbf,
+                claims.exp
+            );
+        }
+        TokenCmd::Revoke { jti, runs_dir } => {
+            if jti.is_empty() || !jti.chars().all(|c| c.is_ascii_alphanumeric()) {
+                bail!("{jti:?}: not a token id");
+            }
+            std::fs::create_dir_all(&runs_dir)?;
+            let path = runs_dir.join("revoked.txt");
+            let mut f = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&path)
+                .with_context(|| path.display().to_string())?;
+            writeln!(f, "{jti}")?;
+            say!("revoked {jti} (in {})", path.display());
+        }
+        TokenCmd::Secret { file } => {
+            let secret = format!("{}{}", tokens::random_hex(), tokens::random_hex());
+            #[cfg(unix)]
+            {
+                use std::os::unix::fs::OpenOptionsExt;
+                let mut f = std::fs::OpenOptions::new()
+                    .create_new(true)
+                    .write(true)
+                    .mode(0o600)
+                    .open(&file)
+                    .with_context(|| file.display().to_string())?;
+                writeln!(f, "{secret}")?;
+            }
+            #[cfg(not(unix))]
+            std::fs::write(&file, format!("{secret}\n"))?;
+            say!("wrote a new secret to {}", file.display());
+        }
+    }
+    Ok(())
+}
+
 fn read_token(f: &PathBuf) -> anyhow::Result<String> {
     Ok(std::fs::read_to_string(f)
         .with_context(|| f.display().to_string())?
@@ -73,16 +233,15 @@ fn read_token(f: &PathBuf) -> anyhow::Result<String> {
         .to_string())
 }
 
-/// Prints a line to stdout; a closed stdout is not a reason to stop.
-macro_rules! say {
-    ($($t:tt)*) => {{
-        let _ = writeln!(std::io::stdout(), $($t)*);
-    }};
-}
-
 fn main() -> anyhow::Result<()> {
     let a = Args::parse();
+    if let Some(Cmd::Token { cmd }) = a.cmd {
+        return token_cmd(cmd);
+    }
     let mut cfg = Config::new();
+    if let Some(f) = &a.token_secret_file {
+        cfg.token_secret = Some(read_secret(f)?);
+    }
     let env = |k: &str| std::env::var(k).ok().filter(|t| !t.is_empty());
     let mut op_generated = true;
     if let Some(t) = env("SEA_OPERATOR_TOKEN") {

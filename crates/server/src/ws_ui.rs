@@ -4,6 +4,7 @@
 
 use crate::config::token_eq;
 use crate::drive::Client;
+use crate::tokens::Claims;
 use crate::AppState;
 use crate::Frame;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
@@ -56,6 +57,9 @@ fn guess_id(text: &str) -> Option<u64> {
 /// viewer or the operator token.
 pub fn may_watch(state: &AppState, token: Option<&str>) -> bool {
     let cfg = &state.cfg;
+    if let Some(r) = token.and_then(|t| state.signed(t)) {
+        return r.is_ok();
+    }
     match token {
         None => cfg.viewer_token.is_none(),
         Some(t) => {
@@ -65,9 +69,15 @@ pub fn may_watch(state: &AppState, token: Option<&str>) -> bool {
     }
 }
 
-fn authorize(state: &AppState, h: &UiHello) -> Result<Role, ProtoError> {
+/// The role of a hello's token, and the signed token's claims if it is one.
+fn authorize(state: &AppState, h: &UiHello) -> Result<(Role, Option<Claims>), ProtoError> {
+    if let Some(r) = h.token.as_deref().and_then(|t| state.signed(t)) {
+        return r
+            .map(|c| (c.role, Some(c)))
+            .map_err(|e| ProtoError::new(ErrorCode::Unauthorized, e.to_string()));
+    }
     let cfg = &state.cfg;
-    match h.token.as_deref() {
+    let role = match h.token.as_deref() {
         Some(t) if token_eq(t, &cfg.operator_token) => Ok(Role::Operator),
         Some(t) if cfg.viewer_token.as_deref().is_some_and(|v| token_eq(t, v)) => Ok(Role::Viewer),
         None if cfg.viewer_token.is_none() => Ok(Role::Viewer),
@@ -75,7 +85,8 @@ fn authorize(state: &AppState, h: &UiHello) -> Result<Role, ProtoError> {
             ErrorCode::Unauthorized,
             "wrong or missing token",
         )),
-    }
+    }?;
+    Ok((role, None))
 }
 
 async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>) {
@@ -99,7 +110,7 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>) {
             return;
         }
     };
-    let role = match state.authenticate(peer, "ui", || authorize(&state, &hello)) {
+    let (role, claims) = match state.authenticate(peer, "ui", || authorize(&state, &hello)) {
         Ok(r) => r,
         Err(e) => {
             let _ = ws.send(Message::Text(error_msg(&e, None))).await;
@@ -107,10 +118,13 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>) {
         }
     };
     let id = state.next_client_id();
+    // A signed token names its holder; the name a client declares is only for static tokens.
+    let declared = hello.name.clone().unwrap_or_else(|| format!("client-{id}"));
     let mut who = ClientRef {
         id,
-        name: hello.name.clone().unwrap_or_else(|| format!("client-{id}")),
+        name: claims.as_ref().map_or(declared, |c| c.name.clone()),
     };
+    let kick = Arc::new(tokio::sync::Notify::new());
     let (direct_tx, direct_rx) = mpsc::channel::<Frame>(256);
     // Subscribe before the welcome so that nothing published after its status is missed.
     let telemetry_rx = state.telemetry.subscribe();
@@ -120,6 +134,8 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>) {
             who: who.clone(),
             role,
             tx: direct_tx.clone(),
+            token: claims.as_ref().map(|c| (c.jti.clone(), c.exp)),
+            kick: kick.clone(),
         })
         .map(|name| (name, c.status()))
     });
@@ -170,6 +186,11 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>) {
     loop {
         tokio::select! {
             _ = &mut writer.0 => break,
+            _ = kick.notified() => {
+                // Let the writer send the reason first (bounded).
+                let _ = tokio::time::timeout(Duration::from_millis(200), &mut writer.0).await;
+                break;
+            }
             msg = stream.next() => {
                 let text = match msg {
                     Some(Ok(Message::Text(t))) => t,

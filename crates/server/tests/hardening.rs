@@ -613,3 +613,84 @@ fn viewers_leave_no_memory_behind() {
     );
     assert!(after[2] < after[0] + (16 << 20), "{after:?}");
 }
+
+/// Per-user signed tokens: the holder's name comes from the token, roles are honoured, an
+/// expired token is refused, a revoked one drops its connection within a second and is refused
+/// after; the static operator token keeps working.
+#[test]
+fn signed_tokens_name_expire_and_revoke() {
+    use sea_server::tokens::{issue, Claims};
+    let secret = b"a secret of more than 16 bytes".to_vec();
+    let s2 = secret.clone();
+    let srv = server(move |c| {
+        c.token_secret = Some(s2);
+        c.viewer_token = Some("viewer-secret".into());
+    });
+    let now = sea_server::unix_ms() / 1000;
+    let tok = |role, name: &str, nbf: u64, exp: u64, jti: &str| {
+        issue(
+            &secret,
+            &Claims {
+                role,
+                name: name.into(),
+                nbf,
+                exp,
+                jti: jti.into(),
+            },
+        )
+    };
+    use sea_protocol::ui::Role;
+    let alice = tok(Role::Operator, "alice", now - 10, now + 3600, "a1");
+    let bob = tok(Role::Viewer, "bob", now - 10, now + 3600, "b1");
+    let old = tok(Role::Operator, "carol", now - 100, now - 10, "c1");
+    block_on(async {
+        let mut a = Ui::connect(&srv.ui_url(), Some(&alice), "mallory").await;
+        a.ok(json!({"type":"acquire"})).await;
+        let holder = status(&srv).control.holder.unwrap();
+        assert_eq!(
+            holder.name, "alice",
+            "the name is the token's, not the declared one"
+        );
+        let mut b = Ui::connect(&srv.ui_url(), Some(&bob), "bob").await;
+        assert_eq!(b.cmd(json!({"type":"arm"})).await["code"], "forbidden");
+        let mut c = Ui {
+            ws: Ui::raw(&srv.ui_url()).await,
+            id: 0,
+            next_cmd: 0,
+        };
+        c.send_text(json!({"type":"hello","protocol":1,"token":old}).to_string())
+            .await;
+        let r = c.until(|_| true, 10).await;
+        assert_eq!(r["code"], "unauthorized");
+        assert!(r["message"].as_str().unwrap().contains("expired"), "{r}");
+        let r = http_get(&srv, &format!("/api/status?token={bob}")).await;
+        assert!(r.starts_with("HTTP/1.1 200"), "{r:.100}");
+
+        // Revoke alice: her connection is told and closed.
+        std::fs::create_dir_all(&srv.state.cfg.runs_dir).unwrap();
+        std::fs::write(srv.state.cfg.runs_dir.join("revoked.txt"), "a1\n").unwrap();
+        let m = a
+            .until(|m| m["type"] == "error" && m["code"] == "unauthorized", 20)
+            .await;
+        assert!(m["message"].as_str().unwrap().contains("revoked"), "{m}");
+        let closed = tokio::time::timeout(Duration::from_secs(20), async {
+            while a.next().await.is_some() {}
+        })
+        .await;
+        assert!(closed.is_ok(), "revoked connection not closed");
+        let mut again = Ui {
+            ws: Ui::raw(&srv.ui_url()).await,
+            id: 0,
+            next_cmd: 0,
+        };
+        again
+            .send_text(json!({"type":"hello","protocol":1,"token":alice}).to_string())
+            .await;
+        let r = again.until(|_| true, 10).await;
+        assert!(r["message"].as_str().unwrap().contains("revoked"), "{r}");
+        // Bob (another token) is still there; the static operator token still works.
+        b.ok(json!({"type":"ping"})).await;
+        let mut o = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+        o.ok(json!({"type":"acquire"})).await;
+    });
+}

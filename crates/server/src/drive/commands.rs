@@ -42,6 +42,40 @@ impl Core {
         Ok(name)
     }
 
+    /// Drops every client whose signed token is `revoked` or expired at `now_s` (s since the Unix
+    /// epoch): it is told why, its connection is closed, and the audit log says so.
+    pub fn drop_tokens(&mut self, now_s: u64, revoked: impl Fn(&str) -> bool) {
+        let gone: Vec<(ClientRef, &'static str)> = self
+            .clients
+            .values()
+            .filter_map(|c| {
+                let (jti, exp) = c.token.as_ref()?;
+                let why = if revoked(jti) {
+                    "revoked"
+                } else if now_s >= *exp {
+                    "expired"
+                } else {
+                    return None;
+                };
+                let e = err(ErrorCode::Unauthorized, format!("signed token {why}"));
+                if let Ok(t) = serde_json::to_string(&ServerToUi::Error(
+                    sea_protocol::ErrorMsg::from_error(&e, None, None),
+                )) {
+                    let _ = c.tx.try_send(Frame::from(t));
+                }
+                c.kick.notify_one();
+                Some((c.who.clone(), why))
+            })
+            .collect();
+        for (who, why) in gone {
+            self.log(
+                &format!("{}#{}", who.name, who.id),
+                "dropped",
+                &format!("signed token {why}"),
+            );
+        }
+    }
+
     /// A viewer's command was refused (see [`Core::command`]).
     pub fn viewer_refused(&mut self) {
         self.viewer_refusals += 1;

@@ -122,6 +122,10 @@ pub struct Client {
     pub role: Role,
     /// Direct messages (serialised JSON).
     pub tx: mpsc::Sender<Frame>,
+    /// The signed token it authenticated with: `(jti, exp)` (see [`crate::tokens`]).
+    pub token: Option<(String, u64)>,
+    /// Notified to drop the connection (its token was revoked or expired).
+    pub kick: Arc<tokio::sync::Notify>,
 }
 
 /// Reply to one measurement.

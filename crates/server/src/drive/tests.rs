@@ -65,6 +65,8 @@ fn core() -> Core {
             who: who(id),
             role,
             tx,
+            token: None,
+            kick: Arc::default(),
         })
         .unwrap();
     }
