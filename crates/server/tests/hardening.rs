@@ -126,6 +126,11 @@ fn viewer_refusals_go_to_that_viewer_only() {
         std::thread::sleep(Duration::from_millis(20));
     }
     let lines = std::fs::read_to_string(&audit).unwrap_or_default();
+    eprintln!(
+        "viewer flood: {} refusals answered to their viewers, {} audit lines, none to the operator",
+        viewers * per,
+        lines.lines().count()
+    );
     assert!(
         lines.lines().count() < 10,
         "{} audit lines",
@@ -216,6 +221,10 @@ fn rest_needs_the_viewer_token_and_downloads_stream() {
             held.push(s);
         }
         let grown = rss().saturating_sub(before);
+        eprintln!(
+            "downloads: 4 held of a 256 MiB CSV, RSS grew {} KiB",
+            grown >> 10
+        );
         assert!(
             grown < 64 << 20,
             "server memory grew by {} MiB for 4 held downloads of 256 MiB",
@@ -377,6 +386,14 @@ fn slowloris_and_idle_floods_are_bounded() {
         for s in idle.iter_mut() {
             assert!(closed_by_server(s, 20).await, "idle connection held");
         }
+        eprintln!(
+            "idle flood: 60 sockets from one IP, {} closed at once (per-IP 20), the rest cut at \
+             the 500 ms header timeout; REST from 127.0.0.2 and the gateway port served",
+            srv.state
+                .conns
+                .per_ip_refused
+                .load(std::sync::atomic::Ordering::Relaxed)
+        );
         gw.shutdown();
     });
 }
@@ -497,6 +514,10 @@ fn origin_host_and_token_guessing() {
             codes.push(r["code"].as_str().unwrap_or("").to_string());
         }
         let unauthorized = codes.iter().filter(|c| *c == "unauthorized").count();
+        eprintln!(
+            "token guessing: 20 tries from one address: {unauthorized} unauthorized, {} rate_limited",
+            codes.len() - unauthorized
+        );
         assert_eq!(unauthorized, 5, "{codes:?}");
         assert!(codes[5..].iter().all(|c| c == "rate_limited"), "{codes:?}");
         let r = hello_from(&srv, "127.0.0.1", &srv.operator_token).await;
