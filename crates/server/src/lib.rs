@@ -12,12 +12,12 @@
 //! Tests drive [`app`] on port 0 with a real client.
 
 pub mod config;
-pub mod control;
 pub mod drive;
 pub mod guard;
 pub mod http;
 pub mod listen;
 pub mod logging;
+pub mod operator_lock;
 pub mod recorder;
 pub mod retention;
 pub mod runs;

@@ -5,7 +5,7 @@
 //! ([`Flow`], drained every few ms by the telemetry task, which feeds the recorder).
 
 use crate::config::Config;
-use crate::control::{Acquire, ControlLock};
+use crate::operator_lock::{Acquire, ControlLock};
 use crate::recorder::RunMeta;
 use crate::Frame;
 use sea_core::plant::counts_to_rad;
