@@ -230,6 +230,66 @@ fn err(code: ErrorCode, msg: impl Into<String>) -> ProtoError {
     ProtoError::new(code, msg)
 }
 
+/// What the limit checks look at in one enabled sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LimitInput {
+    /// The controller flagged a fault (non-finite internals).
+    pub controller_fault: bool,
+    /// Unsaturated torque, N m.
+    pub u_unsat: f64,
+    /// Every telemetry value of the sample is finite.
+    pub values_finite: bool,
+    /// Link angle, rad.
+    pub q2: f64,
+    /// Velocity estimates (motor, link), rad/s.
+    pub velocities: (f64, f64),
+    /// Consecutive samples so far with |u_unsat| over 10x the limit (this one included).
+    pub over_torque: u32,
+}
+
+/// The software limits of one enabled sample, in order: non-finite values, link angle,
+/// velocity, sustained over-torque. `Some((fault code, message))` for the first violated. Pure:
+/// no state, no clock.
+pub fn check_limits(
+    i: &LimitInput,
+    limits: &sea_protocol::ui::Limits,
+) -> Option<(&'static str, String)> {
+    let vlim = limits.velocity_rad_s;
+    if i.controller_fault || !i.u_unsat.is_finite() || !i.values_finite {
+        Some((
+            "not_finite",
+            "a non-finite value appeared in the controller".to_string(),
+        ))
+    } else if i.q2.abs() > limits.link_rad {
+        Some((
+            "link_limit",
+            format!(
+                "|q2| = {:.4} rad over the limit {}",
+                i.q2.abs(),
+                limits.link_rad
+            ),
+        ))
+    } else if i.velocities.0.abs() > vlim || i.velocities.1.abs() > vlim {
+        Some((
+            "velocity_limit",
+            format!(
+                "velocity {:.1}/{:.1} rad/s over the limit {vlim}",
+                i.velocities.0, i.velocities.1
+            ),
+        ))
+    } else if i.over_torque >= OVER_TORQUE_SAMPLES {
+        Some((
+            "torque_limit",
+            format!(
+                "unsaturated torque {:.3} N m over 10x the limit for {OVER_TORQUE_SAMPLES} samples",
+                i.u_unsat
+            ),
+        ))
+    } else {
+        None
+    }
+}
+
 impl Core {
     /// A core in `disabled`, no gateway.
     pub fn new(cfg: Arc<Config>) -> anyhow::Result<Self> {
@@ -450,8 +510,85 @@ impl Core {
         }
     }
 
-    /// One sample: measurement in, command out.
+    /// One sample: measurement in, command out. Sequence bookkeeping, the run's start, the
+    /// controller step with its telemetry, the limit checks ([`check_limits`], pure) and the run's
+    /// end, each in its own function; nothing here blocks.
     pub fn on_meas(&mut self, m: &Meas, now: Instant) -> Result<MeasReply, ProtoError> {
+        let (gap, q1, q2, ts) = self.track_sequence(m, now)?;
+        let mut run_msg = self.gw_run_msg.take();
+        let meas = Measurement {
+            q1,
+            q2,
+            dq1: 0.0,
+            dq2: 0.0,
+        };
+        if let Some(started) = self.start_pending_run(m.seq, &meas) {
+            run_msg = Some(started);
+        }
+        let t_run = self.run.as_ref().map(|r| (m.seq - r.seq0) as f64 * ts);
+        let mut v = [0.0; 15];
+        v[0] = t_run.unwrap_or(m.seq as f64 * ts);
+        v[2] = q1;
+        v[3] = q2;
+        v[12] = self.cfg.nominal.k * (q1 - q2);
+        let mut cmd = Cmd {
+            seq: m.seq,
+            torque_nm: 0.0,
+            enable: matches!(self.drive, DriveState::Ready | DriveState::Enabled),
+        };
+        let mut fault = None;
+        if self.drive == DriveState::Enabled && gap > MAX_SEQ_GAP {
+            // The controller's velocity estimate and observer assume one sample between
+            // measurements; after a longer gap their state is meaningless.
+            let msg = format!("the gateway skipped {gap} samples (more than {MAX_SEQ_GAP})");
+            fault = Some(("stale_measurement", msg));
+        } else if self.drive == DriveState::Enabled {
+            if let Some(u) = self.step_controller(&meas, t_run, &mut v) {
+                let limits = LimitInput {
+                    controller_fault: u.fault,
+                    u_unsat: u.u_unsat,
+                    values_finite: v.iter().all(|x| x.is_finite()),
+                    q2,
+                    velocities: (v[4], v[5]),
+                    over_torque: self.over_torque,
+                };
+                fault = check_limits(&limits, &self.cfg.limits);
+                if fault.is_none() {
+                    cmd.torque_nm = u.u;
+                }
+            }
+        }
+        if let Some((code, msg)) = fault {
+            v[8] = 0.0;
+            v.iter_mut()
+                .filter(|x| !x.is_finite())
+                .for_each(|x| *x = 0.0);
+            self.record(m, v);
+            self.enter_fault(code, &msg, "fault");
+            cmd.torque_nm = 0.0;
+            cmd.enable = false;
+            return Ok(MeasReply {
+                run: latest(run_msg, self.gw_run_msg.take()),
+                cmd,
+            });
+        }
+        self.record(m, v);
+        if let Some(r) = &self.run {
+            if r.samples >= r.duration_samples {
+                self.end_run("completed");
+                self.hold_last_reference();
+            }
+        }
+        let run = latest(run_msg, self.gw_run_msg.take());
+        Ok(MeasReply { run, cmd })
+    }
+
+    /// Sequence and gateway bookkeeping of one measurement: `(gap, q1, q2, ts)`, or `stale_seq`.
+    fn track_sequence(
+        &mut self,
+        m: &Meas,
+        now: Instant,
+    ) -> Result<(u64, f64, f64, f64), ProtoError> {
         let Some(g) = self.gw.as_mut() else {
             return Err(err(ErrorCode::Internal, "no gateway session"));
         };
@@ -474,164 +611,87 @@ impl Core {
         }
         g.late_ticks = m.late;
         g.last_meas = now;
-        let (mcpr, lcpr, ts) = (
-            g.rig.motor_counts_per_rev,
-            g.rig.link_counts_per_rev,
-            g.rig.ts_s,
+        let (q1, q2) = (
+            counts_to_rad(m.q1, g.rig.motor_counts_per_rev),
+            counts_to_rad(m.q2, g.rig.link_counts_per_rev),
         );
-        let (q1, q2) = (counts_to_rad(m.q1, mcpr), counts_to_rad(m.q2, lcpr));
         g.q = Some((q1, q2));
-        let mut run_msg = self.gw_run_msg.take();
-        let meas = Measurement {
-            q1,
-            q2,
-            dq1: 0.0,
-            dq2: 0.0,
-        };
+        Ok((gap, q1, q2, g.rig.ts_s))
+    }
 
-        if self.drive == DriveState::Enabled && self.run.is_none() {
-            if let Some(p) = self.pending.take() {
-                let mut p = *p;
-                p.controller.reset(&meas);
-                p.meta.seq0 = Some(m.seq);
-                let id = p.meta.id.clone();
-                self.run = Some(ActiveRun {
-                    id: id.clone(),
-                    experiment: p.meta.experiment.clone(),
-                    seq0: m.seq,
-                    duration_samples: p.duration_samples,
-                    samples: 0,
-                    mode: p.controller.config().mode,
-                    unattended: p.unattended,
-                });
-                run_msg = Some(RunInfo {
-                    run_id: Some(id.clone()),
-                    seq0: m.seq,
-                    disturbances: p.disturbances,
-                });
-                self.ctl = Some(p.controller);
-                self.reference = p.reference;
-                self.over_torque = 0;
-                let who = p.meta.operator.clone();
-                self.outbox.push(ServerToUi::RunStarted {
-                    run_id: id.clone(),
-                    experiment: p.meta.experiment_json.clone(),
-                });
-                self.flow.push(Flow::RunStart(Box::new(p.meta)));
-                self.log(&who, "run_start", &format!("{id} at seq {}", m.seq));
-                self.changed = true;
-            }
+    /// Starts the pending run on this sample if the drive is enabled; its `run` message.
+    fn start_pending_run(&mut self, seq: u64, meas: &Measurement) -> Option<RunInfo> {
+        if self.drive != DriveState::Enabled || self.run.is_some() {
+            return None;
         }
-
-        let t_run = self.run.as_ref().map(|r| (m.seq - r.seq0) as f64 * ts);
-        let mut v = [0.0; 15];
-        v[0] = t_run.unwrap_or(m.seq as f64 * ts);
-        v[2] = q1;
-        v[3] = q2;
-        v[12] = self.cfg.nominal.k * (q1 - q2);
-        let mut cmd = Cmd {
-            seq: m.seq,
-            torque_nm: 0.0,
-            enable: matches!(self.drive, DriveState::Ready | DriveState::Enabled),
+        let mut p = *self.pending.take()?;
+        p.controller.reset(meas);
+        p.meta.seq0 = Some(seq);
+        let id = p.meta.id.clone();
+        self.run = Some(ActiveRun {
+            id: id.clone(),
+            experiment: p.meta.experiment.clone(),
+            seq0: seq,
+            duration_samples: p.duration_samples,
+            samples: 0,
+            mode: p.controller.config().mode,
+            unattended: p.unattended,
+        });
+        let info = RunInfo {
+            run_id: Some(id.clone()),
+            seq0: seq,
+            disturbances: p.disturbances,
         };
-        if self.drive == DriveState::Enabled && gap > MAX_SEQ_GAP {
-            // The controller's velocity estimate and observer assume one sample between
-            // measurements; after a longer gap their state is meaningless.
-            self.record(m, v);
-            let msg = format!("the gateway skipped {gap} samples (more than {MAX_SEQ_GAP})");
-            self.enter_fault("stale_measurement", &msg, "fault");
-            cmd.enable = false;
-            return Ok(MeasReply {
-                run: latest(run_msg, self.gw_run_msg.take()),
-                cmd,
-            });
-        }
-        if self.drive == DriveState::Enabled {
-            if let Some(ctl) = self.ctl.as_mut() {
-                let r = self.reference.eval(t_run.unwrap_or(0.0));
-                let out = ctl.step(&meas, &r);
-                let lim = ctl.config().torque_limit_nm;
-                let vlim = self.cfg.limits.velocity_rad_s;
-                let mode = ctl.config().mode;
-                self.last_r = r[0];
-                v[1] = r[0];
-                v[4] = out.x[1];
-                v[5] = out.x[3];
-                v[6] = out.x_ref[0];
-                v[7] = out.x_ref[2];
-                v[8] = out.u;
-                v[9] = out.u_ref;
-                v[10] = out.estimate.matched[0];
-                v[11] = out.estimate.mismatched[0];
-                v[12] = out.spring_force;
-                v[13] = out.flat[0];
-                v[14] = match mode {
-                    Mode::Position => q2 - r[0],
-                    Mode::Force => out.spring_force - r[0],
-                };
-                self.over_torque = if out.u_unsat.abs() > 10.0 * lim {
-                    self.over_torque + 1
-                } else {
-                    0
-                };
-                let fault = if out.fault
-                    || !out.u_unsat.is_finite()
-                    || v.iter().any(|x| !x.is_finite())
-                {
-                    Some((
-                        "not_finite",
-                        "a non-finite value appeared in the controller".to_string(),
-                    ))
-                } else if q2.abs() > self.cfg.limits.link_rad {
-                    Some((
-                        "link_limit",
-                        format!(
-                            "|q2| = {:.4} rad over the limit {}",
-                            q2.abs(),
-                            self.cfg.limits.link_rad
-                        ),
-                    ))
-                } else if out.x[1].abs() > vlim || out.x[3].abs() > vlim {
-                    Some((
-                        "velocity_limit",
-                        format!(
-                            "velocity {:.1}/{:.1} rad/s over the limit {vlim}",
-                            out.x[1], out.x[3]
-                        ),
-                    ))
-                } else if self.over_torque >= OVER_TORQUE_SAMPLES {
-                    Some(("torque_limit", format!("unsaturated torque {:.3} N m over 10x the limit for {OVER_TORQUE_SAMPLES} samples", out.u_unsat)))
-                } else {
-                    None
-                };
-                match fault {
-                    Some((code, msg)) => {
-                        v[8] = 0.0;
-                        v.iter_mut()
-                            .filter(|x| !x.is_finite())
-                            .for_each(|x| *x = 0.0);
-                        self.record(m, v);
-                        self.enter_fault(code, &msg, "fault");
-                        cmd.torque_nm = 0.0;
-                        cmd.enable = false;
-                        return Ok(MeasReply {
-                            run: latest(run_msg, self.gw_run_msg.take()),
-                            cmd,
-                        });
-                    }
-                    None => cmd.torque_nm = out.u,
-                }
-            }
-        }
-        self.record(m, v);
-        if let Some(r) = &self.run {
-            if r.samples >= r.duration_samples {
-                self.end_run("completed");
-                self.hold_last_reference();
-            }
-        }
-        let run = latest(run_msg, self.gw_run_msg.take());
-        Ok(MeasReply { run, cmd })
+        self.ctl = Some(p.controller);
+        self.reference = p.reference;
+        self.over_torque = 0;
+        let who = p.meta.operator.clone();
+        self.outbox.push(ServerToUi::RunStarted {
+            run_id: id.clone(),
+            experiment: p.meta.experiment_json.clone(),
+        });
+        self.flow.push(Flow::RunStart(Box::new(p.meta)));
+        self.log(&who, "run_start", &format!("{id} at seq {seq}"));
+        self.changed = true;
+        Some(info)
+    }
+
+    /// Steps the controller (if any) and packs its telemetry into `v` (the order of
+    /// `sea_protocol::ui::COLUMNS`); counts samples with the unsaturated torque over 10x the
+    /// limit. `None` without a controller.
+    fn step_controller(
+        &mut self,
+        meas: &Measurement,
+        t_run: Option<f64>,
+        v: &mut [f64; 15],
+    ) -> Option<sea_core::controller::Output> {
+        let ctl = self.ctl.as_mut()?;
+        let r = self.reference.eval(t_run.unwrap_or(0.0));
+        let out = ctl.step(meas, &r);
+        let lim = ctl.config().torque_limit_nm;
+        let mode = ctl.config().mode;
+        self.last_r = r[0];
+        v[1] = r[0];
+        v[4] = out.x[1];
+        v[5] = out.x[3];
+        v[6] = out.x_ref[0];
+        v[7] = out.x_ref[2];
+        v[8] = out.u;
+        v[9] = out.u_ref;
+        v[10] = out.estimate.matched[0];
+        v[11] = out.estimate.mismatched[0];
+        v[12] = out.spring_force;
+        v[13] = out.flat[0];
+        v[14] = match mode {
+            Mode::Position => meas.q2 - r[0],
+            Mode::Force => out.spring_force - r[0],
+        };
+        self.over_torque = if out.u_unsat.abs() > 10.0 * lim {
+            self.over_torque + 1
+        } else {
+            0
+        };
+        Some(out)
     }
 
     fn record(&mut self, m: &Meas, values: [f64; 15]) {

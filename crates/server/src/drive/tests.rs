@@ -347,3 +347,82 @@ fn deadman_stops_and_disables_unless_unattended() {
     assert_eq!(c.drive(), DriveState::Enabled);
     assert!(c.status().run.is_some(), "the unattended run goes on");
 }
+
+/// The limit checks as a pure table: input -> fault code (or none).
+#[test]
+fn limit_checks_table() {
+    let limits = Config::new().limits;
+    let ok = LimitInput {
+        controller_fault: false,
+        u_unsat: 0.1,
+        values_finite: true,
+        q2: 0.5,
+        velocities: (10.0, -10.0),
+        over_torque: 0,
+    };
+    let cases: &[(LimitInput, Option<&str>)] = &[
+        (ok, None),
+        (
+            LimitInput {
+                controller_fault: true,
+                ..ok
+            },
+            Some("not_finite"),
+        ),
+        (
+            LimitInput {
+                u_unsat: f64::NAN,
+                ..ok
+            },
+            Some("not_finite"),
+        ),
+        (
+            LimitInput {
+                values_finite: false,
+                ..ok
+            },
+            Some("not_finite"),
+        ),
+        (LimitInput { q2: -3.5, ..ok }, Some("link_limit")),
+        (
+            LimitInput {
+                velocities: (0.0, 301.0),
+                ..ok
+            },
+            Some("velocity_limit"),
+        ),
+        (
+            LimitInput {
+                velocities: (-301.0, 0.0),
+                ..ok
+            },
+            Some("velocity_limit"),
+        ),
+        (
+            LimitInput {
+                over_torque: OVER_TORQUE_SAMPLES - 1,
+                ..ok
+            },
+            None,
+        ),
+        (
+            LimitInput {
+                over_torque: OVER_TORQUE_SAMPLES,
+                ..ok
+            },
+            Some("torque_limit"),
+        ),
+        // The first violated, in order.
+        (
+            LimitInput {
+                q2: 9.0,
+                velocities: (999.0, 0.0),
+                ..ok
+            },
+            Some("link_limit"),
+        ),
+    ];
+    for (i, want) in cases {
+        assert_eq!(check_limits(i, &limits).map(|f| f.0), *want, "{i:?}");
+    }
+}
