@@ -2,7 +2,7 @@
 //! measured in the same run (this VM stalls, so the baseline is what the loop is judged against).
 //!
 //! ```text
-//! cargo run --release -p sea-server --bin loop-bench -- [--seconds 20] [--viewers 50] [--transport direct|threaded]
+//! cargo run --release -p sea-loop-bench -- [--seconds 20] [--viewers 50] [--transport direct|threaded]
 //! ```
 //! Phases, each `--seconds` long: (1) a thread that only paces 2 kHz ticks; (2) server + sim
 //! gateway (hardware-like: ticks lost in a stall are skipped) running fig4's plant and controller
