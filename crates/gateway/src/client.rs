@@ -302,7 +302,7 @@ fn pacing_loop(
     let lim = info.torque_limit_nm;
     let policy = rig.overrun();
     let start = Instant::now();
-    let sched = Schedule::new(start + ts, ts);
+    let mut sched = Schedule::new(start + ts, ts);
     let (mut k, mut torque, mut enabled, mut connected) = (0u64, 0.0f64, false, false);
     let (mut missed, mut late, mut consecutive_missed, mut unconfirmed) = (0u64, 0u64, 0u64, 0u64);
     let mut last_valid: Option<(u64, Instant)> = None;
@@ -323,9 +323,21 @@ fn pacing_loop(
         }
         let current = sched.current(now);
         if current > k && (policy == Overrun::Skip || current - k > CATCH_UP_WINDOW) {
-            stats.skipped.fetch_add(current - k, Relaxed);
-            stats.deadline_missed.fetch_add(current - k, Relaxed);
-            k = current;
+            // Lockstep: the simulated world waits for the controller, so a machine that fell
+            // far behind restarts the schedule from now instead of skipping samples.
+            let rebased = (wait == CommandWait::Lockstep)
+                .then(|| {
+                    now.checked_sub(Duration::from_nanos(k.saturating_mul(ts.as_nanos() as u64)))
+                })
+                .flatten();
+            match rebased {
+                Some(t0) => sched = Schedule::new(t0, ts),
+                None => {
+                    stats.skipped.fetch_add(current - k, Relaxed);
+                    stats.deadline_missed.fetch_add(current - k, Relaxed);
+                    k = current;
+                }
+            }
         }
         let seq = k;
         let applied = torque;

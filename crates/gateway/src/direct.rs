@@ -5,10 +5,12 @@
 //!
 //! Why polling and not a socket timeout: the kernel rounds `SO_RCVTIMEO` up to its tick (4 ms at
 //! `HZ=250`), so a sub-millisecond read timeout against a silent server stretched each sample to
-//! ~8 ms and a torque was held ~16 ms instead of one sample. The wait here spins (re-reading)
-//! for the first [`SPIN_READ`] — where a command normally arrives, so its latency is that of a
-//! blocking read — and then sleeps in steps of at most [`POLL_STEP`] (high-resolution sleeps),
-//! ending within about one step of the deadline.
+//! ~8 ms and a torque was held ~16 ms instead of one sample. A short wait (under [`LONG_WAIT`],
+//! i.e. every real-time one) spins (re-reading) for the first [`SPIN_READ`] — where a command
+//! normally arrives, so its latency is that of a blocking read — and then sleeps in steps of at
+//! most [`POLL_STEP`] (high-resolution sleeps), ending within about one step of the deadline. A
+//! long wait (lockstep's 1 s) is a blocking read with a timeout, where the rounding does not
+//! matter and a command wakes the thread at once.
 
 use crate::client::{authority, Ctl, GatewayConfig, Link, Stats, StopKind};
 use sea_protocol::gateway::{
@@ -37,6 +39,8 @@ pub const WRITE_TIMEOUT: Duration = Duration::from_millis(50);
 pub const SPIN_READ: Duration = Duration::from_micros(200);
 /// Longest sleep between two reads after [`SPIN_READ`].
 pub const POLL_STEP: Duration = Duration::from_micros(50);
+/// Waits at least this long block in the kernel instead of polling.
+pub const LONG_WAIT: Duration = Duration::from_millis(5);
 /// Connect and handshake timeout.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(2);
 
@@ -50,6 +54,8 @@ pub(crate) struct DirectLink {
     pending: VecDeque<Ctl>,
     stats: Arc<Stats>,
     write_stall: Option<Instant>,
+    /// The socket's mode: `None` non-blocking, `Some(t)` blocking with read timeout `t`.
+    blocking: Option<Duration>,
 }
 
 /// Starts the connector thread.
@@ -72,6 +78,7 @@ pub(crate) fn start(
         pending: VecDeque::new(),
         stats,
         write_stall: None,
+        blocking: None,
     };
     Ok((link, connector))
 }
@@ -181,13 +188,40 @@ impl DirectLink {
     fn lost(&mut self) {
         self.ws = None;
         self.write_stall = None;
+        self.blocking = None;
         self.stats.connected.store(false, Relaxed);
         let _ = self.lost_tx.send(());
     }
 }
 
 impl DirectLink {
+    /// Puts the socket in `mode` (see [`DirectLink::blocking`]); false if that failed.
+    fn set_mode(&mut self, mode: Option<Duration>) -> bool {
+        if self.blocking == mode {
+            return true;
+        }
+        let Some(ws) = self.ws.as_ref() else {
+            return false;
+        };
+        let s = ws.get_ref();
+        let ok = match mode {
+            None => s.set_nonblocking(true).is_ok(),
+            Some(t) => {
+                s.set_nonblocking(false).is_ok()
+                    && s.set_read_timeout(Some(t)).is_ok()
+                    && s.set_write_timeout(Some(WRITE_TIMEOUT)).is_ok()
+            }
+        };
+        self.blocking = mode;
+        ok
+    }
+
     fn send_msg(&mut self, msg: &GatewayToServer) -> bool {
+        if !self.set_mode(None) {
+            self.lost();
+            self.pending.push_back(Ctl::Disconnected);
+            return false;
+        }
         let Some(ws) = self.ws.as_mut() else {
             return false;
         };
@@ -226,7 +260,9 @@ impl DirectLink {
         if self.write_stall.is_some() {
             match ws.flush() {
                 Ok(()) => self.write_stall = None,
-                Err(tungstenite::Error::Io(e)) if e.kind() == ErrorKind::WouldBlock => {
+                Err(tungstenite::Error::Io(e))
+                    if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) =>
+                {
                     if !self.stalled() {
                         return Err(());
                     }
@@ -255,7 +291,11 @@ impl DirectLink {
             }
             Ok(Message::Close(_)) => Err(()),
             Ok(_) => Ok(None),
-            Err(tungstenite::Error::Io(e)) if e.kind() == ErrorKind::WouldBlock => Ok(None),
+            Err(tungstenite::Error::Io(e))
+                if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) =>
+            {
+                Ok(None)
+            }
             Err(_) => Err(()),
         }
     }
@@ -283,6 +323,12 @@ impl Link for DirectLink {
         let start = Instant::now();
         let deadline = start + timeout;
         loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let long = left >= LONG_WAIT;
+            if !self.set_mode(long.then_some(left)) {
+                self.lost();
+                return Some(Ctl::Disconnected);
+            }
             match self.poll_once() {
                 Ok(Some(c)) => return Some(c),
                 Ok(None) => {}
@@ -297,6 +343,9 @@ impl Link for DirectLink {
             let now = Instant::now();
             if now >= deadline {
                 return None;
+            }
+            if long {
+                continue;
             }
             if now.duration_since(start) < SPIN_READ {
                 std::hint::spin_loop();

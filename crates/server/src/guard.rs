@@ -2,7 +2,7 @@
 //! pages), the throttle on failed authentications per peer IP, and the security headers of every
 //! response.
 
-use crate::AppState;
+use crate::state::AppState;
 use axum::extract::{ConnectInfo, Request, State};
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::middleware::Next;

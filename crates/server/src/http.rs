@@ -1,7 +1,7 @@
 //! REST endpoints and the static page.
 
 use crate::recorder::{list, valid_id};
-use crate::AppState;
+use crate::state::AppState;
 use axum::extract::{Path, Request, State};
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::middleware::Next;

@@ -3,7 +3,7 @@
 //! of runs is read back from the directory, so runs survive a restart.
 
 use crate::drive::Record;
-use crate::Frame;
+use crate::state::Frame;
 use sea_core::ControllerConfig;
 use sea_protocol::gateway::RigInfo;
 use sea_protocol::ui::{Overrides, ServerToUi, COLUMNS};
@@ -69,7 +69,7 @@ pub enum RecMsg {
 }
 
 /// The CSV is flushed whenever the recorder has drained its queue (every batch the telemetry
-/// task forwards, i.e. every [`crate::FLOW_POLL`]), and at least every this many rows.
+/// task forwards, i.e. every [`crate::state::FLOW_POLL`]), and at least every this many rows.
 pub const FLUSH_EVERY: u64 = 100;
 
 /// CSV header columns.
@@ -251,7 +251,7 @@ fn finish(
     let _ = c.csv.flush();
     c.meta.samples = c.rows;
     c.meta.end_reason = Some(reason.to_string());
-    c.meta.ended_unix_ms = Some(crate::unix_ms());
+    c.meta.ended_unix_ms = Some(crate::state::unix_ms());
     if let Err(e) = write_meta(dir, &c.meta) {
         log.line(format!("cannot write {}.json: {e}", c.meta.id));
     }
@@ -305,7 +305,7 @@ pub fn new_id(dir: &Path, name: &str) -> String {
             }
         })
         .collect();
-    let base = format!("{}-{name}", civil_stamp(crate::unix_ms() / 1000));
+    let base = format!("{}-{name}", civil_stamp(crate::state::unix_ms() / 1000));
     let mut id = base.clone();
     let mut n = 1;
     while dir.join(format!("{id}.json")).exists() || dir.join(format!("{id}.csv")).exists() {

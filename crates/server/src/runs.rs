@@ -95,7 +95,7 @@ pub fn prepare_run(
         overrides: overrides.cloned(),
         ts_s: c.ts_s,
         seq0: None,
-        started_unix_ms: crate::unix_ms(),
+        started_unix_ms: crate::state::unix_ms(),
         ended_unix_ms: None,
         end_reason: None,
         samples: 0,

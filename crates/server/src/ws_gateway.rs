@@ -3,7 +3,7 @@
 
 use crate::config::token_eq;
 use crate::drive::GatewayIdentity;
-use crate::AppState;
+use crate::state::AppState;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::ConnectInfo;
 use axum::extract::State;

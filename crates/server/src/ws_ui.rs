@@ -4,9 +4,9 @@
 
 use crate::config::token_eq;
 use crate::drive::Client;
+use crate::state::AppState;
+use crate::state::Frame;
 use crate::tokens::Claims;
-use crate::AppState;
-use crate::Frame;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::ConnectInfo;
 use axum::extract::State;

@@ -48,7 +48,12 @@ fn fig4_matches_offline_simulation() {
             .until(|m| m["type"] == "run_ended" && m["run_id"] == json!(id), 60)
             .await;
         assert_eq!(end["reason"], "completed");
-        assert_eq!(end["samples"], json!(e.samples()));
+        assert_eq!(
+            end["samples"],
+            json!(e.samples()),
+            "{end} {:?}",
+            status(&srv).fault
+        );
         id
     });
     let missed = gw.stats().missed.load(Relaxed) - missed_before;
@@ -436,7 +441,12 @@ fn load_many_viewers_one_never_reads_recording_complete() {
         let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
         let id = start(&mut op, &e).await;
         let end = op.until(|m| m["type"] == "run_ended", 90).await;
-        assert_eq!(end["samples"], json!(e.samples()));
+        assert_eq!(
+            end["samples"],
+            json!(e.samples()),
+            "{end} {:?}",
+            status(&srv).fault
+        );
         let mut frames = Vec::new();
         for r in readers {
             frames.push(

@@ -7,7 +7,7 @@
 use crate::config::Config;
 use crate::operator_lock::{Acquire, ControlLock};
 use crate::recorder::RunMeta;
-use crate::Frame;
+use crate::state::Frame;
 use sea_core::plant::counts_to_rad;
 use sea_core::reference::Reference;
 use sea_core::{Controller, Measurement, Mode};
@@ -357,7 +357,7 @@ impl Core {
     /// Records an audit-log entry (broadcast as `log`, appended to the audit log).
     pub fn log(&mut self, who: &str, cmd: &str, detail: &str) {
         let e = LogEntry {
-            t_unix_ms: crate::unix_ms(),
+            t_unix_ms: crate::state::unix_ms(),
             who: who.into(),
             cmd: cmd.into(),
             detail: detail.into(),
@@ -449,7 +449,7 @@ impl Core {
         self.gw = Some(GatewaySession {
             session: session.clone(),
             identity,
-            connected_unix_ms: crate::unix_ms(),
+            connected_unix_ms: crate::state::unix_ms(),
             rig: hello.rig.clone(),
             last_seq: None,
             samples: 0,

@@ -1,0 +1,269 @@
+//! Shared state and the server's background work: the loop state behind its mutex, the
+//! telemetry/flow task that drains the loop's queue, and the supervisor (stale measurements, idle
+//! operators, the deadman, signed-token expiry and revocation, periodic status).
+
+use crate::drive::{Core, Flow};
+use crate::{guard, listen, recorder, tokens, Config};
+use sea_protocol::ui::{Batch, LoopSample, ServerToUi};
+use sea_protocol::BATCH_LEN;
+use std::net::IpAddr;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+use tokio::sync::broadcast;
+
+/// A serialised text frame, shared between receivers without copying.
+pub type Frame = axum::extract::ws::Utf8Bytes;
+
+/// Milliseconds since the Unix epoch.
+pub fn unix_ms() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default()
+        .as_millis() as u64
+}
+
+/// Shared server state.
+pub struct AppState {
+    /// Configuration.
+    pub cfg: Arc<Config>,
+    core: Mutex<Core>,
+    /// Serialised telemetry batches.
+    pub telemetry: broadcast::Sender<Frame>,
+    /// Serialised events (status, log, run_ended) for every UI client.
+    pub events: broadcast::Sender<Frame>,
+    /// TCP connection counters of the accept loop.
+    pub conns: Arc<listen::ConnStats>,
+    /// Failed authentications per peer.
+    pub auth: Mutex<guard::AuthThrottle>,
+    /// Revoked signed tokens.
+    pub revoked: Mutex<tokens::Revoked>,
+    next_client: AtomicU64,
+}
+
+impl AppState {
+    /// Builds the state and starts its background work (recorder thread, telemetry task,
+    /// supervisor task). Must be called inside a tokio runtime.
+    pub fn start(cfg: Config) -> anyhow::Result<Arc<Self>> {
+        let cfg = Arc::new(cfg);
+        let (telemetry, _) = broadcast::channel(cfg.telemetry_capacity.max(1));
+        let (events, _) = broadcast::channel(1024);
+        let core = Core::new(cfg.clone())?;
+        let log = core.logger().clone();
+        let state = Arc::new(Self {
+            cfg: cfg.clone(),
+            core: Mutex::new(core),
+            telemetry,
+            events,
+            conns: Arc::default(),
+            auth: Mutex::default(),
+            revoked: Mutex::default(),
+            next_client: AtomicU64::new(1),
+        });
+        let weak = Arc::downgrade(&state);
+        let rec = recorder::spawn(
+            cfg.runs_dir.clone(),
+            cfg.runs_budget_bytes,
+            state.events.clone(),
+            log,
+            move |cmd: &str, detail: &str| {
+                if let Some(s) = weak.upgrade() {
+                    s.with_core(|c| c.log("server", cmd, detail));
+                }
+            },
+        );
+        tokio::spawn(flow_task(
+            Arc::downgrade(&state),
+            state.telemetry.clone(),
+            rec,
+        ));
+        tokio::spawn(supervisor(Arc::downgrade(&state)));
+        Ok(state)
+    }
+
+    /// Locks the loop state (never held across an await).
+    pub fn core(&self) -> MutexGuard<'_, Core> {
+        self.core.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Runs `f` on the loop state, then broadcasts the events it produced (outside the lock).
+    pub fn with_core<R>(&self, f: impl FnOnce(&mut Core) -> R) -> R {
+        let (r, events, status) = {
+            let mut c = self.core();
+            let r = f(&mut c);
+            let (events, changed) = c.take_events();
+            (r, events, changed.then(|| c.status()))
+        };
+        for e in &events {
+            self.publish(e);
+        }
+        if let Some(s) = status {
+            self.publish(&ServerToUi::Status(s));
+        }
+        r
+    }
+
+    /// Serialises once and sends to every UI client.
+    pub fn publish(&self, msg: &ServerToUi) {
+        if let Ok(t) = serde_json::to_string(msg) {
+            let _ = self.events.send(Frame::from(t));
+        }
+    }
+
+    /// Checks `token_ok` for a peer under the failed-authentication throttle: a peer that failed
+    /// too often lately is refused (`rate_limited`) whatever it presents; a failure is counted and
+    /// logged (`auth_failed`, with the peer and what it tried to open).
+    pub fn authenticate<R>(
+        &self,
+        peer: Option<IpAddr>,
+        what: &str,
+        check: impl FnOnce() -> Result<R, sea_protocol::ProtoError>,
+    ) -> Result<R, sea_protocol::ProtoError> {
+        let now = Instant::now();
+        let lock = || self.auth.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(ip) = peer {
+            lock().check(ip, now)?;
+        }
+        let r = check();
+        if r.is_err() {
+            if let Some(ip) = peer {
+                lock().failed(ip, now);
+            }
+            let from = peer.map_or("?".to_string(), |p| p.to_string());
+            self.with_core(|c| c.log("server", "auth_failed", &format!("{what} from {from}")));
+        }
+        r
+    }
+
+    /// The revocation list's path.
+    pub fn revoked_path(&self) -> std::path::PathBuf {
+        self.cfg
+            .revoked_file
+            .clone()
+            .unwrap_or_else(|| self.cfg.runs_dir.join("revoked.txt"))
+    }
+
+    /// Verifies a signed token (`None` if `token` is not one or no secret is configured).
+    pub fn signed(&self, token: &str) -> Option<Result<tokens::Claims, tokens::TokenError>> {
+        let secret = self.cfg.token_secret.as_deref()?;
+        if !token.starts_with(tokens::PREFIX) {
+            return None;
+        }
+        let revoked = self.revoked.lock().unwrap_or_else(|p| p.into_inner());
+        Some(tokens::verify(secret, token, unix_ms() / 1000, |j| {
+            revoked.contains(j)
+        }))
+    }
+
+    /// A fresh client id.
+    pub fn next_client_id(&self) -> u64 {
+        self.next_client.fetch_add(1, Ordering::Relaxed)
+    }
+}
+
+/// Every [`FLOW_POLL`]: drains the loop's queue, batches samples for the viewers and forwards run
+/// samples to the recorder, in loop order.
+async fn flow_task(
+    state: std::sync::Weak<AppState>,
+    telemetry: broadcast::Sender<Frame>,
+    rec: std::sync::mpsc::Sender<recorder::RecMsg>,
+) {
+    let mut buf: Vec<LoopSample> = Vec::with_capacity(BATCH_LEN);
+    let mut run: Option<String> = None;
+    let flush = |buf: &mut Vec<LoopSample>, run: &Option<String>| {
+        if !buf.is_empty() {
+            let msg = ServerToUi::Telemetry(Batch::from_samples(run.clone(), buf));
+            if let Ok(t) = serde_json::to_string(&msg) {
+                let _ = telemetry.send(Frame::from(t));
+            }
+            buf.clear();
+        }
+    };
+    let mut tick = tokio::time::interval(FLOW_POLL);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut items: Vec<Flow> = Vec::with_capacity(1024);
+    loop {
+        tick.tick().await;
+        match state.upgrade() {
+            Some(s) => s.core().take_flow(&mut items),
+            None => return,
+        }
+        for f in items.drain(..) {
+            match f {
+                Flow::Record(r) => {
+                    buf.push(r.sample);
+                    if run.is_some() {
+                        let _ = rec.send(recorder::RecMsg::Record(r));
+                    }
+                    if buf.len() >= BATCH_LEN {
+                        flush(&mut buf, &run);
+                    }
+                }
+                Flow::RunStart(meta) => {
+                    flush(&mut buf, &run);
+                    run = Some(meta.id.clone());
+                    let _ = rec.send(recorder::RecMsg::Start(meta));
+                }
+                Flow::RunEnd {
+                    id,
+                    reason,
+                    samples,
+                } => {
+                    flush(&mut buf, &run);
+                    run = None;
+                    let _ = rec.send(recorder::RecMsg::End {
+                        id,
+                        reason,
+                        samples,
+                    });
+                }
+                Flow::Audit(line) => {
+                    let _ = rec.send(recorder::RecMsg::Audit(line));
+                }
+            }
+        }
+    }
+}
+
+/// How often the telemetry task drains the loop's queue.
+pub const FLOW_POLL: Duration = Duration::from_millis(5);
+
+/// Every 50 ms: stale measurements and idle operators; every 500 ms: a status broadcast.
+async fn supervisor(state: std::sync::Weak<AppState>) {
+    let mut tick = tokio::time::interval(Duration::from_millis(50));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut n = 0u64;
+    loop {
+        tick.tick().await;
+        let Some(s) = state.upgrade() else { return };
+        s.with_core(|c| c.supervise(Instant::now()));
+        n += 1;
+        if n.is_multiple_of(20) && s.cfg.token_secret.is_some() {
+            // Once a second: a changed revocation list, and expired tokens, drop connections.
+            let path = s.revoked_path();
+            let r = tokio::task::spawn_blocking({
+                let s = s.clone();
+                move || {
+                    let mut r = s.revoked.lock().unwrap_or_else(|p| p.into_inner());
+                    r.reload(&path);
+                }
+            });
+            let _ = r.await;
+            let now_s = unix_ms() / 1000;
+            let revoked = s
+                .revoked
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .snapshot();
+            s.with_core(|c| c.drop_tokens(now_s, |j| revoked.contains(j)));
+        }
+        if n.is_multiple_of(10) {
+            let st = {
+                let mut c = s.core();
+                c.roll_rtt();
+                c.status()
+            };
+            s.publish(&ServerToUi::Status(st));
+        }
+    }
+}
