@@ -12,7 +12,7 @@
 //! long wait (lockstep's 1 s) is a blocking read with a timeout, where the rounding does not
 //! matter and a command wakes the thread at once.
 
-use crate::client::{authority, Ctl, GatewayConfig, Link, Stats, StopKind};
+use crate::pacing_loop::{authority, Ctl, GatewayConfig, Link, Stats, StopKind};
 use sea_protocol::gateway::{
     GatewayHello, GatewayToServer, Meas, RigFault, RigInfo, ServerToGateway,
 };

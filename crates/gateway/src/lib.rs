@@ -13,11 +13,16 @@
 //! Hardware plugs in through the [`Rig`] trait ([`rig`]); [`SimRig`] is the simulated one, built on
 //! the core's truth plant.
 
-pub mod client;
+/// The old name of [`pacing_loop`] (kept so that `sea_gateway::client::...` paths still work).
+pub mod client {
+    pub use crate::pacing_loop::*;
+}
 mod direct;
 pub mod pacing;
+pub mod pacing_loop;
 pub mod rig;
+pub mod safety;
 mod threaded;
 
-pub use client::{spawn, CommandWait, Gateway, GatewayConfig, Stats, Transport};
+pub use pacing_loop::{spawn, CommandWait, Gateway, GatewayConfig, Stats, Transport};
 pub use rig::{Counts, Overrun, Rig, SimRig};

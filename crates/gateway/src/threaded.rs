@@ -1,7 +1,7 @@
 //! Threaded transport: a tokio-tungstenite IO thread owns the socket; the pacing thread talks
-//! to it through channels ([`crate::client::Transport::Threaded`]).
+//! to it through channels ([`crate::pacing_loop::Transport::Threaded`]).
 
-use crate::client::{authority, Ctl, GatewayConfig, Stats, StopKind};
+use crate::pacing_loop::{authority, Ctl, GatewayConfig, Stats, StopKind};
 use futures_util::{SinkExt, StreamExt};
 use sea_protocol::gateway::{GatewayHello, GatewayToServer, RigInfo, ServerToGateway};
 use sea_protocol::{parse, MAX_TRANSPORT_FRAME, PROTOCOL_VERSION};

@@ -1,10 +1,12 @@
-//! The gateway's pacing thread: tick, read the rig, send the measurement, wait for the command
-//! and apply it under the gateway's own safety rules. The socket belongs to a [`Transport`]:
+//! The gateway's pacing and safety loop: tick, read the rig, send the measurement, wait for the
+//! command and apply it under the gateway's own safety rules ([`crate::safety`], a plain struct
+//! tested without sockets). The socket belongs to a [`Transport`]:
 //! the pacing thread itself (`Direct`, see `direct.rs`) or a tokio-tungstenite IO thread
 //! (`Threaded`, see `threaded.rs`).
 
 use crate::pacing::{wait_until, Histogram, Schedule};
 use crate::rig::{Overrun, Rig};
+use crate::safety::Safety;
 use sea_protocol::gateway::{Cmd, GatewayToServer, Meas, RigFault, RunInfo, MAX_FAULT_MESSAGE};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering::Relaxed};
 use std::sync::mpsc::{self, RecvTimeoutError};
@@ -297,15 +299,12 @@ fn pacing_loop(
 ) {
     let info = rig.info();
     let ts = Duration::from_secs_f64(info.ts_s);
-    let watchdog = Duration::from_secs_f64(info.watchdog_s);
-    let watchdog_samples = (info.watchdog_s / info.ts_s).ceil().max(1.0) as u64;
-    let lim = info.torque_limit_nm;
     let policy = rig.overrun();
+    let mut safety = Safety::new(&info, policy);
     let start = Instant::now();
     let mut sched = Schedule::new(start + ts, ts);
     let (mut k, mut torque, mut enabled, mut connected) = (0u64, 0.0f64, false, false);
-    let (mut missed, mut late, mut consecutive_missed, mut unconfirmed) = (0u64, 0u64, 0u64, 0u64);
-    let mut last_valid: Option<(u64, Instant)> = None;
+    let (mut missed, mut late) = (0u64, 0u64);
     let mut last_rtt: Option<Duration> = None;
     let mut fault = FaultLatch::default();
     if let Err(e) = rig.disable() {
@@ -345,7 +344,6 @@ fn pacing_loop(
             Ok(c) => Some(c),
             Err(e) => {
                 fault.trip(&mut *rig, &stats, seq, &e);
-                torque = 0.0;
                 enabled = false;
                 None
             }
@@ -397,7 +395,7 @@ fn pacing_loop(
                 Some(Ctl::Disconnected) => {
                     connected = false;
                     fault.reported = false;
-                    torque = 0.0;
+                    safety.disconnected();
                     if enabled {
                         enabled = false;
                         if let Err(e) = rig.disable() {
@@ -415,66 +413,35 @@ fn pacing_loop(
         if sent && (got.is_none() || now > sched.tick(seq + 1)) {
             stats.deadline_missed.fetch_add(1, Relaxed);
         }
-        match got {
-            Some(c) => {
-                consecutive_missed = 0;
-                last_valid = Some((seq, now));
-                fault.acknowledge(&c);
-                let want = c.enable && fault.active.is_none();
-                if want && !enabled {
-                    match rig.enable() {
-                        Ok(()) => enabled = true,
-                        Err(e) => fault.trip(&mut *rig, &stats, seq, &e),
-                    }
-                } else if !want && enabled {
-                    enabled = false;
-                    if let Err(e) = rig.disable() {
-                        fault.trip(&mut *rig, &stats, seq, &e);
-                    }
-                }
-                torque = if enabled && c.torque_nm.is_finite() {
-                    c.torque_nm.clamp(-lim, lim)
-                } else {
-                    0.0
-                };
-                stats.cmds.fetch_add(1, Relaxed);
-            }
-            None => {
-                if sent {
-                    missed += 1;
-                }
-                consecutive_missed += 1;
-                if consecutive_missed >= 2 {
-                    torque = 0.0;
-                }
-            }
+        if let Some(c) = &got {
+            fault.acknowledge(c);
+            stats.cmds.fetch_add(1, Relaxed);
+        } else if sent {
+            missed += 1;
         }
-        let watchdog_ok = last_valid.is_some_and(|(s, t)| {
-            seq - s <= watchdog_samples
-                && (policy == Overrun::CatchUp || now.duration_since(t) <= watchdog)
-        });
-        if !watchdog_ok {
-            torque = 0.0;
-            if enabled {
-                enabled = false;
-                stats.watchdog_trips.fetch_add(1, Relaxed);
-                if let Err(e) = rig.disable() {
-                    fault.trip(&mut *rig, &stats, seq, &e);
-                }
-            }
+        let d = safety.step(seq, now, got.as_ref(), enabled, fault.active.is_some());
+        if d.watchdog_trip {
+            stats.watchdog_trips.fetch_add(1, Relaxed);
         }
-        if fault.active.is_some() {
-            torque = 0.0;
+        if d.enable && !enabled {
+            match rig.enable() {
+                Ok(()) => enabled = true,
+                Err(e) => fault.trip(&mut *rig, &stats, seq, &e),
+            }
+        } else if !d.enable && enabled {
             enabled = false;
+            if let Err(e) = rig.disable() {
+                fault.trip(&mut *rig, &stats, seq, &e);
+            }
         }
-        if torque != 0.0 && got.is_none() {
-            unconfirmed += 1;
-            stats
-                .max_unconfirmed_nonzero
-                .fetch_max(unconfirmed, Relaxed);
+        torque = if enabled && fault.active.is_none() {
+            d.torque_nm
         } else {
-            unconfirmed = 0;
-        }
+            0.0
+        };
+        stats
+            .max_unconfirmed_nonzero
+            .fetch_max(d.unconfirmed, Relaxed);
         if let Err(e) = rig.write_torque(torque) {
             fault.trip(&mut *rig, &stats, seq, &e);
             torque = 0.0;
