@@ -10,22 +10,48 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio_tungstenite::tungstenite::Message;
 
-/// A sim rig that remembers the largest torque ever written.
-struct Spy {
-    inner: SimRig,
+/// A sim rig that records what the gateway does to it: the largest torque written, when each
+/// torque was written; and whose next encoder read fails once `fail` is set.
+#[derive(Default, Clone)]
+struct Probe {
     max_abs_bits: Arc<AtomicU64>,
+    fail: Arc<std::sync::atomic::AtomicBool>,
+    writes: Arc<std::sync::Mutex<Vec<(Instant, f64)>>>,
 }
 
-impl Rig for Spy {
+struct ProbeRig {
+    inner: SimRig,
+    probe: Probe,
+}
+
+impl Probe {
+    fn rig(&self, name: &str) -> Box<dyn Rig> {
+        let plant = sea_core::plant::PlantConfig::default();
+        Box::new(ProbeRig {
+            inner: SimRig::new(&plant, name, 5e-4, 0.2, 0.01).unwrap(),
+            probe: self.clone(),
+        })
+    }
+}
+
+impl Rig for ProbeRig {
     fn info(&self) -> RigInfo {
         self.inner.info()
     }
     fn read_counts(&mut self, seq: u64) -> anyhow::Result<Counts> {
+        if self.probe.fail.swap(false, Relaxed) {
+            anyhow::bail!("injected encoder read error");
+        }
         self.inner.read_counts(seq)
     }
     fn write_torque(&mut self, t: f64) -> anyhow::Result<()> {
-        let m = f64::from_bits(self.max_abs_bits.load(Relaxed)).max(t.abs());
-        self.max_abs_bits.store(m.to_bits(), Relaxed);
+        let m = f64::from_bits(self.probe.max_abs_bits.load(Relaxed)).max(t.abs());
+        self.probe.max_abs_bits.store(m.to_bits(), Relaxed);
+        if let Ok(mut w) = self.probe.writes.lock() {
+            if w.len() < 100_000 {
+                w.push((Instant::now(), t));
+            }
+        }
         self.inner.write_torque(t)
     }
     fn enable(&mut self) -> anyhow::Result<()> {
@@ -88,16 +114,12 @@ fn protects(transport: Transport) {
         .unwrap();
     let url = format!("ws://{}/ws/gateway", listener.local_addr().unwrap());
     let server = std::thread::spawn(move || rt.block_on(bad_server(listener)));
-    let max_abs = Arc::new(AtomicU64::new(0));
-    let plant = sea_core::plant::PlantConfig::default();
-    let rig = Spy {
-        inner: SimRig::new(&plant, "spy", 5e-4, 0.2, 0.01).unwrap(),
-        max_abs_bits: max_abs.clone(),
-    };
+    let probe = Probe::default();
+    let max_abs = probe.max_abs_bits.clone();
     let mut cfg = GatewayConfig::new(&url);
     cfg.reconnect = false;
     cfg.transport = transport;
-    let g = spawn(cfg, Box::new(rig)).unwrap();
+    let g = spawn(cfg, probe.rig("spy")).unwrap();
     let st = g.stats().clone();
     let t0 = Instant::now();
     while st.watchdog_trips.load(Relaxed) == 0 || st.stale_cmds.load(Relaxed) < 100 {
@@ -142,36 +164,6 @@ fn protects(transport: Transport) {
     );
     g.kill();
     let _ = server.join();
-}
-
-/// A sim rig whose next encoder read fails once `fail` is set.
-struct Flaky {
-    inner: SimRig,
-    fail: Arc<std::sync::atomic::AtomicBool>,
-}
-
-impl Rig for Flaky {
-    fn info(&self) -> RigInfo {
-        self.inner.info()
-    }
-    fn read_counts(&mut self, seq: u64) -> anyhow::Result<Counts> {
-        if self.fail.swap(false, Relaxed) {
-            anyhow::bail!("injected encoder read error");
-        }
-        self.inner.read_counts(seq)
-    }
-    fn write_torque(&mut self, t: f64) -> anyhow::Result<()> {
-        self.inner.write_torque(t)
-    }
-    fn enable(&mut self) -> anyhow::Result<()> {
-        self.inner.enable()
-    }
-    fn disable(&mut self) -> anyhow::Result<()> {
-        self.inner.disable()
-    }
-    fn overrun(&self) -> sea_gateway::Overrun {
-        self.inner.overrun()
-    }
 }
 
 /// What the fault server saw.
@@ -242,20 +234,15 @@ fn rig_error_faults_the_gateway() {
             .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
             .unwrap();
         let url = format!("ws://{}/ws/gateway", listener.local_addr().unwrap());
-        let fail = Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let f2 = fail.clone();
-        let server = std::thread::spawn(move || rt.block_on(fault_server(listener, f2)));
-        let plant = sea_core::plant::PlantConfig::default();
-        let rig = Flaky {
-            inner: SimRig::new(&plant, "flaky", 5e-4, 0.2, 0.01).unwrap(),
-            fail,
-        };
+        let probe = Probe::default();
+        let fail = probe.fail.clone();
+        let server = std::thread::spawn(move || rt.block_on(fault_server(listener, fail)));
         let mut cfg = GatewayConfig::new(&url);
         cfg.reconnect = false;
         cfg.transport = transport;
         // Lockstep: the phases are counted in samples, whatever the machine's load.
         cfg.command_wait = sea_gateway::CommandWait::Lockstep;
-        let g = spawn(cfg, Box::new(rig)).unwrap();
+        let g = spawn(cfg, probe.rig("flaky")).unwrap();
         let st = g.stats().clone();
         let t0 = Instant::now();
         while !server.is_finished() {
@@ -273,35 +260,6 @@ fn rig_error_faults_the_gateway() {
         assert_eq!(seen.applied_while_faulted, 0, "{transport:?}: {seen:?}");
         assert!(seen.applied_after_ack > 0, "{transport:?}: {seen:?}");
         g.kill();
-    }
-}
-
-/// A sim rig that records when each torque write happened.
-struct Clocked {
-    inner: SimRig,
-    writes: Arc<std::sync::Mutex<Vec<(Instant, f64)>>>,
-}
-
-impl Rig for Clocked {
-    fn info(&self) -> RigInfo {
-        self.inner.info()
-    }
-    fn read_counts(&mut self, seq: u64) -> anyhow::Result<Counts> {
-        self.inner.read_counts(seq)
-    }
-    fn write_torque(&mut self, t: f64) -> anyhow::Result<()> {
-        if let Ok(mut w) = self.writes.lock() {
-            if w.len() < 100_000 {
-                w.push((Instant::now(), t));
-            }
-        }
-        self.inner.write_torque(t)
-    }
-    fn enable(&mut self) -> anyhow::Result<()> {
-        self.inner.enable()
-    }
-    fn disable(&mut self) -> anyhow::Result<()> {
-        self.inner.disable()
     }
 }
 
@@ -342,21 +300,11 @@ fn silent_server_ticks_on_time() {
         .unwrap();
     let url = format!("ws://{}/ws/gateway", listener.local_addr().unwrap());
     let server = std::thread::spawn(move || rt.block_on(silent_server(listener)));
-    let writes = Arc::new(std::sync::Mutex::new(Vec::new()));
-    let rig = Clocked {
-        inner: SimRig::new(
-            &sea_core::plant::PlantConfig::default(),
-            "c",
-            5e-4,
-            0.2,
-            0.01,
-        )
-        .unwrap(),
-        writes: writes.clone(),
-    };
+    let probe = Probe::default();
+    let writes = probe.writes.clone();
     let mut cfg = GatewayConfig::new(&url);
     cfg.reconnect = false;
-    let g = spawn(cfg, Box::new(rig)).unwrap();
+    let g = spawn(cfg, probe.rig("c")).unwrap();
     let st = g.stats().clone();
     let t0 = Instant::now();
     // Commands came (torque applied), then 400 samples of silence.

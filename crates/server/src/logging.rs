@@ -104,38 +104,41 @@ impl Log {
     }
 }
 
+/// A writer whose first write blocks until the sender it was made with is dropped (a paused
+/// terminal, a pipe nobody reads): for tests and drills.
+pub struct StuckWriter(pub mpsc::Receiver<()>);
+
+impl Write for StuckWriter {
+    fn write(&mut self, _: &[u8]) -> std::io::Result<usize> {
+        let _ = self.0.recv();
+        Err(std::io::Error::other("released"))
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// A writer whose every write fails with a broken pipe (a closed stderr): for tests and drills.
+pub struct ClosedWriter;
+
+impl Write for ClosedWriter {
+    fn write(&mut self, _: &[u8]) -> std::io::Result<usize> {
+        Err(std::io::Error::from(std::io::ErrorKind::BrokenPipe))
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Err(std::io::Error::from(std::io::ErrorKind::BrokenPipe))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use std::time::{Duration, Instant};
 
-    /// Blocks every write until the test ends (a paused terminal).
-    struct Stuck(mpsc::Receiver<()>);
-    impl Write for Stuck {
-        fn write(&mut self, _: &[u8]) -> std::io::Result<usize> {
-            let _ = self.0.recv();
-            Err(std::io::Error::other("released"))
-        }
-        fn flush(&mut self) -> std::io::Result<()> {
-            Ok(())
-        }
-    }
-
-    /// Every write fails (a closed stderr).
-    struct Closed;
-    impl Write for Closed {
-        fn write(&mut self, _: &[u8]) -> std::io::Result<usize> {
-            Err(std::io::Error::from(std::io::ErrorKind::BrokenPipe))
-        }
-        fn flush(&mut self) -> std::io::Result<()> {
-            Ok(())
-        }
-    }
-
     #[test]
     fn a_stuck_or_closed_writer_never_blocks_or_panics() {
         let (_release, rx) = mpsc::channel();
-        let log = Log::start(Some(LogTarget::new(Stuck(rx))));
+        let log = Log::start(Some(LogTarget::new(StuckWriter(rx))));
         let n = (LOG_QUEUE + 1000) as u64;
         for i in 0..n {
             log.line(format!("line {i}"));
@@ -144,7 +147,7 @@ mod tests {
         let (_, dropped, _) = log.counts();
         assert!(dropped >= n - LOG_QUEUE as u64 - 1, "dropped {dropped}");
 
-        let log = Log::start(Some(LogTarget::new(Closed)));
+        let log = Log::start(Some(LogTarget::new(ClosedWriter)));
         for i in 0..100 {
             log.line(format!("line {i}"));
         }

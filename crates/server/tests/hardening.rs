@@ -7,35 +7,8 @@ mod common;
 use common::*;
 use sea_gateway::client::CommandWait;
 use serde_json::json;
-use std::io::Write;
 use std::sync::mpsc;
 use std::time::Duration;
-
-/// A log writer that blocks on its first write until the test ends (a paused terminal, a pipe
-/// nobody reads).
-struct Stuck(mpsc::Receiver<()>);
-
-impl Write for Stuck {
-    fn write(&mut self, _: &[u8]) -> std::io::Result<usize> {
-        let _ = self.0.recv();
-        Err(std::io::Error::other("released"))
-    }
-    fn flush(&mut self) -> std::io::Result<()> {
-        Ok(())
-    }
-}
-
-/// A log writer whose every write fails (a closed stderr).
-struct Closed;
-
-impl Write for Closed {
-    fn write(&mut self, _: &[u8]) -> std::io::Result<usize> {
-        Err(std::io::Error::from(std::io::ErrorKind::BrokenPipe))
-    }
-    fn flush(&mut self) -> std::io::Result<()> {
-        Err(std::io::Error::from(std::io::ErrorKind::BrokenPipe))
-    }
-}
 
 /// Item 1: with the log's writer blocked for good, and then failing on every write, the loop
 /// keeps answering, the operator's commands are acknowledged, and nothing panics.
@@ -44,8 +17,8 @@ fn a_blocked_or_closed_log_never_stops_the_loop() {
     let _s = serial();
     let (_release, rx) = mpsc::channel::<()>();
     for target in [
-        sea_server::logging::LogTarget::new(Stuck(rx)),
-        sea_server::logging::LogTarget::new(Closed),
+        sea_server::logging::LogTarget::new(sea_server::logging::StuckWriter(rx)),
+        sea_server::logging::LogTarget::new(sea_server::logging::ClosedWriter),
     ] {
         let srv = server(move |c| {
             c.log_stderr = true;
