@@ -68,15 +68,47 @@ impl Rig for ProbeRig {
     }
 }
 
-/// Phase A (100 samples): commands of 5 N m (over the 0.2 N m limit). Phase B (100): commands
-/// for the wrong sample. Phase C: silence on an open connection.
-async fn bad_server(listener: tokio::net::TcpListener) {
+/// Runs `server` (a fake sea-server) on its own thread and runtime on 127.0.0.1 port 0; its
+/// `/ws/gateway` URL and the thread.
+fn fake_server<T, F>(
+    server: impl FnOnce(tokio::net::TcpListener) -> F + Send + 'static,
+) -> (String, std::thread::JoinHandle<T>)
+where
+    T: Send + 'static,
+    F: std::future::Future<Output = T>,
+{
+    let std_listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    std_listener.set_nonblocking(true).unwrap();
+    let url = format!("ws://{}/ws/gateway", std_listener.local_addr().unwrap());
+    let thread = std::thread::spawn(move || {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        rt.block_on(async move {
+            server(tokio::net::TcpListener::from_std(std_listener).unwrap()).await
+        })
+    });
+    (url, thread)
+}
+
+/// Accepts one gateway, reads its hello and welcomes it.
+async fn welcomed(
+    listener: tokio::net::TcpListener,
+) -> tokio_tungstenite::WebSocketStream<tokio::net::TcpStream> {
     let (stream, _) = listener.accept().await.unwrap();
     stream.set_nodelay(true).unwrap();
     let mut ws = tokio_tungstenite::accept_async(stream).await.unwrap();
     let _hello = ws.next().await;
     let welcome = r#"{"type":"welcome","protocol":1,"session":"x","server":"fake"}"#;
     ws.send(Message::Text(welcome.into())).await.unwrap();
+    ws
+}
+
+/// Phase A (100 samples): commands of 5 N m (over the 0.2 N m limit). Phase B (100): commands
+/// for the wrong sample. Phase C: silence on an open connection.
+async fn bad_server(listener: tokio::net::TcpListener) {
+    let mut ws = welcomed(listener).await;
     let mut n = 0u64;
     while let Some(Ok(m)) = ws.next().await {
         let Message::Text(t) = m else { continue };
@@ -105,15 +137,7 @@ fn gateway_protects_the_rig_from_a_bad_server() {
 }
 
 fn protects(transport: Transport) {
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap();
-    let listener = rt
-        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
-        .unwrap();
-    let url = format!("ws://{}/ws/gateway", listener.local_addr().unwrap());
-    let server = std::thread::spawn(move || rt.block_on(bad_server(listener)));
+    let (url, server) = fake_server(bad_server);
     let probe = Probe::default();
     let max_abs = probe.max_abs_bits.clone();
     let mut cfg = GatewayConfig::new(&url);
@@ -183,12 +207,7 @@ async fn fault_server(
     listener: tokio::net::TcpListener,
     fail: Arc<std::sync::atomic::AtomicBool>,
 ) -> FaultSeen {
-    let (stream, _) = listener.accept().await.unwrap();
-    stream.set_nodelay(true).unwrap();
-    let mut ws = tokio_tungstenite::accept_async(stream).await.unwrap();
-    let _hello = ws.next().await;
-    let welcome = r#"{"type":"welcome","protocol":1,"session":"x","server":"fake"}"#;
-    ws.send(Message::Text(welcome.into())).await.unwrap();
+    let mut ws = welcomed(listener).await;
     let (mut seen, mut n, mut after) = (FaultSeen::default(), 0u64, 0u64);
     while let Some(Ok(m)) = ws.next().await {
         let Message::Text(t) = m else { continue };
@@ -226,17 +245,9 @@ async fn fault_server(
 #[test]
 fn rig_error_faults_the_gateway() {
     for transport in [Transport::Direct, Transport::Threaded] {
-        let rt = tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build()
-            .unwrap();
-        let listener = rt
-            .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
-            .unwrap();
-        let url = format!("ws://{}/ws/gateway", listener.local_addr().unwrap());
         let probe = Probe::default();
         let fail = probe.fail.clone();
-        let server = std::thread::spawn(move || rt.block_on(fault_server(listener, fail)));
+        let (url, server) = fake_server(move |l| fault_server(l, fail));
         let mut cfg = GatewayConfig::new(&url);
         cfg.reconnect = false;
         cfg.transport = transport;
@@ -265,12 +276,7 @@ fn rig_error_faults_the_gateway() {
 
 /// Answers 200 measurements with 0.1 N m enabled, then reads on and answers nothing.
 async fn silent_server(listener: tokio::net::TcpListener) {
-    let (stream, _) = listener.accept().await.unwrap();
-    stream.set_nodelay(true).unwrap();
-    let mut ws = tokio_tungstenite::accept_async(stream).await.unwrap();
-    let _hello = ws.next().await;
-    let welcome = r#"{"type":"welcome","protocol":1,"session":"x","server":"fake"}"#;
-    ws.send(Message::Text(welcome.into())).await.unwrap();
+    let mut ws = welcomed(listener).await;
     let mut n = 0u64;
     while let Some(Ok(m)) = ws.next().await {
         let Message::Text(t) = m else { continue };
@@ -291,15 +297,7 @@ async fn silent_server(listener: tokio::net::TcpListener) {
 /// wait made it ~8 ms), and the torque is zeroed after one sample without a command.
 #[test]
 fn silent_server_ticks_on_time() {
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap();
-    let listener = rt
-        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
-        .unwrap();
-    let url = format!("ws://{}/ws/gateway", listener.local_addr().unwrap());
-    let server = std::thread::spawn(move || rt.block_on(silent_server(listener)));
+    let (url, server) = fake_server(silent_server);
     let probe = Probe::default();
     let writes = probe.writes.clone();
     let mut cfg = GatewayConfig::new(&url);
