@@ -6,6 +6,8 @@ use serde::{Deserialize, Serialize};
 
 /// Largest encoder value accepted, counts.
 pub const MAX_COUNTS: i64 = 1 << 31;
+/// Largest `seq` accepted (2^53: 142 000 years at 2 kHz).
+pub const MAX_SEQ: u64 = 1 << 53;
 /// Largest encoder resolution accepted, counts/rev.
 pub const MAX_COUNTS_PER_REV: u32 = 1 << 24;
 
@@ -97,6 +99,21 @@ pub struct Meas {
     pub rtt_us: Option<u64>,
 }
 
+/// The rig failed (a read, write or power-stage switch returned an error). The gateway has
+/// already written zero torque and switched the power stage off; it stays off until a command
+/// with `enable: false` arrives. Sent once per fault, instead of that sample's measurement.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigFault {
+    /// The tick at which the rig failed.
+    pub seq: u64,
+    /// What failed, 1..=200 characters.
+    pub message: String,
+}
+
+/// Longest [`RigFault::message`], characters.
+pub const MAX_FAULT_MESSAGE: usize = 200;
+
 /// Messages the gateway sends.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
@@ -105,6 +122,8 @@ pub enum GatewayToServer {
     Hello(GatewayHello),
     /// A measurement (every sample).
     Meas(Meas),
+    /// The rig failed (see [`RigFault`]).
+    Fault(RigFault),
 }
 
 impl Validate for GatewayToServer {
@@ -113,16 +132,23 @@ impl Validate for GatewayToServer {
             GatewayToServer::Hello(h) => {
                 crate::check_version(h.protocol)?;
                 if let Some(t) = &h.token {
-                    if t.len() > 256 {
+                    if t.len() > crate::MAX_TOKEN {
                         return Err(ProtoError::new(
                             ErrorCode::OutOfRange,
-                            "token: at most 256 characters",
+                            "token: at most 1024 characters",
                         ));
                     }
                 }
                 h.rig.validate()
             }
             GatewayToServer::Meas(m) => {
+                // A seq near 2^64 would leave no room after it (every later one "stale").
+                if m.seq > MAX_SEQ {
+                    return Err(ProtoError::new(
+                        ErrorCode::OutOfRange,
+                        format!("seq: must be <= 2^53, got {}", m.seq),
+                    ));
+                }
                 for (what, c) in [("q1", m.q1), ("q2", m.q2)] {
                     if c.abs() > MAX_COUNTS {
                         return Err(ProtoError::new(
@@ -134,6 +160,7 @@ impl Validate for GatewayToServer {
                 in_range("applied_nm", m.applied_nm, -10.0, 10.0, false)?;
                 Ok(())
             }
+            GatewayToServer::Fault(f) => text("fault.message", &f.message, MAX_FAULT_MESSAGE),
         }
     }
 }
@@ -226,6 +253,12 @@ mod tests {
             code(&meas.replace("\"late\":1", "\"late\":1,\"rtt_us\":41")),
             None
         );
+        let fault = r#"{"type":"fault","seq":7,"message":"serial read timed out"}"#;
+        assert_eq!(code(fault), None);
+        assert_eq!(
+            code(&fault.replace("serial read timed out", "")),
+            Some(ErrorCode::OutOfRange)
+        );
         let cmd: ServerToGateway = parse(
             r#"{"type":"cmd","seq":1234,"torque_nm":0.0131,"enable":true}"#,
             4096,
@@ -261,6 +294,10 @@ mod tests {
             (
                 r#"{"type":"meas","seq":-1,"t_us":0,"q1":0,"q2":0,"applied_nm":0,"missed":0,"late":0}"#,
                 ErrorCode::Malformed,
+            ),
+            (
+                r#"{"type":"meas","seq":18446744073709551615,"t_us":0,"q1":0,"q2":0,"applied_nm":0,"missed":0,"late":0}"#,
+                ErrorCode::OutOfRange,
             ),
             (
                 &HELLO.replace("\"protocol\":1", "\"protocol\":2"),

@@ -83,6 +83,15 @@ pub struct GatewayStatus {
     /// `[p50, p99, max]` in microseconds; null before any.
     #[serde(default)]
     pub rtt_us: Option<[u64; 3]>,
+    /// The gateway's address as the server sees it (`ip:port`), to check before `arm`.
+    #[serde(default)]
+    pub peer: Option<String>,
+    /// It presented the gateway token (false only when the server takes any gateway).
+    #[serde(default)]
+    pub authenticated: bool,
+    /// When it connected, ms since the Unix epoch.
+    #[serde(default)]
+    pub connected_unix_ms: Option<u64>,
 }
 
 /// Control lock part of the status.
@@ -110,6 +119,9 @@ pub struct RunStatus {
     pub duration_s: f64,
     /// Samples recorded so far.
     pub samples: u64,
+    /// Started as unattended: it goes on without an operator in control.
+    #[serde(default)]
+    pub unattended: bool,
 }
 
 /// Software limits.
@@ -144,4 +156,12 @@ pub struct Status {
     pub limits: Limits,
     /// UI connections.
     pub viewers: usize,
+    /// Control commands refused to viewers since the server started (each one is answered to
+    /// that viewer only; the audit log gets a periodic count, not a line each).
+    #[serde(default)]
+    pub viewer_refusals: u64,
+    /// The deadman is counting: nobody holds control while the drive is ready/enabled (and the
+    /// run, if any, is not unattended); at 0 s the run is stopped and the drive disabled.
+    #[serde(default)]
+    pub deadman_s: Option<f64>,
 }

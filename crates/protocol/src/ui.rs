@@ -148,6 +148,10 @@ pub enum UiToServer {
         /// Client-chosen id.
         #[serde(default)]
         id: Option<u64>,
+        /// The gateway session the operator checked (`status.gateway.session`); if given and
+        /// another gateway is connected now, `arm` is refused.
+        #[serde(default)]
+        session: Option<String>,
     },
     /// `ready` -> `enabled`.
     Enable {
@@ -183,6 +187,10 @@ pub enum UiToServer {
         /// Optional changes.
         #[serde(default)]
         overrides: Option<Overrides>,
+        /// The run may go on without an operator connected (else the deadman stops it and
+        /// disables the drive a grace period after control is lost).
+        #[serde(default)]
+        unattended: bool,
     },
     /// End the run; the drive holds.
     StopRun {
@@ -224,7 +232,7 @@ impl UiToServer {
             UiToServer::Acquire { id }
             | UiToServer::Release { id }
             | UiToServer::Handover { id, .. }
-            | UiToServer::Arm { id }
+            | UiToServer::Arm { id, .. }
             | UiToServer::Enable { id }
             | UiToServer::Disable { id }
             | UiToServer::Stop { id }
@@ -253,15 +261,18 @@ impl Validate for UiToServer {
                     text("name", n, 64)?;
                 }
                 if let Some(t) = &h.token {
-                    if t.len() > 256 {
+                    if t.len() > crate::MAX_TOKEN {
                         return Err(ProtoError::new(
                             ErrorCode::OutOfRange,
-                            "token: at most 256 characters",
+                            "token: at most 1024 characters",
                         ));
                     }
                 }
                 Ok(())
             }
+            UiToServer::Arm {
+                session: Some(s), ..
+            } => text("session", s, 32),
             UiToServer::StartRun {
                 experiment,
                 overrides,

@@ -14,12 +14,16 @@ pub struct Config {
     pub operator_token: String,
     /// If set, viewers must present it.
     pub viewer_token: Option<String>,
-    /// If set, the gateway must present it.
+    /// If set (the default: generated), the gateway must present it. `None` takes any gateway
+    /// (tests of the protocol only; `sea-server` always has one).
     pub gateway_token: Option<String>,
     /// Where runs are recorded (`<id>.csv` + `<id>.json`) and the audit log is appended.
     pub runs_dir: PathBuf,
     /// The built page.
     pub web_dir: PathBuf,
+    /// Disk budget of the runs directory: the oldest finished runs are deleted (and the audit
+    /// log says so) to stay under it, with room for the run that starts.
+    pub runs_budget_bytes: u64,
     /// Software limits (torque, link angle, velocity).
     pub limits: Limits,
     /// No measurement for this long while `ready`/`enabled` -> fault.
@@ -34,10 +38,43 @@ pub struct Config {
     pub viewer_send_timeout: Duration,
     /// Telemetry batches buffered per viewer before it counts as lagging.
     pub telemetry_capacity: usize,
-    /// Print the audit log to stderr.
+    /// Print the audit log to stderr (through [`crate::logging::Log`], never blocking).
     pub log_stderr: bool,
+    /// Where the log goes instead of stderr (tests).
+    pub log_target: Option<crate::logging::LogTarget>,
     /// Most UI connections at once; more are refused with `busy`.
     pub max_clients: usize,
+    /// Of `max_clients`, places only operators may take.
+    pub operator_reserve: usize,
+    /// TCP connections served at once (default: 1024, or less to stay 64 under the soft
+    /// descriptor limit); see [`crate::listen`].
+    pub max_connections: usize,
+    /// Connections beyond `max_connections` that may only open `/ws/gateway`.
+    pub gateway_reserve: usize,
+    /// Connections one peer IP may hold.
+    pub max_connections_per_ip: usize,
+    /// A second listener that serves only `/ws/gateway` (a path no browser can crowd).
+    pub gateway_addr: Option<std::net::SocketAddr>,
+    /// An HTTP request's headers (and a keep-alive connection's next request) must arrive
+    /// within this.
+    pub header_read_timeout: Duration,
+    /// Host names (besides IP literals and `localhost`) under which the server may be reached,
+    /// e.g. the proxy's public name; other `Host` headers get `403` (DNS rebinding).
+    pub allowed_hosts: Vec<String>,
+    /// Page origins (besides the server's own) that may open `/ws/ui`, e.g.
+    /// `https://lab.example.org` behind a proxy.
+    pub allowed_origins: Vec<String>,
+    /// The deadman's grace: nobody in control this long while ready/enabled (and no unattended
+    /// run) -> run stopped, drive disabled.
+    pub deadman_grace: Duration,
+    /// Secret for per-user signed tokens ([`crate::tokens`]); `None`: only the static tokens.
+    pub token_secret: Option<Vec<u8>>,
+    /// The revocation list of signed tokens (default `<runs_dir>/revoked.txt`).
+    pub revoked_file: Option<PathBuf>,
+    /// A gateway connection must say hello within this.
+    pub gateway_hello_timeout: Duration,
+    /// A gateway connection that sends no measurement for this long is dropped (its slot freed).
+    pub gateway_silence: Duration,
 }
 
 impl Config {
@@ -51,9 +88,10 @@ impl Config {
         Self {
             operator_token: generate_token(),
             viewer_token: None,
-            gateway_token: None,
+            gateway_token: Some(generate_token()),
             runs_dir: PathBuf::from("runs"),
             web_dir: PathBuf::from("web/dist"),
+            runs_budget_bytes: 10 << 30,
             limits: Limits {
                 torque_nm: 0.2,
                 link_rad: 3.0,
@@ -66,7 +104,21 @@ impl Config {
             viewer_send_timeout: Duration::from_secs(2),
             telemetry_capacity: 64,
             log_stderr: true,
+            log_target: None,
             max_clients: 256,
+            operator_reserve: 16,
+            max_connections: crate::listen::fd_budget(4).unwrap_or(1024).min(1024),
+            gateway_reserve: 4,
+            max_connections_per_ip: 256,
+            gateway_addr: None,
+            header_read_timeout: Duration::from_secs(10),
+            allowed_hosts: Vec::new(),
+            allowed_origins: Vec::new(),
+            deadman_grace: Duration::from_secs(5),
+            token_secret: None,
+            revoked_file: None,
+            gateway_hello_timeout: Duration::from_secs(5),
+            gateway_silence: Duration::from_secs(2),
         }
     }
 }

@@ -1,77 +1,292 @@
 //! `sea-server`: the remote lab's server. See `docs/server.md`.
 
 use anyhow::{bail, Context};
+use clap::Parser;
 use sea_server::{AppState, Config};
+use std::io::Write;
 use std::net::SocketAddr;
+use std::path::PathBuf;
 use std::time::Duration;
 
-const USAGE: &str = "usage: sea-server [--addr 127.0.0.1:8080] [--web-dir web/dist] [--runs-dir runs] \
-[--operator-token-file FILE] [--stale-ms 250] [--operator-idle-s 300] [--max-torque NM] [--max-link-rad RAD] \
-[--max-velocity RAD_S] [--quiet]
-environment: SEA_OPERATOR_TOKEN (else a generated one is printed), SEA_VIEWER_TOKEN, SEA_GATEWAY_TOKEN";
+/// Prints a line to stdout; a closed stdout is not a reason to stop.
+macro_rules! say {
+    ($($t:tt)*) => {{
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
 
-fn main() -> anyhow::Result<()> {
-    let mut cfg = Config::new();
-    let mut addr: SocketAddr = "127.0.0.1:8080".parse()?;
-    let mut generated = true;
-    if let Ok(t) = std::env::var("SEA_OPERATOR_TOKEN") {
-        cfg.operator_token = t;
-        generated = false;
+/// The remote lab's server: the page, the gateway's loop, operators and viewers, recordings.
+#[derive(Debug, Parser)]
+#[command(name = "sea-server", version)]
+#[command(
+    after_help = "environment: SEA_OPERATOR_TOKEN, SEA_GATEWAY_TOKEN (else generated ones \
+are printed), SEA_VIEWER_TOKEN (else anyone may watch)"
+)]
+struct Args {
+    /// Admin commands (signed tokens); without one, the server runs.
+    #[command(subcommand)]
+    cmd: Option<Cmd>,
+    /// Secret for per-user signed tokens (at least 16 bytes); enables them.
+    #[arg(long, value_name = "FILE")]
+    token_secret_file: Option<PathBuf>,
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    addr: SocketAddr,
+    /// Also serve `/ws/gateway`, and only that, on this address: a path for the rig that no
+    /// browser connection can crowd (bind it to loopback or the rig's network).
+    #[arg(long, value_name = "ADDR")]
+    gateway_addr: Option<SocketAddr>,
+    /// A host name the server may be reached under (besides IP literals and localhost), e.g. the
+    /// proxy's public name; repeatable. Other Host headers get 403 (DNS rebinding).
+    #[arg(long, value_name = "NAME")]
+    allowed_host: Vec<String>,
+    /// A page origin besides the server's own that may use it, e.g. https://lab.example.org;
+    /// repeatable.
+    #[arg(long, value_name = "ORIGIN")]
+    allowed_origin: Vec<String>,
+    /// The built page.
+    #[arg(long, default_value = "web/dist", value_name = "DIR")]
+    web_dir: PathBuf,
+    /// Where runs and the audit log are written.
+    #[arg(long, default_value = "runs", value_name = "DIR")]
+    runs_dir: PathBuf,
+    /// Disk budget of the runs directory; the oldest finished runs are deleted to stay under it.
+    #[arg(long, default_value_t = 10 * 1024, value_name = "MB")]
+    runs_budget_mb: u64,
+    /// Read the operator token from FILE.
+    #[arg(long, value_name = "FILE")]
+    operator_token_file: Option<PathBuf>,
+    /// Read the gateway token from FILE.
+    #[arg(long, value_name = "FILE")]
+    gateway_token_file: Option<PathBuf>,
+    /// Fault after this long without a measurement while ready/enabled.
+    #[arg(long, default_value_t = 250, value_name = "MS")]
+    stale_ms: u64,
+    /// The control holder loses control after this long without a command.
+    #[arg(long, default_value_t = 300, value_name = "S")]
+    operator_idle_s: u64,
+    /// Software torque limit.
+    #[arg(long, value_name = "NM")]
+    max_torque: Option<f64>,
+    /// Software link-angle limit.
+    #[arg(long, value_name = "RAD")]
+    max_link_rad: Option<f64>,
+    /// Software velocity limit.
+    #[arg(long, value_name = "RAD_S")]
+    max_velocity: Option<f64>,
+    /// No log on stderr (the audit log in the runs directory is still written).
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum Cmd {
+    /// Per-user signed tokens (docs/server.md, "Per-user tokens").
+    Token {
+        #[command(subcommand)]
+        cmd: TokenCmd,
+    },
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum RoleArg {
+    Operator,
+    Viewer,
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum TokenCmd {
+    /// Prints a new signed token (and its id, for revocation).
+    Issue {
+        /// The server's secret.
+        #[arg(long, value_name = "FILE")]
+        secret_file: PathBuf,
+        /// Role it grants.
+        #[arg(long, value_enum)]
+        role: RoleArg,
+        /// The holder's name, shown to everyone.
+        #[arg(long)]
+        name: String,
+        /// Valid for this long from --not-before: 90s, 30m, 2h, 7d (or seconds).
+        #[arg(long, default_value = "2h", value_parser = parse_secs)]
+        valid_for: u64,
+        /// Not valid before this Unix time, s (default now).
+        #[arg(long, value_name = "UNIX_S")]
+        not_before: Option<u64>,
+    },
+    /// Revokes a token by its id: the server drops its connections within a second.
+    Revoke {
+        /// The id `issue` printed.
+        jti: String,
+        /// The server's runs directory (the list is `<runs-dir>/revoked.txt`).
+        #[arg(long, default_value = "runs", value_name = "DIR")]
+        runs_dir: PathBuf,
+    },
+    /// Writes a new random secret (32 bytes, hex) to FILE, readable by the owner only.
+    Secret {
+        /// Where.
+        file: PathBuf,
+    },
+}
+
+fn parse_secs(s: &str) -> Result<u64, String> {
+    let (num, mult) = match s.chars().last() {
+        Some('s') => (&s[..s.len() - 1], 1),
+        Some('m') => (&s[..s.len() - 1], 60),
+        Some('h') => (&s[..s.len() - 1], 3600),
+        Some('d') => (&s[..s.len() - 1], 86_400),
+        _ => (s, 1),
+    };
+    num.parse::<u64>()
+        .ok()
+        .and_then(|n| n.checked_mul(mult))
+        .filter(|&n| n > 0)
+        .ok_or_else(|| format!("{s:?}: a duration like 90s, 30m, 2h, 7d"))
+}
+
+fn read_secret(f: &PathBuf) -> anyhow::Result<Vec<u8>> {
+    let s = read_token(f)?.into_bytes();
+    if s.len() < sea_server::tokens::MIN_SECRET {
+        bail!(
+            "{}: the secret must have at least {} bytes",
+            f.display(),
+            sea_server::tokens::MIN_SECRET
+        );
     }
-    cfg.viewer_token = std::env::var("SEA_VIEWER_TOKEN")
-        .ok()
-        .filter(|t| !t.is_empty());
-    cfg.gateway_token = std::env::var("SEA_GATEWAY_TOKEN")
-        .ok()
-        .filter(|t| !t.is_empty());
-    let mut args = std::env::args().skip(1);
-    while let Some(a) = args.next() {
-        let mut val = |what: &str| {
-            args.next()
-                .with_context(|| format!("{what} needs a value\n{USAGE}"))
-        };
-        match a.as_str() {
-            "--addr" => addr = val("--addr")?.parse().context("--addr")?,
-            "--web-dir" => cfg.web_dir = val("--web-dir")?.into(),
-            "--runs-dir" => cfg.runs_dir = val("--runs-dir")?.into(),
-            "--operator-token-file" => {
-                let f = val("--operator-token-file")?;
-                cfg.operator_token = std::fs::read_to_string(&f)
-                    .with_context(|| f.clone())?
-                    .trim()
-                    .to_string();
-                generated = false;
+    Ok(s)
+}
+
+fn token_cmd(cmd: TokenCmd) -> anyhow::Result<()> {
+    use sea_server::tokens;
+    match cmd {
+        TokenCmd::Issue {
+            secret_file,
+            role,
+            name,
+            valid_for,
+            not_before,
+        } => {
+            sea_protocol::limits::text("name", &name, 64)
+                .map_err(|e| anyhow::anyhow!("{}", e.message))?;
+            let nbf = not_before.unwrap_or(sea_server::unix_ms() / 1000);
+            let claims = tokens::Claims {
+                role: match role {
+                    RoleArg::Operator => sea_protocol::ui::Role::Operator,
+                    RoleArg::Viewer => sea_protocol::ui::Role::Viewer,
+                },
+                name,
+                nbf,
+                exp: nbf.saturating_add(valid_for),
+                jti: tokens::random_hex(),
+            };
+            let t = tokens::issue(&read_secret(&secret_file)?, &claims);
+            say!("{t}");
+            let _ = writeln!(
+                std::io::stderr(),
+                "id {} ({:?} {}, valid {}..{} Unix s)",
+                claims.jti,
+                claims.role,
+                claims.name,
+                claims.nbf,
+                claims.exp
+            );
+        }
+        TokenCmd::Revoke { jti, runs_dir } => {
+            if jti.is_empty() || !jti.chars().all(|c| c.is_ascii_alphanumeric()) {
+                bail!("{jti:?}: not a token id");
             }
-            "--stale-ms" => {
-                cfg.stale = Duration::from_millis(val("--stale-ms")?.parse().context("--stale-ms")?)
+            std::fs::create_dir_all(&runs_dir)?;
+            let path = runs_dir.join("revoked.txt");
+            let mut f = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&path)
+                .with_context(|| path.display().to_string())?;
+            writeln!(f, "{jti}")?;
+            say!("revoked {jti} (in {})", path.display());
+        }
+        TokenCmd::Secret { file } => {
+            let secret = format!("{}{}", tokens::random_hex(), tokens::random_hex());
+            #[cfg(unix)]
+            {
+                use std::os::unix::fs::OpenOptionsExt;
+                let mut f = std::fs::OpenOptions::new()
+                    .create_new(true)
+                    .write(true)
+                    .mode(0o600)
+                    .open(&file)
+                    .with_context(|| file.display().to_string())?;
+                writeln!(f, "{secret}")?;
             }
-            "--operator-idle-s" => {
-                cfg.operator_idle = Duration::from_secs(
-                    val("--operator-idle-s")?
-                        .parse()
-                        .context("--operator-idle-s")?,
-                )
-            }
-            "--max-torque" => {
-                cfg.limits.torque_nm = val("--max-torque")?.parse().context("--max-torque")?
-            }
-            "--max-link-rad" => {
-                cfg.limits.link_rad = val("--max-link-rad")?.parse().context("--max-link-rad")?
-            }
-            "--max-velocity" => {
-                cfg.limits.velocity_rad_s =
-                    val("--max-velocity")?.parse().context("--max-velocity")?
-            }
-            "--quiet" => cfg.log_stderr = false,
-            "-h" | "--help" => {
-                println!("{USAGE}");
-                return Ok(());
-            }
-            other => bail!("unknown argument {other:?}\n{USAGE}"),
+            #[cfg(not(unix))]
+            std::fs::write(&file, format!("{secret}\n"))?;
+            say!("wrote a new secret to {}", file.display());
         }
     }
-    if cfg.operator_token.len() < 8 {
-        bail!("the operator token must have at least 8 characters");
+    Ok(())
+}
+
+fn read_token(f: &PathBuf) -> anyhow::Result<String> {
+    Ok(std::fs::read_to_string(f)
+        .with_context(|| f.display().to_string())?
+        .trim()
+        .to_string())
+}
+
+fn main() -> anyhow::Result<()> {
+    let a = Args::parse();
+    if let Some(Cmd::Token { cmd }) = a.cmd {
+        return token_cmd(cmd);
+    }
+    let mut cfg = Config::new();
+    if let Some(f) = &a.token_secret_file {
+        cfg.token_secret = Some(read_secret(f)?);
+    }
+    let env = |k: &str| std::env::var(k).ok().filter(|t| !t.is_empty());
+    let mut op_generated = true;
+    if let Some(t) = env("SEA_OPERATOR_TOKEN") {
+        cfg.operator_token = t;
+        op_generated = false;
+    }
+    if let Some(f) = &a.operator_token_file {
+        cfg.operator_token = read_token(f)?;
+        op_generated = false;
+    }
+    let mut gw_generated = true;
+    if let Some(t) = env("SEA_GATEWAY_TOKEN") {
+        cfg.gateway_token = Some(t);
+        gw_generated = false;
+    }
+    if let Some(f) = &a.gateway_token_file {
+        cfg.gateway_token = Some(read_token(f)?);
+        gw_generated = false;
+    }
+    cfg.viewer_token = env("SEA_VIEWER_TOKEN");
+    cfg.web_dir = a.web_dir.clone();
+    cfg.gateway_addr = a.gateway_addr;
+    cfg.allowed_hosts = a.allowed_host.clone();
+    cfg.allowed_origins = a.allowed_origin.clone();
+    cfg.runs_dir = a.runs_dir.clone();
+    cfg.runs_budget_bytes = a.runs_budget_mb << 20;
+    cfg.stale = Duration::from_millis(a.stale_ms);
+    cfg.operator_idle = Duration::from_secs(a.operator_idle_s);
+    if let Some(v) = a.max_torque {
+        cfg.limits.torque_nm = v;
+    }
+    if let Some(v) = a.max_link_rad {
+        cfg.limits.link_rad = v;
+    }
+    if let Some(v) = a.max_velocity {
+        cfg.limits.velocity_rad_s = v;
+    }
+    cfg.log_stderr = !a.quiet;
+    for (what, t) in [
+        ("operator", Some(&cfg.operator_token)),
+        ("gateway", cfg.gateway_token.as_ref()),
+    ] {
+        if t.is_some_and(|t| t.len() < 8) {
+            bail!("the {what} token must have at least 8 characters");
+        }
     }
     for (what, v) in [
         ("--max-torque", cfg.limits.torque_nm),
@@ -82,6 +297,7 @@ fn main() -> anyhow::Result<()> {
             bail!("{what} must be positive and finite");
         }
     }
+    let addr = a.addr;
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -91,11 +307,20 @@ fn main() -> anyhow::Result<()> {
             .await
             .with_context(|| format!("bind {addr}"))?;
         let local = listener.local_addr()?;
+        let gw_listener = match cfg.gateway_addr {
+            Some(g) => Some(
+                tokio::net::TcpListener::bind(g)
+                    .await
+                    .with_context(|| format!("bind {g}"))?,
+            ),
+            None => None,
+        };
         let web = cfg.web_dir.clone();
-        let token = cfg.operator_token.clone();
+        let (token, gw_token) = (cfg.operator_token.clone(), cfg.gateway_token.clone());
+        let open_viewers = cfg.viewer_token.is_none();
         let state = AppState::start(cfg)?;
-        println!("sea-server listening on http://{local}/");
-        println!(
+        say!("sea-server listening on http://{local}/");
+        say!(
             "  page:    http://{local}/{}",
             if web.is_dir() {
                 ""
@@ -103,11 +328,37 @@ fn main() -> anyhow::Result<()> {
                 "  (web dir missing: a placeholder page is served)"
             }
         );
-        println!("  gateway: ws://{local}/ws/gateway");
-        if generated {
-            println!("  operator token (generated): {token}");
+        say!("  gateway: ws://{local}/ws/gateway");
+        if let Some(l) = gw_listener {
+            say!(
+                "  gateway (reserved port): ws://{}/ws/gateway",
+                l.local_addr()?
+            );
+            tokio::spawn(sea_server::serve_gateway_port(l, state.clone()));
+        }
+        if op_generated {
+            say!("  operator token (generated): {token}");
         } else {
-            println!("  operator token: from SEA_OPERATOR_TOKEN / --operator-token-file");
+            say!("  operator token: from SEA_OPERATOR_TOKEN / --operator-token-file");
+        }
+        match (&gw_token, gw_generated) {
+            (Some(t), true) => {
+                say!("  gateway token (generated): {t}  (sea-gateway --token or SEA_GATEWAY_TOKEN)")
+            }
+            _ => say!("  gateway token: from SEA_GATEWAY_TOKEN / --gateway-token-file"),
+        }
+        if !addr.ip().is_loopback() {
+            let mut w = Vec::new();
+            if open_viewers {
+                w.push("anyone who can reach it may watch (SEA_VIEWER_TOKEN unset)");
+            }
+            if op_generated || gw_generated {
+                w.push("share the generated tokens only over a trusted channel");
+            }
+            w.push("traffic is plain HTTP: put a TLS proxy in front (docs/server.md)");
+            for x in w {
+                say!("  WARNING: listening on {addr}, not loopback: {x}");
+            }
         }
         // WebSocket connections never end by themselves, so no graceful drain: on Ctrl-C the run
         // is ended (files completed), then the process exits and every connection is cut (the
@@ -115,7 +366,7 @@ fn main() -> anyhow::Result<()> {
         tokio::select! {
             r = sea_server::serve(listener, state.clone(), std::future::pending()) => r?,
             _ = shutdown_signal() => {
-                eprintln!("sea-server: shutting down");
+                state.core().logger().line("shutting down");
                 state.with_core(|c| c.shutdown());
                 tokio::time::sleep(Duration::from_millis(300)).await;
             }

@@ -4,9 +4,11 @@
 
 use crate::config::token_eq;
 use crate::drive::Client;
-use crate::AppState;
-use crate::Frame;
+use crate::state::AppState;
+use crate::state::Frame;
+use crate::tokens::Claims;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::ConnectInfo;
 use axum::extract::State;
 use axum::response::Response;
 use futures_util::stream::{SplitSink, StreamExt};
@@ -16,15 +18,21 @@ use sea_protocol::{
     parse, ErrorCode, ErrorMsg, ProtoError, RateLimiter, BATCH_LEN, MAX_TRANSPORT_FRAME,
     MAX_UI_FRAME, PROTOCOL_VERSION,
 };
+use std::net::{IpAddr, SocketAddr};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::sync::{broadcast, mpsc};
 
 /// Upgrade handler.
-pub async fn handler(ws: WebSocketUpgrade, State(state): State<Arc<AppState>>) -> Response {
+pub async fn handler(
+    ws: WebSocketUpgrade,
+    peer: Option<axum::Extension<ConnectInfo<SocketAddr>>>,
+    State(state): State<Arc<AppState>>,
+) -> Response {
+    let peer = peer.map(|axum::Extension(ConnectInfo(a))| a.ip());
     ws.max_message_size(MAX_TRANSPORT_FRAME)
         .max_frame_size(MAX_TRANSPORT_FRAME)
-        .on_upgrade(move |s| run(s, state))
+        .on_upgrade(move |s| run(s, state, peer))
 }
 
 fn to_text(msg: &ServerToUi) -> Frame {
@@ -45,9 +53,31 @@ fn guess_id(text: &str) -> Option<u64> {
         .as_u64()
 }
 
-fn authorize(state: &AppState, h: &UiHello) -> Result<Role, ProtoError> {
+/// True if `token` may see lab data (REST): anyone when no viewer token is configured, else the
+/// viewer or the operator token.
+pub fn may_watch(state: &AppState, token: Option<&str>) -> bool {
     let cfg = &state.cfg;
-    match h.token.as_deref() {
+    if let Some(r) = token.and_then(|t| state.signed(t)) {
+        return r.is_ok();
+    }
+    match token {
+        None => cfg.viewer_token.is_none(),
+        Some(t) => {
+            token_eq(t, &cfg.operator_token)
+                || cfg.viewer_token.as_deref().is_none_or(|v| token_eq(t, v))
+        }
+    }
+}
+
+/// The role of a hello's token, and the signed token's claims if it is one.
+fn authorize(state: &AppState, h: &UiHello) -> Result<(Role, Option<Claims>), ProtoError> {
+    if let Some(r) = h.token.as_deref().and_then(|t| state.signed(t)) {
+        return r
+            .map(|c| (c.role, Some(c)))
+            .map_err(|e| ProtoError::new(ErrorCode::Unauthorized, e.to_string()));
+    }
+    let cfg = &state.cfg;
+    let role = match h.token.as_deref() {
         Some(t) if token_eq(t, &cfg.operator_token) => Ok(Role::Operator),
         Some(t) if cfg.viewer_token.as_deref().is_some_and(|v| token_eq(t, v)) => Ok(Role::Viewer),
         None if cfg.viewer_token.is_none() => Ok(Role::Viewer),
@@ -55,10 +85,11 @@ fn authorize(state: &AppState, h: &UiHello) -> Result<Role, ProtoError> {
             ErrorCode::Unauthorized,
             "wrong or missing token",
         )),
-    }
+    }?;
+    Ok((role, None))
 }
 
-async fn run(mut ws: WebSocket, state: Arc<AppState>) {
+async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>) {
     let first = match tokio::time::timeout(Duration::from_secs(5), ws.recv()).await {
         Ok(Some(Ok(Message::Text(t)))) => parse::<UiToServer>(t.as_str(), MAX_UI_FRAME),
         Ok(Some(Ok(_))) => Err(ProtoError::new(
@@ -79,7 +110,7 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
             return;
         }
     };
-    let role = match authorize(&state, &hello) {
+    let (role, claims) = match state.authenticate(peer, "ui", || authorize(&state, &hello)) {
         Ok(r) => r,
         Err(e) => {
             let _ = ws.send(Message::Text(error_msg(&e, None))).await;
@@ -87,10 +118,13 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
         }
     };
     let id = state.next_client_id();
-    let who = ClientRef {
+    // A signed token names its holder; the name a client declares is only for static tokens.
+    let declared = hello.name.clone().unwrap_or_else(|| format!("client-{id}"));
+    let mut who = ClientRef {
         id,
-        name: hello.name.clone().unwrap_or_else(|| format!("client-{id}")),
+        name: claims.as_ref().map_or(declared, |c| c.name.clone()),
     };
+    let kick = Arc::new(tokio::sync::Notify::new());
     let (direct_tx, direct_rx) = mpsc::channel::<Frame>(256);
     // Subscribe before the welcome so that nothing published after its status is missed.
     let telemetry_rx = state.telemetry.subscribe();
@@ -100,11 +134,16 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
             who: who.clone(),
             role,
             tx: direct_tx.clone(),
+            token: claims.as_ref().map(|c| (c.jti.clone(), c.exp)),
+            kick: kick.clone(),
         })
-        .map(|()| c.status())
+        .map(|name| (name, c.status()))
     });
     let status = match added {
-        Ok(s) => s,
+        Ok((name, s)) => {
+            who.name = name;
+            s
+        }
         Err(e) => {
             let _ = ws.send(Message::Text(error_msg(&e, None))).await;
             return;
@@ -133,8 +172,11 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
     let st = state.clone();
     let guard = crate::ws_gateway::OnDrop(Some(move || st.with_core(|c| c.remove_client(id))));
     let (sink, mut stream) = ws.split();
+    let (close_tx, close_rx) = tokio::sync::oneshot::channel();
+    let mut close_tx = Some(close_tx);
     let mut writer = AbortOnDrop(tokio::spawn(writer(
         sink,
+        close_rx,
         direct_rx,
         telemetry_rx,
         events_rx,
@@ -144,6 +186,11 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
     loop {
         tokio::select! {
             _ = &mut writer.0 => break,
+            _ = kick.notified() => {
+                // Let the writer send the reason first (bounded).
+                let _ = tokio::time::timeout(Duration::from_millis(200), &mut writer.0).await;
+                break;
+            }
             msg = stream.next() => {
                 let text = match msg {
                     Some(Ok(Message::Text(t))) => t,
@@ -152,7 +199,14 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
                         let _ = direct_tx.try_send(error_msg(&e, None));
                         continue;
                     }
-                    Some(Ok(Message::Close(_))) | None | Some(Err(_)) => break,
+                    Some(Err(e)) => {
+                        if let Some(f) = crate::ws_gateway::too_big(&e) {
+                            let _ = close_tx.take().map(|c| c.send(f));
+                            let _ = tokio::time::timeout(state.cfg.viewer_send_timeout, &mut writer.0).await;
+                        }
+                        break;
+                    }
+                    Some(Ok(Message::Close(_))) | None => break,
                     Some(Ok(_)) => continue,
                 };
                 let now = Instant::now();
@@ -205,6 +259,7 @@ async fn handle(
         UiToServer::StartRun {
             experiment,
             overrides,
+            unattended,
             ..
         } => {
             if let Err(e) = start_run(
@@ -212,7 +267,7 @@ async fn handle(
                 who,
                 role,
                 experiment,
-                overrides.as_ref(),
+                (overrides.as_ref(), *unattended),
                 now,
                 id,
                 tx,
@@ -235,7 +290,7 @@ async fn start_run(
     who: &ClientRef,
     role: Role,
     experiment: &serde_json::Value,
-    overrides: Option<&sea_protocol::ui::Overrides>,
+    (overrides, unattended): (Option<&sea_protocol::ui::Overrides>, bool),
     now: Instant,
     id: Option<u64>,
     tx: &mpsc::Sender<Frame>,
@@ -243,11 +298,15 @@ async fn start_run(
     let who_s = format!("{}#{}", who.name, who.id);
     let log_refusal = |e: ProtoError| {
         state.with_core(|c| {
-            c.log(
-                &who_s,
-                "start_run",
-                &format!("refused: {:?}: {}", e.code, e.message),
-            )
+            if role == Role::Viewer {
+                c.viewer_refused();
+            } else {
+                c.log(
+                    &who_s,
+                    "start_run",
+                    &format!("refused: {:?}: {}", e.code, e.message),
+                )
+            }
         });
         e
     };
@@ -280,7 +339,8 @@ async fn start_run(
     })
     .await
     .unwrap_or_else(|e| Err(ProtoError::new(ErrorCode::Internal, e.to_string())));
-    let pending = prepared.map_err(log_refusal)?;
+    let mut pending = prepared.map_err(log_refusal)?;
+    pending.unattended = unattended;
     let r = state.with_core(|c| {
         let r = c.start_run(who, role, pending, now);
         if let Ok(run_id) = &r {
@@ -294,6 +354,7 @@ async fn start_run(
 
 async fn writer(
     mut sink: SplitSink<WebSocket, Message>,
+    mut close: tokio::sync::oneshot::Receiver<axum::extract::ws::CloseFrame>,
     mut direct: mpsc::Receiver<Frame>,
     mut telemetry: broadcast::Receiver<Frame>,
     mut events: broadcast::Receiver<Frame>,
@@ -303,6 +364,12 @@ async fn writer(
     loop {
         let text: Frame = tokio::select! {
             biased;
+            c = &mut close => {
+                if let Ok(f) = c {
+                    let _ = tokio::time::timeout(timeout, sink.send(Message::Close(Some(f)))).await;
+                }
+                return;
+            }
             d = direct.recv() => match d { Some(t) => t, None => return },
             e = events.recv() => match e {
                 Ok(t) => t,

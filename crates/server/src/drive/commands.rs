@@ -3,17 +3,82 @@
 use super::*;
 
 impl Core {
-    /// Registers a UI client; `Err(busy)` when `max_clients` are connected.
-    pub fn add_client(&mut self, c: Client) -> Result<(), ProtoError> {
-        if self.clients.len() >= self.cfg.max_clients {
+    /// Registers a UI client under a name no other connected client has (`alice`, then
+    /// `alice (2)`, ...), which it returns; `Err(busy)` when `max_clients` are connected, or for a
+    /// viewer when only the `operator_reserve` places are left (viewers cannot lock operators
+    /// out).
+    pub fn add_client(&mut self, mut c: Client) -> Result<String, ProtoError> {
+        let limit = match c.role {
+            Role::Operator => self.cfg.max_clients,
+            Role::Viewer => self
+                .cfg
+                .max_clients
+                .saturating_sub(self.cfg.operator_reserve),
+        };
+        if self.clients.len() >= limit {
             return Err(err(
                 ErrorCode::Busy,
-                format!("{} clients connected, the limit", self.clients.len()),
+                format!(
+                    "{} clients connected, the limit for a {:?}",
+                    self.clients.len(),
+                    c.role
+                ),
             ));
         }
+        let taken = |n: &str| {
+            self.clients
+                .values()
+                .any(|o| o.who.name.to_lowercase() == n.to_lowercase())
+        };
+        let base = c.who.name.clone();
+        let mut k = 1;
+        while taken(&c.who.name) {
+            k += 1;
+            c.who.name = format!("{base} ({k})");
+        }
+        let name = c.who.name.clone();
         self.clients.insert(c.who.id, c);
         self.changed = true;
-        Ok(())
+        Ok(name)
+    }
+
+    /// Drops every client whose signed token is `revoked` or expired at `now_s` (s since the Unix
+    /// epoch): it is told why, its connection is closed, and the audit log says so.
+    pub fn drop_tokens(&mut self, now_s: u64, revoked: impl Fn(&str) -> bool) {
+        let gone: Vec<(ClientRef, &'static str)> = self
+            .clients
+            .values()
+            .filter_map(|c| {
+                let (jti, exp) = c.token.as_ref()?;
+                let why = if revoked(jti) {
+                    "revoked"
+                } else if now_s >= *exp {
+                    "expired"
+                } else {
+                    return None;
+                };
+                let e = err(ErrorCode::Unauthorized, format!("signed token {why}"));
+                if let Ok(t) = serde_json::to_string(&ServerToUi::Error(
+                    sea_protocol::ErrorMsg::from_error(&e, None, None),
+                )) {
+                    let _ = c.tx.try_send(Frame::from(t));
+                }
+                c.kick.notify_one();
+                Some((c.who.clone(), why))
+            })
+            .collect();
+        for (who, why) in gone {
+            self.log(
+                &format!("{}#{}", who.name, who.id),
+                "dropped",
+                &format!("signed token {why}"),
+            );
+        }
+    }
+
+    /// A viewer's command was refused (see [`Core::command`]).
+    pub fn viewer_refused(&mut self) {
+        self.viewer_refusals += 1;
     }
 
     /// Removes a UI client (releases control if it held it).
@@ -44,6 +109,7 @@ impl Core {
             id: None,
             experiment: serde_json::Value::Null,
             overrides: None,
+            unattended: false,
         };
         self.authorize(who, role, &cmd, now)?;
         if self.drive != DriveState::Enabled {
@@ -109,7 +175,11 @@ impl Core {
         now: Instant,
     ) -> Result<String, ProtoError> {
         let r = self.command_inner(who, role, cmd, now);
-        if !matches!(cmd, UiToServer::Ping { .. }) {
+        if role == Role::Viewer && r.is_err() {
+            // Answered to that viewer only; counted, not logged or broadcast one by one, so a
+            // flood of them cannot delay anyone else's events or fill the audit log.
+            self.viewer_refused();
+        } else if !matches!(cmd, UiToServer::Ping { .. }) {
             let detail = match &r {
                 Ok(m) if m.is_empty() => "accepted".to_string(),
                 Ok(m) => format!("accepted: {m}"),
@@ -175,14 +245,36 @@ impl Core {
                 self.changed = true;
                 format!("to {}#{}", target.name, target.id)
             }
-            UiToServer::Arm { .. } => match self.drive {
+            UiToServer::Arm { session, .. } => match self.drive {
                 Disabled => {
-                    if self.gw.is_none() {
+                    let Some(g) = &self.gw else {
                         return Err(err(ErrorCode::NoGateway, "arm needs a connected gateway"));
+                    };
+                    if let Some(want) = session.as_deref().filter(|s| *s != g.session) {
+                        return Err(err(
+                            ErrorCode::InvalidState,
+                            format!(
+                                "the connected gateway is session {}, not {want}: check it",
+                                g.session
+                            ),
+                        ));
                     }
+                    // Who is armed goes into the reply and the audit log.
+                    let msg = format!(
+                        "rig {} ({:?}), session {}, from {}, {}",
+                        g.rig.name,
+                        g.rig.kind,
+                        g.session,
+                        g.identity.peer.as_deref().unwrap_or("?"),
+                        if g.identity.authenticated {
+                            "gateway token"
+                        } else {
+                            "no gateway token"
+                        }
+                    );
                     self.drive = Ready;
                     self.changed = true;
-                    String::new()
+                    msg
                 }
                 Ready => String::new(),
                 d => return Err(state(d, "arm")),

@@ -5,13 +5,13 @@
 //! ([`Flow`], drained every few ms by the telemetry task, which feeds the recorder).
 
 use crate::config::Config;
-use crate::control::{Acquire, ControlLock};
+use crate::operator_lock::{Acquire, ControlLock};
 use crate::recorder::RunMeta;
-use crate::Frame;
+use crate::state::Frame;
 use sea_core::plant::counts_to_rad;
 use sea_core::reference::Reference;
 use sea_core::{Controller, Measurement, Mode};
-use sea_protocol::gateway::{Cmd, GatewayHello, Meas, RigInfo, RunInfo};
+use sea_protocol::gateway::{Cmd, GatewayHello, Meas, RigFault, RigInfo, RunInfo};
 use sea_protocol::ui::{
     ClientRef, DriveState, Fault, GatewayStatus, LogEntry, LoopSample, Role, RunStatus, ServerToUi,
     Status, UiToServer,
@@ -72,6 +72,8 @@ pub struct PendingRun {
     pub disturbances: Vec<sea_core::experiment::Disturbance>,
     /// Length in samples.
     pub duration_samples: u64,
+    /// Goes on without an operator in control (no deadman).
+    pub unattended: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -82,11 +84,23 @@ struct ActiveRun {
     duration_samples: u64,
     samples: u64,
     mode: Mode,
+    unattended: bool,
+}
+
+/// Who a gateway connection is, as the server saw it (shown to operators before `arm`).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct GatewayIdentity {
+    /// Remote address, `ip:port`.
+    pub peer: Option<String>,
+    /// It presented the gateway token.
+    pub authenticated: bool,
 }
 
 #[derive(Debug, Clone)]
 struct GatewaySession {
     session: String,
+    identity: GatewayIdentity,
+    connected_unix_ms: u64,
     rig: RigInfo,
     rtt: RttWindow,
     last_seq: Option<u64>,
@@ -108,6 +122,10 @@ pub struct Client {
     pub role: Role,
     /// Direct messages (serialised JSON).
     pub tx: mpsc::Sender<Frame>,
+    /// The signed token it authenticated with: `(jti, exp)` (see [`crate::tokens`]).
+    pub token: Option<(String, u64)>,
+    /// Notified to drop the connection (its token was revoked or expired).
+    pub kick: Arc<tokio::sync::Notify>,
 }
 
 /// Reply to one measurement.
@@ -122,6 +140,7 @@ pub struct MeasReply {
 /// The loop's state.
 pub struct Core {
     cfg: Arc<Config>,
+    logger: crate::logging::Log,
     drive: DriveState,
     fault: Option<Fault>,
     gw: Option<GatewaySession>,
@@ -139,7 +158,14 @@ pub struct Core {
     flow: Vec<Flow>,
     outbox: Vec<ServerToUi>,
     changed: bool,
+    viewer_refusals: u64,
+    deadman_since: Option<Instant>,
+    /// `(count, when)` of the last periodic viewer-refusal line in the audit log.
+    refusals_logged: (u64, Option<Instant>),
 }
+
+/// How often refused viewer commands are summed up in the audit log (at most).
+pub const REFUSAL_SUMMARY: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// The gateway's reported round trips over one status period: 1 us buckets up to 5 ms.
 #[derive(Debug, Clone)]
@@ -204,11 +230,77 @@ fn err(code: ErrorCode, msg: impl Into<String>) -> ProtoError {
     ProtoError::new(code, msg)
 }
 
+/// What the limit checks look at in one enabled sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LimitInput {
+    /// The controller flagged a fault (non-finite internals).
+    pub controller_fault: bool,
+    /// Unsaturated torque, N m.
+    pub u_unsat: f64,
+    /// Every telemetry value of the sample is finite.
+    pub values_finite: bool,
+    /// Link angle, rad.
+    pub q2: f64,
+    /// Velocity estimates (motor, link), rad/s.
+    pub velocities: (f64, f64),
+    /// Consecutive samples so far with |u_unsat| over 10x the limit (this one included).
+    pub over_torque: u32,
+}
+
+/// The software limits of one enabled sample, in order: non-finite values, link angle,
+/// velocity, sustained over-torque. `Some((fault code, message))` for the first violated. Pure:
+/// no state, no clock.
+pub fn check_limits(
+    i: &LimitInput,
+    limits: &sea_protocol::ui::Limits,
+) -> Option<(&'static str, String)> {
+    let vlim = limits.velocity_rad_s;
+    if i.controller_fault || !i.u_unsat.is_finite() || !i.values_finite {
+        Some((
+            "not_finite",
+            "a non-finite value appeared in the controller".to_string(),
+        ))
+    } else if i.q2.abs() > limits.link_rad {
+        Some((
+            "link_limit",
+            format!(
+                "|q2| = {:.4} rad over the limit {}",
+                i.q2.abs(),
+                limits.link_rad
+            ),
+        ))
+    } else if i.velocities.0.abs() > vlim || i.velocities.1.abs() > vlim {
+        Some((
+            "velocity_limit",
+            format!(
+                "velocity {:.1}/{:.1} rad/s over the limit {vlim}",
+                i.velocities.0, i.velocities.1
+            ),
+        ))
+    } else if i.over_torque >= OVER_TORQUE_SAMPLES {
+        Some((
+            "torque_limit",
+            format!(
+                "unsaturated torque {:.3} N m over 10x the limit for {OVER_TORQUE_SAMPLES} samples",
+                i.u_unsat
+            ),
+        ))
+    } else {
+        None
+    }
+}
+
 impl Core {
     /// A core in `disabled`, no gateway.
     pub fn new(cfg: Arc<Config>) -> anyhow::Result<Self> {
         let hold_proto = Controller::new(&cfg.hold, &cfg.nominal)?;
+        let target = cfg.log_stderr.then(|| {
+            cfg.log_target
+                .clone()
+                .unwrap_or_else(crate::logging::LogTarget::stderr)
+        });
         Ok(Self {
+            logger: crate::logging::Log::start(target),
             cfg,
             drive: DriveState::Disabled,
             fault: None,
@@ -227,7 +319,15 @@ impl Core {
             flow: Vec::with_capacity(1024),
             outbox: Vec::new(),
             changed: false,
+            viewer_refusals: 0,
+            deadman_since: None,
+            refusals_logged: (0, None),
         })
+    }
+
+    /// The human log (non-blocking), for the rest of the server.
+    pub fn logger(&self) -> &crate::logging::Log {
+        &self.logger
     }
 
     /// Drive state.
@@ -257,16 +357,17 @@ impl Core {
     /// Records an audit-log entry (broadcast as `log`, appended to the audit log).
     pub fn log(&mut self, who: &str, cmd: &str, detail: &str) {
         let e = LogEntry {
-            t_unix_ms: crate::unix_ms(),
+            t_unix_ms: crate::state::unix_ms(),
             who: who.into(),
             cmd: cmd.into(),
             detail: detail.into(),
         };
-        let line = format!("{} {} {} {}", e.t_unix_ms, e.who, e.cmd, e.detail);
-        if self.cfg.log_stderr {
-            eprintln!("sea-server: {line}");
+        self.logger
+            .line(format!("{} {} {}", e.who, e.cmd, e.detail));
+        // One JSON object per line: names and details may contain spaces.
+        if let Ok(line) = serde_json::to_string(&e) {
+            self.flow.push(Flow::Audit(line));
         }
-        self.flow.push(Flow::Audit(line));
         self.outbox.push(ServerToUi::Log(e));
     }
 
@@ -285,6 +386,9 @@ impl Core {
                 late_ticks: g.late_ticks,
                 seq_gaps: g.seq_gaps,
                 rtt_us: g.rtt.last,
+                peer: g.identity.peer.clone(),
+                authenticated: g.identity.authenticated,
+                connected_unix_ms: Some(g.connected_unix_ms),
             },
         };
         let ts = self.gw.as_ref().map_or(self.cfg.hold.ts_s, |g| g.rig.ts_s);
@@ -294,6 +398,7 @@ impl Core {
             t_s: r.samples as f64 * ts,
             duration_s: r.duration_samples as f64 * ts,
             samples: r.samples,
+            unattended: r.unattended,
         });
         let settings = self
             .ctl
@@ -308,6 +413,13 @@ impl Core {
             settings,
             limits: self.cfg.limits,
             viewers: self.clients.len(),
+            viewer_refusals: self.viewer_refusals,
+            deadman_s: self.deadman_since.map(|t| {
+                self.cfg
+                    .deadman_grace
+                    .saturating_sub(t.elapsed())
+                    .as_secs_f64()
+            }),
         }
     }
 
@@ -317,6 +429,7 @@ impl Core {
     pub fn gateway_connect(
         &mut self,
         hello: &GatewayHello,
+        identity: GatewayIdentity,
         now: Instant,
     ) -> Result<String, ProtoError> {
         if let Some(g) = &self.gw {
@@ -327,8 +440,16 @@ impl Core {
         }
         self.sessions += 1;
         let session = format!("g{}", self.sessions);
+        let from = identity.peer.clone().unwrap_or_else(|| "?".into());
+        let auth = if identity.authenticated {
+            "token"
+        } else {
+            "no token"
+        };
         self.gw = Some(GatewaySession {
             session: session.clone(),
+            identity,
+            connected_unix_ms: crate::state::unix_ms(),
             rig: hello.rig.clone(),
             last_seq: None,
             samples: 0,
@@ -343,7 +464,10 @@ impl Core {
         self.log(
             "gateway",
             "connect",
-            &format!("{} rig {} ({:?})", session, hello.rig.name, hello.rig.kind),
+            &format!(
+                "{} rig {} ({:?}) from {from} ({auth})",
+                session, hello.rig.name, hello.rig.kind
+            ),
         );
         self.changed = true;
         Ok(session)
@@ -367,6 +491,18 @@ impl Core {
         self.changed = true;
     }
 
+    /// The gateway reported a rig error (it has already zeroed the torque and switched the rig
+    /// off): the drive faults whatever its state, so nothing enables it before an operator's
+    /// `reset`.
+    pub fn rig_fault(&mut self, f: &RigFault) {
+        if self.gw.is_none() {
+            return;
+        }
+        if self.drive != DriveState::Fault {
+            self.enter_fault("rig_fault", &f.message, "fault");
+        }
+    }
+
     /// A measurement that could not be used (counted as missed by the server).
     pub fn meas_rejected(&mut self) {
         if let Some(g) = self.gw.as_mut() {
@@ -374,8 +510,85 @@ impl Core {
         }
     }
 
-    /// One sample: measurement in, command out.
+    /// One sample: measurement in, command out. Sequence bookkeeping, the run's start, the
+    /// controller step with its telemetry, the limit checks ([`check_limits`], pure) and the run's
+    /// end, each in its own function; nothing here blocks.
     pub fn on_meas(&mut self, m: &Meas, now: Instant) -> Result<MeasReply, ProtoError> {
+        let (gap, q1, q2, ts) = self.track_sequence(m, now)?;
+        let mut run_msg = self.gw_run_msg.take();
+        let meas = Measurement {
+            q1,
+            q2,
+            dq1: 0.0,
+            dq2: 0.0,
+        };
+        if let Some(started) = self.start_pending_run(m.seq, &meas) {
+            run_msg = Some(started);
+        }
+        let t_run = self.run.as_ref().map(|r| (m.seq - r.seq0) as f64 * ts);
+        let mut v = [0.0; 15];
+        v[0] = t_run.unwrap_or(m.seq as f64 * ts);
+        v[2] = q1;
+        v[3] = q2;
+        v[12] = self.cfg.nominal.k * (q1 - q2);
+        let mut cmd = Cmd {
+            seq: m.seq,
+            torque_nm: 0.0,
+            enable: matches!(self.drive, DriveState::Ready | DriveState::Enabled),
+        };
+        let mut fault = None;
+        if self.drive == DriveState::Enabled && gap > MAX_SEQ_GAP {
+            // The controller's velocity estimate and observer assume one sample between
+            // measurements; after a longer gap their state is meaningless.
+            let msg = format!("the gateway skipped {gap} samples (more than {MAX_SEQ_GAP})");
+            fault = Some(("stale_measurement", msg));
+        } else if self.drive == DriveState::Enabled {
+            if let Some(u) = self.step_controller(&meas, t_run, &mut v) {
+                let limits = LimitInput {
+                    controller_fault: u.fault,
+                    u_unsat: u.u_unsat,
+                    values_finite: v.iter().all(|x| x.is_finite()),
+                    q2,
+                    velocities: (v[4], v[5]),
+                    over_torque: self.over_torque,
+                };
+                fault = check_limits(&limits, &self.cfg.limits);
+                if fault.is_none() {
+                    cmd.torque_nm = u.u;
+                }
+            }
+        }
+        if let Some((code, msg)) = fault {
+            v[8] = 0.0;
+            v.iter_mut()
+                .filter(|x| !x.is_finite())
+                .for_each(|x| *x = 0.0);
+            self.record(m, v);
+            self.enter_fault(code, &msg, "fault");
+            cmd.torque_nm = 0.0;
+            cmd.enable = false;
+            return Ok(MeasReply {
+                run: latest(run_msg, self.gw_run_msg.take()),
+                cmd,
+            });
+        }
+        self.record(m, v);
+        if let Some(r) = &self.run {
+            if r.samples >= r.duration_samples {
+                self.end_run("completed");
+                self.hold_last_reference();
+            }
+        }
+        let run = latest(run_msg, self.gw_run_msg.take());
+        Ok(MeasReply { run, cmd })
+    }
+
+    /// Sequence and gateway bookkeeping of one measurement: `(gap, q1, q2, ts)`, or `stale_seq`.
+    fn track_sequence(
+        &mut self,
+        m: &Meas,
+        now: Instant,
+    ) -> Result<(u64, f64, f64, f64), ProtoError> {
         let Some(g) = self.gw.as_mut() else {
             return Err(err(ErrorCode::Internal, "no gateway session"));
         };
@@ -398,163 +611,87 @@ impl Core {
         }
         g.late_ticks = m.late;
         g.last_meas = now;
-        let (mcpr, lcpr, ts) = (
-            g.rig.motor_counts_per_rev,
-            g.rig.link_counts_per_rev,
-            g.rig.ts_s,
+        let (q1, q2) = (
+            counts_to_rad(m.q1, g.rig.motor_counts_per_rev),
+            counts_to_rad(m.q2, g.rig.link_counts_per_rev),
         );
-        let (q1, q2) = (counts_to_rad(m.q1, mcpr), counts_to_rad(m.q2, lcpr));
         g.q = Some((q1, q2));
-        let mut run_msg = self.gw_run_msg.take();
-        let meas = Measurement {
-            q1,
-            q2,
-            dq1: 0.0,
-            dq2: 0.0,
-        };
+        Ok((gap, q1, q2, g.rig.ts_s))
+    }
 
-        if self.drive == DriveState::Enabled && self.run.is_none() {
-            if let Some(p) = self.pending.take() {
-                let mut p = *p;
-                p.controller.reset(&meas);
-                p.meta.seq0 = Some(m.seq);
-                let id = p.meta.id.clone();
-                self.run = Some(ActiveRun {
-                    id: id.clone(),
-                    experiment: p.meta.experiment.clone(),
-                    seq0: m.seq,
-                    duration_samples: p.duration_samples,
-                    samples: 0,
-                    mode: p.controller.config().mode,
-                });
-                run_msg = Some(RunInfo {
-                    run_id: Some(id.clone()),
-                    seq0: m.seq,
-                    disturbances: p.disturbances,
-                });
-                self.ctl = Some(p.controller);
-                self.reference = p.reference;
-                self.over_torque = 0;
-                let who = p.meta.operator.clone();
-                self.outbox.push(ServerToUi::RunStarted {
-                    run_id: id.clone(),
-                    experiment: p.meta.experiment_json.clone(),
-                });
-                self.flow.push(Flow::RunStart(Box::new(p.meta)));
-                self.log(&who, "run_start", &format!("{id} at seq {}", m.seq));
-                self.changed = true;
-            }
+    /// Starts the pending run on this sample if the drive is enabled; its `run` message.
+    fn start_pending_run(&mut self, seq: u64, meas: &Measurement) -> Option<RunInfo> {
+        if self.drive != DriveState::Enabled || self.run.is_some() {
+            return None;
         }
-
-        let t_run = self.run.as_ref().map(|r| (m.seq - r.seq0) as f64 * ts);
-        let mut v = [0.0; 15];
-        v[0] = t_run.unwrap_or(m.seq as f64 * ts);
-        v[2] = q1;
-        v[3] = q2;
-        v[12] = self.cfg.nominal.k * (q1 - q2);
-        let mut cmd = Cmd {
-            seq: m.seq,
-            torque_nm: 0.0,
-            enable: matches!(self.drive, DriveState::Ready | DriveState::Enabled),
+        let mut p = *self.pending.take()?;
+        p.controller.reset(meas);
+        p.meta.seq0 = Some(seq);
+        let id = p.meta.id.clone();
+        self.run = Some(ActiveRun {
+            id: id.clone(),
+            experiment: p.meta.experiment.clone(),
+            seq0: seq,
+            duration_samples: p.duration_samples,
+            samples: 0,
+            mode: p.controller.config().mode,
+            unattended: p.unattended,
+        });
+        let info = RunInfo {
+            run_id: Some(id.clone()),
+            seq0: seq,
+            disturbances: p.disturbances,
         };
-        if self.drive == DriveState::Enabled && gap > MAX_SEQ_GAP {
-            // The controller's velocity estimate and observer assume one sample between
-            // measurements; after a longer gap their state is meaningless.
-            self.record(m, v);
-            let msg = format!("the gateway skipped {gap} samples (more than {MAX_SEQ_GAP})");
-            self.enter_fault("stale_measurement", &msg, "fault");
-            cmd.enable = false;
-            return Ok(MeasReply {
-                run: latest(run_msg, self.gw_run_msg.take()),
-                cmd,
-            });
-        }
-        if self.drive == DriveState::Enabled {
-            if let Some(ctl) = self.ctl.as_mut() {
-                let r = self.reference.eval(t_run.unwrap_or(0.0));
-                let out = ctl.step(&meas, &r);
-                let lim = ctl.config().torque_limit_nm;
-                let vlim = self.cfg.limits.velocity_rad_s;
-                let mode = ctl.config().mode;
-                self.last_r = r[0];
-                v[1] = r[0];
-                v[4] = out.x[1];
-                v[5] = out.x[3];
-                v[6] = out.x_ref[0];
-                v[7] = out.x_ref[2];
-                v[8] = out.u;
-                v[9] = out.u_ref;
-                v[10] = out.estimate.matched[0];
-                v[11] = out.estimate.mismatched[0];
-                v[12] = out.spring_force;
-                v[13] = out.flat[0];
-                v[14] = match mode {
-                    Mode::Position => q2 - r[0],
-                    Mode::Force => out.spring_force - r[0],
-                };
-                self.over_torque = if out.u_unsat.abs() > 10.0 * lim {
-                    self.over_torque + 1
-                } else {
-                    0
-                };
-                let fault = if out.fault
-                    || !out.u_unsat.is_finite()
-                    || v.iter().any(|x| !x.is_finite())
-                {
-                    Some((
-                        "not_finite",
-                        "a non-finite value appeared in the controller".to_string(),
-                    ))
-                } else if q2.abs() > self.cfg.limits.link_rad {
-                    Some((
-                        "link_limit",
-                        format!(
-                            "|q2| = {:.4} rad over the limit {}",
-                            q2.abs(),
-                            self.cfg.limits.link_rad
-                        ),
-                    ))
-                } else if out.x[1].abs() > vlim || out.x[3].abs() > vlim {
-                    Some((
-                        "velocity_limit",
-                        format!(
-                            "velocity {:.1}/{:.1} rad/s over the limit {vlim}",
-                            out.x[1], out.x[3]
-                        ),
-                    ))
-                } else if self.over_torque >= OVER_TORQUE_SAMPLES {
-                    Some(("torque_limit", format!("unsaturated torque {:.3} N m over 10x the limit for {OVER_TORQUE_SAMPLES} samples", out.u_unsat)))
-                } else {
-                    None
-                };
-                match fault {
-                    Some((code, msg)) => {
-                        v[8] = 0.0;
-                        v.iter_mut()
-                            .filter(|x| !x.is_finite())
-                            .for_each(|x| *x = 0.0);
-                        self.record(m, v);
-                        self.enter_fault(code, &msg, "fault");
-                        cmd.torque_nm = 0.0;
-                        cmd.enable = false;
-                        return Ok(MeasReply {
-                            run: latest(run_msg, self.gw_run_msg.take()),
-                            cmd,
-                        });
-                    }
-                    None => cmd.torque_nm = out.u,
-                }
-            }
-        }
-        self.record(m, v);
-        if let Some(r) = &self.run {
-            if r.samples >= r.duration_samples {
-                self.end_run("completed");
-                self.hold_last_reference();
-            }
-        }
-        let run = latest(run_msg, self.gw_run_msg.take());
-        Ok(MeasReply { run, cmd })
+        self.ctl = Some(p.controller);
+        self.reference = p.reference;
+        self.over_torque = 0;
+        let who = p.meta.operator.clone();
+        self.outbox.push(ServerToUi::RunStarted {
+            run_id: id.clone(),
+            experiment: p.meta.experiment_json.clone(),
+        });
+        self.flow.push(Flow::RunStart(Box::new(p.meta)));
+        self.log(&who, "run_start", &format!("{id} at seq {seq}"));
+        self.changed = true;
+        Some(info)
+    }
+
+    /// Steps the controller (if any) and packs its telemetry into `v` (the order of
+    /// `sea_protocol::ui::COLUMNS`); counts samples with the unsaturated torque over 10x the
+    /// limit. `None` without a controller.
+    fn step_controller(
+        &mut self,
+        meas: &Measurement,
+        t_run: Option<f64>,
+        v: &mut [f64; 15],
+    ) -> Option<sea_core::controller::Output> {
+        let ctl = self.ctl.as_mut()?;
+        let r = self.reference.eval(t_run.unwrap_or(0.0));
+        let out = ctl.step(meas, &r);
+        let lim = ctl.config().torque_limit_nm;
+        let mode = ctl.config().mode;
+        self.last_r = r[0];
+        v[1] = r[0];
+        v[4] = out.x[1];
+        v[5] = out.x[3];
+        v[6] = out.x_ref[0];
+        v[7] = out.x_ref[2];
+        v[8] = out.u;
+        v[9] = out.u_ref;
+        v[10] = out.estimate.matched[0];
+        v[11] = out.estimate.mismatched[0];
+        v[12] = out.spring_force;
+        v[13] = out.flat[0];
+        v[14] = match mode {
+            Mode::Position => meas.q2 - r[0],
+            Mode::Force => out.spring_force - r[0],
+        };
+        self.over_torque = if out.u_unsat.abs() > 10.0 * lim {
+            self.over_torque + 1
+        } else {
+            0
+        };
+        Some(out)
     }
 
     fn record(&mut self, m: &Meas, values: [f64; 15]) {
@@ -618,7 +755,38 @@ impl Core {
         }
     }
 
-    /// Periodic checks: stale measurements, idle operator.
+    /// The deadman: while the drive is ready or enabled and nobody holds control (the operator
+    /// disconnected, idled out or released), unless the run (running or about to start) is
+    /// unattended, it counts `deadman_grace`; then the run is stopped and the drive disabled.
+    fn deadman(&mut self, now: Instant) {
+        let unattended = self.run.as_ref().map(|r| r.unattended).unwrap_or(false)
+            || self.pending.as_ref().is_some_and(|p| p.unattended);
+        let armed = matches!(self.drive, DriveState::Ready | DriveState::Enabled);
+        if !armed || unattended || self.lock.holder().is_some() {
+            if self.deadman_since.take().is_some() {
+                self.changed = true;
+            }
+            return;
+        }
+        let since = *self.deadman_since.get_or_insert_with(|| {
+            self.changed = true;
+            now
+        });
+        if now.duration_since(since) >= self.cfg.deadman_grace {
+            self.deadman_since = None;
+            self.end_run("operator_lost");
+            self.drive = DriveState::Disabled;
+            self.ctl = None;
+            let msg = format!(
+                "nobody in control for {} s: run stopped, drive disabled",
+                self.cfg.deadman_grace.as_secs_f64()
+            );
+            self.log("server", "deadman", &msg);
+            self.changed = true;
+        }
+    }
+
+    /// Periodic checks: stale measurements, idle operator, the deadman.
     pub fn supervise(&mut self, now: Instant) {
         if let Some(g) = &self.gw {
             let age = now.duration_since(g.last_meas);
@@ -628,6 +796,18 @@ impl Core {
                 self.enter_fault("stale_measurement", &msg, "fault");
             }
         }
+        let (logged, at) = self.refusals_logged;
+        if self.viewer_refusals > logged
+            && at.is_none_or(|t| now.duration_since(t) >= REFUSAL_SUMMARY)
+        {
+            let detail = format!(
+                "{} viewer commands refused ({} since start)",
+                self.viewer_refusals - logged,
+                self.viewer_refusals
+            );
+            self.log("server", "viewer_refusals", &detail);
+            self.refusals_logged = (self.viewer_refusals, Some(now));
+        }
         if let Some(who) = self.lock.expire(now, self.cfg.operator_idle) {
             self.log(
                 &format!("{}#{}", who.name, who.id),
@@ -636,6 +816,7 @@ impl Core {
             );
             self.changed = true;
         }
+        self.deadman(now);
     }
 
     /// The server is stopping: end the run (its files are completed) and disable.

@@ -2,7 +2,7 @@
 //! measured in the same run (this VM stalls, so the baseline is what the loop is judged against).
 //!
 //! ```text
-//! cargo run --release -p sea-server --bin loop-bench -- [--seconds 20] [--viewers 50] [--transport direct|threaded]
+//! cargo run --release -p sea-loop-bench -- [--seconds 20] [--viewers 50] [--transport direct|threaded]
 //! ```
 //! Phases, each `--seconds` long: (1) a thread that only paces 2 kHz ticks; (2) server + sim
 //! gateway (hardware-like: ticks lost in a stall are skipped) running fig4's plant and controller
@@ -292,6 +292,7 @@ fn main() -> anyhow::Result<()> {
     // deadline count below treats every late tick as missed either way.
     let rig = SimRig::from_experiment(&e, 0.01)?;
     let mut gcfg = GatewayConfig::new(&srv.gateway_url());
+    gcfg.token = srv.gateway_token.clone();
     gcfg.transport = transport;
     let gw = sea_gateway::spawn(gcfg, Box::new(rig))?;
     let stats = gw.stats().clone();

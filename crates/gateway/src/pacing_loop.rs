@@ -1,11 +1,13 @@
-//! The gateway's pacing thread: tick, read the rig, send the measurement, wait for the command
-//! and apply it under the gateway's own safety rules. The socket belongs to a [`Transport`]:
+//! The gateway's pacing and safety loop: tick, read the rig, send the measurement, wait for the
+//! command and apply it under the gateway's own safety rules ([`crate::safety`], a plain struct
+//! tested without sockets). The socket belongs to a [`Transport`]:
 //! the pacing thread itself (`Direct`, see `direct.rs`) or a tokio-tungstenite IO thread
 //! (`Threaded`, see `threaded.rs`).
 
 use crate::pacing::{wait_until, Histogram, Schedule};
 use crate::rig::{Overrun, Rig};
-use sea_protocol::gateway::{Cmd, Meas, RunInfo};
+use crate::safety::Safety;
+use sea_protocol::gateway::{Cmd, GatewayToServer, Meas, RigFault, RunInfo, MAX_FAULT_MESSAGE};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering::Relaxed};
 use std::sync::mpsc::{self, RecvTimeoutError};
 use std::sync::Arc;
@@ -104,6 +106,8 @@ pub struct Stats {
     pub connections: AtomicU64,
     /// `error` messages received from the server.
     pub server_errors: AtomicU64,
+    /// Frames from the server that did not parse (discarded).
+    pub bad_frames: AtomicU64,
     /// Last sequence number sent.
     pub last_seq: AtomicU64,
     /// Ticks skipped after a stall (sequence gaps), for rigs that skip.
@@ -111,6 +115,10 @@ pub struct Stats {
     /// Samples whose command was not applied by the sample's nominal deadline (the next tick of
     /// the ideal schedule), plus skipped ticks: the real-time figure, whatever the wait policy.
     pub deadline_missed: AtomicU64,
+    /// Rig errors (a failed read, write or switch), each one a gateway fault.
+    pub rig_faults: AtomicU64,
+    /// A rig fault is latched: zero torque, rig off, until the server answers `enable: false`.
+    pub faulted: AtomicBool,
     /// Round trip measurement sent -> its command back on the pacing thread.
     pub rtt: Histogram,
     /// How late the pacing thread woke up after each tick's deadline.
@@ -153,6 +161,8 @@ impl StopKind {
 pub(crate) trait Link {
     /// Sends a measurement; false if there is no connection.
     fn send(&mut self, m: &Meas) -> bool;
+    /// Reports a rig fault; false if there is no connection.
+    fn send_fault(&mut self, f: &RigFault) -> bool;
     /// Next event, waiting at most `timeout` (zero: only what is already there).
     fn recv(&mut self, timeout: Duration) -> Option<Ctl>;
     /// The pacing thread is stopping.
@@ -161,13 +171,16 @@ pub(crate) trait Link {
 
 /// Threaded transport: the IO thread owns the socket.
 struct ThreadedLink {
-    meas_tx: tmpsc::UnboundedSender<Meas>,
+    meas_tx: tmpsc::UnboundedSender<GatewayToServer>,
     ctl_rx: mpsc::Receiver<Ctl>,
 }
 
 impl Link for ThreadedLink {
     fn send(&mut self, m: &Meas) -> bool {
-        self.meas_tx.send(*m).is_ok()
+        self.meas_tx.send(GatewayToServer::Meas(*m)).is_ok()
+    }
+    fn send_fault(&mut self, f: &RigFault) -> bool {
+        self.meas_tx.send(GatewayToServer::Fault(f.clone())).is_ok()
     }
     fn recv(&mut self, timeout: Duration) -> Option<Ctl> {
         match self.ctl_rx.recv_timeout(timeout) {
@@ -286,17 +299,17 @@ fn pacing_loop(
 ) {
     let info = rig.info();
     let ts = Duration::from_secs_f64(info.ts_s);
-    let watchdog = Duration::from_secs_f64(info.watchdog_s);
-    let watchdog_samples = (info.watchdog_s / info.ts_s).ceil().max(1.0) as u64;
-    let lim = info.torque_limit_nm;
     let policy = rig.overrun();
+    let mut safety = Safety::new(&info, policy);
     let start = Instant::now();
-    let sched = Schedule::new(start + ts, ts);
+    let mut sched = Schedule::new(start + ts, ts);
     let (mut k, mut torque, mut enabled, mut connected) = (0u64, 0.0f64, false, false);
-    let (mut missed, mut late, mut consecutive_missed, mut unconfirmed) = (0u64, 0u64, 0u64, 0u64);
-    let mut last_valid: Option<(u64, Instant)> = None;
+    let (mut missed, mut late) = (0u64, 0u64);
     let mut last_rtt: Option<Duration> = None;
-    rig.disable();
+    let mut fault = FaultLatch::default();
+    if let Err(e) = rig.disable() {
+        fault.trip(&mut *rig, &stats, 0, &e);
+    }
     while stop.load(Relaxed) == 0 {
         let deadline = sched.tick(k);
         wait_until(deadline);
@@ -309,27 +322,49 @@ fn pacing_loop(
         }
         let current = sched.current(now);
         if current > k && (policy == Overrun::Skip || current - k > CATCH_UP_WINDOW) {
-            stats.skipped.fetch_add(current - k, Relaxed);
-            stats.deadline_missed.fetch_add(current - k, Relaxed);
-            k = current;
+            // Lockstep: the simulated world waits for the controller, so a machine that fell
+            // far behind restarts the schedule from now instead of skipping samples.
+            let rebased = (wait == CommandWait::Lockstep)
+                .then(|| {
+                    now.checked_sub(Duration::from_nanos(k.saturating_mul(ts.as_nanos() as u64)))
+                })
+                .flatten();
+            match rebased {
+                Some(t0) => sched = Schedule::new(t0, ts),
+                None => {
+                    stats.skipped.fetch_add(current - k, Relaxed);
+                    stats.deadline_missed.fetch_add(current - k, Relaxed);
+                    k = current;
+                }
+            }
         }
         let seq = k;
         let applied = torque;
-        let counts = rig.read_counts(seq);
+        let counts = match rig.read_counts(seq) {
+            Ok(c) => Some(c),
+            Err(e) => {
+                fault.trip(&mut *rig, &stats, seq, &e);
+                enabled = false;
+                None
+            }
+        };
         let sent_at = Instant::now();
         let mut sent = false;
         if connected {
-            let t_us = sent_at.duration_since(start).as_micros() as u64;
-            sent = link.send(&Meas {
-                seq,
-                t_us,
-                q1: counts.q1,
-                q2: counts.q2,
-                applied_nm: applied,
-                missed,
-                late,
-                rtt_us: last_rtt.map(|d| d.as_micros() as u64),
-            });
+            fault.report(&mut *link);
+            if let Some(counts) = counts {
+                let t_us = sent_at.duration_since(start).as_micros() as u64;
+                sent = link.send(&Meas {
+                    seq,
+                    t_us,
+                    q1: counts.q1,
+                    q2: counts.q2,
+                    applied_nm: applied,
+                    missed,
+                    late,
+                    rtt_us: last_rtt.map(|d| d.as_micros() as u64),
+                });
+            }
         }
         let wait_end = match (wait, policy) {
             (CommandWait::Lockstep, _) => sent_at + LOCKSTEP_WAIT,
@@ -359,12 +394,17 @@ fn pacing_loop(
                 Some(Ctl::Connected) => connected = true,
                 Some(Ctl::Disconnected) => {
                     connected = false;
-                    torque = 0.0;
+                    fault.reported = false;
+                    safety.disconnected();
                     if enabled {
-                        rig.disable();
                         enabled = false;
+                        if let Err(e) = rig.disable() {
+                            fault.trip(&mut *rig, &stats, seq, &e);
+                        }
                     }
-                    rig.write_torque(0.0);
+                    if let Err(e) = rig.write_torque(0.0) {
+                        fault.trip(&mut *rig, &stats, seq, &e);
+                    }
                 }
                 None => break,
             }
@@ -373,68 +413,109 @@ fn pacing_loop(
         if sent && (got.is_none() || now > sched.tick(seq + 1)) {
             stats.deadline_missed.fetch_add(1, Relaxed);
         }
-        match got {
-            Some(c) => {
-                consecutive_missed = 0;
-                last_valid = Some((seq, now));
-                if c.enable && !enabled {
-                    rig.enable();
-                    enabled = true;
-                } else if !c.enable && enabled {
-                    rig.disable();
-                    enabled = false;
-                }
-                torque = if enabled && c.torque_nm.is_finite() {
-                    c.torque_nm.clamp(-lim, lim)
-                } else {
-                    0.0
-                };
-                stats.cmds.fetch_add(1, Relaxed);
+        if let Some(c) = &got {
+            fault.acknowledge(c);
+            stats.cmds.fetch_add(1, Relaxed);
+        } else if sent {
+            missed += 1;
+        }
+        let d = safety.step(seq, now, got.as_ref(), enabled, fault.active.is_some());
+        if d.watchdog_trip {
+            stats.watchdog_trips.fetch_add(1, Relaxed);
+        }
+        if d.enable && !enabled {
+            match rig.enable() {
+                Ok(()) => enabled = true,
+                Err(e) => fault.trip(&mut *rig, &stats, seq, &e),
             }
-            None => {
-                if sent {
-                    missed += 1;
-                }
-                consecutive_missed += 1;
-                if consecutive_missed >= 2 {
-                    torque = 0.0;
-                }
+        } else if !d.enable && enabled {
+            enabled = false;
+            if let Err(e) = rig.disable() {
+                fault.trip(&mut *rig, &stats, seq, &e);
             }
         }
-        let watchdog_ok = last_valid.is_some_and(|(s, t)| {
-            seq - s <= watchdog_samples
-                && (policy == Overrun::CatchUp || now.duration_since(t) <= watchdog)
-        });
-        if !watchdog_ok {
-            torque = 0.0;
-            if enabled {
-                rig.disable();
-                enabled = false;
-                stats.watchdog_trips.fetch_add(1, Relaxed);
-            }
-        }
-        if torque != 0.0 && got.is_none() {
-            unconfirmed += 1;
-            stats
-                .max_unconfirmed_nonzero
-                .fetch_max(unconfirmed, Relaxed);
+        torque = if enabled && fault.active.is_none() {
+            d.torque_nm
         } else {
-            unconfirmed = 0;
+            0.0
+        };
+        stats
+            .max_unconfirmed_nonzero
+            .fetch_max(d.unconfirmed, Relaxed);
+        if let Err(e) = rig.write_torque(torque) {
+            fault.trip(&mut *rig, &stats, seq, &e);
+            torque = 0.0;
+            enabled = false;
         }
-        rig.write_torque(torque);
         stats.torque_bits.store(torque.to_bits(), Relaxed);
         stats.enabled.store(enabled, Relaxed);
+        stats.faulted.store(fault.active.is_some(), Relaxed);
         stats.missed.store(missed, Relaxed);
         stats.late.store(late, Relaxed);
         stats.last_seq.store(seq, Relaxed);
         stats.samples.fetch_add(1, Relaxed);
         k += 1;
     }
-    rig.write_torque(0.0);
-    rig.disable();
+    let _ = rig.write_torque(0.0);
+    let _ = rig.disable();
     link.stop(StopKind::from_u8(stop.load(Relaxed)));
     stats.torque_bits.store(0.0f64.to_bits(), Relaxed);
     stats.enabled.store(false, Relaxed);
+}
+
+/// The gateway's rig-fault latch: set by any rig error, reported to the server once per
+/// connection, cleared only by a command with `enable: false` for a later sample than the fault
+/// (the server has faulted its drive and an operator must reset it before enabling again).
+#[derive(Debug, Default)]
+struct FaultLatch {
+    active: Option<RigFault>,
+    reported: bool,
+}
+
+impl FaultLatch {
+    /// A rig call failed at `seq`: zero torque and power stage off (their own errors ignored,
+    /// there is nothing more to do), latched and counted once.
+    fn trip(&mut self, rig: &mut dyn Rig, stats: &Stats, seq: u64, e: &anyhow::Error) {
+        let _ = rig.write_torque(0.0);
+        let _ = rig.disable();
+        if self.active.is_none() {
+            stats.rig_faults.fetch_add(1, Relaxed);
+            self.active = Some(RigFault {
+                seq,
+                message: fault_message(e),
+            });
+            self.reported = false;
+        }
+    }
+
+    /// Sends the latched fault if it has not been sent on this connection.
+    fn report(&mut self, link: &mut dyn Link) {
+        if let (Some(f), false) = (&self.active, self.reported) {
+            self.reported = link.send_fault(f);
+        }
+    }
+
+    /// A command arrived: `enable: false` after the reported fault clears it.
+    fn acknowledge(&mut self, c: &Cmd) {
+        if self
+            .active
+            .as_ref()
+            .is_some_and(|f| self.reported && !c.enable && c.seq > f.seq)
+        {
+            self.active = None;
+            self.reported = false;
+        }
+    }
+}
+
+/// `e` as a protocol fault message: printable, 1..=[`MAX_FAULT_MESSAGE`] characters.
+fn fault_message(e: &anyhow::Error) -> String {
+    let s: String = format!("rig: {e:#}")
+        .chars()
+        .map(|c| if c.is_control() { ' ' } else { c })
+        .take(MAX_FAULT_MESSAGE)
+        .collect();
+    s
 }
 
 /// `host:port` of a `ws://` URL.
