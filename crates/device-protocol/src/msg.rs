@@ -1,0 +1,265 @@
+//! The messages of the device protocol (`docs/device-protocol.md`), as serde types encoded with
+//! postcard. Every type here is fixed-size or borrows from the frame: nothing allocates, on the
+//! device or on the host.
+
+use crate::batch::Batch;
+use serde::{Deserialize, Serialize};
+
+/// How a run is executed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum RunMode {
+    /// The device steps `sea_core::Controller` itself every tick and streams every sample as
+    /// [`DeviceToHost::Telemetry`]. The default for serial links.
+    #[default]
+    ControllerOnDevice,
+    /// The host steps the controller: the device answers each [`HostToDevice::Tick`] with a
+    /// [`DeviceToHost::Meas`] and applies the [`HostToDevice::Torque`] of that sample.
+    HostInTheLoop,
+}
+
+/// A run command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Command {
+    /// Power stage on, torque zero, settings locked (from `idle` with valid settings).
+    Arm,
+    /// Start the run at the next tick (from `armed`).
+    Enable,
+    /// Power stage off, torque zero; the run (if any) ends (`armed` -> `idle`, `running` -> `idle`).
+    Disable,
+    /// End the run now, torque zero, power stage stays on (`running` -> `armed`).
+    Stop,
+    /// Leave `fault` (to `idle`); settings are forgotten.
+    Reset,
+}
+
+/// The device's state machine (like CiA 402).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum DeviceState {
+    /// Power stage off, no run.
+    #[default]
+    Idle,
+    /// Settings accepted, power stage on, torque zero.
+    Armed,
+    /// A run is executing.
+    Running,
+    /// A fault switched the power stage off; only [`Command::Reset`] leaves it.
+    Fault,
+}
+
+/// Why the device faulted or refused something. Codes, not strings: the firmware has no
+/// formatting machinery.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FaultCode {
+    /// No valid host frame for longer than the watchdog.
+    Watchdog,
+    /// The controller's torque exceeded the device's limit for too long.
+    TorqueLimit,
+    /// A position limit was crossed.
+    PositionLimit,
+    /// A velocity limit was crossed.
+    VelocityLimit,
+    /// A non-finite value appeared in the controller.
+    NotFinite,
+    /// The settings were refused (detail: which check, see the device's docs).
+    BadSettings,
+    /// A command is not allowed in the current state.
+    BadState,
+    /// The board reported an error (encoder, amplifier).
+    Board,
+    /// The telemetry ring buffer overflowed (samples were lost).
+    TelemetryOverflow,
+    /// The firmware panicked; the power stage is off.
+    Panic,
+}
+
+/// Capability bits in [`DeviceHello::capabilities`].
+pub mod caps {
+    /// Runs the controller on the device ([`super::RunMode::ControllerOnDevice`]).
+    pub const CONTROLLER_ON_DEVICE: u32 = 1 << 0;
+    /// Host-in-the-loop ([`super::RunMode::HostInTheLoop`]).
+    pub const HOST_IN_THE_LOOP: u32 = 1 << 1;
+    /// The device is simulated (its board is the core's truth plant).
+    pub const EMULATED: u32 = 1 << 2;
+    /// The device's tick is driven by the host's `Tick` frames (lockstep), not by a timer.
+    pub const HOST_CLOCKED: u32 = 1 << 3;
+}
+
+/// The device introduces itself (reply to [`HostToDevice::Hello`], and unprompted after reset).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DeviceHello<'a> {
+    /// Protocol version the device speaks ([`crate::VERSION`]).
+    pub protocol: u8,
+    /// Device identity (serial number or board name), at most 32 bytes of UTF-8.
+    pub device_id: &'a str,
+    /// Firmware version `[major, minor, patch]`.
+    pub firmware: [u16; 3],
+    /// See [`caps`].
+    pub capabilities: u32,
+    /// Sample time of the device's tick, ns (500 000 at 2 kHz).
+    pub ts_ns: u32,
+    /// Motor encoder resolution, counts/rev.
+    pub motor_counts_per_rev: u32,
+    /// Link encoder resolution, counts/rev.
+    pub link_counts_per_rev: u32,
+    /// The device clamps every torque to this, N m.
+    pub torque_limit_nm: f64,
+    /// The device's heartbeat watchdog, ms.
+    pub watchdog_ms: u32,
+}
+
+/// The settings of one run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Settings<'a> {
+    /// Who steps the controller.
+    pub mode: RunMode,
+    /// Run length, samples (the device stops by itself after it).
+    pub samples: u64,
+    /// JSON of the core's own config types (`{"nominal", "controller", "reference"}`, see the
+    /// `settings` feature), at most [`crate::MAX_SETTINGS_JSON`] bytes. The device validates it
+    /// with the core's validation. Empty in host-in-the-loop mode.
+    pub json: &'a [u8],
+}
+
+/// Frames from the host (the gateway) to the device.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum HostToDevice<'a> {
+    /// Asks for the device's hello; carries the host's protocol version.
+    Hello {
+        /// Protocol version the host speaks.
+        protocol: u8,
+    },
+    /// The settings of the next run (only in `idle`).
+    #[serde(borrow)]
+    Settings(Settings<'a>),
+    /// A run command.
+    Command(Command),
+    /// Keeps the device's watchdog fed; answered with [`DeviceToHost::Heartbeat`].
+    Heartbeat {
+        /// Host clock, us (echoed back, for the round trip).
+        host_us: u64,
+    },
+    /// Host-clocked devices: sample now (`seq` = the host's sample number).
+    Tick {
+        /// Sample number.
+        seq: u64,
+    },
+    /// Host-in-the-loop: the torque for sample `seq`, applied until the next sample.
+    Torque {
+        /// The `seq` of the measurement it answers.
+        seq: u64,
+        /// Motor torque, N m (clamped by the device; non-finite means zero).
+        torque_nm: f64,
+        /// Power stage on.
+        enable: bool,
+    },
+    /// Emulated devices only (hardware ignores it): the host's run starts (`seq0` = its first
+    /// sample) or ends (`None`); the simulated world plays its disturbances from `seq0`, as the
+    /// gateway's simulated rig does.
+    SimRun {
+        /// First sample of the run.
+        seq0: Option<u64>,
+    },
+}
+
+/// One host-in-the-loop measurement.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct Meas {
+    /// Sample number.
+    pub seq: u64,
+    /// Motor encoder, counts.
+    pub q1: i64,
+    /// Link encoder, counts.
+    pub q2: i64,
+    /// Torque applied over the previous sample (f64 bits, so the type stays `Eq`).
+    pub applied_bits: u64,
+}
+
+/// One controller-on-device sample: everything the server records for it. Positions travel as
+/// raw counts and are converted on the host with the same function as in every other mode, so
+/// the record is bit-identical with the offline simulation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct TelemetrySample {
+    /// Sample number within the run (0 = the run's first sample).
+    pub k: u64,
+    /// Motor encoder, counts.
+    pub q1: i64,
+    /// Link encoder, counts.
+    pub q2: i64,
+    /// Reference value r (rad or N m).
+    pub r: f64,
+    /// Motor velocity the feedback used, rad/s.
+    pub dq1: f64,
+    /// Link velocity the feedback used, rad/s.
+    pub dq2: f64,
+    /// State reference x_ref\[0\] (motor angle), rad.
+    pub q1_ref: f64,
+    /// State reference x_ref\[2\] (link angle), rad.
+    pub q2_ref: f64,
+    /// Torque command after saturation, N m (the torque applied over the next sample).
+    pub u: f64,
+    /// Feed-forward torque, N m.
+    pub u_ref: f64,
+    /// Matched disturbance estimate, N m.
+    pub d_matched: f64,
+    /// Mismatched disturbance estimate, N m.
+    pub d_mismatched: f64,
+    /// Spring force k (q1 - q2), N m.
+    pub spring_force: f64,
+    /// Flat output y.
+    pub flat: f64,
+}
+
+/// Most samples in one telemetry frame (a frame stays below 1 KiB).
+pub const TELEMETRY_BATCH: usize = 8;
+
+/// Frames from the device to the host.
+// No boxing: the firmware does not allocate, and a ~1 KiB value on the stack is what a telemetry
+// frame needs anyway.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum DeviceToHost<'a> {
+    /// Identity and parameters.
+    #[serde(borrow)]
+    Hello(DeviceHello<'a>),
+    /// State changed, or a command was accepted.
+    State {
+        /// New state.
+        state: DeviceState,
+        /// The device's tick counter.
+        tick: u64,
+    },
+    /// A command or the settings were refused; the state did not change.
+    Refused {
+        /// Why.
+        code: FaultCode,
+        /// Which check (device-specific number, e.g. the index of the settings field).
+        detail: u32,
+    },
+    /// Host-in-the-loop measurement.
+    Meas(Meas),
+    /// Controller-on-device: consecutive samples, oldest first.
+    Telemetry(Batch<TelemetrySample, TELEMETRY_BATCH>),
+    /// The run ended on the device.
+    RunEnd {
+        /// Samples the device produced in the run.
+        samples: u64,
+        /// Samples lost in the device's ring buffer (must be 0).
+        dropped: u64,
+        /// Why it ended: `None` completed or stopped, else the fault.
+        fault: Option<FaultCode>,
+    },
+    /// A fault: power stage off, torque zero, state `fault`.
+    Fault {
+        /// What.
+        code: FaultCode,
+        /// Device tick at the fault.
+        tick: u64,
+    },
+    /// Reply to the host's heartbeat.
+    Heartbeat {
+        /// The host's clock from the heartbeat.
+        host_us: u64,
+        /// Frames the device dropped as invalid so far.
+        rx_errors: u32,
+    },
+}
