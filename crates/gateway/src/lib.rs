@@ -11,13 +11,20 @@
 //! - connection lost -> zero torque, rig disabled, reconnect with backoff.
 //!
 //! Hardware plugs in through the [`Rig`] trait ([`rig`]); [`SimRig`] is the simulated one, built on
-//! the core's truth plant.
+//! the core's truth plant. A device behind a serial port (`docs/device-protocol.md`) is
+//! [`SerialRig`] ([`serial`]); [`emulated`] runs an emulated one behind a pseudo-terminal.
 
 pub mod client;
 mod direct;
+pub mod emulated;
+mod emulated_fw;
 pub mod pacing;
 pub mod rig;
+pub mod serial;
+pub mod serial_cli;
+pub mod serial_rig;
 mod threaded;
 
 pub use client::{spawn, CommandWait, Gateway, GatewayConfig, Stats, Transport};
 pub use rig::{Counts, Overrun, Rig, SimRig};
+pub use serial_rig::{SerialRig, SerialRigConfig};

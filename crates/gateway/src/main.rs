@@ -4,6 +4,8 @@
 //! sea-gateway --sim [--experiment fig4] [--server ws://127.0.0.1:8080/ws/gateway]
 //!             [--watchdog-ms 10] [--torque-limit NM] [--name NAME] [--token T] [--no-reconnect]
 //!             [--lockstep] [--transport direct|threaded]
+//! sea-gateway --rig serial:/dev/ttyACM0[,baud=N] ...   # a device speaking docs/device-protocol.md
+//! sea-gateway --rig emulated[:PATH] [--experiment fig4] # the emulated device behind a pty
 //! sea-gateway --rig NAME ...      # hardware: see crates/gateway/src/rig.rs ("Adding hardware")
 //! ```
 //! The token may also come from `SEA_GATEWAY_TOKEN`.
@@ -12,7 +14,7 @@ use anyhow::{bail, Context};
 use sea_gateway::{spawn, GatewayConfig, Rig, SimRig};
 use std::time::Duration;
 
-const USAGE: &str = "usage: sea-gateway (--sim [--experiment NAME] | --rig NAME) [--server URL] [--watchdog-ms MS] \
+const USAGE: &str = "usage: sea-gateway (--sim [--experiment NAME] | --rig serial:PATH[,baud=N] | --rig emulated[:PATH] | --rig NAME) [--server URL] [--watchdog-ms MS] \
 [--torque-limit NM] [--name NAME] [--token TOKEN] [--no-reconnect] [--lockstep] [--transport direct|threaded]";
 
 /// Hardware rigs compiled into this binary. Add yours here (and implement `Rig` for it).
@@ -62,6 +64,7 @@ fn main() -> anyhow::Result<()> {
             other => bail!("unknown argument {other:?}\n{USAGE}"),
         }
     }
+    let (mut serial_health, mut _emulated) = (None, None);
     let rig: Box<dyn Rig> = match (sim, rig_name) {
         (true, None) => {
             let e = sea_experiment::builtin(&experiment).with_context(|| {
@@ -80,7 +83,16 @@ fn main() -> anyhow::Result<()> {
                 watchdog_ms / 1000.0,
             )?)
         }
-        (false, Some(r)) => hardware_rig(&r)?,
+        (false, Some(r)) => {
+            match sea_gateway::serial_cli::rig_for(&r, &experiment, reconnect, name.clone())? {
+                Some(s) => {
+                    serial_health = Some(s.health);
+                    _emulated = s.emulated;
+                    s.rig
+                }
+                None => hardware_rig(&r)?,
+            }
+        }
         _ => bail!("give exactly one of --sim or --rig NAME\n{USAGE}"),
     };
     let info = rig.info();
@@ -99,8 +111,20 @@ fn main() -> anyhow::Result<()> {
     let g = spawn(cfg, rig)?;
     let stats = g.stats().clone();
     use std::sync::atomic::Ordering::Relaxed;
+    let mut ticks = 0u64;
     loop {
-        std::thread::sleep(Duration::from_secs(10));
+        std::thread::sleep(Duration::from_millis(100));
+        if let Some(h) = &serial_health {
+            if h.gone.load(Relaxed) {
+                let why = h.last_error.lock().map(|s| s.clone()).unwrap_or_default();
+                g.kill();
+                bail!("the device vanished ({why}) and --no-reconnect is set");
+            }
+        }
+        ticks += 1;
+        if !ticks.is_multiple_of(100) {
+            continue;
+        }
         eprintln!(
             "sea-gateway: connected {} samples {} cmds {} missed {} late {} watchdog trips {} \
              round trip p50 {} us p99 {} us max {} us",

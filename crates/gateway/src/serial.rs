@@ -1,0 +1,425 @@
+//! The byte-stream link to a device (`docs/device-protocol.md`): a serial port (USB CDC, UART,
+//! or the pseudo-terminal of the emulated device), a reader thread that reassembles frames and
+//! hands owned events over a bounded channel, and the hello handshake with its version check.
+//!
+//! A flooding device cannot make the gateway unresponsive: the channel is bounded and what does
+//! not fit is counted and dropped ([`LinkStats::rx_dropped`]); a garbled byte stream costs one
+//! dropped frame per delimiter ([`LinkStats::rx_errors`]).
+
+use anyhow::{bail, Context};
+use sea_device_protocol::{
+    caps, Batch, Decoder, DeviceState, DeviceToHost, Encoder, FaultCode, FrameError, HostToDevice,
+    Meas, TelemetrySample, TELEMETRY_BATCH, VERSION,
+};
+use std::io::{ErrorKind, Read, Write};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
+use std::sync::mpsc;
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// Default baud rate (ignored by USB CDC and pseudo-terminals).
+pub const DEFAULT_BAUD: u32 = 1_000_000;
+/// Events the reader thread queues before it drops (and counts) the newest.
+pub const EVENT_QUEUE: usize = 8192;
+/// How long the handshake waits for the device's hello.
+pub const HELLO_TIMEOUT: Duration = Duration::from_secs(2);
+
+/// `serial:/dev/ttyACM0[,baud=N]`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SerialSpec {
+    /// Device path (a stable one such as `/dev/serial/by-id/...` survives replugging).
+    pub path: String,
+    /// Baud rate (UART only).
+    pub baud: u32,
+}
+
+impl SerialSpec {
+    /// Parses `serial:PATH[,baud=N]` (the `serial:` prefix is optional).
+    pub fn parse(s: &str) -> anyhow::Result<Self> {
+        let s = s.strip_prefix("serial:").unwrap_or(s);
+        let mut parts = s.split(',');
+        let path = parts.next().unwrap_or_default().to_string();
+        if path.is_empty() {
+            bail!("serial rig needs a device path: serial:/dev/ttyACM0[,baud=N]");
+        }
+        let mut baud = DEFAULT_BAUD;
+        for p in parts {
+            match p.split_once('=') {
+                Some(("baud", v)) => {
+                    baud = v.parse().with_context(|| format!("baud={v:?}"))?;
+                    if baud == 0 {
+                        bail!("baud must be positive");
+                    }
+                }
+                _ => bail!("unknown serial option {p:?} (known: baud=N)"),
+            }
+        }
+        Ok(Self { path, baud })
+    }
+}
+
+/// What the device said in its hello.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DeviceInfo {
+    /// Device identity.
+    pub device_id: String,
+    /// Firmware version.
+    pub firmware: [u16; 3],
+    /// Capability bits ([`caps`]).
+    pub capabilities: u32,
+    /// Sample time, s.
+    pub ts_s: f64,
+    /// Motor encoder resolution, counts/rev.
+    pub motor_counts_per_rev: u32,
+    /// Link encoder resolution, counts/rev.
+    pub link_counts_per_rev: u32,
+    /// The device's torque limit, N m.
+    pub torque_limit_nm: f64,
+    /// The device's heartbeat watchdog, s.
+    pub watchdog_s: f64,
+}
+
+impl DeviceInfo {
+    /// True if the device has capability `bit`.
+    pub fn has(&self, bit: u32) -> bool {
+        self.capabilities & bit != 0
+    }
+}
+
+/// What the reader thread hands on (owned copies of [`DeviceToHost`]). Not boxed: telemetry is
+/// the common event, and a fixed-size queue entry keeps the reader free of allocation.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, PartialEq)]
+pub enum DeviceEvent {
+    /// The device's hello (with the protocol version it speaks).
+    Hello(u8, DeviceInfo),
+    /// A valid frame of another protocol version arrived.
+    OtherVersion(u8),
+    /// State changed or a command was accepted.
+    State(DeviceState, u64),
+    /// A command was refused.
+    Refused(FaultCode, u32),
+    /// Host-in-the-loop measurement.
+    Meas(Meas),
+    /// Controller-on-device samples.
+    Telemetry(Batch<TelemetrySample, TELEMETRY_BATCH>),
+    /// The device's run ended.
+    RunEnd {
+        /// Samples produced.
+        samples: u64,
+        /// Samples lost on the device.
+        dropped: u64,
+        /// The fault, if it ended with one.
+        fault: Option<FaultCode>,
+    },
+    /// The device faulted.
+    Fault(FaultCode, u64),
+    /// Heartbeat reply.
+    Heartbeat(u64, u32),
+    /// The port failed or vanished (unplugged); no more events follow.
+    Lost(String),
+}
+
+fn owned(m: DeviceToHost<'_>) -> DeviceEvent {
+    match m {
+        DeviceToHost::Hello(h) => DeviceEvent::Hello(
+            h.protocol,
+            DeviceInfo {
+                device_id: h.device_id.chars().take(64).collect(),
+                firmware: h.firmware,
+                capabilities: h.capabilities,
+                ts_s: h.ts_ns as f64 * 1e-9,
+                motor_counts_per_rev: h.motor_counts_per_rev,
+                link_counts_per_rev: h.link_counts_per_rev,
+                torque_limit_nm: h.torque_limit_nm,
+                watchdog_s: h.watchdog_ms as f64 * 1e-3,
+            },
+        ),
+        DeviceToHost::State { state, tick } => DeviceEvent::State(state, tick),
+        DeviceToHost::Refused { code, detail } => DeviceEvent::Refused(code, detail),
+        DeviceToHost::Meas(m) => DeviceEvent::Meas(m),
+        DeviceToHost::Telemetry(b) => DeviceEvent::Telemetry(b),
+        DeviceToHost::RunEnd {
+            samples,
+            dropped,
+            fault,
+        } => DeviceEvent::RunEnd {
+            samples,
+            dropped,
+            fault,
+        },
+        DeviceToHost::Fault { code, tick } => DeviceEvent::Fault(code, tick),
+        DeviceToHost::Heartbeat { host_us, rx_errors } => {
+            DeviceEvent::Heartbeat(host_us, rx_errors)
+        }
+    }
+}
+
+/// Link counters (cumulative over reconnections when shared).
+#[derive(Debug, Default)]
+pub struct LinkStats {
+    /// Bytes received.
+    pub rx_bytes: AtomicU64,
+    /// Frames received and decoded.
+    pub rx_frames: AtomicU64,
+    /// Frames dropped by the decoder (noise, CRC, oversized, other version, malformed).
+    pub rx_errors: AtomicU64,
+    /// Events dropped because the queue was full (a flooding device).
+    pub rx_dropped: AtomicU64,
+    /// Frames sent.
+    pub tx_frames: AtomicU64,
+    /// Successful handshakes.
+    pub connects: AtomicU64,
+}
+
+/// A byte stream both ways: what [`DeviceLink`] runs over.
+pub trait Port: Read + Write + Send {
+    /// A second handle to the same stream, for the reader thread.
+    fn try_clone_port(&self) -> std::io::Result<Box<dyn Port>>;
+}
+
+impl Port for serialport::TTYPort {
+    fn try_clone_port(&self) -> std::io::Result<Box<dyn Port>> {
+        Ok(Box::new(self.try_clone_native()?))
+    }
+}
+
+/// An open link to one device.
+pub struct DeviceLink {
+    port: Box<dyn Port>,
+    enc: Box<Encoder>,
+    events: mpsc::Receiver<DeviceEvent>,
+    stop: Arc<AtomicBool>,
+    lost: Arc<AtomicBool>,
+    reader: Option<JoinHandle<()>>,
+    stats: Arc<LinkStats>,
+}
+
+/// Opens `spec` as a raw serial port (8N1, no flow control), short read timeout.
+pub fn open_port(spec: &SerialSpec) -> anyhow::Result<serialport::TTYPort> {
+    let p = serialport::new(&spec.path, spec.baud)
+        .timeout(Duration::from_millis(20))
+        .open_native()
+        .with_context(|| format!("cannot open {}", spec.path))?;
+    Ok(p)
+}
+
+impl DeviceLink {
+    /// Opens the serial port of `spec` and starts the reader.
+    pub fn open(spec: &SerialSpec, stats: Arc<LinkStats>) -> anyhow::Result<Self> {
+        Self::over(Box::new(open_port(spec)?), stats)
+    }
+
+    /// A link over any byte stream.
+    pub fn over(port: Box<dyn Port>, stats: Arc<LinkStats>) -> anyhow::Result<Self> {
+        let rx = port.try_clone_port().context("clone port")?;
+        let (tx, events) = mpsc::sync_channel(EVENT_QUEUE);
+        let stop = Arc::new(AtomicBool::new(false));
+        let lost = Arc::new(AtomicBool::new(false));
+        let reader = {
+            let (stop, lost, stats) = (stop.clone(), lost.clone(), stats.clone());
+            std::thread::Builder::new()
+                .name("sea-gw-serial".into())
+                .spawn(move || reader_loop(rx, tx, stop, lost, stats))?
+        };
+        Ok(Self {
+            port,
+            enc: Box::new(Encoder::new()),
+            events,
+            stop,
+            lost,
+            reader: Some(reader),
+            stats,
+        })
+    }
+
+    /// Sends one frame. An error means the link is gone.
+    pub fn send(&mut self, m: &HostToDevice<'_>) -> std::io::Result<()> {
+        let f = self
+            .enc
+            .encode(m)
+            .map_err(|e| std::io::Error::new(ErrorKind::InvalidInput, format!("{e:?}")))?;
+        let r = self.port.write_all(f).and_then(|_| self.port.flush());
+        if r.is_err() {
+            self.lost.store(true, Relaxed);
+        } else {
+            self.stats.tx_frames.fetch_add(1, Relaxed);
+        }
+        r
+    }
+
+    /// Writes raw bytes (tools and tests: resynchronisation, line noise).
+    pub fn send_raw(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        self.port.write_all(bytes).and_then(|_| self.port.flush())
+    }
+
+    /// Link counters.
+    pub fn stats(&self) -> &Arc<LinkStats> {
+        &self.stats
+    }
+
+    /// The next event, waiting at most `timeout`.
+    pub fn recv(&self, timeout: Duration) -> Option<DeviceEvent> {
+        match self.events.recv_timeout(timeout) {
+            Ok(e) => Some(e),
+            Err(mpsc::RecvTimeoutError::Timeout) => None,
+            Err(mpsc::RecvTimeoutError::Disconnected) => {
+                Some(DeviceEvent::Lost("reader stopped".into()))
+            }
+        }
+    }
+
+    /// True once the port failed.
+    pub fn is_lost(&self) -> bool {
+        self.lost.load(Relaxed)
+    }
+
+    /// Sends hello and waits for the device's; refuses another protocol version.
+    pub fn handshake(&mut self, timeout: Duration) -> anyhow::Result<DeviceInfo> {
+        // A leading delimiter ends whatever partial frame the device holds.
+        self.port.write_all(&[0]).context("write")?;
+        self.send(&HostToDevice::Hello { protocol: VERSION })
+            .context("send hello")?;
+        let end = Instant::now() + timeout;
+        loop {
+            let left = end.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                bail!("no hello from the device within {} ms", timeout.as_millis());
+            }
+            match self.recv(left) {
+                Some(DeviceEvent::Hello(v, info)) => {
+                    if v != VERSION {
+                        bail!(
+                            "the device speaks device protocol v{v}, this gateway v{VERSION}: \
+                             update the firmware or the gateway"
+                        );
+                    }
+                    check_info(&info)?;
+                    self.stats.connects.fetch_add(1, Relaxed);
+                    return Ok(info);
+                }
+                Some(DeviceEvent::OtherVersion(v)) => bail!(
+                    "the device speaks device protocol v{v}, this gateway v{VERSION}: \
+                     update the firmware or the gateway"
+                ),
+                Some(DeviceEvent::Lost(why)) => bail!("device lost during handshake: {why}"),
+                Some(_) | None => {}
+            }
+        }
+    }
+}
+
+fn check_info(i: &DeviceInfo) -> anyhow::Result<()> {
+    let ok = i.ts_s.is_finite()
+        && (1e-4..=1e-2).contains(&i.ts_s)
+        && i.torque_limit_nm.is_finite()
+        && (0.0..=10.0).contains(&i.torque_limit_nm)
+        && (0.0..=1.0).contains(&i.watchdog_s)
+        && (1..=1 << 24).contains(&i.motor_counts_per_rev)
+        && (1..=1 << 24).contains(&i.link_counts_per_rev)
+        && !i.device_id.is_empty();
+    if !ok {
+        bail!("the device's hello is out of range: {i:?}");
+    }
+    if !i.has(caps::HOST_IN_THE_LOOP) && !i.has(caps::CONTROLLER_ON_DEVICE) {
+        bail!("the device offers no run mode");
+    }
+    Ok(())
+}
+
+impl Drop for DeviceLink {
+    fn drop(&mut self) {
+        self.stop.store(true, Relaxed);
+        if let Some(r) = self.reader.take() {
+            let _ = r.join();
+        }
+    }
+}
+
+fn reader_loop(
+    mut port: Box<dyn Port>,
+    tx: mpsc::SyncSender<DeviceEvent>,
+    stop: Arc<AtomicBool>,
+    lost: Arc<AtomicBool>,
+    stats: Arc<LinkStats>,
+) {
+    let mut dec = Box::new(Decoder::new());
+    let mut buf = [0u8; 4096];
+    let mut errors = 0u64;
+    let mut eofs = 0u32;
+    while !stop.load(Relaxed) {
+        let n = match port.read(&mut buf) {
+            Ok(0) => {
+                // A pseudo-terminal whose other end closed reads 0 (or EIO) forever.
+                eofs += 1;
+                if eofs > 3 {
+                    lost.store(true, Relaxed);
+                    let _ = tx.send(DeviceEvent::Lost("end of stream".into()));
+                    return;
+                }
+                continue;
+            }
+            Ok(n) => {
+                eofs = 0;
+                n
+            }
+            Err(e) if matches!(e.kind(), ErrorKind::TimedOut | ErrorKind::WouldBlock) => continue,
+            Err(e) if e.kind() == ErrorKind::Interrupted => continue,
+            Err(e) => {
+                lost.store(true, Relaxed);
+                let _ = tx.send(DeviceEvent::Lost(e.to_string()));
+                return;
+            }
+        };
+        stats.rx_bytes.fetch_add(n as u64, Relaxed);
+        for &b in &buf[..n] {
+            let ev = match dec.push_msg::<DeviceToHost>(b) {
+                None => continue,
+                Some(Ok(m)) => Some(owned(m)),
+                Some(Err(FrameError::Version(v))) => Some(DeviceEvent::OtherVersion(v)),
+                Some(Err(_)) => None,
+            };
+            // Counters before the event, so whoever sees the event sees them.
+            let s = dec.stats();
+            stats.rx_frames.store(s.frames, Relaxed);
+            stats.rx_errors.fetch_add(s.errors() - errors, Relaxed);
+            errors = s.errors();
+            if let Some(ev) = ev {
+                if tx.try_send(ev).is_err() {
+                    stats.rx_dropped.fetch_add(1, Relaxed);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn specs_parse() {
+        assert_eq!(
+            SerialSpec::parse("serial:/dev/ttyACM0").unwrap(),
+            SerialSpec {
+                path: "/dev/ttyACM0".into(),
+                baud: DEFAULT_BAUD
+            }
+        );
+        assert_eq!(
+            SerialSpec::parse("serial:/dev/ttyUSB1,baud=115200")
+                .unwrap()
+                .baud,
+            115_200
+        );
+        for bad in [
+            "serial:",
+            "serial:/dev/x,baud=0",
+            "serial:/dev/x,parity=odd",
+            "serial:/x,baud=q",
+        ] {
+            assert!(SerialSpec::parse(bad).is_err(), "{bad}");
+        }
+    }
+}

@@ -1,0 +1,319 @@
+//! `--rig serial:PATH`: a device behind a byte stream, as a [`Rig`] (host-in-the-loop: the
+//! server's loop steps the controller; each gateway tick sends `Tick`, the device answers with
+//! its encoder counts and applies the `Torque` of that sample).
+//!
+//! Reconnection: when the port fails or the device stops answering, the rig reports it (zero
+//! torque, [`SerialHealth`]) and, unless `--no-reconnect`, reopens the path every
+//! [`RECONNECT_EVERY`] until the device says hello again; a device with different encoders or
+//! sample time is refused.
+
+use crate::rig::{Counts, Overrun, Rig};
+use crate::serial::{DeviceEvent, DeviceInfo, DeviceLink, LinkStats, SerialSpec, HELLO_TIMEOUT};
+use sea_device_protocol::{caps, Command, DeviceState, HostToDevice, RunMode, Settings};
+use sea_protocol::gateway::{RigInfo, RigKind};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// How often a lost device is looked for again.
+pub const RECONNECT_EVERY: Duration = Duration::from_millis(200);
+
+/// Options of a serial rig.
+#[derive(Debug, Clone)]
+pub struct SerialRigConfig {
+    /// Where the device is.
+    pub spec: SerialSpec,
+    /// Reopen the port after it was lost.
+    pub reconnect: bool,
+    /// How long a tick waits for the device's measurement. A timer-driven device answers within
+    /// its link's latency; the emulated (host-clocked) device is waited for up to 1 s, so that a
+    /// stall of the machine does not change the simulated run.
+    pub meas_timeout: Duration,
+    /// Rig name (default: the device id).
+    pub name: Option<String>,
+}
+
+impl SerialRigConfig {
+    /// Defaults for `spec`: reconnect, 5 ms measurement timeout.
+    pub fn new(spec: SerialSpec) -> Self {
+        Self {
+            spec,
+            reconnect: true,
+            meas_timeout: Duration::from_millis(5),
+            name: None,
+        }
+    }
+}
+
+/// What the serial rig has seen (shared with whoever runs the gateway).
+#[derive(Debug, Default)]
+pub struct SerialHealth {
+    /// A device is connected.
+    pub connected: AtomicBool,
+    /// The device was lost and reconnection is off: the gateway should exit with an error.
+    pub gone: AtomicBool,
+    /// Times the link was lost.
+    pub lost: AtomicU64,
+    /// Ticks whose measurement did not arrive in time.
+    pub meas_timeouts: AtomicU64,
+    /// Faults the device reported (watchdog, limits).
+    pub device_faults: AtomicU64,
+    /// The last reason the link was lost or refused.
+    pub last_error: Mutex<String>,
+}
+
+/// A device behind a serial port, host-in-the-loop.
+pub struct SerialRig {
+    cfg: SerialRigConfig,
+    link: Option<DeviceLink>,
+    dev: DeviceInfo,
+    info: RigInfo,
+    stats: Arc<LinkStats>,
+    health: Arc<SerialHealth>,
+    seq: u64,
+    last: Counts,
+    enabled: bool,
+    state: DeviceState,
+    last_try: Instant,
+}
+
+impl SerialRig {
+    /// Opens the device and shakes hands (errors: no device, no hello, another version).
+    pub fn open(cfg: SerialRigConfig) -> anyhow::Result<Self> {
+        let stats = Arc::new(LinkStats::default());
+        let (link, dev) = connect(&cfg.spec, &stats)?;
+        let info = RigInfo {
+            name: cfg.name.clone().unwrap_or_else(|| dev.device_id.clone()),
+            kind: if dev.has(caps::EMULATED) {
+                RigKind::Sim
+            } else {
+                RigKind::Hardware
+            },
+            motor_counts_per_rev: dev.motor_counts_per_rev,
+            link_counts_per_rev: dev.link_counts_per_rev,
+            ts_s: dev.ts_s,
+            torque_limit_nm: dev.torque_limit_nm,
+            watchdog_s: dev.watchdog_s,
+        };
+        use sea_protocol::Validate;
+        info.validate()
+            .map_err(|e| anyhow::anyhow!("device hello: {}", e.message))?;
+        if !dev.has(caps::HOST_IN_THE_LOOP) {
+            anyhow::bail!("the device does not offer host-in-the-loop runs");
+        }
+        let health = Arc::new(SerialHealth::default());
+        health.connected.store(true, Relaxed);
+        let mut rig = Self {
+            cfg,
+            link: Some(link),
+            dev,
+            info,
+            stats,
+            health,
+            seq: 0,
+            last: Counts::default(),
+            enabled: false,
+            state: DeviceState::Idle,
+            last_try: Instant::now(),
+        };
+        rig.prepare();
+        Ok(rig)
+    }
+
+    /// Health counters.
+    pub fn health(&self) -> &Arc<SerialHealth> {
+        &self.health
+    }
+
+    /// Link counters.
+    pub fn link_stats(&self) -> &Arc<LinkStats> {
+        &self.stats
+    }
+
+    /// What the device said in its hello.
+    pub fn device(&self) -> &DeviceInfo {
+        &self.dev
+    }
+
+    fn send(&mut self, m: &HostToDevice<'_>) {
+        if let Some(l) = self.link.as_mut() {
+            if l.send(m).is_err() {
+                self.lose("write failed");
+            }
+        }
+    }
+
+    /// After a (re)connection: host-in-the-loop settings, power stage off.
+    fn prepare(&mut self) {
+        self.send(&HostToDevice::Command(Command::Reset));
+        self.send(&HostToDevice::Settings(Settings {
+            mode: RunMode::HostInTheLoop,
+            samples: 0,
+            json: &[],
+        }));
+        self.state = DeviceState::Idle;
+        if self.enabled {
+            self.power_on();
+        }
+    }
+
+    fn power_on(&mut self) {
+        if self.state == DeviceState::Fault {
+            self.send(&HostToDevice::Command(Command::Reset));
+            self.send(&HostToDevice::Settings(Settings {
+                mode: RunMode::HostInTheLoop,
+                samples: 0,
+                json: &[],
+            }));
+        }
+        self.send(&HostToDevice::Command(Command::Arm));
+        self.send(&HostToDevice::Command(Command::Enable));
+        self.state = DeviceState::Running;
+    }
+
+    fn lose(&mut self, why: &str) {
+        if self.link.take().is_some() {
+            self.health.lost.fetch_add(1, Relaxed);
+            eprintln!("sea-gateway: device on {} lost: {why}", self.cfg.spec.path);
+        }
+        *self
+            .health
+            .last_error
+            .lock()
+            .unwrap_or_else(|p| p.into_inner()) = why.to_string();
+        self.health.connected.store(false, Relaxed);
+        if !self.cfg.reconnect {
+            self.health.gone.store(true, Relaxed);
+        }
+        self.last_try = Instant::now();
+    }
+
+    fn try_reconnect(&mut self) {
+        if !self.cfg.reconnect || self.last_try.elapsed() < RECONNECT_EVERY {
+            return;
+        }
+        self.last_try = Instant::now();
+        match connect(&self.cfg.spec, &self.stats) {
+            Ok((link, dev)) => {
+                let same = dev.motor_counts_per_rev == self.dev.motor_counts_per_rev
+                    && dev.link_counts_per_rev == self.dev.link_counts_per_rev
+                    && dev.ts_s == self.dev.ts_s;
+                if !same {
+                    let msg = format!("another device answered on {}: {dev:?}", self.cfg.spec.path);
+                    *self
+                        .health
+                        .last_error
+                        .lock()
+                        .unwrap_or_else(|p| p.into_inner()) = msg;
+                    return;
+                }
+                eprintln!(
+                    "sea-gateway: device {} back on {}",
+                    dev.device_id, self.cfg.spec.path
+                );
+                self.link = Some(link);
+                self.health.connected.store(true, Relaxed);
+                // The server saw the rig go to zero torque; it re-enables after its own reset.
+                self.enabled = false;
+                self.prepare();
+            }
+            Err(e) => {
+                *self
+                    .health
+                    .last_error
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner()) = format!("{e:#}");
+            }
+        }
+    }
+}
+
+fn connect(spec: &SerialSpec, stats: &Arc<LinkStats>) -> anyhow::Result<(DeviceLink, DeviceInfo)> {
+    let mut link = DeviceLink::open(spec, stats.clone())?;
+    let dev = link.handshake(HELLO_TIMEOUT)?;
+    Ok((link, dev))
+}
+
+impl Rig for SerialRig {
+    fn info(&self) -> RigInfo {
+        self.info.clone()
+    }
+
+    fn read_counts(&mut self, seq: u64) -> Counts {
+        self.seq = seq;
+        if self.link.as_ref().is_some_and(|l| l.is_lost()) {
+            self.lose("port failed");
+        }
+        if self.link.is_none() {
+            self.try_reconnect();
+        }
+        if self.link.is_none() {
+            return self.last;
+        }
+        self.send(&HostToDevice::Tick { seq });
+        let end = Instant::now() + self.cfg.meas_timeout;
+        loop {
+            let Some(link) = self.link.as_ref() else {
+                return self.last;
+            };
+            let left = end.saturating_duration_since(Instant::now());
+            match link.recv(left) {
+                Some(DeviceEvent::Meas(m)) if m.seq == seq => {
+                    self.last = Counts { q1: m.q1, q2: m.q2 };
+                    return self.last;
+                }
+                Some(DeviceEvent::Fault(..)) => {
+                    self.health.device_faults.fetch_add(1, Relaxed);
+                    self.state = DeviceState::Fault;
+                }
+                Some(DeviceEvent::State(s, _)) => self.state = s,
+                Some(DeviceEvent::Lost(why)) => {
+                    self.lose(&why);
+                    return self.last;
+                }
+                Some(_) => {}
+                None => {
+                    self.health.meas_timeouts.fetch_add(1, Relaxed);
+                    return self.last;
+                }
+            }
+        }
+    }
+
+    fn write_torque(&mut self, torque_nm: f64) {
+        let (seq, enable) = (self.seq, self.enabled);
+        self.send(&HostToDevice::Torque {
+            seq,
+            torque_nm,
+            enable,
+        });
+    }
+
+    fn enable(&mut self) {
+        self.enabled = true;
+        self.power_on();
+    }
+
+    fn disable(&mut self) {
+        self.enabled = false;
+        self.send(&HostToDevice::Command(Command::Disable));
+        if self.state != DeviceState::Fault {
+            self.state = DeviceState::Idle;
+        }
+    }
+
+    fn run(&mut self, info: &sea_protocol::gateway::RunInfo) {
+        if self.dev.has(caps::EMULATED) {
+            let seq0 = info.run_id.as_ref().map(|_| info.seq0);
+            self.send(&HostToDevice::SimRun { seq0 });
+        }
+    }
+
+    fn overrun(&self) -> Overrun {
+        if self.dev.has(caps::HOST_CLOCKED) {
+            Overrun::CatchUp
+        } else {
+            Overrun::Skip
+        }
+    }
+}

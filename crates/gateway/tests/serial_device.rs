@@ -1,0 +1,277 @@
+//! The serial rig against the emulated device over a real pseudo-terminal: handshake, host-in-
+//! the-loop ticks, version refusal, a missing device, unplug/replug, line noise, a mute and a
+//! flooding device. Bounded waits only; nothing asserts wall-clock time.
+
+use sea_gateway::emulated::{EmuConfig, EmulatedDevice};
+use sea_gateway::serial::{DeviceLink, LinkStats, SerialSpec};
+use sea_gateway::{Rig, SerialRig, SerialRigConfig};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+static N: AtomicU64 = AtomicU64::new(0);
+
+fn link_path() -> PathBuf {
+    std::env::temp_dir().join(format!(
+        "sea-emu-test-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Relaxed)
+    ))
+}
+
+fn fig4() -> sea_core::Experiment {
+    sea_experiment::builtin("fig4").unwrap()
+}
+
+fn rig_cfg(dev: &EmulatedDevice) -> SerialRigConfig {
+    let mut c = SerialRigConfig::new(
+        SerialSpec::parse(&format!("serial:{}", dev.path().display())).unwrap(),
+    );
+    c.meas_timeout = Duration::from_secs(1);
+    c
+}
+
+fn wait_for(what: &str, secs: u64, mut f: impl FnMut() -> bool) {
+    let t0 = Instant::now();
+    while !f() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(secs),
+            "timed out waiting for {what}"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+#[test]
+fn handshake_and_host_in_the_loop_ticks() {
+    let dev = EmulatedDevice::spawn(&fig4(), EmuConfig::default(), &link_path()).unwrap();
+    let mut rig = SerialRig::open(rig_cfg(&dev)).unwrap();
+    let info = rig.info();
+    assert_eq!(info.name, "sea-emu");
+    assert_eq!(
+        (info.motor_counts_per_rev, info.link_counts_per_rev),
+        (8192, 4096)
+    );
+    assert_eq!(info.ts_s, 5e-4);
+    let c0 = rig.read_counts(0);
+    rig.enable();
+    for seq in 1..200 {
+        rig.write_torque(0.05);
+        rig.read_counts(seq);
+    }
+    rig.write_torque(0.05);
+    let c = rig.read_counts(200);
+    assert!(c.q1 > c0.q1 + 10, "the motor turned: {c0:?} -> {c:?}");
+    assert_eq!(rig.health().meas_timeouts.load(Relaxed), 0);
+    // Torque 199 is applied over [199, 200]; without torque 200 it is held over [200, 201]
+    // (what the device applies after tick 200), then zero.
+    assert_eq!(dev.stats().torque_nm(), 0.05);
+    rig.read_counts(201);
+    assert_eq!(dev.stats().torque_nm(), 0.0);
+    rig.write_torque(0.05);
+    rig.disable();
+    rig.read_counts(202);
+    wait_for("power off", 10, || !dev.stats().powered.load(Relaxed));
+    assert_eq!(dev.stats().torque_nm(), 0.0);
+}
+
+#[test]
+fn a_device_of_another_version_is_refused_with_a_clear_message() {
+    let cfg = EmuConfig {
+        protocol: 2,
+        ..EmuConfig::default()
+    };
+    let dev = EmulatedDevice::spawn(&fig4(), cfg, &link_path()).unwrap();
+    let err = SerialRig::open(rig_cfg(&dev)).err().expect("refused");
+    let msg = format!("{err:#}");
+    assert!(msg.contains("device protocol v2, this gateway v1"), "{msg}");
+}
+
+#[test]
+fn a_missing_device_is_an_error_not_a_panic() {
+    let mut c = SerialRigConfig::new(SerialSpec::parse("serial:/nonexistent/ttyACM9").unwrap());
+    c.reconnect = false;
+    let err = SerialRig::open(c).err().expect("no device");
+    assert!(
+        format!("{err:#}").contains("/nonexistent/ttyACM9"),
+        "{err:#}"
+    );
+}
+
+#[test]
+fn line_noise_both_ways_is_counted_and_the_link_goes_on() {
+    // Host -> device: garbage, a truncated frame, an oversized run, then the handshake works.
+    let dev = EmulatedDevice::spawn(&fig4(), EmuConfig::default(), &link_path()).unwrap();
+    let spec = SerialSpec::parse(&format!("serial:{}", dev.path().display())).unwrap();
+    let mut link = DeviceLink::open(&spec, Arc::new(LinkStats::default())).unwrap();
+    let mut rng = 0x1234_5678_9abc_def0u64;
+    let mut noise = Vec::new();
+    for _ in 0..2000 {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        noise.push(rng as u8);
+    }
+    noise.push(0);
+    noise.extend(std::iter::repeat_n(
+        0x55,
+        sea_device_protocol::MAX_ENCODED + 100,
+    ));
+    noise.push(0);
+    link.send_raw(&noise).unwrap();
+    let info = link.handshake(Duration::from_secs(5)).unwrap();
+    assert_eq!(info.device_id, "sea-emu");
+    wait_for("device counted the noise", 10, || {
+        dev.stats().rx_errors.load(Relaxed) > 2
+    });
+
+    // Device -> host: a fake device on a raw pty writes noise, a flipped-bit hello, a hello of a
+    // future version... then a good hello; the gateway's link counts and drops each.
+    let (mut master, slave) = serialport::TTYPort::pair().unwrap();
+    let stats = Arc::new(LinkStats::default());
+    let link = DeviceLink::over(Box::new(slave), stats.clone()).unwrap();
+    let hello = sea_device_protocol::DeviceToHost::Hello(sea_device_protocol::DeviceHello {
+        protocol: 1,
+        device_id: "fake",
+        firmware: [1, 0, 0],
+        capabilities: sea_device_protocol::caps::HOST_IN_THE_LOOP,
+        ts_ns: 500_000,
+        motor_counts_per_rev: 8192,
+        link_counts_per_rev: 4096,
+        torque_limit_nm: 0.2,
+        watchdog_ms: 10,
+    });
+    let mut enc = sea_device_protocol::Encoder::new();
+    let good = enc.encode(&hello).unwrap().to_vec();
+    let mut bad = good.clone();
+    bad[5] ^= 0x10;
+    use std::io::Write;
+    master.write_all(&noise[..500]).unwrap();
+    master.write_all(&[0]).unwrap();
+    master.write_all(&bad).unwrap();
+    master.write_all(&good[..good.len() / 2]).unwrap();
+    master.write_all(&[0]).unwrap();
+    master.write_all(&good).unwrap();
+    wait_for("the good hello", 10, || {
+        matches!(
+            link.recv(Duration::from_millis(50)),
+            Some(sea_gateway::serial::DeviceEvent::Hello(1, _))
+        )
+    });
+    assert!(stats.rx_errors.load(Relaxed) >= 3, "{stats:?}");
+}
+
+#[test]
+fn unplug_faults_the_device_and_the_rig_reconnects_when_it_comes_back() {
+    let dev = EmulatedDevice::spawn(&fig4(), EmuConfig::default(), &link_path()).unwrap();
+    let mut rig = SerialRig::open(rig_cfg(&dev)).unwrap();
+    rig.read_counts(0);
+    rig.enable();
+    let mut seq = 1;
+    for _ in 0..100 {
+        rig.write_torque(0.05);
+        rig.read_counts(seq);
+        seq += 1;
+    }
+    assert!(dev.stats().powered.load(Relaxed));
+    dev.unplug();
+    // The device: no host frames -> its watchdog switches the power stage off.
+    wait_for("device watchdog", 10, || {
+        dev.stats().watchdog_trips.load(Relaxed) == 1
+    });
+    assert!(!dev.stats().powered.load(Relaxed));
+    assert_eq!(dev.stats().torque_nm(), 0.0);
+    // The rig notices (bounded by the ticks it keeps running).
+    wait_for("rig notices", 10, || {
+        rig.read_counts(seq);
+        seq += 1;
+        !rig.health().connected.load(Relaxed)
+    });
+    assert_eq!(rig.health().lost.load(Relaxed), 1);
+    dev.replug();
+    wait_for("reconnected", 20, || {
+        rig.read_counts(seq);
+        seq += 1;
+        rig.health().connected.load(Relaxed)
+    });
+    // Back, but not powered: the device was reset to idle; the server must enable again.
+    let c = rig.read_counts(seq);
+    assert_eq!(rig.health().meas_timeouts.load(Relaxed), 0, "{c:?}");
+    assert!(!dev.stats().powered.load(Relaxed));
+    seq += 1;
+    rig.enable();
+    rig.write_torque(0.05);
+    rig.read_counts(seq);
+    wait_for("powered again", 10, || dev.stats().powered.load(Relaxed));
+}
+
+#[test]
+fn without_reconnect_a_vanished_device_is_reported_gone() {
+    let dev = EmulatedDevice::spawn(&fig4(), EmuConfig::default(), &link_path()).unwrap();
+    let mut c = rig_cfg(&dev);
+    c.reconnect = false;
+    let mut rig = SerialRig::open(c).unwrap();
+    rig.read_counts(0);
+    dev.unplug();
+    let mut seq = 1;
+    wait_for("gone", 10, || {
+        rig.read_counts(seq);
+        seq += 1;
+        rig.health().gone.load(Relaxed)
+    });
+}
+
+#[test]
+fn a_mute_device_times_out_each_tick_and_a_flooding_one_is_survived() {
+    let dev = EmulatedDevice::spawn(&fig4(), EmuConfig::default(), &link_path()).unwrap();
+    let mut c = rig_cfg(&dev);
+    c.meas_timeout = Duration::from_millis(20);
+    let mut rig = SerialRig::open(c).unwrap();
+    for seq in 0..10 {
+        rig.read_counts(seq);
+    }
+    assert_eq!(rig.health().meas_timeouts.load(Relaxed), 0);
+    dev.set_mute(true);
+    for seq in 10..20 {
+        rig.read_counts(seq);
+    }
+    assert_eq!(
+        rig.health().meas_timeouts.load(Relaxed),
+        10,
+        "every tick without an answer"
+    );
+    dev.set_mute(false);
+    rig.read_counts(20);
+    assert_eq!(
+        rig.health().meas_timeouts.load(Relaxed),
+        10,
+        "answers again"
+    );
+
+    // Flood: ~50 telemetry frames (40 KB) per device loop. The rig keeps ticking; afterwards
+    // every tick gets its measurement again.
+    dev.set_flood(50);
+    let stats = rig.link_stats().clone();
+    let before = stats.rx_bytes.load(Relaxed);
+    let mut seq = 21;
+    wait_for("flood arrives", 20, || {
+        rig.read_counts(seq);
+        seq += 1;
+        stats.rx_bytes.load(Relaxed) > before + 2_000_000
+    });
+    dev.set_flood(0);
+    // Drain what is queued, then ticks are answered.
+    let t = rig.health().meas_timeouts.load(Relaxed);
+    let mut ok_in_a_row = 0;
+    wait_for("answers after the flood", 30, || {
+        rig.read_counts(seq);
+        seq += 1;
+        if rig.health().meas_timeouts.load(Relaxed) == t {
+            ok_in_a_row += 1;
+        } else {
+            ok_in_a_row = 0;
+        }
+        ok_in_a_row >= 20
+    });
+}
