@@ -2,17 +2,18 @@
 //! server's loop steps the controller; each gateway tick sends `Tick`, the device answers with
 //! its encoder counts and applies the `Torque` of that sample).
 //!
-//! Reconnection: when the port fails or the device stops answering, the rig reports it (zero
-//! torque, [`SerialHealth`]) and, unless `--no-reconnect`, reopens the path every
-//! [`RECONNECT_EVERY`] until the device says hello again; a device with different encoders or
-//! sample time is refused.
+//! Errors: a lost port, a measurement that does not come within `meas_timeout`, or a fault the
+//! device reports make the call fail, so the gateway faults (zero torque, power stage off,
+//! `fault` to the server). Reconnection: unless `--no-reconnect`, a thread reopens the path every
+//! [`RECONNECT_EVERY`] until the device says hello again (a device with different encoders or
+//! sample time is refused); the device comes back reset and disabled.
 
 use crate::rig::{Counts, Overrun, Rig};
 use crate::serial::{DeviceEvent, DeviceInfo, DeviceLink, LinkStats, SerialSpec, HELLO_TIMEOUT};
 use sea_device_protocol::{caps, Command, DeviceState, HostToDevice, RunMode, Settings};
 use sea_protocol::gateway::{RigInfo, RigKind};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
-use std::sync::{Arc, Mutex};
+use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// How often a lost device is looked for again.
@@ -74,7 +75,8 @@ pub struct SerialRig {
     last: Counts,
     enabled: bool,
     state: DeviceState,
-    last_try: Instant,
+    reconnector: Option<mpsc::Receiver<(DeviceLink, DeviceInfo)>>,
+    stop: Arc<AtomicBool>,
 }
 
 impl SerialRig {
@@ -114,9 +116,10 @@ impl SerialRig {
             last: Counts::default(),
             enabled: false,
             state: DeviceState::Idle,
-            last_try: Instant::now(),
+            reconnector: None,
+            stop: Arc::new(AtomicBool::new(false)),
         };
-        rig.prepare();
+        rig.prepare()?;
         Ok(rig)
     }
 
@@ -135,40 +138,38 @@ impl SerialRig {
         &self.dev
     }
 
-    fn send(&mut self, m: &HostToDevice<'_>) {
-        if let Some(l) = self.link.as_mut() {
-            if l.send(m).is_err() {
-                self.lose("write failed");
-            }
+    fn send(&mut self, m: &HostToDevice<'_>) -> anyhow::Result<()> {
+        let Some(l) = self.link.as_mut() else {
+            anyhow::bail!("device on {} not connected", self.cfg.spec.path);
+        };
+        if let Err(e) = l.send(m) {
+            self.lose("write failed");
+            anyhow::bail!("write to {}: {e}", self.cfg.spec.path);
         }
+        Ok(())
     }
 
-    /// After a (re)connection: host-in-the-loop settings, power stage off.
-    fn prepare(&mut self) {
-        self.send(&HostToDevice::Command(Command::Reset));
+    /// After a (re)connection or a fault: forget the device's state, host-in-the-loop
+    /// settings, power stage off.
+    fn prepare(&mut self) -> anyhow::Result<()> {
+        self.send(&HostToDevice::Command(Command::Reset))?;
         self.send(&HostToDevice::Settings(Settings {
             mode: RunMode::HostInTheLoop,
             samples: 0,
             json: &[],
-        }));
+        }))?;
         self.state = DeviceState::Idle;
-        if self.enabled {
-            self.power_on();
-        }
+        Ok(())
     }
 
-    fn power_on(&mut self) {
+    fn power_on(&mut self) -> anyhow::Result<()> {
         if self.state == DeviceState::Fault {
-            self.send(&HostToDevice::Command(Command::Reset));
-            self.send(&HostToDevice::Settings(Settings {
-                mode: RunMode::HostInTheLoop,
-                samples: 0,
-                json: &[],
-            }));
+            self.prepare()?;
         }
-        self.send(&HostToDevice::Command(Command::Arm));
-        self.send(&HostToDevice::Command(Command::Enable));
+        self.send(&HostToDevice::Command(Command::Arm))?;
+        self.send(&HostToDevice::Command(Command::Enable))?;
         self.state = DeviceState::Running;
+        Ok(())
     }
 
     fn lose(&mut self, why: &str) {
@@ -176,56 +177,94 @@ impl SerialRig {
             self.health.lost.fetch_add(1, Relaxed);
             eprintln!("sea-gateway: device on {} lost: {why}", self.cfg.spec.path);
         }
-        *self
-            .health
-            .last_error
-            .lock()
-            .unwrap_or_else(|p| p.into_inner()) = why.to_string();
+        set_error(&self.health, why.to_string());
         self.health.connected.store(false, Relaxed);
         if !self.cfg.reconnect {
             self.health.gone.store(true, Relaxed);
+        } else if self.reconnector.is_none() {
+            self.reconnector = Some(spawn_reconnector(
+                self.cfg.spec.clone(),
+                self.dev.clone(),
+                self.stats.clone(),
+                self.health.clone(),
+                self.stop.clone(),
+            ));
         }
-        self.last_try = Instant::now();
     }
 
-    fn try_reconnect(&mut self) {
-        if !self.cfg.reconnect || self.last_try.elapsed() < RECONNECT_EVERY {
+    /// Takes a link the reconnector found, if any.
+    fn take_reconnected(&mut self) {
+        let Some(rx) = &self.reconnector else {
             return;
-        }
-        self.last_try = Instant::now();
-        match connect(&self.cfg.spec, &self.stats) {
+        };
+        match rx.try_recv() {
             Ok((link, dev)) => {
-                let same = dev.motor_counts_per_rev == self.dev.motor_counts_per_rev
-                    && dev.link_counts_per_rev == self.dev.link_counts_per_rev
-                    && dev.ts_s == self.dev.ts_s;
-                if !same {
-                    let msg = format!("another device answered on {}: {dev:?}", self.cfg.spec.path);
-                    *self
-                        .health
-                        .last_error
-                        .lock()
-                        .unwrap_or_else(|p| p.into_inner()) = msg;
-                    return;
-                }
                 eprintln!(
                     "sea-gateway: device {} back on {}",
                     dev.device_id, self.cfg.spec.path
                 );
+                self.reconnector = None;
                 self.link = Some(link);
                 self.health.connected.store(true, Relaxed);
-                // The server saw the rig go to zero torque; it re-enables after its own reset.
+                // The server saw the rig fault; it enables again after an operator's reset.
                 self.enabled = false;
-                self.prepare();
+                if self.prepare().is_err() {
+                    self.lose("write failed after reconnection");
+                }
             }
-            Err(e) => {
-                *self
-                    .health
-                    .last_error
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner()) = format!("{e:#}");
-            }
+            Err(mpsc::TryRecvError::Empty) => {}
+            Err(mpsc::TryRecvError::Disconnected) => self.reconnector = None,
         }
     }
+}
+
+impl Drop for SerialRig {
+    fn drop(&mut self) {
+        self.stop.store(true, Relaxed);
+    }
+}
+
+fn set_error(health: &SerialHealth, msg: String) {
+    *health.last_error.lock().unwrap_or_else(|p| p.into_inner()) = msg;
+}
+
+/// Looks for the device every [`RECONNECT_EVERY`] on its own thread (a handshake may take up to
+/// [`HELLO_TIMEOUT`]; the pacing thread must not wait for it). A device with other encoders or
+/// another sample time is refused.
+fn spawn_reconnector(
+    spec: SerialSpec,
+    was: DeviceInfo,
+    stats: Arc<LinkStats>,
+    health: Arc<SerialHealth>,
+    stop: Arc<AtomicBool>,
+) -> mpsc::Receiver<(DeviceLink, DeviceInfo)> {
+    let (tx, rx) = mpsc::channel();
+    let h = health.clone();
+    let spawned = std::thread::Builder::new()
+        .name("sea-gw-reconnect".into())
+        .spawn(move || {
+            while !stop.load(Relaxed) {
+                std::thread::sleep(RECONNECT_EVERY);
+                let err = match connect(&spec, &stats) {
+                    Ok((link, dev)) => {
+                        if dev.motor_counts_per_rev == was.motor_counts_per_rev
+                            && dev.link_counts_per_rev == was.link_counts_per_rev
+                            && dev.ts_s == was.ts_s
+                        {
+                            let _ = tx.send((link, dev));
+                            return;
+                        }
+                        format!("another device answered on {}: {dev:?}", spec.path)
+                    }
+                    Err(e) => format!("{e:#}"),
+                };
+                set_error(&health, err);
+            }
+        });
+    if let Err(e) = spawned {
+        set_error(&h, e.to_string());
+    }
+    rx
 }
 
 fn connect(spec: &SerialSpec, stats: &Arc<LinkStats>) -> anyhow::Result<(DeviceLink, DeviceInfo)> {
@@ -239,73 +278,74 @@ impl Rig for SerialRig {
         self.info.clone()
     }
 
-    fn read_counts(&mut self, seq: u64) -> Counts {
+    fn read_counts(&mut self, seq: u64) -> anyhow::Result<Counts> {
         self.seq = seq;
         if self.link.as_ref().is_some_and(|l| l.is_lost()) {
             self.lose("port failed");
         }
         if self.link.is_none() {
-            self.try_reconnect();
+            self.take_reconnected();
         }
-        if self.link.is_none() {
-            return self.last;
-        }
-        self.send(&HostToDevice::Tick { seq });
+        self.send(&HostToDevice::Tick { seq })?;
         let end = Instant::now() + self.cfg.meas_timeout;
         loop {
             let Some(link) = self.link.as_ref() else {
-                return self.last;
+                anyhow::bail!("device on {} lost", self.cfg.spec.path);
             };
             let left = end.saturating_duration_since(Instant::now());
             match link.recv(left) {
                 Some(DeviceEvent::Meas(m)) if m.seq == seq => {
                     self.last = Counts { q1: m.q1, q2: m.q2 };
-                    return self.last;
+                    return Ok(self.last);
                 }
-                Some(DeviceEvent::Fault(..)) => {
+                Some(DeviceEvent::Fault(code, _)) => {
                     self.health.device_faults.fetch_add(1, Relaxed);
                     self.state = DeviceState::Fault;
+                    anyhow::bail!("the device faulted: {code:?}");
                 }
                 Some(DeviceEvent::State(s, _)) => self.state = s,
                 Some(DeviceEvent::Lost(why)) => {
                     self.lose(&why);
-                    return self.last;
+                    anyhow::bail!("device on {} lost: {why}", self.cfg.spec.path);
                 }
                 Some(_) => {}
                 None => {
                     self.health.meas_timeouts.fetch_add(1, Relaxed);
-                    return self.last;
+                    anyhow::bail!(
+                        "no measurement from the device within {} ms",
+                        self.cfg.meas_timeout.as_millis()
+                    );
                 }
             }
         }
     }
 
-    fn write_torque(&mut self, torque_nm: f64) {
+    fn write_torque(&mut self, torque_nm: f64) -> anyhow::Result<()> {
         let (seq, enable) = (self.seq, self.enabled);
         self.send(&HostToDevice::Torque {
             seq,
             torque_nm,
             enable,
-        });
+        })
     }
 
-    fn enable(&mut self) {
+    fn enable(&mut self) -> anyhow::Result<()> {
         self.enabled = true;
-        self.power_on();
+        self.power_on()
     }
 
-    fn disable(&mut self) {
+    fn disable(&mut self) -> anyhow::Result<()> {
         self.enabled = false;
-        self.send(&HostToDevice::Command(Command::Disable));
         if self.state != DeviceState::Fault {
             self.state = DeviceState::Idle;
         }
+        self.send(&HostToDevice::Command(Command::Disable))
     }
 
     fn run(&mut self, info: &sea_protocol::gateway::RunInfo) {
         if self.dev.has(caps::EMULATED) {
             let seq0 = info.run_id.as_ref().map(|_| info.seq0);
-            self.send(&HostToDevice::SimRun { seq0 });
+            let _ = self.send(&HostToDevice::SimRun { seq0 });
         }
     }
 

@@ -54,24 +54,24 @@ fn handshake_and_host_in_the_loop_ticks() {
         (8192, 4096)
     );
     assert_eq!(info.ts_s, 5e-4);
-    let c0 = rig.read_counts(0);
-    rig.enable();
+    let c0 = rig.read_counts(0).unwrap();
+    rig.enable().unwrap();
     for seq in 1..200 {
-        rig.write_torque(0.05);
-        rig.read_counts(seq);
+        rig.write_torque(0.05).unwrap();
+        rig.read_counts(seq).unwrap();
     }
-    rig.write_torque(0.05);
-    let c = rig.read_counts(200);
+    rig.write_torque(0.05).unwrap();
+    let c = rig.read_counts(200).unwrap();
     assert!(c.q1 > c0.q1 + 10, "the motor turned: {c0:?} -> {c:?}");
     assert_eq!(rig.health().meas_timeouts.load(Relaxed), 0);
     // Torque 199 is applied over [199, 200]; without torque 200 it is held over [200, 201]
     // (what the device applies after tick 200), then zero.
     assert_eq!(dev.stats().torque_nm(), 0.05);
-    rig.read_counts(201);
+    rig.read_counts(201).unwrap();
     assert_eq!(dev.stats().torque_nm(), 0.0);
-    rig.write_torque(0.05);
-    rig.disable();
-    rig.read_counts(202);
+    rig.write_torque(0.05).unwrap();
+    rig.disable().unwrap();
+    rig.read_counts(202).unwrap();
     wait_for("power off", 10, || !dev.stats().powered.load(Relaxed));
     assert_eq!(dev.stats().torque_nm(), 0.0);
 }
@@ -166,12 +166,12 @@ fn line_noise_both_ways_is_counted_and_the_link_goes_on() {
 fn unplug_faults_the_device_and_the_rig_reconnects_when_it_comes_back() {
     let dev = EmulatedDevice::spawn(&fig4(), EmuConfig::default(), &link_path()).unwrap();
     let mut rig = SerialRig::open(rig_cfg(&dev)).unwrap();
-    rig.read_counts(0);
-    rig.enable();
+    rig.read_counts(0).unwrap();
+    rig.enable().unwrap();
     let mut seq = 1;
     for _ in 0..100 {
-        rig.write_torque(0.05);
-        rig.read_counts(seq);
+        rig.write_torque(0.05).unwrap();
+        rig.read_counts(seq).unwrap();
         seq += 1;
     }
     assert!(dev.stats().powered.load(Relaxed));
@@ -184,25 +184,24 @@ fn unplug_faults_the_device_and_the_rig_reconnects_when_it_comes_back() {
     assert_eq!(dev.stats().torque_nm(), 0.0);
     // The rig notices (bounded by the ticks it keeps running).
     wait_for("rig notices", 10, || {
-        rig.read_counts(seq);
+        let r = rig.read_counts(seq);
         seq += 1;
-        !rig.health().connected.load(Relaxed)
+        r.is_err() && !rig.health().connected.load(Relaxed)
     });
     assert_eq!(rig.health().lost.load(Relaxed), 1);
     dev.replug();
+    // Every tick fails (the gateway faults) until the device is back.
     wait_for("reconnected", 20, || {
-        rig.read_counts(seq);
+        let r = rig.read_counts(seq);
         seq += 1;
-        rig.health().connected.load(Relaxed)
+        r.is_ok()
     });
+    assert!(rig.health().connected.load(Relaxed));
     // Back, but not powered: the device was reset to idle; the server must enable again.
-    let c = rig.read_counts(seq);
-    assert_eq!(rig.health().meas_timeouts.load(Relaxed), 0, "{c:?}");
     assert!(!dev.stats().powered.load(Relaxed));
-    seq += 1;
-    rig.enable();
-    rig.write_torque(0.05);
-    rig.read_counts(seq);
+    rig.enable().unwrap();
+    rig.write_torque(0.05).unwrap();
+    rig.read_counts(seq).unwrap();
     wait_for("powered again", 10, || dev.stats().powered.load(Relaxed));
 }
 
@@ -212,11 +211,11 @@ fn without_reconnect_a_vanished_device_is_reported_gone() {
     let mut c = rig_cfg(&dev);
     c.reconnect = false;
     let mut rig = SerialRig::open(c).unwrap();
-    rig.read_counts(0);
+    rig.read_counts(0).unwrap();
     dev.unplug();
     let mut seq = 1;
     wait_for("gone", 10, || {
-        rig.read_counts(seq);
+        let _ = rig.read_counts(seq);
         seq += 1;
         rig.health().gone.load(Relaxed)
     });
@@ -229,12 +228,12 @@ fn a_mute_device_times_out_each_tick_and_a_flooding_one_is_survived() {
     c.meas_timeout = Duration::from_millis(20);
     let mut rig = SerialRig::open(c).unwrap();
     for seq in 0..10 {
-        rig.read_counts(seq);
+        rig.read_counts(seq).unwrap();
     }
     assert_eq!(rig.health().meas_timeouts.load(Relaxed), 0);
     dev.set_mute(true);
     for seq in 10..20 {
-        rig.read_counts(seq);
+        assert!(rig.read_counts(seq).is_err());
     }
     assert_eq!(
         rig.health().meas_timeouts.load(Relaxed),
@@ -242,7 +241,7 @@ fn a_mute_device_times_out_each_tick_and_a_flooding_one_is_survived() {
         "every tick without an answer"
     );
     dev.set_mute(false);
-    rig.read_counts(20);
+    rig.read_counts(20).unwrap();
     assert_eq!(
         rig.health().meas_timeouts.load(Relaxed),
         10,
@@ -256,18 +255,18 @@ fn a_mute_device_times_out_each_tick_and_a_flooding_one_is_survived() {
     let before = stats.rx_bytes.load(Relaxed);
     let mut seq = 21;
     wait_for("flood arrives", 20, || {
-        rig.read_counts(seq);
+        let _ = rig.read_counts(seq);
         seq += 1;
         stats.rx_bytes.load(Relaxed) > before + 2_000_000
     });
     dev.set_flood(0);
     // Drain what is queued, then ticks are answered.
-    let t = rig.health().meas_timeouts.load(Relaxed);
+
     let mut ok_in_a_row = 0;
     wait_for("answers after the flood", 30, || {
-        rig.read_counts(seq);
+        let r = rig.read_counts(seq);
         seq += 1;
-        if rig.health().meas_timeouts.load(Relaxed) == t {
+        if r.is_ok() {
             ok_in_a_row += 1;
         } else {
             ok_in_a_row = 0;

@@ -14,7 +14,8 @@ pub struct Config {
     pub operator_token: String,
     /// If set, viewers must present it.
     pub viewer_token: Option<String>,
-    /// If set, the gateway must present it.
+    /// If set (the default: generated), the gateway must present it. `None` takes any gateway
+    /// (tests of the protocol only; `sea-server` always has one).
     pub gateway_token: Option<String>,
     /// Where runs are recorded (`<id>.csv` + `<id>.json`) and the audit log is appended.
     pub runs_dir: PathBuf,
@@ -34,10 +35,30 @@ pub struct Config {
     pub viewer_send_timeout: Duration,
     /// Telemetry batches buffered per viewer before it counts as lagging.
     pub telemetry_capacity: usize,
-    /// Print the audit log to stderr.
+    /// Print the audit log to stderr (through [`crate::logging::Log`], never blocking).
     pub log_stderr: bool,
+    /// Where the log goes instead of stderr (tests).
+    pub log_target: Option<crate::logging::LogTarget>,
     /// Most UI connections at once; more are refused with `busy`.
     pub max_clients: usize,
+    /// Of `max_clients`, places only operators may take.
+    pub operator_reserve: usize,
+    /// TCP connections served at once (default: 1024, or less to stay 64 under the soft
+    /// descriptor limit); see [`crate::listen`].
+    pub max_connections: usize,
+    /// Connections beyond `max_connections` that may only open `/ws/gateway`.
+    pub gateway_reserve: usize,
+    /// Connections one peer IP may hold.
+    pub max_connections_per_ip: usize,
+    /// A second listener that serves only `/ws/gateway` (a path no browser can crowd).
+    pub gateway_addr: Option<std::net::SocketAddr>,
+    /// An HTTP request's headers (and a keep-alive connection's next request) must arrive
+    /// within this.
+    pub header_read_timeout: Duration,
+    /// A gateway connection must say hello within this.
+    pub gateway_hello_timeout: Duration,
+    /// A gateway connection that sends no measurement for this long is dropped (its slot freed).
+    pub gateway_silence: Duration,
 }
 
 impl Config {
@@ -51,7 +72,7 @@ impl Config {
         Self {
             operator_token: generate_token(),
             viewer_token: None,
-            gateway_token: None,
+            gateway_token: Some(generate_token()),
             runs_dir: PathBuf::from("runs"),
             web_dir: PathBuf::from("web/dist"),
             limits: Limits {
@@ -66,7 +87,16 @@ impl Config {
             viewer_send_timeout: Duration::from_secs(2),
             telemetry_capacity: 64,
             log_stderr: true,
+            log_target: None,
             max_clients: 256,
+            operator_reserve: 16,
+            max_connections: crate::listen::fd_budget(4).unwrap_or(1024).min(1024),
+            gateway_reserve: 4,
+            max_connections_per_ip: 256,
+            gateway_addr: None,
+            header_read_timeout: Duration::from_secs(10),
+            gateway_hello_timeout: Duration::from_secs(5),
+            gateway_silence: Duration::from_secs(2),
         }
     }
 }

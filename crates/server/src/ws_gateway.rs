@@ -2,8 +2,10 @@
 //! under the core lock, and writes the command back at once; everything else happens elsewhere.
 
 use crate::config::token_eq;
+use crate::drive::GatewayIdentity;
 use crate::AppState;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::ConnectInfo;
 use axum::extract::State;
 use axum::response::Response;
 use sea_protocol::gateway::{GatewayToServer, ServerToGateway, Welcome};
@@ -11,17 +13,20 @@ use sea_protocol::{
     parse, ErrorCode, ErrorMsg, ProtoError, RateLimiter, MAX_GATEWAY_FRAME, MAX_TRANSPORT_FRAME,
     PROTOCOL_VERSION,
 };
+use std::net::SocketAddr;
 use std::sync::Arc;
-use std::time::{Duration, Instant};
-
-/// How long a new connection has to say hello.
-pub const HELLO_TIMEOUT: Duration = Duration::from_secs(5);
+use std::time::Instant;
 
 /// Upgrade handler.
-pub async fn handler(ws: WebSocketUpgrade, State(state): State<Arc<AppState>>) -> Response {
+pub async fn handler(
+    ws: WebSocketUpgrade,
+    peer: Option<axum::Extension<ConnectInfo<SocketAddr>>>,
+    State(state): State<Arc<AppState>>,
+) -> Response {
+    let peer = peer.map(|axum::Extension(ConnectInfo(a))| a.to_string());
     ws.max_message_size(MAX_TRANSPORT_FRAME)
         .max_frame_size(MAX_TRANSPORT_FRAME)
-        .on_upgrade(move |s| run(s, state))
+        .on_upgrade(move |s| run(s, state, peer))
 }
 
 async fn send(ws: &mut WebSocket, msg: &ServerToGateway) -> bool {
@@ -35,8 +40,8 @@ fn error(e: &ProtoError, seq: Option<u64>) -> ServerToGateway {
     ServerToGateway::Error(ErrorMsg::from_error(e, None, seq))
 }
 
-async fn run(mut ws: WebSocket, state: Arc<AppState>) {
-    let hello = match tokio::time::timeout(HELLO_TIMEOUT, ws.recv()).await {
+async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<String>) {
+    let hello = match tokio::time::timeout(state.cfg.gateway_hello_timeout, ws.recv()).await {
         Ok(Some(Ok(Message::Text(t)))) => parse::<GatewayToServer>(t.as_str(), MAX_GATEWAY_FRAME),
         Ok(Some(Ok(_))) => Err(ProtoError::new(
             ErrorCode::HelloRequired,
@@ -62,6 +67,10 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
             return;
         }
     };
+    let identity = GatewayIdentity {
+        peer,
+        authenticated: state.cfg.gateway_token.is_some(),
+    };
     if let Some(want) = &state.cfg.gateway_token {
         if !hello.token.as_deref().is_some_and(|t| token_eq(t, want)) {
             send(
@@ -75,7 +84,7 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
             return;
         }
     }
-    let session = match state.with_core(|c| c.gateway_connect(&hello, Instant::now())) {
+    let session = match state.with_core(|c| c.gateway_connect(&hello, identity, Instant::now())) {
         Ok(s) => s,
         Err(e) => {
             send(&mut ws, &error(&e, None)).await;
@@ -97,7 +106,23 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>) {
 
 async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
     let mut rate = RateLimiter::gateway(Instant::now());
-    while let Some(msg) = ws.recv().await {
+    loop {
+        // A gateway that holds the slot without measuring is dropped (a rogue, or a stuck one).
+        let msg = match tokio::time::timeout(state.cfg.gateway_silence, ws.recv()).await {
+            Ok(Some(m)) => m,
+            Ok(None) => return,
+            Err(_) => {
+                let e = ProtoError::new(
+                    ErrorCode::Busy,
+                    format!(
+                        "no measurement for {} ms: dropped",
+                        state.cfg.gateway_silence.as_millis()
+                    ),
+                );
+                let _ = send(ws, &error(&e, None)).await;
+                return;
+            }
+        };
         let text = match msg {
             Ok(Message::Text(t)) => t,
             Ok(Message::Binary(_)) => {
@@ -130,6 +155,10 @@ async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
             Ok(GatewayToServer::Meas(m)) => state
                 .with_core(|c| c.on_meas(&m, now))
                 .map_err(|e| (e, Some(m.seq))),
+            Ok(GatewayToServer::Fault(f)) => {
+                state.with_core(|c| c.rig_fault(&f));
+                continue;
+            }
             Ok(GatewayToServer::Hello(_)) => Err((
                 ProtoError::new(ErrorCode::HelloRequired, "hello only once"),
                 None,

@@ -3,17 +3,34 @@
 use super::*;
 
 impl Core {
-    /// Registers a UI client; `Err(busy)` when `max_clients` are connected.
+    /// Registers a UI client; `Err(busy)` when `max_clients` are connected, or for a viewer
+    /// when only the `operator_reserve` places are left (viewers cannot lock operators out).
     pub fn add_client(&mut self, c: Client) -> Result<(), ProtoError> {
-        if self.clients.len() >= self.cfg.max_clients {
+        let limit = match c.role {
+            Role::Operator => self.cfg.max_clients,
+            Role::Viewer => self
+                .cfg
+                .max_clients
+                .saturating_sub(self.cfg.operator_reserve),
+        };
+        if self.clients.len() >= limit {
             return Err(err(
                 ErrorCode::Busy,
-                format!("{} clients connected, the limit", self.clients.len()),
+                format!(
+                    "{} clients connected, the limit for a {:?}",
+                    self.clients.len(),
+                    c.role
+                ),
             ));
         }
         self.clients.insert(c.who.id, c);
         self.changed = true;
         Ok(())
+    }
+
+    /// A viewer's command was refused (see [`Core::command`]).
+    pub fn viewer_refused(&mut self) {
+        self.viewer_refusals += 1;
     }
 
     /// Removes a UI client (releases control if it held it).
@@ -44,6 +61,7 @@ impl Core {
             id: None,
             experiment: serde_json::Value::Null,
             overrides: None,
+            unattended: false,
         };
         self.authorize(who, role, &cmd, now)?;
         if self.drive != DriveState::Enabled {
@@ -109,7 +127,11 @@ impl Core {
         now: Instant,
     ) -> Result<String, ProtoError> {
         let r = self.command_inner(who, role, cmd, now);
-        if !matches!(cmd, UiToServer::Ping { .. }) {
+        if role == Role::Viewer && r.is_err() {
+            // Answered to that viewer only; counted, not logged or broadcast one by one, so a
+            // flood of them cannot delay anyone else's events or fill the audit log.
+            self.viewer_refused();
+        } else if !matches!(cmd, UiToServer::Ping { .. }) {
             let detail = match &r {
                 Ok(m) if m.is_empty() => "accepted".to_string(),
                 Ok(m) => format!("accepted: {m}"),
@@ -175,14 +197,36 @@ impl Core {
                 self.changed = true;
                 format!("to {}#{}", target.name, target.id)
             }
-            UiToServer::Arm { .. } => match self.drive {
+            UiToServer::Arm { session, .. } => match self.drive {
                 Disabled => {
-                    if self.gw.is_none() {
+                    let Some(g) = &self.gw else {
                         return Err(err(ErrorCode::NoGateway, "arm needs a connected gateway"));
+                    };
+                    if let Some(want) = session.as_deref().filter(|s| *s != g.session) {
+                        return Err(err(
+                            ErrorCode::InvalidState,
+                            format!(
+                                "the connected gateway is session {}, not {want}: check it",
+                                g.session
+                            ),
+                        ));
                     }
+                    // Who is armed goes into the reply and the audit log.
+                    let msg = format!(
+                        "rig {} ({:?}), session {}, from {}, {}",
+                        g.rig.name,
+                        g.rig.kind,
+                        g.session,
+                        g.identity.peer.as_deref().unwrap_or("?"),
+                        if g.identity.authenticated {
+                            "gateway token"
+                        } else {
+                            "no gateway token"
+                        }
+                    );
                     self.drive = Ready;
                     self.changed = true;
-                    String::new()
+                    msg
                 }
                 Ready => String::new(),
                 d => return Err(state(d, "arm")),
