@@ -174,39 +174,33 @@ pub struct Meas {
     pub applied_bits: u64,
 }
 
-/// One controller-on-device sample: everything the server records for it. Positions travel as
-/// raw counts and are converted on the host with the same function as in every other mode, so
-/// the record is bit-identical with the offline simulation.
+/// One controller-on-device sample: the device's own record of it (`sea_device::Record`), with
+/// positions as raw counts (exact integers; the host converts them with the device's
+/// `rad_per_count`, the expression the core's quantiser uses, so the angles are bit-identical).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct TelemetrySample {
     /// Sample number within the run (0 = the run's first sample).
     pub k: u64,
+    /// Status bits (`sea_device::telemetry::flags`: power, mode, clipped, host missed, fault).
+    pub flags: u8,
+    /// Fault code if latched (`sea_device::Fault::code`), else 0.
+    pub fault: u8,
     /// Motor encoder, counts.
     pub q1: i64,
     /// Link encoder, counts.
     pub q2: i64,
-    /// Reference value r (rad or N m).
-    pub r: f64,
-    /// Motor velocity the feedback used, rad/s.
-    pub dq1: f64,
-    /// Link velocity the feedback used, rad/s.
-    pub dq2: f64,
-    /// State reference x_ref\[0\] (motor angle), rad.
-    pub q1_ref: f64,
-    /// State reference x_ref\[2\] (link angle), rad.
-    pub q2_ref: f64,
-    /// Torque command after saturation, N m (the torque applied over the next sample).
+    /// Torque on the board after this sample's write, N m.
     pub u: f64,
     /// Feed-forward torque, N m.
     pub u_ref: f64,
+    /// The controller's motor velocity estimate, rad/s.
+    pub dq1_est: f64,
+    /// The controller's link velocity estimate, rad/s.
+    pub dq2_est: f64,
     /// Matched disturbance estimate, N m.
     pub d_matched: f64,
     /// Mismatched disturbance estimate, N m.
     pub d_mismatched: f64,
-    /// Spring force k (q1 - q2), N m.
-    pub spring_force: f64,
-    /// Flat output y.
-    pub flat: f64,
 }
 
 /// Most samples in one telemetry frame (a frame stays below 1 KiB).

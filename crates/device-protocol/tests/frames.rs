@@ -25,19 +25,16 @@ impl Rng {
 fn sample(rng: &mut Rng, k: u64) -> TelemetrySample {
     TelemetrySample {
         k,
-        q1: rng.next() as i32 as i64,
-        q2: rng.next() as i32 as i64,
-        r: rng.f64(),
-        dq1: rng.f64() * 100.0,
-        dq2: rng.f64() * 100.0,
-        q1_ref: rng.f64(),
-        q2_ref: rng.f64(),
+        flags: 0b11,
+        fault: 0,
+        q1: rng.next() as i32 as i64 >> 12,
+        q2: rng.next() as i32 as i64 >> 12,
         u: rng.f64() * 0.2,
         u_ref: rng.f64() * 0.2,
+        dq1_est: rng.f64() * 100.0,
+        dq2_est: rng.f64() * 100.0,
         d_matched: rng.f64() * 0.01,
         d_mismatched: rng.f64() * 0.01,
-        spring_force: rng.f64(),
-        flat: rng.f64(),
     }
 }
 

@@ -320,7 +320,10 @@ fn pacing_loop(
             late += 1;
         }
         let current = sched.current(now);
-        if current > k && (policy == Overrun::Skip || current - k > CATCH_UP_WINDOW) {
+        // In lockstep the simulated world waits for the loop: a resynchronisation would only
+        // cut the run (a loaded machine may fall seconds behind), so it never skips.
+        let resync = wait != CommandWait::Lockstep && current.saturating_sub(k) > CATCH_UP_WINDOW;
+        if current > k && (policy == Overrun::Skip || resync) {
             stats.skipped.fetch_add(current - k, Relaxed);
             stats.deadline_missed.fetch_add(current - k, Relaxed);
             k = current;

@@ -214,7 +214,7 @@ fn run(
         out.clear();
         fw.feed(&buf[..n], &mut out, &stats);
         fw.idle(&stats);
-        fw.drain(&mut out, &stats);
+        fw.drain(&mut out);
         if stats.mute.load(Relaxed) {
             out.clear();
         }

@@ -1,27 +1,30 @@
-//! The emulated device's firmware logic: the device protocol's state machine, the watchdog, the
-//! torque limit, and both run modes, over a truth-plant board. Host-clocked: one `Tick`, one
-//! sample.
+//! The emulated device's firmware: the device protocol's state machine around the device crate's
+//! [`Device`] (the rig's firmware logic: limits, watchdog, both run modes, telemetry ring) on the
+//! truth-plant board [`SimBoard`]. Host-clocked: one `Tick`, one sample.
 
 use crate::emulated::EmuStats;
-use sea_core::experiment::{external_torque, Disturbance};
-use sea_core::plant::{counts_to_rad, ExternalTorque, TruthPlant};
-use sea_core::reference::Reference;
-use sea_core::{Controller, Experiment, Measurement};
+use sea_core::experiment::{external_torque, Disturbance, Side};
+use sea_core::Experiment;
+use sea_device::sim::SimBoard;
+use sea_device::{Board, BoardError, Counts, Device, DeviceConfig, Fault, Record, State};
 use sea_device_protocol::settings::RunSettings;
 use sea_device_protocol::{
     caps, Batch, Command, Decoder, DeviceHello, DeviceState, DeviceToHost, Encoder, FaultCode,
     HostToDevice, Meas, RunMode, TelemetrySample, TELEMETRY_BATCH, VERSION,
 };
-use std::f64::consts::PI;
 use std::sync::atomic::Ordering::Relaxed;
 use std::time::{Duration, Instant};
+
+/// Records the device keeps for the host (the ring is drained after every tick).
+const RING: usize = 256;
 
 /// Options of the emulated device.
 #[derive(Debug, Clone)]
 pub struct EmuConfig {
     /// Device id in the hello.
     pub device_id: String,
-    /// Heartbeat watchdog.
+    /// Heartbeat watchdog (wall clock: no valid host frame for this long -> fault). 500 ms by
+    /// default, so that a stall of a loaded test machine does not trip it (a real board: 10 ms).
     pub watchdog: Duration,
     /// Protocol version it claims (tests: another version must be refused).
     pub protocol: u8,
@@ -31,46 +34,69 @@ impl Default for EmuConfig {
     fn default() -> Self {
         Self {
             device_id: "sea-emu".into(),
-            watchdog: Duration::from_millis(50),
+            watchdog: Duration::from_millis(500),
             protocol: VERSION,
         }
     }
 }
 
-struct CodRun {
-    ctl: Controller,
-    reference: Reference,
-    samples: u64,
-    k: u64,
+/// The truth-plant board with a wall clock, so that the device's watchdog trips when the host
+/// goes silent (the plant itself advances only with the host's ticks).
+struct EmuBoard {
+    sim: SimBoard,
+    t0: Instant,
+}
+
+impl Board for EmuBoard {
+    fn read_encoders(&mut self) -> Result<Counts, BoardError> {
+        self.sim.read_encoders()
+    }
+    fn write_torque(&mut self, torque_nm: f64) -> Result<(), BoardError> {
+        self.sim.write_torque(torque_nm)
+    }
+    fn set_power(&mut self, on: bool) -> Result<(), BoardError> {
+        self.sim.set_power(on)
+    }
+    fn now_us(&mut self) -> u64 {
+        self.t0.elapsed().as_micros() as u64
+    }
+}
+
+fn fault_code(f: Fault) -> FaultCode {
+    match f {
+        Fault::Watchdog => FaultCode::Watchdog,
+        Fault::PositionLimit => FaultCode::PositionLimit,
+        Fault::VelocityLimit => FaultCode::VelocityLimit,
+        Fault::NonFiniteTorque => FaultCode::NotFinite,
+        _ => FaultCode::Board,
+    }
 }
 
 pub(crate) struct Firmware {
     cfg: EmuConfig,
-    plant: TruthPlant,
+    dev: Device<EmuBoard, RING>,
+    /// The experiment's disturbances, played on the link from the run's first sample.
     disturbances: Vec<Disturbance>,
     ts_s: f64,
     limit_nm: f64,
-    mcpr: u32,
-    lcpr: u32,
+    counts_per_rev: [u32; 2],
+    /// Protocol state (the device crate has no `armed`: its power goes on at `Enable`).
     state: DeviceState,
     mode: Option<RunMode>,
     settings: Option<(RunSettings, u64)>,
-    run: Option<CodRun>,
-    torque_nm: f64,
-    host_torque_seq: Option<u64>,
+    /// Samples of the running controller-on-device run, and its length.
+    run: Option<(u64, u64)>,
+    /// Host tick at which run time is 0 (disturbances).
+    origin: Option<u64>,
     prev_tick: Option<u64>,
-    cur_tick: u64,
-    dist_seq0: Option<u64>,
-    last_host: Instant,
+    /// The host's tick and the device's record number of the last sample.
+    last: Option<(u64, u32)>,
     dec: Box<Decoder>,
     enc: Box<Encoder>,
     batch: Batch<TelemetrySample, TELEMETRY_BATCH>,
-    dropped: u64,
     pending: Vec<u8>,
-}
-
-fn to_counts(q: f64, cpr: u32) -> i64 {
-    (q * cpr as f64 / (2.0 * PI)).round() as i64
+    fault_sent: bool,
+    last_frame: Instant,
 }
 
 impl Firmware {
@@ -82,29 +108,46 @@ impl Firmware {
         if p.link_counts_per_rev == 0 {
             p.link_counts_per_rev = 4096;
         }
+        if e.disturbances.iter().any(|d| d.side == Side::Motor) {
+            anyhow::bail!("the emulated device plays link-side disturbances only");
+        }
+        // Disturbances are played relative to the run (see `advance`), not from the board's
+        // creation: the board itself gets none.
+        let sim = SimBoard::new(&p, &[], e.controller.ts_s)?;
+        let dcfg = DeviceConfig {
+            ts_s: e.controller.ts_s,
+            motor_counts_per_rev: p.motor_counts_per_rev,
+            link_counts_per_rev: p.link_counts_per_rev,
+            torque_limit_nm: e.controller.torque_limit_nm,
+            position_limit_rad: e.divergence_bound_rad,
+            velocity_limit_rad_s: 1000.0,
+            heartbeat_timeout_s: cfg.watchdog.as_secs_f64(),
+        };
+        let board = EmuBoard {
+            sim,
+            t0: Instant::now(),
+        };
+        let dev = Device::new(board, dcfg).map_err(|e| anyhow::anyhow!("device: {e:?}"))?;
         Ok(Self {
-            plant: TruthPlant::new(&p)?,
             disturbances: e.disturbances.clone(),
             ts_s: e.controller.ts_s,
             limit_nm: e.controller.torque_limit_nm,
-            mcpr: p.motor_counts_per_rev,
-            lcpr: p.link_counts_per_rev,
+            counts_per_rev: [p.motor_counts_per_rev, p.link_counts_per_rev],
             cfg,
+            dev,
             state: DeviceState::Idle,
             mode: None,
             settings: None,
             run: None,
-            torque_nm: 0.0,
-            host_torque_seq: None,
+            origin: None,
             prev_tick: None,
-            cur_tick: 0,
-            dist_seq0: None,
-            last_host: Instant::now(),
+            last: None,
             dec: Box::new(Decoder::new()),
             enc: Box::new(Encoder::new()),
             batch: Batch::new(),
-            dropped: 0,
             pending: Vec::new(),
+            fault_sent: false,
+            last_frame: Instant::now(),
         })
     }
 
@@ -125,8 +168,8 @@ impl Firmware {
                 | caps::EMULATED
                 | caps::HOST_CLOCKED,
             ts_ns: (self.ts_s * 1e9).round() as u32,
-            motor_counts_per_rev: self.mcpr,
-            link_counts_per_rev: self.lcpr,
+            motor_counts_per_rev: self.counts_per_rev[0],
+            link_counts_per_rev: self.counts_per_rev[1],
             torque_limit_nm: self.limit_nm,
             watchdog_ms: self.cfg.watchdog.as_millis() as u32,
         });
@@ -145,39 +188,20 @@ impl Firmware {
         }
     }
 
-    fn set_state(&mut self, s: DeviceState, out: &mut Vec<u8>, stats: &EmuStats) {
-        self.state = s;
-        stats.state.store(s as u8, Relaxed);
-        let powered = matches!(s, DeviceState::Armed | DeviceState::Running);
-        stats.powered.store(powered, Relaxed);
-        if !powered || s == DeviceState::Armed {
-            self.torque_nm = 0.0;
-        }
-        stats.torque_bits.store(self.torque_nm.to_bits(), Relaxed);
-        let tick = self.cur_tick;
-        self.send(&DeviceToHost::State { state: s, tick }, out);
+    fn publish(&self, stats: &EmuStats) {
+        stats.state.store(self.state as u8, Relaxed);
+        let (u, on) = self.dev.board().sim.output();
+        stats.powered.store(on, Relaxed);
+        stats
+            .torque_bits
+            .store(if on { u } else { 0.0 }.to_bits(), Relaxed);
     }
 
-    fn fault(&mut self, code: FaultCode, out: &mut Vec<u8>, stats: &EmuStats) {
-        if let Some(r) = self.run.take() {
-            self.flush(out, stats);
-            let dropped = self.dropped;
-            self.send(
-                &DeviceToHost::RunEnd {
-                    samples: r.k,
-                    dropped,
-                    fault: Some(code),
-                },
-                out,
-            );
-        }
-        stats.faults.fetch_add(1, Relaxed);
-        if code == FaultCode::Watchdog {
-            stats.watchdog_trips.fetch_add(1, Relaxed);
-        }
-        self.set_state(DeviceState::Fault, out, stats);
-        let tick = self.cur_tick;
-        self.send(&DeviceToHost::Fault { code, tick }, out);
+    fn set_state(&mut self, s: DeviceState, out: &mut Vec<u8>, stats: &EmuStats) {
+        self.state = s;
+        let tick = self.dev.stats().ticks;
+        self.send(&DeviceToHost::State { state: s, tick }, out);
+        self.publish(stats);
     }
 
     fn refuse(&mut self, code: FaultCode, detail: u32, out: &mut Vec<u8>) {
@@ -196,7 +220,8 @@ impl Firmware {
                 Some(Ok(m)) => Owned::Other(owned_copy(m)),
             };
             stats.rx_frames.fetch_add(1, Relaxed);
-            self.last_host = Instant::now();
+            self.dev.heartbeat();
+            self.last_frame = Instant::now();
             match msg {
                 Owned::Settings(mode, samples, json) => self.on_settings(mode, samples, &json, out),
                 Owned::Other(m) => self.on_msg(m, out, stats),
@@ -210,30 +235,17 @@ impl Firmware {
             return self.refuse(FaultCode::BadState, 0, out);
         }
         match mode {
-            RunMode::HostInTheLoop => {
-                self.mode = Some(mode);
-                self.settings = None;
-            }
+            RunMode::HostInTheLoop => self.settings = None,
             RunMode::ControllerOnDevice => match RunSettings::from_json(json) {
-                Ok(s) if s.controller.ts_s == self.ts_s && samples > 0 => {
-                    if Controller::new(&s.controller, &s.nominal).is_err() {
-                        return self.refuse(FaultCode::BadSettings, 2, out);
-                    }
-                    self.mode = Some(mode);
-                    self.settings = Some((s, samples));
-                }
+                Ok(s) if samples > 0 => self.settings = Some((s, samples)),
                 Ok(_) => return self.refuse(FaultCode::BadSettings, 1, out),
                 Err(_) => return self.refuse(FaultCode::BadSettings, 0, out),
             },
         }
-        let tick = self.cur_tick;
-        self.send(
-            &DeviceToHost::State {
-                state: self.state,
-                tick,
-            },
-            out,
-        );
+        self.mode = Some(mode);
+        let tick = self.dev.stats().ticks;
+        let state = self.state;
+        self.send(&DeviceToHost::State { state, tick }, out);
     }
 
     fn on_msg(&mut self, m: HostToDevice<'static>, out: &mut Vec<u8>, stats: &EmuStats) {
@@ -251,20 +263,19 @@ impl Firmware {
                 torque_nm,
                 enable,
             } => {
-                if self.state == DeviceState::Running
-                    && self.mode == Some(RunMode::HostInTheLoop)
-                    && seq == self.cur_tick
-                {
-                    self.torque_nm = if enable && torque_nm.is_finite() {
-                        torque_nm.clamp(-self.limit_nm, self.limit_nm)
-                    } else {
-                        0.0
-                    };
-                    self.host_torque_seq = Some(seq);
-                    stats.torque_bits.store(self.torque_nm.to_bits(), Relaxed);
+                if let Some((tick, rec)) = self.last {
+                    if tick == seq && self.dev.state() == State::Host {
+                        let u = if enable { torque_nm } else { 0.0 };
+                        let _ = self.dev.host_torque(rec, u);
+                        self.publish(stats);
+                    }
                 }
             }
-            HostToDevice::SimRun { seq0 } => self.dist_seq0 = seq0,
+            HostToDevice::SimRun { seq0 } => {
+                if self.run.is_none() {
+                    self.origin = seq0;
+                }
+            }
         }
     }
 
@@ -273,163 +284,171 @@ impl Firmware {
         match (c, self.state) {
             (Command::Arm, Idle) if self.mode.is_some() => self.set_state(Armed, out, stats),
             (Command::Enable, Armed) => {
-                if self.mode == Some(RunMode::ControllerOnDevice) {
-                    let Some((s, samples)) = self.settings.clone() else {
-                        return self.refuse(FaultCode::BadSettings, 3, out);
-                    };
-                    let Ok(ctl) = Controller::new(&s.controller, &s.nominal) else {
-                        return self.refuse(FaultCode::BadSettings, 2, out);
-                    };
-                    self.run = Some(CodRun {
-                        ctl,
-                        reference: s.reference,
-                        samples,
-                        k: 0,
-                    });
-                    self.dropped = 0;
+                let started = match (self.mode, &self.settings) {
+                    (Some(RunMode::ControllerOnDevice), Some((s, n))) => {
+                        let n = *n;
+                        let r = self
+                            .dev
+                            .start_on_device(&s.controller, &s.nominal, &s.reference);
+                        if r.is_ok() {
+                            self.run = Some((0, n));
+                            self.origin = None;
+                        }
+                        r
+                    }
+                    _ => self.dev.start_host(),
+                };
+                match started {
+                    Ok(()) => self.set_state(Running, out, stats),
+                    Err(e) => self.refuse(FaultCode::BadSettings, e_code(&e), out),
                 }
-                self.set_state(Running, out, stats);
             }
             (Command::Disable, Armed | Running | Idle) => {
-                self.end_run(out, stats);
+                self.end_run(None, out);
+                let _ = self.dev.stop();
                 self.set_state(Idle, out, stats);
             }
             (Command::Stop, Running) => {
-                self.end_run(out, stats);
+                self.end_run(None, out);
+                let _ = self.dev.stop();
                 self.set_state(Armed, out, stats);
             }
             (Command::Reset, _) => {
-                self.end_run(out, stats);
+                self.end_run(None, out);
+                let _ = self.dev.stop();
+                self.dev.clear_fault();
                 self.mode = None;
                 self.settings = None;
+                self.fault_sent = false;
                 self.set_state(Idle, out, stats);
             }
             _ => self.refuse(FaultCode::BadState, c as u32, out),
         }
     }
 
-    fn end_run(&mut self, out: &mut Vec<u8>, stats: &EmuStats) {
-        if let Some(r) = self.run.take() {
-            self.flush(out, stats);
-            let dropped = self.dropped;
+    fn end_run(&mut self, fault: Option<FaultCode>, out: &mut Vec<u8>) {
+        if let Some((samples, _)) = self.run.take() {
+            self.flush(out);
+            let dropped = self.dev.telemetry().dropped() as u64;
             self.send(
                 &DeviceToHost::RunEnd {
-                    samples: r.k,
+                    samples,
                     dropped,
-                    fault: None,
+                    fault,
                 },
                 out,
             );
         }
     }
 
-    fn external(&self, tick: u64) -> ExternalTorque {
-        let seq0 = match (&self.run, self.dist_seq0) {
-            (Some(r), _) => Some(self.cur_tick - r.k),
-            (None, s) => s,
-        };
-        match seq0 {
-            Some(s0) if tick >= s0 => {
-                external_torque(&self.disturbances, (tick - s0) as f64 * self.ts_s)
+    /// The world advances one sample per host tick, with the experiment's link disturbances
+    /// from the run's first sample (as the offline simulation and the gateway's `SimRig`).
+    fn advance(&mut self, tick: u64) {
+        let link = match self.origin {
+            Some(o) if tick >= o => {
+                external_torque(&self.disturbances, (tick - o) as f64 * self.ts_s).link_nm
             }
-            _ => ExternalTorque::default(),
+            _ => 0.0,
+        };
+        let sim = &mut self.dev.board_mut().sim;
+        if link != 0.0 {
+            let _ = sim.push_link(link, 1);
         }
+        sim.advance();
     }
 
-    /// One sample: advance the board over the previous sample, read the encoders, then either
-    /// step the controller (controller-on-device) or report the counts (host-in-the-loop).
+    /// One sample: the world advances over the previous one, then the device ticks (reads the
+    /// encoders, checks its limits and watchdog, steps the controller or settles the host's
+    /// torque) and its record goes to the host.
     fn tick(&mut self, seq: u64, out: &mut Vec<u8>, stats: &EmuStats) {
         if let Some(prev) = self.prev_tick {
             if seq <= prev {
                 return;
             }
-            let powered = matches!(self.state, DeviceState::Armed | DeviceState::Running);
-            let u = if powered { self.torque_nm } else { 0.0 };
-            let ext = self.external(prev);
-            for _ in prev..seq {
-                self.plant.advance(u, &ext, self.ts_s);
-            }
-            // Host-in-the-loop: a sample without its torque holds it once, then zero.
-            if self.mode == Some(RunMode::HostInTheLoop)
-                && self.host_torque_seq.is_none_or(|s| s + 1 < seq)
-            {
-                self.torque_nm = 0.0;
+            for t in prev..seq {
+                self.advance(t);
             }
         }
         self.prev_tick = Some(seq);
-        self.cur_tick = seq;
+        let r = self.dev.tick();
         stats.ticks.fetch_add(1, Relaxed);
-        let s = self.plant.sense();
-        let (q1, q2) = (to_counts(s.q1, self.mcpr), to_counts(s.q2, self.lcpr));
-        let applied = self.torque_nm;
-        if self.state == DeviceState::Running && self.run.is_some() {
-            self.step_controller(q1, q2, out, stats);
-        } else {
-            self.send(
+        let counts = self.dev.board_mut().sim.read_encoders().unwrap_or_default();
+        while let Some(rec) = self.dev.telemetry().pop() {
+            self.last = Some((seq, rec.seq));
+            self.record(seq, &rec, counts, out, stats);
+        }
+        if let Err(f) = r {
+            self.on_fault(f, out, stats);
+        }
+        self.publish(stats);
+    }
+
+    fn record(&mut self, seq: u64, rec: &Record, c: Counts, out: &mut Vec<u8>, stats: &EmuStats) {
+        match (self.run.as_mut(), self.dev.state()) {
+            (Some((k, n)), State::OnDevice) => {
+                if *k == 0 {
+                    self.origin = Some(seq);
+                }
+                let s = TelemetrySample {
+                    k: *k,
+                    flags: rec.flags,
+                    fault: rec.fault,
+                    q1: c.motor as i64,
+                    q2: c.link as i64,
+                    u: rec.u,
+                    u_ref: rec.u_ref,
+                    dq1_est: rec.dq1_est,
+                    dq2_est: rec.dq2_est,
+                    d_matched: rec.tau_m_hat,
+                    d_mismatched: rec.tau_mis_hat,
+                };
+                *k += 1;
+                let done = *k >= *n;
+                if self.batch.push(s).is_err() {
+                    self.flush(out);
+                    let _ = self.batch.push(s);
+                }
+                stats.telemetry.fetch_add(1, Relaxed);
+                if self.batch.is_full() {
+                    self.flush(out);
+                }
+                if done {
+                    self.end_run(None, out);
+                    let _ = self.dev.stop();
+                    stats.runs.fetch_add(1, Relaxed);
+                    self.set_state(DeviceState::Armed, out, stats);
+                }
+            }
+            _ => self.send(
                 &DeviceToHost::Meas(Meas {
                     seq,
-                    q1,
-                    q2,
-                    applied_bits: applied.to_bits(),
+                    q1: c.motor as i64,
+                    q2: c.link as i64,
+                    applied_bits: rec.u.to_bits(),
                 }),
                 out,
-            );
+            ),
         }
-        stats.torque_bits.store(self.torque_nm.to_bits(), Relaxed);
     }
 
-    fn step_controller(&mut self, q1c: i64, q2c: i64, out: &mut Vec<u8>, stats: &EmuStats) {
-        let (mcpr, lcpr, ts, lim) = (self.mcpr, self.lcpr, self.ts_s, self.limit_nm);
-        let Some(r) = self.run.as_mut() else {
+    fn on_fault(&mut self, f: Fault, out: &mut Vec<u8>, stats: &EmuStats) {
+        if self.fault_sent {
             return;
-        };
-        let m = Measurement {
-            q1: counts_to_rad(q1c, mcpr),
-            q2: counts_to_rad(q2c, lcpr),
-            dq1: 0.0,
-            dq2: 0.0,
-        };
-        if r.k == 0 {
-            r.ctl.reset(&m);
         }
-        let rv = r.reference.eval(r.k as f64 * ts);
-        let o = r.ctl.step(&m, &rv);
-        let sample = TelemetrySample {
-            k: r.k,
-            q1: q1c,
-            q2: q2c,
-            r: rv[0],
-            dq1: o.x[1],
-            dq2: o.x[3],
-            q1_ref: o.x_ref[0],
-            q2_ref: o.x_ref[2],
-            u: o.u,
-            u_ref: o.u_ref,
-            d_matched: o.estimate.matched[0],
-            d_mismatched: o.estimate.mismatched[0],
-            spring_force: o.spring_force,
-            flat: o.flat[0],
-        };
-        r.k += 1;
-        let (done, fault) = (r.k >= r.samples, o.fault);
-        self.torque_nm = if fault { 0.0 } else { o.u.clamp(-lim, lim) };
-        if self.batch.push(sample).is_err() {
-            self.dropped += 1;
+        self.fault_sent = true;
+        let code = fault_code(f);
+        self.end_run(Some(code), out);
+        stats.faults.fetch_add(1, Relaxed);
+        if f == Fault::Watchdog {
+            stats.watchdog_trips.fetch_add(1, Relaxed);
         }
-        stats.telemetry.fetch_add(1, Relaxed);
-        if self.batch.is_full() {
-            self.flush(out, stats);
-        }
-        if fault {
-            self.fault(FaultCode::NotFinite, out, stats);
-        } else if done {
-            self.end_run(out, stats);
-            stats.runs.fetch_add(1, Relaxed);
-            self.set_state(DeviceState::Armed, out, stats);
-        }
+        self.state = DeviceState::Fault;
+        let tick = self.dev.stats().ticks;
+        self.send(&DeviceToHost::Fault { code, tick }, out);
+        self.publish(stats);
     }
 
-    fn flush(&mut self, out: &mut Vec<u8>, _stats: &EmuStats) {
+    fn flush(&mut self, out: &mut Vec<u8>) {
         if self.batch.is_empty() {
             return;
         }
@@ -438,23 +457,35 @@ impl Firmware {
         self.send(&DeviceToHost::Telemetry(b), out);
     }
 
-    /// Between reads: the watchdog, and telemetry that waited long enough.
+    /// Between reads: a device whose host went silent keeps its timer running. After a
+    /// watchdog period without ticks, it ticks by itself (the world advances with the device's
+    /// own torque) so that its watchdog trips, as on hardware.
     pub(crate) fn idle(&mut self, stats: &EmuStats) {
-        if matches!(self.state, DeviceState::Armed | DeviceState::Running)
-            && self.last_host.elapsed() > self.cfg.watchdog
-        {
+        let powered = matches!(self.dev.state(), State::OnDevice | State::Host);
+        if powered && self.silent_for() > self.cfg.watchdog {
+            let next = self.prev_tick.map_or(0, |p| p + 1);
             let mut sink = Vec::new();
-            self.fault(FaultCode::Watchdog, &mut sink, stats);
+            self.tick(next, &mut sink, stats);
+            // Whoever reads after a replug sees the fault.
             self.pending.extend_from_slice(&sink);
         }
     }
 
+    fn silent_for(&self) -> Duration {
+        self.last_frame.elapsed()
+    }
+
     /// Whatever is queued for the host.
-    pub(crate) fn drain(&mut self, out: &mut Vec<u8>, stats: &EmuStats) {
-        // A partial batch leaves with the next read: host-clocked ticks come in bursts.
-        self.flush(out, stats);
+    pub(crate) fn drain(&mut self, out: &mut Vec<u8>) {
+        // A partial batch leaves with the read: host-clocked ticks come one by one.
+        self.flush(out);
         out.append(&mut self.pending);
     }
+}
+
+/// The device crate's stable error number, as the `detail` of a refusal.
+fn e_code(e: &sea_device::DeviceError) -> u32 {
+    e.code() as u32
 }
 
 enum Owned {

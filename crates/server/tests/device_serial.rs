@@ -78,7 +78,9 @@ fn assert_matches_offline(e: &Experiment, h: &[String], rows: &[Vec<f64>]) {
 #[test]
 fn fig4_host_in_the_loop_over_a_pty_matches_offline_simulation() {
     let _s = serial();
-    let srv = server(|_| {});
+    // Lockstep: the simulated world waits for the loop, so only a stall longer than the stale
+    // bound could fault the run; this VM stalls for hundreds of ms under load.
+    let srv = server(|c| c.stale = Duration::from_secs(10));
     let e = short_fig4();
     let dev = EmulatedDevice::spawn(&e, EmuConfig::default(), &tty_path()).unwrap();
     let gw = serial_gateway(&srv, &dev, CommandWait::Lockstep);
@@ -88,7 +90,13 @@ fn fig4_host_in_the_loop_over_a_pty_matches_offline_simulation() {
         let end = op
             .until(|m| m["type"] == "run_ended" && m["run_id"] == json!(id), 90)
             .await;
-        assert_eq!(end["reason"], "completed");
+        assert_eq!(
+            end["reason"],
+            "completed",
+            "{:?} emu {:?}",
+            status(&srv).fault,
+            dev.stats()
+        );
         id
     });
     let (h, rows) = block_on(fetch_csv(&srv, &id));
