@@ -274,3 +274,83 @@ fn a_mute_device_times_out_each_tick_and_a_flooding_one_is_survived() {
         ok_in_a_row >= 20
     });
 }
+
+/// Controller-on-device over the pty: the device steps fig4's controller itself; every
+/// telemetry sample arrives, numbered consecutively, and equals the offline simulation bit for
+/// bit (torque, estimates, measured angles).
+#[test]
+fn fig4_controller_on_device_over_a_pty_matches_offline_simulation() {
+    use sea_device_protocol::settings::RunSettings;
+    use sea_device_protocol::{Command, HostToDevice, RunMode, Settings};
+    use sea_gateway::serial::DeviceEvent;
+    let mut e = fig4();
+    e.duration_s = 1.5;
+    if let sea_core::reference::Reference::Step { t0_s, .. } = &mut e.reference {
+        *t0_s = 0.2;
+    }
+    for d in &mut e.disturbances {
+        if let sea_core::experiment::Profile::PushPull { t0_s, t1_s, .. } = &mut d.profile {
+            (*t0_s, *t1_s) = (1.0, 1.5);
+        }
+    }
+    let dev = EmulatedDevice::spawn(&e, EmuConfig::default(), &link_path()).unwrap();
+    let spec = SerialSpec::parse(&format!("serial:{}", dev.path().display())).unwrap();
+    let mut link = DeviceLink::open(&spec, Arc::new(LinkStats::default())).unwrap();
+    link.handshake(Duration::from_secs(5)).unwrap();
+    let json = RunSettings::of(&e).to_json().unwrap();
+    let n = e.samples();
+    link.send(&HostToDevice::Settings(Settings {
+        mode: RunMode::ControllerOnDevice,
+        samples: n,
+        json: &json,
+    }))
+    .unwrap();
+    link.send(&HostToDevice::Command(Command::Arm)).unwrap();
+    link.send(&HostToDevice::Command(Command::Enable)).unwrap();
+    let mut got = Vec::new();
+    let mut seq = 0u64;
+    let mut ended = None;
+    let t0 = Instant::now();
+    while ended.is_none() {
+        assert!(t0.elapsed() < Duration::from_secs(120), "run did not end");
+        // Host-clocked: a few ticks in flight, then read what came back.
+        for _ in 0..4 {
+            link.send(&HostToDevice::Tick { seq }).unwrap();
+            seq += 1;
+        }
+        while let Some(ev) = link.recv(Duration::from_millis(1)) {
+            match ev {
+                DeviceEvent::Telemetry(b) => got.extend_from_slice(b.as_slice()),
+                DeviceEvent::RunEnd {
+                    samples,
+                    dropped,
+                    fault,
+                } => ended = Some((samples, dropped, fault)),
+                DeviceEvent::Refused(c, d) => panic!("refused {c:?} {d}"),
+                DeviceEvent::Fault(c, _) => panic!("fault {c:?}"),
+                _ => {}
+            }
+        }
+    }
+    // Late frames of the run (a batch flushed just before the end) are already in `got`: the
+    // device flushes its batch before `RunEnd`.
+    assert_eq!(ended, Some((n, 0, None)));
+    assert_eq!(got.len() as u64, n, "every sample");
+    let mut sim = sea_core::Simulation::new(&e).unwrap();
+    let rpc = [
+        sea_device::rad_per_count(8192),
+        sea_device::rad_per_count(4096),
+    ];
+    for (k, s) in got.iter().enumerate() {
+        assert_eq!(s.k, k as u64, "consecutive");
+        let o = sim.step();
+        assert_eq!((s.q1 as f64 * rpc[0]).to_bits(), o.q1_meas.to_bits(), "q1 at {k}");
+        assert_eq!((s.q2 as f64 * rpc[1]).to_bits(), o.q2_meas.to_bits(), "q2 at {k}");
+        assert_eq!(s.u.to_bits(), o.u.to_bits(), "u at {k}: {} vs {}", s.u, o.u);
+        assert_eq!(s.u_ref.to_bits(), o.u_ref.to_bits(), "u_ref at {k}");
+        assert_eq!(s.dq2_est.to_bits(), o.dq2_est.to_bits(), "dq2 at {k}");
+        assert_eq!(s.d_matched.to_bits(), o.tau_m_hat.to_bits(), "d_m at {k}");
+        assert_eq!(s.d_mismatched.to_bits(), o.tau_mis_hat.to_bits(), "d_mis at {k}");
+    }
+    assert!(got.iter().any(|s| s.u.abs() > 1e-3), "the run did something");
+}
