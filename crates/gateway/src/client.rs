@@ -47,6 +47,8 @@ pub struct GatewayConfig {
     pub command_wait: CommandWait,
     /// Who owns the socket.
     pub transport: Transport,
+    /// Told to the server in the hello; set by [`spawn`] from [`Rig::controller_on_device`].
+    pub controller_on_device: bool,
 }
 
 /// Who owns the WebSocket.
@@ -72,6 +74,7 @@ impl GatewayConfig {
             max_backoff: Duration::from_secs(2),
             command_wait: CommandWait::OneSample,
             transport: Transport::Direct,
+            controller_on_device: false,
         }
     }
 }
@@ -197,7 +200,8 @@ pub struct Gateway {
 }
 
 /// Starts the gateway for `rig`.
-pub fn spawn(cfg: GatewayConfig, rig: Box<dyn Rig>) -> anyhow::Result<Gateway> {
+pub fn spawn(mut cfg: GatewayConfig, rig: Box<dyn Rig>) -> anyhow::Result<Gateway> {
+    cfg.controller_on_device = rig.controller_on_device();
     if cfg.command_wait == CommandWait::Lockstep && rig.overrun() == Overrun::Skip {
         anyhow::bail!("lockstep command wait is for simulated rigs only");
     }
@@ -354,6 +358,7 @@ fn pacing_loop(
                     missed,
                     late,
                     rtt_us: last_rtt.map(|d| d.as_micros() as u64),
+                    device: rig.device_out(),
                 });
             }
         }

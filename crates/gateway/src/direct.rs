@@ -143,6 +143,7 @@ fn connect(cfg: &GatewayConfig, info: &RigInfo) -> anyhow::Result<Ws> {
         protocol: PROTOCOL_VERSION,
         token: cfg.token.clone(),
         rig: info.clone(),
+        controller_on_device: cfg.controller_on_device,
     });
     ws.send(Message::Text(serde_json::to_string(&hello)?.into()))?;
     loop {

@@ -55,6 +55,15 @@ pub trait Rig: Send {
     fn disable(&mut self) -> anyhow::Result<()>;
     /// A run started or ended; a simulated rig plays its disturbances, hardware ignores it.
     fn run(&mut self, _info: &RunInfo) {}
+    /// The rig runs each run's controller itself (a device in controller-on-device mode); the
+    /// server then sends the settings in the run message. Default: no.
+    fn controller_on_device(&self) -> bool {
+        false
+    }
+    /// Controller-on-device: what the device computed for the sample just read.
+    fn device_out(&mut self) -> Option<sea_protocol::gateway::DeviceOut> {
+        None
+    }
     /// See [`Overrun`].
     fn overrun(&self) -> Overrun {
         Overrun::Skip

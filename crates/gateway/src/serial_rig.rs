@@ -10,8 +10,11 @@
 
 use crate::rig::{Counts, Overrun, Rig};
 use crate::serial::{DeviceEvent, DeviceInfo, DeviceLink, LinkStats, SerialSpec, HELLO_TIMEOUT};
-use sea_device_protocol::{caps, Command, DeviceState, HostToDevice, RunMode, Settings};
-use sea_protocol::gateway::{RigInfo, RigKind};
+use sea_device_protocol::{
+    caps, Command, DeviceState, HostToDevice, RunMode, Settings, TelemetrySample,
+};
+use sea_protocol::gateway::{DeviceOut, DeviceRun, RigInfo, RigKind, RunInfo};
+use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -32,6 +35,9 @@ pub struct SerialRigConfig {
     pub meas_timeout: Duration,
     /// Rig name (default: the device id).
     pub name: Option<String>,
+    /// Run each run's controller on the device (controller-on-device, the default for serial)
+    /// instead of the server's loop (host-in-the-loop).
+    pub controller_on_device: bool,
 }
 
 impl SerialRigConfig {
@@ -42,6 +48,7 @@ impl SerialRigConfig {
             reconnect: true,
             meas_timeout: Duration::from_millis(5),
             name: None,
+            controller_on_device: true,
         }
     }
 }
@@ -73,6 +80,10 @@ pub struct SerialRig {
     health: Arc<SerialHealth>,
     seq: u64,
     last: Counts,
+    /// A controller-on-device run is going on the device.
+    cod: bool,
+    samples: VecDeque<TelemetrySample>,
+    out: Option<DeviceOut>,
     enabled: bool,
     state: DeviceState,
     reconnector: Option<mpsc::Receiver<(DeviceLink, DeviceInfo)>>,
@@ -114,6 +125,9 @@ impl SerialRig {
             health,
             seq: 0,
             last: Counts::default(),
+            cod: false,
+            samples: VecDeque::new(),
+            out: None,
             enabled: false,
             state: DeviceState::Idle,
             reconnector: None,
@@ -159,6 +173,34 @@ impl SerialRig {
             json: &[],
         }))?;
         self.state = DeviceState::Idle;
+        Ok(())
+    }
+
+    /// Hands the run to the device: its settings, then arm and enable; the device's first
+    /// sample (k = 0) comes with the next tick.
+    fn start_on_device(&mut self, d: &DeviceRun) -> anyhow::Result<()> {
+        let json = serde_json::to_vec(&d.settings)?;
+        self.send(&HostToDevice::Command(Command::Disable))?;
+        self.send(&HostToDevice::Settings(Settings {
+            mode: RunMode::ControllerOnDevice,
+            samples: d.samples,
+            json: &json,
+        }))?;
+        self.send(&HostToDevice::Command(Command::Arm))?;
+        self.send(&HostToDevice::Command(Command::Enable))?;
+        self.cod = true;
+        self.samples.clear();
+        self.state = DeviceState::Running;
+        Ok(())
+    }
+
+    /// The device's run ended: back to host-in-the-loop (holding with the server's loop).
+    fn back_to_host(&mut self) -> anyhow::Result<()> {
+        self.cod = false;
+        self.prepare()?;
+        if self.enabled {
+            self.power_on()?;
+        }
         Ok(())
     }
 
@@ -287,8 +329,22 @@ impl Rig for SerialRig {
             self.take_reconnected();
         }
         self.send(&HostToDevice::Tick { seq })?;
+        self.out = None;
         let end = Instant::now() + self.cfg.meas_timeout;
         loop {
+            if let Some(s) = self.samples.pop_front() {
+                self.last = Counts { q1: s.q1, q2: s.q2 };
+                self.out = Some(DeviceOut {
+                    k: s.k,
+                    u: s.u,
+                    u_ref: s.u_ref,
+                    dq1_est: s.dq1_est,
+                    dq2_est: s.dq2_est,
+                    d_matched: s.d_matched,
+                    d_mismatched: s.d_mismatched,
+                });
+                return Ok(self.last);
+            }
             let Some(link) = self.link.as_ref() else {
                 anyhow::bail!("device on {} lost", self.cfg.spec.path);
             };
@@ -298,6 +354,10 @@ impl Rig for SerialRig {
                     self.last = Counts { q1: m.q1, q2: m.q2 };
                     return Ok(self.last);
                 }
+                Some(DeviceEvent::Telemetry(b)) if self.cod => {
+                    self.samples.extend(b.as_slice().iter().copied());
+                }
+                Some(DeviceEvent::RunEnd { .. }) if self.cod => self.back_to_host()?,
                 Some(DeviceEvent::Fault(code, _)) => {
                     self.health.device_faults.fetch_add(1, Relaxed);
                     self.state = DeviceState::Fault;
@@ -342,7 +402,29 @@ impl Rig for SerialRig {
         self.send(&HostToDevice::Command(Command::Disable))
     }
 
-    fn run(&mut self, info: &sea_protocol::gateway::RunInfo) {
+    fn controller_on_device(&self) -> bool {
+        self.cfg.controller_on_device && self.dev.has(caps::CONTROLLER_ON_DEVICE)
+    }
+
+    fn device_out(&mut self) -> Option<DeviceOut> {
+        self.out.take()
+    }
+
+    fn run(&mut self, info: &RunInfo) {
+        match (&info.run_id, &info.device) {
+            (Some(_), Some(d)) if self.controller_on_device() => {
+                if let Err(e) = self.start_on_device(d) {
+                    set_error(&self.health, format!("{e:#}"));
+                }
+                return;
+            }
+            (None, _) if self.cod => {
+                let _ = self.send(&HostToDevice::Command(Command::Stop));
+                let _ = self.back_to_host();
+                return;
+            }
+            _ => {}
+        }
         if self.dev.has(caps::EMULATED) {
             let seq0 = info.run_id.as_ref().map(|_| info.seq0);
             let _ = self.send(&HostToDevice::SimRun { seq0 });

@@ -71,6 +71,41 @@ pub struct GatewayHello {
     pub token: Option<String>,
     /// The rig.
     pub rig: RigInfo,
+    /// The rig steps each run's controller itself (a device in controller-on-device mode,
+    /// `docs/device-protocol.md`): the server then sends the run's settings in [`RunInfo`] and
+    /// records the device's values from [`Meas::device`] instead of stepping the controller.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub controller_on_device: bool,
+}
+
+/// What a device that runs the controller computed for one sample (controller-on-device).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DeviceOut {
+    /// Sample of the device's run (0 = its first).
+    pub k: u64,
+    /// Torque the device applied after this sample, N m.
+    pub u: f64,
+    /// Feed-forward torque, N m.
+    pub u_ref: f64,
+    /// Motor velocity estimate, rad/s.
+    pub dq1_est: f64,
+    /// Link velocity estimate, rad/s.
+    pub dq2_est: f64,
+    /// Matched disturbance estimate, N m.
+    pub d_matched: f64,
+    /// Mismatched disturbance estimate, N m.
+    pub d_mismatched: f64,
+}
+
+/// The settings a controller-on-device rig runs (in [`RunInfo::device`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DeviceRun {
+    /// `{"nominal", "controller", "reference"}` of the run, the core's JSON.
+    pub settings: serde_json::Value,
+    /// Run length, samples.
+    pub samples: u64,
 }
 
 /// One sample from the gateway.
@@ -95,6 +130,9 @@ pub struct Meas {
     /// command back), microseconds; absent if that sample had no command.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rtt_us: Option<u64>,
+    /// Controller-on-device: what the device computed for this sample.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub device: Option<DeviceOut>,
 }
 
 /// The rig failed (a read, write or power-stage switch returned an error). The gateway has
@@ -149,6 +187,18 @@ impl Validate for GatewayToServer {
                     }
                 }
                 in_range("applied_nm", m.applied_nm, -10.0, 10.0, false)?;
+                if let Some(d) = &m.device {
+                    for (what, v) in [
+                        ("device.u", d.u),
+                        ("device.u_ref", d.u_ref),
+                        ("device.dq1_est", d.dq1_est),
+                        ("device.dq2_est", d.dq2_est),
+                        ("device.d_matched", d.d_matched),
+                        ("device.d_mismatched", d.d_mismatched),
+                    ] {
+                        crate::limits::finite(what, v)?;
+                    }
+                }
                 Ok(())
             }
             GatewayToServer::Fault(f) => text("fault.message", &f.message, MAX_FAULT_MESSAGE),
@@ -191,6 +241,10 @@ pub struct RunInfo {
     /// The experiment's external torques (a sim rig plays them).
     #[serde(default)]
     pub disturbances: Vec<sea_core::experiment::Disturbance>,
+    /// For a controller-on-device rig: the run's settings. The run then starts at the first
+    /// measurement whose `device.k` is 0 (`seq0` here is the request's sample).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub device: Option<DeviceRun>,
 }
 
 /// Messages the server sends to the gateway.

@@ -24,10 +24,16 @@ fn tty_path() -> std::path::PathBuf {
     ))
 }
 
-fn serial_gateway(srv: &ServerHandle, dev: &EmulatedDevice, wait: CommandWait) -> Gateway {
+fn serial_gateway(
+    srv: &ServerHandle,
+    dev: &EmulatedDevice,
+    wait: CommandWait,
+    on_device: bool,
+) -> Gateway {
     let spec = SerialSpec::parse(&format!("serial:{}", dev.path().display())).unwrap();
     let mut rc = SerialRigConfig::new(spec);
     rc.meas_timeout = Duration::from_secs(1);
+    rc.controller_on_device = on_device;
     let rig = SerialRig::open(rc).unwrap();
     let mut cfg = GatewayConfig::new(&srv.gateway_url());
     cfg.token = srv.gateway_token.clone();
@@ -73,17 +79,16 @@ fn assert_matches_offline(e: &Experiment, h: &[String], rows: &[Vec<f64>]) {
     assert!(rms > 1e-3, "the run did something: rms {rms}");
 }
 
-/// Host-in-the-loop, lockstep: the server steps the controller, the gateway ticks the
-/// emulated device over the pty; the record equals the offline simulation bit for bit.
-#[test]
-fn fig4_host_in_the_loop_over_a_pty_matches_offline_simulation() {
+/// Runs `e` through server + gateway + pty + emulated device in lockstep (the simulated world
+/// waits for the loop) and checks the record against the offline simulation.
+fn fig4_over_a_pty(on_device: bool) {
     let _s = serial();
-    // Lockstep: the simulated world waits for the loop, so only a stall longer than the stale
-    // bound could fault the run; this VM stalls for hundreds of ms under load.
+    // Lockstep: only a stall longer than the stale bound could fault the run; this VM stalls
+    // for hundreds of ms under load.
     let srv = server(|c| c.stale = Duration::from_secs(10));
     let e = short_fig4();
     let dev = EmulatedDevice::spawn(&e, EmuConfig::default(), &tty_path()).unwrap();
-    let gw = serial_gateway(&srv, &dev, CommandWait::Lockstep);
+    let gw = serial_gateway(&srv, &dev, CommandWait::Lockstep, on_device);
     let id = block_on(async {
         let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
         let id = start(&mut op, &e).await;
@@ -102,7 +107,29 @@ fn fig4_host_in_the_loop_over_a_pty_matches_offline_simulation() {
     let (h, rows) = block_on(fetch_csv(&srv, &id));
     assert_matches_offline(&e, &h, &rows);
     assert_eq!(gw.stats().missed.load(Relaxed), 0);
+    // Who stepped the controller: the device streamed every sample, or none.
+    let streamed = dev.stats().telemetry.load(Relaxed);
+    if on_device {
+        assert_eq!(streamed, e.samples(), "the device stepped every sample");
+        assert_eq!(dev.stats().runs.load(Relaxed), 1);
+    } else {
+        assert_eq!(streamed, 0);
+    }
     gw.shutdown();
+}
+
+/// Host-in-the-loop: the server steps the controller, the gateway ticks the emulated device
+/// over the pty; the record equals the offline simulation bit for bit.
+#[test]
+fn fig4_host_in_the_loop_over_a_pty_matches_offline_simulation() {
+    fig4_over_a_pty(false);
+}
+
+/// Controller-on-device: the server sends the settings, the device steps the controller, the
+/// server records every sample the device computed; equal to the offline simulation bit for bit.
+#[test]
+fn fig4_controller_on_device_over_a_pty_matches_offline_simulation() {
+    fig4_over_a_pty(true);
 }
 
 /// Unplug mid-run: the device's watchdog zeroes its torque, the gateway faults, the server
@@ -117,6 +144,7 @@ fn unplug_mid_run_faults_keeps_the_recording_and_reconnects() {
     let spec = SerialSpec::parse(&format!("serial:{}", dev.path().display())).unwrap();
     let mut rc = SerialRigConfig::new(spec);
     rc.meas_timeout = Duration::from_millis(200);
+    rc.controller_on_device = false;
     let rig = SerialRig::open(rc).unwrap();
     let health = rig.health().clone();
     let mut cfg = GatewayConfig::new(&srv.gateway_url());

@@ -23,6 +23,7 @@ use std::time::Instant;
 use tokio::sync::mpsc;
 
 mod commands;
+pub mod on_device;
 #[cfg(test)]
 mod tests;
 
@@ -154,6 +155,8 @@ pub struct Core {
     viewer_refusals: u64,
     /// `(count, when)` of the last periodic viewer-refusal line in the audit log.
     refusals_logged: (u64, Option<Instant>),
+    /// Controller-on-device runs ([`on_device`]).
+    device: on_device::DeviceMode,
 }
 
 /// How often refused viewer commands are summed up in the audit log (at most).
@@ -253,6 +256,7 @@ impl Core {
             changed: false,
             viewer_refusals: 0,
             refusals_logged: (0, None),
+            device: on_device::DeviceMode::default(),
         })
     }
 
@@ -370,6 +374,10 @@ impl Core {
         } else {
             "no token"
         };
+        self.device = on_device::DeviceMode {
+            gateway: hello.controller_on_device,
+            ..Default::default()
+        };
         self.gw = Some(GatewaySession {
             session: session.clone(),
             identity,
@@ -474,7 +482,15 @@ impl Core {
         };
 
         if self.drive == DriveState::Enabled && self.run.is_none() {
-            if let Some(p) = self.pending.take() {
+            let start = match self.pending.as_deref() {
+                Some(p) => self.device.may_start(p, m, &mut run_msg),
+                None => Ok(false),
+            };
+            if let Err(msg) = &start {
+                self.pending = None;
+                self.enter_fault("device_start", msg, "fault");
+            }
+            if let Some(p) = self.pending.take_if(|_| start == Ok(true)) {
                 let mut p = *p;
                 p.controller.reset(&meas);
                 p.meta.seq0 = Some(m.seq);
@@ -491,6 +507,7 @@ impl Core {
                     run_id: Some(id.clone()),
                     seq0: m.seq,
                     disturbances: p.disturbances,
+                    device: None,
                 });
                 self.ctl = Some(p.controller);
                 self.reference = p.reference;
@@ -532,7 +549,7 @@ impl Core {
         if self.drive == DriveState::Enabled {
             if let Some(ctl) = self.ctl.as_mut() {
                 let r = self.reference.eval(t_run.unwrap_or(0.0));
-                let out = ctl.step(&meas, &r);
+                let out = self.device.step(m, ctl, &meas, &r);
                 let lim = ctl.config().torque_limit_nm;
                 let vlim = self.cfg.limits.velocity_rad_s;
                 let mode = ctl.config().mode;
@@ -636,6 +653,12 @@ impl Core {
 
     fn end_run(&mut self, reason: &str) {
         self.pending = None;
+        self.device.asked_at = None;
+        if std::mem::take(&mut self.device.running) {
+            // The device's controller ran this run; the server's copy never stepped, so it
+            // must not take over (torque zero until the next run or arm).
+            self.ctl = None;
+        }
         if let Some(r) = self.run.take() {
             self.flow.push(Flow::RunEnd {
                 id: r.id.clone(),
@@ -646,6 +669,7 @@ impl Core {
                 run_id: None,
                 seq0: r.seq0,
                 disturbances: Vec::new(),
+                device: None,
             });
             self.log(
                 "server",

@@ -26,6 +26,7 @@ fn meas(seq: u64, q2_counts: i64) -> Meas {
         missed: 0,
         late: 0,
         rtt_us: Some(40 + seq % 7),
+        device: None,
     }
 }
 
@@ -49,6 +50,7 @@ fn core() -> Core {
             protocol: 1,
             token: None,
             rig,
+            controller_on_device: false,
         },
         GatewayIdentity::default(),
         now,

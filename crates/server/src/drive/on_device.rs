@@ -1,0 +1,118 @@
+//! Controller-on-device runs (`docs/device-protocol.md`): the rig's device steps the controller
+//! itself, the server sends the run's settings, starts the run at the device's first sample and
+//! records what the device computed instead of stepping its own controller. Recording, fan-out
+//! and supervision (limits, stale measurements, stop from any operator) are unchanged.
+
+use super::PendingRun;
+use sea_core::nalgebra::Vector4;
+use sea_core::observer::Estimate;
+use sea_core::reference::Derivatives;
+use sea_core::{Controller, Measurement, Output};
+use sea_protocol::gateway::{DeviceRun, Meas, RunInfo};
+
+/// Samples a controller-on-device rig has to start the run after the settings were sent.
+pub const DEVICE_START_SAMPLES: u64 = 2000;
+
+/// What the core knows about controller-on-device runs.
+#[derive(Debug, Clone, Default)]
+pub struct DeviceMode {
+    /// The connected gateway's rig runs controllers itself.
+    pub gateway: bool,
+    /// The settings of the pending run were sent at this sample.
+    pub asked_at: Option<u64>,
+    /// The current run is on the device.
+    pub running: bool,
+}
+
+/// The run message that hands `p` to the device.
+fn request(p: &PendingRun, seq: u64) -> RunInfo {
+    let c = &p.controller;
+    let settings = serde_json::json!({
+        "nominal": c.nominal(),
+        "controller": c.config(),
+        "reference": p.reference,
+    });
+    RunInfo {
+        run_id: Some(p.meta.id.clone()),
+        seq0: seq,
+        disturbances: p.disturbances.clone(),
+        device: Some(DeviceRun {
+            settings,
+            samples: p.duration_samples,
+        }),
+    }
+}
+
+impl DeviceMode {
+    /// With a pending run and the drive enabled: may the run start at measurement `m`? A
+    /// host-in-the-loop rig starts at once; a controller-on-device rig is first sent the
+    /// settings (`run_msg`), and the run starts at its first sample (`device.k == 0`).
+    pub fn may_start(
+        &mut self,
+        p: &PendingRun,
+        m: &Meas,
+        run_msg: &mut Option<RunInfo>,
+    ) -> Result<bool, String> {
+        if !self.gateway {
+            return Ok(true);
+        }
+        match (m.device, self.asked_at) {
+            (Some(d), Some(_)) if d.k == 0 => {
+                self.asked_at = None;
+                self.running = true;
+                Ok(true)
+            }
+            (_, None) => {
+                self.asked_at = Some(m.seq);
+                *run_msg = Some(request(p, m.seq));
+                Ok(false)
+            }
+            (_, Some(s)) if m.seq.saturating_sub(s) > DEVICE_START_SAMPLES => {
+                self.asked_at = None;
+                Err(format!(
+                    "the device did not start the run within {DEVICE_START_SAMPLES} samples"
+                ))
+            }
+            _ => Ok(false),
+        }
+    }
+
+    /// The controller's output for this sample: the device's values in a device run (a sample
+    /// without them means the device stopped: `fault`), else the server's own step.
+    pub fn step(
+        &self,
+        m: &Meas,
+        ctl: &mut Controller,
+        meas: &Measurement,
+        r: &Derivatives,
+    ) -> Output {
+        if !self.running {
+            return ctl.step(meas, r);
+        }
+        let spring_force = ctl.nominal().k * (meas.q1 - meas.q2);
+        let Some(d) = m.device else {
+            return Output {
+                fault: true,
+                spring_force,
+                ..Output::default()
+            };
+        };
+        Output {
+            u: d.u,
+            u_unsat: d.u,
+            saturated: false,
+            fault: false,
+            x: Vector4::new(meas.q1, d.dq1_est, meas.q2, d.dq2_est),
+            // Not carried by the device's record (docs/device-protocol.md).
+            x_ref: Vector4::zeros(),
+            u_ref: d.u_ref,
+            flat: [0.0; 5],
+            estimate: Estimate {
+                matched: [d.d_matched, 0.0, 0.0],
+                mismatched: [d.d_mismatched, 0.0, 0.0],
+                velocity: None,
+            },
+            spring_force,
+        }
+    }
+}
