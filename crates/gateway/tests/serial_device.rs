@@ -344,13 +344,28 @@ fn fig4_controller_on_device_over_a_pty_matches_offline_simulation() {
     for (k, s) in got.iter().enumerate() {
         assert_eq!(s.k, k as u64, "consecutive");
         let o = sim.step();
-        assert_eq!((s.q1 as f64 * rpc[0]).to_bits(), o.q1_meas.to_bits(), "q1 at {k}");
-        assert_eq!((s.q2 as f64 * rpc[1]).to_bits(), o.q2_meas.to_bits(), "q2 at {k}");
+        assert_eq!(
+            (s.q1 as f64 * rpc[0]).to_bits(),
+            o.q1_meas.to_bits(),
+            "q1 at {k}"
+        );
+        assert_eq!(
+            (s.q2 as f64 * rpc[1]).to_bits(),
+            o.q2_meas.to_bits(),
+            "q2 at {k}"
+        );
         assert_eq!(s.u.to_bits(), o.u.to_bits(), "u at {k}: {} vs {}", s.u, o.u);
         assert_eq!(s.u_ref.to_bits(), o.u_ref.to_bits(), "u_ref at {k}");
         assert_eq!(s.dq2_est.to_bits(), o.dq2_est.to_bits(), "dq2 at {k}");
         assert_eq!(s.d_matched.to_bits(), o.tau_m_hat.to_bits(), "d_m at {k}");
-        assert_eq!(s.d_mismatched.to_bits(), o.tau_mis_hat.to_bits(), "d_mis at {k}");
+        assert_eq!(
+            s.d_mismatched.to_bits(),
+            o.tau_mis_hat.to_bits(),
+            "d_mis at {k}"
+        );
     }
-    assert!(got.iter().any(|s| s.u.abs() > 1e-3), "the run did something");
+    assert!(
+        got.iter().any(|s| s.u.abs() > 1e-3),
+        "the run did something"
+    );
 }
