@@ -107,6 +107,8 @@ pub struct Stats {
     pub connections: AtomicU64,
     /// `error` messages received from the server.
     pub server_errors: AtomicU64,
+    /// Frames from the server that did not parse (discarded).
+    pub bad_frames: AtomicU64,
     /// Last sequence number sent.
     pub last_seq: AtomicU64,
     /// Ticks skipped after a stall (sequence gaps), for rigs that skip.
@@ -304,7 +306,7 @@ fn pacing_loop(
     let lim = info.torque_limit_nm;
     let policy = rig.overrun();
     let start = Instant::now();
-    let sched = Schedule::new(start + ts, ts);
+    let mut sched = Schedule::new(start + ts, ts);
     let (mut k, mut torque, mut enabled, mut connected) = (0u64, 0.0f64, false, false);
     let (mut missed, mut late, mut consecutive_missed, mut unconfirmed) = (0u64, 0u64, 0u64, 0u64);
     let mut last_valid: Option<(u64, Instant)> = None;
@@ -324,13 +326,22 @@ fn pacing_loop(
             late += 1;
         }
         let current = sched.current(now);
-        // In lockstep the simulated world waits for the loop: a resynchronisation would only
-        // cut the run (a loaded machine may fall seconds behind), so it never skips.
-        let resync = wait != CommandWait::Lockstep && current.saturating_sub(k) > CATCH_UP_WINDOW;
-        if current > k && (policy == Overrun::Skip || resync) {
-            stats.skipped.fetch_add(current - k, Relaxed);
-            stats.deadline_missed.fetch_add(current - k, Relaxed);
-            k = current;
+        if current > k && (policy == Overrun::Skip || current - k > CATCH_UP_WINDOW) {
+            // Lockstep: the simulated world waits for the controller, so a machine that fell
+            // far behind restarts the schedule from now instead of skipping samples.
+            let rebased = (wait == CommandWait::Lockstep)
+                .then(|| {
+                    now.checked_sub(Duration::from_nanos(k.saturating_mul(ts.as_nanos() as u64)))
+                })
+                .flatten();
+            match rebased {
+                Some(t0) => sched = Schedule::new(t0, ts),
+                None => {
+                    stats.skipped.fetch_add(current - k, Relaxed);
+                    stats.deadline_missed.fetch_add(current - k, Relaxed);
+                    k = current;
+                }
+            }
         }
         let seq = k;
         let applied = torque;

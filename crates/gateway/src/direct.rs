@@ -1,6 +1,16 @@
-//! Direct transport: the pacing thread owns a blocking WebSocket (tungstenite, the protocol core
-//! of tokio-tungstenite) and reads its command with a socket timeout, so a sample costs no thread
-//! handoff. A connector thread makes (and remakes) connections and hands them over.
+//! Direct transport: the pacing thread owns a WebSocket (tungstenite, the protocol core of
+//! tokio-tungstenite) on a non-blocking socket and polls it for its command until the sample's
+//! deadline, so a sample costs no thread handoff. A connector thread makes (and remakes)
+//! connections and hands them over.
+//!
+//! Why polling and not a socket timeout: the kernel rounds `SO_RCVTIMEO` up to its tick (4 ms at
+//! `HZ=250`), so a sub-millisecond read timeout against a silent server stretched each sample to
+//! ~8 ms and a torque was held ~16 ms instead of one sample. A short wait (under [`LONG_WAIT`],
+//! i.e. every real-time one) spins (re-reading) for the first [`SPIN_READ`] — where a command
+//! normally arrives, so its latency is that of a blocking read — and then sleeps in steps of at
+//! most [`POLL_STEP`] (high-resolution sleeps), ending within about one step of the deadline. A
+//! long wait (lockstep's 1 s) is a blocking read with a timeout, where the rounding does not
+//! matter and a command wakes the thread at once.
 
 use crate::client::{authority, Ctl, GatewayConfig, Link, Stats, StopKind};
 use sea_protocol::gateway::{
@@ -17,12 +27,20 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 use tokio_tungstenite::tungstenite::{self, protocol::WebSocketConfig, Message, WebSocket};
 
-/// A send that blocks longer than this (the server stopped reading) counts as a lost connection.
+/// Frames that cannot be written for longer than this (the server stopped reading) count as a
+/// lost connection.
 ///
-/// A send can only block once the kernel's send buffer (tens of KiB, hundreds of measurements) is
-/// full, i.e. long after the missing commands made the pacing thread zero the torque (one sample)
-/// and the watchdog disable the rig (10 ms): blocking here never holds a torque.
+/// Writing can only stall once the kernel's send buffer (tens of KiB, hundreds of measurements)
+/// is full, i.e. long after the missing commands made the pacing thread zero the torque (one
+/// sample) and the watchdog disable the rig (10 ms). The socket never blocks: a stalled frame
+/// waits in tungstenite's buffer and is flushed on the next calls.
 pub const WRITE_TIMEOUT: Duration = Duration::from_millis(50);
+/// How long the command wait re-reads the socket without sleeping.
+pub const SPIN_READ: Duration = Duration::from_micros(200);
+/// Longest sleep between two reads after [`SPIN_READ`].
+pub const POLL_STEP: Duration = Duration::from_micros(50);
+/// Waits at least this long block in the kernel instead of polling.
+pub const LONG_WAIT: Duration = Duration::from_millis(5);
 /// Connect and handshake timeout.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(2);
 
@@ -35,7 +53,9 @@ pub(crate) struct DirectLink {
     lost_tx: mpsc::Sender<()>,
     pending: VecDeque<Ctl>,
     stats: Arc<Stats>,
-    read_timeout: Option<Duration>,
+    write_stall: Option<Instant>,
+    /// The socket's mode: `None` non-blocking, `Some(t)` blocking with read timeout `t`.
+    blocking: Option<Duration>,
 }
 
 /// Starts the connector thread.
@@ -57,7 +77,8 @@ pub(crate) fn start(
         lost_tx,
         pending: VecDeque::new(),
         stats,
-        read_timeout: None,
+        write_stall: None,
+        blocking: None,
     };
     Ok((link, connector))
 }
@@ -160,32 +181,123 @@ fn connect(cfg: &GatewayConfig, info: &RigInfo) -> anyhow::Result<Ws> {
             _ => {}
         }
     }
-    ws.get_ref().set_write_timeout(Some(WRITE_TIMEOUT))?;
+    ws.get_ref().set_nonblocking(true)?;
     Ok(ws)
 }
 
 impl DirectLink {
     fn lost(&mut self) {
         self.ws = None;
-        self.read_timeout = None;
+        self.write_stall = None;
+        self.blocking = None;
         self.stats.connected.store(false, Relaxed);
         let _ = self.lost_tx.send(());
     }
 }
 
 impl DirectLink {
+    /// Puts the socket in `mode` (see [`DirectLink::blocking`]); false if that failed.
+    fn set_mode(&mut self, mode: Option<Duration>) -> bool {
+        if self.blocking == mode {
+            return true;
+        }
+        let Some(ws) = self.ws.as_ref() else {
+            return false;
+        };
+        let s = ws.get_ref();
+        let ok = match mode {
+            None => s.set_nonblocking(true).is_ok(),
+            Some(t) => {
+                s.set_nonblocking(false).is_ok()
+                    && s.set_read_timeout(Some(t)).is_ok()
+                    && s.set_write_timeout(Some(WRITE_TIMEOUT)).is_ok()
+            }
+        };
+        self.blocking = mode;
+        ok
+    }
+
     fn send_msg(&mut self, msg: &GatewayToServer) -> bool {
+        if !self.set_mode(None) {
+            self.lost();
+            self.pending.push_back(Ctl::Disconnected);
+            return false;
+        }
         let Some(ws) = self.ws.as_mut() else {
             return false;
         };
         let text = serde_json::to_string(msg).expect("gateway messages serialise");
         match ws.send(Message::Text(text.into())) {
-            Ok(()) => true,
+            Ok(()) => {
+                self.write_stall = None;
+                true
+            }
+            // Queued in tungstenite's buffer; flushed by later calls.
+            Err(tungstenite::Error::Io(e)) if e.kind() == ErrorKind::WouldBlock => self.stalled(),
             Err(_) => {
                 self.lost();
                 self.pending.push_back(Ctl::Disconnected);
                 false
             }
+        }
+    }
+
+    /// Writing would block: still connected unless it has for [`WRITE_TIMEOUT`].
+    fn stalled(&mut self) -> bool {
+        let since = *self.write_stall.get_or_insert_with(Instant::now);
+        if since.elapsed() > WRITE_TIMEOUT {
+            self.lost();
+            self.pending.push_back(Ctl::Disconnected);
+            return false;
+        }
+        true
+    }
+
+    /// One non-blocking read: `Ok(Some)` an event, `Ok(None)` nothing yet, `Err(())` lost.
+    fn poll_once(&mut self) -> Result<Option<Ctl>, ()> {
+        let Some(ws) = self.ws.as_mut() else {
+            return Err(());
+        };
+        if self.write_stall.is_some() {
+            match ws.flush() {
+                Ok(()) => self.write_stall = None,
+                Err(tungstenite::Error::Io(e))
+                    if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) =>
+                {
+                    if !self.stalled() {
+                        return Err(());
+                    }
+                }
+                Err(_) => return Err(()),
+            }
+        }
+        let Some(ws) = self.ws.as_mut() else {
+            return Err(());
+        };
+        match ws.read() {
+            Ok(Message::Text(t)) => {
+                match parse::<ServerToGateway>(t.as_str(), MAX_TRANSPORT_FRAME) {
+                    Ok(ServerToGateway::Cmd(c)) => Ok(Some(Ctl::Cmd(c))),
+                    Ok(ServerToGateway::Run(r)) => Ok(Some(Ctl::Run(r))),
+                    Ok(ServerToGateway::Error(_)) => {
+                        self.stats.server_errors.fetch_add(1, Relaxed);
+                        Ok(None)
+                    }
+                    Ok(ServerToGateway::Welcome(_)) => Ok(None),
+                    Err(_) => {
+                        self.stats.bad_frames.fetch_add(1, Relaxed);
+                        Ok(None)
+                    }
+                }
+            }
+            Ok(Message::Close(_)) => Err(()),
+            Ok(_) => Ok(None),
+            Err(tungstenite::Error::Io(e))
+                if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) =>
+            {
+                Ok(None)
+            }
+            Err(_) => Err(()),
         }
     }
 }
@@ -209,49 +321,37 @@ impl Link for DirectLink {
             self.stats.connected.store(true, Relaxed);
             return Some(Ctl::Connected);
         }
-        let deadline = Instant::now() + timeout;
+        let start = Instant::now();
+        let deadline = start + timeout;
         loop {
-            let t = deadline
-                .saturating_duration_since(Instant::now())
-                .max(Duration::from_micros(1));
-            let ws = self.ws.as_mut()?;
-            if self.read_timeout != Some(t) {
-                if ws.get_ref().set_read_timeout(Some(t)).is_err() {
-                    self.lost();
-                    return Some(Ctl::Disconnected);
-                }
-                self.read_timeout = Some(t);
+            let left = deadline.saturating_duration_since(Instant::now());
+            let long = left >= LONG_WAIT;
+            if !self.set_mode(long.then_some(left)) {
+                self.lost();
+                return Some(Ctl::Disconnected);
             }
-            match ws.read() {
-                Ok(Message::Text(t)) => {
-                    match parse::<ServerToGateway>(t.as_str(), MAX_TRANSPORT_FRAME) {
-                        Ok(ServerToGateway::Cmd(c)) => return Some(Ctl::Cmd(c)),
-                        Ok(ServerToGateway::Run(r)) => return Some(Ctl::Run(r)),
-                        Ok(ServerToGateway::Error(e)) => {
-                            self.stats.server_errors.fetch_add(1, Relaxed);
-                            eprintln!("sea-gateway: server error {:?}: {}", e.code, e.message);
-                        }
-                        Ok(ServerToGateway::Welcome(_)) => {}
-                        Err(e) => eprintln!("sea-gateway: bad frame from server: {e}"),
+            match self.poll_once() {
+                Ok(Some(c)) => return Some(c),
+                Ok(None) => {}
+                Err(()) => {
+                    if self.ws.is_some() {
+                        self.lost();
                     }
-                }
-                Ok(Message::Close(_)) => {
-                    self.lost();
-                    return Some(Ctl::Disconnected);
-                }
-                Ok(_) => {}
-                Err(tungstenite::Error::Io(e))
-                    if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) =>
-                {
-                    return None;
-                }
-                Err(_) => {
-                    self.lost();
+                    self.pending.clear();
                     return Some(Ctl::Disconnected);
                 }
             }
-            if Instant::now() >= deadline {
+            let now = Instant::now();
+            if now >= deadline {
                 return None;
+            }
+            if long {
+                continue;
+            }
+            if now.duration_since(start) < SPIN_READ {
+                std::hint::spin_loop();
+            } else {
+                std::thread::sleep(POLL_STEP.min(deadline - now));
             }
         }
     }
@@ -259,6 +359,7 @@ impl Link for DirectLink {
     fn stop(&mut self, kind: StopKind) {
         if let Some(mut ws) = self.ws.take() {
             if kind == StopKind::Graceful {
+                let _ = ws.get_ref().set_nonblocking(false);
                 let _ = ws
                     .get_ref()
                     .set_read_timeout(Some(Duration::from_millis(100)));

@@ -21,6 +21,9 @@ pub struct Config {
     pub runs_dir: PathBuf,
     /// The built page.
     pub web_dir: PathBuf,
+    /// Disk budget of the runs directory: the oldest finished runs are deleted (and the audit
+    /// log says so) to stay under it, with room for the run that starts.
+    pub runs_budget_bytes: u64,
     /// Software limits (torque, link angle, velocity).
     pub limits: Limits,
     /// No measurement for this long while `ready`/`enabled` -> fault.
@@ -55,6 +58,19 @@ pub struct Config {
     /// An HTTP request's headers (and a keep-alive connection's next request) must arrive
     /// within this.
     pub header_read_timeout: Duration,
+    /// Host names (besides IP literals and `localhost`) under which the server may be reached,
+    /// e.g. the proxy's public name; other `Host` headers get `403` (DNS rebinding).
+    pub allowed_hosts: Vec<String>,
+    /// Page origins (besides the server's own) that may open `/ws/ui`, e.g.
+    /// `https://lab.example.org` behind a proxy.
+    pub allowed_origins: Vec<String>,
+    /// The deadman's grace: nobody in control this long while ready/enabled (and no unattended
+    /// run) -> run stopped, drive disabled.
+    pub deadman_grace: Duration,
+    /// Secret for per-user signed tokens ([`crate::tokens`]); `None`: only the static tokens.
+    pub token_secret: Option<Vec<u8>>,
+    /// The revocation list of signed tokens (default `<runs_dir>/revoked.txt`).
+    pub revoked_file: Option<PathBuf>,
     /// A gateway connection must say hello within this.
     pub gateway_hello_timeout: Duration,
     /// A gateway connection that sends no measurement for this long is dropped (its slot freed).
@@ -75,6 +91,7 @@ impl Config {
             gateway_token: Some(generate_token()),
             runs_dir: PathBuf::from("runs"),
             web_dir: PathBuf::from("web/dist"),
+            runs_budget_bytes: 10 << 30,
             limits: Limits {
                 torque_nm: 0.2,
                 link_rad: 3.0,
@@ -95,6 +112,11 @@ impl Config {
             max_connections_per_ip: 256,
             gateway_addr: None,
             header_read_timeout: Duration::from_secs(10),
+            allowed_hosts: Vec::new(),
+            allowed_origins: Vec::new(),
+            deadman_grace: Duration::from_secs(5),
+            token_secret: None,
+            revoked_file: None,
             gateway_hello_timeout: Duration::from_secs(5),
             gateway_silence: Duration::from_secs(2),
         }

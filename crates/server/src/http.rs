@@ -1,7 +1,7 @@
 //! REST endpoints and the static page.
 
 use crate::recorder::{list, valid_id};
-use crate::AppState;
+use crate::state::AppState;
 use axum::extract::{Path, Request, State};
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::middleware::Next;
@@ -16,6 +16,8 @@ pub enum AppError {
     NotFound(String),
     /// 401: the viewer token (or an operator token) is required.
     Unauthorized,
+    /// 429: too many failed authentications from this peer.
+    Throttled,
     /// 500 with a message.
     Internal(String),
 }
@@ -24,6 +26,10 @@ impl IntoResponse for AppError {
     fn into_response(self) -> Response {
         let (code, msg) = match self {
             AppError::NotFound(m) => (StatusCode::NOT_FOUND, m),
+            AppError::Throttled => (
+                StatusCode::TOO_MANY_REQUESTS,
+                "too many failed authentications: wait".into(),
+            ),
             AppError::Unauthorized => (
                 StatusCode::UNAUTHORIZED,
                 "this lab needs a token: Authorization: Bearer TOKEN or ?token=TOKEN".into(),
@@ -48,15 +54,20 @@ pub async fn status(State(s): State<Arc<AppState>>) -> Json<sea_protocol::ui::St
     Json(s.core().status())
 }
 
-/// `GET /api/runs`: recorded runs, newest first.
-pub async fn runs(
-    State(s): State<Arc<AppState>>,
-) -> Result<Json<Vec<crate::recorder::RunMeta>>, AppError> {
+/// `GET /api/runs`: recorded runs, newest first; the disk budget and what the runs use in the
+/// headers `X-Sea-Runs-Budget-Bytes` and `X-Sea-Runs-Used-Bytes` (older runs are deleted to stay
+/// under the budget, see `retention.rs`).
+pub async fn runs(State(s): State<Arc<AppState>>) -> Result<Response, AppError> {
     let dir = s.cfg.runs_dir.clone();
-    tokio::task::spawn_blocking(move || list(&dir))
-        .await
-        .map(Json)
-        .map_err(|e| AppError::Internal(e.to_string()))
+    let (runs, used) =
+        tokio::task::spawn_blocking(move || (list(&dir), crate::retention::used_bytes(&dir)))
+            .await
+            .map_err(|e| AppError::Internal(e.to_string()))?;
+    let mut res = Json(runs).into_response();
+    let h = res.headers_mut();
+    h.insert("x-sea-runs-budget-bytes", s.cfg.runs_budget_bytes.into());
+    h.insert("x-sea-runs-used-bytes", used.into());
+    Ok(res)
 }
 
 /// `GET /api/experiments`: built-in experiment names and descriptions.
@@ -116,10 +127,21 @@ pub async fn require_viewer(
     next: Next,
 ) -> Result<Response, AppError> {
     let token = request_token(&req);
-    if crate::ws_ui::may_watch(&s, token.as_deref()) {
-        Ok(next.run(req).await)
-    } else {
-        Err(AppError::Unauthorized)
+    let peer = crate::guard::peer_of(&req).map(|a| a.ip());
+    let r = s.authenticate(peer, "rest", || {
+        if crate::ws_ui::may_watch(&s, token.as_deref()) {
+            Ok(())
+        } else {
+            Err(sea_protocol::ProtoError::new(
+                sea_protocol::ErrorCode::Unauthorized,
+                "token",
+            ))
+        }
+    });
+    match r {
+        Ok(()) => Ok(next.run(req).await),
+        Err(e) if e.code == sea_protocol::ErrorCode::RateLimited => Err(AppError::Throttled),
+        Err(_) => Err(AppError::Unauthorized),
     }
 }
 
@@ -166,15 +188,14 @@ pub async fn run_file(
 }
 
 /// The page shown when the web directory does not exist.
-pub fn missing_page(dir: &std::path::Path) -> String {
-    format!(
+pub fn missing_page() -> String {
+    String::from(
         "<!doctype html><meta charset=utf-8><title>sea-lab server</title>\
 <h1>sea-lab server is running</h1>\
-<p>The page is not built: <code>{}</code> does not exist. Build the web page (see <code>web/README.md</code>) \
-or start the server with <code>--web-dir DIR</code>.</p>\
+<p>The page is not built: the web directory given with <code>--web-dir</code> (default <code>web/dist</code>) does not exist. \
+Build the web page (see <code>web/README.md</code>) or start the server with <code>--web-dir DIR</code>.</p>\
 <p>The server itself works: <a href=/api/health>/api/health</a>, <a href=/api/status>/api/status</a>, \
 <a href=/api/runs>/api/runs</a>, WebSockets at <code>/ws/ui</code> and <code>/ws/gateway</code> (docs/protocol.md).</p>",
-        dir.display()
     )
 }
 
@@ -185,7 +206,7 @@ pub fn static_service(dir: &std::path::Path) -> axum::Router {
     use tower_http::services::ServeDir;
     use tower_http::set_header::SetResponseHeaderLayer;
     if !dir.is_dir() {
-        let page = missing_page(dir);
+        let page = missing_page();
         return axum::Router::new().fallback(move || {
             let page = page.clone();
             async move {

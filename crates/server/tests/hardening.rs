@@ -126,6 +126,11 @@ fn viewer_refusals_go_to_that_viewer_only() {
         std::thread::sleep(Duration::from_millis(20));
     }
     let lines = std::fs::read_to_string(&audit).unwrap_or_default();
+    eprintln!(
+        "viewer flood: {} refusals answered to their viewers, {} audit lines, none to the operator",
+        viewers * per,
+        lines.lines().count()
+    );
     assert!(
         lines.lines().count() < 10,
         "{} audit lines",
@@ -166,8 +171,12 @@ fn rest_needs_the_viewer_token_and_downloads_stream() {
         ] {
             let no = http_get(&srv, &path).await;
             assert!(no.starts_with("HTTP/1.1 401"), "{path}: {no:.200}");
-            let bad = http_get_with(&srv, &path, "Authorization: Bearer nope\r\n").await;
-            assert!(bad.starts_with("HTTP/1.1 401"), "{path}: {bad:.200}");
+            if path == "/api/runs" {
+                // (Five failures from one address and it is throttled: see
+                // origin_host_and_token_guessing.)
+                let bad = http_get_with(&srv, &path, "Authorization: Bearer nope\r\n").await;
+                assert!(bad.starts_with("HTTP/1.1 401"), "{path}: {bad:.200}");
+            }
             for ok in [
                 http_get_with(&srv, &path, "Authorization: Bearer viewer-secret\r\n").await,
                 http_get_with(
@@ -190,8 +199,10 @@ fn rest_needs_the_viewer_token_and_downloads_stream() {
         let mut held = Vec::new();
         for _ in 0..4 {
             let mut s = tokio::net::TcpStream::connect(srv.addr).await.unwrap();
-            let req =
-                format!("GET /api/runs/{id}.csv?token=viewer-secret HTTP/1.1\r\nHost: x\r\n\r\n");
+            let req = format!(
+                "GET /api/runs/{id}.csv?token=viewer-secret HTTP/1.1\r\nHost: {}\r\n\r\n",
+                srv.addr
+            );
             s.write_all(req.as_bytes()).await.unwrap();
             let mut buf = vec![0u8; 64 << 10];
             let mut got = 0;
@@ -210,6 +221,10 @@ fn rest_needs_the_viewer_token_and_downloads_stream() {
             held.push(s);
         }
         let grown = rss().saturating_sub(before);
+        eprintln!(
+            "downloads: 4 held of a 256 MiB CSV, RSS grew {} KiB",
+            grown >> 10
+        );
         assert!(
             grown < 64 << 20,
             "server memory grew by {} MiB for 4 held downloads of 256 MiB",
@@ -311,7 +326,10 @@ async fn http_get_from(srv: &sea_server::ServerHandle, from: &str, path: &str) -
     let sock = tokio::net::TcpSocket::new_v4().unwrap();
     sock.bind(format!("{from}:0").parse().unwrap()).unwrap();
     let mut s = sock.connect(srv.addr).await.unwrap();
-    let req = format!("GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+    let req = format!(
+        "GET {path} HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n\r\n",
+        srv.addr
+    );
     s.write_all(req.as_bytes()).await.unwrap();
     let mut out = Vec::new();
     let _ = s.read_to_end(&mut out).await;
@@ -368,6 +386,14 @@ fn slowloris_and_idle_floods_are_bounded() {
         for s in idle.iter_mut() {
             assert!(closed_by_server(s, 20).await, "idle connection held");
         }
+        eprintln!(
+            "idle flood: 60 sockets from one IP, {} closed at once (per-IP 20), the rest cut at \
+             the 500 ms header timeout; REST from 127.0.0.2 and the gateway port served",
+            srv.state
+                .conns
+                .per_ip_refused
+                .load(std::sync::atomic::Ordering::Relaxed)
+        );
         gw.shutdown();
     });
 }
@@ -427,5 +453,265 @@ fn viewers_cannot_lock_operators_out() {
         op.ok(json!({"type":"acquire"})).await;
         let _op2 = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op2").await;
         assert_eq!(status(&srv).viewers, 10);
+    });
+}
+
+/// A `/ws/ui` hello with `token` from source address `from`; the first reply.
+async fn hello_from(srv: &sea_server::ServerHandle, from: &str, token: &str) -> serde_json::Value {
+    let sock = tokio::net::TcpSocket::new_v4().unwrap();
+    sock.bind(format!("{from}:0").parse().unwrap()).unwrap();
+    let stream = tokio_tungstenite::MaybeTlsStream::Plain(sock.connect(srv.addr).await.unwrap());
+    let (ws, _) = tokio_tungstenite::client_async(srv.ui_url(), stream)
+        .await
+        .unwrap();
+    let mut c = Ui {
+        ws,
+        id: 0,
+        next_cmd: 0,
+    };
+    c.send_text(json!({"type":"hello","protocol":1,"token":token}).to_string())
+        .await;
+    c.until(|_| true, 10).await
+}
+
+/// Item 7: a foreign Origin or Host is refused with 403 (the operator token does not help);
+/// token guessing from one address is throttled after 5 failures (even the right token is then
+/// refused from there, not from another address), and each failure is in the audit log.
+#[test]
+fn origin_host_and_token_guessing() {
+    let srv = server(|c| c.viewer_token = Some("viewer-secret".into()));
+    block_on(async {
+        use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+        let mut req = srv.ui_url().into_client_request().unwrap();
+        req.headers_mut()
+            .insert("Origin", "http://evil.example".parse().unwrap());
+        let r = tokio_tungstenite::connect_async(req).await;
+        assert!(
+            matches!(&r, Err(tokio_tungstenite::tungstenite::Error::Http(res)) if res.status() == 403),
+            "{r:?}"
+        );
+        let mut req = srv.ui_url().into_client_request().unwrap();
+        let own = format!("http://{}", srv.addr);
+        req.headers_mut().insert("Origin", own.parse().unwrap());
+        assert!(
+            tokio_tungstenite::connect_async(req).await.is_ok(),
+            "own origin"
+        );
+        let r = http_get_with(&srv, "/api/health", "").await;
+        assert!(r.starts_with("HTTP/1.1 200"), "{r:.100}");
+        use tokio::io::{AsyncReadExt, AsyncWriteExt};
+        let mut s = tokio::net::TcpStream::connect(srv.addr).await.unwrap();
+        s.write_all(b"GET /api/health HTTP/1.1\r\nHost: evil.example\r\nConnection: close\r\n\r\n")
+            .await
+            .unwrap();
+        let mut out = String::new();
+        let _ = s.read_to_string(&mut out).await;
+        assert!(out.starts_with("HTTP/1.1 403"), "{out:.100}");
+
+        let mut codes = Vec::new();
+        for i in 0..20 {
+            let r = hello_from(&srv, "127.0.0.1", &format!("guess-{i}")).await;
+            codes.push(r["code"].as_str().unwrap_or("").to_string());
+        }
+        let unauthorized = codes.iter().filter(|c| *c == "unauthorized").count();
+        eprintln!(
+            "token guessing: 20 tries from one address: {unauthorized} unauthorized, {} rate_limited",
+            codes.len() - unauthorized
+        );
+        assert_eq!(unauthorized, 5, "{codes:?}");
+        assert!(codes[5..].iter().all(|c| c == "rate_limited"), "{codes:?}");
+        let r = hello_from(&srv, "127.0.0.1", &srv.operator_token).await;
+        assert_eq!(r["code"], "rate_limited", "{r}");
+        let r = hello_from(&srv, "127.0.0.2", &srv.operator_token).await;
+        assert_eq!(r["type"], "welcome", "{r}");
+    });
+    let audit = srv.state.cfg.runs_dir.join("audit.log");
+    wait_for("auth failures in the audit log", 20, || {
+        std::fs::read_to_string(&audit)
+            .unwrap_or_default()
+            .matches("auth_failed")
+            .count()
+            >= 5
+    });
+}
+
+/// Item 11: names are unique and free of bidi/invisible characters; an oversized frame gets a
+/// 1009 close frame; the placeholder page shows no path; every response has the security
+/// headers.
+#[test]
+fn names_frames_headers() {
+    let srv = server(|_| {});
+    block_on(async {
+        let a = Ui::connect(&srv.ui_url(), None, "alice").await;
+        let mut b = Ui::raw(&srv.ui_url()).await;
+        use futures_util::{SinkExt, StreamExt};
+        use tokio_tungstenite::tungstenite::Message;
+        b.send(Message::Text(
+            json!({"type":"hello","protocol":1,"name":"Alice"})
+                .to_string()
+                .into(),
+        ))
+        .await
+        .unwrap();
+        let mut b = Ui {
+            ws: b,
+            id: 0,
+            next_cmd: 1,
+        };
+        let w = b.until(|m| m["type"] == "welcome", 10).await;
+        assert_eq!(w["name"], "Alice (2)");
+        drop(a);
+        let mut c = Ui {
+            ws: Ui::raw(&srv.ui_url()).await,
+            id: 0,
+            next_cmd: 1,
+        };
+        c.send_text(json!({"type":"hello","protocol":1,"name":"admin\u{202E}nimda"}).to_string())
+            .await;
+        assert_eq!(c.until(|_| true, 10).await["code"], "out_of_range");
+
+        let mut big = Ui::raw(&srv.ui_url()).await;
+        big.send(Message::Text(
+            json!({"type":"hello","protocol":1}).to_string().into(),
+        ))
+        .await
+        .unwrap();
+        let pad = "x".repeat(sea_protocol::MAX_TRANSPORT_FRAME + 10);
+        let _ = big.send(Message::Text(pad.into())).await;
+        let mut code = None;
+        while let Ok(Some(m)) = tokio::time::timeout(Duration::from_secs(20), big.next()).await {
+            match m {
+                Ok(Message::Close(f)) => {
+                    code = f.map(|f| u16::from(f.code));
+                    break;
+                }
+                Ok(_) => {}
+                Err(_) => break,
+            }
+        }
+        assert_eq!(code, Some(1009));
+
+        let page = http_get(&srv, "/").await;
+        assert!(page.contains("not built"), "{page:.300}");
+        let dir = srv.state.cfg.runs_dir.display().to_string();
+        assert!(!page.contains(&dir), "the page shows a path");
+        let low = page.to_ascii_lowercase();
+        for h in [
+            "content-security-policy: default-src 'self'",
+            "frame-ancestors 'none'",
+            "x-content-type-options: nosniff",
+            "x-frame-options: deny",
+        ] {
+            assert!(low.contains(h), "{h} missing: {page:.600}");
+        }
+    });
+}
+
+/// Item 11: 200 viewers connecting and leaving, three times: the server's memory after the third
+/// round is within 16 MiB of the first (a leak per connection would grow each round).
+#[test]
+fn viewers_leave_no_memory_behind() {
+    let srv = server(|_| {});
+    let mut after = Vec::new();
+    for _ in 0..3 {
+        block_on(async {
+            let mut vs = Vec::new();
+            for i in 0..200 {
+                vs.push(Ui::connect(&srv.ui_url(), None, &format!("v{i}")).await);
+            }
+            drop(vs);
+        });
+        wait_for("viewers gone", 30, || status(&srv).viewers == 0);
+        after.push(rss());
+    }
+    eprintln!(
+        "RSS after each round of 200 viewers: {} MiB",
+        after
+            .iter()
+            .map(|b| (b >> 20).to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    assert!(after[2] < after[0] + (16 << 20), "{after:?}");
+}
+
+/// Per-user signed tokens: the holder's name comes from the token, roles are honoured, an
+/// expired token is refused, a revoked one drops its connection within a second and is refused
+/// after; the static operator token keeps working.
+#[test]
+fn signed_tokens_name_expire_and_revoke() {
+    use sea_server::tokens::{issue, Claims};
+    let secret = b"a secret of more than 16 bytes".to_vec();
+    let s2 = secret.clone();
+    let srv = server(move |c| {
+        c.token_secret = Some(s2);
+        c.viewer_token = Some("viewer-secret".into());
+    });
+    let now = sea_server::unix_ms() / 1000;
+    let tok = |role, name: &str, nbf: u64, exp: u64, jti: &str| {
+        issue(
+            &secret,
+            &Claims {
+                role,
+                name: name.into(),
+                nbf,
+                exp,
+                jti: jti.into(),
+            },
+        )
+    };
+    use sea_protocol::ui::Role;
+    let alice = tok(Role::Operator, "alice", now - 10, now + 3600, "a1");
+    let bob = tok(Role::Viewer, "bob", now - 10, now + 3600, "b1");
+    let old = tok(Role::Operator, "carol", now - 100, now - 10, "c1");
+    block_on(async {
+        let mut a = Ui::connect(&srv.ui_url(), Some(&alice), "mallory").await;
+        a.ok(json!({"type":"acquire"})).await;
+        let holder = status(&srv).control.holder.unwrap();
+        assert_eq!(
+            holder.name, "alice",
+            "the name is the token's, not the declared one"
+        );
+        let mut b = Ui::connect(&srv.ui_url(), Some(&bob), "bob").await;
+        assert_eq!(b.cmd(json!({"type":"arm"})).await["code"], "forbidden");
+        let mut c = Ui {
+            ws: Ui::raw(&srv.ui_url()).await,
+            id: 0,
+            next_cmd: 0,
+        };
+        c.send_text(json!({"type":"hello","protocol":1,"token":old}).to_string())
+            .await;
+        let r = c.until(|_| true, 10).await;
+        assert_eq!(r["code"], "unauthorized");
+        assert!(r["message"].as_str().unwrap().contains("expired"), "{r}");
+        let r = http_get(&srv, &format!("/api/status?token={bob}")).await;
+        assert!(r.starts_with("HTTP/1.1 200"), "{r:.100}");
+
+        // Revoke alice: her connection is told and closed.
+        std::fs::create_dir_all(&srv.state.cfg.runs_dir).unwrap();
+        std::fs::write(srv.state.cfg.runs_dir.join("revoked.txt"), "a1\n").unwrap();
+        let m = a
+            .until(|m| m["type"] == "error" && m["code"] == "unauthorized", 20)
+            .await;
+        assert!(m["message"].as_str().unwrap().contains("revoked"), "{m}");
+        let closed = tokio::time::timeout(Duration::from_secs(20), async {
+            while a.next().await.is_some() {}
+        })
+        .await;
+        assert!(closed.is_ok(), "revoked connection not closed");
+        let mut again = Ui {
+            ws: Ui::raw(&srv.ui_url()).await,
+            id: 0,
+            next_cmd: 0,
+        };
+        again
+            .send_text(json!({"type":"hello","protocol":1,"token":alice}).to_string())
+            .await;
+        let r = again.until(|_| true, 10).await;
+        assert!(r["message"].as_str().unwrap().contains("revoked"), "{r}");
+        // Bob (another token) is still there; the static operator token still works.
+        b.ok(json!({"type":"ping"})).await;
+        let mut o = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+        o.ok(json!({"type":"acquire"})).await;
     });
 }

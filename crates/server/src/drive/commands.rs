@@ -3,9 +3,11 @@
 use super::*;
 
 impl Core {
-    /// Registers a UI client; `Err(busy)` when `max_clients` are connected, or for a viewer
-    /// when only the `operator_reserve` places are left (viewers cannot lock operators out).
-    pub fn add_client(&mut self, c: Client) -> Result<(), ProtoError> {
+    /// Registers a UI client under a name no other connected client has (`alice`, then
+    /// `alice (2)`, ...), which it returns; `Err(busy)` when `max_clients` are connected, or for a
+    /// viewer when only the `operator_reserve` places are left (viewers cannot lock operators
+    /// out).
+    pub fn add_client(&mut self, mut c: Client) -> Result<String, ProtoError> {
         let limit = match c.role {
             Role::Operator => self.cfg.max_clients,
             Role::Viewer => self
@@ -23,9 +25,55 @@ impl Core {
                 ),
             ));
         }
+        let taken = |n: &str| {
+            self.clients
+                .values()
+                .any(|o| o.who.name.to_lowercase() == n.to_lowercase())
+        };
+        let base = c.who.name.clone();
+        let mut k = 1;
+        while taken(&c.who.name) {
+            k += 1;
+            c.who.name = format!("{base} ({k})");
+        }
+        let name = c.who.name.clone();
         self.clients.insert(c.who.id, c);
         self.changed = true;
-        Ok(())
+        Ok(name)
+    }
+
+    /// Drops every client whose signed token is `revoked` or expired at `now_s` (s since the Unix
+    /// epoch): it is told why, its connection is closed, and the audit log says so.
+    pub fn drop_tokens(&mut self, now_s: u64, revoked: impl Fn(&str) -> bool) {
+        let gone: Vec<(ClientRef, &'static str)> = self
+            .clients
+            .values()
+            .filter_map(|c| {
+                let (jti, exp) = c.token.as_ref()?;
+                let why = if revoked(jti) {
+                    "revoked"
+                } else if now_s >= *exp {
+                    "expired"
+                } else {
+                    return None;
+                };
+                let e = err(ErrorCode::Unauthorized, format!("signed token {why}"));
+                if let Ok(t) = serde_json::to_string(&ServerToUi::Error(
+                    sea_protocol::ErrorMsg::from_error(&e, None, None),
+                )) {
+                    let _ = c.tx.try_send(Frame::from(t));
+                }
+                c.kick.notify_one();
+                Some((c.who.clone(), why))
+            })
+            .collect();
+        for (who, why) in gone {
+            self.log(
+                &format!("{}#{}", who.name, who.id),
+                "dropped",
+                &format!("signed token {why}"),
+            );
+        }
     }
 
     /// A viewer's command was refused (see [`Core::command`]).

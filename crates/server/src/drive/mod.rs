@@ -5,9 +5,9 @@
 //! ([`Flow`], drained every few ms by the telemetry task, which feeds the recorder).
 
 use crate::config::Config;
-use crate::control::{Acquire, ControlLock};
+use crate::operator_lock::{Acquire, ControlLock};
 use crate::recorder::RunMeta;
-use crate::Frame;
+use crate::state::Frame;
 use sea_core::plant::counts_to_rad;
 use sea_core::reference::Reference;
 use sea_core::{Controller, Measurement, Mode};
@@ -73,6 +73,8 @@ pub struct PendingRun {
     pub disturbances: Vec<sea_core::experiment::Disturbance>,
     /// Length in samples.
     pub duration_samples: u64,
+    /// Goes on without an operator in control (no deadman).
+    pub unattended: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -83,6 +85,7 @@ struct ActiveRun {
     duration_samples: u64,
     samples: u64,
     mode: Mode,
+    unattended: bool,
 }
 
 /// Who a gateway connection is, as the server saw it (shown to operators before `arm`).
@@ -120,6 +123,10 @@ pub struct Client {
     pub role: Role,
     /// Direct messages (serialised JSON).
     pub tx: mpsc::Sender<Frame>,
+    /// The signed token it authenticated with: `(jti, exp)` (see [`crate::tokens`]).
+    pub token: Option<(String, u64)>,
+    /// Notified to drop the connection (its token was revoked or expired).
+    pub kick: Arc<tokio::sync::Notify>,
 }
 
 /// Reply to one measurement.
@@ -153,6 +160,7 @@ pub struct Core {
     outbox: Vec<ServerToUi>,
     changed: bool,
     viewer_refusals: u64,
+    deadman_since: Option<Instant>,
     /// `(count, when)` of the last periodic viewer-refusal line in the audit log.
     refusals_logged: (u64, Option<Instant>),
     /// Controller-on-device runs ([`on_device`]).
@@ -225,6 +233,66 @@ fn err(code: ErrorCode, msg: impl Into<String>) -> ProtoError {
     ProtoError::new(code, msg)
 }
 
+/// What the limit checks look at in one enabled sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LimitInput {
+    /// The controller flagged a fault (non-finite internals).
+    pub controller_fault: bool,
+    /// Unsaturated torque, N m.
+    pub u_unsat: f64,
+    /// Every telemetry value of the sample is finite.
+    pub values_finite: bool,
+    /// Link angle, rad.
+    pub q2: f64,
+    /// Velocity estimates (motor, link), rad/s.
+    pub velocities: (f64, f64),
+    /// Consecutive samples so far with |u_unsat| over 10x the limit (this one included).
+    pub over_torque: u32,
+}
+
+/// The software limits of one enabled sample, in order: non-finite values, link angle,
+/// velocity, sustained over-torque. `Some((fault code, message))` for the first violated. Pure:
+/// no state, no clock.
+pub fn check_limits(
+    i: &LimitInput,
+    limits: &sea_protocol::ui::Limits,
+) -> Option<(&'static str, String)> {
+    let vlim = limits.velocity_rad_s;
+    if i.controller_fault || !i.u_unsat.is_finite() || !i.values_finite {
+        Some((
+            "not_finite",
+            "a non-finite value appeared in the controller".to_string(),
+        ))
+    } else if i.q2.abs() > limits.link_rad {
+        Some((
+            "link_limit",
+            format!(
+                "|q2| = {:.4} rad over the limit {}",
+                i.q2.abs(),
+                limits.link_rad
+            ),
+        ))
+    } else if i.velocities.0.abs() > vlim || i.velocities.1.abs() > vlim {
+        Some((
+            "velocity_limit",
+            format!(
+                "velocity {:.1}/{:.1} rad/s over the limit {vlim}",
+                i.velocities.0, i.velocities.1
+            ),
+        ))
+    } else if i.over_torque >= OVER_TORQUE_SAMPLES {
+        Some((
+            "torque_limit",
+            format!(
+                "unsaturated torque {:.3} N m over 10x the limit for {OVER_TORQUE_SAMPLES} samples",
+                i.u_unsat
+            ),
+        ))
+    } else {
+        None
+    }
+}
+
 impl Core {
     /// A core in `disabled`, no gateway.
     pub fn new(cfg: Arc<Config>) -> anyhow::Result<Self> {
@@ -255,6 +323,7 @@ impl Core {
             outbox: Vec::new(),
             changed: false,
             viewer_refusals: 0,
+            deadman_since: None,
             refusals_logged: (0, None),
             device: on_device::DeviceMode::default(),
         })
@@ -292,7 +361,7 @@ impl Core {
     /// Records an audit-log entry (broadcast as `log`, appended to the audit log).
     pub fn log(&mut self, who: &str, cmd: &str, detail: &str) {
         let e = LogEntry {
-            t_unix_ms: crate::unix_ms(),
+            t_unix_ms: crate::state::unix_ms(),
             who: who.into(),
             cmd: cmd.into(),
             detail: detail.into(),
@@ -333,6 +402,7 @@ impl Core {
             t_s: r.samples as f64 * ts,
             duration_s: r.duration_samples as f64 * ts,
             samples: r.samples,
+            unattended: r.unattended,
         });
         let settings = self
             .ctl
@@ -348,6 +418,12 @@ impl Core {
             limits: self.cfg.limits,
             viewers: self.clients.len(),
             viewer_refusals: self.viewer_refusals,
+            deadman_s: self.deadman_since.map(|t| {
+                self.cfg
+                    .deadman_grace
+                    .saturating_sub(t.elapsed())
+                    .as_secs_f64()
+            }),
         }
     }
 
@@ -381,7 +457,7 @@ impl Core {
         self.gw = Some(GatewaySession {
             session: session.clone(),
             identity,
-            connected_unix_ms: crate::unix_ms(),
+            connected_unix_ms: crate::state::unix_ms(),
             rig: hello.rig.clone(),
             last_seq: None,
             samples: 0,
@@ -442,8 +518,96 @@ impl Core {
         }
     }
 
-    /// One sample: measurement in, command out.
+    /// One sample: measurement in, command out. Sequence bookkeeping, the run's start, the
+    /// controller step with its telemetry, the limit checks ([`check_limits`], pure) and the run's
+    /// end, each in its own function; nothing here blocks.
     pub fn on_meas(&mut self, m: &Meas, now: Instant) -> Result<MeasReply, ProtoError> {
+        let (gap, q1, q2, ts) = self.track_sequence(m, now)?;
+        let mut run_msg = self.gw_run_msg.take();
+        let meas = Measurement {
+            q1,
+            q2,
+            dq1: 0.0,
+            dq2: 0.0,
+        };
+        // A controller-on-device rig first gets the settings; its run starts at its first sample.
+        let start = match (self.drive, self.run.is_none(), self.pending.as_deref()) {
+            (DriveState::Enabled, true, Some(p)) => self.device.may_start(p, m, &mut run_msg),
+            _ => Ok(true),
+        };
+        if let Err(msg) = &start {
+            self.pending = None;
+            self.enter_fault("device_start", msg, "fault");
+        }
+        if start == Ok(true) {
+            if let Some(started) = self.start_pending_run(m.seq, &meas) {
+                run_msg = Some(started);
+            }
+        }
+        let t_run = self.run.as_ref().map(|r| (m.seq - r.seq0) as f64 * ts);
+        let mut v = [0.0; 15];
+        v[0] = t_run.unwrap_or(m.seq as f64 * ts);
+        v[2] = q1;
+        v[3] = q2;
+        v[12] = self.cfg.nominal.k * (q1 - q2);
+        let mut cmd = Cmd {
+            seq: m.seq,
+            torque_nm: 0.0,
+            enable: matches!(self.drive, DriveState::Ready | DriveState::Enabled),
+        };
+        let mut fault = None;
+        if self.drive == DriveState::Enabled && gap > MAX_SEQ_GAP {
+            // The controller's velocity estimate and observer assume one sample between
+            // measurements; after a longer gap their state is meaningless.
+            let msg = format!("the gateway skipped {gap} samples (more than {MAX_SEQ_GAP})");
+            fault = Some(("stale_measurement", msg));
+        } else if self.drive == DriveState::Enabled {
+            if let Some(u) = self.step_controller(m, &meas, t_run, &mut v) {
+                let limits = LimitInput {
+                    controller_fault: u.fault,
+                    u_unsat: u.u_unsat,
+                    values_finite: v.iter().all(|x| x.is_finite()),
+                    q2,
+                    velocities: (v[4], v[5]),
+                    over_torque: self.over_torque,
+                };
+                fault = check_limits(&limits, &self.cfg.limits);
+                if fault.is_none() {
+                    cmd.torque_nm = u.u;
+                }
+            }
+        }
+        if let Some((code, msg)) = fault {
+            v[8] = 0.0;
+            v.iter_mut()
+                .filter(|x| !x.is_finite())
+                .for_each(|x| *x = 0.0);
+            self.record(m, v);
+            self.enter_fault(code, &msg, "fault");
+            cmd.torque_nm = 0.0;
+            cmd.enable = false;
+            return Ok(MeasReply {
+                run: latest(run_msg, self.gw_run_msg.take()),
+                cmd,
+            });
+        }
+        self.record(m, v);
+        if let Some(r) = &self.run {
+            if r.samples >= r.duration_samples {
+                self.end_run("completed");
+                self.hold_last_reference();
+            }
+        }
+        let run = latest(run_msg, self.gw_run_msg.take());
+        Ok(MeasReply { run, cmd })
+    }
+
+    /// Sequence and gateway bookkeeping of one measurement: `(gap, q1, q2, ts)`, or `stale_seq`.
+    fn track_sequence(
+        &mut self,
+        m: &Meas,
+        now: Instant,
+    ) -> Result<(u64, f64, f64, f64), ProtoError> {
         let Some(g) = self.gw.as_mut() else {
             return Err(err(ErrorCode::Internal, "no gateway session"));
         };
@@ -466,172 +630,90 @@ impl Core {
         }
         g.late_ticks = m.late;
         g.last_meas = now;
-        let (mcpr, lcpr, ts) = (
-            g.rig.motor_counts_per_rev,
-            g.rig.link_counts_per_rev,
-            g.rig.ts_s,
+        let (q1, q2) = (
+            counts_to_rad(m.q1, g.rig.motor_counts_per_rev),
+            counts_to_rad(m.q2, g.rig.link_counts_per_rev),
         );
-        let (q1, q2) = (counts_to_rad(m.q1, mcpr), counts_to_rad(m.q2, lcpr));
         g.q = Some((q1, q2));
-        let mut run_msg = self.gw_run_msg.take();
-        let meas = Measurement {
-            q1,
-            q2,
-            dq1: 0.0,
-            dq2: 0.0,
-        };
+        Ok((gap, q1, q2, g.rig.ts_s))
+    }
 
-        if self.drive == DriveState::Enabled && self.run.is_none() {
-            let start = match self.pending.as_deref() {
-                Some(p) => self.device.may_start(p, m, &mut run_msg),
-                None => Ok(false),
-            };
-            if let Err(msg) = &start {
-                self.pending = None;
-                self.enter_fault("device_start", msg, "fault");
-            }
-            if let Some(p) = self.pending.take_if(|_| start == Ok(true)) {
-                let mut p = *p;
-                p.controller.reset(&meas);
-                p.meta.seq0 = Some(m.seq);
-                let id = p.meta.id.clone();
-                self.run = Some(ActiveRun {
-                    id: id.clone(),
-                    experiment: p.meta.experiment.clone(),
-                    seq0: m.seq,
-                    duration_samples: p.duration_samples,
-                    samples: 0,
-                    mode: p.controller.config().mode,
-                });
-                run_msg = Some(RunInfo {
-                    run_id: Some(id.clone()),
-                    seq0: m.seq,
-                    disturbances: p.disturbances,
-                    device: None,
-                });
-                self.ctl = Some(p.controller);
-                self.reference = p.reference;
-                self.over_torque = 0;
-                let who = p.meta.operator.clone();
-                self.outbox.push(ServerToUi::RunStarted {
-                    run_id: id.clone(),
-                    experiment: p.meta.experiment_json.clone(),
-                });
-                self.flow.push(Flow::RunStart(Box::new(p.meta)));
-                self.log(&who, "run_start", &format!("{id} at seq {}", m.seq));
-                self.changed = true;
-            }
+    /// Starts the pending run on this sample if the drive is enabled; its `run` message.
+    fn start_pending_run(&mut self, seq: u64, meas: &Measurement) -> Option<RunInfo> {
+        if self.drive != DriveState::Enabled || self.run.is_some() {
+            return None;
         }
-
-        let t_run = self.run.as_ref().map(|r| (m.seq - r.seq0) as f64 * ts);
-        let mut v = [0.0; 15];
-        v[0] = t_run.unwrap_or(m.seq as f64 * ts);
-        v[2] = q1;
-        v[3] = q2;
-        v[12] = self.cfg.nominal.k * (q1 - q2);
-        let mut cmd = Cmd {
-            seq: m.seq,
-            torque_nm: 0.0,
-            enable: matches!(self.drive, DriveState::Ready | DriveState::Enabled),
+        let mut p = *self.pending.take()?;
+        p.controller.reset(meas);
+        p.meta.seq0 = Some(seq);
+        let id = p.meta.id.clone();
+        self.run = Some(ActiveRun {
+            id: id.clone(),
+            experiment: p.meta.experiment.clone(),
+            seq0: seq,
+            duration_samples: p.duration_samples,
+            samples: 0,
+            mode: p.controller.config().mode,
+            unattended: p.unattended,
+        });
+        let info = RunInfo {
+            run_id: Some(id.clone()),
+            seq0: seq,
+            disturbances: p.disturbances,
+            device: None,
         };
-        if self.drive == DriveState::Enabled && gap > MAX_SEQ_GAP {
-            // The controller's velocity estimate and observer assume one sample between
-            // measurements; after a longer gap their state is meaningless.
-            self.record(m, v);
-            let msg = format!("the gateway skipped {gap} samples (more than {MAX_SEQ_GAP})");
-            self.enter_fault("stale_measurement", &msg, "fault");
-            cmd.enable = false;
-            return Ok(MeasReply {
-                run: latest(run_msg, self.gw_run_msg.take()),
-                cmd,
-            });
-        }
-        if self.drive == DriveState::Enabled {
-            if let Some(ctl) = self.ctl.as_mut() {
-                let r = self.reference.eval(t_run.unwrap_or(0.0));
-                let out = self.device.step(m, ctl, &meas, &r);
-                let lim = ctl.config().torque_limit_nm;
-                let vlim = self.cfg.limits.velocity_rad_s;
-                let mode = ctl.config().mode;
-                self.last_r = r[0];
-                v[1] = r[0];
-                v[4] = out.x[1];
-                v[5] = out.x[3];
-                v[6] = out.x_ref[0];
-                v[7] = out.x_ref[2];
-                v[8] = out.u;
-                v[9] = out.u_ref;
-                v[10] = out.estimate.matched[0];
-                v[11] = out.estimate.mismatched[0];
-                v[12] = out.spring_force;
-                v[13] = out.flat[0];
-                v[14] = match mode {
-                    Mode::Position => q2 - r[0],
-                    Mode::Force => out.spring_force - r[0],
-                };
-                self.over_torque = if out.u_unsat.abs() > 10.0 * lim {
-                    self.over_torque + 1
-                } else {
-                    0
-                };
-                let fault = if out.fault
-                    || !out.u_unsat.is_finite()
-                    || v.iter().any(|x| !x.is_finite())
-                {
-                    Some((
-                        "not_finite",
-                        "a non-finite value appeared in the controller".to_string(),
-                    ))
-                } else if q2.abs() > self.cfg.limits.link_rad {
-                    Some((
-                        "link_limit",
-                        format!(
-                            "|q2| = {:.4} rad over the limit {}",
-                            q2.abs(),
-                            self.cfg.limits.link_rad
-                        ),
-                    ))
-                } else if out.x[1].abs() > vlim || out.x[3].abs() > vlim {
-                    Some((
-                        "velocity_limit",
-                        format!(
-                            "velocity {:.1}/{:.1} rad/s over the limit {vlim}",
-                            out.x[1], out.x[3]
-                        ),
-                    ))
-                } else if self.over_torque >= OVER_TORQUE_SAMPLES {
-                    Some(("torque_limit", format!("unsaturated torque {:.3} N m over 10x the limit for {OVER_TORQUE_SAMPLES} samples", out.u_unsat)))
-                } else {
-                    None
-                };
-                match fault {
-                    Some((code, msg)) => {
-                        v[8] = 0.0;
-                        v.iter_mut()
-                            .filter(|x| !x.is_finite())
-                            .for_each(|x| *x = 0.0);
-                        self.record(m, v);
-                        self.enter_fault(code, &msg, "fault");
-                        cmd.torque_nm = 0.0;
-                        cmd.enable = false;
-                        return Ok(MeasReply {
-                            run: latest(run_msg, self.gw_run_msg.take()),
-                            cmd,
-                        });
-                    }
-                    None => cmd.torque_nm = out.u,
-                }
-            }
-        }
-        self.record(m, v);
-        if let Some(r) = &self.run {
-            if r.samples >= r.duration_samples {
-                self.end_run("completed");
-                self.hold_last_reference();
-            }
-        }
-        let run = latest(run_msg, self.gw_run_msg.take());
-        Ok(MeasReply { run, cmd })
+        self.ctl = Some(p.controller);
+        self.reference = p.reference;
+        self.over_torque = 0;
+        let who = p.meta.operator.clone();
+        self.outbox.push(ServerToUi::RunStarted {
+            run_id: id.clone(),
+            experiment: p.meta.experiment_json.clone(),
+        });
+        self.flow.push(Flow::RunStart(Box::new(p.meta)));
+        self.log(&who, "run_start", &format!("{id} at seq {seq}"));
+        self.changed = true;
+        Some(info)
+    }
+
+    /// Steps the controller (if any) and packs its telemetry into `v` (the order of
+    /// `sea_protocol::ui::COLUMNS`); counts samples with the unsaturated torque over 10x the
+    /// limit. `None` without a controller. In a controller-on-device run the values are the
+    /// device's (`m.device`, [`on_device`]).
+    fn step_controller(
+        &mut self,
+        m: &Meas,
+        meas: &Measurement,
+        t_run: Option<f64>,
+        v: &mut [f64; 15],
+    ) -> Option<sea_core::controller::Output> {
+        let ctl = self.ctl.as_mut()?;
+        let r = self.reference.eval(t_run.unwrap_or(0.0));
+        let out = self.device.step(m, ctl, meas, &r);
+        let lim = ctl.config().torque_limit_nm;
+        let mode = ctl.config().mode;
+        self.last_r = r[0];
+        v[1] = r[0];
+        v[4] = out.x[1];
+        v[5] = out.x[3];
+        v[6] = out.x_ref[0];
+        v[7] = out.x_ref[2];
+        v[8] = out.u;
+        v[9] = out.u_ref;
+        v[10] = out.estimate.matched[0];
+        v[11] = out.estimate.mismatched[0];
+        v[12] = out.spring_force;
+        v[13] = out.flat[0];
+        v[14] = match mode {
+            Mode::Position => meas.q2 - r[0],
+            Mode::Force => out.spring_force - r[0],
+        };
+        self.over_torque = if out.u_unsat.abs() > 10.0 * lim {
+            self.over_torque + 1
+        } else {
+            0
+        };
+        Some(out)
     }
 
     fn record(&mut self, m: &Meas, values: [f64; 15]) {
@@ -656,7 +738,7 @@ impl Core {
         self.device.asked_at = None;
         if std::mem::take(&mut self.device.running) {
             // The device's controller ran this run; the server's copy never stepped, so it
-            // must not take over (torque zero until the next run or arm).
+            // must not take over (torque zero until the next run).
             self.ctl = None;
         }
         if let Some(r) = self.run.take() {
@@ -702,7 +784,38 @@ impl Core {
         }
     }
 
-    /// Periodic checks: stale measurements, idle operator.
+    /// The deadman: while the drive is ready or enabled and nobody holds control (the operator
+    /// disconnected, idled out or released), unless the run (running or about to start) is
+    /// unattended, it counts `deadman_grace`; then the run is stopped and the drive disabled.
+    fn deadman(&mut self, now: Instant) {
+        let unattended = self.run.as_ref().map(|r| r.unattended).unwrap_or(false)
+            || self.pending.as_ref().is_some_and(|p| p.unattended);
+        let armed = matches!(self.drive, DriveState::Ready | DriveState::Enabled);
+        if !armed || unattended || self.lock.holder().is_some() {
+            if self.deadman_since.take().is_some() {
+                self.changed = true;
+            }
+            return;
+        }
+        let since = *self.deadman_since.get_or_insert_with(|| {
+            self.changed = true;
+            now
+        });
+        if now.duration_since(since) >= self.cfg.deadman_grace {
+            self.deadman_since = None;
+            self.end_run("operator_lost");
+            self.drive = DriveState::Disabled;
+            self.ctl = None;
+            let msg = format!(
+                "nobody in control for {} s: run stopped, drive disabled",
+                self.cfg.deadman_grace.as_secs_f64()
+            );
+            self.log("server", "deadman", &msg);
+            self.changed = true;
+        }
+    }
+
+    /// Periodic checks: stale measurements, idle operator, the deadman.
     pub fn supervise(&mut self, now: Instant) {
         if let Some(g) = &self.gw {
             let age = now.duration_since(g.last_meas);
@@ -732,6 +845,7 @@ impl Core {
             );
             self.changed = true;
         }
+        self.deadman(now);
     }
 
     /// The server is stopping: end the run (its files are completed) and disable.
