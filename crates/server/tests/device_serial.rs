@@ -87,7 +87,12 @@ fn fig4_over_a_pty(on_device: bool) {
     // for hundreds of ms under load.
     let srv = server(|c| c.stale = Duration::from_secs(10));
     let e = short_fig4();
-    let dev = EmulatedDevice::spawn(&e, EmuConfig::default(), &tty_path()).unwrap();
+    // The longest watchdog a rig may announce: a stall of this VM must not trip it.
+    let emu = EmuConfig {
+        watchdog: Duration::from_secs(1),
+        ..EmuConfig::default()
+    };
+    let dev = EmulatedDevice::spawn(&e, emu, &tty_path()).unwrap();
     let gw = serial_gateway(&srv, &dev, CommandWait::Lockstep, on_device);
     let id = block_on(async {
         let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
@@ -138,12 +143,14 @@ fn fig4_controller_on_device_over_a_pty_matches_offline_simulation() {
 #[test]
 fn unplug_mid_run_faults_keeps_the_recording_and_reconnects() {
     let _s = serial();
-    let srv = server(|_| {});
+    // The unplug is seen as a port failure at once; generous timeouts keep a loaded machine's
+    // stalls from faulting the run before it.
+    let srv = server(|c| c.stale = Duration::from_secs(5));
     let e = short_fig4();
     let dev = EmulatedDevice::spawn(&e, EmuConfig::default(), &tty_path()).unwrap();
     let spec = SerialSpec::parse(&format!("serial:{}", dev.path().display())).unwrap();
     let mut rc = SerialRigConfig::new(spec);
-    rc.meas_timeout = Duration::from_millis(200);
+    rc.meas_timeout = Duration::from_secs(2);
     rc.controller_on_device = false;
     let rig = SerialRig::open(rc).unwrap();
     let health = rig.health().clone();
@@ -157,8 +164,14 @@ fn unplug_mid_run_faults_keeps_the_recording_and_reconnects() {
     block_on(async {
         let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
         let id = start(&mut op, &e).await;
-        wait_for("run samples", 30, || {
-            status(&srv).run.is_some_and(|r| r.samples > 500)
+        wait_for("run samples", 60, || {
+            let st = status(&srv);
+            assert!(
+                st.fault.is_none(),
+                "fault before the unplug: {:?}",
+                st.fault
+            );
+            st.run.is_some_and(|r| r.samples > 500)
         });
         assert!(dev.stats().powered.load(Relaxed));
         dev.unplug();

@@ -561,6 +561,8 @@ impl Core {
             // measurements; after a longer gap their state is meaningless.
             let msg = format!("the gateway skipped {gap} samples (more than {MAX_SEQ_GAP})");
             fault = Some(("stale_measurement", msg));
+        } else if let Some(f) = self.device.stopped(m) {
+            fault = Some(f);
         } else if self.drive == DriveState::Enabled {
             if let Some(u) = self.step_controller(m, &meas, t_run, &mut v) {
                 let limits = LimitInput {

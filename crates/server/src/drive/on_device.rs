@@ -77,6 +77,17 @@ impl DeviceMode {
         }
     }
 
+    /// A device run whose sample came without the device's values: the device stopped it
+    /// (its own fault, e.g. its watchdog, or a reset).
+    pub fn stopped(&self, m: &Meas) -> Option<(&'static str, String)> {
+        (self.running && m.device.is_none()).then(|| {
+            (
+                "device_stopped",
+                "the device stopped the run (its own fault or a reset)".to_string(),
+            )
+        })
+    }
+
     /// The controller's output for this sample: the device's values in a device run (a sample
     /// without them means the device stopped: `fault`), else the server's own step.
     pub fn step(
