@@ -161,7 +161,12 @@ fn throughput(seconds: f64) -> anyhow::Result<()> {
 fn soak(seconds: f64) -> anyhow::Result<()> {
     let e = experiment(seconds);
     let n = e.samples();
-    let dev = EmulatedDevice::spawn(&e, EmuConfig::default(), &tmp_link())?;
+    // The longest watchdog a rig may announce: a stall of a loaded machine must not trip it.
+    let emu = EmuConfig {
+        watchdog: Duration::from_secs(1),
+        ..EmuConfig::default()
+    };
+    let dev = EmulatedDevice::spawn(&e, emu, &tmp_link())?;
     let stats = Arc::new(LinkStats::default());
     let mut link = DeviceLink::open(&spec(&dev), stats.clone())?;
     link.handshake(Duration::from_secs(2))?;
@@ -171,7 +176,7 @@ fn soak(seconds: f64) -> anyhow::Result<()> {
     let mut end = None;
     let t0 = Instant::now();
     while end.is_none() {
-        if t0.elapsed() > Duration::from_secs_f64(seconds * 2.0 + 60.0) {
+        if t0.elapsed() > Duration::from_secs_f64(seconds * 4.0 + 600.0) {
             anyhow::bail!("the run did not end");
         }
         let deadline = sched.tick(seq);
@@ -201,7 +206,8 @@ fn soak(seconds: f64) -> anyhow::Result<()> {
     }
     let (samples, dropped) = end.unwrap_or_default();
     println!(
-        "controller-on-device soak: {seconds} s run, {n} samples expected, device produced {samples}, received {next_k}, gaps {gaps}, device ring drops {dropped}, host ticks late > 250 us {late}, rx errors {}, queue drops {}",
+        "controller-on-device soak: {seconds} s run in {:.0} s wall time, {n} samples expected, device produced {samples}, received {next_k}, gaps {gaps}, device ring drops {dropped}, host ticks late > 250 us {late}, rx errors {}, queue drops {}",
+        t0.elapsed().as_secs_f64(),
         stats.rx_errors.load(Relaxed),
         stats.rx_dropped.load(Relaxed)
     );

@@ -65,6 +65,10 @@ struct Args {
     /// Gateway token (the server prints it at start).
     #[arg(long, env = "SEA_GATEWAY_TOKEN", hide_env_values = true)]
     token: Option<String>,
+    /// Serial and emulated rigs: the server's loop steps the controller each sample
+    /// (host-in-the-loop) instead of the device (controller-on-device, the default).
+    #[arg(long)]
+    host_in_the_loop: bool,
     /// Exit the connection for good when it is lost.
     #[arg(long)]
     no_reconnect: bool,
@@ -104,6 +108,7 @@ fn main() -> anyhow::Result<()> {
                 &a.experiment,
                 !a.no_reconnect,
                 a.name.clone(),
+                !a.host_in_the_loop,
             )? {
                 Some(s) => {
                     serial_health = Some(s.health);

@@ -347,21 +347,24 @@ fn reader_loop(
     let mut dec = Box::new(Decoder::new());
     let mut buf = [0u8; 4096];
     let mut errors = 0u64;
-    let mut eofs = 0u32;
+    // A pseudo-terminal whose other end closed reads 0 (or EIO) at once, forever; a single
+    // empty read can also be spurious on a loaded machine. Lost: only empty reads for this long.
+    const EOF_FOR: Duration = Duration::from_millis(200);
+    let mut eof_since: Option<Instant> = None;
     while !stop.load(Relaxed) {
         let n = match port.read(&mut buf) {
             Ok(0) => {
-                // A pseudo-terminal whose other end closed reads 0 (or EIO) forever.
-                eofs += 1;
-                if eofs > 3 {
+                let since = *eof_since.get_or_insert_with(Instant::now);
+                if since.elapsed() > EOF_FOR {
                     lost.store(true, Relaxed);
                     let _ = tx.send(DeviceEvent::Lost("end of stream".into()));
                     return;
                 }
+                std::thread::sleep(Duration::from_millis(1));
                 continue;
             }
             Ok(n) => {
-                eofs = 0;
+                eof_since = None;
                 n
             }
             Err(e) if matches!(e.kind(), ErrorKind::TimedOut | ErrorKind::WouldBlock) => continue,

@@ -24,6 +24,7 @@ pub fn rig_for(
     experiment: &str,
     reconnect: bool,
     name: Option<String>,
+    controller_on_device: bool,
 ) -> anyhow::Result<Option<SerialSetup>> {
     let (path, emulated) = if let Some(rest) = spec.strip_prefix("emulated") {
         let path = match rest.strip_prefix(':') {
@@ -51,12 +52,15 @@ pub fn rig_for(
     let mut cfg = SerialRigConfig::new(SerialSpec::parse(&path)?);
     cfg.reconnect = reconnect;
     cfg.name = name;
+    cfg.controller_on_device = controller_on_device;
     if emulated.is_some() {
         cfg.meas_timeout = Duration::from_secs(1);
     }
     let rig = SerialRig::open(cfg).with_context(|| format!("no device on {path}"))?;
     if rig.device().has(sea_device_protocol::caps::HOST_CLOCKED) {
-        cfg_note();
+        eprintln!(
+            "sea-gateway: the device is host-clocked (emulated): use --lockstep for runs identical to the offline simulation"
+        );
     }
     let health = rig.health().clone();
     Ok(Some(SerialSetup {
@@ -64,8 +68,4 @@ pub fn rig_for(
         health,
         emulated,
     }))
-}
-
-fn cfg_note() {
-    eprintln!("sea-gateway: the device is host-clocked (emulated): use --lockstep for runs identical to the offline simulation");
 }

@@ -369,3 +369,16 @@ fn fig4_controller_on_device_over_a_pty_matches_offline_simulation() {
         "the run did something"
     );
 }
+
+#[test]
+fn the_binary_exits_with_a_clear_error_for_a_missing_device() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_sea-gateway"))
+        .args(["--rig", "serial:/nonexistent/ttyACM7", "--no-reconnect"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert_ne!(out.status.code(), Some(101), "not a panic");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("/nonexistent/ttyACM7"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
