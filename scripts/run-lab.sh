@@ -5,6 +5,8 @@
 #   scripts/run-lab.sh                  # port 8080, experiment fig4's plant, release build
 #   PORT=9000 EXPERIMENT=fig6-1hz scripts/run-lab.sh
 #   SEA_OPERATOR_TOKEN=... scripts/run-lab.sh   # fixed token (else a random one)
+#   RIG=emulated scripts/run-lab.sh     # the emulated device behind a pty (docs/device-protocol.md):
+#                                       # page -> server -> gateway -> serial -> device
 #
 # Ctrl-C stops both. Runs are recorded under runs/ (gitignored). See docs/server.md.
 set -euo pipefail
@@ -13,6 +15,12 @@ cd "$(dirname "$0")/.."
 PORT="${PORT:-8080}"
 EXPERIMENT="${EXPERIMENT:-fig4}"
 PROFILE="${PROFILE:-release}"
+RIG="${RIG:-sim}"
+case "$RIG" in
+  sim) RIG_ARGS=(--sim) ;;
+  emulated) RIG_ARGS=(--rig emulated --lockstep) ;;
+  *) echo "RIG=sim|emulated, got $RIG" >&2; exit 2 ;;
+esac
 WEB_DIR="${WEB_DIR:-web/dist}"
 RUNS_DIR="${RUNS_DIR:-runs}"
 
@@ -47,7 +55,7 @@ for _ in $(seq 1 100); do
   sleep 0.1
 done
 
-"$BIN/sea-gateway" --sim --experiment "$EXPERIMENT" --server "ws://127.0.0.1:$PORT/ws/gateway" &
+"$BIN/sea-gateway" "${RIG_ARGS[@]}" --experiment "$EXPERIMENT" --server "ws://127.0.0.1:$PORT/ws/gateway" &
 pids+=($!)
 
 cat <<MSG
@@ -55,7 +63,7 @@ cat <<MSG
   sea-lab is running
     page:            http://127.0.0.1:$PORT/
     operator token:  $SEA_OPERATOR_TOKEN
-    gateway:         sea-gateway --sim --experiment $EXPERIMENT (pid ${pids[1]})
+    gateway:         sea-gateway ${RIG_ARGS[*]} --experiment $EXPERIMENT (pid ${pids[1]})
     REST:            http://127.0.0.1:$PORT/api/status  /api/runs
   Ctrl-C stops both.
 

@@ -34,6 +34,7 @@ for target in thumbv7em-none-eabihf wasm32-unknown-unknown ""; do
 done
 cargo test --quiet -p sea-core --no-default-features
 cargo build --quiet -p sea-device --no-default-features --target thumbv7em-none-eabihf
+cargo build --quiet -p sea-device-protocol --features settings --target thumbv7em-none-eabihf
 
 step "Rust tests (native)"
 cargo test --workspace --exclude sea-wasm
