@@ -34,16 +34,7 @@ fn serial_gateway(
     let mut rc = SerialRigConfig::new(spec);
     rc.meas_timeout = Duration::from_secs(1);
     rc.controller_on_device = on_device;
-    let rig = SerialRig::open(rc).unwrap();
-    let mut cfg = GatewayConfig::new(&srv.gateway_url());
-    cfg.token = srv.gateway_token.clone();
-    cfg.reconnect = false;
-    cfg.command_wait = wait;
-    let g = sea_gateway::spawn(cfg, Box::new(rig)).unwrap();
-    wait_for("gateway connected", 20, || {
-        srv.state.core().status().gateway.samples > 10
-    });
-    g
+    gateway_for(srv, Box::new(SerialRig::open(rc).unwrap()), wait)
 }
 
 /// Every recorded sample against the offline simulation: consecutive, and the tracking error

@@ -98,11 +98,20 @@ pub fn short_fig4() -> Experiment {
 
 pub fn gateway(srv: &ServerHandle, e: &Experiment, wait: CommandWait) -> Gateway {
     let rig = SimRig::from_experiment(e, 0.01).unwrap();
+    gateway_for(srv, Box::new(rig), wait)
+}
+
+/// A gateway for `rig` (no reconnection), once the server has seen its first measurements.
+pub fn gateway_for(
+    srv: &ServerHandle,
+    rig: Box<dyn sea_gateway::Rig>,
+    wait: CommandWait,
+) -> Gateway {
     let mut cfg = GatewayConfig::new(&srv.gateway_url());
     cfg.token = srv.gateway_token.clone();
     cfg.reconnect = false;
     cfg.command_wait = wait;
-    let g = sea_gateway::spawn(cfg, Box::new(rig)).unwrap();
+    let g = sea_gateway::spawn(cfg, rig).unwrap();
     wait_for("gateway connected", 20, || {
         srv.state.core().status().gateway.samples > 10
     });
