@@ -14,17 +14,22 @@
 //! the core's truth plant. A device behind a serial port (`docs/device-protocol.md`) is
 //! [`SerialRig`] ([`serial`]); [`emulated`] runs an emulated one behind a pseudo-terminal.
 
-pub mod client;
+/// The old name of [`pacing_loop`] (kept so that `sea_gateway::client::...` paths still work).
+pub mod client {
+    pub use crate::pacing_loop::*;
+}
 mod direct;
 pub mod emulated;
 mod emulated_fw;
 pub mod pacing;
+pub mod pacing_loop;
 pub mod rig;
+pub mod safety;
 pub mod serial;
 pub mod serial_cli;
 pub mod serial_rig;
 mod threaded;
 
-pub use client::{spawn, CommandWait, Gateway, GatewayConfig, Stats, Transport};
+pub use pacing_loop::{spawn, CommandWait, Gateway, GatewayConfig, Stats, Transport};
 pub use rig::{Counts, Overrun, Rig, SimRig};
 pub use serial_rig::{SerialRig, SerialRigConfig};

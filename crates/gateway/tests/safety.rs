@@ -10,22 +10,48 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio_tungstenite::tungstenite::Message;
 
-/// A sim rig that remembers the largest torque ever written.
-struct Spy {
-    inner: SimRig,
+/// A sim rig that records what the gateway does to it: the largest torque written, when each
+/// torque was written; and whose next encoder read fails once `fail` is set.
+#[derive(Default, Clone)]
+struct Probe {
     max_abs_bits: Arc<AtomicU64>,
+    fail: Arc<std::sync::atomic::AtomicBool>,
+    writes: Arc<std::sync::Mutex<Vec<(Instant, f64)>>>,
 }
 
-impl Rig for Spy {
+struct ProbeRig {
+    inner: SimRig,
+    probe: Probe,
+}
+
+impl Probe {
+    fn rig(&self, name: &str) -> Box<dyn Rig> {
+        let plant = sea_core::plant::PlantConfig::default();
+        Box::new(ProbeRig {
+            inner: SimRig::new(&plant, name, 5e-4, 0.2, 0.01).unwrap(),
+            probe: self.clone(),
+        })
+    }
+}
+
+impl Rig for ProbeRig {
     fn info(&self) -> RigInfo {
         self.inner.info()
     }
     fn read_counts(&mut self, seq: u64) -> anyhow::Result<Counts> {
+        if self.probe.fail.swap(false, Relaxed) {
+            anyhow::bail!("injected encoder read error");
+        }
         self.inner.read_counts(seq)
     }
     fn write_torque(&mut self, t: f64) -> anyhow::Result<()> {
-        let m = f64::from_bits(self.max_abs_bits.load(Relaxed)).max(t.abs());
-        self.max_abs_bits.store(m.to_bits(), Relaxed);
+        let m = f64::from_bits(self.probe.max_abs_bits.load(Relaxed)).max(t.abs());
+        self.probe.max_abs_bits.store(m.to_bits(), Relaxed);
+        if let Ok(mut w) = self.probe.writes.lock() {
+            if w.len() < 100_000 {
+                w.push((Instant::now(), t));
+            }
+        }
         self.inner.write_torque(t)
     }
     fn enable(&mut self) -> anyhow::Result<()> {
@@ -42,15 +68,47 @@ impl Rig for Spy {
     }
 }
 
-/// Phase A (100 samples): commands of 5 N m (over the 0.2 N m limit). Phase B (100): commands
-/// for the wrong sample. Phase C: silence on an open connection.
-async fn bad_server(listener: tokio::net::TcpListener) {
+/// Runs `server` (a fake sea-server) on its own thread and runtime on 127.0.0.1 port 0; its
+/// `/ws/gateway` URL and the thread.
+fn fake_server<T, F>(
+    server: impl FnOnce(tokio::net::TcpListener) -> F + Send + 'static,
+) -> (String, std::thread::JoinHandle<T>)
+where
+    T: Send + 'static,
+    F: std::future::Future<Output = T>,
+{
+    let std_listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    std_listener.set_nonblocking(true).unwrap();
+    let url = format!("ws://{}/ws/gateway", std_listener.local_addr().unwrap());
+    let thread = std::thread::spawn(move || {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        rt.block_on(async move {
+            server(tokio::net::TcpListener::from_std(std_listener).unwrap()).await
+        })
+    });
+    (url, thread)
+}
+
+/// Accepts one gateway, reads its hello and welcomes it.
+async fn welcomed(
+    listener: tokio::net::TcpListener,
+) -> tokio_tungstenite::WebSocketStream<tokio::net::TcpStream> {
     let (stream, _) = listener.accept().await.unwrap();
     stream.set_nodelay(true).unwrap();
     let mut ws = tokio_tungstenite::accept_async(stream).await.unwrap();
     let _hello = ws.next().await;
     let welcome = r#"{"type":"welcome","protocol":1,"session":"x","server":"fake"}"#;
     ws.send(Message::Text(welcome.into())).await.unwrap();
+    ws
+}
+
+/// Phase A (100 samples): commands of 5 N m (over the 0.2 N m limit). Phase B (100): commands
+/// for the wrong sample. Phase C: silence on an open connection.
+async fn bad_server(listener: tokio::net::TcpListener) {
+    let mut ws = welcomed(listener).await;
     let mut n = 0u64;
     while let Some(Ok(m)) = ws.next().await {
         let Message::Text(t) = m else { continue };
@@ -79,25 +137,13 @@ fn gateway_protects_the_rig_from_a_bad_server() {
 }
 
 fn protects(transport: Transport) {
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap();
-    let listener = rt
-        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
-        .unwrap();
-    let url = format!("ws://{}/ws/gateway", listener.local_addr().unwrap());
-    let server = std::thread::spawn(move || rt.block_on(bad_server(listener)));
-    let max_abs = Arc::new(AtomicU64::new(0));
-    let plant = sea_core::plant::PlantConfig::default();
-    let rig = Spy {
-        inner: SimRig::new(&plant, "spy", 5e-4, 0.2, 0.01).unwrap(),
-        max_abs_bits: max_abs.clone(),
-    };
+    let (url, server) = fake_server(bad_server);
+    let probe = Probe::default();
+    let max_abs = probe.max_abs_bits.clone();
     let mut cfg = GatewayConfig::new(&url);
     cfg.reconnect = false;
     cfg.transport = transport;
-    let g = spawn(cfg, Box::new(rig)).unwrap();
+    let g = spawn(cfg, probe.rig("spy")).unwrap();
     let st = g.stats().clone();
     let t0 = Instant::now();
     while st.watchdog_trips.load(Relaxed) == 0 || st.stale_cmds.load(Relaxed) < 100 {
@@ -144,36 +190,6 @@ fn protects(transport: Transport) {
     let _ = server.join();
 }
 
-/// A sim rig whose next encoder read fails once `fail` is set.
-struct Flaky {
-    inner: SimRig,
-    fail: Arc<std::sync::atomic::AtomicBool>,
-}
-
-impl Rig for Flaky {
-    fn info(&self) -> RigInfo {
-        self.inner.info()
-    }
-    fn read_counts(&mut self, seq: u64) -> anyhow::Result<Counts> {
-        if self.fail.swap(false, Relaxed) {
-            anyhow::bail!("injected encoder read error");
-        }
-        self.inner.read_counts(seq)
-    }
-    fn write_torque(&mut self, t: f64) -> anyhow::Result<()> {
-        self.inner.write_torque(t)
-    }
-    fn enable(&mut self) -> anyhow::Result<()> {
-        self.inner.enable()
-    }
-    fn disable(&mut self) -> anyhow::Result<()> {
-        self.inner.disable()
-    }
-    fn overrun(&self) -> sea_gateway::Overrun {
-        self.inner.overrun()
-    }
-}
-
 /// What the fault server saw.
 #[derive(Debug, Default)]
 struct FaultSeen {
@@ -191,12 +207,7 @@ async fn fault_server(
     listener: tokio::net::TcpListener,
     fail: Arc<std::sync::atomic::AtomicBool>,
 ) -> FaultSeen {
-    let (stream, _) = listener.accept().await.unwrap();
-    stream.set_nodelay(true).unwrap();
-    let mut ws = tokio_tungstenite::accept_async(stream).await.unwrap();
-    let _hello = ws.next().await;
-    let welcome = r#"{"type":"welcome","protocol":1,"session":"x","server":"fake"}"#;
-    ws.send(Message::Text(welcome.into())).await.unwrap();
+    let mut ws = welcomed(listener).await;
     let (mut seen, mut n, mut after) = (FaultSeen::default(), 0u64, 0u64);
     while let Some(Ok(m)) = ws.next().await {
         let Message::Text(t) = m else { continue };
@@ -234,28 +245,15 @@ async fn fault_server(
 #[test]
 fn rig_error_faults_the_gateway() {
     for transport in [Transport::Direct, Transport::Threaded] {
-        let rt = tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build()
-            .unwrap();
-        let listener = rt
-            .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
-            .unwrap();
-        let url = format!("ws://{}/ws/gateway", listener.local_addr().unwrap());
-        let fail = Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let f2 = fail.clone();
-        let server = std::thread::spawn(move || rt.block_on(fault_server(listener, f2)));
-        let plant = sea_core::plant::PlantConfig::default();
-        let rig = Flaky {
-            inner: SimRig::new(&plant, "flaky", 5e-4, 0.2, 0.01).unwrap(),
-            fail,
-        };
+        let probe = Probe::default();
+        let fail = probe.fail.clone();
+        let (url, server) = fake_server(move |l| fault_server(l, fail));
         let mut cfg = GatewayConfig::new(&url);
         cfg.reconnect = false;
         cfg.transport = transport;
         // Lockstep: the phases are counted in samples, whatever the machine's load.
         cfg.command_wait = sea_gateway::CommandWait::Lockstep;
-        let g = spawn(cfg, Box::new(rig)).unwrap();
+        let g = spawn(cfg, probe.rig("flaky")).unwrap();
         let st = g.stats().clone();
         let t0 = Instant::now();
         while !server.is_finished() {
@@ -276,43 +274,9 @@ fn rig_error_faults_the_gateway() {
     }
 }
 
-/// A sim rig that records when each torque write happened.
-struct Clocked {
-    inner: SimRig,
-    writes: Arc<std::sync::Mutex<Vec<(Instant, f64)>>>,
-}
-
-impl Rig for Clocked {
-    fn info(&self) -> RigInfo {
-        self.inner.info()
-    }
-    fn read_counts(&mut self, seq: u64) -> anyhow::Result<Counts> {
-        self.inner.read_counts(seq)
-    }
-    fn write_torque(&mut self, t: f64) -> anyhow::Result<()> {
-        if let Ok(mut w) = self.writes.lock() {
-            if w.len() < 100_000 {
-                w.push((Instant::now(), t));
-            }
-        }
-        self.inner.write_torque(t)
-    }
-    fn enable(&mut self) -> anyhow::Result<()> {
-        self.inner.enable()
-    }
-    fn disable(&mut self) -> anyhow::Result<()> {
-        self.inner.disable()
-    }
-}
-
 /// Answers 200 measurements with 0.1 N m enabled, then reads on and answers nothing.
 async fn silent_server(listener: tokio::net::TcpListener) {
-    let (stream, _) = listener.accept().await.unwrap();
-    stream.set_nodelay(true).unwrap();
-    let mut ws = tokio_tungstenite::accept_async(stream).await.unwrap();
-    let _hello = ws.next().await;
-    let welcome = r#"{"type":"welcome","protocol":1,"session":"x","server":"fake"}"#;
-    ws.send(Message::Text(welcome.into())).await.unwrap();
+    let mut ws = welcomed(listener).await;
     let mut n = 0u64;
     while let Some(Ok(m)) = ws.next().await {
         let Message::Text(t) = m else { continue };
@@ -333,30 +297,12 @@ async fn silent_server(listener: tokio::net::TcpListener) {
 /// wait made it ~8 ms), and the torque is zeroed after one sample without a command.
 #[test]
 fn silent_server_ticks_on_time() {
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap();
-    let listener = rt
-        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
-        .unwrap();
-    let url = format!("ws://{}/ws/gateway", listener.local_addr().unwrap());
-    let server = std::thread::spawn(move || rt.block_on(silent_server(listener)));
-    let writes = Arc::new(std::sync::Mutex::new(Vec::new()));
-    let rig = Clocked {
-        inner: SimRig::new(
-            &sea_core::plant::PlantConfig::default(),
-            "c",
-            5e-4,
-            0.2,
-            0.01,
-        )
-        .unwrap(),
-        writes: writes.clone(),
-    };
+    let (url, server) = fake_server(silent_server);
+    let probe = Probe::default();
+    let writes = probe.writes.clone();
     let mut cfg = GatewayConfig::new(&url);
     cfg.reconnect = false;
-    let g = spawn(cfg, Box::new(rig)).unwrap();
+    let g = spawn(cfg, probe.rig("c")).unwrap();
     let st = g.stats().clone();
     let t0 = Instant::now();
     // Commands came (torque applied), then 400 samples of silence.
