@@ -200,8 +200,15 @@ fn soak(seconds: f64) -> anyhow::Result<()> {
                     samples, dropped, ..
                 } => end = Some((samples, dropped)),
                 DeviceEvent::Fault(c, _) => anyhow::bail!("device fault {c:?}"),
+                DeviceEvent::Lost(why) => anyhow::bail!("link lost at sample {next_k}: {why}"),
                 _ => {}
             }
+        }
+        if seq % 120_000 == 0 {
+            println!(
+                "{:.0} s: {next_k} samples received, gaps {gaps}",
+                t0.elapsed().as_secs_f64()
+            );
         }
     }
     let (samples, dropped) = end.unwrap_or_default();

@@ -47,6 +47,8 @@ pub struct EmuStats {
     pub runs: AtomicU64,
     /// Times the cable was plugged in (1 after spawn).
     pub plugs: AtomicU64,
+    /// Writes dropped because the host stopped reading (the queue to the pty was full).
+    pub tx_dropped: AtomicU64,
     /// Test knob: the device computes but answers nothing.
     pub mute: AtomicBool,
     /// Test knob: extra telemetry frames written per loop (a flooding device).
@@ -148,10 +150,14 @@ impl Drop for EmulatedDevice {
 }
 
 /// The device's end of a cable: the pty master, and the slave kept open so that the master
-/// does not read EIO before the gateway opened the path.
+/// does not read EIO before the gateway opened the path. Writes go through a writer thread and
+/// a bounded queue, so that a host that stops reading (a full pty) never blocks the device's
+/// loop and its watchdog: what does not fit is dropped, as a USB device's IN data is when the
+/// host stops polling.
 struct Cable {
     master: TTYPort,
     _slave: TTYPort,
+    tx: std::sync::mpsc::SyncSender<Vec<u8>>,
 }
 
 fn plug(link: &Path) -> anyhow::Result<Cable> {
@@ -161,9 +167,22 @@ fn plug(link: &Path) -> anyhow::Result<Cable> {
     let _ = std::fs::remove_file(link);
     std::os::unix::fs::symlink(&name, link)
         .with_context(|| format!("symlink {} -> {name}", link.display()))?;
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<u8>>(256);
+    let mut w = master.try_clone_native()?;
+    // Not joined: it ends when the cable is unplugged (its queue closes, or the write fails).
+    std::thread::Builder::new()
+        .name("sea-device-emu-tx".into())
+        .spawn(move || {
+            while let Ok(bytes) = rx.recv() {
+                if w.write_all(&bytes).is_err() {
+                    return;
+                }
+            }
+        })?;
     Ok(Cable {
         master,
         _slave: slave,
+        tx,
     })
 }
 
@@ -221,9 +240,8 @@ fn run(
         for _ in 0..stats.flood.load(Relaxed) {
             out.extend_from_slice(&flood_frame);
         }
-        if !out.is_empty() && c.master.write_all(&out).is_err() {
-            // The gateway is not reading (or closed its end): the bytes are lost, as on a
-            // cable whose host stopped polling.
+        if !out.is_empty() && c.tx.try_send(out.clone()).is_err() {
+            stats.tx_dropped.fetch_add(1, Relaxed);
         }
     }
 }
