@@ -34,6 +34,7 @@ for target in thumbv7em-none-eabihf wasm32-unknown-unknown ""; do
 done
 cargo test --quiet -p sea-core --no-default-features
 cargo build --quiet -p sea-device --no-default-features --target thumbv7em-none-eabihf
+cargo build --quiet -p sea-device-protocol --features settings --target thumbv7em-none-eabihf
 
 step "device firmware in QEMU (Cortex-M7, mps2-an500) against the native run, bit for bit"
 bash scripts/test-firmware.sh

@@ -4,6 +4,8 @@
 //! sea-gateway --sim [--experiment fig4] [--server ws://127.0.0.1:8080/ws/gateway]
 //!             [--watchdog-ms 10] [--torque-limit NM] [--name NAME] [--token T] [--no-reconnect]
 //!             [--lockstep] [--transport direct|threaded]
+//! sea-gateway --rig serial:/dev/ttyACM0[,baud=N] ...   # a device speaking docs/device-protocol.md
+//! sea-gateway --rig emulated[:PATH] [--experiment fig4] # the emulated device behind a pty
 //! sea-gateway --rig NAME ...      # hardware: see crates/gateway/src/rig.rs ("Adding hardware")
 //! ```
 //! The token may also come from `SEA_GATEWAY_TOKEN` (the server prints it at start).
@@ -36,7 +38,9 @@ struct Args {
     /// A simulated rig (the core's truth plant of the experiment).
     #[arg(long)]
     sim: bool,
-    /// A hardware rig compiled into this binary.
+    /// A device on a serial port (`serial:/dev/ttyACM0[,baud=N]`, docs/device-protocol.md), the
+    /// emulated device behind a pseudo-terminal (`emulated[:PATH]`), or a hardware rig compiled
+    /// into this binary.
     #[arg(long, value_name = "NAME")]
     rig: Option<String>,
     /// Built-in experiment whose plant and limits the simulated rig uses.
@@ -61,6 +65,10 @@ struct Args {
     /// Gateway token (the server prints it at start).
     #[arg(long, env = "SEA_GATEWAY_TOKEN", hide_env_values = true)]
     token: Option<String>,
+    /// Serial and emulated rigs: the server's loop steps the controller each sample
+    /// (host-in-the-loop) instead of the device (controller-on-device, the default).
+    #[arg(long)]
+    host_in_the_loop: bool,
     /// Exit the connection for good when it is lost.
     #[arg(long)]
     no_reconnect: bool,
@@ -74,6 +82,7 @@ struct Args {
 
 fn main() -> anyhow::Result<()> {
     let a = Args::parse();
+    let (mut serial_health, mut _emulated) = (None, None);
     let rig: Box<dyn Rig> = match (a.sim, a.rig.as_deref()) {
         (true, None) => {
             let e = sea_experiment::builtin(&a.experiment).with_context(|| {
@@ -93,7 +102,22 @@ fn main() -> anyhow::Result<()> {
                 a.watchdog_ms / 1000.0,
             )?)
         }
-        (false, Some(r)) => hardware_rig(r)?,
+        (false, Some(r)) => {
+            match sea_gateway::serial_cli::rig_for(
+                r,
+                &a.experiment,
+                !a.no_reconnect,
+                a.name.clone(),
+                !a.host_in_the_loop,
+            )? {
+                Some(s) => {
+                    serial_health = Some(s.health);
+                    _emulated = s.emulated;
+                    s.rig
+                }
+                None => hardware_rig(r)?,
+            }
+        }
         _ => bail!("give exactly one of --sim or --rig NAME"),
     };
     let info = rig.info();
@@ -115,8 +139,20 @@ fn main() -> anyhow::Result<()> {
     let g = spawn(cfg, rig)?;
     let stats = g.stats().clone();
     use std::sync::atomic::Ordering::Relaxed;
+    let mut ticks = 0u64;
     loop {
-        std::thread::sleep(Duration::from_secs(10));
+        std::thread::sleep(Duration::from_millis(100));
+        if let Some(h) = &serial_health {
+            if h.gone.load(Relaxed) {
+                let why = h.last_error.lock().map(|s| s.clone()).unwrap_or_default();
+                g.kill();
+                bail!("the device vanished ({why}) and --no-reconnect is set");
+            }
+        }
+        ticks += 1;
+        if !ticks.is_multiple_of(100) {
+            continue;
+        }
         eprintln!(
             "sea-gateway: connected {} samples {} cmds {} missed {} late {} watchdog trips {} \
              rig faults {} (latched {}) round trip p50 {} us p99 {} us max {} us",

@@ -23,6 +23,7 @@ use std::time::Instant;
 use tokio::sync::mpsc;
 
 mod commands;
+pub mod on_device;
 #[cfg(test)]
 mod tests;
 
@@ -162,6 +163,8 @@ pub struct Core {
     deadman_since: Option<Instant>,
     /// `(count, when)` of the last periodic viewer-refusal line in the audit log.
     refusals_logged: (u64, Option<Instant>),
+    /// Controller-on-device runs ([`on_device`]).
+    device: on_device::DeviceMode,
 }
 
 /// How often refused viewer commands are summed up in the audit log (at most).
@@ -322,6 +325,7 @@ impl Core {
             viewer_refusals: 0,
             deadman_since: None,
             refusals_logged: (0, None),
+            device: on_device::DeviceMode::default(),
         })
     }
 
@@ -446,6 +450,10 @@ impl Core {
         } else {
             "no token"
         };
+        self.device = on_device::DeviceMode {
+            gateway: hello.controller_on_device,
+            ..Default::default()
+        };
         self.gw = Some(GatewaySession {
             session: session.clone(),
             identity,
@@ -522,8 +530,19 @@ impl Core {
             dq1: 0.0,
             dq2: 0.0,
         };
-        if let Some(started) = self.start_pending_run(m.seq, &meas) {
-            run_msg = Some(started);
+        // A controller-on-device rig first gets the settings; its run starts at its first sample.
+        let start = match (self.drive, self.run.is_none(), self.pending.as_deref()) {
+            (DriveState::Enabled, true, Some(p)) => self.device.may_start(p, m, &mut run_msg),
+            _ => Ok(true),
+        };
+        if let Err(msg) = &start {
+            self.pending = None;
+            self.enter_fault("device_start", msg, "fault");
+        }
+        if start == Ok(true) {
+            if let Some(started) = self.start_pending_run(m.seq, &meas) {
+                run_msg = Some(started);
+            }
         }
         let t_run = self.run.as_ref().map(|r| (m.seq - r.seq0) as f64 * ts);
         let mut v = [0.0; 15];
@@ -542,8 +561,10 @@ impl Core {
             // measurements; after a longer gap their state is meaningless.
             let msg = format!("the gateway skipped {gap} samples (more than {MAX_SEQ_GAP})");
             fault = Some(("stale_measurement", msg));
+        } else if let Some(f) = self.device.stopped(m) {
+            fault = Some(f);
         } else if self.drive == DriveState::Enabled {
-            if let Some(u) = self.step_controller(&meas, t_run, &mut v) {
+            if let Some(u) = self.step_controller(m, &meas, t_run, &mut v) {
                 let limits = LimitInput {
                     controller_fault: u.fault,
                     u_unsat: u.u_unsat,
@@ -641,6 +662,7 @@ impl Core {
             run_id: Some(id.clone()),
             seq0: seq,
             disturbances: p.disturbances,
+            device: None,
         };
         self.ctl = Some(p.controller);
         self.reference = p.reference;
@@ -658,16 +680,18 @@ impl Core {
 
     /// Steps the controller (if any) and packs its telemetry into `v` (the order of
     /// `sea_protocol::ui::COLUMNS`); counts samples with the unsaturated torque over 10x the
-    /// limit. `None` without a controller.
+    /// limit. `None` without a controller. In a controller-on-device run the values are the
+    /// device's (`m.device`, [`on_device`]).
     fn step_controller(
         &mut self,
+        m: &Meas,
         meas: &Measurement,
         t_run: Option<f64>,
         v: &mut [f64; 15],
     ) -> Option<sea_core::controller::Output> {
         let ctl = self.ctl.as_mut()?;
         let r = self.reference.eval(t_run.unwrap_or(0.0));
-        let out = ctl.step(meas, &r);
+        let out = self.device.step(m, ctl, meas, &r);
         let lim = ctl.config().torque_limit_nm;
         let mode = ctl.config().mode;
         self.last_r = r[0];
@@ -713,6 +737,12 @@ impl Core {
 
     fn end_run(&mut self, reason: &str) {
         self.pending = None;
+        self.device.asked_at = None;
+        if std::mem::take(&mut self.device.running) {
+            // The device's controller ran this run; the server's copy never stepped, so it
+            // must not take over (torque zero until the next run).
+            self.ctl = None;
+        }
         if let Some(r) = self.run.take() {
             self.flow.push(Flow::RunEnd {
                 id: r.id.clone(),
@@ -723,6 +753,7 @@ impl Core {
                 run_id: None,
                 seq0: r.seq0,
                 disturbances: Vec::new(),
+                device: None,
             });
             self.log(
                 "server",

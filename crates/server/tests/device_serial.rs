@@ -1,0 +1,203 @@
+//! The whole chain without hardware: server + gateway + serial rig + pseudo-terminal + emulated
+//! device (`docs/device-protocol.md`). Bounded waits only; nothing asserts wall-clock time.
+
+mod common;
+
+use common::*;
+use sea_core::{Experiment, Simulation};
+use sea_gateway::client::CommandWait;
+use sea_gateway::emulated::{EmuConfig, EmulatedDevice};
+use sea_gateway::serial::SerialSpec;
+use sea_gateway::{Gateway, GatewayConfig, SerialRig, SerialRigConfig};
+use sea_server::ServerHandle;
+use serde_json::json;
+use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
+use std::time::Duration;
+
+static N: AtomicU64 = AtomicU64::new(0);
+
+fn tty_path() -> std::path::PathBuf {
+    std::env::temp_dir().join(format!(
+        "sea-devtest-tty-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Relaxed)
+    ))
+}
+
+fn serial_gateway(
+    srv: &ServerHandle,
+    dev: &EmulatedDevice,
+    wait: CommandWait,
+    on_device: bool,
+) -> Gateway {
+    let spec = SerialSpec::parse(&format!("serial:{}", dev.path().display())).unwrap();
+    let mut rc = SerialRigConfig::new(spec);
+    rc.meas_timeout = Duration::from_secs(1);
+    rc.controller_on_device = on_device;
+    gateway_for(srv, Box::new(SerialRig::open(rc).unwrap()), wait)
+}
+
+/// Every recorded sample against the offline simulation: consecutive, and the tracking error
+/// and the torque equal bit for bit.
+fn assert_matches_offline(e: &Experiment, h: &[String], rows: &[Vec<f64>]) {
+    assert_eq!(rows.len() as u64, e.samples(), "every sample recorded");
+    let cs = col(h, "seq");
+    for w in rows.windows(2) {
+        assert_eq!(w[1][cs], w[0][cs] + 1.0, "consecutive samples");
+    }
+    let mut sim = Simulation::new(e).unwrap();
+    let (ce, cu) = (col(h, "error"), col(h, "u"));
+    let mut rms = 0.0;
+    for (k, row) in rows.iter().enumerate() {
+        let s = sim.step();
+        let err = s.q2_meas - s.r;
+        rms += err * err;
+        assert_eq!(
+            row[ce].to_bits(),
+            err.to_bits(),
+            "error at sample {k}: {} vs {err}",
+            row[ce]
+        );
+        assert_eq!(
+            row[cu].to_bits(),
+            s.u.to_bits(),
+            "u at sample {k}: {} vs {}",
+            row[cu],
+            s.u
+        );
+    }
+    let rms = (rms / rows.len() as f64).sqrt();
+    assert!(rms > 1e-3, "the run did something: rms {rms}");
+}
+
+/// Runs `e` through server + gateway + pty + emulated device in lockstep (the simulated world
+/// waits for the loop) and checks the record against the offline simulation.
+fn fig4_over_a_pty(on_device: bool) {
+    let _s = serial();
+    // Lockstep: only a stall longer than the stale bound could fault the run; this VM stalls
+    // for hundreds of ms under load.
+    let srv = server(|c| c.stale = Duration::from_secs(10));
+    let e = short_fig4();
+    // The longest watchdog a rig may announce: a stall of this VM must not trip it.
+    let emu = EmuConfig {
+        watchdog: Duration::from_secs(1),
+        ..EmuConfig::default()
+    };
+    let dev = EmulatedDevice::spawn(&e, emu, &tty_path()).unwrap();
+    let gw = serial_gateway(&srv, &dev, CommandWait::Lockstep, on_device);
+    let id = block_on(async {
+        let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+        let id = start(&mut op, &e).await;
+        let end = op
+            .until(|m| m["type"] == "run_ended" && m["run_id"] == json!(id), 90)
+            .await;
+        assert_eq!(
+            end["reason"],
+            "completed",
+            "{:?} emu {:?}",
+            status(&srv).fault,
+            dev.stats()
+        );
+        id
+    });
+    let (h, rows) = block_on(fetch_csv(&srv, &id));
+    assert_matches_offline(&e, &h, &rows);
+    assert_eq!(gw.stats().missed.load(Relaxed), 0);
+    // Who stepped the controller: the device streamed every sample, or none.
+    let streamed = dev.stats().telemetry.load(Relaxed);
+    if on_device {
+        assert_eq!(streamed, e.samples(), "the device stepped every sample");
+        assert_eq!(dev.stats().runs.load(Relaxed), 1);
+    } else {
+        assert_eq!(streamed, 0);
+    }
+    gw.shutdown();
+}
+
+/// Host-in-the-loop: the server steps the controller, the gateway ticks the emulated device
+/// over the pty; the record equals the offline simulation bit for bit.
+#[test]
+fn fig4_host_in_the_loop_over_a_pty_matches_offline_simulation() {
+    fig4_over_a_pty(false);
+}
+
+/// Controller-on-device: the server sends the settings, the device steps the controller, the
+/// server records every sample the device computed; equal to the offline simulation bit for bit.
+#[test]
+fn fig4_controller_on_device_over_a_pty_matches_offline_simulation() {
+    fig4_over_a_pty(true);
+}
+
+/// Unplug mid-run: the device's watchdog zeroes its torque, the gateway faults, the server
+/// faults the run and keeps its recording; the gateway finds the device again when it is
+/// plugged back in, and the operator must `reset` before running again.
+#[test]
+fn unplug_mid_run_faults_keeps_the_recording_and_reconnects() {
+    let _s = serial();
+    // The unplug is seen as a port failure at once; generous timeouts keep a loaded machine's
+    // stalls from faulting the run before it.
+    let srv = server(|c| c.stale = Duration::from_secs(5));
+    let e = short_fig4();
+    let dev = EmulatedDevice::spawn(&e, EmuConfig::default(), &tty_path()).unwrap();
+    let spec = SerialSpec::parse(&format!("serial:{}", dev.path().display())).unwrap();
+    let mut rc = SerialRigConfig::new(spec);
+    rc.meas_timeout = Duration::from_secs(2);
+    rc.controller_on_device = false;
+    let rig = SerialRig::open(rc).unwrap();
+    let health = rig.health().clone();
+    let mut cfg = GatewayConfig::new(&srv.gateway_url());
+    cfg.token = srv.gateway_token.clone();
+    cfg.reconnect = false;
+    let gw = sea_gateway::spawn(cfg, Box::new(rig)).unwrap();
+    wait_for("gateway connected", 20, || {
+        status(&srv).gateway.samples > 10
+    });
+    block_on(async {
+        let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+        let id = start(&mut op, &e).await;
+        wait_for("run samples", 60, || {
+            let st = status(&srv);
+            assert!(
+                st.fault.is_none(),
+                "fault before the unplug: {:?}",
+                st.fault
+            );
+            st.run.is_some_and(|r| r.samples > 500)
+        });
+        assert!(dev.stats().powered.load(Relaxed));
+        dev.unplug();
+        let end = op
+            .until(|m| m["type"] == "run_ended" && m["run_id"] == json!(id), 30)
+            .await;
+        assert_ne!(end["reason"], "completed");
+        let n = end["samples"].as_u64().unwrap();
+        assert!(n > 500);
+        wait_for("drive fault", 20, || {
+            status(&srv).drive == sea_protocol::ui::DriveState::Fault
+        });
+        wait_for("device watchdog", 20, || {
+            dev.stats().watchdog_trips.load(Relaxed) == 1
+        });
+        assert!(!dev.stats().powered.load(Relaxed));
+        assert_eq!(dev.stats().torque_nm(), 0.0);
+        let (_, rows) = fetch_csv(&srv, &id).await;
+        assert_eq!(rows.len() as u64, n, "recording kept every sample");
+
+        dev.replug();
+        wait_for("device back", 30, || health.connected.load(Relaxed));
+        // A fault needs an explicit reset; then the same chain runs again.
+        let r = op.cmd(json!({"type":"arm"})).await;
+        assert_eq!(r["code"], "invalid_state", "{r}");
+        wait_for("gateway reports the rig healthy", 30, || {
+            let g = gw.stats();
+            !g.faulted.load(Relaxed)
+        });
+        op.ok(json!({"type":"reset"})).await;
+        op.ok(json!({"type":"arm"})).await;
+        op.ok(json!({"type":"enable"})).await;
+        wait_for("device powered again", 20, || {
+            dev.stats().powered.load(Relaxed)
+        });
+    });
+    gw.shutdown();
+}
