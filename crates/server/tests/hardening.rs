@@ -570,10 +570,9 @@ fn names_frames_headers() {
         assert!(!page.contains(&dir), "the page shows a path");
         let low = page.to_ascii_lowercase();
         for h in [
-            "content-security-policy: default-src 'self'",
-            "frame-ancestors 'none'",
             "x-content-type-options: nosniff",
             "x-frame-options: deny",
+            "referrer-policy: no-referrer",
         ] {
             assert!(low.contains(h), "{h} missing: {page:.600}");
         }
