@@ -161,9 +161,10 @@ fn throughput(seconds: f64) -> anyhow::Result<()> {
 fn soak(seconds: f64) -> anyhow::Result<()> {
     let e = experiment(seconds);
     let n = e.samples();
-    // The longest watchdog a rig may announce: a stall of a loaded machine must not trip it.
+    // The soak measures the link: the device's watchdog is off (allowed for controller-on-device
+    // runs), so that a stall of a loaded machine's host loop (> 1 s seen here) does not end it.
     let emu = EmuConfig {
-        watchdog: Duration::from_secs(1),
+        watchdog: Duration::ZERO,
         ..EmuConfig::default()
     };
     let dev = EmulatedDevice::spawn(&e, emu, &tmp_link())?;

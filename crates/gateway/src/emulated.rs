@@ -158,6 +158,13 @@ struct Cable {
     master: TTYPort,
     _slave: TTYPort,
     tx: std::sync::mpsc::SyncSender<Vec<u8>>,
+    alive: Arc<AtomicBool>,
+}
+
+impl Drop for Cable {
+    fn drop(&mut self) {
+        self.alive.store(false, Relaxed);
+    }
 }
 
 fn plug(link: &Path) -> anyhow::Result<Cable> {
@@ -169,13 +176,32 @@ fn plug(link: &Path) -> anyhow::Result<Cable> {
         .with_context(|| format!("symlink {} -> {name}", link.display()))?;
     let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<u8>>(256);
     let mut w = master.try_clone_native()?;
-    // Not joined: it ends when the cable is unplugged (its queue closes, or the write fails).
+    let alive = Arc::new(AtomicBool::new(true));
+    let still = alive.clone();
+    // Not joined: it ends when the cable is unplugged (its queue closes or `alive` drops; it
+    // holds a handle of the master, which must then close for the host to see the hangup).
     std::thread::Builder::new()
         .name("sea-device-emu-tx".into())
         .spawn(move || {
             while let Ok(bytes) = rx.recv() {
-                if w.write_all(&bytes).is_err() {
-                    return;
+                let mut off = 0;
+                while off < bytes.len() {
+                    if !still.load(Relaxed) {
+                        return;
+                    }
+                    match w.write(&bytes[off..]) {
+                        Ok(0) => return,
+                        Ok(n) => off += n,
+                        // A full pty (the host reads slowly): wait for room.
+                        Err(e)
+                            if matches!(
+                                e.kind(),
+                                ErrorKind::TimedOut
+                                    | ErrorKind::WouldBlock
+                                    | ErrorKind::Interrupted
+                            ) => {}
+                        Err(_) => return,
+                    }
                 }
             }
         })?;
@@ -183,6 +209,7 @@ fn plug(link: &Path) -> anyhow::Result<Cable> {
         master,
         _slave: slave,
         tx,
+        alive,
     })
 }
 

@@ -25,6 +25,7 @@ pub struct EmuConfig {
     pub device_id: String,
     /// Heartbeat watchdog (wall clock: no valid host frame for this long -> fault). 500 ms by
     /// default, so that a stall of a loaded test machine does not trip it (a real board: 10 ms).
+    /// Zero turns it off, which the device crate allows for controller-on-device runs only.
     pub watchdog: Duration,
     /// Protocol version it claims (tests: another version must be refused).
     pub protocol: u8,
@@ -462,7 +463,7 @@ impl Firmware {
     /// own torque) so that its watchdog trips, as on hardware.
     pub(crate) fn idle(&mut self, stats: &EmuStats) {
         let powered = matches!(self.dev.state(), State::OnDevice | State::Host);
-        if powered && self.silent_for() > self.cfg.watchdog {
+        if powered && !self.cfg.watchdog.is_zero() && self.silent_for() > self.cfg.watchdog {
             let next = self.prev_tick.map_or(0, |p| p + 1);
             let mut sink = Vec::new();
             self.tick(next, &mut sink, stats);

@@ -81,23 +81,45 @@ pub struct GatewayHello {
 }
 
 /// What a device that runs the controller computed for one sample (controller-on-device).
+/// The values travel as the integers of their f64 bits: JSON number parsing may be off by one
+/// ulp (serde_json without `float_roundtrip`, and turning that on workspace-wide would change
+/// how every experiment file parses), and the record must equal the device's bit for bit.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DeviceOut {
     /// Sample of the device's run (0 = its first).
     pub k: u64,
     /// Torque the device applied after this sample, N m.
+    #[serde(with = "f64_bits")]
     pub u: f64,
     /// Feed-forward torque, N m.
+    #[serde(with = "f64_bits")]
     pub u_ref: f64,
     /// Motor velocity estimate, rad/s.
+    #[serde(with = "f64_bits")]
     pub dq1_est: f64,
     /// Link velocity estimate, rad/s.
+    #[serde(with = "f64_bits")]
     pub dq2_est: f64,
     /// Matched disturbance estimate, N m.
+    #[serde(with = "f64_bits")]
     pub d_matched: f64,
     /// Mismatched disturbance estimate, N m.
+    #[serde(with = "f64_bits")]
     pub d_mismatched: f64,
+}
+
+/// An f64 as the integer of its bits (exact through JSON).
+mod f64_bits {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_u64(v.to_bits())
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        u64::deserialize(d).map(f64::from_bits)
+    }
 }
 
 /// The settings a controller-on-device rig runs (in [`RunInfo::device`]).
