@@ -185,7 +185,14 @@ fn soak(seconds: f64) -> anyhow::Result<()> {
         if Instant::now() > deadline + Duration::from_micros(250) {
             late += 1;
         }
-        link.send(&HostToDevice::Tick { seq })?;
+        // A device that lags (this VM is shared) fills the pty: wait for room, bounded.
+        let mut tries = 0;
+        while let Err(e) = link.send(&HostToDevice::Tick { seq }) {
+            tries += 1;
+            if tries > 250 || e.kind() != std::io::ErrorKind::TimedOut {
+                anyhow::bail!("tick {seq}: {e}");
+            }
+        }
         seq += 1;
         while let Some(ev) = link.recv(Duration::ZERO) {
             match ev {
