@@ -17,6 +17,8 @@
 //! assert!((k[0] + 0.1056).abs() < 5e-5);
 //! ```
 
+extern crate alloc;
+
 pub mod analysis;
 pub mod controller;
 pub mod error;

@@ -33,3 +33,28 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 pub fn tanh(x: f64) -> f64 {
     libm::tanh(x)
 }
+/// e^x - 1, accurate near 0.
+#[inline]
+pub fn expm1(x: f64) -> f64 {
+    libm::expm1(x)
+}
+/// Square root.
+#[inline]
+pub fn sqrt(x: f64) -> f64 {
+    libm::sqrt(x)
+}
+/// Absolute value.
+#[inline]
+pub fn abs(x: f64) -> f64 {
+    libm::fabs(x)
+}
+/// Rounds half away from zero.
+#[inline]
+pub fn round(x: f64) -> f64 {
+    libm::round(x)
+}
+/// Smallest integer >= x.
+#[inline]
+pub fn ceil(x: f64) -> f64 {
+    libm::ceil(x)
+}

@@ -1,6 +1,9 @@
 //! The truth plant: what the controller is tested against. It shares no state with the
 //! controller and may differ from the nominal model (inertia, stiffness, friction, backlash,
-//! contact). Integrated by fixed-step RK4 with substeps; sensors quantise like encoders.
+//! contact). Integrated by a linearly implicit three-stage Rosenbrock method (ROS3P, order 3)
+//! that treats the stiff friction slope and contact stiffness implicitly, with substeps only
+//! where the state needs them; classical RK4 with fixed substeps stays available as the
+//! reference ([`Integrator::Rk4`]). Sensors quantise like encoders.
 
 use crate::error::{finite, non_negative, positive, CoreError};
 use crate::model::Params;
@@ -43,6 +46,45 @@ impl Friction {
         };
         (self.coulomb_nm + s) * crate::math::tanh(v / self.smoothing_rad_s) + self.viscous_nms * v
     }
+
+    /// Friction torque and its slope `df/dv` at `v`, for the implicit integrator: the same law as
+    /// [`Friction::torque`] with two transcendental calls instead of three, and none where they
+    /// cannot matter. `tanh` is computed from one `expm1` (exactly +-1 beyond |v/v_eps| = 19.1,
+    /// where the f64 value of tanh is 1 anyway) and the Stribeck Gaussian is dropped beyond
+    /// `(v/vs)^2 = 40` (there it is below 4.3e-18 of `fs - fc`). Agrees with `torque` to a few
+    /// ulps (`plant::tests::fast_friction_matches_the_law`).
+    pub fn torque_and_slope(&self, v: f64) -> (f64, f64) {
+        if self.coulomb_nm == 0.0 && self.stiction_nm == 0.0 {
+            return (self.viscous_nms * v, self.viscous_nms);
+        }
+        let (s, ds) = if self.stribeck_rad_s > 0.0 {
+            let r = v / self.stribeck_rad_s;
+            let z = r * r;
+            if z < 40.0 {
+                let s = (self.stiction_nm - self.coulomb_nm) * crate::math::exp(-z);
+                (s, -2.0 * r / self.stribeck_rad_s * s)
+            } else {
+                (0.0, 0.0)
+            }
+        } else {
+            (0.0, 0.0)
+        };
+        let x = v / self.smoothing_rad_s;
+        let ax = crate::math::abs(x);
+        let (t, sech2) = if ax < 19.1 {
+            // tanh|x| = -expm1(-2|x|) / (2 + expm1(-2|x|)).
+            let e = crate::math::expm1(-2.0 * ax);
+            let t = -e / (2.0 + e);
+            (if x < 0.0 { -t } else { t }, 1.0 - t * t)
+        } else {
+            (if x < 0.0 { -1.0 } else { 1.0 }, 0.0)
+        };
+        let level = self.coulomb_nm + s;
+        (
+            level * t + self.viscous_nms * v,
+            ds * t + level * sech2 / self.smoothing_rad_s + self.viscous_nms,
+        )
+    }
     /// Checks every field; errors name the field.
     pub fn validate(&self) -> Result<(), CoreError> {
         non_negative("friction.coulomb_nm", self.coulomb_nm)?;
@@ -53,6 +95,97 @@ impl Friction {
             positive("friction.smoothing_rad_s", self.smoothing_rad_s)?;
         }
         Ok(())
+    }
+}
+
+/// Most table nodes of a [`FrictionTable`]; laws that would need more are evaluated directly.
+const FRICTION_TABLE_MAX_NODES: usize = 8192;
+
+/// A [`Friction`] law tabulated for the integrator: value and slope at nodes `v_i = i dv`
+/// (`dv = min(v_eps, vs) / 32`) up to where the law is constant (`|v| >= max(19.1 v_eps, 6.33
+/// vs)`: tanh is 1 and the Gaussian below e^-40 there), cubic Hermite in between. No
+/// transcendental call per evaluation; the interpolant agrees with the law to ~1e-8 of its
+/// level (`plant::tests::friction_table_matches_the_law`), and the slope it returns is the
+/// interpolant's own derivative, so the integrator's Jacobian is consistent with it.
+#[derive(Debug, Clone, PartialEq)]
+struct FrictionTable {
+    law: Friction,
+    /// `1 / dv`.
+    inv_dv: f64,
+    /// Level of the smooth part `g = f - bv v` beyond the table.
+    level: f64,
+    /// Per interval `[v_i, v_i+1]` the cubic `g = c0 + c1 t + c2 t^2 + c3 t^3`, `t = v/dv - i`
+    /// (Hermite through value and slope at both ends); empty: no table (see `eval`).
+    cubics: Vec<[f64; 4]>,
+}
+
+impl FrictionTable {
+    fn new(law: &Friction) -> Self {
+        let mut t = FrictionTable {
+            law: *law,
+            inv_dv: 0.0,
+            level: 0.0,
+            cubics: Vec::new(),
+        };
+        if law.coulomb_nm == 0.0 && law.stiction_nm == 0.0 {
+            return t;
+        }
+        let (ve, vs) = (law.smoothing_rad_s, law.stribeck_rad_s);
+        let scale = if vs > 0.0 { ve.min(vs) } else { ve };
+        let dv = scale / 32.0;
+        let vmax = (19.1 * ve).max(6.33 * vs);
+        let n = crate::math::ceil(vmax / dv);
+        if !(n.is_finite() && (1.0..=FRICTION_TABLE_MAX_NODES as f64).contains(&n)) {
+            return t;
+        }
+        let n = n as usize;
+        let visc = law.viscous_nms;
+        let node = |i: usize| {
+            let v = i as f64 * dv;
+            let (f, df) = law.torque_and_slope(v);
+            (f - visc * v, (df - visc) * dv)
+        };
+        t.inv_dv = 1.0 / dv;
+        t.level = node(n).0;
+        t.cubics = (0..n)
+            .map(|i| {
+                let ((p0, m0), (p1, m1)) = (node(i), node(i + 1));
+                [
+                    p0,
+                    m0,
+                    3.0 * (p1 - p0) - 2.0 * m0 - m1,
+                    2.0 * (p0 - p1) + m0 + m1,
+                ]
+            })
+            .collect();
+        t
+    }
+
+    /// Torque and slope at `v` (the law of [`Friction::torque_and_slope`], interpolated).
+    #[inline]
+    fn eval(&self, v: f64) -> (f64, f64) {
+        let visc = self.law.viscous_nms;
+        if self.cubics.is_empty() {
+            return if self.law.coulomb_nm == 0.0 && self.law.stiction_nm == 0.0 {
+                (visc * v, visc)
+            } else {
+                self.law.torque_and_slope(v)
+            };
+        }
+        let sign = if v < 0.0 { -1.0 } else { 1.0 };
+        let a = crate::math::abs(v) * self.inv_dv;
+        // `as usize` saturates (NaN -> 0); `get` is the only bounds check.
+        let i = a as usize;
+        match self.cubics.get(i) {
+            Some(&[c0, c1, c2, c3]) if a.is_finite() => {
+                let t = a - i as f64;
+                let g = ((c3 * t + c2) * t + c1) * t + c0;
+                let dg = (3.0 * c3 * t + 2.0 * c2) * t + c1;
+                (sign * g + visc * v, dg * self.inv_dv + visc)
+            }
+            // Beyond the table: the constant level.
+            _ => (sign * self.level + visc * v, visc),
+        }
     }
 }
 
@@ -117,6 +250,31 @@ impl Contact {
     }
 }
 
+/// How the truth plant is integrated over one control sample (inputs held).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum Integrator {
+    /// Three-stage linearly implicit Rosenbrock method ROS3P (Lang & Verwer 2001; order 3,
+    /// A-stable, two evaluations of the right-hand side per step) with the exact Jacobian of
+    /// friction, spring and contact, so the stiff friction slope at rest and the wall do not
+    /// limit the step. `substeps` is the minimum per sample; more are taken in a sample only
+    /// where the state needs them: enough that the fastest linear mode there (the spring, or the
+    /// spring plus the contact layer the link can reach within the sample) turns by at most
+    /// [`MAX_PHASE_PER_SUBSTEP_RAD`] per substep.
+    #[default]
+    Ros3p,
+    /// Classical explicit RK4 with exactly `substeps` substeps (the former integrator, 10
+    /// substeps; at 40 substeps it is the converged reference ROS3P is tested against).
+    Rk4,
+}
+
+/// Largest phase, rad, that the fastest linear mode may turn per ROS3P substep (see
+/// [`Integrator::Ros3p`]): 3 substeps per 0.5 ms sample in free motion with the paper's
+/// parameters, 15 against the 20 N m/rad wall.
+pub const MAX_PHASE_PER_SUBSTEP_RAD: f64 = 0.075;
+
 /// Everything about the truth plant.
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -149,16 +307,20 @@ pub struct PlantConfig {
     /// Seed of the noise generator.
     #[cfg_attr(feature = "serde", serde(default))]
     pub noise_seed: u64,
-    /// RK4 substeps per control sample.
+    /// Substeps per control sample: exactly this many for [`Integrator::Rk4`], at least this
+    /// many for [`Integrator::Ros3p`].
     #[cfg_attr(feature = "serde", serde(default = "default_substeps"))]
     pub substeps: u32,
+    /// Integration method.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub integrator: Integrator,
     /// Initial state `[q1, q1', q2, q2']`.
     #[cfg_attr(feature = "serde", serde(default))]
     pub initial_state: [f64; 4],
 }
 
 fn default_substeps() -> u32 {
-    10
+    1
 }
 
 impl Default for PlantConfig {
@@ -174,6 +336,7 @@ impl Default for PlantConfig {
             noise_rad: 0.0,
             noise_seed: 0,
             substeps: default_substeps(),
+            integrator: Integrator::default(),
             initial_state: [0.0; 4],
         }
     }
@@ -219,6 +382,82 @@ pub struct TruthPlant {
     cfg: PlantConfig,
     x: Vector4<f64>,
     rng: Rng,
+    /// Natural frequencies, rad/s, of the fastest linear mode: free, with the soft layer, with
+    /// soft layer and wall (for the ROS3P substep choice).
+    w: [f64; 3],
+    /// Friction laws tabulated for ROS3P (motor, link).
+    friction: [FrictionTable; 2],
+    /// `1 / m1`, `1 / m2` of the truth.
+    inv_m: [f64; 2],
+    /// Accelerations at the start of the last ROS3P sample (reused by
+    /// [`TruthPlant::advance_reporting`]).
+    last_accel: [f64; 2],
+}
+
+/// `I - a J` for the Jacobian of an [`Eval`], eliminated down to its 2x2 core. `J` has rows
+/// `[0 1 0 0]`, `[j10 j11 -j10 0]`, `[0 0 0 1]`, `[j30 0 j32 j33]`; with `z0 = r0 + a z1` and
+/// `z2 = r2 + a z3` two equations in `z1, z3` remain.
+#[derive(Debug, Clone, Copy)]
+struct Factored {
+    a: f64,
+    j10: f64,
+    j30: f64,
+    j32: f64,
+    m11: f64,
+    m12: f64,
+    m21: f64,
+    m22: f64,
+    inv_det: f64,
+}
+
+impl Factored {
+    #[inline]
+    fn new(e: &Eval, a: f64) -> Self {
+        let a2 = a * a;
+        let m11 = 1.0 - a * e.j11 - a2 * e.j10;
+        let m12 = a2 * e.j10;
+        let m21 = -a2 * e.j30;
+        let m22 = 1.0 - a * e.j33 - a2 * e.j32;
+        // m11, m22 >= 1 and m12 m21 <= a^4 j10 j30 < m11 m22: never singular.
+        Self {
+            a,
+            j10: e.j10,
+            j30: e.j30,
+            j32: e.j32,
+            m11,
+            m12,
+            m21,
+            m22,
+            inv_det: 1.0 / (m11 * m22 - m12 * m21),
+        }
+    }
+    /// `z` with `(I - a J) z = r`.
+    #[inline]
+    fn solve(&self, r: [f64; 4]) -> [f64; 4] {
+        let a = self.a;
+        let r1 = r[1] + a * self.j10 * (r[0] - r[2]);
+        let r3 = r[3] + a * (self.j30 * r[0] + self.j32 * r[2]);
+        let z1 = (r1 * self.m22 - self.m12 * r3) * self.inv_det;
+        let z3 = (self.m11 * r3 - self.m21 * r1) * self.inv_det;
+        [r[0] + a * z1, z1, r[2] + a * z3, z3]
+    }
+}
+
+/// Right-hand side at a state with the entries of its Jacobian that are not constant.
+#[derive(Debug, Clone, Copy)]
+struct Eval {
+    /// `[q1', q1'', q2', q2'']`.
+    dx: [f64; 4],
+    /// d q1''/d q1 (= -d q1''/d q2).
+    j10: f64,
+    /// d q1''/d q1'.
+    j11: f64,
+    /// d q2''/d q1.
+    j30: f64,
+    /// d q2''/d q2.
+    j32: f64,
+    /// d q2''/d q2'.
+    j33: f64,
 }
 
 /// Measured positions (quantised, noisy) with the exact state and true forces for comparison.
@@ -234,10 +473,25 @@ impl TruthPlant {
     /// A plant at its initial state.
     pub fn new(cfg: &PlantConfig) -> Result<Self, CoreError> {
         cfg.validate()?;
+        let p = &cfg.params;
+        let spring = p.k * (1.0 / p.m1 + 1.0 / p.m2);
+        let (soft, wall) = cfg.contact.map_or((0.0, 0.0), |c| {
+            (
+                c.soft_stiffness_nm_rad / p.m2,
+                (c.soft_stiffness_nm_rad + c.wall_stiffness_nm_rad) / p.m2,
+            )
+        });
         Ok(Self {
             cfg: cfg.clone(),
             x: Vector4::from(cfg.initial_state),
             rng: Rng::new(cfg.noise_seed),
+            w: [spring, spring + soft, spring + wall].map(crate::math::sqrt),
+            friction: [
+                FrictionTable::new(&cfg.motor_friction),
+                FrictionTable::new(&cfg.link_friction),
+            ],
+            inv_m: [1.0 / p.m1, 1.0 / p.m2],
+            last_accel: [0.0; 2],
         })
     }
 
@@ -296,8 +550,164 @@ impl TruthPlant {
         ]
     }
 
-    /// Advances by `ts_s` with torque `u` and external torques held (RK4, `substeps` steps).
+    /// Advances by `ts_s` with torque `u` and external torques held.
     pub fn advance(&mut self, u: f64, ext: &ExternalTorque, ts_s: f64) {
+        match self.cfg.integrator {
+            Integrator::Rk4 => self.advance_rk4(u, ext, ts_s),
+            Integrator::Ros3p => self.advance_ros3p(u, ext, ts_s),
+        }
+    }
+
+    /// [`TruthPlant::advance`] that also returns the true lumped disturbances at the start of
+    /// the sample (what [`TruthPlant::true_disturbance`] gives before advancing), computed from
+    /// the integrator's first evaluation instead of a second one.
+    pub fn advance_reporting(
+        &mut self,
+        nominal: &Params,
+        u: f64,
+        ext: &ExternalTorque,
+        ts_s: f64,
+    ) -> [f64; 2] {
+        match self.cfg.integrator {
+            Integrator::Rk4 => {
+                let d = self.true_disturbance(nominal, u, ext);
+                self.advance_rk4(u, ext, ts_s);
+                d
+            }
+            Integrator::Ros3p => {
+                let x = self.x;
+                self.advance(u, ext, ts_s);
+                let [a1, a2] = self.last_accel;
+                let n = nominal;
+                [
+                    u - n.k * (x[0] - x[2]) - n.b1 * x[1] - n.m1 * a1,
+                    n.k * (x[0] - x[2]) - n.b2 * x[3] - n.m2 * a2,
+                ]
+            }
+        }
+    }
+
+    /// Right-hand side and Jacobian entries for ROS3P (the law of `deriv`, friction from its
+    /// table).
+    #[inline]
+    fn eval(&self, x: &[f64; 4], u: f64, ext: &ExternalTorque) -> Eval {
+        let p = &self.cfg.params;
+        let d = x[0] - x[2];
+        let b = self.cfg.backlash_rad;
+        let (e, kd) = if d > b {
+            (d - b, p.k)
+        } else if d < -b {
+            (d + b, p.k)
+        } else {
+            (0.0, 0.0)
+        };
+        let fs = p.k * e;
+        let (f1, df1) = self.friction[0].eval(x[1]);
+        let (f2, df2) = self.friction[1].eval(x[3]);
+        let (mut env, mut kc, mut dc) = (0.0, 0.0, 0.0);
+        if let Some(c) = &self.cfg.contact {
+            let mut layer = |from: f64, k: f64, dmp: f64| {
+                let pen = x[2] - from;
+                if pen > 0.0 {
+                    let push = k * pen + dmp * x[3];
+                    if push > 0.0 {
+                        env -= push;
+                        kc += k;
+                        dc += dmp;
+                    }
+                }
+            };
+            layer(c.position_rad, c.soft_stiffness_nm_rad, c.soft_damping_nms);
+            layer(c.wall_rad, c.wall_stiffness_nm_rad, c.wall_damping_nms);
+        }
+        let [im1, im2] = self.inv_m;
+        Eval {
+            dx: [
+                x[1],
+                (u - fs - p.b1 * x[1] - f1 + ext.motor_nm) * im1,
+                x[3],
+                (fs - p.b2 * x[3] - f2 + env + ext.link_nm) * im2,
+            ],
+            j10: -kd * im1,
+            j11: -(p.b1 + df1) * im1,
+            j30: kd * im2,
+            j32: -(kd + kc) * im2,
+            j33: -(p.b2 + df2 + dc) * im2,
+        }
+    }
+
+    /// Substeps ROS3P takes for the coming sample of length `ts_s` (see [`Integrator::Ros3p`]).
+    pub fn substeps_for(&self, ts_s: f64) -> u32 {
+        let x = &self.x;
+        let region = match &self.cfg.contact {
+            None => 0,
+            Some(c) => {
+                // Farthest the link can get this sample at its current speed (with margin).
+                let reach = x[2] + 2.0 * crate::math::abs(x[3]) * ts_s;
+                if reach > c.wall_rad && c.wall_stiffness_nm_rad > 0.0 {
+                    2
+                } else if reach > c.position_rad {
+                    1
+                } else {
+                    0
+                }
+            }
+        };
+        let n = crate::math::ceil(ts_s * self.w[region] / MAX_PHASE_PER_SUBSTEP_RAD);
+        // Bounded: the validated parameters keep this finite; never more than 1000.
+        let n = if n.is_finite() {
+            n.clamp(1.0, 1000.0) as u32
+        } else {
+            1000
+        };
+        n.max(self.cfg.substeps)
+    }
+
+    /// ROS3P over one sample (Hairer-Wanner form): `G K_i = f(Y_i) + sum_j c_ij / h K_j`,
+    /// `Y_2 = Y_3 = x + a21 K_1`, `x+ = x + sum m_i K_i`, `G = I / (gamma h) - J(x)`.
+    fn advance_ros3p(&mut self, u: f64, ext: &ExternalTorque, ts_s: f64) {
+        const GAMMA: f64 = 7.886751345948129e-1;
+        const A21: f64 = 1.267949192431123;
+        const C21: f64 = -1.607695154586736;
+        const C31: f64 = -3.464101615137755;
+        const C32: f64 = -1.732050807568877;
+        const M: [f64; 3] = [2.0, 5.773502691896258e-1, 4.226497308103742e-1];
+        let n = self.substeps_for(ts_s);
+        let h = ts_s / n as f64;
+        let (a, ih) = (GAMMA * h, n as f64 / ts_s);
+        let mut x = [self.x[0], self.x[1], self.x[2], self.x[3]];
+        for i in 0..n {
+            let e = self.eval(&x, u, ext);
+            if i == 0 {
+                self.last_accel = [e.dx[1], e.dx[3]];
+            }
+            let w = Factored::new(&e, a);
+            // K = gamma h (I - gamma h J)^-1 r.
+            let k1 = w.solve(e.dx).map(|v| a * v);
+            let y2 = [
+                x[0] + A21 * k1[0],
+                x[1] + A21 * k1[1],
+                x[2] + A21 * k1[2],
+                x[3] + A21 * k1[3],
+            ];
+            let f2 = self.eval(&y2, u, ext).dx;
+            let k2 = w
+                .solve(core::array::from_fn(|j| f2[j] + C21 * ih * k1[j]))
+                .map(|v| a * v);
+            let k3 = w
+                .solve(core::array::from_fn(|j| {
+                    f2[j] + (C31 * k1[j] + C32 * k2[j]) * ih
+                }))
+                .map(|v| a * v);
+            for j in 0..4 {
+                x[j] += M[0] * k1[j] + M[1] * k2[j] + M[2] * k3[j];
+            }
+        }
+        self.x = Vector4::new(x[0], x[1], x[2], x[3]);
+    }
+
+    /// RK4 with `substeps` fixed substeps (the former integrator, unchanged bit for bit).
+    fn advance_rk4(&mut self, u: f64, ext: &ExternalTorque, ts_s: f64) {
         let n = self.cfg.substeps;
         let h = ts_s / n as f64;
         for _ in 0..n {
@@ -357,35 +767,87 @@ pub fn counts_to_rad(counts: i64, counts_per_rev: u32) -> f64 {
 mod tests {
     use super::*;
 
-    /// Undamped, frictionless plant: RK4 conserves energy to high accuracy.
+    /// Undamped, frictionless plant: RK4 conserves energy to high accuracy; ROS3P damps the
+    /// 48 Hz spring mode numerically by less than 1 % of its energy per second, against a
+    /// physical decay of the paper's plant of ~50 1/s (b1 / m1).
     #[test]
     fn energy_is_conserved_without_damping() {
-        let mut cfg = PlantConfig::default();
-        cfg.params.b1 = 0.0;
-        cfg.params.b2 = 0.0;
-        cfg.initial_state = [0.05, 0.0, -0.02, 0.0];
-        let mut p = TruthPlant::new(&cfg).unwrap();
-        let energy = |p: &TruthPlant| {
-            let x = p.state();
-            let q = &cfg.params;
-            0.5 * q.m1 * x[1] * x[1] + 0.5 * q.m2 * x[3] * x[3] + 0.5 * q.k * (x[0] - x[2]).powi(2)
-        };
-        let e0 = energy(&p);
-        for _ in 0..20_000 {
-            p.advance(0.0, &ExternalTorque::default(), 5e-4);
+        for (integrator, substeps, tol) in
+            [(Integrator::Rk4, 10, 1e-6), (Integrator::Ros3p, 1, 0.1)]
+        {
+            let mut cfg = PlantConfig {
+                integrator,
+                substeps,
+                ..PlantConfig::default()
+            };
+            cfg.params.b1 = 0.0;
+            cfg.params.b2 = 0.0;
+            cfg.initial_state = [0.05, 0.0, -0.02, 0.0];
+            let mut p = TruthPlant::new(&cfg).unwrap();
+            let energy = |p: &TruthPlant| {
+                let x = p.state();
+                let q = &cfg.params;
+                0.5 * q.m1 * x[1] * x[1]
+                    + 0.5 * q.m2 * x[3] * x[3]
+                    + 0.5 * q.k * (x[0] - x[2]).powi(2)
+            };
+            let e0 = energy(&p);
+            for _ in 0..20_000 {
+                p.advance(0.0, &ExternalTorque::default(), 5e-4);
+            }
+            let rel = (energy(&p) - e0) / e0;
+            assert!(rel.abs() < tol, "{integrator:?}: {} vs {e0}", energy(&p));
+            assert!(rel <= 1e-6, "{integrator:?} never adds energy: {rel}");
         }
-        assert!(
-            ((energy(&p) - e0) / e0).abs() < 1e-6,
-            "{} vs {e0}",
-            energy(&p)
-        );
     }
 
-    /// The stiff contact is resolved: halving the substep changes the trajectory very little.
+    fn stiff_contact_with_friction(integrator: Integrator, substeps: u32) -> Vector4<f64> {
+        let cfg = PlantConfig {
+            substeps,
+            integrator,
+            motor_friction: Friction {
+                coulomb_nm: 1e-3,
+                stiction_nm: 1.5e-3,
+                stribeck_rad_s: 0.5,
+                smoothing_rad_s: 0.05,
+                viscous_nms: 0.0,
+            },
+            contact: Some(Contact {
+                position_rad: 0.01,
+                soft_stiffness_nm_rad: 0.5,
+                soft_damping_nms: 1e-3,
+                wall_rad: 0.03,
+                wall_stiffness_nm_rad: 50.0,
+                wall_damping_nms: 5e-3,
+            }),
+            ..PlantConfig::default()
+        };
+        let mut p = TruthPlant::new(&cfg).unwrap();
+        for _ in 0..2000 {
+            p.advance(0.02, &ExternalTorque::default(), 5e-4);
+        }
+        p.state()
+    }
+
+    /// The stiff contact is resolved: RK4 at 10 and 40 substeps agree, and ROS3P with its
+    /// adaptive substeps lands on the same state (to 1e-6 of it).
     #[test]
     fn substeps_converge_in_stiff_contact_with_friction() {
-        let run = |substeps: u32| {
+        let b = stiff_contact_with_friction(Integrator::Rk4, 40);
+        let a = stiff_contact_with_friction(Integrator::Rk4, 10);
+        assert!((a - b).norm() < 1e-6 * b.norm().max(1.0), "{a} vs {b}");
+        assert!(b[2] > 0.03, "link reached the wall: {b}");
+        let f = stiff_contact_with_friction(Integrator::Ros3p, 1);
+        assert!((f - b).norm() < 1e-6 * b.norm().max(1.0), "{f} vs {b}");
+    }
+
+    /// Stick-slip from rest under a slow torque ramp (the friction slope at rest is 5x stiffer
+    /// than one substep): ROS3P follows RK4x40 through breakaway.
+    #[test]
+    fn ros3p_follows_rk4_through_stick_slip() {
+        let run = |integrator, substeps| {
             let cfg = PlantConfig {
+                integrator,
                 substeps,
                 motor_friction: Friction {
                     coulomb_nm: 1e-3,
@@ -394,25 +856,90 @@ mod tests {
                     smoothing_rad_s: 0.05,
                     viscous_nms: 0.0,
                 },
-                contact: Some(Contact {
-                    position_rad: 0.01,
-                    soft_stiffness_nm_rad: 0.5,
-                    soft_damping_nms: 1e-3,
-                    wall_rad: 0.03,
-                    wall_stiffness_nm_rad: 50.0,
-                    wall_damping_nms: 5e-3,
-                }),
+                link_friction: Friction {
+                    coulomb_nm: 1.5e-3,
+                    stiction_nm: 2e-3,
+                    stribeck_rad_s: 0.5,
+                    smoothing_rad_s: 0.05,
+                    viscous_nms: 0.0,
+                },
                 ..PlantConfig::default()
             };
             let mut p = TruthPlant::new(&cfg).unwrap();
-            for _ in 0..2000 {
-                p.advance(0.02, &ExternalTorque::default(), 5e-4);
+            let mut path = alloc::vec::Vec::new();
+            for k in 0..4000 {
+                // 0 -> 6 mN m -> 0 -> -6 mN m over 2 s.
+                let u = 6e-3 * crate::math::sin(core::f64::consts::PI * k as f64 / 2000.0);
+                p.advance(u, &ExternalTorque::default(), 5e-4);
+                path.push(p.state());
             }
-            p.state()
+            path
         };
-        let (a, b) = (run(10), run(40));
-        assert!((a - b).norm() < 1e-6 * b.norm().max(1.0), "{a} vs {b}");
-        assert!(b[2] > 0.03, "link reached the wall: {b}");
+        let (fast, slow) = (run(Integrator::Ros3p, 1), run(Integrator::Rk4, 40));
+        let peak = slow.iter().map(|x| x[2].abs()).fold(0.0, f64::max);
+        assert!(peak > 0.01, "the link broke away: {peak}");
+        for (k, (a, b)) in fast.iter().zip(&slow).enumerate() {
+            assert!(
+                (a[2] - b[2]).abs() < 1e-4 * peak,
+                "sample {k}: {} vs {}",
+                a[2],
+                b[2]
+            );
+        }
+    }
+
+    #[test]
+    fn friction_table_and_fast_law_match_the_law() {
+        for f in [
+            Friction {
+                coulomb_nm: 1e-3,
+                stiction_nm: 1.5e-3,
+                stribeck_rad_s: 0.5,
+                smoothing_rad_s: 0.05,
+                viscous_nms: 2e-5,
+            },
+            Friction {
+                coulomb_nm: 2e-3,
+                stiction_nm: 2e-3,
+                stribeck_rad_s: 0.0,
+                smoothing_rad_s: 0.01,
+                viscous_nms: 0.0,
+            },
+        ] {
+            let t = FrictionTable::new(&f);
+            assert!(!t.cubics.is_empty());
+            let level = f.stiction_nm;
+            let slope_scale = level / f.smoothing_rad_s;
+            for i in -40_000..=40_000 {
+                let v = i as f64 * 1.3e-4;
+                let exact = f.torque(v);
+                let (fast, dfast) = f.torque_and_slope(v);
+                assert!(
+                    (fast - exact).abs() <= 1e-15 * level,
+                    "{v}: {fast} vs {exact}"
+                );
+                let (tab, dtab) = t.eval(v);
+                assert!((tab - exact).abs() <= 5e-8 * level, "{v}: {tab} vs {exact}");
+                assert!(
+                    (dtab - dfast).abs() <= 1e-4 * slope_scale,
+                    "{v}: {dtab} vs {dfast}"
+                );
+                // The slope is the derivative of the law.
+                let dv = 1e-7;
+                let num = (f.torque(v + dv) - f.torque(v - dv)) / (2.0 * dv);
+                assert!(
+                    (num - dfast).abs() <= 1e-6 * slope_scale,
+                    "{v}: {num} vs {dfast}"
+                );
+            }
+            assert!(t.eval(f64::NAN).0.is_nan());
+        }
+        // Without Coulomb/stiction: plain viscous, no table.
+        let visc = Friction {
+            viscous_nms: 3e-5,
+            ..Friction::default()
+        };
+        assert_eq!(FrictionTable::new(&visc).eval(2.0), (6e-5, 3e-5));
     }
 
     #[test]

@@ -246,10 +246,11 @@ impl Simulation {
         };
         let out = self.controller.step(&m, &r);
         let u = if self.diverged { 0.0 } else { out.u };
-        let dist = self.plant.true_disturbance(&self.nominal, u, &ext);
         let spring = self.plant.spring_torque(&x);
         let contact = self.plant.contact_torque(&x);
-        self.plant.advance(u, &ext, self.ts_s);
+        let dist = self
+            .plant
+            .advance_reporting(&self.nominal, u, &ext, self.ts_s);
         let xn = self.plant.state();
         if !(xn[0].abs() <= self.bound && xn[2].abs() <= self.bound)
             || xn.iter().any(|v| !v.is_finite())
@@ -316,13 +317,15 @@ pub fn with_law(e: &Experiment, law: crate::controller::Law) -> Experiment {
     e
 }
 
+/// Shared test fixtures of the crate.
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests_support {
     use super::*;
-    use crate::controller::{ControllerConfig, Law};
+    use crate::controller::ControllerConfig;
     use crate::reference::Reference;
 
-    fn step_experiment() -> Experiment {
+    /// A 2 s step on the default plant (no friction, exact sensors).
+    pub(crate) fn step_experiment() -> Experiment {
         Experiment {
             schema: None,
             name: "t".into(),
@@ -343,6 +346,13 @@ mod tests {
             divergence_bound_rad: 20.0,
         }
     }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::controller::Law;
+    use tests_support::step_experiment;
 
     #[test]
     fn settings_change_mid_run_without_a_jump_and_bad_ones_are_refused() {

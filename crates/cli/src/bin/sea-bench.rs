@@ -2,6 +2,7 @@
 //! Reports the median of repeated measurements; numbers go to docs/results.md with this command.
 
 use sea_core::controller::{Controller, Measurement};
+use sea_core::plant::Integrator;
 use sea_core::sim;
 use std::hint::black_box;
 use std::time::Instant;
@@ -35,25 +36,37 @@ fn main() {
         "Controller::step (PRC, digital DOb): {:.1} ns median of 7 x {n}",
         median(per_step)
     );
+    // Each scenario twice in the same run: as it was (RK4, 10 substeps, the former default)
+    // and as it is (ROS3P, adaptive substeps). One law per run (a PRC/DFC comparison is two).
+    println!(
+        "scenario   integrator          simulated  samples   median of 5   real time  ns/sample"
+    );
     for name in ["fig4", "fig6-5hz", "fig7", "fig8-5hz"] {
-        let e = sea_experiment::builtin(name).expect("scenario");
-        let mut times = Vec::new();
-        for _ in 0..5 {
-            let t = Instant::now();
-            black_box(sim::run(&e, |s| {
-                black_box(s);
-            }))
-            .expect("run");
-            times.push(t.elapsed().as_secs_f64());
+        let now = sea_experiment::builtin(name).expect("scenario");
+        let mut before = now.clone();
+        before.plant.integrator = Integrator::Rk4;
+        before.plant.substeps = 10;
+        for (label, e) in [("rk4 x10 (before)", &before), ("ros3p (now)", &now)] {
+            let m = median(
+                (0..5)
+                    .map(|_| {
+                        let t = Instant::now();
+                        black_box(sim::run(e, |s| {
+                            black_box(s);
+                        }))
+                        .expect("run");
+                        t.elapsed().as_secs_f64()
+                    })
+                    .collect(),
+            );
+            println!(
+                "{name:<10} {label:<18} {:>7.1} s {:>8} {:>10.1} ms {:>9.0}x {:>10.0}",
+                e.duration_s,
+                e.samples(),
+                m * 1e3,
+                e.duration_s / m,
+                m / e.samples() as f64 * 1e9
+            );
         }
-        let m = median(times);
-        println!(
-            "{name:<9} {:>5.1} s simulated ({} samples, {} RK4 substeps): {:>7.1} ms median of 5, {:>6.0}x real time",
-            e.duration_s,
-            e.samples(),
-            e.plant.substeps,
-            m * 1e3,
-            e.duration_s / m
-        );
     }
 }
