@@ -28,6 +28,16 @@ if grep -rnE 'std::(time|thread|fs|net|io)|println!|eprintln!' crates/core/src; 
 fi
 echo "ok"
 
+step "sea-core without std: thumbv7em, wasm32, host (build), core tests without the std feature"
+for target in thumbv7em-none-eabihf wasm32-unknown-unknown ""; do
+  cargo build --quiet -p sea-core --no-default-features ${target:+--target "$target"}
+done
+cargo test --quiet -p sea-core --no-default-features
+cargo build --quiet -p sea-device --no-default-features --target thumbv7em-none-eabihf
+
+step "device firmware in QEMU (Cortex-M7, mps2-an500) against the native run, bit for bit"
+bash scripts/test-firmware.sh
+
 step "Rust tests (native)"
 cargo test --workspace --exclude sea-wasm
 
