@@ -31,6 +31,7 @@ pub mod expm;
 pub mod flatness;
 pub mod gains;
 pub mod linalg;
+pub mod map;
 pub mod math;
 pub mod metrics;
 pub mod model;

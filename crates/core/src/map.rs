@@ -1,0 +1,667 @@
+//! Robustness maps: one experiment run over a grid (or a Monte Carlo sample) of truth-plant
+//! mismatch factors, per control law. A map is a pure function of (experiment, spec): every
+//! cell is computed from its index alone ([`grid_cell`], [`monte_carlo_cell`]), so the result
+//! does not depend on how many threads, workers or machines compute the cells or in which order;
+//! callers put the cells in index order. No IO, no threads, no clock here.
+
+use crate::controller::Law;
+use crate::error::{finite, positive, CoreError};
+use crate::experiment::{Experiment, Profile};
+use crate::metrics::Metrics;
+use crate::rng::Rng;
+use alloc::vec::Vec;
+
+/// A truth-plant (or controller) factor a map varies. Every value is a multiplicative scale of
+/// the experiment's own setting (1 = the scenario as written); only the truth plant (and, for
+/// [`Factor::DobBandwidth`], the controller) changes, the nominal model the controller is
+/// designed on stays, so the scale is the model mismatch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum Factor {
+    /// True motor inertia m1.
+    M1,
+    /// True link inertia m2.
+    M2,
+    /// True spring stiffness k.
+    K,
+    /// Friction levels (Coulomb, stiction, extra viscous) on both sides.
+    Friction,
+    /// Every disturbance profile's torque (loads, hands, pulses).
+    Load,
+    /// Encoder resolution (counts per revolution of both encoders, rounded, at least 1; exact
+    /// sensors stay exact).
+    Encoder,
+    /// The disturbance observer's bandwidth g.
+    DobBandwidth,
+}
+
+impl Factor {
+    /// All factors, in name order of [`Factor::name`].
+    pub const ALL: [Factor; 7] = [
+        Factor::M1,
+        Factor::M2,
+        Factor::K,
+        Factor::Friction,
+        Factor::Load,
+        Factor::Encoder,
+        Factor::DobBandwidth,
+    ];
+
+    /// Short name (`m1`, `m2`, `k`, `friction`, `load`, `encoder`, `dob`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Factor::M1 => "m1",
+            Factor::M2 => "m2",
+            Factor::K => "k",
+            Factor::Friction => "friction",
+            Factor::Load => "load",
+            Factor::Encoder => "encoder",
+            Factor::DobBandwidth => "dob",
+        }
+    }
+
+    /// The factor called `name` (see [`Factor::name`]).
+    pub fn parse(name: &str) -> Option<Factor> {
+        Factor::ALL.into_iter().find(|f| f.name() == name)
+    }
+
+    /// Scales this factor of `e` by `s` (positive and finite, else an error).
+    pub fn apply(&self, e: &mut Experiment, s: f64) -> Result<(), CoreError> {
+        positive("map factor scale", finite("map factor scale", s)?)?;
+        let p = &mut e.plant;
+        match self {
+            Factor::M1 => p.params.m1 *= s,
+            Factor::M2 => p.params.m2 *= s,
+            Factor::K => p.params.k *= s,
+            Factor::Friction => {
+                for f in [&mut p.motor_friction, &mut p.link_friction] {
+                    f.coulomb_nm *= s;
+                    f.stiction_nm *= s;
+                    f.viscous_nms *= s;
+                }
+            }
+            Factor::Load => {
+                for d in &mut e.disturbances {
+                    match &mut d.profile {
+                        Profile::Constant { torque_nm, .. }
+                        | Profile::Push { torque_nm, .. }
+                        | Profile::PushPull { torque_nm, .. }
+                        | Profile::Pulse { torque_nm, .. } => *torque_nm *= s,
+                    }
+                }
+            }
+            Factor::Encoder => {
+                for c in [&mut p.motor_counts_per_rev, &mut p.link_counts_per_rev] {
+                    if *c > 0 {
+                        let v = crate::math::round(*c as f64 * s);
+                        *c = v.clamp(1.0, u32::MAX as f64) as u32;
+                    }
+                }
+            }
+            Factor::DobBandwidth => e.controller.dob_bandwidth_rad_s *= s,
+        }
+        Ok(())
+    }
+}
+
+/// One axis of a grid: a factor and the scales it takes.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Axis {
+    /// The factor.
+    pub factor: Factor,
+    /// Its scales, in order.
+    pub values: Vec<f64>,
+}
+
+impl Axis {
+    /// `n` scales evenly spaced from `from` to `to` inclusive (`n = 1`: just `from`).
+    pub fn linspace(factor: Factor, from: f64, to: f64, n: usize) -> Result<Axis, CoreError> {
+        finite("axis from", from)?;
+        finite("axis to", to)?;
+        if n == 0 || n > MAX_AXIS_VALUES {
+            return Err(CoreError::OutOfRange {
+                what: "axis count",
+                rule: "must be 1..=1000",
+                value: n as f64,
+            });
+        }
+        let values = (0..n)
+            .map(|i| {
+                if n == 1 {
+                    from
+                } else {
+                    from + (to - from) * i as f64 / (n - 1) as f64
+                }
+            })
+            .collect();
+        Ok(Axis { factor, values })
+    }
+}
+
+/// Most values on one axis.
+pub const MAX_AXIS_VALUES: usize = 1000;
+/// Most cells (or Monte Carlo runs) in one map, all laws together.
+pub const MAX_CELLS: usize = 1_000_000;
+
+fn check_laws(laws: &[Law]) -> Result<(), CoreError> {
+    if laws.is_empty() || laws.len() > 2 || (laws.len() == 2 && laws[0] == laws[1]) {
+        return Err(CoreError::OutOfRange {
+            what: "map laws",
+            rule: "must be one or two different laws",
+            value: laws.len() as f64,
+        });
+    }
+    Ok(())
+}
+
+/// A grid: one to three axes and the laws to run at every point.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct GridSpec {
+    /// Axes, outermost first.
+    pub axes: Vec<Axis>,
+    /// Laws, outermost of all (all PRC cells, then all DFC cells).
+    pub laws: Vec<Law>,
+}
+
+impl GridSpec {
+    /// Checks the spec: 1..=3 axes of different factors, 1..=1000 positive finite scales each,
+    /// one or two different laws, at most [`MAX_CELLS`] cells.
+    pub fn validate(&self) -> Result<(), CoreError> {
+        if self.axes.is_empty() || self.axes.len() > 3 {
+            return Err(CoreError::OutOfRange {
+                what: "map axes",
+                rule: "must be 1..=3",
+                value: self.axes.len() as f64,
+            });
+        }
+        for (i, a) in self.axes.iter().enumerate() {
+            if self.axes[..i].iter().any(|b| b.factor == a.factor) {
+                return Err(CoreError::OutOfRange {
+                    what: "map axes",
+                    rule: "each factor at most once",
+                    value: i as f64,
+                });
+            }
+            if a.values.is_empty() || a.values.len() > MAX_AXIS_VALUES {
+                return Err(CoreError::OutOfRange {
+                    what: "axis count",
+                    rule: "must be 1..=1000",
+                    value: a.values.len() as f64,
+                });
+            }
+            for &v in &a.values {
+                positive("axis value", finite("axis value", v)?)?;
+            }
+        }
+        check_laws(&self.laws)?;
+        let n = self.cell_count_unchecked();
+        if n > MAX_CELLS {
+            return Err(CoreError::OutOfRange {
+                what: "map cells",
+                rule: "must be at most 1000000",
+                value: n as f64,
+            });
+        }
+        Ok(())
+    }
+
+    fn cell_count_unchecked(&self) -> usize {
+        self.axes
+            .iter()
+            .fold(self.laws.len(), |n, a| n.saturating_mul(a.values.len()))
+    }
+
+    /// Points per law.
+    pub fn points(&self) -> usize {
+        self.axes.iter().map(|a| a.values.len()).product()
+    }
+
+    /// Number of cells (points times laws).
+    pub fn cell_count(&self) -> usize {
+        self.cell_count_unchecked()
+    }
+
+    /// Law and per-axis indices of cell `index` (the last axis varies fastest).
+    pub fn coords(&self, index: usize) -> Option<(Law, Vec<usize>)> {
+        if index >= self.cell_count() {
+            return None;
+        }
+        let mut rest = index % self.points();
+        let law = self.laws[index / self.points()];
+        let mut at = alloc::vec![0; self.axes.len()];
+        for (i, a) in self.axes.iter().enumerate().rev() {
+            at[i] = rest % a.values.len();
+            rest /= a.values.len();
+        }
+        Some((law, at))
+    }
+}
+
+/// One computed cell.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Cell {
+    /// Index in the map (see [`GridSpec::coords`]; for Monte Carlo, law-major sample index).
+    pub index: usize,
+    /// The law.
+    pub law: Law,
+    /// The scale of each factor, in the order of the spec's axes (or factors).
+    pub scales: Vec<f64>,
+    /// The run's metrics (`stable = false`: it diverged and stopped early).
+    pub metrics: Metrics,
+}
+
+fn run_with(e: &Experiment, law: Law, factors: &[(Factor, f64)]) -> Result<Metrics, CoreError> {
+    let mut x = e.clone();
+    x.controller.law = law;
+    for &(f, s) in factors {
+        f.apply(&mut x, s)?;
+    }
+    crate::sim::run(&x, |_| {})
+}
+
+/// The experiment of grid cell `index` (law set, factors applied), without running it.
+pub fn grid_experiment(
+    e: &Experiment,
+    spec: &GridSpec,
+    index: usize,
+) -> Result<Experiment, CoreError> {
+    spec.validate()?;
+    let (law, at) = spec.coords(index).ok_or(CoreError::OutOfRange {
+        what: "map cell index",
+        rule: "must be below the cell count",
+        value: index as f64,
+    })?;
+    let mut x = e.clone();
+    x.controller.law = law;
+    for (a, &i) in spec.axes.iter().zip(&at) {
+        a.factor.apply(&mut x, a.values[i])?;
+    }
+    x.validate()?;
+    Ok(x)
+}
+
+/// Runs grid cell `index` of `spec` on `e`. Depends on nothing else.
+pub fn grid_cell(e: &Experiment, spec: &GridSpec, index: usize) -> Result<Cell, CoreError> {
+    let x = grid_experiment(e, spec, index)?;
+    let (law, at) = spec
+        .coords(index)
+        .ok_or(CoreError::Numerical("cell index"))?;
+    let scales = spec
+        .axes
+        .iter()
+        .zip(&at)
+        .map(|(a, &i)| a.values[i])
+        .collect();
+    Ok(Cell {
+        index,
+        law,
+        scales,
+        metrics: crate::sim::run(&x, |_| {})?,
+    })
+}
+
+/// The whole grid, cell by cell in index order (what any parallel computation must equal).
+pub fn grid(e: &Experiment, spec: &GridSpec) -> Result<Vec<Cell>, CoreError> {
+    spec.validate()?;
+    (0..spec.cell_count())
+        .map(|i| grid_cell(e, spec, i))
+        .collect()
+}
+
+/// The cells shard `i` of `n` computes: a contiguous index range, the shards together covering
+/// `0..cells` once (sizes differ by at most one).
+pub fn shard_range(cells: usize, i: usize, n: usize) -> Option<core::ops::Range<usize>> {
+    if n == 0 || i >= n {
+        return None;
+    }
+    let at = |k: usize| (cells as u128 * k as u128 / n as u128) as usize;
+    Some(at(i)..at(i + 1))
+}
+
+/// A distribution of one factor's scale.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(tag = "kind", rename_all = "snake_case"))]
+pub enum Dist {
+    /// Uniform on `(lo, hi]`.
+    Uniform {
+        /// Lower end.
+        lo: f64,
+        /// Upper end.
+        hi: f64,
+    },
+    /// Normal with `mean` and standard deviation `sd`, truncated to scales >= `mean / 100` and
+    /// > 0 (draws below are redrawn).
+    Normal {
+        /// Mean.
+        mean: f64,
+        /// Standard deviation.
+        sd: f64,
+    },
+    /// Log-normal: `median * exp(sigma * N(0, 1))`.
+    LogNormal {
+        /// Median.
+        median: f64,
+        /// Standard deviation of the logarithm.
+        sigma: f64,
+    },
+}
+
+impl Dist {
+    /// Checks the parameters (positive scales reachable, finite).
+    pub fn validate(&self) -> Result<(), CoreError> {
+        match *self {
+            Dist::Uniform { lo, hi } => {
+                positive("uniform lo", finite("uniform lo", lo)?)?;
+                finite("uniform hi", hi)?;
+                if hi < lo {
+                    return Err(CoreError::OutOfRange {
+                        what: "uniform hi",
+                        rule: "must be at least lo",
+                        value: hi,
+                    });
+                }
+            }
+            Dist::Normal { mean, sd } => {
+                positive("normal mean", finite("normal mean", mean)?)?;
+                crate::error::non_negative("normal sd", finite("normal sd", sd)?)?;
+            }
+            Dist::LogNormal { median, sigma } => {
+                positive("lognormal median", finite("lognormal median", median)?)?;
+                crate::error::non_negative("lognormal sigma", finite("lognormal sigma", sigma)?)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn draw(&self, r: &mut Rng) -> f64 {
+        match *self {
+            Dist::Uniform { lo, hi } => lo + (hi - lo) * r.uniform(),
+            Dist::Normal { mean, sd } => {
+                for _ in 0..64 {
+                    let v = mean + sd * r.normal();
+                    if v >= mean / 100.0 {
+                        return v;
+                    }
+                }
+                mean
+            }
+            Dist::LogNormal { median, sigma } => median * crate::math::exp(sigma * r.normal()),
+        }
+    }
+}
+
+/// A Monte Carlo study: `samples` draws of the factors, every draw run with every law (paired:
+/// PRC and DFC see the same plant).
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct MonteCarloSpec {
+    /// Number of draws.
+    pub samples: usize,
+    /// Seed; draw `i` depends only on `(seed, i)`.
+    pub seed: u64,
+    /// Distribution of each varied factor.
+    pub factors: Vec<(Factor, Dist)>,
+    /// Laws.
+    pub laws: Vec<Law>,
+}
+
+impl MonteCarloSpec {
+    /// Checks the spec.
+    pub fn validate(&self) -> Result<(), CoreError> {
+        if self.samples == 0 || self.factors.is_empty() {
+            return Err(CoreError::OutOfRange {
+                what: "monte carlo",
+                rule: "needs at least one sample and one factor",
+                value: self.samples as f64,
+            });
+        }
+        for (i, (f, d)) in self.factors.iter().enumerate() {
+            if self.factors[..i].iter().any(|(g, _)| g == f) {
+                return Err(CoreError::OutOfRange {
+                    what: "monte carlo factors",
+                    rule: "each factor at most once",
+                    value: i as f64,
+                });
+            }
+            d.validate()?;
+        }
+        check_laws(&self.laws)?;
+        if self.samples.saturating_mul(self.laws.len()) > MAX_CELLS {
+            return Err(CoreError::OutOfRange {
+                what: "monte carlo samples",
+                rule: "times laws must be at most 1000000",
+                value: self.samples as f64,
+            });
+        }
+        Ok(())
+    }
+
+    /// Number of runs (samples times laws).
+    pub fn cell_count(&self) -> usize {
+        self.samples * self.laws.len()
+    }
+
+    /// The scales of draw `sample`, in the order of `factors`.
+    pub fn draw(&self, sample: usize) -> Vec<f64> {
+        // Decorrelate neighbouring draws: the stream of draw i starts at a hashed seed.
+        let mut seeder = Rng::new(self.seed ^ (sample as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
+        let mut r = Rng::new(seeder.next_u64());
+        self.factors.iter().map(|(_, d)| d.draw(&mut r)).collect()
+    }
+}
+
+/// Runs Monte Carlo run `index` (law-major: `index = law * samples + sample`).
+pub fn monte_carlo_cell(
+    e: &Experiment,
+    spec: &MonteCarloSpec,
+    index: usize,
+) -> Result<Cell, CoreError> {
+    spec.validate()?;
+    if index >= spec.cell_count() {
+        return Err(CoreError::OutOfRange {
+            what: "monte carlo index",
+            rule: "must be below samples times laws",
+            value: index as f64,
+        });
+    }
+    let law = spec.laws[index / spec.samples];
+    let scales = spec.draw(index % spec.samples);
+    let factors: Vec<(Factor, f64)> = spec
+        .factors
+        .iter()
+        .zip(&scales)
+        .map(|((f, _), &s)| (*f, s))
+        .collect();
+    Ok(Cell {
+        index,
+        law,
+        scales,
+        metrics: run_with(e, law, &factors)?,
+    })
+}
+
+/// Names of the scalar metrics [`metric`] knows (window metrics: `WINDOW.rms_error`,
+/// `WINDOW.max_abs_error`, `WINDOW.mean_error`, `WINDOW.p2p_error`).
+pub const METRICS: [&str; 8] = [
+    "rms_error",
+    "max_abs_error",
+    "steady_state_error",
+    "steady_state_p2p",
+    "control_effort",
+    "u_noise",
+    "estimate_error_matched",
+    "estimate_error_mismatched",
+];
+
+/// The value of the metric `name` (see [`METRICS`]) of `m`, if it exists.
+pub fn metric(m: &Metrics, name: &str) -> Option<f64> {
+    Some(match name {
+        "rms_error" => m.rms_error,
+        "max_abs_error" => m.max_abs_error,
+        "steady_state_error" => m.steady_state_error,
+        "steady_state_p2p" => m.steady_state_p2p,
+        "control_effort" => m.control_effort,
+        "u_noise" => m.u_noise,
+        "estimate_error_matched" => m.estimate_error_matched,
+        "estimate_error_mismatched" => m.estimate_error_mismatched,
+        _ => {
+            let (w, what) = name.split_once('.')?;
+            let w = m.window(w)?;
+            match what {
+                "rms_error" => w.rms_error,
+                "max_abs_error" => w.max_abs_error,
+                "mean_error" => w.mean_error,
+                "p2p_error" => w.p2p_error,
+                _ => return None,
+            }
+        }
+    })
+}
+
+/// The `p`-th percentile (0..=100) of `sorted` (ascending, non-empty), linear between ranks.
+pub fn percentile(sorted: &[f64], p: f64) -> Option<f64> {
+    if sorted.is_empty() || !(0.0..=100.0).contains(&p) {
+        return None;
+    }
+    let r = p / 100.0 * (sorted.len() - 1) as f64;
+    let lo = r as usize;
+    let hi = (lo + 1).min(sorted.len() - 1);
+    Some(sorted[lo] + (sorted[hi] - sorted[lo]) * (r - lo as f64))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn short() -> Experiment {
+        let mut e = crate::sim::tests_support::step_experiment();
+        e.duration_s = 0.3;
+        e
+    }
+
+    fn spec() -> GridSpec {
+        GridSpec {
+            axes: alloc::vec![
+                Axis::linspace(Factor::M2, 0.5, 2.0, 3).unwrap(),
+                Axis::linspace(Factor::K, 0.6, 1.4, 2).unwrap(),
+            ],
+            laws: alloc::vec![Law::Prc, Law::Dfc],
+        }
+    }
+
+    #[test]
+    fn coords_cover_the_grid_once_law_major() {
+        let s = spec();
+        assert_eq!(s.cell_count(), 12);
+        assert_eq!(s.coords(0), Some((Law::Prc, alloc::vec![0, 0])));
+        assert_eq!(s.coords(1), Some((Law::Prc, alloc::vec![0, 1])));
+        assert_eq!(s.coords(2), Some((Law::Prc, alloc::vec![1, 0])));
+        assert_eq!(s.coords(6), Some((Law::Dfc, alloc::vec![0, 0])));
+        assert_eq!(s.coords(11), Some((Law::Dfc, alloc::vec![2, 1])));
+        assert_eq!(s.coords(12), None);
+    }
+
+    #[test]
+    fn cells_do_not_depend_on_order() {
+        let (e, s) = (short(), spec());
+        let forward = grid(&e, &s).unwrap();
+        let mut backward: Vec<Cell> = (0..s.cell_count())
+            .rev()
+            .map(|i| grid_cell(&e, &s, i).unwrap())
+            .collect();
+        backward.reverse();
+        assert_eq!(forward, backward);
+        // The factors change the runs: not every cell is the same.
+        assert_ne!(forward[0].metrics, forward[5].metrics);
+        assert_eq!(forward[5].scales, alloc::vec![2.0, 1.4]);
+    }
+
+    #[test]
+    fn shards_cover_every_cell_once() {
+        for cells in [0, 1, 7, 12, 256] {
+            for n in 1..9 {
+                let mut next = 0;
+                for i in 0..n {
+                    let r = shard_range(cells, i, n).unwrap();
+                    assert_eq!(r.start, next);
+                    next = r.end;
+                }
+                assert_eq!(next, cells);
+            }
+        }
+        assert!(shard_range(10, 3, 3).is_none() && shard_range(10, 0, 0).is_none());
+    }
+
+    #[test]
+    fn bad_specs_are_refused() {
+        let mut s = spec();
+        s.axes[1].factor = Factor::M2;
+        assert!(s.validate().is_err());
+        let mut s = spec();
+        s.axes[0].values[1] = 0.0;
+        assert!(s.validate().is_err());
+        let mut s = spec();
+        s.laws = alloc::vec![Law::Prc, Law::Prc];
+        assert!(s.validate().is_err());
+        assert!(grid_cell(&short(), &spec(), 12).is_err());
+        assert!(Axis::linspace(Factor::K, 1.0, 2.0, 0).is_err());
+    }
+
+    #[test]
+    fn factors_scale_the_truth_plant_only() {
+        let e = short();
+        let mut x = e.clone();
+        Factor::M2.apply(&mut x, 2.0).unwrap();
+        assert_eq!(x.plant.params.m2, 2.0 * e.plant.params.m2);
+        assert_eq!(x.nominal, e.nominal);
+        x.plant.motor_counts_per_rev = 8192;
+        Factor::Encoder.apply(&mut x, 0.25).unwrap();
+        assert_eq!(x.plant.motor_counts_per_rev, 2048);
+        assert_eq!(x.plant.link_counts_per_rev, 0, "exact stays exact");
+        assert!(Factor::K.apply(&mut x, -1.0).is_err());
+        for f in Factor::ALL {
+            assert_eq!(Factor::parse(f.name()), Some(f));
+        }
+    }
+
+    #[test]
+    fn monte_carlo_draws_depend_on_seed_and_index_only() {
+        let s = MonteCarloSpec {
+            samples: 4,
+            seed: 9,
+            factors: alloc::vec![
+                (Factor::M2, Dist::Uniform { lo: 0.8, hi: 1.2 }),
+                (Factor::K, Dist::Normal { mean: 1.0, sd: 0.1 }),
+            ],
+            laws: alloc::vec![Law::Prc, Law::Dfc],
+        };
+        s.validate().unwrap();
+        assert_eq!(s.draw(2), s.draw(2));
+        assert_ne!(s.draw(1), s.draw(2));
+        let d = s.draw(3);
+        assert!((0.8..=1.2).contains(&d[0]) && d[1] > 0.0, "{d:?}");
+        let e = short();
+        let a = monte_carlo_cell(&e, &s, 5).unwrap();
+        assert_eq!(a.law, Law::Dfc);
+        assert_eq!(a.scales, s.draw(1));
+        assert_eq!(a, monte_carlo_cell(&e, &s, 5).unwrap());
+    }
+
+    #[test]
+    fn percentiles_interpolate() {
+        let v = [1.0, 2.0, 3.0, 4.0, 5.0];
+        assert_eq!(percentile(&v, 50.0), Some(3.0));
+        assert_eq!(percentile(&v, 0.0), Some(1.0));
+        assert_eq!(percentile(&v, 100.0), Some(5.0));
+        assert_eq!(percentile(&v, 12.5), Some(1.5));
+        assert_eq!(percentile(&[], 50.0), None);
+        let m = Metrics::default();
+        assert_eq!(metric(&m, "u_noise"), Some(0.0));
+        assert_eq!(metric(&m, "nope"), None);
+    }
+}
