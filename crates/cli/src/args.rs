@@ -9,15 +9,28 @@ pub struct Args {
     pub positional: Vec<String>,
     opts: BTreeMap<String, String>,
     flags: Vec<String>,
+    /// Values of options that may be given more than once, in order.
+    repeated: Vec<(String, String)>,
 }
 
 impl Args {
     /// Parses `raw` given the option names that take a value and the bare flags.
     pub fn parse(raw: &[String], valued: &[&str], flags: &[&str]) -> Result<Self> {
+        Self::parse_repeated(raw, valued, &[], flags)
+    }
+
+    /// [`Args::parse`] where the options in `repeated` may be given many times ([`Args::all`]).
+    pub fn parse_repeated(
+        raw: &[String],
+        valued: &[&str],
+        repeated: &[&str],
+        flags: &[&str],
+    ) -> Result<Self> {
         let mut a = Args {
             positional: vec![],
             opts: BTreeMap::new(),
             flags: vec![],
+            repeated: vec![],
         };
         let mut it = raw.iter().peekable();
         while let Some(arg) = it.next() {
@@ -26,7 +39,7 @@ impl Args {
                     Some((k, v)) => (k.to_string(), Some(v.to_string())),
                     None => (body.to_string(), None),
                 };
-                if valued.contains(&key.as_str()) {
+                if repeated.contains(&key.as_str()) || valued.contains(&key.as_str()) {
                     let v = match inline {
                         Some(v) => v,
                         None => it
@@ -34,7 +47,9 @@ impl Args {
                             .cloned()
                             .ok_or_else(|| anyhow!("--{key} needs a value"))?,
                     };
-                    if a.opts.insert(key.clone(), v).is_some() {
+                    if repeated.contains(&key.as_str()) {
+                        a.repeated.push((key, v));
+                    } else if a.opts.insert(key.clone(), v).is_some() {
                         bail!("--{key} given twice");
                     }
                 } else if flags.contains(&key.as_str()) && inline.is_none() {
@@ -50,6 +65,14 @@ impl Args {
     }
     pub fn get(&self, k: &str) -> Option<&str> {
         self.opts.get(k).map(|s| s.as_str())
+    }
+    /// Every value of the repeatable option `k`, in command-line order.
+    pub fn all(&self, k: &str) -> Vec<&str> {
+        self.repeated
+            .iter()
+            .filter(|(key, _)| key == k)
+            .map(|(_, v)| v.as_str())
+            .collect()
     }
     pub fn flag(&self, k: &str) -> bool {
         self.flags.iter().any(|f| f == k)

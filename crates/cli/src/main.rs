@@ -1,6 +1,7 @@
 //! `sea`: the paper's experiments offline. Every bad input gives a one-line error and exit code 2.
 
 mod args;
+mod map;
 mod plot;
 
 use anyhow::{anyhow, bail, Context, Result};
@@ -31,6 +32,13 @@ commands:
   stability [--poles ...] [--observer paper|digital|encoder] [--velocity-bandwidth W | --exact-velocity]
         [--design continuous|discrete] [--max G] [--json]
         largest DOb bandwidth with a stable sampled loop (eigenvalue analysis)
+  map SCENARIO|--file FILE --axis F=FROM:TO:N [--axis ...] [--law prc,dfc] [--metric rms_error]
+        [--out map.json] [--csv map.csv] [--plot map.svg] [--threads N] [--shard I/N | --shard-env VAR/N]
+        robustness map over truth-plant scales F (m1, m2, k, friction, load, encoder, dob), every core
+  map SCENARIO --monte-carlo N [--seed S] --dist F=uniform:LO:HI|normal:MEAN:SD|lognormal:MED:SIGMA ...
+        Monte Carlo over the same factors; percentiles of the metric per law
+  map merge PART.json... --out map.json [--csv ..] [--plot ..]
+        shards of one map into the unsharded file (byte for byte)
   show SCENARIO                  print a built-in scenario as an experiment file
   schema                         print the JSON Schema of experiment files";
 
@@ -108,6 +116,7 @@ fn dispatch(raw: &[String]) -> Result<()> {
             &["poles", "observer", "velocity-bandwidth", "design", "max"],
             &["exact-velocity", "json"],
         )?),
+        "map" => map::command(rest),
         other => bail!("unknown command {other:?} (try `sea help`)"),
     }
 }

@@ -69,4 +69,28 @@ fn main() {
             );
         }
     }
+    map_throughput();
+}
+
+/// Map throughput: a 4x4 fig4 grid (PRC and DFC, 32 runs) on 1 and 2 threads via `sea map`'s
+/// own work distribution is measured by the CLI itself; here the single-thread core loop.
+fn map_throughput() {
+    use sea_core::map::{grid, Axis, Factor, GridSpec};
+    let e = sea_experiment::builtin("fig4").expect("fig4");
+    let spec = GridSpec {
+        axes: vec![
+            Axis::linspace(Factor::M2, 0.5, 2.0, 4).expect("axis"),
+            Axis::linspace(Factor::K, 0.6, 1.4, 4).expect("axis"),
+        ],
+        laws: vec![sea_core::Law::Prc, sea_core::Law::Dfc],
+    };
+    let t = Instant::now();
+    let cells = black_box(grid(&e, &spec).expect("map"));
+    let s = t.elapsed().as_secs_f64();
+    println!(
+        "map fig4 4x4 x2 laws, one thread (sea_core::map::grid): {} cells in {:.2} s, {:.1} cells/s",
+        cells.len(),
+        s,
+        cells.len() as f64 / s
+    );
 }

@@ -1,0 +1,313 @@
+//! `sea map` end to end: the same bytes on any thread count, shards that merge into exactly the
+//! unsharded file, merge refusing what is not one whole map, Monte Carlo by seed, Ctrl-C.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+fn sea(args: &[&str], env: &[(&str, &str)]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_sea"))
+        .args(args)
+        .envs(env.iter().copied())
+        .env_remove("RAYON_NUM_THREADS")
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sea-map-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// fig4 cut to `seconds` (the step at 5 s and some friction), as a file.
+fn short_fig4(d: &Path, seconds: f64) -> String {
+    let (code, src, _) = sea(&["show", "fig4"], &[]);
+    assert_eq!(code, 0);
+    let mut v: serde_json::Value = serde_json::from_str(&src).unwrap();
+    v["duration_s"] = seconds.into();
+    v["windows"] = serde_json::json!([{"name": "friction", "t0_s": 5.5, "t1_s": seconds}]);
+    v.as_object_mut().unwrap().remove("$schema");
+    let p = d.join("fig4-short.json");
+    std::fs::write(&p, v.to_string()).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn threads_and_shards_give_the_same_bytes() {
+    let d = dir("shards");
+    let file = short_fig4(&d, 6.0);
+    let grid = [
+        "map",
+        "--file",
+        &file,
+        "--axis",
+        "m2=0.5:2:3",
+        "--axis",
+        "k=0.6:1.4:3",
+    ];
+    let run = |extra: &[&str], env: &[(&str, &str)]| {
+        let mut a: Vec<&str> = grid.to_vec();
+        a.extend_from_slice(extra);
+        let (code, out, err) = sea(&a, env);
+        assert_eq!(code, 0, "{err}");
+        out
+    };
+    let one = d.join("one.json");
+    let two = d.join("two.json");
+    let env3 = d.join("env3.json");
+    let csv = d.join("one.csv");
+    let svg = d.join("one.svg");
+    let summary = run(
+        &[
+            "--threads",
+            "1",
+            "--out",
+            s(&one),
+            "--csv",
+            s(&csv),
+            "--plot",
+            s(&svg),
+        ],
+        &[],
+    );
+    run(&["--threads", "2", "--out", s(&two)], &[]);
+    run(&["--out", s(&env3)], &[("RAYON_NUM_THREADS", "3")]);
+    let bytes = std::fs::read(&one).unwrap();
+    assert_eq!(bytes, std::fs::read(&two).unwrap(), "1 vs 2 threads");
+    assert_eq!(bytes, std::fs::read(&env3).unwrap(), "RAYON_NUM_THREADS=3");
+    assert!(
+        summary.contains("prc") && summary.contains("dfc"),
+        "{summary}"
+    );
+    // 3 x 3 points x 2 laws, every cell in the CSV.
+    assert_eq!(
+        std::fs::read_to_string(&csv).unwrap().lines().count(),
+        1 + 18
+    );
+    let svg_text = std::fs::read_to_string(&svg).unwrap();
+    assert!(svg_text.starts_with("<svg") && svg_text.contains("PRC") && svg_text.contains("DFC"));
+    assert!(svg_text.matches("<rect x=").count() >= 18);
+
+    // Four shards (sizes 4 or 5), merged in any order: byte for byte the unsharded file.
+    let parts: Vec<PathBuf> = (0..4).map(|i| d.join(format!("part{i}.json"))).collect();
+    for (i, p) in parts.iter().enumerate() {
+        let shard = format!("{i}/4");
+        run(&["--shard", &shard, "--out", s(p)], &[]);
+    }
+    let merged = d.join("merged.json");
+    let (code, _, err) = sea(
+        &[
+            "map",
+            "merge",
+            s(&parts[2]),
+            s(&parts[0]),
+            s(&parts[3]),
+            s(&parts[1]),
+            "--out",
+            s(&merged),
+        ],
+        &[],
+    );
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(bytes, std::fs::read(&merged).unwrap(), "merged shards");
+    // The shard index can come from the environment (Kubernetes Indexed Job).
+    let from_env = d.join("env-part.json");
+    run(
+        &[
+            "--shard-env",
+            "JOB_COMPLETION_INDEX/4",
+            "--out",
+            s(&from_env),
+        ],
+        &[("JOB_COMPLETION_INDEX", "2")],
+    );
+    assert_eq!(
+        std::fs::read(&from_env).unwrap(),
+        std::fs::read(&parts[2]).unwrap()
+    );
+
+    // Merge refuses a missing shard, a duplicate, a whole map and a different map.
+    let refuse = |files: &[&Path], why: &str| {
+        let mut a = vec!["map", "merge"];
+        a.extend(files.iter().map(|p| s(p)));
+        a.extend(["--out", s(&merged)]);
+        let (code, _, err) = sea(&a, &[]);
+        assert_eq!(code, 2, "{why}: {err}");
+        assert!(err.contains(why), "{why}: {err}");
+    };
+    refuse(&[&parts[0], &parts[1], &parts[2]], "missing");
+    refuse(&[&parts[0], &parts[1], &parts[1], &parts[3]], "given twice");
+    refuse(&[&one], "not a shard");
+    let other = d.join("other.json");
+    let mut a: Vec<&str> = vec![
+        "map",
+        "--file",
+        &file,
+        "--axis",
+        "m2=0.5:2:3",
+        "--axis",
+        "k=0.6:1.5:3",
+    ];
+    a.extend(["--shard", "1/4", "--out", s(&other)]);
+    assert_eq!(sea(&a, &[]).0, 0);
+    refuse(
+        &[&parts[0], &other, &parts[2], &parts[3]],
+        "a different map",
+    );
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn monte_carlo_is_reproducible_by_seed() {
+    let d = dir("mc");
+    let file = short_fig4(&d, 6.0);
+    let mc = |seed: &str, out: &Path| {
+        let (code, stdout, err) = sea(
+            &[
+                "map",
+                "--file",
+                &file,
+                "--monte-carlo",
+                "6",
+                "--seed",
+                seed,
+                "--dist",
+                "m2=uniform:0.8:1.2",
+                "--dist",
+                "friction=lognormal:1:0.3",
+                "--metric",
+                "friction.rms_error",
+                "--out",
+                s(out),
+                "--threads",
+                "2",
+            ],
+            &[],
+        );
+        assert_eq!(code, 0, "{err}");
+        stdout
+    };
+    let (a, b, c) = (d.join("a.json"), d.join("b.json"), d.join("c.json"));
+    let printed = mc("7", &a);
+    mc("7", &b);
+    mc("8", &c);
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    assert_ne!(std::fs::read(&a).unwrap(), std::fs::read(&c).unwrap());
+    assert!(
+        printed.contains("p5") && printed.contains("p95"),
+        "{printed}"
+    );
+    let text = std::fs::read_to_string(&a).unwrap();
+    assert!(text.contains("\"cells_done\": 12"), "6 draws x 2 laws");
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn bad_map_arguments_are_one_line_errors() {
+    for (args, needle) in [
+        (vec!["map", "fig4"], "--axis"),
+        (
+            vec!["map", "fig4", "--axis", "mass=1:2:3"],
+            "unknown factor",
+        ),
+        (vec!["map", "fig4", "--axis", "m2=1:2"], "FROM:TO:N"),
+        (
+            vec!["map", "fig4", "--axis", "m2=0:2:3"],
+            "must be positive",
+        ),
+        (
+            vec!["map", "fig4", "--axis", "m2=1:2:3", "--axis", "m2=1:2:3"],
+            "at most once",
+        ),
+        (
+            vec!["map", "fig4", "--axis", "m2=1:2:3", "--law", "pid"],
+            "--law",
+        ),
+        (
+            vec!["map", "fig4", "--axis", "m2=1:2:3", "--metric", "nope"],
+            "--metric",
+        ),
+        (
+            vec!["map", "fig4", "--axis", "m2=1:2:3", "--shard", "4/4"],
+            "--shard",
+        ),
+        (
+            vec!["map", "fig4", "--axis", "m2=1:2:3", "--threads", "0"],
+            "--threads",
+        ),
+        (vec!["map", "fig4", "--monte-carlo", "5"], "--dist"),
+        (
+            vec![
+                "map",
+                "fig4",
+                "--monte-carlo",
+                "5",
+                "--dist",
+                "k=normal:-1:0.1",
+            ],
+            "normal mean",
+        ),
+        (vec!["map", "merge"], "shard files"),
+    ] {
+        let (code, _, err) = sea(&args, &[]);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+    }
+}
+
+/// Ctrl-C (SIGINT) after the map started: the workers finish their cell, the file is written and
+/// says it is partial, the exit code is not 0, and merge refuses it.
+#[cfg(unix)]
+#[test]
+fn ctrl_c_leaves_a_partial_result_that_says_so() {
+    let d = dir("sigint");
+    let file = short_fig4(&d, 25.0);
+    let out = d.join("partial.json");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sea"))
+        .args([
+            "map",
+            "--file",
+            &file,
+            "--axis",
+            "m2=0.5:2:40",
+            "--axis",
+            "k=0.6:1.4:40",
+        ])
+        .args(["--threads", "1", "--out", s(&out)])
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait for the line the map prints once its handler is installed (a condition, not a time).
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    let mut line = String::new();
+    err.read_line(&mut line).unwrap();
+    assert!(line.starts_with("map: 3200 cells"), "{line}");
+    let pid = child.id().to_string();
+    assert!(Command::new("kill")
+        .args(["-INT", &pid])
+        .status()
+        .unwrap()
+        .success());
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut err, &mut rest).unwrap();
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(2), "{rest}");
+    assert!(rest.contains("interrupted"), "{rest}");
+    let text = std::fs::read_to_string(&out).unwrap();
+    let state = text.lines().nth(2).unwrap();
+    assert!(state.contains("\"complete\": false"), "{state}");
+    assert!(!state.contains("\"cells_done\": 3200"), "{state}");
+    std::fs::remove_dir_all(&d).ok();
+}
