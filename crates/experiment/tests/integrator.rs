@@ -69,6 +69,7 @@ fn matches_reference(name: &str, e: &Experiment, exact_tolerance: bool) {
             continue;
         }
         let rel = ((x - y) / y).abs();
+        eprintln!("{name:<9} {what:<18} {:+.3} %", (x - y) / y * 100.0);
         if rel <= tol && exact_tolerance {
             continue;
         }
