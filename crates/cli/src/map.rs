@@ -77,16 +77,18 @@ fn parse_axis(s: &str) -> Result<Axis> {
     let [from, to, n] = parts.as_slice() else {
         bail!("--axis {f}: expected FROM:TO:N, got {range:?}");
     };
-    let num = |t: &str| -> Result<f64> {
-        t.trim()
-            .parse::<f64>()
-            .map_err(|_| anyhow!("--axis {f}: not a number: {t:?}"))
-    };
+    let num = |t: &str| number(&format!("--axis {f}"), t);
     let n: usize = n
         .trim()
         .parse()
         .map_err(|_| anyhow!("--axis {f}: N must be a whole number, got {n:?}"))?;
     Axis::linspace(factor, num(from)?, num(to)?, n).map_err(|e| anyhow!("--axis {f}: {e}"))
+}
+
+fn number(what: &str, t: &str) -> Result<f64> {
+    t.trim()
+        .parse::<f64>()
+        .map_err(|_| anyhow!("{what}: not a number: {t:?}"))
 }
 
 fn factor(f: &str) -> Result<Factor> {
@@ -105,11 +107,7 @@ fn parse_dist(s: &str) -> Result<(Factor, Dist)> {
     let [kind, a, b] = parts.as_slice() else {
         bail!("--dist {f}: expected uniform:LO:HI, normal:MEAN:SD or lognormal:MEDIAN:SIGMA");
     };
-    let num = |t: &str| -> Result<f64> {
-        t.trim()
-            .parse::<f64>()
-            .map_err(|_| anyhow!("--dist {f}: not a number: {t:?}"))
-    };
+    let num = |t: &str| number(&format!("--dist {f}"), t);
     let (a, b) = (num(a)?, num(b)?);
     let dist = match *kind {
         "uniform" => Dist::Uniform { lo: a, hi: b },

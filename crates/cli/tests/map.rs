@@ -38,6 +38,19 @@ fn short_fig4(d: &Path, seconds: f64) -> String {
     p.to_str().unwrap().to_string()
 }
 
+/// `sea map --file FILE --axis m2=0.5:2:3 --axis K_AXIS`.
+fn grid_args<'a>(file: &'a str, k_axis: &'a str) -> Vec<&'a str> {
+    vec![
+        "map",
+        "--file",
+        file,
+        "--axis",
+        "m2=0.5:2:3",
+        "--axis",
+        k_axis,
+    ]
+}
+
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
@@ -46,15 +59,7 @@ fn s(p: &Path) -> &str {
 fn threads_and_shards_give_the_same_bytes() {
     let d = dir("shards");
     let file = short_fig4(&d, 6.0);
-    let grid = [
-        "map",
-        "--file",
-        &file,
-        "--axis",
-        "m2=0.5:2:3",
-        "--axis",
-        "k=0.6:1.4:3",
-    ];
+    let grid = grid_args(&file, "k=0.6:1.4:3");
     let run = |extra: &[&str], env: &[(&str, &str)]| {
         let mut a: Vec<&str> = grid.to_vec();
         a.extend_from_slice(extra);
@@ -149,15 +154,7 @@ fn threads_and_shards_give_the_same_bytes() {
     refuse(&[&parts[0], &parts[1], &parts[1], &parts[3]], "given twice");
     refuse(&[&one], "not a shard");
     let other = d.join("other.json");
-    let mut a: Vec<&str> = vec![
-        "map",
-        "--file",
-        &file,
-        "--axis",
-        "m2=0.5:2:3",
-        "--axis",
-        "k=0.6:1.5:3",
-    ];
+    let mut a = grid_args(&file, "k=0.6:1.5:3");
     a.extend(["--shard", "1/4", "--out", s(&other)]);
     assert_eq!(sea(&a, &[]).0, 0);
     refuse(

@@ -802,17 +802,22 @@ mod tests {
         }
     }
 
+    /// The scenarios' motor-side friction.
+    fn fig4_motor_friction() -> Friction {
+        Friction {
+            coulomb_nm: 1e-3,
+            stiction_nm: 1.5e-3,
+            stribeck_rad_s: 0.5,
+            smoothing_rad_s: 0.05,
+            viscous_nms: 0.0,
+        }
+    }
+
     fn stiff_contact_with_friction(integrator: Integrator, substeps: u32) -> Vector4<f64> {
         let cfg = PlantConfig {
             substeps,
             integrator,
-            motor_friction: Friction {
-                coulomb_nm: 1e-3,
-                stiction_nm: 1.5e-3,
-                stribeck_rad_s: 0.5,
-                smoothing_rad_s: 0.05,
-                viscous_nms: 0.0,
-            },
+            motor_friction: fig4_motor_friction(),
             contact: Some(Contact {
                 position_rad: 0.01,
                 soft_stiffness_nm_rad: 0.5,
@@ -850,13 +855,7 @@ mod tests {
             let cfg = PlantConfig {
                 integrator,
                 substeps,
-                motor_friction: Friction {
-                    coulomb_nm: 1e-3,
-                    stiction_nm: 1.5e-3,
-                    stribeck_rad_s: 0.5,
-                    smoothing_rad_s: 0.05,
-                    viscous_nms: 0.0,
-                },
+                motor_friction: fig4_motor_friction(),
                 link_friction: Friction {
                     coulomb_nm: 1.5e-3,
                     stiction_nm: 2e-3,
