@@ -121,13 +121,18 @@ struct FrictionTable {
 }
 
 impl FrictionTable {
-    fn new(law: &Friction) -> Self {
-        let mut t = FrictionTable {
+    /// No table: [`FrictionTable::eval`] evaluates the law.
+    fn direct(law: &Friction) -> Self {
+        FrictionTable {
             law: *law,
             inv_dv: 0.0,
             level: 0.0,
             cubics: Vec::new(),
-        };
+        }
+    }
+
+    fn new(law: &Friction) -> Self {
+        let mut t = Self::direct(law);
         if law.coulomb_nm == 0.0 && law.stiction_nm == 0.0 {
             return t;
         }
@@ -487,10 +492,18 @@ impl TruthPlant {
             x: Vector4::from(cfg.initial_state),
             rng: Rng::new(cfg.noise_seed),
             w: [spring, spring + soft, spring + wall].map(crate::math::sqrt),
-            friction: [
-                FrictionTable::new(&cfg.motor_friction),
-                FrictionTable::new(&cfg.link_friction),
-            ],
+            // Tables only where they are used (RK4 evaluates the law directly).
+            friction: if cfg.integrator == Integrator::Ros3p {
+                [
+                    FrictionTable::new(&cfg.motor_friction),
+                    FrictionTable::new(&cfg.link_friction),
+                ]
+            } else {
+                [
+                    FrictionTable::direct(&cfg.motor_friction),
+                    FrictionTable::direct(&cfg.link_friction),
+                ]
+            },
             inv_m: [1.0 / p.m1, 1.0 / p.m2],
             last_accel: [0.0; 2],
         })

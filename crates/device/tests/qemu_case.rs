@@ -1,5 +1,6 @@
 //! The QEMU firmware's golden case (firmware/qemu/src/case.rs, Rust values because the firmware
-//! has no JSON parser) is exactly scenarios/fig4.json as sea-experiment parses it.
+//! has no JSON parser) is exactly scenarios/fig4.json as sea-experiment parses it, but for the
+//! plant's integrator.
 
 extern crate alloc;
 
@@ -12,7 +13,12 @@ fn firmware_case_is_fig4_exactly() {
     let e = sea_experiment::builtin("fig4").unwrap();
     let c = case::fig4();
     assert_eq!(c.nominal, e.nominal);
-    assert_eq!(c.plant, e.plant);
+    // All of fig4's plant but its integrator: the firmware keeps RK4 x10 (ROS3P's friction
+    // tables do not fit its 16 KB heap).
+    let mut plant = e.plant.clone();
+    plant.integrator = sea_core::plant::Integrator::Rk4;
+    plant.substeps = 10;
+    assert_eq!(c.plant, plant);
     assert_eq!(c.controller, e.controller);
     assert_eq!(c.reference, e.reference);
     assert_eq!(c.disturbances, e.disturbances);

@@ -9,7 +9,7 @@ use sea_core::experiment::{Disturbance, Profile, Side};
 use sea_core::gains::Pole;
 use sea_core::model::Params;
 use sea_core::observer::ObserverKind;
-use sea_core::plant::{Friction, PlantConfig};
+use sea_core::plant::{Friction, Integrator, PlantConfig};
 use sea_core::reference::Reference;
 use sea_core::velocity::VelocitySource;
 use sea_device::DeviceConfig;
@@ -71,6 +71,9 @@ pub fn fig4() -> Case {
             noise_rad: 0.0,
             noise_seed: 1,
             substeps: 10,
+            // RK4 as before: ROS3P's friction tables (~130 KB for these laws) do not fit the
+            // firmware's 16 KB heap.
+            integrator: Integrator::Rk4,
             initial_state: [0.0; 4],
         },
         controller: ControllerConfig {
