@@ -3,6 +3,7 @@
 mod args;
 mod design;
 mod identify;
+mod map;
 mod plot;
 
 use anyhow::{anyhow, bail, Context, Result};
@@ -39,6 +40,13 @@ commands:
   locus SCENARIO|--file FILE [--law prc,dfc] [--from G] [--to G] [--points N] [same overrides]
         [--json] [--plot locus.svg]
         DOb root locus: sampled-loop eigenvalues as g sweeps, unit-circle crossings
+  map SCENARIO|--file FILE --axis F=FROM:TO:N [--axis ...] [--law prc,dfc] [--metric rms_error]
+        [--out map.json] [--csv map.csv] [--plot map.svg] [--threads N] [--shard I/N | --shard-env VAR/N]
+        robustness map over truth-plant scales F (m1, m2, k, friction, load, encoder, dob), every core
+  map SCENARIO --monte-carlo N [--seed S] --dist F=uniform:LO:HI|normal:MEAN:SD|lognormal:MED:SIGMA ...
+        Monte Carlo over the same factors; percentiles of the metric per law
+  map merge PART.json... --out map.json [--csv ..] [--plot ..]
+        shards of one map into the unsharded file (byte for byte)
   show SCENARIO                  print a built-in scenario as an experiment file
   schema                         print the JSON Schema of experiment files";
 
@@ -130,6 +138,7 @@ fn dispatch(raw: &[String]) -> Result<()> {
             &["json", "matrices"],
         )?),
         "locus" => design::locus(&Args::parse(rest, &design::LOCUS_VALUED, &["json"])?),
+        "map" => map::command(rest),
         other => bail!("unknown command {other:?} (try `sea help`)"),
     }
 }

@@ -33,6 +33,7 @@ pub mod frequency;
 pub mod gains;
 pub mod linalg;
 pub mod locus;
+pub mod map;
 pub mod math;
 pub mod metrics;
 pub mod model;

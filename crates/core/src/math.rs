@@ -33,6 +33,11 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 pub fn tanh(x: f64) -> f64 {
     libm::tanh(x)
 }
+/// e^x - 1, accurate near 0.
+#[inline]
+pub fn expm1(x: f64) -> f64 {
+    libm::expm1(x)
+}
 /// `sqrt(x^2 + y^2)` without undue overflow (the modulus of `x + jy`).
 #[inline]
 pub fn hypot(x: f64, y: f64) -> f64 {
@@ -53,6 +58,11 @@ pub fn log2(x: f64) -> f64 {
 #[inline]
 pub fn sqrt(x: f64) -> f64 {
     libm::sqrt(x)
+}
+/// Absolute value.
+#[inline]
+pub fn abs(x: f64) -> f64 {
+    libm::fabs(x)
 }
 /// x^y.
 #[inline]

@@ -2,6 +2,7 @@
 //! Reports the median of repeated measurements; numbers go to docs/results.md with this command.
 
 use sea_core::controller::{Controller, Measurement};
+use sea_core::plant::Integrator;
 use sea_core::sim;
 use std::hint::black_box;
 use std::time::Instant;
@@ -35,25 +36,61 @@ fn main() {
         "Controller::step (PRC, digital DOb): {:.1} ns median of 7 x {n}",
         median(per_step)
     );
+    // Each scenario twice in the same run: as it was (RK4, 10 substeps, the former default)
+    // and as it is (ROS3P, adaptive substeps). One law per run (a PRC/DFC comparison is two).
+    println!(
+        "scenario   integrator          simulated  samples   median of 5   real time  ns/sample"
+    );
     for name in ["fig4", "fig6-5hz", "fig7", "fig8-5hz"] {
-        let e = sea_experiment::builtin(name).expect("scenario");
-        let mut times = Vec::new();
-        for _ in 0..5 {
-            let t = Instant::now();
-            black_box(sim::run(&e, |s| {
-                black_box(s);
-            }))
-            .expect("run");
-            times.push(t.elapsed().as_secs_f64());
+        let now = sea_experiment::builtin(name).expect("scenario");
+        let mut before = now.clone();
+        before.plant.integrator = Integrator::Rk4;
+        before.plant.substeps = 10;
+        for (label, e) in [("rk4 x10 (before)", &before), ("ros3p (now)", &now)] {
+            let m = median(
+                (0..5)
+                    .map(|_| {
+                        let t = Instant::now();
+                        black_box(sim::run(e, |s| {
+                            black_box(s);
+                        }))
+                        .expect("run");
+                        t.elapsed().as_secs_f64()
+                    })
+                    .collect(),
+            );
+            println!(
+                "{name:<10} {label:<18} {:>7.1} s {:>8} {:>10.1} ms {:>9.0}x {:>10.0}",
+                e.duration_s,
+                e.samples(),
+                m * 1e3,
+                e.duration_s / m,
+                m / e.samples() as f64 * 1e9
+            );
         }
-        let m = median(times);
-        println!(
-            "{name:<9} {:>5.1} s simulated ({} samples, {} RK4 substeps): {:>7.1} ms median of 5, {:>6.0}x real time",
-            e.duration_s,
-            e.samples(),
-            e.plant.substeps,
-            m * 1e3,
-            e.duration_s / m
-        );
     }
+    map_throughput();
+}
+
+/// Map throughput: a 4x4 fig4 grid (PRC and DFC, 32 runs) on 1 and 2 threads via `sea map`'s
+/// own work distribution is measured by the CLI itself; here the single-thread core loop.
+fn map_throughput() {
+    use sea_core::map::{grid, Axis, Factor, GridSpec};
+    let e = sea_experiment::builtin("fig4").expect("fig4");
+    let spec = GridSpec {
+        axes: vec![
+            Axis::linspace(Factor::M2, 0.5, 2.0, 4).expect("axis"),
+            Axis::linspace(Factor::K, 0.6, 1.4, 4).expect("axis"),
+        ],
+        laws: vec![sea_core::Law::Prc, sea_core::Law::Dfc],
+    };
+    let t = Instant::now();
+    let cells = black_box(grid(&e, &spec).expect("map"));
+    let s = t.elapsed().as_secs_f64();
+    println!(
+        "map fig4 4x4 x2 laws, one thread (sea_core::map::grid): {} cells in {:.2} s, {:.1} cells/s",
+        cells.len(),
+        s,
+        cells.len() as f64 / s
+    );
 }
