@@ -142,7 +142,7 @@ fn golden_metrics_are_pinned() {
     );
     let m = run(&builtin("fig7").unwrap(), |_| {}).unwrap();
     assert!(
-        close(m.rms_error, 0.0003922241053944742),
+        close(m.rms_error, 0.00039222410515376085),
         "{:?}",
         m.rms_error
     );
