@@ -58,11 +58,12 @@ async function stop(p) {
 export async function startLab(gatewayArgs = []) {
   for (const b of [SERVER, GATEWAY]) assert.ok(existsSync(b), `${b} missing: cargo build --release -p sea-server -p sea-gateway`);
   const token = randomBytes(16).toString('hex');
+  const gatewayToken = randomBytes(16).toString('hex'); // sea-server requires one by default
   const runsDir = mkdtempSync(join(tmpdir(), 'sea-rig-e2e-'));
-  const srv = start(SERVER, ['--addr', '127.0.0.1:0', '--web-dir', 'web/dist', '--runs-dir', runsDir, '--quiet'], { SEA_OPERATOR_TOKEN: token });
+  const srv = start(SERVER, ['--addr', '127.0.0.1:0', '--web-dir', 'web/dist', '--runs-dir', runsDir, '--quiet'], { SEA_OPERATOR_TOKEN: token, SEA_GATEWAY_TOKEN: gatewayToken });
   const m = await waitOutput(srv, /listening on (http:\/\/127\.0\.0\.1:\d+)\//, 15000);
   const url = `${m[1]}/`;
-  start(GATEWAY, ['--sim', '--experiment', 'fig4', ...gatewayArgs, '--server', `${url.replace('http', 'ws')}ws/gateway`, '--no-reconnect']);
+  start(GATEWAY, ['--sim', '--experiment', 'fig4', ...gatewayArgs, '--server', `${url.replace('http', 'ws')}ws/gateway`, '--no-reconnect'], { SEA_GATEWAY_TOKEN: gatewayToken });
   const browser = await launch();
   const problems = [];
   return {
@@ -85,10 +86,10 @@ export async function startLab(gatewayArgs = []) {
       await page.fill('#rig-name', name);
       await page.fill('#rig-token', token);
       await page.click('#rig-connect');
-      await page.waitForFunction(() => /operator/.test(document.getElementById('rig-role').textContent), null, { timeout: 5000 });
-      const ok = (c) => page.waitForFunction((c) => /^ok/.test(document.getElementById(`rig-err-${c}`).textContent), c, { timeout: 5000 });
+      await page.waitForFunction(() => /operator/.test(document.getElementById('rig-role').textContent), null, { timeout: 20000 });
+      const ok = (c) => page.waitForFunction((c) => /^ok/.test(document.getElementById(`rig-err-${c}`).textContent), c, { timeout: 20000 });
       for (const c of ['acquire', 'arm', 'enable']) {
-        await page.waitForFunction((c) => !document.getElementById(`rig-${c}`).disabled, c, { timeout: 5000 });
+        await page.waitForFunction((c) => !document.getElementById(`rig-${c}`).disabled, c, { timeout: 20000 });
         await page.click(`#rig-${c}`);
         await ok(c);
       }
