@@ -74,7 +74,7 @@ export async function startLab(gatewayArgs = []) {
       page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
       page.on('response', (r) => { if (r.status() >= 400) problems.push(`HTTP ${r.status()}: ${r.url()}`); });
       await page.goto(url + hash);
-      await page.waitForSelector('body[data-ready="1"]', { timeout: 15000 });
+      await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
       return page;
     },
     /**

@@ -1,85 +1,15 @@
-// Rig mode end to end: sea-server and sea-gateway --sim on 127.0.0.1 port 0 (binaries from
-// `cargo build --release -p sea-server -p sea-gateway`, which scripts/test-web.sh runs first; or
-// SEA_SERVER_BIN / SEA_GATEWAY_BIN), the page opened from the server in the system Chromium. Every
-// wait is bounded; both processes are killed at the end, also on failure.
+// Rig mode end to end: sea-server and sea-gateway --sim on 127.0.0.1 port 0 (rig-lab.js), the
+// page opened from the server in the system Chromium. Every wait is bounded; both processes are
+// killed at the end, also on failure.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { spawn } from 'node:child_process';
-import { existsSync, mkdirSync, mkdtempSync, rmSync } from 'node:fs';
-import { tmpdir } from 'node:os';
-import { join } from 'node:path';
-import { fileURLToPath } from 'node:url';
-import { randomBytes } from 'node:crypto';
-import { launch, waitNoHorizontalScroll, axeSerious } from './browser.js';
+import { waitNoHorizontalScroll, axeSerious } from './browser.js';
+import { startLab, ART } from './rig-lab.js';
 
-const ROOT = fileURLToPath(new URL('../../', import.meta.url));
-const ART = process.env.SEA_ARTIFACTS || `${ROOT}artifacts/`;
-mkdirSync(ART, { recursive: true });
-const SERVER = process.env.SEA_SERVER_BIN || `${ROOT}target/release/sea-server`;
-const GATEWAY = process.env.SEA_GATEWAY_BIN || `${ROOT}target/release/sea-gateway`;
-const TOKEN = randomBytes(16).toString('hex');
-const GATEWAY_TOKEN = randomBytes(16).toString('hex'); // sea-server requires one by default
-
-const procs = [];
-let url; let browser; let runsDir;
-const problems = [];
-const killAll = () => { for (const p of procs) if (p.exitCode === null && p.signalCode === null) { try { p.kill('SIGKILL'); } catch { /* gone */ } } };
-process.on('exit', killAll);
-
-function start(bin, args, env = {}) {
-  const p = spawn(bin, args, { cwd: ROOT, env: { ...process.env, ...env }, stdio: ['ignore', 'pipe', 'pipe'] });
-  procs.push(p);
-  p.out = ''; p.err = '';
-  p.stdout.on('data', (d) => { p.out += d; });
-  p.stderr.on('data', (d) => { p.err += d; });
-  return p;
-}
-
-/** Resolves with the first match of `re` in the process's stdout, or rejects after `ms`. */
-function waitOutput(p, re, ms) {
-  return new Promise((resolve, reject) => {
-    const timer = setTimeout(() => { clearInterval(iv); reject(new Error(`timeout waiting for ${re} (stdout: ${p.out}, stderr: ${p.err})`)); }, ms);
-    const iv = setInterval(() => {
-      const m = p.out.match(re);
-      if (m) { clearTimeout(timer); clearInterval(iv); resolve(m); }
-      if (p.exitCode !== null) { clearTimeout(timer); clearInterval(iv); reject(new Error(`exited ${p.exitCode}: ${p.err}`)); }
-    }, 20);
-  });
-}
-
-async function stop(p) {
-  if (p.exitCode !== null || p.signalCode !== null) return;
-  const gone = new Promise((r) => p.once('exit', r));
-  p.kill('SIGTERM');
-  await Promise.race([gone, new Promise((r) => setTimeout(r, 3000))]);
-  if (p.exitCode === null && p.signalCode === null) p.kill('SIGKILL');
-}
-
-before(async () => {
-  for (const b of [SERVER, GATEWAY]) assert.ok(existsSync(b), `${b} missing: cargo build --release -p sea-server -p sea-gateway`);
-  runsDir = mkdtempSync(join(tmpdir(), 'sea-rig-e2e-'));
-  const srv = start(SERVER, ['--addr', '127.0.0.1:0', '--web-dir', 'web/dist', '--runs-dir', runsDir, '--quiet'], { SEA_OPERATOR_TOKEN: TOKEN, SEA_GATEWAY_TOKEN: GATEWAY_TOKEN });
-  const m = await waitOutput(srv, /listening on (http:\/\/127\.0\.0\.1:\d+)\//, 15000);
-  url = `${m[1]}/`;
-  start(GATEWAY, ['--sim', '--experiment', 'fig4', '--server', `${url.replace('http', 'ws')}ws/gateway`, '--no-reconnect'], { SEA_GATEWAY_TOKEN: GATEWAY_TOKEN });
-  browser = await launch();
-});
-after(async () => {
-  await browser?.close().catch(() => {});
-  await Promise.all(procs.map(stop));
-  killAll();
-  if (runsDir) rmSync(runsDir, { recursive: true, force: true });
-});
-
-async function open(hash) {
-  const page = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
-  page.on('console', (m) => { if (m.type() === 'error' || m.type() === 'warning') problems.push(`${m.type()}: ${m.text()}`); });
-  page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
-  page.on('response', (r) => { if (r.status() >= 400) problems.push(`HTTP ${r.status()}: ${r.url()}`); });
-  await page.goto(url + hash);
-  await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
-  return page;
-}
+let lab; let TOKEN; let problems;
+before(async () => { lab = await startLab(); TOKEN = lab.token; problems = lab.problems; });
+after(async () => { await lab?.close(); });
+const open = (hash) => lab.open(hash);
 const count = (page) => page.evaluate(() => Number(document.getElementById('rig-samples').dataset.count));
 
 test('Rig tab from sea-server: a viewer sees the connection and live telemetry but cannot enable', async () => {
