@@ -24,6 +24,9 @@ pub struct Config {
     /// Disk budget of the runs directory: the oldest finished runs are deleted (and the audit
     /// log says so) to stay under it, with room for the run that starts.
     pub runs_budget_bytes: u64,
+    /// Free space a run leaves on the runs directory's disk: a run whose CSV would eat into it
+    /// is stopped (`disk_budget`), as is one that would exceed `runs_budget_bytes`.
+    pub runs_reserve_bytes: u64,
     /// Software limits (torque, link angle, velocity).
     pub limits: Limits,
     /// No measurement for this long while `ready`/`enabled` -> fault.
@@ -92,6 +95,7 @@ impl Config {
             runs_dir: PathBuf::from("runs"),
             web_dir: PathBuf::from("web/dist"),
             runs_budget_bytes: 10 << 30,
+            runs_reserve_bytes: 256 << 20,
             limits: Limits {
                 torque_nm: 0.2,
                 link_rad: 3.0,

@@ -1,6 +1,6 @@
 //! Who may talk to the server at all: the `Host` and `Origin` checks (DNS rebinding, foreign
 //! pages), the throttle on failed authentications per peer IP, and the security headers of every
-//! response (nosniff, no framing, no referrer).
+//! response (Content-Security-Policy, nosniff, no framing, no referrer).
 
 use crate::state::AppState;
 use axum::extract::{ConnectInfo, Request, State};
@@ -12,6 +12,17 @@ use std::collections::HashMap;
 use std::net::{IpAddr, SocketAddr};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+
+/// The page's Content-Security-Policy, sent on every response. What the page needs and no more:
+/// its own scripts, styles, workers and fetches (`'self'`; the Rig tab's WebSocket is same-origin,
+/// which `'self'` covers for `ws:`/`wss:`), `'wasm-unsafe-eval'` to compile sea-core's WebAssembly
+/// (no `'unsafe-eval'`, no `'unsafe-inline'`: the page has no inline scripts, style attributes or
+/// `<style>` elements; styles set through the CSSOM are not restricted), `data:` and `blob:` images
+/// (the favicon `data:,`, PNG export). No plugins, no `<base>`, no framing by any page.
+/// web/e2e/server.js (the static server of the other browser tests) sends the same string.
+pub const CSP: &str = "default-src 'self'; script-src 'self' 'wasm-unsafe-eval'; \
+style-src 'self'; img-src 'self' data: blob:; connect-src 'self'; worker-src 'self'; \
+object-src 'none'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'";
 
 /// Failed authentications a peer may make at once (the bucket's size).
 pub const AUTH_BURST: f64 = 5.0;
@@ -74,9 +85,7 @@ pub async fn check_request(State(s): State<Arc<AppState>>, req: Request, next: N
         (header::X_CONTENT_TYPE_OPTIONS, "nosniff"),
         (header::X_FRAME_OPTIONS, "DENY"),
         (header::REFERRER_POLICY, "no-referrer"),
-        // No Content-Security-Policy yet: the one tried (default-src 'self', wasm-unsafe-eval,
-        // inline styles) broke the Rig tab's phone layout in web/e2e/rig.test.js; the page's
-        // exact needs are for the page's owner to settle.
+        (header::CONTENT_SECURITY_POLICY, CSP),
     ] {
         h.entry(k).or_insert(HeaderValue::from_static(v));
     }
@@ -169,5 +178,22 @@ mod tests {
         assert_eq!(t.check(ip, now).unwrap_err().code, ErrorCode::RateLimited);
         assert!(t.check("127.0.0.2".parse().unwrap(), now).is_ok());
         assert!(t.check(ip, now + AUTH_REFILL).is_ok(), "refilled");
+    }
+
+    #[test]
+    fn the_e2e_static_server_sends_the_same_csp() {
+        let js = include_str!("../../../web/e2e/server.js");
+        assert!(
+            js.contains(&format!("const CSP = \"{CSP}\";")),
+            "web/e2e/server.js must send guard::CSP"
+        );
+        for d in [
+            "frame-ancestors 'none'",
+            "object-src 'none'",
+            "base-uri 'none'",
+        ] {
+            assert!(CSP.contains(d), "{d}");
+        }
+        assert!(!CSP.contains("unsafe-inline") && !CSP.contains("'unsafe-eval'"));
     }
 }

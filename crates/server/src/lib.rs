@@ -20,6 +20,7 @@ pub mod listen;
 pub mod logging;
 pub mod operator_lock;
 pub mod recorder;
+pub mod recorder_ring;
 pub mod retention;
 pub mod runs;
 pub mod state;

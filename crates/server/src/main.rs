@@ -53,6 +53,9 @@ struct Args {
     /// Disk budget of the runs directory; the oldest finished runs are deleted to stay under it.
     #[arg(long, default_value_t = 10 * 1024, value_name = "MB")]
     runs_budget_mb: u64,
+    /// Free disk space a run must leave; a run that would use it is stopped (disk_budget).
+    #[arg(long, default_value_t = 256, value_name = "MB")]
+    runs_reserve_mb: u64,
     /// Read the operator token from FILE.
     #[arg(long, value_name = "FILE")]
     operator_token_file: Option<PathBuf>,
@@ -268,6 +271,7 @@ fn main() -> anyhow::Result<()> {
     cfg.allowed_origins = a.allowed_origin.clone();
     cfg.runs_dir = a.runs_dir.clone();
     cfg.runs_budget_bytes = a.runs_budget_mb << 20;
+    cfg.runs_reserve_bytes = a.runs_reserve_mb << 20;
     cfg.stale = Duration::from_millis(a.stale_ms);
     cfg.operator_idle = Duration::from_secs(a.operator_idle_s);
     if let Some(v) = a.max_torque {

@@ -1,8 +1,12 @@
 //! Run recording, off the loop's hot path: a plain thread receives every sample of a run through
 //! a channel and writes `<runs>/<id>.csv`, with the run's settings in `<runs>/<id>.json`. The list
-//! of runs is read back from the directory, so runs survive a restart.
+//! of runs is read back from the directory, so runs survive a restart. The loop also journals
+//! every run sample into a memory-mapped ring ([`crate::recorder_ring`]) from which a crash's
+//! repair completes the CSV; the recorder tells the loop how far it got ([`Progress`]) and stops a
+//! run its disk budget cannot hold.
 
 use crate::drive::Record;
+use crate::recorder_ring::{tag_of, Progress, StopWhy};
 use crate::state::Frame;
 use sea_core::ControllerConfig;
 use sea_protocol::gateway::RigInfo;
@@ -11,6 +15,7 @@ use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use tokio::sync::broadcast;
 
 /// Everything about one run except its samples (`<id>.json`).
@@ -88,23 +93,58 @@ struct Current {
     meta: RunMeta,
     csv: BufWriter<File>,
     rows: u64,
+    /// The run's tag in the journal.
+    tag: u64,
+    /// CSV bytes written.
+    bytes: u64,
+    /// CSV bytes it may take ([`Budget`]).
+    allowance: u64,
+    /// Rows are no longer written (budget spent or a write failed; the loop was asked to stop).
+    stopped: bool,
 }
 
-/// Starts the recorder thread; `events` gets a `run_ended` message once a run's files are complete.
+/// Where runs are recorded and how much disk they may take.
+#[derive(Debug, Clone)]
+pub struct Budget {
+    /// The runs directory.
+    pub dir: PathBuf,
+    /// All runs together take at most this (the oldest finished runs are pruned first; a run
+    /// that alone would exceed it is stopped).
+    pub bytes: u64,
+    /// Free space a run leaves on the disk.
+    pub reserve: u64,
+}
+
+/// Rows between two checks of the disk's free space (1 s of a 2 kHz run).
+pub const FREE_CHECK_ROWS: u64 = 2000;
+
+/// Bytes free for this process on the file system of `dir` (`None` if it cannot be asked).
+pub fn free_bytes(dir: &Path) -> Option<u64> {
+    let st = nix::sys::statvfs::statvfs(dir).ok()?;
+    Some((st.blocks_available() as u64).saturating_mul(st.fragment_size() as u64))
+}
+
+/// Starts the recorder thread; `events` gets a `run_ended` message once a run's files are
+/// complete; `progress` tells the loop how far it got.
 pub fn spawn(
-    dir: PathBuf,
-    budget: u64,
+    budget: Budget,
+    progress: Arc<Progress>,
     events: broadcast::Sender<Frame>,
     log: crate::logging::Log,
     audit: impl Fn(&str, &str) + Send + 'static,
 ) -> std::sync::mpsc::Sender<RecMsg> {
+    let Budget {
+        dir,
+        bytes: budget,
+        reserve,
+    } = budget;
     // Before anything is listed or recorded: repair what a crash left.
     for r in crate::retention::repair(&dir) {
         audit(
             "repair",
             &format!(
-                "{}: cut by a crash; {} samples kept from the CSV ({} bytes of a torn row cut)",
-                r.id, r.samples, r.cut
+                "{}: cut by a crash; {} samples kept ({} from the crash journal; {} bytes of a torn row cut)",
+                r.id, r.samples, r.from_journal, r.cut
             ),
         );
     }
@@ -130,6 +170,15 @@ pub fn spawn(
             prune(0, None);
             let mut cur: Option<Current> = None;
             let mut dirty = false;
+            // Run rows received since the start (written, or dropped on purpose); published to
+            // the loop once they are flushed.
+            let mut handled = 0u64;
+            let mut line = Vec::with_capacity(512);
+            let stop = |c: &mut Current, why: StopWhy, detail: String| {
+                c.stopped = true;
+                progress.ask_stop(c.tag, why);
+                audit("recording_stopped", &format!("{}: {detail}", c.meta.id));
+            };
             loop {
                 let m = if dirty {
                     match rx.try_recv() {
@@ -137,8 +186,13 @@ pub fn spawn(
                         Err(std::sync::mpsc::TryRecvError::Empty) => {
                             // Queue drained: what arrived is on disk before waiting again.
                             if let Some(c) = cur.as_mut() {
-                                let _ = c.csv.flush();
+                                if let Err(e) = c.csv.flush() {
+                                    if !c.stopped {
+                                        stop(c, StopWhy::WriteFailed, format!("CSV: {e}"));
+                                    }
+                                }
                             }
+                            progress.handled(handled);
                             dirty = false;
                             continue;
                         }
@@ -161,24 +215,56 @@ pub fn spawn(
                                 let mut csv = BufWriter::with_capacity(1 << 16, f);
                                 let _ = writeln!(csv, "{}", csv_columns().join(","));
                                 let _ = write_meta(&dir, &meta);
+                                // What this run may take: the budget less every run's files
+                                // (this one's JSON included), and the disk's free space less
+                                // the reserve.
+                                let others = crate::retention::used_bytes(&dir);
+                                let free = free_bytes(&dir).map_or(u64::MAX, |f| f.saturating_sub(reserve));
                                 cur = Some(Current {
+                                    tag: tag_of(&meta.id),
                                     meta: *meta,
                                     csv,
                                     rows: 0,
+                                    bytes: 0,
+                                    allowance: budget.saturating_sub(others).min(free),
+                                    stopped: false,
                                 });
                             }
                             Err(e) => log.line(format!("cannot record run {}: {e}", meta.id)),
                         }
                     }
                     RecMsg::Record(r) => {
-                        if let Some(c) = cur.as_mut() {
-                            let _ = write_row(&mut c.csv, &r);
-                            c.rows += 1;
-                            dirty = true;
-                            // At most 50 ms of samples are lost if the process is killed.
-                            if c.rows % FLUSH_EVERY == 0 {
-                                let _ = c.csv.flush();
+                        handled += 1;
+                        dirty = true;
+                        let Some(c) = cur.as_mut().filter(|c| !c.stopped) else {
+                            continue;
+                        };
+                        line.clear();
+                        let _ = write_row(&mut line, &r);
+                        if c.rows % FREE_CHECK_ROWS == 0 && c.rows > 0 {
+                            if let Some(f) = free_bytes(&dir) {
+                                c.allowance = c.allowance.min(c.bytes + f.saturating_sub(reserve));
                             }
+                        }
+                        if c.bytes + line.len() as u64 > c.allowance {
+                            let detail = format!(
+                                "stopped after {} samples: its CSV ({} KiB) would exceed the runs directory's budget ({} MiB) or the disk's free space less {} MiB",
+                                c.rows,
+                                c.bytes >> 10,
+                                budget >> 20,
+                                reserve >> 20
+                            );
+                            stop(c, StopWhy::DiskBudget, detail);
+                            continue;
+                        }
+                        if let Err(e) = c.csv.write_all(&line) {
+                            stop(c, StopWhy::WriteFailed, format!("CSV: {e}"));
+                            continue;
+                        }
+                        c.bytes += line.len() as u64;
+                        c.rows += 1;
+                        if c.rows % FLUSH_EVERY == 0 && c.csv.flush().is_ok() {
+                            progress.handled(handled);
                         }
                     }
                     RecMsg::End {
@@ -188,13 +274,14 @@ pub fn spawn(
                     } => {
                         if let Some(c) = cur.take() {
                             if c.meta.id == id {
-                                if c.rows != samples {
+                                if c.rows != samples && !c.stopped {
                                     log.line(format!(
                                         "run {id}: loop counted {samples} samples, recorder {}",
                                         c.rows
                                     ));
                                 }
                                 finish(&dir, c, &reason, &events, &log);
+                                progress.handled(handled);
                             } else {
                                 cur = Some(c);
                             }
@@ -219,7 +306,8 @@ pub fn spawn(
     tx
 }
 
-fn write_row(w: &mut impl Write, r: &Record) -> std::io::Result<()> {
+/// One CSV row of `r` (the recorder's format, also used by the crash repair).
+pub fn write_row(w: &mut impl Write, r: &Record) -> std::io::Result<()> {
     write!(
         w,
         "{},{},{},{}",

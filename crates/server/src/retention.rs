@@ -19,6 +19,8 @@ pub struct Repaired {
     pub samples: u64,
     /// Bytes of a torn last line cut off.
     pub cut: u64,
+    /// Samples appended from the crash journal ([`crate::recorder_ring`]).
+    pub from_journal: u64,
 }
 
 /// Complete data rows of a CSV (lines after the header that end in a newline), and the length of
@@ -43,6 +45,7 @@ fn complete_rows(path: &Path) -> std::io::Result<(u64, u64)> {
 /// `server_crashed` and `ended_unix_ms` the CSV's last write. Call before anything records.
 pub fn repair(dir: &Path) -> Vec<Repaired> {
     let mut out = Vec::new();
+    let journal = crate::recorder_ring::read(&dir.join(crate::recorder_ring::FILE));
     for mut meta in crate::recorder::list(dir) {
         if meta.ended_unix_ms.is_some() || !crate::recorder::valid_id(&meta.id) {
             continue;
@@ -60,6 +63,10 @@ pub fn repair(dir: &Path) -> Vec<Repaired> {
             }
             Err(_) => (0, 0),
         };
+        // The samples the loop journaled and the recorder had not flushed.
+        let from_journal =
+            crate::recorder_ring::recover(&journal, &meta.id, &csv, samples).unwrap_or(0);
+        let samples = samples + from_journal;
         let ended = std::fs::metadata(&csv)
             .and_then(|m| m.modified())
             .ok()
@@ -73,6 +80,7 @@ pub fn repair(dir: &Path) -> Vec<Repaired> {
                 id: meta.id.clone(),
                 samples,
                 cut,
+                from_journal,
             });
         }
     }
@@ -178,7 +186,8 @@ mod tests {
             vec![Repaired {
                 id: "r1".into(),
                 samples: 3,
-                cut: 2
+                cut: 2,
+                from_journal: 0,
             }]
         );
         let m = &crate::recorder::list(&d)[0];
@@ -193,6 +202,51 @@ mod tests {
         );
         assert!(repair(&d).is_empty(), "repaired once");
         let _ = std::fs::remove_dir_all(d);
+    }
+
+    #[test]
+    fn a_crashed_run_is_completed_from_the_crash_journal() {
+        use crate::recorder_ring::{tag_of, Ring, FILE};
+        let d = tmp("journal");
+        crate::recorder::write_meta(&d, &meta("r2", 1000, None)).unwrap();
+        // The recorder flushed 2 rows (and half a third); the loop journaled 5.
+        let row = |i: u64| {
+            let mut v = Vec::new();
+            crate::recorder::write_row(&mut v, &rec(i)).unwrap();
+            String::from_utf8(v).unwrap()
+        };
+        let half = &row(2)[..7];
+        std::fs::write(d.join("r2.csv"), format!("seq\n{}{}{half}", row(0), row(1))).unwrap();
+        let mut ring = Ring::create(&d.join(FILE), 16).unwrap();
+        for i in 0..5 {
+            ring.push(i, tag_of("r2"), i, &rec(i));
+        }
+        drop(ring);
+        let r = repair(&d);
+        assert_eq!(
+            (r[0].samples, r[0].from_journal, r[0].cut),
+            (5, 3, half.len() as u64)
+        );
+        let csv = std::fs::read_to_string(d.join("r2.csv")).unwrap();
+        let want: String = (0..5).map(row).collect();
+        assert_eq!(
+            csv,
+            format!("seq\n{want}"),
+            "identical to what the recorder writes"
+        );
+        let _ = std::fs::remove_dir_all(d);
+    }
+
+    fn rec(i: u64) -> crate::drive::Record {
+        crate::drive::Record {
+            sample: sea_protocol::ui::LoopSample {
+                seq: 40 + i,
+                values: [i as f64 / 3.0; 15],
+            },
+            t_us: i * 500,
+            q1_counts: i as i64,
+            q2_counts: -(i as i64),
+        }
     }
 
     #[test]

@@ -61,9 +61,14 @@ impl AppState {
             next_client: AtomicU64::new(1),
         });
         let weak = Arc::downgrade(&state);
+        let progress = Arc::new(crate::recorder_ring::Progress::default());
         let rec = recorder::spawn(
-            cfg.runs_dir.clone(),
-            cfg.runs_budget_bytes,
+            recorder::Budget {
+                dir: cfg.runs_dir.clone(),
+                bytes: cfg.runs_budget_bytes,
+                reserve: cfg.runs_reserve_bytes,
+            },
+            progress.clone(),
             state.events.clone(),
             log,
             move |cmd: &str, detail: &str| {
@@ -72,6 +77,25 @@ impl AppState {
                 }
             },
         );
+        // After the recorder's repair read what a crash left in the journal: a fresh one.
+        let ring = std::fs::create_dir_all(&cfg.runs_dir)
+            .and_then(|_| {
+                crate::recorder_ring::Ring::create(
+                    &cfg.runs_dir.join(crate::recorder_ring::FILE),
+                    crate::recorder_ring::SLOTS,
+                )
+            })
+            .map_err(|e| {
+                let c = state.core();
+                c.logger().line(format!(
+                    "no crash journal in {} ({e}): a kill loses what the recorder had not flushed",
+                    cfg.runs_dir.display()
+                ));
+            })
+            .ok();
+        state
+            .core()
+            .set_journal(crate::recorder_ring::Journal::new(ring, progress));
         tokio::spawn(flow_task(
             Arc::downgrade(&state),
             state.telemetry.clone(),

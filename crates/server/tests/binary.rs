@@ -96,8 +96,8 @@ fn start_server(runs: &std::path::Path) -> (KillOnDrop, String) {
 }
 
 /// kill -9 of the server mid-run: on restart the run is listed with the samples of its CSV
-/// (`end_reason: server_crashed`), and only the samples not yet drained were lost (the recorder
-/// flushes whenever its queue is drained).
+/// (`end_reason: server_crashed`), completed from the crash journal, and at most the one
+/// measurement in flight is lost.
 #[test]
 fn kill_9_mid_run_loses_little_and_the_run_is_repaired() {
     let runs = std::env::temp_dir().join(format!("sea-server-kill9-{}", std::process::id()));
@@ -148,10 +148,14 @@ fn kill_9_mid_run_loses_little_and_the_run_is_repaired() {
     let csv = std::fs::read_to_string(runs.join(format!("{id}.csv"))).unwrap();
     assert_eq!(csv.lines().count() as u64, samples + 1, "header + samples");
     let lost = (last_sent + 1 - seq0).saturating_sub(samples);
-    eprintln!("kill -9 mid-run: {samples} samples kept, {lost} lost");
-    // What is lost is what the telemetry task had not drained and the recorder had not flushed
-    // (normally one 5 ms poll, ~10 samples); a starved machine stretches that, so the test only
-    // bounds it by one second of samples. docs/server.md gives the measured figures.
-    assert!(lost <= 2000, "{lost} samples lost");
+    let audit = std::fs::read_to_string(runs.join("audit.log")).unwrap_or_default();
+    let repair = audit.lines().find(|l| l.contains("crash journal"));
+    eprintln!("kill -9 mid-run: {samples} samples kept, {lost} lost; {repair:?}");
+    // Every sample the loop processed is in the CSV or in the crash journal (the loop stops a
+    // run rather than overwrite a journal slot the CSV lacks: crates/server/src/recorder_ring.rs),
+    // however the recorder thread was scheduled. What a kill loses is what the loop had not
+    // processed: in lockstep, at most the one measurement the gateway had sent and not had
+    // answered.
+    assert!(lost <= 1, "{lost} samples lost");
     let _ = std::fs::remove_dir_all(runs);
 }

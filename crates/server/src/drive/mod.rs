@@ -165,6 +165,8 @@ pub struct Core {
     refusals_logged: (u64, Option<Instant>),
     /// Controller-on-device runs ([`on_device`]).
     device: on_device::DeviceMode,
+    /// The running run's crash journal ([`crate::recorder_ring`]).
+    journal: crate::recorder_ring::Journal,
 }
 
 /// How often refused viewer commands are summed up in the audit log (at most).
@@ -326,7 +328,14 @@ impl Core {
             deadman_since: None,
             refusals_logged: (0, None),
             device: on_device::DeviceMode::default(),
+            journal: Default::default(),
         })
+    }
+
+    /// Journals every run sample into `journal` from now on (set once at start, after the
+    /// recorder repaired what a crash left).
+    pub fn set_journal(&mut self, journal: crate::recorder_ring::Journal) {
+        self.journal = journal;
     }
 
     /// The human log (non-blocking), for the rest of the server.
@@ -672,6 +681,7 @@ impl Core {
             run_id: id.clone(),
             experiment: p.meta.experiment_json.clone(),
         });
+        self.journal.begin(&id);
         self.flow.push(Flow::RunStart(Box::new(p.meta)));
         self.log(&who, "run_start", &format!("{id} at seq {seq}"));
         self.changed = true;
@@ -719,15 +729,22 @@ impl Core {
     }
 
     fn record(&mut self, m: &Meas, values: [f64; 15]) {
-        if let Some(r) = self.run.as_mut() {
-            r.samples += 1;
-        }
         let rec = Record {
             sample: LoopSample { seq: m.seq, values },
             t_us: m.t_us,
             q1_counts: m.q1,
             q2_counts: m.q2,
         };
+        // The run stops rather than record what a kill could lose or the disk cannot take.
+        let stop = self.run.is_some().then(|| self.journal.must_stop());
+        if let Some(why) = stop.flatten() {
+            self.end_run(why);
+            self.hold_last_reference();
+        }
+        if let Some(r) = self.run.as_mut() {
+            self.journal.push(r.samples, &rec);
+            r.samples += 1;
+        }
         self.flow.push(Flow::Record(rec));
     }
 
