@@ -113,6 +113,8 @@ pub struct Stats {
     pub bad_frames: AtomicU64,
     /// Last sequence number sent.
     pub last_seq: AtomicU64,
+    /// Sequence number of the last valid command applied (the last sample the server answered).
+    pub last_cmd_seq: AtomicU64,
     /// Ticks skipped after a stall (sequence gaps), for rigs that skip.
     pub skipped: AtomicU64,
     /// Samples whose command was not applied by the sample's nominal deadline (the next tick of
@@ -421,6 +423,7 @@ fn pacing_loop(
         if let Some(c) = &got {
             fault.acknowledge(c);
             stats.cmds.fetch_add(1, Relaxed);
+            stats.last_cmd_seq.store(c.seq, Relaxed);
         } else if sent {
             missed += 1;
         }

@@ -125,10 +125,11 @@ fn kill_9_mid_run_loses_little_and_the_run_is_repaired() {
         common::wait_for("run samples", 60, || st.cmds.load(Relaxed) > c0 + 3000);
         id
     });
-    // Lockstep: the server has answered every measurement but (at most) the last one sent.
     srv.0.kill().unwrap();
     let _ = srv.0.wait();
-    let last_sent = st.last_seq.load(Relaxed);
+    // The last sample the server answered (the gateway ticks on after the kill: its last_seq
+    // says nothing about the server).
+    let answered = st.last_cmd_seq.load(Relaxed);
     gw.kill();
     let (_srv2, addr2) = start_server(&runs);
     let meta: serde_json::Value = common::block_on(async {
@@ -147,15 +148,22 @@ fn kill_9_mid_run_loses_little_and_the_run_is_repaired() {
     let seq0 = meta["seq0"].as_u64().unwrap();
     let csv = std::fs::read_to_string(runs.join(format!("{id}.csv"))).unwrap();
     assert_eq!(csv.lines().count() as u64, samples + 1, "header + samples");
-    let lost = (last_sent + 1 - seq0).saturating_sub(samples);
+    let lost = (answered + 1 - seq0).saturating_sub(samples);
     let audit = std::fs::read_to_string(runs.join("audit.log")).unwrap_or_default();
     let repair = audit.lines().find(|l| l.contains("crash journal"));
-    eprintln!("kill -9 mid-run: {samples} samples kept, {lost} lost; {repair:?}");
-    // Every sample the loop processed is in the CSV or in the crash journal (the loop stops a
-    // run rather than overwrite a journal slot the CSV lacks: crates/server/src/recorder_ring.rs),
-    // however the recorder thread was scheduled. What a kill loses is what the loop had not
-    // processed: in lockstep, at most the one measurement the gateway had sent and not had
-    // answered.
-    assert!(lost <= 1, "{lost} samples lost");
+    eprintln!(
+        "kill -9 mid-run: {samples} samples kept, {lost} of the {} answered lost; {repair:?}",
+        answered + 1 - seq0
+    );
+    // Every sample the server answered was journaled before its answer went out, and the loop
+    // stops a run rather than overwrite a journal slot the CSV lacks
+    // (crates/server/src/recorder_ring.rs): after the repair the CSV holds all of them, however
+    // the recorder thread was scheduled. (A measurement in flight, sent but not yet answered,
+    // may be in the CSV or not.)
+    assert_eq!(lost, 0, "{lost} answered samples lost");
+    assert!(
+        samples <= answered + 2 - seq0,
+        "at most the one in flight beyond"
+    );
     let _ = std::fs::remove_dir_all(runs);
 }
