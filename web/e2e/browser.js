@@ -1,4 +1,5 @@
 // System Chromium through playwright-core (never downloads a browser).
+import { readFileSync } from 'node:fs';
 import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
 
@@ -46,7 +47,9 @@ const AXE = fileURLToPath(new URL('../node_modules/axe-core/axe.min.js', import.
  * critical or serious, as short strings (rule: targets).
  */
 export async function axeSerious(page) {
-  await page.addScriptTag({ path: AXE });
+  // Evaluated through the DevTools protocol, not as an inline <script>: the page's CSP
+  // (sea-server, e2e/server.js) forbids inline scripts, and the test must not need an exception.
+  if (!(await page.evaluate(() => !!window.axe))) await page.evaluate(readFileSync(AXE, 'utf8'));
   const v = await page.evaluate(async () => (await window.axe.run(document, { resultTypes: ['violations'] })).violations
     .filter((x) => x.impact === 'critical' || x.impact === 'serious')
     .map((x) => `${x.impact} ${x.id}: ${x.nodes.slice(0, 4).map((n) => n.target.join(' ')).join(', ')}`));

@@ -70,6 +70,8 @@ export async function startLab(gatewayArgs = []) {
     url, token, browser, problems,
     async open(hash) {
       const page = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
+      // A Content-Security-Policy violation (sea-server sends a CSP) is a failure, reported as a console error.
+      await page.addInitScript(() => document.addEventListener('securitypolicyviolation', (e) => console.error(`CSP violation: ${e.violatedDirective} blocked ${e.blockedURI || 'inline'} (${e.sourceFile}:${e.lineNumber})`)));
       page.on('console', (m) => { if (m.type() === 'error' || m.type() === 'warning') problems.push(`${m.type()}: ${m.text()}`); });
       page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
       page.on('response', (r) => { if (r.status() >= 400) problems.push(`HTTP ${r.status()}: ${r.url()}`); });

@@ -25,6 +25,12 @@ test('Rig tab from sea-server: a viewer sees the connection and live telemetry b
   await page.waitForFunction((n1) => Number(document.getElementById('rig-samples').dataset.count) > n1 + 1000, n1, { timeout: 30000 });
   console.log(`# viewer: telemetry keeps arriving (${n1} -> ${await count(page)} samples)`);
   for (const c of ['enable', 'arm', 'acquire', 'start_run', 'stop']) assert.ok(await page.isDisabled(`#rig-${c}`), `${c} disabled for a viewer`);
+  // A viewer sees who the gateway is: the sim gateway's hello, its session and address, its token.
+  await page.waitForFunction(() => document.getElementById('rig-identity').dataset.session !== '', null, { timeout: 30000 });
+  const ident = await page.evaluate(() => ({ ...document.getElementById('rig-identity').dataset, text: document.getElementById('rig-identity').textContent }));
+  console.log(`# gateway identity shown to a viewer: ${ident.text}`);
+  assert.equal(ident.kind, 'sim'); assert.equal(ident.authenticated, 'true');
+  assert.match(ident.text, new RegExp(`session ${ident.session}.*from 127\\.0\\.0\\.1:\\d+.*gateway token ok`));
   // Past the disabled button (a viewer forging the command): the server refuses, shown beside it.
   await page.evaluate(() => window.seaRig.command('enable'));
   await page.waitForFunction(() => /forbidden/.test(document.getElementById('rig-err-enable').textContent), null, { timeout: 30000 });
@@ -47,7 +53,14 @@ test('Rig tab: an operator takes control, runs fig4 and sees the prediction on t
   await page.click('#rig-connect');
   await page.waitForFunction(() => /operator/.test(document.getElementById('rig-role').textContent), null, { timeout: 30000 });
   const ok = (c) => page.waitForFunction((c) => /^ok/.test(document.getElementById(`rig-err-${c}`).textContent), c, { timeout: 30000 });
-  for (const c of ['acquire', 'arm', 'enable']) {
+  // The identity is there before arm, and Arm names its session: an arm naming another session
+  // (a gateway that took the slot since the operator looked) is refused.
+  await page.waitForFunction(() => document.getElementById('rig-identity').dataset.session !== '', null, { timeout: 30000 });
+  assert.match(await page.textContent('#rig-identity'), /session \S+ · from 127\.0\.0\.1/);
+  await page.click('#rig-acquire'); await ok('acquire');
+  await page.evaluate(() => window.seaRig.command('arm', { session: 'not-the-shown-one' }));
+  await page.waitForFunction(() => /not not-the-shown-one: check it/.test(document.getElementById('rig-err-arm').textContent), null, { timeout: 30000 });
+  for (const c of ['arm', 'enable']) {
     await page.waitForFunction((c) => !document.getElementById(`rig-${c}`).disabled, c, { timeout: 30000 });
     await page.click(`#rig-${c}`);
     await ok(c);

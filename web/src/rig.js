@@ -18,6 +18,29 @@ const COMMANDS = [
   ['stop', 'STOP', 'any'],
 ];
 
+/**
+ * Who the connected gateway is, from its hello and the server's view of it (status.gateway): rig
+ * name and kind, session, peer address, whether it presented the gateway token, since when, and
+ * the limits it enforces. Shown to everyone, before the operator arms.
+ */
+function renderIdentity(g) {
+  const e = $('rig-identity'); if (!e) return;
+  const r = g?.connected ? g.rig : null;
+  e.dataset.session = g?.connected ? (g.session ?? '') : '';
+  e.dataset.kind = r?.kind ?? '';
+  e.dataset.authenticated = g?.connected ? String(!!g.authenticated) : '';
+  if (!g?.connected) { e.textContent = '–'; e.className = ''; return; }
+  const since = g.connected_unix_ms ? new Date(g.connected_unix_ms).toISOString().slice(11, 19) + ' UTC' : '?';
+  const parts = [
+    r ? `${r.name} (${r.kind === 'hardware' ? 'hardware' : 'simulated'})` : 'no hello yet',
+    `session ${g.session ?? '?'}`, `from ${g.peer ?? '?'}`,
+    g.authenticated ? 'gateway token ok' : 'NO gateway token', `since ${since}`,
+  ];
+  if (r) parts.push(`encoders ${r.motor_counts_per_rev}/${r.link_counts_per_rev} counts/rev, torque limit ${fmtNum(r.torque_limit_nm)} N m, watchdog ${fmtNum(r.watchdog_s * 1000)} ms`);
+  e.textContent = parts.join(' · ');
+  e.className = g.authenticated ? '' : 'bad';
+}
+
 /** True if the page is served by sea-server (GET api/health answers {ok: true}). */
 export async function detectServer() {
   try {
@@ -60,7 +83,9 @@ export class Rig {
       const wrap = document.createElement('span'); wrap.className = 'cmd';
       const b = document.createElement('button'); b.type = 'button'; b.id = `rig-${type}`; b.textContent = label; b.dataset.cmd = type;
       if (type === 'stop') b.classList.add('stop');
-      b.addEventListener('click', () => this.command(type));
+      // Arm names the gateway session the operator sees (rig-identity): the server refuses the
+      // arm if another gateway took the slot since.
+      b.addEventListener('click', () => this.command(type, type === 'arm' && this.status?.gateway?.session ? { session: this.status.gateway.session } : {}));
       const e = document.createElement('span'); e.className = 'err'; e.id = `rig-err-${type}`; e.setAttribute('role', 'status');
       wrap.append(b, e); box.append(wrap);
     }
@@ -226,6 +251,7 @@ export class Rig {
     set('rig-fault', s?.fault ? `${s.fault.code}: ${s.fault.message}` : 'none', s?.fault ? 'bad' : '');
     const g = s?.gateway;
     set('rig-gateway', !g ? '–' : g.connected ? `connected (${g.rig?.name ?? g.session ?? 'rig'}), ${g.samples} samples, missed ${g.server_missed}/${g.gateway_missed}` : 'not connected', g && !g.connected ? 'bad' : '');
+    renderIdentity(g);
     const req = s?.control?.requests?.length ? `; waiting: ${s.control.requests.map((r) => `${r.name}#${r.id}`).join(', ')}` : '';
     set('rig-holder', !s ? '–' : holder ? `${holder.name}#${holder.id}${req}` : `nobody${req}`);
     set('rig-run', !s ? '–' : s.run ? `${s.run.id} (${s.run.experiment}) t = ${fmtNum(s.run.t_s)} / ${fmtNum(s.run.duration_s)} s` : 'none');
