@@ -27,6 +27,8 @@ pub struct Config {
     /// Free space a run leaves on the runs directory's disk: a run whose CSV would eat into it
     /// is stopped (`disk_budget`), as is one that would exceed `runs_budget_bytes`.
     pub runs_reserve_bytes: u64,
+    /// Serve HTTPS/WSS with this certificate and key (every listener), instead of plain HTTP.
+    pub tls: Option<crate::tls::TlsFiles>,
     /// Software limits (torque, link angle, velocity).
     pub limits: Limits,
     /// No measurement for this long while `ready`/`enabled` -> fault.
@@ -96,6 +98,7 @@ impl Config {
             web_dir: PathBuf::from("web/dist"),
             runs_budget_bytes: 10 << 30,
             runs_reserve_bytes: 256 << 20,
+            tls: None,
             limits: Limits {
                 torque_nm: 0.2,
                 link_rad: 3.0,

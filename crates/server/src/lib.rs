@@ -24,6 +24,7 @@ pub mod recorder_ring;
 pub mod retention;
 pub mod runs;
 pub mod state;
+pub mod tls;
 pub mod tokens;
 pub mod ws_gateway;
 pub mod ws_ui;
@@ -77,11 +78,12 @@ pub async fn serve(
         header_read_timeout: state.cfg.header_read_timeout,
     };
     let stats = state.conns.clone();
-    listen::serve(listener, app(state), limits, stats, shutdown).await
+    let tls = state.tls.clone();
+    listen::serve(listener, app(state), limits, stats, shutdown, tls).await
 }
 
 /// Serves only `/ws/gateway` on `listener` (the gateway's own port, `Config::gateway_addr`):
-/// at most 4 connections, no browser routes.
+/// at most 4 connections, no browser routes, plain `ws://` even when the main listener has TLS.
 pub async fn serve_gateway_port(
     listener: tokio::net::TcpListener,
     state: Arc<AppState>,
@@ -92,6 +94,9 @@ pub async fn serve_gateway_port(
         max_per_ip: 4,
         header_read_timeout: state.cfg.header_read_timeout,
     };
+    // Plain even with TLS on the main listener: sea-gateway speaks ws:// only, and this port is
+    // meant for loopback or the rig's own network.
+    let tls = None;
     let router = axum::Router::new()
         .route("/ws/gateway", axum::routing::get(ws_gateway::handler))
         .with_state(state);
@@ -101,6 +106,7 @@ pub async fn serve_gateway_port(
         limits,
         Arc::default(),
         std::future::pending(),
+        tls,
     )
     .await
 }

@@ -9,6 +9,9 @@
 //! gets `503`); beyond that a socket is closed at once. For a gateway path no client can crowd,
 //! give the gateway its own listener (`sea-server --gateway-addr`), served by the same loop with
 //! only `/ws/gateway` on it.
+//!
+//! With TLS ([`crate::tls`]) each socket first completes its handshake, within the header-read
+//! timeout, and is then served the same way.
 
 use axum::extract::ConnectInfo;
 use axum::http::{Request, Response, StatusCode};
@@ -123,13 +126,14 @@ pub struct ListenLimits {
     pub header_read_timeout: Duration,
 }
 
-/// Serves `router` on `listener` until `shutdown` resolves.
+/// Serves `router` on `listener` until `shutdown` resolves; over TLS if `tls` is given.
 pub async fn serve(
     listener: tokio::net::TcpListener,
     router: axum::Router,
     limits: ListenLimits,
     stats: Arc<ConnStats>,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+    tls: Option<tokio_rustls::TlsAcceptor>,
 ) -> std::io::Result<()> {
     let mut http = hyper::server::conn::http1::Builder::new();
     http.timer(TokioTimer::new())
@@ -175,7 +179,8 @@ pub async fn serve(
         }
         let _ = io.io.set_nodelay(true);
         let reserved = n >= limits.max_connections;
-        let (router, http, stats) = (router.clone(), http.clone(), stats.clone());
+        let (router, http, stats, tls) = (router.clone(), http.clone(), stats.clone(), tls.clone());
+        let handshake = limits.header_read_timeout;
         tokio::spawn(async move {
             let svc = hyper::service::service_fn(move |mut req: Request<Incoming>| {
                 let router = router.clone();
@@ -194,10 +199,23 @@ pub async fn serve(
                     router.oneshot(req).await
                 }
             });
-            let _ = http
-                .serve_connection(TokioIo::new(io), svc)
-                .with_upgrades()
-                .await;
+            match tls {
+                None => {
+                    let _ = http
+                        .serve_connection(TokioIo::new(io), svc)
+                        .with_upgrades()
+                        .await;
+                }
+                Some(tls) => {
+                    // A handshake that does not finish in time is dropped like a slow header.
+                    if let Ok(Ok(io)) = tokio::time::timeout(handshake, tls.accept(io)).await {
+                        let _ = http
+                            .serve_connection(TokioIo::new(io), svc)
+                            .with_upgrades()
+                            .await;
+                    }
+                }
+            }
         });
     }
 }

@@ -44,6 +44,13 @@ struct Args {
     /// repeatable.
     #[arg(long, value_name = "ORIGIN")]
     allowed_origin: Vec<String>,
+    /// Serve HTTPS/WSS with this PEM certificate chain (with --tls-key). The gateway then
+    /// connects on --gateway-addr (plain ws://: sea-gateway has no TLS client).
+    #[arg(long, value_name = "PEM", requires = "tls_key")]
+    tls_cert: Option<PathBuf>,
+    /// The PEM private key of --tls-cert.
+    #[arg(long, value_name = "PEM", requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
     /// The built page.
     #[arg(long, default_value = "web/dist", value_name = "DIR")]
     web_dir: PathBuf,
@@ -267,6 +274,13 @@ fn main() -> anyhow::Result<()> {
     cfg.viewer_token = env("SEA_VIEWER_TOKEN");
     cfg.web_dir = a.web_dir.clone();
     cfg.gateway_addr = a.gateway_addr;
+    cfg.tls = match (&a.tls_cert, &a.tls_key) {
+        (Some(cert), Some(key)) => Some(sea_server::tls::TlsFiles {
+            cert: cert.clone(),
+            key: key.clone(),
+        }),
+        _ => None,
+    };
     cfg.allowed_hosts = a.allowed_host.clone();
     cfg.allowed_origins = a.allowed_origin.clone();
     cfg.runs_dir = a.runs_dir.clone();
@@ -322,17 +336,22 @@ fn main() -> anyhow::Result<()> {
         let web = cfg.web_dir.clone();
         let (token, gw_token) = (cfg.operator_token.clone(), cfg.gateway_token.clone());
         let open_viewers = cfg.viewer_token.is_none();
+        let (http, ws) = if cfg.tls.is_some() {
+            ("https", "wss")
+        } else {
+            ("http", "ws")
+        };
         let state = AppState::start(cfg)?;
-        say!("sea-server listening on http://{local}/");
+        say!("sea-server listening on {http}://{local}/");
         say!(
-            "  page:    http://{local}/{}",
+            "  page:    {http}://{local}/{}",
             if web.is_dir() {
                 ""
             } else {
                 "  (web dir missing: a placeholder page is served)"
             }
         );
-        say!("  gateway: ws://{local}/ws/gateway");
+        say!("  gateway: {ws}://{local}/ws/gateway");
         if let Some(l) = gw_listener {
             say!(
                 "  gateway (reserved port): ws://{}/ws/gateway",

@@ -38,6 +38,8 @@ pub struct AppState {
     pub auth: Mutex<guard::AuthThrottle>,
     /// Revoked signed tokens.
     pub revoked: Mutex<tokens::Revoked>,
+    /// TLS for every listener (`Config::tls`).
+    pub tls: Option<tokio_rustls::TlsAcceptor>,
     next_client: AtomicU64,
 }
 
@@ -46,6 +48,7 @@ impl AppState {
     /// supervisor task). Must be called inside a tokio runtime.
     pub fn start(cfg: Config) -> anyhow::Result<Arc<Self>> {
         let cfg = Arc::new(cfg);
+        let tls = cfg.tls.as_ref().map(crate::tls::acceptor).transpose()?;
         let (telemetry, _) = broadcast::channel(cfg.telemetry_capacity.max(1));
         let (events, _) = broadcast::channel(1024);
         let core = Core::new(cfg.clone())?;
@@ -58,6 +61,7 @@ impl AppState {
             conns: Arc::default(),
             auth: Mutex::default(),
             revoked: Mutex::default(),
+            tls,
             next_client: AtomicU64::new(1),
         });
         let weak = Arc::downgrade(&state);
