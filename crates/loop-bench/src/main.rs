@@ -152,7 +152,7 @@ fn measure(name: &str, stats: &Stats, secs: f64) -> Phase {
 
 /// Transport floor: a raw synchronous WebSocket client on the pacing thread itself (no thread
 /// handoff), speaking the gateway protocol to the server with the drive disabled.
-fn raw_client(url: &str, secs: f64) -> anyhow::Result<Phase> {
+fn raw_client(url: &str, token: Option<&str>, secs: f64) -> anyhow::Result<Phase> {
     use tokio_tungstenite::tungstenite;
     let addr = url
         .trim_start_matches("ws://")
@@ -167,11 +167,15 @@ fn raw_client(url: &str, secs: f64) -> anyhow::Result<Phase> {
     let rig = json!({"name":"raw","kind":"sim","motor_counts_per_rev":8192,"link_counts_per_rev":4096,
                      "ts_s":0.0005,"torque_limit_nm":0.2,"watchdog_s":0.01});
     ws.send(Message::Text(
-        json!({"type":"hello","protocol":1,"rig":rig})
+        json!({"type":"hello","protocol":1,"rig":rig,"token":token})
             .to_string()
             .into(),
     ))?;
-    ws.read()?; // welcome
+    let welcome = ws.read()?;
+    anyhow::ensure!(
+        welcome.to_text().unwrap_or("").contains("\"welcome\""),
+        "the server refused the raw client: {welcome}"
+    );
     ws.get_ref()
         .set_read_timeout(Some(Duration::from_millis(100)))?;
     let h = Histogram::new();
@@ -277,7 +281,11 @@ fn main() -> anyhow::Result<()> {
     cfg.log_stderr = false;
     let runs_dir = cfg.runs_dir.clone();
     let srv = ServerHandle::spawn(cfg, "127.0.0.1:0".parse()?)?;
-    phases.push(raw_client(&srv.gateway_url(), secs)?);
+    phases.push(raw_client(
+        &srv.gateway_url(),
+        srv.gateway_token.as_deref(),
+        secs,
+    )?);
     let t0 = Instant::now();
     while srv.state.core().status().gateway.connected {
         anyhow::ensure!(
@@ -332,7 +340,11 @@ fn main() -> anyhow::Result<()> {
         command(&mut op, json!({"type":"arm","id":2})).await?;
         command(&mut op, json!({"type":"enable","id":3})).await?;
         command(&mut op, json!({"type":"start_run","id":4,"experiment":exp})).await?;
-        anyhow::Ok(op)
+        // The operator's connection is read to the end: one left unread fills, the server drops
+        // it at its send timeout, and the deadman then stops the run and disables the drive.
+        anyhow::Ok(tokio::spawn(async move {
+            while let Some(Ok(_)) = op.next().await {}
+        }))
     })?;
     std::thread::sleep(Duration::from_secs(1));
     phases.push(measure("loop, 0 viewers (round trip)", &stats, secs));
@@ -370,6 +382,9 @@ fn main() -> anyhow::Result<()> {
     );
     if let Some(f) = &st.fault {
         println!("fault during the bench: {}: {}", f.code, f.message);
+    }
+    if st.drive != sea_protocol::status::DriveState::Enabled || st.run.is_none() {
+        println!("WARNING: the drive or the run did not last the bench: the loop rows are not a running controller's");
     }
     gw.shutdown();
     srv.stop();

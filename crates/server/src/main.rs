@@ -351,7 +351,14 @@ fn main() -> anyhow::Result<()> {
                 "  (web dir missing: a placeholder page is served)"
             }
         );
-        say!("  gateway: {ws}://{local}/ws/gateway");
+        say!(
+            "  gateway: {ws}://{local}/ws/gateway{}",
+            if ws == "wss" && gw_listener.is_none() {
+                "  (sea-gateway speaks ws:// only: give the server --gateway-addr for it)"
+            } else {
+                ""
+            }
+        );
         if let Some(l) = gw_listener {
             say!(
                 "  gateway (reserved port): ws://{}/ws/gateway",
