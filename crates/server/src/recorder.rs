@@ -115,6 +115,10 @@ pub struct Budget {
     pub reserve: u64,
 }
 
+/// Bytes kept free in the budget for the run's JSON to grow when it ends (end time, reason,
+/// sample count: ~60 bytes).
+pub const META_GROWTH: u64 = 1024;
+
 /// Rows between two checks of the disk's free space (1 s of a 2 kHz run).
 pub const FREE_CHECK_ROWS: u64 = 2000;
 
@@ -226,7 +230,9 @@ pub fn spawn(
                                     csv,
                                     rows: 0,
                                     bytes: 0,
-                                    allowance: budget.saturating_sub(others).min(free),
+                                    allowance: budget
+                                        .saturating_sub(others + META_GROWTH)
+                                        .min(free),
                                     stopped: false,
                                 });
                             }
