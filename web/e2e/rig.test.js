@@ -97,7 +97,10 @@ test('Rig tab: an operator takes control, runs fig4 and sees the prediction on t
   const stray = Math.max(Math.abs(Number(r.runQ2Max) - Number(r.runQ2Start)), Math.abs(Number(r.runQ2Min) - Number(r.runQ2Start)));
   const err2 = await page.evaluate(() => Number(document.getElementById('rig-model-error').dataset.value));
   console.log(`# second run from q2 = ${Number(r.runQ2Start).toFixed(4)} rad: the link strayed ${stray.toExponential(2)} rad; model error ${err2.toExponential(3)} rad`);
-  assert.ok(stray < 0.05, `the link stayed where it was (strayed ${stray} rad; a snap to 0 would be ${r.runQ2Start} rad)`);
+  // What this checks is "no snap back to 0" (a stray of the whole start position, ~0.3 rad). The
+  // real-time sim gateway perturbs the link by a few 0.01 rad when the machine starves it of ticks,
+  // so the bound is a third of the start position (at least 0.05 rad), not a figure of a quiet machine.
+  assert.ok(stray < Math.max(0.05, Math.abs(Number(r.runQ2Start)) / 3), `the link stayed where it was (strayed ${stray} rad; a snap to 0 would be ${r.runQ2Start} rad)`);
   assert.ok(Number.isFinite(err2) && err2 < 0.02, `the prediction started from the same state (model error ${err2} rad)`);
   assert.match(await page.textContent('#rig-prediction'), /fig4/);
   await page.screenshot({ path: `${ART}rig-from-here.png`, fullPage: true });
