@@ -48,7 +48,8 @@ pub use msg::{
 use serde::{Deserialize, Serialize};
 
 /// The protocol version: the first byte of every frame, and `protocol` in both hellos.
-pub const VERSION: u8 = 1;
+/// Version 2: telemetry samples carry the references `q1_ref`, `q2_ref`, `flat`.
+pub const VERSION: u8 = 2;
 /// Largest frame before encoding (version, message, CRC), bytes.
 pub const MAX_PAYLOAD: usize = 4096;
 /// Largest encoded frame without its delimiter, bytes (COBS adds one byte per 254).

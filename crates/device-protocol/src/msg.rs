@@ -201,6 +201,12 @@ pub struct TelemetrySample {
     pub d_matched: f64,
     /// Mismatched disturbance estimate, N m.
     pub d_mismatched: f64,
+    /// The controller's state reference q1_ref, rad.
+    pub q1_ref: f64,
+    /// The controller's state reference q2_ref, rad.
+    pub q2_ref: f64,
+    /// The flat output reference y, the core's `Output::flat[0]`.
+    pub flat: f64,
 }
 
 /// Most samples in one telemetry frame (a frame stays below 1 KiB).

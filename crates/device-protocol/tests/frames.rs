@@ -35,6 +35,9 @@ fn sample(rng: &mut Rng, k: u64) -> TelemetrySample {
         dq2_est: rng.f64() * 100.0,
         d_matched: rng.f64() * 0.01,
         d_mismatched: rng.f64() * 0.01,
+        q1_ref: rng.f64() * 3.0,
+        q2_ref: rng.f64() * 3.0,
+        flat: rng.f64() * 3.0,
     }
 }
 

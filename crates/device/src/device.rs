@@ -383,6 +383,9 @@ impl<B: Board, const N: usize> Device<B, N> {
         rec.dq2_est = out.x[3];
         rec.tau_m_hat = out.estimate.matched[0];
         rec.tau_mis_hat = out.estimate.mismatched[0];
+        rec.q1_ref = out.x_ref[0];
+        rec.q2_ref = out.x_ref[2];
+        rec.flat = out.flat[0];
         if out.fault || !out.u.is_finite() {
             self.fault(Fault::NonFiniteTorque);
             return;

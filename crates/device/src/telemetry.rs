@@ -19,7 +19,7 @@ pub mod flags {
 }
 
 /// One sample as the device saw and drove it (SI units). In host mode the controller fields
-/// (`u_ref` .. `tau_mis_hat`) are zero.
+/// (`u_ref` .. `flat`) are zero.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Record {
     /// Sample number since the run started (0 at the first tick after a start).
@@ -45,6 +45,12 @@ pub struct Record {
     pub tau_m_hat: f64,
     /// Estimated mismatched disturbance, N m.
     pub tau_mis_hat: f64,
+    /// Controller's state reference q1_ref, rad.
+    pub q1_ref: f64,
+    /// Controller's state reference q2_ref, rad.
+    pub q2_ref: f64,
+    /// Flat output reference y (the core's `Output::flat[0]`).
+    pub flat: f64,
     /// [`flags`] bits.
     pub flags: u8,
     /// [`crate::Fault::code`] of the latched fault, 0 if none.
@@ -52,8 +58,8 @@ pub struct Record {
 }
 
 impl Record {
-    /// The f64 fields in declaration order (`q1` .. `tau_mis_hat`), e.g. for a checksum.
-    pub fn values(&self) -> [f64; 10] {
+    /// The f64 fields in declaration order (`q1` .. `flat`), e.g. for a checksum.
+    pub fn values(&self) -> [f64; 13] {
         [
             self.q1,
             self.q2,
@@ -65,6 +71,9 @@ impl Record {
             self.dq2_est,
             self.tau_m_hat,
             self.tau_mis_hat,
+            self.q1_ref,
+            self.q2_ref,
+            self.flat,
         ]
     }
 }

@@ -402,6 +402,9 @@ impl Firmware {
                     dq2_est: rec.dq2_est,
                     d_matched: rec.tau_m_hat,
                     d_mismatched: rec.tau_mis_hat,
+                    q1_ref: rec.q1_ref,
+                    q2_ref: rec.q2_ref,
+                    flat: rec.flat,
                 };
                 *k += 1;
                 let done = *k >= *n;

@@ -342,6 +342,9 @@ impl Rig for SerialRig {
                     dq2_est: s.dq2_est,
                     d_matched: s.d_matched,
                     d_mismatched: s.d_mismatched,
+                    q1_ref: s.q1_ref,
+                    q2_ref: s.q2_ref,
+                    flat: s.flat,
                 });
                 return Ok(self.last);
             }

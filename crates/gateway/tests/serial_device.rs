@@ -79,13 +79,18 @@ fn handshake_and_host_in_the_loop_ticks() {
 #[test]
 fn a_device_of_another_version_is_refused_with_a_clear_message() {
     let cfg = EmuConfig {
-        protocol: 2,
+        protocol: sea_device_protocol::VERSION + 1,
         ..EmuConfig::default()
     };
     let dev = EmulatedDevice::spawn(&fig4(), cfg, &link_path()).unwrap();
     let err = SerialRig::open(rig_cfg(&dev)).err().expect("refused");
     let msg = format!("{err:#}");
-    assert!(msg.contains("device protocol v2, this gateway v1"), "{msg}");
+    let want = format!(
+        "device protocol v{}, this gateway v{}",
+        sea_device_protocol::VERSION + 1,
+        sea_device_protocol::VERSION
+    );
+    assert!(msg.contains(&want), "{msg}");
 }
 
 #[test]
@@ -363,7 +368,15 @@ fn fig4_controller_on_device_over_a_pty_matches_offline_simulation() {
             o.tau_mis_hat.to_bits(),
             "d_mis at {k}"
         );
+        assert_eq!(s.q1_ref.to_bits(), o.q1_ref.to_bits(), "q1_ref at {k}");
+        assert_eq!(s.q2_ref.to_bits(), o.q2_ref.to_bits(), "q2_ref at {k}");
+        assert_eq!(s.flat.to_bits(), o.y.to_bits(), "flat at {k}");
     }
+    assert!(
+        got.iter()
+            .any(|s| s.q2_ref.abs() > 1e-3 && s.flat.abs() > 1e-3),
+        "the references are carried"
+    );
     assert!(
         got.iter().any(|s| s.u.abs() > 1e-3),
         "the run did something"

@@ -107,6 +107,15 @@ pub struct DeviceOut {
     /// Mismatched disturbance estimate, N m.
     #[serde(with = "f64_bits")]
     pub d_mismatched: f64,
+    /// State reference q1_ref, rad.
+    #[serde(with = "f64_bits")]
+    pub q1_ref: f64,
+    /// State reference q2_ref, rad.
+    #[serde(with = "f64_bits")]
+    pub q2_ref: f64,
+    /// Flat output reference y.
+    #[serde(with = "f64_bits")]
+    pub flat: f64,
 }
 
 /// An f64 as the integer of its bits (exact through JSON).
@@ -226,6 +235,9 @@ impl Validate for GatewayToServer {
                         ("device.dq2_est", d.dq2_est),
                         ("device.d_matched", d.d_matched),
                         ("device.d_mismatched", d.d_mismatched),
+                        ("device.q1_ref", d.q1_ref),
+                        ("device.q2_ref", d.q2_ref),
+                        ("device.flat", d.flat),
                     ] {
                         crate::limits::finite(what, v)?;
                     }

@@ -65,7 +65,30 @@ fn assert_matches_offline(e: &Experiment, h: &[String], rows: &[Vec<f64>]) {
             row[cu],
             s.u
         );
+        // The same columns with the same values in both run modes (the device's record
+        // carries the references too).
+        for (name, want) in [
+            ("dq1", s.dq1_est),
+            ("dq2", s.dq2_est),
+            ("q1_ref", s.q1_ref),
+            ("q2_ref", s.q2_ref),
+            ("u_ref", s.u_ref),
+            ("tau_m_hat", s.tau_m_hat),
+            ("tau_mis_hat", s.tau_mis_hat),
+            ("y", s.y),
+        ] {
+            let got = row[col(h, name)];
+            assert_eq!(
+                got.to_bits(),
+                want.to_bits(),
+                "{name} at sample {k}: {got} vs {want}"
+            );
+        }
     }
+    assert!(
+        rows.iter().any(|r| r[col(h, "q2_ref")].abs() > 1e-3),
+        "the references are recorded"
+    );
     let rms = (rms / rows.len() as f64).sqrt();
     assert!(rms > 1e-3, "the run did something: rms {rms}");
 }

@@ -114,10 +114,11 @@ impl DeviceMode {
             saturated: false,
             fault: false,
             x: Vector4::new(meas.q1, d.dq1_est, meas.q2, d.dq2_est),
-            // Not carried by the device's record (docs/device-protocol.md).
-            x_ref: Vector4::zeros(),
+            // The device sends the references the columns show (q1_ref, q2_ref, y), not the
+            // state reference's velocities or the flat output's derivatives.
+            x_ref: Vector4::new(d.q1_ref, 0.0, d.q2_ref, 0.0),
             u_ref: d.u_ref,
-            flat: [0.0; 5],
+            flat: [d.flat, 0.0, 0.0, 0.0, 0.0],
             estimate: Estimate {
                 matched: [d.d_matched, 0.0, 0.0],
                 mismatched: [d.d_mismatched, 0.0, 0.0],
