@@ -165,6 +165,7 @@ fn connect(cfg: &GatewayConfig, info: &RigInfo) -> anyhow::Result<Ws> {
         token: cfg.token.clone(),
         rig: info.clone(),
         controller_on_device: cfg.controller_on_device,
+        default_mode: cfg.default_mode,
     });
     ws.send(Message::Text(serde_json::to_string(&hello)?.into()))?;
     loop {

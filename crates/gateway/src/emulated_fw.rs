@@ -29,6 +29,10 @@ pub struct EmuConfig {
     pub watchdog: Duration,
     /// Protocol version it claims (tests: another version must be refused).
     pub protocol: u8,
+    /// The simulated world goes back to the experiment's initial state (at rest) whenever the
+    /// device is disabled, as if someone re-homed the rig: each run after a `disable` then
+    /// starts where the offline simulation starts (tests of several runs on one device).
+    pub home_when_disabled: bool,
 }
 
 impl Default for EmuConfig {
@@ -37,6 +41,7 @@ impl Default for EmuConfig {
             device_id: "sea-emu".into(),
             watchdog: Duration::from_millis(500),
             protocol: VERSION,
+            home_when_disabled: false,
         }
     }
 }
@@ -81,6 +86,8 @@ pub(crate) struct Firmware {
     ts_s: f64,
     limit_nm: f64,
     counts_per_rev: [u32; 2],
+    /// The plant, for [`EmuConfig::home_when_disabled`].
+    plant: sea_core::plant::PlantConfig,
     /// Protocol state (the device crate has no `armed`: its power goes on at `Enable`).
     state: DeviceState,
     mode: Option<RunMode>,
@@ -134,6 +141,7 @@ impl Firmware {
             ts_s: e.controller.ts_s,
             limit_nm: e.controller.torque_limit_nm,
             counts_per_rev: [p.motor_counts_per_rev, p.link_counts_per_rev],
+            plant: p,
             cfg,
             dev,
             state: DeviceState::Idle,
@@ -307,6 +315,11 @@ impl Firmware {
             (Command::Disable, Armed | Running | Idle) => {
                 self.end_run(None, out);
                 let _ = self.dev.stop();
+                if self.cfg.home_when_disabled {
+                    if let Ok(sim) = SimBoard::new(&self.plant, &[], self.ts_s) {
+                        self.dev.board_mut().sim = sim;
+                    }
+                }
                 self.set_state(Idle, out, stats);
             }
             (Command::Stop, Running) => {

@@ -65,8 +65,9 @@ struct Args {
     /// Gateway token (the server prints it at start).
     #[arg(long, env = "SEA_GATEWAY_TOKEN", hide_env_values = true)]
     token: Option<String>,
-    /// Serial and emulated rigs: the server's loop steps the controller each sample
-    /// (host-in-the-loop) instead of the device (controller-on-device, the default).
+    /// Serial and emulated rigs: runs that name no mode are host-in-the-loop (the server's loop
+    /// steps the controller each sample) instead of controller-on-device (the default). A run
+    /// may still choose either mode (`start_run`'s `run_mode`).
     #[arg(long)]
     host_in_the_loop: bool,
     /// Exit the connection for good when it is lost.

@@ -51,6 +51,8 @@ pub struct GatewayConfig {
     pub transport: Transport,
     /// Told to the server in the hello; set by [`spawn`] from [`Rig::controller_on_device`].
     pub controller_on_device: bool,
+    /// Told to the server in the hello; set by [`spawn`] from [`Rig::default_mode`].
+    pub default_mode: Option<sea_protocol::gateway::RunMode>,
 }
 
 /// Who owns the WebSocket.
@@ -77,6 +79,7 @@ impl GatewayConfig {
             command_wait: CommandWait::OneSample,
             transport: Transport::Direct,
             controller_on_device: false,
+            default_mode: None,
         }
     }
 }
@@ -206,6 +209,7 @@ pub struct Gateway {
 /// Starts the gateway for `rig`.
 pub fn spawn(mut cfg: GatewayConfig, rig: Box<dyn Rig>) -> anyhow::Result<Gateway> {
     cfg.controller_on_device = rig.controller_on_device();
+    cfg.default_mode = Some(rig.default_mode());
     if cfg.command_wait == CommandWait::Lockstep && rig.overrun() == Overrun::Skip {
         anyhow::bail!("lockstep command wait is for simulated rigs only");
     }

@@ -55,10 +55,20 @@ pub trait Rig: Send {
     fn disable(&mut self) -> anyhow::Result<()>;
     /// A run started or ended; a simulated rig plays its disturbances, hardware ignores it.
     fn run(&mut self, _info: &RunInfo) {}
-    /// The rig runs each run's controller itself (a device in controller-on-device mode); the
-    /// server then sends the settings in the run message. Default: no.
+    /// The rig can run a run's controller itself (a device offering controller-on-device
+    /// runs); the server then sends the settings of each such run in the run message.
+    /// Default: no.
     fn controller_on_device(&self) -> bool {
         false
+    }
+    /// The mode of a run that names none (told to the server in the hello). Default: on the
+    /// device if the rig offers it.
+    fn default_mode(&self) -> sea_protocol::gateway::RunMode {
+        if self.controller_on_device() {
+            sea_protocol::gateway::RunMode::OnDevice
+        } else {
+            sea_protocol::gateway::RunMode::HostInTheLoop
+        }
     }
     /// Controller-on-device: what the device computed for the sample just read.
     fn device_out(&mut self) -> Option<sea_protocol::gateway::DeviceOut> {

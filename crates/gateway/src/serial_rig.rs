@@ -13,6 +13,7 @@ use crate::serial::{DeviceEvent, DeviceInfo, DeviceLink, LinkStats, SerialSpec, 
 use sea_device_protocol::{
     caps, Command, DeviceState, HostToDevice, RunMode, Settings, TelemetrySample,
 };
+use sea_protocol::gateway::RunMode as RunModeChoice;
 use sea_protocol::gateway::{DeviceOut, DeviceRun, RigInfo, RigKind, RunInfo};
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
@@ -35,8 +36,9 @@ pub struct SerialRigConfig {
     pub meas_timeout: Duration,
     /// Rig name (default: the device id).
     pub name: Option<String>,
-    /// Run each run's controller on the device (controller-on-device, the default for serial)
-    /// instead of the server's loop (host-in-the-loop).
+    /// A run that names no mode runs its controller on the device (controller-on-device, the
+    /// default for serial) rather than in the server's loop (host-in-the-loop). Either way a
+    /// run may choose the other mode (`start_run`'s `run_mode`) if the device offers it.
     pub controller_on_device: bool,
 }
 
@@ -406,7 +408,15 @@ impl Rig for SerialRig {
     }
 
     fn controller_on_device(&self) -> bool {
-        self.cfg.controller_on_device && self.dev.has(caps::CONTROLLER_ON_DEVICE)
+        self.dev.has(caps::CONTROLLER_ON_DEVICE)
+    }
+
+    fn default_mode(&self) -> RunModeChoice {
+        if self.cfg.controller_on_device && self.controller_on_device() {
+            RunModeChoice::OnDevice
+        } else {
+            RunModeChoice::HostInTheLoop
+        }
     }
 
     fn device_out(&mut self) -> Option<DeviceOut> {

@@ -21,6 +21,28 @@ pub enum RigKind {
     Hardware,
 }
 
+/// Who steps a run's controller (`docs/device-protocol.md`), chosen per run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunMode {
+    /// The server's loop steps the controller every sample; the rig only measures and applies
+    /// torque. Every rig offers it.
+    HostInTheLoop,
+    /// The rig's device steps the controller itself; the server sends the settings and records
+    /// what the device computed. Only a rig whose hello says `controller_on_device`.
+    OnDevice,
+}
+
+impl RunMode {
+    /// The wire name (`host_in_the_loop`, `on_device`).
+    pub fn name(self) -> &'static str {
+        match self {
+            RunMode::HostInTheLoop => "host_in_the_loop",
+            RunMode::OnDevice => "on_device",
+        }
+    }
+}
+
 /// Rig identity and parameters, sent in the gateway's hello.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -78,6 +100,30 @@ pub struct GatewayHello {
     /// records the device's values from [`Meas::device`] instead of stepping the controller.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub controller_on_device: bool,
+    /// The mode of a run whose `start_run` names none. Absent: `on_device` if the rig offers it,
+    /// else `host_in_the_loop`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub default_mode: Option<RunMode>,
+}
+
+impl GatewayHello {
+    /// The run modes this rig offers (host-in-the-loop always; on-device if it says so).
+    pub fn run_modes(&self) -> Vec<RunMode> {
+        let mut m = vec![RunMode::HostInTheLoop];
+        if self.controller_on_device {
+            m.push(RunMode::OnDevice);
+        }
+        m
+    }
+
+    /// The mode of a run that names none.
+    pub fn default_run_mode(&self) -> RunMode {
+        match self.default_mode {
+            Some(m) => m,
+            None if self.controller_on_device => RunMode::OnDevice,
+            None => RunMode::HostInTheLoop,
+        }
+    }
 }
 
 /// What a device that runs the controller computed for one sample (controller-on-device).
@@ -207,6 +253,12 @@ impl Validate for GatewayToServer {
                             "token: at most 1024 characters",
                         ));
                     }
+                }
+                if h.default_mode == Some(RunMode::OnDevice) && !h.controller_on_device {
+                    return Err(ProtoError::new(
+                        ErrorCode::OutOfRange,
+                        "default_mode: on_device needs controller_on_device",
+                    ));
                 }
                 h.rig.validate()
             }

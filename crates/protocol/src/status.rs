@@ -1,6 +1,6 @@
 //! The status the server reports to browsers (`status` message, `GET /api/status`).
 
-use crate::gateway::RigInfo;
+use crate::gateway::{RigInfo, RunMode};
 use sea_core::ControllerConfig;
 use serde::{Deserialize, Serialize};
 
@@ -92,6 +92,12 @@ pub struct GatewayStatus {
     /// When it connected, ms since the Unix epoch.
     #[serde(default)]
     pub connected_unix_ms: Option<u64>,
+    /// The run modes the rig offers (`start_run`'s `run_mode`); empty without a gateway.
+    #[serde(default)]
+    pub run_modes: Vec<RunMode>,
+    /// The mode of a run whose `start_run` names none.
+    #[serde(default)]
+    pub default_run_mode: Option<RunMode>,
 }
 
 /// Control lock part of the status.
@@ -122,6 +128,8 @@ pub struct RunStatus {
     /// Started as unattended: it goes on without an operator in control.
     #[serde(default)]
     pub unattended: bool,
+    /// Who steps the controller.
+    pub run_mode: RunMode,
 }
 
 /// Software limits.

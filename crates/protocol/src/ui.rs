@@ -191,6 +191,10 @@ pub enum UiToServer {
         /// disables the drive a grace period after control is lost).
         #[serde(default)]
         unattended: bool,
+        /// Who steps the controller in this run (`status.gateway.run_modes` lists what the rig
+        /// offers); absent: the rig's default (`status.gateway.default_run_mode`).
+        #[serde(default)]
+        run_mode: Option<crate::gateway::RunMode>,
     },
     /// End the run; the drive holds.
     StopRun {
@@ -471,6 +475,8 @@ pub enum ServerToUi {
         /// The experiment as run (overrides applied), `sea-experiment` JSON: what the page
         /// simulates as the prediction.
         experiment: serde_json::Value,
+        /// Who steps the controller in this run.
+        run_mode: crate::gateway::RunMode,
     },
     /// A run ended.
     RunEnded {

@@ -5,7 +5,7 @@
 use crate::drive::Record;
 use crate::state::Frame;
 use sea_core::ControllerConfig;
-use sea_protocol::gateway::RigInfo;
+use sea_protocol::gateway::{RigInfo, RunMode};
 use sea_protocol::ui::{Overrides, ServerToUi, COLUMNS};
 use serde::{Deserialize, Serialize};
 use std::fs::File;
@@ -26,6 +26,9 @@ pub struct RunMeta {
     pub operator: String,
     /// The rig it ran on.
     pub rig: Option<RigInfo>,
+    /// Who stepped the controller (absent in runs recorded before modes were per run).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub run_mode: Option<RunMode>,
     /// Controller settings used.
     pub settings: ControllerConfig,
     /// The full experiment (overrides applied), `sea-experiment` JSON.

@@ -146,6 +146,7 @@ mod tests {
             description: String::new(),
             operator: "op#1".into(),
             rig: None,
+            run_mode: None,
             settings: sea_core::ControllerConfig::default(),
             experiment_json: serde_json::json!({"duration_s": 1.0}),
             overrides: None,

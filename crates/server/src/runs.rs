@@ -90,6 +90,8 @@ pub fn prepare_run(
         description: e.description.clone(),
         operator: operator.to_string(),
         rig: Some(rig.clone()),
+        // Chosen when the run is committed (`Core::start_run`), against the gateway's modes.
+        run_mode: None,
         settings: c.clone(),
         experiment_json: serde_json::to_value(&e).unwrap_or_default(),
         overrides: overrides.cloned(),
@@ -108,5 +110,6 @@ pub fn prepare_run(
         disturbances: e.disturbances.clone(),
         duration_samples: e.samples(),
         unattended: false,
+        requested_mode: None,
     })
 }

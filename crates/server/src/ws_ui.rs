@@ -260,6 +260,7 @@ async fn handle(
             experiment,
             overrides,
             unattended,
+            run_mode,
             ..
         } => {
             if let Err(e) = start_run(
@@ -267,7 +268,7 @@ async fn handle(
                 who,
                 role,
                 experiment,
-                (overrides.as_ref(), *unattended),
+                (overrides.as_ref(), *unattended, *run_mode),
                 now,
                 id,
                 tx,
@@ -290,7 +291,11 @@ async fn start_run(
     who: &ClientRef,
     role: Role,
     experiment: &serde_json::Value,
-    (overrides, unattended): (Option<&sea_protocol::ui::Overrides>, bool),
+    (overrides, unattended, run_mode): (
+        Option<&sea_protocol::ui::Overrides>,
+        bool,
+        Option<sea_protocol::gateway::RunMode>,
+    ),
     now: Instant,
     id: Option<u64>,
     tx: &mpsc::Sender<Frame>,
@@ -341,6 +346,7 @@ async fn start_run(
     .unwrap_or_else(|e| Err(ProtoError::new(ErrorCode::Internal, e.to_string())));
     let mut pending = prepared.map_err(log_refusal)?;
     pending.unattended = unattended;
+    pending.requested_mode = run_mode;
     let r = state.with_core(|c| {
         let r = c.start_run(who, role, pending, now);
         if let Ok(run_id) = &r {

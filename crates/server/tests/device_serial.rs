@@ -224,3 +224,74 @@ fn unplug_mid_run_faults_keeps_the_recording_and_reconnects() {
     });
     gw.shutdown();
 }
+
+/// The run mode is chosen per run: one gateway and one emulated device run fig4 host-in-the-loop
+/// (chosen by the run), then in the gateway's default mode (controller-on-device), without a
+/// restart. Each run's mode is in `run_started`, the status and the recorded meta, and both
+/// records equal the offline simulation bit for bit (the device re-homes its simulated world
+/// when disabled, so the second run starts at rest as the offline simulation does).
+#[test]
+fn fig4_in_each_mode_chosen_per_run_on_one_gateway() {
+    use sea_protocol::gateway::RunMode;
+    let _s = serial();
+    let srv = server(|c| c.stale = Duration::from_secs(10));
+    let e = short_fig4();
+    let emu = EmuConfig {
+        watchdog: Duration::from_secs(1),
+        home_when_disabled: true,
+        ..EmuConfig::default()
+    };
+    let dev = EmulatedDevice::spawn(&e, emu, &tty_path()).unwrap();
+    let gw = serial_gateway(&srv, &dev, CommandWait::Lockstep, true);
+    wait_for("gateway connected", 20, || status(&srv).gateway.connected);
+    let g = status(&srv).gateway;
+    assert_eq!(g.run_modes, vec![RunMode::HostInTheLoop, RunMode::OnDevice]);
+    assert_eq!(g.default_run_mode, Some(RunMode::OnDevice));
+    block_on(async {
+        let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+        op.ok(json!({"type":"acquire"})).await;
+        let exp = serde_json::to_value(&e).unwrap();
+        for (asked, ran, streamed) in [
+            (Some("host_in_the_loop"), "host_in_the_loop", 0),
+            (None, "on_device", e.samples()),
+        ] {
+            op.ok(json!({"type":"disable"})).await;
+            op.ok(json!({"type":"arm"})).await;
+            op.ok(json!({"type":"enable"})).await;
+            let before = dev.stats().telemetry.load(Relaxed);
+            let mut msg = json!({"type":"start_run","experiment":exp});
+            if let Some(m) = asked {
+                msg["run_mode"] = json!(m);
+            }
+            let r = op.ok(msg).await;
+            let id = r["message"].as_str().unwrap().to_string();
+            let started = op
+                .until(
+                    |m| m["type"] == "run_started" && m["run_id"] == json!(id),
+                    30,
+                )
+                .await;
+            assert_eq!(started["run_mode"], ran, "{started}");
+            let end = op
+                .until(|m| m["type"] == "run_ended" && m["run_id"] == json!(id), 90)
+                .await;
+            assert_eq!(end["reason"], "completed", "{:?}", status(&srv).fault);
+            let (h, rows) = fetch_csv(&srv, &id).await;
+            assert_matches_offline(&e, &h, &rows);
+            let after = dev.stats().telemetry.load(Relaxed);
+            assert_eq!(after - before, streamed, "who stepped the controller");
+            let list = http_get(&srv, "/api/runs").await;
+            let body = list.split("\r\n\r\n").nth(1).unwrap();
+            let runs: serde_json::Value = serde_json::from_str(body).unwrap();
+            let meta = runs
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|m| m["id"] == json!(id))
+                .expect("the run is listed");
+            assert_eq!(meta["run_mode"], ran, "{meta}");
+        }
+    });
+    assert_eq!(gw.stats().missed.load(Relaxed), 0);
+    gw.shutdown();
+}

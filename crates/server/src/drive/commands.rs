@@ -110,6 +110,7 @@ impl Core {
             experiment: serde_json::Value::Null,
             overrides: None,
             unattended: false,
+            run_mode: None,
         };
         self.authorize(who, role, &cmd, now)?;
         if self.drive != DriveState::Enabled {
@@ -124,6 +125,8 @@ impl Core {
                 "a run is already going; stop_run first",
             ));
         }
+        let mut p = p;
+        p.meta.run_mode = Some(self.device.resolve(p.requested_mode)?);
         let id = p.meta.id.clone();
         self.pending = Some(Box::new(p));
         self.changed = true;

@@ -11,7 +11,7 @@ use crate::state::Frame;
 use sea_core::plant::counts_to_rad;
 use sea_core::reference::Reference;
 use sea_core::{Controller, Measurement, Mode};
-use sea_protocol::gateway::{Cmd, GatewayHello, Meas, RigFault, RigInfo, RunInfo};
+use sea_protocol::gateway::{Cmd, GatewayHello, Meas, RigFault, RigInfo, RunInfo, RunMode};
 use sea_protocol::ui::{
     ClientRef, DriveState, Fault, GatewayStatus, LogEntry, LoopSample, Role, RunStatus, ServerToUi,
     Status, UiToServer,
@@ -75,6 +75,9 @@ pub struct PendingRun {
     pub duration_samples: u64,
     /// Goes on without an operator in control (no deadman).
     pub unattended: bool,
+    /// The mode the operator asked for (`None`: the gateway's default); `Core::start_run`
+    /// resolves it into `meta.run_mode`.
+    pub requested_mode: Option<RunMode>,
 }
 
 #[derive(Debug, Clone)]
@@ -86,6 +89,7 @@ struct ActiveRun {
     samples: u64,
     mode: Mode,
     unattended: bool,
+    run_mode: RunMode,
 }
 
 /// Who a gateway connection is, as the server saw it (shown to operators before `arm`).
@@ -393,6 +397,8 @@ impl Core {
                 peer: g.identity.peer.clone(),
                 authenticated: g.identity.authenticated,
                 connected_unix_ms: Some(g.connected_unix_ms),
+                run_modes: self.device.modes(),
+                default_run_mode: Some(self.device.default),
             },
         };
         let ts = self.gw.as_ref().map_or(self.cfg.hold.ts_s, |g| g.rig.ts_s);
@@ -403,6 +409,7 @@ impl Core {
             duration_s: r.duration_samples as f64 * ts,
             samples: r.samples,
             unattended: r.unattended,
+            run_mode: r.run_mode,
         });
         let settings = self
             .ctl
@@ -452,6 +459,7 @@ impl Core {
         };
         self.device = on_device::DeviceMode {
             gateway: hello.controller_on_device,
+            default: hello.default_run_mode(),
             ..Default::default()
         };
         self.gw = Some(GatewaySession {
@@ -657,6 +665,7 @@ impl Core {
             samples: 0,
             mode: p.controller.config().mode,
             unattended: p.unattended,
+            run_mode: p.meta.run_mode.unwrap_or(RunMode::HostInTheLoop),
         });
         let info = RunInfo {
             run_id: Some(id.clone()),
@@ -668,12 +677,18 @@ impl Core {
         self.reference = p.reference;
         self.over_torque = 0;
         let who = p.meta.operator.clone();
+        let run_mode = p.meta.run_mode.unwrap_or(RunMode::HostInTheLoop);
         self.outbox.push(ServerToUi::RunStarted {
             run_id: id.clone(),
             experiment: p.meta.experiment_json.clone(),
+            run_mode,
         });
         self.flow.push(Flow::RunStart(Box::new(p.meta)));
-        self.log(&who, "run_start", &format!("{id} at seq {seq}"));
+        self.log(
+            &who,
+            "run_start",
+            &format!("{id} at seq {seq} ({})", run_mode.name()),
+        );
         self.changed = true;
         Some(info)
     }

@@ -8,16 +8,19 @@ use sea_core::nalgebra::Vector4;
 use sea_core::observer::Estimate;
 use sea_core::reference::Derivatives;
 use sea_core::{Controller, Measurement, Output};
-use sea_protocol::gateway::{DeviceRun, Meas, RunInfo};
+use sea_protocol::gateway::{DeviceRun, Meas, RunInfo, RunMode};
+use sea_protocol::{ErrorCode, ProtoError};
 
 /// Samples a controller-on-device rig has to start the run after the settings were sent.
 pub const DEVICE_START_SAMPLES: u64 = 2000;
 
 /// What the core knows about controller-on-device runs.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct DeviceMode {
-    /// The connected gateway's rig runs controllers itself.
+    /// The connected gateway's rig can run controllers itself.
     pub gateway: bool,
+    /// The mode of a run that names none (the gateway's hello).
+    pub default: RunMode,
     /// The settings of the pending run were sent at this sample.
     pub asked_at: Option<u64>,
     /// The current run is on the device.
@@ -43,7 +46,40 @@ fn request(p: &PendingRun, seq: u64) -> RunInfo {
     }
 }
 
+impl Default for DeviceMode {
+    fn default() -> Self {
+        Self {
+            gateway: false,
+            default: RunMode::HostInTheLoop,
+            asked_at: None,
+            running: false,
+        }
+    }
+}
+
 impl DeviceMode {
+    /// The run modes the connected rig offers.
+    pub fn modes(&self) -> Vec<RunMode> {
+        let mut m = vec![RunMode::HostInTheLoop];
+        if self.gateway {
+            m.push(RunMode::OnDevice);
+        }
+        m
+    }
+
+    /// The mode a run will use: the operator's choice, else the gateway's default; refused if
+    /// the rig cannot run it.
+    pub fn resolve(&self, requested: Option<RunMode>) -> Result<RunMode, ProtoError> {
+        let mode = requested.unwrap_or(self.default);
+        if mode == RunMode::OnDevice && !self.gateway {
+            return Err(ProtoError::new(
+                ErrorCode::InvalidSettings,
+                "run_mode: this rig cannot run the controller on its device (it offers host_in_the_loop only)",
+            ));
+        }
+        Ok(mode)
+    }
+
     /// With a pending run and the drive enabled: may the run start at measurement `m`? A
     /// host-in-the-loop rig starts at once; a controller-on-device rig is first sent the
     /// settings (`run_msg`), and the run starts at its first sample (`device.k == 0`).
@@ -53,8 +89,11 @@ impl DeviceMode {
         m: &Meas,
         run_msg: &mut Option<RunInfo>,
     ) -> Result<bool, String> {
-        if !self.gateway {
+        if p.meta.run_mode != Some(RunMode::OnDevice) {
             return Ok(true);
+        }
+        if !self.gateway {
+            return Err("the rig no longer offers on-device runs".to_string());
         }
         match (m.device, self.asked_at) {
             (Some(d), Some(_)) if d.k == 0 => {

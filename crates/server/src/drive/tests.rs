@@ -51,6 +51,7 @@ fn core() -> Core {
             token: None,
             rig,
             controller_on_device: false,
+            default_mode: None,
         },
         GatewayIdentity::default(),
         now,
@@ -427,4 +428,108 @@ fn limit_checks_table() {
     for (i, want) in cases {
         assert_eq!(check_limits(i, &limits).map(|f| f.0), *want, "{i:?}");
     }
+}
+
+/// The run mode is chosen per run, against what the gateway offers: a host-only rig refuses
+/// `on_device` with a clear error; an on-device rig runs either, and the run's mode is in
+/// `run_started`, the status and the recorded meta.
+#[test]
+fn run_mode_is_chosen_per_run_and_checked_against_the_rig() {
+    let now = Instant::now();
+    let fig4 = |c: &Core, mode: Option<RunMode>| {
+        let rig = c.rig().cloned().unwrap();
+        let mut p = crate::runs::prepare_run(
+            &c.cfg.clone(),
+            &rig,
+            &serde_json::json!("fig4"),
+            None,
+            "c1#1",
+        )
+        .unwrap();
+        p.requested_mode = mode;
+        p
+    };
+    // The sim rig: host-in-the-loop only.
+    let mut c = core();
+    reach(&mut c, DriveState::Enabled);
+    let st = c.status().gateway;
+    assert_eq!(st.run_modes, vec![RunMode::HostInTheLoop]);
+    assert_eq!(st.default_run_mode, Some(RunMode::HostInTheLoop));
+    let p = fig4(&c, Some(RunMode::OnDevice));
+    let e = c.start_run(&who(OP), Role::Operator, p, now).unwrap_err();
+    assert_eq!(e.code, ErrorCode::InvalidSettings);
+    assert!(e.message.contains("host_in_the_loop only"), "{}", e.message);
+    let p = fig4(&c, None);
+    c.start_run(&who(OP), Role::Operator, p, now).unwrap();
+    c.take_events();
+    c.on_meas(&meas(1, 0), now).unwrap();
+    assert_eq!(
+        c.status().run.map(|r| r.run_mode),
+        Some(RunMode::HostInTheLoop)
+    );
+    let (events, _) = c.take_events();
+    assert!(events.iter().any(|e| matches!(
+        e,
+        ServerToUi::RunStarted {
+            run_mode: RunMode::HostInTheLoop,
+            ..
+        }
+    )));
+    let mut flow = Vec::new();
+    c.take_flow(&mut flow);
+    assert!(flow.iter().any(|f| matches!(
+        f,
+        Flow::RunStart(m) if m.run_mode == Some(RunMode::HostInTheLoop)
+    )));
+
+    // A rig that offers on-device runs, defaulting to them.
+    let mut c = core();
+    c.gateway_lost("g1");
+    let info = RigInfo {
+        name: "dev".into(),
+        kind: RigKind::Hardware,
+        motor_counts_per_rev: 8192,
+        link_counts_per_rev: 4096,
+        ts_s: 5e-4,
+        torque_limit_nm: 0.2,
+        watchdog_s: 0.01,
+    };
+    c.gateway_connect(
+        &GatewayHello {
+            protocol: 1,
+            token: None,
+            rig: info,
+            controller_on_device: true,
+            default_mode: None,
+        },
+        GatewayIdentity::default(),
+        now,
+    )
+    .unwrap();
+    c.on_meas(&meas(0, 0), now).unwrap();
+    reach(&mut c, DriveState::Enabled);
+    let st = c.status().gateway;
+    assert_eq!(
+        st.run_modes,
+        vec![RunMode::HostInTheLoop, RunMode::OnDevice]
+    );
+    assert_eq!(st.default_run_mode, Some(RunMode::OnDevice));
+    // Host-in-the-loop chosen: starts at once, no settings for the device.
+    let p = fig4(&c, Some(RunMode::HostInTheLoop));
+    c.start_run(&who(OP), Role::Operator, p, now).unwrap();
+    let r = c.on_meas(&meas(1, 0), now).unwrap();
+    assert!(r
+        .run
+        .is_some_and(|i| i.run_id.is_some() && i.device.is_none()));
+    c.command(&who(OP), Role::Operator, &cmd("stop_run"), now)
+        .unwrap();
+    // The default (on-device): the device is sent the settings first.
+    let p = fig4(&c, None);
+    c.start_run(&who(OP), Role::Operator, p, now).unwrap();
+    let r = c.on_meas(&meas(2, 0), now).unwrap();
+    assert!(r.run.is_some_and(|i| i.device.is_some()));
+    assert!(
+        c.status().run.is_none(),
+        "waits for the device's first sample"
+    );
 }
