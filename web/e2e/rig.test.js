@@ -24,6 +24,10 @@ test('Rig tab from sea-server: a viewer sees the connection and live telemetry b
   const n1 = await count(page);
   await page.waitForFunction((n1) => Number(document.getElementById('rig-samples').dataset.count) > n1 + 1000, n1, { timeout: 30000 });
   console.log(`# viewer: telemetry keeps arriving (${n1} -> ${await count(page)} samples)`);
+  // The sim rig offers host-in-the-loop runs only: its mode is shown, no mode selector.
+  await page.waitForFunction(() => document.getElementById('rig-mode').dataset.mode === 'host_in_the_loop', null, { timeout: 30000 });
+  assert.match(await page.textContent('#rig-mode'), /host in the loop by default/);
+  assert.ok(await page.isHidden('#rig-run-mode-box'), 'no mode selector for a rig with one mode');
   for (const c of ['enable', 'arm', 'acquire', 'start_run', 'stop']) assert.ok(await page.isDisabled(`#rig-${c}`), `${c} disabled for a viewer`);
   // Past the disabled button (a viewer forging the command): the server refuses, shown beside it.
   await page.evaluate(() => window.seaRig.command('enable'));
@@ -58,6 +62,9 @@ test('Rig tab: an operator takes control, runs fig4 and sees the prediction on t
   await page.click('#rig-start_run');
   await ok('start_run');
   await page.waitForFunction(() => /wasm simulation of fig4/.test(document.getElementById('rig-prediction').textContent), null, { timeout: 30000 });
+  // The page shows which mode runs (from the status's run, and in the log from run_started).
+  await page.waitForFunction(() => /host in the loop \(this run\)/.test(document.getElementById('rig-mode').textContent), null, { timeout: 30000 });
+  assert.match(await page.textContent('#rig-log'), /started \(fig4, host in the loop\)/);
   // through the step at 5 s
   await page.waitForFunction(() => /completed/.test(document.getElementById('rig-log').textContent), null, { timeout: 90000 });
   const err = await page.evaluate(() => Number(document.getElementById('rig-model-error').dataset.value));

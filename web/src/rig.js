@@ -18,6 +18,38 @@ const COMMANDS = [
   ['stop', 'STOP', 'any'],
 ];
 
+// Who steps a run's controller (docs/protocol.md, `start_run`'s `run_mode`).
+const RUN_MODES = { on_device: 'controller on the device', host_in_the_loop: 'host in the loop' };
+const modeLabel = (m) => RUN_MODES[m] ?? String(m ?? '–');
+
+/**
+ * The run mode (its own element, #rig-mode): the running run's mode, else the rig's default and
+ * what it offers; the per-run selector (#rig-run-mode) is shown only when the rig offers more
+ * than one mode.
+ */
+function renderRunMode(s) {
+  const el = $('rig-mode'); if (!el) return;
+  const g = s?.gateway;
+  const modes = g?.connected ? (g.run_modes ?? []) : [];
+  const running = s?.run?.run_mode;
+  el.textContent = running ? `${modeLabel(running)} (this run)`
+    : modes.length ? `${modeLabel(g.default_run_mode)} by default${modes.length > 1 ? `; the rig also offers ${modes.filter((m) => m !== g.default_run_mode).map(modeLabel).join(', ')}` : ''}` : '–';
+  el.dataset.mode = running ?? g?.default_run_mode ?? '';
+  const box = $('rig-run-mode-box'); const sel = $('rig-run-mode');
+  if (!box || !sel) return;
+  box.hidden = modes.length < 2;
+  for (const o of sel.options) {
+    o.disabled = o.value !== '' && !modes.includes(o.value);
+    if (o.value === '') o.textContent = `rig default (${modeLabel(g?.default_run_mode)})`;
+  }
+}
+
+/** The mode the operator picked for the next run, or undefined (the rig's default). */
+function chosenRunMode() {
+  const box = $('rig-run-mode-box'); const v = $('rig-run-mode')?.value;
+  return box && !box.hidden && v ? v : undefined;
+}
+
 /** True if the page is served by sea-server (GET api/health answers {ok: true}). */
 export async function detectServer() {
   try {
@@ -81,7 +113,8 @@ export class Rig {
       }
       const experiment = this.startExperiment($('rig-exp').value);
       if (experiment === null) return;
-      this.command('start_run', { experiment, ...(Object.keys(overrides).length ? { overrides } : {}) });
+      const runMode = chosenRunMode();
+      this.command('start_run', { experiment, ...(Object.keys(overrides).length ? { overrides } : {}), ...(runMode ? { run_mode: runMode } : {}) });
     });
     $('rig-stop_run').addEventListener('click', () => this.command('stop_run'));
   }
@@ -180,7 +213,7 @@ export class Rig {
       }
       case 'status': this.onStatus(m); break;
       case 'telemetry': this.onTelemetry(m); break;
-      case 'run_started': this.startPrediction(m.run_id, m.experiment); this.log(`run ${m.run_id} started (${m.experiment?.name ?? ''})`); break;
+      case 'run_started': this.startPrediction(m.run_id, m.experiment); this.log(`run ${m.run_id} started (${m.experiment?.name ?? ''}, ${modeLabel(m.run_mode)})`); break;
       case 'run_ended':
         this.log(`run ${m.run_id} ended: ${m.reason}, ${m.samples} samples`, `api/runs/${encodeURIComponent(m.run_id)}.csv`);
         if (this.epoch === m.run_id) { this.frozen = true; this.plots?.finish(); }
@@ -230,6 +263,7 @@ export class Rig {
     set('rig-holder', !s ? '–' : holder ? `${holder.name}#${holder.id}${req}` : `nobody${req}`);
     set('rig-run', !s ? '–' : s.run ? `${s.run.id} (${s.run.experiment}) t = ${fmtNum(s.run.t_s)} / ${fmtNum(s.run.duration_s)} s` : 'none');
     set('rig-viewers', s ? String(s.viewers) : '–');
+    renderRunMode(s);
     const connected = !!this.ws && !!this.role;
     for (const [type, , who] of COMMANDS) {
       const b = $(`rig-${type}`);
