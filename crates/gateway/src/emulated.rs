@@ -244,6 +244,9 @@ fn run(
             _ => {}
         }
         let Some(c) = cable.as_mut() else {
+            // Unplugged, a free-running device goes on ticking; what it sends is lost.
+            out.clear();
+            fw.free_run(&mut out, &stats);
             fw.idle(&stats);
             std::thread::sleep(Duration::from_millis(1));
             continue;
@@ -259,6 +262,7 @@ fn run(
         };
         out.clear();
         fw.feed(&buf[..n], &mut out, &stats);
+        fw.free_run(&mut out, &stats);
         fw.idle(&stats);
         fw.drain(&mut out);
         if stats.mute.load(Relaxed) {

@@ -33,6 +33,10 @@ pub struct EmuConfig {
     /// device is disabled, as if someone re-homed the rig: each run after a `disable` then
     /// starts where the offline simulation starts (tests of several runs on one device).
     pub home_when_disabled: bool,
+    /// `Some(ppm)`: the device ticks on its own timer, `ppm` parts per million faster (negative:
+    /// slower) than its nominal `Ts` by the host's clock, and says so (no `HOST_CLOCKED` in its
+    /// hello); the host's `Tick`s are ignored. `None`: host-clocked (one `Tick`, one sample).
+    pub free_clock_ppm: Option<f64>,
 }
 
 impl Default for EmuConfig {
@@ -42,6 +46,7 @@ impl Default for EmuConfig {
             watchdog: Duration::from_millis(500),
             protocol: VERSION,
             home_when_disabled: false,
+            free_clock_ppm: None,
         }
     }
 }
@@ -105,6 +110,8 @@ pub(crate) struct Firmware {
     pending: Vec<u8>,
     fault_sent: bool,
     last_frame: Instant,
+    /// Free-running clock: its start and the next tick's number.
+    clock: (Instant, u64),
 }
 
 impl Firmware {
@@ -157,6 +164,7 @@ impl Firmware {
             pending: Vec::new(),
             fault_sent: false,
             last_frame: Instant::now(),
+            clock: (Instant::now(), 0),
         })
     }
 
@@ -175,7 +183,11 @@ impl Firmware {
             capabilities: caps::CONTROLLER_ON_DEVICE
                 | caps::HOST_IN_THE_LOOP
                 | caps::EMULATED
-                | caps::HOST_CLOCKED,
+                | if self.cfg.free_clock_ppm.is_some() {
+                    0
+                } else {
+                    caps::HOST_CLOCKED
+                },
             ts_ns: (self.ts_s * 1e9).round() as u32,
             motor_counts_per_rev: self.counts_per_rev[0],
             link_counts_per_rev: self.counts_per_rev[1],
@@ -266,7 +278,10 @@ impl Firmware {
                 let rx_errors = self.dec.stats().errors() as u32;
                 self.send(&DeviceToHost::Heartbeat { host_us, rx_errors }, out);
             }
-            HostToDevice::Tick { seq } => self.tick(seq, out, stats),
+            HostToDevice::Tick { seq } if self.cfg.free_clock_ppm.is_none() => {
+                self.tick(seq, out, stats)
+            }
+            HostToDevice::Tick { .. } => {}
             HostToDevice::Torque {
                 seq,
                 torque_nm,
@@ -478,6 +493,10 @@ impl Firmware {
     /// watchdog period without ticks, it ticks by itself (the world advances with the device's
     /// own torque) so that its watchdog trips, as on hardware.
     pub(crate) fn idle(&mut self, stats: &EmuStats) {
+        if self.cfg.free_clock_ppm.is_some() {
+            // Its own timer ticks anyway (`free_run`), which trips the watchdog.
+            return;
+        }
         let powered = matches!(self.dev.state(), State::OnDevice | State::Host);
         if powered && !self.cfg.watchdog.is_zero() && self.silent_for() > self.cfg.watchdog {
             let next = self.prev_tick.map_or(0, |p| p + 1);
@@ -486,6 +505,21 @@ impl Firmware {
             // Whoever reads after a replug sees the fault.
             self.pending.extend_from_slice(&sink);
         }
+    }
+
+    /// A free-running device: every tick its own timer has reached since the last call (its
+    /// clock runs `free_clock_ppm` off the host's). Ticks late by a stall of this thread run
+    /// back to back: the simulated world does not lose them.
+    pub(crate) fn free_run(&mut self, out: &mut Vec<u8>, stats: &EmuStats) {
+        let Some(ppm) = self.cfg.free_clock_ppm else {
+            return;
+        };
+        let (t0, next) = self.clock;
+        let due = (t0.elapsed().as_secs_f64() * (1.0 + ppm * 1e-6) / self.ts_s) as u64;
+        for seq in next..due {
+            self.tick(seq, out, stats);
+        }
+        self.clock.1 = due.max(next);
     }
 
     fn silent_for(&self) -> Duration {

@@ -210,8 +210,8 @@ pub struct Gateway {
 pub fn spawn(mut cfg: GatewayConfig, rig: Box<dyn Rig>) -> anyhow::Result<Gateway> {
     cfg.controller_on_device = rig.controller_on_device();
     cfg.default_mode = Some(rig.default_mode());
-    if cfg.command_wait == CommandWait::Lockstep && rig.overrun() == Overrun::Skip {
-        anyhow::bail!("lockstep command wait is for simulated rigs only");
+    if cfg.command_wait == CommandWait::Lockstep && rig.overrun() != Overrun::CatchUp {
+        anyhow::bail!("lockstep command wait is for simulated, host-clocked rigs only");
     }
     authority(&cfg.url)?;
     let stats = Arc::new(Stats::default());
@@ -319,17 +319,23 @@ fn pacing_loop(
         fault.trip(&mut *rig, &stats, 0, &e);
     }
     while stop.load(Relaxed) == 0 {
+        // A rig with its own clock paces the loop: `read_counts` waits for its next sample.
+        let rig_clock = policy == Overrun::RigClock;
         let deadline = sched.tick(k);
-        wait_until(deadline);
+        if !rig_clock {
+            wait_until(deadline);
+        }
         let now = Instant::now();
-        stats
-            .wake_late
-            .record(now.saturating_duration_since(deadline));
-        if now > deadline + ts / 2 {
-            late += 1;
+        if !rig_clock {
+            stats
+                .wake_late
+                .record(now.saturating_duration_since(deadline));
+            if now > deadline + ts / 2 {
+                late += 1;
+            }
         }
         let current = sched.current(now);
-        if current > k && (policy == Overrun::Skip || current - k > CATCH_UP_WINDOW) {
+        if !rig_clock && current > k && (policy == Overrun::Skip || current - k > CATCH_UP_WINDOW) {
             // Lockstep: the simulated world waits for the controller, so a machine that fell
             // far behind restarts the schedule from now instead of skipping samples.
             let rebased = (wait == CommandWait::Lockstep)
@@ -353,6 +359,10 @@ fn pacing_loop(
             Err(e) => {
                 fault.trip(&mut *rig, &stats, seq, &e);
                 enabled = false;
+                if rig_clock {
+                    // No sample to pace the loop (a lost device fails at once): one period.
+                    wait_until(now + ts);
+                }
                 None
             }
         };
@@ -379,6 +389,8 @@ fn pacing_loop(
             (CommandWait::Lockstep, _) => sent_at + LOCKSTEP_WAIT,
             (_, Overrun::Skip) => sched.tick(k + 1),
             (_, Overrun::CatchUp) => sched.tick(k + 1).max(sent_at + ts),
+            // The rig's next sample is due about one period after this one.
+            (_, Overrun::RigClock) => sent_at + ts,
         };
         let mut got: Option<Cmd> = None;
         last_rtt = None;
@@ -419,7 +431,7 @@ fn pacing_loop(
             }
         }
         let now = Instant::now();
-        if sent && (got.is_none() || now > sched.tick(seq + 1)) {
+        if sent && (got.is_none() || (!rig_clock && now > sched.tick(seq + 1))) {
             stats.deadline_missed.fetch_add(1, Relaxed);
         }
         if let Some(c) = &got {

@@ -36,6 +36,11 @@ pub enum Overrun {
     /// Simulated time is a sample count: run the lost ticks back to back, so a stall of the
     /// machine is a stall of the simulated world and no sample is lost. Simulation.
     CatchUp,
+    /// The rig has its own sample clock (a device ticking on its own timer): the gateway keeps
+    /// no schedule; each [`Rig::read_counts`] waits for the rig's next sample (bounded: a stalled
+    /// stream is an error) and the loop forwards samples as they come, so a device clock that
+    /// runs faster or slower than the gateway's neither grows a queue nor starves it.
+    RigClock,
 }
 
 /// An actuator with two encoders and a torque input.

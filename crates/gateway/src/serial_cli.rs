@@ -1,4 +1,5 @@
-//! The `--rig serial:PATH[,baud=N]` and `--rig emulated[:PATH]` arms of `sea-gateway`.
+//! The `--rig serial:PATH[,baud=N]` and `--rig emulated[:PATH][,clock=free][,drift_ppm=N]`
+//! arms of `sea-gateway`.
 
 use crate::emulated::{EmuConfig, EmulatedDevice};
 use crate::serial::SerialSpec;
@@ -27,22 +28,24 @@ pub fn rig_for(
     controller_on_device: bool,
 ) -> anyhow::Result<Option<SerialSetup>> {
     let (path, emulated) = if let Some(rest) = spec.strip_prefix("emulated") {
-        let path = match rest.strip_prefix(':') {
-            Some(p) if !p.is_empty() => p.to_string(),
-            _ if rest.is_empty() => std::env::temp_dir()
-                .join(format!("sea-device-emu-{}", std::process::id()))
-                .display()
-                .to_string(),
-            _ => anyhow::bail!("--rig emulated[:PATH], got {spec:?}"),
-        };
+        let (path, emu) = emulated_options(rest).with_context(|| {
+            format!("--rig emulated[:PATH][,clock=free][,drift_ppm=N], got {spec:?}")
+        })?;
         let e = sea_experiment::builtin(experiment).with_context(|| {
             format!(
                 "no built-in experiment {experiment:?}; known: {:?}",
                 sea_experiment::builtin_names()
             )
         })?;
-        let dev = EmulatedDevice::spawn(&e, EmuConfig::default(), path.as_ref())?;
-        eprintln!("sea-gateway: emulated device ({}) on {path}", e.name);
+        let clock = match emu.free_clock_ppm {
+            Some(ppm) => format!("its own clock, {ppm} ppm off"),
+            None => "host-clocked".to_string(),
+        };
+        let dev = EmulatedDevice::spawn(&e, emu, path.as_ref())?;
+        eprintln!(
+            "sea-gateway: emulated device ({}, {clock}) on {path}",
+            e.name
+        );
         (path, Some(dev))
     } else if spec.starts_with("serial:") {
         (spec.to_string(), None)
@@ -68,4 +71,71 @@ pub fn rig_for(
         health,
         emulated,
     }))
+}
+
+/// `[:ITEM[,ITEM]...]` after `emulated`: a PATH (default: a temporary path), `clock=host|free`,
+/// `drift_ppm=N` (a free clock's offset, |N| <= 10000; implies `clock=free`).
+pub fn emulated_options(rest: &str) -> anyhow::Result<(String, EmuConfig)> {
+    let mut cfg = EmuConfig::default();
+    let mut path = None;
+    let (mut free, mut ppm) = (false, 0.0);
+    let items = match rest.strip_prefix(':') {
+        Some(r) => r.split(',').collect(),
+        None if rest.is_empty() => Vec::new(),
+        None => anyhow::bail!("expected ':' after emulated"),
+    };
+    for item in items {
+        match item.split_once('=') {
+            Some(("clock", "free")) => free = true,
+            Some(("clock", "host")) => free = false,
+            Some(("drift_ppm", v)) => {
+                ppm = v
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|p| p.is_finite() && p.abs() <= 10_000.0)
+                    .with_context(|| format!("drift_ppm: a number within +-10000, got {v:?}"))?;
+                free = true;
+            }
+            Some((k, _)) => anyhow::bail!("unknown option {k:?}"),
+            None if item.is_empty() => anyhow::bail!("empty item"),
+            None if path.is_none() => path = Some(item.to_string()),
+            None => anyhow::bail!("two paths"),
+        }
+    }
+    cfg.free_clock_ppm = free.then_some(ppm);
+    let path = path.unwrap_or_else(|| {
+        std::env::temp_dir()
+            .join(format!("sea-device-emu-{}", std::process::id()))
+            .display()
+            .to_string()
+    });
+    Ok((path, cfg))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::emulated_options;
+
+    #[test]
+    fn emulated_options_parse() {
+        let (p, c) = emulated_options("").unwrap();
+        assert!(p.contains("sea-device-emu-") && c.free_clock_ppm.is_none());
+        let (p, c) = emulated_options(":/tmp/x").unwrap();
+        assert_eq!((p.as_str(), c.free_clock_ppm), ("/tmp/x", None));
+        let (_, c) = emulated_options(":clock=free").unwrap();
+        assert_eq!(c.free_clock_ppm, Some(0.0));
+        let (p, c) = emulated_options(":/tmp/y,clock=free,drift_ppm=-300").unwrap();
+        assert_eq!((p.as_str(), c.free_clock_ppm), ("/tmp/y", Some(-300.0)));
+        for bad in [
+            "x",
+            ":",
+            ":a,b",
+            ":drift_ppm=nan",
+            ":drift_ppm=1e9",
+            ":speed=3",
+            ":clock=free,",
+        ] {
+            assert!(emulated_options(bad).is_err(), "{bad}");
+        }
+    }
 }

@@ -1,6 +1,9 @@
 //! `--rig serial:PATH`: a device behind a byte stream, as a [`Rig`] (host-in-the-loop: the
-//! server's loop steps the controller; each gateway tick sends `Tick`, the device answers with
-//! its encoder counts and applies the `Torque` of that sample).
+//! server's loop steps the controller; the device sends its encoder counts each sample and
+//! applies the `Torque` of that sample; controller-on-device: it streams its telemetry). A
+//! host-clocked device (the emulated one) samples when the gateway's tick sends `Tick`; any other
+//! device ticks on its own timer, and the gateway takes its samples as they come
+//! ([`Overrun::RigClock`]: the device's clock paces the gateway's loop).
 //!
 //! Errors: a lost port, a measurement that does not come within `meas_timeout`, or a fault the
 //! device reports make the call fail, so the gateway faults (zero torque, power stage off,
@@ -81,6 +84,11 @@ pub struct SerialRig {
     stats: Arc<LinkStats>,
     health: Arc<SerialHealth>,
     seq: u64,
+    /// The device's own number of the last sample read (a free-running device numbers its
+    /// samples itself; host-clocked: the gateway's `seq`).
+    dev_seq: u64,
+    /// The device ticks on its own timer (its hello lacks `HOST_CLOCKED`).
+    free: bool,
     last: Counts,
     /// A controller-on-device run is going on the device.
     cod: bool,
@@ -118,9 +126,12 @@ impl SerialRig {
         }
         let health = Arc::new(SerialHealth::default());
         health.connected.store(true, Relaxed);
+        let free = !dev.has(caps::HOST_CLOCKED);
         let mut rig = Self {
             cfg,
             link: Some(link),
+            dev_seq: 0,
+            free,
             dev,
             info,
             stats,
@@ -330,7 +341,9 @@ impl Rig for SerialRig {
         if self.link.is_none() {
             self.take_reconnected();
         }
-        self.send(&HostToDevice::Tick { seq })?;
+        if !self.free {
+            self.send(&HostToDevice::Tick { seq })?;
+        }
         self.out = None;
         let end = Instant::now() + self.cfg.meas_timeout;
         loop {
@@ -355,7 +368,10 @@ impl Rig for SerialRig {
             };
             let left = end.saturating_duration_since(Instant::now());
             match link.recv(left) {
-                Some(DeviceEvent::Meas(m)) if m.seq == seq => {
+                // A free-running device's samples come as its clock ticks: the next one is this
+                // tick's, whatever its number.
+                Some(DeviceEvent::Meas(m)) if self.free || m.seq == seq => {
+                    self.dev_seq = m.seq;
                     self.last = Counts { q1: m.q1, q2: m.q2 };
                     return Ok(self.last);
                 }
@@ -386,7 +402,9 @@ impl Rig for SerialRig {
     }
 
     fn write_torque(&mut self, torque_nm: f64) -> anyhow::Result<()> {
-        let (seq, enable) = (self.seq, self.enabled);
+        // The device matches a torque to its sample by the sample's number.
+        let seq = if self.free { self.dev_seq } else { self.seq };
+        let enable = self.enabled;
         self.send(&HostToDevice::Torque {
             seq,
             torque_nm,
@@ -439,16 +457,18 @@ impl Rig for SerialRig {
             _ => {}
         }
         if self.dev.has(caps::EMULATED) {
-            let seq0 = info.run_id.as_ref().map(|_| info.seq0);
+            // In the device's numbering (a free-running device's differs from the gateway's).
+            let offset = self.dev_seq.wrapping_sub(self.seq);
+            let seq0 = info.run_id.as_ref().map(|_| info.seq0.wrapping_add(offset));
             let _ = self.send(&HostToDevice::SimRun { seq0 });
         }
     }
 
     fn overrun(&self) -> Overrun {
-        if self.dev.has(caps::HOST_CLOCKED) {
-            Overrun::CatchUp
+        if self.free {
+            Overrun::RigClock
         } else {
-            Overrun::Skip
+            Overrun::CatchUp
         }
     }
 }

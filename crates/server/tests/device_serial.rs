@@ -295,3 +295,60 @@ fn fig4_in_each_mode_chosen_per_run_on_one_gateway() {
     assert_eq!(gw.stats().missed.load(Relaxed), 0);
     gw.shutdown();
 }
+
+/// A device on its own clock (`clock=free`), 300 ppm faster and 300 ppm slower than the
+/// gateway's: the gateway forwards its samples as they come (no gateway tick schedule, no `Tick`
+/// frames), and a controller-on-device fig4 run records every sample, consecutive and equal to
+/// the offline simulation bit for bit. Then the device stops answering (a stalled stream): the
+/// gateway's measurement timeout faults the rig and the server faults the drive.
+#[test]
+fn a_free_running_device_clock_is_followed_both_ways_and_a_stall_faults() {
+    use sea_gateway::Overrun;
+    use sea_protocol::ui::DriveState;
+    let _s = serial();
+    for ppm in [300.0, -300.0] {
+        let srv = server(|c| c.stale = Duration::from_secs(10));
+        let e = short_fig4();
+        let emu = EmuConfig {
+            watchdog: Duration::from_secs(1),
+            free_clock_ppm: Some(ppm),
+            ..EmuConfig::default()
+        };
+        let dev = EmulatedDevice::spawn(&e, emu, &tty_path()).unwrap();
+        let spec = SerialSpec::parse(&format!("serial:{}", dev.path().display())).unwrap();
+        let mut rc = SerialRigConfig::new(spec);
+        rc.meas_timeout = Duration::from_secs(1);
+        let rig = SerialRig::open(rc).unwrap();
+        assert_eq!(sea_gateway::Rig::overrun(&rig), Overrun::RigClock);
+        let (health, link) = (rig.health().clone(), rig.link_stats().clone());
+        let gw = gateway_for(&srv, Box::new(rig), CommandWait::OneSample);
+        block_on(async {
+            let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+            let id = start(&mut op, &e).await;
+            let end = op
+                .until(|m| m["type"] == "run_ended" && m["run_id"] == json!(id), 90)
+                .await;
+            assert_eq!(
+                end["reason"],
+                "completed",
+                "{ppm} ppm: {:?} emu {:?}",
+                status(&srv).fault,
+                dev.stats()
+            );
+            let (h, rows) = fetch_csv(&srv, &id).await;
+            assert_matches_offline(&e, &h, &rows);
+            assert_eq!(dev.stats().telemetry.load(Relaxed), e.samples());
+            assert_eq!(dev.stats().tx_dropped.load(Relaxed), 0, "{ppm} ppm");
+            assert_eq!(health.meas_timeouts.load(Relaxed), 0, "never starved");
+            assert_eq!(link.rx_dropped.load(Relaxed), 0, "the queue never overflowed");
+            assert_eq!(status(&srv).gateway.seq_gaps, 0);
+            // A stalled stream: the device computes but sends nothing.
+            dev.set_mute(true);
+            wait_for("the stall faults the drive", 30, || {
+                status(&srv).drive == DriveState::Fault
+            });
+            assert!(health.meas_timeouts.load(Relaxed) >= 1);
+        });
+        gw.shutdown();
+    }
+}
