@@ -41,8 +41,8 @@ pub mod settings;
 
 pub use batch::Batch;
 pub use msg::{
-    caps, Command, DeviceHello, DeviceState, DeviceToHost, FaultCode, HostToDevice, Meas, RunMode,
-    Settings, TelemetrySample, TELEMETRY_BATCH,
+    caps, Command, CompactSample, DeviceHello, DeviceState, DeviceToHost, FaultCode, HostToDevice,
+    Meas, RunMode, Settings, TelemetryEncoding, TelemetrySample, TELEMETRY_BATCH,
 };
 
 use serde::{Deserialize, Serialize};

@@ -82,6 +82,21 @@ pub mod caps {
     pub const EMULATED: u32 = 1 << 2;
     /// The device's tick is driven by the host's `Tick` frames (lockstep), not by a timer.
     pub const HOST_CLOCKED: u32 = 1 << 3;
+    /// The device can stream [`super::TelemetryEncoding::Compact`] telemetry.
+    pub const COMPACT_TELEMETRY: u32 = 1 << 4;
+}
+
+/// How a controller-on-device run's telemetry is encoded (chosen by the host in [`Settings`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum TelemetryEncoding {
+    /// [`TelemetrySample`]: every value as the f64 the device computed (84 B per sample on the
+    /// wire): exact.
+    #[default]
+    Full,
+    /// [`CompactSample`]: the counts exact, every other value rounded to f32 (about 48 B per
+    /// sample), for links that cannot carry the full samples at the sample rate (a 1 Mbaud UART
+    /// at 2 kHz). Only for devices with [`caps::COMPACT_TELEMETRY`].
+    Compact,
 }
 
 /// The device introduces itself (reply to [`HostToDevice::Hello`], and unprompted after reset).
@@ -118,6 +133,8 @@ pub struct Settings<'a> {
     /// `settings` feature), at most [`crate::MAX_SETTINGS_JSON`] bytes. The device validates it
     /// with the core's validation. Empty in host-in-the-loop mode.
     pub json: &'a [u8],
+    /// How the run's telemetry is encoded (controller-on-device).
+    pub telemetry: TelemetryEncoding,
 }
 
 /// Frames from the host (the gateway) to the device.
@@ -209,6 +226,71 @@ pub struct TelemetrySample {
     pub flat: f64,
 }
 
+/// A [`TelemetrySample`] with the values rounded to f32 ([`TelemetryEncoding::Compact`]): the
+/// sample number, flags and encoder counts are exact, every other value is the nearest f32
+/// (relative error at most 2^-24, about 6e-8).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct CompactSample {
+    /// Sample number within the run.
+    pub k: u64,
+    /// Status bits.
+    pub flags: u8,
+    /// Fault code if latched, else 0.
+    pub fault: u8,
+    /// Motor encoder, counts.
+    pub q1: i64,
+    /// Link encoder, counts.
+    pub q2: i64,
+    /// `u`, `u_ref`, `dq1_est`, `dq2_est`, `d_matched`, `d_mismatched`, `q1_ref`, `q2_ref`,
+    /// `flat`, as f32.
+    pub v: [f32; 9],
+}
+
+impl From<&TelemetrySample> for CompactSample {
+    fn from(s: &TelemetrySample) -> Self {
+        Self {
+            k: s.k,
+            flags: s.flags,
+            fault: s.fault,
+            q1: s.q1,
+            q2: s.q2,
+            v: [
+                s.u as f32,
+                s.u_ref as f32,
+                s.dq1_est as f32,
+                s.dq2_est as f32,
+                s.d_matched as f32,
+                s.d_mismatched as f32,
+                s.q1_ref as f32,
+                s.q2_ref as f32,
+                s.flat as f32,
+            ],
+        }
+    }
+}
+
+impl From<&CompactSample> for TelemetrySample {
+    fn from(c: &CompactSample) -> Self {
+        let v = c.v.map(f64::from);
+        Self {
+            k: c.k,
+            flags: c.flags,
+            fault: c.fault,
+            q1: c.q1,
+            q2: c.q2,
+            u: v[0],
+            u_ref: v[1],
+            dq1_est: v[2],
+            dq2_est: v[3],
+            d_matched: v[4],
+            d_mismatched: v[5],
+            q1_ref: v[6],
+            q2_ref: v[7],
+            flat: v[8],
+        }
+    }
+}
+
 /// Most samples in one telemetry frame (a frame stays below 1 KiB).
 pub const TELEMETRY_BATCH: usize = 8;
 
@@ -262,4 +344,7 @@ pub enum DeviceToHost<'a> {
         /// Frames the device dropped as invalid so far.
         rx_errors: u32,
     },
+    /// Controller-on-device with [`TelemetryEncoding::Compact`]: consecutive samples, oldest
+    /// first.
+    TelemetryCompact(Batch<CompactSample, TELEMETRY_BATCH>),
 }

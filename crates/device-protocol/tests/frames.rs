@@ -41,6 +41,14 @@ fn sample(rng: &mut Rng, k: u64) -> TelemetrySample {
     }
 }
 
+fn compact(b: &Batch<TelemetrySample, TELEMETRY_BATCH>) -> Batch<CompactSample, TELEMETRY_BATCH> {
+    let mut c = Batch::new();
+    for s in b.as_slice() {
+        c.push(CompactSample::from(s)).unwrap();
+    }
+    c
+}
+
 fn device_msgs(rng: &mut Rng) -> Vec<DeviceToHost<'static>> {
     let mut batch = Batch::new();
     for k in 0..(1 + rng.below(TELEMETRY_BATCH)) {
@@ -73,6 +81,7 @@ fn device_msgs(rng: &mut Rng) -> Vec<DeviceToHost<'static>> {
             applied_bits: 0.125f64.to_bits(),
         }),
         DeviceToHost::Telemetry(batch),
+        DeviceToHost::TelemetryCompact(compact(&batch)),
         DeviceToHost::RunEnd {
             samples: 6000,
             dropped: 0,
@@ -96,6 +105,7 @@ fn host_msgs(rng: &mut Rng) -> Vec<HostToDevice<'static>> {
             mode: RunMode::ControllerOnDevice,
             samples: 6000,
             json: br#"{"nominal":{}}"#,
+            telemetry: TelemetryEncoding::Compact,
         }),
         HostToDevice::Command(Command::Enable),
         HostToDevice::Heartbeat {
@@ -167,6 +177,10 @@ fn frame_sizes_are_what_the_doc_says() {
         full.push(sample(&mut rng, 1_000_000 + k)).unwrap();
     }
     let tel = enc.encode(&DeviceToHost::Telemetry(full)).unwrap().len();
+    let tel_compact = enc
+        .encode(&DeviceToHost::TelemetryCompact(compact(&full)))
+        .unwrap()
+        .len();
     let meas = enc
         .encode(&DeviceToHost::Meas(Meas {
             seq: 1_000_000,
@@ -188,8 +202,10 @@ fn frame_sizes_are_what_the_doc_says() {
         })
         .unwrap()
         .len();
-    println!("telemetry batch of {TELEMETRY_BATCH}: {tel} B; meas {meas} B; tick {tick} B; torque {torque} B");
+    println!("telemetry batch of {TELEMETRY_BATCH}: {tel} B, compact {tel_compact} B; meas {meas} B; tick {tick} B; torque {torque} B");
     assert!(tel <= 8 * 100 + 16, "{tel}");
+    // Compact telemetry at 2 kHz must fit a 1 Mbaud UART (100 kB/s: 50 B per sample).
+    assert!(tel_compact <= 8 * 50, "{tel_compact}");
     assert!(
         meas <= 40 && tick <= 16 && torque <= 24,
         "{meas} {tick} {torque}"
@@ -258,6 +274,7 @@ fn line_noise_is_counted_and_dropped_and_the_stream_recovers() {
         mode: RunMode::ControllerOnDevice,
         samples: 1,
         json: &json,
+        telemetry: TelemetryEncoding::Full,
     });
     assert_eq!(enc.encode(&big).err(), Some(FrameError::TooLarge));
 
@@ -398,4 +415,33 @@ fn fuzz_frame_decoder() {
     println!("{cases} cases: {accepted} mutated frames accepted, {dropped} dropped, stats {s:?}");
     assert!(dropped > cases / 4, "the mutations were caught");
     assert_eq!(s.errors(), dropped);
+}
+
+/// Compact samples: counts and numbering exact, every value the nearest f32 (what the doc says
+/// is lost), and back to a full sample as exactly those f32 values.
+#[test]
+fn compact_samples_round_values_to_f32_and_keep_counts_exact() {
+    let mut rng = Rng(11);
+    for k in 0..1000 {
+        let s = sample(&mut rng, k);
+        let back = TelemetrySample::from(&CompactSample::from(&s));
+        assert_eq!(
+            (back.k, back.flags, back.fault, back.q1, back.q2),
+            (s.k, s.flags, s.fault, s.q1, s.q2)
+        );
+        for (a, b) in [
+            (back.u, s.u),
+            (back.u_ref, s.u_ref),
+            (back.dq1_est, s.dq1_est),
+            (back.dq2_est, s.dq2_est),
+            (back.d_matched, s.d_matched),
+            (back.d_mismatched, s.d_mismatched),
+            (back.q1_ref, s.q1_ref),
+            (back.q2_ref, s.q2_ref),
+            (back.flat, s.flat),
+        ] {
+            assert_eq!(a, b as f32 as f64);
+            assert!((a - b).abs() <= b.abs() * f64::powi(2.0, -24), "{a} vs {b}");
+        }
+    }
 }

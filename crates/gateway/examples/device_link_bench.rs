@@ -58,6 +58,7 @@ fn start_cod(link: &mut DeviceLink, e: &Experiment) {
         mode: RunMode::ControllerOnDevice,
         samples: e.samples(),
         json: &json,
+        telemetry: sea_device_protocol::TelemetryEncoding::Full,
     }))
     .expect("send");
     link.send(&HostToDevice::Command(Command::Arm))

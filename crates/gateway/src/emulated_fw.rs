@@ -9,8 +9,9 @@ use sea_device::sim::SimBoard;
 use sea_device::{Board, BoardError, Counts, Device, DeviceConfig, Fault, Record, State};
 use sea_device_protocol::settings::RunSettings;
 use sea_device_protocol::{
-    caps, Batch, Command, Decoder, DeviceHello, DeviceState, DeviceToHost, Encoder, FaultCode,
-    HostToDevice, Meas, RunMode, TelemetrySample, TELEMETRY_BATCH, VERSION,
+    caps, Batch, Command, CompactSample, Decoder, DeviceHello, DeviceState, DeviceToHost, Encoder,
+    FaultCode, HostToDevice, Meas, RunMode, TelemetryEncoding, TelemetrySample, TELEMETRY_BATCH,
+    VERSION,
 };
 use std::sync::atomic::Ordering::Relaxed;
 use std::time::{Duration, Instant};
@@ -97,6 +98,8 @@ pub(crate) struct Firmware {
     state: DeviceState,
     mode: Option<RunMode>,
     settings: Option<(RunSettings, u64)>,
+    /// How the run's telemetry is sent (the host's settings).
+    encoding: TelemetryEncoding,
     /// Samples of the running controller-on-device run, and its length.
     run: Option<(u64, u64)>,
     /// Host tick at which run time is 0 (disturbances).
@@ -154,6 +157,7 @@ impl Firmware {
             state: DeviceState::Idle,
             mode: None,
             settings: None,
+            encoding: TelemetryEncoding::Full,
             run: None,
             origin: None,
             prev_tick: None,
@@ -183,6 +187,7 @@ impl Firmware {
             capabilities: caps::CONTROLLER_ON_DEVICE
                 | caps::HOST_IN_THE_LOOP
                 | caps::EMULATED
+                | caps::COMPACT_TELEMETRY
                 | if self.cfg.free_clock_ppm.is_some() {
                     0
                 } else {
@@ -236,6 +241,7 @@ impl Firmware {
                 None | Some(Err(_)) => continue,
                 // Settings borrow the decoder's buffer: copy what they carry.
                 Some(Ok(HostToDevice::Settings(s))) => {
+                    self.encoding = s.telemetry;
                     Owned::Settings(s.mode, s.samples, s.json.to_vec())
                 }
                 Some(Ok(m)) => Owned::Other(owned_copy(m)),
@@ -486,7 +492,15 @@ impl Firmware {
         }
         let b = self.batch;
         self.batch.clear();
-        self.send(&DeviceToHost::Telemetry(b), out);
+        if self.encoding == TelemetryEncoding::Compact {
+            let mut c = Batch::<CompactSample, TELEMETRY_BATCH>::new();
+            for s in b.as_slice() {
+                let _ = c.push(CompactSample::from(s));
+            }
+            self.send(&DeviceToHost::TelemetryCompact(c), out);
+        } else {
+            self.send(&DeviceToHost::Telemetry(b), out);
+        }
     }
 
     /// Between reads: a device whose host went silent keeps its timer running. After a

@@ -9,7 +9,7 @@
 use anyhow::{bail, Context};
 use sea_device_protocol::{
     caps, Batch, Decoder, DeviceState, DeviceToHost, Encoder, FaultCode, FrameError, HostToDevice,
-    Meas, TelemetrySample, TELEMETRY_BATCH, VERSION,
+    Meas, TelemetryEncoding, TelemetrySample, TELEMETRY_BATCH, VERSION,
 };
 use std::io::{ErrorKind, Read, Write};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
@@ -25,14 +25,22 @@ pub const EVENT_QUEUE: usize = 8192;
 /// How long the handshake waits for the device's hello.
 pub const HELLO_TIMEOUT: Duration = Duration::from_secs(2);
 
-/// `serial:/dev/ttyACM0[,baud=N]`.
+/// `serial:/dev/ttyACM0[,baud=N][,telemetry=full|compact]`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SerialSpec {
     /// Device path (a stable one such as `/dev/serial/by-id/...` survives replugging).
     pub path: String,
     /// Baud rate (UART only).
     pub baud: u32,
+    /// Telemetry of controller-on-device runs (if the device offers compact telemetry):
+    /// `telemetry=`, else compact when a `baud` under [`COMPACT_BELOW_BAUD`] is given (a UART
+    /// that cannot carry the full samples at 2 kHz), else full.
+    pub telemetry: TelemetryEncoding,
 }
+
+/// A UART slower than this (given with `baud=`) gets compact telemetry unless `telemetry=full`:
+/// full samples at 2 kHz need 168 kB/s, 1.68 Mbaud at 10 bits per byte.
+pub const COMPACT_BELOW_BAUD: u32 = 2_000_000;
 
 impl SerialSpec {
     /// Parses `serial:PATH[,baud=N]` (the `serial:` prefix is optional).
@@ -44,6 +52,7 @@ impl SerialSpec {
             bail!("serial rig needs a device path: serial:/dev/ttyACM0[,baud=N]");
         }
         let mut baud = DEFAULT_BAUD;
+        let (mut baud_given, mut telemetry) = (false, None);
         for p in parts {
             match p.split_once('=') {
                 Some(("baud", v)) => {
@@ -51,11 +60,23 @@ impl SerialSpec {
                     if baud == 0 {
                         bail!("baud must be positive");
                     }
+                    baud_given = true;
                 }
-                _ => bail!("unknown serial option {p:?} (known: baud=N)"),
+                Some(("telemetry", "full")) => telemetry = Some(TelemetryEncoding::Full),
+                Some(("telemetry", "compact")) => telemetry = Some(TelemetryEncoding::Compact),
+                _ => bail!("unknown serial option {p:?} (known: baud=N, telemetry=full|compact)"),
             }
         }
-        Ok(Self { path, baud })
+        let telemetry = telemetry.unwrap_or(if baud_given && baud < COMPACT_BELOW_BAUD {
+            TelemetryEncoding::Compact
+        } else {
+            TelemetryEncoding::Full
+        });
+        Ok(Self {
+            path,
+            baud,
+            telemetry,
+        })
     }
 }
 
@@ -140,6 +161,14 @@ fn owned(m: DeviceToHost<'_>) -> DeviceEvent {
         DeviceToHost::Refused { code, detail } => DeviceEvent::Refused(code, detail),
         DeviceToHost::Meas(m) => DeviceEvent::Meas(m),
         DeviceToHost::Telemetry(b) => DeviceEvent::Telemetry(b),
+        // Compact samples become full ones (their values are the f32 the device sent).
+        DeviceToHost::TelemetryCompact(c) => {
+            let mut b = Batch::new();
+            for s in c.as_slice() {
+                let _ = b.push(TelemetrySample::from(s));
+            }
+            DeviceEvent::Telemetry(b)
+        }
         DeviceToHost::RunEnd {
             samples,
             dropped,
@@ -407,9 +436,18 @@ mod tests {
             SerialSpec::parse("serial:/dev/ttyACM0").unwrap(),
             SerialSpec {
                 path: "/dev/ttyACM0".into(),
-                baud: DEFAULT_BAUD
+                baud: DEFAULT_BAUD,
+                telemetry: TelemetryEncoding::Full,
             }
         );
+        let t = |s: &str| SerialSpec::parse(s).unwrap().telemetry;
+        assert_eq!(t("serial:/x,baud=1000000"), TelemetryEncoding::Compact);
+        assert_eq!(
+            t("serial:/x,baud=1000000,telemetry=full"),
+            TelemetryEncoding::Full
+        );
+        assert_eq!(t("serial:/x,baud=3000000"), TelemetryEncoding::Full);
+        assert_eq!(t("serial:/x,telemetry=compact"), TelemetryEncoding::Compact);
         assert_eq!(
             SerialSpec::parse("serial:/dev/ttyUSB1,baud=115200")
                 .unwrap()
@@ -421,6 +459,7 @@ mod tests {
             "serial:/dev/x,baud=0",
             "serial:/dev/x,parity=odd",
             "serial:/x,baud=q",
+            "serial:/x,telemetry=tiny",
         ] {
             assert!(SerialSpec::parse(bad).is_err(), "{bad}");
         }

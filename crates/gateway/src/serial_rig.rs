@@ -14,7 +14,7 @@
 use crate::rig::{Counts, Overrun, Rig};
 use crate::serial::{DeviceEvent, DeviceInfo, DeviceLink, LinkStats, SerialSpec, HELLO_TIMEOUT};
 use sea_device_protocol::{
-    caps, Command, DeviceState, HostToDevice, RunMode, Settings, TelemetrySample,
+    caps, Command, DeviceState, HostToDevice, RunMode, Settings, TelemetryEncoding, TelemetrySample,
 };
 use sea_protocol::gateway::RunMode as RunModeChoice;
 use sea_protocol::gateway::{DeviceOut, DeviceRun, RigInfo, RigKind, RunInfo};
@@ -184,6 +184,7 @@ impl SerialRig {
             mode: RunMode::HostInTheLoop,
             samples: 0,
             json: &[],
+            telemetry: TelemetryEncoding::Full,
         }))?;
         self.state = DeviceState::Idle;
         Ok(())
@@ -198,6 +199,7 @@ impl SerialRig {
             mode: RunMode::ControllerOnDevice,
             samples: d.samples,
             json: &json,
+            telemetry: self.telemetry(),
         }))?;
         self.send(&HostToDevice::Command(Command::Arm))?;
         self.send(&HostToDevice::Command(Command::Enable))?;
@@ -205,6 +207,17 @@ impl SerialRig {
         self.samples.clear();
         self.state = DeviceState::Running;
         Ok(())
+    }
+
+    /// The telemetry encoding of this device's controller-on-device runs: what the port's spec
+    /// asks for (`telemetry=`, or by baud), if the device offers it.
+    pub fn telemetry(&self) -> TelemetryEncoding {
+        match self.cfg.spec.telemetry {
+            TelemetryEncoding::Compact if self.dev.has(caps::COMPACT_TELEMETRY) => {
+                TelemetryEncoding::Compact
+            }
+            _ => TelemetryEncoding::Full,
+        }
     }
 
     /// The device's run ended: back to host-in-the-loop (holding with the server's loop).

@@ -282,9 +282,25 @@ fn a_mute_device_times_out_each_tick_and_a_flooding_one_is_survived() {
 
 /// Controller-on-device over the pty: the device steps fig4's controller itself; every
 /// telemetry sample arrives, numbered consecutively, and equals the offline simulation bit for
-/// bit (torque, estimates, measured angles).
+/// bit (torque, estimates, measured angles, references).
 #[test]
 fn fig4_controller_on_device_over_a_pty_matches_offline_simulation() {
+    fig4_on_device_over_a_pty(sea_device_protocol::TelemetryEncoding::Full);
+}
+
+/// The same with compact telemetry (what a 1 Mbaud UART needs at 2 kHz): the counts, hence the
+/// measured angles, bit for bit; every other value equal to the offline simulation's rounded to
+/// f32, and no more.
+#[test]
+fn fig4_with_compact_telemetry_is_the_offline_simulation_rounded_to_f32() {
+    fig4_on_device_over_a_pty(sea_device_protocol::TelemetryEncoding::Compact);
+}
+
+fn fig4_on_device_over_a_pty(enc: sea_device_protocol::TelemetryEncoding) {
+    let compact = enc == sea_device_protocol::TelemetryEncoding::Compact;
+    // What the link carries of an f64 the device computed.
+    let sent = |x: f64| if compact { x as f32 as f64 } else { x };
+    let mut rounded = 0;
     use sea_device_protocol::settings::RunSettings;
     use sea_device_protocol::{Command, HostToDevice, RunMode, Settings};
     use sea_gateway::serial::DeviceEvent;
@@ -308,6 +324,7 @@ fn fig4_controller_on_device_over_a_pty_matches_offline_simulation() {
         mode: RunMode::ControllerOnDevice,
         samples: n,
         json: &json,
+        telemetry: enc,
     }))
     .unwrap();
     link.send(&HostToDevice::Command(Command::Arm)).unwrap();
@@ -359,19 +376,27 @@ fn fig4_controller_on_device_over_a_pty_matches_offline_simulation() {
             o.q2_meas.to_bits(),
             "q2 at {k}"
         );
-        assert_eq!(s.u.to_bits(), o.u.to_bits(), "u at {k}: {} vs {}", s.u, o.u);
-        assert_eq!(s.u_ref.to_bits(), o.u_ref.to_bits(), "u_ref at {k}");
-        assert_eq!(s.dq2_est.to_bits(), o.dq2_est.to_bits(), "dq2 at {k}");
-        assert_eq!(s.d_matched.to_bits(), o.tau_m_hat.to_bits(), "d_m at {k}");
-        assert_eq!(
-            s.d_mismatched.to_bits(),
-            o.tau_mis_hat.to_bits(),
-            "d_mis at {k}"
-        );
-        assert_eq!(s.q1_ref.to_bits(), o.q1_ref.to_bits(), "q1_ref at {k}");
-        assert_eq!(s.q2_ref.to_bits(), o.q2_ref.to_bits(), "q2_ref at {k}");
-        assert_eq!(s.flat.to_bits(), o.y.to_bits(), "flat at {k}");
+        for (name, got, want) in [
+            ("u", s.u, o.u),
+            ("u_ref", s.u_ref, o.u_ref),
+            ("dq1", s.dq1_est, o.dq1_est),
+            ("dq2", s.dq2_est, o.dq2_est),
+            ("d_m", s.d_matched, o.tau_m_hat),
+            ("d_mis", s.d_mismatched, o.tau_mis_hat),
+            ("q1_ref", s.q1_ref, o.q1_ref),
+            ("q2_ref", s.q2_ref, o.q2_ref),
+            ("flat", s.flat, o.y),
+        ] {
+            assert_eq!(
+                got.to_bits(),
+                sent(want).to_bits(),
+                "{name} at {k}: {got} vs {want}"
+            );
+            rounded += usize::from(got != want);
+        }
     }
+    // Compact telemetry did round (and full telemetry did not).
+    assert_eq!(rounded > 0, compact, "{rounded} values rounded");
     assert!(
         got.iter()
             .any(|s| s.q2_ref.abs() > 1e-3 && s.flat.abs() > 1e-3),

@@ -40,6 +40,17 @@ fn serial_gateway(
 /// Every recorded sample against the offline simulation: consecutive, and the tracking error
 /// and the torque equal bit for bit.
 fn assert_matches_offline(e: &Experiment, h: &[String], rows: &[Vec<f64>]) {
+    assert_matches_offline_as_sent(e, h, rows, |x| x);
+}
+
+/// [`assert_matches_offline`] with the device's values as the link carried them (`sent`: the
+/// identity for full telemetry, rounding to f32 for compact telemetry).
+fn assert_matches_offline_as_sent(
+    e: &Experiment,
+    h: &[String],
+    rows: &[Vec<f64>],
+    sent: impl Fn(f64) -> f64,
+) {
     assert_eq!(rows.len() as u64, e.samples(), "every sample recorded");
     let cs = col(h, "seq");
     for w in rows.windows(2) {
@@ -60,7 +71,7 @@ fn assert_matches_offline(e: &Experiment, h: &[String], rows: &[Vec<f64>]) {
         );
         assert_eq!(
             row[cu].to_bits(),
-            s.u.to_bits(),
+            sent(s.u).to_bits(),
             "u at sample {k}: {} vs {}",
             row[cu],
             s.u
@@ -80,7 +91,7 @@ fn assert_matches_offline(e: &Experiment, h: &[String], rows: &[Vec<f64>]) {
             let got = row[col(h, name)];
             assert_eq!(
                 got.to_bits(),
-                want.to_bits(),
+                sent(want).to_bits(),
                 "{name} at sample {k}: {got} vs {want}"
             );
         }
@@ -340,7 +351,11 @@ fn a_free_running_device_clock_is_followed_both_ways_and_a_stall_faults() {
             assert_eq!(dev.stats().telemetry.load(Relaxed), e.samples());
             assert_eq!(dev.stats().tx_dropped.load(Relaxed), 0, "{ppm} ppm");
             assert_eq!(health.meas_timeouts.load(Relaxed), 0, "never starved");
-            assert_eq!(link.rx_dropped.load(Relaxed), 0, "the queue never overflowed");
+            assert_eq!(
+                link.rx_dropped.load(Relaxed),
+                0,
+                "the queue never overflowed"
+            );
             assert_eq!(status(&srv).gateway.seq_gaps, 0);
             // A stalled stream: the device computes but sends nothing.
             dev.set_mute(true);
@@ -351,4 +366,46 @@ fn a_free_running_device_clock_is_followed_both_ways_and_a_stall_faults() {
         });
         gw.shutdown();
     }
+}
+
+/// `serial:PATH,telemetry=compact` (what `baud=1000000` picks): a controller-on-device fig4 run
+/// records the counts exactly and every device value as the offline simulation's rounded to f32.
+#[test]
+fn fig4_with_compact_telemetry_records_the_offline_values_rounded_to_f32() {
+    let _s = serial();
+    let srv = server(|c| c.stale = Duration::from_secs(10));
+    let e = short_fig4();
+    let emu = EmuConfig {
+        watchdog: Duration::from_secs(1),
+        ..EmuConfig::default()
+    };
+    let dev = EmulatedDevice::spawn(&e, emu, &tty_path()).unwrap();
+    let spec = SerialSpec::parse(&format!(
+        "serial:{},telemetry=compact",
+        dev.path().display()
+    ))
+    .unwrap();
+    let mut rc = SerialRigConfig::new(spec);
+    rc.meas_timeout = Duration::from_secs(1);
+    let rig = SerialRig::open(rc).unwrap();
+    let gw = gateway_for(&srv, Box::new(rig), CommandWait::Lockstep);
+    let id = block_on(async {
+        let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+        let id = start(&mut op, &e).await;
+        let end = op
+            .until(|m| m["type"] == "run_ended" && m["run_id"] == json!(id), 90)
+            .await;
+        assert_eq!(end["reason"], "completed", "{:?}", status(&srv).fault);
+        id
+    });
+    let (h, rows) = block_on(fetch_csv(&srv, &id));
+    assert_matches_offline_as_sent(&e, &h, &rows, |x| x as f32 as f64);
+    let mut sim = Simulation::new(&e).unwrap();
+    let cu = col(&h, "u");
+    let exact = rows.iter().filter(|r| r[cu] == sim.step().u).count();
+    assert!(
+        exact < rows.len() / 2,
+        "the values were rounded ({exact} exact)"
+    );
+    gw.shutdown();
 }
