@@ -3,7 +3,7 @@
 //!
 //! ```text
 //! cargo run --release -p sea-gateway --example device_link_bench -- rtt [SAMPLES]
-//! cargo run --release -p sea-gateway --example device_link_bench -- throughput [SECONDS]
+//! cargo run --release -p sea-gateway --example device_link_bench -- throughput [SECONDS] [compact]
 //! cargo run --release -p sea-gateway --example device_link_bench -- soak [SECONDS]
 //! ```
 //!
@@ -11,13 +11,13 @@
 //!   serial rig as the gateway's pacing thread uses it), and the controller-on-device round trip
 //!   (`Heartbeat` -> its reply, while a run streams telemetry).
 //! - `throughput`: controller-on-device with ticks as fast as the link takes them: samples/s
-//!   and telemetry bytes/s.
+//!   and telemetry bytes/s (`compact`: with compact telemetry).
 //! - `soak`: a controller-on-device run of SECONDS (default 600) paced at 2 kHz by the host's
 //!   ticks: samples lost (gaps in `k`, the device's ring-buffer drops) must be 0.
 
 use sea_core::Experiment;
 use sea_device_protocol::settings::RunSettings;
-use sea_device_protocol::{Command, HostToDevice, RunMode, Settings};
+use sea_device_protocol::{Command, HostToDevice, RunMode, Settings, TelemetryEncoding};
 use sea_gateway::emulated::{EmuConfig, EmulatedDevice};
 use sea_gateway::pacing::{wait_until, Histogram, Schedule};
 use sea_gateway::serial::{DeviceEvent, DeviceLink, LinkStats, SerialSpec};
@@ -53,12 +53,16 @@ fn report(what: &str, h: &Histogram) {
 
 /// Starts a controller-on-device run of `e` on `link`.
 fn start_cod(link: &mut DeviceLink, e: &Experiment) {
+    start_cod_with(link, e, TelemetryEncoding::Full);
+}
+
+fn start_cod_with(link: &mut DeviceLink, e: &Experiment, telemetry: TelemetryEncoding) {
     let json = RunSettings::of(e).to_json().expect("settings");
     link.send(&HostToDevice::Settings(Settings {
         mode: RunMode::ControllerOnDevice,
         samples: e.samples(),
         json: &json,
-        telemetry: sea_device_protocol::TelemetryEncoding::Full,
+        telemetry,
     }))
     .expect("send");
     link.send(&HostToDevice::Command(Command::Arm))
@@ -125,13 +129,13 @@ fn rtt(samples: u64) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn throughput(seconds: f64) -> anyhow::Result<()> {
+fn throughput(seconds: f64, telemetry: TelemetryEncoding) -> anyhow::Result<()> {
     let e = experiment(3600.0);
     let dev = EmulatedDevice::spawn(&e, EmuConfig::default(), &tmp_link())?;
     let stats = Arc::new(LinkStats::default());
     let mut link = DeviceLink::open(&spec(&dev), stats.clone())?;
     link.handshake(Duration::from_secs(2))?;
-    start_cod(&mut link, &e);
+    start_cod_with(&mut link, &e, telemetry);
     let (mut seq, mut got) = (0u64, 0u64);
     let b0 = stats.rx_bytes.load(Relaxed);
     let t0 = Instant::now();
@@ -149,7 +153,7 @@ fn throughput(seconds: f64) -> anyhow::Result<()> {
     let dt = t0.elapsed().as_secs_f64();
     let bytes = stats.rx_bytes.load(Relaxed) - b0;
     println!(
-        "controller-on-device telemetry over the pty: {got} samples in {dt:.1} s = {:.0} samples/s, {:.0} kB/s ({:.1} B/sample); rx errors {} dropped {}",
+        "controller-on-device {telemetry:?} telemetry over the pty: {got} samples in {dt:.1} s = {:.0} samples/s, {:.0} kB/s ({:.1} B/sample); rx errors {} dropped {}",
         got as f64 / dt,
         bytes as f64 / dt / 1e3,
         bytes as f64 / got.max(1) as f64,
@@ -239,9 +243,14 @@ fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
     let what = args.next().unwrap_or_else(|| "rtt".into());
     let arg: Option<f64> = args.next().map(|s| s.parse()).transpose()?;
+    let telemetry = match args.next().as_deref() {
+        Some("compact") => TelemetryEncoding::Compact,
+        None | Some("full") => TelemetryEncoding::Full,
+        Some(other) => anyhow::bail!("full | compact, got {other:?}"),
+    };
     match what.as_str() {
         "rtt" => rtt(arg.unwrap_or(20_000.0) as u64),
-        "throughput" => throughput(arg.unwrap_or(10.0)),
+        "throughput" => throughput(arg.unwrap_or(10.0), telemetry),
         "soak" => soak(arg.unwrap_or(600.0)),
         other => anyhow::bail!("rtt | throughput | soak, got {other:?}"),
     }

@@ -29,8 +29,9 @@ fn serial_gateway(
     dev: &EmulatedDevice,
     wait: CommandWait,
     on_device: bool,
+    opts: &str,
 ) -> Gateway {
-    let spec = SerialSpec::parse(&format!("serial:{}", dev.path().display())).unwrap();
+    let spec = SerialSpec::parse(&format!("serial:{}{opts}", dev.path().display())).unwrap();
     let mut rc = SerialRigConfig::new(spec);
     rc.meas_timeout = Duration::from_secs(1);
     rc.controller_on_device = on_device;
@@ -107,6 +108,12 @@ fn assert_matches_offline_as_sent(
 /// Runs `e` through server + gateway + pty + emulated device in lockstep (the simulated world
 /// waits for the loop) and checks the record against the offline simulation.
 fn fig4_over_a_pty(on_device: bool) {
+    fig4_over_a_pty_as_sent(on_device, "", |x| x);
+}
+
+/// [`fig4_over_a_pty`] with serial options `opts` (e.g. `,telemetry=compact`) and the device's
+/// values compared as the link carried them (`sent`).
+fn fig4_over_a_pty_as_sent(on_device: bool, opts: &str, sent: impl Fn(f64) -> f64) {
     let _s = serial();
     // Lockstep: only a stall longer than the stale bound could fault the run; this VM stalls
     // for hundreds of ms under load.
@@ -118,7 +125,7 @@ fn fig4_over_a_pty(on_device: bool) {
         ..EmuConfig::default()
     };
     let dev = EmulatedDevice::spawn(&e, emu, &tty_path()).unwrap();
-    let gw = serial_gateway(&srv, &dev, CommandWait::Lockstep, on_device);
+    let gw = serial_gateway(&srv, &dev, CommandWait::Lockstep, on_device, opts);
     let id = block_on(async {
         let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
         let id = start(&mut op, &e).await;
@@ -135,7 +142,7 @@ fn fig4_over_a_pty(on_device: bool) {
         id
     });
     let (h, rows) = block_on(fetch_csv(&srv, &id));
-    assert_matches_offline(&e, &h, &rows);
+    assert_matches_offline_as_sent(&e, &h, &rows, sent);
     assert_eq!(gw.stats().missed.load(Relaxed), 0);
     // Who stepped the controller: the device streamed every sample, or none.
     let streamed = dev.stats().telemetry.load(Relaxed);
@@ -253,7 +260,7 @@ fn fig4_in_each_mode_chosen_per_run_on_one_gateway() {
         ..EmuConfig::default()
     };
     let dev = EmulatedDevice::spawn(&e, emu, &tty_path()).unwrap();
-    let gw = serial_gateway(&srv, &dev, CommandWait::Lockstep, true);
+    let gw = serial_gateway(&srv, &dev, CommandWait::Lockstep, true, "");
     wait_for("gateway connected", 20, || status(&srv).gateway.connected);
     let g = status(&srv).gateway;
     assert_eq!(g.run_modes, vec![RunMode::HostInTheLoop, RunMode::OnDevice]);
@@ -369,43 +376,9 @@ fn a_free_running_device_clock_is_followed_both_ways_and_a_stall_faults() {
 }
 
 /// `serial:PATH,telemetry=compact` (what `baud=1000000` picks): a controller-on-device fig4 run
-/// records the counts exactly and every device value as the offline simulation's rounded to f32.
+/// records the counts exactly and every device value as the offline simulation's rounded to f32
+/// (and no more: `assert_matches_offline_as_sent` compares the bits).
 #[test]
 fn fig4_with_compact_telemetry_records_the_offline_values_rounded_to_f32() {
-    let _s = serial();
-    let srv = server(|c| c.stale = Duration::from_secs(10));
-    let e = short_fig4();
-    let emu = EmuConfig {
-        watchdog: Duration::from_secs(1),
-        ..EmuConfig::default()
-    };
-    let dev = EmulatedDevice::spawn(&e, emu, &tty_path()).unwrap();
-    let spec = SerialSpec::parse(&format!(
-        "serial:{},telemetry=compact",
-        dev.path().display()
-    ))
-    .unwrap();
-    let mut rc = SerialRigConfig::new(spec);
-    rc.meas_timeout = Duration::from_secs(1);
-    let rig = SerialRig::open(rc).unwrap();
-    let gw = gateway_for(&srv, Box::new(rig), CommandWait::Lockstep);
-    let id = block_on(async {
-        let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
-        let id = start(&mut op, &e).await;
-        let end = op
-            .until(|m| m["type"] == "run_ended" && m["run_id"] == json!(id), 90)
-            .await;
-        assert_eq!(end["reason"], "completed", "{:?}", status(&srv).fault);
-        id
-    });
-    let (h, rows) = block_on(fetch_csv(&srv, &id));
-    assert_matches_offline_as_sent(&e, &h, &rows, |x| x as f32 as f64);
-    let mut sim = Simulation::new(&e).unwrap();
-    let cu = col(&h, "u");
-    let exact = rows.iter().filter(|r| r[cu] == sim.step().u).count();
-    assert!(
-        exact < rows.len() / 2,
-        "the values were rounded ({exact} exact)"
-    );
-    gw.shutdown();
+    fig4_over_a_pty_as_sent(true, ",telemetry=compact", |x| x as f32 as f64);
 }

@@ -110,6 +110,21 @@ fn reach(c: &mut Core, state: DriveState) {
     assert_eq!(c.drive(), state);
 }
 
+/// fig4 prepared for the connected rig, asking for run mode `mode`.
+fn fig4_run(c: &Core, mode: Option<RunMode>) -> PendingRun {
+    let rig = c.rig().cloned().unwrap();
+    let mut p = crate::runs::prepare_run(
+        &c.cfg.clone(),
+        &rig,
+        &serde_json::json!("fig4"),
+        None,
+        "c1#1",
+    )
+    .unwrap();
+    p.requested_mode = mode;
+    p
+}
+
 /// (start state, who, role, command, Ok(new state) or Err(code))
 type Case = (
     DriveState,
@@ -330,15 +345,7 @@ fn deadman_stops_and_disables_unless_unattended() {
     // An unattended run goes on without anyone in control.
     let mut c = core();
     reach(&mut c, DriveState::Enabled);
-    let rig = c.rig().cloned().unwrap();
-    let mut p = crate::runs::prepare_run(
-        &c.cfg.clone(),
-        &rig,
-        &serde_json::json!("fig4"),
-        None,
-        "c1#1",
-    )
-    .unwrap();
+    let mut p = fig4_run(&c, None);
     p.unattended = true;
     c.start_run(&who(OP), Role::Operator, p, now).unwrap();
     c.on_meas(&meas(1, 0), now).unwrap();
@@ -436,19 +443,7 @@ fn limit_checks_table() {
 #[test]
 fn run_mode_is_chosen_per_run_and_checked_against_the_rig() {
     let now = Instant::now();
-    let fig4 = |c: &Core, mode: Option<RunMode>| {
-        let rig = c.rig().cloned().unwrap();
-        let mut p = crate::runs::prepare_run(
-            &c.cfg.clone(),
-            &rig,
-            &serde_json::json!("fig4"),
-            None,
-            "c1#1",
-        )
-        .unwrap();
-        p.requested_mode = mode;
-        p
-    };
+    let fig4 = fig4_run;
     // The sim rig: host-in-the-loop only.
     let mut c = core();
     reach(&mut c, DriveState::Enabled);
