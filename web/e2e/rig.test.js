@@ -64,7 +64,7 @@ test('Rig tab: an operator takes control, runs fig4 and sees the prediction on t
   await page.waitForFunction(() => /wasm simulation of fig4/.test(document.getElementById('rig-prediction').textContent), null, { timeout: 30000 });
   // The page shows which mode runs (from the status's run, and in the log from run_started).
   await page.waitForFunction(() => /host in the loop \(this run\)/.test(document.getElementById('rig-mode').textContent), null, { timeout: 30000 });
-  assert.match(await page.textContent('#rig-log'), /started \(fig4, host in the loop\)/);
+  assert.match(await page.textContent('#rig-log'), /started \(fig4\), host in the loop/);
   // through the step at 5 s
   await page.waitForFunction(() => /completed/.test(document.getElementById('rig-log').textContent), null, { timeout: 90000 });
   const err = await page.evaluate(() => Number(document.getElementById('rig-model-error').dataset.value));

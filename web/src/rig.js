@@ -213,7 +213,7 @@ export class Rig {
       }
       case 'status': this.onStatus(m); break;
       case 'telemetry': this.onTelemetry(m); break;
-      case 'run_started': this.startPrediction(m.run_id, m.experiment); this.log(`run ${m.run_id} started (${m.experiment?.name ?? ''}, ${modeLabel(m.run_mode)})`); break;
+      case 'run_started': this.startPrediction(m.run_id, m.experiment); this.log(`run ${m.run_id} started (${m.experiment?.name ?? ''}), ${modeLabel(m.run_mode)}`); break;
       case 'run_ended':
         this.log(`run ${m.run_id} ended: ${m.reason}, ${m.samples} samples`, `api/runs/${encodeURIComponent(m.run_id)}.csv`);
         if (this.epoch === m.run_id) { this.frozen = true; this.plots?.finish(); }
