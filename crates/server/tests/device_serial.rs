@@ -105,6 +105,29 @@ fn assert_matches_offline_as_sent(
     assert!(rms > 1e-3, "the run did something: rms {rms}");
 }
 
+/// The operator starts `e` (acquire, arm, enable, start_run) and waits for it to complete;
+/// its run id.
+async fn run_to_completion(
+    op: &mut Ui,
+    srv: &ServerHandle,
+    dev: &EmulatedDevice,
+    e: &Experiment,
+    what: &str,
+) -> String {
+    let id = start(op, e).await;
+    let end = op
+        .until(|m| m["type"] == "run_ended" && m["run_id"] == json!(id), 90)
+        .await;
+    assert_eq!(
+        end["reason"],
+        "completed",
+        "{what} {:?} emu {:?}",
+        status(srv).fault,
+        dev.stats()
+    );
+    id
+}
+
 /// Runs `e` through server + gateway + pty + emulated device in lockstep (the simulated world
 /// waits for the loop) and checks the record against the offline simulation.
 fn fig4_over_a_pty(on_device: bool) {
@@ -128,18 +151,7 @@ fn fig4_over_a_pty_as_sent(on_device: bool, opts: &str, sent: impl Fn(f64) -> f6
     let gw = serial_gateway(&srv, &dev, CommandWait::Lockstep, on_device, opts);
     let id = block_on(async {
         let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
-        let id = start(&mut op, &e).await;
-        let end = op
-            .until(|m| m["type"] == "run_ended" && m["run_id"] == json!(id), 90)
-            .await;
-        assert_eq!(
-            end["reason"],
-            "completed",
-            "{:?} emu {:?}",
-            status(&srv).fault,
-            dev.stats()
-        );
-        id
+        run_to_completion(&mut op, &srv, &dev, &e, "").await
     });
     let (h, rows) = block_on(fetch_csv(&srv, &id));
     assert_matches_offline_as_sent(&e, &h, &rows, sent);
@@ -342,17 +354,7 @@ fn a_free_running_device_clock_is_followed_both_ways_and_a_stall_faults() {
         let gw = gateway_for(&srv, Box::new(rig), CommandWait::OneSample);
         block_on(async {
             let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
-            let id = start(&mut op, &e).await;
-            let end = op
-                .until(|m| m["type"] == "run_ended" && m["run_id"] == json!(id), 90)
-                .await;
-            assert_eq!(
-                end["reason"],
-                "completed",
-                "{ppm} ppm: {:?} emu {:?}",
-                status(&srv).fault,
-                dev.stats()
-            );
+            let id = run_to_completion(&mut op, &srv, &dev, &e, &format!("{ppm} ppm")).await;
             let (h, rows) = fetch_csv(&srv, &id).await;
             assert_matches_offline(&e, &h, &rows);
             assert_eq!(dev.stats().telemetry.load(Relaxed), e.samples());
