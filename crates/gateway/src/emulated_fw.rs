@@ -9,8 +9,9 @@ use sea_device::sim::SimBoard;
 use sea_device::{Board, BoardError, Counts, Device, DeviceConfig, Fault, Record, State};
 use sea_device_protocol::settings::RunSettings;
 use sea_device_protocol::{
-    caps, Batch, Command, Decoder, DeviceHello, DeviceState, DeviceToHost, Encoder, FaultCode,
-    HostToDevice, Meas, RunMode, TelemetrySample, TELEMETRY_BATCH, VERSION,
+    caps, Batch, Command, CompactSample, Decoder, DeviceHello, DeviceState, DeviceToHost, Encoder,
+    FaultCode, HostToDevice, Meas, RunMode, TelemetryEncoding, TelemetrySample, TELEMETRY_BATCH,
+    VERSION,
 };
 use std::sync::atomic::Ordering::Relaxed;
 use std::time::{Duration, Instant};
@@ -29,6 +30,14 @@ pub struct EmuConfig {
     pub watchdog: Duration,
     /// Protocol version it claims (tests: another version must be refused).
     pub protocol: u8,
+    /// The simulated world goes back to the experiment's initial state (at rest) whenever the
+    /// device is disabled, as if someone re-homed the rig: each run after a `disable` then
+    /// starts where the offline simulation starts (tests of several runs on one device).
+    pub home_when_disabled: bool,
+    /// `Some(ppm)`: the device ticks on its own timer, `ppm` parts per million faster (negative:
+    /// slower) than its nominal `Ts` by the host's clock, and says so (no `HOST_CLOCKED` in its
+    /// hello); the host's `Tick`s are ignored. `None`: host-clocked (one `Tick`, one sample).
+    pub free_clock_ppm: Option<f64>,
 }
 
 impl Default for EmuConfig {
@@ -37,6 +46,8 @@ impl Default for EmuConfig {
             device_id: "sea-emu".into(),
             watchdog: Duration::from_millis(500),
             protocol: VERSION,
+            home_when_disabled: false,
+            free_clock_ppm: None,
         }
     }
 }
@@ -81,10 +92,14 @@ pub(crate) struct Firmware {
     ts_s: f64,
     limit_nm: f64,
     counts_per_rev: [u32; 2],
+    /// The plant, for [`EmuConfig::home_when_disabled`].
+    plant: sea_core::plant::PlantConfig,
     /// Protocol state (the device crate has no `armed`: its power goes on at `Enable`).
     state: DeviceState,
     mode: Option<RunMode>,
     settings: Option<(RunSettings, u64)>,
+    /// How the run's telemetry is sent (the host's settings).
+    encoding: TelemetryEncoding,
     /// Samples of the running controller-on-device run, and its length.
     run: Option<(u64, u64)>,
     /// Host tick at which run time is 0 (disturbances).
@@ -98,6 +113,8 @@ pub(crate) struct Firmware {
     pending: Vec<u8>,
     fault_sent: bool,
     last_frame: Instant,
+    /// Free-running clock: its start and the next tick's number.
+    clock: (Instant, u64),
 }
 
 impl Firmware {
@@ -134,11 +151,13 @@ impl Firmware {
             ts_s: e.controller.ts_s,
             limit_nm: e.controller.torque_limit_nm,
             counts_per_rev: [p.motor_counts_per_rev, p.link_counts_per_rev],
+            plant: p,
             cfg,
             dev,
             state: DeviceState::Idle,
             mode: None,
             settings: None,
+            encoding: TelemetryEncoding::Full,
             run: None,
             origin: None,
             prev_tick: None,
@@ -149,6 +168,7 @@ impl Firmware {
             pending: Vec::new(),
             fault_sent: false,
             last_frame: Instant::now(),
+            clock: (Instant::now(), 0),
         })
     }
 
@@ -167,7 +187,12 @@ impl Firmware {
             capabilities: caps::CONTROLLER_ON_DEVICE
                 | caps::HOST_IN_THE_LOOP
                 | caps::EMULATED
-                | caps::HOST_CLOCKED,
+                | caps::COMPACT_TELEMETRY
+                | if self.cfg.free_clock_ppm.is_some() {
+                    0
+                } else {
+                    caps::HOST_CLOCKED
+                },
             ts_ns: (self.ts_s * 1e9).round() as u32,
             motor_counts_per_rev: self.counts_per_rev[0],
             link_counts_per_rev: self.counts_per_rev[1],
@@ -216,6 +241,7 @@ impl Firmware {
                 None | Some(Err(_)) => continue,
                 // Settings borrow the decoder's buffer: copy what they carry.
                 Some(Ok(HostToDevice::Settings(s))) => {
+                    self.encoding = s.telemetry;
                     Owned::Settings(s.mode, s.samples, s.json.to_vec())
                 }
                 Some(Ok(m)) => Owned::Other(owned_copy(m)),
@@ -258,7 +284,10 @@ impl Firmware {
                 let rx_errors = self.dec.stats().errors() as u32;
                 self.send(&DeviceToHost::Heartbeat { host_us, rx_errors }, out);
             }
-            HostToDevice::Tick { seq } => self.tick(seq, out, stats),
+            HostToDevice::Tick { seq } if self.cfg.free_clock_ppm.is_none() => {
+                self.tick(seq, out, stats)
+            }
+            HostToDevice::Tick { .. } => {}
             HostToDevice::Torque {
                 seq,
                 torque_nm,
@@ -307,6 +336,11 @@ impl Firmware {
             (Command::Disable, Armed | Running | Idle) => {
                 self.end_run(None, out);
                 let _ = self.dev.stop();
+                if self.cfg.home_when_disabled {
+                    if let Ok(sim) = SimBoard::new(&self.plant, &[], self.ts_s) {
+                        self.dev.board_mut().sim = sim;
+                    }
+                }
                 self.set_state(Idle, out, stats);
             }
             (Command::Stop, Running) => {
@@ -402,6 +436,9 @@ impl Firmware {
                     dq2_est: rec.dq2_est,
                     d_matched: rec.tau_m_hat,
                     d_mismatched: rec.tau_mis_hat,
+                    q1_ref: rec.q1_ref,
+                    q2_ref: rec.q2_ref,
+                    flat: rec.flat,
                 };
                 *k += 1;
                 let done = *k >= *n;
@@ -455,13 +492,25 @@ impl Firmware {
         }
         let b = self.batch;
         self.batch.clear();
-        self.send(&DeviceToHost::Telemetry(b), out);
+        if self.encoding == TelemetryEncoding::Compact {
+            let mut c = Batch::<CompactSample, TELEMETRY_BATCH>::new();
+            for s in b.as_slice() {
+                let _ = c.push(CompactSample::from(s));
+            }
+            self.send(&DeviceToHost::TelemetryCompact(c), out);
+        } else {
+            self.send(&DeviceToHost::Telemetry(b), out);
+        }
     }
 
     /// Between reads: a device whose host went silent keeps its timer running. After a
     /// watchdog period without ticks, it ticks by itself (the world advances with the device's
     /// own torque) so that its watchdog trips, as on hardware.
     pub(crate) fn idle(&mut self, stats: &EmuStats) {
+        if self.cfg.free_clock_ppm.is_some() {
+            // Its own timer ticks anyway (`free_run`), which trips the watchdog.
+            return;
+        }
         let powered = matches!(self.dev.state(), State::OnDevice | State::Host);
         if powered && !self.cfg.watchdog.is_zero() && self.silent_for() > self.cfg.watchdog {
             let next = self.prev_tick.map_or(0, |p| p + 1);
@@ -470,6 +519,21 @@ impl Firmware {
             // Whoever reads after a replug sees the fault.
             self.pending.extend_from_slice(&sink);
         }
+    }
+
+    /// A free-running device: every tick its own timer has reached since the last call (its
+    /// clock runs `free_clock_ppm` off the host's). Ticks late by a stall of this thread run
+    /// back to back: the simulated world does not lose them.
+    pub(crate) fn free_run(&mut self, out: &mut Vec<u8>, stats: &EmuStats) {
+        let Some(ppm) = self.cfg.free_clock_ppm else {
+            return;
+        };
+        let (t0, next) = self.clock;
+        let due = (t0.elapsed().as_secs_f64() * (1.0 + ppm * 1e-6) / self.ts_s) as u64;
+        for seq in next..due {
+            self.tick(seq, out, stats);
+        }
+        self.clock.1 = due.max(next);
     }
 
     fn silent_for(&self) -> Duration {

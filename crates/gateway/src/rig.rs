@@ -36,6 +36,11 @@ pub enum Overrun {
     /// Simulated time is a sample count: run the lost ticks back to back, so a stall of the
     /// machine is a stall of the simulated world and no sample is lost. Simulation.
     CatchUp,
+    /// The rig has its own sample clock (a device ticking on its own timer): the gateway keeps
+    /// no schedule; each [`Rig::read_counts`] waits for the rig's next sample (bounded: a stalled
+    /// stream is an error) and the loop forwards samples as they come, so a device clock that
+    /// runs faster or slower than the gateway's neither grows a queue nor starves it.
+    RigClock,
 }
 
 /// An actuator with two encoders and a torque input.
@@ -55,10 +60,20 @@ pub trait Rig: Send {
     fn disable(&mut self) -> anyhow::Result<()>;
     /// A run started or ended; a simulated rig plays its disturbances, hardware ignores it.
     fn run(&mut self, _info: &RunInfo) {}
-    /// The rig runs each run's controller itself (a device in controller-on-device mode); the
-    /// server then sends the settings in the run message. Default: no.
+    /// The rig can run a run's controller itself (a device offering controller-on-device
+    /// runs); the server then sends the settings of each such run in the run message.
+    /// Default: no.
     fn controller_on_device(&self) -> bool {
         false
+    }
+    /// The mode of a run that names none (told to the server in the hello). Default: on the
+    /// device if the rig offers it.
+    fn default_mode(&self) -> sea_protocol::gateway::RunMode {
+        if self.controller_on_device() {
+            sea_protocol::gateway::RunMode::OnDevice
+        } else {
+            sea_protocol::gateway::RunMode::HostInTheLoop
+        }
     }
     /// Controller-on-device: what the device computed for the sample just read.
     fn device_out(&mut self) -> Option<sea_protocol::gateway::DeviceOut> {

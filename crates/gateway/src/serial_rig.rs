@@ -1,6 +1,9 @@
 //! `--rig serial:PATH`: a device behind a byte stream, as a [`Rig`] (host-in-the-loop: the
-//! server's loop steps the controller; each gateway tick sends `Tick`, the device answers with
-//! its encoder counts and applies the `Torque` of that sample).
+//! server's loop steps the controller; the device sends its encoder counts each sample and
+//! applies the `Torque` of that sample; controller-on-device: it streams its telemetry). A
+//! host-clocked device (the emulated one) samples when the gateway's tick sends `Tick`; any other
+//! device ticks on its own timer, and the gateway takes its samples as they come
+//! ([`Overrun::RigClock`]: the device's clock paces the gateway's loop).
 //!
 //! Errors: a lost port, a measurement that does not come within `meas_timeout`, or a fault the
 //! device reports make the call fail, so the gateway faults (zero torque, power stage off,
@@ -11,8 +14,9 @@
 use crate::rig::{Counts, Overrun, Rig};
 use crate::serial::{DeviceEvent, DeviceInfo, DeviceLink, LinkStats, SerialSpec, HELLO_TIMEOUT};
 use sea_device_protocol::{
-    caps, Command, DeviceState, HostToDevice, RunMode, Settings, TelemetrySample,
+    caps, Command, DeviceState, HostToDevice, RunMode, Settings, TelemetryEncoding, TelemetrySample,
 };
+use sea_protocol::gateway::RunMode as RunModeChoice;
 use sea_protocol::gateway::{DeviceOut, DeviceRun, RigInfo, RigKind, RunInfo};
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
@@ -35,8 +39,9 @@ pub struct SerialRigConfig {
     pub meas_timeout: Duration,
     /// Rig name (default: the device id).
     pub name: Option<String>,
-    /// Run each run's controller on the device (controller-on-device, the default for serial)
-    /// instead of the server's loop (host-in-the-loop).
+    /// A run that names no mode runs its controller on the device (controller-on-device, the
+    /// default for serial) rather than in the server's loop (host-in-the-loop). Either way a
+    /// run may choose the other mode (`start_run`'s `run_mode`) if the device offers it.
     pub controller_on_device: bool,
 }
 
@@ -79,6 +84,11 @@ pub struct SerialRig {
     stats: Arc<LinkStats>,
     health: Arc<SerialHealth>,
     seq: u64,
+    /// The device's own number of the last sample read (a free-running device numbers its
+    /// samples itself; host-clocked: the gateway's `seq`).
+    dev_seq: u64,
+    /// The device ticks on its own timer (its hello lacks `HOST_CLOCKED`).
+    free: bool,
     last: Counts,
     /// A controller-on-device run is going on the device.
     cod: bool,
@@ -116,9 +126,12 @@ impl SerialRig {
         }
         let health = Arc::new(SerialHealth::default());
         health.connected.store(true, Relaxed);
+        let free = !dev.has(caps::HOST_CLOCKED);
         let mut rig = Self {
             cfg,
             link: Some(link),
+            dev_seq: 0,
+            free,
             dev,
             info,
             stats,
@@ -171,6 +184,7 @@ impl SerialRig {
             mode: RunMode::HostInTheLoop,
             samples: 0,
             json: &[],
+            telemetry: TelemetryEncoding::Full,
         }))?;
         self.state = DeviceState::Idle;
         Ok(())
@@ -185,6 +199,7 @@ impl SerialRig {
             mode: RunMode::ControllerOnDevice,
             samples: d.samples,
             json: &json,
+            telemetry: self.telemetry(),
         }))?;
         self.send(&HostToDevice::Command(Command::Arm))?;
         self.send(&HostToDevice::Command(Command::Enable))?;
@@ -192,6 +207,17 @@ impl SerialRig {
         self.samples.clear();
         self.state = DeviceState::Running;
         Ok(())
+    }
+
+    /// The telemetry encoding of this device's controller-on-device runs: what the port's spec
+    /// asks for (`telemetry=`, or by baud), if the device offers it.
+    pub fn telemetry(&self) -> TelemetryEncoding {
+        match self.cfg.spec.telemetry {
+            TelemetryEncoding::Compact if self.dev.has(caps::COMPACT_TELEMETRY) => {
+                TelemetryEncoding::Compact
+            }
+            _ => TelemetryEncoding::Full,
+        }
     }
 
     /// The device's run ended: back to host-in-the-loop (holding with the server's loop).
@@ -328,7 +354,9 @@ impl Rig for SerialRig {
         if self.link.is_none() {
             self.take_reconnected();
         }
-        self.send(&HostToDevice::Tick { seq })?;
+        if !self.free {
+            self.send(&HostToDevice::Tick { seq })?;
+        }
         self.out = None;
         let end = Instant::now() + self.cfg.meas_timeout;
         loop {
@@ -342,6 +370,9 @@ impl Rig for SerialRig {
                     dq2_est: s.dq2_est,
                     d_matched: s.d_matched,
                     d_mismatched: s.d_mismatched,
+                    q1_ref: s.q1_ref,
+                    q2_ref: s.q2_ref,
+                    flat: s.flat,
                 });
                 return Ok(self.last);
             }
@@ -350,7 +381,10 @@ impl Rig for SerialRig {
             };
             let left = end.saturating_duration_since(Instant::now());
             match link.recv(left) {
-                Some(DeviceEvent::Meas(m)) if m.seq == seq => {
+                // A free-running device's samples come as its clock ticks: the next one is this
+                // tick's, whatever its number.
+                Some(DeviceEvent::Meas(m)) if self.free || m.seq == seq => {
+                    self.dev_seq = m.seq;
                     self.last = Counts { q1: m.q1, q2: m.q2 };
                     return Ok(self.last);
                 }
@@ -381,7 +415,9 @@ impl Rig for SerialRig {
     }
 
     fn write_torque(&mut self, torque_nm: f64) -> anyhow::Result<()> {
-        let (seq, enable) = (self.seq, self.enabled);
+        // The device matches a torque to its sample by the sample's number.
+        let seq = if self.free { self.dev_seq } else { self.seq };
+        let enable = self.enabled;
         self.send(&HostToDevice::Torque {
             seq,
             torque_nm,
@@ -403,7 +439,15 @@ impl Rig for SerialRig {
     }
 
     fn controller_on_device(&self) -> bool {
-        self.cfg.controller_on_device && self.dev.has(caps::CONTROLLER_ON_DEVICE)
+        self.dev.has(caps::CONTROLLER_ON_DEVICE)
+    }
+
+    fn default_mode(&self) -> RunModeChoice {
+        if self.cfg.controller_on_device && self.controller_on_device() {
+            RunModeChoice::OnDevice
+        } else {
+            RunModeChoice::HostInTheLoop
+        }
     }
 
     fn device_out(&mut self) -> Option<DeviceOut> {
@@ -426,16 +470,18 @@ impl Rig for SerialRig {
             _ => {}
         }
         if self.dev.has(caps::EMULATED) {
-            let seq0 = info.run_id.as_ref().map(|_| info.seq0);
+            // In the device's numbering (a free-running device's differs from the gateway's).
+            let offset = self.dev_seq.wrapping_sub(self.seq);
+            let seq0 = info.run_id.as_ref().map(|_| info.seq0.wrapping_add(offset));
             let _ = self.send(&HostToDevice::SimRun { seq0 });
         }
     }
 
     fn overrun(&self) -> Overrun {
-        if self.dev.has(caps::HOST_CLOCKED) {
-            Overrun::CatchUp
+        if self.free {
+            Overrun::RigClock
         } else {
-            Overrun::Skip
+            Overrun::CatchUp
         }
     }
 }

@@ -29,8 +29,9 @@ fn serial_gateway(
     dev: &EmulatedDevice,
     wait: CommandWait,
     on_device: bool,
+    opts: &str,
 ) -> Gateway {
-    let spec = SerialSpec::parse(&format!("serial:{}", dev.path().display())).unwrap();
+    let spec = SerialSpec::parse(&format!("serial:{}{opts}", dev.path().display())).unwrap();
     let mut rc = SerialRigConfig::new(spec);
     rc.meas_timeout = Duration::from_secs(1);
     rc.controller_on_device = on_device;
@@ -40,6 +41,17 @@ fn serial_gateway(
 /// Every recorded sample against the offline simulation: consecutive, and the tracking error
 /// and the torque equal bit for bit.
 fn assert_matches_offline(e: &Experiment, h: &[String], rows: &[Vec<f64>]) {
+    assert_matches_offline_as_sent(e, h, rows, |x| x);
+}
+
+/// [`assert_matches_offline`] with the device's values as the link carried them (`sent`: the
+/// identity for full telemetry, rounding to f32 for compact telemetry).
+fn assert_matches_offline_as_sent(
+    e: &Experiment,
+    h: &[String],
+    rows: &[Vec<f64>],
+    sent: impl Fn(f64) -> f64,
+) {
     assert_eq!(rows.len() as u64, e.samples(), "every sample recorded");
     let cs = col(h, "seq");
     for w in rows.windows(2) {
@@ -60,19 +72,71 @@ fn assert_matches_offline(e: &Experiment, h: &[String], rows: &[Vec<f64>]) {
         );
         assert_eq!(
             row[cu].to_bits(),
-            s.u.to_bits(),
+            sent(s.u).to_bits(),
             "u at sample {k}: {} vs {}",
             row[cu],
             s.u
         );
+        // The same columns with the same values in both run modes (the device's record
+        // carries the references too).
+        for (name, want) in [
+            ("dq1", s.dq1_est),
+            ("dq2", s.dq2_est),
+            ("q1_ref", s.q1_ref),
+            ("q2_ref", s.q2_ref),
+            ("u_ref", s.u_ref),
+            ("tau_m_hat", s.tau_m_hat),
+            ("tau_mis_hat", s.tau_mis_hat),
+            ("y", s.y),
+        ] {
+            let got = row[col(h, name)];
+            assert_eq!(
+                got.to_bits(),
+                sent(want).to_bits(),
+                "{name} at sample {k}: {got} vs {want}"
+            );
+        }
     }
+    assert!(
+        rows.iter().any(|r| r[col(h, "q2_ref")].abs() > 1e-3),
+        "the references are recorded"
+    );
     let rms = (rms / rows.len() as f64).sqrt();
     assert!(rms > 1e-3, "the run did something: rms {rms}");
+}
+
+/// The operator starts `e` (acquire, arm, enable, start_run) and waits for it to complete;
+/// its run id.
+async fn run_to_completion(
+    op: &mut Ui,
+    srv: &ServerHandle,
+    dev: &EmulatedDevice,
+    e: &Experiment,
+    what: &str,
+) -> String {
+    let id = start(op, e).await;
+    let end = op
+        .until(|m| m["type"] == "run_ended" && m["run_id"] == json!(id), 90)
+        .await;
+    assert_eq!(
+        end["reason"],
+        "completed",
+        "{what} {:?} emu {:?}",
+        status(srv).fault,
+        dev.stats()
+    );
+    id
 }
 
 /// Runs `e` through server + gateway + pty + emulated device in lockstep (the simulated world
 /// waits for the loop) and checks the record against the offline simulation.
 fn fig4_over_a_pty(on_device: bool) {
+    fig4_over_a_pty_as_sent(on_device, "", |x| x);
+}
+
+/// [`fig4_over_a_pty`] with serial options `opts` (e.g. `,telemetry=compact`) and the device's
+/// values compared as the link carried them (`sent`).
+fn fig4_over_a_pty_as_sent(on_device: bool, opts: &str, sent: impl Fn(f64) -> f64) {
     let _s = serial();
     // Lockstep: only a stall longer than the stale bound could fault the run; this VM stalls
     // for hundreds of ms under load.
@@ -84,24 +148,13 @@ fn fig4_over_a_pty(on_device: bool) {
         ..EmuConfig::default()
     };
     let dev = EmulatedDevice::spawn(&e, emu, &tty_path()).unwrap();
-    let gw = serial_gateway(&srv, &dev, CommandWait::Lockstep, on_device);
+    let gw = serial_gateway(&srv, &dev, CommandWait::Lockstep, on_device, opts);
     let id = block_on(async {
         let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
-        let id = start(&mut op, &e).await;
-        let end = op
-            .until(|m| m["type"] == "run_ended" && m["run_id"] == json!(id), 90)
-            .await;
-        assert_eq!(
-            end["reason"],
-            "completed",
-            "{:?} emu {:?}",
-            status(&srv).fault,
-            dev.stats()
-        );
-        id
+        run_to_completion(&mut op, &srv, &dev, &e, "").await
     });
     let (h, rows) = block_on(fetch_csv(&srv, &id));
-    assert_matches_offline(&e, &h, &rows);
+    assert_matches_offline_as_sent(&e, &h, &rows, sent);
     assert_eq!(gw.stats().missed.load(Relaxed), 0);
     // Who stepped the controller: the device streamed every sample, or none.
     let streamed = dev.stats().telemetry.load(Relaxed);
@@ -200,4 +253,134 @@ fn unplug_mid_run_faults_keeps_the_recording_and_reconnects() {
         });
     });
     gw.shutdown();
+}
+
+/// The run mode is chosen per run: one gateway and one emulated device run fig4 host-in-the-loop
+/// (chosen by the run), then in the gateway's default mode (controller-on-device), without a
+/// restart. Each run's mode is in `run_started`, the status and the recorded meta, and both
+/// records equal the offline simulation bit for bit (the device re-homes its simulated world
+/// when disabled, so the second run starts at rest as the offline simulation does).
+#[test]
+fn fig4_in_each_mode_chosen_per_run_on_one_gateway() {
+    use sea_protocol::gateway::RunMode;
+    let _s = serial();
+    let srv = server(|c| c.stale = Duration::from_secs(10));
+    let e = short_fig4();
+    let emu = EmuConfig {
+        watchdog: Duration::from_secs(1),
+        home_when_disabled: true,
+        ..EmuConfig::default()
+    };
+    let dev = EmulatedDevice::spawn(&e, emu, &tty_path()).unwrap();
+    let gw = serial_gateway(&srv, &dev, CommandWait::Lockstep, true, "");
+    wait_for("gateway connected", 20, || status(&srv).gateway.connected);
+    let g = status(&srv).gateway;
+    assert_eq!(g.run_modes, vec![RunMode::HostInTheLoop, RunMode::OnDevice]);
+    assert_eq!(g.default_run_mode, Some(RunMode::OnDevice));
+    block_on(async {
+        let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+        op.ok(json!({"type":"acquire"})).await;
+        let exp = serde_json::to_value(&e).unwrap();
+        for (asked, ran, streamed) in [
+            (Some("host_in_the_loop"), "host_in_the_loop", 0),
+            (None, "on_device", e.samples()),
+        ] {
+            op.ok(json!({"type":"disable"})).await;
+            op.ok(json!({"type":"arm"})).await;
+            op.ok(json!({"type":"enable"})).await;
+            let before = dev.stats().telemetry.load(Relaxed);
+            let mut msg = json!({"type":"start_run","experiment":exp});
+            if let Some(m) = asked {
+                msg["run_mode"] = json!(m);
+            }
+            let r = op.ok(msg).await;
+            let id = r["message"].as_str().unwrap().to_string();
+            let started = op
+                .until(
+                    |m| m["type"] == "run_started" && m["run_id"] == json!(id),
+                    30,
+                )
+                .await;
+            assert_eq!(started["run_mode"], ran, "{started}");
+            let end = op
+                .until(|m| m["type"] == "run_ended" && m["run_id"] == json!(id), 90)
+                .await;
+            assert_eq!(end["reason"], "completed", "{:?}", status(&srv).fault);
+            let (h, rows) = fetch_csv(&srv, &id).await;
+            assert_matches_offline(&e, &h, &rows);
+            let after = dev.stats().telemetry.load(Relaxed);
+            assert_eq!(after - before, streamed, "who stepped the controller");
+            let list = http_get(&srv, "/api/runs").await;
+            let body = list.split("\r\n\r\n").nth(1).unwrap();
+            let runs: serde_json::Value = serde_json::from_str(body).unwrap();
+            let meta = runs
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|m| m["id"] == json!(id))
+                .expect("the run is listed");
+            assert_eq!(meta["run_mode"], ran, "{meta}");
+        }
+    });
+    assert_eq!(gw.stats().missed.load(Relaxed), 0);
+    gw.shutdown();
+}
+
+/// A device on its own clock (`clock=free`), 300 ppm faster and 300 ppm slower than the
+/// gateway's: the gateway forwards its samples as they come (no gateway tick schedule, no `Tick`
+/// frames), and a controller-on-device fig4 run records every sample, consecutive and equal to
+/// the offline simulation bit for bit. Then the device stops answering (a stalled stream): the
+/// gateway's measurement timeout faults the rig and the server faults the drive.
+#[test]
+fn a_free_running_device_clock_is_followed_both_ways_and_a_stall_faults() {
+    use sea_gateway::Overrun;
+    use sea_protocol::ui::DriveState;
+    let _s = serial();
+    for ppm in [300.0, -300.0] {
+        let srv = server(|c| c.stale = Duration::from_secs(10));
+        let e = short_fig4();
+        let emu = EmuConfig {
+            watchdog: Duration::from_secs(1),
+            free_clock_ppm: Some(ppm),
+            ..EmuConfig::default()
+        };
+        let dev = EmulatedDevice::spawn(&e, emu, &tty_path()).unwrap();
+        let spec = SerialSpec::parse(&format!("serial:{}", dev.path().display())).unwrap();
+        let mut rc = SerialRigConfig::new(spec);
+        rc.meas_timeout = Duration::from_secs(1);
+        let rig = SerialRig::open(rc).unwrap();
+        assert_eq!(sea_gateway::Rig::overrun(&rig), Overrun::RigClock);
+        let (health, link) = (rig.health().clone(), rig.link_stats().clone());
+        let gw = gateway_for(&srv, Box::new(rig), CommandWait::OneSample);
+        block_on(async {
+            let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+            let id = run_to_completion(&mut op, &srv, &dev, &e, &format!("{ppm} ppm")).await;
+            let (h, rows) = fetch_csv(&srv, &id).await;
+            assert_matches_offline(&e, &h, &rows);
+            assert_eq!(dev.stats().telemetry.load(Relaxed), e.samples());
+            assert_eq!(dev.stats().tx_dropped.load(Relaxed), 0, "{ppm} ppm");
+            assert_eq!(health.meas_timeouts.load(Relaxed), 0, "never starved");
+            assert_eq!(
+                link.rx_dropped.load(Relaxed),
+                0,
+                "the queue never overflowed"
+            );
+            assert_eq!(status(&srv).gateway.seq_gaps, 0);
+            // A stalled stream: the device computes but sends nothing.
+            dev.set_mute(true);
+            wait_for("the stall faults the drive", 30, || {
+                status(&srv).drive == DriveState::Fault
+            });
+            assert!(health.meas_timeouts.load(Relaxed) >= 1);
+        });
+        gw.shutdown();
+    }
+}
+
+/// `serial:PATH,telemetry=compact` (what `baud=1000000` picks): a controller-on-device fig4 run
+/// records the counts exactly and every device value as the offline simulation's rounded to f32
+/// (and no more: `assert_matches_offline_as_sent` compares the bits).
+#[test]
+fn fig4_with_compact_telemetry_records_the_offline_values_rounded_to_f32() {
+    fig4_over_a_pty_as_sent(true, ",telemetry=compact", |x| x as f32 as f64);
 }
