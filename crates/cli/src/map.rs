@@ -18,7 +18,7 @@ use std::io::Write;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{mpsc, Arc};
 
-const FORMAT: &str = "sea-map/1";
+use sea_experiment::map_file::{self, FORMAT};
 
 /// What a map computes.
 #[derive(Clone)]
@@ -53,17 +53,10 @@ impl Study {
         }
     }
     fn header(&self, e: &Experiment) -> String {
-        let exp: serde_json::Value =
-            serde_json::from_str(&sea_experiment::to_json(e)).expect("experiment serialises");
-        let (kind, spec) = match self {
-            Study::Grid(g) => ("grid", serde_json::to_value(g)),
-            Study::MonteCarlo(m) => ("monte_carlo", serde_json::to_value(m)),
-        };
-        serde_json::json!({
-            "scenario": e.name, "kind": kind, "spec": spec.expect("spec serialises"),
-            "cells_total": self.cell_count(), "experiment": exp,
-        })
-        .to_string()
+        match self {
+            Study::Grid(g) => map_file::grid_header(e, g),
+            Study::MonteCarlo(m) => map_file::monte_carlo_header(e, m),
+        }
     }
 }
 
@@ -280,7 +273,7 @@ pub fn command(rest: &[String]) -> Result<()> {
         header,
         shard: shard.map(|(i, n)| (i, n, range.start, range.end)),
         complete,
-        cells: cells.iter().map(cell_line).collect(),
+        cells: cells.iter().map(map_file::cell_line).collect(),
     };
     if let Some(out) = a.get("out") {
         write(out, &file.text())?;
@@ -423,11 +416,6 @@ fn compute(
     Ok((slots.into_iter().flatten().collect(), interrupted))
 }
 
-/// One cell as its line of the file.
-fn cell_line(c: &Cell) -> String {
-    serde_json::to_string(c).expect("cell serialises")
-}
-
 /// A map file's parts.
 struct MapFile {
     header: String,
@@ -439,25 +427,7 @@ struct MapFile {
 
 impl MapFile {
     fn text(&self) -> String {
-        let shard = match self.shard {
-            None => "null".to_string(),
-            Some((i, n, a, b)) => {
-                format!("{{\"index\": {i}, \"count\": {n}, \"from\": {a}, \"to\": {b}}}")
-            }
-        };
-        let mut s = format!(
-            "{{\"format\": \"{FORMAT}\",\n\"header\": {},\n\"shard\": {shard}, \"complete\": {}, \"cells_done\": {},\n\"cells\": [\n",
-            self.header,
-            self.complete,
-            self.cells.len()
-        );
-        s.push_str(&self.cells.join(",\n"));
-        s.push_str(if self.cells.is_empty() {
-            "]}\n"
-        } else {
-            "\n]}\n"
-        });
-        s
+        map_file::text(&self.header, self.shard, self.complete, &self.cells)
     }
 
     fn parse(path: &str, text: &str) -> Result<MapFile> {

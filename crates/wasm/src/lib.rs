@@ -23,6 +23,7 @@ pub mod design;
 pub mod ident;
 pub mod lab;
 pub mod load;
+pub mod map;
 
 use js_sys::{Array, Float64Array};
 use lab::{LabCore, NF};
