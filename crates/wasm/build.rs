@@ -56,4 +56,34 @@ fn main() {
                 .expect("write golden");
         }
     }
+    map_golden(&out);
+}
+
+/// The robustness map of [`MAP_GOLDEN`] computed natively, as the `sea map --out` file.
+fn map_golden(out: &std::path::Path) {
+    use sea_core::map::{grid, Axis, Factor, GridSpec};
+    let mut e = sea_experiment::builtin(MAP_GOLDEN.scenario).expect("map golden scenario");
+    e.duration_s = MAP_GOLDEN.duration_s;
+    let axes = MAP_GOLDEN
+        .axes
+        .iter()
+        .map(|&(f, a, b, n)| {
+            Axis::linspace(Factor::parse(f).expect("factor"), a, b, n).expect("axis")
+        })
+        .collect();
+    let spec = GridSpec {
+        axes,
+        laws: vec![sea_core::Law::Prc, sea_core::Law::Dfc],
+    };
+    let lines: Vec<String> = grid(&e, &spec)
+        .expect("map golden runs")
+        .iter()
+        .map(sea_experiment::map_file::cell_line)
+        .collect();
+    let header = sea_experiment::map_file::grid_header(&e, &spec);
+    std::fs::write(
+        out.join("map_golden.json"),
+        sea_experiment::map_file::text(&header, None, true, &lines),
+    )
+    .expect("write map golden");
 }

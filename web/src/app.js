@@ -8,6 +8,8 @@ import { Rig, detectServer } from './rig.js';
 import { designView, designLocus, designLoop } from './pkg/sea_wasm.js';
 import { DesignView } from './design.js';
 import { mountIdent, mountIdentRig } from './ident.js';
+import { RobustView } from './robust.js';
+import { MapJob } from './pkg/sea_wasm.js';
 
 const $ = (id) => document.getElementById(id);
 const clone = (o) => JSON.parse(JSON.stringify(o));
@@ -666,6 +668,8 @@ async function main() {
   fromURL();
   design = new DesignView($('design'), { designView, designLocus, designLoop, getConfig: () => configJson(), apply: (key, value) => change(key, value) });
   window.seaDesign = design; // for tests and the console
+  window.seaRobust = new RobustView($('robust'), { MapJob, scenarios, scenario, labExperiment: () => JSON.stringify(st.exp),
+    runCell: (json, what) => { loadExperimentText(json, what); $('sim').scrollIntoView(); } });
   restart(true);
   requestAnimationFrame(frame);
   // Rig mode when served by sea-server.

@@ -279,7 +279,7 @@ pub fn command(rest: &[String]) -> Result<()> {
         write(out, &file.text())?;
     }
     if let Some(csv) = a.get("csv") {
-        write(csv, &csv_text(&study.factor_names(), &cells))?;
+        write(csv, &map_file::csv(&study.factor_names(), &cells))?;
     }
     if let Some(p) = a.get("plot") {
         match &study {
@@ -574,7 +574,7 @@ fn merge(a: &Args) -> Result<()> {
             let g: GridSpec = serde_json::from_value(h["spec"].clone())?;
             let names: Vec<&str> = g.axes.iter().map(|a| a.factor.name()).collect();
             if let Some(csv) = a.get("csv") {
-                write(csv, &csv_text(&names, &parsed))?;
+                write(csv, &map_file::csv(&names, &parsed))?;
             }
             if let Some(p) = a.get("plot") {
                 let metric = a.get("metric").unwrap_or("rms_error");
@@ -585,7 +585,7 @@ fn merge(a: &Args) -> Result<()> {
             let m: MonteCarloSpec = serde_json::from_value(h["spec"].clone())?;
             let names: Vec<&str> = m.factors.iter().map(|(f, _)| f.name()).collect();
             if let Some(csv) = a.get("csv") {
-                write(csv, &csv_text(&names, &parsed))?;
+                write(csv, &map_file::csv(&names, &parsed))?;
             }
             if a.get("plot").is_some() {
                 bail!("--plot draws grids; for Monte Carlo use --csv");
@@ -599,46 +599,6 @@ fn write(path: &str, text: &str) -> Result<()> {
     let mut f = std::fs::File::create(path).with_context(|| format!("cannot create {path}"))?;
     f.write_all(text.as_bytes())
         .with_context(|| format!("cannot write {path}"))
-}
-
-/// Every cell as a CSV row: index, law, the factor scales, stable, every scalar metric, then
-/// each window's rms error.
-fn csv_text(factors: &[&str], cells: &[Cell]) -> String {
-    let windows: Vec<String> = cells
-        .first()
-        .map(|c| c.metrics.windows.iter().map(|w| w.name.clone()).collect())
-        .unwrap_or_default();
-    let mut s = String::from("index,law");
-    for f in factors {
-        s.push_str(&format!(",{f}"));
-    }
-    s.push_str(",stable,samples");
-    for m in map::METRICS {
-        s.push_str(&format!(",{m}"));
-    }
-    for w in &windows {
-        s.push_str(&format!(",{w}.rms_error"));
-    }
-    s.push('\n');
-    for c in cells {
-        s.push_str(&format!("{},{}", c.index, c.law.name()));
-        for v in &c.scales {
-            s.push_str(&format!(",{v}"));
-        }
-        s.push_str(&format!(",{},{}", c.metrics.stable, c.metrics.samples));
-        for m in map::METRICS {
-            s.push_str(&format!(
-                ",{}",
-                map::metric(&c.metrics, m).unwrap_or(f64::NAN)
-            ));
-        }
-        for w in &windows {
-            let v = c.metrics.window(w).map_or(f64::NAN, |w| w.rms_error);
-            s.push_str(&format!(",{v}"));
-        }
-        s.push('\n');
-    }
-    s
 }
 
 /// Per law: stable share and the metric's spread (grid), or its percentiles (Monte Carlo).

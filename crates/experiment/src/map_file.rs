@@ -73,3 +73,43 @@ pub fn text(
     s.push_str(if cells.is_empty() { "]}\n" } else { "\n]}\n" });
     s
 }
+
+/// Every cell as a CSV row: index, law, the factor scales, stable, every scalar metric, then
+/// each window's rms error.
+pub fn csv(factors: &[&str], cells: &[Cell]) -> String {
+    let windows: Vec<String> = cells
+        .first()
+        .map(|c| c.metrics.windows.iter().map(|w| w.name.clone()).collect())
+        .unwrap_or_default();
+    let mut s = String::from("index,law");
+    for f in factors {
+        s.push_str(&format!(",{f}"));
+    }
+    s.push_str(",stable,samples");
+    for m in sea_core::map::METRICS {
+        s.push_str(&format!(",{m}"));
+    }
+    for w in &windows {
+        s.push_str(&format!(",{w}.rms_error"));
+    }
+    s.push('\n');
+    for c in cells {
+        s.push_str(&format!("{},{}", c.index, c.law.name()));
+        for v in &c.scales {
+            s.push_str(&format!(",{v}"));
+        }
+        s.push_str(&format!(",{},{}", c.metrics.stable, c.metrics.samples));
+        for m in sea_core::map::METRICS {
+            s.push_str(&format!(
+                ",{}",
+                sea_core::map::metric(&c.metrics, m).unwrap_or(f64::NAN)
+            ));
+        }
+        for w in &windows {
+            let v = c.metrics.window(w).map_or(f64::NAN, |w| w.rms_error);
+            s.push_str(&format!(",{v}"));
+        }
+        s.push('\n');
+    }
+    s
+}

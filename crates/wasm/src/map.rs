@@ -158,6 +158,24 @@ impl MapCore {
             lines,
         )
     }
+
+    /// The CSV of `lines` (cells from [`MapCore::compute`]): what `sea map --csv` writes.
+    pub fn csv_text(&self, lines: &[String]) -> Result<String, String> {
+        let cells = lines
+            .iter()
+            .map(|l| serde_json::from_str::<Cell>(l).map_err(|e| format!("cell line: {e}")))
+            .collect::<Result<Vec<_>, _>>()?;
+        let names: Vec<&str> = self.spec.axes.iter().map(|a| a.factor.name()).collect();
+        Ok(map_file::csv(&names, &cells))
+    }
+}
+
+fn split_lines(lines: &str) -> Vec<String> {
+    if lines.is_empty() {
+        vec![]
+    } else {
+        lines.split('\n').map(str::to_string).collect()
+    }
 }
 
 /// A robustness map job for JS (see the module docs).
@@ -226,12 +244,15 @@ impl MapJob {
     /// The map file (`sea map --out` format) from the cells' lines joined by `\n`, in index order.
     #[wasm_bindgen(js_name = fileText)]
     pub fn file_text(&self, lines: &str, complete: bool) -> String {
-        let l: Vec<String> = if lines.is_empty() {
-            vec![]
-        } else {
-            lines.split('\n').map(str::to_string).collect()
-        };
-        self.core.file_text(&l, complete)
+        self.core.file_text(&split_lines(lines), complete)
+    }
+
+    /// The map's CSV (`sea map --csv` format) from the cells' lines joined by `\n`.
+    #[wasm_bindgen(js_name = csvText)]
+    pub fn csv_text(&self, lines: &str) -> Result<String, JsError> {
+        self.core
+            .csv_text(&split_lines(lines))
+            .map_err(|e| JsError::new(&e))
     }
 }
 
@@ -273,6 +294,9 @@ mod tests {
             map_file::text(&map_file::grid_header(&e, m.spec()), None, true, &lines)
         );
         assert!(text.contains("\"complete\": true, \"cells_done\": 12,"));
+        let names = ["m2", "k"];
+        assert_eq!(m.csv_text(&lines).unwrap(), map_file::csv(&names, &want));
+        assert!(m.csv_text(&["{".to_string()]).is_err());
         // The clicked cell's experiment: law and factors applied.
         let x = sea_experiment::from_json(&m.cell_experiment(11).unwrap()).unwrap();
         assert_eq!(x.controller.law, Law::Dfc);

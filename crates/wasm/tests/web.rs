@@ -4,6 +4,7 @@
 //! in .cargo/config.toml) or `wasm-pack test --headless --chrome crates/wasm`.
 #![cfg(target_arch = "wasm32")]
 
+use sea_wasm::map::MapJob;
 use sea_wasm::{analyze, fields, scenario, scenarios, validate, Lab};
 use serde_json::Value;
 use wasm_bindgen::{JsCast, JsValue};
@@ -287,4 +288,46 @@ fn scenarios_metrics_and_analysis_answer() {
         sea_core::Sample::FIELDS.join(",")
     );
     assert_eq!(csv.lines().count(), 1001);
+}
+
+#[wasm_bindgen_test]
+fn map_cells_in_the_browser_equal_native_byte_for_byte() {
+    let mut v: Value =
+        serde_json::from_str(&scenario(MAP_GOLDEN.scenario).map_err(message).unwrap()).unwrap();
+    v["duration_s"] = MAP_GOLDEN.duration_s.into();
+    let axes: Vec<Value> = MAP_GOLDEN
+        .axes
+        .iter()
+        .map(|(f, a, b, n)| serde_json::json!({"factor": f, "from": a, "to": b, "n": n}))
+        .collect();
+    let spec = serde_json::json!({"axes": axes, "laws": ["prc", "dfc"]}).to_string();
+    let job = MapJob::new(&v.to_string(), &spec).map_err(message).unwrap();
+    let n = job.cell_count();
+    assert_eq!(n, 12);
+    let cols = job.columns().length() as usize;
+    // Chunks of 5, last chunk first: the order of computation does not matter.
+    let mut lines = vec![String::new(); n];
+    let mut stable = vec![0.0; n];
+    for from in (0..n).step_by(5).rev() {
+        let to = (from + 5).min(n);
+        let c = job.compute(from, to).map_err(message).unwrap();
+        assert_eq!(c.values.length() as usize, (to - from) * cols);
+        for (k, l) in c.lines.split('\n').enumerate() {
+            lines[from + k] = l.to_string();
+            stable[from + k] = c.values.get_index((k * cols) as u32);
+        }
+    }
+    let text = job.file_text(&lines.join("\n"), true);
+    assert_eq!(
+        text,
+        include_str!(concat!(env!("OUT_DIR"), "/map_golden.json")),
+        "the browser's map file differs from the native one"
+    );
+    assert!(stable.iter().all(|s| *s == 0.0 || *s == 1.0));
+    let x: Value =
+        serde_json::from_str(&job.cell_experiment(11).map_err(message).unwrap()).unwrap();
+    assert_eq!(x["controller"]["law"], "dfc");
+    assert!(job.compute(0, n + 1).is_err());
+    let bad = MapJob::new(&v.to_string(), r#"{"axes": [], "laws": ["prc"]}"#);
+    assert!(message(bad.err().unwrap()).contains("map axes"));
 }

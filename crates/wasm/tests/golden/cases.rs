@@ -56,3 +56,21 @@ fn merge(base: &mut serde_json::Value, patch: &serde_json::Value) {
         (b, p) => *b = p.clone(),
     }
 }
+
+/// A small robustness map (PRC and DFC), computed natively by build.rs and through the JS-facing
+/// `MapJob` in the browser: `(factor, from, to, n)` per axis as `sea map --axis` takes them.
+struct MapGolden {
+    /// Built-in scenario.
+    scenario: &'static str,
+    /// Run length, s.
+    duration_s: f64,
+    /// Axes.
+    axes: &'static [(&'static str, f64, f64, usize)],
+}
+
+/// The map golden.
+const MAP_GOLDEN: MapGolden = MapGolden {
+    scenario: "fig4",
+    duration_s: 6.0,
+    axes: &[("m2", 0.5, 2.0, 3), ("friction", 0.0625, 4.0, 2)],
+};
