@@ -134,7 +134,7 @@ export class RobustView {
     this.done = 0; this.cursor = 0; this.focus = 0;
     const metric = this.$('r-metric');
     const keep = metric.value;
-    metric.replaceChildren(...this.cols.filter((c) => c !== 'stable' && c !== 'samples').map((c) => el('option', { value: c, text: c })));
+    metric.replaceChildren(...this.cols.filter((c) => !['stable', 'samples', 'linear_stable'].includes(c)).map((c) => el('option', { value: c, text: c })));
     metric.value = this.cols.includes(keep) ? keep : 'rms_error';
     this.layout();
     this.t0 = performance.now(); this.seconds = 0;
@@ -224,7 +224,7 @@ export class RobustView {
     const g = this.grid; const nx = g.axes[0].values.length; const ny = g.axes[1] ? g.axes[1].values.length : 1;
     const cw = Math.max(360 / nx, 4), ch = Math.max(300 / ny, 4);
     const pw = cw * nx, ph = ch * ny; const left = 70, top = 40, gap = 60;
-    const width = left + g.laws.length * (pw + gap) + 110, height = top + ph + 60;
+    const width = left + g.laws.length * (pw + gap) + 110, height = top + ph + 70;
     Object.assign(this, { nx, ny, cw, ch, pw, ph, left, top, gap });
     const s = this.svg;
     s.replaceChildren();
@@ -246,7 +246,8 @@ export class RobustView {
         this.rects[i] = r; s.append(r);
       }
       const p = svg('path', { d: '', stroke: '#000', 'stroke-width': 3, fill: 'none', 'pointer-events': 'none' });
-      this.paths.push(p); s.append(p);
+      const q = svg('path', { d: '', stroke: '#d62728', 'stroke-width': 2, 'stroke-dasharray': '5 3', fill: 'none', 'pointer-events': 'none' });
+      this.paths.push([p, q]); s.append(p, q);
       s.append(svg('rect', { x: x0, y: top, width: pw, height: ph, fill: 'none', stroke: '#000', 'pointer-events': 'none' }));
       for (const ix of new Set([0, nx >> 1, nx - 1])) text(x0 + (ix + 0.5) * cw, top + ph + 14, tick(ax.values[ix]), { 'text-anchor': 'middle', class: 'r-tick' });
       text(x0 + pw / 2, top + ph + 30, `${ax.factor} scale`, { 'text-anchor': 'middle', class: 'r-tick' });
@@ -255,11 +256,12 @@ export class RobustView {
         text(x0 - 40, top + ph / 2, `${ay.factor} scale`, { 'text-anchor': 'middle', transform: `rotate(-90 ${x0 - 40} ${top + ph / 2})`, class: 'r-tick' });
       }
     });
-    const bx = width - 60;
+    const bx = width - 90;
     for (let k = 0; k < 50; k++) s.append(svg('rect', { x: bx, y: (top + k * ph / 50).toFixed(1), width: 14, height: (ph / 50 + 0.3).toFixed(2), fill: colour(1 - k / 49), 'pointer-events': 'none' }));
     this.hiText = text(bx + 16, top + 8, '', { class: 'r-tick' });
     this.loText = text(bx + 16, top + ph, '', { class: 'r-tick' });
-    text(bx - 20, top + ph + 30, 'hatched: diverged', { class: 'r-tick' });
+    text(bx - 10, top + ph + 30, 'hatched: diverged', { class: 'r-tick' });
+    text(left, height - 8, 'black: stability boundary of the runs; dashed red: of the linearised loop', { class: 'r-tick' });
     this.focusRect = svg('rect', { fill: 'none', stroke: '#fca311', 'stroke-width': 2.5, 'pointer-events': 'none', visibility: 'hidden' });
     s.append(this.focusRect);
     s.setAttribute('aria-label', `Heat map of ${this.$('r-metric').value}: ${g.laws.map((l) => l.toUpperCase()).join(' and ')} over ${g.axes.map((a) => `${a.factor} ${tick(a.values[0])}…${tick(a.values[a.values.length - 1])}`).join(' by ')}`);
@@ -293,15 +295,19 @@ export class RobustView {
     const pts = nx * ny;
     this.grid.laws.forEach((_, li) => {
       const x0 = left + li * (pw + gap);
-      const st = (ix, iy) => { const i = li * pts + ix * ny + iy; return this.lines[i] === null ? null : this.value(i, 'stable'); };
-      let d = '';
-      for (let ix = 0; ix < nx; ix++) for (let iy = 0; iy < ny; iy++) {
-        const a = st(ix, iy); if (a === null) continue;
-        const x = x0 + ix * cw, y = top + (ny - 1 - iy) * ch;
-        if (ix + 1 < nx) { const b = st(ix + 1, iy); if (b !== null && b !== a) d += `M${(x + cw).toFixed(1)} ${y.toFixed(1)}v${ch.toFixed(1)}`; }
-        if (iy + 1 < ny) { const b = st(ix, iy + 1); if (b !== null && b !== a) d += `M${x.toFixed(1)} ${y.toFixed(1)}h${cw.toFixed(1)}`; }
-      }
-      this.paths[li].setAttribute('d', d);
+      // Boundaries between stable and unstable computed neighbours: of the runs (black) and of the
+      // linearised mismatched loop (dashed red), as `sea map --plot` draws them.
+      ['stable', 'linear_stable'].forEach((col, k) => {
+        const st = (ix, iy) => { const i = li * pts + ix * ny + iy; const v = this.lines[i] === null ? NaN : this.value(i, col); return Number.isNaN(v) ? null : v; };
+        let d = '';
+        for (let ix = 0; ix < nx; ix++) for (let iy = 0; iy < ny; iy++) {
+          const a = st(ix, iy); if (a === null) continue;
+          const x = x0 + ix * cw, y = top + (ny - 1 - iy) * ch;
+          if (ix + 1 < nx) { const b = st(ix + 1, iy); if (b !== null && b !== a) d += `M${(x + cw).toFixed(1)} ${y.toFixed(1)}v${ch.toFixed(1)}`; }
+          if (iy + 1 < ny) { const b = st(ix, iy + 1); if (b !== null && b !== a) d += `M${x.toFixed(1)} ${y.toFixed(1)}h${cw.toFixed(1)}`; }
+        }
+        this.paths[li][k].setAttribute('d', d);
+      });
     });
   }
 
@@ -322,7 +328,8 @@ export class RobustView {
     if (this.lines[i] === null) { p.textContent = `${law.toUpperCase()} ${at}: not computed yet`; return; }
     const stable = this.value(i, 'stable') === 1;
     p.textContent = `${law.toUpperCase()} ${at}: ${metric} = ${fmt(this.value(i, metric))}, max |e| = ${fmt(this.value(i, 'max_abs_error'))}, `
-      + `steady-state e = ${fmt(this.value(i, 'steady_state_error'))}, ${stable ? 'stable' : 'DIVERGED'} (${this.value(i, 'samples')} samples). Click to run it in the lab.`;
+      + `steady-state e = ${fmt(this.value(i, 'steady_state_error'))}, ${stable ? 'stable' : 'DIVERGED'} (${this.value(i, 'samples')} samples); `
+      + `linearised loop: spectral radius ${fmt(this.value(i, 'spectral_radius'))} (${this.value(i, 'linear_stable') === 1 ? 'stable' : this.value(i, 'linear_stable') === 0 ? 'unstable' : 'unknown'}). Click to run it in the lab.`;
     p.dataset.index = String(i);
   }
 

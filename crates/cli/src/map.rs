@@ -605,10 +605,11 @@ fn write(path: &str, text: &str) -> Result<()> {
 fn summary(study: &Study, cells: &[Cell], metric: &str) {
     let mc = matches!(study, Study::MonteCarlo(_));
     println!(
-        "{:<4} {:>7} {:>7} {:>11} {:>11} {:>11} {:>11} {:>11}   {metric}",
+        "{:<4} {:>7} {:>7} {:>7} {:>11} {:>11} {:>11} {:>11} {:>11}   {metric}",
         "law",
         "runs",
         "stable",
+        "lin.st",
         if mc { "p5" } else { "min" },
         "p25",
         "median",
@@ -626,10 +627,13 @@ fn summary(study: &Study, cells: &[Cell], metric: &str) {
         let p = |q: f64| map::percentile(&v, q).map_or("-".into(), |x| format!("{x:.4e}"));
         let (lo, hi) = if mc { (5.0, 95.0) } else { (0.0, 100.0) };
         println!(
-            "{:<4} {:>7} {:>7} {:>11} {:>11} {:>11} {:>11} {:>11}",
+            "{:<4} {:>7} {:>7} {:>7} {:>11} {:>11} {:>11} {:>11} {:>11}",
             law.name(),
             mine.len(),
             mine.iter().filter(|c| c.metrics.stable).count(),
+            mine.iter()
+                .filter(|c| c.linear_stable == Some(true))
+                .count(),
             p(lo),
             p(25.0),
             p(50.0),
@@ -640,6 +644,7 @@ fn summary(study: &Study, cells: &[Cell], metric: &str) {
     if mc {
         println!("(percentiles over the stable runs; every metric per run is in --out / --csv)");
     }
+    println!("(lin.st: cells whose linearised mismatched sampled loop has spectral radius < 1)");
 }
 
 /// A colour on a perceptually ordered dark-blue -> yellow ramp, `t` in 0..=1.
@@ -693,7 +698,7 @@ fn heatmap_svg(name: &str, g: &GridSpec, cells: &[Cell], metric: &str) -> Result
          <defs><pattern id=\"hatch\" width=\"6\" height=\"6\" patternUnits=\"userSpaceOnUse\" patternTransform=\"rotate(45)\">\
          <rect width=\"6\" height=\"6\" fill=\"#ccc\"/><line x1=\"0\" y1=\"0\" x2=\"0\" y2=\"6\" stroke=\"#888\" stroke-width=\"2\"/></pattern></defs>\n\
          <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n\
-         <text x=\"{left}\" y=\"18\" font-size=\"13\">{} — {metric} (log colour scale; hatched: unstable; thick line: stability boundary)</text>\n",
+         <text x=\"{left}\" y=\"18\" font-size=\"13\">{} — {metric} (log colour scale; hatched: diverged; thick line: stability boundary of the runs; dashed red: of the linearised loop)</text>\n",
         xml(name)
     );
     let ax = &g.axes[0];
@@ -716,33 +721,47 @@ fn heatmap_svg(name: &str, g: &GridSpec, cells: &[Cell], metric: &str) -> Result
                 };
                 let (x, y) = (x0 + ix as f64 * cw, top + (ny - 1 - iy) as f64 * ch);
                 s.push_str(&format!(
-                    "<rect x=\"{x:.1}\" y=\"{y:.1}\" width=\"{cw:.1}\" height=\"{ch:.1}\" fill=\"{fill}\"><title>{} {}={}{} stable={} {metric}={:e}</title></rect>\n",
+                    "<rect x=\"{x:.1}\" y=\"{y:.1}\" width=\"{cw:.1}\" height=\"{ch:.1}\" fill=\"{fill}\"><title>{} {}={}{} stable={} spectral_radius={} {metric}={:e}</title></rect>\n",
                     law.name(),
                     ax.factor.name(),
                     ax.values[ix],
                     g.axes.get(1).map_or(String::new(), |a| format!(" {}={}", a.factor.name(), a.values[iy])),
                     c.metrics.stable,
+                    c.spectral_radius.map_or("-".to_string(), |r| format!("{r:.6}")),
                     map::metric(&c.metrics, metric).unwrap_or(f64::NAN)
                 ));
             }
         }
-        // Stability boundary: edges between a stable and an unstable neighbour.
-        let mut path = String::new();
-        for ix in 0..nx {
-            for iy in 0..ny {
-                let st = at(ix, iy).metrics.stable;
-                let (x, y) = (x0 + ix as f64 * cw, top + (ny - 1 - iy) as f64 * ch);
-                if ix + 1 < nx && at(ix + 1, iy).metrics.stable != st {
-                    path.push_str(&format!("M{:.1} {y:.1}v{ch:.1}", x + cw));
-                }
-                if iy + 1 < ny && at(ix, iy + 1).metrics.stable != st {
-                    path.push_str(&format!("M{x:.1} {y:.1}h{cw:.1}"));
+        // Stability boundaries: edges between a stable and an unstable neighbour, of the runs
+        // (thick black) and of the linearised mismatched loop (dashed red).
+        let boundary = |stable: &dyn Fn(&Cell) -> Option<bool>| {
+            let mut path = String::new();
+            for ix in 0..nx {
+                for iy in 0..ny {
+                    let Some(st) = stable(at(ix, iy)) else {
+                        continue;
+                    };
+                    let (x, y) = (x0 + ix as f64 * cw, top + (ny - 1 - iy) as f64 * ch);
+                    if ix + 1 < nx && stable(at(ix + 1, iy)).is_some_and(|o| o != st) {
+                        path.push_str(&format!("M{:.1} {y:.1}v{ch:.1}", x + cw));
+                    }
+                    if iy + 1 < ny && stable(at(ix, iy + 1)).is_some_and(|o| o != st) {
+                        path.push_str(&format!("M{x:.1} {y:.1}h{cw:.1}"));
+                    }
                 }
             }
-        }
-        if !path.is_empty() {
+            path
+        };
+        let run = boundary(&|c: &Cell| Some(c.metrics.stable));
+        if !run.is_empty() {
             s.push_str(&format!(
-                "<path d=\"{path}\" stroke=\"black\" stroke-width=\"3\" fill=\"none\"/>\n"
+                "<path d=\"{run}\" stroke=\"black\" stroke-width=\"3\" fill=\"none\"/>\n"
+            ));
+        }
+        let lin = boundary(&|c: &Cell| c.linear_stable);
+        if !lin.is_empty() {
+            s.push_str(&format!(
+                "<path d=\"{lin}\" stroke=\"#d62728\" stroke-width=\"2\" stroke-dasharray=\"5 3\" fill=\"none\"/>\n"
             ));
         }
         s.push_str(&format!(

@@ -102,6 +102,19 @@ fn threads_and_shards_give_the_same_bytes() {
     let svg_text = std::fs::read_to_string(&svg).unwrap();
     assert!(svg_text.starts_with("<svg") && svg_text.contains("PRC") && svg_text.contains("DFC"));
     assert!(svg_text.matches("<rect x=").count() >= 18);
+    // Every cell has the linear stability of its mismatched sampled loop.
+    let text = String::from_utf8_lossy(&bytes);
+    let cells: Vec<&str> = text
+        .lines()
+        .filter(|l| l.starts_with("{\"index\""))
+        .collect();
+    assert_eq!(cells.len(), 18);
+    for c in cells {
+        let v: serde_json::Value = serde_json::from_str(c.trim_end_matches(',')).unwrap();
+        let r = v["spectral_radius"].as_f64().unwrap();
+        assert_eq!(v["linear_stable"].as_bool(), Some(r < 1.0), "{c}");
+    }
+    assert!(summary.contains("lin.st"), "{summary}");
 
     // Four shards (sizes 4 or 5), merged in any order: byte for byte the unsharded file.
     let parts: Vec<PathBuf> = (0..4).map(|i| d.join(format!("part{i}.json"))).collect();

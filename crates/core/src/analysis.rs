@@ -65,11 +65,22 @@ impl SampledLoop {
 /// The sampled closed loop of `cfg` on the nominal model, with inputs and outputs
 /// ([`SampledLoop`]); position mode, saturation lifted (see the module doc).
 pub fn sampled_loop(cfg: &ControllerConfig, nominal: &Params) -> Result<SampledLoop, CoreError> {
+    sampled_loop_on(cfg, nominal, nominal)
+}
+
+/// The sampled closed loop of `cfg` designed on `nominal` and running on a plant whose linear
+/// part is `truth` (the ZOH of `truth`'s m1, m2, k, b1, b2): the model-mismatch case. Friction,
+/// backlash, contact, saturation and encoder quantisation are not in it (see the module doc).
+pub fn sampled_loop_on(
+    cfg: &ControllerConfig,
+    nominal: &Params,
+    truth: &Params,
+) -> Result<SampledLoop, CoreError> {
     let mut cfg = cfg.clone();
     cfg.mode = Mode::Position;
     cfg.torque_limit_nm = f64::MAX;
     let proto = Controller::new(&cfg, nominal)?;
-    let d = nominal.discretize(cfg.ts_s)?;
+    let d = truth.discretize(cfg.ts_s)?;
     let nc = proto.state_len();
     let n = 4 + nc;
     let (ni, no) = (SampledLoop::INPUTS, SampledLoop::OUTPUTS);

@@ -252,15 +252,41 @@ pub struct Cell {
     pub scales: Vec<f64>,
     /// The run's metrics (`stable = false`: it diverged and stopped early).
     pub metrics: Metrics,
+    /// Spectral radius of the sampled closed loop of the cell's controller (designed on the
+    /// nominal model) on the *linear part* of the cell's truth plant (m1, m2, k, b1, b2): see
+    /// [`linear_spectral_radius`]. `None` if the eigenvalues did not converge.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub spectral_radius: Option<f64>,
+    /// `spectral_radius < 1`: the linearised mismatched loop is stable. Friction, backlash,
+    /// contact, torque saturation and encoder quantisation are not in it, so this can differ
+    /// from `metrics.stable` (did the nonlinear run stay bounded).
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub linear_stable: Option<bool>,
 }
 
-fn run_with(e: &Experiment, law: Law, factors: &[(Factor, f64)]) -> Result<Metrics, CoreError> {
-    let mut x = e.clone();
-    x.controller.law = law;
-    for &(f, s) in factors {
-        f.apply(&mut x, s)?;
-    }
-    crate::sim::run(&x, |_| {})
+/// Spectral radius of the sampled closed loop of `x`'s controller, designed on `x.nominal`,
+/// running on the linear part of `x`'s truth plant (`analysis::sampled_loop_on`; position mode,
+/// saturation lifted; friction, backlash, contact and quantisation are not in it).
+pub fn linear_spectral_radius(x: &Experiment) -> Option<f64> {
+    let lp = crate::analysis::sampled_loop_on(&x.controller, &x.nominal, &x.plant.params).ok()?;
+    let ev = crate::linalg::eigenvalues(&lp.transition)?;
+    Some(
+        ev.iter()
+            .map(|z| crate::math::hypot(z.re, z.im))
+            .fold(0.0, f64::max),
+    )
+}
+
+fn cell_of(x: &Experiment, index: usize, scales: Vec<f64>) -> Result<Cell, CoreError> {
+    let rho = linear_spectral_radius(x);
+    Ok(Cell {
+        index,
+        law: x.controller.law,
+        scales,
+        metrics: crate::sim::run(x, |_| {})?,
+        spectral_radius: rho,
+        linear_stable: rho.map(|r| r < 1.0),
+    })
 }
 
 /// The experiment of grid cell `index` (law set, factors applied), without running it.
@@ -296,12 +322,8 @@ pub fn grid_cell(e: &Experiment, spec: &GridSpec, index: usize) -> Result<Cell, 
         .zip(&at)
         .map(|(a, &i)| a.values[i])
         .collect();
-    Ok(Cell {
-        index,
-        law,
-        scales,
-        metrics: crate::sim::run(&x, |_| {})?,
-    })
+    debug_assert_eq!(law, x.controller.law);
+    cell_of(&x, index, scales)
 }
 
 /// The whole grid, cell by cell in index order (what any parallel computation must equal).
@@ -471,18 +493,12 @@ pub fn monte_carlo_cell(
     }
     let law = spec.laws[index / spec.samples];
     let scales = spec.draw(index % spec.samples);
-    let factors: Vec<(Factor, f64)> = spec
-        .factors
-        .iter()
-        .zip(&scales)
-        .map(|((f, _), &s)| (*f, s))
-        .collect();
-    Ok(Cell {
-        index,
-        law,
-        scales,
-        metrics: run_with(e, law, &factors)?,
-    })
+    let mut x = e.clone();
+    x.controller.law = law;
+    for ((f, _), &s) in spec.factors.iter().zip(&scales) {
+        f.apply(&mut x, s)?;
+    }
+    cell_of(&x, index, scales)
 }
 
 /// Names of the scalar metrics [`metric`] knows (window metrics: `WINDOW.rms_error`,
@@ -650,6 +666,42 @@ mod tests {
         assert_eq!(a.law, Law::Dfc);
         assert_eq!(a.scales, s.draw(1));
         assert_eq!(a, monte_carlo_cell(&e, &s, 5).unwrap());
+    }
+
+    #[test]
+    fn linear_stability_is_the_sampled_loop_on_the_mismatched_truth() {
+        let mut e = short();
+        e.plant.params = e.nominal.clone();
+        let s = GridSpec {
+            axes: alloc::vec![Axis {
+                factor: Factor::DobBandwidth,
+                values: alloc::vec![1.0, 100.0],
+            }],
+            laws: alloc::vec![Law::Prc],
+        };
+        let c = grid_cell(&e, &s, 0).unwrap();
+        let want = crate::analysis::spectral_radius(&e.controller, &e.nominal).unwrap();
+        assert_eq!(
+            c.spectral_radius,
+            Some(want),
+            "no mismatch: the nominal analysis"
+        );
+        assert_eq!(c.linear_stable, Some(true));
+        let hi = grid_cell(&e, &s, 1).unwrap();
+        assert_eq!(
+            hi.linear_stable,
+            Some(false),
+            "g x 100: {:?}",
+            hi.spectral_radius
+        );
+        // A mismatched truth plant changes the loop, the nominal model stays.
+        let mut m = e.clone();
+        m.plant.params.k *= 0.5;
+        let r = linear_spectral_radius(&m).unwrap();
+        assert_ne!(Some(r), c.spectral_radius);
+        let mut nominal_only = e.clone();
+        nominal_only.nominal.k *= 0.5;
+        assert_ne!(linear_spectral_radius(&nominal_only), Some(r));
     }
 
     #[test]

@@ -74,8 +74,8 @@ pub fn text(
     s
 }
 
-/// Every cell as a CSV row: index, law, the factor scales, stable, every scalar metric, then
-/// each window's rms error.
+/// Every cell as a CSV row: index, law, the factor scales, stable, samples, linear_stable,
+/// spectral_radius (empty if unknown), every scalar metric, then each window's rms error.
 pub fn csv(factors: &[&str], cells: &[Cell]) -> String {
     let windows: Vec<String> = cells
         .first()
@@ -85,7 +85,7 @@ pub fn csv(factors: &[&str], cells: &[Cell]) -> String {
     for f in factors {
         s.push_str(&format!(",{f}"));
     }
-    s.push_str(",stable,samples");
+    s.push_str(",stable,samples,linear_stable,spectral_radius");
     for m in sea_core::map::METRICS {
         s.push_str(&format!(",{m}"));
     }
@@ -99,6 +99,10 @@ pub fn csv(factors: &[&str], cells: &[Cell]) -> String {
             s.push_str(&format!(",{v}"));
         }
         s.push_str(&format!(",{},{}", c.metrics.stable, c.metrics.samples));
+        match (c.linear_stable, c.spectral_radius) {
+            (Some(l), Some(r)) => s.push_str(&format!(",{l},{r}")),
+            _ => s.push_str(",,"),
+        }
         for m in sea_core::map::METRICS {
             s.push_str(&format!(
                 ",{}",

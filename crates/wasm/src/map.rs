@@ -76,11 +76,14 @@ pub fn parse_spec(json: &str) -> Result<GridSpec, String> {
     Ok(g)
 }
 
-/// The per-cell value columns of [`MapJob::compute`]: `stable` (1 or 0), `samples`, every
-/// scalar metric of `sea_core::map::METRICS`, then `WINDOW.rms_error`, `WINDOW.max_abs_error`,
-/// `WINDOW.mean_error`, `WINDOW.p2p_error` per window of `e`.
+/// The per-cell value columns of [`MapJob::compute`]: `stable` (1 or 0), `samples`,
+/// `linear_stable` (1, 0 or NaN if unknown), `spectral_radius` (of the linearised mismatched
+/// sampled loop, NaN if unknown), every scalar metric of `sea_core::map::METRICS`, then
+/// `WINDOW.rms_error`, `WINDOW.max_abs_error`, `WINDOW.mean_error`, `WINDOW.p2p_error` per window.
 pub fn column_names(e: &Experiment) -> Vec<String> {
-    let mut c = vec!["stable".to_string(), "samples".to_string()];
+    let mut c: Vec<String> = ["stable", "samples", "linear_stable", "spectral_radius"]
+        .map(String::from)
+        .into();
     c.extend(map::METRICS.iter().map(|m| m.to_string()));
     for w in &e.windows {
         for m in ["rms_error", "max_abs_error", "mean_error", "p2p_error"] {
@@ -95,6 +98,8 @@ fn push_values(out: &mut Vec<f64>, cols: &[String], c: &Cell) {
         out.push(match name.as_str() {
             "stable" => f64::from(u8::from(c.metrics.stable)),
             "samples" => c.metrics.samples as f64,
+            "linear_stable" => c.linear_stable.map_or(f64::NAN, |l| f64::from(u8::from(l))),
+            "spectral_radius" => c.spectral_radius.unwrap_or(f64::NAN),
             m => map::metric(&c.metrics, m).unwrap_or(f64::NAN),
         });
     }
@@ -283,7 +288,9 @@ mod tests {
             assert_eq!(lines[i], map_file::cell_line(c));
             let row = &v[i * cols.len()..(i + 1) * cols.len()];
             assert_eq!(row[0], if c.metrics.stable { 1.0 } else { 0.0 });
-            assert_eq!(row[2].to_bits(), c.metrics.rms_error.to_bits());
+            assert_eq!(row[3].to_bits(), c.spectral_radius.unwrap().to_bits());
+            assert_eq!(row[2], if c.linear_stable.unwrap() { 1.0 } else { 0.0 });
+            assert_eq!(row[4].to_bits(), c.metrics.rms_error.to_bits());
         }
         // Chunks in any order give the same lines.
         let (_, b) = m.compute(6, 12).unwrap();
