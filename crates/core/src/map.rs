@@ -671,7 +671,7 @@ mod tests {
     #[test]
     fn linear_stability_is_the_sampled_loop_on_the_mismatched_truth() {
         let mut e = short();
-        e.plant.params = e.nominal.clone();
+        e.plant.params = e.nominal;
         let s = GridSpec {
             axes: alloc::vec![Axis {
                 factor: Factor::DobBandwidth,

@@ -1,7 +1,7 @@
 //! The page's Robustness view: cells of a robustness map (`sea_core::map::grid_cell`, nothing
 //! computed here), one wasm instance per web worker. A [`MapJob`] holds the experiment and the grid;
 //! the workers ask it for ranges of cells and get back, per cell, the values the heat map draws
-//! (a `Float64Array`, [`columns`] per cell) and the cell's line of the `sea-map/1` file (the bytes
+//! (a `Float64Array`, [`column_names`] per cell) and the cell's line of the `sea-map/1` file (the bytes
 //! `sea map --out` writes, from `sea_experiment::map_file`).
 //!
 //! ```js
