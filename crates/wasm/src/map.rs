@@ -315,23 +315,24 @@ mod tests {
     fn bad_specs_and_ranges_are_refused_with_messages() {
         let e = fig4_short();
         let bad = |s: &str| MapCore::new(&e, s).err().unwrap();
-        assert!(bad(r#"{"axes": [], "laws": ["prc"]}"#).contains("map axes"));
-        assert!(bad(
-            r#"{"axes": [{"factor": "mass", "from": 1, "to": 2, "n": 2}], "laws": ["prc"]}"#
-        )
-        .contains("axes[0].factor"));
-        assert!(
-            bad(r#"{"axes": [{"factor": "k", "from": 1, "to": 2, "n": 0}], "laws": ["prc"]}"#)
-                .contains("axes[0]")
-        );
-        assert!(bad(
-            r#"{"axes": [{"factor": "k", "from": -1, "to": 2, "n": 2}], "laws": ["prc"]}"#
-        )
-        .contains("axis value"));
-        assert!(
-            bad(r#"{"axes": [{"factor": "k", "from": 1, "to": 2, "n": 2}], "laws": ["lqr"]}"#)
-                .contains("laws")
-        );
+        // (factor, from, n, law, what the message names); factor "" = no axis.
+        let cases = [
+            ("", 1, 2, "prc", "map axes"),
+            ("mass", 1, 2, "prc", "axes[0].factor"),
+            ("k", 1, 0, "prc", "axes[0]"),
+            ("k", -1, 2, "prc", "axis value"),
+            ("k", 1, 2, "lqr", "laws"),
+        ];
+        for (f, from, n, law, why) in cases {
+            let axes = if f.is_empty() {
+                String::new()
+            } else {
+                format!(r#"{{"factor": "{f}", "from": {from}, "to": 2, "n": {n}}}"#)
+            };
+            let spec = format!(r#"{{"axes": [{axes}], "laws": ["{law}"]}}"#);
+            let got = bad(&spec);
+            assert!(got.contains(why), "{spec}: {got}");
+        }
         assert!(bad(r#"{"axes": [], "laws": [], "x": 1}"#).contains("unknown field"));
         assert!(bad(&" ".repeat(MAX_SPEC_BYTES + 1)).contains("bytes"));
         let m = MapCore::new(&e, SPEC).unwrap();
