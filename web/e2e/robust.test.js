@@ -5,7 +5,7 @@
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import { execFileSync } from 'node:child_process';
-import { mkdirSync, mkdtempSync, readFileSync } from 'node:fs';
+import { mkdirSync, mkdtempSync, readFileSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { fileURLToPath } from 'node:url';
@@ -54,7 +54,7 @@ async function downloadText(page, id) {
 test('robustness map in web workers equals sea map byte for byte; a clicked cell runs in the lab', async () => {
   const dir = mkdtempSync(join(tmpdir(), 'sea-robust-e2e-'));
   const axes = [['m2', 0.5, 2, 3], ['k', 0.6, 1.4, 3]];
-  sea(['map', 'fig4', ...axes.flatMap(([f, a, b, n]) => ['--axis', `${f}=${a}:${b}:${n}`]), '--out', join(dir, 'map.json'), '--csv', join(dir, 'map.csv'), '--threads', '1']);
+  sea(['map', 'fig4', ...axes.flatMap(([f, a, b, n]) => ['--axis', `${f}=${a}:${b}:${n}`]), '--out', join(dir, 'map.json'), '--csv', join(dir, 'map.csv'), '--plot', join(dir, 'map.svg'), '--threads', '1']);
   const want = readFileSync(join(dir, 'map.json'), 'utf8');
   const wantCsv = readFileSync(join(dir, 'map.csv'), 'utf8');
 
@@ -67,6 +67,10 @@ test('robustness map in web workers equals sea map byte for byte; a clicked cell
   assert.equal(Number(await page.locator('#r-progress').getAttribute('value')), 18);
   const got = await downloadText(page, '#r-json');
   assert.equal(got, want, 'the page map JSON differs from `sea map --out`');
+  // The CLI draws the page's map file: the same SVG as its own --plot.
+  writeFileSync(join(dir, 'page.json'), got);
+  sea(['map', 'plot', join(dir, 'page.json'), '--plot', join(dir, 'page.svg')]);
+  assert.equal(readFileSync(join(dir, 'page.svg'), 'utf8'), readFileSync(join(dir, 'map.svg'), 'utf8'));
   assert.equal(await downloadText(page, '#r-csv'), wantCsv, 'the page map CSV differs from `sea map --csv`');
   // Every cell is coloured or hatched; the legend has its ends.
   const fills = await page.$$eval('#r-map rect.r-cellrect', (rs) => rs.map((r) => r.getAttribute('fill')));

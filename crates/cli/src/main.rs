@@ -46,6 +46,7 @@ commands:
   map SCENARIO --monte-carlo N [--seed S] --dist F=uniform:LO:HI|normal:MEAN:SD|lognormal:MED:SIGMA ...
         Monte Carlo over the same factors; percentiles of the metric per law
   map merge PART.json... --out map.json [--csv ..] [--plot ..]
+  map plot MAP.json [--plot map.svg] [--csv map.csv] [--metric M]
         shards of one map into the unsharded file (byte for byte)
   show SCENARIO                  print a built-in scenario as an experiment file
   schema                         print the JSON Schema of experiment files";

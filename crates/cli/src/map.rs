@@ -188,6 +188,10 @@ pub fn command(rest: &[String]) -> Result<()> {
         let a = Args::parse(&rest[1..], &["out", "csv", "plot", "metric"], &[])?;
         return merge(&a);
     }
+    if rest.first().map(|s| s.as_str()) == Some("plot") {
+        let a = Args::parse(&rest[1..], &["csv", "plot", "metric"], &[])?;
+        return replot(&a);
+    }
     let a = Args::parse_repeated(rest, &VALUED, &REPEATED, &[])?;
     let e = match (a.get("file"), a.positional.as_slice()) {
         (Some(f), []) => {
@@ -563,6 +567,28 @@ fn merge(a: &Args) -> Result<()> {
         .ok_or_else(|| anyhow!("sea map merge: missing --out map.json"))?;
     write(out, &file.text())?;
     eprintln!("merged {} shards, {} cells -> {out}", n, file.cells.len());
+    outputs(a, &file)
+}
+
+/// `sea map plot MAP.json [--plot map.svg] [--csv map.csv] [--metric M]`: the heat map and CSV of
+/// a whole map file (from `sea map --out`, `sea map merge` or the page's Robustness view).
+fn replot(a: &Args) -> Result<()> {
+    let [p] = a.positional.as_slice() else {
+        bail!("sea map plot: give one map file (MAP.json) and --plot map.svg and/or --csv map.csv");
+    };
+    if a.get("csv").is_none() && a.get("plot").is_none() {
+        bail!("sea map plot: nothing to write; give --plot map.svg and/or --csv map.csv");
+    }
+    let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {p}"))?;
+    let file = MapFile::parse(p, &text)?;
+    if file.shard.is_some() || !file.complete {
+        bail!("{p}: not a whole map (a shard or an interrupted run); merge or rerun it first");
+    }
+    outputs(a, &file)
+}
+
+/// `--csv` and `--plot` of a whole map file.
+fn outputs(a: &Args, file: &MapFile) -> Result<()> {
     if a.get("csv").is_some() || a.get("plot").is_some() {
         let h: serde_json::Value = serde_json::from_str(&file.header)?;
         let parsed: Vec<Cell> = file

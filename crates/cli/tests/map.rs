@@ -115,6 +115,26 @@ fn threads_and_shards_give_the_same_bytes() {
         assert_eq!(v["linear_stable"].as_bool(), Some(r < 1.0), "{c}");
     }
     assert!(summary.contains("lin.st"), "{summary}");
+    // `sea map plot` of the written file draws the same SVG and CSV.
+    let (re_svg, re_csv) = (d.join("re.svg"), d.join("re.csv"));
+    let (code, _, err) = sea(
+        &[
+            "map",
+            "plot",
+            s(&one),
+            "--plot",
+            s(&re_svg),
+            "--csv",
+            s(&re_csv),
+        ],
+        &[],
+    );
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(std::fs::read_to_string(&re_svg).unwrap(), svg_text);
+    assert_eq!(
+        std::fs::read(&re_csv).unwrap(),
+        std::fs::read(&csv).unwrap()
+    );
 
     // Four shards (sizes 4 or 5), merged in any order: byte for byte the unsharded file.
     let parts: Vec<PathBuf> = (0..4).map(|i| d.join(format!("part{i}.json"))).collect();
@@ -166,6 +186,8 @@ fn threads_and_shards_give_the_same_bytes() {
     refuse(&[&parts[0], &parts[1], &parts[2]], "missing");
     refuse(&[&parts[0], &parts[1], &parts[1], &parts[3]], "given twice");
     refuse(&[&one], "not a shard");
+    let (code, _, err) = sea(&["map", "plot", s(&parts[0]), "--plot", s(&merged)], &[]);
+    assert!(code == 2 && err.contains("not a whole map"), "{err}");
     let other = d.join("other.json");
     let mut a = grid_args(&file, "k=0.6:1.5:3");
     a.extend(["--shard", "1/4", "--out", s(&other)]);
