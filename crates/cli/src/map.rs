@@ -7,7 +7,8 @@
 //! text: line 1 the format, line 2 the header (scenario, experiment, spec, cell count), line 3
 //! the shard and completeness, then `"cells": [`, one cell per line in index order, `]}`. Every
 //! line is a pure function of the inputs, so `sea map merge` of the shards is byte for byte the
-//! unsharded file.
+//! unsharded file. The writer (and the CSV) is `sea_experiment::map_file`, shared with the page's
+//! Robustness view (crates/wasm/src/map.rs), so a map from the page is the same bytes too.
 
 use crate::args::Args;
 use anyhow::{anyhow, bail, Context, Result};
