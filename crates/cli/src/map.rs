@@ -7,7 +7,8 @@
 //! text: line 1 the format, line 2 the header (scenario, experiment, spec, cell count), line 3
 //! the shard and completeness, then `"cells": [`, one cell per line in index order, `]}`. Every
 //! line is a pure function of the inputs, so `sea map merge` of the shards is byte for byte the
-//! unsharded file.
+//! unsharded file. The writer (and the CSV) is `sea_experiment::map_file`, shared with the page's
+//! Robustness view (crates/wasm/src/map.rs), so a map from the page is the same bytes too.
 
 use crate::args::Args;
 use anyhow::{anyhow, bail, Context, Result};
@@ -18,7 +19,7 @@ use std::io::Write;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{mpsc, Arc};
 
-const FORMAT: &str = "sea-map/1";
+use sea_experiment::map_file::{self, FORMAT};
 
 /// What a map computes.
 #[derive(Clone)]
@@ -53,17 +54,10 @@ impl Study {
         }
     }
     fn header(&self, e: &Experiment) -> String {
-        let exp: serde_json::Value =
-            serde_json::from_str(&sea_experiment::to_json(e)).expect("experiment serialises");
-        let (kind, spec) = match self {
-            Study::Grid(g) => ("grid", serde_json::to_value(g)),
-            Study::MonteCarlo(m) => ("monte_carlo", serde_json::to_value(m)),
-        };
-        serde_json::json!({
-            "scenario": e.name, "kind": kind, "spec": spec.expect("spec serialises"),
-            "cells_total": self.cell_count(), "experiment": exp,
-        })
-        .to_string()
+        match self {
+            Study::Grid(g) => map_file::grid_header(e, g),
+            Study::MonteCarlo(m) => map_file::monte_carlo_header(e, m),
+        }
     }
 }
 
@@ -195,6 +189,10 @@ pub fn command(rest: &[String]) -> Result<()> {
         let a = Args::parse(&rest[1..], &["out", "csv", "plot", "metric"], &[])?;
         return merge(&a);
     }
+    if rest.first().map(|s| s.as_str()) == Some("plot") {
+        let a = Args::parse(&rest[1..], &["csv", "plot", "metric"], &[])?;
+        return replot(&a);
+    }
     let a = Args::parse_repeated(rest, &VALUED, &REPEATED, &[])?;
     let e = match (a.get("file"), a.positional.as_slice()) {
         (Some(f), []) => {
@@ -280,13 +278,13 @@ pub fn command(rest: &[String]) -> Result<()> {
         header,
         shard: shard.map(|(i, n)| (i, n, range.start, range.end)),
         complete,
-        cells: cells.iter().map(cell_line).collect(),
+        cells: cells.iter().map(map_file::cell_line).collect(),
     };
     if let Some(out) = a.get("out") {
         write(out, &file.text())?;
     }
     if let Some(csv) = a.get("csv") {
-        write(csv, &csv_text(&study.factor_names(), &cells))?;
+        write(csv, &map_file::csv(&study.factor_names(), &cells))?;
     }
     if let Some(p) = a.get("plot") {
         match &study {
@@ -423,11 +421,6 @@ fn compute(
     Ok((slots.into_iter().flatten().collect(), interrupted))
 }
 
-/// One cell as its line of the file.
-fn cell_line(c: &Cell) -> String {
-    serde_json::to_string(c).expect("cell serialises")
-}
-
 /// A map file's parts.
 struct MapFile {
     header: String,
@@ -439,25 +432,7 @@ struct MapFile {
 
 impl MapFile {
     fn text(&self) -> String {
-        let shard = match self.shard {
-            None => "null".to_string(),
-            Some((i, n, a, b)) => {
-                format!("{{\"index\": {i}, \"count\": {n}, \"from\": {a}, \"to\": {b}}}")
-            }
-        };
-        let mut s = format!(
-            "{{\"format\": \"{FORMAT}\",\n\"header\": {},\n\"shard\": {shard}, \"complete\": {}, \"cells_done\": {},\n\"cells\": [\n",
-            self.header,
-            self.complete,
-            self.cells.len()
-        );
-        s.push_str(&self.cells.join(",\n"));
-        s.push_str(if self.cells.is_empty() {
-            "]}\n"
-        } else {
-            "\n]}\n"
-        });
-        s
+        map_file::text(&self.header, self.shard, self.complete, &self.cells)
     }
 
     fn parse(path: &str, text: &str) -> Result<MapFile> {
@@ -593,6 +568,28 @@ fn merge(a: &Args) -> Result<()> {
         .ok_or_else(|| anyhow!("sea map merge: missing --out map.json"))?;
     write(out, &file.text())?;
     eprintln!("merged {} shards, {} cells -> {out}", n, file.cells.len());
+    outputs(a, &file)
+}
+
+/// `sea map plot MAP.json [--plot map.svg] [--csv map.csv] [--metric M]`: the heat map and CSV of
+/// a whole map file (from `sea map --out`, `sea map merge` or the page's Robustness view).
+fn replot(a: &Args) -> Result<()> {
+    let [p] = a.positional.as_slice() else {
+        bail!("sea map plot: give one map file (MAP.json) and --plot map.svg and/or --csv map.csv");
+    };
+    if a.get("csv").is_none() && a.get("plot").is_none() {
+        bail!("sea map plot: nothing to write; give --plot map.svg and/or --csv map.csv");
+    }
+    let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {p}"))?;
+    let file = MapFile::parse(p, &text)?;
+    if file.shard.is_some() || !file.complete {
+        bail!("{p}: not a whole map (a shard or an interrupted run); merge or rerun it first");
+    }
+    outputs(a, &file)
+}
+
+/// `--csv` and `--plot` of a whole map file.
+fn outputs(a: &Args, file: &MapFile) -> Result<()> {
     if a.get("csv").is_some() || a.get("plot").is_some() {
         let h: serde_json::Value = serde_json::from_str(&file.header)?;
         let parsed: Vec<Cell> = file
@@ -604,7 +601,7 @@ fn merge(a: &Args) -> Result<()> {
             let g: GridSpec = serde_json::from_value(h["spec"].clone())?;
             let names: Vec<&str> = g.axes.iter().map(|a| a.factor.name()).collect();
             if let Some(csv) = a.get("csv") {
-                write(csv, &csv_text(&names, &parsed))?;
+                write(csv, &map_file::csv(&names, &parsed))?;
             }
             if let Some(p) = a.get("plot") {
                 let metric = a.get("metric").unwrap_or("rms_error");
@@ -615,7 +612,7 @@ fn merge(a: &Args) -> Result<()> {
             let m: MonteCarloSpec = serde_json::from_value(h["spec"].clone())?;
             let names: Vec<&str> = m.factors.iter().map(|(f, _)| f.name()).collect();
             if let Some(csv) = a.get("csv") {
-                write(csv, &csv_text(&names, &parsed))?;
+                write(csv, &map_file::csv(&names, &parsed))?;
             }
             if a.get("plot").is_some() {
                 bail!("--plot draws grids; for Monte Carlo use --csv");
@@ -631,54 +628,15 @@ fn write(path: &str, text: &str) -> Result<()> {
         .with_context(|| format!("cannot write {path}"))
 }
 
-/// Every cell as a CSV row: index, law, the factor scales, stable, every scalar metric, then
-/// each window's rms error.
-fn csv_text(factors: &[&str], cells: &[Cell]) -> String {
-    let windows: Vec<String> = cells
-        .first()
-        .map(|c| c.metrics.windows.iter().map(|w| w.name.clone()).collect())
-        .unwrap_or_default();
-    let mut s = String::from("index,law");
-    for f in factors {
-        s.push_str(&format!(",{f}"));
-    }
-    s.push_str(",stable,samples");
-    for m in map::METRICS {
-        s.push_str(&format!(",{m}"));
-    }
-    for w in &windows {
-        s.push_str(&format!(",{w}.rms_error"));
-    }
-    s.push('\n');
-    for c in cells {
-        s.push_str(&format!("{},{}", c.index, c.law.name()));
-        for v in &c.scales {
-            s.push_str(&format!(",{v}"));
-        }
-        s.push_str(&format!(",{},{}", c.metrics.stable, c.metrics.samples));
-        for m in map::METRICS {
-            s.push_str(&format!(
-                ",{}",
-                map::metric(&c.metrics, m).unwrap_or(f64::NAN)
-            ));
-        }
-        for w in &windows {
-            let v = c.metrics.window(w).map_or(f64::NAN, |w| w.rms_error);
-            s.push_str(&format!(",{v}"));
-        }
-        s.push('\n');
-    }
-    s
-}
-
 /// Per law: stable share and the metric's spread (grid), or its percentiles (Monte Carlo).
 fn summary(study: &Study, cells: &[Cell], metric: &str) {
     let mc = matches!(study, Study::MonteCarlo(_));
     println!(
-        "{:<4} {:>7} {:>7} {:>11} {:>11} {:>11} {:>11} {:>11}   {metric}",
+        "{:<4} {:>7} {:>7} {:>7} {:>11} {:>11} {:>11} {:>11} {:>11}   {metric}",
         "law",
         "runs",
         "stable",
+        "lin.st",
         if mc { "p5" } else { "min" },
         "p25",
         "median",
@@ -696,10 +654,13 @@ fn summary(study: &Study, cells: &[Cell], metric: &str) {
         let p = |q: f64| map::percentile(&v, q).map_or("-".into(), |x| format!("{x:.4e}"));
         let (lo, hi) = if mc { (5.0, 95.0) } else { (0.0, 100.0) };
         println!(
-            "{:<4} {:>7} {:>7} {:>11} {:>11} {:>11} {:>11} {:>11}",
+            "{:<4} {:>7} {:>7} {:>7} {:>11} {:>11} {:>11} {:>11} {:>11}",
             law.name(),
             mine.len(),
             mine.iter().filter(|c| c.metrics.stable).count(),
+            mine.iter()
+                .filter(|c| c.linear_stable == Some(true))
+                .count(),
             p(lo),
             p(25.0),
             p(50.0),
@@ -710,6 +671,7 @@ fn summary(study: &Study, cells: &[Cell], metric: &str) {
     if mc {
         println!("(percentiles over the stable runs; every metric per run is in --out / --csv)");
     }
+    println!("(lin.st: cells whose linearised mismatched sampled loop has spectral radius < 1)");
 }
 
 /// A colour on a perceptually ordered dark-blue -> yellow ramp, `t` in 0..=1.
@@ -763,7 +725,7 @@ fn heatmap_svg(name: &str, g: &GridSpec, cells: &[Cell], metric: &str) -> Result
          <defs><pattern id=\"hatch\" width=\"6\" height=\"6\" patternUnits=\"userSpaceOnUse\" patternTransform=\"rotate(45)\">\
          <rect width=\"6\" height=\"6\" fill=\"#ccc\"/><line x1=\"0\" y1=\"0\" x2=\"0\" y2=\"6\" stroke=\"#888\" stroke-width=\"2\"/></pattern></defs>\n\
          <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n\
-         <text x=\"{left}\" y=\"18\" font-size=\"13\">{} — {metric} (log colour scale; hatched: unstable; thick line: stability boundary)</text>\n",
+         <text x=\"{left}\" y=\"18\" font-size=\"13\">{} — {metric} (log colour scale; hatched: diverged; thick line: stability boundary of the runs; dashed red: of the linearised loop)</text>\n",
         xml(name)
     );
     let ax = &g.axes[0];
@@ -786,33 +748,47 @@ fn heatmap_svg(name: &str, g: &GridSpec, cells: &[Cell], metric: &str) -> Result
                 };
                 let (x, y) = (x0 + ix as f64 * cw, top + (ny - 1 - iy) as f64 * ch);
                 s.push_str(&format!(
-                    "<rect x=\"{x:.1}\" y=\"{y:.1}\" width=\"{cw:.1}\" height=\"{ch:.1}\" fill=\"{fill}\"><title>{} {}={}{} stable={} {metric}={:e}</title></rect>\n",
+                    "<rect x=\"{x:.1}\" y=\"{y:.1}\" width=\"{cw:.1}\" height=\"{ch:.1}\" fill=\"{fill}\"><title>{} {}={}{} stable={} spectral_radius={} {metric}={:e}</title></rect>\n",
                     law.name(),
                     ax.factor.name(),
                     ax.values[ix],
                     g.axes.get(1).map_or(String::new(), |a| format!(" {}={}", a.factor.name(), a.values[iy])),
                     c.metrics.stable,
+                    c.spectral_radius.map_or("-".to_string(), |r| format!("{r:.6}")),
                     map::metric(&c.metrics, metric).unwrap_or(f64::NAN)
                 ));
             }
         }
-        // Stability boundary: edges between a stable and an unstable neighbour.
-        let mut path = String::new();
-        for ix in 0..nx {
-            for iy in 0..ny {
-                let st = at(ix, iy).metrics.stable;
-                let (x, y) = (x0 + ix as f64 * cw, top + (ny - 1 - iy) as f64 * ch);
-                if ix + 1 < nx && at(ix + 1, iy).metrics.stable != st {
-                    path.push_str(&format!("M{:.1} {y:.1}v{ch:.1}", x + cw));
-                }
-                if iy + 1 < ny && at(ix, iy + 1).metrics.stable != st {
-                    path.push_str(&format!("M{x:.1} {y:.1}h{cw:.1}"));
+        // Stability boundaries: edges between a stable and an unstable neighbour, of the runs
+        // (thick black) and of the linearised mismatched loop (dashed red).
+        let boundary = |stable: &dyn Fn(&Cell) -> Option<bool>| {
+            let mut path = String::new();
+            for ix in 0..nx {
+                for iy in 0..ny {
+                    let Some(st) = stable(at(ix, iy)) else {
+                        continue;
+                    };
+                    let (x, y) = (x0 + ix as f64 * cw, top + (ny - 1 - iy) as f64 * ch);
+                    if ix + 1 < nx && stable(at(ix + 1, iy)).is_some_and(|o| o != st) {
+                        path.push_str(&format!("M{:.1} {y:.1}v{ch:.1}", x + cw));
+                    }
+                    if iy + 1 < ny && stable(at(ix, iy + 1)).is_some_and(|o| o != st) {
+                        path.push_str(&format!("M{x:.1} {y:.1}h{cw:.1}"));
+                    }
                 }
             }
-        }
-        if !path.is_empty() {
+            path
+        };
+        let run = boundary(&|c: &Cell| Some(c.metrics.stable));
+        if !run.is_empty() {
             s.push_str(&format!(
-                "<path d=\"{path}\" stroke=\"black\" stroke-width=\"3\" fill=\"none\"/>\n"
+                "<path d=\"{run}\" stroke=\"black\" stroke-width=\"3\" fill=\"none\"/>\n"
+            ));
+        }
+        let lin = boundary(&|c: &Cell| c.linear_stable);
+        if !lin.is_empty() {
+            s.push_str(&format!(
+                "<path d=\"{lin}\" stroke=\"#d62728\" stroke-width=\"2\" stroke-dasharray=\"5 3\" fill=\"none\"/>\n"
             ));
         }
         s.push_str(&format!(
