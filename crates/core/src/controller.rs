@@ -2,7 +2,7 @@
 //! references (PRC with estimates, DFC without), and state feedback `u = u_ref + K (x_ref - x)`.
 
 use crate::error::{finite, positive, CoreError};
-use crate::flatness::{flat_output_force, flat_output_position, references};
+use crate::flatness::{flat_output_force, flat_output_position, Coefficients};
 use crate::gains::{acker_continuous, acker_discrete, Pole};
 use crate::linalg::zoh;
 use crate::model::Params;
@@ -160,6 +160,8 @@ pub struct Output {
 pub struct Controller {
     cfg: ControllerConfig,
     nominal: Params,
+    /// Eq. 33-34's parameter products for `nominal`.
+    flatness: Coefficients,
     k: Vector4<f64>,
     observer: AnyObserver,
     vel: [FilteredDifference; 2],
@@ -215,6 +217,7 @@ impl Controller {
         let mut c = Self {
             cfg: cfg.clone(),
             nominal: *nominal,
+            flatness: Coefficients::new(nominal),
             k,
             observer,
             vel: [fd, fd],
@@ -285,7 +288,7 @@ impl Controller {
                 f
             }
         };
-        let (x_ref, u_ref) = references(p, &flat, &used);
+        let (x_ref, u_ref) = self.flatness.references(&flat, &used);
         let u_unsat = u_ref + self.k.dot(&(x_ref - x));
         let lim = self.cfg.torque_limit_nm;
         let fault = !u_unsat.is_finite();

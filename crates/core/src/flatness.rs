@@ -8,24 +8,68 @@ use nalgebra::Vector4;
 /// State and feed-forward references from the flat output derivatives `[y, .., y'''']` and the
 /// estimates (torque units). Eq. 33-34, in the consistent form of NOTES.md section 4.
 pub fn references(p: &Params, y: &[f64; 5], est: &Estimate) -> (Vector4<f64>, f64) {
-    let Params { m1, m2, k, b1, b2 } = *p;
-    let [tm, _, _] = est.matched;
-    let [tmis, dtmis, ddtmis] = est.mismatched;
-    let x_ref = Vector4::new(
-        m2 * y[2] + b2 * y[1] + k * y[0] + tmis / k,
-        m2 * y[3] + b2 * y[2] + k * y[1] + dtmis / k,
-        k * y[0],
-        k * y[1],
-    );
-    let u_ref = m1 * m2 * y[4]
-        + (m1 * b2 + m2 * b1) * y[3]
-        + (b1 * b2 + k * (m1 + m2)) * y[2]
-        + k * (b1 + b2) * y[1]
-        + tm
-        + tmis
-        + (b1 / k) * dtmis
-        + (m1 / k) * ddtmis;
-    (x_ref, u_ref)
+    Coefficients::new(p).references(y, est)
+}
+
+/// The parameter products of eq. 33-34, formed once per nominal model so that
+/// [`Coefficients::references`] (what [`crate::controller::Controller::step`] calls every
+/// sample) does only the per-sample arithmetic. Each product is the very expression
+/// [`references`] used to form per call, so results keep their bits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Coefficients {
+    m2: f64,
+    b2: f64,
+    k: f64,
+    /// `m1 m2`, `m1 b2 + m2 b1`, `b1 b2 + k (m1 + m2)`, `k (b1 + b2)`: the factors of y'''',
+    /// y''', y'', y' in u_ref.
+    u: [f64; 4],
+    /// `b1 / k`: the factor of tau_mis_hat' in u_ref.
+    b1_k: f64,
+    /// `m1 / k`: the factor of tau_mis_hat'' in u_ref.
+    m1_k: f64,
+}
+
+impl Coefficients {
+    /// For the nominal model `p`.
+    pub fn new(p: &Params) -> Self {
+        let Params { m1, m2, k, b1, b2 } = *p;
+        Self {
+            m2,
+            b2,
+            k,
+            u: [
+                m1 * m2,
+                m1 * b2 + m2 * b1,
+                b1 * b2 + k * (m1 + m2),
+                k * (b1 + b2),
+            ],
+            b1_k: b1 / k,
+            m1_k: m1 / k,
+        }
+    }
+
+    /// [`references`] with these coefficients.
+    #[inline]
+    pub fn references(&self, y: &[f64; 5], est: &Estimate) -> (Vector4<f64>, f64) {
+        let Self { m2, b2, k, u, .. } = *self;
+        let [tm, _, _] = est.matched;
+        let [tmis, dtmis, ddtmis] = est.mismatched;
+        let x_ref = Vector4::new(
+            m2 * y[2] + b2 * y[1] + k * y[0] + tmis / k,
+            m2 * y[3] + b2 * y[2] + k * y[1] + dtmis / k,
+            k * y[0],
+            k * y[1],
+        );
+        let u_ref = u[0] * y[4]
+            + u[1] * y[3]
+            + u[2] * y[2]
+            + u[3] * y[1]
+            + tm
+            + tmis
+            + self.b1_k * dtmis
+            + self.m1_k * ddtmis;
+        (x_ref, u_ref)
+    }
 }
 
 /// Position mode (eq. 35-36): `y = q2_des / k`, derivative by derivative.

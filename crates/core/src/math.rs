@@ -69,10 +69,28 @@ pub fn abs(x: f64) -> f64 {
 pub fn powf(x: f64, y: f64) -> f64 {
     libm::pow(x, y)
 }
-/// Rounds half away from zero (exact, same bits as `f64::round`).
+/// Rounds half away from zero (exact, same bits as `f64::round` and `libm::round`, which
+/// costs ~48 instructions on x86-64 without SSE4.1; this is a truncating conversion and two
+/// compares). Below 2^52 the truncation `t` is exact, `x - t` is exact (same sign, |x - t| < 1,
+/// a multiple of x's ulp), and the sign of `x` is restored so that -0.4 gives -0.0 as libm
+/// does; at or beyond 2^52 (and for infinities and NaN) `x` is already integral and is
+/// returned as it is (`math::tests::round_matches_libm_bit_for_bit`).
 #[inline]
 pub fn round(x: f64) -> f64 {
-    libm::round(x)
+    if abs(x) < 4_503_599_627_370_496.0 {
+        let t = x as i64 as f64;
+        let d = x - t;
+        let r = if d >= 0.5 {
+            t + 1.0
+        } else if d <= -0.5 {
+            t - 1.0
+        } else {
+            t
+        };
+        r.copysign(x)
+    } else {
+        x
+    }
 }
 /// Smallest integer not below `x` (exact, same bits as `f64::ceil`).
 #[inline]
@@ -107,6 +125,49 @@ pub fn powi(x: f64, n: i32) -> f64 {
 #[cfg(test)]
 mod tests {
     extern crate std;
+
+    /// `round` and libm's agree bit for bit: halves, near-halves, signed zeros, large values
+    /// around 2^52 and 2^53, infinities, NaN, and a sweep of encoder-like quotients.
+    #[test]
+    fn round_matches_libm_bit_for_bit() {
+        let mut cases = std::vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            -2.5,
+            0.49999999999999994,
+            -0.49999999999999994,
+            4_503_599_627_370_495.5,
+            -4_503_599_627_370_495.5,
+            4_503_599_627_370_496.0,
+            9_007_199_254_740_993.0,
+            f64::MAX,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+            1e-320,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        let mut x = 1e-3_f64;
+        while x < 1e17 {
+            for v in [x, -x, x + 0.5, -x - 0.5, x.next_up(), x.next_down()] {
+                cases.push(v);
+            }
+            x *= 1.0173;
+        }
+        for v in cases {
+            assert_eq!(
+                super::round(v).to_bits(),
+                libm::round(v).to_bits(),
+                "round({v:e})"
+            );
+        }
+    }
 
     /// `powi` and the standard library's agree bit for bit on a spread of bases and exponents.
     #[test]

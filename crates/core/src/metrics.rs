@@ -54,28 +54,21 @@ pub struct Metrics {
     pub windows: Vec<WindowMetrics>,
 }
 
+/// Count, sum and sum of squares: what an RMS or a standard deviation needs (the channels
+/// whose extremes are not reported skip [`Acc`]'s min/max bookkeeping).
 #[derive(Debug, Clone, Default)]
-struct Acc {
+struct Moments {
     n: u64,
     sum: f64,
     sum2: f64,
-    max_abs: f64,
-    min: f64,
-    max: f64,
 }
 
-impl Acc {
+impl Moments {
+    #[inline]
     fn push(&mut self, v: f64) {
-        if self.n == 0 {
-            self.min = v;
-            self.max = v;
-        }
         self.n += 1;
         self.sum += v;
         self.sum2 += v * v;
-        self.max_abs = self.max_abs.max(v.abs());
-        self.min = self.min.min(v);
-        self.max = self.max.max(v);
     }
     fn rms(&self) -> f64 {
         if self.n == 0 {
@@ -84,19 +77,62 @@ impl Acc {
             crate::math::sqrt(self.sum2 / self.n as f64)
         }
     }
-    fn mean(&self) -> f64 {
+    fn std(&self) -> f64 {
         if self.n == 0 {
             0.0
         } else {
-            self.sum / self.n as f64
+            let m = self.sum / self.n as f64;
+            crate::math::sqrt((self.sum2 / self.n as f64 - m * m).max(0.0))
         }
     }
-    fn std(&self) -> f64 {
-        let m = self.mean();
-        if self.n == 0 {
+}
+
+/// [`Moments`] plus the extremes, for the tracking error (inputs are finite: checked by
+/// [`MetricsAccumulator::push`]).
+#[derive(Debug, Clone)]
+struct Acc {
+    m: Moments,
+    max_abs: f64,
+    min: f64,
+    max: f64,
+}
+
+impl Default for Acc {
+    fn default() -> Self {
+        // min/max start at the infinities so the first finite sample sets both, with no
+        // first-sample branch; an empty Acc reports 0 p2p through `p2p`.
+        Self {
+            m: Moments::default(),
+            max_abs: 0.0,
+            min: f64::INFINITY,
+            max: f64::NEG_INFINITY,
+        }
+    }
+}
+
+impl Acc {
+    #[inline]
+    fn push(&mut self, v: f64) {
+        self.m.push(v);
+        self.max_abs = self.max_abs.max(crate::math::abs(v));
+        self.min = self.min.min(v);
+        self.max = self.max.max(v);
+    }
+    fn rms(&self) -> f64 {
+        self.m.rms()
+    }
+    fn mean(&self) -> f64 {
+        if self.m.n == 0 {
             0.0
         } else {
-            crate::math::sqrt((self.sum2 / self.n as f64 - m * m).max(0.0))
+            self.m.sum / self.m.n as f64
+        }
+    }
+    fn p2p(&self) -> f64 {
+        if self.m.n == 0 {
+            0.0
+        } else {
+            self.max - self.min
         }
     }
 }
@@ -107,11 +143,11 @@ pub struct MetricsAccumulator {
     err: Acc,
     tail: Acc,
     tail_from: f64,
-    u: Acc,
-    du: Acc,
+    u: Moments,
+    du: Moments,
     u_prev: Option<f64>,
-    em: Acc,
-    emis: Acc,
+    em: Moments,
+    emis: Moments,
     windows: Vec<(Window, Acc)>,
     stable: bool,
 }
@@ -123,11 +159,11 @@ impl MetricsAccumulator {
             err: Acc::default(),
             tail: Acc::default(),
             tail_from: (duration_s - 1.0).max(0.0),
-            u: Acc::default(),
-            du: Acc::default(),
+            u: Moments::default(),
+            du: Moments::default(),
             u_prev: None,
-            em: Acc::default(),
-            emis: Acc::default(),
+            em: Moments::default(),
+            emis: Moments::default(),
             windows: windows
                 .iter()
                 .map(|w| (w.clone(), Acc::default()))
@@ -171,13 +207,13 @@ impl MetricsAccumulator {
             rms_error: self.err.rms(),
             max_abs_error: self.err.max_abs,
             steady_state_error: self.tail.mean(),
-            steady_state_p2p: self.tail.max - self.tail.min,
+            steady_state_p2p: self.tail.p2p(),
             control_effort: self.u.rms(),
             u_noise: self.du.std(),
             estimate_error_matched: self.em.rms(),
             estimate_error_mismatched: self.emis.rms(),
             stable: self.stable,
-            samples: self.err.n,
+            samples: self.err.m.n,
             windows: self
                 .windows
                 .iter()
@@ -188,8 +224,8 @@ impl MetricsAccumulator {
                     rms_error: a.rms(),
                     max_abs_error: a.max_abs,
                     mean_error: a.mean(),
-                    p2p_error: a.max - a.min,
-                    samples: a.n,
+                    p2p_error: a.p2p(),
+                    samples: a.m.n,
                 })
                 .collect(),
         }

@@ -113,6 +113,8 @@ struct FrictionTable {
     law: Friction,
     /// `1 / dv`.
     inv_dv: f64,
+    /// `cubics.len()` as f64: the bound checked before the index conversion.
+    len_f64: f64,
     /// Level of the smooth part `g = f - bv v` beyond the table.
     level: f64,
     /// Per interval `[v_i, v_i+1]` the cubic `g = c0 + c1 t + c2 t^2 + c3 t^3`, `t = v/dv - i`
@@ -126,6 +128,7 @@ impl FrictionTable {
         FrictionTable {
             law: *law,
             inv_dv: 0.0,
+            len_f64: 0.0,
             level: 0.0,
             cubics: Vec::new(),
         }
@@ -164,13 +167,28 @@ impl FrictionTable {
                 ]
             })
             .collect();
+        t.len_f64 = n as f64;
         t
     }
 
     /// Torque and slope at `v` (the law of [`Friction::torque_and_slope`], interpolated).
-    #[inline]
+    #[inline(always)]
     fn eval(&self, v: f64) -> (f64, f64) {
         let visc = self.law.viscous_nms;
+        let sign = if v < 0.0 { -1.0 } else { 1.0 };
+        let a = crate::math::abs(v) * self.inv_dv;
+        // `a < len` is false for NaN and beyond the table, so the conversion below never
+        // saturates (a u32 conversion is cheaper than a saturating usize one) and the slice
+        // index is in bounds.
+        if a < self.len_f64 {
+            let i = a as u32 as usize;
+            if let Some(&[c0, c1, c2, c3]) = self.cubics.get(i) {
+                let t = a - i as f64;
+                let g = ((c3 * t + c2) * t + c1) * t + c0;
+                let dg = (3.0 * c3 * t + 2.0 * c2) * t + c1;
+                return (sign * g + visc * v, dg * self.inv_dv + visc);
+            }
+        }
         if self.cubics.is_empty() {
             return if self.law.coulomb_nm == 0.0 && self.law.stiction_nm == 0.0 {
                 (visc * v, visc)
@@ -178,20 +196,8 @@ impl FrictionTable {
                 self.law.torque_and_slope(v)
             };
         }
-        let sign = if v < 0.0 { -1.0 } else { 1.0 };
-        let a = crate::math::abs(v) * self.inv_dv;
-        // `as usize` saturates (NaN -> 0); `get` is the only bounds check.
-        let i = a as usize;
-        match self.cubics.get(i) {
-            Some(&[c0, c1, c2, c3]) if a.is_finite() => {
-                let t = a - i as f64;
-                let g = ((c3 * t + c2) * t + c1) * t + c0;
-                let dg = (3.0 * c3 * t + 2.0 * c2) * t + c1;
-                (sign * g + visc * v, dg * self.inv_dv + visc)
-            }
-            // Beyond the table: the constant level.
-            _ => (sign * self.level + visc * v, visc),
-        }
+        // Beyond the table: the constant level.
+        (sign * self.level + visc * v, visc)
     }
 }
 
@@ -603,7 +609,7 @@ impl TruthPlant {
 
     /// Right-hand side and Jacobian entries for ROS3P (the law of `deriv`, friction from its
     /// table).
-    #[inline]
+    #[inline(always)]
     fn eval(&self, x: &[f64; 4], u: f64, ext: &ExternalTorque) -> Eval {
         let p = &self.cfg.params;
         let d = x[0] - x[2];
