@@ -404,6 +404,8 @@ pub struct TruthPlant {
     /// Accelerations at the start of the last ROS3P sample (reused by
     /// [`TruthPlant::advance_reporting`]).
     last_accel: [f64; 2],
+    /// Encoder resolutions (motor, link), rad per count, as [`quantise`] forms them; 0: exact.
+    resolution: [f64; 2],
 }
 
 /// `I - a J` for the Jacobian of an [`Eval`], eliminated down to its 2x2 core. `J` has rows
@@ -512,6 +514,7 @@ impl TruthPlant {
             },
             inv_m: [1.0 / p.m1, 1.0 / p.m2],
             last_accel: [0.0; 2],
+            resolution: [cfg.motor_counts_per_rev, cfg.link_counts_per_rev].map(resolution),
         })
     }
 
@@ -749,8 +752,8 @@ impl TruthPlant {
             q2 += self.cfg.noise_rad * self.rng.normal();
         }
         Sensed {
-            q1: quantise(q1, self.cfg.motor_counts_per_rev),
-            q2: quantise(q2, self.cfg.link_counts_per_rev),
+            q1: quantise_to(q1, self.resolution[0]),
+            q2: quantise_to(q2, self.resolution[1]),
         }
     }
 
@@ -771,11 +774,26 @@ impl TruthPlant {
 
 /// Rounds an angle to the nearest whole encoder count (`counts_per_rev = 0`: exact).
 pub fn quantise(q: f64, counts_per_rev: u32) -> f64 {
+    quantise_to(q, resolution(counts_per_rev))
+}
+
+/// Radians per count (0 for `counts_per_rev = 0`, exact positions).
+fn resolution(counts_per_rev: u32) -> f64 {
     if counts_per_rev == 0 {
-        return q;
+        0.0
+    } else {
+        2.0 * core::f64::consts::PI / counts_per_rev as f64
     }
-    let res = 2.0 * core::f64::consts::PI / counts_per_rev as f64;
-    crate::math::round(q / res) * res
+}
+
+/// [`quantise`] with the resolution formed once ([`TruthPlant::sense`] per sample).
+#[inline]
+fn quantise_to(q: f64, res: f64) -> f64 {
+    if res == 0.0 {
+        q
+    } else {
+        crate::math::round(q / res) * res
+    }
 }
 
 /// Encoder counts to radians.
