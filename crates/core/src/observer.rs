@@ -252,13 +252,8 @@ impl DisturbanceObserver for DigitalDob {
     fn update(&mut self, x: &Vector4<f64>, u_prev: f64) -> Estimate {
         let r = x - self.model.phi * self.x_prev - self.model.gamma * u_prev;
         let d = self.pinv * r;
-        // `F` is the unit upper-triangular Taylor matrix [[1, T, T^2/2], [0, 1, T], [0, 0, 1]]:
-        // its product written out skips the multiplications by 0 and 1 and gives the bits of
-        // `self.f * xi` (nalgebra sums column by column, and 1 * x, 0 * x + y are exact).
-        let (f01, f02, f12) = (self.f[(0, 1)], self.f[(0, 2)], self.f[(1, 2)]);
         for c in 0..2 {
-            let [x0, x1, x2] = [self.xi[c][0], self.xi[c][1], self.xi[c][2]];
-            let pred = Vector3::new(x0 + f01 * x1 + f02 * x2, x1 + f12 * x2, x2);
+            let pred = self.f * self.xi[c];
             let innov = d[c] - self.h.dot(&pred);
             self.xi[c] = pred + self.gain * innov;
         }
