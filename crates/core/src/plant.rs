@@ -970,6 +970,20 @@ mod tests {
                 );
             }
             assert!(t.eval(f64::NAN).0.is_nan());
+            // The table's edges: its last node, just inside, and far beyond:
+            // the bounds check before the index conversion sends each to the right branch.
+            let end = t.len_f64 / t.inv_dv;
+            for v in [end, end.next_down(), -end, -end.next_down(), 1e300, -1e300] {
+                let (tab, _) = t.eval(v);
+                let exact = f.torque(v);
+                assert!(
+                    (tab - exact).abs() <= 5e-8 * level.max(exact.abs()),
+                    "{v}: {tab} vs {exact}"
+                );
+            }
+            // No table: the law itself.
+            let direct = FrictionTable::direct(&f);
+            assert_eq!(direct.eval(0.3), f.torque_and_slope(0.3));
         }
         // Without Coulomb/stiction: plain viscous, no table.
         let visc = Friction {
