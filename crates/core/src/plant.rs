@@ -113,6 +113,8 @@ struct FrictionTable {
     law: Friction,
     /// `1 / dv`.
     inv_dv: f64,
+    /// `cubics.len()` as f64: the bound checked before the index conversion.
+    len_f64: f64,
     /// Level of the smooth part `g = f - bv v` beyond the table.
     level: f64,
     /// Per interval `[v_i, v_i+1]` the cubic `g = c0 + c1 t + c2 t^2 + c3 t^3`, `t = v/dv - i`
@@ -126,6 +128,7 @@ impl FrictionTable {
         FrictionTable {
             law: *law,
             inv_dv: 0.0,
+            len_f64: 0.0,
             level: 0.0,
             cubics: Vec::new(),
         }
@@ -164,13 +167,28 @@ impl FrictionTable {
                 ]
             })
             .collect();
+        t.len_f64 = n as f64;
         t
     }
 
     /// Torque and slope at `v` (the law of [`Friction::torque_and_slope`], interpolated).
-    #[inline]
+    #[inline(always)]
     fn eval(&self, v: f64) -> (f64, f64) {
         let visc = self.law.viscous_nms;
+        let sign = if v < 0.0 { -1.0 } else { 1.0 };
+        let a = crate::math::abs(v) * self.inv_dv;
+        // `a < len` is false for NaN and beyond the table, so the conversion below never
+        // saturates (a u32 conversion is cheaper than a saturating usize one) and the slice
+        // index is in bounds.
+        if a < self.len_f64 {
+            let i = a as u32 as usize;
+            if let Some(&[c0, c1, c2, c3]) = self.cubics.get(i) {
+                let t = a - i as f64;
+                let g = ((c3 * t + c2) * t + c1) * t + c0;
+                let dg = (3.0 * c3 * t + 2.0 * c2) * t + c1;
+                return (sign * g + visc * v, dg * self.inv_dv + visc);
+            }
+        }
         if self.cubics.is_empty() {
             return if self.law.coulomb_nm == 0.0 && self.law.stiction_nm == 0.0 {
                 (visc * v, visc)
@@ -178,20 +196,8 @@ impl FrictionTable {
                 self.law.torque_and_slope(v)
             };
         }
-        let sign = if v < 0.0 { -1.0 } else { 1.0 };
-        let a = crate::math::abs(v) * self.inv_dv;
-        // `as usize` saturates (NaN -> 0); `get` is the only bounds check.
-        let i = a as usize;
-        match self.cubics.get(i) {
-            Some(&[c0, c1, c2, c3]) if a.is_finite() => {
-                let t = a - i as f64;
-                let g = ((c3 * t + c2) * t + c1) * t + c0;
-                let dg = (3.0 * c3 * t + 2.0 * c2) * t + c1;
-                (sign * g + visc * v, dg * self.inv_dv + visc)
-            }
-            // Beyond the table: the constant level.
-            _ => (sign * self.level + visc * v, visc),
-        }
+        // Beyond the table: the constant level.
+        (sign * self.level + visc * v, visc)
     }
 }
 
@@ -398,6 +404,8 @@ pub struct TruthPlant {
     /// Accelerations at the start of the last ROS3P sample (reused by
     /// [`TruthPlant::advance_reporting`]).
     last_accel: [f64; 2],
+    /// Encoder resolutions (motor, link), rad per count, as [`quantise`] forms them; 0: exact.
+    resolution: [f64; 2],
 }
 
 /// `I - a J` for the Jacobian of an [`Eval`], eliminated down to its 2x2 core. `J` has rows
@@ -506,6 +514,7 @@ impl TruthPlant {
             },
             inv_m: [1.0 / p.m1, 1.0 / p.m2],
             last_accel: [0.0; 2],
+            resolution: [cfg.motor_counts_per_rev, cfg.link_counts_per_rev].map(resolution),
         })
     }
 
@@ -603,7 +612,7 @@ impl TruthPlant {
 
     /// Right-hand side and Jacobian entries for ROS3P (the law of `deriv`, friction from its
     /// table).
-    #[inline]
+    #[inline(always)]
     fn eval(&self, x: &[f64; 4], u: f64, ext: &ExternalTorque) -> Eval {
         let p = &self.cfg.params;
         let d = x[0] - x[2];
@@ -743,8 +752,8 @@ impl TruthPlant {
             q2 += self.cfg.noise_rad * self.rng.normal();
         }
         Sensed {
-            q1: quantise(q1, self.cfg.motor_counts_per_rev),
-            q2: quantise(q2, self.cfg.link_counts_per_rev),
+            q1: quantise_to(q1, self.resolution[0]),
+            q2: quantise_to(q2, self.resolution[1]),
         }
     }
 
@@ -765,11 +774,26 @@ impl TruthPlant {
 
 /// Rounds an angle to the nearest whole encoder count (`counts_per_rev = 0`: exact).
 pub fn quantise(q: f64, counts_per_rev: u32) -> f64 {
+    quantise_to(q, resolution(counts_per_rev))
+}
+
+/// Radians per count (0 for `counts_per_rev = 0`, exact positions).
+fn resolution(counts_per_rev: u32) -> f64 {
     if counts_per_rev == 0 {
-        return q;
+        0.0
+    } else {
+        2.0 * core::f64::consts::PI / counts_per_rev as f64
     }
-    let res = 2.0 * core::f64::consts::PI / counts_per_rev as f64;
-    crate::math::round(q / res) * res
+}
+
+/// [`quantise`] with the resolution formed once ([`TruthPlant::sense`] per sample).
+#[inline]
+fn quantise_to(q: f64, res: f64) -> f64 {
+    if res == 0.0 {
+        q
+    } else {
+        crate::math::round(q / res) * res
+    }
 }
 
 /// Encoder counts to radians.
@@ -946,6 +970,20 @@ mod tests {
                 );
             }
             assert!(t.eval(f64::NAN).0.is_nan());
+            // The table's edges: its last node, just inside, and far beyond:
+            // the bounds check before the index conversion sends each to the right branch.
+            let end = t.len_f64 / t.inv_dv;
+            for v in [end, end.next_down(), -end, -end.next_down(), 1e300, -1e300] {
+                let (tab, _) = t.eval(v);
+                let exact = f.torque(v);
+                assert!(
+                    (tab - exact).abs() <= 5e-8 * level.max(exact.abs()),
+                    "{v}: {tab} vs {exact}"
+                );
+            }
+            // No table: the law itself.
+            let direct = FrictionTable::direct(&f);
+            assert_eq!(direct.eval(0.3), f.torque_and_slope(0.3));
         }
         // Without Coulomb/stiction: plain viscous, no table.
         let visc = Friction {
