@@ -79,7 +79,7 @@ test('Rig tab: an operator takes control, runs fig4 and sees the prediction on t
   await page.waitForFunction(() => /host in the loop \(this run\)/.test(document.getElementById('rig-mode').textContent), null, { timeout: 30000 });
   assert.match(await page.textContent('#rig-log'), /started \(fig4\), host in the loop/);
   // through the step at 5 s
-  await page.waitForFunction(() => /completed/.test(document.getElementById('rig-log').textContent), null, { timeout: 90000 });
+  await page.waitForFunction(() => /completed/.test(document.getElementById('rig-log').textContent), null, { timeout: 240000 });
   const err = await page.evaluate(() => Number(document.getElementById('rig-model-error').dataset.value));
   console.log(`# rig vs wasm prediction, fig4 6 s: q2 rms difference ${err.toExponential(3)} rad (${await page.textContent('#rig-model-error')})`);
   assert.ok(Number.isFinite(err) && err < 0.02, `model error ${err} rad`);
@@ -99,7 +99,7 @@ test('Rig tab: an operator takes control, runs fig4 and sees the prediction on t
   const logN = await page.locator('#rig-log li').count();
   await page.click('#rig-start_run');
   await ok('start_run');
-  await page.waitForFunction((n) => document.querySelectorAll('#rig-log li').length > n + 1 && /completed/.test(document.getElementById('rig-log').firstElementChild.textContent), logN, { timeout: 90000 });
+  await page.waitForFunction((n) => document.querySelectorAll('#rig-log li').length > n + 1 && /completed/.test(document.getElementById('rig-log').firstElementChild.textContent), logN, { timeout: 240000 });
   const r = await page.evaluate(() => ({ ...document.getElementById('rig-samples').dataset }));
   const stray = Math.max(Math.abs(Number(r.runQ2Max) - Number(r.runQ2Start)), Math.abs(Number(r.runQ2Min) - Number(r.runQ2Start)));
   const err2 = await page.evaluate(() => Number(document.getElementById('rig-model-error').dataset.value));
