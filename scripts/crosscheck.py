@@ -92,7 +92,7 @@ for i in range(n):
 with tempfile.NamedTemporaryFile(suffix=".csv") as f:
     sea("run", "nominal", "--controller", "dfc", "--out", f.name)
     rows = list(csv.DictReader(open(f.name)))
-q2_sea = np.array([float(r["q2"]) for r in rows])
+q2_sea = np.array([float(r["q2_true"]) for r in rows])
 diff = np.max(np.abs(q2_sea - q2))
 check("nominal DFC trajectory q2 vs scipy re-implementation", len(rows) == n and diff < 1e-6, f"{n} samples, max |diff| {diff:.2e} rad")
 # The committed JSON Schema accepts every scenario file and rejects a typo'd field.

@@ -173,10 +173,11 @@ test('a shared URL brings the same settings and the same run back', async () => 
 test('CSV download has the telemetry header and one row per sample', async () => {
   const page = await open('#s=fig4&dur=2&speed=max');
   await waitDone(page);
-  // sea_core::Sample::FIELDS, as the wasm module exports it
+  // sea_core::telemetry::COLUMNS, as the wasm module exports it
   const FIELDS = await page.evaluate(async () => (await import('./pkg/sea_wasm.js')).fields());
-  assert.equal(FIELDS.length, 23);
-  assert.deepEqual(FIELDS.slice(0, 5), ['t', 'r', 'q1', 'dq1', 'q2']);
+  assert.equal(FIELDS.length, 29);
+  assert.deepEqual(FIELDS.slice(0, 5), ['t', 'r', 'q1_meas', 'q2_meas', 'dq1_est']);
+  for (const f of ['q2_true', 'error', 'error_true', 'seq', 'q2_counts']) assert.ok(FIELDS.includes(f), f);
   for (const twin of ['prc', 'dfc']) {
     const [dl] = await Promise.all([page.waitForEvent('download'), page.click(`#csv-${twin}`)]);
     assert.equal(dl.suggestedFilename(), `fig4-${twin}.csv`);
@@ -185,6 +186,10 @@ test('CSV download has the telemetry header and one row per sample', async () =>
     assert.equal(lines[0], FIELDS.join(','));
     assert.equal(lines.length - 1, 4000, 'rows = 2 s / 0.5 ms');
     assert.equal(lines[4000].split(',').length, FIELDS.length);
+    // the rig's raw columns are empty cells in a simulation; the true ones are filled
+    const last = lines[4000].split(',');
+    assert.equal(last[FIELDS.indexOf('q2_counts')], '');
+    assert.ok(Number.isFinite(Number(last[FIELDS.indexOf('q2_true')])) && last[FIELDS.indexOf('q2_true')] !== '');
     assert.equal(Number(lines[4000].split(',')[0]), 3999 * 0.0005);
   }
   // saving the experiment gives a file the loader reads back

@@ -258,7 +258,7 @@ function recordStep(batches) {
     const t = batches[0][i * NF + FIELDS.t];
     if (t < stepRec.t0 || t >= stepRec.t1) continue;
     stepRec.t.push(t);
-    batches.forEach((b, k) => stepRec.q[k].push(b[i * NF + FIELDS.q2]));
+    batches.forEach((b, k) => stepRec.q[k].push(b[i * NF + FIELDS.q2_true]));
   }
 }
 /** Rise time 10-90 %, overshoot and 2 % settling time of twin k's recorded step (null if not reached). */
@@ -322,7 +322,7 @@ function drawState() {
   const states = drawn.map((t) => {
     const v = lab.last(t);
     const pos = st.exp.controller.mode === 'position';
-    return { q1: v[FIELDS.q1], q2: v[FIELDS.q2], r: pos ? v[FIELDS.r] : null, force: v[FIELDS.spring_force], ext: v[FIELDS.ext_link],
+    return { q1: v[FIELDS.q1_true], q2: v[FIELDS.q2_true], r: pos ? v[FIELDS.r] : null, force: v[FIELDS.spring_force_true], ext: v[FIELDS.ext_link_true],
       contact: st.exp.plant.contact || null, diverged: lab.diverged(t) };
   });
   drawing.draw(states, { active: drag.active, torque: drag.torque });
@@ -546,7 +546,7 @@ function pointer(ev) {
   return { x: ev.clientX - r.left, y: ev.clientY - r.top };
 }
 function applyDrag() {
-  const q2 = lab.last(drawn[Math.min(drag.row, drawn.length - 1)])[FIELDS.q2];
+  const q2 = lab.last(drawn[Math.min(drag.row, drawn.length - 1)])[FIELDS.q2_true];
   drag.torque = Math.max(-TMAX, Math.min(TMAX, KD * (drag.angle - q2)));
   // Re-issued every frame; lasts a little longer than a frame so it is continuous.
   const dur = st.speed === 'max' ? 0.05 : Math.max(0.05, 0.1 * Number(st.speed));

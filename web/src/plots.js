@@ -74,28 +74,32 @@ function fin(v) { return Number.isFinite(v) && Math.abs(v) < LIM ? v : null; }
 export class Plots {
   /**
    * `yHint`: {plot id: [lo, hi]} the y range a plot starts with (the scale the run will have, so
-   * that flat lines at the start are not read on an arbitrary 0..100 axis); `omit`: fields with no
+   * that flat lines at the start are not read on an arbitrary 0..100 axis); `measured`: plot the
+   * measured link angle and spring force (`q2_meas`, `spring_force_meas`: a rig has no true
+   * ones) instead of the simulator's true ones; `omit`: fields with no
    * data here (a rig has no true disturbances), left out of the plots.
    */
-  constructor(container, { twins, fields, mode, ts, total, window, yHint = {}, omit = [], ghost = null }) {
+  constructor(container, { twins, fields, mode, ts, total, window, yHint = {}, omit = [], ghost = null, measured = false }) {
     this.container = container;
     this.fields = fields;
     this.twins = twins;
     const first = twins[0];
     // A prediction (Rig mode's 'sim' twin) is drawn dashed on top of the measured line.
-    const tw = (f, scale = 1, unit = '') => twins.map((l, i) => ({ label: `${f} ${l.toUpperCase()}${unit}`, twin: l, field: f, scale, color: twinColor(l, i), dash: l === 'sim' ? [5, 4] : undefined }));
+    // Columns by name (sea_core::telemetry::COLUMNS); legends name the quantity without its source suffix.
+    const Q2 = measured ? 'q2_meas' : 'q2_true'; const SF = measured ? 'spring_force_meas' : 'spring_force_true';
+    const tw = (f, scale = 1, unit = '') => twins.map((l, i) => ({ label: `${f.replace(/_(true|meas)$/, '')} ${l.toUpperCase()}${unit}`, twin: l, field: f, scale, color: twinColor(l, i), dash: l === 'sim' ? [5, 4] : undefined }));
     const one = (f, label, color, scale = 1, dash) => ({ label, twin: first, field: f, scale, color, dash });
     const force = mode === 'force';
     this.defs = [
       force
-        ? { id: 'track', title: 'Spring force (mN m) and reference', series: [one('r', 'reference', COLORS.ref, 1e3, [6, 4]), ...tw('spring_force', 1e3)] }
-        : { id: 'track', title: 'Link angle q2 (rad) and reference', series: [one('r', 'reference', COLORS.ref, 1, [6, 4]), ...tw('q2')] },
-      ...(force ? [{ id: 'q2', title: 'Link angle q2 (rad)', series: tw('q2') }] : []),
+        ? { id: 'track', title: 'Spring force (mN m) and reference', series: [one('r', 'reference', COLORS.ref, 1e3, [6, 4]), ...tw(SF, 1e3)] }
+        : { id: 'track', title: 'Link angle q2 (rad) and reference', series: [one('r', 'reference', COLORS.ref, 1, [6, 4]), ...tw(Q2)] },
+      ...(force ? [{ id: 'q2', title: 'Link angle q2 (rad)', series: tw(Q2) }] : []),
       { id: 'u', title: 'Motor torque u (mN m)', series: tw('u', 1e3) },
       { id: 'dist', title: `Disturbances (mN m), ${first.toUpperCase()}: estimated vs true`,
         series: [one('tau_m_hat', 'τm est', '#1f6fd1', 1e3), one('tau_m_true', 'τm true', '#0b3d91', 1e3, [4, 3]),
           one('tau_mis_hat', 'τmis est', '#c0392b', 1e3), one('tau_mis_true', 'τmis true', '#6e0f0f', 1e3, [4, 3]),
-          one('ext_link', 'push + load', COLORS.push, 1e3, [2, 2])].filter((x) => !omit.includes(x.field)) },
+          one('ext_link_true', 'push + load', COLORS.push, 1e3, [2, 2])].filter((x) => !omit.includes(x.field)) },
       { id: 'y', title: 'Flat output y', series: tw('y') },
     ];
     // The previous run's tracked output, grey and dotted under this run's lines ("overlay previous run").

@@ -287,7 +287,7 @@ export class Rig {
     const run = epoch != null && experiment;
     const total = run ? Math.round(experiment.duration_s / this.ts) : Math.round(10 / this.ts);
     this.plots = new Plots($('rig-plots'), { twins: TWINS, fields: this.FIELDS, mode: run ? this.mode : 'position', ts: this.ts, total, window: run ? 'run' : '10',
-      omit: ['tau_m_true', 'tau_mis_true'] }); // a rig cannot know the true disturbances
+      measured: true, omit: ['tau_m_true', 'tau_mis_true', 'ext_link_true'] }); // a rig cannot know the true disturbances
     $('rig-live').hidden = true;
   }
 
@@ -296,15 +296,15 @@ export class Rig {
     if (n <= 0) return;
     this.samples += n;
     const cnt = $('rig-samples');
-    cnt.dataset.count = String(this.samples); cnt.dataset.q2 = String(m.q2[n - 1]);
-    this.q2 = Number(m.q2[n - 1]); if (m.q1) this.q1 = Number(m.q1[n - 1]);
+    cnt.dataset.count = String(this.samples); cnt.dataset.q2 = String(m.q2_meas[n - 1]);
+    this.q2 = Number(m.q2_meas[n - 1]); if (m.q1_meas) this.q1 = Number(m.q1_meas[n - 1]);
     if (m.run != null) {
       // how far the link strays from where the run started (a start "from here" must not snap it)
-      if (!this.run || this.run.id !== m.run) this.run = { id: m.run, q2Start: Number(m.q2[0]), min: Infinity, max: -Infinity };
-      for (let i = 0; i < n; i++) { const v = Number(m.q2[i]); if (v < this.run.min) this.run.min = v; if (v > this.run.max) this.run.max = v; }
+      if (!this.run || this.run.id !== m.run) this.run = { id: m.run, q2Start: Number(m.q2_meas[0]), min: Infinity, max: -Infinity };
+      for (let i = 0; i < n; i++) { const v = Number(m.q2_meas[i]); if (v < this.run.min) this.run.min = v; if (v > this.run.max) this.run.max = v; }
       Object.assign(cnt.dataset, { run: m.run, runQ2Start: String(this.run.q2Start), runQ2Min: String(this.run.min), runQ2Max: String(this.run.max) });
     }
-    cnt.textContent = `${this.samples} samples received, q2 = ${Number(m.q2[n - 1]).toFixed(4)} rad`;
+    cnt.textContent = `${this.samples} samples received, q2 = ${Number(m.q2_meas[n - 1]).toFixed(4)} rad`;
     const run = m.run ?? null;
     if (run !== this.epoch) {
       if (run == null) {
@@ -340,7 +340,8 @@ export class Rig {
       const last = Math.round(m.t[n - 1] / this.ts);
       let s0 = this.sim.samplesDone();
       let need = last + 1 - s0;
-      const ef = this.mode === 'force' ? FIELDS.spring_force : FIELDS.q2;
+      // rig and prediction compared on the same measured quantity (the prediction's encoders)
+      const ef = this.mode === 'force' ? FIELDS.spring_force_meas : FIELDS.q2_meas;
       // Lab.step advances at most 4096 samples a call: step in slices, matching rows in each.
       while (need > 0) {
         const got = this.sim.step(Math.min(need, 4096));

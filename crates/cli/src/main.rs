@@ -312,13 +312,16 @@ fn run_with_progress(e: &Experiment, label: &str, mut f: impl FnMut(&Sample)) ->
 }
 
 fn write_csv(path: &str, rows: &[Sample]) -> Result<()> {
+    use sea_core::telemetry::{write_csv_header, write_csv_row};
     let f = std::fs::File::create(path).with_context(|| format!("cannot create {path}"))?;
     let mut w = std::io::BufWriter::new(f);
-    writeln!(w, "{}", Sample::FIELDS.join(","))?;
+    let mut line = String::with_capacity(1024);
+    write_csv_header(&mut line).expect("write to a String");
+    w.write_all(line.as_bytes())?;
     for s in rows {
-        let v = s.values();
-        let line: Vec<String> = v.iter().map(|x| format!("{x}")).collect();
-        writeln!(w, "{}", line.join(","))?;
+        line.clear();
+        write_csv_row(&s.values(), &mut line).expect("write to a String");
+        w.write_all(line.as_bytes())?;
     }
     w.flush().with_context(|| format!("cannot write {path}"))?;
     Ok(())

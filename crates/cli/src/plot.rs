@@ -34,9 +34,9 @@ pub fn compare_svg(path: &str, e: &Experiment, prc: &[Sample], dfc: &[Sample]) -
     let panels = root.split_evenly((3, 1));
     let t_end = e.duration_s;
     let main: fn(&Sample) -> f64 = if force {
-        |s| s.spring_force * 1e3
+        |s| s.spring_force_true * 1e3
     } else {
-        |s| s.q2
+        |s| s.q2_true
     };
     let main_label = if force {
         "spring force (mN m)"

@@ -57,7 +57,7 @@ fn run_writes_csv_and_json_metrics() {
     }
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next().unwrap(), sea_core::Sample::FIELDS.join(","));
+    assert_eq!(lines.next().unwrap(), sea_core::telemetry::NAMES.join(","));
     assert_eq!(lines.count(), 10_000, "5 s at 2 kHz");
     std::fs::remove_dir_all(&dir).ok();
 }

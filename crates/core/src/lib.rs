@@ -42,6 +42,7 @@ pub mod plant;
 pub mod reference;
 pub mod rng;
 pub mod sim;
+pub mod telemetry;
 pub mod velocity;
 
 pub use controller::{Controller, ControllerConfig, Law, Measurement, Mode, Output};

@@ -138,13 +138,15 @@ impl MetricsAccumulator {
 
     /// Adds one sample.
     pub fn push(&mut self, s: &Sample) {
-        if !s.error.is_finite() {
+        // The true error in simulation, the measured one where there is no truth.
+        let error = s.best_error();
+        if !error.is_finite() {
             self.stable = false;
             return;
         }
-        self.err.push(s.error);
+        self.err.push(error);
         if s.t >= self.tail_from {
-            self.tail.push(s.error);
+            self.tail.push(error);
         }
         self.u.push(s.u);
         if let Some(p) = self.u_prev {
@@ -155,7 +157,7 @@ impl MetricsAccumulator {
         self.emis.push(s.tau_mis_hat - s.tau_mis_true);
         for (w, a) in &mut self.windows {
             if s.t >= w.t0_s && s.t < w.t1_s {
-                a.push(s.error);
+                a.push(error);
             }
         }
     }

@@ -2,122 +2,18 @@
 //! This is what the CLI, the browser and the tests run; the server runs the same controller
 //! against a rig instead of a [`TruthPlant`].
 
-use crate::controller::{Controller, Measurement, Mode};
+use crate::controller::{Controller, Measurement};
 use crate::error::CoreError;
 use crate::experiment::{external_torque, Disturbance, Experiment};
 use crate::model::Params;
 use crate::plant::{ExternalTorque, TruthPlant};
 use crate::reference::Reference;
+use crate::telemetry::{self, Truth};
 use alloc::vec::Vec;
 
-/// Everything recorded about one sample (SI units). Column names: [`Sample::FIELDS`].
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Sample {
-    /// Time, s.
-    pub t: f64,
-    /// Reference value (q2_des in rad, or F_des in N m).
-    pub r: f64,
-    /// True motor angle, rad.
-    pub q1: f64,
-    /// True motor velocity, rad/s.
-    pub dq1: f64,
-    /// True link angle, rad.
-    pub q2: f64,
-    /// True link velocity, rad/s.
-    pub dq2: f64,
-    /// Measured (quantised) motor angle, rad.
-    pub q1_meas: f64,
-    /// Measured (quantised) link angle, rad.
-    pub q2_meas: f64,
-    /// Motor velocity the controller used, rad/s.
-    pub dq1_est: f64,
-    /// Link velocity the controller used, rad/s.
-    pub dq2_est: f64,
-    /// State reference q1_ref, rad.
-    pub q1_ref: f64,
-    /// State reference q2_ref, rad.
-    pub q2_ref: f64,
-    /// Torque command, N m.
-    pub u: f64,
-    /// Feed-forward torque, N m.
-    pub u_ref: f64,
-    /// Estimated matched disturbance, N m.
-    pub tau_m_hat: f64,
-    /// Estimated mismatched disturbance, N m.
-    pub tau_mis_hat: f64,
-    /// True matched disturbance, N m.
-    pub tau_m_true: f64,
-    /// True mismatched disturbance, N m.
-    pub tau_mis_true: f64,
-    /// True spring force, N m.
-    pub spring_force: f64,
-    /// Flat output y.
-    pub y: f64,
-    /// External torque on the link (disturbance profiles + user push), N m.
-    pub ext_link: f64,
-    /// Environment (contact) torque on the link, N m.
-    pub contact: f64,
-    /// Tracking error: q2 - q2_des (position, rad) or F_spring - F_des (force, N m).
-    pub error: f64,
-}
-
-impl Sample {
-    /// Column names, in the order of [`Sample::values`].
-    pub const FIELDS: [&'static str; 23] = [
-        "t",
-        "r",
-        "q1",
-        "dq1",
-        "q2",
-        "dq2",
-        "q1_meas",
-        "q2_meas",
-        "dq1_est",
-        "dq2_est",
-        "q1_ref",
-        "q2_ref",
-        "u",
-        "u_ref",
-        "tau_m_hat",
-        "tau_mis_hat",
-        "tau_m_true",
-        "tau_mis_true",
-        "spring_force",
-        "y",
-        "ext_link",
-        "contact",
-        "error",
-    ];
-
-    /// The values in the order of [`Sample::FIELDS`].
-    pub fn values(&self) -> [f64; 23] {
-        [
-            self.t,
-            self.r,
-            self.q1,
-            self.dq1,
-            self.q2,
-            self.dq2,
-            self.q1_meas,
-            self.q2_meas,
-            self.dq1_est,
-            self.dq2_est,
-            self.q1_ref,
-            self.q2_ref,
-            self.u,
-            self.u_ref,
-            self.tau_m_hat,
-            self.tau_mis_hat,
-            self.tau_m_true,
-            self.tau_mis_true,
-            self.spring_force,
-            self.y,
-            self.ext_link,
-            self.contact,
-            self.error,
-        ]
-    }
-}
+/// Everything recorded about one sample of a simulation: the [`telemetry::Row`] with the truth
+/// filled in. Column names: [`telemetry::COLUMNS`].
+pub type Sample = telemetry::Row;
 
 /// A user push on the link: `torque_nm` until sample `until`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -259,35 +155,18 @@ impl Simulation {
             self.diverged = true;
         }
         self.k += 1;
-        let error = match self.controller.config().mode {
-            Mode::Position => x[2] - r[0],
-            Mode::Force => spring - r[0],
-        };
-        Sample {
-            t,
-            r: r[0],
-            q1: x[0],
-            dq1: x[1],
-            q2: x[2],
-            dq2: x[3],
-            q1_meas: sensed.q1,
-            q2_meas: sensed.q2,
-            dq1_est: out.x[1],
-            dq2_est: out.x[3],
-            q1_ref: out.x_ref[0],
-            q2_ref: out.x_ref[2],
-            u,
-            u_ref: out.u_ref,
-            tau_m_hat: out.estimate.matched[0],
-            tau_mis_hat: out.estimate.mismatched[0],
-            tau_m_true: dist[0],
-            tau_mis_true: dist[1],
-            spring_force: spring,
-            y: out.flat[0],
-            ext_link: ext.link_nm,
-            contact,
-            error,
-        }
+        let mode = self.controller.config().mode;
+        telemetry::Row::from_control(t, mode, &m, &out, u, r[0]).with_truth(
+            mode,
+            &Truth {
+                x: [x[0], x[1], x[2], x[3]],
+                tau_m: dist[0],
+                tau_mis: dist[1],
+                spring_force: spring,
+                ext_link: ext.link_nm,
+                contact,
+            },
+        )
     }
 }
 

@@ -1,6 +1,7 @@
-//! Reads a run's CSV: `sea run --out` files (columns `t`, `u`, `q1_meas`, `q2_meas`) and the
-//! rig recordings of sea-server (`t`, `u`, `q1`, `q2`, where `q1`, `q2` are the encoder
-//! positions). Only the measured positions are used, never the simulator's true state.
+//! Reads a run's CSV: any CSV of the one telemetry layout (`sea_core::telemetry::COLUMNS`: `sea
+//! run --out` files, the page's downloads and sea-server's recordings) by the columns `t`, `u`,
+//! `q1_meas`, `q2_meas`, and recordings of older servers (`q1`, `q2` were the encoder positions
+//! there). Only the measured positions are used, never the simulator's true state.
 
 use crate::{IdentError, RunData};
 
@@ -29,7 +30,7 @@ pub fn parse(text: &str) -> Result<RunData, IdentError> {
             .find_map(|n| header.iter().position(|h| h == n))
             .ok_or_else(|| IdentError::Data(format!("CSV has no column {}", names.join(" or "))))
     };
-    // A simulator CSV has both `q1` (true) and `q1_meas` (encoder): prefer the encoder.
+    // `q1`/`q2` only in recordings made before the one telemetry layout (encoder positions).
     let (it, iu, i1, i2) = (
         col(&["t"])?,
         col(&["u"])?,

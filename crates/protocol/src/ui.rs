@@ -5,6 +5,7 @@ use crate::limits::{finite, in_range, text, Validate};
 use sea_core::controller::GainDesign;
 use sea_core::gains::Pole;
 use sea_core::observer::ObserverKind;
+use sea_core::telemetry::Row;
 use sea_core::{Experiment, Law, Mode};
 use serde::{Deserialize, Serialize};
 
@@ -320,21 +321,24 @@ pub struct UiWelcome {
     pub status: Status,
 }
 
-/// Telemetry columns besides `seq`, in order.
+/// The columns of a telemetry [`Batch`] besides `seq`: the columns of
+/// `sea_core::telemetry::COLUMNS` a rig has (clock, measured, controller), in that order. The
+/// true columns exist only in simulation and the raw rig columns only in recordings, so batches
+/// leave them out (a test checks this list against the core's).
 pub const COLUMNS: [&str; 15] = [
     "t",
     "r",
-    "q1",
-    "q2",
-    "dq1",
-    "dq2",
+    "q1_meas",
+    "q2_meas",
+    "dq1_est",
+    "dq2_est",
     "q1_ref",
     "q2_ref",
     "u",
     "u_ref",
     "tau_m_hat",
     "tau_mis_hat",
-    "spring_force",
+    "spring_force_meas",
     "y",
     "error",
 ];
@@ -344,13 +348,15 @@ pub const COLUMNS: [&str; 15] = [
 pub struct LoopSample {
     /// Gateway sample number.
     pub seq: u64,
-    /// The values of [`COLUMNS`], in order.
-    pub values: [f64; 15],
+    /// The telemetry row (true columns absent).
+    pub row: Row,
 }
 
-/// A batch of consecutive samples, columnar.
+/// A batch of consecutive samples, columnar; the fields are [`COLUMNS`] (see
+/// `sea_core::telemetry::COLUMNS` for units and meaning).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[allow(missing_docs)] // each field is the telemetry column of the same name
 pub struct Batch {
     /// Run id, or `None` outside a run.
     pub run: Option<String>,
@@ -358,61 +364,46 @@ pub struct Batch {
     pub n: usize,
     /// Sample numbers.
     pub seq: Vec<u64>,
-    /// Run time (or `seq * ts` outside a run), s.
     pub t: Vec<f64>,
-    /// Reference.
     pub r: Vec<f64>,
-    /// Measured motor angle, rad.
-    pub q1: Vec<f64>,
-    /// Measured link angle, rad.
-    pub q2: Vec<f64>,
-    /// Motor velocity estimate, rad/s.
-    pub dq1: Vec<f64>,
-    /// Link velocity estimate, rad/s.
-    pub dq2: Vec<f64>,
-    /// State reference q1, rad.
+    pub q1_meas: Vec<f64>,
+    pub q2_meas: Vec<f64>,
+    pub dq1_est: Vec<f64>,
+    pub dq2_est: Vec<f64>,
     pub q1_ref: Vec<f64>,
-    /// State reference q2, rad.
     pub q2_ref: Vec<f64>,
-    /// Torque command, N m.
     pub u: Vec<f64>,
-    /// Feed-forward torque, N m.
     pub u_ref: Vec<f64>,
-    /// Matched disturbance estimate, N m.
     pub tau_m_hat: Vec<f64>,
-    /// Mismatched disturbance estimate, N m.
     pub tau_mis_hat: Vec<f64>,
-    /// Spring force from the measurement, N m.
-    pub spring_force: Vec<f64>,
-    /// Flat output.
+    pub spring_force_meas: Vec<f64>,
     pub y: Vec<f64>,
-    /// Tracking error.
     pub error: Vec<f64>,
 }
 
 impl Batch {
     /// A batch from samples.
     pub fn from_samples(run: Option<String>, samples: &[LoopSample]) -> Self {
-        let col = |i: usize| samples.iter().map(|s| s.values[i]).collect::<Vec<f64>>();
+        let col = |f: fn(&Row) -> f64| samples.iter().map(|s| f(&s.row)).collect::<Vec<f64>>();
         Batch {
             run,
             n: samples.len(),
             seq: samples.iter().map(|s| s.seq).collect(),
-            t: col(0),
-            r: col(1),
-            q1: col(2),
-            q2: col(3),
-            dq1: col(4),
-            dq2: col(5),
-            q1_ref: col(6),
-            q2_ref: col(7),
-            u: col(8),
-            u_ref: col(9),
-            tau_m_hat: col(10),
-            tau_mis_hat: col(11),
-            spring_force: col(12),
-            y: col(13),
-            error: col(14),
+            t: col(|r| r.t),
+            r: col(|r| r.r),
+            q1_meas: col(|r| r.q1_meas),
+            q2_meas: col(|r| r.q2_meas),
+            dq1_est: col(|r| r.dq1_est),
+            dq2_est: col(|r| r.dq2_est),
+            q1_ref: col(|r| r.q1_ref),
+            q2_ref: col(|r| r.q2_ref),
+            u: col(|r| r.u),
+            u_ref: col(|r| r.u_ref),
+            tau_m_hat: col(|r| r.tau_m_hat),
+            tau_mis_hat: col(|r| r.tau_mis_hat),
+            spring_force_meas: col(|r| r.spring_force_meas),
+            y: col(|r| r.y),
+            error: col(|r| r.error),
         }
     }
 }
@@ -564,9 +555,27 @@ mod tests {
             Some("r1".into()),
             &[LoopSample {
                 seq: 5,
-                values: [1.0; 15],
+                row: Row::from_values(&[1.0; sea_core::telemetry::N]),
             }],
         );
+        // every column of the batch is named as its column of the one telemetry list
+        let json = serde_json::to_value(&b).unwrap();
+        for c in COLUMNS {
+            assert_eq!(json[c], serde_json::json!([1.0]), "{c}");
+        }
+        use sea_core::telemetry::{Source, COLUMNS as ALL};
+        let rig: Vec<&str> = ALL
+            .iter()
+            .filter(|c| {
+                matches!(
+                    c.source,
+                    Source::Clock | Source::Measured | Source::Controller
+                )
+            })
+            .map(|c| c.name)
+            .filter(|n| *n != "seq")
+            .collect();
+        assert_eq!(rig, COLUMNS);
         let text = serde_json::to_string(&ServerToUi::Telemetry(b.clone())).unwrap();
         assert!(text.starts_with(r#"{"type":"telemetry""#), "{text}");
         let back: ServerToUi = serde_json::from_str(&text).unwrap();

@@ -6,7 +6,7 @@ use crate::drive::Record;
 use crate::state::Frame;
 use sea_core::ControllerConfig;
 use sea_protocol::gateway::RigInfo;
-use sea_protocol::ui::{Overrides, ServerToUi, COLUMNS};
+use sea_protocol::ui::{Overrides, ServerToUi};
 use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -49,6 +49,8 @@ pub struct RunMeta {
 }
 
 /// What the recorder thread is told.
+// Samples are nearly every message and travel by value: boxing them would allocate per sample.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug)]
 pub enum RecMsg {
     /// A run starts.
@@ -72,16 +74,13 @@ pub enum RecMsg {
 /// task forwards, i.e. every [`crate::state::FLOW_POLL`]), and at least every this many rows.
 pub const FLUSH_EVERY: u64 = 100;
 
-/// CSV header columns.
+/// CSV header columns: the one telemetry list, `sea_core::telemetry::COLUMNS` (true columns
+/// are empty cells in a recording).
 pub fn csv_columns() -> Vec<String> {
-    let mut c = vec![
-        "seq".to_string(),
-        "t_gateway_us".into(),
-        "q1_counts".into(),
-        "q2_counts".into(),
-    ];
-    c.extend(COLUMNS.iter().map(|s| s.to_string()));
-    c
+    sea_core::telemetry::NAMES
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
 }
 
 struct Current {
@@ -220,15 +219,10 @@ pub fn spawn(
 }
 
 fn write_row(w: &mut impl Write, r: &Record) -> std::io::Result<()> {
-    write!(
-        w,
-        "{},{},{},{}",
-        r.sample.seq, r.t_us, r.q1_counts, r.q2_counts
-    )?;
-    for v in r.sample.values {
-        write!(w, ",{v}")?;
-    }
-    writeln!(w)
+    let mut line = String::with_capacity(512);
+    sea_core::telemetry::write_csv_row(&r.sample.row.values(), &mut line)
+        .map_err(std::io::Error::other)?;
+    w.write_all(line.as_bytes())
 }
 
 /// Writes `<dir>/<id>.json` atomically (temporary file, then rename).

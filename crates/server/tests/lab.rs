@@ -59,6 +59,10 @@ fn fig4_matches_offline_simulation() {
     let missed = gw.stats().missed.load(Relaxed) - missed_before;
     let (h, rows) = block_on(fetch_csv(&srv, &id));
     assert_eq!(rows.len() as u64, e.samples(), "every sample recorded");
+    // the one telemetry layout (same header as the CLI's and the page's CSV); a rig has no truth
+    assert_eq!(h, sea_core::telemetry::NAMES);
+    assert!(rows.iter().all(|r| r[col(&h, "q2_true")].is_nan()));
+    assert!(rows.iter().all(|r| r[col(&h, "q2_counts")].is_finite()));
     let (ci, cs) = (col(&h, "error"), col(&h, "seq"));
     for w in rows.windows(2) {
         assert_eq!(w[1][cs], w[0][cs] + 1.0, "consecutive samples");

@@ -11,7 +11,12 @@ use sea_core::{Experiment, Sample, Simulation};
 use serde_json::{json, Map, Value};
 
 /// Number of telemetry fields per sample.
-pub const NF: usize = Sample::FIELDS.len();
+pub const NF: usize = sea_core::telemetry::N;
+
+/// Fields per history row: the columns a simulation fills (`sea_core::telemetry::N_SIM`); the
+/// rig's raw columns are always absent here, so the history does not spend memory on them and
+/// the CSV writes them as empty cells.
+pub const HF: usize = sea_core::telemetry::N_SIM;
 
 /// Keys of the lab config that are not part of the experiment JSON.
 pub const LAB_KEYS: [&str; 5] = ["compare", "sweep_twins", "history_s", "endless", "lab"];
@@ -24,11 +29,11 @@ pub const DEFAULT_HISTORY_S: f64 = 120.0;
 /// in wasm memory, however long it runs (docs/browser.md states the page's bound).
 pub const MAX_HISTORY_BYTES: usize = 48 << 20;
 
-/// Most history rows kept over all twins together: [`MAX_HISTORY_BYTES`] / (23 f64 per row).
-pub const MAX_HISTORY_ROWS: u64 = (MAX_HISTORY_BYTES / (NF * 8)) as u64;
+/// Most history rows kept over all twins together: [`MAX_HISTORY_BYTES`] / ([`HF`] f64 per row).
+pub const MAX_HISTORY_ROWS: u64 = (MAX_HISTORY_BYTES / (HF * 8)) as u64;
 
-/// Most samples one [`LabCore::step`] call advances (bounds the batch buffers: 4096 rows of 23
-/// f64 = 754 KB per twin); callers loop.
+/// Most samples one [`LabCore::step`] call advances (bounds the batch buffers: 4096 rows of [`NF`]
+/// f64 = 950 KB per twin); callers loop.
 pub const MAX_BATCH: u32 = 4096;
 
 /// Most rows [`LabCore::csv_chunk`] formats at once (a chunk is at most ~1.7 MB of text), so that a
@@ -198,7 +203,7 @@ impl Twin {
         let sim = Simulation::new(e).map_err(|err| err.to_string())?;
         let mut history = Vec::new();
         history
-            .try_reserve_exact(cap * NF)
+            .try_reserve_exact(cap * HF)
             .map_err(|_| format!("cannot allocate {cap} rows of history"))?;
         Ok(Self {
             label: label.to_string(),
@@ -231,13 +236,15 @@ impl Twin {
         s
     }
 
-    /// Appends one row to the history ring (overwrites the oldest when full).
+    /// Appends one row to the history ring (overwrites the oldest when full); keeps its first
+    /// [`HF`] fields.
     fn record(&mut self, v: &[f64; NF]) {
-        if self.history.len() < self.cap * NF {
+        let v = &v[..HF];
+        if self.history.len() < self.cap * HF {
             self.history.extend_from_slice(v);
         } else {
-            let at = self.head * NF;
-            self.history[at..at + NF].copy_from_slice(v);
+            let at = self.head * HF;
+            self.history[at..at + HF].copy_from_slice(v);
             self.head = (self.head + 1) % self.cap;
             self.dropped += 1;
         }
@@ -245,17 +252,17 @@ impl Twin {
 
     /// Rows in the history.
     fn rows(&self) -> usize {
-        self.history.len() / NF
+        self.history.len() / HF
     }
 
-    /// Row `k` of the history, oldest first.
+    /// Row `k` of the history, oldest first ([`HF`] fields).
     fn row(&self, k: usize) -> &[f64] {
-        let r = if self.history.len() < self.cap * NF {
+        let r = if self.history.len() < self.cap * HF {
             k
         } else {
             (self.head + k) % self.cap
         };
-        &self.history[r * NF..(r + 1) * NF]
+        &self.history[r * HF..(r + 1) * HF]
     }
 }
 
@@ -494,15 +501,15 @@ impl LabCore {
         }
     }
 
-    /// Index of a field of [`Sample::FIELDS`].
+    /// Index of a field of [`sea_core::telemetry::COLUMNS`].
     pub fn field_index(field: &str) -> Result<usize, String> {
-        Sample::FIELDS
+        sea_core::telemetry::NAMES
             .iter()
             .position(|f| *f == field)
             .ok_or_else(|| {
                 format!(
                     "no field `{field}`; fields are {}",
-                    Sample::FIELDS.join(", ")
+                    sea_core::telemetry::NAMES.join(", ")
                 )
             })
     }
@@ -531,7 +538,7 @@ impl LabCore {
         self.twins[i].rows()
     }
 
-    /// Row `k` (0 = oldest kept) of the recorded history of twin `i`.
+    /// Row `k` (0 = oldest kept) of the recorded history of twin `i`: its first [`HF`] fields.
     pub fn history_row(&self, i: usize, k: usize) -> &[f64] {
         self.twins[i].row(k)
     }
@@ -563,7 +570,7 @@ impl LabCore {
         Value::Object(m).to_string()
     }
 
-    /// The recorded history of twin `i` as CSV, header = [`Sample::FIELDS`] (the whole file at
+    /// The recorded history of twin `i` as CSV, header = [`sea_core::telemetry::COLUMNS`] (the whole file at
     /// once, for tests and small runs; the page streams [`Self::csv_chunk`]s instead).
     pub fn csv(&self, i: usize) -> String {
         let mut s = String::new();
@@ -582,26 +589,20 @@ impl LabCore {
     /// as CSV text, preceded by the header when `from == 0`; empty past the end. Concatenated in
     /// order, the chunks are the whole CSV.
     pub fn csv_chunk(&self, i: usize, from: usize, max_rows: usize) -> String {
-        use std::fmt::Write as _;
         let tw = &self.twins[i];
         let to = tw
             .rows()
             .min(from.saturating_add(max_rows.min(MAX_CSV_CHUNK_ROWS)));
-        // ~23 values of up to ~20 characters a row: reserved once, so the text never reallocates.
+        // NF values of up to ~20 characters a row: reserved once, so the text never reallocates.
         let mut s = String::with_capacity((to.saturating_sub(from) + 1) * NF * 24);
         if from == 0 {
-            s.push_str(&Sample::FIELDS.join(","));
-            s.push('\n');
+            let _ = sea_core::telemetry::write_csv_header(&mut s);
         }
+        let mut full = [f64::NAN; NF];
         for k in from..to {
-            for (j, v) in tw.row(k).iter().enumerate() {
-                if j > 0 {
-                    s.push(',');
-                }
-                // Shortest representation that round-trips.
-                let _ = write!(s, "{v}");
-            }
-            s.push('\n');
+            full[..HF].copy_from_slice(tw.row(k));
+            // Shortest representation that round-trips; absent (NaN) as an empty cell.
+            let _ = sea_core::telemetry::write_csv_row(&full, &mut s);
         }
         s
     }
@@ -647,6 +648,11 @@ pub fn analysis_json(e: &Experiment) -> Result<String, String> {
 mod tests {
     use super::*;
 
+    /// Values as bits: rows hold NaN for absent columns, which `==` on f64 never matches.
+    fn bits(v: &[f64]) -> Vec<u64> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
     fn base() -> String {
         crate::load::builtin_source("fig4").unwrap().to_string()
     }
@@ -661,13 +667,17 @@ mod tests {
         lab.push(1e-3, 0.05).unwrap();
         let n = lab.step(200);
         assert_eq!(n, 200);
-        let ext = LabCore::field_index("ext_link").unwrap();
+        let ext = LabCore::field_index("ext_link_true").unwrap();
         assert_eq!(lab.series(0, ext), lab.series(1, ext));
         assert!(lab.series(0, ext).iter().any(|v| *v != 0.0));
         let m: Value = serde_json::from_str(&lab.metrics_json()).unwrap();
         assert!(m["prc"]["rms_error"].is_number() && m["dfc"]["rms_error"].is_number());
         let csv = lab.csv(1);
-        assert!(csv.starts_with("t,r,q1,"));
+        assert!(csv.starts_with("t,r,q1_meas,q2_meas,"));
+        // the rig's raw columns (seq, gateway clock, counts) are empty cells in a simulation
+        let row1 = csv.lines().nth(1).unwrap();
+        assert_eq!(row1.split(',').count(), NF);
+        assert!(row1.ends_with(",,,,") && !row1.ends_with(",,,,,"), "{row1}");
         assert_eq!(csv.lines().count(), 301);
     }
 
@@ -750,7 +760,7 @@ mod tests {
                 last = s.step().values();
             }
             assert_eq!(lab.last(i)[t].to_bits(), last[t].to_bits());
-            assert_eq!(lab.last(i), last);
+            assert_eq!(bits(&lab.last(i)), bits(&last));
         }
         // and the change matters: the same twin without it ends elsewhere
         let mut plain = e.clone();
@@ -807,14 +817,14 @@ mod tests {
         assert_eq!(lab.dropped(0), 1800);
         assert_eq!(
             lab.history_bytes(0),
-            200 * NF * 8,
+            200 * HF * 8,
             "allocated once, never grown"
         );
         // the ring holds exactly the last 200 samples, oldest first
         for k in 0..200 {
             assert_eq!(
-                lab.history_row(0, k),
-                &all[(1800 + k) * NF..(1801 + k) * NF]
+                bits(lab.history_row(0, k)),
+                bits(&all[(1800 + k) * NF..(1800 + k) * NF + HF])
             );
         }
         let whole = lab.csv(0);
@@ -857,7 +867,7 @@ mod tests {
             let bytes: usize = (0..twins).map(|i| lab.history_bytes(i)).sum();
             assert!(bytes <= MAX_HISTORY_BYTES, "{key}: {bytes} bytes");
             assert!(
-                bytes > MAX_HISTORY_BYTES - twins * NF * 8,
+                bytes > MAX_HISTORY_BYTES - twins * HF * 8,
                 "{key}: the budget is used"
             );
         }

@@ -26,7 +26,6 @@ pub mod load;
 
 use js_sys::{Array, Float64Array};
 use lab::{LabCore, NF};
-use sea_core::Sample;
 use wasm_bindgen::prelude::*;
 
 /// Logs panics to the browser console (once per module instance).
@@ -226,10 +225,11 @@ impl Lab {
     }
 }
 
-/// Telemetry field names, in the order of `batch()` rows and of the CSV columns.
+/// Telemetry field names (`sea_core::telemetry::COLUMNS`), in the order of `batch()` rows and
+/// of the CSV columns.
 #[wasm_bindgen]
 pub fn fields() -> Array {
-    Sample::FIELDS
+    sea_core::telemetry::NAMES
         .iter()
         .map(|f| JsValue::from_str(f))
         .collect()

@@ -138,7 +138,7 @@ fn wasm_telemetry_equals_native() {
                     "{}/{l}: {} of {rows} samples bit-identical before the first difference; worst relative difference {wv:.2e} ({})",
                     c.name,
                     first.unwrap_or(rows),
-                    sea_core::Sample::FIELDS[wf]
+                    sea_core::telemetry::NAMES[wf]
                 )
                 .into(),
             );
@@ -148,7 +148,7 @@ fn wasm_telemetry_equals_native() {
                 "{}/{l}: sample {} differs from native (worst {wv:e} of scale, field {})",
                 c.name,
                 first.unwrap_or(0),
-                sea_core::Sample::FIELDS[wf]
+                sea_core::telemetry::NAMES[wf]
             );
         }
     }
@@ -284,7 +284,7 @@ fn scenarios_metrics_and_analysis_answer() {
     assert_eq!(m["g750"]["samples"], 100);
     assert_eq!(
         csv.lines().next().unwrap(),
-        sea_core::Sample::FIELDS.join(",")
+        sea_core::telemetry::NAMES.join(",")
     );
     assert_eq!(csv.lines().count(), 1001);
 }

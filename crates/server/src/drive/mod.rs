@@ -10,6 +10,7 @@ use crate::recorder::RunMeta;
 use crate::state::Frame;
 use sea_core::plant::counts_to_rad;
 use sea_core::reference::Reference;
+use sea_core::telemetry::Row;
 use sea_core::{Controller, Measurement, Mode};
 use sea_protocol::gateway::{Cmd, GatewayHello, Meas, RigFault, RigInfo, RunInfo};
 use sea_protocol::ui::{
@@ -27,20 +28,16 @@ pub mod on_device;
 #[cfg(test)]
 mod tests;
 
-/// One loop sample with what the recorder adds.
+/// One loop sample as recorded (its row holds the gateway's clock and raw counts too).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Record {
     /// The sample.
     pub sample: LoopSample,
-    /// Gateway timestamp, us.
-    pub t_us: u64,
-    /// Raw motor counts.
-    pub q1_counts: i64,
-    /// Raw link counts.
-    pub q2_counts: i64,
 }
 
 /// What leaves the loop, in loop order.
+// Samples are nearly every message and travel by value: boxing them would allocate per sample.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug)]
 pub enum Flow {
     /// A sample.
@@ -545,11 +542,8 @@ impl Core {
             }
         }
         let t_run = self.run.as_ref().map(|r| (m.seq - r.seq0) as f64 * ts);
-        let mut v = [0.0; 15];
-        v[0] = t_run.unwrap_or(m.seq as f64 * ts);
-        v[2] = q1;
-        v[3] = q2;
-        v[12] = self.cfg.nominal.k * (q1 - q2);
+        let t = t_run.unwrap_or(m.seq as f64 * ts);
+        let mut row = Row::measured(t, &meas, self.cfg.nominal.k);
         let mut cmd = Cmd {
             seq: m.seq,
             torque_nm: 0.0,
@@ -564,13 +558,13 @@ impl Core {
         } else if let Some(f) = self.device.stopped(m) {
             fault = Some(f);
         } else if self.drive == DriveState::Enabled {
-            if let Some(u) = self.step_controller(m, &meas, t_run, &mut v) {
+            if let Some(u) = self.step_controller(m, &meas, t_run, &mut row) {
                 let limits = LimitInput {
                     controller_fault: u.fault,
                     u_unsat: u.u_unsat,
-                    values_finite: v.iter().all(|x| x.is_finite()),
+                    values_finite: row.rig_values_finite(),
                     q2,
-                    velocities: (v[4], v[5]),
+                    velocities: (row.dq1_est, row.dq2_est),
                     over_torque: self.over_torque,
                 };
                 fault = check_limits(&limits, &self.cfg.limits);
@@ -580,11 +574,8 @@ impl Core {
             }
         }
         if let Some((code, msg)) = fault {
-            v[8] = 0.0;
-            v.iter_mut()
-                .filter(|x| !x.is_finite())
-                .for_each(|x| *x = 0.0);
-            self.record(m, v);
+            row.u = 0.0;
+            self.record(m, row.zero_non_finite());
             self.enter_fault(code, &msg, "fault");
             cmd.torque_nm = 0.0;
             cmd.enable = false;
@@ -593,7 +584,7 @@ impl Core {
                 cmd,
             });
         }
-        self.record(m, v);
+        self.record(m, row);
         if let Some(r) = &self.run {
             if r.samples >= r.duration_samples {
                 self.end_run("completed");
@@ -678,8 +669,7 @@ impl Core {
         Some(info)
     }
 
-    /// Steps the controller (if any) and packs its telemetry into `v` (the order of
-    /// `sea_protocol::ui::COLUMNS`); counts samples with the unsaturated torque over 10x the
+    /// Steps the controller (if any) and makes its telemetry row ([`Row::from_control`]); counts samples with the unsaturated torque over 10x the
     /// limit. `None` without a controller. In a controller-on-device run the values are the
     /// device's (`m.device`, [`on_device`]).
     fn step_controller(
@@ -687,7 +677,7 @@ impl Core {
         m: &Meas,
         meas: &Measurement,
         t_run: Option<f64>,
-        v: &mut [f64; 15],
+        row: &mut Row,
     ) -> Option<sea_core::controller::Output> {
         let ctl = self.ctl.as_mut()?;
         let r = self.reference.eval(t_run.unwrap_or(0.0));
@@ -695,21 +685,7 @@ impl Core {
         let lim = ctl.config().torque_limit_nm;
         let mode = ctl.config().mode;
         self.last_r = r[0];
-        v[1] = r[0];
-        v[4] = out.x[1];
-        v[5] = out.x[3];
-        v[6] = out.x_ref[0];
-        v[7] = out.x_ref[2];
-        v[8] = out.u;
-        v[9] = out.u_ref;
-        v[10] = out.estimate.matched[0];
-        v[11] = out.estimate.mismatched[0];
-        v[12] = out.spring_force;
-        v[13] = out.flat[0];
-        v[14] = match mode {
-            Mode::Position => meas.q2 - r[0],
-            Mode::Force => out.spring_force - r[0],
-        };
+        *row = Row::from_control(row.t, mode, meas, &out, out.u, r[0]);
         self.over_torque = if out.u_unsat.abs() > 10.0 * lim {
             self.over_torque + 1
         } else {
@@ -718,15 +694,16 @@ impl Core {
         Some(out)
     }
 
-    fn record(&mut self, m: &Meas, values: [f64; 15]) {
+    fn record(&mut self, m: &Meas, mut row: Row) {
         if let Some(r) = self.run.as_mut() {
             r.samples += 1;
         }
+        row.seq = m.seq as f64;
+        row.t_gateway_us = m.t_us as f64;
+        row.q1_counts = m.q1 as f64;
+        row.q2_counts = m.q2 as f64;
         let rec = Record {
-            sample: LoopSample { seq: m.seq, values },
-            t_us: m.t_us,
-            q1_counts: m.q1,
-            q2_counts: m.q2,
+            sample: LoopSample { seq: m.seq, row },
         };
         self.flow.push(Flow::Record(rec));
     }

@@ -38,7 +38,7 @@ const CASES: &[Case] = &[
 ];
 
 /// Telemetry fields per sample.
-const FIELD_COUNT: usize = 23;
+const FIELD_COUNT: usize = sea_core::telemetry::N;
 
 /// Twin labels of a case.
 fn laws(c: &Case, own: &str) -> Vec<String> {

@@ -1,0 +1,38 @@
+//! One telemetry layout everywhere: the CSV of the same experiment from the CLI (`sea run --out`),
+//! from the browser's lab (sea-wasm's `LabCore`, natively) and from the server's recorder has
+//! the same header, `sea_core::telemetry::COLUMNS`; the CLI's and the lab's files are identical.
+
+use std::process::Command;
+
+#[test]
+fn cli_wasm_and_server_csv_have_one_header() {
+    let dir = std::env::temp_dir().join(format!("sea-cli-layout-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("run.csv");
+    let out = Command::new(env!("CARGO_BIN_EXE_sea"))
+        .args(["run", "nominal", "--out", csv.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let cli = std::fs::read_to_string(&csv).unwrap();
+    std::fs::remove_dir_all(&dir).ok();
+
+    let e = sea_experiment::builtin("nominal").unwrap();
+    let mut lab = sea_wasm::lab::LabCore::from_json(&sea_experiment::to_json(&e)).unwrap();
+    while lab.step(4096) > 0 {}
+    let wasm = lab.csv(0);
+
+    let server = sea_server::recorder::csv_columns().join(",");
+    let names = sea_core::telemetry::NAMES.join(",");
+    let header = |t: &str| t.lines().next().unwrap().to_string();
+    assert_eq!(header(&cli), names);
+    assert_eq!(header(&wasm), names);
+    assert_eq!(server, names);
+    // the same experiment gives the same file, value for value
+    assert_eq!(cli.lines().count(), 10_001);
+    assert!(cli == wasm, "CLI and wasm CSV differ");
+}
