@@ -62,6 +62,11 @@ if ! python3 -c "import control, scipy, jsonschema" >/dev/null 2>&1; then
   say "pip install control scipy jsonschema (test-only cross-check)"
   python3 -m pip install -q control scipy jsonschema
 fi
+# Python's MCAP reader, test-only: reads the MCAP files independently of the Rust crate.
+if ! python3 -c "import mcap.reader" >/dev/null 2>&1; then
+  say "pip install mcap (test-only MCAP cross-check)"
+  python3 -m pip install -q mcap
+fi
 # No test depends on fonts: the page's tests check layout (no horizontal scroll, element boxes)
 # with whatever fonts the machine has, never pixels or text widths.
 say "tools ready"

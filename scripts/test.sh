@@ -47,6 +47,9 @@ cargo build --quiet --release -p sea-cli
 python3 scripts/crosscheck.py target/release/sea
 python3 scripts/crosscheck_design.py target/release/sea
 
+step "MCAP recordings read by Python's mcap reader, every sample equal to the CSV"
+python3 scripts/check_mcap.py target/release/sea fig4
+
 step "identification cross-check against scipy least_squares"
 python3 scripts/crosscheck_ident.py target/release/sea
 

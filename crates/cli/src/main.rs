@@ -4,6 +4,7 @@ mod args;
 mod design;
 mod identify;
 mod map;
+mod mcap_out;
 mod plot;
 
 use anyhow::{anyhow, bail, Context, Result};
@@ -26,7 +27,7 @@ commands:
   scenarios                      list the built-in scenarios
   check FILE                     validate an experiment file
   run SCENARIO|--file FILE [--controller prc|dfc] [--observer paper|digital|encoder]
-        [--dob-bandwidth G] [--poles ...] [--out run.csv] [--json]
+        [--dob-bandwidth G] [--poles ...] [--out run.csv|run.mcap] [--json]
   compare SCENARIO|--file FILE [same overrides] [--plot out.svg] [--json]
         PRC and DFC on the identical disturbance, side by side
   sweep SCENARIO|--file FILE [--bandwidths=G1,G2,..] [--json]
@@ -386,7 +387,11 @@ fn run(a: &Args) -> Result<()> {
         }
     })?;
     if let Some(path) = out {
-        write_csv(path, &rows)?;
+        if path.ends_with(".mcap") {
+            mcap_out::write(path, &e, &m, &rows)?;
+        } else {
+            write_csv(path, &rows)?;
+        }
     }
     if a.flag("json") {
         println!("{}", metrics_json(&e, &m));

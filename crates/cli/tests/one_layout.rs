@@ -36,3 +36,64 @@ fn cli_wasm_and_server_csv_have_one_header() {
     assert_eq!(cli.lines().count(), 10_001);
     assert!(cli == wasm, "CLI and wasm CSV differ");
 }
+
+/// Parses a CSV of the one layout: header and rows (an empty cell is NaN, absent).
+fn parse_csv(text: &str) -> (Vec<String>, Vec<Vec<f64>>) {
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| {
+            l.split(',')
+                .map(|v| {
+                    if v.is_empty() {
+                        f64::NAN
+                    } else {
+                        v.parse().unwrap()
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    (header, rows)
+}
+
+#[test]
+fn mcap_run_holds_every_sample_of_the_csv() {
+    let dir = std::env::temp_dir().join(format!("sea-cli-mcap-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (csv, mcap) = (dir.join("run.csv"), dir.join("run.mcap"));
+    for out in [&csv, &mcap] {
+        let o = Command::new(env!("CARGO_BIN_EXE_sea"))
+            .args(["run", "fig7", "--out", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let (h, rows) = parse_csv(&std::fs::read_to_string(&csv).unwrap());
+    let bytes = std::fs::read(&mcap).unwrap();
+    std::fs::remove_dir_all(&dir).ok();
+    let (msgs, complete) = sea_telemetry::read_messages(&bytes).unwrap();
+    assert!(complete, "finalised");
+    let samples: Vec<_> = msgs
+        .iter()
+        .filter(|m| m.topic == sea_telemetry::TOPIC_SAMPLE)
+        .collect();
+    assert_eq!(samples.len(), rows.len(), "every sample");
+    for (k, (m, r)) in samples.iter().zip(&rows).enumerate() {
+        let got = sea_telemetry::parse_sample_json(&m.data).unwrap().values();
+        for (i, name) in h.iter().enumerate() {
+            assert_eq!(got[i].to_bits(), r[i].to_bits(), "sample {k} {name}");
+        }
+        assert_eq!(m.log_time_ns, (r[0] * 1e9).round() as u64);
+    }
+    let runs: Vec<serde_json::Value> = msgs
+        .iter()
+        .filter(|m| m.topic == sea_telemetry::TOPIC_RUN)
+        .map(|m| serde_json::from_slice(&m.data).unwrap())
+        .collect();
+    assert_eq!(runs.len(), 2);
+    assert_eq!(runs[0]["event"], "start");
+    assert_eq!(runs[0]["experiment"]["name"], "fig7");
+    assert_eq!(runs[1]["samples"], rows.len());
+    assert!(runs[1]["metrics"]["rms_error"].is_number());
+}
