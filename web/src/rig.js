@@ -182,7 +182,7 @@ export class Rig {
       case 'telemetry': this.onTelemetry(m); break;
       case 'run_started': this.startPrediction(m.run_id, m.experiment); this.log(`run ${m.run_id} started (${m.experiment?.name ?? ''})`); break;
       case 'run_ended':
-        this.log(`run ${m.run_id} ended: ${m.reason}, ${m.samples} samples`, `api/runs/${encodeURIComponent(m.run_id)}.csv`);
+        this.log(`run ${m.run_id} ended: ${m.reason}, ${m.samples} samples`, `api/runs/${encodeURIComponent(m.run_id)}`);
         if (this.epoch === m.run_id) { this.frozen = true; this.plots?.finish(); }
         break;
       case 'ack': {
@@ -264,7 +264,8 @@ export class Rig {
     const ol = $('rig-log');
     const li = document.createElement('li');
     li.textContent = `${new Date(tms).toLocaleTimeString()} ${text}`;
-    if (href) { const a = document.createElement('a'); a.href = href; a.textContent = ' CSV'; a.download = ''; li.append(a); }
+    // a run's recording: CSV and MCAP (the same samples; MCAP opens in Foxglove, docs/telemetry.md)
+    if (href) for (const ext of ['csv', 'mcap']) { const a = document.createElement('a'); a.href = `${href}.${ext}`; a.textContent = ` ${ext.toUpperCase()}`; a.download = ''; li.append(a); }
     ol.prepend(li);
     while (ol.children.length > 40) ol.lastChild.remove();
   }

@@ -145,7 +145,8 @@ pub async fn require_viewer(
     }
 }
 
-/// `GET /api/runs/{id}.csv` (samples) or `/api/runs/{id}.json` (settings and summary), streamed
+/// `GET /api/runs/{id}.csv` or `/api/runs/{id}.mcap` (samples) or `/api/runs/{id}.json`
+/// (settings and summary), streamed
 /// from the file (never read whole into memory; ranges supported).
 pub async fn run_file(
     State(s): State<Arc<AppState>>,
@@ -156,9 +157,11 @@ pub async fn run_file(
         (id, "csv", "text/csv; charset=utf-8")
     } else if let Some(id) = file.strip_suffix(".json") {
         (id, "json", "application/json")
+    } else if let Some(id) = file.strip_suffix(".mcap") {
+        (id, "mcap", "application/octet-stream")
     } else {
         return Err(AppError::NotFound(format!(
-            "{file}: ask for <id>.csv or <id>.json"
+            "{file}: ask for <id>.csv, <id>.mcap or <id>.json"
         )));
     };
     if !valid_id(id) {

@@ -18,6 +18,7 @@ pub mod guard;
 pub mod http;
 pub mod listen;
 pub mod logging;
+pub mod mcap_sink;
 pub mod operator_lock;
 pub mod recorder;
 pub mod retention;

@@ -68,6 +68,8 @@ pub enum RecMsg {
     },
     /// A line for the audit log.
     Audit(String),
+    /// The drive state changed (`{"state": .., "fault": ..}`), for the run's MCAP file.
+    Drive(serde_json::Value),
 }
 
 /// The CSV is flushed whenever the recorder has drained its queue (every batch the telemetry
@@ -87,6 +89,8 @@ struct Current {
     meta: RunMeta,
     csv: BufWriter<File>,
     rows: u64,
+    /// The same run as MCAP (`None` if its file could not be written).
+    mcap: Option<crate::mcap_sink::McapSink>,
 }
 
 /// Starts the recorder thread; `events` gets a `run_ended` message once a run's files are complete.
@@ -160,10 +164,14 @@ pub fn spawn(
                                 let mut csv = BufWriter::with_capacity(1 << 16, f);
                                 let _ = writeln!(csv, "{}", csv_columns().join(","));
                                 let _ = write_meta(&dir, &meta);
+                                let mcap = crate::mcap_sink::McapSink::start(&dir, &meta)
+                                    .map_err(|e| log.line(format!("run {} MCAP: {e}", meta.id)))
+                                    .ok();
                                 cur = Some(Current {
                                     meta: *meta,
                                     csv,
                                     rows: 0,
+                                    mcap,
                                 });
                             }
                             Err(e) => log.line(format!("cannot record run {}: {e}", meta.id)),
@@ -172,6 +180,12 @@ pub fn spawn(
                     RecMsg::Record(r) => {
                         if let Some(c) = cur.as_mut() {
                             let _ = write_row(&mut c.csv, &r);
+                            if let Some(m) = c.mcap.as_mut() {
+                                if let Err(e) = m.sample(&r) {
+                                    log.line(format!("run {} MCAP stopped: {e}", c.meta.id));
+                                    c.mcap = None;
+                                }
+                            }
                             c.rows += 1;
                             dirty = true;
                             // At most 50 ms of samples are lost if the process is killed.
@@ -199,7 +213,15 @@ pub fn spawn(
                             }
                         }
                     }
+                    RecMsg::Drive(msg) => {
+                        if let Some(m) = cur.as_mut().and_then(|c| c.mcap.as_mut()) {
+                            let _ = m.drive(&msg);
+                        }
+                    }
                     RecMsg::Audit(line) => {
+                        if let Some(m) = cur.as_mut().and_then(|c| c.mcap.as_mut()) {
+                            let _ = m.audit(&line);
+                        }
                         let f = std::fs::OpenOptions::new()
                             .create(true)
                             .append(true)
@@ -243,6 +265,11 @@ fn finish(
     log: &crate::logging::Log,
 ) {
     let _ = c.csv.flush();
+    if let Some(m) = c.mcap.take() {
+        if let Err(e) = m.finish(reason, c.rows) {
+            log.line(format!("run {} MCAP: {e}", c.meta.id));
+        }
+    }
     c.meta.samples = c.rows;
     c.meta.end_reason = Some(reason.to_string());
     c.meta.ended_unix_ms = Some(crate::state::unix_ms());

@@ -10,6 +10,13 @@ use std::path::Path;
 /// Bytes a CSV row takes, about (measured: ~254), for the room a new run needs.
 pub const ROW_BYTES: u64 = 260;
 
+/// Bytes a sample takes in the run's MCAP file, about (a CLI fig4 run, 25 columns: 188), added
+/// to [`ROW_BYTES`] for the room a new run needs.
+pub const MCAP_ROW_BYTES: u64 = 200;
+
+/// The files of a run: samples (CSV and MCAP) and settings.
+const RUN_FILES: [&str; 3] = ["csv", "mcap", "json"];
+
 /// What [`repair`] did to one run.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Repaired {
@@ -81,14 +88,14 @@ pub fn repair(dir: &Path) -> Vec<Repaired> {
 
 /// Bytes of run `id`'s files.
 fn run_bytes(dir: &Path, id: &str) -> u64 {
-    ["csv", "json"]
+    RUN_FILES
         .iter()
         .filter_map(|e| std::fs::metadata(dir.join(format!("{id}.{e}"))).ok())
         .map(|m| m.len())
         .sum()
 }
 
-/// Bytes of every run in `dir` (CSV and JSON).
+/// Bytes of every run in `dir` (CSV, MCAP and JSON).
 pub fn used_bytes(dir: &Path) -> u64 {
     crate::recorder::list(dir)
         .iter()
@@ -112,7 +119,7 @@ pub fn prune(dir: &Path, budget: u64, room: u64, keep: Option<&str>) -> Vec<(Str
         if Some(m.id.as_str()) == keep || m.ended_unix_ms.is_none() {
             continue;
         }
-        for e in ["csv", "json"] {
+        for e in RUN_FILES {
             let _ = std::fs::remove_file(dir.join(format!("{}.{e}", m.id)));
         }
         used = used.saturating_sub(size);
@@ -129,7 +136,7 @@ pub fn expected_bytes(meta: &RunMeta) -> u64 {
         .and_then(|v| v.as_f64())
         .unwrap_or(0.0);
     if meta.ts_s > 0.0 && d.is_finite() && d > 0.0 {
-        (d / meta.ts_s) as u64 * ROW_BYTES
+        (d / meta.ts_s) as u64 * (ROW_BYTES + MCAP_ROW_BYTES)
     } else {
         0
     }
@@ -215,7 +222,10 @@ mod tests {
             .map(|m| m.id)
             .collect();
         assert_eq!(left, ["live", "c"]);
-        assert_eq!(expected_bytes(&meta("x", 0, None)), 2000 * ROW_BYTES);
+        assert_eq!(
+            expected_bytes(&meta("x", 0, None)),
+            2000 * (ROW_BYTES + MCAP_ROW_BYTES)
+        );
         let _ = std::fs::remove_dir_all(d);
     }
 }

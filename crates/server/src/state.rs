@@ -220,6 +220,10 @@ async fn flow_task(
                 Flow::Audit(line) => {
                     let _ = rec.send(recorder::RecMsg::Audit(line));
                 }
+                Flow::Drive { state, fault } => {
+                    let msg = serde_json::json!({"state": state, "fault": fault});
+                    let _ = rec.send(recorder::RecMsg::Drive(msg));
+                }
             }
         }
     }

@@ -153,5 +153,15 @@ fn kill_9_mid_run_loses_little_and_the_run_is_repaired() {
     // (normally one 5 ms poll, ~10 samples); a starved machine stretches that, so the test only
     // bounds it by one second of samples. docs/server.md gives the measured figures.
     assert!(lost <= 2000, "{lost} samples lost");
+    // The MCAP file beside the CSV is readable up to its last complete chunk (docs/telemetry.md).
+    let (h, rows) = common::parse_csv(&csv);
+    let mcap = runs.join(format!("{id}.mcap"));
+    let in_mcap = common::assert_mcap_matches_csv(&mcap, &h, &rows, false);
+    let chunk_rows = sea_telemetry::CHUNK_BYTES as usize / 200; // a sample's JSON is > 200 bytes
+    eprintln!("kill -9 mid-run: the MCAP file has {in_mcap} of the CSV's {samples} samples");
+    assert!(
+        in_mcap + chunk_rows >= samples as usize,
+        "{in_mcap} of {samples}"
+    );
     let _ = std::fs::remove_dir_all(runs);
 }

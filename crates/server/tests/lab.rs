@@ -93,6 +93,8 @@ fn fig4_matches_offline_simulation() {
     gw.shutdown();
     // Runs survive a restart: a new server on the same directory lists and serves it.
     let dir = srv.stop_keeping_runs();
+    // the same run as MCAP beside the CSV, finalised, every sample equal
+    common::assert_mcap_matches_csv(&dir.join(format!("{id}.mcap")), &h, &rows, true);
     let again = server(move |c| c.runs_dir = dir);
     block_on(async {
         let list = http_get(&again, "/api/runs").await;

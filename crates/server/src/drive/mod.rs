@@ -55,6 +55,13 @@ pub enum Flow {
     },
     /// An audit-log line.
     Audit(String),
+    /// The drive state changed (noted with the next sample, at a run's end and at every drain).
+    Drive {
+        /// The new state.
+        state: DriveState,
+        /// The fault code, in `Fault`.
+        fault: Option<String>,
+    },
 }
 
 /// A run validated and built, waiting for its first sample.
@@ -162,6 +169,8 @@ pub struct Core {
     refusals_logged: (u64, Option<Instant>),
     /// Controller-on-device runs ([`on_device`]).
     device: on_device::DeviceMode,
+    /// The drive state last put in the flow ([`Flow::Drive`]).
+    flow_drive: Option<DriveState>,
 }
 
 /// How often refused viewer commands are summed up in the audit log (at most).
@@ -323,6 +332,7 @@ impl Core {
             deadman_since: None,
             refusals_logged: (0, None),
             device: on_device::DeviceMode::default(),
+            flow_drive: None,
         })
     }
 
@@ -344,7 +354,23 @@ impl Core {
     /// Moves what left the loop since the last call into `out` (which should be empty), in loop
     /// order. Polled by the telemetry task, so the loop never wakes another thread per sample.
     pub fn take_flow(&mut self, out: &mut Vec<Flow>) {
+        self.note_drive();
         std::mem::swap(&mut self.flow, out);
+    }
+
+    /// Puts a [`Flow::Drive`] in the flow if the drive state changed since the last one.
+    fn note_drive(&mut self) {
+        if self.flow_drive != Some(self.drive) {
+            self.flow_drive = Some(self.drive);
+            let fault = match self.drive {
+                DriveState::Fault => self.fault.as_ref().map(|f| f.code.clone()),
+                _ => None,
+            };
+            self.flow.push(Flow::Drive {
+                state: self.drive,
+                fault,
+            });
+        }
     }
 
     /// Takes the events to broadcast and whether the status changed.
@@ -698,6 +724,7 @@ impl Core {
         if let Some(r) = self.run.as_mut() {
             r.samples += 1;
         }
+        self.note_drive();
         row.seq = m.seq as f64;
         row.t_gateway_us = m.t_us as f64;
         row.q1_counts = m.q1 as f64;
@@ -721,11 +748,12 @@ impl Core {
             self.ctl = None;
         }
         if let Some(r) = self.run.take() {
-            self.flow.push(Flow::RunEnd {
+            self.note_drive();
+            let end = Flow::RunEnd {
                 id: r.id.clone(),
                 reason: reason.into(),
                 samples: r.samples,
-            });
+            };
             self.gw_run_msg = Some(RunInfo {
                 run_id: None,
                 seq0: r.seq0,
@@ -740,17 +768,20 @@ impl Core {
                     r.id, r.samples, r.mode
                 ),
             );
+            // after its audit line, so that a recording holds the line
+            self.flow.push(end);
             self.changed = true;
         }
     }
 
     fn enter_fault(&mut self, code: &str, message: &str, run_reason: &str) {
-        self.end_run(run_reason);
+        // the state first, so that the run's recording ends with the fault
         self.drive = DriveState::Fault;
         self.fault = Some(Fault {
             code: code.into(),
             message: message.into(),
         });
+        self.end_run(run_reason);
         self.ctl = None;
         self.log("server", "fault", &format!("{code}: {message}"));
         self.changed = true;

@@ -232,11 +232,14 @@ pub async fn start(op: &mut Ui, e: &Experiment) -> String {
 /// `(header, rows)` of a recorded run's CSV, fetched over REST.
 pub async fn fetch_csv(srv: &ServerHandle, id: &str) -> (Vec<String>, Vec<Vec<f64>>) {
     let text = http_get(srv, &format!("/api/runs/{id}.csv")).await;
-    let body = text.split("\r\n\r\n").nth(1).unwrap().to_string();
+    parse_csv(text.split("\r\n\r\n").nth(1).unwrap())
+}
+
+/// `(header, rows)` of a CSV of the one telemetry layout; an empty cell is an absent value (NaN).
+pub fn parse_csv(body: &str) -> (Vec<String>, Vec<Vec<f64>>) {
     let mut lines = body.lines();
     let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
     let rows = lines
-        // an empty cell is an absent value (the true columns of a recording)
         .map(|l| {
             l.split(',')
                 .map(|v| {
@@ -287,4 +290,38 @@ pub async fn http_get_with(srv: &ServerHandle, path: &str, headers: &str) -> Str
     let mut out = Vec::new();
     s.read_to_end(&mut out).await.unwrap();
     String::from_utf8_lossy(&out).into_owned()
+}
+
+/// Reads a recording's MCAP file and checks it against the same run's CSV (`header`, `rows`):
+/// every MCAP sample equals its CSV row bit for bit (absent = empty cell = left out). `complete`:
+/// the file was finalised and holds every row. Returns the samples in the MCAP file.
+pub fn assert_mcap_matches_csv(
+    path: &std::path::Path,
+    header: &[String],
+    rows: &[Vec<f64>],
+    complete: bool,
+) -> usize {
+    let bytes = std::fs::read(path).unwrap();
+    let (msgs, finalised) = sea_telemetry::read_messages(&bytes).unwrap();
+    assert_eq!(finalised, complete, "{}", path.display());
+    assert_eq!(header, sea_core::telemetry::NAMES);
+    let samples: Vec<_> = msgs
+        .iter()
+        .filter(|m| m.topic == sea_telemetry::TOPIC_SAMPLE)
+        .collect();
+    if complete {
+        assert_eq!(samples.len(), rows.len(), "every sample in the MCAP file");
+        let topics: Vec<&str> = msgs.iter().map(|m| m.topic.as_str()).collect();
+        assert_eq!(topics[0], sea_telemetry::TOPIC_RUN);
+        assert_eq!(topics[1], sea_telemetry::TOPIC_DRIVE);
+        assert_eq!(*topics.last().unwrap(), sea_telemetry::TOPIC_RUN);
+    }
+    assert!(samples.len() <= rows.len());
+    for (k, (m, r)) in samples.iter().zip(rows).enumerate() {
+        let got = sea_telemetry::parse_sample_json(&m.data).unwrap().values();
+        for (i, name) in header.iter().enumerate() {
+            assert_eq!(got[i].to_bits(), r[i].to_bits(), "sample {k} {name}");
+        }
+    }
+    samples.len()
 }
