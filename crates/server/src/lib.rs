@@ -14,6 +14,7 @@
 
 pub mod config;
 pub mod drive;
+pub mod foxglove;
 pub mod guard;
 pub mod http;
 pub mod listen;
@@ -45,6 +46,7 @@ pub fn app(state: Arc<AppState>) -> axum::Router {
         .route("/api/status", get(http::status))
         .route("/api/runs", get(http::runs))
         .route("/api/runs/{file}", get(http::run_file))
+        .route("/ws/foxglove", get(foxglove::handler))
         .route_layer(axum::middleware::from_fn_with_state(
             state.clone(),
             http::require_viewer,

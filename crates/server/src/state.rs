@@ -38,6 +38,8 @@ pub struct AppState {
     pub auth: Mutex<guard::AuthThrottle>,
     /// Revoked signed tokens.
     pub revoked: Mutex<tokens::Revoked>,
+    /// The live topics for Foxglove clients (`/ws/foxglove`).
+    pub foxglove: crate::foxglove::Hub,
     next_client: AtomicU64,
 }
 
@@ -58,6 +60,7 @@ impl AppState {
             conns: Arc::default(),
             auth: Mutex::default(),
             revoked: Mutex::default(),
+            foxglove: crate::foxglove::Hub::default(),
             next_client: AtomicU64::new(1),
         });
         let weak = Arc::downgrade(&state);
@@ -75,6 +78,7 @@ impl AppState {
         tokio::spawn(flow_task(
             Arc::downgrade(&state),
             state.telemetry.clone(),
+            state.foxglove.clone(),
             rec,
         ));
         tokio::spawn(supervisor(Arc::downgrade(&state)));
@@ -166,6 +170,7 @@ impl AppState {
 async fn flow_task(
     state: std::sync::Weak<AppState>,
     telemetry: broadcast::Sender<Frame>,
+    fox: crate::foxglove::Hub,
     rec: std::sync::mpsc::Sender<recorder::RecMsg>,
 ) {
     let mut buf: Vec<LoopSample> = Vec::with_capacity(BATCH_LEN);
@@ -176,6 +181,7 @@ async fn flow_task(
             if let Ok(t) = serde_json::to_string(&msg) {
                 let _ = telemetry.send(Frame::from(t));
             }
+            fox.publish_samples(buf, unix_ms().saturating_mul(1_000_000));
             buf.clear();
         }
     };
@@ -218,10 +224,12 @@ async fn flow_task(
                     });
                 }
                 Flow::Audit(line) => {
+                    fox.publish_log(&line, unix_ms().saturating_mul(1_000_000));
                     let _ = rec.send(recorder::RecMsg::Audit(line));
                 }
                 Flow::Drive { state, fault } => {
                     let msg = serde_json::json!({"state": state, "fault": fault});
+                    fox.publish_drive(&msg, unix_ms().saturating_mul(1_000_000));
                     let _ = rec.send(recorder::RecMsg::Drive(msg));
                 }
             }
