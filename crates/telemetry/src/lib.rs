@@ -340,4 +340,26 @@ mod tests {
             assert_eq!(parse_sample_json(&m.data).unwrap(), *r);
         }
     }
+
+    #[test]
+    fn the_committed_foxglove_layout_names_real_topics_and_columns() {
+        let text = include_str!("../../../docs/foxglove-layout.json");
+        let layout: Value = serde_json::from_str(text).unwrap();
+        let names: Vec<&str> = topics().iter().map(|t| t.topic).collect();
+        let mut paths = 0;
+        for (_, panel) in layout["configById"].as_object().unwrap() {
+            for p in panel["paths"].as_array().into_iter().flatten() {
+                let v = p["value"].as_str().unwrap();
+                let field = v
+                    .strip_prefix("/sea/sample.")
+                    .unwrap_or_else(|| panic!("{v}"));
+                assert!(sea_core::telemetry::index(field).is_some(), "{v}");
+                paths += 1;
+            }
+            if let Some(t) = panel["topicPath"].as_str() {
+                assert!(names.contains(&t), "{t}");
+            }
+        }
+        assert!(paths >= 8);
+    }
 }
