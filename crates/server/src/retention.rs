@@ -7,11 +7,12 @@ use std::fs::{File, OpenOptions};
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 
-/// Bytes a CSV row takes, about (measured: ~254), for the room a new run needs.
-pub const ROW_BYTES: u64 = 260;
+/// Bytes a CSV row takes, about (measured: 303 in the one telemetry layout, a fig4 run of
+/// `fig4_matches_offline_simulation`), for the room a new run needs.
+pub const ROW_BYTES: u64 = 310;
 
-/// Bytes a sample takes in the run's MCAP file, about (a CLI fig4 run, 25 columns: 188), added
-/// to [`ROW_BYTES`] for the room a new run needs.
+/// Bytes a sample takes in the run's MCAP file, about (measured: 151 in the same run), added to
+/// [`ROW_BYTES`] for the room a new run needs.
 pub const MCAP_ROW_BYTES: u64 = 200;
 
 /// The files of a run: samples (CSV and MCAP) and settings.
