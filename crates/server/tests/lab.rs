@@ -95,7 +95,11 @@ fn fig4_matches_offline_simulation() {
     let dir = srv.stop_keeping_runs();
     // the same run as MCAP beside the CSV, finalised, every sample equal
     common::assert_mcap_matches_csv(&dir.join(format!("{id}.mcap")), &h, &rows, true);
-    let size = |ext: &str| std::fs::metadata(dir.join(format!("{id}.{ext}"))).unwrap().len();
+    let size = |ext: &str| {
+        std::fs::metadata(dir.join(format!("{id}.{ext}")))
+            .unwrap()
+            .len()
+    };
     let per_min = |b: u64| b as f64 / rows.len() as f64 * 120_000.0 / 1e6;
     eprintln!(
         "recording of {} samples: CSV {} bytes ({:.1} MB per minute at 2 kHz), MCAP {} bytes ({:.1} MB per minute)",
