@@ -37,26 +37,6 @@ fn cli_wasm_and_server_csv_have_one_header() {
     assert!(cli == wasm, "CLI and wasm CSV differ");
 }
 
-/// Parses a CSV of the one layout: header and rows (an empty cell is NaN, absent).
-fn parse_csv(text: &str) -> (Vec<String>, Vec<Vec<f64>>) {
-    let mut lines = text.lines();
-    let header = lines.next().unwrap().split(',').map(String::from).collect();
-    let rows = lines
-        .map(|l| {
-            l.split(',')
-                .map(|v| {
-                    if v.is_empty() {
-                        f64::NAN
-                    } else {
-                        v.parse().unwrap()
-                    }
-                })
-                .collect()
-        })
-        .collect();
-    (header, rows)
-}
-
 #[test]
 fn mcap_run_holds_every_sample_of_the_csv() {
     let dir = std::env::temp_dir().join(format!("sea-cli-mcap-{}", std::process::id()));
@@ -69,7 +49,7 @@ fn mcap_run_holds_every_sample_of_the_csv() {
             .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
-    let (h, rows) = parse_csv(&std::fs::read_to_string(&csv).unwrap());
+    let (h, rows) = sea_telemetry::parse_csv(&std::fs::read_to_string(&csv).unwrap()).unwrap();
     let bytes = std::fs::read(&mcap).unwrap();
     std::fs::remove_dir_all(&dir).ok();
     let (msgs, complete) = sea_telemetry::read_messages(&bytes).unwrap();

@@ -160,6 +160,31 @@ pub fn parse_sample_json(data: &[u8]) -> Option<Row> {
     Some(Row::from_values(&vals))
 }
 
+/// Parses a CSV of the one telemetry layout (any of sea-lab's CSVs): the header and the rows,
+/// an empty cell as NaN (absent). `None` if a cell is not a number or a row is short or long.
+pub fn parse_csv(text: &str) -> Option<(Vec<String>, Vec<Vec<f64>>)> {
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next()?.split(',').map(String::from).collect();
+    let mut rows = Vec::new();
+    for l in lines {
+        let row = l
+            .split(',')
+            .map(|v| {
+                if v.is_empty() {
+                    Some(f64::NAN)
+                } else {
+                    v.parse().ok()
+                }
+            })
+            .collect::<Option<Vec<f64>>>()?;
+        if row.len() != header.len() {
+            return None;
+        }
+        rows.push(row);
+    }
+    Some((header, rows))
+}
+
 /// Uncompressed bytes of messages per MCAP chunk of a recording (the most a crash can lose:
 /// the open chunk; ~0.25 s of samples at 2 kHz, see docs/telemetry.md).
 pub const CHUNK_BYTES: u64 = 256 << 10;
@@ -339,6 +364,15 @@ mod tests {
         for (m, r) in msgs.iter().skip(1).zip(&rows) {
             assert_eq!(parse_sample_json(&m.data).unwrap(), *r);
         }
+    }
+
+    #[test]
+    fn csv_of_the_one_layout_parses_with_absent_cells() {
+        let (h, rows) = parse_csv("t,u,q2_true\n0,1.5,\n0.0005,-2,3\n").unwrap();
+        assert_eq!(h, ["t", "u", "q2_true"]);
+        assert!(rows[0][2].is_nan() && rows[1][2] == 3.0);
+        assert!(parse_csv("t,u\n0,x\n").is_none());
+        assert!(parse_csv("t,u\n0\n").is_none());
     }
 
     #[test]

@@ -237,22 +237,7 @@ pub async fn fetch_csv(srv: &ServerHandle, id: &str) -> (Vec<String>, Vec<Vec<f6
 
 /// `(header, rows)` of a CSV of the one telemetry layout; an empty cell is an absent value (NaN).
 pub fn parse_csv(body: &str) -> (Vec<String>, Vec<Vec<f64>>) {
-    let mut lines = body.lines();
-    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
-    let rows = lines
-        .map(|l| {
-            l.split(',')
-                .map(|v| {
-                    if v.is_empty() {
-                        f64::NAN
-                    } else {
-                        v.parse().unwrap()
-                    }
-                })
-                .collect()
-        })
-        .collect();
-    (header, rows)
+    sea_telemetry::parse_csv(body).expect("a CSV of the telemetry layout")
 }
 
 pub async fn http_get(srv: &ServerHandle, path: &str) -> String {
