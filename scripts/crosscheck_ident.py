@@ -49,7 +49,8 @@ def read_run(path):
     with open(path) as f:
         r = csv.reader(f)
         head = next(r)
-        data = np.array([[float(x) for x in row] for row in r])
+        # an empty cell is an absent value (docs/telemetry.md)
+        data = np.array([[float(x) if x != "" else np.nan for x in row] for row in r])
     col = {n: i for i, n in enumerate(head)}
     return data[:, col["t"]], data[:, col["u"]], data[:, col["q1_meas"]], data[:, col["q2_meas"]]
 
