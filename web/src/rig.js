@@ -240,7 +240,7 @@ export class Rig {
       case 'telemetry': this.onTelemetry(m); break;
       case 'run_started': this.startPrediction(m.run_id, m.experiment); this.log(`run ${m.run_id} started (${m.experiment?.name ?? ''}), ${modeLabel(m.run_mode)}`); break;
       case 'run_ended':
-        this.log(`run ${m.run_id} ended: ${m.reason}, ${m.samples} samples`, `api/runs/${encodeURIComponent(m.run_id)}.csv`);
+        this.log(`run ${m.run_id} ended: ${m.reason}, ${m.samples} samples`, `api/runs/${encodeURIComponent(m.run_id)}`);
         if (this.epoch === m.run_id) { this.frozen = true; this.plots?.finish(); }
         break;
       case 'ack': {
@@ -324,7 +324,8 @@ export class Rig {
     const ol = $('rig-log');
     const li = document.createElement('li');
     li.textContent = `${new Date(tms).toLocaleTimeString()} ${text}`;
-    if (href) { const a = document.createElement('a'); a.href = href; a.textContent = ' CSV'; a.download = ''; li.append(a); }
+    // a run's recording: CSV and MCAP (the same samples; MCAP opens in Foxglove, docs/telemetry.md)
+    if (href) for (const ext of ['csv', 'mcap']) { const a = document.createElement('a'); a.href = `${href}.${ext}`; a.textContent = ` ${ext.toUpperCase()}`; a.download = ''; li.append(a); }
     ol.prepend(li);
     while (ol.children.length > 40) ol.lastChild.remove();
   }
@@ -347,7 +348,7 @@ export class Rig {
     const run = epoch != null && experiment;
     const total = run ? Math.round(experiment.duration_s / this.ts) : Math.round(10 / this.ts);
     this.plots = new Plots($('rig-plots'), { twins: TWINS, fields: this.FIELDS, mode: run ? this.mode : 'position', ts: this.ts, total, window: run ? 'run' : '10',
-      omit: ['tau_m_true', 'tau_mis_true'] }); // a rig cannot know the true disturbances
+      measured: true, omit: ['tau_m_true', 'tau_mis_true', 'ext_link_true'] }); // a rig cannot know the true disturbances
     $('rig-live').hidden = true;
   }
 
@@ -356,15 +357,15 @@ export class Rig {
     if (n <= 0) return;
     this.samples += n;
     const cnt = $('rig-samples');
-    cnt.dataset.count = String(this.samples); cnt.dataset.q2 = String(m.q2[n - 1]);
-    this.q2 = Number(m.q2[n - 1]); if (m.q1) this.q1 = Number(m.q1[n - 1]);
+    cnt.dataset.count = String(this.samples); cnt.dataset.q2 = String(m.q2_meas[n - 1]);
+    this.q2 = Number(m.q2_meas[n - 1]); if (m.q1_meas) this.q1 = Number(m.q1_meas[n - 1]);
     if (m.run != null) {
       // how far the link strays from where the run started (a start "from here" must not snap it)
-      if (!this.run || this.run.id !== m.run) this.run = { id: m.run, q2Start: Number(m.q2[0]), min: Infinity, max: -Infinity };
-      for (let i = 0; i < n; i++) { const v = Number(m.q2[i]); if (v < this.run.min) this.run.min = v; if (v > this.run.max) this.run.max = v; }
+      if (!this.run || this.run.id !== m.run) this.run = { id: m.run, q2Start: Number(m.q2_meas[0]), min: Infinity, max: -Infinity };
+      for (let i = 0; i < n; i++) { const v = Number(m.q2_meas[i]); if (v < this.run.min) this.run.min = v; if (v > this.run.max) this.run.max = v; }
       Object.assign(cnt.dataset, { run: m.run, runQ2Start: String(this.run.q2Start), runQ2Min: String(this.run.min), runQ2Max: String(this.run.max) });
     }
-    cnt.textContent = `${this.samples} samples received, q2 = ${Number(m.q2[n - 1]).toFixed(4)} rad`;
+    cnt.textContent = `${this.samples} samples received, q2 = ${Number(m.q2_meas[n - 1]).toFixed(4)} rad`;
     const run = m.run ?? null;
     if (run !== this.epoch) {
       if (run == null) {
@@ -400,7 +401,8 @@ export class Rig {
       const last = Math.round(m.t[n - 1] / this.ts);
       let s0 = this.sim.samplesDone();
       let need = last + 1 - s0;
-      const ef = this.mode === 'force' ? FIELDS.spring_force : FIELDS.q2;
+      // rig and prediction compared on the same measured quantity (the prediction's encoders)
+      const ef = this.mode === 'force' ? FIELDS.spring_force_meas : FIELDS.q2_meas;
       // Lab.step advances at most 4096 samples a call: step in slices, matching rows in each.
       while (need > 0) {
         const got = this.sim.step(Math.min(need, 4096));

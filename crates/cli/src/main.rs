@@ -4,6 +4,7 @@ mod args;
 mod design;
 mod identify;
 mod map;
+mod mcap_out;
 mod plot;
 
 use anyhow::{anyhow, bail, Context, Result};
@@ -26,7 +27,7 @@ commands:
   scenarios                      list the built-in scenarios
   check FILE                     validate an experiment file
   run SCENARIO|--file FILE [--controller prc|dfc] [--observer paper|digital|encoder]
-        [--dob-bandwidth G] [--poles ...] [--out run.csv] [--json]
+        [--dob-bandwidth G] [--poles ...] [--out run.csv|run.mcap] [--json]
   compare SCENARIO|--file FILE [same overrides] [--plot out.svg] [--json]
         PRC and DFC on the identical disturbance, side by side
   sweep SCENARIO|--file FILE [--bandwidths=G1,G2,..] [--json]
@@ -313,13 +314,16 @@ fn run_with_progress(e: &Experiment, label: &str, mut f: impl FnMut(&Sample)) ->
 }
 
 fn write_csv(path: &str, rows: &[Sample]) -> Result<()> {
+    use sea_core::telemetry::{write_csv_header, write_csv_row};
     let f = std::fs::File::create(path).with_context(|| format!("cannot create {path}"))?;
     let mut w = std::io::BufWriter::new(f);
-    writeln!(w, "{}", Sample::FIELDS.join(","))?;
+    let mut line = String::with_capacity(1024);
+    write_csv_header(&mut line).expect("write to a String");
+    w.write_all(line.as_bytes())?;
     for s in rows {
-        let v = s.values();
-        let line: Vec<String> = v.iter().map(|x| format!("{x}")).collect();
-        writeln!(w, "{}", line.join(","))?;
+        line.clear();
+        write_csv_row(&s.values(), &mut line).expect("write to a String");
+        w.write_all(line.as_bytes())?;
     }
     w.flush().with_context(|| format!("cannot write {path}"))?;
     Ok(())
@@ -384,7 +388,11 @@ fn run(a: &Args) -> Result<()> {
         }
     })?;
     if let Some(path) = out {
-        write_csv(path, &rows)?;
+        if path.ends_with(".mcap") {
+            mcap_out::write(path, &e, &m, &rows)?;
+        } else {
+            write_csv(path, &rows)?;
+        }
     }
     if a.flag("json") {
         println!("{}", metrics_json(&e, &m));

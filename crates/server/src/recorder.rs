@@ -10,7 +10,7 @@ use crate::recorder_ring::{tag_of, Progress, StopWhy};
 use crate::state::Frame;
 use sea_core::ControllerConfig;
 use sea_protocol::gateway::{RigInfo, RunMode};
-use sea_protocol::ui::{Overrides, ServerToUi, COLUMNS};
+use sea_protocol::ui::{Overrides, ServerToUi};
 use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -57,6 +57,8 @@ pub struct RunMeta {
 }
 
 /// What the recorder thread is told.
+// Samples are nearly every message and travel by value: boxing them would allocate per sample.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug)]
 pub enum RecMsg {
     /// A run starts.
@@ -74,22 +76,21 @@ pub enum RecMsg {
     },
     /// A line for the audit log.
     Audit(String),
+    /// The drive state changed (`{"state": .., "fault": ..}`), for the run's MCAP file.
+    Drive(serde_json::Value),
 }
 
 /// The CSV is flushed whenever the recorder has drained its queue (every batch the telemetry
 /// task forwards, i.e. every [`crate::state::FLOW_POLL`]), and at least every this many rows.
 pub const FLUSH_EVERY: u64 = 100;
 
-/// CSV header columns.
+/// CSV header columns: the one telemetry list, `sea_core::telemetry::COLUMNS` (true columns
+/// are empty cells in a recording).
 pub fn csv_columns() -> Vec<String> {
-    let mut c = vec![
-        "seq".to_string(),
-        "t_gateway_us".into(),
-        "q1_counts".into(),
-        "q2_counts".into(),
-    ];
-    c.extend(COLUMNS.iter().map(|s| s.to_string()));
-    c
+    sea_core::telemetry::NAMES
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
 }
 
 struct Current {
@@ -104,6 +105,8 @@ struct Current {
     allowance: u64,
     /// Rows are no longer written (budget spent or a write failed; the loop was asked to stop).
     stopped: bool,
+    /// The same run as MCAP (`None` if its file could not be written).
+    mcap: Option<crate::mcap_sink::McapSink>,
 }
 
 /// Where runs are recorded and how much disk they may take.
@@ -227,6 +230,9 @@ pub fn spawn(
                                 // the reserve.
                                 let others = crate::retention::used_bytes(&dir);
                                 let free = free_bytes(&dir).map_or(u64::MAX, |f| f.saturating_sub(reserve));
+                                let mcap = crate::mcap_sink::McapSink::start(&dir, &meta)
+                                    .map_err(|e| log.line(format!("run {} MCAP: {e}", meta.id)))
+                                    .ok();
                                 cur = Some(Current {
                                     tag: tag_of(&meta.id),
                                     meta: *meta,
@@ -237,6 +243,7 @@ pub fn spawn(
                                         .saturating_sub(others + META_GROWTH)
                                         .min(free),
                                     stopped: false,
+                                    mcap,
                                 });
                             }
                             Err(e) => log.line(format!("cannot record run {}: {e}", meta.id)),
@@ -255,9 +262,13 @@ pub fn spawn(
                                 c.allowance = c.allowance.min(c.bytes + f.saturating_sub(reserve));
                             }
                         }
-                        if c.bytes + line.len() as u64 > c.allowance {
+                        // The row's CSV line, and its share of the MCAP file (about: zstd
+                        // chunks are written whole).
+                        let cost = line.len() as u64
+                            + if c.mcap.is_some() { crate::retention::MCAP_ROW_BYTES } else { 0 };
+                        if c.bytes + cost > c.allowance {
                             let detail = format!(
-                                "stopped after {} samples: its CSV ({} KiB) would exceed the runs directory's budget ({} MiB) or the disk's free space less {} MiB",
+                                "stopped after {} samples: its files ({} KiB of CSV and MCAP) would exceed the runs directory's budget ({} MiB) or the disk's free space less {} MiB",
                                 c.rows,
                                 c.bytes >> 10,
                                 budget >> 20,
@@ -270,7 +281,13 @@ pub fn spawn(
                             stop(c, StopWhy::WriteFailed, format!("CSV: {e}"));
                             continue;
                         }
-                        c.bytes += line.len() as u64;
+                        if let Some(m) = c.mcap.as_mut() {
+                            if let Err(e) = m.sample(&r) {
+                                log.line(format!("run {} MCAP stopped: {e}", c.meta.id));
+                                c.mcap = None;
+                            }
+                        }
+                        c.bytes += cost;
                         c.rows += 1;
                         if c.rows % FLUSH_EVERY == 0 && c.csv.flush().is_ok() {
                             progress.handled(handled);
@@ -296,7 +313,15 @@ pub fn spawn(
                             }
                         }
                     }
+                    RecMsg::Drive(msg) => {
+                        if let Some(m) = cur.as_mut().and_then(|c| c.mcap.as_mut()) {
+                            let _ = m.drive(&msg);
+                        }
+                    }
                     RecMsg::Audit(line) => {
+                        if let Some(m) = cur.as_mut().and_then(|c| c.mcap.as_mut()) {
+                            let _ = m.audit(&line);
+                        }
                         let f = std::fs::OpenOptions::new()
                             .create(true)
                             .append(true)
@@ -315,17 +340,13 @@ pub fn spawn(
     tx
 }
 
-/// One CSV row of `r` (the recorder's format, also used by the crash repair).
+/// One CSV row of `r` (the one telemetry layout, `sea_core::telemetry`; also used by the crash
+/// repair).
 pub fn write_row(w: &mut impl Write, r: &Record) -> std::io::Result<()> {
-    write!(
-        w,
-        "{},{},{},{}",
-        r.sample.seq, r.t_us, r.q1_counts, r.q2_counts
-    )?;
-    for v in r.sample.values {
-        write!(w, ",{v}")?;
-    }
-    writeln!(w)
+    let mut line = String::with_capacity(512);
+    sea_core::telemetry::write_csv_row(&r.sample.row.values(), &mut line)
+        .map_err(std::io::Error::other)?;
+    w.write_all(line.as_bytes())
 }
 
 /// Writes `<dir>/<id>.json` atomically (temporary file, then rename).
@@ -346,6 +367,11 @@ fn finish(
     log: &crate::logging::Log,
 ) {
     let _ = c.csv.flush();
+    if let Some(m) = c.mcap.take() {
+        if let Err(e) = m.finish(reason, c.rows) {
+            log.line(format!("run {} MCAP: {e}", c.meta.id));
+        }
+    }
     c.meta.samples = c.rows;
     c.meta.end_reason = Some(reason.to_string());
     c.meta.ended_unix_ms = Some(crate::state::unix_ms());

@@ -15,12 +15,13 @@
 //! power cut is another matter: neither the ring nor the CSV is synced to the disk.
 //!
 //! Layout (all words little-endian `u64`): a 4096-byte header `[MAGIC, VERSION, slots]`, then
-//! `slots` slots of [`SLOT_WORDS`] words: `[tag, index, seq, t_us, q1_counts, q2_counts,
-//! values[15], check]`, where `tag` is [`tag_of`] the run id, `index` the sample's row in the
+//! `slots` slots of [`SLOT_WORDS`] words: `[tag, index, seq, row[N], check]` (the telemetry row's
+//! values in `sea_core::telemetry::COLUMNS` order, as f64 bits), where `tag` is [`tag_of`] the run id, `index` the sample's row in the
 //! run's CSV and `check` a hash of the other words (a slot torn by the kill fails it and is
 //! ignored).
 
 use crate::drive::Record;
+use sea_core::telemetry::{Row, N};
 use sea_protocol::ui::LoopSample;
 use std::fs::OpenOptions;
 use std::io::Write;
@@ -28,14 +29,14 @@ use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
-/// Samples the ring holds: 16.4 s of a 2 kHz run (5.8 MB of file).
+/// Samples the ring holds: 16.4 s of a 2 kHz run (8.7 MB of file).
 pub const SLOTS: u64 = 1 << 15;
 /// Words per slot.
-pub const SLOT_WORDS: usize = 22;
+pub const SLOT_WORDS: usize = 3 + N + 1;
 const SLOT_BYTES: usize = SLOT_WORDS * 8;
 const HEADER_BYTES: usize = 4096;
 const MAGIC: u64 = 0x5345_414c_5249_4e47; // "SEALRING"
-const VERSION: u64 = 1;
+const VERSION: u64 = 2;
 /// The ring's file name in the runs directory.
 pub const FILE: &str = "journal.ring";
 
@@ -56,29 +57,26 @@ fn encode(tag: u64, index: u64, r: &Record) -> [u64; SLOT_WORDS] {
     w[0] = tag;
     w[1] = index;
     w[2] = r.sample.seq;
-    w[3] = r.t_us;
-    w[4] = r.q1_counts as u64;
-    w[5] = r.q2_counts as u64;
-    for (d, v) in w[6..21].iter_mut().zip(r.sample.values) {
+    for (d, v) in w[3..3 + N].iter_mut().zip(r.sample.row.values()) {
         *d = v.to_bits();
     }
-    w[21] = mix(w[..21].iter().copied());
+    w[SLOT_WORDS - 1] = mix(w[..SLOT_WORDS - 1].iter().copied());
     w
 }
 
 fn decode(w: &[u64; SLOT_WORDS]) -> Option<(u64, u64, Record)> {
-    if w[0] == 0 || w[21] != mix(w[..21].iter().copied()) {
+    if w[0] == 0 || w[SLOT_WORDS - 1] != mix(w[..SLOT_WORDS - 1].iter().copied()) {
         return None;
     }
-    let mut values = [0.0; 15];
-    for (v, b) in values.iter_mut().zip(&w[6..21]) {
+    let mut values = [0.0; N];
+    for (v, b) in values.iter_mut().zip(&w[3..3 + N]) {
         *v = f64::from_bits(*b);
     }
     let rec = Record {
-        sample: LoopSample { seq: w[2], values },
-        t_us: w[3],
-        q1_counts: w[4] as i64,
-        q2_counts: w[5] as i64,
+        sample: LoopSample {
+            seq: w[2],
+            row: Row::from_values(&values),
+        },
     };
     Some((w[0], w[1], rec))
 }
@@ -329,14 +327,13 @@ mod tests {
     use super::*;
 
     fn rec(seq: u64) -> Record {
+        let mut row = Row::from_values(&[seq as f64 * 0.5; N]);
+        row.seq = seq as f64;
+        row.t_gateway_us = (seq * 500) as f64;
+        row.q1_counts = -(seq as f64);
+        row.q2_counts = seq as f64;
         Record {
-            sample: LoopSample {
-                seq,
-                values: [seq as f64 * 0.5; 15],
-            },
-            t_us: seq * 500,
-            q1_counts: -(seq as i64),
-            q2_counts: seq as i64,
+            sample: LoopSample { seq, row },
         }
     }
 

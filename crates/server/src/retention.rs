@@ -7,8 +7,16 @@ use std::fs::{File, OpenOptions};
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 
-/// Bytes a CSV row takes, about (measured: ~254), for the room a new run needs.
-pub const ROW_BYTES: u64 = 260;
+/// Bytes a CSV row takes, about (measured: 303 in the one telemetry layout, a fig4 run of
+/// `fig4_matches_offline_simulation`), for the room a new run needs.
+pub const ROW_BYTES: u64 = 310;
+
+/// Bytes a sample takes in the run's MCAP file, about (measured: 151 in the same run), added to
+/// [`ROW_BYTES`] for the room a new run needs.
+pub const MCAP_ROW_BYTES: u64 = 200;
+
+/// The files of a run: samples (CSV and MCAP) and settings.
+const RUN_FILES: [&str; 3] = ["csv", "mcap", "json"];
 
 /// What [`repair`] did to one run.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -89,14 +97,14 @@ pub fn repair(dir: &Path) -> Vec<Repaired> {
 
 /// Bytes of run `id`'s files.
 fn run_bytes(dir: &Path, id: &str) -> u64 {
-    ["csv", "json"]
+    RUN_FILES
         .iter()
         .filter_map(|e| std::fs::metadata(dir.join(format!("{id}.{e}"))).ok())
         .map(|m| m.len())
         .sum()
 }
 
-/// Bytes of every run in `dir` (CSV and JSON).
+/// Bytes of every run in `dir` (CSV, MCAP and JSON).
 pub fn used_bytes(dir: &Path) -> u64 {
     crate::recorder::list(dir)
         .iter()
@@ -120,7 +128,7 @@ pub fn prune(dir: &Path, budget: u64, room: u64, keep: Option<&str>) -> Vec<(Str
         if Some(m.id.as_str()) == keep || m.ended_unix_ms.is_none() {
             continue;
         }
-        for e in ["csv", "json"] {
+        for e in RUN_FILES {
             let _ = std::fs::remove_file(dir.join(format!("{}.{e}", m.id)));
         }
         used = used.saturating_sub(size);
@@ -137,7 +145,7 @@ pub fn expected_bytes(meta: &RunMeta) -> u64 {
         .and_then(|v| v.as_f64())
         .unwrap_or(0.0);
     if meta.ts_s > 0.0 && d.is_finite() && d > 0.0 {
-        (d / meta.ts_s) as u64 * ROW_BYTES
+        (d / meta.ts_s) as u64 * (ROW_BYTES + MCAP_ROW_BYTES)
     } else {
         0
     }
@@ -239,14 +247,14 @@ mod tests {
     }
 
     fn rec(i: u64) -> crate::drive::Record {
+        use sea_core::telemetry::{Row, N};
+        let mut row = Row::from_values(&[i as f64 / 3.0; N]);
+        row.seq = (40 + i) as f64;
+        row.t_gateway_us = (i * 500) as f64;
+        row.q1_counts = i as f64;
+        row.q2_counts = -(i as f64);
         crate::drive::Record {
-            sample: sea_protocol::ui::LoopSample {
-                seq: 40 + i,
-                values: [i as f64 / 3.0; 15],
-            },
-            t_us: i * 500,
-            q1_counts: i as i64,
-            q2_counts: -(i as i64),
+            sample: sea_protocol::ui::LoopSample { seq: 40 + i, row },
         }
     }
 
@@ -270,7 +278,10 @@ mod tests {
             .map(|m| m.id)
             .collect();
         assert_eq!(left, ["live", "c"]);
-        assert_eq!(expected_bytes(&meta("x", 0, None)), 2000 * ROW_BYTES);
+        assert_eq!(
+            expected_bytes(&meta("x", 0, None)),
+            2000 * (ROW_BYTES + MCAP_ROW_BYTES)
+        );
         let _ = std::fs::remove_dir_all(d);
     }
 }

@@ -40,6 +40,8 @@ pub struct AppState {
     pub revoked: Mutex<tokens::Revoked>,
     /// TLS for every listener (`Config::tls`).
     pub tls: Option<tokio_rustls::TlsAcceptor>,
+    /// The live topics for Foxglove clients (`/ws/foxglove`).
+    pub foxglove: crate::foxglove::Hub,
     next_client: AtomicU64,
 }
 
@@ -62,6 +64,7 @@ impl AppState {
             auth: Mutex::default(),
             revoked: Mutex::default(),
             tls,
+            foxglove: crate::foxglove::Hub::default(),
             next_client: AtomicU64::new(1),
         });
         let weak = Arc::downgrade(&state);
@@ -103,6 +106,7 @@ impl AppState {
         tokio::spawn(flow_task(
             Arc::downgrade(&state),
             state.telemetry.clone(),
+            state.foxglove.clone(),
             rec,
         ));
         tokio::spawn(supervisor(Arc::downgrade(&state)));
@@ -194,6 +198,7 @@ impl AppState {
 async fn flow_task(
     state: std::sync::Weak<AppState>,
     telemetry: broadcast::Sender<Frame>,
+    fox: crate::foxglove::Hub,
     rec: std::sync::mpsc::Sender<recorder::RecMsg>,
 ) {
     let mut buf: Vec<LoopSample> = Vec::with_capacity(BATCH_LEN);
@@ -204,6 +209,7 @@ async fn flow_task(
             if let Ok(t) = serde_json::to_string(&msg) {
                 let _ = telemetry.send(Frame::from(t));
             }
+            fox.publish_samples(buf, unix_ms().saturating_mul(1_000_000));
             buf.clear();
         }
     };
@@ -246,7 +252,13 @@ async fn flow_task(
                     });
                 }
                 Flow::Audit(line) => {
+                    fox.publish_log(&line, unix_ms().saturating_mul(1_000_000));
                     let _ = rec.send(recorder::RecMsg::Audit(line));
+                }
+                Flow::Drive { state, fault } => {
+                    let msg = serde_json::json!({"state": state, "fault": fault});
+                    fox.publish_drive(&msg, unix_ms().saturating_mul(1_000_000));
+                    let _ = rec.send(recorder::RecMsg::Drive(msg));
                 }
             }
         }

@@ -59,6 +59,10 @@ fn fig4_matches_offline_simulation() {
     let missed = gw.stats().missed.load(Relaxed) - missed_before;
     let (h, rows) = block_on(fetch_csv(&srv, &id));
     assert_eq!(rows.len() as u64, e.samples(), "every sample recorded");
+    // the one telemetry layout (same header as the CLI's and the page's CSV); a rig has no truth
+    assert_eq!(h, sea_core::telemetry::NAMES);
+    assert!(rows.iter().all(|r| r[col(&h, "q2_true")].is_nan()));
+    assert!(rows.iter().all(|r| r[col(&h, "q2_counts")].is_finite()));
     let (ci, cs) = (col(&h, "error"), col(&h, "seq"));
     for w in rows.windows(2) {
         assert_eq!(w[1][cs], w[0][cs] + 1.0, "consecutive samples");
@@ -89,6 +93,22 @@ fn fig4_matches_offline_simulation() {
     gw.shutdown();
     // Runs survive a restart: a new server on the same directory lists and serves it.
     let dir = srv.stop_keeping_runs();
+    // the same run as MCAP beside the CSV, finalised, every sample equal
+    common::assert_mcap_matches_csv(&dir.join(format!("{id}.mcap")), &h, &rows, true);
+    let size = |ext: &str| {
+        std::fs::metadata(dir.join(format!("{id}.{ext}")))
+            .unwrap()
+            .len()
+    };
+    let per_min = |b: u64| b as f64 / rows.len() as f64 * 120_000.0 / 1e6;
+    eprintln!(
+        "recording of {} samples: CSV {} bytes ({:.1} MB per minute at 2 kHz), MCAP {} bytes ({:.1} MB per minute)",
+        rows.len(),
+        size("csv"),
+        per_min(size("csv")),
+        size("mcap"),
+        per_min(size("mcap"))
+    );
     let again = server(move |c| c.runs_dir = dir);
     block_on(async {
         let list = http_get(&again, "/api/runs").await;
