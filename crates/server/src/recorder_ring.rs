@@ -372,11 +372,22 @@ mod tests {
         assert_eq!(recover(&c, "run-a", &csv, 13).unwrap(), 3);
         let text = std::fs::read_to_string(&csv).unwrap();
         assert_eq!(text.lines().count(), 4);
-        assert!(text
-            .lines()
-            .nth(1)
-            .unwrap()
-            .starts_with("113,56500,-113,113,"));
+        let mut want = Vec::new();
+        crate::recorder::write_row(&mut want, &rec(113)).unwrap();
+        assert_eq!(
+            text.lines().nth(1).unwrap(),
+            String::from_utf8(want).unwrap().trim_end(),
+            "sample 113, every column"
+        );
+        let row = text.lines().nth(1).unwrap();
+        let col = |name| {
+            let i = sea_core::telemetry::index(name).unwrap();
+            row.split(',').nth(i).unwrap().to_string()
+        };
+        assert_eq!(
+            [col("seq"), col("t_gateway_us"), col("q1_counts")],
+            ["113", "56500", "-113"]
+        );
         // Another run's CSV, or a CSV older than the ring holds: nothing appended.
         assert_eq!(recover(&c, "run-z", &csv, 0).unwrap(), 0);
         assert_eq!(recover(&c, "run-a", &csv, 3).unwrap(), 0, "a gap");
