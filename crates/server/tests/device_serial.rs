@@ -80,8 +80,8 @@ fn assert_matches_offline_as_sent(
         // The same columns with the same values in both run modes (the device's record
         // carries the references too).
         for (name, want) in [
-            ("dq1", s.dq1_est),
-            ("dq2", s.dq2_est),
+            ("dq1_est", s.dq1_est),
+            ("dq2_est", s.dq2_est),
             ("q1_ref", s.q1_ref),
             ("q2_ref", s.q2_ref),
             ("u_ref", s.u_ref),
