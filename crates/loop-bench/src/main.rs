@@ -2,13 +2,14 @@
 //! measured in the same run (this VM stalls, so the baseline is what the loop is judged against).
 //!
 //! ```text
-//! cargo run --release -p sea-loop-bench -- [--seconds 20] [--viewers 50] [--transport direct|threaded]
+//! cargo run --release -p sea-loop-bench -- [--seconds 20] [--viewers 50] [--foxglove 10] [--transport direct|threaded]
 //! ```
 //! Phases, each `--seconds` long: (1) a thread that only paces 2 kHz ticks; (2) server + sim
 //! gateway (hardware-like: ticks lost in a stall are skipped) running fig4's plant and controller
 //! on a 0.05 rad 1 Hz sine (recorded) with no viewer;
-//! (3) the same with `--viewers` telemetry viewers connected and reading, plus one that never
-//! reads. A deadline is missed when the command of a sample is not back on the gateway's pacing
+//! (3) the same with `--foxglove` Foxglove WebSocket clients subscribed to every channel (skipped
+//! with 0); (4) those still connected plus `--viewers` telemetry viewers connected and reading,
+//! plus one that never reads. A deadline is missed when the command of a sample is not back on the gateway's pacing
 //! thread before the next tick, or the tick was skipped. Round trip: measurement handed to the
 //! IO thread -> its command back on the pacing thread.
 
@@ -251,14 +252,47 @@ async fn command(ws: &mut Ws, v: serde_json::Value) -> anyhow::Result<()> {
     anyhow::bail!("closed")
 }
 
+/// A Foxglove WebSocket client (`foxglove.websocket.v1`) subscribed to every channel the server
+/// advertises.
+async fn foxglove_client(url: &str) -> anyhow::Result<Ws> {
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    let mut req = url.into_client_request()?;
+    req.headers_mut()
+        .insert("Sec-WebSocket-Protocol", "foxglove.websocket.v1".parse()?);
+    let (mut ws, _) = tokio_tungstenite::connect_async(req).await?;
+    loop {
+        let Some(m) = tokio::time::timeout(Duration::from_secs(10), ws.next()).await? else {
+            anyhow::bail!("closed before advertise");
+        };
+        let Message::Text(t) = m? else { continue };
+        let v: serde_json::Value = serde_json::from_str(t.as_str())?;
+        if v["op"] != "advertise" {
+            continue;
+        }
+        let subs: Vec<serde_json::Value> = v["channels"]
+            .as_array()
+            .map(|c| {
+                c.iter()
+                    .enumerate()
+                    .map(|(i, c)| json!({"id": i, "channelId": c["id"]}))
+                    .collect()
+            })
+            .unwrap_or_default();
+        let sub = json!({"op": "subscribe", "subscriptions": subs});
+        ws.send(Message::Text(sub.to_string().into())).await?;
+        return Ok(ws);
+    }
+}
+
 fn main() -> anyhow::Result<()> {
-    let (mut secs, mut viewers) = (20.0f64, 50usize);
+    let (mut secs, mut viewers, mut foxglove) = (20.0f64, 50usize, 10usize);
     let mut transport = sea_gateway::Transport::Direct;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
             "--seconds" => secs = args.next().unwrap_or_default().parse()?,
             "--viewers" => viewers = args.next().unwrap_or_default().parse()?,
+            "--foxglove" => foxglove = args.next().unwrap_or_default().parse()?,
             "--transport" => {
                 transport = match args.next().as_deref() {
                     Some("direct") => sea_gateway::Transport::Direct,
@@ -268,11 +302,11 @@ fn main() -> anyhow::Result<()> {
             }
             "--bench" => {}
             other => anyhow::bail!(
-                "unknown argument {other}; usage: loop-bench [--seconds S] [--viewers N]"
+                "unknown argument {other}; usage: loop-bench [--seconds S] [--viewers N] [--foxglove N]"
             ),
         }
     }
-    eprintln!("loop-bench: {secs} s per phase, {viewers} viewers in the last phase, gateway transport {transport:?}");
+    eprintln!("loop-bench: {secs} s per phase, {foxglove} Foxglove subscribers, then {viewers} viewers in the last phase, gateway transport {transport:?}");
     let mut phases = vec![baseline(secs)];
 
     let mut cfg = Config::new();
@@ -324,7 +358,8 @@ fn main() -> anyhow::Result<()> {
     // rig into a velocity-limit fault mid-measurement.
     let mut bench_e = e.clone();
     bench_e.name = "bench-sine".into();
-    bench_e.duration_s = 2.0 * secs + 10.0;
+    let loop_phases = if foxglove > 0 { 3.0 } else { 2.0 };
+    bench_e.duration_s = loop_phases * secs + 10.0;
     bench_e.reference = sea_core::reference::Reference::Sine {
         t0_s: 0.2,
         amplitude: 0.05,
@@ -348,6 +383,37 @@ fn main() -> anyhow::Result<()> {
     })?;
     std::thread::sleep(Duration::from_secs(1));
     phases.push(measure("loop, 0 viewers (round trip)", &stats, secs));
+
+    // Foxglove WebSocket clients subscribed to every advertised channel (docs/telemetry.md).
+    let fox_bytes = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    if foxglove > 0 {
+        let fox_url = format!("ws://{}/ws/foxglove", srv.addr);
+        rt.block_on(async {
+            for _ in 0..foxglove {
+                let mut ws = foxglove_client(&fox_url).await?;
+                let n = fox_bytes.clone();
+                tokio::spawn(async move {
+                    while let Some(Ok(m)) = ws.next().await {
+                        if let Message::Binary(b) = m {
+                            n.fetch_add(b.len() as u64, Relaxed);
+                        }
+                    }
+                });
+            }
+            anyhow::Ok(())
+        })?;
+        std::thread::sleep(Duration::from_secs(1));
+        let b0 = fox_bytes.load(Relaxed);
+        phases.push(measure(
+            &format!("loop, {foxglove} Foxglove subscribers (round trip)"),
+            &stats,
+            secs,
+        ));
+        anyhow::ensure!(
+            fox_bytes.load(Relaxed) > b0,
+            "the Foxglove subscribers received nothing"
+        );
+    }
 
     let received = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     let _stuck = rt.block_on(async {
