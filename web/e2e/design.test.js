@@ -37,6 +37,7 @@ async function open(hash = '', viewport = { width: 1400, height: 1000 }) {
   page.on('requestfailed', (r) => { if (!probe(r.url())) problems.push(`request failed: ${r.url()}`); });
   await page.goto(url + hash);
   await page.waitForSelector('body[data-ready="1"]', { timeout: T });
+  await page.waitForSelector('body[data-tools="1"]', { timeout: T }); // the tools module (lazy)
   await page.waitForFunction(() => window.seaDesign?.data && document.querySelector('#design [data-pole]'), null, { timeout: T });
   return page;
 }

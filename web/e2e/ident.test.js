@@ -22,6 +22,7 @@ test('identification: fitted m1, m2, k within 2 % of the truth the user set; the
   page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
   await page.goto(url);
   await page.waitForSelector('body[data-ready="1"]', { timeout: 15000 });
+  await page.waitForSelector('body[data-tools="1"]', { timeout: 15000 }); // the tools module (lazy)
   await page.locator('#ident-details summary').click();
   const truth = { m1: 2.0e-6, m2: 5.5e-6, k: 0.16 };
   for (const [k, v] of Object.entries(truth)) await page.fill(`#ident-${k}`, String(v));

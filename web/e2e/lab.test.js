@@ -288,11 +288,12 @@ test('works offline once loaded (service worker)', async () => {
   await page.waitForFunction(async () => {
     const keys = await caches.keys(); if (!keys.length) return false;
     const c = await caches.open(keys[0]);
-    return (await Promise.all(['index.html', 'app.js', 'pkg/sea_wasm_bg.wasm'].map((f) => c.match(f)))).every(Boolean);
+    return (await Promise.all(['index.html', 'app.js', 'pkg/sea_wasm_bg.wasm', 'pkg-tools/sea_wasm_bg.wasm'].map((f) => c.match(f)))).every(Boolean);
   }, null, { timeout: 30000, polling: 100 });
   await ctx.setOffline(true);
   await page.reload();
   await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
+  await page.waitForSelector('body[data-tools="1"]', { timeout: 60000 }); // the tools module, offline too
   assert.equal(await page.inputValue('#c-poles'), '-50, -50, -50, -50');
   await ctx.close();
 });

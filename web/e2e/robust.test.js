@@ -34,6 +34,7 @@ async function open(viewport = { width: 1400, height: 1000 }) {
   page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
   await page.goto(url);
   await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
+  await page.waitForSelector('body[data-tools="1"]', { timeout: 60000 }); // the tools module (lazy)
   return { page, problems };
 }
 

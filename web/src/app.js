@@ -1,15 +1,13 @@
 // The page: wires the form, the URL, the drawing and the plots to the wasm Lab. All control and
 // simulation happens in sea-core (WebAssembly); this file only moves numbers around.
-import init, { Lab, scenarios, scenario, validate, analyze, fields as wasmFields, identDesign, identSimulate, identCsv } from './pkg/sea_wasm.js';
+import init, { Lab, scenarios, scenario, validate, analyze, fields as wasmFields } from './pkg/sea_wasm.js';
 import { CONTROLS, CONTROL, controlForPath, encodeState, decodeState, refUnit, fmtNum } from './config.js';
 import { Plots, twinColor, sweepChart } from './plots.js';
 import { SeaDrawing } from './drawing.js';
 import { Rig, detectServer } from './rig.js';
-import { designView, designLocus, designLoop } from './pkg/sea_wasm.js';
 import { DesignView } from './design.js';
 import { mountIdent, mountIdentRig } from './ident.js';
 import { RobustView } from './robust.js';
-import { MapJob } from './pkg/sea_wasm.js';
 
 const $ = (id) => document.getElementById(id);
 const clone = (o) => JSON.parse(JSON.stringify(o));
@@ -34,6 +32,10 @@ let FIELDS = {}; let NF = 0;
 let lab = null; let plots = null; let drawing = null; let twins = []; let drawn = [];
 let rig = null; let rigShown = false;
 let design = null; // the design view (design.js): poles, eigenvalues, locus, Bode
+// The second wasm module (feature `tools`: Design, Identification, Robustness; web/dist/pkg-tools)
+// is imported only after the lab's first plot, so the first download is the lab alone.
+let firstPlot = null; const firstPlotSeen = new Promise((r) => { firstPlot = r; });
+const tools = firstPlotSeen.then(async () => { const m = await import('./pkg-tools/sea_wasm.js'); await m.default(); return m; });
 let acc = 0; let lastFrame = 0; let lastPlot = 0; let doneShown = false; let readyMark = false;
 const drag = { active: false, row: 0, angle: 0, torque: 0 };
 
@@ -314,7 +316,7 @@ function frame(now) {
     // At max speed the plots are redrawn at ~10 Hz (the drawing every frame): redrawing five
     // plots every frame is what made the page slow to answer.
     if (st.speed !== 'max' || !st.running || now - lastPlot > 100 || lab.done()) { plots.redraw(); lastPlot = now; }
-    if (!readyMark) { readyMark = true; performance.mark('sea-first-plot'); document.body.dataset.ready = '1'; }
+    if (!readyMark) { readyMark = true; performance.mark('sea-first-plot'); document.body.dataset.ready = '1'; firstPlot(); }
     if (lab.done() && !doneShown) { doneShown = true; renderMetrics(); setRunState(); }
   }
   requestAnimationFrame(frame);
@@ -662,21 +664,27 @@ async function main() {
   $('help-close').addEventListener('click', () => help.close());
   window.addEventListener('hashchange', () => { if (location.hash !== '#' + encodeState(st, st.baseExp, st.exp)) { fromURL(); restart(true); } });
   setupDrag();
-  mountIdent($('ident'), { identDesign, identSimulate,
-    useNominal: (p) => loadExperimentText(JSON.stringify({ ...st.exp, nominal: p }), 'the identified nominal model') });
   new ResizeObserver(() => { if (drawing && drawn.length) { drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t)))); if (lab) drawState(); } }).observe($('sea'));
   fromURL();
-  design = new DesignView($('design'), { designView, designLocus, designLoop, getConfig: () => configJson(), apply: (key, value) => change(key, value) });
-  window.seaDesign = design; // for tests and the console
-  window.seaRobust = new RobustView($('robust'), { MapJob, scenarios, scenario, labExperiment: () => JSON.stringify(st.exp),
-    runCell: (json, what) => { loadExperimentText(json, what); $('sim').scrollIntoView(); } });
   restart(true);
   requestAnimationFrame(frame);
+  setTimeout(firstPlot, 5000); // the views load even if no lab ever plots (bad link, rig tab)
+  // The views of the tools module, mounted once it is loaded (body[data-tools="1"]).
+  tools.then(({ designView, designLocus, designLoop, identDesign, identSimulate, MapJob }) => {
+    mountIdent($('ident'), { identDesign, identSimulate,
+      useNominal: (p) => loadExperimentText(JSON.stringify({ ...st.exp, nominal: p }), 'the identified nominal model') });
+    design = new DesignView($('design'), { designView, designLocus, designLoop, getConfig: () => configJson(), apply: (key, value) => change(key, value) });
+    window.seaDesign = design; // for tests and the console
+    design.update();
+    window.seaRobust = new RobustView($('robust'), { MapJob, scenarios, scenario, labExperiment: () => JSON.stringify(st.exp),
+      runCell: (json, what) => { loadExperimentText(json, what); $('sim').scrollIntoView(); } });
+    document.body.dataset.tools = '1';
+  }).catch((err) => { formMsg(`the design, identification and robustness views could not load: ${err.message || err}`); console.warn(err); });
   // Rig mode when served by sea-server.
   if (await detectServer()) {
     rig = new Rig({ Lab, FIELDS, NF, scenario });
     window.seaRig = rig; // for tests and the console
-    mountIdentRig($('rig-ident'), { rig, identDesign, identCsv, scenario });
+    tools.then(({ identDesign, identCsv }) => mountIdentRig($('rig-ident'), { rig, identDesign, identCsv, scenario })).catch(() => {});
     $('tabs').hidden = false;
     $('tab-rig').addEventListener('click', () => showTab(true));
     $('tab-sim').addEventListener('click', () => showTab(false));

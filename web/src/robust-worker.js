@@ -1,7 +1,7 @@
 // One web worker of the Robustness view (robust.js): its own wasm instance computes the cells it
 // is handed (sea-core's map::grid_cell through MapJob.compute) and posts back their values (a
 // transferred Float64Array) and their lines of the sea-map/1 file. Nothing is computed here.
-import init, { MapJob } from './pkg/sea_wasm.js';
+import init, { MapJob } from './pkg-tools/sea_wasm.js'; // the tools module (feature `tools`)
 
 const ready = init();
 let job = null;

@@ -1,8 +1,9 @@
 // Offline support: network first (so a rebuilt lab is picked up at once), the cache when offline.
-const CACHE = 'sea-lab-v3';
+const CACHE = 'sea-lab-v4';
 const CORE = ['./', 'index.html', 'app.js', 'config.js', 'plots.js', 'drawing.js', 'rig.js', 'ident.js', 'style.css',
   'design.js', 'design-export.js', 'design.css', 'robust.js', 'robust-worker.js', 'robust.css',
-  'vendor/uPlot.esm.js', 'vendor/uPlot.min.css', 'pkg/sea_wasm.js', 'pkg/sea_wasm_bg.wasm'];
+  'vendor/uPlot.esm.js', 'vendor/uPlot.min.css', 'pkg/sea_wasm.js', 'pkg/sea_wasm_bg.wasm',
+  'pkg-tools/sea_wasm.js', 'pkg-tools/sea_wasm_bg.wasm'];
 
 self.addEventListener('install', (ev) => {
   ev.waitUntil(caches.open(CACHE).then((c) => c.addAll(CORE)).then(() => self.skipWaiting()));

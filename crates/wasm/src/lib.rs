@@ -19,13 +19,23 @@
 //! Errors come back as JS exceptions (`Error` with the message, naming the field); a panic (a bug)
 //! is logged to the console by the hook installed on first use.
 
+// Two modules from one crate (issue: first download under budget): feature `lab` (what every
+// visitor needs: `Lab` and the scenario functions) and feature `tools` (the Design, Identification
+// and Robustness views, loaded by the page only when needed). Both are on by default (tests, CLI).
+#[cfg(feature = "tools")]
 pub mod design;
+#[cfg(feature = "tools")]
 pub mod ident;
+#[cfg_attr(not(feature = "lab"), allow(dead_code))]
 pub mod lab;
+#[cfg_attr(not(feature = "lab"), allow(dead_code))]
 pub mod load;
+#[cfg(feature = "tools")]
 pub mod map;
 
+#[cfg(feature = "lab")]
 use js_sys::{Array, Float64Array};
+#[cfg(feature = "lab")]
 use lab::{LabCore, NF};
 use wasm_bindgen::prelude::*;
 
@@ -44,6 +54,7 @@ fn hook() {
     }
 }
 
+#[cfg(feature = "lab")]
 fn err(msg: String) -> JsError {
     JsError::new(&msg)
 }
@@ -56,11 +67,13 @@ pub fn install_panic_hook() {
 
 /// A running lab: one experiment, one twin (its own law) or two (`compare`: PRC and DFC on the
 /// identical disturbance and pushes).
+#[cfg(feature = "lab")]
 #[wasm_bindgen]
 pub struct Lab {
     core: LabCore,
 }
 
+#[cfg(feature = "lab")]
 #[wasm_bindgen]
 impl Lab {
     /// Builds the lab from a config: an experiment JSON (the format of `scenarios/*.json`) plus the
@@ -228,6 +241,7 @@ impl Lab {
 
 /// Telemetry field names (`sea_core::telemetry::COLUMNS`), in the order of `batch()` rows and
 /// of the CSV columns.
+#[cfg(feature = "lab")]
 #[wasm_bindgen]
 pub fn fields() -> Array {
     sea_core::telemetry::NAMES
@@ -237,12 +251,14 @@ pub fn fields() -> Array {
 }
 
 /// Number of telemetry fields.
+#[cfg(feature = "lab")]
 #[wasm_bindgen(js_name = fieldCount)]
 pub fn field_count() -> usize {
     NF
 }
 
 /// The built-in scenarios as JSON: `[{"name": .., "description": ..}, ..]`.
+#[cfg(feature = "lab")]
 #[wasm_bindgen]
 pub fn scenarios() -> String {
     hook();
@@ -254,6 +270,7 @@ pub fn scenarios() -> String {
 }
 
 /// The experiment JSON of a built-in scenario (throws for an unknown name).
+#[cfg(feature = "lab")]
 #[wasm_bindgen]
 pub fn scenario(name: &str) -> Result<String, JsError> {
     hook();
@@ -264,6 +281,7 @@ pub fn scenario(name: &str) -> Result<String, JsError> {
 
 /// Parses and validates a config (experiment JSON plus lab keys); returns the normalised
 /// experiment JSON or throws with a message naming the field.
+#[cfg(feature = "lab")]
 #[wasm_bindgen]
 pub fn validate(config_json: &str) -> Result<String, JsError> {
     hook();
@@ -275,6 +293,7 @@ pub fn validate(config_json: &str) -> Result<String, JsError> {
 /// Stability analysis of a config's controller on its nominal model, as JSON: spectral radius and
 /// `stable` of the sampled closed loop, the largest stable DOb bandwidth, closed-loop poles
 /// (equivalent continuous, rad/s), state-feedback-only sampled poles and the gain K.
+#[cfg(feature = "lab")]
 #[wasm_bindgen]
 pub fn analyze(config_json: &str) -> Result<String, JsError> {
     hook();
