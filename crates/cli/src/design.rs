@@ -8,8 +8,8 @@ use sea_core::analysis::{sampled_loop, SampledLoop};
 use sea_core::controller::Law;
 use sea_core::frequency::{self, Bode, Response};
 use sea_core::locus::{dob_locus, Locus};
-use sea_core::nalgebra::DMatrix;
 use sea_core::Experiment;
+use sea_experiment::design_json::{locus as locus_json, matrix, with_law};
 use serde_json::{json, Map, Value};
 
 /// Options of `sea bode`.
@@ -86,24 +86,10 @@ fn responses(a: &Args) -> Result<Vec<Response>> {
     }
 }
 
-fn with_law(e: &Experiment, law: Law) -> Experiment {
-    let mut e = e.clone();
-    e.controller.law = law;
-    e
-}
-
-fn matrix_json(m: &DMatrix<f64>) -> Value {
-    Value::Array(
-        (0..m.nrows())
-            .map(|i| Value::Array((0..m.ncols()).map(|j| json!(m[(i, j)])).collect()))
-            .collect(),
-    )
-}
-
 fn loop_json(lp: &SampledLoop) -> Value {
     json!({
-        "M": matrix_json(&lp.transition), "B": matrix_json(&lp.input),
-        "C": matrix_json(&lp.output), "D": matrix_json(&lp.feedthrough), "ts_s": lp.ts_s,
+        "M": matrix(&lp.transition), "B": matrix(&lp.input),
+        "C": matrix(&lp.output), "D": matrix(&lp.feedthrough), "ts_s": lp.ts_s,
         "inputs": ["motor_disturbance_nm", "link_disturbance_nm", "q2_des", "q2_des'", "q2_des''",
                    "q2_des'''", "q2_des''''"],
         "outputs": ["q2", "error", "motor_estimate_nm", "link_estimate_nm", "u_nm"],
@@ -335,22 +321,7 @@ pub fn locus(a: &Args) -> Result<()> {
         let mut j = Map::new();
         j.insert("settings".into(), settings_json(&e));
         for (law, l) in &all {
-            let pts: Vec<Value> = l
-                .points
-                .iter()
-                .map(|p| {
-                    json!({
-                        "g_rad_s": p.g_rad_s, "spectral_radius": p.spectral_radius,
-                        "eigenvalues": p.eigenvalues.iter().map(|z| json!([z.re, z.im])).collect::<Vec<_>>(),
-                    })
-                })
-                .collect();
-            let cr: Vec<Value> = l
-                .crossings
-                .iter()
-                .map(|c| json!({"g_rad_s": c.g_rad_s, "loses_stability": c.loses_stability}))
-                .collect();
-            j.insert(law.name().into(), json!({"points": pts, "crossings": cr}));
+            j.insert(law.name().into(), locus_json(l, "eigenvalues"));
         }
         println!("{}", Value::Object(j));
         return Ok(());

@@ -15,6 +15,7 @@
 //! assert_eq!(err.to_string(), "controller.poles[0]: must be negative, got 50");
 //! ```
 
+pub mod design_json;
 pub mod map_file;
 mod validate;
 

@@ -8,6 +8,7 @@ use sea_core::controller::Law;
 use sea_core::frequency::{self, Response};
 use sea_core::locus::dob_locus;
 use sea_core::Experiment;
+use sea_experiment::design_json::{self, with_law};
 use serde_json::{json, Map, Value};
 use wasm_bindgen::prelude::*;
 
@@ -15,12 +16,6 @@ use wasm_bindgen::prelude::*;
 pub const MAX_POINTS: usize = 2000;
 /// Most locus points per call.
 pub const MAX_LOCUS_POINTS: usize = 400;
-
-fn law_exp(e: &Experiment, law: Law) -> Experiment {
-    let mut e = e.clone();
-    e.controller.law = law;
-    e
-}
 
 fn poles(v: &[sea_core::gains::Pole]) -> Value {
     Value::Array(v.iter().map(|p| json!({"re": p.re, "im": p.im})).collect())
@@ -47,7 +42,7 @@ pub fn design_json(e: &Experiment, points: usize) -> Result<String, String> {
         .map(|r| (r.name().to_string(), json!({"unit": r.unit()})))
         .collect();
     for law in [Law::Prc, Law::Dfc] {
-        let el = law_exp(e, law);
+        let el = with_law(e, law);
         let lp = sampled_loop(&el.controller, &el.nominal).map_err(s)?;
         let ev =
             sea_core::linalg::eigenvalues(&lp.transition).ok_or("eigenvalues did not converge")?;
@@ -87,32 +82,9 @@ pub fn locus_json(e: &Experiment, from: f64, to: f64, points: usize) -> Result<S
             "points: must be in 2..={MAX_LOCUS_POINTS}, got {points}"
         ));
     }
-    let el = law_exp(e, Law::Prc);
+    let el = with_law(e, Law::Prc);
     let l = dob_locus(&el.controller, &el.nominal, from, to, points).map_err(|x| x.to_string())?;
-    let pts: Vec<Value> = l
-        .points
-        .iter()
-        .map(|p| {
-            json!({
-                "g_rad_s": p.g_rad_s, "spectral_radius": p.spectral_radius,
-                "z": p.eigenvalues.iter().map(|z| json!([z.re, z.im])).collect::<Vec<_>>(),
-            })
-        })
-        .collect();
-    let cr: Vec<Value> = l
-        .crossings
-        .iter()
-        .map(|c| json!({"g_rad_s": c.g_rad_s, "loses_stability": c.loses_stability}))
-        .collect();
-    Ok(json!({"points": pts, "crossings": cr}).to_string())
-}
-
-fn matrix(m: &sea_core::nalgebra::DMatrix<f64>) -> Value {
-    Value::Array(
-        (0..m.nrows())
-            .map(|i| Value::Array((0..m.ncols()).map(|j| json!(m[(i, j)])).collect()))
-            .collect(),
-    )
+    Ok(design_json::locus(&l, "z").to_string())
 }
 
 /// What the page's python-control export needs: the nominal parameters, the design (poles, gain
@@ -132,11 +104,11 @@ pub fn loop_json(e: &Experiment) -> Result<String, String> {
         "nominal": {"m1": n.m1, "m2": n.m2, "k": n.k, "b1": n.b1, "b2": n.b2},
     });
     for law in [Law::Prc, Law::Dfc] {
-        let el = law_exp(e, law);
+        let el = with_law(e, law);
         let lp = sampled_loop(&el.controller, &el.nominal).map_err(s)?;
         v[law.name()] = json!({
-            "M": matrix(&lp.transition), "B": matrix(&lp.input), "C": matrix(&lp.output),
-            "D": matrix(&lp.feedthrough),
+            "M": design_json::matrix(&lp.transition), "B": design_json::matrix(&lp.input), "C": design_json::matrix(&lp.output),
+            "D": design_json::matrix(&lp.feedthrough),
         });
     }
     Ok(v.to_string())
