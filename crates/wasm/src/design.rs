@@ -8,7 +8,7 @@ use sea_core::controller::Law;
 use sea_core::frequency::{self, Response};
 use sea_core::locus::dob_locus;
 use sea_core::Experiment;
-use sea_experiment::design_json::{self, with_law};
+use sea_experiment::design_json::{self as shared, with_law};
 use serde_json::{json, Map, Value};
 use wasm_bindgen::prelude::*;
 
@@ -84,7 +84,7 @@ pub fn locus_json(e: &Experiment, from: f64, to: f64, points: usize) -> Result<S
     }
     let el = with_law(e, Law::Prc);
     let l = dob_locus(&el.controller, &el.nominal, from, to, points).map_err(|x| x.to_string())?;
-    Ok(design_json::locus(&l, "z").to_string())
+    Ok(shared::locus(&l, "z").to_string())
 }
 
 /// What the page's python-control export needs: the nominal parameters, the design (poles, gain
@@ -107,8 +107,8 @@ pub fn loop_json(e: &Experiment) -> Result<String, String> {
         let el = with_law(e, law);
         let lp = sampled_loop(&el.controller, &el.nominal).map_err(s)?;
         v[law.name()] = json!({
-            "M": design_json::matrix(&lp.transition), "B": design_json::matrix(&lp.input), "C": design_json::matrix(&lp.output),
-            "D": design_json::matrix(&lp.feedthrough),
+            "M": shared::matrix(&lp.transition), "B": shared::matrix(&lp.input), "C": shared::matrix(&lp.output),
+            "D": shared::matrix(&lp.feedthrough),
         });
     }
     Ok(v.to_string())
