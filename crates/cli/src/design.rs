@@ -266,24 +266,12 @@ fn bode_svg(
             .map_err(|err| anyhow!("{err}"))?;
         for (law, b, _) in curves {
             for (ri, r) in which.iter().enumerate() {
-                let c = color(*law, ri);
-                chart
-                    .draw_series(LineSeries::new(
-                        (0..w.len()).map(|i| (w[i], f(&b[ri], i))),
-                        c.stroke_width(2),
-                    ))
-                    .map_err(|err| anyhow!("{err}"))?
-                    .label(format!("{} {}", law.name().to_uppercase(), r.name()))
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+                let points = (0..w.len()).map(|i| (w[i], f(&b[ri], i)));
+                let label = format!("{} {}", law.name().to_uppercase(), r.name());
+                crate::plot::labelled_line(&mut chart, points, color(*law, ri), 2, label)?;
             }
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|err| anyhow!("{err}"))?;
-        Ok(())
+        crate::plot::legend(&mut chart)
     };
     panel(
         &panels[0],

@@ -266,16 +266,9 @@ fn plot_frf(path: &str, r: &Frf, f: &Fit, prior: &sea_core::model::Params, ts: f
             .x_desc("f (Hz)")
             .draw()
             .map_err(|e| err(&e))?;
-        chart
-            .draw_series(LineSeries::new(prior_c, grey.stroke_width(1)))
-            .map_err(|e| err(&e))?
-            .label("prior (nominal of the experiment)")
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
-        chart
-            .draw_series(LineSeries::new(fitted, BLACK.stroke_width(2)))
-            .map_err(|e| err(&e))?
-            .label("fitted model")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+        let (prior_label, fitted_label) = ("prior (nominal of the experiment)", "fitted model");
+        crate::plot::labelled_line(&mut chart, prior_c, grey, 1, prior_label)?;
+        crate::plot::labelled_line(&mut chart, fitted, BLACK, 2, fitted_label)?;
         chart
             .draw_series(meas.iter().map(|&(fr, m, s)| {
                 let top = db(m + 2.0 * s);
@@ -291,12 +284,7 @@ fn plot_frf(path: &str, r: &Frf, f: &Fit, prior: &sea_core::model::Params, ts: f
             .map_err(|e| err(&e))?
             .label("measured FRF")
             .legend(move |(x, y)| Circle::new((x + 10, y), 3, blue.filled()));
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| err(&e))?;
+        crate::plot::legend(&mut chart)?;
     }
     root.present().map_err(|e| err(&e))?;
     Ok(())

@@ -20,6 +20,47 @@ pub fn padded_range(values: impl IntoIterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// Draws `points` as a line of `color` and `width` with a legend entry `label`.
+pub fn labelled_line<'a, DB, X, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    points: impl IntoIterator<Item = (X::ValueType, Y::ValueType)>,
+    color: RGBColor,
+    width: u32,
+    label: impl Into<String>,
+) -> Result<()>
+where
+    DB: DrawingBackend + 'a,
+    X: Ranged,
+    Y: Ranged,
+    X::ValueType: Clone + 'static,
+    Y::ValueType: Clone + 'static,
+    DB::ErrorType: 'static,
+{
+    chart
+        .draw_series(LineSeries::new(points, color.stroke_width(width)))
+        .map_err(|err| anyhow!("{err}"))?
+        .label(label)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+    Ok(())
+}
+
+/// Draws the legend box of a chart's labelled series (white, framed).
+pub fn legend<'a, DB, X, Y>(chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>) -> Result<()>
+where
+    DB: DrawingBackend + 'a,
+    X: Ranged,
+    Y: Ranged,
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|err| anyhow!("{err}"))?;
+    Ok(())
+}
+
 /// Draws reference, PRC and DFC (position or spring force), the torques, and the mismatched
 /// disturbance estimate against the truth, one panel each.
 pub fn compare_svg(path: &str, e: &Experiment, prc: &[Sample], dfc: &[Sample]) -> Result<()> {
@@ -64,23 +105,10 @@ pub fn compare_svg(path: &str, e: &Experiment, prc: &[Sample], dfc: &[Sample]) -
             .map_err(|err| anyhow!("{err}"))?;
         for (name, rows, f, color) in series {
             let step = (rows.len() / 4000).max(1);
-            let c = *color;
-            chart
-                .draw_series(LineSeries::new(
-                    rows.iter().step_by(step).map(|s| (s.t, f(s))),
-                    c.stroke_width(1),
-                ))
-                .map_err(|err| anyhow!("{err}"))?
-                .label(*name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+            let points = rows.iter().step_by(step).map(|s| (s.t, f(s)));
+            labelled_line(&mut chart, points, *color, 1, *name)?;
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|err| anyhow!("{err}"))?;
-        Ok(())
+        legend(&mut chart)
     };
     let blue = RGBColor(31, 119, 180);
     let red = RGBColor(214, 39, 40);
