@@ -19,47 +19,7 @@ use std::io::Write;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{mpsc, Arc};
 
-use sea_experiment::map_file::{self, FORMAT};
-
-/// What a map computes.
-#[derive(Clone)]
-enum Study {
-    Grid(GridSpec),
-    MonteCarlo(MonteCarloSpec),
-}
-
-impl Study {
-    fn cell_count(&self) -> usize {
-        match self {
-            Study::Grid(g) => g.cell_count(),
-            Study::MonteCarlo(m) => m.cell_count(),
-        }
-    }
-    fn cell(&self, e: &Experiment, i: usize) -> Result<Cell, sea_core::CoreError> {
-        match self {
-            Study::Grid(g) => map::grid_cell(e, g, i),
-            Study::MonteCarlo(m) => map::monte_carlo_cell(e, m, i),
-        }
-    }
-    fn laws(&self) -> &[Law] {
-        match self {
-            Study::Grid(g) => &g.laws,
-            Study::MonteCarlo(m) => &m.laws,
-        }
-    }
-    fn factor_names(&self) -> Vec<&'static str> {
-        match self {
-            Study::Grid(g) => g.axes.iter().map(|a| a.factor.name()).collect(),
-            Study::MonteCarlo(m) => m.factors.iter().map(|(f, _)| f.name()).collect(),
-        }
-    }
-    fn header(&self, e: &Experiment) -> String {
-        match self {
-            Study::Grid(g) => map_file::grid_header(e, g),
-            Study::MonteCarlo(m) => map_file::monte_carlo_header(e, m),
-        }
-    }
-}
+use sea_experiment::map_file::{self, Study, FORMAT};
 
 /// Parses `F=FROM:TO:N`.
 fn parse_axis(s: &str) -> Result<Axis> {
@@ -436,56 +396,13 @@ impl MapFile {
     }
 
     fn parse(path: &str, text: &str) -> Result<MapFile> {
-        let bad = |why: &str| anyhow!("{path}: not a {FORMAT} file ({why})");
-        let mut lines = text.lines();
-        if lines.next() != Some(&format!("{{\"format\": \"{FORMAT}\",")) {
-            return Err(bad("first line"));
-        }
-        let header = lines
-            .next()
-            .and_then(|l| l.strip_prefix("\"header\": "))
-            .and_then(|l| l.strip_suffix(','))
-            .ok_or_else(|| bad("header line"))?
-            .to_string();
-        serde_json::from_str::<serde_json::Value>(&header).map_err(|_| bad("header JSON"))?;
-        let state: serde_json::Value = lines
-            .next()
-            .and_then(|l| l.strip_suffix(','))
-            .and_then(|l| serde_json::from_str(&format!("{{{l}}}")).ok())
-            .ok_or_else(|| bad("shard line"))?;
-        if lines.next() != Some("\"cells\": [") {
-            return Err(bad("cells line"));
-        }
-        let mut cells = vec![];
-        let mut closed = false;
-        for l in lines {
-            if l == "]}" {
-                closed = true;
-                break;
-            }
-            let l = l.strip_suffix(',').unwrap_or(l);
-            serde_json::from_str::<serde_json::Value>(l).map_err(|_| bad("cell JSON"))?;
-            cells.push(l.to_string());
-        }
-        if !closed {
-            return Err(bad("truncated"));
-        }
-        let shard = match &state["shard"] {
-            serde_json::Value::Null => None,
-            s => {
-                let g = |k: &str| {
-                    s[k].as_u64()
-                        .map(|v| v as usize)
-                        .ok_or_else(|| bad("shard"))
-                };
-                Some((g("index")?, g("count")?, g("from")?, g("to")?))
-            }
-        };
+        let p =
+            map_file::parse(text).map_err(|why| anyhow!("{path}: not a {FORMAT} file ({why})"))?;
         Ok(MapFile {
-            header,
-            shard,
-            complete: state["complete"].as_bool().ok_or_else(|| bad("complete"))?,
-            cells,
+            header: p.header,
+            shard: p.shard,
+            complete: p.complete,
+            cells: p.cells,
         })
     }
 }
@@ -628,50 +545,10 @@ fn write(path: &str, text: &str) -> Result<()> {
         .with_context(|| format!("cannot write {path}"))
 }
 
-/// Per law: stable share and the metric's spread (grid), or its percentiles (Monte Carlo).
+/// Per law: stable share and the metric's spread (grid), or its percentiles (Monte Carlo):
+/// `map_file::summary_text`, the table the page's Robustness view shows too.
 fn summary(study: &Study, cells: &[Cell], metric: &str) {
-    let mc = matches!(study, Study::MonteCarlo(_));
-    println!(
-        "{:<4} {:>7} {:>7} {:>7} {:>11} {:>11} {:>11} {:>11} {:>11}   {metric}",
-        "law",
-        "runs",
-        "stable",
-        "lin.st",
-        if mc { "p5" } else { "min" },
-        "p25",
-        "median",
-        "p75",
-        if mc { "p95" } else { "max" },
-    );
-    for law in study.laws() {
-        let mine: Vec<&Cell> = cells.iter().filter(|c| c.law == *law).collect();
-        let mut v: Vec<f64> = mine
-            .iter()
-            .filter(|c| c.metrics.stable)
-            .filter_map(|c| map::metric(&c.metrics, metric))
-            .collect();
-        v.sort_by(f64::total_cmp);
-        let p = |q: f64| map::percentile(&v, q).map_or("-".into(), |x| format!("{x:.4e}"));
-        let (lo, hi) = if mc { (5.0, 95.0) } else { (0.0, 100.0) };
-        println!(
-            "{:<4} {:>7} {:>7} {:>7} {:>11} {:>11} {:>11} {:>11} {:>11}",
-            law.name(),
-            mine.len(),
-            mine.iter().filter(|c| c.metrics.stable).count(),
-            mine.iter()
-                .filter(|c| c.linear_stable == Some(true))
-                .count(),
-            p(lo),
-            p(25.0),
-            p(50.0),
-            p(75.0),
-            p(hi)
-        );
-    }
-    if mc {
-        println!("(percentiles over the stable runs; every metric per run is in --out / --csv)");
-    }
-    println!("(lin.st: cells whose linearised mismatched sampled loop has spectral radius < 1)");
+    print!("{}", map_file::summary_text(study, cells, metric));
 }
 
 /// A colour on a perceptually ordered dark-blue -> yellow ramp, `t` in 0..=1.

@@ -477,12 +477,13 @@ impl MonteCarloSpec {
     }
 }
 
-/// Runs Monte Carlo run `index` (law-major: `index = law * samples + sample`).
-pub fn monte_carlo_cell(
+/// The experiment of Monte Carlo run `index` (law set, the draw's scales applied) and those
+/// scales, without running it.
+pub fn monte_carlo_experiment(
     e: &Experiment,
     spec: &MonteCarloSpec,
     index: usize,
-) -> Result<Cell, CoreError> {
+) -> Result<(Experiment, Vec<f64>), CoreError> {
     spec.validate()?;
     if index >= spec.cell_count() {
         return Err(CoreError::OutOfRange {
@@ -498,6 +499,16 @@ pub fn monte_carlo_cell(
     for ((f, _), &s) in spec.factors.iter().zip(&scales) {
         f.apply(&mut x, s)?;
     }
+    Ok((x, scales))
+}
+
+/// Runs Monte Carlo run `index` (law-major: `index = law * samples + sample`).
+pub fn monte_carlo_cell(
+    e: &Experiment,
+    spec: &MonteCarloSpec,
+    index: usize,
+) -> Result<Cell, CoreError> {
+    let (x, scales) = monte_carlo_experiment(e, spec, index)?;
     cell_of(&x, index, scales)
 }
 
@@ -666,6 +677,10 @@ mod tests {
         assert_eq!(a.law, Law::Dfc);
         assert_eq!(a.scales, s.draw(1));
         assert_eq!(a, monte_carlo_cell(&e, &s, 5).unwrap());
+        let (x, scales) = monte_carlo_experiment(&e, &s, 5).unwrap();
+        assert_eq!((x.controller.law, scales.clone()), (Law::Dfc, s.draw(1)));
+        assert_eq!(x.plant.params.m2, scales[0] * e.plant.params.m2);
+        assert!(monte_carlo_experiment(&e, &s, 8).is_err());
     }
 
     #[test]

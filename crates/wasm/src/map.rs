@@ -14,9 +14,9 @@
 //! ```
 
 use sea_core::controller::Law;
-use sea_core::map::{self, Axis, Cell, Factor, GridSpec};
+use sea_core::map::{self, Axis, Cell, Dist, Factor, GridSpec, MonteCarloSpec};
 use sea_core::Experiment;
-use sea_experiment::map_file;
+use sea_experiment::map_file::{self, Study};
 use serde::Deserialize;
 use wasm_bindgen::prelude::*;
 
@@ -35,15 +35,99 @@ struct AxisIn {
     n: usize,
 }
 
+/// One factor's distribution as the page sends it: the `sea map --dist FACTOR=KIND:A:B` parts.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DistIn {
+    factor: String,
+    kind: String,
+    a: f64,
+    b: f64,
+}
+
+/// A Monte Carlo study as the page sends it: `--monte-carlo SAMPLES --seed SEED --dist ...`.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MonteCarloIn {
+    samples: usize,
+    seed: u64,
+    dists: Vec<DistIn>,
+}
+
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct SpecIn {
+    #[serde(default)]
     axes: Vec<AxisIn>,
     laws: Vec<String>,
+    #[serde(default)]
+    monte_carlo: Option<MonteCarloIn>,
 }
 
-/// Parses the page's grid spec (`{"axes": [{"factor", "from", "to", "n"}], "laws": ["prc",
-/// "dfc"]}`) into the grid `sea map --axis .. --law ..` builds (same `Axis::linspace`).
+fn parse_laws(laws: &[String]) -> Result<Vec<Law>, String> {
+    laws.iter()
+        .map(|l| match l.as_str() {
+            "prc" => Ok(Law::Prc),
+            "dfc" => Ok(Law::Dfc),
+            o => Err(format!("laws: expected prc and/or dfc, got {o:?}")),
+        })
+        .collect()
+}
+
+/// Parses the page's study spec: a grid (`{"axes": [{"factor", "from", "to", "n"}], "laws":
+/// ["prc", "dfc"]}`, the grid `sea map --axis .. --law ..` builds, same `Axis::linspace`) or a
+/// Monte Carlo study (`{"monte_carlo": {"samples", "seed", "dists": [{"factor", "kind", "a",
+/// "b"}]}, "laws": [..]}`, the spec of `sea map --monte-carlo SAMPLES --seed SEED --dist
+/// FACTOR=KIND:A:B`, kinds `uniform`, `normal`, `lognormal`).
+pub fn parse_study(json: &str) -> Result<Study, String> {
+    if json.len() > MAX_SPEC_BYTES {
+        return Err(format!(
+            "grid spec is {} bytes, at most {MAX_SPEC_BYTES}",
+            json.len()
+        ));
+    }
+    let s: SpecIn = serde_json::from_str(json).map_err(|e| format!("grid spec: {e}"))?;
+    let Some(mc) = s.monte_carlo else {
+        return parse_spec(json).map(Study::Grid);
+    };
+    if !s.axes.is_empty() {
+        return Err("axes and monte_carlo exclude each other".into());
+    }
+    let factors = mc
+        .dists
+        .iter()
+        .enumerate()
+        .map(|(i, d)| {
+            let f = Factor::parse(&d.factor)
+                .ok_or_else(|| format!("dists[{i}].factor: unknown factor {:?}", d.factor))?;
+            let dist = match d.kind.as_str() {
+                "uniform" => Dist::Uniform { lo: d.a, hi: d.b },
+                "normal" => Dist::Normal { mean: d.a, sd: d.b },
+                "lognormal" => Dist::LogNormal {
+                    median: d.a,
+                    sigma: d.b,
+                },
+                k => {
+                    return Err(format!(
+                        "dists[{i}].kind: expected uniform, normal or lognormal, got {k:?}"
+                    ))
+                }
+            };
+            dist.validate().map_err(|e| format!("dists[{i}]: {e}"))?;
+            Ok((f, dist))
+        })
+        .collect::<Result<Vec<_>, String>>()?;
+    let m = MonteCarloSpec {
+        samples: mc.samples,
+        seed: mc.seed,
+        factors,
+        laws: parse_laws(&s.laws)?,
+    };
+    m.validate().map_err(|e| format!("monte carlo: {e}"))?;
+    Ok(Study::MonteCarlo(m))
+}
+
+/// Parses the page's grid spec (see [`parse_study`]) into a grid.
 pub fn parse_spec(json: &str) -> Result<GridSpec, String> {
     if json.len() > MAX_SPEC_BYTES {
         return Err(format!(
@@ -62,15 +146,7 @@ pub fn parse_spec(json: &str) -> Result<GridSpec, String> {
             Axis::linspace(f, a.from, a.to, a.n).map_err(|e| format!("axes[{i}]: {e}"))
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let laws = s
-        .laws
-        .iter()
-        .map(|l| match l.as_str() {
-            "prc" => Ok(Law::Prc),
-            "dfc" => Ok(Law::Dfc),
-            o => Err(format!("laws: expected prc and/or dfc, got {o:?}")),
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    let laws = parse_laws(&s.laws)?;
     let g = GridSpec { axes, laws };
     g.validate().map_err(|e| format!("grid spec: {e}"))?;
     Ok(g)
@@ -105,73 +181,161 @@ fn push_values(out: &mut Vec<f64>, cols: &[String], c: &Cell) {
     }
 }
 
-/// A map being computed: experiment, grid and the derived header (no state changes as cells
-/// are computed, so any number of jobs in any number of workers give the same cells).
+/// A map being computed (or opened from a file): experiment, study and the derived header (no
+/// state changes as cells are computed, so any number of jobs in any number of workers give the
+/// same cells).
 pub struct MapCore {
     e: Experiment,
-    spec: GridSpec,
+    study: Study,
     cols: Vec<String>,
+    /// The file this map was opened from ([`MapCore::open`]), `None` for a computed one.
+    opened: Option<map_file::Opened>,
 }
 
 impl MapCore {
-    /// From an experiment JSON (the format of `scenarios/*.json`) and a grid spec JSON
-    /// ([`parse_spec`]).
+    /// From an experiment JSON (the format of `scenarios/*.json`) and a study spec JSON
+    /// ([`parse_study`]: a grid or a Monte Carlo study).
     pub fn new(experiment_json: &str, spec_json: &str) -> Result<MapCore, String> {
         let e = crate::load::from_json(experiment_json)?;
-        let spec = parse_spec(spec_json)?;
+        let study = parse_study(spec_json)?;
         let cols = column_names(&e);
-        Ok(MapCore { e, spec, cols })
+        Ok(MapCore {
+            e,
+            study,
+            cols,
+            opened: None,
+        })
     }
 
-    /// The grid.
-    pub fn spec(&self) -> &GridSpec {
-        &self.spec
+    /// From a `sea-map/1` file (`sea map --out`, `sea map merge`, a shard, the page's export),
+    /// checked by `map_file::open`; the message says what is wrong.
+    pub fn open(text: &str) -> Result<MapCore, String> {
+        let o = map_file::open(text)?;
+        let cols = column_names(&o.experiment);
+        Ok(MapCore {
+            e: o.experiment.clone(),
+            study: o.study.clone(),
+            cols,
+            opened: Some(o),
+        })
+    }
+
+    /// The grid (`None` for a Monte Carlo study).
+    pub fn spec(&self) -> Option<&GridSpec> {
+        match &self.study {
+            Study::Grid(g) => Some(g),
+            Study::MonteCarlo(_) => None,
+        }
+    }
+
+    /// The study.
+    pub fn study(&self) -> &Study {
+        &self.study
     }
 
     /// Cells `from..to` (at most [`MAX_CHUNK`]): the value columns, row by row, and the file lines.
     pub fn compute(&self, from: usize, to: usize) -> Result<(Vec<f64>, Vec<String>), String> {
-        if from > to || to > self.spec.cell_count() || to - from > MAX_CHUNK {
+        if from > to || to > self.study.cell_count() || to - from > MAX_CHUNK {
             return Err(format!(
                 "cells {from}..{to}: need from <= to <= {} and at most {MAX_CHUNK} at once",
-                self.spec.cell_count()
+                self.study.cell_count()
             ));
         }
         let mut values = Vec::with_capacity((to - from) * self.cols.len());
         let mut lines = Vec::with_capacity(to - from);
         for i in from..to {
-            let c = map::grid_cell(&self.e, &self.spec, i).map_err(|e| format!("cell {i}: {e}"))?;
+            let c = self
+                .study
+                .cell(&self.e, i)
+                .map_err(|e| format!("cell {i}: {e}"))?;
             push_values(&mut values, &self.cols, &c);
             lines.push(map_file::cell_line(&c));
         }
         Ok((values, lines))
     }
 
+    /// The opened file's cells: their indices, value columns (row by row) and lines.
+    pub fn opened_cells(&self) -> (Vec<u32>, Vec<f64>, Vec<String>) {
+        let Some(o) = &self.opened else {
+            return (vec![], vec![], vec![]);
+        };
+        let mut values = Vec::with_capacity(o.cells.len() * self.cols.len());
+        for c in &o.cells {
+            push_values(&mut values, &self.cols, c);
+        }
+        let idx = o.cells.iter().map(|c| c.index as u32).collect();
+        (idx, values, o.parts.cells.clone())
+    }
+
+    /// The opened file's state as JSON: `{"complete", "shard": null | {index, count, from, to},
+    /// "cells_done", "cells_total"}` (`null` for a computed map).
+    pub fn opened_info(&self) -> String {
+        let Some(o) = &self.opened else {
+            return "null".into();
+        };
+        serde_json::json!({
+            "complete": o.parts.complete,
+            "shard": o.parts.shard.map(|(i, n, a, b)| serde_json::json!({"index": i, "count": n, "from": a, "to": b})),
+            "cells_done": o.cells.len(),
+            "cells_total": self.study.cell_count(),
+        })
+        .to_string()
+    }
+
     /// The experiment JSON of cell `index` (law and factors applied), for the lab to run live.
     pub fn cell_experiment(&self, index: usize) -> Result<String, String> {
-        map::grid_experiment(&self.e, &self.spec, index)
+        self.study
+            .experiment(&self.e, index)
             .map(|x| crate::load::to_json(&x))
             .map_err(|e| e.to_string())
     }
 
-    /// The `sea-map/1` file of this grid with `lines` (one per cell, in index order, from
+    /// The `sea-map/1` file of this study with `lines` (one per cell, in index order, from
     /// [`MapCore::compute`]): what `sea map --out` writes. `complete` false marks a cancelled map.
+    /// For an opened file: that file's text again (same bytes), whatever `lines`.
     pub fn file_text(&self, lines: &[String], complete: bool) -> String {
-        map_file::text(
-            &map_file::grid_header(&self.e, &self.spec),
-            None,
-            complete,
-            lines,
-        )
+        if let Some(o) = &self.opened {
+            return o.parts.text();
+        }
+        map_file::text(&self.study.header(&self.e), None, complete, lines)
+    }
+
+    fn cells(lines: &[String]) -> Result<Vec<Cell>, String> {
+        lines
+            .iter()
+            .map(|l| serde_json::from_str::<Cell>(l).map_err(|e| format!("cell line: {e}")))
+            .collect()
     }
 
     /// The CSV of `lines` (cells from [`MapCore::compute`]): what `sea map --csv` writes.
     pub fn csv_text(&self, lines: &[String]) -> Result<String, String> {
-        let cells = lines
-            .iter()
-            .map(|l| serde_json::from_str::<Cell>(l).map_err(|e| format!("cell line: {e}")))
-            .collect::<Result<Vec<_>, _>>()?;
-        let names: Vec<&str> = self.spec.axes.iter().map(|a| a.factor.name()).collect();
-        Ok(map_file::csv(&names, &cells))
+        let cells = Self::cells(lines)?;
+        Ok(map_file::csv(&self.study.factor_names(), &cells))
+    }
+
+    /// The summary of `lines` for `metric` as JSON: `{"text": the table sea map prints,
+    /// "levels": [5, 25, 50, 75, 95] (grid: [0, .., 100]), "rows": [map_file::SummaryRow]}`.
+    pub fn summary(&self, lines: &[String], metric: &str) -> Result<String, String> {
+        let cells = Self::cells(lines)?;
+        let mc = matches!(self.study, Study::MonteCarlo(_));
+        Ok(serde_json::json!({
+            "text": map_file::summary_text(&self.study, &cells, metric),
+            "levels": map_file::summary_levels(mc),
+            "rows": map_file::summary_rows(&self.study, &cells, metric),
+        })
+        .to_string())
+    }
+
+    /// The study as JSON: `{"kind": "grid", "axes": [{factor, values}], "laws"}` or `{"kind":
+    /// "monte_carlo", "samples", "seed", "factors": [[factor, {kind, ..}]], "laws"}`.
+    pub fn spec_json(&self) -> String {
+        let (kind, v) = match &self.study {
+            Study::Grid(g) => ("grid", serde_json::to_value(g)),
+            Study::MonteCarlo(m) => ("monte_carlo", serde_json::to_value(m)),
+        };
+        let mut v = v.expect("spec serialises");
+        v["kind"] = kind.into();
+        v.to_string()
     }
 }
 
@@ -198,9 +362,21 @@ pub struct MapChunk {
     pub lines: String,
 }
 
+/// The cells of an opened map file ([`MapJob::opened`]).
+#[wasm_bindgen(getter_with_clone)]
+pub struct OpenedCells {
+    /// Each cell's index in the map.
+    pub indices: js_sys::Uint32Array,
+    /// `columns().length` values per cell, cell by cell.
+    pub values: js_sys::Float64Array,
+    /// The cells' lines of the file, joined by `\n`.
+    pub lines: String,
+}
+
 #[wasm_bindgen]
 impl MapJob {
-    /// Parses the experiment and the grid spec; throws with a message naming the field.
+    /// Parses the experiment and the study spec (a grid or a Monte Carlo study, see
+    /// [`parse_study`]); throws with a message naming the field.
     #[wasm_bindgen(constructor)]
     pub fn new(experiment_json: &str, spec_json: &str) -> Result<MapJob, JsError> {
         crate::install_panic_hook();
@@ -209,10 +385,40 @@ impl MapJob {
             .map_err(|e| JsError::new(&e))
     }
 
+    /// A map read from a `sea-map/1` file; throws with what is wrong (bad or truncated file).
+    #[wasm_bindgen(js_name = openFile)]
+    pub fn open_file(text: &str) -> Result<MapJob, JsError> {
+        crate::install_panic_hook();
+        MapCore::open(text)
+            .map(|core| MapJob { core })
+            .map_err(|e| JsError::new(&e))
+    }
+
+    /// The experiment JSON the map runs (the header's for an opened file).
+    pub fn experiment(&self) -> String {
+        crate::load::to_json(&self.core.e)
+    }
+
+    /// The opened file's cells (empty for a computed map).
+    pub fn opened(&self) -> OpenedCells {
+        let (i, v, l) = self.core.opened_cells();
+        OpenedCells {
+            indices: js_sys::Uint32Array::from(&i[..]),
+            values: js_sys::Float64Array::from(&v[..]),
+            lines: l.join("\n"),
+        }
+    }
+
+    /// The opened file's state (see [`MapCore::opened_info`]).
+    #[wasm_bindgen(js_name = openedInfo)]
+    pub fn opened_info(&self) -> String {
+        self.core.opened_info()
+    }
+
     /// Number of cells (points times laws; law-major, the last axis fastest).
     #[wasm_bindgen(js_name = cellCount)]
     pub fn cell_count(&self) -> usize {
-        self.core.spec.cell_count()
+        self.core.study.cell_count()
     }
 
     /// The value columns of every cell (see [`column_names`]).
@@ -224,9 +430,9 @@ impl MapJob {
             .collect()
     }
 
-    /// The grid as JSON (the `spec` of the map file: axes with their values, laws).
+    /// The study as JSON (see [`MapCore::spec_json`]).
     pub fn spec(&self) -> String {
-        serde_json::to_string(&self.core.spec).expect("spec serialises")
+        self.core.spec_json()
     }
 
     /// Computes cells `from..to` (at most 256).
@@ -259,6 +465,14 @@ impl MapJob {
             .csv_text(&split_lines(lines))
             .map_err(|e| JsError::new(&e))
     }
+
+    /// The summary `sea map` prints, for the cells' lines joined by `\n` (see
+    /// [`MapCore::summary`]).
+    pub fn summary(&self, lines: &str, metric: &str) -> Result<String, JsError> {
+        self.core
+            .summary(&split_lines(lines), metric)
+            .map_err(|e| JsError::new(&e))
+    }
 }
 
 #[cfg(test)]
@@ -279,11 +493,11 @@ mod tests {
     fn cells_are_sea_core_grid_cells_and_the_file_is_the_cli_format() {
         let m = MapCore::new(&fig4_short(), SPEC).unwrap();
         let e = sea_experiment::from_json(&fig4_short()).unwrap();
-        assert_eq!(m.spec().cell_count(), 12);
+        assert_eq!(m.spec().unwrap().cell_count(), 12);
         let (v, lines) = m.compute(0, 12).unwrap();
         let cols = column_names(&e);
         assert_eq!(v.len(), 12 * cols.len());
-        let want = map::grid(&e, m.spec()).unwrap();
+        let want = map::grid(&e, m.spec().unwrap()).unwrap();
         for (i, c) in want.iter().enumerate() {
             assert_eq!(lines[i], map_file::cell_line(c));
             let row = &v[i * cols.len()..(i + 1) * cols.len()];
@@ -298,7 +512,12 @@ mod tests {
         let text = m.file_text(&lines, true);
         assert_eq!(
             text,
-            map_file::text(&map_file::grid_header(&e, m.spec()), None, true, &lines)
+            map_file::text(
+                &map_file::grid_header(&e, m.spec().unwrap()),
+                None,
+                true,
+                &lines
+            )
         );
         assert!(text.contains("\"complete\": true, \"cells_done\": 12,"));
         let names = ["m2", "k"];
@@ -340,5 +559,53 @@ mod tests {
         assert!(m.compute(5, 4).is_err());
         assert!(m.cell_experiment(12).is_err());
         assert_eq!(m.compute(3, 3).unwrap().1.len(), 0);
+    }
+
+    #[test]
+    fn monte_carlo_cells_are_sea_core_draws_and_files_open_again() {
+        let e = sea_experiment::from_json(&fig4_short()).unwrap();
+        let spec = r#"{"monte_carlo": {"samples": 3, "seed": 7, "dists": [
+            {"factor": "m2", "kind": "uniform", "a": 0.8, "b": 1.2},
+            {"factor": "k", "kind": "lognormal", "a": 1, "b": 0.1}]}, "laws": ["prc", "dfc"]}"#;
+        let m = MapCore::new(&fig4_short(), spec).unwrap();
+        let Study::MonteCarlo(mc) = m.study().clone() else {
+            panic!("not a Monte Carlo study")
+        };
+        assert_eq!((mc.samples, mc.seed, mc.factors.len()), (3, 7, 2));
+        let (_, lines) = m.compute(0, 6).unwrap();
+        for (i, l) in lines.iter().enumerate() {
+            assert_eq!(
+                *l,
+                map_file::cell_line(&map::monte_carlo_cell(&e, &mc, i).unwrap())
+            );
+        }
+        let text = m.file_text(&lines, true);
+        let header = map_file::monte_carlo_header(&e, &mc);
+        assert_eq!(text, map_file::text(&header, None, true, &lines));
+        let sum: serde_json::Value =
+            serde_json::from_str(&m.summary(&lines, "rms_error").unwrap()).unwrap();
+        assert_eq!(sum["levels"][0], 5.0);
+        assert_eq!(sum["rows"][1]["runs"], 3);
+        // The file opens again: same study, same cells, same bytes out.
+        let o = MapCore::open(&text).unwrap();
+        assert_eq!(o.study(), m.study());
+        let (idx, v, ol) = o.opened_cells();
+        assert_eq!(
+            (idx, ol.clone()),
+            ((0..6).collect::<Vec<u32>>(), lines.clone())
+        );
+        assert_eq!(v, m.compute(0, 6).unwrap().0);
+        assert_eq!(o.file_text(&[], false), text);
+        assert!(o.opened_info().contains("\"complete\":true"));
+        assert_eq!(o.cell_experiment(4).unwrap(), m.cell_experiment(4).unwrap());
+        // Bad studies.
+        let bad = |s: &str| MapCore::new(&fig4_short(), s).err().unwrap();
+        assert!(bad(r#"{"monte_carlo": {"samples": 0, "seed": 1, "dists": [{"factor": "k", "kind": "uniform", "a": 1, "b": 2}]}, "laws": ["prc"]}"#).contains("monte carlo"));
+        assert!(bad(r#"{"monte_carlo": {"samples": 2, "seed": 1, "dists": [{"factor": "k", "kind": "beta", "a": 1, "b": 2}]}, "laws": ["prc"]}"#).contains("dists[0].kind"));
+        assert!(bad(r#"{"monte_carlo": {"samples": 2, "seed": 1, "dists": [{"factor": "k", "kind": "uniform", "a": 2, "b": 1}]}, "laws": ["prc"]}"#).contains("dists[0]"));
+        assert!(MapCore::open("{\"format\": \"sea-map/1\",\n")
+            .err()
+            .unwrap()
+            .contains("header line"));
     }
 }
