@@ -500,8 +500,11 @@ function loadExperimentText(text, source) {
 
 // ---- URL -----------------------------------------------------------------------------------
 
+// The Robustness view's settings ride along in the link as `map=` (robust.js linkParam/restoreLink).
+const mapLink = () => { const m = window.seaRobust ? window.seaRobust.linkParam() : st.mapLink; return m ? `&map=${m}` : ''; };
+
 function updateURL() {
-  const h = '#' + encodeState(st, st.baseExp, st.exp);
+  const h = '#' + encodeState(st, st.baseExp, st.exp) + mapLink();
   if (location.hash !== h) history.replaceState(null, '', h);
 }
 
@@ -516,6 +519,7 @@ function fromURL() {
   let d;
   const msgs = [];
   st.linkBad = [];
+  st.mapLink = encodeURIComponent(new URLSearchParams(location.hash.slice(1)).get('map') || '');
   try { d = decodeState(location.hash.slice(1)); } catch (err) { d = decodeState(''); msgs.push(`could not read the link: ${err.message}`); }
   try {
     if (d.base === 'custom') {
@@ -650,7 +654,9 @@ async function main() {
   window.addEventListener('dragover', (ev) => ev.preventDefault());
   window.addEventListener('drop', async (ev) => {
     ev.preventDefault(); depth = 0; $('dropzone').hidden = true;
-    const f = ev.dataTransfer?.files?.[0]; if (f) loadExperimentText(await f.text(), f.name);
+    const f = ev.dataTransfer?.files?.[0]; if (!f) return;
+    const text = await f.text();
+    if (text.startsWith('{"format": "sea-map/1"') && window.seaRobust) { window.seaRobust.openText(text, f.name); $('robust').scrollIntoView(); } else loadExperimentText(text, f.name);
   });
   // help
   const help = $('help'); let screen = 1;
@@ -662,7 +668,7 @@ async function main() {
   $('help-next').addEventListener('click', () => { screen = 2; showScreen(); });
   $('help-prev').addEventListener('click', () => { screen = 1; showScreen(); });
   $('help-close').addEventListener('click', () => help.close());
-  window.addEventListener('hashchange', () => { if (location.hash !== '#' + encodeState(st, st.baseExp, st.exp)) { fromURL(); restart(true); } });
+  window.addEventListener('hashchange', () => { if (location.hash !== '#' + encodeState(st, st.baseExp, st.exp) + mapLink()) { fromURL(); if (st.mapLink) window.seaRobust?.restoreLink(st.mapLink); restart(true); } });
   setupDrag();
   new ResizeObserver(() => { if (drawing && drawn.length) { drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t)))); if (lab) drawState(); } }).observe($('sea'));
   fromURL();
@@ -677,7 +683,7 @@ async function main() {
     window.seaDesign = design; // for tests and the console
     design.update();
     window.seaRobust = new RobustView($('robust'), { MapJob, scenarios, scenario, labExperiment: () => JSON.stringify(st.exp),
-      runCell: (json, what) => { loadExperimentText(json, what); $('sim').scrollIntoView(); } });
+      runCell: (json, what) => { loadExperimentText(json, what); $('sim').scrollIntoView(); }, link: () => st.mapLink, linkChanged: updateURL });
     document.body.dataset.tools = '1';
   }).catch((err) => { formMsg(`the design, identification and robustness views could not load: ${err.message || err}`); console.warn(err); });
   // Rig mode when served by sea-server.

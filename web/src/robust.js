@@ -1,16 +1,27 @@
-// Robustness view: a map of a tracking metric over truth-plant mismatch (up to two factors), PRC and
-// DFC side by side, computed in navigator.hardwareConcurrency web workers (robust-worker.js, one
-// wasm instance each; cells handed out in chunks) with sea-core's map::grid_cell, so the numbers
-// are `sea map`'s. The heat map fills in as cells arrive (log colour scale with a legend, diverged
-// cells hatched, the stability boundary drawn as `sea map --plot` draws it); hovering shows a
-// cell, clicking runs it live in the lab with its PRC and DFC twins; the map exports as the
-// sea-map/1 JSON of `sea map --out` (same bytes) and the CSV of `sea map --csv`.
+// Robustness view: a map of a tracking metric over truth-plant mismatch (one to three factors; a
+// third axis is shown one slice at a time) or a Monte Carlo study (a distribution per factor, N
+// draws, a seed), PRC and DFC side by side, computed in navigator.hardwareConcurrency web workers
+// (robust-worker.js, one wasm instance each; cells handed out in chunks) with sea-core's
+// map::grid_cell / map::monte_carlo_cell, so the numbers are `sea map`'s. The heat map fills in as
+// cells arrive (log colour scale with a legend, diverged cells hatched, the stability boundary
+// drawn as `sea map --plot` draws it); a Monte Carlo study shows the summary table `sea map` prints
+// (same function, sea_experiment::map_file::summary_rows) and a histogram and ECDF of the metric per
+// law. Hovering shows a cell, clicking runs it live in the lab with its PRC and DFC twins; the map
+// exports as the sea-map/1 JSON of `sea map --out` (same bytes) and the CSV of `sea map --csv`; a
+// map file (`sea map --out`, `sea map merge`, a shard, this view's export) opens and draws; the
+// settings are in the page's link (`map=`).
 
 const FACTORS = [
   ['m2', 'link inertia m2'], ['m1', 'motor inertia m1'], ['k', 'spring stiffness k'], ['friction', 'friction levels'],
   ['load', 'disturbance load'], ['encoder', 'encoder resolution'], ['dob', 'DOb bandwidth g'],
 ];
+const KINDS = [['uniform', 'uniform (lo, hi]'], ['normal', 'normal (mean, sd)'], ['lognormal', 'log-normal (median, sigma)']];
+const KIND_PARAMS = { uniform: ['lo', 'hi'], normal: ['mean', 'sd'], lognormal: ['median', 'sigma'] };
 const MAX_WORKERS = 32;
+const N_AXES = 3; const N_DISTS = 3;
+// Most runs drawn as points of the ECDF (each a hover/click target); above, the curve only.
+const MAX_POINTS = 2000;
+const LAW_COLOUR = { prc: '#0072b2', dfc: '#d55e00' }; // Okabe-Ito blue and vermillion
 // The ramp of `sea map --plot` (crates/cli/src/map.rs `colour`): dark blue -> yellow.
 const STOPS = [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]];
 const SVG = 'http://www.w3.org/2000/svg';
@@ -41,12 +52,15 @@ export class RobustView {
   /**
    * @param root the section to fill
    * @param api {MapJob, scenarios(): string, scenario(name): string, labExperiment(): string,
-   *   runCell(experimentJson, what)}
+   *   runCell(experimentJson, what), link(): string (the link's `map` value, '' if none),
+   *   linkChanged() (the settings changed: rewrite the page's link)}
    */
   constructor(root, api) {
     this.root = root; this.api = api;
-    this.job = null; this.workers = []; this.state = 'idle';
+    this.job = null; this.workers = []; this.state = 'idle'; this.touched = false;
     this.build();
+    const link = api.link?.();
+    if (link) this.restoreLink(link);
   }
 
   build() {
@@ -61,28 +75,45 @@ export class RobustView {
     };
     const num = (id, label, value, attrs = {}) => el('label', { for: id }, `${label} `, el('input', { id, value: String(value), inputmode: 'decimal', size: '5', autocomplete: 'off', ...attrs }));
     const names = JSON.parse(this.api.scenarios()).map((s) => [s.name, s.name]);
+    form.append(sel('r-mode', 'Study', [['grid', 'grid map'], ['mc', 'Monte Carlo']], 'grid'));
     form.append(sel('r-scenario', 'Experiment', [...names, ['lab', 'current lab settings']], 'fig4'));
-    const axis = (i, f, from, to, n) => el('div', { class: 'r-axis' },
-      sel(`r-f${i}`, `Axis ${i + 1}`, i ? [['', 'none'], ...FACTORS] : FACTORS, f),
-      num(`r-from${i}`, 'from ×', from), num(`r-to${i}`, 'to ×', to), num(`r-n${i}`, 'points', n, { inputmode: 'numeric', size: '3' }));
-    form.append(axis(0, 'm2', 0.5, 2, 16), axis(1, 'k', 0.6, 1.4, 16));
-    const law = (v, t) => el('label', {}, el('input', { type: 'checkbox', id: `r-law-${v}`, checked: '' }), ` ${t}`);
-    form.append(el('span', { class: 'r-laws', role: 'group', 'aria-label': 'Laws' }, law('prc', 'PRC'), law('dfc', 'DFC')));
+    const laws = (v, t) => el('label', {}, el('input', { type: 'checkbox', id: `r-law-${v}`, checked: '' }), ` ${t}`);
+    form.append(el('span', { class: 'r-laws', role: 'group', 'aria-label': 'Laws' }, laws('prc', 'PRC'), laws('dfc', 'DFC')));
     form.append(sel('r-metric', 'Metric', [['rms_error', 'rms_error']], 'rms_error'));
     const cores = Math.min(Math.max(navigator.hardwareConcurrency || 1, 1), MAX_WORKERS);
     form.append(num('r-workers', 'Workers', cores, { inputmode: 'numeric', size: '3' }));
     r.append(form);
+    // Grid: up to three axes (`sea map --axis F=FROM:TO:N`).
+    const grid = el('div', { class: 'r-form r-grid', id: 'r-grid', role: 'group', 'aria-label': 'Grid axes' });
+    const axis = (i, f, from, to, n) => el('div', { class: 'r-axis' },
+      sel(`r-f${i}`, `Axis ${i + 1}`, i ? [['', 'none'], ...FACTORS] : FACTORS, f),
+      num(`r-from${i}`, 'from ×', from), num(`r-to${i}`, 'to ×', to), num(`r-n${i}`, 'points', n, { inputmode: 'numeric', size: '3' }));
+    grid.append(axis(0, 'm2', 0.5, 2, 16), axis(1, 'k', 0.6, 1.4, 16), axis(2, '', 0.5, 1.5, 3));
+    r.append(grid);
+    // Monte Carlo (`sea map --monte-carlo N --seed S --dist F=KIND:A:B`).
+    const mc = el('div', { class: 'r-form r-mc', id: 'r-mc', role: 'group', 'aria-label': 'Monte Carlo settings', hidden: '' });
+    mc.append(num('r-mc-n', 'Draws N', 100, { inputmode: 'numeric', size: '4' }), num('r-mc-seed', 'Seed', 1, { inputmode: 'numeric', size: '6' }));
+    const dist = (i, f, kind, a, b) => el('div', { class: 'r-axis' },
+      sel(`r-df${i}`, `Factor ${i + 1}`, i ? [['', 'none'], ...FACTORS] : FACTORS, f),
+      sel(`r-dk${i}`, 'distribution', KINDS, kind),
+      num(`r-da${i}`, KIND_PARAMS[kind][0], a), num(`r-db${i}`, KIND_PARAMS[kind][1], b));
+    mc.append(dist(0, 'm2', 'uniform', 0.8, 1.2), dist(1, 'k', 'normal', 1, 0.1), dist(2, '', 'lognormal', 1, 0.2));
+    r.append(mc);
     const bar = el('div', { class: 'r-bar', role: 'toolbar', 'aria-label': 'Map commands' },
       el('button', { type: 'button', id: 'r-run', class: 'primary', text: 'Compute map' }),
       el('button', { type: 'button', id: 'r-cancel', text: 'Cancel', disabled: '' }),
       el('progress', { id: 'r-progress', max: '1', value: '0', 'aria-label': 'Map progress' }),
       el('span', { id: 'r-status', class: 'msg', role: 'status', text: 'not computed yet' }),
       el('button', { type: 'button', id: 'r-json', text: 'Map JSON', disabled: '', title: 'The sea map --out file (sea-map/1)' }),
-      el('button', { type: 'button', id: 'r-csv', text: 'Map CSV', disabled: '', title: 'The sea map --csv file' }));
+      el('button', { type: 'button', id: 'r-csv', text: 'Map CSV', disabled: '', title: 'The sea map --csv file' }),
+      el('label', { for: 'r-open', class: 'r-open' }, 'Open map file ', el('input', { type: 'file', id: 'r-open', accept: '.json,application/json' })));
     r.append(bar);
+    r.append(el('div', { class: 'r-form', id: 'r-slicebar', hidden: '' },
+      el('label', { for: 'r-slice', id: 'r-slice-label' }, 'Slice ', el('select', { id: 'r-slice' }))));
     this.svg = svg('svg', { id: 'r-map', viewBox: '0 0 600 300', role: 'img', tabindex: '0', 'aria-label': 'Heat map: no map computed yet', 'aria-describedby': 'r-cell' });
     r.append(el('figure', { class: 'r-fig' }, this.svg));
     r.append(el('p', { id: 'r-cell', class: 'r-cell', 'aria-live': 'polite', text: 'Hover a cell for its values; click it (or focus the map, move with the arrow keys, Enter) to run it in the lab with its PRC and DFC twins.' }));
+    r.append(el('div', { id: 'r-summary', class: 'r-summary' }));
     r.dataset.state = 'idle';
     const $ = (id) => r.querySelector(`#${id}`);
     this.$ = $;
@@ -90,29 +121,158 @@ export class RobustView {
     $('r-cancel').addEventListener('click', () => this.cancel());
     $('r-json').addEventListener('click', () => this.download('json'));
     $('r-csv').addEventListener('click', () => this.download('csv'));
-    $('r-metric').addEventListener('change', () => this.draw());
-    $('r-f1').addEventListener('change', () => { for (const k of ['from1', 'to1', 'n1']) $(`r-${k}`).disabled = !$('r-f1').value; });
+    $('r-metric').addEventListener('change', () => { this.draw(); this.changed(); });
+    $('r-slice').addEventListener('change', () => { this.iz = Number($('r-slice').value); this.layout(); this.draw(); this.changed(); });
+    $('r-mode').addEventListener('change', () => { this.showMode(); this.changed(); });
+    $('r-scenario').addEventListener('change', () => this.refreshMetrics());
+    $('r-open').addEventListener('change', async (ev) => { const f = ev.target.files[0]; if (f) this.openText(await f.text(), f.name); ev.target.value = ''; });
+    for (let i = 0; i < N_DISTS; i++) {
+      $(`r-dk${i}`).addEventListener('change', () => {
+        const [a, b] = KIND_PARAMS[$(`r-dk${i}`).value];
+        $(`r-da${i}`).parentElement.firstChild.textContent = `${a} `; $(`r-db${i}`).parentElement.firstChild.textContent = `${b} `;
+      });
+    }
+    form.addEventListener('change', () => this.changed());
+    grid.addEventListener('change', () => { this.enableRows(); this.changed(); });
+    mc.addEventListener('change', () => { this.enableRows(); this.changed(); });
+    this.enableRows();
     this.svg.addEventListener('mousemove', (ev) => { const i = ev.target?.dataset?.index; if (i !== undefined) this.show(Number(i)); });
     this.svg.addEventListener('click', (ev) => { const i = ev.target?.dataset?.index; if (i !== undefined) this.run(Number(i)); });
     this.svg.addEventListener('keydown', (ev) => this.key(ev));
+    // A sea-map file dropped anywhere on the page opens here (app.js's drop handler routes it).
+    this.refreshMetrics();
   }
 
-  /** The experiment JSON and grid spec JSON the form describes (throws with a message). */
+  /** Rows of axes / distributions set to "none" disable their number fields. */
+  enableRows() {
+    const $ = this.$;
+    for (let i = 1; i < N_AXES; i++) for (const k of ['from', 'to', 'n']) $(`r-${k}${i}`).disabled = !$(`r-f${i}`).value;
+    for (let i = 1; i < N_DISTS; i++) for (const k of ['dk', 'da', 'db']) $(`r-${k}${i}`).disabled = !$(`r-df${i}`).value;
+  }
+
+  showMode() {
+    const mc = this.$('r-mode').value === 'mc';
+    this.$('r-grid').hidden = mc; this.$('r-mc').hidden = !mc;
+    this.$('r-run').textContent = mc ? 'Run Monte Carlo' : 'Compute map';
+  }
+
+  /** The metric choices of the chosen experiment (scalar metrics and its windows' metrics). */
+  refreshMetrics(cols) {
+    const metric = this.$('r-metric');
+    const keep = this.wantMetric || metric.value;
+    if (!cols) {
+      try {
+        const j = new this.api.MapJob(this.experimentText(), JSON.stringify({ axes: [{ factor: 'm2', from: 1, to: 1, n: 1 }], laws: ['prc'] }));
+        cols = j.columns(); j.free();
+      } catch { return; }
+    }
+    metric.replaceChildren(...cols.filter((c) => !['stable', 'samples', 'linear_stable'].includes(c)).map((c) => el('option', { value: c, text: c })));
+    metric.value = cols.includes(keep) ? keep : 'rms_error';
+    this.wantMetric = null;
+  }
+
+  experimentText() {
+    const name = this.$('r-scenario').value;
+    return name === 'lab' ? this.api.labExperiment() : this.api.scenario(name);
+  }
+
+  /** The experiment JSON and study spec JSON the form describes (throws with a message). */
   spec() {
     const $ = this.$;
+    const laws = ['prc', 'dfc'].filter((l) => $(`r-law-${l}`).checked);
+    const experiment = this.experimentText();
+    if ($('r-mode').value === 'mc') {
+      const samples = Number($('r-mc-n').value), seed = Number($('r-mc-seed').value);
+      if (!Number.isSafeInteger(samples) || !Number.isSafeInteger(seed) || seed < 0) throw new Error('Monte Carlo: N and the seed must be whole numbers (seed >= 0)');
+      const dists = [];
+      for (let i = 0; i < N_DISTS; i++) {
+        const factor = $(`r-df${i}`).value;
+        if (!factor) continue;
+        const a = Number($(`r-da${i}`).value), b = Number($(`r-db${i}`).value);
+        if (![a, b].every(Number.isFinite)) throw new Error(`factor ${i + 1}: the distribution's parameters must be numbers`);
+        dists.push({ factor, kind: $(`r-dk${i}`).value, a, b });
+      }
+      return { experiment, spec: JSON.stringify({ monte_carlo: { samples, seed, dists }, laws }) };
+    }
     const axes = [];
-    for (const i of [0, 1]) {
+    for (let i = 0; i < N_AXES; i++) {
       const factor = $(`r-f${i}`).value;
       if (!factor) continue;
       const from = Number($(`r-from${i}`).value), to = Number($(`r-to${i}`).value), n = Number($(`r-n${i}`).value);
       if (![from, to].every(Number.isFinite) || !Number.isInteger(n)) throw new Error(`axis ${i + 1}: from and to must be numbers, points a whole number`);
       axes.push({ factor, from, to, n });
     }
-    const laws = ['prc', 'dfc'].filter((l) => $(`r-law-${l}`).checked);
-    const name = $('r-scenario').value;
-    const experiment = name === 'lab' ? this.api.labExperiment() : this.api.scenario(name);
     return { experiment, spec: JSON.stringify({ axes, laws }) };
   }
+
+  // ---- share link ----------------------------------------------------------------------------
+
+  /** Every map setting as typed (strings), for the page's link. */
+  settings() {
+    const $ = this.$; const v = (id) => $(id).value;
+    const s = { mode: v('r-mode'), scenario: v('r-scenario'), laws: ['prc', 'dfc'].filter((l) => $(`r-law-${l}`).checked), metric: v('r-metric') };
+    if (s.mode === 'mc') {
+      s.n = v('r-mc-n'); s.seed = v('r-mc-seed');
+      s.dists = [];
+      for (let i = 0; i < N_DISTS; i++) if (v(`r-df${i}`)) s.dists.push([v(`r-df${i}`), v(`r-dk${i}`), v(`r-da${i}`), v(`r-db${i}`)]);
+    } else {
+      s.axes = [];
+      for (let i = 0; i < N_AXES; i++) if (v(`r-f${i}`)) s.axes.push([v(`r-f${i}`), v(`r-from${i}`), v(`r-to${i}`), v(`r-n${i}`)]);
+      if (this.grid?.axes?.length === 3 && this.iz) s.slice = this.iz;
+    }
+    return s;
+  }
+
+  /** The `map` value of the page's link ('' until a map setting is changed or came in a link). */
+  linkParam() { return this.touched ? encodeURIComponent(JSON.stringify(this.settings())) : ''; }
+
+  changed() { this.touched = true; this.api.linkChanged?.(); }
+
+  /**
+   * Puts the settings of a link's `map` value (URI-encoded JSON of `settings()`) into the form;
+   * nothing is computed (the Compute button runs them). Values that do not fit are refused and
+   * named in the status line.
+   */
+  restoreLink(param) {
+    const $ = this.$; const refused = [];
+    let s;
+    try { s = JSON.parse(decodeURIComponent(param)); } catch { this.setState('idle', 'the link\'s map settings could not be read; using the defaults'); return; }
+    if (!s || typeof s !== 'object') return;
+    const str = (x) => typeof x === 'string' && x.length <= 40;
+    const put = (id, value, what) => {
+      const e = $(id);
+      if (!str(value)) { refused.push(what); return; }
+      if (e.tagName === 'SELECT' && ![...e.options].some((o) => o.value === value)) { refused.push(`${what}=${value}`); return; }
+      if (e.tagName === 'INPUT' && !Number.isFinite(Number(value))) { refused.push(`${what}=${value}`); return; }
+      e.value = value;
+    };
+    if (s.mode !== undefined) put('r-mode', s.mode, 'mode');
+    if (s.scenario !== undefined) put('r-scenario', s.scenario, 'scenario');
+    if (Array.isArray(s.laws)) for (const l of ['prc', 'dfc']) $(`r-law-${l}`).checked = s.laws.includes(l);
+    const rows = (list, n, ids, what) => {
+      if (!Array.isArray(list)) return;
+      if (list.length > n) refused.push(`${what}s beyond ${n}`);
+      for (let i = 0; i < n; i++) {
+        const row = list[i];
+        if (!row) { if (i) $(`${ids[0]}${i}`).value = ''; continue; }
+        if (!Array.isArray(row) || row.length !== ids.length) { refused.push(`${what} ${i + 1}`); continue; }
+        ids.forEach((id, k) => put(`${id}${i}`, row[k], `${what} ${i + 1}`));
+      }
+    };
+    rows(s.axes, N_AXES, ['r-f', 'r-from', 'r-to', 'r-n'], 'axis');
+    rows(s.dists, N_DISTS, ['r-df', 'r-dk', 'r-da', 'r-db'], 'factor');
+    if (s.n !== undefined) put('r-mc-n', s.n, 'n');
+    if (s.seed !== undefined) put('r-mc-seed', s.seed, 'seed');
+    for (let i = 0; i < N_DISTS; i++) $(`r-dk${i}`).dispatchEvent(new Event('change'));
+    this.refreshMetrics();
+    if (str(s.metric)) { if ([...$('r-metric').options].some((o) => o.value === s.metric)) $('r-metric').value = s.metric; else refused.push(`metric=${s.metric}`); }
+    this.wantSlice = Number.isInteger(s.slice) ? s.slice : 0;
+    this.enableRows(); this.showMode();
+    this.touched = true;
+    this.setState('idle', `settings from the link${refused.length ? ` (refused: ${refused.join(', ')})` : ''}; press ${$('r-run').textContent} to compute`);
+  }
+
+  // ---- computing -----------------------------------------------------------------------------
 
   start() {
     if (this.state === 'running') return;
@@ -124,19 +284,8 @@ export class RobustView {
     } catch (err) { this.setState('error', `error: ${err.message || err}`); return; }
     const workers = Number(this.$('r-workers').value);
     if (!Number.isInteger(workers) || workers < 1 || workers > MAX_WORKERS) { job.free(); this.setState('error', `error: workers must be 1..${MAX_WORKERS}`); return; }
-    this.job?.free();
-    this.job = job;
-    this.grid = JSON.parse(job.spec());
-    this.cols = job.columns();
-    this.total = job.cellCount();
-    this.values = new Float64Array(this.total * this.cols.length).fill(NaN);
-    this.lines = new Array(this.total).fill(null);
-    this.done = 0; this.cursor = 0; this.focus = 0;
-    const metric = this.$('r-metric');
-    const keep = metric.value;
-    metric.replaceChildren(...this.cols.filter((c) => !['stable', 'samples', 'linear_stable'].includes(c)).map((c) => el('option', { value: c, text: c })));
-    metric.value = this.cols.includes(keep) ? keep : 'rms_error';
-    this.layout();
+    this.setJob(job, JSON.parse(this.inputs.experiment).name || 'map');
+    this.opened = null;
     this.t0 = performance.now(); this.seconds = 0;
     this.chunk = Math.min(16, Math.max(1, Math.ceil(this.total / (workers * 16))));
     this.next = 0; this.busy = 0;
@@ -152,6 +301,24 @@ export class RobustView {
     }
     this.nWorkers = n;
     this.progress();
+  }
+
+  /** Makes `job` the shown map: its study, columns, empty cells, the layout. */
+  setJob(job, name) {
+    this.job?.free();
+    this.job = job; this.name = name;
+    this.grid = JSON.parse(job.spec());
+    this.mc = this.grid.kind === 'monte_carlo';
+    this.cols = job.columns();
+    this.total = job.cellCount();
+    this.values = new Float64Array(this.total * this.cols.length).fill(NaN);
+    this.lines = new Array(this.total).fill(null);
+    this.done = 0; this.focus = 0;
+    this.iz = 0;
+    if (this.grid.axes?.length === 3 && Number.isInteger(this.wantSlice) && this.wantSlice < this.grid.axes[2].values.length) this.iz = this.wantSlice;
+    this.wantSlice = 0;
+    this.refreshMetrics(this.cols);
+    this.layout();
   }
 
   hand(w) {
@@ -199,7 +366,7 @@ export class RobustView {
   setState(s, msg) {
     this.state = s; this.root.dataset.state = s;
     const $ = this.$;
-    $('r-run').disabled = s === 'running'; $('r-cancel').disabled = s !== 'running';
+    $('r-run').disabled = s === 'running'; $('r-cancel').disabled = s !== 'running'; $('r-open').disabled = s === 'running';
     const any = this.lines?.some((l) => l !== null);
     $('r-json').disabled = s === 'running' || !any; $('r-csv').disabled = s === 'running' || !any;
     if (msg) $('r-status').textContent = msg;
@@ -207,43 +374,87 @@ export class RobustView {
 
   progress() {
     const $ = this.$;
-    if (this.state === 'error') return;
+    if (this.state === 'error' || this.state === 'opened') return;
     $('r-progress').max = String(this.total); $('r-progress').value = String(this.done);
     this.root.dataset.done = String(this.done);
     const secs = this.state === 'running' ? (performance.now() - this.t0) / 1000 : this.seconds;
     this.root.dataset.seconds = String(secs);
     const rate = this.done / Math.max(secs, 1e-9);
     const what = { running: 'computing', done: 'done', cancelled: 'cancelled (partial map)' }[this.state] || this.state;
-    $('r-status').textContent = `${what}: ${this.done} of ${this.total} cells, ${secs.toFixed(1)} s on ${this.nWorkers} worker(s)${this.done ? `, ${rate.toFixed(1)} cells/s` : ''}`;
+    $('r-status').textContent = `${what}: ${this.done} of ${this.total} ${this.mc ? 'runs' : 'cells'}, ${secs.toFixed(1)} s on ${this.nWorkers} worker(s)${this.done ? `, ${rate.toFixed(1)} cells/s` : ''}`;
   }
+
+  // ---- open a map file -----------------------------------------------------------------------
+
+  /** Opens a sea-map/1 file's text: checked (a bad or cut file is an error message), drawn. */
+  openText(text, name = 'map file') {
+    if (this.state === 'running') return;
+    let job;
+    try { job = this.api.MapJob.openFile(text); } catch (err) { this.setState('error', `error: ${name}: ${err.message || err}`); return; }
+    this.setJob(job, JSON.parse(job.experiment()).name || 'map');
+    const c = job.opened();
+    const nc = this.cols.length; const ls = c.lines ? c.lines.split('\n') : [];
+    c.indices.forEach((idx, k) => { this.values.set(c.values.subarray(k * nc, (k + 1) * nc), idx * nc); this.lines[idx] = ls[k]; });
+    c.free();
+    this.done = ls.length;
+    const info = JSON.parse(job.openedInfo());
+    this.opened = { name, ...info };
+    const whole = info.shard === null;
+    const what = !whole ? `shard ${info.shard.index + 1} of ${info.shard.count} (cells ${info.shard.from}..${info.shard.to}), ${info.complete ? 'complete' : 'INTERRUPTED: partial'}`
+      : info.complete ? 'complete' : 'INTERRUPTED map: partial';
+    this.root.dataset.complete = String(info.complete && whole);
+    this.root.dataset.done = String(this.done);
+    this.$('r-progress').max = String(this.total); this.$('r-progress').value = String(this.done);
+    this.setState('opened', `opened ${name}: ${this.done} of ${this.total} ${this.mc ? 'runs' : 'cells'} (${what}); grey cells are not in the file`);
+    this.draw();
+  }
+
+  // ---- drawing -------------------------------------------------------------------------------
 
   /** Cell `i`'s value of column `name`. */
   value(i, name) { return this.values[i * this.cols.length + this.cols.indexOf(name)]; }
 
+  /** The cell index of law `li`, first-axis index `ix`, second `iy`, in the shown slice. */
+  idx(li, ix, iy) { return li * this.pts + (ix * this.ny + iy) * this.nz + this.iz; }
+
   layout() {
+    const s = this.svg;
+    s.replaceChildren();
+    this.rects = null; this.points = null;
+    const bar = this.$('r-slicebar');
+    bar.hidden = true;
+    if (this.mc) { this.layoutMc(); return; }
     const g = this.grid; const nx = g.axes[0].values.length; const ny = g.axes[1] ? g.axes[1].values.length : 1;
+    const nz = g.axes[2] ? g.axes[2].values.length : 1;
     const cw = Math.max(360 / nx, 4), ch = Math.max(300 / ny, 4);
     const pw = cw * nx, ph = ch * ny; const left = 70, top = 40, gap = 60;
     const width = left + g.laws.length * (pw + gap) + 110, height = top + ph + 70;
-    Object.assign(this, { nx, ny, cw, ch, pw, ph, left, top, gap });
-    const s = this.svg;
-    s.replaceChildren();
+    Object.assign(this, { nx, ny, nz, pts: nx * ny * nz, cw, ch, pw, ph, left, top, gap });
+    if (g.axes[2]) {
+      const az = g.axes[2]; const sel = this.$('r-slice');
+      this.$('r-slice-label').firstChild.textContent = `Slice: ${az.factor} × `;
+      if (sel.options.length !== nz || sel.dataset.factor !== az.factor) {
+        sel.replaceChildren(...az.values.map((v, k) => el('option', { value: String(k), text: tick(v) })));
+        sel.dataset.factor = az.factor;
+      }
+      sel.value = String(this.iz);
+      bar.hidden = false;
+    }
     s.setAttribute('viewBox', `0 0 ${width} ${height}`);
     const defs = svg('defs'); const pat = svg('pattern', { id: 'r-hatch', width: 6, height: 6, patternUnits: 'userSpaceOnUse', patternTransform: 'rotate(45)' });
     pat.append(svg('rect', { width: 6, height: 6, fill: '#ccc' }), svg('line', { x1: 0, y1: 0, x2: 0, y2: 6, stroke: '#888', 'stroke-width': 2 }));
     defs.append(pat); s.append(defs);
     const text = (x, y, t, attrs = {}) => { const e = svg('text', { x, y, ...attrs }); e.textContent = t; s.append(e); return e; };
-    this.rects = new Array(this.total);
+    this.rects = new Map();
     this.paths = [];
-    const ax = g.axes[0], ay = g.axes[1];
+    const ax = g.axes[0], ay = g.axes[1], az = g.axes[2];
     g.laws.forEach((law, li) => {
       const x0 = left + li * (pw + gap);
-      text(x0 + pw / 2, top - 8, law.toUpperCase(), { 'text-anchor': 'middle', class: 'r-law' });
-      const pts = nx * ny;
+      text(x0 + pw / 2, top - 8, law.toUpperCase() + (az ? ` (${az.factor} × ${tick(az.values[this.iz])})` : ''), { 'text-anchor': 'middle', class: 'r-law' });
       for (let ix = 0; ix < nx; ix++) for (let iy = 0; iy < ny; iy++) {
-        const i = li * pts + ix * ny + iy;
+        const i = this.idx(li, ix, iy);
         const r = svg('rect', { x: (x0 + ix * cw).toFixed(1), y: (top + (ny - 1 - iy) * ch).toFixed(1), width: cw.toFixed(1), height: ch.toFixed(1), fill: '#eef0f3', 'data-index': i, class: 'r-cellrect' });
-        this.rects[i] = r; s.append(r);
+        this.rects.set(i, r); s.append(r);
       }
       const p = svg('path', { d: '', stroke: '#000', 'stroke-width': 3, fill: 'none', 'pointer-events': 'none' });
       const q = svg('path', { d: '', stroke: '#d62728', 'stroke-width': 2, 'stroke-dasharray': '5 3', fill: 'none', 'pointer-events': 'none' });
@@ -261,10 +472,21 @@ export class RobustView {
     this.hiText = text(bx + 16, top + 8, '', { class: 'r-tick' });
     this.loText = text(bx + 16, top + ph, '', { class: 'r-tick' });
     text(bx - 10, top + ph + 30, 'hatched: diverged', { class: 'r-tick' });
-    text(left, height - 8, 'black: stability boundary of the runs; dashed red: of the linearised loop', { class: 'r-tick' });
+    text(left, height - 8, `black: stability boundary of the runs; dashed red: of the linearised loop${az ? '; one colour scale for all slices' : ''}`, { class: 'r-tick' });
     this.focusRect = svg('rect', { fill: 'none', stroke: '#fca311', 'stroke-width': 2.5, 'pointer-events': 'none', visibility: 'hidden' });
     s.append(this.focusRect);
-    s.setAttribute('aria-label', `Heat map of ${this.$('r-metric').value}: ${g.laws.map((l) => l.toUpperCase()).join(' and ')} over ${g.axes.map((a) => `${a.factor} ${tick(a.values[0])}…${tick(a.values[a.values.length - 1])}`).join(' by ')}`);
+    s.setAttribute('aria-label', `Heat map of ${this.$('r-metric').value}: ${g.laws.map((l) => l.toUpperCase()).join(' and ')} over ${g.axes.slice(0, 2).map((a) => `${a.factor} ${tick(a.values[0])}…${tick(a.values[a.values.length - 1])}`).join(' by ')}${az ? `, slice ${az.factor} × ${tick(az.values[this.iz])}` : ''}`);
+  }
+
+  /** Monte Carlo: a histogram (left) and an ECDF (right) of the metric, the laws overlaid. */
+  layoutMc() {
+    const s = this.svg;
+    const W = 760, H = 330, m = { l: 60, r: 20, t: 30, b: 60 }, pw = (W - m.l - m.r - 60) / 2, ph = H - m.t - m.b;
+    Object.assign(this, { mcBox: { W, H, m, pw, ph } });
+    s.setAttribute('viewBox', `0 0 ${W} ${H}`);
+    this.mcLayer = svg('g'); s.append(this.mcLayer);
+    s.setAttribute('aria-label', `Monte Carlo: histogram and empirical CDF of ${this.$('r-metric').value} over the stable runs, ${this.grid.laws.map((l) => l.toUpperCase()).join(' and ')}`);
+    this.focusRect = null;
   }
 
   scheduleDraw() {
@@ -273,9 +495,12 @@ export class RobustView {
     requestAnimationFrame(() => { this.drawPending = false; this.draw(); });
   }
 
-  /** Colours every computed cell on one log scale and redraws the stability boundaries. */
   draw() {
+    if (!this.job) return;
+    this.drawSummary();
+    if (this.mc) { this.drawMc(); return; }
     if (!this.rects) return;
+    this.svg.setAttribute('aria-label', this.svg.getAttribute('aria-label').replace(/^Heat map of [^:]+:/, `Heat map of ${this.$('r-metric').value}:`));
     const metric = this.$('r-metric').value;
     const lg = new Array(this.total).fill(null);
     let lo = Infinity, hi = -Infinity;
@@ -285,20 +510,19 @@ export class RobustView {
       if (this.value(i, 'stable') === 1 && v > 0 && Number.isFinite(v)) { lg[i] = Math.log10(v); lo = Math.min(lo, lg[i]); hi = Math.max(hi, lg[i]); }
     }
     const span = hi > lo ? hi - lo : 1;
-    for (let i = 0; i < this.total; i++) {
+    for (const [i, r] of this.rects) {
       const fill = this.lines[i] === null ? '#eef0f3' : lg[i] === null ? 'url(#r-hatch)' : colour((lg[i] - lo) / span);
-      this.rects[i].setAttribute('fill', fill);
+      r.setAttribute('fill', fill);
     }
     this.hiText.textContent = Number.isFinite(hi) ? (10 ** hi).toExponential(2) : '';
     this.loText.textContent = Number.isFinite(lo) ? (10 ** lo).toExponential(2) : '';
     const { nx, ny, cw, ch, pw, left, top, gap } = this;
-    const pts = nx * ny;
     this.grid.laws.forEach((_, li) => {
       const x0 = left + li * (pw + gap);
       // Boundaries between stable and unstable computed neighbours: of the runs (black) and of the
       // linearised mismatched loop (dashed red), as `sea map --plot` draws them.
       ['stable', 'linear_stable'].forEach((col, k) => {
-        const st = (ix, iy) => { const i = li * pts + ix * ny + iy; const v = this.lines[i] === null ? NaN : this.value(i, col); return Number.isNaN(v) ? null : v; };
+        const st = (ix, iy) => { const i = this.idx(li, ix, iy); const v = this.lines[i] === null ? NaN : this.value(i, col); return Number.isNaN(v) ? null : v; };
         let d = '';
         for (let ix = 0; ix < nx; ix++) for (let iy = 0; iy < ny; iy++) {
           const a = st(ix, iy); if (a === null) continue;
@@ -311,17 +535,113 @@ export class RobustView {
     });
   }
 
+  /** The stable runs' metric values per law (sorted) and the cells they come from. */
+  mcRuns(metric) {
+    const per = this.grid.laws.map(() => []);
+    const n = this.grid.samples;
+    for (let i = 0; i < this.total; i++) {
+      if (this.lines[i] === null || this.value(i, 'stable') !== 1) continue;
+      const v = this.value(i, metric);
+      if (Number.isFinite(v)) per[Math.floor(i / n)].push([v, i]);
+    }
+    for (const p of per) p.sort((a, b) => a[0] - b[0]);
+    return per;
+  }
+
+  drawMc() {
+    const metric = this.$('r-metric').value;
+    const { H, m, pw, ph } = this.mcBox;
+    const g = this.mcLayer; g.replaceChildren();
+    this.svg.setAttribute('aria-label', this.svg.getAttribute('aria-label').replace(/of [^ ]+ over/, `of ${metric} over`));
+    const text = (x, y, t, attrs = {}) => { const e = svg('text', { x, y, ...attrs }); e.textContent = t; g.append(e); return e; };
+    const per = this.mcRuns(metric);
+    const all = per.flat().map((p) => p[0]);
+    const log = all.length > 0 && all.every((v) => v > 0);
+    const tf = (v) => (log ? Math.log10(v) : v);
+    let lo = Math.min(...all.map(tf)), hi = Math.max(...all.map(tf));
+    if (!all.length) { lo = 0; hi = 1; }
+    if (hi <= lo) { lo -= 0.5; hi += 0.5; }
+    const X = (x0, v) => x0 + (tf(v) - lo) / (hi - lo) * pw;
+    const panels = [m.l, m.l + pw + 60];
+    const bins = Math.max(5, Math.min(40, Math.round(Math.sqrt(Math.max(all.length / Math.max(per.length, 1), 1)) * 2)));
+    const counts = per.map((p) => { const c = new Array(bins).fill(0); for (const [v] of p) c[Math.min(bins - 1, Math.floor((tf(v) - lo) / (hi - lo) * bins))]++; return c; });
+    const cmax = Math.max(1, ...counts.flat());
+    panels.forEach((x0, k) => {
+      g.append(svg('rect', { x: x0, y: m.t, width: pw, height: ph, fill: '#fff', stroke: '#000', 'pointer-events': 'none' }));
+      text(x0 + pw / 2, m.t - 10, k ? 'empirical CDF (stable runs)' : 'histogram (stable runs)', { 'text-anchor': 'middle', class: 'r-law' });
+      for (const f of [0, 0.5, 1]) {
+        const v = lo + (hi - lo) * f;
+        text(x0 + f * pw, m.t + ph + 14, fmt(log ? 10 ** v : v), { 'text-anchor': 'middle', class: 'r-tick' });
+      }
+      text(x0 + pw / 2, m.t + ph + 30, `${metric}${log ? ' (log scale)' : ''}`, { 'text-anchor': 'middle', class: 'r-tick' });
+      for (const f of [0, 0.5, 1]) text(x0 - 4, m.t + ph * (1 - f) + 4, k ? String(f) : String(Math.round(cmax * f)), { 'text-anchor': 'end', class: 'r-tick' });
+    });
+    text(14, m.t + ph / 2, 'runs', { transform: `rotate(-90 14 ${m.t + ph / 2})`, 'text-anchor': 'middle', class: 'r-tick' });
+    this.points = new Map();
+    const draws = per.reduce((a, p) => a + p.length, 0) <= MAX_POINTS;
+    this.grid.laws.forEach((law, li) => {
+      const col = LAW_COLOUR[law];
+      // Histogram: outlined steps, lightly filled, so both laws stay readable overlaid.
+      let d = `M${panels[0]} ${m.t + ph}`;
+      counts[li].forEach((c, b) => { const y = m.t + ph - c / cmax * ph; d += `V${y.toFixed(1)}H${(panels[0] + (b + 1) / bins * pw).toFixed(1)}`; });
+      d += `V${m.t + ph}`;
+      g.append(svg('path', { d, stroke: col, 'stroke-width': 2, fill: col, 'fill-opacity': 0.15, 'pointer-events': 'none' }));
+      const p = per[li]; const n = p.length;
+      if (!n) return;
+      let e = `M${panels[1]} ${m.t + ph}`;
+      p.forEach(([v], k) => { const x = X(panels[1], v).toFixed(1); e += `H${x}V${(m.t + ph - (k + 1) / n * ph).toFixed(1)}`; });
+      e += `H${panels[1] + pw}`;
+      g.append(svg('path', { d: e, stroke: col, 'stroke-width': 2, fill: 'none', 'pointer-events': 'none' }));
+      if (draws) {
+        p.forEach(([v, i], k) => {
+          const c = svg('circle', { cx: X(panels[1], v).toFixed(1), cy: (m.t + ph - (k + 1) / n * ph).toFixed(1), r: 3.5, fill: col, 'data-index': i, class: 'r-cellrect' });
+          this.points.set(i, c); g.append(c);
+        });
+      }
+    });
+    const leg = this.grid.laws.map((l, li) => `${l.toUpperCase()} (${LAW_COLOUR[l] === '#0072b2' ? 'blue' : 'orange'}): ${per[li].length} stable`).join('; ');
+    text(m.l, H - 10, `${leg}. ${draws ? 'Hover or click a point of the CDF to see or run that draw.' : ''}`, { class: 'r-tick' });
+    this.focusRect = svg('circle', { r: 6, fill: 'none', stroke: '#fca311', 'stroke-width': 2.5, 'pointer-events': 'none', visibility: 'hidden' });
+    g.append(this.focusRect);
+    this.mcOrder = per.flat().map((x) => x[1]);
+  }
+
+  /** The summary table `sea map` prints (per law: runs, stable, percentiles), for the cells done. */
+  drawSummary() {
+    const box = this.$('r-summary');
+    const metric = this.$('r-metric').value;
+    let sum;
+    try { sum = JSON.parse(this.job.summary(this.lines.filter((l) => l !== null).join('\n'), metric)); } catch (err) { box.textContent = `summary: ${err.message || err}`; return; }
+    const heads = ['law', 'runs', 'stable', 'diverged', 'lin. stable', ...sum.levels.map((q) => (this.mc ? `p${q}` : q === 0 ? 'min' : q === 100 ? 'max' : q === 50 ? 'median' : `p${q}`))];
+    const t = el('table', { class: 'r-table', id: 'r-summary-table' },
+      el('caption', { text: `${metric} over the stable runs${this.mc ? ' (percentiles, as sea map prints them)' : ' (spread over the grid, as sea map prints it)'}; lin. stable: the linearised mismatched sampled loop has spectral radius < 1` }),
+      el('thead', {}, el('tr', {}, ...heads.map((h) => el('th', { scope: 'col', text: h })))));
+    const body = el('tbody');
+    for (const r of sum.rows) {
+      body.append(el('tr', { 'data-law': r.law }, el('th', { scope: 'row', text: r.law.toUpperCase() }),
+        ...[r.runs, r.stable, r.runs - r.stable, r.linear_stable].map((v) => el('td', { text: String(v) })),
+        ...r.printed.map((v) => el('td', { text: v }))));
+    }
+    t.append(body);
+    box.replaceChildren(t);
+    box.dataset.text = sum.text;
+  }
+
   describe(i) {
-    const g = this.grid; const pts = this.nx * this.ny;
-    const law = g.laws[Math.floor(i / pts)]; const rest = i % pts;
-    const ix = Math.floor(rest / this.ny), iy = rest % this.ny;
-    const at = [`${g.axes[0].factor} × ${tick(g.axes[0].values[ix])}`];
-    if (g.axes[1]) at.push(`${g.axes[1].factor} × ${tick(g.axes[1].values[iy])}`);
-    return { law, at: at.join(', '), ix, iy };
+    const g = this.grid;
+    if (this.mc) {
+      const n = g.samples; const law = g.laws[Math.floor(i / n)];
+      const line = this.lines[i]; const scales = line ? JSON.parse(line).scales : [];
+      return { law, at: `draw ${i % n}${scales.length ? `: ${g.factors.map(([f], k) => `${f} × ${fmt(scales[k])}`).join(', ')}` : ''}` };
+    }
+    const law = g.laws[Math.floor(i / this.pts)]; let rest = i % this.pts;
+    const at = new Array(g.axes.length);
+    for (let k = g.axes.length - 1; k >= 0; k--) { const n = g.axes[k].values.length; at[k] = rest % n; rest = Math.floor(rest / n); }
+    return { law, at: g.axes.map((a, k) => `${a.factor} × ${tick(a.values[at[k]])}`).join(', ') };
   }
 
   show(i) {
-    if (!this.rects || i < 0 || i >= this.total) return;
+    if (!this.job || i < 0 || i >= this.total) return;
     const { law, at } = this.describe(i);
     const metric = this.$('r-metric').value;
     const p = this.root.querySelector('#r-cell');
@@ -338,30 +658,47 @@ export class RobustView {
     const { law, at } = this.describe(i);
     let json;
     try { json = this.job.cellExperiment(i); } catch (err) { this.$('r-status').textContent = `error: ${err.message || err}`; return; }
-    this.api.runCell(json, `robustness map cell ${law.toUpperCase()} ${at}`);
+    this.api.runCell(json, `robustness ${this.mc ? 'Monte Carlo run' : 'map cell'} ${law.toUpperCase()} ${at}`);
   }
 
   key(ev) {
+    if (!this.job) return;
+    if (ev.key === 'Enter' || ev.key === ' ') { ev.preventDefault(); this.run(this.focus); return; }
+    let target;
+    if (this.mc) {
+      // Along the CDF points: left/right within a law, up/down to the other law.
+      const order = this.mcOrder || []; if (!order.length || !this.points?.size) return;
+      let k = order.indexOf(this.focus); if (k < 0) k = 0;
+      if (ev.key === 'ArrowRight') k = Math.min(order.length - 1, k + 1);
+      else if (ev.key === 'ArrowLeft') k = Math.max(0, k - 1);
+      else if (ev.key !== 'ArrowUp' && ev.key !== 'ArrowDown') return;
+      this.focus = order[k];
+      target = this.points.get(this.focus);
+      ev.preventDefault();
+      if (target) { this.focusRect.setAttribute('cx', target.getAttribute('cx')); this.focusRect.setAttribute('cy', target.getAttribute('cy')); this.focusRect.setAttribute('visibility', 'visible'); }
+      this.show(this.focus);
+      return;
+    }
     if (!this.rects) return;
-    const { nx, ny } = this; const pts = nx * ny;
-    let i = this.focus;
-    const li = Math.floor(i / pts); let ix = Math.floor((i % pts) / ny), iy = i % ny;
+    const { nx, ny, pts } = this;
     const laws = this.grid.laws.length;
-    if (ev.key === 'ArrowRight') { if (ix + 1 < nx) ix++; else if (li + 1 < laws) { ix = 0; i += pts; } }
-    else if (ev.key === 'ArrowLeft') { if (ix > 0) ix--; else if (li > 0) { ix = nx - 1; i -= pts; } }
+    let li = Math.floor(this.focus / pts); const cell = Math.floor((this.focus % pts) / this.nz);
+    let ix = Math.floor(cell / ny), iy = cell % ny;
+    if (ev.key === 'ArrowRight') { if (ix + 1 < nx) ix++; else if (li + 1 < laws) { ix = 0; li++; } }
+    else if (ev.key === 'ArrowLeft') { if (ix > 0) ix--; else if (li > 0) { ix = nx - 1; li--; } }
     else if (ev.key === 'ArrowUp') iy = Math.min(ny - 1, iy + 1);
     else if (ev.key === 'ArrowDown') iy = Math.max(0, iy - 1);
-    else if (ev.key === 'Enter' || ev.key === ' ') { ev.preventDefault(); this.run(this.focus); return; }
     else return;
     ev.preventDefault();
-    this.focus = Math.floor(i / pts) * pts + ix * ny + iy;
-    const r = this.rects[this.focus];
+    this.focus = this.idx(li, ix, iy);
+    const r = this.rects.get(this.focus);
     for (const k of ['x', 'y', 'width', 'height']) this.focusRect.setAttribute(k, r.getAttribute(k));
     this.focusRect.setAttribute('visibility', 'visible');
     this.show(this.focus);
   }
 
-  /** The map file text (sea-map/1, `sea map --out`); partial (`"complete": false`) if cancelled. */
+  /** The map file text (sea-map/1, `sea map --out`); partial (`"complete": false`) if cancelled;
+   * an opened file's own text. */
   fileText() {
     const lines = this.lines.filter((l) => l !== null);
     return this.job.fileText(lines.join('\n'), lines.length === this.total);
@@ -371,10 +708,10 @@ export class RobustView {
 
   download(kind) {
     if (!this.job) return;
-    const name = JSON.parse(this.inputs.experiment).name || 'map';
+    const name = this.name || 'map';
     const [text, type, ext] = kind === 'json' ? [this.fileText(), 'application/json', 'json'] : [this.csvText(), 'text/csv', 'csv'];
     const url = URL.createObjectURL(new Blob([text], { type }));
-    const a = el('a', { href: url, download: `${name}-map.${ext}` });
+    const a = el('a', { href: url, download: `${name}-${this.mc ? 'mc' : 'map'}.${ext}` });
     document.body.append(a); a.click(); a.remove();
     setTimeout(() => URL.revokeObjectURL(url), 10000);
   }
