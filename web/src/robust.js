@@ -113,7 +113,7 @@ export class RobustView {
     this.svg = svg('svg', { id: 'r-map', viewBox: '0 0 600 300', role: 'img', tabindex: '0', 'aria-label': 'Heat map: no map computed yet', 'aria-describedby': 'r-cell' });
     r.append(el('figure', { class: 'r-fig' }, this.svg));
     r.append(el('p', { id: 'r-cell', class: 'r-cell', 'aria-live': 'polite', text: 'Hover a cell for its values; click it (or focus the map, move with the arrow keys, Enter) to run it in the lab with its PRC and DFC twins.' }));
-    r.append(el('div', { id: 'r-summary', class: 'r-summary' }));
+    r.append(el('div', { id: 'r-summary', class: 'r-summary', role: 'region', 'aria-label': 'Summary per law', tabindex: '0' }));
     r.dataset.state = 'idle';
     const $ = (id) => r.querySelector(`#${id}`);
     this.$ = $;
@@ -318,6 +318,9 @@ export class RobustView {
     if (this.grid.axes?.length === 3 && Number.isInteger(this.wantSlice) && this.wantSlice < this.grid.axes[2].values.length) this.iz = this.wantSlice;
     this.wantSlice = 0;
     this.refreshMetrics(this.cols);
+    const cell = this.$('r-cell'); delete cell.dataset.index;
+    cell.textContent = this.mc ? 'Hover a point of the CDF for that run\'s values; click it (or focus the plot, move with the arrow keys, Enter) to run it in the lab with its PRC and DFC twins.'
+      : 'Hover a cell for its values; click it (or focus the map, move with the arrow keys, Enter) to run it in the lab with its PRC and DFC twins.';
     this.layout();
   }
 
