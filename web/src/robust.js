@@ -561,14 +561,16 @@ export class RobustView {
     const all = per.flat().map((p) => p[0]);
     const log = all.length > 0 && all.every((v) => v > 0);
     const tf = (v) => (log ? Math.log10(v) : v);
-    let lo = Math.min(...all.map(tf)), hi = Math.max(...all.map(tf));
+    // (a loop, not Math.min(...all): a million runs would overflow the argument list)
+    let lo = Infinity, hi = -Infinity;
+    for (const v of all) { const t = tf(v); if (t < lo) lo = t; if (t > hi) hi = t; }
     if (!all.length) { lo = 0; hi = 1; }
     if (hi <= lo) { lo -= 0.5; hi += 0.5; }
     const X = (x0, v) => x0 + (tf(v) - lo) / (hi - lo) * pw;
     const panels = [m.l, m.l + pw + 60];
     const bins = Math.max(5, Math.min(40, Math.round(Math.sqrt(Math.max(all.length / Math.max(per.length, 1), 1)) * 2)));
     const counts = per.map((p) => { const c = new Array(bins).fill(0); for (const [v] of p) c[Math.min(bins - 1, Math.floor((tf(v) - lo) / (hi - lo) * bins))]++; return c; });
-    const cmax = Math.max(1, ...counts.flat());
+    const cmax = counts.flat().reduce((a, c) => Math.max(a, c), 1);
     panels.forEach((x0, k) => {
       g.append(svg('rect', { x: x0, y: m.t, width: pw, height: ph, fill: '#fff', stroke: '#000', 'pointer-events': 'none' }));
       text(x0 + pw / 2, m.t - 10, k ? 'empirical CDF (stable runs)' : 'histogram (stable runs)', { 'text-anchor': 'middle', class: 'r-law' });
@@ -611,6 +613,10 @@ export class RobustView {
 
   /** The summary table `sea map` prints (per law: runs, stable, percentiles), for the cells done. */
   drawSummary() {
+    // While cells arrive, at most every 0.5 s (it reads every cell done); always at the end.
+    const now = performance.now();
+    if (this.state === 'running' && now - (this.summaryAt || 0) < 500) return;
+    this.summaryAt = now;
     const box = this.$('r-summary');
     const metric = this.$('r-metric').value;
     let sum;
