@@ -81,6 +81,12 @@ test('Monte Carlo in the page equals sea map --monte-carlo byte for byte and sho
   const first = page.locator('#r-map circle.r-cellrect').first();
   await first.hover();
   await page.waitForFunction(() => /draw \d: m2 × /.test(document.querySelector('#r-cell')?.textContent || ''), null, { timeout: 15000 });
+  // Keyboard: along PRC's CDF, then down to DFC's run at the same level.
+  await page.focus('#r-map');
+  await page.keyboard.press('ArrowRight');
+  await page.waitForFunction(() => /^PRC draw \d/.test(document.querySelector('#r-cell')?.textContent || ''), null, { timeout: 15000 });
+  await page.keyboard.press('ArrowDown');
+  await page.waitForFunction(() => /^DFC draw \d/.test(document.querySelector('#r-cell')?.textContent || ''), null, { timeout: 15000 });
   assert.deepEqual(await axeSerious(page), [], 'axe on the Monte Carlo view');
   // A click runs that draw in the lab.
   await first.click();

@@ -608,7 +608,7 @@ export class RobustView {
     text(m.l, H - 10, `${leg}. ${draws ? 'Hover or click a point of the CDF to see or run that draw.' : ''}`, { class: 'r-tick' });
     this.focusRect = svg('circle', { r: 6, fill: 'none', stroke: '#fca311', 'stroke-width': 2.5, 'pointer-events': 'none', visibility: 'hidden' });
     g.append(this.focusRect);
-    this.mcOrder = per.flat().map((x) => x[1]);
+    this.mcPer = per;
   }
 
   /** The summary table `sea map` prints (per law: runs, stable, percentiles), for the cells done. */
@@ -676,12 +676,18 @@ export class RobustView {
     let target;
     if (this.mc) {
       // Along the CDF points: left/right within a law, up/down to the other law.
-      const order = this.mcOrder || []; if (!order.length || !this.points?.size) return;
-      let k = order.indexOf(this.focus); if (k < 0) k = 0;
-      if (ev.key === 'ArrowRight') k = Math.min(order.length - 1, k + 1);
+      const per = this.mcPer || []; if (!this.points?.size) return;
+      let li = per.findIndex((p) => p.some((x) => x[1] === this.focus));
+      let k = li < 0 ? 0 : per[li].findIndex((x) => x[1] === this.focus);
+      if (li < 0) li = per.findIndex((p) => p.length);
+      if (ev.key === 'ArrowRight') k = Math.min(per[li].length - 1, k + 1);
       else if (ev.key === 'ArrowLeft') k = Math.max(0, k - 1);
-      else if (ev.key !== 'ArrowUp' && ev.key !== 'ArrowDown') return;
-      this.focus = order[k];
+      else if (ev.key === 'ArrowUp' || ev.key === 'ArrowDown') {
+        // The other law's run at the same CDF level.
+        const other = per.findIndex((p, j) => j !== li && p.length);
+        if (other >= 0) { k = Math.min(per[other].length - 1, Math.round((k + 1) / per[li].length * per[other].length) - 1); k = Math.max(0, k); li = other; }
+      } else return;
+      this.focus = per[li][k][1];
       target = this.points.get(this.focus);
       ev.preventDefault();
       if (target) { this.focusRect.setAttribute('cx', target.getAttribute('cx')); this.focusRect.setAttribute('cy', target.getAttribute('cy')); this.focusRect.setAttribute('visibility', 'visible'); }
