@@ -2,7 +2,9 @@
 // computed by the page in navigator.hardwareConcurrency web workers (headless Chromium), from the
 // click on "Compute map" to the last cell (worker start and wasm compile included), then the
 // same map's time through the CLI in the same run. `node bench/robust.js` in web/ after
-// scripts/build-web.sh and `cargo build --release -p sea-cli`; prints JSON lines.
+// scripts/build-web.sh and `cargo build --release -p sea-cli`; prints JSON lines. `MC=256 node
+// bench/robust.js`: a Monte Carlo study instead (256 draws of m2 ~ uniform 0.8..1.2, k ~ normal
+// 1, 0.1, seed 1, PRC and DFC: 512 runs), page then `sea map --monte-carlo` the same way.
 import { execFileSync } from 'node:child_process';
 import { readdirSync, readFileSync } from 'node:fs';
 import { fileURLToPath } from 'node:url';
@@ -12,6 +14,7 @@ import { launch } from '../e2e/browser.js';
 const ROOT = fileURLToPath(new URL('../../', import.meta.url));
 const SEA = process.env.SEA_BIN || `${ROOT}target/release/sea`;
 const N = Number(process.env.N || 16);
+const MC = Number(process.env.MC || 0);
 // CPU seconds (user + system) of the descendants of process `root`, from /proc (Linux): on a
 // shared machine the wall time depends on the load, the CPU time much less.
 function cpuSeconds(root) {
@@ -38,9 +41,14 @@ try {
   await page.goto(url);
   await page.waitForSelector('body[data-ready="1"]');
   const workers = await page.evaluate(() => navigator.hardwareConcurrency);
-  for (const [i, f, a, b] of [[0, 'm2', 0.5, 2], [1, 'k', 0.6, 1.4]]) {
-    await page.selectOption(`#r-f${i}`, f);
-    await page.fill(`#r-from${i}`, String(a)); await page.fill(`#r-to${i}`, String(b)); await page.fill(`#r-n${i}`, String(N));
+  await page.waitForSelector('body[data-tools="1"]', { timeout: 120000 });
+  if (MC) {
+    await page.selectOption('#r-mode', 'mc'); await page.fill('#r-mc-n', String(MC)); await page.fill('#r-mc-seed', '1');
+  } else {
+    for (const [i, f, a, b] of [[0, 'm2', 0.5, 2], [1, 'k', 0.6, 1.4]]) {
+      await page.selectOption(`#r-f${i}`, f);
+      await page.fill(`#r-from${i}`, String(a)); await page.fill(`#r-to${i}`, String(b)); await page.fill(`#r-n${i}`, String(N));
+    }
   }
   await page.fill('#r-workers', String(workers));
   const pid = process.pid; // the browser is this process's child
@@ -49,9 +57,10 @@ try {
   await page.waitForSelector('#robust[data-state="done"]', { timeout: 1800000 });
   const cpu = cpuSeconds(pid) - cpu0;
   const s = Number(await page.locator('#robust').getAttribute('data-seconds'));
-  const cells = 2 * N * N;
+  const cells = MC ? 2 * MC : 2 * N * N;
   console.log(JSON.stringify({ where: 'chromium (headless), web workers', workers, cells, seconds: +s.toFixed(2), cells_per_s: +(cells / s).toFixed(1), cpu_s: +cpu.toFixed(2), cpu_ms_per_cell: +(cpu * 1000 / cells).toFixed(1), load: load() }));
-  const out = execFileSync('bash', ['-c', `TIMEFORMAT='%R %U %S'; { time "${SEA}" map fig4 --axis m2=0.5:2:${N} --axis k=0.6:1.4:${N} --out /tmp/sea-bench-map.json >/dev/null 2>&1; } 2>&1`], { encoding: 'utf8' });
+  const study = MC ? `--monte-carlo ${MC} --seed 1 --dist m2=uniform:0.8:1.2 --dist k=normal:1:0.1` : `--axis m2=0.5:2:${N} --axis k=0.6:1.4:${N}`;
+  const out = execFileSync('bash', ['-c', `TIMEFORMAT='%R %U %S'; { time "${SEA}" map fig4 ${study} --out /tmp/sea-bench-map.json >/dev/null 2>&1; } 2>&1`], { encoding: 'utf8' });
   const [c, u, sy] = (out || '').trim().split(' ').map(Number);
   console.log(JSON.stringify({ where: 'sea map (CLI, release), all cores', cells, seconds: c, cells_per_s: +(cells / c).toFixed(1), cpu_s: +(u + sy).toFixed(2), cpu_ms_per_cell: +((u + sy) * 1000 / cells).toFixed(1), load: load() }));
 } finally {
