@@ -2,8 +2,8 @@
 // share link, each against `sea map` of the same build (never hard-coded numbers): a small Monte
 // Carlo study in the page equals the CLI's --out and --csv byte for byte and shows the summary the
 // CLI prints; a tiny 3-axis map equals the CLI's bytes and the slice selector changes the plot; a
-// CLI-made file (whole and a shard) opens and shows its cells, a cut file is an error; a link
-// restores the settings. axe on each new state. web/dist on 127.0.0.1 (port 0), the system Chromium.
+// CLI-made file (whole, a shard, dropped on the page) opens and shows its cells, a cut file is an
+// error; a link restores the settings. axe on each new state. web/dist on 127.0.0.1 (port 0), the system Chromium.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import { execFileSync } from 'node:child_process';
@@ -155,6 +155,10 @@ test('open a map file: a CLI map and a shard show their cells; a cut file is an 
   assert.equal(await page.locator('#robust').getAttribute('data-complete'), 'false');
   const fills = await page.$$eval('#r-map rect.r-cellrect', (rs) => rs.map((r) => r.getAttribute('fill')));
   assert.equal(fills.filter((f) => f === '#eef0f3').length, 4, 'the other shard\'s cells are grey');
+  // Dropped anywhere on the page, a map file opens here too (not in the lab).
+  const dt = await page.evaluateHandle((t) => { const d = new DataTransfer(); d.items.add(new File([t], 'dropped.json', { type: 'application/json' })); return d; }, text);
+  await page.dispatchEvent('#sim', 'drop', { dataTransfer: dt });
+  await page.waitForFunction(() => /opened dropped\.json: 8 of 8 cells \(complete\)/.test(document.querySelector('#r-status')?.textContent || ''), null, { timeout: 30000 });
   // A cut file: an error naming it, nothing drawn from it.
   await page.setInputFiles('#r-open', join(dir, 'cut.json'));
   await page.waitForSelector('#robust[data-state="error"]', { timeout: 30000 });

@@ -640,8 +640,12 @@ async function main() {
   $('free-play').addEventListener('click', freePlay);
   $('free-preset').addEventListener('change', freePlay);
   $('save-json').addEventListener('click', () => download(`${st.exp.name}.json`, validate(JSON.stringify(st.exp)), 'application/json'));
+  // A sea-map/1 file (robustness map) opens in the Robustness view, anything else in the lab.
+  const openAny = (text, name) => {
+    if (text.startsWith('{"format": "sea-map/1"') && window.seaRobust) { window.seaRobust.openText(text, name); $('robust').scrollIntoView(); } else loadExperimentText(text, name);
+  };
   $('load-json').addEventListener('change', async (ev) => {
-    const f = ev.target.files[0]; if (f) loadExperimentText(await f.text(), f.name); ev.target.value = '';
+    const f = ev.target.files[0]; if (f) openAny(await f.text(), f.name); ev.target.value = '';
   });
   $('copy-link').addEventListener('click', async () => {
     updateURL();
@@ -654,9 +658,7 @@ async function main() {
   window.addEventListener('dragover', (ev) => ev.preventDefault());
   window.addEventListener('drop', async (ev) => {
     ev.preventDefault(); depth = 0; $('dropzone').hidden = true;
-    const f = ev.dataTransfer?.files?.[0]; if (!f) return;
-    const text = await f.text();
-    if (text.startsWith('{"format": "sea-map/1"') && window.seaRobust) { window.seaRobust.openText(text, f.name); $('robust').scrollIntoView(); } else loadExperimentText(text, f.name);
+    const f = ev.dataTransfer?.files?.[0]; if (f) openAny(await f.text(), f.name);
   });
   // help
   const help = $('help'); let screen = 1;
