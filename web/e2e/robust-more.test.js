@@ -120,8 +120,16 @@ test('a 3-axis map equals sea map byte for byte; the slice selector changes the 
   await page.hover('#r-map rect[data-index="7"]');
   await page.waitForFunction(() => /PRC m2 × 2, k × 1\.2, friction × 4:/.test(document.querySelector('#r-cell')?.textContent || ''), null, { timeout: 15000 });
   assert.deepEqual(await axeSerious(page), [], 'axe with the slice selector');
-  assert.deepEqual(problems, []);
-  await page.close();
+  // The link carries the axes and the slice: the reopened view computes the same map, same slice.
+  const { page: p2, problems: pr2 } = await open(await page.evaluate(() => location.hash));
+  assert.equal(await p2.inputValue('#r-f2'), 'friction');
+  assert.equal(await p2.isChecked('#r-law-dfc'), false);
+  await p2.click('#r-run');
+  await p2.waitForSelector('#robust[data-state="done"]', { timeout: 300000 });
+  assert.equal(await p2.inputValue('#r-slice'), '1');
+  assert.deepEqual(await p2.$$eval('#r-map rect.r-cellrect', (rs) => rs.map((r) => [r.dataset.index, r.getAttribute('fill')])), b);
+  assert.deepEqual([...problems, ...pr2], []);
+  await Promise.all([page.close(), p2.close()]);
 });
 
 test('open a map file: a CLI map and a shard show their cells; a cut file is an error', async () => {
