@@ -13,29 +13,11 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
-    let e = sea_experiment::builtin("fig4").expect("fig4");
-    // Controller::step alone (PRC, digital observer), on a synthetic measurement stream.
-    let mut c = Controller::new(&e.controller, &e.nominal).expect("controller");
-    let n = 1_000_000;
-    let mut per_step = Vec::new();
-    for _ in 0..7 {
-        let t = Instant::now();
-        for i in 0..n {
-            let x = (i % 1000) as f64 * 1e-4;
-            let m = Measurement {
-                q1: x,
-                q2: 0.9 * x,
-                dq1: 0.0,
-                dq2: 0.0,
-            };
-            black_box(c.step(black_box(&m), &[0.32, 0.0, 0.0, 0.0, 0.0]));
-        }
-        per_step.push(t.elapsed().as_secs_f64() / n as f64 * 1e9);
+    controller_step();
+    // `sea-bench step`: only the Controller::step rows (for `perf stat` over them).
+    if std::env::args().nth(1).as_deref() == Some("step") {
+        return;
     }
-    println!(
-        "Controller::step (PRC, digital DOb): {:.1} ns median of 7 x {n}",
-        median(per_step)
-    );
     // Each scenario twice in the same run: as it was (RK4, 10 substeps, the former default)
     // and as it is (ROS3P, adaptive substeps). One law per run (a PRC/DFC comparison is two).
     println!(
@@ -92,5 +74,60 @@ fn map_throughput() {
         cells.len(),
         s,
         cells.len() as f64 / s
+    );
+}
+
+/// `Controller::step` alone (PRC, digital observer), median of 7 rounds of 10^6 steps each: on
+/// fig4's own measurement stream (the quantised encoder angles, true velocities and the
+/// reference with its derivatives, recorded from a closed-loop run and replayed into a fresh
+/// controller, which then computes exactly the commands of that run), and on the synthetic
+/// sawtooth stream this row used before (a constant reference, `q1` ramping 0..0.1 rad).
+fn controller_step() {
+    let e = sea_experiment::builtin("fig4").expect("fig4");
+    let fresh = Controller::new(&e.controller, &e.nominal).expect("controller");
+    let mut stream = Vec::with_capacity(e.samples() as usize);
+    sim::run(&e, |s| {
+        let m = Measurement {
+            q1: s.q1_meas,
+            q2: s.q2_meas,
+            dq1: s.dq1_true,
+            dq2: s.dq2_true,
+        };
+        stream.push((m, e.reference.eval(s.t)));
+    })
+    .expect("fig4");
+    let n = 1_000_000;
+    let mut per_step = Vec::new();
+    for _ in 0..7 {
+        let mut c = fresh.clone();
+        let t = Instant::now();
+        for (m, r) in stream.iter().cycle().take(n) {
+            black_box(c.step(black_box(m), black_box(r)));
+        }
+        per_step.push(t.elapsed().as_secs_f64() / n as f64 * 1e9);
+    }
+    println!(
+        "Controller::step (PRC, digital DOb), fig4's measurement stream: {:.1} ns median of 7 x {n}",
+        median(per_step)
+    );
+    let mut c = fresh;
+    let mut per_step = Vec::new();
+    for _ in 0..7 {
+        let t = Instant::now();
+        for i in 0..n {
+            let x = (i % 1000) as f64 * 1e-4;
+            let m = Measurement {
+                q1: x,
+                q2: 0.9 * x,
+                dq1: 0.0,
+                dq2: 0.0,
+            };
+            black_box(c.step(black_box(&m), &[0.32, 0.0, 0.0, 0.0, 0.0]));
+        }
+        per_step.push(t.elapsed().as_secs_f64() / n as f64 * 1e9);
+    }
+    println!(
+        "Controller::step (PRC, digital DOb), synthetic sawtooth stream: {:.1} ns median of 7 x {n}",
+        median(per_step)
     );
 }
