@@ -81,7 +81,8 @@ fn map_throughput() {
 /// fig4's own measurement stream (the quantised encoder angles, true velocities and the
 /// reference with its derivatives, recorded from a closed-loop run and replayed into a fresh
 /// controller, which then computes exactly the commands of that run), and on the synthetic
-/// sawtooth stream this row used before (a constant reference, `q1` ramping 0..0.1 rad).
+/// sawtooth stream this row used before (a constant reference, `q1` ramping 0..0.1 rad, which
+/// keeps the command saturated in 92 % of the steps).
 fn controller_step() {
     let e = sea_experiment::builtin("fig4").expect("fig4");
     let fresh = Controller::new(&e.controller, &e.nominal).expect("controller");
@@ -96,21 +97,30 @@ fn controller_step() {
         stream.push((m, e.reference.eval(s.t)));
     })
     .expect("fig4");
-    let n = 1_000_000;
+    // One pass over the stream per fresh controller: replayed past its end (back to the start
+    // with the controller's state of the end) the stream is no longer this controller's closed
+    // loop, and its estimates run into subnormal and non-finite values that cost 3-7x the time.
+    let passes = 20;
+    let n = passes * stream.len();
     let mut per_step = Vec::new();
     for _ in 0..7 {
-        let mut c = fresh.clone();
-        let t = Instant::now();
-        for (m, r) in stream.iter().cycle().take(n) {
-            black_box(c.step(black_box(m), black_box(r)));
+        let mut s = 0.0;
+        for _ in 0..passes {
+            let mut c = fresh.clone();
+            let t = Instant::now();
+            for (m, r) in &stream {
+                black_box(c.step(black_box(m), black_box(r)));
+            }
+            s += t.elapsed().as_secs_f64();
         }
-        per_step.push(t.elapsed().as_secs_f64() / n as f64 * 1e9);
+        per_step.push(s / n as f64 * 1e9);
     }
     println!(
         "Controller::step (PRC, digital DOb), fig4's measurement stream: {:.1} ns median of 7 x {n}",
         median(per_step)
     );
     let mut c = fresh;
+    let n = 1_000_000;
     let mut per_step = Vec::new();
     for _ in 0..7 {
         let t = Instant::now();
