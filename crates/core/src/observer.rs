@@ -249,13 +249,41 @@ impl DisturbanceObserver for DigitalDob {
         self.x_prev = *x;
     }
 
+    /// Written out element by element: the very operations, in the very order, of the nalgebra
+    /// expressions `r = x - Phi x_prev - Gamma u`, `d = Gamma_d^+ r`, `pred = F xi`,
+    /// `innov = d - h . pred`, `xi = pred + l innov` (nalgebra's matrix-vector product sums
+    /// column by column from the left, its 3-vector dot product `(a + b) + c`). Only products by
+    /// an exact 1 (F's diagonal, h's first entry) are left out, which change no bit; the products
+    /// by F's exact zeros stay, since `0 x + y` is not `y` for a signed zero or a non-finite `x`.
+    /// `tests::digital_update_is_the_matrix_form_bit_for_bit` holds it to the matrix form.
+    #[inline]
     fn update(&mut self, x: &Vector4<f64>, u_prev: f64) -> Estimate {
-        let r = x - self.model.phi * self.x_prev - self.model.gamma * u_prev;
-        let d = self.pinv * r;
-        for c in 0..2 {
-            let pred = self.f * self.xi[c];
-            let innov = d[c] - self.h.dot(&pred);
-            self.xi[c] = pred + self.gain * innov;
+        let (phi, g, xp) = (&self.model.phi, &self.model.gamma, &self.x_prev);
+        let r: [f64; 4] = core::array::from_fn(|i| {
+            let p = phi[(i, 0)] * xp[0]
+                + phi[(i, 1)] * xp[1]
+                + phi[(i, 2)] * xp[2]
+                + phi[(i, 3)] * xp[3];
+            (x[i] - p) - g[i] * u_prev
+        });
+        let pv = &self.pinv;
+        let d: [f64; 2] = core::array::from_fn(|c| {
+            pv[(c, 0)] * r[0] + pv[(c, 1)] * r[1] + pv[(c, 2)] * r[2] + pv[(c, 3)] * r[3]
+        });
+        let (f, h, l) = (&self.f, &self.h, &self.gain);
+        for (xi, d) in self.xi.iter_mut().zip(d) {
+            let [a, b, c] = [xi[0], xi[1], xi[2]];
+            let pred = [
+                (a + f[(0, 1)] * b) + f[(0, 2)] * c,
+                (f[(1, 0)] * a + b) + f[(1, 2)] * c,
+                (f[(2, 0)] * a + f[(2, 1)] * b) + c,
+            ];
+            let innov = d - ((pred[0] + h[1] * pred[1]) + h[2] * pred[2]);
+            *xi = Vector3::new(
+                pred[0] + l[0] * innov,
+                pred[1] + l[1] * innov,
+                pred[2] + l[2] * innov,
+            );
         }
         self.x_prev = *x;
         Estimate {
@@ -454,8 +482,15 @@ impl DisturbanceObserver for AnyObserver {
     fn reset(&mut self, x: &Vector4<f64>) {
         self.inner().reset(x)
     }
+    /// A direct call per variant (not through `dyn`), so that the update inlines into the
+    /// control step.
+    #[inline]
     fn update(&mut self, x: &Vector4<f64>, u_prev: f64) -> Estimate {
-        self.inner().update(x, u_prev)
+        match self {
+            AnyObserver::Paper(o) => o.update(x, u_prev),
+            AnyObserver::Digital(o) => o.update(x, u_prev),
+            AnyObserver::Encoder(o) => o.update(x, u_prev),
+        }
     }
     fn state_len(&self) -> usize {
         self.inner_ref().state_len()
@@ -513,6 +548,85 @@ mod tests {
             "{kind:?} mis' {:?} vs {dwant:?}",
             est.mismatched
         );
+    }
+
+    /// The digital observer's update as it was written with nalgebra's operators (the
+    /// reference the written-out [`DigitalDob::update`] must equal bit for bit).
+    fn digital_update_matrix_form(o: &mut DigitalDob, x: &Vector4<f64>, u_prev: f64) -> Estimate {
+        let r = x - o.model.phi * o.x_prev - o.model.gamma * u_prev;
+        let d = o.pinv * r;
+        for c in 0..2 {
+            let pred = o.f * o.xi[c];
+            let innov = d[c] - o.h.dot(&pred);
+            o.xi[c] = pred + o.gain * innov;
+        }
+        o.x_prev = *x;
+        Estimate {
+            matched: [o.xi[0][0], o.xi[0][1], o.xi[0][2]],
+            mismatched: [o.xi[1][0], o.xi[1][1], o.xi[1][2]],
+            velocity: None,
+        }
+    }
+
+    #[test]
+    fn digital_update_is_the_matrix_form_bit_for_bit() {
+        let p = Params::paper();
+        // Bits, with every NaN as one value: which NaN (sign, payload) comes out of an operation
+        // on two NaNs depends on the operand order, which is no result (a CSV writes `NaN`).
+        let bits = |e: &Estimate| {
+            let b = |v: f64| {
+                if v.is_nan() {
+                    f64::NAN.to_bits()
+                } else {
+                    v.to_bits()
+                }
+            };
+            let mut v = [0u64; 6];
+            for i in 0..3 {
+                v[i] = b(e.matched[i]);
+                v[3 + i] = b(e.mismatched[i]);
+            }
+            v
+        };
+        // States with signed zeros, tiny, huge and non-finite values, and a long smooth run.
+        let specials = [
+            0.0,
+            -0.0,
+            1e-300,
+            -1e-300,
+            3.0,
+            -2.5e6,
+            f64::INFINITY,
+            f64::NAN,
+        ];
+        let mut rng = crate::rng::Rng::new(7);
+        for g in [200.0, 700.0, 1500.0] {
+            let mut a = DigitalDob::new(&p, g, 5e-4).unwrap();
+            let mut b = a;
+            a.reset(&Vector4::zeros());
+            b.reset(&Vector4::zeros());
+            for k in 0..3000 {
+                let pick = |i: usize| specials[(k * 7 + i * 3) % specials.len()];
+                let x = if k % 50 < 3 {
+                    Vector4::new(pick(0), pick(1), pick(2), pick(3))
+                } else {
+                    Vector4::from_fn(|_, _| 1e-2 * rng.normal())
+                };
+                let u = if k % 50 == 1 {
+                    pick(4)
+                } else {
+                    1e-3 * rng.normal()
+                };
+                let ea = a.update(&x, u);
+                let eb = digital_update_matrix_form(&mut b, &x, u);
+                assert_eq!(bits(&ea), bits(&eb), "g {g} step {k}: {ea:?} vs {eb:?}");
+                if k % 50 == 2 {
+                    // Leave the non-finite excursion behind: both restart alike.
+                    a.reset(&Vector4::zeros());
+                    b.reset(&Vector4::zeros());
+                }
+            }
+        }
     }
 
     #[test]
