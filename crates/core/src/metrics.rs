@@ -173,6 +173,7 @@ impl MetricsAccumulator {
     }
 
     /// Adds one sample.
+    #[inline]
     pub fn push(&mut self, s: &Sample) {
         // The true error in simulation, the measured one where there is no truth.
         let error = s.best_error();

@@ -200,6 +200,38 @@ impl DisturbanceObserver for PaperDob {
     }
 }
 
+/// Two lanes that take the same operation, element by element (what one SSE2 / wasm SIMD
+/// register holds; each lane is an ordinary IEEE operation, so the bits are those of scalar code).
+type P = [f64; 2];
+
+#[inline(always)]
+fn pmul(a: P, b: P) -> P {
+    [a[0] * b[0], a[1] * b[1]]
+}
+#[inline(always)]
+fn padd(a: P, b: P) -> P {
+    [a[0] + b[0], a[1] + b[1]]
+}
+#[inline(always)]
+fn psub(a: P, b: P) -> P {
+    [a[0] - b[0], a[1] - b[1]]
+}
+
+/// [`DigitalDob`]'s tracker coefficients, each in both lanes: `F[i][j]` off the diagonal, `h[1]`,
+/// `h[2]` and the gain `l`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct TrackerLanes {
+    f01: P,
+    f02: P,
+    f10: P,
+    f12: P,
+    f20: P,
+    f21: P,
+    h1: P,
+    h2: P,
+    l: [P; 3],
+}
+
 /// Discrete-time observer: exact one-sample disturbance measurement, then a third-order tracker.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DigitalDob {
@@ -208,8 +240,11 @@ pub struct DigitalDob {
     f: Matrix3<f64>,
     h: Vector3<f64>,
     gain: Vector3<f64>,
-    /// Tracker states `[d, d', d'']` for matched and mismatched.
-    xi: [Vector3<f64>; 2],
+    /// The tracker's coefficients (from `f`, `h`, `gain`), each twice: one per channel lane.
+    lanes: TrackerLanes,
+    /// Tracker states `[d, d', d'']`, each `[matched, mismatched]`: the two channels side by
+    /// side, so that their identical arithmetic pairs up in SIMD lanes.
+    xi: [[f64; 2]; 3],
     x_prev: Vector4<f64>,
 }
 
@@ -237,7 +272,18 @@ impl DigitalDob {
             f,
             h,
             gain: Vector3::new(l[0], l[1], l[2]),
-            xi: [Vector3::zeros(); 2],
+            lanes: TrackerLanes {
+                f01: [f[(0, 1)]; 2],
+                f02: [f[(0, 2)]; 2],
+                f10: [f[(1, 0)]; 2],
+                f12: [f[(1, 2)]; 2],
+                f20: [f[(2, 0)]; 2],
+                f21: [f[(2, 1)]; 2],
+                h1: [h[1]; 2],
+                h2: [h[2]; 2],
+                l: [[l[0]; 2], [l[1]; 2], [l[2]; 2]],
+            },
+            xi: [[0.0; 2]; 3],
             x_prev: Vector4::zeros(),
         })
     }
@@ -245,50 +291,61 @@ impl DigitalDob {
 
 impl DisturbanceObserver for DigitalDob {
     fn reset(&mut self, x: &Vector4<f64>) {
-        self.xi = [Vector3::zeros(); 2];
+        self.xi = [[0.0; 2]; 3];
         self.x_prev = *x;
     }
 
     /// Written out element by element: the very operations, in the very order, of the nalgebra
     /// expressions `r = x - Phi x_prev - Gamma u`, `d = Gamma_d^+ r`, `pred = F xi`,
     /// `innov = d - h . pred`, `xi = pred + l innov` (nalgebra's matrix-vector product sums
-    /// column by column from the left, its 3-vector dot product `(a + b) + c`). Only products by
-    /// an exact 1 (F's diagonal, h's first entry) are left out, which change no bit; the products
-    /// by F's exact zeros stay, since `0 x + y` is not `y` for a signed zero or a non-finite `x`.
+    /// column by column from the left, its 3-vector dot product `(a + b) + c`), two lanes at a
+    /// time: rows 0-1 and 2-3 of `r` (adjacent in the column-major matrices), and the matched
+    /// and mismatched channels of the tracker. Only products by an exact 1 (F's diagonal, h's
+    /// first entry) are left out, which change no bit; the products by F's exact zeros stay,
+    /// since `0 x + y` is not `y` for a signed zero or a non-finite `x`.
     /// `tests::digital_update_is_the_matrix_form_bit_for_bit` holds it to the matrix form.
     #[inline]
     fn update(&mut self, x: &Vector4<f64>, u_prev: f64) -> Estimate {
-        let (phi, g, xp) = (&self.model.phi, &self.model.gamma, &self.x_prev);
-        let r: [f64; 4] = core::array::from_fn(|i| {
-            let p = phi[(i, 0)] * xp[0]
-                + phi[(i, 1)] * xp[1]
-                + phi[(i, 2)] * xp[2]
-                + phi[(i, 3)] * xp[3];
-            (x[i] - p) - g[i] * u_prev
-        });
-        let pv = &self.pinv;
-        let d: [f64; 2] = core::array::from_fn(|c| {
-            pv[(c, 0)] * r[0] + pv[(c, 1)] * r[1] + pv[(c, 2)] * r[2] + pv[(c, 3)] * r[3]
-        });
-        let (f, h, l) = (&self.f, &self.h, &self.gain);
-        for (xi, d) in self.xi.iter_mut().zip(d) {
-            let [a, b, c] = [xi[0], xi[1], xi[2]];
-            let pred = [
-                (a + f[(0, 1)] * b) + f[(0, 2)] * c,
-                (f[(1, 0)] * a + b) + f[(1, 2)] * c,
-                (f[(2, 0)] * a + f[(2, 1)] * b) + c,
-            ];
-            let innov = d - ((pred[0] + h[1] * pred[1]) + h[2] * pred[2]);
-            *xi = Vector3::new(
-                pred[0] + l[0] * innov,
-                pred[1] + l[1] * innov,
-                pred[2] + l[2] * innov,
-            );
+        let phi = self.model.phi.as_slice();
+        let g = self.model.gamma.as_slice();
+        let xp = self.x_prev;
+        let pair = |s: &[f64], i: usize| -> P { [s[i], s[i + 1]] };
+        let mut r = [[0.0; 2]; 2];
+        for (half, r) in r.iter_mut().enumerate() {
+            let i = 2 * half;
+            let mut p = pmul(pair(phi, i), [xp[0]; 2]);
+            for j in 1..4 {
+                p = padd(p, pmul(pair(phi, 4 * j + i), [xp[j]; 2]));
+            }
+            *r = psub(psub([x[i], x[i + 1]], p), pmul(pair(g, i), [u_prev; 2]));
         }
+        let r = [r[0][0], r[0][1], r[1][0], r[1][1]];
+        let pv = self.pinv.as_slice();
+        let mut d = pmul(pair(pv, 0), [r[0]; 2]);
+        for (j, rj) in r.iter().enumerate().skip(1) {
+            d = padd(d, pmul(pair(pv, 2 * j), [*rj; 2]));
+        }
+        let c = &self.lanes;
+        let [a, b, cc] = self.xi;
+        let pred = [
+            padd(padd(a, pmul(c.f01, b)), pmul(c.f02, cc)),
+            padd(padd(pmul(c.f10, a), b), pmul(c.f12, cc)),
+            padd(padd(pmul(c.f20, a), pmul(c.f21, b)), cc),
+        ];
+        let innov = psub(
+            d,
+            padd(padd(pred[0], pmul(c.h1, pred[1])), pmul(c.h2, pred[2])),
+        );
+        let xi = [
+            padd(pred[0], pmul(c.l[0], innov)),
+            padd(pred[1], pmul(c.l[1], innov)),
+            padd(pred[2], pmul(c.l[2], innov)),
+        ];
+        self.xi = xi;
         self.x_prev = *x;
         Estimate {
-            matched: [self.xi[0][0], self.xi[0][1], self.xi[0][2]],
-            mismatched: [self.xi[1][0], self.xi[1][1], self.xi[1][2]],
+            matched: [xi[0][0], xi[1][0], xi[2][0]],
+            mismatched: [xi[0][1], xi[1][1], xi[2][1]],
             velocity: None,
         }
     }
@@ -298,14 +355,15 @@ impl DisturbanceObserver for DigitalDob {
     }
 
     fn state(&self, out: &mut [f64]) {
-        out[0..3].copy_from_slice(self.xi[0].as_slice());
-        out[3..6].copy_from_slice(self.xi[1].as_slice());
+        for i in 0..3 {
+            out[i] = self.xi[i][0];
+            out[3 + i] = self.xi[i][1];
+        }
         out[6..10].copy_from_slice(self.x_prev.as_slice());
     }
 
     fn set_state(&mut self, s: &[f64]) {
-        self.xi[0] = Vector3::new(s[0], s[1], s[2]);
-        self.xi[1] = Vector3::new(s[3], s[4], s[5]);
+        self.xi = [[s[0], s[3]], [s[1], s[4]], [s[2], s[5]]];
         self.x_prev = Vector4::new(s[6], s[7], s[8], s[9]);
     }
 }
@@ -555,15 +613,21 @@ mod tests {
     fn digital_update_matrix_form(o: &mut DigitalDob, x: &Vector4<f64>, u_prev: f64) -> Estimate {
         let r = x - o.model.phi * o.x_prev - o.model.gamma * u_prev;
         let d = o.pinv * r;
-        for c in 0..2 {
-            let pred = o.f * o.xi[c];
+        let mut est = [[0.0; 3]; 2];
+        for (c, e) in est.iter_mut().enumerate() {
+            let xi = Vector3::new(o.xi[0][c], o.xi[1][c], o.xi[2][c]);
+            let pred = o.f * xi;
             let innov = d[c] - o.h.dot(&pred);
-            o.xi[c] = pred + o.gain * innov;
+            let xi = pred + o.gain * innov;
+            for i in 0..3 {
+                o.xi[i][c] = xi[i];
+                e[i] = xi[i];
+            }
         }
         o.x_prev = *x;
         Estimate {
-            matched: [o.xi[0][0], o.xi[0][1], o.xi[0][2]],
-            mismatched: [o.xi[1][0], o.xi[1][1], o.xi[1][2]],
+            matched: est[0],
+            mismatched: est[1],
             velocity: None,
         }
     }

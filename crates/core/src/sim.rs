@@ -127,6 +127,14 @@ impl Simulation {
 
     /// Advances one sample: sense, control, apply torque over the sample.
     pub fn step(&mut self) -> Sample {
+        let mut row = Sample::default();
+        self.step_into(&mut row);
+        row
+    }
+
+    /// [`Simulation::step`] writing the sample into `row` (every column), so that a loop
+    /// reuses one row instead of moving a new one out of every step.
+    pub fn step_into(&mut self, row: &mut Sample) {
         let t = self.time();
         let r = self.reference.eval(t);
         let mut ext: ExternalTorque = external_torque(&self.disturbances, t);
@@ -149,14 +157,19 @@ impl Simulation {
             .plant
             .advance_reporting(&self.nominal, u, &ext, self.ts_s);
         let xn = self.plant.state();
-        if !(xn[0].abs() <= self.bound && xn[2].abs() <= self.bound)
-            || xn.iter().any(|v| !v.is_finite())
+        if !(xn[0].abs() <= self.bound
+            && xn[2].abs() <= self.bound
+            && xn[0].is_finite()
+            && xn[1].is_finite()
+            && xn[2].is_finite()
+            && xn[3].is_finite())
         {
             self.diverged = true;
         }
         self.k += 1;
         let mode = self.controller.config().mode;
-        telemetry::Row::from_control(t, mode, &m, &out, u, r[0]).with_truth(
+        *row = telemetry::Row::from_control(t, mode, &m, &out, u, r[0]);
+        row.set_truth(
             mode,
             &Truth {
                 x: [x[0], x[1], x[2], x[3]],
@@ -166,7 +179,7 @@ impl Simulation {
                 ext_link: ext.link_nm,
                 contact,
             },
-        )
+        );
     }
 }
 
@@ -178,8 +191,9 @@ pub fn run(
 ) -> Result<crate::metrics::Metrics, CoreError> {
     let mut sim = Simulation::new(e)?;
     let mut acc = crate::metrics::MetricsAccumulator::new(e.duration_s, &e.windows);
+    let mut s = Sample::default();
     for _ in 0..e.samples() {
-        let s = sim.step();
+        sim.step_into(&mut s);
         acc.push(&s);
         on_sample(&s);
         if sim.diverged() {

@@ -233,6 +233,14 @@ impl Row {
     /// This row with the simulator's truth `tr` filled in, and the true tracking error
     /// ([`tracking_error`] of the true state) for `mode`.
     pub fn with_truth(mut self, mode: Mode, tr: &Truth) -> Self {
+        self.set_truth(mode, tr);
+        self
+    }
+
+    /// [`Row::with_truth`] in place (what a simulation's loop uses, so that the row is not
+    /// moved once more).
+    #[inline]
+    pub fn set_truth(&mut self, mode: Mode, tr: &Truth) {
         self.q1_true = tr.x[0];
         self.dq1_true = tr.x[1];
         self.q2_true = tr.x[2];
@@ -243,7 +251,6 @@ impl Row {
         self.ext_link_true = tr.ext_link;
         self.contact_true = tr.contact;
         self.error_true = tracking_error(mode, tr.x[2], tr.spring_force, self.r);
-        self
     }
 
     /// The tracking error metrics use: the true one where the row has it (simulation), else the

@@ -43,6 +43,8 @@ impl VelocitySource {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FilteredDifference {
     a: f64,
+    /// `1 - a`, formed once (the same value the update formed per call).
+    one_minus_a: f64,
     ts_s: f64,
     q_prev: f64,
     v: f64,
@@ -53,8 +55,10 @@ impl FilteredDifference {
     pub fn new(bandwidth_rad_s: f64, ts_s: f64) -> Result<Self, CoreError> {
         positive("velocity bandwidth", bandwidth_rad_s)?;
         positive("ts_s", ts_s)?;
+        let a = crate::math::exp(-bandwidth_rad_s * ts_s);
         Ok(Self {
-            a: crate::math::exp(-bandwidth_rad_s * ts_s),
+            a,
+            one_minus_a: 1.0 - a,
             ts_s,
             q_prev: 0.0,
             v: 0.0,
@@ -66,8 +70,9 @@ impl FilteredDifference {
         self.v = 0.0;
     }
     /// Feeds position `q[k]`, returns the velocity estimate `v[k]`.
+    #[inline]
     pub fn update(&mut self, q: f64) -> f64 {
-        self.v = self.a * self.v + (1.0 - self.a) * (q - self.q_prev) / self.ts_s;
+        self.v = self.a * self.v + self.one_minus_a * (q - self.q_prev) / self.ts_s;
         self.q_prev = q;
         self.v
     }
