@@ -254,6 +254,7 @@ impl Controller {
     }
 
     /// One control step at sample k: measurement at k, reference value and 4 derivatives at k.
+    #[inline]
     pub fn step(&mut self, m: &Measurement, reference: &Derivatives) -> Output {
         let (v1, v2) = (self.vel[0].update(m.q1), self.vel[1].update(m.q2));
         let (dq1, dq2) = match self.cfg.velocity {
