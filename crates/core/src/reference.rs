@@ -98,6 +98,7 @@ pub enum Reference {
 }
 
 /// Erlang-4 step response of `w^4/(s+w)^4` and its four derivatives at `tau` (tau >= 0).
+#[inline]
 fn filtered_step(tau: f64, w: f64) -> Derivatives {
     if tau <= 0.0 {
         return [0.0; 5];
@@ -177,14 +178,27 @@ fn sine_derivs(amp: f64, w: f64, phase: f64) -> Derivatives {
 
 impl Reference {
     /// Value and derivatives at time `t_s`.
+    ///
+    /// A step (most scenarios' reference) is evaluated here, inline in the caller's loop; the
+    /// other kinds in [`Reference::eval_other`] (one large function, whose set-up a step would
+    /// otherwise pay every sample).
+    #[inline]
     pub fn eval(&self, t_s: f64) -> Derivatives {
         match self {
-            Reference::Constant { value } => [*value, 0.0, 0.0, 0.0, 0.0],
             Reference::Step {
                 t0_s,
                 amplitude,
                 prefilter_rad_s,
             } => filtered_step(t_s - t0_s, *prefilter_rad_s).map(|v| v * amplitude),
+            _ => self.eval_other(t_s),
+        }
+    }
+
+    /// [`Reference::eval`] of every kind but a step.
+    fn eval_other(&self, t_s: f64) -> Derivatives {
+        match self {
+            Reference::Constant { value } => [*value, 0.0, 0.0, 0.0, 0.0],
+            Reference::Step { .. } => self.eval(t_s),
             Reference::Staircase {
                 steps,
                 prefilter_rad_s,
