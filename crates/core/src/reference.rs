@@ -180,7 +180,7 @@ impl Reference {
     /// Value and derivatives at time `t_s`.
     ///
     /// A step (most scenarios' reference) is evaluated here, inline in the caller's loop; the
-    /// other kinds in [`Reference::eval_other`] (one large function, whose set-up a step would
+    /// other kinds in `eval_other` (one large function, whose set-up a step would
     /// otherwise pay every sample).
     #[inline]
     pub fn eval(&self, t_s: f64) -> Derivatives {
