@@ -60,7 +60,13 @@ export async function startLab(gatewayArgs = []) {
   const token = randomBytes(16).toString('hex');
   const gatewayToken = randomBytes(16).toString('hex'); // sea-server requires one by default
   const runsDir = mkdtempSync(join(tmpdir(), 'sea-rig-e2e-'));
-  const srv = start(SERVER, ['--addr', '127.0.0.1:0', '--web-dir', 'web/dist', '--runs-dir', runsDir, '--quiet'], { SEA_OPERATOR_TOKEN: token, SEA_GATEWAY_TOKEN: gatewayToken });
+  // A lockstep gateway (the simulated world advances one sample per command it received, so a
+  // stall of this machine cannot perturb the run) waits up to 1 s for a command; a stall of the
+  // machine then stalls the gateway and the server's supervisor alike, and with the 250 ms
+  // default the supervisor may wake first and fault `stale_measurement` although nothing was
+  // lost. A lost gateway is still seen at once (its connection closes).
+  const stale = gatewayArgs.includes('--lockstep') ? ['--stale-ms', '30000'] : [];
+  const srv = start(SERVER, ['--addr', '127.0.0.1:0', '--web-dir', 'web/dist', '--runs-dir', runsDir, '--quiet', ...stale], { SEA_OPERATOR_TOKEN: token, SEA_GATEWAY_TOKEN: gatewayToken });
   const m = await waitOutput(srv, /listening on (http:\/\/127\.0\.0\.1:\d+)\//, 15000);
   const url = `${m[1]}/`;
   start(GATEWAY, ['--sim', '--experiment', 'fig4', ...gatewayArgs, '--server', `${url.replace('http', 'ws')}ws/gateway`, '--no-reconnect'], { SEA_GATEWAY_TOKEN: gatewayToken });

@@ -146,7 +146,15 @@ fn protects(transport: Transport) {
     let g = spawn(cfg, probe.rig("spy")).unwrap();
     let st = g.stats().clone();
     let t0 = Instant::now();
-    while st.watchdog_trips.load(Relaxed) == 0 || st.stale_cmds.load(Relaxed) < 100 {
+    // Wait for all 200 commands to be either applied or discarded (not for 100 stale ones: a
+    // stall that makes some of phase A's commands stale would end that wait while phase B's
+    // last commands are still in flight), and for the watchdog.
+    let settled = |st: &sea_gateway::Stats| {
+        st.watchdog_trips.load(Relaxed) > 0
+            && st.stale_cmds.load(Relaxed) >= 100
+            && st.cmds.load(Relaxed) + st.stale_cmds.load(Relaxed) >= 200
+    };
+    while !settled(&st) {
         assert!(
             t0.elapsed() < Duration::from_secs(60),
             "timed out; stats {st:?}"
@@ -159,7 +167,7 @@ fn protects(transport: Transport) {
         std::thread::sleep(Duration::from_millis(5));
     }
     // Phase A's commands count unless one came back after its sample (a stall): then it is
-    // stale too. Phase B's never count.
+    // stale too. Phase B's never count. The server sends no more than 200.
     let (cmds, stale) = (st.cmds.load(Relaxed), st.stale_cmds.load(Relaxed));
     assert!(
         cmds <= 100 && cmds > 0,
@@ -293,8 +301,9 @@ async fn silent_server(listener: tokio::net::TcpListener) {
 }
 
 /// Against a server that falls silent, the one-sample hold holds in wall time too: the ticks go
-/// on at the sample rate (median interval under 4 samples; a 4 ms kernel tick in the command
-/// wait made it ~8 ms), and the torque is zeroed after one sample without a command.
+/// on at the sample rate (median interval under 4 samples, or 3x the median while the server
+/// answered when the machine is that loaded; a 4 ms kernel tick in the command wait made it
+/// ~8 ms), and the torque is zeroed after one sample without a command.
 #[test]
 fn silent_server_ticks_on_time() {
     let (url, server) = fake_server(silent_server);
@@ -325,13 +334,27 @@ fn silent_server_ticks_on_time() {
     let mut sorted = silent.clone();
     sorted.sort();
     let median = sorted[sorted.len() / 2];
+    // The same machine's ticks while the server answered (the commanded phase, same load): the
+    // baseline the silent ticks are judged against, so that a loaded machine, which stretches
+    // both, does not fail the test, while the regression (a command wait rounded up to the
+    // kernel's 4 ms tick: ~8 ms per silent tick against ~0.5 ms answered) still does.
+    let mut answered: Vec<Duration> = w[..last_nonzero]
+        .windows(2)
+        .map(|p| p[1].0.duration_since(p[0].0))
+        .collect();
+    answered.sort();
+    let base = answered[answered.len() / 2];
     eprintln!(
         "silent server: median tick {median:?}, p90 {:?}, max {:?}; the torque after its last command \
-         was held {:?}",
+         was held {:?}; median tick while answered {base:?}",
         sorted[sorted.len() * 9 / 10],
         sorted.last().unwrap(),
         silent[0]
     );
-    assert!(median < Duration::from_millis(2), "median tick {median:?}");
+    let bound = Duration::from_millis(2).max(base * 3);
+    assert!(
+        median < bound,
+        "median silent tick {median:?} (answered {base:?}, bound {bound:?})"
+    );
     assert!(st.max_unconfirmed_nonzero.load(Relaxed) <= 1);
 }

@@ -66,6 +66,12 @@ pub fn server(tweak: impl FnOnce(&mut Config)) -> Srv {
     let _ = std::fs::remove_dir_all(&cfg.runs_dir);
     cfg.web_dir = cfg.runs_dir.join("no-web");
     cfg.log_stderr = false;
+    // A stall of this VM (hundreds of ms under load) stalls the gateway thread and the server's
+    // supervisor alike: with the 250 ms default the supervisor may wake first and fault the drive
+    // `stale_measurement` although nothing was lost. No test here is about that rule (the drive's
+    // unit tests check it on a virtual clock, `drive/tests.rs`), so it is set out of reach; a
+    // lost gateway is still seen at once (its connection closes).
+    cfg.stale = Duration::from_secs(30);
     tweak(&mut cfg);
     let dir = Some(cfg.runs_dir.clone());
     Srv {
