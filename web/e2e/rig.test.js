@@ -34,6 +34,9 @@ test('Rig tab from sea-server: a viewer sees the connection and live telemetry b
   const ident = await page.evaluate(() => ({ ...document.getElementById('rig-identity').dataset, text: document.getElementById('rig-identity').textContent }));
   console.log(`# gateway identity shown to a viewer: ${ident.text}`);
   assert.equal(ident.kind, 'sim'); assert.equal(ident.authenticated, 'true');
+  // The sim gateway reports its own crate version as the rig's firmware (docs/protocol.md, rig.firmware).
+  assert.match(ident.firmware, /^sea-gateway \d+\.\d+\.\d+/);
+  assert.match(ident.text, new RegExp(`\\(simulated, firmware ${ident.firmware.replace(/\./g, '\\.')}\\)`));
   assert.match(ident.text, new RegExp(`session ${ident.session}.*from 127\\.0\\.0\\.1:\\d+.*gateway token ok`));
   // Past the disabled button (a viewer forging the command): the server refuses, shown beside it.
   await page.evaluate(() => window.seaRig.command('enable'));

@@ -20,7 +20,7 @@ const COMMANDS = [
 
 /**
  * Who the connected gateway is, from its hello and the server's view of it (status.gateway): rig
- * name and kind, session, peer address, whether it presented the gateway token, since when, and
+ * name, kind and firmware version (absent from an older gateway's hello), session, peer address, whether it presented the gateway token, since when, and
  * the limits it enforces. Shown to everyone, before the operator arms.
  */
 function renderIdentity(g) {
@@ -29,10 +29,11 @@ function renderIdentity(g) {
   e.dataset.session = g?.connected ? (g.session ?? '') : '';
   e.dataset.kind = r?.kind ?? '';
   e.dataset.authenticated = g?.connected ? String(!!g.authenticated) : '';
+  e.dataset.firmware = r?.firmware ?? '';
   if (!g?.connected) { e.textContent = '–'; e.className = ''; return; }
   const since = g.connected_unix_ms ? new Date(g.connected_unix_ms).toISOString().slice(11, 19) + ' UTC' : '?';
   const parts = [
-    r ? `${r.name} (${r.kind === 'hardware' ? 'hardware' : 'simulated'})` : 'no hello yet',
+    r ? `${r.name} (${r.kind === 'hardware' ? 'hardware' : 'simulated'}, ${r.firmware ? `firmware ${r.firmware}` : 'firmware not reported'})` : 'no hello yet',
     `session ${g.session ?? '?'}`, `from ${g.peer ?? '?'}`,
     g.authenticated ? 'gateway token ok' : 'NO gateway token', `since ${since}`,
   ];

@@ -20,7 +20,7 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-pub use crate::emulated_fw::EmuConfig;
+pub use crate::emulated_fw::{emulated_firmware_version, EmuConfig};
 
 /// What the emulated device exposes to tests (cumulative).
 #[derive(Debug, Default)]

@@ -183,7 +183,7 @@ impl Firmware {
         let h = DeviceToHost::Hello(DeviceHello {
             protocol: self.cfg.protocol,
             device_id: &id,
-            firmware: [0, 1, 0],
+            firmware: emulated_firmware_version(),
             capabilities: caps::CONTROLLER_ON_DEVICE
                 | caps::HOST_IN_THE_LOOP
                 | caps::EMULATED
@@ -576,4 +576,13 @@ fn owned_copy(m: HostToDevice<'_>) -> HostToDevice<'static> {
         },
         HostToDevice::SimRun { seq0 } => HostToDevice::SimRun { seq0 },
     }
+}
+/// The emulated device's firmware version: the version of the gateway crate it is part of.
+pub fn emulated_firmware_version() -> [u16; 3] {
+    [
+        env!("CARGO_PKG_VERSION_MAJOR"),
+        env!("CARGO_PKG_VERSION_MINOR"),
+        env!("CARGO_PKG_VERSION_PATCH"),
+    ]
+    .map(|v| v.parse().unwrap_or(0))
 }

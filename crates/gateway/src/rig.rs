@@ -122,6 +122,8 @@ impl SimRig {
             ts_s,
             torque_limit_nm,
             watchdog_s,
+            // A simulated rig's firmware is this gateway.
+            firmware: Some(concat!("sea-gateway ", env!("CARGO_PKG_VERSION")).to_string()),
         };
         use sea_protocol::Validate;
         info.validate()

@@ -128,6 +128,7 @@ mod tests {
             ts_s: 5e-4,
             torque_limit_nm: 0.2,
             watchdog_s: 0.01,
+            firmware: None,
         }
     }
 

@@ -106,6 +106,12 @@ impl DeviceInfo {
     pub fn has(&self, bit: u32) -> bool {
         self.capabilities & bit != 0
     }
+
+    /// The firmware version as shown to operators (`RigInfo::firmware`): `major.minor.patch`.
+    pub fn firmware_version(&self) -> String {
+        let [a, b, c] = self.firmware;
+        format!("{a}.{b}.{c}")
+    }
 }
 
 /// What the reader thread hands on (owned copies of [`DeviceToHost`]). Not boxed: telemetry is

@@ -117,6 +117,7 @@ impl SerialRig {
             ts_s: dev.ts_s,
             torque_limit_nm: dev.torque_limit_nm,
             watchdog_s: dev.watchdog_s,
+            firmware: Some(dev.firmware_version()),
         };
         use sea_protocol::Validate;
         info.validate()

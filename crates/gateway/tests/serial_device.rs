@@ -54,6 +54,13 @@ fn handshake_and_host_in_the_loop_ticks() {
         (8192, 4096)
     );
     assert_eq!(info.ts_s, 5e-4);
+    // The firmware version of the device's hello is the rig's (the emulated device's is the
+    // gateway crate's version).
+    assert_eq!(
+        info.firmware.as_deref(),
+        Some(env!("CARGO_PKG_VERSION")),
+        "firmware from the device hello"
+    );
     let c0 = rig.read_counts(0).unwrap();
     rig.enable().unwrap();
     for seq in 1..200 {

@@ -61,7 +61,15 @@ pub struct RigInfo {
     pub torque_limit_nm: f64,
     /// The gateway zeroes torque after this long without a valid command, s.
     pub watchdog_s: f64,
+    /// The rig's firmware version, 1..=[`MAX_FIRMWARE`] characters: a serial device's
+    /// `major.minor.patch` from its device hello, a simulated rig's gateway name and version
+    /// (`sea-gateway 0.1.0`). Absent from a gateway that predates it (shown as not reported).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub firmware: Option<String>,
 }
+
+/// Longest [`RigInfo::firmware`], characters.
+pub const MAX_FIRMWARE: usize = 64;
 
 impl Validate for RigInfo {
     fn validate(&self) -> Result<(), ProtoError> {
@@ -80,6 +88,9 @@ impl Validate for RigInfo {
         in_range("rig.ts_s", self.ts_s, 1e-4, 1e-2, false)?;
         in_range("rig.torque_limit_nm", self.torque_limit_nm, 0.0, 10.0, true)?;
         in_range("rig.watchdog_s", self.watchdog_s, 0.0, 1.0, true)?;
+        if let Some(f) = &self.firmware {
+            text("rig.firmware", f, MAX_FIRMWARE)?;
+        }
         Ok(())
     }
 }
@@ -377,6 +388,36 @@ mod tests {
  "rig":{"name":"sim-fig4","kind":"sim","motor_counts_per_rev":2048,"link_counts_per_rev":1024,
         "ts_s":0.0005,"torque_limit_nm":0.2,"watchdog_s":0.01}}"#;
 
+    /// [`HELLO`] with `firmware` in its rig (a JSON string's content, escapes allowed).
+    fn with_firmware(f: &str) -> String {
+        HELLO.replace(
+            "\"watchdog_s\":0.01",
+            &format!("\"watchdog_s\":0.01,\"firmware\":\"{f}\""),
+        )
+    }
+
+    /// The firmware version travels in the rig's hello (optional: a hello without it parses,
+    /// and the rig's info serialises without it).
+    #[test]
+    fn firmware_is_optional_in_the_hello() {
+        let old: GatewayToServer = parse(HELLO, MAX_GATEWAY_FRAME).unwrap();
+        let GatewayToServer::Hello(old) = old else {
+            panic!("hello")
+        };
+        assert_eq!(old.rig.firmware, None);
+        assert!(!serde_json::to_string(&old.rig)
+            .unwrap()
+            .contains("firmware"));
+        let new: GatewayToServer = parse(&with_firmware("1.2.3"), MAX_GATEWAY_FRAME).unwrap();
+        let GatewayToServer::Hello(new) = new else {
+            panic!("hello")
+        };
+        assert_eq!(new.rig.firmware.as_deref(), Some("1.2.3"));
+        let back: RigInfo =
+            serde_json::from_str(&serde_json::to_string(&new.rig).unwrap()).unwrap();
+        assert_eq!(back, new.rig);
+    }
+
     fn code(text: &str) -> Option<ErrorCode> {
         parse::<GatewayToServer>(text, MAX_GATEWAY_FRAME)
             .err()
@@ -446,6 +487,13 @@ mod tests {
             (&HELLO.replace("0.0005", "5"), ErrorCode::OutOfRange),
             (&HELLO.replace("2048", "0"), ErrorCode::OutOfRange),
             (&HELLO.replace("sim-fig4", ""), ErrorCode::OutOfRange),
+            (&with_firmware(""), ErrorCode::OutOfRange),
+            (
+                &with_firmware(&"9".repeat(MAX_FIRMWARE + 1)),
+                ErrorCode::OutOfRange,
+            ),
+            (&with_firmware("1.2.3\\u202e"), ErrorCode::OutOfRange),
+            (&with_firmware("1.2.3\\n"), ErrorCode::OutOfRange),
         ];
         for (text, want) in cases {
             assert_eq!(code(text), Some(*want), "{text}");

@@ -149,6 +149,13 @@ fn fig4_over_a_pty_as_sent(on_device: bool, opts: &str, sent: impl Fn(f64) -> f6
     };
     let dev = EmulatedDevice::spawn(&e, emu, &tty_path()).unwrap();
     let gw = serial_gateway(&srv, &dev, CommandWait::Lockstep, on_device, opts);
+    // The device's firmware version, from its hello over the pty, in the gateway's hello and
+    // so in the status every viewer gets (the Rig tab's identity line).
+    let fw = sea_gateway::emulated::emulated_firmware_version().map(|v| v.to_string());
+    assert_eq!(
+        status(&srv).gateway.rig.and_then(|r| r.firmware),
+        Some(fw.join("."))
+    );
     let id = block_on(async {
         let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
         run_to_completion(&mut op, &srv, &dev, &e, "").await

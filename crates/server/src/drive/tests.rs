@@ -43,6 +43,7 @@ fn core() -> Core {
         ts_s: 5e-4,
         torque_limit_nm: 0.2,
         watchdog_s: 0.01,
+        firmware: None,
     };
     let now = Instant::now();
     c.gateway_connect(
@@ -488,6 +489,7 @@ fn run_mode_is_chosen_per_run_and_checked_against_the_rig() {
         ts_s: 5e-4,
         torque_limit_nm: 0.2,
         watchdog_s: 0.01,
+        firmware: None,
     };
     c.gateway_connect(
         &GatewayHello {
