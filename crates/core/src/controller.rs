@@ -334,6 +334,27 @@ impl Controller {
         self.u_prev = s[6 + n];
     }
 
+    /// [`Controller::set_state`] for a state from outside (a server's message, a page): checks
+    /// that `s` has exactly [`Controller::state_len`] values, all finite, before reading it; on
+    /// error nothing changes. With [`Controller::state`] it moves a running controller's state
+    /// (velocity filters, observer, force integrator, last torque) to another controller of the
+    /// same settings bit for bit, e.g. so that a simulated twin starts from the state a rig's
+    /// controller had. No allocation.
+    pub fn import_state(&mut self, s: &[f64]) -> Result<(), CoreError> {
+        if s.len() != self.state_len() {
+            return Err(CoreError::OutOfRange {
+                what: "controller state",
+                rule: "must have state_len() values",
+                value: s.len() as f64,
+            });
+        }
+        for &v in s {
+            crate::error::finite("controller state", v)?;
+        }
+        self.set_state(s);
+        Ok(())
+    }
+
     /// Takes over the running state of `old` so that settings can change mid-run without a jump:
     /// the velocity filters, the force-mode flat-output integrator and the last torque always; the
     /// observer's state when its design (kind, bandwidth, velocity bandwidth, sample time, nominal

@@ -303,6 +303,33 @@ impl Validate for UiToServer {
     }
 }
 
+/// The state a host-in-the-loop run's controller started from (`run_started.start`): the run's
+/// controller continues from the one that held the link (its torque, observer and velocity
+/// filters: no jump at the start), so a twin of the run starts its plant at the first sample's
+/// measured positions with the controller's velocity estimates and imports `controller`
+/// (`sea_core::Controller::import_state`). JSON numbers are exact here: serde_json writes the
+/// shortest decimal that reads back to the same f64, and a browser's `JSON.parse` reads it back
+/// correctly rounded.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunStart {
+    /// `seq` of the run's first sample.
+    pub seq: u64,
+    /// Motor angle measured at the first sample, rad.
+    pub q1_rad: f64,
+    /// Link angle measured at the first sample, rad.
+    pub q2_rad: f64,
+    /// The controller's motor velocity estimate before the first sample, rad/s.
+    pub dq1_rad_s: f64,
+    /// The controller's link velocity estimate before the first sample, rad/s.
+    pub dq2_rad_s: f64,
+    /// The torque the drive applied before the run, N m (the last torque the controller holds).
+    pub held_torque_nm: f64,
+    /// `sea_core::Controller::state` before the first sample (`state_len` values: velocity
+    /// filters, observer, force-mode integrator, last torque).
+    pub controller: Vec<f64>,
+}
+
 /// Server's reply to a browser's hello.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -468,6 +495,10 @@ pub enum ServerToUi {
         experiment: serde_json::Value,
         /// Who steps the controller in this run.
         run_mode: crate::gateway::RunMode,
+        /// Where the run's controller started (host-in-the-loop runs): what a twin needs to
+        /// start from the same state. Absent for on-device runs and from older servers.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        start: Option<RunStart>,
     },
     /// A run ended.
     RunEnded {

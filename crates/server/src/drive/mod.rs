@@ -237,6 +237,24 @@ pub const OVER_TORQUE_SAMPLES: u32 = 20;
 
 /// The `run` message to send with this sample: the later of what was pending when the sample
 /// came in and what the sample caused (a run that started and ended on the same sample: ended).
+/// `run_started.start`: the first sample's measured positions and the state `c` (the run's
+/// controller, before its first step) starts from, for the page's twin.
+fn run_start(seq: u64, m: &Measurement, c: &Controller) -> sea_protocol::ui::RunStart {
+    let mut state = vec![0.0; c.state_len()];
+    c.state(&mut state);
+    // `Controller::state`'s layout: [q1_prev, dq1, q2_prev, dq2] of the velocity filters first,
+    // the last torque last.
+    sea_protocol::ui::RunStart {
+        seq,
+        q1_rad: m.q1,
+        q2_rad: m.q2,
+        dq1_rad_s: state[1],
+        dq2_rad_s: state[3],
+        held_torque_nm: state[state.len() - 1],
+        controller: state,
+    }
+}
+
 fn latest(before: Option<RunInfo>, after: Option<RunInfo>) -> Option<RunInfo> {
     after.or(before)
 }
@@ -680,7 +698,25 @@ impl Core {
             return None;
         }
         let mut p = *self.pending.take()?;
-        p.controller.reset(meas);
+        let run_mode = p.meta.run_mode.unwrap_or(RunMode::HostInTheLoop);
+        let start = match (&self.ctl, run_mode) {
+            // Bumpless: the run's controller continues from the one holding the link (its
+            // torque, observer and velocity filters); restarting from zero estimates and zero
+            // torque made the link dip by up to ~0.05 rad in the first 0.05 s.
+            (Some(held), RunMode::HostInTheLoop) => {
+                p.controller.continue_from(held);
+                Some(run_start(seq, meas, &p.controller))
+            }
+            (None, RunMode::HostInTheLoop) => {
+                p.controller.reset(meas);
+                Some(run_start(seq, meas, &p.controller))
+            }
+            // The device's controller runs; the server's copy never steps.
+            (_, RunMode::OnDevice) => {
+                p.controller.reset(meas);
+                None
+            }
+        };
         p.meta.seq0 = Some(seq);
         let id = p.meta.id.clone();
         self.run = Some(ActiveRun {
@@ -703,11 +739,11 @@ impl Core {
         self.reference = p.reference;
         self.over_torque = 0;
         let who = p.meta.operator.clone();
-        let run_mode = p.meta.run_mode.unwrap_or(RunMode::HostInTheLoop);
         self.outbox.push(ServerToUi::RunStarted {
             run_id: id.clone(),
             experiment: p.meta.experiment_json.clone(),
             run_mode,
+            start,
         });
         self.journal.begin(&id);
         self.flow.push(Flow::RunStart(Box::new(p.meta)));

@@ -530,3 +530,61 @@ fn run_mode_is_chosen_per_run_and_checked_against_the_rig() {
         "waits for the device's first sample"
     );
 }
+
+/// A run starts where the hold controller is (bumpless: its torque, observer and velocity
+/// filters carry on), and `run_started.start` carries that state: a twin controller importing
+/// it (through the JSON the page gets) computes the run's first torque bit for bit.
+#[test]
+fn a_run_continues_the_held_state_and_run_started_carries_it() {
+    let now = Instant::now();
+    let mut c = core();
+    reach(&mut c, DriveState::Enabled);
+    // Hold with the spring deflected (motor 24 counts ahead of the link): a non-zero torque.
+    let at = |seq: u64| Meas {
+        q1: 2 * 100 + 24 + (seq % 3) as i64,
+        ..meas(seq, 100)
+    };
+    let mut held = 0.0;
+    for seq in 1..400 {
+        held = c.on_meas(&at(seq), now).unwrap().cmd.torque_nm;
+    }
+    assert!(held.abs() > 1e-4, "the hold controller pushes: {held}");
+    let p = fig4_run(&c, None);
+    c.start_run(&who(OP), Role::Operator, p, now).unwrap();
+    c.take_events();
+    let first = c.on_meas(&at(400), now).unwrap().cmd.torque_nm;
+    let (events, _) = c.take_events();
+    let started = events
+        .iter()
+        .find(|e| matches!(e, ServerToUi::RunStarted { .. }))
+        .expect("run_started");
+    // What the page gets: the JSON text.
+    let v: serde_json::Value =
+        serde_json::from_str(&serde_json::to_string(started).unwrap()).unwrap();
+    let start: sea_protocol::ui::RunStart = serde_json::from_value(v["start"].clone()).unwrap();
+    assert_eq!(start.seq, 400);
+    assert_eq!(
+        start.held_torque_nm.to_bits(),
+        held.to_bits(),
+        "the held torque"
+    );
+    let e = sea_experiment::from_json(&v["experiment"].to_string()).unwrap();
+    let mut twin = Controller::new(&e.controller, &e.nominal).unwrap();
+    twin.import_state(&start.controller).unwrap();
+    let m = Measurement {
+        q1: start.q1_rad,
+        q2: start.q2_rad,
+        dq1: 0.0,
+        dq2: 0.0,
+    };
+    let u = twin.step(&m, &e.reference.eval(0.0)).u;
+    assert_eq!(u.to_bits(), first.to_bits(), "the twin's first torque");
+    // A fresh start (zero estimates, zero torque) would not have continued the hold.
+    let mut fresh = Controller::new(&e.controller, &e.nominal).unwrap();
+    fresh.reset(&m);
+    let u_fresh = fresh.step(&m, &e.reference.eval(0.0)).u;
+    assert!(
+        (first - held).abs() < (u_fresh - held).abs(),
+        "bumpless: first {first}, held {held}, a fresh start {u_fresh}"
+    );
+}
