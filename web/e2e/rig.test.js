@@ -7,7 +7,11 @@ import { waitNoHorizontalScroll, axeSerious } from './browser.js';
 import { startLab, ART } from './rig-lab.js';
 
 let lab; let TOKEN; let problems;
-before(async () => { lab = await startLab(); TOKEN = lab.token; problems = lab.problems; });
+// Lockstep (`sea-gateway --sim --lockstep`): the simulated rig advances one sample per command
+// it received, so a stall of this machine cannot perturb the rig against the page's prediction
+// (the real-time sim gateway skipped ticks under load and the model error check then failed);
+// real-time behaviour is what `loop-bench` measures.
+before(async () => { lab = await startLab(['--lockstep']); TOKEN = lab.token; problems = lab.problems; });
 after(async () => { await lab?.close(); });
 const open = (hash) => lab.open(hash);
 const count = (page) => page.evaluate(() => Number(document.getElementById('rig-samples').dataset.count));
@@ -84,7 +88,8 @@ test('Rig tab: an operator takes control, runs fig4 and sees the prediction on t
   // through the step at 5 s
   await page.waitForFunction(() => /completed/.test(document.getElementById('rig-log').textContent), null, { timeout: 240000 });
   const err = await page.evaluate(() => Number(document.getElementById('rig-model-error').dataset.value));
-  console.log(`# rig vs wasm prediction, fig4 6 s: q2 rms difference ${err.toExponential(3)} rad (${await page.textContent('#rig-model-error')})`);
+  const w1 = await page.evaluate(() => ({ ...document.getElementById('rig-model-error').dataset }));
+  console.log(`# rig vs wasm prediction, fig4 6 s: q2 rms difference ${err.toExponential(3)} rad (${await page.textContent('#rig-model-error')}); first 0.1 s ${Number(w1.first).toExponential(2)}, later ${Number(w1.later).toExponential(2)} rad`);
   assert.ok(Number.isFinite(err) && err < 0.02, `model error ${err} rad`);
   await page.screenshot({ path: `${ART}rig-operator.png`, fullPage: true });
   assert.ok(await page.isVisible('#rig-steps'), 'the operator sees the guided sequence');
@@ -106,12 +111,20 @@ test('Rig tab: an operator takes control, runs fig4 and sees the prediction on t
   const r = await page.evaluate(() => ({ ...document.getElementById('rig-samples').dataset }));
   const stray = Math.max(Math.abs(Number(r.runQ2Max) - Number(r.runQ2Start)), Math.abs(Number(r.runQ2Min) - Number(r.runQ2Start)));
   const err2 = await page.evaluate(() => Number(document.getElementById('rig-model-error').dataset.value));
-  console.log(`# second run from q2 = ${Number(r.runQ2Start).toFixed(4)} rad: the link strayed ${stray.toExponential(2)} rad; model error ${err2.toExponential(3)} rad`);
-  // What this checks is "no snap back to 0" (a stray of the whole start position, ~0.3 rad). The
-  // real-time sim gateway perturbs the link by a few 0.01 rad when the machine starves it of ticks,
-  // so the bound is a third of the start position (at least 0.05 rad), not a figure of a quiet machine.
-  assert.ok(stray < Math.max(0.05, Math.abs(Number(r.runQ2Start)) / 3), `the link stayed where it was (strayed ${stray} rad; a snap to 0 would be ${r.runQ2Start} rad)`);
+  const w2 = await page.evaluate(() => ({ ...document.getElementById('rig-model-error').dataset }));
+  const [first, later] = [Number(w2.first), Number(w2.later)];
+  console.log(`# second run from q2 = ${Number(r.runQ2Start).toFixed(4)} rad: the link strayed ${stray.toExponential(2)} rad; model error ${err2.toExponential(3)} rad, first 0.1 s ${first.toExponential(2)} rad, later ${later.toExponential(2)} rad`);
+  // No snap back to 0 (a stray of the whole start position, ~0.3 rad), and no dip at the start:
+  // the run's controller continues from the hold controller (a fresh one dipped ~0.05 rad). What
+  // is left is the hold's friction limit cycle (~0.01 rad).
+  assert.ok(stray < 0.03, `the link stayed where it was (strayed ${stray} rad; a snap to 0 would be ${r.runQ2Start} rad)`);
   assert.ok(Number.isFinite(err2) && err2 < 0.02, `the prediction started from the same state (model error ${err2} rad)`);
+  // The twin started from the rig's state (run_started.start): the first 0.1 s is predicted as
+  // well as the rest (a twin from rest dipped away from the rig: ~3e-2 rad in the first 0.1 s,
+  // see sea-wasm's a_twin_started_from_the_rigs_state_predicts_the_first_samples). Two link
+  // counts (3e-3 rad) of slack: the rig's plant state inside its encoder counts is unknown.
+  assert.equal(await page.getAttribute('#rig-prediction', 'data-from'), 'rig-state');
+  assert.ok(Number.isFinite(first) && first <= Math.max(2 * later, 3e-3), `first 0.1 s ${first} rad vs later ${later} rad`);
   assert.match(await page.textContent('#rig-prediction'), /fig4/);
   await page.screenshot({ path: `${ART}rig-from-here.png`, fullPage: true });
   await page.click('#rig-stop');

@@ -239,7 +239,7 @@ export class Rig {
       }
       case 'status': this.onStatus(m); break;
       case 'telemetry': this.onTelemetry(m); break;
-      case 'run_started': this.startPrediction(m.run_id, m.experiment); this.log(`run ${m.run_id} started (${m.experiment?.name ?? ''}), ${modeLabel(m.run_mode)}`); break;
+      case 'run_started': this.startPrediction(m.run_id, m.experiment, m.start); this.log(`run ${m.run_id} started (${m.experiment?.name ?? ''}), ${modeLabel(m.run_mode)}`); break;
       case 'run_ended':
         this.log(`run ${m.run_id} ended: ${m.reason}, ${m.samples} samples`, `api/runs/${encodeURIComponent(m.run_id)}`);
         if (this.epoch === m.run_id) { this.frozen = true; this.plots?.finish(); }
@@ -331,16 +331,27 @@ export class Rig {
     while (ol.children.length > 40) ol.lastChild.remove();
   }
 
-  startPrediction(runId, experiment) {
+  /**
+   * The run's twin: the wasm simulation of the experiment as run. `start` (run_started.start, a
+   * host-in-the-loop run) is where the rig's controller began: the twin's plant starts at the
+   * first sample's measured positions with the controller's velocity estimates, and its
+   * controller imports the rig's controller state (held torque, observer, velocity filters), so
+   * that the prediction does not start from rest while the rig carries on (docs/protocol.md).
+   */
+  startPrediction(runId, experiment, start) {
     if (this.sim) { this.sim.free(); this.sim = null; }
     this.simRun = runId; this.simExp = experiment; this.simErr = ''; this.errSum = 0; this.errN = 0;
+    this.simFrom = ''; this.errFirst = [0, 0]; this.errLater = [0, 0]; // rms of the first 0.1 s and after
     try {
-      this.sim = new this.Lab(JSON.stringify({ ...experiment, history_s: 1 }));
+      const e = start ? { ...experiment, plant: { ...experiment.plant, initial_state: [start.q1_rad, start.dq1_rad_s, start.q2_rad, start.dq2_rad_s] } } : experiment;
+      this.sim = new this.Lab(JSON.stringify({ ...e, history_s: 1 }));
       this.ts = this.sim.sampleTime();
+      if (start) { this.sim.importControllerState(Float64Array.from(start.controller)); this.simFrom = `, from the rig's state at the start (held torque ${fmtNum(start.held_torque_nm)} N m)`; }
     } catch (err) { this.simErr = String(err.message || err); }
     this.mode = experiment?.controller?.mode === 'force' ? 'force' : 'position';
     this.newPlots(runId, experiment);
-    $('rig-prediction').textContent = this.simErr ? `prediction unavailable: ${this.simErr}` : `prediction: wasm simulation of ${experiment.name} (${experiment.controller.law.toUpperCase()}, g = ${experiment.controller.dob_bandwidth_rad_s} rad/s)`;
+    $('rig-prediction').textContent = this.simErr ? `prediction unavailable: ${this.simErr}` : `prediction: wasm simulation of ${experiment.name} (${experiment.controller.law.toUpperCase()}, g = ${experiment.controller.dob_bandwidth_rad_s} rad/s)${this.simFrom}`;
+    $('rig-prediction').dataset.from = this.simFrom ? 'rig-state' : 'rest';
   }
 
   newPlots(epoch, experiment) {
@@ -414,13 +425,18 @@ export class Rig {
           if (j < 0 || j >= got) continue;
           sim.set(b.subarray(j * NF, (j + 1) * NF), i * NF);
           const d = rig[i * NF + ef] - b[j * NF + ef];
-          if (Number.isFinite(d)) { this.errSum += d * d; this.errN++; }
+          if (Number.isFinite(d)) {
+            this.errSum += d * d; this.errN++;
+            const w = (s0 + j) * this.ts < 0.1 ? this.errFirst : this.errLater; w[0] += d * d; w[1]++;
+          }
         }
         s0 += got; need -= got;
       }
       const unit = this.mode === 'force' ? 'N m' : 'rad';
       const me = $('rig-model-error');
       me.dataset.value = String(this.errN ? Math.sqrt(this.errSum / this.errN) : NaN);
+      const rmsOf = ([s, c]) => String(c ? Math.sqrt(s / c) : NaN);
+      me.dataset.first = rmsOf(this.errFirst); me.dataset.later = rmsOf(this.errLater);
       me.textContent = this.errN ? `model error (rig − prediction, ${this.mode === 'force' ? 'spring force' : 'q2'}) rms ${fmtNum(Math.sqrt(this.errSum / this.errN))} ${unit} over ${this.errN} samples` : '';
     }
     this.plots.append([rig, sim], NF);

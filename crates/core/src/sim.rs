@@ -106,6 +106,20 @@ impl Simulation {
         Ok(())
     }
 
+    /// Starts the controller from `state` (a [`Controller::state`] of the same settings, e.g. a
+    /// rig's run controller as its run began) instead of from rest: before the first sample
+    /// only, checked by [`Controller::import_state`]; on error nothing changes.
+    pub fn import_controller_state(&mut self, state: &[f64]) -> Result<(), CoreError> {
+        if self.k != 0 {
+            return Err(CoreError::OutOfRange {
+                what: "controller state import",
+                rule: "only before the first sample",
+                value: self.k as f64,
+            });
+        }
+        self.controller.import_state(state)
+    }
+
     /// Replaces the reference mid-run (validated first; on error nothing changes).
     pub fn set_reference(&mut self, r: &Reference) -> Result<(), CoreError> {
         r.validate()?;

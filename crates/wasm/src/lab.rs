@@ -434,6 +434,17 @@ impl LabCore {
         Ok(())
     }
 
+    /// Starts every twin's controller from `state` (`sea_core::Controller::state` of a rig's run
+    /// controller as its run began, `run_started.start.controller`), before the first sample
+    /// only. On error nothing changes in any twin.
+    pub fn import_controller_state(&mut self, state: &[f64]) -> Result<(), String> {
+        self.apply_all(|tw| {
+            tw.sim
+                .import_controller_state(state)
+                .map_err(|err| format!("controller state: {err}"))
+        })
+    }
+
     /// Changes the reference of every twin mid-run: `json` has the shape of the experiment's
     /// `reference` object (`{"kind": "step", ...}`). On error nothing changes.
     pub fn set_reference_json(&mut self, json: &str) -> Result<(), String> {
@@ -655,6 +666,83 @@ mod tests {
 
     fn base() -> String {
         crate::load::builtin_source("fig4").unwrap().to_string()
+    }
+
+    use sea_core::reference::Reference;
+
+    /// The Rig tab's twin of a run started "from here" (the link left near 0.32 rad by a fig4
+    /// run, then held for 2 s: a friction limit cycle, the motor moving at ~3 rad/s): the rig's
+    /// run controller continues from the hold controller (sea-server's bumpless start), and the
+    /// twin, started from `run_started.start` (measured positions, velocity estimates, the
+    /// controller's state imported), predicts the first 0.1 s as well as the rest of the first
+    /// second. A twin started at rest with a fresh controller (what the page did before) dips
+    /// away from the rig at once.
+    #[test]
+    fn a_twin_started_from_the_rigs_state_predicts_the_first_samples() {
+        let mut e = sea_experiment::builtin("fig4").unwrap();
+        e.duration_s = 60.0;
+        // The rig: fig4 for 6 s, then the hold controller keeps the last reference for 2 s.
+        let mut rig = Simulation::new(&e).unwrap();
+        for _ in 0..12_000 {
+            rig.step();
+        }
+        let r_last = e.reference.eval(rig.time())[0];
+        rig.set_reference(&Reference::Constant { value: r_last })
+            .unwrap();
+        for _ in 0..4_000 {
+            rig.step();
+        }
+        // The first sample's measurement (what the server's loop sees at the run's start).
+        let first = rig.clone().step();
+        let (q1, q2) = (first.q1_meas, first.q2_meas);
+        // The second run (2 s: the fig4 step at 5 s is never reached), from where the link is.
+        let mut e2 = e.clone();
+        e2.duration_s = 2.0;
+        e2.reference = Reference::Sum {
+            parts: vec![Reference::Constant { value: q2 }, e.reference.clone()],
+        };
+        rig.set_controller(&e2.controller).unwrap(); // continues from the hold controller
+        rig.set_reference(&Reference::Constant { value: q2 })
+            .unwrap();
+        let mut state = vec![0.0; rig.controller().state_len()];
+        rig.controller().state(&mut state);
+        // The twin from run_started.start, and the old twin (at rest, fresh controller).
+        let mut e_twin = e2.clone();
+        e_twin.plant.initial_state = [q1, state[1], q2, state[3]];
+        let mut twin = LabCore::new(e_twin, LabOptions::default()).unwrap();
+        twin.import_controller_state(&state).unwrap();
+        let mut e_old = e2.clone();
+        e_old.plant.initial_state = [q1, 0.0, q2, 0.0];
+        let mut old = LabCore::new(e_old, LabOptions::default()).unwrap();
+        let n = 2000;
+        let rig_q2: Vec<f64> = (0..n).map(|_| rig.step().q2_meas).collect();
+        assert_eq!(twin.step(n as u32), n as u32);
+        assert_eq!(old.step(n as u32), n as u32);
+        let f = LabCore::field_index("q2_meas").unwrap();
+        let rms = |twin: &[f64], a: usize, b: usize| {
+            let s: f64 = (a..b).map(|k| (rig_q2[k] - twin[k]).powi(2)).sum();
+            (s / (b - a) as f64).sqrt()
+        };
+        let (tw, ol) = (twin.series(0, f), old.series(0, f));
+        let (first_new, later_new) = (rms(&tw, 0, 200), rms(&tw, 200, n));
+        let (first_old, later_old) = (rms(&ol, 0, 200), rms(&ol, 200, n));
+        eprintln!(
+            "twin from the rig's state: rms q2 error {first_new:.2e} rad in the first 0.1 s, \
+             {later_new:.2e} rad in 0.1-1 s; fresh twin at rest: {first_old:.2e}, {later_old:.2e} rad"
+        );
+        // One link count is 1.5e-3 rad: the twin and the rig may differ by a count at once.
+        assert!(
+            first_new <= later_new.max(1.6e-3),
+            "first 0.1 s {first_new} vs later {later_new}"
+        );
+        assert!(
+            first_old > 3.0 * first_new.max(1.6e-3),
+            "the fresh twin dips: {first_old}"
+        );
+        // Only before the first sample, and only a state of the right length.
+        assert!(twin.import_controller_state(&state).is_err());
+        let mut again = LabCore::new(e2, LabOptions::default()).unwrap();
+        assert!(again.import_controller_state(&state[1..]).is_err());
     }
 
     #[test]

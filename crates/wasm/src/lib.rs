@@ -129,6 +129,14 @@ impl Lab {
         self.core.set_controller_json(json).map_err(err)
     }
 
+    /// Starts every twin's controller from `state` (`run_started.start.controller` of sea-server:
+    /// the rig's run controller as the run began), before the first sample only. Throws with the
+    /// reason (wrong length, non-finite value, already stepped); then nothing changed.
+    #[wasm_bindgen(js_name = importControllerState)]
+    pub fn import_controller_state(&mut self, state: &[f64]) -> Result<(), JsError> {
+        self.core.import_controller_state(state).map_err(err)
+    }
+
     /// Changes the reference live in every twin: `json` has the shape of the experiment's
     /// `reference` object. Throws with a message naming the field; then nothing changed.
     #[wasm_bindgen(js_name = setReference)]
