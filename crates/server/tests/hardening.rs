@@ -222,7 +222,9 @@ fn gateway_hello(name: &str, token: Option<&str>) -> String {
 #[test]
 fn rogue_gateways_cannot_hold_the_rig() {
     let _s = serial();
-    let srv = server(|c| c.gateway_silence = Duration::from_millis(300));
+    // 1.5 s (2 s by default): short enough for the test, and the real gateway connected below
+    // must not be taken for a silent one when this VM stalls for a few hundred ms.
+    let srv = server(|c| c.gateway_silence = Duration::from_millis(1500));
     let token = srv
         .gateway_token
         .clone()

@@ -375,10 +375,12 @@ fn viewers_cannot_send_control_commands() {
 }
 
 /// Two operators race for control: exactly one wins each round; the holder hands over; an idle
-/// holder loses control.
+/// holder loses control. The races run with the default idle timeout (300 s): with a short one a
+/// stall of this VM between two commands took control away mid-round; the idle rule gets its
+/// own server with a 300 ms timeout, where only "eventually lost" is checked.
 #[test]
 fn two_operators_racing_for_the_lock_one_wins() {
-    let srv = server(|c| c.operator_idle = Duration::from_millis(300));
+    let srv = server(|_| {});
     block_on(async {
         let t = srv.operator_token.clone();
         let mut a = Ui::connect(&srv.ui_url(), Some(&t), "alice").await;
@@ -402,8 +404,15 @@ fn two_operators_racing_for_the_lock_one_wins() {
         let bid = b.id;
         a.ok(json!({"type":"handover","to":bid})).await;
         assert_eq!(status(&srv).control.holder.unwrap().id, bid);
+    });
+    let idle = server(|c| c.operator_idle = Duration::from_millis(300));
+    block_on(async {
+        let mut b = Ui::connect(&idle.ui_url(), Some(&idle.operator_token), "bob").await;
+        b.ok(json!({"type":"acquire"})).await;
         // Idle: bob sends nothing; he loses control.
-        wait_for("idle timeout", 20, || status(&srv).control.holder.is_none());
+        wait_for("idle timeout", 20, || {
+            status(&idle).control.holder.is_none()
+        });
         let _ = &mut b;
     });
 }
