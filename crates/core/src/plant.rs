@@ -277,6 +277,19 @@ pub enum Integrator {
     /// [`MAX_PHASE_PER_SUBSTEP_RAD`] per substep.
     #[default]
     Ros3p,
+    /// One step of the four-stage linearly implicit Rosenbrock method RODAS3 (Sandu et al.
+    /// 1997; order 3, L-stable and stiffly accurate, three evaluations of the right-hand side)
+    /// per sample where its embedded order-2 error estimate allows it, ROS3P where not. With the
+    /// exact Jacobian like [`Integrator::Ros3p`]; its strong damping of stiff modes (`R(-7) =
+    /// -0.12` against ROS3P's -0.41 at the friction slope's `h lambda` over a whole sample) is
+    /// what makes one step per sample usable in free motion. Per sample: free motion (no contact
+    /// layer within reach, see [`Integrator::Ros3p`]) takes RODAS3 with as many substeps as
+    /// [`RODAS3_MAX_PHASE_PER_SUBSTEP_RAD`] needs (one with the paper's parameters, at least
+    /// `substeps`); if any substep's error estimate exceeds [`RODAS3_ATOL`] +
+    /// [`RODAS3_RTOL`] |x| in any component, the sample is redone from its start by ROS3P
+    /// exactly as [`Integrator::Ros3p`] would ([`TruthPlant::fallbacks`] counts these). In
+    /// contact the sample is ROS3P's. Deterministic: the decision depends only on the state.
+    Rodas3,
     /// Classical explicit RK4 with exactly `substeps` substeps (the former integrator, 10
     /// substeps; at 40 substeps it is the converged reference ROS3P is tested against).
     Rk4,
@@ -286,6 +299,17 @@ pub enum Integrator {
 /// [`Integrator::Ros3p`]): 3 substeps per 0.5 ms sample in free motion with the paper's
 /// parameters, 15 against the 20 N m/rad wall.
 pub const MAX_PHASE_PER_SUBSTEP_RAD: f64 = 0.075;
+
+/// Largest phase, rad, that the fastest linear mode may turn per RODAS3 substep (see
+/// [`Integrator::Rodas3`]): one substep per 0.5 ms sample in free motion with the paper's
+/// parameters (0.151 rad).
+pub const RODAS3_MAX_PHASE_PER_SUBSTEP_RAD: f64 = 0.16;
+/// Absolute tolerance of RODAS3's embedded error estimate per state component
+/// `[q1, q1', q2, q2']` (rad, rad/s), see [`Integrator::Rodas3`].
+pub const RODAS3_ATOL: [f64; 4] = [1e-5, 1e-2, 1e-5, 1e-2];
+
+/// Relative tolerance of RODAS3's embedded error estimate, see [`Integrator::Rodas3`].
+pub const RODAS3_RTOL: f64 = 1e-3;
 
 /// Everything about the truth plant.
 #[derive(Debug, Clone, PartialEq)]
@@ -406,6 +430,8 @@ pub struct TruthPlant {
     last_accel: [f64; 2],
     /// Encoder resolutions (motor, link), rad per count, as [`quantise`] forms them; 0: exact.
     resolution: [f64; 2],
+    /// Samples in which RODAS3's error estimate sent the sample to ROS3P.
+    fallbacks: u64,
 }
 
 /// `I - a J` for the Jacobian of an [`Eval`], eliminated down to its 2x2 core. `J` has rows
@@ -501,7 +527,7 @@ impl TruthPlant {
             rng: Rng::new(cfg.noise_seed),
             w: [spring, spring + soft, spring + wall].map(crate::math::sqrt),
             // Tables only where they are used (RK4 evaluates the law directly).
-            friction: if cfg.integrator == Integrator::Ros3p {
+            friction: if cfg.integrator != Integrator::Rk4 {
                 [
                     FrictionTable::new(&cfg.motor_friction),
                     FrictionTable::new(&cfg.link_friction),
@@ -515,7 +541,14 @@ impl TruthPlant {
             inv_m: [1.0 / p.m1, 1.0 / p.m2],
             last_accel: [0.0; 2],
             resolution: [cfg.motor_counts_per_rev, cfg.link_counts_per_rev].map(resolution),
+            fallbacks: 0,
         })
+    }
+
+    /// Samples so far in which [`Integrator::Rodas3`]'s error estimate rejected the one-step
+    /// result and the sample was redone by ROS3P (0 for the other integrators).
+    pub fn fallbacks(&self) -> u64 {
+        self.fallbacks
     }
 
     /// The configuration.
@@ -578,6 +611,7 @@ impl TruthPlant {
         match self.cfg.integrator {
             Integrator::Rk4 => self.advance_rk4(u, ext, ts_s),
             Integrator::Ros3p => self.advance_ros3p(u, ext, ts_s),
+            Integrator::Rodas3 => self.advance_rodas3(u, ext, ts_s),
         }
     }
 
@@ -597,7 +631,7 @@ impl TruthPlant {
                 self.advance_rk4(u, ext, ts_s);
                 d
             }
-            Integrator::Ros3p => {
+            Integrator::Ros3p | Integrator::Rodas3 => {
                 let x = self.x;
                 self.advance(u, ext, ts_s);
                 let [a1, a2] = self.last_accel;
@@ -661,8 +695,23 @@ impl TruthPlant {
 
     /// Substeps ROS3P takes for the coming sample of length `ts_s` (see [`Integrator::Ros3p`]).
     pub fn substeps_for(&self, ts_s: f64) -> u32 {
+        let phase = if self.cfg.integrator == Integrator::Rodas3 {
+            RODAS3_MAX_PHASE_PER_SUBSTEP_RAD
+        } else {
+            MAX_PHASE_PER_SUBSTEP_RAD
+        };
+        self.substeps_with(ts_s, phase)
+    }
+
+    fn substeps_with(&self, ts_s: f64, phase: f64) -> u32 {
+        self.substeps_in(self.region(ts_s), ts_s, phase)
+    }
+
+    /// Which linear mode bounds the substep this sample: 0 free, 1 the soft layer within
+    /// reach, 2 the wall within reach.
+    fn region(&self, ts_s: f64) -> usize {
         let x = &self.x;
-        let region = match &self.cfg.contact {
+        match &self.cfg.contact {
             None => 0,
             Some(c) => {
                 // Farthest the link can get this sample at its current speed (with margin).
@@ -675,8 +724,11 @@ impl TruthPlant {
                     0
                 }
             }
-        };
-        let n = crate::math::ceil(ts_s * self.w[region] / MAX_PHASE_PER_SUBSTEP_RAD);
+        }
+    }
+
+    fn substeps_in(&self, region: usize, ts_s: f64, phase: f64) -> u32 {
+        let n = crate::math::ceil(ts_s * self.w[region] / phase);
         // Bounded: the validated parameters keep this finite; never more than 1000.
         let n = if n.is_finite() {
             n.clamp(1.0, 1000.0) as u32
@@ -695,7 +747,7 @@ impl TruthPlant {
         const C31: f64 = -3.464101615137755;
         const C32: f64 = -1.732050807568877;
         const M: [f64; 3] = [2.0, 5.773502691896258e-1, 4.226497308103742e-1];
-        let n = self.substeps_for(ts_s);
+        let n = self.substeps_with(ts_s, MAX_PHASE_PER_SUBSTEP_RAD);
         let h = ts_s / n as f64;
         let (a, ih) = (GAMMA * h, n as f64 / ts_s);
         let mut x = [self.x[0], self.x[1], self.x[2], self.x[3]];
@@ -727,6 +779,84 @@ impl TruthPlant {
             }
         }
         self.x = Vector4::new(x[0], x[1], x[2], x[3]);
+    }
+
+    /// RODAS3 over one sample (Hairer-Wanner form, coefficients of Sandu et al. 1997):
+    /// `G U_i = f(Y_i) + sum_j c_ij / h U_j`, `G = I / (gamma h) - J(x)`, `gamma = 1/2`,
+    /// `Y_1 = Y_2 = x`, `Y_3 = x + 2 U_1`, `Y_4 = Y_3 + U_3`, `x+ = Y_4 + U_4` (stiffly
+    /// accurate: the last stage is the solution).
+    fn advance_rodas3(&mut self, u: f64, ext: &ExternalTorque, ts_s: f64) {
+        let region = self.region(ts_s);
+        if region != 0 {
+            return self.advance_ros3p(u, ext, ts_s);
+        }
+        let n = self.substeps_in(region, ts_s, RODAS3_MAX_PHASE_PER_SUBSTEP_RAD);
+        let x0 = [self.x[0], self.x[1], self.x[2], self.x[3]];
+        if let Some(x) = self.rodas3_pass(&x0, u, ext, ts_s, n) {
+            self.x = Vector4::new(x[0], x[1], x[2], x[3]);
+        } else {
+            self.fallbacks += 1;
+            self.advance_ros3p(u, ext, ts_s);
+        }
+    }
+
+    /// `n` RODAS3 substeps from `x0`; `None` if the embedded error estimate of any substep
+    /// exceeds the tolerance ([`RODAS3_ATOL`], [`RODAS3_RTOL`]).
+    fn rodas3_pass(
+        &mut self,
+        x0: &[f64; 4],
+        u: f64,
+        ext: &ExternalTorque,
+        ts_s: f64,
+        n: u32,
+    ) -> Option<[f64; 4]> {
+        const GAMMA: f64 = 0.5;
+        const C21: f64 = 4.0;
+        const C31: f64 = 1.0;
+        const C32: f64 = -1.0;
+        const C41: f64 = 1.0;
+        const C42: f64 = -1.0;
+        const C43: f64 = -8.0 / 3.0;
+        let h = ts_s / n as f64;
+        let (a, ih) = (GAMMA * h, n as f64 / ts_s);
+        let mut x = *x0;
+        for i in 0..n {
+            let e = self.eval(&x, u, ext);
+            if i == 0 {
+                self.last_accel = [e.dx[1], e.dx[3]];
+            }
+            let w = Factored::new(&e, a);
+            let f1 = e.dx;
+            // U = gamma h (I - gamma h J)^-1 r.
+            let u1 = w.solve(f1).map(|v| a * v);
+            let u2 = w
+                .solve(core::array::from_fn(|j| f1[j] + C21 * ih * u1[j]))
+                .map(|v| a * v);
+            let y3: [f64; 4] = core::array::from_fn(|j| x[j] + 2.0 * u1[j]);
+            let f3 = self.eval(&y3, u, ext).dx;
+            let u3 = w
+                .solve(core::array::from_fn(|j| {
+                    f3[j] + (C31 * u1[j] + C32 * u2[j]) * ih
+                }))
+                .map(|v| a * v);
+            let y4: [f64; 4] = core::array::from_fn(|j| y3[j] + u3[j]);
+            let f4 = self.eval(&y4, u, ext).dx;
+            let u4 = w
+                .solve(core::array::from_fn(|j| {
+                    f4[j] + (C41 * u1[j] + C42 * u2[j] + C43 * u3[j]) * ih
+                }))
+                .map(|v| a * v);
+            x = core::array::from_fn(|j| y4[j] + u4[j]);
+            // The embedded order-2 solution differs from x by U_4; a NaN is never within.
+            for j in 0..4 {
+                let tol = RODAS3_ATOL[j] + RODAS3_RTOL * crate::math::abs(x[j]);
+                let within = crate::math::abs(u4[j]) <= tol;
+                if !within {
+                    return None;
+                }
+            }
+        }
+        Some(x)
     }
 
     /// RK4 with `substeps` fixed substeps (the former integrator, unchanged bit for bit).
@@ -806,13 +936,16 @@ mod tests {
     use super::*;
 
     /// Undamped, frictionless plant: RK4 conserves energy to high accuracy; ROS3P damps the
-    /// 48 Hz spring mode numerically by less than 1 % of its energy per second, against a
-    /// physical decay of the paper's plant of ~50 1/s (b1 / m1).
+    /// 48 Hz spring mode numerically by less than 1 % of its energy per second, RODAS3 (one
+    /// step per sample) by ~5 % per second (40 % over these 10 s), against a physical decay of
+    /// the paper's plant of ~50 1/s (b1 / m1).
     #[test]
     fn energy_is_conserved_without_damping() {
-        for (integrator, substeps, tol) in
-            [(Integrator::Rk4, 10, 1e-6), (Integrator::Ros3p, 1, 0.1)]
-        {
+        for (integrator, substeps, tol) in [
+            (Integrator::Rk4, 10, 1e-6),
+            (Integrator::Ros3p, 1, 0.1),
+            (Integrator::Rodas3, 1, 0.5),
+        ] {
             let mut cfg = PlantConfig {
                 integrator,
                 substeps,
@@ -880,12 +1013,18 @@ mod tests {
         let a = stiff_contact_with_friction(Integrator::Rk4, 10);
         assert!((a - b).norm() < 1e-6 * b.norm().max(1.0), "{a} vs {b}");
         assert!(b[2] > 0.03, "link reached the wall: {b}");
-        let f = stiff_contact_with_friction(Integrator::Ros3p, 1);
-        assert!((f - b).norm() < 1e-6 * b.norm().max(1.0), "{f} vs {b}");
+        for integrator in [Integrator::Ros3p, Integrator::Rodas3] {
+            let f = stiff_contact_with_friction(integrator, 1);
+            assert!(
+                (f - b).norm() < 1e-6 * b.norm().max(1.0),
+                "{integrator:?}: {f} vs {b}"
+            );
+        }
     }
 
     /// Stick-slip from rest under a slow torque ramp (the friction slope at rest is 5x stiffer
-    /// than one substep): ROS3P follows RK4x40 through breakaway.
+    /// than one substep): ROS3P and RODAS3 (with its fallback to ROS3P) follow RK4x40 through
+    /// breakaway.
     #[test]
     fn ros3p_follows_rk4_through_stick_slip() {
         let run = |integrator, substeps| {
@@ -905,6 +1044,14 @@ mod tests {
             let mut p = TruthPlant::new(&cfg).unwrap();
             let mut path = alloc::vec::Vec::new();
             for k in 0..4000 {
+                if integrator == Integrator::Rodas3 && k == 4000 - 1 {
+                    // Most samples take RODAS3's single step; breakaway goes to ROS3P.
+                    assert!(
+                        p.fallbacks() > 0 && p.fallbacks() < 4000 / 4,
+                        "{}",
+                        p.fallbacks()
+                    );
+                }
                 // 0 -> 6 mN m -> 0 -> -6 mN m over 2 s.
                 let u = 6e-3 * crate::math::sin(core::f64::consts::PI * k as f64 / 2000.0);
                 p.advance(u, &ExternalTorque::default(), 5e-4);
@@ -912,16 +1059,19 @@ mod tests {
             }
             path
         };
-        let (fast, slow) = (run(Integrator::Ros3p, 1), run(Integrator::Rk4, 40));
+        let slow = run(Integrator::Rk4, 40);
         let peak = slow.iter().map(|x| x[2].abs()).fold(0.0, f64::max);
         assert!(peak > 0.01, "the link broke away: {peak}");
-        for (k, (a, b)) in fast.iter().zip(&slow).enumerate() {
-            assert!(
-                (a[2] - b[2]).abs() < 1e-4 * peak,
-                "sample {k}: {} vs {}",
-                a[2],
-                b[2]
-            );
+        for integrator in [Integrator::Ros3p, Integrator::Rodas3] {
+            let fast = run(integrator, 1);
+            for (k, (a, b)) in fast.iter().zip(&slow).enumerate() {
+                assert!(
+                    (a[2] - b[2]).abs() < 1e-4 * peak,
+                    "{integrator:?} sample {k}: {} vs {}",
+                    a[2],
+                    b[2]
+                );
+            }
         }
     }
 
