@@ -275,21 +275,21 @@ pub enum Integrator {
     /// where the state needs them: enough that the fastest linear mode there (the spring, or the
     /// spring plus the contact layer the link can reach within the sample) turns by at most
     /// [`MAX_PHASE_PER_SUBSTEP_RAD`] per substep.
-    #[default]
     Ros3p,
-    /// One step of the four-stage linearly implicit Rosenbrock method RODAS3 (Sandu et al.
-    /// 1997; order 3, L-stable and stiffly accurate, three evaluations of the right-hand side)
-    /// per sample where its embedded order-2 error estimate allows it, ROS3P where not. With the
-    /// exact Jacobian like [`Integrator::Ros3p`]; its strong damping of stiff modes (`R(-7) =
-    /// -0.12` against ROS3P's -0.41 at the friction slope's `h lambda` over a whole sample) is
-    /// what makes one step per sample usable in free motion. Per sample: free motion (no contact
-    /// layer within reach, see [`Integrator::Ros3p`]) takes RODAS3 with as many substeps as
-    /// [`RODAS3_MAX_PHASE_PER_SUBSTEP_RAD`] needs (one with the paper's parameters, at least
-    /// `substeps`); if any substep's error estimate exceeds [`RODAS3_ATOL`] +
-    /// [`RODAS3_RTOL`] |x| in any component, the sample is redone from its start by ROS3P
-    /// exactly as [`Integrator::Ros3p`] would ([`TruthPlant::fallbacks`] counts these). In
-    /// contact the sample is ROS3P's. Deterministic: the decision depends only on the state.
-    Rodas3,
+    /// ROS3P ([`Integrator::Ros3p`]) with one step per sample where that step's embedded
+    /// order-2 error estimate allows it. Per sample, without a contact environment: if the
+    /// fastest linear mode turns by at most [`ADAPTIVE_MAX_PHASE_RAD`] over the whole sample
+    /// (0.151 rad with the paper's parameters) and `substeps` is 1, one ROS3P step spans the
+    /// sample; it is kept if in every component of the state its error estimate (the
+    /// difference to Lang & Verwer's embedded order-2 solution) is within [`ADAPTIVE_ATOL`] +
+    /// [`ADAPTIVE_RTOL`] |x|. Otherwise the sample is redone from its start with ROS3P's
+    /// substeps, exactly as [`Integrator::Ros3p`] would ([`TruthPlant::fallbacks`] counts
+    /// these). The estimate only sees the nonlinear part of the error (for a linear system the
+    /// embedded solution equals the main one), so the phase limit guards the linear part. With
+    /// a contact environment every sample is ROS3P's. Deterministic: the decision depends only
+    /// on the state and the inputs.
+    #[default]
+    Ros3pAdaptive,
     /// Classical explicit RK4 with exactly `substeps` substeps (the former integrator, 10
     /// substeps; at 40 substeps it is the converged reference ROS3P is tested against).
     Rk4,
@@ -300,16 +300,17 @@ pub enum Integrator {
 /// parameters, 15 against the 20 N m/rad wall.
 pub const MAX_PHASE_PER_SUBSTEP_RAD: f64 = 0.075;
 
-/// Largest phase, rad, that the fastest linear mode may turn per RODAS3 substep (see
-/// [`Integrator::Rodas3`]): one substep per 0.5 ms sample in free motion with the paper's
-/// parameters (0.151 rad).
-pub const RODAS3_MAX_PHASE_PER_SUBSTEP_RAD: f64 = 0.16;
-/// Absolute tolerance of RODAS3's embedded error estimate per state component
-/// `[q1, q1', q2, q2']` (rad, rad/s), see [`Integrator::Rodas3`].
-pub const RODAS3_ATOL: [f64; 4] = [1e-5, 1e-2, 1e-5, 1e-2];
+/// Largest phase, rad, that the fastest linear mode may turn over a whole sample for
+/// [`Integrator::Ros3pAdaptive`] to try one step per sample (0.151 rad in free motion with the
+/// paper's parameters; beyond it every sample takes ROS3P's substeps).
+pub const ADAPTIVE_MAX_PHASE_RAD: f64 = 0.16;
 
-/// Relative tolerance of RODAS3's embedded error estimate, see [`Integrator::Rodas3`].
-pub const RODAS3_RTOL: f64 = 1e-3;
+/// Absolute tolerance of [`Integrator::Ros3pAdaptive`]'s error estimate per state component
+/// `[q1, q1', q2, q2']` (rad, rad/s).
+pub const ADAPTIVE_ATOL: [f64; 4] = [1e-5, 1e-2, 1e-5, 1e-2];
+
+/// Relative tolerance of [`Integrator::Ros3pAdaptive`]'s error estimate.
+pub const ADAPTIVE_RTOL: f64 = 1e-3;
 
 /// Everything about the truth plant.
 #[derive(Debug, Clone, PartialEq)]
@@ -430,7 +431,7 @@ pub struct TruthPlant {
     last_accel: [f64; 2],
     /// Encoder resolutions (motor, link), rad per count, as [`quantise`] forms them; 0: exact.
     resolution: [f64; 2],
-    /// Samples in which RODAS3's error estimate sent the sample to ROS3P.
+    /// Samples in which [`Integrator::Ros3pAdaptive`]'s error estimate rejected the single step.
     fallbacks: u64,
 }
 
@@ -545,8 +546,9 @@ impl TruthPlant {
         })
     }
 
-    /// Samples so far in which [`Integrator::Rodas3`]'s error estimate rejected the one-step
-    /// result and the sample was redone by ROS3P (0 for the other integrators).
+    /// Samples so far in which [`Integrator::Ros3pAdaptive`]'s error estimate rejected the
+    /// single step and the sample was redone with ROS3P's substeps (0 for the other
+    /// integrators).
     pub fn fallbacks(&self) -> u64 {
         self.fallbacks
     }
@@ -611,7 +613,7 @@ impl TruthPlant {
         match self.cfg.integrator {
             Integrator::Rk4 => self.advance_rk4(u, ext, ts_s),
             Integrator::Ros3p => self.advance_ros3p(u, ext, ts_s),
-            Integrator::Rodas3 => self.advance_rodas3(u, ext, ts_s),
+            Integrator::Ros3pAdaptive => self.advance_adaptive(u, ext, ts_s),
         }
     }
 
@@ -631,7 +633,7 @@ impl TruthPlant {
                 self.advance_rk4(u, ext, ts_s);
                 d
             }
-            Integrator::Ros3p | Integrator::Rodas3 => {
+            Integrator::Ros3p | Integrator::Ros3pAdaptive => {
                 let x = self.x;
                 self.advance(u, ext, ts_s);
                 let [a1, a2] = self.last_accel;
@@ -695,12 +697,7 @@ impl TruthPlant {
 
     /// Substeps ROS3P takes for the coming sample of length `ts_s` (see [`Integrator::Ros3p`]).
     pub fn substeps_for(&self, ts_s: f64) -> u32 {
-        let phase = if self.cfg.integrator == Integrator::Rodas3 {
-            RODAS3_MAX_PHASE_PER_SUBSTEP_RAD
-        } else {
-            MAX_PHASE_PER_SUBSTEP_RAD
-        };
-        self.substeps_with(ts_s, phase)
+        self.substeps_with(ts_s, MAX_PHASE_PER_SUBSTEP_RAD)
     }
 
     fn substeps_with(&self, ts_s: f64, phase: f64) -> u32 {
@@ -738,24 +735,72 @@ impl TruthPlant {
         n.max(self.cfg.substeps)
     }
 
-    /// ROS3P over one sample (Hairer-Wanner form): `G K_i = f(Y_i) + sum_j c_ij / h K_j`,
-    /// `Y_2 = Y_3 = x + a21 K_1`, `x+ = x + sum m_i K_i`, `G = I / (gamma h) - J(x)`.
+    /// ROS3P over one sample with its own substeps (see [`Integrator::Ros3p`]).
     fn advance_ros3p(&mut self, u: f64, ext: &ExternalTorque, ts_s: f64) {
+        let n = self.substeps_for(ts_s);
+        let x0 = [self.x[0], self.x[1], self.x[2], self.x[3]];
+        let e = self.eval(&x0, u, ext);
+        if let Some(x) = self.ros3p::<false>(&x0, e, u, ext, ts_s, n) {
+            self.x = Vector4::new(x[0], x[1], x[2], x[3]);
+        }
+    }
+
+    /// One sample of [`Integrator::Ros3pAdaptive`].
+    fn advance_adaptive(&mut self, u: f64, ext: &ExternalTorque, ts_s: f64) {
+        let n = self.substeps_for(ts_s);
+        let x0 = [self.x[0], self.x[1], self.x[2], self.x[3]];
+        // The first evaluation is the same for the single step and the substeps.
+        let e = self.eval(&x0, u, ext);
+        let single = self.cfg.contact.is_none()
+            && self.cfg.substeps == 1
+            && ts_s * self.w[0] <= ADAPTIVE_MAX_PHASE_RAD;
+        let x = if single {
+            match self.ros3p::<true>(&x0, e, u, ext, ts_s, 1) {
+                Some(x) => Some(x),
+                None => {
+                    self.fallbacks += 1;
+                    self.ros3p::<false>(&x0, e, u, ext, ts_s, n)
+                }
+            }
+        } else {
+            self.ros3p::<false>(&x0, e, u, ext, ts_s, n)
+        };
+        if let Some(x) = x {
+            self.x = Vector4::new(x[0], x[1], x[2], x[3]);
+        }
+    }
+
+    /// `n` ROS3P substeps over a sample from `x0`, whose evaluation is `e0` (Hairer-Wanner
+    /// form): `G K_i = f(Y_i) + sum_j c_ij / h K_j`, `Y_2 = Y_3 = x + a21 K_1`,
+    /// `x+ = x + sum m_i K_i`, `G = I / (gamma h) - J(x)`. With `CHECK`, `None` as soon as a
+    /// substep's error estimate `sum (m_i - m^_i) K_i` (Lang & Verwer's embedded order-2
+    /// weights `m^`) exceeds [`ADAPTIVE_ATOL`] + [`ADAPTIVE_RTOL`] |x| in a component; without
+    /// it, always `Some`.
+    #[inline(always)]
+    fn ros3p<const CHECK: bool>(
+        &mut self,
+        x0: &[f64; 4],
+        e0: Eval,
+        u: f64,
+        ext: &ExternalTorque,
+        ts_s: f64,
+        n: u32,
+    ) -> Option<[f64; 4]> {
         const GAMMA: f64 = 7.886751345948129e-1;
         const A21: f64 = 1.267949192431123;
         const C21: f64 = -1.607695154586736;
         const C31: f64 = -3.464101615137755;
         const C32: f64 = -1.732050807568877;
         const M: [f64; 3] = [2.0, 5.773502691896258e-1, 4.226497308103742e-1];
-        let n = self.substeps_with(ts_s, MAX_PHASE_PER_SUBSTEP_RAD);
+        // m - m^ with m^ = [2.113248654051871, 1, 0.4226497308103742] (the third weights
+        // agree).
+        const E: [f64; 2] = [2.0 - 2.113248654051871, 5.773502691896258e-1 - 1.0];
         let h = ts_s / n as f64;
         let (a, ih) = (GAMMA * h, n as f64 / ts_s);
-        let mut x = [self.x[0], self.x[1], self.x[2], self.x[3]];
+        let mut x = *x0;
+        self.last_accel = [e0.dx[1], e0.dx[3]];
         for i in 0..n {
-            let e = self.eval(&x, u, ext);
-            if i == 0 {
-                self.last_accel = [e.dx[1], e.dx[3]];
-            }
+            let e = if i == 0 { e0 } else { self.eval(&x, u, ext) };
             let w = Factored::new(&e, a);
             // K = gamma h (I - gamma h J)^-1 r.
             let k1 = w.solve(e.dx).map(|v| a * v);
@@ -777,82 +822,15 @@ impl TruthPlant {
             for j in 0..4 {
                 x[j] += M[0] * k1[j] + M[1] * k2[j] + M[2] * k3[j];
             }
-        }
-        self.x = Vector4::new(x[0], x[1], x[2], x[3]);
-    }
-
-    /// RODAS3 over one sample (Hairer-Wanner form, coefficients of Sandu et al. 1997):
-    /// `G U_i = f(Y_i) + sum_j c_ij / h U_j`, `G = I / (gamma h) - J(x)`, `gamma = 1/2`,
-    /// `Y_1 = Y_2 = x`, `Y_3 = x + 2 U_1`, `Y_4 = Y_3 + U_3`, `x+ = Y_4 + U_4` (stiffly
-    /// accurate: the last stage is the solution).
-    fn advance_rodas3(&mut self, u: f64, ext: &ExternalTorque, ts_s: f64) {
-        let region = self.region(ts_s);
-        if region != 0 {
-            return self.advance_ros3p(u, ext, ts_s);
-        }
-        let n = self.substeps_in(region, ts_s, RODAS3_MAX_PHASE_PER_SUBSTEP_RAD);
-        let x0 = [self.x[0], self.x[1], self.x[2], self.x[3]];
-        if let Some(x) = self.rodas3_pass(&x0, u, ext, ts_s, n) {
-            self.x = Vector4::new(x[0], x[1], x[2], x[3]);
-        } else {
-            self.fallbacks += 1;
-            self.advance_ros3p(u, ext, ts_s);
-        }
-    }
-
-    /// `n` RODAS3 substeps from `x0`; `None` if the embedded error estimate of any substep
-    /// exceeds the tolerance ([`RODAS3_ATOL`], [`RODAS3_RTOL`]).
-    fn rodas3_pass(
-        &mut self,
-        x0: &[f64; 4],
-        u: f64,
-        ext: &ExternalTorque,
-        ts_s: f64,
-        n: u32,
-    ) -> Option<[f64; 4]> {
-        const GAMMA: f64 = 0.5;
-        const C21: f64 = 4.0;
-        const C31: f64 = 1.0;
-        const C32: f64 = -1.0;
-        const C41: f64 = 1.0;
-        const C42: f64 = -1.0;
-        const C43: f64 = -8.0 / 3.0;
-        let h = ts_s / n as f64;
-        let (a, ih) = (GAMMA * h, n as f64 / ts_s);
-        let mut x = *x0;
-        for i in 0..n {
-            let e = self.eval(&x, u, ext);
-            if i == 0 {
-                self.last_accel = [e.dx[1], e.dx[3]];
-            }
-            let w = Factored::new(&e, a);
-            let f1 = e.dx;
-            // U = gamma h (I - gamma h J)^-1 r.
-            let u1 = w.solve(f1).map(|v| a * v);
-            let u2 = w
-                .solve(core::array::from_fn(|j| f1[j] + C21 * ih * u1[j]))
-                .map(|v| a * v);
-            let y3: [f64; 4] = core::array::from_fn(|j| x[j] + 2.0 * u1[j]);
-            let f3 = self.eval(&y3, u, ext).dx;
-            let u3 = w
-                .solve(core::array::from_fn(|j| {
-                    f3[j] + (C31 * u1[j] + C32 * u2[j]) * ih
-                }))
-                .map(|v| a * v);
-            let y4: [f64; 4] = core::array::from_fn(|j| y3[j] + u3[j]);
-            let f4 = self.eval(&y4, u, ext).dx;
-            let u4 = w
-                .solve(core::array::from_fn(|j| {
-                    f4[j] + (C41 * u1[j] + C42 * u2[j] + C43 * u3[j]) * ih
-                }))
-                .map(|v| a * v);
-            x = core::array::from_fn(|j| y4[j] + u4[j]);
-            // The embedded order-2 solution differs from x by U_4; a NaN is never within.
-            for j in 0..4 {
-                let tol = RODAS3_ATOL[j] + RODAS3_RTOL * crate::math::abs(x[j]);
-                let within = crate::math::abs(u4[j]) <= tol;
-                if !within {
-                    return None;
+            if CHECK {
+                for j in 0..4 {
+                    let est = E[0] * k1[j] + E[1] * k2[j];
+                    let tol = ADAPTIVE_ATOL[j] + ADAPTIVE_RTOL * crate::math::abs(x[j]);
+                    // A NaN is never within.
+                    let within = crate::math::abs(est) <= tol;
+                    if !within {
+                        return None;
+                    }
                 }
             }
         }
@@ -936,15 +914,16 @@ mod tests {
     use super::*;
 
     /// Undamped, frictionless plant: RK4 conserves energy to high accuracy; ROS3P damps the
-    /// 48 Hz spring mode numerically by less than 1 % of its energy per second, RODAS3 (one
-    /// step per sample) by ~5 % per second (40 % over these 10 s), against a physical decay of
-    /// the paper's plant of ~50 1/s (b1 / m1).
+    /// 48 Hz spring mode numerically by less than 1 % of its energy per second; with one step
+    /// per sample (the adaptive variant: nothing nonlinear here rejects the step) by ~21 % per
+    /// second (88 % over these 10 s, an energy decay rate of ~0.21 1/s), against a physical
+    /// decay of the paper's plant of ~50 1/s (b1 / m1).
     #[test]
     fn energy_is_conserved_without_damping() {
         for (integrator, substeps, tol) in [
             (Integrator::Rk4, 10, 1e-6),
             (Integrator::Ros3p, 1, 0.1),
-            (Integrator::Rodas3, 1, 0.5),
+            (Integrator::Ros3pAdaptive, 1, 0.9),
         ] {
             let mut cfg = PlantConfig {
                 integrator,
@@ -1013,7 +992,7 @@ mod tests {
         let a = stiff_contact_with_friction(Integrator::Rk4, 10);
         assert!((a - b).norm() < 1e-6 * b.norm().max(1.0), "{a} vs {b}");
         assert!(b[2] > 0.03, "link reached the wall: {b}");
-        for integrator in [Integrator::Ros3p, Integrator::Rodas3] {
+        for integrator in [Integrator::Ros3p, Integrator::Ros3pAdaptive] {
             let f = stiff_contact_with_friction(integrator, 1);
             assert!(
                 (f - b).norm() < 1e-6 * b.norm().max(1.0),
@@ -1023,8 +1002,8 @@ mod tests {
     }
 
     /// Stick-slip from rest under a slow torque ramp (the friction slope at rest is 5x stiffer
-    /// than one substep): ROS3P and RODAS3 (with its fallback to ROS3P) follow RK4x40 through
-    /// breakaway.
+    /// than one substep): ROS3P and its adaptive variant (one step per sample, falling back to
+    /// substeps) follow RK4x40 through breakaway.
     #[test]
     fn ros3p_follows_rk4_through_stick_slip() {
         let run = |integrator, substeps| {
@@ -1044,8 +1023,8 @@ mod tests {
             let mut p = TruthPlant::new(&cfg).unwrap();
             let mut path = alloc::vec::Vec::new();
             for k in 0..4000 {
-                if integrator == Integrator::Rodas3 && k == 4000 - 1 {
-                    // Most samples take RODAS3's single step; breakaway goes to ROS3P.
+                if integrator == Integrator::Ros3pAdaptive && k == 4000 - 1 {
+                    // Most samples take the single step; some around breakaway do not.
                     assert!(
                         p.fallbacks() > 0 && p.fallbacks() < 4000 / 4,
                         "{}",
@@ -1062,7 +1041,7 @@ mod tests {
         let slow = run(Integrator::Rk4, 40);
         let peak = slow.iter().map(|x| x[2].abs()).fold(0.0, f64::max);
         assert!(peak > 0.01, "the link broke away: {peak}");
-        for integrator in [Integrator::Ros3p, Integrator::Rodas3] {
+        for integrator in [Integrator::Ros3p, Integrator::Ros3pAdaptive] {
             let fast = run(integrator, 1);
             for (k, (a, b)) in fast.iter().zip(&slow).enumerate() {
                 assert!(

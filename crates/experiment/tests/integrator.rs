@@ -110,7 +110,7 @@ fn matches_reference(name: &str, e: &Experiment, exact_tolerance: bool) {
 fn every_scenario_with_exact_sensors_matches_the_converged_reference() {
     for name in builtin_names() {
         let mut e = builtin(name).unwrap();
-        assert_eq!(e.plant.integrator, Integrator::Ros3p, "{name}");
+        assert_eq!(e.plant.integrator, Integrator::Ros3pAdaptive, "{name}");
         e.plant.motor_counts_per_rev = 0;
         e.plant.link_counts_per_rev = 0;
         matches_reference(name, &e, true);

@@ -130,13 +130,13 @@ fn golden_metrics_are_pinned() {
     let close = |a: f64, b: f64| ((a - b) / b).abs() < 1e-12;
     let m = run(&builtin("fig4").unwrap(), |_| {}).unwrap();
     assert!(
-        close(m.rms_error, 0.0033933254888986555),
+        close(m.rms_error, 0.0033902118198310023),
         "{:?}",
         m.rms_error
     );
-    assert!(close(m.u_noise, 0.017489038356570636), "{:?}", m.u_noise);
+    assert!(close(m.u_noise, 0.01718728240820061), "{:?}", m.u_noise);
     assert!(
-        close(m.windows[0].rms_error, 0.003843556390800108),
+        close(m.windows[0].rms_error, 0.0038565763756648),
         "{:?}",
         m.windows[0].rms_error
     );

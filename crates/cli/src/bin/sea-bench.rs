@@ -36,8 +36,9 @@ fn main() {
         "Controller::step (PRC, digital DOb): {:.1} ns median of 7 x {n}",
         median(per_step)
     );
-    // Each scenario twice in the same run: as it was (RK4, 10 substeps, the former default)
-    // and as it is (ROS3P, adaptive substeps). One law per run (a PRC/DFC comparison is two).
+    // Each scenario three times in the same run: RK4 with 10 substeps (the first default),
+    // ROS3P with its phase-bound substeps (the former default) and as it is (ROS3P with one step
+    // per sample where its error estimate allows). One law per run (PRC/DFC is two).
     println!(
         "scenario   integrator          simulated  samples   median of 5   real time  ns/sample"
     );
@@ -46,7 +47,13 @@ fn main() {
         let mut before = now.clone();
         before.plant.integrator = Integrator::Rk4;
         before.plant.substeps = 10;
-        for (label, e) in [("rk4 x10 (before)", &before), ("ros3p (now)", &now)] {
+        let mut ros3p = now.clone();
+        ros3p.plant.integrator = Integrator::Ros3p;
+        for (label, e) in [
+            ("rk4 x10 (before)", &before),
+            ("ros3p (before)", &ros3p),
+            ("ros3p_adaptive", &now),
+        ] {
             let m = median(
                 (0..5)
                     .map(|_| {
