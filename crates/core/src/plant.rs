@@ -1,8 +1,11 @@
 //! The truth plant: what the controller is tested against. It shares no state with the
 //! controller and may differ from the nominal model (inertia, stiffness, friction, backlash,
 //! contact). Integrated by a linearly implicit three-stage Rosenbrock method (ROS3P, order 3)
-//! that treats the stiff friction slope and contact stiffness implicitly, with substeps only
-//! where the state needs them; classical RK4 with fixed substeps stays available as the
+//! that treats the stiff friction slope and contact stiffness implicitly. By default
+//! ([`Integrator::Ros3pAdaptive`]) one ROS3P step spans a whole control sample in free motion
+//! wherever its embedded order-2 error estimate accepts it, and the sample is redone with
+//! ROS3P's phase-bound substeps where it does not (and always in contact); [`Integrator::Ros3p`]
+//! always takes those substeps, and classical RK4 with fixed substeps stays available as the
 //! reference ([`Integrator::Rk4`]). Sensors quantise like encoders.
 
 use crate::error::{finite, non_negative, positive, CoreError};
@@ -345,7 +348,8 @@ pub struct PlantConfig {
     #[cfg_attr(feature = "serde", serde(default))]
     pub noise_seed: u64,
     /// Substeps per control sample: exactly this many for [`Integrator::Rk4`], at least this
-    /// many for [`Integrator::Ros3p`].
+    /// many for [`Integrator::Ros3p`] (and for [`Integrator::Ros3pAdaptive`], which tries one
+    /// step per sample only when this is 1).
     #[cfg_attr(feature = "serde", serde(default = "default_substeps"))]
     pub substeps: u32,
     /// Integration method.

@@ -1,5 +1,6 @@
-//! The fast truth-plant integrator (ROS3P with adaptive substeps, tabulated friction) against a
-//! converged reference (classical RK4 with 40 substeps per sample and the analytic friction
+//! The fast truth-plant integrator (the scenarios' `ros3p_adaptive`: one ROS3P step per sample
+//! where its error estimate accepts it, ROS3P's substeps where not; tabulated friction) against
+//! a converged reference (classical RK4 with 40 substeps per sample and the analytic friction
 //! law), on every built-in scenario.
 //!
 //! With the scenarios' quantising encoders the friction loops are chaotic: a 1e-9 rad change of
@@ -48,7 +49,7 @@ fn compared(m: &Metrics, contact: bool) -> Vec<(String, f64, f64)> {
     v
 }
 
-/// Asserts that `e` run with ROS3P matches the RK4x40 reference: every compared metric within
+/// Asserts that `e` run with its own integrator matches the RK4x40 reference: every compared metric within
 /// its tolerance, or, where the reference itself is that sensitive, within three times the
 /// spread the reference shows when the initial link angle moves by +-1e-9 rad (computed only
 /// when needed).
@@ -90,7 +91,7 @@ fn matches_reference(name: &str, e: &Experiment, exact_tolerance: bool) {
         let own = s.iter().map(|s| ((s[k] - y) / y).abs()).fold(0.0, f64::max);
         assert!(
             rel <= (3.0 * own).max(tol),
-            "{name} {what}: ROS3P {x:e} vs RK4x40 {y:e}: {:.3} % off (allowed {} %), the \
+            "{name} {what}: fast {x:e} vs RK4x40 {y:e}: {:.3} % off (allowed {} %), the \
              reference's own spread under a 1e-9 rad perturbation is {:.3} %",
             rel * 100.0,
             tol * 100.0,
