@@ -37,6 +37,10 @@ fn truth(p: Params, fc: [f64; 2], counts: [u32; 2], noise: f64, seed: u64) -> Pl
         link_counts_per_rev: counts[1],
         noise_rad: noise,
         noise_seed: seed,
+        // ROS3P with its substeps: the default's one step per sample damps the spring mode
+        // numerically (~0.4 % of b1 / m1), which the exact-data fit below would read as a
+        // 0.57 % larger b1 (docs/results.md section 7).
+        integrator: sea_core::plant::Integrator::Ros3p,
         ..PlantConfig::default()
     }
 }
