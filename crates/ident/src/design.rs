@@ -74,6 +74,9 @@ impl Default for DesignSpec {
 
 /// The truth plant of the designed file: not the prior (so the fit has something to find), with
 /// Coulomb friction on both sides and the paper's encoders (2048/1024 counts per revolution).
+/// Integrated by ROS3P with its substeps: the default plant's one step per sample damps the
+/// spring mode numerically (~0.4 % of b1 / m1), more than a fit of the damping should be
+/// judged against.
 pub fn default_truth() -> PlantConfig {
     let fr = |c: f64| Friction {
         coulomb_nm: c,
@@ -96,6 +99,7 @@ pub fn default_truth() -> PlantConfig {
         link_counts_per_rev: 1024,
         noise_rad: 2e-4,
         noise_seed: 1,
+        integrator: sea_core::plant::Integrator::Ros3p,
         ..PlantConfig::default()
     }
 }
