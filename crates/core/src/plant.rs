@@ -1,8 +1,11 @@
 //! The truth plant: what the controller is tested against. It shares no state with the
 //! controller and may differ from the nominal model (inertia, stiffness, friction, backlash,
 //! contact). Integrated by a linearly implicit three-stage Rosenbrock method (ROS3P, order 3)
-//! that treats the stiff friction slope and contact stiffness implicitly, with substeps only
-//! where the state needs them; classical RK4 with fixed substeps stays available as the
+//! that treats the stiff friction slope and contact stiffness implicitly. By default
+//! ([`Integrator::Ros3pAdaptive`]) one ROS3P step spans a whole control sample in free motion
+//! wherever its embedded order-2 error estimate accepts it, and the sample is redone with
+//! ROS3P's phase-bound substeps where it does not (and always in contact); [`Integrator::Ros3p`]
+//! always takes those substeps, and classical RK4 with fixed substeps stays available as the
 //! reference ([`Integrator::Rk4`]). Sensors quantise like encoders.
 
 use crate::error::{finite, non_negative, positive, CoreError};
@@ -275,8 +278,21 @@ pub enum Integrator {
     /// where the state needs them: enough that the fastest linear mode there (the spring, or the
     /// spring plus the contact layer the link can reach within the sample) turns by at most
     /// [`MAX_PHASE_PER_SUBSTEP_RAD`] per substep.
-    #[default]
     Ros3p,
+    /// ROS3P ([`Integrator::Ros3p`]) with one step per sample where that step's embedded
+    /// order-2 error estimate allows it. Per sample, without a contact environment: if the
+    /// fastest linear mode turns by at most [`ADAPTIVE_MAX_PHASE_RAD`] over the whole sample
+    /// (0.151 rad with the paper's parameters) and `substeps` is 1, one ROS3P step spans the
+    /// sample; it is kept if in every component of the state its error estimate (the
+    /// difference to Lang & Verwer's embedded order-2 solution) is within [`ADAPTIVE_ATOL`] +
+    /// [`ADAPTIVE_RTOL`] |x|. Otherwise the sample is redone from its start with ROS3P's
+    /// substeps, exactly as [`Integrator::Ros3p`] would ([`TruthPlant::fallbacks`] counts
+    /// these). The estimate only sees the nonlinear part of the error (for a linear system the
+    /// embedded solution equals the main one), so the phase limit guards the linear part. With
+    /// a contact environment every sample is ROS3P's. Deterministic: the decision depends only
+    /// on the state and the inputs.
+    #[default]
+    Ros3pAdaptive,
     /// Classical explicit RK4 with exactly `substeps` substeps (the former integrator, 10
     /// substeps; at 40 substeps it is the converged reference ROS3P is tested against).
     Rk4,
@@ -286,6 +302,18 @@ pub enum Integrator {
 /// [`Integrator::Ros3p`]): 3 substeps per 0.5 ms sample in free motion with the paper's
 /// parameters, 15 against the 20 N m/rad wall.
 pub const MAX_PHASE_PER_SUBSTEP_RAD: f64 = 0.075;
+
+/// Largest phase, rad, that the fastest linear mode may turn over a whole sample for
+/// [`Integrator::Ros3pAdaptive`] to try one step per sample (0.151 rad in free motion with the
+/// paper's parameters; beyond it every sample takes ROS3P's substeps).
+pub const ADAPTIVE_MAX_PHASE_RAD: f64 = 0.16;
+
+/// Absolute tolerance of [`Integrator::Ros3pAdaptive`]'s error estimate per state component
+/// `[q1, q1', q2, q2']` (rad, rad/s).
+pub const ADAPTIVE_ATOL: [f64; 4] = [1e-5, 1e-2, 1e-5, 1e-2];
+
+/// Relative tolerance of [`Integrator::Ros3pAdaptive`]'s error estimate.
+pub const ADAPTIVE_RTOL: f64 = 1e-3;
 
 /// Everything about the truth plant.
 #[derive(Debug, Clone, PartialEq)]
@@ -320,7 +348,8 @@ pub struct PlantConfig {
     #[cfg_attr(feature = "serde", serde(default))]
     pub noise_seed: u64,
     /// Substeps per control sample: exactly this many for [`Integrator::Rk4`], at least this
-    /// many for [`Integrator::Ros3p`].
+    /// many for [`Integrator::Ros3p`] (and for [`Integrator::Ros3pAdaptive`], which tries one
+    /// step per sample only when this is 1).
     #[cfg_attr(feature = "serde", serde(default = "default_substeps"))]
     pub substeps: u32,
     /// Integration method.
@@ -406,6 +435,8 @@ pub struct TruthPlant {
     last_accel: [f64; 2],
     /// Encoder resolutions (motor, link), rad per count, as [`quantise`] forms them; 0: exact.
     resolution: [f64; 2],
+    /// Samples in which [`Integrator::Ros3pAdaptive`]'s error estimate rejected the single step.
+    fallbacks: u64,
 }
 
 /// `I - a J` for the Jacobian of an [`Eval`], eliminated down to its 2x2 core. `J` has rows
@@ -501,7 +532,7 @@ impl TruthPlant {
             rng: Rng::new(cfg.noise_seed),
             w: [spring, spring + soft, spring + wall].map(crate::math::sqrt),
             // Tables only where they are used (RK4 evaluates the law directly).
-            friction: if cfg.integrator == Integrator::Ros3p {
+            friction: if cfg.integrator != Integrator::Rk4 {
                 [
                     FrictionTable::new(&cfg.motor_friction),
                     FrictionTable::new(&cfg.link_friction),
@@ -515,7 +546,15 @@ impl TruthPlant {
             inv_m: [1.0 / p.m1, 1.0 / p.m2],
             last_accel: [0.0; 2],
             resolution: [cfg.motor_counts_per_rev, cfg.link_counts_per_rev].map(resolution),
+            fallbacks: 0,
         })
+    }
+
+    /// Samples so far in which [`Integrator::Ros3pAdaptive`]'s error estimate rejected the
+    /// single step and the sample was redone with ROS3P's substeps (0 for the other
+    /// integrators).
+    pub fn fallbacks(&self) -> u64 {
+        self.fallbacks
     }
 
     /// The configuration.
@@ -578,6 +617,7 @@ impl TruthPlant {
         match self.cfg.integrator {
             Integrator::Rk4 => self.advance_rk4(u, ext, ts_s),
             Integrator::Ros3p => self.advance_ros3p(u, ext, ts_s),
+            Integrator::Ros3pAdaptive => self.advance_adaptive(u, ext, ts_s),
         }
     }
 
@@ -597,7 +637,7 @@ impl TruthPlant {
                 self.advance_rk4(u, ext, ts_s);
                 d
             }
-            Integrator::Ros3p => {
+            Integrator::Ros3p | Integrator::Ros3pAdaptive => {
                 let x = self.x;
                 self.advance(u, ext, ts_s);
                 let [a1, a2] = self.last_accel;
@@ -661,8 +701,18 @@ impl TruthPlant {
 
     /// Substeps ROS3P takes for the coming sample of length `ts_s` (see [`Integrator::Ros3p`]).
     pub fn substeps_for(&self, ts_s: f64) -> u32 {
+        self.substeps_with(ts_s, MAX_PHASE_PER_SUBSTEP_RAD)
+    }
+
+    fn substeps_with(&self, ts_s: f64, phase: f64) -> u32 {
+        self.substeps_in(self.region(ts_s), ts_s, phase)
+    }
+
+    /// Which linear mode bounds the substep this sample: 0 free, 1 the soft layer within
+    /// reach, 2 the wall within reach.
+    fn region(&self, ts_s: f64) -> usize {
         let x = &self.x;
-        let region = match &self.cfg.contact {
+        match &self.cfg.contact {
             None => 0,
             Some(c) => {
                 // Farthest the link can get this sample at its current speed (with margin).
@@ -675,8 +725,11 @@ impl TruthPlant {
                     0
                 }
             }
-        };
-        let n = crate::math::ceil(ts_s * self.w[region] / MAX_PHASE_PER_SUBSTEP_RAD);
+        }
+    }
+
+    fn substeps_in(&self, region: usize, ts_s: f64, phase: f64) -> u32 {
+        let n = crate::math::ceil(ts_s * self.w[region] / phase);
         // Bounded: the validated parameters keep this finite; never more than 1000.
         let n = if n.is_finite() {
             n.clamp(1.0, 1000.0) as u32
@@ -686,24 +739,72 @@ impl TruthPlant {
         n.max(self.cfg.substeps)
     }
 
-    /// ROS3P over one sample (Hairer-Wanner form): `G K_i = f(Y_i) + sum_j c_ij / h K_j`,
-    /// `Y_2 = Y_3 = x + a21 K_1`, `x+ = x + sum m_i K_i`, `G = I / (gamma h) - J(x)`.
+    /// ROS3P over one sample with its own substeps (see [`Integrator::Ros3p`]).
     fn advance_ros3p(&mut self, u: f64, ext: &ExternalTorque, ts_s: f64) {
+        let n = self.substeps_for(ts_s);
+        let x0 = [self.x[0], self.x[1], self.x[2], self.x[3]];
+        let e = self.eval(&x0, u, ext);
+        if let Some(x) = self.ros3p::<false>(&x0, e, u, ext, ts_s, n) {
+            self.x = Vector4::new(x[0], x[1], x[2], x[3]);
+        }
+    }
+
+    /// One sample of [`Integrator::Ros3pAdaptive`].
+    fn advance_adaptive(&mut self, u: f64, ext: &ExternalTorque, ts_s: f64) {
+        let n = self.substeps_for(ts_s);
+        let x0 = [self.x[0], self.x[1], self.x[2], self.x[3]];
+        // The first evaluation is the same for the single step and the substeps.
+        let e = self.eval(&x0, u, ext);
+        let single = self.cfg.contact.is_none()
+            && self.cfg.substeps == 1
+            && ts_s * self.w[0] <= ADAPTIVE_MAX_PHASE_RAD;
+        let x = if single {
+            match self.ros3p::<true>(&x0, e, u, ext, ts_s, 1) {
+                Some(x) => Some(x),
+                None => {
+                    self.fallbacks += 1;
+                    self.ros3p::<false>(&x0, e, u, ext, ts_s, n)
+                }
+            }
+        } else {
+            self.ros3p::<false>(&x0, e, u, ext, ts_s, n)
+        };
+        if let Some(x) = x {
+            self.x = Vector4::new(x[0], x[1], x[2], x[3]);
+        }
+    }
+
+    /// `n` ROS3P substeps over a sample from `x0`, whose evaluation is `e0` (Hairer-Wanner
+    /// form): `G K_i = f(Y_i) + sum_j c_ij / h K_j`, `Y_2 = Y_3 = x + a21 K_1`,
+    /// `x+ = x + sum m_i K_i`, `G = I / (gamma h) - J(x)`. With `CHECK`, `None` as soon as a
+    /// substep's error estimate `sum (m_i - m^_i) K_i` (Lang & Verwer's embedded order-2
+    /// weights `m^`) exceeds [`ADAPTIVE_ATOL`] + [`ADAPTIVE_RTOL`] |x| in a component; without
+    /// it, always `Some`.
+    #[inline(always)]
+    fn ros3p<const CHECK: bool>(
+        &mut self,
+        x0: &[f64; 4],
+        e0: Eval,
+        u: f64,
+        ext: &ExternalTorque,
+        ts_s: f64,
+        n: u32,
+    ) -> Option<[f64; 4]> {
         const GAMMA: f64 = 7.886751345948129e-1;
         const A21: f64 = 1.267949192431123;
         const C21: f64 = -1.607695154586736;
         const C31: f64 = -3.464101615137755;
         const C32: f64 = -1.732050807568877;
         const M: [f64; 3] = [2.0, 5.773502691896258e-1, 4.226497308103742e-1];
-        let n = self.substeps_for(ts_s);
+        // m - m^ with m^ = [2.113248654051871, 1, 0.4226497308103742] (the third weights
+        // agree).
+        const E: [f64; 2] = [2.0 - 2.113248654051871, 5.773502691896258e-1 - 1.0];
         let h = ts_s / n as f64;
         let (a, ih) = (GAMMA * h, n as f64 / ts_s);
-        let mut x = [self.x[0], self.x[1], self.x[2], self.x[3]];
+        let mut x = *x0;
+        self.last_accel = [e0.dx[1], e0.dx[3]];
         for i in 0..n {
-            let e = self.eval(&x, u, ext);
-            if i == 0 {
-                self.last_accel = [e.dx[1], e.dx[3]];
-            }
+            let e = if i == 0 { e0 } else { self.eval(&x, u, ext) };
             let w = Factored::new(&e, a);
             // K = gamma h (I - gamma h J)^-1 r.
             let k1 = w.solve(e.dx).map(|v| a * v);
@@ -725,8 +826,19 @@ impl TruthPlant {
             for j in 0..4 {
                 x[j] += M[0] * k1[j] + M[1] * k2[j] + M[2] * k3[j];
             }
+            if CHECK {
+                for j in 0..4 {
+                    let est = E[0] * k1[j] + E[1] * k2[j];
+                    let tol = ADAPTIVE_ATOL[j] + ADAPTIVE_RTOL * crate::math::abs(x[j]);
+                    // A NaN is never within.
+                    let within = crate::math::abs(est) <= tol;
+                    if !within {
+                        return None;
+                    }
+                }
+            }
         }
-        self.x = Vector4::new(x[0], x[1], x[2], x[3]);
+        Some(x)
     }
 
     /// RK4 with `substeps` fixed substeps (the former integrator, unchanged bit for bit).
@@ -806,13 +918,17 @@ mod tests {
     use super::*;
 
     /// Undamped, frictionless plant: RK4 conserves energy to high accuracy; ROS3P damps the
-    /// 48 Hz spring mode numerically by less than 1 % of its energy per second, against a
-    /// physical decay of the paper's plant of ~50 1/s (b1 / m1).
+    /// 48 Hz spring mode numerically by less than 1 % of its energy per second; with one step
+    /// per sample (the adaptive variant: nothing nonlinear here rejects the step) by ~21 % per
+    /// second (88 % over these 10 s, an energy decay rate of ~0.21 1/s), against a physical
+    /// decay of the paper's plant of ~50 1/s (b1 / m1).
     #[test]
     fn energy_is_conserved_without_damping() {
-        for (integrator, substeps, tol) in
-            [(Integrator::Rk4, 10, 1e-6), (Integrator::Ros3p, 1, 0.1)]
-        {
+        for (integrator, substeps, tol) in [
+            (Integrator::Rk4, 10, 1e-6),
+            (Integrator::Ros3p, 1, 0.1),
+            (Integrator::Ros3pAdaptive, 1, 0.9),
+        ] {
             let mut cfg = PlantConfig {
                 integrator,
                 substeps,
@@ -880,12 +996,18 @@ mod tests {
         let a = stiff_contact_with_friction(Integrator::Rk4, 10);
         assert!((a - b).norm() < 1e-6 * b.norm().max(1.0), "{a} vs {b}");
         assert!(b[2] > 0.03, "link reached the wall: {b}");
-        let f = stiff_contact_with_friction(Integrator::Ros3p, 1);
-        assert!((f - b).norm() < 1e-6 * b.norm().max(1.0), "{f} vs {b}");
+        for integrator in [Integrator::Ros3p, Integrator::Ros3pAdaptive] {
+            let f = stiff_contact_with_friction(integrator, 1);
+            assert!(
+                (f - b).norm() < 1e-6 * b.norm().max(1.0),
+                "{integrator:?}: {f} vs {b}"
+            );
+        }
     }
 
     /// Stick-slip from rest under a slow torque ramp (the friction slope at rest is 5x stiffer
-    /// than one substep): ROS3P follows RK4x40 through breakaway.
+    /// than one substep): ROS3P and its adaptive variant (one step per sample, falling back to
+    /// substeps) follow RK4x40 through breakaway.
     #[test]
     fn ros3p_follows_rk4_through_stick_slip() {
         let run = |integrator, substeps| {
@@ -905,6 +1027,14 @@ mod tests {
             let mut p = TruthPlant::new(&cfg).unwrap();
             let mut path = alloc::vec::Vec::new();
             for k in 0..4000 {
+                if integrator == Integrator::Ros3pAdaptive && k == 4000 - 1 {
+                    // Most samples take the single step; some around breakaway do not.
+                    assert!(
+                        p.fallbacks() > 0 && p.fallbacks() < 4000 / 4,
+                        "{}",
+                        p.fallbacks()
+                    );
+                }
                 // 0 -> 6 mN m -> 0 -> -6 mN m over 2 s.
                 let u = 6e-3 * crate::math::sin(core::f64::consts::PI * k as f64 / 2000.0);
                 p.advance(u, &ExternalTorque::default(), 5e-4);
@@ -912,16 +1042,19 @@ mod tests {
             }
             path
         };
-        let (fast, slow) = (run(Integrator::Ros3p, 1), run(Integrator::Rk4, 40));
+        let slow = run(Integrator::Rk4, 40);
         let peak = slow.iter().map(|x| x[2].abs()).fold(0.0, f64::max);
         assert!(peak > 0.01, "the link broke away: {peak}");
-        for (k, (a, b)) in fast.iter().zip(&slow).enumerate() {
-            assert!(
-                (a[2] - b[2]).abs() < 1e-4 * peak,
-                "sample {k}: {} vs {}",
-                a[2],
-                b[2]
-            );
+        for integrator in [Integrator::Ros3p, Integrator::Ros3pAdaptive] {
+            let fast = run(integrator, 1);
+            for (k, (a, b)) in fast.iter().zip(&slow).enumerate() {
+                assert!(
+                    (a[2] - b[2]).abs() < 1e-4 * peak,
+                    "{integrator:?} sample {k}: {} vs {}",
+                    a[2],
+                    b[2]
+                );
+            }
         }
     }
 
