@@ -158,10 +158,13 @@ impl FrictionTable {
             (f - visc * v, (df - visc) * dv)
         };
         t.inv_dv = 1.0 / dv;
-        t.level = node(n).0;
-        t.cubics = (0..n)
-            .map(|i| {
-                let ((p0, m0), (p1, m1)) = (node(i), node(i + 1));
+        // Each node once (the law's value and slope cost two transcendental calls).
+        let nodes: Vec<(f64, f64)> = (0..=n).map(node).collect();
+        t.level = nodes[n].0;
+        t.cubics = nodes
+            .windows(2)
+            .map(|w| {
+                let ((p0, m0), (p1, m1)) = (w[0], w[1]);
                 [
                     p0,
                     m0,
@@ -751,7 +754,6 @@ impl TruthPlant {
 
     /// One sample of [`Integrator::Ros3pAdaptive`].
     fn advance_adaptive(&mut self, u: f64, ext: &ExternalTorque, ts_s: f64) {
-        let n = self.substeps_for(ts_s);
         let x0 = [self.x[0], self.x[1], self.x[2], self.x[3]];
         // The first evaluation is the same for the single step and the substeps.
         let e = self.eval(&x0, u, ext);
@@ -762,11 +764,14 @@ impl TruthPlant {
             match self.ros3p::<true>(&x0, e, u, ext, ts_s, 1) {
                 Some(x) => Some(x),
                 None => {
+                    // The substep count only where it is used (the state is still `x0`).
                     self.fallbacks += 1;
+                    let n = self.substeps_for(ts_s);
                     self.ros3p::<false>(&x0, e, u, ext, ts_s, n)
                 }
             }
         } else {
+            let n = self.substeps_for(ts_s);
             self.ros3p::<false>(&x0, e, u, ext, ts_s, n)
         };
         if let Some(x) = x {
