@@ -627,6 +627,7 @@ impl TruthPlant {
     /// [`TruthPlant::advance`] that also returns the true lumped disturbances at the start of
     /// the sample (what [`TruthPlant::true_disturbance`] gives before advancing), computed from
     /// the integrator's first evaluation instead of a second one.
+    #[inline]
     pub fn advance_reporting(
         &mut self,
         nominal: &Params,
@@ -861,6 +862,7 @@ impl TruthPlant {
     }
 
     /// What the encoders report now: position plus noise, rounded to whole counts.
+    #[inline]
     pub fn sense(&mut self) -> Sensed {
         let mut q1 = self.x[0];
         let mut q2 = self.x[2];
