@@ -77,6 +77,7 @@ pub enum Profile {
 
 impl Profile {
     /// Torque at time `t_s`, N m.
+    #[inline]
     pub fn torque(&self, t: f64) -> f64 {
         use core::f64::consts::PI;
         match *self {
@@ -208,6 +209,7 @@ pub struct Disturbance {
 }
 
 /// Sum of all disturbances at time `t`.
+#[inline]
 pub fn external_torque(ds: &[Disturbance], t: f64) -> ExternalTorque {
     let mut e = ExternalTorque::default();
     for d in ds {
