@@ -643,7 +643,11 @@ impl TruthPlant {
             }
             Integrator::Ros3p | Integrator::Ros3pAdaptive => {
                 let x = self.x;
-                self.advance(u, ext, ts_s);
+                if self.cfg.integrator == Integrator::Ros3pAdaptive {
+                    self.advance_adaptive(u, ext, ts_s);
+                } else {
+                    self.advance_ros3p(u, ext, ts_s);
+                }
                 let [a1, a2] = self.last_accel;
                 let n = nominal;
                 [
@@ -754,6 +758,7 @@ impl TruthPlant {
     }
 
     /// One sample of [`Integrator::Ros3pAdaptive`].
+    #[inline(always)]
     fn advance_adaptive(&mut self, u: f64, ext: &ExternalTorque, ts_s: f64) {
         let x0 = [self.x[0], self.x[1], self.x[2], self.x[3]];
         // The first evaluation is the same for the single step and the substeps.
