@@ -92,10 +92,20 @@ pub fn round(x: f64) -> f64 {
         x
     }
 }
-/// Smallest integer not below `x` (exact, same bits as `f64::ceil`).
+/// Smallest integer not below `x` (exact, same bits as `f64::ceil` and `libm::ceil`, inline
+/// instead of a call, so that a loop calling it does not spill its registers). Below 2^52 the
+/// truncation `t` is exact and `ceil = t + 1` exactly when `t < x`; the sign of `x` is restored
+/// so that -0.4 gives -0.0 as libm does; at or beyond 2^52 (and for infinities and NaN) `x` is
+/// already integral and is returned as it is (`math::tests::ceil_matches_libm_bit_for_bit`).
 #[inline]
 pub fn ceil(x: f64) -> f64 {
-    libm::ceil(x)
+    if abs(x) < 4_503_599_627_370_496.0 {
+        let t = x as i64 as f64;
+        let r = if t < x { t + 1.0 } else { t };
+        r.copysign(x)
+    } else {
+        x
+    }
 }
 /// x^n by binary powering: the very multiplications, in the same order, that `f64::powi` does
 /// (LLVM expands a constant exponent into this square-and-multiply chain and calls compiler-rt's
@@ -126,10 +136,33 @@ pub fn powi(x: f64, n: i32) -> f64 {
 mod tests {
     extern crate std;
 
-    /// `round` and libm's agree bit for bit: halves, near-halves, signed zeros, large values
-    /// around 2^52 and 2^53, infinities, NaN, and a sweep of encoder-like quotients.
+    /// `round` and libm's agree bit for bit on [`cases`].
     #[test]
     fn round_matches_libm_bit_for_bit() {
+        for v in cases() {
+            assert_eq!(
+                super::round(v).to_bits(),
+                libm::round(v).to_bits(),
+                "round({v:e})"
+            );
+        }
+    }
+
+    /// `ceil` and libm's agree bit for bit on the same values as `round`.
+    #[test]
+    fn ceil_matches_libm_bit_for_bit() {
+        for v in cases() {
+            assert_eq!(
+                super::ceil(v).to_bits(),
+                libm::ceil(v).to_bits(),
+                "ceil({v:e})"
+            );
+        }
+    }
+
+    /// Halves, near-halves, near-integers, signed zeros, large values around 2^52 and 2^53,
+    /// infinities, NaN, and a sweep of encoder-like quotients and substep ratios.
+    fn cases() -> std::vec::Vec<f64> {
         let mut cases = std::vec![
             0.0,
             -0.0,
@@ -160,13 +193,11 @@ mod tests {
             }
             x *= 1.0173;
         }
-        for v in cases {
-            assert_eq!(
-                super::round(v).to_bits(),
-                libm::round(v).to_bits(),
-                "round({v:e})"
-            );
+        for i in -300..=300 {
+            let v = i as f64;
+            cases.extend([v, v.next_up(), v.next_down(), v + 0.25, v - 0.75]);
         }
+        cases
     }
 
     /// `powi` and the standard library's agree bit for bit on a spread of bases and exponents.
