@@ -182,9 +182,13 @@ impl Simulation {
         }
         self.k += 1;
         let mode = self.controller.config().mode;
-        *row = telemetry::Row::from_control(t, mode, &m, &out, u, r[0]);
-        row.set_truth(
+        row.set_simulated(
+            t,
             mode,
+            &m,
+            &out,
+            u,
+            r[0],
             &Truth {
                 x: [x[0], x[1], x[2], x[3]],
                 tau_m: dist[0],

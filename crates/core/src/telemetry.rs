@@ -210,24 +210,59 @@ impl Row {
     /// `u` is the command actually applied (the caller may have zeroed `out.u`). The tracking
     /// error is [`tracking_error`] of the measurement. True and raw rig columns are absent.
     pub fn from_control(t: f64, mode: Mode, m: &Measurement, out: &Output, u: f64, r: f64) -> Self {
-        Self {
-            t,
-            r,
-            q1_meas: m.q1,
-            q2_meas: m.q2,
-            dq1_est: out.x[1],
-            dq2_est: out.x[3],
-            q1_ref: out.x_ref[0],
-            q2_ref: out.x_ref[2],
-            u,
-            u_ref: out.u_ref,
-            tau_m_hat: out.estimate.matched[0],
-            tau_mis_hat: out.estimate.mismatched[0],
-            spring_force_meas: out.spring_force,
-            y: out.flat[0],
-            error: tracking_error(mode, m.q2, out.spring_force, r),
-            ..Self::default()
-        }
+        let mut row = Self::default();
+        row.set_control_columns(t, mode, m, out, u, r);
+        row
+    }
+
+    /// [`Row::from_control`] then [`Row::set_truth`], written into this row field by field (a
+    /// simulation's loop: no row is built and then copied; every column is written).
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub fn set_simulated(
+        &mut self,
+        t: f64,
+        mode: Mode,
+        m: &Measurement,
+        out: &Output,
+        u: f64,
+        r: f64,
+        tr: &Truth,
+    ) {
+        self.set_control_columns(t, mode, m, out, u, r);
+        self.seq = f64::NAN;
+        self.t_gateway_us = f64::NAN;
+        self.q1_counts = f64::NAN;
+        self.q2_counts = f64::NAN;
+        self.set_truth(mode, tr);
+    }
+
+    /// The columns [`Row::from_control`] fills.
+    #[inline]
+    fn set_control_columns(
+        &mut self,
+        t: f64,
+        mode: Mode,
+        m: &Measurement,
+        out: &Output,
+        u: f64,
+        r: f64,
+    ) {
+        self.t = t;
+        self.r = r;
+        self.q1_meas = m.q1;
+        self.q2_meas = m.q2;
+        self.dq1_est = out.x[1];
+        self.dq2_est = out.x[3];
+        self.q1_ref = out.x_ref[0];
+        self.q2_ref = out.x_ref[2];
+        self.u = u;
+        self.u_ref = out.u_ref;
+        self.tau_m_hat = out.estimate.matched[0];
+        self.tau_mis_hat = out.estimate.mismatched[0];
+        self.spring_force_meas = out.spring_force;
+        self.y = out.flat[0];
+        self.error = tracking_error(mode, m.q2, out.spring_force, r);
     }
 
     /// This row with the simulator's truth `tr` filled in, and the true tracking error
