@@ -440,6 +440,9 @@ pub struct TruthPlant {
     resolution: [f64; 2],
     /// Samples in which [`Integrator::Ros3pAdaptive`]'s error estimate rejected the single step.
     fallbacks: u64,
+    /// No contact and one substep configured: [`Integrator::Ros3pAdaptive`] may try one step
+    /// per sample (with a short enough sample; formed once from the configuration).
+    single_ok: bool,
 }
 
 /// `I - a J` for the Jacobian of an [`Eval`], eliminated down to its 2x2 core. `J` has rows
@@ -550,6 +553,7 @@ impl TruthPlant {
             last_accel: [0.0; 2],
             resolution: [cfg.motor_counts_per_rev, cfg.link_counts_per_rev].map(resolution),
             fallbacks: 0,
+            single_ok: cfg.contact.is_none() && cfg.substeps == 1,
         })
     }
 
@@ -763,9 +767,7 @@ impl TruthPlant {
         let x0 = [self.x[0], self.x[1], self.x[2], self.x[3]];
         // The first evaluation is the same for the single step and the substeps.
         let e = self.eval(&x0, u, ext);
-        let single = self.cfg.contact.is_none()
-            && self.cfg.substeps == 1
-            && ts_s * self.w[0] <= ADAPTIVE_MAX_PHASE_RAD;
+        let single = self.single_ok && ts_s * self.w[0] <= ADAPTIVE_MAX_PHASE_RAD;
         let x = if single {
             match self.ros3p::<true>(&x0, e, u, ext, ts_s, 1) {
                 Some(x) => Some(x),
