@@ -10,7 +10,9 @@
 //!
 //! The row is built by one function, [`Row::from_control`], from the measurement, the
 //! controller's output and the reference; it owns the definition of the tracking error
-//! ([`tracking_error`]). A simulation then adds its truth with [`Row::with_truth`].
+//! ([`tracking_error`]). A simulation then adds its truth with [`Row::with_truth`]; its loop
+//! does both in place with [`Row::set_simulated`] (the same control columns, one shared
+//! function).
 
 use crate::controller::{Measurement, Mode, Output};
 use core::fmt;
