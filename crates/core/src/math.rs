@@ -74,7 +74,7 @@ pub fn powf(x: f64, y: f64) -> f64 {
 /// compares). Below 2^52 the truncation `t` is exact, `x - t` is exact (same sign, |x - t| < 1,
 /// a multiple of x's ulp), and the sign of `x` is restored so that -0.4 gives -0.0 as libm
 /// does; at or beyond 2^52 (and for infinities and NaN) `x` is already integral and is
-/// returned as it is (`math::tests::round_matches_libm_bit_for_bit`).
+/// returned as it is (`math::tests::round_and_ceil_match_libm_bit_for_bit`).
 #[inline]
 pub fn round(x: f64) -> f64 {
     if abs(x) < 4_503_599_627_370_496.0 {
@@ -96,7 +96,7 @@ pub fn round(x: f64) -> f64 {
 /// instead of a call, so that a loop calling it does not spill its registers). Below 2^52 the
 /// truncation `t` is exact and `ceil = t + 1` exactly when `t < x`; the sign of `x` is restored
 /// so that -0.4 gives -0.0 as libm does; at or beyond 2^52 (and for infinities and NaN) `x` is
-/// already integral and is returned as it is (`math::tests::ceil_matches_libm_bit_for_bit`).
+/// already integral and is returned as it is (`math::tests::round_and_ceil_match_libm_bit_for_bit`).
 #[inline]
 pub fn ceil(x: f64) -> f64 {
     if abs(x) < 4_503_599_627_370_496.0 {
@@ -136,27 +136,18 @@ pub fn powi(x: f64, n: i32) -> f64 {
 mod tests {
     extern crate std;
 
-    /// `round` and libm's agree bit for bit on [`cases`].
+    /// `round` and `ceil` agree with libm's bit for bit on [`cases`].
     #[test]
-    fn round_matches_libm_bit_for_bit() {
-        for v in cases() {
-            assert_eq!(
-                super::round(v).to_bits(),
-                libm::round(v).to_bits(),
-                "round({v:e})"
-            );
-        }
-    }
-
-    /// `ceil` and libm's agree bit for bit on the same values as `round`.
-    #[test]
-    fn ceil_matches_libm_bit_for_bit() {
-        for v in cases() {
-            assert_eq!(
-                super::ceil(v).to_bits(),
-                libm::ceil(v).to_bits(),
-                "ceil({v:e})"
-            );
+    fn round_and_ceil_match_libm_bit_for_bit() {
+        type F = fn(f64) -> f64;
+        let pairs: [(&str, F, F); 2] = [
+            ("round", super::round, libm::round),
+            ("ceil", super::ceil, libm::ceil),
+        ];
+        for (name, ours, theirs) in pairs {
+            for v in cases() {
+                assert_eq!(ours(v).to_bits(), theirs(v).to_bits(), "{name}({v:e})");
+            }
         }
     }
 
