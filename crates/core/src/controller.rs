@@ -2,7 +2,7 @@
 //! references (PRC with estimates, DFC without), and state feedback `u = u_ref + K (x_ref - x)`.
 
 use crate::error::{finite, positive, CoreError};
-use crate::flatness::{flat_output_force, flat_output_position, Coefficients};
+use crate::flatness::Coefficients;
 use crate::gains::{acker_continuous, acker_discrete, Pole};
 use crate::linalg::zoh;
 use crate::model::Params;
@@ -135,7 +135,8 @@ pub struct Measurement {
 pub struct Output {
     /// Torque command after saturation, N m (zero if anything was not finite).
     pub u: f64,
-    /// Torque before saturation, N m.
+    /// Torque before saturation, `u_ref + K (x_ref - x)`, N m (summed in its own order, see
+    /// [`Controller::step`], so equal to that expression up to rounding).
     pub u_unsat: f64,
     /// True if the command was clipped or zeroed.
     pub saturated: bool,
@@ -163,6 +164,11 @@ pub struct Controller {
     /// Eq. 33-34's parameter products for `nominal`.
     flatness: Coefficients,
     k: Vector4<f64>,
+    /// The factors of the estimates `[tau_m, tau_mis, tau_mis', tau_mis'']` in
+    /// `u_ref + K (x_ref - x)` ([`Coefficients::feedback_factors`]).
+    est_gain: [f64; 4],
+    /// `b2 / m2` of `nominal`: force mode's flat-output integrator input.
+    b2_m2: f64,
     observer: AnyObserver,
     vel: [FilteredDifference; 2],
     /// Force mode flat-output integrator `[y, y']` and its ZOH model.
@@ -214,11 +220,14 @@ impl Controller {
             &Vector2::new(0.0, 1.0),
             cfg.ts_s,
         );
+        let flatness = Coefficients::new(nominal);
         let mut c = Self {
             cfg: cfg.clone(),
             nominal: *nominal,
-            flatness: Coefficients::new(nominal),
+            flatness,
             k,
+            est_gain: flatness.feedback_factors(&k),
+            b2_m2: nominal.b2 / nominal.m2,
             observer,
             vel: [fd, fd],
             y: Vector2::zeros(),
@@ -274,27 +283,38 @@ impl Controller {
                 ..Estimate::default()
             },
         };
-        let p = &self.nominal;
+        let fl = &self.flatness;
         let flat = match self.cfg.mode {
             Mode::Position => {
-                let f = flat_output_position(p, reference);
+                let f = fl.flat_output_position(reference);
                 // Track the flat output so that a live switch to force mode starts where we are.
                 self.y = Vector2::new(f[0], f[1]);
                 f
             }
             Mode::Force => {
-                let f = flat_output_force(p, self.y[0], self.y[1], reference, &used);
-                let c = f[2] + p.b2 / p.m2 * self.y[1];
+                let f = fl.flat_output_force(self.y[0], self.y[1], reference, &used);
+                let c = f[2] + self.b2_m2 * self.y[1];
                 self.y = self.y_phi * self.y + self.y_gam * c;
                 f
             }
         };
-        let (x_ref, u_ref) = self.flatness.references(&flat, &used);
-        let u_unsat = u_ref + self.k.dot(&(x_ref - x));
+        // u_unsat = u_ref + K (x_ref - x), summed as the references without estimates plus the
+        // estimates through their folded factors: the estimates, which depend on the last
+        // torque, enter through one short sum (the loop's critical path), not through x_ref.
+        let nominal = fl.nominal_references(&flat);
+        let e = nominal.x - x;
+        let k = &self.k;
+        let feedback = (k[0] * e[0] + k[1] * e[1]) + (k[2] * e[2] + k[3] * e[3]);
+        let [_, g1, g2, g3] = self.est_gain;
+        let [tm, _, _] = used.matched;
+        let [tmis, dtmis, ddtmis] = used.mismatched;
+        let u_unsat = (nominal.u + feedback) + ((tm + g1 * tmis) + (g2 * dtmis + g3 * ddtmis));
+        let (x_ref, u_ref) = fl.with_estimates(&nominal, &used);
         let lim = self.cfg.torque_limit_nm;
         let fault = !u_unsat.is_finite();
         let u = if fault { 0.0 } else { u_unsat.clamp(-lim, lim) };
         self.u_prev = u;
+        let p = &self.nominal;
         Output {
             u,
             u_unsat,

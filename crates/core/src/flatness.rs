@@ -13,13 +13,14 @@ pub fn references(p: &Params, y: &[f64; 5], est: &Estimate) -> (Vector4<f64>, f6
 
 /// The parameter products of eq. 33-34, formed once per nominal model so that
 /// [`Coefficients::references`] (what [`crate::controller::Controller::step`] calls every
-/// sample) does only the per-sample arithmetic. Each product is the very expression
-/// [`references`] used to form per call, so results keep their bits.
+/// sample) does only the per-sample arithmetic: products and sums, no division.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Coefficients {
     m2: f64,
     b2: f64,
     k: f64,
+    /// `1 / k`: the factor of tau_mis_hat and tau_mis_hat' in x_ref, and of `q2_des` in y.
+    inv_k: f64,
     /// `m1 m2`, `m1 b2 + m2 b1`, `b1 b2 + k (m1 + m2)`, `k (b1 + b2)`: the factors of y'''',
     /// y''', y'', y' in u_ref.
     u: [f64; 4],
@@ -27,6 +28,21 @@ pub struct Coefficients {
     b1_k: f64,
     /// `m1 / k`: the factor of tau_mis_hat'' in u_ref.
     m1_k: f64,
+    /// `b2 k` and `1 / (k m2)`: force mode's flat output (eq. 37-38).
+    kb: f64,
+    inv_km2: f64,
+}
+
+/// The references of eq. 33-34 without the disturbance estimates (what DFC uses), from
+/// [`Coefficients::nominal_references`]. With the estimates,
+/// `x_ref = x + [tau_mis/k, tau_mis'/k, 0, 0]` and
+/// `u_ref = u + tau_m + tau_mis + (b1/k) tau_mis' + (m1/k) tau_mis''`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Nominal {
+    /// State reference without estimates.
+    pub x: Vector4<f64>,
+    /// Feed-forward torque without estimates, N m.
+    pub u: f64,
 }
 
 impl Coefficients {
@@ -37,6 +53,7 @@ impl Coefficients {
             m2,
             b2,
             k,
+            inv_k: 1.0 / k,
             u: [
                 m1 * m2,
                 m1 * b2 + m2 * b1,
@@ -45,36 +62,79 @@ impl Coefficients {
             ],
             b1_k: b1 / k,
             m1_k: m1 / k,
+            kb: b2 * k,
+            inv_km2: 1.0 / (k * m2),
         }
+    }
+
+    /// The factors of `[tau_m, tau_mis, tau_mis', tau_mis'']` in `u_ref + K (x_ref - x)` for the
+    /// feedback gain `gain`: `[1, 1 + K0/k, b1/k + K1/k, m1/k]` (the estimates enter `x_ref` in
+    /// its first two rows only). The controller adds the estimates to its feedback through
+    /// these, in one short sum.
+    pub fn feedback_factors(&self, gain: &Vector4<f64>) -> [f64; 4] {
+        [
+            1.0,
+            1.0 + gain[0] * self.inv_k,
+            self.b1_k + gain[1] * self.inv_k,
+            self.m1_k,
+        ]
+    }
+
+    /// The references without estimates from the flat output derivatives `[y, .., y'''']`.
+    #[inline]
+    pub fn nominal_references(&self, y: &[f64; 5]) -> Nominal {
+        let Self { m2, b2, k, u, .. } = *self;
+        Nominal {
+            x: Vector4::new(
+                (m2 * y[2] + b2 * y[1]) + k * y[0],
+                (m2 * y[3] + b2 * y[2]) + k * y[1],
+                k * y[0],
+                k * y[1],
+            ),
+            u: (u[0] * y[4] + u[1] * y[3]) + (u[2] * y[2] + u[3] * y[1]),
+        }
+    }
+
+    /// The nominal references with the estimates added: `(x_ref, u_ref)`.
+    #[inline]
+    pub fn with_estimates(&self, n: &Nominal, est: &Estimate) -> (Vector4<f64>, f64) {
+        let [tm, _, _] = est.matched;
+        let [tmis, dtmis, ddtmis] = est.mismatched;
+        let mut x = n.x;
+        x[0] += tmis * self.inv_k;
+        x[1] += dtmis * self.inv_k;
+        let u = n.u + ((tm + tmis) + (self.b1_k * dtmis + self.m1_k * ddtmis));
+        (x, u)
     }
 
     /// [`references`] with these coefficients.
     #[inline]
     pub fn references(&self, y: &[f64; 5], est: &Estimate) -> (Vector4<f64>, f64) {
-        let Self { m2, b2, k, u, .. } = *self;
-        let [tm, _, _] = est.matched;
-        let [tmis, dtmis, ddtmis] = est.mismatched;
-        let x_ref = Vector4::new(
-            m2 * y[2] + b2 * y[1] + k * y[0] + tmis / k,
-            m2 * y[3] + b2 * y[2] + k * y[1] + dtmis / k,
-            k * y[0],
-            k * y[1],
-        );
-        let u_ref = u[0] * y[4]
-            + u[1] * y[3]
-            + u[2] * y[2]
-            + u[3] * y[1]
-            + tm
-            + tmis
-            + self.b1_k * dtmis
-            + self.m1_k * ddtmis;
-        (x_ref, u_ref)
+        self.with_estimates(&self.nominal_references(y), est)
+    }
+
+    /// Position mode (eq. 35-36): `y = q2_des / k`, derivative by derivative, through the
+    /// stored `1 / k`.
+    #[inline]
+    pub fn flat_output_position(&self, q2_des: &[f64; 5]) -> [f64; 5] {
+        q2_des.map(|v| v * self.inv_k)
+    }
+
+    /// Force mode (eq. 37-38), see [`flat_output_force`]; divisions by `k m2` through the
+    /// stored `1 / (k m2)`.
+    #[inline]
+    pub fn flat_output_force(&self, y: f64, dy: f64, f_des: &[f64; 5], est: &Estimate) -> [f64; 5] {
+        let (kb, c) = (self.kb, self.inv_km2);
+        let ddy = (f_des[0] - est.mismatched[0] - kb * dy) * c;
+        let d3y = (f_des[1] - est.mismatched[1] - kb * ddy) * c;
+        let d4y = (f_des[2] - est.mismatched[2] - kb * d3y) * c;
+        [y, dy, ddy, d3y, d4y]
     }
 }
 
 /// Position mode (eq. 35-36): `y = q2_des / k`, derivative by derivative.
 pub fn flat_output_position(p: &Params, q2_des: &[f64; 5]) -> [f64; 5] {
-    q2_des.map(|v| v / p.k)
+    Coefficients::new(p).flat_output_position(q2_des)
 }
 
 /// Force mode (eq. 37-38): `y'' = (F - tau_mis - b2 k y') / (k m2)` and its two derivatives,
@@ -86,12 +146,7 @@ pub fn flat_output_force(
     f_des: &[f64; 5],
     est: &Estimate,
 ) -> [f64; 5] {
-    let c = p.k * p.m2;
-    let kb = p.b2 * p.k;
-    let ddy = (f_des[0] - est.mismatched[0] - kb * dy) / c;
-    let d3y = (f_des[1] - est.mismatched[1] - kb * ddy) / c;
-    let d4y = (f_des[2] - est.mismatched[2] - kb * d3y) / c;
-    [y, dy, ddy, d3y, d4y]
+    Coefficients::new(p).flat_output_force(y, dy, f_des, est)
 }
 
 #[cfg(test)]

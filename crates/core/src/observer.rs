@@ -217,19 +217,58 @@ fn psub(a: P, b: P) -> P {
     [a[0] - b[0], a[1] - b[1]]
 }
 
-/// [`DigitalDob`]'s tracker coefficients, each in both lanes: `F[i][j]` off the diagonal, `h[1]`,
-/// `h[2]` and the gain `l`.
+/// [`DigitalDob`]'s update folded into one step, each coefficient in both lanes (lane 0 the
+/// matched channel, lane 1 the mismatched one).
+///
+/// With `P = Gamma_d^+`, the measurement `d = P (x - Phi x_prev - Gamma u)` and the tracker
+/// `xi = pred + l (d - h . pred)`, `pred = F xi_prev`, give
+/// `xi = M xi_prev + l (P x - (P Phi) x_prev) - (l (P Gamma)) u` with `M = (I - l h^T) F`.
+/// The torque `u`, which the controller computes from the previous estimates, enters last and
+/// through one product, and the tracker's own recursion is one 3 x 3 product: the sample-to-sample
+/// chain of dependent operations is short, and nothing is divided.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct TrackerLanes {
-    f01: P,
-    f02: P,
-    f10: P,
-    f12: P,
-    f20: P,
-    f21: P,
-    h1: P,
-    h2: P,
+struct Folded {
+    /// Columns of `P`: `[P[0][j], P[1][j]]`.
+    p: [P; 4],
+    /// Columns of `P Phi`.
+    p_phi: [P; 4],
+    /// `M[i][j]` in both lanes.
+    m: [[P; 3]; 3],
+    /// `l[i]` in both lanes.
     l: [P; 3],
+    /// `l[i] (P Gamma)`: lane c is `l[i] (P Gamma)[c]`.
+    lam: [P; 3],
+}
+
+impl Folded {
+    fn new(
+        pinv: &Matrix2x4<f64>,
+        model: &Discrete,
+        f: &Matrix3<f64>,
+        h: &Vector3<f64>,
+        l: &Vector3<f64>,
+    ) -> Self {
+        let p_phi = pinv * model.phi;
+        let p_gam = pinv * model.gamma;
+        let m = (Matrix3::identity() - l * h.transpose()) * f;
+        let col = |a: &Matrix2x4<f64>, j: usize| [a[(0, j)], a[(1, j)]];
+        Self {
+            p: core::array::from_fn(|j| col(pinv, j)),
+            p_phi: core::array::from_fn(|j| col(&p_phi, j)),
+            m: core::array::from_fn(|i| core::array::from_fn(|j| [m[(i, j)]; 2])),
+            l: core::array::from_fn(|i| [l[i]; 2]),
+            lam: core::array::from_fn(|i| [l[i] * p_gam[0], l[i] * p_gam[1]]),
+        }
+    }
+}
+
+/// `(a0 b0 + a1 b1) + (a2 b2 + a3 b3)` in both lanes, the four `b` scalars broadcast.
+#[inline(always)]
+fn dot4(a: &[P; 4], b: &Vector4<f64>) -> P {
+    padd(
+        padd(pmul(a[0], [b[0]; 2]), pmul(a[1], [b[1]; 2])),
+        padd(pmul(a[2], [b[2]; 2]), pmul(a[3], [b[3]; 2])),
+    )
 }
 
 /// Discrete-time observer: exact one-sample disturbance measurement, then a third-order tracker.
@@ -240,8 +279,8 @@ pub struct DigitalDob {
     f: Matrix3<f64>,
     h: Vector3<f64>,
     gain: Vector3<f64>,
-    /// The tracker's coefficients (from `f`, `h`, `gain`), each twice: one per channel lane.
-    lanes: TrackerLanes,
+    /// The update's coefficients (from all of the above), folded into one step.
+    folded: Folded,
     /// Tracker states `[d, d', d'']`, each `[matched, mismatched]`: the two channels side by
     /// side, so that their identical arithmetic pairs up in SIMD lanes.
     xi: [[f64; 2]; 3],
@@ -266,23 +305,14 @@ impl DigitalDob {
         let fd = DMatrix::from_fn(3, 3, |i, j| f[(i, j)]);
         let hd = DVector::from_fn(3, |i, _| h[i]);
         let l = observer_gain_discrete(&fd, &hd, &[Pole::real(z); 3])?;
+        let gain = Vector3::new(l[0], l[1], l[2]);
         Ok(Self {
+            folded: Folded::new(&pinv, &model, &f, &h, &gain),
             model,
             pinv,
             f,
             h,
-            gain: Vector3::new(l[0], l[1], l[2]),
-            lanes: TrackerLanes {
-                f01: [f[(0, 1)]; 2],
-                f02: [f[(0, 2)]; 2],
-                f10: [f[(1, 0)]; 2],
-                f12: [f[(1, 2)]; 2],
-                f20: [f[(2, 0)]; 2],
-                f21: [f[(2, 1)]; 2],
-                h1: [h[1]; 2],
-                h2: [h[2]; 2],
-                l: [[l[0]; 2], [l[1]; 2], [l[2]; 2]],
-            },
+            gain,
             xi: [[0.0; 2]; 3],
             x_prev: Vector4::zeros(),
         })
@@ -295,52 +325,28 @@ impl DisturbanceObserver for DigitalDob {
         self.x_prev = *x;
     }
 
-    /// Written out element by element: the very operations, in the very order, of the nalgebra
-    /// expressions `r = x - Phi x_prev - Gamma u`, `d = Gamma_d^+ r`, `pred = F xi`,
-    /// `innov = d - h . pred`, `xi = pred + l innov` (nalgebra's matrix-vector product sums
-    /// column by column from the left, its 3-vector dot product `(a + b) + c`), two lanes at a
-    /// time: rows 0-1 and 2-3 of `r` (adjacent in the column-major matrices), and the matched
-    /// and mismatched channels of the tracker. Only products by an exact 1 (F's diagonal, h's
-    /// first entry) are left out, which change no bit; the products by F's exact zeros stay,
-    /// since `0 x + y` is not `y` for a signed zero or a non-finite `x`.
-    /// `tests::digital_update_is_the_matrix_form_bit_for_bit` holds it to the matrix form.
+    /// Measurement and tracker folded into one step,
+    /// `xi = M xi_prev + l (P x - (P Phi) x_prev) - (l P Gamma) u` with `P = Gamma_d^+` and
+    /// `M = (I - l h^T) F`, both channels at a time. It equals the matrix form
+    /// `r = x - Phi x_prev - Gamma u`, `d = Gamma_d^+ r`, `pred = F xi`,
+    /// `innov = d - h . pred`, `xi = pred + l innov` up to rounding
+    /// (`tests::digital_update_is_the_matrix_form`).
     #[inline]
     fn update(&mut self, x: &Vector4<f64>, u_prev: f64) -> Estimate {
-        let phi = self.model.phi.as_slice();
-        let g = self.model.gamma.as_slice();
-        let xp = self.x_prev;
-        let pair = |s: &[f64], i: usize| -> P { [s[i], s[i + 1]] };
-        let mut r = [[0.0; 2]; 2];
-        for (half, r) in r.iter_mut().enumerate() {
-            let i = 2 * half;
-            let mut p = pmul(pair(phi, i), [xp[0]; 2]);
-            for j in 1..4 {
-                p = padd(p, pmul(pair(phi, 4 * j + i), [xp[j]; 2]));
-            }
-            *r = psub(psub([x[i], x[i + 1]], p), pmul(pair(g, i), [u_prev; 2]));
-        }
-        let r = [r[0][0], r[0][1], r[1][0], r[1][1]];
-        let pv = self.pinv.as_slice();
-        let mut d = pmul(pair(pv, 0), [r[0]; 2]);
-        for (j, rj) in r.iter().enumerate().skip(1) {
-            d = padd(d, pmul(pair(pv, 2 * j), [*rj; 2]));
-        }
-        let c = &self.lanes;
-        let [a, b, cc] = self.xi;
-        let pred = [
-            padd(padd(a, pmul(c.f01, b)), pmul(c.f02, cc)),
-            padd(padd(pmul(c.f10, a), b), pmul(c.f12, cc)),
-            padd(padd(pmul(c.f20, a), pmul(c.f21, b)), cc),
-        ];
-        let innov = psub(
-            d,
-            padd(padd(pred[0], pmul(c.h1, pred[1])), pmul(c.h2, pred[2])),
-        );
-        let xi = [
-            padd(pred[0], pmul(c.l[0], innov)),
-            padd(pred[1], pmul(c.l[1], innov)),
-            padd(pred[2], pmul(c.l[2], innov)),
-        ];
+        let c = &self.folded;
+        let d = psub(dot4(&c.p, x), dot4(&c.p_phi, &self.x_prev));
+        let [a, b, e] = self.xi;
+        let row = |i: usize| {
+            let m = &c.m[i];
+            psub(
+                padd(
+                    padd(pmul(m[0], a), pmul(m[1], b)),
+                    padd(pmul(m[2], e), pmul(c.l[i], d)),
+                ),
+                pmul(c.lam[i], [u_prev; 2]),
+            )
+        };
+        let xi = [row(0), row(1), row(2)];
         self.xi = xi;
         self.x_prev = *x;
         Estimate {
@@ -608,8 +614,9 @@ mod tests {
         );
     }
 
-    /// The digital observer's update as it was written with nalgebra's operators (the
-    /// reference the written-out [`DigitalDob::update`] must equal bit for bit).
+    /// The digital observer's update written with nalgebra's operators, as the paper's
+    /// structure reads: measurement, then prediction and correction (the reference the folded
+    /// [`DigitalDob::update`] must equal up to rounding).
     fn digital_update_matrix_form(o: &mut DigitalDob, x: &Vector4<f64>, u_prev: f64) -> Estimate {
         let r = x - o.model.phi * o.x_prev - o.model.gamma * u_prev;
         let d = o.pinv * r;
@@ -632,27 +639,13 @@ mod tests {
         }
     }
 
+    /// The folded update against the matrix form, both driven by the same inputs (each keeps
+    /// its own state): over long random runs at three bandwidths every estimate agrees to a
+    /// relative 1e-12 of the run's largest estimate of that kind, and non-finite or signed-zero
+    /// inputs give non-finite estimates in the same places.
     #[test]
-    fn digital_update_is_the_matrix_form_bit_for_bit() {
+    fn digital_update_is_the_matrix_form() {
         let p = Params::paper();
-        // Bits, with every NaN as one value: which NaN (sign, payload) comes out of an operation
-        // on two NaNs depends on the operand order, which is no result (a CSV writes `NaN`).
-        let bits = |e: &Estimate| {
-            let b = |v: f64| {
-                if v.is_nan() {
-                    f64::NAN.to_bits()
-                } else {
-                    v.to_bits()
-                }
-            };
-            let mut v = [0u64; 6];
-            for i in 0..3 {
-                v[i] = b(e.matched[i]);
-                v[3 + i] = b(e.mismatched[i]);
-            }
-            v
-        };
-        // States with signed zeros, tiny, huge and non-finite values, and a long smooth run.
         let specials = [
             0.0,
             -0.0,
@@ -664,30 +657,62 @@ mod tests {
             f64::NAN,
         ];
         let mut rng = crate::rng::Rng::new(7);
+        let flat = |e: &Estimate| {
+            let mut v = [0.0; 6];
+            v[..3].copy_from_slice(&e.matched);
+            v[3..].copy_from_slice(&e.mismatched);
+            v
+        };
         for g in [200.0, 700.0, 1500.0] {
             let mut a = DigitalDob::new(&p, g, 5e-4).unwrap();
             let mut b = a;
             a.reset(&Vector4::zeros());
             b.reset(&Vector4::zeros());
-            for k in 0..3000 {
+            let mut pairs = vec![];
+            for k in 0..9000 {
+                let special = k % 500 < 3;
                 let pick = |i: usize| specials[(k * 7 + i * 3) % specials.len()];
-                let x = if k % 50 < 3 {
+                let x = if special {
                     Vector4::new(pick(0), pick(1), pick(2), pick(3))
                 } else {
                     Vector4::from_fn(|_, _| 1e-2 * rng.normal())
                 };
-                let u = if k % 50 == 1 {
+                let u = if k % 500 == 1 {
                     pick(4)
                 } else {
                     1e-3 * rng.normal()
                 };
-                let ea = a.update(&x, u);
-                let eb = digital_update_matrix_form(&mut b, &x, u);
-                assert_eq!(bits(&ea), bits(&eb), "g {g} step {k}: {ea:?} vs {eb:?}");
-                if k % 50 == 2 {
-                    // Leave the non-finite excursion behind: both restart alike.
+                let ea = flat(&a.update(&x, u));
+                let eb = flat(&digital_update_matrix_form(&mut b, &x, u));
+                for i in 0..6 {
+                    assert_eq!(
+                        ea[i].is_finite(),
+                        eb[i].is_finite(),
+                        "g {g} step {k} estimate {i}: {} vs {}",
+                        ea[i],
+                        eb[i]
+                    );
+                }
+                if !special && k % 500 > 10 {
+                    pairs.push((ea, eb));
+                }
+                if k % 500 == 2 {
+                    // Leave the excursion behind: both restart alike.
                     a.reset(&Vector4::zeros());
                     b.reset(&Vector4::zeros());
+                }
+            }
+            for i in 0..6 {
+                let scale = pairs.iter().map(|(_, b)| b[i].abs()).fold(0.0, f64::max);
+                assert!(scale > 0.0);
+                for (ea, eb) in &pairs {
+                    let rel = (ea[i] - eb[i]).abs() / scale;
+                    assert!(
+                        rel <= 1e-12,
+                        "g {g} estimate {i}: {} vs {} (scale {scale})",
+                        ea[i],
+                        eb[i]
+                    );
                 }
             }
         }

@@ -43,9 +43,8 @@ impl VelocitySource {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FilteredDifference {
     a: f64,
-    /// `1 - a`, formed once (the same value the update formed per call).
-    one_minus_a: f64,
-    ts_s: f64,
+    /// `(1 - a) / Ts`, formed once.
+    gain: f64,
     q_prev: f64,
     v: f64,
 }
@@ -58,8 +57,7 @@ impl FilteredDifference {
         let a = crate::math::exp(-bandwidth_rad_s * ts_s);
         Ok(Self {
             a,
-            one_minus_a: 1.0 - a,
-            ts_s,
+            gain: (1.0 - a) / ts_s,
             q_prev: 0.0,
             v: 0.0,
         })
@@ -72,7 +70,7 @@ impl FilteredDifference {
     /// Feeds position `q[k]`, returns the velocity estimate `v[k]`.
     #[inline]
     pub fn update(&mut self, q: f64) -> f64 {
-        self.v = self.a * self.v + self.one_minus_a * (q - self.q_prev) / self.ts_s;
+        self.v = self.a * self.v + self.gain * (q - self.q_prev);
         self.q_prev = q;
         self.v
     }

@@ -130,23 +130,23 @@ fn golden_metrics_are_pinned() {
     let close = |a: f64, b: f64| ((a - b) / b).abs() < 1e-12;
     let m = run(&builtin("fig4").unwrap(), |_| {}).unwrap();
     assert!(
-        close(m.rms_error, 0.0033902118198310023),
+        close(m.rms_error, 0.0034048240504840396),
         "{:?}",
         m.rms_error
     );
-    assert!(close(m.u_noise, 0.01718728240820061), "{:?}", m.u_noise);
+    assert!(close(m.u_noise, 0.01746631823702326), "{:?}", m.u_noise);
     assert!(
-        close(m.windows[0].rms_error, 0.0038565763756648),
+        close(m.windows[0].rms_error, 0.0038432298997419954),
         "{:?}",
         m.windows[0].rms_error
     );
     let m = run(&builtin("fig7").unwrap(), |_| {}).unwrap();
     assert!(
-        close(m.rms_error, 0.00039222410515376085),
+        close(m.rms_error, 0.00039222410637208767),
         "{:?}",
         m.rms_error
     );
-    assert!(close(m.u_noise, 0.0011188608614391765), "{:?}", m.u_noise);
+    assert!(close(m.u_noise, 0.001118860861439175), "{:?}", m.u_noise);
 }
 
 /// Determinism: two runs of the same experiment are identical bit for bit.
