@@ -329,6 +329,19 @@ impl Controller {
         }
     }
 
+    /// The velocity filters' last estimates `[q1', q2']`, rad/s (positions 1 and 3 of
+    /// [`Controller::state`]). The filters run whatever the velocity source, so these are the
+    /// filtered differences of the positions fed so far.
+    pub fn filtered_velocities(&self) -> [f64; 2] {
+        [self.vel[0].state()[1], self.vel[1].state()[1]]
+    }
+
+    /// The torque the last step commanded (after saturation), N m: the last entry of
+    /// [`Controller::state`], what the observer takes as applied over the next sample.
+    pub fn last_torque(&self) -> f64 {
+        self.u_prev
+    }
+
     /// Number of internal states (velocity filters, observer, force integrator, last torque).
     pub fn state_len(&self) -> usize {
         4 + self.observer.state_len() + 2 + 1

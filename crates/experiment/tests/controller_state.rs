@@ -44,6 +44,36 @@ fn state_moves_to_another_controller_bit_for_bit() {
     }
 }
 
+/// The named accessors read the state's velocity-filter estimates and last torque: the last torque
+/// is the command the last step returned.
+#[test]
+fn accessors_read_the_filtered_velocities_and_the_last_torque() {
+    let e = sea_experiment::builtin("fig4").unwrap();
+    let mut c = Controller::new(&e.controller, &e.nominal).unwrap();
+    let mut state = vec![0.0; c.state_len()];
+    for k in 0..300 {
+        let m = Measurement {
+            q1: 1e-3 * k as f64,
+            q2: 0.5e-3 * k as f64,
+            dq1: 0.0,
+            dq2: 0.0,
+        };
+        let u = c
+            .step(&m, &e.reference.eval(k as f64 * e.controller.ts_s))
+            .u;
+        c.state(&mut state);
+        assert_eq!(c.filtered_velocities(), [state[1], state[3]]);
+        assert_eq!(c.last_torque().to_bits(), u.to_bits());
+        assert_eq!(c.last_torque().to_bits(), state[state.len() - 1].to_bits());
+    }
+    // 1 mrad and 0.5 mrad per 0.5 ms sample: the filters settle on 2 and 1 rad/s.
+    let [v1, v2] = c.filtered_velocities();
+    assert!(
+        (v1 - 2.0).abs() < 1e-6 && (v2 - 1.0).abs() < 1e-6,
+        "{v1} {v2}"
+    );
+}
+
 /// A state of the wrong length or with a non-finite value is refused, and nothing changes.
 #[test]
 fn bad_states_are_refused_and_change_nothing() {

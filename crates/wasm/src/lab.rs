@@ -708,7 +708,8 @@ mod tests {
         rig.controller().state(&mut state);
         // The twin from run_started.start, and the old twin (at rest, fresh controller).
         let mut e_twin = e2.clone();
-        e_twin.plant.initial_state = [q1, state[1], q2, state[3]];
+        let [dq1, dq2] = rig.controller().filtered_velocities();
+        e_twin.plant.initial_state = [q1, dq1, q2, dq2];
         let mut twin = LabCore::new(e_twin, LabOptions::default()).unwrap();
         twin.import_controller_state(&state).unwrap();
         let mut e_old = e2.clone();

@@ -242,15 +242,14 @@ pub const OVER_TORQUE_SAMPLES: u32 = 20;
 fn run_start(seq: u64, m: &Measurement, c: &Controller) -> sea_protocol::ui::RunStart {
     let mut state = vec![0.0; c.state_len()];
     c.state(&mut state);
-    // `Controller::state`'s layout: [q1_prev, dq1, q2_prev, dq2] of the velocity filters first,
-    // the last torque last.
+    let [dq1, dq2] = c.filtered_velocities();
     sea_protocol::ui::RunStart {
         seq,
         q1_rad: m.q1,
         q2_rad: m.q2,
-        dq1_rad_s: state[1],
-        dq2_rad_s: state[3],
-        held_torque_nm: state[state.len() - 1],
+        dq1_rad_s: dq1,
+        dq2_rad_s: dq2,
+        held_torque_nm: c.last_torque(),
         controller: state,
     }
 }
