@@ -4,6 +4,7 @@ mod args;
 mod design;
 mod identify;
 mod map;
+mod map_plot;
 mod mcap_out;
 mod plot;
 

@@ -11,6 +11,7 @@
 //! Robustness view (crates/wasm/src/map.rs), so a map from the page is the same bytes too.
 
 use crate::args::Args;
+use crate::map_plot;
 use anyhow::{anyhow, bail, Context, Result};
 use sea_core::controller::Law;
 use sea_core::map::{self, Axis, Cell, Dist, Factor, GridSpec, MonteCarloSpec};
@@ -127,7 +128,7 @@ fn shard(s: &str) -> Result<(usize, usize)> {
 }
 
 /// The options of `sea map` (besides the experiment's).
-pub const VALUED: [&str; 11] = [
+pub const VALUED: [&str; 12] = [
     "law",
     "metric",
     "out",
@@ -139,6 +140,7 @@ pub const VALUED: [&str; 11] = [
     "seed",
     "file",
     "shard-env",
+    "slice",
 ];
 /// Options of `sea map` that may repeat.
 pub const REPEATED: [&str; 2] = ["axis", "dist"];
@@ -146,11 +148,11 @@ pub const REPEATED: [&str; 2] = ["axis", "dist"];
 /// `sea map ...` and `sea map merge ...`.
 pub fn command(rest: &[String]) -> Result<()> {
     if rest.first().map(|s| s.as_str()) == Some("merge") {
-        let a = Args::parse(&rest[1..], &["out", "csv", "plot", "metric"], &[])?;
+        let a = Args::parse(&rest[1..], &["out", "csv", "plot", "metric", "slice"], &[])?;
         return merge(&a);
     }
     if rest.first().map(|s| s.as_str()) == Some("plot") {
-        let a = Args::parse(&rest[1..], &["csv", "plot", "metric"], &[])?;
+        let a = Args::parse(&rest[1..], &["csv", "plot", "metric", "slice"], &[])?;
         return replot(&a);
     }
     let a = Args::parse_repeated(rest, &VALUED, &REPEATED, &[])?;
@@ -217,6 +219,7 @@ pub fn command(rest: &[String]) -> Result<()> {
     };
     let metric = a.get("metric").unwrap_or("rms_error").to_string();
     check_metric(&e, &metric)?;
+    check_plot_options(a.get("plot"), a.get("slice"), &study)?;
     let shard = match (a.get("shard"), a.get("shard-env")) {
         (Some(_), Some(_)) => bail!("give --shard I/N or --shard-env VAR/N, not both"),
         (Some(s), None) => Some(shard(s)?),
@@ -247,10 +250,7 @@ pub fn command(rest: &[String]) -> Result<()> {
         write(csv, &map_file::csv(&study.factor_names(), &cells))?;
     }
     if let Some(p) = a.get("plot") {
-        match &study {
-            Study::Grid(g) => write(p, &heatmap_svg(&e.name, g, &cells, &metric)?)?,
-            Study::MonteCarlo(_) => bail!("--plot draws grids; for --monte-carlo use --csv"),
-        }
+        write(p, &figure(&e, &study, &cells, &metric, a.get("slice"))?)?;
     }
     summary(&study, &cells, &metric);
     eprintln!(
@@ -500,43 +500,65 @@ fn replot(a: &Args) -> Result<()> {
     let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {p}"))?;
     let file = MapFile::parse(p, &text)?;
     if file.shard.is_some() || !file.complete {
-        bail!("{p}: not a whole map (a shard or an interrupted run); merge or rerun it first");
+        eprintln!(
+            "{p}: not a whole map (a shard or an interrupted run): {} cells; the plot draws the missing ones grey",
+            file.cells.len()
+        );
     }
     outputs(a, &file)
 }
 
-/// `--csv` and `--plot` of a whole map file.
+/// `--csv` and `--plot` of a map file (a whole map, or a shard / interrupted map whose missing
+/// cells the plot draws grey), checked by `map_file::open`.
 fn outputs(a: &Args, file: &MapFile) -> Result<()> {
-    if a.get("csv").is_some() || a.get("plot").is_some() {
-        let h: serde_json::Value = serde_json::from_str(&file.header)?;
-        let parsed: Vec<Cell> = file
-            .cells
-            .iter()
-            .map(|l| serde_json::from_str(l))
-            .collect::<Result<_, _>>()?;
-        if h["kind"] == "grid" {
-            let g: GridSpec = serde_json::from_value(h["spec"].clone())?;
-            let names: Vec<&str> = g.axes.iter().map(|a| a.factor.name()).collect();
-            if let Some(csv) = a.get("csv") {
-                write(csv, &map_file::csv(&names, &parsed))?;
-            }
-            if let Some(p) = a.get("plot") {
-                let metric = a.get("metric").unwrap_or("rms_error");
-                let name = h["scenario"].as_str().unwrap_or("map");
-                write(p, &heatmap_svg(name, &g, &parsed, metric)?)?;
-            }
-        } else {
-            let m: MonteCarloSpec = serde_json::from_value(h["spec"].clone())?;
-            let names: Vec<&str> = m.factors.iter().map(|(f, _)| f.name()).collect();
-            if let Some(csv) = a.get("csv") {
-                write(csv, &map_file::csv(&names, &parsed))?;
-            }
-            if a.get("plot").is_some() {
-                bail!("--plot draws grids; for Monte Carlo use --csv");
-            }
-        }
+    if a.get("csv").is_none() && a.get("plot").is_none() {
+        return Ok(());
+    }
+    let o = map_file::open(&file.text()).map_err(|why| anyhow!("{why}"))?;
+    let metric = a.get("metric").unwrap_or("rms_error");
+    check_metric(&o.experiment, metric)?;
+    check_plot_options(a.get("plot"), a.get("slice"), &o.study)?;
+    if let Some(csv) = a.get("csv") {
+        write(csv, &map_file::csv(&o.study.factor_names(), &o.cells))?;
+    }
+    if let Some(p) = a.get("plot") {
+        write(
+            p,
+            &figure(&o.experiment, &o.study, &o.cells, metric, a.get("slice"))?,
+        )?;
     }
     Ok(())
+}
+
+/// `--slice` needs `--plot` and a grid; a bad slice is refused before any cell runs.
+fn check_plot_options(plot: Option<&str>, slice: Option<&str>, study: &Study) -> Result<()> {
+    if let Some(p) = plot {
+        if !p.ends_with(".svg") {
+            bail!("--plot: only .svg output is supported, got {p:?}");
+        }
+    }
+    match (slice, study) {
+        (None, Study::Grid(g)) if plot.is_some() => map_plot::layout(g, None).map(|_| ()),
+        (None, _) => Ok(()),
+        (Some(_), _) if plot.is_none() => bail!("--slice belongs to --plot"),
+        (Some(s), Study::Grid(g)) => map_plot::layout(g, Some(s)).map(|_| ()),
+        (Some(_), Study::MonteCarlo(_)) => bail!("--slice: a Monte Carlo study has no axes"),
+    }
+}
+
+/// The SVG of `--plot`: the heat map of a grid or the histogram and ECDF of a Monte Carlo study.
+fn figure(
+    e: &Experiment,
+    study: &Study,
+    cells: &[Cell],
+    metric: &str,
+    slice: Option<&str>,
+) -> Result<String> {
+    let force = matches!(e.controller.mode, sea_core::Mode::Force);
+    match study {
+        Study::Grid(g) => map_plot::heatmap_svg(&e.name, force, g, cells, metric, slice),
+        Study::MonteCarlo(_) => map_plot::monte_carlo_svg(&e.name, force, study, cells, metric),
+    }
 }
 
 fn write(path: &str, text: &str) -> Result<()> {
@@ -549,188 +571,4 @@ fn write(path: &str, text: &str) -> Result<()> {
 /// `map_file::summary_text`, the table the page's Robustness view shows too.
 fn summary(study: &Study, cells: &[Cell], metric: &str) {
     print!("{}", map_file::summary_text(study, cells, metric));
-}
-
-/// A colour on a perceptually ordered dark-blue -> yellow ramp, `t` in 0..=1.
-fn colour(t: f64) -> String {
-    const STOPS: [(f64, f64, f64); 5] = [
-        (68.0, 1.0, 84.0),
-        (59.0, 82.0, 139.0),
-        (33.0, 145.0, 140.0),
-        (94.0, 201.0, 98.0),
-        (253.0, 231.0, 37.0),
-    ];
-    let t = t.clamp(0.0, 1.0) * (STOPS.len() - 1) as f64;
-    let i = (t as usize).min(STOPS.len() - 2);
-    let f = t - i as f64;
-    let (a, b) = (STOPS[i], STOPS[i + 1]);
-    let m = |x: f64, y: f64| (x + (y - x) * f).round() as u8;
-    format!("#{:02x}{:02x}{:02x}", m(a.0, b.0), m(a.1, b.1), m(a.2, b.2))
-}
-
-/// The heat map: one panel per law side by side on one shared log colour scale, unstable cells
-/// hatched grey, the stability boundary drawn as a thick line between stable and unstable
-/// neighbours. One axis: a single row; the first axis runs left to right.
-fn heatmap_svg(name: &str, g: &GridSpec, cells: &[Cell], metric: &str) -> Result<String> {
-    if g.axes.len() > 2 {
-        bail!(
-            "--plot draws one or two axes, this map has {}",
-            g.axes.len()
-        );
-    }
-    let nx = g.axes[0].values.len();
-    let ny = g.axes.get(1).map_or(1, |a| a.values.len());
-    let (cw, ch) = ((360.0 / nx as f64).max(4.0), (300.0 / ny as f64).max(4.0));
-    let (pw, ph) = (cw * nx as f64, ch * ny as f64);
-    let (left, top, gap) = (70.0, 50.0, 60.0);
-    let width = left + g.laws.len() as f64 * (pw + gap) + 80.0;
-    let height = top + ph + 70.0;
-    let value = |c: &Cell| {
-        map::metric(&c.metrics, metric)
-            .filter(|v| c.metrics.stable && *v > 0.0 && v.is_finite())
-            .map(f64::log10)
-    };
-    let (lo, hi) = cells
-        .iter()
-        .filter_map(value)
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-            (a.min(v), b.max(v))
-        });
-    let span = if hi > lo { hi - lo } else { 1.0 };
-    let mut s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width:.0}\" height=\"{height:.0}\" font-family=\"sans-serif\" font-size=\"11\" shape-rendering=\"crispEdges\">\n\
-         <defs><pattern id=\"hatch\" width=\"6\" height=\"6\" patternUnits=\"userSpaceOnUse\" patternTransform=\"rotate(45)\">\
-         <rect width=\"6\" height=\"6\" fill=\"#ccc\"/><line x1=\"0\" y1=\"0\" x2=\"0\" y2=\"6\" stroke=\"#888\" stroke-width=\"2\"/></pattern></defs>\n\
-         <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n\
-         <text x=\"{left}\" y=\"18\" font-size=\"13\">{} — {metric} (log colour scale; hatched: diverged; thick line: stability boundary of the runs; dashed red: of the linearised loop)</text>\n",
-        xml(name)
-    );
-    let ax = &g.axes[0];
-    for (li, law) in g.laws.iter().enumerate() {
-        let x0 = left + li as f64 * (pw + gap);
-        s.push_str(&format!(
-            "<text x=\"{:.1}\" y=\"{:.1}\" font-size=\"13\" text-anchor=\"middle\">{}</text>\n",
-            x0 + pw / 2.0,
-            top - 8.0,
-            law.name().to_uppercase()
-        ));
-        let pts = g.points();
-        let at = |ix: usize, iy: usize| &cells[li * pts + ix * ny + iy];
-        for ix in 0..nx {
-            for iy in 0..ny {
-                let c = at(ix, iy);
-                let fill = match value(c) {
-                    Some(v) => colour((v - lo) / span),
-                    None => "url(#hatch)".to_string(),
-                };
-                let (x, y) = (x0 + ix as f64 * cw, top + (ny - 1 - iy) as f64 * ch);
-                s.push_str(&format!(
-                    "<rect x=\"{x:.1}\" y=\"{y:.1}\" width=\"{cw:.1}\" height=\"{ch:.1}\" fill=\"{fill}\"><title>{} {}={}{} stable={} spectral_radius={} {metric}={:e}</title></rect>\n",
-                    law.name(),
-                    ax.factor.name(),
-                    ax.values[ix],
-                    g.axes.get(1).map_or(String::new(), |a| format!(" {}={}", a.factor.name(), a.values[iy])),
-                    c.metrics.stable,
-                    c.spectral_radius.map_or("-".to_string(), |r| format!("{r:.6}")),
-                    map::metric(&c.metrics, metric).unwrap_or(f64::NAN)
-                ));
-            }
-        }
-        // Stability boundaries: edges between a stable and an unstable neighbour, of the runs
-        // (thick black) and of the linearised mismatched loop (dashed red).
-        let boundary = |stable: &dyn Fn(&Cell) -> Option<bool>| {
-            let mut path = String::new();
-            for ix in 0..nx {
-                for iy in 0..ny {
-                    let Some(st) = stable(at(ix, iy)) else {
-                        continue;
-                    };
-                    let (x, y) = (x0 + ix as f64 * cw, top + (ny - 1 - iy) as f64 * ch);
-                    if ix + 1 < nx && stable(at(ix + 1, iy)).is_some_and(|o| o != st) {
-                        path.push_str(&format!("M{:.1} {y:.1}v{ch:.1}", x + cw));
-                    }
-                    if iy + 1 < ny && stable(at(ix, iy + 1)).is_some_and(|o| o != st) {
-                        path.push_str(&format!("M{x:.1} {y:.1}h{cw:.1}"));
-                    }
-                }
-            }
-            path
-        };
-        let run = boundary(&|c: &Cell| Some(c.metrics.stable));
-        if !run.is_empty() {
-            s.push_str(&format!(
-                "<path d=\"{run}\" stroke=\"black\" stroke-width=\"3\" fill=\"none\"/>\n"
-            ));
-        }
-        let lin = boundary(&|c: &Cell| c.linear_stable);
-        if !lin.is_empty() {
-            s.push_str(&format!(
-                "<path d=\"{lin}\" stroke=\"#d62728\" stroke-width=\"2\" stroke-dasharray=\"5 3\" fill=\"none\"/>\n"
-            ));
-        }
-        s.push_str(&format!(
-            "<rect x=\"{x0:.1}\" y=\"{top:.1}\" width=\"{pw:.1}\" height=\"{ph:.1}\" fill=\"none\" stroke=\"black\"/>\n"
-        ));
-        // Ticks: first, middle and last value of each axis.
-        for ix in [0, nx / 2, nx - 1] {
-            s.push_str(&format!(
-                "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{}</text>\n",
-                x0 + (ix as f64 + 0.5) * cw,
-                top + ph + 14.0,
-                tick(ax.values[ix])
-            ));
-        }
-        s.push_str(&format!(
-            "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{} scale</text>\n",
-            x0 + pw / 2.0,
-            top + ph + 30.0,
-            ax.factor.name()
-        ));
-        if let Some(ay) = g.axes.get(1) {
-            for iy in [0, ny / 2, ny - 1] {
-                s.push_str(&format!(
-                    "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{}</text>\n",
-                    x0 - 4.0,
-                    top + (ny as f64 - iy as f64 - 0.5) * ch + 4.0,
-                    tick(ay.values[iy])
-                ));
-            }
-            s.push_str(&format!(
-                "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\" transform=\"rotate(-90 {:.1} {:.1})\">{} scale</text>\n",
-                x0 - 40.0, top + ph / 2.0, x0 - 40.0, top + ph / 2.0, ay.factor.name()
-            ));
-        }
-    }
-    // Colour bar.
-    let bx = width - 60.0;
-    for k in 0..50 {
-        let t = 1.0 - k as f64 / 49.0;
-        s.push_str(&format!(
-            "<rect x=\"{bx:.1}\" y=\"{:.1}\" width=\"14\" height=\"{:.2}\" fill=\"{}\"/>\n",
-            top + k as f64 * ph / 50.0,
-            ph / 50.0 + 0.3,
-            colour(t)
-        ));
-    }
-    if lo.is_finite() {
-        for (v, y) in [(hi, top + 8.0), (lo, top + ph)] {
-            s.push_str(&format!(
-                "<text x=\"{:.1}\" y=\"{y:.1}\" font-size=\"10\">{:.2e}</text>\n",
-                bx + 16.0,
-                10f64.powf(v)
-            ));
-        }
-    }
-    s.push_str("</svg>\n");
-    Ok(s)
-}
-
-fn tick(v: f64) -> String {
-    format!("{}", (v * 1000.0).round() / 1000.0)
-}
-
-fn xml(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
 }

@@ -1,6 +1,7 @@
 //! The paper-style comparison figure (SVG via plotters).
 
 use anyhow::{anyhow, Result};
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use sea_core::sim::Sample;
 use sea_core::Experiment;
@@ -44,8 +45,81 @@ where
     Ok(())
 }
 
-/// Draws the legend box of a chart's labelled series (white, framed).
+/// Draws `bars` (`(from, to, height)`) as translucent filled bars of `color` with an outline,
+/// and a legend entry `label` (a filled swatch): overlaid bar series stay readable.
+pub fn labelled_bars<'a, DB, X>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, RangedCoordf64>>,
+    bars: impl IntoIterator<Item = (f64, f64, f64)>,
+    color: RGBColor,
+    label: impl Into<String>,
+) -> Result<()>
+where
+    DB: DrawingBackend + 'a,
+    X: Ranged<ValueType = f64>,
+    DB::ErrorType: 'static,
+{
+    let bars: Vec<(f64, f64, f64)> = bars.into_iter().filter(|b| b.2 > 0.0).collect();
+    chart
+        .draw_series(
+            bars.iter()
+                .map(|&(a, b, h)| Rectangle::new([(a, 0.0), (b, h)], color.mix(0.35).filled())),
+        )
+        .map_err(|err| anyhow!("{err}"))?
+        .label(label)
+        .legend(move |(x, y)| {
+            Rectangle::new([(x, y - 5), (x + 20, y + 5)], color.mix(0.5).filled())
+        });
+    chart
+        .draw_series(
+            bars.iter()
+                .map(|&(a, b, h)| Rectangle::new([(a, 0.0), (b, h)], color.stroke_width(1))),
+        )
+        .map_err(|err| anyhow!("{err}"))?;
+    Ok(())
+}
+
+/// Draws a dashed vertical line of `color` and `width` at each of `xs`, from `y0` to `y1`.
+pub fn percentile_marks<'a, DB, X>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, RangedCoordf64>>,
+    xs: &[f64],
+    (y0, y1): (f64, f64),
+    color: RGBColor,
+    width: u32,
+) -> Result<()>
+where
+    DB: DrawingBackend + 'a,
+    X: Ranged<ValueType = f64>,
+    DB::ErrorType: 'static,
+{
+    for &x in xs {
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(x, y0), (x, y1)],
+                6,
+                4,
+                color.stroke_width(width),
+            ))
+            .map_err(|err| anyhow!("{err}"))?;
+    }
+    Ok(())
+}
+
+/// Draws the legend box of a chart's labelled series (white, framed), at the middle right.
 pub fn legend<'a, DB, X, Y>(chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>) -> Result<()>
+where
+    DB: DrawingBackend + 'a,
+    X: Ranged,
+    Y: Ranged,
+    DB::ErrorType: 'static,
+{
+    legend_at(chart, SeriesLabelPosition::MiddleRight)
+}
+
+/// [`legend`] at `position`.
+pub fn legend_at<'a, DB, X, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    position: SeriesLabelPosition,
+) -> Result<()>
 where
     DB: DrawingBackend + 'a,
     X: Ranged,
@@ -54,8 +128,10 @@ where
 {
     chart
         .configure_series_labels()
+        .position(position)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
+        .label_font(("sans-serif", 14))
         .draw()
         .map_err(|err| anyhow!("{err}"))?;
     Ok(())

@@ -186,8 +186,27 @@ fn threads_and_shards_give_the_same_bytes() {
     refuse(&[&parts[0], &parts[1], &parts[2]], "missing");
     refuse(&[&parts[0], &parts[1], &parts[1], &parts[3]], "given twice");
     refuse(&[&one], "not a shard");
-    let (code, _, err) = sea(&["map", "plot", s(&parts[0]), "--plot", s(&merged)], &[]);
-    assert!(code == 2 && err.contains("not a whole map"), "{err}");
+    // A shard plots, its missing cells grey and the title saying so; the merge has none grey.
+    let (shard_svg, merged_svg) = (d.join("shard.svg"), d.join("merged.svg"));
+    let (code, _, err) = sea(&["map", "plot", s(&parts[0]), "--plot", s(&shard_svg)], &[]);
+    assert!(code == 0 && err.contains("not a whole map"), "{err}");
+    let shard_text = std::fs::read_to_string(&shard_svg).unwrap();
+    let grey = "<title>not computed</title>";
+    let in_shard = sea_core::map::shard_range(18, 0, 4).unwrap().len();
+    assert_eq!(
+        shard_text.matches(grey).count(),
+        18 - in_shard,
+        "{shard_text}"
+    );
+    assert!(shard_text.contains(&format!("PARTIAL: {} of 18 cells", 18 - in_shard)));
+    let (code, _, err) = sea(&["map", "plot", s(&merged), "--plot", s(&merged_svg)], &[]);
+    assert_eq!(code, 0, "{err}");
+    let merged_text = std::fs::read_to_string(&merged_svg).unwrap();
+    assert_eq!(merged_text.matches(grey).count(), 0);
+    assert_eq!(
+        merged_text, svg_text,
+        "the merged map draws as the unsharded one"
+    );
     let other = d.join("other.json");
     let mut a = grid_args(&file, "k=0.6:1.5:3");
     a.extend(["--shard", "1/4", "--out", s(&other)]);
