@@ -630,7 +630,14 @@ impl McPanels<'_> {
             .label_style(("sans-serif", 13))
             .axis_desc_style(("sans-serif", 15))
             .x_label_formatter(&fmt)
-            .y_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| {
+                // Counts are whole: no label on a fractional tick.
+                if (v - v.round()).abs() < 1e-9 {
+                    format!("{v:.0}")
+                } else {
+                    String::new()
+                }
+            })
             .draw()
             .map_err(|e| anyhow!("{e}"))?;
         for l in self.laws {

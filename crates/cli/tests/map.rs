@@ -309,6 +309,44 @@ fn bad_map_arguments_are_one_line_errors() {
             "normal mean",
         ),
         (vec!["map", "merge"], "shard files"),
+        (
+            vec![
+                "map",
+                "fig4",
+                "--axis",
+                "m1=1:2:2",
+                "--axis",
+                "m2=1:2:2",
+                "--axis",
+                "k=1:2:2",
+                "--axis",
+                "load=1:2:2",
+            ],
+            "1..=3",
+        ),
+        (
+            vec!["map", "fig4", "--axis", "m2=1:2:2", "--slice", "m2=1"],
+            "--slice belongs to --plot",
+        ),
+        (
+            vec!["map", "fig4", "--axis", "m2=1:2:2", "--plot", "m.png"],
+            "only .svg",
+        ),
+        (
+            vec![
+                "map",
+                "fig4",
+                "--axis",
+                "m2=1:2:2",
+                "--axis",
+                "k=1:2:2",
+                "--axis",
+                "load=0.5:1.5:13",
+                "--plot",
+                "m.svg",
+            ],
+            "--slice load=VALUE",
+        ),
     ] {
         let (code, _, err) = sea(&args, &[]);
         assert_eq!(code, 2, "{args:?}: {err}");
@@ -360,5 +398,212 @@ fn ctrl_c_leaves_a_partial_result_that_says_so() {
     let state = text.lines().nth(2).unwrap();
     assert!(state.contains("\"complete\": false"), "{state}");
     assert!(!state.contains("\"cells_done\": 3200"), "{state}");
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// A small well-formedness check: every tag closed in order, attributes quoted, entities known.
+fn assert_well_formed_xml(text: &str) {
+    let mut stack: Vec<String> = vec![];
+    let mut rest = text;
+    while let Some(open) = rest.find('<') {
+        let between = &rest[..open];
+        assert!(!between.contains('>'), "stray '>' in text: {between:?}");
+        for (k, _) in between.match_indices('&') {
+            let tail = &between[k..];
+            assert!(
+                ["&amp;", "&lt;", "&gt;", "&quot;", "&apos;", "&#"]
+                    .iter()
+                    .any(|e| tail.starts_with(e)),
+                "bad entity: {tail:.20}"
+            );
+        }
+        let close = rest[open..].find('>').expect("unclosed tag") + open;
+        let tag = &rest[open + 1..close];
+        assert!(!tag.contains('<'), "'<' inside a tag: {tag:?}");
+        assert_eq!(
+            tag.matches('"').count() % 2,
+            0,
+            "unbalanced quotes: {tag:?}"
+        );
+        if let Some(name) = tag.strip_prefix('/') {
+            assert_eq!(
+                stack.pop().as_deref(),
+                Some(name.trim()),
+                "mismatched </{name}>"
+            );
+        } else if !tag.starts_with('?') && !tag.starts_with('!') && !tag.ends_with('/') {
+            let name = tag.split_whitespace().next().expect("tag name");
+            stack.push(name.to_string());
+        }
+        rest = &rest[close + 1..];
+    }
+    assert!(stack.is_empty(), "unclosed: {stack:?}");
+    assert!(text.trim_start().starts_with("<svg") || text.trim_start().starts_with("<?xml"));
+}
+
+#[test]
+fn three_axis_maps_plot_one_panel_per_slice_and_law_on_one_colour_bar() {
+    let d = dir("plot3");
+    let file = short_fig4(&d, 6.0);
+    let grid = [
+        "map",
+        "--file",
+        &file,
+        "--axis",
+        "m2=0.5:2:2",
+        "--axis",
+        "k=0.8:1.2:2",
+        "--axis",
+        "load=0.5:1.5:3",
+    ];
+    let (map_json, one, two) = (d.join("g.json"), d.join("one.svg"), d.join("two.svg"));
+    for (threads, svg, out) in [("1", &one, Some(&map_json)), ("2", &two, None)] {
+        let mut a = grid.to_vec();
+        a.extend(["--threads", threads, "--plot", s(svg)]);
+        if let Some(o) = out {
+            a.extend(["--out", s(o)]);
+        }
+        let (code, _, err) = sea(&a, &[]);
+        assert_eq!(code, 0, "{err}");
+    }
+    let svg = std::fs::read_to_string(&one).unwrap();
+    assert_eq!(
+        svg,
+        std::fs::read_to_string(&two).unwrap(),
+        "1 vs 2 threads"
+    );
+    assert_well_formed_xml(&svg);
+    // 3 slices x 2 laws panels, each titled with its slice value; every cell drawn once; one
+    // colour bar; no cell missing.
+    assert_eq!(svg.matches("class=\"panel\"").count(), 6, "{svg}");
+    for v in ["0.5", "1", "1.5"] {
+        for law in ["PRC", "DFC"] {
+            assert!(
+                svg.contains(&format!(">{law}, load = {v}</text>")),
+                "{law} {v}"
+            );
+        }
+    }
+    assert_eq!(svg.matches("<title>prc m2=").count(), 12);
+    assert_eq!(svg.matches("<title>dfc m2=").count(), 12);
+    assert_eq!(svg.matches("class=\"colourbar\"").count(), 1);
+    assert!(!svg.contains("<title>not computed</title>"));
+    // `sea map plot` of the file: the same figure.
+    let replot = |extra: &[&str], out: &Path| {
+        let mut a = vec!["map", "plot", s(&map_json), "--plot", s(out)];
+        a.extend_from_slice(extra);
+        sea(&a, &[])
+    };
+    let re = d.join("re.svg");
+    assert_eq!(replot(&[], &re).0, 0);
+    assert_eq!(std::fs::read_to_string(&re).unwrap(), svg);
+    // One slice, by value or index: two panels; slicing the first axis leaves k x load.
+    for (slice, title, cells) in [
+        ("load=1", "PRC, load = 1<", 8),
+        ("load=#2", "DFC, load = 1.5<", 8),
+        ("m2=2", "PRC, m2 = 2<", 12),
+    ] {
+        let out = d.join("slice.svg");
+        let (code, _, err) = replot(&["--slice", slice], &out);
+        assert_eq!(code, 0, "{slice}: {err}");
+        let t = std::fs::read_to_string(&out).unwrap();
+        assert_well_formed_xml(&t);
+        assert_eq!(t.matches("class=\"panel\"").count(), 2, "{slice}");
+        assert!(t.contains(title), "{slice}");
+        assert_eq!(
+            t.matches("<title>").count(),
+            cells,
+            "{slice}: its cells, both laws"
+        );
+    }
+    // A value not on the axis: a one-line error naming the axis' values, nothing written;
+    // `sea map` refuses it before running a cell.
+    let bad = d.join("bad.svg");
+    let (code, _, err) = replot(&["--slice", "load=1.2"], &bad);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("not a value of the axis; it has 0.5, 1, 1.5"),
+        "{err}"
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(!bad.exists());
+    let mut a = grid.to_vec();
+    a.extend(["--plot", s(&bad), "--slice", "friction=1"]);
+    let (code, _, err) = sea(&a, &[]);
+    assert!(
+        code == 2 && err.contains("not an axis of this map"),
+        "{err}"
+    );
+    assert!(!err.contains("cells on"), "refused before computing: {err}");
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn monte_carlo_plot_marks_the_printed_percentiles_and_counts_diverged_runs() {
+    let d = dir("plotmc");
+    let file = short_fig4(&d, 6.0);
+    // A soft spring: some runs diverge.
+    let mc = [
+        "map",
+        "--file",
+        &file,
+        "--monte-carlo",
+        "10",
+        "--seed",
+        "2",
+        "--dist",
+        "k=uniform:0.05:0.6",
+    ];
+    let (json, one, two) = (d.join("mc.json"), d.join("one.svg"), d.join("two.svg"));
+    let mut printed = String::new();
+    for (threads, svg) in [("1", &one), ("2", &two)] {
+        let mut a = mc.to_vec();
+        a.extend(["--threads", threads, "--plot", s(svg), "--out", s(&json)]);
+        let (code, out, err) = sea(&a, &[]);
+        assert_eq!(code, 0, "{err}");
+        printed = out;
+    }
+    let svg = std::fs::read_to_string(&one).unwrap();
+    assert_eq!(
+        svg,
+        std::fs::read_to_string(&two).unwrap(),
+        "1 vs 2 threads"
+    );
+    assert_well_formed_xml(&svg);
+    // The printed summary's rows: law runs stable lin.st p5 p25 median p75 p95.
+    let mut marked = 0;
+    let mut diverged = 0;
+    for law in ["prc", "dfc"] {
+        let row: Vec<&str> = printed
+            .lines()
+            .find(|l| l.starts_with(&format!("{law} ")))
+            .unwrap_or_else(|| panic!("{printed}"))
+            .split_whitespace()
+            .collect();
+        let (runs, stable): (usize, usize) = (row[1].parse().unwrap(), row[2].parse().unwrap());
+        let counts = format!(
+            "{}: {runs} runs, {stable} stable, {} diverged (left out of both panels), {} linearly stable",
+            law.to_uppercase(),
+            runs - stable,
+            row[3]
+        );
+        assert!(svg.contains(&counts), "{counts}\n{printed}");
+        let marks = format!("p5 = {}, median = {}, p95 = {}", row[4], row[6], row[8]);
+        assert!(svg.contains(&marks), "{marks}\n{printed}");
+        marked += usize::from(row[4] != "-");
+        diverged += runs - stable;
+    }
+    assert!(marked >= 1, "some law has stable runs: {printed}");
+    assert!(diverged >= 1, "some run diverged: {printed}");
+    // `sea map plot` of the file draws the same figure; a Monte Carlo study has no slices.
+    let re = d.join("re.svg");
+    let (code, _, err) = sea(&["map", "plot", s(&json), "--plot", s(&re)], &[]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(std::fs::read_to_string(&re).unwrap(), svg);
+    let (code, _, err) = sea(
+        &["map", "plot", s(&json), "--plot", s(&re), "--slice", "k=1"],
+        &[],
+    );
+    assert!(code == 2 && err.contains("no axes"), "{err}");
     std::fs::remove_dir_all(&d).ok();
 }
