@@ -43,13 +43,16 @@ commands:
         [--json] [--plot locus.svg]
         DOb root locus: sampled-loop eigenvalues as g sweeps, unit-circle crossings
   map SCENARIO|--file FILE --axis F=FROM:TO:N [--axis ...] [--law prc,dfc] [--metric rms_error]
-        [--out map.json] [--csv map.csv] [--plot map.svg] [--threads N] [--shard I/N | --shard-env VAR/N]
-        robustness map over truth-plant scales F (m1, m2, k, friction, load, encoder, dob), every core
+        [--out map.json] [--csv map.csv] [--plot map.svg [--slice F=VALUE|F=#I]] [--threads N]
+        [--shard I/N | --shard-env VAR/N]
+        robustness map over truth-plant scales F (m1, m2, k, friction, load, encoder, dob), every core;
+        the plot: PRC|DFC heat maps, a third axis as one row per value (or one --slice)
   map SCENARIO --monte-carlo N [--seed S] --dist F=uniform:LO:HI|normal:MEAN:SD|lognormal:MED:SIGMA ...
-        Monte Carlo over the same factors; percentiles of the metric per law
+        Monte Carlo over the same factors; percentiles of the metric per law (--plot: histogram + ECDF)
   map merge PART.json... --out map.json [--csv ..] [--plot ..]
-  map plot MAP.json [--plot map.svg] [--csv map.csv] [--metric M]
         shards of one map into the unsharded file (byte for byte)
+  map plot MAP.json [--plot map.svg] [--csv map.csv] [--metric M] [--slice F=VALUE|F=#I]
+        the figure and CSV of a map file (a shard's missing cells grey)
   show SCENARIO                  print a built-in scenario as an experiment file
   schema                         print the JSON Schema of experiment files";
 

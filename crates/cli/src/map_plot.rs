@@ -173,10 +173,12 @@ pub fn heatmap_svg(
         None => vec![None],
         Some((s, vals)) => vals.iter().map(|&v| Some((*s, v))).collect(),
     };
-    let (pw0, ph0) = if rows.len() > 1 {
-        (300.0, 220.0)
-    } else {
-        (360.0, 300.0)
+    // Panel size: a strip for one axis, smaller panels for small multiples.
+    let (pw0, ph0) = match (ay, rows.len()) {
+        (None, 1) => (360.0, 90.0),
+        (None, _) => (300.0, 70.0),
+        (Some(_), 1) => (360.0, 300.0),
+        (Some(_), _) => (300.0, 220.0),
     };
     let (cw, ch) = ((pw0 / nx as f64).max(4.0), (ph0 / ny as f64).max(4.0));
     let (pw, ph) = (cw * nx as f64, ch * ny as f64);
