@@ -185,7 +185,9 @@ pub fn heatmap_svg(
     let (left, top, gap, row_gap) = (80.0, 78.0, 80.0, 70.0);
     let bar_x = left + g.laws.len() as f64 * (pw + gap) - 10.0;
     let width = bar_x + 130.0;
-    let height = top + rows.len() as f64 * (ph + row_gap) - row_gap + 56.0;
+    // The colour bar is at least 160 px tall, beside the first row.
+    let bh = ph.max(160.0);
+    let height = (top + rows.len() as f64 * (ph + row_gap) - row_gap + 56.0).max(top + bh + 20.0);
     let value = |c: &Cell| {
         map::metric(&c.metrics, metric)
             .filter(|v| c.metrics.stable && *v > 0.0 && v.is_finite())
@@ -371,7 +373,6 @@ pub fn heatmap_svg(
         }
     }
     // One colour bar for every panel, beside the first row.
-    let bh = ph.max(160.0);
     s.push_str("<g class=\"colourbar\">\n");
     for k in 0..50 {
         let t = 1.0 - k as f64 / 49.0;
