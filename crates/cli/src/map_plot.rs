@@ -615,16 +615,20 @@ impl McPanels<'_> {
         XR::CoordDescType: Ranged<ValueType = f64> + ValueFormatter<f64>,
     {
         let fmt = |v: &f64| format!("{v:.2e}");
-        let mut hist = ChartBuilder::on(&panels[0])
-            .caption(
-                "histogram (the same bins for every law)",
-                ("sans-serif", 16),
-            )
-            .margin(14)
-            .x_label_area_size(50)
-            .y_label_area_size(60)
-            .build_cartesian_2d(x(), 0.0..self.top)
-            .map_err(|e| anyhow!("{e}"))?;
+        let chart = |area, caption, ys| {
+            ChartBuilder::on(area)
+                .caption(caption, ("sans-serif", 16))
+                .margin(14)
+                .x_label_area_size(50)
+                .y_label_area_size(60)
+                .build_cartesian_2d(x(), ys)
+                .map_err(|e| anyhow!("{e}"))
+        };
+        let mut hist = chart(
+            &panels[0],
+            "histogram (the same bins for every law)",
+            0.0..self.top,
+        )?;
         hist.configure_mesh()
             .x_desc(self.x_desc)
             .y_desc("runs per bin")
@@ -657,16 +661,11 @@ impl McPanels<'_> {
             percentile_marks(&mut hist, &marks, (0.0, self.top / 1.3), l.colour, 1)?;
         }
         legend_at(&mut hist, SeriesLabelPosition::UpperRight)?;
-        let mut ecdf = ChartBuilder::on(&panels[1])
-            .caption(
-                "ECDF of the stable runs (dashed: p5, median, p95)",
-                ("sans-serif", 16),
-            )
-            .margin(14)
-            .x_label_area_size(50)
-            .y_label_area_size(60)
-            .build_cartesian_2d(x(), 0.0..1.05)
-            .map_err(|e| anyhow!("{e}"))?;
+        let mut ecdf = chart(
+            &panels[1],
+            "ECDF of the stable runs (dashed: p5, median, p95)",
+            0.0..1.05,
+        )?;
         ecdf.configure_mesh()
             .x_desc(self.x_desc)
             .y_desc("fraction of the law's stable runs ≤ x")

@@ -441,6 +441,25 @@ fn assert_well_formed_xml(text: &str) {
     assert!(text.trim_start().starts_with("<svg") || text.trim_start().starts_with("<?xml"));
 }
 
+/// `sea map ARGS --plot` on 1 and 2 threads (`--out out` on both): the same well-formed SVG
+/// both times; returns it and the printed summary.
+fn plot_on_1_and_2_threads(args: &[&str], d: &Path, out: &Path) -> (String, String) {
+    let mut svgs = vec![];
+    let mut printed = String::new();
+    for threads in ["1", "2"] {
+        let svg = d.join(format!("threads-{threads}.svg"));
+        let mut a = args.to_vec();
+        a.extend(["--threads", threads, "--plot", s(&svg), "--out", s(out)]);
+        let (code, stdout, err) = sea(&a, &[]);
+        assert_eq!(code, 0, "{err}");
+        svgs.push(std::fs::read_to_string(&svg).unwrap());
+        printed = stdout;
+    }
+    assert_eq!(svgs[0], svgs[1], "1 vs 2 threads");
+    assert_well_formed_xml(&svgs[0]);
+    (svgs.swap_remove(0), printed)
+}
+
 #[test]
 fn three_axis_maps_plot_one_panel_per_slice_and_law_on_one_colour_bar() {
     let d = dir("plot3");
@@ -456,23 +475,8 @@ fn three_axis_maps_plot_one_panel_per_slice_and_law_on_one_colour_bar() {
         "--axis",
         "load=0.5:1.5:3",
     ];
-    let (map_json, one, two) = (d.join("g.json"), d.join("one.svg"), d.join("two.svg"));
-    for (threads, svg, out) in [("1", &one, Some(&map_json)), ("2", &two, None)] {
-        let mut a = grid.to_vec();
-        a.extend(["--threads", threads, "--plot", s(svg)]);
-        if let Some(o) = out {
-            a.extend(["--out", s(o)]);
-        }
-        let (code, _, err) = sea(&a, &[]);
-        assert_eq!(code, 0, "{err}");
-    }
-    let svg = std::fs::read_to_string(&one).unwrap();
-    assert_eq!(
-        svg,
-        std::fs::read_to_string(&two).unwrap(),
-        "1 vs 2 threads"
-    );
-    assert_well_formed_xml(&svg);
+    let map_json = d.join("g.json");
+    let (svg, _) = plot_on_1_and_2_threads(&grid, &d, &map_json);
     // 3 slices x 2 laws panels, each titled with its slice value; every cell drawn once; one
     // colour bar; no cell missing.
     assert_eq!(svg.matches("class=\"panel\"").count(), 6, "{svg}");
@@ -554,22 +558,8 @@ fn monte_carlo_plot_marks_the_printed_percentiles_and_counts_diverged_runs() {
         "--dist",
         "k=uniform:0.05:0.6",
     ];
-    let (json, one, two) = (d.join("mc.json"), d.join("one.svg"), d.join("two.svg"));
-    let mut printed = String::new();
-    for (threads, svg) in [("1", &one), ("2", &two)] {
-        let mut a = mc.to_vec();
-        a.extend(["--threads", threads, "--plot", s(svg), "--out", s(&json)]);
-        let (code, out, err) = sea(&a, &[]);
-        assert_eq!(code, 0, "{err}");
-        printed = out;
-    }
-    let svg = std::fs::read_to_string(&one).unwrap();
-    assert_eq!(
-        svg,
-        std::fs::read_to_string(&two).unwrap(),
-        "1 vs 2 threads"
-    );
-    assert_well_formed_xml(&svg);
+    let json = d.join("mc.json");
+    let (svg, printed) = plot_on_1_and_2_threads(&mc, &d, &json);
     // The printed summary's rows: law runs stable lin.st p5 p25 median p75 p95.
     let mut marked = 0;
     let mut diverged = 0;
