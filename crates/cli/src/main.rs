@@ -48,7 +48,8 @@ commands:
         robustness map over truth-plant scales F (m1, m2, k, friction, load, encoder, dob), every core;
         the plot: PRC|DFC heat maps, a third axis as one row per value (or one --slice)
   map SCENARIO --monte-carlo N [--seed S] --dist F=uniform:LO:HI|normal:MEAN:SD|lognormal:MED:SIGMA ...
-        Monte Carlo over the same factors; percentiles of the metric per law (--plot: histogram + ECDF)
+        Monte Carlo over the same factors; percentiles of the metric(s) per law (--metric M1,M2,..);
+        --plot: histogram + ECDF per metric
   map merge PART.json... --out map.json [--csv ..] [--plot ..]
         shards of one map into the unsharded file (byte for byte)
   map plot MAP.json [--plot map.svg] [--csv map.csv] [--metric M] [--slice F=VALUE|F=#I]

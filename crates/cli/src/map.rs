@@ -217,8 +217,7 @@ pub fn command(rest: &[String]) -> Result<()> {
             Study::MonteCarlo(m)
         }
     };
-    let metric = a.get("metric").unwrap_or("rms_error").to_string();
-    check_metric(&e, &metric)?;
+    let metrics = metrics(a.get("metric"), &e, &study)?;
     check_plot_options(a.get("plot"), a.get("slice"), &study)?;
     let shard = match (a.get("shard"), a.get("shard-env")) {
         (Some(_), Some(_)) => bail!("give --shard I/N or --shard-env VAR/N, not both"),
@@ -250,9 +249,11 @@ pub fn command(rest: &[String]) -> Result<()> {
         write(csv, &map_file::csv(&study.factor_names(), &cells))?;
     }
     if let Some(p) = a.get("plot") {
-        write(p, &figure(&e, &study, &cells, &metric, a.get("slice"))?)?;
+        write(p, &figure(&e, &study, &cells, &metrics, a.get("slice"))?)?;
     }
-    summary(&study, &cells, &metric);
+    for m in &metrics {
+        summary(&study, &cells, m);
+    }
     eprintln!(
         "{} of {} cells in {secs:.2} s on {t} thread(s) ({:.1} cells/s){}",
         cells.len(),
@@ -515,8 +516,7 @@ fn outputs(a: &Args, file: &MapFile) -> Result<()> {
         return Ok(());
     }
     let o = map_file::open(&file.text()).map_err(|why| anyhow!("{why}"))?;
-    let metric = a.get("metric").unwrap_or("rms_error");
-    check_metric(&o.experiment, metric)?;
+    let metrics = metrics(a.get("metric"), &o.experiment, &o.study)?;
     check_plot_options(a.get("plot"), a.get("slice"), &o.study)?;
     if let Some(csv) = a.get("csv") {
         write(csv, &map_file::csv(&o.study.factor_names(), &o.cells))?;
@@ -524,7 +524,7 @@ fn outputs(a: &Args, file: &MapFile) -> Result<()> {
     if let Some(p) = a.get("plot") {
         write(
             p,
-            &figure(&o.experiment, &o.study, &o.cells, metric, a.get("slice"))?,
+            &figure(&o.experiment, &o.study, &o.cells, &metrics, a.get("slice"))?,
         )?;
     }
     Ok(())
@@ -551,14 +551,40 @@ fn figure(
     e: &Experiment,
     study: &Study,
     cells: &[Cell],
-    metric: &str,
+    metrics: &[String],
     slice: Option<&str>,
 ) -> Result<String> {
     let force = matches!(e.controller.mode, sea_core::Mode::Force);
+    let metrics: Vec<&str> = metrics.iter().map(|m| m.as_str()).collect();
     match study {
-        Study::Grid(g) => map_plot::heatmap_svg(&e.name, force, g, cells, metric, slice),
-        Study::MonteCarlo(_) => map_plot::monte_carlo_svg(&e.name, force, study, cells, metric),
+        Study::Grid(g) => map_plot::heatmap_svg(&e.name, force, g, cells, metrics[0], slice),
+        Study::MonteCarlo(_) => map_plot::monte_carlo_svg(&e.name, force, study, cells, &metrics),
     }
+}
+
+/// `--metric M[,M2...]` (default `rms_error`), each checked: one for a grid, up to
+/// `map_plot::MAX_METRICS` for Monte Carlo (a summary each and one figure row each).
+fn metrics(arg: Option<&str>, e: &Experiment, study: &Study) -> Result<Vec<String>> {
+    let list: Vec<String> = arg
+        .unwrap_or("rms_error")
+        .split(',')
+        .map(|m| m.trim().to_string())
+        .collect();
+    match study {
+        Study::Grid(_) if list.len() > 1 => {
+            bail!("--metric: a grid map shows one metric (a Monte Carlo study takes several, comma-separated)")
+        }
+        Study::MonteCarlo(_) if list.len() > map_plot::MAX_METRICS => bail!(
+            "--metric: at most {} metrics, got {}",
+            map_plot::MAX_METRICS,
+            list.len()
+        ),
+        _ => {}
+    }
+    for m in &list {
+        check_metric(e, m)?;
+    }
+    Ok(list)
 }
 
 fn write(path: &str, text: &str) -> Result<()> {

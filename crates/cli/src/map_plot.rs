@@ -432,7 +432,7 @@ struct LawRuns {
 /// p5, median and p95 among the summary's five levels (`map_file::summary_levels(true)`).
 const MARKED: [(usize, &str); 3] = [(0, "p5"), (2, "median"), (4, "p95")];
 
-/// The Monte Carlo figure of `metric`: per law a histogram (the same bins for every law, PRC
+/// The Monte Carlo figure, one row per metric of `metrics`: per law a histogram (the same bins for every law, PRC
 /// and DFC overlaid) and an ECDF of the stable runs, the summary's p5, median and p95
 /// (`map_file::summary_rows`, the numbers `sea map` prints) marked as dashed lines and written
 /// below with the runs, stable and diverged counts (diverged runs are in neither panel). The
@@ -443,10 +443,62 @@ pub fn monte_carlo_svg(
     force: bool,
     study: &Study,
     cells: &[Cell],
-    metric: &str,
+    metrics: &[&str],
 ) -> Result<String> {
     let Study::MonteCarlo(m) = study else {
         bail!("monte_carlo_svg: not a Monte Carlo study");
+    };
+    if metrics.is_empty() || metrics.len() > MAX_METRICS {
+        bail!(
+            "--metric: a Monte Carlo figure draws 1 to {MAX_METRICS} metrics, got {}",
+            metrics.len()
+        );
+    }
+    let text_h = 30 + 22 * m.laws.len() as u32;
+    let row_h = 440 + text_h;
+    let (wpx, hpx) = (1200u32, 30 + row_h * metrics.len() as u32);
+    let total = m.cell_count();
+    let partial = if cells.len() < total {
+        format!(" — PARTIAL: {} of {total} runs in the file", cells.len())
+    } else {
+        String::new()
+    };
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (wpx, hpx)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+        let title = format!(
+            "{name} — Monte Carlo, {} draws, seed {}: the stable runs{partial}",
+            m.samples, m.seed
+        );
+        let mut rest = root
+            .titled(&title, ("sans-serif", 18))
+            .map_err(|e| anyhow!("{e}"))?;
+        for metric in metrics {
+            let (row, next) = rest.split_vertically(row_h);
+            monte_carlo_row(&row, force, study, cells, metric, text_h)?;
+            rest = next;
+        }
+        root.present().map_err(|e| anyhow!("{e}"))?;
+    }
+    svg.push('\n');
+    Ok(svg)
+}
+
+/// Most metrics in one Monte Carlo figure (one row each).
+pub const MAX_METRICS: usize = 8;
+
+/// One metric's row of the Monte Carlo figure: histogram | ECDF, then `text_h` px of numbers.
+fn monte_carlo_row(
+    area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
+    force: bool,
+    study: &Study,
+    cells: &[Cell],
+    metric: &str,
+    text_h: u32,
+) -> Result<()> {
+    let Study::MonteCarlo(m) = study else {
+        bail!("monte_carlo_row: not a Monte Carlo study");
     };
     let rows = map_file::summary_rows(study, cells, metric);
     let levels = map_file::summary_levels(true);
@@ -518,26 +570,8 @@ pub fn monte_carlo_svg(
     let (p0, p1) = padded_range([tlo, thi]);
     let (x0, x1) = (untransform(p0), untransform(p1));
     let unit = metric_unit(force, metric);
-    let total = m.cell_count();
-    let partial = if cells.len() < total {
-        format!(" — PARTIAL: {} of {total} runs in the file", cells.len())
-    } else {
-        String::new()
-    };
-    let text_h = 30 + 22 * rows.len() as u32;
-    let (wpx, hpx) = (1200u32, 470 + text_h);
-    let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (wpx, hpx)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-        let title = format!(
-            "{name} — Monte Carlo, {} draws, seed {}: {metric} of the stable runs{partial}",
-            m.samples, m.seed
-        );
-        let body = root
-            .titled(&title, ("sans-serif", 18))
-            .map_err(|e| anyhow!("{e}"))?;
-        let (charts, notes) = body.split_vertically(hpx - 30 - text_h);
+        let (charts, notes) = area.split_vertically(area.dim_in_pixel().1 - text_h);
         let panels = charts.split_evenly((1, 2));
         let x_desc = format!("{metric} ({unit}){}", if log { ", log scale" } else { "" });
         let p = McPanels {
@@ -547,6 +581,7 @@ pub fn monte_carlo_svg(
             levels: MARKED.map(|(k, _)| levels[k] / 100.0),
             x_desc: &x_desc,
             x_labels: if log { 12 } else { 6 },
+            metric,
         };
         if log {
             p.draw(&panels, || (x0..x1).log_scale())?;
@@ -585,10 +620,8 @@ pub fn monte_carlo_svg(
                 ("sans-serif", 13).into_font().color(&RGBColor(80, 80, 80)),
             ))
             .map_err(|e| anyhow!("{e}"))?;
-        root.present().map_err(|e| anyhow!("{e}"))?;
     }
-    svg.push('\n');
-    Ok(svg)
+    Ok(())
 }
 
 /// The two panels of the Monte Carlo figure, for a linear or a log x axis.
@@ -600,6 +633,7 @@ struct McPanels<'a> {
     /// The ECDF level of each mark (0.05, 0.5, 0.95).
     levels: [f64; 3],
     x_desc: &'a str,
+    metric: &'a str,
     /// How many x tick labels to ask for.
     x_labels: usize,
 }
@@ -624,11 +658,8 @@ impl McPanels<'_> {
                 .build_cartesian_2d(x(), ys)
                 .map_err(|e| anyhow!("{e}"))
         };
-        let mut hist = chart(
-            &panels[0],
-            "histogram (the same bins for every law)",
-            0.0..self.top,
-        )?;
+        let caption = format!("{}: histogram (the same bins for every law)", self.metric);
+        let mut hist = chart(&panels[0], caption.as_str(), 0.0..self.top)?;
         hist.configure_mesh()
             .x_desc(self.x_desc)
             .y_desc("runs per bin")

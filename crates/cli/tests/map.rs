@@ -325,6 +325,17 @@ fn bad_map_arguments_are_one_line_errors() {
             "1..=3",
         ),
         (
+            vec![
+                "map",
+                "fig4",
+                "--axis",
+                "m2=1:2:2",
+                "--metric",
+                "rms_error,u_noise",
+            ],
+            "a grid map shows one metric",
+        ),
+        (
             vec!["map", "fig4", "--axis", "m2=1:2:2", "--slice", "m2=1"],
             "--slice belongs to --plot",
         ),
@@ -557,23 +568,27 @@ fn monte_carlo_plot_marks_the_printed_percentiles_and_counts_diverged_runs() {
         "2",
         "--dist",
         "k=uniform:0.05:0.6",
+        "--metric",
+        "rms_error,u_noise",
     ];
     let json = d.join("mc.json");
     let (svg, printed) = plot_on_1_and_2_threads(&mc, &d, &json);
-    // The printed summary's rows: law runs stable lin.st p5 p25 median p75 p95.
+    // A row of panels per metric; the printed summary has a table per metric, its rows: law
+    // runs stable lin.st p5 p25 median p75 p95.
+    assert!(svg.contains("\nrms_error: histogram") && svg.contains("\nu_noise: histogram"));
+    let mut rows = 0;
     let mut marked = 0;
     let mut diverged = 0;
-    for law in ["prc", "dfc"] {
-        let row: Vec<&str> = printed
-            .lines()
-            .find(|l| l.starts_with(&format!("{law} ")))
-            .unwrap_or_else(|| panic!("{printed}"))
-            .split_whitespace()
-            .collect();
+    for line in printed.lines() {
+        let row: Vec<&str> = line.split_whitespace().collect();
+        if !matches!(row.first(), Some(&"prc") | Some(&"dfc")) {
+            continue;
+        }
+        rows += 1;
         let (runs, stable): (usize, usize) = (row[1].parse().unwrap(), row[2].parse().unwrap());
         let counts = format!(
             "{}: {runs} runs, {stable} stable, {} diverged (left out of both panels), {} linearly stable",
-            law.to_uppercase(),
+            row[0].to_uppercase(),
             runs - stable,
             row[3]
         );
@@ -583,11 +598,23 @@ fn monte_carlo_plot_marks_the_printed_percentiles_and_counts_diverged_runs() {
         marked += usize::from(row[4] != "-");
         diverged += runs - stable;
     }
-    assert!(marked >= 1, "some law has stable runs: {printed}");
+    assert_eq!(rows, 4, "2 metrics x 2 laws: {printed}");
+    assert!(marked >= 2, "some law has stable runs: {printed}");
     assert!(diverged >= 1, "some run diverged: {printed}");
     // `sea map plot` of the file draws the same figure; a Monte Carlo study has no slices.
     let re = d.join("re.svg");
-    let (code, _, err) = sea(&["map", "plot", s(&json), "--plot", s(&re)], &[]);
+    let (code, _, err) = sea(
+        &[
+            "map",
+            "plot",
+            s(&json),
+            "--plot",
+            s(&re),
+            "--metric",
+            "rms_error,u_noise",
+        ],
+        &[],
+    );
     assert_eq!(code, 0, "{err}");
     assert_eq!(std::fs::read_to_string(&re).unwrap(), svg);
     let (code, _, err) = sea(
