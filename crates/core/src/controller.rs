@@ -301,15 +301,15 @@ impl Controller {
         // u_unsat = u_ref + K (x_ref - x), summed as the references without estimates plus the
         // estimates through their folded factors: the estimates, which depend on the last
         // torque, enter through one short sum (the loop's critical path), not through x_ref.
-        let nominal = fl.nominal_references(&flat);
-        let e = nominal.x - x;
+        let base = fl.without_estimates(&flat);
+        let e = base.x - x;
         let k = &self.k;
         let feedback = (k[0] * e[0] + k[1] * e[1]) + (k[2] * e[2] + k[3] * e[3]);
         let [_, g1, g2, g3] = self.est_gain;
         let [tm, _, _] = used.matched;
         let [tmis, dtmis, ddtmis] = used.mismatched;
-        let u_unsat = (nominal.u + feedback) + ((tm + g1 * tmis) + (g2 * dtmis + g3 * ddtmis));
-        let (x_ref, u_ref) = fl.with_estimates(&nominal, &used);
+        let u_unsat = (base.u + feedback) + ((tm + g1 * tmis) + (g2 * dtmis + g3 * ddtmis));
+        let (x_ref, u_ref) = fl.with_estimates(&base, &used);
         let lim = self.cfg.torque_limit_nm;
         let fault = !u_unsat.is_finite();
         let u = if fault { 0.0 } else { u_unsat.clamp(-lim, lim) };

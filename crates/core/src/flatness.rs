@@ -34,11 +34,11 @@ pub struct Coefficients {
 }
 
 /// The references of eq. 33-34 without the disturbance estimates (what DFC uses), from
-/// [`Coefficients::nominal_references`]. With the estimates,
+/// [`Coefficients::without_estimates`]. With the estimates,
 /// `x_ref = x + [tau_mis/k, tau_mis'/k, 0, 0]` and
 /// `u_ref = u + tau_m + tau_mis + (b1/k) tau_mis' + (m1/k) tau_mis''`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Nominal {
+pub struct WithoutEstimates {
     /// State reference without estimates.
     pub x: Vector4<f64>,
     /// Feed-forward torque without estimates, N m.
@@ -82,9 +82,9 @@ impl Coefficients {
 
     /// The references without estimates from the flat output derivatives `[y, .., y'''']`.
     #[inline]
-    pub fn nominal_references(&self, y: &[f64; 5]) -> Nominal {
+    pub fn without_estimates(&self, y: &[f64; 5]) -> WithoutEstimates {
         let Self { m2, b2, k, u, .. } = *self;
-        Nominal {
+        WithoutEstimates {
             x: Vector4::new(
                 (m2 * y[2] + b2 * y[1]) + k * y[0],
                 (m2 * y[3] + b2 * y[2]) + k * y[1],
@@ -97,7 +97,7 @@ impl Coefficients {
 
     /// The nominal references with the estimates added: `(x_ref, u_ref)`.
     #[inline]
-    pub fn with_estimates(&self, n: &Nominal, est: &Estimate) -> (Vector4<f64>, f64) {
+    pub fn with_estimates(&self, n: &WithoutEstimates, est: &Estimate) -> (Vector4<f64>, f64) {
         let [tm, _, _] = est.matched;
         let [tmis, dtmis, ddtmis] = est.mismatched;
         let mut x = n.x;
@@ -110,7 +110,7 @@ impl Coefficients {
     /// [`references`] with these coefficients.
     #[inline]
     pub fn references(&self, y: &[f64; 5], est: &Estimate) -> (Vector4<f64>, f64) {
-        self.with_estimates(&self.nominal_references(y), est)
+        self.with_estimates(&self.without_estimates(y), est)
     }
 
     /// Position mode (eq. 35-36): `y = q2_des / k`, derivative by derivative, through the
@@ -188,6 +188,41 @@ mod tests {
                 "row {i}: {} vs {}",
                 xd[i],
                 rhs[i]
+            );
+        }
+    }
+
+    /// The estimates through [`Coefficients::feedback_factors`] give `u_ref + K (x_ref - x)`:
+    /// the folded sum the controller computes equals the unfolded one to rounding, for random
+    /// flat outputs, estimates, states and gains.
+    #[test]
+    fn feedback_factors_fold_the_estimates_into_the_feedback() {
+        let p = Params::paper();
+        let c = Coefficients::new(&p);
+        let mut rng = crate::rng::Rng::new(11);
+        for _ in 0..2000 {
+            let y: [f64; 5] = core::array::from_fn(|i| 1e-3 * rng.normal() * 10f64.powi(i as i32));
+            let est = Estimate {
+                matched: core::array::from_fn(|i| 1e-3 * rng.normal() * 10f64.powi(i as i32)),
+                mismatched: core::array::from_fn(|i| 1e-3 * rng.normal() * 10f64.powi(i as i32)),
+                velocity: None,
+            };
+            let x = Vector4::from_fn(|_, _| 0.1 * rng.normal());
+            let gain = Vector4::new(0.5, 2e-3, -0.3, 1e-3).map(|g| g * (1.0 + rng.normal()));
+            let (x_ref, u_ref) = c.references(&y, &est);
+            let unfolded = u_ref + gain.dot(&(x_ref - x));
+            let base = c.without_estimates(&y);
+            let f = c.feedback_factors(&gain);
+            let folded = base.u
+                + gain.dot(&(base.x - x))
+                + f[0] * est.matched[0]
+                + f[1] * est.mismatched[0]
+                + f[2] * est.mismatched[1]
+                + f[3] * est.mismatched[2];
+            let scale = u_ref.abs() + gain.abs().dot(&(x_ref.abs() + x.abs()));
+            assert!(
+                (folded - unfolded).abs() <= 1e-12 * scale,
+                "{folded} vs {unfolded} (scale {scale})"
             );
         }
     }
