@@ -5,10 +5,12 @@
 use std::io::Write;
 
 include!("tests/golden/cases.rs");
+include!("tests/mc/case.rs");
 
 fn main() {
     println!("cargo:rerun-if-changed=tests/golden/cases.rs");
     println!("cargo:rerun-if-changed=build.rs");
+    println!("cargo:rerun-if-changed=tests/mc/case.rs");
     let out = std::path::PathBuf::from(std::env::var("OUT_DIR").expect("OUT_DIR"));
     for c in CASES {
         let mut e = sea_experiment::builtin(c.scenario).expect("golden scenario exists");
@@ -57,6 +59,7 @@ fn main() {
         }
     }
     map_golden(&out);
+    mc_golden(&out);
 }
 
 /// The robustness map of [`MAP_GOLDEN`] computed natively, as the `sea map --out` file.
@@ -86,4 +89,46 @@ fn map_golden(out: &std::path::Path) {
         sea_experiment::map_file::text(&header, None, true, &lines),
     )
     .expect("write map golden");
+}
+
+/// The Monte Carlo study of [`MC_CASE`] computed natively: the `sea map --out` file
+/// (`mc_golden.json`) and the summary `sea map` prints for rms_error (`mc_summary.txt`).
+fn mc_golden(out: &std::path::Path) {
+    use sea_core::map::{monte_carlo_cell, Dist, Factor, MonteCarloSpec};
+    use sea_experiment::map_file::{self, Study};
+    let mut e = sea_experiment::builtin(MC_CASE.scenario).expect("mc scenario");
+    e.duration_s = MC_CASE.duration_s;
+    let factors = MC_CASE
+        .dists
+        .iter()
+        .map(|&(f, kind, a, b)| {
+            let d = match kind {
+                "uniform" => Dist::Uniform { lo: a, hi: b },
+                "normal" => Dist::Normal { mean: a, sd: b },
+                _ => Dist::LogNormal {
+                    median: a,
+                    sigma: b,
+                },
+            };
+            (Factor::parse(f).expect("factor"), d)
+        })
+        .collect();
+    let spec = MonteCarloSpec {
+        samples: MC_CASE.samples,
+        seed: MC_CASE.seed,
+        factors,
+        laws: vec![sea_core::Law::Prc, sea_core::Law::Dfc],
+    };
+    let cells: Vec<_> = (0..spec.cell_count())
+        .map(|i| monte_carlo_cell(&e, &spec, i).expect("mc cell runs"))
+        .collect();
+    let lines: Vec<String> = cells.iter().map(map_file::cell_line).collect();
+    let header = map_file::monte_carlo_header(&e, &spec);
+    std::fs::write(
+        out.join("mc_golden.json"),
+        map_file::text(&header, None, true, &lines),
+    )
+    .expect("write mc golden");
+    let summary = map_file::summary_text(&Study::MonteCarlo(spec), &cells, "rms_error");
+    std::fs::write(out.join("mc_summary.txt"), summary).expect("write mc summary");
 }

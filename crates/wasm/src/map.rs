@@ -339,6 +339,124 @@ impl MapCore {
     }
 }
 
+/// The `FROM`, `TO`, `N` of `sea map --axis` that give exactly `a`'s values through
+/// `Axis::linspace` (`TO` the shortest decimal that does), or `None` if no such numbers exist
+/// (the values are not an even grid). One value: `TO = FROM`.
+pub fn axis_range(a: &Axis) -> Option<(f64, f64, usize)> {
+    let n = a.values.len();
+    let from = *a.values.first()?;
+    if n == 1 {
+        return Some((from, from, 1));
+    }
+    let last = a.values[n - 1];
+    // The last value is from + (to - from), which need not be `to` itself: try the shortest
+    // decimals near it first (what a person types), then the value itself.
+    let candidates = (0..17)
+        .filter_map(|p| format!("{last:.p$e}").parse::<f64>().ok())
+        .chain([last]);
+    for to in candidates {
+        if let Ok(b) = Axis::linspace(a.factor, from, to, n) {
+            if b.values
+                .iter()
+                .zip(&a.values)
+                .all(|(x, y)| x.to_bits() == y.to_bits())
+            {
+                return Some((from, to, n));
+            }
+        }
+    }
+    None
+}
+
+fn law_names(laws: &[Law]) -> Vec<&'static str> {
+    laws.iter().map(|l| l.name()).collect()
+}
+
+impl MapCore {
+    /// The page's study form for this map (an opened file), as JSON: `{"scenario": the built-in
+    /// scenario whose experiment the map runs, or null, "experiment_name", "experiment_why":
+    /// null or why the experiment is none of the built-in scenarios (not one of them, or one with
+    /// changed settings; the page may still find it equal to its lab settings), "mode": "grid" |
+    /// "mc", "laws", "axes": [{factor, from, to, n}]` (grid) or `"samples", "seed", "dists":
+    /// [{factor, kind, a, b}]` (Monte Carlo), `"why": [..]}`: `why` lists what else keeps the form
+    /// from recomputing exactly this study (empty if nothing does): laws in an order the form
+    /// cannot give, an axis that is not an even grid, a seed beyond what a page number holds. The
+    /// page puts it in the form through the same checks as a link's settings.
+    pub fn form_settings(&self) -> String {
+        let mut why: Vec<String> = Vec::new();
+        let canon = crate::load::to_json(&self.e);
+        let (scenario, experiment_why) = match sea_experiment::builtin(&self.e.name) {
+            Some(b) if crate::load::to_json(&b) == canon => (Some(self.e.name.clone()), None),
+            Some(_) => (
+                None,
+                Some(format!(
+                    "its experiment differs from the built-in scenario {:?} (changed settings)",
+                    self.e.name
+                )),
+            ),
+            None => (
+                None,
+                Some(format!(
+                    "its experiment {:?} is not one of the page's scenarios",
+                    self.e.name
+                )),
+            ),
+        };
+        let laws = law_names(self.study.laws());
+        if laws == ["dfc", "prc"] {
+            why.push("its laws are in the order DFC, PRC (the form computes PRC first)".into());
+        }
+        let mut v = serde_json::json!({
+            "scenario": scenario, "experiment_name": self.e.name,
+            "experiment_why": experiment_why, "laws": laws,
+        });
+        match &self.study {
+            Study::Grid(g) => {
+                v["mode"] = "grid".into();
+                let mut axes = Vec::new();
+                for (i, a) in g.axes.iter().enumerate() {
+                    match axis_range(a) {
+                        Some((from, to, n)) => axes.push(serde_json::json!({
+                            "factor": a.factor.name(), "from": from, "to": to, "n": n })),
+                        None => why.push(format!(
+                            "axis {} ({}) is not an even FROM:TO:N grid",
+                            i + 1,
+                            a.factor.name()
+                        )),
+                    }
+                }
+                v["axes"] = axes.into();
+            }
+            Study::MonteCarlo(m) => {
+                v["mode"] = "mc".into();
+                v["samples"] = m.samples.into();
+                v["seed"] = m.seed.into();
+                if m.seed > (1u64 << 53) - 1 {
+                    why.push(format!(
+                        "its seed {} is larger than the form holds exactly",
+                        m.seed
+                    ));
+                }
+                let dists: Vec<serde_json::Value> = m
+                    .factors
+                    .iter()
+                    .map(|(f, d)| {
+                        let (kind, a, b) = match *d {
+                            Dist::Uniform { lo, hi } => ("uniform", lo, hi),
+                            Dist::Normal { mean, sd } => ("normal", mean, sd),
+                            Dist::LogNormal { median, sigma } => ("lognormal", median, sigma),
+                        };
+                        serde_json::json!({"factor": f.name(), "kind": kind, "a": a, "b": b})
+                    })
+                    .collect();
+                v["dists"] = dists.into();
+            }
+        }
+        v["why"] = why.into();
+        v.to_string()
+    }
+}
+
 fn split_lines(lines: &str) -> Vec<String> {
     if lines.is_empty() {
         vec![]
@@ -428,6 +546,12 @@ impl MapJob {
             .iter()
             .map(|c| JsValue::from_str(c))
             .collect()
+    }
+
+    /// The study form's settings for this map (see [`MapCore::form_settings`]).
+    #[wasm_bindgen(js_name = formSettings)]
+    pub fn form_settings(&self) -> String {
+        self.core.form_settings()
     }
 
     /// The study as JSON (see [`MapCore::spec_json`]).
@@ -528,6 +652,75 @@ mod tests {
         assert_eq!(x.controller.law, Law::Dfc);
         assert_eq!(x.plant.params.m2, 2.0 * e.plant.params.m2);
         assert_eq!(x.plant.params.k, 1.4 * e.plant.params.k);
+    }
+
+    #[test]
+    fn an_opened_file_gives_the_form_that_recomputes_it() {
+        // Typed numbers whose last grid value is not `to` itself (0.6 + 0.8 != 1.4 exactly).
+        let spec = r#"{"axes": [{"factor": "m2", "from": 0.1, "to": 0.7, "n": 4},
+            {"factor": "k", "from": 0.6, "to": 1.4, "n": 3}], "laws": ["prc", "dfc"]}"#;
+        let m = MapCore::new(&fig4_short(), spec).unwrap();
+        let (_, lines) = m.compute(0, 24).unwrap();
+        let o = MapCore::open(&m.file_text(&lines, true)).unwrap();
+        let f: serde_json::Value = serde_json::from_str(&o.form_settings()).unwrap();
+        // fig4 shortened is not the built-in fig4: the form says why.
+        assert_eq!(f["scenario"], serde_json::Value::Null);
+        assert!(f["experiment_why"]
+            .as_str()
+            .unwrap()
+            .contains("differs from the built-in"));
+        assert_eq!(f["why"], serde_json::json!([]));
+        assert_eq!(f["mode"], "grid");
+        assert_eq!(f["laws"], serde_json::json!(["prc", "dfc"]));
+        let back = serde_json::json!({"axes": f["axes"], "laws": f["laws"]}).to_string();
+        assert_eq!(
+            MapCore::new(&fig4_short(), &back).unwrap().study(),
+            m.study()
+        );
+        assert_eq!(f["axes"][0]["to"], 0.7);
+        assert_eq!(f["axes"][1]["to"], 1.4);
+        // The built-in scenario itself is recognised; a Monte Carlo study round-trips.
+        let fig4 = sea_experiment::builtin_source("fig4").unwrap();
+        let mc = r#"{"monte_carlo": {"samples": 2, "seed": 9, "dists": [
+            {"factor": "friction", "kind": "lognormal", "a": 1, "b": 0.3}]}, "laws": ["dfc"]}"#;
+        let m = MapCore::new(fig4, mc).unwrap();
+        let text = map_file::text(&m.study().header(&m.e), None, false, &[]);
+        let f: serde_json::Value =
+            serde_json::from_str(&MapCore::open(&text).unwrap().form_settings()).unwrap();
+        assert_eq!(f["scenario"], "fig4");
+        assert_eq!(f["why"], serde_json::json!([]));
+        assert_eq!(f["experiment_why"], serde_json::Value::Null);
+        assert_eq!(
+            (
+                f["mode"].as_str(),
+                f["samples"].as_u64(),
+                f["seed"].as_u64()
+            ),
+            (Some("mc"), Some(2), Some(9))
+        );
+        assert_eq!(
+            f["dists"][0],
+            serde_json::json!({"factor": "friction", "kind": "lognormal", "a": 1.0, "b": 0.3})
+        );
+        // An uneven axis and laws the form cannot order are named.
+        let uneven = Axis {
+            factor: Factor::K,
+            values: vec![1.0, 2.0, 4.0],
+        };
+        assert_eq!(axis_range(&uneven), None);
+        assert_eq!(
+            axis_range(&Axis::linspace(Factor::K, 2.0, 0.5, 7).unwrap()),
+            Some((2.0, 0.5, 7))
+        );
+        let g = Study::Grid(GridSpec {
+            axes: vec![uneven],
+            laws: vec![Law::Dfc, Law::Prc],
+        });
+        let e = sea_experiment::builtin("fig4").unwrap();
+        let text = map_file::text(&g.header(&e), None, false, &[]);
+        let f = MapCore::open(&text).unwrap().form_settings();
+        assert!(f.contains("axis 1 (k) is not an even"), "{f}");
+        assert!(f.contains("order DFC, PRC"), "{f}");
     }
 
     #[test]

@@ -13,6 +13,7 @@ use wasm_bindgen_test::*;
 wasm_bindgen_test_configure!(run_in_browser);
 
 include!("golden/cases.rs");
+include!("mc/case.rs");
 
 fn golden(name: &str, law: &str) -> &'static [u8] {
     macro_rules! g {
@@ -330,4 +331,52 @@ fn map_cells_in_the_browser_equal_native_byte_for_byte() {
     assert!(job.compute(0, n + 1).is_err());
     let bad = MapJob::new(&v.to_string(), r#"{"axes": [], "laws": ["prc"]}"#);
     assert!(message(bad.err().unwrap()).contains("map axes"));
+}
+
+#[wasm_bindgen_test]
+fn monte_carlo_cells_and_summary_in_the_browser_equal_native_byte_for_byte() {
+    let mut v: Value =
+        serde_json::from_str(&scenario(MC_CASE.scenario).map_err(message).unwrap()).unwrap();
+    v["duration_s"] = MC_CASE.duration_s.into();
+    let dists: Vec<Value> = MC_CASE
+        .dists
+        .iter()
+        .map(|(f, k, a, b)| serde_json::json!({"factor": f, "kind": k, "a": a, "b": b}))
+        .collect();
+    let spec = serde_json::json!({"monte_carlo": {"samples": MC_CASE.samples, "seed": MC_CASE.seed,
+        "dists": dists}, "laws": ["prc", "dfc"]})
+    .to_string();
+    let job = MapJob::new(&v.to_string(), &spec).map_err(message).unwrap();
+    let n = job.cell_count();
+    assert_eq!(n, 2 * MC_CASE.samples);
+    // Chunks of 4, last chunk first, as the page's workers may return them.
+    let mut lines = vec![String::new(); n];
+    for from in (0..n).step_by(4).rev() {
+        let c = job
+            .compute(from, (from + 4).min(n))
+            .map_err(message)
+            .unwrap();
+        for (k, l) in c.lines.split('\n').enumerate() {
+            lines[from + k] = l.to_string();
+        }
+    }
+    let lines = lines.join("\n");
+    assert_eq!(
+        job.file_text(&lines, true),
+        include_str!(concat!(env!("OUT_DIR"), "/mc_golden.json")),
+        "the browser's Monte Carlo file differs from the native one"
+    );
+    let sum: Value =
+        serde_json::from_str(&job.summary(&lines, "rms_error").map_err(message).unwrap()).unwrap();
+    assert_eq!(
+        sum["text"].as_str().unwrap(),
+        include_str!(concat!(env!("OUT_DIR"), "/mc_summary.txt")),
+        "the browser's Monte Carlo summary differs from the native one"
+    );
+    // The opened file is the same study: its cells are the computed ones.
+    let opened = MapJob::open_file(&job.file_text(&lines, true))
+        .map_err(message)
+        .unwrap();
+    assert_eq!(opened.spec(), job.spec());
+    assert_eq!(opened.opened().lines, lines);
 }
