@@ -58,6 +58,9 @@ export class RobustView {
   constructor(root, api) {
     this.root = root; this.api = api;
     this.job = null; this.workers = []; this.state = 'idle'; this.touched = false;
+    // Most stable runs drawn as ECDF points (above, the curve only; every run stays reachable
+    // through the hit area either way). A setting so a test can use a small threshold.
+    this.maxPoints = MAX_POINTS;
     this.build();
     const link = api.link?.();
     if (link) this.restoreLink(link);
@@ -108,6 +111,7 @@ export class RobustView {
       el('button', { type: 'button', id: 'r-csv', text: 'Map CSV', disabled: '', title: 'The sea map --csv file' }),
       el('label', { for: 'r-open', class: 'r-open' }, 'Open map file ', el('input', { type: 'file', id: 'r-open', accept: '.json,application/json' })));
     r.append(bar);
+    r.append(el('p', { id: 'r-note', class: 'r-note', 'aria-live': 'polite', hidden: '' }));
     r.append(el('div', { class: 'r-form', id: 'r-slicebar', hidden: '' },
       el('label', { for: 'r-slice', id: 'r-slice-label' }, 'Slice ', el('select', { id: 'r-slice' }))));
     this.svg = svg('svg', { id: 'r-map', viewBox: '0 0 600 300', role: 'img', tabindex: '0', 'aria-label': 'Heat map: no map computed yet', 'aria-describedby': 'r-cell' });
@@ -132,12 +136,20 @@ export class RobustView {
         $(`r-da${i}`).parentElement.firstChild.textContent = `${a} `; $(`r-db${i}`).parentElement.firstChild.textContent = `${b} `;
       });
     }
-    form.addEventListener('change', () => this.changed());
-    grid.addEventListener('change', () => { this.enableRows(); this.changed(); });
-    mc.addEventListener('change', () => { this.enableRows(); this.changed(); });
+    // A study setting changed by hand: an opened file's note about the form no longer holds.
+    form.addEventListener('change', (ev) => { if (ev.target.id !== 'r-metric') this.note(''); this.changed(); });
+    grid.addEventListener('change', () => { this.note(''); this.enableRows(); this.changed(); });
+    mc.addEventListener('change', () => { this.note(''); this.enableRows(); this.changed(); });
     this.enableRows();
-    this.svg.addEventListener('mousemove', (ev) => { const i = ev.target?.dataset?.index; if (i !== undefined) this.show(Number(i)); });
-    this.svg.addEventListener('click', (ev) => { const i = ev.target?.dataset?.index; if (i !== undefined) this.run(Number(i)); });
+    // A cell or CDF point under the pointer; on the ECDF's hit area (any number of runs), the run
+    // nearest the pointer.
+    const target = (ev) => {
+      const i = ev.target?.dataset?.index;
+      if (i !== undefined) return Number(i);
+      return ev.target?.id === 'r-hit' ? this.nearestRun(ev.clientX, ev.clientY) : -1;
+    };
+    this.svg.addEventListener('mousemove', (ev) => { const i = target(ev); if (i >= 0) { if (this.mc) this.mark(i); this.show(i); } });
+    this.svg.addEventListener('click', (ev) => { const i = target(ev); if (i >= 0) { if (this.mc) this.mark(i); this.run(i); } });
     this.svg.addEventListener('keydown', (ev) => this.key(ev));
     // A sea-map file dropped anywhere on the page opens here (app.js's drop handler routes it).
     this.refreshMetrics();
@@ -234,10 +246,21 @@ export class RobustView {
    * named in the status line.
    */
   restoreLink(param) {
-    const $ = this.$; const refused = [];
     let s;
     try { s = JSON.parse(decodeURIComponent(param)); } catch { this.setState('idle', 'the link\'s map settings could not be read; using the defaults'); return; }
     if (!s || typeof s !== 'object') return;
+    this.note('');
+    const refused = this.applySettings(s);
+    this.setState('idle', `settings from the link${refused.length ? ` (refused: ${refused.join(', ')})` : ''}; press ${this.$('r-run').textContent} to compute`);
+  }
+
+  /**
+   * Puts settings in the shape of `settings()` (from a link, or from an opened file through
+   * `MapJob.formSettings`) into the form, each value checked as it goes in; returns the values
+   * refused (by name). Nothing is computed.
+   */
+  applySettings(s) {
+    const $ = this.$; const refused = [];
     const str = (x) => typeof x === 'string' && x.length <= 40;
     const put = (id, value, what) => {
       const e = $(id);
@@ -269,13 +292,52 @@ export class RobustView {
     this.wantSlice = Number.isInteger(s.slice) ? s.slice : 0;
     this.enableRows(); this.showMode();
     this.touched = true;
-    this.setState('idle', `settings from the link${refused.length ? ` (refused: ${refused.join(', ')})` : ''}; press ${$('r-run').textContent} to compute`);
+    return refused;
+  }
+
+  /** The line under the form saying what an opened file did to it ('' hides it). */
+  note(text) { const n = this.$('r-note'); n.textContent = text; n.hidden = !text; }
+
+  /**
+   * After opening a map file: its study in the form (`MapJob.formSettings`, through the link's
+   * checks, `applySettings`), so Compute recomputes it and the link carries it; the note says
+   * what Compute does (the whole study for a shard) or why it cannot recompute the file.
+   */
+  fillForm(job, info) {
+    let f;
+    try { f = JSON.parse(job.formSettings()); } catch (err) { this.note(`the form was not changed: ${err.message || err}`); return; }
+    const why = [...f.why];
+    const s = { mode: f.mode, laws: f.laws, metric: this.$('r-metric').value };
+    if (f.scenario) s.scenario = f.scenario;
+    else if (this.isLab(job.experiment())) s.scenario = 'lab';
+    else why.unshift(f.experiment_why);
+    if (f.mode === 'grid') s.axes = f.axes.map((a) => [a.factor, String(a.from), String(a.to), String(a.n)]);
+    else { s.n = String(f.samples); s.seed = String(f.seed); s.dists = f.dists.map((d) => [d.factor, d.kind, String(d.a), String(d.b)]); }
+    const refused = this.applySettings(s);
+    this.refreshMetrics(this.cols); // the shown map's columns (the file's experiment)
+    if (refused.length) why.push(`the form refused ${refused.join(', ')}`);
+    this.changed();
+    this.root.dataset.recompute = why.length ? 'no' : 'yes';
+    const cells = `${this.total} ${this.mc ? 'runs' : 'cells'}`;
+    this.note(why.length ? `The form cannot recompute this file: ${why.join('; ')}. It opened for viewing; ${this.$('r-run').textContent} computes the form's settings${s.scenario ? '' : ' on the experiment chosen above'}, not the file's.`
+      : info.shard ? `The form holds the whole study of this shard (${cells}, not only shard ${info.shard.index + 1} of ${info.shard.count}): ${this.$('r-run').textContent} computes all of it.`
+        : `The form holds this file's study (${f.scenario ? f.scenario : 'the current lab settings'}, ${cells}): ${this.$('r-run').textContent} recomputes it.`);
+  }
+
+  /** Whether `experimentJson` (canonical, from a MapJob) is the lab's current experiment. */
+  isLab(experimentJson) {
+    try {
+      const j = new this.api.MapJob(this.api.labExperiment(), JSON.stringify({ axes: [{ factor: 'm2', from: 1, to: 1, n: 1 }], laws: ['prc'] }));
+      const same = j.experiment() === experimentJson; j.free();
+      return same;
+    } catch { return false; }
   }
 
   // ---- computing -----------------------------------------------------------------------------
 
   start() {
     if (this.state === 'running') return;
+    this.note(''); delete this.root.dataset.recompute;
     let job;
     try {
       const { experiment, spec } = this.spec();
@@ -408,6 +470,7 @@ export class RobustView {
     this.root.dataset.complete = String(info.complete && whole);
     this.root.dataset.done = String(this.done);
     this.$('r-progress').max = String(this.total); this.$('r-progress').value = String(this.done);
+    this.fillForm(job, info);
     this.setState('opened', `opened ${name}: ${this.done} of ${this.total} ${this.mc ? 'runs' : 'cells'} (${what}); grey cells are not in the file`);
     this.draw();
   }
@@ -583,7 +646,15 @@ export class RobustView {
     });
     text(14, m.t + ph / 2, 'runs', { transform: `rotate(-90 14 ${m.t + ph / 2})`, 'text-anchor': 'middle', class: 'r-tick' });
     this.points = new Map();
-    const draws = per.reduce((a, p) => a + p.length, 0) <= MAX_POINTS;
+    const draws = per.reduce((a, p) => a + p.length, 0) <= this.maxPoints;
+    // The ECDF panel's hit area, under the points: the pointer picks the nearest run
+    // (nearestRun), whatever the number of runs, with no element per run.
+    const x1 = panels[1];
+    g.append(svg('rect', { id: 'r-hit', x: x1, y: m.t, width: pw, height: ph, fill: 'none', 'pointer-events': 'all', 'data-lo': lo, 'data-hi': hi, 'data-log': String(log) }));
+    // Each law's runs on screen (viewBox units), in value order: x rising, the CDF level rising.
+    this.mcXY = per.map((p) => { const n = p.length; const xs = new Float64Array(n), ys = new Float64Array(n); p.forEach(([v], k) => { xs[k] = X(x1, v); ys[k] = m.t + ph - (k + 1) / n * ph; }); return { xs, ys }; });
+    this.mcRank = new Int32Array(this.total).fill(-1);
+    per.forEach((p) => p.forEach(([, i], k) => { this.mcRank[i] = k; }));
     this.grid.laws.forEach((law, li) => {
       const col = LAW_COLOUR[law];
       // Histogram: outlined steps, lightly filled, so both laws stay readable overlaid.
@@ -605,10 +676,39 @@ export class RobustView {
       }
     });
     const leg = this.grid.laws.map((l, li) => `${l.toUpperCase()} (${LAW_COLOUR[l] === '#0072b2' ? 'blue' : 'orange'}): ${per[li].length} stable`).join('; ');
-    text(m.l, H - 10, `${leg}. ${draws ? 'Hover or click a point of the CDF to see or run that draw.' : ''}`, { class: 'r-tick' });
+    text(m.l, H - 10, `${leg}. Hover the CDF for the nearest run${draws ? '' : ` (over ${this.maxPoints} runs: no points drawn)`}; click to run it.`, { class: 'r-tick' });
     this.focusRect = svg('circle', { r: 6, fill: 'none', stroke: '#fca311', 'stroke-width': 2.5, 'pointer-events': 'none', visibility: 'hidden' });
     g.append(this.focusRect);
     this.mcPer = per;
+  }
+
+  /**
+   * The stable run nearest (on screen) to the pointer at client (cx, cy) on the ECDF, -1 if none:
+   * per law a binary search for the pointer's x in the runs' x (sorted by value), then outwards
+   * while the x distance alone can still beat the best; O(log N) for 10^5 runs unless many runs
+   * share one value.
+   */
+  nearestRun(cx, cy) {
+    const ctm = this.svg.getScreenCTM(); if (!ctm || !this.mcXY) return -1;
+    const p = new DOMPoint(cx, cy).matrixTransform(ctm.inverse());
+    let best = -1, bd = Infinity;
+    this.mcXY.forEach(({ xs, ys }, li) => {
+      let a = 0, b = xs.length;
+      while (a < b) { const mid = (a + b) >> 1; if (xs[mid] < p.x) a = mid + 1; else b = mid; }
+      const try_ = (k) => { const d = (xs[k] - p.x) ** 2 + (ys[k] - p.y) ** 2; if (d < bd) { bd = d; best = this.mcPer[li][k][1]; } };
+      for (let k = a; k < xs.length && (xs[k] - p.x) ** 2 < bd; k++) try_(k);
+      for (let k = a - 1; k >= 0 && (xs[k] - p.x) ** 2 < bd; k--) try_(k);
+    });
+    return best;
+  }
+
+  /** Puts the ECDF marker on run `i` (a stable run) and makes it the focus. */
+  mark(i) {
+    const k = this.mcRank?.[i] ?? -1; if (k < 0 || !this.focusRect) return;
+    const { xs, ys } = this.mcXY[Math.floor(i / this.grid.samples)];
+    this.focus = i;
+    this.focusRect.setAttribute('cx', xs[k].toFixed(1)); this.focusRect.setAttribute('cy', ys[k].toFixed(1));
+    this.focusRect.setAttribute('visibility', 'visible');
   }
 
   /** The summary table `sea map` prints (per law: runs, stable, percentiles), for the cells done. */
@@ -673,13 +773,11 @@ export class RobustView {
   key(ev) {
     if (!this.job) return;
     if (ev.key === 'Enter' || ev.key === ' ') { ev.preventDefault(); this.run(this.focus); return; }
-    let target;
     if (this.mc) {
       // Along the CDF points: left/right within a law, up/down to the other law.
-      const per = this.mcPer || []; if (!this.points?.size) return;
-      let li = per.findIndex((p) => p.some((x) => x[1] === this.focus));
-      let k = li < 0 ? 0 : per[li].findIndex((x) => x[1] === this.focus);
-      if (li < 0) li = per.findIndex((p) => p.length);
+      const per = this.mcPer || []; if (!per.some((p) => p.length)) return;
+      let k = this.mcRank?.[this.focus] ?? -1;
+      let li = k < 0 ? per.findIndex((p) => p.length) : Math.floor(this.focus / this.grid.samples);
       if (ev.key === 'ArrowRight') k = Math.min(per[li].length - 1, k + 1);
       else if (ev.key === 'ArrowLeft') k = Math.max(0, k - 1);
       else if (ev.key === 'ArrowUp' || ev.key === 'ArrowDown') {
@@ -687,10 +785,8 @@ export class RobustView {
         const other = per.findIndex((p, j) => j !== li && p.length);
         if (other >= 0) { k = Math.min(per[other].length - 1, Math.round((k + 1) / per[li].length * per[other].length) - 1); k = Math.max(0, k); li = other; }
       } else return;
-      this.focus = per[li][k][1];
-      target = this.points.get(this.focus);
       ev.preventDefault();
-      if (target) { this.focusRect.setAttribute('cx', target.getAttribute('cx')); this.focusRect.setAttribute('cy', target.getAttribute('cy')); this.focusRect.setAttribute('visibility', 'visible'); }
+      this.mark(per[li][k][1]);
       this.show(this.focus);
       return;
     }
