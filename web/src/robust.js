@@ -48,6 +48,31 @@ function svg(tag, attrs = {}) {
   return e;
 }
 
+/**
+ * The index of the point nearest to (px, py) among points with `xs` non-decreasing and `ys`
+ * non-increasing (an ECDF's staircase on screen), -1 if there are none. Binary searches give
+ * `ka`, the first point right of (px, py), and `kc`, the first above it. Below min(ka, kc) both
+ * gaps grow as the index falls, above max(ka, kc) both grow as it rises, so only the points at
+ * those ends count there; in between one gap grows with the index and the other shrinks, so the
+ * scan in from both ends stops once the unvisited points' smallest gaps add up to the best.
+ */
+export function stairNearest(xs, ys, px, py) {
+  const n = xs.length; if (!n) return -1;
+  const first = (pred) => { let a = 0, b = n; while (a < b) { const m = (a + b) >> 1; if (pred(m)) b = m; else a = m + 1; } return a; };
+  const ka = first((k) => xs[k] >= px), kc = first((k) => ys[k] <= py);
+  const gx = (k) => (xs[k] - px) ** 2, gy = (k) => (ys[k] - py) ** 2;
+  let best = -1, bd = Infinity;
+  const at = (k) => { const d = gx(k) + gy(k); if (d < bd) { bd = d; best = k; } };
+  const lo = Math.min(ka, kc), hi = Math.max(ka, kc);
+  if (lo > 0) at(lo - 1);
+  if (hi < n) at(hi);
+  // In lo..hi: `up` is the gap that grows with the index (x if ka < kc), `down` the other.
+  const [up, down] = ka < kc ? [gx, gy] : [gy, gx];
+  let i = lo, j = hi - 1;
+  while (i <= j && up(i) + down(j) < bd) { at(i++); if (i <= j) at(j--); }
+  return best;
+}
+
 export class RobustView {
   /**
    * @param root the section to fill
@@ -651,8 +676,19 @@ export class RobustView {
     // (nearestRun), whatever the number of runs, with no element per run.
     const x1 = panels[1];
     g.append(svg('rect', { id: 'r-hit', x: x1, y: m.t, width: pw, height: ph, fill: 'none', 'pointer-events': 'all', 'data-lo': lo, 'data-hi': hi, 'data-log': String(log) }));
-    // Each law's runs on screen (viewBox units), in value order: x rising, the CDF level rising.
-    this.mcXY = per.map((p) => { const n = p.length; const xs = new Float64Array(n), ys = new Float64Array(n); p.forEach(([v], k) => { xs[k] = X(x1, v); ys[k] = m.t + ph - (k + 1) / n * ph; }); return { xs, ys }; });
+    // Each law's runs on screen (viewBox units), in value order: x rising, the CDF level rising;
+    // and grouped by the half-unit cell they fall in (gx, gy: its first run; g0: first ranks).
+    this.mcXY = per.map((p) => {
+      const n = p.length; const xs = new Float64Array(n), ys = new Float64Array(n);
+      const gx = [], gy = [], g0 = []; let qx = NaN, qy = NaN;
+      p.forEach(([v], k) => {
+        xs[k] = X(x1, v); ys[k] = m.t + ph - (k + 1) / n * ph;
+        const a = Math.floor(xs[k] * 2), b = Math.floor(ys[k] * 2);
+        if (a !== qx || b !== qy) { gx.push(xs[k]); gy.push(ys[k]); g0.push(k); qx = a; qy = b; }
+      });
+      g0.push(n);
+      return { xs, ys, gx, gy, g0 };
+    });
     this.mcRank = new Int32Array(this.total).fill(-1);
     per.forEach((p) => p.forEach(([, i], k) => { this.mcRank[i] = k; }));
     this.grid.laws.forEach((law, li) => {
@@ -683,21 +719,23 @@ export class RobustView {
   }
 
   /**
-   * The stable run nearest (on screen) to the pointer at client (cx, cy) on the ECDF, -1 if none:
-   * per law a binary search for the pointer's x in the runs' x (sorted by value), then outwards
-   * while the x distance alone can still beat the best; O(log N) for 10^5 runs unless many runs
-   * share one value.
+   * The stable run nearest (on screen) to the pointer at client (cx, cy) on the ECDF, -1 if none.
+   * Per law the runs lie on a staircase (x non-decreasing, y falling with the rank), kept as
+   * `mcXY` with the runs grouped into the half-unit screen cells they fall in (consecutive ranks;
+   * a law has at most a few thousand cells whatever N). The nearest cell by `stairNearest`, then
+   * the nearest run in it and its two neighbour cells: exact up to half a screen unit.
    */
   nearestRun(cx, cy) {
     const ctm = this.svg.getScreenCTM(); if (!ctm || !this.mcXY) return -1;
     const p = new DOMPoint(cx, cy).matrixTransform(ctm.inverse());
     let best = -1, bd = Infinity;
-    this.mcXY.forEach(({ xs, ys }, li) => {
-      let a = 0, b = xs.length;
-      while (a < b) { const mid = (a + b) >> 1; if (xs[mid] < p.x) a = mid + 1; else b = mid; }
-      const try_ = (k) => { const d = (xs[k] - p.x) ** 2 + (ys[k] - p.y) ** 2; if (d < bd) { bd = d; best = this.mcPer[li][k][1]; } };
-      for (let k = a; k < xs.length && (xs[k] - p.x) ** 2 < bd; k++) try_(k);
-      for (let k = a - 1; k >= 0 && (xs[k] - p.x) ** 2 < bd; k--) try_(k);
+    this.mcXY.forEach(({ xs, ys, gx, gy, g0 }, li) => {
+      const c = stairNearest(gx, gy, p.x, p.y); if (c < 0) return;
+      const to = Math.min(g0.length - 1, c + 2);
+      for (let k = g0[Math.max(0, c - 1)]; k < g0[to]; k++) {
+        const d = (xs[k] - p.x) ** 2 + (ys[k] - p.y) ** 2;
+        if (d < bd) { bd = d; best = this.mcPer[li][k][1]; }
+      }
     });
     return best;
   }
