@@ -3,12 +3,12 @@
 // it takes (parse + first draw), one redraw of the histogram/ECDF, one nearest-run look-up under
 // the pointer (mean of 2000 at random points) and one arrow-key step; saves a screenshot
 // (argv[3], optional). Run from web/ after `bash scripts/build-web.sh`:
-//   node e2e/robust-ecdf-bench.mjs /tmp/mc100k.json /tmp/ecdf.png
-import { serve } from './server.js';
-import { launch } from './browser.js';
+//   node bench/robust-ecdf.mjs /tmp/mc100k.json /tmp/ecdf.png
+import { serve } from '../e2e/server.js';
+import { launch } from '../e2e/browser.js';
 
 const [file, png] = process.argv.slice(2);
-if (!file) { console.error('usage: node e2e/robust-ecdf-bench.mjs MAP.json [SHOT.png]'); process.exit(2); }
+if (!file) { console.error('usage: node bench/robust-ecdf.mjs MAP.json [SHOT.png]'); process.exit(2); }
 const { server, url } = await serve();
 const browser = await launch();
 try {
