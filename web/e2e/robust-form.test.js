@@ -8,46 +8,18 @@
 // through the runs in order. web/dist on 127.0.0.1 (port 0), the system Chromium.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { execFileSync } from 'node:child_process';
 import { mkdtempSync, readFileSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { fileURLToPath } from 'node:url';
 import { serve } from './server.js';
 import { launch, axeSerious } from './browser.js';
+import { ROOT, sea, openPage, downloadText, fmt, runMonteCarlo } from './robust-page.js';
 
-const ROOT = fileURLToPath(new URL('../../', import.meta.url));
 let server; let url; let browser;
 before(async () => { ({ server, url } = await serve()); browser = await launch(); });
 after(async () => { await browser?.close(); server?.close(); });
-
-/** `sea ARGS` of this build (release); returns its stdout. */
-function sea(args) {
-  return execFileSync('cargo', ['run', '-q', '--release', '-p', 'sea-cli', '--bin', 'sea', '--', ...args], {
-    cwd: ROOT, stdio: ['ignore', 'pipe', 'inherit'], encoding: 'utf8',
-  });
-}
-
-async function open(hash = '') {
-  const page = await browser.newPage({ viewport: { width: 1400, height: 1000 }, acceptDownloads: true });
-  const problems = [];
-  const probe = (u) => /\/api\/health$/.test(u || '');
-  page.on('console', (m) => { if ((m.type() === 'error' || m.type() === 'warning') && !probe(m.location()?.url)) problems.push(`${m.type()}: ${m.text()}`); });
-  page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
-  await page.goto(url + hash);
-  await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
-  await page.waitForSelector('body[data-tools="1"]', { timeout: 60000 });
-  await page.locator('#robust').scrollIntoViewIfNeeded();
-  return { page, problems };
-}
-
-async function downloadText(page, id) {
-  const [dl] = await Promise.all([page.waitForEvent('download', { timeout: 30000 }), page.click(id)]);
-  return readFileSync(await dl.path(), 'utf8');
-}
-
+const open = (hash = '') => openPage(browser, url, hash);
 const mapParam = async (page) => (await page.evaluate(() => location.hash)).match(/&map=(.*)$/)?.[1];
-const fmt = (v) => (!Number.isFinite(v) ? String(v) : v === 0 ? '0' : Math.abs(v) >= 1e-2 && Math.abs(v) < 1e3 ? v.toPrecision(4) : v.toExponential(3));
 
 test('an opened map file fills the form: Compute gives its bytes, the link is the typed one', async () => {
   const dir = mkdtempSync(join(tmpdir(), 'sea-robust-form-'));
@@ -128,16 +100,7 @@ test('above the point threshold a click on the ECDF runs the nearest draw; arrow
   const runs = rows.map((r) => ({ index: Number(r[col('index')]), law: r[col('law')], m2: Number(r[col('m2')]), k: Number(r[col('k')]), stable: r[col('stable')] === 'true', v: Number(r[col('rms_error')]) }));
   const { page, problems } = await open();
   await page.evaluate(() => { window.seaRobust.maxPoints = 5; });
-  await page.selectOption('#r-mode', 'mc');
-  await page.fill('#r-mc-n', '4'); await page.fill('#r-mc-seed', '7');
-  for (const [i, [f, k, a, b]] of dists.entries()) {
-    await page.selectOption(`#r-df${i}`, f); await page.selectOption(`#r-dk${i}`, k);
-    await page.fill(`#r-da${i}`, a); await page.fill(`#r-db${i}`, b);
-  }
-  await page.selectOption('#r-df2', '');
-  await page.fill('#r-workers', '2');
-  await page.click('#r-run');
-  await page.waitForSelector('#robust[data-state="done"]', { timeout: 300000 });
+  await runMonteCarlo(page, { n: 4, seed: 7, dists });
   assert.equal(await page.locator('#r-map circle.r-cellrect').count(), 0, 'over the threshold: no point per run');
 
   // Where the CLI's runs lie on the ECDF (the page's axes: log10 of the metric if all > 0).

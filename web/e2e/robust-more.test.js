@@ -6,45 +6,17 @@
 // error; a link restores the settings. axe on each new state. web/dist on 127.0.0.1 (port 0), the system Chromium.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { execFileSync } from 'node:child_process';
 import { mkdtempSync, readFileSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { fileURLToPath } from 'node:url';
 import { serve } from './server.js';
 import { launch, axeSerious } from './browser.js';
+import { sea, openPage, downloadText, fmt, runMonteCarlo } from './robust-page.js';
 
-const ROOT = fileURLToPath(new URL('../../', import.meta.url));
 let server; let url; let browser;
 before(async () => { ({ server, url } = await serve()); browser = await launch(); });
 after(async () => { await browser?.close(); server?.close(); });
-
-/** `sea ARGS` of this build (release); returns its stdout. */
-function sea(args) {
-  return execFileSync('cargo', ['run', '-q', '--release', '-p', 'sea-cli', '--bin', 'sea', '--', ...args], {
-    cwd: ROOT, stdio: ['ignore', 'pipe', 'inherit'], encoding: 'utf8',
-  });
-}
-
-async function open(hash = '') {
-  const page = await browser.newPage({ viewport: { width: 1400, height: 1000 }, acceptDownloads: true });
-  const problems = [];
-  const probe = (u) => /\/api\/health$/.test(u || '');
-  page.on('console', (m) => { if ((m.type() === 'error' || m.type() === 'warning') && !probe(m.location()?.url)) problems.push(`${m.type()}: ${m.text()}`); });
-  page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
-  await page.goto(url + hash);
-  await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
-  await page.waitForSelector('body[data-tools="1"]', { timeout: 60000 });
-  await page.locator('#robust').scrollIntoViewIfNeeded();
-  return { page, problems };
-}
-
-async function downloadText(page, id) {
-  const [dl] = await Promise.all([page.waitForEvent('download', { timeout: 30000 }), page.click(id)]);
-  return readFileSync(await dl.path(), 'utf8');
-}
-
-const fmt = (v) => (!Number.isFinite(v) ? String(v) : v === 0 ? '0' : Math.abs(v) >= 1e-2 && Math.abs(v) < 1e3 ? v.toPrecision(4) : v.toExponential(3));
+const open = (hash = '') => openPage(browser, url, hash);
 
 test('Monte Carlo in the page equals sea map --monte-carlo byte for byte and shows its summary', async () => {
   const dir = mkdtempSync(join(tmpdir(), 'sea-robust-mc-'));
@@ -52,16 +24,7 @@ test('Monte Carlo in the page equals sea map --monte-carlo byte for byte and sho
   const out = sea(['map', 'fig4', '--monte-carlo', '4', '--seed', '7', ...dists.flatMap(([f, k, a, b]) => ['--dist', `${f}=${k}:${a}:${b}`]),
     '--out', join(dir, 'mc.json'), '--csv', join(dir, 'mc.csv'), '--threads', '1']);
   const { page, problems } = await open();
-  await page.selectOption('#r-mode', 'mc');
-  await page.fill('#r-mc-n', '4'); await page.fill('#r-mc-seed', '7');
-  for (const [i, [f, k, a, b]] of dists.entries()) {
-    await page.selectOption(`#r-df${i}`, f); await page.selectOption(`#r-dk${i}`, k);
-    await page.fill(`#r-da${i}`, a); await page.fill(`#r-db${i}`, b);
-  }
-  await page.selectOption('#r-df2', '');
-  await page.fill('#r-workers', '2');
-  await page.click('#r-run');
-  await page.waitForSelector('#robust[data-state="done"]', { timeout: 300000 });
+  await runMonteCarlo(page, { n: 4, seed: 7, dists });
   assert.equal(await page.locator('#robust').getAttribute('data-done'), '8');
   assert.equal(await downloadText(page, '#r-json'), readFileSync(join(dir, 'mc.json'), 'utf8'), 'page Monte Carlo JSON differs from `sea map --out`');
   assert.equal(await downloadText(page, '#r-csv'), readFileSync(join(dir, 'mc.csv'), 'utf8'), 'page Monte Carlo CSV differs from `sea map --csv`');
