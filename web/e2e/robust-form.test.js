@@ -5,7 +5,7 @@
 // know opens for viewing and the form says why it cannot recompute it. (2) Above the ECDF's
 // point threshold (set to 5 here; 2000 in use) no point is drawn, yet a click anywhere on the
 // ECDF runs the nearest draw (checked against the CLI's CSV row) and the arrow keys step
-// through the runs in order. web/dist on 127.0.0.1 (port 0), the system Chromium.
+// through the runs in order; the CLI's Monte Carlo file fills the form and recomputes to its bytes. web/dist on 127.0.0.1 (port 0), the system Chromium.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import { mkdtempSync, readFileSync, writeFileSync } from 'node:fs';
@@ -94,7 +94,7 @@ test('above the point threshold a click on the ECDF runs the nearest draw; arrow
   const dir = mkdtempSync(join(tmpdir(), 'sea-robust-hit-'));
   const dists = [['m2', 'uniform', '0.8', '1.2'], ['k', 'normal', '1', '0.1']];
   sea(['map', 'fig4', '--monte-carlo', '4', '--seed', '7', ...dists.flatMap(([f, k, a, b]) => ['--dist', `${f}=${k}:${a}:${b}`]),
-    '--csv', join(dir, 'mc.csv'), '--threads', '1']);
+    '--csv', join(dir, 'mc.csv'), '--out', join(dir, 'mc.json'), '--threads', '1']);
   const [head, ...rows] = readFileSync(join(dir, 'mc.csv'), 'utf8').trim().split('\n').map((l) => l.split(','));
   const col = (name) => head.indexOf(name);
   const runs = rows.map((r) => ({ index: Number(r[col('index')]), law: r[col('law')], m2: Number(r[col('m2')]), k: Number(r[col('k')]), stable: r[col('stable')] === 'true', v: Number(r[col('rms_error')]) }));
@@ -165,6 +165,18 @@ test('above the point threshold a click on the ECDF runs the nearest draw; arrow
   await page.keyboard.press('ArrowLeft');
   const back = list[r2];
   await page.waitForFunction((i) => document.querySelector('#r-cell')?.dataset.index === String(i), back.index, { timeout: 15000 });
-  assert.deepEqual(problems, []);
+  // The CLI's Monte Carlo file opened on a page set to a grid fills in its draws, seed and
+  // distributions; Compute gives its bytes.
+  const { page: p2, problems: pr2 } = await open();
+  await p2.setInputFiles('#r-open', join(dir, 'mc.json'));
+  await p2.waitForFunction(() => /opened mc\.json: 8 of 8 runs \(complete\)/.test(document.querySelector('#r-status')?.textContent || ''), null, { timeout: 30000 });
+  assert.equal(await p2.locator('#robust').getAttribute('data-recompute'), 'yes');
+  assert.deepEqual(await p2.evaluate(() => ['r-mode', 'r-mc-n', 'r-mc-seed', 'r-df0', 'r-dk0', 'r-da0', 'r-db0', 'r-df1', 'r-dk1', 'r-da1', 'r-db1', 'r-df2'].map((id) => document.getElementById(id).value)),
+    ['mc', '4', '7', ...dists[0], ...dists[1], '']);
+  await p2.click('#r-run');
+  await p2.waitForSelector('#robust[data-state="done"]', { timeout: 300000 });
+  assert.equal(await downloadText(p2, '#r-json'), readFileSync(join(dir, 'mc.json'), 'utf8'), 'the recomputed Monte Carlo study differs from the opened file');
+  await p2.close();
+  assert.deepEqual([...problems, ...pr2], []);
   await page.close();
 });

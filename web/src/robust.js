@@ -723,7 +723,8 @@ export class RobustView {
    * Per law the runs lie on a staircase (x non-decreasing, y falling with the rank), kept as
    * `mcXY` with the runs grouped into the half-unit screen cells they fall in (consecutive ranks;
    * a law has at most a few thousand cells whatever N). The nearest cell by `stairNearest`, then
-   * the nearest run in it and its two neighbour cells: exact up to half a screen unit.
+   * the nearest run in it and its two neighbour cells: never farther than the nearest run by
+   * more than a cell's diagonal (0.71 screen units).
    */
   nearestRun(cx, cy) {
     const ctm = this.svg.getScreenCTM(); if (!ctm || !this.mcXY) return -1;
