@@ -135,6 +135,8 @@ test('above the point threshold a click on the ECDF runs the nearest draw; arrow
   await page.waitForFunction((i) => document.querySelector('#r-cell')?.dataset.index === String(i), A.index, { timeout: 15000 });
   const draw = A.index % 4;
   assert.ok((await page.locator('#r-cell').textContent()).startsWith(`${A.law.toUpperCase()} draw ${draw}: m2 × ${fmt(A.m2)}, k × ${fmt(A.k)}: rms_error = ${fmt(A.v)},`));
+  assert.equal(await page.locator('#r-tip').textContent(), `${A.law.toUpperCase()} draw ${draw}: m2 × ${fmt(A.m2)}, k × ${fmt(A.k)}: rms_error ${fmt(A.v)}`);
+  assert.equal(await page.locator('#r-tip').getAttribute('visibility'), 'visible');
   // The other law's most isolated run too (hover only).
   const others = stable.filter((r) => r.law !== A.law);
   const B = others.reduce((best, r) => (gap(r) > gap(best) ? r : best));

@@ -714,7 +714,9 @@ export class RobustView {
     const leg = this.grid.laws.map((l, li) => `${l.toUpperCase()} (${LAW_COLOUR[l] === '#0072b2' ? 'blue' : 'orange'}): ${per[li].length} stable`).join('; ');
     text(m.l, H - 10, `${leg}. Hover the CDF for the nearest run${draws ? '' : ` (over ${this.maxPoints} runs: no points drawn)`}; click to run it.`, { class: 'r-tick' });
     this.focusRect = svg('circle', { r: 6, fill: 'none', stroke: '#fca311', 'stroke-width': 2.5, 'pointer-events': 'none', visibility: 'hidden' });
-    g.append(this.focusRect);
+    // The marked run's tooltip: law, draw, metric and factor scales (all in the values line too).
+    this.tip = svg('text', { id: 'r-tip', class: 'r-tick r-tip', 'pointer-events': 'none', visibility: 'hidden' });
+    g.append(this.focusRect, this.tip);
     this.mcPer = per;
   }
 
@@ -748,6 +750,15 @@ export class RobustView {
     this.focus = i;
     this.focusRect.setAttribute('cx', xs[k].toFixed(1)); this.focusRect.setAttribute('cy', ys[k].toFixed(1));
     this.focusRect.setAttribute('visibility', 'visible');
+    if (!this.tip) return;
+    const { law, at } = this.describe(i);
+    const { m, pw, ph } = this.mcBox; const x1 = m.l + pw + 60;
+    const left = xs[k] > x1 + pw / 2; // the tip on the side with room
+    this.tip.textContent = `${law.toUpperCase()} ${at}: ${this.$('r-metric').value} ${fmt(this.value(i, this.$('r-metric').value))}`;
+    this.tip.setAttribute('x', (xs[k] + (left ? -10 : 10)).toFixed(1));
+    this.tip.setAttribute('y', Math.min(m.t + ph - 6, Math.max(m.t + 12, ys[k] - 10)).toFixed(1));
+    this.tip.setAttribute('text-anchor', left ? 'end' : 'start');
+    this.tip.setAttribute('visibility', 'visible');
   }
 
   /** The summary table `sea map` prints (per law: runs, stable, percentiles), for the cells done. */
