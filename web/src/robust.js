@@ -496,7 +496,7 @@ export class RobustView {
     this.root.dataset.done = String(this.done);
     this.$('r-progress').max = String(this.total); this.$('r-progress').value = String(this.done);
     this.fillForm(job, info);
-    this.setState('opened', `opened ${name}: ${this.done} of ${this.total} ${this.mc ? 'runs' : 'cells'} (${what}); grey cells are not in the file`);
+    this.setState('opened', `opened ${name}: ${this.done} of ${this.total} ${this.mc ? 'runs' : 'cells'} (${what})${this.done === this.total ? '' : this.mc ? '; the runs not in the file are left out of the plots and the table' : '; grey cells are not in the file'}`);
     this.draw();
   }
 
