@@ -273,6 +273,7 @@ pub fn max_stable_bandwidth(
 }
 
 #[cfg(test)]
+#[allow(clippy::disallowed_methods)] // std's f64 methods build test signals (clippy.toml)
 mod tests {
     use super::*;
     use crate::observer::ObserverKind;

@@ -150,6 +150,7 @@ pub fn flat_output_force(
 }
 
 #[cfg(test)]
+#[allow(clippy::disallowed_methods)] // std's f64 methods build test signals (clippy.toml)
 mod tests {
     use super::*;
 

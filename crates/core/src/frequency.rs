@@ -372,6 +372,7 @@ pub fn bode_all(lp: &SampledLoop, which: &[Response], w: &[f64]) -> Result<Vec<B
 }
 
 #[cfg(test)]
+#[allow(clippy::disallowed_methods)] // std's f64 methods build test signals (clippy.toml)
 mod tests {
     use super::*;
     use crate::analysis::sampled_loop;

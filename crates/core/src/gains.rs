@@ -254,6 +254,7 @@ pub fn observer_gain_discrete(
 }
 
 #[cfg(test)]
+#[allow(clippy::disallowed_methods)] // std's f64 methods build test signals (clippy.toml)
 mod tests {
     use super::*;
     use crate::linalg::eigenvalues;

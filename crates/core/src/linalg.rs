@@ -108,6 +108,7 @@ pub fn balance(a: &DMatrix<f64>) -> DVector<f64> {
 }
 
 #[cfg(test)]
+#[allow(clippy::disallowed_methods)] // std's f64 methods build test signals (clippy.toml)
 mod tests {
     use super::*;
     use nalgebra::{Matrix2, Matrix2x1};

@@ -133,6 +133,7 @@ pub fn powi(x: f64, n: i32) -> f64 {
 }
 
 #[cfg(test)]
+#[allow(clippy::disallowed_methods)] // std's f64 methods build test signals (clippy.toml)
 mod tests {
     extern crate std;
 

@@ -568,6 +568,7 @@ impl DisturbanceObserver for AnyObserver {
 }
 
 #[cfg(test)]
+#[allow(clippy::disallowed_methods)] // std's f64 methods build test signals (clippy.toml)
 mod tests {
     use super::*;
     use alloc::vec;

@@ -928,6 +928,7 @@ pub fn counts_to_rad(counts: i64, counts_per_rev: u32) -> f64 {
 }
 
 #[cfg(test)]
+#[allow(clippy::disallowed_methods)] // std's f64 methods build test signals (clippy.toml)
 mod tests {
     use super::*;
 

@@ -1,4 +1,6 @@
 //! `Controller::step` must not allocate: counted with a global allocator wrapper.
+#![allow(clippy::disallowed_methods)]
+// std's f64 methods build the test signal (clippy.toml)
 // A counting allocator is the one place this project needs `unsafe`: it only forwards to System.
 #![allow(unsafe_code)]
 
