@@ -167,8 +167,6 @@ pub struct Controller {
     /// The factors of the estimates `[tau_m, tau_mis, tau_mis', tau_mis'']` in
     /// `u_ref + K (x_ref - x)` ([`Coefficients::feedback_factors`]).
     est_gain: [f64; 4],
-    /// `b2 / m2` of `nominal`: force mode's flat-output integrator input.
-    b2_m2: f64,
     observer: AnyObserver,
     vel: [FilteredDifference; 2],
     /// Force mode flat-output integrator `[y, y']` and its ZOH model.
@@ -227,7 +225,6 @@ impl Controller {
             flatness,
             k,
             est_gain: flatness.feedback_factors(&k),
-            b2_m2: nominal.b2 / nominal.m2,
             observer,
             vel: [fd, fd],
             y: Vector2::zeros(),
@@ -293,7 +290,7 @@ impl Controller {
             }
             Mode::Force => {
                 let f = fl.flat_output_force(self.y[0], self.y[1], reference, &used);
-                let c = f[2] + self.b2_m2 * self.y[1];
+                let c = f[2] + fl.b2_m2() * self.y[1];
                 self.y = self.y_phi * self.y + self.y_gam * c;
                 f
             }

@@ -28,9 +28,11 @@ pub struct Coefficients {
     b1_k: f64,
     /// `m1 / k`: the factor of tau_mis_hat'' in u_ref.
     m1_k: f64,
-    /// `b2 k` and `1 / (k m2)`: force mode's flat output (eq. 37-38).
+    /// `b2 k`, `1 / (k m2)` and `b2 / m2`: force mode's flat output (eq. 37-38) and its
+    /// integrator.
     kb: f64,
     inv_km2: f64,
+    b2_m2: f64,
 }
 
 /// The references of eq. 33-34 without the disturbance estimates (what DFC uses), from
@@ -64,7 +66,13 @@ impl Coefficients {
             m1_k: m1 / k,
             kb: b2 * k,
             inv_km2: 1.0 / (k * m2),
+            b2_m2: b2 / m2,
         }
+    }
+
+    /// `b2 / m2`: in force mode the flat-output integrator's input is `y'' + (b2/m2) y'`.
+    pub fn b2_m2(&self) -> f64 {
+        self.b2_m2
     }
 
     /// The factors of `[tau_m, tau_mis, tau_mis', tau_mis'']` in `u_ref + K (x_ref - x)` for the
@@ -120,8 +128,10 @@ impl Coefficients {
         q2_des.map(|v| v * self.inv_k)
     }
 
-    /// Force mode (eq. 37-38), see [`flat_output_force`]; divisions by `k m2` through the
-    /// stored `1 / (k m2)`.
+    /// Force mode (eq. 37-38): `y'' = (F - tau_mis - b2 k y') / (k m2)` and its two
+    /// derivatives, given `y, y'` (integrated by the caller, whose input is
+    /// `y'' + (b2/m2) y'`, [`Coefficients::b2_m2`]) and the force reference `[F, F', F'']`;
+    /// divisions by `k m2` through the stored `1 / (k m2)`.
     #[inline]
     pub fn flat_output_force(&self, y: f64, dy: f64, f_des: &[f64; 5], est: &Estimate) -> [f64; 5] {
         let (kb, c) = (self.kb, self.inv_km2);
@@ -130,23 +140,6 @@ impl Coefficients {
         let d4y = (f_des[2] - est.mismatched[2] - kb * d3y) * c;
         [y, dy, ddy, d3y, d4y]
     }
-}
-
-/// Position mode (eq. 35-36): `y = q2_des / k`, derivative by derivative.
-pub fn flat_output_position(p: &Params, q2_des: &[f64; 5]) -> [f64; 5] {
-    Coefficients::new(p).flat_output_position(q2_des)
-}
-
-/// Force mode (eq. 37-38): `y'' = (F - tau_mis - b2 k y') / (k m2)` and its two derivatives,
-/// given `y, y'` (integrated by the caller) and the force reference `[F, F', F'']`.
-pub fn flat_output_force(
-    p: &Params,
-    y: f64,
-    dy: f64,
-    f_des: &[f64; 5],
-    est: &Estimate,
-) -> [f64; 5] {
-    Coefficients::new(p).flat_output_force(y, dy, f_des, est)
 }
 
 #[cfg(test)]
@@ -236,7 +229,8 @@ mod tests {
             mismatched: [3e-3, 0.0, 0.0],
             velocity: None,
         };
-        let y = flat_output_force(&p, 0.1, 0.2, &[0.01, 0.0, 0.0, 0.0, 0.0], &est);
+        let y =
+            Coefficients::new(&p).flat_output_force(0.1, 0.2, &[0.01, 0.0, 0.0, 0.0, 0.0], &est);
         let (x, _) = references(&p, &y, &est);
         let spring = p.k * (x[0] - x[2]);
         assert!((spring - 0.01).abs() < 1e-15);
