@@ -240,14 +240,54 @@ struct Folded {
     lam: [P; 3],
 }
 
+/// [`DigitalDob`]'s design in the paper's structure: the exact discrete model, `P = Gamma_d^+`,
+/// the tracker's `F`, `h` and gain `l`. The observer keeps only what [`Folded`] makes of it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Design {
+    model: Discrete,
+    pinv: Matrix2x4<f64>,
+    f: Matrix3<f64>,
+    h: Vector3<f64>,
+    gain: Vector3<f64>,
+}
+
+impl Design {
+    /// Tracker poles at `exp(-g Ts)` for the nominal model.
+    fn new(p: &Params, g: f64, ts_s: f64) -> Result<Self, CoreError> {
+        positive("dob_bandwidth_rad_s", g)?;
+        let model = p.discretize(ts_s)?;
+        let gd = model.gamma_d;
+        let pinv = (gd.transpose() * gd)
+            .try_inverse()
+            .ok_or(CoreError::Numerical("Gamma_d has no left inverse"))?
+            * gd.transpose();
+        let t = ts_s;
+        let f = Matrix3::new(1.0, t, t * t / 2.0, 0.0, 1.0, t, 0.0, 0.0, 1.0);
+        // The measurement is the mean of d over the last sample: d - d' T/2 + d'' T^2/6 at t_k.
+        let h = Vector3::new(1.0, -t / 2.0, t * t / 6.0);
+        let z = crate::math::exp(-g * t);
+        let fd = DMatrix::from_fn(3, 3, |i, j| f[(i, j)]);
+        let hd = DVector::from_fn(3, |i, _| h[i]);
+        let l = observer_gain_discrete(&fd, &hd, &[Pole::real(z); 3])?;
+        Ok(Self {
+            model,
+            pinv,
+            f,
+            h,
+            gain: Vector3::new(l[0], l[1], l[2]),
+        })
+    }
+}
+
 impl Folded {
-    fn new(
-        pinv: &Matrix2x4<f64>,
-        model: &Discrete,
-        f: &Matrix3<f64>,
-        h: &Vector3<f64>,
-        l: &Vector3<f64>,
-    ) -> Self {
+    fn new(d: &Design) -> Self {
+        let Design {
+            model,
+            pinv,
+            f,
+            h,
+            gain: l,
+        } = d;
         let p_phi = pinv * model.phi;
         let p_gam = pinv * model.gamma;
         let m = (Matrix3::identity() - l * h.transpose()) * f;
@@ -274,12 +314,7 @@ fn dot4(a: &[P; 4], b: &Vector4<f64>) -> P {
 /// Discrete-time observer: exact one-sample disturbance measurement, then a third-order tracker.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DigitalDob {
-    model: Discrete,
-    pinv: Matrix2x4<f64>,
-    f: Matrix3<f64>,
-    h: Vector3<f64>,
-    gain: Vector3<f64>,
-    /// The update's coefficients (from all of the above), folded into one step.
+    /// The update's coefficients, folded into one step from the design ([`Design`]).
     folded: Folded,
     /// Tracker states `[d, d', d'']`, each `[matched, mismatched]`: the two channels side by
     /// side, so that their identical arithmetic pairs up in SIMD lanes.
@@ -290,29 +325,8 @@ pub struct DigitalDob {
 impl DigitalDob {
     /// Observer with its three tracker poles at `exp(-g Ts)` for the nominal model.
     pub fn new(p: &Params, g: f64, ts_s: f64) -> Result<Self, CoreError> {
-        positive("dob_bandwidth_rad_s", g)?;
-        let model = p.discretize(ts_s)?;
-        let gd = model.gamma_d;
-        let pinv = (gd.transpose() * gd)
-            .try_inverse()
-            .ok_or(CoreError::Numerical("Gamma_d has no left inverse"))?
-            * gd.transpose();
-        let t = ts_s;
-        let f = Matrix3::new(1.0, t, t * t / 2.0, 0.0, 1.0, t, 0.0, 0.0, 1.0);
-        // The measurement is the mean of d over the last sample: d - d' T/2 + d'' T^2/6 at t_k.
-        let h = Vector3::new(1.0, -t / 2.0, t * t / 6.0);
-        let z = crate::math::exp(-g * t);
-        let fd = DMatrix::from_fn(3, 3, |i, j| f[(i, j)]);
-        let hd = DVector::from_fn(3, |i, _| h[i]);
-        let l = observer_gain_discrete(&fd, &hd, &[Pole::real(z); 3])?;
-        let gain = Vector3::new(l[0], l[1], l[2]);
         Ok(Self {
-            folded: Folded::new(&pinv, &model, &f, &h, &gain),
-            model,
-            pinv,
-            f,
-            h,
-            gain,
+            folded: Folded::new(&Design::new(p, g, ts_s)?),
             xi: [[0.0; 2]; 3],
             x_prev: Vector4::zeros(),
         })
@@ -618,15 +632,27 @@ mod tests {
     /// The digital observer's update written with nalgebra's operators, as the paper's
     /// structure reads: measurement, then prediction and correction (the reference the folded
     /// [`DigitalDob::update`] must equal up to rounding).
-    fn digital_update_matrix_form(o: &mut DigitalDob, x: &Vector4<f64>, u_prev: f64) -> Estimate {
-        let r = x - o.model.phi * o.x_prev - o.model.gamma * u_prev;
-        let d = o.pinv * r;
+    fn digital_update_matrix_form(
+        design: &Design,
+        o: &mut DigitalDob,
+        x: &Vector4<f64>,
+        u_prev: f64,
+    ) -> Estimate {
+        let Design {
+            model,
+            pinv,
+            f,
+            h,
+            gain,
+        } = design;
+        let r = x - model.phi * o.x_prev - model.gamma * u_prev;
+        let d = pinv * r;
         let mut est = [[0.0; 3]; 2];
         for (c, e) in est.iter_mut().enumerate() {
             let xi = Vector3::new(o.xi[0][c], o.xi[1][c], o.xi[2][c]);
-            let pred = o.f * xi;
-            let innov = d[c] - o.h.dot(&pred);
-            let xi = pred + o.gain * innov;
+            let pred = f * xi;
+            let innov = d[c] - h.dot(&pred);
+            let xi = pred + gain * innov;
             for i in 0..3 {
                 o.xi[i][c] = xi[i];
                 e[i] = xi[i];
@@ -665,6 +691,7 @@ mod tests {
             v
         };
         for g in [200.0, 700.0, 1500.0] {
+            let design = Design::new(&p, g, 5e-4).unwrap();
             let mut a = DigitalDob::new(&p, g, 5e-4).unwrap();
             let mut b = a;
             a.reset(&Vector4::zeros());
@@ -684,7 +711,7 @@ mod tests {
                     1e-3 * rng.normal()
                 };
                 let ea = flat(&a.update(&x, u));
-                let eb = flat(&digital_update_matrix_form(&mut b, &x, u));
+                let eb = flat(&digital_update_matrix_form(&design, &mut b, &x, u));
                 for i in 0..6 {
                     assert_eq!(
                         ea[i].is_finite(),
