@@ -80,15 +80,9 @@ fn parse_laws(laws: &[String]) -> Result<Vec<Law>, String> {
 /// "b"}]}, "laws": [..]}`, the spec of `sea map --monte-carlo SAMPLES --seed SEED --dist
 /// FACTOR=KIND:A:B`, kinds `uniform`, `normal`, `lognormal`).
 pub fn parse_study(json: &str) -> Result<Study, String> {
-    if json.len() > MAX_SPEC_BYTES {
-        return Err(format!(
-            "grid spec is {} bytes, at most {MAX_SPEC_BYTES}",
-            json.len()
-        ));
-    }
-    let s: SpecIn = serde_json::from_str(json).map_err(|e| format!("grid spec: {e}"))?;
-    let Some(mc) = s.monte_carlo else {
-        return parse_spec(json).map(Study::Grid);
+    let s = read_spec(json)?;
+    let Some(mc) = &s.monte_carlo else {
+        return grid_of(&s).map(Study::Grid);
     };
     if !s.axes.is_empty() {
         return Err("axes and monte_carlo exclude each other".into());
@@ -129,13 +123,22 @@ pub fn parse_study(json: &str) -> Result<Study, String> {
 
 /// Parses the page's grid spec (see [`parse_study`]) into a grid.
 pub fn parse_spec(json: &str) -> Result<GridSpec, String> {
+    grid_of(&read_spec(json)?)
+}
+
+/// The spec's JSON, bounded in size.
+fn read_spec(json: &str) -> Result<SpecIn, String> {
     if json.len() > MAX_SPEC_BYTES {
         return Err(format!(
             "grid spec is {} bytes, at most {MAX_SPEC_BYTES}",
             json.len()
         ));
     }
-    let s: SpecIn = serde_json::from_str(json).map_err(|e| format!("grid spec: {e}"))?;
+    serde_json::from_str(json).map_err(|e| format!("grid spec: {e}"))
+}
+
+/// The grid of a spec without `monte_carlo`.
+fn grid_of(s: &SpecIn) -> Result<GridSpec, String> {
     let axes = s
         .axes
         .iter()
