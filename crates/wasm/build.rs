@@ -102,14 +102,7 @@ fn mc_golden(out: &std::path::Path) {
         .dists
         .iter()
         .map(|&(f, kind, a, b)| {
-            let d = match kind {
-                "uniform" => Dist::Uniform { lo: a, hi: b },
-                "normal" => Dist::Normal { mean: a, sd: b },
-                _ => Dist::LogNormal {
-                    median: a,
-                    sigma: b,
-                },
-            };
+            let d = Dist::from_kind(kind, a, b).expect("distribution kind");
             (Factor::parse(f).expect("factor"), d)
         })
         .collect();

@@ -64,14 +64,8 @@ fn parse_dist(s: &str) -> Result<(Factor, Dist)> {
     };
     let num = |t: &str| number(&format!("--dist {f}"), t);
     let (a, b) = (num(a)?, num(b)?);
-    let dist = match *kind {
-        "uniform" => Dist::Uniform { lo: a, hi: b },
-        "normal" => Dist::Normal { mean: a, sd: b },
-        "lognormal" => Dist::LogNormal {
-            median: a,
-            sigma: b,
-        },
-        k => bail!("--dist {f}: unknown distribution {k:?} (uniform, normal, lognormal)"),
+    let Some(dist) = Dist::from_kind(kind, a, b) else {
+        bail!("--dist {f}: unknown distribution {kind:?} (uniform, normal, lognormal)");
     };
     dist.validate().map_err(|e| anyhow!("--dist {f}: {e}"))?;
     Ok((factor(f)?, dist))

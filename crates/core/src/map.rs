@@ -374,6 +374,30 @@ pub enum Dist {
 }
 
 impl Dist {
+    /// The law of `kind` (`uniform`, `normal` or `lognormal`, as the command line and the page
+    /// spell it) with its two parameters: `lo hi`, `mean sd` or `median sigma`. `None` for
+    /// another kind; the parameters are not checked ([`Dist::validate`]).
+    pub fn from_kind(kind: &str, a: f64, b: f64) -> Option<Dist> {
+        Some(match kind {
+            "uniform" => Dist::Uniform { lo: a, hi: b },
+            "normal" => Dist::Normal { mean: a, sd: b },
+            "lognormal" => Dist::LogNormal {
+                median: a,
+                sigma: b,
+            },
+            _ => return None,
+        })
+    }
+
+    /// The inverse of [`Dist::from_kind`]: the kind's name and the two parameters.
+    pub fn kind(&self) -> (&'static str, f64, f64) {
+        match *self {
+            Dist::Uniform { lo, hi } => ("uniform", lo, hi),
+            Dist::Normal { mean, sd } => ("normal", mean, sd),
+            Dist::LogNormal { median, sigma } => ("lognormal", median, sigma),
+        }
+    }
+
     /// Checks the parameters (positive scales reachable, finite).
     pub fn validate(&self) -> Result<(), CoreError> {
         match *self {
@@ -564,6 +588,23 @@ pub fn percentile(sorted: &[f64], p: f64) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn dist_kind_names_round_trip() {
+        for (kind, a, b) in [
+            ("uniform", 0.5, 2.0),
+            ("normal", 1.0, 0.1),
+            ("lognormal", 1.0, 0.2),
+        ] {
+            let d = Dist::from_kind(kind, a, b).unwrap();
+            assert_eq!(d.kind(), (kind, a, b));
+        }
+        assert_eq!(
+            Dist::from_kind("normal", 1.0, 0.1),
+            Some(Dist::Normal { mean: 1.0, sd: 0.1 })
+        );
+        assert!(Dist::from_kind("gamma", 1.0, 1.0).is_none());
+    }
 
     fn short() -> Experiment {
         let mut e = crate::sim::tests_support::step_experiment();

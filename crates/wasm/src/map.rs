@@ -94,19 +94,12 @@ pub fn parse_study(json: &str) -> Result<Study, String> {
         .map(|(i, d)| {
             let f = Factor::parse(&d.factor)
                 .ok_or_else(|| format!("dists[{i}].factor: unknown factor {:?}", d.factor))?;
-            let dist = match d.kind.as_str() {
-                "uniform" => Dist::Uniform { lo: d.a, hi: d.b },
-                "normal" => Dist::Normal { mean: d.a, sd: d.b },
-                "lognormal" => Dist::LogNormal {
-                    median: d.a,
-                    sigma: d.b,
-                },
-                k => {
-                    return Err(format!(
-                        "dists[{i}].kind: expected uniform, normal or lognormal, got {k:?}"
-                    ))
-                }
-            };
+            let dist = Dist::from_kind(&d.kind, d.a, d.b).ok_or_else(|| {
+                format!(
+                    "dists[{i}].kind: expected uniform, normal or lognormal, got {:?}",
+                    d.kind
+                )
+            })?;
             dist.validate().map_err(|e| format!("dists[{i}]: {e}"))?;
             Ok((f, dist))
         })
@@ -444,11 +437,7 @@ impl MapCore {
                     .factors
                     .iter()
                     .map(|(f, d)| {
-                        let (kind, a, b) = match *d {
-                            Dist::Uniform { lo, hi } => ("uniform", lo, hi),
-                            Dist::Normal { mean, sd } => ("normal", mean, sd),
-                            Dist::LogNormal { median, sigma } => ("lognormal", median, sigma),
-                        };
+                        let (kind, a, b) = d.kind();
                         serde_json::json!({"factor": f.name(), "kind": kind, "a": a, "b": b})
                     })
                     .collect();
