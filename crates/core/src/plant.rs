@@ -121,7 +121,7 @@ struct FrictionTable {
     /// Level of the smooth part `g = f - bv v` beyond the table.
     level: f64,
     /// Per interval `[v_i, v_i+1]` the cubic `g = c0 + c1 t + c2 t^2 + c3 t^3`, `t = v/dv - i`
-    /// (Hermite through value and slope at both ends); empty: no table (see `eval`).
+    /// (Hermite through value and slope at both ends); empty: no table (see `smooth`).
     cubics: Vec<[f64; 4]>,
 }
 
@@ -177,11 +177,22 @@ impl FrictionTable {
         t
     }
 
-    /// Torque and slope at `v` (the law of [`Friction::torque_and_slope`], interpolated).
-    #[inline(always)]
+    /// Torque and slope at `v` (the law of [`Friction::torque_and_slope`], interpolated):
+    /// [`FrictionTable::smooth`] plus the viscous part.
+    #[cfg(test)]
     fn eval(&self, v: f64) -> (f64, f64) {
         let visc = self.law.viscous_nms;
-        let sign = if v < 0.0 { -1.0 } else { 1.0 };
+        let (g, dg) = self.smooth(v);
+        (g + visc * v, dg + visc)
+    }
+
+    /// The smooth part `g = f - bv v` of the law and its slope at `v`, interpolated (the
+    /// integrator adds the viscous part `bv` to the plant's damping). The cubic is evaluated in
+    /// Estrin's form, `(c0 + c1 t) + t^2 (c2 + c3 t)`: two halves that do not wait for each
+    /// other, a shorter chain of dependent operations than Horner's (this sits on the chain from
+    /// one sample's state to the next).
+    #[inline(always)]
+    fn smooth(&self, v: f64) -> (f64, f64) {
         let a = crate::math::abs(v) * self.inv_dv;
         // `a < len` is false for NaN and beyond the table, so the conversion below never
         // saturates (a u32 conversion is cheaper than a saturating usize one) and the slice
@@ -190,20 +201,33 @@ impl FrictionTable {
             let i = a as u32 as usize;
             if let Some(&[c0, c1, c2, c3]) = self.cubics.get(i) {
                 let t = a - i as f64;
-                let g = ((c3 * t + c2) * t + c1) * t + c0;
-                let dg = (3.0 * c3 * t + 2.0 * c2) * t + c1;
-                return (sign * g + visc * v, dg * self.inv_dv + visc);
+                let t2 = t * t;
+                let g = (c0 + c1 * t) + t2 * (c2 + c3 * t);
+                let dg = (c1 + (c2 + c2) * t) + t2 * (3.0 * c3);
+                return (odd(g, v), dg * self.inv_dv);
             }
         }
         if self.cubics.is_empty() {
             return if self.law.coulomb_nm == 0.0 && self.law.stiction_nm == 0.0 {
-                (visc * v, visc)
+                (0.0, 0.0)
             } else {
-                self.law.torque_and_slope(v)
+                let (f, df) = self.law.torque_and_slope(v);
+                let visc = self.law.viscous_nms;
+                (f - visc * v, df - visc)
             };
         }
         // Beyond the table: the constant level.
-        (sign * self.level + visc * v, visc)
+        (odd(self.level, v), 0.0)
+    }
+}
+
+/// `g` for `v >= 0`, `-g` for `v < 0` (an odd function's value from its value at `|v|`).
+#[inline(always)]
+fn odd(g: f64, v: f64) -> f64 {
+    if v < 0.0 {
+        -g
+    } else {
+        g
     }
 }
 
@@ -288,7 +312,7 @@ pub enum Integrator {
     /// (0.151 rad with the paper's parameters) and `substeps` is 1, one ROS3P step spans the
     /// sample; it is kept if in every component of the state its error estimate (the
     /// difference to Lang & Verwer's embedded order-2 solution) is within [`ADAPTIVE_ATOL`] +
-    /// [`ADAPTIVE_RTOL`] |x|. Otherwise the sample is redone from its start with ROS3P's
+    /// [`ADAPTIVE_RTOL`] |x|, `x` the state at the sample's start. Otherwise the sample is redone from its start with ROS3P's
     /// substeps, exactly as [`Integrator::Ros3p`] would ([`TruthPlant::fallbacks`] counts
     /// these). The estimate only sees the nonlinear part of the error (for a linear system the
     /// embedded solution equals the main one), so the phase limit guards the linear part. With
@@ -433,6 +457,9 @@ pub struct TruthPlant {
     friction: [FrictionTable; 2],
     /// `1 / m1`, `1 / m2` of the truth.
     inv_m: [f64; 2],
+    /// Linear damping, N m s/rad: `b1` plus the motor friction's viscous part, `b2` plus the
+    /// link's (ROS3P's evaluation; the tables hold the rest of each law).
+    damping: [f64; 2],
     /// Accelerations at the start of the last ROS3P sample (reused by
     /// [`TruthPlant::advance_reporting`]).
     last_accel: [f64; 2],
@@ -443,54 +470,111 @@ pub struct TruthPlant {
     /// No contact and one substep configured: [`Integrator::Ros3pAdaptive`] may try one step
     /// per sample (with a short enough sample; formed once from the configuration).
     single_ok: bool,
+    /// The step constants of the last one-step and the last multi-step ROS3P sample (formed
+    /// with two divisions; a run's samples all have the same length).
+    sizes: [StepSize; 2],
+}
+
+/// ROS3P's `gamma` (Lang & Verwer 2001).
+const ROS3P_GAMMA: f64 = 7.886751345948129e-1;
+
+/// ROS3P's stage coefficients `c21`, `c31`, `c32` (Hairer-Wanner form, per unit step).
+const ROS3P_C: [f64; 3] = [-1.607695154586736, -3.464101615137755, -1.732050807568877];
+
+/// The constants of ROS3P's substeps over a sample of `ts_s` in `n` substeps (`h = ts_s / n`):
+/// what [`TruthPlant::ros3p`] and [`Factored`] use.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct StepSize {
+    ts_s: f64,
+    /// 0: not formed yet.
+    n: u32,
+    /// `gamma h`.
+    a: f64,
+    /// `(gamma h)^2`.
+    a2: f64,
+    /// `gamma h / m1`, `gamma h / m2`.
+    a_inv_m: [f64; 2],
+    /// `c21 / h`, `c31 / h`, `c32 / h`.
+    c: [f64; 3],
+}
+
+impl StepSize {
+    const NONE: Self = Self {
+        ts_s: 0.0,
+        n: 0,
+        a: 0.0,
+        a2: 0.0,
+        a_inv_m: [0.0; 2],
+        c: [0.0; 3],
+    };
+
+    fn of(ts_s: f64, n: u32, inv_m: [f64; 2]) -> Self {
+        let h = ts_s / n as f64;
+        let a = ROS3P_GAMMA * h;
+        let ih = n as f64 / ts_s;
+        Self {
+            ts_s,
+            n,
+            a,
+            a2: a * a,
+            a_inv_m: inv_m.map(|im| a * im),
+            c: ROS3P_C.map(|c| c * ih),
+        }
+    }
 }
 
 /// `I - a J` for the Jacobian of an [`Eval`], eliminated down to its 2x2 core. `J` has rows
-/// `[0 1 0 0]`, `[j10 j11 -j10 0]`, `[0 0 0 1]`, `[j30 0 j32 j33]`; with `z0 = r0 + a z1` and
-/// `z2 = r2 + a z3` two equations in `z1, z3` remain.
+/// `[0 1 0 0]`, `[j10 j11 -j10 0]`, `[0 0 0 1]`, `[j30 0 j32 j33]` with `j11 = -d1 / m1`,
+/// `j33 = -d3 / m2` (the damping slopes of [`Eval`]); with `z0 = r0 + a z1` and
+/// `z2 = r2 + a z3` two equations in `z1, z3` remain:
+/// `m11 = 1 - a j11 - a^2 j10`, `m12 = a^2 j10`, `m21 = -a^2 j30`, `m22 = 1 - a j33 - a^2 j32`.
+/// The products with `a` that [`Factored::solve`] needs are formed here, once per substep.
 #[derive(Debug, Clone, Copy)]
 struct Factored {
     a: f64,
-    j10: f64,
-    j30: f64,
-    j32: f64,
-    m11: f64,
-    m12: f64,
-    m21: f64,
-    m22: f64,
+    /// `a j10`, `a j30`, `a j32`.
+    aj10: f64,
+    aj30: f64,
+    aj32: f64,
+    /// `a m11`, `a m12`, `a m21`, `a m22`.
+    am11: f64,
+    am12: f64,
+    am21: f64,
+    am22: f64,
     inv_det: f64,
 }
 
 impl Factored {
     #[inline]
-    fn new(e: &Eval, a: f64) -> Self {
-        let a2 = a * a;
-        let m11 = 1.0 - a * e.j11 - a2 * e.j10;
+    fn new(e: &Eval, s: &StepSize) -> Self {
+        let (a, a2) = (s.a, s.a2);
+        let m11 = (1.0 - a2 * e.j10) + s.a_inv_m[0] * e.damp[0];
         let m12 = a2 * e.j10;
         let m21 = -a2 * e.j30;
-        let m22 = 1.0 - a * e.j33 - a2 * e.j32;
+        let m22 = (1.0 - a2 * e.j32) + s.a_inv_m[1] * e.damp[1];
         // m11, m22 >= 1 and m12 m21 <= a^4 j10 j30 < m11 m22: never singular.
         Self {
             a,
-            j10: e.j10,
-            j30: e.j30,
-            j32: e.j32,
-            m11,
-            m12,
-            m21,
-            m22,
+            aj10: a * e.j10,
+            aj30: a * e.j30,
+            aj32: a * e.j32,
+            am11: a * m11,
+            am12: a * m12,
+            am21: a * m21,
+            am22: a * m22,
             inv_det: 1.0 / (m11 * m22 - m12 * m21),
         }
     }
-    /// `z` with `(I - a J) z = r`.
+
+    /// `a z` with `(I - a J) z = r` (ROS3P's stage `K = gamma h (I - gamma h J)^-1 r`).
     #[inline]
     fn solve(&self, r: [f64; 4]) -> [f64; 4] {
         let a = self.a;
-        let r1 = r[1] + a * self.j10 * (r[0] - r[2]);
-        let r3 = r[3] + a * (self.j30 * r[0] + self.j32 * r[2]);
-        let z1 = (r1 * self.m22 - self.m12 * r3) * self.inv_det;
-        let z3 = (self.m11 * r3 - self.m21 * r1) * self.inv_det;
-        [r[0] + a * z1, z1, r[2] + a * z3, z3]
+        let r1 = r[1] + self.aj10 * (r[0] - r[2]);
+        let r3 = r[3] + (self.aj30 * r[0] + self.aj32 * r[2]);
+        let k1 = (r1 * self.am22 - self.am12 * r3) * self.inv_det;
+        let k3 = (self.am11 * r3 - self.am21 * r1) * self.inv_det;
+        [a * r[0] + a * k1, k1, a * r[2] + a * k3, k3]
     }
 }
 
@@ -501,14 +585,12 @@ struct Eval {
     dx: [f64; 4],
     /// d q1''/d q1 (= -d q1''/d q2).
     j10: f64,
-    /// d q1''/d q1'.
-    j11: f64,
     /// d q2''/d q1.
     j30: f64,
     /// d q2''/d q2.
     j32: f64,
-    /// d q2''/d q2'.
-    j33: f64,
+    /// The damping slopes, N m s/rad: `-m1 d q1''/d q1'` and `-m2 d q2''/d q2'`.
+    damp: [f64; 2],
 }
 
 /// Measured positions (quantised, noisy) with the exact state and true forces for comparison.
@@ -550,10 +632,15 @@ impl TruthPlant {
                 ]
             },
             inv_m: [1.0 / p.m1, 1.0 / p.m2],
+            damping: [
+                p.b1 + cfg.motor_friction.viscous_nms,
+                p.b2 + cfg.link_friction.viscous_nms,
+            ],
             last_accel: [0.0; 2],
             resolution: [cfg.motor_counts_per_rev, cfg.link_counts_per_rev].map(resolution),
             fallbacks: 0,
             single_ok: cfg.contact.is_none() && cfg.substeps == 1,
+            sizes: [StepSize::NONE; 2],
         })
     }
 
@@ -677,8 +764,8 @@ impl TruthPlant {
             (0.0, 0.0)
         };
         let fs = p.k * e;
-        let (f1, df1) = self.friction[0].eval(x[1]);
-        let (f2, df2) = self.friction[1].eval(x[3]);
+        let (g1, dg1) = self.friction[0].smooth(x[1]);
+        let (g2, dg2) = self.friction[1].smooth(x[3]);
         let (mut env, mut kc, mut dc) = (0.0, 0.0, 0.0);
         if let Some(c) = &self.cfg.contact {
             let mut layer = |from: f64, k: f64, dmp: f64| {
@@ -696,18 +783,19 @@ impl TruthPlant {
             layer(c.wall_rad, c.wall_stiffness_nm_rad, c.wall_damping_nms);
         }
         let [im1, im2] = self.inv_m;
+        let [b1, b2] = self.damping;
+        // The friction's smooth part, the last to be ready, enters last.
         Eval {
             dx: [
                 x[1],
-                (u - fs - p.b1 * x[1] - f1 + ext.motor_nm) * im1,
+                (((u + ext.motor_nm) - fs) - b1 * x[1] - g1) * im1,
                 x[3],
-                (fs - p.b2 * x[3] - f2 + env + ext.link_nm) * im2,
+                (((fs + ext.link_nm) + env) - b2 * x[3] - g2) * im2,
             ],
             j10: -kd * im1,
-            j11: -(p.b1 + df1) * im1,
             j30: kd * im2,
             j32: -(kd + kc) * im2,
-            j33: -(p.b2 + df2 + dc) * im2,
+            damp: [b1 + dg1, (b2 + dc) + dg2],
         }
     }
 
@@ -791,8 +879,8 @@ impl TruthPlant {
     /// form): `G K_i = f(Y_i) + sum_j c_ij / h K_j`, `Y_2 = Y_3 = x + a21 K_1`,
     /// `x+ = x + sum m_i K_i`, `G = I / (gamma h) - J(x)`. With `CHECK`, `None` as soon as a
     /// substep's error estimate `sum (m_i - m^_i) K_i` (Lang & Verwer's embedded order-2
-    /// weights `m^`) exceeds [`ADAPTIVE_ATOL`] + [`ADAPTIVE_RTOL`] |x| in a component; without
-    /// it, always `Some`.
+    /// weights `m^`, so the third stage does not enter) exceeds [`ADAPTIVE_ATOL`] +
+    /// [`ADAPTIVE_RTOL`] |x| in a component, `x` the substep's start; without it, always `Some`.
     #[inline(always)]
     fn ros3p<const CHECK: bool>(
         &mut self,
@@ -803,24 +891,26 @@ impl TruthPlant {
         ts_s: f64,
         n: u32,
     ) -> Option<[f64; 4]> {
-        const GAMMA: f64 = 7.886751345948129e-1;
         const A21: f64 = 1.267949192431123;
-        const C21: f64 = -1.607695154586736;
-        const C31: f64 = -3.464101615137755;
-        const C32: f64 = -1.732050807568877;
         const M: [f64; 3] = [2.0, 5.773502691896258e-1, 4.226497308103742e-1];
         // m - m^ with m^ = [2.113248654051871, 1, 0.4226497308103742] (the third weights
         // agree).
         const E: [f64; 2] = [2.0 - 2.113248654051871, 5.773502691896258e-1 - 1.0];
-        let h = ts_s / n as f64;
-        let (a, ih) = (GAMMA * h, n as f64 / ts_s);
+        let slot = usize::from(n != 1);
+        let size = if self.sizes[slot].n == n && self.sizes[slot].ts_s == ts_s {
+            self.sizes[slot]
+        } else {
+            let size = StepSize::of(ts_s, n, self.inv_m);
+            self.sizes[slot] = size;
+            size
+        };
+        let [c21, c31, c32] = size.c;
         let mut x = *x0;
         self.last_accel = [e0.dx[1], e0.dx[3]];
         for i in 0..n {
             let e = if i == 0 { e0 } else { self.eval(&x, u, ext) };
-            let w = Factored::new(&e, a);
-            // K = gamma h (I - gamma h J)^-1 r.
-            let k1 = w.solve(e.dx).map(|v| a * v);
+            let w = Factored::new(&e, &size);
+            let k1 = w.solve(e.dx);
             let y2 = [
                 x[0] + A21 * k1[0],
                 x[1] + A21 * k1[1],
@@ -828,18 +918,10 @@ impl TruthPlant {
                 x[3] + A21 * k1[3],
             ];
             let f2 = self.eval(&y2, u, ext).dx;
-            let k2 = w
-                .solve(core::array::from_fn(|j| f2[j] + C21 * ih * k1[j]))
-                .map(|v| a * v);
-            let k3 = w
-                .solve(core::array::from_fn(|j| {
-                    f2[j] + (C31 * k1[j] + C32 * k2[j]) * ih
-                }))
-                .map(|v| a * v);
-            for j in 0..4 {
-                x[j] += M[0] * k1[j] + M[1] * k2[j] + M[2] * k3[j];
-            }
+            let k2 = w.solve(core::array::from_fn(|j| f2[j] + c21 * k1[j]));
             if CHECK {
+                // The estimate needs only the first two stages: checked before the third, so a
+                // rejected step ends (and the substeps start) as early as possible.
                 for j in 0..4 {
                     let est = E[0] * k1[j] + E[1] * k2[j];
                     let tol = ADAPTIVE_ATOL[j] + ADAPTIVE_RTOL * crate::math::abs(x[j]);
@@ -849,6 +931,13 @@ impl TruthPlant {
                         return None;
                     }
                 }
+            }
+            let k3 = w.solve(core::array::from_fn(|j| {
+                (f2[j] + c31 * k1[j]) + c32 * k2[j]
+            }));
+            // The last stage enters last.
+            for j in 0..4 {
+                x[j] = (x[j] + (M[0] * k1[j] + M[1] * k2[j])) + M[2] * k3[j];
             }
         }
         Some(x)

@@ -58,7 +58,23 @@ fn matches_reference(name: &str, e: &Experiment, exact_tolerance: bool) {
     let r = reference(e);
     let slow = run(&r, |_| {}).unwrap();
     assert_eq!(fast.stable, slow.stable, "{name}");
-    let mut spread: Option<Vec<Vec<f64>>> = None;
+    // The reference's metrics with the initial link angle moved by +-1e-9 rad (run only when
+    // needed).
+    let mut perturbed: Option<Vec<Metrics>> = None;
+    let mut spread = || {
+        perturbed
+            .get_or_insert_with(|| {
+                [1e-9, -1e-9]
+                    .iter()
+                    .map(|d| {
+                        let mut p = r.clone();
+                        p.plant.initial_state[2] += d;
+                        run(&p, |_| {}).unwrap()
+                    })
+                    .collect()
+            })
+            .clone()
+    };
     let base = compared(&slow, contact(e));
     for (k, ((what, x, tol), (_, y, _))) in compared(&fast, contact(e))
         .into_iter()
@@ -74,21 +90,10 @@ fn matches_reference(name: &str, e: &Experiment, exact_tolerance: bool) {
         if rel <= tol && exact_tolerance {
             continue;
         }
-        let s = spread.get_or_insert_with(|| {
-            [1e-9, -1e-9]
-                .iter()
-                .map(|d| {
-                    let mut p = r.clone();
-                    p.plant.initial_state[2] += d;
-                    let m = run(&p, |_| {}).unwrap();
-                    compared(&m, contact(e))
-                        .into_iter()
-                        .map(|(_, v, _)| v)
-                        .collect()
-                })
-                .collect()
-        });
-        let own = s.iter().map(|s| ((s[k] - y) / y).abs()).fold(0.0, f64::max);
+        let own = spread()
+            .iter()
+            .map(|m| ((compared(m, contact(e))[k].1 - y) / y).abs())
+            .fold(0.0, f64::max);
         assert!(
             rel <= (3.0 * own).max(tol),
             "{name} {what}: fast {x:e} vs RK4x40 {y:e}: {:.3} % off (allowed {} %), the \
@@ -98,13 +103,25 @@ fn matches_reference(name: &str, e: &Experiment, exact_tolerance: bool) {
             own * 100.0
         );
     }
-    // The mean error over the last second can be ~0: compare it on the rms scale.
-    assert!(
-        (fast.steady_state_error - slow.steady_state_error).abs() <= 2e-2 * slow.rms_error,
-        "{name} steady-state error {} vs {}",
-        fast.steady_state_error,
-        slow.steady_state_error
-    );
+    // The mean error over the last second can be ~0: compare it on the rms scale, or (as
+    // above) within three times the reference's own spread: with quantising encoders fig4's
+    // reference itself moves it from 2.6e-5 to 1.4e-4 rad (and to 3.1e-6) under the +-1e-9 rad
+    // perturbation, more than 2 % of its rms error (6.8e-5).
+    let diff = (fast.steady_state_error - slow.steady_state_error).abs();
+    let tol = 2e-2 * slow.rms_error;
+    if diff > tol || !exact_tolerance {
+        let own = spread()
+            .iter()
+            .map(|m| (m.steady_state_error - slow.steady_state_error).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            diff <= (3.0 * own).max(tol),
+            "{name} steady-state error {} vs {} (allowed {tol:e}, or three times the \
+             reference's own spread {own:e})",
+            fast.steady_state_error,
+            slow.steady_state_error
+        );
+    }
 }
 
 #[test]

@@ -130,19 +130,19 @@ fn golden_metrics_are_pinned() {
     let close = |a: f64, b: f64| ((a - b) / b).abs() < 1e-12;
     let m = run(&builtin("fig4").unwrap(), |_| {}).unwrap();
     assert!(
-        close(m.rms_error, 0.0034048240504840396),
+        close(m.rms_error, 0.0034049100084512078),
         "{:?}",
         m.rms_error
     );
-    assert!(close(m.u_noise, 0.01746631823702326), "{:?}", m.u_noise);
+    assert!(close(m.u_noise, 0.01713886859930329), "{:?}", m.u_noise);
     assert!(
-        close(m.windows[0].rms_error, 0.0038432298997419954),
+        close(m.windows[0].rms_error, 0.003848800491863127),
         "{:?}",
         m.windows[0].rms_error
     );
     let m = run(&builtin("fig7").unwrap(), |_| {}).unwrap();
     assert!(
-        close(m.rms_error, 0.00039222410637208767),
+        close(m.rms_error, 0.00039222410637209206),
         "{:?}",
         m.rms_error
     );

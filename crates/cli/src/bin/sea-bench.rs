@@ -13,6 +13,15 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
+    // `sea-bench fig4 [N]`: only fig4 as it runs (ROS3P adaptive), N runs (default 200), each
+    // run's time printed, for profilers and for A/B comparisons of two builds.
+    if std::env::args().nth(1).as_deref() == Some("fig4") {
+        let n = std::env::args()
+            .nth(2)
+            .map_or(200, |s| s.parse().expect("sea-bench fig4 N: N a count"));
+        fig4_only(n);
+        return;
+    }
     controller_step();
     // `sea-bench step`: only the Controller::step rows (for `perf stat` over them).
     if std::env::args().nth(1).as_deref() == Some("step") {
@@ -59,6 +68,33 @@ fn main() {
         }
     }
     map_throughput();
+}
+
+/// fig4 (as it runs) `n` times; prints the median, min and max real-time factor.
+fn fig4_only(n: usize) {
+    let e = sea_experiment::builtin("fig4").expect("fig4");
+    let times: Vec<f64> = (0..n.max(1))
+        .map(|_| {
+            let t = Instant::now();
+            black_box(sim::run(&e, |s| {
+                black_box(s);
+            }))
+            .expect("run");
+            t.elapsed().as_secs_f64()
+        })
+        .collect();
+    let (lo, hi) = times.iter().fold((f64::INFINITY, 0.0_f64), |(lo, hi), &t| {
+        (lo.min(t), hi.max(t))
+    });
+    let m = median(times.clone());
+    println!(
+        "fig4 ros3p_adaptive, {} runs: median {:.2} ms ({:.0}x real time), fastest {:.0}x, slowest {:.0}x",
+        times.len(),
+        m * 1e3,
+        e.duration_s / m,
+        e.duration_s / lo,
+        e.duration_s / hi
+    );
 }
 
 /// Map throughput: a 4x4 fig4 grid (PRC and DFC, 32 runs) on 1 and 2 threads via `sea map`'s
