@@ -552,7 +552,12 @@ impl Factored {
         let m12 = a2 * e.j10;
         let m21 = -a2 * e.j30;
         let m22 = (1.0 - a2 * e.j32) + s.a_inv_m[1] * e.damp[1];
-        // m11, m22 >= 1 and m12 m21 <= a^4 j10 j30 < m11 m22: never singular.
+        // With non-negative damping slopes m11 >= 1 + a^2 kd/m1 and m22 >= 1 + a^2 kd/m2, so
+        // m11 m22 > a^4 kd^2 / (m1 m2) = m12 m21: not singular. A falling Stribeck branch has a
+        // negative slope and lowers m11, m22 (fig4's motor: b1 + df/dv >= -7.5e-4 N m s/rad, so
+        // by at most 0.13 with a/m1 = 179); a drop steep enough against a light enough inertia
+        // could make `I - a J` singular, and the step's non-finite state is then reported as a
+        // divergence by the simulation.
         Self {
             a,
             aj10: a * e.j10,
