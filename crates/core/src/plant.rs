@@ -470,9 +470,6 @@ pub struct TruthPlant {
     /// No contact and one substep configured: [`Integrator::Ros3pAdaptive`] may try one step
     /// per sample (with a short enough sample; formed once from the configuration).
     single_ok: bool,
-    /// The step constants of the last one-step and the last multi-step ROS3P sample (formed
-    /// with two divisions; a run's samples all have the same length).
-    sizes: [StepSize; 2],
 }
 
 /// ROS3P's `gamma` (Lang & Verwer 2001).
@@ -482,12 +479,10 @@ const ROS3P_GAMMA: f64 = 7.886751345948129e-1;
 const ROS3P_C: [f64; 3] = [-1.607695154586736, -3.464101615137755, -1.732050807568877];
 
 /// The constants of ROS3P's substeps over a sample of `ts_s` in `n` substeps (`h = ts_s / n`):
-/// what [`TruthPlant::ros3p`] and [`Factored`] use.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// what [`TruthPlant::ros3p`] and [`Factored`] use. Formed per call (two divisions, off the
+/// chain from one sample's state to the next: caching it per `(Ts, n)` measured no faster).
+#[derive(Debug, Clone, Copy)]
 struct StepSize {
-    ts_s: f64,
-    /// 0: not formed yet.
-    n: u32,
     /// `gamma h`.
     a: f64,
     /// `(gamma h)^2`.
@@ -499,22 +494,11 @@ struct StepSize {
 }
 
 impl StepSize {
-    const NONE: Self = Self {
-        ts_s: 0.0,
-        n: 0,
-        a: 0.0,
-        a2: 0.0,
-        a_inv_m: [0.0; 2],
-        c: [0.0; 3],
-    };
-
     fn of(ts_s: f64, n: u32, inv_m: [f64; 2]) -> Self {
         let h = ts_s / n as f64;
         let a = ROS3P_GAMMA * h;
         let ih = n as f64 / ts_s;
         Self {
-            ts_s,
-            n,
             a,
             a2: a * a,
             a_inv_m: inv_m.map(|im| a * im),
@@ -645,7 +629,6 @@ impl TruthPlant {
             resolution: [cfg.motor_counts_per_rev, cfg.link_counts_per_rev].map(resolution),
             fallbacks: 0,
             single_ok: cfg.contact.is_none() && cfg.substeps == 1,
-            sizes: [StepSize::NONE; 2],
         })
     }
 
@@ -901,14 +884,7 @@ impl TruthPlant {
         // m - m^ with m^ = [2.113248654051871, 1, 0.4226497308103742] (the third weights
         // agree).
         const E: [f64; 2] = [2.0 - 2.113248654051871, 5.773502691896258e-1 - 1.0];
-        let slot = usize::from(n != 1);
-        let size = if self.sizes[slot].n == n && self.sizes[slot].ts_s == ts_s {
-            self.sizes[slot]
-        } else {
-            let size = StepSize::of(ts_s, n, self.inv_m);
-            self.sizes[slot] = size;
-            size
-        };
+        let size = StepSize::of(ts_s, n, self.inv_m);
         let [c21, c31, c32] = size.c;
         let mut x = *x0;
         self.last_accel = [e0.dx[1], e0.dx[3]];
