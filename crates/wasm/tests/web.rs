@@ -291,11 +291,36 @@ fn scenarios_metrics_and_analysis_answer() {
     assert_eq!(csv.lines().count(), 1001);
 }
 
+/// The built-in scenario `name` as JSON, shortened to `duration_s` (the map cases).
+fn shortened(name: &str, duration_s: f64) -> Value {
+    let mut v: Value = serde_json::from_str(&scenario(name).map_err(message).unwrap()).unwrap();
+    v["duration_s"] = duration_s.into();
+    v
+}
+
+/// Every cell of `job` computed in chunks of `chunk`, last chunk first, as the page's workers
+/// may return them (the order of computation must not matter): each cell's line, in cell
+/// order, and its first value.
+fn cells_last_chunk_first(job: &MapJob, chunk: usize) -> (Vec<String>, Vec<f64>) {
+    let n = job.cell_count();
+    let cols = job.columns().length() as usize;
+    let mut lines = vec![String::new(); n];
+    let mut first = vec![0.0; n];
+    for from in (0..n).step_by(chunk).rev() {
+        let to = (from + chunk).min(n);
+        let c = job.compute(from, to).map_err(message).unwrap();
+        assert_eq!(c.values.length() as usize, (to - from) * cols);
+        for (k, l) in c.lines.split('\n').enumerate() {
+            lines[from + k] = l.to_string();
+            first[from + k] = c.values.get_index((k * cols) as u32);
+        }
+    }
+    (lines, first)
+}
+
 #[wasm_bindgen_test]
 fn map_cells_in_the_browser_equal_native_byte_for_byte() {
-    let mut v: Value =
-        serde_json::from_str(&scenario(MAP_GOLDEN.scenario).map_err(message).unwrap()).unwrap();
-    v["duration_s"] = MAP_GOLDEN.duration_s.into();
+    let v = shortened(MAP_GOLDEN.scenario, MAP_GOLDEN.duration_s);
     let axes: Vec<Value> = MAP_GOLDEN
         .axes
         .iter()
@@ -305,19 +330,8 @@ fn map_cells_in_the_browser_equal_native_byte_for_byte() {
     let job = MapJob::new(&v.to_string(), &spec).map_err(message).unwrap();
     let n = job.cell_count();
     assert_eq!(n, 12);
-    let cols = job.columns().length() as usize;
-    // Chunks of 5, last chunk first: the order of computation does not matter.
-    let mut lines = vec![String::new(); n];
-    let mut stable = vec![0.0; n];
-    for from in (0..n).step_by(5).rev() {
-        let to = (from + 5).min(n);
-        let c = job.compute(from, to).map_err(message).unwrap();
-        assert_eq!(c.values.length() as usize, (to - from) * cols);
-        for (k, l) in c.lines.split('\n').enumerate() {
-            lines[from + k] = l.to_string();
-            stable[from + k] = c.values.get_index((k * cols) as u32);
-        }
-    }
+    // A grid cell's first value is its stability flag.
+    let (lines, stable) = cells_last_chunk_first(&job, 5);
     let text = job.file_text(&lines.join("\n"), true);
     assert_eq!(
         text,
@@ -335,9 +349,7 @@ fn map_cells_in_the_browser_equal_native_byte_for_byte() {
 
 #[wasm_bindgen_test]
 fn monte_carlo_cells_and_summary_in_the_browser_equal_native_byte_for_byte() {
-    let mut v: Value =
-        serde_json::from_str(&scenario(MC_CASE.scenario).map_err(message).unwrap()).unwrap();
-    v["duration_s"] = MC_CASE.duration_s.into();
+    let v = shortened(MC_CASE.scenario, MC_CASE.duration_s);
     let dists: Vec<Value> = MC_CASE
         .dists
         .iter()
@@ -349,18 +361,7 @@ fn monte_carlo_cells_and_summary_in_the_browser_equal_native_byte_for_byte() {
     let job = MapJob::new(&v.to_string(), &spec).map_err(message).unwrap();
     let n = job.cell_count();
     assert_eq!(n, 2 * MC_CASE.samples);
-    // Chunks of 4, last chunk first, as the page's workers may return them.
-    let mut lines = vec![String::new(); n];
-    for from in (0..n).step_by(4).rev() {
-        let c = job
-            .compute(from, (from + 4).min(n))
-            .map_err(message)
-            .unwrap();
-        for (k, l) in c.lines.split('\n').enumerate() {
-            lines[from + k] = l.to_string();
-        }
-    }
-    let lines = lines.join("\n");
+    let lines = cells_last_chunk_first(&job, 4).0.join("\n");
     assert_eq!(
         job.file_text(&lines, true),
         include_str!(concat!(env!("OUT_DIR"), "/mc_golden.json")),
