@@ -4,15 +4,19 @@
 //! sea-gateway --sim [--experiment fig4] [--server ws://127.0.0.1:8080/ws/gateway]
 //!             [--watchdog-ms 10] [--torque-limit NM] [--name NAME] [--token T] [--no-reconnect]
 //!             [--lockstep] [--transport direct|threaded]
-//! sea-gateway --rig serial:/dev/ttyACM0[,baud=N] ...   # a device speaking docs/device-protocol.md
+//! sea-gateway --rig serial:/dev/ttyACM0[,baud=N][,timeout_ms=N] ...   # docs/device-protocol.md
 //! sea-gateway --rig emulated[:PATH] [--experiment fig4] # the emulated device behind a pty
 //! sea-gateway --rig NAME ...      # hardware: see crates/gateway/src/rig.rs ("Adding hardware")
 //! ```
 //! The token may also come from `SEA_GATEWAY_TOKEN` (the server prints it at start).
+//! Every 10 s, and at exit (Ctrl-C, or a vanished device with `--no-reconnect`), it prints its
+//! counters, a serial rig's link counters among them.
 
 use anyhow::{bail, Context};
 use clap::Parser;
-use sea_gateway::{spawn, GatewayConfig, Rig, SimRig};
+use sea_gateway::{spawn, GatewayConfig, Rig, SimRig, Stats};
+use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
+use std::sync::Arc;
 use std::time::Duration;
 
 /// Hardware rigs compiled into this binary. Add yours here (and implement `Rig` for it).
@@ -139,7 +143,13 @@ fn main() -> anyhow::Result<()> {
     );
     let g = spawn(cfg, rig)?;
     let stats = g.stats().clone();
-    use std::sync::atomic::Ordering::Relaxed;
+    let interrupted = Arc::new(AtomicBool::new(false));
+    {
+        let i = interrupted.clone();
+        if let Err(e) = ctrlc::set_handler(move || i.store(true, Relaxed)) {
+            eprintln!("sea-gateway: no Ctrl-C handler ({e}): counters are not printed at exit");
+        }
+    }
     let mut ticks = 0u64;
     loop {
         std::thread::sleep(Duration::from_millis(100));
@@ -147,27 +157,43 @@ fn main() -> anyhow::Result<()> {
             if h.gone.load(Relaxed) {
                 let why = h.last_error.lock().map(|s| s.clone()).unwrap_or_default();
                 g.kill();
+                eprintln!("{}", status_line("at exit", &stats));
                 bail!("the device vanished ({why}) and --no-reconnect is set");
             }
         }
-        ticks += 1;
-        if !ticks.is_multiple_of(100) {
-            continue;
+        if interrupted.load(Relaxed) {
+            g.shutdown();
+            eprintln!("{}", status_line("at exit", &stats));
+            return Ok(());
         }
-        eprintln!(
-            "sea-gateway: connected {} samples {} cmds {} missed {} late {} watchdog trips {} \
-             rig faults {} (latched {}) round trip p50 {} us p99 {} us max {} us",
-            stats.connected.load(Relaxed),
-            stats.samples.load(Relaxed),
-            stats.cmds.load(Relaxed),
-            stats.missed.load(Relaxed),
-            stats.late.load(Relaxed),
-            stats.watchdog_trips.load(Relaxed),
-            stats.rig_faults.load(Relaxed),
-            stats.faulted.load(Relaxed),
-            stats.rtt.quantile(0.5).as_micros(),
-            stats.rtt.quantile(0.99).as_micros(),
-            stats.rtt.max().as_micros(),
-        );
+        ticks += 1;
+        if ticks.is_multiple_of(100) {
+            eprintln!("{}", status_line("", &stats));
+        }
     }
+}
+
+/// The periodic (and final) log line: the loop's counters, then the rig's link counters.
+fn status_line(when: &str, stats: &Stats) -> String {
+    let mut s = format!(
+        "sea-gateway{}{when}: connected {} samples {} cmds {} missed {} late {} skipped {} \
+         watchdog trips {} rig faults {} (latched {}) round trip p50 {} us p99 {} us max {} us",
+        if when.is_empty() { "" } else { " " },
+        stats.connected.load(Relaxed),
+        stats.samples.load(Relaxed),
+        stats.cmds.load(Relaxed),
+        stats.missed.load(Relaxed),
+        stats.late.load(Relaxed),
+        stats.skipped.load(Relaxed),
+        stats.watchdog_trips.load(Relaxed),
+        stats.rig_faults.load(Relaxed),
+        stats.faulted.load(Relaxed),
+        stats.rtt.quantile(0.5).as_micros(),
+        stats.rtt.quantile(0.99).as_micros(),
+        stats.rtt.max().as_micros(),
+    );
+    if let Some(l) = stats.link() {
+        s.push_str(&format!("; link: {l}"));
+    }
+    s
 }

@@ -127,6 +127,8 @@ pub struct Stats {
     pub rig_faults: AtomicU64,
     /// A rig fault is latched: zero torque, rig off, until the server answers `enable: false`.
     pub faulted: AtomicBool,
+    /// The rig's link counters as last read (a serial rig's; `None` for a rig without a link).
+    pub link: std::sync::Mutex<Option<sea_protocol::gateway::LinkCounters>>,
     /// Round trip measurement sent -> its command back on the pacing thread.
     pub rtt: Histogram,
     /// How late the pacing thread woke up after each tick's deadline.
@@ -138,6 +140,18 @@ impl Stats {
     pub fn torque_nm(&self) -> f64 {
         f64::from_bits(self.torque_bits.load(Relaxed))
     }
+
+    /// The rig's link counters as last read.
+    pub fn link(&self) -> Option<sea_protocol::gateway::LinkCounters> {
+        *self.link.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+/// The schedule of `ts` on which tick `k + 1` is one period after `now` (a rig call that
+/// failed took the time in between: no sample was taken, so none is owed).
+fn rebased(now: Instant, k: u64, ts: Duration) -> Option<Schedule> {
+    now.checked_sub(Duration::from_nanos(k.saturating_mul(ts.as_nanos() as u64)))
+        .map(|t0| Schedule::new(t0, ts))
 }
 
 /// What the pacing thread hears from its link to the server.
@@ -316,6 +330,8 @@ fn pacing_loop(
     let (mut k, mut torque, mut enabled, mut connected) = (0u64, 0.0f64, false, false);
     let (mut missed, mut late) = (0u64, 0u64);
     let mut last_rtt: Option<Duration> = None;
+    // The link counters the server has on this connection.
+    let mut link_sent = None;
     let mut fault = FaultLatch::default();
     if let Err(e) = rig.disable() {
         fault.trip(&mut *rig, &stats, 0, &e);
@@ -354,7 +370,7 @@ fn pacing_loop(
                 }
             }
         }
-        let seq = k;
+        let mut seq = k;
         let applied = torque;
         let counts = match rig.read_counts(seq) {
             Ok(c) => Some(c),
@@ -364,16 +380,38 @@ fn pacing_loop(
                 if rig_clock {
                     // No sample to pace the loop (a lost device fails at once): one period.
                     wait_until(now + ts);
+                } else if policy == Overrun::CatchUp {
+                    // A host-clocked rig's samples are its ticks: the time the failed call took
+                    // is no sample of it, so the sequence goes on without a jump.
+                    sched = rebased(Instant::now(), k, ts).unwrap_or(sched);
                 }
                 None
             }
         };
+        let skipped = rig.take_skipped();
+        if skipped > 0 {
+            // The rig's own samples passed over: the sequence follows them.
+            stats.skipped.fetch_add(skipped, Relaxed);
+            stats.deadline_missed.fetch_add(skipped, Relaxed);
+            seq += skipped;
+            k = seq;
+        }
+        let link_now = rig.link_counters();
+        if link_now != stats.link() {
+            *stats.link.lock().unwrap_or_else(|p| p.into_inner()) = link_now;
+        }
         let sent_at = Instant::now();
         let mut sent = false;
+        // A controller-on-device sample: the device closed the loop, the command only says the
+        // server is alive and whether to stay enabled.
+        let mut relayed = false;
         if connected {
             fault.report(&mut *link);
             if let Some(counts) = counts {
                 let t_us = sent_at.duration_since(start).as_micros() as u64;
+                let device = rig.device_out();
+                relayed = device.is_some();
+                let link_new = link_now.filter(|l| Some(*l) != link_sent);
                 sent = link.send(&Meas {
                     seq,
                     t_us,
@@ -383,14 +421,20 @@ fn pacing_loop(
                     missed,
                     late,
                     rtt_us: last_rtt.map(|d| d.as_micros() as u64),
-                    device: rig.device_out(),
+                    device,
+                    link: link_new,
                 });
+                if sent && link_new.is_some() {
+                    link_sent = link_new;
+                }
             }
         }
         let wait_end = match (wait, policy) {
             (CommandWait::Lockstep, _) => sent_at + LOCKSTEP_WAIT,
             (_, Overrun::Skip) => sched.tick(k + 1),
             (_, Overrun::CatchUp) => sched.tick(k + 1).max(sent_at + ts),
+            // Samples already read go on at once (their commands are taken as they come).
+            (_, Overrun::RigClock) if relayed && rig.backlog() > 0 => sent_at,
             // The rig's next sample is due about one period after this one.
             (_, Overrun::RigClock) => sent_at + ts,
         };
@@ -410,11 +454,22 @@ fn pacing_loop(
                     got = Some(c);
                     break;
                 }
+                // Relayed samples go on without waiting: the answer to an earlier one is the
+                // newest word from the server.
+                Some(Ctl::Cmd(c))
+                    if relayed && c.seq < seq && c.seq > stats.last_cmd_seq.load(Relaxed) =>
+                {
+                    stats.last_cmd_seq.store(c.seq, Relaxed);
+                    got = Some(c);
+                }
                 Some(Ctl::Cmd(_)) => {
                     stats.stale_cmds.fetch_add(1, Relaxed);
                 }
                 Some(Ctl::Run(r)) => rig.run(&r),
-                Some(Ctl::Connected) => connected = true,
+                Some(Ctl::Connected) => {
+                    connected = true;
+                    link_sent = None;
+                }
                 Some(Ctl::Disconnected) => {
                     connected = false;
                     fault.reported = false;

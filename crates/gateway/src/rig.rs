@@ -83,6 +83,23 @@ pub trait Rig: Send {
     fn overrun(&self) -> Overrun {
         Overrun::Skip
     }
+    /// [`Overrun::RigClock`]: the rig's own samples the last [`Rig::read_counts`] passed over
+    /// (it was behind and took the newest); the pacing loop's sequence jumps by as many, so the
+    /// server sees the gap. Default: none.
+    fn take_skipped(&mut self) -> u64 {
+        0
+    }
+    /// [`Overrun::RigClock`]: samples already read from the rig and not yet forwarded (a
+    /// controller-on-device run's telemetry); while there are any, the pacing loop does not wait
+    /// for each one's command. Default: none.
+    fn backlog(&self) -> usize {
+        0
+    }
+    /// The counters of the rig's link to its hardware (a serial device's), shown in the
+    /// gateway's log line and sent to the server. Default: none.
+    fn link_counters(&self) -> Option<sea_protocol::gateway::LinkCounters> {
+        None
+    }
 }
 
 /// A simulated rig: the core's [`TruthPlant`], one sample per tick.

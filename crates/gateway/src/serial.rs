@@ -4,13 +4,16 @@
 //!
 //! A flooding device cannot make the gateway unresponsive: the channel is bounded and what does
 //! not fit is counted and dropped ([`LinkStats::rx_dropped`]); a garbled byte stream costs one
-//! dropped frame per delimiter ([`LinkStats::rx_errors`]).
+//! dropped frame per delimiter ([`LinkStats::rx_errors`], by reason in [`LinkStats::dropped`]).
+//! Each event carries the instant the reader took it off the port, so that whoever reads the
+//! queue late still knows when the device's sample arrived.
 
 use anyhow::{bail, Context};
 use sea_device_protocol::{
-    caps, Batch, Decoder, DeviceState, DeviceToHost, Encoder, FaultCode, FrameError, HostToDevice,
-    Meas, TelemetryEncoding, TelemetrySample, TELEMETRY_BATCH, VERSION,
+    caps, Batch, Command, DecodeStats, Decoder, DeviceState, DeviceToHost, Encoder, FaultCode,
+    FrameError, HostToDevice, Meas, TelemetryEncoding, TelemetrySample, TELEMETRY_BATCH, VERSION,
 };
+use sea_protocol::gateway::FramesDropped;
 use std::io::{ErrorKind, Read, Write};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
 use std::sync::mpsc;
@@ -25,7 +28,36 @@ pub const EVENT_QUEUE: usize = 8192;
 /// How long the handshake waits for the device's hello.
 pub const HELLO_TIMEOUT: Duration = Duration::from_secs(2);
 
-/// `serial:/dev/ttyACM0[,baud=N][,telemetry=full|compact]`.
+/// What carries the bytes, which sets the default measurement timeout
+/// ([`LinkKind::default_meas_timeout`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LinkKind {
+    /// USB CDC (no `baud=` given): 1 ms bus frames, round trips of 1-2 ms.
+    UsbCdc,
+    /// A UART (a `baud=` given), usually behind a USB-UART adapter with its own latency timer
+    /// (FTDI: 16 ms by default).
+    Uart,
+    /// A pseudo-terminal (`/dev/pts/N`, or a link to one): a software device on this machine,
+    /// whose latency is the machine's scheduler's (a bare echo measured p99 7 ms under load).
+    Pty,
+}
+
+impl LinkKind {
+    /// How long a tick waits for a fresh measurement by default on this kind of link: well
+    /// above its round trip, so that a trip means a stalled stream, not a slow one.
+    pub fn default_meas_timeout(self) -> Duration {
+        match self {
+            LinkKind::UsbCdc => Duration::from_millis(20),
+            LinkKind::Uart => Duration::from_millis(50),
+            LinkKind::Pty => Duration::from_millis(250),
+        }
+    }
+}
+
+/// Longest measurement timeout `timeout_ms=` accepts, ms.
+pub const MAX_MEAS_TIMEOUT_MS: u64 = 60_000;
+
+/// `serial:/dev/ttyACM0[,baud=N][,telemetry=full|compact][,timeout_ms=N]`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SerialSpec {
     /// Device path (a stable one such as `/dev/serial/by-id/...` survives replugging).
@@ -36,6 +68,11 @@ pub struct SerialSpec {
     /// `telemetry=`, else compact when a `baud` under [`COMPACT_BELOW_BAUD`] is given (a UART
     /// that cannot carry the full samples at 2 kHz), else full.
     pub telemetry: TelemetryEncoding,
+    /// What carries the bytes (a `baud=` makes it a UART, a pseudo-terminal path a pty).
+    pub kind: LinkKind,
+    /// `timeout_ms=`: how long a tick waits for a fresh measurement (default: the link kind's,
+    /// [`LinkKind::default_meas_timeout`]).
+    pub meas_timeout: Option<Duration>,
 }
 
 /// A UART slower than this (given with `baud=`) gets compact telemetry unless `telemetry=full`:
@@ -43,7 +80,8 @@ pub struct SerialSpec {
 pub const COMPACT_BELOW_BAUD: u32 = 2_000_000;
 
 impl SerialSpec {
-    /// Parses `serial:PATH[,baud=N]` (the `serial:` prefix is optional).
+    /// Parses `serial:PATH[,baud=N][,telemetry=..][,timeout_ms=N]` (the `serial:` prefix is
+    /// optional).
     pub fn parse(s: &str) -> anyhow::Result<Self> {
         let s = s.strip_prefix("serial:").unwrap_or(s);
         let mut parts = s.split(',');
@@ -52,7 +90,7 @@ impl SerialSpec {
             bail!("serial rig needs a device path: serial:/dev/ttyACM0[,baud=N]");
         }
         let mut baud = DEFAULT_BAUD;
-        let (mut baud_given, mut telemetry) = (false, None);
+        let (mut baud_given, mut telemetry, mut meas_timeout) = (false, None, None);
         for p in parts {
             match p.split_once('=') {
                 Some(("baud", v)) => {
@@ -64,7 +102,11 @@ impl SerialSpec {
                 }
                 Some(("telemetry", "full")) => telemetry = Some(TelemetryEncoding::Full),
                 Some(("telemetry", "compact")) => telemetry = Some(TelemetryEncoding::Compact),
-                _ => bail!("unknown serial option {p:?} (known: baud=N, telemetry=full|compact)"),
+                Some(("timeout_ms", v)) => meas_timeout = Some(parse_timeout_ms(v)?),
+                _ => bail!(
+                    "unknown serial option {p:?} \
+                     (known: baud=N, telemetry=full|compact, timeout_ms=N)"
+                ),
             }
         }
         let telemetry = telemetry.unwrap_or(if baud_given && baud < COMPACT_BELOW_BAUD {
@@ -72,12 +114,42 @@ impl SerialSpec {
         } else {
             TelemetryEncoding::Full
         });
+        let kind = if baud_given {
+            LinkKind::Uart
+        } else if is_pty(&path) {
+            LinkKind::Pty
+        } else {
+            LinkKind::UsbCdc
+        };
         Ok(Self {
             path,
             baud,
             telemetry,
+            kind,
+            meas_timeout,
         })
     }
+
+    /// The measurement timeout of this link: `timeout_ms=`, else the link kind's default.
+    pub fn meas_timeout(&self) -> Duration {
+        self.meas_timeout
+            .unwrap_or_else(|| self.kind.default_meas_timeout())
+    }
+}
+
+/// `timeout_ms=`'s value: 1..=[`MAX_MEAS_TIMEOUT_MS`].
+pub fn parse_timeout_ms(v: &str) -> anyhow::Result<Duration> {
+    let ms: u64 = v.parse().with_context(|| format!("timeout_ms={v:?}"))?;
+    if !(1..=MAX_MEAS_TIMEOUT_MS).contains(&ms) {
+        bail!("timeout_ms must be 1..={MAX_MEAS_TIMEOUT_MS}, got {ms}");
+    }
+    Ok(Duration::from_millis(ms))
+}
+
+/// A pseudo-terminal's slave (`/dev/pts/N`), directly or through a link.
+fn is_pty(path: &str) -> bool {
+    let real = std::fs::canonicalize(path).unwrap_or_else(|_| path.into());
+    real.starts_with("/dev/pts")
 }
 
 /// What the device said in its hello.
@@ -200,12 +272,39 @@ pub struct LinkStats {
     pub rx_frames: AtomicU64,
     /// Frames dropped by the decoder (noise, CRC, oversized, other version, malformed).
     pub rx_errors: AtomicU64,
+    /// The decoder's drops by reason: `[cobs, too_short, crc, oversized, version, malformed]`.
+    pub rx_errors_by_reason: [AtomicU64; 6],
     /// Events dropped because the queue was full (a flooding device).
     pub rx_dropped: AtomicU64,
     /// Frames sent.
     pub tx_frames: AtomicU64,
     /// Successful handshakes.
     pub connects: AtomicU64,
+}
+
+impl LinkStats {
+    /// Frames dropped so far, by reason.
+    pub fn dropped(&self) -> FramesDropped {
+        let r = |i: usize| self.rx_errors_by_reason[i].load(Relaxed);
+        FramesDropped {
+            cobs: r(0),
+            too_short: r(1),
+            crc: r(2),
+            oversized: r(3),
+            version: r(4),
+            malformed: r(5),
+            queue_full: self.rx_dropped.load(Relaxed),
+        }
+    }
+
+    /// Adds what the decoder dropped between `was` and `now` (one decoder per connection).
+    fn add_errors(&self, was: &DecodeStats, now: &DecodeStats) {
+        let by = |s: &DecodeStats| [s.cobs, s.too_short, s.crc, s.oversized, s.version, s.malformed];
+        for ((c, a), b) in self.rx_errors_by_reason.iter().zip(by(was)).zip(by(now)) {
+            c.fetch_add(b - a, Relaxed);
+        }
+        self.rx_errors.fetch_add(now.errors() - was.errors(), Relaxed);
+    }
 }
 
 /// A byte stream both ways: what [`DeviceLink`] runs over.
@@ -224,7 +323,7 @@ impl Port for serialport::TTYPort {
 pub struct DeviceLink {
     port: Box<dyn Port>,
     enc: Box<Encoder>,
-    events: mpsc::Receiver<DeviceEvent>,
+    events: mpsc::Receiver<(Instant, DeviceEvent)>,
     stop: Arc<AtomicBool>,
     lost: Arc<AtomicBool>,
     reader: Option<JoinHandle<()>>,
@@ -296,12 +395,24 @@ impl DeviceLink {
 
     /// The next event, waiting at most `timeout`.
     pub fn recv(&self, timeout: Duration) -> Option<DeviceEvent> {
+        self.recv_stamped(timeout).map(|(_, e)| e)
+    }
+
+    /// The next event and when the reader took it off the port, waiting at most `timeout`
+    /// (zero: only what is queued).
+    pub fn recv_stamped(&self, timeout: Duration) -> Option<(Instant, DeviceEvent)> {
+        let lost = || (Instant::now(), DeviceEvent::Lost("reader stopped".into()));
+        if timeout.is_zero() {
+            return match self.events.try_recv() {
+                Ok(e) => Some(e),
+                Err(mpsc::TryRecvError::Empty) => None,
+                Err(mpsc::TryRecvError::Disconnected) => Some(lost()),
+            };
+        }
         match self.events.recv_timeout(timeout) {
             Ok(e) => Some(e),
             Err(mpsc::RecvTimeoutError::Timeout) => None,
-            Err(mpsc::RecvTimeoutError::Disconnected) => {
-                Some(DeviceEvent::Lost("reader stopped".into()))
-            }
+            Err(mpsc::RecvTimeoutError::Disconnected) => Some(lost()),
         }
     }
 
@@ -345,6 +456,39 @@ impl DeviceLink {
     }
 }
 
+impl DeviceLink {
+    /// Brings the device to `idle` by the state machine's own arrows: `Disable` (from idle,
+    /// armed or running), and `Reset` only if the device refuses that because it is in `fault`.
+    /// Waits for the device's `State` answers, at most `timeout` in all.
+    pub fn settle(&mut self, timeout: Duration) -> anyhow::Result<()> {
+        let end = Instant::now() + timeout;
+        self.send(&HostToDevice::Command(Command::Disable))
+            .context("send disable")?;
+        let mut reset = false;
+        loop {
+            let left = end.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                bail!(
+                    "the device did not answer disable{} within {} ms",
+                    if reset { " and reset" } else { "" },
+                    timeout.as_millis()
+                );
+            }
+            match self.recv(left) {
+                Some(DeviceEvent::State(DeviceState::Idle, _)) => return Ok(()),
+                Some(DeviceEvent::Refused(FaultCode::BadState, _)) if !reset => {
+                    // Only `fault` refuses `Disable`: leave it the one way the diagram shows.
+                    self.send(&HostToDevice::Command(Command::Reset))
+                        .context("send reset")?;
+                    reset = true;
+                }
+                Some(DeviceEvent::Lost(why)) => bail!("device lost while settling: {why}"),
+                Some(_) | None => {}
+            }
+        }
+    }
+}
+
 fn check_info(i: &DeviceInfo) -> anyhow::Result<()> {
     let ok = i.ts_s.is_finite()
         && (1e-4..=1e-2).contains(&i.ts_s)
@@ -374,14 +518,14 @@ impl Drop for DeviceLink {
 
 fn reader_loop(
     mut port: Box<dyn Port>,
-    tx: mpsc::SyncSender<DeviceEvent>,
+    tx: mpsc::SyncSender<(Instant, DeviceEvent)>,
     stop: Arc<AtomicBool>,
     lost: Arc<AtomicBool>,
     stats: Arc<LinkStats>,
 ) {
     let mut dec = Box::new(Decoder::new());
     let mut buf = [0u8; 4096];
-    let mut errors = 0u64;
+    let mut was = DecodeStats::default();
     // A pseudo-terminal whose other end closed reads 0 (or EIO) at once, forever; a single
     // empty read can also be spurious on a loaded machine. Lost: only empty reads for this long.
     const EOF_FOR: Duration = Duration::from_millis(200);
@@ -392,7 +536,7 @@ fn reader_loop(
                 let since = *eof_since.get_or_insert_with(Instant::now);
                 if since.elapsed() > EOF_FOR {
                     lost.store(true, Relaxed);
-                    let _ = tx.send(DeviceEvent::Lost("end of stream".into()));
+                    let _ = tx.send((Instant::now(), DeviceEvent::Lost("end of stream".into())));
                     return;
                 }
                 std::thread::sleep(Duration::from_millis(1));
@@ -406,11 +550,12 @@ fn reader_loop(
             Err(e) if e.kind() == ErrorKind::Interrupted => continue,
             Err(e) => {
                 lost.store(true, Relaxed);
-                let _ = tx.send(DeviceEvent::Lost(e.to_string()));
+                let _ = tx.send((Instant::now(), DeviceEvent::Lost(e.to_string())));
                 return;
             }
         };
         stats.rx_bytes.fetch_add(n as u64, Relaxed);
+        let at = Instant::now();
         for &b in &buf[..n] {
             let ev = match dec.push_msg::<DeviceToHost>(b) {
                 None => continue,
@@ -421,10 +566,12 @@ fn reader_loop(
             // Counters before the event, so whoever sees the event sees them.
             let s = dec.stats();
             stats.rx_frames.store(s.frames, Relaxed);
-            stats.rx_errors.fetch_add(s.errors() - errors, Relaxed);
-            errors = s.errors();
+            if s.errors() != was.errors() {
+                stats.add_errors(&was, s);
+                was = *s;
+            }
             if let Some(ev) = ev {
-                if tx.try_send(ev).is_err() {
+                if tx.try_send((at, ev)).is_err() {
                     stats.rx_dropped.fetch_add(1, Relaxed);
                 }
             }
@@ -444,8 +591,20 @@ mod tests {
                 path: "/dev/ttyACM0".into(),
                 baud: DEFAULT_BAUD,
                 telemetry: TelemetryEncoding::Full,
+                kind: LinkKind::UsbCdc,
+                meas_timeout: None,
             }
         );
+        // The measurement timeout: a property of the link, by kind unless given.
+        let timeout = |s: &str| SerialSpec::parse(s).unwrap().meas_timeout();
+        assert_eq!(timeout("serial:/dev/ttyACM0"), Duration::from_millis(20));
+        assert_eq!(timeout("serial:/x,baud=115200"), Duration::from_millis(50));
+        assert_eq!(timeout("serial:/x,timeout_ms=7"), Duration::from_millis(7));
+        assert_eq!(
+            SerialSpec::parse("serial:/dev/pts/3").unwrap().kind,
+            LinkKind::Pty
+        );
+        assert_eq!(timeout("serial:/dev/pts/3"), Duration::from_millis(250));
         let t = |s: &str| SerialSpec::parse(s).unwrap().telemetry;
         assert_eq!(t("serial:/x,baud=1000000"), TelemetryEncoding::Compact);
         assert_eq!(
@@ -466,6 +625,9 @@ mod tests {
             "serial:/dev/x,parity=odd",
             "serial:/x,baud=q",
             "serial:/x,telemetry=tiny",
+            "serial:/x,timeout_ms=0",
+            "serial:/x,timeout_ms=60001",
+            "serial:/x,timeout_ms=-1",
         ] {
             assert!(SerialSpec::parse(bad).is_err(), "{bad}");
         }

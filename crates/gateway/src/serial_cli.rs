@@ -1,5 +1,8 @@
-//! The `--rig serial:PATH[,baud=N]` and `--rig emulated[:PATH][,clock=free][,drift_ppm=N]`
-//! arms of `sea-gateway`.
+//! The `--rig serial:PATH[,baud=N][,timeout_ms=N]` and
+//! `--rig emulated[:PATH][,clock=free][,drift_ppm=N][,timeout_ms=N]` arms of `sea-gateway`.
+//!
+//! The measurement timeout is a property of the link: `timeout_ms=`, else the link kind's
+//! default ([`crate::serial::LinkKind`]); the emulated device's is [`EMULATED_MEAS_TIMEOUT`].
 
 use crate::emulated::{EmuConfig, EmulatedDevice};
 use crate::serial::SerialSpec;
@@ -8,6 +11,10 @@ use crate::Rig;
 use anyhow::Context;
 use std::sync::Arc;
 use std::time::Duration;
+
+/// The emulated device's measurement timeout unless `timeout_ms=` is given: it runs on this
+/// machine's scheduler, whose stalls under load reach hundreds of ms.
+pub const EMULATED_MEAS_TIMEOUT: Duration = Duration::from_secs(1);
 
 /// A serial rig and what keeps it alive.
 pub struct SerialSetup {
@@ -29,7 +36,9 @@ pub fn rig_for(
 ) -> anyhow::Result<Option<SerialSetup>> {
     let (path, emulated) = if let Some(rest) = spec.strip_prefix("emulated") {
         let (path, emu) = emulated_options(rest).with_context(|| {
-            format!("--rig emulated[:PATH][,clock=free][,drift_ppm=N], got {spec:?}")
+            format!(
+                "--rig emulated[:PATH][,clock=free][,drift_ppm=N][,timeout_ms=N], got {spec:?}"
+            )
         })?;
         let e = sea_experiment::builtin(experiment).with_context(|| {
             format!(
@@ -41,24 +50,35 @@ pub fn rig_for(
             Some(ppm) => format!("its own clock, {ppm} ppm off"),
             None => "host-clocked".to_string(),
         };
-        let dev = EmulatedDevice::spawn(&e, emu, path.as_ref())?;
-        eprintln!(
-            "sea-gateway: emulated device ({}, {clock}) on {path}",
-            e.name
-        );
+        let at = path.split(',').next().unwrap_or_default();
+        let dev = EmulatedDevice::spawn(&e, emu, at.as_ref())?;
+        eprintln!("sea-gateway: emulated device ({}, {clock}) on {at}", e.name);
         (path, Some(dev))
     } else if spec.starts_with("serial:") {
         (spec.to_string(), None)
     } else {
         return Ok(None);
     };
-    let mut cfg = SerialRigConfig::new(SerialSpec::parse(&path)?);
+    let serial = SerialSpec::parse(&path)?;
+    let given = serial.meas_timeout.is_some();
+    let mut cfg = SerialRigConfig::new(serial);
     cfg.reconnect = reconnect;
     cfg.name = name;
     cfg.controller_on_device = controller_on_device;
-    if emulated.is_some() {
-        cfg.meas_timeout = Duration::from_secs(1);
+    if emulated.is_some() && !given {
+        cfg.meas_timeout = EMULATED_MEAS_TIMEOUT;
     }
+    eprintln!(
+        "sea-gateway: measurement timeout {} ms ({})",
+        cfg.meas_timeout.as_millis(),
+        if given {
+            "timeout_ms="
+        } else if emulated.is_some() {
+            "the emulated device's default"
+        } else {
+            "the link kind's default"
+        }
+    );
     let rig = SerialRig::open(cfg).with_context(|| format!("no device on {path}"))?;
     if rig.device().has(sea_device_protocol::caps::HOST_CLOCKED) {
         eprintln!(
@@ -74,10 +94,13 @@ pub fn rig_for(
 }
 
 /// `[:ITEM[,ITEM]...]` after `emulated`: a PATH (default: a temporary path), `clock=host|free`,
-/// `drift_ppm=N` (a free clock's offset, |N| <= 10000; implies `clock=free`).
+/// `drift_ppm=N` (a free clock's offset, |N| <= 10000; implies `clock=free`), `timeout_ms=N`
+/// (the link's measurement timeout, passed on to the serial spec: the returned path is then
+/// `PATH,timeout_ms=N`).
 pub fn emulated_options(rest: &str) -> anyhow::Result<(String, EmuConfig)> {
     let mut cfg = EmuConfig::default();
     let mut path = None;
+    let mut timeout = None;
     let (mut free, mut ppm) = (false, 0.0);
     let items = match rest.strip_prefix(':') {
         Some(r) => r.split(',').collect(),
@@ -96,6 +119,10 @@ pub fn emulated_options(rest: &str) -> anyhow::Result<(String, EmuConfig)> {
                     .with_context(|| format!("drift_ppm: a number within +-10000, got {v:?}"))?;
                 free = true;
             }
+            Some(("timeout_ms", v)) => {
+                crate::serial::parse_timeout_ms(v)?;
+                timeout = Some(v.to_string());
+            }
             Some((k, _)) => anyhow::bail!("unknown option {k:?}"),
             None if item.is_empty() => anyhow::bail!("empty item"),
             None if path.is_none() => path = Some(item.to_string()),
@@ -103,12 +130,15 @@ pub fn emulated_options(rest: &str) -> anyhow::Result<(String, EmuConfig)> {
         }
     }
     cfg.free_clock_ppm = free.then_some(ppm);
-    let path = path.unwrap_or_else(|| {
+    let mut path = path.unwrap_or_else(|| {
         std::env::temp_dir()
             .join(format!("sea-device-emu-{}", std::process::id()))
             .display()
             .to_string()
     });
+    if let Some(t) = timeout {
+        path = format!("{path},timeout_ms={t}");
+    }
     Ok((path, cfg))
 }
 
@@ -126,6 +156,8 @@ mod tests {
         assert_eq!(c.free_clock_ppm, Some(0.0));
         let (p, c) = emulated_options(":/tmp/y,clock=free,drift_ppm=-300").unwrap();
         assert_eq!((p.as_str(), c.free_clock_ppm), ("/tmp/y", Some(-300.0)));
+        let (p, _) = emulated_options(":/tmp/z,timeout_ms=40").unwrap();
+        assert_eq!(p, "/tmp/z,timeout_ms=40");
         for bad in [
             "x",
             ":",
@@ -134,6 +166,7 @@ mod tests {
             ":drift_ppm=1e9",
             ":speed=3",
             ":clock=free,",
+            ":timeout_ms=0",
         ] {
             assert!(emulated_options(bad).is_err(), "{bad}");
         }

@@ -5,19 +5,35 @@
 //! device ticks on its own timer, and the gateway takes its samples as they come
 //! ([`Overrun::RigClock`]: the device's clock paces the gateway's loop).
 //!
-//! Errors: a lost port, a measurement that does not come within `meas_timeout`, or a fault the
-//! device reports make the call fail, so the gateway faults (zero torque, power stage off,
-//! `fault` to the server). Reconnection: unless `--no-reconnect`, a thread reopens the path every
-//! [`RECONNECT_EVERY`] until the device says hello again (a device with different encoders or
-//! sample time is refused); the device comes back reset and disabled.
+//! Behind a free-running device the rig never acts on stale data: each read takes everything
+//! the device has sent and keeps the newest measurement, counting the samples it skipped
+//! ([`Rig::take_skipped`]: the pacing loop's sequence jumps with the device's numbers, so the
+//! server sees the gap and faults a run it cannot keep up with). A controller-on-device run's
+//! telemetry is the record: every sample is forwarded, without waiting for the server's command
+//! of each ([`Rig::backlog`]), and a sample older than the measurement timeout faults the run.
+//!
+//! Errors: a lost port, a measurement that does not come within `meas_timeout` (host-clocked:
+//! of the `Tick`; free-running: no new sample number for `Ts + meas_timeout` after the newest
+//! one arrived, by the reader's arrival stamps, however late the pacing thread looks), or a
+//! fault the device reports make the call fail, so the gateway faults (zero torque, power stage
+//! off, `fault` to the server). Reconnection: unless `--no-reconnect`, a thread reopens the path
+//! every [`RECONNECT_EVERY`] until the device says hello again (a device with different encoders
+//! or sample time is refused) and brings it to `idle` ([`DeviceLink::settle`]).
+//!
+//! Commands follow the device's state machine (docs/device-protocol.md): `Reset` only to leave
+//! `fault`; `Disable` once per power-off, repeated at most every [`DISABLE_RESEND`] while the
+//! device has not confirmed it (a dropped frame must not leave the power stage on); during a
+//! controller-on-device run no `Torque`, only `Heartbeat`s when nothing else was sent for
+//! [`SerialRig::heartbeat_every`].
 
 use crate::rig::{Counts, Overrun, Rig};
 use crate::serial::{DeviceEvent, DeviceInfo, DeviceLink, LinkStats, SerialSpec, HELLO_TIMEOUT};
 use sea_device_protocol::{
-    caps, Command, DeviceState, HostToDevice, RunMode, Settings, TelemetryEncoding, TelemetrySample,
+    caps, Command, DeviceState, HostToDevice, Meas, RunMode, Settings, TelemetryEncoding,
+    TelemetrySample,
 };
 use sea_protocol::gateway::RunMode as RunModeChoice;
-use sea_protocol::gateway::{DeviceOut, DeviceRun, RigInfo, RigKind, RunInfo};
+use sea_protocol::gateway::{DeviceOut, DeviceRun, LinkCounters, RigInfo, RigKind, RunInfo};
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
 use std::sync::{mpsc, Arc, Mutex};
@@ -25,6 +41,10 @@ use std::time::{Duration, Instant};
 
 /// How often a lost device is looked for again.
 pub const RECONNECT_EVERY: Duration = Duration::from_millis(200);
+/// While the device has not confirmed a `Disable` (its `State` idle, or a fault), it is sent
+/// again at most this often: a frame lost on the line must not leave the power stage on, and a
+/// faulted or mute device must not get one per sample.
+pub const DISABLE_RESEND: Duration = Duration::from_millis(200);
 
 /// Options of a serial rig.
 #[derive(Debug, Clone)]
@@ -33,9 +53,10 @@ pub struct SerialRigConfig {
     pub spec: SerialSpec,
     /// Reopen the port after it was lost.
     pub reconnect: bool,
-    /// How long a tick waits for the device's measurement. A timer-driven device answers within
-    /// its link's latency; the emulated (host-clocked) device is waited for up to 1 s, so that a
-    /// stall of the machine does not change the simulated run.
+    /// How long the rig may go without a fresh measurement from the device (host-clocked: after
+    /// its `Tick`; free-running: after the newest sample's arrival, plus one `Ts`): a property
+    /// of the link, from the spec (`timeout_ms=`, else [`crate::serial::LinkKind`]'s default);
+    /// the emulated device's arm uses 1 s unless `timeout_ms=` is given.
     pub meas_timeout: Duration,
     /// Rig name (default: the device id).
     pub name: Option<String>,
@@ -46,12 +67,12 @@ pub struct SerialRigConfig {
 }
 
 impl SerialRigConfig {
-    /// Defaults for `spec`: reconnect, 5 ms measurement timeout.
+    /// Defaults for `spec`: reconnect, the link's measurement timeout.
     pub fn new(spec: SerialSpec) -> Self {
         Self {
+            meas_timeout: spec.meas_timeout(),
             spec,
             reconnect: true,
-            meas_timeout: Duration::from_millis(5),
             name: None,
             controller_on_device: true,
         }
@@ -69,6 +90,8 @@ pub struct SerialHealth {
     pub lost: AtomicU64,
     /// Ticks whose measurement did not arrive in time.
     pub meas_timeouts: AtomicU64,
+    /// Device samples skipped: the rig was behind a free-running device and took the newest.
+    pub skipped: AtomicU64,
     /// Faults the device reported (watchdog, limits).
     pub device_faults: AtomicU64,
     /// The last reason the link was lost or refused.
@@ -87,15 +110,30 @@ pub struct SerialRig {
     /// The device's own number of the last sample read (a free-running device numbers its
     /// samples itself; host-clocked: the gateway's `seq`).
     dev_seq: u64,
+    /// A sample has been read on this connection (`dev_seq` means something).
+    dev_seq_known: bool,
+    /// When the newest sample the device sent arrived (the reader's stamp).
+    fresh_at: Instant,
+    /// The newest measurement not yet read (free-running).
+    newest: Option<Meas>,
+    /// Device samples skipped by the last read, for [`Rig::take_skipped`].
+    skipped: u64,
     /// The device ticks on its own timer (its hello lacks `HOST_CLOCKED`).
     free: bool,
     last: Counts,
     /// A controller-on-device run is going on the device.
     cod: bool,
-    samples: VecDeque<TelemetrySample>,
+    /// Telemetry samples not yet forwarded, with their arrival.
+    samples: VecDeque<(Instant, TelemetrySample)>,
     out: Option<DeviceOut>,
     enabled: bool,
+    /// The device's state as it last reported it (`State`, `Fault`, `RunEnd`).
     state: DeviceState,
+    /// The last `Disable` sent since the last power-on command, and whether the device has
+    /// confirmed it since (reported idle or fault); `None`: the power stage may be on.
+    off: Option<(Instant, bool)>,
+    /// When the last frame went to the device (heartbeats fill the gaps).
+    last_tx: Instant,
     reconnector: Option<mpsc::Receiver<(DeviceLink, DeviceInfo)>>,
     stop: Arc<AtomicBool>,
 }
@@ -128,10 +166,15 @@ impl SerialRig {
         let health = Arc::new(SerialHealth::default());
         health.connected.store(true, Relaxed);
         let free = !dev.has(caps::HOST_CLOCKED);
+        let now = Instant::now();
         let mut rig = Self {
             cfg,
             link: Some(link),
             dev_seq: 0,
+            dev_seq_known: false,
+            fresh_at: now,
+            newest: None,
+            skipped: 0,
             free,
             dev,
             info,
@@ -144,11 +187,36 @@ impl SerialRig {
             out: None,
             enabled: false,
             state: DeviceState::Idle,
+            off: Some((now, true)),
+            last_tx: now,
             reconnector: None,
             stop: Arc::new(AtomicBool::new(false)),
         };
-        rig.prepare()?;
+        rig.host_settings()?;
         Ok(rig)
+    }
+
+    /// How often a heartbeat goes to the device when nothing else does: a quarter of its
+    /// watchdog, within 1..=100 ms (100 ms for a device without one).
+    pub fn heartbeat_every(&self) -> Duration {
+        let w = Duration::from_secs_f64(self.dev.watchdog_s);
+        if w.is_zero() {
+            return Duration::from_millis(100);
+        }
+        (w / 4).clamp(Duration::from_millis(1), Duration::from_millis(100))
+    }
+
+    /// The rig's link counters (what [`Rig::link_counters`] reports).
+    pub fn counters(&self) -> LinkCounters {
+        let h = &self.health;
+        LinkCounters {
+            dropped: self.stats.dropped(),
+            meas_timeouts: h.meas_timeouts.load(Relaxed),
+            timeout_ms: self.cfg.meas_timeout.as_millis() as u64,
+            skipped: h.skipped.load(Relaxed),
+            lost: h.lost.load(Relaxed),
+            device_faults: h.device_faults.load(Relaxed),
+        }
     }
 
     /// Health counters.
@@ -174,21 +242,83 @@ impl SerialRig {
             self.lose("write failed");
             anyhow::bail!("write to {}: {e}", self.cfg.spec.path);
         }
+        self.last_tx = Instant::now();
+        match m {
+            HostToDevice::Command(Command::Arm | Command::Enable) => self.off = None,
+            HostToDevice::Command(Command::Disable) => self.off = Some((self.last_tx, false)),
+            _ => {}
+        }
         Ok(())
     }
 
-    /// After a (re)connection or a fault: forget the device's state, host-in-the-loop
-    /// settings, power stage off.
-    fn prepare(&mut self) -> anyhow::Result<()> {
-        self.send(&HostToDevice::Command(Command::Reset))?;
+    /// Host-in-the-loop settings for a device in `idle`.
+    fn host_settings(&mut self) -> anyhow::Result<()> {
         self.send(&HostToDevice::Settings(Settings {
             mode: RunMode::HostInTheLoop,
             samples: 0,
             json: &[],
             telemetry: TelemetryEncoding::Full,
-        }))?;
+        }))
+    }
+
+    /// To `idle` by the state machine's arrows (`Reset` from `fault`, else `Disable`), then
+    /// host-in-the-loop settings.
+    fn to_idle(&mut self) -> anyhow::Result<()> {
+        if self.state == DeviceState::Fault {
+            self.send(&HostToDevice::Command(Command::Reset))?;
+            // Reset leaves the power stage off, as the fault did.
+            self.off = Some((Instant::now(), true));
+        } else if self.off.is_none() {
+            self.send(&HostToDevice::Command(Command::Disable))?;
+        }
         self.state = DeviceState::Idle;
+        self.host_settings()
+    }
+
+    /// A frame from the device that is not a sample: state, faults, run end, loss.
+    fn on_event(&mut self, ev: DeviceEvent) -> anyhow::Result<()> {
+        match ev {
+            DeviceEvent::State(s, _) => self.reported(s),
+            DeviceEvent::Fault(code, _) => {
+                self.health.device_faults.fetch_add(1, Relaxed);
+                self.reported(DeviceState::Fault);
+                anyhow::bail!("the device faulted: {code:?}");
+            }
+            DeviceEvent::RunEnd {
+                fault: Some(code), ..
+            } if self.cod => {
+                // The device's `Fault` follows; leaving `fault` takes an operator's reset.
+                self.cod = false;
+                self.samples.clear();
+                self.reported(DeviceState::Fault);
+                anyhow::bail!("the device's run ended with a fault: {code:?}");
+            }
+            DeviceEvent::RunEnd { .. } if self.cod => self.back_to_host()?,
+            DeviceEvent::Lost(why) => {
+                self.lose(&why);
+                anyhow::bail!("device on {} lost: {why}", self.cfg.spec.path);
+            }
+            _ => {}
+        }
         Ok(())
+    }
+
+    /// The device reported state `s`: a power-off after our `Disable` is confirmed by idle or
+    /// fault (and withdrawn by a later report of the power stage on).
+    fn reported(&mut self, s: DeviceState) {
+        self.state = s;
+        if let Some((_, confirmed)) = &mut self.off {
+            *confirmed = matches!(s, DeviceState::Idle | DeviceState::Fault);
+        }
+    }
+
+    /// Sends a heartbeat if nothing went to the device for [`Self::heartbeat_every`].
+    fn heartbeat_if_due(&mut self) -> anyhow::Result<()> {
+        if self.last_tx.elapsed() < self.heartbeat_every() {
+            return Ok(());
+        }
+        let host_us = self.fresh_at.elapsed().as_micros() as u64;
+        self.send(&HostToDevice::Heartbeat { host_us })
     }
 
     /// Hands the run to the device: its settings, then arm and enable; the device's first
@@ -206,7 +336,6 @@ impl SerialRig {
         self.send(&HostToDevice::Command(Command::Enable))?;
         self.cod = true;
         self.samples.clear();
-        self.state = DeviceState::Running;
         Ok(())
     }
 
@@ -224,7 +353,7 @@ impl SerialRig {
     /// The device's run ended: back to host-in-the-loop (holding with the server's loop).
     fn back_to_host(&mut self) -> anyhow::Result<()> {
         self.cod = false;
-        self.prepare()?;
+        self.to_idle()?;
         if self.enabled {
             self.power_on()?;
         }
@@ -233,11 +362,10 @@ impl SerialRig {
 
     fn power_on(&mut self) -> anyhow::Result<()> {
         if self.state == DeviceState::Fault {
-            self.prepare()?;
+            self.to_idle()?;
         }
         self.send(&HostToDevice::Command(Command::Arm))?;
         self.send(&HostToDevice::Command(Command::Enable))?;
-        self.state = DeviceState::Running;
         Ok(())
     }
 
@@ -277,7 +405,15 @@ impl SerialRig {
                 self.health.connected.store(true, Relaxed);
                 // The server saw the rig fault; it enables again after an operator's reset.
                 self.enabled = false;
-                if self.prepare().is_err() {
+                self.cod = false;
+                self.samples.clear();
+                self.newest = None;
+                self.dev_seq_known = false;
+                self.fresh_at = Instant::now();
+                // The reconnector settled the device in idle.
+                self.state = DeviceState::Idle;
+                self.off = Some((self.fresh_at, true));
+                if self.host_settings().is_err() {
                     self.lose("write failed after reconnection");
                 }
             }
@@ -336,10 +472,152 @@ fn spawn_reconnector(
     rx
 }
 
+/// Opens the port, shakes hands and brings the device to `idle`.
 fn connect(spec: &SerialSpec, stats: &Arc<LinkStats>) -> anyhow::Result<(DeviceLink, DeviceInfo)> {
     let mut link = DeviceLink::open(spec, stats.clone())?;
     let dev = link.handshake(HELLO_TIMEOUT)?;
+    link.settle(HELLO_TIMEOUT)?;
     Ok((link, dev))
+}
+
+impl SerialRig {
+    /// A telemetry sample as the device's output of this read.
+    fn take_sample(&mut self, s: TelemetrySample) -> Counts {
+        self.last = Counts { q1: s.q1, q2: s.q2 };
+        self.out = Some(DeviceOut {
+            k: s.k,
+            u: s.u,
+            u_ref: s.u_ref,
+            dq1_est: s.dq1_est,
+            dq2_est: s.dq2_est,
+            d_matched: s.d_matched,
+            d_mismatched: s.d_mismatched,
+            q1_ref: s.q1_ref,
+            q2_ref: s.q2_ref,
+            flat: s.flat,
+        });
+        self.last
+    }
+
+    /// One event from the device: samples are kept (telemetry queued, the newest measurement
+    /// of a free-running device, this tick's of a host-clocked one), the rest handled.
+    fn on_device(&mut self, at: Instant, ev: DeviceEvent) -> anyhow::Result<()> {
+        match ev {
+            DeviceEvent::Meas(m) if self.free => {
+                let after = match self.newest {
+                    Some(n) => Some(n.seq),
+                    None => self.dev_seq_known.then_some(self.dev_seq),
+                };
+                // Only a new sample number is news (a device repeating itself is silent).
+                if after.is_none_or(|a| m.seq > a) {
+                    if let Some(old) = self.newest.replace(m) {
+                        self.pass_over(old.seq);
+                    }
+                    self.fresh_at = at;
+                }
+            }
+            DeviceEvent::Meas(m) if m.seq == self.seq => {
+                self.newest = Some(m);
+                self.fresh_at = at;
+            }
+            DeviceEvent::Telemetry(b) if self.cod => {
+                self.samples.extend(b.as_slice().iter().map(|s| (at, *s)));
+                self.fresh_at = at;
+            }
+            other => self.on_event(other)?,
+        }
+        Ok(())
+    }
+
+    /// Device sample `seq` was taken off the link (read or passed over): counts the ones
+    /// between it and the last one read as skipped.
+    fn skip_to(&mut self, seq: u64) {
+        if self.dev_seq_known {
+            let n = seq.saturating_sub(self.dev_seq + 1);
+            self.skipped += n;
+            self.health.skipped.fetch_add(n, Relaxed);
+        }
+        self.dev_seq = seq;
+        self.dev_seq_known = true;
+    }
+
+    /// A measurement replaced by a newer one before it was read: skipped too.
+    fn pass_over(&mut self, seq: u64) {
+        self.skip_to(seq);
+        self.skipped += 1;
+        self.health.skipped.fetch_add(1, Relaxed);
+    }
+
+    /// The sample this read returns, if one is ready.
+    fn ready(&mut self) -> anyhow::Result<Option<Counts>> {
+        if let Some((at, s)) = self.samples.pop_front() {
+            let lag = at.elapsed();
+            if self.free && lag > self.cfg.meas_timeout {
+                anyhow::bail!(
+                    "the gateway fell behind the device: its sample {} arrived {} ms ago \
+                     (measurement timeout {} ms)",
+                    s.k,
+                    lag.as_millis(),
+                    self.cfg.meas_timeout.as_millis()
+                );
+            }
+            return Ok(Some(self.take_sample(s)));
+        }
+        if self.cod {
+            return Ok(None);
+        }
+        let Some(m) = self.newest.take() else {
+            return Ok(None);
+        };
+        if self.free {
+            self.skip_to(m.seq);
+        } else {
+            self.dev_seq = m.seq;
+        }
+        self.last = Counts { q1: m.q1, q2: m.q2 };
+        Ok(Some(self.last))
+    }
+
+    /// Waits for this read's sample until the link's measurement timeout.
+    fn read_sample(&mut self) -> anyhow::Result<Counts> {
+        let timeout = self.cfg.meas_timeout;
+        // Host-clocked: the `Tick` just sent. Free-running: the device's next sample is due one
+        // `Ts` after the newest one arrived, whenever this thread got here.
+        let end = if self.free {
+            self.fresh_at + Duration::from_secs_f64(self.info.ts_s) + timeout
+        } else {
+            Instant::now() + timeout
+        };
+        // Everything already queued first: the newest measurement, a fault at once.
+        loop {
+            let Some(link) = self.link.as_ref() else {
+                anyhow::bail!("device on {} lost", self.cfg.spec.path);
+            };
+            match link.recv_stamped(Duration::ZERO) {
+                Some((at, ev)) => self.on_device(at, ev)?,
+                None => break,
+            }
+        }
+        loop {
+            if let Some(c) = self.ready()? {
+                return Ok(c);
+            }
+            let Some(link) = self.link.as_ref() else {
+                anyhow::bail!("device on {} lost", self.cfg.spec.path);
+            };
+            let left = end.saturating_duration_since(Instant::now());
+            match link.recv_stamped(left) {
+                Some((at, ev)) => self.on_device(at, ev)?,
+                None => {
+                    self.health.meas_timeouts.fetch_add(1, Relaxed);
+                    anyhow::bail!(
+                        "no measurement from the device within {} ms (the link's timeout)",
+                        timeout.as_millis()
+                    );
+                }
+            }
+        }
+    }
 }
 
 impl Rig for SerialRig {
@@ -349,6 +627,7 @@ impl Rig for SerialRig {
 
     fn read_counts(&mut self, seq: u64) -> anyhow::Result<Counts> {
         self.seq = seq;
+        self.skipped = 0;
         if self.link.as_ref().is_some_and(|l| l.is_lost()) {
             self.lose("port failed");
         }
@@ -357,65 +636,21 @@ impl Rig for SerialRig {
         }
         if !self.free {
             self.send(&HostToDevice::Tick { seq })?;
+        } else {
+            self.heartbeat_if_due()?;
         }
         self.out = None;
-        let end = Instant::now() + self.cfg.meas_timeout;
-        loop {
-            if let Some(s) = self.samples.pop_front() {
-                self.last = Counts { q1: s.q1, q2: s.q2 };
-                self.out = Some(DeviceOut {
-                    k: s.k,
-                    u: s.u,
-                    u_ref: s.u_ref,
-                    dq1_est: s.dq1_est,
-                    dq2_est: s.dq2_est,
-                    d_matched: s.d_matched,
-                    d_mismatched: s.d_mismatched,
-                    q1_ref: s.q1_ref,
-                    q2_ref: s.q2_ref,
-                    flat: s.flat,
-                });
-                return Ok(self.last);
-            }
-            let Some(link) = self.link.as_ref() else {
-                anyhow::bail!("device on {} lost", self.cfg.spec.path);
-            };
-            let left = end.saturating_duration_since(Instant::now());
-            match link.recv(left) {
-                // A free-running device's samples come as its clock ticks: the next one is this
-                // tick's, whatever its number.
-                Some(DeviceEvent::Meas(m)) if self.free || m.seq == seq => {
-                    self.dev_seq = m.seq;
-                    self.last = Counts { q1: m.q1, q2: m.q2 };
-                    return Ok(self.last);
-                }
-                Some(DeviceEvent::Telemetry(b)) if self.cod => {
-                    self.samples.extend(b.as_slice().iter().copied());
-                }
-                Some(DeviceEvent::RunEnd { .. }) if self.cod => self.back_to_host()?,
-                Some(DeviceEvent::Fault(code, _)) => {
-                    self.health.device_faults.fetch_add(1, Relaxed);
-                    self.state = DeviceState::Fault;
-                    anyhow::bail!("the device faulted: {code:?}");
-                }
-                Some(DeviceEvent::State(s, _)) => self.state = s,
-                Some(DeviceEvent::Lost(why)) => {
-                    self.lose(&why);
-                    anyhow::bail!("device on {} lost: {why}", self.cfg.spec.path);
-                }
-                Some(_) => {}
-                None => {
-                    self.health.meas_timeouts.fetch_add(1, Relaxed);
-                    anyhow::bail!(
-                        "no measurement from the device within {} ms",
-                        self.cfg.meas_timeout.as_millis()
-                    );
-                }
-            }
-        }
+        let c = self.read_sample();
+        // The pacing loop's sequence follows the device's numbers.
+        self.seq += self.skipped;
+        c
     }
 
     fn write_torque(&mut self, torque_nm: f64) -> anyhow::Result<()> {
+        if self.cod {
+            // The device closes the loop: host -> device carries heartbeats and commands only.
+            return Ok(());
+        }
         // The device matches a torque to its sample by the sample's number.
         let seq = if self.free { self.dev_seq } else { self.seq };
         let enable = self.enabled;
@@ -433,10 +668,27 @@ impl Rig for SerialRig {
 
     fn disable(&mut self) -> anyhow::Result<()> {
         self.enabled = false;
-        if self.state != DeviceState::Fault {
-            self.state = DeviceState::Idle;
+        if self.state == DeviceState::Fault {
+            // A fault switched the power stage off (and the device refuses `Disable` there).
+            return Ok(());
         }
-        self.send(&HostToDevice::Command(Command::Disable))
+        match self.off {
+            Some((_, true)) => Ok(()),
+            Some((sent, false)) if sent.elapsed() < DISABLE_RESEND => Ok(()),
+            _ => self.send(&HostToDevice::Command(Command::Disable)),
+        }
+    }
+
+    fn take_skipped(&mut self) -> u64 {
+        std::mem::take(&mut self.skipped)
+    }
+
+    fn backlog(&self) -> usize {
+        self.samples.len()
+    }
+
+    fn link_counters(&self) -> Option<LinkCounters> {
+        Some(self.counters())
     }
 
     fn controller_on_device(&self) -> bool {

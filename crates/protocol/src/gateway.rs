@@ -223,6 +223,92 @@ pub struct Meas {
     /// Controller-on-device: what the device computed for this sample.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub device: Option<DeviceOut>,
+    /// The rig's link counters (a serial rig's), cumulative: sent with the first measurement of
+    /// a connection and whenever one of them changed; absent otherwise (the server keeps the
+    /// last ones it got).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link: Option<LinkCounters>,
+}
+
+/// What the link between the gateway and its device dropped, missed and skipped (cumulative
+/// since the gateway started, over reconnections).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkCounters {
+    /// Frames from the device dropped, by reason.
+    pub dropped: FramesDropped,
+    /// Ticks on which no fresh measurement came within the link's measurement timeout
+    /// (`timeout_ms`, docs/device-protocol.md), each one a rig fault.
+    pub meas_timeouts: u64,
+    /// The link's measurement timeout, ms.
+    pub timeout_ms: u64,
+    /// Device samples the gateway never forwarded: it was behind a free-running device and
+    /// took the newest measurement instead.
+    pub skipped: u64,
+    /// Times the device was lost (port failed, unplugged).
+    pub lost: u64,
+    /// Faults the device reported.
+    pub device_faults: u64,
+}
+
+/// Frames from the device the gateway dropped, by reason (the device protocol's decoder, and
+/// its own event queue).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FramesDropped {
+    /// Invalid COBS (line noise, lost bytes).
+    pub cobs: u64,
+    /// Shorter than version and CRC.
+    pub too_short: u64,
+    /// CRC mismatch.
+    pub crc: u64,
+    /// Longer than the largest frame.
+    pub oversized: u64,
+    /// Another protocol version.
+    pub version: u64,
+    /// A body that did not decode.
+    pub malformed: u64,
+    /// The gateway's event queue was full (a flooding device).
+    pub queue_full: u64,
+}
+
+impl FramesDropped {
+    /// Every dropped frame.
+    pub fn total(&self) -> u64 {
+        self.cobs
+            + self.too_short
+            + self.crc
+            + self.oversized
+            + self.version
+            + self.malformed
+            + self.queue_full
+    }
+}
+
+impl std::fmt::Display for LinkCounters {
+    /// One line for logs: `dropped N (crc N cobs N ...) timeouts N (timeout T ms) skipped N
+    /// lost N device faults N`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let d = &self.dropped;
+        write!(
+            f,
+            "dropped {} (cobs {} short {} crc {} oversized {} version {} malformed {} queue full {}) \
+             meas timeouts {} (timeout {} ms) skipped {} lost {} device faults {}",
+            d.total(),
+            d.cobs,
+            d.too_short,
+            d.crc,
+            d.oversized,
+            d.version,
+            d.malformed,
+            d.queue_full,
+            self.meas_timeouts,
+            self.timeout_ms,
+            self.skipped,
+            self.lost,
+            self.device_faults
+        )
+    }
 }
 
 /// The rig failed (a read, write or power-stage switch returned an error). The gateway has
@@ -434,6 +520,16 @@ mod tests {
             code(&meas.replace("\"late\":1", "\"late\":1,\"rtt_us\":41")),
             None
         );
+        // The link counters ride on a measurement (docs/protocol.md's example).
+        let link = r#"{"dropped":{"cobs":0,"too_short":0,"crc":2,"oversized":0,"version":0,"malformed":0,"queue_full":0},"meas_timeouts":1,"timeout_ms":20,"skipped":3,"lost":0,"device_faults":0}"#;
+        let with_link = meas.replace("\"late\":1", &format!("\"late\":1,\"link\":{link}"));
+        assert_eq!(code(&with_link), None);
+        let Ok(GatewayToServer::Meas(m)) = parse(&with_link, MAX_GATEWAY_FRAME) else {
+            panic!("meas with link")
+        };
+        let l = m.link.expect("link counters");
+        assert_eq!((l.dropped.crc, l.dropped.total(), l.skipped), (2, 2, 3));
+        assert!(l.to_string().contains("crc 2"), "{l}");
         let fault = r#"{"type":"fault","seq":7,"message":"serial read timed out"}"#;
         assert_eq!(code(fault), None);
         assert_eq!(

@@ -79,6 +79,10 @@ pub struct GatewayStatus {
     /// Samples the gateway skipped (gaps in seq).
     #[serde(default)]
     pub seq_gaps: u64,
+    /// The gateway's link counters (a serial rig's: frames dropped by reason, measurement
+    /// timeouts, skipped samples), as it last reported them; null for a rig without a link.
+    #[serde(default)]
+    pub link: Option<crate::gateway::LinkCounters>,
     /// Round trip reported by the gateway over the last status period (~500 ms):
     /// `[p50, p99, max]` in microseconds; null before any.
     #[serde(default)]

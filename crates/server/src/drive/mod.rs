@@ -118,6 +118,7 @@ struct GatewaySession {
     gateway_missed: u64,
     late_ticks: u64,
     seq_gaps: u64,
+    link: Option<sea_protocol::gateway::LinkCounters>,
     last_meas: Instant,
     q: Option<(f64, f64)>,
 }
@@ -442,6 +443,7 @@ impl Core {
                 gateway_missed: g.gateway_missed,
                 late_ticks: g.late_ticks,
                 seq_gaps: g.seq_gaps,
+                link: g.link,
                 rtt_us: g.rtt.last,
                 peer: g.identity.peer.clone(),
                 authenticated: g.identity.authenticated,
@@ -522,6 +524,7 @@ impl Core {
             gateway_missed: 0,
             late_ticks: 0,
             seq_gaps: 0,
+            link: None,
             rtt: RttWindow::default(),
             last_meas: now,
             q: None,
@@ -682,6 +685,9 @@ impl Core {
             g.rtt.record(r);
         }
         g.late_ticks = m.late;
+        if m.link.is_some() {
+            g.link = m.link;
+        }
         g.last_meas = now;
         let (q1, q2) = (
             counts_to_rad(m.q1, g.rig.motor_counts_per_rev),

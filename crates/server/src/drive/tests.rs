@@ -27,6 +27,7 @@ fn meas(seq: u64, q2_counts: i64) -> Meas {
         late: 0,
         rtt_us: Some(40 + seq % 7),
         device: None,
+        link: None,
     }
 }
 
