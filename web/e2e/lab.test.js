@@ -350,10 +350,16 @@ test('overlay: the previous run stays on the track plot, grey, under the next on
 
 // docs/browser.md states this bound: the page's wasm memory stays under it whatever the use.
 const WASM_BOUND = 64 * 2 ** 20;
-test('wasm memory stays under the stated bound: long free play, a CSV export, switching experiments', async () => {
-  const page = await open('#s=fig4&free=1&speed=max&win=10');
+test('wasm memory stays under the stated bound: fig4 then free play at max speed, a CSV export, switching experiments', async () => {
+  // fig4 first (its 25 s history), then free play at max speed (issue 24: the free-play history
+  // did not fit in the hole fig4's left, and the memory grew to 68.9 MiB)
+  const page = await open('#s=fig4&speed=max');
   const bytes = () => page.evaluate(() => window.seaLab.wasmBytes());
-  const at = [['load', await bytes()]];
+  await page.waitForFunction(() => Number(document.querySelector('#clock').dataset.t) > 1, null, { timeout: 60000, polling: 100 });
+  const at = [['fig4', await bytes()]];
+  await page.click('#free-play');
+  await page.waitForFunction(() => /free=1/.test(location.hash) && document.getElementById('runstate').textContent === 'free play', null, { timeout: 60000 });
+  assert.equal(await page.inputValue('#speed'), 'max');
   // 150 s of free play of two twins: far more than the history holds (it is a bounded ring)
   await page.waitForFunction(() => Number(document.querySelector('#clock').dataset.t) > 150, null, { timeout: 300000, polling: 500 });
   at.push(['150 s free play', await bytes()]);

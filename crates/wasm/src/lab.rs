@@ -184,13 +184,8 @@ pub struct Twin {
     acc: MetricsAccumulator,
     /// The last batch, row-major `[n][NF]`.
     batch: Vec<f64>,
-    /// Recorded history, row-major: a ring of at most `cap` rows, allocated once (oldest
-    /// overwritten first); `head` is the row of the oldest sample once the ring is full.
-    history: Vec<f64>,
-    head: usize,
-    cap: usize,
-    /// Rows overwritten (dropped from the front of the history) so far.
-    dropped: u64,
+    /// Recorded history: a ring of at most `cap` rows, allocated once, oldest overwritten first.
+    history: HistoryRing,
     /// Samples over which metrics are accumulated (the experiment's duration).
     metric_samples: u64,
     last: [f64; NF],
@@ -201,10 +196,7 @@ pub struct Twin {
 impl Twin {
     fn new(e: &Experiment, label: &str, pin: Pin, cap: usize) -> Result<Self, String> {
         let sim = Simulation::new(e).map_err(|err| err.to_string())?;
-        let mut history = Vec::new();
-        history
-            .try_reserve_exact(cap * HF)
-            .map_err(|_| format!("cannot allocate {cap} rows of history"))?;
+        let history = HistoryRing::new(cap)?;
         Ok(Self {
             label: label.to_string(),
             pin,
@@ -212,9 +204,6 @@ impl Twin {
             acc: MetricsAccumulator::new(e.duration_s, &e.windows),
             batch: Vec::new(),
             history,
-            head: 0,
-            cap,
-            dropped: 0,
             metric_samples: e.samples(),
             last: [0.0; NF],
             frozen: false,
@@ -239,30 +228,92 @@ impl Twin {
     /// Appends one row to the history ring (overwrites the oldest when full); keeps its first
     /// [`HF`] fields.
     fn record(&mut self, v: &[f64; NF]) {
-        let v = &v[..HF];
-        if self.history.len() < self.cap * HF {
-            self.history.extend_from_slice(v);
+        self.history.push(&v[..HF]);
+    }
+
+    /// Rows in the history.
+    fn rows(&self) -> usize {
+        self.history.len
+    }
+
+    /// Row `k` of the history, oldest first ([`HF`] fields).
+    fn row(&self, k: usize) -> &[f64] {
+        self.history.row(k)
+    }
+}
+
+/// Rows per block of a history ring (4096 rows of [`HF`] f64, 800 KB).
+pub const HISTORY_BLOCK_ROWS: usize = 4096;
+
+/// A ring of at most `cap` rows of [`HF`] f64, made of equal blocks of [`HISTORY_BLOCK_ROWS`]
+/// rows (the last one shorter), all reserved at the start and never grown. Equal blocks because
+/// wasm memory never shrinks: one contiguous ring per lab left a hole the next, longer, lab
+/// could not use (fig4's 20 MB, then free play's 50 MB on top: 68.9 MiB, issue 24); the blocks
+/// a freed lab leaves are reused by the next one whatever its length.
+#[derive(Debug, Clone)]
+struct HistoryRing {
+    blocks: Vec<Vec<f64>>,
+    /// Rows held.
+    len: usize,
+    /// The row of the oldest sample once the ring is full.
+    head: usize,
+    cap: usize,
+    /// Rows overwritten (dropped from the front of the history) so far.
+    dropped: u64,
+}
+
+impl HistoryRing {
+    fn new(cap: usize) -> Result<Self, String> {
+        let nb = cap.div_ceil(HISTORY_BLOCK_ROWS);
+        let mut blocks = Vec::new();
+        blocks
+            .try_reserve_exact(nb)
+            .map_err(|_| format!("cannot allocate {cap} rows of history"))?;
+        for b in 0..nb {
+            let rows = HISTORY_BLOCK_ROWS.min(cap - b * HISTORY_BLOCK_ROWS);
+            let mut v = Vec::new();
+            v.try_reserve_exact(rows * HF)
+                .map_err(|_| format!("cannot allocate {cap} rows of history"))?;
+            blocks.push(v);
+        }
+        Ok(Self {
+            blocks,
+            len: 0,
+            head: 0,
+            cap,
+            dropped: 0,
+        })
+    }
+
+    fn slot(&mut self, r: usize) -> &mut [f64] {
+        let at = (r % HISTORY_BLOCK_ROWS) * HF;
+        &mut self.blocks[r / HISTORY_BLOCK_ROWS][at..at + HF]
+    }
+
+    fn push(&mut self, v: &[f64]) {
+        if self.len < self.cap {
+            self.blocks[self.len / HISTORY_BLOCK_ROWS].extend_from_slice(v);
+            self.len += 1;
         } else {
-            let at = self.head * HF;
-            self.history[at..at + HF].copy_from_slice(v);
+            let head = self.head;
+            self.slot(head).copy_from_slice(v);
             self.head = (self.head + 1) % self.cap;
             self.dropped += 1;
         }
     }
 
-    /// Rows in the history.
-    fn rows(&self) -> usize {
-        self.history.len() / HF
-    }
-
-    /// Row `k` of the history, oldest first ([`HF`] fields).
     fn row(&self, k: usize) -> &[f64] {
-        let r = if self.history.len() < self.cap * HF {
+        let r = if self.len < self.cap {
             k
         } else {
             (self.head + k) % self.cap
         };
-        &self.history[r * HF..(r + 1) * HF]
+        let at = (r % HISTORY_BLOCK_ROWS) * HF;
+        &self.blocks[r / HISTORY_BLOCK_ROWS][at..at + HF]
+    }
+
+    fn bytes(&self) -> usize {
+        self.blocks.iter().map(|b| b.capacity() * 8).sum()
     }
 }
 
@@ -556,12 +607,12 @@ impl LabCore {
 
     /// Bytes the history of twin `i` holds (allocated once, at the lab's start).
     pub fn history_bytes(&self, i: usize) -> usize {
-        self.twins[i].history.capacity() * 8
+        self.twins[i].history.bytes()
     }
 
     /// Rows dropped from the front of the history of twin `i` (history longer than the cap).
     pub fn dropped(&self, i: usize) -> u64 {
-        self.twins[i].dropped
+        self.twins[i].history.dropped
     }
 
     /// True if twin `i` left the divergence bound.
