@@ -27,6 +27,9 @@ pub struct Config {
     /// Free space a run leaves on the runs directory's disk: a run whose CSV would eat into it
     /// is stopped (`disk_budget`), as is one that would exceed `runs_budget_bytes`.
     pub runs_reserve_bytes: u64,
+    /// The audit log's budget: `audit.log` and the rotated `audit.log.1` together take at most
+    /// this ([`crate::audit_log`]).
+    pub audit_budget_bytes: u64,
     /// Serve HTTPS/WSS with this certificate and key (every listener), instead of plain HTTP.
     pub tls: Option<crate::tls::TlsFiles>,
     /// Software limits (torque, link angle, velocity).
@@ -98,6 +101,7 @@ impl Config {
             web_dir: PathBuf::from("web/dist"),
             runs_budget_bytes: 10 << 30,
             runs_reserve_bytes: 256 << 20,
+            audit_budget_bytes: 64 << 20,
             tls: None,
             limits: Limits {
                 torque_nm: 0.2,

@@ -8,8 +8,15 @@
 //! Fan-out never slows the loop: the telemetry task JSON-encodes each batch once (only while a
 //! Foxglove client is connected) and publishes it on a bounded broadcast channel; each client's
 //! writer drains it. State (drive, log) has its own channel and is sent first. A client that lags
-//! behind the sample channel or does not take a frame within [`SEND_TIMEOUT`] is told so and
-//! dropped.
+//! behind the sample channel, or does not take a frame within [`SEND_TIMEOUT`], or lets more than
+//! [`MAX_SEND_QUEUE`] bytes queue up, is told so and dropped (the close itself is bounded by
+//! [`SEND_TIMEOUT`]).
+//!
+//! A Foxglove connection is a viewer like a `/ws/ui` one: it counts in `max_clients` (so the
+//! operators' reserve holds), is listed by name, and is dropped within a second when its signed
+//! token expires or is revoked. What it sends is bounded: frames of at most [`MAX_CLIENT_FRAME`]
+//! bytes and [`CLIENT_RATE`] a second ([`Inbound`]); a client that keeps going over is closed.
+//! Every close carries a code and a reason.
 
 use crate::state::AppState;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
@@ -26,8 +33,16 @@ use tokio::sync::broadcast;
 
 /// The WebSocket subprotocol.
 pub const SUBPROTOCOL: &str = "foxglove.websocket.v1";
-/// Largest frame a client may send (subscribe lists), bytes.
-pub const MAX_CLIENT_FRAME: usize = 64 << 10;
+/// Largest frame a client may send (subscribe lists: 16 subscriptions take under 1 KiB), bytes.
+pub const MAX_CLIENT_FRAME: usize = 16 << 10;
+/// Frames a client may send a second ...
+pub const CLIENT_RATE: f64 = 10.0;
+/// ... in bursts of this many.
+pub const CLIENT_BURST: f64 = 20.0;
+/// Frames refused for the rate before the client is closed.
+pub const CLIENT_REFUSALS: u64 = 50;
+/// Bytes the WebSocket may hold for a client that does not read (beyond the kernel's buffer).
+pub const MAX_SEND_QUEUE: usize = 1 << 20;
 /// Most subscriptions a client may hold.
 pub const MAX_SUBSCRIPTIONS: usize = 16;
 /// A frame not taken by the client within this time drops it.
@@ -109,11 +124,68 @@ impl Hub {
 }
 
 /// Upgrade handler (the viewer-token check runs before, as middleware).
-pub async fn handler(ws: WebSocketUpgrade, State(state): State<Arc<AppState>>) -> Response {
+pub async fn handler(
+    ws: WebSocketUpgrade,
+    headers: axum::http::HeaderMap,
+    uri: axum::http::Uri,
+    ticket: Option<axum::Extension<crate::listen::Ticket>>,
+    State(state): State<Arc<AppState>>,
+) -> Response {
+    let token = crate::http::token_of(&headers, &uri);
+    let claims = token
+        .as_deref()
+        .and_then(|t| state.signed(t))
+        .and_then(Result::ok);
+    if let (Some(axum::Extension(t)), Some(_)) = (&ticket, &token) {
+        // The middleware accepted the token: an authenticated viewer is not evicted.
+        t.trust();
+    }
     ws.protocols([SUBPROTOCOL])
         .max_message_size(MAX_CLIENT_FRAME)
         .max_frame_size(MAX_CLIENT_FRAME)
-        .on_upgrade(move |s| run(s, state))
+        .write_buffer_size(64 << 10)
+        .max_write_buffer_size(MAX_SEND_QUEUE)
+        .on_upgrade(move |s| run(s, state, claims))
+}
+
+/// What to do with a client's frame ([`Inbound::admit`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Admit {
+    /// Apply it.
+    Apply,
+    /// Ignore it, and warn.
+    Refuse(String),
+    /// Close the connection with this reason.
+    Close(String),
+}
+
+/// The inbound limit of one client: [`CLIENT_RATE`] frames a second in bursts of
+/// [`CLIENT_BURST`]; after [`CLIENT_REFUSALS`] refused frames the client is closed.
+#[derive(Debug, Clone)]
+pub struct Inbound(sea_protocol::RateLimiter);
+
+impl Inbound {
+    /// A full bucket at `now`.
+    pub fn new(now: std::time::Instant) -> Self {
+        Self(sea_protocol::RateLimiter::new(
+            CLIENT_RATE,
+            CLIENT_BURST,
+            now,
+        ))
+    }
+
+    /// Whether a frame arriving at `now` is applied.
+    pub fn admit(&mut self, now: std::time::Instant) -> Admit {
+        if self.0.allow(now) {
+            return Admit::Apply;
+        }
+        if self.0.refused() >= CLIENT_REFUSALS {
+            return Admit::Close(format!(
+                "more than {CLIENT_RATE} frames/s: {CLIENT_REFUSALS} refused"
+            ));
+        }
+        Admit::Refuse(format!("more than {CLIENT_RATE} frames/s: frame ignored"))
+    }
 }
 
 /// `serverInfo` and `advertise`, the first two frames.
@@ -218,43 +290,120 @@ async fn send(sink: &mut Sink, m: Message) -> bool {
     )
 }
 
-async fn run(ws: WebSocket, state: Arc<AppState>) {
+/// Registers the connection as a viewer of the core (the client limit, the token's expiry and
+/// revocation); `None` if the server is full.
+fn register(
+    state: &Arc<AppState>,
+    claims: Option<&crate::tokens::Claims>,
+    kick: &Arc<crate::drive::Kick>,
+) -> Result<u64, sea_protocol::ProtoError> {
+    let id = state.next_client_id();
+    // Direct messages to a UI client (a token's drop notice) are not Foxglove's: the close
+    // reason says it.
+    let (tx, _) = tokio::sync::mpsc::channel(1);
+    let name = claims.map_or_else(|| format!("foxglove-{id}"), |c| c.name.clone());
+    state.with_core(|c| {
+        c.add_client(crate::drive::Client {
+            who: sea_protocol::ui::ClientRef { id, name },
+            role: sea_protocol::ui::Role::Viewer,
+            tx,
+            token: claims.map(|c| (c.jti.clone(), c.exp)),
+            kick: kick.clone(),
+        })
+    })?;
+    Ok(id)
+}
+
+async fn close(sink: &mut Sink, code: u16, reason: &str) {
+    let f = crate::ws_gateway::close_frame(code, reason);
+    let _ = tokio::time::timeout(SEND_TIMEOUT, sink.send(Message::Close(Some(f)))).await;
+}
+
+async fn run(ws: WebSocket, state: Arc<AppState>, claims: Option<crate::tokens::Claims>) {
+    use crate::ws_gateway::{POLICY, TRY_AGAIN};
+    let (mut sink, mut stream) = ws.split();
+    let kick = Arc::new(crate::drive::Kick::default());
+    let id = match register(&state, claims.as_ref(), &kick) {
+        Ok(id) => id,
+        Err(e) => {
+            let _ = send(&mut sink, status(2, &e.message)).await;
+            close(&mut sink, TRY_AGAIN, &e.message).await;
+            return;
+        }
+    };
+    let st = state.clone();
+    let _guard = crate::ws_gateway::OnDrop(Some(move || st.with_core(|c| c.remove_client(id))));
     // Subscribe before advertising so that nothing after the hello is missed.
     let mut samples = state.foxglove.samples.subscribe();
     let mut st = state.foxglove.state.subscribe();
-    let (mut sink, mut stream) = ws.split();
     for f in hello_frames() {
-        if sink.send(Message::Text(f.into())).await.is_err() {
+        if !send(&mut sink, Message::Text(f.into())).await {
             return;
         }
     }
     let (sub_tx, mut sub_rx) = tokio::sync::watch::channel(HashMap::<u32, u64>::new());
     let (warn_tx, mut warn_rx) = tokio::sync::mpsc::channel::<String>(8);
+    let (end_tx, mut end_rx) = tokio::sync::oneshot::channel::<(u16, String)>();
     let reader = tokio::spawn(async move {
         let mut subs = HashMap::new();
-        while let Some(Ok(m)) = stream.next().await {
+        let mut inbound = Inbound::new(std::time::Instant::now());
+        let end = loop {
+            let m = match stream.next().await {
+                Some(Ok(m)) => m,
+                Some(Err(e)) => {
+                    break crate::ws_gateway::too_big_for(&e, MAX_CLIENT_FRAME)
+                        .map(|f| (f.code, f.reason.to_string()));
+                }
+                None => break None,
+            };
+            if matches!(m, Message::Close(_)) {
+                break None;
+            }
+            if !matches!(m, Message::Text(_) | Message::Binary(_)) {
+                continue;
+            }
+            match inbound.admit(std::time::Instant::now()) {
+                Admit::Apply => {}
+                Admit::Refuse(w) => {
+                    let _ = warn_tx.try_send(w);
+                    continue;
+                }
+                Admit::Close(why) => break Some((POLICY, why)),
+            }
             match m {
                 Message::Text(t) => {
                     if let Some(w) = apply_client_op(t.as_str(), &mut subs) {
                         let _ = warn_tx.try_send(w);
                     }
                     if sub_tx.send(subs.clone()).is_err() {
-                        return;
+                        break None;
                     }
                 }
-                Message::Close(_) => return,
-                Message::Binary(_) => {
+                _ => {
                     let _ = warn_tx.try_send("client publishing is not offered".into());
                 }
-                _ => {}
             }
+        };
+        if let Some(e) = end {
+            let _ = end_tx.send(e);
         }
     });
     let mut subs: HashMap<u32, u64> = HashMap::new();
+    // The close to send when the loop ends (none: the client went away).
+    let mut last: Option<(u16, String)> = None;
     loop {
-        // biased: subscriptions, then state, then samples (state is never behind samples)
+        // biased: the end, subscriptions, then state, then samples (state is never behind samples)
         let alive = tokio::select! {
             biased;
+            why = kick.kicked() => {
+                let _ = send(&mut sink, status(2, &why)).await;
+                last = Some((POLICY, why));
+                false
+            }
+            e = &mut end_rx => {
+                last = e.ok();
+                false
+            }
             changed = sub_rx.changed() => {
                 if changed.is_err() { break; }
                 subs = sub_rx.borrow_and_update().clone();
@@ -272,26 +421,25 @@ async fn run(ws: WebSocket, state: Arc<AppState>) {
                     }
                     ok
                 }
-                Err(broadcast::error::RecvError::Lagged(_)) => false,
+                Err(broadcast::error::RecvError::Lagged(n)) => {
+                    last = Some((TRY_AGAIN, format!("lagged: {n} state messages behind")));
+                    false
+                }
                 Err(broadcast::error::RecvError::Closed) => false,
             },
             m = samples.recv() => match m {
                 Ok(batch) => {
                     let ids: Vec<u32> = subs.iter().filter(|(_, c)| **c == CH_SAMPLE).map(|(s, _)| *s).collect();
-                    let mut ok = true;
-                    'batch: for (t, data) in batch.iter() {
-                        for sub in &ids {
-                            let f = message_data(*sub, *t, data);
-                            if tokio::time::timeout(SEND_TIMEOUT, sink.feed(Message::Binary(f.into()))).await.map_or(true, |r| r.is_err()) {
-                                ok = false;
-                                break 'batch;
-                            }
-                        }
+                    let ok = send_batch(&mut sink, &ids, &batch).await;
+                    if !ok {
+                        last = Some((TRY_AGAIN, "too slow: a frame was not taken in time".into()));
                     }
-                    ok && tokio::time::timeout(SEND_TIMEOUT, sink.flush()).await.is_ok_and(|r| r.is_ok())
+                    ok
                 }
                 Err(broadcast::error::RecvError::Lagged(n)) => {
-                    let _ = send(&mut sink, status(2, &format!("too slow: {n} sample batches behind, disconnected"))).await;
+                    let why = format!("too slow: {n} sample batches behind, disconnected");
+                    let _ = send(&mut sink, status(2, &why)).await;
+                    last = Some((TRY_AGAIN, format!("lagged: {n} sample batches behind")));
                     false
                 }
                 Err(broadcast::error::RecvError::Closed) => false,
@@ -302,7 +450,29 @@ async fn run(ws: WebSocket, state: Arc<AppState>) {
         }
     }
     reader.abort();
-    let _ = sink.close().await;
+    if let Some((code, why)) = last {
+        close(&mut sink, code, &why).await;
+    }
+    // Bounded: a client that does not read cannot hold the connection open.
+    let _ = tokio::time::timeout(SEND_TIMEOUT, sink.close()).await;
+}
+
+/// Sends one batch of samples to each of the sample subscriptions `ids`; false if the client
+/// did not take a frame within [`SEND_TIMEOUT`] or its send queue is full.
+async fn send_batch(sink: &mut Sink, ids: &[u32], batch: &[Encoded]) -> bool {
+    for (t, data) in batch {
+        for sub in ids {
+            let f = message_data(*sub, *t, data);
+            let fed =
+                tokio::time::timeout(SEND_TIMEOUT, sink.feed(Message::Binary(f.into()))).await;
+            if !matches!(fed, Ok(Ok(()))) {
+                return false;
+            }
+        }
+    }
+    tokio::time::timeout(SEND_TIMEOUT, sink.flush())
+        .await
+        .is_ok_and(|r| r.is_ok())
 }
 
 #[cfg(test)]
@@ -350,5 +520,19 @@ mod tests {
         let adv: Value = serde_json::from_str(&adv).unwrap();
         assert_eq!(adv["channels"].as_array().unwrap().len(), 3);
         assert_eq!(adv["channels"][0]["topic"], TOPIC_SAMPLE);
+    }
+
+    #[test]
+    fn a_flooding_client_is_refused_then_closed() {
+        let t0 = std::time::Instant::now();
+        let mut i = Inbound::new(t0);
+        // A burst is applied, then one frame per 1/CLIENT_RATE s.
+        let applied = (0..100).filter(|_| i.admit(t0) == Admit::Apply).count();
+        assert_eq!(applied, CLIENT_BURST as usize);
+        let later = t0 + std::time::Duration::from_secs(1);
+        let applied = (0..30).filter(|_| i.admit(later) == Admit::Apply).count();
+        assert_eq!(applied, CLIENT_RATE as usize);
+        // 80 + 20 refused by now: past CLIENT_REFUSALS, the next refusal closes.
+        assert!(matches!(i.admit(later), Admit::Close(r) if r.contains("frames/s")));
     }
 }

@@ -1,6 +1,8 @@
 //! Who may talk to the server at all: the `Host` and `Origin` checks (DNS rebinding, foreign
-//! pages), the throttle on failed authentications per peer IP, and the security headers of every
-//! response (Content-Security-Policy, nosniff, no framing, no referrer).
+//! pages; refusals are counted per source and summed up in the log, [`crate::refusals`]), the
+//! throttle on failed authentications (per peer IP and for all peers together), and the security
+//! headers of every response, refusals included (Content-Security-Policy, nosniff, no framing, no
+//! referrer).
 
 use crate::state::AppState;
 use axum::extract::{ConnectInfo, Request, State};
@@ -28,6 +30,12 @@ object-src 'none'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'";
 pub const AUTH_BURST: f64 = 5.0;
 /// ... and how fast it refills: one try per this.
 pub const AUTH_REFILL: Duration = Duration::from_secs(10);
+/// Failed authentications all peers together may make at once (the global bucket's size): an
+/// attacker rotating source addresses (all of 127.0.0.0/8 reach a loopback server) is held to
+/// [`AUTH_GLOBAL_REFILL`] too.
+pub const AUTH_GLOBAL_BURST: f64 = 50.0;
+/// ... and how fast it refills: one try per this (5 a second).
+pub const AUTH_GLOBAL_REFILL: Duration = Duration::from_millis(200);
 /// Peers tracked at most (the fullest buckets are forgotten first).
 const MAX_PEERS: usize = 4096;
 
@@ -74,13 +82,24 @@ pub async fn check_request(State(s): State<Arc<AppState>>, req: Request, next: N
             .filter(|o| !origin_ok(o, host, &s.cfg.allowed_origins))
             .map(|o| format!("Origin {o:?} may not use this server"))
     };
-    if let Some(why) = refusal {
-        let peer = peer_of(&req).map_or("?".to_string(), |p| p.to_string());
-        s.with_core(|c| c.log("server", "refused_request", &format!("{why} (from {peer})")));
-        return (StatusCode::FORBIDDEN, why).into_response();
-    }
-    let mut res = next.run(req).await;
-    let h = res.headers_mut();
+    let mut res = match refusal {
+        Some(why) => {
+            // Counted, and summed up in the log once per interval: never a line per request.
+            s.refusals().record(peer_of(&req).map(|p| p.ip()), &why);
+            (
+                StatusCode::FORBIDDEN,
+                "this server refuses the request's Host or Origin\n",
+            )
+                .into_response()
+        }
+        None => next.run(req).await,
+    };
+    secure_headers(res.headers_mut());
+    res
+}
+
+/// Adds the security headers (those already set are kept).
+pub fn secure_headers(h: &mut HeaderMap) {
     for (k, v) in [
         (header::X_CONTENT_TYPE_OPTIONS, "nosniff"),
         (header::X_FRAME_OPTIONS, "DENY"),
@@ -89,7 +108,6 @@ pub async fn check_request(State(s): State<Arc<AppState>>, req: Request, next: N
     ] {
         h.entry(k).or_insert(HeaderValue::from_static(v));
     }
-    res
 }
 
 /// The peer address the accept loop recorded.
@@ -99,28 +117,42 @@ pub fn peer_of(req: &Request) -> Option<SocketAddr> {
         .map(|ConnectInfo(a)| *a)
 }
 
-/// Failed authentications per peer IP: a token bucket each.
+/// Failed authentications of one credential (the UI and REST tokens; the gateway token has its
+/// own): a token bucket per peer IP and one for all peers together.
 #[derive(Debug, Default)]
 pub struct AuthThrottle {
     peers: HashMap<IpAddr, (f64, Instant)>,
-    /// Attempts refused because their peer's bucket was empty.
+    global: Option<(f64, Instant)>,
+    /// Attempts refused because their peer's bucket, or the global one, was empty.
     pub throttled: u64,
     /// Failed authentications.
     pub failed: u64,
 }
 
+/// Refills `b` (tokens, last update) at one token per `refill` up to `burst`.
+fn refill(b: &mut (f64, Instant), now: Instant, burst: f64, refill: Duration) {
+    let dt = now.saturating_duration_since(b.1).as_secs_f64();
+    b.0 = (b.0 + dt / refill.as_secs_f64()).min(burst);
+    b.1 = now;
+}
+
 impl AuthThrottle {
     fn tokens(&mut self, ip: IpAddr, now: Instant) -> &mut (f64, Instant) {
         let e = self.peers.entry(ip).or_insert((AUTH_BURST, now));
-        let dt = now.saturating_duration_since(e.1).as_secs_f64();
-        e.0 = (e.0 + dt / AUTH_REFILL.as_secs_f64()).min(AUTH_BURST);
-        e.1 = now;
+        refill(e, now, AUTH_BURST, AUTH_REFILL);
         e
     }
 
-    /// `Err(rate_limited)` if `ip` failed too often lately (checked before the token is).
-    pub fn check(&mut self, ip: IpAddr, now: Instant) -> Result<(), ProtoError> {
-        if self.tokens(ip, now).0 < 1.0 {
+    fn global(&mut self, now: Instant) -> &mut (f64, Instant) {
+        let g = self.global.get_or_insert((AUTH_GLOBAL_BURST, now));
+        refill(g, now, AUTH_GLOBAL_BURST, AUTH_GLOBAL_REFILL);
+        g
+    }
+
+    /// `Err(rate_limited)` if `ip` (or all peers together) failed too often lately (checked
+    /// before the token is).
+    pub fn check(&mut self, ip: Option<IpAddr>, now: Instant) -> Result<(), ProtoError> {
+        if let Some(ip) = ip.filter(|ip| self.tokens(*ip, now).0 < 1.0) {
             self.throttled += 1;
             return Err(ProtoError::new(
                 ErrorCode::RateLimited,
@@ -130,12 +162,22 @@ impl AuthThrottle {
                 ),
             ));
         }
+        if self.global(now).0 < 1.0 {
+            self.throttled += 1;
+            return Err(ProtoError::new(
+                ErrorCode::RateLimited,
+                "too many failed authentications from all addresses: wait a second",
+            ));
+        }
         Ok(())
     }
 
     /// `ip` presented a wrong token.
-    pub fn failed(&mut self, ip: IpAddr, now: Instant) {
+    pub fn failed(&mut self, ip: Option<IpAddr>, now: Instant) {
         self.failed += 1;
+        let g = self.global(now);
+        g.0 = (g.0 - 1.0).max(0.0);
+        let Some(ip) = ip else { return };
         let t = self.tokens(ip, now);
         t.0 = (t.0 - 1.0).max(0.0);
         if self.peers.len() > MAX_PEERS {
@@ -172,12 +214,44 @@ mod tests {
         let (mut t, now) = (AuthThrottle::default(), Instant::now());
         let ip: IpAddr = "127.0.0.1".parse().unwrap();
         for _ in 0..AUTH_BURST as usize {
-            assert!(t.check(ip, now).is_ok());
-            t.failed(ip, now);
+            assert!(t.check(Some(ip), now).is_ok());
+            t.failed(Some(ip), now);
         }
-        assert_eq!(t.check(ip, now).unwrap_err().code, ErrorCode::RateLimited);
-        assert!(t.check("127.0.0.2".parse().unwrap(), now).is_ok());
-        assert!(t.check(ip, now + AUTH_REFILL).is_ok(), "refilled");
+        assert_eq!(
+            t.check(Some(ip), now).unwrap_err().code,
+            ErrorCode::RateLimited
+        );
+        assert!(t.check(Some("127.0.0.2".parse().unwrap()), now).is_ok());
+        assert!(t.check(Some(ip), now + AUTH_REFILL).is_ok(), "refilled");
+    }
+
+    /// Guesses rotating over 127.0.0.0/8 (one per address, so no peer's bucket empties) meet
+    /// the global bucket: 50 at once, then 5 a second, on an injected clock.
+    #[test]
+    fn guesses_from_rotating_addresses_meet_the_global_throttle() {
+        let (mut t, t0) = (AuthThrottle::default(), Instant::now());
+        let addr = |i: u32| {
+            Some(IpAddr::from([
+                127,
+                (i >> 16) as u8,
+                (i >> 8) as u8,
+                i as u8,
+            ]))
+        };
+        let mut allowed = 0;
+        // 84 guesses a second for 10 s (what the review measured), each from a new address.
+        for i in 0..840u32 {
+            let now = t0 + Duration::from_secs_f64(f64::from(i) / 84.0);
+            if t.check(addr(i), now).is_ok() {
+                allowed += 1;
+                t.failed(addr(i), now);
+            }
+        }
+        // 50 (the burst) + 5/s over the 10 s, and not one more.
+        assert!((95..=101).contains(&allowed), "{allowed} guesses allowed");
+        let last = t0 + Duration::from_secs_f64(839.0 / 84.0);
+        let e = t.check(addr(9999), last).unwrap_err();
+        assert!(e.message.contains("all addresses"), "{}", e.message);
     }
 
     #[test]

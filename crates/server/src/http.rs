@@ -81,14 +81,18 @@ pub async fn experiments() -> Json<serde_json::Value> {
 
 /// The token of a REST request: `Authorization: Bearer TOKEN`, else `?token=TOKEN` (for links).
 pub fn request_token(req: &Request) -> Option<String> {
-    let bearer = req
-        .headers()
+    token_of(req.headers(), req.uri())
+}
+
+/// [`request_token`] from a request's headers and URI.
+pub fn token_of(headers: &axum::http::HeaderMap, uri: &axum::http::Uri) -> Option<String> {
+    let bearer = headers
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.strip_prefix("Bearer "))
         .map(|t| t.trim().to_string());
     bearer.or_else(|| {
-        req.uri().query()?.split('&').find_map(|kv| {
+        uri.query()?.split('&').find_map(|kv| {
             let t = kv.strip_prefix("token=")?;
             Some(percent_decode(t))
         })

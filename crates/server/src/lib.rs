@@ -12,6 +12,7 @@
 //! 50, serialised once, fanned out by a broadcast channel, and a recorder thread). Tests drive
 //! [`app`] on port 0 with a real client.
 
+pub mod audit_log;
 pub mod config;
 pub mod drive;
 pub mod foxglove;
@@ -23,6 +24,7 @@ pub mod mcap_sink;
 pub mod operator_lock;
 pub mod recorder;
 pub mod recorder_ring;
+pub mod refusals;
 pub mod retention;
 pub mod runs;
 pub mod state;
@@ -100,18 +102,11 @@ pub async fn serve_gateway_port(
     // Plain even with TLS on the main listener: sea-gateway speaks ws:// only, and this port is
     // meant for loopback or the rig's own network.
     let tls = None;
+    let stats = state.gateway_conns.clone();
     let router = axum::Router::new()
         .route("/ws/gateway", axum::routing::get(ws_gateway::handler))
         .with_state(state);
-    listen::serve(
-        listener,
-        router,
-        limits,
-        Arc::default(),
-        std::future::pending(),
-        tls,
-    )
-    .await
+    listen::serve(listener, router, limits, stats, std::future::pending(), tls).await
 }
 
 /// A server on its own thread and runtime (2 workers), for tests and benchmarks. Dropping or

@@ -63,6 +63,9 @@ struct Args {
     /// Free disk space a run must leave; a run that would use it is stopped (disk_budget).
     #[arg(long, default_value_t = 256, value_name = "MB")]
     runs_reserve_mb: u64,
+    /// Disk budget of the audit log (audit.log and the rotated audit.log.1 together).
+    #[arg(long, default_value_t = 64, value_name = "MB")]
+    audit_budget_mb: u64,
     /// Read the operator token from FILE.
     #[arg(long, value_name = "FILE")]
     operator_token_file: Option<PathBuf>,
@@ -286,6 +289,7 @@ fn main() -> anyhow::Result<()> {
     cfg.runs_dir = a.runs_dir.clone();
     cfg.runs_budget_bytes = a.runs_budget_mb << 20;
     cfg.runs_reserve_bytes = a.runs_reserve_mb << 20;
+    cfg.audit_budget_bytes = a.audit_budget_mb.max(1) << 20;
     cfg.stale = Duration::from_millis(a.stale_ms);
     cfg.operator_idle = Duration::from_secs(a.operator_idle_s);
     if let Some(v) = a.max_torque {

@@ -119,6 +119,8 @@ pub struct Budget {
     pub bytes: u64,
     /// Free space a run leaves on the disk.
     pub reserve: u64,
+    /// The audit log's budget (current and previous file, [`crate::audit_log`]).
+    pub audit_bytes: u64,
 }
 
 /// Bytes kept free in the budget for the run's JSON to grow when it ends (end time, reason,
@@ -147,7 +149,9 @@ pub fn spawn(
         dir,
         bytes: budget,
         reserve,
+        audit_bytes,
     } = budget;
+    let mut audit_log = crate::audit_log::AuditLog::new(dir.clone(), audit_bytes);
     // Before anything is listed or recorded: repair what a crash left.
     for r in crate::retention::repair(&dir) {
         audit(
@@ -322,12 +326,8 @@ pub fn spawn(
                         if let Some(m) = cur.as_mut().and_then(|c| c.mcap.as_mut()) {
                             let _ = m.audit(&line);
                         }
-                        let f = std::fs::OpenOptions::new()
-                            .create(true)
-                            .append(true)
-                            .open(dir.join("audit.log"));
-                        if let Ok(mut f) = f {
-                            let _ = writeln!(f, "{line}");
+                        if let Err(e) = audit_log.append(&line) {
+                            log.line(format!("audit log: {e}"));
                         }
                     }
                 }

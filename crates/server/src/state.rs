@@ -34,8 +34,15 @@ pub struct AppState {
     pub events: broadcast::Sender<Frame>,
     /// TCP connection counters of the accept loop.
     pub conns: Arc<listen::ConnStats>,
-    /// Failed authentications per peer.
+    /// ... and of the gateway's own listener (`Config::gateway_addr`).
+    pub gateway_conns: Arc<listen::ConnStats>,
+    /// Failed authentications of the UI and REST tokens.
     pub auth: Mutex<guard::AuthThrottle>,
+    /// Failed authentications of the gateway token (its own throttle: a wrong UI hello never
+    /// holds the gateway back).
+    pub gateway_auth: Mutex<guard::AuthThrottle>,
+    /// Host/Origin refusals since the last summary.
+    refusals: Mutex<crate::refusals::Refusals>,
     /// Revoked signed tokens.
     pub revoked: Mutex<tokens::Revoked>,
     /// TLS for every listener (`Config::tls`).
@@ -61,7 +68,10 @@ impl AppState {
             telemetry,
             events,
             conns: Arc::default(),
+            gateway_conns: Arc::default(),
             auth: Mutex::default(),
+            gateway_auth: Mutex::default(),
+            refusals: Mutex::default(),
             revoked: Mutex::default(),
             tls,
             foxglove: crate::foxglove::Hub::default(),
@@ -74,6 +84,7 @@ impl AppState {
                 dir: cfg.runs_dir.clone(),
                 bytes: cfg.runs_budget_bytes,
                 reserve: cfg.runs_reserve_bytes,
+                audit_bytes: cfg.audit_budget_bytes,
             },
             progress.clone(),
             state.events.clone(),
@@ -142,9 +153,16 @@ impl AppState {
         }
     }
 
-    /// Checks `token_ok` for a peer under the failed-authentication throttle: a peer that failed
-    /// too often lately is refused (`rate_limited`) whatever it presents; a failure is counted and
-    /// logged (`auth_failed`, with the peer and what it tried to open).
+    /// The Host/Origin refusals not yet summed up.
+    pub fn refusals(&self) -> MutexGuard<'_, crate::refusals::Refusals> {
+        self.refusals.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Checks `token_ok` for a peer under the failed-authentication throttle of its credential
+    /// (`what == "gateway"`: the gateway token's; else the UI and REST tokens'): a peer that
+    /// failed too often lately, or any peer when all together did, is refused (`rate_limited`)
+    /// whatever it presents; a failure is counted and logged (`auth_failed`, with the peer and
+    /// what it tried to open).
     pub fn authenticate<R>(
         &self,
         peer: Option<IpAddr>,
@@ -152,15 +170,16 @@ impl AppState {
         check: impl FnOnce() -> Result<R, sea_protocol::ProtoError>,
     ) -> Result<R, sea_protocol::ProtoError> {
         let now = Instant::now();
-        let lock = || self.auth.lock().unwrap_or_else(|p| p.into_inner());
-        if let Some(ip) = peer {
-            lock().check(ip, now)?;
-        }
+        let throttle = if what == "gateway" {
+            &self.gateway_auth
+        } else {
+            &self.auth
+        };
+        let lock = || throttle.lock().unwrap_or_else(|p| p.into_inner());
+        lock().check(peer, now)?;
         let r = check();
         if r.is_err() {
-            if let Some(ip) = peer {
-                lock().failed(ip, now);
-            }
+            lock().failed(peer, now);
             let from = peer.map_or("?".to_string(), |p| p.to_string());
             self.with_core(|c| c.log("server", "auth_failed", &format!("{what} from {from}")));
         }
@@ -278,6 +297,12 @@ async fn supervisor(state: std::sync::Weak<AppState>) {
         let Some(s) = state.upgrade() else { return };
         s.with_core(|c| c.supervise(Instant::now()));
         n += 1;
+        if n.is_multiple_of(20) {
+            let summary = s.refusals().summary(Instant::now());
+            if let Some(line) = summary {
+                s.with_core(|c| c.log("server", "refused_requests", &line));
+            }
+        }
         if n.is_multiple_of(20) && s.cfg.token_secret.is_some() {
             // Once a second: a changed revocation list, and expired tokens, drop connections.
             let path = s.revoked_path();

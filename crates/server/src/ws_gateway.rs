@@ -3,6 +3,7 @@
 
 use crate::config::token_eq;
 use crate::drive::GatewayIdentity;
+use crate::listen::Ticket;
 use crate::state::AppState;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::ConnectInfo;
@@ -21,12 +22,14 @@ use std::time::Instant;
 pub async fn handler(
     ws: WebSocketUpgrade,
     peer: Option<axum::Extension<ConnectInfo<SocketAddr>>>,
+    ticket: Option<axum::Extension<Ticket>>,
     State(state): State<Arc<AppState>>,
 ) -> Response {
     let peer = peer.map(|axum::Extension(ConnectInfo(a))| a);
+    let ticket = ticket.map_or_else(Ticket::default, |axum::Extension(t)| t);
     ws.max_message_size(MAX_TRANSPORT_FRAME)
         .max_frame_size(MAX_TRANSPORT_FRAME)
-        .on_upgrade(move |s| run(s, state, peer))
+        .on_upgrade(move |s| run(s, state, peer, ticket))
 }
 
 async fn send(ws: &mut WebSocket, msg: &ServerToGateway) -> bool {
@@ -36,12 +39,25 @@ async fn send(ws: &mut WebSocket, msg: &ServerToGateway) -> bool {
     }
 }
 
+/// Sends the error `e`, then a close frame with `code` and the error as its reason.
+async fn refuse(ws: &mut WebSocket, e: &ProtoError, code: u16) {
+    let t = std::time::Duration::from_secs(2);
+    let _ = tokio::time::timeout(t, send(ws, &error(e, None))).await;
+    let f = close_frame(code, &format!("{:?}: {}", e.code, e.message));
+    let _ = tokio::time::timeout(t, ws.send(Message::Close(Some(f)))).await;
+}
+
 fn error(e: &ProtoError, seq: Option<u64>) -> ServerToGateway {
     ServerToGateway::Error(ErrorMsg::from_error(e, None, seq))
 }
 
-async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<SocketAddr>) {
-    let hello = match tokio::time::timeout(state.cfg.gateway_hello_timeout, ws.recv()).await {
+async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<SocketAddr>, ticket: Ticket) {
+    // Until it has authenticated, the socket may be evicted for a newcomer (crate::listen).
+    let first = tokio::select! {
+        r = tokio::time::timeout(state.cfg.gateway_hello_timeout, ws.recv()) => r,
+        _ = ticket.evicted() => return,
+    };
+    let hello = match first {
         Ok(Some(Ok(Message::Text(t)))) => parse::<GatewayToServer>(t.as_str(), MAX_GATEWAY_FRAME),
         Ok(Some(Ok(_))) => Err(ProtoError::new(
             ErrorCode::HelloRequired,
@@ -52,20 +68,10 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<SocketAddr>) 
     let hello = match hello {
         Ok(GatewayToServer::Hello(h)) => h,
         Ok(_) => {
-            send(
-                &mut ws,
-                &error(
-                    &ProtoError::new(ErrorCode::HelloRequired, "first message must be hello"),
-                    None,
-                ),
-            )
-            .await;
-            return;
+            let e = ProtoError::new(ErrorCode::HelloRequired, "first message must be hello");
+            return refuse(&mut ws, &e, POLICY).await;
         }
-        Err(e) => {
-            send(&mut ws, &error(&e, None)).await;
-            return;
-        }
+        Err(e) => return refuse(&mut ws, &e, POLICY).await,
     };
     let identity = GatewayIdentity {
         peer: peer.map(|p| p.to_string()),
@@ -80,15 +86,12 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<SocketAddr>) 
         }
     });
     if let Err(e) = authed {
-        send(&mut ws, &error(&e, None)).await;
-        return;
+        return refuse(&mut ws, &e, POLICY).await;
     }
+    ticket.trust();
     let session = match state.with_core(|c| c.gateway_connect(&hello, identity, Instant::now())) {
         Ok(s) => s,
-        Err(e) => {
-            send(&mut ws, &error(&e, None)).await;
-            return;
-        }
+        Err(e) => return refuse(&mut ws, &e, TRY_AGAIN).await,
     };
     // Whatever ends this task (close, error, even a panic), the session ends with it.
     let guard = OnDrop(Some(|| state.with_core(|c| c.gateway_lost(&session))));
@@ -118,8 +121,7 @@ async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
                         state.cfg.gateway_silence.as_millis()
                     ),
                 );
-                let _ = send(ws, &error(&e, None)).await;
-                return;
+                return refuse(ws, &e, TRY_AGAIN).await;
             }
         };
         let text = match msg {
@@ -148,7 +150,8 @@ async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
         if !rate.allow(now) {
             state.with_core(|c| c.meas_rejected());
             if rate.refused() > 10_000 {
-                return;
+                let e = ProtoError::new(ErrorCode::RateLimited, "10000 measurements refused");
+                return refuse(ws, &e, POLICY).await;
             }
             let e = ProtoError::new(ErrorCode::RateLimited, "more than 4000 measurements/s");
             if !send(ws, &error(&e, None)).await {
@@ -190,14 +193,36 @@ async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
     }
 }
 
+/// Close code: policy violation (refused hello, token expired or revoked, rate limit).
+pub const POLICY: u16 = 1008;
+/// Close code: message too big.
+pub const TOO_BIG: u16 = 1009;
+/// Close code: try again later (lagged behind, evicted, dropped for silence).
+pub const TRY_AGAIN: u16 = 1013;
+
+/// A close frame with `code` and `reason` (cut to the 123 bytes a close frame may carry).
+pub fn close_frame(code: u16, reason: &str) -> axum::extract::ws::CloseFrame {
+    let mut end = reason.len().min(123);
+    while !reason.is_char_boundary(end) {
+        end -= 1;
+    }
+    axum::extract::ws::CloseFrame {
+        code,
+        reason: reason[..end].to_string().into(),
+    }
+}
+
 /// The close frame for a read error that was a frame over the transport limit (1009, "message
 /// too big"), so the peer learns why it was cut; `None` for other errors.
 pub(crate) fn too_big(e: &axum::Error) -> Option<axum::extract::ws::CloseFrame> {
+    too_big_for(e, MAX_TRANSPORT_FRAME)
+}
+
+/// [`too_big`] for a socket whose frames are limited to `limit` bytes.
+pub(crate) fn too_big_for(e: &axum::Error, limit: usize) -> Option<axum::extract::ws::CloseFrame> {
     let s = e.to_string();
-    (s.contains("too long") || s.contains("Space limit")).then(|| axum::extract::ws::CloseFrame {
-        code: 1009,
-        reason: format!("frames are limited to {MAX_TRANSPORT_FRAME} bytes").into(),
-    })
+    (s.contains("too long") || s.contains("Space limit"))
+        .then(|| close_frame(TOO_BIG, &format!("frames are limited to {limit} bytes")))
 }
 
 /// Runs its closure when dropped (also while unwinding).

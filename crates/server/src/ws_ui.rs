@@ -4,9 +4,11 @@
 
 use crate::config::token_eq;
 use crate::drive::Client;
+use crate::listen::Ticket;
 use crate::state::AppState;
 use crate::state::Frame;
 use crate::tokens::Claims;
+use crate::ws_gateway::{close_frame, POLICY, TRY_AGAIN};
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::ConnectInfo;
 use axum::extract::State;
@@ -27,12 +29,14 @@ use tokio::sync::{broadcast, mpsc};
 pub async fn handler(
     ws: WebSocketUpgrade,
     peer: Option<axum::Extension<ConnectInfo<SocketAddr>>>,
+    ticket: Option<axum::Extension<Ticket>>,
     State(state): State<Arc<AppState>>,
 ) -> Response {
     let peer = peer.map(|axum::Extension(ConnectInfo(a))| a.ip());
+    let ticket = ticket.map_or_else(Ticket::default, |axum::Extension(t)| t);
     ws.max_message_size(MAX_TRANSPORT_FRAME)
         .max_frame_size(MAX_TRANSPORT_FRAME)
-        .on_upgrade(move |s| run(s, state, peer))
+        .on_upgrade(move |s| run(s, state, peer, ticket))
 }
 
 fn to_text(msg: &ServerToUi) -> Frame {
@@ -89,8 +93,12 @@ fn authorize(state: &AppState, h: &UiHello) -> Result<(Role, Option<Claims>), Pr
     Ok((role, None))
 }
 
-async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>) {
-    let first = match tokio::time::timeout(Duration::from_secs(5), ws.recv()).await {
+async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>, ticket: Ticket) {
+    let first = tokio::select! {
+        r = tokio::time::timeout(Duration::from_secs(5), ws.recv()) => r,
+        _ = ticket.evicted() => return,
+    };
+    let first = match first {
         Ok(Some(Ok(Message::Text(t)))) => parse::<UiToServer>(t.as_str(), MAX_UI_FRAME),
         Ok(Some(Ok(_))) => Err(ProtoError::new(
             ErrorCode::HelloRequired,
@@ -102,20 +110,13 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>) {
         Ok(UiToServer::Hello(h)) => h,
         Ok(_) => {
             let e = ProtoError::new(ErrorCode::HelloRequired, "first message must be hello");
-            let _ = ws.send(Message::Text(error_msg(&e, None))).await;
-            return;
+            return refuse(ws, &e).await;
         }
-        Err(e) => {
-            let _ = ws.send(Message::Text(error_msg(&e, None))).await;
-            return;
-        }
+        Err(e) => return refuse(ws, &e).await,
     };
     let (role, claims) = match state.authenticate(peer, "ui", || authorize(&state, &hello)) {
         Ok(r) => r,
-        Err(e) => {
-            let _ = ws.send(Message::Text(error_msg(&e, None))).await;
-            return;
-        }
+        Err(e) => return refuse(ws, &e).await,
     };
     let id = state.next_client_id();
     // A signed token names its holder; the name a client declares is only for static tokens.
@@ -124,7 +125,7 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>) {
         id,
         name: claims.as_ref().map_or(declared, |c| c.name.clone()),
     };
-    let kick = Arc::new(tokio::sync::Notify::new());
+    let kick = Arc::new(crate::drive::Kick::default());
     let (direct_tx, direct_rx) = mpsc::channel::<Frame>(256);
     // Subscribe before the welcome so that nothing published after its status is missed.
     let telemetry_rx = state.telemetry.subscribe();
@@ -144,11 +145,12 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>) {
             who.name = name;
             s
         }
-        Err(e) => {
-            let _ = ws.send(Message::Text(error_msg(&e, None))).await;
-            return;
-        }
+        Err(e) => return refuse(ws, &e).await,
     };
+    if hello.token.is_some() {
+        // Authenticated by a token: never evicted for a newcomer (anonymous viewers may be).
+        ticket.trust();
+    }
     let welcome = ServerToUi::Welcome(UiWelcome {
         protocol: PROTOCOL_VERSION,
         client_id: id,
@@ -186,8 +188,15 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>) {
     loop {
         tokio::select! {
             _ = &mut writer.0 => break,
-            _ = kick.notified() => {
-                // Let the writer send the reason first (bounded).
+            why = kick.kicked() => {
+                // The writer sends the error queued before, then the close frame (bounded).
+                let _ = close_tx.take().map(|c| c.send(close_frame(POLICY, &why)));
+                let _ = tokio::time::timeout(Duration::from_millis(200), &mut writer.0).await;
+                break;
+            }
+            _ = ticket.evicted() => {
+                let f = close_frame(TRY_AGAIN, "evicted: the server is at its connection limit");
+                let _ = close_tx.take().map(|c| c.send(f));
                 let _ = tokio::time::timeout(Duration::from_millis(200), &mut writer.0).await;
                 break;
             }
@@ -212,6 +221,9 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>) {
                 let now = Instant::now();
                 if !rate.allow(now) {
                     if rate.refused() > 100 {
+                        let f = close_frame(POLICY, "more than 50 messages/s, 100 refused");
+                        let _ = close_tx.take().map(|c| c.send(f));
+                        let _ = tokio::time::timeout(Duration::from_millis(200), &mut writer.0).await;
                         break;
                     }
                     let e = ProtoError::new(ErrorCode::RateLimited, "more than 50 messages/s");
@@ -223,6 +235,14 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>) {
         }
     }
     drop(guard);
+}
+
+/// Sends the error `e` and closes with it as the reason (1008, policy violation).
+async fn refuse(mut ws: WebSocket, e: &ProtoError) {
+    let t = Duration::from_secs(2);
+    let _ = tokio::time::timeout(t, ws.send(Message::Text(error_msg(e, None)))).await;
+    let f = close_frame(POLICY, &format!("{:?}: {}", e.code, e.message));
+    let _ = tokio::time::timeout(t, ws.send(Message::Close(Some(f)))).await;
 }
 
 fn reply(id: Option<u64>, cmd: &str, r: &Result<String, ProtoError>) -> Frame {
@@ -367,20 +387,28 @@ async fn writer(
     timeout: Duration,
 ) {
     let lagged = |n: u64| to_text(&ServerToUi::Lagged { skipped: n });
+    let lagged_close = |n: u64, what: &str| {
+        Message::Close(Some(close_frame(
+            TRY_AGAIN,
+            &format!("lagged: {n} {what} behind"),
+        )))
+    };
     loop {
         let text: Frame = tokio::select! {
             biased;
+            // Direct replies first: an error queued before a close is sent before it.
+            d = direct.recv() => match d { Some(t) => t, None => return },
             c = &mut close => {
                 if let Ok(f) = c {
                     let _ = tokio::time::timeout(timeout, sink.send(Message::Close(Some(f)))).await;
                 }
                 return;
             }
-            d = direct.recv() => match d { Some(t) => t, None => return },
             e = events.recv() => match e {
                 Ok(t) => t,
                 Err(broadcast::error::RecvError::Lagged(n)) => {
                     let _ = tokio::time::timeout(timeout, sink.send(Message::Text(lagged(n)))).await;
+                    let _ = tokio::time::timeout(timeout, sink.send(lagged_close(n, "events"))).await;
                     return;
                 }
                 Err(broadcast::error::RecvError::Closed) => return,
@@ -389,7 +417,7 @@ async fn writer(
                 Ok(t) => t,
                 Err(broadcast::error::RecvError::Lagged(n)) => {
                     let _ = tokio::time::timeout(timeout, sink.send(Message::Text(lagged(n)))).await;
-                    let _ = tokio::time::timeout(timeout, sink.close()).await;
+                    let _ = tokio::time::timeout(timeout, sink.send(lagged_close(n, "telemetry batches"))).await;
                     return;
                 }
                 Err(broadcast::error::RecvError::Closed) => return,

@@ -312,8 +312,8 @@ async fn http_get_from(srv: &sea_server::ServerHandle, from: &str, path: &str) -
 }
 
 /// Item 5: a slowloris connection is closed at the header-read timeout; one peer holding idle
-/// connections gets only its share (the rest are closed at once), REST from another address
-/// still answers, and the gateway reaches its own port.
+/// connections gets only its share (past it, its oldest idle ones are evicted), REST from another
+/// address still answers, and the gateway reaches its own port.
 #[test]
 fn slowloris_and_idle_floods_are_bounded() {
     let _s = serial();
@@ -335,10 +335,11 @@ fn slowloris_and_idle_floods_are_bounded() {
         for _ in 0..60 {
             idle.push(tokio::net::TcpStream::connect(srv.addr).await.unwrap());
         }
-        wait_for("per-peer refusals", 20, || {
+        // Past its share, each new socket of the peer evicts its oldest idle one.
+        wait_for("per-peer evictions", 20, || {
             srv.state
                 .conns
-                .per_ip_refused
+                .evicted
                 .load(std::sync::atomic::Ordering::Relaxed)
                 >= 40
         });
@@ -362,11 +363,11 @@ fn slowloris_and_idle_floods_are_bounded() {
             assert!(closed_by_server(s, 20).await, "idle connection held");
         }
         eprintln!(
-            "idle flood: 60 sockets from one IP, {} closed at once (per-IP 20), the rest cut at \
-             the 500 ms header timeout; REST from 127.0.0.2 and the gateway port served",
+            "idle flood: 60 sockets from one IP, {} evicted (per-IP 20), the rest cut at the \
+             500 ms header timeout; REST from 127.0.0.2 and the gateway port served",
             srv.state
                 .conns
-                .per_ip_refused
+                .evicted
                 .load(std::sync::atomic::Ordering::Relaxed)
         );
         gw.shutdown();

@@ -63,7 +63,7 @@ impl Core {
                 )) {
                     let _ = c.tx.try_send(Frame::from(t));
                 }
-                c.kick.notify_one();
+                c.kick.kick(&format!("signed token {why}"));
                 Some((c.who.clone(), why))
             })
             .collect();
