@@ -137,12 +137,6 @@ fn main() -> anyhow::Result<()> {
     if a.lockstep {
         cfg.command_wait = sea_gateway::client::CommandWait::Lockstep;
     }
-    eprintln!(
-        "sea-gateway: rig {} ({:?}), Ts {} s, torque limit {} N m, watchdog {} ms -> {}",
-        info.name, info.kind, info.ts_s, info.torque_limit_nm, a.watchdog_ms, a.server
-    );
-    let g = spawn(cfg, rig)?;
-    let stats = g.stats().clone();
     let interrupted = Arc::new(AtomicBool::new(false));
     {
         let i = interrupted.clone();
@@ -150,6 +144,12 @@ fn main() -> anyhow::Result<()> {
             eprintln!("sea-gateway: no Ctrl-C handler ({e}): counters are not printed at exit");
         }
     }
+    eprintln!(
+        "sea-gateway: rig {} ({:?}), Ts {} s, torque limit {} N m, watchdog {} ms -> {}",
+        info.name, info.kind, info.ts_s, info.torque_limit_nm, a.watchdog_ms, a.server
+    );
+    let g = spawn(cfg, rig)?;
+    let stats = g.stats().clone();
     let mut ticks = 0u64;
     loop {
         std::thread::sleep(Duration::from_millis(100));

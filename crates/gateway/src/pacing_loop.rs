@@ -336,6 +336,7 @@ fn pacing_loop(
     if let Err(e) = rig.disable() {
         fault.trip(&mut *rig, &stats, 0, &e);
     }
+    *stats.link.lock().unwrap_or_else(|p| p.into_inner()) = rig.link_counters();
     while stop.load(Relaxed) == 0 {
         // A rig with its own clock paces the loop: `read_counts` waits for its next sample.
         let rig_clock = policy == Overrun::RigClock;
@@ -537,6 +538,7 @@ fn pacing_loop(
     }
     let _ = rig.write_torque(0.0);
     let _ = rig.disable();
+    *stats.link.lock().unwrap_or_else(|p| p.into_inner()) = rig.link_counters();
     link.stop(StopKind::from_u8(stop.load(Relaxed)));
     stats.torque_bits.store(0.0f64.to_bits(), Relaxed);
     stats.enabled.store(false, Relaxed);
