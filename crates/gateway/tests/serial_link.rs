@@ -573,3 +573,29 @@ fn the_binary_prints_the_link_counters_at_exit() {
         assert!(exit.contains(want), "{want:?} in {exit}");
     }
 }
+
+/// A v1 device (version byte 1 on its frames) is told this gateway's version, the constant's
+/// (2), and docs/device-protocol.md quotes the same message.
+#[test]
+fn the_version_refusal_names_this_gateways_version() {
+    use sea_gateway::emulated::{EmuConfig, EmulatedDevice};
+    let tty = std::env::temp_dir().join(format!("sea-link-v1-{}", std::process::id()));
+    let cfg = EmuConfig {
+        protocol: 1,
+        ..EmuConfig::default()
+    };
+    let dev = EmulatedDevice::spawn(&sea_experiment::builtin("fig4").unwrap(), cfg, &tty).unwrap();
+    let mut c = SerialRigConfig::new(SerialSpec::parse(&format!("serial:{}", tty.display())).unwrap());
+    c.reconnect = false;
+    let msg = format!("{:#}", SerialRig::open(c).err().expect("refused"));
+    let want = format!("the device speaks device protocol v1, this gateway v{VERSION}");
+    assert_eq!(VERSION, 2);
+    assert!(msg.contains(&want), "{msg}");
+    drop(dev);
+    let docs = include_str!("../../../docs/device-protocol.md").replace('\n', " ");
+    let docs = docs.split_whitespace().collect::<Vec<_>>().join(" ");
+    assert!(
+        docs.contains(&format!("protocol vN, this gateway v{VERSION}")),
+        "docs/device-protocol.md quotes the refusal with this gateway's version"
+    );
+}
