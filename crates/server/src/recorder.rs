@@ -101,7 +101,7 @@ struct Current {
     tag: u64,
     /// CSV bytes written.
     bytes: u64,
-    /// CSV bytes it may take ([`Budget`]).
+    /// Bytes it may reach before older runs are pruned again to make room ([`Budget`]).
     allowance: u64,
     /// Rows are no longer written (budget spent or a write failed; the loop was asked to stop).
     stopped: bool,
@@ -223,7 +223,10 @@ pub fn spawn(
                         if let Some(c) = cur.take() {
                             finish(&dir, c, "interrupted", &events, &log);
                         }
-                        prune(crate::retention::expected_bytes(&meta), None);
+                        // Room for the next step of the run only, never for its requested length:
+                        // a long run stopped early prunes nothing it did not need.
+                        let step = crate::retention::reserve_step(budget);
+                        prune(crate::retention::expected_bytes(&meta).min(step), None);
                         match File::create(dir.join(format!("{}.csv", meta.id))) {
                             Ok(f) => {
                                 let mut csv = BufWriter::with_capacity(1 << 16, f);
@@ -245,6 +248,7 @@ pub fn spawn(
                                     bytes: 0,
                                     allowance: budget
                                         .saturating_sub(others + META_GROWTH)
+                                        .min(step)
                                         .min(free),
                                     stopped: false,
                                     mcap,
@@ -270,6 +274,17 @@ pub fn spawn(
                         // chunks are written whole).
                         let cost = line.len() as u64
                             + if c.mcap.is_some() { crate::retention::MCAP_ROW_BYTES } else { 0 };
+                        if c.bytes + cost > c.allowance {
+                            // What it wrote so far is on disk; older runs make room for one more
+                            // step (the run's reserve), as far as the budget and the disk allow.
+                            let _ = c.csv.flush();
+                            let step = crate::retention::reserve_step(budget);
+                            prune(step + META_GROWTH, Some(&c.meta.id));
+                            let used = crate::retention::used_bytes(&dir);
+                            let left = budget.saturating_sub(used + META_GROWTH).min(step);
+                            let free = free_bytes(&dir).map_or(u64::MAX, |f| f.saturating_sub(reserve));
+                            c.allowance = c.bytes + left.min(free);
+                        }
                         if c.bytes + cost > c.allowance {
                             let detail = format!(
                                 "stopped after {} samples: its files ({} KiB of CSV and MCAP) would exceed the runs directory's budget ({} MiB) or the disk's free space less {} MiB",

@@ -137,7 +137,18 @@ pub fn prune(dir: &Path, budget: u64, room: u64, keep: Option<&str>) -> Vec<(Str
     gone
 }
 
-/// Samples a run of `meta` will record (from its experiment's duration), for [`prune`]'s room.
+/// Most bytes a recording run reserves ahead of what it has written: older runs are pruned one
+/// step at a time as the run grows (never for its requested length), so a long run stopped early
+/// deletes only what its files needed; the reserve goes with the run's end.
+pub const RESERVE_STEP: u64 = 8 << 20;
+
+/// The reserve step under `budget`: [`RESERVE_STEP`], or a sixteenth of a small budget.
+pub fn reserve_step(budget: u64) -> u64 {
+    RESERVE_STEP.min(budget / 16).max(64 << 10)
+}
+
+/// Bytes a run of `meta` will record at most (from its experiment's duration): the first
+/// reserve is no more than this.
 pub fn expected_bytes(meta: &RunMeta) -> u64 {
     let d = meta
         .experiment_json
@@ -256,6 +267,85 @@ mod tests {
         crate::drive::Record {
             sample: sea_protocol::ui::LoopSample { seq: 40 + i, row },
         }
+    }
+
+    /// Three finished runs of 400 kB under a 2 MiB budget; a run asking for 3600 s records 1000
+    /// samples (0.5 s) and is stopped: nothing is pruned. A run that outgrows the room left prunes
+    /// the oldest runs as it goes, and is not stopped.
+    #[test]
+    fn a_long_run_stopped_early_prunes_nothing() {
+        use crate::recorder::{spawn, Budget, RecMsg};
+        let d = tmp("reserve");
+        for (i, id) in ["a", "b", "c"].iter().enumerate() {
+            crate::recorder::write_meta(&d, &meta(id, 1000 * (i as u64 + 1), Some(1))).unwrap();
+            std::fs::write(d.join(format!("{id}.csv")), vec![b'x'; 400_000]).unwrap();
+        }
+        let (events, mut ended) = tokio::sync::broadcast::channel(16);
+        let pruned = std::sync::Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
+        let p = pruned.clone();
+        let tx = spawn(
+            Budget {
+                dir: d.clone(),
+                bytes: 2 << 20,
+                reserve: 0,
+                audit_bytes: 1 << 20,
+            },
+            std::sync::Arc::default(),
+            events,
+            crate::logging::Log::off(),
+            move |cmd: &str, detail: &str| {
+                if cmd == "prune" {
+                    p.lock().unwrap().push(detail.to_string());
+                }
+            },
+        );
+        let mut run = |id: &str, rows: u64, started: u64| {
+            let mut m = meta(id, started, None);
+            m.experiment_json = serde_json::json!({"duration_s": 3600.0});
+            tx.send(RecMsg::Start(Box::new(m))).unwrap();
+            for i in 0..rows {
+                tx.send(RecMsg::Record(rec(i))).unwrap();
+            }
+            tx.send(RecMsg::End {
+                id: id.into(),
+                reason: "stopped".into(),
+                samples: rows,
+            })
+            .unwrap();
+            let t0 = std::time::Instant::now();
+            loop {
+                match ended.try_recv() {
+                    Ok(f) if f.as_str().contains("run_ended") => break,
+                    _ => {
+                        assert!(t0.elapsed().as_secs() < 60, "run {id} never ended");
+                        std::thread::sleep(std::time::Duration::from_millis(5));
+                    }
+                }
+            }
+            crate::recorder::list(&d)
+                .into_iter()
+                .find(|m| m.id == id)
+                .unwrap()
+        };
+        let m = run("long", 1000, 5000);
+        assert_eq!(m.samples, 1000);
+        assert!(pruned.lock().unwrap().is_empty(), "{:?}", pruned.lock());
+        let ids = |d: &Path| -> Vec<String> {
+            crate::recorder::list(d).into_iter().map(|m| m.id).collect()
+        };
+        assert_eq!(ids(&d), ["long", "c", "b", "a"]);
+        // 3000 samples (~1.5 MB with the MCAP estimate) need more than the 0.25 MiB left.
+        let m = run("big", 3000, 6000);
+        assert_eq!(m.samples, 3000, "pruned as it grew, not stopped");
+        let left = ids(&d);
+        assert!(
+            !left.contains(&"a".to_string()),
+            "the oldest went first: {left:?}"
+        );
+        assert!(left.contains(&"long".to_string()), "{left:?}");
+        assert!(used_bytes(&d) <= 2 << 20);
+        drop(tx);
+        let _ = std::fs::remove_dir_all(d);
     }
 
     #[test]
