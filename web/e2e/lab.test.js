@@ -227,13 +227,18 @@ test('invalid input is refused next to the field; an unstable bandwidth needs "r
   await page.fill('#c-dur', '-3'); await page.press('#c-dur', 'Enter');
   assert.match(await page.textContent('#e-dur'), /positive/);
   assert.ok(!page.url().includes('dur=-3'), 'refused values do not reach the URL');
+  // Mid-run (issue 24): an unstable value is refused, the run goes on; "run anyway" applies it live.
+  await page.waitForFunction(() => Number(document.querySelector('#clock').dataset.t) > 0.05, null, { timeout: 60000 });
+  const runs = await page.getAttribute('body', 'data-runs');
   await page.selectOption('#c-obs', 'paper');
   await page.fill('#c-g', '1500'); await page.press('#c-g', 'Enter');
-  assert.match(await page.textContent('#e-g'), /unstable/);
+  assert.match(await page.textContent('#e-g'), /refused 1500: the sampled loop would be unstable/);
   assert.ok(await page.isVisible('#anyway-box'));
-  assert.match(await page.textContent('#runstate'), /blocked/);
+  assert.doesNotMatch(await page.textContent('#runstate'), /blocked/);
+  assert.equal(await page.getAttribute('body', 'data-runs'), runs, 'the run goes on');
   await page.screenshot({ path: `${ART}unstable-warning.png`, fullPage: true });
   await page.check('#c-anyway');
+  await page.waitForSelector('#live-log li[data-key="g"]', { timeout: 60000 });
   await page.selectOption('#speed', 'max');
   await page.waitForFunction(() => /diverged|done/.test(document.getElementById('runstate').textContent), null, { timeout: 60000 });
   await page.screenshot({ path: `${ART}unstable-run.png`, fullPage: true });

@@ -104,15 +104,27 @@ const LIVE_REF = new Set(['ref', 'amp', 'freq', 'offset', 't0', 'steps', 'pre'])
  * Applies a valid candidate live if a run is going and the setting allows it (and the candidate is
  * stable, or "run anyway" is ticked). Returns true if applied, false to restart instead.
  */
-function applyLive(key, cand, labOpt) {
+function applyLive(key, cand, labOpt, gesture = null) {
   if (!lab || lab.done() || lab.samplesDone() === 0 || !(LIVE_CTL.has(key) || LIVE_REF.has(key))) return false;
   if (key === 'g' && labOpt.sweep) return false; // sweep twins keep their own g: nothing to change live
+  const before = CONTROL[key].get(st.exp, st.lab);
   if (LIVE_CTL.has(key)) {
     let a = null;
     try { a = JSON.parse(analyze(configJson(cand, labOpt))); } catch { return false; }
-    if (!a.stable && !st.anyway) return false; // restart: blocked behind "run anyway"
+    if (!a.stable && !st.anyway) {
+      // Refused, the run goes on with the value it has (a restart would lose the run and then
+      // wait behind "run anyway"); the field shows the value in use again.
+      const lim = a.max_stable_bandwidth?.max_stable;
+      const el = $(`c-${key}`); if (el) el.value = before;
+      fieldError(key, `refused ${CONTROL[key].get(cand, labOpt)}: the sampled loop would be unstable (spectral radius ${a.spectral_radius.toFixed(4)}`
+        + `${key === 'g' && lim != null ? `; largest stable g ${fmtNum(lim)} rad/s` : ''}); the run goes on with ${before}. Tick "run anyway" to try it.`);
+      design?.update();
+      st.refused = [key, CONTROL[key].get(cand, labOpt)]; // ticking "run anyway" applies it live
+      $('anyway-box').hidden = false; $('c-anyway').checked = false;
+      return true;
+    }
   }
-  const before = CONTROL[key].get(st.exp, st.lab);
+  st.refused = null;
   try {
     if (LIVE_CTL.has(key)) lab.setController(JSON.stringify(cand.controller));
     else lab.setReference(JSON.stringify(cand.reference));
@@ -126,12 +138,16 @@ function applyLive(key, cand, labOpt) {
   updateAnalysis();
   updateURL();
   const t = lab.time();
-  const label = `${key} ${before} → ${CONTROL[key].get(st.exp, st.lab)}`;
-  plots.mark(t, key);
-  const li = document.createElement('li');
-  li.dataset.t = String(t); li.dataset.key = key;
-  li.textContent = `t = ${t.toFixed(3)} s: ${label} (live, the run goes on)`;
-  $('live-log').append(li);
+  // One gesture (a drag in the design view) is one change: one log line and one mark, updated
+  // as the drag goes on, from the value before the drag to the latest.
+  const last = $('live-log').lastElementChild;
+  const same = gesture != null && last && last.dataset.gesture === String(gesture) && last.dataset.key === key;
+  const li = same ? last : document.createElement('li');
+  if (!same) { li.dataset.t = String(t); li.dataset.key = key; li.dataset.before = before; if (gesture != null) li.dataset.gesture = String(gesture); plots.mark(t, key); }
+  const t0 = Number(li.dataset.t);
+  const label = `${key} ${li.dataset.before} → ${CONTROL[key].get(st.exp, st.lab)}`;
+  li.textContent = same ? `t = ${t0.toFixed(3)}…${t.toFixed(3)} s: ${label} (dragged, live, the run goes on)` : `t = ${t.toFixed(3)} s: ${label} (live, the run goes on)`;
+  if (!same) $('live-log').append(li);
   $('live-log').hidden = false;
   return true;
 }
@@ -140,7 +156,7 @@ function applyLive(key, cand, labOpt) {
  * A setting changed: check it (field, then whole experiment, then stability); apply it live to a
  * running simulation where possible, else restart.
  */
-function change(key, value) {
+function change(key, value, gesture = null) {
   st.linkBad = st.linkBad.filter(([k]) => k !== key); // the user set it: the link's refused value is moot
   // Enter and then blur both report a change: the second (same value) must not restart the run,
   // nor restart a finished one (that replaced the plots under the user's next click).
@@ -157,7 +173,7 @@ function change(key, value) {
     if (target !== key) fieldError(key, `refused: see ${target}`);
     return false;
   }
-  if (applyLive(key, cand, labOpt)) return true;
+  if (applyLive(key, cand, labOpt, gesture)) return true;
   st.exp = cand; st.lab = labOpt;
   if (key === 'g' || key === 'poles' || key === 'obs' || key === 'design' || key === 'vel') st.anyway = false;
   fillForm();
@@ -178,7 +194,7 @@ function updateAnalysis() {
   box.innerHTML = '';
   box.append(`Sampled closed loop (${a.observer} observer, ${1 / a.ts_s} Hz): spectral radius ${a.spectral_radius.toFixed(5)} – ${a.stable ? 'stable' : 'UNSTABLE'}. `
     + `Largest stable g for these poles: ${lim}. Slowest closed-loop poles: ${slow} rad/s. K = [${a.gain.map((k) => k.toFixed(4)).join(', ')}].`);
-  $('anyway-box').hidden = !st.unstable;
+  $('anyway-box').hidden = !st.unstable && !st.refused;
   $('c-anyway').checked = st.anyway;
   if (st.unstable) fieldError('g', `the sampled loop is unstable at g = ${fmtNum(a.dob_bandwidth_rad_s)} rad/s (largest stable: ${lim}); tick "run anyway" to see it diverge`, true);
   design?.update();
@@ -187,6 +203,7 @@ function updateAnalysis() {
 // ---- runs ----------------------------------------------------------------------------------
 
 function restart(run = true) {
+  st.refused = null;
   if (lab) { lab.free(); lab = null; }
   // "overlay previous run": the tracked output of the run being replaced, grey under the new one
   const ghost = $('overlay').checked && plots ? plots.trackOf() : null;
@@ -280,7 +297,8 @@ function stepFigures(k) {
 
 function showTab(rigTab) {
   rigShown = rigTab;
-  $('rig').hidden = !rigTab; $('sim').hidden = rigTab;
+  // The design and robustness views belong to the simulation: hidden with it.
+  $('rig').hidden = !rigTab; $('sim').hidden = rigTab; $('design').hidden = rigTab; $('robust').hidden = rigTab;
   $('tab-rig').setAttribute('aria-selected', String(rigTab));
   $('tab-sim').setAttribute('aria-selected', String(!rigTab));
   if (rigTab) {
@@ -288,6 +306,7 @@ function showTab(rigTab) {
     rig.show();
     rig.resize();
   }
+  updateURL();
 }
 
 function frame(now) {
@@ -502,9 +521,12 @@ function loadExperimentText(text, source) {
 
 // The Robustness view's settings ride along in the link as `map=` (robust.js linkParam/restoreLink).
 const mapLink = () => { const m = window.seaRobust ? window.seaRobust.linkParam() : st.mapLink; return m ? `&map=${m}` : ''; };
+// The Rig tab rides along as `tab=rig` (kept while the page waits to know whether a server serves it).
+const tabLink = () => (rigShown || st.wantRig ? '&tab=rig' : '');
+const pageHash = () => '#' + encodeState(st, st.baseExp, st.exp) + mapLink() + tabLink();
 
 function updateURL() {
-  const h = '#' + encodeState(st, st.baseExp, st.exp) + mapLink();
+  const h = pageHash();
   if (location.hash !== h) history.replaceState(null, '', h);
 }
 
@@ -520,7 +542,8 @@ function fromURL() {
   const msgs = [];
   st.linkBad = [];
   st.mapLink = encodeURIComponent(new URLSearchParams(location.hash.slice(1)).get('map') || '');
-  try { d = decodeState(location.hash.slice(1)); } catch (err) { d = decodeState(''); msgs.push(`could not read the link: ${err.message}`); }
+  try { d = decodeState(location.hash.slice(1)); } catch (err) { d = decodeState(''); msgs.push(`could not read the link: ${err.message}; showing fig4`); }
+  if (d.error) msgs.push(`could not read the link: ${d.error}; showing fig4.`);
   try {
     if (d.base === 'custom') {
       validate(JSON.stringify(d.custom));
@@ -533,13 +556,17 @@ function fromURL() {
     const cand = clone(st.exp); const labOpt = { ...st.lab };
     try { CONTROL[k].set(cand, v, labOpt); validate(configJson(cand, labOpt)); st.exp = cand; st.lab = labOpt; } catch (err) {
       const m = String(err.message || err);
-      bad.push(`${k}=${v}: ${m}`);
-      st.linkBad.push([k, `the link's value "${v}" was refused (${m}); using ${CONTROL[k].get(st.exp, st.lab)}`]);
+      const vs = v.length > 40 ? `${v.slice(0, 40)}… (${v.length} characters)` : v; // a 5000-digit value is not echoed whole
+      bad.push(`${k}=${vs}: ${m.length > 200 ? `${m.slice(0, 200)}…` : m}`);
+      st.linkBad.push([k, `the link's value "${vs}" was refused (${m.length > 200 ? `${m.slice(0, 200)}…` : m}); using ${CONTROL[k].get(st.exp, st.lab)}`]);
     }
   }
   st.free = d.free;
-  st.speed = ['0.1', '0.25', '0.5', '1', '2', '5', '10', 'max'].includes(d.speed) ? d.speed : '1';
-  st.window = d.window && ['run', '2', '5', '10', '30'].includes(d.window) ? d.window : 'run';
+  const SPEEDS = ['0.1', '0.25', '0.5', '1', '2', '5', '10', 'max']; const WINDOWS = ['run', '2', '5', '10', '30'];
+  st.speed = SPEEDS.includes(d.speed) ? d.speed : '1';
+  if (st.speed !== d.speed) bad.push(`speed=${d.speed.slice(0, 40)}: must be one of ${SPEEDS.join(', ')}; using 1`);
+  st.window = d.window && WINDOWS.includes(d.window) ? d.window : 'run';
+  if (d.window != null && st.window !== d.window) bad.push(`win=${d.window.slice(0, 40)}: must be one of ${WINDOWS.join(', ')} (s); using the whole run`);
   st.anyway = d.anyway;
   $('speed').value = st.speed; $('window').value = st.window;
   fillForm();
@@ -599,6 +626,7 @@ function toggleRun() {
 
 async function main() {
   const wantRig = new URLSearchParams(location.hash.slice(1)).get('tab') === 'rig';
+  st.wantRig = wantRig;
   wasm = await init();
   window.seaLab = { wasmBytes: () => wasm.memory.buffer.byteLength }; // for tests and the console
   $('link-msg-close').addEventListener('click', forgetLink);
@@ -623,7 +651,12 @@ async function main() {
     if (el.tagName === 'INPUT') el.addEventListener('keydown', (ev) => { if (ev.key === 'Enter') { ev.preventDefault(); change(c.key, el.value); } });
   }
   $('controls').addEventListener('submit', (ev) => ev.preventDefault());
-  $('c-anyway').addEventListener('change', (ev) => { st.anyway = ev.target.checked; updateURL(); restart(st.anyway); });
+  $('c-anyway').addEventListener('change', (ev) => {
+    st.anyway = ev.target.checked;
+    // after a refused unstable value mid-run: "run anyway" applies that value live to the run
+    if (st.anyway && st.refused && lab && !lab.done()) { const [k, v] = st.refused; st.refused = null; change(k, v); updateURL(); return; }
+    updateURL(); restart(st.anyway);
+  });
   $('run').addEventListener('click', toggleRun);
   $('restart').addEventListener('click', () => restart(true));
   $('speed').addEventListener('change', (ev) => { st.speed = ev.target.value; acc = 0; updateURL(); });
@@ -670,7 +703,7 @@ async function main() {
   $('help-next').addEventListener('click', () => { screen = 2; showScreen(); });
   $('help-prev').addEventListener('click', () => { screen = 1; showScreen(); });
   $('help-close').addEventListener('click', () => help.close());
-  window.addEventListener('hashchange', () => { if (location.hash !== '#' + encodeState(st, st.baseExp, st.exp) + mapLink()) { fromURL(); if (st.mapLink) window.seaRobust?.restoreLink(st.mapLink); restart(true); } });
+  window.addEventListener('hashchange', () => { if (location.hash !== pageHash()) { fromURL(); if (st.mapLink) window.seaRobust?.restoreLink(st.mapLink); restart(true); } });
   setupDrag();
   new ResizeObserver(() => { if (drawing && drawn.length) { drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t)))); if (lab) drawState(); } }).observe($('sea'));
   fromURL();
@@ -681,7 +714,7 @@ async function main() {
   tools.then(({ designView, designLocus, designLoop, identDesign, identSimulate, MapJob }) => {
     mountIdent($('ident'), { identDesign, identSimulate,
       useNominal: (p) => loadExperimentText(JSON.stringify({ ...st.exp, nominal: p }), 'the identified nominal model') });
-    design = new DesignView($('design'), { designView, designLocus, designLoop, getConfig: () => configJson(), apply: (key, value) => change(key, value) });
+    design = new DesignView($('design'), { designView, designLocus, designLoop, getConfig: () => configJson(), apply: (key, value, gesture) => change(key, value, gesture) });
     window.seaDesign = design; // for tests and the console
     design.update();
     window.seaRobust = new RobustView($('robust'), { MapJob, scenarios, scenario, labExperiment: () => JSON.stringify(st.exp),
@@ -689,7 +722,9 @@ async function main() {
     document.body.dataset.tools = '1';
   }).catch((err) => { formMsg(`the design, identification and robustness views could not load: ${err.message || err}`); console.warn(err); });
   // Rig mode when served by sea-server.
-  if (await detectServer()) {
+  const served = await detectServer();
+  st.wantRig = false;
+  if (served) {
     rig = new Rig({ Lab, FIELDS, NF, scenario });
     window.seaRig = rig; // for tests and the console
     tools.then(({ identDesign, identCsv }) => mountIdentRig($('rig-ident'), { rig, identDesign, identCsv, scenario })).catch(() => {});
@@ -700,9 +735,13 @@ async function main() {
     for (const id of ['experiments', 'free-play', 'free-preset']) $(id).addEventListener('click', (ev) => { if (rigShown && ev.target.closest('button, select')) showTab(false); }, true);
     if (wantRig) showTab(true);
   }
+  updateURL();
   // Offline once loaded (not where service workers are unavailable, e.g. file://).
   if ('serviceWorker' in navigator && window.isSecureContext) navigator.serviceWorker.register('sw.js').catch(() => {});
 }
 
-window.addEventListener('error', (ev) => formMsg(`error: ${ev.message}`));
+// "ResizeObserver loop completed with undelivered notifications" is the browser's notice that a
+// layout took another frame (a resize, a phone rotating), not an error of the page.
+const BENIGN_ERROR = /^ResizeObserver loop/;
+window.addEventListener('error', (ev) => { if (!BENIGN_ERROR.test(ev.message || '')) formMsg(`error: ${ev.message}`); });
 main().catch((err) => { formMsg(`the lab could not start: ${err.message || err}`); console.warn(err); });

@@ -200,14 +200,20 @@ export function encodeState(st, baseExp, curExp) {
   return p.toString();
 }
 
-/** Decodes a URL hash (without '#'). Returns {base, custom, overrides: [[key, value]], view}. */
+/** Decodes a URL hash (without '#'). Returns {base, custom, overrides: [[key, value]], view, error (an unreadable experiment)}. */
 export function decodeState(hash) {
   const p = new URLSearchParams(hash);
   const out = { base: p.get('s') || 'fig4', custom: null, overrides: [], free: p.get('free') === '1',
     speed: p.get('speed') || '1', window: p.get('win') || null, anyway: p.get('anyway') === '1' };
   if (p.has('x')) {
     out.base = 'custom';
-    out.custom = JSON.parse(unb64url(p.get('x')));
+    // A cut or mistyped link: say what is wrong with the experiment it carries, not the browser's
+    // "Failed to execute 'atob'" or a JSON parser's offset.
+    // The rest of the link (speed, window, ...) is still read; `error` says what was wrong.
+    let text = null;
+    try { text = unb64url(p.get('x')); } catch { out.error = 'the experiment in the link (x=) is not valid base64url: was the link cut or changed?'; }
+    if (text != null) try { out.custom = JSON.parse(text); } catch { out.error = `the experiment in the link (x=, ${text.length} characters) is not complete JSON: was the link cut?`; }
+    if (out.error) out.base = 'fig4';
   }
   for (const c of CONTROLS) if (p.has(c.key)) out.overrides.push([c.key, p.get(c.key)]);
   return out;

@@ -76,7 +76,7 @@ export class DesignView {
   constructor(root, api) {
     this.root = root; this.api = api;
     this.poles = []; this.g = 700; this.data = null; this.locus = null; this.locusKey = '';
-    this.dragging = null; this.lastCommit = 0; this.commitTimer = 0; this.selected = 0;
+    this.dragging = null; this.lastCommit = 0; this.commitTimer = 0; this.selected = 0; this.gesture = null; this.gestures = 0;
     this.updateMs = []; this.zoomZ = true; this.response = RESPONSES[0][0]; this.showPhase = false;
     this.build();
   }
@@ -119,8 +119,9 @@ export class DesignView {
     r.querySelector('#d-resp').addEventListener('change', (ev) => { this.response = ev.target.value; this.drawBode(); });
     r.querySelector('#d-phase').addEventListener('change', (ev) => { this.showPhase = ev.target.checked; this.drawBode(); });
     const gIn = r.querySelector('#d-g');
-    gIn.addEventListener('input', () => this.setG(Math.round(G_MIN * (G_MAX / G_MIN) ** Number(gIn.value)), true));
-    gIn.addEventListener('change', () => this.commit(true));
+    // Sliding is one gesture (one change in the run's log) until the slider's change event.
+    gIn.addEventListener('input', () => { this.gesture ??= ++this.gestures; this.setG(Math.round(G_MIN * (G_MAX / G_MIN) ** Number(gIn.value)), true); });
+    gIn.addEventListener('change', () => { this.commit(true); this.gesture = null; });
     r.querySelector('#d-export').addEventListener('click', () => this.exportPython());
     r.querySelector('#d-pair').addEventListener('click', () => { if (this.joinComplex(this.selected)) this.poleChanged(true); });
     r.querySelector('#d-real').addEventListener('click', () => { if (this.splitReal(this.selected)) this.poleChanged(true); });
@@ -172,8 +173,10 @@ export class DesignView {
       this.lastCommit = performance.now();
       const cur = JSON.parse(this.api.getConfig()).controller;
       const want = polesText(this.poles);
-      if (polesText(normPoles(cur.poles)) !== want) this.api.apply('poles', want);
-      if (cur.dob_bandwidth_rad_s !== this.g) this.api.apply('g', String(this.g));
+      // a drag is one change: its commits carry the drag's number (one log line, one mark)
+      const gesture = this.gesture;
+      if (polesText(normPoles(cur.poles)) !== want) this.api.apply('poles', want, gesture);
+      if (cur.dob_bandwidth_rad_s !== this.g) this.api.apply('g', String(this.g), gesture);
       this.root.dataset.commits = String(Number(this.root.dataset.commits || 0) + 1);
     };
     const wait = COMMIT_MS - (performance.now() - this.lastCommit);
@@ -221,14 +224,14 @@ export class DesignView {
     const svg = this.s.svg;
     svg.addEventListener('pointerdown', (ev) => {
       const t = ev.target.closest('[data-pole]'); if (!t) return;
-      this.dragging = { kind: 'pole', i: Number(t.dataset.pole) }; this.updateMs = []; this.selected = this.dragging.i;
+      this.dragging = { kind: 'pole', i: Number(t.dataset.pole) }; this.updateMs = []; this.selected = this.dragging.i; this.gesture = ++this.gestures;
       svg.setPointerCapture(ev.pointerId); ev.preventDefault();
     });
     svg.addEventListener('pointermove', (ev) => {
       if (this.dragging?.kind !== 'pole') return;
       const { x, y } = this.s.at(ev); this.movePole(this.dragging.i, x, y); this.poleChanged(false);
     });
-    const end = () => { if (this.dragging?.kind !== 'pole') return; this.dragging = null; this.poleChanged(true); this.reportMs(); };
+    const end = () => { if (this.dragging?.kind !== 'pole') return; this.dragging = null; this.poleChanged(true); this.gesture = null; this.reportMs(); };
     svg.addEventListener('pointerup', end); svg.addEventListener('pointercancel', end);
     svg.addEventListener('keydown', (ev) => {
       const t = ev.target.closest('[data-pole]'); if (!t) return;
@@ -263,9 +266,9 @@ export class DesignView {
       for (const p of this.locus.points) for (const [re, im] of p.z) { const dd = (re - x) ** 2 + (im - y) ** 2; if (dd < d) { d = dd; best = p.g_rad_s; } }
       if (best != null) this.setG(Math.round(best), true);
     };
-    svg.addEventListener('pointerdown', (ev) => { this.dragging = { kind: 'g' }; this.updateMs = []; svg.setPointerCapture(ev.pointerId); pick(ev); ev.preventDefault(); });
+    svg.addEventListener('pointerdown', (ev) => { this.dragging = { kind: 'g' }; this.updateMs = []; this.gesture = ++this.gestures; svg.setPointerCapture(ev.pointerId); pick(ev); ev.preventDefault(); });
     svg.addEventListener('pointermove', (ev) => { if (this.dragging?.kind === 'g') pick(ev); });
-    const end = () => { if (this.dragging?.kind !== 'g') return; this.dragging = null; this.commit(true); this.reportMs(); this.drawAll(); };
+    const end = () => { if (this.dragging?.kind !== 'g') return; this.dragging = null; this.commit(true); this.gesture = null; this.reportMs(); this.drawAll(); };
     svg.addEventListener('pointerup', end); svg.addEventListener('pointercancel', end);
   }
 

@@ -58,12 +58,50 @@ class Envelope {
     return [this.x, ...this.cols];
   }
 }
+/** Decimals needed to write `x` exactly to 6 significant digits (0.00025 -> 5, 2.5 -> 1, 200 -> 0). */
+function decimals(x) {
+  const s = String(+Math.abs(x).toPrecision(6));
+  const [m, e] = s.split('e');
+  const d = (m.split('.')[1] || '').length - (e ? Number(e) : 0);
+  return Math.max(0, d);
+}
+/**
+ * Axis tick labels: as many decimals as the tick step needs, the same for every tick, so that
+ * neighbours never read the same (2.285 and 2.29 were both "2.29") and a small step is not
+ * rounded away (only "0" was left); exponent form for very small or large values.
+ */
+export function tickLabels(vals, incr) {
+  const fin = vals.filter((v) => v != null && Number.isFinite(v));
+  if (!fin.length) return vals.map(() => '');
+  const step = incr > 0 ? incr : fin.length > 1 ? Math.abs(fin[1] - fin[0]) : Math.abs(fin[0]) || 1;
+  const big = Math.max(...fin.map(Math.abs));
+  const dec = decimals(step);
+  const expo = big >= 1e6 || dec > 6;
+  const ed = expo ? Math.max(0, Math.min(6, Math.floor(Math.log10(big || 1)) - Math.floor(Math.log10(step)))) : 0;
+  return vals.map((v) => {
+    if (v == null || !Number.isFinite(v)) return '';
+    if (Math.abs(v) < step * 1e-6) return '0';
+    return expo ? v.toExponential(ed) : v.toFixed(dec);
+  });
+}
 const LIM = 1e6;
 /** Width available inside `el` (its content box), px; at least 160. */
 function contentWidth(el) {
   const cs = getComputedStyle(el);
   const w = el.clientWidth - parseFloat(cs.paddingLeft || '0') - parseFloat(cs.paddingRight || '0');
   return Math.max(160, Math.floor(w || 0));
+}
+/** Width of a y axis holding the labels `vals`: the widest label in the axis font, plus the tick and gaps. */
+function axisSize(u, vals) {
+  if (!vals || !vals.length) return 48;
+  const ctx = u.ctx; const ax = u.axes[1];
+  ctx.save();
+  ctx.font = Array.isArray(ax.font) ? ax.font[0] : (ax.font || '12px system-ui, sans-serif');
+  const w = Math.max(...vals.map((v) => ctx.measureText(String(v)).width)) / devicePixelRatio;
+  ctx.restore();
+  const size = Math.ceil(w + (ax.ticks?.size ?? 10) + (ax.gap ?? 5) + 8);
+  const host = u.root.parentElement; if (host) { host.dataset.yaxis = String(size); host.dataset.ylabel = String(Math.ceil(w)); }
+  return Math.max(36, size);
 }
 function fin(v) { return Number.isFinite(v) && Math.abs(v) < LIM ? v : null; }
 
@@ -115,7 +153,7 @@ export class Plots {
     container.append(hint);
     this.plots = [];
     this.width = contentWidth(container);
-    this.marks = [];
+    this.marks = []; container.dataset.marks = '0';
     const marks = this.marks;
     // Live settings changes: a dashed vertical line at the time they took effect, labelled.
     const drawMarks = (u) => {
@@ -166,8 +204,12 @@ export class Plots {
           ...d.series.map((s) => ({ label: s.label, stroke: s.color, width: 1.25, dash: s.dash, spanGaps: false,
             value: (u, v) => (v == null ? '–' : (+v.toPrecision(4)).toString()) }))],
         // y axis as wide as its longest label (e.g. "-0.00025"), so no label is cut off
-        axes: [{ size: 30 }, { values: (u, vals) => vals.map((v) => +v.toPrecision(3)),
-          size: (u, vals) => (vals ? Math.max(36, 12 + 7.2 * Math.max(...vals.map((v) => String(v).length))) : 48) }],
+        // y axis as wide as its longest label (e.g. "-0.00025"), measured in the axis font, so no
+        // label is cut off; the labels are kept on the plot's element for tests and the console
+        axes: [{ size: 30, values: (u, vals, ax, space, incr) => tickLabels(vals, incr) },
+          // ticks at least 20 px apart (uPlot's 30 px left a 140 px plot of ±80 with one "0" tick)
+          { space: 20, values: (u, vals, ax, space, incr) => { const l = tickLabels(vals, incr); div.dataset.yticks = JSON.stringify(l); return l; },
+            size: (u, vals) => axisSize(u, vals) }],
         hooks: { draw: [drawMarks] },
       };
       if (window === 'run') opts.scales.x = { time: false, range: () => [0, total * ts] };
@@ -228,6 +270,7 @@ export class Plots {
   /** Marks a live settings change at run time `t` (s) with a short `label` on every plot. */
   mark(t, label) {
     this.marks.push({ t, label });
+    this.container.dataset.marks = String(this.marks.length);
     this.dirty = true;
   }
 

@@ -74,6 +74,25 @@ function chosenRunMode() {
   return box && !box.hidden && v ? v : undefined;
 }
 
+/** Milliseconds before reconnect attempt `n` (0, 1, ...): 0.5 s doubling up to 10 s. */
+export function backoff(n) { return Math.min(10000, 500 * 2 ** n); }
+
+/**
+ * What to do after a close the user did not ask for, from the close code and the reason (the
+ * close frame's and the last `error` before it): 'viewer' (the operator token was refused,
+ * expired or revoked: connect again without it), 'none' (replaced by another connection, a
+ * protocol version mismatch, the server refuses more clients: reconnecting would not help or
+ * would fight the other connection) or 'retry' (lagged, a protocol violation, the server
+ * restarting, the network: reconnect with backoff).
+ */
+export function closePlan(code, reason, hadToken) {
+  const r = String(reason || '').toLowerCase();
+  if (/replaced|version/.test(r)) return 'none';
+  if (/token|unauthori[sz]ed|expired|revoked/.test(r)) return hadToken ? 'viewer' : 'none';
+  if (code === 1000 && !r.trim()) return 'none';
+  return 'retry';
+}
+
 /** True if the page is served by sea-server (GET api/health answers {ok: true}). */
 export async function detectServer() {
   try {
@@ -103,9 +122,12 @@ export class Rig {
     this.samples = 0; this.errSum = 0; this.errN = 0;
     this.ts = 5e-4;
     this.buildControls();
-    $('rig-connect').addEventListener('click', () => this.connect());
-    $('rig-disconnect').addEventListener('click', () => this.close('closed by you'));
-    $('rig-token').addEventListener('keydown', (ev) => { if (ev.key === 'Enter') { ev.preventDefault(); this.connect(); } });
+    // Reconnection after a drop the user did not ask for: backoff, and control taken back if
+    // this view held it and nobody else took it meanwhile (rig.js `retry`, `reacquire`).
+    this.retries = 0; this.retryTimer = 0; this.heldControl = false; this.lastError = '';
+    $('rig-connect').addEventListener('click', () => { this.retries = 0; this.heldControl = false; this.connect(); });
+    $('rig-disconnect').addEventListener('click', () => { this.heldControl = false; this.close('closed by you'); });
+    $('rig-token').addEventListener('keydown', (ev) => { if (ev.key === 'Enter') { ev.preventDefault(); this.retries = 0; this.heldControl = false; this.connect(); } });
     $('rig-live').addEventListener('click', () => this.newPlots(null, null));
     this.render();
   }
@@ -176,38 +198,75 @@ export class Rig {
     const c = $('rig-conn'); c.dataset.state = state; c.textContent = text;
   }
 
-  connect() {
+  /**
+   * Opens /ws/ui. `token` (default: the token field) null connects as a viewer. A close the user
+   * did not ask for says why (the server's close code and reason, a `lagged` message or the
+   * error sent before the close) and, where it still makes sense, reconnects with backoff
+   * (`retry`); a view that held control takes it back if nobody else did (`reacquire`).
+   */
+  connect(token = $('rig-token').value.trim() || null) {
+    clearTimeout(this.retryTimer); this.retryTimer = 0;
     this.close(null);
     $('rig-err-connect').textContent = '';
-    const token = $('rig-token').value.trim() || null;
     const name = $('rig-name').value.trim().slice(0, 64) || 'browser';
     const proto = location.protocol === 'https:' ? 'wss:' : 'ws:';
     const base = location.pathname.replace(/[^/]*$/, '');
     let ws;
     try { ws = new WebSocket(`${proto}//${location.host}${base}ws/ui`); } catch (err) { this.setConn('closed', `cannot connect: ${err.message}`); return; }
-    this.ws = ws;
-    this.setConn('connecting', 'connecting…');
+    this.ws = ws; this.token = token; this.closeWhy = ''; this.lastError = '';
+    this.setConn('connecting', this.retries ? `reconnecting (attempt ${this.retries})…` : 'connecting…');
     ws.onopen = () => ws.send(JSON.stringify({ type: 'hello', protocol: PROTOCOL, token, name }));
     ws.onmessage = (ev) => { if (this.ws === ws) this.onMessage(JSON.parse(ev.data)); };
-    ws.onclose = (ev) => {
-      if (this.ws !== ws) return;
-      this.ws = null; this.role = null;
-      for (const p of this.pending.values()) this.showErr(p.type, 'connection closed');
-      this.pending.clear();
-      this.setConn('closed', `disconnected${ev.reason ? `: ${ev.reason}` : ''}${this.closeWhy ? ` (${this.closeWhy})` : ''}`);
-      this.closeWhy = '';
-      this.render();
-      if (this.reconnect) { this.reconnect = false; setTimeout(() => { if (!this.ws) this.connect(); }, 500); }
-    };
+    ws.onclose = (ev) => { if (this.ws === ws) this.dropped(ev); };
     ws.onerror = () => {};
   }
 
+  /** The connection closed without the user asking: say why, then reconnect if it may. */
+  dropped(ev) {
+    this.ws = null; this.role = null; this.status = null; // nothing stale on the panel (holder, drive)
+    for (const p of this.pending.values()) this.showErr(p.type, 'connection closed');
+    this.pending.clear();
+    const reason = [ev.reason, this.closeWhy, this.lastError].filter(Boolean).join('; ');
+    const why = `${reason || 'no reason given'} (close code ${ev.code})`;
+    const plan = closePlan(ev.code, `${ev.reason} ${this.lastError}`, this.token != null);
+    let next = '';
+    if (plan === 'viewer') {
+      next = 'the operator token was refused: reconnecting as a viewer';
+      this.heldControl = false; this.retries = 0;
+      this.retry(null, 0);
+    } else if (plan === 'retry') {
+      const delay = backoff(this.retries);
+      next = `reconnecting in ${fmtNum(delay / 1000)} s${this.heldControl ? ' (and taking control back if it is still free)' : ''}`;
+      this.retry(this.token, delay);
+    } else next = 'not reconnecting';
+    this.setConn('closed', `disconnected: ${why}; ${next}`);
+    $('rig-conn').dataset.code = String(ev.code); $('rig-conn').dataset.reason = ev.reason || '';
+    this.log(`disconnected: ${why}; ${next}`);
+    this.render();
+  }
+
+  retry(token, delay) {
+    this.retries++;
+    clearTimeout(this.retryTimer);
+    this.retryTimer = setTimeout(() => { this.retryTimer = 0; if (!this.ws) this.connect(token); }, delay);
+  }
+
   close(why) {
-    if (!this.ws) return;
+    clearTimeout(this.retryTimer); this.retryTimer = 0;
+    if (!this.ws) { if (why) this.setConn('closed', why); return; }
     const ws = this.ws; this.ws = null; this.role = null;
-    try { ws.close(); } catch { /* already closed */ }
+    try { ws.close(1000, 'closed by the page'); } catch { /* already closed */ }
     if (why) this.setConn('closed', why);
     this.render();
+  }
+
+  /** After a reconnect: take control back if this view held it and it is still free. */
+  reacquire() {
+    if (this.role !== 'operator') return;
+    const holder = this.status?.control?.holder;
+    if (holder) { this.heldControl = false; this.log(`control not taken back: ${holder.name}#${holder.id} holds it now`); return; }
+    this.log('reconnected: taking control back');
+    this.command('acquire');
   }
 
   /** Sends a command; its ack or error lands next to its button. */
@@ -229,12 +288,15 @@ export class Rig {
     switch (m.type) {
       case 'welcome': {
         this.role = m.role; this.clientId = m.client_id; this.columns = m.columns;
-        this.setConn('connected', `connected as ${m.name} (#${m.client_id})`);
+        const again = this.retries > 0; this.retries = 0;
+        const takeBack = again && this.heldControl; // before the status below says who holds it now
+        this.setConn('connected', `${again ? 're' : ''}connected as ${m.name} (#${m.client_id})${m.role === 'viewer' && $('rig-token').value.trim() && this.token == null ? ', viewer: the operator token was refused' : ''}`);
         const sel = $('rig-exp'); const cur = sel.value; sel.replaceChildren();
         for (const n of m.experiments) { const o = document.createElement('option'); o.value = n; o.textContent = n; sel.append(o); }
         if (m.experiments.includes(cur)) sel.value = cur;
         else if (m.experiments.includes('fig4')) sel.value = 'fig4';
         this.onStatus(m.status);
+        if (takeBack) this.reacquire();
         break;
       }
       case 'status': this.onStatus(m); break;
@@ -252,21 +314,24 @@ export class Rig {
       case 'error': {
         const p = m.id != null ? this.pending.get(m.id) : null;
         if (p) { this.pending.delete(m.id); this.showErr(p.type, `${m.code}: ${m.message}`); }
-        else if (!this.role) $('rig-err-connect').textContent = `${m.code}: ${m.message}`;
+        else if (!this.role) { $('rig-err-connect').textContent = `${m.code}: ${m.message}`; this.lastError = `${m.code}: ${m.message}`; }
+        else if (m.code === 'unauthorized') { this.lastError = `${m.code}: ${m.message}`; this.log(`server error ${m.code}: ${m.message}`); }
         else this.log(`server error ${m.code}: ${m.message}`);
         break;
       }
       case 'control_request': this.log(`${m.from.name}#${m.from.id} asks for control`); break;
       case 'log': this.log(`${m.who} ${m.cmd}${m.detail ? `: ${m.detail}` : ''}`, null, m.t_unix_ms); break;
       case 'lagged':
-        this.closeWhy = `the server dropped this view after ${m.skipped} batches behind; reconnecting`;
-        this.reconnect = true;
+        this.closeWhy = `lagged: this view fell ${m.skipped} messages behind and the server dropped it`;
+        this.log(this.closeWhy);
         break;
       default: break;
     }
   }
 
   onStatus(s) {
+    // A drive transition makes the earlier "ok" replies history: clear them (errors stay).
+    if (this.status && s.drive !== this.status.drive) for (const e of document.querySelectorAll('#rig-cmds .err.ok, #rig .rig-runbox .err.ok')) { e.textContent = ''; e.classList.remove('ok'); }
     this.status = s;
     if (s.gateway?.rig?.ts_s) this.ts = s.gateway.rig.ts_s;
     this.render();
@@ -279,6 +344,7 @@ export class Rig {
     const op = this.role === 'operator';
     const holder = s?.control?.holder;
     const mine = op && holder && holder.id === this.clientId;
+    if (this.ws && this.role && s) this.heldControl = !!mine;
     $('rig-role').textContent = this.role ? `role: ${this.role}${mine ? ', you hold control' : ''}` : '';
     $('rig-status').dataset.drive = s?.drive ?? '';
     set('rig-drive', s ? s.drive : '–', s ? `drive-${s.drive}` : '');
@@ -299,8 +365,9 @@ export class Rig {
       b.title = !connected ? 'not connected' : !op ? 'viewers cannot control the rig (enter the operator token)' : !allowed ? (type === 'acquire' ? 'you hold control' : 'take control first') : '';
     }
     for (const id of ['rig-start_run', 'rig-stop_run']) {
-      const b = $(id); b.disabled = !(connected && mine);
-      b.title = b.disabled ? (!op ? 'viewers cannot control the rig' : 'take control first') : '';
+      const noRun = id === 'rig-stop_run' && !s?.run;
+      const b = $(id); b.disabled = !(connected && mine) || noRun;
+      b.title = !(connected && mine) ? (!op ? 'viewers cannot control the rig' : 'take control first') : noRun ? 'no run is going' : '';
     }
     $('rig-disconnect').disabled = !this.ws;
     this.renderSteps(connected && op, mine, s);
@@ -324,7 +391,9 @@ export class Rig {
   log(text, href = null, tms = Date.now()) {
     const ol = $('rig-log');
     const li = document.createElement('li');
-    li.textContent = `${new Date(tms).toLocaleTimeString()} ${text}`;
+    // UTC, 24 h, like the gateway identity ("since ... UTC")
+    li.textContent = `${new Date(tms).toISOString().slice(11, 19)} ${text}`;
+    li.dataset.t = String(tms);
     // a run's recording: CSV and MCAP (the same samples; MCAP opens in Foxglove, docs/telemetry.md)
     if (href) for (const ext of ['csv', 'mcap']) { const a = document.createElement('a'); a.href = `${href}.${ext}`; a.textContent = ` ${ext.toUpperCase()}`; a.download = ''; li.append(a); }
     ol.prepend(li);

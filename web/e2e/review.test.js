@@ -1,0 +1,277 @@
+// The new-user review of issue 24, item by item: each test failed before its fix. The Rig tab is
+// driven by a mock of sea-server's /ws/ui in the test (playwright's routeWebSocket and a routed
+// api/health), so that close codes, `lagged`, a refused token and a taken-over control slot can
+// be produced on demand; the real server is tested in rig.test.js. Every wait is for a condition.
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import { serve } from './server.js';
+import { launch, until } from './browser.js';
+
+const T = 60000; // bound for every wait (a busy 2-core machine)
+let server; let url; let browser;
+const problems = [];
+
+before(async () => {
+  ({ server, url } = await serve());
+  browser = await launch();
+});
+after(async () => {
+  await browser?.close();
+  server?.close();
+  assert.deepEqual(problems, [], 'console errors or failed requests');
+});
+
+/** Opens the page; `rig` (a mock from mockRig) makes it believe sea-server serves it. */
+async function open(hash = '', { viewport = { width: 1400, height: 1000 }, rig = null, tools = false } = {}) {
+  const ctx = await browser.newContext({ viewport, serviceWorkers: 'block' });
+  const page = await ctx.newPage();
+  const probe = (u) => /\/api\/health$/.test(u || '');
+  const blockedSw = (m) => /Service Worker registration blocked by Playwright/.test(m.text()); // serviceWorkers: 'block' below
+  page.on('console', (m) => { if ((m.type() === 'error' || m.type() === 'warning') && !probe(m.location()?.url) && !blockedSw(m)) problems.push(`${m.type()}: ${m.text()}`); });
+  page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
+  if (rig) await rig.attach(page);
+  await page.goto(url + hash);
+  await page.waitForSelector('body[data-ready="1"]', { timeout: T });
+  if (tools) await page.waitForSelector('body[data-tools="1"]', { timeout: T });
+  return page;
+}
+const clock = (page) => page.evaluate(() => Number(document.querySelector('#clock').dataset.t));
+
+/**
+ * A mock of sea-server's /ws/ui (docs/protocol.md, "Browser protocol"): hello -> welcome (token
+ * "good" -> operator, null -> viewer, anything else -> `unauthorized` and a close), `acquire`
+ * -> ack and the control slot. `conns` are the connections in order, `hellos` and `commands` what
+ * the page sent; `holder` who holds control.
+ */
+function mockRig() {
+  const m = { conns: [], hellos: [], commands: [], holder: null };
+  const status = () => ({ type: 'status', drive: 'disabled', fault: null, gateway: { connected: false }, control: { holder: m.holder, requests: [] }, run: null, viewers: m.conns.length });
+  m.status = status;
+  m.broadcast = () => { for (const c of m.conns) if (c.open) c.ws.send(JSON.stringify(status())); };
+  m.last = () => m.conns[m.conns.length - 1];
+  /** Closes the latest connection as the server would: optional messages first, then the close frame. */
+  m.drop = (code, reason, before = []) => {
+    const c = m.last(); for (const x of before) c.ws.send(JSON.stringify(x));
+    if (m.holder?.id === c.id) m.holder = null; // a disconnecting holder releases control
+    c.open = false; c.ws.close({ code, reason });
+  };
+  m.attach = async (page) => {
+    await page.route('**/api/health', (r) => r.fulfill({ status: 200, contentType: 'application/json', body: JSON.stringify({ ok: true, protocol: 1 }) }));
+    await page.routeWebSocket(/\/ws\/ui$/, (ws) => {
+      const c = { ws, id: 10 + m.conns.length, open: true, name: '' }; m.conns.push(c);
+      ws.onMessage((text) => {
+        const x = JSON.parse(text);
+        if (x.type === 'hello') {
+          m.hellos.push(x); c.name = x.name;
+          if (x.token != null && x.token !== 'good') {
+            ws.send(JSON.stringify({ type: 'error', code: 'unauthorized', message: 'wrong token' }));
+            c.open = false; ws.close({ code: 1008, reason: 'unauthorized' }); return;
+          }
+          c.role = x.token ? 'operator' : 'viewer';
+          ws.send(JSON.stringify({ type: 'welcome', protocol: 1, client_id: c.id, role: c.role, name: x.name, experiments: ['fig4'], batch_len: 50,
+            columns: ['t', 'r', 'q1_meas', 'q2_meas', 'u', 'y', 'error', 'spring_force_meas'], status: status() }));
+          return;
+        }
+        m.commands.push({ conn: c.id, ...x });
+        if (x.type === 'acquire') {
+          if (m.holder) { ws.send(JSON.stringify({ type: 'error', id: x.id, code: 'forbidden', message: `held by ${m.holder.name}` })); return; }
+          m.holder = { id: c.id, name: c.name };
+          ws.send(JSON.stringify({ type: 'ack', id: x.id, cmd: 'acquire', message: 'granted' }));
+          m.broadcast();
+        } else ws.send(JSON.stringify({ type: 'ack', id: x.id, cmd: x.type, message: '' }));
+      });
+    });
+  };
+  return m;
+}
+
+async function operator(page, rig, name = 'alice') {
+  await page.waitForSelector('#rig-conn[data-state="connected"]', { timeout: T });
+  await page.fill('#rig-name', name);
+  await page.fill('#rig-token', 'good');
+  await page.click('#rig-connect');
+  await page.waitForFunction(() => /operator/.test(document.getElementById('rig-role').textContent), null, { timeout: T });
+  await page.click('#rig-acquire');
+  await page.waitForFunction(() => /you hold control/.test(document.getElementById('rig-role').textContent), null, { timeout: T });
+}
+
+test('item 1: the Rig tab hides the design and robustness views; #tab=rig stays in the link', async () => {
+  const rig = mockRig();
+  const page = await open('#s=fig4&tab=rig', { rig, tools: true });
+  await page.waitForSelector('#rig-conn[data-state="connected"]', { timeout: T });
+  for (const id of ['#sim', '#design', '#robust']) assert.ok(await page.isHidden(id), `${id} hidden on the Rig tab`);
+  assert.ok(await page.isVisible('#rig'));
+  // The rig panel is the first thing under the header, on the first screen.
+  assert.ok(await page.evaluate(() => document.getElementById('rig').getBoundingClientRect().top < window.innerHeight / 2));
+  assert.match(await page.evaluate(() => location.hash), /(^#|&)tab=rig(&|$)/, 'the link keeps the Rig tab');
+  await page.click('#tab-sim');
+  for (const id of ['#sim', '#design', '#robust']) assert.ok(await page.isVisible(id), `${id} shown again with the simulation`);
+  assert.doesNotMatch(await page.evaluate(() => location.hash), /tab=rig/);
+  await page.context().close();
+});
+
+test('item 2: the browser\'s "ResizeObserver loop" notice is not shown as an error', async () => {
+  const page = await open('#s=fig4');
+  // Error events are handled synchronously: the message after both is final.
+  const shown = await page.evaluate(() => {
+    window.dispatchEvent(new ErrorEvent('error', { message: 'a real error' }));
+    window.dispatchEvent(new ErrorEvent('error', { message: 'ResizeObserver loop completed with undelivered notifications.' }));
+    return document.getElementById('form-msg').textContent;
+  });
+  assert.equal(shown, 'error: a real error');
+  await page.context().close();
+});
+
+test('item 3: one pole drag is one live change (one log line, one mark), however many commits it made', async () => {
+  const page = await open('#s=fig4', { tools: true });
+  await page.waitForFunction(() => window.seaDesign?.data && document.querySelector('#design [data-pole]'), null, { timeout: T });
+  await page.waitForFunction(() => Number(document.querySelector('#clock').dataset.t) > 0.2, null, { timeout: T });
+  const dot = page.locator('#design [data-pole="3"]');
+  await page.locator('#d-splane').scrollIntoViewIfNeeded();
+  const box = await dot.boundingBox();
+  const x0 = box.x + box.width / 2; const y0 = box.y + box.height / 2;
+  await page.mouse.move(x0, y0);
+  await page.mouse.down();
+  const commits = () => page.evaluate(() => Number(document.querySelector('#design').dataset.commits || 0));
+  // Move in steps, each time until the run has taken a new setting (the drag commits at most every 200 ms).
+  for (let k = 1; k <= 5; k++) {
+    const c = await commits();
+    await page.mouse.move(x0 - 12 * k, y0);
+    await page.waitForFunction((c) => Number(document.querySelector('#design').dataset.commits || 0) > c, c, { timeout: T });
+  }
+  await page.mouse.up();
+  await page.waitForFunction(() => document.querySelectorAll('#live-log li').length > 0, null, { timeout: T });
+  assert.ok(await commits() >= 6, 'the drag made several live changes');
+  const lines = await page.$$eval('#live-log li', (ls) => ls.map((l) => l.textContent));
+  assert.equal(lines.length, 1, lines.join('\n'));
+  assert.match(lines[0], /poles -100, -100, -100, -100 → .* \(dragged, live/);
+  assert.equal(await page.getAttribute('#plots', 'data-marks'), '1');
+  // A keyboard step afterwards is a change of its own.
+  await page.focus('#design [data-pole="2"]');
+  await page.keyboard.press('ArrowLeft');
+  await page.waitForFunction(() => document.querySelectorAll('#live-log li').length === 2, null, { timeout: T });
+  assert.equal(await page.getAttribute('#plots', 'data-marks'), '2');
+  await page.context().close();
+});
+
+test('item 8: an unstable g mid-run is refused and the run goes on; a stable g is then taken live', async () => {
+  const page = await open('#s=fig4');
+  await page.waitForFunction(() => Number(document.querySelector('#clock').dataset.t) > 0.3, null, { timeout: T });
+  const runs = await page.getAttribute('body', 'data-runs');
+  const g0 = await page.inputValue('#c-g');
+  await page.fill('#c-g', '100000');
+  await page.press('#c-g', 'Enter');
+  await page.waitForFunction(() => /refused 100000: the sampled loop would be unstable/.test(document.getElementById('e-g').textContent), null, { timeout: T });
+  assert.equal(await page.inputValue('#c-g'), g0, 'the field shows the g in use');
+  assert.equal(await page.getAttribute('body', 'data-runs'), runs, 'no restart');
+  assert.doesNotMatch(await page.textContent('#runstate'), /blocked/);
+  const t1 = await clock(page);
+  await page.waitForFunction((t) => Number(document.querySelector('#clock').dataset.t) > t + 0.2, t1, { timeout: T });
+  await page.fill('#c-g', '200');
+  await page.press('#c-g', 'Enter');
+  await page.waitForSelector('#live-log li[data-key="g"]', { timeout: T });
+  assert.match(await page.textContent('#live-log'), new RegExp(`g ${g0} → 200 \\(live`));
+  assert.equal(await page.getAttribute('body', 'data-runs'), runs);
+  assert.equal(await page.textContent('#e-g'), '');
+  await page.context().close();
+});
+
+test('item 5: every plot has at least two distinct y tick labels (fig5 sweep), as wide as the axis', async () => {
+  const page = await open('#s=fig5&law=sweep&speed=max');
+  await page.waitForFunction(() => Number(document.querySelector('#clock').dataset.t) > 8, null, { timeout: T });
+  await page.waitForFunction(() => [...document.querySelectorAll('#plots .plot')].every((d) => {
+    const l = JSON.parse(d.dataset.yticks || '[]').filter(Boolean);
+    return l.length >= 2 && new Set(l).size === l.length;
+  }), null, { timeout: T }).catch(async (e) => {
+    throw new Error(`${e.message}: ${await page.$$eval('#plots .plot', (ds) => ds.map((d) => `${d.id} ${d.dataset.yticks}`).join('; '))}`);
+  });
+  // Each y axis is wider than its widest label (measured by the page in the axis font).
+  const axes = await page.$$eval('#plots .plot', (ds) => ds.map((d) => [d.id, Number(d.dataset.yaxis), Number(d.dataset.ylabel)]));
+  for (const [id, size, label] of axes) assert.ok(size > label, `${id}: axis ${size} px, label ${label} px`);
+  await page.context().close();
+});
+
+test('item 5 (Rig): negative small y labels keep their sign and fit; log entries are not numbered into the margin', async () => {
+  const rig = mockRig();
+  const page = await open('#tab=rig', { rig });
+  await page.waitForSelector('#rig-conn[data-state="connected"]', { timeout: T });
+  const n = 50; const q = Array.from({ length: n }, (_, i) => -0.00025 + 1e-5 * Math.sin(i));
+  const c = rig.last();
+  c.ws.send(JSON.stringify({ type: 'telemetry', run: null, n, seq: q.map((_, i) => i), t: q.map((_, i) => i * 5e-4), r: q.map(() => 0), q1_meas: q, q2_meas: q,
+    u: q.map(() => 0), y: q.map(() => 0), error: q.map(() => 0), spring_force_meas: q.map(() => 0) }));
+  await page.waitForFunction(() => JSON.parse(document.querySelector('#rig-plots #plot-track')?.dataset.yticks || '[]').some((l) => l.startsWith('-')), null, { timeout: T });
+  const [size, label] = await page.$eval('#rig-plots #plot-track', (d) => [Number(d.dataset.yaxis), Number(d.dataset.ylabel)]);
+  assert.ok(size > label, `axis ${size} px, label ${label} px`);
+  assert.equal(await page.$eval('#rig-log', (o) => getComputedStyle(o).listStylePosition), 'inside');
+  await page.context().close();
+});
+
+test('item 4: a dropped Rig connection says why (close code, reason, lagged), reconnects and takes control back', async () => {
+  const rig = mockRig();
+  const page = await open('#tab=rig', { rig });
+  await operator(page, rig);
+  assert.ok(await page.isDisabled('#rig-stop_run'), 'Stop run needs a run');
+  assert.ok(await page.isEnabled('#rig-start_run'));
+  const acquires = () => rig.commands.filter((x) => x.type === 'acquire').length;
+  assert.equal(acquires(), 1);
+  // lagged, then the server's close: the reason is shown, the page reconnects with its token and takes control back
+  rig.drop(4000, 'lagged', [{ type: 'lagged', skipped: 12 }]);
+  await page.waitForFunction(() => /disconnected: lagged.*12 messages behind.*close code 4000.*reconnecting in/.test(document.getElementById('rig-conn').textContent)
+    || /reconnected/.test(document.getElementById('rig-conn').textContent), null, { timeout: T });
+  assert.match(await page.textContent('#rig-log'), /disconnected: lagged; lagged: this view fell 12 messages behind .*\(close code 4000\); reconnecting in 0\.5 s \(and taking control back/);
+  await until(() => acquires() === 2, 'the page taking control back after the reconnect', T);
+  assert.equal(rig.hellos[rig.hellos.length - 1].token, 'good');
+  await page.waitForFunction(() => /you hold control/.test(document.getElementById('rig-role').textContent), null, { timeout: T });
+  assert.match(await page.textContent('#rig-log'), /reconnected: taking control back/);
+  // Dropped again while someone else takes control meanwhile: the page reconnects but leaves it.
+  const hellos = rig.hellos.length;
+  rig.drop(1011, 'server restarting');
+  rig.holder = { id: 99, name: 'bob' };
+  await page.waitForFunction(() => /control not taken back: bob#99 holds it now/.test(document.getElementById('rig-log').textContent), null, { timeout: T });
+  assert.equal(rig.hellos.length, hellos + 1);
+  assert.equal(acquires(), 2);
+  assert.match(await page.textContent('#rig-log'), /disconnected: server restarting \(close code 1011\)/);
+  // A log line's time is UTC (as the gateway identity's "since ... UTC").
+  const [text, t] = await page.$eval('#rig-log li', (li) => [li.textContent, Number(li.dataset.t)]);
+  assert.ok(text.startsWith(new Date(t).toISOString().slice(11, 19)), text);
+  await page.context().close();
+});
+
+test('item 4: an expired or wrong operator token falls back to a viewer; a replaced connection does not fight back', async () => {
+  const rig = mockRig();
+  const page = await open('#tab=rig', { rig });
+  await operator(page, rig);
+  rig.drop(1008, 'token expired', [{ type: 'error', code: 'unauthorized', message: 'signed token expired' }]);
+  await page.waitForFunction(() => /viewer/.test(document.getElementById('rig-role').textContent), null, { timeout: T });
+  assert.equal(rig.hellos[rig.hellos.length - 1].token, null, 'reconnected without the refused token');
+  assert.match(await page.textContent('#rig-log'), /disconnected: token expired; unauthorized: signed token expired \(close code 1008\); the operator token was refused: reconnecting as a viewer/);
+  assert.match(await page.textContent('#rig-conn'), /viewer: the operator token was refused/);
+  assert.equal(await page.textContent('#rig-holder'), 'nobody', 'the panel shows the server\'s state, not the old operator');
+  // A wrong token typed by the user: a viewer, told why.
+  await page.fill('#rig-token', 'bad');
+  await page.click('#rig-connect');
+  await page.waitForFunction(() => /viewer: the operator token was refused/.test(document.getElementById('rig-conn').textContent), null, { timeout: T });
+  assert.equal(rig.hellos[rig.hellos.length - 1].token, null);
+  // Replaced by another connection: said, and no reconnect.
+  rig.drop(4001, 'replaced by a newer connection');
+  await page.waitForFunction(() => /replaced by a newer connection \(close code 4001\); not reconnecting/.test(document.getElementById('rig-conn').textContent), null, { timeout: T });
+  await page.context().close();
+});
+
+test('links: a cut experiment, speed=warp and win=-1 are named; a 5000-digit value is not echoed whole', async () => {
+  let page = await open('#x=eyJuYW1lIjoi&speed=warp&win=-1');
+  const msg = await page.textContent('#link-msg');
+  assert.match(msg, /not complete JSON: was the link cut\?/);
+  assert.doesNotMatch(msg, /atob|unknown experiment/);
+  assert.match(msg, /speed=warp: must be one of/);
+  assert.match(msg, /win=-1: must be one of/);
+  await page.context().close();
+  page = await open('#x=%%%');
+  assert.match(await page.textContent('#link-msg'), /not valid base64url/);
+  await page.context().close();
+  page = await open(`#s=fig4&g=${'9'.repeat(5000)}`);
+  const m2 = await page.textContent('#link-msg');
+  assert.match(m2, /g=9{40}… \(5000 characters\)/);
+  assert.ok(m2.length < 1000, `message of ${m2.length} characters`);
+  await page.context().close();
+});
