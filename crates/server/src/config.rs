@@ -34,6 +34,13 @@ pub struct Config {
     pub tls: Option<crate::tls::TlsFiles>,
     /// Software limits (torque, link angle, velocity).
     pub limits: Limits,
+    /// The rig's own model (its reference model, or one fitted to it by `sea identify`): every
+    /// run's sampled loop must be stable on it, and on it with each of m1, m2 and k off by
+    /// `rig_model_margin` either way, whatever nominal model the run's controller is designed on
+    /// (`crate::runs::check_on_rig`).
+    pub rig_model: Params,
+    /// The relative margin on `rig_model` (0.1: every corner of +-10 % in m1, m2, k).
+    pub rig_model_margin: f64,
     /// No measurement for this long while `ready`/`enabled` -> fault.
     pub stale: Duration,
     /// The control holder loses control after this long without a command.
@@ -87,11 +94,16 @@ pub struct Config {
 
 impl Config {
     /// Defaults: generated operator token, `runs/`, `web/dist`, limits 0.2 N m, 3 rad, 300 rad/s,
-    /// stale 250 ms, idle 300 s, the fig4 controller for holding.
+    /// stale 250 ms, idle 300 s, the fig4 controller for holding, the bench of the paper (fig4's
+    /// plant) as the rig's model with a 10 % margin.
     pub fn new() -> Self {
-        let (hold, nominal) = match crate::runs::builtin("fig4") {
-            Ok(e) => (e.controller, e.nominal),
-            Err(_) => (ControllerConfig::default(), Params::default()),
+        let (hold, nominal, rig_model) = match crate::runs::builtin("fig4") {
+            Ok(e) => (e.controller, e.nominal, e.plant.params),
+            Err(_) => (
+                ControllerConfig::default(),
+                Params::default(),
+                Params::default(),
+            ),
         };
         Self {
             operator_token: generate_token(),
@@ -108,6 +120,8 @@ impl Config {
                 link_rad: 3.0,
                 velocity_rad_s: 300.0,
             },
+            rig_model,
+            rig_model_margin: 0.1,
             stale: Duration::from_millis(250),
             operator_idle: Duration::from_secs(300),
             hold,

@@ -87,6 +87,14 @@ struct Args {
     /// Software velocity limit.
     #[arg(long, value_name = "RAD_S")]
     max_velocity: Option<f64>,
+    /// The rig's own model, a JSON object {"m1","m2","k","b1","b2"} (SI: its reference model,
+    /// or the one `sea identify` fitted); every run must be stable on it (default: the bench of
+    /// the paper, fig4's plant).
+    #[arg(long, value_name = "FILE")]
+    rig_model: Option<PathBuf>,
+    /// Relative margin on --rig-model: runs must be stable with m1, m2 and k off by this much.
+    #[arg(long, default_value_t = 0.1, value_name = "FRACTION")]
+    rig_model_margin: f64,
     /// No log on stderr (the audit log in the runs directory is still written).
     #[arg(long)]
     quiet: bool,
@@ -120,8 +128,8 @@ enum TokenCmd {
         /// The holder's name, shown to everyone.
         #[arg(long)]
         name: String,
-        /// Valid for this long from --not-before: 90s, 30m, 2h, 7d (or seconds).
-        #[arg(long, default_value = "2h", value_parser = parse_secs)]
+        /// Valid for this long from --not-before: 90s, 30m, 2h, 7d (or seconds); at most 90d.
+        #[arg(long, default_value = "2h", value_parser = sea_server::tokens::parse_validity)]
         valid_for: u64,
         /// Not valid before this Unix time, s (default now).
         #[arg(long, value_name = "UNIX_S")]
@@ -140,21 +148,6 @@ enum TokenCmd {
         /// Where.
         file: PathBuf,
     },
-}
-
-fn parse_secs(s: &str) -> Result<u64, String> {
-    let (num, mult) = match s.chars().last() {
-        Some('s') => (&s[..s.len() - 1], 1),
-        Some('m') => (&s[..s.len() - 1], 60),
-        Some('h') => (&s[..s.len() - 1], 3600),
-        Some('d') => (&s[..s.len() - 1], 86_400),
-        _ => (s, 1),
-    };
-    num.parse::<u64>()
-        .ok()
-        .and_then(|n| n.checked_mul(mult))
-        .filter(|&n| n > 0)
-        .ok_or_else(|| format!("{s:?}: a duration like 90s, 30m, 2h, 7d"))
 }
 
 fn read_secret(f: &PathBuf) -> anyhow::Result<Vec<u8>> {
@@ -301,6 +294,18 @@ fn main() -> anyhow::Result<()> {
     if let Some(v) = a.max_velocity {
         cfg.limits.velocity_rad_s = v;
     }
+    if let Some(f) = &a.rig_model {
+        let text = std::fs::read_to_string(f).with_context(|| f.display().to_string())?;
+        cfg.rig_model =
+            serde_json::from_str(&text).with_context(|| format!("{}: rig model", f.display()))?;
+        if let Err(e) = cfg.rig_model.validate() {
+            bail!("{}: {e}", f.display());
+        }
+    }
+    if !(0.0..0.9).contains(&a.rig_model_margin) {
+        bail!("--rig-model-margin must be in [0, 0.9)");
+    }
+    cfg.rig_model_margin = a.rig_model_margin;
     cfg.log_stderr = !a.quiet;
     for (what, t) in [
         ("operator", Some(&cfg.operator_token)),

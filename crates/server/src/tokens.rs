@@ -18,6 +18,9 @@ use sha2::Sha256;
 pub const PREFIX: &str = "sea1.";
 /// Smallest secret accepted, bytes.
 pub const MIN_SECRET: usize = 16;
+/// Longest validity of a signed token (`exp - nbf`), s: 90 days. `sea-server token issue`
+/// refuses a longer `--valid-for`, and the server refuses a token that claims one.
+pub const MAX_VALIDITY_S: u64 = 90 * 86_400;
 
 /// What a signed token says.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -91,6 +94,9 @@ pub fn verify(
         .ok()
         .and_then(|b| serde_json::from_slice(&b).ok())
         .ok_or(TokenError::Invalid)?;
+    if claims.exp.saturating_sub(claims.nbf) > MAX_VALIDITY_S {
+        return Err(TokenError::Invalid);
+    }
     if now_s < claims.nbf {
         return Err(TokenError::NotYet);
     }
@@ -101,6 +107,28 @@ pub fn verify(
         return Err(TokenError::Revoked);
     }
     Ok(claims)
+}
+
+/// A validity like `90s`, `30m`, `2h`, `7d` (or bare seconds), positive and at most
+/// [`MAX_VALIDITY_S`].
+pub fn parse_validity(s: &str) -> Result<u64, String> {
+    let (num, mult) = match s.chars().last() {
+        Some('s') => (&s[..s.len() - 1], 1),
+        Some('m') => (&s[..s.len() - 1], 60),
+        Some('h') => (&s[..s.len() - 1], 3600),
+        Some('d') => (&s[..s.len() - 1], 86_400),
+        _ => (s, 1),
+    };
+    let n = num
+        .parse::<u64>()
+        .ok()
+        .and_then(|n| n.checked_mul(mult))
+        .filter(|&n| n > 0)
+        .ok_or_else(|| format!("{s:?}: a duration like 90s, 30m, 2h, 7d"))?;
+    if n > MAX_VALIDITY_S {
+        return Err(format!("{s:?}: at most {} days", MAX_VALIDITY_S / 86_400));
+    }
+    Ok(n)
 }
 
 /// 128 random bits from the OS, as hex (token ids, generated secrets and static tokens).
@@ -200,6 +228,25 @@ mod tests {
                 Err(TokenError::Invalid),
                 "{bad}"
             );
+        }
+        // A token claiming more than the longest validity is refused, however it was signed.
+        let long = Claims {
+            exp: 1000 + MAX_VALIDITY_S + 1,
+            ..c.clone()
+        };
+        assert_eq!(
+            verify(secret, &issue(secret, &long), 1500, |_| false),
+            Err(TokenError::Invalid)
+        );
+        for (v, want) in [
+            ("2h", Ok(7200)),
+            ("90d", Ok(MAX_VALIDITY_S)),
+            ("91d", Err(())),
+            ("99999999999d", Err(())),
+            ("0s", Err(())),
+            ("x", Err(())),
+        ] {
+            assert_eq!(parse_validity(v).map_err(|_| ()), want, "{v}");
         }
         assert_eq!(random_hex().len(), 32);
         assert_ne!(random_hex(), random_hex());

@@ -49,12 +49,15 @@ fn error_msg(e: &ProtoError, id: Option<u64>) -> Frame {
     to_text(&ServerToUi::Error(ErrorMsg::from_error(e, id, None)))
 }
 
-/// Best-effort `id` of a frame that failed to parse, for the error reply.
-fn guess_id(text: &str) -> Option<u64> {
-    serde_json::from_str::<serde_json::Value>(text)
-        .ok()?
-        .get("id")?
-        .as_u64()
+/// Best-effort `id` of a frame that failed to parse, for the error reply: read without
+/// evaluating the other fields, so a frame whose other numbers overflow (`1e999`) or whose
+/// fields are unknown still gets its `id` back.
+pub fn guess_id(text: &str) -> Option<u64> {
+    #[derive(serde::Deserialize)]
+    struct IdOnly {
+        id: Option<u64>,
+    }
+    serde_json::from_str::<IdOnly>(text).ok()?.id
 }
 
 /// True if `token` may see lab data (REST): anyone when no viewer token is configured, else the
@@ -426,6 +429,26 @@ async fn writer(
         match tokio::time::timeout(timeout, sink.send(Message::Text(text))).await {
             Ok(Ok(())) => {}
             _ => return,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_id_of_a_bad_frame_is_read_when_it_can_be() {
+        for (frame, want) in [
+            (
+                r#"{"type":"start_run","id":7,"experiment":{"duration_s":1e999}}"#,
+                Some(7),
+            ),
+            (r#"{"duration_s":1e999,"id":8,"type":"arm"}"#, Some(8)),
+            (r#"{"type":"nope","id":9}"#, Some(9)),
+            (r#"{"type":"arm","id":1e999}"#, None),
+            (r#"{"type":"arm","id":"x"}"#, None),
+            ("not json", None),
+        ] {
+            assert_eq!(super::guess_id(frame), want, "{frame}");
         }
     }
 }

@@ -361,3 +361,67 @@ fn foxglove_connections_count_in_the_client_limit() {
         drop(held);
     });
 }
+
+/// Item 8: a 503 on a reserved slot carries the security headers; a refused hello (UI or
+/// gateway), a revoked signed token, are closed with 1008 and the reason; a frame with `1e999`
+/// gets its error with its `id`.
+#[test]
+fn refusals_carry_headers_and_closes_say_why() {
+    let full = server(|c| {
+        c.max_connections = 1;
+        c.gateway_reserve = 1;
+    });
+    block_on(async {
+        let _held = idle_sockets(1, "127.0.0.1", full.addr, &full.state.conns).await;
+        let r = http_get(&full, "/api/health").await;
+        assert!(r.starts_with("HTTP/1.1 503"), "{r:.100}");
+        let o = r.to_ascii_lowercase();
+        for h in [
+            "content-security-policy:",
+            "x-frame-options: deny",
+            "nosniff",
+        ] {
+            assert!(o.contains(h), "503 without {h}: {r:.400}");
+        }
+    });
+    full.stop();
+    let srv = server(|c| c.token_secret = Some(b"0123456789abcdef0123".to_vec()));
+    block_on(async {
+        let mut c = Ui::raw(&srv.ui_url()).await;
+        c.send(Message::Text(
+            json!({"type":"hello","protocol":1,"token":"wrong-token"})
+                .to_string()
+                .into(),
+        ))
+        .await
+        .unwrap();
+        let (code, why) = close_of(&mut c, 20).await.expect("a close frame");
+        assert_eq!(code, 1008);
+        assert!(why.contains("wrong or missing token"), "{why}");
+
+        let mut g = Ui::raw(&srv.gateway_url()).await;
+        let hello = json!({"type":"hello","protocol":1,"token":"wrong-token","rig":{"name":"x",
+            "kind":"sim","motor_counts_per_rev":8192,"link_counts_per_rev":4096,"ts_s":0.0005,
+            "torque_limit_nm":0.2,"watchdog_s":0.01}});
+        g.send(Message::Text(hello.to_string().into()))
+            .await
+            .unwrap();
+        let (code, why) = close_of(&mut g, 20).await.expect("a close frame");
+        assert_eq!(code, 1008);
+        assert!(why.contains("gateway token"), "{why}");
+
+        let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+        op.send_text(
+            r#"{"type":"start_run","id":5,"experiment":{"duration_s":1e999}}"#.to_string(),
+        )
+        .await;
+        let r = op.until(|m| m["type"] == "error", 20).await;
+        assert_eq!(r["id"], 5, "{r}");
+
+        let (t, jti) = signed(&srv, 3600);
+        let mut v = Ui::connect(&srv.ui_url(), Some(&t), "v").await;
+        std::fs::write(srv.state.revoked_path(), format!("{jti}\n")).unwrap();
+        let (code, why) = close_of(&mut v.ws, 30).await.expect("a close frame");
+        assert_eq!((code, why.as_str()), (1008, "signed token revoked"));
+    });
+}
