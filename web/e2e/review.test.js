@@ -275,3 +275,28 @@ test('links: a cut experiment, speed=warp and win=-1 are named; a 5000-digit val
   assert.ok(m2.length < 1000, `message of ${m2.length} characters`);
   await page.context().close();
 });
+
+test('item 7: on a phone every control is a 24 px tap target, SVG labels keep their size, the identification table scrolls in its box', async () => {
+  const page = await open('#s=fig4', { viewport: { width: 390, height: 844 }, tools: true });
+  await page.waitForFunction(() => window.seaDesign?.data && document.querySelector('#design [data-pole]'), null, { timeout: T });
+  const small = await page.evaluate(() => {
+    const out = [];
+    for (const e of document.querySelectorAll('button, select, input, a[href], [tabindex="0"], [data-pole], summary')) {
+      const r = e.getBoundingClientRect();
+      if (r.width <= 2 || r.height <= 2 || e.closest('[hidden]')) continue; // not shown, or visually hidden (the file input inside its label)
+      if (r.width < 24 || r.height < 24) out.push(`${e.tagName}#${e.id}.${e.className?.baseVal ?? e.className} ${r.width.toFixed(1)}x${r.height.toFixed(1)}`);
+    }
+    return out;
+  });
+  assert.deepEqual(small, [], 'controls under 24 x 24 px');
+  // Every SVG label on screen at least 9 px, whatever its viewBox (the Bode plot's is 860 units wide).
+  const fonts = await page.evaluate(() => [...document.querySelectorAll('svg[viewBox]')].filter((s) => s.querySelector('text') && s.getBoundingClientRect().width > 0).map((s) => {
+    const k = s.getBoundingClientRect().width / s.viewBox.baseVal.width;
+    return [s.id, Math.min(...[...s.querySelectorAll('text')].map((t) => parseFloat(getComputedStyle(t).fontSize) * k))];
+  }));
+  assert.ok(fonts.length >= 3, JSON.stringify(fonts));
+  for (const [id, px] of fonts) assert.ok(px >= 9, `${id}: smallest label ${px.toFixed(1)} px on screen`);
+  const [overflow, wrap] = await page.$eval('#ident-table', (t) => [getComputedStyle(t.parentElement).overflowX, t.parentElement.className]);
+  assert.equal(wrap, 'ident-table-wrap'); assert.equal(overflow, 'auto');
+  await page.context().close();
+});

@@ -3,6 +3,7 @@
 // the Bode curves of disturbance -> error for PRC and DFC. Every number comes from sea-core in
 // WebAssembly (designView / designLocus / designLoop): the sampled loop that actually runs.
 import { pythonScript } from './design-export.js';
+import { keepLegible, svgScale } from './legible.js';
 
 const NS = 'http://www.w3.org/2000/svg';
 export const BODE_POINTS = 200; // the page's grid: `sea bode --points 200` gives the same frequencies
@@ -126,6 +127,8 @@ export class DesignView {
     r.querySelector('#d-pair').addEventListener('click', () => { if (this.joinComplex(this.selected)) this.poleChanged(true); });
     r.querySelector('#d-real').addEventListener('click', () => { if (this.splitReal(this.selected)) this.poleChanged(true); });
     this.setupSDrag(); this.setupZDrag();
+    // phone widths: labels at their CSS size, pole circles at least 24 px across (a tap target)
+    keepLegible(this.s.svg, () => { if (this.data) this.drawS(); }); keepLegible(this.z.svg); keepLegible(this.b.svg);
     // The view belongs to the simulation: hidden with it while the Rig tab is shown.
     const main = document.querySelector('main');
     if (main) new MutationObserver(() => { this.root.hidden = main.hidden; }).observe(main, { attributes: true, attributeFilter: ['hidden'] });
@@ -316,7 +319,7 @@ export class DesignView {
     const out = sp.length - sp.filter(inView).length;
     if (out) el('text', { x: A.pad.l + 4, y: A.pad.t + 12, class: 'd-tick' }, g).textContent = `${out} faster loop poles (observer, filters) left of the view`;
     this.poles.forEach((p, i) => {
-      const c = el('circle', { cx: A.X(p.re), cy: A.Y(p.im), r: 7, class: 'd-pole' + (i === this.selected ? ' sel' : ''), 'data-pole': i, tabindex: 0,
+      const c = el('circle', { cx: A.X(p.re), cy: A.Y(p.im), r: Math.max(7, 12.5 / svgScale(A.svg)), class: 'd-pole' + (i === this.selected ? ' sel' : ''), 'data-pole': i, tabindex: 0,
         role: 'slider', 'aria-label': `design pole ${i + 1}: ${p.im ? `${p.re} ${p.im < 0 ? '−' : '+'} ${Math.abs(p.im)}j` : p.re} rad/s${p.im ? ' (conjugate pair)' : ' (real)'}`,
         'aria-valuenow': p.re, 'aria-valuetext': `${p.re}${p.im ? ` ± ${Math.abs(p.im)}j` : ''} rad/s` }, g);
       c.dataset.re = String(p.re); c.dataset.im = String(p.im);

@@ -91,7 +91,7 @@ export function mountIdent(root, { identDesign, identSimulate, useNominal }) {
   root.append(el('details', { id: 'ident-details' },
     el('summary', { text: 'Identify the model of a simulated actuator (m1, m2, k, b1, b2, friction from u, q1, q2)' }),
     el('p', { class: 'msg', text: 'Set the truth plant; the page designs the identification experiment (a multisine link reference under a gentle DFC loop, 10 s), runs it here, and fits the parameters with 95 % intervals from the torque and the two encoder positions only (docs/identification.md). The intervals cover noise, not the method\'s small deterministic errors, so with fine encoders (8192/4096) they can miss the truth by a fraction of a percent. The measured FRF leaves the linear model where Coulomb friction matters (the slow components).' }),
-    form, el('div', { class: 'runbar' }, run, use, save, msg), table, canvas));
+    form, el('div', { class: 'runbar' }, run, use, save, msg), el('div', { class: 'ident-table-wrap', role: 'region', 'aria-label': 'Identified parameters (the table scrolls sideways on a narrow screen)', tabindex: '0' }, table), canvas));
   let fitted = null;
   const experiment = () => {
     const p = structuredClone(plant);

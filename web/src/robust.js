@@ -11,6 +11,8 @@
 // map file (`sea map --out`, `sea map merge`, a shard, this view's export) opens and draws; the
 // settings are in the page's link (`map=`).
 
+import { keepLegible } from './legible.js';
+
 const FACTORS = [
   ['m2', 'link inertia m2'], ['m1', 'motor inertia m1'], ['k', 'spring stiffness k'], ['friction', 'friction levels'],
   ['load', 'disturbance load'], ['encoder', 'encoder resolution'], ['dob', 'DOb bandwidth g'],
@@ -141,6 +143,7 @@ export class RobustView {
       el('label', { for: 'r-slice', id: 'r-slice-label' }, 'Slice ', el('select', { id: 'r-slice' }))));
     this.svg = svg('svg', { id: 'r-map', viewBox: '0 0 600 300', role: 'img', tabindex: '0', 'aria-label': 'Heat map: no map computed yet', 'aria-describedby': 'r-cell' });
     r.append(el('figure', { class: 'r-fig' }, this.svg));
+    keepLegible(this.svg); // labels at their CSS size on a phone (the map's viewBox is wider than the screen)
     r.append(el('p', { id: 'r-cell', class: 'r-cell', 'aria-live': 'polite', text: 'Hover a cell for its values; click it (or focus the map, move with the arrow keys, Enter) to run it in the lab with its PRC and DFC twins.' }));
     r.append(el('div', { id: 'r-summary', class: 'r-summary', role: 'region', 'aria-label': 'Summary per law', tabindex: '0' }));
     r.dataset.state = 'idle';
