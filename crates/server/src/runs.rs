@@ -108,7 +108,7 @@ pub fn check_poles(poles: &[sea_core::gains::Pole], ts_s: f64) -> Result<(), Pro
     let max = MAX_POLE_TS / ts_s;
     for (i, p) in poles.iter().enumerate() {
         let m = p.re.hypot(p.im);
-        if !(m <= max) {
+        if m.is_nan() || m > max {
             return Err(ProtoError::new(
                 ErrorCode::OutOfRange,
                 format!(
@@ -202,11 +202,13 @@ pub fn check_reference(
     for i in 0..=n {
         let t = (i as f64 * dt).min(d);
         let r = e.reference.eval(t);
-        if !(r[0].abs() <= q.0) {
-            q = (r[0].abs(), t);
+        // NaN counts as beyond every limit.
+        let size = |x: f64| if x.is_nan() { f64::INFINITY } else { x.abs() };
+        if size(r[0]) > q.0 {
+            q = (size(r[0]), t);
         }
-        if !(r[1].abs() <= v.0) {
-            v = (r[1].abs(), t);
+        if size(r[1]) > v.0 {
+            v = (size(r[1]), t);
         }
     }
     let out = |what: &str, val: f64, t: f64, unit: &str, lim: f64, flag: &str| {
@@ -217,7 +219,7 @@ pub fn check_reference(
     };
     match e.controller.mode {
         sea_core::controller::Mode::Position => {
-            if !(q.0 <= lim.link_rad) {
+            if q.0 > lim.link_rad {
                 return Err(out(
                     "position",
                     q.0,
@@ -227,7 +229,7 @@ pub fn check_reference(
                     "--max-link-rad",
                 ));
             }
-            if !(v.0 <= lim.velocity_rad_s) {
+            if v.0 > lim.velocity_rad_s {
                 return Err(out(
                     "velocity",
                     v.0,
@@ -239,7 +241,7 @@ pub fn check_reference(
             }
         }
         sea_core::controller::Mode::Force => {
-            if !(q.0 <= lim.torque_nm) {
+            if q.0 > lim.torque_nm {
                 return Err(out(
                     "spring torque",
                     q.0,
@@ -407,15 +409,10 @@ mod tests {
         }
         // The same through the overrides of start_run.
         let o: Overrides = serde_json::from_str(r#"{"poles":[1e300,-100,-100,-100]}"#).unwrap();
-        let err = prepare_run(
-            &Config::new(),
-            &rig(),
-            &serde_json::json!("fig4"),
-            Some(&o),
-            "op#1",
-        )
-        .err()
-        .expect("refused");
+        let fig4 = serde_json::json!("fig4");
+        let Err(err) = prepare_run(&Config::new(), &rig(), &fig4, Some(&o), "op#1") else {
+            panic!("poles 1e300 in the overrides accepted");
+        };
         assert!(
             err.message.starts_with("controller.poles[0]: |p| = 1e300"),
             "{}",

@@ -433,6 +433,15 @@ async fn writer(
     }
 }
 
+/// Aborts the task when dropped, so a reader that ends for any reason takes its writer along.
+struct AbortOnDrop(tokio::task::JoinHandle<()>);
+
+impl Drop for AbortOnDrop {
+    fn drop(&mut self) {
+        self.0.abort();
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #[test]
@@ -450,14 +459,5 @@ mod tests {
         ] {
             assert_eq!(super::guess_id(frame), want, "{frame}");
         }
-    }
-}
-
-/// Aborts the task when dropped, so a reader that ends for any reason takes its writer along.
-struct AbortOnDrop(tokio::task::JoinHandle<()>);
-
-impl Drop for AbortOnDrop {
-    fn drop(&mut self) {
-        self.0.abort();
     }
 }
