@@ -31,4 +31,13 @@ pub trait Board {
     /// A monotonic clock, µs since an arbitrary origin, that never goes backwards (e.g. a 32-bit
     /// timer at 1 MHz extended by its overflow interrupt). The watchdog runs on it.
     fn now_us(&mut self) -> u64;
+    /// A simulated board's world moves on by one sample (the protocol firmware calls it before
+    /// each tick but the first); `run_sample`: which sample of the run (for disturbances played
+    /// from the run's start), `None` outside a run. Hardware: nothing (the default).
+    fn advance_world(&mut self, run_sample: Option<u64>) {
+        let _ = run_sample;
+    }
+    /// A simulated board's world goes back to its initial state, at rest (the emulated device's
+    /// `home_when_disabled`). Hardware: nothing (the default).
+    fn home(&mut self) {}
 }

@@ -462,6 +462,11 @@ impl<B: Board, const N: usize> Device<B, N> {
     pub fn torque_nm(&self) -> f64 {
         self.u
     }
+    /// The encoder positions of the last tick, counts (the board's counters extended to 64
+    /// bits), motor and link.
+    pub fn counts(&self) -> [i64; 2] {
+        self.pos
+    }
     /// Counters since the device was made.
     pub fn stats(&self) -> Stats {
         self.stats

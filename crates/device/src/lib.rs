@@ -11,6 +11,9 @@
 //!   position and velocity limits and a heartbeat watchdog (no valid host frame for
 //!   [`DeviceConfig::heartbeat_timeout_s`] -> power off, torque zero), and records every sample
 //!   in a fixed-capacity [`TelemetryRing`] for the host to drain.
+//! - [`firmware::Firmware`]: the device side of the device protocol around a [`Device`]: bytes
+//!   from the host in, frames out, driven by the board's timer or the host's ticks. Every
+//!   firmware (the gateway's emulated device, the QEMU firmware, a real board's) is this code.
 //! - [`sim::SimBoard`] (feature `sim`): a board backed by the core's truth plant, for tests, the
 //!   emulated device behind the serial gateway, and the QEMU firmware.
 //!
@@ -46,6 +49,7 @@ extern crate alloc;
 pub mod board;
 pub mod device;
 pub mod error;
+pub mod firmware;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod telemetry;
@@ -53,4 +57,5 @@ pub mod telemetry;
 pub use board::{Board, Counts};
 pub use device::{rad_per_count, Device, DeviceConfig, State, Stats};
 pub use error::{BoardError, DeviceError, Fault, Setting};
+pub use firmware::{Firmware, FirmwareConfig, Sink};
 pub use telemetry::{Digest, Record, TelemetryRing};

@@ -169,3 +169,78 @@ impl Board for SimBoard {
         self.k * self.ts_us
     }
 }
+
+/// The truth plant as the world of a protocol firmware ([`crate::firmware::Firmware`]): a
+/// [`SimBoard`] without disturbances of its own, whose world plays the experiment's link-side
+/// disturbances from the run's first sample (as the offline simulation and the gateway's
+/// simulated rig do), and can be put back at rest ([`Board::home`]). Its clock is the sample
+/// count; a board with a clock of its own (a wall clock, a hardware timer) wraps it.
+#[derive(Debug, Clone)]
+pub struct SimWorld {
+    board: SimBoard,
+    plant: PlantConfig,
+    disturbances: Vec<Disturbance>,
+    ts_s: f64,
+}
+
+impl SimWorld {
+    /// The world of experiment-like parts: `plant` (with encoders), link-side `disturbances`
+    /// (motor-side ones are refused: a rig's hand is on the link), sample time `ts_s`.
+    pub fn new(
+        plant: &PlantConfig,
+        disturbances: &[Disturbance],
+        ts_s: f64,
+    ) -> Result<Self, CoreError> {
+        if disturbances
+            .iter()
+            .any(|d| d.side == sea_core::experiment::Side::Motor)
+        {
+            return Err(CoreError::OutOfRange {
+                what: "disturbances",
+                rule: "a simulated world plays link-side disturbances only",
+                value: 0.0,
+            });
+        }
+        Ok(Self {
+            board: SimBoard::new(plant, &[], ts_s)?,
+            plant: plant.clone(),
+            disturbances: disturbances.to_vec(),
+            ts_s,
+        })
+    }
+
+    /// The board inside (exact state, torque and power for tests and shells).
+    pub fn sim(&self) -> &SimBoard {
+        &self.board
+    }
+}
+
+impl Board for SimWorld {
+    fn read_encoders(&mut self) -> Result<Counts, BoardError> {
+        self.board.read_encoders()
+    }
+    fn write_torque(&mut self, torque_nm: f64) -> Result<(), BoardError> {
+        self.board.write_torque(torque_nm)
+    }
+    fn set_power(&mut self, on: bool) -> Result<(), BoardError> {
+        self.board.set_power(on)
+    }
+    fn now_us(&mut self) -> u64 {
+        self.board.now_us()
+    }
+    fn advance_world(&mut self, run_sample: Option<u64>) {
+        let link = match run_sample {
+            Some(k) => external_torque(&self.disturbances, k as f64 * self.ts_s).link_nm,
+            None => 0.0,
+        };
+        if link != 0.0 {
+            let _ = self.board.push_link(link, 1);
+        }
+        self.board.advance();
+    }
+    fn home(&mut self) {
+        if let Ok(b) = SimBoard::new(&self.plant, &[], self.ts_s) {
+            self.board = b;
+        }
+    }
+}
