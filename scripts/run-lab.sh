@@ -7,8 +7,10 @@
 #   SEA_OPERATOR_TOKEN=... scripts/run-lab.sh   # fixed token (else a random one)
 #   RIG=emulated scripts/run-lab.sh     # the emulated device behind a pty (docs/device-protocol.md):
 #                                       # page -> server -> gateway -> serial -> device
+#   RIG=qemu scripts/run-lab.sh         # the firmware in QEMU (scripts/qemu-rig.sh, docs/device.md):
+#                                       # page -> server -> gateway -> serial:PTY -> UART -> firmware
 #
-# Ctrl-C stops both. Runs are recorded under runs/ (gitignored). See docs/server.md.
+# Ctrl-C stops them all. Runs are recorded under runs/ (gitignored). See docs/server.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -19,7 +21,8 @@ RIG="${RIG:-sim}"
 case "$RIG" in
   sim) RIG_ARGS=(--sim) ;;
   emulated) RIG_ARGS=(--rig emulated --lockstep) ;;
-  *) echo "RIG=sim|emulated, got $RIG" >&2; exit 2 ;;
+  qemu) RIG_ARGS=() ;; # set once the firmware's pty is known (below)
+  *) echo "RIG=sim|emulated|qemu, got $RIG" >&2; exit 2 ;;
 esac
 WEB_DIR="${WEB_DIR:-web/dist}"
 RUNS_DIR="${RUNS_DIR:-runs}"
@@ -55,6 +58,27 @@ for _ in $(seq 1 100); do
   sleep 0.1
 done
 
+if [[ "$RIG" == qemu ]]; then
+  # The firmware in QEMU; its UART's pty is the serial port (its first line of output).
+  QEMU_RIG_LOG="${QEMU_RIG_LOG:-${TMPDIR:-/tmp}/sea-qemu-rig.log}"
+  export QEMU_RIG_LOG
+  rig_out="$(mktemp)"
+  bash scripts/qemu-rig.sh >"$rig_out" &
+  pids+=($!)
+  for _ in $(seq 1 1200); do
+    [[ -s "$rig_out" ]] && break
+    kill -0 "${pids[-1]}" 2>/dev/null || { echo "the QEMU rig did not start" >&2; exit 1; }
+    sleep 0.1
+  done
+  PTY="$(head -n 1 "$rig_out")"
+  rm -f "$rig_out"
+  [[ -n "$PTY" ]] || { echo "the QEMU rig printed no pty" >&2; exit 1; }
+  echo "firmware in QEMU on $PTY (its log: $QEMU_RIG_LOG)" >&2
+  # QEMU sends each UART byte with a system call: the firmware runs at about 0.3x the host's
+  # clock (docs/device.md), so a sample may take longer than a hardware link's timeout.
+  RIG_ARGS=(--rig "serial:$PTY,timeout_ms=1000")
+fi
+
 "$BIN/sea-gateway" "${RIG_ARGS[@]}" --experiment "$EXPERIMENT" --server "ws://127.0.0.1:$PORT/ws/gateway" &
 pids+=($!)
 
@@ -63,9 +87,9 @@ cat <<MSG
   sea-lab is running
     page:            http://127.0.0.1:$PORT/
     operator token:  $SEA_OPERATOR_TOKEN
-    gateway:         sea-gateway ${RIG_ARGS[*]} --experiment $EXPERIMENT (pid ${pids[1]})
+    gateway:         sea-gateway ${RIG_ARGS[*]} --experiment $EXPERIMENT (pid ${pids[-1]})
     REST:            http://127.0.0.1:$PORT/api/status  /api/runs
-  Ctrl-C stops both.
+  Ctrl-C stops them all.
 
 MSG
 wait -n "${pids[@]}"

@@ -4,11 +4,18 @@
 # device run natively (`cargo run -p sea-device --example qemu_native`): every line but the
 # firmware's `#` measurement lines must match, i.e. the same samples and the same digest of all
 # records bit for bit. Then the panic path: a panic with the power stage on must switch it off.
+# Then the same binary as a rig (scripts/qemu-rig.sh: the device protocol on its UART, its
+# control tick on the CMSDK timer's interrupt), checked through the gateway's link code over
+# QEMU's pty (`cargo run -p sea-gateway --example qemu_chain`): line noise counted, a fig4
+# controller-on-device run bit-identical to the offline simulation, a gateway killed mid-run ->
+# the firmware's watchdog switches the power stage off (its own report, checked below).
+# SEA_QEMU_CHAIN_SECONDS (default 12) sets the length of the fig4 run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${TMPDIR:-/tmp}/sea-firmware.$$
 mkdir -p "$out"
-trap 'rm -rf "$out"' EXIT
+rig=
+trap '[[ -n $rig ]] && kill $rig 2>/dev/null; rm -rf "$out"' EXIT
 
 cargo fmt --check --manifest-path firmware/qemu/Cargo.toml
 (cd firmware/qemu && cargo build --quiet --release)
@@ -34,3 +41,22 @@ if [ "$rc" -ne 1 ] || [ "$(tail -n 1 "$out/panic.txt")" != "panic: power stage o
   exit 1
 fi
 echo "panic handler: power stage off, exit 1"
+
+cargo build --quiet -p sea-gateway --example qemu_chain
+QEMU_RIG_LOG="$out/rig.log" bash scripts/qemu-rig.sh --no-build >"$out/rig.pty" &
+rig=$!
+for _ in $(seq 1 100); do [[ -s "$out/rig.pty" ]] && break; sleep 0.1; done
+pty=$(head -n 1 "$out/rig.pty")
+[[ -n $pty ]] || { echo "the QEMU rig printed no pty" >&2; exit 1; }
+timeout 170 target/debug/examples/qemu_chain check "$pty" "${SEA_QEMU_CHAIN_SECONDS:-12}"
+kill $rig; wait $rig 2>/dev/null || true; rig=
+# The firmware's own account of the kill: its watchdog (100 ms, the hello's watchdog_ms) on its
+# own clock, at most one sample (500 us) late, and the enable pin read back off.
+line=$(grep -m1 '^# fault 1 watchdog' "$out/rig.log" || true)
+us=$(sed -n 's/.*: \([0-9]*\) us after the last host frame.*/\1/p' <<<"$line")
+if [[ -z $us || $us -lt 100000 || $us -gt 100500 || $line != *"power stage off" ]]; then
+  echo "watchdog after the kill: ${line:-no fault reported}" >&2
+  cat "$out/rig.log" >&2
+  exit 1
+fi
+echo "firmware watchdog after the kill: $us us of silence on its own clock, power stage off (read back)"

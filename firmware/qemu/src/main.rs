@@ -7,6 +7,9 @@
 //! lines starting with `#`, what it measured: SysTick ticks per `Device::tick` (instructions under
 //! `-icount`), heap use, allocations after start, stack high-water mark.
 //!
+//! With the semihosting argument `uart` it is a rig instead ([`rig`]): the device protocol on
+//! UART0 with the control tick on timer 0's interrupt (scripts/qemu-rig.sh).
+//!
 //! No `core::fmt`: numbers are printed by hand ([`out`]); the panic handler switches the power
 //! stage off (the enable pin is the MPS2 FPGAIO LED0 register) before reporting.
 
@@ -16,13 +19,15 @@
 extern crate alloc;
 
 mod case;
+mod hw;
 mod out;
+mod rig;
 
 use core::alloc::{GlobalAlloc, Layout};
 use core::mem::MaybeUninit;
 use core::sync::atomic::{AtomicUsize, Ordering};
 use cortex_m::peripheral::{syst::SystClkSource, SYST};
-use cortex_m_rt::entry;
+use cortex_m_rt::{entry, exception};
 use cortex_m_semihosting::debug;
 use embedded_alloc::LlffHeap;
 use sea_device::sim::SimBoard;
@@ -30,7 +35,7 @@ use sea_device::{Board, BoardError, Counts, Device, Digest, Record};
 
 /// The heap: where `start_on_device` builds the controller (its config's `Vec` of poles, the
 /// reference) and the board its disturbance list. Nothing allocates after the start.
-const HEAP_BYTES: usize = 16 * 1024;
+const HEAP_BYTES: usize = 32 * 1024;
 static mut HEAP_MEM: [MaybeUninit<u8>; HEAP_BYTES] = [MaybeUninit::uninit(); HEAP_BYTES];
 
 /// The heap, counting allocations (so the firmware can show that the loop makes none) and the
@@ -194,6 +199,10 @@ fn main() -> ! {
     cp.SYST.clear_current();
     cp.SYST.enable_counter();
 
+    if cmdline_has(b"uart") {
+        rig::run(cmdline_has(b"host-clocked"), &mut cp.NVIC);
+    }
+
     let c = case::fig4();
     let board = match SimBoard::new(&c.plant, &c.disturbances, c.controller.ts_s) {
         Ok(sim) => QemuBoard { sim },
@@ -329,6 +338,16 @@ fn main() -> ! {
     debug::exit(debug::EXIT_SUCCESS);
     loop {
         cortex_m::asm::wfi();
+    }
+}
+
+/// The interrupts (no PAC: cortex-m-rt points every line here, `irqn` says which).
+#[exception]
+unsafe fn DefaultHandler(irqn: i16) {
+    match irqn {
+        8 => rig::on_timer(),
+        0 => rig::on_uart_rx(),
+        _ => {}
     }
 }
 
