@@ -114,6 +114,9 @@ pub struct SerialRig {
     dev_seq_known: bool,
     /// When the newest sample the device sent arrived (the reader's stamp).
     fresh_at: Instant,
+    /// The `fresh_at` of the silence last counted as a timeout (a free-running device's
+    /// silence is one trip, however many ticks fail during it).
+    tripped: Option<Instant>,
     /// The newest measurement not yet read (free-running).
     newest: Option<Meas>,
     /// Device samples skipped by the last read, for [`Rig::take_skipped`].
@@ -173,6 +176,7 @@ impl SerialRig {
             dev_seq: 0,
             dev_seq_known: false,
             fresh_at: now,
+            tripped: None,
             newest: None,
             skipped: 0,
             free,
@@ -336,6 +340,7 @@ impl SerialRig {
         self.send(&HostToDevice::Command(Command::Enable))?;
         self.cod = true;
         self.samples.clear();
+        self.newest = None;
         Ok(())
     }
 
@@ -353,6 +358,9 @@ impl SerialRig {
     /// The device's run ended: back to host-in-the-loop (holding with the server's loop).
     fn back_to_host(&mut self) -> anyhow::Result<()> {
         self.cod = false;
+        // The device's measurements numbered on during its run: a fresh start, none skipped.
+        self.dev_seq_known = false;
+        self.newest = None;
         self.to_idle()?;
         if self.enabled {
             self.power_on()?;
@@ -503,6 +511,8 @@ impl SerialRig {
     /// of a free-running device, this tick's of a host-clocked one), the rest handled.
     fn on_device(&mut self, at: Instant, ev: DeviceEvent) -> anyhow::Result<()> {
         match ev {
+            // During a device run its telemetry is the stream (a measurement says it is alive).
+            DeviceEvent::Meas(_) if self.cod => self.fresh_at = at,
             DeviceEvent::Meas(m) if self.free => {
                 let after = match self.newest {
                     Some(n) => Some(n.seq),
@@ -609,7 +619,10 @@ impl SerialRig {
             match link.recv_stamped(left) {
                 Some((at, ev)) => self.on_device(at, ev)?,
                 None => {
-                    self.health.meas_timeouts.fetch_add(1, Relaxed);
+                    if !self.free || self.tripped != Some(self.fresh_at) {
+                        self.health.meas_timeouts.fetch_add(1, Relaxed);
+                        self.tripped = Some(self.fresh_at);
+                    }
                     anyhow::bail!(
                         "no measurement from the device within {} ms (the link's timeout)",
                         timeout.as_millis()

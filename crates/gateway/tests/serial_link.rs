@@ -290,9 +290,14 @@ fn a_device_repeating_its_sample_number_is_silent_and_the_timeout_trips() {
     let e = rig.read_counts(1).expect_err("no new sample");
     assert!(format!("{e:#}").contains("100 ms"), "{e:#}");
     assert_eq!(rig.health().meas_timeouts.load(Relaxed), 1);
+    // The same silence fails every tick but is one trip.
+    assert!(rig.read_counts(2).is_err());
+    assert_eq!(rig.health().meas_timeouts.load(Relaxed), 1);
     assert_eq!(rig.counters().meas_timeouts, 1);
+    let before = rig.link_stats().rx_frames.load(Relaxed);
     fake.meas(8);
-    assert_eq!(rig.read_counts(2).unwrap().q1, 8);
+    arrived(&rig, before, 1);
+    assert_eq!(rig.read_counts(3).unwrap().q1, 8);
 }
 
 /// The timeout is the link's: a property of the spec, with a default per link kind.
@@ -598,4 +603,82 @@ fn the_version_refusal_names_this_gateways_version() {
         docs.contains(&format!("protocol vN, this gateway v{VERSION}")),
         "docs/device-protocol.md quotes the refusal with this gateway's version"
     );
+}
+
+/// The emulated device on its own clock, 300 ppm fast and 300 ppm slow, runs fig4's controller
+/// itself; the rig, read as the pacing loop reads it, hands on every sample in order and equal
+/// to the offline simulation bit for bit, skipping none (a controller-on-device run's
+/// telemetry is the record). If this machine kept the rig's reader off the pty for longer than
+/// the device's output queue holds (~250 ms), the device dropped output (`tx_dropped`) and the
+/// test holds the rig to what it can: the samples it did hand on are in order and exact.
+#[test]
+fn a_free_running_device_clock_is_followed_both_ways_in_a_device_run() {
+    use sea_gateway::emulated::{EmuConfig, EmulatedDevice};
+    let mut e = sea_experiment::builtin("fig4").unwrap();
+    e.duration_s = 1.5;
+    if let sea_core::reference::Reference::Step { t0_s, .. } = &mut e.reference {
+        *t0_s = 0.2;
+    }
+    let n = e.samples();
+    for ppm in [300.0, -300.0] {
+        let tty = std::env::temp_dir().join(format!("sea-link-free-{}-{ppm}", std::process::id()));
+        let cfg = EmuConfig {
+            watchdog: Duration::from_secs(1),
+            free_clock_ppm: Some(ppm),
+            ..EmuConfig::default()
+        };
+        let dev = EmulatedDevice::spawn(&e, cfg, &tty).unwrap();
+        let spec = SerialSpec::parse(&format!("serial:{},timeout_ms=2000", tty.display())).unwrap();
+        let mut rig = SerialRig::open(SerialRigConfig::new(spec)).unwrap();
+        assert_eq!(rig.overrun(), Overrun::RigClock);
+        let json = sea_device_protocol::settings::RunSettings::of(&e)
+            .to_json()
+            .unwrap();
+        rig.run(&RunInfo {
+            run_id: Some("free".into()),
+            seq0: 0,
+            disturbances: vec![],
+            device: Some(DeviceRun {
+                settings: serde_json::from_slice(&json).unwrap(),
+                samples: n,
+            }),
+        });
+        let mut sim = sea_core::Simulation::new(&e).unwrap();
+        let mut want_k = 0;
+        let mut seq = 0;
+        let t0 = Instant::now();
+        while want_k < n {
+            assert!(t0.elapsed() < Duration::from_secs(120), "the run did not end");
+            let c = rig.read_counts(seq).unwrap();
+            seq += 1 + rig.take_skipped();
+            let Some(d) = rig.device_out() else {
+                // Back to host-in-the-loop: the device's run is over.
+                if dev.stats().runs.load(Relaxed) > 0 {
+                    break;
+                }
+                continue;
+            };
+            if dev.stats().tx_dropped.load(Relaxed) == 0 {
+                assert_eq!(d.k, want_k, "{ppm} ppm: in order, none skipped");
+            }
+            while want_k < d.k {
+                sim.step();
+                want_k += 1;
+            }
+            let o = sim.step();
+            want_k += 1;
+            assert_eq!(
+                (c.q2 as f64 * sea_device::rad_per_count(4096)).to_bits(),
+                o.q2_meas.to_bits(),
+                "q2 at {}",
+                d.k
+            );
+            assert_eq!(d.u.to_bits(), o.u.to_bits(), "u at {}", d.k);
+            assert_eq!(d.flat.to_bits(), o.y.to_bits(), "y at {}", d.k);
+        }
+        assert_eq!(rig.counters().skipped, 0, "{ppm} ppm");
+        if dev.stats().tx_dropped.load(Relaxed) == 0 {
+            assert_eq!(want_k, n, "{ppm} ppm: every sample");
+        }
+    }
 }

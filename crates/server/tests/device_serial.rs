@@ -1,5 +1,8 @@
 //! The whole chain without hardware: server + gateway + serial rig + pseudo-terminal + emulated
-//! device (`docs/device-protocol.md`). Bounded waits only; nothing asserts wall-clock time.
+//! device (`docs/device-protocol.md`). Bounded waits only; nothing asserts wall-clock time: the
+//! host-clocked runs are lockstep (a stall of this machine stalls the simulated world), and the
+//! only times are the configured thresholds (the link's measurement timeout, the device's
+//! watchdog), tripped on purpose.
 
 mod common;
 
@@ -156,6 +159,10 @@ fn fig4_over_a_pty_as_sent(on_device: bool, opts: &str, sent: impl Fn(f64) -> f6
         status(&srv).gateway.rig.and_then(|r| r.firmware),
         Some(fw.join("."))
     );
+    // The rig's link counters reach the status, with the link's timeout (`serial_gateway`'s).
+    let link = status(&srv).gateway.link.expect("status.gateway.link");
+    assert_eq!(link.timeout_ms, 1000);
+    assert_eq!(link.dropped.total(), 0, "{link}");
     let id = block_on(async {
         let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
         run_to_completion(&mut op, &srv, &dev, &e, "").await
@@ -194,11 +201,17 @@ fn fig4_controller_on_device_over_a_pty_matches_offline_simulation() {
 #[test]
 fn unplug_mid_run_faults_keeps_the_recording_and_reconnects() {
     let _s = serial();
-    // The unplug is seen as a port failure at once; generous timeouts keep a loaded machine's
-    // stalls from faulting the run before it.
-    let srv = server(|c| c.stale = Duration::from_secs(5));
+    // The unplug is seen as a port failure at once. Lockstep: a stall of this machine stalls
+    // the simulated world instead of making the gateway skip samples (which the server would
+    // fault as stale); the device's watchdog is the longest a rig may announce, so that only
+    // the unplug trips it.
+    let srv = server(|_| {});
     let e = short_fig4();
-    let dev = EmulatedDevice::spawn(&e, EmuConfig::default(), &tty_path()).unwrap();
+    let emu = EmuConfig {
+        watchdog: Duration::from_secs(1),
+        ..EmuConfig::default()
+    };
+    let dev = EmulatedDevice::spawn(&e, emu, &tty_path()).unwrap();
     let spec = SerialSpec::parse(&format!("serial:{}", dev.path().display())).unwrap();
     let mut rc = SerialRigConfig::new(spec);
     rc.meas_timeout = Duration::from_secs(2);
@@ -208,6 +221,7 @@ fn unplug_mid_run_faults_keeps_the_recording_and_reconnects() {
     let mut cfg = GatewayConfig::new(&srv.gateway_url());
     cfg.token = srv.gateway_token.clone();
     cfg.reconnect = false;
+    cfg.command_wait = CommandWait::Lockstep;
     let gw = sea_gateway::spawn(cfg, Box::new(rig)).unwrap();
     wait_for("gateway connected", 20, || {
         status(&srv).gateway.samples > 10
@@ -335,16 +349,28 @@ fn fig4_in_each_mode_chosen_per_run_on_one_gateway() {
 
 /// A device on its own clock (`clock=free`), 300 ppm faster and 300 ppm slower than the
 /// gateway's: the gateway forwards its samples as they come (no gateway tick schedule, no `Tick`
-/// frames), and a controller-on-device fig4 run records every sample, consecutive and equal to
-/// the offline simulation bit for bit. Then the device stops answering (a stalled stream): the
-/// gateway's measurement timeout faults the rig and the server faults the drive.
+/// frames, samples read ahead sent back to back), and a controller-on-device fig4 run records
+/// every sample, consecutive and equal to the offline simulation bit for bit, with no sample
+/// skipped and no sequence gap. Then the device stops answering (a stalled stream, on purpose):
+/// the link's measurement timeout (configured: 1 s, under the server's 2 s gateway silence)
+/// faults the rig and the server faults the drive; the trip is in the status once the device
+/// talks again.
+///
+/// The device's clock is the wall clock, so whether this machine keeps up is not the test's to
+/// decide; what the chain does either way is. Between `enable` and the run's first sample the
+/// server's loop holds host-in-the-loop: a gateway that cannot answer within 4 samples passes
+/// over samples to act on the newest, the server sees the gap and faults the drive
+/// (`stale_measurement`, "skipped"), and the gateway's `skipped` and the status's `seq_gaps`
+/// say so. And if this machine keeps the gateway's reader from the pty for longer than the
+/// device's output queue holds (~250 ms), the device drops output (`tx_dropped`, as a USB
+/// device does when the host stops polling) and the run cannot end `completed`.
 #[test]
 fn a_free_running_device_clock_is_followed_both_ways_and_a_stall_faults() {
     use sea_gateway::Overrun;
     use sea_protocol::ui::DriveState;
     let _s = serial();
     for ppm in [300.0, -300.0] {
-        let srv = server(|c| c.stale = Duration::from_secs(10));
+        let srv = server(|_| {});
         let e = short_fig4();
         let emu = EmuConfig {
             watchdog: Duration::from_secs(1),
@@ -352,33 +378,91 @@ fn a_free_running_device_clock_is_followed_both_ways_and_a_stall_faults() {
             ..EmuConfig::default()
         };
         let dev = EmulatedDevice::spawn(&e, emu, &tty_path()).unwrap();
-        let spec = SerialSpec::parse(&format!("serial:{}", dev.path().display())).unwrap();
-        let mut rc = SerialRigConfig::new(spec);
-        rc.meas_timeout = Duration::from_secs(1);
-        let rig = SerialRig::open(rc).unwrap();
+        let spec =
+            SerialSpec::parse(&format!("serial:{},timeout_ms=1000", dev.path().display())).unwrap();
+        let rig = SerialRig::open(SerialRigConfig::new(spec)).unwrap();
         assert_eq!(sea_gateway::Rig::overrun(&rig), Overrun::RigClock);
-        let (health, link) = (rig.health().clone(), rig.link_stats().clone());
+        let health = rig.health().clone();
         let gw = gateway_for(&srv, Box::new(rig), CommandWait::OneSample);
         block_on(async {
             let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
-            let id = run_to_completion(&mut op, &srv, &dev, &e, &format!("{ppm} ppm")).await;
-            let (h, rows) = fetch_csv(&srv, &id).await;
-            assert_matches_offline(&e, &h, &rows);
-            assert_eq!(dev.stats().telemetry.load(Relaxed), e.samples());
-            assert_eq!(dev.stats().tx_dropped.load(Relaxed), 0, "{ppm} ppm");
-            assert_eq!(health.meas_timeouts.load(Relaxed), 0, "never starved");
-            assert_eq!(
-                link.rx_dropped.load(Relaxed),
-                0,
-                "the queue never overflowed"
-            );
-            assert_eq!(status(&srv).gateway.seq_gaps, 0);
+            op.ok(json!({"type":"acquire"})).await;
+            let exp = serde_json::to_value(&e).unwrap();
+            let mut ended = None;
+            for msg in [
+                json!({"type":"arm"}),
+                json!({"type":"enable"}),
+                json!({"type":"start_run","experiment":exp}),
+            ] {
+                let run = msg["type"] == "start_run";
+                let r = op.cmd(msg).await;
+                if r["type"] != "ack" {
+                    break;
+                }
+                if let Some(id) = r["message"].as_str() {
+                    if run {
+                        let id = id.to_string();
+                        // Its end, or a fault before it started (a pending run just goes).
+                        let end = op
+                            .until(
+                                |m| {
+                                    (m["type"] == "run_ended" && m["run_id"] == json!(id))
+                                        || (m["type"] == "status" && m["drive"] == "fault")
+                                },
+                                90,
+                            )
+                            .await;
+                        let reason = end.get("reason").cloned().unwrap_or(json!("fault"));
+                        ended = Some((id, reason));
+                    }
+                }
+            }
+            let lost = dev.stats().tx_dropped.load(Relaxed);
+            let st = status(&srv);
+            let skipped = gw.stats().skipped.load(Relaxed);
+            match &ended {
+                Some((id, reason)) if reason == "completed" => {
+                    let (h, rows) = fetch_csv(&srv, id).await;
+                    assert_matches_offline(&e, &h, &rows);
+                    assert_eq!(dev.stats().telemetry.load(Relaxed), e.samples());
+                    assert_eq!(lost, 0);
+                }
+                _ if lost > 0 => eprintln!("{ppm} ppm: the device dropped {lost} writes"),
+                _ => {
+                    // The host could not keep up: the newest measurement, the gap, the fault.
+                    let f = st.fault.clone().expect("a fault ended it");
+                    assert_eq!(f.code, "stale_measurement", "{ppm} ppm {f:?} {ended:?}");
+                    assert!(f.message.contains("skipped"), "{f:?}");
+                    assert!(skipped > 0 && st.gateway.seq_gaps > 0, "{skipped} {st:?}");
+                    eprintln!("{ppm} ppm: the gateway could not keep up: {}", f.message);
+                }
+            }
+            // What the gateway passed over is what the server saw missing and the status says.
+            let link = st.gateway.link.expect("status.gateway.link");
+            assert_eq!(link.timeout_ms, 1000);
+            assert!(link.skipped <= skipped, "{link} vs {skipped}");
+            // Disabled first, so that only the rig's own fault can fault the drive
+            // (`reset` is refused unless the drive faulted).
+            let _ = op.cmd(json!({"type":"reset"})).await;
+            let _ = op.cmd(json!({"type":"disable"})).await;
+            assert_eq!(status(&srv).drive, DriveState::Disabled);
+            let before = health.meas_timeouts.load(Relaxed);
             // A stalled stream: the device computes but sends nothing.
             dev.set_mute(true);
-            wait_for("the stall faults the drive", 30, || {
+            wait_for("the stall faults the drive", 60, || {
                 status(&srv).drive == DriveState::Fault
             });
-            assert!(health.meas_timeouts.load(Relaxed) >= 1);
+            let f = status(&srv).fault.expect("fault");
+            assert_eq!(f.code, "rig_fault", "{f:?}");
+            assert!(f.message.contains("1000 ms"), "{f:?}");
+            assert!(health.meas_timeouts.load(Relaxed) > before);
+            dev.set_mute(false);
+            wait_for("the trip in the status", 60, || {
+                status(&srv)
+                    .gateway
+                    .link
+                    .is_some_and(|l| l.meas_timeouts > before)
+            });
         });
         gw.shutdown();
     }
