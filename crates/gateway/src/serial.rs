@@ -299,11 +299,21 @@ impl LinkStats {
 
     /// Adds what the decoder dropped between `was` and `now` (one decoder per connection).
     fn add_errors(&self, was: &DecodeStats, now: &DecodeStats) {
-        let by = |s: &DecodeStats| [s.cobs, s.too_short, s.crc, s.oversized, s.version, s.malformed];
+        let by = |s: &DecodeStats| {
+            [
+                s.cobs,
+                s.too_short,
+                s.crc,
+                s.oversized,
+                s.version,
+                s.malformed,
+            ]
+        };
         for ((c, a), b) in self.rx_errors_by_reason.iter().zip(by(was)).zip(by(now)) {
             c.fetch_add(b - a, Relaxed);
         }
-        self.rx_errors.fetch_add(now.errors() - was.errors(), Relaxed);
+        self.rx_errors
+            .fetch_add(now.errors() - was.errors(), Relaxed);
     }
 }
 

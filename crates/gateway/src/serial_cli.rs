@@ -36,9 +36,7 @@ pub fn rig_for(
 ) -> anyhow::Result<Option<SerialSetup>> {
     let (path, emulated) = if let Some(rest) = spec.strip_prefix("emulated") {
         let (path, emu) = emulated_options(rest).with_context(|| {
-            format!(
-                "--rig emulated[:PATH][,clock=free][,drift_ppm=N][,timeout_ms=N], got {spec:?}"
-            )
+            format!("--rig emulated[:PATH][,clock=free][,drift_ppm=N][,timeout_ms=N], got {spec:?}")
         })?;
         let e = sea_experiment::builtin(experiment).with_context(|| {
             format!(

@@ -267,7 +267,7 @@ impl SerialRig {
 
     /// To `idle` by the state machine's arrows (`Reset` from `fault`, else `Disable`), then
     /// host-in-the-loop settings.
-    fn to_idle(&mut self) -> anyhow::Result<()> {
+    fn go_idle(&mut self) -> anyhow::Result<()> {
         if self.state == DeviceState::Fault {
             self.send(&HostToDevice::Command(Command::Reset))?;
             // Reset leaves the power stage off, as the fault did.
@@ -361,7 +361,7 @@ impl SerialRig {
         // The device's measurements numbered on during its run: a fresh start, none skipped.
         self.dev_seq_known = false;
         self.newest = None;
-        self.to_idle()?;
+        self.go_idle()?;
         if self.enabled {
             self.power_on()?;
         }
@@ -370,7 +370,7 @@ impl SerialRig {
 
     fn power_on(&mut self) -> anyhow::Result<()> {
         if self.state == DeviceState::Fault {
-            self.to_idle()?;
+            self.go_idle()?;
         }
         self.send(&HostToDevice::Command(Command::Arm))?;
         self.send(&HostToDevice::Command(Command::Enable))?;

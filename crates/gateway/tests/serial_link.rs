@@ -268,7 +268,10 @@ fn behind_a_free_running_device_the_rig_takes_the_newest_and_counts_the_skipped(
     rig.write_torque(0.0).unwrap();
     fake.caught_up(&rig);
     assert_eq!(
-        fake.got().iter().rev().find(|g| matches!(g, Got::Torque(_))),
+        fake.got()
+            .iter()
+            .rev()
+            .find(|g| matches!(g, Got::Torque(_))),
         Some(&Got::Torque(150)),
         "the torque answers the device's newest sample"
     );
@@ -307,7 +310,11 @@ fn the_measurement_timeout_is_a_property_of_the_link() {
     let spec = SerialSpec::parse(&format!("serial:{}", fake.path)).unwrap();
     assert_eq!(spec.kind, sea_gateway::serial::LinkKind::Pty);
     let c = SerialRigConfig::new(spec);
-    assert_eq!(c.meas_timeout, Duration::from_millis(250), "a pty's default");
+    assert_eq!(
+        c.meas_timeout,
+        Duration::from_millis(250),
+        "a pty's default"
+    );
     let rig = rig_for(&fake, 33);
     assert_eq!(rig.counters().timeout_ms, 33);
 }
@@ -521,7 +528,9 @@ fn no_jump_in_the_tick_sequence_after_a_rig_fault() {
     let mut cfg = sea_gateway::GatewayConfig::new(&format!("ws://127.0.0.1:{port}/ws/gateway"));
     cfg.reconnect = false;
     let g = sea_gateway::spawn(cfg, Box::new(Stalls(seqs.clone()))).unwrap();
-    wait_for("ticks after the fault", 30, || seqs.lock().unwrap().len() > 20);
+    wait_for("ticks after the fault", 30, || {
+        seqs.lock().unwrap().len() > 20
+    });
     g.kill();
     let s = seqs.lock().unwrap().clone();
     let at = s.iter().position(|&q| q == 10).unwrap();
@@ -574,7 +583,13 @@ fn the_binary_prints_the_link_counters_at_exit() {
         .lines()
         .find(|l| l.contains("at exit"))
         .unwrap_or_else(|| panic!("{text}"));
-    for want in ["link: dropped 0 (", "crc 0", "meas timeouts", "timeout 1500 ms", "skipped"] {
+    for want in [
+        "link: dropped 0 (",
+        "crc 0",
+        "meas timeouts",
+        "timeout 1500 ms",
+        "skipped",
+    ] {
         assert!(exit.contains(want), "{want:?} in {exit}");
     }
 }
@@ -590,7 +605,8 @@ fn the_version_refusal_names_this_gateways_version() {
         ..EmuConfig::default()
     };
     let dev = EmulatedDevice::spawn(&sea_experiment::builtin("fig4").unwrap(), cfg, &tty).unwrap();
-    let mut c = SerialRigConfig::new(SerialSpec::parse(&format!("serial:{}", tty.display())).unwrap());
+    let mut c =
+        SerialRigConfig::new(SerialSpec::parse(&format!("serial:{}", tty.display())).unwrap());
     c.reconnect = false;
     let msg = format!("{:#}", SerialRig::open(c).err().expect("refused"));
     let want = format!("the device speaks device protocol v1, this gateway v{VERSION}");
@@ -648,7 +664,10 @@ fn a_free_running_device_clock_is_followed_both_ways_in_a_device_run() {
         let mut seq = 0;
         let t0 = Instant::now();
         while want_k < n {
-            assert!(t0.elapsed() < Duration::from_secs(120), "the run did not end");
+            assert!(
+                t0.elapsed() < Duration::from_secs(120),
+                "the run did not end"
+            );
             let c = rig.read_counts(seq).unwrap();
             seq += 1 + rig.take_skipped();
             let Some(d) = rig.device_out() else {
