@@ -136,16 +136,17 @@ pub async fn handler(
         .as_deref()
         .and_then(|t| state.signed(t))
         .and_then(Result::ok);
-    if let (Some(axum::Extension(t)), Some(_)) = (&ticket, &token) {
-        // The middleware accepted the token: an authenticated viewer is not evicted.
-        t.trust();
+    let ticket = ticket.map_or_else(crate::listen::Ticket::default, |axum::Extension(t)| t);
+    if crate::ws_ui::is_credential(&state, token.as_deref()) {
+        // An authenticated viewer is not evicted for a newcomer.
+        ticket.trust();
     }
     ws.protocols([SUBPROTOCOL])
         .max_message_size(MAX_CLIENT_FRAME)
         .max_frame_size(MAX_CLIENT_FRAME)
         .write_buffer_size(64 << 10)
         .max_write_buffer_size(MAX_SEND_QUEUE)
-        .on_upgrade(move |s| run(s, state, claims))
+        .on_upgrade(move |s| run(s, state, claims, ticket))
 }
 
 /// What to do with a client's frame ([`Inbound::admit`]).
@@ -319,7 +320,12 @@ async fn close(sink: &mut Sink, code: u16, reason: &str) {
     let _ = tokio::time::timeout(SEND_TIMEOUT, sink.send(Message::Close(Some(f)))).await;
 }
 
-async fn run(ws: WebSocket, state: Arc<AppState>, claims: Option<crate::tokens::Claims>) {
+async fn run(
+    ws: WebSocket,
+    state: Arc<AppState>,
+    claims: Option<crate::tokens::Claims>,
+    ticket: crate::listen::Ticket,
+) {
     use crate::ws_gateway::{POLICY, TRY_AGAIN};
     let (mut sink, mut stream) = ws.split();
     let kick = Arc::new(crate::drive::Kick::default());
@@ -402,6 +408,10 @@ async fn run(ws: WebSocket, state: Arc<AppState>, claims: Option<crate::tokens::
             }
             e = &mut end_rx => {
                 last = e.ok();
+                false
+            }
+            _ = ticket.evicted() => {
+                last = Some((TRY_AGAIN, "evicted: the server is at its connection limit".into()));
                 false
             }
             changed = sub_rx.changed() => {

@@ -143,7 +143,15 @@ pub async fn require_viewer(
         }
     });
     match r {
-        Ok(()) => Ok(next.run(req).await),
+        Ok(()) => {
+            if crate::ws_ui::is_credential(&s, token.as_deref()) {
+                // Authenticated: a download in progress is not evicted for a newcomer.
+                if let Some(t) = req.extensions().get::<crate::listen::Ticket>() {
+                    t.trust();
+                }
+            }
+            Ok(next.run(req).await)
+        }
         Err(e) if e.code == sea_protocol::ErrorCode::RateLimited => Err(AppError::Throttled),
         Err(_) => Err(AppError::Unauthorized),
     }

@@ -76,6 +76,22 @@ pub fn may_watch(state: &AppState, token: Option<&str>) -> bool {
     }
 }
 
+/// True if `token` is a credential the server issued (the operator or viewer token, a valid
+/// signed token), not merely one an open lab lets through: such a connection is trusted by the
+/// accept loop ([`crate::listen::Ticket`]).
+pub fn is_credential(state: &AppState, token: Option<&str>) -> bool {
+    let Some(t) = token else { return false };
+    if let Some(r) = state.signed(t) {
+        return r.is_ok();
+    }
+    token_eq(t, &state.cfg.operator_token)
+        || state
+            .cfg
+            .viewer_token
+            .as_deref()
+            .is_some_and(|v| token_eq(t, v))
+}
+
 /// The role of a hello's token, and the signed token's claims if it is one.
 fn authorize(state: &AppState, h: &UiHello) -> Result<(Role, Option<Claims>), ProtoError> {
     if let Some(r) = h.token.as_deref().and_then(|t| state.signed(t)) {

@@ -425,3 +425,32 @@ fn refusals_carry_headers_and_closes_say_why() {
         assert_eq!((code, why.as_str()), (1008, "signed token revoked"));
     });
 }
+
+/// Item 2: an anonymous viewer, and a Foxglove client with a made-up token (an open lab lets it
+/// watch), hold no trusted slot: with every slot taken the gateway evicts them (close 1013), the
+/// operator (a real credential) stays.
+#[test]
+fn anonymous_connections_make_room_and_operators_stay() {
+    let _s = serial();
+    let srv = server(|c| {
+        c.max_connections = 3;
+        c.gateway_reserve = 0;
+    });
+    block_on(async {
+        let mut viewer = Ui::connect(&srv.ui_url(), None, "anon").await;
+        let mut fox = foxglove(&srv, Some("made-up")).await;
+        let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+        assert_eq!(srv.state.conns.open.load(Relaxed), 3, "every slot");
+        let gw = gateway(&srv, &short_fig4(), CommandWait::Lockstep);
+        let (code, why) = close_of(&mut viewer.ws, 20).await.expect("a close frame");
+        assert_eq!(code, 1013, "{why}");
+        assert!(why.starts_with("evicted"), "{why}");
+        // One more socket: the Foxglove client goes next, never the operator or the gateway.
+        let _more = idle_sockets(1, "127.0.0.2", srv.addr, &srv.state.conns).await;
+        let (code, _) = close_of(&mut fox, 20).await.expect("a close frame");
+        assert_eq!(code, 1013);
+        op.ok(json!({"type":"acquire"})).await;
+        assert!(status(&srv).gateway.connected);
+        gw.shutdown();
+    });
+}
