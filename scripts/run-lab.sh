@@ -63,7 +63,9 @@ if [[ "$RIG" == qemu ]]; then
   QEMU_RIG_LOG="${QEMU_RIG_LOG:-${TMPDIR:-/tmp}/sea-qemu-rig.log}"
   export QEMU_RIG_LOG
   rig_out="$(mktemp)"
-  bash scripts/qemu-rig.sh >"$rig_out" &
+  # Host-clocked: each sample waits for the gateway's Tick, so the slow link QEMU makes of the
+  # UART (docs/device.md) paces the run instead of overflowing.
+  bash scripts/qemu-rig.sh --host-clocked >"$rig_out" &
   pids+=($!)
   for _ in $(seq 1 1200); do
     [[ -s "$rig_out" ]] && break
@@ -74,9 +76,9 @@ if [[ "$RIG" == qemu ]]; then
   rm -f "$rig_out"
   [[ -n "$PTY" ]] || { echo "the QEMU rig printed no pty" >&2; exit 1; }
   echo "firmware in QEMU on $PTY (its log: $QEMU_RIG_LOG)" >&2
-  # QEMU sends each UART byte with a system call: the firmware runs at about 0.3x the host's
-  # clock (docs/device.md), so a sample may take longer than a hardware link's timeout.
-  RIG_ARGS=(--rig "serial:$PTY,timeout_ms=1000")
+  # QEMU moves each UART byte with a system call: a sample takes longer than a hardware link's
+  # timeout allows, and runs go at about a third of real time (docs/device.md).
+  RIG_ARGS=(--rig "serial:$PTY,timeout_ms=1000" --lockstep)
 fi
 
 "$BIN/sea-gateway" "${RIG_ARGS[@]}" --experiment "$EXPERIMENT" --server "ws://127.0.0.1:$PORT/ws/gateway" &

@@ -28,9 +28,12 @@ use heapless::Deque;
 use sea_device::sim::SimWorld;
 use sea_device::{Board, BoardError, Counts, Device, DeviceConfig, Firmware, FirmwareConfig};
 
-/// The device's heartbeat watchdog: a 10 ms of a real board would trip on a loaded test
-/// machine's scheduling of QEMU and the gateway; 100 ms does not, and is what the hello says.
+/// The device's heartbeat watchdog on its own clock: a real board's 10 ms would trip on a loaded
+/// test machine's scheduling of QEMU and the gateway; 100 ms does not. A host-clocked device
+/// waits for a host that also waits for the server's command of each sample (`--lockstep`):
+/// 500 ms, as the gateway's emulated device. The hello says which.
 const WATCHDOG_S: f64 = 0.1;
+const WATCHDOG_HOST_CLOCKED_S: f64 = 0.5;
 /// Records between two drains (the ring is drained in every tick).
 const RING: usize = 32;
 /// Bytes queued for the UART: 24 full telemetry frames.
@@ -121,7 +124,11 @@ pub fn run(host_clocked: bool, nvic: &mut cortex_m::peripheral::NVIC) -> ! {
         Err(e) => fail(sea_device::DeviceError::from(e).code()),
     };
     let cfg = DeviceConfig {
-        heartbeat_timeout_s: WATCHDOG_S,
+        heartbeat_timeout_s: if host_clocked {
+            WATCHDOG_HOST_CLOCKED_S
+        } else {
+            WATCHDOG_S
+        },
         ..case::device_config(&c)
     };
     let dev = match Device::new(QemuRigBoard { world }, cfg) {
