@@ -7,7 +7,8 @@
 //! once the connection has authenticated (a gateway with its token, a UI or Foxglove client with
 //! a token). When a new socket finds its peer at `max_per_ip`, or every slot taken (the reserve
 //! included), the oldest untrusted socket (of that peer, or of anyone) is evicted to make room
-//! ([`victim`]); only if every socket is trusted is the new one closed at once. So idle or
+//! ([`victim`]) and the new one is served in its place; only if every socket is trusted is the
+//! new one closed at once. So idle or
 //! half-open sockets, from any address and in any number, cannot keep an authenticating gateway
 //! (or operator) out, and cannot exhaust the descriptors. Up to `max_connections` sockets are
 //! served normally; the next `gateway_reserve` ones may only open `/ws/gateway` (anything else
@@ -260,7 +261,8 @@ pub async fn serve(
             drop(io);
             continue;
         }
-        if n >= limits.max_connections + limits.gateway_reserve && !stats.evict_for(None) {
+        let full = n >= limits.max_connections + limits.gateway_reserve;
+        if full && !stats.evict_for(None) {
             stats.refused.fetch_add(1, Relaxed);
             drop(io);
             continue;
@@ -268,7 +270,9 @@ pub async fn serve(
         let ticket = Ticket::default();
         stats.live().insert(id, (ip, ticket.clone()));
         let _ = io.io.set_nodelay(true);
-        let reserved = n >= limits.max_connections;
+        // A socket that took an evicted one's place is served normally (an operator gets in
+        // through an idle flood too); otherwise past `max_connections` only the gateway.
+        let reserved = n >= limits.max_connections && !full;
         let (router, http, stats, tls) = (router.clone(), http.clone(), stats.clone(), tls.clone());
         let handshake = limits.header_read_timeout;
         tokio::spawn(async move {

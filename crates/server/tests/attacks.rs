@@ -141,8 +141,8 @@ fn wrong_ui_hellos_do_not_throttle_the_gateway() {
 }
 
 /// Item 2 (b, d): idle sockets filling the gateway's address's share, or every slot of the main
-/// listener (reserve included) from two other addresses, are evicted for the gateway; once
-/// authenticated it is never evicted itself.
+/// listener (reserve included) from two other addresses, are evicted for the gateway (and an
+/// operator); once authenticated it is never evicted itself.
 #[test]
 fn idle_sockets_are_evicted_for_the_gateway() {
     let _s = serial();
@@ -178,6 +178,9 @@ fn idle_sockets_are_evicted_for_the_gateway() {
         });
         assert!(status(&srv).gateway.connected);
         assert!(conns.evicted.load(Relaxed) >= 8, "{:?}", conns.evicted);
+        // Every slot still taken: an operator gets in too, in an evicted socket's place.
+        let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
+        op.ok(json!({"type":"acquire"})).await;
         gw.shutdown();
         drop((held, more));
     });
