@@ -86,7 +86,7 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<SocketAddr>, 
         }
     });
     if let Err(e) = authed {
-        return refuse(&mut ws, &e, POLICY).await;
+        return refuse(&mut ws, &e, close_code_for(&e)).await;
     }
     ticket.trust();
     let session = match state.with_core(|c| c.gateway_connect(&hello, identity, Instant::now())) {
@@ -199,6 +199,15 @@ pub const POLICY: u16 = 1008;
 pub const TOO_BIG: u16 = 1009;
 /// Close code: try again later (lagged behind, evicted, dropped for silence).
 pub const TRY_AGAIN: u16 = 1013;
+
+/// The close code after refusing with `e`: [`TRY_AGAIN`] for `busy` and `rate_limited` (the
+/// same request may succeed later), [`POLICY`] for the rest.
+pub fn close_code_for(e: &ProtoError) -> u16 {
+    match e.code {
+        ErrorCode::Busy | ErrorCode::RateLimited => TRY_AGAIN,
+        _ => POLICY,
+    }
+}
 
 /// A close frame with `code` and `reason` (cut to the 123 bytes a close frame may carry).
 pub fn close_frame(code: u16, reason: &str) -> axum::extract::ws::CloseFrame {

@@ -256,11 +256,13 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>, tick
     drop(guard);
 }
 
-/// Sends the error `e` and closes with it as the reason (1008, policy violation).
+/// Sends the error `e` and closes with it as the reason (1008, policy violation; 1013 for `busy`
+/// and `rate_limited`).
 async fn refuse(mut ws: WebSocket, e: &ProtoError) {
     let t = Duration::from_secs(2);
     let _ = tokio::time::timeout(t, ws.send(Message::Text(error_msg(e, None)))).await;
-    let f = close_frame(POLICY, &format!("{:?}: {}", e.code, e.message));
+    let code = crate::ws_gateway::close_code_for(e);
+    let f = close_frame(code, &format!("{:?}: {}", e.code, e.message));
     let _ = tokio::time::timeout(t, ws.send(Message::Close(Some(f)))).await;
 }
 

@@ -359,6 +359,9 @@ fn foxglove_connections_count_in_the_client_limit() {
         ui.send_text(json!({"type":"hello","protocol":1}).to_string())
             .await;
         assert_eq!(ui.until(|_| true, 10).await["code"], "busy");
+        let (code, why) = close_of(&mut ui.ws, 20).await.expect("a close frame");
+        assert_eq!(code, 1013, "{why}");
+        assert!(why.starts_with("Busy: "), "{why}");
         let mut op = Ui::connect(&srv.ui_url(), Some(&srv.operator_token), "op").await;
         op.ok(json!({"type":"acquire"})).await;
         drop(held);
