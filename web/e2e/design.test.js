@@ -6,7 +6,7 @@
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import { execFileSync } from 'node:child_process';
-import { mkdirSync, writeFileSync } from 'node:fs';
+import { mkdirSync, readFileSync, writeFileSync } from 'node:fs';
 import { fileURLToPath } from 'node:url';
 import { serve } from './server.js';
 import { launch } from './browser.js';
@@ -197,6 +197,23 @@ test('the exported python-control script reproduces `sea gains` and `sea bode`',
     }
   }
   writeFileSync(`${ART}sea_design.out.json`, JSON.stringify(out));
+  // The response selected in the page is the one exported (issue 24: it was always link
+  // disturbance -> error); the design is data, not literals compared in Python.
+  await page.selectOption('#d-resp', 'reference_to_output');
+  const [dl2] = await Promise.all([page.waitForEvent('download', { timeout: T }), page.click('#d-export')]);
+  const path2 = `${ART}sea_design_reference.py`;
+  await dl2.saveAs(path2);
+  const script = readFileSync(path2, 'utf8');
+  assert.doesNotMatch(script, /if "(continuous|discrete)" ==/);
+  assert.match(script, /"dob_bandwidth_rad_s": 600/);
+  const out2 = JSON.parse(execFileSync('python3', [path2], { encoding: 'utf8', maxBuffer: 1 << 26 }));
+  assert.equal(out2.response, 'reference_to_output');
+  const bode2 = cli(['bode', 'fig4', '--poles=-90,-90,-120+30j,-120-30j', '--dob-bandwidth', '600', '--points', '200', '--json',
+    '--responses', 'reference_to_output']);
+  for (const law of ['prc', 'dfc']) {
+    const py = out2.reference_to_output[law]; const rs = bode2.responses.reference_to_output[law];
+    for (let i = 0; i < 200; i++) assert.ok(rel(py.magnitude[i], rs.magnitude[i]) < 1e-7, `${law} reference |H|[${i}] python ${py.magnitude[i]} vs sea ${rs.magnitude[i]}`);
+  }
   await page.close();
 });
 

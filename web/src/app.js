@@ -365,7 +365,16 @@ function renderCaption() {
   const h = document.createElement('h2');
   h.textContent = isFree() ? `Free play (from ${st.base === 'custom' ? e.name : st.base})` : `${e.name}: ${e.description}`;
   cap.append(h);
-  if (e.notes) renderNotes(cap, e.notes);
+  if (isFree()) {
+    // not the experiment's timed caption: free play has no end
+    const p = document.createElement('p');
+    p.textContent = `An endless run of the settings below: push the link, change settings live. The reference and the disturbances of ${e.name} keep their times; the metrics cover its first ${fmtNum(e.duration_s)} s.`;
+    cap.append(p);
+    const d = document.createElement('details'); d.className = 'more';
+    const sm = document.createElement('summary'); sm.textContent = `about ${e.name}`; d.append(sm);
+    const q = document.createElement('p'); q.textContent = e.description; d.append(q);
+    cap.append(d);
+  } else if (e.notes) renderNotes(cap, e.notes);
   for (const b of document.querySelectorAll('#experiments button')) b.setAttribute('aria-pressed', String(b.dataset.name === st.base && !isFree()));
   $('free-play').setAttribute('aria-pressed', String(isFree()));
 }

@@ -106,7 +106,7 @@ export class DesignView {
   <div>K = <output id="d-K"></output></div>
   <div id="d-stab"></div>
   <div id="d-cross"></div>
-  <div>Design view updated in <output id="d-ms">–</output> (last drag step; median of the drag)</div>
+  <details class="d-timing"><summary>how fast this view follows a drag</summary>recomputed in <output id="d-ms">–</output> (the last drag step; the median over the drag)</details>
 </div>
 <div class="d-tools"><button type="button" id="d-pair" title="Join the selected real pole with the nearest other real pole into a complex pair (key c)">Selected pole: make a complex pair</button>
   <button type="button" id="d-real" title="Split the selected complex pair into two real poles (key r)">make real</button>
@@ -399,7 +399,7 @@ export class DesignView {
   exportPython() {
     let loop;
     try { loop = JSON.parse(this.api.designLoop(this.config())); } catch (err) { this.root.querySelector('#d-msg').textContent = `export failed: ${err.message}`; return; }
-    const text = pythonScript(loop, this.data);
+    const text = pythonScript(loop, this.data, this.response);
     this.lastExport = text;
     const url = URL.createObjectURL(new Blob([text], { type: 'text/x-python' }));
     const a = document.createElement('a'); a.href = url; a.download = 'sea_design.py';

@@ -161,8 +161,10 @@ export class Rig {
       }
       const experiment = this.startExperiment($('rig-exp').value);
       if (experiment === null) return;
+      const early = this.endsEarly($('rig-exp').value, overrides.duration_s);
       const runMode = chosenRunMode();
       this.command('start_run', { experiment, ...(Object.keys(overrides).length ? { overrides } : {}), ...(runMode ? { run_mode: runMode } : {}) });
+      $('rig-note-start_run').textContent = early;
     });
     $('rig-stop_run').addEventListener('click', () => this.command('stop_run'));
   }
@@ -189,6 +191,14 @@ export class Rig {
     e.plant.initial_state = [q1, 0, q2, 0];
     e.description = `${e.description} (started where the link was: q2 = ${q2.toFixed(4)} rad, reference offset by it)`;
     return e;
+  }
+
+  /** A note when a run of `name` cut to `dur` s ends before its reference steps (a 4 s fig4 run never sees the step at 5 s). */
+  endsEarly(name, dur) {
+    if (!(dur > 0) || !this.scenario) return '';
+    let e; try { e = JSON.parse(this.scenario(name)); } catch { return ''; }
+    const t0 = e.reference?.t0_s;
+    return Number.isFinite(t0) && dur <= t0 ? `note: this ${fmtNum(dur)} s run ends before ${name}'s ${e.reference.kind} at ${fmtNum(t0)} s` : '';
   }
 
   /** Shown: connect as a viewer unless already connected. */
@@ -350,7 +360,7 @@ export class Rig {
     set('rig-drive', s ? s.drive : '–', s ? `drive-${s.drive}` : '');
     set('rig-fault', s?.fault ? `${s.fault.code}: ${s.fault.message}` : 'none', s?.fault ? 'bad' : '');
     const g = s?.gateway;
-    set('rig-gateway', !g ? '–' : g.connected ? `connected (${g.rig?.name ?? g.session ?? 'rig'}), ${g.samples} samples, missed ${g.server_missed}/${g.gateway_missed}` : 'not connected', g && !g.connected ? 'bad' : '');
+    set('rig-gateway', !g ? '–' : g.connected ? `connected (${g.rig?.name ?? g.session ?? 'rig'}), ${g.samples} samples; missed: ${g.server_missed} refused by the server, ${g.gateway_missed} ticks the gateway missed` : 'not connected', g && !g.connected ? 'bad' : '');
     renderIdentity(g);
     const req = s?.control?.requests?.length ? `; waiting: ${s.control.requests.map((r) => `${r.name}#${r.id}`).join(', ')}` : '';
     set('rig-holder', !s ? '–' : holder ? `${holder.name}#${holder.id}${req}` : `nobody${req}`);

@@ -563,6 +563,11 @@ export class RobustView {
     });
     const bx = width - 90;
     for (let k = 0; k < 50; k++) s.append(svg('rect', { x: bx, y: (top + k * ph / 50).toFixed(1), width: 14, height: (ph / 50 + 0.3).toFixed(2), fill: colour(1 - k / 49), 'pointer-events': 'none' }));
+    // the colour bar names what it scales (the metric, its unit when known, the log scale)
+    const metric = this.$('r-metric').value;
+    const unit = /error|p2p/.test(metric) ? ' (rad, N m in force mode)' : /u_noise|effort|estimate/.test(metric) ? ' (N m)' : '';
+    this.barTitle = text(width - 2, top - 8, `${metric}, log`, { class: 'r-tick', id: 'r-bar-title', 'text-anchor': 'end' });
+    this.barTitle.append(svg('title')); this.barTitle.lastChild.textContent = `colour: ${metric}${unit}, log scale`;
     this.hiText = text(bx + 16, top + 8, '', { class: 'r-tick' });
     this.loText = text(bx + 16, top + ph, '', { class: 'r-tick' });
     text(bx - 10, top + ph + 30, 'hatched: diverged', { class: 'r-tick' });
@@ -608,6 +613,7 @@ export class RobustView {
       const fill = this.lines[i] === null ? '#eef0f3' : lg[i] === null ? 'url(#r-hatch)' : colour((lg[i] - lo) / span);
       r.setAttribute('fill', fill);
     }
+    if (this.barTitle) this.barTitle.firstChild.textContent = `${this.$('r-metric').value}, log`;
     this.hiText.textContent = Number.isFinite(hi) ? (10 ** hi).toExponential(2) : '';
     this.loText.textContent = Number.isFinite(lo) ? (10 ** lo).toExponential(2) : '';
     const { nx, ny, cw, ch, pw, left, top, gap } = this;
