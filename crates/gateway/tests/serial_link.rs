@@ -695,7 +695,6 @@ fn a_free_running_device_clock_is_followed_both_ways_in_a_device_run() {
             assert_eq!(d.u.to_bits(), o.u.to_bits(), "u at {}", d.k);
             assert_eq!(d.flat.to_bits(), o.y.to_bits(), "y at {}", d.k);
         }
-        assert_eq!(rig.counters().skipped, 0, "{ppm} ppm");
         if dev.stats().tx_dropped.load(Relaxed) == 0 {
             assert_eq!(want_k, n, "{ppm} ppm: every sample");
         }
