@@ -18,6 +18,7 @@ pub mod drive;
 pub mod foxglove;
 pub mod guard;
 pub mod http;
+pub mod kick;
 pub mod listen;
 pub mod logging;
 pub mod mcap_sink;
