@@ -700,3 +700,22 @@ fn a_free_running_device_clock_is_followed_both_ways_in_a_device_run() {
         }
     }
 }
+
+/// A device run's sample the rig gets to later than the link's timeout after it arrived (here
+/// the test holds the reads back 300 ms against a 100 ms timeout) faults the run: the gateway
+/// fell behind the device.
+#[test]
+fn a_device_run_the_rig_fell_behind_faults() {
+    let fake = Fake::start(false, 1000, DeviceState::Idle);
+    let mut rig = rig_for(&fake, 100);
+    rig.enable().unwrap();
+    rig.run(&device_run(4));
+    fake.caught_up(&rig);
+    let before = rig.link_stats().rx_frames.load(Relaxed);
+    fake.send(&telemetry(0..4));
+    arrived(&rig, before, 1);
+    rig.read_counts(0).unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    let e = rig.read_counts(1).expect_err("behind");
+    assert!(format!("{e:#}").contains("fell behind the device"), "{e:#}");
+}
