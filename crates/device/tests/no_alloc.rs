@@ -48,3 +48,67 @@ fn ticks_host_frames_and_draining_do_not_allocate() {
     });
     assert_eq!(n, 0, "host mode allocated");
 }
+
+/// The protocol firmware allocates only where a run starts (the settings' JSON, the controller):
+/// its timer ticks, the telemetry frames they send, and every host frame it receives during the
+/// run (heartbeats, a refused command) allocate nothing.
+#[test]
+fn the_protocol_firmware_allocates_only_at_a_run_start() {
+    use sea_device::sim::SimWorld;
+    use sea_device::{Firmware, FirmwareConfig};
+    use sea_device_protocol::settings::RunSettings;
+    use sea_device_protocol::{
+        Command, Encoder, HostToDevice, RunMode, Settings, TelemetryEncoding,
+    };
+    let e = sea_experiment::builtin("fig4").unwrap();
+    let world = SimWorld::new(&e.plant, &e.disturbances, e.controller.ts_s).unwrap();
+    let cfg = DeviceConfig {
+        heartbeat_timeout_s: 0.1,
+        torque_limit_nm: e.controller.torque_limit_nm,
+        ..DeviceConfig::default()
+    };
+    let dev: Device<SimWorld, 32> = Device::new(world, cfg).unwrap();
+    let mut fw = Box::new(Firmware::new(dev, FirmwareConfig::new("t", [0, 0, 1])));
+    let mut sink: Box<heapless::Deque<u8, 16384>> = Box::new(heapless::Deque::new());
+    let mut enc = Box::new(Encoder::new());
+    let json = RunSettings::of(&e).to_json().unwrap();
+    for m in [
+        HostToDevice::Settings(Settings {
+            mode: RunMode::ControllerOnDevice,
+            samples: 4000,
+            json: &json,
+            telemetry: TelemetryEncoding::Full,
+        }),
+        HostToDevice::Command(Command::Arm),
+        HostToDevice::Command(Command::Enable),
+    ] {
+        let f = enc.encode(&m).unwrap().to_vec();
+        fw.receive(&f, &mut *sink);
+    }
+    let beat = enc
+        .encode(&HostToDevice::Heartbeat { host_us: 1 })
+        .unwrap()
+        .to_vec();
+    let refused = enc
+        .encode(&HostToDevice::Command(Command::Arm))
+        .unwrap()
+        .to_vec();
+    let n = counted(|| {
+        for k in 0..4000 {
+            fw.timer_tick(&mut *sink);
+            if k % 10 == 0 {
+                fw.receive(&beat, &mut *sink);
+            }
+            if k == 100 {
+                fw.receive(&refused, &mut *sink);
+            }
+            sink.clear();
+        }
+    });
+    assert_eq!(n, 0, "the firmware allocated during the run");
+    let c = fw.counters();
+    assert_eq!(
+        (c.telemetry, c.runs, c.tx_dropped, c.faults),
+        (4000, 1, 0, 0)
+    );
+}
