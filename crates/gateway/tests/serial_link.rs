@@ -27,7 +27,8 @@ enum Got {
     Other,
 }
 
-/// A device written from the docs: strict state machine, free-running unless `host_clocked`.
+/// A device written from the docs: strict state machine, free-running unless `host_clocked`
+/// (it does not echo heartbeats).
 struct Fake {
     w: Arc<Mutex<TTYPort>>,
     _slave: TTYPort,
@@ -187,13 +188,8 @@ fn answer(
             };
             (Got::Command(c, was), reply)
         }
-        HostToDevice::Heartbeat { host_us } => (
-            Got::Heartbeat,
-            Some(encode(&DeviceToHost::Heartbeat {
-                host_us,
-                rx_errors: 0,
-            })),
-        ),
+        // Not echoed: every frame the rig counts in is one the test wrote or a command's answer.
+        HostToDevice::Heartbeat { .. } => (Got::Heartbeat, None),
         HostToDevice::Tick { seq } => {
             let meas = DeviceToHost::Meas(Meas {
                 seq,
@@ -284,7 +280,9 @@ fn behind_a_free_running_device_the_rig_takes_the_newest_and_counts_the_skipped(
 fn a_device_repeating_its_sample_number_is_silent_and_the_timeout_trips() {
     let fake = Fake::start(false, 1000, DeviceState::Idle);
     let mut rig = rig_for(&fake, 100);
+    let before = rig.link_stats().rx_frames.load(Relaxed);
     fake.meas(7);
+    arrived(&rig, before, 1);
     rig.read_counts(0).unwrap();
     let before = rig.link_stats().rx_frames.load(Relaxed);
     fake.meas(7);
@@ -702,8 +700,8 @@ fn a_free_running_device_clock_is_followed_both_ways_in_a_device_run() {
 }
 
 /// A device run's sample the rig gets to later than the link's timeout after it arrived (here
-/// the test holds the reads back 300 ms against a 100 ms timeout) faults the run: the gateway
-/// fell behind the device.
+/// the test holds the read back 300 ms after the arrival, against a 100 ms timeout) faults the
+/// run: the gateway fell behind the device.
 #[test]
 fn a_device_run_the_rig_fell_behind_faults() {
     let fake = Fake::start(false, 1000, DeviceState::Idle);
@@ -714,8 +712,7 @@ fn a_device_run_the_rig_fell_behind_faults() {
     let before = rig.link_stats().rx_frames.load(Relaxed);
     fake.send(&telemetry(0..4));
     arrived(&rig, before, 1);
-    rig.read_counts(0).unwrap();
     std::thread::sleep(Duration::from_millis(300));
-    let e = rig.read_counts(1).expect_err("behind");
+    let e = rig.read_counts(0).expect_err("behind");
     assert!(format!("{e:#}").contains("fell behind the device"), "{e:#}");
 }
