@@ -37,6 +37,8 @@ struct Fake {
     state: Arc<Mutex<DeviceState>>,
     mute: Arc<AtomicBool>,
     rx: Arc<AtomicU64>,
+    /// Frames written to the rig (answers and the test's).
+    sent: Arc<AtomicU64>,
     stop: Arc<AtomicBool>,
 }
 
@@ -58,18 +60,20 @@ impl Fake {
         let w = Arc::new(Mutex::new(master.try_clone_native().unwrap()));
         let got = Arc::new(Mutex::new(Vec::new()));
         let state = Arc::new(Mutex::new(initial));
-        let (mute, rx, stop) = (
+        let (mute, rx, sent, stop) = (
             Arc::new(AtomicBool::new(false)),
+            Arc::new(AtomicU64::new(0)),
             Arc::new(AtomicU64::new(0)),
             Arc::new(AtomicBool::new(false)),
         );
         {
-            let (w, got, state, mute, rx, stop) = (
+            let (w, got, state, mute, rx, sent, stop) = (
                 w.clone(),
                 got.clone(),
                 state.clone(),
                 mute.clone(),
                 rx.clone(),
+                sent.clone(),
                 stop.clone(),
             );
             std::thread::spawn(move || {
@@ -87,6 +91,7 @@ impl Fake {
                         rx.fetch_add(1, Relaxed);
                         if let Some(r) = reply.filter(|_| !mute.load(Relaxed)) {
                             w.lock().unwrap().write_all(&r).unwrap();
+                            sent.fetch_add(1, Relaxed);
                         }
                     }
                 }
@@ -100,12 +105,22 @@ impl Fake {
             state,
             mute,
             rx,
+            sent,
             stop,
         }
     }
 
     fn send(&self, m: &DeviceToHost<'_>) {
         self.w.lock().unwrap().write_all(&encode(m)).unwrap();
+        self.sent.fetch_add(1, Relaxed);
+    }
+
+    /// Waits until the rig's link has decoded every frame the fake wrote.
+    fn delivered(&self, rig: &SerialRig) {
+        let s = rig.link_stats().clone();
+        wait_for("the device's frames", 20, || {
+            s.rx_frames.load(Relaxed) >= self.sent.load(Relaxed)
+        });
     }
 
     fn meas(&self, seq: u64) {
@@ -222,14 +237,6 @@ fn rig_for(fake: &Fake, timeout_ms: u64) -> SerialRig {
     SerialRig::open(c).unwrap()
 }
 
-/// Waits until the rig's link has decoded `n` more frames than `before`.
-fn arrived(rig: &SerialRig, before: u64, n: u64) {
-    let s = rig.link_stats().clone();
-    wait_for("the device's frames", 20, || {
-        s.rx_frames.load(Relaxed) >= before + n
-    });
-}
-
 fn commands(got: &[Got], c: Command) -> Vec<DeviceState> {
     got.iter()
         .filter_map(|g| match g {
@@ -250,11 +257,10 @@ fn behind_a_free_running_device_the_rig_takes_the_newest_and_counts_the_skipped(
     fake.meas(100);
     assert_eq!(rig.read_counts(0).unwrap(), Counts { q1: 100, q2: 0 });
     assert_eq!(rig.take_skipped(), 0);
-    let before = rig.link_stats().rx_frames.load(Relaxed);
     for seq in 101..=150 {
         fake.meas(seq);
     }
-    arrived(&rig, before, 50);
+    fake.delivered(&rig);
     assert_eq!(rig.read_counts(1).unwrap(), Counts { q1: 150, q2: 0 });
     assert_eq!(rig.take_skipped(), 49, "101..=149 passed over");
     assert_eq!(rig.take_skipped(), 0, "taken once");
@@ -280,14 +286,12 @@ fn behind_a_free_running_device_the_rig_takes_the_newest_and_counts_the_skipped(
 fn a_device_repeating_its_sample_number_is_silent_and_the_timeout_trips() {
     let fake = Fake::start(false, 1000, DeviceState::Idle);
     let mut rig = rig_for(&fake, 100);
-    let before = rig.link_stats().rx_frames.load(Relaxed);
     fake.meas(7);
-    arrived(&rig, before, 1);
+    fake.delivered(&rig);
     rig.read_counts(0).unwrap();
-    let before = rig.link_stats().rx_frames.load(Relaxed);
     fake.meas(7);
     fake.meas(6);
-    arrived(&rig, before, 2);
+    fake.delivered(&rig);
     let e = rig.read_counts(1).expect_err("no new sample");
     assert!(format!("{e:#}").contains("100 ms"), "{e:#}");
     assert_eq!(rig.health().meas_timeouts.load(Relaxed), 1);
@@ -295,9 +299,8 @@ fn a_device_repeating_its_sample_number_is_silent_and_the_timeout_trips() {
     assert!(rig.read_counts(2).is_err());
     assert_eq!(rig.health().meas_timeouts.load(Relaxed), 1);
     assert_eq!(rig.counters().meas_timeouts, 1);
-    let before = rig.link_stats().rx_frames.load(Relaxed);
     fake.meas(8);
-    arrived(&rig, before, 1);
+    fake.delivered(&rig);
     assert_eq!(rig.read_counts(3).unwrap().q1, 8);
 }
 
@@ -354,11 +357,10 @@ fn controller_on_device_runs_send_no_torque_only_heartbeats() {
     rig.run(&device_run(10));
     fake.caught_up(&rig);
     let started = fake.got().len();
-    let before = rig.link_stats().rx_frames.load(Relaxed);
     for k in 0..5 {
         fake.send(&telemetry(2 * k..2 * k + 2));
     }
-    arrived(&rig, before, 5);
+    fake.delivered(&rig);
     for k in 0..10 {
         rig.read_counts(k).unwrap();
         assert_eq!(rig.device_out().map(|d| d.k), Some(k));
@@ -384,9 +386,8 @@ fn disable_is_sent_once_not_every_sample() {
     let mut rig = rig_for(&fake, 10_000);
     rig.enable().unwrap();
     fake.caught_up(&rig);
-    let before = rig.link_stats().rx_frames.load(Relaxed);
     fake.fault();
-    arrived(&rig, before, 1);
+    fake.delivered(&rig);
     assert!(rig.read_counts(0).is_err(), "the device faulted");
     let n0 = commands(&fake.got(), Command::Disable).len();
     for _ in 0..1000 {
@@ -438,7 +439,6 @@ fn reset_is_sent_only_to_a_faulted_device() {
     rig.enable().unwrap();
     rig.run(&device_run(1));
     fake.caught_up(&rig);
-    let before = rig.link_stats().rx_frames.load(Relaxed);
     fake.send(&telemetry(0..1));
     fake.send(&DeviceToHost::RunEnd {
         samples: 1,
@@ -451,7 +451,7 @@ fn reset_is_sent_only_to_a_faulted_device() {
         tick: 0,
     });
     fake.meas(3);
-    arrived(&rig, before, 4);
+    fake.delivered(&rig);
     rig.read_counts(0).unwrap();
     rig.read_counts(1).unwrap();
     fake.caught_up(&rig);
@@ -460,9 +460,8 @@ fn reset_is_sent_only_to_a_faulted_device() {
         vec![DeviceState::Fault]
     );
     // A fault: leaving it (the operator's enable) takes the one reset the diagram shows.
-    let before = rig.link_stats().rx_frames.load(Relaxed);
     fake.fault();
-    arrived(&rig, before, 1);
+    fake.delivered(&rig);
     assert!(rig.read_counts(2).is_err());
     rig.enable().unwrap();
     fake.caught_up(&rig);
@@ -709,9 +708,8 @@ fn a_device_run_the_rig_fell_behind_faults() {
     rig.enable().unwrap();
     rig.run(&device_run(4));
     fake.caught_up(&rig);
-    let before = rig.link_stats().rx_frames.load(Relaxed);
     fake.send(&telemetry(0..4));
-    arrived(&rig, before, 1);
+    fake.delivered(&rig);
     std::thread::sleep(Duration::from_millis(300));
     let e = rig.read_counts(0).expect_err("behind");
     assert!(format!("{e:#}").contains("fell behind the device"), "{e:#}");
