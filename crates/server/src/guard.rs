@@ -149,9 +149,14 @@ impl AuthThrottle {
         g
     }
 
-    /// `Err(rate_limited)` if `ip` (or all peers together) failed too often lately (checked
-    /// before the token is).
-    pub fn check(&mut self, ip: Option<IpAddr>, now: Instant) -> Result<(), ProtoError> {
+    /// `Err(rate_limited)` if `ip` failed too often lately, or, for an attempt that presents a
+    /// token (`guess`), all peers together did (checked before the token is).
+    pub fn check(
+        &mut self,
+        ip: Option<IpAddr>,
+        now: Instant,
+        guess: bool,
+    ) -> Result<(), ProtoError> {
         if let Some(ip) = ip.filter(|ip| self.tokens(*ip, now).0 < 1.0) {
             self.throttled += 1;
             return Err(ProtoError::new(
@@ -162,7 +167,7 @@ impl AuthThrottle {
                 ),
             ));
         }
-        if self.global(now).0 < 1.0 {
+        if guess && self.global(now).0 < 1.0 {
             self.throttled += 1;
             return Err(ProtoError::new(
                 ErrorCode::RateLimited,
@@ -172,11 +177,14 @@ impl AuthThrottle {
         Ok(())
     }
 
-    /// `ip` presented a wrong token.
-    pub fn failed(&mut self, ip: Option<IpAddr>, now: Instant) {
+    /// `ip` failed to authenticate; `guess`: it presented a (wrong) token, which costs the global
+    /// bucket too (a missing token guesses nothing, so it cannot lock everyone out).
+    pub fn failed(&mut self, ip: Option<IpAddr>, now: Instant, guess: bool) {
         self.failed += 1;
-        let g = self.global(now);
-        g.0 = (g.0 - 1.0).max(0.0);
+        if guess {
+            let g = self.global(now);
+            g.0 = (g.0 - 1.0).max(0.0);
+        }
         let Some(ip) = ip else { return };
         let t = self.tokens(ip, now);
         t.0 = (t.0 - 1.0).max(0.0);
@@ -214,15 +222,20 @@ mod tests {
         let (mut t, now) = (AuthThrottle::default(), Instant::now());
         let ip: IpAddr = "127.0.0.1".parse().unwrap();
         for _ in 0..AUTH_BURST as usize {
-            assert!(t.check(Some(ip), now).is_ok());
-            t.failed(Some(ip), now);
+            assert!(t.check(Some(ip), now, true).is_ok());
+            t.failed(Some(ip), now, true);
         }
         assert_eq!(
-            t.check(Some(ip), now).unwrap_err().code,
+            t.check(Some(ip), now, true).unwrap_err().code,
             ErrorCode::RateLimited
         );
-        assert!(t.check(Some("127.0.0.2".parse().unwrap()), now).is_ok());
-        assert!(t.check(Some(ip), now + AUTH_REFILL).is_ok(), "refilled");
+        assert!(t
+            .check(Some("127.0.0.2".parse().unwrap()), now, true)
+            .is_ok());
+        assert!(
+            t.check(Some(ip), now + AUTH_REFILL, true).is_ok(),
+            "refilled"
+        );
     }
 
     /// Guesses rotating over 127.0.0.0/8 (one per address, so no peer's bucket empties) meet
@@ -242,16 +255,23 @@ mod tests {
         // 84 guesses a second for 10 s (what the review measured), each from a new address.
         for i in 0..840u32 {
             let now = t0 + Duration::from_secs_f64(f64::from(i) / 84.0);
-            if t.check(addr(i), now).is_ok() {
+            if t.check(addr(i), now, true).is_ok() {
                 allowed += 1;
-                t.failed(addr(i), now);
+                t.failed(addr(i), now, true);
             }
         }
         // 50 (the burst) + 5/s over the 10 s, and not one more.
         assert!((95..=101).contains(&allowed), "{allowed} guesses allowed");
         let last = t0 + Duration::from_secs_f64(839.0 / 84.0);
-        let e = t.check(addr(9999), last).unwrap_err();
+        let e = t.check(addr(9999), last, true).unwrap_err();
         assert!(e.message.contains("all addresses"), "{}", e.message);
+        // Attempts without a token guess nothing: they neither meet nor drain the global bucket.
+        assert!(t.check(addr(10_000), last, false).is_ok());
+        let mut fresh = AuthThrottle::default();
+        for i in 0..1000 {
+            fresh.failed(addr(i), t0, false);
+        }
+        assert!(fresh.check(addr(5000), t0, true).is_ok());
     }
 
     #[test]

@@ -132,7 +132,7 @@ pub async fn require_viewer(
 ) -> Result<Response, AppError> {
     let token = request_token(&req);
     let peer = crate::guard::peer_of(&req).map(|a| a.ip());
-    let r = s.authenticate(peer, "rest", || {
+    let r = s.authenticate(peer, "rest", token.is_some(), || {
         if crate::ws_ui::may_watch(&s, token.as_deref()) {
             Ok(())
         } else {

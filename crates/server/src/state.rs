@@ -160,13 +160,14 @@ impl AppState {
 
     /// Checks `token_ok` for a peer under the failed-authentication throttle of its credential
     /// (`what == "gateway"`: the gateway token's; else the UI and REST tokens'): a peer that
-    /// failed too often lately, or any peer when all together did, is refused (`rate_limited`)
-    /// whatever it presents; a failure is counted and logged (`auth_failed`, with the peer and
-    /// what it tried to open).
+    /// failed too often lately, or (when it `presented` a token) any peer when all together did,
+    /// is refused (`rate_limited`) whatever it presents; a failure is counted and logged
+    /// (`auth_failed`, with the peer and what it tried to open).
     pub fn authenticate<R>(
         &self,
         peer: Option<IpAddr>,
         what: &str,
+        presented: bool,
         check: impl FnOnce() -> Result<R, sea_protocol::ProtoError>,
     ) -> Result<R, sea_protocol::ProtoError> {
         let now = Instant::now();
@@ -176,10 +177,10 @@ impl AppState {
             &self.auth
         };
         let lock = || throttle.lock().unwrap_or_else(|p| p.into_inner());
-        lock().check(peer, now)?;
+        lock().check(peer, now, presented)?;
         let r = check();
         if r.is_err() {
-            lock().failed(peer, now);
+            lock().failed(peer, now, presented);
             let from = peer.map_or("?".to_string(), |p| p.to_string());
             self.with_core(|c| c.log("server", "auth_failed", &format!("{what} from {from}")));
         }

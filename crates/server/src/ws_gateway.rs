@@ -77,13 +77,15 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<SocketAddr>, 
         peer: peer.map(|p| p.to_string()),
         authenticated: state.cfg.gateway_token.is_some(),
     };
-    let authed = state.authenticate(peer.map(|p| p.ip()), "gateway", || {
-        match &state.cfg.gateway_token {
-            Some(want) if !hello.token.as_deref().is_some_and(|t| token_eq(t, want)) => Err(
-                ProtoError::new(ErrorCode::Unauthorized, "wrong or missing gateway token"),
-            ),
-            _ => Ok(()),
-        }
+    let presented = hello.token.is_some();
+    let authed = state.authenticate(peer.map(|p| p.ip()), "gateway", presented, || match &state
+        .cfg
+        .gateway_token
+    {
+        Some(want) if !hello.token.as_deref().is_some_and(|t| token_eq(t, want)) => Err(
+            ProtoError::new(ErrorCode::Unauthorized, "wrong or missing gateway token"),
+        ),
+        _ => Ok(()),
     });
     if let Err(e) = authed {
         return refuse(&mut ws, &e, close_code_for(&e)).await;

@@ -133,7 +133,9 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>, tick
         }
         Err(e) => return refuse(ws, &e).await,
     };
-    let (role, claims) = match state.authenticate(peer, "ui", || authorize(&state, &hello)) {
+    let (role, claims) = match state.authenticate(peer, "ui", hello.token.is_some(), || {
+        authorize(&state, &hello)
+    }) {
         Ok(r) => r,
         Err(e) => return refuse(ws, &e).await,
     };
