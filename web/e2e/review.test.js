@@ -300,3 +300,46 @@ test('item 7: on a phone every control is a 24 px tap target, SVG labels keep th
   assert.equal(wrap, 'ident-table-wrap'); assert.equal(overflow, 'auto');
   await page.context().close();
 });
+
+test('design view: step response, margins, Ms and bandwidth of the designed loop; undo and back to the paper\'s poles', async () => {
+  const page = await open('#s=fig4', { tools: true });
+  await page.waitForFunction(() => window.seaDesign?.figures && document.querySelectorAll('#d-margins tr').length === 7, null, { timeout: T });
+  const f = await page.evaluate(() => window.seaDesign.figures);
+  for (const law of ['prc', 'dfc']) {
+    assert.ok(f[law].ms > 1 && Number.isFinite(f[law].ms), `${law} Ms ${f[law].ms}`);
+    assert.ok(f[law].phase_margin_deg > 0 && f[law].phase_margin_deg < 90, `${law} phase margin ${f[law].phase_margin_deg}`);
+    assert.ok(f[law].bandwidth_rad_s > 0, `${law} bandwidth ${f[law].bandwidth_rad_s}`);
+    assert.ok(Number.isFinite(f[law].overshoot_pct));
+  }
+  // The loop opened at the torque agrees with sea-core's closed loop: 1 - (motor disturbance -> torque) = 1/(1+L).
+  const worst = await page.evaluate(async () => {
+    const m = await import('./design-margins.js');
+    const d = window.seaDesign; const loop = JSON.parse(d.api.designLoop(d.config())); const w = d.data.frequencies_rad_s;
+    let e = 0;
+    for (const law of ['prc', 'dfc']) {
+      const L = m.loopGain(loop[law], loop.ts_s, w); const H = m.motorDisturbanceToTorque(loop[law], loop.ts_s, w);
+      L.forEach((l, k) => { const s = 1 / Math.hypot(1 + l.re, l.im); const s2 = Math.hypot(1 - H[k].re, -H[k].im); e = Math.max(e, Math.abs(s - s2) / s); });
+    }
+    return e;
+  });
+  assert.ok(worst < 1e-6, `input sensitivity from the opened loop vs the closed loop: relative difference ${worst}`);
+  assert.ok(await page.$eval('#d-step', (s) => s.querySelectorAll('path').length) >= 3, 'step response drawn (reference, PRC, DFC)');
+  // Undo and the paper's poles.
+  assert.ok(await page.isDisabled('#d-undo'));
+  await page.focus('#design [data-pole="2"]');
+  await page.keyboard.press('ArrowLeft');
+  await page.waitForFunction(() => /poles=/.test(location.hash), null, { timeout: T });
+  assert.notEqual(await page.evaluate(() => window.seaDesign.root.dataset.poles), '-100, -100, -100, -100');
+  await page.click('#d-undo');
+  await page.waitForFunction(() => window.seaDesign.root.dataset.poles === '-100, -100, -100, -100' && !/poles=/.test(location.hash), null, { timeout: T });
+  assert.ok(await page.isDisabled('#d-undo'));
+  await page.fill('#c-g', '400'); await page.press('#c-g', 'Enter');
+  await page.focus('#design [data-pole="0"]'); await page.keyboard.press('ArrowRight');
+  await page.waitForFunction(() => /poles=/.test(location.hash) && /g=400/.test(location.hash), null, { timeout: T });
+  await page.click('#d-paper');
+  await page.waitForFunction(() => window.seaDesign.root.dataset.poles === '-100, -100, -100, -100' && window.seaDesign.g === 700 && !/(^#|&)(poles|g)=/.test(location.hash), null, { timeout: T })
+    .catch(async (e) => { throw new Error(`${e.message}: ${await page.evaluate(() => `${location.hash} ${window.seaDesign.root.dataset.poles} g ${window.seaDesign.g} log ${document.getElementById('live-log').textContent} e-g ${document.getElementById('e-g').textContent}`)}`); });
+  await page.click('#d-undo'); // back to before "the paper's": the moved pole and g = 400
+  await page.waitForFunction(() => /poles=/.test(location.hash) && window.seaDesign.g === 400, null, { timeout: T });
+  await page.context().close();
+});

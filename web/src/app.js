@@ -36,7 +36,7 @@ let design = null; // the design view (design.js): poles, eigenvalues, locus, Bo
 // is imported only after the lab's first plot, so the first download is the lab alone.
 let firstPlot = null; const firstPlotSeen = new Promise((r) => { firstPlot = r; });
 const tools = firstPlotSeen.then(async () => { const m = await import('./pkg-tools/sea_wasm.js'); await m.default(); return m; });
-let acc = 0; let lastFrame = 0; let lastPlot = 0; let doneShown = false; let readyMark = false;
+let acc = 0; let lastFrame = 0; let lastPlot = 0; let doneShown = false; let readyMark = false; let movingMark = false;
 const drag = { active: false, row: 0, angle: 0, torque: 0 };
 
 // ---- helpers -------------------------------------------------------------------------------
@@ -232,6 +232,32 @@ function restart(run = true) {
   plots.redraw();
 }
 
+// The design view's step response: the settings given (poles, g, observer, truth plant), PRC and
+// DFC, a step at STEP_T0 s of the experiment's amplitude and prefilter, no disturbances, simulated
+// by the same Lab as the run (sea-core), STEP_S s.
+const STEP_T0 = 0.05; const STEP_S = 1.5;
+function stepResponse(json) {
+  const e = JSON.parse(json); const force = e.controller.mode === 'force'; const r0 = e.reference;
+  const amplitude = r0.kind === 'step' && r0.amplitude ? r0.amplitude : force ? 0.005 : 0.1;
+  const reference = { kind: 'step', t0_s: STEP_T0, amplitude, ...(r0.kind === 'step' && r0.prefilter_rad_s ? { prefilter_rad_s: r0.prefilter_rad_s } : {}) };
+  const x = { ...e, duration_s: STEP_S, reference, disturbances: [], windows: [], compare: true, sweep_twins: false, endless: false, history_s: STEP_S };
+  delete x.sweep;
+  const l = new Lab(JSON.stringify(x));
+  try {
+    while (!l.done()) if (l.step(STEP_MAX) === 0) break;
+    const f = force ? 'spring_force_true' : 'q2_true';
+    const t = Array.from(l.series('prc', 't'));
+    const out = { t, r: Array.from(l.series('prc', 'r')), prc: Array.from(l.series('prc', f)), dfc: Array.from(l.series('dfc', f)), amplitude, unit: force ? 'spring force (N m)' : 'q2 (rad)', figures: {} };
+    for (const law of ['prc', 'dfc']) {
+      const y = out[law]; let peak = 0; let settle = null;
+      for (let k = 0; k < y.length; k++) if (t[k] >= STEP_T0) peak = Math.max(peak, y[k] / amplitude);
+      for (let k = y.length - 1; k >= 0; k--) if (Math.abs(y[k] - amplitude) > 0.02 * Math.abs(amplitude)) { settle = k + 1 < y.length ? t[k + 1] - STEP_T0 : null; break; }
+      out.figures[law] = { overshoot: Math.max(0, (peak - 1) * 100), settle };
+    }
+    return out;
+  } finally { l.free(); }
+}
+
 /** The range the reference will cover (plot units: rad, or mN m in force mode), as the track plot's starting scale. */
 function yHints(e) {
   const r = e.reference; const f = e.controller.mode === 'force' ? 1e3 : 1;
@@ -336,6 +362,8 @@ function frame(now) {
     // plots every frame is what made the page slow to answer.
     if (st.speed !== 'max' || !st.running || now - lastPlot > 100 || lab.done()) { plots.redraw(); lastPlot = now; }
     if (!readyMark) { readyMark = true; performance.mark('sea-first-plot'); document.body.dataset.ready = '1'; firstPlot(); }
+    // the first plot with samples on it (bench/first-plot.js measures it)
+    if (!movingMark && lab.samplesDone() > 0) { movingMark = true; performance.mark('sea-first-moving-plot'); }
     if (lab.done() && !doneShown) { doneShown = true; renderMetrics(); setRunState(); }
   }
   requestAnimationFrame(frame);
@@ -723,7 +751,8 @@ async function main() {
   tools.then(({ designView, designLocus, designLoop, identDesign, identSimulate, MapJob }) => {
     mountIdent($('ident'), { identDesign, identSimulate,
       useNominal: (p) => loadExperimentText(JSON.stringify({ ...st.exp, nominal: p }), 'the identified nominal model') });
-    design = new DesignView($('design'), { designView, designLocus, designLoop, getConfig: () => configJson(), apply: (key, value, gesture) => change(key, value, gesture) });
+    design = new DesignView($('design'), { designView, designLocus, designLoop, getConfig: () => configJson(), apply: (key, value, gesture) => change(key, value, gesture),
+      stepResponse, paper: () => ({ poles: st.baseExp.controller.poles, g: st.baseExp.controller.dob_bandwidth_rad_s }) });
     window.seaDesign = design; // for tests and the console
     design.update();
     window.seaRobust = new RobustView($('robust'), { MapJob, scenarios, scenario, labExperiment: () => JSON.stringify(st.exp),

@@ -4,11 +4,13 @@
 // WebAssembly (designView / designLocus / designLoop): the sampled loop that actually runs.
 import { pythonScript } from './design-export.js';
 import { keepLegible, svgScale } from './legible.js';
+import { loopGain, margins, bandwidth } from './design-margins.js';
 
 const NS = 'http://www.w3.org/2000/svg';
 export const BODE_POINTS = 200; // the page's grid: `sea bode --points 200` gives the same frequencies
 const LOCUS_POINTS = 60;
 const G_MIN = 1; const G_MAX = 5000;
+const LOOP_FIGURES_MS = 250; // during a drag the step response and margins are redrawn at most this often
 const COMMIT_MS = 200; // during a drag the running simulation takes new settings at most this often
 const RESPONSES = [
   ['link_disturbance_to_error', 'link disturbance τmis → error'],
@@ -78,6 +80,7 @@ export class DesignView {
     this.root = root; this.api = api;
     this.poles = []; this.g = 700; this.data = null; this.locus = null; this.locusKey = '';
     this.dragging = null; this.lastCommit = 0; this.commitTimer = 0; this.selected = 0; this.gesture = null; this.gestures = 0;
+    this.history = []; // [{poles, g}] before each change made in this view (Undo)
     this.updateMs = []; this.zoomZ = true; this.response = RESPONSES[0][0]; this.showPhase = false;
     this.build();
   }
@@ -101,6 +104,11 @@ export class DesignView {
     <span class="d-key d-prc">PRC</span> <span class="d-key d-dfc">DFC</span> (dashed: g)
     <label><input type="checkbox" id="d-phase"> phase</label></figcaption>
     <svg id="d-bode" viewBox="0 0 860 260" role="img" aria-label="Bode magnitude of the selected response, PRC and DFC"></svg></figure>
+  <figure class="d-fig"><figcaption>Step response of the designed loop (reference → q2, simulated: truth plant, no disturbances)
+    <span class="d-key d-prc">PRC</span> <span class="d-key d-dfc">DFC</span> <span class="d-key">reference dashed</span></figcaption>
+    <svg id="d-step" viewBox="0 0 420 240" role="img" aria-label="Step response of the designed loop, PRC and DFC"></svg></figure>
+  <figure class="d-fig"><figcaption>Loop figures (linearised sampled loop, opened at the motor torque)</figcaption>
+    <table id="d-margins" class="d-margins"></table></figure>
 </div>
 <div class="d-readout" aria-live="polite">
   <div>K = <output id="d-K"></output></div>
@@ -110,25 +118,30 @@ export class DesignView {
 </div>
 <div class="d-tools"><button type="button" id="d-pair" title="Join the selected real pole with the nearest other real pole into a complex pair (key c)">Selected pole: make a complex pair</button>
   <button type="button" id="d-real" title="Split the selected complex pair into two real poles (key r)">make real</button>
+  <button type="button" id="d-undo" disabled title="Back to the poles and g before the last change in this view">Undo</button>
+  <button type="button" id="d-paper" title="The poles and g of the experiment as the paper gives them">Back to the paper's poles</button>
   <button type="button" id="d-export">Export python-control script</button>
   <span id="d-msg" class="msg" role="status"></span></div>`;
     this.s = new Axes(r.querySelector('#d-splane'), 420, 300, { l: 44, r: 8, t: 8, b: 30 });
     this.z = new Axes(r.querySelector('#d-zplane'), 420, 300, { l: 44, r: 8, t: 8, b: 30 });
     this.b = new Axes(r.querySelector('#d-bode'), 860, 260, { l: 54, r: 10, t: 8, b: 30 });
+    this.st = new Axes(r.querySelector('#d-step'), 420, 240, { l: 50, r: 8, t: 8, b: 30 });
     this.b.logx = true;
     r.querySelector('#d-zoom').addEventListener('click', (ev) => { this.zoomZ = !this.zoomZ; ev.target.setAttribute('aria-pressed', String(this.zoomZ)); this.drawZ(); });
     r.querySelector('#d-resp').addEventListener('change', (ev) => { this.response = ev.target.value; this.drawBode(); });
     r.querySelector('#d-phase').addEventListener('change', (ev) => { this.showPhase = ev.target.checked; this.drawBode(); });
     const gIn = r.querySelector('#d-g');
     // Sliding is one gesture (one change in the run's log) until the slider's change event.
-    gIn.addEventListener('input', () => { this.gesture ??= ++this.gestures; this.setG(Math.round(G_MIN * (G_MAX / G_MIN) ** Number(gIn.value)), true); });
+    gIn.addEventListener('input', () => { if (this.gesture == null) this.remember(); this.gesture ??= ++this.gestures; this.setG(Math.round(G_MIN * (G_MAX / G_MIN) ** Number(gIn.value)), true); });
     gIn.addEventListener('change', () => { this.commit(true); this.gesture = null; });
     r.querySelector('#d-export').addEventListener('click', () => this.exportPython());
-    r.querySelector('#d-pair').addEventListener('click', () => { if (this.joinComplex(this.selected)) this.poleChanged(true); });
-    r.querySelector('#d-real').addEventListener('click', () => { if (this.splitReal(this.selected)) this.poleChanged(true); });
+    r.querySelector('#d-undo').addEventListener('click', () => this.undo());
+    r.querySelector('#d-paper').addEventListener('click', () => this.toPaper());
+    r.querySelector('#d-pair').addEventListener('click', () => { this.remember(); if (this.joinComplex(this.selected)) this.poleChanged(true); else this.history.pop(); });
+    r.querySelector('#d-real').addEventListener('click', () => { this.remember(); if (this.splitReal(this.selected)) this.poleChanged(true); else this.history.pop(); });
     this.setupSDrag(); this.setupZDrag();
     // phone widths: labels at their CSS size, pole circles at least 24 px across (a tap target)
-    keepLegible(this.s.svg, () => { if (this.data) this.drawS(); }); keepLegible(this.z.svg); keepLegible(this.b.svg);
+    keepLegible(this.s.svg, () => { if (this.data) this.drawS(); }); keepLegible(this.z.svg); keepLegible(this.b.svg); keepLegible(this.st.svg);
     // The view belongs to the simulation: hidden with it while the Rig tab is shown.
     const main = document.querySelector('main');
     if (main) new MutationObserver(() => { this.root.hidden = main.hidden; }).observe(main, { attributes: true, attributeFilter: ['hidden'] });
@@ -175,11 +188,11 @@ export class DesignView {
     const go = () => {
       this.lastCommit = performance.now();
       const cur = JSON.parse(this.api.getConfig()).controller;
-      const want = polesText(this.poles);
+      const want = polesText(this.poles); const g = this.g; // applying the poles redraws this view from the app's settings
       // a drag is one change: its commits carry the drag's number (one log line, one mark)
       const gesture = this.gesture;
       if (polesText(normPoles(cur.poles)) !== want) this.api.apply('poles', want, gesture);
-      if (cur.dob_bandwidth_rad_s !== this.g) this.api.apply('g', String(this.g), gesture);
+      if (cur.dob_bandwidth_rad_s !== g) this.api.apply('g', String(g), gesture);
       this.root.dataset.commits = String(Number(this.root.dataset.commits || 0) + 1);
     };
     const wait = COMMIT_MS - (performance.now() - this.lastCommit);
@@ -216,6 +229,25 @@ export class DesignView {
     const re = this.poles[i].re; this.poles[i].im = 0; this.poles[j].im = 0; this.poles[j].re = re;
     return true;
   }
+  /** Keeps the poles and g as they are now, for Undo. */
+  remember() {
+    this.history.push({ poles: this.poles.map((p) => ({ ...p })), g: this.g });
+    if (this.history.length > 100) this.history.shift();
+    this.syncUndo();
+  }
+  syncUndo() { const b = this.root.querySelector('#d-undo'); b.disabled = !this.history.length; this.root.dataset.undo = String(this.history.length); }
+  /** Sets poles and g (Undo, the paper's) and sends them to the run. */
+  restore({ poles, g }) {
+    this.poles = poles.map((p) => ({ ...p })); this.g = g;
+    this.recompute(); this.refreshLocus(); this.scaleS(); this.drawAll(); this.commit(true);
+  }
+  undo() { const h = this.history.pop(); this.syncUndo(); if (h) this.restore(h); }
+  toPaper() {
+    const p = this.api.paper?.(); if (!p) return;
+    this.remember();
+    this.restore({ poles: normPoles(p.poles), g: p.g });
+  }
+
   poleChanged(final) {
     this.recompute();
     if (final) { this.refreshLocus(); this.scaleS(); }
@@ -227,7 +259,7 @@ export class DesignView {
     const svg = this.s.svg;
     svg.addEventListener('pointerdown', (ev) => {
       const t = ev.target.closest('[data-pole]'); if (!t) return;
-      this.dragging = { kind: 'pole', i: Number(t.dataset.pole) }; this.updateMs = []; this.selected = this.dragging.i; this.gesture = ++this.gestures;
+      this.remember(); this.dragging = { kind: 'pole', i: Number(t.dataset.pole) }; this.updateMs = []; this.selected = this.dragging.i; this.gesture = ++this.gestures;
       svg.setPointerCapture(ev.pointerId); ev.preventDefault();
     });
     svg.addEventListener('pointermove', (ev) => {
@@ -239,7 +271,7 @@ export class DesignView {
     svg.addEventListener('keydown', (ev) => {
       const t = ev.target.closest('[data-pole]'); if (!t) return;
       const i = Number(t.dataset.pole); const p = this.poles[i]; const f = ev.shiftKey ? 1.01 : 1.05;
-      let done = true;
+      let done = true; this.remember();
       if (ev.key === 'ArrowLeft') this.movePole(i, p.re * f, p.im);
       else if (ev.key === 'ArrowRight') this.movePole(i, p.re / f, p.im);
       else if (ev.key === 'ArrowUp' && p.im) this.movePole(i, p.re, Math.abs(p.im) * f + 0.5);
@@ -247,7 +279,7 @@ export class DesignView {
       else if (ev.key === 'c') done = this.joinComplex(i);
       else if (ev.key === 'r') done = this.splitReal(i);
       else done = false;
-      if (!done) return;
+      if (!done) { this.history.pop(); this.syncUndo(); return; }
       ev.preventDefault(); this.selected = i; this.poleChanged(true);
       this.s.svg.querySelector(`[data-pole="${i}"]`)?.focus();
     });
@@ -269,7 +301,7 @@ export class DesignView {
       for (const p of this.locus.points) for (const [re, im] of p.z) { const dd = (re - x) ** 2 + (im - y) ** 2; if (dd < d) { d = dd; best = p.g_rad_s; } }
       if (best != null) this.setG(Math.round(best), true);
     };
-    svg.addEventListener('pointerdown', (ev) => { this.dragging = { kind: 'g' }; this.updateMs = []; this.gesture = ++this.gestures; svg.setPointerCapture(ev.pointerId); pick(ev); ev.preventDefault(); });
+    svg.addEventListener('pointerdown', (ev) => { this.remember(); this.dragging = { kind: 'g' }; this.updateMs = []; this.gesture = ++this.gestures; svg.setPointerCapture(ev.pointerId); pick(ev); ev.preventDefault(); });
     svg.addEventListener('pointermove', (ev) => { if (this.dragging?.kind === 'g') pick(ev); });
     const end = () => { if (this.dragging?.kind !== 'g') return; this.dragging = null; this.commit(true); this.gesture = null; this.reportMs(); this.drawAll(); };
     svg.addEventListener('pointerup', end); svg.addEventListener('pointercancel', end);
@@ -296,6 +328,59 @@ export class DesignView {
 
   drawAll() {
     this.drawS(); this.drawZ(); this.drawBode(); this.drawReadout();
+    // the step response and the margins (~40 ms) follow a drag at most every LOOP_FIGURES_MS
+    const now = performance.now();
+    if (!this.dragging || !(now - (this.lastFigures || 0) < LOOP_FIGURES_MS)) { this.lastFigures = now; this.drawStep(); this.drawMargins(); }
+  }
+
+  /** The step response of the designed loop (simulated by the app: api.stepResponse). */
+  drawStep() {
+    const A = this.st; const svg = A.svg; svg.replaceChildren();
+    let r = null;
+    try { r = this.api.stepResponse?.(this.config()); } catch (err) { r = null; this.stepError = String(err.message || err); }
+    this.step = r;
+    if (!r) return;
+    const all = [...r.r, ...r.prc, ...r.dfc].filter(Number.isFinite);
+    let lo = Math.min(0, ...all); let hi = Math.max(...all);
+    const amp = r.amplitude; const lim = 2 * Math.abs(amp); lo = Math.max(lo, -lim); hi = Math.min(hi, lim + Math.abs(amp));
+    const pad = (hi - lo) * 0.08 || 1e-3;
+    A.set(r.t[0], r.t[r.t.length - 1], lo - pad, hi + pad);
+    const g = el('g', {}, svg);
+    A.ticks(g, niceTicks(A.x0, A.x1), niceTicks(A.y0, A.y1));
+    A.frame(g, 't (s)', r.unit);
+    const path = (ys, cls) => {
+      let d = ''; const step = Math.max(1, Math.floor(ys.length / 600));
+      for (let k = 0; k < ys.length; k += step) { const y = Math.max(A.y0, Math.min(A.y1, ys[k])); d += `${d ? 'L' : 'M'}${A.X(r.t[k]).toFixed(1)},${A.Y(y).toFixed(1)}`; }
+      el('path', { d, class: cls }, g);
+    };
+    path(r.r, 'd-ref'); path(r.prc, 'd-prc-line'); path(r.dfc, 'd-dfc-line');
+    svg.dataset.overshootPrc = String(r.figures.prc.overshoot); svg.dataset.overshootDfc = String(r.figures.dfc.overshoot);
+    svg.setAttribute('aria-label', `Step response of the designed loop: ${['prc', 'dfc'].map((l) => `${l.toUpperCase()} overshoot ${fmt(r.figures[l].overshoot)} %, settling ${r.figures[l].settle == null ? 'not within the window' : `${fmt(r.figures[l].settle)} s`}`).join('; ')}`);
+  }
+
+  /** Gain and phase margins, Ms and bandwidth of PRC and DFC (design-margins.js). */
+  drawMargins() {
+    const T = this.root.querySelector('#d-margins'); T.replaceChildren();
+    const d = this.data; if (!d) return;
+    let loop = null;
+    try { loop = JSON.parse(this.api.designLoop(this.config())); } catch { return; }
+    const w = d.frequencies_rad_s;
+    const ref = d.responses?.reference_to_output;
+    const out = {};
+    for (const law of ['prc', 'dfc']) {
+      const m = margins(loopGain(loop[law], loop.ts_s, w), w);
+      out[law] = { ...m, bandwidth_rad_s: ref ? bandwidth(ref[law].magnitude, w) : null, overshoot_pct: this.step?.figures[law].overshoot ?? null, settling_s: this.step?.figures[law].settle ?? null };
+    }
+    this.figures = out; this.root.dataset.figures = JSON.stringify(out);
+    const f = (v, u = '') => (v == null || !Number.isFinite(v) ? '–' : `${fmt(+v.toPrecision(3))}${u}`);
+    const rows = [['', 'PRC', 'DFC'],
+      ['gain margin (smallest)', ...['prc', 'dfc'].map((l) => (out[l].gain_margin_db == null ? 'no phase crossover' : `${f(out[l].gain_margin_db, ' dB')} at ${f(out[l].phase_crossover_rad_s)} rad/s`))],
+      ['phase margin (smallest)', ...['prc', 'dfc'].map((l) => (out[l].phase_margin_deg == null ? 'no crossover' : `${f(out[l].phase_margin_deg, '°')} at ${f(out[l].gain_crossover_rad_s)} rad/s`))],
+      ['peak sensitivity Ms', ...['prc', 'dfc'].map((l) => `${f(out[l].ms)} at ${f(out[l].ms_rad_s)} rad/s`)],
+      ['bandwidth (reference → q2, −3 dB)', ...['prc', 'dfc'].map((l) => f(out[l].bandwidth_rad_s, ' rad/s'))],
+      ['step overshoot', ...['prc', 'dfc'].map((l) => f(out[l].overshoot_pct, ' %'))],
+      ['step settling (2 %)', ...['prc', 'dfc'].map((l) => (out[l].settling_s == null ? 'not within 1.5 s' : f(out[l].settling_s, ' s')))]];
+    rows.forEach((row, i) => { const tr = T.insertRow(); row.forEach((c) => { const x = document.createElement(i ? 'td' : 'th'); x.textContent = c; tr.append(x); }); });
   }
 
   drawS() {
