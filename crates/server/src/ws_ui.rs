@@ -13,7 +13,7 @@ use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::ConnectInfo;
 use axum::extract::State;
 use axum::response::Response;
-use futures_util::stream::{SplitSink, StreamExt};
+use futures_util::stream::StreamExt;
 use futures_util::SinkExt;
 use sea_protocol::ui::{ClientRef, Role, ServerToUi, UiHello, UiToServer, UiWelcome, COLUMNS};
 use sea_protocol::{
@@ -401,8 +401,11 @@ async fn start_run(
     r.map(|_| ()).map_err(log_refusal)
 }
 
-async fn writer(
-    mut sink: SplitSink<WebSocket, Message>,
+/// The writer task of one connection: direct replies first, then a requested close, events and
+/// telemetry; a lagging receiver gets `lagged` and a close (1013). Generic over the sink so a test
+/// can feed it.
+async fn writer<S: futures_util::Sink<Message> + Unpin>(
+    mut sink: S,
     mut close: tokio::sync::oneshot::Receiver<axum::extract::ws::CloseFrame>,
     mut direct: mpsc::Receiver<Frame>,
     mut telemetry: broadcast::Receiver<Frame>,
@@ -478,6 +481,52 @@ mod tests {
             ("not json", None),
         ] {
             assert_eq!(super::guess_id(frame), want, "{frame}");
+        }
+    }
+
+    /// A viewer whose telemetry receiver fell behind gets `lagged`, then close 1013 with the
+    /// reason (no clock: the channel is overfilled before the writer runs).
+    #[tokio::test]
+    async fn a_lagging_viewer_is_told_and_closed_with_a_reason() {
+        use axum::extract::ws::Message;
+        use std::sync::{Arc, Mutex};
+        let sent = Arc::new(Mutex::new(Vec::<Message>::new()));
+        let out = sent.clone();
+        let sink = Box::pin(futures_util::sink::unfold((), move |(), m: Message| {
+            let out = out.clone();
+            async move {
+                out.lock().unwrap().push(m);
+                Ok::<_, axum::Error>(())
+            }
+        }));
+        let (tel_tx, tel_rx) = tokio::sync::broadcast::channel(2);
+        let (ev_tx, ev_rx) = tokio::sync::broadcast::channel::<super::Frame>(2);
+        for i in 0..5 {
+            tel_tx
+                .send(super::Frame::from(format!("batch {i}")))
+                .unwrap();
+        }
+        let (_direct_tx, direct_rx) = tokio::sync::mpsc::channel(1);
+        let (_close_tx, close_rx) = tokio::sync::oneshot::channel();
+        super::writer(
+            sink,
+            close_rx,
+            direct_rx,
+            tel_rx,
+            ev_rx,
+            std::time::Duration::from_secs(2),
+        )
+        .await;
+        drop(ev_tx);
+        let sent = sent.lock().unwrap();
+        assert_eq!(sent.len(), 2, "{sent:?}");
+        assert!(matches!(&sent[0], Message::Text(t) if t.as_str().contains("\"lagged\"")));
+        match &sent[1] {
+            Message::Close(Some(f)) => {
+                assert_eq!(f.code, 1013);
+                assert_eq!(f.reason.as_str(), "lagged: 3 telemetry batches behind");
+            }
+            m => panic!("{m:?}"),
         }
     }
 }
