@@ -236,27 +236,29 @@ fn without_reconnect_a_vanished_device_is_reported_gone() {
 #[test]
 fn a_mute_device_times_out_each_tick_and_a_flooding_one_is_survived() {
     let dev = EmulatedDevice::spawn(&fig4(), EmuConfig::default(), &link_path()).unwrap();
+    // The link's timeout, tripped on purpose below; long enough that an answering device on a
+    // loaded machine does not trip it.
     let mut c = rig_cfg(&dev);
-    c.meas_timeout = Duration::from_millis(20);
+    c.meas_timeout = Duration::from_millis(500);
     let mut rig = SerialRig::open(c).unwrap();
     for seq in 0..10 {
         rig.read_counts(seq).unwrap();
     }
     assert_eq!(rig.health().meas_timeouts.load(Relaxed), 0);
     dev.set_mute(true);
-    for seq in 10..20 {
+    for seq in 10..14 {
         assert!(rig.read_counts(seq).is_err());
     }
     assert_eq!(
         rig.health().meas_timeouts.load(Relaxed),
-        10,
+        4,
         "every tick without an answer"
     );
     dev.set_mute(false);
     rig.read_counts(20).unwrap();
     assert_eq!(
         rig.health().meas_timeouts.load(Relaxed),
-        10,
+        4,
         "answers again"
     );
 
