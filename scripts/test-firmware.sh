@@ -9,7 +9,10 @@
 # QEMU's pty (`cargo run -p sea-gateway --example qemu_chain`): line noise counted, a fig4
 # controller-on-device run bit-identical to the offline simulation, a gateway killed mid-run ->
 # the firmware's watchdog switches the power stage off (its own report, checked below).
-# SEA_QEMU_CHAIN_SECONDS (default 12) sets the length of the fig4 run.
+# SEA_QEMU_CHAIN_SECONDS (default 12) sets the length of the fig4 run. Last, the whole lab
+# against the firmware started host-clocked (`cargo test -p sea-server --test qemu_chain`):
+# server + gateway + QEMU, a fig4 run recorded bit for bit, a gateway process killed mid-run
+# (run ended, recording kept, the firmware's watchdog off on its own clock).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${TMPDIR:-/tmp}/sea-firmware.$$
@@ -60,3 +63,20 @@ if [[ -z $us || $us -lt 100000 || $us -gt 100500 || $line != *"power stage off" 
   exit 1
 fi
 echo "firmware watchdog after the kill: $us us of silence on its own clock, power stage off (read back)"
+
+# The lab: server + gateway + the firmware host-clocked.
+cargo build --quiet -p sea-gateway --bin sea-gateway
+QEMU_RIG_LOG="$out/lab.log" bash scripts/qemu-rig.sh --no-build --host-clocked >"$out/lab.pty" &
+rig=$!
+for _ in $(seq 1 100); do [[ -s "$out/lab.pty" ]] && break; sleep 0.1; done
+pty=$(head -n 1 "$out/lab.pty")
+[[ -n $pty ]] || { echo "the QEMU rig printed no pty" >&2; exit 1; }
+SEA_QEMU_RIG_PTY="$pty" SEA_GATEWAY_BIN="$PWD/target/debug/sea-gateway" \
+  timeout 300 cargo test --quiet -p sea-server --test qemu_chain -- --nocapture 2>&1 | grep -v '^$'
+kill $rig; wait $rig 2>/dev/null || true; rig=
+line=$(grep -m1 '^# fault 1 watchdog' "$out/lab.log" || true)
+if [[ $line != *": 500500 us after the last host frame, power stage off" ]]; then
+  echo "watchdog after the gateway's kill: ${line:-no fault reported}" >&2
+  exit 1
+fi
+echo "firmware watchdog after the gateway process was killed: 500500 us on its own clock (host-clocked: 500 ms), power stage off"

@@ -320,7 +320,14 @@ impl<B: Board, const N: usize> Core<B, N> {
 
     fn on_msg(&mut self, m: HostToDevice<'_>, out: &mut impl Sink) {
         match m {
-            HostToDevice::Hello { .. } => self.hello(out),
+            HostToDevice::Hello { .. } => {
+                if self.cfg.host_clocked {
+                    // A new session numbers its ticks afresh (a restarted gateway from 0): the
+                    // next `Tick` is a sample whatever its number.
+                    self.prev_seq = None;
+                }
+                self.hello(out)
+            }
             HostToDevice::Settings(s) => {
                 self.encoding = s.telemetry;
                 self.on_settings(s.mode, s.samples, s.json, out)

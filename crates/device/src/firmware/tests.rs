@@ -231,3 +231,24 @@ fn line_noise_is_counted_and_the_next_frame_decodes() {
     assert_eq!(beats, 5);
     assert_eq!(fw.state(), DeviceState::Idle);
 }
+
+#[test]
+fn a_host_clocked_device_takes_a_new_sessions_ticks_from_any_number() {
+    let mut fw = firmware(true, 0.5);
+    let mut out = Vec::new();
+    for seq in 0..50 {
+        fw.receive(&frame(&HostToDevice::Tick { seq }), &mut out);
+    }
+    // An old tick of the same session is not a sample.
+    fw.receive(&frame(&HostToDevice::Tick { seq: 3 }), &mut out);
+    assert_eq!(fw.device().stats().ticks, 50);
+    // A restarted host says hello and counts from 0 again.
+    fw.receive(&frame(&HostToDevice::Hello { protocol: VERSION }), &mut out);
+    out.clear();
+    fw.receive(&frame(&HostToDevice::Tick { seq: 0 }), &mut out);
+    assert_eq!(fw.device().stats().ticks, 51);
+    assert!(matches!(
+        replies(&out)[..],
+        [DeviceToHost::Meas(Meas { seq: 0, .. })]
+    ));
+}
