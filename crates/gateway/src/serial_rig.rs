@@ -142,6 +142,8 @@ pub struct SerialRig {
     off: Option<(Instant, bool)>,
     /// When the last frame went to the device (heartbeats fill the gaps).
     last_tx: Instant,
+    /// When the rig was opened (the heartbeat's clock).
+    opened: Instant,
     reconnector: Option<mpsc::Receiver<(DeviceLink, DeviceInfo)>>,
     stop: Arc<AtomicBool>,
 }
@@ -198,6 +200,7 @@ impl SerialRig {
             state: DeviceState::Idle,
             off: Some((now, true)),
             last_tx: now,
+            opened: now,
             reconnector: None,
             stop: Arc::new(AtomicBool::new(false)),
         };
@@ -326,7 +329,8 @@ impl SerialRig {
         if self.last_tx.elapsed() < self.heartbeat_every() {
             return Ok(());
         }
-        let host_us = self.fresh_at.elapsed().as_micros() as u64;
+        // The host's clock since the rig opened (echoed back by the device).
+        let host_us = self.opened.elapsed().as_micros() as u64;
         self.send(&HostToDevice::Heartbeat { host_us })
     }
 
