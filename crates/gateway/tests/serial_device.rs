@@ -256,11 +256,7 @@ fn a_mute_device_times_out_each_tick_and_a_flooding_one_is_survived() {
     );
     dev.set_mute(false);
     rig.read_counts(20).unwrap();
-    assert_eq!(
-        rig.health().meas_timeouts.load(Relaxed),
-        4,
-        "answers again"
-    );
+    assert_eq!(rig.health().meas_timeouts.load(Relaxed), 4, "answers again");
 
     // Flood: ~50 telemetry frames (40 KB) per device loop. The rig keeps ticking; afterwards
     // every tick gets its measurement again.
