@@ -34,8 +34,9 @@ use sea_device::sim::SimBoard;
 use sea_device::{Board, BoardError, Counts, Device, Digest, Record};
 
 /// The heap: where `start_on_device` builds the controller (its config's `Vec` of poles, the
-/// reference) and the board its disturbance list. Nothing allocates after the start.
-const HEAP_BYTES: usize = 32 * 1024;
+/// reference) and the board its disturbance list; in the `uart` mode also the protocol firmware
+/// itself (24 KB, once) and each run's settings. Nothing allocates in the control loop.
+const HEAP_BYTES: usize = 64 * 1024;
 static mut HEAP_MEM: [MaybeUninit<u8>; HEAP_BYTES] = [MaybeUninit::uninit(); HEAP_BYTES];
 
 /// The heap, counting allocations (so the firmware can show that the loop makes none) and the

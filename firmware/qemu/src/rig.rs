@@ -21,6 +21,7 @@
 //! semihosting on lines starting with `#`.
 
 use crate::{case, fail, out, power_enable, power_enabled};
+use alloc::boxed::Box;
 use core::cell::RefCell;
 use core::sync::atomic::{AtomicU32, Ordering};
 use cortex_m::interrupt::{free, Mutex};
@@ -73,7 +74,9 @@ impl Board for QemuRigBoard {
 
 type Fw = Firmware<QemuRigBoard, RING>;
 
-static FW: Mutex<RefCell<Option<Fw>>> = Mutex::new(RefCell::new(None));
+/// On the heap, built once at start: a static `Option<Fw>` would be initialised data (its `None`
+/// is not all zeros), 23 KB of flash for nothing; a `None` box is a null pointer, in `.bss`.
+static FW: Mutex<RefCell<Option<Box<Fw>>>> = Mutex::new(RefCell::new(None));
 static TX: Mutex<RefCell<Deque<u8, TX_BYTES>>> = Mutex::new(RefCell::new(Deque::new()));
 static RX: Mutex<RefCell<Deque<u8, RX_BYTES>>> = Mutex::new(RefCell::new(Deque::new()));
 
@@ -140,7 +143,8 @@ pub fn run(host_clocked: bool, nvic: &mut cortex_m::peripheral::NVIC) -> ! {
     let mut fc = FirmwareConfig::new(device_id(), version());
     fc.host_clocked = host_clocked;
     fc.emulated = true;
-    free(|cs| FW.borrow(cs).replace(Some(Firmware::new(dev, fc))));
+    let fw = Box::new(Firmware::new(dev, fc));
+    free(|cs| FW.borrow(cs).replace(Some(fw)));
     crate::hw::uart_init();
     crate::hw::timer_init(ts_us);
     crate::hw::irq_enable(nvic);
