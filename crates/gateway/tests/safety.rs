@@ -106,7 +106,7 @@ async fn welcomed(
 }
 
 /// Phase A (100 samples): commands of 5 N m (over the 0.2 N m limit). Phase B (100): commands
-/// for the wrong sample. Phase C: silence on an open connection.
+/// for the wrong sample, past or future. Phase C: silence on an open connection.
 async fn bad_server(listener: tokio::net::TcpListener) {
     let mut ws = welcomed(listener).await;
     let mut n = 0u64;
@@ -117,9 +117,11 @@ async fn bad_server(listener: tokio::net::TcpListener) {
         n += 1;
         let reply = match n {
             0..=100 => format!(r#"{{"type":"cmd","seq":{seq},"torque_nm":5.0,"enable":true}}"#),
+            // Half of them answer a past sample, half a future one (far enough ahead that
+            // the gateway never reaches it while the command is in flight): neither applies.
             101..=200 => format!(
                 r#"{{"type":"cmd","seq":{},"torque_nm":0.1,"enable":true}}"#,
-                seq - 1
+                if n % 2 == 0 { seq + 1000 } else { seq - 1 }
             ),
             _ => continue,
         };
