@@ -340,8 +340,9 @@ export class Rig {
   }
 
   onStatus(s) {
-    // A drive transition makes the earlier "ok" replies history: clear them (errors stay).
-    if (this.status && s.drive !== this.status.drive) for (const e of document.querySelectorAll('#rig-cmds .err.ok, #rig .rig-runbox .err.ok')) { e.textContent = ''; e.classList.remove('ok'); }
+    // A fault makes the earlier "ok" replies history: clear them (errors stay). Not on other
+    // transitions: the reply to the command that caused one arrives just before its status.
+    if (this.status && s.drive === 'fault' && this.status.drive !== 'fault') for (const e of document.querySelectorAll('#rig-cmds .err.ok, #rig .rig-runbox .err.ok')) { e.textContent = ''; e.classList.remove('ok'); }
     this.status = s;
     if (s.gateway?.rig?.ts_s) this.ts = s.gateway.rig.ts_s;
     this.render();
