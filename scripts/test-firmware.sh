@@ -80,3 +80,10 @@ if [[ $line != *": 500500 us after the last host frame, power stage off" ]]; the
   exit 1
 fi
 echo "firmware watchdog after the gateway process was killed: 500500 us on its own clock (host-clocked: 500 ms), power stage off"
+
+# The real board's firmware (firmware/nucleo-h743zi, embassy-stm32): built for its target, not
+# flashed; its flash and RAM use printed.
+(cd firmware/nucleo-h743zi && cargo fmt --check && cargo build --quiet --release)
+board=firmware/nucleo-h743zi/target/thumbv7em-none-eabihf/release/sea-firmware-nucleo-h743zi
+llvm-size -A "$board" | awk '$1==".vector_table"||$1==".text"||$1==".rodata"||$1==".data"{f+=$2} $1==".data"||$1==".bss"{r+=$2}
+  END {print "nucleo-h743zi firmware built: flash " f " bytes, static RAM " r " bytes (not flashed: no board here)"}'
