@@ -72,7 +72,7 @@ for _ in $(seq 1 100); do [[ -s "$out/lab.pty" ]] && break; sleep 0.1; done
 pty=$(head -n 1 "$out/lab.pty")
 [[ -n $pty ]] || { echo "the QEMU rig printed no pty" >&2; exit 1; }
 SEA_QEMU_RIG_PTY="$pty" SEA_GATEWAY_BIN="$PWD/target/debug/sea-gateway" \
-  timeout 300 cargo test --quiet -p sea-server --test qemu_chain -- --nocapture 2>&1 | grep -v '^$'
+  timeout 300 cargo test --quiet -p sea-server --test qemu_chain -- --ignored --nocapture 2>&1 | grep -v '^$'
 kill $rig; wait $rig 2>/dev/null || true; rig=
 line=$(grep -m1 '^# fault 1 watchdog' "$out/lab.log" || true)
 if [[ $line != *": 500500 us after the last host frame, power stage off" ]]; then

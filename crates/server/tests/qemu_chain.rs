@@ -1,7 +1,8 @@
 //! The lab against the QEMU firmware: server + gateway (serial rig) + QEMU's pty + the firmware's
 //! CMSDK UART + `sea_device::Firmware` on the emulated Cortex-M7. Run by scripts/test-firmware.sh,
 //! which starts the firmware host-clocked (`scripts/qemu-rig.sh --host-clocked`) and sets
-//! `SEA_QEMU_RIG_PTY`; without it the test says so and passes (a plain `cargo test` has no QEMU).
+//! `SEA_QEMU_RIG_PTY` and runs it with `--ignored` (a plain `cargo test` has no QEMU and lists it as
+//! ignored).
 //! Lockstep: the firmware samples when the gateway ticks, so a stall of this machine stalls the
 //! run instead of changing it.
 
@@ -34,11 +35,10 @@ fn offline(e: &Experiment) -> Experiment {
 }
 
 #[test]
+#[ignore = "needs the firmware in QEMU: scripts/test-firmware.sh runs it with --ignored"]
 fn fig4_on_the_qemu_firmware_is_recorded_bit_for_bit_and_a_killed_gateway_faults_it() {
-    let Some(pty) = std::env::var_os("SEA_QEMU_RIG_PTY") else {
-        eprintln!("skipped: SEA_QEMU_RIG_PTY is not set (scripts/test-firmware.sh sets it)");
-        return;
-    };
+    let pty = std::env::var_os("SEA_QEMU_RIG_PTY")
+        .expect("SEA_QEMU_RIG_PTY: the firmware's pty (scripts/test-firmware.sh sets it)");
     let pty = pty.to_string_lossy().to_string();
     let srv = server(|c| c.stale = Duration::from_secs(10));
     let spec = SerialSpec::parse(&format!("serial:{pty},timeout_ms=2000")).unwrap();
