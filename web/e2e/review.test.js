@@ -65,7 +65,7 @@ function mockRig() {
           m.hellos.push(x); c.name = x.name;
           if (x.token != null && x.token !== 'good') {
             ws.send(JSON.stringify({ type: 'error', code: 'unauthorized', message: 'wrong token' }));
-            c.open = false; ws.close({ code: 1008, reason: 'unauthorized' }); return;
+            c.open = false; ws.close({ code: 1008, reason: 'Unauthorized: wrong token' }); return;
           }
           c.role = x.token ? 'operator' : 'viewer';
           ws.send(JSON.stringify({ type: 'welcome', protocol: 1, client_id: c.id, role: c.role, name: x.name, experiments: ['fig4'], batch_len: 50,
@@ -215,36 +215,36 @@ test('item 4: a dropped Rig connection says why (close code, reason, lagged), re
   const acquires = () => rig.commands.filter((x) => x.type === 'acquire').length;
   assert.equal(acquires(), 1);
   // lagged, then the server's close: the reason is shown, the page reconnects with its token and takes control back
-  rig.drop(4000, 'lagged', [{ type: 'lagged', skipped: 12 }]);
-  await page.waitForFunction(() => /disconnected: lagged.*12 messages behind.*close code 4000.*reconnecting in/.test(document.getElementById('rig-conn').textContent)
+  rig.drop(1013, 'lagged: 12 telemetry batches behind', [{ type: 'lagged', skipped: 12 }]);
+  await page.waitForFunction(() => /disconnected: lagged: 12 telemetry batches behind.*close code 1013.*reconnecting in/.test(document.getElementById('rig-conn').textContent)
     || /reconnected/.test(document.getElementById('rig-conn').textContent), null, { timeout: T });
-  assert.match(await page.textContent('#rig-log'), /disconnected: lagged; lagged: this view fell 12 messages behind .*\(close code 4000\); reconnecting in 0\.5 s \(and taking control back/);
+  assert.match(await page.textContent('#rig-log'), /disconnected: lagged: 12 telemetry batches behind; lagged: this view fell 12 messages behind .*\(close code 1013\); reconnecting in 0\.5 s \(and taking control back/);
   await until(() => acquires() === 2, 'the page taking control back after the reconnect', T);
   assert.equal(rig.hellos[rig.hellos.length - 1].token, 'good');
   await page.waitForFunction(() => /you hold control/.test(document.getElementById('rig-role').textContent), null, { timeout: T });
   assert.match(await page.textContent('#rig-log'), /reconnected: taking control back/);
   // Dropped again while someone else takes control meanwhile: the page reconnects but leaves it.
   const hellos = rig.hellos.length;
-  rig.drop(1011, 'server restarting');
+  rig.drop(1013, 'evicted: the server is at its connection limit');
   rig.holder = { id: 99, name: 'bob' };
   await page.waitForFunction(() => /control not taken back: bob#99 holds it now/.test(document.getElementById('rig-log').textContent), null, { timeout: T });
   assert.equal(rig.hellos.length, hellos + 1);
   assert.equal(acquires(), 2);
-  assert.match(await page.textContent('#rig-log'), /disconnected: server restarting \(close code 1011\)/);
+  assert.match(await page.textContent('#rig-log'), /disconnected: evicted: the server is at its connection limit \(close code 1013\)/);
   // A log line's time is UTC (as the gateway identity's "since ... UTC").
   const [text, t] = await page.$eval('#rig-log li', (li) => [li.textContent, Number(li.dataset.t)]);
   assert.ok(text.startsWith(new Date(t).toISOString().slice(11, 19)), text);
   await page.context().close();
 });
 
-test('item 4: an expired or wrong operator token falls back to a viewer; a replaced connection does not fight back', async () => {
+test('item 4: an expired or wrong operator token falls back to a viewer; a refused hello does not reconnect', async () => {
   const rig = mockRig();
   const page = await open('#tab=rig', { rig });
   await operator(page, rig);
-  rig.drop(1008, 'token expired', [{ type: 'error', code: 'unauthorized', message: 'signed token expired' }]);
+  rig.drop(1008, 'signed token expired', [{ type: 'error', code: 'unauthorized', message: 'signed token expired' }]);
   await page.waitForFunction(() => /viewer/.test(document.getElementById('rig-role').textContent), null, { timeout: T });
   assert.equal(rig.hellos[rig.hellos.length - 1].token, null, 'reconnected without the refused token');
-  assert.match(await page.textContent('#rig-log'), /disconnected: token expired; unauthorized: signed token expired \(close code 1008\); the operator token was refused: reconnecting as a viewer/);
+  assert.match(await page.textContent('#rig-log'), /disconnected: signed token expired; unauthorized: signed token expired \(close code 1008\); the operator token was refused: reconnecting as a viewer/);
   assert.match(await page.textContent('#rig-conn'), /viewer: the operator token was refused/);
   assert.equal(await page.textContent('#rig-holder'), 'nobody', 'the panel shows the server\'s state, not the old operator');
   // A wrong token typed by the user: a viewer, told why.
@@ -252,9 +252,9 @@ test('item 4: an expired or wrong operator token falls back to a viewer; a repla
   await page.click('#rig-connect');
   await page.waitForFunction(() => /viewer: the operator token was refused/.test(document.getElementById('rig-conn').textContent), null, { timeout: T });
   assert.equal(rig.hellos[rig.hellos.length - 1].token, null);
-  // Replaced by another connection: said, and no reconnect.
-  rig.drop(4001, 'replaced by a newer connection');
-  await page.waitForFunction(() => /replaced by a newer connection \(close code 4001\); not reconnecting/.test(document.getElementById('rig-conn').textContent), null, { timeout: T });
+  // The page's own hello refused (a version mismatch): said, and no reconnect (the same hello would be refused again).
+  rig.drop(1008, 'Version: protocol 2 expected');
+  await page.waitForFunction(() => /Version: protocol 2 expected \(close code 1008\); not reconnecting/.test(document.getElementById('rig-conn').textContent), null, { timeout: T });
   await page.context().close();
 });
 

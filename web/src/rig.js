@@ -79,16 +79,17 @@ export function backoff(n) { return Math.min(10000, 500 * 2 ** n); }
 
 /**
  * What to do after a close the user did not ask for, from the close code and the reason (the
- * close frame's and the last `error` before it): 'viewer' (the operator token was refused,
- * expired or revoked: connect again without it), 'none' (replaced by another connection, a
- * protocol version mismatch, the server refuses more clients: reconnecting would not help or
- * would fight the other connection) or 'retry' (lagged, a protocol violation, the server
- * restarting, the network: reconnect with backoff).
+ * close frame's and the last `error` before it), per protocol.md's table of close codes:
+ * 'viewer' (1008 `Unauthorized: ...`, `signed token expired` / `revoked`: connect again without
+ * the operator token), 'none' (1008 `Version:`, `HelloRequired:`, `Malformed:`: the page's own
+ * hello was refused, the same hello would be again) or 'retry' (1013 `lagged: ...`, `Busy: ...`,
+ * `evicted: ...`, `RateLimited: ...`, a rate or size limit, the server restarting, the network:
+ * reconnect with backoff).
  */
 export function closePlan(code, reason, hadToken) {
   const r = String(reason || '').toLowerCase();
-  if (/replaced|version/.test(r)) return 'none';
-  if (/token|unauthori[sz]ed|expired|revoked/.test(r)) return hadToken ? 'viewer' : 'none';
+  if (/^\s*(version|hellorequired|malformed):/.test(r) || /\b(version|hello_required|malformed):/.test(r)) return 'none';
+  if (/unauthori[sz]ed|signed token|token (expired|revoked)/.test(r)) return hadToken ? 'viewer' : 'none';
   if (code === 1000 && !r.trim()) return 'none';
   return 'retry';
 }
