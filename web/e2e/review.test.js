@@ -343,3 +343,13 @@ test('design view: step response, margins, Ms and bandwidth of the designed loop
   await page.waitForFunction(() => /poles=/.test(location.hash) && window.seaDesign.g === 400, null, { timeout: T });
   await page.context().close();
 });
+
+test('files: a wrong-type field is said in plain words, not serde\'s "expected f64 at line 1 column N"', async () => {
+  const page = await open('#s=fig4');
+  const text = await page.evaluate(async () => { const m = await import('./pkg/sea_wasm.js'); const e = JSON.parse(m.scenario('fig4')); e.duration_s = 'abc'; return JSON.stringify(e); });
+  await page.setInputFiles('#load-json', { name: 'bad.json', mimeType: 'application/json', buffer: Buffer.from(text) });
+  await page.waitForFunction(() => /bad\.json/.test(document.getElementById('file-msg').textContent), null, { timeout: T });
+  const msg = await page.textContent('#file-msg');
+  assert.equal(msg, 'bad.json: duration_s: must be a number, got the text "abc"');
+  await page.context().close();
+});

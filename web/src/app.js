@@ -48,6 +48,15 @@ function fieldError(key, msg, warn = false) {
 }
 function clearErrors() { for (const c of CONTROLS) fieldError(c.key, ''); $('form-msg').textContent = ''; }
 function formMsg(msg) { $('form-msg').textContent = msg; }
+/**
+ * The loader's serde wording in the page's words: `invalid type: string "abc", expected f64 at
+ * line 1 column 594` -> `must be a number, got the string "abc"`.
+ */
+const SERDE_TYPES = { f64: 'a number', u32: 'a whole number', u64: 'a whole number', usize: 'a whole number', bool: 'true or false', 'a string': 'a text', 'a sequence': 'a list' };
+export function plainError(msg) {
+  return String(msg).replace(/invalid type: (\w+)(?: ("[^"]*"|[^,]+))?, expected ([\w ]+?)(?= at line|$)/, (m, kind, val, want) => `must be ${SERDE_TYPES[want] || want}, got ${kind === 'string' ? `the text ${val}` : `${kind}${val ? ` ${val}` : ''}`}`)
+    .replace(/ at line \d+ column \d+$/, '');
+}
 function fileMsg(msg, error = false) { const m = $('file-msg'); m.textContent = msg; m.classList.toggle('error', error); }
 /** Free play: the run has no end (an `endless` lab; metrics would cover the experiment's duration). */
 function isFree() { return st.free; }
@@ -543,7 +552,7 @@ function renderCsvButtons() {
 
 function loadExperimentText(text, source) {
   let norm;
-  try { norm = validate(text); } catch (err) { fileMsg(`${source}: ${err.message}`, true); return; }
+  try { norm = validate(text); } catch (err) { fileMsg(`${source}: ${plainError(err.message)}`, true); return; }
   const obj = JSON.parse(text);
   const compare = typeof obj.compare === 'boolean' ? obj.compare : true;
   delete obj.compare; delete obj.history_s; delete obj.lab;
@@ -592,7 +601,7 @@ function fromURL() {
   for (const [k, v] of d.overrides) {
     const cand = clone(st.exp); const labOpt = { ...st.lab };
     try { CONTROL[k].set(cand, v, labOpt); validate(configJson(cand, labOpt)); st.exp = cand; st.lab = labOpt; } catch (err) {
-      const m = String(err.message || err);
+      const m = plainError(err.message || err);
       const vs = v.length > 40 ? `${v.slice(0, 40)}… (${v.length} characters)` : v; // a 5000-digit value is not echoed whole
       bad.push(`${k}=${vs}: ${m.length > 200 ? `${m.slice(0, 200)}…` : m}`);
       st.linkBad.push([k, `the link's value "${vs}" was refused (${m.length > 200 ? `${m.slice(0, 200)}…` : m}); using ${CONTROL[k].get(st.exp, st.lab)}`]);
