@@ -121,7 +121,11 @@ async fn bad_server(listener: tokio::net::TcpListener) {
             // the gateway never reaches it while the command is in flight): neither applies.
             101..=200 => format!(
                 r#"{{"type":"cmd","seq":{},"torque_nm":0.1,"enable":true}}"#,
-                if n.is_multiple_of(2) { seq + 1000 } else { seq - 1 }
+                if n.is_multiple_of(2) {
+                    seq + 1000
+                } else {
+                    seq - 1
+                }
             ),
             _ => continue,
         };
