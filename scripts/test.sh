@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 
-step() { printf '\n\033[1m== %s\033[0m\n' "$*"; }
+step() { printf '\n\033[1m== %s (%s UTC)\033[0m\n' "$*" "$(date -u +%T)"; }
 export CARGO_TERM_COLOR=never
 
 step "format"
