@@ -108,10 +108,11 @@ test('robustness map: cancel leaves a partial map that says so; bad input is a m
   const done = Number(await page.locator('#robust').getAttribute('data-done'));
   assert.ok(done >= 1 && done < 512, `done ${done}`);
   assert.match(text, new RegExp(`"complete": false, "cells_done": ${done},`));
+  // A bad field is refused next to its row before Compute (robust-check.test.js has the rest).
   await page.fill('#r-n0', '0');
-  await page.click('#r-run');
-  await page.waitForSelector('#robust[data-state="error"]', { timeout: 15000 });
-  assert.match(await page.locator('#r-status').textContent(), /error: .*axis/);
+  await page.waitForSelector('#r-err-g0:not([hidden])', { timeout: 15000 });
+  assert.match(await page.locator('#r-err-g0').textContent(), /points must be a whole number/);
+  assert.equal(await page.isDisabled('#r-run'), true);
   assert.deepEqual(await axeSerious(page), [], 'axe on a phone');
   assert.deepEqual(problems, []);
   await page.close();

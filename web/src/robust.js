@@ -35,6 +35,54 @@ export function colour(t) {
   return `#${c.map((v) => v.toString(16).padStart(2, '0')).join('')}`;
 }
 
+/** A MapJob error in the form's words: `axes[0]` is "axis 1", `dists[1]` "factor 2", no repeated prefix. */
+export function userWords(msg) {
+  return String(msg).replace(/axes\[(\d+)\]/g, (_, i) => `axis ${Number(i) + 1}`).replace(/dists\[(\d+)\]/g, (_, i) => `factor ${Number(i) + 1}`)
+    .replace(/^(monte carlo: )+/, 'Monte Carlo: ').replace(/Monte Carlo: monte carlo(?: factors| samples)?:? ?/, 'Monte Carlo: ');
+}
+/**
+ * Even ticks over [lo, hi]: a 1-2-5 step giving at most `max` ticks, all labelled in one format
+ * (the step's decimals; exponents for very small or large values). `log`: lo and hi are log10 of
+ * the values; over a decade or more the ticks are powers of ten, else even steps in the values.
+ * Returns [{ v (in the axis's units: log10 if `log`), label }].
+ */
+export function niceTicks(lo, hi, max = 5, log = false) {
+  if (!(hi > lo)) { const v = log ? 10 ** lo : lo; return [{ v: lo, label: label1([v], v)[0] }]; }
+  if (log && hi - lo > 0.5) {
+    const k0 = Math.ceil(lo - 1e-9), k1 = Math.floor(hi + 1e-9);
+    if (k1 - k0 + 1 < 3) {
+      // Under three decades' ticks: 1, 2, 5 of each decade, labelled with the smallest's decimals.
+      const vs = [];
+      for (let k = Math.floor(lo) ; k <= Math.ceil(hi); k++) for (const m of [1, 2, 5]) { const v = m * 10 ** k; const t = Math.log10(v); if (t >= lo - 1e-9 && t <= hi + 1e-9) vs.push(v); }
+      if (vs.length >= 2 && vs.length <= max) {
+        const labels = label1(vs, vs[0]);
+        return vs.map((v, i) => ({ v: Math.log10(v), label: labels[i] }));
+      }
+    }
+    const every = Math.max(1, Math.ceil((k1 - k0 + 1) / max));
+    const ks = []; for (let k = k0; k <= k1; k += every) ks.push(k);
+    const all = ks.every((k) => k >= -2 && k <= 3);
+    return ks.map((k) => ({ v: k, label: all ? (10 ** k).toFixed(Math.max(0, -ks[0])) : `1e${k}` }));
+  }
+  const [a, b] = log ? [10 ** lo, 10 ** hi] : [lo, hi];
+  const raw = (b - a) / Math.max(1, max - 1);
+  const p = 10 ** Math.floor(Math.log10(raw));
+  const step = [1, 2, 5, 10].map((m) => m * p).find((st) => Math.floor(b / st + 1e-9) - Math.ceil(a / st - 1e-9) + 1 <= max) ?? 10 * p;
+  const vals = []; for (let i = Math.ceil(a / step - 1e-9); i <= Math.floor(b / step + 1e-9); i++) vals.push(i * step);
+  const labels = label1(vals, step);
+  return vals.map((v, i) => ({ v: log ? Math.log10(v) : v, label: labels[i] }));
+}
+/** Labels of `vals` in one format: fixed with the decimals of `step`, or exponents (same digits). */
+function label1(vals, step) {
+  const big = Math.max(...vals.map(Math.abs));
+  const dec = Math.max(0, -Math.floor(Math.log10(Math.abs(step) || 1) + 1e-9));
+  if (big < 1e5 && dec <= 5) return vals.map((v) => (Math.abs(v) < step * 1e-6 ? 0 : v).toFixed(dec));
+  const digits = Math.max(0, Math.floor(Math.log10(big)) - Math.floor(Math.log10(Math.abs(step) || 1)));
+  return vals.map((v) => v.toExponential(Math.min(digits, 6)));
+}
+/** Whether an axis's values are evenly spaced (linspace: the page's and the CLI's grids). */
+const even = (vs) => vs.length < 3 || vs.every((v, i) => Math.abs(v - (vs[0] + (vs[vs.length - 1] - vs[0]) * i / (vs.length - 1))) <= 1e-9 * Math.max(1, Math.abs(v)));
+
 const fmt = (v) => (!Number.isFinite(v) ? String(v) : v === 0 ? '0' : Math.abs(v) >= 1e-2 && Math.abs(v) < 1e3 ? v.toPrecision(4) : v.toExponential(3));
 const tick = (v) => String(Math.round(v * 1000) / 1000);
 
@@ -96,6 +144,8 @@ export class RobustView {
   build() {
     const r = this.root;
     r.append(el('h2', {}, 'Robustness map ', el('span', { class: 'r-sub', text: 'tracking over model mismatch, PRC and DFC, in web workers (the numbers of sea map)' })));
+    // What a `map=` link brought (or refused): at the top of the view, where the eye lands.
+    r.append(el('p', { id: 'r-link', class: 'r-link', role: 'status', hidden: '' }));
     const form = el('div', { class: 'r-form', role: 'group', 'aria-label': 'Map settings' });
     const sel = (id, label, opts, value) => {
       const s = el('select', { id });
@@ -112,21 +162,25 @@ export class RobustView {
     form.append(sel('r-metric', 'Metric', [['rms_error', 'rms_error']], 'rms_error'));
     const cores = Math.min(Math.max(navigator.hardwareConcurrency || 1, 1), MAX_WORKERS);
     form.append(num('r-workers', 'Workers', cores, { inputmode: 'numeric', size: '3' }));
+    form.append(el('span', { id: 'r-err-form', class: 'r-err', 'aria-live': 'polite' }));
     r.append(form);
     // Grid: up to three axes (`sea map --axis F=FROM:TO:N`).
     const grid = el('div', { class: 'r-form r-grid', id: 'r-grid', role: 'group', 'aria-label': 'Grid axes' });
     const axis = (i, f, from, to, n) => el('div', { class: 'r-axis' },
       sel(`r-f${i}`, `Axis ${i + 1}`, i ? [['', 'none'], ...FACTORS] : FACTORS, f),
-      num(`r-from${i}`, 'from ×', from), num(`r-to${i}`, 'to ×', to), num(`r-n${i}`, 'points', n, { inputmode: 'numeric', size: '3' }));
+      num(`r-from${i}`, 'from ×', from), num(`r-to${i}`, 'to ×', to), num(`r-n${i}`, 'points', n, { inputmode: 'numeric', size: '3' }),
+      el('span', { id: `r-err-g${i}`, class: 'r-err', 'aria-live': 'polite' }));
     grid.append(axis(0, 'm2', 0.5, 2, 16), axis(1, 'k', 0.6, 1.4, 16), axis(2, '', 0.5, 1.5, 3));
     r.append(grid);
     // Monte Carlo (`sea map --monte-carlo N --seed S --dist F=KIND:A:B`).
     const mc = el('div', { class: 'r-form r-mc', id: 'r-mc', role: 'group', 'aria-label': 'Monte Carlo settings', hidden: '' });
-    mc.append(num('r-mc-n', 'Draws N', 100, { inputmode: 'numeric', size: '4' }), num('r-mc-seed', 'Seed', 1, { inputmode: 'numeric', size: '6' }));
+    mc.append(num('r-mc-n', 'Draws N', 100, { inputmode: 'numeric', size: '4' }), num('r-mc-seed', 'Seed', 1, { inputmode: 'numeric', size: '6' }),
+      el('span', { id: 'r-err-mc', class: 'r-err', 'aria-live': 'polite' }));
     const dist = (i, f, kind, a, b) => el('div', { class: 'r-axis' },
       sel(`r-df${i}`, `Factor ${i + 1}`, i ? [['', 'none'], ...FACTORS] : FACTORS, f),
       sel(`r-dk${i}`, 'distribution', KINDS, kind),
-      num(`r-da${i}`, KIND_PARAMS[kind][0], a), num(`r-db${i}`, KIND_PARAMS[kind][1], b));
+      num(`r-da${i}`, KIND_PARAMS[kind][0], a), num(`r-db${i}`, KIND_PARAMS[kind][1], b),
+      el('span', { id: `r-err-d${i}`, class: 'r-err', 'aria-live': 'polite' }));
     mc.append(dist(0, 'm2', 'uniform', 0.8, 1.2), dist(1, 'k', 'normal', 1, 0.1), dist(2, '', 'lognormal', 1, 0.2));
     r.append(mc);
     const bar = el('div', { class: 'r-bar', role: 'toolbar', 'aria-label': 'Map commands' },
@@ -138,6 +192,7 @@ export class RobustView {
       el('button', { type: 'button', id: 'r-csv', text: 'Map CSV', disabled: '', title: 'The sea map --csv file' }),
       el('label', { for: 'r-open', class: 'r-open' }, 'Open map file ', el('input', { type: 'file', id: 'r-open', accept: '.json,application/json' })));
     r.append(bar);
+    r.append(el('p', { id: 'r-estimate', class: 'r-note', 'aria-live': 'polite' }));
     r.append(el('p', { id: 'r-note', class: 'r-note', 'aria-live': 'polite', hidden: '' }));
     r.append(el('div', { class: 'r-form', id: 'r-slicebar', hidden: '' },
       el('label', { for: 'r-slice', id: 'r-slice-label' }, 'Slice ', el('select', { id: 'r-slice' }))));
@@ -168,6 +223,8 @@ export class RobustView {
     form.addEventListener('change', (ev) => { if (ev.target.id !== 'r-metric') this.note(''); this.changed(); });
     grid.addEventListener('change', () => { this.note(''); this.enableRows(); this.changed(); });
     mc.addEventListener('change', () => { this.note(''); this.enableRows(); this.changed(); });
+    // Each field is checked as it is typed: the reason sits next to it, Compute waits for a fix.
+    for (const part of [form, grid, mc]) { part.addEventListener('input', () => this.check()); part.addEventListener('change', () => this.check()); }
     this.enableRows();
     // A cell or CDF point under the pointer; on the ECDF's hit area (any number of runs), the run
     // nearest the pointer.
@@ -181,6 +238,113 @@ export class RobustView {
     this.svg.addEventListener('keydown', (ev) => this.key(ev));
     // A sea-map file dropped anywhere on the page opens here (app.js's drop handler routes it).
     this.refreshMetrics();
+    this.check();
+  }
+
+  /**
+   * Checks every field of the shown study, in the user's words (`axis 2: from must be below
+   * to`), next to its row; marks the fields `aria-invalid` and keeps Compute disabled until they
+   * are fixed; then the time estimate. Returns the messages ([] if all is well).
+   */
+  check() {
+    const $ = this.$; const mc = $('r-mode').value === 'mc';
+    const rows = {}; const bad = new Set();
+    const say = (row, id, text) => { (rows[row] ||= []).push(text); bad.add(id); };
+    const num = (id) => { const t = $(id).value.trim(); return t === '' ? NaN : Number(t); };
+    if (!['prc', 'dfc'].some((l) => $(`r-law-${l}`).checked)) say('r-err-form', 'r-law-prc', 'tick PRC, DFC or both');
+    const nLaws = Math.max(1, ['prc', 'dfc'].filter((l) => $(`r-law-${l}`).checked).length);
+    const seen = new Map();
+    const factorOnce = (i, f, row, id, what) => {
+      if (seen.has(f)) say(row, id, `${f} is already ${what} ${seen.get(f) + 1}`); else seen.set(f, i);
+    };
+    if (!mc) {
+      let cells = nLaws;
+      for (let i = 0; i < N_AXES; i++) {
+        const f = $(`r-f${i}`).value; if (!f) continue;
+        const row = `r-err-g${i}`;
+        factorOnce(i, f, row, `r-f${i}`, 'axis');
+        const from = num(`r-from${i}`), to = num(`r-to${i}`), n = num(`r-n${i}`);
+        if (!(from > 0)) say(row, `r-from${i}`, 'from must be a scale above 0 (1 = the nominal plant)');
+        if (!(to > 0)) say(row, `r-to${i}`, 'to must be a scale above 0');
+        if (!Number.isInteger(n) || n < 1 || n > 1000) say(row, `r-n${i}`, 'points must be a whole number from 1 to 1000');
+        else if (n > 1 && from > 0 && to > 0 && !(to > from)) say(row, `r-to${i}`, to === from ? 'from and to are equal: use 1 point' : 'from must be below to (swap them)');
+        if (Number.isInteger(n) && n > 0) cells *= n;
+      }
+      if (cells > 1e6 && !bad.size) say('r-err-g0', 'r-n0', `${cells} cells: at most 1000000 (all laws together)`);
+    } else {
+      const n = num('r-mc-n'), seed = num('r-mc-seed');
+      if (!Number.isInteger(n) || n < 1 || n * nLaws > 1e6) say('r-err-mc', 'r-mc-n', `draws N must be a whole number from 1 to ${1e6 / nLaws}`);
+      if (!Number.isSafeInteger(seed) || seed < 0) say('r-err-mc', 'r-mc-seed', 'the seed must be a whole number, 0 or more');
+      let any = false;
+      for (let i = 0; i < N_DISTS; i++) {
+        const f = $(`r-df${i}`).value; if (!f) continue;
+        any = true;
+        const row = `r-err-d${i}`; const kind = $(`r-dk${i}`).value; const [pa, pb] = KIND_PARAMS[kind];
+        factorOnce(i, f, row, `r-df${i}`, 'factor');
+        const a = num(`r-da${i}`), b = num(`r-db${i}`);
+        if (!(a > 0)) say(row, `r-da${i}`, `${pa} must be a scale above 0`);
+        if (!Number.isFinite(b)) say(row, `r-db${i}`, `${pb} must be a number`);
+        else if (kind === 'uniform' && a > 0 && b < a) say(row, `r-db${i}`, 'hi must be at least lo (swap them)');
+        else if (kind !== 'uniform' && b < 0) say(row, `r-db${i}`, `${pb} must be 0 or more`);
+      }
+      if (!any) say('r-err-d0', 'r-df0', 'choose at least one factor');
+    }
+    for (const e of this.root.querySelectorAll('.r-err')) {
+      const list = e.parentElement.closest('[hidden]') ? [] : rows[e.id] || [];
+      e.textContent = list.join('; '); e.hidden = !list.length;
+    }
+    for (const e of this.root.querySelectorAll('input, select')) if (bad.has(e.id)) e.setAttribute('aria-invalid', 'true'); else e.removeAttribute('aria-invalid');
+    const msgs = Object.values(rows).flat();
+    this.invalid = msgs.length > 0;
+    if (this.state !== 'running') $('r-run').disabled = this.invalid;
+    this.root.dataset.valid = this.invalid ? 'no' : 'yes';
+    this.estimate();
+    return msgs;
+  }
+
+  /**
+   * Before Compute: about how long it takes, from the runs, the simulated time per run and a
+   * per-sample cost measured in this browser (one short run of the chosen experiment, once per
+   * experiment), divided among the workers. An estimate, and said so.
+   */
+  estimate() {
+    const $ = this.$; const e = $('r-estimate');
+    if (this.invalid || this.state === 'running') { e.textContent = ''; e.hidden = true; return; }
+    let exp, runs;
+    try {
+      exp = JSON.parse(this.experimentText());
+      const { spec } = this.spec(); const s = JSON.parse(spec);
+      runs = s.monte_carlo ? s.monte_carlo.samples * s.laws.length : s.axes.reduce((p, a) => p * a.n, s.laws.length);
+    } catch { e.hidden = true; return; }
+    const us = this.perSampleUs(exp);
+    if (!(us > 0)) { e.hidden = true; return; }
+    const ts = Number(exp.ts_s ?? exp.controller?.ts_s ?? 5e-4) || 5e-4;
+    const dur = Number(exp.duration_s) || 0;
+    const workers = Math.max(1, Math.min(Number($('r-workers').value) || 1, navigator.hardwareConcurrency || 1, runs));
+    const secs = (runs * (dur / ts) * us * 1e-6) / workers;
+    const said = secs < 1 ? 'under a second' : secs < 90 ? `${Math.round(secs)} s` : `${(secs / 60).toFixed(1)} min`;
+    e.textContent = `Estimate: about ${said} (${runs} runs × ${dur} s simulated, ${us.toFixed(2)} µs per sample measured in this browser, on ${workers} worker${workers > 1 ? 's' : ''}).`;
+    e.hidden = false;
+    this.root.dataset.estimateS = String(secs);
+  }
+
+  /** µs per simulated sample of `exp` in this browser: one 0.25 s run (after one to warm up). */
+  perSampleUs(exp) {
+    const key = JSON.stringify(exp);
+    this.rates ||= new Map();
+    if (this.rates.has(key)) return this.rates.get(key);
+    let us = NaN;
+    try {
+      const short = { ...exp, duration_s: Math.min(0.25, Number(exp.duration_s) || 0.25) };
+      const ts = Number(exp.ts_s ?? exp.controller?.ts_s ?? 5e-4) || 5e-4;
+      const job = new this.api.MapJob(JSON.stringify(short), JSON.stringify({ axes: [{ factor: 'm2', from: 1, to: 1, n: 1 }], laws: ['prc'] }));
+      job.compute(0, 1).free();
+      const t0 = performance.now(); job.compute(0, 1).free(); const ms = performance.now() - t0;
+      job.free();
+      us = (ms * 1000) / (short.duration_s / ts);
+    } catch { /* no estimate */ }
+    this.rates.set(key, us);
+    return us;
   }
 
   /** Rows of axes / distributions set to "none" disable their number fields. */
@@ -275,11 +439,18 @@ export class RobustView {
    */
   restoreLink(param) {
     let s;
-    try { s = JSON.parse(decodeURIComponent(param)); } catch { this.setState('idle', 'the link\'s map settings could not be read; using the defaults'); return; }
-    if (!s || typeof s !== 'object') return;
+    const top = (text, bad) => { const t = this.$('r-link'); t.textContent = text; t.hidden = false; t.classList.toggle('bad', bad); };
+    try { s = JSON.parse(decodeURIComponent(param)); } catch { s = null; }
+    if (!s || typeof s !== 'object' || Array.isArray(s)) {
+      const msg = 'The link\'s map settings could not be read; the form shows the defaults.';
+      top(msg, true); this.setState('idle', msg); return;
+    }
     this.note('');
     const refused = this.applySettings(s);
-    this.setState('idle', `settings from the link${refused.length ? ` (refused: ${refused.join(', ')})` : ''}; press ${this.$('r-run').textContent} to compute`);
+    const msg = `settings from the link${refused.length ? ` (refused: ${refused.join(', ')})` : ''}; press ${this.$('r-run').textContent} to compute`;
+    top(refused.length ? `The link's map settings were partly refused: ${refused.join(', ')} (the form keeps its value there).` : `The form holds the link's map settings; ${this.$('r-run').textContent} computes them.`, refused.length > 0);
+    this.setState('idle', msg);
+    this.check();
   }
 
   /**
@@ -366,12 +537,13 @@ export class RobustView {
   start() {
     if (this.state === 'running') return;
     this.note(''); delete this.root.dataset.recompute;
+    if (this.check().length) { this.setState('error', 'fix the fields marked above first'); this.$('r-run').disabled = true; return; }
     let job;
     try {
       const { experiment, spec } = this.spec();
       job = new this.api.MapJob(experiment, spec);
       this.inputs = { experiment, spec };
-    } catch (err) { this.setState('error', `error: ${err.message || err}`); return; }
+    } catch (err) { this.setState('error', `error: ${userWords(err.message || err)}`); return; }
     const workers = Number(this.$('r-workers').value);
     if (!Number.isInteger(workers) || workers < 1 || workers > MAX_WORKERS) { job.free(); this.setState('error', `error: workers must be 1..${MAX_WORKERS}`); return; }
     this.setJob(job, JSON.parse(this.inputs.experiment).name || 'map');
@@ -425,7 +597,7 @@ export class RobustView {
   onMessage(w, m) {
     if (this.state !== 'running' || !this.workers.includes(w)) return;
     if (m.type === 'ready') { this.hand(w); return; }
-    if (m.type === 'error') { this.fail(`error: ${m.message}`); return; }
+    if (m.type === 'error') { this.fail(`error: ${userWords(m.message)}`); return; }
     if (m.type !== 'cells') return;
     this.busy--;
     const nc = this.cols.length;
@@ -459,7 +631,7 @@ export class RobustView {
   setState(s, msg) {
     this.state = s; this.root.dataset.state = s;
     const $ = this.$;
-    $('r-run').disabled = s === 'running'; $('r-cancel').disabled = s !== 'running'; $('r-open').disabled = s === 'running';
+    $('r-run').disabled = s === 'running' || !!this.invalid; $('r-cancel').disabled = s !== 'running'; $('r-open').disabled = s === 'running';
     const any = this.lines?.some((l) => l !== null);
     $('r-json').disabled = s === 'running' || !any; $('r-csv').disabled = s === 'running' || !any;
     if (msg) $('r-status').textContent = msg;
@@ -554,10 +726,17 @@ export class RobustView {
       const q = svg('path', { d: '', stroke: '#d62728', 'stroke-width': 2, 'stroke-dasharray': '5 3', fill: 'none', 'pointer-events': 'none' });
       this.paths.push([p, q]); s.append(p, q);
       s.append(svg('rect', { x: x0, y: top, width: pw, height: ph, fill: 'none', stroke: '#000', 'pointer-events': 'none' }));
-      for (const ix of new Set([0, nx >> 1, nx - 1])) text(x0 + (ix + 0.5) * cw, top + ph + 14, tick(ax.values[ix]), { 'text-anchor': 'middle', class: 'r-tick' });
+      // Even ticks at round values (an even axis: cell centres are linear in the value).
+      const ticks = (vs) => {
+        if (!even(vs)) return [...new Set([0, vs.length >> 1, vs.length - 1])].map((i) => ({ at: i, label: tick(vs[i]) }));
+        const v0 = vs[0], v1 = vs[vs.length - 1];
+        const [a, b] = v0 <= v1 ? [v0, v1] : [v1, v0];
+        return niceTicks(a, b, Math.min(5, Math.max(2, vs.length))).map((t) => ({ at: vs.length > 1 ? (t.v - v0) / (v1 - v0) * (vs.length - 1) : 0, label: t.label }));
+      };
+      for (const t of ticks(ax.values)) text(x0 + (t.at + 0.5) * cw, top + ph + 14, t.label, { 'text-anchor': 'middle', class: 'r-tick r-xtick' });
       text(x0 + pw / 2, top + ph + 30, `${ax.factor} scale`, { 'text-anchor': 'middle', class: 'r-tick' });
       if (ay) {
-        for (const iy of new Set([0, ny >> 1, ny - 1])) text(x0 - 4, top + (ny - iy - 0.5) * ch + 4, tick(ay.values[iy]), { 'text-anchor': 'end', class: 'r-tick' });
+        for (const t of ticks(ay.values)) text(x0 - 4, top + (ny - t.at - 0.5) * ch + 4, t.label, { 'text-anchor': 'end', class: 'r-tick r-ytick' });
         text(x0 - 40, top + ph / 2, `${ay.factor} scale`, { 'text-anchor': 'middle', transform: `rotate(-90 ${x0 - 40} ${top + ph / 2})`, class: 'r-tick' });
       }
     });
@@ -671,12 +850,11 @@ export class RobustView {
     panels.forEach((x0, k) => {
       g.append(svg('rect', { x: x0, y: m.t, width: pw, height: ph, fill: '#fff', stroke: '#000', 'pointer-events': 'none' }));
       text(x0 + pw / 2, m.t - 10, k ? 'empirical CDF (stable runs)' : 'histogram (stable runs)', { 'text-anchor': 'middle', class: 'r-law' });
-      for (const f of [0, 0.5, 1]) {
-        const v = lo + (hi - lo) * f;
-        text(x0 + f * pw, m.t + ph + 14, fmt(log ? 10 ** v : v), { 'text-anchor': 'middle', class: 'r-tick' });
-      }
+      for (const t of niceTicks(lo, hi, 5, log)) text(x0 + (t.v - lo) / (hi - lo) * pw, m.t + ph + 14, t.label, { 'text-anchor': 'middle', class: 'r-tick r-xtick' });
       text(x0 + pw / 2, m.t + ph + 30, `${metric}${log ? ' (log scale)' : ''}`, { 'text-anchor': 'middle', class: 'r-tick' });
-      for (const f of [0, 0.5, 1]) text(x0 - 4, m.t + ph * (1 - f) + 4, k ? String(f) : String(Math.round(cmax * f)), { 'text-anchor': 'end', class: 'r-tick' });
+      // Counts: whole 1-2-5 steps up to the tallest bin; the CDF: 0, 0.5, 1 in one format.
+      const yt = k ? niceTicks(0, 1, 3) : niceTicks(0, cmax, Math.min(5, cmax + 1)).filter((t) => Number.isInteger(Math.round(t.v * 1e9) / 1e9));
+      for (const t of yt) text(x0 - 4, m.t + ph * (1 - t.v / (k ? 1 : cmax)) + 4, t.label, { 'text-anchor': 'end', class: 'r-tick r-ytick' });
     });
     text(14, m.t + ph / 2, 'runs', { transform: `rotate(-90 14 ${m.t + ph / 2})`, 'text-anchor': 'middle', class: 'r-tick' });
     this.points = new Map();
