@@ -43,7 +43,8 @@ test('identification: fitted m1, m2, k within 2 % of the truth the user set; the
   // The lab's experiment, saved, now has the fitted nominal.
   const [dl] = await Promise.all([page.waitForEvent('download'), page.click('#save-json')]);
   const saved = JSON.parse(readFileSync(await dl.path(), 'utf8'));
-  assert.ok(Math.abs(saved.nominal.m2 / m2 - 1) < 1e-12, `saved nominal m2 ${saved.nominal.m2}, fitted ${m2}`);
+  // (rounded to the digits the fit warrants: at least 4 significant, ident.js roundedNominal)
+  assert.ok(Math.abs(saved.nominal.m2 / m2 - 1) < 5e-4, `saved nominal m2 ${saved.nominal.m2}, fitted ${m2}`);
   // A bad input is an error message, not an exception.
   await page.fill('#ident-m1', '-1');
   await page.click('#ident-run');

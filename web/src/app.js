@@ -1,7 +1,7 @@
 // The page: wires the form, the URL, the drawing and the plots to the wasm Lab. All control and
 // simulation happens in sea-core (WebAssembly); this file only moves numbers around.
 import init, { Lab, scenarios, scenario, validate, analyze, fields as wasmFields } from './pkg/sea_wasm.js';
-import { CONTROLS, CONTROL, controlForPath, encodeState, decodeState, refUnit, fmtNum } from './config.js';
+import { CONTROLS, CONTROL, controlForPath, encodeState, decodeState, refUnit, fmtNum, nominalLink } from './config.js';
 import { Plots, twinColor, sweepChart } from './plots.js';
 import { SeaDrawing } from './drawing.js';
 import { Rig, detectServer } from './rig.js';
@@ -76,11 +76,17 @@ function showLinkErrors() { for (const [k, msg] of st.linkBad) fieldError(k, msg
 
 // ---- form ----------------------------------------------------------------------------------
 
+const RATIOS = new Set(['m1x', 'm2x', 'kx']);
 function fillForm() {
   for (const c of CONTROLS) {
     const el = $(`c-${c.key}`);
     if (!el) continue;
-    el.value = c.get(st.exp, st.lab);
+    const v = c.get(st.exp, st.lab);
+    // Truth / nominal ratios to 4 significant digits (after an identified nominal model they are
+    // 0.916284881299...); the exact ratio stays in the experiment and in the field's title.
+    const short = RATIOS.has(c.key) && v !== '' ? String(+Number(v).toPrecision(4)) : v;
+    el.value = short;
+    if (RATIOS.has(c.key)) { if (short !== v) el.title = `${v} × the nominal value (shown to 4 digits)`; else el.removeAttribute('title'); }
     fieldError(c.key, '');
   }
   showLinkErrors();
@@ -569,7 +575,16 @@ function loadExperimentText(text, source) {
 const mapLink = () => { const m = window.seaRobust ? window.seaRobust.linkParam() : st.mapLink; return m ? `&map=${m}` : ''; };
 // The Rig tab rides along as `tab=rig` (kept while the page waits to know whether a server serves it).
 const tabLink = () => (rigShown || st.wantRig ? '&tab=rig' : '');
-const pageHash = () => '#' + encodeState(st, st.baseExp, st.exp) + mapLink() + tabLink();
+// A scenario with a nominal model of its own (the identified one) links as `s=NAME&nom=...`
+// (config.js nominalLink), not as the whole experiment in base64; checked once per experiment.
+function rebuildNominal(name, nominal) {
+  const e = JSON.parse(scenario(name));
+  e.nominal = { ...e.nominal, ...nominal };
+  return JSON.parse(validate(JSON.stringify(e)));
+}
+let shortCache = [null, null];
+const shortLink = (custom) => { if (shortCache[0] !== custom) shortCache = [custom, nominalLink(custom, rebuildNominal)]; return shortCache[1]; };
+const pageHash = () => '#' + encodeState(st, st.baseExp, st.exp, shortLink) + mapLink() + tabLink();
 
 function updateURL() {
   const h = pageHash();
@@ -597,6 +612,13 @@ function fromURL() {
       st.baseCompare = true; st.lab = { compare: true, sweep: false };
     } else loadBase(d.base);
   } catch (err) { msgs.push(`unknown experiment in the link (${err.message}); showing fig4`); loadBase('fig4'); }
+  if (d.nominalError) msgs.push(`${d.nominalError}; using ${st.base}'s nominal model`);
+  else if (d.nominal && st.base !== 'custom') {
+    try {
+      const e = rebuildNominal(st.base, d.nominal);
+      st.base = 'custom'; st.custom = e; st.baseExp = clone(e); st.exp = clone(e);
+    } catch (err) { msgs.push(`the nominal model in the link (nom=) was refused (${plainError(err.message || err)}); using ${st.base}'s`); }
+  }
   const bad = [];
   for (const [k, v] of d.overrides) {
     const cand = clone(st.exp); const labOpt = { ...st.lab };

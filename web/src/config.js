@@ -183,9 +183,10 @@ function unb64url(s) {
  * Encodes the page state: base scenario (or a custom experiment inline), the settings that differ
  * from the base, and the view (speed, window, free play, run anyway).
  */
-export function encodeState(st, baseExp, curExp) {
+export function encodeState(st, baseExp, curExp, short = null) {
   const p = new URLSearchParams();
-  if (st.base === 'custom') p.set('x', b64url(JSON.stringify(st.custom)));
+  const nom = st.base === 'custom' && short ? short(st.custom) : null;
+  if (nom) { p.set('s', nom.base); p.set('nom', nom.nom); } else if (st.base === 'custom') p.set('x', b64url(JSON.stringify(st.custom)));
   else p.set('s', st.base);
   const baseLab = { compare: st.baseCompare, sweep: false };
   for (const c of CONTROLS) {
@@ -198,6 +199,46 @@ export function encodeState(st, baseExp, curExp) {
   if (st.window !== 'run') p.set('win', st.window);
   if (st.anyway) p.set('anyway', '1');
   return p.toString();
+}
+
+/** JSON with sorted keys (two objects with the same content give the same text). */
+export function canonical(v) {
+  if (Array.isArray(v)) return `[${v.map(canonical).join(',')}]`;
+  if (v && typeof v === 'object') return `{${Object.keys(v).sort().map((k) => `${JSON.stringify(k)}:${canonical(v[k])}`).join(',')}}`;
+  return JSON.stringify(v);
+}
+
+/**
+ * The short link of an experiment that is a built-in scenario with another nominal model (as
+ * "Use the fitted model as nominal" makes): `{base: NAME, nom: 'm1:2.401e-6,k:0.1432'}` (the
+ * nominal fields that differ, shortest round-trip numbers), or null when the experiment is not
+ * exactly that (checked by rebuilding it: `rebuild(name, nominal)` gives the normalised
+ * experiment JSON object or throws).
+ */
+export function nominalLink(custom, rebuild) {
+  if (!custom?.nominal || typeof custom.name !== 'string') return null;
+  let sc;
+  try { sc = rebuild(custom.name, {}); } catch { return null; }
+  if (!sc?.nominal) return null;
+  const keys = Object.keys(custom.nominal);
+  if (Object.keys(sc.nominal).some((k) => !keys.includes(k))) return null;
+  const diff = keys.filter((k) => custom.nominal[k] !== sc.nominal[k]);
+  if (!diff.length || diff.some((k) => !/^[a-z0-9_]+$/.test(k) || !Number.isFinite(custom.nominal[k]))) return null;
+  const nom = diff.map((k) => `${k}:${custom.nominal[k]}`).join(',');
+  try { if (canonical(rebuild(custom.name, parseNominal(nom))) !== canonical(custom)) return null; } catch { return null; }
+  return { base: custom.name, nom };
+}
+
+/** `m1:2.401e-6,k:0.1432` -> {m1: 2.401e-6, k: 0.1432} (throws, naming the bad part). */
+export function parseNominal(text) {
+  const out = {};
+  for (const part of text.split(',')) {
+    const [k, v, extra] = part.split(':');
+    const x = Number(v);
+    if (extra !== undefined || !/^[a-z0-9_]+$/.test(k || '') || v === undefined || v.trim() === '' || !Number.isFinite(x)) throw new Error(`the nominal model in the link (nom=) has a part "${part.slice(0, 40)}" that is not name:number`);
+    out[k] = x;
+  }
+  return out;
 }
 
 /** Decodes a URL hash (without '#'). Returns {base, custom, overrides: [[key, value]], view, error (an unreadable experiment)}. */
@@ -214,6 +255,9 @@ export function decodeState(hash) {
     try { text = unb64url(p.get('x')); } catch { out.error = 'the experiment in the link (x=) is not valid base64url: was the link cut or changed?'; }
     if (text != null) try { out.custom = JSON.parse(text); } catch { out.error = `the experiment in the link (x=, ${text.length} characters) is not complete JSON: was the link cut?`; }
     if (out.error) out.base = 'fig4';
+  }
+  if (p.has('nom') && !p.has('x')) {
+    try { out.nominal = parseNominal(p.get('nom')); } catch (err) { out.nominalError = err.message; }
   }
   for (const c of CONTROLS) if (p.has(c.key)) out.overrides.push([c.key, p.get(c.key)]);
   return out;

@@ -21,6 +21,22 @@ const INPUTS = [
   ['noise', 'noise (rad)', (p) => p.noise_rad, (p, v) => { p.noise_rad = v; }],
 ];
 
+/**
+ * The fitted nominal model to the digits its fit warrants: each parameter to the fewest
+ * significant digits (at least 4) whose rounding stays under a tenth of its 95 % interval's
+ * half-width, so the lab's fields and link carry 2.401e-6, not 2.40109837212e-6.
+ */
+export function roundedNominal(report) {
+  const out = {};
+  for (const [k, v] of Object.entries(report.nominal)) {
+    const ci = report[k]?.ci95; const half = ci ? Math.abs(ci[1] - ci[0]) / 2 : 0;
+    let d = 4; let r = +v.toPrecision(d);
+    while (d < 17 && !(Math.abs(r - v) <= half / 10)) { d++; r = +v.toPrecision(d); }
+    out[k] = r;
+  }
+  return out;
+}
+
 const fmt = (v) => (v === 0 ? '0' : Math.abs(v) >= 1e-2 && Math.abs(v) < 1e3 ? v.toPrecision(4) : v.toExponential(3));
 const abs = (z) => Math.hypot(z[0], z[1]);
 const db = (x) => 20 * Math.log10(Math.max(x, 1e-300));
@@ -32,18 +48,50 @@ function el(tag, attrs = {}, ...kids) {
   return e;
 }
 
-/** Draws |q1/u| and |q2/u| (dB) against log f: measured +/- 2 std, fitted model, true model. */
+/**
+ * Draws |q1/u| and |q2/u| (dB) against log f: measured (with its ± 2σ bars where they reach
+ * past the dot), fitted model, true model (dashed, over the fitted one). The canvas is sized to
+ * its box in device pixels, so its 12 px labels stay 12 px on a phone; it redraws when the box
+ * changes width. The legend names only what is drawn (`data-legend`).
+ */
 function drawFrf(canvas, report, trueFrf) {
+  canvas.frf = [report, trueFrf];
+  if (!canvas.frfObserved && typeof ResizeObserver !== 'undefined') {
+    canvas.frfObserved = true;
+    new ResizeObserver(() => { if (canvas.frf && Math.round(canvas.clientWidth) !== canvas.frfWidth) requestAnimationFrame(() => drawFrf(canvas, ...canvas.frf)); }).observe(canvas);
+  }
   const pts = report.frf.points;
   const ctx = canvas.getContext('2d');
-  const W = canvas.width, H = canvas.height;
+  const dpr = window.devicePixelRatio || 1;
+  const W = Math.max(240, Math.round(canvas.clientWidth || 720));
+  const H = Math.round(Math.min(420, Math.max(320, W * 0.58)));
+  canvas.frfWidth = W;
+  canvas.width = Math.round(W * dpr); canvas.height = Math.round(H * dpr); canvas.style.height = `${H}px`;
+  ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
   ctx.clearRect(0, 0, W, H);
   ctx.font = '12px system-ui, sans-serif';
   const f0 = pts[0].f_hz * 0.8, f1 = pts[pts.length - 1].f_hz * 1.25;
   const L = 48, R = 8, panelH = H / 2;
   const x = (f) => L + (W - L - R) * Math.log(f / f0) / Math.log(f1 / f0);
+  const DOT = 2.5;
+  const legends = [];
   [['q1', 'model_q1', 1], ['q2', 'model_q2', 3]].forEach(([key, mk, ti], p) => {
-    const top = p * panelH + 18, bot = (p + 1) * panelH - 22;
+    const vals0 = pts.flatMap((q) => [db(abs(q[key])), db(abs(q[mk]))]).concat(trueFrf.map((t) => db(Math.hypot(t[ti], t[ti + 1]))));
+    const lo0 = Math.min(...vals0) - 6, hi0 = Math.max(...vals0) + 3;
+    // Which of the ± 2σ bars reach past the dot (the rest are not drawn, nor promised).
+    const top0 = p * panelH + 18, bot0 = (p + 1) * panelH - 22;
+    const y0 = (v) => bot0 - (bot0 - top0) * (v - lo0) / (hi0 - lo0);
+    const bars = pts.filter((q) => { const m = abs(q[key]), s = q[`${key}_std`]; return Math.abs(y0(db(m + 2 * s)) - y0(db(m))) > DOT + 0.5 || (m > 2 * s ? Math.abs(y0(db(m - 2 * s)) - y0(db(m))) > DOT + 0.5 : true); }).length;
+    const parts = [`|${key} / u|: measured (blue${bars ? `, bars ± 2σ at ${bars} of ${pts.length} points; the others within the dot` : '; its ± 2σ within the dot'})`, 'fitted model (black)'];
+    if (trueFrf.length) parts.push('true plant (grey, dashed)');
+    // Wrapped to the canvas width: on a phone the legend takes two or three lines.
+    const lines = [];
+    for (const part of parts) {
+      const cand = lines.length ? `${lines[lines.length - 1]}, ${part}` : part;
+      if (lines.length && ctx.measureText(cand).width > W - L - R - 4) lines.push(part); else if (lines.length) lines[lines.length - 1] = cand; else lines.push(part);
+    }
+    legends.push(parts.join(', '));
+    const top = p * panelH + 6 + 14 * lines.length, bot = (p + 1) * panelH - 22;
     const vals = pts.flatMap((q) => [db(abs(q[key])), db(abs(q[mk]))]).concat(trueFrf.map((t) => db(Math.hypot(t[ti], t[ti + 1]))));
     const lo = Math.min(...vals) - 6, hi = Math.max(...vals) + 3;
     const y = (v) => bot - (bot - top) * (v - lo) / (hi - lo);
@@ -53,20 +101,24 @@ function drawFrf(canvas, report, trueFrf) {
       ctx.beginPath(); ctx.moveTo(x(f), top); ctx.lineTo(x(f), bot); ctx.stroke(); ctx.fillText(`${f} Hz`, x(f) - 12, bot + 14);
     }
     ctx.fillText(`${Math.round(hi)} dB`, 2, top + 10); ctx.fillText(`${Math.round(lo)} dB`, 2, bot);
-    ctx.fillStyle = '#1b1f24'; ctx.fillText(`|${key} / u|: measured ± 2σ (blue), fitted model (black)${trueFrf.length ? ', true plant (grey, dashed)' : ''}`, L + 4, top - 5);
+    ctx.fillStyle = '#1b1f24'; lines.forEach((t, i) => ctx.fillText(t, 4, p * panelH + 14 + 14 * i));
     const line = (xy, color, dash) => {
       ctx.strokeStyle = color; ctx.setLineDash(dash); ctx.lineWidth = 1.5; ctx.beginPath();
       xy.forEach(([a, b], i) => (i ? ctx.lineTo(x(a), y(b)) : ctx.moveTo(x(a), y(b)))); ctx.stroke(); ctx.setLineDash([]);
     };
-    line(trueFrf.map((t) => [t[0], db(Math.hypot(t[ti], t[ti + 1]))]), '#8c8c8c', [5, 4]);
     line(pts.map((q) => [q.f_hz, db(abs(q[mk]))]), '#1b1f24', []);
-    ctx.strokeStyle = '#1f6fd1'; ctx.fillStyle = '#1f6fd1';
+    // The true plant over the fitted model (where they agree, the dashes show on the black line).
+    line(trueFrf.map((t) => [t[0], db(Math.hypot(t[ti], t[ti + 1]))]), '#8c8c8c', [5, 4]);
+    ctx.strokeStyle = '#1f6fd1'; ctx.fillStyle = '#1f6fd1'; ctx.lineWidth = 1.5;
     for (const q of pts) {
       const m = abs(q[key]), s = q[`${key}_std`];
       ctx.beginPath(); ctx.moveTo(x(q.f_hz), y(db(m + 2 * s))); ctx.lineTo(x(q.f_hz), y(m > 2 * s ? db(m - 2 * s) : lo)); ctx.stroke();
-      ctx.beginPath(); ctx.arc(x(q.f_hz), y(db(m)), 2.5, 0, 2 * Math.PI); ctx.fill();
+      ctx.beginPath(); ctx.arc(x(q.f_hz), y(db(m)), DOT, 0, 2 * Math.PI); ctx.fill();
     }
   });
+  canvas.dataset.legend = legends.join(' | ');
+  canvas.dataset.trueLine = String(trueFrf.length);
+  canvas.dataset.cssWidth = String(W);
 }
 
 /**
@@ -109,7 +161,7 @@ export function mountIdent(root, { identDesign, identSimulate, useNominal }) {
       try {
         const t0 = performance.now();
         const out = JSON.parse(identSimulate(experiment()));
-        fitted = out.report.nominal;
+        fitted = roundedNominal(out.report);
         show(out, performance.now() - t0);
         use.disabled = false;
       } catch (e) {
