@@ -5,6 +5,7 @@
 // send the documented commands; viewers see everything, their control buttons are disabled.
 import { Plots } from './plots.js';
 import { fmtNum } from './config.js';
+import { RunList } from './rig-runs.js';
 
 const $ = (id) => document.getElementById(id);
 const PROTOCOL = 1;
@@ -130,6 +131,7 @@ export class Rig {
     $('rig-disconnect').addEventListener('click', () => { this.heldControl = false; this.close('closed by you'); });
     $('rig-token').addEventListener('keydown', (ev) => { if (ev.key === 'Enter') { ev.preventDefault(); this.retries = 0; this.heldControl = false; this.connect(); } });
     $('rig-live').addEventListener('click', () => this.newPlots(null, null));
+    this.runs = new RunList($('rig-runs-box'), () => $('rig-token').value.trim() || null);
     this.render();
   }
 
@@ -308,6 +310,7 @@ export class Rig {
         else if (m.experiments.includes('fig4')) sel.value = 'fig4';
         this.onStatus(m.status);
         if (takeBack) this.reacquire();
+        this.runs.refresh();
         break;
       }
       case 'status': this.onStatus(m); break;
@@ -316,6 +319,7 @@ export class Rig {
       case 'run_ended':
         this.log(`run ${m.run_id} ended: ${m.reason}, ${m.samples} samples`, `api/runs/${encodeURIComponent(m.run_id)}`);
         if (this.epoch === m.run_id) { this.frozen = true; this.plots?.finish(); }
+        this.runs.refreshUntilEnded(m.run_id);
         break;
       case 'ack': {
         const p = this.pending.get(m.id); this.pending.delete(m.id);
