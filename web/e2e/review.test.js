@@ -57,6 +57,8 @@ function mockRig() {
   };
   m.attach = async (page) => {
     await page.route('**/api/health', (r) => r.fulfill({ status: 200, contentType: 'application/json', body: JSON.stringify({ ok: true, protocol: 1 }) }));
+    // The Rig tab lists the server's recorded runs (rig-runs.js): none on this mock.
+    await page.route('**/api/runs', (r) => r.fulfill({ status: 200, contentType: 'application/json', body: '[]' }));
     await page.routeWebSocket(/\/ws\/ui$/, (ws) => {
       const c = { ws, id: 10 + m.conns.length, open: true, name: '' }; m.conns.push(c);
       ws.onMessage((text) => {

@@ -68,11 +68,13 @@ test('a time estimate before Compute: runs x simulated time at a measured per-sa
   const { page } = await openPage(browser, url);
   await page.waitForSelector('#r-estimate:not([hidden])');
   const text = await page.locator('#r-estimate').textContent();
-  const m = text.match(/^Estimate: about .+ \(512 runs × 25 s simulated, ([\d.]+) µs per sample measured in this browser, on (\d+) workers?\)\.$/);
+  const m = text.match(/^Estimate: about .+ \(512 runs × 25 s simulated, ([\d.]+) µs per sample and ([\d.]+) ms per run measured in this browser, on (\d+) workers?\)\.$/);
   assert.ok(m, text);
-  assert.ok(Number(m[1]) > 0);
-  const secs = Number(await page.locator('#robust').getAttribute('data-estimate-s'));
-  assert.ok(Math.abs(secs - (512 * 50000 * Number(m[1]) * 1e-6) / Number(m[2])) / secs < 0.05, `estimate ${secs} s`);
+  console.log(`# ${text}`);
+  const d = await page.evaluate(() => ({ ...document.querySelector('#robust').dataset }));
+  const us = Number(d.usPerSample), ms = Number(d.msPerRun), secs = Number(d.estimateS);
+  assert.ok(us > 0 && ms >= 0);
+  assert.ok(Math.abs(secs - (512 * (50000 * us * 1e-6 + ms * 1e-3)) / Number(m[3])) / secs < 1e-9, `estimate ${secs} s`);
   // Fewer runs, a smaller estimate (the measured cost is kept).
   await page.fill('#r-n0', '2'); await page.fill('#r-n1', '2');
   await page.waitForFunction(() => /\(8 runs × 25 s/.test(document.querySelector('#r-estimate').textContent));

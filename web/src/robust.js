@@ -303,9 +303,9 @@ export class RobustView {
   }
 
   /**
-   * Before Compute: about how long it takes, from the runs, the simulated time per run and a
-   * per-sample cost measured in this browser (one short run of the chosen experiment, once per
-   * experiment), divided among the workers. An estimate, and said so.
+   * Before Compute: about how long it takes, from the runs, the simulated time per run and the
+   * costs measured in this browser (per sample and per run, `cost`), divided among the workers.
+   * An estimate, and said so.
    */
   estimate() {
     const $ = this.$; const e = $('r-estimate');
@@ -316,35 +316,48 @@ export class RobustView {
       const { spec } = this.spec(); const s = JSON.parse(spec);
       runs = s.monte_carlo ? s.monte_carlo.samples * s.laws.length : s.axes.reduce((p, a) => p * a.n, s.laws.length);
     } catch { e.hidden = true; return; }
-    const us = this.perSampleUs(exp);
+    const { us, cellMs } = this.cost(exp);
     if (!(us > 0)) { e.hidden = true; return; }
     const ts = Number(exp.ts_s ?? exp.controller?.ts_s ?? 5e-4) || 5e-4;
     const dur = Number(exp.duration_s) || 0;
     const workers = Math.max(1, Math.min(Number($('r-workers').value) || 1, navigator.hardwareConcurrency || 1, runs));
-    const secs = (runs * (dur / ts) * us * 1e-6) / workers;
+    const secs = (runs * ((dur / ts) * us * 1e-6 + cellMs * 1e-3)) / workers;
     const said = secs < 1 ? 'under a second' : secs < 90 ? `${Math.round(secs)} s` : `${(secs / 60).toFixed(1)} min`;
-    e.textContent = `Estimate: about ${said} (${runs} runs × ${dur} s simulated, ${us.toFixed(2)} µs per sample measured in this browser, on ${workers} worker${workers > 1 ? 's' : ''}).`;
+    e.textContent = `Estimate: about ${said} (${runs} runs × ${dur} s simulated, ${us.toFixed(2)} µs per sample and ${cellMs.toFixed(1)} ms per run measured in this browser, on ${workers} worker${workers > 1 ? 's' : ''}).`;
     e.hidden = false;
-    this.root.dataset.estimateS = String(secs);
+    this.root.dataset.estimateS = String(secs); this.root.dataset.usPerSample = String(us); this.root.dataset.msPerRun = String(cellMs);
   }
 
-  /** µs per simulated sample of `exp` in this browser: one 0.25 s run (after one to warm up). */
-  perSampleUs(exp) {
+  /**
+   * What a run of `exp` costs in this browser: `us` per simulated sample and `cellMs` per run
+   * besides (building the run, its linearised-loop analysis). Two cut runs, 0.25 s and 2 s of
+   * simulated time (best of two each, after one to warm up); the slope is the per-sample cost,
+   * the rest the per-run cost. Once per experiment (~10 ms on the main thread).
+   */
+  cost(exp) {
     const key = JSON.stringify(exp);
     this.rates ||= new Map();
     if (this.rates.has(key)) return this.rates.get(key);
-    let us = NaN;
+    let out = { us: NaN, cellMs: 0 };
     try {
-      const short = { ...exp, duration_s: Math.min(0.25, Number(exp.duration_s) || 0.25) };
       const ts = Number(exp.ts_s ?? exp.controller?.ts_s ?? 5e-4) || 5e-4;
-      const job = new this.api.MapJob(JSON.stringify(short), JSON.stringify({ axes: [{ factor: 'm2', from: 1, to: 1, n: 1 }], laws: ['prc'] }));
-      job.compute(0, 1).free();
-      const t0 = performance.now(); job.compute(0, 1).free(); const ms = performance.now() - t0;
-      job.free();
-      us = (ms * 1000) / (short.duration_s / ts);
+      const time = (d) => {
+        const job = new this.api.MapJob(JSON.stringify({ ...exp, duration_s: d }), JSON.stringify({ axes: [{ factor: 'm2', from: 1, to: 1, n: 1 }], laws: ['prc'] }));
+        try {
+          job.compute(0, 1).free();
+          let best = Infinity;
+          for (let k = 0; k < 2; k++) { const t0 = performance.now(); job.compute(0, 1).free(); best = Math.min(best, performance.now() - t0); }
+          return best;
+        } finally { job.free(); }
+      };
+      const d2 = Math.min(2, Number(exp.duration_s) || 2), d1 = Math.min(0.25, d2 / 4);
+      const t1 = time(d1), t2 = time(d2);
+      const n1 = Math.round(d1 / ts), n2 = Math.round(d2 / ts);
+      const us = Math.max((t2 - t1) / (n2 - n1), t2 / n2 / 4) * 1000; // (a timer tick can make the slope ~0)
+      out = { us, cellMs: Math.max(0, t1 - (n1 * us) / 1000) };
     } catch { /* no estimate */ }
-    this.rates.set(key, us);
-    return us;
+    this.rates.set(key, out);
+    return out;
   }
 
   /** Rows of axes / distributions set to "none" disable their number fields. */
