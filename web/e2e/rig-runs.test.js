@@ -12,9 +12,11 @@ before(async () => { lab = await startLab(); });
 after(async () => { await lab?.close(); });
 
 test('the Foxglove link names the live endpoint in Foxglove\'s ds / ds.url form', () => {
-  const l = foxgloveLink(new URL('http://rig.local:8080/lab/#tab=rig'), 'a b');
-  assert.equal(l.ws, 'ws://rig.local:8080/lab/ws/foxglove?token=a+b');
-  assert.equal(l.app, `https://app.foxglove.dev/~/view?ds=foxglove-websocket&ds.url=${encodeURIComponent(l.ws).replace(/%20/g, '+')}`);
+  const l = foxgloveLink(new URL('http://rig.local:8080/lab/?token=secret#tab=rig'), true);
+  assert.equal(l.ws, 'ws://rig.local:8080/lab/ws/foxglove?token=YOUR_VIEWER_TOKEN');
+  // The app is a third party's site: its link never carries a token.
+  assert.equal(l.app, `https://app.foxglove.dev/~/view?ds=foxglove-websocket&ds.url=${encodeURIComponent('ws://rig.local:8080/lab/ws/foxglove')}`);
+  assert.ok(!l.app.includes('secret') && !l.app.includes('token'), l.app);
   assert.equal(foxgloveLink(new URL('https://rig.local/')).ws, 'wss://rig.local/ws/foxglove');
 });
 

@@ -12,16 +12,20 @@ function el(tag, attrs = {}, ...kids) {
   return e;
 }
 
-/** Foxglove's web app on this server's live endpoint (its documented `ds` / `ds.url` link). */
-export function foxgloveLink(loc, token = null) {
+/**
+ * Foxglove's web app on this server's live endpoint (its documented `ds` / `ds.url` link). The
+ * link never carries a token: it is opened on a third party's site, whose server sees the whole
+ * address. `ws` is the endpoint as shown to the user (`?token=` with a placeholder when the lab
+ * wants a token: they add their viewer token in Foxglove's connection dialog).
+ */
+export function foxgloveLink(loc, withToken = false) {
   const ws = new URL('ws/foxglove', loc.href);
   ws.protocol = loc.protocol === 'https:' ? 'wss:' : 'ws:';
   ws.hash = ''; ws.search = '';
-  if (token) ws.searchParams.set('token', token);
   const app = new URL('https://app.foxglove.dev/~/view');
   app.searchParams.set('ds', 'foxglove-websocket');
   app.searchParams.set('ds.url', ws.href);
-  return { app: app.href, ws: ws.href };
+  return { app: app.href, ws: withToken ? `${ws.href}?token=YOUR_VIEWER_TOKEN` : ws.href };
 }
 
 const utc = (ms) => (Number.isFinite(ms) ? `${new Date(ms).toISOString().slice(0, 19).replace('T', ' ')}` : '–');
@@ -45,10 +49,10 @@ export class RunList {
     this.link();
   }
 
-  /** The Foxglove link for the current token (viewer access is all it needs). */
+  /** The Foxglove link, and the endpoint with a token placeholder if a token is entered. */
   link() {
-    const l = foxgloveLink(location, this.token());
-    this.fox.href = l.app; this.wsUrl.textContent = l.ws.replace(/token=[^&]+/, 'token=…');
+    const l = foxgloveLink(location, Boolean(this.token()));
+    this.fox.href = l.app; this.wsUrl.textContent = l.ws;
   }
 
   /** Reads `api/runs` and fills the table (a newer refresh wins over a slower older one). */
