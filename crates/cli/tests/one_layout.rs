@@ -1,5 +1,5 @@
 //! One telemetry layout everywhere: the CSV of the same experiment from the CLI (`sea run --out`),
-//! from the browser's lab (sea-wasm's `LabCore`, natively) and from the server's recorder has
+//! from the browser's lab (sea-wasm's `LabRun`, natively) and from the server's recorder has
 //! the same header, `sea_core::telemetry::COLUMNS`; the CLI's and the lab's files are identical.
 
 use std::process::Command;
@@ -22,7 +22,7 @@ fn cli_wasm_and_server_csv_have_one_header() {
     std::fs::remove_dir_all(&dir).ok();
 
     let e = sea_experiment::builtin("nominal").unwrap();
-    let mut lab = sea_wasm::lab::LabCore::from_json(&sea_experiment::to_json(&e)).unwrap();
+    let mut lab = sea_wasm::lab::LabRun::from_json(&sea_experiment::to_json(&e)).unwrap();
     while lab.step(4096) > 0 {}
     let wasm = lab.csv(0);
 

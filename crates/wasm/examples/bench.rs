@@ -1,7 +1,7 @@
 //! Native per-sample cost of the lab, to compare with the same code in wasm
 //! (`scripts/bench-web.sh` runs both). `cargo run --release -p sea-wasm --example bench`.
 
-use sea_wasm::lab::LabCore;
+use sea_wasm::lab::LabRun;
 use std::time::Instant;
 
 fn main() {
@@ -13,7 +13,7 @@ fn main() {
         let cfg = v.to_string();
         let mut best = f64::INFINITY;
         for _ in 0..3 {
-            let mut lab = LabCore::from_json(&cfg).expect("lab");
+            let mut lab = LabRun::from_json(&cfg).expect("lab");
             let t = Instant::now();
             while lab.step(1000) > 0 {}
             let us = t.elapsed().as_secs_f64() * 1e6 / lab.total_samples() as f64;

@@ -32,11 +32,11 @@ pub const MAX_HISTORY_BYTES: usize = 48 << 20;
 /// Most history rows kept over all twins together: [`MAX_HISTORY_BYTES`] / ([`HF`] f64 per row).
 pub const MAX_HISTORY_ROWS: u64 = (MAX_HISTORY_BYTES / (HF * 8)) as u64;
 
-/// Most samples one [`LabCore::step`] call advances (bounds the batch buffers: 4096 rows of [`NF`]
+/// Most samples one [`LabRun::step`] call advances (bounds the batch buffers: 4096 rows of [`NF`]
 /// f64 = 950 KB per twin); callers loop.
 pub const MAX_BATCH: u32 = 4096;
 
-/// Most rows [`LabCore::csv_chunk`] formats at once (a chunk is at most ~1.7 MB of text), so that a
+/// Most rows [`LabRun::csv_chunk`] formats at once (a chunk is at most ~1.7 MB of text), so that a
 /// CSV export never needs the whole file in wasm memory: the page streams the chunks into a Blob.
 pub const MAX_CSV_CHUNK_ROWS: usize = 4096;
 
@@ -161,8 +161,8 @@ impl Pin {
     }
 }
 
-/// A live settings change applied by [`LabCore::set_controller_json`] or
-/// [`LabCore::set_reference_json`]: at which sample and what.
+/// A live settings change applied by [`LabRun::set_controller_json`] or
+/// [`LabRun::set_reference_json`]: at which sample and what.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LiveChange {
     /// Samples done when the change took effect (it applies from this sample on).
@@ -317,9 +317,10 @@ impl HistoryRing {
     }
 }
 
-/// The lab: the experiment and its twins, stepped in lockstep.
+/// One run of the browser lab: the experiment and its twins (PRC/DFC or a sweep), stepped in
+/// lockstep, with their history rings, live changes and metrics (the JS `Lab` wraps it).
 #[derive(Debug, Clone)]
-pub struct LabCore {
+pub struct LabRun {
     experiment: Experiment,
     options: LabOptions,
     twins: Vec<Twin>,
@@ -327,7 +328,7 @@ pub struct LabCore {
     changes: Vec<LiveChange>,
 }
 
-impl LabCore {
+impl LabRun {
     /// Builds the lab from a config JSON (experiment + lab keys).
     pub fn from_json(json: &str) -> Result<Self, String> {
         let (e, o) = parse_config(json)?;
@@ -670,14 +671,20 @@ impl LabCore {
     }
 }
 
-/// Stability analysis of an experiment's controller on its nominal model, as JSON:
-/// the largest stable DOb bandwidth (from [`SCAN_FROM`] to [`SCAN_TO`]), the spectral radius and
-/// the equivalent continuous poles of the sampled closed loop, and the state-feedback-only poles.
-pub fn analysis_json(e: &Experiment) -> Result<String, String> {
+/// Stability analysis of an experiment's controller on its nominal model, as JSON: the spectral
+/// radius and the equivalent continuous poles of the sampled closed loop, the state-feedback-only
+/// poles, and with `scan` the largest stable DOb bandwidth (from [`SCAN_FROM`] to [`SCAN_TO`];
+/// `null` without). The scan is most of the cost (many eigenvalue problems), so the page decides
+/// stability without it and scans once the first samples are plotted.
+pub fn analysis_json(e: &Experiment, scan: bool) -> Result<String, String> {
     let cfg = &e.controller;
     let nom = &e.nominal;
     let err = |x: sea_core::CoreError| x.to_string();
-    let range = max_stable_bandwidth(cfg, nom, SCAN_FROM, SCAN_TO).map_err(err)?;
+    let range = if scan {
+        Some(max_stable_bandwidth(cfg, nom, SCAN_FROM, SCAN_TO).map_err(err)?)
+    } else {
+        None
+    };
     let rho = spectral_radius(cfg, nom).map_err(err)?;
     let poles = closed_loop_poles(cfg, nom).map_err(err)?;
     let sf = sampled_state_feedback_poles(cfg, nom).map_err(err)?;
@@ -691,12 +698,12 @@ pub fn analysis_json(e: &Experiment) -> Result<String, String> {
         "ts_s": cfg.ts_s,
         "spectral_radius": rho,
         "stable": rho < 1.0,
-        "max_stable_bandwidth": {
+        "max_stable_bandwidth": range.map(|range| json!({
             "scanned_from": range.scanned_from,
             "scanned_to": range.scanned_to,
             "max_stable": range.max_stable,
             "beyond_range": range.beyond_range,
-        },
+        })),
         "closed_loop_poles": p(&poles),
         "state_feedback_poles": p(&sf),
         "gain": [gain[0], gain[1], gain[2], gain[3]],
@@ -761,16 +768,16 @@ mod tests {
         let mut e_twin = e2.clone();
         let [dq1, dq2] = rig.controller().filtered_velocities();
         e_twin.plant.initial_state = [q1, dq1, q2, dq2];
-        let mut twin = LabCore::new(e_twin, LabOptions::default()).unwrap();
+        let mut twin = LabRun::new(e_twin, LabOptions::default()).unwrap();
         twin.import_controller_state(&state).unwrap();
         let mut e_old = e2.clone();
         e_old.plant.initial_state = [q1, 0.0, q2, 0.0];
-        let mut old = LabCore::new(e_old, LabOptions::default()).unwrap();
+        let mut old = LabRun::new(e_old, LabOptions::default()).unwrap();
         let n = 2000;
         let rig_q2: Vec<f64> = (0..n).map(|_| rig.step().q2_meas).collect();
         assert_eq!(twin.step(n as u32), n as u32);
         assert_eq!(old.step(n as u32), n as u32);
-        let f = LabCore::field_index("q2_meas").unwrap();
+        let f = LabRun::field_index("q2_meas").unwrap();
         let rms = |twin: &[f64], a: usize, b: usize| {
             let s: f64 = (a..b).map(|k| (rig_q2[k] - twin[k]).powi(2)).sum();
             (s / (b - a) as f64).sqrt()
@@ -793,7 +800,7 @@ mod tests {
         );
         // Only before the first sample, and only a state of the right length.
         assert!(twin.import_controller_state(&state).is_err());
-        let mut again = LabCore::new(e2, LabOptions::default()).unwrap();
+        let mut again = LabRun::new(e2, LabOptions::default()).unwrap();
         assert!(again.import_controller_state(&state[1..]).is_err());
     }
 
@@ -801,13 +808,13 @@ mod tests {
     fn compare_twins_share_the_disturbance_and_differ_in_law() {
         let mut cfg: Value = serde_json::from_str(&base()).unwrap();
         cfg["compare"] = Value::Bool(true);
-        let mut lab = LabCore::from_json(&cfg.to_string()).unwrap();
+        let mut lab = LabRun::from_json(&cfg.to_string()).unwrap();
         assert_eq!(lab.twins().len(), 2);
         lab.step(100);
         lab.push(1e-3, 0.05).unwrap();
         let n = lab.step(200);
         assert_eq!(n, 200);
-        let ext = LabCore::field_index("ext_link_true").unwrap();
+        let ext = LabRun::field_index("ext_link_true").unwrap();
         assert_eq!(lab.series(0, ext), lab.series(1, ext));
         assert!(lab.series(0, ext).iter().any(|v| *v != 0.0));
         let m: Value = serde_json::from_str(&lab.metrics_json()).unwrap();
@@ -827,32 +834,32 @@ mod tests {
             serde_json::from_str(crate::load::builtin_source("fig5").unwrap()).unwrap();
         cfg["sweep_twins"] = Value::Bool(true);
         cfg["duration_s"] = json!(0.1);
-        let mut lab = LabCore::from_json(&cfg.to_string()).unwrap();
+        let mut lab = LabRun::from_json(&cfg.to_string()).unwrap();
         let labels: Vec<&str> = lab.twins().iter().map(|t| t.label.as_str()).collect();
         assert_eq!(labels, ["g50", "g100", "g200", "g400", "g700"]);
         assert_eq!(lab.step(1000), 200);
         cfg["compare"] = Value::Bool(true);
-        assert!(LabCore::from_json(&cfg.to_string())
+        assert!(LabRun::from_json(&cfg.to_string())
             .unwrap_err()
             .contains("choose one"));
         let mut cfg: Value = serde_json::from_str(&base()).unwrap();
         cfg["sweep_twins"] = Value::Bool(true);
-        assert!(LabCore::from_json(&cfg.to_string())
+        assert!(LabRun::from_json(&cfg.to_string())
             .unwrap_err()
             .contains("no sweep"));
     }
 
     #[test]
     fn bad_configs_are_refused_with_a_message() {
-        assert!(LabCore::from_json("not json").unwrap_err().contains("JSON"));
-        assert!(LabCore::from_json("[1]").unwrap_err().contains("object"));
+        assert!(LabRun::from_json("not json").unwrap_err().contains("JSON"));
+        assert!(LabRun::from_json("[1]").unwrap_err().contains("object"));
         let mut cfg: Value = serde_json::from_str(&base()).unwrap();
         cfg["controller"]["poles"][2] = json!(50.0);
-        let e = LabCore::from_json(&cfg.to_string()).unwrap_err();
+        let e = LabRun::from_json(&cfg.to_string()).unwrap_err();
         assert!(e.contains("pole") || e.contains("negative"), "{e}");
         let mut cfg: Value = serde_json::from_str(&base()).unwrap();
         cfg["compare"] = json!("yes");
-        assert!(LabCore::from_json(&cfg.to_string())
+        assert!(LabRun::from_json(&cfg.to_string())
             .unwrap_err()
             .contains("compare"));
     }
@@ -862,7 +869,7 @@ mod tests {
         let mut cfg: Value = serde_json::from_str(&base()).unwrap();
         cfg["duration_s"] = json!(6.0);
         cfg["compare"] = Value::Bool(true);
-        let mut lab = LabCore::from_json(&cfg.to_string()).unwrap();
+        let mut lab = LabRun::from_json(&cfg.to_string()).unwrap();
         let e = lab.experiment().clone();
         let mut natives: Vec<Simulation> = [Law::Prc, Law::Dfc]
             .iter()
@@ -893,7 +900,7 @@ mod tests {
             s.set_controller(&cc).unwrap();
         }
         lab.step(300);
-        let t = LabCore::field_index("u").unwrap();
+        let t = LabRun::field_index("u").unwrap();
         for (i, s) in natives.iter_mut().enumerate() {
             let mut last = [0.0; NF];
             for _ in 0..300 {
@@ -911,7 +918,7 @@ mod tests {
             last = plain.step().values();
         }
         assert_eq!(lab.last(0)[0], last[0], "same sample time");
-        let u = LabCore::field_index("u").unwrap();
+        let u = LabRun::field_index("u").unwrap();
         assert_ne!(lab.last(0)[u], last[u]);
         assert_eq!(lab.experiment().controller.dob_bandwidth_rad_s, 250.0);
         // refused: nothing changes
@@ -923,7 +930,7 @@ mod tests {
         let mut cfg: Value =
             serde_json::from_str(crate::load::builtin_source("fig5").unwrap()).unwrap();
         cfg["sweep_twins"] = Value::Bool(true);
-        let mut sw = LabCore::from_json(&cfg.to_string()).unwrap();
+        let mut sw = LabRun::from_json(&cfg.to_string()).unwrap();
         sw.step(10);
         let mut c = serde_json::to_value(&sw.experiment().controller).unwrap();
         c["torque_limit_nm"] = json!(0.05);
@@ -948,7 +955,7 @@ mod tests {
         cfg["compare"] = Value::Bool(true);
         cfg["duration_s"] = json!(1.0);
         cfg["history_s"] = json!(0.1); // 200 rows per twin
-        let mut lab = LabCore::from_json(&cfg.to_string()).unwrap();
+        let mut lab = LabRun::from_json(&cfg.to_string()).unwrap();
         let mut all = Vec::new();
         while lab.step(37) > 0 {
             all.extend_from_slice(lab.batch(0));
@@ -1002,7 +1009,7 @@ mod tests {
             }
             cfg["endless"] = Value::Bool(true);
             cfg["history_s"] = json!(1e9);
-            let lab = LabCore::from_json(&cfg.to_string()).unwrap();
+            let lab = LabRun::from_json(&cfg.to_string()).unwrap();
             assert_eq!(lab.twins().len(), twins);
             let bytes: usize = (0..twins).map(|i| lab.history_bytes(i)).sum();
             assert!(bytes <= MAX_HISTORY_BYTES, "{key}: {bytes} bytes");
@@ -1017,10 +1024,10 @@ mod tests {
     fn an_endless_lab_runs_past_its_duration_with_the_metrics_of_the_duration() {
         let mut cfg: Value = serde_json::from_str(&base()).unwrap();
         cfg["duration_s"] = json!(0.5);
-        let mut plain = LabCore::from_json(&cfg.to_string()).unwrap();
+        let mut plain = LabRun::from_json(&cfg.to_string()).unwrap();
         while plain.step(4096) > 0 {}
         cfg["endless"] = Value::Bool(true);
-        let mut free = LabCore::from_json(&cfg.to_string()).unwrap();
+        let mut free = LabRun::from_json(&cfg.to_string()).unwrap();
         for _ in 0..3 {
             assert_eq!(free.step(1000), 1000);
         }
@@ -1028,7 +1035,7 @@ mod tests {
         assert_eq!(free.samples_done(), 3000);
         assert_eq!(free.metrics_json(), plain.metrics_json());
         cfg["endless"] = json!("yes");
-        assert!(LabCore::from_json(&cfg.to_string())
+        assert!(LabRun::from_json(&cfg.to_string())
             .unwrap_err()
             .contains("endless"));
     }
@@ -1037,12 +1044,21 @@ mod tests {
     fn run_stops_at_the_duration_and_analysis_answers() {
         let mut cfg: Value = serde_json::from_str(&base()).unwrap();
         cfg["duration_s"] = json!(0.01);
-        let mut lab = LabCore::from_json(&cfg.to_string()).unwrap();
+        let mut lab = LabRun::from_json(&cfg.to_string()).unwrap();
         assert_eq!(lab.step(1000), 20);
         assert!(lab.done());
         assert_eq!(lab.step(10), 0);
-        let a: Value = serde_json::from_str(&analysis_json(lab.experiment()).unwrap()).unwrap();
+        let a: Value =
+            serde_json::from_str(&analysis_json(lab.experiment(), true).unwrap()).unwrap();
         assert!(a["spectral_radius"].as_f64().unwrap() > 0.0);
         assert_eq!(a["gain"].as_array().unwrap().len(), 4);
+        assert!(a["max_stable_bandwidth"]["max_stable"].as_f64().unwrap() > 0.0);
+        // Without the scan: the same verdict and loop, no bandwidth range.
+        let q: Value =
+            serde_json::from_str(&analysis_json(lab.experiment(), false).unwrap()).unwrap();
+        assert!(q["max_stable_bandwidth"].is_null());
+        for k in ["spectral_radius", "stable", "gain", "closed_loop_poles"] {
+            assert_eq!(q[k], a[k], "{k}");
+        }
     }
 }

@@ -1,6 +1,6 @@
 //! # sea-wasm
 //!
-//! The browser lab's binding to `sea-core`: a thin wasm-bindgen layer over [`lab::LabCore`], which
+//! The browser lab's binding to `sea-core`: a thin wasm-bindgen layer over [`lab::LabRun`], which
 //! runs exactly the [`sea_core::Simulation`] (controller + truth plant) that the CLI runs. No
 //! control law lives here.
 //!
@@ -36,7 +36,7 @@ pub mod map;
 #[cfg(feature = "lab")]
 use js_sys::{Array, Float64Array};
 #[cfg(feature = "lab")]
-use lab::{LabCore, NF};
+use lab::{LabRun, NF};
 use wasm_bindgen::prelude::*;
 
 /// Logs panics to the browser console (once per module instance).
@@ -70,7 +70,7 @@ pub fn install_panic_hook() {
 #[cfg(feature = "lab")]
 #[wasm_bindgen]
 pub struct Lab {
-    core: LabCore,
+    run: LabRun,
 }
 
 #[cfg(feature = "lab")]
@@ -84,39 +84,39 @@ impl Lab {
     #[wasm_bindgen(constructor)]
     pub fn new(config_json: &str) -> Result<Lab, JsError> {
         hook();
-        LabCore::from_json(config_json)
-            .map(|core| Lab { core })
+        LabRun::from_json(config_json)
+            .map(|run| Lab { run })
             .map_err(err)
     }
 
     /// Advances every twin by up to `n` samples (never past the run's end, at most
     /// [`lab::MAX_BATCH`] = 4096 per call, so the batch buffers stay small); returns how many.
     pub fn step(&mut self, n: u32) -> u32 {
-        self.core.step(n)
+        self.run.step(n)
     }
 
     /// One field (a name of [`fields`]) of the last batch of twin `twin` ("prc", "dfc" or an index).
     pub fn series(&self, twin: &str, field: &str) -> Result<Float64Array, JsError> {
-        let i = self.core.twin_index(twin).map_err(err)?;
-        let f = LabCore::field_index(field).map_err(err)?;
-        Ok(Float64Array::from(&self.core.series(i, f)[..]))
+        let i = self.run.twin_index(twin).map_err(err)?;
+        let f = LabRun::field_index(field).map_err(err)?;
+        Ok(Float64Array::from(&self.run.series(i, f)[..]))
     }
 
     /// The whole last batch of twin `twin`, row-major: `n` rows of `fields().length` values.
     pub fn batch(&self, twin: &str) -> Result<Float64Array, JsError> {
-        let i = self.core.twin_index(twin).map_err(err)?;
-        Ok(Float64Array::from(self.core.batch(i)))
+        let i = self.run.twin_index(twin).map_err(err)?;
+        Ok(Float64Array::from(self.run.batch(i)))
     }
 
     /// The latest sample of twin `twin` (one value per field).
     pub fn last(&self, twin: &str) -> Result<Float64Array, JsError> {
-        let i = self.core.twin_index(twin).map_err(err)?;
-        Ok(Float64Array::from(&self.core.last(i)[..]))
+        let i = self.run.twin_index(twin).map_err(err)?;
+        Ok(Float64Array::from(&self.run.last(i)[..]))
     }
 
     /// Pushes the link of every twin with `torque_nm` for `duration_s` from now (0 ends a push).
     pub fn push(&mut self, torque_nm: f64, duration_s: f64) -> Result<(), JsError> {
-        self.core.push(torque_nm, duration_s).map_err(err)
+        self.run.push(torque_nm, duration_s).map_err(err)
     }
 
     /// Changes the controller settings live, from the next sample on, in every twin: `json` has
@@ -126,7 +126,7 @@ impl Lab {
     /// changed.
     #[wasm_bindgen(js_name = setController)]
     pub fn set_controller(&mut self, json: &str) -> Result<(), JsError> {
-        self.core.set_controller_json(json).map_err(err)
+        self.run.set_controller_json(json).map_err(err)
     }
 
     /// Starts every twin's controller from `state` (`run_started.start.controller` of sea-server:
@@ -134,20 +134,20 @@ impl Lab {
     /// reason (wrong length, non-finite value, already stepped); then nothing changed.
     #[wasm_bindgen(js_name = importControllerState)]
     pub fn import_controller_state(&mut self, state: &[f64]) -> Result<(), JsError> {
-        self.core.import_controller_state(state).map_err(err)
+        self.run.import_controller_state(state).map_err(err)
     }
 
     /// Changes the reference live in every twin: `json` has the shape of the experiment's
     /// `reference` object. Throws with a message naming the field; then nothing changed.
     #[wasm_bindgen(js_name = setReference)]
     pub fn set_reference(&mut self, json: &str) -> Result<(), JsError> {
-        self.core.set_reference_json(json).map_err(err)
+        self.run.set_reference_json(json).map_err(err)
     }
 
     /// The live changes so far as JSON: `[{"at_sample": .., "t_s": .., "what": "controller"}, ..]`.
     pub fn changes(&self) -> String {
         let v: Vec<serde_json::Value> = self
-            .core
+            .run
             .changes()
             .iter()
             .map(|c| serde_json::json!({"at_sample": c.at_sample, "t_s": c.t_s, "what": c.what}))
@@ -157,25 +157,25 @@ impl Lab {
 
     /// Metrics per twin as JSON: `{"prc": Metrics, "dfc": Metrics}` (sea-core's `Metrics`).
     pub fn metrics(&self) -> String {
-        self.core.metrics_json()
+        self.run.metrics_json()
     }
 
     /// Stability analysis of this lab's controller, as JSON (see [`analyze`]).
     pub fn analysis(&self) -> Result<String, JsError> {
-        lab::analysis_json(self.core.experiment()).map_err(err)
+        lab::analysis_json(self.run.experiment(), true).map_err(err)
     }
 
     /// The recorded run of twin `twin` as CSV (header = [`fields`]).
     pub fn csv(&self, twin: &str) -> Result<String, JsError> {
-        let i = self.core.twin_index(twin).map_err(err)?;
-        Ok(self.core.csv(i))
+        let i = self.run.twin_index(twin).map_err(err)?;
+        Ok(self.run.csv(i))
     }
 
     /// Rows of twin `twin`'s recorded history (what the CSV holds below its header).
     #[wasm_bindgen(js_name = historyRows)]
     pub fn history_rows(&self, twin: &str) -> Result<f64, JsError> {
-        let i = self.core.twin_index(twin).map_err(err)?;
-        Ok(self.core.history_rows(i) as f64)
+        let i = self.run.twin_index(twin).map_err(err)?;
+        Ok(self.run.history_rows(i) as f64)
     }
 
     /// Rows `from..from + max_rows` (at most 4096) of twin `twin`'s CSV, with the header when
@@ -183,23 +183,23 @@ impl Lab {
     /// holds the whole file in wasm memory.
     #[wasm_bindgen(js_name = csvChunk)]
     pub fn csv_chunk(&self, twin: &str, from: f64, max_rows: u32) -> Result<String, JsError> {
-        let i = self.core.twin_index(twin).map_err(err)?;
+        let i = self.run.twin_index(twin).map_err(err)?;
         let from = if from.is_finite() && from > 0.0 {
             from as usize
         } else {
             0
         };
-        Ok(self.core.csv_chunk(i, from, max_rows as usize))
+        Ok(self.run.csv_chunk(i, from, max_rows as usize))
     }
 
     /// The experiment as normalised JSON (what the loader reads back identically).
     pub fn experiment(&self) -> String {
-        load::to_json(self.core.experiment())
+        load::to_json(self.run.experiment())
     }
 
     /// Twin labels, in order.
     pub fn twins(&self) -> Array {
-        self.core
+        self.run
             .twins()
             .iter()
             .map(|t| JsValue::from_str(&t.label))
@@ -208,36 +208,36 @@ impl Lab {
 
     /// True if twin `twin` left the divergence bound (it then holds zero torque).
     pub fn diverged(&self, twin: &str) -> Result<bool, JsError> {
-        let i = self.core.twin_index(twin).map_err(err)?;
-        Ok(self.core.diverged(i))
+        let i = self.run.twin_index(twin).map_err(err)?;
+        Ok(self.run.diverged(i))
     }
 
     /// Time of the next sample, s.
     pub fn time(&self) -> f64 {
-        self.core.time()
+        self.run.time()
     }
 
     /// Samples done so far.
     #[wasm_bindgen(js_name = samplesDone)]
     pub fn samples_done(&self) -> f64 {
-        self.core.samples_done() as f64
+        self.run.samples_done() as f64
     }
 
     /// Samples in the whole run.
     #[wasm_bindgen(js_name = totalSamples)]
     pub fn total_samples(&self) -> f64 {
-        self.core.total_samples() as f64
+        self.run.total_samples() as f64
     }
 
     /// Sample time, s.
     #[wasm_bindgen(js_name = sampleTime)]
     pub fn sample_time(&self) -> f64 {
-        self.core.experiment().controller.ts_s
+        self.run.experiment().controller.ts_s
     }
 
     /// True when the run reached its duration.
     pub fn done(&self) -> bool {
-        self.core.done()
+        self.run.done()
     }
 
     /// The built-in scenarios (static: `Lab.scenarios()`), same as [`scenarios`].
@@ -306,5 +306,16 @@ pub fn validate(config_json: &str) -> Result<String, JsError> {
 pub fn analyze(config_json: &str) -> Result<String, JsError> {
     hook();
     let (e, _) = lab::parse_config(config_json).map_err(err)?;
-    lab::analysis_json(&e).map_err(err)
+    lab::analysis_json(&e, true).map_err(err)
+}
+
+/// [`analyze`] without the bandwidth scan (`max_stable_bandwidth` is `null`): whether the sampled
+/// loop is stable, its spectral radius, poles and K, at a fraction of the cost; the page decides a
+/// run's stability with it and scans later.
+#[cfg(feature = "lab")]
+#[wasm_bindgen]
+pub fn stability(config_json: &str) -> Result<String, JsError> {
+    hook();
+    let (e, _) = lab::parse_config(config_json).map_err(err)?;
+    lab::analysis_json(&e, false).map_err(err)
 }
