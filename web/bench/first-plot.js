@@ -23,6 +23,7 @@ for (let i = 0; i < RUNS; i++) {
     const m = (n) => performance.getEntriesByName(n)[0]?.startTime;
     const nav = performance.getEntriesByType('navigation')[0];
     return { first_paint: m('first-paint'), dom_content_loaded: nav.domContentLoadedEventEnd, load: nav.loadEventEnd,
+      main: m('sea-main'), wasm_ready: m('sea-wasm-ready'), url_read: m('sea-url-read'), lab_built: m('sea-lab-built'),
       first_plot: m('sea-first-plot'), first_moving_plot: m('sea-first-moving-plot') };
   });
   rows.push(r);

@@ -1,8 +1,10 @@
 // The page: wires the form, the URL, the drawing and the plots to the wasm Lab. All control and
 // simulation happens in sea-core (WebAssembly); this file only moves numbers around.
-import init, { Lab, scenarios, scenario, validate, analyze, fields as wasmFields } from './pkg/sea_wasm.js';
+import init, { Lab, scenarios, scenario, validate, analyze, stability, fields as wasmFields } from './pkg/sea_wasm.js';
 import { CONTROLS, CONTROL, controlForPath, encodeState, decodeState, refUnit, fmtNum, nominalLink } from './config.js';
 import { Plots, twinColor, sweepChart } from './plots.js';
+import { PlotTools } from './plot-tools.js';
+import { csvRows } from './plot-extra.js';
 import { SeaDrawing } from './drawing.js';
 import { Rig, detectServer } from './rig.js';
 import { DesignView } from './design.js';
@@ -31,11 +33,14 @@ let wasm = null; // the module's exports (memory), for the memory check
 let FIELDS = {}; let NF = 0;
 let lab = null; let plots = null; let drawing = null; let twins = []; let drawn = [];
 let rig = null; let rigShown = false;
+let plotTools = null; // the bar above the plots: columns, XY, delta cursors, overlays (plot-tools.js)
+let plotOpts = null; // what the current run's Plots were built with (a rebuild keeps it)
 let design = null; // the design view (design.js): poles, eigenvalues, locus, Bode
 // The second wasm module (feature `tools`: Design, Identification, Robustness; web/dist/pkg-tools)
-// is imported only after the lab's first plot, so the first download is the lab alone.
-let firstPlot = null; const firstPlotSeen = new Promise((r) => { firstPlot = r; });
-const tools = firstPlotSeen.then(async () => { const m = await import('./pkg-tools/sea_wasm.js'); await m.default(); return m; });
+// is imported only after the lab's first moving plot, so the first download is the lab alone and
+// compiling the tools module does not compete with the first samples.
+let firstMoving = null; const firstMovingSeen = new Promise((r) => { firstMoving = r; });
+const tools = firstMovingSeen.then(async () => { const m = await import('./pkg-tools/sea_wasm.js'); await m.default(); return m; });
 let acc = 0; let lastFrame = 0; let lastPlot = 0; let doneShown = false; let readyMark = false; let movingMark = false;
 const drag = { active: false, row: 0, angle: 0, torque: 0 };
 
@@ -125,8 +130,9 @@ function applyLive(key, cand, labOpt, gesture = null) {
   const before = CONTROL[key].get(st.exp, st.lab);
   if (LIVE_CTL.has(key)) {
     let a = null;
-    try { a = JSON.parse(analyze(configJson(cand, labOpt))); } catch { return false; }
+    try { a = JSON.parse(stability(configJson(cand, labOpt))); } catch { return false; }
     if (!a.stable && !st.anyway) {
+      if (key === 'g') { try { a = JSON.parse(analyze(configJson(cand, labOpt))); } catch { return false; } }
       // Refused, the run goes on with the value it has (a restart would lose the run and then
       // wait behind "run anyway"); the field shows the value in use again.
       const lim = a.max_stable_bandwidth?.max_stable;
@@ -196,16 +202,31 @@ function change(key, value, gesture = null) {
   return true;
 }
 
+// The stable-bandwidth scan (~10x the rest of the analysis) is not needed to decide whether a
+// run may start: `stability` decides, and the scan follows once the first samples are plotted,
+// so it never delays the first moving plot. `scanGen` drops the scan of a superseded setting.
+let scanGen = 0;
 function updateAnalysis() {
   const box = $('analysis');
   let a;
-  try { a = JSON.parse(analyze(configJson())); } catch (err) { box.textContent = `analysis failed: ${err.message}`; st.unstable = false; return; }
+  try { a = JSON.parse(stability(configJson())); } catch (err) { box.textContent = `analysis failed: ${err.message}`; st.unstable = false; return; }
+  renderAnalysis(a);
+  const gen = ++scanGen; const json = configJson();
+  firstMovingSeen.then(() => setTimeout(() => {
+    if (gen !== scanGen) return;
+    try { renderAnalysis(JSON.parse(analyze(json))); } catch (err) { box.textContent = `analysis failed: ${err.message}`; }
+  }, 0));
+}
+function renderAnalysis(a) {
+  const box = $('analysis');
   st.analysis = a;
   st.unstable = !a.stable;
   const ms = a.max_stable_bandwidth;
-  const lim = ms.max_stable == null ? 'none (unstable even at 1 rad/s)' : ms.beyond_range ? `above ${ms.scanned_to} rad/s` : `${fmtNum(ms.max_stable)} rad/s`;
+  const lim = !ms ? '(scanning…)' : ms.max_stable == null ? 'none (unstable even at 1 rad/s)'
+    : ms.beyond_range ? `above ${ms.scanned_to} rad/s` : `${fmtNum(ms.max_stable)} rad/s`;
   const slow = a.closed_loop_poles.slice(-3).map((p) => (p.im ? `${fmtNum(p.re)}±${fmtNum(Math.abs(p.im))}j` : fmtNum(p.re))).join(', ');
   box.className = 'analysis' + (st.unstable ? ' unstable' : '');
+  box.dataset.scanned = ms ? '1' : '0';
   box.innerHTML = '';
   box.append(`Sampled closed loop (${a.observer} observer, ${1 / a.ts_s} Hz): spectral radius ${a.spectral_radius.toFixed(5)} – ${a.stable ? 'stable' : 'UNSTABLE'}. `
     + `Largest stable g for these poles: ${lim}. Slowest closed-loop poles: ${slow} rad/s. K = [${a.gain.map((k) => k.toFixed(4)).join(', ')}].`);
@@ -229,7 +250,9 @@ function restart(run = true) {
   try { lab = new Lab(configJson()); } catch (err) { formMsg(`cannot run: ${err.message}`); return; }
   twins = Array.from(lab.twins());
   const win = st.window === 'run' && isFree() ? '10' : st.window;
-  plots = new Plots($('plots'), { twins, fields: FIELDS, mode: st.exp.controller.mode, ts: lab.sampleTime(), total: lab.totalSamples(), window: win, yHint: yHints(st.exp), ghost });
+  plotOpts = { twins, fields: FIELDS, mode: st.exp.controller.mode, ts: lab.sampleTime(), total: lab.totalSamples(), window: win,
+    yHint: yHints(st.exp), ghost };
+  plots = new Plots($('plots'), { ...plotOpts, ...plotTools.options() });
   // The drawing shows at most two actuators (a sweep: the lowest and the highest g).
   drawn = twins.length <= 2 ? twins : [twins[0], twins[twins.length - 1]];
   drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t))));
@@ -286,6 +309,22 @@ function yHints(e) {
   return hi > lo ? { track: [lo, hi] } : {};
 }
 
+/**
+ * The plot set changed (a plot added or removed, overlays cleared): new Plots for the same run,
+ * refilled from the lab's history (the CSV chunks), so the added plot shows the run from its start.
+ */
+function rebuildPlots() {
+  if (!lab || !plots) return;
+  plots.destroy();
+  plots = new Plots($('plots'), { ...plotOpts, ...plotTools.options() });
+  for (let from = 0; ; from += CSV_CHUNK) {
+    const chunks = twins.map((t) => lab.csvChunk(t, from, CSV_CHUNK));
+    if (!chunks[0]) break;
+    plots.append(chunks.map((c) => csvRows(c, NF)), NF);
+  }
+  if (lab.done()) plots.finish(); else plots.redraw();
+}
+
 function setRunState() {
   const rs = $('runstate');
   rs.className = '';
@@ -299,10 +338,25 @@ function setRunState() {
   else rs.textContent = st.running ? (isFree() ? 'free play' : 'running') : 'paused';
 }
 
-function consume() {
-  const batches = twins.map((t) => lab.batch(t));
-  plots.append(batches, NF);
-  if (stepRec) recordStep(batches);
+// Where a frame's time goes (bench/max-speed.js reads it through window.seaLab.frameStats).
+const stats = { frames: 0, step: 0, append: 0, redraw: 0, draw: 0 };
+function frameStats(reset = false) {
+  const out = { ...stats };
+  if (reset) for (const k of Object.keys(stats)) stats[k] = 0;
+  return out;
+}
+/** Steps the lab by up to n samples and hands the batch to the plots; returns the samples done. */
+function stepAndConsume(n) {
+  const t0 = performance.now();
+  const k = lab.step(n);
+  const t1 = performance.now();
+  if (k > 0) {
+    const batches = twins.map((t) => lab.batch(t));
+    plots.append(batches, NF);
+    if (stepRec) recordStep(batches);
+  }
+  stats.step += t1 - t0; stats.append += performance.now() - t1;
+  return k;
 }
 
 // Step-response figures of a step reference in position mode: the tracked output of each twin is
@@ -346,8 +400,25 @@ function showTab(rigTab) {
     if (st.running) { st.running = false; setRunState(); } // the simulation waits while the rig is shown
     rig.show();
     rig.resize();
-  }
+  } else plotTools.listRuns(plotTools.token); // runs recorded meanwhile can be overlaid
   updateURL();
+}
+
+// At max speed the simulation runs in tasks of at most MAX_SLICE_MS between frames, not inside
+// the frame: stepping a fixed slice per frame tied the simulated rate to the frame rate, so
+// whatever made frames slower (free play's full sliding window of points, a busy machine) made
+// the simulation slower too (free play ran 2.3-3.6x real time against fig4's 5.8-10x). Between
+// slices the browser handles input and renders; the plots still redraw at ~10 Hz (frame()).
+const maxTick = new MessageChannel(); let maxQueued = false;
+maxTick.port1.onmessage = () => { maxQueued = false; maxSlice(); };
+function scheduleMax() { if (!maxQueued) { maxQueued = true; maxTick.port2.postMessage(0); } }
+function maxSlice() {
+  if (!lab || !st.running || lab.done() || st.exporting || st.speed !== 'max' || rigShown) return;
+  if (drag.active) applyDrag();
+  const t0 = performance.now();
+  while (performance.now() - t0 < MAX_SLICE_MS && !lab.done()) if (stepAndConsume(500) === 0) break;
+  if (lab.done()) { st.running = false; plots.finish(); setRunState(); return; }
+  scheduleMax();
 }
 
 function frame(now) {
@@ -357,28 +428,27 @@ function frame(now) {
   if (lab && st.running && !lab.done() && !st.exporting) {
     if (drag.active) applyDrag();
     const ts = lab.sampleTime();
-    if (st.speed === 'max') {
-      // Work in slices: at most ~8 ms of simulation a frame, so a click or a key is answered in
-      // the next frame whatever the speed.
-      const t0 = performance.now();
-      while (performance.now() - t0 < MAX_SLICE_MS && !lab.done()) { if (lab.step(500) === 0) break; consume(); }
-    } else {
+    if (st.speed === 'max') scheduleMax(); // simulated in tasks between frames (maxSlice)
+    else {
       acc += (dt * Number(st.speed)) / ts;
       let n = Math.floor(acc); acc -= n;
       n = Math.min(n, 40000);
-      while (n > 0) { const k = lab.step(Math.min(n, STEP_MAX)); if (k === 0) break; consume(); n -= k; }
+      while (n > 0) { const k = stepAndConsume(Math.min(n, STEP_MAX)); if (k === 0) break; n -= k; }
     }
     if (lab.done()) { st.running = false; plots.finish(); }
     setRunState();
   }
   if (lab) {
+    stats.frames++;
+    const t0 = performance.now();
     drawState();
+    const t1 = performance.now(); stats.draw += t1 - t0;
     // At max speed the plots are redrawn at ~10 Hz (the drawing every frame): redrawing five
     // plots every frame is what made the page slow to answer.
-    if (st.speed !== 'max' || !st.running || now - lastPlot > 100 || lab.done()) { plots.redraw(); lastPlot = now; }
-    if (!readyMark) { readyMark = true; performance.mark('sea-first-plot'); document.body.dataset.ready = '1'; firstPlot(); }
+    if (st.speed !== 'max' || !st.running || now - lastPlot > 100 || lab.done()) { plots.redraw(); lastPlot = now; stats.redraw += performance.now() - t1; }
+    if (!readyMark) { readyMark = true; performance.mark('sea-first-plot'); document.body.dataset.ready = '1'; }
     // the first plot with samples on it (bench/first-plot.js measures it)
-    if (!movingMark && lab.samplesDone() > 0) { movingMark = true; performance.mark('sea-first-moving-plot'); }
+    if (!movingMark && lab.samplesDone() > 0) { movingMark = true; performance.mark('sea-first-moving-plot'); firstMoving(); }
     if (lab.done() && !doneShown) { doneShown = true; renderMetrics(); setRunState(); }
   }
   requestAnimationFrame(frame);
@@ -695,12 +765,15 @@ function toggleRun() {
 async function main() {
   const wantRig = new URLSearchParams(location.hash.slice(1)).get('tab') === 'rig';
   st.wantRig = wantRig;
+  performance.mark('sea-main');
   wasm = await init();
-  window.seaLab = { wasmBytes: () => wasm.memory.buffer.byteLength }; // for tests and the console
+  performance.mark('sea-wasm-ready');
+  window.seaLab = { wasmBytes: () => wasm.memory.buffer.byteLength, frameStats, plots: () => plots }; // tests, benches, console
   $('link-msg-close').addEventListener('click', forgetLink);
   const names = wasmFields(); NF = names.length;
   names.forEach((n, i) => { FIELDS[n] = i; });
   drawing = new SeaDrawing($('sea'));
+  plotTools = new PlotTools({ plots: () => plots, names, changed: rebuildPlots });
   const nav = $('experiments');
   for (const s of JSON.parse(scenarios())) {
     const b = document.createElement('button'); b.type = 'button'; b.textContent = s.name; b.dataset.name = s.name;
@@ -775,9 +848,11 @@ async function main() {
   setupDrag();
   new ResizeObserver(() => { if (drawing && drawn.length) { drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t)))); if (lab) drawState(); } }).observe($('sea'));
   fromURL();
+  performance.mark('sea-url-read');
   restart(true);
+  performance.mark('sea-lab-built');
   requestAnimationFrame(frame);
-  setTimeout(firstPlot, 5000); // the views load even if no lab ever plots (bad link, rig tab)
+  setTimeout(firstMoving, 5000); // the views load even if no lab ever plots (bad link, rig tab, blocked)
   // The views of the tools module, mounted once it is loaded (body[data-tools="1"]).
   tools.then(({ designView, designLocus, designLoop, identDesign, identSimulate, MapJob }) => {
     mountIdent($('ident'), { identDesign, identSimulate,
@@ -795,6 +870,7 @@ async function main() {
   const served = await detectServer();
   st.wantRig = false;
   if (served) {
+    plotTools.listRuns(() => $('rig-token')?.value.trim() || null);
     rig = new Rig({ Lab, FIELDS, NF, scenario });
     window.seaRig = rig; // for tests and the console
     tools.then(({ identDesign, identCsv }) => mountIdentRig($('rig-ident'), { rig, identDesign, identCsv, scenario })).catch(() => {});

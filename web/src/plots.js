@@ -1,6 +1,7 @@
 // Live plots with uPlot. Samples arrive at 2 kHz; each plot keeps a min/max envelope per bucket
 // of samples (so noise in u stays visible), at most ~MAXB buckets in the window.
 import uPlot from './vendor/uPlot.esm.js';
+import { XYPlot, interpolate, labelOf, nearestIndex } from './plot-extra.js';
 
 const MAXB = 1400;
 export const COLORS = { prc: '#1f6fd1', dfc: '#e07b00', ref: '#222222', true: '#2a9d3a', push: '#9b59b6', mark: '#2a9d3a', rig: '#c0392b', sim: '#1f6fd1' };
@@ -104,6 +105,13 @@ function axisSize(u, vals) {
   return Math.max(36, size);
 }
 function fin(v) { return Number.isFinite(v) && Math.abs(v) < LIM ? v : null; }
+// Opened files over the live lines: dark greys and muted hues, dashed (the live colours stay the run's).
+const OVERLAY_COLORS = ['#555b66', '#8c6d1f', '#4f7a5a', '#7a4f6d'];
+/** uPlot options of one series of a time plot. */
+function seriesOpts(s) {
+  return { label: s.label, stroke: s.color, width: 1.25, dash: s.dash, spanGaps: false,
+    value: (u, v) => (v == null ? '–' : (+v.toPrecision(4)).toString()) };
+}
 
 /**
  * The set of plots for one run. `twins`: labels; `fields`: name -> index. Plots depend on the
@@ -117,8 +125,15 @@ export class Plots {
    * ones) instead of the simulator's true ones; `omit`: fields with no
    * data here (a rig has no true disturbances), left out of the plots.
    */
-  constructor(container, { twins, fields, mode, ts, total, window, yHint = {}, omit = [], ghost = null, measured = false }) {
-    this.container = container;
+  /**
+   * `custom`: extra plots [{x, y}] of any telemetry columns (x 't': against time, with the
+   * others' cursor, zoom and overlays; else an XY plot); `overlays`: opened CSVs [{name, cols}]
+   * drawn over the matching series; `cursors`: the delta cursors {on, a, b} (s), shared with the
+   * page so they survive a restart; `onCursors()` is called when a click on a plot moves one.
+   */
+  constructor(container, { twins, fields, mode, ts, total, window, yHint = {}, omit = [], ghost = null, measured = false,
+    custom = [], overlays = [], cursors = { on: false, a: null, b: null }, onCursors = null, onRemove = null }) {
+    this.container = container; this.mode = mode; this.cursors = cursors; this.onCursors = onCursors; this.onRemove = onRemove;
     this.fields = fields;
     this.twins = twins;
     const first = twins[0];
@@ -132,18 +147,27 @@ export class Plots {
       force
         ? { id: 'track', title: 'Spring force (mN m) and reference', series: [one('r', 'reference', COLORS.ref, 1e3, [6, 4]), ...tw(SF, 1e3)] }
         : { id: 'track', title: 'Link angle q2 (rad) and reference', series: [one('r', 'reference', COLORS.ref, 1, [6, 4]), ...tw(Q2)] },
-      ...(force ? [{ id: 'q2', title: 'Link angle q2 (rad)', series: tw(Q2) }] : []),
-      { id: 'u', title: 'Motor torque u (mN m)', series: tw('u', 1e3) },
+      ...(force ? [{ id: 'q2', title: 'Link angle q2 (rad)', yLabel: 'q2 (rad)', series: tw(Q2) }] : []),
+      { id: 'u', title: 'Motor torque u (mN m)', yLabel: 'u (mN m)', series: tw('u', 1e3) },
       { id: 'dist', title: `Disturbances (mN m), ${first.toUpperCase()}: estimated vs true`,
         series: [one('tau_m_hat', 'τm est', '#1f6fd1', 1e3), one('tau_m_true', 'τm true', '#0b3d91', 1e3, [4, 3]),
           one('tau_mis_hat', 'τmis est', '#c0392b', 1e3), one('tau_mis_true', 'τmis true', '#6e0f0f', 1e3, [4, 3]),
           one('ext_link_true', 'push + load', COLORS.push, 1e3, [2, 2])].filter((x) => !omit.includes(x.field)) },
-      { id: 'y', title: 'Flat output y', series: tw('y') },
+      { id: 'y', title: 'Flat output y', yLabel: 'y (rad)', series: tw('y') },
+      // The user's plots: any column against time (unscaled, SI units) or against another column.
+      ...custom.map((c, i) => (c.x === 't'
+        ? { id: `c${i}`, custom: c, title: `${labelOf(c.y, mode)} against time`, yLabel: labelOf(c.y, mode), series: tw(c.y) }
+        : { id: `c${i}`, custom: c, xy: true, title: `${labelOf(c.y, mode)} against ${labelOf(c.x, mode)}`, yLabel: labelOf(c.y, mode),
+          xLabel: labelOf(c.x, mode), series: [] })),
     ];
+    this.defs[0].yLabel = force ? 'spring force (mN m)' : 'q2 (rad)';
+    this.defs.find((d) => d.id === 'dist').yLabel = 'torque (mN m)';
     // The previous run's tracked output, grey and dotted under this run's lines ("overlay previous run").
-    if (ghost) { this.defs[0].series.unshift({ label: `previous run (${ghost.label})`, ghost: true, color: '#8a8f98', dash: [2, 3] }); this.ghost = ghost; }
+    if (ghost) { this.defs[0].series.unshift({ label: `previous run (${ghost.label})`, ghost: true, ext: ghost, color: '#8a8f98', dash: [2, 3] }); this.ghost = ghost; }
     // The reference is drawn last, on top of the lines that track it (dashed, so they show through).
     for (const d of this.defs) d.series.sort((a, b) => (a.field === 'r') - (b.field === 'r'));
+    this.overlays = [];
+    for (const ov of overlays) { for (const d of this.defs) if (!d.xy) d.series.push(...this.overlaySeries(d, ov)); this.overlays.push(ov.name); }
     const samples = window === 'run' ? total : Math.round(Number(window) / ts);
     this.bucket = Math.max(1, Math.ceil(samples / MAXB));
     this.maxB = Math.ceil(samples / this.bucket) + 2;
@@ -157,6 +181,7 @@ export class Plots {
     const marks = this.marks;
     // Live settings changes: a dashed vertical line at the time they took effect, labelled.
     const drawMarks = (u) => {
+      this.drawCursors(u);
       if (!marks.length) return;
       const { ctx } = u; const { top, height, left, width } = u.bbox;
       ctx.save();
@@ -181,7 +206,8 @@ export class Plots {
       div.className = 'plot';
       div.id = `plot-${d.id}`;
       div.setAttribute('role', 'figure');
-      div.setAttribute('aria-label', `${d.title}: ${d.series.map((x) => x.label).join(', ')} against time (values under the cursor in the legend)`);
+      div.setAttribute('aria-label', d.xy ? `${d.title}, one line per twin`
+        : `${d.title}: ${d.series.map((x) => x.label).join(', ')} against time (values under the cursor in the legend)`);
       const h = document.createElement('h3');
       const title = document.createElement('span'); title.textContent = d.title; h.append(title);
       const png = document.createElement('button');
@@ -189,9 +215,25 @@ export class Plots {
       png.title = `Save "${d.title}" as a PNG image`; png.setAttribute('aria-label', png.title);
       png.addEventListener('click', () => this.savePng(d));
       h.append(' ', png);
+      if (d.custom) {
+        const rm = document.createElement('button'); rm.type = 'button'; rm.className = 'plot-png plot-remove'; rm.textContent = 'Remove';
+        rm.title = `Remove the plot "${d.title}"`; rm.setAttribute('aria-label', rm.title); rm.dataset.plot = d.id;
+        rm.addEventListener('click', () => this.onRemove?.(d.custom));
+        h.append(' ', rm);
+      }
       div.append(h);
       container.append(div);
-      d.live = d.series.filter((x) => !x.ghost);
+      if (d.xy) {
+        d.xyPlot = new XYPlot(div, { x: d.custom.x, y: d.custom.y, twins, fields, colors: twins.map((l, i) => twinColor(l, i)), width: this.width,
+          height: 220, every: this.bucket, maxPoints: this.maxB, mode });
+        d.u = d.xyPlot.u;
+        this.plots.push(d);
+        continue;
+      }
+      d.delta = document.createElement('p'); d.delta.className = 'delta'; d.delta.id = `delta-${d.id}`; d.delta.hidden = true;
+      d.delta.setAttribute('aria-live', 'polite');
+      div.append(d.delta);
+      d.live = d.series.filter((x) => !x.ext);
       d.cols = d.live.map((s) => ({ twin: twins.indexOf(s.twin), f: fields[s.field], scale: s.scale }));
       d.env = new Envelope(d.live.length, this.bucket, this.maxB);
       d.vals = new Float64Array(d.live.length);
@@ -200,9 +242,7 @@ export class Plots {
         scales: { x: { time: false } },
         cursor: { sync: { key: 'sea' }, drag: { x: true, y: false } },
         legend: { live: true },
-        series: [{ label: 't (s)', value: (u, v) => (v == null ? '–' : v.toFixed(3)) },
-          ...d.series.map((s) => ({ label: s.label, stroke: s.color, width: 1.25, dash: s.dash, spanGaps: false,
-            value: (u, v) => (v == null ? '–' : (+v.toPrecision(4)).toString()) }))],
+        series: [{ label: 't (s)', value: (u, v) => (v == null ? '–' : v.toFixed(3)) }, ...d.series.map(seriesOpts)],
         // y axis as wide as its longest label (e.g. "-0.00025"), so no label is cut off
         // y axis as wide as its longest label (e.g. "-0.00025"), measured in the axis font, so no
         // label is cut off; the labels are kept on the plot's element for tests and the console
@@ -228,7 +268,7 @@ export class Plots {
         // reference and the first twin (PRC) so that the staircase stays readable.
         opts.scales.y = { range: (u) => {
           let lo = Infinity, hi = -Infinity;
-          const first = d.series.findIndex((x) => !x.ghost && x.field !== 'r') + 1;
+          const first = d.series.findIndex((x) => !x.ext && x.field !== 'r') + 1;
           for (const k of [first, d.series.length]) for (const v of u.data[k] || []) if (v != null) { if (v < lo) lo = v; if (v > hi) hi = v; }
           if (hint) { lo = Math.min(lo, hint[0]); hi = Math.max(hi, hint[1]); }
           if (!(hi >= lo)) return [0, 1];
@@ -239,6 +279,16 @@ export class Plots {
         title.textContent = d.title;
       }
       d.u = new uPlot(opts, this.data(d), div);
+      d.div = div;
+      // Delta cursors: with them on, a click (no drag) on a plot puts cursor A, the next B, ...
+      d.u.over.addEventListener('click', () => {
+        if (!this.cursors.on || d.u.cursor.left == null || d.u.cursor.left < 0) return;
+        const t = d.u.posToVal(d.u.cursor.left, 'x');
+        const which = this.cursors.next === 'b' ? 'b' : 'a';
+        this.cursors[which] = +t.toFixed(4); this.cursors.next = which === 'a' ? 'b' : 'a';
+        this.cursorsChanged();
+        this.onCursors?.();
+      });
       this.plots.push(d);
     }
     this.dirty = true;
@@ -254,6 +304,7 @@ export class Plots {
     const n = batches[0].length / nf;
     const tIdx = this.fields.t;
     for (const d of this.plots) {
+      if (d.xy) { d.xyPlot.append(batches, nf); continue; }
       const { cols, env, vals } = d;
       for (let i = 0; i < n; i++) {
         for (let j = 0; j < cols.length; j++) {
@@ -276,23 +327,97 @@ export class Plots {
 
   redraw() {
     if (!this.dirty) return;
-    for (const d of this.plots) d.u.setData(this.data(d));
+    for (const d of this.plots) if (d.xy) d.xyPlot.redraw(); else d.u.setData(this.data(d));
     this.dirty = false;
+    if (this.cursors.on) this.updateDelta();
   }
 
-  /** uPlot data of plot `d`: the envelope, with the previous run (if overlaid) interpolated at its x. */
+  /** uPlot data of plot `d`: the envelope, with the previous run and opened files interpolated at its x. */
   data(d) {
-    const data = d.env.data();
-    if (!this.ghost || d.id !== 'track') return data;
-    const { x: gx, y: gy } = this.ghost; const xs = data[0]; const out = new Array(xs.length);
-    let j = 0;
-    for (let i = 0; i < xs.length; i++) {
-      const t = xs[i];
-      while (j + 1 < gx.length && gx[j + 1] < t) j++;
-      const v = j + 1 < gx.length && gx[j] <= t ? gy[j] + ((gy[j + 1] - gy[j]) * (t - gx[j])) / ((gx[j + 1] - gx[j]) || 1) : NaN;
-      out[i] = Number.isFinite(v) ? v : null;
+    const env = d.env.data(); const xs = env[0]; let k = 1;
+    return [xs, ...d.series.map((s) => (s.ext ? interpolate(s.ext.x, s.ext.y, xs) : env[k++]))];
+  }
+
+  /**
+   * The series an opened CSV `ov` ({name, cols}) adds to plot `d`: one per column the plot shows
+   * (not the reference), grey and dashed, scaled like the plot; a rig's file has no `_true`
+   * columns, so those fall back to its `_meas` ones.
+   */
+  overlaySeries(d, ov) {
+    const out = []; const seen = new Set();
+    for (const s of d.series) {
+      if (s.ext || s.field === 'r' || seen.has(s.field)) continue;
+      seen.add(s.field);
+      let f = s.field; let y = ov.cols[f];
+      const empty = (a) => !a || !a.some(Number.isFinite);
+      if (empty(y) && f.endsWith('_true')) { f = f.replace(/_true$/, '_meas'); y = ov.cols[f]; }
+      if (empty(y) || !ov.cols.t) continue;
+      const scaled = s.scale === 1 ? y : Float64Array.from(y, (v) => v * s.scale);
+      const i = this.overlays.length;
+      out.push({ label: `${f.replace(/_(true|meas)$/, '')} (${ov.name})`, ext: { x: ov.cols.t, y: scaled }, overlay: ov.name,
+        color: OVERLAY_COLORS[i % OVERLAY_COLORS.length], dash: [3, 3] });
     }
-    return [xs, out, ...data.slice(1)];
+    return out;
+  }
+
+  /** Overlays an opened CSV on every time plot (now, without a restart). Returns the series added. */
+  addOverlay(ov) {
+    let n = 0;
+    for (const d of this.plots) {
+      if (d.xy) continue;
+      for (const s of this.overlaySeries(d, ov)) { d.series.push(s); d.u.addSeries(seriesOpts(s)); n++; }
+    }
+    this.overlays.push(ov.name);
+    this.dirty = true; this.redraw();
+    return n;
+  }
+
+  /** Draws the delta cursors A (solid) and B (dashed) on plot `u`. */
+  drawCursors(u) {
+    const c = this.cursors;
+    if (!c.on) return;
+    const { ctx } = u; const { top, height, left, width } = u.bbox; const dpr = devicePixelRatio;
+    ctx.save();
+    ctx.strokeStyle = '#6b2fb3'; ctx.fillStyle = '#6b2fb3'; ctx.lineWidth = 1.5 * dpr; ctx.font = `${11 * dpr}px system-ui, sans-serif`;
+    for (const [k, dash] of [['a', []], ['b', [4 * dpr, 3 * dpr]]]) {
+      if (c[k] == null) continue;
+      const x = u.valToPos(c[k], 'x', true);
+      if (!(x >= left && x <= left + width)) continue;
+      ctx.setLineDash(dash); ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, top + height); ctx.stroke();
+      ctx.fillText(k.toUpperCase(), Math.min(x + 3 * dpr, left + width - 10 * dpr), top + height - 4 * dpr);
+    }
+    ctx.restore();
+  }
+
+  /** Redraws the cursors and the readouts (the cursors were moved). */
+  cursorsChanged() {
+    for (const d of this.plots) if (!d.xy) d.u.redraw(false, false);
+    this.updateDelta();
+  }
+
+  /** Under each time plot: A, B, Δt and, for every shown series, its value at A and B and Δ. */
+  updateDelta() {
+    const { on, a, b } = this.cursors;
+    for (const d of this.plots) {
+      if (d.xy) continue;
+      const p = d.delta;
+      p.hidden = !on;
+      if (!on) continue;
+      if (a == null || b == null) { p.textContent = `Δ cursors: click a plot to put cursor ${a == null ? 'A' : 'B'}`; delete p.dataset.dt; continue; }
+      const xs = d.u.data[0]; const ia = nearestIndex(xs, a); const ib = nearestIndex(xs, b);
+      const f = (v) => (v == null ? '–' : (+v.toPrecision(4)).toString());
+      p.replaceChildren(`A ${a.toFixed(4)} s, B ${b.toFixed(4)} s, Δt = ${(b - a).toFixed(4)} s`);
+      p.dataset.dt = String(b - a);
+      d.series.forEach((s, i) => {
+        if (!d.u.series[i + 1]?.show || ia < 0) return;
+        const ya = d.u.data[i + 1][ia]; const yb = d.u.data[i + 1][ib];
+        const dy = ya == null || yb == null ? null : yb - ya;
+        const sp = document.createElement('span'); sp.className = 'dy'; sp.dataset.label = s.label; sp.dataset.ya = String(ya); sp.dataset.yb = String(yb);
+        sp.dataset.dy = String(dy);
+        sp.textContent = `; ${s.label}: ${f(ya)} → ${f(yb)}, Δ = ${f(dy)}`;
+        p.append(sp);
+      });
+    }
   }
 
   /** The tracked output of the first twin so far ({x, y, label}), to overlay on the next run. */
@@ -303,22 +428,32 @@ export class Plots {
     return { x: Float64Array.from(data[0]), y: Float64Array.from(data[k + 1], (v) => (v == null ? NaN : v)), label: d.live[k].label };
   }
 
-  /** Downloads plot `d` (its canvas with the title and the legend's labels) as a PNG. */
+  /**
+   * Downloads plot `d` as a PNG: its title, the y axis label (rotated, left), the canvas, the x
+   * axis label and the legend's labels of the series shown.
+   */
   savePng(d) {
     const src = d.u.ctx.canvas; const dpr = devicePixelRatio || 1;
-    const head = 24 * dpr; const c = document.createElement('canvas');
-    c.width = src.width; c.height = src.height + 2 * head;
+    const head = 24 * dpr; const left = 20 * dpr; const xl = 18 * dpr; const foot = 24 * dpr;
+    const c = document.createElement('canvas');
+    c.width = src.width + left; c.height = head + src.height + xl + foot;
     const x = c.getContext('2d');
     x.fillStyle = '#fff'; x.fillRect(0, 0, c.width, c.height);
     x.fillStyle = '#1b1f24'; x.font = `${13 * dpr}px sans-serif`; x.fillText(d.title, 8 * dpr, 16 * dpr);
-    x.drawImage(src, 0, head);
-    let lx = 8 * dpr;
-    d.series.forEach((s, i) => {
+    x.drawImage(src, left, head);
+    x.font = `${12 * dpr}px sans-serif`; x.textAlign = 'center';
+    x.fillText(d.xLabel || 't (s)', left + src.width / 2, head + src.height + 13 * dpr);
+    x.save(); x.translate(14 * dpr, head + src.height / 2); x.rotate(-Math.PI / 2); x.fillText(d.yLabel || '', 0, 0); x.restore();
+    x.textAlign = 'left';
+    let lx = left; const ly = head + src.height + xl;
+    const shown = d.xy ? d.u.series.slice(1).map((s) => ({ label: s.label, color: s._stroke || s.stroke })) : d.series;
+    shown.forEach((s, i) => {
       if (!d.u.series[i + 1]?.show) return;
-      x.fillStyle = s.color; x.fillRect(lx, src.height + head + 8 * dpr, 14 * dpr, 3 * dpr);
-      x.fillStyle = '#1b1f24'; x.fillText(s.label, lx + 18 * dpr, src.height + head + 14 * dpr);
+      x.fillStyle = typeof s.color === 'string' ? s.color : '#1b1f24'; x.fillRect(lx, ly + 8 * dpr, 14 * dpr, 3 * dpr);
+      x.fillStyle = '#1b1f24'; x.fillText(s.label, lx + 18 * dpr, ly + 14 * dpr);
       lx += (26 + 7 * s.label.length) * dpr;
     });
+    this.lastPng = { width: c.width, height: c.height, canvas: { x: left, y: head, width: src.width, height: src.height }, xLabel: d.xLabel || 't (s)', yLabel: d.yLabel || '' };
     c.toBlob((b) => {
       if (!b) return;
       const a = document.createElement('a'); a.href = URL.createObjectURL(b); a.download = `sea-lab-${d.id}.png`;
@@ -328,7 +463,7 @@ export class Plots {
 
   /** Flush partial buckets (at the end of a run). */
   finish() {
-    for (const d of this.plots) d.env.flush();
+    for (const d of this.plots) d.env?.flush();
     this.dirty = true;
     this.redraw();
   }
