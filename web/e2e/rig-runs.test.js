@@ -66,6 +66,15 @@ test('Rig tab: past runs with their downloads, refreshed when a run ends; live i
   await page.click('#rig-runs-refresh');
   await page.waitForSelector('#rig-runs-box[data-state="done"]');
   assert.equal(await page.locator('#rig-runs tr[data-run]').count(), 1);
+  // The run overlaid on the simulation's plots (GET api/runs/{id}.csv): a rig's file has no
+  // q2_true, so the track plot draws its measured q2_meas, at the plot's times.
+  await page.click('#tab-sim');
+  await page.waitForSelector('#pt-runs-box:not([hidden])', { timeout: 30000 });
+  await page.selectOption('#pt-runs', id);
+  await page.click('#pt-run-overlay');
+  await page.waitForFunction((id) => document.getElementById('pt-msg').textContent.startsWith(`overlaid run ${id}`), id, { timeout: 30000 });
+  const labels = await page.evaluate(() => window.seaLab.plots().plots[0].u.series.map((s) => s.label));
+  assert.ok(labels.includes(`q2 (run ${id})`), labels.join(', '));
   assert.deepEqual(lab.problems, []);
   await page.close();
 });

@@ -1,10 +1,12 @@
 // The page: wires the form, the URL, the drawing and the plots to the wasm Lab. All control and
 // simulation happens in sea-core (WebAssembly); this file only moves numbers around.
-import init, { Lab, scenarios, scenario, validate, analyze, stability, fields as wasmFields } from './pkg/sea_wasm.js';
+import { Lab, scenarios, scenario, validate, analyze, stability } from './pkg/sea_wasm.js';
+import { FIELDS, wasm, loadLab, frameStats, stats, scheduleMax, stepBy, startStepRecord, stepFigures, STEP_WIN_S,
+  stepResponse, replayHistory, csvParts } from './lab-binding.js';
+import { st, run, ui } from './state.js';
 import { CONTROLS, CONTROL, controlForPath, encodeState, decodeState, refUnit, fmtNum, nominalLink } from './config.js';
 import { Plots, twinColor, sweepChart } from './plots.js';
 import { PlotTools } from './plot-tools.js';
-import { csvRows } from './plot-extra.js';
 import { SeaDrawing } from './drawing.js';
 import { Rig, detectServer } from './rig.js';
 import { DesignView } from './design.js';
@@ -20,28 +22,11 @@ const KEY_PUSH_S = 0.5;
 // Paper figures that are a bandwidth sweep: their button runs the sweep the caption describes
 // (a link #s=fig5 still opens PRC vs DFC; #s=fig5&law=sweep is the sweep).
 const SWEEP_FIGURES = new Set(['fig5']);
-const STEP_MAX = 4096; // samples per Lab.step call (sea-wasm's MAX_BATCH)
-const MAX_SLICE_MS = 8; // ms of simulation per frame at max speed
-const CSV_CHUNK = 4096; // rows per Lab.csvChunk call (sea-wasm's MAX_CSV_CHUNK_ROWS)
-
-const st = {
-  base: 'fig4', custom: null, baseExp: null, baseCompare: true, exp: null, lab: { compare: true },
-  speed: '1', window: 'run', anyway: false, running: false, unstable: false, analysis: null,
-  free: false, linkBad: [], exporting: false,
-};
-let wasm = null; // the module's exports (memory), for the memory check
-let FIELDS = {}; let NF = 0;
-let lab = null; let plots = null; let drawing = null; let twins = []; let drawn = [];
-let rig = null; let rigShown = false;
-let plotTools = null; // the bar above the plots: columns, XY, delta cursors, overlays (plot-tools.js)
-let plotOpts = null; // what the current run's Plots were built with (a rebuild keeps it)
-let design = null; // the design view (design.js): poles, eigenvalues, locus, Bode
 // The second wasm module (feature `tools`: Design, Identification, Robustness; web/dist/pkg-tools)
 // is imported only after the lab's first moving plot, so the first download is the lab alone and
 // compiling the tools module does not compete with the first samples.
 let firstMoving = null; const firstMovingSeen = new Promise((r) => { firstMoving = r; });
 const tools = firstMovingSeen.then(async () => { const m = await import('./pkg-tools/sea_wasm.js'); await m.default(); return m; });
-let acc = 0; let lastFrame = 0; let lastPlot = 0; let doneShown = false; let readyMark = false; let movingMark = false;
 const drag = { active: false, row: 0, angle: 0, torque: 0 };
 
 // ---- helpers -------------------------------------------------------------------------------
@@ -125,7 +110,7 @@ const LIVE_REF = new Set(['ref', 'amp', 'freq', 'offset', 't0', 'steps', 'pre'])
  * stable, or "run anyway" is ticked). Returns true if applied, false to restart instead.
  */
 function applyLive(key, cand, labOpt, gesture = null) {
-  if (!lab || lab.done() || lab.samplesDone() === 0 || !(LIVE_CTL.has(key) || LIVE_REF.has(key))) return false;
+  if (!run.lab || run.lab.done() || run.lab.samplesDone() === 0 || !(LIVE_CTL.has(key) || LIVE_REF.has(key))) return false;
   if (key === 'g' && labOpt.sweep) return false; // sweep twins keep their own g: nothing to change live
   const before = CONTROL[key].get(st.exp, st.lab);
   if (LIVE_CTL.has(key)) {
@@ -139,7 +124,7 @@ function applyLive(key, cand, labOpt, gesture = null) {
       const el = $(`c-${key}`); if (el) el.value = before;
       fieldError(key, `refused ${CONTROL[key].get(cand, labOpt)}: the sampled loop would be unstable (spectral radius ${a.spectral_radius.toFixed(4)}`
         + `${key === 'g' && lim != null ? `; largest stable g ${fmtNum(lim)} rad/s` : ''}); the run goes on with ${before}. Tick "run anyway" to try it.`);
-      design?.update();
+      ui.design?.update();
       st.refused = [key, CONTROL[key].get(cand, labOpt)]; // ticking "run anyway" applies it live
       $('anyway-box').hidden = false; $('c-anyway').checked = false;
       return true;
@@ -147,8 +132,8 @@ function applyLive(key, cand, labOpt, gesture = null) {
   }
   st.refused = null;
   try {
-    if (LIVE_CTL.has(key)) lab.setController(JSON.stringify(cand.controller));
-    else lab.setReference(JSON.stringify(cand.reference));
+    if (LIVE_CTL.has(key)) run.lab.setController(JSON.stringify(cand.controller));
+    else run.lab.setReference(JSON.stringify(cand.reference));
   } catch (err) {
     const msg = String(err.message || err);
     fieldError(controlForPath(msg.split(':')[0]) || key, msg);
@@ -158,13 +143,13 @@ function applyLive(key, cand, labOpt, gesture = null) {
   fillForm();
   updateAnalysis();
   updateURL();
-  const t = lab.time();
+  const t = run.lab.time();
   // One gesture (a drag in the design view) is one change: one log line and one mark, updated
   // as the drag goes on, from the value before the drag to the latest.
   const last = $('live-log').lastElementChild;
   const same = gesture != null && last && last.dataset.gesture === String(gesture) && last.dataset.key === key;
   const li = same ? last : document.createElement('li');
-  if (!same) { li.dataset.t = String(t); li.dataset.key = key; li.dataset.before = before; if (gesture != null) li.dataset.gesture = String(gesture); plots.mark(t, key); }
+  if (!same) { li.dataset.t = String(t); li.dataset.key = key; li.dataset.before = before; if (gesture != null) li.dataset.gesture = String(gesture); run.plots.mark(t, key); }
   const t0 = Number(li.dataset.t);
   const label = `${key} ${li.dataset.before} → ${CONTROL[key].get(st.exp, st.lab)}`;
   li.textContent = same ? `t = ${t0.toFixed(3)}…${t.toFixed(3)} s: ${label} (dragged, live, the run goes on)` : `t = ${t.toFixed(3)} s: ${label} (live, the run goes on)`;
@@ -181,7 +166,7 @@ function change(key, value, gesture = null) {
   st.linkBad = st.linkBad.filter(([k]) => k !== key); // the user set it: the link's refused value is moot
   // Enter and then blur both report a change: the second (same value) must not restart the run,
   // nor restart a finished one (that replaced the plots under the user's next click).
-  if (lab && CONTROL[key].get(st.exp, st.lab) === String(value).trim()) {
+  if (run.lab && CONTROL[key].get(st.exp, st.lab) === String(value).trim()) {
     if (!$(`e-${key}`)?.classList.contains('warn')) fieldError(key, ''); // keep a stability warning
     return true;
   }
@@ -198,22 +183,21 @@ function change(key, value, gesture = null) {
   st.exp = cand; st.lab = labOpt;
   if (key === 'g' || key === 'poles' || key === 'obs' || key === 'design' || key === 'vel') st.anyway = false;
   fillForm();
-  restart(st.running || !lab || lab.done());
+  restart(st.running || !run.lab || run.lab.done());
   return true;
 }
 
 // The stable-bandwidth scan (~10x the rest of the analysis) is not needed to decide whether a
 // run may start: `stability` decides, and the scan follows once the first samples are plotted,
 // so it never delays the first moving plot. `scanGen` drops the scan of a superseded setting.
-let scanGen = 0;
 function updateAnalysis() {
   const box = $('analysis');
   let a;
   try { a = JSON.parse(stability(configJson())); } catch (err) { box.textContent = `analysis failed: ${err.message}`; st.unstable = false; return; }
   renderAnalysis(a);
-  const gen = ++scanGen; const json = configJson();
+  const gen = ++run.scanGen; const json = configJson();
   firstMovingSeen.then(() => setTimeout(() => {
-    if (gen !== scanGen) return;
+    if (gen !== run.scanGen) return;
     try { renderAnalysis(JSON.parse(analyze(json))); } catch (err) { box.textContent = `analysis failed: ${err.message}`; }
   }, 0));
 }
@@ -233,30 +217,30 @@ function renderAnalysis(a) {
   $('anyway-box').hidden = !st.unstable && !st.refused;
   $('c-anyway').checked = st.anyway;
   if (st.unstable) fieldError('g', `the sampled loop is unstable at g = ${fmtNum(a.dob_bandwidth_rad_s)} rad/s (largest stable: ${lim}); tick "run anyway" to see it diverge`, true);
-  design?.update();
+  ui.design?.update();
 }
 
 // ---- runs ----------------------------------------------------------------------------------
 
-function restart(run = true) {
+function restart(start = true) {
   st.refused = null;
-  if (lab) { lab.free(); lab = null; }
+  if (run.lab) { run.lab.free(); run.lab = null; }
   // "overlay previous run": the tracked output of the run being replaced, grey under the new one
-  const ghost = $('overlay').checked && plots ? plots.trackOf() : null;
-  if (plots) { plots.destroy(); plots = null; }
+  const ghost = $('overlay').checked && run.plots ? run.plots.trackOf() : null;
+  if (run.plots) { run.plots.destroy(); run.plots = null; }
   clearErrors();
   updateAnalysis();
   showLinkErrors();
-  try { lab = new Lab(configJson()); } catch (err) { formMsg(`cannot run: ${err.message}`); return; }
-  twins = Array.from(lab.twins());
+  try { run.lab = new Lab(configJson()); } catch (err) { formMsg(`cannot run: ${err.message}`); return; }
+  run.twins = Array.from(run.lab.twins());
   const win = st.window === 'run' && isFree() ? '10' : st.window;
-  plotOpts = { twins, fields: FIELDS, mode: st.exp.controller.mode, ts: lab.sampleTime(), total: lab.totalSamples(), window: win,
+  run.plotOpts = { twins: run.twins, fields: FIELDS, mode: st.exp.controller.mode, ts: run.lab.sampleTime(), total: run.lab.totalSamples(), window: win,
     yHint: yHints(st.exp), ghost };
-  plots = new Plots($('plots'), { ...plotOpts, ...plotTools.options() });
+  run.plots = new Plots($('plots'), { ...run.plotOpts, ...ui.plotTools.options() });
   // The drawing shows at most two actuators (a sweep: the lowest and the highest g).
-  drawn = twins.length <= 2 ? twins : [twins[0], twins[twins.length - 1]];
-  drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t))));
-  acc = 0; doneShown = false;
+  run.drawn = run.twins.length <= 2 ? run.twins : [run.twins[0], run.twins[run.twins.length - 1]];
+  ui.drawing.layout(run.drawn, run.drawn.map((t) => twinColor(t, run.twins.indexOf(t))));
+  run.acc = 0; run.doneShown = false;
   startStepRecord();
   $('metrics').replaceChildren();
   $('live-log').replaceChildren(); $('live-log').hidden = true;
@@ -264,36 +248,10 @@ function restart(run = true) {
   renderCaption();
   renderCsvButtons();
   updateURL();
-  st.running = run && !(st.unstable && !st.anyway);
+  st.running = start && !(st.unstable && !st.anyway);
   setRunState();
   drawState();
-  plots.redraw();
-}
-
-// The design view's step response: the settings given (poles, g, observer, truth plant), PRC and
-// DFC, a step at STEP_T0 s of the experiment's amplitude and prefilter, no disturbances, simulated
-// by the same Lab as the run (sea-core), STEP_S s.
-const STEP_T0 = 0.05; const STEP_S = 1.5;
-function stepResponse(json) {
-  const e = JSON.parse(json); const force = e.controller.mode === 'force'; const r0 = e.reference;
-  const amplitude = r0.kind === 'step' && r0.amplitude ? r0.amplitude : force ? 0.005 : 0.1;
-  const reference = { kind: 'step', t0_s: STEP_T0, amplitude, ...(r0.kind === 'step' && r0.prefilter_rad_s ? { prefilter_rad_s: r0.prefilter_rad_s } : {}) };
-  const x = { ...e, duration_s: STEP_S, reference, disturbances: [], windows: [], compare: true, sweep_twins: false, endless: false, history_s: STEP_S };
-  delete x.sweep;
-  const l = new Lab(JSON.stringify(x));
-  try {
-    while (!l.done()) if (l.step(STEP_MAX) === 0) break;
-    const f = force ? 'spring_force_true' : 'q2_true';
-    const t = Array.from(l.series('prc', 't'));
-    const out = { t, r: Array.from(l.series('prc', 'r')), prc: Array.from(l.series('prc', f)), dfc: Array.from(l.series('dfc', f)), amplitude, unit: force ? 'spring force (N m)' : 'q2 (rad)', figures: {} };
-    for (const law of ['prc', 'dfc']) {
-      const y = out[law]; let peak = 0; let settle = null;
-      for (let k = 0; k < y.length; k++) if (t[k] >= STEP_T0) peak = Math.max(peak, y[k] / amplitude);
-      for (let k = y.length - 1; k >= 0; k--) if (Math.abs(y[k] - amplitude) > 0.02 * Math.abs(amplitude)) { settle = k + 1 < y.length ? t[k + 1] - STEP_T0 : null; break; }
-      out.figures[law] = { overshoot: Math.max(0, (peak - 1) * 100), settle };
-    }
-    return out;
-  } finally { l.free(); }
+  run.plots.redraw();
 }
 
 /** The range the reference will cover (plot units: rad, or mN m in force mode), as the track plot's starting scale. */
@@ -314,15 +272,11 @@ function yHints(e) {
  * refilled from the lab's history (the CSV chunks), so the added plot shows the run from its start.
  */
 function rebuildPlots() {
-  if (!lab || !plots) return;
-  plots.destroy();
-  plots = new Plots($('plots'), { ...plotOpts, ...plotTools.options() });
-  for (let from = 0; ; from += CSV_CHUNK) {
-    const chunks = twins.map((t) => lab.csvChunk(t, from, CSV_CHUNK));
-    if (!chunks[0]) break;
-    plots.append(chunks.map((c) => csvRows(c, NF)), NF);
-  }
-  if (lab.done()) plots.finish(); else plots.redraw();
+  if (!run.lab || !run.plots) return;
+  run.plots.destroy();
+  run.plots = new Plots($('plots'), { ...run.plotOpts, ...ui.plotTools.options() });
+  replayHistory();
+  if (run.lab.done()) run.plots.finish(); else run.plots.redraw();
 }
 
 function setRunState() {
@@ -330,144 +284,78 @@ function setRunState() {
   rs.className = '';
   $('run').textContent = st.running ? 'Pause' : 'Run';
   $('run').setAttribute('aria-pressed', String(st.running));
-  if (!lab) { rs.textContent = 'no run'; return; }
-  if (lab.done()) { rs.textContent = 'done'; rs.className = 'done'; $('run').textContent = 'Run again'; return; }
+  if (!run.lab) { rs.textContent = 'no run'; return; }
+  if (run.lab.done()) { rs.textContent = 'done'; rs.className = 'done'; $('run').textContent = 'Run again'; return; }
   if (st.unstable && !st.anyway) { rs.textContent = 'blocked: unstable setting (tick "run anyway")'; rs.className = 'diverged'; return; }
-  const div = twins.filter((t) => lab.diverged(t));
+  const div = run.twins.filter((t) => run.lab.diverged(t));
   if (div.length) { rs.textContent = `diverged: ${div.join(', ')}`; rs.className = 'diverged'; }
   else rs.textContent = st.running ? (isFree() ? 'free play' : 'running') : 'paused';
 }
 
-// Where a frame's time goes (bench/max-speed.js reads it through window.seaLab.frameStats).
-const stats = { frames: 0, step: 0, append: 0, redraw: 0, draw: 0 };
-function frameStats(reset = false) {
-  const out = { ...stats };
-  if (reset) for (const k of Object.keys(stats)) stats[k] = 0;
-  return out;
-}
-/** Steps the lab by up to n samples and hands the batch to the plots; returns the samples done. */
-function stepAndConsume(n) {
-  const t0 = performance.now();
-  const k = lab.step(n);
-  const t1 = performance.now();
-  if (k > 0) {
-    const batches = twins.map((t) => lab.batch(t));
-    plots.append(batches, NF);
-    if (stepRec) recordStep(batches);
-  }
-  stats.step += t1 - t0; stats.append += performance.now() - t1;
-  return k;
-}
-
-// Step-response figures of a step reference in position mode: the tracked output of each twin is
-// kept from the step for STEP_WIN_S (at most 4 s: 8000 samples a twin) and read when the run ends.
-const STEP_WIN_S = 4;
-let stepRec = null;
-function startStepRecord() {
-  const r = st.exp.reference; const e = st.exp;
-  stepRec = r.kind === 'step' && e.controller.mode === 'position' && r.amplitude !== 0 && r.t0_s + 0.5 < e.duration_s && !st.free
-    ? { t0: r.t0_s, a: r.amplitude, t1: Math.min(r.t0_s + STEP_WIN_S, e.duration_s), t: [], q: twins.map(() => []) } : null;
-}
-function recordStep(batches) {
-  const n = batches[0].length / NF;
-  for (let i = 0; i < n; i++) {
-    const t = batches[0][i * NF + FIELDS.t];
-    if (t < stepRec.t0 || t >= stepRec.t1) continue;
-    stepRec.t.push(t);
-    batches.forEach((b, k) => stepRec.q[k].push(b[i * NF + FIELDS.q2_true]));
-  }
-}
-/** Rise time 10-90 %, overshoot and 2 % settling time of twin k's recorded step (null if not reached). */
-function stepFigures(k) {
-  const { t, q, a, t0 } = stepRec; const y = q[k];
-  if (!y.length) return null;
-  const at = (f) => { for (let i = 0; i < y.length; i++) if ((y[i] - f * a) * Math.sign(a) >= 0) return t[i]; return null; };
-  const t10 = at(0.1); const t90 = at(0.9);
-  let peak = 0; for (const v of y) peak = Math.max(peak, v / a);
-  let settle = null;
-  for (let i = y.length - 1; i >= 0; i--) if (Math.abs(y[i] - a) > 0.02 * Math.abs(a)) { settle = i + 1 < y.length ? t[i + 1] - t0 : null; break; }
-  if (settle === null && Math.abs(y[0] - a) <= 0.02 * Math.abs(a)) settle = 0;
-  return { rise: t10 != null && t90 != null ? t90 - t10 : null, overshoot: Math.max(0, (peak - 1) * 100), settle };
-}
-
 function showTab(rigTab) {
-  rigShown = rigTab;
+  ui.rigShown = rigTab;
   // The design and robustness views belong to the simulation: hidden with it.
   $('rig').hidden = !rigTab; $('sim').hidden = rigTab; $('design').hidden = rigTab; $('robust').hidden = rigTab;
   $('tab-rig').setAttribute('aria-selected', String(rigTab));
   $('tab-sim').setAttribute('aria-selected', String(!rigTab));
   if (rigTab) {
     if (st.running) { st.running = false; setRunState(); } // the simulation waits while the rig is shown
-    rig.show();
-    rig.resize();
-  } else plotTools.listRuns(plotTools.token); // runs recorded meanwhile can be overlaid
+    ui.rig.show();
+    ui.rig.resize();
+  } else ui.plotTools.listRuns(ui.plotTools.token); // runs recorded meanwhile can be overlaid
   updateURL();
 }
 
-// At max speed the simulation runs in tasks of at most MAX_SLICE_MS between frames, not inside
-// the frame: stepping a fixed slice per frame tied the simulated rate to the frame rate, so
-// whatever made frames slower (free play's full sliding window of points, a busy machine) made
-// the simulation slower too (free play ran 2.3-3.6x real time against fig4's 5.8-10x). Between
-// slices the browser handles input and renders; the plots still redraw at ~10 Hz (frame()).
-const maxTick = new MessageChannel(); let maxQueued = false;
-maxTick.port1.onmessage = () => { maxQueued = false; maxSlice(); };
-function scheduleMax() { if (!maxQueued) { maxQueued = true; maxTick.port2.postMessage(0); } }
-function maxSlice() {
-  if (!lab || !st.running || lab.done() || st.exporting || st.speed !== 'max' || rigShown) return;
-  if (drag.active) applyDrag();
-  const t0 = performance.now();
-  while (performance.now() - t0 < MAX_SLICE_MS && !lab.done()) if (stepAndConsume(500) === 0) break;
-  if (lab.done()) { st.running = false; plots.finish(); setRunState(); return; }
-  scheduleMax();
-}
+// Max speed (lab-binding.js scheduleMax): the pointer's push before each slice, the run state after the last.
+const maxHooks = { beforeSlice: () => { if (drag.active) applyDrag(); }, done: () => setRunState() };
 
 function frame(now) {
-  if (rigShown) { rig.frame(); lastFrame = now; requestAnimationFrame(frame); return; }
-  const dt = Math.min(0.1, (now - (lastFrame || now)) / 1000);
-  lastFrame = now;
-  if (lab && st.running && !lab.done() && !st.exporting) {
+  if (ui.rigShown) { ui.rig.frame(); run.lastFrame = now; requestAnimationFrame(frame); return; }
+  const dt = Math.min(0.1, (now - (run.lastFrame || now)) / 1000);
+  run.lastFrame = now;
+  if (run.lab && st.running && !run.lab.done() && !st.exporting) {
     if (drag.active) applyDrag();
-    const ts = lab.sampleTime();
-    if (st.speed === 'max') scheduleMax(); // simulated in tasks between frames (maxSlice)
+    const ts = run.lab.sampleTime();
+    if (st.speed === 'max') scheduleMax(maxHooks); // simulated in tasks between frames (lab-binding.js)
     else {
-      acc += (dt * Number(st.speed)) / ts;
-      let n = Math.floor(acc); acc -= n;
+      run.acc += (dt * Number(st.speed)) / ts;
+      let n = Math.floor(run.acc); run.acc -= n;
       n = Math.min(n, 40000);
-      while (n > 0) { const k = stepAndConsume(Math.min(n, STEP_MAX)); if (k === 0) break; n -= k; }
+      stepBy(n);
     }
-    if (lab.done()) { st.running = false; plots.finish(); }
+    if (run.lab.done()) { st.running = false; run.plots.finish(); }
     setRunState();
   }
-  if (lab) {
+  if (run.lab) {
     stats.frames++;
     const t0 = performance.now();
     drawState();
     const t1 = performance.now(); stats.draw += t1 - t0;
     // At max speed the plots are redrawn at ~10 Hz (the drawing every frame): redrawing five
     // plots every frame is what made the page slow to answer.
-    if (st.speed !== 'max' || !st.running || now - lastPlot > 100 || lab.done()) { plots.redraw(); lastPlot = now; stats.redraw += performance.now() - t1; }
-    if (!readyMark) { readyMark = true; performance.mark('sea-first-plot'); document.body.dataset.ready = '1'; }
+    if (st.speed !== 'max' || !st.running || now - run.lastPlot > 100 || run.lab.done()) { run.plots.redraw(); run.lastPlot = now; stats.redraw += performance.now() - t1; }
+    if (!run.readyMark) { run.readyMark = true; performance.mark('sea-first-plot'); document.body.dataset.ready = '1'; }
     // the first plot with samples on it (bench/first-plot.js measures it)
-    if (!movingMark && lab.samplesDone() > 0) { movingMark = true; performance.mark('sea-first-moving-plot'); firstMoving(); }
-    if (lab.done() && !doneShown) { doneShown = true; renderMetrics(); setRunState(); }
+    if (!run.movingMark && run.lab.samplesDone() > 0) { run.movingMark = true; performance.mark('sea-first-moving-plot'); firstMoving(); }
+    if (run.lab.done() && !run.doneShown) { run.doneShown = true; renderMetrics(); setRunState(); }
   }
   requestAnimationFrame(frame);
 }
 
 function drawState() {
-  const states = drawn.map((t) => {
-    const v = lab.last(t);
+  const states = run.drawn.map((t) => {
+    const v = run.lab.last(t);
     const pos = st.exp.controller.mode === 'position';
     return { q1: v[FIELDS.q1_true], q2: v[FIELDS.q2_true], r: pos ? v[FIELDS.r] : null, force: v[FIELDS.spring_force_true], ext: v[FIELDS.ext_link_true],
-      contact: st.exp.plant.contact || null, diverged: lab.diverged(t) };
+      contact: st.exp.plant.contact || null, diverged: run.lab.diverged(t) };
   });
-  drawing.draw(states, { active: drag.active, torque: drag.torque });
+  ui.drawing.draw(states, { active: drag.active, torque: drag.torque });
   const q2 = states[0].q2;
-  $('clock').textContent = `t = ${lab.time().toFixed(3)} s`;
-  $('clock').dataset.t = String(lab.time());
-  const r = $('q2-readout'); r.dataset.value = String(q2); r.textContent = `q2 (${drawn[0].toUpperCase()}) = ${q2.toFixed(4)} rad`;
+  $('clock').textContent = `t = ${run.lab.time().toFixed(3)} s`;
+  $('clock').dataset.t = String(run.lab.time());
+  const r = $('q2-readout'); r.dataset.value = String(q2); r.textContent = `q2 (${run.drawn[0].toUpperCase()}) = ${q2.toFixed(4)} rad`;
   const c = $('sea');
-  const tip = drawing.tip(0, q2); c.dataset.tipX = tip.x.toFixed(1); c.dataset.tipY = tip.y.toFixed(1);
+  const tip = ui.drawing.tip(0, q2); c.dataset.tipX = tip.x.toFixed(1); c.dataset.tipY = tip.y.toFixed(1);
 }
 
 // ---- caption, metrics, files ---------------------------------------------------------------
@@ -527,16 +415,16 @@ const STABLE_NOTE = '"did not diverge" (the metrics key "stable") only says the 
   + 'a run can still oscillate (limit cycle) or chatter at the torque limit: see the next row and the steady-state p2p.';
 
 function renderMetrics() {
-  const m = JSON.parse(lab.metrics());
+  const m = JSON.parse(run.lab.metrics());
   const force = st.exp.controller.mode === 'force';
   const unit = force ? 'mN m' : 'rad';
   const t = document.createElement('table'); t.id = 'metrics-table';
   const cap = document.createElement('caption'); cap.textContent = `Measured (errors in ${unit})`; t.append(cap);
-  const head = t.insertRow(); head.append(th('metric'), ...twins.map((l) => th(l.toUpperCase())));
+  const head = t.insertRow(); head.append(th('metric'), ...run.twins.map((l) => th(l.toUpperCase())));
   const row = (label, key, get, torque) => {
     const r = t.insertRow(); r.insertCell().textContent = label;
     const scale = torque === true || (torque === 'err' && force) ? 1e3 : 1;
-    for (const l of twins) {
+    for (const l of run.twins) {
       const v = get(m[l]); const c = r.insertCell();
       c.textContent = fmtNum(typeof v === 'number' ? v * scale : v); c.dataset.twin = l; c.dataset.key = key;
       c.dataset.value = JSON.stringify(v); c.dataset.scale = String(scale);
@@ -551,23 +439,23 @@ function renderMetrics() {
   const span = (() => { const h = yHints(st.exp).track; return h ? (h[1] - h[0]) / (force ? 1e3 : 1) : 0; })();
   const flags = t.insertRow(); flags.insertCell().textContent = 'oscillation or chatter';
   flags.title = 'oscillates: steady-state p2p over 5 % of the reference span; chatter: u noise over 25 % of the torque limit';
-  for (const l of twins) {
+  for (const l of run.twins) {
     const x = m[l]; const f = [];
     if (span > 0 && x.steady_state_p2p > 0.05 * span) f.push(`oscillates (p2p ${fmtNum(x.steady_state_p2p * (force ? 1e3 : 1))})`);
     if (x.u_noise > 0.25 * st.exp.controller.torque_limit_nm) f.push(`chatter (u noise ${fmtNum(x.u_noise * 1e3)} mN m)`);
     const c = flags.insertCell(); c.textContent = f.length ? f.join(', ') : 'no'; c.className = f.length ? 'flag' : '';
   }
-  if (stepRec) {
-    const f = twins.map((l, k) => stepFigures(k));
+  if (run.stepRec) {
+    const f = run.twins.map((l, k) => stepFigures(k));
     const srow = (label, get) => {
       const r = t.insertRow(); r.insertCell().textContent = label;
       f.forEach((x) => { const c = r.insertCell(); const v = x && get(x); c.textContent = v == null ? `not within ${STEP_WIN_S} s` : fmtNum(+v.toPrecision(4)); });
     };
-    srow(`step at ${stepRec.t0} s: rise time 10-90 % (s)`, (x) => x.rise);
+    srow(`step at ${run.stepRec.t0} s: rise time 10-90 % (s)`, (x) => x.rise);
     srow('overshoot (%)', (x) => x.overshoot);
-    srow(`settling time 2 % (s, within ${fmtNum(stepRec.t1 - stepRec.t0)} s)`, (x) => x.settle);
+    srow(`settling time 2 % (s, within ${fmtNum(run.stepRec.t1 - run.stepRec.t0)} s)`, (x) => x.settle);
   }
-  (m[twins[0]].windows || []).forEach((w, i) => {
+  (m[run.twins[0]].windows || []).forEach((w, i) => {
     row(`window ${w.name} [${w.t0_s}, ${w.t1_s}) s rms`, `windows.${i}.rms_error`, (x) => x.windows[i].rms_error, 'err');
     row(`window ${w.name} mean`, `windows.${i}.mean_error`, (x) => x.windows[i].mean_error, 'err');
   });
@@ -578,10 +466,10 @@ function renderMetrics() {
   const wrap = document.createElement('div'); wrap.className = 'table-wrap'; wrap.append(t);
   wrap.tabIndex = 0; wrap.setAttribute('role', 'region'); wrap.setAttribute('aria-label', 'Measured metrics (the table scrolls sideways on a narrow screen)');
   $('metrics').replaceChildren(wrap, pre);
-  if (st.lab.sweep && twins.length > 1) {
-    const gs = twins.map((l) => Number(l.slice(1)));
+  if (st.lab.sweep && run.twins.length > 1) {
+    const gs = run.twins.map((l) => Number(l.slice(1)));
     const k = force ? 1e3 : 1;
-    sweepChart($('metrics'), { gs, error: twins.map((l) => m[l].rms_error * k), noise: twins.map((l) => m[l].u_noise * 1e3),
+    sweepChart($('metrics'), { gs, error: run.twins.map((l) => m[l].rms_error * k), noise: run.twins.map((l) => m[l].u_noise * 1e3),
       errorLabel: `rms error (${unit})`, width: $('metrics').clientWidth });
   }
 }
@@ -601,24 +489,17 @@ function downloadBlob(name, blob) {
  * while the rows are read (the history would move on), and the page stays responsive between chunks.
  */
 async function downloadCsv(l, button) {
-  if (st.exporting || !lab) return;
+  if (st.exporting || !run.lab) return;
   st.exporting = true; button.disabled = true;
-  const myLab = lab; const parts = [];
   try {
-    for (let from = 0; ; from += CSV_CHUNK) {
-      if (lab !== myLab) return; // restarted meanwhile
-      const c = myLab.csvChunk(l, from, CSV_CHUNK);
-      if (!c) break;
-      parts.push(new Blob([c]));
-      await new Promise((r) => setTimeout(r, 0));
-    }
-    downloadBlob(`${st.exp.name}-${l}.csv`, new Blob(parts, { type: 'text/csv' }));
+    const parts = await csvParts(l);
+    if (parts) downloadBlob(`${st.exp.name}-${l}.csv`, new Blob(parts, { type: 'text/csv' }));
   } finally { st.exporting = false; button.disabled = false; }
 }
 
 function renderCsvButtons() {
   const box = $('csv-buttons'); box.replaceChildren();
-  for (const l of twins) {
+  for (const l of run.twins) {
     const b = document.createElement('button'); b.type = 'button'; b.id = `csv-${l}`;
     b.textContent = `CSV ${l.toUpperCase()}`; b.title = 'Download the samples run so far (one row per 0.5 ms sample)';
     b.addEventListener('click', () => downloadCsv(l, b));
@@ -644,7 +525,7 @@ function loadExperimentText(text, source) {
 // The Robustness view's settings ride along in the link as `map=` (robust.js linkParam/restoreLink).
 const mapLink = () => { const m = window.seaRobust ? window.seaRobust.linkParam() : st.mapLink; return m ? `&map=${m}` : ''; };
 // The Rig tab rides along as `tab=rig` (kept while the page waits to know whether a server serves it).
-const tabLink = () => (rigShown || st.wantRig ? '&tab=rig' : '');
+const tabLink = () => (ui.rigShown || st.wantRig ? '&tab=rig' : '');
 // A scenario with a nominal model of its own (the identified one) links as `s=NAME&nom=...`
 // (config.js nominalLink), not as the whole experiment in base64; checked once per experiment.
 function rebuildNominal(name, nominal) {
@@ -719,43 +600,43 @@ function pointer(ev) {
   return { x: ev.clientX - r.left, y: ev.clientY - r.top };
 }
 function applyDrag() {
-  const q2 = lab.last(drawn[Math.min(drag.row, drawn.length - 1)])[FIELDS.q2_true];
+  const q2 = run.lab.last(run.drawn[Math.min(drag.row, run.drawn.length - 1)])[FIELDS.q2_true];
   drag.torque = Math.max(-TMAX, Math.min(TMAX, KD * (drag.angle - q2)));
   // Re-issued every frame; lasts a little longer than a frame so it is continuous.
   const dur = st.speed === 'max' ? 0.05 : Math.max(0.05, 0.1 * Number(st.speed));
-  lab.push(drag.torque, dur);
+  run.lab.push(drag.torque, dur);
 }
 function setupDrag() {
   const c = $('sea');
   c.addEventListener('pointerdown', (ev) => {
-    if (!lab) return;
+    if (!run.lab) return;
     const p = pointer(ev);
-    drag.row = drawing.rowAt(p.y); drag.angle = drawing.angleAt(drag.row, p.x, p.y); drag.active = true;
+    drag.row = ui.drawing.rowAt(p.y); drag.angle = ui.drawing.angleAt(drag.row, p.x, p.y); drag.active = true;
     c.setPointerCapture(ev.pointerId); c.classList.add('dragging');
-    if (!st.running && !lab.done()) { st.running = true; setRunState(); }
+    if (!st.running && !run.lab.done()) { st.running = true; setRunState(); }
     ev.preventDefault();
   });
   c.addEventListener('pointermove', (ev) => {
     if (!drag.active) return;
-    const p = pointer(ev); drag.angle = drawing.angleAt(drag.row, p.x, p.y);
+    const p = pointer(ev); drag.angle = ui.drawing.angleAt(drag.row, p.x, p.y);
   });
   const end = () => {
     if (!drag.active) return;
     drag.active = false; drag.torque = 0; c.classList.remove('dragging');
-    if (lab) lab.push(0, 0);
+    if (run.lab) run.lab.push(0, 0);
   };
   c.addEventListener('pointerup', end); c.addEventListener('pointercancel', end); c.addEventListener('lostpointercapture', end);
   c.addEventListener('keydown', (ev) => {
-    if (!lab) return;
+    if (!run.lab) return;
     if (ev.key === 'ArrowRight' || ev.key === 'ArrowLeft') {
-      lab.push(ev.key === 'ArrowRight' ? KEY_PUSH : -KEY_PUSH, KEY_PUSH_S); ev.preventDefault();
+      run.lab.push(ev.key === 'ArrowRight' ? KEY_PUSH : -KEY_PUSH, KEY_PUSH_S); ev.preventDefault();
     } else if (ev.key === ' ') { toggleRun(); ev.preventDefault(); }
   });
 }
 
 function toggleRun() {
-  if (!lab) return;
-  if (lab.done()) { restart(true); return; }
+  if (!run.lab) return;
+  if (run.lab.done()) { restart(true); return; }
   if (st.unstable && !st.anyway) { setRunState(); return; }
   st.running = !st.running; setRunState();
 }
@@ -766,14 +647,13 @@ async function main() {
   const wantRig = new URLSearchParams(location.hash.slice(1)).get('tab') === 'rig';
   st.wantRig = wantRig;
   performance.mark('sea-main');
-  wasm = await init();
+  const names = await loadLab();
   performance.mark('sea-wasm-ready');
-  window.seaLab = { wasmBytes: () => wasm.memory.buffer.byteLength, frameStats, plots: () => plots }; // tests, benches, console
+  // for tests, benches and the console
+  window.seaLab = { wasmBytes: () => wasm.exports.memory.buffer.byteLength, frameStats, plots: () => run.plots };
   $('link-msg-close').addEventListener('click', forgetLink);
-  const names = wasmFields(); NF = names.length;
-  names.forEach((n, i) => { FIELDS[n] = i; });
-  drawing = new SeaDrawing($('sea'));
-  plotTools = new PlotTools({ plots: () => plots, names, changed: rebuildPlots });
+  ui.drawing = new SeaDrawing($('sea'));
+  ui.plotTools = new PlotTools({ plots: () => run.plots, names, changed: rebuildPlots });
   const nav = $('experiments');
   for (const s of JSON.parse(scenarios())) {
     const b = document.createElement('button'); b.type = 'button'; b.textContent = s.name; b.dataset.name = s.name;
@@ -795,17 +675,17 @@ async function main() {
   $('c-anyway').addEventListener('change', (ev) => {
     st.anyway = ev.target.checked;
     // after a refused unstable value mid-run: "run anyway" applies that value live to the run
-    if (st.anyway && st.refused && lab && !lab.done()) { const [k, v] = st.refused; st.refused = null; change(k, v); updateURL(); return; }
+    if (st.anyway && st.refused && run.lab && !run.lab.done()) { const [k, v] = st.refused; st.refused = null; change(k, v); updateURL(); return; }
     updateURL(); restart(st.anyway);
   });
   $('run').addEventListener('click', toggleRun);
   $('restart').addEventListener('click', () => restart(true));
-  $('speed').addEventListener('change', (ev) => { st.speed = ev.target.value; acc = 0; updateURL(); });
+  $('speed').addEventListener('change', (ev) => { st.speed = ev.target.value; run.acc = 0; updateURL(); });
   $('window').addEventListener('change', (ev) => { st.window = ev.target.value; restart(st.running); });
   const freePlay = () => {
     const preset = $('free-preset').value;
     if (preset) { loadBase(preset); st.anyway = false; $('free-preset').value = ''; forgetLink(); }
-    else if (isFree() && lab) { st.running = !(st.unstable && !st.anyway); setRunState(); return; }
+    else if (isFree() && run.lab) { st.running = !(st.unstable && !st.anyway); setRunState(); return; }
     if (st.window === 'run') { st.window = '10'; $('window').value = '10'; }
     st.free = true; // an endless run of the current settings (or the preset)
     fillForm();
@@ -846,7 +726,7 @@ async function main() {
   $('help-close').addEventListener('click', () => help.close());
   window.addEventListener('hashchange', () => { if (location.hash !== pageHash()) { fromURL(); if (st.mapLink) window.seaRobust?.restoreLink(st.mapLink); restart(true); } });
   setupDrag();
-  new ResizeObserver(() => { if (drawing && drawn.length) { drawing.layout(drawn, drawn.map((t) => twinColor(t, twins.indexOf(t)))); if (lab) drawState(); } }).observe($('sea'));
+  new ResizeObserver(() => { if (ui.drawing && run.drawn.length) { ui.drawing.layout(run.drawn, run.drawn.map((t) => twinColor(t, run.twins.indexOf(t)))); if (run.lab) drawState(); } }).observe($('sea'));
   fromURL();
   performance.mark('sea-url-read');
   restart(true);
@@ -858,10 +738,10 @@ async function main() {
     mountIdent($('ident'), { identDesign, identSimulate,
       // the lab restarts with it: brought into view, the file message says what happened
       useNominal: (p) => { loadExperimentText(JSON.stringify({ ...st.exp, nominal: p }), 'the identified nominal model (the lab restarted with it)'); $('stage').scrollIntoView({ block: 'start' }); } });
-    design = new DesignView($('design'), { designView, designLocus, designLoop, getConfig: () => configJson(), apply: (key, value, gesture) => change(key, value, gesture),
+    ui.design = new DesignView($('design'), { designView, designLocus, designLoop, getConfig: () => configJson(), apply: (key, value, gesture) => change(key, value, gesture),
       stepResponse, paper: () => ({ poles: st.baseExp.controller.poles, g: st.baseExp.controller.dob_bandwidth_rad_s }) });
-    window.seaDesign = design; // for tests and the console
-    design.update();
+    window.seaDesign = ui.design; // for tests and the console
+    ui.design.update();
     window.seaRobust = new RobustView($('robust'), { MapJob, scenarios, scenario, labExperiment: () => JSON.stringify(st.exp),
       runCell: (json, what) => { loadExperimentText(json, what); $('sim').scrollIntoView(); }, link: () => st.mapLink, linkChanged: updateURL });
     document.body.dataset.tools = '1';
@@ -870,15 +750,15 @@ async function main() {
   const served = await detectServer();
   st.wantRig = false;
   if (served) {
-    plotTools.listRuns(() => $('rig-token')?.value.trim() || null);
-    rig = new Rig({ Lab, FIELDS, NF, scenario });
-    window.seaRig = rig; // for tests and the console
-    tools.then(({ identDesign, identCsv }) => mountIdentRig($('rig-ident'), { rig, identDesign, identCsv, scenario })).catch(() => {});
+    ui.plotTools.listRuns(() => $('rig-token')?.value.trim() || null);
+    ui.rig = new Rig({ Lab, FIELDS, NF: wasm.NF, scenario });
+    window.seaRig = ui.rig; // for tests and the console
+    tools.then(({ identDesign, identCsv }) => mountIdentRig($('rig-ident'), { rig: ui.rig, identDesign, identCsv, scenario })).catch(() => {});
     $('tabs').hidden = false;
     $('tab-rig').addEventListener('click', () => showTab(true));
     $('tab-sim').addEventListener('click', () => showTab(false));
     // The paper experiments and free play belong to the simulation: they switch back to it.
-    for (const id of ['experiments', 'free-play', 'free-preset']) $(id).addEventListener('click', (ev) => { if (rigShown && ev.target.closest('button, select')) showTab(false); }, true);
+    for (const id of ['experiments', 'free-play', 'free-preset']) $(id).addEventListener('click', (ev) => { if (ui.rigShown && ev.target.closest('button, select')) showTab(false); }, true);
     if (wantRig) showTab(true);
   }
   updateURL();

@@ -8,7 +8,8 @@ import uPlot from './vendor/uPlot.esm.js';
 // `error_true` follow the control mode (rad in position mode, N m in force mode).
 const RAD = /^(q1_meas|q2_meas|q1_ref|q2_ref|y|q1_true|q2_true)$/;
 const RAD_S = /^(dq1_est|dq2_est|dq1_true|dq2_true)$/;
-const NM = /^(u|u_ref|tau_m_hat|tau_mis_hat|spring_force_meas|tau_m_true|tau_mis_true|spring_force_true|ext_link_true|contact_true)$/;
+const NM = new RegExp('^(u|u_ref|tau_m_hat|tau_mis_hat|spring_force_meas|tau_m_true|tau_mis_true'
+  + '|spring_force_true|ext_link_true|contact_true)$');
 /** SI unit of telemetry column `name` in control mode `mode` ('' for counts and numbers). */
 export function unitOf(name, mode = 'position') {
   if (name === 't') return 's';
@@ -38,11 +39,15 @@ export function parseCsv(text) {
   const arr = names.map((k) => cols[k]);
   for (let i = 0; i < n; i++) {
     const cells = lines[i + 1].split(',');
-    if (cells.length !== names.length) throw new Error(`line ${i + 2}: ${cells.length} cells, the header has ${names.length}`);
+    if (cells.length !== names.length) {
+      throw new Error(`line ${i + 2}: ${cells.length} cells, the header has ${names.length}`);
+    }
     for (let j = 0; j < cells.length; j++) {
       const c = cells[j];
       const v = c === '' ? NaN : Number(c);
-      if (c !== '' && !Number.isFinite(v) && !/^-?inf|NaN$/i.test(c)) throw new Error(`line ${i + 2}, column ${names[j]}: "${c.slice(0, 20)}" is not a number`);
+      if (c !== '' && !Number.isFinite(v) && !/^(-?inf|NaN)$/i.test(c)) {
+        throw new Error(`line ${i + 2}, column ${names[j]}: "${c.slice(0, 20)}" is not a number`);
+      }
       arr[j][i] = v;
     }
   }
@@ -100,7 +105,9 @@ export class XYPlot {
       batches.forEach((b, t) => {
         const p = this.pts[t]; const xv = b[i * nf + this.fx]; const yv = b[i * nf + this.fy];
         p.x.push(Number.isFinite(xv) ? xv : null); p.y.push(Number.isFinite(yv) ? yv : null);
-        if (p.x.length > this.maxPoints * 1.2) { const d = p.x.length - this.maxPoints; p.x.splice(0, d); p.y.splice(0, d); }
+        if (p.x.length > this.maxPoints * 1.2) {
+          const d = p.x.length - this.maxPoints; p.x.splice(0, d); p.y.splice(0, d);
+        }
       });
     }
   }

@@ -20,8 +20,11 @@ export class PlotTools {
     for (const k of ['a', 'b']) {
       $(`pt-${k}`).addEventListener('change', (ev) => {
         const v = ev.target.value.trim() === '' ? null : Number(ev.target.value);
-        if (v !== null && !Number.isFinite(v)) { this.msg(`cursor ${k.toUpperCase()}: "${ev.target.value}" is not a time in s`); return; }
-        this.cursors[k] = v; if (v !== null && !this.cursors.on) { this.cursors.on = true; $('pt-cursors').checked = true; }
+        if (v !== null && !Number.isFinite(v)) {
+          this.msg(`cursor ${k.toUpperCase()}: "${ev.target.value}" is not a time in s`); return;
+        }
+        this.cursors[k] = v;
+        if (v !== null && !this.cursors.on) { this.cursors.on = true; $('pt-cursors').checked = true; }
         this.cursorsMoved();
       });
     }
@@ -29,7 +32,9 @@ export class PlotTools {
       const f = ev.target.files[0]; ev.target.value = '';
       if (f) this.overlayText(await f.text(), f.name);
     });
-    $('pt-clear').addEventListener('click', () => { this.overlays = []; $('pt-clear').hidden = true; this.msg('overlays cleared'); this.changed(); });
+    $('pt-clear').addEventListener('click', () => {
+      this.overlays = []; $('pt-clear').hidden = true; this.msg('overlays cleared'); this.changed();
+    });
     $('pt-run-overlay').addEventListener('click', () => this.overlayRun($('pt-runs').value));
   }
 
@@ -67,7 +72,8 @@ export class PlotTools {
     const n = this.plots() ? this.plots().addOverlay(ov) : 0;
     $('pt-clear').hidden = false;
     const t = csv.cols.t; const span = csv.rows ? `${t[0]}…${t[csv.rows - 1]} s` : 'no rows';
-    this.msg(n ? `overlaid ${name} (${csv.rows} rows, ${span}) on ${n} series` : `${name}: none of its columns is on the plots`);
+    this.msg(n ? `overlaid ${name} (${csv.rows} rows, ${span}) on ${n} series`
+      : `${name}: none of its columns is on the plots`);
     $('plots').dataset.overlays = String(this.overlays.length);
     return n > 0;
   }
@@ -82,7 +88,8 @@ export class PlotTools {
       const runs = await r.json();
       $('pt-runs').replaceChildren(...runs.slice(0, 50).map((run) => {
         const o = document.createElement('option'); o.value = run.id;
-        o.textContent = `${run.experiment} ${new Date(run.started_unix_ms).toISOString().slice(0, 19).replace('T', ' ')} (${run.samples} samples)`;
+        const at = new Date(run.started_unix_ms).toISOString().slice(0, 19).replace('T', ' ');
+        o.textContent = `${run.experiment} ${at} (${run.samples} samples)`;
         return o;
       }));
       $('pt-runs-box').hidden = runs.length === 0;
@@ -95,7 +102,8 @@ export class PlotTools {
     const t = this.token?.();
     this.msg(`reading run ${id}…`);
     try {
-      const r = await fetch(`api/runs/${encodeURIComponent(id)}.csv`, { cache: 'no-store', headers: t ? { Authorization: `Bearer ${t}` } : {} });
+      const headers = t ? { Authorization: `Bearer ${t}` } : {};
+      const r = await fetch(`api/runs/${encodeURIComponent(id)}.csv`, { cache: 'no-store', headers });
       if (!r.ok) throw new Error(`HTTP ${r.status}`);
       this.overlayText(await r.text(), `run ${id}`);
     } catch (err) { this.msg(`could not read run ${id}: ${err.message || err}`); }

@@ -1,7 +1,8 @@
 // Offline support: network first (so a rebuilt lab is picked up at once), the cache when offline.
-const CACHE = 'sea-lab-v6';
-const CORE = ['./', 'index.html', 'app.js', 'config.js', 'plots.js', 'drawing.js', 'rig.js', 'ident.js', 'rig-runs.js', 'style.css',
-  'design.js', 'design-export.js', 'design-margins.js', 'design.css', 'legible.js', 'robust.js', 'robust-worker.js', 'robust.css',
+const CACHE = 'sea-lab-v7';
+const CORE = ['./', 'index.html', 'app.js', 'config.js', 'plots.js', 'drawing.js', 'rig.js', 'ident.js', 'rig-runs.js',
+  'style.css', 'state.js', 'lab-binding.js', 'plot-extra.js', 'plot-tools.js', 'design.js', 'design-export.js',
+  'design-margins.js', 'design.css', 'legible.js', 'robust.js', 'robust-worker.js', 'robust.css',
   'vendor/uPlot.esm.js', 'vendor/uPlot.min.css', 'pkg/sea_wasm.js', 'pkg/sea_wasm_bg.wasm',
   'pkg-tools/sea_wasm.js', 'pkg-tools/sea_wasm_bg.wasm'];
 
