@@ -1,7 +1,9 @@
 // System Chromium through playwright-core (never downloads a browser).
 import { readFileSync } from 'node:fs';
 import { fileURLToPath } from 'node:url';
+import { after } from 'node:test';
 import { chromium } from 'playwright-core';
+import { serve } from './server.js';
 
 export const CHROMIUM = process.env.CHROMIUM || '/usr/bin/chromium';
 export function launch() {
@@ -10,6 +12,39 @@ export function launch() {
     args: ['--no-sandbox', '--disable-gpu', '--disable-background-networking', '--disable-component-update',
       '--disable-sync', '--no-first-run', '--disable-dev-shm-usage'],
   });
+}
+
+/**
+ * One test file's static lab: web/dist served on 127.0.0.1 (a free port) and one Chromium,
+ * both closed in node:test's `after` (registered here). Call it once at the top of the file:
+ * `const { url, browser } = await staticLab();`.
+ */
+export async function staticLab() {
+  const { server, url } = await serve();
+  const browser = await launch();
+  after(async () => { await browser.close(); server.close(); });
+  return { server, url, browser };
+}
+
+/** The page probes api/health once to learn whether sea-server serves it; from the static server
+ * that is a 404 (which Chromium logs): expected, not a problem. */
+export const isHealthProbe = (u) => /\/api\/health$/.test(u || '');
+
+/**
+ * Collects `page`'s console errors and warnings and its page errors into `problems`; with
+ * `requests`, also failed requests, with `http`, also responses of status 400 or more. Messages
+ * and requests matching `ignore(message)` are left out, and so is the /api/health probe
+ * (`isHealthProbe`) unless `probe` is false (a page sea-server serves answers it).
+ */
+export function watchProblems(page, problems, { requests = false, http = false, probe = true, ignore = () => false } = {}) {
+  const skip = probe ? isHealthProbe : () => false;
+  page.on('console', (m) => {
+    if ((m.type() === 'error' || m.type() === 'warning') && !skip(m.location()?.url) && !ignore(m)) problems.push(`${m.type()}: ${m.text()}`);
+  });
+  page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
+  if (requests) page.on('requestfailed', (r) => { if (!skip(r.url())) problems.push(`request failed: ${r.url()}`); });
+  if (http) page.on('response', (r) => { if (r.status() >= 400 && !skip(r.url())) problems.push(`HTTP ${r.status()}: ${r.url()}`); });
+  return problems;
 }
 
 /**

@@ -3,38 +3,22 @@
 // URL carries it; the Bode curve equals `sea bode --json` at sampled frequencies (numbers and the
 // drawn path); g dragged along the root locus; the exported python-control script run with
 // python3 reproduces `sea gains` and `sea bode`. Every wait is for a condition.
-import { test, before, after } from 'node:test';
+import { test, after } from 'node:test';
 import assert from 'node:assert/strict';
 import { execFileSync } from 'node:child_process';
-import { mkdirSync, readFileSync, writeFileSync } from 'node:fs';
-import { fileURLToPath } from 'node:url';
-import { serve } from './server.js';
-import { launch } from './browser.js';
+import { readFileSync, writeFileSync } from 'node:fs';
+import { ART, sea } from './server.js';
+import { staticLab, watchProblems } from './browser.js';
 
-const ROOT = fileURLToPath(new URL('../../', import.meta.url));
-const ART = process.env.SEA_ARTIFACTS || `${ROOT}artifacts/`;
-mkdirSync(ART, { recursive: true });
 const T = 60000; // generous bound for every wait (a busy 2-core machine)
 
-let server; let url; let browser;
+const { url, browser } = await staticLab();
 const problems = [];
-
-before(async () => {
-  ({ server, url } = await serve());
-  browser = await launch();
-});
-after(async () => {
-  await browser?.close();
-  server?.close();
-  assert.deepEqual(problems, [], 'console errors or failed requests');
-});
+after(() => assert.deepEqual(problems, [], 'console errors or failed requests'));
 
 async function open(hash = '', viewport = { width: 1400, height: 1000 }) {
   const page = await browser.newPage({ viewport, acceptDownloads: true });
-  const probe = (u) => /\/api\/health$/.test(u || '');
-  page.on('console', (m) => { if ((m.type() === 'error' || m.type() === 'warning') && !probe(m.location()?.url)) problems.push(`${m.type()}: ${m.text()}`); });
-  page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
-  page.on('requestfailed', (r) => { if (!probe(r.url())) problems.push(`request failed: ${r.url()}`); });
+  watchProblems(page, problems, { requests: true });
   await page.goto(url + hash);
   await page.waitForSelector('body[data-ready="1"]', { timeout: T });
   await page.waitForSelector('body[data-tools="1"]', { timeout: T }); // the tools module (lazy)
@@ -43,10 +27,7 @@ async function open(hash = '', viewport = { width: 1400, height: 1000 }) {
 }
 
 function cli(args) {
-  const out = execFileSync('cargo', ['run', '-q', '--release', '-p', 'sea-cli', '--bin', 'sea', '--', ...args], {
-    cwd: ROOT, encoding: 'utf8', stdio: ['ignore', 'pipe', 'inherit'], maxBuffer: 1 << 28,
-  });
-  return JSON.parse(out);
+  return JSON.parse(sea(args));
 }
 const urlParam = (page, key) => page.evaluate((k) => new URLSearchParams(location.hash.slice(1)).get(k), key);
 const rel = (a, b) => Math.abs(a - b) / Math.max(Math.abs(b), 1e-300);

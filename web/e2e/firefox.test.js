@@ -3,15 +3,12 @@
 // same metrics in Firefox as in Chromium, to the last bit (wasm arithmetic is deterministic).
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
-import { existsSync, mkdirSync } from 'node:fs';
-import { fileURLToPath } from 'node:url';
+import { existsSync } from 'node:fs';
 import puppeteer from 'puppeteer-core';
-import { serve } from './server.js';
+import { serve, ART } from './server.js';
 import { launch } from './browser.js';
 
 const FIREFOX = process.env.FIREFOX || '/usr/bin/firefox-esr';
-const ART = process.env.SEA_ARTIFACTS || fileURLToPath(new URL('../../artifacts/', import.meta.url));
-mkdirSync(ART, { recursive: true });
 const HASH = '#s=fig6-5hz&dur=6&speed=max';
 
 test('Firefox: the page runs, gives the metrics of Chromium bit for bit, no console errors', { skip: !existsSync(FIREFOX) && `no ${FIREFOX}` }, async () => {

@@ -3,14 +3,11 @@
 // the fitted model as nominal" leaves the truth fields at 4 digits and a short link
 // (`s=fig4&nom=...`, not the experiment in base64) that opens the same experiment.
 // web/dist on 127.0.0.1 (port 0), the system Chromium.
-import { test, before, after } from 'node:test';
+import { test } from 'node:test';
 import assert from 'node:assert/strict';
-import { serve } from './server.js';
-import { launch } from './browser.js';
+import { staticLab } from './browser.js';
 
-let server; let url; let browser;
-before(async () => { ({ server, url } = await serve()); browser = await launch(); });
-after(async () => { await browser?.close(); server?.close(); });
+const { url, browser } = await staticLab();
 
 async function open(hash = '') {
   const page = await browser.newPage({ viewport: { width: 390, height: 844 }, deviceScaleFactor: 2, acceptDownloads: true });

@@ -1,20 +1,14 @@
 // End-to-end test of the identification panel: the user sets a truth plant, the page designs,
 // runs and fits the identification experiment in wasm, and shows fitted against true; the fitted
 // model then becomes the lab's nominal. web/dist served on 127.0.0.1 (port 0), system Chromium.
-import { test, before, after } from 'node:test';
+import { test } from 'node:test';
 import assert from 'node:assert/strict';
-import { mkdirSync, readFileSync } from 'node:fs';
-import { fileURLToPath } from 'node:url';
-import { serve } from './server.js';
-import { launch } from './browser.js';
+import { readFileSync } from 'node:fs';
+import { ART } from './server.js';
+import { staticLab } from './browser.js';
 
-const ROOT = fileURLToPath(new URL('../../', import.meta.url));
-const ART = process.env.SEA_ARTIFACTS || `${ROOT}artifacts/`;
-mkdirSync(ART, { recursive: true });
 
-let server; let url; let browser;
-before(async () => { ({ server, url } = await serve()); browser = await launch(); });
-after(async () => { await browser?.close(); server?.close(); });
+const { url, browser } = await staticLab();
 
 test('identification: fitted m1, m2, k within 2 % of the truth the user set; the fit becomes the nominal', async () => {
   const page = await browser.newPage({ viewport: { width: 1400, height: 1000 }, acceptDownloads: true });

@@ -1,43 +1,23 @@
 // End-to-end tests of the browser lab: web/dist served on 127.0.0.1 (port 0), the system Chromium
 // through playwright-core, node's built-in test runner. Run `node --test e2e/` in web/ after
 // `bash scripts/build-web.sh`. Screenshots go to artifacts/ at the repository root.
-import { test, before, after } from 'node:test';
+import { test } from 'node:test';
 import assert from 'node:assert/strict';
-import { execFileSync } from 'node:child_process';
-import { mkdirSync, readFileSync } from 'node:fs';
-import { fileURLToPath } from 'node:url';
-import { serve } from './server.js';
-import { launch, waitNoHorizontalScroll, axeSerious } from './browser.js';
+import { readFileSync } from 'node:fs';
+import { ART, sea } from './server.js';
+import { staticLab, watchProblems, waitNoHorizontalScroll, axeSerious } from './browser.js';
 import { fmtNum } from '../src/config.js';
 
-const ROOT = fileURLToPath(new URL('../../', import.meta.url));
-const ART = process.env.SEA_ARTIFACTS || `${ROOT}artifacts/`;
-mkdirSync(ART, { recursive: true });
 // sea-core computes with libm and fixed-size matrices, so the wasm run is bit-identical to the
 // native CLI (crates/wasm/tests/web.rs checks every sample): metrics must be exactly equal.
 const REL_TOL = 0;
 
-let server; let url; let browser;
+const { url, browser } = await staticLab();
 const problems = [];
-
-before(async () => {
-  ({ server, url } = await serve());
-  browser = await launch();
-});
-after(async () => {
-  await browser?.close();
-  server?.close();
-});
 
 async function open(hash = '', viewport = { width: 1400, height: 1000 }) {
   const page = await browser.newPage({ viewport, acceptDownloads: true });
-  // The page probes api/health once to find out whether sea-server serves it (Rig tab); from this
-  // static server that is a 404 (and Chromium logs it): expected, not a problem.
-  const probe = (u) => /\/api\/health$/.test(u || '');
-  page.on('console', (m) => { if ((m.type() === 'error' || m.type() === 'warning') && !probe(m.location()?.url)) problems.push(`${m.type()}: ${m.text()}`); });
-  page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
-  page.on('requestfailed', (r) => { if (!probe(r.url())) problems.push(`request failed: ${r.url()}`); });
-  page.on('response', (r) => { if (r.status() >= 400 && !probe(r.url())) problems.push(`HTTP ${r.status()}: ${r.url()}`); });
+  watchProblems(page, problems, { requests: true, http: true });
   await page.goto(url + hash);
   await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
   return page;
@@ -46,10 +26,7 @@ const waitDone = (page, timeout = 120000) => page.waitForSelector('#runstate.don
 const q2 = async (page) => Number(await page.locator('#q2-readout').getAttribute('data-value'));
 
 function cli(args) {
-  const out = execFileSync('cargo', ['run', '-q', '--release', '-p', 'sea-cli', '--bin', 'sea', '--', ...args], {
-    cwd: ROOT, encoding: 'utf8', stdio: ['ignore', 'pipe', 'inherit'], maxBuffer: 1 << 26,
-  });
-  return JSON.parse(out);
+  return JSON.parse(sea(args));
 }
 
 async function shownMetrics(page) {

@@ -2,33 +2,21 @@
 // driven by a mock of sea-server's /ws/ui in the test (playwright's routeWebSocket and a routed
 // api/health), so that close codes, `lagged`, a refused token and a taken-over control slot can
 // be produced on demand; the real server is tested in rig.test.js. Every wait is for a condition.
-import { test, before, after } from 'node:test';
+import { test, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { serve } from './server.js';
-import { launch, until } from './browser.js';
+import { staticLab, watchProblems, until } from './browser.js';
 
 const T = 60000; // bound for every wait (a busy 2-core machine)
-let server; let url; let browser;
+const { url, browser } = await staticLab();
 const problems = [];
-
-before(async () => {
-  ({ server, url } = await serve());
-  browser = await launch();
-});
-after(async () => {
-  await browser?.close();
-  server?.close();
-  assert.deepEqual(problems, [], 'console errors or failed requests');
-});
+after(() => assert.deepEqual(problems, [], 'console errors or failed requests'));
 
 /** Opens the page; `rig` (a mock from mockRig) makes it believe sea-server serves it. */
 async function open(hash = '', { viewport = { width: 1400, height: 1000 }, rig = null, tools = false } = {}) {
   const ctx = await browser.newContext({ viewport, serviceWorkers: 'block' });
   const page = await ctx.newPage();
-  const probe = (u) => /\/api\/health$/.test(u || '');
-  const blockedSw = (m) => /Service Worker registration blocked by Playwright/.test(m.text()); // serviceWorkers: 'block' below
-  page.on('console', (m) => { if ((m.type() === 'error' || m.type() === 'warning') && !probe(m.location()?.url) && !blockedSw(m)) problems.push(`${m.type()}: ${m.text()}`); });
-  page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
+  const blockedSw = (m) => /Service Worker registration blocked by Playwright/.test(m.text()); // serviceWorkers: 'block' above
+  watchProblems(page, problems, { ignore: blockedSw });
   if (rig) await rig.attach(page);
   await page.goto(url + hash);
   await page.waitForSelector('body[data-ready="1"]', { timeout: T });

@@ -4,16 +4,14 @@
 // system Chromium. Every wait is bounded; both processes are killed at the end, also on failure.
 import assert from 'node:assert/strict';
 import { spawn } from 'node:child_process';
-import { existsSync, mkdirSync, mkdtempSync, rmSync } from 'node:fs';
+import { existsSync, mkdtempSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { fileURLToPath } from 'node:url';
 import { randomBytes } from 'node:crypto';
-import { launch } from './browser.js';
+import { launch, watchProblems } from './browser.js';
+import { ROOT, ART } from './server.js';
 
-export const ROOT = fileURLToPath(new URL('../../', import.meta.url));
-export const ART = process.env.SEA_ARTIFACTS || `${ROOT}artifacts/`;
-mkdirSync(ART, { recursive: true });
+export { ROOT, ART };
 const SERVER = process.env.SEA_SERVER_BIN || `${ROOT}target/release/sea-server`;
 const GATEWAY = process.env.SEA_GATEWAY_BIN || `${ROOT}target/release/sea-gateway`;
 
@@ -78,9 +76,7 @@ export async function startLab(gatewayArgs = []) {
       const page = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
       // A Content-Security-Policy violation (sea-server sends a CSP) is a failure, reported as a console error.
       await page.addInitScript(() => document.addEventListener('securitypolicyviolation', (e) => console.error(`CSP violation: ${e.violatedDirective} blocked ${e.blockedURI || 'inline'} (${e.sourceFile}:${e.lineNumber})`)));
-      page.on('console', (m) => { if (m.type() === 'error' || m.type() === 'warning') problems.push(`${m.type()}: ${m.text()}`); });
-      page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
-      page.on('response', (r) => { if (r.status() >= 400) problems.push(`HTTP ${r.status()}: ${r.url()}`); });
+      watchProblems(page, problems, { http: true, probe: false });
       await page.goto(url + hash);
       await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
       return page;

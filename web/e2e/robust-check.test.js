@@ -3,16 +3,13 @@
 // a bad `map=` link is reported at the top of the view; a time estimate from a per-sample cost
 // measured in this browser. Plus a unit test of the wording of MapJob's errors. web/dist on
 // 127.0.0.1 (port 0), the system Chromium.
-import { test, before, after } from 'node:test';
+import { test } from 'node:test';
 import assert from 'node:assert/strict';
-import { serve } from './server.js';
-import { launch } from './browser.js';
+import { staticLab } from './browser.js';
 import { openPage } from './robust-page.js';
 import { userWords } from '../src/robust.js';
 
-let server; let url; let browser;
-before(async () => { ({ server, url } = await serve()); browser = await launch(); });
-after(async () => { await browser?.close(); server?.close(); });
+const { url, browser } = await staticLab();
 
 const shown = (page, id) => page.locator(id).isVisible();
 

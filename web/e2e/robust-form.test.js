@@ -6,18 +6,15 @@
 // point threshold (set to 5 here; 2000 in use) no point is drawn, yet a click anywhere on the
 // ECDF runs the nearest draw (checked against the CLI's CSV row) and the arrow keys step
 // through the runs in order; the CLI's Monte Carlo file fills the form and recomputes to its bytes. web/dist on 127.0.0.1 (port 0), the system Chromium.
-import { test, before, after } from 'node:test';
+import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import { mkdtempSync, readFileSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { serve } from './server.js';
-import { launch, axeSerious } from './browser.js';
+import { staticLab, axeSerious } from './browser.js';
 import { ROOT, sea, openPage, downloadText, fmt, runMonteCarlo } from './robust-page.js';
 
-let server; let url; let browser;
-before(async () => { ({ server, url } = await serve()); browser = await launch(); });
-after(async () => { await browser?.close(); server?.close(); });
+const { url, browser } = await staticLab();
 const open = (hash = '') => openPage(browser, url, hash);
 const mapParam = async (page) => (await page.evaluate(() => location.hash)).match(/&map=(.*)$/)?.[1];
 

@@ -4,18 +4,15 @@
 // CLI prints; a tiny 3-axis map equals the CLI's bytes and the slice selector changes the plot; a
 // CLI-made file (whole, a shard, dropped on the page) opens and shows its cells, a cut file is an
 // error; a link restores the settings. axe on each new state. web/dist on 127.0.0.1 (port 0), the system Chromium.
-import { test, before, after } from 'node:test';
+import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import { mkdtempSync, readFileSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { serve } from './server.js';
-import { launch, axeSerious } from './browser.js';
+import { staticLab, axeSerious } from './browser.js';
 import { sea, openPage, downloadText, fmt, runMonteCarlo } from './robust-page.js';
 
-let server; let url; let browser;
-before(async () => { ({ server, url } = await serve()); browser = await launch(); });
-after(async () => { await browser?.close(); server?.close(); });
+const { url, browser } = await staticLab();
 const open = (hash = '') => openPage(browser, url, hash);
 
 test('Monte Carlo in the page equals sea map --monte-carlo byte for byte and shows its summary', async () => {

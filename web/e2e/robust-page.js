@@ -1,27 +1,17 @@
 // Helpers shared by the Robustness view's e2e tests (robust-more.test.js, robust-form.test.js):
 // the CLI of this build, a page with the tools module loaded and its problems collected, a
 // download's text, and the page's number format.
-import { execFileSync } from 'node:child_process';
 import { readFileSync } from 'node:fs';
-import { fileURLToPath } from 'node:url';
+import { watchProblems } from './browser.js';
 
-export const ROOT = fileURLToPath(new URL('../../', import.meta.url));
-
-/** `sea ARGS` of this build (release); returns its stdout. */
-export function sea(args) {
-  return execFileSync('cargo', ['run', '-q', '--release', '-p', 'sea-cli', '--bin', 'sea', '--', ...args], {
-    cwd: ROOT, stdio: ['ignore', 'pipe', 'inherit'], encoding: 'utf8',
-  });
-}
+export { ROOT, sea } from './server.js';
 
 /** A 1400x1000 page of `url + hash`, the tools module loaded, scrolled to the Robustness view;
  * `problems` collects console errors and warnings (but the /api/health probe) and page errors. */
 export async function openPage(browser, url, hash = '') {
   const page = await browser.newPage({ viewport: { width: 1400, height: 1000 }, acceptDownloads: true });
   const problems = [];
-  const probe = (u) => /\/api\/health$/.test(u || '');
-  page.on('console', (m) => { if ((m.type() === 'error' || m.type() === 'warning') && !probe(m.location()?.url)) problems.push(`${m.type()}: ${m.text()}`); });
-  page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
+  watchProblems(page, problems);
   await page.goto(url + hash);
   await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
   await page.waitForSelector('body[data-tools="1"]', { timeout: 60000 });

@@ -2,36 +2,21 @@
 // page's web workers equals `sea map` of the same build for the same grid, byte for byte (JSON and
 // CSV); a clicked cell runs in the lab; cancel leaves a partial map; axe finds nothing serious.
 // web/dist served on 127.0.0.1 (port 0), the system Chromium, the CLI through cargo (release).
-import { test, before, after } from 'node:test';
+import { test } from 'node:test';
 import assert from 'node:assert/strict';
-import { execFileSync } from 'node:child_process';
-import { mkdirSync, mkdtempSync, readFileSync, writeFileSync } from 'node:fs';
+import { mkdtempSync, readFileSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { fileURLToPath } from 'node:url';
-import { serve } from './server.js';
-import { launch, axeSerious, waitNoHorizontalScroll } from './browser.js';
+import { ART, sea } from './server.js';
+import { staticLab, watchProblems, axeSerious, waitNoHorizontalScroll } from './browser.js';
 
-const ROOT = fileURLToPath(new URL('../../', import.meta.url));
-const ART = process.env.SEA_ARTIFACTS || `${ROOT}artifacts/`;
-mkdirSync(ART, { recursive: true });
 
-let server; let url; let browser;
-before(async () => { ({ server, url } = await serve()); browser = await launch(); });
-after(async () => { await browser?.close(); server?.close(); });
-
-function sea(args) {
-  execFileSync('cargo', ['run', '-q', '--release', '-p', 'sea-cli', '--bin', 'sea', '--', ...args], {
-    cwd: ROOT, stdio: ['ignore', 'ignore', 'inherit'],
-  });
-}
+const { url, browser } = await staticLab();
 
 async function open(viewport = { width: 1400, height: 1000 }) {
   const page = await browser.newPage({ viewport, acceptDownloads: true });
   const problems = [];
-  const probe = (u) => /\/api\/health$/.test(u || '');
-  page.on('console', (m) => { if ((m.type() === 'error' || m.type() === 'warning') && !probe(m.location()?.url)) problems.push(`${m.type()}: ${m.text()}`); });
-  page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
+  watchProblems(page, problems);
   await page.goto(url);
   await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
   await page.waitForSelector('body[data-tools="1"]', { timeout: 60000 }); // the tools module (lazy)

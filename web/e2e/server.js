@@ -1,5 +1,8 @@
-// A tiny static file server for web/dist (tests and local use): `node e2e/server.js [port]`.
+// A tiny static file server for web/dist (tests and local use): `node e2e/server.js [port]`;
+// and the paths and CLI of this checkout the e2e tests share (ROOT, ART, sea).
 import http from 'node:http';
+import { execFileSync } from 'node:child_process';
+import { mkdirSync } from 'node:fs';
 import { readFile } from 'node:fs/promises';
 import { extname, join, normalize, sep } from 'node:path';
 import { fileURLToPath } from 'node:url';
@@ -13,6 +16,18 @@ const TYPES = {
 const CSP = "default-src 'self'; script-src 'self' 'wasm-unsafe-eval'; style-src 'self'; img-src 'self' data: blob:; connect-src 'self'; worker-src 'self'; object-src 'none'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'";
 const SECURITY = { 'content-security-policy': CSP, 'x-content-type-options': 'nosniff', 'x-frame-options': 'DENY', 'referrer-policy': 'no-referrer' };
 export const DIST = fileURLToPath(new URL('../dist/', import.meta.url));
+/** The repository's root (with a trailing slash). */
+export const ROOT = fileURLToPath(new URL('../../', import.meta.url));
+/** Where tests leave screenshots and downloads for a human to look at (created on import). */
+export const ART = process.env.SEA_ARTIFACTS || `${ROOT}artifacts/`;
+mkdirSync(ART, { recursive: true });
+
+/** `sea ARGS` of this build (release profile, built by cargo if needed); returns its stdout. */
+export function sea(args) {
+  return execFileSync('cargo', ['run', '-q', '--release', '-p', 'sea-cli', '--bin', 'sea', '--', ...args], {
+    cwd: ROOT, stdio: ['ignore', 'pipe', 'inherit'], encoding: 'utf8', maxBuffer: 1 << 28,
+  });
+}
 
 /** Serves `root` on 127.0.0.1:`port` (0 = any free port); resolves to {server, url}. */
 export function serve(root = DIST, port = 0) {
