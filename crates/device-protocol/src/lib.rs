@@ -41,8 +41,9 @@ pub mod settings;
 
 pub use batch::Batch;
 pub use msg::{
-    caps, Command, CompactSample, DeviceHello, DeviceState, DeviceToHost, FaultCode, HostToDevice,
-    Meas, RunMode, Settings, TelemetryEncoding, TelemetrySample, TELEMETRY_BATCH,
+    caps, BlackBoxChunk, BlackBoxRecord, Command, CompactSample, DeviceHello, DeviceState,
+    DeviceToHost, FaultCode, HostToDevice, Meas, RunMode, Settings, TelemetryEncoding,
+    TelemetrySample, BLACKBOX_BATCH, TELEMETRY_BATCH,
 };
 
 use serde::{Deserialize, Serialize};

@@ -347,4 +347,54 @@ pub enum DeviceToHost<'a> {
     /// Controller-on-device with [`TelemetryEncoding::Compact`]: consecutive samples, oldest
     /// first.
     TelemetryCompact(Batch<CompactSample, TELEMETRY_BATCH>),
+    /// One chunk of the fault black box: the records the device kept before its fault, sent
+    /// after the [`DeviceToHost::Fault`] (and again after a hello while it is latched).
+    BlackBox(BlackBoxChunk),
+}
+
+/// Most records in one [`BlackBoxChunk`] (a chunk stays below 2 KiB on the wire).
+pub const BLACKBOX_BATCH: usize = 32;
+
+/// One sample as the device's fault black box keeps it: what it measured and drove, and (in
+/// controller-on-device mode) its controller's feed-forward and disturbance estimates. 48 bytes
+/// in the device's memory.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct BlackBoxRecord {
+    /// The device's tick counter at this sample (the [`DeviceToHost::Fault`]'s `tick` is the
+    /// last record's).
+    pub tick: u64,
+    /// Status bits (as [`TelemetrySample::flags`]).
+    pub flags: u8,
+    /// Fault code if latched, else 0.
+    pub fault: u8,
+    /// Motor encoder, counts.
+    pub q1: i64,
+    /// Link encoder, counts.
+    pub q2: i64,
+    /// Torque on the board after this sample, N m.
+    pub u: f64,
+    /// Feed-forward torque, N m (0 in host-in-the-loop mode).
+    pub u_ref: f32,
+    /// Matched disturbance estimate, N m (0 in host-in-the-loop mode).
+    pub d_matched: f32,
+    /// Mismatched disturbance estimate, N m (0 in host-in-the-loop mode).
+    pub d_mismatched: f32,
+}
+
+/// A chunk of the fault black box: `chunks` frames numbered `index` = 0, 1, ... carry
+/// `records` records, oldest first, [`BLACKBOX_BATCH`] per chunk (the last one the rest).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BlackBoxChunk {
+    /// The fault.
+    pub code: FaultCode,
+    /// The device's tick at the fault.
+    pub fault_tick: u64,
+    /// Records in the whole black box.
+    pub records: u16,
+    /// This chunk's number.
+    pub index: u16,
+    /// Chunks in the whole black box (at least 1).
+    pub chunks: u16,
+    /// This chunk's records, oldest first.
+    pub batch: Batch<BlackBoxRecord, BLACKBOX_BATCH>,
 }

@@ -44,8 +44,9 @@ const RING: usize = 32;
 /// Bytes queued for the link.
 const TX_BYTES: usize = 16 * 1024;
 /// Heap: the run's settings and controller (the golden case peaks at 1.5 KB) and the firmware
-/// itself (24 KB, once).
-const HEAP_BYTES: usize = 64 * 1024;
+/// itself (72 KB, once: 24 KB of protocol state and the fault black box's 48 000 bytes,
+/// `sea_device::firmware::BLACKBOX_RECORDS` records).
+const HEAP_BYTES: usize = 128 * 1024;
 
 #[global_allocator]
 static HEAP: LlffHeap = LlffHeap::empty();

@@ -35,8 +35,10 @@ use sea_device::{Board, BoardError, Counts, Device, Digest, Record};
 
 /// The heap: where `start_on_device` builds the controller (its config's `Vec` of poles, the
 /// reference) and the board its disturbance list; in the `uart` mode also the protocol firmware
-/// itself (24 KB, once) and each run's settings. Nothing allocates in the control loop.
-const HEAP_BYTES: usize = 64 * 1024;
+/// itself (72 KB, once: 24 KB of protocol state and the fault black box's 48 000 bytes,
+/// `sea_device::firmware::BLACKBOX_RECORDS` records) and each run's settings. Nothing allocates
+/// in the control loop.
+const HEAP_BYTES: usize = 128 * 1024;
 static mut HEAP_MEM: [MaybeUninit<u8>; HEAP_BYTES] = [MaybeUninit::uninit(); HEAP_BYTES];
 
 /// The heap, counting allocations (so the firmware can show that the loop makes none) and the
@@ -132,7 +134,7 @@ fn paint_stack() {
 
 /// Deepest stack use since [`paint_stack`], bytes from the top of the stack (so `main`'s own
 /// frame included); `PAINT_BYTES` means "at least that" (the whole window was overwritten).
-fn stack_high_water() -> usize {
+pub(crate) fn stack_high_water() -> usize {
     let low = stack_top() - PAINT_BYTES;
     let mut p = low;
     // SAFETY: reading RAM in the painted window.

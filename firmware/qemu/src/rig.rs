@@ -156,6 +156,10 @@ pub fn run(host_clocked: bool, nvic: &mut cortex_m::peripheral::NVIC) -> ! {
         ", own clock"
     });
     out::nl();
+    // The firmware (with its black box) is built on the stack before it is boxed: what that took.
+    out::text("# stack high-water mark after start-up (bytes): ");
+    out::dec(crate::stack_high_water() as u64);
+    out::nl();
 
     let mut faults_seen = 0;
     loop {

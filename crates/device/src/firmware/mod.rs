@@ -17,9 +17,13 @@
 //! controller built when they arrive and at `Enable`; every other frame, every tick and every
 //! reply is fixed-size), block, or format a string.
 
+mod blackbox;
 mod machine;
 
+pub use blackbox::BLACKBOX_RECORDS;
 pub use machine::{next_state, on_command, Step};
+
+use blackbox::BlackBox;
 
 use crate::board::Board;
 use crate::device::{Device, State};
@@ -27,9 +31,9 @@ use crate::error::{DeviceError, Fault};
 use crate::telemetry::Record;
 use sea_device_protocol::settings::RunSettings;
 use sea_device_protocol::{
-    caps, Batch, Command, CompactSample, Decoder, DeviceHello, DeviceState, DeviceToHost, Encoder,
-    FaultCode, HostToDevice, Meas, RunMode, TelemetryEncoding, TelemetrySample, TELEMETRY_BATCH,
-    VERSION,
+    caps, Batch, BlackBoxRecord, Command, CompactSample, Decoder, DeviceHello, DeviceState,
+    DeviceToHost, Encoder, FaultCode, HostToDevice, Meas, RunMode, TelemetryEncoding,
+    TelemetrySample, TELEMETRY_BATCH, VERSION,
 };
 
 /// Where the firmware's frames go. A frame is whole or not at all: a sink without room for it
@@ -164,6 +168,8 @@ struct Core<B: Board, const N: usize> {
     batch: Batch<TelemetrySample, TELEMETRY_BATCH>,
     fault_sent: bool,
     counters: Counters,
+    /// The last records before a fault.
+    blackbox: BlackBox,
 }
 
 impl<B: Board, const N: usize> Firmware<B, N> {
@@ -186,6 +192,7 @@ impl<B: Board, const N: usize> Firmware<B, N> {
                 batch: Batch::new(),
                 fault_sent: false,
                 counters: Counters::default(),
+                blackbox: BlackBox::new(),
             },
         }
     }
@@ -201,6 +208,7 @@ impl<B: Board, const N: usize> Firmware<B, N> {
                 c.dev.heartbeat();
                 c.counters.last_frame_us = c.dev.board_mut().now_us();
                 c.on_msg(m, out);
+                c.send_blackbox(out);
             }
             self.core.counters.rx_errors = self.dec.stats().errors();
         }
@@ -211,6 +219,7 @@ impl<B: Board, const N: usize> Firmware<B, N> {
     /// that its watchdog trips as a timer-driven device's would).
     pub fn timer_tick(&mut self, out: &mut impl Sink) {
         let c = &mut self.core;
+        c.send_blackbox(out);
         if !c.cfg.host_clocked {
             let seq = c.next_seq;
             return c.sample(seq, out);
@@ -254,6 +263,15 @@ impl<B: Board, const N: usize> Firmware<B, N> {
     pub fn config(&self) -> &FirmwareConfig {
         &self.core.cfg
     }
+    /// Records in the fault black box (at most [`BLACKBOX_RECORDS`]).
+    pub fn blackbox_len(&self) -> usize {
+        self.core.blackbox.len()
+    }
+    /// The black box still has chunks to send (they leave as the sink has room, at the next
+    /// [`Firmware::timer_tick`] or received frame).
+    pub fn blackbox_pending(&self) -> bool {
+        self.core.blackbox.pending().is_some()
+    }
 }
 
 impl<B: Board, const N: usize> Core<B, N> {
@@ -261,6 +279,17 @@ impl<B: Board, const N: usize> Core<B, N> {
         if let Ok(f) = self.enc.encode(m) {
             if !out.put(f) {
                 self.counters.tx_dropped += 1;
+            }
+        }
+    }
+
+    /// Sends the black box's chunks while the sink has room for them.
+    fn send_blackbox(&mut self, out: &mut impl Sink) {
+        while let Some(c) = self.blackbox.pending() {
+            match self.enc.encode(&DeviceToHost::BlackBox(c)) {
+                Ok(f) if !out.put(f) => return,
+                // Sent, or cannot be encoded (not for a chunk of this size): the next one.
+                _ => self.blackbox.advance(),
             }
         }
     }
@@ -305,6 +334,9 @@ impl<B: Board, const N: usize> Core<B, N> {
                 },
                 out,
             );
+            // And what led to it (a restarted host may have missed it).
+            self.blackbox.resend();
+            self.send_blackbox(out);
         }
     }
 
@@ -403,6 +435,7 @@ impl<B: Board, const N: usize> Core<B, N> {
                 self.dev.clear_fault();
                 self.settings = None;
                 self.fault_sent = false;
+                self.blackbox.clear();
             }
         }
         self.set_state(next_state(self.state, step), out);
@@ -465,6 +498,17 @@ impl<B: Board, const N: usize> Core<B, N> {
 
     fn record(&mut self, seq: u64, rec: &Record, out: &mut impl Sink) {
         let [q1, q2] = self.dev.counts();
+        self.blackbox.push(BlackBoxRecord {
+            tick: self.dev.stats().ticks,
+            flags: rec.flags,
+            fault: rec.fault,
+            q1,
+            q2,
+            u: rec.u,
+            u_ref: rec.u_ref as f32,
+            d_matched: rec.tau_m_hat as f32,
+            d_mismatched: rec.tau_mis_hat as f32,
+        });
         match (self.run.as_mut(), self.dev.state()) {
             (Some((k, n)), State::OnDevice) => {
                 if *k == 0 {
@@ -530,6 +574,8 @@ impl<B: Board, const N: usize> Core<B, N> {
         self.counters.fault_at = Some((self.dev.board_mut().now_us(), tick));
         self.state = DeviceState::Fault;
         self.send(&DeviceToHost::Fault { code, tick }, out);
+        self.blackbox.freeze(code, tick);
+        self.send_blackbox(out);
     }
 
     fn flush(&mut self, out: &mut impl Sink) {

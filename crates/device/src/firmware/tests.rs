@@ -8,7 +8,7 @@ use super::*;
 use crate::device::DeviceConfig;
 use crate::sim::SimWorld;
 use alloc::vec::Vec;
-use sea_device_protocol::{Decoder, Settings};
+use sea_device_protocol::{Decoder, Settings, BLACKBOX_BATCH};
 
 type Fw = Firmware<SimWorld, 64>;
 
@@ -60,6 +60,7 @@ fn replies(bytes: &[u8]) -> Vec<DeviceToHost<'static>> {
                 DeviceToHost::Heartbeat { host_us, rx_errors } => {
                     DeviceToHost::Heartbeat { host_us, rx_errors }
                 }
+                DeviceToHost::BlackBox(c) => DeviceToHost::BlackBox(c),
             };
             v.push(owned);
         }
@@ -251,4 +252,128 @@ fn a_host_clocked_device_takes_a_new_sessions_ticks_from_any_number() {
         replies(&out)[..],
         [DeviceToHost::Meas(Meas { seq: 0, .. })]
     ));
+}
+
+/// The black box's chunks in `r`, in order.
+fn blackbox(r: &[DeviceToHost<'_>]) -> Vec<sea_device_protocol::BlackBoxChunk> {
+    r.iter()
+        .filter_map(|m| match m {
+            DeviceToHost::BlackBox(c) => Some(*c),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn the_black_box_holds_the_last_records_before_a_watchdog_fault() {
+    // Host-in-the-loop, free-running, watchdog 10 ms; the host answers 1500 samples with
+    // torques, then goes silent. The TX queue holds 4 KiB: the black box leaves over ticks.
+    let mut fw = firmware(false, 0.01);
+    let mut out = heapless::Deque::<u8, 4096>::new();
+    let mut sent = Vec::new();
+    let take = |out: &mut heapless::Deque<u8, 4096>, sent: &mut Vec<u8>| {
+        while let Some(b) = out.pop_front() {
+            sent.push(b);
+        }
+    };
+    for m in [
+        HostToDevice::Settings(Settings {
+            mode: RunMode::HostInTheLoop,
+            samples: 0,
+            json: &[],
+            telemetry: TelemetryEncoding::Full,
+        }),
+        HostToDevice::Command(Command::Arm),
+        HostToDevice::Command(Command::Enable),
+    ] {
+        fw.receive(&frame(&m), &mut out);
+    }
+    for i in 0..1500u64 {
+        fw.timer_tick(&mut out);
+        take(&mut out, &mut sent);
+        let seq = replies(&sent)
+            .iter()
+            .rev()
+            .find_map(|m| match m {
+                DeviceToHost::Meas(m) => Some(m.seq),
+                _ => None,
+            })
+            .unwrap();
+        let t = HostToDevice::Torque {
+            seq,
+            torque_nm: 0.01 * ((i % 7) as f64 - 3.0),
+            enable: true,
+        };
+        fw.receive(&frame(&t), &mut out);
+    }
+    for _ in 0..200 {
+        fw.timer_tick(&mut out);
+        // The UART drains 1 KiB per tick at most.
+        for _ in 0..1024 {
+            match out.pop_front() {
+                Some(b) => sent.push(b),
+                None => break,
+            }
+        }
+    }
+    take(&mut out, &mut sent);
+    assert!(!fw.blackbox_pending());
+    let r = replies(&sent);
+    let tick = r
+        .iter()
+        .find_map(|m| match m {
+            DeviceToHost::Fault {
+                code: FaultCode::Watchdog,
+                tick,
+            } => Some(*tick),
+            _ => None,
+        })
+        .expect("a watchdog fault");
+    let chunks = blackbox(&r);
+    assert_eq!(chunks.len(), BLACKBOX_RECORDS.div_ceil(BLACKBOX_BATCH));
+    let recs: Vec<_> = chunks
+        .iter()
+        .flat_map(|c| c.batch.as_slice().iter().copied())
+        .collect();
+    assert_eq!(recs.len(), BLACKBOX_RECORDS);
+    assert_eq!(
+        recs.last().unwrap().tick,
+        tick,
+        "it ends at the fault's tick"
+    );
+    assert!(recs.windows(2).all(|w| w[1].tick == w[0].tick + 1));
+    assert_eq!(recs.last().unwrap().fault, crate::Fault::Watchdog.code());
+    // Every record equals the measurement the device sent for that tick (ticks count from 1,
+    // the device's own sample numbers from 0): counts, and the torque on the board.
+    let meas: std::collections::HashMap<u64, Meas> = r
+        .iter()
+        .filter_map(|m| match m {
+            DeviceToHost::Meas(m) => Some((m.seq + 1, *m)),
+            _ => None,
+        })
+        .collect();
+    let mut moved = 0;
+    for b in &recs {
+        let m = meas[&b.tick];
+        assert_eq!((b.q1, b.q2), (m.q1, m.q2), "tick {}", b.tick);
+        assert_eq!(b.u.to_bits(), m.applied_bits, "tick {}", b.tick);
+        moved += (b.u != 0.0) as usize;
+    }
+    assert!(moved > 500, "the host's torques are in it");
+    // A host that says hello to the latched device gets the same black box again; Reset
+    // forgets it.
+    let mut again = Vec::new();
+    fw.receive(
+        &frame(&HostToDevice::Hello { protocol: VERSION }),
+        &mut again,
+    );
+    assert_eq!(blackbox(&replies(&again)), chunks);
+    let mut after = Vec::new();
+    fw.receive(&frame(&HostToDevice::Command(Command::Reset)), &mut after);
+    fw.receive(
+        &frame(&HostToDevice::Hello { protocol: VERSION }),
+        &mut after,
+    );
+    assert!(blackbox(&replies(&after)).is_empty());
+    assert_eq!(fw.blackbox_len(), 0);
 }
