@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# Builds the browser lab into web/dist: npm packages (uPlot; wasm-opt from binaryen@132), the
-# sea-wasm crate for wasm32 with the `wasm` profile (twice: features lab -> pkg/, tools -> pkg-tools/), wasm-bindgen --target web, optional wasm-opt,
-# then copies the static files. Downloads nothing but from crates.io and npm.
+# Builds the browser lab into web/dist: npm packages (scripts/web-deps.sh: uPlot; wasm-opt from
+# binaryen@132), the sea-wasm crate for wasm32 with the `wasm` profile (twice: features lab ->
+# pkg/, tools -> pkg-tools/), wasm-bindgen --target web, optional wasm-opt, then copies the static
+# files. Downloads nothing but from crates.io and npm. Computes nothing: the wasm-vs-native
+# goldens are a test step (scripts/test-web.sh).
 #
 #   bash scripts/build-web.sh            # build
 #   SEA_WASM_OPT=0 bash scripts/build-web.sh   # skip wasm-opt
@@ -15,12 +17,7 @@ export PATH="$HOME/.cargo/bin:$PATH"
 step() { printf '\n== %s\n' "$*"; }
 
 step "npm packages (web/)"
-if [ -d "$WEB/node_modules/uplot" ] && [ -d "$WEB/node_modules/playwright-core" ] && [ -d "$WEB/node_modules/binaryen" ] && [ -d "$WEB/node_modules/axe-core" ] \
-   && [ "$WEB/node_modules/.package-lock.json" -nt "$WEB/package-lock.json" ]; then
-  echo "node_modules up to date"
-else
-  (cd "$WEB" && npm ci --no-audit --no-fund)
-fi
+bash "$ROOT/scripts/web-deps.sh"
 
 step "wasm32 target and wasm-bindgen-cli (the version crates/wasm pins)"
 bash "$ROOT/scripts/wasm-tools.sh"

@@ -12,32 +12,18 @@ Usage: python3 scripts/crosscheck.py path/to/sea
 """
 import csv
 import json
-import subprocess
-import sys
 import tempfile
 
 import control
 import numpy as np
 from scipy import linalg, signal
 
-SEA = sys.argv[1] if len(sys.argv) > 1 else "target/release/sea"
+from seacheck import check, finish, sea
+
 m1, m2, k, b1, b2 = 2.2e-6, 4.0e-6, 0.14, 1.12e-4, 1.0e-4
 A = np.array([[0, 1, 0, 0], [-k / m1, -b1 / m1, k / m1, 0], [0, 0, 0, 1], [k / m2, 0, -k / m2, -b2 / m2]])
 B = np.array([[0], [1 / m1], [0], [0]])
 TS = 5e-4
-failures = 0
-passes = 0
-
-
-def check(name, ok, detail):
-    global failures, passes
-    print(f"{'ok  ' if ok else 'FAIL'} {name}: {detail}")
-    failures += 0 if ok else 1
-    passes += 1 if ok else 0
-
-
-def sea(*args):
-    return subprocess.run([SEA, *args], check=True, capture_output=True, text=True).stdout
 
 
 PRINTED = {
@@ -119,5 +105,4 @@ try:
 except jsonschema.ValidationError:
     rejected = True
 check("schema rejects an unknown field", rejected, "controller.polse")
-print(f"{passes} passed, {failures} failed")
-sys.exit(1 if failures else 0)
+finish()

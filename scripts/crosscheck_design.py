@@ -17,21 +17,18 @@ For a few settings, `sea bode --json --matrices` gives the sampled closed loop's
 
 Usage: python3 scripts/crosscheck_design.py path/to/sea
 """
-import json
-import subprocess
-import sys
 
 import control
 import numpy as np
 from scipy import linalg
 
-SEA = sys.argv[1] if len(sys.argv) > 1 else "target/release/sea"
+from seacheck import check, finish
+from seacheck import sea_json as sea
+
 m1, m2, k, b1, b2 = 2.2e-6, 4.0e-6, 0.14, 1.12e-4, 1.0e-4
 A = np.array([[0, 1, 0, 0], [-k / m1, -b1 / m1, k / m1, 0], [0, 0, 0, 1], [k / m2, 0, -k / m2, -b2 / m2]])
 E = np.array([[0, 0], [-1 / m1, 0], [0, 0], [0, -1 / m2]])
 RTOL = 1e-9
-failures = 0
-passes = 0
 
 # (response, output row, input column) of the sampled loop; the reference combines columns 2..6.
 CHANNELS = {
@@ -41,17 +38,6 @@ CHANNELS = {
     "link_estimate_over_disturbance": (3, 1),
     "motor_estimate_over_disturbance": (2, 0),
 }
-
-
-def check(name, ok, detail):
-    global failures, passes
-    print(f"{'ok  ' if ok else 'FAIL'} {name}: {detail}")
-    failures += 0 if ok else 1
-    passes += 1 if ok else 0
-
-
-def sea(*args):
-    return json.loads(subprocess.run([SEA, *args], check=True, capture_output=True, text=True).stdout)
 
 
 def rel(a, b, floor=0.0):
@@ -142,5 +128,4 @@ bode_case("fig4 encoder observer, complex poles", ["fig4", "--observer", "encode
 locus_case("fig4 paper observer", ["fig4", "--observer", "paper"], 50.0, 1000.0, "prc")
 locus_case("fig4 digital observer", ["fig4"], 100.0, 5000.0, "prc")
 
-print(f"\n{passes} passed, {failures} failed")
-sys.exit(1 if failures else 0)
+finish()

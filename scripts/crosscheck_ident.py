@@ -23,26 +23,14 @@ Usage: python3 scripts/crosscheck_ident.py path/to/sea
 import csv
 import json
 import os
-import subprocess
-import sys
 import tempfile
 
 import numpy as np
 from scipy import linalg
 from scipy.optimize import least_squares
 
-SEA = sys.argv[1] if len(sys.argv) > 1 else "target/release/sea"
-failures = 0
+from seacheck import check, finish, sea
 
-
-def check(name, ok, detail):
-    global failures
-    print(f"{'ok  ' if ok else 'FAIL'} {name}: {detail}")
-    failures += 0 if ok else 1
-
-
-def sea(*args):
-    return subprocess.run([SEA, *args], check=True, capture_output=True, text=True).stdout
 
 
 def read_run(path):
@@ -152,5 +140,4 @@ with tempfile.TemporaryDirectory() as d:
                       f"truth {truth[n]:.4e}, sea identify {rv:.4e}, scipy {pv:.4e}")
         print(f"     scipy least_squares: {sol.nfev} evaluations, cost {sol.cost:.3e}, status {sol.status}")
 
-print(f"{'all ident cross-checks passed' if failures == 0 else f'{failures} ident cross-check(s) FAILED'}")
-sys.exit(1 if failures else 0)
+finish()

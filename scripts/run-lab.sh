@@ -52,11 +52,22 @@ trap cleanup EXIT INT TERM
 "$BIN/sea-server" --addr "127.0.0.1:$PORT" --web-dir "$WEB_DIR" --runs-dir "$RUNS_DIR" &
 pids+=($!)
 
-# Wait for the server to answer (bounded).
-for _ in $(seq 1 100); do
-  if (exec 3<>"/dev/tcp/127.0.0.1/$PORT") 2>/dev/null; then break; fi
+# Wait (bounded, 30 s) for the server to answer; the gateway starts only once it does.
+up=0
+for _ in $(seq 1 300); do
+  if (exec 3<>"/dev/tcp/127.0.0.1/$PORT") 2>/dev/null; then up=1; break; fi
+  kill -0 "${pids[0]}" 2>/dev/null || break
   sleep 0.1
 done
+if [[ $up != 1 ]]; then
+  if kill -0 "${pids[0]}" 2>/dev/null; then
+    echo "sea-server did not answer on 127.0.0.1:$PORT within 30 s: not starting the gateway" >&2
+  else
+    wait "${pids[0]}" && rc=0 || rc=$?
+    echo "sea-server exited (status $rc) before answering on 127.0.0.1:$PORT (port taken? see its output above): not starting the gateway" >&2
+  fi
+  exit 1
+fi
 
 if [[ "$RIG" == qemu ]]; then
   # The firmware in QEMU; its UART's pty is the serial port (its first line of output).

@@ -43,7 +43,9 @@ step "Rust tests (native)"
 cargo test --workspace --exclude sea-wasm
 
 step "cross-check against python-control / scipy"
-cargo build --quiet --release -p sea-cli
+# The release binaries of every later step (scripts/test-web.sh builds the same set: one feature
+# resolution of their dependencies, compiled once).
+cargo build --quiet --release -p sea-cli -p sea-server -p sea-gateway --bins
 python3 scripts/crosscheck.py target/release/sea
 python3 scripts/crosscheck_design.py target/release/sea
 

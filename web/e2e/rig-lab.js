@@ -1,6 +1,6 @@
 // The remote lab for the Rig e2e tests: sea-server and sea-gateway --sim on 127.0.0.1 port 0
-// (binaries from `cargo build --release -p sea-server -p sea-gateway`, which scripts/test-web.sh
-// runs first; or SEA_SERVER_BIN / SEA_GATEWAY_BIN), and the page opened from the server in the
+// (binaries from `cargo build --release -p sea-cli -p sea-server -p sea-gateway --bins`, which
+// scripts/test-web.sh runs first; or SEA_SERVER_BIN / SEA_GATEWAY_BIN), and the page opened from the server in the
 // system Chromium. Every wait is bounded; both processes are killed at the end, also on failure.
 import assert from 'node:assert/strict';
 import { spawn } from 'node:child_process';
@@ -54,7 +54,7 @@ async function stop(p) {
  * collects console errors and warnings, page errors and HTTP errors of every opened page.
  */
 export async function startLab(gatewayArgs = []) {
-  for (const b of [SERVER, GATEWAY]) assert.ok(existsSync(b), `${b} missing: cargo build --release -p sea-server -p sea-gateway`);
+  for (const b of [SERVER, GATEWAY]) assert.ok(existsSync(b), `${b} missing: cargo build --release -p sea-cli -p sea-server -p sea-gateway --bins`);
   const token = randomBytes(16).toString('hex');
   const gatewayToken = randomBytes(16).toString('hex'); // sea-server requires one by default
   const runsDir = mkdtempSync(join(tmpdir(), 'sea-rig-e2e-'));

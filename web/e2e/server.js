@@ -2,7 +2,7 @@
 // and the paths and CLI of this checkout the e2e tests share (ROOT, ART, sea).
 import http from 'node:http';
 import { execFileSync } from 'node:child_process';
-import { mkdirSync } from 'node:fs';
+import { existsSync, mkdirSync } from 'node:fs';
 import { readFile } from 'node:fs/promises';
 import { extname, join, normalize, sep } from 'node:path';
 import { fileURLToPath } from 'node:url';
@@ -22,11 +22,15 @@ export const ROOT = fileURLToPath(new URL('../../', import.meta.url));
 export const ART = process.env.SEA_ARTIFACTS || `${ROOT}artifacts/`;
 mkdirSync(ART, { recursive: true });
 
-/** `sea ARGS` of this build (release profile, built by cargo if needed); returns its stdout. */
+/** The CLI these tests compare the page with: scripts/test-web.sh builds it (with sea-server and
+ * sea-gateway, in one `cargo build --release -p sea-cli -p sea-server -p sea-gateway --bins`, so
+ * that no other feature set of their dependencies is compiled); or SEA_CLI_BIN. */
+export const SEA_BIN = process.env.SEA_CLI_BIN || `${ROOT}target/release/sea`;
+
+/** `sea ARGS` (SEA_BIN); returns its stdout. */
 export function sea(args) {
-  return execFileSync('cargo', ['run', '-q', '--release', '-p', 'sea-cli', '--bin', 'sea', '--', ...args], {
-    cwd: ROOT, stdio: ['ignore', 'pipe', 'inherit'], encoding: 'utf8', maxBuffer: 1 << 28,
-  });
+  if (!existsSync(SEA_BIN)) throw new Error(`${SEA_BIN} missing: cargo build --release -p sea-cli -p sea-server -p sea-gateway --bins`);
+  return execFileSync(SEA_BIN, args, { cwd: ROOT, stdio: ['ignore', 'pipe', 'inherit'], encoding: 'utf8', maxBuffer: 1 << 28 });
 }
 
 /** Serves `root` on 127.0.0.1:`port` (0 = any free port); resolves to {server, url}. */
