@@ -1,5 +1,9 @@
 //! # sea-core
 //!
+//! Must never: do IO, read a clock, spawn threads, depend on tokio, axum, serde_json,
+//! wasm-bindgen or web-sys, allocate in `Controller::step`, or panic on bad numbers (numerics
+//! return `Result`/`Option`). `scripts/test.sh` checks the dependency tree and greps the source.
+//!
 //! The one implementation of the unified robust motion controller for series elastic actuators
 //! (E. Sariyildiz, G. Chen, H. Yu, "A Unified Robust Motion Controller Design for Series Elastic
 //! Actuators"), and a truth plant to test it against.

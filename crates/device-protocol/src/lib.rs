@@ -1,5 +1,8 @@
 //! # sea-device-protocol
 //!
+//! Must never: allocate, or act on a frame it has not checked (version byte, CRC-32C and COBS
+//! framing first; a bad frame is counted and dropped).
+//!
 //! The byte-stream protocol between the gateway and a rig's microcontroller (USB CDC serial,
 //! UART, or a pseudo-terminal for the emulated device); `docs/device-protocol.md` is its prose
 //! version. `no_std`, and nothing here allocates.

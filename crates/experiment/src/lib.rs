@@ -1,5 +1,8 @@
 //! # sea-experiment
 //!
+//! Must never: ignore a field it does not know, accept a file the core cannot build a
+//! `Simulation` from (the mutation fuzz test), or report an error without the field's path.
+//!
 //! One file format for experiments (JSON), used by the CLI, the browser and the server. The
 //! paper's scenarios are files in the repository's `scenarios/` folder, compiled in and parsed by
 //! exactly the same [`from_json`] as user files.

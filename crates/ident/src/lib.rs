@@ -1,5 +1,8 @@
 //! # sea-ident
 //!
+//! Must never: do IO, read a clock or a global random source (callers hand it the recording's
+//! text or columns, so a fit is the same bytes natively and in the browser).
+//!
 //! System identification of the two-mass series elastic actuator (paper eq. 1) from what a rig
 //! records: the motor torque command `u` and the two encoder positions `q1`, `q2` (quantised, no
 //! velocity sensor).

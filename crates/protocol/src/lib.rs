@@ -1,5 +1,9 @@
 //! # sea-protocol
 //!
+//! Must never: let a message through that it has not bounded (lengths, counts and numbers are
+//! checked on parse, before any handler sees it), or change a message's meaning without a new
+//! [`PROTOCOL_VERSION`].
+//!
 //! The sea-lab wire protocol, version [`PROTOCOL_VERSION`]: the messages between the gateway and
 //! the server ([`gateway`]) and between browsers and the server ([`ui`]), as serde types, with
 //! their validation and the size and rate limits every endpoint enforces. `docs/protocol.md` is the

@@ -1,5 +1,11 @@
 //! # sea-server
 //!
+//! Must never: trust a client (every message is checked against `sea-protocol`'s limits and the
+//! sender's role before it reaches the drive), let the loop wait on a viewer, the disk or the
+//! recorder (samples leave through queues; a viewer that lags is dropped), or leave a torque
+//! standing when anything is wrong (a lost gateway, a stale or non-finite measurement or a limit
+//! faults the drive: zero torque until an explicit reset).
+//!
 //! The remote lab's server: serves the page, accepts one gateway (`/ws/gateway`) whose
 //! measurements it answers with the torque of the one `sea_core::Controller`, runs the drive
 //! state machine, lets operators control and anyone watch (`/ws/ui`), records every sample of
@@ -13,6 +19,7 @@
 //! [`app`] on port 0 with a real client.
 
 pub mod audit_log;
+pub mod blackbox;
 pub mod config;
 pub mod drive;
 pub mod foxglove;

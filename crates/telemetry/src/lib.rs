@@ -1,5 +1,8 @@
 //! # sea-telemetry
 //!
+//! Must never: be a dependency of sea-core, or define a column of its own: every name and unit
+//! comes from `sea_core::telemetry`, the row's one definition.
+//!
 //! sea-lab's telemetry in the formats robotics tools read: the one telemetry row
 //! (`sea_core::telemetry::Row`) as a JSON message with a JSON schema (Foxglove's `jsonschema`
 //! encoding), the topics of a run, MCAP recordings ([`McapLog`], zstd-compressed chunks) and a

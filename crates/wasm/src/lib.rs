@@ -1,5 +1,9 @@
 //! # sea-wasm
 //!
+//! Must never: hold a control law, a plant or a metric of its own (it calls the crates the CLI
+//! calls, so the page's numbers are the CLI's bytes), panic on what JavaScript passes in (bad
+//! input is a thrown `Error` naming the field), or read a clock or a global random source.
+//!
 //! The browser lab's binding to `sea-core`: a thin wasm-bindgen layer over [`lab::LabCore`], which
 //! runs exactly the [`sea_core::Simulation`] (controller + truth plant) that the CLI runs. No
 //! control law lives here.
