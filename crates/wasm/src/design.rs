@@ -1,12 +1,15 @@
-//! The page's design view: the gain, the sampled loop's eigenvalues, its Bode curves and the DOb
-//! root locus of an experiment's controller, as JSON (sea-core's `analysis`, `frequency` and
-//! `locus`; nothing is computed here). Pure functions plus their wasm-bindgen wrappers.
+//! The page's design view (controller design: poles, g): the gain, the sampled loop's
+//! eigenvalues, its Bode curves, the DOb root locus and the response to a link-side disturbance
+//! step of an experiment's controller, as JSON (sea-core's `analysis`, `frequency`, `locus` and
+//! `sim`; nothing is computed here). Pure functions plus their wasm-bindgen wrappers.
 
 use crate::lab::parse_config;
 use sea_core::analysis::{closed_loop_poles, sampled_loop, sampled_state_feedback_poles};
-use sea_core::controller::Law;
+use sea_core::controller::{Law, Mode};
+use sea_core::experiment::{Disturbance, Profile, Side};
 use sea_core::frequency::{self, Response};
 use sea_core::locus::dob_locus;
+use sea_core::reference::Reference;
 use sea_core::Experiment;
 use sea_experiment::design_json::{self as shared, with_law};
 use serde_json::{json, Map, Value};
@@ -25,7 +28,7 @@ fn poles(v: &[sea_core::gains::Pole]) -> Value {
 /// state_feedback_poles, frequencies_rad_s, responses: {name: {unit, prc: {magnitude,
 /// phase_deg}, dfc: ..}}}` with `points` log-spaced frequencies from 1 rad/s to Nyquist (the grid
 /// of `sea bode --points`).
-pub fn design_json(e: &Experiment, points: usize) -> Result<String, String> {
+pub fn view_json(e: &Experiment, points: usize) -> Result<String, String> {
     if !(2..=MAX_POINTS).contains(&points) {
         return Err(format!("points: must be in 2..={MAX_POINTS}, got {points}"));
     }
@@ -114,6 +117,98 @@ pub fn loop_json(e: &Experiment) -> Result<String, String> {
     Ok(v.to_string())
 }
 
+/// When the disturbance step of [`disturbance_json`] starts, s.
+pub const DISTURBANCE_T0_S: f64 = 0.05;
+/// How long [`disturbance_json`] simulates, s.
+pub const DISTURBANCE_S: f64 = 1.5;
+/// The step's size when the experiment has no link-side disturbance: fig4's push/pull, N m.
+pub const DEFAULT_DISTURBANCE_NM: f64 = 0.004;
+
+/// The size of the disturbance step: the largest |torque| of the experiment's link-side
+/// disturbances (what the experiment itself pushes with), else [`DEFAULT_DISTURBANCE_NM`].
+pub fn disturbance_size(e: &Experiment) -> f64 {
+    let peak = e
+        .disturbances
+        .iter()
+        .filter(|d| d.side == Side::Link)
+        .map(|d| match d.profile {
+            Profile::Constant { torque_nm, .. }
+            | Profile::Push { torque_nm, .. }
+            | Profile::PushPull { torque_nm, .. }
+            | Profile::Pulse { torque_nm, .. } => torque_nm.abs(),
+        })
+        .fold(0.0, f64::max);
+    if peak > 0.0 {
+        peak
+    } else {
+        DEFAULT_DISTURBANCE_NM
+    }
+}
+
+/// The designed loop's response to a link-side disturbance step: `e` (its controller, nominal
+/// and truth plant) holding a constant zero reference, its own disturbances replaced by one
+/// step of [`disturbance_size`] on the link at [`DISTURBANCE_T0_S`], simulated by
+/// `sea_core::sim::run` for PRC and DFC over [`DISTURBANCE_S`] (the same `Simulation` the lab
+/// runs). `{t, torque_nm, unit, prc: [..], dfc: [..], figures: {prc: {peak, peak_t_s, final},
+/// dfc: ..}}`: the link position q2 (position mode) or the spring force (force mode), and its
+/// largest deviation, when (after the step) and its last value.
+pub fn disturbance_json(e: &Experiment) -> Result<String, String> {
+    let torque = disturbance_size(e);
+    let mut x = e.clone();
+    x.duration_s = DISTURBANCE_S;
+    x.reference = Reference::Constant { value: 0.0 };
+    x.disturbances = vec![Disturbance {
+        side: Side::Link,
+        profile: Profile::Constant {
+            t0_s: DISTURBANCE_T0_S,
+            t1_s: 2.0 * DISTURBANCE_S,
+            torque_nm: torque,
+            ramp_s: 0.0,
+        },
+        label: "disturbance step".into(),
+    }];
+    x.windows.clear();
+    x.sweep = None;
+    let force = x.controller.mode == Mode::Force;
+    let mut t = Vec::new();
+    let mut v = json!({"torque_nm": torque, "t0_s": DISTURBANCE_T0_S,
+        "unit": if force { "spring force (N m)" } else { "q2 (rad)" }});
+    for law in [Law::Prc, Law::Dfc] {
+        let first = t.is_empty();
+        let mut y = Vec::new();
+        sea_core::sim::run(&with_law(&x, law), |s| {
+            if first {
+                t.push(s.t);
+            }
+            y.push(if force {
+                s.spring_force_true
+            } else {
+                s.q2_true
+            });
+        })
+        .map_err(|m| m.to_string())?;
+        let (mut peak, mut peak_t) = (0.0_f64, DISTURBANCE_T0_S);
+        for (ti, yi) in t.iter().zip(&y) {
+            if yi.abs() > peak.abs() {
+                (peak, peak_t) = (*yi, *ti);
+            }
+        }
+        v["figures"][law.name()] = json!({"peak": peak, "peak_t_s": peak_t - DISTURBANCE_T0_S,
+            "final": y.last().copied().unwrap_or(f64::NAN)});
+        v[law.name()] = json!(y);
+    }
+    v["t"] = json!(t);
+    Ok(v.to_string())
+}
+
+/// The designed loop's response to a link-side disturbance step ([`disturbance_json`]).
+#[wasm_bindgen(js_name = designDisturbance)]
+pub fn design_disturbance(config_json: &str) -> Result<String, JsError> {
+    crate::install_panic_hook();
+    let (e, _) = parse_config(config_json).map_err(|m| JsError::new(&m))?;
+    disturbance_json(&e).map_err(|m| JsError::new(&m))
+}
+
 /// The sampled loop's matrices and the design of a config as JSON ([`loop_json`]).
 #[wasm_bindgen(js_name = designLoop)]
 pub fn design_loop(config_json: &str) -> Result<String, JsError> {
@@ -122,13 +217,13 @@ pub fn design_loop(config_json: &str) -> Result<String, JsError> {
     loop_json(&e).map_err(|m| JsError::new(&m))
 }
 
-/// Design view of a config (experiment JSON plus lab keys) as JSON ([`design_json`]); throws
+/// Design view of a config (experiment JSON plus lab keys) as JSON ([`view_json`]); throws
 /// with a message naming the field.
 #[wasm_bindgen(js_name = designView)]
 pub fn design_view(config_json: &str, points: usize) -> Result<String, JsError> {
     crate::install_panic_hook();
     let (e, _) = parse_config(config_json).map_err(|m| JsError::new(&m))?;
-    design_json(&e, points).map_err(|m| JsError::new(&m))
+    view_json(&e, points).map_err(|m| JsError::new(&m))
 }
 
 /// DOb root locus of a config's PRC loop as JSON ([`locus_json`]), `points` log-spaced g from
@@ -157,7 +252,7 @@ mod tests {
 
     #[test]
     fn design_view_has_both_laws_and_the_cli_grid() {
-        let v: Value = serde_json::from_str(&design_json(&fig4(), 50).unwrap()).unwrap();
+        let v: Value = serde_json::from_str(&view_json(&fig4(), 50).unwrap()).unwrap();
         let w = v["frequencies_rad_s"].as_array().unwrap();
         assert_eq!(w.len(), 50);
         assert_eq!(w[0].as_f64(), Some(1.0));
@@ -170,8 +265,8 @@ mod tests {
         );
         assert_eq!(v["sampled"]["prc"]["stable"], Value::Bool(true));
         assert!((v["K"][0].as_f64().unwrap() + 0.1056).abs() < 5e-5);
-        assert!(design_json(&fig4(), 1).is_err());
-        assert!(design_json(&fig4(), MAX_POINTS + 1).is_err());
+        assert!(view_json(&fig4(), 1).is_err());
+        assert!(view_json(&fig4(), MAX_POINTS + 1).is_err());
     }
 
     #[test]
@@ -190,5 +285,31 @@ mod tests {
         assert_eq!(m.len(), m[0].as_array().unwrap().len());
         assert_eq!(v["dfc"]["B"][0].as_array().unwrap().len(), 7);
         assert_eq!(v["nominal"]["k"].as_f64(), Some(0.14));
+    }
+
+    #[test]
+    fn disturbance_step_is_rejected_by_prc_and_not_by_dfc() {
+        let e = fig4();
+        // fig4 pushes its link with 4 mN m: the step has that size.
+        assert_eq!(disturbance_size(&e), 0.004);
+        let v: Value = serde_json::from_str(&disturbance_json(&e).unwrap()).unwrap();
+        let n = v["t"].as_array().unwrap().len();
+        assert_eq!(n as f64, (DISTURBANCE_S / e.controller.ts_s).round());
+        let last = |law: &str| v[law][n - 1].as_f64().unwrap();
+        let peak = |law: &str| v["figures"][law]["peak"].as_f64().unwrap();
+        // Nothing moves before the step (constant zero reference, plant at rest).
+        assert_eq!(v["prc"][0].as_f64(), Some(0.0));
+        // PRC's DOb takes the link torque out; DFC holds the link with the spring alone.
+        assert!(
+            last("prc").abs() < 0.2 * last("dfc").abs(),
+            "{} vs {}",
+            last("prc"),
+            last("dfc")
+        );
+        assert!(peak("dfc").abs() > peak("prc").abs());
+        assert!(
+            last("dfc") > 0.0,
+            "a positive link torque pushes q2 forward"
+        );
     }
 }

@@ -15,10 +15,11 @@ use sea_ident::report::{identify, Report};
 use sea_ident::RunData;
 use wasm_bindgen::prelude::*;
 
-/// What the page may set for a design; everything else is the CLI's default.
+/// What the page may set for the identification experiment; everything else is the CLI's
+/// default.
 #[derive(serde::Deserialize)]
 #[serde(deny_unknown_fields)]
-struct DesignIn {
+struct ExperimentIn {
     #[serde(default)]
     plant: Option<PlantConfig>,
     #[serde(default)]
@@ -30,9 +31,10 @@ struct DesignIn {
 }
 
 /// Designs the identification experiment (JSON in: optional `plant`, `nominal`, `periods`,
-/// `seed`); returns the experiment file's JSON.
-pub fn design_json(json: &str) -> Result<String, String> {
-    let d: DesignIn = serde_json::from_str(json).map_err(|e| e.to_string())?;
+/// `seed`); returns the experiment file's JSON. (The identification experiment, not the
+/// controller design of [`crate::design`].)
+pub fn experiment_json(json: &str) -> Result<String, String> {
+    let d: ExperimentIn = serde_json::from_str(json).map_err(|e| e.to_string())?;
     let mut s = DesignSpec::default();
     if let Some(p) = d.plant {
         s.plant = p;
@@ -122,11 +124,11 @@ pub fn csv_json(csv: &str, experiment_json: &str) -> Result<String, String> {
     serde_json::to_string(&report).map_err(|e| e.to_string())
 }
 
-/// `identDesign(json)`: see [`design_json`].
+/// `identDesign(json)`: the identification experiment, see [`experiment_json`].
 #[wasm_bindgen(js_name = identDesign)]
 pub fn ident_design(json: &str) -> Result<String, JsError> {
     crate::install_panic_hook();
-    design_json(json).map_err(|e| JsError::new(&e))
+    experiment_json(json).map_err(|e| JsError::new(&e))
 }
 
 /// `identSimulate(experimentJson)`: see [`simulate_json`].
@@ -153,7 +155,7 @@ mod tests {
         plant.params.m2 = 5.0e-6;
         plant.params.k = 0.12;
         let req = serde_json::json!({"plant": plant_json(&plant), "periods": 3}).to_string();
-        let e = design_json(&req).unwrap();
+        let e = experiment_json(&req).unwrap();
         let out: serde_json::Value = serde_json::from_str(&simulate_json(&e).unwrap()).unwrap();
         for n in ["m1", "m2", "k"] {
             let v = out["report"][n]["value"].as_f64().unwrap();
@@ -164,7 +166,7 @@ mod tests {
             out["true_frf"].as_array().unwrap().len(),
             out["report"]["frf"]["points"].as_array().unwrap().len()
         );
-        assert!(design_json(r#"{"bogus": 1}"#).is_err());
+        assert!(experiment_json(r#"{"bogus": 1}"#).is_err());
         assert!(simulate_json("{}").is_err());
         assert!(csv_json("t,u\n", "").is_err());
     }
