@@ -779,11 +779,11 @@ async function main() {
   requestAnimationFrame(frame);
   setTimeout(firstPlot, 5000); // the views load even if no lab ever plots (bad link, rig tab)
   // The views of the tools module, mounted once it is loaded (body[data-tools="1"]).
-  tools.then(({ designView, designLocus, designLoop, identDesign, identSimulate, MapJob }) => {
-    mountIdent($('ident'), { identDesign, identSimulate,
+  tools.then(({ designView, designLocus, designLoop, designDisturbance, identDesign, identSimulate, MapJob }) => {
+    mountIdent($('ident'), { identDesign, identSimulate, labPlant: () => st.exp.plant,
       // the lab restarts with it: brought into view, the file message says what happened
       useNominal: (p) => { loadExperimentText(JSON.stringify({ ...st.exp, nominal: p }), 'the identified nominal model (the lab restarted with it)'); $('stage').scrollIntoView({ block: 'start' }); } });
-    design = new DesignView($('design'), { designView, designLocus, designLoop, getConfig: () => configJson(), apply: (key, value, gesture) => change(key, value, gesture),
+    design = new DesignView($('design'), { designView, designLocus, designLoop, designDisturbance, getConfig: () => configJson(), apply: (key, value, gesture) => change(key, value, gesture),
       stepResponse, paper: () => ({ poles: st.baseExp.controller.poles, g: st.baseExp.controller.dob_bandwidth_rad_s }) });
     window.seaDesign = design; // for tests and the console
     design.update();
