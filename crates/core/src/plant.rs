@@ -978,7 +978,7 @@ fn resolution(counts_per_rev: u32) -> f64 {
     if counts_per_rev == 0 {
         0.0
     } else {
-        2.0 * core::f64::consts::PI / counts_per_rev as f64
+        rad_per_count(counts_per_rev)
     }
 }
 
@@ -992,9 +992,24 @@ fn quantise_to(q: f64, res: f64) -> f64 {
     }
 }
 
-/// Encoder counts to radians.
+/// Radians per encoder count, `2π / counts_per_rev` (`counts_per_rev = 0` reads as 1, so the
+/// result is always finite). The one expression every conversion between counts and radians
+/// uses: [`quantise`], [`counts_to_rad`], [`rad_to_counts`], the device and the gateway.
+pub fn rad_per_count(counts_per_rev: u32) -> f64 {
+    2.0 * core::f64::consts::PI / counts_per_rev.max(1) as f64
+}
+
+/// Encoder counts to radians: `counts * rad_per_count`, the very bits [`quantise`] gives for
+/// the angle the counts came from, whatever the resolution (one rounding, the same one).
 pub fn counts_to_rad(counts: i64, counts_per_rev: u32) -> f64 {
-    counts as f64 * 2.0 * core::f64::consts::PI / counts_per_rev.max(1) as f64
+    counts as f64 * rad_per_count(counts_per_rev)
+}
+
+/// Radians to the nearest whole encoder count (ties away from zero), the inverse of
+/// [`counts_to_rad`]: `counts_to_rad(rad_to_counts(q, n), n) == quantise(q, n)` for `n > 0`.
+/// Angles beyond `i64`'s range saturate, NaN gives 0 (Rust's float-to-int cast).
+pub fn rad_to_counts(q: f64, counts_per_rev: u32) -> i64 {
+    crate::math::round(q / rad_per_count(counts_per_rev)) as i64
 }
 
 #[cfg(test)]
@@ -1240,5 +1255,24 @@ mod tests {
         assert_eq!(quantise(res * 3.4, 1024), res * 3.0);
         assert_eq!(quantise(0.123, 0), 0.123);
         assert_eq!(counts_to_rad(512, 1024), std::f64::consts::PI);
+    }
+
+    /// Counts and radians round-trip through the quantiser's very bits, at power-of-two
+    /// resolutions and others (where `c * 2π / n` and `c * (2π / n)` can differ by an ulp).
+    #[test]
+    fn counts_conversion_is_the_quantiser() {
+        for n in [1024u32, 4096, 8192, 1000, 2500, 10_000, 65_535] {
+            for q in [0.0, 0.123, -0.7, 3.0, -12.345_678_9, 1e3] {
+                let c = rad_to_counts(q, n);
+                assert_eq!(
+                    counts_to_rad(c, n).to_bits(),
+                    quantise(q, n).to_bits(),
+                    "q {q} n {n}"
+                );
+            }
+        }
+        assert_eq!(rad_to_counts(-0.5 * rad_per_count(4096), 4096), -1);
+        assert_eq!(rad_to_counts(f64::NAN, 4096), 0);
+        assert!(rad_per_count(0).is_finite());
     }
 }

@@ -14,13 +14,21 @@
 //! the core's truth plant. A device behind a serial port (`docs/device-protocol.md`) is
 //! [`SerialRig`] ([`serial`]); [`emulated`] runs an emulated one behind a pseudo-terminal.
 
-/// The old name of [`pacing_loop`] (kept so that `sea_gateway::client::...` paths still work).
-pub mod client {
-    pub use crate::pacing_loop::*;
-}
-mod direct;
+//!
+//! The gateway must never apply a torque the server did not confirm for more than one sample,
+//! never leave the rig enabled without a connection, and never block the pacing thread on the
+//! network longer than one sample (the direct transport polls, the threaded one hands off).
+//!
+//! Modules, leaves first (no module imports one that imports it): [`error`], [`config`],
+//! [`stats`], [`pacing`], [`rig`], [`safety`]; `fault` (the rig-fault latch); `link` (the
+//! server connection: one handshake, two transports); [`pacing_loop`] (the loop over all of
+//! them); [`emulated`], [`serial`], [`serial_rig`], [`serial_cli`] (the device side).
+
+pub mod config;
 pub mod emulated;
-mod emulated_fw;
+pub mod error;
+mod fault;
+mod link;
 pub mod pacing;
 pub mod pacing_loop;
 pub mod rig;
@@ -28,8 +36,11 @@ pub mod safety;
 pub mod serial;
 pub mod serial_cli;
 pub mod serial_rig;
-mod threaded;
+pub mod stats;
 
-pub use pacing_loop::{spawn, CommandWait, Gateway, GatewayConfig, Stats, Transport};
+pub use config::{CommandWait, GatewayConfig, Transport, LOCKSTEP_WAIT};
+pub use error::{EmuError, GatewayError, RigError};
+pub use pacing_loop::{spawn, Gateway};
 pub use rig::{Counts, Overrun, Rig, SimRig};
 pub use serial_rig::{SerialRig, SerialRigConfig};
+pub use stats::Stats;

@@ -135,7 +135,7 @@ fn main() -> anyhow::Result<()> {
         TransportArg::Threaded => sea_gateway::Transport::Threaded,
     };
     if a.lockstep {
-        cfg.command_wait = sea_gateway::client::CommandWait::Lockstep;
+        cfg.command_wait = sea_gateway::CommandWait::Lockstep;
     }
     let interrupted = Arc::new(AtomicBool::new(false));
     {

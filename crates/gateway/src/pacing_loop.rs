@@ -1,216 +1,30 @@
 //! The gateway's pacing and safety loop: tick, read the rig, send the measurement, wait for the
 //! command and apply it under the gateway's own safety rules ([`crate::safety`], a plain struct
-//! tested without sockets). The socket belongs to a [`Transport`]:
-//! the pacing thread itself (`Direct`, see `direct.rs`) or a tokio-tungstenite IO thread
-//! (`Threaded`, see `threaded.rs`).
+//! tested without sockets). The socket belongs to the `link` of the configured
+//! [`crate::Transport`].
 
-use crate::pacing::{wait_until, Histogram, Schedule};
+use crate::config::{CommandWait, GatewayConfig, LOCKSTEP_WAIT};
+use crate::error::GatewayError;
+use crate::fault::FaultLatch;
+use crate::link::{self, authority, Ctl, Link, StopKind};
+use crate::pacing::{wait_until, Schedule};
 use crate::rig::{Overrun, Rig};
 use crate::safety::Safety;
-use sea_protocol::gateway::{Cmd, GatewayToServer, Meas, RigFault, RunInfo, MAX_FAULT_MESSAGE};
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering::Relaxed};
-use std::sync::mpsc::{self, RecvTimeoutError};
+use crate::stats::Stats;
+use sea_protocol::gateway::{Cmd, Meas};
+use std::sync::atomic::{AtomicU8, Ordering::Relaxed};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
-use tokio::sync::{mpsc as tmpsc, watch};
+use tokio::sync::watch;
 
 /// A CatchUp rig more than this many samples behind resynchronises (skips).
 const CATCH_UP_WINDOW: u64 = 2000;
-/// In [`CommandWait::Lockstep`], how long a sample waits for its command.
-pub const LOCKSTEP_WAIT: Duration = Duration::from_secs(1);
-
-/// How long the pacing thread waits for the command of a sample.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum CommandWait {
-    /// Real time: until the next tick (the rule: hold the last torque for at most one
-    /// sample, then zero).
-    #[default]
-    OneSample,
-    /// Simulation only: wait up to [`LOCKSTEP_WAIT`] for each command, so that a stall of the
-    /// machine (or a slow debug build) does not change the simulated run: the simulated world
-    /// waits for the controller. The watchdog then counts samples only. Refused for rigs that
-    /// skip ticks (hardware).
-    Lockstep,
-}
-
-/// Where and how to connect.
-#[derive(Debug, Clone)]
-pub struct GatewayConfig {
-    /// Server endpoint, `ws://host:port/ws/gateway`.
-    pub url: String,
-    /// Gateway token, if the server requires one.
-    pub token: Option<String>,
-    /// Reconnect after the connection is lost.
-    pub reconnect: bool,
-    /// Longest wait between reconnection attempts.
-    pub max_backoff: Duration,
-    /// How long to wait for each command.
-    pub command_wait: CommandWait,
-    /// Who owns the socket.
-    pub transport: Transport,
-    /// Told to the server in the hello; set by [`spawn`] from [`Rig::controller_on_device`].
-    pub controller_on_device: bool,
-    /// Told to the server in the hello; set by [`spawn`] from [`Rig::default_mode`].
-    pub default_mode: Option<sea_protocol::gateway::RunMode>,
-}
-
-/// Who owns the WebSocket.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Transport {
-    /// The pacing thread itself, with blocking tungstenite (the protocol core of
-    /// tokio-tungstenite) and a connector thread for (re)connecting: no thread handoff in the
-    /// loop. `loop-bench` measured p50 ~40 us here against ~120 us for [`Transport::Threaded`].
-    #[default]
-    Direct,
-    /// A tokio-tungstenite IO thread; the pacing thread talks to it through channels and never
-    /// touches the network (two thread handoffs per sample).
-    Threaded,
-}
-
-impl GatewayConfig {
-    /// Defaults for `url`: reconnect with backoff up to 2 s, real-time command wait.
-    pub fn new(url: &str) -> Self {
-        Self {
-            url: url.to_string(),
-            token: None,
-            reconnect: true,
-            max_backoff: Duration::from_secs(2),
-            command_wait: CommandWait::OneSample,
-            transport: Transport::Direct,
-            controller_on_device: false,
-            default_mode: None,
-        }
-    }
-}
-
-/// Counters shared with whoever runs the gateway (all cumulative).
-#[derive(Debug, Default)]
-pub struct Stats {
-    /// Ticks run.
-    pub samples: AtomicU64,
-    /// Valid commands applied.
-    pub cmds: AtomicU64,
-    /// Samples whose command did not arrive in time while connected.
-    pub missed: AtomicU64,
-    /// Ticks the pacing thread woke up more than half a sample late.
-    pub late: AtomicU64,
-    /// Commands that arrived after their sample (discarded).
-    pub stale_cmds: AtomicU64,
-    /// Watchdog trips (enabled rig switched off for lack of commands).
-    pub watchdog_trips: AtomicU64,
-    /// Longest run of consecutive samples with non-zero torque and no fresh command (safety
-    /// invariant: at most 1).
-    pub max_unconfirmed_nonzero: AtomicU64,
-    /// Torque applied in the last sample (f64 bits).
-    pub torque_bits: AtomicU64,
-    /// Rig power stage on.
-    pub enabled: AtomicBool,
-    /// Connected to the server (after welcome).
-    pub connected: AtomicBool,
-    /// Successful connections so far.
-    pub connections: AtomicU64,
-    /// `error` messages received from the server.
-    pub server_errors: AtomicU64,
-    /// Frames from the server that did not parse (discarded).
-    pub bad_frames: AtomicU64,
-    /// Last sequence number sent.
-    pub last_seq: AtomicU64,
-    /// Sequence number of the last valid command applied (the last sample the server answered).
-    pub last_cmd_seq: AtomicU64,
-    /// Ticks skipped after a stall (sequence gaps), for rigs that skip.
-    pub skipped: AtomicU64,
-    /// Samples whose command was not applied by the sample's nominal deadline (the next tick of
-    /// the ideal schedule), plus skipped ticks: the real-time figure, whatever the wait policy.
-    pub deadline_missed: AtomicU64,
-    /// Rig errors (a failed read, write or switch), each one a gateway fault.
-    pub rig_faults: AtomicU64,
-    /// A rig fault is latched: zero torque, rig off, until the server answers `enable: false`.
-    pub faulted: AtomicBool,
-    /// The rig's link counters as last read (a serial rig's; `None` for a rig without a link).
-    pub link: std::sync::Mutex<Option<sea_protocol::gateway::LinkCounters>>,
-    /// Round trip measurement sent -> its command back on the pacing thread.
-    pub rtt: Histogram,
-    /// How late the pacing thread woke up after each tick's deadline.
-    pub wake_late: Histogram,
-}
-
-impl Stats {
-    /// Torque applied in the last sample, N m.
-    pub fn torque_nm(&self) -> f64 {
-        f64::from_bits(self.torque_bits.load(Relaxed))
-    }
-
-    /// The rig's link counters as last read.
-    pub fn link(&self) -> Option<sea_protocol::gateway::LinkCounters> {
-        *self.link.lock().unwrap_or_else(|p| p.into_inner())
-    }
-}
-
 /// The schedule of `ts` on which tick `k + 1` is one period after `now` (a rig call that
 /// failed took the time in between: no sample was taken, so none is owed).
 fn rebased(now: Instant, k: u64, ts: Duration) -> Option<Schedule> {
     now.checked_sub(Duration::from_nanos(k.saturating_mul(ts.as_nanos() as u64)))
         .map(|t0| Schedule::new(t0, ts))
-}
-
-/// What the pacing thread hears from its link to the server.
-pub(crate) enum Ctl {
-    Cmd(Cmd),
-    Run(RunInfo),
-    Connected,
-    Disconnected,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum StopKind {
-    Running,
-    Graceful,
-    Kill,
-}
-
-impl StopKind {
-    fn from_u8(v: u8) -> Self {
-        match v {
-            0 => StopKind::Running,
-            1 => StopKind::Graceful,
-            _ => StopKind::Kill,
-        }
-    }
-}
-
-/// The pacing thread's side of the connection.
-pub(crate) trait Link {
-    /// Sends a measurement; false if there is no connection.
-    fn send(&mut self, m: &Meas) -> bool;
-    /// Reports a rig fault; false if there is no connection.
-    fn send_fault(&mut self, f: &RigFault) -> bool;
-    /// Next event, waiting at most `timeout` (zero: only what is already there).
-    fn recv(&mut self, timeout: Duration) -> Option<Ctl>;
-    /// The pacing thread is stopping.
-    fn stop(&mut self, kind: StopKind);
-}
-
-/// Threaded transport: the IO thread owns the socket.
-struct ThreadedLink {
-    meas_tx: tmpsc::UnboundedSender<GatewayToServer>,
-    ctl_rx: mpsc::Receiver<Ctl>,
-}
-
-impl Link for ThreadedLink {
-    fn send(&mut self, m: &Meas) -> bool {
-        self.meas_tx.send(GatewayToServer::Meas(*m)).is_ok()
-    }
-    fn send_fault(&mut self, f: &RigFault) -> bool {
-        self.meas_tx.send(GatewayToServer::Fault(f.clone())).is_ok()
-    }
-    fn recv(&mut self, timeout: Duration) -> Option<Ctl> {
-        match self.ctl_rx.recv_timeout(timeout) {
-            Ok(c) => Some(c),
-            Err(RecvTimeoutError::Timeout) | Err(RecvTimeoutError::Disconnected) => None,
-        }
-    }
-    fn stop(&mut self, _kind: StopKind) {}
 }
 
 /// A running gateway (pacing thread + IO or connector thread).
@@ -223,11 +37,13 @@ pub struct Gateway {
 }
 
 /// Starts the gateway for `rig`.
-pub fn spawn(mut cfg: GatewayConfig, rig: Box<dyn Rig>) -> anyhow::Result<Gateway> {
+pub fn spawn(mut cfg: GatewayConfig, rig: Box<dyn Rig>) -> Result<Gateway, GatewayError> {
     cfg.controller_on_device = rig.controller_on_device();
     cfg.default_mode = Some(rig.default_mode());
     if cfg.command_wait == CommandWait::Lockstep && rig.overrun() != Overrun::CatchUp {
-        anyhow::bail!("lockstep command wait is for simulated, host-clocked rigs only");
+        return Err(GatewayError::Config(
+            "lockstep command wait is for simulated, host-clocked rigs only".into(),
+        ));
     }
     authority(&cfg.url)?;
     let stats = Arc::new(Stats::default());
@@ -235,29 +51,7 @@ pub fn spawn(mut cfg: GatewayConfig, rig: Box<dyn Rig>) -> anyhow::Result<Gatewa
     let (stop_io, stop_rx) = watch::channel(StopKind::Running);
     let info = rig.info();
     let wait = cfg.command_wait;
-    let (link, io): (Box<dyn Link + Send>, JoinHandle<()>) = match cfg.transport {
-        Transport::Threaded => {
-            let (ctl_tx, ctl_rx) = mpsc::channel();
-            let (meas_tx, meas_rx) = tmpsc::unbounded_channel();
-            let stats = stats.clone();
-            let io = std::thread::Builder::new()
-                .name("sea-gw-io".into())
-                .spawn(move || {
-                    let rt = tokio::runtime::Builder::new_current_thread()
-                        .enable_all()
-                        .build()
-                        .expect("tokio runtime");
-                    rt.block_on(crate::threaded::io_loop(
-                        cfg, info, meas_rx, ctl_tx, stats, stop_rx,
-                    ));
-                })?;
-            (Box::new(ThreadedLink { meas_tx, ctl_rx }), io)
-        }
-        Transport::Direct => {
-            let (link, connector) = crate::direct::start(cfg, info, stats.clone(), stop.clone())?;
-            (Box::new(link), connector)
-        }
-    };
+    let (link, io) = link::start(cfg, info, stats.clone(), stop.clone(), stop_rx)?;
     let rt = {
         let (stats, stop) = (stats.clone(), stop.clone());
         std::thread::Builder::new()
@@ -544,90 +338,9 @@ fn pacing_loop(
     stats.enabled.store(false, Relaxed);
 }
 
-/// The gateway's rig-fault latch: set by any rig error, reported to the server once per
-/// connection, cleared only by a command with `enable: false` for a later sample than the fault
-/// (the server has faulted its drive and an operator must reset it before enabling again).
-#[derive(Debug, Default)]
-struct FaultLatch {
-    active: Option<RigFault>,
-    reported: bool,
-}
-
-impl FaultLatch {
-    /// A rig call failed at `seq`: zero torque and power stage off (their own errors ignored,
-    /// there is nothing more to do), latched and counted once.
-    fn trip(&mut self, rig: &mut dyn Rig, stats: &Stats, seq: u64, e: &anyhow::Error) {
-        let _ = rig.write_torque(0.0);
-        let _ = rig.disable();
-        if self.active.is_none() {
-            stats.rig_faults.fetch_add(1, Relaxed);
-            self.active = Some(RigFault {
-                seq,
-                message: fault_message(e),
-            });
-            self.reported = false;
-        }
-    }
-
-    /// Sends the latched fault if it has not been sent on this connection.
-    fn report(&mut self, link: &mut dyn Link) {
-        if let (Some(f), false) = (&self.active, self.reported) {
-            self.reported = link.send_fault(f);
-        }
-    }
-
-    /// A command arrived: `enable: false` after the reported fault clears it.
-    fn acknowledge(&mut self, c: &Cmd) {
-        if self
-            .active
-            .as_ref()
-            .is_some_and(|f| self.reported && !c.enable && c.seq > f.seq)
-        {
-            self.active = None;
-            self.reported = false;
-        }
-    }
-}
-
-/// `e` as a protocol fault message: printable, 1..=[`MAX_FAULT_MESSAGE`] characters.
-fn fault_message(e: &anyhow::Error) -> String {
-    let s: String = format!("rig: {e:#}")
-        .chars()
-        .map(|c| if c.is_control() { ' ' } else { c })
-        .take(MAX_FAULT_MESSAGE)
-        .collect();
-    s
-}
-
-/// `host:port` of a `ws://` URL.
-pub(crate) fn authority(url: &str) -> anyhow::Result<String> {
-    let rest = url
-        .strip_prefix("ws://")
-        .ok_or_else(|| anyhow::anyhow!("only ws:// URLs are supported: {url}"))?;
-    let auth = rest.split('/').next().unwrap_or_default();
-    if auth.is_empty() {
-        anyhow::bail!("no host in {url}");
-    }
-    Ok(if auth.contains(':') {
-        auth.to_string()
-    } else {
-        format!("{auth}:80")
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn authority_of_urls() {
-        assert_eq!(
-            authority("ws://127.0.0.1:8080/ws/gateway").unwrap(),
-            "127.0.0.1:8080"
-        );
-        assert_eq!(authority("ws://localhost/ws").unwrap(), "localhost:80");
-        assert!(authority("wss://x/y").is_err());
-    }
 
     /// With no server, the gateway paces, applies zero torque and keeps the rig disabled.
     #[test]

@@ -12,12 +12,11 @@
 //! stage off, reports `fault` to the server (which faults the drive) and keeps the rig disabled
 //! until the server has answered with `enable: false`. A rig never has to retry by itself.
 
-use anyhow::Context;
+pub use crate::error::RigError;
 use sea_core::experiment::{external_torque, Disturbance};
-use sea_core::plant::{ExternalTorque, PlantConfig, TruthPlant};
+use sea_core::plant::{rad_to_counts, ExternalTorque, PlantConfig, TruthPlant};
 use sea_core::Experiment;
-use sea_protocol::gateway::{RigInfo, RigKind, RunInfo};
-use std::f64::consts::PI;
+use sea_protocol::gateway::{DeviceOut, LinkCounters, RigInfo, RigKind, RunInfo, RunMode};
 
 /// Encoder counts of one read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -68,15 +67,15 @@ pub trait Rig: Send {
     }
     /// The mode of a run that names none (told to the server in the hello). Default: on the
     /// device if the rig offers it.
-    fn default_mode(&self) -> sea_protocol::gateway::RunMode {
+    fn default_mode(&self) -> RunMode {
         if self.controller_on_device() {
-            sea_protocol::gateway::RunMode::OnDevice
+            RunMode::OnDevice
         } else {
-            sea_protocol::gateway::RunMode::HostInTheLoop
+            RunMode::HostInTheLoop
         }
     }
     /// Controller-on-device: what the device computed for the sample just read.
-    fn device_out(&mut self) -> Option<sea_protocol::gateway::DeviceOut> {
+    fn device_out(&mut self) -> Option<DeviceOut> {
         None
     }
     /// See [`Overrun`].
@@ -97,7 +96,7 @@ pub trait Rig: Send {
     }
     /// The counters of the rig's link to its hardware (a serial device's), shown in the
     /// gateway's log line and sent to the server. Default: none.
-    fn link_counters(&self) -> Option<sea_protocol::gateway::LinkCounters> {
+    fn link_counters(&self) -> Option<LinkCounters> {
         None
     }
 }
@@ -123,7 +122,7 @@ impl SimRig {
         ts_s: f64,
         torque_limit_nm: f64,
         watchdog_s: f64,
-    ) -> anyhow::Result<Self> {
+    ) -> Result<Self, RigError> {
         let mut cfg = plant.clone();
         if cfg.motor_counts_per_rev == 0 {
             cfg.motor_counts_per_rev = 8192;
@@ -143,9 +142,9 @@ impl SimRig {
             firmware: Some(concat!("sea-gateway ", env!("CARGO_PKG_VERSION")).to_string()),
         };
         use sea_protocol::Validate;
-        info.validate()
-            .map_err(|e| anyhow::anyhow!("{}", e.message))?;
-        let plant = TruthPlant::new(&cfg).context("plant config")?;
+        info.validate().map_err(|e| RigError::Config(e.message))?;
+        let plant =
+            TruthPlant::new(&cfg).map_err(|e| RigError::Config(format!("plant config: {e}")))?;
         Ok(Self {
             plant,
             info,
@@ -158,7 +157,7 @@ impl SimRig {
     }
 
     /// A simulated rig with the truth plant, sample time and torque limit of experiment `e`.
-    pub fn from_experiment(e: &Experiment, watchdog_s: f64) -> anyhow::Result<Self> {
+    pub fn from_experiment(e: &Experiment, watchdog_s: f64) -> Result<Self, RigError> {
         Self::new(
             &e.plant,
             &format!("sim-{}", e.name),
@@ -189,10 +188,6 @@ impl SimRig {
     }
 }
 
-fn to_counts(q: f64, counts_per_rev: u32) -> i64 {
-    (q * counts_per_rev as f64 / (2.0 * PI)).round() as i64
-}
-
 impl Rig for SimRig {
     fn info(&self) -> RigInfo {
         self.info.clone()
@@ -211,8 +206,8 @@ impl Rig for SimRig {
         self.prev_seq = Some(seq);
         let s = self.plant.sense();
         Ok(Counts {
-            q1: to_counts(s.q1, self.info.motor_counts_per_rev),
-            q2: to_counts(s.q2, self.info.link_counts_per_rev),
+            q1: rad_to_counts(s.q1, self.info.motor_counts_per_rev),
+            q2: rad_to_counts(s.q2, self.info.link_counts_per_rev),
         })
     }
 
@@ -256,8 +251,9 @@ mod tests {
         };
         let mut r = SimRig::new(&cfg, "t", 5e-4, 0.2, 0.01).unwrap();
         let c = r.read_counts(0).unwrap();
-        assert_eq!(c.q1, (0.1 * 8192.0 / (2.0 * PI)).round() as i64);
-        assert_eq!(c.q2, (0.05 * 4096.0 / (2.0 * PI)).round() as i64);
+        let pi = std::f64::consts::PI;
+        assert_eq!(c.q1, (0.1 * 8192.0 / (2.0 * pi)).round() as i64);
+        assert_eq!(c.q2, (0.05 * 4096.0 / (2.0 * pi)).round() as i64);
         r.enable().unwrap();
         r.write_torque(0.01).unwrap();
         let x0 = r.plant().state();

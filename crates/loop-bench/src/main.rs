@@ -14,8 +14,8 @@
 //! IO thread -> its command back on the pacing thread.
 
 use futures_util::{SinkExt, StreamExt};
-use sea_gateway::client::Stats;
 use sea_gateway::pacing::{wait_until, Histogram, Schedule};
+use sea_gateway::Stats;
 use sea_gateway::{GatewayConfig, SimRig};
 use sea_server::{Config, ServerHandle};
 use serde_json::json;

@@ -7,7 +7,7 @@
 //! `cargo run --release -p sea-server --example foxglove_load -- [SECONDS] [N...]`
 
 use futures_util::{SinkExt, StreamExt};
-use sea_gateway::client::CommandWait;
+use sea_gateway::CommandWait;
 use sea_gateway::{GatewayConfig, SimRig};
 use sea_server::{Config, ServerHandle};
 use std::sync::atomic::{AtomicU64, Ordering::Relaxed};

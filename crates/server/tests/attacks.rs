@@ -6,7 +6,7 @@ mod common;
 
 use common::*;
 use futures_util::{SinkExt, StreamExt};
-use sea_gateway::client::CommandWait;
+use sea_gateway::CommandWait;
 use serde_json::json;
 use std::sync::atomic::Ordering::Relaxed;
 use std::time::Duration;

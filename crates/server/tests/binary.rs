@@ -108,7 +108,7 @@ fn kill_9_mid_run_loses_little_and_the_run_is_repaired() {
     let mut cfg = sea_gateway::GatewayConfig::new(&format!("ws://{addr}/ws/gateway"));
     cfg.token = Some("gateway-secret-1".into());
     cfg.reconnect = false;
-    cfg.command_wait = sea_gateway::client::CommandWait::Lockstep;
+    cfg.command_wait = sea_gateway::CommandWait::Lockstep;
     let gw = sea_gateway::spawn(cfg, Box::new(rig)).unwrap();
     let st = gw.stats().clone();
     use std::sync::atomic::Ordering::Relaxed;

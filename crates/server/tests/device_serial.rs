@@ -8,9 +8,9 @@ mod common;
 
 use common::*;
 use sea_core::{Experiment, Simulation};
-use sea_gateway::client::CommandWait;
 use sea_gateway::emulated::{EmuConfig, EmulatedDevice};
 use sea_gateway::serial::SerialSpec;
+use sea_gateway::CommandWait;
 use sea_gateway::{Gateway, GatewayConfig, SerialRig, SerialRigConfig};
 use sea_server::ServerHandle;
 use serde_json::json;

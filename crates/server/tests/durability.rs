@@ -4,7 +4,7 @@
 mod common;
 
 use common::{block_on, http_get, server, Ui};
-use sea_gateway::client::CommandWait;
+use sea_gateway::CommandWait;
 
 /// The header `name` of an HTTP response (lower-cased name), if present.
 fn header<'a>(resp: &'a str, name: &str) -> Option<&'a str> {

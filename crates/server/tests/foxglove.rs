@@ -7,7 +7,7 @@ mod common;
 
 use common::{block_on, gateway, server, short_fig4, Ui};
 use futures_util::{SinkExt, StreamExt};
-use sea_gateway::client::CommandWait;
+use sea_gateway::CommandWait;
 use serde_json::{json, Value};
 use std::time::Duration;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;

@@ -5,7 +5,7 @@
 mod common;
 
 use common::*;
-use sea_gateway::client::CommandWait;
+use sea_gateway::CommandWait;
 use serde_json::json;
 use std::sync::mpsc;
 use std::time::Duration;

@@ -10,8 +10,8 @@ mod common;
 
 use common::*;
 use sea_core::{Experiment, Simulation};
-use sea_gateway::client::CommandWait;
 use sea_gateway::serial::{DeviceEvent, DeviceLink, LinkStats, SerialSpec};
+use sea_gateway::CommandWait;
 use sea_gateway::{SerialRig, SerialRigConfig};
 use serde_json::json;
 use std::sync::Arc;

@@ -4,7 +4,7 @@
 use futures_util::{SinkExt, StreamExt};
 use sea_core::reference::Reference;
 use sea_core::Experiment;
-use sea_gateway::client::CommandWait;
+use sea_gateway::CommandWait;
 use sea_gateway::{Gateway, GatewayConfig, SimRig};
 use sea_server::{Config, ServerHandle};
 use serde_json::{json, Value};

@@ -1,57 +1,88 @@
 //! Threaded transport: a tokio-tungstenite IO thread owns the socket; the pacing thread talks
-//! to it through channels ([`crate::pacing_loop::Transport::Threaded`]).
+//! to it through channels ([`crate::Transport::Threaded`]).
 
-use crate::pacing_loop::{authority, Ctl, GatewayConfig, Stats, StopKind};
+use super::{authority, closed, hello, welcomed, ws_config, Ctl, Link, StopKind};
+use crate::config::GatewayConfig;
+use crate::error::LinkError;
+use crate::stats::Stats;
 use futures_util::{SinkExt, StreamExt};
-use sea_protocol::gateway::{GatewayHello, GatewayToServer, RigInfo, ServerToGateway};
-use sea_protocol::{parse, MAX_TRANSPORT_FRAME, PROTOCOL_VERSION};
+use sea_protocol::gateway::{GatewayToServer, Meas, RigFault, RigInfo, ServerToGateway};
+use sea_protocol::{parse, MAX_TRANSPORT_FRAME};
 use std::sync::atomic::Ordering::Relaxed;
-use std::sync::mpsc;
+use std::sync::mpsc::{self, RecvTimeoutError};
 use std::sync::Arc;
+use std::thread::JoinHandle;
 use std::time::Duration;
 use tokio::sync::{mpsc as tmpsc, watch};
-use tokio_tungstenite::tungstenite::protocol::WebSocketConfig;
 use tokio_tungstenite::tungstenite::Message;
 
 type Ws = tokio_tungstenite::WebSocketStream<tokio::net::TcpStream>;
 
-async fn connect(cfg: &GatewayConfig, info: &RigInfo) -> anyhow::Result<Ws> {
-    let stream = tokio::net::TcpStream::connect(authority(&cfg.url)?).await?;
+/// The pacing thread's end: channels to and from the IO thread.
+pub(super) struct ThreadedLink {
+    meas_tx: tmpsc::UnboundedSender<GatewayToServer>,
+    ctl_rx: mpsc::Receiver<Ctl>,
+}
+
+impl Link for ThreadedLink {
+    fn send(&mut self, m: &Meas) -> bool {
+        self.meas_tx.send(GatewayToServer::Meas(*m)).is_ok()
+    }
+    fn send_fault(&mut self, f: &RigFault) -> bool {
+        self.meas_tx.send(GatewayToServer::Fault(f.clone())).is_ok()
+    }
+    fn recv(&mut self, timeout: Duration) -> Option<Ctl> {
+        match self.ctl_rx.recv_timeout(timeout) {
+            Ok(c) => Some(c),
+            Err(RecvTimeoutError::Timeout) | Err(RecvTimeoutError::Disconnected) => None,
+        }
+    }
+    fn stop(&mut self, _kind: StopKind) {}
+}
+
+/// Starts the IO thread (its own current-thread tokio runtime).
+pub(super) fn start(
+    cfg: GatewayConfig,
+    info: RigInfo,
+    stats: Arc<Stats>,
+    stop_rx: watch::Receiver<StopKind>,
+) -> std::io::Result<(ThreadedLink, JoinHandle<()>)> {
+    let (ctl_tx, ctl_rx) = mpsc::channel();
+    let (meas_tx, meas_rx) = tmpsc::unbounded_channel();
+    let io = std::thread::Builder::new()
+        .name("sea-gw-io".into())
+        .spawn(move || {
+            let rt = tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .expect("tokio runtime");
+            rt.block_on(io_loop(cfg, info, meas_rx, ctl_tx, stats, stop_rx));
+        })?;
+    Ok((ThreadedLink { meas_tx, ctl_rx }, io))
+}
+
+async fn connect(cfg: &GatewayConfig, info: &RigInfo) -> Result<Ws, LinkError> {
+    let addr = authority(&cfg.url).map_err(|e| LinkError::Url(e.to_string()))?;
+    let stream = tokio::net::TcpStream::connect(addr).await?;
     stream.set_nodelay(true)?;
-    let wcfg = WebSocketConfig::default()
-        .max_message_size(Some(MAX_TRANSPORT_FRAME))
-        .max_frame_size(Some(MAX_TRANSPORT_FRAME));
     let (mut ws, _) =
-        tokio_tungstenite::client_async_with_config(cfg.url.as_str(), stream, Some(wcfg)).await?;
-    let hello = GatewayToServer::Hello(GatewayHello {
-        protocol: PROTOCOL_VERSION,
-        token: cfg.token.clone(),
-        rig: info.clone(),
-        controller_on_device: cfg.controller_on_device,
-        default_mode: cfg.default_mode,
-    });
-    ws.send(Message::Text(serde_json::to_string(&hello)?.into()))
-        .await?;
+        tokio_tungstenite::client_async_with_config(cfg.url.as_str(), stream, Some(ws_config()))
+            .await?;
+    ws.send(hello(cfg, info)?).await?;
     loop {
         match ws.next().await {
-            Some(Ok(Message::Text(t))) => {
-                match parse::<ServerToGateway>(t.as_str(), MAX_TRANSPORT_FRAME) {
-                    Ok(ServerToGateway::Welcome(_)) => return Ok(ws),
-                    Ok(ServerToGateway::Error(e)) => {
-                        anyhow::bail!("server refused: {:?}: {}", e.code, e.message)
-                    }
-                    Ok(other) => anyhow::bail!("expected welcome, got {other:?}"),
-                    Err(e) => anyhow::bail!("bad welcome: {e}"),
+            Some(Ok(m)) => {
+                if welcomed(&m)? {
+                    return Ok(ws);
                 }
             }
-            Some(Ok(Message::Close(_))) | None => anyhow::bail!("closed during handshake"),
-            Some(Ok(_)) => {}
+            None => return Err(closed()),
             Some(Err(e)) => return Err(e.into()),
         }
     }
 }
 
-pub(crate) async fn io_loop(
+async fn io_loop(
     cfg: GatewayConfig,
     info: RigInfo,
     mut meas_rx: tmpsc::UnboundedReceiver<GatewayToServer>,
@@ -65,7 +96,7 @@ pub(crate) async fn io_loop(
             return;
         }
         let attempt = tokio::select! {
-            r = tokio::time::timeout(Duration::from_secs(3), connect(&cfg, &info)) => r.map_err(anyhow::Error::from).and_then(|r| r),
+            r = tokio::time::timeout(Duration::from_secs(3), connect(&cfg, &info)) => r.map_err(|_| LinkError::Timeout).and_then(|r| r),
             _ = stop.changed() => return,
         };
         match attempt {

@@ -9,58 +9,21 @@
 //! so [`EmulatedDevice::unplug`] / [`EmulatedDevice::replug`] behave like a USB cable: the
 //! gateway's port fails, and the same path works again after the replug.
 
-use crate::emulated_fw::Firmware;
-use anyhow::Context;
+mod firmware;
+mod stats;
+
+pub use crate::error::EmuError;
+use firmware::Firmware;
+pub use firmware::{emulated_firmware_version, EmuConfig};
 use sea_core::Experiment;
 use serialport::{SerialPort, TTYPort};
+pub use stats::EmuStats;
 use std::io::{ErrorKind, Read, Write};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, AtomicU8, Ordering::Relaxed};
+use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
-
-pub use crate::emulated_fw::{emulated_firmware_version, EmuConfig};
-
-/// What the emulated device exposes to tests (cumulative).
-#[derive(Debug, Default)]
-pub struct EmuStats {
-    /// Torque the board applies now (f64 bits; zero while the power stage is off).
-    pub torque_bits: AtomicU64,
-    /// Power stage on.
-    pub powered: AtomicBool,
-    /// Device state (`DeviceState as u8`).
-    pub state: AtomicU8,
-    /// Ticks run.
-    pub ticks: AtomicU64,
-    /// Faults entered.
-    pub faults: AtomicU64,
-    /// Watchdog trips.
-    pub watchdog_trips: AtomicU64,
-    /// Frames dropped by the device's decoder.
-    pub rx_errors: AtomicU64,
-    /// Valid frames received.
-    pub rx_frames: AtomicU64,
-    /// Telemetry samples sent.
-    pub telemetry: AtomicU64,
-    /// Runs completed.
-    pub runs: AtomicU64,
-    /// Times the cable was plugged in (1 after spawn).
-    pub plugs: AtomicU64,
-    /// Writes dropped because the host stopped reading (the queue to the pty was full).
-    pub tx_dropped: AtomicU64,
-    /// Test knob: the device computes but answers nothing.
-    pub mute: AtomicBool,
-    /// Test knob: extra telemetry frames written per loop (a flooding device).
-    pub flood: AtomicU32,
-}
-
-impl EmuStats {
-    /// Torque applied now, N m.
-    pub fn torque_nm(&self) -> f64 {
-        f64::from_bits(self.torque_bits.load(Relaxed))
-    }
-}
 
 /// A running emulated device.
 pub struct EmulatedDevice {
@@ -74,7 +37,7 @@ pub struct EmulatedDevice {
 impl EmulatedDevice {
     /// Starts the device for experiment `e` (plant, disturbances, encoders, Ts, torque limit)
     /// with its pseudo-terminal reachable at `link` (a symlink, replaced if it exists).
-    pub fn spawn(e: &Experiment, cfg: EmuConfig, link: &Path) -> anyhow::Result<Self> {
+    pub fn spawn(e: &Experiment, cfg: EmuConfig, link: &Path) -> Result<Self, EmuError> {
         let fw = Firmware::new(e, cfg)?;
         let stats = Arc::new(EmuStats::default());
         let plugged = Arc::new(AtomicBool::new(true));
@@ -90,7 +53,8 @@ impl EmulatedDevice {
             );
             std::thread::Builder::new()
                 .name("sea-device-emu".into())
-                .spawn(move || run(fw, port, link, stats, plugged, stop))?
+                .spawn(move || run(fw, port, link, stats, plugged, stop))
+                .map_err(|e| EmuError::Pty(format!("device thread: {e}")))?
         };
         Ok(Self {
             path: link.to_path_buf(),
@@ -167,15 +131,22 @@ impl Drop for Cable {
     }
 }
 
-fn plug(link: &Path) -> anyhow::Result<Cable> {
-    let (mut master, slave) = TTYPort::pair().context("openpty")?;
-    master.set_timeout(Duration::from_millis(1))?;
-    let name = slave.name().context("the pseudo-terminal has no name")?;
+fn plug(link: &Path) -> Result<Cable, EmuError> {
+    let pty = |what: &str, e: &dyn std::fmt::Display| EmuError::Pty(format!("{what}: {e}"));
+    let (mut master, slave) = TTYPort::pair().map_err(|e| pty("openpty", &e))?;
+    master
+        .set_timeout(Duration::from_millis(1))
+        .map_err(|e| pty("pty timeout", &e))?;
+    let name = slave
+        .name()
+        .ok_or_else(|| EmuError::Pty("the pseudo-terminal has no name".into()))?;
     let _ = std::fs::remove_file(link);
     std::os::unix::fs::symlink(&name, link)
-        .with_context(|| format!("symlink {} -> {name}", link.display()))?;
+        .map_err(|e| pty(&format!("symlink {} -> {name}", link.display()), &e))?;
     let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<u8>>(256);
-    let mut w = master.try_clone_native()?;
+    let mut w = master
+        .try_clone_native()
+        .map_err(|e| pty("pty clone", &e))?;
     let alive = Arc::new(AtomicBool::new(true));
     let still = alive.clone();
     // Not joined: it ends when the cable is unplugged (its queue closes or `alive` drops; it
@@ -204,7 +175,8 @@ fn plug(link: &Path) -> anyhow::Result<Cable> {
                     }
                 }
             }
-        })?;
+        })
+        .map_err(|e| pty("writer thread", &e))?;
     Ok(Cable {
         master,
         _slave: slave,

@@ -3,7 +3,8 @@
 //! ([`SimWorld`]) with a wall clock. This file only wires it to the pty loop of
 //! [`crate::emulated`]: bytes in, frames out, the free-running clock, and the counters tests read.
 
-use crate::emulated::EmuStats;
+use super::stats::EmuStats;
+use crate::error::EmuError;
 use sea_core::Experiment;
 use sea_device::sim::SimWorld;
 use sea_device::{Board, BoardError, Counts, Device, DeviceConfig, FirmwareConfig};
@@ -75,7 +76,7 @@ impl Board for EmuBoard {
     }
 }
 
-pub(crate) struct Firmware {
+pub(super) struct Firmware {
     fw: Box<sea_device::Firmware<EmuBoard, RING>>,
     ts_s: f64,
     free_clock_ppm: Option<f64>,
@@ -87,7 +88,7 @@ pub(crate) struct Firmware {
 }
 
 impl Firmware {
-    pub(crate) fn new(e: &Experiment, cfg: EmuConfig) -> anyhow::Result<Self> {
+    pub(super) fn new(e: &Experiment, cfg: EmuConfig) -> Result<Self, EmuError> {
         let mut p = e.plant.clone();
         if p.motor_counts_per_rev == 0 {
             p.motor_counts_per_rev = 8192;
@@ -99,9 +100,12 @@ impl Firmware {
             .iter()
             .any(|d| d.side == sea_core::experiment::Side::Motor)
         {
-            anyhow::bail!("the emulated device plays link-side disturbances only");
+            return Err(EmuError::Config(
+                "the emulated device plays link-side disturbances only".into(),
+            ));
         }
-        let world = SimWorld::new(&p, &e.disturbances, e.controller.ts_s)?;
+        let world = SimWorld::new(&p, &e.disturbances, e.controller.ts_s)
+            .map_err(|e| EmuError::Config(e.to_string()))?;
         let dcfg = DeviceConfig {
             ts_s: e.controller.ts_s,
             motor_counts_per_rev: p.motor_counts_per_rev,
@@ -115,7 +119,8 @@ impl Firmware {
             world,
             t0: Instant::now(),
         };
-        let dev = Device::new(board, dcfg).map_err(|e| anyhow::anyhow!("device: {e:?}"))?;
+        let dev =
+            Device::new(board, dcfg).map_err(|e| EmuError::Config(format!("device: {e:?}")))?;
         let mut fc = FirmwareConfig::new(&cfg.device_id, emulated_firmware_version());
         fc.protocol = cfg.protocol;
         fc.host_clocked = cfg.free_clock_ppm.is_none();
@@ -148,14 +153,14 @@ impl Firmware {
     }
 
     /// Bytes from the host.
-    pub(crate) fn feed(&mut self, bytes: &[u8], out: &mut Vec<u8>, stats: &EmuStats) {
+    pub(super) fn feed(&mut self, bytes: &[u8], out: &mut Vec<u8>, stats: &EmuStats) {
         self.fw.receive(bytes, out);
         self.publish(stats);
     }
 
     /// Between reads, a host-clocked device checks its watchdog on its own clock (and, once
     /// tripped, samples by itself as a timer-driven device would).
-    pub(crate) fn idle(&mut self, stats: &EmuStats) {
+    pub(super) fn idle(&mut self, stats: &EmuStats) {
         if self.free_clock_ppm.is_none() {
             self.fw.timer_tick(&mut self.pending);
             self.publish(stats);
@@ -165,7 +170,7 @@ impl Firmware {
     /// A free-running device: every tick its own timer has reached since the last call (its
     /// clock runs `free_clock_ppm` off the host's). Ticks late by a stall of this thread run
     /// back to back: the simulated world does not lose them.
-    pub(crate) fn free_run(&mut self, out: &mut Vec<u8>, stats: &EmuStats) {
+    pub(super) fn free_run(&mut self, out: &mut Vec<u8>, stats: &EmuStats) {
         let Some(ppm) = self.free_clock_ppm else {
             return;
         };
@@ -179,7 +184,7 @@ impl Firmware {
     }
 
     /// Whatever is queued for the host.
-    pub(crate) fn drain(&mut self, out: &mut Vec<u8>) {
+    pub(super) fn drain(&mut self, out: &mut Vec<u8>) {
         // A partial batch leaves with the read: host-clocked ticks come one by one.
         self.fw.flush(out);
         out.append(&mut self.pending);

@@ -12,11 +12,12 @@
 //! long wait (lockstep's 1 s) is a blocking read with a timeout, where the rounding does not
 //! matter and a command wakes the thread at once.
 
-use crate::pacing_loop::{authority, Ctl, GatewayConfig, Link, Stats, StopKind};
-use sea_protocol::gateway::{
-    GatewayHello, GatewayToServer, Meas, RigFault, RigInfo, ServerToGateway,
-};
-use sea_protocol::{parse, MAX_TRANSPORT_FRAME, PROTOCOL_VERSION};
+use super::{authority, hello, welcomed, ws_config, Ctl, Link, StopKind};
+use crate::config::GatewayConfig;
+use crate::error::LinkError;
+use crate::stats::Stats;
+use sea_protocol::gateway::{GatewayToServer, Meas, RigFault, RigInfo, ServerToGateway};
+use sea_protocol::{parse, MAX_TRANSPORT_FRAME};
 use std::collections::VecDeque;
 use std::io::ErrorKind;
 use std::net::{TcpStream, ToSocketAddrs};
@@ -25,7 +26,7 @@ use std::sync::mpsc;
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
-use tokio_tungstenite::tungstenite::{self, protocol::WebSocketConfig, Message, WebSocket};
+use tokio_tungstenite::tungstenite::{self, Message, WebSocket};
 
 /// Frames that cannot be written for longer than this (the server stopped reading) count as a
 /// lost connection.
@@ -47,7 +48,7 @@ pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(2);
 type Ws = WebSocket<TcpStream>;
 
 /// The pacing thread's end.
-pub(crate) struct DirectLink {
+pub(super) struct DirectLink {
     ws: Option<Ws>,
     conn_rx: mpsc::Receiver<Ws>,
     lost_tx: mpsc::Sender<()>,
@@ -59,12 +60,12 @@ pub(crate) struct DirectLink {
 }
 
 /// Starts the connector thread.
-pub(crate) fn start(
+pub(super) fn start(
     cfg: GatewayConfig,
     info: RigInfo,
     stats: Arc<Stats>,
     stop: Arc<AtomicU8>,
-) -> anyhow::Result<(DirectLink, JoinHandle<()>)> {
+) -> std::io::Result<(DirectLink, JoinHandle<()>)> {
     let (conn_tx, conn_rx) = mpsc::channel();
     let (lost_tx, lost_rx) = mpsc::channel();
     let st = stats.clone();
@@ -146,42 +147,21 @@ fn connector_loop(
     }
 }
 
-fn connect(cfg: &GatewayConfig, info: &RigInfo) -> anyhow::Result<Ws> {
-    let addr = authority(&cfg.url)?
+fn connect(cfg: &GatewayConfig, info: &RigInfo) -> Result<Ws, LinkError> {
+    let addr = authority(&cfg.url)
+        .map_err(|e| LinkError::Url(e.to_string()))?
         .to_socket_addrs()?
         .next()
-        .ok_or_else(|| anyhow::anyhow!("cannot resolve {}", cfg.url))?;
+        .ok_or_else(|| LinkError::Url(format!("cannot resolve {}", cfg.url)))?;
     let stream = TcpStream::connect_timeout(&addr, CONNECT_TIMEOUT)?;
     stream.set_nodelay(true)?;
     stream.set_read_timeout(Some(CONNECT_TIMEOUT))?;
     stream.set_write_timeout(Some(CONNECT_TIMEOUT))?;
-    let wcfg = WebSocketConfig::default()
-        .max_message_size(Some(MAX_TRANSPORT_FRAME))
-        .max_frame_size(Some(MAX_TRANSPORT_FRAME));
-    let (mut ws, _) = tungstenite::client::client_with_config(cfg.url.as_str(), stream, Some(wcfg))
-        .map_err(|e| anyhow::anyhow!("handshake: {e}"))?;
-    let hello = GatewayToServer::Hello(GatewayHello {
-        protocol: PROTOCOL_VERSION,
-        token: cfg.token.clone(),
-        rig: info.clone(),
-        controller_on_device: cfg.controller_on_device,
-        default_mode: cfg.default_mode,
-    });
-    ws.send(Message::Text(serde_json::to_string(&hello)?.into()))?;
-    loop {
-        match ws.read()? {
-            Message::Text(t) => match parse::<ServerToGateway>(t.as_str(), MAX_TRANSPORT_FRAME) {
-                Ok(ServerToGateway::Welcome(_)) => break,
-                Ok(ServerToGateway::Error(e)) => {
-                    anyhow::bail!("server refused: {:?}: {}", e.code, e.message)
-                }
-                Ok(other) => anyhow::bail!("expected welcome, got {other:?}"),
-                Err(e) => anyhow::bail!("bad welcome: {e}"),
-            },
-            Message::Close(_) => anyhow::bail!("closed during handshake"),
-            _ => {}
-        }
-    }
+    let (mut ws, _) =
+        tungstenite::client::client_with_config(cfg.url.as_str(), stream, Some(ws_config()))
+            .map_err(|e| LinkError::Handshake(e.to_string()))?;
+    ws.send(hello(cfg, info)?)?;
+    while !welcomed(&ws.read()?)? {}
     ws.get_ref().set_nonblocking(true)?;
     Ok(ws)
 }
