@@ -199,6 +199,15 @@ pub struct DeviceRun {
 }
 
 /// One sample from the gateway.
+///
+/// Three types carry one sample, one per wire, and they stay three: this one is the
+/// gateway -> server JSON of protocol v1 (counts, the gateway's clock, its counters, the device's
+/// output and link counters); `sea_device_protocol::Meas` is the device -> gateway postcard frame
+/// (counts and the applied torque as f64 bits, nothing else: it fits a UART); and
+/// `sea_core::Measurement` is the controller's input, in radians. One type for the two wire ones
+/// would change one of the two formats (field set, order, encoding of the torque), which running
+/// gateways, servers and firmware rely on; the gateway's serial rig builds this one from the
+/// device's, and the server converts the counts with `sea_core::plant::counts_to_rad`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Meas {
