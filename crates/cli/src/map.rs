@@ -229,7 +229,7 @@ pub fn command(rest: &[String]) -> Result<()> {
     let (cells, interrupted) = compute(&e, &study, range.clone(), t)?;
     let secs = started.elapsed().as_secs_f64();
     let complete = !interrupted;
-    let header = study.header(&e);
+    let header = map_file::header(&study, &e);
     let file = MapFile {
         header,
         shard: shard.map(|(i, n)| (i, n, range.start, range.end)),
@@ -239,14 +239,15 @@ pub fn command(rest: &[String]) -> Result<()> {
     if let Some(out) = a.get("out") {
         write(out, &file.text())?;
     }
+    let span = map::reference_span(&e);
     if let Some(csv) = a.get("csv") {
-        write(csv, &map_file::csv(&study.factor_names(), &cells))?;
+        write(csv, &map_file::csv(&study.factor_names(), span, &cells))?;
     }
     if let Some(p) = a.get("plot") {
         write(p, &figure(&e, &study, &cells, &metrics, a.get("slice"))?)?;
     }
     for m in &metrics {
-        summary(&study, &cells, m);
+        print!("{}", map_file::summary_text(&study, span, &cells, m));
     }
     eprintln!(
         "{} of {} cells in {secs:.2} s on {t} thread(s) ({:.1} cells/s){}",
@@ -513,7 +514,8 @@ fn outputs(a: &Args, file: &MapFile) -> Result<()> {
     let metrics = metrics(a.get("metric"), &o.experiment, &o.study)?;
     check_plot_options(a.get("plot"), a.get("slice"), &o.study)?;
     if let Some(csv) = a.get("csv") {
-        write(csv, &map_file::csv(&o.study.factor_names(), &o.cells))?;
+        let span = map::reference_span(&o.experiment);
+        write(csv, &map_file::csv(&o.study.factor_names(), span, &o.cells))?;
     }
     if let Some(p) = a.get("plot") {
         write(
@@ -549,10 +551,13 @@ fn figure(
     slice: Option<&str>,
 ) -> Result<String> {
     let force = matches!(e.controller.mode, sea_core::Mode::Force);
+    let span = map::reference_span(e);
     let metrics: Vec<&str> = metrics.iter().map(|m| m.as_str()).collect();
     match study {
-        Study::Grid(g) => map_plot::heatmap_svg(&e.name, force, g, cells, metrics[0], slice),
-        Study::MonteCarlo(_) => map_plot::monte_carlo_svg(&e.name, force, study, cells, &metrics),
+        Study::Grid(g) => map_plot::heatmap_svg(&e.name, force, span, g, cells, metrics[0], slice),
+        Study::MonteCarlo(_) => {
+            map_plot::monte_carlo_svg(&e.name, force, span, study, cells, &metrics)
+        }
     }
 }
 
@@ -585,10 +590,4 @@ fn write(path: &str, text: &str) -> Result<()> {
     let mut f = std::fs::File::create(path).with_context(|| format!("cannot create {path}"))?;
     f.write_all(text.as_bytes())
         .with_context(|| format!("cannot write {path}"))
-}
-
-/// Per law: stable share and the metric's spread (grid), or its percentiles (Monte Carlo):
-/// `map_file::summary_text`, the table the page's Robustness view shows too.
-fn summary(study: &Study, cells: &[Cell], metric: &str) {
-    print!("{}", map_file::summary_text(study, cells, metric));
 }

@@ -11,7 +11,7 @@ use crate::plot::{labelled_bars, labelled_line, legend_at, padded_range, percent
 use anyhow::{anyhow, bail, Result};
 use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::prelude::*;
-use sea_core::map::{self, Cell, GridSpec};
+use sea_core::map::{self, Cell, GridSpec, Verdict};
 use sea_experiment::map_file::{self, Study};
 
 /// Most slices (values of the third axis) drawn as rows in one figure; more needs `--slice`.
@@ -146,12 +146,15 @@ fn cell_index(g: &GridSpec, law_index: usize, at: &[usize]) -> usize {
 }
 
 /// The heat map of a grid: one panel per law side by side, one row per slice, on one log colour
-/// scale spanning every computed stable cell of the map; diverged cells hatched, missing cells
-/// (a shard, an interrupted run) plain grey, the stability boundaries of the runs and of the
-/// linearised loop in every panel, one colour bar.
+/// scale spanning every computed cell whose run did not diverge; diverged cells hatched, missing
+/// cells (a shard, an interrupted run) plain grey, in every panel the boundary of the cells
+/// whose verdict is stable (`Cell::verdict` for a reference of span `span`: bounded, linearised
+/// loop stable, tracking) and that of the linearised loop alone, one colour bar.
+#[allow(clippy::too_many_arguments)]
 pub fn heatmap_svg(
     name: &str,
     force: bool,
+    span: f64,
     g: &GridSpec,
     cells: &[Cell],
     metric: &str,
@@ -199,7 +202,7 @@ pub fn heatmap_svg(
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
             (a.min(v), b.max(v))
         });
-    let span = if hi > lo { hi - lo } else { 1.0 };
+    let decades = if hi > lo { hi - lo } else { 1.0 };
     let unit = metric_unit(force, metric);
     let partial = if missing > 0 {
         format!(
@@ -236,7 +239,7 @@ pub fn heatmap_svg(
     let sw = format!("<rect class=\"key\" x=\"{kx:.1}\" y=\"{:.1}\" width=\"16\" height=\"10\" fill=\"#bdbdbd\" stroke=\"#666\"/>\n", ky - 5.0);
     key(&mut s, &mut kx, &sw, "not computed");
     let sw = format!("<path d=\"M{kx:.1} {ky:.1}h16\" stroke=\"black\" stroke-width=\"3\"/>\n");
-    key(&mut s, &mut kx, &sw, "stability boundary of the runs");
+    key(&mut s, &mut kx, &sw, "boundary of the stable verdict");
     let sw = format!(
         "<path d=\"M{kx:.1} {ky:.1}h16\" stroke=\"#d62728\" stroke-width=\"2\" stroke-dasharray=\"5 3\"/>\n"
     );
@@ -281,7 +284,7 @@ pub fn heatmap_svg(
                         continue;
                     };
                     let fill = match value(c) {
-                        Some(v) => colour((v - lo) / span),
+                        Some(v) => colour((v - lo) / decades),
                         None => "url(#hatch)".to_string(),
                     };
                     let scales: Vec<String> = g
@@ -291,18 +294,18 @@ pub fn heatmap_svg(
                         .map(|(a, v)| format!("{}={v}", a.factor.name()))
                         .collect();
                     s.push_str(&format!(
-                        "<rect x=\"{x:.1}\" y=\"{y:.1}\" width=\"{cw:.1}\" height=\"{ch:.1}\" fill=\"{fill}\"><title>{} {} stable={} spectral_radius={} {}={:e}</title></rect>\n",
+                        "<rect x=\"{x:.1}\" y=\"{y:.1}\" width=\"{cw:.1}\" height=\"{ch:.1}\" fill=\"{fill}\"><title>{} {} verdict={} spectral_radius={} {}={:e}</title></rect>\n",
                         law.name(),
                         scales.join(" "),
-                        c.metrics.stable,
+                        c.verdict(span).name(),
                         c.spectral_radius.map_or("-".to_string(), |r| format!("{r:.6}")),
                         xml(metric),
                         map::metric(&c.metrics, metric).unwrap_or(f64::NAN)
                     ));
                 }
             }
-            // Stability boundaries: edges between a stable and an unstable neighbour, of the
-            // runs (thick black) and of the linearised mismatched loop (dashed red); none next
+            // Boundaries: edges between a stable and a not stable neighbour, of the verdict
+            // (thick black) and of the linearised mismatched loop alone (dashed red); none next
             // to a missing cell.
             let boundary = |stable: &dyn Fn(&Cell) -> Option<bool>| {
                 let st = |ix: usize, iy: usize| at(ix, iy).and_then(stable);
@@ -323,7 +326,7 @@ pub fn heatmap_svg(
                 }
                 path
             };
-            let run = boundary(&|c: &Cell| Some(c.metrics.stable));
+            let run = boundary(&|c: &Cell| Some(c.verdict(span) == Verdict::Stable));
             if !run.is_empty() {
                 s.push_str(&format!(
                     "<path d=\"{run}\" stroke=\"black\" stroke-width=\"3\" fill=\"none\"/>\n"
@@ -396,7 +399,7 @@ pub fn heatmap_svg(
                 bar_x + 14.0,
                 bar_x + 20.0,
                 y + 4.0,
-                10f64.powf(lo + f * span)
+                10f64.powf(lo + f * decades)
             ));
         }
     }
@@ -416,31 +419,33 @@ fn ticks(n: usize) -> Vec<usize> {
     t
 }
 
-/// One law's stable runs in a Monte Carlo figure.
+/// One law's bounded runs (those that did not diverge) in a Monte Carlo figure.
 struct LawRuns {
     /// `PRC` / `DFC`.
     name: String,
-    /// The metric of the stable runs, ascending.
+    /// The metric of the bounded runs, ascending.
     values: Vec<f64>,
     colour: RGBColor,
     /// Histogram counts per bin.
     counts: Vec<usize>,
-    /// The summary's p5, median and p95 (`None` without stable runs).
+    /// The summary's p5, median and p95 (`None` if every run diverged).
     marks: [Option<f64>; 3],
 }
 
 /// p5, median and p95 among the summary's five levels (`map_file::summary_levels(true)`).
 const MARKED: [(usize, &str); 3] = [(0, "p5"), (2, "median"), (4, "p95")];
 
-/// The Monte Carlo figure, one row per metric of `metrics`: per law a histogram (the same bins for every law, PRC
-/// and DFC overlaid) and an ECDF of the stable runs, the summary's p5, median and p95
-/// (`map_file::summary_rows`, the numbers `sea map` prints) marked as dashed lines and written
-/// below with the runs, stable and diverged counts (diverged runs are in neither panel). The
+/// The Monte Carlo figure, one row per metric of `metrics`: per law a histogram (the same bins
+/// for every law, PRC and DFC overlaid) and an ECDF of the runs that did not diverge, the
+/// summary's p5, median and p95 (`map_file::summary_rows`, the numbers `sea map` prints) marked
+/// as dashed lines and written below with the runs and the count of each verdict (for a
+/// reference of span `span`; diverged runs are in neither panel). The
 /// x axis is logarithmic (log-spaced bins) when the values are positive and span more than a
 /// factor of 20, linear otherwise.
 pub fn monte_carlo_svg(
     name: &str,
     force: bool,
+    span: f64,
     study: &Study,
     cells: &[Cell],
     metrics: &[&str],
@@ -468,7 +473,7 @@ pub fn monte_carlo_svg(
         let root = SVGBackend::with_string(&mut svg, (wpx, hpx)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
         let title = format!(
-            "{name} — Monte Carlo, {} draws, seed {}: the stable runs{partial}",
+            "{name} — Monte Carlo, {} draws, seed {}: the runs that did not diverge{partial}",
             m.samples, m.seed
         );
         let mut rest = root
@@ -476,7 +481,7 @@ pub fn monte_carlo_svg(
             .map_err(|e| anyhow!("{e}"))?;
         for metric in metrics {
             let (row, next) = rest.split_vertically(row_h);
-            monte_carlo_row(&row, force, study, cells, metric, text_h)?;
+            monte_carlo_row(&row, force, span, study, cells, metric, text_h)?;
             rest = next;
         }
         root.present().map_err(|e| anyhow!("{e}"))?;
@@ -492,6 +497,7 @@ pub const MAX_METRICS: usize = 8;
 fn monte_carlo_row(
     area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
     force: bool,
+    span: f64,
     study: &Study,
     cells: &[Cell],
     metric: &str,
@@ -500,7 +506,7 @@ fn monte_carlo_row(
     let Study::MonteCarlo(m) = study else {
         bail!("monte_carlo_row: not a Monte Carlo study");
     };
-    let rows = map_file::summary_rows(study, cells, metric);
+    let rows = map_file::summary_rows(study, span, cells, metric);
     let levels = map_file::summary_levels(true);
     let mut laws: Vec<LawRuns> = m
         .laws
@@ -592,17 +598,19 @@ fn monte_carlo_row(
         let style = ("sans-serif", 15).into_font();
         let mut y = 10;
         for (row, l) in rows.iter().zip(&laws) {
-            let diverged = row.runs - row.stable;
             let marks: Vec<String> = MARKED
                 .iter()
                 .map(|(k, what)| format!("{what} = {}", row.printed[*k]))
                 .collect();
             let line = format!(
-                "{}: {} runs, {} stable, {diverged} diverged (left out of both panels), {} linearly stable; {} {unit}",
+                "{}: {} runs: {} stable, {} oscillate, {} large error, {} linearised loop unstable, {} diverged (left out of both panels); {} {unit}",
                 l.name,
                 row.runs,
-                row.stable,
-                row.linear_stable,
+                row.verdicts[4],
+                row.verdicts[3],
+                row.verdicts[2],
+                row.verdicts[1],
+                row.verdicts[0],
                 marks.join(", ")
             );
             notes
@@ -614,7 +622,7 @@ fn monte_carlo_row(
         notes
             .draw(&Text::new(
                 format!(
-                    "percentiles as `sea map` prints them (linear between ranks, over the stable runs); {bins} {spacing} bins from {lo:.3e} to {hi:.3e} {unit}"
+                    "percentiles as `sea map` prints them (linear between ranks, over the runs that did not diverge); {bins} {spacing} bins from {lo:.3e} to {hi:.3e} {unit}"
                 ),
                 (20, y),
                 ("sans-serif", 13).into_font().color(&RGBColor(80, 80, 80)),
@@ -684,7 +692,7 @@ impl McPanels<'_> {
                 .iter()
                 .enumerate()
                 .map(|(b, &n)| (self.edges[b], self.edges[b + 1], n as f64));
-            let label = format!("{} ({} stable runs)", l.name, l.values.len());
+            let label = format!("{} ({} bounded runs)", l.name, l.values.len());
             labelled_bars(&mut hist, bars, l.colour, label)?;
         }
         for l in self.laws {
@@ -694,12 +702,12 @@ impl McPanels<'_> {
         legend_at(&mut hist, SeriesLabelPosition::UpperRight)?;
         let mut ecdf = chart(
             &panels[1],
-            "ECDF of the stable runs (dashed: p5, median, p95)",
+            "ECDF of the bounded runs (dashed: p5, median, p95)",
             0.0..1.05,
         )?;
         ecdf.configure_mesh()
             .x_desc(self.x_desc)
-            .y_desc("fraction of the law's stable runs ≤ x")
+            .y_desc("fraction of the law's bounded runs ≤ x")
             .x_labels(self.x_labels)
             .light_line_style(WHITE)
             .label_style(("sans-serif", 13))

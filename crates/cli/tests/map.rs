@@ -114,7 +114,10 @@ fn threads_and_shards_give_the_same_bytes() {
         let r = v["spectral_radius"].as_f64().unwrap();
         assert_eq!(v["linear_stable"].as_bool(), Some(r < 1.0), "{c}");
     }
-    assert!(summary.contains("lin.st"), "{summary}");
+    assert!(
+        summary.contains("lin.uns") && summary.contains("big.err"),
+        "{summary}"
+    );
     // `sea map plot` of the written file draws the same SVG and CSV.
     let (re_svg, re_csv) = (d.join("re.svg"), d.join("re.csv"));
     let (code, _, err) = sea(
@@ -574,7 +577,7 @@ fn monte_carlo_plot_marks_the_printed_percentiles_and_counts_diverged_runs() {
     let json = d.join("mc.json");
     let (svg, printed) = plot_on_1_and_2_threads(&mc, &d, &json);
     // A row of panels per metric; the printed summary has a table per metric, its rows: law
-    // runs stable lin.st p5 p25 median p75 p95.
+    // runs stable oscill big.err lin.uns diverged p5 p25 median p75 p95.
     assert!(svg.contains("\nrms_error: histogram") && svg.contains("\nu_noise: histogram"));
     let mut rows = 0;
     let mut marked = 0;
@@ -585,21 +588,30 @@ fn monte_carlo_plot_marks_the_printed_percentiles_and_counts_diverged_runs() {
             continue;
         }
         rows += 1;
-        let (runs, stable): (usize, usize) = (row[1].parse().unwrap(), row[2].parse().unwrap());
+        let n: Vec<usize> = row[1..7].iter().map(|v| v.parse().unwrap()).collect();
+        assert_eq!(
+            n[1..].iter().sum::<usize>(),
+            n[0],
+            "the verdicts cover every run: {line}"
+        );
         let counts = format!(
-            "{}: {runs} runs, {stable} stable, {} diverged (left out of both panels), {} linearly stable",
+            "{}: {} runs: {} stable, {} oscillate, {} large error, {} linearised loop unstable, {} diverged (left out of both panels)",
             row[0].to_uppercase(),
-            runs - stable,
-            row[3]
+            n[0],
+            n[1],
+            n[2],
+            n[3],
+            n[4],
+            n[5]
         );
         assert!(svg.contains(&counts), "{counts}\n{printed}");
-        let marks = format!("p5 = {}, median = {}, p95 = {}", row[4], row[6], row[8]);
+        let marks = format!("p5 = {}, median = {}, p95 = {}", row[7], row[9], row[11]);
         assert!(svg.contains(&marks), "{marks}\n{printed}");
-        marked += usize::from(row[4] != "-");
-        diverged += runs - stable;
+        marked += usize::from(row[7] != "-");
+        diverged += n[5];
     }
     assert_eq!(rows, 4, "2 metrics x 2 laws: {printed}");
-    assert!(marked >= 2, "some law has stable runs: {printed}");
+    assert!(marked >= 2, "some law has bounded runs: {printed}");
     assert!(diverged >= 1, "some run diverged: {printed}");
     // `sea map plot` of the file draws the same figure; a Monte Carlo study has no slices.
     let re = d.join("re.svg");

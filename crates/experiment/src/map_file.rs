@@ -17,14 +17,17 @@
 //! assert!(text.ends_with("\"cells_done\": 0,\n\"cells\": [\n]}\n"));
 //! ```
 
-use sea_core::controller::Law;
+pub use sea_core::map::Study;
 use sea_core::map::{self, Cell, GridSpec, MonteCarloSpec};
-use sea_core::{CoreError, Experiment};
+use sea_core::Experiment;
+
+mod summary;
+pub use summary::{csv, summary_levels, summary_rows, summary_text, SummaryRow};
 
 /// The format name on the file's first line.
 pub const FORMAT: &str = "sea-map/1";
 
-fn header(e: &Experiment, kind: &str, spec: serde_json::Value, cells_total: usize) -> String {
+fn header_of(e: &Experiment, kind: &str, spec: serde_json::Value, cells_total: usize) -> String {
     let exp: serde_json::Value =
         serde_json::from_str(&crate::to_json(e)).expect("experiment serialises");
     serde_json::json!({
@@ -37,13 +40,13 @@ fn header(e: &Experiment, kind: &str, spec: serde_json::Value, cells_total: usiz
 /// The header line's JSON (without the `"header": ` key) of a grid map of `e`.
 pub fn grid_header(e: &Experiment, spec: &GridSpec) -> String {
     let s = serde_json::to_value(spec).expect("spec serialises");
-    header(e, "grid", s, spec.cell_count())
+    header_of(e, "grid", s, spec.cell_count())
 }
 
 /// The header line's JSON of a Monte Carlo study of `e`.
 pub fn monte_carlo_header(e: &Experiment, spec: &MonteCarloSpec) -> String {
     let s = serde_json::to_value(spec).expect("spec serialises");
-    header(e, "monte_carlo", s, spec.cell_count())
+    header_of(e, "monte_carlo", s, spec.cell_count())
 }
 
 /// One cell as its line of the file (compact JSON of [`Cell`]).
@@ -75,115 +78,11 @@ pub fn text(
     s
 }
 
-/// Every cell as a CSV row: index, law, the factor scales, stable, samples, linear_stable,
-/// spectral_radius (empty if unknown), every scalar metric, then each window's rms error.
-pub fn csv(factors: &[&str], cells: &[Cell]) -> String {
-    let windows: Vec<String> = cells
-        .first()
-        .map(|c| c.metrics.windows.iter().map(|w| w.name.clone()).collect())
-        .unwrap_or_default();
-    let mut s = String::from("index,law");
-    for f in factors {
-        s.push_str(&format!(",{f}"));
-    }
-    s.push_str(",stable,samples,linear_stable,spectral_radius");
-    for m in sea_core::map::METRICS {
-        s.push_str(&format!(",{m}"));
-    }
-    for w in &windows {
-        s.push_str(&format!(",{w}.rms_error"));
-    }
-    s.push('\n');
-    for c in cells {
-        s.push_str(&format!("{},{}", c.index, c.law.name()));
-        for v in &c.scales {
-            s.push_str(&format!(",{v}"));
-        }
-        s.push_str(&format!(",{},{}", c.metrics.stable, c.metrics.samples));
-        match (c.linear_stable, c.spectral_radius) {
-            (Some(l), Some(r)) => s.push_str(&format!(",{l},{r}")),
-            _ => s.push_str(",,"),
-        }
-        for m in sea_core::map::METRICS {
-            s.push_str(&format!(
-                ",{}",
-                sea_core::map::metric(&c.metrics, m).unwrap_or(f64::NAN)
-            ));
-        }
-        for w in &windows {
-            let v = c.metrics.window(w).map_or(f64::NAN, |w| w.rms_error);
-            s.push_str(&format!(",{v}"));
-        }
-        s.push('\n');
-    }
-    s
-}
-
-/// What a map computes: a grid of factor scales or a Monte Carlo sample of them (the `kind` of
-/// the header). Shared by `sea map` and the page so both compute and describe a study alike.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Study {
-    /// A grid (`sea map --axis ...`).
-    Grid(GridSpec),
-    /// A Monte Carlo study (`sea map --monte-carlo N --seed S --dist ...`).
-    MonteCarlo(MonteCarloSpec),
-}
-
-impl Study {
-    /// Checks the spec.
-    pub fn validate(&self) -> Result<(), CoreError> {
-        match self {
-            Study::Grid(g) => g.validate(),
-            Study::MonteCarlo(m) => m.validate(),
-        }
-    }
-
-    /// Number of cells (runs), all laws together.
-    pub fn cell_count(&self) -> usize {
-        match self {
-            Study::Grid(g) => g.cell_count(),
-            Study::MonteCarlo(m) => m.cell_count(),
-        }
-    }
-
-    /// Runs cell `i` (`map::grid_cell` / `map::monte_carlo_cell`).
-    pub fn cell(&self, e: &Experiment, i: usize) -> Result<Cell, CoreError> {
-        match self {
-            Study::Grid(g) => map::grid_cell(e, g, i),
-            Study::MonteCarlo(m) => map::monte_carlo_cell(e, m, i),
-        }
-    }
-
-    /// The experiment of cell `i` (law and scales applied), without running it.
-    pub fn experiment(&self, e: &Experiment, i: usize) -> Result<Experiment, CoreError> {
-        match self {
-            Study::Grid(g) => map::grid_experiment(e, g, i),
-            Study::MonteCarlo(m) => map::monte_carlo_experiment(e, m, i).map(|(x, _)| x),
-        }
-    }
-
-    /// The laws, outermost in the cell index.
-    pub fn laws(&self) -> &[Law] {
-        match self {
-            Study::Grid(g) => &g.laws,
-            Study::MonteCarlo(m) => &m.laws,
-        }
-    }
-
-    /// The varied factors' names, in the order of a cell's `scales`.
-    pub fn factor_names(&self) -> Vec<&'static str> {
-        match self {
-            Study::Grid(g) => g.axes.iter().map(|a| a.factor.name()).collect(),
-            Study::MonteCarlo(m) => m.factors.iter().map(|(f, _)| f.name()).collect(),
-        }
-    }
-
-    /// The header line's JSON ([`grid_header`] / [`monte_carlo_header`]).
-    pub fn header(&self, e: &Experiment) -> String {
-        match self {
-            Study::Grid(g) => grid_header(e, g),
-            Study::MonteCarlo(m) => monte_carlo_header(e, m),
-        }
+/// The header line's JSON of `study` on `e` ([`grid_header`] / [`monte_carlo_header`]).
+pub fn header(study: &Study, e: &Experiment) -> String {
+    match study {
+        Study::Grid(g) => grid_header(e, g),
+        Study::MonteCarlo(m) => monte_carlo_header(e, m),
     }
 }
 
@@ -364,108 +263,11 @@ pub fn open(text: &str) -> Result<Opened, String> {
     })
 }
 
-/// One law's row of the summary `sea map` prints ([`summary_text`]).
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct SummaryRow {
-    /// `prc` or `dfc`.
-    pub law: &'static str,
-    /// Runs (cells) of this law.
-    pub runs: usize,
-    /// Runs that did not diverge (`metrics.stable`).
-    pub stable: usize,
-    /// Cells whose linearised mismatched loop is stable.
-    pub linear_stable: usize,
-    /// The metric over the stable runs at [`summary_levels`] (`map::percentile`), `None` if no
-    /// run is stable.
-    pub percentiles: Vec<Option<f64>>,
-    /// The same, as `sea map` prints them (`{:.4e}`, `-` for none).
-    pub printed: Vec<String>,
-}
-
-/// The percentile levels of the summary: 5, 25, 50, 75, 95 for Monte Carlo; 0 (min), 25, 50, 75,
-/// 100 (max) for a grid.
-pub fn summary_levels(monte_carlo: bool) -> [f64; 5] {
-    let (lo, hi) = if monte_carlo {
-        (5.0, 95.0)
-    } else {
-        (0.0, 100.0)
-    };
-    [lo, 25.0, 50.0, 75.0, hi]
-}
-
-/// Per law: runs, stable runs, linearly stable cells and the percentiles of `metric` over the
-/// stable runs of `cells`.
-pub fn summary_rows(study: &Study, cells: &[Cell], metric: &str) -> Vec<SummaryRow> {
-    let levels = summary_levels(matches!(study, Study::MonteCarlo(_)));
-    study
-        .laws()
-        .iter()
-        .map(|law| {
-            let mine: Vec<&Cell> = cells.iter().filter(|c| c.law == *law).collect();
-            let mut v: Vec<f64> = mine
-                .iter()
-                .filter(|c| c.metrics.stable)
-                .filter_map(|c| map::metric(&c.metrics, metric))
-                .collect();
-            v.sort_by(f64::total_cmp);
-            let percentiles: Vec<Option<f64>> =
-                levels.iter().map(|&q| map::percentile(&v, q)).collect();
-            SummaryRow {
-                law: law.name(),
-                runs: mine.len(),
-                stable: mine.iter().filter(|c| c.metrics.stable).count(),
-                linear_stable: mine
-                    .iter()
-                    .filter(|c| c.linear_stable == Some(true))
-                    .count(),
-                printed: percentiles
-                    .iter()
-                    .map(|p| p.map_or("-".into(), |x| format!("{x:.4e}")))
-                    .collect(),
-                percentiles,
-            }
-        })
-        .collect()
-}
-
-/// The summary table `sea map` prints after a map (per law: runs, stable, linearly stable, the
-/// metric's min/p25/median/p75/max for a grid or p5..p95 for Monte Carlo, over the stable runs).
-pub fn summary_text(study: &Study, cells: &[Cell], metric: &str) -> String {
-    let mc = matches!(study, Study::MonteCarlo(_));
-    let mut s = format!(
-        "{:<4} {:>7} {:>7} {:>7} {:>11} {:>11} {:>11} {:>11} {:>11}   {metric}\n",
-        "law",
-        "runs",
-        "stable",
-        "lin.st",
-        if mc { "p5" } else { "min" },
-        "p25",
-        "median",
-        "p75",
-        if mc { "p95" } else { "max" },
-    );
-    for r in summary_rows(study, cells, metric) {
-        let p = &r.printed;
-        s.push_str(&format!(
-            "{:<4} {:>7} {:>7} {:>7} {:>11} {:>11} {:>11} {:>11} {:>11}\n",
-            r.law, r.runs, r.stable, r.linear_stable, p[0], p[1], p[2], p[3], p[4]
-        ));
-    }
-    if mc {
-        s.push_str(
-            "(percentiles over the stable runs; every metric per run is in --out / --csv)\n",
-        );
-    }
-    s.push_str(
-        "(lin.st: cells whose linearised mismatched sampled loop has spectral radius < 1)\n",
-    );
-    s
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use sea_core::map::{Axis, Dist, Factor};
+    use sea_core::map::{Axis, Factor};
+    use sea_core::Law;
 
     fn short() -> Experiment {
         let mut e = crate::builtin("fig4").unwrap();
@@ -495,7 +297,7 @@ mod tests {
             .map(|i| cell_line(&s.cell(e, i).unwrap()))
             .collect();
         text(
-            &s.header(e),
+            &header(s, e),
             shard.map(|(i, n)| (i, n, range.start, range.end)),
             complete,
             &cells,
@@ -545,38 +347,5 @@ mod tests {
             let err = open(&t).unwrap_err();
             assert!(err.contains(why), "{why}: {err}");
         }
-    }
-
-    #[test]
-    fn summary_is_the_percentiles_of_the_stable_runs() {
-        let e = short();
-        let m = Study::MonteCarlo(MonteCarloSpec {
-            samples: 5,
-            seed: 3,
-            factors: vec![(Factor::M2, Dist::Uniform { lo: 0.8, hi: 1.2 })],
-            laws: vec![Law::Prc, Law::Dfc],
-        });
-        let cells: Vec<Cell> = (0..10).map(|i| m.cell(&e, i).unwrap()).collect();
-        let rows = summary_rows(&m, &cells, "rms_error");
-        assert_eq!(rows.len(), 2);
-        let mut v: Vec<f64> = cells[..5].iter().map(|c| c.metrics.rms_error).collect();
-        v.sort_by(f64::total_cmp);
-        assert_eq!(rows[0].runs, 5);
-        assert_eq!(rows[0].percentiles[2], map::percentile(&v, 50.0));
-        assert_eq!(rows[0].percentiles[0], map::percentile(&v, 5.0));
-        let t = summary_text(&m, &cells, "rms_error");
-        assert!(
-            t.starts_with("law     runs  stable  lin.st          p5"),
-            "{t}"
-        );
-        assert!(
-            t.contains(&format!("prc        5 {:>7}", rows[0].stable)),
-            "{t}"
-        );
-        assert!(t.contains(&rows[1].printed[4]));
-        // The cell experiment of a draw: its law and scales.
-        let x = m.experiment(&e, 7).unwrap();
-        assert_eq!(x.plant.params.m2, cells[7].scales[0] * e.plant.params.m2);
-        assert_eq!(x.controller.law, Law::Dfc);
     }
 }

@@ -14,7 +14,7 @@
 //! ```
 
 use sea_core::controller::Law;
-use sea_core::map::{self, Axis, Cell, Dist, Factor, GridSpec, MonteCarloSpec};
+use sea_core::map::{self, Axis, Cell, Dist, Factor, GridSpec, MonteCarloSpec, Verdict};
 use sea_core::Experiment;
 use sea_experiment::map_file::{self, Study};
 use serde::Deserialize;
@@ -148,14 +148,22 @@ fn grid_of(s: &SpecIn) -> Result<GridSpec, String> {
     Ok(g)
 }
 
-/// The per-cell value columns of [`MapJob::compute`]: `stable` (1 or 0), `samples`,
-/// `linear_stable` (1, 0 or NaN if unknown), `spectral_radius` (of the linearised mismatched
-/// sampled loop, NaN if unknown), every scalar metric of `sea_core::map::METRICS`, then
-/// `WINDOW.rms_error`, `WINDOW.max_abs_error`, `WINDOW.mean_error`, `WINDOW.p2p_error` per window.
+/// The per-cell value columns of [`MapJob::compute`]: `bounded` (1 if the run did not diverge,
+/// else 0), `samples`, `linear_stable` (1, 0 or NaN if unknown), `spectral_radius` (of the
+/// linearised mismatched sampled loop, NaN if unknown), `verdict` (the code of
+/// `Cell::verdict`, an index into [`MapJob::verdicts`]), every scalar metric of
+/// `sea_core::map::METRICS`, then `WINDOW.rms_error`, `WINDOW.max_abs_error`,
+/// `WINDOW.mean_error`, `WINDOW.p2p_error` per window.
 pub fn column_names(e: &Experiment) -> Vec<String> {
-    let mut c: Vec<String> = ["stable", "samples", "linear_stable", "spectral_radius"]
-        .map(String::from)
-        .into();
+    let mut c: Vec<String> = [
+        "bounded",
+        "samples",
+        "linear_stable",
+        "spectral_radius",
+        "verdict",
+    ]
+    .map(String::from)
+    .into();
     c.extend(map::METRICS.iter().map(|m| m.to_string()));
     for w in &e.windows {
         for m in ["rms_error", "max_abs_error", "mean_error", "p2p_error"] {
@@ -165,10 +173,11 @@ pub fn column_names(e: &Experiment) -> Vec<String> {
     c
 }
 
-fn push_values(out: &mut Vec<f64>, cols: &[String], c: &Cell) {
+fn push_values(out: &mut Vec<f64>, cols: &[String], span: f64, c: &Cell) {
     for name in cols {
         out.push(match name.as_str() {
-            "stable" => f64::from(u8::from(c.metrics.stable)),
+            "bounded" => f64::from(u8::from(c.metrics.stable)),
+            "verdict" => c.verdict(span).code() as f64,
             "samples" => c.metrics.samples as f64,
             "linear_stable" => c.linear_stable.map_or(f64::NAN, |l| f64::from(u8::from(l))),
             "spectral_radius" => c.spectral_radius.unwrap_or(f64::NAN),
@@ -180,35 +189,40 @@ fn push_values(out: &mut Vec<f64>, cols: &[String], c: &Cell) {
 /// A map being computed (or opened from a file): experiment, study and the derived header (no
 /// state changes as cells are computed, so any number of jobs in any number of workers give the
 /// same cells).
-pub struct MapCore {
+pub struct RobustnessMap {
     e: Experiment,
     study: Study,
     cols: Vec<String>,
-    /// The file this map was opened from ([`MapCore::open`]), `None` for a computed one.
+    /// The reference span the verdicts measure errors against (`map::reference_span`).
+    span: f64,
+    /// The file this map was opened from ([`RobustnessMap::open`]), `None` for a computed one.
     opened: Option<map_file::Opened>,
 }
 
-impl MapCore {
+impl RobustnessMap {
     /// From an experiment JSON (the format of `scenarios/*.json`) and a study spec JSON
     /// ([`parse_study`]: a grid or a Monte Carlo study).
-    pub fn new(experiment_json: &str, spec_json: &str) -> Result<MapCore, String> {
+    pub fn new(experiment_json: &str, spec_json: &str) -> Result<RobustnessMap, String> {
         let e = crate::load::from_json(experiment_json)?;
         let study = parse_study(spec_json)?;
         let cols = column_names(&e);
-        Ok(MapCore {
+        let span = map::reference_span(&e);
+        Ok(RobustnessMap {
             e,
             study,
             cols,
+            span,
             opened: None,
         })
     }
 
     /// From a `sea-map/1` file (`sea map --out`, `sea map merge`, a shard, the page's export),
     /// checked by `map_file::open`; the message says what is wrong.
-    pub fn open(text: &str) -> Result<MapCore, String> {
+    pub fn open(text: &str) -> Result<RobustnessMap, String> {
         let o = map_file::open(text)?;
         let cols = column_names(&o.experiment);
-        Ok(MapCore {
+        Ok(RobustnessMap {
+            span: map::reference_span(&o.experiment),
             e: o.experiment.clone(),
             study: o.study.clone(),
             cols,
@@ -244,7 +258,7 @@ impl MapCore {
                 .study
                 .cell(&self.e, i)
                 .map_err(|e| format!("cell {i}: {e}"))?;
-            push_values(&mut values, &self.cols, &c);
+            push_values(&mut values, &self.cols, self.span, &c);
             lines.push(map_file::cell_line(&c));
         }
         Ok((values, lines))
@@ -257,7 +271,7 @@ impl MapCore {
         };
         let mut values = Vec::with_capacity(o.cells.len() * self.cols.len());
         for c in &o.cells {
-            push_values(&mut values, &self.cols, c);
+            push_values(&mut values, &self.cols, self.span, c);
         }
         let idx = o.cells.iter().map(|c| c.index as u32).collect();
         (idx, values, o.parts.cells.clone())
@@ -287,13 +301,18 @@ impl MapCore {
     }
 
     /// The `sea-map/1` file of this study with `lines` (one per cell, in index order, from
-    /// [`MapCore::compute`]): what `sea map --out` writes. `complete` false marks a cancelled map.
+    /// [`RobustnessMap::compute`]): what `sea map --out` writes. `complete` false marks a cancelled map.
     /// For an opened file: that file's text again (same bytes), whatever `lines`.
     pub fn file_text(&self, lines: &[String], complete: bool) -> String {
         if let Some(o) = &self.opened {
             return o.parts.text();
         }
-        map_file::text(&self.study.header(&self.e), None, complete, lines)
+        map_file::text(
+            &map_file::header(&self.study, &self.e),
+            None,
+            complete,
+            lines,
+        )
     }
 
     fn cells(lines: &[String]) -> Result<Vec<Cell>, String> {
@@ -303,10 +322,10 @@ impl MapCore {
             .collect()
     }
 
-    /// The CSV of `lines` (cells from [`MapCore::compute`]): what `sea map --csv` writes.
+    /// The CSV of `lines` (cells from [`RobustnessMap::compute`]): what `sea map --csv` writes.
     pub fn csv_text(&self, lines: &[String]) -> Result<String, String> {
         let cells = Self::cells(lines)?;
-        Ok(map_file::csv(&self.study.factor_names(), &cells))
+        Ok(map_file::csv(&self.study.factor_names(), self.span, &cells))
     }
 
     /// The summary of `lines` for `metric` as JSON: `{"text": the table sea map prints,
@@ -315,9 +334,9 @@ impl MapCore {
         let cells = Self::cells(lines)?;
         let mc = matches!(self.study, Study::MonteCarlo(_));
         Ok(serde_json::json!({
-            "text": map_file::summary_text(&self.study, &cells, metric),
+            "text": map_file::summary_text(&self.study, self.span, &cells, metric),
             "levels": map_file::summary_levels(mc),
-            "rows": map_file::summary_rows(&self.study, &cells, metric),
+            "rows": map_file::summary_rows(&self.study, self.span, &cells, metric),
         })
         .to_string())
     }
@@ -368,7 +387,7 @@ fn law_names(laws: &[Law]) -> Vec<&'static str> {
     laws.iter().map(|l| l.name()).collect()
 }
 
-impl MapCore {
+impl RobustnessMap {
     /// The page's study form for this map (an opened file), as JSON: `{"scenario": the built-in
     /// scenario whose experiment the map runs, or null, "experiment_name", "experiment_why":
     /// null or why the experiment is none of the built-in scenarios (not one of them, or one with
@@ -460,7 +479,7 @@ fn split_lines(lines: &str) -> Vec<String> {
 /// A robustness map job for JS (see the module docs).
 #[wasm_bindgen]
 pub struct MapJob {
-    core: MapCore,
+    core: RobustnessMap,
 }
 
 /// The result of [`MapJob::compute`].
@@ -490,7 +509,7 @@ impl MapJob {
     #[wasm_bindgen(constructor)]
     pub fn new(experiment_json: &str, spec_json: &str) -> Result<MapJob, JsError> {
         crate::install_panic_hook();
-        MapCore::new(experiment_json, spec_json)
+        RobustnessMap::new(experiment_json, spec_json)
             .map(|core| MapJob { core })
             .map_err(|e| JsError::new(&e))
     }
@@ -499,7 +518,7 @@ impl MapJob {
     #[wasm_bindgen(js_name = openFile)]
     pub fn open_file(text: &str) -> Result<MapJob, JsError> {
         crate::install_panic_hook();
-        MapCore::open(text)
+        RobustnessMap::open(text)
             .map(|core| MapJob { core })
             .map_err(|e| JsError::new(&e))
     }
@@ -519,7 +538,7 @@ impl MapJob {
         }
     }
 
-    /// The opened file's state (see [`MapCore::opened_info`]).
+    /// The opened file's state (see [`RobustnessMap::opened_info`]).
     #[wasm_bindgen(js_name = openedInfo)]
     pub fn opened_info(&self) -> String {
         self.core.opened_info()
@@ -531,6 +550,21 @@ impl MapJob {
         self.core.study.cell_count()
     }
 
+    /// The verdict names, worst first: the `verdict` column holds an index into these
+    /// (`sea_core::map::Verdict::ALL`).
+    pub fn verdicts() -> js_sys::Array {
+        Verdict::ALL
+            .iter()
+            .map(|v| JsValue::from_str(v.name()))
+            .collect()
+    }
+
+    /// The reference span the verdicts measure errors against (rad, or N m in force mode).
+    #[wasm_bindgen(js_name = referenceSpan)]
+    pub fn reference_span(&self) -> f64 {
+        self.core.span
+    }
+
     /// The value columns of every cell (see [`column_names`]).
     pub fn columns(&self) -> js_sys::Array {
         self.core
@@ -540,13 +574,13 @@ impl MapJob {
             .collect()
     }
 
-    /// The study form's settings for this map (see [`MapCore::form_settings`]).
+    /// The study form's settings for this map (see [`RobustnessMap::form_settings`]).
     #[wasm_bindgen(js_name = formSettings)]
     pub fn form_settings(&self) -> String {
         self.core.form_settings()
     }
 
-    /// The study as JSON (see [`MapCore::spec_json`]).
+    /// The study as JSON (see [`RobustnessMap::spec_json`]).
     pub fn spec(&self) -> String {
         self.core.spec_json()
     }
@@ -583,7 +617,7 @@ impl MapJob {
     }
 
     /// The summary `sea map` prints, for the cells' lines joined by `\n` (see
-    /// [`MapCore::summary`]).
+    /// [`RobustnessMap::summary`]).
     pub fn summary(&self, lines: &str, metric: &str) -> Result<String, JsError> {
         self.core
             .summary(&split_lines(lines), metric)
@@ -607,20 +641,22 @@ mod tests {
 
     #[test]
     fn cells_are_sea_core_grid_cells_and_the_file_is_the_cli_format() {
-        let m = MapCore::new(&fig4_short(), SPEC).unwrap();
+        let m = RobustnessMap::new(&fig4_short(), SPEC).unwrap();
         let e = sea_experiment::from_json(&fig4_short()).unwrap();
         assert_eq!(m.spec().unwrap().cell_count(), 12);
         let (v, lines) = m.compute(0, 12).unwrap();
         let cols = column_names(&e);
         assert_eq!(v.len(), 12 * cols.len());
         let want = map::grid(&e, m.spec().unwrap()).unwrap();
+        let span = map::reference_span(&e);
         for (i, c) in want.iter().enumerate() {
             assert_eq!(lines[i], map_file::cell_line(c));
             let row = &v[i * cols.len()..(i + 1) * cols.len()];
             assert_eq!(row[0], if c.metrics.stable { 1.0 } else { 0.0 });
             assert_eq!(row[3].to_bits(), c.spectral_radius.unwrap().to_bits());
             assert_eq!(row[2], if c.linear_stable.unwrap() { 1.0 } else { 0.0 });
-            assert_eq!(row[4].to_bits(), c.metrics.rms_error.to_bits());
+            assert_eq!(row[4], c.verdict(span).code() as f64);
+            assert_eq!(row[5].to_bits(), c.metrics.rms_error.to_bits());
         }
         // Chunks in any order give the same lines.
         let (_, b) = m.compute(6, 12).unwrap();
@@ -637,7 +673,10 @@ mod tests {
         );
         assert!(text.contains("\"complete\": true, \"cells_done\": 12,"));
         let names = ["m2", "k"];
-        assert_eq!(m.csv_text(&lines).unwrap(), map_file::csv(&names, &want));
+        assert_eq!(
+            m.csv_text(&lines).unwrap(),
+            map_file::csv(&names, span, &want)
+        );
         assert!(m.csv_text(&["{".to_string()]).is_err());
         // The clicked cell's experiment: law and factors applied.
         let x = sea_experiment::from_json(&m.cell_experiment(11).unwrap()).unwrap();
@@ -651,9 +690,9 @@ mod tests {
         // Typed numbers whose last grid value is not `to` itself (0.6 + 0.8 != 1.4 exactly).
         let spec = r#"{"axes": [{"factor": "m2", "from": 0.1, "to": 0.7, "n": 4},
             {"factor": "k", "from": 0.6, "to": 1.4, "n": 3}], "laws": ["prc", "dfc"]}"#;
-        let m = MapCore::new(&fig4_short(), spec).unwrap();
+        let m = RobustnessMap::new(&fig4_short(), spec).unwrap();
         let (_, lines) = m.compute(0, 24).unwrap();
-        let o = MapCore::open(&m.file_text(&lines, true)).unwrap();
+        let o = RobustnessMap::open(&m.file_text(&lines, true)).unwrap();
         let f: serde_json::Value = serde_json::from_str(&o.form_settings()).unwrap();
         // fig4 shortened is not the built-in fig4: the form says why.
         assert_eq!(f["scenario"], serde_json::Value::Null);
@@ -666,7 +705,7 @@ mod tests {
         assert_eq!(f["laws"], serde_json::json!(["prc", "dfc"]));
         let back = serde_json::json!({"axes": f["axes"], "laws": f["laws"]}).to_string();
         assert_eq!(
-            MapCore::new(&fig4_short(), &back).unwrap().study(),
+            RobustnessMap::new(&fig4_short(), &back).unwrap().study(),
             m.study()
         );
         assert_eq!(f["axes"][0]["to"], 0.7);
@@ -675,10 +714,10 @@ mod tests {
         let fig4 = sea_experiment::builtin_source("fig4").unwrap();
         let mc = r#"{"monte_carlo": {"samples": 2, "seed": 9, "dists": [
             {"factor": "friction", "kind": "lognormal", "a": 1, "b": 0.3}]}, "laws": ["dfc"]}"#;
-        let m = MapCore::new(fig4, mc).unwrap();
-        let text = map_file::text(&m.study().header(&m.e), None, false, &[]);
+        let m = RobustnessMap::new(fig4, mc).unwrap();
+        let text = map_file::text(&map_file::header(m.study(), &m.e), None, false, &[]);
         let f: serde_json::Value =
-            serde_json::from_str(&MapCore::open(&text).unwrap().form_settings()).unwrap();
+            serde_json::from_str(&RobustnessMap::open(&text).unwrap().form_settings()).unwrap();
         assert_eq!(f["scenario"], "fig4");
         assert_eq!(f["why"], serde_json::json!([]));
         assert_eq!(f["experiment_why"], serde_json::Value::Null);
@@ -709,8 +748,8 @@ mod tests {
             laws: vec![Law::Dfc, Law::Prc],
         });
         let e = sea_experiment::builtin("fig4").unwrap();
-        let text = map_file::text(&g.header(&e), None, false, &[]);
-        let f = MapCore::open(&text).unwrap().form_settings();
+        let text = map_file::text(&map_file::header(&g, &e), None, false, &[]);
+        let f = RobustnessMap::open(&text).unwrap().form_settings();
         assert!(f.contains("axis 1 (k) is not an even"), "{f}");
         assert!(f.contains("order DFC, PRC"), "{f}");
     }
@@ -718,7 +757,7 @@ mod tests {
     #[test]
     fn bad_specs_and_ranges_are_refused_with_messages() {
         let e = fig4_short();
-        let bad = |s: &str| MapCore::new(&e, s).err().unwrap();
+        let bad = |s: &str| RobustnessMap::new(&e, s).err().unwrap();
         // (factor, from, n, law, what the message names); factor "" = no axis.
         let cases = [
             ("", 1, 2, "prc", "map axes"),
@@ -739,7 +778,7 @@ mod tests {
         }
         assert!(bad(r#"{"axes": [], "laws": [], "x": 1}"#).contains("unknown field"));
         assert!(bad(&" ".repeat(MAX_SPEC_BYTES + 1)).contains("bytes"));
-        let m = MapCore::new(&e, SPEC).unwrap();
+        let m = RobustnessMap::new(&e, SPEC).unwrap();
         assert!(m.compute(0, 13).is_err());
         assert!(m.compute(5, 4).is_err());
         assert!(m.cell_experiment(12).is_err());
@@ -752,7 +791,7 @@ mod tests {
         let spec = r#"{"monte_carlo": {"samples": 3, "seed": 7, "dists": [
             {"factor": "m2", "kind": "uniform", "a": 0.8, "b": 1.2},
             {"factor": "k", "kind": "lognormal", "a": 1, "b": 0.1}]}, "laws": ["prc", "dfc"]}"#;
-        let m = MapCore::new(&fig4_short(), spec).unwrap();
+        let m = RobustnessMap::new(&fig4_short(), spec).unwrap();
         let Study::MonteCarlo(mc) = m.study().clone() else {
             panic!("not a Monte Carlo study")
         };
@@ -772,7 +811,7 @@ mod tests {
         assert_eq!(sum["levels"][0], 5.0);
         assert_eq!(sum["rows"][1]["runs"], 3);
         // The file opens again: same study, same cells, same bytes out.
-        let o = MapCore::open(&text).unwrap();
+        let o = RobustnessMap::open(&text).unwrap();
         assert_eq!(o.study(), m.study());
         let (idx, v, ol) = o.opened_cells();
         assert_eq!(
@@ -784,11 +823,11 @@ mod tests {
         assert!(o.opened_info().contains("\"complete\":true"));
         assert_eq!(o.cell_experiment(4).unwrap(), m.cell_experiment(4).unwrap());
         // Bad studies.
-        let bad = |s: &str| MapCore::new(&fig4_short(), s).err().unwrap();
+        let bad = |s: &str| RobustnessMap::new(&fig4_short(), s).err().unwrap();
         assert!(bad(r#"{"monte_carlo": {"samples": 0, "seed": 1, "dists": [{"factor": "k", "kind": "uniform", "a": 1, "b": 2}]}, "laws": ["prc"]}"#).contains("monte carlo"));
         assert!(bad(r#"{"monte_carlo": {"samples": 2, "seed": 1, "dists": [{"factor": "k", "kind": "beta", "a": 1, "b": 2}]}, "laws": ["prc"]}"#).contains("dists[0].kind"));
         assert!(bad(r#"{"monte_carlo": {"samples": 2, "seed": 1, "dists": [{"factor": "k", "kind": "uniform", "a": 2, "b": 1}]}, "laws": ["prc"]}"#).contains("dists[0]"));
-        assert!(MapCore::open("{\"format\": \"sea-map/1\",\n")
+        assert!(RobustnessMap::open("{\"format\": \"sea-map/1\",\n")
             .err()
             .unwrap()
             .contains("header line"));

@@ -1,7 +1,8 @@
 //! In the browser (headless Chromium): the wasm build gives the telemetry of the native build
-//! bit for bit (goldens computed on the build host by build.rs), and the JS-facing API refuses bad
-//! configs with messages. Run with `cargo test -p sea-wasm --target wasm32-unknown-unknown` (runner
-//! in .cargo/config.toml) or `wasm-pack test --headless --chrome crates/wasm`.
+//! bit for bit (goldens computed natively by examples/wasm_goldens.rs), and the JS-facing API
+//! refuses bad configs with messages. Run as scripts/test-web.sh does: `cargo run -p sea-wasm
+//! --example wasm_goldens -- DIR`, then `SEA_WASM_GOLDEN_DIR=DIR cargo test -p sea-wasm --target
+//! wasm32-unknown-unknown` (runner in .cargo/config.toml).
 #![cfg(target_arch = "wasm32")]
 
 use sea_wasm::map::MapJob;
@@ -19,7 +20,7 @@ fn golden(name: &str, law: &str) -> &'static [u8] {
     macro_rules! g {
         ($($n:literal / $l:literal),*) => {
             match (name, law) {
-                $(($n, $l) => include_bytes!(concat!(env!("OUT_DIR"), "/golden_", $n, "_", $l, ".bin")).as_slice(),)*
+                $(($n, $l) => include_bytes!(concat!(env!("SEA_WASM_GOLDEN_DIR", "SEA_WASM_GOLDEN_DIR: the native goldens (scripts/test-web.sh: cargo run -p sea-wasm --example wasm_goldens -- DIR)"), "/golden_", $n, "_", $l, ".bin")).as_slice(),)*
                 _ => panic!("no golden {name}/{law}"),
             }
         };
@@ -335,7 +336,7 @@ fn map_cells_in_the_browser_equal_native_byte_for_byte() {
     let text = job.file_text(&lines.join("\n"), true);
     assert_eq!(
         text,
-        include_str!(concat!(env!("OUT_DIR"), "/map_golden.json")),
+        include_str!(concat!(env!("SEA_WASM_GOLDEN_DIR", "SEA_WASM_GOLDEN_DIR: the native goldens (scripts/test-web.sh: cargo run -p sea-wasm --example wasm_goldens -- DIR)"), "/map_golden.json")),
         "the browser's map file differs from the native one"
     );
     assert!(stable.iter().all(|s| *s == 0.0 || *s == 1.0));
@@ -364,14 +365,14 @@ fn monte_carlo_cells_and_summary_in_the_browser_equal_native_byte_for_byte() {
     let lines = cells_last_chunk_first(&job, 4).0.join("\n");
     assert_eq!(
         job.file_text(&lines, true),
-        include_str!(concat!(env!("OUT_DIR"), "/mc_golden.json")),
+        include_str!(concat!(env!("SEA_WASM_GOLDEN_DIR", "SEA_WASM_GOLDEN_DIR: the native goldens (scripts/test-web.sh: cargo run -p sea-wasm --example wasm_goldens -- DIR)"), "/mc_golden.json")),
         "the browser's Monte Carlo file differs from the native one"
     );
     let sum: Value =
         serde_json::from_str(&job.summary(&lines, "rms_error").map_err(message).unwrap()).unwrap();
     assert_eq!(
         sum["text"].as_str().unwrap(),
-        include_str!(concat!(env!("OUT_DIR"), "/mc_summary.txt")),
+        include_str!(concat!(env!("SEA_WASM_GOLDEN_DIR", "SEA_WASM_GOLDEN_DIR: the native goldens (scripts/test-web.sh: cargo run -p sea-wasm --example wasm_goldens -- DIR)"), "/mc_summary.txt")),
         "the browser's Monte Carlo summary differs from the native one"
     );
     // The opened file is the same study: its cells are the computed ones.
