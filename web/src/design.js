@@ -5,12 +5,15 @@
 import { pythonScript } from './design-export.js';
 import { keepLegible, svgScale } from './legible.js';
 import { loopGain, margins, bandwidth } from './design-margins.js';
+import { el, fmt, Axes, niceTicks } from './design-axes.js';
+import { drawBode, drawTime, drawNyquist } from './design-plots.js';
+import { drawLabels, pick, readoutText, dominant } from './design-locus.js';
 
-const NS = 'http://www.w3.org/2000/svg';
 export const BODE_POINTS = 200; // the page's grid: `sea bode --points 200` gives the same frequencies
 const LOCUS_POINTS = 60;
 const G_MIN = 1; const G_MAX = 5000;
-const LOOP_FIGURES_MS = 250; // during a drag the step response and margins are redrawn at most this often
+const LOOP_FIGURES_MS = 250; // during a drag the time responses, margins and Nyquist are redrawn at most this often
+const HOVER_PX = 14; // a pointer this close (screen px) to a locus branch shows its readout
 const COMMIT_MS = 200; // during a drag the running simulation takes new settings at most this often
 const RESPONSES = [
   ['link_disturbance_to_error', 'link disturbance τmis → error'],
@@ -20,56 +23,12 @@ const RESPONSES = [
   ['motor_estimate_over_disturbance', 'estimate / true τm'],
 ];
 
-function el(name, attrs = {}, parent = null) {
-  const e = document.createElementNS(NS, name);
-  for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, String(v));
-  if (parent) parent.append(e);
-  return e;
-}
 const round = (v) => Math.round(v * 10) / 10;
-const fmt = (v) => (Math.abs(v) >= 1e4 || (Math.abs(v) < 1e-3 && v !== 0) ? v.toExponential(3) : String(+v.toPrecision(4)));
 /** The pole list as the Poles field writes it: `-100, -60+40j, -60-40j, -80`. */
 export function polesText(poles) {
   return poles.map((p) => (p.im ? `${p.re}${p.im < 0 ? '-' : '+'}${Math.abs(p.im)}j` : `${p.re}`)).join(', ');
 }
 function normPoles(list) { return list.map((p) => (typeof p === 'number' ? { re: p, im: 0 } : { re: p.re, im: p.im || 0 })); }
-
-/** Axes mapping for one SVG panel. */
-class Axes {
-  constructor(svg, w, h, pad) { this.svg = svg; this.w = w; this.h = h; this.pad = pad; }
-  set(x0, x1, y0, y1, logx = false) { Object.assign(this, { x0, x1, y0, y1, logx }); }
-  X(x) { const { pad, w } = this; const f = this.logx ? (Math.log(x) - Math.log(this.x0)) / (Math.log(this.x1) - Math.log(this.x0)) : (x - this.x0) / (this.x1 - this.x0); return pad.l + f * (w - pad.l - pad.r); }
-  Y(y) { const { pad, h } = this; return pad.t + (1 - (y - this.y0) / (this.y1 - this.y0)) * (h - pad.t - pad.b); }
-  invX(px) { const { pad, w } = this; const f = (px - pad.l) / (w - pad.l - pad.r); return this.logx ? Math.exp(Math.log(this.x0) + f * (Math.log(this.x1) - Math.log(this.x0))) : this.x0 + f * (this.x1 - this.x0); }
-  invY(py) { const { pad, h } = this; return this.y0 + (1 - (py - pad.t) / (h - pad.t - pad.b)) * (this.y1 - this.y0); }
-  /** Pointer event -> data coordinates (the SVG scales with its box). */
-  at(ev) {
-    const r = this.svg.getBoundingClientRect();
-    return { x: this.invX(((ev.clientX - r.left) / r.width) * this.w), y: this.invY(((ev.clientY - r.top) / r.height) * this.h) };
-  }
-  frame(g, xlabel, ylabel) {
-    el('rect', { x: this.pad.l, y: this.pad.t, width: this.w - this.pad.l - this.pad.r, height: this.h - this.pad.t - this.pad.b, class: 'd-frame' }, g);
-    el('text', { x: (this.w + this.pad.l - this.pad.r) / 2, y: this.h - 4, class: 'd-label', 'text-anchor': 'middle' }, g).textContent = xlabel;
-    const t = el('text', { x: 12, y: (this.h + this.pad.t - this.pad.b) / 2, class: 'd-label', 'text-anchor': 'middle', transform: `rotate(-90 12 ${(this.h + this.pad.t - this.pad.b) / 2})` }, g);
-    t.textContent = ylabel;
-  }
-  ticks(g, xs, ys, fx = fmt, fy = fmt) {
-    for (const x of xs) {
-      el('line', { x1: this.X(x), x2: this.X(x), y1: this.pad.t, y2: this.h - this.pad.b, class: 'd-grid' }, g);
-      el('text', { x: this.X(x), y: this.h - this.pad.b + 13, class: 'd-tick', 'text-anchor': 'middle' }, g).textContent = fx(x);
-    }
-    for (const y of ys) {
-      el('line', { x1: this.pad.l, x2: this.w - this.pad.r, y1: this.Y(y), y2: this.Y(y), class: 'd-grid' }, g);
-      el('text', { x: this.pad.l - 4, y: this.Y(y) + 4, class: 'd-tick', 'text-anchor': 'end' }, g).textContent = fy(y);
-    }
-  }
-}
-function niceTicks(a, b, n = 5) {
-  const span = b - a; const step0 = span / n; const mag = 10 ** Math.floor(Math.log10(step0));
-  const step = [1, 2, 5, 10].map((m) => m * mag).find((s) => s >= step0) || mag * 10;
-  const out = []; for (let v = Math.ceil(a / step) * step; v <= b + 1e-9 * span; v += step) out.push(+v.toPrecision(12));
-  return out;
-}
 
 export class DesignView {
   /**
@@ -81,7 +40,7 @@ export class DesignView {
     this.poles = []; this.g = 700; this.data = null; this.locus = null; this.locusKey = '';
     this.dragging = null; this.lastCommit = 0; this.commitTimer = 0; this.selected = 0; this.gesture = null; this.gestures = 0;
     this.history = []; // [{poles, g}] before each change made in this view (Undo)
-    this.updateMs = []; this.zoomZ = true; this.response = RESPONSES[0][0]; this.showPhase = false;
+    this.updateMs = []; this.zoomZ = true; this.response = RESPONSES[0][0]; this.nyqWide = false; this.zRead = null;
     this.build();
   }
 
@@ -98,18 +57,26 @@ export class DesignView {
   <figure class="d-fig"><figcaption>z-plane: eigenvalues of the sampled loop (PRC) at g <span class="d-key d-sampled">●</span>, DOb root locus
     for g = ${G_MIN}…${G_MAX} rad/s (blue low g → red high g); drag along it to set g.
     <button type="button" id="d-zoom" aria-pressed="true">zoom near z = 1</button></figcaption>
-    <svg id="d-zplane" viewBox="0 0 420 300" role="img" aria-label="z-plane with the unit circle and the DOb root locus"></svg>
-    <label class="d-g">g <input type="range" id="d-g" min="0" max="1" step="0.001" aria-label="DOb bandwidth g (logarithmic)"> <output id="d-g-out"></output> rad/s</label></figure>
+    <svg id="d-zplane" viewBox="0 0 420 300" role="img" aria-label="z-plane with the unit circle and the DOb root locus, g marked along its branches"></svg>
+    <label class="d-g">g <input type="range" id="d-g" min="0" max="1" step="0.001" aria-label="DOb bandwidth g (logarithmic)"> <output id="d-g-out"></output> rad/s</label>
+    <output id="d-zread" class="d-zread" aria-live="polite">Point at a branch of the locus (or drag along it, or use the g slider) to read g and the pole there.</output></figure>
   <figure class="d-fig d-wide"><figcaption>Bode: <select id="d-resp" aria-label="Response">${RESPONSES.map(([k, t]) => `<option value="${k}">${t}</option>`).join('')}</select>
-    <span class="d-key d-prc">PRC</span> <span class="d-key d-dfc">DFC</span> (dashed: g)
-    <label><input type="checkbox" id="d-phase"> phase</label></figcaption>
-    <svg id="d-bode" viewBox="0 0 860 260" role="img" aria-label="Bode magnitude of the selected response, PRC and DFC"></svg></figure>
+    magnitude and phase, <span class="d-key d-prc">PRC</span> <span class="d-key d-dfc">DFC</span> (dashed: g)</figcaption>
+    <svg id="d-bode" viewBox="0 0 860 400" role="img" aria-label="Bode magnitude and phase of the selected response, PRC and DFC"></svg></figure>
   <figure class="d-fig"><figcaption>Step response of the designed loop (reference → q2, simulated: truth plant, no disturbances)
     <span class="d-key d-prc">PRC</span> <span class="d-key d-dfc">DFC</span> <span class="d-key">reference dashed</span></figcaption>
     <svg id="d-step" viewBox="0 0 420 240" role="img" aria-label="Step response of the designed loop, PRC and DFC"></svg></figure>
+  <figure class="d-fig"><figcaption>Disturbance response of the designed loop: a link-side torque step of <output id="d-dist-nm">–</output> at 0.05 s
+    (q2 held at 0, simulated: truth plant) <span class="d-key d-prc">PRC</span> <span class="d-key d-dfc">DFC</span></figcaption>
+    <svg id="d-dist" viewBox="0 0 420 240" role="img" aria-label="Disturbance response of the designed loop, PRC and DFC"></svg></figure>
+  <figure class="d-fig"><figcaption>Nyquist: L, the loop broken at the plant input (torque), <span class="d-key d-prc">PRC</span> <span class="d-key d-dfc">DFC</span>;
+    −1 marked, unit circle dashed (● phase margin), | gain margin, dotted circle radius 1/Ms
+    <button type="button" id="d-nyq-wide" aria-pressed="false">wider view</button></figcaption>
+    <svg id="d-nyq" viewBox="0 0 420 300" role="img" aria-label="Nyquist plot of the loop broken at the plant input"></svg></figure>
   <figure class="d-fig"><figcaption>Loop figures (linearised sampled loop, opened at the motor torque)</figcaption>
     <table id="d-margins" class="d-margins"></table></figure>
 </div>
+<p id="d-sf-note" class="d-hint d-note"></p>
 <div class="d-readout" aria-live="polite">
   <div>K = <output id="d-K"></output></div>
   <div id="d-stab"></div>
@@ -124,15 +91,19 @@ export class DesignView {
   <span id="d-msg" class="msg" role="status"></span></div>`;
     this.s = new Axes(r.querySelector('#d-splane'), 420, 300, { l: 44, r: 8, t: 8, b: 30 });
     this.z = new Axes(r.querySelector('#d-zplane'), 420, 300, { l: 44, r: 8, t: 8, b: 30 });
-    this.b = new Axes(r.querySelector('#d-bode'), 860, 260, { l: 54, r: 10, t: 8, b: 30 });
+    // Bode: magnitude above phase in one SVG (one frequency axis, labelled under the phase)
+    this.b = new Axes(r.querySelector('#d-bode'), 860, 400, { l: 54, r: 10, t: 8, b: 400 - 190 });
+    this.bp = new Axes(this.b.svg, 860, 400, { l: 54, r: 10, t: 200, b: 30 });
     this.st = new Axes(r.querySelector('#d-step'), 420, 240, { l: 50, r: 8, t: 8, b: 30 });
+    this.di = new Axes(r.querySelector('#d-dist'), 420, 240, { l: 58, r: 8, t: 8, b: 30 });
+    this.ny = new Axes(r.querySelector('#d-nyq'), 420, 300, { l: 44, r: 8, t: 8, b: 30 });
     this.b.logx = true;
     r.querySelector('#d-zoom').addEventListener('click', (ev) => { this.zoomZ = !this.zoomZ; ev.target.setAttribute('aria-pressed', String(this.zoomZ)); this.drawZ(); });
     r.querySelector('#d-resp').addEventListener('change', (ev) => { this.response = ev.target.value; this.drawBode(); });
-    r.querySelector('#d-phase').addEventListener('change', (ev) => { this.showPhase = ev.target.checked; this.drawBode(); });
+    r.querySelector('#d-nyq-wide').addEventListener('click', (ev) => { this.nyqWide = !this.nyqWide; ev.target.setAttribute('aria-pressed', String(this.nyqWide)); this.drawNyquist(); });
     const gIn = r.querySelector('#d-g');
     // Sliding is one gesture (one change in the run's log) until the slider's change event.
-    gIn.addEventListener('input', () => { if (this.gesture == null) this.remember(); this.gesture ??= ++this.gestures; this.setG(Math.round(G_MIN * (G_MAX / G_MIN) ** Number(gIn.value)), true); });
+    gIn.addEventListener('input', () => { if (this.gesture == null) this.remember(); this.gesture ??= ++this.gestures; this.setG(Math.round(G_MIN * (G_MAX / G_MIN) ** Number(gIn.value)), true); this.readAtG(); });
     gIn.addEventListener('change', () => { this.commit(true); this.gesture = null; });
     r.querySelector('#d-export').addEventListener('click', () => this.exportPython());
     r.querySelector('#d-undo').addEventListener('click', () => this.undo());
@@ -141,7 +112,7 @@ export class DesignView {
     r.querySelector('#d-real').addEventListener('click', () => { this.remember(); if (this.splitReal(this.selected)) this.poleChanged(true); else this.history.pop(); });
     this.setupSDrag(); this.setupZDrag();
     // phone widths: labels at their CSS size, pole circles at least 24 px across (a tap target)
-    keepLegible(this.s.svg, () => { if (this.data) this.drawS(); }); keepLegible(this.z.svg); keepLegible(this.b.svg); keepLegible(this.st.svg);
+    keepLegible(this.s.svg, () => { if (this.data) this.drawS(); }); keepLegible(this.z.svg); keepLegible(this.b.svg); keepLegible(this.st.svg); keepLegible(this.di.svg); keepLegible(this.ny.svg);
     // The view belongs to the simulation: hidden with it while the Rig tab is shown.
     const main = document.querySelector('main');
     if (main) new MutationObserver(() => { this.root.hidden = main.hidden; }).observe(main, { attributes: true, attributeFilter: ['hidden'] });
@@ -294,17 +265,46 @@ export class DesignView {
   }
   setupZDrag() {
     const svg = this.z.svg;
-    const pick = (ev) => {
+    // A drag (mouse or touch) sets g to the locus point under the pointer and reads it out.
+    const set = (ev) => {
       if (!this.locus) return;
-      const { x, y } = this.z.at(ev);
-      let best = null; let d = Infinity;
-      for (const p of this.locus.points) for (const [re, im] of p.z) { const dd = (re - x) ** 2 + (im - y) ** 2; if (dd < d) { d = dd; best = p.g_rad_s; } }
-      if (best != null) this.setG(Math.round(best), true);
+      const p = pick(this.z, this.locus, ev); if (!p) return;
+      this.setG(Math.round(p.g), true); this.showRead(p.g, p.z);
     };
-    svg.addEventListener('pointerdown', (ev) => { this.remember(); this.dragging = { kind: 'g' }; this.updateMs = []; this.gesture = ++this.gestures; svg.setPointerCapture(ev.pointerId); pick(ev); ev.preventDefault(); });
-    svg.addEventListener('pointermove', (ev) => { if (this.dragging?.kind === 'g') pick(ev); });
+    svg.addEventListener('pointerdown', (ev) => { this.remember(); this.dragging = { kind: 'g' }; this.updateMs = []; this.gesture = ++this.gestures; svg.setPointerCapture(ev.pointerId); set(ev); ev.preventDefault(); });
+    svg.addEventListener('pointermove', (ev) => {
+      if (this.dragging?.kind === 'g') { set(ev); return; }
+      // Hover: the branch point nearest the pointer, if near enough; nothing changes.
+      const p = this.locus && pick(this.z, this.locus, ev, HOVER_PX);
+      if (p) this.showRead(p.g, p.z);
+    });
     const end = () => { if (this.dragging?.kind !== 'g') return; this.dragging = null; this.commit(true); this.gesture = null; this.reportMs(); this.drawAll(); };
     svg.addEventListener('pointerup', end); svg.addEventListener('pointercancel', end);
+  }
+
+  /** The readout of eigenvalue z at gain g, and its ring on the z-plane. */
+  showRead(g, z) {
+    this.zRead = { g, z };
+    const out = this.root.querySelector('#d-zread');
+    out.textContent = readoutText(g, z, this.data?.ts_s ?? 5e-4);
+    out.dataset.g = String(g); out.dataset.z = JSON.stringify(z);
+    this.drawZRead();
+  }
+  /** After a g change from the slider (keyboard): the branch pole nearest the unit circle at that g. */
+  readAtG() {
+    if (!this.locus) return;
+    const d = dominant(this.locus, this.g);
+    // the eigenvalue of the loop at exactly this g nearest the locus' branch point
+    const ev = this.data?.sampled.prc.z || [];
+    const z = ev.length ? ev.reduce((a, q) => (Math.hypot(q[0] - d.z[0], q[1] - d.z[1]) < Math.hypot(a[0] - d.z[0], a[1] - d.z[1]) ? q : a)) : d.z;
+    this.showRead(this.g, z);
+  }
+  drawZRead() {
+    const A = this.z; A.svg.querySelector('.d-zring')?.remove();
+    if (!this.zRead) return;
+    const [re, im] = this.zRead.z;
+    if (re < A.x0 || re > A.x1 || im < A.y0 || im > A.y1) return;
+    el('circle', { cx: A.X(re), cy: A.Y(im), r: 7, class: 'd-zring' }, A.svg);
   }
 
   reportMs() {
@@ -330,45 +330,51 @@ export class DesignView {
     this.drawS(); this.drawZ(); this.drawBode(); this.drawReadout();
     // the step response and the margins (~40 ms) follow a drag at most every LOOP_FIGURES_MS
     const now = performance.now();
-    if (!this.dragging || !(now - (this.lastFigures || 0) < LOOP_FIGURES_MS)) { this.lastFigures = now; this.drawStep(); this.drawMargins(); }
+    if (!this.dragging || !(now - (this.lastFigures || 0) < LOOP_FIGURES_MS)) { this.lastFigures = now; this.drawStep(); this.drawDisturbance(); this.drawMargins(); this.drawNyquist(); }
   }
 
   /** The step response of the designed loop (simulated by the app: api.stepResponse). */
   drawStep() {
-    const A = this.st; const svg = A.svg; svg.replaceChildren();
     let r = null;
     try { r = this.api.stepResponse?.(this.config()); } catch (err) { r = null; this.stepError = String(err.message || err); }
     this.step = r;
+    const amp = r ? Math.abs(r.amplitude) : 0;
+    drawTime(this.st, r && { ...r, ref: r.r }, r && [-2 * amp, 3 * amp]);
     if (!r) return;
-    const all = [...r.r, ...r.prc, ...r.dfc].filter(Number.isFinite);
-    let lo = Math.min(0, ...all); let hi = Math.max(...all);
-    const amp = r.amplitude; const lim = 2 * Math.abs(amp); lo = Math.max(lo, -lim); hi = Math.min(hi, lim + Math.abs(amp));
-    const pad = (hi - lo) * 0.08 || 1e-3;
-    A.set(r.t[0], r.t[r.t.length - 1], lo - pad, hi + pad);
-    const g = el('g', {}, svg);
-    A.ticks(g, niceTicks(A.x0, A.x1), niceTicks(A.y0, A.y1));
-    A.frame(g, 't (s)', r.unit);
-    const path = (ys, cls) => {
-      let d = ''; const step = Math.max(1, Math.floor(ys.length / 600));
-      for (let k = 0; k < ys.length; k += step) { const y = Math.max(A.y0, Math.min(A.y1, ys[k])); d += `${d ? 'L' : 'M'}${A.X(r.t[k]).toFixed(1)},${A.Y(y).toFixed(1)}`; }
-      el('path', { d, class: cls }, g);
-    };
-    path(r.r, 'd-ref'); path(r.prc, 'd-prc-line'); path(r.dfc, 'd-dfc-line');
+    const svg = this.st.svg;
     svg.dataset.overshootPrc = String(r.figures.prc.overshoot); svg.dataset.overshootDfc = String(r.figures.dfc.overshoot);
     svg.setAttribute('aria-label', `Step response of the designed loop: ${['prc', 'dfc'].map((l) => `${l.toUpperCase()} overshoot ${fmt(r.figures[l].overshoot)} %, settling ${r.figures[l].settle == null ? 'not within the window' : `${fmt(r.figures[l].settle)} s`}`).join('; ')}`);
   }
 
+  /** The response to a link-side disturbance step (sea-core's Simulation in wasm: designDisturbance). */
+  drawDisturbance() {
+    let r = null;
+    try { r = this.api.designDisturbance ? JSON.parse(this.api.designDisturbance(this.config())) : null; } catch (err) { r = null; this.disturbanceError = String(err.message || err); }
+    this.disturbance = r;
+    drawTime(this.di, r);
+    const svg = this.di.svg;
+    svg.dataset.updates = String(Number(svg.dataset.updates || 0) + 1);
+    if (!r) return;
+    this.root.querySelector('#d-dist-nm').textContent = `${fmt(r.torque_nm * 1e3)} mN m`;
+    const u = r.unit.startsWith('q2') ? 'rad' : 'N m';
+    svg.setAttribute('aria-label', `Disturbance response of the designed loop: ${['prc', 'dfc'].map((l) => `${l.toUpperCase()} peak ${fmt(r.figures[l].peak)} ${u} after ${fmt(r.figures[l].peak_t_s)} s, ${fmt(r.figures[l].final)} ${u} at the end`).join('; ')}`);
+  }
+
+  /** Nyquist plot of the loop broken at the plant input (L of drawMargins). */
+  drawNyquist() { drawNyquist(this.ny, this.L, this.figures, this.nyqWide); }
+
   /** Gain and phase margins, Ms and bandwidth of PRC and DFC (design-margins.js). */
   drawMargins() {
     const T = this.root.querySelector('#d-margins'); T.replaceChildren();
-    const d = this.data; if (!d) return;
+    const d = this.data; this.L = null; if (!d) return;
     let loop = null;
     try { loop = JSON.parse(this.api.designLoop(this.config())); } catch { return; }
     const w = d.frequencies_rad_s;
     const ref = d.responses?.reference_to_output;
-    const out = {};
+    const out = {}; this.L = {};
     for (const law of ['prc', 'dfc']) {
-      const m = margins(loopGain(loop[law], loop.ts_s, w), w);
+      this.L[law] = loopGain(loop[law], loop.ts_s, w);
+      const m = margins(this.L[law], w);
       out[law] = { ...m, bandwidth_rad_s: ref ? bandwidth(ref[law].magnitude, w) : null, overshoot_pct: this.step?.figures[law].overshoot ?? null, settling_s: this.step?.figures[law].settle ?? null };
     }
     this.figures = out; this.root.dataset.figures = JSON.stringify(out);
@@ -432,6 +438,7 @@ export class DesignView {
           const f = k / (n - 1); const col = `rgb(${Math.round(40 + 200 * f)},70,${Math.round(240 - 200 * f)})`;
           for (const [re, im] of p.z) el('circle', { cx: A.X(re), cy: A.Y(im), r: 1.6, fill: col, class: 'd-locus' }, layer);
         });
+        drawLabels(A, this.locus, layer);
         this.locusLayer = { locus: this.locus, zoom: this.zoomZ, layer };
       }
       inner.append(this.locusLayer.layer);
@@ -440,34 +447,14 @@ export class DesignView {
     const gIn = this.root.querySelector('#d-g');
     gIn.value = String(Math.log(this.g / G_MIN) / Math.log(G_MAX / G_MIN));
     this.root.querySelector('#d-g-out').textContent = String(this.g);
+    this.drawZRead();
   }
 
-  drawBode() {
-    const A = this.b; const svg = A.svg; svg.replaceChildren();
-    const dat = this.data; if (!dat) return;
-    const w = dat.frequencies_rad_s; const r = dat.responses[this.response];
-    const phase = this.showPhase;
-    const val = (law) => (phase ? r[law].phase_deg : r[law].magnitude.map((m) => 20 * Math.log10(Math.max(m, 1e-300))));
-    const ys = [...val('prc'), ...val('dfc')].filter(Number.isFinite);
-    let lo = Math.min(...ys); let hi = Math.max(...ys);
-    if (!(hi > lo)) { lo -= 1; hi += 1; }
-    const pad = 0.06 * (hi - lo);
-    A.set(w[0], w[w.length - 1], lo - pad, hi + pad, true);
-    const g = el('g', {}, svg);
-    const dec = []; for (let v = 1; v <= w[w.length - 1]; v *= 10) dec.push(v);
-    A.ticks(g, dec, niceTicks(A.y0, A.y1));
-    A.frame(g, 'ω (rad/s), up to Nyquist π/Ts', phase ? 'phase (deg)' : `|H| (dB ${r.unit})`);
-    for (const law of ['dfc', 'prc']) {
-      const v = val(law);
-      const d = w.map((x, i) => `${i ? 'L' : 'M'}${A.X(x).toFixed(2)},${A.Y(v[i]).toFixed(2)}`).join('');
-      const p = el('path', { d, class: `d-curve d-${law}` }, g);
-      p.dataset.law = law;
-    }
-    if (this.g >= w[0] && this.g <= w[w.length - 1]) el('line', { x1: A.X(this.g), x2: A.X(this.g), y1: A.pad.t, y2: A.h - A.pad.b, class: 'd-gline' }, g);
-  }
+  drawBode() { drawBode(this.b, this.bp, this.data, this.response, this.g); }
 
   drawReadout() {
     const d = this.data; const R = this.root;
+    this.drawSfNote();
     R.dataset.poles = polesText(this.poles); R.dataset.g = String(this.g);
     if (!d) { R.querySelector('#d-stab').textContent = this.error; return; }
     R.querySelector('#d-K').textContent = `[${d.K.map((k) => k.toFixed(4)).join(', ')}]`;
@@ -479,6 +466,24 @@ export class DesignView {
     R.querySelector('#d-cross').textContent = !this.locus ? '' : cr.length
       ? `DOb root locus (PRC): ${cr.map((c) => `${c.loses_stability ? 'leaves' : 'enters'} the unit circle at g = ${c.g_rad_s.toFixed(1)} rad/s`).join('; ')}.`
       : `DOb root locus (PRC): no unit-circle crossing for g = ${G_MIN}…${G_MAX} rad/s (${this.locus.points[0].spectral_radius < 1 ? 'stable' : 'unstable'} throughout).`;
+  }
+
+  /** What the □ markers are and why they are not at the design poles (issue 24). */
+  drawSfNote() {
+    const n = this.root.querySelector('#d-sf-note'); const sf = this.data?.state_feedback_poles;
+    if (!sf?.length) { n.textContent = ''; return; }
+    const re = sf.map((p) => p.re); const lo = Math.max(...re); const hi = Math.min(...re);
+    const ts = this.data.ts_s; const discrete = JSON.parse(this.api.getConfig()).controller.gain_design === 'discrete';
+    const range = `${fmt(+lo.toPrecision(3))}…${fmt(+hi.toPrecision(3))} rad/s`;
+    n.dataset.range = range;
+    n.textContent = `□ = the state feedback alone as it runs: K applied through the sample-and-hold every Ts = ${fmt(ts * 1e3)} ms, exact states, no observer, `
+      + `its eigenvalues z shown as ln(z)/Ts (real parts ${range}). `
+      + (discrete
+        ? 'Gain design "discrete" computes K for the sampled model, so they sit on the design poles ●. '
+        : 'They differ from the design poles ● because K is the paper\'s continuous design (Gain design "continuous"), computed for the continuous model: '
+          + 'the hold delays the torque by about half a sample, and a cluster of poles (e.g. four at −100) is very sensitive to such a small change '
+          + '(a 4-fold root moves with the change\'s 4th root). Gain design "discrete" places these sampled poles on the design poles. ')
+      + '× = the whole sampled loop (observer, velocity filter and DOb included), the loop that runs.';
   }
 
   exportPython() {
