@@ -1,4 +1,4 @@
-// The wasm-vs-native golden cases, shared by build.rs (runs them natively on the host) and
+// The wasm-vs-native golden cases, shared by examples/wasm_goldens.rs (runs them natively) and
 // tests/web.rs (runs them through the JS-facing `Lab` in the browser). Included with `include!`.
 
 /// One golden case: a built-in scenario cut to `duration_s`, optionally as PRC/DFC twins, with
@@ -57,8 +57,9 @@ fn merge(base: &mut serde_json::Value, patch: &serde_json::Value) {
     }
 }
 
-/// A small robustness map (PRC and DFC), computed natively by build.rs and through the JS-facing
-/// `MapJob` in the browser: `(factor, from, to, n)` per axis as `sea map --axis` takes them.
+/// A small robustness map (PRC and DFC), computed natively by examples/wasm_goldens.rs and through
+/// the JS-facing `MapJob` in the browser: `(factor, from, to, n)` per axis as `sea map --axis`
+/// takes them.
 struct MapGolden {
     /// Built-in scenario.
     scenario: &'static str,

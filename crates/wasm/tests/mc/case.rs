@@ -1,7 +1,7 @@
-// A tiny Monte Carlo study shared by build.rs (computed natively on the build host, written to
-// OUT_DIR) and tests/web.rs (the same study through the wasm `MapJob` in headless Chromium): the
-// browser's cells and summary must equal the native ones byte for byte. No number is pinned here
-// but the study's inputs.
+// A tiny Monte Carlo study shared by examples/wasm_goldens.rs (computed natively, written to the
+// directory tests/web.rs includes from) and tests/web.rs (the same study through the wasm
+// `MapJob` in headless Chromium): the browser's cells and summary must equal the native ones byte
+// for byte. No number is pinned here but the study's inputs.
 
 /// The inputs of one Monte Carlo study: `sea map SCENARIO --monte-carlo SAMPLES --seed SEED
 /// --dist FACTOR=KIND:A:B ...` with the scenario shortened to `duration_s`.
