@@ -133,6 +133,11 @@ fn mc_golden(out: &std::path::Path) {
         map_file::text(&header, None, true, &lines),
     )
     .expect("write mc golden");
-    let summary = map_file::summary_text(&Study::MonteCarlo(spec), &cells, "rms_error");
+    let summary = map_file::summary_text(
+        &Study::MonteCarlo(spec),
+        sea_core::map::reference_span(&e),
+        &cells,
+        "rms_error",
+    );
     std::fs::write(out.join("mc_summary.txt"), summary).expect("write mc summary");
 }

@@ -331,7 +331,7 @@ fn map_cells_in_the_browser_equal_native_byte_for_byte() {
     let job = MapJob::new(&v.to_string(), &spec).map_err(message).unwrap();
     let n = job.cell_count();
     assert_eq!(n, 12);
-    // A grid cell's first value is its stability flag.
+    // A grid cell's first value is its bounded flag (the run did not diverge).
     let (lines, stable) = cells_last_chunk_first(&job, 5);
     let text = job.file_text(&lines.join("\n"), true);
     assert_eq!(
