@@ -26,19 +26,32 @@ export async function downloadText(page, id) {
 }
 
 /** robust.js's number format (the values line and the tooltips). */
-export const fmt = (v) => (!Number.isFinite(v) ? String(v) : v === 0 ? '0' : Math.abs(v) >= 1e-2 && Math.abs(v) < 1e3 ? v.toPrecision(4) : v.toExponential(3));
+export const fmt = (v) =>
+  !Number.isFinite(v)
+    ? String(v)
+    : v === 0
+      ? '0'
+      : Math.abs(v) >= 1e-2 && Math.abs(v) < 1e3
+        ? v.toPrecision(4)
+        : v.toExponential(3);
 
 /** Types a Monte Carlo study into the form (`dists`: [factor, kind, a, b] rows, the rest none),
  * computes it and waits until it is done. */
 export async function runMonteCarlo(page, { n, seed, dists, workers = '2' }) {
   await page.selectOption('#r-mode', 'mc');
-  await page.fill('#r-mc-n', String(n)); await page.fill('#r-mc-seed', String(seed));
+  await page.fill('#r-mc-n', String(n));
+  await page.fill('#r-mc-seed', String(seed));
   for (let i = 0; i < 3; i++) {
     const d = dists[i];
-    if (!d) { await page.selectOption(`#r-df${i}`, ''); continue; }
+    if (!d) {
+      await page.selectOption(`#r-df${i}`, '');
+      continue;
+    }
     const [f, k, a, b] = d;
-    await page.selectOption(`#r-df${i}`, f); await page.selectOption(`#r-dk${i}`, k);
-    await page.fill(`#r-da${i}`, a); await page.fill(`#r-db${i}`, b);
+    await page.selectOption(`#r-df${i}`, f);
+    await page.selectOption(`#r-dk${i}`, k);
+    await page.fill(`#r-da${i}`, a);
+    await page.fill(`#r-db${i}`, b);
   }
   await page.fill('#r-workers', workers);
   await page.click('#r-run');

@@ -10,7 +10,6 @@ import { join } from 'node:path';
 import { ART, sea } from './server.js';
 import { staticLab, watchProblems, axeSerious, waitNoHorizontalScroll } from './browser.js';
 
-
 const { url, browser } = await staticLab();
 
 async function open(viewport = { width: 1400, height: 1000 }) {
@@ -27,7 +26,9 @@ async function setGrid(page, { scenario = 'fig4', a0, a1, workers = '2' }) {
   await page.selectOption('#r-scenario', scenario);
   for (const [i, [f, from, to, n]] of [a0, a1].entries()) {
     await page.selectOption(`#r-f${i}`, f);
-    await page.fill(`#r-from${i}`, String(from)); await page.fill(`#r-to${i}`, String(to)); await page.fill(`#r-n${i}`, String(n));
+    await page.fill(`#r-from${i}`, String(from));
+    await page.fill(`#r-to${i}`, String(to));
+    await page.fill(`#r-n${i}`, String(n));
   }
   await page.fill('#r-workers', workers);
 }
@@ -39,13 +40,31 @@ async function downloadText(page, id) {
 
 test('robustness map in web workers equals sea map byte for byte; a clicked cell runs in the lab', async () => {
   const dir = mkdtempSync(join(tmpdir(), 'sea-robust-e2e-'));
-  const axes = [['m2', 0.5, 2, 3], ['k', 0.6, 1.4, 3]];
-  sea(['map', 'fig4', ...axes.flatMap(([f, a, b, n]) => ['--axis', `${f}=${a}:${b}:${n}`]), '--out', join(dir, 'map.json'), '--csv', join(dir, 'map.csv'), '--plot', join(dir, 'map.svg'), '--threads', '1']);
+  const axes = [
+    ['m2', 0.5, 2, 3],
+    ['k', 0.6, 1.4, 3],
+  ];
+  sea([
+    'map',
+    'fig4',
+    ...axes.flatMap(([f, a, b, n]) => ['--axis', `${f}=${a}:${b}:${n}`]),
+    '--out',
+    join(dir, 'map.json'),
+    '--csv',
+    join(dir, 'map.csv'),
+    '--plot',
+    join(dir, 'map.svg'),
+    '--threads',
+    '1',
+  ]);
   const want = readFileSync(join(dir, 'map.json'), 'utf8');
   const wantCsv = readFileSync(join(dir, 'map.csv'), 'utf8');
 
   const { page, problems } = await open();
   await page.locator('#robust').scrollIntoViewIfNeeded();
+  // Before anything runs no empty box is reserved: the figure is hidden, a line says what will appear.
+  assert.equal(await page.locator('#r-figure').isHidden(), true, 'no blank map box before a map exists');
+  assert.match(await page.locator('#r-cell').textContent(), /^No map yet\. Compute draws a heat map here/);
   await setGrid(page, { a0: axes[0], a1: axes[1] });
   await page.click('#r-run');
   await page.waitForSelector('#robust[data-state="done"]', { timeout: 300000 });
@@ -61,7 +80,10 @@ test('robustness map in web workers equals sea map byte for byte; a clicked cell
   // Every cell is coloured or hatched; the legend has its ends.
   const fills = await page.$$eval('#r-map rect.r-cellrect', (rs) => rs.map((r) => r.getAttribute('fill')));
   assert.equal(fills.length, 18);
-  assert.ok(fills.every((f) => /^#[0-9a-f]{6}$/.test(f) || f === 'url(#r-hatch)'), fills.join(' '));
+  assert.ok(
+    fills.every((f) => /^#[0-9a-f]{6}$/.test(f) || f === 'url(#r-hatch)'),
+    fills.join(' '),
+  );
   await page.locator('#robust').screenshot({ path: `${ART}robust.png` });
   assert.deepEqual(await axeSerious(page), [], 'axe on the Robustness view');
 
@@ -69,9 +91,22 @@ test('robustness map in web workers equals sea map byte for byte; a clicked cell
   await page.hover('#r-map rect[data-index="8"]');
   await page.waitForFunction(() => document.querySelector('#r-cell')?.dataset.index === '8', null, { timeout: 15000 });
   assert.match(await page.locator('#r-cell').textContent(), /PRC m2 × 2, k × 1\.4: rms_error = /);
+  // The cell's verdict is the CLI's (the CSV's verdict column).
+  const [head, ...csvRows] = wantCsv
+    .trim()
+    .split('\n')
+    .map((l) => l.split(','));
+  const verdict = csvRows.find((r) => r[0] === '8')[head.indexOf('verdict')];
+  const words = { stable: 'stable', oscillates: 'OSCILLATES', large_error: 'LARGE ERROR' };
+  Object.assign(words, { linear_unstable: 'LINEARISED LOOP UNSTABLE', diverged: 'DIVERGED' });
+  assert.ok((await page.locator('#r-cell').textContent()).includes(`: ${words[verdict]}`), verdict);
   const cellExp = JSON.parse(await page.evaluate(() => window.seaRobust.job.cellExperiment(8)));
   await page.click('#r-map rect[data-index="8"]');
-  await page.waitForFunction(() => /robustness map cell PRC m2 × 2, k × 1.4/.test(document.querySelector('#file-msg')?.textContent || ''), null, { timeout: 15000 });
+  await page.waitForFunction(
+    () => /robustness map cell PRC m2 × 2, k × 1.4/.test(document.querySelector('#file-msg')?.textContent || ''),
+    null,
+    { timeout: 15000 },
+  );
   const saved = JSON.parse(await downloadText(page, '#save-json'));
   assert.equal(saved.plant.params.m2, cellExp.plant.params.m2);
   assert.equal(saved.plant.params.k, cellExp.plant.params.k);
@@ -86,7 +121,9 @@ test('robustness map: cancel leaves a partial map that says so; bad input is a m
   await waitNoHorizontalScroll(page, 'phone with the Robustness view');
   await setGrid(page, { a0: ['m2', 0.5, 2, 16], a1: ['k', 0.6, 1.4, 16], workers: '1' });
   await page.click('#r-run');
-  await page.waitForFunction(() => Number(document.querySelector('#robust')?.dataset.done) >= 1, null, { timeout: 120000 });
+  await page.waitForFunction(() => Number(document.querySelector('#robust')?.dataset.done) >= 1, null, {
+    timeout: 120000,
+  });
   await page.click('#r-cancel');
   await page.waitForSelector('#robust[data-state="cancelled"]', { timeout: 30000 });
   const text = await downloadText(page, '#r-json');

@@ -17,7 +17,8 @@ self.onmessage = async (ev) => {
     } else if (m.type === 'cells') {
       if (!job) throw new Error('no map job');
       const c = job.compute(m.from, m.to);
-      const values = c.values; const lines = c.lines;
+      const values = c.values;
+      const lines = c.lines;
       c.free();
       self.postMessage({ type: 'cells', from: m.from, to: m.to, values, lines }, [values.buffer]);
     }
