@@ -202,6 +202,10 @@ fn pacing_loop(
         let mut relayed = false;
         if connected {
             fault.report(&mut *link);
+            // After the fault's report: what the device recorded before it.
+            while let Some(b) = rig.take_blackbox() {
+                link.send_blackbox(b);
+            }
             if let Some(counts) = counts {
                 let t_us = sent_at.duration_since(start).as_micros() as u64;
                 let device = rig.device_out();

@@ -78,6 +78,10 @@ pub trait Rig: Send {
     fn device_out(&mut self) -> Option<DeviceOut> {
         None
     }
+    /// The next part of a device's fault black box for the server, if one came (a serial rig's).
+    fn take_blackbox(&mut self) -> Option<sea_protocol::gateway::BlackBox> {
+        None
+    }
     /// See [`Overrun`].
     fn overrun(&self) -> Overrun {
         Overrun::Skip

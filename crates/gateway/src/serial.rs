@@ -10,8 +10,9 @@
 
 use anyhow::{bail, Context};
 use sea_device_protocol::{
-    caps, Batch, Command, DecodeStats, Decoder, DeviceState, DeviceToHost, Encoder, FaultCode,
-    FrameError, HostToDevice, Meas, TelemetryEncoding, TelemetrySample, TELEMETRY_BATCH, VERSION,
+    caps, Batch, BlackBoxChunk, Command, DecodeStats, Decoder, DeviceState, DeviceToHost, Encoder,
+    FaultCode, FrameError, HostToDevice, Meas, TelemetryEncoding, TelemetrySample, TELEMETRY_BATCH,
+    VERSION,
 };
 use sea_protocol::gateway::FramesDropped;
 use std::io::{ErrorKind, Read, Write};
@@ -216,6 +217,8 @@ pub enum DeviceEvent {
     Fault(FaultCode, u64),
     /// Heartbeat reply.
     Heartbeat(u64, u32),
+    /// One chunk of the device's fault black box.
+    BlackBox(BlackBoxChunk),
     /// The port failed or vanished (unplugged); no more events follow.
     Lost(String),
 }
@@ -260,6 +263,7 @@ fn owned(m: DeviceToHost<'_>) -> DeviceEvent {
         DeviceToHost::Heartbeat { host_us, rx_errors } => {
             DeviceEvent::Heartbeat(host_us, rx_errors)
         }
+        DeviceToHost::BlackBox(c) => DeviceEvent::BlackBox(c),
     }
 }
 
@@ -338,6 +342,9 @@ pub struct DeviceLink {
     lost: Arc<AtomicBool>,
     reader: Option<JoinHandle<()>>,
     stats: Arc<LinkStats>,
+    /// Black-box chunks that came during the handshake and settling (a latched device sends
+    /// its black box after its hello), for the rig to take.
+    early: Vec<BlackBoxChunk>,
 }
 
 /// Opens `spec` as a raw serial port (8N1, no flow control), short read timeout.
@@ -375,7 +382,13 @@ impl DeviceLink {
             lost,
             reader: Some(reader),
             stats,
+            early: Vec::new(),
         })
+    }
+
+    /// The black-box chunks received while connecting, oldest first.
+    pub fn take_early_blackbox(&mut self) -> Vec<BlackBoxChunk> {
+        std::mem::take(&mut self.early)
     }
 
     /// Sends one frame. An error means the link is gone.
@@ -460,6 +473,7 @@ impl DeviceLink {
                      update the firmware or the gateway"
                 ),
                 Some(DeviceEvent::Lost(why)) => bail!("device lost during handshake: {why}"),
+                Some(DeviceEvent::BlackBox(c)) => self.early.push(c),
                 Some(_) | None => {}
             }
         }
@@ -469,12 +483,17 @@ impl DeviceLink {
 impl DeviceLink {
     /// Brings the device to `idle` by the state machine's own arrows: `Disable` (from idle,
     /// armed or running), and `Reset` only if the device refuses that because it is in `fault`.
-    /// Waits for the device's `State` answers, at most `timeout` in all.
+    /// Waits for the device's `State` answers, at most `timeout` in all. A latched device's
+    /// black box is received whole before the `Reset` (which clears it on the device).
     pub fn settle(&mut self, timeout: Duration) -> anyhow::Result<()> {
         let end = Instant::now() + timeout;
         self.send(&HostToDevice::Command(Command::Disable))
             .context("send disable")?;
         let mut reset = false;
+        // The device refused `Disable` (it is in `fault`) while its black box was coming.
+        let mut reset_due = false;
+        let blackbox_coming =
+            |e: &[BlackBoxChunk]| e.last().is_some_and(|c| c.index + 1 < c.chunks);
         loop {
             let left = end.saturating_duration_since(Instant::now());
             if left.is_zero() {
@@ -488,12 +507,16 @@ impl DeviceLink {
                 Some(DeviceEvent::State(DeviceState::Idle, _)) => return Ok(()),
                 Some(DeviceEvent::Refused(FaultCode::BadState, _)) if !reset => {
                     // Only `fault` refuses `Disable`: leave it the one way the diagram shows.
-                    self.send(&HostToDevice::Command(Command::Reset))
-                        .context("send reset")?;
-                    reset = true;
+                    reset_due = true;
                 }
+                Some(DeviceEvent::BlackBox(c)) => self.early.push(c),
                 Some(DeviceEvent::Lost(why)) => bail!("device lost while settling: {why}"),
                 Some(_) | None => {}
+            }
+            if reset_due && !reset && !blackbox_coming(&self.early) {
+                self.send(&HostToDevice::Command(Command::Reset))
+                    .context("send reset")?;
+                reset = true;
             }
         }
     }

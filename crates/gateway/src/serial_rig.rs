@@ -39,6 +39,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
 
+mod blackbox;
 mod read;
 mod reconnect;
 
@@ -99,6 +100,8 @@ pub struct SerialHealth {
     pub skipped: AtomicU64,
     /// Faults the device reported (watchdog, limits).
     pub device_faults: AtomicU64,
+    /// Whole fault black boxes received from the device.
+    pub blackboxes: AtomicU64,
     /// The last reason the link was lost or refused.
     pub last_error: Mutex<String>,
 }
@@ -146,6 +149,10 @@ pub struct SerialRig {
     opened: Instant,
     reconnector: Option<mpsc::Receiver<(DeviceLink, DeviceInfo)>>,
     stop: Arc<AtomicBool>,
+    /// The device's black box being received.
+    bb_in: blackbox::Incoming,
+    /// Its parts for the server, not yet taken.
+    bb_out: VecDeque<sea_protocol::gateway::BlackBox>,
 }
 
 impl SerialRig {
@@ -203,7 +210,10 @@ impl SerialRig {
             opened: now,
             reconnector: None,
             stop: Arc::new(AtomicBool::new(false)),
+            bb_in: Default::default(),
+            bb_out: VecDeque::new(),
         };
+        rig.take_early_blackbox();
         rig.host_settings()?;
         Ok(rig)
     }
@@ -306,6 +316,7 @@ impl SerialRig {
                 anyhow::bail!("the device's run ended with a fault: {code:?}");
             }
             DeviceEvent::RunEnd { .. } if self.cod => self.back_to_host()?,
+            DeviceEvent::BlackBox(c) => self.blackbox_chunk(c),
             DeviceEvent::Lost(why) => {
                 self.lose(&why);
                 anyhow::bail!("device on {} lost: {why}", self.cfg.spec.path);
@@ -419,6 +430,7 @@ impl SerialRig {
                 );
                 self.reconnector = None;
                 self.link = Some(link);
+                self.take_early_blackbox();
                 self.health.connected.store(true, Relaxed);
                 // The server saw the rig fault; it enables again after an operator's reset.
                 self.enabled = false;
@@ -535,6 +547,10 @@ impl Rig for SerialRig {
 
     fn device_out(&mut self) -> Option<DeviceOut> {
         self.out.take()
+    }
+
+    fn take_blackbox(&mut self) -> Option<sea_protocol::gateway::BlackBox> {
+        self.bb_out.pop_front()
     }
 
     fn run(&mut self, info: &RunInfo) {

@@ -335,6 +335,104 @@ pub struct RigFault {
 /// Longest [`RigFault::message`], characters.
 pub const MAX_FAULT_MESSAGE: usize = 200;
 
+/// One sample of a device's fault black box (docs/device-protocol.md), values as f64 bits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BlackBoxRow {
+    /// The device's tick counter at the sample (the last row's is the fault's).
+    pub tick: u64,
+    /// The device's status bits.
+    pub flags: u8,
+    /// The device's fault code if latched, else 0.
+    pub fault: u8,
+    /// Motor encoder, counts.
+    pub q1: i64,
+    /// Link encoder, counts.
+    pub q2: i64,
+    /// Torque on the board after the sample, N m.
+    #[serde(with = "f64_bits")]
+    pub u: f64,
+    /// Feed-forward torque, N m (0 host-in-the-loop).
+    #[serde(with = "f64_bits")]
+    pub u_ref: f64,
+    /// Matched disturbance estimate, N m (0 host-in-the-loop).
+    #[serde(with = "f64_bits")]
+    pub d_matched: f64,
+    /// Mismatched disturbance estimate, N m (0 host-in-the-loop).
+    #[serde(with = "f64_bits")]
+    pub d_mismatched: f64,
+}
+
+/// Rows in one [`BlackBox`] message at most (a message stays below
+/// [`crate::MAX_GATEWAY_FRAME`]).
+pub const BLACKBOX_ROWS: usize = 16;
+/// Rows of a whole black box at most.
+pub const MAX_BLACKBOX_ROWS: u32 = 4096;
+
+/// Part `index` of `parts` of the device's fault black box, sent after the rig's fault: the
+/// device's last samples before it, oldest first. The server writes the whole of it next to
+/// the run's recording.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BlackBox {
+    /// The device's fault (its code's name, e.g. `Watchdog`), 1..=32 characters.
+    pub fault: String,
+    /// The device's tick at the fault.
+    pub fault_tick: u64,
+    /// Rows in the whole black box.
+    pub records: u32,
+    /// This part's number, from 0.
+    pub index: u32,
+    /// Parts in the whole black box.
+    pub parts: u32,
+    /// At most [`BLACKBOX_ROWS`] rows.
+    pub rows: Vec<BlackBoxRow>,
+}
+
+impl BlackBox {
+    fn validate(&self) -> Result<(), ProtoError> {
+        let bad = |m: String| Err(ProtoError::new(ErrorCode::OutOfRange, m));
+        text("black_box.fault", &self.fault, 32)?;
+        if self.records > MAX_BLACKBOX_ROWS {
+            return bad(format!(
+                "black_box.records: at most {MAX_BLACKBOX_ROWS}, got {}",
+                self.records
+            ));
+        }
+        let parts = (self.records as usize).div_ceil(BLACKBOX_ROWS).max(1) as u32;
+        if self.parts != parts || self.index >= parts {
+            return bad(format!(
+                "black_box: part {} of {} for {} records (expected {parts} parts)",
+                self.index, self.parts, self.records
+            ));
+        }
+        let want = (self.records as usize)
+            .saturating_sub(self.index as usize * BLACKBOX_ROWS)
+            .min(BLACKBOX_ROWS);
+        if self.rows.len() != want {
+            return bad(format!(
+                "black_box.rows: part {} has {want} rows, got {}",
+                self.index,
+                self.rows.len()
+            ));
+        }
+        for r in &self.rows {
+            if r.q1.abs() > MAX_COUNTS || r.q2.abs() > MAX_COUNTS {
+                return bad("black_box.rows: |counts| must be <= 2^31".into());
+            }
+            for (what, v) in [
+                ("black_box.rows.u", r.u),
+                ("black_box.rows.u_ref", r.u_ref),
+                ("black_box.rows.d_matched", r.d_matched),
+                ("black_box.rows.d_mismatched", r.d_mismatched),
+            ] {
+                crate::limits::finite(what, v)?;
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Messages the gateway sends.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
@@ -345,6 +443,8 @@ pub enum GatewayToServer {
     Meas(Meas),
     /// The rig failed (see [`RigFault`]).
     Fault(RigFault),
+    /// A part of the device's fault black box (see [`BlackBox`]).
+    BlackBox(BlackBox),
 }
 
 impl Validate for GatewayToServer {
@@ -403,6 +503,7 @@ impl Validate for GatewayToServer {
                 Ok(())
             }
             GatewayToServer::Fault(f) => text("fault.message", &f.message, MAX_FAULT_MESSAGE),
+            GatewayToServer::BlackBox(b) => b.validate(),
         }
     }
 }

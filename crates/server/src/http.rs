@@ -54,15 +54,18 @@ pub async fn status(State(s): State<Arc<AppState>>) -> Json<sea_protocol::ui::St
     Json(s.core().status())
 }
 
-/// `GET /api/runs`: recorded runs, newest first; the disk budget and what the runs use in the
+/// `GET /api/runs`: recorded runs, newest first (with `blackbox`: the file of a device's fault
+/// black box, if the run has one); the disk budget and what the runs use in the
 /// headers `X-Sea-Runs-Budget-Bytes` and `X-Sea-Runs-Used-Bytes` (older runs are deleted to stay
 /// under the budget, see `retention.rs`).
 pub async fn runs(State(s): State<Arc<AppState>>) -> Result<Response, AppError> {
     let dir = s.cfg.runs_dir.clone();
-    let (runs, used) =
-        tokio::task::spawn_blocking(move || (list(&dir), crate::retention::used_bytes(&dir)))
-            .await
-            .map_err(|e| AppError::Internal(e.to_string()))?;
+    let (runs, used) = tokio::task::spawn_blocking(move || {
+        let runs = crate::blackbox::runs_json(&dir, list(&dir));
+        (runs, crate::retention::used_bytes(&dir))
+    })
+    .await
+    .map_err(|e| AppError::Internal(e.to_string()))?;
     let mut res = Json(runs).into_response();
     let h = res.headers_mut();
     h.insert("x-sea-runs-budget-bytes", s.cfg.runs_budget_bytes.into());
@@ -157,15 +160,18 @@ pub async fn require_viewer(
     }
 }
 
-/// `GET /api/runs/{id}.csv` or `/api/runs/{id}.mcap` (samples) or `/api/runs/{id}.json`
-/// (settings and summary), streamed
+/// `GET /api/runs/{id}.csv` or `/api/runs/{id}.mcap` (samples), `/api/runs/{id}.json`
+/// (settings and summary) or `/api/runs/{id}.blackbox.csv` (a device's fault black box), streamed
 /// from the file (never read whole into memory; ranges supported).
 pub async fn run_file(
     State(s): State<Arc<AppState>>,
     Path(file): Path<String>,
     req: Request,
 ) -> Result<Response, AppError> {
-    let (id, ext, ctype) = if let Some(id) = file.strip_suffix(".csv") {
+    let bb = format!(".{}", crate::blackbox::SUFFIX);
+    let (id, ext, ctype) = if let Some(id) = file.strip_suffix(bb.as_str()) {
+        (id, crate::blackbox::SUFFIX, "text/csv; charset=utf-8")
+    } else if let Some(id) = file.strip_suffix(".csv") {
         (id, "csv", "text/csv; charset=utf-8")
     } else if let Some(id) = file.strip_suffix(".json") {
         (id, "json", "application/json")
@@ -173,7 +179,7 @@ pub async fn run_file(
         (id, "mcap", "application/octet-stream")
     } else {
         return Err(AppError::NotFound(format!(
-            "{file}: ask for <id>.csv, <id>.mcap or <id>.json"
+            "{file}: ask for <id>.csv, <id>.mcap, <id>.json or <id>.blackbox.csv"
         )));
     };
     if !valid_id(id) {

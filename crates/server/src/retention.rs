@@ -15,8 +15,8 @@ pub const ROW_BYTES: u64 = 310;
 /// [`ROW_BYTES`] for the room a new run needs.
 pub const MCAP_ROW_BYTES: u64 = 200;
 
-/// The files of a run: samples (CSV and MCAP) and settings.
-const RUN_FILES: [&str; 3] = ["csv", "mcap", "json"];
+/// The files of a run: samples (CSV and MCAP), settings and a device's fault black box.
+const RUN_FILES: [&str; 4] = ["csv", "mcap", "json", crate::blackbox::SUFFIX];
 
 /// What [`repair`] did to one run.
 #[derive(Debug, Clone, PartialEq, Eq)]

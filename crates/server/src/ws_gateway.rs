@@ -110,6 +110,7 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<SocketAddr>, 
 
 async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
     let mut rate = RateLimiter::gateway(Instant::now());
+    let mut blackbox = crate::blackbox::Assembler::default();
     loop {
         // A gateway that holds the slot without measuring is dropped (a rogue, or a stuck one).
         let msg = match tokio::time::timeout(state.cfg.gateway_silence, ws.recv()).await {
@@ -167,6 +168,12 @@ async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
                 .map_err(|e| (e, Some(m.seq))),
             Ok(GatewayToServer::Fault(f)) => {
                 state.with_core(|c| c.rig_fault(&f));
+                continue;
+            }
+            Ok(GatewayToServer::BlackBox(b)) => {
+                if let Some(whole) = blackbox.add(b) {
+                    crate::blackbox::spawn_attach(state, whole);
+                }
                 continue;
             }
             Ok(GatewayToServer::Hello(_)) => Err((

@@ -41,7 +41,15 @@ use sea_device_protocol::{
 pub trait Sink {
     /// Queues one encoded frame (delimiter included); `false` if it does not fit.
     fn put(&mut self, frame: &[u8]) -> bool;
+    /// Bytes that fit now (the black box leaves [`BLACKBOX_RESERVE`] of them to the replies).
+    fn room(&self) -> usize {
+        usize::MAX
+    }
 }
+
+/// Bytes of a sink a black-box chunk leaves free, so that the replies to the host's frames
+/// (states, refusals, heartbeats) are never dropped for the black box.
+pub const BLACKBOX_RESERVE: usize = 512;
 
 impl<const M: usize> Sink for heapless::Deque<u8, M> {
     fn put(&mut self, frame: &[u8]) -> bool {
@@ -53,6 +61,9 @@ impl<const M: usize> Sink for heapless::Deque<u8, M> {
             let _ = self.push_back(b);
         }
         true
+    }
+    fn room(&self) -> usize {
+        M - self.len()
     }
 }
 
@@ -287,6 +298,7 @@ impl<B: Board, const N: usize> Core<B, N> {
     fn send_blackbox(&mut self, out: &mut impl Sink) {
         while let Some(c) = self.blackbox.pending() {
             match self.enc.encode(&DeviceToHost::BlackBox(c)) {
+                Ok(f) if out.room() < f.len().saturating_add(BLACKBOX_RESERVE) => return,
                 Ok(f) if !out.put(f) => return,
                 // Sent, or cannot be encoded (not for a chunk of this size): the next one.
                 _ => self.blackbox.advance(),
