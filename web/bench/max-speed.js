@@ -24,16 +24,29 @@ for (let i = 0; i < RUNS; i++) {
     const r = await page.evaluate(async (wall) => {
       const simT = () => Number(document.querySelector('#clock').dataset.t);
       window.seaLab.frameStats?.(true);
-      const s0 = simT(); const w0 = performance.now();
+      const s0 = simT();
+      const w0 = performance.now();
       await new Promise((res) => setTimeout(res, wall * 1000));
-      const s1 = simT(); const w1 = performance.now();
+      const s1 = simT();
+      const w1 = performance.now();
       return { sim_s: s1 - s0, wall_s: (w1 - w0) / 1000, stats: window.seaLab.frameStats?.() || {} };
     }, WALL_S);
     const ms = (x) => Math.round(x);
-    console.log(JSON.stringify({ hash, real_time_factor: +(r.sim_s / r.wall_s).toFixed(2), sim_s: +r.sim_s.toFixed(2),
-      frames: r.stats.frames, step_ms: ms(r.stats.step), append_ms: ms(r.stats.append), redraw_ms: ms(r.stats.redraw),
-      draw_ms: ms(r.stats.draw), loadavg: loadavg().map((x) => +x.toFixed(2)) }));
+    console.log(
+      JSON.stringify({
+        hash,
+        real_time_factor: +(r.sim_s / r.wall_s).toFixed(2),
+        sim_s: +r.sim_s.toFixed(2),
+        frames: r.stats.frames,
+        step_ms: ms(r.stats.step),
+        append_ms: ms(r.stats.append),
+        redraw_ms: ms(r.stats.redraw),
+        draw_ms: ms(r.stats.draw),
+        loadavg: loadavg().map((x) => +x.toFixed(2)),
+      }),
+    );
     await ctx.close();
   }
 }
-await browser.close(); server.close();
+await browser.close();
+server.close();

@@ -1,8 +1,21 @@
 // The page: wires the form, the URL, the drawing and the plots to the wasm Lab. All control and
 // simulation happens in sea-core (WebAssembly); this file only moves numbers around.
 import { Lab, scenarios, scenario, validate, analyze, stability } from './pkg/sea_wasm.js';
-import { FIELDS, wasm, loadLab, frameStats, stats, scheduleMax, stepBy, startStepRecord, stepFigures, STEP_WIN_S,
-  stepResponse, replayHistory, csvParts } from './lab-binding.js';
+import {
+  FIELDS,
+  wasm,
+  loadLab,
+  frameStats,
+  stats,
+  scheduleMax,
+  stepBy,
+  startStepRecord,
+  stepFigures,
+  STEP_WIN_S,
+  stepResponse,
+  replayHistory,
+  csvParts,
+} from './lab-binding.js';
 import { st, run, ui } from './state.js';
 import { CONTROLS, CONTROL, controlForPath, encodeState, decodeState, refUnit, fmtNum, nominalLink } from './config.js';
 import { Plots, twinColor, sweepChart } from './plots.js';
@@ -25,34 +38,76 @@ const SWEEP_FIGURES = new Set(['fig5']);
 // The second wasm module (feature `tools`: Design, Identification, Robustness; web/dist/pkg-tools)
 // is imported only after the lab's first moving plot, so the first download is the lab alone and
 // compiling the tools module does not compete with the first samples.
-let firstMoving = null; const firstMovingSeen = new Promise((r) => { firstMoving = r; });
-const tools = firstMovingSeen.then(async () => { const m = await import('./pkg-tools/sea_wasm.js'); await m.default(); return m; });
+let firstMoving = null;
+const firstMovingSeen = new Promise((r) => {
+  firstMoving = r;
+});
+const tools = firstMovingSeen.then(async () => {
+  const m = await import('./pkg-tools/sea_wasm.js');
+  await m.default();
+  return m;
+});
 const drag = { active: false, row: 0, angle: 0, torque: 0 };
 
 // ---- helpers -------------------------------------------------------------------------------
 
 function fieldError(key, msg, warn = false) {
-  const inp = $(`c-${key}`); const e = $(`e-${key}`);
+  const inp = $(`c-${key}`);
+  const e = $(`e-${key}`);
   if (inp) inp.setAttribute('aria-invalid', msg && !warn ? 'true' : 'false');
-  if (e) { e.textContent = msg || ''; e.classList.toggle('warn', !!warn); }
+  if (e) {
+    e.textContent = msg || '';
+    e.classList.toggle('warn', !!warn);
+  }
 }
-function clearErrors() { for (const c of CONTROLS) fieldError(c.key, ''); $('form-msg').textContent = ''; }
-function formMsg(msg) { $('form-msg').textContent = msg; }
+function clearErrors() {
+  for (const c of CONTROLS) fieldError(c.key, '');
+  $('form-msg').textContent = '';
+}
+function formMsg(msg) {
+  $('form-msg').textContent = msg;
+}
 /**
  * The loader's serde wording in the page's words: `invalid type: string "abc", expected f64 at
  * line 1 column 594` -> `must be a number, got the string "abc"`.
  */
-const SERDE_TYPES = { f64: 'a number', u32: 'a whole number', u64: 'a whole number', usize: 'a whole number', bool: 'true or false', 'a string': 'a text', 'a sequence': 'a list' };
+const SERDE_TYPES = {
+  f64: 'a number',
+  u32: 'a whole number',
+  u64: 'a whole number',
+  usize: 'a whole number',
+  bool: 'true or false',
+  'a string': 'a text',
+  'a sequence': 'a list',
+};
 export function plainError(msg) {
-  return String(msg).replace(/invalid type: (\w+)(?: ("[^"]*"|[^,]+))?, expected ([\w ]+?)(?= at line|$)/, (m, kind, val, want) => `must be ${SERDE_TYPES[want] || want}, got ${kind === 'string' ? `the text ${val}` : `${kind}${val ? ` ${val}` : ''}`}`)
+  return String(msg)
+    .replace(
+      /invalid type: (\w+)(?: ("[^"]*"|[^,]+))?, expected ([\w ]+?)(?= at line|$)/,
+      (m, kind, val, want) =>
+        `must be ${SERDE_TYPES[want] || want}, got ` +
+        (kind === 'string' ? `the text ${val}` : `${kind}${val ? ` ${val}` : ''}`),
+    )
     .replace(/ at line \d+ column \d+$/, '');
 }
-function fileMsg(msg, error = false) { const m = $('file-msg'); m.textContent = msg; m.classList.toggle('error', error); }
+function fileMsg(msg, error = false) {
+  const m = $('file-msg');
+  m.textContent = msg;
+  m.classList.toggle('error', error);
+}
 /** Free play: the run has no end (an `endless` lab; metrics would cover the experiment's duration). */
-function isFree() { return st.free; }
+function isFree() {
+  return st.free;
+}
 function configJson(e = st.exp, labOpt = st.lab) {
   // History for the CSV: the whole run (free play: as much as fits); sea-wasm caps it at 48 MiB over all twins.
-  return JSON.stringify({ ...e, compare: !!labOpt.compare, sweep_twins: !!labOpt.sweep, history_s: st.free ? 3600 : e.duration_s, endless: st.free });
+  return JSON.stringify({
+    ...e,
+    compare: !!labOpt.compare,
+    sweep_twins: !!labOpt.sweep,
+    history_s: st.free ? 3600 : e.duration_s,
+    endless: st.free,
+  });
 }
 /** A message about the link the page was opened with; it stays until dismissed or another experiment is chosen. */
 function linkMsg(msg) {
@@ -61,8 +116,13 @@ function linkMsg(msg) {
   m.hidden = !msg;
 }
 /** Field errors for values the link carried but the page refused (kept across restarts). */
-function forgetLink() { st.linkBad = []; linkMsg(''); }
-function showLinkErrors() { for (const [k, msg] of st.linkBad) fieldError(k, msg); }
+function forgetLink() {
+  st.linkBad = [];
+  linkMsg('');
+}
+function showLinkErrors() {
+  for (const [k, msg] of st.linkBad) fieldError(k, msg);
+}
 
 // ---- form ----------------------------------------------------------------------------------
 
@@ -76,25 +136,38 @@ function fillForm() {
     // 0.916284881299...); the exact ratio stays in the experiment and in the field's title.
     const short = RATIOS.has(c.key) && v !== '' ? String(+Number(v).toPrecision(4)) : v;
     el.value = short;
-    if (RATIOS.has(c.key)) { if (short !== v) el.title = `${v} × the nominal value (shown to 4 digits)`; else el.removeAttribute('title'); }
+    if (RATIOS.has(c.key)) {
+      if (short !== v) el.title = `${v} × the nominal value (shown to 4 digits)`;
+      else el.removeAttribute('title');
+    }
     fieldError(c.key, '');
   }
   showLinkErrors();
-  $('c-law').querySelector('option[value="sweep"]').disabled = !(st.exp.sweep?.dob_bandwidths_rad_s?.length);
+  $('c-law').querySelector('option[value="sweep"]').disabled = !st.exp.sweep?.dob_bandwidths_rad_s?.length;
   // In a sweep every twin has its own g: the field does not apply (it would still read 300).
   $('c-g').disabled = !!st.lab.sweep;
   if (st.lab.sweep) $('c-g').value = `per twin: ${(st.exp.sweep?.dob_bandwidths_rad_s || []).join(', ')}`;
   const kind = st.exp.reference.kind;
-  for (const f of document.querySelectorAll('#controls .field[data-for]')) f.hidden = !f.dataset.for.split(' ').includes(kind);
+  for (const f of document.querySelectorAll('#controls .field[data-for]'))
+    f.hidden = !f.dataset.for.split(' ').includes(kind);
   for (const u of document.querySelectorAll('#controls .unit')) u.textContent = refUnit(st.exp).name;
   const sw = $('sweep-presets');
   sw.replaceChildren();
   const bws = st.exp.sweep?.dob_bandwidths_rad_s || [];
   if (bws.length) {
-    const lbl = document.createElement('span'); lbl.className = 'msg'; lbl.textContent = 'paper sweep:'; sw.append(lbl);
+    const lbl = document.createElement('span');
+    lbl.className = 'msg';
+    lbl.textContent = 'paper sweep:';
+    sw.append(lbl);
     for (const g of bws) {
-      const b = document.createElement('button'); b.type = 'button'; b.textContent = String(g);
-      b.title = `Set g = ${g} rad/s`; b.addEventListener('click', () => { $('c-g').value = String(g); change('g', String(g)); });
+      const b = document.createElement('button');
+      b.type = 'button';
+      b.textContent = String(g);
+      b.title = `Set g = ${g} rad/s`;
+      b.addEventListener('click', () => {
+        $('c-g').value = String(g);
+        change('g', String(g));
+      });
       sw.append(b);
     }
   }
@@ -110,23 +183,41 @@ const LIVE_REF = new Set(['ref', 'amp', 'freq', 'offset', 't0', 'steps', 'pre'])
  * stable, or "run anyway" is ticked). Returns true if applied, false to restart instead.
  */
 function applyLive(key, cand, labOpt, gesture = null) {
-  if (!run.lab || run.lab.done() || run.lab.samplesDone() === 0 || !(LIVE_CTL.has(key) || LIVE_REF.has(key))) return false;
+  if (!run.lab || run.lab.done() || run.lab.samplesDone() === 0 || !(LIVE_CTL.has(key) || LIVE_REF.has(key)))
+    return false;
   if (key === 'g' && labOpt.sweep) return false; // sweep twins keep their own g: nothing to change live
   const before = CONTROL[key].get(st.exp, st.lab);
   if (LIVE_CTL.has(key)) {
     let a = null;
-    try { a = JSON.parse(stability(configJson(cand, labOpt))); } catch { return false; }
+    try {
+      a = JSON.parse(stability(configJson(cand, labOpt)));
+    } catch {
+      return false;
+    }
     if (!a.stable && !st.anyway) {
-      if (key === 'g') { try { a = JSON.parse(analyze(configJson(cand, labOpt))); } catch { return false; } }
+      if (key === 'g') {
+        try {
+          a = JSON.parse(analyze(configJson(cand, labOpt)));
+        } catch {
+          return false;
+        }
+      }
       // Refused, the run goes on with the value it has (a restart would lose the run and then
       // wait behind "run anyway"); the field shows the value in use again.
       const lim = a.max_stable_bandwidth?.max_stable;
-      const el = $(`c-${key}`); if (el) el.value = before;
-      fieldError(key, `refused ${CONTROL[key].get(cand, labOpt)}: the sampled loop would be unstable (spectral radius ${a.spectral_radius.toFixed(4)}`
-        + `${key === 'g' && lim != null ? `; largest stable g ${fmtNum(lim)} rad/s` : ''}); the run goes on with ${before}. Tick "run anyway" to try it.`);
+      const el = $(`c-${key}`);
+      if (el) el.value = before;
+      fieldError(
+        key,
+        `refused ${CONTROL[key].get(cand, labOpt)}: the sampled loop would be unstable (spectral radius ` +
+          `${a.spectral_radius.toFixed(4)}` +
+          `${key === 'g' && lim != null ? `; largest stable g ${fmtNum(lim)} rad/s` : ''}); the run goes on ` +
+          `with ${before}. Tick "run anyway" to try it.`,
+      );
       ui.design?.update();
       st.refused = [key, CONTROL[key].get(cand, labOpt)]; // ticking "run anyway" applies it live
-      $('anyway-box').hidden = false; $('c-anyway').checked = false;
+      $('anyway-box').hidden = false;
+      $('c-anyway').checked = false;
       return true;
     }
   }
@@ -139,7 +230,8 @@ function applyLive(key, cand, labOpt, gesture = null) {
     fieldError(controlForPath(msg.split(':')[0]) || key, msg);
     return true;
   }
-  st.exp = cand; st.lab = labOpt;
+  st.exp = cand;
+  st.lab = labOpt;
   fillForm();
   updateAnalysis();
   updateURL();
@@ -149,10 +241,18 @@ function applyLive(key, cand, labOpt, gesture = null) {
   const last = $('live-log').lastElementChild;
   const same = gesture != null && last && last.dataset.gesture === String(gesture) && last.dataset.key === key;
   const li = same ? last : document.createElement('li');
-  if (!same) { li.dataset.t = String(t); li.dataset.key = key; li.dataset.before = before; if (gesture != null) li.dataset.gesture = String(gesture); run.plots.mark(t, key); }
+  if (!same) {
+    li.dataset.t = String(t);
+    li.dataset.key = key;
+    li.dataset.before = before;
+    if (gesture != null) li.dataset.gesture = String(gesture);
+    run.plots.mark(t, key);
+  }
   const t0 = Number(li.dataset.t);
   const label = `${key} ${li.dataset.before} → ${CONTROL[key].get(st.exp, st.lab)}`;
-  li.textContent = same ? `t = ${t0.toFixed(3)}…${t.toFixed(3)} s: ${label} (dragged, live, the run goes on)` : `t = ${t.toFixed(3)} s: ${label} (live, the run goes on)`;
+  li.textContent = same
+    ? `t = ${t0.toFixed(3)}…${t.toFixed(3)} s: ${label} (dragged, live, the run goes on)`
+    : `t = ${t.toFixed(3)} s: ${label} (live, the run goes on)`;
   if (!same) $('live-log').append(li);
   $('live-log').hidden = false;
   return true;
@@ -170,9 +270,17 @@ function change(key, value, gesture = null) {
     if (!$(`e-${key}`)?.classList.contains('warn')) fieldError(key, ''); // keep a stability warning
     return true;
   }
-  const cand = clone(st.exp); const labOpt = { ...st.lab };
-  try { CONTROL[key].set(cand, value, labOpt); } catch (err) { fieldError(key, err.message); return false; }
-  try { validate(configJson(cand, labOpt)); } catch (err) {
+  const cand = clone(st.exp);
+  const labOpt = { ...st.lab };
+  try {
+    CONTROL[key].set(cand, value, labOpt);
+  } catch (err) {
+    fieldError(key, err.message);
+    return false;
+  }
+  try {
+    validate(configJson(cand, labOpt));
+  } catch (err) {
     const msg = String(err.message || err);
     const target = controlForPath(msg.split(':')[0]) || key;
     fieldError(target, msg);
@@ -180,7 +288,8 @@ function change(key, value, gesture = null) {
     return false;
   }
   if (applyLive(key, cand, labOpt, gesture)) return true;
-  st.exp = cand; st.lab = labOpt;
+  st.exp = cand;
+  st.lab = labOpt;
   if (key === 'g' || key === 'poles' || key === 'obs' || key === 'design' || key === 'vel') st.anyway = false;
   fillForm();
   restart(st.running || !run.lab || run.lab.done());
@@ -193,30 +302,61 @@ function change(key, value, gesture = null) {
 function updateAnalysis() {
   const box = $('analysis');
   let a;
-  try { a = JSON.parse(stability(configJson())); } catch (err) { box.textContent = `analysis failed: ${err.message}`; st.unstable = false; return; }
+  try {
+    a = JSON.parse(stability(configJson()));
+  } catch (err) {
+    box.textContent = `analysis failed: ${err.message}`;
+    st.unstable = false;
+    return;
+  }
   renderAnalysis(a);
-  const gen = ++run.scanGen; const json = configJson();
-  firstMovingSeen.then(() => setTimeout(() => {
-    if (gen !== run.scanGen) return;
-    try { renderAnalysis(JSON.parse(analyze(json))); } catch (err) { box.textContent = `analysis failed: ${err.message}`; }
-  }, 0));
+  const gen = ++run.scanGen;
+  const json = configJson();
+  firstMovingSeen.then(() =>
+    setTimeout(() => {
+      if (gen !== run.scanGen) return;
+      try {
+        renderAnalysis(JSON.parse(analyze(json)));
+      } catch (err) {
+        box.textContent = `analysis failed: ${err.message}`;
+      }
+    }, 0),
+  );
 }
 function renderAnalysis(a) {
   const box = $('analysis');
   st.analysis = a;
   st.unstable = !a.stable;
   const ms = a.max_stable_bandwidth;
-  const lim = !ms ? '(scanning…)' : ms.max_stable == null ? 'none (unstable even at 1 rad/s)'
-    : ms.beyond_range ? `above ${ms.scanned_to} rad/s` : `${fmtNum(ms.max_stable)} rad/s`;
-  const slow = a.closed_loop_poles.slice(-3).map((p) => (p.im ? `${fmtNum(p.re)}±${fmtNum(Math.abs(p.im))}j` : fmtNum(p.re))).join(', ');
+  const lim = !ms
+    ? '(scanning…)'
+    : ms.max_stable == null
+      ? 'none (unstable even at 1 rad/s)'
+      : ms.beyond_range
+        ? `above ${ms.scanned_to} rad/s`
+        : `${fmtNum(ms.max_stable)} rad/s`;
+  const slow = a.closed_loop_poles
+    .slice(-3)
+    .map((p) => (p.im ? `${fmtNum(p.re)}±${fmtNum(Math.abs(p.im))}j` : fmtNum(p.re)))
+    .join(', ');
   box.className = 'analysis' + (st.unstable ? ' unstable' : '');
   box.dataset.scanned = ms ? '1' : '0';
   box.innerHTML = '';
-  box.append(`Sampled closed loop (${a.observer} observer, ${1 / a.ts_s} Hz): spectral radius ${a.spectral_radius.toFixed(5)} – ${a.stable ? 'stable' : 'UNSTABLE'}. `
-    + `Largest stable g for these poles: ${lim}. Slowest closed-loop poles: ${slow} rad/s. K = [${a.gain.map((k) => k.toFixed(4)).join(', ')}].`);
+  box.append(
+    `Sampled closed loop (${a.observer} observer, ${1 / a.ts_s} Hz): spectral radius ` +
+      `${a.spectral_radius.toFixed(5)} – ${a.stable ? 'stable' : 'UNSTABLE'}. ` +
+      `Largest stable g for these poles: ${lim}. Slowest closed-loop poles: ${slow} rad/s. K = ` +
+      `[${a.gain.map((k) => k.toFixed(4)).join(', ')}].`,
+  );
   $('anyway-box').hidden = !st.unstable && !st.refused;
   $('c-anyway').checked = st.anyway;
-  if (st.unstable) fieldError('g', `the sampled loop is unstable at g = ${fmtNum(a.dob_bandwidth_rad_s)} rad/s (largest stable: ${lim}); tick "run anyway" to see it diverge`, true);
+  if (st.unstable)
+    fieldError(
+      'g',
+      `the sampled loop is unstable at g = ${fmtNum(a.dob_bandwidth_rad_s)} rad/s (largest stable: ${lim}); ` +
+        `tick "run anyway" to see it diverge`,
+      true,
+    );
   ui.design?.update();
 }
 
@@ -224,26 +364,50 @@ function renderAnalysis(a) {
 
 function restart(start = true) {
   st.refused = null;
-  if (run.lab) { run.lab.free(); run.lab = null; }
+  if (run.lab) {
+    run.lab.free();
+    run.lab = null;
+  }
   // "overlay previous run": the tracked output of the run being replaced, grey under the new one
   const ghost = $('overlay').checked && run.plots ? run.plots.trackOf() : null;
-  if (run.plots) { run.plots.destroy(); run.plots = null; }
+  if (run.plots) {
+    run.plots.destroy();
+    run.plots = null;
+  }
   clearErrors();
   updateAnalysis();
   showLinkErrors();
-  try { run.lab = new Lab(configJson()); } catch (err) { formMsg(`cannot run: ${err.message}`); return; }
+  try {
+    run.lab = new Lab(configJson());
+  } catch (err) {
+    formMsg(`cannot run: ${err.message}`);
+    return;
+  }
   run.twins = Array.from(run.lab.twins());
   const win = st.window === 'run' && isFree() ? '10' : st.window;
-  run.plotOpts = { twins: run.twins, fields: FIELDS, mode: st.exp.controller.mode, ts: run.lab.sampleTime(), total: run.lab.totalSamples(), window: win,
-    yHint: yHints(st.exp), ghost };
+  run.plotOpts = {
+    twins: run.twins,
+    fields: FIELDS,
+    mode: st.exp.controller.mode,
+    ts: run.lab.sampleTime(),
+    total: run.lab.totalSamples(),
+    window: win,
+    yHint: yHints(st.exp),
+    ghost,
+  };
   run.plots = new Plots($('plots'), { ...run.plotOpts, ...ui.plotTools.options() });
   // The drawing shows at most two actuators (a sweep: the lowest and the highest g).
   run.drawn = run.twins.length <= 2 ? run.twins : [run.twins[0], run.twins[run.twins.length - 1]];
-  ui.drawing.layout(run.drawn, run.drawn.map((t) => twinColor(t, run.twins.indexOf(t))));
-  run.acc = 0; run.doneShown = false;
+  ui.drawing.layout(
+    run.drawn,
+    run.drawn.map((t) => twinColor(t, run.twins.indexOf(t))),
+  );
+  run.acc = 0;
+  run.doneShown = false;
   startStepRecord();
   $('metrics').replaceChildren();
-  $('live-log').replaceChildren(); $('live-log').hidden = true;
+  $('live-log').replaceChildren();
+  $('live-log').hidden = true;
   document.body.dataset.runs = String(Number(document.body.dataset.runs || 0) + 1);
   renderCaption();
   renderCsvButtons();
@@ -256,14 +420,16 @@ function restart(start = true) {
 
 /** The range the reference will cover (plot units: rad, or mN m in force mode), as the track plot's starting scale. */
 function yHints(e) {
-  const r = e.reference; const f = e.controller.mode === 'force' ? 1e3 : 1;
+  const r = e.reference;
+  const f = e.controller.mode === 'force' ? 1e3 : 1;
   let v = [0];
   if (r.kind === 'step') v = [0, r.amplitude];
   else if (r.kind === 'sine') v = [(r.offset ?? 0) - r.amplitude, (r.offset ?? 0) + r.amplitude];
   else if (r.kind === 'staircase') v = [0, ...r.steps.map((x) => x[1])];
   else if (r.kind === 'constant') v = [0, r.value];
   v = v.filter(Number.isFinite).map((x) => x * f);
-  const lo = Math.min(...v); const hi = Math.max(...v);
+  const lo = Math.min(...v);
+  const hi = Math.max(...v);
   return hi > lo ? { track: [lo, hi] } : {};
 }
 
@@ -276,7 +442,8 @@ function rebuildPlots() {
   run.plots.destroy();
   run.plots = new Plots($('plots'), { ...run.plotOpts, ...ui.plotTools.options() });
   replayHistory();
-  if (run.lab.done()) run.plots.finish(); else run.plots.redraw();
+  if (run.lab.done()) run.plots.finish();
+  else run.plots.redraw();
 }
 
 function setRunState() {
@@ -284,22 +451,42 @@ function setRunState() {
   rs.className = '';
   $('run').textContent = st.running ? 'Pause' : 'Run';
   $('run').setAttribute('aria-pressed', String(st.running));
-  if (!run.lab) { rs.textContent = 'no run'; return; }
-  if (run.lab.done()) { rs.textContent = 'done'; rs.className = 'done'; $('run').textContent = 'Run again'; return; }
-  if (st.unstable && !st.anyway) { rs.textContent = 'blocked: unstable setting (tick "run anyway")'; rs.className = 'diverged'; return; }
+  if (!run.lab) {
+    rs.textContent = 'no run';
+    return;
+  }
+  if (run.lab.done()) {
+    rs.textContent = 'done';
+    rs.className = 'done';
+    $('run').textContent = 'Run again';
+    return;
+  }
+  if (st.unstable && !st.anyway) {
+    rs.textContent = 'blocked: unstable setting (tick "run anyway")';
+    rs.className = 'diverged';
+    return;
+  }
   const div = run.twins.filter((t) => run.lab.diverged(t));
-  if (div.length) { rs.textContent = `diverged: ${div.join(', ')}`; rs.className = 'diverged'; }
-  else rs.textContent = st.running ? (isFree() ? 'free play' : 'running') : 'paused';
+  if (div.length) {
+    rs.textContent = `diverged: ${div.join(', ')}`;
+    rs.className = 'diverged';
+  } else rs.textContent = st.running ? (isFree() ? 'free play' : 'running') : 'paused';
 }
 
 function showTab(rigTab) {
   ui.rigShown = rigTab;
   // The design and robustness views belong to the simulation: hidden with it.
-  $('rig').hidden = !rigTab; $('sim').hidden = rigTab; $('design').hidden = rigTab; $('robust').hidden = rigTab;
+  $('rig').hidden = !rigTab;
+  $('sim').hidden = rigTab;
+  $('design').hidden = rigTab;
+  $('robust').hidden = rigTab;
   $('tab-rig').setAttribute('aria-selected', String(rigTab));
   $('tab-sim').setAttribute('aria-selected', String(!rigTab));
   if (rigTab) {
-    if (st.running) { st.running = false; setRunState(); } // the simulation waits while the rig is shown
+    if (st.running) {
+      st.running = false;
+      setRunState();
+    } // the simulation waits while the rig is shown
     ui.rig.show();
     ui.rig.resize();
   } else ui.plotTools.listRuns(ui.plotTools.token); // runs recorded meanwhile can be overlaid
@@ -307,37 +494,69 @@ function showTab(rigTab) {
 }
 
 // Max speed (lab-binding.js scheduleMax): the pointer's push before each slice, the run state after the last.
-const maxHooks = { beforeSlice: () => { if (drag.active) applyDrag(); }, done: () => setRunState() };
+const maxHooks = {
+  beforeSlice: () => {
+    if (drag.active) applyDrag();
+  },
+  done: () => setRunState(),
+};
 
 function frame(now) {
-  if (ui.rigShown) { ui.rig.frame(); run.lastFrame = now; requestAnimationFrame(frame); return; }
+  if (ui.rigShown) {
+    ui.rig.frame();
+    run.lastFrame = now;
+    requestAnimationFrame(frame);
+    return;
+  }
   const dt = Math.min(0.1, (now - (run.lastFrame || now)) / 1000);
   run.lastFrame = now;
   if (run.lab && st.running && !run.lab.done() && !st.exporting) {
     if (drag.active) applyDrag();
     const ts = run.lab.sampleTime();
-    if (st.speed === 'max') scheduleMax(maxHooks); // simulated in tasks between frames (lab-binding.js)
+    if (st.speed === 'max')
+      scheduleMax(maxHooks); // simulated in tasks between frames (lab-binding.js)
     else {
       run.acc += (dt * Number(st.speed)) / ts;
-      let n = Math.floor(run.acc); run.acc -= n;
+      let n = Math.floor(run.acc);
+      run.acc -= n;
       n = Math.min(n, 40000);
       stepBy(n);
     }
-    if (run.lab.done()) { st.running = false; run.plots.finish(); }
+    if (run.lab.done()) {
+      st.running = false;
+      run.plots.finish();
+    }
     setRunState();
   }
   if (run.lab) {
     stats.frames++;
     const t0 = performance.now();
     drawState();
-    const t1 = performance.now(); stats.draw += t1 - t0;
+    const t1 = performance.now();
+    stats.draw += t1 - t0;
     // At max speed the plots are redrawn at ~10 Hz (the drawing every frame): redrawing five
     // plots every frame is what made the page slow to answer.
-    if (st.speed !== 'max' || !st.running || now - run.lastPlot > 100 || run.lab.done()) { run.plots.redraw(); run.lastPlot = now; stats.redraw += performance.now() - t1; }
-    if (!run.readyMark) { run.readyMark = true; performance.mark('sea-first-plot'); document.body.dataset.ready = '1'; }
+    if (st.speed !== 'max' || !st.running || now - run.lastPlot > 100 || run.lab.done()) {
+      run.plots.redraw();
+      run.lastPlot = now;
+      stats.redraw += performance.now() - t1;
+    }
+    if (!run.readyMark) {
+      run.readyMark = true;
+      performance.mark('sea-first-plot');
+      document.body.dataset.ready = '1';
+    }
     // the first plot with samples on it (bench/first-plot.js measures it)
-    if (!run.movingMark && run.lab.samplesDone() > 0) { run.movingMark = true; performance.mark('sea-first-moving-plot'); firstMoving(); }
-    if (run.lab.done() && !run.doneShown) { run.doneShown = true; renderMetrics(); setRunState(); }
+    if (!run.movingMark && run.lab.samplesDone() > 0) {
+      run.movingMark = true;
+      performance.mark('sea-first-moving-plot');
+      firstMoving();
+    }
+    if (run.lab.done() && !run.doneShown) {
+      run.doneShown = true;
+      renderMetrics();
+      setRunState();
+    }
   }
   requestAnimationFrame(frame);
 }
@@ -346,37 +565,59 @@ function drawState() {
   const states = run.drawn.map((t) => {
     const v = run.lab.last(t);
     const pos = st.exp.controller.mode === 'position';
-    return { q1: v[FIELDS.q1_true], q2: v[FIELDS.q2_true], r: pos ? v[FIELDS.r] : null, force: v[FIELDS.spring_force_true], ext: v[FIELDS.ext_link_true],
-      contact: st.exp.plant.contact || null, diverged: run.lab.diverged(t) };
+    return {
+      q1: v[FIELDS.q1_true],
+      q2: v[FIELDS.q2_true],
+      r: pos ? v[FIELDS.r] : null,
+      force: v[FIELDS.spring_force_true],
+      ext: v[FIELDS.ext_link_true],
+      contact: st.exp.plant.contact || null,
+      diverged: run.lab.diverged(t),
+    };
   });
   ui.drawing.draw(states, { active: drag.active, torque: drag.torque });
   const q2 = states[0].q2;
   $('clock').textContent = `t = ${run.lab.time().toFixed(3)} s`;
   $('clock').dataset.t = String(run.lab.time());
-  const r = $('q2-readout'); r.dataset.value = String(q2); r.textContent = `q2 (${run.drawn[0].toUpperCase()}) = ${q2.toFixed(4)} rad`;
+  const r = $('q2-readout');
+  r.dataset.value = String(q2);
+  r.textContent = `q2 (${run.drawn[0].toUpperCase()}) = ${q2.toFixed(4)} rad`;
   const c = $('sea');
-  const tip = ui.drawing.tip(0, q2); c.dataset.tipX = tip.x.toFixed(1); c.dataset.tipY = tip.y.toFixed(1);
+  const tip = ui.drawing.tip(0, q2);
+  c.dataset.tipX = tip.x.toFixed(1);
+  c.dataset.tipY = tip.y.toFixed(1);
 }
 
 // ---- caption, metrics, files ---------------------------------------------------------------
 
 function renderCaption() {
-  const e = st.exp; const cap = $('caption');
+  const e = st.exp;
+  const cap = $('caption');
   cap.replaceChildren();
   const h = document.createElement('h2');
-  h.textContent = isFree() ? `Free play (from ${st.base === 'custom' ? e.name : st.base})` : `${e.name}: ${e.description}`;
+  h.textContent = isFree()
+    ? `Free play (from ${st.base === 'custom' ? e.name : st.base})`
+    : `${e.name}: ${e.description}`;
   cap.append(h);
   if (isFree()) {
     // not the experiment's timed caption: free play has no end
     const p = document.createElement('p');
-    p.textContent = `An endless run of the settings below: push the link, change settings live. The reference and the disturbances of ${e.name} keep their times; the metrics cover its first ${fmtNum(e.duration_s)} s.`;
+    p.textContent =
+      `An endless run of the settings below: push the link, change settings live. The reference ` +
+      `and the disturbances of ${e.name} keep their times; the metrics cover its first ${fmtNum(e.duration_s)} s.`;
     cap.append(p);
-    const d = document.createElement('details'); d.className = 'more';
-    const sm = document.createElement('summary'); sm.textContent = `about ${e.name}`; d.append(sm);
-    const q = document.createElement('p'); q.textContent = e.description; d.append(q);
+    const d = document.createElement('details');
+    d.className = 'more';
+    const sm = document.createElement('summary');
+    sm.textContent = `about ${e.name}`;
+    d.append(sm);
+    const q = document.createElement('p');
+    q.textContent = e.description;
+    d.append(q);
     cap.append(d);
   } else if (e.notes) renderNotes(cap, e.notes);
-  for (const b of document.querySelectorAll('#experiments button')) b.setAttribute('aria-pressed', String(b.dataset.name === st.base && !isFree()));
+  for (const b of document.querySelectorAll('#experiments button'))
+    b.setAttribute('aria-pressed', String(b.dataset.name === st.base && !isFree()));
   $('free-play').setAttribute('aria-pressed', String(isFree()));
 }
 
@@ -385,101 +626,182 @@ function renderCaption() {
 const COMMON_NOTE = /^(Units:|The paper's disturbance magnitudes|Encoders:|with 2048\/1024 counts)/;
 function renderNotes(cap, notes) {
   const sentences = notes.split(/(?<=\.)\s+(?=[A-Z])/); // "fig. 7" and "0.107" stay whole
-  const own = []; const common = [];
+  const own = [];
+  const common = [];
   for (const x of sentences) (COMMON_NOTE.test(x.trim()) ? common : own).push(x.trim());
   const text = (parent, str) => {
     // file names of the repository as code, not as prose
     for (const part of str.split(/(\b[\w./-]+\.md\b(?: section \d+)?)/)) {
       if (!part) continue;
-      if (/\.md\b/.test(part)) { const c = document.createElement('code'); c.textContent = part; parent.append(c); } else parent.append(part);
+      if (/\.md\b/.test(part)) {
+        const c = document.createElement('code');
+        c.textContent = part;
+        parent.append(c);
+      } else parent.append(part);
     }
   };
-  const p = document.createElement('p'); text(p, own[0] || ''); cap.append(p);
+  const p = document.createElement('p');
+  text(p, own[0] || '');
+  cap.append(p);
   const more = own.slice(1).join(' ');
   if (more || common.length) {
-    const d = document.createElement('details'); d.className = 'more';
-    const sm = document.createElement('summary'); sm.textContent = 'more about this experiment'; d.append(sm);
-    if (more) { const q = document.createElement('p'); text(q, more); d.append(q); }
-    if (common.length) { const q = document.createElement('p'); q.className = 'msg'; text(q, common.join(' ')); d.append(q); }
+    const d = document.createElement('details');
+    d.className = 'more';
+    const sm = document.createElement('summary');
+    sm.textContent = 'more about this experiment';
+    d.append(sm);
+    if (more) {
+      const q = document.createElement('p');
+      text(q, more);
+      d.append(q);
+    }
+    if (common.length) {
+      const q = document.createElement('p');
+      q.className = 'msg';
+      text(q, common.join(' '));
+      d.append(q);
+    }
     cap.append(d);
   }
 }
 
 // [key, label, torque-valued (shown in mN m like the plots)]; errors are torques in force mode.
 const METRIC_ROWS = [
-  ['stable', 'did not diverge'], ['rms_error', 'rms error', 'err'], ['max_abs_error', 'max |error|', 'err'], ['steady_state_error', 'steady-state error (last 1 s)', 'err'],
-  ['steady_state_p2p', 'steady-state p2p (last 1 s)', 'err'], ['control_effort', 'control effort (mN m rms)', true], ['u_noise', 'u noise (mN m)', true],
-  ['estimate_error_matched', 'estimate error τm (mN m)', true], ['estimate_error_mismatched', 'estimate error τmis (mN m)', true], ['samples', 'samples'],
+  ['stable', 'did not diverge'],
+  ['rms_error', 'rms error', 'err'],
+  ['max_abs_error', 'max |error|', 'err'],
+  ['steady_state_error', 'steady-state error (last 1 s)', 'err'],
+  ['steady_state_p2p', 'steady-state p2p (last 1 s)', 'err'],
+  ['control_effort', 'control effort (mN m rms)', true],
+  ['u_noise', 'u noise (mN m)', true],
+  ['estimate_error_matched', 'estimate error τm (mN m)', true],
+  ['estimate_error_mismatched', 'estimate error τmis (mN m)', true],
+  ['samples', 'samples'],
 ];
-const STABLE_NOTE = '"did not diverge" (the metrics key "stable") only says the run stayed inside the divergence bound; '
-  + 'a run can still oscillate (limit cycle) or chatter at the torque limit: see the next row and the steady-state p2p.';
+const STABLE_NOTE =
+  '"did not diverge" (the metrics key "stable") only says the run stayed inside the divergence bound; ' +
+  'a run can still oscillate (limit cycle) or chatter at the torque limit: see the next row and the steady-state p2p.';
 
 function renderMetrics() {
   const m = JSON.parse(run.lab.metrics());
   const force = st.exp.controller.mode === 'force';
   const unit = force ? 'mN m' : 'rad';
-  const t = document.createElement('table'); t.id = 'metrics-table';
-  const cap = document.createElement('caption'); cap.textContent = `Measured (errors in ${unit})`; t.append(cap);
-  const head = t.insertRow(); head.append(th('metric'), ...run.twins.map((l) => th(l.toUpperCase())));
+  const t = document.createElement('table');
+  t.id = 'metrics-table';
+  const cap = document.createElement('caption');
+  cap.textContent = `Measured (errors in ${unit})`;
+  t.append(cap);
+  const head = t.insertRow();
+  head.append(th('metric'), ...run.twins.map((l) => th(l.toUpperCase())));
   const row = (label, key, get, torque) => {
-    const r = t.insertRow(); r.insertCell().textContent = label;
+    const r = t.insertRow();
+    r.insertCell().textContent = label;
     const scale = torque === true || (torque === 'err' && force) ? 1e3 : 1;
     for (const l of run.twins) {
-      const v = get(m[l]); const c = r.insertCell();
-      c.textContent = fmtNum(typeof v === 'number' ? v * scale : v); c.dataset.twin = l; c.dataset.key = key;
-      c.dataset.value = JSON.stringify(v); c.dataset.scale = String(scale);
+      const v = get(m[l]);
+      const c = r.insertCell();
+      c.textContent = fmtNum(typeof v === 'number' ? v * scale : v);
+      c.dataset.twin = l;
+      c.dataset.key = key;
+      c.dataset.value = JSON.stringify(v);
+      c.dataset.scale = String(scale);
     }
     return r;
   };
   for (const [k, label, torque] of METRIC_ROWS) {
     const r = row(label, k, (x) => x[k], torque);
-    if (k === 'stable') { r.title = STABLE_NOTE; r.cells[0].textContent += ' (?)'; }
+    if (k === 'stable') {
+      r.title = STABLE_NOTE;
+      r.cells[0].textContent += ' (?)';
+    }
   }
   // Flags what "did not diverge" does not say: a steady oscillation, or chatter at the torque limit.
-  const span = (() => { const h = yHints(st.exp).track; return h ? (h[1] - h[0]) / (force ? 1e3 : 1) : 0; })();
-  const flags = t.insertRow(); flags.insertCell().textContent = 'oscillation or chatter';
-  flags.title = 'oscillates: steady-state p2p over 5 % of the reference span; chatter: u noise over 25 % of the torque limit';
+  const span = (() => {
+    const h = yHints(st.exp).track;
+    return h ? (h[1] - h[0]) / (force ? 1e3 : 1) : 0;
+  })();
+  const flags = t.insertRow();
+  flags.insertCell().textContent = 'oscillation or chatter';
+  flags.title =
+    'oscillates: steady-state p2p over 5 % of the reference span; chatter: u noise over 25 % of the torque limit';
   for (const l of run.twins) {
-    const x = m[l]; const f = [];
-    if (span > 0 && x.steady_state_p2p > 0.05 * span) f.push(`oscillates (p2p ${fmtNum(x.steady_state_p2p * (force ? 1e3 : 1))})`);
-    if (x.u_noise > 0.25 * st.exp.controller.torque_limit_nm) f.push(`chatter (u noise ${fmtNum(x.u_noise * 1e3)} mN m)`);
-    const c = flags.insertCell(); c.textContent = f.length ? f.join(', ') : 'no'; c.className = f.length ? 'flag' : '';
+    const x = m[l];
+    const f = [];
+    if (span > 0 && x.steady_state_p2p > 0.05 * span)
+      f.push(`oscillates (p2p ${fmtNum(x.steady_state_p2p * (force ? 1e3 : 1))})`);
+    if (x.u_noise > 0.25 * st.exp.controller.torque_limit_nm)
+      f.push(`chatter (u noise ${fmtNum(x.u_noise * 1e3)} mN m)`);
+    const c = flags.insertCell();
+    c.textContent = f.length ? f.join(', ') : 'no';
+    c.className = f.length ? 'flag' : '';
   }
   if (run.stepRec) {
     const f = run.twins.map((l, k) => stepFigures(k));
     const srow = (label, get) => {
-      const r = t.insertRow(); r.insertCell().textContent = label;
-      f.forEach((x) => { const c = r.insertCell(); const v = x && get(x); c.textContent = v == null ? `not within ${STEP_WIN_S} s` : fmtNum(+v.toPrecision(4)); });
+      const r = t.insertRow();
+      r.insertCell().textContent = label;
+      f.forEach((x) => {
+        const c = r.insertCell();
+        const v = x && get(x);
+        c.textContent = v == null ? `not within ${STEP_WIN_S} s` : fmtNum(+v.toPrecision(4));
+      });
     };
     srow(`step at ${run.stepRec.t0} s: rise time 10-90 % (s)`, (x) => x.rise);
     srow('overshoot (%)', (x) => x.overshoot);
     srow(`settling time 2 % (s, within ${fmtNum(run.stepRec.t1 - run.stepRec.t0)} s)`, (x) => x.settle);
   }
   (m[run.twins[0]].windows || []).forEach((w, i) => {
-    row(`window ${w.name} [${w.t0_s}, ${w.t1_s}) s rms`, `windows.${i}.rms_error`, (x) => x.windows[i].rms_error, 'err');
+    row(
+      `window ${w.name} [${w.t0_s}, ${w.t1_s}) s rms`,
+      `windows.${i}.rms_error`,
+      (x) => x.windows[i].rms_error,
+      'err',
+    );
     row(`window ${w.name} mean`, `windows.${i}.mean_error`, (x) => x.windows[i].mean_error, 'err');
   });
   const pre = document.createElement('details');
   pre.innerHTML = '<summary>metrics JSON</summary>';
-  const code = document.createElement('pre'); code.id = 'metrics-json'; code.textContent = JSON.stringify(m, null, 1); pre.append(code);
+  const code = document.createElement('pre');
+  code.id = 'metrics-json';
+  code.textContent = JSON.stringify(m, null, 1);
+  pre.append(code);
   // The table scrolls inside its box on a narrow screen (a sweep has 5 columns); the page never does.
-  const wrap = document.createElement('div'); wrap.className = 'table-wrap'; wrap.append(t);
-  wrap.tabIndex = 0; wrap.setAttribute('role', 'region'); wrap.setAttribute('aria-label', 'Measured metrics (the table scrolls sideways on a narrow screen)');
+  const wrap = document.createElement('div');
+  wrap.className = 'table-wrap';
+  wrap.append(t);
+  wrap.tabIndex = 0;
+  wrap.setAttribute('role', 'region');
+  wrap.setAttribute('aria-label', 'Measured metrics (the table scrolls sideways on a narrow screen)');
   $('metrics').replaceChildren(wrap, pre);
   if (st.lab.sweep && run.twins.length > 1) {
     const gs = run.twins.map((l) => Number(l.slice(1)));
     const k = force ? 1e3 : 1;
-    sweepChart($('metrics'), { gs, error: run.twins.map((l) => m[l].rms_error * k), noise: run.twins.map((l) => m[l].u_noise * 1e3),
-      errorLabel: `rms error (${unit})`, width: $('metrics').clientWidth });
+    sweepChart($('metrics'), {
+      gs,
+      error: run.twins.map((l) => m[l].rms_error * k),
+      noise: run.twins.map((l) => m[l].u_noise * 1e3),
+      errorLabel: `rms error (${unit})`,
+      width: $('metrics').clientWidth,
+    });
   }
 }
-function th(s) { const e = document.createElement('th'); e.textContent = s; return e; }
+function th(s) {
+  const e = document.createElement('th');
+  e.textContent = s;
+  return e;
+}
 
-function download(name, text, type) { downloadBlob(name, new Blob([text], { type })); }
+function download(name, text, type) {
+  downloadBlob(name, new Blob([text], { type }));
+}
 function downloadBlob(name, blob) {
   const url = URL.createObjectURL(blob);
-  const a = document.createElement('a'); a.href = url; a.download = name;
-  document.body.append(a); a.click(); a.remove();
+  const a = document.createElement('a');
+  a.href = url;
+  a.download = name;
+  document.body.append(a);
+  a.click();
+  a.remove();
   setTimeout(() => URL.revokeObjectURL(url), 5000);
 }
 
@@ -490,18 +812,26 @@ function downloadBlob(name, blob) {
  */
 async function downloadCsv(l, button) {
   if (st.exporting || !run.lab) return;
-  st.exporting = true; button.disabled = true;
+  st.exporting = true;
+  button.disabled = true;
   try {
     const parts = await csvParts(l);
     if (parts) downloadBlob(`${st.exp.name}-${l}.csv`, new Blob(parts, { type: 'text/csv' }));
-  } finally { st.exporting = false; button.disabled = false; }
+  } finally {
+    st.exporting = false;
+    button.disabled = false;
+  }
 }
 
 function renderCsvButtons() {
-  const box = $('csv-buttons'); box.replaceChildren();
+  const box = $('csv-buttons');
+  box.replaceChildren();
   for (const l of run.twins) {
-    const b = document.createElement('button'); b.type = 'button'; b.id = `csv-${l}`;
-    b.textContent = `CSV ${l.toUpperCase()}`; b.title = 'Download the samples run so far (one row per 0.5 ms sample)';
+    const b = document.createElement('button');
+    b.type = 'button';
+    b.id = `csv-${l}`;
+    b.textContent = `CSV ${l.toUpperCase()}`;
+    b.title = 'Download the samples run so far (one row per 0.5 ms sample)';
     b.addEventListener('click', () => downloadCsv(l, b));
     box.append(b);
   }
@@ -509,12 +839,26 @@ function renderCsvButtons() {
 
 function loadExperimentText(text, source) {
   let norm;
-  try { norm = validate(text); } catch (err) { fileMsg(`${source}: ${plainError(err.message)}`, true); return; }
+  try {
+    norm = validate(text);
+  } catch (err) {
+    fileMsg(`${source}: ${plainError(err.message)}`, true);
+    return;
+  }
   const obj = JSON.parse(text);
   const compare = typeof obj.compare === 'boolean' ? obj.compare : true;
-  delete obj.compare; delete obj.history_s; delete obj.lab;
-  st.base = 'custom'; st.custom = JSON.parse(norm); st.baseExp = clone(st.custom); st.exp = clone(st.custom);
-  st.baseCompare = compare; st.lab = { compare, sweep: false }; st.anyway = false; st.free = false; forgetLink();
+  delete obj.compare;
+  delete obj.history_s;
+  delete obj.lab;
+  st.base = 'custom';
+  st.custom = JSON.parse(norm);
+  st.baseExp = clone(st.custom);
+  st.exp = clone(st.custom);
+  st.baseCompare = compare;
+  st.lab = { compare, sweep: false };
+  st.anyway = false;
+  st.free = false;
+  forgetLink();
   fillForm();
   restart(true);
   fileMsg(`loaded ${source}`);
@@ -523,7 +867,10 @@ function loadExperimentText(text, source) {
 // ---- URL -----------------------------------------------------------------------------------
 
 // The Robustness view's settings ride along in the link as `map=` (robust.js linkParam/restoreLink).
-const mapLink = () => { const m = window.seaRobust ? window.seaRobust.linkParam() : st.mapLink; return m ? `&map=${m}` : ''; };
+const mapLink = () => {
+  const m = window.seaRobust ? window.seaRobust.linkParam() : st.mapLink;
+  return m ? `&map=${m}` : '';
+};
 // The Rig tab rides along as `tab=rig` (kept while the page waits to know whether a server serves it).
 const tabLink = () => (ui.rigShown || st.wantRig ? '&tab=rig' : '');
 // A scenario with a nominal model of its own (the identified one) links as `s=NAME&nom=...`
@@ -534,7 +881,10 @@ function rebuildNominal(name, nominal) {
   return JSON.parse(validate(JSON.stringify(e)));
 }
 let shortCache = [null, null];
-const shortLink = (custom) => { if (shortCache[0] !== custom) shortCache = [custom, nominalLink(custom, rebuildNominal)]; return shortCache[1]; };
+const shortLink = (custom) => {
+  if (shortCache[0] !== custom) shortCache = [custom, nominalLink(custom, rebuildNominal)];
+  return shortCache[1];
+};
 const pageHash = () => '#' + encodeState(st, st.baseExp, st.exp, shortLink) + mapLink() + tabLink();
 
 function updateURL() {
@@ -543,10 +893,12 @@ function updateURL() {
 }
 
 function loadBase(name) {
-  st.base = name; st.custom = null;
+  st.base = name;
+  st.custom = null;
   st.baseExp = JSON.parse(scenario(name));
   st.exp = clone(st.baseExp);
-  st.baseCompare = true; st.lab = { compare: true, sweep: false };
+  st.baseCompare = true;
+  st.lab = { compare: true, sweep: false };
 }
 
 function fromURL() {
@@ -554,40 +906,73 @@ function fromURL() {
   const msgs = [];
   st.linkBad = [];
   st.mapLink = encodeURIComponent(new URLSearchParams(location.hash.slice(1)).get('map') || '');
-  try { d = decodeState(location.hash.slice(1)); } catch (err) { d = decodeState(''); msgs.push(`could not read the link: ${err.message}; showing fig4`); }
+  try {
+    d = decodeState(location.hash.slice(1));
+  } catch (err) {
+    d = decodeState('');
+    msgs.push(`could not read the link: ${err.message}; showing fig4`);
+  }
   if (d.error) msgs.push(`could not read the link: ${d.error}; showing fig4.`);
   try {
     if (d.base === 'custom') {
       validate(JSON.stringify(d.custom));
-      st.base = 'custom'; st.custom = d.custom; st.baseExp = clone(d.custom); st.exp = clone(d.custom);
-      st.baseCompare = true; st.lab = { compare: true, sweep: false };
+      st.base = 'custom';
+      st.custom = d.custom;
+      st.baseExp = clone(d.custom);
+      st.exp = clone(d.custom);
+      st.baseCompare = true;
+      st.lab = { compare: true, sweep: false };
     } else loadBase(d.base);
-  } catch (err) { msgs.push(`unknown experiment in the link (${err.message}); showing fig4`); loadBase('fig4'); }
+  } catch (err) {
+    msgs.push(`unknown experiment in the link (${err.message}); showing fig4`);
+    loadBase('fig4');
+  }
   if (d.nominalError) msgs.push(`${d.nominalError}; using ${st.base}'s nominal model`);
   else if (d.nominal && st.base !== 'custom') {
     try {
       const e = rebuildNominal(st.base, d.nominal);
-      st.base = 'custom'; st.custom = e; st.baseExp = clone(e); st.exp = clone(e);
-    } catch (err) { msgs.push(`the nominal model in the link (nom=) was refused (${plainError(err.message || err)}); using ${st.base}'s`); }
+      st.base = 'custom';
+      st.custom = e;
+      st.baseExp = clone(e);
+      st.exp = clone(e);
+    } catch (err) {
+      msgs.push(
+        `the nominal model in the link (nom=) was refused (${plainError(err.message || err)}); using ${st.base}'s`,
+      );
+    }
   }
   const bad = [];
   for (const [k, v] of d.overrides) {
-    const cand = clone(st.exp); const labOpt = { ...st.lab };
-    try { CONTROL[k].set(cand, v, labOpt); validate(configJson(cand, labOpt)); st.exp = cand; st.lab = labOpt; } catch (err) {
+    const cand = clone(st.exp);
+    const labOpt = { ...st.lab };
+    try {
+      CONTROL[k].set(cand, v, labOpt);
+      validate(configJson(cand, labOpt));
+      st.exp = cand;
+      st.lab = labOpt;
+    } catch (err) {
       const m = plainError(err.message || err);
-      const vs = v.length > 40 ? `${v.slice(0, 40)}… (${v.length} characters)` : v; // a 5000-digit value is not echoed whole
+      // a 5000-digit value is not echoed whole
+      const vs = v.length > 40 ? `${v.slice(0, 40)}… (${v.length} characters)` : v;
       bad.push(`${k}=${vs}: ${m.length > 200 ? `${m.slice(0, 200)}…` : m}`);
-      st.linkBad.push([k, `the link's value "${vs}" was refused (${m.length > 200 ? `${m.slice(0, 200)}…` : m}); using ${CONTROL[k].get(st.exp, st.lab)}`]);
+      st.linkBad.push([
+        k,
+        `the link's value "${vs}" was refused (${m.length > 200 ? `${m.slice(0, 200)}…` : m}); using ` +
+          `${CONTROL[k].get(st.exp, st.lab)}`,
+      ]);
     }
   }
   st.free = d.free;
-  const SPEEDS = ['0.1', '0.25', '0.5', '1', '2', '5', '10', 'max']; const WINDOWS = ['run', '2', '5', '10', '30'];
+  const SPEEDS = ['0.1', '0.25', '0.5', '1', '2', '5', '10', 'max'];
+  const WINDOWS = ['run', '2', '5', '10', '30'];
   st.speed = SPEEDS.includes(d.speed) ? d.speed : '1';
   if (st.speed !== d.speed) bad.push(`speed=${d.speed.slice(0, 40)}: must be one of ${SPEEDS.join(', ')}; using 1`);
   st.window = d.window && WINDOWS.includes(d.window) ? d.window : 'run';
-  if (d.window != null && st.window !== d.window) bad.push(`win=${d.window.slice(0, 40)}: must be one of ${WINDOWS.join(', ')} (s); using the whole run`);
+  if (d.window != null && st.window !== d.window)
+    bad.push(`win=${d.window.slice(0, 40)}: must be one of ${WINDOWS.join(', ')} (s); using the whole run`);
   st.anyway = d.anyway;
-  $('speed').value = st.speed; $('window').value = st.window;
+  $('speed').value = st.speed;
+  $('window').value = st.window;
   fillForm();
   if (bad.length) msgs.push(`ignored from the link: ${bad.join('; ')}`);
   linkMsg(msgs.join(' '));
@@ -611,34 +996,56 @@ function setupDrag() {
   c.addEventListener('pointerdown', (ev) => {
     if (!run.lab) return;
     const p = pointer(ev);
-    drag.row = ui.drawing.rowAt(p.y); drag.angle = ui.drawing.angleAt(drag.row, p.x, p.y); drag.active = true;
-    c.setPointerCapture(ev.pointerId); c.classList.add('dragging');
-    if (!st.running && !run.lab.done()) { st.running = true; setRunState(); }
+    drag.row = ui.drawing.rowAt(p.y);
+    drag.angle = ui.drawing.angleAt(drag.row, p.x, p.y);
+    drag.active = true;
+    c.setPointerCapture(ev.pointerId);
+    c.classList.add('dragging');
+    if (!st.running && !run.lab.done()) {
+      st.running = true;
+      setRunState();
+    }
     ev.preventDefault();
   });
   c.addEventListener('pointermove', (ev) => {
     if (!drag.active) return;
-    const p = pointer(ev); drag.angle = ui.drawing.angleAt(drag.row, p.x, p.y);
+    const p = pointer(ev);
+    drag.angle = ui.drawing.angleAt(drag.row, p.x, p.y);
   });
   const end = () => {
     if (!drag.active) return;
-    drag.active = false; drag.torque = 0; c.classList.remove('dragging');
+    drag.active = false;
+    drag.torque = 0;
+    c.classList.remove('dragging');
     if (run.lab) run.lab.push(0, 0);
   };
-  c.addEventListener('pointerup', end); c.addEventListener('pointercancel', end); c.addEventListener('lostpointercapture', end);
+  c.addEventListener('pointerup', end);
+  c.addEventListener('pointercancel', end);
+  c.addEventListener('lostpointercapture', end);
   c.addEventListener('keydown', (ev) => {
     if (!run.lab) return;
     if (ev.key === 'ArrowRight' || ev.key === 'ArrowLeft') {
-      run.lab.push(ev.key === 'ArrowRight' ? KEY_PUSH : -KEY_PUSH, KEY_PUSH_S); ev.preventDefault();
-    } else if (ev.key === ' ') { toggleRun(); ev.preventDefault(); }
+      run.lab.push(ev.key === 'ArrowRight' ? KEY_PUSH : -KEY_PUSH, KEY_PUSH_S);
+      ev.preventDefault();
+    } else if (ev.key === ' ') {
+      toggleRun();
+      ev.preventDefault();
+    }
   });
 }
 
 function toggleRun() {
   if (!run.lab) return;
-  if (run.lab.done()) { restart(true); return; }
-  if (st.unstable && !st.anyway) { setRunState(); return; }
-  st.running = !st.running; setRunState();
+  if (run.lab.done()) {
+    restart(true);
+    return;
+  }
+  if (st.unstable && !st.anyway) {
+    setRunState();
+    return;
+  }
+  st.running = !st.running;
+  setRunState();
 }
 
 // ---- start ---------------------------------------------------------------------------------
@@ -656,12 +1063,22 @@ async function main() {
   ui.plotTools = new PlotTools({ plots: () => run.plots, names, changed: rebuildPlots });
   const nav = $('experiments');
   for (const s of JSON.parse(scenarios())) {
-    const b = document.createElement('button'); b.type = 'button'; b.textContent = s.name; b.dataset.name = s.name;
-    b.id = `exp-${s.name}`; b.title = s.description;
+    const b = document.createElement('button');
+    b.type = 'button';
+    b.textContent = s.name;
+    b.dataset.name = s.name;
+    b.id = `exp-${s.name}`;
+    b.title = s.description;
     b.addEventListener('click', () => {
-      loadBase(s.name); st.anyway = false; st.free = false; forgetLink(); st.window = 'run'; $('window').value = 'run';
+      loadBase(s.name);
+      st.anyway = false;
+      st.free = false;
+      forgetLink();
+      st.window = 'run';
+      $('window').value = 'run';
       if (SWEEP_FIGURES.has(s.name)) CONTROL.law.set(st.exp, 'sweep', st.lab); // the figure is the sweep
-      fillForm(); restart(true);
+      fillForm();
+      restart(true);
     });
     nav.append(b);
   }
@@ -669,64 +1086,144 @@ async function main() {
     const el = $(`c-${c.key}`);
     if (!el) continue;
     el.addEventListener('change', () => change(c.key, el.value));
-    if (el.tagName === 'INPUT') el.addEventListener('keydown', (ev) => { if (ev.key === 'Enter') { ev.preventDefault(); change(c.key, el.value); } });
+    if (el.tagName === 'INPUT')
+      el.addEventListener('keydown', (ev) => {
+        if (ev.key === 'Enter') {
+          ev.preventDefault();
+          change(c.key, el.value);
+        }
+      });
   }
   $('controls').addEventListener('submit', (ev) => ev.preventDefault());
   $('c-anyway').addEventListener('change', (ev) => {
     st.anyway = ev.target.checked;
     // after a refused unstable value mid-run: "run anyway" applies that value live to the run
-    if (st.anyway && st.refused && run.lab && !run.lab.done()) { const [k, v] = st.refused; st.refused = null; change(k, v); updateURL(); return; }
-    updateURL(); restart(st.anyway);
+    if (st.anyway && st.refused && run.lab && !run.lab.done()) {
+      const [k, v] = st.refused;
+      st.refused = null;
+      change(k, v);
+      updateURL();
+      return;
+    }
+    updateURL();
+    restart(st.anyway);
   });
   $('run').addEventListener('click', toggleRun);
   $('restart').addEventListener('click', () => restart(true));
-  $('speed').addEventListener('change', (ev) => { st.speed = ev.target.value; run.acc = 0; updateURL(); });
-  $('window').addEventListener('change', (ev) => { st.window = ev.target.value; restart(st.running); });
+  $('speed').addEventListener('change', (ev) => {
+    st.speed = ev.target.value;
+    run.acc = 0;
+    updateURL();
+  });
+  $('window').addEventListener('change', (ev) => {
+    st.window = ev.target.value;
+    restart(st.running);
+  });
   const freePlay = () => {
     const preset = $('free-preset').value;
-    if (preset) { loadBase(preset); st.anyway = false; $('free-preset').value = ''; forgetLink(); }
-    else if (isFree() && run.lab) { st.running = !(st.unstable && !st.anyway); setRunState(); return; }
-    if (st.window === 'run') { st.window = '10'; $('window').value = '10'; }
+    if (preset) {
+      loadBase(preset);
+      st.anyway = false;
+      $('free-preset').value = '';
+      forgetLink();
+    } else if (isFree() && run.lab) {
+      st.running = !(st.unstable && !st.anyway);
+      setRunState();
+      return;
+    }
+    if (st.window === 'run') {
+      st.window = '10';
+      $('window').value = '10';
+    }
     st.free = true; // an endless run of the current settings (or the preset)
     fillForm();
     restart(true);
   };
   $('free-play').addEventListener('click', freePlay);
   $('free-preset').addEventListener('change', freePlay);
-  $('save-json').addEventListener('click', () => download(`${st.exp.name}.json`, validate(JSON.stringify(st.exp)), 'application/json'));
+  $('save-json').addEventListener('click', () =>
+    download(`${st.exp.name}.json`, validate(JSON.stringify(st.exp)), 'application/json'),
+  );
   // A sea-map/1 file (robustness map) opens in the Robustness view, anything else in the lab.
   const openAny = (text, name) => {
-    if (text.startsWith('{"format": "sea-map/1"') && window.seaRobust) { window.seaRobust.openText(text, name); $('robust').scrollIntoView(); } else loadExperimentText(text, name);
+    if (text.startsWith('{"format": "sea-map/1"') && window.seaRobust) {
+      window.seaRobust.openText(text, name);
+      $('robust').scrollIntoView();
+    } else loadExperimentText(text, name);
   };
   $('load-json').addEventListener('change', async (ev) => {
-    const f = ev.target.files[0]; if (f) openAny(await f.text(), f.name); ev.target.value = '';
+    const f = ev.target.files[0];
+    if (f) openAny(await f.text(), f.name);
+    ev.target.value = '';
   });
   $('copy-link').addEventListener('click', async () => {
     updateURL();
-    try { await navigator.clipboard.writeText(location.href); fileMsg('link copied'); } catch { fileMsg(`link: ${location.href}`); }
+    try {
+      await navigator.clipboard.writeText(location.href);
+      fileMsg('link copied');
+    } catch {
+      fileMsg(`link: ${location.href}`);
+    }
   });
   // drag and drop of experiment files anywhere on the page
   let depth = 0;
-  window.addEventListener('dragenter', (ev) => { if (ev.dataTransfer?.types?.includes('Files')) { depth++; $('dropzone').hidden = false; } });
-  window.addEventListener('dragleave', () => { depth = Math.max(0, depth - 1); if (!depth) $('dropzone').hidden = true; });
+  window.addEventListener('dragenter', (ev) => {
+    if (ev.dataTransfer?.types?.includes('Files')) {
+      depth++;
+      $('dropzone').hidden = false;
+    }
+  });
+  window.addEventListener('dragleave', () => {
+    depth = Math.max(0, depth - 1);
+    if (!depth) $('dropzone').hidden = true;
+  });
   window.addEventListener('dragover', (ev) => ev.preventDefault());
   window.addEventListener('drop', async (ev) => {
-    ev.preventDefault(); depth = 0; $('dropzone').hidden = true;
-    const f = ev.dataTransfer?.files?.[0]; if (f) openAny(await f.text(), f.name);
+    ev.preventDefault();
+    depth = 0;
+    $('dropzone').hidden = true;
+    const f = ev.dataTransfer?.files?.[0];
+    if (f) openAny(await f.text(), f.name);
   });
   // help
-  const help = $('help'); let screen = 1;
+  const help = $('help');
+  let screen = 1;
   const showScreen = () => {
     for (const s of help.querySelectorAll('.help-screen')) s.hidden = Number(s.dataset.screen) !== screen;
-    $('help-prev').disabled = screen === 1; $('help-next').disabled = screen === 2;
+    $('help-prev').disabled = screen === 1;
+    $('help-next').disabled = screen === 2;
   };
-  $('help-open').addEventListener('click', () => { screen = 1; showScreen(); help.showModal(); });
-  $('help-next').addEventListener('click', () => { screen = 2; showScreen(); });
-  $('help-prev').addEventListener('click', () => { screen = 1; showScreen(); });
+  $('help-open').addEventListener('click', () => {
+    screen = 1;
+    showScreen();
+    help.showModal();
+  });
+  $('help-next').addEventListener('click', () => {
+    screen = 2;
+    showScreen();
+  });
+  $('help-prev').addEventListener('click', () => {
+    screen = 1;
+    showScreen();
+  });
   $('help-close').addEventListener('click', () => help.close());
-  window.addEventListener('hashchange', () => { if (location.hash !== pageHash()) { fromURL(); if (st.mapLink) window.seaRobust?.restoreLink(st.mapLink); restart(true); } });
+  window.addEventListener('hashchange', () => {
+    if (location.hash !== pageHash()) {
+      fromURL();
+      if (st.mapLink) window.seaRobust?.restoreLink(st.mapLink);
+      restart(true);
+    }
+  });
   setupDrag();
-  new ResizeObserver(() => { if (ui.drawing && run.drawn.length) { ui.drawing.layout(run.drawn, run.drawn.map((t) => twinColor(t, run.twins.indexOf(t)))); if (run.lab) drawState(); } }).observe($('sea'));
+  new ResizeObserver(() => {
+    if (ui.drawing && run.drawn.length) {
+      ui.drawing.layout(
+        run.drawn,
+        run.drawn.map((t) => twinColor(t, run.twins.indexOf(t))),
+      );
+      if (run.lab) drawState();
+    }
+  }).observe($('sea'));
   fromURL();
   performance.mark('sea-url-read');
   restart(true);
@@ -734,18 +1231,51 @@ async function main() {
   requestAnimationFrame(frame);
   setTimeout(firstMoving, 5000); // the views load even if no lab ever plots (bad link, rig tab, blocked)
   // The views of the tools module, mounted once it is loaded (body[data-tools="1"]).
-  tools.then(({ designView, designLocus, designLoop, designDisturbance, identDesign, identSimulate, MapJob }) => {
-    mountIdent($('ident'), { identDesign, identSimulate, labPlant: () => st.exp.plant,
-      // the lab restarts with it: brought into view, the file message says what happened
-      useNominal: (p) => { loadExperimentText(JSON.stringify({ ...st.exp, nominal: p }), 'the identified nominal model (the lab restarted with it)'); $('stage').scrollIntoView({ block: 'start' }); } });
-    ui.design = new DesignView($('design'), { designView, designLocus, designLoop, designDisturbance, getConfig: () => configJson(), apply: (key, value, gesture) => change(key, value, gesture),
-      stepResponse, paper: () => ({ poles: st.baseExp.controller.poles, g: st.baseExp.controller.dob_bandwidth_rad_s }) });
-    window.seaDesign = ui.design; // for tests and the console
-    ui.design.update();
-    window.seaRobust = new RobustView($('robust'), { MapJob, scenarios, scenario, labExperiment: () => JSON.stringify(st.exp),
-      runCell: (json, what) => { loadExperimentText(json, what); $('sim').scrollIntoView(); }, link: () => st.mapLink, linkChanged: updateURL });
-    document.body.dataset.tools = '1';
-  }).catch((err) => { formMsg(`the design, identification and robustness views could not load: ${err.message || err}`); console.warn(err); });
+  tools
+    .then(({ designView, designLocus, designLoop, designDisturbance, identDesign, identSimulate, MapJob }) => {
+      mountIdent($('ident'), {
+        identDesign,
+        identSimulate,
+        labPlant: () => st.exp.plant,
+        // the lab restarts with it: brought into view, the file message says what happened
+        useNominal: (p) => {
+          loadExperimentText(
+            JSON.stringify({ ...st.exp, nominal: p }),
+            'the identified nominal model (the lab restarted with it)',
+          );
+          $('stage').scrollIntoView({ block: 'start' });
+        },
+      });
+      ui.design = new DesignView($('design'), {
+        designView,
+        designLocus,
+        designLoop,
+        designDisturbance,
+        getConfig: () => configJson(),
+        apply: (key, value, gesture) => change(key, value, gesture),
+        stepResponse,
+        paper: () => ({ poles: st.baseExp.controller.poles, g: st.baseExp.controller.dob_bandwidth_rad_s }),
+      });
+      window.seaDesign = ui.design; // for tests and the console
+      ui.design.update();
+      window.seaRobust = new RobustView($('robust'), {
+        MapJob,
+        scenarios,
+        scenario,
+        labExperiment: () => JSON.stringify(st.exp),
+        runCell: (json, what) => {
+          loadExperimentText(json, what);
+          $('sim').scrollIntoView();
+        },
+        link: () => st.mapLink,
+        linkChanged: updateURL,
+      });
+      document.body.dataset.tools = '1';
+    })
+    .catch((err) => {
+      formMsg(`the design, identification and robustness views could not load: ${err.message || err}`);
+      console.warn(err);
+    });
   // Rig mode when served by sea-server.
   const served = await detectServer();
   st.wantRig = false;
@@ -753,12 +1283,23 @@ async function main() {
     ui.plotTools.listRuns(() => $('rig-token')?.value.trim() || null);
     ui.rig = new Rig({ Lab, FIELDS, NF: wasm.NF, scenario });
     window.seaRig = ui.rig; // for tests and the console
-    tools.then(({ identDesign, identCsv }) => mountIdentRig($('rig-ident'), { rig: ui.rig, identDesign, identCsv, scenario })).catch(() => {});
+    tools
+      .then(({ identDesign, identCsv }) =>
+        mountIdentRig($('rig-ident'), { rig: ui.rig, identDesign, identCsv, scenario }),
+      )
+      .catch(() => {});
     $('tabs').hidden = false;
     $('tab-rig').addEventListener('click', () => showTab(true));
     $('tab-sim').addEventListener('click', () => showTab(false));
     // The paper experiments and free play belong to the simulation: they switch back to it.
-    for (const id of ['experiments', 'free-play', 'free-preset']) $(id).addEventListener('click', (ev) => { if (ui.rigShown && ev.target.closest('button, select')) showTab(false); }, true);
+    for (const id of ['experiments', 'free-play', 'free-preset'])
+      $(id).addEventListener(
+        'click',
+        (ev) => {
+          if (ui.rigShown && ev.target.closest('button, select')) showTab(false);
+        },
+        true,
+      );
     if (wantRig) showTab(true);
   }
   updateURL();
@@ -769,5 +1310,10 @@ async function main() {
 // "ResizeObserver loop completed with undelivered notifications" is the browser's notice that a
 // layout took another frame (a resize, a phone rotating), not an error of the page.
 const BENIGN_ERROR = /^ResizeObserver loop/;
-window.addEventListener('error', (ev) => { if (!BENIGN_ERROR.test(ev.message || '')) formMsg(`error: ${ev.message}`); });
-main().catch((err) => { formMsg(`the lab could not start: ${err.message || err}`); console.warn(err); });
+window.addEventListener('error', (ev) => {
+  if (!BENIGN_ERROR.test(ev.message || '')) formMsg(`error: ${ev.message}`);
+});
+main().catch((err) => {
+  formMsg(`the lab could not start: ${err.message || err}`);
+  console.warn(err);
+});

@@ -8,8 +8,10 @@ import uPlot from './vendor/uPlot.esm.js';
 // `error_true` follow the control mode (rad in position mode, N m in force mode).
 const RAD = /^(q1_meas|q2_meas|q1_ref|q2_ref|y|q1_true|q2_true)$/;
 const RAD_S = /^(dq1_est|dq2_est|dq1_true|dq2_true)$/;
-const NM = new RegExp('^(u|u_ref|tau_m_hat|tau_mis_hat|spring_force_meas|tau_m_true|tau_mis_true'
-  + '|spring_force_true|ext_link_true|contact_true)$');
+const NM = new RegExp(
+  '^(u|u_ref|tau_m_hat|tau_mis_hat|spring_force_meas|tau_m_true|tau_mis_true' +
+    '|spring_force_true|ext_link_true|contact_true)$',
+);
 /** SI unit of telemetry column `name` in control mode `mode` ('' for counts and numbers). */
 export function unitOf(name, mode = 'position') {
   if (name === 't') return 's';
@@ -21,7 +23,10 @@ export function unitOf(name, mode = 'position') {
   return '';
 }
 /** `name (unit)`, or the name alone for a unitless column. */
-export function labelOf(name, mode) { const u = unitOf(name, mode); return u ? `${name} (${u})` : name; }
+export function labelOf(name, mode) {
+  const u = unitOf(name, mode);
+  return u ? `${name} (${u})` : name;
+}
 
 /**
  * Reads a telemetry CSV: `{ names, cols: {name: Float64Array}, rows }`, empty cells as NaN. Throws
@@ -57,8 +62,13 @@ export function parseCsv(text) {
 /** Index of the point of `xs` (ascending) nearest to `t`, or -1 if `xs` is empty. */
 export function nearestIndex(xs, t) {
   if (!xs.length) return -1;
-  let lo = 0; let hi = xs.length - 1;
-  while (hi - lo > 1) { const m = (lo + hi) >> 1; if (xs[m] < t) lo = m; else hi = m; }
+  let lo = 0;
+  let hi = xs.length - 1;
+  while (hi - lo > 1) {
+    const m = (lo + hi) >> 1;
+    if (xs[m] < t) lo = m;
+    else hi = m;
+  }
   return Math.abs(xs[lo] - t) <= Math.abs(xs[hi] - t) ? lo : hi;
 }
 
@@ -70,7 +80,7 @@ export function interpolate(xs, ys, at) {
     const t = at[i];
     while (j + 1 < xs.length && xs[j + 1] < t) j++;
     const ok = j + 1 < xs.length && xs[j] <= t;
-    const v = ok ? ys[j] + ((ys[j + 1] - ys[j]) * (t - xs[j])) / ((xs[j + 1] - xs[j]) || 1) : NaN;
+    const v = ok ? ys[j] + ((ys[j + 1] - ys[j]) * (t - xs[j])) / (xs[j + 1] - xs[j] || 1) : NaN;
     out[i] = Number.isFinite(v) ? v : null;
   }
   return out;
@@ -83,18 +93,41 @@ export function interpolate(xs, ys, at) {
  */
 export class XYPlot {
   constructor(div, { x, y, twins, fields, colors, width, height, every, maxPoints, mode, scale }) {
-    this.fx = fields[x]; this.fy = fields[y]; this.every = Math.max(1, every); this.maxPoints = maxPoints;
-    this.k = 0; this.scale = scale;
+    this.fx = fields[x];
+    this.fy = fields[y];
+    this.every = Math.max(1, every);
+    this.maxPoints = maxPoints;
+    this.k = 0;
+    this.scale = scale;
     this.pts = twins.map(() => ({ x: [], y: [] }));
-    this.u = new uPlot({
-      mode: 2, width, height,
-      scales: { x: { time: false } },
-      legend: { live: false },
-      cursor: { drag: { x: false, y: false } },
-      series: [{}, ...twins.map((l, i) => ({ label: `${y} ${l.toUpperCase()}`, stroke: colors[i], width: 1.25,
-        facets: [{ scale: 'x', auto: true }, { scale: 'y', auto: true }] }))],
-      axes: [{ label: labelOf(x, mode), size: 40 }, { label: labelOf(y, mode), size: 64 }],
-    }, this.data(), div);
+    this.u = new uPlot(
+      {
+        mode: 2,
+        width,
+        height,
+        scales: { x: { time: false } },
+        legend: { live: false },
+        cursor: { drag: { x: false, y: false } },
+        series: [
+          {},
+          ...twins.map((l, i) => ({
+            label: `${y} ${l.toUpperCase()}`,
+            stroke: colors[i],
+            width: 1.25,
+            facets: [
+              { scale: 'x', auto: true },
+              { scale: 'y', auto: true },
+            ],
+          })),
+        ],
+        axes: [
+          { label: labelOf(x, mode), size: 40 },
+          { label: labelOf(y, mode), size: 64 },
+        ],
+      },
+      this.data(),
+      div,
+    );
   }
 
   /** Adds the rows of one batch per twin (row-major, nf values a row). */
@@ -103,18 +136,29 @@ export class XYPlot {
     for (let i = 0; i < n; i++, this.k++) {
       if (this.k % this.every) continue;
       batches.forEach((b, t) => {
-        const p = this.pts[t]; const xv = b[i * nf + this.fx]; const yv = b[i * nf + this.fy];
-        p.x.push(Number.isFinite(xv) ? xv : null); p.y.push(Number.isFinite(yv) ? yv : null);
+        const p = this.pts[t];
+        const xv = b[i * nf + this.fx];
+        const yv = b[i * nf + this.fy];
+        p.x.push(Number.isFinite(xv) ? xv : null);
+        p.y.push(Number.isFinite(yv) ? yv : null);
         if (p.x.length > this.maxPoints * 1.2) {
-          const d = p.x.length - this.maxPoints; p.x.splice(0, d); p.y.splice(0, d);
+          const d = p.x.length - this.maxPoints;
+          p.x.splice(0, d);
+          p.y.splice(0, d);
         }
       });
     }
   }
 
-  data() { return [null, ...this.pts.map((p) => [p.x, p.y])]; }
-  redraw() { this.u.setData(this.data()); }
-  points() { return this.pts.map((p) => p.x.length); }
+  data() {
+    return [null, ...this.pts.map((p) => [p.x, p.y])];
+  }
+  redraw() {
+    this.u.setData(this.data());
+  }
+  points() {
+    return this.pts.map((p) => p.x.length);
+  }
 }
 
 /**
@@ -124,11 +168,15 @@ export class XYPlot {
 export function csvRows(text, nf) {
   const lines = text.split('\n');
   let start = lines.length && lines[0].startsWith('t,') ? 1 : 0;
-  let end = lines.length; while (end > start && lines[end - 1] === '') end--;
+  let end = lines.length;
+  while (end > start && lines[end - 1] === '') end--;
   const out = new Float64Array((end - start) * nf);
   for (let i = start, o = 0; i < end; i++) {
     const cells = lines[i].split(',');
-    for (let j = 0; j < nf; j++, o++) { const c = cells[j]; out[o] = c === '' || c === undefined ? NaN : Number(c); }
+    for (let j = 0; j < nf; j++, o++) {
+      const c = cells[j];
+      out[o] = c === '' || c === undefined ? NaN : Number(c);
+    }
   }
   return out;
 }

@@ -4,9 +4,21 @@
 
 /** Settings: the experiment, the lab options, view options, and what the form refused. */
 export const st = {
-  base: 'fig4', custom: null, baseExp: null, baseCompare: true, exp: null, lab: { compare: true },
-  speed: '1', window: 'run', anyway: false, running: false, unstable: false, analysis: null,
-  free: false, linkBad: [], exporting: false,
+  base: 'fig4',
+  custom: null,
+  baseExp: null,
+  baseCompare: true,
+  exp: null,
+  lab: { compare: true },
+  speed: '1',
+  window: 'run',
+  anyway: false,
+  running: false,
+  unstable: false,
+  analysis: null,
+  free: false,
+  linkBad: [],
+  exporting: false,
 };
 
 /** The current run: replaced by restart() (app.js). */
@@ -17,8 +29,12 @@ export const run = {
   twins: [], // the Lab's twin labels
   drawn: [], // the twins the drawing shows (at most two)
   stepRec: null, // the step response being recorded for the metrics table
-  acc: 0, lastFrame: 0, lastPlot: 0, // frame loop: samples owed, last frame, last plot redraw (ms)
-  doneShown: false, readyMark: false, movingMark: false,
+  acc: 0,
+  lastFrame: 0,
+  lastPlot: 0, // frame loop: samples owed, last frame, last plot redraw (ms)
+  doneShown: false,
+  readyMark: false,
+  movingMark: false,
   scanGen: 0, // the latest stable-bandwidth scan asked for (older ones are dropped)
 };
 
@@ -27,5 +43,6 @@ export const ui = {
   drawing: null, // the SEA (drawing.js)
   plotTools: null, // the bar above the plots (plot-tools.js)
   design: null, // the design view (design.js), once the tools module is loaded
-  rig: null, rigShown: false, // the Rig tab (rig.js), when sea-server serves the page
+  rig: null,
+  rigShown: false, // the Rig tab (rig.js), when sea-server serves the page
 };
