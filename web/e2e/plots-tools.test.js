@@ -1,19 +1,15 @@
 // End-to-end tests of the plot tools (issue 24): a plot of any telemetry column against time or
 // against another column (XY), the delta cursors, a saved CSV overlaid on the live plots, and
 // the PNG export's axis labels. web/dist on a static server, the system Chromium.
-import { test, before } from 'node:test';
+import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import { copyFileSync, mkdtempSync, readFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { staticLab, watchProblems, axeSerious } from './browser.js';
 
-let url;
-let browser;
+const { url, browser } = await staticLab();
 const problems = [];
-before(async () => {
-  ({ url, browser } = await staticLab());
-});
 
 async function open(hash) {
   const page = await browser.newPage({ viewport: { width: 1400, height: 1000 }, acceptDownloads: true });
