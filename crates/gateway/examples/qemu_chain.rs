@@ -169,7 +169,8 @@ fn check(path: &str, seconds: f64) -> anyhow::Result<()> {
     if ended != (n, 0, None) {
         bail!("run ended {ended:?}, expected ({n}, 0, None)");
     }
-    compare(&e, &got)?;
+    // Every sample equal to the offline simulation's, bit for bit.
+    sea_test_support::telemetry_vs_offline(&e, &got, |x| x).map_err(anyhow::Error::msg)?;
     println!(
         "fig4 on-device {seconds} s: {n} samples over the UART in {wall:.1} s, consecutive, \
          bit-identical to the offline simulation (q1, q2, u, u_ref, estimates, references)"
@@ -218,42 +219,6 @@ fn check(path: &str, seconds: f64) -> anyhow::Result<()> {
         _ => None,
     })?;
     println!("reset: idle");
-    Ok(())
-}
-
-/// Every sample equal to the offline simulation's, bit for bit.
-fn compare(e: &sea_core::Experiment, got: &[TelemetrySample]) -> anyhow::Result<()> {
-    if got.len() as u64 != e.samples() {
-        bail!("{} samples, expected {}", got.len(), e.samples());
-    }
-    let mut sim = sea_core::Simulation::new(e)?;
-    let rpc = [
-        sea_device::rad_per_count(e.plant.motor_counts_per_rev),
-        sea_device::rad_per_count(e.plant.link_counts_per_rev),
-    ];
-    for (k, s) in got.iter().enumerate() {
-        let o = sim.step();
-        if s.k != k as u64 {
-            bail!("sample {k} numbered {}", s.k);
-        }
-        for (name, got, want) in [
-            ("q1", s.q1 as f64 * rpc[0], o.q1_meas),
-            ("q2", s.q2 as f64 * rpc[1], o.q2_meas),
-            ("u", s.u, o.u),
-            ("u_ref", s.u_ref, o.u_ref),
-            ("dq1_est", s.dq1_est, o.dq1_est),
-            ("dq2_est", s.dq2_est, o.dq2_est),
-            ("d_matched", s.d_matched, o.tau_m_hat),
-            ("d_mismatched", s.d_mismatched, o.tau_mis_hat),
-            ("q1_ref", s.q1_ref, o.q1_ref),
-            ("q2_ref", s.q2_ref, o.q2_ref),
-            ("flat", s.flat, o.y),
-        ] {
-            if got.to_bits() != want.to_bits() {
-                bail!("{name} at sample {k}: firmware {got:e}, offline {want:e}");
-            }
-        }
-    }
     Ok(())
 }
 

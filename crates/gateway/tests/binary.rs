@@ -3,18 +3,10 @@
 //! end whatever happens.
 
 use futures_util::{SinkExt, StreamExt};
-use std::process::{Child, Command, Stdio};
+use sea_test_support::KillOnDrop;
+use std::process::{Command, Stdio};
 use std::time::Duration;
 use tokio_tungstenite::tungstenite::Message;
-
-struct KillOnDrop(Child);
-
-impl Drop for KillOnDrop {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 #[test]
 fn sim_binary_says_hello_and_runs_the_loop() {

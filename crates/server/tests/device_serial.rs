@@ -7,7 +7,7 @@
 mod common;
 
 use common::*;
-use sea_core::{Experiment, Simulation};
+use sea_core::Experiment;
 use sea_gateway::emulated::{EmuConfig, EmulatedDevice};
 use sea_gateway::serial::SerialSpec;
 use sea_gateway::CommandWait;
@@ -55,57 +55,13 @@ fn assert_matches_offline_as_sent(
     rows: &[Vec<f64>],
     sent: impl Fn(f64) -> f64,
 ) {
-    assert_eq!(rows.len() as u64, e.samples(), "every sample recorded");
-    let cs = col(h, "seq");
-    for w in rows.windows(2) {
-        assert_eq!(w[1][cs], w[0][cs] + 1.0, "consecutive samples");
-    }
-    let mut sim = Simulation::new(e).unwrap();
-    let (ce, cu) = (col(h, "error"), col(h, "u"));
-    let mut rms = 0.0;
-    for (k, row) in rows.iter().enumerate() {
-        let s = sim.step();
-        let err = s.q2_meas - s.r;
-        rms += err * err;
-        assert_eq!(
-            row[ce].to_bits(),
-            err.to_bits(),
-            "error at sample {k}: {} vs {err}",
-            row[ce]
-        );
-        assert_eq!(
-            row[cu].to_bits(),
-            sent(s.u).to_bits(),
-            "u at sample {k}: {} vs {}",
-            row[cu],
-            s.u
-        );
-        // The same columns with the same values in both run modes (the device's record
-        // carries the references too).
-        for (name, want) in [
-            ("dq1_est", s.dq1_est),
-            ("dq2_est", s.dq2_est),
-            ("q1_ref", s.q1_ref),
-            ("q2_ref", s.q2_ref),
-            ("u_ref", s.u_ref),
-            ("tau_m_hat", s.tau_m_hat),
-            ("tau_mis_hat", s.tau_mis_hat),
-            ("y", s.y),
-        ] {
-            let got = row[col(h, name)];
-            assert_eq!(
-                got.to_bits(),
-                sent(want).to_bits(),
-                "{name} at sample {k}: {got} vs {want}"
-            );
-        }
-    }
+    sea_test_support::assert_rows_match_offline(e, h, rows, sent);
+    // The same columns with the same values in both run modes: the device's record carries the
+    // references too.
     assert!(
         rows.iter().any(|r| r[col(h, "q2_ref")].abs() > 1e-3),
         "the references are recorded"
     );
-    let rms = (rms / rows.len() as f64).sqrt();
-    assert!(rms > 1e-3, "the run did something: rms {rms}");
 }
 
 /// The operator starts `e` (acquire, arm, enable, start_run) and waits for it to complete;

@@ -9,7 +9,7 @@
 mod common;
 
 use common::*;
-use sea_core::{Experiment, Simulation};
+use sea_core::Experiment;
 use sea_gateway::serial::{DeviceEvent, DeviceLink, LinkStats, SerialSpec};
 use sea_gateway::CommandWait;
 use sea_gateway::{SerialRig, SerialRigConfig};
@@ -69,7 +69,7 @@ fn fig4_on_the_qemu_firmware_is_recorded_bit_for_bit_and_a_killed_gateway_faults
             t0.elapsed().as_secs_f64()
         );
         let (h, rows) = fetch_csv(&srv, &id).await;
-        assert_matches_offline(&offline(&e), &h, &rows);
+        sea_test_support::assert_rows_match_offline(&offline(&e), &h, &rows, |x| x);
     });
     // The in-process gateway stops cleanly (it disables the device); a killed one does not.
     gw.shutdown();
@@ -140,40 +140,4 @@ fn fig4_on_the_qemu_firmware_is_recorded_bit_for_bit_and_a_killed_gateway_faults
         Some("Fault"),
         "the device after the gateway went"
     );
-}
-
-/// Every recorded sample against the offline simulation: consecutive, and the tracking error,
-/// torque, estimates and references equal bit for bit.
-fn assert_matches_offline(e: &Experiment, h: &[String], rows: &[Vec<f64>]) {
-    assert_eq!(rows.len() as u64, e.samples(), "every sample recorded");
-    let cs = col(h, "seq");
-    for w in rows.windows(2) {
-        assert_eq!(w[1][cs], w[0][cs] + 1.0, "consecutive samples");
-    }
-    let mut sim = Simulation::new(e).unwrap();
-    let mut moved = false;
-    for (k, row) in rows.iter().enumerate() {
-        let s = sim.step();
-        for (name, want) in [
-            ("error", s.q2_meas - s.r),
-            ("u", s.u),
-            ("dq1_est", s.dq1_est),
-            ("dq2_est", s.dq2_est),
-            ("q1_ref", s.q1_ref),
-            ("q2_ref", s.q2_ref),
-            ("u_ref", s.u_ref),
-            ("tau_m_hat", s.tau_m_hat),
-            ("tau_mis_hat", s.tau_mis_hat),
-            ("y", s.y),
-        ] {
-            let got = row[col(h, name)];
-            assert_eq!(
-                got.to_bits(),
-                want.to_bits(),
-                "{name} at sample {k}: {got} vs {want}"
-            );
-        }
-        moved |= s.u.abs() > 1e-3;
-    }
-    assert!(moved, "the run did something");
 }

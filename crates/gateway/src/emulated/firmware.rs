@@ -1,7 +1,8 @@
 //! The emulated device's firmware: the device crate's protocol firmware
 //! ([`sea_device::Firmware`], the same code as the QEMU firmware's) on the truth plant
-//! ([`SimWorld`]) with a wall clock. This file only wires it to the pty loop of
-//! [`crate::emulated`]: bytes in, frames out, the free-running clock, and the counters tests read.
+//! ([`SimWorld`]) with a wall clock. This file only wires it to the emulated device's pty loop
+//! (`emulated/mod.rs`): bytes in, frames out, the free-running clock, and the counters tests
+//! read.
 
 use super::stats::EmuStats;
 use crate::error::EmuError;

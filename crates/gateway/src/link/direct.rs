@@ -12,7 +12,7 @@
 //! long wait (lockstep's 1 s) is a blocking read with a timeout, where the rounding does not
 //! matter and a command wakes the thread at once.
 
-use super::{authority, hello, welcomed, ws_config, Ctl, Link, StopKind};
+use super::session::{authority, hello, welcomed, ws_config, Ctl, Link, StopKind};
 use crate::config::GatewayConfig;
 use crate::error::LinkError;
 use crate::stats::Stats;
@@ -290,6 +290,10 @@ impl Link for DirectLink {
 
     fn send_fault(&mut self, f: &RigFault) -> bool {
         self.send_msg(&GatewayToServer::Fault(f.clone()))
+    }
+
+    fn send_blackbox(&mut self, b: sea_protocol::gateway::BlackBox) -> bool {
+        self.send_msg(&GatewayToServer::BlackBox(b))
     }
 
     fn recv(&mut self, timeout: Duration) -> Option<Ctl> {

@@ -1,7 +1,7 @@
 //! Threaded transport: a tokio-tungstenite IO thread owns the socket; the pacing thread talks
 //! to it through channels ([`crate::Transport::Threaded`]).
 
-use super::{authority, closed, hello, welcomed, ws_config, Ctl, Link, StopKind};
+use super::session::{authority, closed, hello, welcomed, ws_config, Ctl, Link, StopKind};
 use crate::config::GatewayConfig;
 use crate::error::LinkError;
 use crate::stats::Stats;
@@ -30,6 +30,9 @@ impl Link for ThreadedLink {
     }
     fn send_fault(&mut self, f: &RigFault) -> bool {
         self.meas_tx.send(GatewayToServer::Fault(f.clone())).is_ok()
+    }
+    fn send_blackbox(&mut self, b: sea_protocol::gateway::BlackBox) -> bool {
+        self.meas_tx.send(GatewayToServer::BlackBox(b)).is_ok()
     }
     fn recv(&mut self, timeout: Duration) -> Option<Ctl> {
         match self.ctl_rx.recv_timeout(timeout) {
