@@ -124,7 +124,32 @@ fn device_messages() -> Vec<(&'static str, DeviceToHost<'static>)> {
             },
         ),
         ("TelemetryCompact", DeviceToHost::TelemetryCompact(c)),
+        ("BlackBox", DeviceToHost::BlackBox(blackbox_chunk())),
     ]
+}
+
+/// The last chunk of a black box of 40 records (two chunks), with one record: the fault's.
+fn blackbox_chunk() -> BlackBoxChunk {
+    let mut batch = Batch::new();
+    let _ = batch.push(BlackBoxRecord {
+        tick: 1234,
+        flags: 0x23,
+        fault: 1,
+        q1: 1303,
+        q2: -652,
+        u: 0.0,
+        u_ref: 0.01,
+        d_matched: 5e-4,
+        d_mismatched: -2.5e-4,
+    });
+    BlackBoxChunk {
+        code: FaultCode::Watchdog,
+        fault_tick: 1234,
+        records: 33,
+        index: 1,
+        chunks: 2,
+        batch,
+    }
 }
 
 fn hex(b: &[u8]) -> String {

@@ -148,7 +148,7 @@ pub(crate) fn stack_high_water() -> usize {
 /// `-icount shift=0` one instruction is 1 ns of virtual time, so this calibrates ticks against
 /// instructions.
 #[inline(never)]
-fn calibrate(n: u32) -> u32 {
+pub(crate) fn calibrate(n: u32) -> u32 {
     let t0 = SYST::get_current();
     // SAFETY: a register-only countdown loop.
     unsafe {

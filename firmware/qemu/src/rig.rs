@@ -25,6 +25,7 @@ use alloc::boxed::Box;
 use core::cell::RefCell;
 use core::sync::atomic::{AtomicU32, Ordering};
 use cortex_m::interrupt::{free, Mutex};
+use cortex_m::peripheral::SYST;
 use heapless::Deque;
 use sea_device::sim::SimWorld;
 use sea_device::{Board, BoardError, Counts, Device, DeviceConfig, Firmware, FirmwareConfig};
@@ -43,6 +44,12 @@ const RX_BYTES: usize = 1024;
 
 /// Timer interrupts so far: the firmware's clock.
 static TIMER_TICKS: AtomicU32 = AtomicU32::new(0);
+/// SysTick ticks the simulated world's sample took in the current timer interrupt (not the
+/// firmware's cost: a real board's motor moves by itself).
+static WORLD_SYST: AtomicU32 = AtomicU32::new(0);
+/// The firmware's own cost of the timer interrupts during controller-on-device runs: SysTick ticks
+/// summed, the largest, and how many.
+static TICK_COST: Mutex<RefCell<(u64, u32, u64)>> = Mutex::new(RefCell::new((0, 0, 0)));
 static TS_US: AtomicU32 = AtomicU32::new(500);
 
 /// fig4's truth plant, its enable wired to the power pin, its clock the control timer.
@@ -65,7 +72,10 @@ impl Board for QemuRigBoard {
         TIMER_TICKS.load(Ordering::Relaxed) as u64 * TS_US.load(Ordering::Relaxed) as u64
     }
     fn advance_world(&mut self, run_sample: Option<u64>) {
-        self.world.advance_world(run_sample)
+        let t0 = SYST::get_current();
+        self.world.advance_world(run_sample);
+        let dt = t0.wrapping_sub(SYST::get_current()) & 0x00FF_FFFF;
+        WORLD_SYST.fetch_add(dt, Ordering::Relaxed);
     }
     fn home(&mut self) {
         self.world.home()
@@ -104,7 +114,15 @@ pub fn on_timer() {
     TIMER_TICKS.fetch_add(1, Ordering::Relaxed);
     free(|cs| {
         if let Some(fw) = FW.borrow(cs).borrow_mut().as_mut() {
+            WORLD_SYST.store(0, Ordering::Relaxed);
+            let t0 = SYST::get_current();
             fw.timer_tick(&mut *TX.borrow(cs).borrow_mut());
+            let dt = t0.wrapping_sub(SYST::get_current()) & 0x00FF_FFFF;
+            if fw.device().state() == sea_device::State::OnDevice {
+                let own = dt.saturating_sub(WORLD_SYST.load(Ordering::Relaxed));
+                let mut c = TICK_COST.borrow(cs).borrow_mut();
+                *c = (c.0 + own as u64, c.1.max(own), c.2 + 1);
+            }
         }
     });
 }
@@ -161,7 +179,10 @@ pub fn run(host_clocked: bool, nvic: &mut cortex_m::peripheral::NVIC) -> ! {
     out::dec(crate::stack_high_water() as u64);
     out::nl();
 
+    // SysTick against instructions (`-icount shift=0`), for the tick cost printed after a run.
+    let cal = crate::calibrate(1_000_000);
     let mut faults_seen = 0;
+    let mut runs_seen = 0;
     loop {
         let mut chunk = [0u8; 64];
         let n = free(|cs| {
@@ -192,6 +213,10 @@ pub fn run(host_clocked: bool, nvic: &mut cortex_m::peripheral::NVIC) -> ! {
             Some(fw.counters())
         });
         if let Some(c) = counters {
+            if c.runs != runs_seen {
+                runs_seen = c.runs;
+                report_tick_cost(cal);
+            }
             if c.faults != faults_seen {
                 faults_seen = c.faults;
                 report_fault(&c);
@@ -212,6 +237,22 @@ pub fn run(host_clocked: bool, nvic: &mut cortex_m::peripheral::NVIC) -> ! {
             cortex_m::asm::wfi();
         }
     }
+}
+
+/// `# rig tick in runs: ...`: the firmware's own SysTick cost per timer interrupt during runs
+/// (`Firmware::timer_tick` less the simulated world's sample) and the calibration that turns it
+/// into instructions.
+fn report_tick_cost(cal: u32) {
+    let (sum, max, n) = free(|cs| *TICK_COST.borrow(cs).borrow());
+    out::text("# rig tick in runs (Firmware::timer_tick less the world's sample) systick ticks: mean x1000 ");
+    out::dec(sum * 1000 / n.max(1));
+    out::text(" max ");
+    out::dec(max as u64);
+    out::text(" over ");
+    out::dec(n);
+    out::text(" ticks; systick ticks for 2 x 1000000 instructions: ");
+    out::dec(cal as u64);
+    out::nl();
 }
 
 /// `# fault N at tick T: S us after the last host frame (firmware clock), power stage off`.
