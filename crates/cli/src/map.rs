@@ -20,7 +20,7 @@ use std::io::Write;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{mpsc, Arc};
 
-use sea_experiment::map_file::{self, Study, FORMAT};
+use sea_experiment::map_file::{self, Parts, Study, FORMAT};
 
 /// Parses `F=FROM:TO:N`.
 fn parse_axis(s: &str) -> Result<Axis> {
@@ -230,10 +230,11 @@ pub fn command(rest: &[String]) -> Result<()> {
     let secs = started.elapsed().as_secs_f64();
     let complete = !interrupted;
     let header = map_file::header(&study, &e);
-    let file = MapFile {
+    let file = Parts {
         header,
         shard: shard.map(|(i, n)| (i, n, range.start, range.end)),
         complete,
+        cells_done: Some(cells.len()),
         cells: cells.iter().map(map_file::cell_line).collect(),
     };
     if let Some(out) = a.get("out") {
@@ -377,30 +378,9 @@ fn compute(
     Ok((slots.into_iter().flatten().collect(), interrupted))
 }
 
-/// A map file's parts.
-struct MapFile {
-    header: String,
-    /// `(index, count, from, to)` of a shard.
-    shard: Option<(usize, usize, usize, usize)>,
-    complete: bool,
-    cells: Vec<String>,
-}
-
-impl MapFile {
-    fn text(&self) -> String {
-        map_file::text(&self.header, self.shard, self.complete, &self.cells)
-    }
-
-    fn parse(path: &str, text: &str) -> Result<MapFile> {
-        let p =
-            map_file::parse(text).map_err(|why| anyhow!("{path}: not a {FORMAT} file ({why})"))?;
-        Ok(MapFile {
-            header: p.header,
-            shard: p.shard,
-            complete: p.complete,
-            cells: p.cells,
-        })
-    }
+/// A map file read from `path`, its layout checked (`map_file::parse`).
+fn parse_file(path: &str, text: &str) -> Result<Parts> {
+    map_file::parse(text).map_err(|why| anyhow!("{path}: not a {FORMAT} file ({why})"))
 }
 
 fn cell_index(line: &str) -> Option<usize> {
@@ -418,7 +398,7 @@ fn merge(a: &Args) -> Result<()> {
     let mut parts = vec![];
     for p in &a.positional {
         let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {p}"))?;
-        parts.push((p.clone(), MapFile::parse(p, &text)?));
+        parts.push((p.clone(), parse_file(p, &text)?));
     }
     let header = parts[0].1.header.clone();
     let mut seen = vec![];
@@ -462,7 +442,7 @@ fn merge(a: &Args) -> Result<()> {
         bail!("shards {}..{n} of {n} missing", seen.len());
     }
     // In shard order the cells are in index order; check each line is the cell it should be.
-    let mut order: Vec<&MapFile> = parts.iter().map(|(_, f)| f).collect();
+    let mut order: Vec<&Parts> = parts.iter().map(|(_, f)| f).collect();
     order.sort_by_key(|f| f.shard.map(|s| s.0));
     let cells: Vec<String> = order.iter().flat_map(|f| f.cells.iter().cloned()).collect();
     for (k, l) in cells.iter().enumerate() {
@@ -470,10 +450,11 @@ fn merge(a: &Args) -> Result<()> {
             bail!("cell {k} missing or out of order in the shards");
         }
     }
-    let file = MapFile {
+    let file = Parts {
         header,
         shard: None,
         complete: true,
+        cells_done: Some(cells.len()),
         cells,
     };
     let out = a
@@ -494,7 +475,7 @@ fn replot(a: &Args) -> Result<()> {
         bail!("sea map plot: nothing to write; give --plot map.svg and/or --csv map.csv");
     }
     let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {p}"))?;
-    let file = MapFile::parse(p, &text)?;
+    let file = parse_file(p, &text)?;
     if file.shard.is_some() || !file.complete {
         eprintln!(
             "{p}: not a whole map (a shard or an interrupted run): {} cells; the plot draws the missing ones grey",
@@ -506,7 +487,7 @@ fn replot(a: &Args) -> Result<()> {
 
 /// `--csv` and `--plot` of a map file (a whole map, or a shard / interrupted map whose missing
 /// cells the plot draws grey), checked by `map_file::open`.
-fn outputs(a: &Args, file: &MapFile) -> Result<()> {
+fn outputs(a: &Args, file: &Parts) -> Result<()> {
     if a.get("csv").is_none() && a.get("plot").is_none() {
         return Ok(());
     }
