@@ -14,8 +14,9 @@ const INPUTS = [
   ['k', 'k (N m/rad)', (p) => p.params.k, (p, v) => { p.params.k = v; }],
   ['b1', 'b1 (N m s/rad)', (p) => p.params.b1, (p, v) => { p.params.b1 = v; }],
   ['b2', 'b2 (N m s/rad)', (p) => p.params.b2, (p, v) => { p.params.b2 = v; }],
-  ['fc1', 'Coulomb motor (N m)', (p) => p.motor_friction.coulomb_nm, (p, v) => { p.motor_friction.coulomb_nm = v; p.motor_friction.stiction_nm = v; }],
-  ['fc2', 'Coulomb link (N m)', (p) => p.link_friction.coulomb_nm, (p, v) => { p.link_friction.coulomb_nm = v; p.link_friction.stiction_nm = v; }],
+  // A changed Coulomb level sets stiction with it; an unchanged one keeps the plant's stiction (the lab's is higher).
+  ['fc1', 'Coulomb motor (N m)', (p) => p.motor_friction.coulomb_nm, (p, v) => { if (v !== p.motor_friction.coulomb_nm) { p.motor_friction.coulomb_nm = v; p.motor_friction.stiction_nm = v; } }],
+  ['fc2', 'Coulomb link (N m)', (p) => p.link_friction.coulomb_nm, (p, v) => { if (v !== p.link_friction.coulomb_nm) { p.link_friction.coulomb_nm = v; p.link_friction.stiction_nm = v; } }],
   ['cpr1', 'motor counts/rev', (p) => p.motor_counts_per_rev, (p, v) => { p.motor_counts_per_rev = Math.round(v); }],
   ['cpr2', 'link counts/rev', (p) => p.link_counts_per_rev, (p, v) => { p.link_counts_per_rev = Math.round(v); }],
   ['noise', 'noise (rad)', (p) => p.noise_rad, (p, v) => { p.noise_rad = v; }],
@@ -124,27 +125,47 @@ function drawFrf(canvas, report, trueFrf) {
 /**
  * Mounts the identification panel in `root`.
  * @param {HTMLElement} root
- * @param {{identDesign: Function, identSimulate: Function, useNominal: (p: object) => void}} api
+ * @param {{identDesign: Function, identSimulate: Function, useNominal: (p: object) => void, labPlant?: () => object}} api
  */
-export function mountIdent(root, { identDesign, identSimulate, useNominal }) {
+export function mountIdent(root, { identDesign, identSimulate, useNominal, labPlant }) {
   const base = JSON.parse(identDesign('{}'));
-  const plant = structuredClone(base.plant);
+  let plant = structuredClone(base.plant);
   const form = el('div', { class: 'ident-inputs' });
   for (const [key, label, get] of INPUTS) {
     const input = el('input', { id: `ident-${key}`, inputmode: 'decimal', size: '9', value: String(get(plant)) });
     form.append(el('label', {}, `${label} `, input));
   }
   const run = el('button', { type: 'button', id: 'ident-run', class: 'primary', text: 'Identify' });
-  const use = el('button', { type: 'button', id: 'ident-use', text: 'Use the fitted model as nominal', disabled: '' });
+  const use = el('button', { type: 'button', id: 'ident-use', text: 'Use the fitted model as nominal', disabled: '', title: 'Restarts the lab (above) from t = 0 with the fitted m1, m2, k, b1, b2 as the controller\'s nominal model; the truth plant stays' });
+  const fromLab = el('button', { type: 'button', id: 'ident-lab-plant', text: 'Use the lab\'s truth plant' });
+  const fromDefault = el('button', { type: 'button', id: 'ident-default-plant', text: 'Back to the identification default' });
   const save = el('button', { type: 'button', id: 'ident-save', text: 'Save the identification experiment' });
   const msg = el('span', { id: 'ident-msg', class: 'msg', role: 'status' });
   const table = el('table', { id: 'ident-table', class: 'ident-table' });
   const canvas = el('canvas', { id: 'ident-frf', width: '720', height: '420', 'aria-label': 'Measured FRF against the fitted and the true model' });
+  canvas.hidden = true; // nothing to show before Identify: no blank box (issue 24)
+  const fmtP = (q) => `m1 ${fmt(q.params.m1)}, m2 ${fmt(q.params.m2)}, k ${fmt(q.params.k)}, ${q.motor_counts_per_rev}/${q.link_counts_per_rev} counts/rev`;
+  const plantNote = el('p', { id: 'ident-plant-note', class: 'msg' });
+  const notePlant = (which) => {
+    const lab = labPlant?.();
+    plantNote.textContent = which === 'lab'
+      ? `Truth plant: the lab's (${fmtP(plant)}; its stiction and Stribeck curve kept, which the fitted Coulomb level does not model). The lab's nominal stays as it is until "Use the fitted model as nominal".`
+      : `Truth plant: sea-ident's default for the identification experiment (${fmtP(base.plant)}, ROS3P), not the lab's${lab ? ` (${fmtP(lab)})` : ''}: `
+        + `it differs from the controller's nominal model (m1 ${fmt(base.nominal.m1)}, k ${fmt(base.nominal.k)}) so the fit has something to find, with the paper's coarser encoders. `
+        + `Set any field, or take the lab's plant with the button below.`;
+    root.dataset.plant = which;
+  };
   root.append(el('details', { id: 'ident-details' },
     el('summary', { text: 'Identify the model of a simulated actuator (m1, m2, k, b1, b2, friction from u, q1, q2)' }),
     el('p', { class: 'msg', text: 'Set the truth plant; the page designs the identification experiment (a multisine link reference under a gentle DFC loop, 10 s), runs it here, and fits the parameters with 95 % intervals from the torque and the two encoder positions only (docs/identification.md). The intervals cover noise, not the method\'s small deterministic errors, so with fine encoders (8192/4096) they can miss the truth by a fraction of a percent. The measured FRF leaves the linear model where Coulomb friction matters (the slow components).' }),
-    form, el('div', { class: 'runbar' }, run, use, save, msg), el('div', { class: 'ident-table-wrap', role: 'region', 'aria-label': 'Identified parameters (the table scrolls sideways on a narrow screen)', tabindex: '0' }, table), canvas));
+    plantNote, form, el('div', { class: 'runbar' }, fromLab, fromDefault), el('div', { class: 'runbar' }, run, use, save, msg),
+    el('p', { id: 'ident-after', class: 'msg', text: 'After Identify: the fitted parameters against the truth, with their 95 % intervals, and the measured FRF against the fitted and the true model (about 10 s of simulated run, a few seconds here).' }), el('div', { class: 'ident-table-wrap', role: 'region', 'aria-label': 'Identified parameters (the table scrolls sideways on a narrow screen)', tabindex: '0' }, table), canvas));
   let fitted = null;
+  const fill = () => { for (const [key, , get] of INPUTS) $id(`ident-${key}`).value = String(get(plant)); };
+  fromLab.hidden = !labPlant;
+  fromLab.addEventListener('click', () => { plant = structuredClone(labPlant()); fill(); notePlant('lab'); });
+  fromDefault.addEventListener('click', () => { plant = structuredClone(base.plant); fill(); notePlant('default'); });
+  notePlant('default');
   const experiment = () => {
     const p = structuredClone(plant);
     for (const [key, label, , set] of INPUTS) {
@@ -180,11 +201,17 @@ export function mountIdent(root, { identDesign, identSimulate, useNominal }) {
         el('td', { text: `${label} (${unit})` }), el('td', { text: fmt(t) }), el('td', { text: fmt(p.value) }),
         el('td', { text: `[${fmt(p.ci95[0])}, ${fmt(p.ci95[1])}]` }), el('td', { text: err }), el('td', { text: ok ? 'yes' : 'no' })));
     }
+    canvas.hidden = false; root.querySelector('#ident-after').hidden = true;
     drawFrf(canvas, r, out.true_frf);
     msg.textContent = `fitted from ${r.fit.samples} samples in ${Math.round(ms)} ms (filter ${Math.round(r.fit.filter_cutoff_hz)} Hz, FRF over ${r.frf.periods} periods)`;
     root.dataset.state = 'done';
   };
-  use.addEventListener('click', () => { if (fitted) useNominal(fitted); });
+  use.addEventListener('click', () => {
+    if (!fitted) return;
+    useNominal(fitted);
+    msg.textContent = `the lab restarted from t = 0 with the fitted nominal (m1 ${fmt(fitted.m1)}, m2 ${fmt(fitted.m2)}, k ${fmt(fitted.k)}); its truth plant is unchanged. The run is at the top of the page.`;
+    root.dataset.used = '1';
+  });
   save.addEventListener('click', () => {
     try {
       const text = experiment();
