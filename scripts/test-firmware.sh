@@ -8,7 +8,8 @@
 # control tick on the CMSDK timer's interrupt), checked through the gateway's link code over
 # QEMU's pty (`cargo run -p sea-gateway --example qemu_chain`): line noise counted, a fig4
 # controller-on-device run bit-identical to the offline simulation, a gateway killed mid-run ->
-# the firmware's watchdog switches the power stage off (its own report, checked below).
+# the firmware's watchdog switches the power stage off (its own report, checked below) and its
+# fault black box goes out on the UART.
 # SEA_QEMU_CHAIN_SECONDS (default 12) sets the length of the fig4 run. Last, the whole lab
 # against the firmware started host-clocked (`cargo test -p sea-server --test qemu_chain`):
 # server + gateway + QEMU, a fig4 run recorded bit for bit, a gateway process killed mid-run
@@ -63,6 +64,16 @@ if [[ -z $us || $us -lt 100000 || $us -gt 100500 || $line != *"power stage off" 
   exit 1
 fi
 echo "firmware watchdog after the kill: $us us of silence on its own clock, power stage off (read back)"
+# The fault black box: the firmware froze its last 1000 samples at the watchdog fault and put
+# every chunk of them on its UART (docs/device-protocol.md, "Fault black box").
+bb=$(grep -m1 '^# black box sent' "$out/rig.log" || true)
+if [[ $bb != "# black box sent: 1000 records" ]]; then
+  echo "black box after the watchdog fault: ${bb:-not sent}" >&2
+  exit 1
+fi
+echo "firmware black box after the watchdog fault: 1000 records sent"
+# The rig's own timer interrupt in the controller-on-device run (firmware/nucleo-h743zi/README.md).
+grep '^# rig tick' "$out/rig.log" | head -n 1
 
 # The lab: server + gateway + the firmware host-clocked.
 cargo build --quiet -p sea-gateway --bin sea-gateway

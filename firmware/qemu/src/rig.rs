@@ -183,6 +183,7 @@ pub fn run(host_clocked: bool, nvic: &mut cortex_m::peripheral::NVIC) -> ! {
     let cal = crate::calibrate(1_000_000);
     let mut faults_seen = 0;
     let mut runs_seen = 0;
+    let mut blackbox_sending = false;
     loop {
         let mut chunk = [0u8; 64];
         let n = free(|cs| {
@@ -210,9 +211,17 @@ pub fn run(host_clocked: bool, nvic: &mut cortex_m::peripheral::NVIC) -> ! {
                 // to 8 samples; a host-clocked device answers each burst of ticks at once).
                 fw.flush(&mut *tx);
             }
-            Some(fw.counters())
+            Some((fw.counters(), fw.blackbox_pending(), fw.blackbox_len()))
         });
-        if let Some(c) = counters {
+        if let Some((c, pending, records)) = counters {
+            if blackbox_sending && !pending {
+                // Its last chunk is in the TX ring: `# black box sent: N records`.
+                out::text("# black box sent: ");
+                out::dec(records as u64);
+                out::text(" records");
+                out::nl();
+            }
+            blackbox_sending = pending;
             if c.runs != runs_seen {
                 runs_seen = c.runs;
                 report_tick_cost(cal);
