@@ -85,11 +85,9 @@ impl DeviceConfig {
     }
 }
 
-/// Radians per count: the same expression as `sea_core::plant::quantise`, so that
-/// `counts as f64 * rad_per_count(cpr)` has the very bits of the core's quantised angle.
-pub fn rad_per_count(counts_per_rev: u32) -> f64 {
-    2.0 * PI / counts_per_rev as f64
-}
+/// Radians per count, the core's one conversion: `counts as f64 * rad_per_count(cpr)` has the
+/// very bits of the core's quantised angle (`sea_core::plant::quantise`).
+pub use sea_core::plant::rad_per_count;
 
 /// What the device is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

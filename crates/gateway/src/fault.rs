@@ -1,5 +1,6 @@
 //! The gateway's rig-fault latch and the fault message the server gets.
 
+use crate::error::RigError;
 use crate::link::Link;
 use crate::rig::Rig;
 use crate::stats::Stats;
@@ -18,7 +19,7 @@ pub(crate) struct FaultLatch {
 impl FaultLatch {
     /// A rig call failed at `seq`: zero torque and power stage off (their own errors ignored,
     /// there is nothing more to do), latched and counted once.
-    pub(crate) fn trip(&mut self, rig: &mut dyn Rig, stats: &Stats, seq: u64, e: &anyhow::Error) {
+    pub(crate) fn trip(&mut self, rig: &mut dyn Rig, stats: &Stats, seq: u64, e: &RigError) {
         let _ = rig.write_torque(0.0);
         let _ = rig.disable();
         if self.active.is_none() {
@@ -52,8 +53,8 @@ impl FaultLatch {
 }
 
 /// `e` as a protocol fault message: printable, 1..=[`MAX_FAULT_MESSAGE`] characters.
-fn fault_message(e: &anyhow::Error) -> String {
-    let s: String = format!("rig: {e:#}")
+fn fault_message(e: &RigError) -> String {
+    let s: String = format!("rig: {e}")
         .chars()
         .map(|c| if c.is_control() { ' ' } else { c })
         .take(MAX_FAULT_MESSAGE)
@@ -64,14 +65,13 @@ fn fault_message(e: &anyhow::Error) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::error::RigError;
 
     /// Control characters become spaces and the message stops at the protocol's limit.
     #[test]
     fn fault_messages_are_printable_and_bounded() {
-        let e = anyhow::Error::new(RigError::Lost("device\non /dev/x lost".into()));
+        let e = RigError::Lost("device\non /dev/x lost".into());
         assert_eq!(fault_message(&e), "rig: device on /dev/x lost");
-        let long = anyhow::Error::new(RigError::Faulted("x".repeat(2 * MAX_FAULT_MESSAGE)));
+        let long = RigError::Faulted("x".repeat(2 * MAX_FAULT_MESSAGE));
         assert_eq!(fault_message(&long).chars().count(), MAX_FAULT_MESSAGE);
     }
 }

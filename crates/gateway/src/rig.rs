@@ -18,7 +18,10 @@ use sea_core::plant::{rad_to_counts, ExternalTorque, PlantConfig, TruthPlant};
 use sea_core::Experiment;
 use sea_protocol::gateway::{DeviceOut, LinkCounters, RigInfo, RigKind, RunInfo, RunMode};
 
-/// Encoder counts of one read.
+/// Encoder positions of one read, in counts: 64-bit and unwrapped, as the protocols carry them
+/// (`q1`/`q2` of the measurement messages). Not the device's `sea_device::Counts`, the raw 32-bit
+/// hardware counters that wrap, which the device extends to these positions. Radians:
+/// `sea_core::plant::counts_to_rad`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Counts {
     /// Motor encoder, counts.
@@ -48,15 +51,15 @@ pub trait Rig: Send {
     fn info(&self) -> RigInfo;
     /// Reads both encoders at tick `seq`. A simulated rig first advances its plant over the
     /// previous sample with the torque written during it. An error faults the gateway.
-    fn read_counts(&mut self, seq: u64) -> anyhow::Result<Counts>;
+    fn read_counts(&mut self, seq: u64) -> Result<Counts, RigError>;
     /// Applies `torque_nm` from now on (already clamped and finite; zero while disabled). An
     /// error faults the gateway.
-    fn write_torque(&mut self, torque_nm: f64) -> anyhow::Result<()>;
+    fn write_torque(&mut self, torque_nm: f64) -> Result<(), RigError>;
     /// Switches the power stage on. An error faults the gateway.
-    fn enable(&mut self) -> anyhow::Result<()>;
+    fn enable(&mut self) -> Result<(), RigError>;
     /// Switches the power stage off (torque zero). Called on every fault path too; an error is
     /// reported, and the gateway keeps writing zero torque.
-    fn disable(&mut self) -> anyhow::Result<()>;
+    fn disable(&mut self) -> Result<(), RigError>;
     /// A run started or ended; a simulated rig plays its disturbances, hardware ignores it.
     fn run(&mut self, _info: &RunInfo) {}
     /// The rig can run a run's controller itself (a device offering controller-on-device
@@ -197,7 +200,7 @@ impl Rig for SimRig {
         self.info.clone()
     }
 
-    fn read_counts(&mut self, seq: u64) -> anyhow::Result<Counts> {
+    fn read_counts(&mut self, seq: u64) -> Result<Counts, RigError> {
         if let Some(prev) = self.prev_seq {
             let u = if self.enabled { self.torque_nm } else { 0.0 };
             let ext = self.external(prev);
@@ -215,17 +218,17 @@ impl Rig for SimRig {
         })
     }
 
-    fn write_torque(&mut self, torque_nm: f64) -> anyhow::Result<()> {
+    fn write_torque(&mut self, torque_nm: f64) -> Result<(), RigError> {
         self.torque_nm = torque_nm;
         Ok(())
     }
 
-    fn enable(&mut self) -> anyhow::Result<()> {
+    fn enable(&mut self) -> Result<(), RigError> {
         self.enabled = true;
         Ok(())
     }
 
-    fn disable(&mut self) -> anyhow::Result<()> {
+    fn disable(&mut self) -> Result<(), RigError> {
         self.enabled = false;
         self.torque_nm = 0.0;
         Ok(())

@@ -26,7 +26,7 @@
 //! controller-on-device run no `Torque`, only `Heartbeat`s when nothing else was sent for
 //! [`SerialRig::heartbeat_every`].
 
-use crate::rig::{Counts, Overrun, Rig};
+use crate::rig::{Counts, Overrun, Rig, RigError};
 use crate::serial::{DeviceEvent, DeviceInfo, DeviceLink, LinkStats, SerialSpec};
 use sea_device_protocol::{
     caps, Command, DeviceState, HostToDevice, Meas, RunMode, Settings, TelemetryEncoding,
@@ -256,13 +256,19 @@ impl SerialRig {
         &self.dev
     }
 
-    fn send(&mut self, m: &HostToDevice<'_>) -> anyhow::Result<()> {
+    fn send(&mut self, m: &HostToDevice<'_>) -> Result<(), RigError> {
         let Some(l) = self.link.as_mut() else {
-            anyhow::bail!("device on {} not connected", self.cfg.spec.path);
+            return Err(RigError::Lost(format!(
+                "device on {} not connected",
+                self.cfg.spec.path
+            )));
         };
         if let Err(e) = l.send(m) {
             self.lose("write failed");
-            anyhow::bail!("write to {}: {e}", self.cfg.spec.path);
+            return Err(RigError::Lost(format!(
+                "write to {}: {e}",
+                self.cfg.spec.path
+            )));
         }
         self.last_tx = Instant::now();
         match m {
@@ -274,7 +280,7 @@ impl SerialRig {
     }
 
     /// Host-in-the-loop settings for a device in `idle`.
-    fn host_settings(&mut self) -> anyhow::Result<()> {
+    fn host_settings(&mut self) -> Result<(), RigError> {
         self.send(&HostToDevice::Settings(Settings {
             mode: RunMode::HostInTheLoop,
             samples: 0,
@@ -285,7 +291,7 @@ impl SerialRig {
 
     /// To `idle` by the state machine's arrows (`Reset` from `fault`, else `Disable`), then
     /// host-in-the-loop settings.
-    fn go_idle(&mut self) -> anyhow::Result<()> {
+    fn go_idle(&mut self) -> Result<(), RigError> {
         if self.state == DeviceState::Fault {
             self.send(&HostToDevice::Command(Command::Reset))?;
             // Reset leaves the power stage off, as the fault did.
@@ -298,13 +304,13 @@ impl SerialRig {
     }
 
     /// A frame from the device that is not a sample: state, faults, run end, loss.
-    fn on_event(&mut self, ev: DeviceEvent) -> anyhow::Result<()> {
+    fn on_event(&mut self, ev: DeviceEvent) -> Result<(), RigError> {
         match ev {
             DeviceEvent::State(s, _) => self.reported(s),
             DeviceEvent::Fault(code, _) => {
                 self.health.device_faults.fetch_add(1, Relaxed);
                 self.reported(DeviceState::Fault);
-                anyhow::bail!("the device faulted: {code:?}");
+                return Err(RigError::Faulted(format!("the device faulted: {code:?}")));
             }
             DeviceEvent::RunEnd {
                 fault: Some(code), ..
@@ -313,13 +319,18 @@ impl SerialRig {
                 self.cod = false;
                 self.samples.clear();
                 self.reported(DeviceState::Fault);
-                anyhow::bail!("the device's run ended with a fault: {code:?}");
+                return Err(RigError::Faulted(format!(
+                    "the device's run ended with a fault: {code:?}"
+                )));
             }
             DeviceEvent::RunEnd { .. } if self.cod => self.back_to_host()?,
             DeviceEvent::BlackBox(c) => self.blackbox_chunk(c),
             DeviceEvent::Lost(why) => {
                 self.lose(&why);
-                anyhow::bail!("device on {} lost: {why}", self.cfg.spec.path);
+                return Err(RigError::Lost(format!(
+                    "device on {} lost: {why}",
+                    self.cfg.spec.path
+                )));
             }
             _ => {}
         }
@@ -336,7 +347,7 @@ impl SerialRig {
     }
 
     /// Sends a heartbeat if nothing went to the device for [`Self::heartbeat_every`].
-    fn heartbeat_if_due(&mut self) -> anyhow::Result<()> {
+    fn heartbeat_if_due(&mut self) -> Result<(), RigError> {
         if self.last_tx.elapsed() < self.heartbeat_every() {
             return Ok(());
         }
@@ -347,8 +358,8 @@ impl SerialRig {
 
     /// Hands the run to the device: its settings, then arm and enable; the device's first
     /// sample (k = 0) comes with the next tick.
-    fn start_on_device(&mut self, d: &DeviceRun) -> anyhow::Result<()> {
-        let json = serde_json::to_vec(&d.settings)?;
+    fn start_on_device(&mut self, d: &DeviceRun) -> Result<(), RigError> {
+        let json = serde_json::to_vec(&d.settings).map_err(|e| RigError::Config(e.to_string()))?;
         self.send(&HostToDevice::Command(Command::Disable))?;
         self.send(&HostToDevice::Settings(Settings {
             mode: RunMode::ControllerOnDevice,
@@ -376,7 +387,7 @@ impl SerialRig {
     }
 
     /// The device's run ended: back to host-in-the-loop (holding with the server's loop).
-    fn back_to_host(&mut self) -> anyhow::Result<()> {
+    fn back_to_host(&mut self) -> Result<(), RigError> {
         self.cod = false;
         // The device's measurements numbered on during its run: a fresh start, none skipped.
         self.dev_seq_known = false;
@@ -388,7 +399,7 @@ impl SerialRig {
         Ok(())
     }
 
-    fn power_on(&mut self) -> anyhow::Result<()> {
+    fn power_on(&mut self) -> Result<(), RigError> {
         if self.state == DeviceState::Fault {
             self.go_idle()?;
         }
@@ -467,7 +478,7 @@ impl Rig for SerialRig {
         self.info.clone()
     }
 
-    fn read_counts(&mut self, seq: u64) -> anyhow::Result<Counts> {
+    fn read_counts(&mut self, seq: u64) -> Result<Counts, RigError> {
         self.seq = seq;
         self.skipped = 0;
         if self.link.as_ref().is_some_and(|l| l.is_lost()) {
@@ -488,7 +499,7 @@ impl Rig for SerialRig {
         c
     }
 
-    fn write_torque(&mut self, torque_nm: f64) -> anyhow::Result<()> {
+    fn write_torque(&mut self, torque_nm: f64) -> Result<(), RigError> {
         if self.cod {
             // The device closes the loop: host -> device carries heartbeats and commands only.
             return Ok(());
@@ -503,12 +514,12 @@ impl Rig for SerialRig {
         })
     }
 
-    fn enable(&mut self) -> anyhow::Result<()> {
+    fn enable(&mut self) -> Result<(), RigError> {
         self.enabled = true;
         self.power_on()
     }
 
-    fn disable(&mut self) -> anyhow::Result<()> {
+    fn disable(&mut self) -> Result<(), RigError> {
         self.enabled = false;
         if self.state == DeviceState::Fault {
             // A fault switched the power stage off (and the device refuses `Disable` there).

@@ -3,7 +3,7 @@
 //! switching the rig off when commands stop. Asserts on counts only.
 
 use futures_util::{SinkExt, StreamExt};
-use sea_gateway::{spawn, Counts, GatewayConfig, Rig, SimRig, Transport};
+use sea_gateway::{spawn, Counts, GatewayConfig, Rig, RigError, SimRig, Transport};
 use sea_protocol::gateway::{RigInfo, RunInfo};
 use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
 use std::sync::Arc;
@@ -38,13 +38,13 @@ impl Rig for ProbeRig {
     fn info(&self) -> RigInfo {
         self.inner.info()
     }
-    fn read_counts(&mut self, seq: u64) -> anyhow::Result<Counts> {
+    fn read_counts(&mut self, seq: u64) -> Result<Counts, RigError> {
         if self.probe.fail.swap(false, Relaxed) {
-            anyhow::bail!("injected encoder read error");
+            return Err(RigError::Lost("injected encoder read error".into()));
         }
         self.inner.read_counts(seq)
     }
-    fn write_torque(&mut self, t: f64) -> anyhow::Result<()> {
+    fn write_torque(&mut self, t: f64) -> Result<(), RigError> {
         let m = f64::from_bits(self.probe.max_abs_bits.load(Relaxed)).max(t.abs());
         self.probe.max_abs_bits.store(m.to_bits(), Relaxed);
         if let Ok(mut w) = self.probe.writes.lock() {
@@ -54,10 +54,10 @@ impl Rig for ProbeRig {
         }
         self.inner.write_torque(t)
     }
-    fn enable(&mut self) -> anyhow::Result<()> {
+    fn enable(&mut self) -> Result<(), RigError> {
         self.inner.enable()
     }
-    fn disable(&mut self) -> anyhow::Result<()> {
+    fn disable(&mut self) -> Result<(), RigError> {
         self.inner.disable()
     }
     fn run(&mut self, info: &RunInfo) {

@@ -5,6 +5,7 @@
 use sea_gateway::emulated::{EmuConfig, EmulatedDevice};
 use sea_gateway::serial::{DeviceLink, LinkStats, SerialSpec};
 use sea_gateway::{Rig, SerialRig, SerialRigConfig};
+use sea_test_support::{telemetry_vs_offline, wait_for};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
 use std::sync::Arc;
@@ -30,17 +31,6 @@ fn rig_cfg(dev: &EmulatedDevice) -> SerialRigConfig {
     );
     c.meas_timeout = Duration::from_secs(1);
     c
-}
-
-fn wait_for(what: &str, secs: u64, mut f: impl FnMut() -> bool) {
-    let t0 = Instant::now();
-    while !f() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(secs),
-            "timed out waiting for {what}"
-        );
-        std::thread::sleep(Duration::from_millis(5));
-    }
 }
 
 #[test]
@@ -305,7 +295,6 @@ fn fig4_on_device_over_a_pty(enc: sea_device_protocol::TelemetryEncoding) {
     let compact = enc == sea_device_protocol::TelemetryEncoding::Compact;
     // What the link carries of an f64 the device computed.
     let sent = |x: f64| if compact { x as f32 as f64 } else { x };
-    let mut rounded = 0;
     use sea_device_protocol::settings::RunSettings;
     use sea_device_protocol::{Command, HostToDevice, RunMode, Settings};
     use sea_gateway::serial::DeviceEvent;
@@ -363,43 +352,7 @@ fn fig4_on_device_over_a_pty(enc: sea_device_protocol::TelemetryEncoding) {
     // device flushes its batch before `RunEnd`.
     assert_eq!(ended, Some((n, 0, None)));
     assert_eq!(got.len() as u64, n, "every sample");
-    let mut sim = sea_core::Simulation::new(&e).unwrap();
-    let rpc = [
-        sea_device::rad_per_count(8192),
-        sea_device::rad_per_count(4096),
-    ];
-    for (k, s) in got.iter().enumerate() {
-        assert_eq!(s.k, k as u64, "consecutive");
-        let o = sim.step();
-        assert_eq!(
-            (s.q1 as f64 * rpc[0]).to_bits(),
-            o.q1_meas.to_bits(),
-            "q1 at {k}"
-        );
-        assert_eq!(
-            (s.q2 as f64 * rpc[1]).to_bits(),
-            o.q2_meas.to_bits(),
-            "q2 at {k}"
-        );
-        for (name, got, want) in [
-            ("u", s.u, o.u),
-            ("u_ref", s.u_ref, o.u_ref),
-            ("dq1", s.dq1_est, o.dq1_est),
-            ("dq2", s.dq2_est, o.dq2_est),
-            ("d_m", s.d_matched, o.tau_m_hat),
-            ("d_mis", s.d_mismatched, o.tau_mis_hat),
-            ("q1_ref", s.q1_ref, o.q1_ref),
-            ("q2_ref", s.q2_ref, o.q2_ref),
-            ("flat", s.flat, o.y),
-        ] {
-            assert_eq!(
-                got.to_bits(),
-                sent(want).to_bits(),
-                "{name} at {k}: {got} vs {want}"
-            );
-            rounded += usize::from(got != want);
-        }
-    }
+    let rounded = telemetry_vs_offline(&e, &got, sent).unwrap();
     // Compact telemetry did round (and full telemetry did not).
     assert_eq!(rounded > 0, compact, "{rounded} values rounded");
     assert!(

@@ -9,8 +9,9 @@ use sea_device_protocol::{
     HostToDevice, Meas, TelemetrySample, VERSION,
 };
 use sea_gateway::serial::SerialSpec;
-use sea_gateway::{Counts, Overrun, Rig, SerialRig, SerialRigConfig};
-use sea_protocol::gateway::{DeviceRun, RigInfo, RigKind, RunInfo};
+use sea_gateway::{Counts, Overrun, Rig, RigError, SerialRig, SerialRigConfig};
+use sea_protocol::gateway::{DeviceRun, RigInfo, RunInfo};
+use sea_test_support::wait_for;
 use serialport::{SerialPort, TTYPort};
 use std::io::{Read, Write};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
@@ -216,17 +217,6 @@ fn answer(
         }
         HostToDevice::Torque { seq, .. } => (Got::Torque(seq), None),
         _ => (Got::Other, None),
-    }
-}
-
-fn wait_for(what: &str, secs: u64, mut f: impl FnMut() -> bool) {
-    let t0 = Instant::now();
-    while !f() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(secs),
-            "timed out waiting for {what}"
-        );
-        std::thread::sleep(Duration::from_millis(2));
     }
 }
 
@@ -484,32 +474,23 @@ fn no_jump_in_the_tick_sequence_after_a_rig_fault() {
     struct Stalls(Arc<Mutex<Vec<u64>>>);
     impl Rig for Stalls {
         fn info(&self) -> RigInfo {
-            RigInfo {
-                name: "stalls".into(),
-                kind: RigKind::Sim,
-                motor_counts_per_rev: 8192,
-                link_counts_per_rev: 4096,
-                ts_s: 5e-4,
-                torque_limit_nm: 0.2,
-                watchdog_s: 0.01,
-                firmware: None,
-            }
+            sea_test_support::rig_info("stalls")
         }
-        fn read_counts(&mut self, seq: u64) -> anyhow::Result<Counts> {
+        fn read_counts(&mut self, seq: u64) -> Result<Counts, RigError> {
             self.0.lock().unwrap().push(seq);
             if seq == 10 {
                 std::thread::sleep(Duration::from_millis(1200));
-                anyhow::bail!("no measurement from the device");
+                return Err(RigError::Timeout("no measurement from the device".into()));
             }
             Ok(Counts::default())
         }
-        fn write_torque(&mut self, _: f64) -> anyhow::Result<()> {
+        fn write_torque(&mut self, _: f64) -> Result<(), RigError> {
             Ok(())
         }
-        fn enable(&mut self) -> anyhow::Result<()> {
+        fn enable(&mut self) -> Result<(), RigError> {
             Ok(())
         }
-        fn disable(&mut self) -> anyhow::Result<()> {
+        fn disable(&mut self) -> Result<(), RigError> {
             Ok(())
         }
         fn overrun(&self) -> Overrun {

@@ -3,7 +3,7 @@
 //! measurement timeout, counted from the newest sample's arrival for a free-running device.
 
 use super::SerialRig;
-use crate::rig::Counts;
+use crate::rig::{Counts, RigError};
 use crate::serial::DeviceEvent;
 use sea_device_protocol::TelemetrySample;
 use sea_protocol::gateway::DeviceOut;
@@ -31,7 +31,7 @@ impl SerialRig {
 
     /// One event from the device: samples are kept (telemetry queued, the newest measurement
     /// of a free-running device, this tick's of a host-clocked one), the rest handled.
-    fn on_device(&mut self, at: Instant, ev: DeviceEvent) -> anyhow::Result<()> {
+    fn on_device(&mut self, at: Instant, ev: DeviceEvent) -> Result<(), RigError> {
         match ev {
             // During a device run its telemetry is the stream (a measurement says it is alive).
             DeviceEvent::Meas(_) if self.cod => self.fresh_at = at,
@@ -81,17 +81,17 @@ impl SerialRig {
     }
 
     /// The sample this read returns, if one is ready.
-    fn ready(&mut self) -> anyhow::Result<Option<Counts>> {
+    fn ready(&mut self) -> Result<Option<Counts>, RigError> {
         if let Some((at, s)) = self.samples.pop_front() {
             let lag = at.elapsed();
             if self.free && lag > self.cfg.meas_timeout {
-                anyhow::bail!(
+                return Err(RigError::Timeout(format!(
                     "the gateway fell behind the device: its sample {} arrived {} ms ago \
                      (measurement timeout {} ms)",
                     s.k,
                     lag.as_millis(),
                     self.cfg.meas_timeout.as_millis()
-                );
+                )));
             }
             return Ok(Some(self.take_sample(s)));
         }
@@ -111,7 +111,7 @@ impl SerialRig {
     }
 
     /// Waits for this read's sample until the link's measurement timeout.
-    pub(super) fn read_sample(&mut self) -> anyhow::Result<Counts> {
+    pub(super) fn read_sample(&mut self) -> Result<Counts, RigError> {
         let timeout = self.cfg.meas_timeout;
         // Host-clocked: the `Tick` just sent. Free-running: the device's next sample is due one
         // `Ts` after the newest one arrived, whenever this thread got here.
@@ -123,7 +123,10 @@ impl SerialRig {
         // Everything already queued first: the newest measurement, a fault at once.
         loop {
             let Some(link) = self.link.as_ref() else {
-                anyhow::bail!("device on {} lost", self.cfg.spec.path);
+                return Err(RigError::Lost(format!(
+                    "device on {} lost",
+                    self.cfg.spec.path
+                )));
             };
             match link.recv_stamped(Duration::ZERO) {
                 Some((at, ev)) => self.on_device(at, ev)?,
@@ -135,7 +138,10 @@ impl SerialRig {
                 return Ok(c);
             }
             let Some(link) = self.link.as_ref() else {
-                anyhow::bail!("device on {} lost", self.cfg.spec.path);
+                return Err(RigError::Lost(format!(
+                    "device on {} lost",
+                    self.cfg.spec.path
+                )));
             };
             let left = end.saturating_duration_since(Instant::now());
             match link.recv_stamped(left) {
@@ -145,10 +151,10 @@ impl SerialRig {
                         self.health.meas_timeouts.fetch_add(1, Relaxed);
                         self.tripped = Some(self.fresh_at);
                     }
-                    anyhow::bail!(
+                    return Err(RigError::Timeout(format!(
                         "no measurement from the device within {} ms (the link's timeout)",
                         timeout.as_millis()
-                    );
+                    )));
                 }
             }
         }
