@@ -22,14 +22,20 @@ export const ROOT = fileURLToPath(new URL('../../', import.meta.url));
 export const ART = process.env.SEA_ARTIFACTS || `${ROOT}artifacts/`;
 mkdirSync(ART, { recursive: true });
 
-/** The CLI these tests compare the page with: scripts/test-web.sh builds it (with sea-server and
- * sea-gateway, in one `cargo build --release -p sea-cli -p sea-server -p sea-gateway --bins`, so
- * that no other feature set of their dependencies is compiled); or SEA_CLI_BIN. */
+/** The release binaries' one build command (scripts/test.sh and test-web.sh run the same): one
+ * feature resolution of their dependencies, so no other set is compiled. */
+export const RELEASE_BUILD = ['build', '--release', '-p', 'sea-cli', '-p', 'sea-server', '-p', 'sea-gateway', '--bins'];
+/** The CLI these tests compare the page with (or SEA_CLI_BIN, used as it is). */
 export const SEA_BIN = process.env.SEA_CLI_BIN || `${ROOT}target/release/sea`;
+let built = !!process.env.SEA_CLI_BIN;
 
-/** `sea ARGS` (SEA_BIN); returns its stdout. */
+/** `sea ARGS` (SEA_BIN, brought up to date by RELEASE_BUILD on the first call); returns its stdout. */
 export function sea(args) {
-  if (!existsSync(SEA_BIN)) throw new Error(`${SEA_BIN} missing: cargo build --release -p sea-cli -p sea-server -p sea-gateway --bins`);
+  if (!built) {
+    execFileSync('cargo', [...RELEASE_BUILD, '--quiet'], { cwd: ROOT, stdio: ['ignore', 'inherit', 'inherit'] });
+    built = true;
+  }
+  if (!existsSync(SEA_BIN)) throw new Error(`${SEA_BIN} missing: cargo ${RELEASE_BUILD.join(' ')}`);
   return execFileSync(SEA_BIN, args, { cwd: ROOT, stdio: ['ignore', 'pipe', 'inherit'], encoding: 'utf8', maxBuffer: 1 << 28 });
 }
 
