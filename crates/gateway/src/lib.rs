@@ -19,11 +19,14 @@
 //! never leave the rig enabled without a connection, and never block the pacing thread on the
 //! network longer than one sample (the direct transport polls, the threaded one hands off).
 //!
+//! [`check`] is `--check`, the wiring check before a rig's first run.
+//!
 //! Modules, leaves first (no module imports one that imports it): [`error`], [`config`],
 //! [`stats`], [`pacing`], [`rig`], [`safety`]; `fault` (the rig-fault latch); `link` (the
 //! server connection: one handshake, two transports); [`pacing_loop`] (the loop over all of
 //! them); [`emulated`], [`serial`], [`serial_rig`], [`serial_cli`] (the device side).
 
+pub mod check;
 pub mod config;
 pub mod emulated;
 pub mod error;

@@ -6,6 +6,9 @@
 //!             [--lockstep] [--transport direct|threaded]
 //! sea-gateway --rig serial:/dev/ttyACM0[,baud=N][,timeout_ms=N] ...   # docs/device-protocol.md
 //! sea-gateway --rig emulated[:PATH] [--experiment fig4] # the emulated device behind a pty
+//! sea-gateway --rig serial:PATH --check [--check-torque NM] [--check-ms MS] [--state-dir DIR]
+//!                                 # the wiring check (docs/device.md, "Checking the wiring")
+//! sea-gateway --rig serial:PATH --require-check ...  # refuses a device without a passed check
 //! sea-gateway --rig NAME ...      # hardware: see crates/gateway/src/rig.rs ("Adding hardware")
 //! ```
 //! The token may also come from `SEA_GATEWAY_TOKEN` (the server prints it at start).
@@ -83,6 +86,23 @@ struct Args {
     /// Who owns the socket.
     #[arg(long, value_enum, default_value = "direct")]
     transport: TransportArg,
+    /// Serial rigs: run the encoder and torque-sign check (small torque pulses with the power
+    /// on), store its result in the state dir and exit: 0 pass, 1 fail, 2 a usage or link error.
+    #[arg(long, requires = "rig")]
+    check: bool,
+    /// The check's pulse torque (default: 10 % of the device's limit, at most 0.5 N m).
+    #[arg(long, value_name = "NM", requires = "check")]
+    check_torque: Option<f64>,
+    /// The check's pulse length.
+    #[arg(long, value_name = "MS", default_value_t = sea_gateway::check::DEFAULT_PULSE_MS)]
+    check_ms: f64,
+    /// Where wiring checks are kept.
+    #[arg(long, value_name = "DIR", default_value = ".sea-gateway")]
+    state_dir: std::path::PathBuf,
+    /// Serial rigs: refuse to connect to the server unless the state dir holds a passed check
+    /// of this device's id and firmware version.
+    #[arg(long, requires = "rig", conflicts_with = "check")]
+    require_check: bool,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -108,14 +128,25 @@ fn main() -> anyhow::Result<()> {
             )?)
         }
         (false, Some(r)) => {
-            match sea_gateway::serial_cli::rig_for(
+            let setup = sea_gateway::serial_cli::rig_for(
                 r,
                 &a.experiment,
-                !a.no_reconnect,
+                !a.no_reconnect && !a.check,
                 a.name.clone(),
                 !a.host_in_the_loop,
-            )? {
+            );
+            if a.check {
+                std::process::exit(check(setup, &a));
+            }
+            match setup? {
                 Some(s) => {
+                    let (id, fw) = (&s.device.device_id, s.device.firmware_version());
+                    if a.require_check && !sea_gateway::check::has_passed(&a.state_dir, id, &fw) {
+                        bail!(
+                            "no passed wiring check for device {id}: run sea-gateway --rig serial:PATH --check first (looked in {} for firmware {fw})",
+                            a.state_dir.display()
+                        );
+                    }
                     serial_health = Some(s.health);
                     _emulated = s.emulated;
                     s.rig
@@ -171,6 +202,54 @@ fn main() -> anyhow::Result<()> {
             eprintln!("{}", status_line("", &stats));
         }
     }
+}
+
+/// `--check`: the exit code (0 pass, 1 fail, 2 a usage or link error).
+fn check(setup: anyhow::Result<Option<sea_gateway::serial_cli::SerialSetup>>, a: &Args) -> i32 {
+    let s = match setup {
+        Ok(Some(s)) => s,
+        Ok(None) => {
+            eprintln!("sea-gateway: --check needs --rig serial:PATH (or emulated)");
+            return 2;
+        }
+        Err(e) => {
+            eprintln!("sea-gateway: {e:#}");
+            return 2;
+        }
+    };
+    let mut rig = s.rig;
+    let info = rig.info();
+    let plan = match sea_gateway::check::Plan::new(
+        a.check_torque,
+        a.check_ms,
+        info.torque_limit_nm,
+        info.ts_s,
+    ) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("sea-gateway: {e}");
+            return 2;
+        }
+    };
+    let fw = s.device.firmware_version();
+    let code = match sea_gateway::check::run(
+        rig.as_mut(),
+        &s.device.device_id,
+        &fw,
+        &plan,
+        &a.state_dir,
+    ) {
+        Ok(v) if v.pass() => 0,
+        Ok(_) => 1,
+        Err(e) => {
+            eprintln!("sea-gateway: {e:#}");
+            2
+        }
+    };
+    // The rig (its port) before the emulated device it talks to.
+    drop(rig);
+    drop(s.emulated);
+    code
 }
 
 /// The periodic (and final) log line: the loop's counters, then the rig's link counters.

@@ -24,6 +24,9 @@ pub struct SerialSetup {
     pub health: Arc<SerialHealth>,
     /// The emulated device, if one was started.
     pub emulated: Option<EmulatedDevice>,
+    /// What the device said in its hello (`--check` and `--require-check` key on its id and
+    /// firmware version).
+    pub device: crate::serial::DeviceInfo,
 }
 
 /// `Ok(None)` if `spec` is not a serial or emulated rig.
@@ -36,7 +39,7 @@ pub fn rig_for(
 ) -> anyhow::Result<Option<SerialSetup>> {
     let (path, emulated) = if let Some(rest) = spec.strip_prefix("emulated") {
         let (path, emu) = emulated_options(rest).with_context(|| {
-            format!("--rig emulated[:PATH][,clock=free][,drift_ppm=N][,timeout_ms=N], got {spec:?}")
+            format!("--rig emulated[:PATH][,clock=free][,drift_ppm=N][,miswire=motor_encoder|torque][,timeout_ms=N], got {spec:?}")
         })?;
         let e = sea_experiment::builtin(experiment).with_context(|| {
             format!(
@@ -84,15 +87,18 @@ pub fn rig_for(
         );
     }
     let health = rig.health().clone();
+    let device = rig.device().clone();
     Ok(Some(SerialSetup {
         rig: Box::new(rig),
         health,
         emulated,
+        device,
     }))
 }
 
 /// `[:ITEM[,ITEM]...]` after `emulated`: a PATH (default: a temporary path), `clock=host|free`,
-/// `drift_ppm=N` (a free clock's offset, |N| <= 10000; implies `clock=free`), `timeout_ms=N`
+/// `drift_ppm=N` (a free clock's offset, |N| <= 10000; implies `clock=free`),
+/// `miswire=motor_encoder|torque` (a reversed motor encoder or torque, for `--check`), `timeout_ms=N`
 /// (the link's measurement timeout, passed on to the serial spec: the returned path is then
 /// `PATH,timeout_ms=N`).
 pub fn emulated_options(rest: &str) -> anyhow::Result<(String, EmuConfig)> {
@@ -117,6 +123,8 @@ pub fn emulated_options(rest: &str) -> anyhow::Result<(String, EmuConfig)> {
                     .with_context(|| format!("drift_ppm: a number within +-10000, got {v:?}"))?;
                 free = true;
             }
+            Some(("miswire", "motor_encoder")) => cfg.flip_motor_encoder = true,
+            Some(("miswire", "torque")) => cfg.flip_torque = true,
             Some(("timeout_ms", v)) => {
                 crate::serial::parse_timeout_ms(v)?;
                 timeout = Some(v.to_string());
@@ -154,6 +162,8 @@ mod tests {
         assert_eq!(c.free_clock_ppm, Some(0.0));
         let (p, c) = emulated_options(":/tmp/y,clock=free,drift_ppm=-300").unwrap();
         assert_eq!((p.as_str(), c.free_clock_ppm), ("/tmp/y", Some(-300.0)));
+        let (_, c) = emulated_options(":miswire=motor_encoder,miswire=torque").unwrap();
+        assert!(c.flip_motor_encoder && c.flip_torque);
         let (p, _) = emulated_options(":/tmp/z,timeout_ms=40").unwrap();
         assert_eq!(p, "/tmp/z,timeout_ms=40");
         for bad in [
@@ -163,6 +173,7 @@ mod tests {
             ":drift_ppm=nan",
             ":drift_ppm=1e9",
             ":speed=3",
+            ":miswire=link",
             ":clock=free,",
             ":timeout_ms=0",
         ] {

@@ -35,6 +35,11 @@ pub struct EmuConfig {
     /// slower) than its nominal `Ts` by the host's clock, and says so (no `HOST_CLOCKED` in its
     /// hello); the host's `Tick`s are ignored. `None`: host-clocked (one `Tick`, one sample).
     pub free_clock_ppm: Option<f64>,
+    /// Miswiring, for `sea-gateway --check`'s tests: the motor encoder counts the other way
+    /// (its A/B channels swapped).
+    pub flip_motor_encoder: bool,
+    /// Miswiring: the board applies `-u` for a commanded `u` (the amplifier's input reversed).
+    pub flip_torque: bool,
 }
 
 impl Default for EmuConfig {
@@ -45,6 +50,8 @@ impl Default for EmuConfig {
             protocol: VERSION,
             home_when_disabled: false,
             free_clock_ppm: None,
+            flip_motor_encoder: false,
+            flip_torque: false,
         }
     }
 }
@@ -54,14 +61,28 @@ impl Default for EmuConfig {
 struct EmuBoard {
     world: SimWorld,
     t0: Instant,
+    /// [`EmuConfig::flip_motor_encoder`].
+    flip_motor_encoder: bool,
+    /// [`EmuConfig::flip_torque`].
+    flip_torque: bool,
 }
 
 impl Board for EmuBoard {
     fn read_encoders(&mut self) -> Result<Counts, BoardError> {
-        self.world.read_encoders()
+        let mut c = self.world.read_encoders()?;
+        if self.flip_motor_encoder {
+            // A counter with swapped channels counts down from where it started.
+            c.motor = c.motor.wrapping_neg();
+        }
+        Ok(c)
     }
     fn write_torque(&mut self, torque_nm: f64) -> Result<(), BoardError> {
-        self.world.write_torque(torque_nm)
+        let u = if self.flip_torque {
+            -torque_nm
+        } else {
+            torque_nm
+        };
+        self.world.write_torque(u)
     }
     fn set_power(&mut self, on: bool) -> Result<(), BoardError> {
         self.world.set_power(on)
@@ -119,6 +140,8 @@ impl Firmware {
         let board = EmuBoard {
             world,
             t0: Instant::now(),
+            flip_motor_encoder: cfg.flip_motor_encoder,
+            flip_torque: cfg.flip_torque,
         };
         let dev =
             Device::new(board, dcfg).map_err(|e| EmuError::Config(format!("device: {e:?}")))?;
