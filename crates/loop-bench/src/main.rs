@@ -321,7 +321,7 @@ fn main() -> anyhow::Result<()> {
         secs,
     )?);
     let t0 = Instant::now();
-    while srv.state.core().status().gateway.connected {
+    while srv.state.rig().status().gateway.connected {
         anyhow::ensure!(
             t0.elapsed() < Duration::from_secs(10),
             "raw client did not disconnect"
@@ -439,7 +439,7 @@ fn main() -> anyhow::Result<()> {
         secs,
     ));
     let mb_s = (received.load(Relaxed) - b0) as f64 / secs / 1e6;
-    let st = srv.state.core().status();
+    let st = srv.state.rig().status();
     print(&phases);
     println!();
     println!(

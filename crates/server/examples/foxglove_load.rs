@@ -78,7 +78,7 @@ fn main() {
             rt.spawn(client(format!("ws://{}/ws/foxglove", srv.addr), g.clone()));
         }
         std::thread::sleep(Duration::from_secs(2));
-        let st = || srv.state.core().status().gateway;
+        let st = || srv.state.rig().status().gateway;
         let (s0, c0, m0) = (st().samples, cpu_s(), st().gateway_missed);
         let g0: Vec<u64> = got.iter().map(|g| g.load(Relaxed)).collect();
         let (mut p50, mut p99) = (Vec::new(), 0u64);

@@ -3,6 +3,7 @@
 use sea_core::model::Params;
 use sea_core::ControllerConfig;
 use sea_protocol::ui::Limits;
+use sea_protocol::{ErrorCode, ProtoError};
 use std::hash::{BuildHasher, Hasher};
 use std::path::PathBuf;
 use std::time::Duration;
@@ -92,12 +93,31 @@ pub struct Config {
     pub gateway_silence: Duration,
 }
 
+/// A built-in experiment, without `sea_experiment::builtin`'s panic on a broken scenario file.
+pub fn builtin(name: &str) -> Result<sea_core::Experiment, ProtoError> {
+    let text = sea_experiment::builtin_source(name).ok_or_else(|| {
+        ProtoError::new(
+            ErrorCode::InvalidSettings,
+            format!(
+                "experiment: no built-in named {name:?} (known: {})",
+                sea_experiment::builtin_names().join(", ")
+            ),
+        )
+    })?;
+    sea_experiment::from_json(text).map_err(|e| {
+        ProtoError::new(
+            ErrorCode::InvalidSettings,
+            format!("scenarios/{name}.json: {e}"),
+        )
+    })
+}
+
 impl Config {
     /// Defaults: generated operator token, `runs/`, `web/dist`, limits 0.2 N m, 3 rad, 300 rad/s,
     /// stale 250 ms, idle 300 s, the fig4 controller for holding, the bench of the paper (fig4's
     /// plant) as the rig's model with a 10 % margin.
     pub fn new() -> Self {
-        let (hold, nominal, rig_model) = match crate::runs::builtin("fig4") {
+        let (hold, nominal, rig_model) = match builtin("fig4") {
             Ok(e) => (e.controller, e.nominal, e.plant.params),
             Err(_) => (
                 ControllerConfig::default(),

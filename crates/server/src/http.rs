@@ -1,6 +1,6 @@
 //! REST endpoints and the static page.
 
-use crate::recorder::{list, valid_id};
+use crate::run_files::{list, valid_id};
 use crate::state::AppState;
 use axum::extract::{Path, Request, State};
 use axum::http::{header, HeaderValue, StatusCode};
@@ -10,16 +10,34 @@ use axum::Json;
 use std::sync::Arc;
 
 /// The one error type of the REST handlers.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum AppError {
     /// 404 with a message.
+    #[error("{0}")]
     NotFound(String),
     /// 401: the viewer token (or an operator token) is required.
+    #[error("unauthorized")]
     Unauthorized,
     /// 429: too many failed authentications from this peer.
+    #[error("throttled")]
     Throttled,
     /// 500 with a message.
+    #[error("{0}")]
     Internal(String),
+}
+
+/// A blocking task that panicked or was cancelled.
+impl From<tokio::task::JoinError> for AppError {
+    fn from(e: tokio::task::JoinError) -> Self {
+        AppError::Internal(e.to_string())
+    }
+}
+
+/// `ServeFile` never fails (a missing file is its 404).
+impl From<std::convert::Infallible> for AppError {
+    fn from(e: std::convert::Infallible) -> Self {
+        match e {}
+    }
 }
 
 impl IntoResponse for AppError {
@@ -51,7 +69,7 @@ pub async fn health() -> Json<serde_json::Value> {
 
 /// `GET /api/status`: the same object as the `status` message.
 pub async fn status(State(s): State<Arc<AppState>>) -> Json<sea_protocol::ui::Status> {
-    Json(s.core().status())
+    Json(s.rig().status())
 }
 
 /// `GET /api/runs`: recorded runs, newest first; the disk budget and what the runs use in the
@@ -61,8 +79,7 @@ pub async fn runs(State(s): State<Arc<AppState>>) -> Result<Response, AppError> 
     let dir = s.cfg.runs_dir.clone();
     let (runs, used) =
         tokio::task::spawn_blocking(move || (list(&dir), crate::retention::used_bytes(&dir)))
-            .await
-            .map_err(|e| AppError::Internal(e.to_string()))?;
+            .await?;
     let mut res = Json(runs).into_response();
     let h = res.headers_mut();
     h.insert("x-sea-runs-budget-bytes", s.cfg.runs_budget_bytes.into());
@@ -91,36 +108,17 @@ pub fn token_of(headers: &axum::http::HeaderMap, uri: &axum::http::Uri) -> Optio
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.strip_prefix("Bearer "))
         .map(|t| t.trim().to_string());
-    bearer.or_else(|| {
-        uri.query()?.split('&').find_map(|kv| {
-            let t = kv.strip_prefix("token=")?;
-            Some(percent_decode(t))
-        })
-    })
-}
-
-fn percent_decode(s: &str) -> String {
-    let b = s.as_bytes();
-    let mut out = Vec::with_capacity(b.len());
-    let mut i = 0;
-    while i < b.len() {
-        let hex = |c: u8| (c as char).to_digit(16);
-        match (
-            b[i],
-            b.get(i + 1).copied().and_then(hex),
-            b.get(i + 2).copied().and_then(hex),
-        ) {
-            (b'%', Some(h), Some(l)) => {
-                out.push((h * 16 + l) as u8);
-                i += 3;
-            }
-            (c, _, _) => {
-                out.push(c);
-                i += 1;
-            }
-        }
+    #[derive(serde::Deserialize)]
+    struct TokenQuery {
+        token: Option<String>,
     }
-    String::from_utf8_lossy(&out).into_owned()
+    // A query that does not parse (a repeated `token`, say) presents no token.
+    bearer.or_else(|| {
+        axum::extract::Query::<TokenQuery>::try_from_uri(uri)
+            .ok()?
+            .0
+            .token
+    })
 }
 
 /// Middleware for the routes that show lab data (status, runs, run files): the same rule as
@@ -189,8 +187,7 @@ pub async fn run_file(
         &ctype.parse().unwrap_or(mime::TEXT_PLAIN),
     )
     .oneshot(req)
-    .await
-    .map_err(|e| AppError::Internal(e.to_string()))?
+    .await?
     .map(axum::body::Body::new);
     let disposition = format!("attachment; filename=\"{id}.{ext}\"");
     let h = res.headers_mut();

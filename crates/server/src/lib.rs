@@ -6,19 +6,36 @@
 //! every run to CSV, and offers a small REST API. Protocol: `docs/protocol.md`; operation:
 //! `docs/server.md`.
 //!
-//! Shape: this file is the front door ([`app`], [`serve`], [`ServerHandle`]); the state and the
-//! background tasks are in [`state`] (the loop state, [`drive::Core`], behind one mutex held for
-//! microseconds; samples leave the loop through a queue drained by a telemetry task: batches of
-//! 50, serialised once, fanned out by a broadcast channel, and a recorder thread). Tests drive
-//! [`app`] on port 0 with a real client.
+//! ## What the server must never do
+//!
+//! - send torque without a valid gateway session, an armed and enabled drive and a controller
+//!   whose every value is finite and within the limits: anything else answers zero torque;
+//! - leave fault except by an operator's `reset`;
+//! - block the loop on anything: a viewer, the recorder, the disk, the log, a lock held across an
+//!   await (the rig's lock is held for microseconds; samples leave through a queue);
+//! - trust a message: every frame is size-limited, rate-limited and parsed into a typed message
+//!   before it reaches the rig, every token compared in constant time;
+//! - let a viewer change anything, or a flood of viewers lock an operator out;
+//! - lose a recorded sample the loop processed (the crash journal holds what the CSV lacks).
+//!
+//! ## Shape
+//!
+//! Imports run one way, from the front door to the leaves:
+//! `lib` -> `ws_gateway` / `ws_ui` / `foxglove` / `http` -> `state` (shared state and the
+//! background tasks) -> `drive` (one rig's loop: [`drive::Rig`], its state machine
+//! [`drive::machine`]; no tokio, no axum) and `recorder`
+//! -> `flow` (what leaves the loop, plain data), `run_files`, `clock`. The client registry's
+//! WebSocket side is [`clients`]. Tests drive [`app`] on port 0 with a real client.
 
 pub mod audit_log;
+pub mod clients;
+pub mod clock;
 pub mod config;
 pub mod drive;
+pub mod flow;
 pub mod foxglove;
 pub mod guard;
 pub mod http;
-pub mod kick;
 pub mod listen;
 pub mod logging;
 pub mod mcap_sink;
@@ -27,6 +44,7 @@ pub mod recorder;
 pub mod recorder_ring;
 pub mod refusals;
 pub mod retention;
+pub mod run_files;
 pub mod runs;
 pub mod state;
 pub mod tls;
@@ -36,7 +54,9 @@ pub mod ws_ui;
 
 pub use config::Config;
 
-pub use state::{unix_ms, AppState, Frame, FLOW_POLL};
+pub use clients::Frame;
+pub use clock::unix_ms;
+pub use state::{AppState, FLOW_POLL};
 
 use std::net::SocketAddr;
 use std::sync::Arc;

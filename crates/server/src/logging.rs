@@ -2,6 +2,13 @@
 //! a bounded queue with `try_send` and written by its own thread. A blocked stderr (a paused
 //! terminal, a full pipe) fills the queue and further lines are dropped and counted; a closed
 //! stderr makes writes fail, which are counted too. Nothing here blocks, and nothing panics.
+//!
+//! Why not `tracing-appender`'s non-blocking writer, which has the same bounded, lossy queue: its
+//! worker discards a failed write without counting it (tracing-appender 0.2 `worker.rs`: "TODO:
+//! Expose a metric for IO Errors"), and the drills (`tests/hardening.rs`) assert the written and
+//! failed counts; its `WorkerGuard` waits for the writer when dropped, which a stuck stderr turns
+//! into a stall at shutdown; and a `tracing` subscriber is one per process while each server (the
+//! tests and loop-bench run several in one process) has its own target (`Config::log_target`).
 
 use std::fmt;
 use std::io::Write;

@@ -248,6 +248,8 @@ fn main() -> anyhow::Result<()> {
     if let Some(f) = &a.token_secret_file {
         cfg.token_secret = Some(read_secret(f)?);
     }
+    // The tokens come from the environment (or a file), never from an argument: clap's `env`
+    // would also accept `--operator-token TOKEN`, which `ps` shows to every user of the machine.
     let env = |k: &str| std::env::var(k).ok().filter(|t| !t.is_empty());
     let mut op_generated = true;
     if let Some(t) = env("SEA_OPERATOR_TOKEN") {
@@ -405,8 +407,8 @@ fn main() -> anyhow::Result<()> {
         tokio::select! {
             r = sea_server::serve(listener, state.clone(), std::future::pending()) => r?,
             _ = shutdown_signal() => {
-                state.core().logger().line("shutting down");
-                state.with_core(|c| c.shutdown());
+                state.rig().logger().line("shutting down");
+                state.with_rig(|c| c.shutdown());
                 tokio::time::sleep(Duration::from_millis(300)).await;
             }
         }

@@ -5,8 +5,8 @@
 //! of [`sea_telemetry::CHUNK_BYTES`] go to the file as each fills, so a crash loses at most the
 //! open chunk; the summary is written at the run's end.
 
-use crate::drive::Record;
-use crate::recorder::RunMeta;
+use crate::flow::RunMeta;
+use sea_protocol::ui::LoopSample;
 use sea_telemetry::{McapLog, CHUNK_BYTES, TOPIC_DRIVE, TOPIC_LOG, TOPIC_RUN};
 use serde_json::{json, Value};
 use std::fs::File;
@@ -49,13 +49,11 @@ impl McapSink {
     }
 
     /// One sample.
-    pub fn sample(&mut self, r: &Record) -> Result<(), String> {
-        let t = r.sample.row.t;
+    pub fn sample(&mut self, r: &LoopSample) -> Result<(), String> {
+        let t = r.row.t;
         let ns = self.t0_ns + (t.max(0.0) * 1e9).round() as u64;
         self.last_ns = self.last_ns.max(ns);
-        self.log
-            .sample(ns, &r.sample.row)
-            .map_err(|e| e.to_string())
+        self.log.sample(ns, &r.row).map_err(|e| e.to_string())
     }
 
     /// A drive state change.

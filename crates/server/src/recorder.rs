@@ -5,93 +5,18 @@
 //! repair completes the CSV; the recorder tells the loop how far it got ([`Progress`]) and stops a
 //! run its disk budget cannot hold.
 
-use crate::drive::Record;
+use crate::flow::{Flow, RunMeta};
 use crate::recorder_ring::{tag_of, Progress, StopWhy};
-use crate::state::Frame;
-use sea_core::ControllerConfig;
-use sea_protocol::gateway::{RigInfo, RunMode};
-use sea_protocol::ui::{Overrides, ServerToUi};
-use serde::{Deserialize, Serialize};
+use crate::run_files::{csv_columns, write_meta, write_row};
+use sea_protocol::ui::ServerToUi;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use tokio::sync::broadcast;
-
-/// Everything about one run except its samples (`<id>.json`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RunMeta {
-    /// Run id (file stem).
-    pub id: String,
-    /// Experiment name.
-    pub experiment: String,
-    /// Experiment description.
-    pub description: String,
-    /// Who started it (`name#id`).
-    pub operator: String,
-    /// The rig it ran on.
-    pub rig: Option<RigInfo>,
-    /// Who stepped the controller (absent in runs recorded before modes were per run).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub run_mode: Option<RunMode>,
-    /// Controller settings used.
-    pub settings: ControllerConfig,
-    /// The full experiment (overrides applied), `sea-experiment` JSON.
-    pub experiment_json: serde_json::Value,
-    /// The overrides the operator gave.
-    pub overrides: Option<Overrides>,
-    /// Sample time, s.
-    pub ts_s: f64,
-    /// First sample's seq.
-    pub seq0: Option<u64>,
-    /// Start, ms since the Unix epoch.
-    pub started_unix_ms: u64,
-    /// End, ms since the Unix epoch (None while running, or if the server died).
-    pub ended_unix_ms: Option<u64>,
-    /// `completed`, `stopped`, `fault`, `disabled`, `gateway_lost`.
-    pub end_reason: Option<String>,
-    /// Samples in the CSV.
-    pub samples: u64,
-    /// CSV columns.
-    pub columns: Vec<String>,
-}
-
-/// What the recorder thread is told.
-// Samples are nearly every message and travel by value: boxing them would allocate per sample.
-#[allow(clippy::large_enum_variant)]
-#[derive(Debug)]
-pub enum RecMsg {
-    /// A run starts.
-    Start(Box<RunMeta>),
-    /// One sample of the running run.
-    Record(Record),
-    /// The run ended.
-    End {
-        /// Run id.
-        id: String,
-        /// Why.
-        reason: String,
-        /// Samples the loop counted.
-        samples: u64,
-    },
-    /// A line for the audit log.
-    Audit(String),
-    /// The drive state changed (`{"state": .., "fault": ..}`), for the run's MCAP file.
-    Drive(serde_json::Value),
-}
 
 /// The CSV is flushed whenever the recorder has drained its queue (every batch the telemetry
 /// task forwards, i.e. every [`crate::state::FLOW_POLL`]), and at least every this many rows.
 pub const FLUSH_EVERY: u64 = 100;
-
-/// CSV header columns: the one telemetry list, `sea_core::telemetry::COLUMNS` (true columns
-/// are empty cells in a recording).
-pub fn csv_columns() -> Vec<String> {
-    sea_core::telemetry::NAMES
-        .iter()
-        .map(|s| s.to_string())
-        .collect()
-}
 
 struct Current {
     meta: RunMeta,
@@ -136,15 +61,16 @@ pub fn free_bytes(dir: &Path) -> Option<u64> {
     Some((st.blocks_available() as u64).saturating_mul(st.fragment_size() as u64))
 }
 
-/// Starts the recorder thread; `events` gets a `run_ended` message once a run's files are
-/// complete; `progress` tells the loop how far it got.
+/// Starts the recorder thread; `ended` is called with a `run_ended` message once a run's files
+/// are complete; `progress` tells the loop how far it got. It takes the loop's [`Flow`] as the
+/// telemetry task forwards it (run samples only).
 pub fn spawn(
     budget: Budget,
     progress: Arc<Progress>,
-    events: broadcast::Sender<Frame>,
+    ended: impl Fn(&ServerToUi) + Send + 'static,
     log: crate::logging::Log,
     audit: impl Fn(&str, &str) + Send + 'static,
-) -> std::sync::mpsc::Sender<RecMsg> {
+) -> std::sync::mpsc::Sender<Flow> {
     let Budget {
         dir,
         bytes: budget,
@@ -162,7 +88,7 @@ pub fn spawn(
             ),
         );
     }
-    let (tx, rx) = std::sync::mpsc::channel::<RecMsg>();
+    let (tx, rx) = std::sync::mpsc::channel::<Flow>();
     std::thread::Builder::new()
         .name("sea-recorder".into())
         .spawn(move || {
@@ -219,9 +145,9 @@ pub fn spawn(
                     }
                 };
                 match m {
-                    RecMsg::Start(meta) => {
+                    Flow::RunStart(meta) => {
                         if let Some(c) = cur.take() {
-                            finish(&dir, c, "interrupted", &events, &log);
+                            finish(&dir, c, "interrupted", &ended, &log);
                         }
                         // Room for the next step of the run only, never for its requested length:
                         // a long run stopped early prunes nothing it did not need.
@@ -257,7 +183,7 @@ pub fn spawn(
                             Err(e) => log.line(format!("cannot record run {}: {e}", meta.id)),
                         }
                     }
-                    RecMsg::Record(r) => {
+                    Flow::Sample(r) => {
                         handled += 1;
                         dirty = true;
                         let Some(c) = cur.as_mut().filter(|c| !c.stopped) else {
@@ -312,7 +238,7 @@ pub fn spawn(
                             progress.handled(handled);
                         }
                     }
-                    RecMsg::End {
+                    Flow::RunEnd {
                         id,
                         reason,
                         samples,
@@ -325,19 +251,19 @@ pub fn spawn(
                                         c.rows
                                     ));
                                 }
-                                finish(&dir, c, &reason, &events, &log);
+                                finish(&dir, c, &reason, &ended, &log);
                                 progress.handled(handled);
                             } else {
                                 cur = Some(c);
                             }
                         }
                     }
-                    RecMsg::Drive(msg) => {
+                    Flow::Drive { state, fault } => {
                         if let Some(m) = cur.as_mut().and_then(|c| c.mcap.as_mut()) {
-                            let _ = m.drive(&msg);
+                            let _ = m.drive(&serde_json::json!({"state": state, "fault": fault}));
                         }
                     }
-                    RecMsg::Audit(line) => {
+                    Flow::Audit(line) => {
                         if let Some(m) = cur.as_mut().and_then(|c| c.mcap.as_mut()) {
                             let _ = m.audit(&line);
                         }
@@ -348,37 +274,18 @@ pub fn spawn(
                 }
             }
             if let Some(c) = cur.take() {
-                finish(&dir, c, "server_stopped", &events, &log);
+                finish(&dir, c, "server_stopped", &ended, &log);
             }
         })
         .expect("spawn recorder thread");
     tx
 }
 
-/// One CSV row of `r` (the one telemetry layout, `sea_core::telemetry`; also used by the crash
-/// repair).
-pub fn write_row(w: &mut impl Write, r: &Record) -> std::io::Result<()> {
-    let mut line = String::with_capacity(512);
-    sea_core::telemetry::write_csv_row(&r.sample.row.values(), &mut line)
-        .map_err(std::io::Error::other)?;
-    w.write_all(line.as_bytes())
-}
-
-/// Writes `<dir>/<id>.json` atomically (temporary file, then rename).
-pub fn write_meta(dir: &Path, meta: &RunMeta) -> std::io::Result<()> {
-    let tmp = dir.join(format!("{}.json.tmp", meta.id));
-    std::fs::write(
-        &tmp,
-        serde_json::to_vec_pretty(meta).map_err(std::io::Error::other)?,
-    )?;
-    std::fs::rename(tmp, dir.join(format!("{}.json", meta.id)))
-}
-
 fn finish(
     dir: &Path,
     mut c: Current,
     reason: &str,
-    events: &broadcast::Sender<Frame>,
+    ended: &impl Fn(&ServerToUi),
     log: &crate::logging::Log,
 ) {
     let _ = c.csv.flush();
@@ -389,7 +296,7 @@ fn finish(
     }
     c.meta.samples = c.rows;
     c.meta.end_reason = Some(reason.to_string());
-    c.meta.ended_unix_ms = Some(crate::state::unix_ms());
+    c.meta.ended_unix_ms = Some(crate::clock::unix_ms());
     if let Err(e) = write_meta(dir, &c.meta) {
         log.line(format!("cannot write {}.json: {e}", c.meta.id));
     }
@@ -398,92 +305,5 @@ fn finish(
         reason: reason.to_string(),
         samples: c.rows,
     };
-    if let Ok(t) = serde_json::to_string(&msg) {
-        let _ = events.send(Frame::from(t));
-    }
-}
-
-/// All runs in `dir`, newest first.
-pub fn list(dir: &Path) -> Vec<RunMeta> {
-    let mut out: Vec<RunMeta> = std::fs::read_dir(dir)
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter(|e| e.path().extension().is_some_and(|x| x == "json"))
-        .filter_map(|e| std::fs::read(e.path()).ok())
-        .filter_map(|b| serde_json::from_slice(&b).ok())
-        .collect();
-    out.sort_by(|a: &RunMeta, b| {
-        b.started_unix_ms
-            .cmp(&a.started_unix_ms)
-            .then(b.id.cmp(&a.id))
-    });
-    out
-}
-
-/// True if `id` is a safe file stem (no path tricks).
-pub fn valid_id(id: &str) -> bool {
-    !id.is_empty()
-        && id.len() <= 128
-        && id
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
-}
-
-/// A fresh run id `YYYYMMDD-HHMMSS-<name>[-n]` not yet used in `dir`.
-pub fn new_id(dir: &Path, name: &str) -> String {
-    let name: String = name
-        .chars()
-        .take(32)
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '-' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
-    let base = format!("{}-{name}", civil_stamp(crate::state::unix_ms() / 1000));
-    let mut id = base.clone();
-    let mut n = 1;
-    while dir.join(format!("{id}.json")).exists() || dir.join(format!("{id}.csv")).exists() {
-        n += 1;
-        id = format!("{base}-{n}");
-    }
-    id
-}
-
-/// `YYYYMMDD-HHMMSS` (UTC) of a Unix time (days-from-civil inverse, H. Hinnant).
-fn civil_stamp(secs: u64) -> String {
-    let days = (secs / 86_400) as i64;
-    let rem = secs % 86_400;
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
-        rem / 3600,
-        rem / 60 % 60,
-        rem % 60
-    )
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn stamps_and_ids() {
-        assert_eq!(civil_stamp(0), "19700101-000000");
-        assert_eq!(civil_stamp(1_796_000_000), "20261130-005320");
-        assert!(valid_id("20261213-070102-fig4"));
-        assert!(!valid_id("../etc"));
-        assert!(!valid_id("a.b"));
-    }
+    ended(&msg);
 }

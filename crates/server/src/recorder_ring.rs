@@ -1,5 +1,5 @@
 //! The crash journal of the running run: a fixed-size memory-mapped ring file
-//! (`<runs>/journal.ring`) that the loop writes every run sample into, under the core lock and
+//! (`<runs>/journal.ring`) that the loop writes every run sample into, under the rig lock and
 //! before the gateway gets its command. A store into a shared file mapping is a memory write (no
 //! system call, nothing that blocks on the disk); the pages belong to the kernel's page cache, so
 //! what the loop wrote survives a `kill -9` of the server. The recorder thread still writes the
@@ -20,7 +20,6 @@
 //! run's CSV and `check` a hash of the other words (a slot torn by the kill fails it and is
 //! ignored).
 
-use crate::drive::Record;
 use sea_core::telemetry::{Row, N};
 use sea_protocol::ui::LoopSample;
 use std::fs::OpenOptions;
@@ -52,19 +51,19 @@ fn mix(words: impl Iterator<Item = u64>) -> u64 {
     })
 }
 
-fn encode(tag: u64, index: u64, r: &Record) -> [u64; SLOT_WORDS] {
+fn encode(tag: u64, index: u64, r: &LoopSample) -> [u64; SLOT_WORDS] {
     let mut w = [0u64; SLOT_WORDS];
     w[0] = tag;
     w[1] = index;
-    w[2] = r.sample.seq;
-    for (d, v) in w[3..3 + N].iter_mut().zip(r.sample.row.values()) {
+    w[2] = r.seq;
+    for (d, v) in w[3..3 + N].iter_mut().zip(r.row.values()) {
         *d = v.to_bits();
     }
     w[SLOT_WORDS - 1] = mix(w[..SLOT_WORDS - 1].iter().copied());
     w
 }
 
-fn decode(w: &[u64; SLOT_WORDS]) -> Option<(u64, u64, Record)> {
+fn decode(w: &[u64; SLOT_WORDS]) -> Option<(u64, u64, LoopSample)> {
     if w[0] == 0 || w[SLOT_WORDS - 1] != mix(w[..SLOT_WORDS - 1].iter().copied()) {
         return None;
     }
@@ -72,11 +71,9 @@ fn decode(w: &[u64; SLOT_WORDS]) -> Option<(u64, u64, Record)> {
     for (v, b) in values.iter_mut().zip(&w[3..3 + N]) {
         *v = f64::from_bits(*b);
     }
-    let rec = Record {
-        sample: LoopSample {
-            seq: w[2],
-            row: Row::from_values(&values),
-        },
+    let rec = LoopSample {
+        seq: w[2],
+        row: Row::from_values(&values),
     };
     Some((w[0], w[1], rec))
 }
@@ -196,7 +193,7 @@ impl Ring {
     }
 
     /// Sample `index` of run `tag` into slot `pos % slots` (memory writes only).
-    pub fn push(&mut self, pos: u64, tag: u64, index: u64, r: &Record) {
+    pub fn push(&mut self, pos: u64, tag: u64, index: u64, r: &LoopSample) {
         let off = HEADER_BYTES + (pos % self.slots) as usize * SLOT_BYTES;
         let w = encode(tag, index, r);
         // The check word is written last; a kill between is caught by the check.
@@ -210,14 +207,14 @@ impl Ring {
 /// The valid slots of a ring file: `(tag, index, record)`.
 #[derive(Debug, Default)]
 pub struct Contents {
-    slots: Vec<(u64, u64, Record)>,
+    slots: Vec<(u64, u64, LoopSample)>,
 }
 
 impl Contents {
     /// Run `id`'s samples the ring holds, `(index, record)` by ascending index.
-    pub fn run(&self, id: &str) -> Vec<(u64, Record)> {
+    pub fn run(&self, id: &str) -> Vec<(u64, LoopSample)> {
         let tag = tag_of(id);
-        let mut v: Vec<(u64, Record)> = self
+        let mut v: Vec<(u64, LoopSample)> = self
             .slots
             .iter()
             .filter(|(t, _, _)| *t == tag)
@@ -267,7 +264,7 @@ pub fn recover(contents: &Contents, id: &str, csv: &Path, rows: u64) -> std::io:
         if *i > next {
             break;
         }
-        crate::recorder::write_row(&mut f, r)?;
+        crate::run_files::write_row(&mut f, r)?;
         next += 1;
     }
     f.flush()?;
@@ -314,7 +311,7 @@ impl Journal {
     }
 
     /// Sample `index` of the running run.
-    pub fn push(&mut self, index: u64, rec: &Record) {
+    pub fn push(&mut self, index: u64, rec: &LoopSample) {
         if let Some(r) = self.ring.as_mut() {
             r.push(self.pos, self.tag, index, rec);
         }
@@ -326,15 +323,13 @@ impl Journal {
 mod tests {
     use super::*;
 
-    fn rec(seq: u64) -> Record {
+    fn rec(seq: u64) -> LoopSample {
         let mut row = Row::from_values(&[seq as f64 * 0.5; N]);
         row.seq = seq as f64;
         row.t_gateway_us = (seq * 500) as f64;
         row.q1_counts = -(seq as f64);
         row.q2_counts = seq as f64;
-        Record {
-            sample: LoopSample { seq, row },
-        }
+        LoopSample { seq, row }
     }
 
     #[test]
@@ -373,7 +368,7 @@ mod tests {
         let text = std::fs::read_to_string(&csv).unwrap();
         assert_eq!(text.lines().count(), 4);
         let mut want = Vec::new();
-        crate::recorder::write_row(&mut want, &rec(113)).unwrap();
+        crate::run_files::write_row(&mut want, &rec(113)).unwrap();
         assert_eq!(
             text.lines().nth(1).unwrap(),
             String::from_utf8(want).unwrap().trim_end(),

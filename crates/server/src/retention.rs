@@ -2,7 +2,7 @@
 //! the server starts, and the oldest finished runs are deleted to keep the runs directory under
 //! its disk budget. Both run on the recorder thread.
 
-use crate::recorder::RunMeta;
+use crate::flow::RunMeta;
 use std::fs::{File, OpenOptions};
 use std::io::{BufRead, BufReader};
 use std::path::Path;
@@ -54,8 +54,8 @@ fn complete_rows(path: &Path) -> std::io::Result<(u64, u64)> {
 pub fn repair(dir: &Path) -> Vec<Repaired> {
     let mut out = Vec::new();
     let journal = crate::recorder_ring::read(&dir.join(crate::recorder_ring::FILE));
-    for mut meta in crate::recorder::list(dir) {
-        if meta.ended_unix_ms.is_some() || !crate::recorder::valid_id(&meta.id) {
+    for mut meta in crate::run_files::list(dir) {
+        if meta.ended_unix_ms.is_some() || !crate::run_files::valid_id(&meta.id) {
             continue;
         }
         let csv = dir.join(format!("{}.csv", meta.id));
@@ -83,7 +83,7 @@ pub fn repair(dir: &Path) -> Vec<Repaired> {
         meta.samples = samples;
         meta.end_reason = Some("server_crashed".into());
         meta.ended_unix_ms = Some(ended.max(meta.started_unix_ms));
-        if crate::recorder::write_meta(dir, &meta).is_ok() {
+        if crate::run_files::write_meta(dir, &meta).is_ok() {
             out.push(Repaired {
                 id: meta.id.clone(),
                 samples,
@@ -106,7 +106,7 @@ fn run_bytes(dir: &Path, id: &str) -> u64 {
 
 /// Bytes of every run in `dir` (CSV, MCAP and JSON).
 pub fn used_bytes(dir: &Path) -> u64 {
-    crate::recorder::list(dir)
+    crate::run_files::list(dir)
         .iter()
         .map(|m| run_bytes(dir, &m.id))
         .sum()
@@ -115,7 +115,7 @@ pub fn used_bytes(dir: &Path) -> u64 {
 /// Deletes the oldest finished runs (never `keep`, the one being recorded) until the runs take at
 /// most `budget - room` bytes. Returns the runs deleted with their sizes, oldest first.
 pub fn prune(dir: &Path, budget: u64, room: u64, keep: Option<&str>) -> Vec<(String, u64)> {
-    let mut runs: Vec<RunMeta> = crate::recorder::list(dir);
+    let mut runs: Vec<RunMeta> = crate::run_files::list(dir);
     runs.reverse(); // oldest first
     let sizes: Vec<u64> = runs.iter().map(|m| run_bytes(dir, &m.id)).collect();
     let mut used: u64 = sizes.iter().sum();
@@ -197,9 +197,9 @@ mod tests {
     #[test]
     fn a_crashed_run_is_repaired_from_its_csv() {
         let d = tmp("repair");
-        crate::recorder::write_meta(&d, &meta("r1", 1000, None)).unwrap();
+        crate::run_files::write_meta(&d, &meta("r1", 1000, None)).unwrap();
         std::fs::write(d.join("r1.csv"), "seq,t\n0,1\n1,2\n2,3\n3,").unwrap();
-        crate::recorder::write_meta(&d, &meta("r0", 500, Some(900))).unwrap();
+        crate::run_files::write_meta(&d, &meta("r0", 500, Some(900))).unwrap();
         let r = repair(&d);
         assert_eq!(
             r,
@@ -210,7 +210,7 @@ mod tests {
                 from_journal: 0,
             }]
         );
-        let m = &crate::recorder::list(&d)[0];
+        let m = &crate::run_files::list(&d)[0];
         assert_eq!(
             (m.samples, m.end_reason.as_deref()),
             (3, Some("server_crashed"))
@@ -228,11 +228,11 @@ mod tests {
     fn a_crashed_run_is_completed_from_the_crash_journal() {
         use crate::recorder_ring::{tag_of, Ring, FILE};
         let d = tmp("journal");
-        crate::recorder::write_meta(&d, &meta("r2", 1000, None)).unwrap();
+        crate::run_files::write_meta(&d, &meta("r2", 1000, None)).unwrap();
         // The recorder flushed 2 rows (and half a third); the loop journaled 5.
         let row = |i: u64| {
             let mut v = Vec::new();
-            crate::recorder::write_row(&mut v, &rec(i)).unwrap();
+            crate::run_files::write_row(&mut v, &rec(i)).unwrap();
             String::from_utf8(v).unwrap()
         };
         let half = &row(2)[..7];
@@ -257,16 +257,14 @@ mod tests {
         let _ = std::fs::remove_dir_all(d);
     }
 
-    fn rec(i: u64) -> crate::drive::Record {
+    fn rec(i: u64) -> sea_protocol::ui::LoopSample {
         use sea_core::telemetry::{Row, N};
         let mut row = Row::from_values(&[i as f64 / 3.0; N]);
         row.seq = (40 + i) as f64;
         row.t_gateway_us = (i * 500) as f64;
         row.q1_counts = i as f64;
         row.q2_counts = -(i as f64);
-        crate::drive::Record {
-            sample: sea_protocol::ui::LoopSample { seq: 40 + i, row },
-        }
+        sea_protocol::ui::LoopSample { seq: 40 + i, row }
     }
 
     /// Three finished runs of 400 kB under a 2 MiB budget; a run asking for 3600 s records 1000
@@ -274,13 +272,14 @@ mod tests {
     /// the oldest runs as it goes, and is not stopped.
     #[test]
     fn a_long_run_stopped_early_prunes_nothing() {
-        use crate::recorder::{spawn, Budget, RecMsg};
+        use crate::flow::Flow;
+        use crate::recorder::{spawn, Budget};
         let d = tmp("reserve");
         for (i, id) in ["a", "b", "c"].iter().enumerate() {
-            crate::recorder::write_meta(&d, &meta(id, 1000 * (i as u64 + 1), Some(1))).unwrap();
+            crate::run_files::write_meta(&d, &meta(id, 1000 * (i as u64 + 1), Some(1))).unwrap();
             std::fs::write(d.join(format!("{id}.csv")), vec![b'x'; 400_000]).unwrap();
         }
-        let (events, mut ended) = tokio::sync::broadcast::channel(16);
+        let (events, ended) = std::sync::mpsc::channel::<String>();
         let pruned = std::sync::Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
         let p = pruned.clone();
         let tx = spawn(
@@ -291,7 +290,9 @@ mod tests {
                 audit_bytes: 1 << 20,
             },
             std::sync::Arc::default(),
-            events,
+            move |m: &sea_protocol::ui::ServerToUi| {
+                let _ = events.send(serde_json::to_string(m).unwrap());
+            },
             crate::logging::Log::off(),
             move |cmd: &str, detail: &str| {
                 if cmd == "prune" {
@@ -299,14 +300,14 @@ mod tests {
                 }
             },
         );
-        let mut run = |id: &str, rows: u64, started: u64| {
+        let run = |id: &str, rows: u64, started: u64| {
             let mut m = meta(id, started, None);
             m.experiment_json = serde_json::json!({"duration_s": 3600.0});
-            tx.send(RecMsg::Start(Box::new(m))).unwrap();
+            tx.send(Flow::RunStart(Box::new(m))).unwrap();
             for i in 0..rows {
-                tx.send(RecMsg::Record(rec(i))).unwrap();
+                tx.send(Flow::Sample(rec(i))).unwrap();
             }
-            tx.send(RecMsg::End {
+            tx.send(Flow::RunEnd {
                 id: id.into(),
                 reason: "stopped".into(),
                 samples: rows,
@@ -315,14 +316,14 @@ mod tests {
             let t0 = std::time::Instant::now();
             loop {
                 match ended.try_recv() {
-                    Ok(f) if f.as_str().contains("run_ended") => break,
+                    Ok(f) if f.contains("run_ended") => break,
                     _ => {
                         assert!(t0.elapsed().as_secs() < 60, "run {id} never ended");
                         std::thread::sleep(std::time::Duration::from_millis(5));
                     }
                 }
             }
-            crate::recorder::list(&d)
+            crate::run_files::list(&d)
                 .into_iter()
                 .find(|m| m.id == id)
                 .unwrap()
@@ -331,7 +332,10 @@ mod tests {
         assert_eq!(m.samples, 1000);
         assert!(pruned.lock().unwrap().is_empty(), "{:?}", pruned.lock());
         let ids = |d: &Path| -> Vec<String> {
-            crate::recorder::list(d).into_iter().map(|m| m.id).collect()
+            crate::run_files::list(d)
+                .into_iter()
+                .map(|m| m.id)
+                .collect()
         };
         assert_eq!(ids(&d), ["long", "c", "b", "a"]);
         // 3000 samples (~1.5 MB with the MCAP estimate) need more than the 0.25 MiB left.
@@ -352,10 +356,10 @@ mod tests {
     fn the_oldest_finished_runs_go_first() {
         let d = tmp("prune");
         for (i, id) in ["a", "b", "c"].iter().enumerate() {
-            crate::recorder::write_meta(&d, &meta(id, 1000 * (i as u64 + 1), Some(1))).unwrap();
+            crate::run_files::write_meta(&d, &meta(id, 1000 * (i as u64 + 1), Some(1))).unwrap();
             std::fs::write(d.join(format!("{id}.csv")), vec![b'x'; 10_000]).unwrap();
         }
-        crate::recorder::write_meta(&d, &meta("live", 5000, None)).unwrap();
+        crate::run_files::write_meta(&d, &meta("live", 5000, None)).unwrap();
         std::fs::write(d.join("live.csv"), vec![b'x'; 10_000]).unwrap();
         let used = used_bytes(&d);
         assert!(used > 40_000);
@@ -363,7 +367,7 @@ mod tests {
         let gone = prune(&d, 40_000, 15_000, Some("live"));
         let ids: Vec<&str> = gone.iter().map(|(i, _)| i.as_str()).collect();
         assert_eq!(ids, ["a", "b"]);
-        let left: Vec<String> = crate::recorder::list(&d)
+        let left: Vec<String> = crate::run_files::list(&d)
             .into_iter()
             .map(|m| m.id)
             .collect();

@@ -1,9 +1,10 @@
 //! Turning a `start_run` request into a validated, built run (outside the loop's lock: the
 //! stability analysis takes milliseconds).
 
-use crate::config::Config;
+use crate::config::{builtin, Config};
 use crate::drive::PendingRun;
-use crate::recorder::{csv_columns, new_id, RunMeta};
+use crate::flow::RunMeta;
+use crate::run_files::{csv_columns, new_id};
 use sea_core::Controller;
 use sea_protocol::gateway::RigInfo;
 use sea_protocol::ui::Overrides;
@@ -11,17 +12,6 @@ use sea_protocol::{ErrorCode, ProtoError};
 
 fn settings(msg: impl Into<String>) -> ProtoError {
     ProtoError::new(ErrorCode::InvalidSettings, msg)
-}
-
-/// A built-in experiment, without `sea_experiment::builtin`'s panic on a broken scenario file.
-pub fn builtin(name: &str) -> Result<sea_core::Experiment, ProtoError> {
-    let text = sea_experiment::builtin_source(name).ok_or_else(|| {
-        settings(format!(
-            "experiment: no built-in named {name:?} (known: {})",
-            sea_experiment::builtin_names().join(", ")
-        ))
-    })?;
-    sea_experiment::from_json(text).map_err(|e| settings(format!("scenarios/{name}.json: {e}")))
 }
 
 /// Loads the experiment (built-in name or object), applies the overrides, validates it against
@@ -271,14 +261,14 @@ fn pending(
         description: e.description.clone(),
         operator: operator.to_string(),
         rig: Some(rig.clone()),
-        // Chosen when the run is committed (`Core::start_run`), against the gateway's modes.
+        // Chosen when the run is committed (`Rig::start_run`), against the gateway's modes.
         run_mode: None,
         settings: c.clone(),
         experiment_json: serde_json::to_value(&e).unwrap_or_default(),
         overrides: overrides.cloned(),
         ts_s: c.ts_s,
         seq0: None,
-        started_unix_ms: crate::state::unix_ms(),
+        started_unix_ms: crate::clock::unix_ms(),
         ended_unix_ms: None,
         end_reason: None,
         samples: 0,

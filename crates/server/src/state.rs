@@ -1,8 +1,12 @@
-//! Shared state and the server's background work: the loop state behind its mutex, the
-//! telemetry/flow task that drains the loop's queue, and the supervisor (stale measurements, idle
-//! operators, the deadman, signed-token expiry and revocation, periodic status).
+//! Shared state and the server's background work: the rig ([`Rig`]) behind its mutex and the
+//! clients' links beside it (lock order: rig, then links), the telemetry/flow task that drains
+//! the loop's queue to the viewers, Foxglove and the recorder, and the supervisor (stale
+//! measurements, idle operators, the deadman, signed-token expiry and revocation, periodic
+//! status). It must never hold a lock across an await or do blocking work on the runtime.
 
-use crate::drive::{Core, Flow};
+use crate::clients::{Frame, Link, Links};
+use crate::clock::unix_ms;
+use crate::drive::{Flow, Member, Rig, ToClient};
 use crate::{guard, listen, recorder, tokens, Config};
 use sea_protocol::ui::{Batch, LoopSample, ServerToUi};
 use sea_protocol::BATCH_LEN;
@@ -12,22 +16,13 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 use tokio::sync::broadcast;
 
-/// A serialised text frame, shared between receivers without copying.
-pub type Frame = axum::extract::ws::Utf8Bytes;
-
-/// Milliseconds since the Unix epoch.
-pub fn unix_ms() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap_or_default()
-        .as_millis() as u64
-}
-
 /// Shared server state.
 pub struct AppState {
     /// Configuration.
     pub cfg: Arc<Config>,
-    core: Mutex<Core>,
+    rig: Mutex<Rig>,
+    /// How to reach each UI client (locked after the rig, never before).
+    links: Mutex<Links>,
     /// Serialised telemetry batches.
     pub telemetry: broadcast::Sender<Frame>,
     /// Serialised events (status, log, run_ended) for every UI client.
@@ -60,11 +55,12 @@ impl AppState {
         let tls = cfg.tls.as_ref().map(crate::tls::acceptor).transpose()?;
         let (telemetry, _) = broadcast::channel(cfg.telemetry_capacity.max(1));
         let (events, _) = broadcast::channel(1024);
-        let core = Core::new(cfg.clone())?;
-        let log = core.logger().clone();
+        let rig = Rig::new(cfg.clone())?;
+        let log = rig.logger().clone();
         let state = Arc::new(Self {
             cfg: cfg.clone(),
-            core: Mutex::new(core),
+            rig: Mutex::new(rig),
+            links: Mutex::default(),
             telemetry,
             events,
             conns: Arc::default(),
@@ -87,11 +83,18 @@ impl AppState {
                 audit_bytes: cfg.audit_budget_bytes,
             },
             progress.clone(),
-            state.events.clone(),
+            {
+                let events = state.events.clone();
+                move |m: &ServerToUi| {
+                    if let Ok(t) = serde_json::to_string(m) {
+                        let _ = events.send(Frame::from(t));
+                    }
+                }
+            },
             log,
             move |cmd: &str, detail: &str| {
                 if let Some(s) = weak.upgrade() {
-                    s.with_core(|c| c.log("server", cmd, detail));
+                    s.with_rig(|c| c.log("server", cmd, detail));
                 }
             },
         );
@@ -104,7 +107,7 @@ impl AppState {
                 )
             })
             .map_err(|e| {
-                let c = state.core();
+                let c = state.rig();
                 c.logger().line(format!(
                     "no crash journal in {} ({e}): a kill loses what the recorder had not flushed",
                     cfg.runs_dir.display()
@@ -112,7 +115,7 @@ impl AppState {
             })
             .ok();
         state
-            .core()
+            .rig()
             .set_journal(crate::recorder_ring::Journal::new(ring, progress));
         tokio::spawn(flow_task(
             Arc::downgrade(&state),
@@ -125,15 +128,16 @@ impl AppState {
     }
 
     /// Locks the loop state (never held across an await).
-    pub fn core(&self) -> MutexGuard<'_, Core> {
-        self.core.lock().unwrap_or_else(|p| p.into_inner())
+    pub fn rig(&self) -> MutexGuard<'_, Rig> {
+        self.rig.lock().unwrap_or_else(|p| p.into_inner())
     }
 
     /// Runs `f` on the loop state, then broadcasts the events it produced (outside the lock).
-    pub fn with_core<R>(&self, f: impl FnOnce(&mut Core) -> R) -> R {
+    pub fn with_rig<R>(&self, f: impl FnOnce(&mut Rig) -> R) -> R {
         let (r, events, status) = {
-            let mut c = self.core();
+            let mut c = self.rig();
             let r = f(&mut c);
+            self.deliver(c.take_to_clients());
             let (events, changed) = c.take_events();
             (r, events, changed.then(|| c.status()))
         };
@@ -144,6 +148,50 @@ impl AppState {
             self.publish(&ServerToUi::Status(s));
         }
         r
+    }
+
+    /// Delivers messages for single clients (called with the rig locked: lock order).
+    fn deliver(&self, msgs: Vec<ToClient>) {
+        if msgs.is_empty() {
+            return;
+        }
+        let links = self.links.lock().unwrap_or_else(|p| p.into_inner());
+        for m in msgs {
+            match m {
+                ToClient::Send(id, msg) => links.send(id, &msg),
+                ToClient::Kick(id, msg, reason) => links.kick(id, &msg, &reason),
+            }
+        }
+    }
+
+    /// Registers a UI client ([`Rig::add_client`]: its name, within the limits) and how to reach
+    /// it; `then` runs on the rig in the same lock (e.g. the status for its welcome).
+    pub fn add_client<R>(
+        &self,
+        member: Member,
+        link: Link,
+        then: impl FnOnce(&Rig) -> R,
+    ) -> Result<(String, R), sea_protocol::ProtoError> {
+        let id = member.who.id;
+        self.with_rig(|c| {
+            let name = c.add_client(member)?;
+            self.links
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .insert(id, link);
+            Ok((name, then(c)))
+        })
+    }
+
+    /// Removes a UI client ([`Rig::remove_client`]) and its link.
+    pub fn remove_client(&self, id: u64) {
+        self.with_rig(|c| {
+            c.remove_client(id);
+            self.links
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .remove(id);
+        });
     }
 
     /// Serialises once and sends to every UI client.
@@ -182,7 +230,7 @@ impl AppState {
         if r.is_err() {
             lock().failed(peer, now, presented);
             let from = peer.map_or("?".to_string(), |p| p.to_string());
-            self.with_core(|c| c.log("server", "auth_failed", &format!("{what} from {from}")));
+            self.with_rig(|c| c.log("server", "auth_failed", &format!("{what} from {from}")));
         }
         r
     }
@@ -219,7 +267,7 @@ async fn flow_task(
     state: std::sync::Weak<AppState>,
     telemetry: broadcast::Sender<Frame>,
     fox: crate::foxglove::Hub,
-    rec: std::sync::mpsc::Sender<recorder::RecMsg>,
+    rec: std::sync::mpsc::Sender<Flow>,
 ) {
     let mut buf: Vec<LoopSample> = Vec::with_capacity(BATCH_LEN);
     let mut run: Option<String> = None;
@@ -239,15 +287,15 @@ async fn flow_task(
     loop {
         tick.tick().await;
         match state.upgrade() {
-            Some(s) => s.core().take_flow(&mut items),
+            Some(s) => s.rig().take_flow(&mut items),
             None => return,
         }
         for f in items.drain(..) {
             match f {
-                Flow::Record(r) => {
-                    buf.push(r.sample);
+                Flow::Sample(r) => {
+                    buf.push(r);
                     if run.is_some() {
-                        let _ = rec.send(recorder::RecMsg::Record(r));
+                        let _ = rec.send(Flow::Sample(r));
                     }
                     if buf.len() >= BATCH_LEN {
                         flush(&mut buf, &run);
@@ -256,29 +304,21 @@ async fn flow_task(
                 Flow::RunStart(meta) => {
                     flush(&mut buf, &run);
                     run = Some(meta.id.clone());
-                    let _ = rec.send(recorder::RecMsg::Start(meta));
+                    let _ = rec.send(Flow::RunStart(meta));
                 }
-                Flow::RunEnd {
-                    id,
-                    reason,
-                    samples,
-                } => {
+                end @ Flow::RunEnd { .. } => {
                     flush(&mut buf, &run);
                     run = None;
-                    let _ = rec.send(recorder::RecMsg::End {
-                        id,
-                        reason,
-                        samples,
-                    });
+                    let _ = rec.send(end);
                 }
                 Flow::Audit(line) => {
                     fox.publish_log(&line, unix_ms().saturating_mul(1_000_000));
-                    let _ = rec.send(recorder::RecMsg::Audit(line));
+                    let _ = rec.send(Flow::Audit(line));
                 }
                 Flow::Drive { state, fault } => {
                     let msg = serde_json::json!({"state": state, "fault": fault});
                     fox.publish_drive(&msg, unix_ms().saturating_mul(1_000_000));
-                    let _ = rec.send(recorder::RecMsg::Drive(msg));
+                    let _ = rec.send(Flow::Drive { state, fault });
                 }
             }
         }
@@ -296,12 +336,12 @@ async fn supervisor(state: std::sync::Weak<AppState>) {
     loop {
         tick.tick().await;
         let Some(s) = state.upgrade() else { return };
-        s.with_core(|c| c.supervise(Instant::now()));
+        s.with_rig(|c| c.supervise(Instant::now()));
         n += 1;
         if n.is_multiple_of(20) {
             let summary = s.refusals().summary(Instant::now());
             if let Some(line) = summary {
-                s.with_core(|c| c.log("server", "refused_requests", &line));
+                s.with_rig(|c| c.log("server", "refused_requests", &line));
             }
         }
         if n.is_multiple_of(20) && s.cfg.token_secret.is_some() {
@@ -321,11 +361,11 @@ async fn supervisor(state: std::sync::Weak<AppState>) {
                 .lock()
                 .unwrap_or_else(|p| p.into_inner())
                 .snapshot();
-            s.with_core(|c| c.drop_tokens(now_s, |j| revoked.contains(j)));
+            s.with_rig(|c| c.drop_tokens(now_s, |j| revoked.contains(j)));
         }
         if n.is_multiple_of(10) {
             let st = {
-                let mut c = s.core();
+                let mut c = s.rig();
                 c.roll_rtt();
                 c.status()
             };

@@ -1,5 +1,5 @@
 //! `/ws/gateway`: the loop. One task per connection reads a measurement, steps the controller
-//! under the core lock, and writes the command back at once; everything else happens elsewhere.
+//! under the rig lock, and writes the command back at once; everything else happens elsewhere.
 
 use crate::config::token_eq;
 use crate::drive::GatewayIdentity;
@@ -91,12 +91,12 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<SocketAddr>, 
         return refuse(&mut ws, &e, close_code_for(&e)).await;
     }
     ticket.trust();
-    let session = match state.with_core(|c| c.gateway_connect(&hello, identity, Instant::now())) {
+    let session = match state.with_rig(|c| c.gateway_connect(&hello, identity, Instant::now())) {
         Ok(s) => s,
         Err(e) => return refuse(&mut ws, &e, TRY_AGAIN).await,
     };
     // Whatever ends this task (close, error, even a panic), the session ends with it.
-    let guard = OnDrop(Some(|| state.with_core(|c| c.gateway_lost(&session))));
+    let guard = OnDrop(Some(|| state.with_rig(|c| c.gateway_lost(&session))));
     let welcome = ServerToGateway::Welcome(Welcome {
         protocol: PROTOCOL_VERSION,
         session: session.clone(),
@@ -129,7 +129,7 @@ async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
         let text = match msg {
             Ok(Message::Text(t)) => t,
             Ok(Message::Binary(_)) => {
-                state.with_core(|c| c.meas_rejected());
+                state.with_rig(|c| c.meas_rejected());
                 let e = ProtoError::new(
                     ErrorCode::Malformed,
                     "binary frames are not used in protocol 1",
@@ -150,7 +150,7 @@ async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
         };
         let now = Instant::now();
         if !rate.allow(now) {
-            state.with_core(|c| c.meas_rejected());
+            state.with_rig(|c| c.meas_rejected());
             if rate.refused() > 10_000 {
                 let e = ProtoError::new(ErrorCode::RateLimited, "10000 measurements refused");
                 return refuse(ws, &e, POLICY).await;
@@ -163,10 +163,10 @@ async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
         }
         let reply = match parse::<GatewayToServer>(text.as_str(), MAX_GATEWAY_FRAME) {
             Ok(GatewayToServer::Meas(m)) => state
-                .with_core(|c| c.on_meas(&m, now))
+                .with_rig(|c| c.on_meas(&m, now))
                 .map_err(|e| (e, Some(m.seq))),
             Ok(GatewayToServer::Fault(f)) => {
-                state.with_core(|c| c.rig_fault(&f));
+                state.with_rig(|c| c.rig_fault(&f));
                 continue;
             }
             Ok(GatewayToServer::Hello(_)) => Err((
@@ -174,7 +174,7 @@ async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
                 None,
             )),
             Err(e) => {
-                state.with_core(|c| c.meas_rejected());
+                state.with_rig(|c| c.meas_rejected());
                 Err((e, None))
             }
         };
@@ -231,8 +231,9 @@ pub(crate) fn too_big(e: &axum::Error) -> Option<axum::extract::ws::CloseFrame> 
 
 /// [`too_big`] for a socket whose frames are limited to `limit` bytes.
 pub(crate) fn too_big_for(e: &axum::Error, limit: usize) -> Option<axum::extract::ws::CloseFrame> {
-    let s = e.to_string();
-    (s.contains("too long") || s.contains("Space limit"))
+    use tungstenite::error::{CapacityError, Error};
+    let inner = std::error::Error::source(e)?.downcast_ref::<Error>()?;
+    matches!(inner, Error::Capacity(CapacityError::MessageTooLong { .. }))
         .then(|| close_frame(TOO_BIG, &format!("frames are limited to {limit} bytes")))
 }
 

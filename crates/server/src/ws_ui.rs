@@ -2,11 +2,11 @@
 //! events, telemetry) per connection. A viewer that cannot keep up is told it lagged and dropped;
 //! it never slows the loop, which only ever touches the broadcast channel.
 
+use crate::clients::{Frame, Link};
 use crate::config::token_eq;
-use crate::drive::Client;
+use crate::drive::Member;
 use crate::listen::Ticket;
 use crate::state::AppState;
-use crate::state::Frame;
 use crate::tokens::Claims;
 use crate::ws_gateway::{close_frame, POLICY, TRY_AGAIN};
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
@@ -146,21 +146,21 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>, tick
         id,
         name: claims.as_ref().map_or(declared, |c| c.name.clone()),
     };
-    let kick = Arc::new(crate::drive::Kick::default());
+    let kick = Arc::new(crate::clients::Kick::default());
     let (direct_tx, direct_rx) = mpsc::channel::<Frame>(256);
     // Subscribe before the welcome so that nothing published after its status is missed.
     let telemetry_rx = state.telemetry.subscribe();
     let events_rx = state.events.subscribe();
-    let added = state.with_core(|c| {
-        c.add_client(Client {
-            who: who.clone(),
-            role,
-            tx: direct_tx.clone(),
-            token: claims.as_ref().map(|c| (c.jti.clone(), c.exp)),
-            kick: kick.clone(),
-        })
-        .map(|name| (name, c.status()))
-    });
+    let member = Member {
+        who: who.clone(),
+        role,
+        token: claims.as_ref().map(|c| (c.jti.clone(), c.exp)),
+    };
+    let link = Link {
+        tx: direct_tx.clone(),
+        kick: kick.clone(),
+    };
+    let added = state.add_client(member, link, |c| c.status());
     let status = match added {
         Ok((name, s)) => {
             who.name = name;
@@ -193,7 +193,7 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>, tick
     });
     let _ = direct_tx.try_send(to_text(&welcome));
     let st = state.clone();
-    let guard = crate::ws_gateway::OnDrop(Some(move || st.with_core(|c| c.remove_client(id))));
+    let guard = crate::ws_gateway::OnDrop(Some(move || st.remove_client(id)));
     let (sink, mut stream) = ws.split();
     let (close_tx, close_rx) = tokio::sync::oneshot::channel();
     let mut close_tx = Some(close_tx);
@@ -280,7 +280,7 @@ fn reply(id: Option<u64>, cmd: &str, r: &Result<String, ProtoError>) -> Frame {
 }
 
 /// Handles one frame and queues its reply. A reply to an accepted command is queued while the
-/// core is still locked, so it reaches the client before anything the command causes (its log
+/// rig is still locked, so it reaches the client before anything the command causes (its log
 /// entry, the status, a run's `run_started`): the writer prefers direct replies.
 async fn handle(
     state: &Arc<AppState>,
@@ -321,7 +321,7 @@ async fn handle(
                 let _ = tx.try_send(error_msg(&e, id));
             }
         }
-        other => state.with_core(|c| {
+        other => state.with_rig(|c| {
             let r = c.command(who, role, other, now);
             let _ = tx.try_send(reply(id, other.name(), &r));
         }),
@@ -345,7 +345,7 @@ async fn start_run(
 ) -> Result<(), ProtoError> {
     let who_s = format!("{}#{}", who.name, who.id);
     let log_refusal = |e: ProtoError| {
-        state.with_core(|c| {
+        state.with_rig(|c| {
             if role == Role::Viewer {
                 c.viewer_refused();
             } else {
@@ -360,7 +360,7 @@ async fn start_run(
     };
     // Cheap checks first, under the lock; then the analysis off the lock and off the runtime.
     let rig = {
-        let c = state.core();
+        let c = state.rig();
         if role != Role::Operator {
             drop(c);
             return Err(log_refusal(ProtoError::new(
@@ -368,7 +368,7 @@ async fn start_run(
                 "viewers cannot send control commands",
             )));
         }
-        c.rig().cloned()
+        c.rig_info().cloned()
     };
     let Some(rig) = rig else {
         return Err(log_refusal(ProtoError::new(
@@ -390,7 +390,7 @@ async fn start_run(
     let mut pending = prepared.map_err(log_refusal)?;
     pending.unattended = unattended;
     pending.requested_mode = run_mode;
-    let r = state.with_core(|c| {
+    let r = state.with_rig(|c| {
         let r = c.start_run(who, role, pending, now);
         if let Ok(run_id) = &r {
             let _ = tx.try_send(reply(id, "start_run", &r));

@@ -110,5 +110,5 @@ fn a_run_bigger_than_the_budget_is_stopped_and_marked() {
     let list = block_on(http_get(&srv, "/api/runs"));
     assert!(list.contains("disk_budget"), "{list:.400}");
     // No run is left going.
-    assert!(srv.state.core().status().run.is_none());
+    assert!(srv.state.rig().status().run.is_none());
 }

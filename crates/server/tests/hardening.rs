@@ -39,7 +39,7 @@ fn a_blocked_or_closed_log_never_stops_the_loop() {
             op.ok(json!({"type":"release"})).await;
             assert!(http_get(&srv, "/api/status").await.contains("\"drive\""));
         });
-        let (written, _, _) = srv.state.core().logger().counts();
+        let (written, _, _) = srv.state.rig().logger().counts();
         assert_eq!(written, 0, "the log never got a line out");
         gw.shutdown();
     }

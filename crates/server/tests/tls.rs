@@ -57,7 +57,7 @@ fn https_and_wss_with_a_self_signed_certificate() {
     gcfg.reconnect = false;
     let _gw = sea_gateway::spawn(gcfg, Box::new(rig)).unwrap();
     common::wait_for("gateway connected", 20, || {
-        srv.state.core().status().gateway.samples > 10
+        srv.state.rig().status().gateway.samples > 10
     });
 
     common::block_on(async {

@@ -1,13 +1,14 @@
-//! UI side of the core: clients, the control lock and the operator commands.
+//! UI side of the rig: its members (names, limits, signed-token expiry), the control lock and
+//! the operator commands, each a call into [`super::machine`] plus the data checks it needs.
 
 use super::*;
 
-impl Core {
+impl Rig {
     /// Registers a UI client under a name no other connected client has (`alice`, then
     /// `alice (2)`, ...), which it returns; `Err(busy)` when `max_clients` are connected, or for a
     /// viewer when only the `operator_reserve` places are left (viewers cannot lock operators
     /// out).
-    pub fn add_client(&mut self, mut c: Client) -> Result<String, ProtoError> {
+    pub fn add_client(&mut self, mut c: Member) -> Result<String, ProtoError> {
         let limit = match c.role {
             Role::Operator => self.cfg.max_clients,
             Role::Viewer => self
@@ -43,7 +44,8 @@ impl Core {
     }
 
     /// Drops every client whose signed token is `revoked` or expired at `now_s` (s since the Unix
-    /// epoch): it is told why, its connection is closed, and the audit log says so.
+    /// epoch): it is told why, its connection is closed ([`ToClient::Kick`]), and the audit log
+    /// says so.
     pub fn drop_tokens(&mut self, now_s: u64, revoked: impl Fn(&str) -> bool) {
         let gone: Vec<(ClientRef, &'static str)> = self
             .clients
@@ -57,17 +59,14 @@ impl Core {
                 } else {
                     return None;
                 };
-                let e = err(ErrorCode::Unauthorized, format!("signed token {why}"));
-                if let Ok(t) = serde_json::to_string(&ServerToUi::Error(
-                    sea_protocol::ErrorMsg::from_error(&e, None, None),
-                )) {
-                    let _ = c.tx.try_send(Frame::from(t));
-                }
-                c.kick.kick(&format!("signed token {why}"));
                 Some((c.who.clone(), why))
             })
             .collect();
         for (who, why) in gone {
+            let e = err(ErrorCode::Unauthorized, format!("signed token {why}"));
+            let msg = ServerToUi::Error(sea_protocol::ErrorMsg::from_error(&e, None, None));
+            let reason = format!("signed token {why}");
+            self.to_clients.push(ToClient::Kick(who.id, msg, reason));
             self.log(
                 &format!("{}#{}", who.name, who.id),
                 "dropped",
@@ -76,7 +75,7 @@ impl Core {
         }
     }
 
-    /// A viewer's command was refused (see [`Core::command`]).
+    /// A viewer's command was refused (see [`Rig::command`]).
     pub fn viewer_refused(&mut self) {
         self.viewer_refusals += 1;
     }
@@ -89,12 +88,6 @@ impl Core {
             }
         }
         self.changed = true;
-    }
-
-    fn direct(&self, id: u64, msg: &ServerToUi) {
-        if let (Some(c), Ok(t)) = (self.clients.get(&id), serde_json::to_string(msg)) {
-            let _ = c.tx.try_send(Frame::from(t));
-        }
     }
 
     /// Commits a prepared run (validated outside the lock).
@@ -113,17 +106,8 @@ impl Core {
             run_mode: None,
         };
         self.authorize(who, role, &cmd, now)?;
-        if self.drive != DriveState::Enabled {
-            return Err(err(
-                ErrorCode::InvalidState,
-                format!("start_run needs drive enabled (is {:?})", self.drive),
-            ));
-        }
-        if self.run.is_some() || self.pending.is_some() {
-            return Err(err(
-                ErrorCode::InvalidState,
-                "a run is already going; stop_run first",
-            ));
+        if let Step::Refuse(e) = machine::transition(self.phase(), Event::StartRun) {
+            return Err(e);
         }
         let mut p = p;
         p.meta.run_mode = Some(self.device.resolve(p.requested_mode)?);
@@ -201,13 +185,6 @@ impl Core {
         now: Instant,
     ) -> Result<String, ProtoError> {
         self.authorize(who, role, cmd, now)?;
-        use DriveState::*;
-        let state = |d: DriveState, what: &str| {
-            err(
-                ErrorCode::InvalidState,
-                format!("{what} not allowed in state {d:?}"),
-            )
-        };
         let msg = match cmd {
             UiToServer::Ping { .. } => String::new(),
             UiToServer::Acquire { .. } => match self.lock.acquire(who.clone(), now) {
@@ -216,7 +193,8 @@ impl Core {
                     "granted".into()
                 }
                 Acquire::Queued { holder } => {
-                    self.direct(holder.id, &ServerToUi::ControlRequest { from: who.clone() });
+                    let msg = ServerToUi::ControlRequest { from: who.clone() };
+                    self.to_clients.push(ToClient::Send(holder.id, msg));
                     self.changed = true;
                     return Err(err(
                         ErrorCode::Forbidden,
@@ -248,125 +226,12 @@ impl Core {
                 self.changed = true;
                 format!("to {}#{}", target.name, target.id)
             }
-            UiToServer::Arm { session, .. } => match self.drive {
-                Disabled => {
-                    let Some(g) = &self.gw else {
-                        return Err(err(ErrorCode::NoGateway, "arm needs a connected gateway"));
-                    };
-                    if let Some(want) = session.as_deref().filter(|s| *s != g.session) {
-                        return Err(err(
-                            ErrorCode::InvalidState,
-                            format!(
-                                "the connected gateway is session {}, not {want}: check it",
-                                g.session
-                            ),
-                        ));
-                    }
-                    // Who is armed goes into the reply and the audit log.
-                    let msg = format!(
-                        "rig {} ({:?}), session {}, from {}, {}",
-                        g.rig.name,
-                        g.rig.kind,
-                        g.session,
-                        g.identity.peer.as_deref().unwrap_or("?"),
-                        if g.identity.authenticated {
-                            "gateway token"
-                        } else {
-                            "no gateway token"
-                        }
-                    );
-                    self.drive = Ready;
-                    self.changed = true;
-                    msg
-                }
-                Ready => String::new(),
-                d => return Err(state(d, "arm")),
-            },
-            UiToServer::Enable { .. } => match self.drive {
-                Ready => {
-                    let Some((q1, q2)) = self.gw.as_ref().and_then(|g| g.q) else {
-                        return Err(err(
-                            ErrorCode::NoGateway,
-                            "enable needs a measurement from the gateway",
-                        ));
-                    };
-                    let rig = self
-                        .gw
-                        .as_ref()
-                        .map(|g| g.rig.clone())
-                        .expect("checked above");
-                    if (rig.ts_s - self.cfg.hold.ts_s).abs() > 1e-12 {
-                        return Err(err(
-                            ErrorCode::OutOfRange,
-                            format!(
-                                "rig ts_s {} s differs from the hold controller's {} s",
-                                rig.ts_s, self.cfg.hold.ts_s
-                            ),
-                        ));
-                    }
-                    let mut c = self.hold_proto.clone();
-                    let lim = self
-                        .cfg
-                        .hold
-                        .torque_limit_nm
-                        .min(rig.torque_limit_nm)
-                        .min(self.cfg.limits.torque_nm);
-                    c.set_torque_limit(lim)
-                        .map_err(|e| err(ErrorCode::OutOfRange, e.to_string()))?;
-                    c.reset(&Measurement {
-                        q1,
-                        q2,
-                        dq1: 0.0,
-                        dq2: 0.0,
-                    });
-                    self.ctl = Some(c);
-                    self.reference = Reference::Constant { value: q2 };
-                    self.last_r = q2;
-                    self.over_torque = 0;
-                    self.drive = Enabled;
-                    self.changed = true;
-                    format!("holding q2 = {q2:.5} rad")
-                }
-                Enabled => String::new(),
-                d => return Err(state(d, "enable")),
-            },
-            UiToServer::Disable { .. } => match self.drive {
-                Ready | Enabled => {
-                    self.end_run("disabled");
-                    self.drive = Disabled;
-                    self.ctl = None;
-                    self.changed = true;
-                    String::new()
-                }
-                Disabled => String::new(),
-                d => return Err(state(d, "disable")),
-            },
-            UiToServer::Stop { .. } => {
-                self.end_run("stopped");
-                if self.drive != Fault {
-                    self.drive = Disabled;
-                    self.ctl = None;
-                }
-                self.changed = true;
-                String::new()
-            }
-            UiToServer::Reset { .. } => match self.drive {
-                Fault => {
-                    self.drive = Disabled;
-                    self.fault = None;
-                    self.changed = true;
-                    String::new()
-                }
-                d => return Err(state(d, "reset")),
-            },
-            UiToServer::StopRun { .. } => {
-                if self.run.is_none() && self.pending.is_none() {
-                    return Err(err(ErrorCode::InvalidState, "no run is going"));
-                }
-                self.end_run("stopped");
-                self.hold_last_reference();
-                String::new()
-            }
+            UiToServer::Arm { session, .. } => self.arm(session.as_deref())?,
+            UiToServer::Enable { .. } => self.enable()?,
+            UiToServer::Disable { .. } => self.fired(Event::Disable)?,
+            UiToServer::Stop { .. } => self.fired(Event::Stop)?,
+            UiToServer::Reset { .. } => self.fired(Event::Reset)?,
+            UiToServer::StopRun { .. } => self.fired(Event::StopRun)?,
             UiToServer::Hello(_) => {
                 return Err(err(ErrorCode::HelloRequired, "hello only once, first"))
             }
@@ -378,5 +243,94 @@ impl Core {
             }
         };
         Ok(msg)
+    }
+
+    /// [`Rig::fire`] for a command whose reply says nothing.
+    fn fired(&mut self, ev: Event) -> Result<String, ProtoError> {
+        self.fire(ev).map(|_| String::new())
+    }
+
+    /// `arm`: with a connected gateway (the session the operator checked, if named), disabled
+    /// -> ready; the reply says who is armed.
+    fn arm(&mut self, session: Option<&str>) -> Result<String, ProtoError> {
+        let Step::Go(next, fx) = machine::transition(self.phase(), Event::Arm) else {
+            return self.fired(Event::Arm);
+        };
+        let Some(g) = &self.gw else {
+            return Err(err(ErrorCode::NoGateway, "arm needs a connected gateway"));
+        };
+        if let Some(want) = session.filter(|s| *s != g.session) {
+            return Err(err(
+                ErrorCode::InvalidState,
+                format!(
+                    "the connected gateway is session {}, not {want}: check it",
+                    g.session
+                ),
+            ));
+        }
+        // Who is armed goes into the reply and the audit log.
+        let msg = format!(
+            "rig {} ({:?}), session {}, from {}, {}",
+            g.rig.name,
+            g.rig.kind,
+            g.session,
+            g.identity.peer.as_deref().unwrap_or("?"),
+            if g.identity.authenticated {
+                "gateway token"
+            } else {
+                "no gateway token"
+            }
+        );
+        self.apply(Event::Arm, next, fx);
+        Ok(msg)
+    }
+
+    /// `enable`: ready -> enabled, the hold controller (the hold settings under the rig's and the
+    /// server's torque limits) holding the link where the last measurement has it.
+    fn enable(&mut self) -> Result<String, ProtoError> {
+        let Step::Go(next, fx) = machine::transition(self.phase(), Event::Enable) else {
+            return self.fired(Event::Enable);
+        };
+        let Some((rig, (q1, q2))) = self
+            .gw
+            .as_ref()
+            .and_then(|g| g.q.map(|q| (g.rig.clone(), q)))
+        else {
+            return Err(err(
+                ErrorCode::NoGateway,
+                "enable needs a measurement from the gateway",
+            ));
+        };
+        if (rig.ts_s - self.cfg.hold.ts_s).abs() > 1e-12 {
+            return Err(err(
+                ErrorCode::OutOfRange,
+                format!(
+                    "rig ts_s {} s differs from the hold controller's {} s",
+                    rig.ts_s, self.cfg.hold.ts_s
+                ),
+            ));
+        }
+        let mut c = self.hold_proto.clone();
+        let lim = self
+            .cfg
+            .hold
+            .torque_limit_nm
+            .min(rig.torque_limit_nm)
+            .min(self.cfg.limits.torque_nm);
+        c.set_torque_limit(lim)
+            .map_err(|e| err(ErrorCode::OutOfRange, e.to_string()))?;
+        c.reset(&Measurement {
+            q1,
+            q2,
+            dq1: 0.0,
+            dq2: 0.0,
+        });
+        debug_assert!(fx.start_hold);
+        self.ctl = Some(c);
+        self.reference = Reference::Constant { value: q2 };
+        self.last_r = q2;
+        self.over_torque = 0;
+        self.apply(Event::Enable, next, fx);
+        Ok(format!("holding q2 = {q2:.5} rad"))
     }
 }

@@ -1,13 +1,20 @@
-//! The loop and the drive state machine (like CiA 402): disabled -> ready -> enabled, and fault
-//! from anywhere, left only by an explicit reset. Pure logic behind one mutex: the gateway handler
-//! calls [`Core::on_meas`] once per sample, UI handlers call [`Core::command`], the supervisor
-//! calls [`Core::supervise`]. Nothing here blocks or does IO; samples leave through a queue
-//! ([`Flow`], drained every few ms by the telemetry task, which feeds the recorder).
+//! One rig's loop, as a value ([`Rig`]; a server holds one, a pool could hold several): the
+//! gateway session, the controller, the run and its crash journal, the control lock, the
+//! connected clients as members (who, with which role), and the drive state machine (like CiA
+//! 402: disabled -> ready -> enabled, and fault from anywhere, left only by an explicit reset),
+//! whose transitions are one pure function ([`machine::transition`]). The gateway handler calls
+//! [`Rig::on_meas`] once per sample, UI handlers call [`Rig::command`], the supervisor calls
+//! [`Rig::supervise`]. What leaves goes into queues the caller drains: [`Flow`] (to the telemetry
+//! task and the recorder), events and [`ToClient`] messages (to the WebSocket side). It must
+//! never block, wait, use a socket or an async type, or touch the disk but through the crash
+//! journal's memory writes (the human log is a `try_send`): it sees time only as the `Instant`s
+//! it is given (and wall-clock stamps for its log lines).
 
 use crate::config::Config;
+pub use crate::flow::Flow;
+use crate::flow::RunMeta;
 use crate::operator_lock::{Acquire, ControlLock};
-use crate::recorder::RunMeta;
-use crate::state::Frame;
+use machine::{Effects, Event, Phase, RunPhase, Step};
 use sea_core::plant::counts_to_rad;
 use sea_core::reference::Reference;
 use sea_core::telemetry::Row;
@@ -21,48 +28,18 @@ use sea_protocol::{ErrorCode, ProtoError};
 use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::Instant;
-use tokio::sync::mpsc;
 
 mod commands;
+mod gateway;
+pub mod limits;
+pub mod machine;
 pub mod on_device;
+
+pub use gateway::GatewayIdentity;
+use gateway::GatewaySession;
+pub use limits::{check_limits, LimitInput, MAX_SEQ_GAP, OVER_TORQUE_SAMPLES};
 #[cfg(test)]
 mod tests;
-
-/// One loop sample as recorded (its row holds the gateway's clock and raw counts too).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Record {
-    /// The sample.
-    pub sample: LoopSample,
-}
-
-/// What leaves the loop, in loop order.
-// Samples are nearly every message and travel by value: boxing them would allocate per sample.
-#[allow(clippy::large_enum_variant)]
-#[derive(Debug)]
-pub enum Flow {
-    /// A sample.
-    Record(Record),
-    /// A run starts with the next record.
-    RunStart(Box<RunMeta>),
-    /// The run ended after the previous record.
-    RunEnd {
-        /// Run id.
-        id: String,
-        /// Why.
-        reason: String,
-        /// Samples in the run.
-        samples: u64,
-    },
-    /// An audit-log line.
-    Audit(String),
-    /// The drive state changed (noted with the next sample, at a run's end and at every drain).
-    Drive {
-        /// The new state.
-        state: DriveState,
-        /// The fault code, in `Fault`.
-        fault: Option<String>,
-    },
-}
 
 /// A run validated and built, waiting for its first sample.
 #[derive(Debug, Clone)]
@@ -79,7 +56,7 @@ pub struct PendingRun {
     pub duration_samples: u64,
     /// Goes on without an operator in control (no deadman).
     pub unattended: bool,
-    /// The mode the operator asked for (`None`: the gateway's default); `Core::start_run`
+    /// The mode the operator asked for (`None`: the gateway's default); `Rig::start_run`
     /// resolves it into `meta.run_mode`.
     pub requested_mode: Option<RunMode>,
 }
@@ -96,49 +73,27 @@ struct ActiveRun {
     run_mode: RunMode,
 }
 
-/// Who a gateway connection is, as the server saw it (shown to operators before `arm`).
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct GatewayIdentity {
-    /// Remote address, `ip:port`.
-    pub peer: Option<String>,
-    /// It presented the gateway token.
-    pub authenticated: bool,
-}
-
-#[derive(Debug, Clone)]
-struct GatewaySession {
-    session: String,
-    identity: GatewayIdentity,
-    connected_unix_ms: u64,
-    rig: RigInfo,
-    rtt: RttWindow,
-    last_seq: Option<u64>,
-    samples: u64,
-    server_missed: u64,
-    gateway_missed: u64,
-    late_ticks: u64,
-    seq_gaps: u64,
-    link: Option<sea_protocol::gateway::LinkCounters>,
-    last_meas: Instant,
-    q: Option<(f64, f64)>,
-}
-
-/// A connected UI client.
-#[derive(Debug, Clone)]
-pub struct Client {
+/// A connected UI client as the rig sees it: who, with which role and token. How to reach it
+/// is the WebSocket side's ([`crate::clients::Links`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Member {
     /// Id and name.
     pub who: ClientRef,
     /// Role.
     pub role: Role,
-    /// Direct messages (serialised JSON).
-    pub tx: mpsc::Sender<Frame>,
     /// The signed token it authenticated with: `(jti, exp)` (see [`crate::tokens`]).
     pub token: Option<(String, u64)>,
-    /// Asks its connection to close (its token was revoked or expired), with the reason.
-    pub kick: Arc<Kick>,
 }
 
-pub use crate::kick::Kick;
+/// A message for one client, delivered by the WebSocket side ([`crate::clients::Links`]) while
+/// the rig is still locked.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ToClient {
+    /// Queue the message for the client.
+    Send(u64, ServerToUi),
+    /// Queue the message, then close the connection with the reason.
+    Kick(u64, ServerToUi, String),
+}
 
 /// Reply to one measurement.
 #[derive(Debug, Clone, PartialEq)]
@@ -150,7 +105,7 @@ pub struct MeasReply {
 }
 
 /// The loop's state.
-pub struct Core {
+pub struct Rig {
     cfg: Arc<Config>,
     logger: crate::logging::Log,
     drive: DriveState,
@@ -166,7 +121,9 @@ pub struct Core {
     gw_run_msg: Option<RunInfo>,
     over_torque: u32,
     lock: ControlLock,
-    clients: HashMap<u64, Client>,
+    clients: HashMap<u64, Member>,
+    /// Messages for single clients, taken with [`Rig::take_to_clients`].
+    to_clients: Vec<ToClient>,
     flow: Vec<Flow>,
     outbox: Vec<ServerToUi>,
     changed: bool,
@@ -184,59 +141,6 @@ pub struct Core {
 
 /// How often refused viewer commands are summed up in the audit log (at most).
 pub const REFUSAL_SUMMARY: std::time::Duration = std::time::Duration::from_secs(10);
-
-/// The gateway's reported round trips over one status period: 1 us buckets up to 5 ms.
-#[derive(Debug, Clone)]
-struct RttWindow {
-    buckets: Vec<u32>,
-    max: u64,
-    last: Option<[u64; 3]>,
-}
-
-impl Default for RttWindow {
-    fn default() -> Self {
-        Self {
-            buckets: vec![0; 5001],
-            max: 0,
-            last: None,
-        }
-    }
-}
-
-impl RttWindow {
-    fn record(&mut self, us: u64) {
-        self.buckets[(us as usize).min(5000)] += 1;
-        self.max = self.max.max(us);
-    }
-
-    /// Ends the period: `last` becomes its `[p50, p99, max]`.
-    fn roll(&mut self) {
-        let n: u64 = self.buckets.iter().map(|&c| c as u64).sum();
-        if n == 0 {
-            return;
-        }
-        let q = |f: f64| {
-            let rank = ((f * n as f64).ceil() as u64).max(1);
-            let mut seen = 0;
-            for (us, &c) in self.buckets.iter().enumerate() {
-                seen += c as u64;
-                if seen >= rank {
-                    return us as u64;
-                }
-            }
-            5000
-        };
-        self.last = Some([q(0.5), q(0.99), self.max]);
-        self.buckets.iter_mut().for_each(|c| *c = 0);
-        self.max = 0;
-    }
-}
-
-/// Largest gap in the gateway's sequence numbers tolerated while enabled (samples).
-pub const MAX_SEQ_GAP: u64 = 4;
-
-/// Consecutive samples with |u_unsat| over 10x the limit before a torque-limit fault.
-pub const OVER_TORQUE_SAMPLES: u32 = 20;
 
 /// The `run` message to send with this sample: the later of what was pending when the sample
 /// came in and what the sample caused (a run that started and ended on the same sample: ended).
@@ -265,68 +169,8 @@ fn err(code: ErrorCode, msg: impl Into<String>) -> ProtoError {
     ProtoError::new(code, msg)
 }
 
-/// What the limit checks look at in one enabled sample.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LimitInput {
-    /// The controller flagged a fault (non-finite internals).
-    pub controller_fault: bool,
-    /// Unsaturated torque, N m.
-    pub u_unsat: f64,
-    /// Every telemetry value of the sample is finite.
-    pub values_finite: bool,
-    /// Link angle, rad.
-    pub q2: f64,
-    /// Velocity estimates (motor, link), rad/s.
-    pub velocities: (f64, f64),
-    /// Consecutive samples so far with |u_unsat| over 10x the limit (this one included).
-    pub over_torque: u32,
-}
-
-/// The software limits of one enabled sample, in order: non-finite values, link angle,
-/// velocity, sustained over-torque. `Some((fault code, message))` for the first violated. Pure:
-/// no state, no clock.
-pub fn check_limits(
-    i: &LimitInput,
-    limits: &sea_protocol::ui::Limits,
-) -> Option<(&'static str, String)> {
-    let vlim = limits.velocity_rad_s;
-    if i.controller_fault || !i.u_unsat.is_finite() || !i.values_finite {
-        Some((
-            "not_finite",
-            "a non-finite value appeared in the controller".to_string(),
-        ))
-    } else if i.q2.abs() > limits.link_rad {
-        Some((
-            "link_limit",
-            format!(
-                "|q2| = {:.4} rad over the limit {}",
-                i.q2.abs(),
-                limits.link_rad
-            ),
-        ))
-    } else if i.velocities.0.abs() > vlim || i.velocities.1.abs() > vlim {
-        Some((
-            "velocity_limit",
-            format!(
-                "velocity {:.1}/{:.1} rad/s over the limit {vlim}",
-                i.velocities.0, i.velocities.1
-            ),
-        ))
-    } else if i.over_torque >= OVER_TORQUE_SAMPLES {
-        Some((
-            "torque_limit",
-            format!(
-                "unsaturated torque {:.3} N m over 10x the limit for {OVER_TORQUE_SAMPLES} samples",
-                i.u_unsat
-            ),
-        ))
-    } else {
-        None
-    }
-}
-
-impl Core {
-    /// A core in `disabled`, no gateway.
+impl Rig {
+    /// A rig in `disabled`, no gateway.
     pub fn new(cfg: Arc<Config>) -> anyhow::Result<Self> {
         let hold_proto = Controller::new(&cfg.hold, &cfg.nominal)?;
         let target = cfg.log_stderr.then(|| {
@@ -351,6 +195,7 @@ impl Core {
             over_torque: 0,
             lock: ControlLock::default(),
             clients: HashMap::new(),
+            to_clients: Vec::new(),
             flow: Vec::with_capacity(1024),
             outbox: Vec::new(),
             changed: false,
@@ -380,7 +225,7 @@ impl Core {
     }
 
     /// The connected rig.
-    pub fn rig(&self) -> Option<&RigInfo> {
+    pub fn rig_info(&self) -> Option<&RigInfo> {
         self.gw.as_ref().map(|g| &g.rig)
     }
 
@@ -414,10 +259,15 @@ impl Core {
         )
     }
 
+    /// Takes the messages for single clients (see [`ToClient`]).
+    pub fn take_to_clients(&mut self) -> Vec<ToClient> {
+        std::mem::take(&mut self.to_clients)
+    }
+
     /// Records an audit-log entry (broadcast as `log`, appended to the audit log).
     pub fn log(&mut self, who: &str, cmd: &str, detail: &str) {
         let e = LogEntry {
-            t_unix_ms: crate::state::unix_ms(),
+            t_unix_ms: crate::clock::unix_ms(),
             who: who.into(),
             cmd: cmd.into(),
             detail: detail.into(),
@@ -487,99 +337,6 @@ impl Core {
         }
     }
 
-    // ----- gateway -----
-
-    /// A gateway said hello; `Err(busy)` if one is connected already.
-    pub fn gateway_connect(
-        &mut self,
-        hello: &GatewayHello,
-        identity: GatewayIdentity,
-        now: Instant,
-    ) -> Result<String, ProtoError> {
-        if let Some(g) = &self.gw {
-            return Err(err(
-                ErrorCode::Busy,
-                format!("gateway {} ({}) is connected", g.rig.name, g.session),
-            ));
-        }
-        self.sessions += 1;
-        let session = format!("g{}", self.sessions);
-        let from = identity.peer.clone().unwrap_or_else(|| "?".into());
-        let auth = if identity.authenticated {
-            "token"
-        } else {
-            "no token"
-        };
-        self.device = on_device::DeviceMode {
-            gateway: hello.controller_on_device,
-            default: hello.default_run_mode(),
-            ..Default::default()
-        };
-        self.gw = Some(GatewaySession {
-            session: session.clone(),
-            identity,
-            connected_unix_ms: crate::state::unix_ms(),
-            rig: hello.rig.clone(),
-            last_seq: None,
-            samples: 0,
-            server_missed: 0,
-            gateway_missed: 0,
-            late_ticks: 0,
-            seq_gaps: 0,
-            link: None,
-            rtt: RttWindow::default(),
-            last_meas: now,
-            q: None,
-        });
-        self.log(
-            "gateway",
-            "connect",
-            &format!(
-                "{} rig {} ({:?}) from {from} ({auth})",
-                session, hello.rig.name, hello.rig.kind
-            ),
-        );
-        self.changed = true;
-        Ok(session)
-    }
-
-    /// The gateway connection `session` ended.
-    pub fn gateway_lost(&mut self, session: &str) {
-        if self.gw.as_ref().is_none_or(|g| g.session != session) {
-            return;
-        }
-        self.gw = None;
-        self.log("gateway", "disconnect", session);
-        if matches!(self.drive, DriveState::Ready | DriveState::Enabled) {
-            self.enter_fault(
-                "gateway_lost",
-                "the gateway connection was lost",
-                "gateway_lost",
-            );
-        }
-        self.pending = None;
-        self.changed = true;
-    }
-
-    /// The gateway reported a rig error (it has already zeroed the torque and switched the rig
-    /// off): the drive faults whatever its state, so nothing enables it before an operator's
-    /// `reset`.
-    pub fn rig_fault(&mut self, f: &RigFault) {
-        if self.gw.is_none() {
-            return;
-        }
-        if self.drive != DriveState::Fault {
-            self.enter_fault("rig_fault", &f.message, "fault");
-        }
-    }
-
-    /// A measurement that could not be used (counted as missed by the server).
-    pub fn meas_rejected(&mut self) {
-        if let Some(g) = self.gw.as_mut() {
-            g.server_missed += 1;
-        }
-    }
-
     /// One sample: measurement in, command out. Sequence bookkeeping, the run's start, the
     /// controller step with its telemetry, the limit checks ([`check_limits`], pure) and the run's
     /// end, each in its own function; nothing here blocks.
@@ -599,7 +356,7 @@ impl Core {
         };
         if let Err(msg) = &start {
             self.pending = None;
-            self.enter_fault("device_start", msg, "fault");
+            self.enter_fault("device_start", msg, Event::Fault("fault"));
         }
         if start == Ok(true) {
             if let Some(started) = self.start_pending_run(m.seq, &meas) {
@@ -641,7 +398,7 @@ impl Core {
         if let Some((code, msg)) = fault {
             row.u = 0.0;
             self.record(m, row.zero_non_finite());
-            self.enter_fault(code, &msg, "fault");
+            self.enter_fault(code, &msg, Event::Fault("fault"));
             cmd.torque_nm = 0.0;
             cmd.enable = false;
             return Ok(MeasReply {
@@ -650,60 +407,28 @@ impl Core {
             });
         }
         self.record(m, row);
-        if let Some(r) = &self.run {
-            if r.samples >= r.duration_samples {
-                self.end_run("completed");
-                self.hold_last_reference();
-            }
+        if self
+            .run
+            .as_ref()
+            .is_some_and(|r| r.samples >= r.duration_samples)
+        {
+            let _ = self.fire(Event::RunDone("completed"));
         }
         let run = latest(run_msg, self.gw_run_msg.take());
         Ok(MeasReply { run, cmd })
     }
 
-    /// Sequence and gateway bookkeeping of one measurement: `(gap, q1, q2, ts)`, or `stale_seq`.
-    fn track_sequence(
-        &mut self,
-        m: &Meas,
-        now: Instant,
-    ) -> Result<(u64, f64, f64, f64), ProtoError> {
-        let Some(g) = self.gw.as_mut() else {
-            return Err(err(ErrorCode::Internal, "no gateway session"));
-        };
-        if let Some(last) = g.last_seq {
-            if m.seq <= last {
-                g.server_missed += 1;
-                return Err(err(
-                    ErrorCode::StaleSeq,
-                    format!("seq {} after {last}", m.seq),
-                ));
-            }
-            g.seq_gaps += m.seq - last - 1;
-        }
-        let gap = g.last_seq.map_or(0, |last| m.seq - last - 1);
-        g.last_seq = Some(m.seq);
-        g.samples += 1;
-        g.gateway_missed = m.missed;
-        if let Some(r) = m.rtt_us {
-            g.rtt.record(r);
-        }
-        g.late_ticks = m.late;
-        if m.link.is_some() {
-            g.link = m.link;
-        }
-        g.last_meas = now;
-        let (q1, q2) = (
-            counts_to_rad(m.q1, g.rig.motor_counts_per_rev),
-            counts_to_rad(m.q2, g.rig.link_counts_per_rev),
-        );
-        g.q = Some((q1, q2));
-        Ok((gap, q1, q2, g.rig.ts_s))
-    }
-
     /// Starts the pending run on this sample if the drive is enabled; its `run` message.
     fn start_pending_run(&mut self, seq: u64, meas: &Measurement) -> Option<RunInfo> {
-        if self.drive != DriveState::Enabled || self.run.is_some() {
+        let Step::Go(
+            _,
+            Effects {
+                begin_run: true, ..
+            },
+        ) = machine::transition(self.phase(), Event::FirstSample)
+        else {
             return None;
-        }
+        };
         let mut p = *self.pending.take()?;
         let run_mode = p.meta.run_mode.unwrap_or(RunMode::HostInTheLoop);
         let start = match (&self.ctl, run_mode) {
@@ -794,20 +519,17 @@ impl Core {
         row.t_gateway_us = m.t_us as f64;
         row.q1_counts = m.q1 as f64;
         row.q2_counts = m.q2 as f64;
-        let rec = Record {
-            sample: LoopSample { seq: m.seq, row },
-        };
+        let rec = LoopSample { seq: m.seq, row };
         // The run stops rather than record what a kill could lose or the disk cannot take.
         let stop = self.run.is_some().then(|| self.journal.must_stop());
         if let Some(why) = stop.flatten() {
-            self.end_run(why);
-            self.hold_last_reference();
+            let _ = self.fire(Event::RunDone(why));
         }
         if let Some(r) = self.run.as_mut() {
             self.journal.push(r.samples, &rec);
             r.samples += 1;
         }
-        self.flow.push(Flow::Record(rec));
+        self.flow.push(Flow::Sample(rec));
     }
 
     fn hold_last_reference(&mut self) {
@@ -849,24 +571,73 @@ impl Core {
         }
     }
 
-    fn enter_fault(&mut self, code: &str, message: &str, run_reason: &str) {
-        // the state first, so that the run's recording ends with the fault
-        self.drive = DriveState::Fault;
+    /// The machine's phase now.
+    fn phase(&self) -> Phase {
+        let run = match (&self.run, &self.pending) {
+            (Some(_), _) => RunPhase::Running,
+            (None, Some(_)) => RunPhase::Pending,
+            (None, None) => RunPhase::Idle,
+        };
+        Phase {
+            drive: self.drive,
+            run,
+        }
+    }
+
+    /// Feeds `ev` to [`machine::transition`] and carries out its effects: `Ok(true)` if it went
+    /// somewhere, `Ok(false)` if it stayed. For the events whose effects need data
+    /// (`start_hold`, `begin_run`) the caller asks [`machine::transition`] itself.
+    fn fire(&mut self, ev: Event) -> Result<bool, ProtoError> {
+        match machine::transition(self.phase(), ev) {
+            Step::Stay => Ok(false),
+            Step::Refuse(e) => Err(e),
+            Step::Go(next, fx) => {
+                self.apply(ev, next, fx);
+                Ok(true)
+            }
+        }
+    }
+
+    /// The one place the drive state changes ([`machine::Effects`] says in which order).
+    fn apply(&mut self, ev: Event, next: Phase, fx: Effects) {
+        if next.drive == DriveState::Fault {
+            // the state first, so that the run's recording ends with the fault
+            self.drive = next.drive;
+        }
+        if let Some(why) = fx.end_run {
+            self.end_run(why);
+        }
+        if fx.hold_last {
+            self.hold_last_reference();
+        }
+        self.drive = next.drive;
+        if fx.drop_controller {
+            self.ctl = None;
+        }
+        if fx.clear_fault {
+            self.fault = None;
+        }
+        // A run's own events change the status through `end_run` and the run's start.
+        if !matches!(
+            ev,
+            Event::StartRun | Event::FirstSample | Event::StopRun | Event::RunDone(_)
+        ) {
+            self.changed = true;
+        }
+    }
+
+    /// Enters fault (if `ev` does: [`Event::Fault`] from any other state, [`Event::LinkLost`]
+    /// while armed) with `code` and `message`, logged.
+    fn enter_fault(&mut self, code: &str, message: &str, ev: Event) {
+        let Step::Go(next, fx) = machine::transition(self.phase(), ev) else {
+            return;
+        };
         self.fault = Some(Fault {
             code: code.into(),
             message: message.into(),
         });
-        self.end_run(run_reason);
-        self.ctl = None;
+        self.apply(ev, next, fx);
         self.log("server", "fault", &format!("{code}: {message}"));
-        self.changed = true;
-    }
-
-    /// Ends the round-trip statistics period (called with each periodic status).
-    pub fn roll_rtt(&mut self) {
-        if let Some(g) = self.gw.as_mut() {
-            g.rtt.roll();
-        }
     }
 
     /// The deadman: while the drive is ready or enabled and nobody holds control (the operator
@@ -888,15 +659,12 @@ impl Core {
         });
         if now.duration_since(since) >= self.cfg.deadman_grace {
             self.deadman_since = None;
-            self.end_run("operator_lost");
-            self.drive = DriveState::Disabled;
-            self.ctl = None;
+            let _ = self.fire(Event::Deadman);
             let msg = format!(
                 "nobody in control for {} s: run stopped, drive disabled",
                 self.cfg.deadman_grace.as_secs_f64()
             );
             self.log("server", "deadman", &msg);
-            self.changed = true;
         }
     }
 
@@ -904,10 +672,10 @@ impl Core {
     pub fn supervise(&mut self, now: Instant) {
         if let Some(g) = &self.gw {
             let age = now.duration_since(g.last_meas);
-            if matches!(self.drive, DriveState::Ready | DriveState::Enabled) && age > self.cfg.stale
-            {
+            let armed = matches!(self.drive, DriveState::Ready | DriveState::Enabled);
+            if armed && age > self.cfg.stale {
                 let msg = format!("no measurement for {} ms", age.as_millis());
-                self.enter_fault("stale_measurement", &msg, "fault");
+                self.enter_fault("stale_measurement", &msg, Event::LinkLost("fault"));
             }
         }
         let (logged, at) = self.refusals_logged;
@@ -935,11 +703,6 @@ impl Core {
 
     /// The server is stopping: end the run (its files are completed) and disable.
     pub fn shutdown(&mut self) {
-        self.end_run("server_stopped");
-        if self.drive != DriveState::Fault {
-            self.drive = DriveState::Disabled;
-        }
-        self.ctl = None;
-        self.changed = true;
+        let _ = self.fire(Event::Shutdown);
     }
 }

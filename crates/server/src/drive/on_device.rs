@@ -14,7 +14,7 @@ use sea_protocol::{ErrorCode, ProtoError};
 /// Samples a controller-on-device rig has to start the run after the settings were sent.
 pub const DEVICE_START_SAMPLES: u64 = 2000;
 
-/// What the core knows about controller-on-device runs.
+/// What the rig knows about controller-on-device runs.
 #[derive(Debug, Clone)]
 pub struct DeviceMode {
     /// The connected gateway's rig can run controllers itself.

@@ -31,11 +31,11 @@ fn meas(seq: u64, q2_counts: i64) -> Meas {
     }
 }
 
-/// A core with a sim gateway that has sent one measurement, and `c1` holding control.
-fn core() -> Core {
+/// A rig with a sim gateway that has sent one measurement, and `c1` holding control.
+fn rig() -> Rig {
     let mut cfg = Config::new();
     cfg.log_stderr = false;
-    let mut c = Core::new(Arc::new(cfg)).unwrap();
+    let mut c = Rig::new(Arc::new(cfg)).unwrap();
     let rig = RigInfo {
         name: "t".into(),
         kind: RigKind::Sim,
@@ -65,13 +65,10 @@ fn core() -> Core {
         (OTHER, Role::Operator),
         (VIEWER, Role::Viewer),
     ] {
-        let (tx, _rx) = mpsc::channel(8);
-        c.add_client(Client {
+        c.add_client(Member {
             who: who(id),
             role,
-            tx,
             token: None,
-            kick: Arc::default(),
         })
         .unwrap();
     }
@@ -89,8 +86,8 @@ fn cmd(name: &str) -> UiToServer {
     serde_json::from_value(serde_json::json!({ "type": name })).unwrap()
 }
 
-/// Puts the core in `state` through the public commands (and a limit violation for fault).
-fn reach(c: &mut Core, state: DriveState) {
+/// Puts the rig in `state` through the public commands (and a limit violation for fault).
+fn reach(c: &mut Rig, state: DriveState) {
     let now = Instant::now();
     let mut go = |n: &str| c.command(&who(OP), Role::Operator, &cmd(n), now).unwrap();
     match state {
@@ -113,8 +110,8 @@ fn reach(c: &mut Core, state: DriveState) {
 }
 
 /// fig4 prepared for the connected rig, asking for run mode `mode`.
-fn fig4_run(c: &Core, mode: Option<RunMode>) -> PendingRun {
-    let rig = c.rig().cloned().unwrap();
+fn fig4_run(c: &Rig, mode: Option<RunMode>) -> PendingRun {
+    let rig = c.rig_info().cloned().unwrap();
     let mut p = crate::runs::prepare_run(
         &c.cfg.clone(),
         &rig,
@@ -222,7 +219,7 @@ fn state_machine_table() {
         (Disabled, VIEWER, Role::Viewer, "ping", Ok(Disabled)),
     ];
     for (start, id, role, name, want) in cases {
-        let mut c = core();
+        let mut c = rig();
         reach(&mut c, *start);
         let got = c
             .command(&who(*id), *role, &cmd(name), Instant::now())
@@ -236,28 +233,28 @@ fn state_machine_table() {
 fn faults_zero_the_torque_and_need_a_reset() {
     let now = Instant::now();
     // Gap in the gateway's sequence while enabled.
-    let mut c = core();
+    let mut c = rig();
     reach(&mut c, DriveState::Enabled);
     let r = c.on_meas(&meas(1 + MAX_SEQ_GAP + 1, 0), now).unwrap();
     assert_eq!((c.drive(), r.cmd.torque_nm), (DriveState::Fault, 0.0));
     assert_eq!(c.status().fault.unwrap().code, "stale_measurement");
     // Stale measurement noticed by the supervisor.
-    let mut c = core();
+    let mut c = rig();
     reach(&mut c, DriveState::Ready);
     c.supervise(now + Duration::from_secs(5));
     assert_eq!(c.status().fault.unwrap().code, "stale_measurement");
     // Gateway lost while enabled; while disabled it is not a fault.
-    let mut c = core();
+    let mut c = rig();
     reach(&mut c, DriveState::Enabled);
     let s = c.status().gateway.session.unwrap();
     c.gateway_lost(&s);
     assert_eq!(c.status().fault.unwrap().code, "gateway_lost");
-    let mut c = core();
+    let mut c = rig();
     let s = c.status().gateway.session.unwrap();
     c.gateway_lost(&s);
     assert_eq!(c.drive(), DriveState::Disabled);
     // Not enabled: zero torque, power stage follows ready.
-    let mut c = core();
+    let mut c = rig();
     reach(&mut c, DriveState::Ready);
     let r = c.on_meas(&meas(1, 0), now).unwrap();
     assert_eq!((r.cmd.torque_nm, r.cmd.enable), (0.0, true));
@@ -269,7 +266,7 @@ fn faults_zero_the_torque_and_need_a_reset() {
     assert_eq!(c.status().gateway.server_missed, 1);
     // A rig error reported by the gateway faults the drive from any state.
     for state in [DriveState::Disabled, DriveState::Ready, DriveState::Enabled] {
-        let mut c = core();
+        let mut c = rig();
         reach(&mut c, state);
         c.rig_fault(&RigFault {
             seq: 1,
@@ -287,7 +284,7 @@ fn faults_zero_the_torque_and_need_a_reset() {
 #[test]
 fn enabled_holds_position_with_the_controller() {
     let now = Instant::now();
-    let mut c = core();
+    let mut c = rig();
     reach(&mut c, DriveState::Enabled);
     for k in 1..200 {
         let r = c.on_meas(&meas(k, 0), now).unwrap();
@@ -296,7 +293,7 @@ fn enabled_holds_position_with_the_controller() {
     assert_eq!(c.drive(), DriveState::Enabled);
     let mut flow = Vec::new();
     c.take_flow(&mut flow);
-    let records = flow.iter().filter(|f| matches!(f, Flow::Record(_))).count();
+    let records = flow.iter().filter(|f| matches!(f, Flow::Sample(_))).count();
     assert_eq!(records, 200, "every sample leaves the loop");
     c.roll_rtt();
     assert_eq!(
@@ -314,12 +311,12 @@ fn deadman_stops_and_disables_unless_unattended() {
     let grace = Config::new().deadman_grace.as_secs_f64();
     let later = |s: f64| now + Duration::from_secs_f64(s);
     // A measurement then the supervisor at time `t` (sample `k`).
-    let tick = |c: &mut Core, k: u64, t: f64| {
+    let tick = |c: &mut Rig, k: u64, t: f64| {
         c.on_meas(&meas(k, 0), later(t)).unwrap();
         c.supervise(later(t));
     };
     // The operator disconnects while enabled.
-    let mut c = core();
+    let mut c = rig();
     reach(&mut c, DriveState::Enabled);
     c.remove_client(OP);
     tick(&mut c, 1, 0.1);
@@ -334,7 +331,7 @@ fn deadman_stops_and_disables_unless_unattended() {
         .iter()
         .any(|e| matches!(e, ServerToUi::Log(l) if l.cmd == "deadman")));
     // Control comes back within the grace: nothing happens.
-    let mut c = core();
+    let mut c = rig();
     reach(&mut c, DriveState::Ready);
     let op = UiToServer::Release { id: None };
     c.command(&who(OP), Role::Operator, &op, now).unwrap();
@@ -345,7 +342,7 @@ fn deadman_stops_and_disables_unless_unattended() {
     tick(&mut c, 2, 0.3 + grace);
     assert_eq!(c.drive(), DriveState::Ready);
     // An unattended run goes on without anyone in control.
-    let mut c = core();
+    let mut c = rig();
     reach(&mut c, DriveState::Enabled);
     let mut p = fig4_run(&c, None);
     p.unattended = true;
@@ -447,7 +444,7 @@ fn run_mode_is_chosen_per_run_and_checked_against_the_rig() {
     let now = Instant::now();
     let fig4 = fig4_run;
     // The sim rig: host-in-the-loop only.
-    let mut c = core();
+    let mut c = rig();
     reach(&mut c, DriveState::Enabled);
     let st = c.status().gateway;
     assert_eq!(st.run_modes, vec![RunMode::HostInTheLoop]);
@@ -480,7 +477,7 @@ fn run_mode_is_chosen_per_run_and_checked_against_the_rig() {
     )));
 
     // A rig that offers on-device runs, defaulting to them.
-    let mut c = core();
+    let mut c = rig();
     c.gateway_lost("g1");
     let info = RigInfo {
         name: "dev".into(),
@@ -538,7 +535,7 @@ fn run_mode_is_chosen_per_run_and_checked_against_the_rig() {
 #[test]
 fn a_run_continues_the_held_state_and_run_started_carries_it() {
     let now = Instant::now();
-    let mut c = core();
+    let mut c = rig();
     reach(&mut c, DriveState::Enabled);
     // Hold with the spring deflected (motor 24 counts ahead of the link): a non-zero torque.
     let at = |seq: u64| Meas {
@@ -588,4 +585,89 @@ fn a_run_continues_the_held_state_and_run_started_carries_it() {
         (first - held).abs() < (u_fresh - held).abs(),
         "bumpless: first {first}, held {held}, a fresh start {u_fresh}"
     );
+}
+
+/// The transition table, every reachable phase x every event: `.` stays, `!` refuses, else the
+/// next phase (`D`isabled, `R`eady, `E`nabled, `F`ault; run `-` idle, `p`ending, `r`unning) and the
+/// effects (`end:REASON`, `hold`, `drop`, `clear`, `start_hold`, `begin`).
+#[test]
+fn the_transition_table() {
+    use super::machine::{transition, Event, Phase, RunPhase, Step};
+    use DriveState::*;
+    use RunPhase::*;
+    let phases = [
+        (Disabled, Idle),
+        (Ready, Idle),
+        (Enabled, Idle),
+        (Enabled, Pending),
+        (Enabled, Running),
+        (Fault, Idle),
+    ];
+    let events = [
+        Event::Arm,
+        Event::Enable,
+        Event::Disable,
+        Event::Stop,
+        Event::Reset,
+        Event::Fault("fault"),
+        Event::LinkLost("gateway_lost"),
+        Event::Deadman,
+        Event::Shutdown,
+        Event::StartRun,
+        Event::FirstSample,
+        Event::StopRun,
+        Event::RunDone("completed"),
+    ];
+    let show = |s: Step| -> String {
+        let Step::Go(p, fx) = s else {
+            return if s == Step::Stay {
+                ".".into()
+            } else {
+                "!".into()
+            };
+        };
+        let d = match p.drive {
+            Disabled => 'D',
+            Ready => 'R',
+            Enabled => 'E',
+            Fault => 'F',
+        };
+        let r = match p.run {
+            Idle => '-',
+            Pending => 'p',
+            Running => 'r',
+        };
+        let mut out = format!("{d}{r}");
+        if let Some(why) = fx.end_run {
+            out += &format!(" end:{why}");
+        }
+        for (on, name) in [
+            (fx.hold_last, "hold"),
+            (fx.drop_controller, "drop"),
+            (fx.clear_fault, "clear"),
+            (fx.start_hold, "start_hold"),
+            (fx.begin_run, "begin"),
+        ] {
+            if on {
+                out += &format!(" {name}");
+            }
+        }
+        out
+    };
+    #[rustfmt::skip]
+    let want: [[&str; 13]; 6] = [
+        // Arm, Enable, Disable, Stop, Reset, Fault, LinkLost, Deadman, Shutdown, StartRun, FirstSample, StopRun, RunDone
+        ["R-", "!", ".", "D- end:stopped drop", "!", "F- end:fault drop", ".", ".", "D- end:server_stopped drop", "!", ".", "!", "."],
+        [".", "E- start_hold", "D- end:disabled drop", "D- end:stopped drop", "!", "F- end:fault drop", "F- end:gateway_lost drop", "D- end:operator_lost drop", "D- end:server_stopped drop", "!", ".", "!", "."],
+        ["!", ".", "D- end:disabled drop", "D- end:stopped drop", "!", "F- end:fault drop", "F- end:gateway_lost drop", "D- end:operator_lost drop", "D- end:server_stopped drop", "Ep", ".", "!", "."],
+        ["!", ".", "D- end:disabled drop", "D- end:stopped drop", "!", "F- end:fault drop", "F- end:gateway_lost drop", "D- end:operator_lost drop", "D- end:server_stopped drop", "!", "Er begin", "E- end:stopped hold", "."],
+        ["!", ".", "D- end:disabled drop", "D- end:stopped drop", "!", "F- end:fault drop", "F- end:gateway_lost drop", "D- end:operator_lost drop", "D- end:server_stopped drop", "!", ".", "E- end:stopped hold", "E- end:completed hold"],
+        ["!", "!", "!", "F- end:stopped", "D- clear", ".", ".", ".", "F- end:server_stopped drop", "!", ".", "!", "."],
+    ];
+    for (i, &(drive, run)) in phases.iter().enumerate() {
+        for (j, &ev) in events.iter().enumerate() {
+            let got = show(transition(Phase { drive, run }, ev));
+            assert_eq!(got, want[i][j], "{drive:?}/{run:?} on {ev:?}");
+        }
+    }
 }

@@ -1,4 +1,4 @@
-//! One Foxglove connection: registered as a viewer of the core, its reader (bounded by
+//! One Foxglove connection: registered as a viewer of the rig, its reader (bounded by
 //! [`Inbound`]) and writer, and the close with a code and a reason.
 
 use super::{
@@ -90,27 +90,31 @@ async fn send(sink: &mut Sink, m: Message) -> bool {
     )
 }
 
-/// Registers the connection as a viewer of the core (the client limit, the token's expiry and
+/// Registers the connection as a viewer of the rig (the client limit, the token's expiry and
 /// revocation); `None` if the server is full.
 fn register(
     state: &Arc<AppState>,
     claims: Option<&crate::tokens::Claims>,
-    kick: &Arc<crate::drive::Kick>,
+    kick: &Arc<crate::clients::Kick>,
 ) -> Result<u64, sea_protocol::ProtoError> {
     let id = state.next_client_id();
     // Direct messages to a UI client (a token's drop notice) are not Foxglove's: the close
     // reason says it.
     let (tx, _) = tokio::sync::mpsc::channel(1);
     let name = claims.map_or_else(|| format!("foxglove-{id}"), |c| c.name.clone());
-    state.with_core(|c| {
-        c.add_client(crate::drive::Client {
+    let link = crate::clients::Link {
+        tx,
+        kick: kick.clone(),
+    };
+    state.add_client(
+        crate::drive::Member {
             who: sea_protocol::ui::ClientRef { id, name },
             role: sea_protocol::ui::Role::Viewer,
-            tx,
             token: claims.map(|c| (c.jti.clone(), c.exp)),
-            kick: kick.clone(),
-        })
-    })?;
+        },
+        link,
+        |_| (),
+    )?;
     Ok(id)
 }
 
@@ -127,7 +131,7 @@ async fn run(
 ) {
     use crate::ws_gateway::{POLICY, TRY_AGAIN};
     let (mut sink, mut stream) = ws.split();
-    let kick = Arc::new(crate::drive::Kick::default());
+    let kick = Arc::new(crate::clients::Kick::default());
     let id = match register(&state, claims.as_ref(), &kick) {
         Ok(id) => id,
         Err(e) => {
@@ -137,7 +141,7 @@ async fn run(
         }
     };
     let st = state.clone();
-    let _guard = crate::ws_gateway::OnDrop(Some(move || st.with_core(|c| c.remove_client(id))));
+    let _guard = crate::ws_gateway::OnDrop(Some(move || st.remove_client(id)));
     // Subscribe before advertising so that nothing after the hello is missed.
     let mut samples = state.foxglove.samples.subscribe();
     let mut st = state.foxglove.state.subscribe();

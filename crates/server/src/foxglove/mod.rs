@@ -130,7 +130,7 @@ pub fn hello_frames() -> [String; 2] {
         "capabilities": [],
         "supportedEncodings": [],
         "metadata": {},
-        "sessionId": format!("{}", crate::state::unix_ms()),
+        "sessionId": format!("{}", crate::clock::unix_ms()),
     });
     let ids = [
         (TOPIC_SAMPLE, CH_SAMPLE),

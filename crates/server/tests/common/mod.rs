@@ -119,7 +119,7 @@ pub fn gateway_for(
     cfg.command_wait = wait;
     let g = sea_gateway::spawn(cfg, rig).unwrap();
     wait_for("gateway connected", 20, || {
-        srv.state.core().status().gateway.samples > 10
+        srv.state.rig().status().gateway.samples > 10
     });
     g
 }
@@ -267,7 +267,7 @@ pub fn col(header: &[String], name: &str) -> usize {
 }
 
 pub fn status(srv: &ServerHandle) -> sea_protocol::ui::Status {
-    srv.state.core().status()
+    srv.state.rig().status()
 }
 
 pub async fn http_get_with(srv: &ServerHandle, path: &str, headers: &str) -> String {
