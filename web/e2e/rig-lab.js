@@ -1,19 +1,17 @@
 // The remote lab for the Rig e2e tests: sea-server and sea-gateway --sim on 127.0.0.1 port 0
-// (binaries from `cargo build --release -p sea-server -p sea-gateway`, which scripts/test-web.sh
-// runs first; or SEA_SERVER_BIN / SEA_GATEWAY_BIN), and the page opened from the server in the
+// (binaries from `cargo build --release -p sea-cli -p sea-server -p sea-gateway --bins`, which
+// scripts/test-web.sh runs first; or SEA_SERVER_BIN / SEA_GATEWAY_BIN), and the page opened from the server in the
 // system Chromium. Every wait is bounded; both processes are killed at the end, also on failure.
 import assert from 'node:assert/strict';
 import { spawn } from 'node:child_process';
-import { existsSync, mkdirSync, mkdtempSync, rmSync } from 'node:fs';
+import { existsSync, mkdtempSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { fileURLToPath } from 'node:url';
 import { randomBytes } from 'node:crypto';
-import { launch } from './browser.js';
+import { launch, watchProblems } from './browser.js';
+import { ROOT, ART } from './server.js';
 
-export const ROOT = fileURLToPath(new URL('../../', import.meta.url));
-export const ART = process.env.SEA_ARTIFACTS || `${ROOT}artifacts/`;
-mkdirSync(ART, { recursive: true });
+export { ROOT, ART };
 const SERVER = process.env.SEA_SERVER_BIN || `${ROOT}target/release/sea-server`;
 const GATEWAY = process.env.SEA_GATEWAY_BIN || `${ROOT}target/release/sea-gateway`;
 
@@ -56,7 +54,7 @@ async function stop(p) {
  * collects console errors and warnings, page errors and HTTP errors of every opened page.
  */
 export async function startLab(gatewayArgs = []) {
-  for (const b of [SERVER, GATEWAY]) assert.ok(existsSync(b), `${b} missing: cargo build --release -p sea-server -p sea-gateway`);
+  for (const b of [SERVER, GATEWAY]) assert.ok(existsSync(b), `${b} missing: cargo build --release -p sea-cli -p sea-server -p sea-gateway --bins`);
   const token = randomBytes(16).toString('hex');
   const gatewayToken = randomBytes(16).toString('hex'); // sea-server requires one by default
   const runsDir = mkdtempSync(join(tmpdir(), 'sea-rig-e2e-'));
@@ -78,9 +76,7 @@ export async function startLab(gatewayArgs = []) {
       const page = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
       // A Content-Security-Policy violation (sea-server sends a CSP) is a failure, reported as a console error.
       await page.addInitScript(() => document.addEventListener('securitypolicyviolation', (e) => console.error(`CSP violation: ${e.violatedDirective} blocked ${e.blockedURI || 'inline'} (${e.sourceFile}:${e.lineNumber})`)));
-      page.on('console', (m) => { if (m.type() === 'error' || m.type() === 'warning') problems.push(`${m.type()}: ${m.text()}`); });
-      page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
-      page.on('response', (r) => { if (r.status() >= 400) problems.push(`HTTP ${r.status()}: ${r.url()}`); });
+      watchProblems(page, problems, { http: true, probe: false });
       await page.goto(url + hash);
       await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
       return page;

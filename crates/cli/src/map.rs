@@ -20,7 +20,7 @@ use std::io::Write;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{mpsc, Arc};
 
-use sea_experiment::map_file::{self, Study, FORMAT};
+use sea_experiment::map_file::{self, Parts, Study, FORMAT};
 
 /// Parses `F=FROM:TO:N`.
 fn parse_axis(s: &str) -> Result<Axis> {
@@ -229,24 +229,26 @@ pub fn command(rest: &[String]) -> Result<()> {
     let (cells, interrupted) = compute(&e, &study, range.clone(), t)?;
     let secs = started.elapsed().as_secs_f64();
     let complete = !interrupted;
-    let header = study.header(&e);
-    let file = MapFile {
+    let header = map_file::header(&study, &e);
+    let file = Parts {
         header,
         shard: shard.map(|(i, n)| (i, n, range.start, range.end)),
         complete,
+        cells_done: Some(cells.len()),
         cells: cells.iter().map(map_file::cell_line).collect(),
     };
     if let Some(out) = a.get("out") {
         write(out, &file.text())?;
     }
+    let span = map::reference_span(&e);
     if let Some(csv) = a.get("csv") {
-        write(csv, &map_file::csv(&study.factor_names(), &cells))?;
+        write(csv, &map_file::csv(&study.factor_names(), span, &cells))?;
     }
     if let Some(p) = a.get("plot") {
         write(p, &figure(&e, &study, &cells, &metrics, a.get("slice"))?)?;
     }
     for m in &metrics {
-        summary(&study, &cells, m);
+        print!("{}", map_file::summary_text(&study, span, &cells, m));
     }
     eprintln!(
         "{} of {} cells in {secs:.2} s on {t} thread(s) ({:.1} cells/s){}",
@@ -376,30 +378,9 @@ fn compute(
     Ok((slots.into_iter().flatten().collect(), interrupted))
 }
 
-/// A map file's parts.
-struct MapFile {
-    header: String,
-    /// `(index, count, from, to)` of a shard.
-    shard: Option<(usize, usize, usize, usize)>,
-    complete: bool,
-    cells: Vec<String>,
-}
-
-impl MapFile {
-    fn text(&self) -> String {
-        map_file::text(&self.header, self.shard, self.complete, &self.cells)
-    }
-
-    fn parse(path: &str, text: &str) -> Result<MapFile> {
-        let p =
-            map_file::parse(text).map_err(|why| anyhow!("{path}: not a {FORMAT} file ({why})"))?;
-        Ok(MapFile {
-            header: p.header,
-            shard: p.shard,
-            complete: p.complete,
-            cells: p.cells,
-        })
-    }
+/// A map file read from `path`, its layout checked (`map_file::parse`).
+fn parse_file(path: &str, text: &str) -> Result<Parts> {
+    map_file::parse(text).map_err(|why| anyhow!("{path}: not a {FORMAT} file ({why})"))
 }
 
 fn cell_index(line: &str) -> Option<usize> {
@@ -417,7 +398,7 @@ fn merge(a: &Args) -> Result<()> {
     let mut parts = vec![];
     for p in &a.positional {
         let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {p}"))?;
-        parts.push((p.clone(), MapFile::parse(p, &text)?));
+        parts.push((p.clone(), parse_file(p, &text)?));
     }
     let header = parts[0].1.header.clone();
     let mut seen = vec![];
@@ -461,7 +442,7 @@ fn merge(a: &Args) -> Result<()> {
         bail!("shards {}..{n} of {n} missing", seen.len());
     }
     // In shard order the cells are in index order; check each line is the cell it should be.
-    let mut order: Vec<&MapFile> = parts.iter().map(|(_, f)| f).collect();
+    let mut order: Vec<&Parts> = parts.iter().map(|(_, f)| f).collect();
     order.sort_by_key(|f| f.shard.map(|s| s.0));
     let cells: Vec<String> = order.iter().flat_map(|f| f.cells.iter().cloned()).collect();
     for (k, l) in cells.iter().enumerate() {
@@ -469,10 +450,11 @@ fn merge(a: &Args) -> Result<()> {
             bail!("cell {k} missing or out of order in the shards");
         }
     }
-    let file = MapFile {
+    let file = Parts {
         header,
         shard: None,
         complete: true,
+        cells_done: Some(cells.len()),
         cells,
     };
     let out = a
@@ -493,7 +475,7 @@ fn replot(a: &Args) -> Result<()> {
         bail!("sea map plot: nothing to write; give --plot map.svg and/or --csv map.csv");
     }
     let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {p}"))?;
-    let file = MapFile::parse(p, &text)?;
+    let file = parse_file(p, &text)?;
     if file.shard.is_some() || !file.complete {
         eprintln!(
             "{p}: not a whole map (a shard or an interrupted run): {} cells; the plot draws the missing ones grey",
@@ -505,7 +487,7 @@ fn replot(a: &Args) -> Result<()> {
 
 /// `--csv` and `--plot` of a map file (a whole map, or a shard / interrupted map whose missing
 /// cells the plot draws grey), checked by `map_file::open`.
-fn outputs(a: &Args, file: &MapFile) -> Result<()> {
+fn outputs(a: &Args, file: &Parts) -> Result<()> {
     if a.get("csv").is_none() && a.get("plot").is_none() {
         return Ok(());
     }
@@ -513,7 +495,8 @@ fn outputs(a: &Args, file: &MapFile) -> Result<()> {
     let metrics = metrics(a.get("metric"), &o.experiment, &o.study)?;
     check_plot_options(a.get("plot"), a.get("slice"), &o.study)?;
     if let Some(csv) = a.get("csv") {
-        write(csv, &map_file::csv(&o.study.factor_names(), &o.cells))?;
+        let span = map::reference_span(&o.experiment);
+        write(csv, &map_file::csv(&o.study.factor_names(), span, &o.cells))?;
     }
     if let Some(p) = a.get("plot") {
         write(
@@ -549,10 +532,13 @@ fn figure(
     slice: Option<&str>,
 ) -> Result<String> {
     let force = matches!(e.controller.mode, sea_core::Mode::Force);
+    let span = map::reference_span(e);
     let metrics: Vec<&str> = metrics.iter().map(|m| m.as_str()).collect();
     match study {
-        Study::Grid(g) => map_plot::heatmap_svg(&e.name, force, g, cells, metrics[0], slice),
-        Study::MonteCarlo(_) => map_plot::monte_carlo_svg(&e.name, force, study, cells, &metrics),
+        Study::Grid(g) => map_plot::heatmap_svg(&e.name, force, span, g, cells, metrics[0], slice),
+        Study::MonteCarlo(_) => {
+            map_plot::monte_carlo_svg(&e.name, force, span, study, cells, &metrics)
+        }
     }
 }
 
@@ -585,10 +571,4 @@ fn write(path: &str, text: &str) -> Result<()> {
     let mut f = std::fs::File::create(path).with_context(|| format!("cannot create {path}"))?;
     f.write_all(text.as_bytes())
         .with_context(|| format!("cannot write {path}"))
-}
-
-/// Per law: stable share and the metric's spread (grid), or its percentiles (Monte Carlo):
-/// `map_file::summary_text`, the table the page's Robustness view shows too.
-fn summary(study: &Study, cells: &[Cell], metric: &str) {
-    print!("{}", map_file::summary_text(study, cells, metric));
 }

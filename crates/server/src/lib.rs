@@ -1,11 +1,5 @@
 //! # sea-server
 //!
-//! The remote lab's server: serves the page, accepts one gateway (`/ws/gateway`) whose
-//! measurements it answers with the torque of the one `sea_core::Controller`, runs the drive
-//! state machine, lets operators control and anyone watch (`/ws/ui`), records every sample of
-//! every run to CSV, and offers a small REST API. Protocol: `docs/protocol.md`; operation:
-//! `docs/server.md`.
-//!
 //! ## What the server must never do
 //!
 //! - send torque without a valid gateway session, an armed and enabled drive and a controller
@@ -18,6 +12,12 @@
 //! - let a viewer change anything, or a flood of viewers lock an operator out;
 //! - lose a recorded sample the loop processed (the crash journal holds what the CSV lacks).
 //!
+//! The remote lab's server: serves the page, accepts one gateway (`/ws/gateway`) whose
+//! measurements it answers with the torque of the one `sea_core::Controller`, runs the drive
+//! state machine, lets operators control and anyone watch (`/ws/ui`), records every sample of
+//! every run to CSV, and offers a small REST API. Protocol: `docs/protocol.md`; operation:
+//! `docs/server.md`.
+//!
 //! ## Shape
 //!
 //! Imports run one way, from the front door to the leaves:
@@ -28,6 +28,7 @@
 //! WebSocket side is [`clients`]. Tests drive [`app`] on port 0 with a real client.
 
 pub mod audit_log;
+pub mod blackbox;
 pub mod clients;
 pub mod clock;
 pub mod config;
