@@ -6,7 +6,7 @@
 //! `GET /api/runs` names the file of each run that has one ([`runs_json`]) and
 //! `GET /api/runs/<id>.blackbox.csv` serves it.
 
-use crate::recorder::RunMeta;
+use crate::flow::RunMeta;
 use crate::state::AppState;
 use sea_protocol::gateway::{BlackBox, BlackBoxRow};
 use std::path::Path;
@@ -97,7 +97,7 @@ pub fn csv(b: &Complete) -> String {
 /// Writes `b` next to the run it belongs to (see [`ATTACH_WITHIN_MS`]), never over a black box
 /// that run already has; `now_ms`: Unix ms. The run's id, or `None` if no run takes it.
 pub fn attach(dir: &Path, b: &Complete, now_ms: u64) -> std::io::Result<Option<String>> {
-    let Some(run) = crate::recorder::list(dir).into_iter().next() else {
+    let Some(run) = crate::run_files::list(dir).into_iter().next() else {
         return Ok(None);
     };
     let open_or_recent = run
@@ -119,7 +119,7 @@ pub fn attach(dir: &Path, b: &Complete, now_ms: u64) -> std::io::Result<Option<S
 /// Attaches `whole` on a blocking thread ([`attach`]) and logs what became of it.
 pub fn spawn_attach(state: &AppState, whole: Complete) {
     let dir = state.cfg.runs_dir.clone();
-    let log = state.with_core(|c| c.logger().clone());
+    let log = state.with_rig(|c| c.logger().clone());
     tokio::task::spawn_blocking(move || {
         let what = format!(
             "black box of {} samples ({} at device tick {})",
@@ -127,7 +127,7 @@ pub fn spawn_attach(state: &AppState, whole: Complete) {
             whole.fault,
             whole.fault_tick
         );
-        match attach(&dir, &whole, crate::state::unix_ms()) {
+        match attach(&dir, &whole, crate::clock::unix_ms()) {
             Ok(Some(id)) => log.line(format!("{what} written for run {id}")),
             Ok(None) => log.line(format!("{what}: no run to attach it to")),
             Err(e) => log.line(format!("{what}: cannot write it: {e}")),
@@ -221,7 +221,7 @@ mod tests {
             }))
             .unwrap();
             m.id = id.into();
-            crate::recorder::write_meta(&dir, &m).unwrap();
+            crate::run_files::write_meta(&dir, &m).unwrap();
         };
         meta("r1", 10, Some(20), Some("fault"));
         meta("r2", 30, Some(40), Some("completed"));
@@ -245,7 +245,7 @@ mod tests {
         );
         let text = std::fs::read_to_string(dir.join("r3.blackbox.csv")).unwrap();
         assert_eq!(text, csv(&whole));
-        let runs = runs_json(&dir, crate::recorder::list(&dir));
+        let runs = runs_json(&dir, crate::run_files::list(&dir));
         let files: Vec<_> = runs
             .iter()
             .map(|r| (r["id"].clone(), r["blackbox"].clone()))

@@ -1,10 +1,16 @@
 //! # sea-server
 //!
-//! Must never: trust a client (every message is checked against `sea-protocol`'s limits and the
-//! sender's role before it reaches the drive), let the loop wait on a viewer, the disk or the
-//! recorder (samples leave through queues; a viewer that lags is dropped), or leave a torque
-//! standing when anything is wrong (a lost gateway, a stale or non-finite measurement or a limit
-//! faults the drive: zero torque until an explicit reset).
+//! ## What the server must never do
+//!
+//! - send torque without a valid gateway session, an armed and enabled drive and a controller
+//!   whose every value is finite and within the limits: anything else answers zero torque;
+//! - leave fault except by an operator's `reset`;
+//! - block the loop on anything: a viewer, the recorder, the disk, the log, a lock held across an
+//!   await (the rig's lock is held for microseconds; samples leave through a queue);
+//! - trust a message: every frame is size-limited, rate-limited and parsed into a typed message
+//!   before it reaches the rig, every token compared in constant time;
+//! - let a viewer change anything, or a flood of viewers lock an operator out;
+//! - lose a recorded sample the loop processed (the crash journal holds what the CSV lacks).
 //!
 //! The remote lab's server: serves the page, accepts one gateway (`/ws/gateway`) whose
 //! measurements it answers with the torque of the one `sea_core::Controller`, runs the drive
@@ -12,20 +18,25 @@
 //! every run to CSV, and offers a small REST API. Protocol: `docs/protocol.md`; operation:
 //! `docs/server.md`.
 //!
-//! Shape: this file is the front door ([`app`], [`serve`], [`ServerHandle`]); the state and the
-//! background tasks are in [`state`] (the loop state, [`drive::Core`], behind one mutex held for
-//! microseconds; samples leave the loop through a queue drained by a telemetry task: batches of
-//! 50, serialised once, fanned out by a broadcast channel, and a recorder thread). Tests drive
-//! [`app`] on port 0 with a real client.
+//! ## Shape
+//!
+//! Imports run one way, from the front door to the leaves:
+//! `lib` -> `ws_gateway` / `ws_ui` / `foxglove` / `http` -> `state` (shared state and the
+//! background tasks) -> `drive` (one rig's loop: [`drive::Rig`], its state machine
+//! [`drive::machine`]; no tokio, no axum) and `recorder`
+//! -> `flow` (what leaves the loop, plain data), `run_files`, `clock`. The client registry's
+//! WebSocket side is [`clients`]. Tests drive [`app`] on port 0 with a real client.
 
 pub mod audit_log;
 pub mod blackbox;
+pub mod clients;
+pub mod clock;
 pub mod config;
 pub mod drive;
+pub mod flow;
 pub mod foxglove;
 pub mod guard;
 pub mod http;
-pub mod kick;
 pub mod listen;
 pub mod logging;
 pub mod mcap_sink;
@@ -34,6 +45,7 @@ pub mod recorder;
 pub mod recorder_ring;
 pub mod refusals;
 pub mod retention;
+pub mod run_files;
 pub mod runs;
 pub mod state;
 pub mod tls;
@@ -43,7 +55,9 @@ pub mod ws_ui;
 
 pub use config::Config;
 
-pub use state::{unix_ms, AppState, Frame, FLOW_POLL};
+pub use clients::Frame;
+pub use clock::unix_ms;
+pub use state::{AppState, FLOW_POLL};
 
 use std::net::SocketAddr;
 use std::sync::Arc;
