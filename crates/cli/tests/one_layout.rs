@@ -26,7 +26,7 @@ fn cli_wasm_and_server_csv_have_one_header() {
     while lab.step(4096) > 0 {}
     let wasm = lab.csv(0);
 
-    let server = sea_server::recorder::csv_columns().join(",");
+    let server = sea_server::run_files::csv_columns().join(",");
     let names = sea_core::telemetry::NAMES.join(",");
     let header = |t: &str| t.lines().next().unwrap().to_string();
     assert_eq!(header(&cli), names);
