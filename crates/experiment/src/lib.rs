@@ -107,10 +107,38 @@ macro_rules! builtins {
 
 builtins!("nominal", "fig4", "fig5", "fig6-1hz", "fig6-5hz", "fig7", "fig8-1hz", "fig8-5hz");
 
-/// A built-in scenario by name (`None` if there is no such scenario).
+/// Why [`load_builtin`] has no experiment for a name.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum BuiltinError {
+    /// No built-in scenario has this name.
+    #[error("no built-in named {name:?} (known: {known})", known = builtin_names().join(", "))]
+    Unknown {
+        /// The name asked for.
+        name: String,
+    },
+    /// The compiled-in file does not load (the tests load every file, so a release never has one).
+    #[error("scenarios/{name}.json: {error}")]
+    Invalid {
+        /// The scenario's name.
+        name: String,
+        /// Why its file was refused.
+        error: LoadError,
+    },
+}
+
+/// A built-in scenario by name, parsed and validated like a user's file.
+pub fn load_builtin(name: &str) -> Result<Experiment, BuiltinError> {
+    let text = builtin_text(name).ok_or_else(|| BuiltinError::Unknown { name: name.into() })?;
+    from_json(text).map_err(|error| BuiltinError::Invalid {
+        name: name.into(),
+        error,
+    })
+}
+
+/// A built-in scenario by name: [`load_builtin`] for callers that only need to know whether
+/// there is one (`None` also for a file that fails to load, which [`load_builtin`] tells apart).
 pub fn builtin(name: &str) -> Option<Experiment> {
-    builtin_text(name)
-        .map(|t| from_json(t).unwrap_or_else(|e| panic!("scenarios/{name}.json: {e}")))
+    load_builtin(name).ok()
 }
 
 /// The raw file text of a built-in scenario.

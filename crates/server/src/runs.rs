@@ -13,15 +13,12 @@ fn settings(msg: impl Into<String>) -> ProtoError {
     ProtoError::new(ErrorCode::InvalidSettings, msg)
 }
 
-/// A built-in experiment, without `sea_experiment::builtin`'s panic on a broken scenario file.
+/// A built-in experiment, its error as the protocol's `InvalidSettings`.
 pub fn builtin(name: &str) -> Result<sea_core::Experiment, ProtoError> {
-    let text = sea_experiment::builtin_source(name).ok_or_else(|| {
-        settings(format!(
-            "experiment: no built-in named {name:?} (known: {})",
-            sea_experiment::builtin_names().join(", ")
-        ))
-    })?;
-    sea_experiment::from_json(text).map_err(|e| settings(format!("scenarios/{name}.json: {e}")))
+    sea_experiment::load_builtin(name).map_err(|e| match e {
+        sea_experiment::BuiltinError::Unknown { .. } => settings(format!("experiment: {e}")),
+        sea_experiment::BuiltinError::Invalid { .. } => settings(e.to_string()),
+    })
 }
 
 /// Loads the experiment (built-in name or object), applies the overrides, validates it against
