@@ -8,6 +8,7 @@ use sea_core::analysis::{sampled_loop, SampledLoop};
 use sea_core::controller::Law;
 use sea_core::frequency::{self, Bode, Response};
 use sea_core::locus::{dob_locus, Locus};
+use sea_core::names::UnknownName;
 use sea_core::Experiment;
 use sea_experiment::design_json::{locus as locus_json, matrix, with_law};
 use serde_json::{json, Map, Value};
@@ -42,11 +43,9 @@ fn laws(a: &Args) -> Result<Vec<Law>> {
     let s = a.get("law").unwrap_or("prc,dfc");
     let mut v = Vec::new();
     for t in s.split(',') {
-        let l = match t.trim() {
-            "prc" => Law::Prc,
-            "dfc" => Law::Dfc,
-            o => bail!("--law: expected prc, dfc or prc,dfc, got {o:?}"),
-        };
+        let l: Law = t.trim().parse().map_err(|e: UnknownName| {
+            anyhow!("--law: expected prc, dfc or prc,dfc, got {:?}", e.got)
+        })?;
         if v.contains(&l) {
             bail!("--law: {} given twice", l.name());
         }
@@ -101,7 +100,7 @@ fn settings_json(e: &Experiment) -> Value {
     json!({
         "scenario": e.name, "observer": c.observer.name(), "dob_bandwidth_rad_s": c.dob_bandwidth_rad_s,
         "poles": super::poles_json(&c.poles), "ts_s": c.ts_s,
-        "gain_design": format!("{:?}", c.gain_design).to_lowercase(),
+        "gain_design": c.gain_design.name(),
     })
 }
 

@@ -179,10 +179,7 @@ fn load_file(path: &str) -> Result<Experiment> {
 }
 
 fn mode_name(e: &Experiment) -> &'static str {
-    match e.controller.mode {
-        sea_core::Mode::Position => "position",
-        sea_core::Mode::Force => "force",
-    }
+    e.controller.mode.name()
 }
 
 /// The experiment named by the positional argument or `--file`, with command-line overrides.
@@ -195,11 +192,7 @@ fn experiment(a: &Args) -> Result<Experiment> {
         (None, _) => bail!("expected one SCENARIO"),
     };
     if let Some(c) = a.get("controller") {
-        e.controller.law = match c {
-            "prc" => Law::Prc,
-            "dfc" => Law::Dfc,
-            _ => bail!("--controller: expected prc or dfc, got {c:?}"),
-        };
+        e.controller.law = c.parse().map_err(|err| anyhow!("--controller: {err}"))?;
     }
     if let Some(o) = a.get("observer") {
         e.controller.observer = observer(o)?;
@@ -215,20 +208,13 @@ fn experiment(a: &Args) -> Result<Experiment> {
 }
 
 fn observer(o: &str) -> Result<ObserverKind> {
-    match o {
-        "paper" => Ok(ObserverKind::Paper),
-        "digital" => Ok(ObserverKind::Digital),
-        "encoder" => Ok(ObserverKind::Encoder),
-        _ => bail!("--observer: expected paper, digital or encoder, got {o:?}"),
-    }
+    o.parse().map_err(|err| anyhow!("--observer: {err}"))
 }
 
 fn design(a: &Args) -> Result<GainDesign> {
-    match a.get("design") {
-        None | Some("continuous") => Ok(GainDesign::Continuous),
-        Some("discrete") => Ok(GainDesign::Discrete),
-        Some(d) => bail!("--design: expected continuous or discrete, got {d:?}"),
-    }
+    a.get("design").map_or(Ok(GainDesign::Continuous), |d| {
+        d.parse().map_err(|err| anyhow!("--design: {err}"))
+    })
 }
 
 fn fmt_poles(p: &[Pole]) -> String {
@@ -270,7 +256,7 @@ fn gains(a: &Args) -> Result<()> {
         analysis::sampled_state_feedback_poles(&cfg, &nominal).map_err(|e| anyhow!("{e}"))?;
     if a.flag("json") {
         let j = serde_json::json!({
-            "poles": poles_json(&poles), "design": format!("{:?}", cfg.gain_design).to_lowercase(),
+            "poles": poles_json(&poles), "design": cfg.gain_design.name(),
             "K": [k[0], k[1], k[2], k[3]], "continuous_closed_loop": poles_json(&cont),
             "sampled_closed_loop": poles_json(&sampled), "ts_s": cfg.ts_s,
         });

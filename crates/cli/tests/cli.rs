@@ -76,7 +76,7 @@ fn bad_input_is_one_line_and_exit_code_2() {
         (vec!["run", "fig99"], "unknown scenario \"fig99\""),
         (
             vec!["gains", "--poles=50,-1,-1,-1"],
-            "pole: must be negative, got 50",
+            "poles[0]: must be negative, got 50",
         ),
         (vec!["gains", "--poles=nan,-1,-1,-1"], "must be finite"),
         (

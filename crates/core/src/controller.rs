@@ -1,7 +1,7 @@
 //! The unified robust motion controller: velocity estimate, disturbance observer, flatness
 //! references (PRC with estimates, DFC without), and state feedback `u = u_ref + K (x_ref - x)`.
 
-use crate::error::{finite, positive, CoreError};
+use crate::error::{finite, positive, CoreError, Field};
 use crate::flatness::Coefficients;
 use crate::gains::{acker_continuous, acker_discrete, Pole};
 use crate::linalg::zoh;
@@ -36,16 +36,6 @@ pub enum Law {
     Prc,
     /// The conventional differential-flatness controller: the same with all estimates zero.
     Dfc,
-}
-
-impl Law {
-    /// Lower-case name.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Law::Prc => "prc",
-            Law::Dfc => "dfc",
-        }
-    }
 }
 
 /// How the state-feedback gain is designed.
@@ -186,9 +176,9 @@ impl ControllerConfig {
                 got: self.poles.len(),
             });
         }
-        positive("dob_bandwidth_rad_s", self.dob_bandwidth_rad_s)?;
-        positive("torque_limit_nm", self.torque_limit_nm)?;
-        positive("ts_s", self.ts_s)?;
+        Field::top("dob_bandwidth_rad_s").positive(self.dob_bandwidth_rad_s)?;
+        Field::top("torque_limit_nm").positive(self.torque_limit_nm)?;
+        Field::top("ts_s").positive(self.ts_s)?;
         self.velocity.validate()
     }
 }

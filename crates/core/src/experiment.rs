@@ -4,7 +4,7 @@
 //! `sea-experiment`); this module only defines and validates the data (no parsing, no IO).
 
 use crate::controller::ControllerConfig;
-use crate::error::{finite, non_negative, positive, CoreError};
+use crate::error::{CoreError, Field, Rule};
 use crate::model::Params;
 use crate::plant::{ExternalTorque, PlantConfig};
 use crate::reference::Reference;
@@ -138,14 +138,12 @@ impl Profile {
     /// Checks every field; errors name the field (`disturbances[]` stands for the list index).
     pub fn validate(&self) -> Result<(), CoreError> {
         let span = |t0: f64, t1: f64| -> Result<(), CoreError> {
-            non_negative("disturbances[].t0_s", t0)?;
-            finite("disturbances[].t1_s", t1)?;
+            Field::new("disturbances[]", "t0_s").non_negative(t0)?;
+            Field::new("disturbances[]", "t1_s").finite(t1)?;
             if t1 <= t0 {
-                return Err(CoreError::OutOfRange {
-                    what: "disturbances[].t1_s",
-                    rule: "must be after t0_s",
-                    value: t1,
-                });
+                return Err(
+                    Field::new("disturbances[]", "t1_s").refuse(Rule::Is("must be after t0_s"), t1)
+                );
             }
             Ok(())
         };
@@ -157,8 +155,8 @@ impl Profile {
                 ramp_s,
             } => {
                 span(t0_s, t1_s)?;
-                finite("disturbances[].torque_nm", torque_nm)?;
-                non_negative("disturbances[].ramp_s", ramp_s)?;
+                Field::new("disturbances[]", "torque_nm").finite(torque_nm)?;
+                Field::new("disturbances[]", "ramp_s").non_negative(ramp_s)?;
             }
             Profile::Push {
                 t0_s,
@@ -166,7 +164,7 @@ impl Profile {
                 torque_nm,
             } => {
                 span(t0_s, t1_s)?;
-                finite("disturbances[].torque_nm", torque_nm)?;
+                Field::new("disturbances[]", "torque_nm").finite(torque_nm)?;
             }
             Profile::PushPull {
                 t0_s,
@@ -175,17 +173,17 @@ impl Profile {
                 frequency_hz,
             } => {
                 span(t0_s, t1_s)?;
-                finite("disturbances[].torque_nm", torque_nm)?;
-                positive("disturbances[].frequency_hz", frequency_hz)?;
+                Field::new("disturbances[]", "torque_nm").finite(torque_nm)?;
+                Field::new("disturbances[]", "frequency_hz").positive(frequency_hz)?;
             }
             Profile::Pulse {
                 t0_s,
                 duration_s,
                 torque_nm,
             } => {
-                non_negative("disturbances[].t0_s", t0_s)?;
-                positive("disturbances[].duration_s", duration_s)?;
-                finite("disturbances[].torque_nm", torque_nm)?;
+                Field::new("disturbances[]", "t0_s").non_negative(t0_s)?;
+                Field::new("disturbances[]", "duration_s").positive(duration_s)?;
+                Field::new("disturbances[]", "torque_nm").finite(torque_nm)?;
             }
         }
         Ok(())
@@ -302,13 +300,11 @@ pub const MAX_DURATION_S: f64 = 3600.0;
 impl Experiment {
     /// Checks the whole experiment; the error names the offending field.
     pub fn validate(&self) -> Result<(), CoreError> {
-        positive("duration_s", self.duration_s)?;
+        Field::top("duration_s").positive(self.duration_s)?;
         if self.duration_s > MAX_DURATION_S {
-            return Err(CoreError::OutOfRange {
-                what: "duration_s",
-                rule: "must be at most 3600",
-                value: self.duration_s,
-            });
+            return Err(
+                Field::top("duration_s").refuse(Rule::Is("must be at most 3600"), self.duration_s)
+            );
         }
         self.nominal.validate()?;
         self.plant.validate()?;
@@ -317,23 +313,22 @@ impl Experiment {
         for d in &self.disturbances {
             d.profile.validate()?;
         }
-        for w in &self.windows {
-            non_negative("windows[].t0_s", w.t0_s)?;
-            finite("windows[].t1_s", w.t1_s)?;
+        for (i, w) in self.windows.iter().enumerate() {
+            let window = |name| Field::top(name).in_item("windows", i);
+            window("t0_s").non_negative(w.t0_s)?;
+            window("t1_s").finite(w.t1_s)?;
             if w.t1_s <= w.t0_s {
-                return Err(CoreError::OutOfRange {
-                    what: "windows[].t1_s",
-                    rule: "must be after t0_s",
-                    value: w.t1_s,
-                });
+                return Err(window("t1_s").refuse(Rule::Is("must be after t0_s"), w.t1_s));
             }
         }
         if let Some(s) = &self.sweep {
-            for g in &s.dob_bandwidths_rad_s {
-                positive("sweep.dob_bandwidths_rad_s[]", *g)?;
+            for (i, g) in s.dob_bandwidths_rad_s.iter().enumerate() {
+                Field::new("sweep", "")
+                    .in_item("dob_bandwidths_rad_s", i)
+                    .positive(*g)?;
             }
         }
-        positive("divergence_bound_rad", self.divergence_bound_rad)?;
+        Field::top("divergence_bound_rad").positive(self.divergence_bound_rad)?;
         Ok(())
     }
 

@@ -2,7 +2,7 @@
 //! balanced coordinate system so that the badly scaled SEA model (entries from 1e-2 to 6e4) does
 //! not lose digits; the controllability matrix is solved by LU, never inverted.
 
-use crate::error::CoreError;
+use crate::error::{CoreError, Field, Rule};
 use alloc::{vec, vec::Vec};
 use nalgebra::{Complex, DMatrix, DVector, SMatrix, SVector};
 
@@ -77,15 +77,12 @@ impl core::fmt::Display for Pole {
 
 /// Checks a continuous-time pole set: finite, strictly negative real parts, conjugate-closed.
 pub fn validate_continuous_poles(poles: &[Pole]) -> Result<(), CoreError> {
-    for p in poles {
-        crate::error::finite("pole", p.re)?;
-        crate::error::finite("pole", p.im)?;
+    for (i, p) in poles.iter().enumerate() {
+        let pole = Field::top("").in_item("poles", i);
+        pole.finite(p.re)?;
+        pole.finite(p.im)?;
         if p.re >= 0.0 {
-            return Err(CoreError::OutOfRange {
-                what: "pole",
-                rule: "must be negative",
-                value: p.re,
-            });
+            return Err(pole.refuse(Rule::Is("must be negative"), p.re));
         }
     }
     monic_poly(poles).map(|_| ())

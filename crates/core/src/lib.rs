@@ -37,6 +37,7 @@ pub mod map;
 pub mod math;
 pub mod metrics;
 pub mod model;
+pub mod names;
 pub mod observer;
 pub mod plant;
 pub mod reference;

@@ -1,6 +1,6 @@
 //! The nominal two-mass SEA model (paper eq. 1 and 4) and its exact zero-order-hold discretisation.
 
-use crate::error::{non_negative, positive, CoreError};
+use crate::error::{positive, CoreError, Field};
 use crate::linalg::zoh;
 use nalgebra::{Matrix4, Matrix4x2, Vector4};
 
@@ -44,11 +44,11 @@ impl Params {
 
     /// Checks that inertias and stiffness are positive and dampings not negative.
     pub fn validate(&self) -> Result<(), CoreError> {
-        positive("m1", self.m1)?;
-        positive("m2", self.m2)?;
-        positive("k", self.k)?;
-        non_negative("b1", self.b1)?;
-        non_negative("b2", self.b2)?;
+        Field::top("m1").positive(self.m1)?;
+        Field::top("m2").positive(self.m2)?;
+        Field::top("k").positive(self.k)?;
+        Field::top("b1").non_negative(self.b1)?;
+        Field::top("b2").non_negative(self.b2)?;
         Ok(())
     }
 

@@ -43,17 +43,6 @@ pub enum ObserverKind {
     Encoder,
 }
 
-impl ObserverKind {
-    /// Lower-case name as used in files and on the command line.
-    pub fn name(&self) -> &'static str {
-        match self {
-            ObserverKind::Paper => "paper",
-            ObserverKind::Digital => "digital",
-            ObserverKind::Encoder => "encoder",
-        }
-    }
-}
-
 /// Disturbance estimates, torque units: `[value (N m), d/dt (N m/s), d2/dt2 (N m/s^2)]`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Estimate {

@@ -8,7 +8,7 @@
 //! always takes those substeps, and classical RK4 with fixed substeps stays available as the
 //! reference ([`Integrator::Rk4`]). Sensors quantise like encoders.
 
-use crate::error::{finite, non_negative, positive, CoreError};
+use crate::error::{CoreError, Field, Rule};
 use crate::model::Params;
 use crate::rng::Rng;
 use alloc::vec::Vec;
@@ -91,12 +91,12 @@ impl Friction {
     }
     /// Checks every field; errors name the field.
     pub fn validate(&self) -> Result<(), CoreError> {
-        non_negative("friction.coulomb_nm", self.coulomb_nm)?;
-        non_negative("friction.stiction_nm", self.stiction_nm)?;
-        non_negative("friction.stribeck_rad_s", self.stribeck_rad_s)?;
-        non_negative("friction.viscous_nms", self.viscous_nms)?;
+        Field::new("friction", "coulomb_nm").non_negative(self.coulomb_nm)?;
+        Field::new("friction", "stiction_nm").non_negative(self.stiction_nm)?;
+        Field::new("friction", "stribeck_rad_s").non_negative(self.stribeck_rad_s)?;
+        Field::new("friction", "viscous_nms").non_negative(self.viscous_nms)?;
         if self.coulomb_nm > 0.0 || self.stiction_nm > 0.0 {
-            positive("friction.smoothing_rad_s", self.smoothing_rad_s)?;
+            Field::new("friction", "smoothing_rad_s").positive(self.smoothing_rad_s)?;
         }
         Ok(())
     }
@@ -275,18 +275,17 @@ impl Contact {
     }
     /// Checks every field; errors name the field.
     pub fn validate(&self) -> Result<(), CoreError> {
-        finite("contact.position_rad", self.position_rad)?;
-        non_negative("contact.soft_stiffness_nm_rad", self.soft_stiffness_nm_rad)?;
-        non_negative("contact.soft_damping_nms", self.soft_damping_nms)?;
-        finite("contact.wall_rad", self.wall_rad)?;
-        non_negative("contact.wall_stiffness_nm_rad", self.wall_stiffness_nm_rad)?;
-        non_negative("contact.wall_damping_nms", self.wall_damping_nms)?;
+        Field::new("contact", "position_rad").finite(self.position_rad)?;
+        Field::new("contact", "soft_stiffness_nm_rad").non_negative(self.soft_stiffness_nm_rad)?;
+        Field::new("contact", "soft_damping_nms").non_negative(self.soft_damping_nms)?;
+        Field::new("contact", "wall_rad").finite(self.wall_rad)?;
+        Field::new("contact", "wall_stiffness_nm_rad").non_negative(self.wall_stiffness_nm_rad)?;
+        Field::new("contact", "wall_damping_nms").non_negative(self.wall_damping_nms)?;
         if self.wall_rad < self.position_rad {
-            return Err(CoreError::OutOfRange {
-                what: "contact.wall_rad",
-                rule: "must be at or beyond contact.position_rad",
-                value: self.wall_rad,
-            });
+            return Err(Field::new("contact", "wall_rad").refuse(
+                Rule::Is("must be at or beyond contact.position_rad"),
+                self.wall_rad,
+            ));
         }
         Ok(())
     }
@@ -416,20 +415,17 @@ impl PlantConfig {
         self.params.validate()?;
         self.motor_friction.validate()?;
         self.link_friction.validate()?;
-        non_negative("plant.backlash_rad", self.backlash_rad)?;
+        Field::new("plant", "backlash_rad").non_negative(self.backlash_rad)?;
         if let Some(c) = &self.contact {
             c.validate()?;
         }
-        non_negative("plant.noise_rad", self.noise_rad)?;
+        Field::new("plant", "noise_rad").non_negative(self.noise_rad)?;
         if self.substeps == 0 || self.substeps > 1000 {
-            return Err(CoreError::OutOfRange {
-                what: "plant.substeps",
-                rule: "must be 1..=1000",
-                value: self.substeps as f64,
-            });
+            return Err(Field::new("plant", "substeps")
+                .refuse(Rule::Is("must be 1..=1000"), self.substeps as f64));
         }
         for v in self.initial_state {
-            finite("plant.initial_state", v)?;
+            Field::new("plant", "initial_state").finite(v)?;
         }
         Ok(())
     }

@@ -1,7 +1,7 @@
 //! Reference generators. Each supplies the value and its first four time derivatives, which the
 //! flatness references (eq. 31-38) need. Evaluation is a pure function of time and never allocates.
 
-use crate::error::{finite, non_negative, positive, CoreError};
+use crate::error::{CoreError, Field, Rule};
 use alloc::vec::Vec;
 use core::f64::consts::PI;
 
@@ -176,6 +176,11 @@ fn sine_derivs(amp: f64, w: f64, phase: f64) -> Derivatives {
     ]
 }
 
+/// A field of a reference, as its errors name it.
+const fn field(name: &'static str) -> Field {
+    Field::new("reference", name)
+}
+
 impl Reference {
     /// Value and derivatives at time `t_s`.
     ///
@@ -312,37 +317,34 @@ impl Reference {
         }
     }
 
-    /// Checks every number; errors name the field as `reference.<field>` (the experiment loader
-    /// adds the full path, e.g. `reference.parts[1].t0_s`).
+    /// Checks every number; errors name the field in scope `reference` (the experiment loader
+    /// places it in the file, e.g. `reference.parts[1].t0_s`; a part of a sum is not numbered).
     pub fn validate(&self) -> Result<(), CoreError> {
         match self {
             Reference::Constant { value } => {
-                finite("reference.value", *value)?;
+                field("value").finite(*value)?;
             }
             Reference::Step {
                 t0_s,
                 amplitude,
                 prefilter_rad_s,
             } => {
-                non_negative("reference.t0_s", *t0_s)?;
-                finite("reference.amplitude", *amplitude)?;
-                positive("reference.prefilter_rad_s", *prefilter_rad_s)?;
+                field("t0_s").non_negative(*t0_s)?;
+                field("amplitude").finite(*amplitude)?;
+                field("prefilter_rad_s").positive(*prefilter_rad_s)?;
             }
             Reference::Staircase {
                 steps,
                 prefilter_rad_s,
             } => {
-                positive("reference.prefilter_rad_s", *prefilter_rad_s)?;
+                field("prefilter_rad_s").positive(*prefilter_rad_s)?;
                 let mut last = f64::NEG_INFINITY;
-                for [t, level] in steps {
-                    non_negative("reference.steps[].time_s", *t)?;
-                    finite("reference.steps[].level", *level)?;
+                for (i, [t, level]) in steps.iter().enumerate() {
+                    let step = |name| field(name).in_item("steps", i);
+                    step("time_s").non_negative(*t)?;
+                    step("level").finite(*level)?;
                     if *t <= last {
-                        return Err(CoreError::OutOfRange {
-                            what: "reference.steps[].time_s",
-                            rule: "must increase",
-                            value: *t,
-                        });
+                        return Err(step("time_s").refuse(Rule::Is("must increase"), *t));
                     }
                     last = *t;
                 }
@@ -354,11 +356,11 @@ impl Reference {
                 offset,
                 fade_in_s,
             } => {
-                non_negative("reference.t0_s", *t0_s)?;
-                finite("reference.amplitude", *amplitude)?;
-                positive("reference.frequency_hz", *frequency_hz)?;
-                finite("reference.offset", *offset)?;
-                non_negative("reference.fade_in_s", *fade_in_s)?;
+                field("t0_s").non_negative(*t0_s)?;
+                field("amplitude").finite(*amplitude)?;
+                field("frequency_hz").positive(*frequency_hz)?;
+                field("offset").finite(*offset)?;
+                field("fade_in_s").non_negative(*fade_in_s)?;
             }
             Reference::Chirp {
                 t0_s,
@@ -368,18 +370,15 @@ impl Reference {
                 duration_s,
                 fade_in_s,
             } => {
-                non_negative("reference.t0_s", *t0_s)?;
-                finite("reference.amplitude", *amplitude)?;
-                positive("reference.f0_hz", *f0_hz)?;
-                positive("reference.f1_hz", *f1_hz)?;
-                positive("reference.duration_s", *duration_s)?;
-                non_negative("reference.fade_in_s", *fade_in_s)?;
+                field("t0_s").non_negative(*t0_s)?;
+                field("amplitude").finite(*amplitude)?;
+                field("f0_hz").positive(*f0_hz)?;
+                field("f1_hz").positive(*f1_hz)?;
+                field("duration_s").positive(*duration_s)?;
+                field("fade_in_s").non_negative(*fade_in_s)?;
                 if 2.0 * fade_in_s > *duration_s {
-                    return Err(CoreError::OutOfRange {
-                        what: "reference.fade_in_s",
-                        rule: "must be at most half of duration_s",
-                        value: *fade_in_s,
-                    });
+                    return Err(field("fade_in_s")
+                        .refuse(Rule::Is("must be at most half of duration_s"), *fade_in_s));
                 }
             }
             Reference::Multisine {
@@ -388,27 +387,24 @@ impl Reference {
                 components,
                 fade_in_s,
             } => {
-                non_negative("reference.t0_s", *t0_s)?;
-                positive("reference.period_s", *period_s)?;
-                non_negative("reference.fade_in_s", *fade_in_s)?;
+                field("t0_s").non_negative(*t0_s)?;
+                field("period_s").positive(*period_s)?;
+                field("fade_in_s").non_negative(*fade_in_s)?;
                 if components.is_empty() || components.len() > MAX_MULTISINE_COMPONENTS {
-                    return Err(CoreError::OutOfRange {
-                        what: "reference.components",
-                        rule: "must have 1..=1000 components",
-                        value: components.len() as f64,
-                    });
+                    return Err(field("components").refuse(
+                        Rule::Is("must have 1..=1000 components"),
+                        components.len() as f64,
+                    ));
                 }
-                for [h, a, phi] in components {
-                    positive("reference.components[].harmonic", *h)?;
+                for (i, [h, a, phi]) in components.iter().enumerate() {
+                    let component = |name| field(name).in_item("components", i);
+                    component("harmonic").positive(*h)?;
                     if *h != libm::round(*h) || *h > 1e6 {
-                        return Err(CoreError::OutOfRange {
-                            what: "reference.components[].harmonic",
-                            rule: "must be a whole number at most 1e6",
-                            value: *h,
-                        });
+                        return Err(component("harmonic")
+                            .refuse(Rule::Is("must be a whole number at most 1e6"), *h));
                     }
-                    finite("reference.components[].amplitude", *a)?;
-                    finite("reference.components[].phase_rad", *phi)?;
+                    component("amplitude").finite(*a)?;
+                    component("phase_rad").finite(*phi)?;
                 }
             }
             Reference::Sum { parts } => {

@@ -1,7 +1,7 @@
 //! Velocity from encoder positions: a first-order filtered difference. It sits inside the
 //! observer's loop, so the stability analysis (see [`crate::analysis`]) includes it.
 
-use crate::error::{positive, CoreError};
+use crate::error::{positive, CoreError, Field};
 
 /// Where the controller's velocities come from.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -33,7 +33,7 @@ impl VelocitySource {
     /// Checks the bandwidth.
     pub fn validate(&self) -> Result<(), CoreError> {
         if let VelocitySource::FilteredDifference { bandwidth_rad_s } = self {
-            positive("velocity.bandwidth_rad_s", *bandwidth_rad_s)?;
+            Field::new("velocity", "bandwidth_rad_s").positive(*bandwidth_rad_s)?;
         }
         Ok(())
     }

@@ -2,6 +2,7 @@
 //! formats a string. Every code is stable (the host protocol carries them); [`code`](Fault::code)
 //! gives it.
 
+use sea_core::error::Rule;
 use sea_core::CoreError;
 
 /// A board call failed; the code is the board's own (e.g. a bus error number).
@@ -97,8 +98,11 @@ impl DeviceError {
 /// The core error's kind as a number (1..=6), without formatting it.
 pub fn core_code(e: &CoreError) -> u8 {
     match e {
-        CoreError::NotFinite { .. } => 1,
-        CoreError::OutOfRange { .. } => 2,
+        CoreError::NotFinite { .. }
+        | CoreError::Invalid {
+            rule: Rule::Finite, ..
+        } => 1,
+        CoreError::OutOfRange { .. } | CoreError::Invalid { .. } => 2,
         CoreError::Uncontrollable { .. } => 3,
         CoreError::NotConjugate => 4,
         CoreError::PoleCount { .. } => 5,
@@ -110,6 +114,8 @@ impl From<CoreError> for DeviceError {
     fn from(e: CoreError) -> Self {
         let what = match &e {
             CoreError::NotFinite { what, .. } | CoreError::OutOfRange { what, .. } => what,
+            // The field's own name: a device names one setting, not a path.
+            CoreError::Invalid { field, .. } => field.leaf(),
             CoreError::Uncontrollable { .. } => "poles",
             CoreError::NotConjugate => "poles",
             CoreError::PoleCount { .. } => "poles",

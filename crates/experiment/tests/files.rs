@@ -102,6 +102,26 @@ fn bad_files_name_the_field() {
             "reference.prefilter_rad_s: must be positive, got 0",
         ),
         (
+            |v| v["controller"]["poles"][1] = serde_json::json!({"re": 3, "im": 0}),
+            "controller.poles[1]: must be negative, got 3",
+        ),
+        (
+            |v| {
+                v["reference"] = serde_json::json!({"kind": "staircase", "prefilter_rad_s": 50,
+                    "steps": [[0, 0.1], [0.5, 0.2], [0.5, 0.3]]})
+            },
+            "reference.steps[2].time_s: must increase, got 0.5",
+        ),
+        (
+            |v| {
+                let stair = serde_json::json!({"kind": "staircase", "prefilter_rad_s": 50,
+                    "steps": [[-1, 0.1]]});
+                v["reference"] = serde_json::json!({"kind": "sum",
+                    "parts": [{"kind": "constant", "value": 0}, stair]})
+            },
+            "reference.parts[1].steps[0].time_s: must not be negative, got -1",
+        ),
+        (
             |v| v["disturbances"][0]["profile"]["t1_s"] = 1.0.into(),
             "disturbances[0].profile.t1_s: must be after t0_s, got 1",
         ),
