@@ -15,9 +15,10 @@ use sea_core::controller::{ControllerConfig, GainDesign, Law};
 use sea_core::gains::Pole;
 use sea_core::metrics::Metrics;
 use sea_core::observer::ObserverKind;
-use sea_core::sim::{self, Sample};
+use sea_core::sim;
 use sea_core::velocity::VelocitySource;
 use sea_core::Experiment;
+use sea_core::Row;
 use std::io::Write;
 
 const USAGE: &str = "usage: sea <command> [options]
@@ -282,7 +283,7 @@ fn nalgebra_dyn(m: &sea_core::nalgebra::Matrix4<f64>) -> sea_core::nalgebra::DMa
 }
 
 /// Runs with a progress bar on stderr (hidden when stderr is not a terminal).
-fn run_with_progress(e: &Experiment, label: &str, mut f: impl FnMut(&Sample)) -> Result<Metrics> {
+fn run_with_progress(e: &Experiment, label: &str, mut f: impl FnMut(&Row)) -> Result<Metrics> {
     let n = e.samples();
     let bar = indicatif::ProgressBar::new(n);
     bar.set_style(
@@ -304,7 +305,7 @@ fn run_with_progress(e: &Experiment, label: &str, mut f: impl FnMut(&Sample)) ->
     Ok(m)
 }
 
-fn write_csv(path: &str, rows: &[Sample]) -> Result<()> {
+fn write_csv(path: &str, rows: &[Row]) -> Result<()> {
     use sea_core::telemetry::{write_csv_header, write_csv_row};
     let f = std::fs::File::create(path).with_context(|| format!("cannot create {path}"))?;
     let mut w = std::io::BufWriter::new(f);

@@ -3,7 +3,7 @@
 //! metrics on `/sea/run` at the end).
 
 use anyhow::{Context, Result};
-use sea_core::{metrics::Metrics, Experiment, Sample};
+use sea_core::{metrics::Metrics, Experiment, Row};
 use sea_telemetry::{McapLog, CHUNK_BYTES, TOPIC_RUN};
 use serde_json::json;
 
@@ -13,7 +13,7 @@ fn ns(t: f64) -> u64 {
 }
 
 /// Writes the run to `path` as MCAP.
-pub fn write(path: &str, e: &Experiment, m: &Metrics, rows: &[Sample]) -> Result<()> {
+pub fn write(path: &str, e: &Experiment, m: &Metrics, rows: &[Row]) -> Result<()> {
     let f = std::fs::File::create(path).with_context(|| format!("cannot create {path}"))?;
     let mut log = McapLog::new(std::io::BufWriter::new(f), CHUNK_BYTES)?;
     let exp: serde_json::Value = serde_json::from_str(&sea_experiment::to_json(e))?;

@@ -3,8 +3,8 @@
 use anyhow::{anyhow, Result};
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
-use sea_core::sim::Sample;
 use sea_core::Experiment;
+use sea_core::Row;
 
 /// The range of the finite values, padded by 5 % (one unit either side if there is no spread).
 pub fn padded_range(values: impl IntoIterator<Item = f64>) -> (f64, f64) {
@@ -139,7 +139,7 @@ where
 
 /// Draws reference, PRC and DFC (position or spring force), the torques, and the mismatched
 /// disturbance estimate against the truth, one panel each.
-pub fn compare_svg(path: &str, e: &Experiment, prc: &[Sample], dfc: &[Sample]) -> Result<()> {
+pub fn compare_svg(path: &str, e: &Experiment, prc: &[Row], dfc: &[Row]) -> Result<()> {
     if !path.ends_with(".svg") {
         return Err(anyhow!(
             "--plot: only .svg output is supported, got {path:?}"
@@ -150,7 +150,7 @@ pub fn compare_svg(path: &str, e: &Experiment, prc: &[Sample], dfc: &[Sample]) -
     root.fill(&WHITE).map_err(|err| anyhow!("{err}"))?;
     let panels = root.split_evenly((3, 1));
     let t_end = e.duration_s;
-    let main: fn(&Sample) -> f64 = if force {
+    let main: fn(&Row) -> f64 = if force {
         |s| s.spring_force_true * 1e3
     } else {
         |s| s.q2_true
@@ -160,8 +160,8 @@ pub fn compare_svg(path: &str, e: &Experiment, prc: &[Sample], dfc: &[Sample]) -
     } else {
         "q2 (rad)"
     };
-    let r_of: fn(&Sample) -> f64 = if force { |s| s.r * 1e3 } else { |s| s.r };
-    type Series<'a> = (&'a str, &'a [Sample], fn(&Sample) -> f64, RGBColor);
+    let r_of: fn(&Row) -> f64 = if force { |s| s.r * 1e3 } else { |s| s.r };
+    type Series<'a> = (&'a str, &'a [Row], fn(&Row) -> f64, RGBColor);
     let draw = |area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
                 title: &str,
                 series: &[Series]|

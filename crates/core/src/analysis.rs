@@ -35,7 +35,7 @@ pub struct SampledLoop {
     pub output: DMatrix<f64>,
     /// Feed-through D ([`SampledLoop::OUTPUTS`] x [`SampledLoop::INPUTS`]).
     pub feedthrough: DMatrix<f64>,
-    /// Sample time, s.
+    /// Row time, s.
     pub ts_s: f64,
 }
 
@@ -50,7 +50,7 @@ impl SampledLoop {
     pub const INPUTS: usize = 7;
     /// Output: link angle q2, rad.
     pub const LINK_ANGLE: usize = 0;
-    /// Output: tracking error `q2 - q2_des`, rad (the sign of [`crate::sim::Sample::error`]).
+    /// Output: tracking error `q2 - q2_des`, rad (the sign of [`crate::telemetry::Row::error`]).
     pub const ERROR: usize = 1;
     /// Output: estimate of `tau_m`, N m.
     pub const MOTOR_ESTIMATE: usize = 2;

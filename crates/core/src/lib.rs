@@ -51,4 +51,5 @@ pub use error::CoreError;
 pub use experiment::Experiment;
 /// Re-exported so users name the same matrix types.
 pub use nalgebra;
-pub use sim::{Sample, Simulation};
+pub use sim::Simulation;
+pub use telemetry::Row;

@@ -1,7 +1,7 @@
 //! Run metrics, accumulated sample by sample (no buffers, constant memory).
 
 use crate::experiment::Window;
-use crate::sim::Sample;
+use crate::telemetry::Row;
 use alloc::{string::String, vec::Vec};
 
 /// Error statistics over one window.
@@ -174,7 +174,7 @@ impl MetricsAccumulator {
 
     /// Adds one sample.
     #[inline]
-    pub fn push(&mut self, s: &Sample) {
+    pub fn push(&mut self, s: &Row) {
         // The true error in simulation, the measured one where there is no truth.
         let error = s.best_error();
         if !error.is_finite() {

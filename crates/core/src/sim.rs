@@ -8,12 +8,8 @@ use crate::experiment::{external_torque, Disturbance, Experiment};
 use crate::model::Params;
 use crate::plant::{ExternalTorque, TruthPlant};
 use crate::reference::Reference;
-use crate::telemetry::{self, Truth};
+use crate::telemetry::{Row, Truth};
 use alloc::vec::Vec;
-
-/// Everything recorded about one sample of a simulation: the [`telemetry::Row`] with the truth
-/// filled in. Column names: [`telemetry::COLUMNS`].
-pub type Sample = telemetry::Row;
 
 /// A user push on the link: `torque_nm` until sample `until`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -140,15 +136,15 @@ impl Simulation {
     }
 
     /// Advances one sample: sense, control, apply torque over the sample.
-    pub fn step(&mut self) -> Sample {
-        let mut row = Sample::default();
+    pub fn step(&mut self) -> Row {
+        let mut row = Row::default();
         self.step_into(&mut row);
         row
     }
 
     /// [`Simulation::step`] writing the sample into `row` (every column), so that a loop
     /// reuses one row instead of moving a new one out of every step.
-    pub fn step_into(&mut self, row: &mut Sample) {
+    pub fn step_into(&mut self, row: &mut Row) {
         let t = self.time();
         let r = self.reference.eval(t);
         let mut ext: ExternalTorque = external_torque(&self.disturbances, t);
@@ -205,11 +201,11 @@ impl Simulation {
 /// A run that diverges stops early and is reported with `stable = false`.
 pub fn run(
     e: &Experiment,
-    mut on_sample: impl FnMut(&Sample),
+    mut on_sample: impl FnMut(&Row),
 ) -> Result<crate::metrics::Metrics, CoreError> {
     let mut sim = Simulation::new(e)?;
     let mut acc = crate::metrics::MetricsAccumulator::new(e.duration_s, &e.windows);
-    let mut s = Sample::default();
+    let mut s = Row::default();
     for _ in 0..e.samples() {
         sim.step_into(&mut s);
         acc.push(&s);

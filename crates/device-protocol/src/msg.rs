@@ -214,10 +214,13 @@ pub struct TelemetrySample {
     pub dq1_est: f64,
     /// The controller's link velocity estimate, rad/s.
     pub dq2_est: f64,
-    /// Matched disturbance estimate, N m.
-    pub d_matched: f64,
-    /// Mismatched disturbance estimate, N m.
-    pub d_mismatched: f64,
+    /// Matched disturbance estimate, N m (the core's `tau_m_hat`; `d_matched` in a
+    /// self-describing encoding, the format's name).
+    #[serde(rename = "d_matched")]
+    pub tau_m_hat: f64,
+    /// Mismatched disturbance estimate, N m (`d_mismatched` in a self-describing encoding).
+    #[serde(rename = "d_mismatched")]
+    pub tau_mis_hat: f64,
     /// The controller's state reference q1_ref, rad.
     pub q1_ref: f64,
     /// The controller's state reference q2_ref, rad.
@@ -241,7 +244,7 @@ pub struct CompactSample {
     pub q1: i64,
     /// Link encoder, counts.
     pub q2: i64,
-    /// `u`, `u_ref`, `dq1_est`, `dq2_est`, `d_matched`, `d_mismatched`, `q1_ref`, `q2_ref`,
+    /// `u`, `u_ref`, `dq1_est`, `dq2_est`, `tau_m_hat`, `tau_mis_hat`, `q1_ref`, `q2_ref`,
     /// `flat`, as f32.
     pub v: [f32; 9],
 }
@@ -259,8 +262,8 @@ impl From<&TelemetrySample> for CompactSample {
                 s.u_ref as f32,
                 s.dq1_est as f32,
                 s.dq2_est as f32,
-                s.d_matched as f32,
-                s.d_mismatched as f32,
+                s.tau_m_hat as f32,
+                s.tau_mis_hat as f32,
                 s.q1_ref as f32,
                 s.q2_ref as f32,
                 s.flat as f32,
@@ -282,8 +285,8 @@ impl From<&CompactSample> for TelemetrySample {
             u_ref: v[1],
             dq1_est: v[2],
             dq2_est: v[3],
-            d_matched: v[4],
-            d_mismatched: v[5],
+            tau_m_hat: v[4],
+            tau_mis_hat: v[5],
             q1_ref: v[6],
             q2_ref: v[7],
             flat: v[8],

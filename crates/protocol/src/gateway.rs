@@ -158,12 +158,12 @@ pub struct DeviceOut {
     /// Link velocity estimate, rad/s.
     #[serde(with = "f64_bits")]
     pub dq2_est: f64,
-    /// Matched disturbance estimate, N m.
-    #[serde(with = "f64_bits")]
-    pub d_matched: f64,
-    /// Mismatched disturbance estimate, N m.
-    #[serde(with = "f64_bits")]
-    pub d_mismatched: f64,
+    /// Matched disturbance estimate, N m (`d_matched` on the wire, the device's name).
+    #[serde(with = "f64_bits", rename = "d_matched")]
+    pub tau_m_hat: f64,
+    /// Mismatched disturbance estimate, N m (`d_mismatched` on the wire).
+    #[serde(with = "f64_bits", rename = "d_mismatched")]
+    pub tau_mis_hat: f64,
     /// State reference q1_ref, rad.
     #[serde(with = "f64_bits")]
     pub q1_ref: f64,
@@ -382,8 +382,8 @@ impl Validate for GatewayToServer {
                         ("device.u_ref", d.u_ref),
                         ("device.dq1_est", d.dq1_est),
                         ("device.dq2_est", d.dq2_est),
-                        ("device.d_matched", d.d_matched),
-                        ("device.d_mismatched", d.d_mismatched),
+                        ("device.d_matched", d.tau_m_hat),
+                        ("device.d_mismatched", d.tau_mis_hat),
                         ("device.q1_ref", d.q1_ref),
                         ("device.q2_ref", d.q2_ref),
                         ("device.flat", d.flat),

@@ -7,7 +7,7 @@ use sea_core::analysis::{
 };
 use sea_core::controller::{ControllerConfig, Law};
 use sea_core::metrics::MetricsAccumulator;
-use sea_core::{Experiment, Sample, Simulation};
+use sea_core::{Experiment, Row, Simulation};
 use serde_json::{json, Map, Value};
 
 /// Number of telemetry fields per sample.
@@ -213,7 +213,7 @@ impl Twin {
     /// One sample. Metrics are accumulated exactly as `sea_core::sim::run` does (which the CLI
     /// uses): up to and including the sample where the run diverges, then frozen. The simulation
     /// itself keeps going (zero torque) so that the page can show what happens.
-    fn step(&mut self) -> Sample {
+    fn step(&mut self) -> Row {
         let s = self.sim.step();
         if !self.frozen && self.sim.samples_done() <= self.metric_samples {
             self.acc.push(&s);

@@ -153,7 +153,7 @@ fn a_controller_on_device_run_equals_the_offline_simulation() {
         let o = sim.step();
         assert_eq!(s.k, k as u64);
         assert_eq!(s.u.to_bits(), o.u.to_bits(), "u at {k}");
-        assert_eq!(s.d_mismatched.to_bits(), o.tau_mis_hat.to_bits(), "{k}");
+        assert_eq!(s.tau_mis_hat.to_bits(), o.tau_mis_hat.to_bits(), "{k}");
     }
     assert_eq!(fw.state(), DeviceState::Armed);
     assert_eq!(fw.counters().runs, 1);

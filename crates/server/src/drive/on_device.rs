@@ -159,8 +159,8 @@ impl DeviceMode {
             u_ref: d.u_ref,
             flat: [d.flat, 0.0, 0.0, 0.0, 0.0],
             estimate: Estimate {
-                matched: [d.d_matched, 0.0, 0.0],
-                mismatched: [d.d_mismatched, 0.0, 0.0],
+                matched: [d.tau_m_hat, 0.0, 0.0],
+                mismatched: [d.tau_mis_hat, 0.0, 0.0],
                 velocity: None,
             },
             spring_force,
