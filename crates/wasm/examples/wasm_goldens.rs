@@ -1,17 +1,28 @@
-//! Runs the golden cases natively on the build host (tests/golden/cases.rs) with sea-core's
-//! `Simulation`, and writes their telemetry as little-endian f64 to OUT_DIR; the wasm tests compare
-//! the browser's run against these bit for bit.
+//! The native side of the wasm-vs-native goldens: runs the golden cases of tests/golden/cases.rs,
+//! the map golden and the Monte Carlo study of tests/mc/case.rs natively with sea-core, and writes
+//! their telemetry (little-endian f64) and map files into the directory given as the argument.
+//! `tests/web.rs` (in headless Chromium) includes them from `SEA_WASM_GOLDEN_DIR` at compile time
+//! and compares the browser's runs bit for bit. scripts/test-web.sh runs both:
+//!
+//! ```text
+//! cargo run -p sea-wasm --example wasm_goldens -- target/wasm-golden
+//! SEA_WASM_GOLDEN_DIR=$PWD/target/wasm-golden cargo test -p sea-wasm --target wasm32-unknown-unknown
+//! ```
+//!
+//! A test step rather than a build script, so that building the page computes nothing.
 
 use std::io::Write;
 
-include!("tests/golden/cases.rs");
-include!("tests/mc/case.rs");
+include!("../tests/golden/cases.rs");
+include!("../tests/mc/case.rs");
 
 fn main() {
-    println!("cargo:rerun-if-changed=tests/golden/cases.rs");
-    println!("cargo:rerun-if-changed=build.rs");
-    println!("cargo:rerun-if-changed=tests/mc/case.rs");
-    let out = std::path::PathBuf::from(std::env::var("OUT_DIR").expect("OUT_DIR"));
+    let Some(dir) = std::env::args_os().nth(1) else {
+        eprintln!("usage: wasm_goldens OUT_DIR");
+        std::process::exit(2);
+    };
+    let out = std::path::PathBuf::from(dir);
+    std::fs::create_dir_all(&out).expect("create the output directory");
     for c in CASES {
         let mut e = sea_experiment::builtin(c.scenario).expect("golden scenario exists");
         e.duration_s = c.duration_s;
@@ -122,6 +133,11 @@ fn mc_golden(out: &std::path::Path) {
         map_file::text(&header, None, true, &lines),
     )
     .expect("write mc golden");
-    let summary = map_file::summary_text(&Study::MonteCarlo(spec), &cells, "rms_error");
+    let summary = map_file::summary_text(
+        &Study::MonteCarlo(spec),
+        sea_core::map::reference_span(&e),
+        &cells,
+        "rms_error",
+    );
     std::fs::write(out.join("mc_summary.txt"), summary).expect("write mc summary");
 }
