@@ -15,9 +15,10 @@ use sea_core::controller::{ControllerConfig, GainDesign, Law};
 use sea_core::gains::Pole;
 use sea_core::metrics::Metrics;
 use sea_core::observer::ObserverKind;
-use sea_core::sim::{self, Sample};
+use sea_core::sim;
 use sea_core::velocity::VelocitySource;
 use sea_core::Experiment;
+use sea_core::Row;
 use std::io::Write;
 
 const USAGE: &str = "usage: sea <command> [options]
@@ -179,10 +180,7 @@ fn load_file(path: &str) -> Result<Experiment> {
 }
 
 fn mode_name(e: &Experiment) -> &'static str {
-    match e.controller.mode {
-        sea_core::Mode::Position => "position",
-        sea_core::Mode::Force => "force",
-    }
+    e.controller.mode.name()
 }
 
 /// The experiment named by the positional argument or `--file`, with command-line overrides.
@@ -195,11 +193,7 @@ fn experiment(a: &Args) -> Result<Experiment> {
         (None, _) => bail!("expected one SCENARIO"),
     };
     if let Some(c) = a.get("controller") {
-        e.controller.law = match c {
-            "prc" => Law::Prc,
-            "dfc" => Law::Dfc,
-            _ => bail!("--controller: expected prc or dfc, got {c:?}"),
-        };
+        e.controller.law = c.parse().map_err(|err| anyhow!("--controller: {err}"))?;
     }
     if let Some(o) = a.get("observer") {
         e.controller.observer = observer(o)?;
@@ -215,20 +209,13 @@ fn experiment(a: &Args) -> Result<Experiment> {
 }
 
 fn observer(o: &str) -> Result<ObserverKind> {
-    match o {
-        "paper" => Ok(ObserverKind::Paper),
-        "digital" => Ok(ObserverKind::Digital),
-        "encoder" => Ok(ObserverKind::Encoder),
-        _ => bail!("--observer: expected paper, digital or encoder, got {o:?}"),
-    }
+    o.parse().map_err(|err| anyhow!("--observer: {err}"))
 }
 
 fn design(a: &Args) -> Result<GainDesign> {
-    match a.get("design") {
-        None | Some("continuous") => Ok(GainDesign::Continuous),
-        Some("discrete") => Ok(GainDesign::Discrete),
-        Some(d) => bail!("--design: expected continuous or discrete, got {d:?}"),
-    }
+    a.get("design").map_or(Ok(GainDesign::Continuous), |d| {
+        d.parse().map_err(|err| anyhow!("--design: {err}"))
+    })
 }
 
 fn fmt_poles(p: &[Pole]) -> String {
@@ -270,7 +257,7 @@ fn gains(a: &Args) -> Result<()> {
         analysis::sampled_state_feedback_poles(&cfg, &nominal).map_err(|e| anyhow!("{e}"))?;
     if a.flag("json") {
         let j = serde_json::json!({
-            "poles": poles_json(&poles), "design": format!("{:?}", cfg.gain_design).to_lowercase(),
+            "poles": poles_json(&poles), "design": cfg.gain_design.name(),
             "K": [k[0], k[1], k[2], k[3]], "continuous_closed_loop": poles_json(&cont),
             "sampled_closed_loop": poles_json(&sampled), "ts_s": cfg.ts_s,
         });
@@ -296,7 +283,7 @@ fn nalgebra_dyn(m: &sea_core::nalgebra::Matrix4<f64>) -> sea_core::nalgebra::DMa
 }
 
 /// Runs with a progress bar on stderr (hidden when stderr is not a terminal).
-fn run_with_progress(e: &Experiment, label: &str, mut f: impl FnMut(&Sample)) -> Result<Metrics> {
+fn run_with_progress(e: &Experiment, label: &str, mut f: impl FnMut(&Row)) -> Result<Metrics> {
     let n = e.samples();
     let bar = indicatif::ProgressBar::new(n);
     bar.set_style(
@@ -318,7 +305,7 @@ fn run_with_progress(e: &Experiment, label: &str, mut f: impl FnMut(&Sample)) ->
     Ok(m)
 }
 
-fn write_csv(path: &str, rows: &[Sample]) -> Result<()> {
+fn write_csv(path: &str, rows: &[Row]) -> Result<()> {
     use sea_core::telemetry::{write_csv_header, write_csv_row};
     let f = std::fs::File::create(path).with_context(|| format!("cannot create {path}"))?;
     let mut w = std::io::BufWriter::new(f);

@@ -75,10 +75,10 @@ fn laws(a: &Args) -> Result<Vec<Law>> {
     a.get("law")
         .unwrap_or("prc,dfc")
         .split(',')
-        .map(|l| match l.trim() {
-            "prc" => Ok(Law::Prc),
-            "dfc" => Ok(Law::Dfc),
-            o => bail!("--law: expected prc and/or dfc, got {o:?}"),
+        .map(|l| {
+            l.trim()
+                .parse::<Law>()
+                .map_err(|e| anyhow!("--law: expected prc and/or dfc, got {:?}", e.got))
         })
         .collect()
 }

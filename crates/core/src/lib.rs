@@ -41,6 +41,7 @@ pub mod map;
 pub mod math;
 pub mod metrics;
 pub mod model;
+pub mod names;
 pub mod observer;
 pub mod plant;
 pub mod reference;
@@ -54,4 +55,5 @@ pub use error::CoreError;
 pub use experiment::Experiment;
 /// Re-exported so users name the same matrix types.
 pub use nalgebra;
-pub use sim::{Sample, Simulation};
+pub use sim::Simulation;
+pub use telemetry::Row;

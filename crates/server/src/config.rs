@@ -95,20 +95,12 @@ pub struct Config {
 
 /// A built-in experiment, without `sea_experiment::builtin`'s panic on a broken scenario file.
 pub fn builtin(name: &str) -> Result<sea_core::Experiment, ProtoError> {
-    let text = sea_experiment::builtin_source(name).ok_or_else(|| {
-        ProtoError::new(
-            ErrorCode::InvalidSettings,
-            format!(
-                "experiment: no built-in named {name:?} (known: {})",
-                sea_experiment::builtin_names().join(", ")
-            ),
-        )
-    })?;
-    sea_experiment::from_json(text).map_err(|e| {
-        ProtoError::new(
-            ErrorCode::InvalidSettings,
-            format!("scenarios/{name}.json: {e}"),
-        )
+    sea_experiment::load_builtin(name).map_err(|e| {
+        let msg = match e {
+            sea_experiment::BuiltinError::Unknown { .. } => format!("experiment: {e}"),
+            sea_experiment::BuiltinError::Invalid { .. } => e.to_string(),
+        };
+        ProtoError::new(ErrorCode::InvalidSettings, msg)
     })
 }
 

@@ -66,10 +66,9 @@ struct SpecIn {
 
 fn parse_laws(laws: &[String]) -> Result<Vec<Law>, String> {
     laws.iter()
-        .map(|l| match l.as_str() {
-            "prc" => Ok(Law::Prc),
-            "dfc" => Ok(Law::Dfc),
-            o => Err(format!("laws: expected prc and/or dfc, got {o:?}")),
+        .map(|l| {
+            l.parse::<Law>()
+                .map_err(|e| format!("laws: expected prc and/or dfc, got {:?}", e.got))
         })
         .collect()
 }
