@@ -37,6 +37,10 @@ if ! cargo build --release -p sea-cli -p sea-server -p sea-gateway --bins; then
 fi
 
 echo
+echo "== the page's source is prettier-formatted (web/.prettierrc.json; fix: cd web && npm run format)"
+(cd web && npx --no-install prettier --check src e2e bench) || status=1
+
+echo
 echo "== end-to-end (web/e2e, node --test)"
 (cd web && node --test --test-reporter=spec e2e/) || status=1
 

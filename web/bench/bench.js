@@ -19,7 +19,9 @@ try {
       for (let r = 0; r < 3; r++) {
         const lab = new m.Lab(JSON.stringify({ ...fig4, compare }));
         const t0 = performance.now();
-        while (lab.step(1000) > 0) { for (const t of lab.twins()) lab.batch(t); }
+        while (lab.step(1000) > 0) {
+          for (const t of lab.twins()) lab.batch(t);
+        }
         best = Math.min(best, ((performance.now() - t0) * 1e3) / lab.totalSamples());
         lab.free();
       }
@@ -35,16 +37,31 @@ try {
   await page.goto(url + '#s=fig4&dur=3600&win=10&speed=1');
   await page.waitForSelector('body[data-ready="1"]');
   await page.waitForTimeout(500);
-  const rt = await page.evaluate(() => new Promise((resolve) => {
-    const sim = () => parseFloat(document.getElementById('clock').textContent.slice(4));
-    const s0 = sim(); const w0 = performance.now(); let frames = 0; let worst = 0; let last = w0;
-    const f = (now) => {
-      frames++; worst = Math.max(worst, now - last); last = now;
-      if (now - w0 < 5000) requestAnimationFrame(f);
-      else resolve({ wall_s: (now - w0) / 1e3, sim_s: sim() - s0, fps: frames / ((now - w0) / 1e3), worst_frame_ms: worst });
-    };
-    requestAnimationFrame(f);
-  }));
+  const rt = await page.evaluate(
+    () =>
+      new Promise((resolve) => {
+        const sim = () => parseFloat(document.getElementById('clock').textContent.slice(4));
+        const s0 = sim();
+        const w0 = performance.now();
+        let frames = 0;
+        let worst = 0;
+        let last = w0;
+        const f = (now) => {
+          frames++;
+          worst = Math.max(worst, now - last);
+          last = now;
+          if (now - w0 < 5000) requestAnimationFrame(f);
+          else
+            resolve({
+              wall_s: (now - w0) / 1e3,
+              sim_s: sim() - s0,
+              fps: frames / ((now - w0) / 1e3),
+              worst_frame_ms: worst,
+            });
+        };
+        requestAnimationFrame(f);
+      }),
+  );
   rt.realtime_ratio = rt.sim_s / rt.wall_s;
   for (const k of Object.keys(rt)) rt[k] = +rt[k].toFixed(3);
   console.log(JSON.stringify({ page: 'free play fig4, PRC+DFC, 1x, 10 s window, 5 plots', ...rt }));

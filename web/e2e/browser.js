@@ -9,8 +9,15 @@ export const CHROMIUM = process.env.CHROMIUM || '/usr/bin/chromium';
 export function launch() {
   return chromium.launch({
     executablePath: CHROMIUM,
-    args: ['--no-sandbox', '--disable-gpu', '--disable-background-networking', '--disable-component-update',
-      '--disable-sync', '--no-first-run', '--disable-dev-shm-usage'],
+    args: [
+      '--no-sandbox',
+      '--disable-gpu',
+      '--disable-background-networking',
+      '--disable-component-update',
+      '--disable-sync',
+      '--no-first-run',
+      '--disable-dev-shm-usage',
+    ],
   });
 }
 
@@ -22,7 +29,10 @@ export function launch() {
 export async function staticLab() {
   const { server, url } = await serve();
   const browser = await launch();
-  after(async () => { await browser.close(); server.close(); });
+  after(async () => {
+    await browser.close();
+    server.close();
+  });
   return { server, url, browser };
 }
 
@@ -36,14 +46,25 @@ export const isHealthProbe = (u) => /\/api\/health$/.test(u || '');
  * and requests matching `ignore(message)` are left out, and so is the /api/health probe
  * (`isHealthProbe`) unless `probe` is false (a page sea-server serves answers it).
  */
-export function watchProblems(page, problems, { requests = false, http = false, probe = true, ignore = () => false } = {}) {
+export function watchProblems(
+  page,
+  problems,
+  { requests = false, http = false, probe = true, ignore = () => false } = {},
+) {
   const skip = probe ? isHealthProbe : () => false;
   page.on('console', (m) => {
-    if ((m.type() === 'error' || m.type() === 'warning') && !skip(m.location()?.url) && !ignore(m)) problems.push(`${m.type()}: ${m.text()}`);
+    if ((m.type() === 'error' || m.type() === 'warning') && !skip(m.location()?.url) && !ignore(m))
+      problems.push(`${m.type()}: ${m.text()}`);
   });
   page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
-  if (requests) page.on('requestfailed', (r) => { if (!skip(r.url())) problems.push(`request failed: ${r.url()}`); });
-  if (http) page.on('response', (r) => { if (r.status() >= 400 && !skip(r.url())) problems.push(`HTTP ${r.status()}: ${r.url()}`); });
+  if (requests)
+    page.on('requestfailed', (r) => {
+      if (!skip(r.url())) problems.push(`request failed: ${r.url()}`);
+    });
+  if (http)
+    page.on('response', (r) => {
+      if (r.status() >= 400 && !skip(r.url())) problems.push(`HTTP ${r.status()}: ${r.url()}`);
+    });
   return problems;
 }
 
@@ -54,12 +75,18 @@ export function watchProblems(page, problems, { requests = false, http = false, 
  */
 export async function waitNoHorizontalScroll(page, what, timeout = 30000) {
   try {
-    await page.waitForFunction(() => document.documentElement.scrollWidth - window.innerWidth <= 1, null, { timeout, polling: 100 });
+    await page.waitForFunction(() => document.documentElement.scrollWidth - window.innerWidth <= 1, null, {
+      timeout,
+      polling: 100,
+    });
   } catch {
     const info = await page.evaluate(() => ({
       overflow: document.documentElement.scrollWidth - window.innerWidth,
-      wide: [...document.querySelectorAll('body *')].filter((e) => e.getBoundingClientRect().right > window.innerWidth + 1)
-        .slice(0, 10).map((e) => `${e.tagName}#${e.id}.${e.className}`).join(' '),
+      wide: [...document.querySelectorAll('body *')]
+        .filter((e) => e.getBoundingClientRect().right > window.innerWidth + 1)
+        .slice(0, 10)
+        .map((e) => `${e.tagName}#${e.id}.${e.className}`)
+        .join(' '),
     }));
     throw new Error(`${what}: horizontal scroll of ${info.overflow}px after ${timeout} ms; wide: ${info.wide}`);
   }
@@ -85,8 +112,16 @@ export async function axeSerious(page) {
   // Evaluated through the DevTools protocol, not as an inline <script>: the page's CSP
   // (sea-server, e2e/server.js) forbids inline scripts, and the test must not need an exception.
   if (!(await page.evaluate(() => !!window.axe))) await page.evaluate(readFileSync(AXE, 'utf8'));
-  const v = await page.evaluate(async () => (await window.axe.run(document, { resultTypes: ['violations'] })).violations
-    .filter((x) => x.impact === 'critical' || x.impact === 'serious')
-    .map((x) => `${x.impact} ${x.id}: ${x.nodes.slice(0, 4).map((n) => n.target.join(' ')).join(', ')}`));
+  const v = await page.evaluate(async () =>
+    (await window.axe.run(document, { resultTypes: ['violations'] })).violations
+      .filter((x) => x.impact === 'critical' || x.impact === 'serious')
+      .map(
+        (x) =>
+          `${x.impact} ${x.id}: ${x.nodes
+            .slice(0, 4)
+            .map((n) => n.target.join(' '))
+            .join(', ')}`,
+      ),
+  );
   return v;
 }

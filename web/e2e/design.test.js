@@ -22,7 +22,9 @@ async function open(hash = '', viewport = { width: 1400, height: 1000 }) {
   await page.goto(url + hash);
   await page.waitForSelector('body[data-ready="1"]', { timeout: T });
   await page.waitForSelector('body[data-tools="1"]', { timeout: T }); // the tools module (lazy)
-  await page.waitForFunction(() => window.seaDesign?.data && document.querySelector('#design [data-pole]'), null, { timeout: T });
+  await page.waitForFunction(() => window.seaDesign?.data && document.querySelector('#design [data-pole]'), null, {
+    timeout: T,
+  });
   return page;
 }
 
@@ -34,10 +36,14 @@ const rel = (a, b) => Math.abs(a - b) / Math.max(Math.abs(b), 1e-300);
 
 /** Client coordinates of the s-plane point (re, im). */
 function sPoint(page, re, im) {
-  return page.evaluate(([x, y]) => {
-    const A = window.seaDesign.s; const r = A.svg.getBoundingClientRect();
-    return { x: r.left + (A.X(x) / A.w) * r.width, y: r.top + (A.Y(y) / A.h) * r.height };
-  }, [re, im]);
+  return page.evaluate(
+    ([x, y]) => {
+      const A = window.seaDesign.s;
+      const r = A.svg.getBoundingClientRect();
+      return { x: r.left + (A.X(x) / A.w) * r.width, y: r.top + (A.Y(y) / A.h) * r.height };
+    },
+    [re, im],
+  );
 }
 
 test('dragging a design pole: K equals `sea gains`, the run takes it live, the URL carries it', async () => {
@@ -50,7 +56,8 @@ test('dragging a design pole: K equals `sea gains`, the run takes it live, the U
   const to = await sPoint(page, -160, 0);
   await page.mouse.move(from.x, from.y);
   await page.mouse.down();
-  for (let k = 1; k <= 12; k++) await page.mouse.move(from.x + ((to.x - from.x) * k) / 12, from.y + ((to.y - from.y) * k) / 12 - 20 * k);
+  for (let k = 1; k <= 12; k++)
+    await page.mouse.move(from.x + ((to.x - from.x) * k) / 12, from.y + ((to.y - from.y) * k) / 12 - 20 * k);
   await page.mouse.up();
   // A real pole stays real however the pointer moved; the pair below it did not move.
   const poles = await page.evaluate(() => window.seaDesign.poles);
@@ -59,7 +66,11 @@ test('dragging a design pole: K equals `sea gains`, the run takes it live, the U
   assert.equal(moved.im, 0);
   assert.ok(moved.re < -140 && moved.re > -180, `pole moved to ${moved.re}`);
   // The URL carries the new poles (condition, not a sleep).
-  await page.waitForFunction((re) => (new URLSearchParams(location.hash.slice(1)).get('poles') || '').includes(String(re)), moved.re, { timeout: T });
+  await page.waitForFunction(
+    (re) => (new URLSearchParams(location.hash.slice(1)).get('poles') || '').includes(String(re)),
+    moved.re,
+    { timeout: T },
+  );
   const inUrl = await urlParam(page, 'poles');
   // K shown equals `sea gains` for exactly these poles (both are sea-core: bit for bit).
   const want = cli(['gains', `--poles=${inUrl.replace(/\s+/g, '')}`, '--json']);
@@ -78,7 +89,8 @@ test('dragging a design pole: K equals `sea gains`, the run takes it live, the U
   const k2 = JSON.parse(await again.locator('#d-K').getAttribute('data-k'));
   assert.deepEqual(k2, want.K);
   await page.screenshot({ path: `${ART}design-drag.png`, fullPage: true });
-  await again.close(); await page.close();
+  await again.close();
+  await page.close();
 });
 
 test('keyboard: a real pole becomes a conjugate pair and moves as a pair; K still equals `sea gains`', async () => {
@@ -93,8 +105,13 @@ test('keyboard: a real pole becomes a conjugate pair and moves as a pair; K stil
   const poles = await page.evaluate(() => window.seaDesign.poles);
   const cx = poles.filter((p) => p.im !== 0);
   assert.equal(cx.length, 2);
-  assert.equal(cx[0].re, cx[1].re); assert.equal(cx[0].im, -cx[1].im);
-  await page.waitForFunction((im) => (new URLSearchParams(location.hash.slice(1)).get('poles') || '').includes(`${Math.abs(im)}j`), cx[0].im, { timeout: T });
+  assert.equal(cx[0].re, cx[1].re);
+  assert.equal(cx[0].im, -cx[1].im);
+  await page.waitForFunction(
+    (im) => (new URLSearchParams(location.hash.slice(1)).get('poles') || '').includes(`${Math.abs(im)}j`),
+    cx[0].im,
+    { timeout: T },
+  );
   const inUrl = await urlParam(page, 'poles');
   const want = cli(['gains', `--poles=${inUrl.replace(/\s+/g, '')}`, '--json']);
   assert.deepEqual(JSON.parse(await page.locator('#d-K').getAttribute('data-k')), want.K);
@@ -112,14 +129,24 @@ test('Bode curves equal `sea bode --json` bit for bit at every frequency, and th
   const page = await open('#s=fig6-1hz&g=500');
   const data = await page.evaluate(() => window.seaDesign.data);
   const poles = await page.locator('#c-poles').inputValue();
-  const cliJ = cli(['bode', 'fig6-1hz', '--dob-bandwidth', '500', `--poles=${poles.replace(/\s+/g, '')}`, '--points', '200', '--json']);
+  const cliJ = cli([
+    'bode',
+    'fig6-1hz',
+    '--dob-bandwidth',
+    '500',
+    `--poles=${poles.replace(/\s+/g, '')}`,
+    '--points',
+    '200',
+    '--json',
+  ]);
   assert.deepEqual(data.frequencies_rad_s, cliJ.frequencies_rad_s, 'the same frequency grid');
   for (const name of Object.keys(cliJ.responses)) {
     for (const law of ['prc', 'dfc']) {
       for (let i = 0; i < 200; i++) {
         for (const q of ['magnitude', 'phase_deg']) {
           // sea-core's fixed-order solve and libm: the wasm page and the native CLI agree bit for bit.
-          const a = data.responses[name][law][q][i]; const b = cliJ.responses[name][law][q][i];
+          const a = data.responses[name][law][q][i];
+          const b = cliJ.responses[name][law][q][i];
           assert.equal(a, b, `${name} ${law} ${q}[${i}]: page ${a}, CLI ${b}`);
         }
       }
@@ -128,9 +155,15 @@ test('Bode curves equal `sea bode --json` bit for bit at every frequency, and th
   // The drawn PRC curve goes through the CLI's magnitudes (20 log10 |H|) at those frequencies.
   const ys = await page.evaluate(() => {
     const p = document.querySelector('#d-bode path[data-law="prc"]').getAttribute('d');
-    return p.slice(1).split('L').map((s) => Number(s.split(',')[1]));
+    return p
+      .slice(1)
+      .split('L')
+      .map((s) => Number(s.split(',')[1]));
   });
-  const A = await page.evaluate(() => { const b = window.seaDesign.b; return { y0: b.y0, y1: b.y1, t: b.pad.t, bt: b.pad.b, h: b.h }; });
+  const A = await page.evaluate(() => {
+    const b = window.seaDesign.b;
+    return { y0: b.y0, y1: b.y1, t: b.pad.t, bt: b.pad.b, h: b.h };
+  });
   const Y = (v) => A.t + (1 - (v - A.y0) / (A.y1 - A.y0)) * (A.h - A.t - A.bt);
   assert.equal(ys.length, 200);
   for (const i of [0, 99, 199]) {
@@ -146,13 +179,28 @@ test('Bode curves equal `sea bode --json` bit for bit at every frequency, and th
   await page.mouse.up();
   const g = await page.evaluate(() => window.seaDesign.g);
   assert.notEqual(g, 500);
-  await page.waitForFunction((gg) => new URLSearchParams(location.hash.slice(1)).get('g') === String(gg), g, { timeout: T });
+  await page.waitForFunction((gg) => new URLSearchParams(location.hash.slice(1)).get('g') === String(gg), g, {
+    timeout: T,
+  });
   const locusG = await page.evaluate(() => window.seaDesign.locus.points.map((p) => Math.round(p.g_rad_s)));
   assert.ok(locusG.includes(g), `g = ${g} is a point of the locus`);
   const d2 = await page.evaluate(() => window.seaDesign.data.dob_bandwidth_rad_s);
   assert.equal(d2, g);
   // The locus crossing shown equals `sea locus` on the same grid.
-  const loc = cli(['locus', 'fig6-1hz', `--poles=${poles.replace(/\s+/g, '')}`, '--law', 'prc', '--from', '1', '--to', '5000', '--points', '60', '--json']);
+  const loc = cli([
+    'locus',
+    'fig6-1hz',
+    `--poles=${poles.replace(/\s+/g, '')}`,
+    '--law',
+    'prc',
+    '--from',
+    '1',
+    '--to',
+    '5000',
+    '--points',
+    '60',
+    '--json',
+  ]);
   const shownCross = await page.evaluate(() => window.seaDesign.locus.crossings);
   assert.deepEqual(shownCross, loc.prc.crossings);
   await page.close();
@@ -166,15 +214,33 @@ test('the exported python-control script reproduces `sea gains` and `sea bode`',
   const out = JSON.parse(execFileSync('python3', [path], { encoding: 'utf8', maxBuffer: 1 << 26 }));
   const gains = cli(['gains', '--poles=-90,-90,-120+30j,-120-30j', '--json']);
   const kmax = Math.max(...gains.K.map(Math.abs));
-  for (let i = 0; i < 4; i++) assert.ok(Math.abs(out.K[i] - gains.K[i]) <= 1e-6 * kmax, `K[${i}] python ${out.K[i]} vs sea ${gains.K[i]}`);
-  const bode = cli(['bode', 'fig4', '--poles=-90,-90,-120+30j,-120-30j', '--dob-bandwidth', '600', '--points', '200', '--json',
-    '--responses', 'link_disturbance_to_error']);
+  for (let i = 0; i < 4; i++)
+    assert.ok(Math.abs(out.K[i] - gains.K[i]) <= 1e-6 * kmax, `K[${i}] python ${out.K[i]} vs sea ${gains.K[i]}`);
+  const bode = cli([
+    'bode',
+    'fig4',
+    '--poles=-90,-90,-120+30j,-120-30j',
+    '--dob-bandwidth',
+    '600',
+    '--points',
+    '200',
+    '--json',
+    '--responses',
+    'link_disturbance_to_error',
+  ]);
   assert.deepEqual(out.frequencies_rad_s, bode.frequencies_rad_s);
   for (const law of ['prc', 'dfc']) {
-    const py = out.link_disturbance_to_error[law]; const rs = bode.responses.link_disturbance_to_error[law];
+    const py = out.link_disturbance_to_error[law];
+    const rs = bode.responses.link_disturbance_to_error[law];
     for (let i = 0; i < 200; i++) {
-      assert.ok(rel(py.magnitude[i], rs.magnitude[i]) < 1e-9, `${law} |H|[${i}] python ${py.magnitude[i]} vs sea ${rs.magnitude[i]}`);
-      assert.ok(Math.abs(py.phase_deg[i] - rs.phase_deg[i]) < 1e-9 * Math.max(1, Math.abs(rs.phase_deg[i])), `${law} phase[${i}]`);
+      assert.ok(
+        rel(py.magnitude[i], rs.magnitude[i]) < 1e-9,
+        `${law} |H|[${i}] python ${py.magnitude[i]} vs sea ${rs.magnitude[i]}`,
+      );
+      assert.ok(
+        Math.abs(py.phase_deg[i] - rs.phase_deg[i]) < 1e-9 * Math.max(1, Math.abs(rs.phase_deg[i])),
+        `${law} phase[${i}]`,
+      );
     }
   }
   writeFileSync(`${ART}sea_design.out.json`, JSON.stringify(out));
@@ -189,11 +255,26 @@ test('the exported python-control script reproduces `sea gains` and `sea bode`',
   assert.match(script, /"dob_bandwidth_rad_s": 600/);
   const out2 = JSON.parse(execFileSync('python3', [path2], { encoding: 'utf8', maxBuffer: 1 << 26 }));
   assert.equal(out2.response, 'reference_to_output');
-  const bode2 = cli(['bode', 'fig4', '--poles=-90,-90,-120+30j,-120-30j', '--dob-bandwidth', '600', '--points', '200', '--json',
-    '--responses', 'reference_to_output']);
+  const bode2 = cli([
+    'bode',
+    'fig4',
+    '--poles=-90,-90,-120+30j,-120-30j',
+    '--dob-bandwidth',
+    '600',
+    '--points',
+    '200',
+    '--json',
+    '--responses',
+    'reference_to_output',
+  ]);
   for (const law of ['prc', 'dfc']) {
-    const py = out2.reference_to_output[law]; const rs = bode2.responses.reference_to_output[law];
-    for (let i = 0; i < 200; i++) assert.ok(rel(py.magnitude[i], rs.magnitude[i]) < 1e-7, `${law} reference |H|[${i}] python ${py.magnitude[i]} vs sea ${rs.magnitude[i]}`);
+    const py = out2.reference_to_output[law];
+    const rs = bode2.responses.reference_to_output[law];
+    for (let i = 0; i < 200; i++)
+      assert.ok(
+        rel(py.magnitude[i], rs.magnitude[i]) < 1e-7,
+        `${law} reference |H|[${i}] python ${py.magnitude[i]} vs sea ${rs.magnitude[i]}`,
+      );
   }
   await page.close();
 });
@@ -201,11 +282,18 @@ test('the exported python-control script reproduces `sea gains` and `sea bode`',
 test('the design view fits a phone (no horizontal scroll)', async () => {
   const page = await open('#s=fig4', { width: 390, height: 844 });
   // Only this view's own box is checked: the rest of the page has its own layout tests.
-  await page.waitForFunction(() => {
-    const d = document.querySelector('#design');
-    return d.scrollWidth <= d.clientWidth && d.getBoundingClientRect().right <= window.innerWidth
-      && [...d.querySelectorAll('svg')].every((s) => s.getBoundingClientRect().right <= window.innerWidth);
-  }, null, { timeout: T });
+  await page.waitForFunction(
+    () => {
+      const d = document.querySelector('#design');
+      return (
+        d.scrollWidth <= d.clientWidth &&
+        d.getBoundingClientRect().right <= window.innerWidth &&
+        [...d.querySelectorAll('svg')].every((s) => s.getBoundingClientRect().right <= window.innerWidth)
+      );
+    },
+    null,
+    { timeout: T },
+  );
   await page.screenshot({ path: `${ART}design-phone.png`, fullPage: true });
   await page.close();
 });

@@ -10,10 +10,16 @@ import { staticLab } from './browser.js';
 const { url, browser } = await staticLab();
 
 async function open(hash = '') {
-  const page = await browser.newPage({ viewport: { width: 390, height: 844 }, deviceScaleFactor: 2, acceptDownloads: true });
+  const page = await browser.newPage({
+    viewport: { width: 390, height: 844 },
+    deviceScaleFactor: 2,
+    acceptDownloads: true,
+  });
   const problems = [];
   page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));
-  page.on('console', (m) => { if (m.type() === 'error' && !/\/api\/health/.test(m.location()?.url || '')) problems.push(m.text()); });
+  page.on('console', (m) => {
+    if (m.type() === 'error' && !/\/api\/health/.test(m.location()?.url || '')) problems.push(m.text());
+  });
   await page.goto(url + hash);
   await page.waitForSelector('body[data-ready="1"]', { timeout: 30000 });
   await page.waitForSelector('body[data-tools="1"]', { timeout: 30000 });
@@ -28,14 +34,28 @@ const saved = async (page) => {
 test('identification on a phone: legible FRF, a legend of what is drawn, 4-digit fields and a short link after use', async () => {
   const { page, problems } = await open();
   await page.locator('#ident-details summary').click();
-  await page.fill('#ident-m1', '2e-6'); await page.fill('#ident-k', '0.16');
-  await page.fill('#ident-cpr1', '8192'); await page.fill('#ident-cpr2', '4096');
+  await page.fill('#ident-m1', '2e-6');
+  await page.fill('#ident-k', '0.16');
+  await page.fill('#ident-cpr1', '8192');
+  await page.fill('#ident-cpr2', '4096');
   await page.click('#ident-run');
   await page.waitForSelector('#ident[data-state="done"]', { timeout: 120000 });
-  const c = await page.evaluate(() => { const e = document.querySelector('#ident-frf'); return { w: e.width, cw: e.clientWidth, h: e.height, ch: e.clientHeight, legend: e.dataset.legend, truth: Number(e.dataset.trueLine), vw: document.documentElement.clientWidth }; });
+  const c = await page.evaluate(() => {
+    const e = document.querySelector('#ident-frf');
+    return {
+      w: e.width,
+      cw: e.clientWidth,
+      h: e.height,
+      ch: e.clientHeight,
+      legend: e.dataset.legend,
+      truth: Number(e.dataset.trueLine),
+      vw: document.documentElement.clientWidth,
+    };
+  });
   assert.ok(c.cw <= c.vw, `canvas ${c.cw} px in a ${c.vw} px page`);
   // One canvas pixel per device pixel: the labels are drawn at their CSS size, not shrunk.
-  assert.equal(c.w, Math.round(c.cw * 2)); assert.equal(c.h, Math.round(c.ch * 2));
+  assert.equal(c.w, Math.round(c.cw * 2));
+  assert.equal(c.h, Math.round(c.ch * 2));
   assert.ok(c.truth > 0);
   for (const panel of c.legend.split(' | ')) {
     assert.match(panel, /measured \(blue/);
@@ -45,7 +65,11 @@ test('identification on a phone: legible FRF, a legend of what is drawn, 4-digit
   }
   const fitM1 = Number(await page.locator('#ident-table tr[data-param="m1"]').getAttribute('data-fit'));
   await page.click('#ident-use');
-  await page.waitForFunction(() => /identified nominal/.test(document.querySelector('#file-msg')?.textContent || ''), null, { timeout: 15000 });
+  await page.waitForFunction(
+    () => /identified nominal/.test(document.querySelector('#file-msg')?.textContent || ''),
+    null,
+    { timeout: 15000 },
+  );
   for (const id of ['#c-m1x', '#c-m2x', '#c-kx']) {
     const v = await page.inputValue(id);
     assert.ok(v.replace(/^0\.0*|[.-]/g, '').replace(/e.*$/, '').length <= 4, `${id} = ${v}`);
@@ -64,6 +88,10 @@ test('identification on a phone: legible FRF, a legend of what is drawn, 4-digit
   assert.deepEqual(q2, []);
   // A bad nom= is named, and the scenario's own nominal is used.
   const { page: p3 } = await open('#s=fig4&nom=m1:abc');
-  await p3.waitForFunction(() => /nominal model in the link \(nom=\) has a part "m1:abc"/.test(document.body.textContent));
-  await page.close(); await p2.close(); await p3.close();
+  await p3.waitForFunction(() =>
+    /nominal model in the link \(nom=\) has a part "m1:abc"/.test(document.body.textContent),
+  );
+  await page.close();
+  await p2.close();
+  await p3.close();
 });

@@ -14,9 +14,17 @@ const ART = process.env.SEA_ARTIFACTS || `${ROOT}artifacts/`;
 mkdirSync(ART, { recursive: true });
 const T = 60000;
 
-let server; let url; let browser;
-before(async () => { ({ server, url } = await serve()); browser = await launch(); });
-after(async () => { await browser?.close(); server?.close(); });
+let server;
+let url;
+let browser;
+before(async () => {
+  ({ server, url } = await serve());
+  browser = await launch();
+});
+after(async () => {
+  await browser?.close();
+  server?.close();
+});
 
 test("identification: the truth plant is explained; the lab's plant is identified within 2 %; the fitted nominal's restart is said", async () => {
   const page = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
@@ -27,7 +35,10 @@ test("identification: the truth plant is explained; the lab's plant is identifie
   await page.locator('#ident-details summary').click();
   // Before Identify: the note names both plants; no empty FRF box, a line says what will appear.
   const note = await page.textContent('#ident-plant-note');
-  assert.match(note, /sea-ident's default .*m1 2\.400e-6.*2048\/1024 counts\/rev.*not the lab's \(m1 2\.200e-6.*8192\/4096 counts\/rev\)/);
+  assert.match(
+    note,
+    /sea-ident's default .*m1 2\.400e-6.*2048\/1024 counts\/rev.*not the lab's \(m1 2\.200e-6.*8192\/4096 counts\/rev\)/,
+  );
   assert.match(note, /so the fit has something to find/);
   assert.equal(await page.isVisible('#ident-frf'), false, 'no blank FRF canvas before a fit');
   assert.match(await page.textContent('#ident-after'), /After Identify/);
@@ -41,7 +52,8 @@ test("identification: the truth plant is explained; the lab's plant is identifie
   await page.waitForSelector('#ident[data-state="done"]', { timeout: 180000 });
   for (const k of ['m1', 'm2', 'k']) {
     const row = page.locator(`#ident-table tr[data-param="${k}"]`);
-    const fit = Number(await row.getAttribute('data-fit')); const truth = Number(await row.getAttribute('data-truth'));
+    const fit = Number(await row.getAttribute('data-fit'));
+    const truth = Number(await row.getAttribute('data-truth'));
     assert.equal(truth, lab.params[k]);
     assert.ok(Math.abs(fit / truth - 1) < 0.02, `${k}: fitted ${fit}, the lab's truth ${truth}`);
   }
@@ -51,7 +63,10 @@ test("identification: the truth plant is explained; the lab's plant is identifie
   const runs = await page.evaluate(() => Number(document.body.dataset.runs));
   await page.click('#ident-use');
   await page.waitForFunction((n) => Number(document.body.dataset.runs) > n, runs, { timeout: T });
-  assert.match(await page.textContent('#ident-msg'), /the lab restarted from t = 0 with the fitted nominal \(m1 .*\); its truth plant is unchanged/);
+  assert.match(
+    await page.textContent('#ident-msg'),
+    /the lab restarted from t = 0 with the fitted nominal \(m1 .*\); its truth plant is unchanged/,
+  );
   const nominal = await page.evaluate(() => JSON.parse(window.seaDesign.api.getConfig()).nominal);
   const m2 = Number(await page.locator('#ident-table tr[data-param="m2"]').getAttribute('data-fit'));
   assert.ok(Math.abs(nominal.m2 / m2 - 1) < 5e-4, `lab nominal m2 ${nominal.m2}, fitted ${m2}`);

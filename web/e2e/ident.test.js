@@ -7,7 +7,6 @@ import { readFileSync } from 'node:fs';
 import { ART } from './server.js';
 import { staticLab } from './browser.js';
 
-
 const { url, browser } = await staticLab();
 
 test('identification: fitted m1, m2, k within 2 % of the truth the user set; the fit becomes the nominal', async () => {
@@ -32,7 +31,11 @@ test('identification: fitted m1, m2, k within 2 % of the truth the user set; the
   }
   await page.locator('#ident').screenshot({ path: `${ART}ident.png` });
   await page.click('#ident-use');
-  await page.waitForFunction(() => /identified nominal/.test(document.querySelector('#file-msg')?.textContent || ''), null, { timeout: 15000 });
+  await page.waitForFunction(
+    () => /identified nominal/.test(document.querySelector('#file-msg')?.textContent || ''),
+    null,
+    { timeout: 15000 },
+  );
   const m2 = Number(await page.locator('#ident-table tr[data-param="m2"]').getAttribute('data-fit'));
   // The lab's experiment, saved, now has the fitted nominal.
   const [dl] = await Promise.all([page.waitForEvent('download'), page.click('#save-json')]);

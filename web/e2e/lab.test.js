@@ -30,11 +30,19 @@ function cli(args) {
 }
 
 async function shownMetrics(page) {
-  return page.$$eval('#metrics-table td[data-key]', (tds) => tds.map((td) => ({
-    twin: td.dataset.twin, key: td.dataset.key, text: td.textContent, value: JSON.parse(td.dataset.value), scale: Number(td.dataset.scale),
-  })));
+  return page.$$eval('#metrics-table td[data-key]', (tds) =>
+    tds.map((td) => ({
+      twin: td.dataset.twin,
+      key: td.dataset.key,
+      text: td.textContent,
+      value: JSON.parse(td.dataset.value),
+      scale: Number(td.dataset.scale),
+    })),
+  );
 }
-function pick(obj, key) { return key.split('.').reduce((o, k) => o[k], obj); }
+function pick(obj, key) {
+  return key.split('.').reduce((o, k) => o[k], obj);
+}
 function checkAgainstCli(shown, expected) {
   for (const m of shown) {
     assert.ok(expected[m.twin], `CLI result for ${m.twin}`);
@@ -65,7 +73,11 @@ test('fig4 runs to the end with the metrics of the CLI', async () => {
   checkAgainstCli(shown, expected);
   console.log(`# ${shown.length} metric cells equal the CLI's (sea run/compare fig4 --json)`);
   // step-response figures of the 0.32 rad step at 5 s (PRC reaches it; DFC is held off by friction)
-  const fig = await page.$$eval('#metrics-table tr', (rs) => rs.filter((r) => /rise time|overshoot|settling/.test(r.cells[0].textContent)).map((r) => [...r.cells].map((c) => c.textContent)));
+  const fig = await page.$$eval('#metrics-table tr', (rs) =>
+    rs
+      .filter((r) => /rise time|overshoot|settling/.test(r.cells[0].textContent))
+      .map((r) => [...r.cells].map((c) => c.textContent)),
+  );
   assert.equal(fig.length, 3, JSON.stringify(fig));
   const rise = Number(fig[0][1]);
   assert.ok(rise > 0.05 && rise < 1, `PRC rise time ${rise} s`);
@@ -99,7 +111,11 @@ test('dragging the link pushes it and q2 moves', async () => {
   await page.mouse.down();
   for (let i = 1; i <= 10; i++) await page.mouse.move(box.x + tip.x + 12 * i, box.y + tip.y + 2 * i);
   // the held pointer keeps pushing: wait until the link has moved (bounded), then look
-  await page.waitForFunction((b) => Number(document.getElementById('q2-readout').dataset.value) - b > 0.02, before, { timeout: 30000 }).catch(() => {});
+  await page
+    .waitForFunction((b) => Number(document.getElementById('q2-readout').dataset.value) - b > 0.02, before, {
+      timeout: 30000,
+    })
+    .catch(() => {});
   const during = await q2(page);
   await page.screenshot({ path: `${ART}drag.png` });
   await page.mouse.up();
@@ -109,24 +125,35 @@ test('dragging the link pushes it and q2 moves', async () => {
   await page.focus('#sea');
   const k0 = await q2(page);
   for (let i = 0; i < 4; i++) await page.keyboard.press('ArrowLeft');
-  await page.waitForFunction((k0) => Math.abs(Number(document.getElementById('q2-readout').dataset.value) - k0) > 0.005, k0, { timeout: 30000 }).catch(() => {});
+  await page
+    .waitForFunction((k0) => Math.abs(Number(document.getElementById('q2-readout').dataset.value) - k0) > 0.005, k0, {
+      timeout: 30000,
+    })
+    .catch(() => {});
   assert.ok(Math.abs((await q2(page)) - k0) > 0.005, `arrow keys push the link (${(await q2(page)) - k0} rad)`);
   await page.close();
 });
 
 test('a shared URL brings the same settings and the same run back', async () => {
   const page = await open('#s=fig6-1hz&speed=max');
-  await page.fill('#c-g', '500'); await page.press('#c-g', 'Enter');
-  await page.fill('#c-poles', '-80, -80, -90, -90'); await page.press('#c-poles', 'Enter');
-  await page.fill('#c-amp', '0.1'); await page.press('#c-amp', 'Enter');
-  await page.fill('#c-freq', '2'); await page.press('#c-freq', 'Enter');
+  await page.fill('#c-g', '500');
+  await page.press('#c-g', 'Enter');
+  await page.fill('#c-poles', '-80, -80, -90, -90');
+  await page.press('#c-poles', 'Enter');
+  await page.fill('#c-amp', '0.1');
+  await page.press('#c-amp', 'Enter');
+  await page.fill('#c-freq', '2');
+  await page.press('#c-freq', 'Enter');
   await page.selectOption('#c-law', 'prc');
-  await page.fill('#c-dur', '10'); await page.press('#c-dur', 'Enter');
-  await page.fill('#c-m2x', '1.3'); await page.press('#c-m2x', 'Enter');
+  await page.fill('#c-dur', '10');
+  await page.press('#c-dur', 'Enter');
+  await page.fill('#c-m2x', '1.3');
+  await page.press('#c-m2x', 'Enter');
   await page.click('#restart');
   await waitDone(page);
   const shared = page.url();
-  for (const s of ['g=500', 'poles=', 'amp=0.1', 'freq=2', 'law=prc', 'dur=10', 'm2x=1.3', 'speed=max']) assert.ok(shared.includes(s), `${s} in ${shared}`);
+  for (const s of ['g=500', 'poles=', 'amp=0.1', 'freq=2', 'law=prc', 'dur=10', 'm2x=1.3', 'speed=max'])
+    assert.ok(shared.includes(s), `${s} in ${shared}`);
   const metricsA = await page.textContent('#metrics-json');
   await page.close();
 
@@ -174,8 +201,13 @@ test('CSV download has the telemetry header and one row per sample', async () =>
   const saved = JSON.parse(readFileSync(await dl.path(), 'utf8'));
   assert.equal(saved.name, 'fig4');
   assert.equal(saved.duration_s, 2);
-  saved.name = 'mine'; saved.controller.dob_bandwidth_rad_s = 321;
-  await page.setInputFiles('#load-json', { name: 'mine.json', mimeType: 'application/json', buffer: Buffer.from(JSON.stringify(saved)) });
+  saved.name = 'mine';
+  saved.controller.dob_bandwidth_rad_s = 321;
+  await page.setInputFiles('#load-json', {
+    name: 'mine.json',
+    mimeType: 'application/json',
+    buffer: Buffer.from(JSON.stringify(saved)),
+  });
   await page.waitForFunction(() => document.getElementById('c-g').value === '321');
   assert.match(await page.textContent('#file-msg'), /loaded mine\.json/);
   // a loaded file travels inline in the link
@@ -186,7 +218,11 @@ test('CSV download has the telemetry header and one row per sample', async () =>
   assert.match(await p2.textContent('#caption'), /mine/);
   await p2.close();
   const bad = { ...saved, controller: { ...saved.controller, poles: [-1, -2, 50, -3] } };
-  await page.setInputFiles('#load-json', { name: 'bad.json', mimeType: 'application/json', buffer: Buffer.from(JSON.stringify(bad)) });
+  await page.setInputFiles('#load-json', {
+    name: 'bad.json',
+    mimeType: 'application/json',
+    buffer: Buffer.from(JSON.stringify(bad)),
+  });
   await page.waitForFunction(() => document.getElementById('file-msg').classList.contains('error'));
   assert.match(await page.textContent('#file-msg'), /controller\.poles\[2\]/);
   await page.close();
@@ -194,21 +230,26 @@ test('CSV download has the telemetry header and one row per sample', async () =>
 
 test('invalid input is refused next to the field; an unstable bandwidth needs "run anyway"', async () => {
   const page = await open('#s=fig4');
-  await page.fill('#c-poles', '-100, -100, 50, -100'); await page.press('#c-poles', 'Enter');
+  await page.fill('#c-poles', '-100, -100, 50, -100');
+  await page.press('#c-poles', 'Enter');
   assert.match(await page.textContent('#e-poles'), /negative/);
   assert.equal(await page.getAttribute('#c-poles', 'aria-invalid'), 'true');
-  await page.fill('#c-g', 'abc'); await page.press('#c-g', 'Enter');
+  await page.fill('#c-g', 'abc');
+  await page.press('#c-g', 'Enter');
   assert.match(await page.textContent('#e-g'), /number/);
-  await page.fill('#c-g', 'NaN'); await page.press('#c-g', 'Enter');
+  await page.fill('#c-g', 'NaN');
+  await page.press('#c-g', 'Enter');
   assert.match(await page.textContent('#e-g'), /finite|number/);
-  await page.fill('#c-dur', '-3'); await page.press('#c-dur', 'Enter');
+  await page.fill('#c-dur', '-3');
+  await page.press('#c-dur', 'Enter');
   assert.match(await page.textContent('#e-dur'), /positive/);
   assert.ok(!page.url().includes('dur=-3'), 'refused values do not reach the URL');
   // Mid-run (issue 24): an unstable value is refused, the run goes on; "run anyway" applies it live.
   await page.waitForFunction(() => Number(document.querySelector('#clock').dataset.t) > 0.05, null, { timeout: 60000 });
   const runs = await page.getAttribute('body', 'data-runs');
   await page.selectOption('#c-obs', 'paper');
-  await page.fill('#c-g', '1500'); await page.press('#c-g', 'Enter');
+  await page.fill('#c-g', '1500');
+  await page.press('#c-g', 'Enter');
   assert.match(await page.textContent('#e-g'), /refused 1500: the sampled loop would be unstable/);
   assert.ok(await page.isVisible('#anyway-box'));
   assert.doesNotMatch(await page.textContent('#runstate'), /blocked/);
@@ -217,7 +258,9 @@ test('invalid input is refused next to the field; an unstable bandwidth needs "r
   await page.check('#c-anyway');
   await page.waitForSelector('#live-log li[data-key="g"]', { timeout: 60000 });
   await page.selectOption('#speed', 'max');
-  await page.waitForFunction(() => /diverged|done/.test(document.getElementById('runstate').textContent), null, { timeout: 60000 });
+  await page.waitForFunction(() => /diverged|done/.test(document.getElementById('runstate').textContent), null, {
+    timeout: 60000,
+  });
   await page.screenshot({ path: `${ART}unstable-run.png`, fullPage: true });
   await page.close();
 });
@@ -233,7 +276,9 @@ test('changing the bandwidth mid-run applies live: the run goes on, no restart',
   await page.waitForSelector('#live-log li[data-key="g"]', { timeout: 30000 });
   const at = Number(await page.locator('#live-log li').first().getAttribute('data-t'));
   assert.ok(at >= t1, `change applied at ${at} s, after ${t1} s (not at a restart)`);
-  await page.waitForFunction((at) => Number(document.querySelector('#clock').dataset.t) > at + 0.5, at, { timeout: 60000 }).catch(() => {});
+  await page
+    .waitForFunction((at) => Number(document.querySelector('#clock').dataset.t) > at + 0.5, at, { timeout: 60000 })
+    .catch(() => {});
   const t2 = await t();
   assert.ok(t2 > at + 0.5, `t keeps increasing after the change: ${at} -> ${t2}`);
   assert.equal(await page.evaluate(() => document.body.dataset.runs), runs, 'the run was not restarted');
@@ -267,11 +312,20 @@ test('works offline once loaded (service worker)', async () => {
   await page.waitForSelector('body[data-ready="1"]');
   await page.evaluate(() => navigator.serviceWorker.ready);
   // wait until the worker has cached every core file (its install step), not for a fixed time
-  await page.waitForFunction(async () => {
-    const keys = await caches.keys(); if (!keys.length) return false;
-    const c = await caches.open(keys[0]);
-    return (await Promise.all(['index.html', 'app.js', 'pkg/sea_wasm_bg.wasm', 'pkg-tools/sea_wasm_bg.wasm'].map((f) => c.match(f)))).every(Boolean);
-  }, null, { timeout: 30000, polling: 100 });
+  await page.waitForFunction(
+    async () => {
+      const keys = await caches.keys();
+      if (!keys.length) return false;
+      const c = await caches.open(keys[0]);
+      return (
+        await Promise.all(
+          ['index.html', 'app.js', 'pkg/sea_wasm_bg.wasm', 'pkg-tools/sea_wasm_bg.wasm'].map((f) => c.match(f)),
+        )
+      ).every(Boolean);
+    },
+    null,
+    { timeout: 30000, polling: 100 },
+  );
   await ctx.setOffline(true);
   await page.reload();
   await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
@@ -292,8 +346,11 @@ test('bad values in a shared link are named on the page and beside their fields,
   assert.match(await page.textContent('#e-g'), /link.*refused/);
   await page.screenshot({ path: `${ART}bad-link.png` });
   // the user sets g: its note goes, the other stays; dismissing removes the message
-  await page.fill('#c-g', '200'); await page.press('#c-g', 'Enter');
-  await page.waitForFunction(() => !/refused/.test(document.getElementById('e-g').textContent), null, { timeout: 30000 });
+  await page.fill('#c-g', '200');
+  await page.press('#c-g', 'Enter');
+  await page.waitForFunction(() => !/refused/.test(document.getElementById('e-g').textContent), null, {
+    timeout: 30000,
+  });
   assert.match(await page.textContent('#e-poles'), /refused/);
   await page.click('#link-msg-close');
   assert.ok(!(await page.isVisible('#link-msg')));
@@ -317,12 +374,16 @@ test('overlay: the previous run stays on the track plot, grey, under the next on
   const page = await open('#s=fig4&dur=6&speed=max');
   await waitDone(page);
   await page.check('#overlay');
-  await page.fill('#c-g', '100'); await page.press('#c-g', 'Enter'); // a finished run: restarts
+  await page.fill('#c-g', '100');
+  await page.press('#c-g', 'Enter'); // a finished run: restarts
   await waitDone(page);
   assert.match(await page.textContent('#plot-track .u-legend'), /previous run \(q2 PRC\)/);
   await page.screenshot({ path: `${ART}overlay.png` });
   // a plot saved as PNG
-  const [dl] = await Promise.all([page.waitForEvent('download', { timeout: 30000 }), page.click('#plot-track .plot-png')]);
+  const [dl] = await Promise.all([
+    page.waitForEvent('download', { timeout: 30000 }),
+    page.click('#plot-track .plot-png'),
+  ]);
   assert.equal(dl.suggestedFilename(), 'sea-lab-track.png');
   const png = readFileSync(await dl.path());
   assert.deepEqual([...png.subarray(1, 4)].map((c) => String.fromCharCode(c)).join(''), 'PNG');
@@ -337,13 +398,23 @@ test('wasm memory stays under the stated bound: fig4 then free play at max speed
   // did not fit in the hole fig4's left, and the memory grew to 68.9 MiB)
   const page = await open('#s=fig4&speed=max');
   const bytes = () => page.evaluate(() => window.seaLab.wasmBytes());
-  await page.waitForFunction(() => Number(document.querySelector('#clock').dataset.t) > 1, null, { timeout: 60000, polling: 100 });
+  await page.waitForFunction(() => Number(document.querySelector('#clock').dataset.t) > 1, null, {
+    timeout: 60000,
+    polling: 100,
+  });
   const at = [['fig4', await bytes()]];
   await page.click('#free-play');
-  await page.waitForFunction(() => /free=1/.test(location.hash) && document.getElementById('runstate').textContent === 'free play', null, { timeout: 60000 });
+  await page.waitForFunction(
+    () => /free=1/.test(location.hash) && document.getElementById('runstate').textContent === 'free play',
+    null,
+    { timeout: 60000 },
+  );
   assert.equal(await page.inputValue('#speed'), 'max');
   // 150 s of free play of two twins: far more than the history holds (it is a bounded ring)
-  await page.waitForFunction(() => Number(document.querySelector('#clock').dataset.t) > 150, null, { timeout: 300000, polling: 500 });
+  await page.waitForFunction(() => Number(document.querySelector('#clock').dataset.t) > 150, null, {
+    timeout: 300000,
+    polling: 500,
+  });
   at.push(['150 s free play', await bytes()]);
   const [dl] = await Promise.all([page.waitForEvent('download', { timeout: 120000 }), page.click('#csv-prc')]);
   const text = readFileSync(await dl.path(), 'utf8');
@@ -352,16 +423,26 @@ test('wasm memory stays under the stated bound: fig4 then free play at max speed
   assert.ok(rows > 100000, `the CSV has the history (${rows} rows)`);
   for (const name of ['fig5', 'fig7', 'fig4']) {
     await page.click(`#exp-${name}`);
-    await page.waitForFunction(() => Number(document.querySelector('#clock').dataset.t) > 0.5, null, { timeout: 60000 });
+    await page.waitForFunction(() => Number(document.querySelector('#clock').dataset.t) > 0.5, null, {
+      timeout: 60000,
+    });
     at.push([name, await bytes()]);
   }
   await page.goto(url + '#s=fig5&law=sweep&speed=max');
   await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
   await waitDone(page);
   const [dl2] = await Promise.all([page.waitForEvent('download', { timeout: 120000 }), page.click('#csv-g700')]);
-  assert.equal(readFileSync(await dl2.path(), 'utf8').trimEnd().split('\n').length - 1, 50000, 'a sweep twin keeps its whole 25 s run');
+  assert.equal(
+    readFileSync(await dl2.path(), 'utf8')
+      .trimEnd()
+      .split('\n').length - 1,
+    50000,
+    'a sweep twin keeps its whole 25 s run',
+  );
   at.push(['fig5 sweep + CSV', await bytes()]);
-  console.log(`# wasm memory: ${at.map(([k, v]) => `${k} ${(v / 2 ** 20).toFixed(1)} MiB`).join(', ')} (bound ${WASM_BOUND / 2 ** 20} MiB)`);
+  console.log(
+    `# wasm memory: ${at.map(([k, v]) => `${k} ${(v / 2 ** 20).toFixed(1)} MiB`).join(', ')} (bound ${WASM_BOUND / 2 ** 20} MiB)`,
+  );
   for (const [k, v] of at) assert.ok(v <= WASM_BOUND, `${k}: ${v} bytes > ${WASM_BOUND}`);
   await page.close();
 });
@@ -375,8 +456,14 @@ test('every view fits a phone: simulation (fig4), sweep (fig5) with its table', 
   await waitNoHorizontalScroll(page, 'fig5 sweep with its metrics table on a phone');
   // the whole table can be reached: its box scrolls (or it fits)
   const t = await page.evaluate(() => {
-    const w = document.querySelector('#metrics .table-wrap'); const last = [...document.querySelectorAll('#metrics-table th')].pop();
-    return { wrap: w.clientWidth, scroll: w.scrollWidth, overflowX: getComputedStyle(w).overflowX, last: last.textContent };
+    const w = document.querySelector('#metrics .table-wrap');
+    const last = [...document.querySelectorAll('#metrics-table th')].pop();
+    return {
+      wrap: w.clientWidth,
+      scroll: w.scrollWidth,
+      overflowX: getComputedStyle(w).overflowX,
+      last: last.textContent,
+    };
   });
   assert.equal(t.last, 'G700');
   assert.ok(t.scroll <= t.wrap + 1 || t.overflowX === 'auto', `table reachable: ${JSON.stringify(t)}`);
@@ -385,7 +472,10 @@ test('every view fits a phone: simulation (fig4), sweep (fig5) with its table', 
 });
 
 test('accessibility (axe-core): no critical or serious violations, desktop and phone, sweep, help', async () => {
-  for (const [hash, vp] of [['#s=fig4&speed=max', undefined], ['#s=fig5&law=sweep&speed=max', { width: 390, height: 844 }]]) {
+  for (const [hash, vp] of [
+    ['#s=fig4&speed=max', undefined],
+    ['#s=fig5&law=sweep&speed=max', { width: 390, height: 844 }],
+  ]) {
     const page = await open(hash, vp);
     await waitDone(page);
     const v = await axeSerious(page);

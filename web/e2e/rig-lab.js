@@ -16,26 +16,51 @@ const SERVER = process.env.SEA_SERVER_BIN || `${ROOT}target/release/sea-server`;
 const GATEWAY = process.env.SEA_GATEWAY_BIN || `${ROOT}target/release/sea-gateway`;
 
 const procs = [];
-const killAll = () => { for (const p of procs) if (p.exitCode === null && p.signalCode === null) { try { p.kill('SIGKILL'); } catch { /* gone */ } } };
+const killAll = () => {
+  for (const p of procs)
+    if (p.exitCode === null && p.signalCode === null) {
+      try {
+        p.kill('SIGKILL');
+      } catch {
+        /* gone */
+      }
+    }
+};
 process.on('exit', killAll);
 
 function start(bin, args, env = {}) {
   const p = spawn(bin, args, { cwd: ROOT, env: { ...process.env, ...env }, stdio: ['ignore', 'pipe', 'pipe'] });
   procs.push(p);
-  p.out = ''; p.err = '';
-  p.stdout.on('data', (d) => { p.out += d; });
-  p.stderr.on('data', (d) => { p.err += d; });
+  p.out = '';
+  p.err = '';
+  p.stdout.on('data', (d) => {
+    p.out += d;
+  });
+  p.stderr.on('data', (d) => {
+    p.err += d;
+  });
   return p;
 }
 
 /** Resolves with the first match of `re` in the process's stdout, or rejects after `ms`. */
 function waitOutput(p, re, ms) {
   return new Promise((resolve, reject) => {
-    const timer = setTimeout(() => { clearInterval(iv); reject(new Error(`timeout waiting for ${re} (stdout: ${p.out}, stderr: ${p.err})`)); }, ms);
+    const timer = setTimeout(() => {
+      clearInterval(iv);
+      reject(new Error(`timeout waiting for ${re} (stdout: ${p.out}, stderr: ${p.err})`));
+    }, ms);
     const iv = setInterval(() => {
       const m = p.out.match(re);
-      if (m) { clearTimeout(timer); clearInterval(iv); resolve(m); }
-      if (p.exitCode !== null) { clearTimeout(timer); clearInterval(iv); reject(new Error(`exited ${p.exitCode}: ${p.err}`)); }
+      if (m) {
+        clearTimeout(timer);
+        clearInterval(iv);
+        resolve(m);
+      }
+      if (p.exitCode !== null) {
+        clearTimeout(timer);
+        clearInterval(iv);
+        reject(new Error(`exited ${p.exitCode}: ${p.err}`));
+      }
     }, 20);
   });
 }
@@ -54,7 +79,8 @@ async function stop(p) {
  * collects console errors and warnings, page errors and HTTP errors of every opened page.
  */
 export async function startLab(gatewayArgs = []) {
-  for (const b of [SERVER, GATEWAY]) assert.ok(existsSync(b), `${b} missing: cargo build --release -p sea-cli -p sea-server -p sea-gateway --bins`);
+  for (const b of [SERVER, GATEWAY])
+    assert.ok(existsSync(b), `${b} missing: cargo build --release -p sea-cli -p sea-server -p sea-gateway --bins`);
   const token = randomBytes(16).toString('hex');
   const gatewayToken = randomBytes(16).toString('hex'); // sea-server requires one by default
   const runsDir = mkdtempSync(join(tmpdir(), 'sea-rig-e2e-'));
@@ -64,18 +90,43 @@ export async function startLab(gatewayArgs = []) {
   // default the supervisor may wake first and fault `stale_measurement` although nothing was
   // lost. A lost gateway is still seen at once (its connection closes).
   const stale = gatewayArgs.includes('--lockstep') ? ['--stale-ms', '30000'] : [];
-  const srv = start(SERVER, ['--addr', '127.0.0.1:0', '--web-dir', 'web/dist', '--runs-dir', runsDir, '--quiet', ...stale], { SEA_OPERATOR_TOKEN: token, SEA_GATEWAY_TOKEN: gatewayToken });
+  const srv = start(
+    SERVER,
+    ['--addr', '127.0.0.1:0', '--web-dir', 'web/dist', '--runs-dir', runsDir, '--quiet', ...stale],
+    { SEA_OPERATOR_TOKEN: token, SEA_GATEWAY_TOKEN: gatewayToken },
+  );
   const m = await waitOutput(srv, /listening on (http:\/\/127\.0\.0\.1:\d+)\//, 15000);
   const url = `${m[1]}/`;
-  start(GATEWAY, ['--sim', '--experiment', 'fig4', ...gatewayArgs, '--server', `${url.replace('http', 'ws')}ws/gateway`, '--no-reconnect'], { SEA_GATEWAY_TOKEN: gatewayToken });
+  start(
+    GATEWAY,
+    [
+      '--sim',
+      '--experiment',
+      'fig4',
+      ...gatewayArgs,
+      '--server',
+      `${url.replace('http', 'ws')}ws/gateway`,
+      '--no-reconnect',
+    ],
+    { SEA_GATEWAY_TOKEN: gatewayToken },
+  );
   const browser = await launch();
   const problems = [];
   return {
-    url, token, browser, problems,
+    url,
+    token,
+    browser,
+    problems,
     async open(hash) {
       const page = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
       // A Content-Security-Policy violation (sea-server sends a CSP) is a failure, reported as a console error.
-      await page.addInitScript(() => document.addEventListener('securitypolicyviolation', (e) => console.error(`CSP violation: ${e.violatedDirective} blocked ${e.blockedURI || 'inline'} (${e.sourceFile}:${e.lineNumber})`)));
+      await page.addInitScript(() =>
+        document.addEventListener('securitypolicyviolation', (e) =>
+          console.error(
+            `CSP violation: ${e.violatedDirective} blocked ${e.blockedURI || 'inline'} (${e.sourceFile}:${e.lineNumber})`,
+          ),
+        ),
+      );
       watchProblems(page, problems, { http: true, probe: false });
       await page.goto(url + hash);
       await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
@@ -90,8 +141,13 @@ export async function startLab(gatewayArgs = []) {
       await page.fill('#rig-name', name);
       await page.fill('#rig-token', token);
       await page.click('#rig-connect');
-      await page.waitForFunction(() => /operator/.test(document.getElementById('rig-role').textContent), null, { timeout: 20000 });
-      const ok = (c) => page.waitForFunction((c) => /^ok/.test(document.getElementById(`rig-err-${c}`).textContent), c, { timeout: 20000 });
+      await page.waitForFunction(() => /operator/.test(document.getElementById('rig-role').textContent), null, {
+        timeout: 20000,
+      });
+      const ok = (c) =>
+        page.waitForFunction((c) => /^ok/.test(document.getElementById(`rig-err-${c}`).textContent), c, {
+          timeout: 20000,
+        });
       for (const c of ['acquire', 'arm', 'enable']) {
         await page.waitForFunction((c) => !document.getElementById(`rig-${c}`).disabled, c, { timeout: 20000 });
         await page.click(`#rig-${c}`);

@@ -8,8 +8,16 @@ const num = (s) => {
   if (!Number.isFinite(v)) throw new Error(`not a finite number: ${t}`);
   return v;
 };
-const pos = (s) => { const v = num(s); if (!(v > 0)) throw new Error('must be positive'); return v; };
-const nonneg = (s) => { const v = num(s); if (v < 0) throw new Error('must not be negative'); return v; };
+const pos = (s) => {
+  const v = num(s);
+  if (!(v > 0)) throw new Error('must be positive');
+  return v;
+};
+const nonneg = (s) => {
+  const v = num(s);
+  if (v < 0) throw new Error('must not be negative');
+  return v;
+};
 const int = (s) => {
   const v = nonneg(s);
   if (!Number.isInteger(v) || v > 4294967295) throw new Error('must be a whole number of counts');
@@ -45,7 +53,9 @@ function fmtPole(p) {
   return `${g(p.re)}${p.im < 0 ? '-' : '+'}${g(Math.abs(p.im))}j`;
 }
 
-function friction(e, side) { return e.plant[side] ?? (e.plant[side] = {}); }
+function friction(e, side) {
+  return e.plant[side] ?? (e.plant[side] = {});
+}
 function setCoulomb(e, side, mnm) {
   const f = friction(e, side);
   const c = mnm * 1e-3;
@@ -63,14 +73,27 @@ function defaultReference(kind, e, old) {
   const amp = old && old.amplitude !== undefined ? old.amplitude : force ? 0.005 : 0.32;
   const t0 = old && old.t0_s !== undefined ? old.t0_s : 1;
   switch (kind) {
-    case 'step': return { kind, t0_s: t0, amplitude: amp, prefilter_rad_s: 20 };
-    case 'sine': return { kind, t0_s: t0, amplitude: amp / 2, frequency_hz: 1, offset: 0, fade_in_s: 0.5 };
-    case 'constant': return { kind, value: amp };
+    case 'step':
+      return { kind, t0_s: t0, amplitude: amp, prefilter_rad_s: 20 };
+    case 'sine':
+      return { kind, t0_s: t0, amplitude: amp / 2, frequency_hz: 1, offset: 0, fade_in_s: 0.5 };
+    case 'constant':
+      return { kind, value: amp };
     case 'staircase': {
       const a = force ? 0.005 : 0.16;
-      return { kind, steps: [[1, a], [3, 2 * a], [5, a], [7, 0]], prefilter_rad_s: 40 };
+      return {
+        kind,
+        steps: [
+          [1, a],
+          [3, 2 * a],
+          [5, a],
+          [7, 0],
+        ],
+        prefilter_rad_s: 40,
+      };
     }
-    default: throw new Error(`unknown reference type ${kind}`);
+    default:
+      throw new Error(`unknown reference type ${kind}`);
   }
 }
 
@@ -80,86 +103,237 @@ function defaultReference(kind, e, old) {
  * `lab` holds page-only options: {compare}.
  */
 export const CONTROLS = [
-  { key: 'law', get: (e, lab) => (lab.sweep ? 'sweep' : lab.compare ? 'compare' : e.controller.law),
+  {
+    key: 'law',
+    get: (e, lab) => (lab.sweep ? 'sweep' : lab.compare ? 'compare' : e.controller.law),
     set: (e, v, lab) => {
       if (!['compare', 'prc', 'dfc', 'sweep'].includes(v)) throw new Error('compare, prc, dfc or sweep');
-      if (v === 'sweep' && !(e.sweep?.dob_bandwidths_rad_s?.length)) throw new Error('this experiment has no bandwidth sweep');
+      if (v === 'sweep' && !e.sweep?.dob_bandwidths_rad_s?.length)
+        throw new Error('this experiment has no bandwidth sweep');
       lab.compare = v === 'compare';
       lab.sweep = v === 'sweep';
       e.controller.law = v === 'dfc' ? 'dfc' : 'prc';
-    } },
-  { key: 'mode', get: (e) => e.controller.mode,
+    },
+  },
+  {
+    key: 'mode',
+    get: (e) => e.controller.mode,
     set: (e, v) => {
       if (!['position', 'force'].includes(v)) throw new Error('position or force');
       // A reference in rad means nothing in N m: start from the default step of the new mode.
-      if (v !== e.controller.mode) { e.controller.mode = v; e.reference = defaultReference('step', e, null); }
-    } },
-  { key: 'poles', get: (e) => e.controller.poles.map(fmtPole).join(', '),
+      if (v !== e.controller.mode) {
+        e.controller.mode = v;
+        e.reference = defaultReference('step', e, null);
+      }
+    },
+  },
+  {
+    key: 'poles',
+    get: (e) => e.controller.poles.map(fmtPole).join(', '),
     set: (e, v) => {
       const p = v.split(',').map(parsePole);
       if (p.length !== 4) throw new Error(`four poles are needed, got ${p.length}`);
       e.controller.poles = p;
-    } },
-  { key: 'design', get: (e) => e.controller.gain_design ?? 'continuous',
-    set: (e, v) => { if (!['continuous', 'discrete'].includes(v)) throw new Error('continuous or discrete'); e.controller.gain_design = v; } },
-  { key: 'obs', get: (e) => e.controller.observer ?? 'digital',
-    set: (e, v) => { if (!['digital', 'paper'].includes(v)) throw new Error('digital or paper'); e.controller.observer = v; } },
-  { key: 'g', get: (e) => g(e.controller.dob_bandwidth_rad_s), set: (e, v) => { e.controller.dob_bandwidth_rad_s = pos(v); } },
-  { key: 'vel', get: (e) => { const v = e.controller.velocity; return !v || v.kind === 'measured' ? '0' : g(v.bandwidth_rad_s); },
+    },
+  },
+  {
+    key: 'design',
+    get: (e) => e.controller.gain_design ?? 'continuous',
+    set: (e, v) => {
+      if (!['continuous', 'discrete'].includes(v)) throw new Error('continuous or discrete');
+      e.controller.gain_design = v;
+    },
+  },
+  {
+    key: 'obs',
+    get: (e) => e.controller.observer ?? 'digital',
+    set: (e, v) => {
+      if (!['digital', 'paper'].includes(v)) throw new Error('digital or paper');
+      e.controller.observer = v;
+    },
+  },
+  {
+    key: 'g',
+    get: (e) => g(e.controller.dob_bandwidth_rad_s),
+    set: (e, v) => {
+      e.controller.dob_bandwidth_rad_s = pos(v);
+    },
+  },
+  {
+    key: 'vel',
+    get: (e) => {
+      const v = e.controller.velocity;
+      return !v || v.kind === 'measured' ? '0' : g(v.bandwidth_rad_s);
+    },
     set: (e, v) => {
       const b = nonneg(v);
       e.controller.velocity = b === 0 ? { kind: 'measured' } : { kind: 'filtered_difference', bandwidth_rad_s: b };
-    } },
-  { key: 'tlim', get: (e) => g(e.controller.torque_limit_nm * 1e3), set: (e, v) => { e.controller.torque_limit_nm = pos(v) * 1e-3; } },
-  { key: 'ref', get: (e) => e.reference.kind,
-    set: (e, v) => { if (v !== e.reference.kind) e.reference = defaultReference(v, e, e.reference); } },
-  { key: 'amp', get: (e) => { const r = e.reference; const u = refUnit(e).f; return r.kind === 'constant' ? g(r.value * u) : r.amplitude !== undefined ? g(r.amplitude * u) : ''; },
+    },
+  },
+  {
+    key: 'tlim',
+    get: (e) => g(e.controller.torque_limit_nm * 1e3),
     set: (e, v) => {
-      const r = e.reference; const a = num(v) / refUnit(e).f;
-      if (r.kind === 'constant') r.value = a; else if (r.amplitude !== undefined) r.amplitude = a; else throw new Error(`no amplitude for a ${r.kind} reference`);
-    } },
-  { key: 'freq', get: (e) => (e.reference.frequency_hz !== undefined ? g(e.reference.frequency_hz) : ''),
-    set: (e, v) => { if (e.reference.kind !== 'sine') throw new Error('only for a sine'); e.reference.frequency_hz = pos(v); } },
-  { key: 'offset', get: (e) => (e.reference.kind === 'sine' ? g((e.reference.offset ?? 0) * refUnit(e).f) : ''),
-    set: (e, v) => { if (e.reference.kind !== 'sine') throw new Error('only for a sine'); e.reference.offset = num(v) / refUnit(e).f; } },
-  { key: 't0', get: (e) => (e.reference.t0_s !== undefined ? g(e.reference.t0_s) : ''),
-    set: (e, v) => { if (e.reference.t0_s === undefined) throw new Error(`no start time for a ${e.reference.kind} reference`); e.reference.t0_s = nonneg(v); } },
-  { key: 'steps', get: (e) => (e.reference.kind === 'staircase' ? e.reference.steps.map(([t, l]) => `${g(t)}:${g(l * refUnit(e).f)}`).join(', ') : ''),
+      e.controller.torque_limit_nm = pos(v) * 1e-3;
+    },
+  },
+  {
+    key: 'ref',
+    get: (e) => e.reference.kind,
+    set: (e, v) => {
+      if (v !== e.reference.kind) e.reference = defaultReference(v, e, e.reference);
+    },
+  },
+  {
+    key: 'amp',
+    get: (e) => {
+      const r = e.reference;
+      const u = refUnit(e).f;
+      return r.kind === 'constant' ? g(r.value * u) : r.amplitude !== undefined ? g(r.amplitude * u) : '';
+    },
+    set: (e, v) => {
+      const r = e.reference;
+      const a = num(v) / refUnit(e).f;
+      if (r.kind === 'constant') r.value = a;
+      else if (r.amplitude !== undefined) r.amplitude = a;
+      else throw new Error(`no amplitude for a ${r.kind} reference`);
+    },
+  },
+  {
+    key: 'freq',
+    get: (e) => (e.reference.frequency_hz !== undefined ? g(e.reference.frequency_hz) : ''),
+    set: (e, v) => {
+      if (e.reference.kind !== 'sine') throw new Error('only for a sine');
+      e.reference.frequency_hz = pos(v);
+    },
+  },
+  {
+    key: 'offset',
+    get: (e) => (e.reference.kind === 'sine' ? g((e.reference.offset ?? 0) * refUnit(e).f) : ''),
+    set: (e, v) => {
+      if (e.reference.kind !== 'sine') throw new Error('only for a sine');
+      e.reference.offset = num(v) / refUnit(e).f;
+    },
+  },
+  {
+    key: 't0',
+    get: (e) => (e.reference.t0_s !== undefined ? g(e.reference.t0_s) : ''),
+    set: (e, v) => {
+      if (e.reference.t0_s === undefined) throw new Error(`no start time for a ${e.reference.kind} reference`);
+      e.reference.t0_s = nonneg(v);
+    },
+  },
+  {
+    key: 'steps',
+    get: (e) =>
+      e.reference.kind === 'staircase'
+        ? e.reference.steps.map(([t, l]) => `${g(t)}:${g(l * refUnit(e).f)}`).join(', ')
+        : '',
     set: (e, v) => {
       if (e.reference.kind !== 'staircase') throw new Error('only for a staircase');
       const u = refUnit(e).f;
-      const steps = v.split(',').filter((s) => s.trim() !== '').map((s) => {
-        const [t, l] = s.split(':');
-        if (l === undefined) throw new Error(`write each step as time:level, got "${s.trim()}"`);
-        return [nonneg(t), num(l) / u];
-      });
-      for (let i = 1; i < steps.length; i++) if (!(steps[i][0] > steps[i - 1][0])) throw new Error('step times must increase');
+      const steps = v
+        .split(',')
+        .filter((s) => s.trim() !== '')
+        .map((s) => {
+          const [t, l] = s.split(':');
+          if (l === undefined) throw new Error(`write each step as time:level, got "${s.trim()}"`);
+          return [nonneg(t), num(l) / u];
+        });
+      for (let i = 1; i < steps.length; i++)
+        if (!(steps[i][0] > steps[i - 1][0])) throw new Error('step times must increase');
       e.reference.steps = steps;
-    } },
-  { key: 'pre', get: (e) => (e.reference.prefilter_rad_s !== undefined ? g(e.reference.prefilter_rad_s) : ''),
-    set: (e, v) => { if (e.reference.prefilter_rad_s === undefined) throw new Error('no prefilter for this reference'); e.reference.prefilter_rad_s = pos(v); } },
-  { key: 'dur', get: (e) => g(e.duration_s),
-    set: (e, v) => { const d = pos(v); if (d > 3600) throw new Error('at most 3600 s'); e.duration_s = d; } },
-  { key: 'm1x', get: (e) => g(e.plant.params.m1 / e.nominal.m1), set: (e, v) => { e.plant.params.m1 = pos(v) * e.nominal.m1; } },
-  { key: 'm2x', get: (e) => g(e.plant.params.m2 / e.nominal.m2), set: (e, v) => { e.plant.params.m2 = pos(v) * e.nominal.m2; } },
-  { key: 'kx', get: (e) => g(e.plant.params.k / e.nominal.k), set: (e, v) => { e.plant.params.k = pos(v) * e.nominal.k; } },
-  { key: 'fm', get: (e) => g((e.plant.motor_friction?.coulomb_nm ?? 0) * 1e3), set: (e, v) => setCoulomb(e, 'motor_friction', nonneg(v)) },
-  { key: 'fl', get: (e) => g((e.plant.link_friction?.coulomb_nm ?? 0) * 1e3), set: (e, v) => setCoulomb(e, 'link_friction', nonneg(v)) },
-  { key: 'enc1', get: (e) => String(e.plant.motor_counts_per_rev ?? 0), set: (e, v) => { e.plant.motor_counts_per_rev = int(v); } },
-  { key: 'enc2', get: (e) => String(e.plant.link_counts_per_rev ?? 0), set: (e, v) => { e.plant.link_counts_per_rev = int(v); } },
+    },
+  },
+  {
+    key: 'pre',
+    get: (e) => (e.reference.prefilter_rad_s !== undefined ? g(e.reference.prefilter_rad_s) : ''),
+    set: (e, v) => {
+      if (e.reference.prefilter_rad_s === undefined) throw new Error('no prefilter for this reference');
+      e.reference.prefilter_rad_s = pos(v);
+    },
+  },
+  {
+    key: 'dur',
+    get: (e) => g(e.duration_s),
+    set: (e, v) => {
+      const d = pos(v);
+      if (d > 3600) throw new Error('at most 3600 s');
+      e.duration_s = d;
+    },
+  },
+  {
+    key: 'm1x',
+    get: (e) => g(e.plant.params.m1 / e.nominal.m1),
+    set: (e, v) => {
+      e.plant.params.m1 = pos(v) * e.nominal.m1;
+    },
+  },
+  {
+    key: 'm2x',
+    get: (e) => g(e.plant.params.m2 / e.nominal.m2),
+    set: (e, v) => {
+      e.plant.params.m2 = pos(v) * e.nominal.m2;
+    },
+  },
+  {
+    key: 'kx',
+    get: (e) => g(e.plant.params.k / e.nominal.k),
+    set: (e, v) => {
+      e.plant.params.k = pos(v) * e.nominal.k;
+    },
+  },
+  {
+    key: 'fm',
+    get: (e) => g((e.plant.motor_friction?.coulomb_nm ?? 0) * 1e3),
+    set: (e, v) => setCoulomb(e, 'motor_friction', nonneg(v)),
+  },
+  {
+    key: 'fl',
+    get: (e) => g((e.plant.link_friction?.coulomb_nm ?? 0) * 1e3),
+    set: (e, v) => setCoulomb(e, 'link_friction', nonneg(v)),
+  },
+  {
+    key: 'enc1',
+    get: (e) => String(e.plant.motor_counts_per_rev ?? 0),
+    set: (e, v) => {
+      e.plant.motor_counts_per_rev = int(v);
+    },
+  },
+  {
+    key: 'enc2',
+    get: (e) => String(e.plant.link_counts_per_rev ?? 0),
+    set: (e, v) => {
+      e.plant.link_counts_per_rev = int(v);
+    },
+  },
 ];
 export const CONTROL = Object.fromEntries(CONTROLS.map((c) => [c.key, c]));
 
 /** Which control an error path from the loader belongs to (e.g. `controller.poles[2]` -> poles). */
 export function controlForPath(path) {
   const rules = [
-    [/^controller\.poles/, 'poles'], [/dob_bandwidth/, 'g'], [/^controller\.velocity/, 'vel'],
-    [/torque_limit/, 'tlim'], [/^controller\.mode/, 'mode'], [/^controller\.observer/, 'obs'],
-    [/^controller\.gain_design/, 'design'], [/^reference\.(amplitude|value)/, 'amp'],
-    [/^reference\.frequency/, 'freq'], [/^reference\.offset/, 'offset'], [/^reference\.t0/, 't0'],
-    [/^reference\.steps/, 'steps'], [/^reference\.prefilter/, 'pre'], [/^reference/, 'ref'],
-    [/^duration_s/, 'dur'], [/^plant\.params\.m1/, 'm1x'], [/^plant\.params\.m2/, 'm2x'], [/^plant\.params\.k/, 'kx'],
-    [/^plant\.motor_friction/, 'fm'], [/^plant\.link_friction/, 'fl'], [/^plant\.motor_counts/, 'enc1'],
+    [/^controller\.poles/, 'poles'],
+    [/dob_bandwidth/, 'g'],
+    [/^controller\.velocity/, 'vel'],
+    [/torque_limit/, 'tlim'],
+    [/^controller\.mode/, 'mode'],
+    [/^controller\.observer/, 'obs'],
+    [/^controller\.gain_design/, 'design'],
+    [/^reference\.(amplitude|value)/, 'amp'],
+    [/^reference\.frequency/, 'freq'],
+    [/^reference\.offset/, 'offset'],
+    [/^reference\.t0/, 't0'],
+    [/^reference\.steps/, 'steps'],
+    [/^reference\.prefilter/, 'pre'],
+    [/^reference/, 'ref'],
+    [/^duration_s/, 'dur'],
+    [/^plant\.params\.m1/, 'm1x'],
+    [/^plant\.params\.m2/, 'm2x'],
+    [/^plant\.params\.k/, 'kx'],
+    [/^plant\.motor_friction/, 'fm'],
+    [/^plant\.link_friction/, 'fl'],
+    [/^plant\.motor_counts/, 'enc1'],
     [/^plant\.link_counts/, 'enc2'],
   ];
   for (const [re, key] of rules) if (re.test(path)) return key;
@@ -186,7 +360,10 @@ function unb64url(s) {
 export function encodeState(st, baseExp, curExp, short = null) {
   const p = new URLSearchParams();
   const nom = st.base === 'custom' && short ? short(st.custom) : null;
-  if (nom) { p.set('s', nom.base); p.set('nom', nom.nom); } else if (st.base === 'custom') p.set('x', b64url(JSON.stringify(st.custom)));
+  if (nom) {
+    p.set('s', nom.base);
+    p.set('nom', nom.nom);
+  } else if (st.base === 'custom') p.set('x', b64url(JSON.stringify(st.custom)));
   else p.set('s', st.base);
   const baseLab = { compare: st.baseCompare, sweep: false };
   for (const c of CONTROLS) {
@@ -204,7 +381,11 @@ export function encodeState(st, baseExp, curExp, short = null) {
 /** JSON with sorted keys (two objects with the same content give the same text). */
 export function canonical(v) {
   if (Array.isArray(v)) return `[${v.map(canonical).join(',')}]`;
-  if (v && typeof v === 'object') return `{${Object.keys(v).sort().map((k) => `${JSON.stringify(k)}:${canonical(v[k])}`).join(',')}}`;
+  if (v && typeof v === 'object')
+    return `{${Object.keys(v)
+      .sort()
+      .map((k) => `${JSON.stringify(k)}:${canonical(v[k])}`)
+      .join(',')}}`;
   return JSON.stringify(v);
 }
 
@@ -218,14 +399,22 @@ export function canonical(v) {
 export function nominalLink(custom, rebuild) {
   if (!custom?.nominal || typeof custom.name !== 'string') return null;
   let sc;
-  try { sc = rebuild(custom.name, {}); } catch { return null; }
+  try {
+    sc = rebuild(custom.name, {});
+  } catch {
+    return null;
+  }
   if (!sc?.nominal) return null;
   const keys = Object.keys(custom.nominal);
   if (Object.keys(sc.nominal).some((k) => !keys.includes(k))) return null;
   const diff = keys.filter((k) => custom.nominal[k] !== sc.nominal[k]);
   if (!diff.length || diff.some((k) => !/^[a-z0-9_]+$/.test(k) || !Number.isFinite(custom.nominal[k]))) return null;
   const nom = diff.map((k) => `${k}:${custom.nominal[k]}`).join(',');
-  try { if (canonical(rebuild(custom.name, parseNominal(nom))) !== canonical(custom)) return null; } catch { return null; }
+  try {
+    if (canonical(rebuild(custom.name, parseNominal(nom))) !== canonical(custom)) return null;
+  } catch {
+    return null;
+  }
   return { base: custom.name, nom };
 }
 
@@ -235,7 +424,14 @@ export function parseNominal(text) {
   for (const part of text.split(',')) {
     const [k, v, extra] = part.split(':');
     const x = Number(v);
-    if (extra !== undefined || !/^[a-z0-9_]+$/.test(k || '') || v === undefined || v.trim() === '' || !Number.isFinite(x)) throw new Error(`the nominal model in the link (nom=) has a part "${part.slice(0, 40)}" that is not name:number`);
+    if (
+      extra !== undefined ||
+      !/^[a-z0-9_]+$/.test(k || '') ||
+      v === undefined ||
+      v.trim() === '' ||
+      !Number.isFinite(x)
+    )
+      throw new Error(`the nominal model in the link (nom=) has a part "${part.slice(0, 40)}" that is not name:number`);
     out[k] = x;
   }
   return out;
@@ -244,20 +440,40 @@ export function parseNominal(text) {
 /** Decodes a URL hash (without '#'). Returns {base, custom, overrides: [[key, value]], view, error (an unreadable experiment)}. */
 export function decodeState(hash) {
   const p = new URLSearchParams(hash);
-  const out = { base: p.get('s') || 'fig4', custom: null, overrides: [], free: p.get('free') === '1',
-    speed: p.get('speed') || '1', window: p.get('win') || null, anyway: p.get('anyway') === '1' };
+  const out = {
+    base: p.get('s') || 'fig4',
+    custom: null,
+    overrides: [],
+    free: p.get('free') === '1',
+    speed: p.get('speed') || '1',
+    window: p.get('win') || null,
+    anyway: p.get('anyway') === '1',
+  };
   if (p.has('x')) {
     out.base = 'custom';
     // A cut or mistyped link: say what is wrong with the experiment it carries, not the browser's
     // "Failed to execute 'atob'" or a JSON parser's offset.
     // The rest of the link (speed, window, ...) is still read; `error` says what was wrong.
     let text = null;
-    try { text = unb64url(p.get('x')); } catch { out.error = 'the experiment in the link (x=) is not valid base64url: was the link cut or changed?'; }
-    if (text != null) try { out.custom = JSON.parse(text); } catch { out.error = `the experiment in the link (x=, ${text.length} characters) is not complete JSON: was the link cut?`; }
+    try {
+      text = unb64url(p.get('x'));
+    } catch {
+      out.error = 'the experiment in the link (x=) is not valid base64url: was the link cut or changed?';
+    }
+    if (text != null)
+      try {
+        out.custom = JSON.parse(text);
+      } catch {
+        out.error = `the experiment in the link (x=, ${text.length} characters) is not complete JSON: was the link cut?`;
+      }
     if (out.error) out.base = 'fig4';
   }
   if (p.has('nom') && !p.has('x')) {
-    try { out.nominal = parseNominal(p.get('nom')); } catch (err) { out.nominalError = err.message; }
+    try {
+      out.nominal = parseNominal(p.get('nom'));
+    } catch (err) {
+      out.nominalError = err.message;
+    }
   }
   for (const c of CONTROLS) if (p.has(c.key)) out.overrides.push([c.key, p.get(c.key)]);
   return out;

@@ -12,21 +12,32 @@ const LABEL_GAP = 26; // viewBox units between two labels (later ones are left o
 
 /** Index of the locus point nearest `g` (log distance). */
 export function nearestPoint(locus, g) {
-  let best = 0; let d = Infinity;
-  locus.points.forEach((p, k) => { const dd = Math.abs(Math.log(p.g_rad_s / g)); if (dd < d) { d = dd; best = k; } });
+  let best = 0;
+  let d = Infinity;
+  locus.points.forEach((p, k) => {
+    const dd = Math.abs(Math.log(p.g_rad_s / g));
+    if (dd < d) {
+      d = dd;
+      best = k;
+    }
+  });
   return best;
 }
 
 /** The eigenvalues of locus point `k` that move with g ([re, im] list). */
 export function branchPoints(locus, k) {
-  const P = locus.points; const near = [P[k - 1], P[k + 1]].filter(Boolean);
-  return P[k].z.filter(([re, im]) => near.some((q) => Math.min(...q.z.map(([a, b]) => Math.hypot(a - re, b - im))) > MOVED));
+  const P = locus.points;
+  const near = [P[k - 1], P[k + 1]].filter(Boolean);
+  return P[k].z.filter(([re, im]) =>
+    near.some((q) => Math.min(...q.z.map(([a, b]) => Math.hypot(a - re, b - im))) > MOVED),
+  );
 }
 
 /** The readout's text of eigenvalue z = [re, im] at gain g: `g = .. rad/s: z = .., s = ..`. */
 export function readoutText(g, [re, im], ts) {
   const mag = Math.hypot(re, im);
-  const sr = Math.log(mag) / ts; const si = Math.atan2(im, re) / ts;
+  const sr = Math.log(mag) / ts;
+  const si = Math.atan2(im, re) / ts;
   const c = (a, b, u = '') => `${fmt(+a.toPrecision(4))} ${b < 0 ? '−' : '+'} ${fmt(+Math.abs(b).toPrecision(4))}j${u}`;
   return `g = ${fmt(+g.toPrecision(4))} rad/s: z = ${c(re, im)} (|z| = ${mag.toFixed(4)}${mag >= 1 ? ', outside the unit circle' : ''}), s = ln z / Ts = ${c(sr, si, ' rad/s')}`;
 }
@@ -37,12 +48,14 @@ export function drawLabels(A, locus, layer) {
   const inView = (re, im) => re >= A.x0 && re <= A.x1 && im >= A.y0 && im <= A.y1;
   for (const gm of MARK_G) {
     if (gm < locus.points[0].g_rad_s || gm > locus.points[locus.points.length - 1].g_rad_s) continue;
-    const k = nearestPoint(locus, gm); const g = locus.points[k].g_rad_s;
+    const k = nearestPoint(locus, gm);
+    const g = locus.points[k].g_rad_s;
     for (const [re, im] of branchPoints(locus, k)) {
       if (!inView(re, im)) continue;
       el('circle', { cx: A.X(re), cy: A.Y(im), r: 3.5, class: 'd-gmark', 'data-g': g }, layer);
       if (im < -1e-9) continue; // a conjugate pair is labelled once, on its upper half
-      const x = A.X(re) + 5; const y = A.Y(im) - 5;
+      const x = A.X(re) + 5;
+      const y = A.Y(im) - 5;
       if (placed.some(([px, py]) => Math.hypot(px - x, py - y) < LABEL_GAP)) continue;
       placed.push([x, y]);
       const t = el('text', { x, y, class: 'd-tick d-glabel', 'data-g': g }, layer);
@@ -56,13 +69,20 @@ export function drawLabels(A, locus, layer) {
  * locus is farther than `within` px.
  */
 export function pick(A, locus, ev, within = Infinity) {
-  const r = A.svg.getBoundingClientRect(); const sx = r.width / A.w; const sy = r.height / A.h;
-  const px = ev.clientX - r.left; const py = ev.clientY - r.top;
-  let best = null; let d = Infinity;
+  const r = A.svg.getBoundingClientRect();
+  const sx = r.width / A.w;
+  const sy = r.height / A.h;
+  const px = ev.clientX - r.left;
+  const py = ev.clientY - r.top;
+  let best = null;
+  let d = Infinity;
   for (const p of locus.points) {
     for (const z of p.z) {
       const dd = Math.hypot(A.X(z[0]) * sx - px, A.Y(z[1]) * sy - py);
-      if (dd < d) { d = dd; best = { g: p.g_rad_s, z, px: dd }; }
+      if (dd < d) {
+        d = dd;
+        best = { g: p.g_rad_s, z, px: dd };
+      }
     }
   }
   return best && best.px <= within ? best : null;
@@ -70,7 +90,8 @@ export function pick(A, locus, ev, within = Infinity) {
 
 /** The branch eigenvalue at g nearest the unit circle (what the keyboard's readout shows). */
 export function dominant(locus, g) {
-  const k = nearestPoint(locus, g); const b = branchPoints(locus, k);
+  const k = nearestPoint(locus, g);
+  const b = branchPoints(locus, k);
   const z = (b.length ? b : locus.points[k].z).reduce((a, q) => (Math.hypot(...q) > Math.hypot(...a) ? q : a));
   return { g: locus.points[k].g_rad_s, z };
 }

@@ -4,7 +4,8 @@
 // size on screen, whatever the viewBox and the width (and whenever either changes).
 /** Screen px per viewBox unit of `svg` (1 if unknown). */
 export function svgScale(svg) {
-  const vb = svg.viewBox?.baseVal; const w = svg.getBoundingClientRect().width;
+  const vb = svg.viewBox?.baseVal;
+  const w = svg.getBoundingClientRect().width;
   return vb && vb.width && w ? w / vb.width : 1;
 }
 /** Keeps `svg`'s text at its CSS size on screen; `onChange(k)` after a change of scale (e.g. to redraw targets). */

@@ -14,8 +14,12 @@ const START_TOL = 0.01; // rad: a link further than this from 0 is "not at the s
 // Commands with a button: [type, label, who may press it]. 'any' = any operator, 'holder' = the
 // operator holding control.
 const COMMANDS = [
-  ['acquire', 'Take control', 'any'], ['release', 'Release', 'holder'], ['arm', 'Arm', 'holder'],
-  ['enable', 'Enable', 'holder'], ['disable', 'Disable', 'holder'], ['reset', 'Reset fault', 'holder'],
+  ['acquire', 'Take control', 'any'],
+  ['release', 'Release', 'holder'],
+  ['arm', 'Arm', 'holder'],
+  ['enable', 'Enable', 'holder'],
+  ['disable', 'Disable', 'holder'],
+  ['reset', 'Reset fault', 'holder'],
   ['stop', 'STOP', 'any'],
 ];
 
@@ -25,20 +29,32 @@ const COMMANDS = [
  * the limits it enforces. Shown to everyone, before the operator arms.
  */
 function renderIdentity(g) {
-  const e = $('rig-identity'); if (!e) return;
+  const e = $('rig-identity');
+  if (!e) return;
   const r = g?.connected ? g.rig : null;
   e.dataset.session = g?.connected ? (g.session ?? '') : '';
   e.dataset.kind = r?.kind ?? '';
   e.dataset.authenticated = g?.connected ? String(!!g.authenticated) : '';
   e.dataset.firmware = r?.firmware ?? '';
-  if (!g?.connected) { e.textContent = '–'; e.className = ''; return; }
+  if (!g?.connected) {
+    e.textContent = '–';
+    e.className = '';
+    return;
+  }
   const since = g.connected_unix_ms ? new Date(g.connected_unix_ms).toISOString().slice(11, 19) + ' UTC' : '?';
   const parts = [
-    r ? `${r.name} (${r.kind === 'hardware' ? 'hardware' : 'simulated'}, ${r.firmware ? `firmware ${r.firmware}` : 'firmware not reported'})` : 'no hello yet',
-    `session ${g.session ?? '?'}`, `from ${g.peer ?? '?'}`,
-    g.authenticated ? 'gateway token ok' : 'NO gateway token', `since ${since}`,
+    r
+      ? `${r.name} (${r.kind === 'hardware' ? 'hardware' : 'simulated'}, ${r.firmware ? `firmware ${r.firmware}` : 'firmware not reported'})`
+      : 'no hello yet',
+    `session ${g.session ?? '?'}`,
+    `from ${g.peer ?? '?'}`,
+    g.authenticated ? 'gateway token ok' : 'NO gateway token',
+    `since ${since}`,
   ];
-  if (r) parts.push(`encoders ${r.motor_counts_per_rev}/${r.link_counts_per_rev} counts/rev, torque limit ${fmtNum(r.torque_limit_nm)} N m, watchdog ${fmtNum(r.watchdog_s * 1000)} ms`);
+  if (r)
+    parts.push(
+      `encoders ${r.motor_counts_per_rev}/${r.link_counts_per_rev} counts/rev, torque limit ${fmtNum(r.torque_limit_nm)} N m, watchdog ${fmtNum(r.watchdog_s * 1000)} ms`,
+    );
   e.textContent = parts.join(' · ');
   e.className = g.authenticated ? '' : 'bad';
 }
@@ -53,14 +69,26 @@ const modeLabel = (m) => RUN_MODES[m] ?? String(m ?? '–');
  * than one mode.
  */
 function renderRunMode(s) {
-  const el = $('rig-mode'); if (!el) return;
+  const el = $('rig-mode');
+  if (!el) return;
   const g = s?.gateway;
   const modes = g?.connected ? (g.run_modes ?? []) : [];
   const running = s?.run?.run_mode;
-  el.textContent = running ? `${modeLabel(running)} (this run)`
-    : modes.length ? `${modeLabel(g.default_run_mode)} by default${modes.length > 1 ? `; the rig also offers ${modes.filter((m) => m !== g.default_run_mode).map(modeLabel).join(', ')}` : ''}` : '–';
+  el.textContent = running
+    ? `${modeLabel(running)} (this run)`
+    : modes.length
+      ? `${modeLabel(g.default_run_mode)} by default${
+          modes.length > 1
+            ? `; the rig also offers ${modes
+                .filter((m) => m !== g.default_run_mode)
+                .map(modeLabel)
+                .join(', ')}`
+            : ''
+        }`
+      : '–';
   el.dataset.mode = running ?? g?.default_run_mode ?? '';
-  const box = $('rig-run-mode-box'); const sel = $('rig-run-mode');
+  const box = $('rig-run-mode-box');
+  const sel = $('rig-run-mode');
   if (!box || !sel) return;
   box.hidden = modes.length < 2;
   for (const o of sel.options) {
@@ -71,12 +99,15 @@ function renderRunMode(s) {
 
 /** The mode the operator picked for the next run, or undefined (the rig's default). */
 function chosenRunMode() {
-  const box = $('rig-run-mode-box'); const v = $('rig-run-mode')?.value;
+  const box = $('rig-run-mode-box');
+  const v = $('rig-run-mode')?.value;
   return box && !box.hidden && v ? v : undefined;
 }
 
 /** Milliseconds before reconnect attempt `n` (0, 1, ...): 0.5 s doubling up to 10 s. */
-export function backoff(n) { return Math.min(10000, 500 * 2 ** n); }
+export function backoff(n) {
+  return Math.min(10000, 500 * 2 ** n);
+}
 
 /**
  * What to do after a close the user did not ask for, from the close code and the reason (the
@@ -89,7 +120,8 @@ export function backoff(n) { return Math.min(10000, 500 * 2 ** n); }
  */
 export function closePlan(code, reason, hadToken) {
   const r = String(reason || '').toLowerCase();
-  if (/^\s*(version|hellorequired|malformed):/.test(r) || /\b(version|hello_required|malformed):/.test(r)) return 'none';
+  if (/^\s*(version|hellorequired|malformed):/.test(r) || /\b(version|hello_required|malformed):/.test(r))
+    return 'none';
   if (/unauthori[sz]ed|signed token|token (expired|revoked)/.test(r)) return hadToken ? 'viewer' : 'none';
   if (code === 1000 && !r.trim()) return 'none';
   return 'retry';
@@ -105,7 +137,9 @@ export async function detectServer() {
     if (!r.ok) return false;
     const h = await r.json();
     return h && h.ok === true && h.protocol === PROTOCOL;
-  } catch { return false; }
+  } catch {
+    return false;
+  }
 }
 
 /**
@@ -114,22 +148,54 @@ export async function detectServer() {
  */
 export class Rig {
   constructor({ Lab, FIELDS, NF, scenario = null }) {
-    this.Lab = Lab; this.FIELDS = FIELDS; this.NF = NF; this.scenario = scenario;
-    this.q1 = null; this.q2 = null; // the rig's last measured positions
+    this.Lab = Lab;
+    this.FIELDS = FIELDS;
+    this.NF = NF;
+    this.scenario = scenario;
+    this.q1 = null;
+    this.q2 = null; // the rig's last measured positions
     this.run = null; // {id, q2Start, min, max} of the run being plotted
-    this.ws = null; this.role = null; this.clientId = null; this.status = null; this.columns = [];
-    this.pending = new Map(); this.nextId = 1;
-    this.plots = null; this.epoch = undefined; this.frozen = false;
-    this.sim = null; this.simRun = null; this.simErr = '';
-    this.samples = 0; this.errSum = 0; this.errN = 0;
+    this.ws = null;
+    this.role = null;
+    this.clientId = null;
+    this.status = null;
+    this.columns = [];
+    this.pending = new Map();
+    this.nextId = 1;
+    this.plots = null;
+    this.epoch = undefined;
+    this.frozen = false;
+    this.sim = null;
+    this.simRun = null;
+    this.simErr = '';
+    this.samples = 0;
+    this.errSum = 0;
+    this.errN = 0;
     this.ts = 5e-4;
     this.buildControls();
     // Reconnection after a drop the user did not ask for: backoff, and control taken back if
     // this view held it and nobody else took it meanwhile (rig.js `retry`, `reacquire`).
-    this.retries = 0; this.retryTimer = 0; this.heldControl = false; this.lastError = '';
-    $('rig-connect').addEventListener('click', () => { this.retries = 0; this.heldControl = false; this.connect(); });
-    $('rig-disconnect').addEventListener('click', () => { this.heldControl = false; this.close('closed by you'); });
-    $('rig-token').addEventListener('keydown', (ev) => { if (ev.key === 'Enter') { ev.preventDefault(); this.retries = 0; this.heldControl = false; this.connect(); } });
+    this.retries = 0;
+    this.retryTimer = 0;
+    this.heldControl = false;
+    this.lastError = '';
+    $('rig-connect').addEventListener('click', () => {
+      this.retries = 0;
+      this.heldControl = false;
+      this.connect();
+    });
+    $('rig-disconnect').addEventListener('click', () => {
+      this.heldControl = false;
+      this.close('closed by you');
+    });
+    $('rig-token').addEventListener('keydown', (ev) => {
+      if (ev.key === 'Enter') {
+        ev.preventDefault();
+        this.retries = 0;
+        this.heldControl = false;
+        this.connect();
+      }
+    });
     $('rig-live').addEventListener('click', () => this.newPlots(null, null));
     this.runs = new RunList($('rig-runs-box'), () => $('rig-token').value.trim() || null);
     this.render();
@@ -138,35 +204,60 @@ export class Rig {
   buildControls() {
     const box = $('rig-cmds');
     for (const [type, label] of COMMANDS) {
-      const wrap = document.createElement('span'); wrap.className = 'cmd';
-      const b = document.createElement('button'); b.type = 'button'; b.id = `rig-${type}`; b.textContent = label; b.dataset.cmd = type;
+      const wrap = document.createElement('span');
+      wrap.className = 'cmd';
+      const b = document.createElement('button');
+      b.type = 'button';
+      b.id = `rig-${type}`;
+      b.textContent = label;
+      b.dataset.cmd = type;
       if (type === 'stop') b.classList.add('stop');
       // Arm names the gateway session the operator sees (rig-identity): the server refuses the
       // arm if another gateway took the slot since.
-      b.addEventListener('click', () => this.command(type, type === 'arm' && this.status?.gateway?.session ? { session: this.status.gateway.session } : {}));
-      const e = document.createElement('span'); e.className = 'err'; e.id = `rig-err-${type}`; e.setAttribute('role', 'status');
-      wrap.append(b, e); box.append(wrap);
+      b.addEventListener('click', () =>
+        this.command(
+          type,
+          type === 'arm' && this.status?.gateway?.session ? { session: this.status.gateway.session } : {},
+        ),
+      );
+      const e = document.createElement('span');
+      e.className = 'err';
+      e.id = `rig-err-${type}`;
+      e.setAttribute('role', 'status');
+      wrap.append(b, e);
+      box.append(wrap);
     }
     $('rig-start_run').addEventListener('click', () => {
       const overrides = {};
-      const law = $('rig-law').value; if (law) overrides.law = law;
+      const law = $('rig-law').value;
+      if (law) overrides.law = law;
       const g = $('rig-g').value.trim();
       if (g !== '') {
         const v = Number(g);
-        if (!(Number.isFinite(v) && v > 0)) { this.showErr('start_run', 'g must be a positive number'); return; }
+        if (!(Number.isFinite(v) && v > 0)) {
+          this.showErr('start_run', 'g must be a positive number');
+          return;
+        }
         overrides.dob_bandwidth_rad_s = v;
       }
       const dur = $('rig-dur').value.trim();
       if (dur !== '') {
         const v = Number(dur);
-        if (!(Number.isFinite(v) && v > 0)) { this.showErr('start_run', 'duration must be a positive number'); return; }
+        if (!(Number.isFinite(v) && v > 0)) {
+          this.showErr('start_run', 'duration must be a positive number');
+          return;
+        }
         overrides.duration_s = v;
       }
       const experiment = this.startExperiment($('rig-exp').value);
       if (experiment === null) return;
       const early = this.endsEarly($('rig-exp').value, overrides.duration_s);
       const runMode = chosenRunMode();
-      this.command('start_run', { experiment, ...(Object.keys(overrides).length ? { overrides } : {}), ...(runMode ? { run_mode: runMode } : {}) });
+      this.command('start_run', {
+        experiment,
+        ...(Object.keys(overrides).length ? { overrides } : {}),
+        ...(runMode ? { run_mode: runMode } : {}),
+      });
       $('rig-note-start_run').textContent = early;
     });
     $('rig-stop_run').addEventListener('click', () => this.command('stop_run'));
@@ -181,13 +272,21 @@ export class Rig {
    * Unticked, a start away from 0 is refused here with the reason. Returns null when refused.
    */
   startExperiment(name) {
-    const q2 = this.q2; const q1 = this.q1 ?? q2;
+    const q2 = this.q2;
+    const q1 = this.q1 ?? q2;
     if (q2 == null || !this.scenario || Math.abs(q2) <= START_TOL) return name;
     let e;
-    try { e = JSON.parse(this.scenario(name)); } catch { return name; }
+    try {
+      e = JSON.parse(this.scenario(name));
+    } catch {
+      return name;
+    }
     if (e.controller?.mode === 'force') return name; // a force reference does not depend on where the link is
     if (!$('rig-from-here').checked) {
-      this.showErr('start_run', `refused: the link is at ${q2.toFixed(3)} rad and ${name} starts at rest at 0 rad: the controller would step it by ${q2.toFixed(3)} rad at once. Tick "start where the link is", or bring the link to 0 first.`);
+      this.showErr(
+        'start_run',
+        `refused: the link is at ${q2.toFixed(3)} rad and ${name} starts at rest at 0 rad: the controller would step it by ${q2.toFixed(3)} rad at once. Tick "start where the link is", or bring the link to 0 first.`,
+      );
       return null;
     }
     e.reference = { kind: 'sum', parts: [{ kind: 'constant', value: q2 }, e.reference] };
@@ -199,16 +298,27 @@ export class Rig {
   /** A note when a run of `name` cut to `dur` s ends before its reference steps (a 4 s fig4 run never sees the step at 5 s). */
   endsEarly(name, dur) {
     if (!(dur > 0) || !this.scenario) return '';
-    let e; try { e = JSON.parse(this.scenario(name)); } catch { return ''; }
+    let e;
+    try {
+      e = JSON.parse(this.scenario(name));
+    } catch {
+      return '';
+    }
     const t0 = e.reference?.t0_s;
-    return Number.isFinite(t0) && dur <= t0 ? `note: this ${fmtNum(dur)} s run ends before ${name}'s ${e.reference.kind} at ${fmtNum(t0)} s` : '';
+    return Number.isFinite(t0) && dur <= t0
+      ? `note: this ${fmtNum(dur)} s run ends before ${name}'s ${e.reference.kind} at ${fmtNum(t0)} s`
+      : '';
   }
 
   /** Shown: connect as a viewer unless already connected. */
-  show() { if (!this.ws) this.connect(); }
+  show() {
+    if (!this.ws) this.connect();
+  }
 
   setConn(state, text) {
-    const c = $('rig-conn'); c.dataset.state = state; c.textContent = text;
+    const c = $('rig-conn');
+    c.dataset.state = state;
+    c.textContent = text;
   }
 
   /**
@@ -218,25 +328,40 @@ export class Rig {
    * (`retry`); a view that held control takes it back if nobody else did (`reacquire`).
    */
   connect(token = $('rig-token').value.trim() || null) {
-    clearTimeout(this.retryTimer); this.retryTimer = 0;
+    clearTimeout(this.retryTimer);
+    this.retryTimer = 0;
     this.close(null);
     $('rig-err-connect').textContent = '';
     const name = $('rig-name').value.trim().slice(0, 64) || 'browser';
     const proto = location.protocol === 'https:' ? 'wss:' : 'ws:';
     const base = location.pathname.replace(/[^/]*$/, '');
     let ws;
-    try { ws = new WebSocket(`${proto}//${location.host}${base}ws/ui`); } catch (err) { this.setConn('closed', `cannot connect: ${err.message}`); return; }
-    this.ws = ws; this.token = token; this.closeWhy = ''; this.lastError = '';
+    try {
+      ws = new WebSocket(`${proto}//${location.host}${base}ws/ui`);
+    } catch (err) {
+      this.setConn('closed', `cannot connect: ${err.message}`);
+      return;
+    }
+    this.ws = ws;
+    this.token = token;
+    this.closeWhy = '';
+    this.lastError = '';
     this.setConn('connecting', this.retries ? `reconnecting (attempt ${this.retries})…` : 'connecting…');
     ws.onopen = () => ws.send(JSON.stringify({ type: 'hello', protocol: PROTOCOL, token, name }));
-    ws.onmessage = (ev) => { if (this.ws === ws) this.onMessage(JSON.parse(ev.data)); };
-    ws.onclose = (ev) => { if (this.ws === ws) this.dropped(ev); };
+    ws.onmessage = (ev) => {
+      if (this.ws === ws) this.onMessage(JSON.parse(ev.data));
+    };
+    ws.onclose = (ev) => {
+      if (this.ws === ws) this.dropped(ev);
+    };
     ws.onerror = () => {};
   }
 
   /** The connection closed without the user asking: say why, then reconnect if it may. */
   dropped(ev) {
-    this.ws = null; this.role = null; this.status = null; // nothing stale on the panel (holder, drive)
+    this.ws = null;
+    this.role = null;
+    this.status = null; // nothing stale on the panel (holder, drive)
     for (const p of this.pending.values()) this.showErr(p.type, 'connection closed');
     this.pending.clear();
     const reason = [ev.reason, this.closeWhy, this.lastError].filter(Boolean).join('; ');
@@ -245,7 +370,8 @@ export class Rig {
     let next = '';
     if (plan === 'viewer') {
       next = 'the operator token was refused: reconnecting as a viewer';
-      this.heldControl = false; this.retries = 0;
+      this.heldControl = false;
+      this.retries = 0;
       this.retry(null, 0);
     } else if (plan === 'retry') {
       const delay = backoff(this.retries);
@@ -253,7 +379,8 @@ export class Rig {
       this.retry(this.token, delay);
     } else next = 'not reconnecting';
     this.setConn('closed', `disconnected: ${why}; ${next}`);
-    $('rig-conn').dataset.code = String(ev.code); $('rig-conn').dataset.reason = ev.reason || '';
+    $('rig-conn').dataset.code = String(ev.code);
+    $('rig-conn').dataset.reason = ev.reason || '';
     this.log(`disconnected: ${why}; ${next}`);
     this.render();
   }
@@ -261,14 +388,27 @@ export class Rig {
   retry(token, delay) {
     this.retries++;
     clearTimeout(this.retryTimer);
-    this.retryTimer = setTimeout(() => { this.retryTimer = 0; if (!this.ws) this.connect(token); }, delay);
+    this.retryTimer = setTimeout(() => {
+      this.retryTimer = 0;
+      if (!this.ws) this.connect(token);
+    }, delay);
   }
 
   close(why) {
-    clearTimeout(this.retryTimer); this.retryTimer = 0;
-    if (!this.ws) { if (why) this.setConn('closed', why); return; }
-    const ws = this.ws; this.ws = null; this.role = null;
-    try { ws.close(1000, 'closed by the page'); } catch { /* already closed */ }
+    clearTimeout(this.retryTimer);
+    this.retryTimer = 0;
+    if (!this.ws) {
+      if (why) this.setConn('closed', why);
+      return;
+    }
+    const ws = this.ws;
+    this.ws = null;
+    this.role = null;
+    try {
+      ws.close(1000, 'closed by the page');
+    } catch {
+      /* already closed */
+    }
     if (why) this.setConn('closed', why);
     this.render();
   }
@@ -277,7 +417,11 @@ export class Rig {
   reacquire() {
     if (this.role !== 'operator') return;
     const holder = this.status?.control?.holder;
-    if (holder) { this.heldControl = false; this.log(`control not taken back: ${holder.name}#${holder.id} holds it now`); return; }
+    if (holder) {
+      this.heldControl = false;
+      this.log(`control not taken back: ${holder.name}#${holder.id} holds it now`);
+      return;
+    }
     this.log('reconnected: taking control back');
     this.command('acquire');
   }
@@ -286,26 +430,44 @@ export class Rig {
   command(type, fields = {}) {
     const ws = this.ws;
     this.showErr(type, '');
-    if (!ws || ws.readyState !== WebSocket.OPEN) { this.showErr(type, 'not connected'); return; }
+    if (!ws || ws.readyState !== WebSocket.OPEN) {
+      this.showErr(type, 'not connected');
+      return;
+    }
     const id = this.nextId++;
     this.pending.set(id, { type });
     ws.send(JSON.stringify({ type, id, ...fields }));
   }
 
   showErr(type, msg, ok = false) {
-    const e = $(`rig-err-${type}`); if (!e) return;
-    e.textContent = msg; e.classList.toggle('ok', ok);
+    const e = $(`rig-err-${type}`);
+    if (!e) return;
+    e.textContent = msg;
+    e.classList.toggle('ok', ok);
   }
 
   onMessage(m) {
     switch (m.type) {
       case 'welcome': {
-        this.role = m.role; this.clientId = m.client_id; this.columns = m.columns;
-        const again = this.retries > 0; this.retries = 0;
+        this.role = m.role;
+        this.clientId = m.client_id;
+        this.columns = m.columns;
+        const again = this.retries > 0;
+        this.retries = 0;
         const takeBack = again && this.heldControl; // before the status below says who holds it now
-        this.setConn('connected', `${again ? 're' : ''}connected as ${m.name} (#${m.client_id})${m.role === 'viewer' && $('rig-token').value.trim() && this.token == null ? ', viewer: the operator token was refused' : ''}`);
-        const sel = $('rig-exp'); const cur = sel.value; sel.replaceChildren();
-        for (const n of m.experiments) { const o = document.createElement('option'); o.value = n; o.textContent = n; sel.append(o); }
+        this.setConn(
+          'connected',
+          `${again ? 're' : ''}connected as ${m.name} (#${m.client_id})${m.role === 'viewer' && $('rig-token').value.trim() && this.token == null ? ', viewer: the operator token was refused' : ''}`,
+        );
+        const sel = $('rig-exp');
+        const cur = sel.value;
+        sel.replaceChildren();
+        for (const n of m.experiments) {
+          const o = document.createElement('option');
+          o.value = n;
+          o.textContent = n;
+          sel.append(o);
+        }
         if (m.experiments.includes(cur)) sel.value = cur;
         else if (m.experiments.includes('fig4')) sel.value = 'fig4';
         this.onStatus(m.status);
@@ -313,41 +475,70 @@ export class Rig {
         this.runs.refresh();
         break;
       }
-      case 'status': this.onStatus(m); break;
-      case 'telemetry': this.onTelemetry(m); break;
-      case 'run_started': this.startPrediction(m.run_id, m.experiment, m.start); this.log(`run ${m.run_id} started (${m.experiment?.name ?? ''}), ${modeLabel(m.run_mode)}`); break;
+      case 'status':
+        this.onStatus(m);
+        break;
+      case 'telemetry':
+        this.onTelemetry(m);
+        break;
+      case 'run_started':
+        this.startPrediction(m.run_id, m.experiment, m.start);
+        this.log(`run ${m.run_id} started (${m.experiment?.name ?? ''}), ${modeLabel(m.run_mode)}`);
+        break;
       case 'run_ended':
-        this.log(`run ${m.run_id} ended: ${m.reason}, ${m.samples} samples`, `api/runs/${encodeURIComponent(m.run_id)}`);
-        if (this.epoch === m.run_id) { this.frozen = true; this.plots?.finish(); }
+        this.log(
+          `run ${m.run_id} ended: ${m.reason}, ${m.samples} samples`,
+          `api/runs/${encodeURIComponent(m.run_id)}`,
+        );
+        if (this.epoch === m.run_id) {
+          this.frozen = true;
+          this.plots?.finish();
+        }
         this.runs.refreshUntilEnded(m.run_id);
         break;
       case 'ack': {
-        const p = this.pending.get(m.id); this.pending.delete(m.id);
+        const p = this.pending.get(m.id);
+        this.pending.delete(m.id);
         if (p) this.showErr(p.type, m.message ? `ok: ${m.message}` : 'ok', true);
         break;
       }
       case 'error': {
         const p = m.id != null ? this.pending.get(m.id) : null;
-        if (p) { this.pending.delete(m.id); this.showErr(p.type, `${m.code}: ${m.message}`); }
-        else if (!this.role) { $('rig-err-connect').textContent = `${m.code}: ${m.message}`; this.lastError = `${m.code}: ${m.message}`; }
-        else if (m.code === 'unauthorized') { this.lastError = `${m.code}: ${m.message}`; this.log(`server error ${m.code}: ${m.message}`); }
-        else this.log(`server error ${m.code}: ${m.message}`);
+        if (p) {
+          this.pending.delete(m.id);
+          this.showErr(p.type, `${m.code}: ${m.message}`);
+        } else if (!this.role) {
+          $('rig-err-connect').textContent = `${m.code}: ${m.message}`;
+          this.lastError = `${m.code}: ${m.message}`;
+        } else if (m.code === 'unauthorized') {
+          this.lastError = `${m.code}: ${m.message}`;
+          this.log(`server error ${m.code}: ${m.message}`);
+        } else this.log(`server error ${m.code}: ${m.message}`);
         break;
       }
-      case 'control_request': this.log(`${m.from.name}#${m.from.id} asks for control`); break;
-      case 'log': this.log(`${m.who} ${m.cmd}${m.detail ? `: ${m.detail}` : ''}`, null, m.t_unix_ms); break;
+      case 'control_request':
+        this.log(`${m.from.name}#${m.from.id} asks for control`);
+        break;
+      case 'log':
+        this.log(`${m.who} ${m.cmd}${m.detail ? `: ${m.detail}` : ''}`, null, m.t_unix_ms);
+        break;
       case 'lagged':
         this.closeWhy = `lagged: this view fell ${m.skipped} messages behind and the server dropped it`;
         this.log(this.closeWhy);
         break;
-      default: break;
+      default:
+        break;
     }
   }
 
   onStatus(s) {
     // A fault makes the earlier "ok" replies history: clear them (errors stay). Not on other
     // transitions: the reply to the command that caused one arrives just before its status.
-    if (this.status && s.drive === 'fault' && this.status.drive !== 'fault') for (const e of document.querySelectorAll('#rig-cmds .err.ok, #rig .rig-runbox .err.ok')) { e.textContent = ''; e.classList.remove('ok'); }
+    if (this.status && s.drive === 'fault' && this.status.drive !== 'fault')
+      for (const e of document.querySelectorAll('#rig-cmds .err.ok, #rig .rig-runbox .err.ok')) {
+        e.textContent = '';
+        e.classList.remove('ok');
+      }
     this.status = s;
     if (s.gateway?.rig?.ts_s) this.ts = s.gateway.rig.ts_s;
     this.render();
@@ -356,7 +547,11 @@ export class Rig {
   /** Status panel and which buttons are enabled. */
   render() {
     const s = this.status;
-    const set = (id, text, cls = '') => { const e = $(id); e.textContent = text; e.className = cls; };
+    const set = (id, text, cls = '') => {
+      const e = $(id);
+      e.textContent = text;
+      e.className = cls;
+    };
     const op = this.role === 'operator';
     const holder = s?.control?.holder;
     const mine = op && holder && holder.id === this.clientId;
@@ -366,24 +561,56 @@ export class Rig {
     set('rig-drive', s ? s.drive : '–', s ? `drive-${s.drive}` : '');
     set('rig-fault', s?.fault ? `${s.fault.code}: ${s.fault.message}` : 'none', s?.fault ? 'bad' : '');
     const g = s?.gateway;
-    set('rig-gateway', !g ? '–' : g.connected ? `connected (${g.rig?.name ?? g.session ?? 'rig'}), ${g.samples} samples; missed: ${g.server_missed} refused by the server, ${g.gateway_missed} ticks the gateway missed` : 'not connected', g && !g.connected ? 'bad' : '');
+    set(
+      'rig-gateway',
+      !g
+        ? '–'
+        : g.connected
+          ? `connected (${g.rig?.name ?? g.session ?? 'rig'}), ${g.samples} samples; missed: ${g.server_missed} refused by the server, ${g.gateway_missed} ticks the gateway missed`
+          : 'not connected',
+      g && !g.connected ? 'bad' : '',
+    );
     renderIdentity(g);
-    const req = s?.control?.requests?.length ? `; waiting: ${s.control.requests.map((r) => `${r.name}#${r.id}`).join(', ')}` : '';
+    const req = s?.control?.requests?.length
+      ? `; waiting: ${s.control.requests.map((r) => `${r.name}#${r.id}`).join(', ')}`
+      : '';
     set('rig-holder', !s ? '–' : holder ? `${holder.name}#${holder.id}${req}` : `nobody${req}`);
-    set('rig-run', !s ? '–' : s.run ? `${s.run.id} (${s.run.experiment}) t = ${fmtNum(s.run.t_s)} / ${fmtNum(s.run.duration_s)} s` : 'none');
+    set(
+      'rig-run',
+      !s
+        ? '–'
+        : s.run
+          ? `${s.run.id} (${s.run.experiment}) t = ${fmtNum(s.run.t_s)} / ${fmtNum(s.run.duration_s)} s`
+          : 'none',
+    );
     set('rig-viewers', s ? String(s.viewers) : '–');
     renderRunMode(s);
     const connected = !!this.ws && !!this.role;
     for (const [type, , who] of COMMANDS) {
       const b = $(`rig-${type}`);
-      const allowed = connected && op && (who === 'any' ? (type !== 'acquire' || !mine) : mine);
+      const allowed = connected && op && (who === 'any' ? type !== 'acquire' || !mine : mine);
       b.disabled = !allowed;
-      b.title = !connected ? 'not connected' : !op ? 'viewers cannot control the rig (enter the operator token)' : !allowed ? (type === 'acquire' ? 'you hold control' : 'take control first') : '';
+      b.title = !connected
+        ? 'not connected'
+        : !op
+          ? 'viewers cannot control the rig (enter the operator token)'
+          : !allowed
+            ? type === 'acquire'
+              ? 'you hold control'
+              : 'take control first'
+            : '';
     }
     for (const id of ['rig-start_run', 'rig-stop_run']) {
       const noRun = id === 'rig-stop_run' && !s?.run;
-      const b = $(id); b.disabled = !(connected && mine) || noRun;
-      b.title = !(connected && mine) ? (!op ? 'viewers cannot control the rig' : 'take control first') : noRun ? 'no run is going' : '';
+      const b = $(id);
+      b.disabled = !(connected && mine) || noRun;
+      b.title = !(connected && mine)
+        ? !op
+          ? 'viewers cannot control the rig'
+          : 'take control first'
+        : noRun
+          ? 'no run is going'
+          : '';
     }
     $('rig-disconnect').disabled = !this.ws;
     this.renderSteps(connected && op, mine, s);
@@ -391,16 +618,24 @@ export class Rig {
 
   /** The operator's order as a guided sequence: done steps ticked, the next one marked. */
   renderSteps(op, mine, s) {
-    const ol = $('rig-steps'); if (!ol) return;
+    const ol = $('rig-steps');
+    if (!ol) return;
     const drive = s?.drive;
-    const done = [mine, mine && (drive === 'ready' || drive === 'enabled'), mine && drive === 'enabled', mine && !!s?.run];
+    const done = [
+      mine,
+      mine && (drive === 'ready' || drive === 'enabled'),
+      mine && drive === 'enabled',
+      mine && !!s?.run,
+    ];
     const next = op ? done.indexOf(false) : -1;
     ol.hidden = !op;
     [...ol.children].forEach((li, i) => {
       li.classList.toggle('done', done[i]);
-      if (i === next) li.setAttribute('aria-current', 'step'); else li.removeAttribute('aria-current');
+      if (i === next) li.setAttribute('aria-current', 'step');
+      else li.removeAttribute('aria-current');
     });
-    if (drive === 'fault' && mine) $('rig-steps-note').textContent = 'Fault: press "Reset fault", then Arm and Enable again.';
+    if (drive === 'fault' && mine)
+      $('rig-steps-note').textContent = 'Fault: press "Reset fault", then Arm and Enable again.';
     else $('rig-steps-note').textContent = '';
   }
 
@@ -411,7 +646,14 @@ export class Rig {
     li.textContent = `${new Date(tms).toISOString().slice(11, 19)} ${text}`;
     li.dataset.t = String(tms);
     // a run's recording: CSV and MCAP (the same samples; MCAP opens in Foxglove, docs/telemetry.md)
-    if (href) for (const ext of ['csv', 'mcap']) { const a = document.createElement('a'); a.href = `${href}.${ext}`; a.textContent = ` ${ext.toUpperCase()}`; a.download = ''; li.append(a); }
+    if (href)
+      for (const ext of ['csv', 'mcap']) {
+        const a = document.createElement('a');
+        a.href = `${href}.${ext}`;
+        a.textContent = ` ${ext.toUpperCase()}`;
+        a.download = '';
+        li.append(a);
+      }
     ol.prepend(li);
     while (ol.children.length > 40) ol.lastChild.remove();
   }
@@ -424,28 +666,62 @@ export class Rig {
    * that the prediction does not start from rest while the rig carries on (docs/protocol.md).
    */
   startPrediction(runId, experiment, start) {
-    if (this.sim) { this.sim.free(); this.sim = null; }
-    this.simRun = runId; this.simExp = experiment; this.simErr = ''; this.errSum = 0; this.errN = 0;
-    this.simFrom = ''; this.errFirst = [0, 0]; this.errLater = [0, 0]; // rms of the first 0.1 s and after
+    if (this.sim) {
+      this.sim.free();
+      this.sim = null;
+    }
+    this.simRun = runId;
+    this.simExp = experiment;
+    this.simErr = '';
+    this.errSum = 0;
+    this.errN = 0;
+    this.simFrom = '';
+    this.errFirst = [0, 0];
+    this.errLater = [0, 0]; // rms of the first 0.1 s and after
     try {
-      const e = start ? { ...experiment, plant: { ...experiment.plant, initial_state: [start.q1_rad, start.dq1_rad_s, start.q2_rad, start.dq2_rad_s] } } : experiment;
+      const e = start
+        ? {
+            ...experiment,
+            plant: {
+              ...experiment.plant,
+              initial_state: [start.q1_rad, start.dq1_rad_s, start.q2_rad, start.dq2_rad_s],
+            },
+          }
+        : experiment;
       this.sim = new this.Lab(JSON.stringify({ ...e, history_s: 1 }));
       this.ts = this.sim.sampleTime();
-      if (start) { this.sim.importControllerState(Float64Array.from(start.controller)); this.simFrom = `, from the rig's state at the start (held torque ${fmtNum(start.held_torque_nm)} N m)`; }
-    } catch (err) { this.simErr = String(err.message || err); }
+      if (start) {
+        this.sim.importControllerState(Float64Array.from(start.controller));
+        this.simFrom = `, from the rig's state at the start (held torque ${fmtNum(start.held_torque_nm)} N m)`;
+      }
+    } catch (err) {
+      this.simErr = String(err.message || err);
+    }
     this.mode = experiment?.controller?.mode === 'force' ? 'force' : 'position';
     this.newPlots(runId, experiment);
-    $('rig-prediction').textContent = this.simErr ? `prediction unavailable: ${this.simErr}` : `prediction: wasm simulation of ${experiment.name} (${experiment.controller.law.toUpperCase()}, g = ${experiment.controller.dob_bandwidth_rad_s} rad/s)${this.simFrom}`;
+    $('rig-prediction').textContent = this.simErr
+      ? `prediction unavailable: ${this.simErr}`
+      : `prediction: wasm simulation of ${experiment.name} (${experiment.controller.law.toUpperCase()}, g = ${experiment.controller.dob_bandwidth_rad_s} rad/s)${this.simFrom}`;
     $('rig-prediction').dataset.from = this.simFrom ? 'rig-state' : 'rest';
   }
 
   newPlots(epoch, experiment) {
     if (this.plots) this.plots.destroy();
-    this.epoch = epoch; this.epochSamples = 0; this.frozen = false;
+    this.epoch = epoch;
+    this.epochSamples = 0;
+    this.frozen = false;
     const run = epoch != null && experiment;
     const total = run ? Math.round(experiment.duration_s / this.ts) : Math.round(10 / this.ts);
-    this.plots = new Plots($('rig-plots'), { twins: TWINS, fields: this.FIELDS, mode: run ? this.mode : 'position', ts: this.ts, total, window: run ? 'run' : '10',
-      measured: true, omit: ['tau_m_true', 'tau_mis_true', 'ext_link_true'] }); // a rig cannot know the true disturbances
+    this.plots = new Plots($('rig-plots'), {
+      twins: TWINS,
+      fields: this.FIELDS,
+      mode: run ? this.mode : 'position',
+      ts: this.ts,
+      total,
+      window: run ? 'run' : '10',
+      measured: true,
+      omit: ['tau_m_true', 'tau_mis_true', 'ext_link_true'],
+    }); // a rig cannot know the true disturbances
     $('rig-live').hidden = true;
   }
 
@@ -454,13 +730,25 @@ export class Rig {
     if (n <= 0) return;
     this.samples += n;
     const cnt = $('rig-samples');
-    cnt.dataset.count = String(this.samples); cnt.dataset.q2 = String(m.q2_meas[n - 1]);
-    this.q2 = Number(m.q2_meas[n - 1]); if (m.q1_meas) this.q1 = Number(m.q1_meas[n - 1]);
+    cnt.dataset.count = String(this.samples);
+    cnt.dataset.q2 = String(m.q2_meas[n - 1]);
+    this.q2 = Number(m.q2_meas[n - 1]);
+    if (m.q1_meas) this.q1 = Number(m.q1_meas[n - 1]);
     if (m.run != null) {
       // how far the link strays from where the run started (a start "from here" must not snap it)
-      if (!this.run || this.run.id !== m.run) this.run = { id: m.run, q2Start: Number(m.q2_meas[0]), min: Infinity, max: -Infinity };
-      for (let i = 0; i < n; i++) { const v = Number(m.q2_meas[i]); if (v < this.run.min) this.run.min = v; if (v > this.run.max) this.run.max = v; }
-      Object.assign(cnt.dataset, { run: m.run, runQ2Start: String(this.run.q2Start), runQ2Min: String(this.run.min), runQ2Max: String(this.run.max) });
+      if (!this.run || this.run.id !== m.run)
+        this.run = { id: m.run, q2Start: Number(m.q2_meas[0]), min: Infinity, max: -Infinity };
+      for (let i = 0; i < n; i++) {
+        const v = Number(m.q2_meas[i]);
+        if (v < this.run.min) this.run.min = v;
+        if (v > this.run.max) this.run.max = v;
+      }
+      Object.assign(cnt.dataset, {
+        run: m.run,
+        runQ2Start: String(this.run.q2Start),
+        runQ2Min: String(this.run.min),
+        runQ2Max: String(this.run.max),
+      });
     }
     cnt.textContent = `${this.samples} samples received, q2 = ${Number(m.q2_meas[n - 1]).toFixed(4)} rad`;
     const run = m.run ?? null;
@@ -469,7 +757,10 @@ export class Rig {
         // Idle samples after a run's plots were set up: either late ones from before the run
         // (dropped) or the run is over (its plots stay on screen until "back to live view").
         if (this.epoch != null) {
-          if (this.epochSamples > 0) { this.frozen = true; $('rig-live').hidden = false; }
+          if (this.epochSamples > 0) {
+            this.frozen = true;
+            $('rig-live').hidden = false;
+          }
           return;
         }
         this.newPlots(null, null);
@@ -477,8 +768,13 @@ export class Rig {
         this.newPlots(run, this.simExp);
       } else {
         // joined mid-run: no prediction (it needs the run from its first sample)
-        if (this.sim) { this.sim.free(); this.sim = null; }
-        this.simRun = run; this.simExp = null; this.mode = 'position';
+        if (this.sim) {
+          this.sim.free();
+          this.sim = null;
+        }
+        this.simRun = run;
+        this.simExp = null;
+        this.mode = 'position';
         $('rig-prediction').textContent = 'prediction: none (this view joined the run after its start)';
         this.newPlots(run, { duration_s: this.status?.run?.duration_s || 60 });
       }
@@ -487,7 +783,8 @@ export class Rig {
     const { FIELDS, NF } = this;
     const rig = new Float64Array(n * NF).fill(NaN);
     for (const c of this.columns) {
-      const f = FIELDS[c]; const col = m[c];
+      const f = FIELDS[c];
+      const col = m[c];
       if (f === undefined || !col) continue;
       for (let i = 0; i < n; i++) rig[i * NF + f] = col[i] == null ? NaN : col[i];
     }
@@ -511,25 +808,36 @@ export class Rig {
           sim.set(b.subarray(j * NF, (j + 1) * NF), i * NF);
           const d = rig[i * NF + ef] - b[j * NF + ef];
           if (Number.isFinite(d)) {
-            this.errSum += d * d; this.errN++;
-            const w = (s0 + j) * this.ts < 0.1 ? this.errFirst : this.errLater; w[0] += d * d; w[1]++;
+            this.errSum += d * d;
+            this.errN++;
+            const w = (s0 + j) * this.ts < 0.1 ? this.errFirst : this.errLater;
+            w[0] += d * d;
+            w[1]++;
           }
         }
-        s0 += got; need -= got;
+        s0 += got;
+        need -= got;
       }
       const unit = this.mode === 'force' ? 'N m' : 'rad';
       const me = $('rig-model-error');
       me.dataset.value = String(this.errN ? Math.sqrt(this.errSum / this.errN) : NaN);
       const rmsOf = ([s, c]) => String(c ? Math.sqrt(s / c) : NaN);
-      me.dataset.first = rmsOf(this.errFirst); me.dataset.later = rmsOf(this.errLater);
-      me.textContent = this.errN ? `model error (rig − prediction, ${this.mode === 'force' ? 'spring force' : 'q2'}) rms ${fmtNum(Math.sqrt(this.errSum / this.errN))} ${unit} over ${this.errN} samples` : '';
+      me.dataset.first = rmsOf(this.errFirst);
+      me.dataset.later = rmsOf(this.errLater);
+      me.textContent = this.errN
+        ? `model error (rig − prediction, ${this.mode === 'force' ? 'spring force' : 'q2'}) rms ${fmtNum(Math.sqrt(this.errSum / this.errN))} ${unit} over ${this.errN} samples`
+        : '';
     }
     this.plots.append([rig, sim], NF);
   }
 
   /** Called every animation frame while the tab is shown. */
-  frame() { if (this.plots) this.plots.redraw(); }
+  frame() {
+    if (this.plots) this.plots.redraw();
+  }
 
   /** Refits the plots to their container (they also follow it by themselves). */
-  resize() { if (this.plots) this.plots.resize(); }
+  resize() {
+    if (this.plots) this.plots.resize();
+  }
 }
