@@ -43,19 +43,24 @@ fn run(args: &[&str]) -> (Option<i32>, String) {
         child.0.stdout.take().unwrap(),
         child.0.stderr.take().unwrap(),
     );
+    // Both pipes read on their own threads, so that the guard below bounds a hung child.
+    let outs = std::thread::spawn(move || {
+        let mut s = String::new();
+        out.read_to_string(&mut s).unwrap();
+        s
+    });
     let errs = std::thread::spawn(move || {
         let mut s = String::new();
         err.read_to_string(&mut s).unwrap();
         s
     });
-    let mut text = String::new();
-    out.read_to_string(&mut text).unwrap();
-    text.push_str(&errs.join().unwrap());
     let mut status = None;
     wait_for("the gateway to exit", 120, || {
         status = child.0.try_wait().unwrap();
         status.is_some()
     });
+    let mut text = outs.join().unwrap();
+    text.push_str(&errs.join().unwrap());
     (status.unwrap().code(), text)
 }
 
