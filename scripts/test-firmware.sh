@@ -64,14 +64,17 @@ if [[ -z $us || $us -lt 100000 || $us -gt 100500 || $line != *"power stage off" 
   exit 1
 fi
 echo "firmware watchdog after the kill: $us us of silence on its own clock, power stage off (read back)"
-# The fault black box: the firmware froze its last 1000 samples at the watchdog fault and put
-# every chunk of them on its UART (docs/device-protocol.md, "Fault black box").
+# The fault black box: the firmware froze its last samples (at most 1000) at the watchdog fault
+# and put every chunk of them on its UART (docs/device-protocol.md, "Fault black box"). The kill
+# comes early in the example's second run, so the box holds that run's samples: at least the
+# 200 of the watchdog's 100 ms of silence, at most the ring's 1000.
 bb=$(grep -m1 '^# black box sent' "$out/rig.log" || true)
-if [[ $bb != "# black box sent: 1000 records" ]]; then
+n=$(sed -n 's/^# black box sent: \([0-9]*\) records$/\1/p' <<<"$bb")
+if [[ -z $n || $n -lt 200 || $n -gt 1000 ]]; then
   echo "black box after the watchdog fault: ${bb:-not sent}" >&2
   exit 1
 fi
-echo "firmware black box after the watchdog fault: 1000 records sent"
+echo "firmware black box after the watchdog fault: $n records sent"
 # The rig's own timer interrupt in the controller-on-device run (firmware/nucleo-h743zi/README.md).
 grep '^# rig tick' "$out/rig.log" | head -n 1
 

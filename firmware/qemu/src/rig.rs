@@ -214,14 +214,20 @@ pub fn run(host_clocked: bool, nvic: &mut cortex_m::peripheral::NVIC) -> ! {
             Some((fw.counters(), fw.blackbox_pending(), fw.blackbox_len()))
         });
         if let Some((c, pending, records)) = counters {
+            // A new fault froze the black box. Its chunks go out as the UART drains, from the
+            // timer interrupt too; a UART nobody reads (the host gone) drains at once, so the
+            // whole of it can have left before this loop looks: then it says so now.
+            if c.faults != faults_seen {
+                blackbox_sending = true;
+            }
             if blackbox_sending && !pending {
                 // Its last chunk is in the TX ring: `# black box sent: N records`.
                 out::text("# black box sent: ");
                 out::dec(records as u64);
                 out::text(" records");
                 out::nl();
+                blackbox_sending = false;
             }
-            blackbox_sending = pending;
             if c.runs != runs_seen {
                 runs_seen = c.runs;
                 report_tick_cost(cal);
