@@ -117,19 +117,9 @@ impl Safety {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use sea_protocol::gateway::RigKind;
 
     fn rig() -> RigInfo {
-        RigInfo {
-            name: "t".into(),
-            kind: RigKind::Sim,
-            motor_counts_per_rev: 8192,
-            link_counts_per_rev: 4096,
-            ts_s: 5e-4,
-            torque_limit_nm: 0.2,
-            watchdog_s: 0.01,
-            firmware: None,
-        }
+        sea_test_support::rig_info("t")
     }
 
     fn cmd(seq: u64, torque_nm: f64, enable: bool) -> Cmd {

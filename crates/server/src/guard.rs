@@ -277,8 +277,12 @@ mod tests {
     #[test]
     fn the_e2e_static_server_sends_the_same_csp() {
         let js = include_str!("../../../web/e2e/server.js");
+        // `const CSP =` and the string, on one line or (as the formatter breaks it) the next.
+        let assigned = js
+            .split_once("const CSP =")
+            .map(|(_, rest)| rest.trim_start());
         assert!(
-            js.contains(&format!("const CSP = \"{CSP}\";")),
+            assigned.is_some_and(|v| v.starts_with(&format!("\"{CSP}\";"))),
             "web/e2e/server.js must send guard::CSP"
         );
         for d in [

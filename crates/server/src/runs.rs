@@ -290,16 +290,7 @@ mod tests {
     use super::*;
 
     fn rig() -> RigInfo {
-        RigInfo {
-            name: "sim-fig4".into(),
-            kind: sea_protocol::gateway::RigKind::Sim,
-            motor_counts_per_rev: 8192,
-            link_counts_per_rev: 4096,
-            ts_s: 5e-4,
-            torque_limit_nm: 0.2,
-            watchdog_s: 0.01,
-            firmware: None,
-        }
+        sea_test_support::rig_info("sim-fig4")
     }
 
     fn prepare(e: &sea_core::Experiment) -> Result<PendingRun, ProtoError> {

@@ -36,16 +36,7 @@ fn rig() -> Rig {
     let mut cfg = Config::new();
     cfg.log_stderr = false;
     let mut c = Rig::new(Arc::new(cfg)).unwrap();
-    let rig = RigInfo {
-        name: "t".into(),
-        kind: RigKind::Sim,
-        motor_counts_per_rev: 8192,
-        link_counts_per_rev: 4096,
-        ts_s: 5e-4,
-        torque_limit_nm: 0.2,
-        watchdog_s: 0.01,
-        firmware: None,
-    };
+    let rig = sea_test_support::rig_info("t");
     let now = Instant::now();
     c.gateway_connect(
         &GatewayHello {
