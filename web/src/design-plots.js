@@ -89,8 +89,10 @@ export function drawTime(A, r, clip = null) {
   el('line', { x1: A.pad.l, x2: A.w - A.pad.r, y1: A.Y(0), y2: A.Y(0), class: 'd-axis' }, g);
   const path = (ys, cls, law) => {
     let d = '';
-    const step = Math.max(1, Math.floor(ys.length / 600));
-    for (let k = 0; k < ys.length; k += step) {
+    // the series and the time axis can differ in length (force mode's reference): the shorter
+    const n = Math.min(ys.length, r.t.length);
+    const step = Math.max(1, Math.floor(n / 600));
+    for (let k = 0; k < n; k += step) {
       const y = Math.max(A.y0, Math.min(A.y1, ys[k]));
       d += `${d ? 'L' : 'M'}${A.X(r.t[k]).toFixed(1)},${A.Y(y).toFixed(1)}`;
     }

@@ -637,6 +637,8 @@ export class DesignView {
   drawS() {
     const A = this.s;
     const svg = A.svg;
+    // A redraw replaces the pole circles: the one with the keyboard focus gets it back.
+    const focused = svg.contains(document.activeElement) ? document.activeElement.dataset?.pole : undefined;
     svg.replaceChildren();
     const g = el('g', {}, svg);
     el(
@@ -686,6 +688,7 @@ export class DesignView {
       );
       c.dataset.re = String(p.re);
       c.dataset.im = String(p.im);
+      if (String(i) === focused) c.focus();
     });
   }
 

@@ -1,5 +1,5 @@
 // Offline support: network first (so a rebuilt lab is picked up at once), the cache when offline.
-const CACHE = 'sea-lab-v7';
+const CACHE = 'sea-lab-v8';
 const CORE = [
   './',
   'index.html',
@@ -18,9 +18,18 @@ const CORE = [
   'design.js',
   'design-export.js',
   'design-margins.js',
+  'design-axes.js',
+  'design-plots.js',
+  'design-locus.js',
   'design.css',
   'legible.js',
   'robust.js',
+  'robust-form.js',
+  'robust-url.js',
+  'robust-pool.js',
+  'robust-files.js',
+  'robust-draw.js',
+  'robust-util.js',
   'robust-worker.js',
   'robust.css',
   'vendor/uPlot.esm.js',
