@@ -8,3 +8,4 @@
 //! time it is given.
 
 pub mod model;
+pub mod store;
