@@ -7,5 +7,9 @@
 //! rigs and mounts this crate's routes; the scheduling itself is plain data and functions of the
 //! time it is given.
 
+pub mod booking;
 pub mod model;
+pub mod pool;
+pub mod queue;
+pub mod session;
 pub mod store;
