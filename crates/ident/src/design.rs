@@ -51,6 +51,9 @@ pub struct DesignSpec {
     pub loop_pole_rad_s: f64,
     /// 0: Schroeder phases; otherwise the seed of random phases.
     pub phase_seed: u64,
+    /// The controller's sample time, s (the rig's; the period must be a whole number of
+    /// samples).
+    pub ts_s: f64,
 }
 
 impl Default for DesignSpec {
@@ -68,6 +71,7 @@ impl Default for DesignSpec {
             components: 40,
             loop_pole_rad_s: -100.0,
             phase_seed: 0,
+            ts_s: 5e-4,
         }
     }
 }
@@ -180,12 +184,12 @@ pub fn design(s: &DesignSpec) -> Result<Design, IdentError> {
             value: s.components as f64,
         });
     }
-    let ts = 5e-4;
+    let ts = pos("ts_s", s.ts_s)?;
     let np = s.period_s / ts;
     if (np - libm::round(np)).abs() > 1e-9 {
         return Err(IdentError::OutOfRange {
             what: "period_s",
-            rule: "must be a whole number of 0.5 ms samples",
+            rule: "must be a whole number of samples",
             value: s.period_s,
         });
     }
@@ -195,7 +199,7 @@ pub fn design(s: &DesignSpec) -> Result<Design, IdentError> {
     if h_max / s.period_s > 0.2 / ts {
         return Err(IdentError::OutOfRange {
             what: "f_max_hz",
-            rule: "must be below a fifth of the 2 kHz sample rate",
+            rule: "must be below a fifth of the sample rate",
             value: f_max,
         });
     }

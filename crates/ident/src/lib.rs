@@ -14,6 +14,8 @@
 //!   spring offset, with 95 % confidence intervals (equation error on zero-phase filtered
 //!   signals, linear in the physical parameters, solved by SVD; heteroscedasticity and
 //!   autocorrelation consistent covariance).
+//! - [`health`]: a pool rig's health check: the short multisine for the rig, its fit and the
+//!   verdict against the rig's reference fit.
 //! - [`frf`]: the nonparametric frequency response `u -> q1`, `u -> q2` at the excited harmonics
 //!   with its standard error from the spread over periods, and the fitted model's response.
 //!
@@ -37,6 +39,7 @@ pub mod design;
 pub mod filter;
 pub mod fit;
 pub mod frf;
+pub mod health;
 pub mod report;
 
 use thiserror::Error;
