@@ -8,6 +8,7 @@
 //! time it is given.
 
 pub mod booking;
+pub mod health;
 pub mod model;
 pub mod pool;
 pub mod queue;
