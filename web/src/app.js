@@ -872,7 +872,12 @@ const mapLink = () => {
   return m ? `&map=${m}` : '';
 };
 // The Rig tab rides along as `tab=rig` (kept while the page waits to know whether a server serves it).
-const tabLink = () => (ui.rigShown || st.wantRig ? '&tab=rig' : '');
+const tabLink = () => (ui.rigShown || st.wantRig ? `&tab=rig${rigLink()}` : '');
+// The watched rig of a pool server rides along as `rig=ID` (rig.js `watch`).
+const rigLink = () => {
+  const id = ui.rig ? ui.rig.rigId : st.wantRigId;
+  return id ? `&rig=${encodeURIComponent(id)}` : '';
+};
 // A scenario with a nominal model of its own (the identified one) links as `s=NAME&nom=...`
 // (config.js nominalLink), not as the whole experiment in base64; checked once per experiment.
 function rebuildNominal(name, nominal) {
@@ -1053,6 +1058,7 @@ function toggleRun() {
 async function main() {
   const wantRig = new URLSearchParams(location.hash.slice(1)).get('tab') === 'rig';
   st.wantRig = wantRig;
+  st.wantRigId = new URLSearchParams(location.hash.slice(1)).get('rig');
   performance.mark('sea-main');
   const names = await loadLab();
   performance.mark('sea-wasm-ready');
@@ -1281,7 +1287,7 @@ async function main() {
   st.wantRig = false;
   if (served) {
     ui.plotTools.listRuns(() => $('rig-token')?.value.trim() || null);
-    ui.rig = new Rig({ Lab, FIELDS, NF: wasm.NF, scenario });
+    ui.rig = new Rig({ Lab, FIELDS, NF: wasm.NF, scenario, rigId: st.wantRigId, changed: () => updateURL() });
     window.seaRig = ui.rig; // for tests and the console
     tools
       .then(({ identDesign, identCsv }) =>

@@ -34,10 +34,12 @@ export function foxgloveLink(loc, withToken = false) {
 const utc = (ms) => (Number.isFinite(ms) ? `${new Date(ms).toISOString().slice(0, 19).replace('T', ' ')}` : '–');
 
 export class RunList {
-  /** `root`: the element to fill; `token()`: the token field's value (null if empty). */
-  constructor(root, token) {
+  /** `root`: the element to fill; `token()`: the token field's value (null if empty); `rig()`: the
+   * watched rig of a pool server (null: the server's default). */
+  constructor(root, token, rig = () => null) {
     this.root = root;
     this.token = token;
+    this.rig = rig;
     this.seq = 0;
     const fox = el('a', {
       id: 'rig-foxglove',
@@ -84,6 +86,15 @@ export class RunList {
     this.wsUrl.textContent = l.ws;
   }
 
+  /** `path` with the watched rig (`rig=`) and the non-empty `extra` parameters. */
+  url(path, extra = {}) {
+    const p = new URLSearchParams();
+    if (this.rig()) p.set('rig', this.rig());
+    for (const [k, v] of Object.entries(extra)) if (v) p.set(k, v);
+    const s = p.toString();
+    return s ? `${path}?${s}` : path;
+  }
+
   /** Reads `api/runs` and fills the table (a newer refresh wins over a slower older one). */
   async refresh() {
     const seq = ++this.seq;
@@ -92,7 +103,10 @@ export class RunList {
     this.root.dataset.state = 'loading';
     const t = this.token();
     try {
-      const r = await fetch('api/runs', { cache: 'no-store', headers: t ? { Authorization: `Bearer ${t}` } : {} });
+      const r = await fetch(this.url('api/runs'), {
+        cache: 'no-store',
+        headers: t ? { Authorization: `Bearer ${t}` } : {},
+      });
       if (!r.ok)
         throw new Error(
           r.status === 401 ? 'the server wants the viewer token (enter it above and connect)' : `HTTP ${r.status}`,
@@ -118,7 +132,6 @@ export class RunList {
 
   show(runs, used, budget) {
     const t = this.token();
-    const q = t ? `?token=${encodeURIComponent(t)}` : '';
     this.table.replaceChildren(
       el(
         'tr',
@@ -132,7 +145,7 @@ export class RunList {
       for (const ext of ['csv', 'mcap', 'json'])
         files.append(
           el('a', {
-            href: `${base}.${ext}${q}`,
+            href: this.url(`${base}.${ext}`, { token: t }),
             download: `${run.id}.${ext}`,
             'data-ext': ext,
             text: ext.toUpperCase(),

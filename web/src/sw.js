@@ -1,5 +1,5 @@
 // Offline support: network first (so a rebuilt lab is picked up at once), the cache when offline.
-const CACHE = 'sea-lab-v8';
+const CACHE = 'sea-lab-v9';
 const CORE = [
   './',
   'index.html',
@@ -32,6 +32,12 @@ const CORE = [
   'robust-util.js',
   'robust-worker.js',
   'robust.css',
+  'pool.js',
+  'pool-model.js',
+  'pool-net.js',
+  'pool-book.js',
+  'pool-admin.js',
+  'pool.css',
   'vendor/uPlot.esm.js',
   'vendor/uPlot.min.css',
   'pkg/sea_wasm.js',

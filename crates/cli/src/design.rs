@@ -1,51 +1,21 @@
 //! `sea bode` and `sea locus`: the frequency responses and the DOb root locus of the sampled
 //! closed loop that runs (sea-core's `frequency` and `locus`), as text, JSON or SVG.
 
-use crate::args::Args;
+use crate::args::{BodeArgs, LocusArgs};
 use anyhow::{anyhow, bail, Result};
 use plotters::prelude::*;
 use sea_core::analysis::{sampled_loop, SampledLoop};
 use sea_core::controller::Law;
 use sea_core::frequency::{self, Bode, Response};
 use sea_core::locus::{dob_locus, Locus};
-use sea_core::names::UnknownName;
 use sea_core::Experiment;
 use sea_experiment::design_json::{locus as locus_json, matrix, with_law};
 use serde_json::{json, Map, Value};
 
-/// Options of `sea bode`.
-pub const BODE_VALUED: [&str; 10] = [
-    "file",
-    "observer",
-    "dob-bandwidth",
-    "poles",
-    "law",
-    "responses",
-    "from",
-    "to",
-    "points",
-    "plot",
-];
-/// Options of `sea locus`.
-pub const LOCUS_VALUED: [&str; 9] = [
-    "file",
-    "observer",
-    "dob-bandwidth",
-    "poles",
-    "law",
-    "from",
-    "to",
-    "points",
-    "plot",
-];
-
-fn laws(a: &Args) -> Result<Vec<Law>> {
-    let s = a.get("law").unwrap_or("prc,dfc");
+/// The laws of `--law`, each at most once.
+fn laws(given: &[Law]) -> Result<Vec<Law>> {
     let mut v = Vec::new();
-    for t in s.split(',') {
-        let l: Law = t.trim().parse().map_err(|e: UnknownName| {
-            anyhow!("--law: expected prc, dfc or prc,dfc, got {:?}", e.got)
-        })?;
+    for &l in given {
         if v.contains(&l) {
             bail!("--law: {} given twice", l.name());
         }
@@ -54,35 +24,13 @@ fn laws(a: &Args) -> Result<Vec<Law>> {
     Ok(v)
 }
 
-fn points(a: &Args, default: usize, max: usize) -> Result<usize> {
-    match a.get("points") {
-        None => Ok(default),
-        Some(s) => {
-            let n: usize = s
-                .trim()
-                .parse()
-                .map_err(|_| anyhow!("--points: not a whole number: {s:?}"))?;
-            if !(2..=max).contains(&n) {
-                bail!("--points: must be in 2..={max}, got {n}");
-            }
-            Ok(n)
-        }
+/// `--points`, `default` when absent, within 2..=max.
+fn points(given: Option<usize>, default: usize, max: usize) -> Result<usize> {
+    let n = given.unwrap_or(default);
+    if !(2..=max).contains(&n) {
+        bail!("--points: must be in 2..={max}, got {n}");
     }
-}
-
-fn responses(a: &Args) -> Result<Vec<Response>> {
-    match a.get("responses") {
-        None => Ok(Response::ALL.to_vec()),
-        Some(s) => s
-            .split(',')
-            .map(|t| {
-                Response::from_name(t.trim()).ok_or_else(|| {
-                    let names: Vec<&str> = Response::ALL.iter().map(|r| r.name()).collect();
-                    anyhow!("--responses: unknown {t:?}; known: {}", names.join(", "))
-                })
-            })
-            .collect(),
-    }
+    Ok(n)
 }
 
 fn loop_json(lp: &SampledLoop) -> Value {
@@ -105,18 +53,22 @@ fn settings_json(e: &Experiment) -> Value {
 }
 
 /// `sea bode`.
-pub fn bode(a: &Args) -> Result<()> {
-    let e = super::experiment(a)?;
-    let laws = laws(a)?;
-    let which = responses(a)?;
+pub fn bode(a: &BodeArgs) -> Result<()> {
+    let e = super::experiment(&a.source, None, &a.overrides)?;
+    let laws = laws(&a.law)?;
+    let which = if a.responses.is_empty() {
+        Response::ALL.to_vec()
+    } else {
+        a.responses.clone()
+    };
     let ts = e.controller.ts_s;
     let nyq = frequency::nyquist_rad_s(ts);
-    let from = a.f64("from")?.unwrap_or(1.0);
-    let to = a.f64("to")?.unwrap_or(nyq);
+    let from = a.from.unwrap_or(1.0);
+    let to = a.to.unwrap_or(nyq);
     if to > nyq {
         bail!("--to: must not exceed the Nyquist frequency pi/Ts = {nyq} rad/s, got {to}");
     }
-    let w = frequency::log_frequencies(from, to, points(a, 300, 20_000)?)
+    let w = frequency::log_frequencies(from, to, points(a.points, 300, 20_000)?)
         .map_err(|err| anyhow!("{err}"))?;
     let mut curves: Vec<(Law, Vec<Bode>, SampledLoop)> = Vec::new();
     for &law in &laws {
@@ -125,10 +77,10 @@ pub fn bode(a: &Args) -> Result<()> {
         let b = frequency::bode_all(&lp, &which, &w).map_err(|err| anyhow!("{err}"))?;
         curves.push((law, b, lp));
     }
-    if let Some(path) = a.get("plot") {
+    if let Some(path) = &a.plot {
         bode_svg(path, &e, &w, &which, &curves)?;
     }
-    if a.flag("json") {
+    if a.json {
         let mut resp = Map::new();
         for (ri, r) in which.iter().enumerate() {
             let mut per = Map::new();
@@ -145,7 +97,7 @@ pub fn bode(a: &Args) -> Result<()> {
             "settings": settings_json(&e), "nyquist_rad_s": nyq, "frequencies_rad_s": w,
             "responses": Value::Object(resp),
         });
-        if a.flag("matrices") {
+        if a.matrices {
             let m: Map<String, Value> = curves
                 .iter()
                 .map(|(law, _, lp)| (law.name().to_string(), loop_json(lp)))
@@ -191,7 +143,7 @@ pub fn bode(a: &Args) -> Result<()> {
             println!();
         }
     }
-    if let Some(path) = a.get("plot") {
+    if let Some(path) = &a.plot {
         println!("wrote {path}");
     }
     Ok(())
@@ -288,12 +240,12 @@ fn bode_svg(
 }
 
 /// `sea locus`.
-pub fn locus(a: &Args) -> Result<()> {
-    let e = super::experiment(a)?;
-    let laws = laws(a)?;
-    let from = a.f64("from")?.unwrap_or(1.0);
-    let to = a.f64("to")?.unwrap_or(5000.0);
-    let n = points(a, 200, 2000)?;
+pub fn locus(a: &LocusArgs) -> Result<()> {
+    let e = super::experiment(&a.source, None, &a.overrides)?;
+    let laws = laws(&a.law)?;
+    let from = a.from.unwrap_or(1.0);
+    let to = a.to.unwrap_or(5000.0);
+    let n = points(a.points, 200, 2000)?;
     let mut all: Vec<(Law, Locus)> = Vec::new();
     for &law in &laws {
         let el = with_law(&e, law);
@@ -301,10 +253,10 @@ pub fn locus(a: &Args) -> Result<()> {
             dob_locus(&el.controller, &el.nominal, from, to, n).map_err(|err| anyhow!("{err}"))?;
         all.push((law, l));
     }
-    if let Some(path) = a.get("plot") {
+    if let Some(path) = &a.plot {
         locus_svg(path, &e, &all)?;
     }
-    if a.flag("json") {
+    if a.json {
         let mut j = Map::new();
         j.insert("settings".into(), settings_json(&e));
         for (law, l) in &all {
@@ -357,7 +309,7 @@ pub fn locus(a: &Args) -> Result<()> {
         }
         println!();
     }
-    if let Some(path) = a.get("plot") {
+    if let Some(path) = &a.plot {
         println!("wrote {path}");
     }
     Ok(())
@@ -422,28 +374,14 @@ fn locus_svg(path: &str, e: &Experiment, all: &[(Law, Locus)]) -> Result<()> {
 mod tests {
     use super::*;
 
-    fn raw(v: &[&str]) -> Vec<String> {
-        v.iter().map(|s| s.to_string()).collect()
-    }
-
     #[test]
-    fn laws_points_and_responses_are_checked() {
-        let a = Args::parse(&raw(&["--law", "dfc"]), &BODE_VALUED, &["json"]).unwrap();
-        assert_eq!(laws(&a).unwrap(), vec![Law::Dfc]);
-        let a = Args::parse(&raw(&["--law", "prc,prc"]), &BODE_VALUED, &[]).unwrap();
-        assert!(laws(&a).is_err());
-        let a = Args::parse(&raw(&["--law", "pid"]), &BODE_VALUED, &[]).unwrap();
-        assert!(laws(&a).is_err());
-        let a = Args::parse(&raw(&["--points", "1"]), &BODE_VALUED, &[]).unwrap();
-        assert!(points(&a, 10, 100).is_err());
-        let a = Args::parse(&raw(&["--points", "x"]), &BODE_VALUED, &[]).unwrap();
-        assert!(points(&a, 10, 100).is_err());
-        let a = Args::parse(
-            &raw(&["--responses", "reference_to_output,nope"]),
-            &BODE_VALUED,
-            &[],
-        )
-        .unwrap();
-        assert!(responses(&a).is_err());
+    fn laws_and_points_are_checked() {
+        assert_eq!(laws(&[Law::Dfc]).unwrap(), vec![Law::Dfc]);
+        let twice = laws(&[Law::Prc, Law::Prc]).unwrap_err();
+        assert!(twice.to_string().contains("prc given twice"), "{twice}");
+        assert_eq!(points(None, 10, 100).unwrap(), 10);
+        assert!(points(Some(1), 10, 100).is_err());
+        assert!(points(Some(101), 10, 100).is_err());
+        assert_eq!(points(Some(100), 10, 100).unwrap(), 100);
     }
 }

@@ -1,7 +1,7 @@
 //! `sea identify`: design the identification experiment, and fit the nominal model (m1, m2, k,
 //! b1, b2, Coulomb friction) with 95 % intervals from a run's u, q1, q2 (crate sea-ident).
 
-use crate::args::Args;
+use crate::args::{IdentDesignArgs, IdentifyAction, IdentifyArgs};
 use anyhow::{anyhow, bail, Context, Result};
 use plotters::prelude::*;
 use sea_core::Experiment;
@@ -9,37 +9,12 @@ use sea_ident::design::{design, DesignSpec};
 use sea_ident::fit::{fit, Excitation, Fit, FitOptions, NAMES, UNITS};
 use sea_ident::frf::{self, Frf};
 
-/// Usage lines for `sea help`.
-pub const USAGE: &str = "  identify design [--out FILE] [--from FILE] [--torque-limit NM] [--link-range RAD]
-        [--f-max HZ] [--periods N] [--seed N]
-        write the identification experiment (multisine under a gentle loop; `sea run --file` runs it)
-  identify RUN.csv [--experiment FILE] [--json] [--plot ident.svg] [--write FILE]
-        [--friction-smoothing V] [--no-friction]
-        fit m1, m2, k, b1, b2, Coulomb friction with 95 % intervals from u, q1, q2; FRF vs model;
-        --write: the experiment with the fitted `nominal`";
-
 /// Entry point of `sea identify ...`.
-pub fn dispatch(rest: &[String]) -> Result<()> {
-    if rest.first().map(String::as_str) == Some("design") {
-        return design_cmd(&Args::parse(
-            &rest[1..],
-            &[
-                "out",
-                "from",
-                "torque-limit",
-                "link-range",
-                "f-max",
-                "periods",
-                "seed",
-            ],
-            &[],
-        )?);
+pub fn dispatch(a: &IdentifyArgs) -> Result<()> {
+    match &a.action {
+        Some(IdentifyAction::Design(d)) => design_cmd(d),
+        None => fit_cmd(a),
     }
-    fit_cmd(&Args::parse(
-        rest,
-        &["experiment", "plot", "write", "friction-smoothing"],
-        &["json", "no-friction"],
-    )?)
 }
 
 fn load(path: &str) -> Result<Experiment> {
@@ -47,39 +22,28 @@ fn load(path: &str) -> Result<Experiment> {
     sea_experiment::from_json(&text).map_err(|e| anyhow!("{path}: {e}"))
 }
 
-fn design_cmd(a: &Args) -> Result<()> {
-    if !a.positional.is_empty() {
-        bail!("identify design takes no positional arguments");
-    }
+fn design_cmd(a: &IdentDesignArgs) -> Result<()> {
     let mut s = DesignSpec::default();
-    if let Some(path) = a.get("from") {
+    if let Some(path) = &a.from {
         let e = load(path)?;
         s.nominal = e.nominal;
         s.plant = e.plant;
         s.torque_limit_nm = e.controller.torque_limit_nm;
     }
-    if let Some(v) = a.f64("torque-limit")? {
+    if let Some(v) = a.torque_limit {
         s.torque_limit_nm = v;
     }
-    if let Some(v) = a.f64("link-range")? {
+    if let Some(v) = a.link_range {
         s.link_range_rad = v;
     }
-    s.f_max_hz = a.f64("f-max")?.or(s.f_max_hz);
-    if let Some(v) = a.get("periods") {
-        s.periods = v
-            .parse()
-            .map_err(|_| anyhow!("--periods: not a whole number: {v:?}"))?;
-    }
-    if let Some(v) = a.get("seed") {
-        s.phase_seed = v
-            .parse()
-            .map_err(|_| anyhow!("--seed: not a whole number: {v:?}"))?;
-    }
+    s.f_max_hz = a.f_max.or(s.f_max_hz);
+    s.periods = a.periods.unwrap_or(s.periods);
+    s.phase_seed = a.seed.unwrap_or(s.phase_seed);
     let d = design(&s).map_err(|e| anyhow!("{e}"))?;
     let text = sea_experiment::to_json(&d.experiment) + "\n";
     // What we write must load back through the same loader as every experiment file.
     sea_experiment::from_json(&text).map_err(|e| anyhow!("designed file does not load: {e}"))?;
-    match a.get("out") {
+    match &a.out {
         Some(path) => {
             std::fs::write(path, &text).with_context(|| format!("cannot write {path}"))?;
             eprintln!(
@@ -96,14 +60,14 @@ fn design_cmd(a: &Args) -> Result<()> {
     Ok(())
 }
 
-fn fit_cmd(a: &Args) -> Result<()> {
-    let [csv_path] = a.positional.as_slice() else {
+fn fit_cmd(a: &IdentifyArgs) -> Result<()> {
+    let Some(csv_path) = &a.run else {
         bail!("usage: sea identify RUN.csv [--experiment FILE] (or `sea identify design`)");
     };
     let text =
         std::fs::read_to_string(csv_path).with_context(|| format!("cannot read {csv_path}"))?;
     let run = sea_ident::csv::parse(&text).map_err(|e| anyhow!("{csv_path}: {e}"))?;
-    let exp = a.get("experiment").map(load).transpose()?;
+    let exp = a.experiment.as_deref().map(load).transpose()?;
     let mut opts = match &exp {
         Some(e) => FitOptions::for_experiment(e).map_err(|err| anyhow!("{err}"))?,
         None => FitOptions::default(),
@@ -117,10 +81,10 @@ fn fit_cmd(a: &Args) -> Result<()> {
             );
         }
     }
-    if let Some(v) = a.f64("friction-smoothing")? {
+    if let Some(v) = a.friction_smoothing {
         opts.friction_smoothing_rad_s = v;
     }
-    opts.fit_friction = !a.flag("no-friction");
+    opts.fit_friction = !a.no_friction;
     let f = fit(&run, &opts).map_err(|e| anyhow!("{csv_path}: {e}"))?;
     let response = match &exp {
         Some(e) => Some(
@@ -129,7 +93,7 @@ fn fit_cmd(a: &Args) -> Result<()> {
         ),
         None => None,
     };
-    if let Some(path) = a.get("write") {
+    if let Some(path) = &a.write {
         let mut out = exp
             .clone()
             .unwrap_or_else(|| sea_experiment::builtin("nominal").expect("built-in nominal"));
@@ -138,20 +102,20 @@ fn fit_cmd(a: &Args) -> Result<()> {
         sea_experiment::from_json(&text).map_err(|e| anyhow!("fitted nominal refused: {e}"))?;
         std::fs::write(path, text).with_context(|| format!("cannot write {path}"))?;
     }
-    if let Some(path) = a.get("plot") {
+    if let Some(path) = &a.plot {
         let (Some(r), Some(e)) = (&response, &exp) else {
             bail!("--plot needs --experiment (the FRF is read at the multisine's harmonics)");
         };
         plot_frf(path, r, &f, &e.nominal, run.ts_s)?;
     }
-    if a.flag("json") {
+    if a.json {
         println!("{}", to_json(&f, response.as_ref(), run.ts_s)?);
     } else {
         print_fit(&f, response.as_ref());
-        if let Some(p) = a.get("write") {
+        if let Some(p) = &a.write {
             println!("  wrote {p} with the fitted nominal");
         }
-        if let Some(p) = a.get("plot") {
+        if let Some(p) = &a.plot {
             println!("  wrote {p}");
         }
     }

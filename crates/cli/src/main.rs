@@ -9,105 +9,66 @@ mod mcap_out;
 mod plot;
 
 use anyhow::{anyhow, bail, Context, Result};
-use args::Args;
+use args::{
+    Cli, Command, CompareArgs, GainsArgs, Overrides, RunArgs, Source, StabilityArgs, SweepArgs,
+};
+use clap::{CommandFactory, Parser};
 use sea_core::analysis;
-use sea_core::controller::{ControllerConfig, GainDesign, Law};
+use sea_core::controller::{ControllerConfig, Law};
 use sea_core::gains::Pole;
 use sea_core::metrics::Metrics;
-use sea_core::observer::ObserverKind;
 use sea_core::sim;
 use sea_core::velocity::VelocitySource;
 use sea_core::Experiment;
 use sea_core::Row;
 use std::io::Write;
 
-const USAGE: &str = "usage: sea <command> [options]
-
-commands:
-  gains --poles=P1,P2,P3,P4 [--design continuous|discrete] [--file FILE] [--json]
-        state-feedback gain K, continuous and sampled closed-loop poles (nominal of FILE or the paper's)
-  scenarios                      list the built-in scenarios
-  check FILE                     validate an experiment file
-  run SCENARIO|--file FILE [--controller prc|dfc] [--observer paper|digital|encoder]
-        [--dob-bandwidth G] [--poles ...] [--out run.csv|run.mcap] [--json]
-  compare SCENARIO|--file FILE [same overrides] [--plot out.svg] [--json]
-        PRC and DFC on the identical disturbance, side by side
-  sweep SCENARIO|--file FILE [--bandwidths=G1,G2,..] [--json]
-        PRC over the scenario's DOb bandwidth sweep
-  stability [--poles ...] [--observer paper|digital|encoder] [--velocity-bandwidth W | --exact-velocity]
-        [--design continuous|discrete] [--max G] [--file FILE] [--json]
-        largest DOb bandwidth with a stable sampled loop (eigenvalue analysis)
-  bode SCENARIO|--file FILE [--law prc,dfc] [--responses R1,..] [--from W] [--to W] [--points N]
-        [--observer ..] [--dob-bandwidth G] [--poles ...] [--json [--matrices]] [--plot bode.svg]
-        frequency responses of the sampled closed loop (disturbance -> error, reference -> q2, ...)
-  locus SCENARIO|--file FILE [--law prc,dfc] [--from G] [--to G] [--points N] [same overrides]
-        [--json] [--plot locus.svg]
-        DOb root locus: sampled-loop eigenvalues as g sweeps, unit-circle crossings
-  map SCENARIO|--file FILE --axis F=FROM:TO:N [--axis ...] [--law prc,dfc] [--metric rms_error]
-        [--out map.json] [--csv map.csv] [--plot map.svg [--slice F=VALUE|F=#I]] [--threads N]
-        [--shard I/N | --shard-env VAR/N]
-        robustness map over truth-plant scales F (m1, m2, k, friction, load, encoder, dob), every core;
-        the plot: PRC|DFC heat maps, a third axis as one row per value (or one --slice)
-  map SCENARIO --monte-carlo N [--seed S] --dist F=uniform:LO:HI|normal:MEAN:SD|lognormal:MED:SIGMA ...
-        Monte Carlo over the same factors; percentiles of the metric(s) per law (--metric M1,M2,..);
-        --plot: histogram + ECDF per metric
-  map merge PART.json... --out map.json [--csv ..] [--plot ..]
-        shards of one map into the unsharded file (byte for byte)
-  map plot MAP.json [--plot map.svg] [--csv map.csv] [--metric M] [--slice F=VALUE|F=#I]
-        the figure and CSV of a map file (a shard's missing cells grey)
-  show SCENARIO                  print a built-in scenario as an experiment file
-  schema                         print the JSON Schema of experiment files";
-
 fn main() {
-    let raw: Vec<String> = std::env::args().skip(1).collect();
-    match dispatch(&raw) {
-        Ok(()) => {}
-        Err(e) => {
-            let msg = format!("{e:#}").replace('\n', " ");
-            eprintln!("sea: error: {msg}");
-            std::process::exit(2);
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => {
+            // --help, --version: clap's own output, exit code 0.
+            e.exit();
         }
+        Err(e) => fail(&args::one_line(&e)),
+    };
+    let Some(command) = cli.command else {
+        Cli::command().print_help().ok();
+        return;
+    };
+    if let Err(e) = dispatch(command) {
+        fail(&format!("{e:#}"));
     }
 }
 
-fn dispatch(raw: &[String]) -> Result<()> {
-    let Some((cmd, rest)) = raw.split_first() else {
-        println!("{USAGE}\n{}", identify::USAGE);
-        return Ok(());
-    };
-    const OVERRIDES: [&str; 5] = ["file", "controller", "observer", "dob-bandwidth", "poles"];
-    match cmd.as_str() {
-        "-h" | "--help" | "help" => {
-            println!("{USAGE}\n{}", identify::USAGE);
-            Ok(())
-        }
-        "gains" => gains(&Args::parse(rest, &["poles", "design", "file"], &["json"])?),
-        "scenarios" => {
-            Args::parse(rest, &[], &[])?;
+fn fail(msg: &str) -> ! {
+    eprintln!("sea: error: {}", msg.replace('\n', " "));
+    std::process::exit(2);
+}
+
+fn dispatch(command: Command) -> Result<()> {
+    match command {
+        Command::Gains(a) => gains(&a),
+        Command::Scenarios => {
             for (n, d) in sea_experiment::builtin_list() {
                 println!("{n:<10} {d}");
             }
             Ok(())
         }
-        "show" => {
-            let a = Args::parse(rest, &[], &[])?;
-            let name = one_positional(&a, "SCENARIO")?;
-            let src =
-                sea_experiment::builtin_source(&name).ok_or_else(|| unknown_scenario(&name))?;
+        Command::Show { scenario } => {
+            let src = sea_experiment::builtin_source(&scenario)
+                .ok_or_else(|| unknown_scenario(&scenario))?;
             print!("{src}");
             Ok(())
         }
-        "schema" => {
-            Args::parse(rest, &[], &[])?;
+        Command::Schema => {
             print!("{}", sea_experiment::schema());
             Ok(())
         }
-        "check" => {
-            let a = Args::parse(rest, &[], &[])?;
-            let path = one_positional(&a, "FILE")?;
-            let e = load_file(&path)?;
+        Command::Check { file } => {
+            let e = load_file(&file)?;
             println!(
-                "{path}: ok ({}, {} s, {} mode, {} samples)",
+                "{file}: ok ({}, {} s, {} mode, {} samples)",
                 e.name,
                 e.duration_s,
                 mode_name(&e),
@@ -115,56 +76,23 @@ fn dispatch(raw: &[String]) -> Result<()> {
             );
             Ok(())
         }
-        "run" => {
-            let v: Vec<&str> = OVERRIDES.iter().copied().chain(["out"]).collect();
-            run(&Args::parse(rest, &v, &["json"])?)
-        }
-        "compare" => {
-            let v: Vec<&str> = OVERRIDES.iter().copied().chain(["plot"]).collect();
-            compare(&Args::parse(rest, &v, &["json"])?)
-        }
-        "sweep" => {
-            let v: Vec<&str> = OVERRIDES.iter().copied().chain(["bandwidths"]).collect();
-            sweep(&Args::parse(rest, &v, &["json"])?)
-        }
-        "identify" => identify::dispatch(rest),
-        "stability" => stability(&Args::parse(
-            rest,
-            &[
-                "poles",
-                "observer",
-                "velocity-bandwidth",
-                "design",
-                "max",
-                "file",
-            ],
-            &["exact-velocity", "json"],
-        )?),
-        "bode" => design::bode(&Args::parse(
-            rest,
-            &design::BODE_VALUED,
-            &["json", "matrices"],
-        )?),
-        "locus" => design::locus(&Args::parse(rest, &design::LOCUS_VALUED, &["json"])?),
-        "map" => map::command(rest),
-        other => bail!("unknown command {other:?} (try `sea help`)"),
+        Command::Run(a) => run(&a),
+        Command::Compare(a) => compare(&a),
+        Command::Sweep(a) => sweep(&a),
+        Command::Identify(a) => identify::dispatch(&a),
+        Command::Stability(a) => stability(&a),
+        Command::Bode(a) => design::bode(&a),
+        Command::Locus(a) => design::locus(&a),
+        Command::Map(a) => map::command(&a),
     }
 }
 
 /// The nominal model of `--file FILE` (e.g. written by `sea identify --write`), else the paper's.
-fn nominal_of(a: &Args) -> Result<sea_core::model::Params> {
-    Ok(match a.get("file") {
+fn nominal_of(file: Option<&str>) -> Result<sea_core::model::Params> {
+    Ok(match file {
         Some(path) => load_file(path)?.nominal,
         None => sea_core::model::Params::paper(),
     })
-}
-
-fn one_positional(a: &Args, what: &str) -> Result<String> {
-    match a.positional.as_slice() {
-        [one] => Ok(one.clone()),
-        [] => bail!("missing {what}"),
-        _ => bail!("expected one {what}, got {}", a.positional.len()),
-    }
 }
 
 fn unknown_scenario(name: &str) -> anyhow::Error {
@@ -183,39 +111,30 @@ fn mode_name(e: &Experiment) -> &'static str {
     e.controller.mode.name()
 }
 
-/// The experiment named by the positional argument or `--file`, with command-line overrides.
-fn experiment(a: &Args) -> Result<Experiment> {
-    let mut e = match (a.get("file"), a.positional.as_slice()) {
-        (Some(f), []) => load_file(f)?,
-        (None, [name]) => sea_experiment::builtin(name).ok_or_else(|| unknown_scenario(name))?,
-        (Some(_), _) => bail!("give either SCENARIO or --file, not both"),
-        (None, []) => bail!("missing SCENARIO (or --file FILE); see `sea scenarios`"),
-        (None, _) => bail!("expected one SCENARIO"),
+/// The experiment named by SCENARIO or `--file`, with the command line's overrides.
+fn experiment(source: &Source, law: Option<Law>, o: &Overrides) -> Result<Experiment> {
+    let mut e = match (&source.file, &source.scenario) {
+        (Some(f), None) => load_file(f)?,
+        (None, Some(name)) => {
+            sea_experiment::builtin(name).ok_or_else(|| unknown_scenario(name))?
+        }
+        (Some(_), Some(_)) => bail!("give either SCENARIO or --file, not both"),
+        (None, None) => bail!("missing SCENARIO (or --file FILE); see `sea scenarios`"),
     };
-    if let Some(c) = a.get("controller") {
-        e.controller.law = c.parse().map_err(|err| anyhow!("--controller: {err}"))?;
+    if let Some(law) = law {
+        e.controller.law = law;
     }
-    if let Some(o) = a.get("observer") {
-        e.controller.observer = observer(o)?;
+    if let Some(observer) = o.observer {
+        e.controller.observer = observer;
     }
-    if let Some(g) = a.f64("dob-bandwidth")? {
+    if let Some(g) = o.dob_bandwidth {
         e.controller.dob_bandwidth_rad_s = g;
     }
-    if let Some(p) = a.get("poles") {
-        e.controller.poles = args::poles(p)?;
+    if let Some(p) = &o.poles {
+        e.controller.poles = p.0.clone();
     }
     // Re-validate after overrides, with field paths.
     sea_experiment::from_json(&sea_experiment::to_json(&e)).map_err(|err| anyhow!("{err}"))
-}
-
-fn observer(o: &str) -> Result<ObserverKind> {
-    o.parse().map_err(|err| anyhow!("--observer: {err}"))
-}
-
-fn design(a: &Args) -> Result<GainDesign> {
-    a.get("design").map_or(Ok(GainDesign::Continuous), |d| {
-        d.parse().map_err(|err| anyhow!("--design: {err}"))
-    })
 }
 
 fn fmt_poles(p: &[Pole]) -> String {
@@ -239,14 +158,14 @@ fn poles_json(p: &[Pole]) -> serde_json::Value {
     )
 }
 
-fn gains(a: &Args) -> Result<()> {
-    let poles = args::poles(a.get("poles").ok_or_else(|| anyhow!("missing --poles"))?)?;
+fn gains(a: &GainsArgs) -> Result<()> {
+    let poles = a.poles.0.clone();
     let cfg = ControllerConfig {
         poles: poles.clone(),
-        gain_design: design(a)?,
+        gain_design: a.design,
         ..ControllerConfig::default()
     };
-    let nominal = nominal_of(a)?;
+    let nominal = nominal_of(a.file.as_deref())?;
     let c = sea_core::Controller::new(&cfg, &nominal).map_err(|e| anyhow!("{e}"))?;
     let k = c.gain();
     let cl = nominal.a() - nominal.b() * k.transpose();
@@ -255,7 +174,7 @@ fn gains(a: &Args) -> Result<()> {
     let cont: Vec<Pole> = ev.iter().map(|z| Pole { re: z.re, im: z.im }).collect();
     let sampled =
         analysis::sampled_state_feedback_poles(&cfg, &nominal).map_err(|e| anyhow!("{e}"))?;
-    if a.flag("json") {
+    if a.json {
         let j = serde_json::json!({
             "poles": poles_json(&poles), "design": cfg.gain_design.name(),
             "K": [k[0], k[1], k[2], k[3]], "continuous_closed_loop": poles_json(&cont),
@@ -370,9 +289,9 @@ fn print_metrics(e: &Experiment, m: &Metrics) {
     }
 }
 
-fn run(a: &Args) -> Result<()> {
-    let e = experiment(a)?;
-    let out = a.get("out");
+fn run(a: &RunArgs) -> Result<()> {
+    let e = experiment(&a.source, a.controller, &a.overrides)?;
+    let out = a.out.as_deref();
     let mut rows = Vec::new();
     let m = run_with_progress(&e, &e.name, |s| {
         if out.is_some() {
@@ -386,7 +305,7 @@ fn run(a: &Args) -> Result<()> {
             write_csv(path, &rows)?;
         }
     }
-    if a.flag("json") {
+    if a.json {
         println!("{}", metrics_json(&e, &m));
     } else {
         print_metrics(&e, &m);
@@ -405,10 +324,10 @@ fn ratio(a: f64, b: f64) -> f64 {
     }
 }
 
-fn compare(a: &Args) -> Result<()> {
-    let e = experiment(a)?;
+fn compare(a: &CompareArgs) -> Result<()> {
+    let e = experiment(&a.source, a.controller, &a.overrides)?;
     let (ep, ed) = (sim::with_law(&e, Law::Prc), sim::with_law(&e, Law::Dfc));
-    let keep = a.get("plot").is_some();
+    let keep = a.plot.is_some();
     let (mut rp, mut rd) = (Vec::new(), Vec::new());
     let mp = run_with_progress(&ep, "prc", |s| {
         if keep {
@@ -420,10 +339,10 @@ fn compare(a: &Args) -> Result<()> {
             rd.push(*s)
         }
     })?;
-    if let Some(path) = a.get("plot") {
+    if let Some(path) = &a.plot {
         plot::compare_svg(path, &e, &rp, &rd)?;
     }
-    if a.flag("json") {
+    if a.json {
         let j = serde_json::json!({"prc": metrics_json(&ep, &mp), "dfc": metrics_json(&ed, &md)});
         println!("{j}");
         return Ok(());
@@ -459,24 +378,17 @@ fn compare(a: &Args) -> Result<()> {
         );
     }
     println!("{:<28} {:>12} {:>12}", "stable", mp.stable, md.stable);
-    if let Some(path) = a.get("plot") {
+    if let Some(path) = &a.plot {
         println!("wrote {path}");
     }
     Ok(())
 }
 
-fn sweep(a: &Args) -> Result<()> {
-    let e = experiment(a)?;
-    let gs: Vec<f64> = match a.get("bandwidths") {
-        Some(s) => s
-            .split(',')
-            .map(|t| {
-                t.trim()
-                    .parse::<f64>()
-                    .map_err(|_| anyhow!("--bandwidths: not a number: {t:?}"))
-            })
-            .collect::<Result<_>>()?,
-        None => e
+fn sweep(a: &SweepArgs) -> Result<()> {
+    let e = experiment(&a.source, a.controller, &a.overrides)?;
+    let gs: Vec<f64> = match a.bandwidths.as_slice() {
+        [_, ..] => a.bandwidths.clone(),
+        [] => e
             .sweep
             .as_ref()
             .map(|s| s.dob_bandwidths_rad_s.clone())
@@ -494,7 +406,7 @@ fn sweep(a: &Args) -> Result<()> {
         let m = run_with_progress(&eg, &format!("g={g}"), |_| {})?;
         rows.push((g, rho, m));
     }
-    if a.flag("json") {
+    if a.json {
         let j: Vec<_> = rows
             .iter()
             .map(|(g, rho, m)| {
@@ -538,12 +450,12 @@ fn sweep(a: &Args) -> Result<()> {
     Ok(())
 }
 
-fn stability(a: &Args) -> Result<()> {
-    let poles = match a.get("poles") {
-        Some(p) => args::poles(p)?,
+fn stability(a: &StabilityArgs) -> Result<()> {
+    let poles = match &a.poles {
+        Some(p) => p.0.clone(),
         None => vec![Pole::real(-100.0); 4],
     };
-    let velocity = match (a.flag("exact-velocity"), a.f64("velocity-bandwidth")?) {
+    let velocity = match (a.exact_velocity, a.velocity_bandwidth) {
         (true, Some(_)) => bail!("give --exact-velocity or --velocity-bandwidth, not both"),
         (true, None) => VelocitySource::Measured,
         (false, Some(w)) => VelocitySource::FilteredDifference { bandwidth_rad_s: w },
@@ -551,13 +463,13 @@ fn stability(a: &Args) -> Result<()> {
     };
     let cfg = ControllerConfig {
         poles,
-        observer: observer(a.get("observer").unwrap_or("digital"))?,
+        observer: a.observer,
         velocity,
-        gain_design: design(a)?,
+        gain_design: a.design,
         ..ControllerConfig::default()
     };
-    let max = a.f64("max")?.unwrap_or(5000.0);
-    let nominal = nominal_of(a)?;
+    let max = a.max;
+    let nominal = nominal_of(a.file.as_deref())?;
     let r = analysis::max_stable_bandwidth(&cfg, &nominal, 1.0, max).map_err(|e| anyhow!("{e}"))?;
     let vel = match cfg.velocity {
         VelocitySource::Measured => "exact velocities".to_string(),
@@ -565,7 +477,7 @@ fn stability(a: &Args) -> Result<()> {
             format!("filtered-difference velocity, {bandwidth_rad_s} rad/s")
         }
     };
-    if a.flag("json") {
+    if a.json {
         let j = serde_json::json!({
             "observer": cfg.observer.name(), "poles": poles_json(&cfg.poles), "velocity": vel,
             "ts_s": cfg.ts_s, "scanned_from": r.scanned_from, "scanned_to": r.scanned_to,

@@ -10,10 +10,9 @@
 //! unsharded file. The writer (and the CSV) is `sea_experiment::map_file`, shared with the page's
 //! Robustness view (crates/wasm/src/map.rs), so a map from the page is the same bytes too.
 
-use crate::args::Args;
+use crate::args::{MapAction, MapArgs, MapOutputs, Source};
 use crate::map_plot;
 use anyhow::{anyhow, bail, Context, Result};
-use sea_core::controller::Law;
 use sea_core::map::{self, Axis, Cell, Dist, Factor, GridSpec, MonteCarloSpec};
 use sea_core::Experiment;
 use std::io::Write;
@@ -71,27 +70,15 @@ fn parse_dist(s: &str) -> Result<(Factor, Dist)> {
     Ok((factor(f)?, dist))
 }
 
-fn laws(a: &Args) -> Result<Vec<Law>> {
-    a.get("law")
-        .unwrap_or("prc,dfc")
-        .split(',')
-        .map(|l| {
-            l.trim()
-                .parse::<Law>()
-                .map_err(|e| anyhow!("--law: expected prc and/or dfc, got {:?}", e.got))
-        })
-        .collect()
-}
-
 /// Threads: `--threads`, else `RAYON_NUM_THREADS`, else every core.
-fn threads(a: &Args) -> Result<usize> {
+fn threads(given: Option<&str>) -> Result<usize> {
     let parse = |what: &str, s: &str| -> Result<usize> {
         match s.trim().parse::<usize>() {
             Ok(n) if (1..=1024).contains(&n) => Ok(n),
             _ => bail!("{what}: expected 1..=1024 threads, got {s:?}"),
         }
     };
-    if let Some(t) = a.get("threads") {
+    if let Some(t) = given {
         return parse("--threads", t);
     }
     if let Ok(t) = std::env::var("RAYON_NUM_THREADS") {
@@ -121,55 +108,45 @@ fn shard(s: &str) -> Result<(usize, usize)> {
     Ok((i, n))
 }
 
-/// The options of `sea map` (besides the experiment's).
-pub const VALUED: [&str; 12] = [
-    "law",
-    "metric",
-    "out",
-    "csv",
-    "plot",
-    "threads",
-    "shard",
-    "monte-carlo",
-    "seed",
-    "file",
-    "shard-env",
-    "slice",
-];
-/// Options of `sea map` that may repeat.
-pub const REPEATED: [&str; 2] = ["axis", "dist"];
+/// `sea map ...`, `sea map merge ...` and `sea map plot ...`.
+pub fn command(a: &MapArgs) -> Result<()> {
+    match &a.action {
+        Some(MapAction::Merge {
+            parts,
+            out,
+            outputs,
+        }) => merge(parts, out.as_deref(), outputs),
+        Some(MapAction::Plot { map, outputs }) => replot(map.as_deref(), outputs),
+        None => study_command(a),
+    }
+}
 
-/// `sea map ...` and `sea map merge ...`.
-pub fn command(rest: &[String]) -> Result<()> {
-    if rest.first().map(|s| s.as_str()) == Some("merge") {
-        let a = Args::parse(&rest[1..], &["out", "csv", "plot", "metric", "slice"], &[])?;
-        return merge(&a);
-    }
-    if rest.first().map(|s| s.as_str()) == Some("plot") {
-        let a = Args::parse(&rest[1..], &["csv", "plot", "metric", "slice"], &[])?;
-        return replot(&a);
-    }
-    let a = Args::parse_repeated(rest, &VALUED, &REPEATED, &[])?;
-    let e = match (a.get("file"), a.positional.as_slice()) {
-        (Some(f), []) => {
+fn experiment(source: &Source) -> Result<Experiment> {
+    Ok(match (&source.file, &source.scenario) {
+        (Some(f), None) => {
             let text = std::fs::read_to_string(f).with_context(|| format!("cannot read {f}"))?;
             sea_experiment::from_json(&text).map_err(|err| anyhow!("{f}: {err}"))?
         }
-        (None, [name]) => sea_experiment::builtin(name)
+        (None, Some(name)) => sea_experiment::builtin(name)
             .ok_or_else(|| anyhow!("unknown scenario {name:?}; see `sea scenarios`"))?,
-        (Some(_), _) => bail!("give either SCENARIO or --file, not both"),
-        (None, _) => bail!("expected one SCENARIO (or --file FILE)"),
-    };
-    let laws = laws(&a)?;
-    let study = match a.get("monte-carlo") {
+        (Some(_), Some(_)) => bail!("give either SCENARIO or --file, not both"),
+        (None, None) => bail!("expected one SCENARIO (or --file FILE)"),
+    })
+}
+
+/// `sea map SCENARIO --axis ...` or `--monte-carlo N --dist ...`: computes and writes the study.
+fn study_command(a: &MapArgs) -> Result<()> {
+    let e = experiment(&a.source)?;
+    let laws = a.law.clone();
+    let study = match a.monte_carlo {
         None => {
-            if !a.all("dist").is_empty() || a.get("seed").is_some() {
+            if !a.dist.is_empty() || a.seed.is_some() {
                 bail!("--dist and --seed belong to --monte-carlo N");
             }
             let axes = a
-                .all("axis")
-                .into_iter()
-                .map(parse_axis)
+                .axis
+                .iter()
+                .map(|s| parse_axis(s))
                 .collect::<Result<Vec<_>>>()?;
             if axes.is_empty() {
                 bail!("give at least one --axis FACTOR=FROM:TO:N (or --monte-carlo N)");
@@ -178,25 +155,15 @@ pub fn command(rest: &[String]) -> Result<()> {
             g.validate().map_err(|err| anyhow!("{err}"))?;
             Study::Grid(g)
         }
-        Some(n) => {
-            if !a.all("axis").is_empty() {
+        Some(samples) => {
+            if !a.axis.is_empty() {
                 bail!("--axis and --monte-carlo exclude each other (use --dist)");
             }
-            let samples: usize = n
-                .trim()
-                .parse()
-                .map_err(|_| anyhow!("--monte-carlo: expected a sample count, got {n:?}"))?;
-            let seed: u64 = match a.get("seed") {
-                None => 1,
-                Some(s) => s
-                    .trim()
-                    .parse()
-                    .map_err(|_| anyhow!("--seed: expected a whole number, got {s:?}"))?,
-            };
+            let seed = a.seed.unwrap_or(1);
             let factors = a
-                .all("dist")
-                .into_iter()
-                .map(parse_dist)
+                .dist
+                .iter()
+                .map(|s| parse_dist(s))
                 .collect::<Result<Vec<_>>>()?;
             if factors.is_empty() {
                 bail!("--monte-carlo needs at least one --dist FACTOR=KIND:A:B");
@@ -211,9 +178,10 @@ pub fn command(rest: &[String]) -> Result<()> {
             Study::MonteCarlo(m)
         }
     };
-    let metrics = metrics(a.get("metric"), &e, &study)?;
-    check_plot_options(a.get("plot"), a.get("slice"), &study)?;
-    let shard = match (a.get("shard"), a.get("shard-env")) {
+    let o = &a.outputs;
+    let metrics = metrics(o.metric.as_deref(), &e, &study)?;
+    check_plot_options(o.plot.as_deref(), o.slice.as_deref(), &study)?;
+    let shard = match (a.shard.as_deref(), a.shard_env.as_deref()) {
         (Some(_), Some(_)) => bail!("give --shard I/N or --shard-env VAR/N, not both"),
         (Some(s), None) => Some(shard(s)?),
         (None, Some(s)) => Some(shard_from_env(s)?),
@@ -224,7 +192,7 @@ pub fn command(rest: &[String]) -> Result<()> {
         None => 0..total,
         Some((i, n)) => map::shard_range(total, i, n).expect("validated shard"),
     };
-    let t = threads(&a)?;
+    let t = threads(a.threads.as_deref())?;
     let started = std::time::Instant::now();
     let (cells, interrupted) = compute(&e, &study, range.clone(), t)?;
     let secs = started.elapsed().as_secs_f64();
@@ -237,15 +205,18 @@ pub fn command(rest: &[String]) -> Result<()> {
         cells_done: Some(cells.len()),
         cells: cells.iter().map(map_file::cell_line).collect(),
     };
-    if let Some(out) = a.get("out") {
+    if let Some(out) = &a.out {
         write(out, &file.text())?;
     }
     let span = map::reference_span(&e);
-    if let Some(csv) = a.get("csv") {
+    if let Some(csv) = &o.csv {
         write(csv, &map_file::csv(&study.factor_names(), span, &cells))?;
     }
-    if let Some(p) = a.get("plot") {
-        write(p, &figure(&e, &study, &cells, &metrics, a.get("slice"))?)?;
+    if let Some(p) = &o.plot {
+        write(
+            p,
+            &figure(&e, &study, &cells, &metrics, o.slice.as_deref())?,
+        )?;
     }
     for m in &metrics {
         print!("{}", map_file::summary_text(&study, span, &cells, m));
@@ -391,12 +362,12 @@ fn cell_index(line: &str) -> Option<usize> {
 
 /// `sea map merge PART.json... --out map.json`: the shards' cells, checked to be one complete
 /// map (same header, every shard of the same count exactly once, all complete).
-fn merge(a: &Args) -> Result<()> {
-    if a.positional.is_empty() {
+fn merge(paths: &[String], out: Option<&str>, outs: &MapOutputs) -> Result<()> {
+    if paths.is_empty() {
         bail!("sea map merge: give the shard files (PART.json ...) and --out map.json");
     }
     let mut parts = vec![];
-    for p in &a.positional {
+    for p in paths {
         let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {p}"))?;
         parts.push((p.clone(), parse_file(p, &text)?));
     }
@@ -457,21 +428,19 @@ fn merge(a: &Args) -> Result<()> {
         cells_done: Some(cells.len()),
         cells,
     };
-    let out = a
-        .get("out")
-        .ok_or_else(|| anyhow!("sea map merge: missing --out map.json"))?;
+    let out = out.ok_or_else(|| anyhow!("sea map merge: missing --out map.json"))?;
     write(out, &file.text())?;
     eprintln!("merged {} shards, {} cells -> {out}", n, file.cells.len());
-    outputs(a, &file)
+    outputs(outs, &file)
 }
 
 /// `sea map plot MAP.json [--plot map.svg] [--csv map.csv] [--metric M]`: the heat map and CSV of
 /// a whole map file (from `sea map --out`, `sea map merge` or the page's Robustness view).
-fn replot(a: &Args) -> Result<()> {
-    let [p] = a.positional.as_slice() else {
+fn replot(map: Option<&str>, outs: &MapOutputs) -> Result<()> {
+    let Some(p) = map else {
         bail!("sea map plot: give one map file (MAP.json) and --plot map.svg and/or --csv map.csv");
     };
-    if a.get("csv").is_none() && a.get("plot").is_none() {
+    if outs.csv.is_none() && outs.plot.is_none() {
         bail!("sea map plot: nothing to write; give --plot map.svg and/or --csv map.csv");
     }
     let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {p}"))?;
@@ -482,26 +451,32 @@ fn replot(a: &Args) -> Result<()> {
             file.cells.len()
         );
     }
-    outputs(a, &file)
+    outputs(outs, &file)
 }
 
 /// `--csv` and `--plot` of a map file (a whole map, or a shard / interrupted map whose missing
 /// cells the plot draws grey), checked by `map_file::open`.
-fn outputs(a: &Args, file: &Parts) -> Result<()> {
-    if a.get("csv").is_none() && a.get("plot").is_none() {
+fn outputs(a: &MapOutputs, file: &Parts) -> Result<()> {
+    if a.csv.is_none() && a.plot.is_none() {
         return Ok(());
     }
     let o = map_file::open(&file.text()).map_err(|why| anyhow!("{why}"))?;
-    let metrics = metrics(a.get("metric"), &o.experiment, &o.study)?;
-    check_plot_options(a.get("plot"), a.get("slice"), &o.study)?;
-    if let Some(csv) = a.get("csv") {
+    let metrics = metrics(a.metric.as_deref(), &o.experiment, &o.study)?;
+    check_plot_options(a.plot.as_deref(), a.slice.as_deref(), &o.study)?;
+    if let Some(csv) = &a.csv {
         let span = map::reference_span(&o.experiment);
         write(csv, &map_file::csv(&o.study.factor_names(), span, &o.cells))?;
     }
-    if let Some(p) = a.get("plot") {
+    if let Some(p) = &a.plot {
         write(
             p,
-            &figure(&o.experiment, &o.study, &o.cells, &metrics, a.get("slice"))?,
+            &figure(
+                &o.experiment,
+                &o.study,
+                &o.cells,
+                &metrics,
+                a.slice.as_deref(),
+            )?,
         )?;
     }
     Ok(())

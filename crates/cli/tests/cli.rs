@@ -81,7 +81,7 @@ fn bad_input_is_one_line_and_exit_code_2() {
         (vec!["gains", "--poles=nan,-1,-1,-1"], "must be finite"),
         (
             vec!["run", "fig4", "--dob-bandwidth", "NaN"],
-            "--dob-bandwidth: must be finite",
+            "invalid value 'NaN' for '--dob-bandwidth <G>': must be finite",
         ),
         (
             vec!["run", "fig4", "--controller", "pid"],
@@ -95,8 +95,15 @@ fn bad_input_is_one_line_and_exit_code_2() {
             vec!["check", &bad_s],
             "controller.poles[2]: must be negative, got 50",
         ),
-        (vec!["run", "fig4", "--bogus"], "unknown option --bogus"),
-        (vec!["frobnicate"], "unknown command"),
+        (
+            vec!["run", "fig4", "--bogus"],
+            "unexpected argument '--bogus' found",
+        ),
+        (vec!["frobnicate"], "unrecognized subcommand 'frobnicate'"),
+        (
+            vec!["run", "fig4", "--jsn"],
+            "a similar argument exists: '--json'",
+        ),
     ];
     for (args, want) in cases {
         let (code, out, err) = sea(&args);
