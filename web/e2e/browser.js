@@ -39,19 +39,23 @@ export async function staticLab() {
 /** The page probes api/health once to learn whether sea-server serves it; from the static server
  * that is a 404 (which Chromium logs): expected, not a problem. */
 export const isHealthProbe = (u) => /\/api\/health$/.test(u || '');
+/** The Rig tab asks GET /api/rigs for the pool (src/pool.js); a server without the pool answers
+ * 404, and the page then says it serves one rig: expected from such a server. */
+export const isPoolProbe = (u) => /\/api\/rigs$/.test(u || '');
 
 /**
  * Collects `page`'s console errors and warnings and its page errors into `problems`; with
  * `requests`, also failed requests, with `http`, also responses of status 400 or more. Messages
  * and requests matching `ignore(message)` are left out, and so is the /api/health probe
- * (`isHealthProbe`) unless `probe` is false (a page sea-server serves answers it).
+ * (`isHealthProbe`) unless `probe` is false (a page sea-server serves answers it), and any URL
+ * `expected(url)` accepts (a probe whose failure the page expects from this server).
  */
 export function watchProblems(
   page,
   problems,
-  { requests = false, http = false, probe = true, ignore = () => false } = {},
+  { requests = false, http = false, probe = true, ignore = () => false, expected = () => false } = {},
 ) {
-  const skip = probe ? isHealthProbe : () => false;
+  const skip = (u) => (probe && isHealthProbe(u)) || expected(u);
   page.on('console', (m) => {
     if ((m.type() === 'error' || m.type() === 'warning') && !skip(m.location()?.url) && !ignore(m))
       problems.push(`${m.type()}: ${m.text()}`);

@@ -8,12 +8,12 @@ import { existsSync, mkdtempSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { randomBytes } from 'node:crypto';
-import { launch, watchProblems } from './browser.js';
+import { launch, watchProblems, isPoolProbe } from './browser.js';
 import { ROOT, ART } from './server.js';
 
 export { ROOT, ART };
-const SERVER = process.env.SEA_SERVER_BIN || `${ROOT}target/release/sea-server`;
-const GATEWAY = process.env.SEA_GATEWAY_BIN || `${ROOT}target/release/sea-gateway`;
+export const SERVER = process.env.SEA_SERVER_BIN || `${ROOT}target/release/sea-server`;
+export const GATEWAY = process.env.SEA_GATEWAY_BIN || `${ROOT}target/release/sea-gateway`;
 
 const procs = [];
 const killAll = () => {
@@ -28,7 +28,8 @@ const killAll = () => {
 };
 process.on('exit', killAll);
 
-function start(bin, args, env = {}) {
+/** Spawns `bin ARGS` (killed at exit); its output collects in `p.out` and `p.err`. */
+export function start(bin, args, env = {}) {
   const p = spawn(bin, args, { cwd: ROOT, env: { ...process.env, ...env }, stdio: ['ignore', 'pipe', 'pipe'] });
   procs.push(p);
   p.out = '';
@@ -43,7 +44,7 @@ function start(bin, args, env = {}) {
 }
 
 /** Resolves with the first match of `re` in the process's stdout, or rejects after `ms`. */
-function waitOutput(p, re, ms) {
+export function waitOutput(p, re, ms) {
   return new Promise((resolve, reject) => {
     const timer = setTimeout(() => {
       clearInterval(iv);
@@ -65,7 +66,8 @@ function waitOutput(p, re, ms) {
   });
 }
 
-async function stop(p) {
+/** SIGTERM, then SIGKILL after 3 s. */
+export async function stop(p) {
   if (p.exitCode !== null || p.signalCode !== null) return;
   const gone = new Promise((r) => p.once('exit', r));
   p.kill('SIGTERM');
@@ -97,6 +99,9 @@ export async function startLab(gatewayArgs = []) {
   );
   const m = await waitOutput(srv, /listening on (http:\/\/127\.0\.0\.1:\d+)\//, 15000);
   const url = `${m[1]}/`;
+  // A server without the pool's routes answers the page's GET /api/rigs with 404 (the Rig tab then
+  // works as for one rig): expected there, and only there.
+  const poolLess = (await fetch(`${url}api/rigs`)).status === 404;
   start(
     GATEWAY,
     [
@@ -127,7 +132,7 @@ export async function startLab(gatewayArgs = []) {
           ),
         ),
       );
-      watchProblems(page, problems, { http: true, probe: false });
+      watchProblems(page, problems, { http: true, probe: false, expected: (u) => poolLess && isPoolProbe(u) });
       await page.goto(url + hash);
       await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
       return page;

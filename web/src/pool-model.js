@@ -196,7 +196,8 @@ export function joinGate({ token, role, queueStatus }) {
       may: false,
       why: 'Watching is open to everyone; to join the queue or book, enter your token and connect.',
     };
-  if (role === 'viewer' || queueStatus === 401)
+  // The server's answer decides (an admin token may be a viewer on /ws/ui and still a caller here).
+  if (queueStatus === 401 || (role === 'viewer' && queueStatus !== 200))
     return {
       may: false,
       why: 'This token is a viewer’s: it may watch every rig but not join the queue or book (ask for an operator token).',

@@ -6,6 +6,7 @@
 import { Plots } from './plots.js';
 import { fmtNum } from './config.js';
 import { RunList } from './rig-runs.js';
+import { Pool } from './pool.js';
 
 const $ = (id) => document.getElementById(id);
 const PROTOCOL = 1;
@@ -142,12 +143,18 @@ export async function detectServer() {
   }
 }
 
+// A rig id (pool-api.md): what may go into `?rig=` and the page's link.
+const RIG_ID = /^[A-Za-z0-9_.-]{1,64}$/;
+
 /**
  * The Rig tab. `Lab` is the wasm class (for the prediction), `FIELDS` maps sea-core's sample
- * field names to indices, `NF` their number.
+ * field names to indices, `NF` their number. `rigId` the rig to watch (the link's `rig=`; null:
+ * the server's default), `changed()` is called when the watched rig changes (the link follows).
  */
 export class Rig {
-  constructor({ Lab, FIELDS, NF, scenario = null }) {
+  constructor({ Lab, FIELDS, NF, scenario = null, rigId = null, changed = () => {} }) {
+    this.rigId = RIG_ID.test(rigId ?? '') ? rigId : null;
+    this.changed = changed;
     this.Lab = Lab;
     this.FIELDS = FIELDS;
     this.NF = NF;
@@ -197,8 +204,38 @@ export class Rig {
       }
     });
     $('rig-live').addEventListener('click', () => this.newPlots(null, null));
-    this.runs = new RunList($('rig-runs-box'), () => $('rig-token').value.trim() || null);
+    const token = () => $('rig-token').value.trim() || null;
+    this.runs = new RunList($('rig-runs-box'), token, () => this.rigId);
+    // the pool of a server with several rigs (pool.js): above the rest of the tab
+    this.pool = $('pool') ? new Pool($('pool'), this, token) : null;
     this.render();
+  }
+
+  /**
+   * Watch rig `id` (a pool server's; null: the server's default): /ws/ui?rig=ID again with the
+   * same token, the panel and plots emptied of the previous rig's data, the link updated.
+   */
+  watch(id) {
+    const next = RIG_ID.test(id ?? '') ? id : null;
+    if (next === this.rigId && this.ws) return;
+    this.rigId = next;
+    this.retries = 0;
+    this.heldControl = false;
+    this.status = null;
+    this.q1 = this.q2 = null;
+    this.run = null;
+    if (this.sim) this.sim.free();
+    this.sim = null;
+    this.simRun = null;
+    this.simExp = null;
+    if (this.plots) this.plots.destroy();
+    this.plots = null;
+    this.epoch = undefined;
+    this.samples = 0;
+    $('rig-log').replaceChildren();
+    this.log(`watching ${next ?? "the server's default rig"}`);
+    this.connect();
+    this.changed();
   }
 
   buildControls() {
@@ -313,6 +350,7 @@ export class Rig {
   /** Shown: connect as a viewer unless already connected. */
   show() {
     if (!this.ws) this.connect();
+    this.pool?.start();
   }
 
   setConn(state, text) {
@@ -337,7 +375,8 @@ export class Rig {
     const base = location.pathname.replace(/[^/]*$/, '');
     let ws;
     try {
-      ws = new WebSocket(`${proto}//${location.host}${base}ws/ui`);
+      const q = this.rigId ? `?rig=${encodeURIComponent(this.rigId)}` : '';
+      ws = new WebSocket(`${proto}//${location.host}${base}ws/ui${q}`);
     } catch (err) {
       this.setConn('closed', `cannot connect: ${err.message}`);
       return;
@@ -473,6 +512,7 @@ export class Rig {
         this.onStatus(m.status);
         if (takeBack) this.reacquire();
         this.runs.refresh();
+        this.pool?.renderRigs(); // which rig this is (the server's default, if none was chosen)
         break;
       }
       case 'status':
