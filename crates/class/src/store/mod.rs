@@ -3,8 +3,8 @@
 //!
 //! Every method is one statement or one transaction on a `Mutex<Connection>`: when it returns
 //! `Ok`, the change is on disk (WAL, `synchronous=FULL`), so what a route acknowledged survives a
-//! `kill -9` or a power cut. The calls block for the commit's `fsync` (a few ms on a disk): call
-//! them outside any async lock, as plain short blocking calls.
+//! `kill -9`, and a power cut on a disk that honours `fsync`. A write blocks for its commit's
+//! `fsync`: call the methods outside any async lock, as short blocking calls.
 //!
 //! Must never: hold a lock across an await (it has none), trust a caller's names (names are
 //! checked here too, so a bad one is a [`StoreError::Invalid`], not a row).
