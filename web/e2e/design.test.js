@@ -244,6 +244,52 @@ test('the exported python-control script reproduces `sea gains` and `sea bode`',
     }
   }
   writeFileSync(`${ART}sea_design.out.json`, JSON.stringify(out));
+  // The script builds the loop from the design (issue 24: it carried one g's matrices) and checks
+  // itself against the page at the page's g.
+  assert.deepEqual(out.checked, ['K', 'spectral_radius.prc', 'spectral_radius.dfc']);
+  const script1 = readFileSync(path, 'utf8');
+  assert.match(script1, /^g = 600 /m);
+  assert.doesNotMatch(script1, /np\.array\(\[\n\s+\[/, 'no loop matrices in the script');
+  // Another g, set at the top of the script: the core's numbers for that g (`sea locus` at one g,
+  // `sea bode --dob-bandwidth`), PRC and DFC.
+  const path350 = `${ART}sea_design_g350.py`;
+  writeFileSync(path350, script1.replace(/^g = 600 /m, 'g = 350.0 '));
+  const out350 = JSON.parse(execFileSync('python3', [path350], { encoding: 'utf8', maxBuffer: 1 << 26 }));
+  assert.equal(out350.dob_bandwidth_rad_s, 350);
+  assert.deepEqual(out350.checked, ['K'], 'the page check is for the page g only');
+  const bode350 = cli([
+    'bode',
+    'fig4',
+    '--poles=-90,-90,-120+30j,-120-30j',
+    '--dob-bandwidth',
+    '350',
+    '--points',
+    '200',
+    '--json',
+    '--responses',
+    'link_disturbance_to_error',
+  ]);
+  for (const law of ['prc', 'dfc']) {
+    const at350 = ['--law', law, '--from', '350', '--to', '351', '--points', '2', '--json'];
+    const loc = cli(['locus', 'fig4', '--poles=-90,-90,-120+30j,-120-30j', ...at350]);
+    const core = loc[law].points[0];
+    assert.equal(core.g_rad_s, 350);
+    assert.ok(
+      rel(out350.spectral_radius[law], core.spectral_radius) < 1e-9,
+      `${law} g = 350: python spectral radius ${out350.spectral_radius[law]} vs sea ${core.spectral_radius}`,
+    );
+    const py = out350.link_disturbance_to_error[law];
+    // PRC's is another loop than g = 600's (the spectral radius, set by the design poles, barely
+    // moves; DFC leaves the estimates out, so its disturbance response does not depend on g).
+    const moved = py.magnitude.map((m, i) => rel(m, out.link_disturbance_to_error[law].magnitude[i]));
+    if (law === 'prc') assert.ok(Math.max(...moved) > 0.1, `|H| at g = 350 is not g = 600's (${Math.max(...moved)})`);
+    const rs = bode350.responses.link_disturbance_to_error[law];
+    for (let i = 0; i < 200; i++)
+      assert.ok(
+        rel(py.magnitude[i], rs.magnitude[i]) < 1e-8,
+        `${law} g = 350 |H|[${i}] python ${py.magnitude[i]} vs sea ${rs.magnitude[i]}`,
+      );
+  }
   // The response selected in the page is the one exported (issue 24: it was always link
   // disturbance -> error); the design is data, not literals compared in Python.
   await page.selectOption('#d-resp', 'reference_to_output');

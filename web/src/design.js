@@ -789,14 +789,18 @@ export class DesignView {
   }
 
   exportPython() {
-    let loop;
+    let loop, view;
+    const config = this.config();
     try {
-      loop = JSON.parse(this.api.designLoop(this.config()));
+      loop = JSON.parse(this.api.designLoop(config));
+      // The view of exactly this config (the one shown may lag a drag): the script checks itself
+      // against its spectral radii and uses its frequency grid.
+      view = JSON.parse(this.api.designView(config, BODE_POINTS));
     } catch (err) {
       this.root.querySelector('#d-msg').textContent = `export failed: ${err.message}`;
       return;
     }
-    const text = pythonScript(loop, this.data, this.response);
+    const text = pythonScript(loop, view, JSON.parse(config).controller, this.response);
     this.lastExport = text;
     const url = URL.createObjectURL(new Blob([text], { type: 'text/x-python' }));
     const a = document.createElement('a');
