@@ -19,9 +19,10 @@ fn ticket_row(r: &Row<'_>) -> rusqlite::Result<Ticket> {
 }
 
 impl Store {
-    /// Gives `user` a place in the queue for any rig of `kind` (or for `rig`), after every
-    /// place given before. A user holds one place: if `user` has one already, that one is
-    /// returned unchanged (kind, rig and time as first asked).
+    /// Gives `user` a place in the queue for any rig of `kind` (or for `rig`), joined at
+    /// `now_ms` (the time of a place they had, to give it back). A user holds one place: if
+    /// `user` has one already, that one is returned unchanged (kind, rig and time as first
+    /// asked).
     pub fn add_ticket(
         &self,
         user: &str,
@@ -76,10 +77,13 @@ impl Store {
         Ok(n == 1)
     }
 
-    /// The queue, first place first (id order).
+    /// The queue, first place first: by join time, then id (a user re-queued with the join time
+    /// of the place they had, after their rig dropped, comes before everyone who joined later).
     pub fn tickets(&self) -> Result<Vec<Ticket>, StoreError> {
         let conn = self.lock();
-        let mut stmt = conn.prepare(&format!("SELECT {COLUMNS} FROM tickets ORDER BY id"))?;
+        let mut stmt = conn.prepare(&format!(
+            "SELECT {COLUMNS} FROM tickets ORDER BY joined_ms, id"
+        ))?;
         let tickets = stmt.query_map([], ticket_row)?.collect::<Result<_, _>>()?;
         Ok(tickets)
     }

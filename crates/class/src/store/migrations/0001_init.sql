@@ -10,8 +10,8 @@ CREATE TABLE groups (
     total_hours      REAL    NOT NULL CHECK (total_hours >= 0)
 ) STRICT;
 
--- AUTOINCREMENT: an id is never given twice, even after the newest ticket left, so the id order
--- is the order places were given (the queue's order) across restarts.
+-- The queue's order is joined_ms, then id. AUTOINCREMENT: an id is never given twice, even after
+-- the newest ticket left, so ties of join time go in the order places were given, across restarts.
 CREATE TABLE tickets (
     id         INTEGER PRIMARY KEY AUTOINCREMENT,
     user_name  TEXT    NOT NULL UNIQUE,

@@ -80,7 +80,13 @@ fn tickets_keep_first_come_order_one_per_user() {
             let d = store.add_ticket("dee", "default", "sim", None, 50).unwrap();
             assert!(d.id > c.id, "ids are never given twice");
             assert!(store.remove_ticket(a.id).unwrap());
-            assert_eq!(store.tickets().unwrap(), vec![b, d]);
+            assert_eq!(store.tickets().unwrap(), vec![b.clone(), d.clone()]);
+            // ann's rig dropped: her place comes back with its join time, before the later ones.
+            let back = store
+                .add_ticket("ann", "default", "sim", None, a.joined_ms)
+                .unwrap();
+            assert!(back.id > d.id);
+            assert_eq!(store.tickets().unwrap(), vec![back, b, d]);
 
             assert!(is_invalid(store.add_ticket("", "default", "sim", None, 0)));
             assert!(is_invalid(store.add_ticket(
