@@ -22,6 +22,7 @@ import { Plots, twinColor, sweepChart } from './plots.js';
 import { PlotTools } from './plot-tools.js';
 import { SeaDrawing } from './drawing.js';
 import { Rig, detectServer } from './rig.js';
+import { mountReplay, replayLink, wantsReplay } from './replay.js';
 import { DesignView } from './design.js';
 import { mountIdent, mountIdentRig } from './ident.js';
 import { RobustView } from './robust.js';
@@ -890,7 +891,7 @@ const shortLink = (custom) => {
   if (shortCache[0] !== custom) shortCache = [custom, nominalLink(custom, rebuildNominal)];
   return shortCache[1];
 };
-const pageHash = () => '#' + encodeState(st, st.baseExp, st.exp, shortLink) + mapLink() + tabLink();
+const pageHash = () => '#' + encodeState(st, st.baseExp, st.exp, shortLink) + mapLink() + tabLink() + replayLink();
 
 function updateURL() {
   const h = pageHash();
@@ -1056,7 +1057,7 @@ function toggleRun() {
 // ---- start ---------------------------------------------------------------------------------
 
 async function main() {
-  const wantRig = new URLSearchParams(location.hash.slice(1)).get('tab') === 'rig';
+  const wantRig = new URLSearchParams(location.hash.slice(1)).get('tab') === 'rig' || wantsReplay();
   st.wantRig = wantRig;
   st.wantRigId = new URLSearchParams(location.hash.slice(1)).get('rig');
   performance.mark('sea-main');
@@ -1288,6 +1289,15 @@ async function main() {
   if (served) {
     ui.plotTools.listRuns(() => $('rig-token')?.value.trim() || null);
     ui.rig = new Rig({ Lab, FIELDS, NF: wasm.NF, scenario, rigId: st.wantRigId, changed: () => updateURL() });
+    // replays of recorded runs beside their prediction (replay.js; `replay=` in the link)
+    mountReplay($('replay'), {
+      Lab,
+      FIELDS,
+      NF: wasm.NF,
+      validate,
+      stability,
+      token: () => $('rig-token').value.trim() || null,
+    });
     window.seaRig = ui.rig; // for tests and the console
     tools
       .then(({ identDesign, identCsv }) =>

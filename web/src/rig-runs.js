@@ -1,7 +1,8 @@
 // The Rig tab's list of past runs (the server's recordings, `GET /api/runs`, newest first:
 // docs/server.md) with their downloads (CSV and MCAP of the samples, JSON of the settings), and
 // a link that opens the live rig in Foxglove (`/ws/foxglove`, docs/telemetry.md). Refreshed on
-// connect, when a run ends and on demand. Nothing here talks to the drive.
+// connect, when a run ends and on demand; a run's Replay button sends a `sea-replay` event
+// (replay.js opens the replay beside its prediction). Nothing here talks to the drive.
 
 const MAX_ROWS = 50;
 
@@ -142,6 +143,11 @@ export class RunList {
     for (const run of runs.slice(0, MAX_ROWS)) {
       const base = `api/runs/${encodeURIComponent(run.id)}`;
       const files = el('td', {});
+      const replay = el('button', { type: 'button', class: 'rig-run-replay', text: 'Replay' });
+      replay.addEventListener('click', () =>
+        replay.dispatchEvent(new CustomEvent('sea-replay', { bubbles: true, detail: { id: run.id } })),
+      );
+      files.append(replay, ' ');
       for (const ext of ['csv', 'mcap', 'json'])
         files.append(
           el('a', {

@@ -1,5 +1,5 @@
 // Offline support: network first (so a rebuilt lab is picked up at once), the cache when offline.
-const CACHE = 'sea-lab-v9';
+const CACHE = 'sea-lab-v10';
 const CORE = [
   './',
   'index.html',
@@ -38,6 +38,11 @@ const CORE = [
   'pool-book.js',
   'pool-admin.js',
   'pool.css',
+  'replay.js',
+  'replay-data.js',
+  'replay-plot.js',
+  'replay-predict.js',
+  'replay.css',
   'vendor/uPlot.esm.js',
   'vendor/uPlot.min.css',
   'pkg/sea_wasm.js',
