@@ -179,8 +179,9 @@ fn peak(bookings: &[&Booking], from: u64, to: u64) -> usize {
 pub struct Plan {
     /// Slots running now whose users get these free rigs: `(booking id, rig id)`.
     pub bind: Vec<(i64, String)>,
-    /// Rigs held back from the queue for slots starting soon (or running and not yet bound).
-    pub hold: Vec<String>,
+    /// Rigs held back from the queue for slots starting soon (or running and not yet bound):
+    /// `(booking id, rig id)`.
+    pub hold: Vec<(i64, String)>,
 }
 
 /// Which rigs the booked slots take or hold now.
@@ -214,7 +215,7 @@ pub fn plan(pending: &[Booking], slots: &[Slot], now_ms: u64) -> Plan {
         if b.start_ms <= now_ms && s.avail == Avail::Free {
             out.bind.push((b.id, s.id.clone()));
         } else {
-            out.hold.push(s.id.clone());
+            out.hold.push((b.id, s.id.clone()));
         }
     }
     out
@@ -375,7 +376,10 @@ mod tests {
         ];
         let p = plan(&pending, &slots, now);
         assert_eq!(p.bind, vec![(1, "sim-1".to_string())]);
-        assert_eq!(p.hold, vec!["sim-2".to_string(), "sim-3".to_string()]);
+        assert_eq!(
+            p.hold,
+            vec![(2, "sim-2".to_string()), (3, "sim-3".to_string())]
+        );
         let mut ended = booking(7, "g", None, now - 600_000);
         ended.end_ms = now;
         assert_eq!(plan(&[ended], &slots, now), Plan::default());

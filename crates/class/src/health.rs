@@ -119,7 +119,8 @@ fn verdict(v: ih::Verdict) -> Verdict {
     }
 }
 
-fn fault(reason: &str) -> Outcome {
+/// The outcome of a check that could not run or be fitted: unhealthy, with why.
+pub fn failed(reason: &str) -> Outcome {
     let a = ih::assess_fault(reason);
     Outcome {
         verdict: Some(verdict(a.verdict)),
@@ -137,10 +138,10 @@ pub fn judge(
 ) -> Outcome {
     let run = match run {
         Ok(r) => r,
-        Err(why) => return fault(&why),
+        Err(why) => return failed(&why),
     };
     if let Some(why) = &run.fault {
-        return fault(why);
+        return failed(why);
     }
     let data = RunData {
         ts_s: run.ts_s,
@@ -150,7 +151,7 @@ pub fn judge(
     };
     let now = match ih::fit_check(e, &data) {
         Ok(f) => f,
-        Err(why) => return fault(&why.to_string()),
+        Err(why) => return failed(&why.to_string()),
     };
     let fit = ih::fit_json(&now);
     match reference {

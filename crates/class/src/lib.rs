@@ -8,9 +8,16 @@
 //! time it is given.
 
 pub mod booking;
+pub mod error;
 pub mod health;
+pub mod http;
 pub mod model;
+pub mod ops;
 pub mod pool;
 pub mod queue;
+pub mod service;
 pub mod session;
 pub mod store;
+
+pub use error::ClassError;
+pub use service::{ClassConfig, Service};

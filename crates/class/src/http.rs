@@ -1,0 +1,290 @@
+//! The class's REST routes (docs/server.md lists them): JSON in and out, errors as
+//! `{"error": {"code", "message"}}`, bodies at most [`BODY_LIMIT`] bytes, every input checked.
+//! The server mounts [`router`] behind its own Host/Origin guard and derives the [`Caller`].
+
+use std::sync::Arc;
+
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{DefaultBodyLimit, Path, RawQuery, State};
+use axum::http::{HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{delete, get, post};
+use axum::{Json, Router};
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ClassError, Status};
+use crate::model::Group;
+use crate::ops::{check_id, Want};
+use crate::service::Service;
+
+/// Largest request body, bytes.
+pub const BODY_LIMIT: usize = 16 * 1024;
+
+/// Who calls, as the server derives it from the request's token.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Caller {
+    /// The user's name.
+    pub name: String,
+    /// The user's group (its policy applies).
+    pub group: String,
+    /// The token has the admin scope.
+    pub admin: bool,
+}
+
+/// The server's token check: the request's headers and its `?token=` (if any) to a caller;
+/// `None` for no token, a bad one, or a viewer's.
+pub type Auth = Arc<dyn Fn(&HeaderMap, Option<&str>) -> Option<Caller> + Send + Sync>;
+
+#[derive(Clone)]
+struct Ctx {
+    svc: Arc<Service>,
+    auth: Auth,
+}
+
+impl IntoResponse for ClassError {
+    fn into_response(self) -> Response {
+        let status = match self.status {
+            Status::BadRequest => StatusCode::BAD_REQUEST,
+            Status::Unauthorized => StatusCode::UNAUTHORIZED,
+            Status::Forbidden => StatusCode::FORBIDDEN,
+            Status::NotFound => StatusCode::NOT_FOUND,
+            Status::Conflict => StatusCode::CONFLICT,
+            Status::TooLarge => StatusCode::PAYLOAD_TOO_LARGE,
+            Status::Unavailable => StatusCode::SERVICE_UNAVAILABLE,
+            Status::Internal => StatusCode::INTERNAL_SERVER_ERROR,
+        };
+        let body = serde_json::json!({"error": {"code": self.code, "message": self.message}});
+        (status, Json(body)).into_response()
+    }
+}
+
+type Answer = Result<Response, ClassError>;
+
+fn ok<T: Serialize>(v: T) -> Answer {
+    Ok(Json(v).into_response())
+}
+
+/// The query's parameters (percent-decoding is not needed: every value is a number or a name
+/// of `[A-Za-z0-9_.-]`, and the token is the server's to decode).
+fn param<'a>(query: &'a Option<String>, key: &str) -> Option<&'a str> {
+    query
+        .as_deref()?
+        .split('&')
+        .filter_map(|kv| kv.split_once('='))
+        .find(|(k, _)| *k == key)
+        .map(|(_, v)| v)
+}
+
+impl Ctx {
+    fn caller(&self, headers: &HeaderMap, query: &Option<String>) -> Result<Caller, ClassError> {
+        (self.auth)(headers, param(query, "token")).ok_or_else(|| {
+            ClassError::new(
+                Status::Unauthorized,
+                "unauthorized",
+                "sign in: this route needs a user's token",
+            )
+        })
+    }
+
+    fn admin(&self, headers: &HeaderMap, query: &Option<String>) -> Result<Caller, ClassError> {
+        let c = self.caller(headers, query)?;
+        if c.admin {
+            Ok(c)
+        } else {
+            Err(ClassError::new(
+                Status::Forbidden,
+                "forbidden",
+                "this route needs an admin's token",
+            ))
+        }
+    }
+}
+
+/// The body as `T` (unknown fields refused), or why not.
+fn body<T: DeserializeOwned>(b: Result<Bytes, BytesRejection>) -> Result<T, ClassError> {
+    let b = b.map_err(|e| {
+        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            ClassError::new(
+                Status::TooLarge,
+                "too_large",
+                format!("a body holds at most {BODY_LIMIT} bytes"),
+            )
+        } else {
+            ClassError::bad(e.body_text())
+        }
+    })?;
+    serde_json::from_slice(&b).map_err(|e| ClassError::bad(format!("the body: {e}")))
+}
+
+/// The class routes over `svc`, callers from `auth`.
+pub fn router(svc: Arc<Service>, auth: Auth) -> Router {
+    Router::new()
+        .route("/api/rigs", get(rigs))
+        .route("/api/rigs/{id}/health", get(rig_health))
+        .route("/api/queue", post(join).get(standing).delete(leave))
+        .route("/api/bookings", get(bookings).post(book))
+        .route("/api/bookings/{id}", delete(cancel))
+        .route("/api/admin/groups", get(groups).post(put_group))
+        .route("/api/admin/rigs/{id}/{action}", post(admin_rig))
+        .route("/api/admin/usage", get(usage))
+        .layer(DefaultBodyLimit::max(BODY_LIMIT))
+        .with_state(Ctx { svc, auth })
+}
+
+/// Anyone who may view the server may list the rigs (the server's guard decides that).
+async fn rigs(State(cx): State<Ctx>) -> Answer {
+    ok(cx.svc.rigs())
+}
+
+async fn rig_health(
+    State(cx): State<Ctx>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+    RawQuery(q): RawQuery,
+) -> Answer {
+    cx.caller(&headers, &q)?;
+    ok(cx.svc.health(&id)?)
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct JoinBody {
+    kind: Option<String>,
+    rig: Option<String>,
+}
+
+async fn join(
+    State(cx): State<Ctx>,
+    headers: HeaderMap,
+    RawQuery(q): RawQuery,
+    b: Result<Bytes, BytesRejection>,
+) -> Answer {
+    let c = cx.caller(&headers, &q)?;
+    let b: JoinBody = body(b)?;
+    let want = Want::parse(b.kind, b.rig)?;
+    ok(cx.svc.join(&c.name, &c.group, &want)?)
+}
+
+async fn standing(State(cx): State<Ctx>, headers: HeaderMap, RawQuery(q): RawQuery) -> Answer {
+    let c = cx.caller(&headers, &q)?;
+    ok(cx.svc.standing(&c.name))
+}
+
+async fn leave(State(cx): State<Ctx>, headers: HeaderMap, RawQuery(q): RawQuery) -> Answer {
+    let c = cx.caller(&headers, &q)?;
+    ok(cx.svc.leave(&c.name)?)
+}
+
+async fn bookings(State(cx): State<Ctx>, headers: HeaderMap, RawQuery(q): RawQuery) -> Answer {
+    let c = cx.caller(&headers, &q)?;
+    ok(cx.svc.bookings(&c.name, c.admin)?)
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BookBody {
+    kind: Option<String>,
+    rig: Option<String>,
+    start_ms: u64,
+}
+
+async fn book(
+    State(cx): State<Ctx>,
+    headers: HeaderMap,
+    RawQuery(q): RawQuery,
+    b: Result<Bytes, BytesRejection>,
+) -> Answer {
+    let c = cx.caller(&headers, &q)?;
+    let b: BookBody = body(b)?;
+    let want = Want::parse(b.kind, b.rig)?;
+    ok(cx.svc.book(&c.name, &c.group, &want, b.start_ms)?)
+}
+
+async fn cancel(
+    State(cx): State<Ctx>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+    RawQuery(q): RawQuery,
+) -> Answer {
+    let c = cx.caller(&headers, &q)?;
+    let id: i64 = id
+        .parse()
+        .map_err(|_| ClassError::bad("a booking id is a number"))?;
+    ok(cx.svc.cancel(&c.name, c.admin, id)?)
+}
+
+async fn groups(State(cx): State<Ctx>, headers: HeaderMap, RawQuery(q): RawQuery) -> Answer {
+    cx.admin(&headers, &q)?;
+    ok(cx.svc.groups()?)
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GroupBody {
+    name: String,
+    session_s: u64,
+    bookings_per_day: u32,
+    book_ahead_s: u64,
+    total_hours: f64,
+}
+
+async fn put_group(
+    State(cx): State<Ctx>,
+    headers: HeaderMap,
+    RawQuery(q): RawQuery,
+    b: Result<Bytes, BytesRejection>,
+) -> Answer {
+    let c = cx.admin(&headers, &q)?;
+    let g: GroupBody = body(b)?;
+    let g = Group {
+        name: g.name,
+        session_s: g.session_s,
+        bookings_per_day: g.bookings_per_day,
+        book_ahead_s: g.book_ahead_s,
+        total_hours: g.total_hours,
+    };
+    ok(cx.svc.put_group(&c.name, g)?)
+}
+
+async fn admin_rig(
+    State(cx): State<Ctx>,
+    Path((id, action)): Path<(String, String)>,
+    headers: HeaderMap,
+    RawQuery(q): RawQuery,
+) -> Answer {
+    let c = cx.admin(&headers, &q)?;
+    check_id("rig", &id)?;
+    let done = |what: &str| ok(serde_json::json!({"rig": id, "done": what}));
+    match action.as_str() {
+        "suspend" => cx
+            .svc
+            .suspend(&c.name, &id, true)
+            .and_then(|()| done("suspended")),
+        "resume" => cx
+            .svc
+            .suspend(&c.name, &id, false)
+            .and_then(|()| done("resumed")),
+        "check" => cx
+            .svc
+            .request_check(&c.name, &id)
+            .and_then(|()| done("check_due")),
+        "reference" => ok(cx.svc.make_reference(&c.name, &id)?),
+        _ => Err(ClassError::not_found(
+            "not_found",
+            "admin rig actions: suspend, resume, check, reference",
+        )),
+    }
+}
+
+async fn usage(State(cx): State<Ctx>, headers: HeaderMap, RawQuery(q): RawQuery) -> Answer {
+    cx.admin(&headers, &q)?;
+    let num = |key: &str| -> Result<u64, ClassError> {
+        param(&q, key)
+            .ok_or_else(|| ClassError::bad(format!("{key} is missing")))?
+            .parse()
+            .map_err(|_| ClassError::bad(format!("{key} must be a whole number of ms")))
+    };
+    ok(cx.svc.usage(num("from_ms")?, num("to_ms")?)?)
+}
