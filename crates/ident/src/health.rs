@@ -44,14 +44,35 @@ pub fn sim_truth() -> Result<PlantConfig, IdentError> {
         .map_err(|e| IdentError::Experiment(e.to_string()))
 }
 
-/// Period of the check's multisine, s.
-pub const CHECK_PERIOD_S: f64 = 1.0;
+/// Period of the check's multisine, s (rounded to whole samples of the rig): the length study
+/// of docs/health.md found 0.5 s as informative per second of run as 1 s and 2 s, and shorter.
+pub const CHECK_PERIOD_S: f64 = 0.5;
 
-/// Periods recorded after the settling period for a rig of this resolution: the shortest
-/// length whose intervals the study in docs/health.md found narrow enough.
-pub fn check_periods(rig: &RigShape) -> u32 {
-    let _ = rig;
-    4
+/// The sample time the length study was run at, s.
+pub const STUDY_TS_S: f64 = 5e-4;
+
+/// Periods recorded after the settling period for `rig`: the shortest length at which the study
+/// of docs/health.md (`cargo run --release -p sea-ident --example check_length`) found every
+/// seed's 95 % interval within 2 % for k, 5 % for m1 and m2, 10 % for the Coulomb levels. The
+/// resolution is the coarser of the link encoder and half the motor encoder (the study's rigs
+/// have twice the link's counts on the motor); a slower sample time has fewer samples per period
+/// and gets proportionally more periods. Encoders coarser than the study's coarsest (1024/512)
+/// are refused: the study cannot say how long their check must be.
+pub fn check_periods(rig: &RigShape) -> Result<u32, IdentError> {
+    check_rig(rig)?;
+    let counts = (rig.motor_counts_per_rev / 2).min(rig.link_counts_per_rev);
+    let base = match counts {
+        1024.. => 3.0,
+        512.. => 12.0,
+        _ => {
+            return Err(IdentError::OutOfRange {
+                what: "encoder resolution",
+                rule: "the health check is measured down to 1024/512 counts/rev (motor/link)",
+                value: counts as f64,
+            })
+        }
+    };
+    Ok((base * (rig.ts_s / STUDY_TS_S).max(1.0)).ceil() as u32)
 }
 
 fn check_rig(rig: &RigShape) -> Result<(), IdentError> {
@@ -72,10 +93,12 @@ fn check_rig(rig: &RigShape) -> Result<(), IdentError> {
     Ok(())
 }
 
-/// The check's design for `rig` with `periods` and `phase_seed` (the length study varies
-/// them; [`check_experiment`] uses [`check_periods`] and Schroeder phases).
+/// The check's design for `rig` with `period_s`, `periods` and `phase_seed` (the length study
+/// varies them; [`check_experiment`] uses [`check_period_s`], [`check_periods`] and Schroeder
+/// phases).
 pub fn check_design(
     rig: &RigShape,
+    period_s: f64,
     periods: u32,
     phase_seed: u64,
 ) -> Result<DesignSpec, IdentError> {
@@ -93,18 +116,29 @@ pub fn check_design(
         plant,
         torque_limit_nm: rig.torque_limit_nm,
         ts_s: rig.ts_s,
-        period_s: CHECK_PERIOD_S,
+        period_s,
         periods,
         phase_seed,
         ..DesignSpec::default()
     })
 }
 
+/// The check's period for `rig`: [`CHECK_PERIOD_S`] rounded to whole samples.
+pub fn check_period_s(rig: &RigShape) -> f64 {
+    (CHECK_PERIOD_S / rig.ts_s).round().max(1.0) * rig.ts_s
+}
+
 /// The health check's experiment for `rig`: the identification multisine at the rig's sample
 /// time and torque limit, [`check_periods`] periods long. Its truth plant is a nominal
 /// simulated rig's with the rig's encoder resolutions (a rig ignores it).
 pub fn check_experiment(rig: &RigShape) -> Result<Experiment, IdentError> {
-    let mut e = design(&check_design(rig, check_periods(rig), 0)?)?.experiment;
+    let mut e = design(&check_design(
+        rig,
+        check_period_s(rig),
+        check_periods(rig)?,
+        0,
+    )?)?
+    .experiment;
     e.name = "health-check".into();
     e.description = format!("Health check: {}", e.description);
     Ok(e)

@@ -129,7 +129,13 @@ fn the_sim_reference_is_the_nominal_sim_rigs_fit() {
     ] {
         assert!((fit.value / t - 1.0).abs() < 0.02, "{fit:?} vs {t}");
     }
-    let now = check(&e, &e.plant, &SIM_RIG);
+    // The rig as a previous session left it: both encoders away from zero.
+    let left = PlantConfig {
+        initial_state: [0.12, 0.0, 0.12, 0.0],
+        ..e.plant.clone()
+    };
+    let now = check(&e, &left, &SIM_RIG);
+    assert_ne!(now, reference, "a different run");
     let a = assess(&reference, &now, &Limits::default());
     print("sim rig", &a);
     assert_eq!(a.verdict, Verdict::Healthy, "{}", a.reason);
@@ -246,6 +252,18 @@ fn the_check_follows_the_rig() {
         (e.plant.motor_counts_per_rev, e.plant.link_counts_per_rev),
         (2048, 1024)
     );
+    // Half the samples per period at 1 ms: twice the periods of the 0.5 ms check.
+    let fast = check_experiment(&COARSE_RIG).unwrap();
+    let periods = |e: &Experiment| (e.duration_s - 1.0) / 0.5 - 1.0;
+    assert_eq!(periods(&fast), 3.0);
+    assert_eq!(periods(&e), 6.0);
+    // Encoders coarser than the length study covers are refused.
+    let coarse = RigShape {
+        motor_counts_per_rev: 512,
+        link_counts_per_rev: 256,
+        ..SIM_RIG
+    };
+    assert!(check_experiment(&coarse).is_err());
     // 100 Hz is not a fifth of the sample rate: the check cannot excite the resonance.
     let slow = RigShape {
         ts_s: 1e-2,
