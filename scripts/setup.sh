@@ -28,7 +28,8 @@ apt_install() { # [--no-install-recommends] PACKAGE...
 # Debian. The lab: Node and npm for the page's build (the machine image has them; a bare Debian
 # does not). The tests: headless Chromium and its driver (wasm and end-to-end tests), Firefox ESR
 # (the cross-browser test), QEMU's Arm system emulator (the firmware on mps2-an500, a Cortex-M7),
-# pip (the Python cross-checks).
+# pip (the Python cross-checks), nats-server (the telemetry bus's tests start their own on a free
+# loopback port; the package's service, where systemd runs one, is not used).
 missing=()
 command -v node >/dev/null 2>&1 || missing+=(nodejs)
 command -v npm >/dev/null 2>&1 || missing+=(npm)
@@ -37,6 +38,7 @@ if [ "$tests" = 1 ]; then
   command -v chromedriver >/dev/null 2>&1 || missing+=(chromium-driver)
   command -v firefox-esr >/dev/null 2>&1 || missing+=(firefox-esr)
   python3 -m pip --version >/dev/null 2>&1 || missing+=(python3-pip)
+  command -v nats-server >/dev/null 2>&1 || missing+=(nats-server)
 fi
 if [ ${#missing[@]} -gt 0 ]; then apt_install "${missing[@]}"; fi
 if [ "$tests" = 1 ] && ! command -v qemu-system-arm >/dev/null 2>&1; then

@@ -1,13 +1,15 @@
 //! # sea-test-support
 //!
-//! What the gateway's and the server's tests (and the gateway's QEMU example) share, so that each
-//! is written once: a bounded wait, a child process killed on drop, the simulated rig's
-//! [`RigInfo`], and the two comparisons of a run with the offline simulation, bit for bit (the
-//! device's telemetry as the link carried it, and the rows the server recorded).
+//! What the gateway's, the server's and the bus's tests (and the gateway's QEMU example) share,
+//! so that each is written once: a bounded wait, a child process killed on drop, the simulated
+//! rig's [`RigInfo`], a real `nats-server` on a free port ([`nats`]), and the two comparisons of
+//! a run with the offline simulation, bit for bit (the device's telemetry as the link carried
+//! it, and the rows the server recorded).
 //!
 //! Dev-only (`publish = false`): it panics on a failed check, as a test does, and is never a
 //! dependency of a library or binary.
 
+pub mod nats;
 mod offline;
 
 pub use offline::{assert_rows_match_offline, telemetry_vs_offline};
