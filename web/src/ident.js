@@ -509,7 +509,9 @@ export function mountIdentRig(root, { rig, identDesign, identCsv, scenario }) {
     }
     msg.textContent = 'fitting the recorded run…';
     try {
-      const res = await fetch(`api/runs/${encodeURIComponent(m.run_id)}.csv`);
+      // the watched rig's recording (a pool server: `?rig=`, rig.js `watch`)
+      const q = rig.rigId ? `?rig=${encodeURIComponent(rig.rigId)}` : '';
+      const res = await fetch(`api/runs/${encodeURIComponent(m.run_id)}.csv${q}`);
       if (!res.ok) throw new Error(`HTTP ${res.status} for the run's CSV`);
       const r = JSON.parse(identCsv(await res.text(), JSON.stringify(design)));
       fitted = r.nominal;

@@ -41,7 +41,7 @@ export class Admin {
         const err = el('span', { id: `pool-group-err-${key}`, class: 'err', role: 'status' });
         input.setAttribute('aria-describedby', err.id);
         this.fields[key] = { input, err };
-        return el('span', { class: 'cmd' }, el('label', {}, `${label} `, input), err);
+        return el('span', { class: 'pool-field' }, el('label', {}, `${label} `, input), err);
       },
     );
     this.groupErr = el('span', { id: 'pool-group-err', class: 'err', role: 'status' });
