@@ -5,6 +5,7 @@ import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import {
   announcement,
+  clockSkew,
   bookingRequest,
   bookingRows,
   clock,
@@ -312,6 +313,16 @@ test('usageView: rows and minutes per user, most first', () => {
     { user: 'bob', minutes: '12.3' },
     { user: 'alice', minutes: '1.5' },
   ]);
+});
+
+test("clockSkew: the server's Date header against the round trip; small offsets are none", () => {
+  const t = Date.UTC(2026, 11, 22, 7, 0, 0);
+  const date = new Date(t).toUTCString();
+  assert.equal(clockSkew(date, t + 100, t + 300), 0, 'same clock');
+  assert.equal(clockSkew(date, t - 60_000, t - 59_800), 60_400, 'this browser a minute behind');
+  assert.equal(clockSkew(date, t + 90_000, t + 90_200), -89_600, 'this browser 90 s ahead');
+  assert.equal(clockSkew(null, t, t), 0);
+  assert.equal(clockSkew('not a date', t, t), 0);
 });
 
 test('rigFromHash and the token claims', () => {

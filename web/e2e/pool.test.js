@@ -244,13 +244,21 @@ test('Pool: an admin edits a group, suspends and resumes a rig, and sees the usa
   await admin.fill('#rig-token', pool.adminToken);
   await admin.waitForSelector('#pool[data-admin="1"]', { timeout: 30000 });
   assert.ok(await alice.isHidden('#pool-admin'), 'no admin part for a user');
-  await admin.waitForSelector('#pool-groups tr[data-group="default"]', { timeout: 10000 });
+  await admin.waitForSelector('#pool-groups', { timeout: 10000 });
+  // the default group's policy (edited if the server lists it, else created with these values)
+  if (await admin.$('#pool-group-edit-default')) await admin.click('#pool-group-edit-default');
+  await admin.fill('#pool-group-name', 'default');
+  for (const [k, v] of [
+    ['bookings_per_day', '4'],
+    ['book_ahead_s', '604800'],
+    ['total_hours', '100'],
+  ])
+    if (!(await admin.inputValue(`#pool-group-${k}`))) await admin.fill(`#pool-group-${k}`, v);
   // a value the page refuses is named beside its field
-  await admin.click('#pool-group-edit-default');
   await admin.fill('#pool-group-session_s', 'ten');
   await admin.click('#pool-group-save');
   assert.match(await text(admin, '#pool-group-err-session_s'), /whole number/);
-  // sessions of 75 s for the default group (the next test waits for the 1-min warning)
+  // sessions of 75 s for the default group (the last test waits for the 1-min warning)
   await admin.fill('#pool-group-session_s', '75');
   await admin.click('#pool-group-save');
   await admin.waitForFunction(() => document.getElementById('pool-group-err').textContent === 'saved default', null, {

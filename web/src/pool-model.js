@@ -379,6 +379,18 @@ export function usageView(sessions) {
   return { rows, totals };
 }
 
+/**
+ * How far the server's clock is ahead of this browser's, ms, from a response's Date header (whole
+ * seconds) and the request's round trip: 0 within 2 s (the header's resolution and the trip), so
+ * that a countdown does not jitter; a student's laptop a minute off still sees the right time.
+ */
+export function clockSkew(date, sentMs, gotMs) {
+  const server = Date.parse(date ?? '');
+  if (!Number.isFinite(server) || !Number.isFinite(sentMs) || !Number.isFinite(gotMs)) return 0;
+  const skew = server + 500 - (sentMs + gotMs) / 2;
+  return Math.abs(skew) < 2000 ? 0 : Math.round(skew);
+}
+
 /** The rig of a page link (`#...&tab=rig&rig=ID`), if it is a valid rig id. */
 export function rigFromHash(hash) {
   const id = new URLSearchParams(String(hash || '').replace(/^#/, '')).get('rig');

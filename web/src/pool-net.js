@@ -2,14 +2,16 @@
 // answer or the server's error) and small DOM builders.
 
 /**
- * `method path` with `token` (null: none) and a JSON `body`: resolves to `{status, body, ok}`
- * (`body` the parsed JSON, null when there is none); a network failure is status 0.
+ * `method path` with `token` (null: none) and a JSON `body`: resolves to `{status, body, ok,
+ * sent, date}` (`body` the parsed JSON, null when there is none; `sent` when the request left,
+ * ms; `date` the server's Date header, if any); a network failure is status 0.
  */
 export async function api(path, { token = null, method = 'GET', body } = {}) {
   const headers = {};
   if (token) headers.Authorization = `Bearer ${token}`;
   if (body !== undefined) headers['Content-Type'] = 'application/json';
   let r;
+  const sent = Date.now();
   try {
     r = await fetch(path, {
       method,
@@ -28,7 +30,7 @@ export async function api(path, { token = null, method = 'GET', body } = {}) {
     } catch {
       parsed = null;
     }
-  return { status: r.status, ok: r.ok, body: parsed };
+  return { status: r.status, ok: r.ok, body: parsed, sent, date: r.headers.get('date') };
 }
 
 /** An element with attributes (`text` sets its text) and children. */

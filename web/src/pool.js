@@ -27,6 +27,7 @@ export class Pool {
     this.queueStatus = null;
     this.view = M.queueView(null, Date.now());
     this.switched = null; // the session key the view already switched the watching for
+    this.skew = 0; // the server's clock minus this browser's, ms (pool-model clockSkew)
     this.timer = 0;
     this.busy = false;
     this.build();
@@ -96,7 +97,8 @@ export class Pool {
         this.busy = false;
       }
     }
-    if (this.mode !== 'single') this.timer = setTimeout(() => this.poll(), POLL_MS);
+    // not while the Simulation tab is shown (rig.js show() starts again)
+    if (this.mode !== 'single' && !this.root.closest('[hidden]')) this.timer = setTimeout(() => this.poll(), POLL_MS);
   }
 
   async refresh() {
@@ -130,6 +132,7 @@ export class Pool {
     }
     if (!token || this.queueStatus === 401) return; // asked once per token: 401 is its answer
     const q = await api('api/queue', { token });
+    this.skew = M.clockSkew(q.date, q.sent, Date.now());
     this.queueStatus = q.status;
     this.queue = q.ok ? q.body : null;
     if (!q.ok && q.status !== 401)
@@ -156,12 +159,17 @@ export class Pool {
     return c?.name ?? null;
   }
 
+  /** The server's time now, ms (the countdowns are of its clock). */
+  now() {
+    return Date.now() + this.skew;
+  }
+
   watching() {
     return M.watchedRig(this.rig.rigId, this.rig.status);
   }
 
   renderRigs() {
-    const rows = M.rigRows(this.rigs, { now: Date.now(), watching: this.watching(), me: this.me() });
+    const rows = M.rigRows(this.rigs, { now: this.now(), watching: this.watching(), me: this.me() });
     const head = ['Rig', 'Kind', 'State', 'Holder', 'Session', 'Last health check', ''];
     this.table.replaceChildren(
       el('caption', { text: 'The rigs of this server: watching any of them is open to everyone' }),
@@ -247,7 +255,7 @@ export class Pool {
     const token = this.token();
     const gate = M.joinGate({ token, role: this.rig.role, queueStatus: this.queueStatus });
     const prev = this.view;
-    const v = M.queueView(this.queue, Date.now(), { holding: this.holding(this.queue?.rig) });
+    const v = M.queueView(this.queue, this.now(), { holding: this.holding(this.queue?.rig) });
     this.view = v;
     this.queueBox.dataset.state = v.state;
     this.place.textContent = gate.may ? v.text : '';
@@ -273,7 +281,7 @@ export class Pool {
       this.banner.textContent = '';
       return;
     }
-    const v = M.queueView(this.queue, Date.now(), { holding: this.holding(this.queue?.rig) });
+    const v = M.queueView(this.queue, this.now(), { holding: this.holding(this.queue?.rig) });
     if (v.warn && !this.view.warn) {
       this.announce.textContent = M.announcement(this.view, v);
       this.view = v;
