@@ -170,6 +170,7 @@ test("joinGate: no token, a viewer's token, a token the server has no caller for
   assert.deepEqual(joinGate({ token: 't', role: 'operator', queueStatus: 200 }), { may: true, why: '' });
   assert.equal(joinGate({ token: 't', role: 'viewer', queueStatus: 200 }).may, true, 'the server has a caller for it');
   assert.equal(joinGate({ token: 't', role: null }).may, true, 'not asked yet: the server decides');
+  assert.match(joinGate({ token: 't', role: 'operator', queueStatus: 404 }).why, /has no queue/);
   assert.deepEqual(joinBody('kind:sim'), { kind: 'sim' });
   assert.deepEqual(joinBody('rig:sim-1'), { rig: 'sim-1' });
   assert.equal(joinBody(''), null);

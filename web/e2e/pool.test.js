@@ -69,9 +69,6 @@ test('Pool: a viewer sees every rig with its state as a word, watches any, and m
   const p3 = await pool.open('#tab=rig&rig=sim-3');
   await identityIs(p3, 'sim-3');
   await p3.close();
-  // k over the health checks (the one on connect): a small plot in the rig's row
-  await page.waitForSelector('#pool-rigs .pool-spark[data-checks] svg path.line', { timeout: LONG });
-  console.log(`# health: ${(await page.$$eval('.pool-spark-text', (e) => e.map((x) => x.textContent))).join(' | ')}`);
   await page.screenshot({ path: `${ART}pool-viewer.png`, fullPage: true });
   assert.deepEqual(await axeSerious(page), [], 'axe-core: no critical or serious violations on the Pool panel');
   await page.setViewportSize({ width: 390, height: 844 });
@@ -132,6 +129,13 @@ test(
     await signIn(alice, 'alice', pool.issue('alice'));
     await signIn(bob, 'bob', pool.issue('bob'));
     rigA = await bind(alice);
+    // k over the health checks (a rig is handed out after one): a small plot in the rig's row
+    await alice.waitForSelector(`#pool-rigs tr[data-rig="${rigA}"] .pool-spark[data-checks] svg path.line`, {
+      timeout: 30000,
+    });
+    console.log(
+      `# health: ${(await alice.$$eval('.pool-spark-text', (e) => e.map((x) => x.textContent))).join(' | ')}`,
+    );
     rigB = await bind(bob);
     assert.notEqual(rigA, rigB, 'two rigs for two users');
     for (const [p, r] of [

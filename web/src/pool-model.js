@@ -196,6 +196,8 @@ export function joinGate({ token, role, queueStatus }) {
       may: false,
       why: 'Watching is open to everyone; to join the queue or book, enter your token and connect.',
     };
+  if (queueStatus === 404)
+    return { may: false, why: 'This server lists its rigs but has no queue or bookings: watch any rig.' };
   // The server's answer decides (an admin token may be a viewer on /ws/ui and still a caller here).
   if (queueStatus === 401 || (role === 'viewer' && queueStatus !== 200))
     return {

@@ -139,8 +139,10 @@ export class Pool {
       this.joinErr.textContent = `could not read the queue: ${M.errorText(q.status, q.body)}`;
   }
 
-  /** The health history of each rig whose last check changed since it was read. */
+  /** The health history of each rig whose last check changed since it was read (a user's route:
+   * read only with a token the server has a caller for; others see the last check's line). */
   async readHealth(token) {
+    if (this.queueStatus !== 200) return;
     for (const r of this.rigs) {
       const at = r.health?.at_ms ?? null;
       if (at == null || this.health.get(r.id)?.at === at) continue;
