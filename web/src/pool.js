@@ -1,6 +1,7 @@
 // The Pool panel at the top of the Rig tab (issue 26, the server's pool: docs/server.md): the
 // rigs of this server (GET /api/rigs) with their state, holder, session and last health check
-// and a small plot of k over the checks (GET /api/rigs/{id}/health); "Watch" on any rig (the Rig
+// and a small plot of k over the checks (GET /api/rigs/{id}/health, a user's route: for signed-in
+// users); "Watch" on any rig (the Rig
 // tab below then shows it: rig.js `watch`); the queue (join for any rig of a kind or this rig,
 // the place and the estimated wait refreshed every 2 s, leave); the session banner with its
 // countdown, the 1-min warning announced; bookings (pool-book.js) and, for an admin, the admin
@@ -130,12 +131,13 @@ export class Pool {
       this.queueStatus = null;
       this.queue = null;
     }
-    if (!token || this.queueStatus === 401) return; // asked once per token: 401 is its answer
+    // asked once per token when the answer is 401 (no caller) or 404 (a server without the queue)
+    if (!token || this.queueStatus === 401 || this.queueStatus === 404) return;
     const q = await api('api/queue', { token });
     this.skew = M.clockSkew(q.date, q.sent, Date.now());
     this.queueStatus = q.status;
     this.queue = q.ok ? q.body : null;
-    if (!q.ok && q.status !== 401)
+    if (!q.ok && q.status !== 401 && q.status !== 404)
       this.joinErr.textContent = `could not read the queue: ${M.errorText(q.status, q.body)}`;
   }
 
