@@ -4,7 +4,7 @@
 // the reference per rig (buttons in the rig table), and the usage table. The server checks the
 // scope on every call; hiding this part from others is only tidiness.
 import * as M from './pool-model.js';
-import { api, el, button } from './pool-net.js';
+import { api, el, button, scroller } from './pool-net.js';
 
 const ACTIONS = [
   ['suspend', 'Suspend', 'take it out of the pool (a session on it ends)'],
@@ -61,7 +61,7 @@ export class Admin {
     this.root.append(
       el('h3', {}, 'Admin ', this.msg),
       el('h4', { text: 'Groups' }),
-      this.groupTable,
+      scroller(this.groupTable, 'Groups'),
       form,
       el('h4', { text: 'Usage' }),
       el(
@@ -73,7 +73,7 @@ export class Admin {
         this.usageMsg,
       ),
       this.totals,
-      this.usageTable,
+      scroller(this.usageTable, 'Usage'),
     );
   }
 

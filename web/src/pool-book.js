@@ -3,7 +3,7 @@
 // shown with UTC; the slot's length is the group's session), the server's refusal beside the
 // field it is about, and cancel. Read when the token changes and after every change.
 import * as M from './pool-model.js';
-import { api, el, button } from './pool-net.js';
+import { api, el, button, scroller } from './pool-net.js';
 
 export class Bookings {
   /** `root`: the element to fill; `pool`: the Pool panel (its token and join gate). */
@@ -29,7 +29,7 @@ export class Bookings {
       this.book,
       this.err,
     );
-    root.append(el('h3', {}, 'Bookings ', this.msg), this.form, this.table);
+    root.append(el('h3', {}, 'Bookings ', this.msg), this.form, scroller(this.table, 'Bookings'));
     this.start.addEventListener('input', () => this.showUtc());
     this.target.addEventListener('change', () => this.clearErr());
     this.showUtc();

@@ -53,6 +53,20 @@ export function svg(tag, attrs = {}, ...kids) {
   return e;
 }
 
+/** `table` in a region that scrolls sideways on a narrow screen (focusable, so a keyboard can scroll it). */
+export function scroller(table, label) {
+  return el(
+    'div',
+    {
+      class: 'pool-scroll',
+      role: 'region',
+      'aria-label': `${label} (scrolls sideways on a narrow screen)`,
+      tabindex: '0',
+    },
+    table,
+  );
+}
+
 /** A button. */
 export function button(id, text, onClick, attrs = {}) {
   const b = el('button', { type: 'button', id, ...attrs, text });

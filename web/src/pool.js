@@ -8,7 +8,7 @@
 // part (pool-admin.js). A server without the pool's routes (404) serves one rig: the panel says
 // so and the Rig tab works as before. The state logic is pool-model.js (unit-tested in node).
 import * as M from './pool-model.js';
-import { api, el, svg, button } from './pool-net.js';
+import { api, el, svg, button, scroller } from './pool-net.js';
 import { Bookings } from './pool-book.js';
 import { Admin } from './pool-admin.js';
 
@@ -62,16 +62,7 @@ export class Pool {
     this.body = el(
       'div',
       { class: 'pool-body', hidden: true },
-      el(
-        'div',
-        {
-          class: 'pool-rigs-wrap',
-          role: 'region',
-          'aria-label': 'The rigs (the table scrolls sideways on a narrow screen)',
-          tabindex: '0',
-        },
-        this.table,
-      ),
+      scroller(this.table, 'The rigs'),
       this.queueBox,
       this.bookBox,
       this.adminBox,
@@ -183,7 +174,7 @@ export class Pool {
       const watch = button(`pool-watch-${r.id}`, r.watching ? 'Watching' : 'Watch', () => this.watch(r.id), {
         'data-rig': r.id,
         'aria-pressed': String(r.watching),
-        'aria-label': `Watch ${r.id}`,
+        'aria-label': `${r.watching ? 'Watching' : 'Watch'} ${r.id}`, // the visible word first (axe)
       });
       const acts = el('td', { class: 'pool-acts' }, watch, ...this.admin.rigButtons(r.id, r.state));
       this.table.append(
