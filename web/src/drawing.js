@@ -1,7 +1,7 @@
 // The SEA drawn from the simulated state: motor disk (pointer at q1), spring, link hub with its arm
 // at q2, the reference as a ghost arm, an optional sponge/metal wall, and the push as an arrow.
 // Angles are drawn as they are (0 = arm straight up, positive = clockwise).
-import { COLORS, twinColor } from './plots.js';
+import { COLORS, twinColor } from './plot-style.js';
 
 export class SeaDrawing {
   constructor(canvas) {

@@ -12,16 +12,19 @@
 // settings are in the page's link (`map=`).
 //
 // One module per job, mixed into RobustView's prototype: robust-form.js (the form and its checks),
-// robust-pool.js (the workers), robust-draw.js (heat map, Monte Carlo plots, summary),
-// robust-files.js (map files), robust-url.js (the link's `map=` settings); shared helpers in
-// robust-util.js.
+// robust-pool.js (the workers), robust-heatmap.js (the heat map), robust-mc.js (the Monte Carlo
+// histogram and ECDF), robust-summary.js (the summary table and the hovered cell), robust-files.js
+// (map files), robust-url.js (the link's `map=` settings); shared helpers in robust-util.js. Each
+// imports only robust-util.js (a leaf), never robust.js.
 
 import { MAX_POINTS } from './robust-util.js';
 import { formMethods } from './robust-form.js';
 import { urlMethods } from './robust-url.js';
 import { poolMethods } from './robust-pool.js';
 import { filesMethods } from './robust-files.js';
-import { drawMethods } from './robust-draw.js';
+import { heatmapMethods } from './robust-heatmap.js';
+import { mcMethods } from './robust-mc.js';
+import { summaryMethods } from './robust-summary.js';
 
 export { colour, userWords, niceTicks, stairNearest } from './robust-util.js';
 
@@ -120,4 +123,13 @@ export class RobustView {
   }
 }
 
-Object.assign(RobustView.prototype, formMethods, urlMethods, poolMethods, filesMethods, drawMethods);
+Object.assign(
+  RobustView.prototype,
+  formMethods,
+  urlMethods,
+  poolMethods,
+  filesMethods,
+  heatmapMethods,
+  mcMethods,
+  summaryMethods,
+);

@@ -1,5 +1,5 @@
 // Offline support: network first (so a rebuilt lab is picked up at once), the cache when offline.
-const CACHE = 'sea-lab-v10';
+const CACHE = 'sea-lab-v11';
 const CORE = [
   './',
   'index.html',
@@ -15,6 +15,12 @@ const CORE = [
   'lab-binding.js',
   'plot-extra.js',
   'plot-tools.js',
+  'plot-style.js',
+  'plot-envelope.js',
+  'plot-defs.js',
+  'plot-cursors.js',
+  'plot-files.js',
+  'plot-sweep.js',
   'design.js',
   'design-export.js',
   'design-margins.js',
@@ -28,7 +34,9 @@ const CORE = [
   'robust-url.js',
   'robust-pool.js',
   'robust-files.js',
-  'robust-draw.js',
+  'robust-heatmap.js',
+  'robust-mc.js',
+  'robust-summary.js',
   'robust-util.js',
   'robust-worker.js',
   'robust.css',
