@@ -2,6 +2,9 @@
 //! is due, and the verdict of a check run against the rig's reference fit (the physics is
 //! `sea_ident::health`'s).
 
+use std::collections::HashMap;
+use std::sync::Mutex;
+
 use sea_core::Experiment;
 use sea_ident::health::{self as ih, RigShape};
 use sea_ident::RunData;
@@ -84,17 +87,44 @@ pub fn experiment(identity: &serde_json::Value) -> Result<(Experiment, serde_jso
     Ok((e, json))
 }
 
-/// The reference fit a rig's check is judged against: the store's (`stored`, a health record's
-/// fit JSON); without one, a simulated rig's is the fit of the nominal truth plant run through
-/// the check; a hardware rig has none until an admin sets it (`Ok(None)`).
+/// The fits of nominal simulated rigs, by the check experiment's JSON: the same design gives the
+/// same fit, so it is simulated and fitted once per rig shape, not once per check.
+#[derive(Debug, Default)]
+pub struct SimReferences(Mutex<HashMap<String, ih::Fit>>);
+
+impl SimReferences {
+    fn get(&self, e: &Experiment, key: &str) -> Result<ih::Fit, String> {
+        let cached = self
+            .0
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .get(key)
+            .copied();
+        if let Some(f) = cached {
+            return Ok(f);
+        }
+        // Fitted without the lock: two checks at once may both fit; the results are equal.
+        let f = ih::sim_reference(e).map_err(|e| e.to_string())?;
+        let mut map = self.0.lock().unwrap_or_else(|p| p.into_inner());
+        map.insert(key.to_string(), f);
+        Ok(f)
+    }
+}
+
+/// The reference fit a rig's check of `e` (`key`: its JSON) is judged against: the store's
+/// (`stored`, a health record's fit JSON); without one, a simulated rig's is the fit of the
+/// nominal truth plant run through the check; a hardware rig has none until an admin sets it
+/// (`Ok(None)`).
 pub fn reference(
     kind: &str,
     stored: Option<&serde_json::Value>,
     e: &Experiment,
+    key: &str,
+    sims: &SimReferences,
 ) -> Result<Option<ih::Fit>, String> {
     match stored {
         Some(v) => ih::Fit::from_json(v).map(Some).map_err(|e| e.to_string()),
-        None if kind == "sim" => ih::sim_reference(e).map(Some).map_err(|e| e.to_string()),
+        None if kind == "sim" => sims.get(e, key).map(Some),
         None => Ok(None),
     }
 }
@@ -256,8 +286,10 @@ mod tests {
         assert!(judge(&e, Ok(faulted), Ok(None))
             .reason
             .contains("over-torque"));
-        assert_eq!(reference("hardware", None, &e), Ok(None));
-        assert!(reference("sim", Some(&serde_json::json!({"k": 1})), &e).is_err());
+        let sims = SimReferences::default();
+        assert_eq!(reference("hardware", None, &e, "x", &sims), Ok(None));
+        let bad = serde_json::json!({"k": 1});
+        assert!(reference("sim", Some(&bad), &e, "x", &sims).is_err());
     }
 
     #[test]
@@ -271,7 +303,10 @@ mod tests {
             q2: run.q2,
             fault: None,
         };
-        let o = judge(&e, Ok(check.clone()), reference("sim", None, &e));
+        let sims = SimReferences::default();
+        let r = reference("sim", None, &e, "k", &sims);
+        assert_eq!(reference("sim", None, &e, "k", &sims), r, "cached");
+        let o = judge(&e, Ok(check.clone()), r);
         assert_eq!(o.verdict, Some(Verdict::Healthy), "{}", o.reason);
         assert!(o.fit["k"]["value"].as_f64().unwrap() > 0.0);
         // Without a reference (hardware): no verdict, the fit kept.

@@ -13,7 +13,7 @@ use std::sync::{Arc, Mutex, MutexGuard, Weak};
 use std::time::Duration;
 
 use crate::booking;
-use crate::health::{self, CheckPlan, Outcome};
+use crate::health::{self, CheckPlan, Outcome, SimReferences};
 use crate::model::{Group, HealthRecord, Ticket, Verdict};
 use crate::pool::{PoolRig, RigPool};
 use crate::queue::{self, Avail, Queue, Slot};
@@ -98,6 +98,7 @@ pub struct Service {
     pub(crate) cfg: ClassConfig,
     clock: Clock,
     state: Mutex<State>,
+    sims: Arc<SimReferences>,
 }
 
 /// A check to start once the lock is released.
@@ -128,6 +129,7 @@ impl Service {
             cfg,
             clock,
             state: Mutex::new(State::default()),
+            sims: Arc::default(),
         });
         svc.load();
         svc
@@ -415,10 +417,12 @@ impl Service {
             .flatten()
             .map(|r| r.fit);
         let (identity, kind) = (job.identity.clone(), job.kind.clone());
+        let sims = Arc::clone(&self.sims);
         // The design and a sim reference's fit take CPU time: off the async threads.
         let prep = tokio::task::spawn_blocking(move || {
             let (e, json) = health::experiment(&identity)?;
-            let reference = health::reference(&kind, stored.as_ref(), &e);
+            let key = json.to_string();
+            let reference = health::reference(&kind, stored.as_ref(), &e, &key, &sims);
             Ok::<_, String>((e, json, reference))
         })
         .await
