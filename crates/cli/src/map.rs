@@ -13,20 +13,20 @@
 use crate::args::{MapAction, MapArgs, MapOutputs, Source};
 use crate::map_plot;
 use anyhow::{anyhow, bail, Context, Result};
-use sea_core::map::{self, Axis, Cell, Dist, Factor, GridSpec, MonteCarloSpec};
+use sea_core::map::{self, Cell};
 use sea_core::Experiment;
 use std::io::Write;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{mpsc, Arc};
 
 use sea_experiment::map_file::{self, Parts, Study, FORMAT};
+use sea_experiment::map_spec::{AxisSpec, DistSpec, MonteCarloSpecIn, StudySpec};
 
-/// Parses `F=FROM:TO:N`.
-fn parse_axis(s: &str) -> Result<Axis> {
+/// Parses `F=FROM:TO:N` into the numbers the page sends too.
+fn parse_axis(s: &str) -> Result<AxisSpec> {
     let (f, range) = s
         .split_once('=')
         .ok_or_else(|| anyhow!("--axis: expected FACTOR=FROM:TO:N, got {s:?}"))?;
-    let factor = factor(f)?;
     let parts: Vec<&str> = range.split(':').collect();
     let [from, to, n] = parts.as_slice() else {
         bail!("--axis {f}: expected FROM:TO:N, got {range:?}");
@@ -36,7 +36,12 @@ fn parse_axis(s: &str) -> Result<Axis> {
         .trim()
         .parse()
         .map_err(|_| anyhow!("--axis {f}: N must be a whole number, got {n:?}"))?;
-    Axis::linspace(factor, num(from)?, num(to)?, n).map_err(|e| anyhow!("--axis {f}: {e}"))
+    Ok(AxisSpec {
+        factor: f.trim().to_string(),
+        from: num(from)?,
+        to: num(to)?,
+        n,
+    })
 }
 
 fn number(what: &str, t: &str) -> Result<f64> {
@@ -45,15 +50,8 @@ fn number(what: &str, t: &str) -> Result<f64> {
         .map_err(|_| anyhow!("{what}: not a number: {t:?}"))
 }
 
-fn factor(f: &str) -> Result<Factor> {
-    Factor::parse(f.trim()).ok_or_else(|| {
-        let names: Vec<&str> = Factor::ALL.iter().map(|f| f.name()).collect();
-        anyhow!("unknown factor {f:?}; known: {}", names.join(", "))
-    })
-}
-
 /// Parses `F=uniform:LO:HI`, `F=normal:MEAN:SD` or `F=lognormal:MEDIAN:SIGMA`.
-fn parse_dist(s: &str) -> Result<(Factor, Dist)> {
+fn parse_dist(s: &str) -> Result<DistSpec> {
     let (f, d) = s
         .split_once('=')
         .ok_or_else(|| anyhow!("--dist: expected FACTOR=KIND:A:B, got {s:?}"))?;
@@ -62,12 +60,73 @@ fn parse_dist(s: &str) -> Result<(Factor, Dist)> {
         bail!("--dist {f}: expected uniform:LO:HI, normal:MEAN:SD or lognormal:MEDIAN:SIGMA");
     };
     let num = |t: &str| number(&format!("--dist {f}"), t);
-    let (a, b) = (num(a)?, num(b)?);
-    let Some(dist) = Dist::from_kind(kind, a, b) else {
-        bail!("--dist {f}: unknown distribution {kind:?} (uniform, normal, lognormal)");
+    Ok(DistSpec {
+        factor: f.trim().to_string(),
+        kind: kind.trim().to_string(),
+        a: num(a)?,
+        b: num(b)?,
+    })
+}
+
+/// The study of `--axis`/`--monte-carlo`/`--dist`/`--law` through the page's conversion
+/// (`map_spec::StudySpec::study`), its error paths turned back into the options given.
+fn study(a: &MapArgs) -> Result<Study> {
+    let monte_carlo = match a.monte_carlo {
+        None => {
+            if !a.dist.is_empty() || a.seed.is_some() {
+                bail!("--dist and --seed belong to --monte-carlo N");
+            }
+            if a.axis.is_empty() {
+                bail!("give at least one --axis FACTOR=FROM:TO:N (or --monte-carlo N)");
+            }
+            None
+        }
+        Some(samples) => {
+            if !a.axis.is_empty() {
+                bail!("--axis and --monte-carlo exclude each other (use --dist)");
+            }
+            if a.dist.is_empty() {
+                bail!("--monte-carlo needs at least one --dist FACTOR=KIND:A:B");
+            }
+            let dists = a
+                .dist
+                .iter()
+                .map(|s| parse_dist(s))
+                .collect::<Result<_>>()?;
+            Some(MonteCarloSpecIn {
+                samples,
+                seed: a.seed.unwrap_or(1),
+                dists,
+            })
+        }
     };
-    dist.validate().map_err(|e| anyhow!("--dist {f}: {e}"))?;
-    Ok((factor(f)?, dist))
+    let spec = StudySpec {
+        axes: a
+            .axis
+            .iter()
+            .map(|s| parse_axis(s))
+            .collect::<Result<_>>()?,
+        laws: a.law.iter().map(|l| l.name().to_string()).collect(),
+        monte_carlo,
+    };
+    spec.study().map_err(|e| {
+        let path = e.path();
+        let option = |list: &[String], prefix: &str| {
+            let i: usize = path.strip_prefix(prefix)?.split(']').next()?.parse().ok()?;
+            Some(list.get(i)?.clone())
+        };
+        let message = match &e {
+            sea_experiment::LoadError::Format { message, .. }
+            | sea_experiment::LoadError::Invalid { message, .. } => message,
+        };
+        if let Some(s) = option(&a.axis, "axes[") {
+            anyhow!("--axis {s}: {message}")
+        } else if let Some(s) = option(&a.dist, "monte_carlo.dists[") {
+            anyhow!("--dist {s}: {message}")
+        } else {
+            anyhow!("{message}")
+        }
+    })
 }
 
 /// Threads: `--threads`, else `RAYON_NUM_THREADS`, else every core.
@@ -137,47 +196,7 @@ fn experiment(source: &Source) -> Result<Experiment> {
 /// `sea map SCENARIO --axis ...` or `--monte-carlo N --dist ...`: computes and writes the study.
 fn study_command(a: &MapArgs) -> Result<()> {
     let e = experiment(&a.source)?;
-    let laws = a.law.clone();
-    let study = match a.monte_carlo {
-        None => {
-            if !a.dist.is_empty() || a.seed.is_some() {
-                bail!("--dist and --seed belong to --monte-carlo N");
-            }
-            let axes = a
-                .axis
-                .iter()
-                .map(|s| parse_axis(s))
-                .collect::<Result<Vec<_>>>()?;
-            if axes.is_empty() {
-                bail!("give at least one --axis FACTOR=FROM:TO:N (or --monte-carlo N)");
-            }
-            let g = GridSpec { axes, laws };
-            g.validate().map_err(|err| anyhow!("{err}"))?;
-            Study::Grid(g)
-        }
-        Some(samples) => {
-            if !a.axis.is_empty() {
-                bail!("--axis and --monte-carlo exclude each other (use --dist)");
-            }
-            let seed = a.seed.unwrap_or(1);
-            let factors = a
-                .dist
-                .iter()
-                .map(|s| parse_dist(s))
-                .collect::<Result<Vec<_>>>()?;
-            if factors.is_empty() {
-                bail!("--monte-carlo needs at least one --dist FACTOR=KIND:A:B");
-            }
-            let m = MonteCarloSpec {
-                samples,
-                seed,
-                factors,
-                laws,
-            };
-            m.validate().map_err(|err| anyhow!("{err}"))?;
-            Study::MonteCarlo(m)
-        }
-    };
+    let study = study(a)?;
     let o = &a.outputs;
     let metrics = metrics(o.metric.as_deref(), &e, &study)?;
     check_plot_options(o.plot.as_deref(), o.slice.as_deref(), &study)?;

@@ -20,6 +20,7 @@
 
 pub mod design_json;
 pub mod map_file;
+pub mod map_spec;
 mod validate;
 
 use sea_core::Experiment;
@@ -51,6 +52,26 @@ impl LoadError {
     pub fn path(&self) -> &str {
         match self {
             LoadError::Format { path, .. } | LoadError::Invalid { path, .. } => path,
+        }
+    }
+
+    /// The same error for a value nested at `prefix`: `factor` within `axes[0]` is
+    /// `axes[0].factor`, the value itself (`.`) is `axes[0]`.
+    pub fn within(self, prefix: &str) -> LoadError {
+        let nest = |path: String| match path.as_str() {
+            "." | "" => prefix.to_string(),
+            p if p.starts_with('[') => format!("{prefix}{p}"),
+            p => format!("{prefix}.{p}"),
+        };
+        match self {
+            LoadError::Format { path, message } => LoadError::Format {
+                path: nest(path),
+                message,
+            },
+            LoadError::Invalid { path, message } => LoadError::Invalid {
+                path: nest(path),
+                message,
+            },
         }
     }
 }

@@ -28,6 +28,7 @@
 // and Robustness views, loaded by the page only when needed). Both are on by default (tests, CLI).
 #[cfg(feature = "tools")]
 pub mod design;
+pub mod error;
 #[cfg(feature = "tools")]
 pub mod ident;
 #[cfg_attr(not(feature = "lab"), allow(dead_code))]

@@ -13,138 +13,23 @@
 //! r.lines;                            // 8 lines of the map file, joined by '\n'
 //! ```
 
+pub use crate::error::InputError;
 use sea_core::controller::Law;
-use sea_core::map::{self, Axis, Cell, Dist, Factor, GridSpec, MonteCarloSpec, Verdict};
+use sea_core::map::{self, Axis, Cell, GridSpec, Verdict};
 use sea_core::Experiment;
 use sea_experiment::map_file::{self, Study};
-use serde::Deserialize;
+use sea_experiment::map_spec::StudySpec;
 use wasm_bindgen::prelude::*;
 
 /// Most cells one [`MapJob::compute`] call runs (the worker asks for small chunks anyway).
 pub const MAX_CHUNK: usize = 256;
-/// Largest grid spec JSON accepted, bytes.
-pub const MAX_SPEC_BYTES: usize = 64 * 1024;
-
-/// One axis as the page sends it: the `sea map --axis FACTOR=FROM:TO:N` numbers.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct AxisIn {
-    factor: String,
-    from: f64,
-    to: f64,
-    n: usize,
-}
-
-/// One factor's distribution as the page sends it: the `sea map --dist FACTOR=KIND:A:B` parts.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct DistIn {
-    factor: String,
-    kind: String,
-    a: f64,
-    b: f64,
-}
-
-/// A Monte Carlo study as the page sends it: `--monte-carlo SAMPLES --seed SEED --dist ...`.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct MonteCarloIn {
-    samples: usize,
-    seed: u64,
-    dists: Vec<DistIn>,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct SpecIn {
-    #[serde(default)]
-    axes: Vec<AxisIn>,
-    laws: Vec<String>,
-    #[serde(default)]
-    monte_carlo: Option<MonteCarloIn>,
-}
-
-fn parse_laws(laws: &[String]) -> Result<Vec<Law>, String> {
-    laws.iter()
-        .map(|l| {
-            l.parse::<Law>()
-                .map_err(|e| format!("laws: expected prc and/or dfc, got {:?}", e.got))
-        })
-        .collect()
-}
 
 /// Parses the page's study spec: a grid (`{"axes": [{"factor", "from", "to", "n"}], "laws":
-/// ["prc", "dfc"]}`, the grid `sea map --axis .. --law ..` builds, same `Axis::linspace`) or a
-/// Monte Carlo study (`{"monte_carlo": {"samples", "seed", "dists": [{"factor", "kind", "a",
-/// "b"}]}, "laws": [..]}`, the spec of `sea map --monte-carlo SAMPLES --seed SEED --dist
-/// FACTOR=KIND:A:B`, kinds `uniform`, `normal`, `lognormal`).
-pub fn parse_study(json: &str) -> Result<Study, String> {
-    let s = read_spec(json)?;
-    let Some(mc) = &s.monte_carlo else {
-        return grid_of(&s).map(Study::Grid);
-    };
-    if !s.axes.is_empty() {
-        return Err("axes and monte_carlo exclude each other".into());
-    }
-    let factors = mc
-        .dists
-        .iter()
-        .enumerate()
-        .map(|(i, d)| {
-            let f = Factor::parse(&d.factor)
-                .ok_or_else(|| format!("dists[{i}].factor: unknown factor {:?}", d.factor))?;
-            let dist = Dist::from_kind(&d.kind, d.a, d.b).ok_or_else(|| {
-                format!(
-                    "dists[{i}].kind: expected uniform, normal or lognormal, got {:?}",
-                    d.kind
-                )
-            })?;
-            dist.validate().map_err(|e| format!("dists[{i}]: {e}"))?;
-            Ok((f, dist))
-        })
-        .collect::<Result<Vec<_>, String>>()?;
-    let m = MonteCarloSpec {
-        samples: mc.samples,
-        seed: mc.seed,
-        factors,
-        laws: parse_laws(&s.laws)?,
-    };
-    m.validate().map_err(|e| format!("monte carlo: {e}"))?;
-    Ok(Study::MonteCarlo(m))
-}
-
-/// Parses the page's grid spec (see [`parse_study`]) into a grid.
-pub fn parse_spec(json: &str) -> Result<GridSpec, String> {
-    grid_of(&read_spec(json)?)
-}
-
-/// The spec's JSON, bounded in size.
-fn read_spec(json: &str) -> Result<SpecIn, String> {
-    if json.len() > MAX_SPEC_BYTES {
-        return Err(format!(
-            "grid spec is {} bytes, at most {MAX_SPEC_BYTES}",
-            json.len()
-        ));
-    }
-    serde_json::from_str(json).map_err(|e| format!("grid spec: {e}"))
-}
-
-/// The grid of a spec without `monte_carlo`.
-fn grid_of(s: &SpecIn) -> Result<GridSpec, String> {
-    let axes = s
-        .axes
-        .iter()
-        .enumerate()
-        .map(|(i, a)| {
-            let f = Factor::parse(&a.factor)
-                .ok_or_else(|| format!("axes[{i}].factor: unknown factor {:?}", a.factor))?;
-            Axis::linspace(f, a.from, a.to, a.n).map_err(|e| format!("axes[{i}]: {e}"))
-        })
-        .collect::<Result<Vec<_>, _>>()?;
-    let laws = parse_laws(&s.laws)?;
-    let g = GridSpec { axes, laws };
-    g.validate().map_err(|e| format!("grid spec: {e}"))?;
-    Ok(g)
+/// ["prc", "dfc"]}`) or a Monte Carlo study (`{"monte_carlo": {"samples", "seed", "dists":
+/// [{"factor", "kind", "a", "b"}]}, "laws": [..]}`), by `sea_experiment::map_spec`, the one
+/// conversion `sea map --axis/--dist/--law` goes through too.
+pub fn parse_study(json: &str) -> Result<Study, InputError> {
+    Ok(StudySpec::from_json(json)?.study()?)
 }
 
 /// The per-cell value columns of [`MapJob::compute`]: `bounded` (1 if the run did not diverge,
@@ -201,8 +86,8 @@ pub struct RobustnessMap {
 impl RobustnessMap {
     /// From an experiment JSON (the format of `scenarios/*.json`) and a study spec JSON
     /// ([`parse_study`]: a grid or a Monte Carlo study).
-    pub fn new(experiment_json: &str, spec_json: &str) -> Result<RobustnessMap, String> {
-        let e = crate::load::from_json(experiment_json)?;
+    pub fn new(experiment_json: &str, spec_json: &str) -> Result<RobustnessMap, InputError> {
+        let e = sea_experiment::from_json(experiment_json)?;
         let study = parse_study(spec_json)?;
         let cols = column_names(&e);
         let span = map::reference_span(&e);
@@ -217,8 +102,8 @@ impl RobustnessMap {
 
     /// From a `sea-map/1` file (`sea map --out`, `sea map merge`, a shard, the page's export),
     /// checked by `map_file::open`; the message says what is wrong.
-    pub fn open(text: &str) -> Result<RobustnessMap, String> {
-        let o = map_file::open(text)?;
+    pub fn open(text: &str) -> Result<RobustnessMap, InputError> {
+        let o = map_file::open(text).map_err(InputError::whole)?;
         let cols = column_names(&o.experiment);
         Ok(RobustnessMap {
             span: map::reference_span(&o.experiment),
@@ -243,11 +128,14 @@ impl RobustnessMap {
     }
 
     /// Cells `from..to` (at most [`MAX_CHUNK`]): the value columns, row by row, and the file lines.
-    pub fn compute(&self, from: usize, to: usize) -> Result<(Vec<f64>, Vec<String>), String> {
+    pub fn compute(&self, from: usize, to: usize) -> Result<(Vec<f64>, Vec<String>), InputError> {
         if from > to || to > self.study.cell_count() || to - from > MAX_CHUNK {
-            return Err(format!(
-                "cells {from}..{to}: need from <= to <= {} and at most {MAX_CHUNK} at once",
-                self.study.cell_count()
+            return Err(InputError::at(
+                "cells",
+                format!(
+                    "{from}..{to}: need from <= to <= {} and at most {MAX_CHUNK} at once",
+                    self.study.cell_count()
+                ),
             ));
         }
         let mut values = Vec::with_capacity((to - from) * self.cols.len());
@@ -256,7 +144,7 @@ impl RobustnessMap {
             let c = self
                 .study
                 .cell(&self.e, i)
-                .map_err(|e| format!("cell {i}: {e}"))?;
+                .map_err(|e| InputError::at(format!("cells[{i}]"), e))?;
             push_values(&mut values, &self.cols, self.span, &c);
             lines.push(map_file::cell_line(&c));
         }
@@ -292,11 +180,9 @@ impl RobustnessMap {
     }
 
     /// The experiment JSON of cell `index` (law and factors applied), for the lab to run live.
-    pub fn cell_experiment(&self, index: usize) -> Result<String, String> {
-        self.study
-            .experiment(&self.e, index)
-            .map(|x| crate::load::to_json(&x))
-            .map_err(|e| e.to_string())
+    pub fn cell_experiment(&self, index: usize) -> Result<String, InputError> {
+        let x = self.study.experiment(&self.e, index)?;
+        Ok(crate::load::to_json(&x))
     }
 
     /// The `sea-map/1` file of this study with `lines` (one per cell, in index order, from
@@ -314,22 +200,26 @@ impl RobustnessMap {
         )
     }
 
-    fn cells(lines: &[String]) -> Result<Vec<Cell>, String> {
+    fn cells(lines: &[String]) -> Result<Vec<Cell>, InputError> {
         lines
             .iter()
-            .map(|l| serde_json::from_str::<Cell>(l).map_err(|e| format!("cell line: {e}")))
+            .enumerate()
+            .map(|(i, l)| {
+                serde_json::from_str::<Cell>(l)
+                    .map_err(|e| InputError::at(format!("lines[{i}]"), e))
+            })
             .collect()
     }
 
     /// The CSV of `lines` (cells from [`RobustnessMap::compute`]): what `sea map --csv` writes.
-    pub fn csv_text(&self, lines: &[String]) -> Result<String, String> {
+    pub fn csv_text(&self, lines: &[String]) -> Result<String, InputError> {
         let cells = Self::cells(lines)?;
         Ok(map_file::csv(&self.study.factor_names(), self.span, &cells))
     }
 
     /// The summary of `lines` for `metric` as JSON: `{"text": the table sea map prints,
     /// "levels": [5, 25, 50, 75, 95] (grid: [0, .., 100]), "rows": [map_file::SummaryRow]}`.
-    pub fn summary(&self, lines: &[String], metric: &str) -> Result<String, String> {
+    pub fn summary(&self, lines: &[String], metric: &str) -> Result<String, InputError> {
         let cells = Self::cells(lines)?;
         let mc = matches!(self.study, Study::MonteCarlo(_));
         Ok(serde_json::json!({
@@ -504,22 +394,19 @@ pub struct OpenedCells {
 #[wasm_bindgen]
 impl MapJob {
     /// Parses the experiment and the study spec (a grid or a Monte Carlo study, see
-    /// [`parse_study`]); throws with a message naming the field.
+    /// [`parse_study`]); throws an `Error` whose `field`
+    /// names the field at fault (see [`InputError`]).
     #[wasm_bindgen(constructor)]
-    pub fn new(experiment_json: &str, spec_json: &str) -> Result<MapJob, JsError> {
+    pub fn new(experiment_json: &str, spec_json: &str) -> Result<MapJob, InputError> {
         crate::install_panic_hook();
-        RobustnessMap::new(experiment_json, spec_json)
-            .map(|core| MapJob { core })
-            .map_err(|e| JsError::new(&e))
+        RobustnessMap::new(experiment_json, spec_json).map(|core| MapJob { core })
     }
 
     /// A map read from a `sea-map/1` file; throws with what is wrong (bad or truncated file).
     #[wasm_bindgen(js_name = openFile)]
-    pub fn open_file(text: &str) -> Result<MapJob, JsError> {
+    pub fn open_file(text: &str) -> Result<MapJob, InputError> {
         crate::install_panic_hook();
-        RobustnessMap::open(text)
-            .map(|core| MapJob { core })
-            .map_err(|e| JsError::new(&e))
+        RobustnessMap::open(text).map(|core| MapJob { core })
     }
 
     /// The experiment JSON the map runs (the header's for an opened file).
@@ -585,8 +472,8 @@ impl MapJob {
     }
 
     /// Computes cells `from..to` (at most 256).
-    pub fn compute(&self, from: usize, to: usize) -> Result<MapChunk, JsError> {
-        let (v, l) = self.core.compute(from, to).map_err(|e| JsError::new(&e))?;
+    pub fn compute(&self, from: usize, to: usize) -> Result<MapChunk, InputError> {
+        let (v, l) = self.core.compute(from, to)?;
         Ok(MapChunk {
             values: js_sys::Float64Array::from(&v[..]),
             lines: l.join("\n"),
@@ -595,10 +482,8 @@ impl MapJob {
 
     /// The experiment JSON of cell `index` (its law and factors applied).
     #[wasm_bindgen(js_name = cellExperiment)]
-    pub fn cell_experiment(&self, index: usize) -> Result<String, JsError> {
-        self.core
-            .cell_experiment(index)
-            .map_err(|e| JsError::new(&e))
+    pub fn cell_experiment(&self, index: usize) -> Result<String, InputError> {
+        self.core.cell_experiment(index)
     }
 
     /// The map file (`sea map --out` format) from the cells' lines joined by `\n`, in index order.
@@ -609,24 +494,21 @@ impl MapJob {
 
     /// The map's CSV (`sea map --csv` format) from the cells' lines joined by `\n`.
     #[wasm_bindgen(js_name = csvText)]
-    pub fn csv_text(&self, lines: &str) -> Result<String, JsError> {
-        self.core
-            .csv_text(&split_lines(lines))
-            .map_err(|e| JsError::new(&e))
+    pub fn csv_text(&self, lines: &str) -> Result<String, InputError> {
+        self.core.csv_text(&split_lines(lines))
     }
 
     /// The summary `sea map` prints, for the cells' lines joined by `\n` (see
     /// [`RobustnessMap::summary`]).
-    pub fn summary(&self, lines: &str, metric: &str) -> Result<String, JsError> {
-        self.core
-            .summary(&split_lines(lines), metric)
-            .map_err(|e| JsError::new(&e))
+    pub fn summary(&self, lines: &str, metric: &str) -> Result<String, InputError> {
+        self.core.summary(&split_lines(lines), metric)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use sea_core::map::Factor;
 
     fn fig4_short() -> String {
         let mut v: serde_json::Value =
@@ -756,7 +638,7 @@ mod tests {
     #[test]
     fn bad_specs_and_ranges_are_refused_with_messages() {
         let e = fig4_short();
-        let bad = |s: &str| RobustnessMap::new(&e, s).err().unwrap();
+        let bad = |s: &str| RobustnessMap::new(&e, s).err().unwrap().to_string();
         // (factor, from, n, law, what the message names); factor "" = no axis.
         let cases = [
             ("", 1, 2, "prc", "map axes"),
@@ -776,7 +658,22 @@ mod tests {
             assert!(got.contains(why), "{spec}: {got}");
         }
         assert!(bad(r#"{"axes": [], "laws": [], "x": 1}"#).contains("unknown field"));
-        assert!(bad(&" ".repeat(MAX_SPEC_BYTES + 1)).contains("bytes"));
+        assert!(bad(&" ".repeat(sea_experiment::map_spec::MAX_SPEC_BYTES + 1)).contains("bytes"));
+        // The field travels apart from the message (the JS Error's `field`).
+        let spec = r#"{"axes": [{"factor": "mass", "from": 1, "to": 2, "n": 2}], "laws": ["prc"]}"#;
+        assert_eq!(
+            RobustnessMap::new(&e, spec).err().unwrap().field,
+            "axes[0].factor"
+        );
+        let bad_experiment = e.replace("\"duration_s\":0.5", "\"duration_s\":-1");
+        assert_ne!(bad_experiment, e);
+        assert_eq!(
+            RobustnessMap::new(&bad_experiment, SPEC)
+                .err()
+                .unwrap()
+                .field,
+            "duration_s"
+        );
         let m = RobustnessMap::new(&e, SPEC).unwrap();
         assert!(m.compute(0, 13).is_err());
         assert!(m.compute(5, 4).is_err());
@@ -822,13 +719,19 @@ mod tests {
         assert!(o.opened_info().contains("\"complete\":true"));
         assert_eq!(o.cell_experiment(4).unwrap(), m.cell_experiment(4).unwrap());
         // Bad studies.
-        let bad = |s: &str| RobustnessMap::new(&fig4_short(), s).err().unwrap();
+        let bad = |s: &str| {
+            RobustnessMap::new(&fig4_short(), s)
+                .err()
+                .unwrap()
+                .to_string()
+        };
         assert!(bad(r#"{"monte_carlo": {"samples": 0, "seed": 1, "dists": [{"factor": "k", "kind": "uniform", "a": 1, "b": 2}]}, "laws": ["prc"]}"#).contains("monte carlo"));
         assert!(bad(r#"{"monte_carlo": {"samples": 2, "seed": 1, "dists": [{"factor": "k", "kind": "beta", "a": 1, "b": 2}]}, "laws": ["prc"]}"#).contains("dists[0].kind"));
         assert!(bad(r#"{"monte_carlo": {"samples": 2, "seed": 1, "dists": [{"factor": "k", "kind": "uniform", "a": 2, "b": 1}]}, "laws": ["prc"]}"#).contains("dists[0]"));
         assert!(RobustnessMap::open("{\"format\": \"sea-map/1\",\n")
             .err()
             .unwrap()
+            .to_string()
             .contains("header line"));
     }
 }

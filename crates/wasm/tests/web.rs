@@ -35,7 +35,7 @@ fn golden(name: &str, law: &str) -> &'static [u8] {
     )
 }
 
-fn message(e: wasm_bindgen::JsError) -> String {
+fn message(e: impl Into<JsValue>) -> String {
     let v: JsValue = e.into();
     let e: js_sys::Error = v.dyn_into().expect("a JS Error");
     e.message().into()
@@ -346,6 +346,11 @@ fn map_cells_in_the_browser_equal_native_byte_for_byte() {
     assert!(job.compute(0, n + 1).is_err());
     let bad = MapJob::new(&v.to_string(), r#"{"axes": [], "laws": ["prc"]}"#);
     assert!(message(bad.err().unwrap()).contains("map axes"));
+    // The thrown Error carries the field at fault apart from its message.
+    let bad = r#"{"axes": [{"factor": "mass", "from": 1, "to": 2, "n": 2}], "laws": ["prc"]}"#;
+    let thrown: JsValue = MapJob::new(&v.to_string(), bad).err().unwrap().into();
+    let field = js_sys::Reflect::get(&thrown, &"field".into()).unwrap();
+    assert_eq!(field.as_string().as_deref(), Some("axes[0].factor"));
 }
 
 #[wasm_bindgen_test]
