@@ -3,7 +3,7 @@
 //! ```text
 //! sea-gateway --sim [--experiment fig4] [--server ws://127.0.0.1:8080/ws/gateway]
 //!             [--watchdog-ms 10] [--torque-limit NM] [--name NAME] [--token T] [--no-reconnect]
-//!             [--lockstep] [--transport direct|threaded]
+//!             [--lockstep] [--transport direct|threaded] [--truth k=0.8,m2=1.1]
 //! sea-gateway --rig serial:/dev/ttyACM0[,baud=N][,timeout_ms=N] ...   # docs/device-protocol.md
 //! sea-gateway --rig emulated[:PATH] [--experiment fig4] # the emulated device behind a pty
 //! sea-gateway --rig serial:PATH --check [--check-torque NM] [--check-ms MS] [--state-dir DIR]
@@ -53,6 +53,10 @@ struct Args {
     /// Built-in experiment whose plant and limits the simulated rig uses.
     #[arg(long, default_value = "fig4", value_name = "NAME")]
     experiment: String,
+    /// Simulation only: factors on the experiment's truth plant, a rig that drifted (names
+    /// m1, m2, k, b1, b2, motor_friction, link_friction); the rig's firmware says so.
+    #[arg(long, conflicts_with = "rig", value_name = "NAME=FACTOR,...")]
+    truth: Option<sea_gateway::rig::TruthScale>,
     /// Server endpoint.
     #[arg(
         long,
@@ -119,8 +123,9 @@ fn main() -> anyhow::Result<()> {
             })?;
             let limit = a.torque_limit.unwrap_or(e.controller.torque_limit_nm);
             let n = a.name.clone().unwrap_or_else(|| format!("sim-{}", e.name));
-            Box::new(SimRig::new(
+            Box::new(SimRig::with_truth(
                 &e.plant,
+                &a.truth.clone().unwrap_or_default(),
                 &n,
                 e.controller.ts_s,
                 limit,

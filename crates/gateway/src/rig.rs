@@ -108,6 +108,110 @@ pub trait Rig: Send {
     }
 }
 
+/// Factors on a simulated rig's truth plant (`sea-gateway --sim --truth k=0.8,m2=1.1`): a rig
+/// that drifted from its experiment (a softer spring, a heavier link), for the pool's health
+/// check. Names are the plant's: `m1`, `m2`, `k`, `b1`, `b2` (its `params`) and
+/// `motor_friction`, `link_friction` (every level of that side's friction).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TruthScale {
+    factors: Vec<(&'static str, f64)>,
+}
+
+/// The names [`TruthScale`] knows, in the order its text lists them.
+pub const TRUTH_NAMES: [&str; 7] = [
+    "m1",
+    "m2",
+    "k",
+    "b1",
+    "b2",
+    "motor_friction",
+    "link_friction",
+];
+
+/// Largest factor [`TruthScale`] takes.
+pub const MAX_TRUTH_FACTOR: f64 = 100.0;
+
+impl std::str::FromStr for TruthScale {
+    type Err = String;
+
+    /// `NAME=FACTOR[,NAME=FACTOR...]`: each name once; inertias and stiffness positive, dampings
+    /// and friction at least zero, none above [`MAX_TRUTH_FACTOR`].
+    fn from_str(text: &str) -> Result<Self, String> {
+        let mut factors: Vec<(&'static str, f64)> = vec![];
+        for item in text.split(',') {
+            let (name, value) = item
+                .split_once('=')
+                .ok_or_else(|| format!("{item:?}: expected NAME=FACTOR"))?;
+            let name = TRUTH_NAMES
+                .iter()
+                .find(|n| **n == name.trim())
+                .ok_or_else(|| {
+                    format!(
+                        "{:?}: not a truth plant parameter (known: {})",
+                        name.trim(),
+                        TRUTH_NAMES.join(", ")
+                    )
+                })?;
+            let f: f64 = value
+                .trim()
+                .parse()
+                .map_err(|_| format!("{name}: {value:?} is not a number"))?;
+            let positive = matches!(*name, "m1" | "m2" | "k");
+            if !f.is_finite() || f < 0.0 || (positive && f == 0.0) || f > MAX_TRUTH_FACTOR {
+                return Err(format!(
+                    "{name}={value}: the factor must be {} and at most {MAX_TRUTH_FACTOR}",
+                    if positive { "above 0" } else { "at least 0" }
+                ));
+            }
+            if factors.iter().any(|(n, _)| n == name) {
+                return Err(format!("{name} is given twice"));
+            }
+            factors.push((name, f));
+        }
+        factors.sort_by_key(|(n, _)| TRUTH_NAMES.iter().position(|m| m == n));
+        Ok(Self { factors })
+    }
+}
+
+impl std::fmt::Display for TruthScale {
+    /// The canonical text: names in [`TRUTH_NAMES`] order, shortest round-trip factors.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        for (i, (n, v)) in self.factors.iter().enumerate() {
+            write!(f, "{}{n}={v}", if i == 0 { "" } else { "," })?;
+        }
+        Ok(())
+    }
+}
+
+impl TruthScale {
+    /// No factor: the experiment's plant as it is.
+    pub fn is_empty(&self) -> bool {
+        self.factors.is_empty()
+    }
+
+    /// `plant` with the factors applied.
+    pub fn apply(&self, plant: &PlantConfig) -> PlantConfig {
+        let mut p = plant.clone();
+        for &(name, f) in &self.factors {
+            let scale_friction = |fr: &mut sea_core::plant::Friction| {
+                fr.coulomb_nm *= f;
+                fr.stiction_nm *= f;
+                fr.viscous_nms *= f;
+            };
+            match name {
+                "m1" => p.params.m1 *= f,
+                "m2" => p.params.m2 *= f,
+                "k" => p.params.k *= f,
+                "b1" => p.params.b1 *= f,
+                "b2" => p.params.b2 *= f,
+                "motor_friction" => scale_friction(&mut p.motor_friction),
+                _ => scale_friction(&mut p.link_friction),
+            }
+        }
+        p
+    }
+}
+
 /// A simulated rig: the core's [`TruthPlant`], one sample per tick.
 #[derive(Debug, Clone)]
 pub struct SimRig {
@@ -161,6 +265,31 @@ impl SimRig {
             run: None,
             overrun: Overrun::CatchUp,
         })
+    }
+
+    /// A simulated rig whose truth plant is `plant` scaled by `truth`; its identity says so:
+    /// the firmware reads `sea-gateway VERSION, truth k=0.8` (the wire protocol is unchanged).
+    pub fn with_truth(
+        plant: &PlantConfig,
+        truth: &TruthScale,
+        name: &str,
+        ts_s: f64,
+        torque_limit_nm: f64,
+        watchdog_s: f64,
+    ) -> Result<Self, RigError> {
+        let mut rig = Self::new(&truth.apply(plant), name, ts_s, torque_limit_nm, watchdog_s)?;
+        if !truth.is_empty() {
+            let fw = format!(
+                "{}, truth {truth}",
+                rig.info.firmware.take().unwrap_or_default()
+            );
+            rig.info.firmware = Some(fw);
+            use sea_protocol::Validate;
+            rig.info
+                .validate()
+                .map_err(|e| RigError::Config(format!("--truth {truth}: {}", e.message)))?;
+        }
+        Ok(rig)
     }
 
     /// A simulated rig with the truth plant, sample time and torque limit of experiment `e`.
@@ -249,6 +378,91 @@ impl Rig for SimRig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn truth_scale_parses_canonicalises_and_refuses() {
+        let t: TruthScale = "m2=1.1, k=0.8".parse().unwrap();
+        assert_eq!(t.to_string(), "m2=1.1,k=0.8");
+        let p = t.apply(&PlantConfig::default());
+        let q = PlantConfig::default().params;
+        assert_eq!((p.params.k, p.params.m2), (q.k * 0.8, q.m2 * 1.1));
+        assert_eq!(p.params.m1, q.m1);
+        let f: TruthScale = "link_friction=2".parse().unwrap();
+        let base = PlantConfig {
+            link_friction: sea_core::plant::Friction {
+                coulomb_nm: 1e-3,
+                stiction_nm: 2e-3,
+                ..Default::default()
+            },
+            ..PlantConfig::default()
+        };
+        let d = f.apply(&base);
+        assert_eq!(
+            (d.link_friction.coulomb_nm, d.link_friction.stiction_nm),
+            (2e-3, 4e-3)
+        );
+        assert_eq!(d.motor_friction, base.motor_friction);
+        for (bad, why) in [
+            ("q=2", "not a truth plant parameter"),
+            ("k", "expected NAME=FACTOR"),
+            ("k=soft", "not a number"),
+            ("k=0", "above 0"),
+            ("m1=-1", "above 0"),
+            ("b1=-0.5", "at least 0"),
+            ("k=1e9", "at most"),
+            ("k=NaN", "must be"),
+            ("k=0.8,k=0.9", "twice"),
+            ("", "expected NAME=FACTOR"),
+        ] {
+            let e = bad.parse::<TruthScale>().unwrap_err();
+            assert!(e.contains(why), "{bad:?}: {e}");
+        }
+        assert!("b1=0".parse::<TruthScale>().is_ok());
+    }
+
+    /// The scaled plant is what the simulated rig steps: the same counts as a rig made from the
+    /// scaled plant by hand, other counts than the nominal rig's; the identity says so.
+    #[test]
+    fn a_truth_scaled_sim_rig_steps_the_scaled_plant() {
+        let plant = PlantConfig {
+            initial_state: [0.0, 0.0, 0.0, 0.0],
+            ..PlantConfig::default()
+        };
+        let truth: TruthScale = "k=0.8,m2=1.1".parse().unwrap();
+        let mut by_hand_plant = plant.clone();
+        by_hand_plant.params.k *= 0.8;
+        by_hand_plant.params.m2 *= 1.1;
+        let mut scaled = SimRig::with_truth(&plant, &truth, "t", 5e-4, 0.2, 0.01).unwrap();
+        let mut by_hand = SimRig::new(&by_hand_plant, "t", 5e-4, 0.2, 0.01).unwrap();
+        let mut nominal =
+            SimRig::with_truth(&plant, &TruthScale::default(), "t", 5e-4, 0.2, 0.01).unwrap();
+        assert_eq!(scaled.plant().config().params, by_hand_plant.params);
+        let fw = scaled.info().firmware.unwrap();
+        assert!(fw.ends_with(", truth m2=1.1,k=0.8"), "{fw}");
+        assert_eq!(
+            nominal.info(),
+            SimRig::new(&plant, "t", 5e-4, 0.2, 0.01).unwrap().info()
+        );
+        let mut differs = false;
+        for r in [&mut scaled, &mut by_hand, &mut nominal] {
+            r.enable().unwrap();
+        }
+        for seq in 0..400 {
+            // A torque square wave at 50 Hz, near the spring's resonance.
+            let u = if (seq / 10) % 2 == 0 { 0.02 } else { -0.02 };
+            let (a, b, c) = (
+                scaled.read_counts(seq).unwrap(),
+                by_hand.read_counts(seq).unwrap(),
+                nominal.read_counts(seq).unwrap(),
+            );
+            assert_eq!(a, b, "sample {seq}");
+            differs |= a != c;
+            for r in [&mut scaled, &mut by_hand, &mut nominal] {
+                r.write_torque(u).unwrap();
+            }
+        }
+        assert!(differs, "the scaled rig moved like the nominal one");
+    }
 
     #[test]
     fn sim_rig_counts_follow_the_plant() {
