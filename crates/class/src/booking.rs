@@ -42,6 +42,8 @@ pub struct Context<'a> {
     pub group: &'a Group,
     /// Every booking not cancelled whose slot has not ended (all users).
     pub active: &'a [Booking],
+    /// The user's bookings not cancelled, ended or not (a day's count includes the used ones).
+    pub mine: &'a [Booking],
     /// Seconds the user has used in sessions (the store's `used_s`, open sessions in full).
     pub used_s: f64,
     /// The pool's rigs (their kinds and ids; availability is not looked at).
@@ -79,7 +81,7 @@ pub fn check(req: &Request<'_>, cx: &Context<'_>) -> Result<(), Refusal> {
             format!("group {} books at most {} s ahead", g.name, g.book_ahead_s),
         );
     }
-    let mine: Vec<&Booking> = cx.active.iter().filter(|b| b.user == req.user).collect();
+    let mine: Vec<&Booking> = cx.mine.iter().filter(|b| !b.cancelled).collect();
     let day = req.start_ms / DAY_MS;
     let that_day = mine.iter().filter(|b| b.start_ms / DAY_MS == day).count();
     if that_day >= g.bookings_per_day as usize {
@@ -334,15 +336,46 @@ mod tests {
             ),
         ];
         for (i, (r, active, used_s, want)) in cases.iter().enumerate() {
+            let mine: Vec<Booking> = active
+                .iter()
+                .filter(|b| b.user == r.user)
+                .cloned()
+                .collect();
             let cx = Context {
                 group: &g,
                 active,
+                mine: &mine,
                 used_s: *used_s,
                 rigs: &rigs,
                 now_ms: now,
             };
             let got = check(r, &cx).err().map(|e| e.code);
             assert_eq!(got, *want, "case {i}: {r:?}");
+        }
+    }
+
+    #[test]
+    fn a_used_slot_still_counts_for_its_day_and_a_cancelled_one_does_not() {
+        let g = Group {
+            bookings_per_day: 1,
+            ..group()
+        };
+        let now = 10 * 24 * H + 3 * H;
+        let used = [booking(1, "ann", None, now - 2 * H)];
+        let mut cancelled = used.clone();
+        cancelled[0].cancelled = true;
+        let rigs = [slot("sim-1", Avail::Free)];
+        for (mine, want) in [(&used, Some("per_day")), (&cancelled, None)] {
+            let cx = Context {
+                group: &g,
+                active: &[],
+                mine,
+                used_s: 0.0,
+                rigs: &rigs,
+                now_ms: now,
+            };
+            let got = check(&req("ann", None, now + H), &cx).err().map(|e| e.code);
+            assert_eq!(got, want);
         }
     }
 

@@ -66,20 +66,42 @@ fn ok<T: Serialize>(v: T) -> Answer {
     Ok(Json(v).into_response())
 }
 
-/// The query's parameters (percent-decoding is not needed: every value is a number or a name
-/// of `[A-Za-z0-9_.-]`, and the token is the server's to decode).
-fn param<'a>(query: &'a Option<String>, key: &str) -> Option<&'a str> {
-    query
+/// The query parameter `key`, percent-decoded (`None`: absent, or not UTF-8 once decoded).
+fn param(query: &Option<String>, key: &str) -> Option<String> {
+    let raw = query
         .as_deref()?
         .split('&')
         .filter_map(|kv| kv.split_once('='))
-        .find(|(k, _)| *k == key)
-        .map(|(_, v)| v)
+        .find(|(k, _)| *k == key)?
+        .1;
+    percent_decode(raw)
+}
+
+fn percent_decode(s: &str) -> Option<String> {
+    let b = s.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        let hex = b
+            .get(i + 1..i + 3)
+            .and_then(|h| std::str::from_utf8(h).ok());
+        match (b[i], hex.and_then(|h| u8::from_str_radix(h, 16).ok())) {
+            (b'%', Some(v)) => {
+                out.push(v);
+                i += 3;
+            }
+            (c, _) => {
+                out.push(c);
+                i += 1;
+            }
+        }
+    }
+    String::from_utf8(out).ok()
 }
 
 impl Ctx {
     fn caller(&self, headers: &HeaderMap, query: &Option<String>) -> Result<Caller, ClassError> {
-        (self.auth)(headers, param(query, "token")).ok_or_else(|| {
+        (self.auth)(headers, param(query, "token").as_deref()).ok_or_else(|| {
             ClassError::new(
                 Status::Unauthorized,
                 "unauthorized",
@@ -287,4 +309,24 @@ async fn usage(State(cx): State<Ctx>, headers: HeaderMap, RawQuery(q): RawQuery)
             .map_err(|_| ClassError::bad(format!("{key} must be a whole number of ms")))
     };
     ok(cx.svc.usage(num("from_ms")?, num("to_ms")?)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn query_parameters_are_found_and_percent_decoded() {
+        let q = Some("a=1&token=x%2By%3d&b=%zz%4".to_string());
+        assert_eq!(param(&q, "token").as_deref(), Some("x+y="));
+        assert_eq!(param(&q, "a").as_deref(), Some("1"));
+        assert_eq!(
+            param(&q, "b").as_deref(),
+            Some("%zz%4"),
+            "bad escapes kept as they are"
+        );
+        assert_eq!(param(&q, "c"), None);
+        assert_eq!(param(&None, "a"), None);
+        assert_eq!(param(&Some("t=%ff".into()), "t"), None, "not UTF-8");
+    }
 }

@@ -7,6 +7,7 @@
 //! rigs and mounts this crate's routes; the scheduling itself is plain data and functions of the
 //! time it is given.
 
+pub mod admin;
 pub mod booking;
 pub mod error;
 pub mod health;
