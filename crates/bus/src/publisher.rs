@@ -164,6 +164,12 @@ impl Publisher {
         }
     }
 
+    /// Counts `n` messages its caller lost before they reached [`Publisher::publish`] (a
+    /// broadcast receiver that lagged): they are the bus's losses too.
+    pub fn count_dropped(&self, n: u64) {
+        self.shared.dropped.fetch_add(n, Ordering::Relaxed);
+    }
+
     /// The subjects this publisher uses.
     pub fn subjects(&self) -> &Subjects {
         &self.subjects

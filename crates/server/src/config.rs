@@ -91,6 +91,8 @@ pub struct Config {
     pub gateway_hello_timeout: Duration,
     /// A gateway connection that sends no measurement for this long is dropped (its slot freed).
     pub gateway_silence: Duration,
+    /// Publish every rig's telemetry and events on this NATS bus (`--nats`, [`crate::bus_link`]).
+    pub bus: Option<sea_bus::BusConfig>,
 }
 
 /// A built-in experiment, without `sea_experiment::builtin`'s panic on a broken scenario file.
@@ -156,6 +158,7 @@ impl Config {
             revoked_file: None,
             gateway_hello_timeout: Duration::from_secs(5),
             gateway_silence: Duration::from_secs(2),
+            bus: None,
         }
     }
 }

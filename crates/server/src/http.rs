@@ -72,6 +72,16 @@ pub async fn status(State(s): State<Arc<AppState>>) -> Json<sea_protocol::ui::St
     Json(s.rig().status())
 }
 
+/// `GET /api/bus`: the NATS publisher's state ([`sea_bus::BusStatus`]); 404 without `--nats`.
+pub async fn bus(State(s): State<Arc<AppState>>) -> Result<Json<sea_bus::BusStatus>, AppError> {
+    match &s.bus {
+        Some(b) => Ok(Json(b.status())),
+        None => Err(AppError::NotFound(
+            "this server publishes on no bus (start it with --nats)".into(),
+        )),
+    }
+}
+
 /// `GET /api/runs`: recorded runs, newest first (with `blackbox`: the file of a device's fault
 /// black box, if the run has one); the disk budget and what the runs use in the
 /// headers `X-Sea-Runs-Budget-Bytes` and `X-Sea-Runs-Used-Bytes` (older runs are deleted to stay

@@ -29,6 +29,7 @@
 
 pub mod audit_log;
 pub mod blackbox;
+pub mod bus_link;
 pub mod clients;
 pub mod clock;
 pub mod config;
@@ -70,6 +71,7 @@ pub fn app(state: Arc<AppState>) -> axum::Router {
     // Lab data: the same access rule as /ws/ui.
     let data = axum::Router::new()
         .route("/api/status", get(http::status))
+        .route("/api/bus", get(http::bus))
         .route("/api/runs", get(http::runs))
         .route("/api/runs/{file}", get(http::run_file))
         .route("/ws/foxglove", get(foxglove::handler))

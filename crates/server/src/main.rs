@@ -98,6 +98,17 @@ struct Args {
     /// No log on stderr (the audit log in the runs directory is still written).
     #[arg(long)]
     quiet: bool,
+    /// Publish every rig's telemetry and events on this NATS server (docs/scale.md), e.g.
+    /// nats://127.0.0.1:4222. Credentials: --nats-credentials, or SEA_NATS_USER with
+    /// SEA_NATS_PASSWORD, or SEA_NATS_NKEY.
+    #[arg(long, value_name = "URL")]
+    nats: Option<String>,
+    /// The lab's name on the bus (subjects sea.<LAB>.<rig>.<kind>).
+    #[arg(long, default_value = "lab", value_name = "LAB", requires = "nats")]
+    nats_lab: String,
+    /// A NATS credentials file: user=/password= lines, an NKey seed, or a .creds file.
+    #[arg(long, value_name = "FILE", requires = "nats")]
+    nats_credentials: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Subcommand)]
@@ -309,6 +320,15 @@ fn main() -> anyhow::Result<()> {
     }
     cfg.rig_model_margin = a.rig_model_margin;
     cfg.log_stderr = !a.quiet;
+    if let Some(url) = &a.nats {
+        let mut bus = sea_bus::BusConfig::new(url, &a.nats_lab);
+        sea_bus::Subjects::new(&a.nats_lab).map_err(|e| anyhow::anyhow!("--nats-lab: {e}"))?;
+        bus.auth = match &a.nats_credentials {
+            Some(f) => sea_bus::Auth::from_file(f)?,
+            None => sea_bus::Auth::from_env()?.unwrap_or_default(),
+        };
+        cfg.bus = Some(bus);
+    }
     for (what, t) in [
         ("operator", Some(&cfg.operator_token)),
         ("gateway", cfg.gateway_token.as_ref()),

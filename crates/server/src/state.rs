@@ -44,6 +44,8 @@ pub struct AppState {
     pub tls: Option<tokio_rustls::TlsAcceptor>,
     /// The live topics for Foxglove clients (`/ws/foxglove`).
     pub foxglove: crate::foxglove::Hub,
+    /// The NATS publisher (`Config::bus`), if any.
+    pub bus: Option<Arc<sea_bus::Publisher>>,
     next_client: AtomicU64,
 }
 
@@ -57,6 +59,12 @@ impl AppState {
         let (events, _) = broadcast::channel(1024);
         let rig = Rig::new(cfg.clone())?;
         let log = rig.logger().clone();
+        let bus = cfg
+            .bus
+            .clone()
+            .map(sea_bus::Publisher::spawn)
+            .transpose()?
+            .map(Arc::new);
         let state = Arc::new(Self {
             cfg: cfg.clone(),
             rig: Mutex::new(rig),
@@ -71,8 +79,18 @@ impl AppState {
             revoked: Mutex::default(),
             tls,
             foxglove: crate::foxglove::Hub::default(),
+            bus,
             next_client: AtomicU64::new(1),
         });
+        if let Some(bus) = &state.bus {
+            let weak = Arc::downgrade(&state);
+            tokio::spawn(crate::bus_link::forward(
+                bus.clone(),
+                move || weak.upgrade().and_then(|s| s.bus_rig()),
+                state.telemetry.subscribe(),
+                state.events.subscribe(),
+            ));
+        }
         let weak = Arc::downgrade(&state);
         let progress = Arc::new(crate::recorder_ring::Progress::default());
         let rec = recorder::spawn(
@@ -122,6 +140,7 @@ impl AppState {
             state.telemetry.clone(),
             state.foxglove.clone(),
             rec,
+            state.bus.clone(),
         ));
         tokio::spawn(supervisor(Arc::downgrade(&state)));
         Ok(state)
@@ -255,6 +274,11 @@ impl AppState {
         }))
     }
 
+    /// The rig's id on the bus: its gateway's rig name (`None` while no gateway is connected).
+    pub fn bus_rig(&self) -> Option<String> {
+        self.rig().status().gateway.rig.map(|r| r.name)
+    }
+
     /// A fresh client id.
     pub fn next_client_id(&self) -> u64 {
         self.next_client.fetch_add(1, Ordering::Relaxed)
@@ -268,6 +292,7 @@ async fn flow_task(
     telemetry: broadcast::Sender<Frame>,
     fox: crate::foxglove::Hub,
     rec: std::sync::mpsc::Sender<Flow>,
+    bus: Option<Arc<sea_bus::Publisher>>,
 ) {
     let mut buf: Vec<LoopSample> = Vec::with_capacity(BATCH_LEN);
     let mut run: Option<String> = None;
@@ -315,10 +340,20 @@ async fn flow_task(
                     fox.publish_log(&line, unix_ms().saturating_mul(1_000_000));
                     let _ = rec.send(Flow::Audit(line));
                 }
-                Flow::Drive { state, fault } => {
-                    let msg = serde_json::json!({"state": state, "fault": fault});
+                Flow::Drive {
+                    state: drive,
+                    fault,
+                } => {
+                    let msg = serde_json::json!({"state": drive, "fault": fault});
                     fox.publish_drive(&msg, unix_ms().saturating_mul(1_000_000));
-                    let _ = rec.send(Flow::Drive { state, fault });
+                    let rig = bus.as_ref().and(state.upgrade()).and_then(|s| s.bus_rig());
+                    if let (Some(bus), Some(rig)) = (&bus, rig) {
+                        crate::bus_link::publish_drive(bus, &rig, &msg);
+                    }
+                    let _ = rec.send(Flow::Drive {
+                        state: drive,
+                        fault,
+                    });
                 }
             }
         }
@@ -333,11 +368,30 @@ async fn supervisor(state: std::sync::Weak<AppState>) {
     let mut tick = tokio::time::interval(Duration::from_millis(50));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut n = 0u64;
+    let mut bus_up: Option<bool> = None;
     loop {
         tick.tick().await;
         let Some(s) = state.upgrade() else { return };
         s.with_rig(|c| c.supervise(Instant::now()));
         n += 1;
+        if let Some(bus) = s.bus.as_ref().filter(|_| n.is_multiple_of(20)) {
+            // Once a second: the bus's state changes go to the log (the loop never waits for it).
+            let b = bus.status();
+            if Some(b.connected) != bus_up {
+                bus_up = Some(b.connected);
+                let detail = if b.connected {
+                    format!("connected to {} (lab {})", b.url, b.lab)
+                } else {
+                    format!(
+                        "not connected to {} ({}); {} messages dropped so far",
+                        b.url,
+                        b.last_error.as_deref().unwrap_or("no answer"),
+                        b.dropped
+                    )
+                };
+                s.with_rig(|c| c.log("server", "bus", &detail));
+            }
+        }
         if n.is_multiple_of(20) {
             let summary = s.refusals().summary(Instant::now());
             if let Some(line) = summary {
