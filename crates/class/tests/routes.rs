@@ -73,6 +73,53 @@ async fn five_hundred_users_joining_at_once_get_500_distinct_consecutive_places(
     assert!(v["wait_s"].is_null(), "no rig in service: no estimate, {v}");
 }
 
+/// With two free rigs and sessions of 600 s, place `p` waits `(p - 1) / 2` sessions (the rule of
+/// `queue::estimate`); after a tick the first two are bound and everyone moves up two places.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_wait_of_500_places_over_two_rigs_follows_the_rule() {
+    let lab = Arc::new(Lab::new());
+    lab.pool.connect("sim-1");
+    lab.pool.connect("sim-2");
+    lab.at(0);
+    lab.settle().await;
+    let mut joins = tokio::task::JoinSet::new();
+    for i in 0..500 {
+        let lab = Arc::clone(&lab);
+        joins.spawn(async move {
+            let user = format!("u{i}");
+            let body = Some(json!({"kind": "sim"}));
+            let (_, v) = lab.call("POST", "/api/queue", Some(&user), body).await;
+            (user, v["position"].as_u64().unwrap(), v["wait_s"].as_u64())
+        });
+    }
+    let mut got = Vec::new();
+    while let Some(j) = joins.join_next().await {
+        got.push(j.unwrap());
+    }
+    let mut positions: Vec<u64> = got.iter().map(|g| g.1).collect();
+    positions.sort_unstable();
+    assert_eq!(positions, (1..=500).collect::<Vec<u64>>());
+    for (user, p, wait) in &got {
+        // A join sees the places before it only: its own estimate is final for it.
+        assert_eq!(*wait, Some((p - 1) / 2 * 600), "{user} at {p}");
+    }
+    lab.at(1);
+    for (user, p, _) in got.iter().step_by(23) {
+        let v = lab.standing(user).await;
+        if *p <= 2 {
+            assert_eq!(v["state"], "bound", "{user}");
+        } else {
+            assert_eq!(v["position"].as_u64(), Some(p - 2), "{user}");
+            // Both rigs now end at 601 s: place q waits 600 s per two places, less the 1 s gone.
+            assert_eq!(
+                v["wait_s"].as_u64(),
+                Some((p - 3) / 2 * 600 + 600),
+                "{user}: {v}"
+            );
+        }
+    }
+}
+
 #[tokio::test]
 async fn late_binding_places_wait_for_a_free_checked_rig_and_a_rig_place_only_takes_its_rig() {
     let lab = Lab::new();
