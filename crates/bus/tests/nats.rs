@@ -202,3 +202,66 @@ fn the_server_checks_the_credentials_from_a_file() {
     });
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The per-server permissions of docs/bus.md's NATS configuration: a rig server may publish its
+/// own rig's subjects only, an edge may only read.
+#[test]
+fn a_rig_server_may_publish_only_its_own_rigs_subjects() {
+    let dir = std::env::temp_dir().join(format!("sea-bus-perm-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let conf = dir.join("lab.conf");
+    std::fs::write(
+        &conf,
+        r#"authorization {
+  users = [
+    { user: rig-a, password: pass-a-for-tests,
+      permissions: { publish: ["sea.lab.sim-1.>"], subscribe: ["_INBOX.>"] } }
+    { user: edge, password: pass-e-for-tests,
+      permissions: { publish: ["_INBOX.>"], subscribe: ["sea.lab.>", "_INBOX.>"] } }
+  ]
+}
+"#,
+    )
+    .unwrap();
+    let nats = NatsServer::start(&["-c", conf.to_str().unwrap()]);
+    let user = |u: &str, p: &str| Auth::UserPassword {
+        user: u.into(),
+        password: p.into(),
+    };
+    let rt = rt();
+    let (rig_a, edge_as_publisher) = rt.block_on(async {
+        let mut a = BusConfig::new(&nats.url(), "lab");
+        a.auth = user("rig-a", "pass-a-for-tests");
+        let mut e = BusConfig::new(&nats.url(), "lab");
+        e.auth = user("edge", "pass-e-for-tests");
+        (Publisher::spawn(a).unwrap(), Publisher::spawn(e).unwrap())
+    });
+    wait_connected(&rig_a);
+    wait_connected(&edge_as_publisher);
+    rt.block_on(async {
+        let mut feed = Feed::connect(&nats.url(), &user("edge", "pass-e-for-tests"), "lab", None)
+            .await
+            .unwrap();
+        // Forged: rig-a for another rig, the edge for rig-a's rig. Then rig-a's own message.
+        rig_a.publish(
+            "sim-2",
+            Kind::Sample,
+            Bytes::from_static(b"forged by rig-a"),
+        );
+        edge_as_publisher.publish("sim-1", Kind::Sample, Bytes::from_static(b"forged by edge"));
+        rig_a.publish("sim-1", Kind::Sample, Bytes::from_static(b"own"));
+        let m = next(&mut feed, "rig-a's own message").await;
+        assert_eq!(
+            (m.rig.as_str(), m.payload),
+            ("sim-1", Bytes::from_static(b"own"))
+        );
+    });
+    for p in [&rig_a, &edge_as_publisher] {
+        wait_for("the violation to be reported", 20, || {
+            p.status()
+                .last_error
+                .is_some_and(|e| e.contains("ermission"))
+        });
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
