@@ -203,6 +203,7 @@ impl Service {
     }
 
     /// Gives `user` a place for `want` (one place per user: a second join returns the first).
+    /// Refused when one more session would take the user past the group's total hours.
     pub fn join(&self, user: &str, group: &str, want: &Want) -> Result<Joined, ClassError> {
         let rigs = self.pool.rigs();
         let now = self.now_ms();
@@ -224,6 +225,21 @@ impl Service {
                 ));
             }
             let (kind, rig) = want.resolve(&rigs)?;
+            let g = self.group(&st, group);
+            let used_s = self.store.used_s(user)?;
+            if used_s + g.session_s as f64 > g.total_hours * 3600.0 {
+                return Err(ClassError::new(
+                    Status::Conflict,
+                    "total_hours",
+                    format!(
+                        "group {} may use {} h in all; you used {:.2} h and a session is {} s",
+                        g.name,
+                        g.total_hours,
+                        used_s / 3600.0,
+                        g.session_s
+                    ),
+                ));
+            }
             let t = self
                 .store
                 .add_ticket(user, group, &kind, rig.as_deref(), now)?;

@@ -279,3 +279,46 @@ async fn a_hardware_rig_without_a_reference_stays_unknown_until_an_admin_sets_on
     lab.at(1);
     assert_eq!(lab.standing("ann").await["rig"], "bench-1");
 }
+
+#[tokio::test]
+async fn a_place_is_refused_when_one_more_session_passes_the_groups_total_hours() {
+    let lab = Lab::new();
+    lab.pool.connect("sim-1");
+    lab.at(0);
+    lab.settle().await;
+    let g = json!({"name": "short", "session_s": 600, "bookings_per_day": 1,
+        "book_ahead_s": 3600, "total_hours": 0.2});
+    lab.call("POST", "/api/admin/groups", Some("admin"), Some(g))
+        .await;
+    let sim = Some(json!({"kind": "sim"}));
+    let (s, v) = lab
+        .call("POST", "/api/queue", Some("ann@short"), sim.clone())
+        .await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    lab.at(1);
+    assert_eq!(lab.standing("ann@short").await["state"], "bound");
+    lab.call("DELETE", "/api/queue", Some("ann@short"), None)
+        .await;
+    // The first session counts in full while it runs; ended early it counts 0 s here, so a
+    // second place is given; a third session's 600 s would pass 0.2 h = 720 s.
+    let (s, _) = lab
+        .call("POST", "/api/queue", Some("ann@short"), sim.clone())
+        .await;
+    assert_eq!(s, StatusCode::OK);
+    lab.settle().await;
+    assert!(lab
+        .pool
+        .acquire("sim-1", "ann@short".split('@').next().unwrap()));
+    lab.at(700);
+    assert_eq!(
+        lab.standing("ann@short").await["state"],
+        "none",
+        "time_up at 1 + 600 s"
+    );
+    let (s, v) = lab.call("POST", "/api/queue", Some("ann@short"), sim).await;
+    assert_eq!(
+        (s, v["error"]["code"].as_str()),
+        (StatusCode::CONFLICT, Some("total_hours")),
+        "{v}"
+    );
+}
