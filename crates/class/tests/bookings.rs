@@ -306,9 +306,7 @@ async fn a_place_is_refused_when_one_more_session_passes_the_groups_total_hours(
         .await;
     assert_eq!(s, StatusCode::OK);
     lab.settle().await;
-    assert!(lab
-        .pool
-        .acquire("sim-1", "ann@short".split('@').next().unwrap()));
+    assert!(lab.pool.acquire("sim-1", "ann"));
     lab.at(700);
     assert_eq!(
         lab.standing("ann@short").await["state"],
