@@ -14,7 +14,9 @@ use sea_device::sim::SimBoard;
 use sea_device::{Device, DeviceError, Digest, Record};
 
 fn main() -> Result<(), String> {
-    let c = case::fig4();
+    // The firmware's build writes these values from the same file (firmware/qemu/build.rs).
+    let e = sea_experiment::builtin("fig4").ok_or("scenarios/fig4.json does not load")?;
+    let c = case::Case::of(e).for_firmware();
     let board =
         SimBoard::new(&c.plant, &c.disturbances, c.controller.ts_s).map_err(|e| e.to_string())?;
     let mut dev: Device<SimBoard, 32> =

@@ -1,17 +1,17 @@
-//! The golden case the firmware runs: scenarios/fig4.json, written out as Rust values because
-//! the firmware carries no JSON parser. `crates/device/tests/qemu_case.rs` checks that these are
-//! exactly the values `sea_experiment::builtin("fig4")` parses, and `examples/qemu_native.rs`
-//! includes this same file to run the case natively for the bit-for-bit comparison.
+//! The golden case the firmware runs: scenarios/fig4.json, from the one definition. The firmware
+//! carries no JSON parser, so its build script (firmware/qemu/build.rs) writes the file, as
+//! `sea_experiment::builtin("fig4")` parses it, as Rust values ([`fig4`]); the native run
+//! (`crates/device/examples/qemu_native.rs`, which includes this file) parses the file itself
+//! and both go through [`Case::for_firmware`], so the bit-for-bit comparison of the two runs
+//! (scripts/test-firmware.sh) also checks the written values.
 
-use alloc::{string::String, vec, vec::Vec};
-use sea_core::controller::{ControllerConfig, GainDesign, Law, Mode};
-use sea_core::experiment::{Disturbance, Profile, Side};
+use alloc::{vec, vec::Vec};
+use sea_core::controller::ControllerConfig;
+use sea_core::experiment::Disturbance;
 use sea_core::gains::Pole;
 use sea_core::model::Params;
-use sea_core::observer::ObserverKind;
-use sea_core::plant::{Friction, Integrator, PlantConfig};
+use sea_core::plant::{Integrator, PlantConfig};
 use sea_core::reference::Reference;
-use sea_core::velocity::VelocitySource;
 use sea_device::DeviceConfig;
 
 /// Seconds of fig4 to run: the 0.32 rad step at 5 s, the friction window and the first second of
@@ -34,77 +34,41 @@ pub struct Case {
     pub disturbances: Vec<Disturbance>,
 }
 
-fn friction(coulomb_nm: f64, stiction_nm: f64) -> Friction {
-    Friction {
-        coulomb_nm,
-        stiction_nm,
-        stribeck_rad_s: 0.5,
-        smoothing_rad_s: 0.05,
-        viscous_nms: 0.0,
+impl Case {
+    /// The parts of an experiment the device and its board need (the native run's way to the
+    /// case: it parses the file).
+    #[cfg(not(target_os = "none"))]
+    pub fn of(e: sea_core::Experiment) -> Case {
+        Case {
+            nominal: e.nominal,
+            plant: e.plant,
+            controller: e.controller,
+            reference: e.reference,
+            disturbances: e.disturbances,
+        }
+    }
+
+    /// The case as the firmware runs it: the experiment's, but for the truth plant's
+    /// integrator, RK4 x10 (ROS3P's friction tables, ~130 KB for these laws, do not fit the
+    /// firmware's heap).
+    pub fn for_firmware(mut self) -> Case {
+        self.plant.integrator = Integrator::Rk4;
+        self.plant.substeps = 10;
+        self
     }
 }
 
-/// fig4, as in scenarios/fig4.json.
+/// fig4 as the firmware runs it ([`Case::for_firmware`] of the file's values written by
+/// build.rs); only in the firmware's own build, where build.rs runs.
+#[cfg(target_os = "none")]
 pub fn fig4() -> Case {
-    Case {
-        nominal: Params {
-            m1: 2.2e-06,
-            m2: 4e-06,
-            k: 0.14,
-            b1: 0.000112,
-            b2: 0.0001,
-        },
-        plant: PlantConfig {
-            params: Params {
-                m1: 2.2e-06,
-                m2: 4.4e-06,
-                k: 0.133,
-                b1: 0.000112,
-                b2: 0.0001,
-            },
-            motor_friction: friction(0.001, 0.0015),
-            link_friction: friction(0.0015, 0.002),
-            backlash_rad: 0.0,
-            contact: None,
-            motor_counts_per_rev: 8192,
-            link_counts_per_rev: 4096,
-            noise_rad: 0.0,
-            noise_seed: 1,
-            substeps: 10,
-            // RK4 as before: ROS3P's friction tables (~130 KB for these laws) do not fit the
-            // firmware's 16 KB heap.
-            integrator: Integrator::Rk4,
-            initial_state: [0.0; 4],
-        },
-        controller: ControllerConfig {
-            mode: Mode::Position,
-            law: Law::Prc,
-            observer: ObserverKind::Digital,
-            poles: vec![Pole::real(-100.0); 4],
-            gain_design: GainDesign::Continuous,
-            dob_bandwidth_rad_s: 700.0,
-            torque_limit_nm: 0.2,
-            ts_s: 0.0005,
-            velocity: VelocitySource::FilteredDifference {
-                bandwidth_rad_s: 1000.0,
-            },
-        },
-        reference: Reference::Step {
-            t0_s: 5.0,
-            amplitude: 0.32,
-            prefilter_rad_s: 20.0,
-        },
-        disturbances: vec![Disturbance {
-            side: Side::Link,
-            profile: Profile::PushPull {
-                t0_s: 11.0,
-                t1_s: 19.0,
-                torque_nm: 0.004,
-                frequency_hz: 0.25,
-            },
-            label: String::from("hand push/pull"),
-        }],
-    }
+    use sea_core::controller::{GainDesign, Law, Mode};
+    use sea_core::experiment::{Profile, Side};
+    use sea_core::observer::ObserverKind;
+    use sea_core::plant::Friction;
+    use sea_core::velocity::VelocitySource;
+    let parsed: Case = include!(concat!(env!("OUT_DIR"), "/fig4.rs"));
+    parsed.for_firmware()
 }
 
 /// The device's own settings for the case: its torque limit is the controller's, the position
