@@ -32,11 +32,18 @@ pub fn system_clock() -> Clock {
     })
 }
 
-/// The service's settings.
+/// The service's settings. A group the store does not know (e.g. `default` before an admin
+/// creates it) gets the `default_*` policy.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClassConfig {
-    /// Session length of a group the store does not know, s.
+    /// Session (and booked slot) length of a group the store does not know, s.
     pub default_session_s: u64,
+    /// Bookings a user of such a group may hold starting on one UTC day.
+    pub default_bookings_per_day: u32,
+    /// How far ahead such a group may book, s.
+    pub default_book_ahead_s: u64,
+    /// Hours of sessions a user of such a group may use in total.
+    pub default_total_hours: f64,
     /// Time a bound user has to acquire the operator lock, s.
     pub show_up_s: u64,
     /// The end-of-session notice goes out this long before the end, s.
@@ -45,26 +52,19 @@ pub struct ClassConfig {
     pub tick_ms: u64,
     /// Most places in the queue (a join beyond it is refused `queue_full`).
     pub max_queue: usize,
-    /// Booking policy of a group the store does not know (its `session_s` is
-    /// `default_session_s`).
-    pub default_group: Group,
 }
 
 impl Default for ClassConfig {
     fn default() -> Self {
         Self {
             default_session_s: 600,
+            default_bookings_per_day: 2,
+            default_book_ahead_s: 7 * 86_400,
+            default_total_hours: 20.0,
             show_up_s: 60,
             warn_s: 60,
             tick_ms: 250,
             max_queue: 10_000,
-            default_group: Group {
-                name: "default".into(),
-                session_s: 600,
-                bookings_per_day: 2,
-                book_ahead_s: 7 * 86_400,
-                total_hours: 20.0,
-            },
         }
     }
 }
@@ -177,7 +177,9 @@ impl Service {
         st.groups.get(name).cloned().unwrap_or_else(|| Group {
             name: name.into(),
             session_s: self.cfg.default_session_s,
-            ..self.cfg.default_group.clone()
+            bookings_per_day: self.cfg.default_bookings_per_day,
+            book_ahead_s: self.cfg.default_book_ahead_s,
+            total_hours: self.cfg.default_total_hours,
         })
     }
 
