@@ -57,6 +57,11 @@ test('the CSV reader keeps the replay columns of every row, whatever the chunks'
     }
     assert.ok(d.cols.t instanceof Float64Array);
   }
+  // Rust's non-finite floats are values
+  const nf = await readRunCsv(chunks(`${HEAD}\n0,NaN,inf,-inf,0,,0\n`, 4));
+  assert.ok(Number.isNaN(nf.cols.r[0]));
+  assert.equal(nf.cols.q2_meas[0], Infinity);
+  assert.equal(nf.cols.spring_force_meas[0], -Infinity);
   // no newline at the end, and a UTF-8 character in a header cut in the middle
   const d = await readRunCsv(chunks(`${HEAD},é\n0,0,1,2,3,4,5,6\n0.5,0,1,2,3,4,5,6`, 3));
   assert.equal(d.rows, 2);

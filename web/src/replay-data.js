@@ -24,6 +24,11 @@ export class ReplayError extends Error {
   }
 }
 
+const NONFINITE = new Map([
+  ['NaN', NaN],
+  ['inf', Infinity],
+  ['-inf', -Infinity],
+]);
 const mib = (b) => (b >= 1048576 ? `${+(b / 1048576).toFixed(1)} MiB` : `${b} bytes`);
 const tooBig = (what) => new ReplayError('too_big', `the run is too big to replay here: ${what}`);
 
@@ -39,6 +44,8 @@ export async function readRunCsv(chunks, { maxBytes = MAX_BYTES, maxRows = MAX_R
   let cap = Math.min(maxRows, Math.max(16, expectRows | 0 || 4096));
   let cols = REPLAY_COLUMNS.map(() => new Float64Array(cap));
   let idx = null; // file column of each REPLAY_COLUMNS entry (-1: absent)
+  let want = []; // REPLAY_COLUMNS index of each file column kept
+  const cells = REPLAY_COLUMNS.map(() => ''); // a row's kept cells ('' for an absent column)
   let width = 0;
   let rows = 0;
   let line = 0;
@@ -53,13 +60,28 @@ export async function readRunCsv(chunks, { maxBytes = MAX_BYTES, maxRows = MAX_R
       for (const n of REQUIRED)
         if (!names.includes(n)) throw new ReplayError('bad_csv', `not a run's telemetry CSV: no "${n}" column`);
       idx = REPLAY_COLUMNS.map((n) => names.indexOf(n));
+      want = [];
+      idx.forEach((c, j) => {
+        if (c >= 0) want[c] = j;
+      });
       width = names.length;
       return;
     }
     if (text === '') return;
-    const cells = text.split(',');
-    if (cells.length !== width)
-      throw new ReplayError('bad_csv', `line ${line}: ${cells.length} cells, the header has ${width}`);
+    // one pass over the commas: the kept cells sliced, the others only counted (no split: a
+    // 29-column row would allocate 29 strings)
+    let cell = 0;
+    let from = 0;
+    for (;;) {
+      const comma = text.indexOf(',', from);
+      const end = comma < 0 ? text.length : comma;
+      const j = want[cell];
+      if (j !== undefined) cells[j] = text.slice(from, end);
+      cell++;
+      if (comma < 0) break;
+      from = comma + 1;
+    }
+    if (cell !== width) throw new ReplayError('bad_csv', `line ${line}: ${cell} cells, the header has ${width}`);
     if (rows === cap) {
       if (cap >= maxRows) throw tooBig(`more than ${maxRows} rows`);
       cap = Math.min(maxRows, cap * 2);
@@ -69,10 +91,12 @@ export async function readRunCsv(chunks, { maxBytes = MAX_BYTES, maxRows = MAX_R
         return n;
       });
     }
-    for (let j = 0; j < idx.length; j++) {
-      const c = idx[j] < 0 ? '' : cells[idx[j]];
-      const v = c === '' ? NaN : Number(c);
-      if (c !== '' && !Number.isFinite(v))
+    for (let j = 0; j < cells.length; j++) {
+      const c = cells[j];
+      let v = c === '' ? NaN : Number(c);
+      // Rust writes a non-finite f64 as NaN, inf or -inf: a value, not a broken file
+      if (!Number.isFinite(v) && NONFINITE.has(c)) v = NONFINITE.get(c);
+      else if (c !== '' && !Number.isFinite(v))
         throw new ReplayError(
           'bad_csv',
           `line ${line}, column ${REPLAY_COLUMNS[j]}: "${c.slice(0, 20)}" is not a number`,
@@ -80,8 +104,7 @@ export async function readRunCsv(chunks, { maxBytes = MAX_BYTES, maxRows = MAX_R
       cols[j][rows] = v;
     }
     const t = cols[0][rows];
-    if (!(t > lastT))
-      throw new ReplayError('bad_csv', `line ${line}: t = ${cells[idx[0]]} s does not follow ${lastT} s`);
+    if (!(t > lastT)) throw new ReplayError('bad_csv', `line ${line}: t = ${cells[0]} s does not follow ${lastT} s`);
     lastT = t;
     rows++;
   };
