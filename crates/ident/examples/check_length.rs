@@ -223,17 +223,16 @@ fn spread(out: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// One panel per resolution: the worst-seed relative half-width (log scale) against the run's
-/// length at the check's period, one line per parameter, the 2 % and 5 % rules dashed.
+/// One panel per rig shape: the worst-seed relative half-width (log scale) against the run's
+/// length, one colour per parameter, one line style per period, the 2 %, 5 % and 10 % rules
+/// dashed.
 fn svg(rows: &[Row]) -> String {
-    let (pw, ph, ml, mt, gap) = (300.0, 220.0, 60.0, 40.0, 40.0);
+    let (pw, ph, ml, mt, gap) = (260.0, 240.0, 60.0, 40.0, 30.0);
     let w = ml + SHAPES.len() as f64 * (pw + gap) + 110.0;
     let h = mt + ph + 60.0;
     let (ymin, ymax) = (0.01f64, 100.0f64); // percent
-    let xmax = rows
-        .iter()
-        .filter(|r| r.period_s == CHECK_PERIOD_S)
-        .fold(0.0f64, |m, r| m.max(r.duration_s));
+    let xmax = rows.iter().fold(0.0f64, |m, r| m.max(r.duration_s)).ceil();
+    let dashes = ["", "6 3", "2 2"];
     let colours = ["#1f77b4", "#ff7f0e", "#d62728", "#2ca02c", "#9467bd"];
     let mut s = String::new();
     let _ = writeln!(
@@ -242,7 +241,7 @@ fn svg(rows: &[Row]) -> String {
     );
     let _ = writeln!(
         s,
-        r#"<text x="{}" y="16" text-anchor="middle" font-size="13">Health check: relative 95 % half-width vs run length (period {CHECK_PERIOD_S} s, worst of {SEEDS} seeds, noise {NOISE_RAD} rad)</text>"#,
+        r#"<text x="{}" y="16" text-anchor="middle" font-size="13">Health check: relative 95 % half-width vs run length (worst of {SEEDS} seeds, noise {NOISE_RAD} rad; lines: period 0.5 s solid, 1 s dashed, 2 s dotted)</text>"#,
         w / 2.0
     );
     for (pi, counts) in SHAPES.iter().enumerate() {
@@ -281,9 +280,9 @@ fn svg(rows: &[Row]) -> String {
                 r#"<text x="{x}" y="{}" text-anchor="middle">{d}</text>"#,
                 mt + ph + 14.0
             );
-            d += 2.0;
+            d += 5.0;
         }
-        for (rule, label) in [(2.0, "2 %"), (5.0, "5 %")] {
+        for (rule, label) in [(2.0, "2 %"), (5.0, "5 %"), (10.0, "10 %")] {
             let y = py(rule);
             let _ = writeln!(
                 s,
@@ -308,24 +307,26 @@ fn svg(rows: &[Row]) -> String {
             );
         }
         for (j, name) in JUDGED.iter().enumerate() {
-            let pts: Vec<String> = rows
-                .iter()
-                .filter(|r| r.counts == *counts && r.period_s == CHECK_PERIOD_S)
-                .map(|r| format!("{:.1},{:.1}", px(r.duration_s), py(100.0 * r.stats[j].1)))
-                .collect();
-            let _ = writeln!(
-                s,
-                r#"<polyline points="{}" fill="none" stroke="{}" stroke-width="1.5"/>"#,
-                pts.join(" "),
-                colours[j]
-            );
-            for p in &pts {
-                let (x, y) = p.split_once(',').unwrap_or(("0", "0"));
+            for (period_s, dash) in PERIODS_S.iter().zip(dashes) {
+                let pts: Vec<String> = rows
+                    .iter()
+                    .filter(|r| r.counts == *counts && r.period_s == *period_s)
+                    .map(|r| format!("{:.1},{:.1}", px(r.duration_s), py(100.0 * r.stats[j].1)))
+                    .collect();
                 let _ = writeln!(
                     s,
-                    r#"<circle cx="{x}" cy="{y}" r="2" fill="{}"/>"#,
+                    r#"<polyline points="{}" fill="none" stroke="{}" stroke-width="1.5" stroke-dasharray="{dash}"/>"#,
+                    pts.join(" "),
                     colours[j]
                 );
+                for p in &pts {
+                    let (x, y) = p.split_once(',').unwrap_or(("0", "0"));
+                    let _ = writeln!(
+                        s,
+                        r#"<circle cx="{x}" cy="{y}" r="2" fill="{}"/>"#,
+                        colours[j]
+                    );
+                }
             }
             if pi == SHAPES.len() - 1 {
                 let ly = mt + 14.0 * j as f64 + 10.0;
