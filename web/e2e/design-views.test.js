@@ -53,7 +53,7 @@ const vertices = (d) =>
     .split('L')
     .map((s) => s.split(',').map(Number));
 
-test('disturbance response: the designed loop under a link torque step equals `sea run` of that experiment, and follows a drag', async () => {
+test('disturbance response: the loop under a link torque step equals `sea run` of it, and follows a drag', async () => {
   const page = await open('#s=fig4');
   const { cfg, r } = await page.evaluate(() => ({
     cfg: JSON.parse(window.seaDesign.config()),
@@ -134,7 +134,7 @@ test('disturbance response: the designed loop under a link torque step equals `s
   await page.close();
 });
 
-test('root locus: g labels along the branches; pointer near a branch, a drag and the g slider read out g and the pole', async () => {
+test('root locus: g labels on the branches; pointer, drag and g slider read out g and the pole', async () => {
   const page = await open('#s=fig4');
   await page.locator('#d-zplane').scrollIntoViewIfNeeded();
   const labels = await page.$$eval('#d-zplane .d-glabel', (ts) =>
@@ -283,7 +283,7 @@ test('Bode: magnitude above phase on one frequency axis, both laws, the selected
   await page.close();
 });
 
-test('Nyquist of the loop broken at the plant input: the curve is L, its closest approach to -1 is 1/Ms, the margins are marked', async () => {
+test('Nyquist of L (broken at the plant input): its closest approach to -1 is 1/Ms, margins marked', async () => {
   const page = await open('#s=fig4');
   await page.locator('#d-nyq').scrollIntoViewIfNeeded();
   const r = await page.evaluate(async () => {

@@ -125,7 +125,7 @@ test('keyboard: a real pole becomes a conjugate pair and moves as a pair; K stil
   await page.close();
 });
 
-test('Bode curves equal `sea bode --json` bit for bit at every frequency, and the drawn path; g dragged along the locus', async () => {
+test('Bode curves equal `sea bode --json` bit for bit, and the drawn path; g dragged along the locus', async () => {
   const page = await open('#s=fig6-1hz&g=500');
   const data = await page.evaluate(() => window.seaDesign.data);
   const poles = await page.locator('#c-poles').inputValue();

@@ -31,7 +31,7 @@ const saved = async (page) => {
   return JSON.parse(readFileSync(await dl.path(), 'utf8'));
 };
 
-test('identification on a phone: legible FRF, a legend of what is drawn, 4-digit fields and a short link after use', async () => {
+test('identification on a phone: legible FRF, a true legend, 4-digit fields, a short link after use', async () => {
   const { page, problems } = await open();
   await page.locator('#ident-details summary').click();
   await page.fill('#ident-m1', '2e-6');

@@ -26,7 +26,7 @@ after(async () => {
   server?.close();
 });
 
-test("identification: the truth plant is explained; the lab's plant is identified within 2 %; the fitted nominal's restart is said", async () => {
+test("identification: the truth plant explained; the lab's plant fitted within 2 %; the restart said", async () => {
   const page = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
   const problems = [];
   page.on('pageerror', (e) => problems.push(`pageerror: ${e.message}`));

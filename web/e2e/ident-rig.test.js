@@ -38,8 +38,9 @@ test('Rig tab: the operator identifies the sim rig and starts fig4 with the iden
   for (const [k, truth] of Object.entries(TRUTH)) {
     const row = page.locator(`#rig-ident-table tr[data-param="${k}"]`);
     const fit = Number(await row.getAttribute('data-fit'));
+    const error = (100 * (fit / truth - 1)).toFixed(3);
     console.log(
-      `# rig identification ${k}: fitted ${fit.toExponential(4)}, truth ${truth.toExponential(4)}, error ${(100 * (fit / truth - 1)).toFixed(3)} %`,
+      `# rig identification ${k}: fitted ${fit.toExponential(4)}, truth ${truth.toExponential(4)}, error ${error} %`,
     );
     assert.ok(Math.abs(fit / truth - 1) < BOUND[k], `${k}: fitted ${fit}, truth ${truth}`);
   }

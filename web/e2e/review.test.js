@@ -15,7 +15,8 @@ after(() => assert.deepEqual(problems, [], 'console errors or failed requests'))
 async function open(hash = '', { viewport = { width: 1400, height: 1000 }, rig = null, tools = false } = {}) {
   const ctx = await browser.newContext({ viewport, serviceWorkers: 'block' });
   const page = await ctx.newPage();
-  const blockedSw = (m) => /Service Worker registration blocked by Playwright/.test(m.text()); // serviceWorkers: 'block' above
+  // serviceWorkers: 'block' above
+  const blockedSw = (m) => /Service Worker registration blocked by Playwright/.test(m.text());
   watchProblems(page, problems, { ignore: blockedSw });
   if (rig) await rig.attach(page);
   await page.goto(url + hash);
@@ -233,7 +234,8 @@ test('item 5: every plot has at least two distinct y tick labels (fig5 sweep), a
     )
     .catch(async (e) => {
       throw new Error(
-        `${e.message}: ${await page.$$eval('#plots .plot', (ds) => ds.map((d) => `${d.id} ${d.dataset.yticks}`).join('; '))}`,
+        `${e.message}: ` +
+          (await page.$$eval('#plots .plot', (ds) => ds.map((d) => `${d.id} ${d.dataset.yticks}`).join('; '))),
       );
     });
   // Each y axis is wider than its widest label (measured by the page in the axis font).
@@ -244,7 +246,7 @@ test('item 5: every plot has at least two distinct y tick labels (fig5 sweep), a
   await page.context().close();
 });
 
-test('item 5 (Rig): negative small y labels keep their sign and fit; log entries are not numbered into the margin', async () => {
+test('item 5 (Rig): small negative y labels keep their sign and fit; log numbers stay out of the margin', async () => {
   const rig = mockRig();
   const page = await open('#tab=rig', { rig });
   await page.waitForSelector('#rig-conn[data-state="connected"]', { timeout: T });
@@ -284,7 +286,7 @@ test('item 5 (Rig): negative small y labels keep their sign and fit; log entries
   await page.context().close();
 });
 
-test('item 4: a dropped Rig connection says why (close code, reason, lagged), reconnects and takes control back', async () => {
+test('item 4: a dropped Rig connection says why (code, reason, lagged), reconnects, takes control back', async () => {
   const rig = mockRig();
   const page = await open('#tab=rig', { rig });
   await operator(page, rig);
@@ -302,10 +304,11 @@ test('item 4: a dropped Rig connection says why (close code, reason, lagged), re
     null,
     { timeout: T },
   );
-  assert.match(
-    await page.textContent('#rig-log'),
-    /disconnected: lagged: 12 telemetry batches behind; lagged: this view fell 12 messages behind .*\(close code 1013\); reconnecting in 0\.5 s \(and taking control back/,
+  const lagged = new RegExp(
+    /disconnected: lagged: 12 telemetry batches behind; lagged: this view fell 12 messages behind .*/.source +
+      /\(close code 1013\); reconnecting in 0\.5 s \(and taking control back/.source,
   );
+  assert.match(await page.textContent('#rig-log'), lagged);
   await until(() => acquires() === 2, 'the page taking control back after the reconnect', T);
   assert.equal(rig.hellos[rig.hellos.length - 1].token, 'good');
   await page.waitForFunction(() => /you hold control/.test(document.getElementById('rig-role').textContent), null, {
@@ -333,7 +336,7 @@ test('item 4: a dropped Rig connection says why (close code, reason, lagged), re
   await page.context().close();
 });
 
-test('item 4: an expired or wrong operator token falls back to a viewer; a refused hello does not reconnect', async () => {
+test('item 4: a bad operator token falls back to a viewer; a refused hello does not reconnect', async () => {
   const rig = mockRig();
   const page = await open('#tab=rig', { rig });
   await operator(page, rig);
@@ -342,10 +345,11 @@ test('item 4: an expired or wrong operator token falls back to a viewer; a refus
     timeout: T,
   });
   assert.equal(rig.hellos[rig.hellos.length - 1].token, null, 'reconnected without the refused token');
-  assert.match(
-    await page.textContent('#rig-log'),
-    /disconnected: signed token expired; unauthorized: signed token expired \(close code 1008\); the operator token was refused: reconnecting as a viewer/,
+  const refused = new RegExp(
+    /disconnected: signed token expired; unauthorized: signed token expired \(close code 1008\); /.source +
+      /the operator token was refused: reconnecting as a viewer/.source,
   );
+  assert.match(await page.textContent('#rig-log'), refused);
   assert.match(await page.textContent('#rig-conn'), /viewer: the operator token was refused/);
   assert.equal(
     await page.textContent('#rig-holder'),
@@ -361,7 +365,8 @@ test('item 4: an expired or wrong operator token falls back to a viewer; a refus
     { timeout: T },
   );
   assert.equal(rig.hellos[rig.hellos.length - 1].token, null);
-  // The page's own hello refused (a version mismatch): said, and no reconnect (the same hello would be refused again).
+  // The page's own hello refused (a version mismatch): said, and no reconnect (the same hello
+  // would be refused again).
   rig.drop(1008, 'Version: protocol 2 expected');
   await page.waitForFunction(
     () =>
@@ -392,7 +397,7 @@ test('links: a cut experiment, speed=warp and win=-1 are named; a 5000-digit val
   await page.context().close();
 });
 
-test('item 7: on a phone every control is a 24 px tap target, SVG labels keep their size, the identification table scrolls in its box', async () => {
+test('item 7: phone: 24 px tap targets, SVG labels keep their size, the identification table scrolls', async () => {
   const page = await open('#s=fig4', { viewport: { width: 390, height: 844 }, tools: true });
   await page.waitForFunction(() => window.seaDesign?.data && document.querySelector('#design [data-pole]'), null, {
     timeout: T,
@@ -401,7 +406,8 @@ test('item 7: on a phone every control is a 24 px tap target, SVG labels keep th
     const out = [];
     for (const e of document.querySelectorAll('button, select, input, a[href], [tabindex="0"], [data-pole], summary')) {
       const r = e.getBoundingClientRect();
-      if (r.width <= 2 || r.height <= 2 || e.closest('[hidden]')) continue; // not shown, or visually hidden (the file input inside its label)
+      // not shown, or visually hidden (the file input inside its label)
+      if (r.width <= 2 || r.height <= 2 || e.closest('[hidden]')) continue;
       if (r.width < 24 || r.height < 24)
         out.push(
           `${e.tagName}#${e.id}.${e.className?.baseVal ?? e.className} ${r.width.toFixed(1)}x${r.height.toFixed(1)}`,
@@ -433,7 +439,7 @@ test('item 7: on a phone every control is a 24 px tap target, SVG labels keep th
   await page.context().close();
 });
 
-test("design view: step response, margins, Ms and bandwidth of the designed loop; undo and back to the paper's poles", async () => {
+test("design view: step response, margins, Ms, bandwidth; undo and back to the paper's poles", async () => {
   const page = await open('#s=fig4', { tools: true });
   await page.waitForFunction(
     () => window.seaDesign?.figures && document.querySelectorAll('#d-margins tr').length === 7,
@@ -503,7 +509,12 @@ test("design view: step response, margins, Ms and bandwidth of the designed loop
     )
     .catch(async (e) => {
       throw new Error(
-        `${e.message}: ${await page.evaluate(() => `${location.hash} ${window.seaDesign.root.dataset.poles} g ${window.seaDesign.g} log ${document.getElementById('live-log').textContent} e-g ${document.getElementById('e-g').textContent}`)}`,
+        `${e.message}: ` +
+          (await page.evaluate(() => {
+            const d = window.seaDesign;
+            const text = (id) => document.getElementById(id).textContent;
+            return `${location.hash} ${d.root.dataset.poles} g ${d.g} log ${text('live-log')} e-g ${text('e-g')}`;
+          })),
       );
     });
   await page.click('#d-undo'); // back to before "the paper's": the moved pole and g = 400

@@ -38,8 +38,15 @@ export function readoutText(g, [re, im], ts) {
   const mag = Math.hypot(re, im);
   const sr = Math.log(mag) / ts;
   const si = Math.atan2(im, re) / ts;
-  const c = (a, b, u = '') => `${fmt(+a.toPrecision(4))} ${b < 0 ? '−' : '+'} ${fmt(+Math.abs(b).toPrecision(4))}j${u}`;
-  return `g = ${fmt(+g.toPrecision(4))} rad/s: z = ${c(re, im)} (|z| = ${mag.toFixed(4)}${mag >= 1 ? ', outside the unit circle' : ''}), s = ln z / Ts = ${c(sr, si, ' rad/s')}`;
+  const c = (a, b, u = '') => {
+    const sign = b < 0 ? '−' : '+';
+    return `${fmt(+a.toPrecision(4))} ${sign} ${fmt(+Math.abs(b).toPrecision(4))}j${u}`;
+  };
+  const outside = mag >= 1 ? ', outside the unit circle' : '';
+  return (
+    `g = ${fmt(+g.toPrecision(4))} rad/s: z = ${c(re, im)} (|z| = ${mag.toFixed(4)}${outside}), ` +
+    `s = ln z / Ts = ${c(sr, si, ' rad/s')}`
+  );
 }
 
 /** The g labels (rings and `g = N` text) for the locus layer, in view only, never overlapping. */

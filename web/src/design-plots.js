@@ -175,7 +175,9 @@ export function drawNyquist(A, L, figures, wide = false) {
   el('text', { x: x - 4, y: y - 8, class: 'd-tick', 'text-anchor': 'end' }, m).textContent = '−1';
   const lines = LAWS.filter((l) => figures?.[l]).map((l) => {
     const f = figures[l];
-    return `${l.toUpperCase()}: PM ${f.phase_margin_deg == null ? '–' : `${fmt(+f.phase_margin_deg.toPrecision(3))}°`}, GM ${f.gain_margin_db == null ? '–' : `${fmt(+f.gain_margin_db.toPrecision(3))} dB`}, Ms ${fmt(+f.ms.toPrecision(3))}`;
+    const pm = f.phase_margin_deg == null ? '–' : `${fmt(+f.phase_margin_deg.toPrecision(3))}°`;
+    const gm = f.gain_margin_db == null ? '–' : `${fmt(+f.gain_margin_db.toPrecision(3))} dB`;
+    return `${l.toUpperCase()}: PM ${pm}, GM ${gm}, Ms ${fmt(+f.ms.toPrecision(3))}`;
   });
   lines.forEach((t, i) => {
     el(
@@ -184,5 +186,6 @@ export function drawNyquist(A, L, figures, wide = false) {
       g,
     ).textContent = t;
   });
-  svg.setAttribute('aria-label', `Nyquist plot of the loop broken at the plant input, around −1: ${lines.join('; ')}`);
+  const label = `Nyquist plot of the loop broken at the plant input, around −1: ${lines.join('; ')}`;
+  svg.setAttribute('aria-label', label);
 }

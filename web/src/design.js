@@ -9,6 +9,9 @@ import { el, fmt, Axes, niceTicks } from './design-axes.js';
 import { drawBode, drawTime, drawNyquist } from './design-plots.js';
 import { drawLabels, pick, readoutText, dominant } from './design-locus.js';
 
+/** A design pole in words, for its aria-label: "-120 + 30j rad/s (conjugate pair)". */
+const poleWords = (p) =>
+  p.im ? `${p.re} ${p.im < 0 ? '−' : '+'} ${Math.abs(p.im)}j rad/s (conjugate pair)` : `${p.re} rad/s (real)`;
 export const BODE_POINTS = 200; // the page's grid: `sea bode --points 200` gives the same frequencies
 const LOCUS_POINTS = 60;
 const G_MIN = 1;
@@ -63,33 +66,61 @@ export class DesignView {
 
   build() {
     const r = this.root;
+    const responseOptions = RESPONSES.map(([k, t]) => `<option value="${k}">${t}</option>`).join('');
     r.innerHTML = `
 <h2>Design view <span class="d-sub">computed from the sampled loop that runs (sea-core in WebAssembly)</span></h2>
-<p class="d-hint">Drag a design pole (a conjugate pair moves together; a real pole stays real). Keyboard: Tab to a pole,
- ←/→ move it (Shift: finely), ↑/↓ change the imaginary part of a pair, <kbd>c</kbd> joins a real pole with the nearest other
- real one into a complex pair, <kbd>r</kbd> splits a pair back into two real poles. The running simulation takes the new K live.</p>
+<p class="d-hint">Drag a design pole (a conjugate pair moves together; a real pole stays real).
+ Keyboard: Tab to a pole, ←/→ move it (Shift: finely), ↑/↓ change the imaginary part of a pair,
+ <kbd>c</kbd> joins a real pole with the nearest other real one into a complex pair, <kbd>r</kbd>
+ splits a pair back into two real poles. The running simulation takes the new K live.</p>
 <div class="d-grid3">
-  <figure class="d-fig"><figcaption>s-plane: design poles <span class="d-key d-design">●</span>, sampled loop's equivalent poles
-    ln(z)/Ts <span class="d-key d-sampled">×</span>, state feedback alone sampled <span class="d-key d-sfk">□</span>, stable region shaded</figcaption><svg id="d-splane" viewBox="0 0 420 300" role="group" aria-label="s-plane with the design poles"></svg></figure>
-  <figure class="d-fig"><figcaption>z-plane: eigenvalues of the sampled loop (PRC) at g <span class="d-key d-sampled">●</span>, DOb root locus
-    for g = ${G_MIN}…${G_MAX} rad/s (blue low g → red high g); drag along it to set g.
-    <button type="button" id="d-zoom" aria-pressed="true">zoom near z = 1</button></figcaption>
-    <svg id="d-zplane" viewBox="0 0 420 300" role="img" aria-label="z-plane with the unit circle and the DOb root locus, g marked along its branches"></svg>
-    <label class="d-g">g <input type="range" id="d-g" min="0" max="1" step="0.001" aria-label="DOb bandwidth g (logarithmic)"> <output id="d-g-out"></output> rad/s</label>
-    <output id="d-zread" class="d-zread" aria-live="polite">Point at a branch of the locus (or drag along it, or use the g slider) to read g and the pole there.</output></figure>
-  <figure class="d-fig d-wide"><figcaption>Bode: <select id="d-resp" aria-label="Response">${RESPONSES.map(([k, t]) => `<option value="${k}">${t}</option>`).join('')}</select>
-    magnitude and phase, <span class="d-key d-prc">PRC</span> <span class="d-key d-dfc">DFC</span> (dashed: g)</figcaption>
-    <svg id="d-bode" viewBox="0 0 860 400" role="img" aria-label="Bode magnitude and phase of the selected response, PRC and DFC"></svg></figure>
-  <figure class="d-fig"><figcaption>Step response of the designed loop (reference → q2, simulated: truth plant, no disturbances)
-    <span class="d-key d-prc">PRC</span> <span class="d-key d-dfc">DFC</span> <span class="d-key">reference dashed</span></figcaption>
-    <svg id="d-step" viewBox="0 0 420 240" role="img" aria-label="Step response of the designed loop, PRC and DFC"></svg></figure>
-  <figure class="d-fig"><figcaption>Disturbance response of the designed loop: a link-side torque step of <output id="d-dist-nm">–</output> at 0.05 s
-    (q2 held at 0, simulated: truth plant) <span class="d-key d-prc">PRC</span> <span class="d-key d-dfc">DFC</span></figcaption>
-    <svg id="d-dist" viewBox="0 0 420 240" role="img" aria-label="Disturbance response of the designed loop, PRC and DFC"></svg></figure>
-  <figure class="d-fig"><figcaption>Nyquist: L, the loop broken at the plant input (torque), <span class="d-key d-prc">PRC</span> <span class="d-key d-dfc">DFC</span>;
-    −1 marked, unit circle dashed (● phase margin), | gain margin, dotted circle radius 1/Ms
-    <button type="button" id="d-nyq-wide" aria-pressed="false">wider view</button></figcaption>
-    <svg id="d-nyq" viewBox="0 0 420 300" role="img" aria-label="Nyquist plot of the loop broken at the plant input"></svg></figure>
+  <figure class="d-fig">
+    <figcaption>s-plane: design poles <span class="d-key d-design">●</span>,
+      sampled loop's equivalent poles ln(z)/Ts <span class="d-key d-sampled">×</span>,
+      state feedback alone sampled <span class="d-key d-sfk">□</span>, stable region shaded</figcaption>
+    <svg id="d-splane" viewBox="0 0 420 300" role="group" aria-label="s-plane with the design poles"></svg>
+  </figure>
+  <figure class="d-fig">
+    <figcaption>z-plane: eigenvalues of the sampled loop (PRC) at g <span class="d-key d-sampled">●</span>,
+      DOb root locus for g = ${G_MIN}…${G_MAX} rad/s (blue low g → red high g); drag along it to set g.
+      <button type="button" id="d-zoom" aria-pressed="true">zoom near z = 1</button></figcaption>
+    <svg id="d-zplane" viewBox="0 0 420 300" role="img"
+      aria-label="z-plane with the unit circle and the DOb root locus, g marked along its branches"></svg>
+    <label class="d-g">g
+      <input type="range" id="d-g" min="0" max="1" step="0.001" aria-label="DOb bandwidth g (logarithmic)">
+      <output id="d-g-out"></output> rad/s</label>
+    <output id="d-zread" class="d-zread" aria-live="polite">Point at a branch of the locus
+      (or drag along it, or use the g slider) to read g and the pole there.</output>
+  </figure>
+  <figure class="d-fig d-wide">
+    <figcaption>Bode: <select id="d-resp" aria-label="Response">${responseOptions}</select>
+      magnitude and phase, <span class="d-key d-prc">PRC</span> <span class="d-key d-dfc">DFC</span>
+      (dashed: g)</figcaption>
+    <svg id="d-bode" viewBox="0 0 860 400" role="img"
+      aria-label="Bode magnitude and phase of the selected response, PRC and DFC"></svg>
+  </figure>
+  <figure class="d-fig">
+    <figcaption>Step response of the designed loop (reference → q2, simulated: truth plant, no
+      disturbances) <span class="d-key d-prc">PRC</span> <span class="d-key d-dfc">DFC</span>
+      <span class="d-key">reference dashed</span></figcaption>
+    <svg id="d-step" viewBox="0 0 420 240" role="img"
+      aria-label="Step response of the designed loop, PRC and DFC"></svg>
+  </figure>
+  <figure class="d-fig">
+    <figcaption>Disturbance response of the designed loop: a link-side torque step of
+      <output id="d-dist-nm">–</output> at 0.05 s (q2 held at 0, simulated: truth plant)
+      <span class="d-key d-prc">PRC</span> <span class="d-key d-dfc">DFC</span></figcaption>
+    <svg id="d-dist" viewBox="0 0 420 240" role="img"
+      aria-label="Disturbance response of the designed loop, PRC and DFC"></svg>
+  </figure>
+  <figure class="d-fig">
+    <figcaption>Nyquist: L, the loop broken at the plant input (torque),
+      <span class="d-key d-prc">PRC</span> <span class="d-key d-dfc">DFC</span>;
+      −1 marked, unit circle dashed (● phase margin), | gain margin, dotted circle radius 1/Ms
+      <button type="button" id="d-nyq-wide" aria-pressed="false">wider view</button></figcaption>
+    <svg id="d-nyq" viewBox="0 0 420 300" role="img"
+      aria-label="Nyquist plot of the loop broken at the plant input"></svg>
+  </figure>
   <figure class="d-fig"><figcaption>Loop figures (linearised sampled loop, opened at the motor torque)</figcaption>
     <table id="d-margins" class="d-margins"></table></figure>
 </div>
@@ -98,12 +129,19 @@ export class DesignView {
   <div>K = <output id="d-K"></output></div>
   <div id="d-stab"></div>
   <div id="d-cross"></div>
-  <details class="d-timing"><summary>how fast this view follows a drag</summary>recomputed in <output id="d-ms">–</output> (the last drag step; the median over the drag)</details>
+  <details class="d-timing"><summary>how fast this view follows a drag</summary>recomputed in
+    <output id="d-ms">–</output> (the last drag step; the median over the drag)</details>
 </div>
-<div class="d-tools"><button type="button" id="d-pair" title="Join the selected real pole with the nearest other real pole into a complex pair (key c)">Selected pole: make a complex pair</button>
-  <button type="button" id="d-real" title="Split the selected complex pair into two real poles (key r)">make real</button>
-  <button type="button" id="d-undo" disabled title="Back to the poles and g before the last change in this view">Undo</button>
-  <button type="button" id="d-paper" title="The poles and g of the experiment as the paper gives them">Back to the paper's poles</button>
+<div class="d-tools">
+  <button type="button" id="d-pair"
+    title="Join the selected real pole with the nearest other real pole into a complex pair (key c)"
+    >Selected pole: make a complex pair</button>
+  <button type="button" id="d-real" title="Split the selected complex pair into two real poles (key r)"
+    >make real</button>
+  <button type="button" id="d-undo" disabled
+    title="Back to the poles and g before the last change in this view">Undo</button>
+  <button type="button" id="d-paper" title="The poles and g of the experiment as the paper gives them"
+    >Back to the paper's poles</button>
   <button type="button" id="d-export">Export python-control script</button>
   <span id="d-msg" class="msg" role="status"></span></div>`;
     this.s = new Axes(r.querySelector('#d-splane'), 420, 300, { l: 44, r: 8, t: 8, b: 30 });
@@ -535,10 +573,12 @@ export class DesignView {
     const svg = this.st.svg;
     svg.dataset.overshootPrc = String(r.figures.prc.overshoot);
     svg.dataset.overshootDfc = String(r.figures.dfc.overshoot);
-    svg.setAttribute(
-      'aria-label',
-      `Step response of the designed loop: ${['prc', 'dfc'].map((l) => `${l.toUpperCase()} overshoot ${fmt(r.figures[l].overshoot)} %, settling ${r.figures[l].settle == null ? 'not within the window' : `${fmt(r.figures[l].settle)} s`}`).join('; ')}`,
-    );
+    const stepFigures = (l) => {
+      const f = r.figures[l];
+      const settle = f.settle == null ? 'not within the window' : `${fmt(f.settle)} s`;
+      return `${l.toUpperCase()} overshoot ${fmt(f.overshoot)} %, settling ${settle}`;
+    };
+    svg.setAttribute('aria-label', `Step response of the designed loop: ${['prc', 'dfc'].map(stepFigures).join('; ')}`);
   }
 
   /** The response to a link-side disturbance step (sea-core's Simulation in wasm: designDisturbance). */
@@ -557,9 +597,13 @@ export class DesignView {
     if (!r) return;
     this.root.querySelector('#d-dist-nm').textContent = `${fmt(r.torque_nm * 1e3)} mN m`;
     const u = r.unit.startsWith('q2') ? 'rad' : 'N m';
+    const distFigures = (l) => {
+      const f = r.figures[l];
+      return `${l.toUpperCase()} peak ${fmt(f.peak)} ${u} after ${fmt(f.peak_t_s)} s, ${fmt(f.final)} ${u} at the end`;
+    };
     svg.setAttribute(
       'aria-label',
-      `Disturbance response of the designed loop: ${['prc', 'dfc'].map((l) => `${l.toUpperCase()} peak ${fmt(r.figures[l].peak)} ${u} after ${fmt(r.figures[l].peak_t_s)} s, ${fmt(r.figures[l].final)} ${u} at the end`).join('; ')}`,
+      `Disturbance response of the designed loop: ${['prc', 'dfc'].map(distFigures).join('; ')}`,
     );
   }
 
@@ -680,7 +724,7 @@ export class DesignView {
           'data-pole': i,
           tabindex: 0,
           role: 'slider',
-          'aria-label': `design pole ${i + 1}: ${p.im ? `${p.re} ${p.im < 0 ? '−' : '+'} ${Math.abs(p.im)}j` : p.re} rad/s${p.im ? ' (conjugate pair)' : ' (real)'}`,
+          'aria-label': `design pole ${i + 1}: ${poleWords(p)}`,
           'aria-valuenow': p.re,
           'aria-valuetext': `${p.re}${p.im ? ` ± ${Math.abs(p.im)}j` : ''} rad/s`,
         },
@@ -751,15 +795,19 @@ export class DesignView {
     R.querySelector('#d-K').textContent = `[${d.K.map((k) => k.toFixed(4)).join(', ')}]`;
     R.querySelector('#d-K').dataset.k = JSON.stringify(d.K);
     const s = d.sampled;
+    const rho = (l) => `${s[l].spectral_radius.toFixed(5)} (${s[l].stable ? 'stable' : 'UNSTABLE'})`;
     R.querySelector('#d-stab').textContent =
-      `g = ${this.g} rad/s: spectral radius PRC ${s.prc.spectral_radius.toFixed(5)} (${s.prc.stable ? 'stable' : 'UNSTABLE'}), ` +
-      `DFC ${s.dfc.spectral_radius.toFixed(5)} (${s.dfc.stable ? 'stable' : 'UNSTABLE'}).${this.error ? ` ${this.error}` : ''}`;
+      `g = ${this.g} rad/s: spectral radius PRC ${rho('prc')}, DFC ${rho('dfc')}.` +
+      (this.error ? ` ${this.error}` : '');
     const cr = this.locus?.crossings || [];
+    const crossing = (c) =>
+      `${c.loses_stability ? 'leaves' : 'enters'} the unit circle at g = ${c.g_rad_s.toFixed(1)} rad/s`;
+    const throughout = this.locus?.points[0].spectral_radius < 1 ? 'stable' : 'unstable';
     R.querySelector('#d-cross').textContent = !this.locus
       ? ''
       : cr.length
-        ? `DOb root locus (PRC): ${cr.map((c) => `${c.loses_stability ? 'leaves' : 'enters'} the unit circle at g = ${c.g_rad_s.toFixed(1)} rad/s`).join('; ')}.`
-        : `DOb root locus (PRC): no unit-circle crossing for g = ${G_MIN}…${G_MAX} rad/s (${this.locus.points[0].spectral_radius < 1 ? 'stable' : 'unstable'} throughout).`;
+        ? `DOb root locus (PRC): ${cr.map(crossing).join('; ')}.`
+        : `DOb root locus (PRC): no unit-circle crossing for g = ${G_MIN}…${G_MAX} rad/s (${throughout} throughout).`;
   }
 
   /** What the □ markers are and why they are not at the design poles (issue 24). */
@@ -778,13 +826,16 @@ export class DesignView {
     const range = `${fmt(+lo.toPrecision(3))}…${fmt(+hi.toPrecision(3))} rad/s`;
     n.dataset.range = range;
     n.textContent =
-      `□ = the state feedback alone as it runs: K applied through the sample-and-hold every Ts = ${fmt(ts * 1e3)} ms, exact states, no observer, ` +
+      `□ = the state feedback alone as it runs: K applied through the sample-and-hold every ` +
+      `Ts = ${fmt(ts * 1e3)} ms, exact states, no observer, ` +
       `its eigenvalues z shown as ln(z)/Ts (real parts ${range}). ` +
       (discrete
         ? 'Gain design "discrete" computes K for the sampled model, so they sit on the design poles ●. '
-        : 'They differ from the design poles ● because K is the paper\'s continuous design (Gain design "continuous"), computed for the continuous model: ' +
-          'the hold delays the torque by about half a sample, and a cluster of poles (e.g. four at −100) is very sensitive to such a small change ' +
-          '(a 4-fold root moves with the change\'s 4th root). Gain design "discrete" places these sampled poles on the design poles. ') +
+        : "They differ from the design poles ● because K is the paper's continuous design " +
+          '(Gain design "continuous"), computed for the continuous model: ' +
+          'the hold delays the torque by about half a sample, and a cluster of poles (e.g. four at −100) ' +
+          "is very sensitive to such a small change (a 4-fold root moves with the change's 4th root). " +
+          'Gain design "discrete" places these sampled poles on the design poles. ') +
       '× = the whole sampled loop (observer, velocity filter and DOb included), the loop that runs.';
   }
 

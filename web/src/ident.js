@@ -193,10 +193,10 @@ function drawFrf(canvas, report, trueFrf) {
         (m > 2 * s ? Math.abs(y0(db(m - 2 * s)) - y0(db(m))) > DOT + 0.5 : true)
       );
     }).length;
-    const parts = [
-      `|${key} / u|: measured (blue${bars ? `, bars ± 2σ at ${bars} of ${pts.length} points; the others within the dot` : '; its ± 2σ within the dot'})`,
-      'fitted model (black)',
-    ];
+    const barsNote = bars
+      ? `, bars ± 2σ at ${bars} of ${pts.length} points; the others within the dot`
+      : '; its ± 2σ within the dot';
+    const parts = [`|${key} / u|: measured (blue${barsNote})`, 'fitted model (black)'];
     if (trueFrf.length) parts.push('true plant (grey, dashed)');
     // Wrapped to the canvas width: on a phone the legend takes two or three lines.
     const lines = [];
@@ -274,7 +274,8 @@ function drawFrf(canvas, report, trueFrf) {
 /**
  * Mounts the identification panel in `root`.
  * @param {HTMLElement} root
- * @param {{identDesign: Function, identSimulate: Function, useNominal: (p: object) => void, labPlant?: () => object}} api
+ * @param {{identDesign: Function, identSimulate: Function, useNominal: (p: object) => void,
+ *   labPlant?: () => object}} api
  */
 export function mountIdent(root, { identDesign, identSimulate, useNominal, labPlant }) {
   const base = JSON.parse(identDesign('{}'));
@@ -291,7 +292,8 @@ export function mountIdent(root, { identDesign, identSimulate, useNominal, labPl
     text: 'Use the fitted model as nominal',
     disabled: '',
     title:
-      "Restarts the lab (above) from t = 0 with the fitted m1, m2, k, b1, b2 as the controller's nominal model; the truth plant stays",
+      "Restarts the lab (above) from t = 0 with the fitted m1, m2, k, b1, b2 as the controller's " +
+      'nominal model; the truth plant stays',
   });
   const fromLab = el('button', { type: 'button', id: 'ident-lab-plant', text: "Use the lab's truth plant" });
   const fromDefault = el('button', {
@@ -310,15 +312,19 @@ export function mountIdent(root, { identDesign, identSimulate, useNominal, labPl
   });
   canvas.hidden = true; // nothing to show before Identify: no blank box (issue 24)
   const fmtP = (q) =>
-    `m1 ${fmt(q.params.m1)}, m2 ${fmt(q.params.m2)}, k ${fmt(q.params.k)}, ${q.motor_counts_per_rev}/${q.link_counts_per_rev} counts/rev`;
+    `m1 ${fmt(q.params.m1)}, m2 ${fmt(q.params.m2)}, k ${fmt(q.params.k)}, ` +
+    `${q.motor_counts_per_rev}/${q.link_counts_per_rev} counts/rev`;
   const plantNote = el('p', { id: 'ident-plant-note', class: 'msg' });
   const notePlant = (which) => {
     const lab = labPlant?.();
     plantNote.textContent =
       which === 'lab'
-        ? `Truth plant: the lab's (${fmtP(plant)}; its stiction and Stribeck curve kept, which the fitted Coulomb level does not model). The lab's nominal stays as it is until "Use the fitted model as nominal".`
-        : `Truth plant: sea-ident's default for the identification experiment (${fmtP(base.plant)}, ROS3P), not the lab's${lab ? ` (${fmtP(lab)})` : ''}: ` +
-          `it differs from the controller's nominal model (m1 ${fmt(base.nominal.m1)}, k ${fmt(base.nominal.k)}) so the fit has something to find, with the paper's coarser encoders. ` +
+        ? `Truth plant: the lab's (${fmtP(plant)}; its stiction and Stribeck curve kept, which the fitted ` +
+          `Coulomb level does not model). The lab's nominal stays as it is until "Use the fitted model as nominal".`
+        : `Truth plant: sea-ident's default for the identification experiment (${fmtP(base.plant)}, ROS3P), ` +
+          `not the lab's${lab ? ` (${fmtP(lab)})` : ''}: ` +
+          `it differs from the controller's nominal model (m1 ${fmt(base.nominal.m1)}, k ${fmt(base.nominal.k)}) ` +
+          `so the fit has something to find, with the paper's coarser encoders. ` +
           `Set any field, or take the lab's plant with the button below.`;
     root.dataset.plant = which;
   };
@@ -331,7 +337,13 @@ export function mountIdent(root, { identDesign, identSimulate, useNominal, labPl
       }),
       el('p', {
         class: 'msg',
-        text: "Set the truth plant; the page designs the identification experiment (a multisine link reference under a gentle DFC loop, 10 s), runs it here, and fits the parameters with 95 % intervals from the torque and the two encoder positions only (docs/identification.md). The intervals cover noise, not the method's small deterministic errors, so with fine encoders (8192/4096) they can miss the truth by a fraction of a percent. The measured FRF leaves the linear model where Coulomb friction matters (the slow components).",
+        text:
+          'Set the truth plant; the page designs the identification experiment (a multisine link reference ' +
+          'under a gentle DFC loop, 10 s), runs it here, and fits the parameters with 95 % intervals from ' +
+          'the torque and the two encoder positions only (docs/identification.md). The intervals cover ' +
+          "noise, not the method's small deterministic errors, so with fine encoders (8192/4096) they can " +
+          'miss the truth by a fraction of a percent. The measured FRF leaves the linear model where ' +
+          'Coulomb friction matters (the slow components).',
       }),
       plantNote,
       form,
@@ -340,7 +352,10 @@ export function mountIdent(root, { identDesign, identSimulate, useNominal, labPl
       el('p', {
         id: 'ident-after',
         class: 'msg',
-        text: 'After Identify: the fitted parameters against the truth, with their 95 % intervals, and the measured FRF against the fitted and the true model (about 10 s of simulated run, a few seconds here).',
+        text:
+          'After Identify: the fitted parameters against the truth, with their 95 % intervals, and the ' +
+          'measured FRF against the fitted and the true model (about 10 s of simulated run, a few seconds ' +
+          'here).',
       }),
       el(
         'div',
@@ -432,13 +447,17 @@ export function mountIdent(root, { identDesign, identSimulate, useNominal, labPl
     canvas.hidden = false;
     root.querySelector('#ident-after').hidden = true;
     drawFrf(canvas, r, out.true_frf);
-    msg.textContent = `fitted from ${r.fit.samples} samples in ${Math.round(ms)} ms (filter ${Math.round(r.fit.filter_cutoff_hz)} Hz, FRF over ${r.frf.periods} periods)`;
+    msg.textContent =
+      `fitted from ${r.fit.samples} samples in ${Math.round(ms)} ms ` +
+      `(filter ${Math.round(r.fit.filter_cutoff_hz)} Hz, FRF over ${r.frf.periods} periods)`;
     root.dataset.state = 'done';
   };
   use.addEventListener('click', () => {
     if (!fitted) return;
     useNominal(fitted);
-    msg.textContent = `the lab restarted from t = 0 with the fitted nominal (m1 ${fmt(fitted.m1)}, m2 ${fmt(fitted.m2)}, k ${fmt(fitted.k)}); its truth plant is unchanged. The run is at the top of the page.`;
+    msg.textContent =
+      `the lab restarted from t = 0 with the fitted nominal (m1 ${fmt(fitted.m1)}, m2 ${fmt(fitted.m2)}, ` +
+      `k ${fmt(fitted.k)}); its truth plant is unchanged. The run is at the top of the page.`;
     root.dataset.used = '1';
   });
   save.addEventListener('click', () => {
@@ -485,7 +504,10 @@ export function mountIdentRig(root, { rig, identDesign, identCsv, scenario }) {
     el('h3', { text: 'Identification' }),
     el('p', {
       class: 'msg',
-      text: 'Runs a multisine link reference under a gentle DFC loop (10 s, link within ±0.5 rad, feed-forward within 40 % of the torque limit), then fits m1, m2, k, b1, b2 and Coulomb friction with 95 % intervals from the recorded torque and encoder positions.',
+      text:
+        'Runs a multisine link reference under a gentle DFC loop (10 s, link within ±0.5 rad, ' +
+        'feed-forward within 40 % of the torque limit), then fits m1, m2, k, b1, b2 and Coulomb friction ' +
+        'with 95 % intervals from the recorded torque and encoder positions.',
     }),
     el('div', { class: 'runbar' }, runBtn, nextBtn, msg),
     table,
@@ -557,6 +579,8 @@ export function mountIdentRig(root, { rig, identDesign, identCsv, scenario }) {
     const name = document.getElementById('rig-exp')?.value || 'fig4';
     const e = JSON.parse(scenario(name));
     rig.command('start_run', { experiment: { ...e, nominal: fitted } });
-    msg.textContent = `started ${name} with the identified nominal (m1 ${fmt(fitted.m1)}, m2 ${fmt(fitted.m2)}, k ${fmt(fitted.k)})`;
+    msg.textContent =
+      `started ${name} with the identified nominal ` +
+      `(m1 ${fmt(fitted.m1)}, m2 ${fmt(fitted.m2)}, k ${fmt(fitted.k)})`;
   });
 }
