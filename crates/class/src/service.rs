@@ -337,7 +337,11 @@ impl Service {
         booking: Option<i64>,
     ) -> bool {
         if let Err(why) = self.pool.bind(rig, &t.user, end_ms) {
+            // A rig that refuses a binding is checked before it is offered again (so a rig in a
+            // bad state is not retried every tick, and a fault quarantines it).
             eprintln!("sea-class: binding {} to {rig} refused: {why}", t.user);
+            st.plans.entry(rig.to_string()).or_default().due = true;
+            Self::set_avail(st, rig, Avail::BusyUntil(now));
             return false;
         }
         let started = self

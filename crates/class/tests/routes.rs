@@ -565,3 +565,27 @@ async fn bodies_are_bounded_and_must_be_json() {
     let resp = lab.app.clone().oneshot(req).await.unwrap();
     assert_eq!(resp.status(), StatusCode::BAD_REQUEST);
 }
+
+#[tokio::test]
+async fn a_rig_that_refuses_a_binding_is_checked_again_and_the_place_kept() {
+    let lab = Lab::new();
+    lab.pool.refuse.lock().unwrap().push("sim-1".into());
+    lab.pool.connect("sim-1");
+    lab.at(0);
+    let sim = Some(json!({"kind": "sim"}));
+    lab.call("POST", "/api/queue", Some("ann"), sim).await;
+    lab.settle().await;
+    assert_eq!(lab.standing("ann").await["position"], 1);
+    lab.at(1);
+    lab.settle().await;
+    let log = lab.pool.log();
+    let refused = log.iter().position(|l| l == "refused sim-1 ann");
+    let after: Vec<&str> = log[refused.expect("refused") + 1..]
+        .iter()
+        .map(String::as_str)
+        .collect();
+    assert_eq!(after[0], "check sim-1", "checked again: {log:?}");
+    lab.pool.refuse.lock().unwrap().clear();
+    lab.settle().await;
+    assert_eq!(lab.standing("ann").await["rig"], "sim-1");
+}

@@ -31,6 +31,8 @@ pub struct Pool {
     pub log: Mutex<Vec<String>>,
     /// Rigs whose spring is this much stiffer (or softer) than nominal in their check runs.
     pub k_scale: Mutex<HashMap<String, f64>>,
+    /// Rigs that refuse every binding.
+    pub refuse: Mutex<Vec<String>>,
 }
 
 pub fn identity(name: &str, kind: &str) -> Value {
@@ -114,6 +116,10 @@ impl RigPool for Pool {
     }
 
     fn bind(&self, rig: &str, user: &str, until_ms: u64) -> Result<(), String> {
+        if self.refuse.lock().unwrap().iter().any(|r| r == rig) {
+            self.push(format!("refused {rig} {user}"));
+            return Err(format!("{rig} refuses"));
+        }
         self.bound.lock().unwrap().insert(rig.into(), user.into());
         self.push(format!("bind {rig} {user} {}", until_ms - T0));
         Ok(())
