@@ -12,7 +12,7 @@ use sea_core::plant::PlantConfig;
 use sea_ident::design::design;
 use sea_ident::health::{
     assess, check_design, check_experiment, check_period_s, check_periods, fit_check, simulate,
-    Fit, Limits, RigShape, CHECK_PERIOD_S,
+    Fit, Limits, RigShape,
 };
 use std::fmt::Write as _;
 
