@@ -4,7 +4,7 @@
 // be produced on demand; the real server is tested in rig.test.js. Every wait is for a condition.
 import { test, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { staticLab, watchProblems, until } from './browser.js';
+import { staticLab, watchProblems, until, isPoolProbe } from './browser.js';
 
 const T = 60000; // bound for every wait (a busy 2-core machine)
 const { url, browser } = await staticLab();
@@ -17,7 +17,9 @@ async function open(hash = '', { viewport = { width: 1400, height: 1000 }, rig =
   const page = await ctx.newPage();
   // serviceWorkers: 'block' above
   const blockedSw = (m) => /Service Worker registration blocked by Playwright/.test(m.text());
-  watchProblems(page, problems, { ignore: blockedSw });
+  // The mock rig is a one-rig server without the pool: the Rig tab's GET /api/rigs is a 404 there
+  // (the page then says it serves one rig).
+  watchProblems(page, problems, { ignore: blockedSw, expected: isPoolProbe });
   if (rig) await rig.attach(page);
   await page.goto(url + hash);
   await page.waitForSelector('body[data-ready="1"]', { timeout: T });
