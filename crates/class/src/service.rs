@@ -472,7 +472,12 @@ async fn ticker(svc: Weak<Service>, period: Duration) {
     loop {
         every.tick().await;
         let Some(svc) = svc.upgrade() else { break };
-        svc.tick();
+        // A panic in one tick (a pool method's, say) must not stop the ticking: the next tick
+        // re-derives everything from the pool and the store.
+        let ticked = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| svc.tick()));
+        if ticked.is_err() {
+            eprintln!("sea-class: a tick panicked; the next one goes on");
+        }
     }
 }
 

@@ -10,7 +10,9 @@ use serde_json::json;
 use tower::ServiceExt;
 
 mod common;
-use common::{Lab, T0};
+use common::{Lab, Pool, T0};
+use sea_class::store::Store;
+use sea_class::{ClassConfig, Service};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn five_hundred_users_joining_at_once_get_500_distinct_consecutive_places() {
@@ -588,4 +590,79 @@ async fn a_rig_that_refuses_a_binding_is_checked_again_and_the_place_kept() {
     lab.pool.refuse.lock().unwrap().clear();
     lab.settle().await;
     assert_eq!(lab.standing("ann").await["rig"], "sim-1");
+}
+
+#[tokio::test]
+async fn the_queue_survives_a_restart_and_a_session_cut_by_it_ends_as_rig_offline() {
+    let dir = std::env::temp_dir().join(format!("sea-class-routes-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("lab.sqlite");
+    let _ = std::fs::remove_file(&file);
+    let url = format!("sqlite://{}", file.display());
+    let pool = std::sync::Arc::new(Pool::default());
+    pool.connect("sim-1");
+    let lab = Lab::on(Store::open(&url).unwrap(), Arc::clone(&pool), T0);
+    lab.at(0);
+    let sim = Some(json!({"kind": "sim"}));
+    for u in ["ann", "bob", "cy"] {
+        lab.call("POST", "/api/queue", Some(u), sim.clone()).await;
+    }
+    lab.settle().await;
+    assert_eq!(lab.standing("ann").await["state"], "bound");
+    drop(lab);
+    // The process restarts 30 s later: a new service on the same file.
+    let lab = Lab::on(Store::open(&url).unwrap(), pool, T0 + 30_000);
+    for (u, p) in [("bob", 1), ("cy", 2)] {
+        assert_eq!(lab.standing(u).await["position"], p, "{u}");
+    }
+    assert_eq!(lab.standing("ann").await["state"], "none");
+    let uri = format!("/api/admin/usage?from_ms={T0}&to_ms={}", T0 + 60_000);
+    let (_, v) = lab.call("GET", &uri, Some("admin"), None).await;
+    assert_eq!(
+        (v[0]["user"].as_str(), v[0]["ended"].as_str()),
+        (Some("ann"), Some("rig_offline"))
+    );
+    assert_eq!(v[0]["end_ms"], T0 + 30_000);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `Service::start` ticks by itself on the wall clock, and a tick that panics does not stop it
+/// (bounded by count: at most 60 s).
+#[tokio::test]
+async fn the_started_service_ticks_by_itself_past_a_panic() {
+    use std::sync::atomic::Ordering::SeqCst;
+    let pool = Arc::new(Pool::default());
+    pool.connect("sim-1");
+    pool.panics.store(2, SeqCst);
+    let svc = Service::start(
+        Store::open_in_memory().unwrap(),
+        pool.clone(),
+        ClassConfig::default(),
+    );
+    // The first tick panics; only a ticker that went on reaches the second.
+    for _ in 0..600 {
+        if pool.panics.load(SeqCst) == 0 {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+    assert_eq!(pool.panics.load(SeqCst), 0, "the ticker stopped at a panic");
+    let app = sea_class::http::router(svc, Arc::new(common::auth));
+    let req = Request::builder()
+        .method("POST")
+        .uri("/api/queue")
+        .header("authorization", "Bearer ann")
+        .body(Body::from(r#"{"kind":"sim"}"#))
+        .unwrap();
+    assert_eq!(
+        app.clone().oneshot(req).await.unwrap().status(),
+        StatusCode::OK
+    );
+    for _ in 0..600 {
+        if pool.log().iter().any(|l| l.starts_with("bind sim-1 ann")) {
+            return;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+    panic!("never bound: {:?}", pool.log());
 }

@@ -20,7 +20,7 @@ use sea_class::{ClassConfig, Service};
 use serde_json::{json, Value};
 use tower::ServiceExt;
 
-/// Start of the test's time: 2026-12-22T00:00:00Z, ms.
+/// Start of the test's time: 2026-12-29T00:00:00Z (a UTC midnight), ms.
 pub const T0: u64 = 1_798_502_400_000;
 
 /// A pool of rigs held in memory, with a log of what the service asked of it.
@@ -33,6 +33,8 @@ pub struct Pool {
     pub k_scale: Mutex<HashMap<String, f64>>,
     /// Rigs that refuse every binding.
     pub refuse: Mutex<Vec<String>>,
+    /// The next this many calls of `rigs` panic.
+    pub panics: std::sync::atomic::AtomicU32,
 }
 
 pub fn identity(name: &str, kind: &str) -> Value {
@@ -112,6 +114,11 @@ fn simulated(e: &sea_core::Experiment, k_scale: f64) -> CheckRun {
 
 impl RigPool for Pool {
     fn rigs(&self) -> Vec<PoolRig> {
+        let left = self.panics.load(Ordering::SeqCst);
+        if left > 0 {
+            self.panics.store(left - 1, Ordering::SeqCst);
+            panic!("the pool's rigs() panics ({left} left)");
+        }
         self.rigs.lock().unwrap().clone()
     }
 
@@ -121,7 +128,7 @@ impl RigPool for Pool {
             return Err(format!("{rig} refuses"));
         }
         self.bound.lock().unwrap().insert(rig.into(), user.into());
-        self.push(format!("bind {rig} {user} {}", until_ms - T0));
+        self.push(format!("bind {rig} {user} {}", until_ms.saturating_sub(T0)));
         Ok(())
     }
 
@@ -189,14 +196,18 @@ pub struct Lab {
 }
 
 impl Lab {
+    /// A lab on a fresh in-memory store.
     pub fn new() -> Lab {
-        let pool = Arc::new(Pool::default());
-        let now = Arc::new(AtomicU64::new(T0));
+        Lab::on(Store::open_in_memory().expect("store"), Arc::default(), T0)
+    }
+
+    /// A lab on `store` and `pool`, its clock at `now_ms`.
+    pub fn on(store: Store, pool: Arc<Pool>, now_ms: u64) -> Lab {
+        let now = Arc::new(AtomicU64::new(now_ms));
         let clock = {
             let now = Arc::clone(&now);
             Arc::new(move || now.load(Ordering::SeqCst))
         };
-        let store = Store::open_in_memory().expect("store");
         let svc = Service::new(store, pool.clone(), ClassConfig::default(), clock);
         let app = router(Arc::clone(&svc), Arc::new(auth));
         Lab {
