@@ -158,7 +158,7 @@ describe('replay against sea-server and the sim gateway', () => {
   after(async () => {
     await lab?.close();
   });
-  test('a recorded run replays beside its prediction; the poles change the prediction only; seek, play, links', async () => {
+  test('a run replays beside its prediction; poles change the prediction only; seek, play, links', async () => {
     const page = await lab.open('#tab=rig');
     const ok = await lab.operate(page, 'replay-e2e');
     await page.selectOption('#rig-exp', 'fig4');

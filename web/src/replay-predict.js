@@ -48,7 +48,8 @@ export function withSettings(experiment, settings, { validate, stability }) {
   if (!a.stable)
     throw new SettingError(
       'form',
-      `the sampled loop is unstable with these settings (spectral radius ${a.spectral_radius.toFixed(5)}): not predicted`,
+      `the sampled loop is unstable with these settings (spectral radius ${a.spectral_radius.toFixed(5)}): ` +
+        'not predicted',
     );
   return checked;
 }

@@ -234,7 +234,8 @@ class ReplayView {
       this.seek.max = String(this.span);
       this.seek.step = String(Math.max(this.ts, this.span / 200));
       this.say(
-        `${rec.rows} samples, ${fmtNum(this.span)} s at Ts = ${fmtNum(this.ts)} s (${meta.experiment}, ${meta.end_reason || 'not ended'})`,
+        `${rec.rows} samples, ${fmtNum(this.span)} s at Ts = ${fmtNum(this.ts * 1e3)} ms ` +
+          `(${meta.experiment}, ${meta.end_reason || 'not ended'})`,
       );
       this.fillForm(settingsOf(this.exp));
       this.makePlots();
@@ -295,7 +296,8 @@ class ReplayView {
     this.pred = pred;
     const c = e.controller;
     this.predMsg.textContent =
-      `prediction: wasm simulation of ${e.name} (${c.law.toUpperCase()}, poles ${settingsOf(e).poles}, g = ${fmtNum(c.dob_bandwidth_rad_s)} rad/s)` +
+      `prediction: wasm simulation of ${e.name} (${c.law.toUpperCase()}, poles ${settingsOf(e).poles}, ` +
+      `g = ${fmtNum(c.dob_bandwidth_rad_s)} rad/s)` +
       (pred.diverged ? ', diverged' : '');
     this.predMsg.dataset.state = 'done';
     this.predMsg.dataset.version = String(seq);
@@ -402,7 +404,10 @@ class ReplayView {
     });
     const name = this.mode === 'force' ? 'tau_s' : 'q2';
     const unit = this.mode === 'force' ? 'N m' : 'rad';
-    this.now.textContent = `at t = ${fmtNum(this.rec.cols.t[i])} s: ${name} recorded ${fmtNum(rv)} ${unit}, predicted ${fmtNum(pv)} ${unit}; u recorded ${fmtNum(this.rec.cols.u[i])} N m, predicted ${fmtNum(pu)} N m`;
+    this.now.textContent =
+      `at t = ${fmtNum(this.rec.cols.t[i])} s: ${name} recorded ${fmtNum(rv)} ${unit}, ` +
+      `predicted ${fmtNum(pv)} ${unit}; ` +
+      `u recorded ${fmtNum(this.rec.cols.u[i])} N m, predicted ${fmtNum(pu)} N m`;
   }
 
   seekTo(t) {
