@@ -9,6 +9,7 @@
 //! const f = JSON.parse(identCsv(csvText, e));               // report of a recorded run
 //! ```
 
+use crate::error::InputError;
 use sea_core::plant::PlantConfig;
 use sea_ident::design::{design, DesignSpec};
 use sea_ident::report::{identify, Report};
@@ -33,8 +34,8 @@ struct ExperimentIn {
 /// Designs the identification experiment (JSON in: optional `plant`, `nominal`, `periods`,
 /// `seed`); returns the experiment file's JSON. (The identification experiment, not the
 /// controller design of [`crate::design`].)
-pub fn experiment_json(json: &str) -> Result<String, String> {
-    let d: ExperimentIn = serde_json::from_str(json).map_err(|e| e.to_string())?;
+pub fn experiment_json(json: &str) -> Result<String, InputError> {
+    let d: ExperimentIn = serde_json::from_str(json).map_err(InputError::whole)?;
     let mut s = DesignSpec::default();
     if let Some(p) = d.plant {
         s.plant = p;
@@ -48,7 +49,7 @@ pub fn experiment_json(json: &str) -> Result<String, String> {
     if let Some(seed) = d.seed {
         s.phase_seed = seed;
     }
-    let e = design(&s).map_err(|e| e.to_string())?;
+    let e = design(&s).map_err(InputError::whole)?;
     Ok(sea_experiment::to_json(&e.experiment))
 }
 
@@ -73,26 +74,25 @@ struct Simulated {
 }
 
 /// Runs the identification experiment `json` on its truth plant and fits it.
-pub fn simulate_json(json: &str) -> Result<String, String> {
-    let e = sea_experiment::from_json(json).map_err(|e| e.to_string())?;
+pub fn simulate_json(json: &str) -> Result<String, InputError> {
+    let e = sea_experiment::from_json(json)?;
     let mut run = RunData {
         ts_s: e.controller.ts_s,
         ..RunData::default()
     };
-    let m = sea_core::sim::run(&e, |s| run.push(s.u, s.q1_meas, s.q2_meas))
-        .map_err(|e| e.to_string())?;
+    let m = sea_core::sim::run(&e, |s| run.push(s.u, s.q1_meas, s.q2_meas))?;
     if !m.stable {
-        return Err(
-            "the identification run diverged (lower the link range or check the plant)".into(),
-        );
+        return Err(InputError::whole(
+            "the identification run diverged (lower the link range or check the plant)",
+        ));
     }
-    let (fit, frf) = identify(&run, Some(&e)).map_err(|e| e.to_string())?;
-    let report = Report::new(&fit, frf.as_ref(), run.ts_s).map_err(|e| e.to_string())?;
+    let (fit, frf) = identify(&run, Some(&e)).map_err(InputError::whole)?;
+    let report = Report::new(&fit, frf.as_ref(), run.ts_s).map_err(InputError::whole)?;
     let p = &e.plant;
     let mut true_frf = Vec::new();
     for pt in report.frf.iter().flat_map(|r| &r.points) {
         let (a, b) = sea_ident::frf::model(&p.params, run.ts_s, pt.measured.f_hz)
-            .map_err(|e| e.to_string())?;
+            .map_err(InputError::whole)?;
         true_frf.push([pt.measured.f_hz, a[0], a[1], b[0], b[1]]);
     }
     let out = Simulated {
@@ -108,41 +108,41 @@ pub fn simulate_json(json: &str) -> Result<String, String> {
         report,
         true_frf,
     };
-    serde_json::to_string(&out).map_err(|e| e.to_string())
+    serde_json::to_string(&out).map_err(InputError::whole)
 }
 
 /// Fits a recorded run (CSV text) of the experiment `experiment_json` (empty: no experiment).
-pub fn csv_json(csv: &str, experiment_json: &str) -> Result<String, String> {
-    let run = sea_ident::csv::parse(csv).map_err(|e| e.to_string())?;
+pub fn csv_json(csv: &str, experiment_json: &str) -> Result<String, InputError> {
+    let run = sea_ident::csv::parse(csv).map_err(|e| InputError::at("csv", e))?;
     let e = if experiment_json.trim().is_empty() {
         None
     } else {
-        Some(sea_experiment::from_json(experiment_json).map_err(|e| e.to_string())?)
+        Some(sea_experiment::from_json(experiment_json)?)
     };
-    let (fit, frf) = identify(&run, e.as_ref()).map_err(|e| e.to_string())?;
-    let report = Report::new(&fit, frf.as_ref(), run.ts_s).map_err(|e| e.to_string())?;
-    serde_json::to_string(&report).map_err(|e| e.to_string())
+    let (fit, frf) = identify(&run, e.as_ref()).map_err(InputError::whole)?;
+    let report = Report::new(&fit, frf.as_ref(), run.ts_s).map_err(InputError::whole)?;
+    serde_json::to_string(&report).map_err(InputError::whole)
 }
 
 /// `identDesign(json)`: the identification experiment, see [`experiment_json`].
 #[wasm_bindgen(js_name = identDesign)]
-pub fn ident_design(json: &str) -> Result<String, JsError> {
+pub fn ident_design(json: &str) -> Result<String, InputError> {
     crate::install_panic_hook();
-    experiment_json(json).map_err(|e| JsError::new(&e))
+    experiment_json(json)
 }
 
 /// `identSimulate(experimentJson)`: see [`simulate_json`].
 #[wasm_bindgen(js_name = identSimulate)]
-pub fn ident_simulate(json: &str) -> Result<String, JsError> {
+pub fn ident_simulate(json: &str) -> Result<String, InputError> {
     crate::install_panic_hook();
-    simulate_json(json).map_err(|e| JsError::new(&e))
+    simulate_json(json)
 }
 
 /// `identCsv(csvText, experimentJson)`: see [`csv_json`].
 #[wasm_bindgen(js_name = identCsv)]
-pub fn ident_csv(csv: &str, experiment_json: &str) -> Result<String, JsError> {
+pub fn ident_csv(csv: &str, experiment_json: &str) -> Result<String, InputError> {
     crate::install_panic_hook();
-    csv_json(csv, experiment_json).map_err(|e| JsError::new(&e))
+    csv_json(csv, experiment_json)
 }
 
 #[cfg(test)]
@@ -168,7 +168,9 @@ mod tests {
         );
         assert!(experiment_json(r#"{"bogus": 1}"#).is_err());
         assert!(simulate_json("{}").is_err());
-        assert!(csv_json("t,u\n", "").is_err());
+        assert_eq!(csv_json("t,u\n", "").unwrap_err().field, "csv");
+        let bad_e = e.replace("\"duration_s\": ", "\"duration_s\": -");
+        assert_eq!(simulate_json(&bad_e).unwrap_err().field, "duration_s");
     }
 
     fn plant_json(p: &PlantConfig) -> serde_json::Value {
