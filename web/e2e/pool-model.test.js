@@ -4,6 +4,7 @@
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import {
+  adminProbe,
   announcement,
   clockSkew,
   bookingRequest,
@@ -17,7 +18,6 @@ import {
   kinds,
   local,
   localInput,
-  mayBeAdmin,
   poolMode,
   queueView,
   rigFromHash,
@@ -335,9 +335,10 @@ test('rigFromHash and the token claims', () => {
   assert.deepEqual(tokenClaims(`sea1.${b64}.c2ln`), claims);
   assert.equal(tokenClaims('static-token'), null);
   assert.equal(tokenClaims('sea1.!!.x'), null);
-  assert.equal(mayBeAdmin(`sea1.${b64}.c2ln`), true);
+  assert.equal(adminProbe(`sea1.${b64}.c2ln`), 'auto');
   const plain = Buffer.from(JSON.stringify({ ...claims, scope: undefined })).toString('base64url');
-  assert.equal(mayBeAdmin(`sea1.${plain}.c2ln`), false);
-  assert.equal(mayBeAdmin('0123abcd'), true, 'a static token may be the admin token: the page asks');
-  assert.equal(mayBeAdmin(null), false);
+  assert.equal(adminProbe(`sea1.${plain}.c2ln`), 'no');
+  assert.equal(adminProbe('0123abcd'), 'ask', "a static token may be the admin token: asked on the user's word");
+  assert.equal(adminProbe('sea1.broken'), 'no');
+  assert.equal(adminProbe(null), 'no');
 });

@@ -246,6 +246,9 @@ test('Pool: an admin edits a group, suspends and resumes a rig, and sees the usa
   admin = await pool.open('#tab=rig');
   await admin.waitForSelector('#pool[data-mode="pool"]', { timeout: 30000 });
   await admin.fill('#rig-token', pool.adminToken);
+  // a static token may be the admin's or the operator's: the admin part opens on the user's word
+  await admin.waitForSelector('#pool-admin-open', { state: 'visible', timeout: 30000 });
+  await admin.click('#pool-admin-open');
   await admin.waitForSelector('#pool[data-admin="1"]', { timeout: 30000 });
   assert.ok(await alice.isHidden('#pool-admin'), 'no admin part for a user');
   await admin.waitForSelector('#pool-groups', { timeout: 10000 });

@@ -100,8 +100,9 @@ export async function startLab(gatewayArgs = []) {
   const m = await waitOutput(srv, /listening on (http:\/\/127\.0\.0\.1:\d+)\//, 15000);
   const url = `${m[1]}/`;
   // A server without the pool's routes answers the page's GET /api/rigs with 404 (the Rig tab then
-  // works as for one rig): expected there, and only there.
+  // works as for one rig), one without the class routes GET /api/queue: expected there, and only there.
   const poolLess = (await fetch(`${url}api/rigs`)).status === 404;
+  const queueLess = (await fetch(`${url}api/queue`)).status === 404;
   start(
     GATEWAY,
     [
@@ -132,7 +133,11 @@ export async function startLab(gatewayArgs = []) {
           ),
         ),
       );
-      watchProblems(page, problems, { http: true, probe: false, expected: (u) => poolLess && isPoolProbe(u) });
+      watchProblems(page, problems, {
+        http: true,
+        probe: false,
+        expected: (u) => (poolLess && isPoolProbe(u)) || (queueLess && /\/api\/queue$/.test(u)),
+      });
       await page.goto(url + hash);
       await page.waitForSelector('body[data-ready="1"]', { timeout: 60000 });
       return page;

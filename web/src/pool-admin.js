@@ -1,5 +1,7 @@
-// The Pool panel's admin part, shown to an admin caller only (the token's scope; the page asks
-// GET /api/admin/groups with the token and shows this part when the server answers): the user
+// The Pool panel's admin part, shown to an admin caller only (the token's scope: a signed token
+// with scope admin opens it at once; a static token, which may be the admin's or the operator's,
+// on the user's word, the "Admin…" button; either way the page asks GET /api/admin/groups and
+// shows this part when the server answers): the user
 // groups and their policy (create, edit), suspend / resume / check now / make the latest check
 // the reference per rig (buttons in the rig table), and the usage table. The server checks the
 // scope on every call; hiding this part from others is only tidiness.
@@ -23,6 +25,10 @@ export class Admin {
     this.results = new Map(); // rig id -> the last action's result
     this.groups = [];
     this.build();
+    // A static token may be the admin's: the admin part opens on the user's word (pool-model adminProbe).
+    this.openBtn = button('pool-admin-open', 'Admin…', () => this.open(this.token));
+    this.openMsg = el('span', { id: 'pool-admin-open-msg', class: 'msg', role: 'status' });
+    this.opener = el('p', { class: 'pool-row', hidden: true }, this.openBtn, this.openMsg);
   }
 
   build() {
@@ -81,14 +87,26 @@ export class Admin {
   async tokenChanged(token) {
     if (token === this.token) return;
     this.token = token;
+    const probe = M.adminProbe(token);
+    this.opener.hidden = probe !== 'ask';
+    this.openMsg.textContent = '';
+    if (probe === 'auto') await this.open(token);
+    else this.show(false);
+  }
+
+  /** Asks the admin routes with `token`; shows the admin part if the server answers. */
+  async open(token) {
+    const r = await api('api/admin/groups', { token });
+    if (token !== this.token) return;
+    if (r.ok) this.showGroups(r.body);
+    else this.openMsg.textContent = `not an admin’s token (${M.errorText(r.status, r.body)})`;
+    this.opener.hidden = r.ok || M.adminProbe(token) !== 'ask';
+    this.show(r.ok);
+  }
+
+  show(admin) {
     const was = this.isAdmin;
-    this.isAdmin = false;
-    if (M.mayBeAdmin(token)) {
-      const r = await api('api/admin/groups', { token });
-      if (token !== this.token) return;
-      this.isAdmin = r.ok;
-      if (r.ok) this.showGroups(r.body);
-    }
+    this.isAdmin = admin;
     this.root.hidden = !this.isAdmin;
     this.pool.root.dataset.admin = this.isAdmin ? '1' : '0';
     if (this.isAdmin) this.usage();

@@ -421,9 +421,15 @@ export function tokenClaims(token) {
   }
 }
 
-/** Whether to ask the admin routes with `token`: a signed token says its scope; a static one may be the admin token. */
-export function mayBeAdmin(token) {
-  if (!token) return false;
+/**
+ * Whether to ask the admin routes with `token`: 'auto' (a signed token whose scope is admin),
+ * 'ask' (a static token: it may be the admin token or the operator's, so the page asks only on
+ * the user's word: a refusal is not logged for every operator), 'no' (none, or a signed token
+ * without the scope).
+ */
+export function adminProbe(token) {
+  if (!token) return 'no';
   const c = tokenClaims(token);
-  return c ? c.scope === 'admin' : !token.startsWith('sea1.');
+  if (c) return c.scope === 'admin' ? 'auto' : 'no';
+  return token.startsWith('sea1.') ? 'no' : 'ask';
 }

@@ -34,6 +34,7 @@ export class Pool {
     this.build();
     this.bookings = new Bookings(this.bookBox, this);
     this.admin = new Admin(this.adminBox, this);
+    this.body.append(this.admin.opener);
     this.clock = setInterval(() => this.renderBanner(), 1000);
   }
 
