@@ -9,6 +9,8 @@
 #                                       # page -> server -> gateway -> serial -> device
 #   RIG=qemu scripts/run-lab.sh         # the firmware in QEMU (scripts/qemu-rig.sh, docs/device.md):
 #                                       # page -> server -> gateway -> serial:PTY -> UART -> firmware
+#   RIGS=3 scripts/run-lab.sh           # a pool of three simulated rigs, sim-1 .. sim-3, on one
+#                                       # server (docs/server.md, "The pool"); RIG=sim only
 #
 # Ctrl-C stops them all. Runs are recorded under runs/ (gitignored). See docs/server.md.
 set -euo pipefail
@@ -18,6 +20,13 @@ PORT="${PORT:-8080}"
 EXPERIMENT="${EXPERIMENT:-fig4}"
 PROFILE="${PROFILE:-release}"
 RIG="${RIG:-sim}"
+RIGS="${RIGS:-1}"
+if ! [[ "$RIGS" =~ ^[1-9][0-9]?$ ]]; then
+  echo "RIGS=1..99, got $RIGS" >&2; exit 2
+fi
+if [[ "$RIGS" != 1 && "$RIG" != sim ]]; then
+  echo "RIGS=$RIGS needs RIG=sim (one serial rig per server here)" >&2; exit 2
+fi
 case "$RIG" in
   sim) RIG_ARGS=(--sim) ;;
   emulated) RIG_ARGS=(--rig emulated --lockstep) ;;
@@ -92,16 +101,26 @@ if [[ "$RIG" == qemu ]]; then
   RIG_ARGS=(--rig "serial:$PTY,timeout_ms=1000" --lockstep)
 fi
 
-"$BIN/sea-gateway" "${RIG_ARGS[@]}" --experiment "$EXPERIMENT" --server "ws://127.0.0.1:$PORT/ws/gateway" &
-pids+=($!)
+if [[ "$RIGS" == 1 ]]; then
+  "$BIN/sea-gateway" "${RIG_ARGS[@]}" --experiment "$EXPERIMENT" --server "ws://127.0.0.1:$PORT/ws/gateway" &
+  pids+=($!)
+  RIG_LIST="one rig"
+else
+  for i in $(seq 1 "$RIGS"); do
+    "$BIN/sea-gateway" "${RIG_ARGS[@]}" --name "sim-$i" --experiment "$EXPERIMENT" \
+      --server "ws://127.0.0.1:$PORT/ws/gateway" &
+    pids+=($!)
+  done
+  RIG_LIST="$RIGS rigs: sim-1 .. sim-$RIGS (GET /api/rigs; the page: ?rig=sim-N)"
+fi
 
 cat <<MSG
 
   sea-lab is running
     page:            http://127.0.0.1:$PORT/
     operator token:  $SEA_OPERATOR_TOKEN
-    gateway:         sea-gateway ${RIG_ARGS[*]} --experiment $EXPERIMENT (pid ${pids[-1]})
-    REST:            http://127.0.0.1:$PORT/api/status  /api/runs
+    gateway:         sea-gateway ${RIG_ARGS[*]} --experiment $EXPERIMENT ($RIG_LIST)
+    REST:            http://127.0.0.1:$PORT/api/rigs  /api/status?rig=ID  /api/runs?rig=ID
   Ctrl-C stops them all.
 
 MSG

@@ -40,6 +40,10 @@ pub enum ErrorCode {
     Lagged,
     /// Server bug.
     Internal,
+    /// The rig (or other thing) a request names does not exist.
+    NotFound,
+    /// A request the server cannot use as it is (e.g. a rig name that is no safe id).
+    BadRequest,
 }
 
 /// A protocol-level failure: what to reply.

@@ -1,7 +1,9 @@
 //! The audit log (`<runs>/audit.log`, one JSON `LogEntry` per line) within a size budget: when
 //! the current file would pass half the budget it becomes `audit.log.1` (replacing the previous
 //! one) and a new file is started, so the two together never take more than the budget. A line is
-//! cut to [`MAX_LINE`] bytes. Written by the recorder thread only.
+//! cut to [`MAX_LINE`] bytes. One log for the whole server (every rig, with its id first, and the server's
+//! own lines), written by its own thread ([`spawn`]): what the rigs' loops and the request handlers
+//! send never waits on the disk.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -65,8 +67,72 @@ impl AuditLog {
     }
 }
 
+/// The sending end of the audit log's thread ([`spawn`]); cheap to clone, never blocks.
+#[derive(Debug, Clone)]
+pub struct Sink(std::sync::mpsc::Sender<String>);
+
+impl Sink {
+    /// Queues one line (a JSON object) for the log.
+    pub fn line(&self, line: String) {
+        let _ = self.0.send(line);
+    }
+
+    /// Queues `line` (a JSON object) with the rig it concerns as its first field, `"rig": id`.
+    pub fn rig_line(&self, rig: Option<&str>, line: &str) {
+        match (rig, line.strip_prefix('{')) {
+            (Some(id), Some(rest)) => {
+                let id = serde_json::to_string(id).unwrap_or_default();
+                let sep = if rest.trim_start().starts_with('}') {
+                    ""
+                } else {
+                    ","
+                };
+                self.line(format!("{{\"rig\":{id}{sep}{rest}"));
+            }
+            _ => self.line(line.to_string()),
+        }
+    }
+}
+
+/// Starts the thread that appends to the audit log in `dir` within `budget` bytes; it ends when
+/// the last [`Sink`] is dropped. Write errors go to `log`.
+pub fn spawn(dir: PathBuf, budget: u64, log: crate::logging::Log) -> Sink {
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    let mut audit = AuditLog::new(dir, budget);
+    let writer_log = log.clone();
+    let spawned = std::thread::Builder::new()
+        .name("sea-audit".into())
+        .spawn(move || {
+            while let Ok(line) = rx.recv() {
+                if let Err(e) = audit.append(&line) {
+                    writer_log.line(format!("audit log: {e}"));
+                }
+            }
+        });
+    if let Err(e) = spawned {
+        log.line(format!("no audit log thread: {e}"));
+    }
+    Sink(tx)
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_rig_line_names_its_rig_first() {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let sink = super::Sink(tx);
+        sink.rig_line(Some("sim-1"), r#"{"who":"a","cmd":"b"}"#);
+        sink.rig_line(None, r#"{"who":"a"}"#);
+        sink.rig_line(Some("x"), "{}");
+        let v: serde_json::Value = serde_json::from_str(&rx.recv().unwrap()).unwrap();
+        assert_eq!(
+            (v["rig"].as_str(), v["cmd"].as_str()),
+            (Some("sim-1"), Some("b"))
+        );
+        assert_eq!(rx.recv().unwrap(), r#"{"who":"a"}"#);
+        assert_eq!(rx.recv().unwrap(), r#"{"rig":"x"}"#);
+    }
+
     use super::*;
 
     #[test]

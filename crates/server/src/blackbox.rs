@@ -7,7 +7,7 @@
 //! `GET /api/runs/<id>.blackbox.csv` serves it.
 
 use crate::flow::RunMeta;
-use crate::state::AppState;
+use crate::pool::RigSlot;
 use sea_protocol::gateway::{BlackBox, BlackBoxRow};
 use std::path::Path;
 
@@ -117,9 +117,9 @@ pub fn attach(dir: &Path, b: &Complete, now_ms: u64) -> std::io::Result<Option<S
 }
 
 /// Attaches `whole` on a blocking thread ([`attach`]) and logs what became of it.
-pub fn spawn_attach(state: &AppState, whole: Complete) {
-    let dir = state.cfg.runs_dir.clone();
-    let log = state.with_rig(|c| c.logger().clone());
+pub fn spawn_attach(slot: &RigSlot, whole: Complete) {
+    let dir = slot.cfg().runs_dir.clone();
+    let log = slot.log();
     tokio::task::spawn_blocking(move || {
         let what = format!(
             "black box of {} samples ({} at device tick {})",

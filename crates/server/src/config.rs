@@ -18,6 +18,9 @@ pub struct Config {
     /// If set (the default: generated), the gateway must present it. `None` takes any gateway
     /// (tests of the protocol only; `sea-server` always has one).
     pub gateway_token: Option<String>,
+    /// Per-rig gateway tokens, rig id -> token: a rig named here must present its own token
+    /// (the pool's `gateway_token` is refused for it).
+    pub rig_tokens: std::collections::BTreeMap<String, String>,
     /// Where runs are recorded (`<id>.csv` + `<id>.json`) and the audit log is appended.
     pub runs_dir: PathBuf,
     /// The built page.
@@ -93,6 +96,17 @@ pub struct Config {
     pub gateway_silence: Duration,
 }
 
+impl Config {
+    /// The token the gateway of rig `id` must present: its own ([`Config::rig_tokens`]), else
+    /// the pool's ([`Config::gateway_token`]); `None`: any gateway may connect.
+    pub fn gateway_token_for(&self, id: &str) -> Option<&str> {
+        self.rig_tokens
+            .get(id)
+            .or(self.gateway_token.as_ref())
+            .map(String::as_str)
+    }
+}
+
 /// A built-in experiment, without `sea_experiment::builtin`'s panic on a broken scenario file.
 pub fn builtin(name: &str) -> Result<sea_core::Experiment, ProtoError> {
     sea_experiment::load_builtin(name).map_err(|e| {
@@ -121,6 +135,7 @@ impl Config {
             operator_token: generate_token(),
             viewer_token: None,
             gateway_token: Some(generate_token()),
+            rig_tokens: Default::default(),
             runs_dir: PathBuf::from("runs"),
             web_dir: PathBuf::from("web/dist"),
             runs_budget_bytes: 10 << 30,

@@ -1,5 +1,6 @@
 //! REST endpoints and the static page.
 
+use crate::pool::RigSlot;
 use crate::run_files::{list, valid_id};
 use crate::state::AppState;
 use axum::extract::{Path, Request, State};
@@ -67,20 +68,79 @@ pub async fn health() -> Json<serde_json::Value> {
     }))
 }
 
-/// `GET /api/status`: the same object as the `status` message.
-pub async fn status(State(s): State<Arc<AppState>>) -> Json<sea_protocol::ui::Status> {
-    Json(s.rig().status())
+/// The `rig` query parameter of a request (`?rig=ID`), if it has exactly one.
+pub fn rig_of(uri: &axum::http::Uri) -> Option<String> {
+    #[derive(serde::Deserialize)]
+    struct RigQuery {
+        rig: Option<String>,
+    }
+    axum::extract::Query::<RigQuery>::try_from_uri(uri)
+        .ok()?
+        .0
+        .rig
 }
 
-/// `GET /api/runs`: recorded runs, newest first (with `blackbox`: the file of a device's fault
+/// The rig a REST request names ([`crate::pool::Pool::resolve`]): 404 for an unknown one.
+fn slot_of(s: &AppState, uri: &axum::http::Uri) -> Result<Arc<RigSlot>, AppError> {
+    s.pool
+        .resolve(rig_of(uri).as_deref())
+        .map_err(|e| AppError::NotFound(e.message))
+}
+
+/// `GET /api/status?rig=ID`: the same object as the `status` message.
+pub async fn status(
+    State(s): State<Arc<AppState>>,
+    uri: axum::http::Uri,
+) -> Result<Json<sea_protocol::ui::Status>, AppError> {
+    Ok(Json(slot_of(&s, &uri)?.status()))
+}
+
+/// `GET /api/rigs`: every rig of the pool, in id order, with its state (`offline` without a
+/// gateway, `in_session` while someone holds its operator lock or a run is in progress, else
+/// `unknown`: no health check has judged it).
+pub async fn rigs(State(s): State<Arc<AppState>>) -> Json<Vec<serde_json::Value>> {
+    let list = s
+        .pool
+        .summaries()
+        .into_iter()
+        .map(|r| {
+            let state = if !r.connected {
+                "offline"
+            } else if r.holder.is_some() || r.running {
+                "in_session"
+            } else {
+                "unknown"
+            };
+            serde_json::json!({
+                "id": r.id,
+                "kind": r.kind,
+                "state": state,
+                "identity": r.identity,
+                "holder": r.holder,
+                "session": null,
+                "health": null,
+            })
+        })
+        .collect();
+    Json(list)
+}
+
+/// `GET /api/runs?rig=ID`: the rig's recorded runs, newest first (with `blackbox`: the file of a device's fault
 /// black box, if the run has one); the disk budget and what the runs use in the
 /// headers `X-Sea-Runs-Budget-Bytes` and `X-Sea-Runs-Used-Bytes` (older runs are deleted to stay
 /// under the budget, see `retention.rs`).
-pub async fn runs(State(s): State<Arc<AppState>>) -> Result<Response, AppError> {
-    let dir = s.cfg.runs_dir.clone();
-    let (runs, used) = tokio::task::spawn_blocking(move || {
-        let runs = crate::blackbox::runs_json(&dir, list(&dir));
-        (runs, crate::retention::used_bytes(&dir))
+pub async fn runs(
+    State(s): State<Arc<AppState>>,
+    uri: axum::http::Uri,
+) -> Result<Response, AppError> {
+    let dir = slot_of(&s, &uri)?.runs_dir();
+    let (runs, used) = tokio::task::spawn_blocking(move || match dir {
+        Some(dir) => {
+            let runs = crate::blackbox::runs_json(&dir, list(&dir));
+            (runs, crate::retention::used_bytes(&dir))
+        }
+        // The vacant slot: no rig yet, nothing recorded.
+        None => (Vec::new(), 0),
     })
     .await?;
     let mut res = Json(runs).into_response();
@@ -158,7 +218,7 @@ pub async fn require_viewer(
     }
 }
 
-/// `GET /api/runs/{id}.csv` or `/api/runs/{id}.mcap` (samples), `/api/runs/{id}.json`
+/// `GET /api/runs/{id}.csv?rig=ID` or `/api/runs/{id}.mcap` (samples), `/api/runs/{id}.json`
 /// (settings and summary) or `/api/runs/{id}.blackbox.csv` (a device's fault black box), streamed
 /// from the file (never read whole into memory; ranges supported).
 pub async fn run_file(
@@ -183,7 +243,10 @@ pub async fn run_file(
     if !valid_id(id) {
         return Err(AppError::NotFound(format!("{id}: not a run id")));
     }
-    let path = s.cfg.runs_dir.join(format!("{id}.{ext}"));
+    let Some(dir) = slot_of(&s, req.uri())?.runs_dir() else {
+        return Err(AppError::NotFound(format!("no run {id}")));
+    };
+    let path = dir.join(format!("{id}.{ext}"));
     if !tokio::fs::metadata(&path).await.is_ok_and(|m| m.is_file()) {
         return Err(AppError::NotFound(format!("no run {id}")));
     }

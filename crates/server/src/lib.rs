@@ -12,17 +12,19 @@
 //! - let a viewer change anything, or a flood of viewers lock an operator out;
 //! - lose a recorded sample the loop processed (the crash journal holds what the CSV lacks).
 //!
-//! The remote lab's server: serves the page, accepts one gateway (`/ws/gateway`) whose
-//! measurements it answers with the torque of the one `sea_core::Controller`, runs the drive
-//! state machine, lets operators control and anyone watch (`/ws/ui`), records every sample of
-//! every run to CSV, and offers a small REST API. Protocol: `docs/protocol.md`; operation:
+//! The remote lab's server: serves the page, holds a pool of rigs (one per gateway on
+//! `/ws/gateway`, named by its hello), answers each rig's measurements with the torque of its
+//! own `sea_core::Controller`, runs each rig's drive state machine, lets operators control and
+//! anyone watch (`/ws/ui?rig=ID`), records every sample of every run to CSV (per rig, under
+//! `<runs>/<rig-id>/`), and offers a small REST API. Protocol: `docs/protocol.md`; operation:
 //! `docs/server.md`.
 //!
 //! ## Shape
 //!
 //! Imports run one way, from the front door to the leaves:
-//! `lib` -> `ws_gateway` / `ws_ui` / `foxglove` / `http` -> `state` (shared state and the
-//! background tasks) -> `drive` (one rig's loop: [`drive::Rig`], its state machine
+//! `lib` -> `ws_gateway` / `ws_ui` / `foxglove` / `http` -> `state` (the server's state and
+//! supervisor) -> `pool` (the rigs: one [`pool::RigSlot`] each, with its tasks) -> `drive` (one
+//! rig's loop: [`drive::Rig`], its state machine
 //! [`drive::machine`]; no tokio, no axum) and `recorder`
 //! -> `flow` (what leaves the loop, plain data), `run_files`, `clock`. The client registry's
 //! WebSocket side is [`clients`]. Tests drive [`app`] on port 0 with a real client.
@@ -41,6 +43,7 @@ pub mod listen;
 pub mod logging;
 pub mod mcap_sink;
 pub mod operator_lock;
+pub mod pool;
 pub mod recorder;
 pub mod recorder_ring;
 pub mod refusals;
@@ -70,6 +73,7 @@ pub fn app(state: Arc<AppState>) -> axum::Router {
     // Lab data: the same access rule as /ws/ui.
     let data = axum::Router::new()
         .route("/api/status", get(http::status))
+        .route("/api/rigs", get(http::rigs))
         .route("/api/runs", get(http::runs))
         .route("/api/runs/{file}", get(http::run_file))
         .route("/ws/foxglove", get(foxglove::handler))

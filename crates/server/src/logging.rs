@@ -52,6 +52,13 @@ struct Counters {
     failed: AtomicU64,
 }
 
+/// Where the server's human log goes under `cfg`: `cfg.log_target` (tests), else stderr, or
+/// nowhere without `cfg.log_stderr`.
+pub fn target_of(cfg: &crate::Config) -> Option<LogTarget> {
+    cfg.log_stderr
+        .then(|| cfg.log_target.clone().unwrap_or_else(LogTarget::stderr))
+}
+
 /// The sending end of the log; cheap to clone.
 #[derive(Debug, Clone)]
 pub struct Log {

@@ -69,9 +69,13 @@ struct Args {
     /// Read the operator token from FILE.
     #[arg(long, value_name = "FILE")]
     operator_token_file: Option<PathBuf>,
-    /// Read the gateway token from FILE.
+    /// Read the pool's gateway token from FILE (any rig without its own token presents it).
     #[arg(long, value_name = "FILE")]
     gateway_token_file: Option<PathBuf>,
+    /// Rig NAME's own gateway token, read from FILE; repeatable. That rig's gateway must present
+    /// it (the pool's token is refused for it). A file, not the token: arguments show in `ps`.
+    #[arg(long, value_name = "NAME=FILE", value_parser = parse_rig_token)]
+    rig_token_file: Vec<(String, PathBuf)>,
     /// Fault after this long without a measurement while ready/enabled.
     #[arg(long, default_value_t = 250, value_name = "MS")]
     stale_ms: u64,
@@ -232,6 +236,18 @@ fn token_cmd(cmd: TokenCmd) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn parse_rig_token(s: &str) -> Result<(String, PathBuf), String> {
+    let (name, file) = s
+        .split_once('=')
+        .ok_or_else(|| format!("{s:?}: expected NAME=FILE"))?;
+    if !sea_server::pool::valid_rig_id(name) {
+        return Err(format!(
+            "{name:?}: a rig id is 1..64 of A-Z a-z 0-9 _ . - (not . or ..)"
+        ));
+    }
+    Ok((name.to_string(), PathBuf::from(file)))
+}
+
 fn read_token(f: &PathBuf) -> anyhow::Result<String> {
     Ok(std::fs::read_to_string(f)
         .with_context(|| f.display().to_string())?
@@ -268,6 +284,16 @@ fn main() -> anyhow::Result<()> {
     if let Some(f) = &a.gateway_token_file {
         cfg.gateway_token = Some(read_token(f)?);
         gw_generated = false;
+    }
+    for (name, f) in &a.rig_token_file {
+        let t = read_token(f)?;
+        if t.len() < 8 {
+            bail!(
+                "{}: rig {name}'s token must have at least 8 characters",
+                f.display()
+            );
+        }
+        cfg.rig_tokens.insert(name.clone(), t);
     }
     cfg.viewer_token = env("SEA_VIEWER_TOKEN");
     cfg.web_dir = a.web_dir.clone();
@@ -347,6 +373,7 @@ fn main() -> anyhow::Result<()> {
         let web = cfg.web_dir.clone();
         let (token, gw_token) = (cfg.operator_token.clone(), cfg.gateway_token.clone());
         let open_viewers = cfg.viewer_token.is_none();
+        let rig_token_names: Vec<String> = cfg.rig_tokens.keys().cloned().collect();
         let (http, ws) = if cfg.tls.is_some() {
             ("https", "wss")
         } else {
@@ -388,6 +415,9 @@ fn main() -> anyhow::Result<()> {
             }
             _ => say!("  gateway token: from SEA_GATEWAY_TOKEN / --gateway-token-file"),
         }
+        for name in &rig_token_names {
+            say!("  rig {name}: its own gateway token (--rig-token-file)");
+        }
         if !addr.ip().is_loopback() {
             let mut w = Vec::new();
             if open_viewers {
@@ -408,7 +438,9 @@ fn main() -> anyhow::Result<()> {
             r = sea_server::serve(listener, state.clone(), std::future::pending()) => r?,
             _ = shutdown_signal() => {
                 state.rig().logger().line("shutting down");
-                state.with_rig(|c| c.shutdown());
+                for slot in state.pool.slots() {
+                    slot.with_rig(|c| c.shutdown());
+                }
                 tokio::time::sleep(Duration::from_millis(300)).await;
             }
         }

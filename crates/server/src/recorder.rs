@@ -44,8 +44,6 @@ pub struct Budget {
     pub bytes: u64,
     /// Free space a run leaves on the disk.
     pub reserve: u64,
-    /// The audit log's budget (current and previous file, [`crate::audit_log`]).
-    pub audit_bytes: u64,
 }
 
 /// Bytes kept free in the budget for the run's JSON to grow when it ends (end time, reason,
@@ -75,9 +73,7 @@ pub fn spawn(
         dir,
         bytes: budget,
         reserve,
-        audit_bytes,
     } = budget;
-    let mut audit_log = crate::audit_log::AuditLog::new(dir.clone(), audit_bytes);
     // Before anything is listed or recorded: repair what a crash left.
     for r in crate::retention::repair(&dir) {
         audit(
@@ -263,12 +259,10 @@ pub fn spawn(
                             let _ = m.drive(&serde_json::json!({"state": state, "fault": fault}));
                         }
                     }
+                    // The audit log itself is the server's ([`crate::audit_log::spawn`]).
                     Flow::Audit(line) => {
                         if let Some(m) = cur.as_mut().and_then(|c| c.mcap.as_mut()) {
                             let _ = m.audit(&line);
-                        }
-                        if let Err(e) = audit_log.append(&line) {
-                            log.line(format!("audit log: {e}"));
                         }
                     }
                 }

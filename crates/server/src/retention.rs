@@ -287,7 +287,6 @@ mod tests {
                 dir: d.clone(),
                 bytes: 2 << 20,
                 reserve: 0,
-                audit_bytes: 1 << 20,
             },
             std::sync::Arc::default(),
             move |m: &sea_protocol::ui::ServerToUi| {

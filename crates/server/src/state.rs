@@ -1,40 +1,33 @@
-//! Shared state and the server's background work: the rig ([`Rig`]) behind its mutex and the
-//! clients' links beside it (lock order: rig, then links), the telemetry/flow task that drains
-//! the loop's queue to the viewers, Foxglove and the recorder, and the supervisor (stale
-//! measurements, idle operators, the deadman, signed-token expiry and revocation, periodic
-//! status). It must never hold a lock across an await or do blocking work on the runtime.
+//! Shared state and the server's own background work: what is the server's (configuration,
+//! connection counters, failed-authentication throttles, refusals, revoked tokens, TLS) and the
+//! pool of rigs ([`crate::pool`], each rig with its own loop state and tasks), and the server's
+//! supervisor (periodic refusal summaries, signed-token expiry and revocation across the pool).
+//! It must never hold a lock across an await or do blocking work on the runtime.
 
-use crate::clients::{Frame, Link, Links};
 use crate::clock::unix_ms;
-use crate::drive::{Flow, Member, Rig, ToClient};
-use crate::{guard, listen, recorder, tokens, Config};
-use sea_protocol::ui::{Batch, LoopSample, ServerToUi};
-use sea_protocol::BATCH_LEN;
+use crate::pool::{Pool, RigSlot, Shared};
+use crate::{guard, listen, tokens, Config};
 use std::net::IpAddr;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
-use tokio::sync::broadcast;
+
+pub use crate::pool::FLOW_POLL;
 
 /// Shared server state.
 pub struct AppState {
     /// Configuration.
     pub cfg: Arc<Config>,
-    rig: Mutex<Rig>,
-    /// How to reach each UI client (locked after the rig, never before).
-    links: Mutex<Links>,
-    /// Serialised telemetry batches.
-    pub telemetry: broadcast::Sender<Frame>,
-    /// Serialised events (status, log, run_ended) for every UI client.
-    pub events: broadcast::Sender<Frame>,
+    /// The rigs.
+    pub pool: Pool,
     /// TCP connection counters of the accept loop.
     pub conns: Arc<listen::ConnStats>,
     /// ... and of the gateway's own listener (`Config::gateway_addr`).
     pub gateway_conns: Arc<listen::ConnStats>,
     /// Failed authentications of the UI and REST tokens.
     pub auth: Mutex<guard::AuthThrottle>,
-    /// Failed authentications of the gateway token (its own throttle: a wrong UI hello never
-    /// holds the gateway back).
+    /// Failed authentications of the gateway tokens (their own throttle: a wrong UI hello never
+    /// holds a gateway back).
     pub gateway_auth: Mutex<guard::AuthThrottle>,
     /// Host/Origin refusals since the last summary.
     refusals: Mutex<crate::refusals::Refusals>,
@@ -42,27 +35,34 @@ pub struct AppState {
     pub revoked: Mutex<tokens::Revoked>,
     /// TLS for every listener (`Config::tls`).
     pub tls: Option<tokio_rustls::TlsAcceptor>,
-    /// The live topics for Foxglove clients (`/ws/foxglove`).
-    pub foxglove: crate::foxglove::Hub,
+    /// Client ids, unique across the pool.
     next_client: AtomicU64,
 }
 
 impl AppState {
-    /// Builds the state and starts its background work (recorder thread, telemetry task,
-    /// supervisor task). Must be called inside a tokio runtime.
+    /// Builds the state and starts its background work (the audit log's thread, the pool with
+    /// the rigs recorded before, each with its tasks, the server's supervisor). Must be called
+    /// inside a tokio runtime.
     pub fn start(cfg: Config) -> anyhow::Result<Arc<Self>> {
         let cfg = Arc::new(cfg);
         let tls = cfg.tls.as_ref().map(crate::tls::acceptor).transpose()?;
-        let (telemetry, _) = broadcast::channel(cfg.telemetry_capacity.max(1));
-        let (events, _) = broadcast::channel(1024);
-        let rig = Rig::new(cfg.clone())?;
-        let log = rig.logger().clone();
-        let state = Arc::new(Self {
+        let log = crate::logging::Log::start(crate::logging::target_of(&cfg));
+        if let Err(e) = std::fs::create_dir_all(&cfg.runs_dir) {
+            log.line(format!(
+                "cannot create runs dir {}: {e}",
+                cfg.runs_dir.display()
+            ));
+        }
+        let audit =
+            crate::audit_log::spawn(cfg.runs_dir.clone(), cfg.audit_budget_bytes, log.clone());
+        let pool = Pool::start(Shared {
             cfg: cfg.clone(),
-            rig: Mutex::new(rig),
-            links: Mutex::default(),
-            telemetry,
-            events,
+            log,
+            audit,
+        })?;
+        let state = Arc::new(Self {
+            cfg,
+            pool,
             conns: Arc::default(),
             gateway_conns: Arc::default(),
             auth: Mutex::default(),
@@ -70,135 +70,18 @@ impl AppState {
             refusals: Mutex::default(),
             revoked: Mutex::default(),
             tls,
-            foxglove: crate::foxglove::Hub::default(),
             next_client: AtomicU64::new(1),
         });
-        let weak = Arc::downgrade(&state);
-        let progress = Arc::new(crate::recorder_ring::Progress::default());
-        let rec = recorder::spawn(
-            recorder::Budget {
-                dir: cfg.runs_dir.clone(),
-                bytes: cfg.runs_budget_bytes,
-                reserve: cfg.runs_reserve_bytes,
-                audit_bytes: cfg.audit_budget_bytes,
-            },
-            progress.clone(),
-            {
-                let events = state.events.clone();
-                move |m: &ServerToUi| {
-                    if let Ok(t) = serde_json::to_string(m) {
-                        let _ = events.send(Frame::from(t));
-                    }
-                }
-            },
-            log,
-            move |cmd: &str, detail: &str| {
-                if let Some(s) = weak.upgrade() {
-                    s.with_rig(|c| c.log("server", cmd, detail));
-                }
-            },
-        );
-        // After the recorder's repair read what a crash left in the journal: a fresh one.
-        let ring = std::fs::create_dir_all(&cfg.runs_dir)
-            .and_then(|_| {
-                crate::recorder_ring::Ring::create(
-                    &cfg.runs_dir.join(crate::recorder_ring::FILE),
-                    crate::recorder_ring::SLOTS,
-                )
-            })
-            .map_err(|e| {
-                let c = state.rig();
-                c.logger().line(format!(
-                    "no crash journal in {} ({e}): a kill loses what the recorder had not flushed",
-                    cfg.runs_dir.display()
-                ));
-            })
-            .ok();
-        state
-            .rig()
-            .set_journal(crate::recorder_ring::Journal::new(ring, progress));
-        tokio::spawn(flow_task(
-            Arc::downgrade(&state),
-            state.telemetry.clone(),
-            state.foxglove.clone(),
-            rec,
-        ));
         tokio::spawn(supervisor(Arc::downgrade(&state)));
         Ok(state)
     }
 
-    /// Locks the loop state (never held across an await).
-    pub fn rig(&self) -> MutexGuard<'_, Rig> {
-        self.rig.lock().unwrap_or_else(|p| p.into_inner())
-    }
-
-    /// Runs `f` on the loop state, then broadcasts the events it produced (outside the lock).
-    pub fn with_rig<R>(&self, f: impl FnOnce(&mut Rig) -> R) -> R {
-        let (r, events, status) = {
-            let mut c = self.rig();
-            let r = f(&mut c);
-            self.deliver(c.take_to_clients());
-            let (events, changed) = c.take_events();
-            (r, events, changed.then(|| c.status()))
-        };
-        for e in &events {
-            self.publish(e);
-        }
-        if let Some(s) = status {
-            self.publish(&ServerToUi::Status(s));
-        }
-        r
-    }
-
-    /// Delivers messages for single clients (called with the rig locked: lock order).
-    fn deliver(&self, msgs: Vec<ToClient>) {
-        if msgs.is_empty() {
-            return;
-        }
-        let links = self.links.lock().unwrap_or_else(|p| p.into_inner());
-        for m in msgs {
-            match m {
-                ToClient::Send(id, msg) => links.send(id, &msg),
-                ToClient::Kick(id, msg, reason) => links.kick(id, &msg, &reason),
-            }
-        }
-    }
-
-    /// Registers a UI client ([`Rig::add_client`]: its name, within the limits) and how to reach
-    /// it; `then` runs on the rig in the same lock (e.g. the status for its welcome).
-    pub fn add_client<R>(
-        &self,
-        member: Member,
-        link: Link,
-        then: impl FnOnce(&Rig) -> R,
-    ) -> Result<(String, R), sea_protocol::ProtoError> {
-        let id = member.who.id;
-        self.with_rig(|c| {
-            let name = c.add_client(member)?;
-            self.links
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .insert(id, link);
-            Ok((name, then(c)))
-        })
-    }
-
-    /// Removes a UI client ([`Rig::remove_client`]) and its link.
-    pub fn remove_client(&self, id: u64) {
-        self.with_rig(|c| {
-            c.remove_client(id);
-            self.links
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .remove(id);
-        });
-    }
-
-    /// Serialises once and sends to every UI client.
-    pub fn publish(&self, msg: &ServerToUi) {
-        if let Ok(t) = serde_json::to_string(msg) {
-            let _ = self.events.send(Frame::from(t));
-        }
+    /// The rig a request without `?rig=` gets ([`Pool::resolve`]), or the vacant slot when
+    /// that names none: for tests and benchmarks of a one-rig server.
+    pub fn rig(&self) -> Arc<RigSlot> {
+        self.pool
+            .resolve(None)
+            .unwrap_or_else(|_| self.pool.slots().pop().expect("the vacant slot"))
     }
 
     /// The Host/Origin refusals not yet summed up.
@@ -230,7 +113,8 @@ impl AppState {
         if r.is_err() {
             lock().failed(peer, now, presented);
             let from = peer.map_or("?".to_string(), |p| p.to_string());
-            self.with_rig(|c| c.log("server", "auth_failed", &format!("{what} from {from}")));
+            self.pool
+                .server_log("auth_failed", &format!("{what} from {from}"));
         }
         r
     }
@@ -261,91 +145,19 @@ impl AppState {
     }
 }
 
-/// Every [`FLOW_POLL`]: drains the loop's queue, batches samples for the viewers and forwards run
-/// samples to the recorder, in loop order.
-async fn flow_task(
-    state: std::sync::Weak<AppState>,
-    telemetry: broadcast::Sender<Frame>,
-    fox: crate::foxglove::Hub,
-    rec: std::sync::mpsc::Sender<Flow>,
-) {
-    let mut buf: Vec<LoopSample> = Vec::with_capacity(BATCH_LEN);
-    let mut run: Option<String> = None;
-    let flush = |buf: &mut Vec<LoopSample>, run: &Option<String>| {
-        if !buf.is_empty() {
-            let msg = ServerToUi::Telemetry(Batch::from_samples(run.clone(), buf));
-            if let Ok(t) = serde_json::to_string(&msg) {
-                let _ = telemetry.send(Frame::from(t));
-            }
-            fox.publish_samples(buf, unix_ms().saturating_mul(1_000_000));
-            buf.clear();
-        }
-    };
-    let mut tick = tokio::time::interval(FLOW_POLL);
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    let mut items: Vec<Flow> = Vec::with_capacity(1024);
-    loop {
-        tick.tick().await;
-        match state.upgrade() {
-            Some(s) => s.rig().take_flow(&mut items),
-            None => return,
-        }
-        for f in items.drain(..) {
-            match f {
-                Flow::Sample(r) => {
-                    buf.push(r);
-                    if run.is_some() {
-                        let _ = rec.send(Flow::Sample(r));
-                    }
-                    if buf.len() >= BATCH_LEN {
-                        flush(&mut buf, &run);
-                    }
-                }
-                Flow::RunStart(meta) => {
-                    flush(&mut buf, &run);
-                    run = Some(meta.id.clone());
-                    let _ = rec.send(Flow::RunStart(meta));
-                }
-                end @ Flow::RunEnd { .. } => {
-                    flush(&mut buf, &run);
-                    run = None;
-                    let _ = rec.send(end);
-                }
-                Flow::Audit(line) => {
-                    fox.publish_log(&line, unix_ms().saturating_mul(1_000_000));
-                    let _ = rec.send(Flow::Audit(line));
-                }
-                Flow::Drive { state, fault } => {
-                    let msg = serde_json::json!({"state": state, "fault": fault});
-                    fox.publish_drive(&msg, unix_ms().saturating_mul(1_000_000));
-                    let _ = rec.send(Flow::Drive { state, fault });
-                }
-            }
-        }
-    }
-}
-
-/// How often the telemetry task drains the loop's queue.
-pub const FLOW_POLL: Duration = Duration::from_millis(5);
-
-/// Every 50 ms: stale measurements and idle operators; every 500 ms: a status broadcast.
+/// Every second: the Host/Origin refusals summed up; with signed tokens, a changed revocation
+/// list is read and expired or revoked tokens' connections are dropped on every rig.
 async fn supervisor(state: std::sync::Weak<AppState>) {
-    let mut tick = tokio::time::interval(Duration::from_millis(50));
+    let mut tick = tokio::time::interval(Duration::from_secs(1));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    let mut n = 0u64;
     loop {
         tick.tick().await;
         let Some(s) = state.upgrade() else { return };
-        s.with_rig(|c| c.supervise(Instant::now()));
-        n += 1;
-        if n.is_multiple_of(20) {
-            let summary = s.refusals().summary(Instant::now());
-            if let Some(line) = summary {
-                s.with_rig(|c| c.log("server", "refused_requests", &line));
-            }
+        let summary = s.refusals().summary(Instant::now());
+        if let Some(line) = summary {
+            s.pool.server_log("refused_requests", &line);
         }
-        if n.is_multiple_of(20) && s.cfg.token_secret.is_some() {
-            // Once a second: a changed revocation list, and expired tokens, drop connections.
+        if s.cfg.token_secret.is_some() {
             let path = s.revoked_path();
             let r = tokio::task::spawn_blocking({
                 let s = s.clone();
@@ -361,15 +173,9 @@ async fn supervisor(state: std::sync::Weak<AppState>) {
                 .lock()
                 .unwrap_or_else(|p| p.into_inner())
                 .snapshot();
-            s.with_rig(|c| c.drop_tokens(now_s, |j| revoked.contains(j)));
-        }
-        if n.is_multiple_of(10) {
-            let st = {
-                let mut c = s.rig();
-                c.roll_rtt();
-                c.status()
-            };
-            s.publish(&ServerToUi::Status(st));
+            for slot in s.pool.slots() {
+                slot.with_rig(|c| c.drop_tokens(now_s, |j| revoked.contains(j)));
+            }
         }
     }
 }

@@ -1,9 +1,12 @@
 //! `/ws/gateway`: the loop. One task per connection reads a measurement, steps the controller
-//! under the rig lock, and writes the command back at once; everything else happens elsewhere.
+//! under its rig's lock, and writes the command back at once; everything else happens elsewhere.
+//! The hello's `rig.name` picks the rig in the pool ([`crate::pool::Pool::for_gateway`]): its
+//! own token if it has one ([`crate::Config::rig_tokens`]), else the pool's gateway token.
 
 use crate::config::token_eq;
 use crate::drive::GatewayIdentity;
 use crate::listen::Ticket;
+use crate::pool::RigSlot;
 use crate::state::AppState;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::ConnectInfo;
@@ -73,15 +76,14 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<SocketAddr>, 
         }
         Err(e) => return refuse(&mut ws, &e, POLICY).await,
     };
+    let rig_id = hello.rig.name.clone();
+    let want = state.cfg.gateway_token_for(&rig_id);
     let identity = GatewayIdentity {
         peer: peer.map(|p| p.to_string()),
-        authenticated: state.cfg.gateway_token.is_some(),
+        authenticated: want.is_some(),
     };
     let presented = hello.token.is_some();
-    let authed = state.authenticate(peer.map(|p| p.ip()), "gateway", presented, || match &state
-        .cfg
-        .gateway_token
-    {
+    let authed = state.authenticate(peer.map(|p| p.ip()), "gateway", presented, || match want {
         Some(want) if !hello.token.as_deref().is_some_and(|t| token_eq(t, want)) => Err(
             ProtoError::new(ErrorCode::Unauthorized, "wrong or missing gateway token"),
         ),
@@ -91,38 +93,39 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<SocketAddr>, 
         return refuse(&mut ws, &e, close_code_for(&e)).await;
     }
     ticket.trust();
-    let session = match state.with_rig(|c| c.gateway_connect(&hello, identity, Instant::now())) {
+    let slot = match state.pool.for_gateway(&hello.rig).await {
+        Ok(s) => s,
+        Err(e) => return refuse(&mut ws, &e, close_code_for(&e)).await,
+    };
+    let session = match slot.with_rig(|c| c.gateway_connect(&hello, identity, Instant::now())) {
         Ok(s) => s,
         Err(e) => return refuse(&mut ws, &e, TRY_AGAIN).await,
     };
     // Whatever ends this task (close, error, even a panic), the session ends with it.
-    let guard = OnDrop(Some(|| state.with_rig(|c| c.gateway_lost(&session))));
+    let guard = OnDrop(Some(|| slot.with_rig(|c| c.gateway_lost(&session))));
     let welcome = ServerToGateway::Welcome(Welcome {
         protocol: PROTOCOL_VERSION,
         session: session.clone(),
         server: format!("sea-server {}", env!("CARGO_PKG_VERSION")),
     });
     if send(&mut ws, &welcome).await {
-        serve_loop(&mut ws, &state).await;
+        serve_loop(&mut ws, &slot, state.cfg.gateway_silence).await;
     }
     drop(guard);
 }
 
-async fn serve_loop(ws: &mut WebSocket, state: &AppState) {
+async fn serve_loop(ws: &mut WebSocket, state: &RigSlot, silence: std::time::Duration) {
     let mut rate = RateLimiter::gateway(Instant::now());
     let mut blackbox = crate::blackbox::Assembler::default();
     loop {
         // A gateway that holds the slot without measuring is dropped (a rogue, or a stuck one).
-        let msg = match tokio::time::timeout(state.cfg.gateway_silence, ws.recv()).await {
+        let msg = match tokio::time::timeout(silence, ws.recv()).await {
             Ok(Some(m)) => m,
             Ok(None) => return,
             Err(_) => {
                 let e = ProtoError::new(
                     ErrorCode::Busy,
-                    format!(
-                        "no measurement for {} ms: dropped",
-                        state.cfg.gateway_silence.as_millis()
-                    ),
+                    format!("no measurement for {} ms: dropped", silence.as_millis()),
                 );
                 return refuse(ws, &e, TRY_AGAIN).await;
             }

@@ -1,4 +1,6 @@
-//! `/ws/ui`: browsers. A reader loop (hello, roles, commands) and a writer task (direct replies,
+//! `/ws/ui?rig=ID`: browsers, each watching (or operating) one rig of the pool
+//! ([`crate::pool::Pool::resolve`]: without `rig=` the only rig, else the first connected). A
+//! reader loop (hello, roles, commands) and a writer task (direct replies,
 //! events, telemetry) per connection. A viewer that cannot keep up is told it lagged and dropped;
 //! it never slows the loop, which only ever touches the broadcast channel.
 
@@ -6,6 +8,7 @@ use crate::clients::{Frame, Link};
 use crate::config::token_eq;
 use crate::drive::Member;
 use crate::listen::Ticket;
+use crate::pool::RigSlot;
 use crate::state::AppState;
 use crate::tokens::Claims;
 use crate::ws_gateway::{close_frame, POLICY, TRY_AGAIN};
@@ -30,13 +33,20 @@ pub async fn handler(
     ws: WebSocketUpgrade,
     peer: Option<axum::Extension<ConnectInfo<SocketAddr>>>,
     ticket: Option<axum::Extension<Ticket>>,
+    uri: axum::http::Uri,
     State(state): State<Arc<AppState>>,
 ) -> Response {
     let peer = peer.map(|axum::Extension(ConnectInfo(a))| a.ip());
     let ticket = ticket.map_or_else(Ticket::default, |axum::Extension(t)| t);
+    let slot = state.pool.resolve(crate::http::rig_of(&uri).as_deref());
     ws.max_message_size(MAX_TRANSPORT_FRAME)
         .max_frame_size(MAX_TRANSPORT_FRAME)
-        .on_upgrade(move |s| run(s, state, peer, ticket))
+        .on_upgrade(move |s| async move {
+            match slot {
+                Ok(slot) => run(s, state, slot, peer, ticket).await,
+                Err(e) => refuse(s, &e).await,
+            }
+        })
 }
 
 fn to_text(msg: &ServerToUi) -> Frame {
@@ -112,7 +122,13 @@ fn authorize(state: &AppState, h: &UiHello) -> Result<(Role, Option<Claims>), Pr
     Ok((role, None))
 }
 
-async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>, ticket: Ticket) {
+async fn run(
+    mut ws: WebSocket,
+    state: Arc<AppState>,
+    slot: Arc<RigSlot>,
+    peer: Option<IpAddr>,
+    ticket: Ticket,
+) {
     let first = tokio::select! {
         r = tokio::time::timeout(Duration::from_secs(5), ws.recv()) => r,
         _ = ticket.evicted() => return,
@@ -149,8 +165,8 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>, tick
     let kick = Arc::new(crate::clients::Kick::default());
     let (direct_tx, direct_rx) = mpsc::channel::<Frame>(256);
     // Subscribe before the welcome so that nothing published after its status is missed.
-    let telemetry_rx = state.telemetry.subscribe();
-    let events_rx = state.events.subscribe();
+    let telemetry_rx = slot.telemetry.subscribe();
+    let events_rx = slot.events.subscribe();
     let member = Member {
         who: who.clone(),
         role,
@@ -160,7 +176,7 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>, tick
         tx: direct_tx.clone(),
         kick: kick.clone(),
     };
-    let added = state.add_client(member, link, |c| c.status());
+    let added = slot.add_client(member, link, |c| c.status());
     let status = match added {
         Ok((name, s)) => {
             who.name = name;
@@ -192,7 +208,7 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>, tick
         status,
     });
     let _ = direct_tx.try_send(to_text(&welcome));
-    let st = state.clone();
+    let st = slot.clone();
     let guard = crate::ws_gateway::OnDrop(Some(move || st.remove_client(id)));
     let (sink, mut stream) = ws.split();
     let (close_tx, close_rx) = tokio::sync::oneshot::channel();
@@ -251,7 +267,7 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<IpAddr>, tick
                     let _ = direct_tx.try_send(error_msg(&e, guess_id(text.as_str())));
                     continue;
                 }
-                handle(&state, &who, role, text.as_str(), now, &direct_tx).await;
+                handle(&slot, &who, role, text.as_str(), now, &direct_tx).await;
             }
         }
     }
@@ -283,7 +299,7 @@ fn reply(id: Option<u64>, cmd: &str, r: &Result<String, ProtoError>) -> Frame {
 /// rig is still locked, so it reaches the client before anything the command causes (its log
 /// entry, the status, a run's `run_started`): the writer prefers direct replies.
 async fn handle(
-    state: &Arc<AppState>,
+    state: &Arc<RigSlot>,
     who: &ClientRef,
     role: Role,
     text: &str,
@@ -330,7 +346,7 @@ async fn handle(
 
 #[allow(clippy::too_many_arguments)]
 async fn start_run(
-    state: &Arc<AppState>,
+    state: &Arc<RigSlot>,
     who: &ClientRef,
     role: Role,
     experiment: &serde_json::Value,
@@ -377,7 +393,7 @@ async fn start_run(
         )));
     };
     let (cfg, exp, ov, op) = (
-        state.cfg.clone(),
+        state.cfg(),
         experiment.clone(),
         overrides.cloned(),
         who_s.clone(),

@@ -138,7 +138,9 @@ fn kill_9_mid_run_loses_little_and_the_run_is_repaired() {
     assert_eq!(meta["end_reason"], "server_crashed", "{meta}");
     let samples = meta["samples"].as_u64().unwrap();
     let seq0 = meta["seq0"].as_u64().unwrap();
-    let csv = std::fs::read_to_string(runs.join(format!("{id}.csv"))).unwrap();
+    // The rig's recordings are in its own directory; the audit log is the server's.
+    let rig_dir = runs.join("sim-fig4");
+    let csv = std::fs::read_to_string(rig_dir.join(format!("{id}.csv"))).unwrap();
     assert_eq!(csv.lines().count() as u64, samples + 1, "header + samples");
     let lost = (answered + 1 - seq0).saturating_sub(samples);
     let audit = std::fs::read_to_string(runs.join("audit.log")).unwrap_or_default();
@@ -159,7 +161,7 @@ fn kill_9_mid_run_loses_little_and_the_run_is_repaired() {
     );
     // The MCAP file beside the CSV is readable up to its last complete chunk (docs/telemetry.md).
     let (h, rows) = common::parse_csv(&csv);
-    let mcap = runs.join(format!("{id}.mcap"));
+    let mcap = rig_dir.join(format!("{id}.mcap"));
     let in_mcap = common::assert_mcap_matches_csv(&mcap, &h, &rows, false);
     let chunk_rows = sea_telemetry::CHUNK_BYTES as usize / 200; // a sample's JSON is > 200 bytes
     eprintln!("kill -9 mid-run: the MCAP file has {in_mcap} of the CSV's {samples} samples");

@@ -89,7 +89,7 @@ fn a_run_bigger_than_the_budget_is_stopped_and_marked() {
     assert_eq!(ended["reason"], "disk_budget", "{ended}");
     let told = told.expect("the operator is told why the run stopped");
     assert!(told.contains("budget"), "{told}");
-    let dir = &srv.state.cfg.runs_dir;
+    let dir = &srv.state.rig().runs_dir().expect("the rig's directory");
     let meta: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join(format!("{id}.json"))).unwrap()).unwrap();
     assert_eq!(meta["end_reason"], "disk_budget");

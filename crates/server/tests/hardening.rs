@@ -129,9 +129,15 @@ fn rss() -> u64 {
 /// to its first 64 KiB, do not bring the file into memory.
 #[test]
 fn rest_needs_the_viewer_token_and_downloads_stream() {
-    let srv = server(|c| c.viewer_token = Some("viewer-secret".into()));
-    let dir = srv.state.cfg.runs_dir.clone();
-    std::fs::create_dir_all(&dir).unwrap();
+    // A rig recorded before (offline now): its directory and identity, then the server.
+    let mut dir = std::path::PathBuf::new();
+    let srv = server(|c| {
+        c.viewer_token = Some("viewer-secret".into());
+        dir = c.runs_dir.join("sim-fig4");
+        std::fs::create_dir_all(&dir).unwrap();
+        let info = serde_json::to_string(&sea_test_support::rig_info("sim-fig4")).unwrap();
+        std::fs::write(dir.join(sea_server::pool::IDENTITY_FILE), info).unwrap();
+    });
     let id = "20260101-000000-big";
     let f = std::fs::File::create(dir.join(format!("{id}.csv"))).unwrap();
     f.set_len(256 << 20).unwrap(); // sparse: no disk used

@@ -93,10 +93,12 @@ fn fig4_matches_offline_simulation() {
     gw.shutdown();
     // Runs survive a restart: a new server on the same directory lists and serves it.
     let dir = srv.stop_keeping_runs();
+    // The rig records into its own directory of the runs directory, `<runs>/<rig-id>/`.
+    let rig_dir = dir.join("sim-fig4");
     // the same run as MCAP beside the CSV, finalised, every sample equal
-    common::assert_mcap_matches_csv(&dir.join(format!("{id}.mcap")), &h, &rows, true);
+    common::assert_mcap_matches_csv(&rig_dir.join(format!("{id}.mcap")), &h, &rows, true);
     let size = |ext: &str| {
-        std::fs::metadata(dir.join(format!("{id}.{ext}")))
+        std::fs::metadata(rig_dir.join(format!("{id}.{ext}")))
             .unwrap()
             .len()
     };

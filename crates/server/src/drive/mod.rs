@@ -1,4 +1,4 @@
-//! One rig's loop, as a value ([`Rig`]; a server holds one, a pool could hold several): the
+//! One rig's loop, as a value ([`Rig`]; the server's pool holds one per rig): the
 //! gateway session, the controller, the run and its crash journal, the control lock, the
 //! connected clients as members (who, with which role), and the drive state machine (like CiA
 //! 402: disabled -> ready -> enabled, and fault from anywhere, left only by an explicit reset),
@@ -124,16 +124,17 @@ fn err(code: ErrorCode, msg: impl Into<String>) -> ProtoError {
 }
 
 impl Rig {
-    /// A rig in `disabled`, no gateway.
+    /// A rig in `disabled`, no gateway, with its own human log ([`Config::log_stderr`]).
     pub fn new(cfg: Arc<Config>) -> anyhow::Result<Self> {
+        let log = crate::logging::Log::start(crate::logging::target_of(&cfg));
+        Self::with_logger(cfg, log)
+    }
+
+    /// [`Rig::new`] writing its human log lines to `logger` (the pool's rigs share the server's).
+    pub fn with_logger(cfg: Arc<Config>, logger: crate::logging::Log) -> anyhow::Result<Self> {
         let hold_proto = Controller::new(&cfg.hold, &cfg.nominal)?;
-        let target = cfg.log_stderr.then(|| {
-            cfg.log_target
-                .clone()
-                .unwrap_or_else(crate::logging::LogTarget::stderr)
-        });
         Ok(Self {
-            logger: crate::logging::Log::start(target),
+            logger,
             cfg,
             drive: DriveState::Disabled,
             fault: None,

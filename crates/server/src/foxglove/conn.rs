@@ -5,9 +5,11 @@ use super::{
     apply_client_op, hello_frames, message_data, status, Encoded, CH_SAMPLE, CLIENT_BURST,
     CLIENT_RATE, CLIENT_REFUSALS, MAX_CLIENT_FRAME, MAX_SEND_QUEUE, SEND_TIMEOUT, SUBPROTOCOL,
 };
+use crate::pool::RigSlot;
 use crate::state::AppState;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::State;
+use axum::response::IntoResponse;
 use axum::response::Response;
 use futures_util::{SinkExt, StreamExt};
 use std::collections::HashMap;
@@ -32,12 +34,16 @@ pub async fn handler(
         // An authenticated viewer is not evicted for a newcomer.
         ticket.trust();
     }
+    let slot = match state.pool.resolve(crate::http::rig_of(&uri).as_deref()) {
+        Ok(s) => s,
+        Err(e) => return crate::http::AppError::NotFound(e.message).into_response(),
+    };
     ws.protocols([SUBPROTOCOL])
         .max_message_size(MAX_CLIENT_FRAME)
         .max_frame_size(MAX_CLIENT_FRAME)
         .write_buffer_size(64 << 10)
         .max_write_buffer_size(MAX_SEND_QUEUE)
-        .on_upgrade(move |s| run(s, state, claims, ticket))
+        .on_upgrade(move |s| run(s, state, slot, claims, ticket))
 }
 
 /// What to do with a client's frame ([`Inbound::admit`]).
@@ -93,7 +99,8 @@ async fn send(sink: &mut Sink, m: Message) -> bool {
 /// Registers the connection as a viewer of the rig (the client limit, the token's expiry and
 /// revocation); `None` if the server is full.
 fn register(
-    state: &Arc<AppState>,
+    state: &AppState,
+    slot: &RigSlot,
     claims: Option<&crate::tokens::Claims>,
     kick: &Arc<crate::clients::Kick>,
 ) -> Result<u64, sea_protocol::ProtoError> {
@@ -106,7 +113,7 @@ fn register(
         tx,
         kick: kick.clone(),
     };
-    state.add_client(
+    slot.add_client(
         crate::drive::Member {
             who: sea_protocol::ui::ClientRef { id, name },
             role: sea_protocol::ui::Role::Viewer,
@@ -126,13 +133,14 @@ async fn close(sink: &mut Sink, code: u16, reason: &str) {
 async fn run(
     ws: WebSocket,
     state: Arc<AppState>,
+    slot: Arc<RigSlot>,
     claims: Option<crate::tokens::Claims>,
     ticket: crate::listen::Ticket,
 ) {
     use crate::ws_gateway::{POLICY, TRY_AGAIN};
     let (mut sink, mut stream) = ws.split();
     let kick = Arc::new(crate::clients::Kick::default());
-    let id = match register(&state, claims.as_ref(), &kick) {
+    let id = match register(&state, &slot, claims.as_ref(), &kick) {
         Ok(id) => id,
         Err(e) => {
             let _ = send(&mut sink, status(2, &e.message)).await;
@@ -140,11 +148,11 @@ async fn run(
             return;
         }
     };
-    let st = state.clone();
+    let st = slot.clone();
     let _guard = crate::ws_gateway::OnDrop(Some(move || st.remove_client(id)));
     // Subscribe before advertising so that nothing after the hello is missed.
-    let mut samples = state.foxglove.samples.subscribe();
-    let mut st = state.foxglove.state.subscribe();
+    let mut samples = slot.foxglove.samples.subscribe();
+    let mut st = slot.foxglove.state.subscribe();
     for f in hello_frames() {
         if !send(&mut sink, Message::Text(f.into())).await {
             return;
