@@ -271,8 +271,9 @@ impl RigSlot {
         }
     }
 
-    /// Notes the rig its gateway's hello describes (and keeps it on disk for a restart).
-    fn set_identity(&self, info: &RigInfo) {
+    /// Notes the rig its connected gateway's hello describes (and keeps it on disk for a
+    /// restart). Blocking (disk): call it off the runtime.
+    pub fn set_identity(&self, info: &RigInfo) {
         *self.identity.lock().unwrap_or_else(|p| p.into_inner()) = Some(info.clone());
         if let (Some(dir), Ok(text)) = (self.runs_dir(), serde_json::to_string(info)) {
             let write = std::fs::create_dir_all(&dir).and_then(|_| {
@@ -568,13 +569,10 @@ impl Pool {
                 }
             }
         };
-        let (s, id, info) = (slot.clone(), id.to_string(), info.clone());
-        tokio::task::spawn_blocking(move || {
-            s.claim(&id);
-            s.set_identity(&info);
-        })
-        .await
-        .map_err(|e| ProtoError::new(ErrorCode::Internal, e.to_string()))?;
+        let (s, id) = (slot.clone(), id.to_string());
+        tokio::task::spawn_blocking(move || s.claim(&id))
+            .await
+            .map_err(|e| ProtoError::new(ErrorCode::Internal, e.to_string()))?;
         if let Some(id) = slot.id() {
             self.write()
                 .entry(id.to_string())
@@ -631,6 +629,30 @@ fn recorded_rigs(root: &Path) -> Vec<(String, RigInfo)> {
 
 #[cfg(test)]
 mod tests {
+    /// A task that panics is built and run again; one that returns is not.
+    #[tokio::test]
+    async fn a_panicking_task_is_restarted_and_a_finished_one_is_not() {
+        use std::sync::atomic::{AtomicUsize, Ordering::SeqCst};
+        let runs = std::sync::Arc::new(AtomicUsize::new(0));
+        let n = runs.clone();
+        super::keep_running("test", crate::logging::Log::off(), move || {
+            let n = n.clone();
+            async move {
+                if n.fetch_add(1, SeqCst) < 2 {
+                    panic!("a bug in a rig's task");
+                }
+            }
+        });
+        for _ in 0..500 {
+            if runs.load(SeqCst) >= 3 {
+                break;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+        assert_eq!(runs.load(SeqCst), 3, "two panics, two restarts, then done");
+    }
+
     #[test]
     fn rig_ids_are_safe_path_names() {
         for (id, ok) in [

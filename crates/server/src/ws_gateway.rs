@@ -103,6 +103,8 @@ async fn run(mut ws: WebSocket, state: Arc<AppState>, peer: Option<SocketAddr>, 
     };
     // Whatever ends this task (close, error, even a panic), the session ends with it.
     let guard = OnDrop(Some(|| slot.with_rig(|c| c.gateway_lost(&session))));
+    let (s, info) = (slot.clone(), hello.rig.clone());
+    let _ = tokio::task::spawn_blocking(move || s.set_identity(&info)).await;
     let welcome = ServerToGateway::Welcome(Welcome {
         protocol: PROTOCOL_VERSION,
         session: session.clone(),
