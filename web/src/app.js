@@ -22,6 +22,7 @@ import { Plots, twinColor, sweepChart } from './plots.js';
 import { PlotTools } from './plot-tools.js';
 import { SeaDrawing } from './drawing.js';
 import { Rig, detectServer } from './rig.js';
+import { mountReplay, replayLink, wantsReplay } from './replay.js';
 import { DesignView } from './design.js';
 import { mountIdent, mountIdentRig } from './ident.js';
 import { RobustView } from './robust.js';
@@ -872,7 +873,12 @@ const mapLink = () => {
   return m ? `&map=${m}` : '';
 };
 // The Rig tab rides along as `tab=rig` (kept while the page waits to know whether a server serves it).
-const tabLink = () => (ui.rigShown || st.wantRig ? '&tab=rig' : '');
+const tabLink = () => (ui.rigShown || st.wantRig ? `&tab=rig${rigLink()}` : '');
+// The watched rig of a pool server rides along as `rig=ID` (rig.js `watch`).
+const rigLink = () => {
+  const id = ui.rig ? ui.rig.rigId : st.wantRigId;
+  return id ? `&rig=${encodeURIComponent(id)}` : '';
+};
 // A scenario with a nominal model of its own (the identified one) links as `s=NAME&nom=...`
 // (config.js nominalLink), not as the whole experiment in base64; checked once per experiment.
 function rebuildNominal(name, nominal) {
@@ -885,7 +891,7 @@ const shortLink = (custom) => {
   if (shortCache[0] !== custom) shortCache = [custom, nominalLink(custom, rebuildNominal)];
   return shortCache[1];
 };
-const pageHash = () => '#' + encodeState(st, st.baseExp, st.exp, shortLink) + mapLink() + tabLink();
+const pageHash = () => '#' + encodeState(st, st.baseExp, st.exp, shortLink) + mapLink() + tabLink() + replayLink();
 
 function updateURL() {
   const h = pageHash();
@@ -1051,8 +1057,9 @@ function toggleRun() {
 // ---- start ---------------------------------------------------------------------------------
 
 async function main() {
-  const wantRig = new URLSearchParams(location.hash.slice(1)).get('tab') === 'rig';
+  const wantRig = new URLSearchParams(location.hash.slice(1)).get('tab') === 'rig' || wantsReplay();
   st.wantRig = wantRig;
+  st.wantRigId = new URLSearchParams(location.hash.slice(1)).get('rig');
   performance.mark('sea-main');
   const names = await loadLab();
   performance.mark('sea-wasm-ready');
@@ -1281,7 +1288,16 @@ async function main() {
   st.wantRig = false;
   if (served) {
     ui.plotTools.listRuns(() => $('rig-token')?.value.trim() || null);
-    ui.rig = new Rig({ Lab, FIELDS, NF: wasm.NF, scenario });
+    ui.rig = new Rig({ Lab, FIELDS, NF: wasm.NF, scenario, rigId: st.wantRigId, changed: () => updateURL() });
+    // replays of recorded runs beside their prediction (replay.js; `replay=` in the link)
+    mountReplay($('replay'), {
+      Lab,
+      FIELDS,
+      NF: wasm.NF,
+      validate,
+      stability,
+      token: () => $('rig-token').value.trim() || null,
+    });
     window.seaRig = ui.rig; // for tests and the console
     tools
       .then(({ identDesign, identCsv }) =>

@@ -7,4 +7,17 @@
 //! rigs and mounts this crate's routes; the scheduling itself is plain data and functions of the
 //! time it is given.
 
+pub mod booking;
+pub mod error;
+pub mod health;
+pub mod http;
 pub mod model;
+pub mod ops;
+pub mod pool;
+pub mod queue;
+pub mod service;
+pub mod session;
+pub mod store;
+
+pub use error::ClassError;
+pub use service::{ClassConfig, Service};
