@@ -11,6 +11,9 @@
 #                                       # page -> server -> gateway -> serial:PTY -> UART -> firmware
 #   RIGS=3 scripts/run-lab.sh           # a pool of three simulated rigs, sim-1 .. sim-3, on one
 #                                       # server (docs/server.md, "The pool"); RIG=sim only
+#   CLASS=1 RIGS=3 scripts/run-lab.sh   # ... with the class service (queue, sessions, bookings,
+#                                       # health checks; store runs/lab.sqlite): users need signed
+#                                       # tokens (sea-server token issue), docs/server.md
 #
 # Ctrl-C stops them all. Runs are recorded under runs/ (gitignored). See docs/server.md.
 set -euo pipefail
@@ -21,6 +24,8 @@ EXPERIMENT="${EXPERIMENT:-fig4}"
 PROFILE="${PROFILE:-release}"
 RIG="${RIG:-sim}"
 RIGS="${RIGS:-1}"
+CLASS_ARGS=()
+[[ "${CLASS:-0}" == 1 ]] && CLASS_ARGS=(--class)
 if ! [[ "$RIGS" =~ ^[1-9][0-9]?$ ]]; then
   echo "RIGS=1..99, got $RIGS" >&2; exit 2
 fi
@@ -51,6 +56,14 @@ cargo build --profile "$PROFILE" -p sea-server -p sea-gateway --bin sea-server -
 BIN="target/$PROFILE"
 [[ "$PROFILE" == "dev" ]] && BIN="target/debug"
 
+if [[ ${#CLASS_ARGS[@]} -gt 0 ]]; then
+  # The class's users are named by signed tokens: a secret kept with the runs (made once).
+  mkdir -p "$RUNS_DIR"
+  SECRET_FILE="$RUNS_DIR/token-secret"
+  [[ -f "$SECRET_FILE" ]] || "$BIN/sea-server" token secret "$SECRET_FILE" >&2
+  CLASS_ARGS+=(--token-secret-file "$SECRET_FILE")
+fi
+
 pids=()
 cleanup() {
   for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done
@@ -58,7 +71,7 @@ cleanup() {
 }
 trap cleanup EXIT INT TERM
 
-"$BIN/sea-server" --addr "127.0.0.1:$PORT" --web-dir "$WEB_DIR" --runs-dir "$RUNS_DIR" &
+"$BIN/sea-server" --addr "127.0.0.1:$PORT" --web-dir "$WEB_DIR" --runs-dir "$RUNS_DIR" "${CLASS_ARGS[@]}" &
 pids+=($!)
 
 # Wait (bounded, 30 s) for the server to answer; the gateway starts only once it does.
@@ -124,4 +137,12 @@ cat <<MSG
   Ctrl-C stops them all.
 
 MSG
+if [[ ${#CLASS_ARGS[@]} -gt 0 ]]; then
+  cat <<MSG
+  class service on (store $RUNS_DIR/lab.sqlite); a user's token:
+    $BIN/sea-server token issue --secret-file $SECRET_FILE --role operator --name alice
+  then POST /api/queue {"kind":"sim"} with it (Authorization: Bearer TOKEN), or use it on the page
+
+MSG
+fi
 wait -n "${pids[@]}"

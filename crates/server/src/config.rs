@@ -21,6 +21,12 @@ pub struct Config {
     /// Per-rig gateway tokens, rig id -> token: a rig named here must present its own token
     /// (the pool's `gateway_token` is refused for it).
     pub rig_tokens: std::collections::BTreeMap<String, String>,
+    /// The static admin token (the class service's admin routes; on `/ws/ui` an operator).
+    pub admin_token: Option<String>,
+    /// The class service's store (`sqlite://PATH`): `Some` runs the class service (queue,
+    /// sessions, bookings, health checks) and closes every rig's lock to all but its session's
+    /// user; `None` (the default) is the open lab, anyone with the operator token operates.
+    pub database: Option<String>,
     /// Where runs are recorded (`<id>.csv` + `<id>.json`) and the audit log is appended.
     pub runs_dir: PathBuf,
     /// The built page.
@@ -136,6 +142,8 @@ impl Config {
             viewer_token: None,
             gateway_token: Some(generate_token()),
             rig_tokens: Default::default(),
+            admin_token: None,
+            database: None,
             runs_dir: PathBuf::from("runs"),
             web_dir: PathBuf::from("web/dist"),
             runs_budget_bytes: 10 << 30,

@@ -218,6 +218,20 @@ pub async fn require_viewer(
     }
 }
 
+/// Middleware for the class service's routes: its rig lists (`/api/rigs`, a rig's health
+/// history) follow [`require_viewer`]'s rule; its other routes check their caller themselves.
+pub async fn require_viewer_for_rigs(
+    State(s): State<Arc<AppState>>,
+    req: Request,
+    next: Next,
+) -> Result<Response, AppError> {
+    if req.uri().path().starts_with("/api/rigs") {
+        require_viewer(State(s), req, next).await
+    } else {
+        Ok(next.run(req).await)
+    }
+}
+
 /// `GET /api/runs/{id}.csv?rig=ID` or `/api/runs/{id}.mcap` (samples), `/api/runs/{id}.json`
 /// (settings and summary) or `/api/runs/{id}.blackbox.csv` (a device's fault black box), streamed
 /// from the file (never read whole into memory; ranges supported).

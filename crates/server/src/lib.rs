@@ -31,6 +31,7 @@
 
 pub mod audit_log;
 pub mod blackbox;
+pub mod class;
 pub mod clients;
 pub mod clock;
 pub mod config;
@@ -71,22 +72,34 @@ pub fn app(state: Arc<AppState>) -> axum::Router {
     use axum::routing::get;
     let web = http::static_service(&state.cfg.web_dir);
     // Lab data: the same access rule as /ws/ui.
-    let data = axum::Router::new()
+    let mut data = axum::Router::new()
         .route("/api/status", get(http::status))
-        .route("/api/rigs", get(http::rigs))
         .route("/api/runs", get(http::runs))
         .route("/api/runs/{file}", get(http::run_file))
-        .route("/ws/foxglove", get(foxglove::handler))
-        .route_layer(axum::middleware::from_fn_with_state(
-            state.clone(),
-            http::require_viewer,
-        ));
-    axum::Router::new()
+        .route("/ws/foxglove", get(foxglove::handler));
+    // The pool's list: the class service's (with sessions and health) when it runs.
+    let class = state.class.get().map(|svc| {
+        sea_class::http::router(svc.clone(), class::auth(&state)).layer(
+            axum::middleware::from_fn_with_state(state.clone(), http::require_viewer_for_rigs),
+        )
+    });
+    if class.is_none() {
+        data = data.route("/api/rigs", get(http::rigs));
+    }
+    let data = data.route_layer(axum::middleware::from_fn_with_state(
+        state.clone(),
+        http::require_viewer,
+    ));
+    let mut router = axum::Router::new()
         .route("/ws/gateway", get(ws_gateway::handler))
         .route("/ws/ui", get(ws_ui::handler))
         .route("/api/health", get(http::health))
         .route("/api/experiments", get(http::experiments))
-        .merge(data)
+        .merge(data);
+    if let Some(class) = class {
+        router = router.merge(class.with_state(()));
+    }
+    router
         .fallback_service(web)
         .layer(axum::middleware::from_fn_with_state(
             state.clone(),

@@ -20,7 +20,8 @@ macro_rules! say {
 #[command(name = "sea-server", version)]
 #[command(
     after_help = "environment: SEA_OPERATOR_TOKEN, SEA_GATEWAY_TOKEN (else generated ones \
-are printed), SEA_VIEWER_TOKEN (else anyone may watch)"
+are printed), SEA_VIEWER_TOKEN (else anyone may watch), SEA_ADMIN_TOKEN (the class service's \
+admin; else none)"
 )]
 struct Args {
     /// Admin commands (signed tokens); without one, the server runs.
@@ -72,6 +73,17 @@ struct Args {
     /// Read the pool's gateway token from FILE (any rig without its own token presents it).
     #[arg(long, value_name = "FILE")]
     gateway_token_file: Option<PathBuf>,
+    /// Read the static admin token from FILE (or SEA_ADMIN_TOKEN): the class service's admin
+    /// routes; an operator on /ws/ui.
+    #[arg(long, value_name = "FILE")]
+    admin_token_file: Option<PathBuf>,
+    /// Run the class service (queue, sessions, bookings, health checks; docs/server.md, "The
+    /// class service"): every rig's operator lock is then only for its session's user.
+    #[arg(long)]
+    class: bool,
+    /// The class service's store (implies --class); default sqlite://<runs-dir>/lab.sqlite.
+    #[arg(long, value_name = "URL")]
+    database: Option<String>,
     /// Rig NAME's own gateway token, read from FILE; repeatable. That rig's gateway must present
     /// it (the pool's token is refused for it). A file, not the token: arguments show in `ps`.
     #[arg(long, value_name = "NAME=FILE", value_parser = parse_rig_token)]
@@ -138,6 +150,12 @@ enum TokenCmd {
         /// Not valid before this Unix time, s (default now).
         #[arg(long, value_name = "UNIX_S")]
         not_before: Option<u64>,
+        /// The holder's group (the class service's policies; default `default`).
+        #[arg(long, value_name = "NAME")]
+        group: Option<String>,
+        /// The token may use the class service's admin routes.
+        #[arg(long)]
+        admin: bool,
     },
     /// Revokes a token by its id: the server drops its connections within a second.
     Revoke {
@@ -175,9 +193,15 @@ fn token_cmd(cmd: TokenCmd) -> anyhow::Result<()> {
             name,
             valid_for,
             not_before,
+            group,
+            admin,
         } => {
             sea_protocol::limits::text("name", &name, 64)
                 .map_err(|e| anyhow::anyhow!("{}", e.message))?;
+            if let Some(g) = &group {
+                sea_protocol::limits::text("group", g, 64)
+                    .map_err(|e| anyhow::anyhow!("{}", e.message))?;
+            }
             let nbf = not_before.unwrap_or(sea_server::unix_ms() / 1000);
             let claims = tokens::Claims {
                 role: match role {
@@ -188,6 +212,8 @@ fn token_cmd(cmd: TokenCmd) -> anyhow::Result<()> {
                 nbf,
                 exp: nbf.saturating_add(valid_for),
                 jti: tokens::random_hex(),
+                group,
+                scope: admin.then(|| "admin".to_string()),
             };
             let t = tokens::issue(&read_secret(&secret_file)?, &claims);
             say!("{t}");
@@ -296,6 +322,19 @@ fn main() -> anyhow::Result<()> {
         cfg.rig_tokens.insert(name.clone(), t);
     }
     cfg.viewer_token = env("SEA_VIEWER_TOKEN");
+    cfg.admin_token = env("SEA_ADMIN_TOKEN");
+    if let Some(f) = &a.admin_token_file {
+        cfg.admin_token = Some(read_token(f)?);
+    }
+    if cfg.admin_token.as_ref().is_some_and(|t| t.len() < 8) {
+        bail!("the admin token must have at least 8 characters");
+    }
+    if a.class || a.database.is_some() {
+        cfg.database =
+            Some(a.database.clone().unwrap_or_else(|| {
+                format!("sqlite://{}", a.runs_dir.join("lab.sqlite").display())
+            }));
+    }
     cfg.web_dir = a.web_dir.clone();
     cfg.gateway_addr = a.gateway_addr;
     cfg.tls = match (&a.tls_cert, &a.tls_key) {
@@ -374,6 +413,7 @@ fn main() -> anyhow::Result<()> {
         let (token, gw_token) = (cfg.operator_token.clone(), cfg.gateway_token.clone());
         let open_viewers = cfg.viewer_token.is_none();
         let rig_token_names: Vec<String> = cfg.rig_tokens.keys().cloned().collect();
+        let class_db = cfg.database.clone();
         let (http, ws) = if cfg.tls.is_some() {
             ("https", "wss")
         } else {
@@ -414,6 +454,9 @@ fn main() -> anyhow::Result<()> {
                 say!("  gateway token (generated): {t}  (sea-gateway --token or SEA_GATEWAY_TOKEN)")
             }
             _ => say!("  gateway token: from SEA_GATEWAY_TOKEN / --gateway-token-file"),
+        }
+        if let Some(db) = &class_db {
+            say!("  class service: on, store {db} (queue, sessions, bookings, health checks)");
         }
         for name in &rig_token_names {
             say!("  rig {name}: its own gateway token (--rig-token-file)");

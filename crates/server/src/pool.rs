@@ -93,7 +93,11 @@ impl RigSlot {
     /// inside a tokio runtime.
     fn start(shared: &Shared) -> anyhow::Result<Arc<Self>> {
         let cfg = &shared.cfg;
-        let rig = Rig::with_logger(cfg.clone(), shared.log.clone())?;
+        let mut rig = Rig::with_logger(cfg.clone(), shared.log.clone())?;
+        if cfg.database.is_some() {
+            // The class service hands the rig out; until it binds a session nobody may operate.
+            rig.close_gate();
+        }
         let slot = Arc::new(Self {
             id: OnceLock::new(),
             cfg: OnceLock::new(),

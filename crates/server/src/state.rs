@@ -37,6 +37,8 @@ pub struct AppState {
     pub tls: Option<tokio_rustls::TlsAcceptor>,
     /// Client ids, unique across the pool.
     next_client: AtomicU64,
+    /// The class service (`Config::database`): queue, sessions, bookings, health checks.
+    pub class: std::sync::OnceLock<Arc<sea_class::Service>>,
 }
 
 impl AppState {
@@ -71,7 +73,12 @@ impl AppState {
             revoked: Mutex::default(),
             tls,
             next_client: AtomicU64::new(1),
+            class: std::sync::OnceLock::new(),
         });
+        if let Some(url) = state.cfg.database.clone() {
+            let svc = crate::class::start(&state, &url)?;
+            let _ = state.class.set(svc);
+        }
         tokio::spawn(supervisor(Arc::downgrade(&state)));
         Ok(state)
     }

@@ -36,6 +36,12 @@ pub struct Claims {
     pub exp: u64,
     /// Token id, for revocation.
     pub jti: String,
+    /// The holder's group (the class service's policies; absent: `default`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub group: Option<String>,
+    /// `admin`: the holder may use the class service's admin routes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scope: Option<String>,
 }
 
 /// Why a signed token was refused.
@@ -193,6 +199,8 @@ mod tests {
             nbf: 1000,
             exp: 2000,
             jti: "j1".into(),
+            group: None,
+            scope: None,
         };
         let t = issue(secret, &c);
         assert!(t.starts_with(PREFIX));
@@ -221,6 +229,19 @@ mod tests {
         assert_eq!(
             verify(secret, &f, 1500, |_| false),
             Err(TokenError::Invalid)
+        );
+        // The optional claims: a token with them verifies with them, one without reads `None`.
+        let admin = Claims {
+            group: Some("lab-a".into()),
+            scope: Some("admin".into()),
+            ..c.clone()
+        };
+        let ta = issue(secret, &admin);
+        assert_eq!(verify(secret, &ta, 1500, |_| false), Ok(admin));
+        assert!(
+            !String::from_utf8(B64.decode(t.split('.').nth(1).unwrap()).unwrap())
+                .unwrap()
+                .contains("group")
         );
         for bad in ["", "sea1.", "sea1.x.y", "nope", &t[..t.len() - 2]] {
             assert_eq!(

@@ -81,6 +81,7 @@ pub fn may_watch(state: &AppState, token: Option<&str>) -> bool {
         None => cfg.viewer_token.is_none(),
         Some(t) => {
             token_eq(t, &cfg.operator_token)
+                || cfg.admin_token.as_deref().is_some_and(|a| token_eq(t, a))
                 || cfg.viewer_token.as_deref().is_none_or(|v| token_eq(t, v))
         }
     }
@@ -97,21 +98,36 @@ pub fn is_credential(state: &AppState, token: Option<&str>) -> bool {
     token_eq(t, &state.cfg.operator_token)
         || state
             .cfg
+            .admin_token
+            .as_deref()
+            .is_some_and(|a| token_eq(t, a))
+        || state
+            .cfg
             .viewer_token
             .as_deref()
             .is_some_and(|v| token_eq(t, v))
 }
 
-/// The role of a hello's token, and the signed token's claims if it is one.
-fn authorize(state: &AppState, h: &UiHello) -> Result<(Role, Option<Claims>), ProtoError> {
+/// What a hello's token grants: the role, the signed token's claims if it is one, and the user
+/// it names (the class service's caller: [`crate::class::caller_of`]).
+type Granted = (Role, Option<Claims>, Option<String>);
+
+/// The role of a hello's token, the signed token's claims if it is one, and its user.
+fn authorize(state: &AppState, h: &UiHello) -> Result<Granted, ProtoError> {
     if let Some(r) = h.token.as_deref().and_then(|t| state.signed(t)) {
         return r
-            .map(|c| (c.role, Some(c)))
+            .map(|c| (c.role, Some(c.clone()), Some(c.name)))
             .map_err(|e| ProtoError::new(ErrorCode::Unauthorized, e.to_string()));
     }
     let cfg = &state.cfg;
+    let user = h
+        .token
+        .as_deref()
+        .and_then(|t| crate::class::caller_of(state, t))
+        .map(|c| c.name);
     let role = match h.token.as_deref() {
         Some(t) if token_eq(t, &cfg.operator_token) => Ok(Role::Operator),
+        Some(t) if cfg.admin_token.as_deref().is_some_and(|a| token_eq(t, a)) => Ok(Role::Operator),
         Some(t) if cfg.viewer_token.as_deref().is_some_and(|v| token_eq(t, v)) => Ok(Role::Viewer),
         None if cfg.viewer_token.is_none() => Ok(Role::Viewer),
         _ => Err(ProtoError::new(
@@ -119,7 +135,7 @@ fn authorize(state: &AppState, h: &UiHello) -> Result<(Role, Option<Claims>), Pr
             "wrong or missing token",
         )),
     }?;
-    Ok((role, None))
+    Ok((role, None, user))
 }
 
 async fn run(
@@ -149,7 +165,7 @@ async fn run(
         }
         Err(e) => return refuse(ws, &e).await,
     };
-    let (role, claims) = match state.authenticate(peer, "ui", hello.token.is_some(), || {
+    let (role, claims, user) = match state.authenticate(peer, "ui", hello.token.is_some(), || {
         authorize(&state, &hello)
     }) {
         Ok(r) => r,
@@ -171,6 +187,7 @@ async fn run(
         who: who.clone(),
         role,
         token: claims.as_ref().map(|c| (c.jti.clone(), c.exp)),
+        user,
     };
     let link = Link {
         tx: direct_tx.clone(),

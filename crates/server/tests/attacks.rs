@@ -250,6 +250,8 @@ fn signed(srv: &sea_server::ServerHandle, valid_s: u64) -> (String, String) {
         nbf: now.saturating_sub(1),
         exp: now + valid_s,
         jti: sea_server::tokens::random_hex(),
+        group: None,
+        scope: None,
     };
     let secret = srv.state.cfg.token_secret.clone().unwrap();
     (sea_server::tokens::issue(&secret, &c), c.jti)

@@ -638,6 +638,8 @@ fn signed_tokens_name_expire_and_revoke() {
                 nbf,
                 exp,
                 jti: jti.into(),
+                group: None,
+                scope: None,
             },
         )
     };

@@ -187,7 +187,10 @@ impl Rig {
         self.authorize(who, role, cmd, now)?;
         let msg = match cmd {
             UiToServer::Ping { .. } => String::new(),
-            UiToServer::Acquire { .. } => match self.lock.acquire(who.clone(), now) {
+            UiToServer::Acquire { .. } => match self
+                .may_hold(who.id)
+                .map(|()| self.lock.acquire(who.clone(), now))?
+            {
                 Acquire::Granted => {
                     self.changed = true;
                     "granted".into()
@@ -222,6 +225,7 @@ impl Rig {
                         format!("to: no connected operator with id {to}"),
                     ));
                 };
+                self.may_hold(target.id)?;
                 self.lock.handover(who.id, target.clone(), now);
                 self.changed = true;
                 format!("to {}#{}", target.name, target.id)
@@ -252,7 +256,7 @@ impl Rig {
 
     /// `arm`: with a connected gateway (the session the operator checked, if named), disabled
     /// -> ready; the reply says who is armed.
-    fn arm(&mut self, session: Option<&str>) -> Result<String, ProtoError> {
+    pub(super) fn arm(&mut self, session: Option<&str>) -> Result<String, ProtoError> {
         let Step::Go(next, fx) = machine::transition(self.phase(), Event::Arm) else {
             return self.fired(Event::Arm);
         };
@@ -287,7 +291,7 @@ impl Rig {
 
     /// `enable`: ready -> enabled, the hold controller (the hold settings under the rig's and the
     /// server's torque limits) holding the link where the last measurement has it.
-    fn enable(&mut self) -> Result<String, ProtoError> {
+    pub(super) fn enable(&mut self) -> Result<String, ProtoError> {
         let Step::Go(next, fx) = machine::transition(self.phase(), Event::Enable) else {
             return self.fired(Event::Enable);
         };

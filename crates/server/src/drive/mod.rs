@@ -35,12 +35,15 @@ pub mod limits;
 pub mod machine;
 pub mod on_device;
 mod run;
+pub mod session;
 
 pub use gateway::GatewayIdentity;
 use gateway::GatewaySession;
 pub use limits::{check_limits, LimitInput, MAX_SEQ_GAP, OVER_TORQUE_SAMPLES};
 use run::ActiveRun;
 pub use run::PendingRun;
+#[cfg(test)]
+mod session_tests;
 #[cfg(test)]
 mod tests;
 
@@ -54,6 +57,9 @@ pub struct Member {
     pub role: Role,
     /// The signed token it authenticated with: `(jti, exp)` (see [`crate::tokens`]).
     pub token: Option<(String, u64)>,
+    /// The user its token names (the class service's `Caller` name: a signed token's name,
+    /// `operator` or `admin` for the static tokens; `None` for a viewer without one).
+    pub user: Option<String>,
 }
 
 /// A message for one client, delivered by the WebSocket side ([`crate::clients::Links`]) while
@@ -108,6 +114,8 @@ pub struct Rig {
     journal: crate::recorder_ring::Journal,
     /// The drive state last put in the flow ([`Flow::Drive`]).
     flow_drive: Option<DriveState>,
+    /// Who may take the lock ([`session::Gate`]).
+    gate: session::Gate,
 }
 
 /// How often refused viewer commands are summed up in the audit log (at most).
@@ -160,6 +168,7 @@ impl Rig {
             device: on_device::DeviceMode::default(),
             journal: Default::default(),
             flow_drive: None,
+            gate: session::Gate::Open,
         })
     }
 

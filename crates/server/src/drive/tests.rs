@@ -5,18 +5,18 @@ use super::*;
 use sea_protocol::gateway::RigKind;
 use std::time::Duration;
 
-const OP: u64 = 1;
-const OTHER: u64 = 2;
-const VIEWER: u64 = 3;
+pub(super) const OP: u64 = 1;
+pub(super) const OTHER: u64 = 2;
+pub(super) const VIEWER: u64 = 3;
 
-fn who(id: u64) -> ClientRef {
+pub(super) fn who(id: u64) -> ClientRef {
     ClientRef {
         id,
         name: format!("c{id}"),
     }
 }
 
-fn meas(seq: u64, q2_counts: i64) -> Meas {
+pub(super) fn meas(seq: u64, q2_counts: i64) -> Meas {
     Meas {
         seq,
         t_us: seq * 500,
@@ -32,7 +32,7 @@ fn meas(seq: u64, q2_counts: i64) -> Meas {
 }
 
 /// A rig with a sim gateway that has sent one measurement, and `c1` holding control.
-fn rig() -> Rig {
+pub(super) fn rig() -> Rig {
     let mut cfg = Config::new();
     cfg.log_stderr = false;
     let mut c = Rig::new(Arc::new(cfg)).unwrap();
@@ -60,6 +60,7 @@ fn rig() -> Rig {
             who: who(id),
             role,
             token: None,
+            user: Some(format!("u{id}")),
         })
         .unwrap();
     }
@@ -73,12 +74,12 @@ fn rig() -> Rig {
     c
 }
 
-fn cmd(name: &str) -> UiToServer {
+pub(super) fn cmd(name: &str) -> UiToServer {
     serde_json::from_value(serde_json::json!({ "type": name })).unwrap()
 }
 
 /// Puts the rig in `state` through the public commands (and a limit violation for fault).
-fn reach(c: &mut Rig, state: DriveState) {
+pub(super) fn reach(c: &mut Rig, state: DriveState) {
     let now = Instant::now();
     let mut go = |n: &str| c.command(&who(OP), Role::Operator, &cmd(n), now).unwrap();
     match state {
@@ -101,7 +102,7 @@ fn reach(c: &mut Rig, state: DriveState) {
 }
 
 /// fig4 prepared for the connected rig, asking for run mode `mode`.
-fn fig4_run(c: &Rig, mode: Option<RunMode>) -> PendingRun {
+pub(super) fn fig4_run(c: &Rig, mode: Option<RunMode>) -> PendingRun {
     let rig = c.rig_info().cloned().unwrap();
     let mut p = crate::runs::prepare_run(
         &c.cfg.clone(),

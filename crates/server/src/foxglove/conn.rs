@@ -118,6 +118,7 @@ fn register(
             who: sea_protocol::ui::ClientRef { id, name },
             role: sea_protocol::ui::Role::Viewer,
             token: claims.map(|c| (c.jti.clone(), c.exp)),
+            user: None,
         },
         link,
         |_| (),
