@@ -146,8 +146,9 @@ async fn check_run(
             }
         }
     };
-    // A run the rig cannot finish (a gateway that stalls without dropping) is cut.
-    let limit = Duration::from_secs_f64(length_s * 4.0 + 30.0);
+    // A run the rig cannot finish (a gateway that stalls without dropping) is cut; a lockstep
+    // gateway on a loaded machine may run several times slower than real time.
+    let limit = Duration::from_secs_f64(length_s * 10.0 + 60.0);
     let reason = tokio::time::timeout(limit, ended).await;
     slot.with_rig(|c| c.end_session("health check over"));
     let reason = reason.map_err(|_| format!("the check run {id} did not end in {limit:?}"))?;

@@ -78,7 +78,8 @@ struct Args {
     #[arg(long, value_name = "FILE")]
     admin_token_file: Option<PathBuf>,
     /// Run the class service (queue, sessions, bookings, health checks; docs/server.md, "The
-    /// class service"): every rig's operator lock is then only for its session's user.
+    /// class service"): every rig's operator lock is then only for its session's user. On by
+    /// itself with an admin token or --database.
     #[arg(long)]
     class: bool,
     /// The class service's store (implies --class); default sqlite://<runs-dir>/lab.sqlite.
@@ -329,7 +330,8 @@ fn main() -> anyhow::Result<()> {
     if cfg.admin_token.as_ref().is_some_and(|t| t.len() < 8) {
         bail!("the admin token must have at least 8 characters");
     }
-    if a.class || a.database.is_some() {
+    // A class lab has an admin: the admin token turns the class service on too.
+    if a.class || a.database.is_some() || cfg.admin_token.is_some() {
         cfg.database =
             Some(a.database.clone().unwrap_or_else(|| {
                 format!("sqlite://{}", a.runs_dir.join("lab.sqlite").display())

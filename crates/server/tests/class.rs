@@ -1,0 +1,204 @@
+//! The class service on the pool: real sim gateways (in process, lockstep) on 127.0.0.1 port 0,
+//! the store in SQLite in the runs directory, users with signed tokens. Bounded in count and
+//! time; nothing asserts a duration.
+
+mod common;
+
+use common::*;
+use sea_gateway::{CommandWait, Gateway, GatewayConfig, SimRig};
+use serde_json::{json, Value};
+use std::time::Duration;
+
+const SECRET: &[u8] = b"0123456789abcdef0123456789abcdef";
+
+fn named_gateway(srv: &sea_server::ServerHandle, name: &str) -> Gateway {
+    let e = short_fig4();
+    let rig = SimRig::new(&e.plant, name, e.controller.ts_s, 0.2, 0.01).unwrap();
+    let mut cfg = GatewayConfig::new(&srv.gateway_url());
+    cfg.token = srv.gateway_token.clone();
+    cfg.reconnect = false;
+    cfg.command_wait = CommandWait::Lockstep;
+    sea_gateway::spawn(cfg, Box::new(rig)).unwrap()
+}
+
+/// A signed operator token for `name`, valid for an hour.
+fn user_token(name: &str) -> String {
+    let now = sea_server::unix_ms() / 1000;
+    let c = sea_server::tokens::Claims {
+        role: sea_protocol::ui::Role::Operator,
+        name: name.into(),
+        nbf: now - 10,
+        exp: now + 3600,
+        jti: sea_server::tokens::random_hex(),
+        group: None,
+        scope: None,
+    };
+    sea_server::tokens::issue(SECRET, &c)
+}
+
+/// A REST call with `token`; the status code and the JSON body.
+async fn call(
+    srv: &sea_server::ServerHandle,
+    method: &str,
+    path: &str,
+    token: &str,
+    body: Option<Value>,
+) -> (u16, Value) {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let mut s = tokio::net::TcpStream::connect(srv.addr).await.unwrap();
+    let body = body.map(|b| b.to_string()).unwrap_or_default();
+    let req = format!(
+        "{method} {path} HTTP/1.1\r\nHost: {}\r\nAuthorization: Bearer {token}\r\n\
+         Content-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        srv.addr,
+        body.len()
+    );
+    s.write_all(req.as_bytes()).await.unwrap();
+    let mut out = Vec::new();
+    s.read_to_end(&mut out).await.unwrap();
+    let text = String::from_utf8_lossy(&out);
+    let code = text
+        .split(' ')
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0);
+    let json = text
+        .split("\r\n\r\n")
+        .nth(1)
+        .and_then(|b| serde_json::from_str(b).ok())
+        .unwrap_or(Value::Null);
+    (code, json)
+}
+
+/// Polls `GET /api/queue` as `token` (at most 300 s) until `pred` holds; the standing.
+async fn standing_until(
+    srv: &sea_server::ServerHandle,
+    token: &str,
+    pred: impl Fn(&Value) -> bool,
+) -> Value {
+    for _ in 0..3000 {
+        let (code, v) = call(srv, "GET", "/api/queue", token, None).await;
+        assert_eq!(code, 200, "{v}");
+        if pred(&v) {
+            return v;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    panic!("timed out waiting for a standing");
+}
+
+/// [`common::block_on`] with room for three health checks (each a real-time multisine run and
+/// two fits, in a debug build on a busy machine): at most 600 s.
+fn block_on_long<F: std::future::Future>(f: F) -> F::Output {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        tokio::time::timeout(Duration::from_secs(600), f)
+            .await
+            .expect("test timed out")
+    })
+}
+
+/// Two users queue for a sim rig and are bound to the two (each once its health check passed);
+/// a third waits at position 1 and is bound to the first rig freed. The first user's session
+/// end (leaving early) stops their run, disables the rig and releases the lock; another user's
+/// client cannot take a bound rig's lock.
+#[test]
+fn two_users_get_rigs_a_third_waits_and_gets_the_first_freed() {
+    let _s = serial();
+    let srv = server(|c| {
+        c.token_secret = Some(SECRET.to_vec());
+        c.database = Some(format!(
+            "sqlite://{}",
+            c.runs_dir.join("lab.sqlite").display()
+        ));
+    });
+    let g1 = named_gateway(&srv, "sim-1");
+    let g2 = named_gateway(&srv, "sim-2");
+    let (alice, bob, carol) = (user_token("alice"), user_token("bob"), user_token("carol"));
+    block_on_long(async {
+        // Both rigs pass their health check on connect before anyone gets them.
+        for _ in 0..3000 {
+            let (_, rigs) = call(&srv, "GET", "/api/rigs", &alice, None).await;
+            let states: Vec<&str> = rigs
+                .as_array()
+                .map(|a| a.iter().filter_map(|r| r["state"].as_str()).collect())
+                .unwrap_or_default();
+            if states == ["healthy", "healthy"] {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        let (_, rigs) = call(&srv, "GET", "/api/rigs", &alice, None).await;
+        assert_eq!(rigs[0]["state"], "healthy", "{rigs}");
+        assert_eq!(rigs[1]["state"], "healthy", "{rigs}");
+        // Before any session nobody may take a rig's lock, the operator token included.
+        let mut op = Ui::connect(
+            &format!("{}?rig=sim-1", srv.ui_url()),
+            Some(&srv.operator_token),
+            "op",
+        )
+        .await;
+        let r = op.cmd(json!({"type":"acquire"})).await;
+        assert_eq!(r["code"], "forbidden", "{r}");
+        for t in [&alice, &bob, &carol] {
+            let (code, v) = call(&srv, "POST", "/api/queue", t, Some(json!({"kind":"sim"}))).await;
+            assert_eq!(code, 200, "{v}");
+        }
+        let a = standing_until(&srv, &alice, |v| v["state"] == "bound").await;
+        let b = standing_until(&srv, &bob, |v| v["state"] == "bound").await;
+        let (ra, rb) = (a["rig"].as_str().unwrap(), b["rig"].as_str().unwrap());
+        assert_ne!(ra, rb, "{a} {b}");
+        let c = standing_until(&srv, &carol, |v| v["state"] == "waiting").await;
+        assert_eq!(c["position"], 1, "{c}");
+        // Alice operates her rig; bob's client cannot take it.
+        let url = |rig: &str| format!("{}?rig={rig}", srv.ui_url());
+        let mut ua = Ui::connect(&url(ra), Some(&alice), "alice").await;
+        let mut ub = Ui::connect(&url(ra), Some(&bob), "bob").await;
+        let r = ub.cmd(json!({"type":"acquire"})).await;
+        assert_eq!(r["code"], "forbidden", "{r}");
+        let e = short_fig4();
+        let run = start(&mut ua, &e).await;
+        ua.until(|m| m["type"] == "telemetry" && m["run"] == run.as_str(), 30)
+            .await;
+        // Alice leaves early: her run stops, the rig is disabled, the lock released.
+        let (code, v) = call(&srv, "DELETE", "/api/queue", &alice, None).await;
+        assert_eq!(code, 200, "{v}");
+        let ended = ua
+            .until(
+                |m| m["type"] == "run_ended" && m["run_id"] == run.as_str(),
+                30,
+            )
+            .await;
+        assert_ne!(ended["reason"], "completed", "{ended}");
+        let st = ua
+            .until(
+                |m| {
+                    m["type"] == "status"
+                        && m["drive"] == "disabled"
+                        && m["control"]["holder"].is_null()
+                },
+                30,
+            )
+            .await;
+        assert!(st["run"].is_null(), "{st}");
+        // Carol gets the rig alice freed (after its check), not bob's.
+        let c = standing_until(&srv, &carol, |v| v["state"] == "bound").await;
+        assert_eq!(c["rig"], ra, "{c}");
+        let (_, rigs) = call(&srv, "GET", "/api/rigs", &carol, None).await;
+        let mine = rigs
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["id"] == ra)
+            .unwrap();
+        assert_eq!(mine["session"]["user"], "carol", "{rigs}");
+        let mut uc = Ui::connect(&url(ra), Some(&carol), "carol").await;
+        uc.ok(json!({"type":"acquire"})).await;
+        drop((ua, ub, uc, op));
+    });
+    g1.shutdown();
+    g2.shutdown();
+}
