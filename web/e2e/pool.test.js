@@ -69,9 +69,6 @@ test('Pool: a viewer sees every rig with its state as a word, watches any, and m
   const p3 = await pool.open('#tab=rig&rig=sim-3');
   await identityIs(p3, 'sim-3');
   await p3.close();
-  // k over the health checks (the one on connect): a small plot in the rig's row
-  await page.waitForSelector('#pool-rigs .pool-spark[data-checks] svg path.line', { timeout: LONG });
-  console.log(`# health: ${(await page.$$eval('.pool-spark-text', (e) => e.map((x) => x.textContent))).join(' | ')}`);
   await page.screenshot({ path: `${ART}pool-viewer.png`, fullPage: true });
   assert.deepEqual(await axeSerious(page), [], 'axe-core: no critical or serious violations on the Pool panel');
   await page.setViewportSize({ width: 390, height: 844 });
@@ -132,6 +129,13 @@ test(
     await signIn(alice, 'alice', pool.issue('alice'));
     await signIn(bob, 'bob', pool.issue('bob'));
     rigA = await bind(alice);
+    // k over the health checks (a rig is handed out after one): a small plot in the rig's row
+    await alice.waitForSelector(`#pool-rigs tr[data-rig="${rigA}"] .pool-spark[data-checks] svg path.line`, {
+      timeout: 30000,
+    });
+    console.log(
+      `# health: ${(await alice.$$eval('.pool-spark-text', (e) => e.map((x) => x.textContent))).join(' | ')}`,
+    );
     rigB = await bind(bob);
     assert.notEqual(rigA, rigB, 'two rigs for two users');
     for (const [p, r] of [
@@ -244,13 +248,21 @@ test('Pool: an admin edits a group, suspends and resumes a rig, and sees the usa
   await admin.fill('#rig-token', pool.adminToken);
   await admin.waitForSelector('#pool[data-admin="1"]', { timeout: 30000 });
   assert.ok(await alice.isHidden('#pool-admin'), 'no admin part for a user');
-  await admin.waitForSelector('#pool-groups tr[data-group="default"]', { timeout: 10000 });
+  await admin.waitForSelector('#pool-groups', { timeout: 10000 });
+  // the default group's policy (edited if the server lists it, else created with these values)
+  if (await admin.$('#pool-group-edit-default')) await admin.click('#pool-group-edit-default');
+  await admin.fill('#pool-group-name', 'default');
+  for (const [k, v] of [
+    ['bookings_per_day', '4'],
+    ['book_ahead_s', '604800'],
+    ['total_hours', '100'],
+  ])
+    if (!(await admin.inputValue(`#pool-group-${k}`))) await admin.fill(`#pool-group-${k}`, v);
   // a value the page refuses is named beside its field
-  await admin.click('#pool-group-edit-default');
   await admin.fill('#pool-group-session_s', 'ten');
   await admin.click('#pool-group-save');
   assert.match(await text(admin, '#pool-group-err-session_s'), /whole number/);
-  // sessions of 75 s for the default group (the next test waits for the 1-min warning)
+  // sessions of 75 s for the default group (the last test waits for the 1-min warning)
   await admin.fill('#pool-group-session_s', '75');
   await admin.click('#pool-group-save');
   await admin.waitForFunction(() => document.getElementById('pool-group-err').textContent === 'saved default', null, {

@@ -196,6 +196,8 @@ export function joinGate({ token, role, queueStatus }) {
       may: false,
       why: 'Watching is open to everyone; to join the queue or book, enter your token and connect.',
     };
+  if (queueStatus === 404)
+    return { may: false, why: 'This server lists its rigs but has no queue or bookings: watch any rig.' };
   // The server's answer decides (an admin token may be a viewer on /ws/ui and still a caller here).
   if (queueStatus === 401 || (role === 'viewer' && queueStatus !== 200))
     return {
@@ -377,6 +379,18 @@ export function usageView(sessions) {
     .sort((a, b) => b[1] - a[1])
     .map(([user, m]) => ({ user, minutes: num(Math.round(m * 10) / 10) }));
   return { rows, totals };
+}
+
+/**
+ * How far the server's clock is ahead of this browser's, ms, from a response's Date header (whole
+ * seconds) and the request's round trip: 0 within 2 s (the header's resolution and the trip), so
+ * that a countdown does not jitter; a student's laptop a minute off still sees the right time.
+ */
+export function clockSkew(date, sentMs, gotMs) {
+  const server = Date.parse(date ?? '');
+  if (!Number.isFinite(server) || !Number.isFinite(sentMs) || !Number.isFinite(gotMs)) return 0;
+  const skew = server + 500 - (sentMs + gotMs) / 2;
+  return Math.abs(skew) < 2000 ? 0 : Math.round(skew);
 }
 
 /** The rig of a page link (`#...&tab=rig&rig=ID`), if it is a valid rig id. */

@@ -1,13 +1,14 @@
 // The Pool panel at the top of the Rig tab (issue 26, the server's pool: docs/server.md): the
 // rigs of this server (GET /api/rigs) with their state, holder, session and last health check
-// and a small plot of k over the checks (GET /api/rigs/{id}/health); "Watch" on any rig (the Rig
+// and a small plot of k over the checks (GET /api/rigs/{id}/health, a user's route: for signed-in
+// users); "Watch" on any rig (the Rig
 // tab below then shows it: rig.js `watch`); the queue (join for any rig of a kind or this rig,
 // the place and the estimated wait refreshed every 2 s, leave); the session banner with its
 // countdown, the 1-min warning announced; bookings (pool-book.js) and, for an admin, the admin
 // part (pool-admin.js). A server without the pool's routes (404) serves one rig: the panel says
 // so and the Rig tab works as before. The state logic is pool-model.js (unit-tested in node).
 import * as M from './pool-model.js';
-import { api, el, svg, button } from './pool-net.js';
+import { api, el, svg, button, scroller } from './pool-net.js';
 import { Bookings } from './pool-book.js';
 import { Admin } from './pool-admin.js';
 
@@ -27,6 +28,7 @@ export class Pool {
     this.queueStatus = null;
     this.view = M.queueView(null, Date.now());
     this.switched = null; // the session key the view already switched the watching for
+    this.skew = 0; // the server's clock minus this browser's, ms (pool-model clockSkew)
     this.timer = 0;
     this.busy = false;
     this.build();
@@ -60,16 +62,7 @@ export class Pool {
     this.body = el(
       'div',
       { class: 'pool-body', hidden: true },
-      el(
-        'div',
-        {
-          class: 'pool-rigs-wrap',
-          role: 'region',
-          'aria-label': 'The rigs (the table scrolls sideways on a narrow screen)',
-          tabindex: '0',
-        },
-        this.table,
-      ),
+      scroller(this.table, 'The rigs'),
       this.queueBox,
       this.bookBox,
       this.adminBox,
@@ -96,7 +89,8 @@ export class Pool {
         this.busy = false;
       }
     }
-    if (this.mode !== 'single') this.timer = setTimeout(() => this.poll(), POLL_MS);
+    // not while the Simulation tab is shown (rig.js show() starts again)
+    if (this.mode !== 'single' && !this.root.closest('[hidden]')) this.timer = setTimeout(() => this.poll(), POLL_MS);
   }
 
   async refresh() {
@@ -128,16 +122,20 @@ export class Pool {
       this.queueStatus = null;
       this.queue = null;
     }
-    if (!token || this.queueStatus === 401) return; // asked once per token: 401 is its answer
+    // asked once per token when the answer is 401 (no caller) or 404 (a server without the queue)
+    if (!token || this.queueStatus === 401 || this.queueStatus === 404) return;
     const q = await api('api/queue', { token });
+    this.skew = M.clockSkew(q.date, q.sent, Date.now());
     this.queueStatus = q.status;
     this.queue = q.ok ? q.body : null;
-    if (!q.ok && q.status !== 401)
+    if (!q.ok && q.status !== 401 && q.status !== 404)
       this.joinErr.textContent = `could not read the queue: ${M.errorText(q.status, q.body)}`;
   }
 
-  /** The health history of each rig whose last check changed since it was read. */
+  /** The health history of each rig whose last check changed since it was read (a user's route:
+   * read only with a token the server has a caller for; others see the last check's line). */
   async readHealth(token) {
+    if (this.queueStatus !== 200) return;
     for (const r of this.rigs) {
       const at = r.health?.at_ms ?? null;
       if (at == null || this.health.get(r.id)?.at === at) continue;
@@ -156,12 +154,17 @@ export class Pool {
     return c?.name ?? null;
   }
 
+  /** The server's time now, ms (the countdowns are of its clock). */
+  now() {
+    return Date.now() + this.skew;
+  }
+
   watching() {
     return M.watchedRig(this.rig.rigId, this.rig.status);
   }
 
   renderRigs() {
-    const rows = M.rigRows(this.rigs, { now: Date.now(), watching: this.watching(), me: this.me() });
+    const rows = M.rigRows(this.rigs, { now: this.now(), watching: this.watching(), me: this.me() });
     const head = ['Rig', 'Kind', 'State', 'Holder', 'Session', 'Last health check', ''];
     this.table.replaceChildren(
       el('caption', { text: 'The rigs of this server: watching any of them is open to everyone' }),
@@ -171,7 +174,7 @@ export class Pool {
       const watch = button(`pool-watch-${r.id}`, r.watching ? 'Watching' : 'Watch', () => this.watch(r.id), {
         'data-rig': r.id,
         'aria-pressed': String(r.watching),
-        'aria-label': `Watch ${r.id}`,
+        'aria-label': `${r.watching ? 'Watching' : 'Watch'} ${r.id}`, // the visible word first (axe)
       });
       const acts = el('td', { class: 'pool-acts' }, watch, ...this.admin.rigButtons(r.id, r.state));
       this.table.append(
@@ -247,7 +250,7 @@ export class Pool {
     const token = this.token();
     const gate = M.joinGate({ token, role: this.rig.role, queueStatus: this.queueStatus });
     const prev = this.view;
-    const v = M.queueView(this.queue, Date.now(), { holding: this.holding(this.queue?.rig) });
+    const v = M.queueView(this.queue, this.now(), { holding: this.holding(this.queue?.rig) });
     this.view = v;
     this.queueBox.dataset.state = v.state;
     this.place.textContent = gate.may ? v.text : '';
@@ -273,7 +276,7 @@ export class Pool {
       this.banner.textContent = '';
       return;
     }
-    const v = M.queueView(this.queue, Date.now(), { holding: this.holding(this.queue?.rig) });
+    const v = M.queueView(this.queue, this.now(), { holding: this.holding(this.queue?.rig) });
     if (v.warn && !this.view.warn) {
       this.announce.textContent = M.announcement(this.view, v);
       this.view = v;

@@ -13,7 +13,7 @@ use std::sync::{Arc, Mutex, MutexGuard, Weak};
 use std::time::Duration;
 
 use crate::booking;
-use crate::health::{self, CheckPlan, Outcome};
+use crate::health::{self, CheckPlan, Outcome, SimReferences};
 use crate::model::{Group, HealthRecord, Ticket, Verdict};
 use crate::pool::{PoolRig, RigPool};
 use crate::queue::{self, Avail, Queue, Slot};
@@ -32,11 +32,18 @@ pub fn system_clock() -> Clock {
     })
 }
 
-/// The service's settings.
+/// The service's settings. A group the store does not know (e.g. `default` before an admin
+/// creates it) gets the `default_*` policy.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClassConfig {
-    /// Session length of a group the store does not know, s.
+    /// Session (and booked slot) length of a group the store does not know, s.
     pub default_session_s: u64,
+    /// Bookings a user of such a group may hold starting on one UTC day.
+    pub default_bookings_per_day: u32,
+    /// How far ahead such a group may book, s.
+    pub default_book_ahead_s: u64,
+    /// Hours of sessions a user of such a group may use in total.
+    pub default_total_hours: f64,
     /// Time a bound user has to acquire the operator lock, s.
     pub show_up_s: u64,
     /// The end-of-session notice goes out this long before the end, s.
@@ -45,26 +52,19 @@ pub struct ClassConfig {
     pub tick_ms: u64,
     /// Most places in the queue (a join beyond it is refused `queue_full`).
     pub max_queue: usize,
-    /// Booking policy of a group the store does not know (its `session_s` is
-    /// `default_session_s`).
-    pub default_group: Group,
 }
 
 impl Default for ClassConfig {
     fn default() -> Self {
         Self {
             default_session_s: 600,
+            default_bookings_per_day: 2,
+            default_book_ahead_s: 7 * 86_400,
+            default_total_hours: 20.0,
             show_up_s: 60,
             warn_s: 60,
             tick_ms: 250,
             max_queue: 10_000,
-            default_group: Group {
-                name: "default".into(),
-                session_s: 600,
-                bookings_per_day: 2,
-                book_ahead_s: 7 * 86_400,
-                total_hours: 20.0,
-            },
         }
     }
 }
@@ -98,6 +98,7 @@ pub struct Service {
     pub(crate) cfg: ClassConfig,
     clock: Clock,
     state: Mutex<State>,
+    sims: Arc<SimReferences>,
 }
 
 /// A check to start once the lock is released.
@@ -128,6 +129,7 @@ impl Service {
             cfg,
             clock,
             state: Mutex::new(State::default()),
+            sims: Arc::default(),
         });
         svc.load();
         svc
@@ -175,7 +177,9 @@ impl Service {
         st.groups.get(name).cloned().unwrap_or_else(|| Group {
             name: name.into(),
             session_s: self.cfg.default_session_s,
-            ..self.cfg.default_group.clone()
+            bookings_per_day: self.cfg.default_bookings_per_day,
+            book_ahead_s: self.cfg.default_book_ahead_s,
+            total_hours: self.cfg.default_total_hours,
         })
     }
 
@@ -415,10 +419,12 @@ impl Service {
             .flatten()
             .map(|r| r.fit);
         let (identity, kind) = (job.identity.clone(), job.kind.clone());
+        let sims = Arc::clone(&self.sims);
         // The design and a sim reference's fit take CPU time: off the async threads.
         let prep = tokio::task::spawn_blocking(move || {
             let (e, json) = health::experiment(&identity)?;
-            let reference = health::reference(&kind, stored.as_ref(), &e);
+            let key = json.to_string();
+            let reference = health::reference(&kind, stored.as_ref(), &e, &key, &sims);
             Ok::<_, String>((e, json, reference))
         })
         .await

@@ -95,6 +95,16 @@ pub async fn status(
     Ok(Json(slot_of(&s, &uri)?.status()))
 }
 
+/// `GET /api/bus`: the NATS publisher's state ([`sea_bus::BusStatus`]); 404 without `--nats`.
+pub async fn bus(State(s): State<Arc<AppState>>) -> Result<Json<sea_bus::BusStatus>, AppError> {
+    match &s.bus {
+        Some(b) => Ok(Json(b.status())),
+        None => Err(AppError::NotFound(
+            "this server publishes on no bus (start it with --nats)".into(),
+        )),
+    }
+}
+
 /// `GET /api/rigs`: every rig of the pool, in id order, with its state (`offline` without a
 /// gateway, `in_session` while someone holds its operator lock or a run is in progress, else
 /// `unknown`: no health check has judged it).

@@ -45,6 +45,8 @@ pub struct Shared {
     pub log: crate::logging::Log,
     /// The audit log.
     pub audit: audit_log::Sink,
+    /// The NATS publisher every rig publishes on (`--nats`), if any.
+    pub bus: Option<Arc<sea_bus::Publisher>>,
 }
 
 /// One rig as the REST API and the class service see it.
@@ -111,6 +113,15 @@ impl RigSlot {
             identity: Mutex::new(None),
         });
         let weak = Arc::downgrade(&slot);
+        if let Some(bus) = &shared.bus {
+            let weak = weak.clone();
+            tokio::spawn(crate::bus_link::forward(
+                bus.clone(),
+                move || weak.upgrade().and_then(|s| s.bus_rig()),
+                slot.telemetry.subscribe(),
+                slot.events.subscribe(),
+            ));
+        }
         keep_running("flow", slot.log(), {
             let weak = weak.clone();
             move || flow_task(weak.clone())
@@ -334,6 +345,11 @@ impl RigSlot {
         })
     }
 
+    /// The rig's id on the bus: its gateway's rig name (`None` while no gateway is connected).
+    pub fn bus_rig(&self) -> Option<String> {
+        self.rig().rig_info().map(|r| r.name.clone())
+    }
+
     fn connected(&self) -> bool {
         self.rig().rig_info().is_some()
     }
@@ -425,6 +441,9 @@ async fn flow_task(slot: Weak<RigSlot>) {
                     let msg = serde_json::json!({"state": state, "fault": fault});
                     s.foxglove
                         .publish_drive(&msg, unix_ms().saturating_mul(1_000_000));
+                    if let (Some(bus), Some(rig)) = (&s.shared.bus, s.bus_rig()) {
+                        crate::bus_link::publish_drive(bus, &rig, &msg);
+                    }
                     rec(Flow::Drive { state, fault });
                 }
             }

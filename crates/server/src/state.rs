@@ -37,6 +37,9 @@ pub struct AppState {
     pub tls: Option<tokio_rustls::TlsAcceptor>,
     /// Client ids, unique across the pool.
     next_client: AtomicU64,
+    /// The NATS publisher (`Config::bus`), if any: every rig publishes on it
+    /// ([`crate::bus_link`]).
+    pub bus: Option<Arc<sea_bus::Publisher>>,
     /// The class service (`Config::database`): queue, sessions, bookings, health checks.
     pub class: std::sync::OnceLock<Arc<sea_class::Service>>,
 }
@@ -57,10 +60,17 @@ impl AppState {
         }
         let audit =
             crate::audit_log::spawn(cfg.runs_dir.clone(), cfg.audit_budget_bytes, log.clone());
+        let bus = cfg
+            .bus
+            .clone()
+            .map(sea_bus::Publisher::spawn)
+            .transpose()?
+            .map(Arc::new);
         let pool = Pool::start(Shared {
             cfg: cfg.clone(),
             log,
             audit,
+            bus: bus.clone(),
         })?;
         let state = Arc::new(Self {
             cfg,
@@ -72,6 +82,7 @@ impl AppState {
             refusals: Mutex::default(),
             revoked: Mutex::default(),
             tls,
+            bus,
             next_client: AtomicU64::new(1),
             class: std::sync::OnceLock::new(),
         });
@@ -152,14 +163,33 @@ impl AppState {
     }
 }
 
-/// Every second: the Host/Origin refusals summed up; with signed tokens, a changed revocation
+/// Every second: the bus's state when it changed; the Host/Origin refusals summed up; with signed tokens, a changed revocation
 /// list is read and expired or revoked tokens' connections are dropped on every rig.
 async fn supervisor(state: std::sync::Weak<AppState>) {
     let mut tick = tokio::time::interval(Duration::from_secs(1));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut bus_up: Option<bool> = None;
     loop {
         tick.tick().await;
         let Some(s) = state.upgrade() else { return };
+        if let Some(bus) = &s.bus {
+            // The bus's state changes go to the log (no rig ever waits for the bus).
+            let b = bus.status();
+            if Some(b.connected) != bus_up {
+                bus_up = Some(b.connected);
+                let detail = if b.connected {
+                    format!("connected to {} (lab {})", b.url, b.lab)
+                } else {
+                    format!(
+                        "not connected to {} ({}); {} messages dropped so far",
+                        b.url,
+                        b.last_error.as_deref().unwrap_or("no answer"),
+                        b.dropped
+                    )
+                };
+                s.pool.server_log("bus", &detail);
+            }
+        }
         let summary = s.refusals().summary(Instant::now());
         if let Some(line) = summary {
             s.pool.server_log("refused_requests", &line);
