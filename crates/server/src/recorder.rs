@@ -1,5 +1,6 @@
-//! Run recording, off the loop's hot path: a plain thread receives every sample of a run through
-//! a channel and writes `<runs>/<id>.csv`, with the run's settings in `<runs>/<id>.json`. The list
+//! Run recording, off the loop's hot path: one plain thread per rig receives every sample of a
+//! run through a channel and writes `<dir>/<id>.csv` (the rig's directory, `<runs>/<rig-id>/`),
+//! with the run's settings in `<dir>/<id>.json`. The list
 //! of runs is read back from the directory, so runs survive a restart. The loop also journals
 //! every run sample into a memory-mapped ring ([`crate::recorder_ring`]) from which a crash's
 //! repair completes the CSV; the recorder tells the loop how far it got ([`Progress`]) and stops a
