@@ -12,17 +12,19 @@
 //! - let a viewer change anything, or a flood of viewers lock an operator out;
 //! - lose a recorded sample the loop processed (the crash journal holds what the CSV lacks).
 //!
-//! The remote lab's server: serves the page, accepts one gateway (`/ws/gateway`) whose
-//! measurements it answers with the torque of the one `sea_core::Controller`, runs the drive
-//! state machine, lets operators control and anyone watch (`/ws/ui`), records every sample of
-//! every run to CSV, and offers a small REST API. Protocol: `docs/protocol.md`; operation:
+//! The remote lab's server: serves the page, holds a pool of rigs (one per gateway on
+//! `/ws/gateway`, named by its hello), answers each rig's measurements with the torque of its
+//! own `sea_core::Controller`, runs each rig's drive state machine, lets operators control and
+//! anyone watch (`/ws/ui?rig=ID`), records every sample of every run to CSV (per rig, under
+//! `<runs>/<rig-id>/`), and offers a small REST API. Protocol: `docs/protocol.md`; operation:
 //! `docs/server.md`.
 //!
 //! ## Shape
 //!
 //! Imports run one way, from the front door to the leaves:
-//! `lib` -> `ws_gateway` / `ws_ui` / `foxglove` / `http` -> `state` (shared state and the
-//! background tasks) -> `drive` (one rig's loop: [`drive::Rig`], its state machine
+//! `lib` -> `ws_gateway` / `ws_ui` / `foxglove` / `http` -> `state` (the server's state and
+//! supervisor) -> `pool` (the rigs: one [`pool::RigSlot`] each, with its tasks) -> `drive` (one
+//! rig's loop: [`drive::Rig`], its state machine
 //! [`drive::machine`]; no tokio, no axum) and `recorder`
 //! -> `flow` (what leaves the loop, plain data), `run_files`, `clock`. The client registry's
 //! WebSocket side is [`clients`]. Tests drive [`app`] on port 0 with a real client.
@@ -30,6 +32,7 @@
 pub mod audit_log;
 pub mod blackbox;
 pub mod bus_link;
+pub mod class;
 pub mod clients;
 pub mod clock;
 pub mod config;
@@ -42,6 +45,7 @@ pub mod listen;
 pub mod logging;
 pub mod mcap_sink;
 pub mod operator_lock;
+pub mod pool;
 pub mod recorder;
 pub mod recorder_ring;
 pub mod refusals;
@@ -69,22 +73,35 @@ pub fn app(state: Arc<AppState>) -> axum::Router {
     use axum::routing::get;
     let web = http::static_service(&state.cfg.web_dir);
     // Lab data: the same access rule as /ws/ui.
-    let data = axum::Router::new()
+    let mut data = axum::Router::new()
         .route("/api/status", get(http::status))
         .route("/api/bus", get(http::bus))
         .route("/api/runs", get(http::runs))
         .route("/api/runs/{file}", get(http::run_file))
-        .route("/ws/foxglove", get(foxglove::handler))
-        .route_layer(axum::middleware::from_fn_with_state(
-            state.clone(),
-            http::require_viewer,
-        ));
-    axum::Router::new()
+        .route("/ws/foxglove", get(foxglove::handler));
+    // The pool's list: the class service's (with sessions and health) when it runs.
+    let class = state.class.get().map(|svc| {
+        sea_class::http::router(svc.clone(), class::auth(&state)).layer(
+            axum::middleware::from_fn_with_state(state.clone(), http::require_viewer_for_rigs),
+        )
+    });
+    if class.is_none() {
+        data = data.route("/api/rigs", get(http::rigs));
+    }
+    let data = data.route_layer(axum::middleware::from_fn_with_state(
+        state.clone(),
+        http::require_viewer,
+    ));
+    let mut router = axum::Router::new()
         .route("/ws/gateway", get(ws_gateway::handler))
         .route("/ws/ui", get(ws_ui::handler))
         .route("/api/health", get(http::health))
         .route("/api/experiments", get(http::experiments))
-        .merge(data)
+        .merge(data);
+    if let Some(class) = class {
+        router = router.merge(class.with_state(()));
+    }
+    router
         .fallback_service(web)
         .layer(axum::middleware::from_fn_with_state(
             state.clone(),

@@ -1,5 +1,6 @@
-//! Run recording, off the loop's hot path: a plain thread receives every sample of a run through
-//! a channel and writes `<runs>/<id>.csv`, with the run's settings in `<runs>/<id>.json`. The list
+//! Run recording, off the loop's hot path: one plain thread per rig receives every sample of a
+//! run through a channel and writes `<dir>/<id>.csv` (the rig's directory, `<runs>/<rig-id>/`),
+//! with the run's settings in `<dir>/<id>.json`. The list
 //! of runs is read back from the directory, so runs survive a restart. The loop also journals
 //! every run sample into a memory-mapped ring ([`crate::recorder_ring`]) from which a crash's
 //! repair completes the CSV; the recorder tells the loop how far it got ([`Progress`]) and stops a
@@ -44,8 +45,6 @@ pub struct Budget {
     pub bytes: u64,
     /// Free space a run leaves on the disk.
     pub reserve: u64,
-    /// The audit log's budget (current and previous file, [`crate::audit_log`]).
-    pub audit_bytes: u64,
 }
 
 /// Bytes kept free in the budget for the run's JSON to grow when it ends (end time, reason,
@@ -75,9 +74,7 @@ pub fn spawn(
         dir,
         bytes: budget,
         reserve,
-        audit_bytes,
     } = budget;
-    let mut audit_log = crate::audit_log::AuditLog::new(dir.clone(), audit_bytes);
     // Before anything is listed or recorded: repair what a crash left.
     for r in crate::retention::repair(&dir) {
         audit(
@@ -263,12 +260,10 @@ pub fn spawn(
                             let _ = m.drive(&serde_json::json!({"state": state, "fault": fault}));
                         }
                     }
+                    // The audit log itself is the server's ([`crate::audit_log::spawn`]).
                     Flow::Audit(line) => {
                         if let Some(m) = cur.as_mut().and_then(|c| c.mcap.as_mut()) {
                             let _ = m.audit(&line);
-                        }
-                        if let Err(e) = audit_log.append(&line) {
-                            log.line(format!("audit log: {e}"));
                         }
                     }
                 }

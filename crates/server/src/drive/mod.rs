@@ -1,4 +1,4 @@
-//! One rig's loop, as a value ([`Rig`]; a server holds one, a pool could hold several): the
+//! One rig's loop, as a value ([`Rig`]; the server's pool holds one per rig): the
 //! gateway session, the controller, the run and its crash journal, the control lock, the
 //! connected clients as members (who, with which role), and the drive state machine (like CiA
 //! 402: disabled -> ready -> enabled, and fault from anywhere, left only by an explicit reset),
@@ -35,12 +35,15 @@ pub mod limits;
 pub mod machine;
 pub mod on_device;
 mod run;
+pub mod session;
 
 pub use gateway::GatewayIdentity;
 use gateway::GatewaySession;
 pub use limits::{check_limits, LimitInput, MAX_SEQ_GAP, OVER_TORQUE_SAMPLES};
 use run::ActiveRun;
 pub use run::PendingRun;
+#[cfg(test)]
+mod session_tests;
 #[cfg(test)]
 mod tests;
 
@@ -54,6 +57,9 @@ pub struct Member {
     pub role: Role,
     /// The signed token it authenticated with: `(jti, exp)` (see [`crate::tokens`]).
     pub token: Option<(String, u64)>,
+    /// The user its token names (the class service's `Caller` name: a signed token's name,
+    /// `operator` or `admin` for the static tokens; `None` for a viewer without one).
+    pub user: Option<String>,
 }
 
 /// A message for one client, delivered by the WebSocket side ([`crate::clients::Links`]) while
@@ -108,6 +114,8 @@ pub struct Rig {
     journal: crate::recorder_ring::Journal,
     /// The drive state last put in the flow ([`Flow::Drive`]).
     flow_drive: Option<DriveState>,
+    /// Who may take the lock ([`session::Gate`]).
+    gate: session::Gate,
 }
 
 /// How often refused viewer commands are summed up in the audit log (at most).
@@ -124,16 +132,17 @@ fn err(code: ErrorCode, msg: impl Into<String>) -> ProtoError {
 }
 
 impl Rig {
-    /// A rig in `disabled`, no gateway.
+    /// A rig in `disabled`, no gateway, with its own human log ([`Config::log_stderr`]).
     pub fn new(cfg: Arc<Config>) -> anyhow::Result<Self> {
+        let log = crate::logging::Log::start(crate::logging::target_of(&cfg));
+        Self::with_logger(cfg, log)
+    }
+
+    /// [`Rig::new`] writing its human log lines to `logger` (the pool's rigs share the server's).
+    pub fn with_logger(cfg: Arc<Config>, logger: crate::logging::Log) -> anyhow::Result<Self> {
         let hold_proto = Controller::new(&cfg.hold, &cfg.nominal)?;
-        let target = cfg.log_stderr.then(|| {
-            cfg.log_target
-                .clone()
-                .unwrap_or_else(crate::logging::LogTarget::stderr)
-        });
         Ok(Self {
-            logger: crate::logging::Log::start(target),
+            logger,
             cfg,
             drive: DriveState::Disabled,
             fault: None,
@@ -159,6 +168,7 @@ impl Rig {
             device: on_device::DeviceMode::default(),
             journal: Default::default(),
             flow_drive: None,
+            gate: session::Gate::Open,
         })
     }
 
