@@ -12,8 +12,16 @@ use std::time::Duration;
 const SECRET: &[u8] = b"0123456789abcdef0123456789abcdef";
 
 fn named_gateway(srv: &sea_server::ServerHandle, name: &str) -> Gateway {
+    gateway_with_spring(srv, name, 1.0)
+}
+
+/// A sim rig named `name` whose truth plant's spring is `k_factor` times fig4's (as
+/// `sea-gateway --sim --truth k=FACTOR` makes it).
+fn gateway_with_spring(srv: &sea_server::ServerHandle, name: &str, k_factor: f64) -> Gateway {
     let e = short_fig4();
-    let rig = SimRig::new(&e.plant, name, e.controller.ts_s, 0.2, 0.01).unwrap();
+    let mut plant = e.plant.clone();
+    plant.params.k *= k_factor;
+    let rig = SimRig::new(&plant, name, e.controller.ts_s, 0.2, 0.01).unwrap();
     let mut cfg = GatewayConfig::new(&srv.gateway_url());
     cfg.token = srv.gateway_token.clone();
     cfg.reconnect = false;
@@ -201,4 +209,74 @@ fn two_users_get_rigs_a_third_waits_and_gets_the_first_freed() {
     });
     g1.shutdown();
     g2.shutdown();
+}
+
+/// Both rigs are sim rigs, so both are judged against the nominal sim reference: the one whose
+/// spring is 20 % softer is quarantined by its connect check (`unhealthy`, with the reason), the
+/// nominal one is handed out, and a queued user is bound to the nominal one only.
+#[test]
+fn a_rig_with_a_spring_20_percent_softer_is_quarantined() {
+    let _s = serial();
+    let srv = server(|c| {
+        c.token_secret = Some(SECRET.to_vec());
+        c.database = Some(format!(
+            "sqlite://{}",
+            c.runs_dir.join("lab.sqlite").display()
+        ));
+    });
+    let good = named_gateway(&srv, "sim-good");
+    let soft = gateway_with_spring(&srv, "sim-soft", 0.8);
+    let dana = user_token("dana");
+    block_on_long(async {
+        let mut rigs = Value::Null;
+        for _ in 0..3000 {
+            rigs = call(&srv, "GET", "/api/rigs", &dana, None).await.1;
+            let checked = rigs.as_array().is_some_and(|a| {
+                a.len() == 2 && a.iter().all(|r| r["health"]["verdict"].is_string())
+            });
+            if checked {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        let rig = |id: &str| {
+            rigs.as_array()
+                .unwrap()
+                .iter()
+                .find(|r| r["id"] == id)
+                .cloned()
+                .unwrap_or_else(|| panic!("{id} not in {rigs}"))
+        };
+        let s = rig("sim-soft");
+        assert_eq!(s["state"], "unhealthy", "{s}");
+        assert_eq!(s["health"]["verdict"], "unhealthy", "{s}");
+        let k = s["health"]["k"]["value"].as_f64().unwrap();
+        let g = rig("sim-good");
+        let k_ref = g["health"]["k"]["value"].as_f64().unwrap();
+        assert!(
+            (k / k_ref - 0.8).abs() < 0.03,
+            "the fit sees the softer spring: k {k} against {k_ref}"
+        );
+        assert_eq!(g["state"], "healthy", "{g}");
+        let (_, history) = call(&srv, "GET", "/api/rigs/sim-soft/health", &dana, None).await;
+        let reason = history[0]["reason"].as_str().unwrap_or_default();
+        eprintln!("quarantine reason: {reason}");
+        assert!(
+            reason.contains('k'),
+            "the reason names the spring: {history}"
+        );
+        let (code, v) = call(
+            &srv,
+            "POST",
+            "/api/queue",
+            &dana,
+            Some(json!({"kind":"sim"})),
+        )
+        .await;
+        assert_eq!(code, 200, "{v}");
+        let d = standing_until(&srv, &dana, |v| v["state"] == "bound").await;
+        assert_eq!(d["rig"], "sim-good", "{d}");
+    });
+    good.shutdown();
+    soft.shutdown();
 }
