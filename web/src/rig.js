@@ -218,6 +218,11 @@ export class Rig {
   watch(id) {
     const next = RIG_ID.test(id ?? '') ? id : null;
     if (next === this.rigId && this.ws) return;
+    if (next && !this.rigId && this.ws && this.status?.gateway?.rig?.name === next) {
+      this.rigId = next; // shown already as the server's default: only named now (the link follows)
+      this.changed();
+      return;
+    }
     this.rigId = next;
     this.retries = 0;
     this.heldControl = false;
