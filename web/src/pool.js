@@ -266,7 +266,7 @@ export class Pool {
     // bound: watch the bound rig, with this token (once per session: the user may look elsewhere)
     if (v.state === 'bound' && this.switched !== v.key) {
       this.switched = v.key;
-      if (this.watching() !== v.watch || !this.rig.ws) this.rig.watch(v.watch);
+      this.rig.watch(v.watch); // names it in the link; reconnects only if another rig was shown
     }
     this.renderBanner();
   }
