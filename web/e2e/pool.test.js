@@ -131,6 +131,7 @@ test(
     rigA = await bind(alice);
     // k over the health checks (a rig is handed out after one): a small plot in the rig's row
     await alice.waitForSelector(`#pool-rigs tr[data-rig="${rigA}"] .pool-spark[data-checks] svg path.line`, {
+      state: 'attached', // one check is a flat dash: no height, which playwright calls hidden
       timeout: 30000,
     });
     console.log(
