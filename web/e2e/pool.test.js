@@ -171,8 +171,11 @@ test(
     ]) {
       await p.waitForSelector('#rig-runs tr[data-run][data-ended="1"]', { timeout: 30000 });
       const ops = await p.$$eval('#rig-runs tr[data-run]', (trs) => trs.map((t) => t.children[4].textContent));
-      assert.ok(ops.includes(who), `${who}'s run on ${who}'s rig: ${ops}`);
-      assert.ok(!ops.includes(other), `no run of ${other} on ${who}'s rig: ${ops}`);
+      assert.ok(
+        ops.some((o) => o.split('#')[0] === who),
+        `${who}'s run on ${who}'s rig: ${ops}`,
+      ); // name#client
+      assert.ok(!ops.some((o) => o.split('#')[0] === other), `no run of ${other} on ${who}'s rig: ${ops}`);
     }
     // the pool shows who holds what
     await alice.waitForFunction(
