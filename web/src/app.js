@@ -1297,6 +1297,7 @@ async function main() {
       validate,
       stability,
       token: () => $('rig-token').value.trim() || null,
+      rig: () => ui.rig?.rigId || null,
     });
     window.seaRig = ui.rig; // for tests and the console
     tools

@@ -77,7 +77,7 @@ export function mountReplay(root, deps) {
 }
 
 class ReplayView {
-  /** deps: {Lab, FIELDS, NF, validate, stability, token() -> string|null}. */
+  /** deps: {Lab, FIELDS, NF, validate, stability, token() -> string|null, rig() -> the watched rig|null}. */
   constructor(root, deps) {
     this.root = root;
     this.deps = deps;
@@ -207,7 +207,10 @@ class ReplayView {
     try {
       if (!validId(id)) throw new ReplayError('not_found', `"${id.slice(0, 40)}" is not a run id`);
       const base = `api/runs/${encodeURIComponent(id)}`;
-      const meta = await (await this.getOk(`${base}.json`, `run ${id}`)).json();
+      // A pool server's run ids are unique per rig: ask for the watched rig's (`rig=`).
+      const rig = this.deps.rig?.() || null;
+      const q = rig ? `?rig=${encodeURIComponent(rig)}` : '';
+      const meta = await (await this.getOk(`${base}.json${q}`, `run ${id}`)).json();
       if (seq !== this.seq) return;
       if (!meta?.experiment_json?.controller || !(meta.ts_s > 0))
         throw new ReplayError('bad_csv', `run ${id}'s JSON has no experiment or sample time`);
@@ -216,7 +219,7 @@ class ReplayView {
           'too_big',
           `the run is too big to replay here: ${meta.samples} samples, at most ${MAX_ROWS}`,
         );
-      const r = await this.getOk(`${base}.csv`, `run ${id}'s CSV`);
+      const r = await this.getOk(`${base}.csv${q}`, `run ${id}'s CSV`);
       const len = Number(r.headers.get('content-length'));
       if (len > MAX_BYTES) {
         r.body?.cancel().catch(() => {});
