@@ -1287,7 +1287,10 @@ async function main() {
   const served = await detectServer();
   st.wantRig = false;
   if (served) {
-    ui.plotTools.listRuns(() => $('rig-token')?.value.trim() || null);
+    ui.plotTools.listRuns(
+      () => $('rig-token')?.value.trim() || null,
+      () => ui.rig?.rigId || null,
+    );
     ui.rig = new Rig({ Lab, FIELDS, NF: wasm.NF, scenario, rigId: st.wantRigId, changed: () => updateURL() });
     // replays of recorded runs beside their prediction (replay.js; `replay=` in the link)
     mountReplay($('replay'), {

@@ -128,12 +128,25 @@ export class PlotTools {
     return n > 0;
   }
 
-  /** The server's runs (when it serves the page): listed in the bar, overlaid on demand. */
-  async listRuns(token = () => null) {
+  /** `?rig=` for the watched rig of a pool server (run ids are unique per rig only), or ''. */
+  rigQuery() {
+    const rig = this.rig?.() || null;
+    return rig ? `?rig=${encodeURIComponent(rig)}` : '';
+  }
+
+  /**
+   * The server's runs (when it serves the page): listed in the bar, overlaid on demand. `rig`
+   * names the watched rig of a pool server (null: the server's default).
+   */
+  async listRuns(token = () => null, rig = this.rig || (() => null)) {
     this.token = token;
+    this.rig = rig;
     try {
       const t = token();
-      const r = await fetch('api/runs', { cache: 'no-store', headers: t ? { Authorization: `Bearer ${t}` } : {} });
+      const r = await fetch(`api/runs${this.rigQuery()}`, {
+        cache: 'no-store',
+        headers: t ? { Authorization: `Bearer ${t}` } : {},
+      });
       if (!r.ok) throw new Error(`HTTP ${r.status}`);
       const runs = await r.json();
       $('pt-runs').replaceChildren(
@@ -158,7 +171,7 @@ export class PlotTools {
     this.msg(`reading run ${id}…`);
     try {
       const headers = t ? { Authorization: `Bearer ${t}` } : {};
-      const r = await fetch(`api/runs/${encodeURIComponent(id)}.csv`, { cache: 'no-store', headers });
+      const r = await fetch(`api/runs/${encodeURIComponent(id)}.csv${this.rigQuery()}`, { cache: 'no-store', headers });
       if (!r.ok) throw new Error(`HTTP ${r.status}`);
       this.overlayText(await r.text(), `run ${id}`);
     } catch (err) {
