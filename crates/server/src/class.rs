@@ -60,20 +60,7 @@ impl RigPool for ClassPool {
         let Some(state) = self.0.upgrade() else {
             return Vec::new();
         };
-        state
-            .pool
-            .summaries()
-            .into_iter()
-            .map(|r| PoolRig {
-                id: r.id,
-                kind: r.kind,
-                connected: r.connected,
-                identity: r.identity,
-                holder: r.holder,
-                running: r.running,
-                drive: r.drive,
-            })
-            .collect()
+        state.pool.summaries()
     }
 
     fn bind(&self, rig: &str, user: &str, until_ms: u64) -> Result<(), String> {

@@ -49,25 +49,9 @@ pub struct Shared {
     pub bus: Option<Arc<sea_bus::Publisher>>,
 }
 
-/// One rig as the REST API and the class service see it.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct RigSummary {
-    /// Its id.
-    pub id: String,
-    /// `"sim"` or `"hardware"` (its gateway's `rig.kind`).
-    pub kind: String,
-    /// A gateway is connected.
-    pub connected: bool,
-    /// The `RigInfo` of its gateway (the last one while offline), with `session` while
-    /// connected.
-    pub identity: serde_json::Value,
-    /// The name of the client holding the operator lock.
-    pub holder: Option<String>,
-    /// A run is in progress.
-    pub running: bool,
-    /// The drive state (`disabled`, `ready`, `enabled`, `fault`).
-    pub drive: String,
-}
+/// One rig as the REST API and the class service see it (the class crate's record of a rig,
+/// one type for both).
+pub use sea_class::pool::PoolRig as RigSummary;
 
 /// One rig's everything.
 pub struct RigSlot {
