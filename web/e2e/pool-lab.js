@@ -13,7 +13,7 @@ import { ROOT, SERVER, GATEWAY, start, waitOutput, stop } from './rig-lab.js';
 
 /**
  * Why the pool tests cannot run with this sea-server, or '' if they can: the binary is missing, or
- * it has no pool (its `--help` lists no `--admin-token`, the pool's admin token: pool-api.md).
+ * it has no pool (its `--help` lists no `--admin-token`, the pool's admin token: docs/server.md).
  */
 export function poolMissing() {
   if (!existsSync(SERVER) || !existsSync(GATEWAY))

@@ -1,4 +1,4 @@
-// The Pool panel's state logic (src/pool-model.js) on the server's shapes (pool-api: GET
+// The Pool panel's state logic (src/pool-model.js) on the server's shapes (docs/server.md: GET
 // /api/rigs, /api/rigs/{id}/health, /api/queue, /api/bookings, the admin routes): plain
 // functions, JSON in, view model out. No browser, no server, no clock (`now` is given).
 import { test } from 'node:test';

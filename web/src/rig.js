@@ -143,7 +143,7 @@ export async function detectServer() {
   }
 }
 
-// A rig id (pool-api.md): what may go into `?rig=` and the page's link.
+// A rig id (docs/server.md, the pool): what may go into `?rig=` and the page's link.
 const RIG_ID = /^[A-Za-z0-9_.-]{1,64}$/;
 
 /**
