@@ -147,19 +147,21 @@ export async function startLab(gatewayArgs = []) {
      * drive. Returns `ok(cmd)`: waits until the reply beside the command's button says ok.
      */
     async operate(page, name) {
-      await page.waitForSelector('#rig-conn[data-state="connected"]', { timeout: 10000 });
+      // Bounds, not measurements: with four busy loops on two cores the viewer's first connect
+      // took over 10 s once (the page, the server and the gateway share the cores).
+      await page.waitForSelector('#rig-conn[data-state="connected"]', { timeout: 60000 });
       await page.fill('#rig-name', name);
       await page.fill('#rig-token', token);
       await page.click('#rig-connect');
       await page.waitForFunction(() => /operator/.test(document.getElementById('rig-role').textContent), null, {
-        timeout: 20000,
+        timeout: 60000,
       });
       const ok = (c) =>
         page.waitForFunction((c) => /^ok/.test(document.getElementById(`rig-err-${c}`).textContent), c, {
-          timeout: 20000,
+          timeout: 60000,
         });
       for (const c of ['acquire', 'arm', 'enable']) {
-        await page.waitForFunction((c) => !document.getElementById(`rig-${c}`).disabled, c, { timeout: 20000 });
+        await page.waitForFunction((c) => !document.getElementById(`rig-${c}`).disabled, c, { timeout: 60000 });
         await page.click(`#rig-${c}`);
         await ok(c);
       }

@@ -4,8 +4,6 @@
 // true and the measured FRF against the fitted and the true model. The fitted model can become
 // the lab's nominal model.
 
-import { el } from './dom.js';
-
 const PARAMS = [
   ['m1', 'm1', 'kg m²'],
   ['m2', 'm2', 'kg m²'],
@@ -129,6 +127,15 @@ export function roundedNominal(report) {
 const fmt = (v) => (v === 0 ? '0' : Math.abs(v) >= 1e-2 && Math.abs(v) < 1e3 ? v.toPrecision(4) : v.toExponential(3));
 const abs = (z) => Math.hypot(z[0], z[1]);
 const db = (x) => 20 * Math.log10(Math.max(x, 1e-300));
+
+function el(tag, attrs = {}, ...kids) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs))
+    if (k === 'text') e.textContent = v;
+    else e.setAttribute(k, v);
+  e.append(...kids);
+  return e;
+}
 
 /**
  * Draws |q1/u| and |q2/u| (dB) against log f: measured (with its ± 2σ bars where they reach

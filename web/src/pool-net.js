@@ -33,7 +33,16 @@ export async function api(path, { token = null, method = 'GET', body } = {}) {
   return { status: r.status, ok: r.ok, body: parsed, sent, date: r.headers.get('date') };
 }
 
-export { el } from './dom.js';
+/** An element with attributes (`text` sets its text) and children. */
+export function el(tag, attrs = {}, ...kids) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs))
+    if (v == null || v === false) continue;
+    else if (k === 'text') e.textContent = v;
+    else e.setAttribute(k, v === true ? '' : v);
+  e.append(...kids);
+  return e;
+}
 
 const SVG = 'http://www.w3.org/2000/svg';
 /** An SVG element with attributes. */

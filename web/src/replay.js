@@ -19,7 +19,6 @@ import {
 } from './replay-data.js';
 import { ReplayPlot } from './replay-plot.js';
 import { SettingError, predict, settingsOf, withSettings } from './replay-predict.js';
-import { el } from './dom.js';
 
 const SPEEDS = [0.25, 0.5, 1, 2, 4, 8];
 const REC = '#0072b2'; // Okabe-Ito blue: the recording
@@ -39,6 +38,15 @@ export function replayLink() {
 document.addEventListener('sea-replay', (ev) => {
   if (view && ev.detail?.id) view.open(ev.detail.id);
 });
+
+function el(tag, attrs = {}, ...kids) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs))
+    if (k === 'text') e.textContent = v;
+    else e.setAttribute(k, v);
+  e.append(...kids);
+  return e;
+}
 
 // A run id as the server makes them (run_files::valid_id); anything else is not asked for.
 const validId = (id) => /^[A-Za-z0-9_-]{1,128}$/.test(id);

@@ -4,9 +4,16 @@
 // connect, when a run ends and on demand; a run's Replay button sends a `sea-replay` event
 // (replay.js opens the replay beside its prediction). Nothing here talks to the drive.
 
-import { el } from './dom.js';
-
 const MAX_ROWS = 50;
+
+function el(tag, attrs = {}, ...kids) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs))
+    if (k === 'text') e.textContent = v;
+    else e.setAttribute(k, v);
+  e.append(...kids);
+  return e;
+}
 
 /**
  * Foxglove's web app on this server's live endpoint (its documented `ds` / `ds.url` link). The

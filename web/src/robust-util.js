@@ -126,7 +126,14 @@ export const fmt = (v) =>
         : v.toExponential(3);
 export const tick = (v) => String(Math.round(v * 1000) / 1000);
 
-export { el } from './dom.js';
+export function el(tag, attrs = {}, ...kids) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs))
+    if (k === 'text') e.textContent = v;
+    else e.setAttribute(k, v);
+  e.append(...kids);
+  return e;
+}
 export function svg(tag, attrs = {}) {
   const e = document.createElementNS(SVG, tag);
   for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, v);

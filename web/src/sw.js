@@ -1,5 +1,5 @@
 // Offline support: network first (so a rebuilt lab is picked up at once), the cache when offline.
-const CACHE = 'sea-lab-v12';
+const CACHE = 'sea-lab-v11';
 const CORE = [
   './',
   'index.html',
@@ -38,7 +38,6 @@ const CORE = [
   'robust-mc.js',
   'robust-summary.js',
   'robust-util.js',
-  'dom.js',
   'robust-worker.js',
   'robust.css',
   'pool.js',
