@@ -9,6 +9,8 @@ use futures_util::StreamExt;
 /// One message from the bus.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FeedMessage {
+    /// Its headers (a [`Kind::Direct`] message's addressee: [`crate::remote::TO_HEADER`]).
+    pub headers: Option<async_nats::HeaderMap>,
     /// The rig it is about.
     pub rig: String,
     /// What it carries.
@@ -68,7 +70,12 @@ impl Feed {
     pub async fn next(&mut self) -> Option<FeedMessage> {
         loop {
             let m = self.sub.next().await?;
-            let Some((rig, kind)) = self.subjects.parse(m.subject.as_str()) else {
+            // Commands are requests to a rig's server, not what its subscribers follow.
+            let Some((rig, kind)) = self
+                .subjects
+                .parse(m.subject.as_str())
+                .filter(|(_, k)| *k != Kind::Cmd)
+            else {
                 continue;
             };
             let seq = m
@@ -77,6 +84,7 @@ impl Feed {
                 .and_then(|h| h.get(SEQ_HEADER))
                 .and_then(|v| v.as_str().parse().ok());
             return Some(FeedMessage {
+                headers: m.headers.clone(),
                 rig,
                 kind,
                 seq,

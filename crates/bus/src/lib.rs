@@ -19,6 +19,7 @@
 pub mod auth;
 pub mod feed;
 pub mod publisher;
+pub mod remote;
 pub mod subjects;
 
 pub use auth::Auth;

@@ -24,16 +24,28 @@ pub enum Kind {
     Log,
     /// The rig's periodic status (`ServerToUi::Status` JSON).
     Status,
+    /// The rig's presence, every [`crate::remote::PRESENCE_EVERY`] while its server holds it
+    /// ([`crate::remote::Presence`] JSON): an edge's directory of rigs.
+    Presence,
+    /// A frame of the rig's server for one browser on an edge (a `ServerToUi` JSON; the
+    /// [`crate::remote::TO_HEADER`] header names the edge and its connection).
+    Direct,
+    /// An operator's request from an edge to the rig's server (NATS request/reply,
+    /// [`crate::remote::Request`] JSON, answered with a [`crate::remote::Reply`]).
+    Cmd,
 }
 
 impl Kind {
     /// Every kind.
-    pub const ALL: [Kind; 5] = [
+    pub const ALL: [Kind; 8] = [
         Kind::Sample,
         Kind::Drive,
         Kind::Run,
         Kind::Log,
         Kind::Status,
+        Kind::Presence,
+        Kind::Direct,
+        Kind::Cmd,
     ];
 
     /// The subject's last token.
@@ -44,6 +56,9 @@ impl Kind {
             Kind::Run => "run",
             Kind::Log => "log",
             Kind::Status => "status",
+            Kind::Presence => "presence",
+            Kind::Direct => "direct",
+            Kind::Cmd => "cmd",
         }
     }
 
