@@ -102,6 +102,19 @@ pub struct Config {
     pub gateway_silence: Duration,
     /// Publish every rig's telemetry and events on this NATS bus (`--nats`, [`crate::bus_link`]).
     pub bus: Option<sea_bus::BusConfig>,
+    /// Run as an edge (`--edge`, [`crate::edge`]): no rig, the page and viewers fed from the bus
+    /// ([`Config::bus`] must be set), operators' commands sent to the rig's server.
+    pub edge: Option<EdgeConfig>,
+    /// Where this server's REST API is reachable from outside (`--public-url`), announced on the
+    /// bus with each rig ([`sea_bus::remote::Presence`]) so edges can send run downloads here.
+    pub public_url: Option<String>,
+}
+
+/// An edge server's settings (`--edge`).
+#[derive(Debug, Clone)]
+pub struct EdgeConfig {
+    /// The edge's name among the lab's edges (`--edge-name`, [`sea_bus::remote::valid_edge_name`]).
+    pub name: String,
 }
 
 impl Config {
@@ -182,6 +195,8 @@ impl Config {
             gateway_hello_timeout: Duration::from_secs(5),
             gateway_silence: Duration::from_secs(2),
             bus: None,
+            edge: None,
+            public_url: None,
         }
     }
 }

@@ -126,6 +126,17 @@ struct Args {
     /// A NATS credentials file: user=/password= lines, an NKey seed, or a .creds file.
     #[arg(long, value_name = "FILE", requires = "nats")]
     nats_credentials: Option<PathBuf>,
+    /// Run as an edge: no rig and no gateways; the page, viewers fed from --nats, operators'
+    /// commands sent to the rig's server over NATS (docs/scale.md).
+    #[arg(long, requires = "nats")]
+    edge: bool,
+    /// The edge's name among the lab's edges (1..32 of A-Z a-z 0-9 _ -; default edge-<port>).
+    #[arg(long, value_name = "NAME", requires = "edge")]
+    edge_name: Option<String>,
+    /// Where this server's REST API is reachable from outside (e.g. http://rig-a.lab:8080/),
+    /// announced on the bus so edges can send run downloads here.
+    #[arg(long, value_name = "URL", requires = "nats")]
+    public_url: Option<String>,
 }
 
 #[derive(Debug, clap::Subcommand)]
@@ -396,6 +407,17 @@ fn main() -> anyhow::Result<()> {
         };
         cfg.bus = Some(bus);
     }
+    if a.edge {
+        let name = a
+            .edge_name
+            .clone()
+            .unwrap_or_else(|| format!("edge-{}", a.addr.port()));
+        if !sea_bus::remote::valid_edge_name(&name) {
+            bail!("--edge-name {name:?}: 1..32 characters of A-Z a-z 0-9 _ -");
+        }
+        cfg.edge = Some(sea_server::config::EdgeConfig { name });
+    }
+    cfg.public_url = a.public_url.clone();
     for (what, t) in [
         ("operator", Some(&cfg.operator_token)),
         ("gateway", cfg.gateway_token.as_ref()),
