@@ -49,13 +49,15 @@ pub async fn handler(
         })
 }
 
-fn to_text(msg: &ServerToUi) -> Frame {
+/// `msg` as the text frame the browser gets.
+pub fn to_text(msg: &ServerToUi) -> Frame {
     Frame::from(serde_json::to_string(msg).unwrap_or_else(|_| {
         r#"{"type":"error","code":"internal","message":"serialisation"}"#.into()
     }))
 }
 
-fn error_msg(e: &ProtoError, id: Option<u64>) -> Frame {
+/// The `error` frame of `e`, answering the frame with `id`.
+pub fn error_msg(e: &ProtoError, id: Option<u64>) -> Frame {
     to_text(&ServerToUi::Error(ErrorMsg::from_error(e, id, None)))
 }
 
@@ -110,10 +112,10 @@ pub fn is_credential(state: &AppState, token: Option<&str>) -> bool {
 
 /// What a hello's token grants: the role, the signed token's claims if it is one, and the user
 /// it names (the class service's caller: [`crate::class::caller_of`]).
-type Granted = (Role, Option<Claims>, Option<String>);
+pub type Granted = (Role, Option<Claims>, Option<String>);
 
 /// The role of a hello's token, the signed token's claims if it is one, and its user.
-fn authorize(state: &AppState, h: &UiHello) -> Result<Granted, ProtoError> {
+pub fn authorize(state: &AppState, h: &UiHello) -> Result<Granted, ProtoError> {
     if let Some(r) = h.token.as_deref().and_then(|t| state.signed(t)) {
         return r
             .map(|c| (c.role, Some(c.clone()), Some(c.name)))
@@ -205,25 +207,7 @@ async fn run(
         // Authenticated by a token: never evicted for a newcomer (anonymous viewers may be).
         ticket.trust();
     }
-    let welcome = ServerToUi::Welcome(UiWelcome {
-        protocol: PROTOCOL_VERSION,
-        client_id: id,
-        role,
-        name: who.name.clone(),
-        // Only what the rig can run: it has encoders only, so no `measured` velocities.
-        experiments: sea_experiment::builtin_names()
-            .iter()
-            .filter(|n| {
-                sea_experiment::builtin(n).is_some_and(|e| {
-                    e.controller.velocity != sea_core::velocity::VelocitySource::Measured
-                })
-            })
-            .map(|s| s.to_string())
-            .collect(),
-        batch_len: BATCH_LEN,
-        columns: COLUMNS.iter().map(|s| s.to_string()).collect(),
-        status,
-    });
+    let welcome = welcome(id, role, &who.name, status);
     let _ = direct_tx.try_send(to_text(&welcome));
     let st = slot.clone();
     let guard = crate::ws_gateway::OnDrop(Some(move || st.remove_client(id)));
@@ -291,9 +275,33 @@ async fn run(
     drop(guard);
 }
 
+/// The `welcome` of client `id` with `role` and `name`, given the rig's `status` (for this
+/// server's browsers and, through `crate::remote`, an edge's operators).
+pub fn welcome(id: u64, role: Role, name: &str, status: sea_protocol::ui::Status) -> ServerToUi {
+    ServerToUi::Welcome(UiWelcome {
+        protocol: PROTOCOL_VERSION,
+        client_id: id,
+        role,
+        name: name.to_string(),
+        // Only what the rig can run: it has encoders only, so no `measured` velocities.
+        experiments: sea_experiment::builtin_names()
+            .iter()
+            .filter(|n| {
+                sea_experiment::builtin(n).is_some_and(|e| {
+                    e.controller.velocity != sea_core::velocity::VelocitySource::Measured
+                })
+            })
+            .map(|s| s.to_string())
+            .collect(),
+        batch_len: BATCH_LEN,
+        columns: COLUMNS.iter().map(|s| s.to_string()).collect(),
+        status,
+    })
+}
+
 /// Sends the error `e` and closes with it as the reason (1008, policy violation; 1013 for `busy`
 /// and `rate_limited`).
-async fn refuse(mut ws: WebSocket, e: &ProtoError) {
+pub async fn refuse(mut ws: WebSocket, e: &ProtoError) {
     let t = Duration::from_secs(2);
     let _ = tokio::time::timeout(t, ws.send(Message::Text(error_msg(e, None)))).await;
     let code = crate::ws_gateway::close_code_for(e);
@@ -315,7 +323,7 @@ fn reply(id: Option<u64>, cmd: &str, r: &Result<String, ProtoError>) -> Frame {
 /// Handles one frame and queues its reply. A reply to an accepted command is queued while the
 /// rig is still locked, so it reaches the client before anything the command causes (its log
 /// entry, the status, a run's `run_started`): the writer prefers direct replies.
-async fn handle(
+pub async fn handle(
     state: &Arc<RigSlot>,
     who: &ClientRef,
     role: Role,
@@ -437,7 +445,7 @@ async fn start_run(
 /// The writer task of one connection: direct replies first, then a requested close, events and
 /// telemetry; a lagging receiver gets `lagged` and a close (1013). Generic over the sink so a test
 /// can feed it.
-async fn writer<S: futures_util::Sink<Message> + Unpin>(
+pub async fn writer<S: futures_util::Sink<Message> + Unpin>(
     mut sink: S,
     mut close: tokio::sync::oneshot::Receiver<axum::extract::ws::CloseFrame>,
     mut direct: mpsc::Receiver<Frame>,
@@ -490,7 +498,7 @@ async fn writer<S: futures_util::Sink<Message> + Unpin>(
 }
 
 /// Aborts the task when dropped, so a reader that ends for any reason takes its writer along.
-struct AbortOnDrop(tokio::task::JoinHandle<()>);
+pub struct AbortOnDrop(pub tokio::task::JoinHandle<()>);
 
 impl Drop for AbortOnDrop {
     fn drop(&mut self) {
