@@ -98,8 +98,9 @@ impl Auth {
         }
     }
 
-    /// The connect options with these credentials.
-    pub(crate) fn options(&self) -> Result<async_nats::ConnectOptions, BusError> {
+    /// The connect options with these credentials (for a client of its own: an edge's, the
+    /// rig server's remote operators').
+    pub fn options(&self) -> Result<async_nats::ConnectOptions, BusError> {
         let o = async_nats::ConnectOptions::new();
         Ok(match self {
             Auth::None => o,

@@ -22,6 +22,8 @@ pub mod publisher;
 pub mod remote;
 pub mod subjects;
 
+/// The NATS client this crate speaks through (its types are in this crate's API).
+pub use async_nats;
 pub use auth::Auth;
 pub use feed::{Feed, FeedMessage};
 pub use publisher::{BusConfig, BusStatus, Publisher};
