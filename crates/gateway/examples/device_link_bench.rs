@@ -17,7 +17,9 @@
 
 use sea_core::Experiment;
 use sea_device_protocol::settings::RunSettings;
-use sea_device_protocol::{Command, HostToDevice, RunMode, Settings, TelemetryEncoding};
+use sea_device_protocol::{
+    Command, DeviceToHost as D, HostToDevice, RunMode, Settings, TelemetryEncoding,
+};
 use sea_gateway::emulated::{EmuConfig, EmulatedDevice};
 use sea_gateway::pacing::{wait_until, Histogram, Schedule};
 use sea_gateway::serial::{DeviceEvent, DeviceLink, LinkStats, SerialSpec};
@@ -114,7 +116,9 @@ fn rtt(samples: u64) -> anyhow::Result<()> {
             pending = Some((host_us, Instant::now()));
         }
         while let Some(ev) = link.recv(Duration::ZERO) {
-            if let (DeviceEvent::Heartbeat(echo, _), Some((sent, at))) = (&ev, pending) {
+            if let (DeviceEvent::Msg(D::Heartbeat { host_us: echo, .. }), Some((sent, at))) =
+                (&ev, pending)
+            {
                 if *echo == sent {
                     h.record(at.elapsed());
                     pending = None;
@@ -146,7 +150,7 @@ fn throughput(seconds: f64, telemetry: TelemetryEncoding) -> anyhow::Result<()> 
             link.send(&HostToDevice::Tick { seq })?;
             seq += 1;
         }
-        if let Some(DeviceEvent::Telemetry(b)) = link.recv(Duration::from_millis(10)) {
+        if let Some(DeviceEvent::Msg(D::Telemetry(b))) = link.recv(Duration::from_millis(10)) {
             got += b.len() as u64;
         }
     }
@@ -201,7 +205,7 @@ fn soak(seconds: f64) -> anyhow::Result<()> {
         seq += 1;
         while let Some(ev) = link.recv(Duration::ZERO) {
             match ev {
-                DeviceEvent::Telemetry(b) => {
+                DeviceEvent::Msg(D::Telemetry(b)) => {
                     for s in b.as_slice() {
                         if s.k != next_k {
                             gaps += s.k.abs_diff(next_k);
@@ -209,10 +213,10 @@ fn soak(seconds: f64) -> anyhow::Result<()> {
                         next_k = s.k + 1;
                     }
                 }
-                DeviceEvent::RunEnd {
+                DeviceEvent::Msg(D::RunEnd {
                     samples, dropped, ..
-                } => end = Some((samples, dropped)),
-                DeviceEvent::Fault(c, _) => anyhow::bail!("device fault {c:?}"),
+                }) => end = Some((samples, dropped)),
+                DeviceEvent::Msg(D::Fault { code: c, .. }) => anyhow::bail!("device fault {c:?}"),
                 DeviceEvent::Lost(why) => anyhow::bail!("link lost at sample {next_k}: {why}"),
                 _ => {}
             }

@@ -18,8 +18,8 @@
 use anyhow::{bail, Context};
 use sea_device_protocol::settings::RunSettings;
 use sea_device_protocol::{
-    Command, DeviceState, Encoder, HostToDevice, RunMode, Settings, TelemetryEncoding,
-    TelemetrySample, VERSION,
+    Command, DeviceState, DeviceToHost as D, Encoder, HostToDevice, RunMode, Settings,
+    TelemetryEncoding, TelemetrySample, VERSION,
 };
 use sea_gateway::serial::{DeviceEvent, DeviceLink, LinkStats, SerialSpec};
 use std::io::{BufRead, BufReader};
@@ -72,7 +72,7 @@ fn wait<T>(
             if let Some(t) = f(&ev) {
                 return Ok(t);
             }
-            if let DeviceEvent::Fault(c, tick) = ev {
+            if let DeviceEvent::Msg(D::Fault { code: c, tick }) = ev {
                 bail!("the firmware faulted ({c:?} at tick {tick}) waiting for {what}");
             }
         }
@@ -83,7 +83,10 @@ fn wait<T>(
 fn rx_errors(link: &mut DeviceLink, host_us: u64) -> anyhow::Result<u32> {
     link.send(&HostToDevice::Heartbeat { host_us })?;
     wait(link, 5, "the heartbeat reply", |ev| match ev {
-        DeviceEvent::Heartbeat(h, e) if *h == host_us => Some(*e),
+        DeviceEvent::Msg(D::Heartbeat {
+            host_us: h,
+            rx_errors: e,
+        }) if *h == host_us => Some(*e),
         _ => None,
     })
 }
@@ -153,14 +156,18 @@ fn check(path: &str, seconds: f64) -> anyhow::Result<()> {
             last_beat = Instant::now();
         }
         match link.recv(Duration::from_millis(5)) {
-            Some(DeviceEvent::Telemetry(b)) => got.extend_from_slice(b.as_slice()),
-            Some(DeviceEvent::RunEnd {
+            Some(DeviceEvent::Msg(D::Telemetry(b))) => got.extend_from_slice(b.as_slice()),
+            Some(DeviceEvent::Msg(D::RunEnd {
                 samples,
                 dropped,
                 fault,
-            }) => break (samples, dropped, fault),
-            Some(DeviceEvent::Refused(c, d)) => bail!("refused {c:?} {d:#x}"),
-            Some(DeviceEvent::Fault(c, t)) => bail!("fault {c:?} at tick {t}"),
+            })) => break (samples, dropped, fault),
+            Some(DeviceEvent::Msg(D::Refused { code: c, detail: d })) => {
+                bail!("refused {c:?} {d:#x}")
+            }
+            Some(DeviceEvent::Msg(D::Fault { code: c, tick: t })) => {
+                bail!("fault {c:?} at tick {t}")
+            }
             Some(DeviceEvent::Lost(why)) => bail!("link lost: {why}"),
             _ => {}
         }
@@ -201,7 +208,7 @@ fn check(path: &str, seconds: f64) -> anyhow::Result<()> {
         5,
         "the device's state after the hello",
         |ev| match ev {
-            DeviceEvent::State(s, t) => Some((*s, *t)),
+            DeviceEvent::Msg(D::State { state: s, tick: t }) => Some((*s, *t)),
             _ => None,
         },
     )?;
@@ -215,7 +222,10 @@ fn check(path: &str, seconds: f64) -> anyhow::Result<()> {
     );
     link.send(&HostToDevice::Command(Command::Reset))?;
     wait(&link, 5, "idle after reset", |ev| match ev {
-        DeviceEvent::State(DeviceState::Idle, _) => Some(()),
+        DeviceEvent::Msg(D::State {
+            state: DeviceState::Idle,
+            ..
+        }) => Some(()),
         _ => None,
     })?;
     println!("reset: idle");
@@ -242,7 +252,7 @@ fn hold(path: &str) -> anyhow::Result<()> {
     let mut said = false;
     loop {
         link.send(&HostToDevice::Heartbeat { host_us: 0 })?;
-        if let Some(DeviceEvent::Telemetry(_)) = link.recv(Duration::from_millis(10)) {
+        if let Some(DeviceEvent::Msg(D::Telemetry(_))) = link.recv(Duration::from_millis(10)) {
             if !said {
                 println!("running");
                 said = true;

@@ -27,23 +27,21 @@
 //! [`SerialRig::heartbeat_every`].
 
 use crate::rig::{Counts, Overrun, Rig, RigError};
-use crate::serial::{DeviceEvent, DeviceInfo, DeviceLink, LinkStats, SerialSpec};
-use sea_device_protocol::{
-    caps, Command, DeviceState, HostToDevice, Meas, RunMode, Settings, TelemetryEncoding,
-    TelemetrySample,
-};
+use crate::serial::{DeviceInfo, DeviceLink, LinkStats, SerialSpec};
+use sea_device_protocol::{caps, Command, DeviceState, HostToDevice, Meas, TelemetrySample};
 use sea_protocol::gateway::RunMode as RunModeChoice;
-use sea_protocol::gateway::{DeviceOut, DeviceRun, LinkCounters, RigInfo, RigKind, RunInfo};
+use sea_protocol::gateway::{DeviceOut, LinkCounters, RigInfo, RigKind, RunInfo};
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
 
 mod blackbox;
+mod device;
 mod read;
 mod reconnect;
 
-use reconnect::{connect, spawn_reconnector};
+use reconnect::connect;
 
 /// How often a lost device is looked for again.
 pub const RECONNECT_EVERY: Duration = Duration::from_millis(200);
@@ -254,212 +252,6 @@ impl SerialRig {
     /// What the device said in its hello.
     pub fn device(&self) -> &DeviceInfo {
         &self.dev
-    }
-
-    fn send(&mut self, m: &HostToDevice<'_>) -> Result<(), RigError> {
-        let Some(l) = self.link.as_mut() else {
-            return Err(RigError::Lost(format!(
-                "device on {} not connected",
-                self.cfg.spec.path
-            )));
-        };
-        if let Err(e) = l.send(m) {
-            self.lose("write failed");
-            return Err(RigError::Lost(format!(
-                "write to {}: {e}",
-                self.cfg.spec.path
-            )));
-        }
-        self.last_tx = Instant::now();
-        match m {
-            HostToDevice::Command(Command::Arm | Command::Enable) => self.off = None,
-            HostToDevice::Command(Command::Disable) => self.off = Some((self.last_tx, false)),
-            _ => {}
-        }
-        Ok(())
-    }
-
-    /// Host-in-the-loop settings for a device in `idle`.
-    fn host_settings(&mut self) -> Result<(), RigError> {
-        self.send(&HostToDevice::Settings(Settings {
-            mode: RunMode::HostInTheLoop,
-            samples: 0,
-            json: &[],
-            telemetry: TelemetryEncoding::Full,
-        }))
-    }
-
-    /// To `idle` by the state machine's arrows (`Reset` from `fault`, else `Disable`), then
-    /// host-in-the-loop settings.
-    fn go_idle(&mut self) -> Result<(), RigError> {
-        if self.state == DeviceState::Fault {
-            self.send(&HostToDevice::Command(Command::Reset))?;
-            // Reset leaves the power stage off, as the fault did.
-            self.off = Some((Instant::now(), true));
-        } else if self.off.is_none() {
-            self.send(&HostToDevice::Command(Command::Disable))?;
-        }
-        self.state = DeviceState::Idle;
-        self.host_settings()
-    }
-
-    /// A frame from the device that is not a sample: state, faults, run end, loss.
-    fn on_event(&mut self, ev: DeviceEvent) -> Result<(), RigError> {
-        match ev {
-            DeviceEvent::State(s, _) => self.reported(s),
-            DeviceEvent::Fault(code, _) => {
-                self.health.device_faults.fetch_add(1, Relaxed);
-                self.reported(DeviceState::Fault);
-                return Err(RigError::Faulted(format!("the device faulted: {code:?}")));
-            }
-            DeviceEvent::RunEnd {
-                fault: Some(code), ..
-            } if self.cod => {
-                // The device's `Fault` follows; leaving `fault` takes an operator's reset.
-                self.cod = false;
-                self.samples.clear();
-                self.reported(DeviceState::Fault);
-                return Err(RigError::Faulted(format!(
-                    "the device's run ended with a fault: {code:?}"
-                )));
-            }
-            DeviceEvent::RunEnd { .. } if self.cod => self.back_to_host()?,
-            DeviceEvent::BlackBox(c) => self.blackbox_chunk(c),
-            DeviceEvent::Lost(why) => {
-                self.lose(&why);
-                return Err(RigError::Lost(format!(
-                    "device on {} lost: {why}",
-                    self.cfg.spec.path
-                )));
-            }
-            _ => {}
-        }
-        Ok(())
-    }
-
-    /// The device reported state `s`: a power-off after our `Disable` is confirmed by idle or
-    /// fault (and withdrawn by a later report of the power stage on).
-    fn reported(&mut self, s: DeviceState) {
-        self.state = s;
-        if let Some((_, confirmed)) = &mut self.off {
-            *confirmed = matches!(s, DeviceState::Idle | DeviceState::Fault);
-        }
-    }
-
-    /// Sends a heartbeat if nothing went to the device for [`Self::heartbeat_every`].
-    fn heartbeat_if_due(&mut self) -> Result<(), RigError> {
-        if self.last_tx.elapsed() < self.heartbeat_every() {
-            return Ok(());
-        }
-        // The host's clock since the rig opened (echoed back by the device).
-        let host_us = self.opened.elapsed().as_micros() as u64;
-        self.send(&HostToDevice::Heartbeat { host_us })
-    }
-
-    /// Hands the run to the device: its settings, then arm and enable; the device's first
-    /// sample (k = 0) comes with the next tick.
-    fn start_on_device(&mut self, d: &DeviceRun) -> Result<(), RigError> {
-        let json = serde_json::to_vec(&d.settings).map_err(|e| RigError::Config(e.to_string()))?;
-        self.send(&HostToDevice::Command(Command::Disable))?;
-        self.send(&HostToDevice::Settings(Settings {
-            mode: RunMode::ControllerOnDevice,
-            samples: d.samples,
-            json: &json,
-            telemetry: self.telemetry(),
-        }))?;
-        self.send(&HostToDevice::Command(Command::Arm))?;
-        self.send(&HostToDevice::Command(Command::Enable))?;
-        self.cod = true;
-        self.samples.clear();
-        self.newest = None;
-        Ok(())
-    }
-
-    /// The telemetry encoding of this device's controller-on-device runs: what the port's spec
-    /// asks for (`telemetry=`, or by baud), if the device offers it.
-    pub fn telemetry(&self) -> TelemetryEncoding {
-        match self.cfg.spec.telemetry {
-            TelemetryEncoding::Compact if self.dev.has(caps::COMPACT_TELEMETRY) => {
-                TelemetryEncoding::Compact
-            }
-            _ => TelemetryEncoding::Full,
-        }
-    }
-
-    /// The device's run ended: back to host-in-the-loop (holding with the server's loop).
-    fn back_to_host(&mut self) -> Result<(), RigError> {
-        self.cod = false;
-        // The device's measurements numbered on during its run: a fresh start, none skipped.
-        self.dev_seq_known = false;
-        self.newest = None;
-        self.go_idle()?;
-        if self.enabled {
-            self.power_on()?;
-        }
-        Ok(())
-    }
-
-    fn power_on(&mut self) -> Result<(), RigError> {
-        if self.state == DeviceState::Fault {
-            self.go_idle()?;
-        }
-        self.send(&HostToDevice::Command(Command::Arm))?;
-        self.send(&HostToDevice::Command(Command::Enable))?;
-        Ok(())
-    }
-
-    fn lose(&mut self, why: &str) {
-        if self.link.take().is_some() {
-            self.health.lost.fetch_add(1, Relaxed);
-            eprintln!("sea-gateway: device on {} lost: {why}", self.cfg.spec.path);
-        }
-        set_error(&self.health, why.to_string());
-        self.health.connected.store(false, Relaxed);
-        if !self.cfg.reconnect {
-            self.health.gone.store(true, Relaxed);
-        } else if self.reconnector.is_none() {
-            self.reconnector = Some(spawn_reconnector(
-                self.cfg.spec.clone(),
-                self.dev.clone(),
-                self.stats.clone(),
-                self.health.clone(),
-                self.stop.clone(),
-            ));
-        }
-    }
-
-    /// Takes a link the reconnector found, if any.
-    fn take_reconnected(&mut self) {
-        let Some(rx) = &self.reconnector else {
-            return;
-        };
-        match rx.try_recv() {
-            Ok((link, dev)) => {
-                eprintln!(
-                    "sea-gateway: device {} back on {}",
-                    dev.device_id, self.cfg.spec.path
-                );
-                self.reconnector = None;
-                self.link = Some(link);
-                self.take_early_blackbox();
-                self.health.connected.store(true, Relaxed);
-                // The server saw the rig fault; it enables again after an operator's reset.
-                self.enabled = false;
-                self.cod = false;
-                self.samples.clear();
-                self.newest = None;
-                self.dev_seq_known = false;
-                self.fresh_at = Instant::now();
-                // The reconnector settled the device in idle.
-                self.state = DeviceState::Idle;
-                self.off = Some((self.fresh_at, true));
-                if self.host_settings().is_err() {
-                    self.lose("write failed after reconnection");
-                }
-            }
-            Err(mpsc::TryRecvError::Empty) => {}
-            Err(mpsc::TryRecvError::Disconnected) => self.reconnector = None,
-        }
     }
 }
 

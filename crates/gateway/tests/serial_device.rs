@@ -296,7 +296,7 @@ fn fig4_on_device_over_a_pty(enc: sea_device_protocol::TelemetryEncoding) {
     // What the link carries of an f64 the device computed.
     let sent = |x: f64| if compact { x as f32 as f64 } else { x };
     use sea_device_protocol::settings::RunSettings;
-    use sea_device_protocol::{Command, HostToDevice, RunMode, Settings};
+    use sea_device_protocol::{Command, DeviceToHost as D, HostToDevice, RunMode, Settings};
     use sea_gateway::serial::DeviceEvent;
     let mut e = fig4();
     e.duration_s = 1.5;
@@ -336,14 +336,14 @@ fn fig4_on_device_over_a_pty(enc: sea_device_protocol::TelemetryEncoding) {
         }
         while let Some(ev) = link.recv(Duration::from_millis(1)) {
             match ev {
-                DeviceEvent::Telemetry(b) => got.extend_from_slice(b.as_slice()),
-                DeviceEvent::RunEnd {
+                DeviceEvent::Msg(D::Telemetry(b)) => got.extend_from_slice(b.as_slice()),
+                DeviceEvent::Msg(D::RunEnd {
                     samples,
                     dropped,
                     fault,
-                } => ended = Some((samples, dropped, fault)),
-                DeviceEvent::Refused(c, d) => panic!("refused {c:?} {d}"),
-                DeviceEvent::Fault(c, _) => panic!("fault {c:?}"),
+                }) => ended = Some((samples, dropped, fault)),
+                DeviceEvent::Msg(D::Refused { code: c, detail: d }) => panic!("refused {c:?} {d}"),
+                DeviceEvent::Msg(D::Fault { code: c, .. }) => panic!("fault {c:?}"),
                 _ => {}
             }
         }

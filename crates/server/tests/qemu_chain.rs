@@ -10,7 +10,7 @@ mod common;
 
 use common::*;
 use sea_core::Experiment;
-use sea_gateway::serial::{DeviceEvent, DeviceLink, LinkStats, SerialSpec};
+use sea_gateway::serial::{DeviceEvent, DeviceLink, DeviceToHost as D, LinkStats, SerialSpec};
 use sea_gateway::CommandWait;
 use sea_gateway::{SerialRig, SerialRigConfig};
 use serde_json::json;
@@ -130,7 +130,9 @@ fn fig4_on_the_qemu_firmware_is_recorded_bit_for_bit_and_a_killed_gateway_faults
     let end = Instant::now() + Duration::from_secs(5);
     let mut state = None;
     while Instant::now() < end && state.is_none() {
-        if let Some(DeviceEvent::State(s, _)) = link.recv(Duration::from_millis(50)) {
+        if let Some(DeviceEvent::Msg(D::State { state: s, .. })) =
+            link.recv(Duration::from_millis(50))
+        {
             // (The protocol crate is not a dependency of the server's tests: by its name.)
             state = Some(format!("{s:?}"));
         }

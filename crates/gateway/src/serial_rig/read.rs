@@ -5,7 +5,7 @@
 use super::SerialRig;
 use crate::rig::{Counts, RigError};
 use crate::serial::DeviceEvent;
-use sea_device_protocol::TelemetrySample;
+use sea_device_protocol::{DeviceToHost as D, TelemetrySample};
 use sea_protocol::gateway::DeviceOut;
 use std::sync::atomic::Ordering::Relaxed;
 use std::time::{Duration, Instant};
@@ -34,8 +34,8 @@ impl SerialRig {
     fn on_device(&mut self, at: Instant, ev: DeviceEvent) -> Result<(), RigError> {
         match ev {
             // During a device run its telemetry is the stream (a measurement says it is alive).
-            DeviceEvent::Meas(_) if self.cod => self.fresh_at = at,
-            DeviceEvent::Meas(m) if self.free => {
+            DeviceEvent::Msg(D::Meas(_)) if self.cod => self.fresh_at = at,
+            DeviceEvent::Msg(D::Meas(m)) if self.free => {
                 let after = match self.newest {
                     Some(n) => Some(n.seq),
                     None => self.dev_seq_known.then_some(self.dev_seq),
@@ -48,11 +48,11 @@ impl SerialRig {
                     self.fresh_at = at;
                 }
             }
-            DeviceEvent::Meas(m) if m.seq == self.seq => {
+            DeviceEvent::Msg(D::Meas(m)) if m.seq == self.seq => {
                 self.newest = Some(m);
                 self.fresh_at = at;
             }
-            DeviceEvent::Telemetry(b) if self.cod => {
+            DeviceEvent::Msg(D::Telemetry(b)) if self.cod => {
                 self.samples.extend(b.as_slice().iter().map(|s| (at, *s)));
                 self.fresh_at = at;
             }
