@@ -108,6 +108,9 @@ pub struct Config {
     /// Where this server's REST API is reachable from outside (`--public-url`), announced on the
     /// bus with each rig ([`sea_bus::remote::Presence`]) so edges can send run downloads here.
     pub public_url: Option<String>,
+    /// An edge's operator not heard from for this long is removed ([`crate::remote`]; default
+    /// [`sea_bus::remote::REMOTE_EXPIRY`]).
+    pub remote_expiry: Duration,
 }
 
 /// An edge server's settings (`--edge`).
@@ -197,6 +200,7 @@ impl Config {
             bus: None,
             edge: None,
             public_url: None,
+            remote_expiry: sea_bus::remote::REMOTE_EXPIRY,
         }
     }
 }

@@ -95,44 +95,52 @@ pub async fn status(
     Ok(Json(slot_of(&s, &uri)?.status()))
 }
 
-/// `GET /api/bus`: the NATS publisher's state ([`sea_bus::BusStatus`]); 404 without `--nats`.
-pub async fn bus(State(s): State<Arc<AppState>>) -> Result<Json<sea_bus::BusStatus>, AppError> {
+/// `GET /api/bus`: the NATS publisher's state ([`sea_bus::BusStatus`]) and, as `remote`, the
+/// edges' operators on this server's rigs ([`crate::remote::RemoteStatus`]); 404 without `--nats`.
+pub async fn bus(State(s): State<Arc<AppState>>) -> Result<Json<serde_json::Value>, AppError> {
     match &s.bus {
-        Some(b) => Ok(Json(b.status())),
+        Some(b) => {
+            let mut v = serde_json::to_value(b.status()).unwrap_or_default();
+            if let (Some(o), Some(r)) = (v.as_object_mut(), s.remote.get()) {
+                o.insert(
+                    "remote".into(),
+                    serde_json::to_value(r.status()).unwrap_or_default(),
+                );
+            }
+            Ok(Json(v))
+        }
         None => Err(AppError::NotFound(
             "this server publishes on no bus (start it with --nats)".into(),
         )),
     }
 }
 
-/// `GET /api/rigs`: every rig of the pool, in id order, with its state (`offline` without a
-/// gateway, `in_session` while someone holds its operator lock or a run is in progress, else
-/// `unknown`: no health check has judged it).
+/// `GET /api/rigs`: every rig of the pool, in id order, with its state ([`rig_entry`]).
 pub async fn rigs(State(s): State<Arc<AppState>>) -> Json<Vec<serde_json::Value>> {
-    let list = s
-        .pool
-        .summaries()
-        .into_iter()
-        .map(|r| {
-            let state = if !r.connected {
-                "offline"
-            } else if r.holder.is_some() || r.running {
-                "in_session"
-            } else {
-                "unknown"
-            };
-            serde_json::json!({
-                "id": r.id,
-                "kind": r.kind,
-                "state": state,
-                "identity": r.identity,
-                "holder": r.holder,
-                "session": null,
-                "health": null,
-            })
-        })
-        .collect();
-    Json(list)
+    Json(s.pool.summaries().into_iter().map(rig_entry).collect())
+}
+
+/// One rig as `GET /api/rigs` lists it (and its presence on the bus announces it,
+/// [`crate::remote`]): its state is `offline` without a gateway, `in_session` while someone
+/// holds its operator lock or a run is in progress, else `unknown` (no health check has judged
+/// it).
+pub fn rig_entry(r: crate::pool::RigSummary) -> serde_json::Value {
+    let state = if !r.connected {
+        "offline"
+    } else if r.holder.is_some() || r.running {
+        "in_session"
+    } else {
+        "unknown"
+    };
+    serde_json::json!({
+        "id": r.id,
+        "kind": r.kind,
+        "state": state,
+        "identity": r.identity,
+        "holder": r.holder,
+        "session": null,
+        "health": null,
+    })
 }
 
 /// `GET /api/runs?rig=ID`: the rig's recorded runs, newest first (with `blackbox`: the file of a device's fault

@@ -49,6 +49,7 @@ pub mod pool;
 pub mod recorder;
 pub mod recorder_ring;
 pub mod refusals;
+pub mod remote;
 pub mod retention;
 pub mod run_files;
 pub mod runs;

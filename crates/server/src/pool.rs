@@ -20,6 +20,7 @@ use sea_protocol::ui::{Batch, LogEntry, LoopSample, ServerToUi};
 use sea_protocol::{ErrorCode, ProtoError, BATCH_LEN};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, OnceLock, RwLock, Weak};
 use std::time::{Duration, Instant};
 use tokio::sync::broadcast;
@@ -72,6 +73,9 @@ pub struct RigSlot {
     rec: OnceLock<std::sync::mpsc::Sender<Flow>>,
     /// The last gateway's rig (kept while offline).
     identity: Mutex<Option<RigInfo>>,
+    /// A gateway is connected: noted at the end of every [`RigSlot::with_rig`] (every change of
+    /// the gateway goes through it), so the bus names the rig without its lock per frame.
+    online: AtomicBool,
 }
 
 impl RigSlot {
@@ -95,6 +99,7 @@ impl RigSlot {
             foxglove: crate::foxglove::Hub::default(),
             rec: OnceLock::new(),
             identity: Mutex::new(None),
+            online: AtomicBool::new(false),
         });
         let weak = Arc::downgrade(&slot);
         if let Some(bus) = &shared.bus {
@@ -206,6 +211,8 @@ impl RigSlot {
         let (r, events, status) = {
             let mut c = self.rig();
             let r = f(&mut c);
+            self.online
+                .store(c.rig_info().is_some(), Ordering::Relaxed);
             self.deliver(c.take_to_clients());
             let (events, changed) = c.take_events();
             (r, events, changed.then(|| c.status()))
@@ -329,9 +336,15 @@ impl RigSlot {
         })
     }
 
-    /// The rig's id on the bus: its gateway's rig name (`None` while no gateway is connected).
+    /// The rig's id on the bus: its gateway's rig name, which is the slot's id
+    /// ([`Pool::for_gateway`]), `None` while no gateway is connected. Takes no lock: the bus
+    /// link asks for every frame.
     pub fn bus_rig(&self) -> Option<String> {
-        self.rig().rig_info().map(|r| r.name.clone())
+        if self.online.load(Ordering::Relaxed) {
+            self.id().map(str::to_string)
+        } else {
+            None
+        }
     }
 
     fn connected(&self) -> bool {

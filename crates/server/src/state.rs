@@ -42,6 +42,8 @@ pub struct AppState {
     pub bus: Option<Arc<sea_bus::Publisher>>,
     /// The class service (`Config::database`): queue, sessions, bookings, health checks.
     pub class: std::sync::OnceLock<Arc<sea_class::Service>>,
+    /// Edges' operators on this server's rigs (`Config::bus`, not an edge): [`crate::remote`].
+    pub remote: std::sync::OnceLock<Arc<crate::remote::Remote>>,
 }
 
 impl AppState {
@@ -85,10 +87,14 @@ impl AppState {
             bus,
             next_client: AtomicU64::new(1),
             class: std::sync::OnceLock::new(),
+            remote: std::sync::OnceLock::new(),
         });
         if let Some(url) = state.cfg.database.clone() {
             let svc = crate::class::start(&state, &url)?;
             let _ = state.class.set(svc);
+        }
+        if let Some(r) = crate::remote::start(&state) {
+            let _ = state.remote.set(r);
         }
         tokio::spawn(supervisor(Arc::downgrade(&state)));
         Ok(state)
