@@ -37,6 +37,7 @@ pub mod clients;
 pub mod clock;
 pub mod config;
 pub mod drive;
+pub mod edge;
 pub mod flow;
 pub mod foxglove;
 pub mod guard;
@@ -111,7 +112,7 @@ pub fn app(state: Arc<AppState>) -> axum::Router {
         .with_state(state)
 }
 
-/// Serves [`app`] on `listener` (TCP_NODELAY, the limits of [`listen`]) until `shutdown`
+/// Serves [`app`] (an edge: [`edge::app`]) on `listener` (TCP_NODELAY, the limits of [`listen`]) until `shutdown`
 /// resolves.
 pub async fn serve(
     listener: tokio::net::TcpListener,
@@ -126,7 +127,13 @@ pub async fn serve(
     };
     let stats = state.conns.clone();
     let tls = state.tls.clone();
-    listen::serve(listener, app(state), limits, stats, shutdown, tls).await
+    // An edge (`Config::edge`) serves its own app: no rig, no gateways.
+    let router = if state.cfg.edge.is_some() {
+        edge::app(state).map_err(std::io::Error::other)?
+    } else {
+        app(state)
+    };
+    listen::serve(listener, router, limits, stats, shutdown, tls).await
 }
 
 /// Serves only `/ws/gateway` on `listener` (the gateway's own port, `Config::gateway_addr`):
