@@ -1,0 +1,158 @@
+//! The bench's WebSocket clients: an operator's commands, telemetry viewers that read every
+//! frame, Foxglove subscribers.
+
+use futures_util::{SinkExt, StreamExt};
+use serde_json::json;
+use std::net::Ipv4Addr;
+use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
+use std::sync::Arc;
+use std::time::Duration;
+use tokio_tungstenite::tungstenite::Message;
+
+pub type Ws =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+/// A `/ws/ui` client that sent its hello.
+pub async fn ui(url: &str, token: Option<&str>, name: &str) -> anyhow::Result<Ws> {
+    let (mut ws, _) = tokio_tungstenite::connect_async(url).await?;
+    hello(&mut ws, token, name).await?;
+    Ok(ws)
+}
+
+async fn hello(ws: &mut Ws, token: Option<&str>, name: &str) -> anyhow::Result<()> {
+    let hello = json!({"type":"hello","protocol":1,"token":token,"name":name});
+    ws.send(Message::Text(hello.to_string().into())).await?;
+    Ok(())
+}
+
+/// Sends `v` and waits for its `ack` (an `error` reply fails).
+pub async fn command(ws: &mut Ws, v: serde_json::Value) -> anyhow::Result<()> {
+    let id = v["id"].clone();
+    ws.send(Message::Text(v.to_string().into())).await?;
+    while let Some(m) = ws.next().await {
+        if let Message::Text(t) = m? {
+            let r: serde_json::Value = serde_json::from_str(t.as_str())?;
+            if r["id"] == id && (r["type"] == "ack" || r["type"] == "error") {
+                anyhow::ensure!(r["type"] == "ack", "{v} -> {r}");
+                return Ok(());
+            }
+        }
+    }
+    anyhow::bail!("closed")
+}
+
+/// What a group of viewers received, summed over them.
+#[derive(Default)]
+pub struct Received {
+    pub frames: AtomicU64,
+    pub bytes: AtomicU64,
+    /// `telemetry` frames.
+    pub batches: AtomicU64,
+    /// Viewers still reading (their connection open).
+    pub open: AtomicU64,
+}
+
+/// Connects `n` viewers to `urls` in turn (viewer `i` to `urls[i % len]`), each from the
+/// loopback source address 127.0.0.(2 + i / 200) so that no address holds more than 200 of
+/// them (a server caps its connections per address), 50 handshakes at a time. Each reads every
+/// frame until its connection closes or it is aborted (which closes it). Call on a runtime; the
+/// readers run on it.
+pub async fn viewers(
+    urls: &[String],
+    n: usize,
+    rx: &Arc<Received>,
+) -> anyhow::Result<Vec<tokio::task::AbortHandle>> {
+    let mut readers = Vec::with_capacity(n);
+    let mut at = 0;
+    while at < n {
+        let batch = (at..n.min(at + 50)).map(|i| {
+            let url = urls[i % urls.len()].clone();
+            async move { (i, viewer_from(&url, source(i), &format!("v{i}")).await) }
+        });
+        for (i, ws) in futures_util::future::join_all(batch).await {
+            let ws = ws.map_err(|e| anyhow::anyhow!("viewer {i}: {e}"))?;
+            rx.open.fetch_add(1, Relaxed);
+            readers.push(tokio::spawn(read_all(ws, rx.clone())).abort_handle());
+        }
+        at += 50;
+    }
+    Ok(readers)
+}
+
+fn source(i: usize) -> Ipv4Addr {
+    Ipv4Addr::new(127, 0, 0, 2 + (i / 200) as u8)
+}
+
+async fn viewer_from(url: &str, from: Ipv4Addr, name: &str) -> anyhow::Result<Ws> {
+    let host = url
+        .trim_start_matches("ws://")
+        .split('/')
+        .next()
+        .unwrap_or_default();
+    let addr: std::net::SocketAddr = host.parse()?;
+    let sock = tokio::net::TcpSocket::new_v4()?;
+    sock.bind((from, 0).into())?;
+    let tcp = tokio::time::timeout(Duration::from_secs(20), sock.connect(addr)).await??;
+    tcp.set_nodelay(true)?;
+    let (mut ws, _) = tokio::time::timeout(
+        Duration::from_secs(20),
+        tokio_tungstenite::client_async(url, tokio_tungstenite::MaybeTlsStream::Plain(tcp)),
+    )
+    .await??;
+    hello(&mut ws, None, name).await?;
+    Ok(ws)
+}
+
+async fn read_all(mut ws: Ws, rx: Arc<Received>) {
+    // Counted as closed also when aborted.
+    let _open = OpenGuard(rx.clone());
+    while let Some(Ok(m)) = ws.next().await {
+        if let Message::Text(t) = m {
+            rx.frames.fetch_add(1, Relaxed);
+            rx.bytes.fetch_add(t.len() as u64, Relaxed);
+            if t.as_str().starts_with(r#"{"type":"telemetry""#) {
+                rx.batches.fetch_add(1, Relaxed);
+            }
+        }
+    }
+}
+
+struct OpenGuard(Arc<Received>);
+
+impl Drop for OpenGuard {
+    fn drop(&mut self) {
+        self.0.open.fetch_sub(1, Relaxed);
+    }
+}
+
+/// A Foxglove WebSocket client (`foxglove.websocket.v1`) subscribed to every channel the server
+/// advertises.
+pub async fn foxglove_client(url: &str) -> anyhow::Result<Ws> {
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    let mut req = url.into_client_request()?;
+    req.headers_mut()
+        .insert("Sec-WebSocket-Protocol", "foxglove.websocket.v1".parse()?);
+    let (mut ws, _) = tokio_tungstenite::connect_async(req).await?;
+    loop {
+        let Some(m) = tokio::time::timeout(Duration::from_secs(10), ws.next()).await? else {
+            anyhow::bail!("closed before advertise");
+        };
+        let Message::Text(t) = m? else { continue };
+        let v: serde_json::Value = serde_json::from_str(t.as_str())?;
+        if v["op"] != "advertise" {
+            continue;
+        }
+        let subs: Vec<serde_json::Value> = v["channels"]
+            .as_array()
+            .map(|c| {
+                c.iter()
+                    .enumerate()
+                    .map(|(i, c)| json!({"id": i, "channelId": c["id"]}))
+                    .collect()
+            })
+            .unwrap_or_default();
+        let sub = json!({"op": "subscribe", "subscriptions": subs});
+        ws.send(Message::Text(sub.to_string().into())).await?;
+        return Ok(ws);
+    }
+}
