@@ -204,7 +204,8 @@ fn the_server_checks_the_credentials_from_a_file() {
 }
 
 /// The per-server permissions of docs/bus.md's NATS configuration: a rig server may publish its
-/// own rig's subjects only, an edge may only read.
+/// own rig's subjects only (and answer requests), an edge may read everything and publish only
+/// requests on `cmd` subjects.
 #[test]
 fn a_rig_server_may_publish_only_its_own_rigs_subjects() {
     let dir = std::env::temp_dir().join(format!("sea-bus-perm-{}", std::process::id()));
@@ -215,9 +216,10 @@ fn a_rig_server_may_publish_only_its_own_rigs_subjects() {
         r#"authorization {
   users = [
     { user: rig-a, password: pass-a-for-tests,
-      permissions: { publish: ["sea.lab.sim-1.>"], subscribe: ["_INBOX.>"] } }
+      permissions: { publish: ["sea.lab.sim-1.>"], subscribe: ["sea.lab.sim-1.cmd", "_INBOX.>"],
+                     allow_responses: true } }
     { user: edge, password: pass-e-for-tests,
-      permissions: { publish: ["_INBOX.>"], subscribe: ["sea.lab.>", "_INBOX.>"] } }
+      permissions: { publish: ["sea.lab.*.cmd", "_INBOX.>"], subscribe: ["sea.lab.>", "_INBOX.>"] } }
   ]
 }
 "#,
@@ -255,6 +257,38 @@ fn a_rig_server_may_publish_only_its_own_rigs_subjects() {
             (m.rig.as_str(), m.payload),
             ("sim-1", Bytes::from_static(b"own"))
         );
+        // The edges' operators' path: the edge asks on sim-1's cmd subject, rig-a answers.
+        let login = |u: &str, p: &str| {
+            sea_bus::async_nats::ConnectOptions::with_user_and_password(u.into(), p.into())
+        };
+        let rig = login("rig-a", "pass-a-for-tests")
+            .connect(nats.url())
+            .await
+            .unwrap();
+        let mut cmd = rig.subscribe("sea.lab.sim-1.cmd").await.unwrap();
+        rig.flush().await.unwrap();
+        let answer = tokio::spawn(async move {
+            use futures_util::StreamExt;
+            let m = cmd.next().await.expect("the request");
+            let to = m.reply.expect("a reply subject");
+            rig.publish(to, Bytes::from_static(b"answered"))
+                .await
+                .unwrap();
+            rig.flush().await.unwrap();
+        });
+        let edge = login("edge", "pass-e-for-tests")
+            .connect(nats.url())
+            .await
+            .unwrap();
+        let reply = tokio::time::timeout(
+            Duration::from_secs(20),
+            edge.request("sea.lab.sim-1.cmd", Bytes::from_static(b"{}")),
+        )
+        .await
+        .expect("a reply within 20 s")
+        .expect("the request allowed");
+        assert_eq!(reply.payload, Bytes::from_static(b"answered"));
+        answer.await.unwrap();
     });
     for p in [&rig_a, &edge_as_publisher] {
         wait_for("the violation to be reported", 20, || {
