@@ -463,59 +463,73 @@ fn main() -> anyhow::Result<()> {
         } else {
             ("http", "ws")
         };
+        let edge = cfg
+            .edge
+            .as_ref()
+            .zip(cfg.bus.as_ref())
+            .map(|(e, b)| format!("edge {} of lab {} on NATS {}", e.name, b.lab, b.url));
         let state = AppState::start(cfg)?;
-        say!("sea-server listening on {http}://{local}/");
-        say!(
-            "  page:    {http}://{local}/{}",
-            if web.is_dir() {
-                ""
-            } else {
-                "  (web dir missing: a placeholder page is served)"
+        if let Some(edge) = &edge {
+            // No rig, no gateway: sea_server::serve serves the edge's app (sea_server::edge).
+            say!("sea-server {edge}, listening on {http}://{local}/");
+            say!("  page:    {http}://{local}/?rig=ID  (the rigs: {http}://{local}/api/rigs)");
+            if op_generated {
+                say!("  operator token (generated): {token}  (the rig servers' must be the same)");
             }
-        );
-        say!(
-            "  gateway: {ws}://{local}/ws/gateway{}",
-            if ws == "wss" && gw_listener.is_none() {
-                "  (sea-gateway speaks ws:// only: give the server --gateway-addr for it)"
-            } else {
-                ""
-            }
-        );
-        if let Some(l) = gw_listener {
-            say!(
-                "  gateway (reserved port): ws://{}/ws/gateway",
-                l.local_addr()?
-            );
-            tokio::spawn(sea_server::serve_gateway_port(l, state.clone()));
-        }
-        if op_generated {
-            say!("  operator token (generated): {token}");
         } else {
-            say!("  operator token: from SEA_OPERATOR_TOKEN / --operator-token-file");
-        }
-        match (&gw_token, gw_generated) {
-            (Some(t), true) => {
-                say!("  gateway token (generated): {t}  (sea-gateway --token or SEA_GATEWAY_TOKEN)")
+            say!("sea-server listening on {http}://{local}/");
+            say!(
+                "  page:    {http}://{local}/{}",
+                if web.is_dir() {
+                    ""
+                } else {
+                    "  (web dir missing: a placeholder page is served)"
+                }
+            );
+            say!(
+                "  gateway: {ws}://{local}/ws/gateway{}",
+                if ws == "wss" && gw_listener.is_none() {
+                    "  (sea-gateway speaks ws:// only: give the server --gateway-addr for it)"
+                } else {
+                    ""
+                }
+            );
+            if let Some(l) = gw_listener {
+                say!(
+                    "  gateway (reserved port): ws://{}/ws/gateway",
+                    l.local_addr()?
+                );
+                tokio::spawn(sea_server::serve_gateway_port(l, state.clone()));
             }
-            _ => say!("  gateway token: from SEA_GATEWAY_TOKEN / --gateway-token-file"),
-        }
-        if let Some(db) = &class_db {
-            say!("  class service: on, store {db} (queue, sessions, bookings, health checks)");
-        }
-        for name in &rig_token_names {
-            say!("  rig {name}: its own gateway token (--rig-token-file)");
-        }
-        if !addr.ip().is_loopback() {
-            let mut w = Vec::new();
-            if open_viewers {
-                w.push("anyone who can reach it may watch (SEA_VIEWER_TOKEN unset)");
+            if op_generated {
+                say!("  operator token (generated): {token}");
+            } else {
+                say!("  operator token: from SEA_OPERATOR_TOKEN / --operator-token-file");
             }
-            if op_generated || gw_generated {
-                w.push("share the generated tokens only over a trusted channel");
+            match (&gw_token, gw_generated) {
+                (Some(t), true) => {
+                    say!("  gateway token (generated): {t}  (sea-gateway --token or SEA_GATEWAY_TOKEN)")
+                }
+                _ => say!("  gateway token: from SEA_GATEWAY_TOKEN / --gateway-token-file"),
             }
-            w.push("traffic is plain HTTP: put a TLS proxy in front (docs/server.md)");
-            for x in w {
-                say!("  WARNING: listening on {addr}, not loopback: {x}");
+            if let Some(db) = &class_db {
+                say!("  class service: on, store {db} (queue, sessions, bookings, health checks)");
+            }
+            for name in &rig_token_names {
+                say!("  rig {name}: its own gateway token (--rig-token-file)");
+            }
+            if !addr.ip().is_loopback() {
+                let mut w = Vec::new();
+                if open_viewers {
+                    w.push("anyone who can reach it may watch (SEA_VIEWER_TOKEN unset)");
+                }
+                if op_generated || gw_generated {
+                    w.push("share the generated tokens only over a trusted channel");
+                }
+                w.push("traffic is plain HTTP: put a TLS proxy in front (docs/server.md)");
+                for x in w {
+                    say!("  WARNING: listening on {addr}, not loopback: {x}");
+                }
             }
         }
         // WebSocket connections never end by themselves, so no graceful drain: on Ctrl-C the run
