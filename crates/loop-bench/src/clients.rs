@@ -48,6 +48,11 @@ pub struct Received {
     pub bytes: AtomicU64,
     /// `telemetry` frames.
     pub batches: AtomicU64,
+    /// Breaks in a viewer's sample numbers: a batch whose first `seq` is not one past the
+    /// previous batch's last (the rig's own gaps, a gateway skipping ticks, count too).
+    pub gaps: AtomicU64,
+    /// Samples missing in those breaks.
+    pub lost: AtomicU64,
     /// Viewers still reading (their connection open).
     pub open: AtomicU64,
 }
@@ -106,15 +111,33 @@ async fn viewer_from(url: &str, from: Ipv4Addr, name: &str) -> anyhow::Result<Ws
 async fn read_all(mut ws: Ws, rx: Arc<Received>) {
     // Counted as closed also when aborted.
     let _open = OpenGuard(rx.clone());
+    let mut last: Option<u64> = None;
     while let Some(Ok(m)) = ws.next().await {
         if let Message::Text(t) = m {
             rx.frames.fetch_add(1, Relaxed);
             rx.bytes.fetch_add(t.len() as u64, Relaxed);
             if t.as_str().starts_with(r#"{"type":"telemetry""#) {
                 rx.batches.fetch_add(1, Relaxed);
+                if let Some((first, end)) = seq_range(t.as_str()) {
+                    if let Some(l) = last.filter(|l| first > l + 1) {
+                        rx.gaps.fetch_add(1, Relaxed);
+                        rx.lost.fetch_add(first - l - 1, Relaxed);
+                    }
+                    last = Some(end);
+                }
             }
         }
     }
+}
+
+/// The first and last sample number of a telemetry batch, read without parsing the whole
+/// frame (a viewer must keep up with 200 batches/s).
+pub fn seq_range(t: &str) -> Option<(u64, u64)> {
+    let at = t.find(r#""seq":["#)? + 7;
+    let list = &t[at..at + t[at..].find(']')?];
+    let first = list.split(',').next()?.trim().parse().ok()?;
+    let last = list.rsplit(',').next()?.trim().parse().ok()?;
+    Some((first, last))
 }
 
 struct OpenGuard(Arc<Received>);

@@ -65,11 +65,13 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     print(&phases, Some(&one));
     println!();
     println!(
-        "(server CPU per sample: the server's threads over every rig's samples.) {} of {} viewers open at the end; {:.1} telemetry batches/s per viewer in the {}-rig phase (a rig makes 200/s)",
+        "(server CPU per sample: the server's threads over every rig's samples.) {} of {} viewers open at the end; {:.1} telemetry batches/s per viewer in the {}-rig phase (a rig makes {}/s: {} samples each at 2 kHz)",
         rx.open.load(Relaxed),
         readers.len(),
         batches as f64 / secs / readers.len().max(1) as f64,
-        RIGS.len()
+        RIGS.len(),
+        2000 / sea_protocol::BATCH_LEN,
+        sea_protocol::BATCH_LEN
     );
     for r in RIGS {
         report_rig(srv, r, true);

@@ -75,6 +75,8 @@ struct User {
     join_latency: Duration,
     ticket: Option<i64>,
     joined_position: Option<u64>,
+    /// The server's estimated wait at the join, s.
+    joined_wait_s: Option<u64>,
     polls: u64,
     poll_errors: u64,
 }
@@ -98,6 +100,7 @@ async fn user(addr: SocketAddr, i: usize, token: String, until: Instant) -> User
         join_latency,
         ticket: v["ticket"]["id"].as_i64(),
         joined_position: v["position"].as_u64(),
+        joined_wait_s: v["wait_s"].as_u64(),
         polls: 0,
         poll_errors: 0,
     };
@@ -215,6 +218,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         .map(|r| r.map(|(_, v)| v).unwrap_or(Value::Null))
         .collect();
     report_order(&users, &finals);
+    report_waits(&users, &finals);
     let (_, rigs) = rt.block_on(call(addr, 0, "GET", "/api/rigs", &tokens[0], None))?;
     println!("rigs at the end: {}", states(&rigs));
     for r in RIGS {
@@ -273,6 +277,15 @@ fn report_order(users: &[User], finals: &[Value]) {
         .enumerate()
         .filter(|(rank, (_, i))| users[*i].joined_position == Some(*rank as u64 + 1))
         .count();
+    let mut join_positions: Vec<u64> = users.iter().filter_map(|u| u.joined_position).collect();
+    join_positions.sort();
+    let n_joined = join_positions.len();
+    join_positions.dedup();
+    let once = join_positions.len() == n_joined
+        && join_positions
+            .iter()
+            .enumerate()
+            .all(|(k, p)| *p == k as u64 + 1);
     let state = |i: usize| finals[i]["state"].as_str().unwrap_or("?").to_string();
     let waiting: Vec<(i64, u64)> = tickets
         .iter()
@@ -299,8 +312,9 @@ fn report_order(users: &[User], finals: &[Value]) {
         .collect();
     let len_agrees = queue_len.iter().all(|l| *l == waiting.len() as u64);
     println!(
-        "order: {} tickets, {distinct} distinct; join positions: {exact} equal their ticket's rank, {rank_ok} at or before it (a place handed a rig meanwhile moves the later ones up)",
-        tickets.len()
+        "order: {} tickets, {distinct} distinct; join positions: {} distinct, 1..{n_joined} each exactly once: {once}; {exact} equal their ticket's rank, {rank_ok} at or before it (a place handed a rig meanwhile moves the later ones up)",
+        tickets.len(),
+        join_positions.len()
     );
     println!(
         "at the end: {} waiting, positions 1..{} in ticket order: {in_order}; {bound} bound, {} served and gone; every served ticket earlier than every waiting one: {first_come}; queue_len = waiting in every answer: {len_agrees}; users accounted for: {}",
@@ -309,4 +323,70 @@ fn report_order(users: &[User], finals: &[Value]) {
         served.len() - bound,
         waiting.len() + served.len()
     );
+}
+
+/// The class service's default session, s (sea-class's `default_session_s`).
+const SESSION_S: u64 = 600;
+
+/// The wait estimates at the join and at the end, next to what a 10-min session gives with the
+/// pool's rigs all just handed out: place p waits ceil(p / rigs) sessions.
+fn report_waits(users: &[User], finals: &[Value]) {
+    let rigs = RIGS.len() as u64;
+    let naive = |p: u64| p.div_ceil(rigs) * SESSION_S;
+    let mut joined: Vec<(u64, u64)> = users
+        .iter()
+        .filter_map(|u| u.joined_position.zip(u.joined_wait_s))
+        .collect();
+    joined.sort();
+    let mut at_end: Vec<(u64, u64)> = finals
+        .iter()
+        .filter(|f| f["state"] == "waiting")
+        .filter_map(|f| f["position"].as_u64().zip(f["wait_s"].as_u64()))
+        .collect();
+    at_end.sort();
+    let no_estimate = users
+        .iter()
+        .filter(|u| u.joined_position.is_some() && u.joined_wait_s.is_none())
+        .count();
+    println!();
+    println!("wait estimates (s; a place p with {rigs} rigs and {SESSION_S} s sessions all just begun waits ceil(p/{rigs}) x {SESSION_S} s):");
+    println!();
+    println!(
+        "| place | estimate at the join | estimate at the end | ceil(p/{rigs}) x {SESSION_S} s |"
+    );
+    println!("|---|---|---|---|");
+    let n = joined.len().max(at_end.len()) as u64;
+    let mut places: Vec<u64> = [
+        1,
+        2,
+        rigs,
+        rigs + 1,
+        2 * rigs + 1,
+        n / 2,
+        n.saturating_sub(1),
+        n,
+    ]
+    .into_iter()
+    .filter(|p| (1..=n).contains(p))
+    .collect();
+    places.sort();
+    places.dedup();
+    let find = |v: &[(u64, u64)], p: u64| {
+        v.iter()
+            .find(|(q, _)| *q == p)
+            .map_or("-".to_string(), |(_, w)| {
+                format!("{w} s ({:.2} h)", *w as f64 / 3600.0)
+            })
+    };
+    for p in places {
+        println!(
+            "| {p} | {} | {} | {} s ({:.2} h) |",
+            find(&joined, p),
+            find(&at_end, p),
+            naive(p),
+            naive(p) as f64 / 3600.0
+        );
+    }
+    println!();
+    println!("joins answered without an estimate (no rig in service): {no_estimate}");
 }

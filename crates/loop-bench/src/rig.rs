@@ -114,25 +114,32 @@ pub async fn start_run(url: &str, token: &str, exp: &serde_json::Value) -> anyho
     Ok(())
 }
 
+/// Prints [`rig_lines`].
+pub fn report_rig(srv: &ServerHandle, rig: &str, expect_run: bool) {
+    for l in rig_lines(srv, rig, expect_run) {
+        println!("{l}");
+    }
+}
+
 /// One line on rig `rig`'s state at the end of the bench; a warning when its drive or run did
 /// not last.
-pub fn report_rig(srv: &ServerHandle, rig: &str, expect_run: bool) {
+pub fn rig_lines(srv: &ServerHandle, rig: &str, expect_run: bool) -> Vec<String> {
     let Some(slot) = srv.state.pool.get(rig) else {
-        println!("rig {rig}: not in the pool at the end");
-        return;
+        return vec![format!("rig {rig}: not in the pool at the end")];
     };
     let st = slot.status();
-    println!(
+    let mut out = vec![format!(
         "rig {rig}: viewers connected at the end {}; drive {:?}; gateway samples {} (server missed {}, seq gaps {})",
         st.viewers, st.drive, st.gateway.samples, st.gateway.server_missed, st.gateway.seq_gaps
-    );
+    )];
     if let Some(f) = &st.fault {
-        println!(
+        out.push(format!(
             "rig {rig}: fault during the bench: {}: {}",
             f.code, f.message
-        );
+        ));
     }
     if expect_run && (st.drive != sea_protocol::status::DriveState::Enabled || st.run.is_none()) {
-        println!("WARNING: rig {rig}: the drive or the run did not last the bench: its loop rows are not a running controller's");
+        out.push(format!("WARNING: rig {rig}: the drive or the run did not last the bench: its loop rows are not a running controller's"));
     }
+    out
 }

@@ -3,12 +3,13 @@
 //! process, two `sea-server --edge` processes, the viewers in process.
 
 use crate::clients::{viewers, Received};
-use crate::phase::{baseline, measure, print, Phase};
+use crate::phase::{baseline, measure, Phase};
 use crate::procs::{edge_server, http_get, nats_server, Proc};
-use crate::rig::{bench_experiment, config, report_rig, sim_gateway, start_run, Server};
+use crate::rig::{bench_experiment, config, rig_lines, sim_gateway, start_run, Server};
 use crate::Args;
 use sea_gateway::Stats;
 use std::net::SocketAddr;
+use std::path::Path;
 use std::sync::atomic::Ordering::Relaxed;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -22,10 +23,17 @@ struct Audience {
     readers: Vec<tokio::task::AbortHandle>,
 }
 
+/// How long connecting one phase's viewers may take.
+const CONNECT_WITHIN: Duration = Duration::from_secs(180);
+
 impl Audience {
     fn connect(rt: &tokio::runtime::Runtime, urls: &[String], n: usize) -> anyhow::Result<Self> {
         let rx = Arc::new(Received::default());
-        let readers = rt.block_on(viewers(urls, n, &rx))?;
+        let readers = rt
+            .block_on(async { tokio::time::timeout(CONNECT_WITHIN, viewers(urls, n, &rx)).await })
+            .map_err(|_| {
+                anyhow::anyhow!("{n} viewers did not connect within {CONNECT_WITHIN:?}")
+            })??;
         Ok(Self { rx, readers })
     }
 
@@ -36,24 +44,57 @@ impl Audience {
     }
 }
 
-/// A loop phase with `aud` watching: the phase, then one line on what the viewers got.
-fn watched(name: &str, stats: &Stats, secs: f64, auds: &[&Audience], edges: &[Proc]) -> Phase {
+/// What the viewers of a phase got, summed over its audiences.
+#[derive(Clone, Copy, Default)]
+struct Counts {
+    bytes: u64,
+    batches: u64,
+    gaps: u64,
+    lost: u64,
+}
+
+impl Counts {
+    fn of(auds: &[&Audience]) -> Self {
+        auds.iter().fold(Self::default(), |c, a| Self {
+            bytes: c.bytes + a.rx.bytes.load(Relaxed),
+            batches: c.batches + a.rx.batches.load(Relaxed),
+            gaps: c.gaps + a.rx.gaps.load(Relaxed),
+            lost: c.lost + a.rx.lost.load(Relaxed),
+        })
+    }
+}
+
+/// What the viewers of one phase received, and the edges' CPU.
+struct Seen {
+    viewers: u64,
+    open: u64,
+    mb_s: f64,
+    batches_per_viewer_s: f64,
+    gaps: u64,
+    lost: u64,
+    edge_cpu: Vec<String>,
+}
+
+/// One row of scale's table.
+struct Row {
+    phase: Phase,
+    seen: Option<Seen>,
+}
+
+/// A loop phase with `auds` watching (none: no viewer), edges' CPU measured too.
+fn watched(name: &str, stats: &Stats, secs: f64, auds: &[&Audience], edges: &[Proc]) -> Row {
     std::thread::sleep(Duration::from_secs(1));
-    let (b0, f0): (u64, u64) = auds
-        .iter()
-        .map(|a| (a.rx.bytes.load(Relaxed), a.rx.batches.load(Relaxed)))
-        .fold((0, 0), |s, x| (s.0 + x.0, s.1 + x.1));
+    let c0 = Counts::of(auds);
     let e0: Vec<Option<f64>> = edges.iter().map(Proc::cpu_us).collect();
     let s0 = stats.samples.load(Relaxed);
-    let p = measure(name, stats, secs);
+    let phase = measure(name, stats, secs);
     let samples = stats.samples.load(Relaxed) - s0;
-    let (b1, f1): (u64, u64) = auds
-        .iter()
-        .map(|a| (a.rx.bytes.load(Relaxed), a.rx.batches.load(Relaxed)))
-        .fold((0, 0), |s, x| (s.0 + x.0, s.1 + x.1));
+    let c1 = Counts::of(auds);
     let n: u64 = auds.iter().map(|a| a.readers.len() as u64).sum();
-    let open: u64 = auds.iter().map(|a| a.rx.open.load(Relaxed)).sum();
-    let edge_cpu: Vec<String> = edges
+    if auds.is_empty() {
+        return Row { phase, seen: None };
+    }
+    let edge_cpu = edges
         .iter()
         .zip(e0)
         .map(|(e, c0)| match (c0, e.cpu_us()) {
@@ -61,13 +102,68 @@ fn watched(name: &str, stats: &Stats, secs: f64, auds: &[&Audience], edges: &[Pr
             _ => "-".into(),
         })
         .collect();
-    println!(
-        "{name}: {open} of {n} viewers still open at the end; they received {:.2} MB/s in all, {:.1} telemetry batches/s per viewer (the rig makes 200/s); edge CPU per loop sample: [{}]",
-        (b1 - b0) as f64 / secs / 1e6,
-        (f1 - f0) as f64 / secs / n.max(1) as f64,
-        edge_cpu.join(", ")
+    let seen = Seen {
+        viewers: n,
+        open: auds.iter().map(|a| a.rx.open.load(Relaxed)).sum(),
+        mb_s: (c1.bytes - c0.bytes) as f64 / secs / 1e6,
+        batches_per_viewer_s: (c1.batches - c0.batches) as f64 / secs / n.max(1) as f64,
+        gaps: c1.gaps - c0.gaps,
+        lost: c1.lost - c0.lost,
+        edge_cpu,
+    };
+    Row {
+        phase,
+        seen: Some(seen),
+    }
+}
+
+/// Scale's table: the loop's columns, the viewers' and the edges'.
+fn print_rows(rows: &[Row]) {
+    println!("| phase | ticks | p50 | p99 | p99.9 | max | missed deadlines | rig server CPU per sample | viewers open / connected | telemetry batches/s per viewer | gaps (samples lost) | MB/s to viewers | edge CPU per loop sample |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for Row { phase: p, seen } in rows {
+        let cpu = p
+            .cpu_us_per_sample
+            .map_or("-".to_string(), |c| format!("{c:.1} us"));
+        let viewers = seen.as_ref().map_or("0 | - | - | -".to_string(), |s| {
+            format!(
+                "{} / {} | {:.1} | {} ({}) | {:.2}",
+                s.open, s.viewers, s.batches_per_viewer_s, s.gaps, s.lost, s.mb_s
+            )
+        });
+        let edges = seen
+            .as_ref()
+            .filter(|s| !s.edge_cpu.is_empty())
+            .map_or("-".to_string(), |s| s.edge_cpu.join(", "));
+        println!(
+            "| {} | {} | {} us | {} us | {} us | {:.1} ms | {} ({:.2} %) | {cpu} | {viewers} | {edges} |",
+            p.name,
+            p.ticks,
+            p.hist[0].as_micros(),
+            p.hist[1].as_micros(),
+            p.hist[2].as_micros(),
+            p.max.as_secs_f64() * 1e3,
+            p.missed,
+            100.0 * p.missed as f64 / p.ticks.max(1) as f64,
+        );
+    }
+}
+
+/// The binary must exist and have `--edge` (the edge mode, crates/server/src/edge).
+fn check_server_bin(bin: &Path) -> anyhow::Result<()> {
+    let out = std::process::Command::new(bin).arg("--help").output().map_err(|e| {
+        anyhow::anyhow!(
+            "cannot run {} ({e}): build it with `cargo build --release -p sea-server`, or name it with --server-bin",
+            bin.display()
+        )
+    })?;
+    let help = String::from_utf8_lossy(&out.stdout);
+    anyhow::ensure!(
+        help.contains("--edge"),
+        "{} has no --edge (the edge mode): rebuild it with `cargo build --release -p sea-server` from a tree with crates/server/src/edge",
+        bin.display()
     );
-    p
+    Ok(())
 }
 
 /// Waits (at most 60 s) until the rig's status is served by the edge at `addr`.
@@ -108,10 +204,26 @@ fn rig_server(
     Ok((server, gw))
 }
 
-fn stop(server: Server, gw: sea_gateway::Gateway, expect_run: bool) {
-    report_rig(&server.srv, RIG, expect_run);
+/// Stops them; the lines on the rig's state at the end.
+fn stop(server: Server, gw: sea_gateway::Gateway, expect_run: bool) -> Vec<String> {
+    let lines = rig_lines(&server.srv, RIG, expect_run)
+        .into_iter()
+        .map(|l| {
+            format!(
+                "{} {l}",
+                server
+                    .srv
+                    .state
+                    .cfg
+                    .bus
+                    .as_ref()
+                    .map_or("(no NATS)", |_| "(NATS)")
+            )
+        })
+        .collect();
     gw.shutdown();
     server.stop();
+    lines
 }
 
 pub fn run(a: &Args) -> anyhow::Result<()> {
@@ -120,43 +232,56 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         a.edge_viewers.max(a.edge_viewers_first),
         a.edge_viewers_first,
     );
+    check_server_bin(&a.server_bin)?;
     eprintln!(
         "loop-bench scale: {secs} s per phase; {} viewers on the rig's server; {few} then {many} viewers over 2 edges ({})",
         a.viewers,
         a.server_bin.display()
     );
     let rt = crate::client_runtime()?;
-    let mut phases = vec![baseline(secs)];
+    let mut rows = vec![Row {
+        phase: baseline(secs),
+        seen: None,
+    }];
 
     // Today's design without the bus: the reference of the bus's own cost.
-    let (server, gw) = rig_server(a, &rt, None, 2.0 * secs + 10.0)?;
-    std::thread::sleep(Duration::from_secs(1));
-    phases.push(measure("no NATS: loop, 0 viewers", gw.stats(), secs));
+    let (server, gw) = rig_server(a, &rt, None, 2.0 * secs + 30.0)?;
+    rows.push(watched(
+        "no NATS: loop, 0 viewers",
+        gw.stats(),
+        secs,
+        &[],
+        &[],
+    ));
     let aud = Audience::connect(&rt, &[server.ui_url(RIG)], a.viewers)?;
     let name = format!("no NATS: loop, {} viewers on the rig's server", a.viewers);
-    phases.push(watched(&name, gw.stats(), secs, &[&aud], &[]));
+    rows.push(watched(&name, gw.stats(), secs, &[&aud], &[]));
     aud.close();
-    stop(server, gw, true);
+    let mut notes = stop(server, gw, true);
 
     let (nats, url) = nats_server()?;
-    let (server, gw) = rig_server(a, &rt, Some(&url), 4.0 * secs + 60.0)?;
+    let (server, gw) = rig_server(a, &rt, Some(&url), 4.0 * secs + 400.0)?;
     let stats = gw.stats().clone();
-    std::thread::sleep(Duration::from_secs(1));
-    let first = phases.len();
-    phases.push(measure("(a) NATS publisher: loop, 0 viewers", &stats, secs));
+    rows.push(watched(
+        "(a) NATS publisher: loop, 0 viewers",
+        &stats,
+        secs,
+        &[],
+        &[],
+    ));
     let aud = Audience::connect(&rt, &[server.ui_url(RIG)], a.viewers)?;
     let name = format!(
         "(b) NATS publisher: loop, {} viewers on the rig's server",
         a.viewers
     );
-    phases.push(watched(&name, &stats, secs, &[&aud], &[]));
+    rows.push(watched(&name, &stats, secs, &[&aud], &[]));
     aud.close();
 
     let mut edges = Vec::new();
     let mut edge_urls = Vec::new();
     let mut missing = None;
-    for i in 0..2 {
-        let name = format!("bench-edge-{i}");
+    for i in 1..=2 {
+        let name = format!("e{i}");
         match edge_server(&a.server_bin, &name, &url, LAB, &server.srv.operator_token)
             .and_then(|(p, addr)| edge_knows_rig(addr).map(|()| (p, addr)))
         {
@@ -170,28 +295,39 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             }
         }
     }
-    match missing {
-        Some(e) => println!("THE EDGE PHASES ARE MISSING: {e:#}"),
-        None => {
+    let edge_phases = match missing {
+        Some(e) => Err(e),
+        None => (|| {
             let c = Audience::connect(&rt, &edge_urls, few)?;
             let name = format!("(c) loop, {few} viewers over 2 edges (rig server: NATS only)");
-            phases.push(watched(&name, &stats, secs, &[&c], &edges));
+            rows.push(watched(&name, &stats, secs, &[&c], &edges));
             let d = Audience::connect(&rt, &edge_urls, many - few)?;
             let name = format!("(d) loop, {many} viewers over 2 edges (rig server: NATS only)");
-            phases.push(watched(&name, &stats, secs, &[&c, &d], &edges));
+            rows.push(watched(&name, &stats, secs, &[&c, &d], &edges));
             c.close();
             d.close();
-        }
-    }
+            anyhow::Ok(())
+        })(),
+    };
     let bus = http_get(server.srv.addr, "/api/bus").unwrap_or_default();
-    let reference = phases.get(first).cloned();
-    print(&phases, reference.as_ref());
+    print_rows(&rows);
     println!();
+    if let Err(e) = &edge_phases {
+        println!("THE EDGE PHASES ARE MISSING: {e:#}");
+    }
+    println!(
+        "(a rig's telemetry is {} batches/s: {} samples each at 2 kHz. gaps: breaks in a viewer's sample numbers, the rig's skipped ticks included. edge CPU: each edge process's user+system time over the loop's samples)",
+        2000 / sea_protocol::BATCH_LEN,
+        sea_protocol::BATCH_LEN
+    );
     println!(
         "rig server's /api/bus at the end: {}",
         bus.split("\r\n\r\n").nth(1).unwrap_or("(no answer)")
     );
-    stop(server, gw, true);
+    notes.extend(stop(server, gw, true));
+    for n in notes {
+        println!("{n}");
+    }
     drop(edges);
     drop(nats);
     Ok(())
