@@ -316,12 +316,46 @@ fn report_order(users: &[User], finals: &[Value]) {
         tickets.len(),
         join_positions.len()
     );
+    let mut end_positions: Vec<u64> = waiting.iter().map(|w| w.1).collect();
+    end_positions.sort();
+    let end_once = end_positions
+        .iter()
+        .enumerate()
+        .all(|(k, p)| *p == k as u64 + 1);
     println!(
-        "at the end: {} waiting, positions 1..{} in ticket order: {in_order}; {bound} bound, {} served and gone; every served ticket earlier than every waiting one: {first_come}; queue_len = waiting in every answer: {len_agrees}; users accounted for: {}",
+        "at the end: {} waiting, positions 1..{} each exactly once: {end_once}, in ticket (acknowledgement) order: {in_order}; {bound} bound, {} served and gone; every served ticket earlier than every waiting one: {first_come}; queue_len = waiting in every answer: {len_agrees}; users accounted for: {} of {}",
         waiting.len(),
         waiting.len(),
         served.len() - bound,
-        waiting.len() + served.len()
+        waiting.len() + served.len(),
+        users.len()
+    );
+    // A place only moves up (places ahead bound or left): a waiting user now behind the place
+    // the join acknowledged was overtaken by a later join.
+    let moved_back: Vec<String> = tickets
+        .iter()
+        .filter(|(_, i)| state(*i) == "waiting")
+        .filter_map(|(t, i)| {
+            let (j, e) = (users[*i].joined_position?, finals[*i]["position"].as_u64()?);
+            (e > j).then(|| {
+                format!(
+                    "ticket {t} (joined_ms {}): joined at {j}, now {e}",
+                    finals[*i]["ticket"]["joined_ms"]
+                )
+            })
+        })
+        .collect();
+    println!(
+        "waiting users now behind the place their join was acknowledged with: {}{}",
+        moved_back.len(),
+        if moved_back.is_empty() {
+            String::new()
+        } else {
+            format!(
+                " (e.g. {}: the queue orders by joined_ms, read before the service's lock, then id)",
+                moved_back[..moved_back.len().min(3)].join("; ")
+            )
+        }
     );
 }
 
