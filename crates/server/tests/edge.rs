@@ -253,6 +253,16 @@ fn an_operator_on_an_edge_runs_fig4_and_its_runs_are_on_the_rig_server() {
         // ... where the run is.
         let (_, rows) = fetch_csv(&lab.srv, &id).await;
         assert_eq!(rows.len() as u64, lab.experiment.samples());
+        // An operator on the other edge asks for control: the holder on edge 1 is asked (a
+        // frame of the rig's server for that one connection, through the bus).
+        let mut op2 = Ui::connect(&lab.edge_ui(1), Some(&lab.srv.operator_token), "op2").await;
+        let r = op2.cmd(json!({"type":"acquire"})).await;
+        assert_eq!(r["code"], "forbidden", "{r}");
+        let asked = op.until(|m| m["type"] == "control_request", 30).await;
+        assert_eq!(asked["from"]["id"], json!(op2.id), "{asked}");
+        // Given: op2 holds it now.
+        op.ok(json!({"type":"handover","to":op2.id})).await;
+        op2.ok(json!({"type":"disable"})).await;
     });
 }
 
@@ -317,6 +327,8 @@ fn an_edge_viewer_is_fed_again_after_a_nats_restart() {
     let rt = rt();
     let url = lab.edge_ui(0);
     let mut v = rt.block_on(Ui::connect(&url, None, "v"));
+    let token = lab.srv.operator_token.clone();
+    let mut op = rt.block_on(Ui::connect(&url, Some(&token), "op"));
     let telemetry = |m: &Value| m["type"] == "telemetry";
     let mut last = rt.block_on(async {
         let mut last = 0;
@@ -333,6 +345,9 @@ fn an_edge_viewer_is_fed_again_after_a_nats_restart() {
             assert!(Instant::now() < deadline, "the edge did not see NATS go");
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
+        // An operator's command cannot reach the rig's server: an error, not a hang.
+        let r = op.cmd(json!({"type":"ping"})).await;
+        assert_eq!(r["type"], "error", "{r}");
         // What was on its way before NATS went (bounded: nothing new comes while it is down).
         let deadline = Instant::now() + Duration::from_secs(30);
         while let Ok(Some(m)) = tokio::time::timeout(Duration::from_secs(2), v.next()).await {

@@ -47,7 +47,9 @@ impl Out {
     /// Asks the writer to send what is queued, then `f`, and waits for it (bounded).
     pub async fn close(&mut self, f: CloseFrame) {
         let _ = self.close.take().map(|c| c.send(f));
-        let _ = tokio::time::timeout(Duration::from_millis(500), &mut self.writer.0).await;
+        if !self.writer.0.is_finished() {
+            let _ = tokio::time::timeout(Duration::from_millis(500), &mut self.writer.0).await;
+        }
     }
 }
 
