@@ -1,12 +1,19 @@
 //! The class's REST routes (docs/server.md lists them): JSON in and out, errors as
 //! `{"error": {"code", "message"}}`, bodies at most [`BODY_LIMIT`] bytes, every input checked.
 //! The server mounts [`router`] behind its own Host/Origin guard and derives the [`Caller`].
+//!
+//! A handler's signature says what it needs: a [`Caller`] (any signed-in user; `401` without
+//! one), an `Admin` (`403` for a user without the admin scope) and a `Checked<T>` body (the
+//! JSON as `T`, unknown fields refused); all three reject with the same [`ClassError`] replies
+//! the handlers gave when they checked these themselves.
 
 use std::sync::Arc;
 
 use axum::body::Bytes;
-use axum::extract::rejection::BytesRejection;
-use axum::extract::{DefaultBodyLimit, Path, RawQuery, State};
+use axum::extract::{
+    DefaultBodyLimit, FromRequest, FromRequestParts, Path, RawQuery, Request, State,
+};
+use axum::http::request::Parts;
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{delete, get, post};
@@ -23,6 +30,9 @@ use crate::service::Service;
 pub const BODY_LIMIT: usize = 16 * 1024;
 
 /// Who calls, as the server derives it from the request's token.
+///
+/// In the class routes it is also an extractor: the request's bearer header or `?token=` through
+/// the router's [`Auth`], rejected as `401 unauthorized` when that names no caller.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Caller {
     /// The user's name.
@@ -66,6 +76,20 @@ fn ok<T: Serialize>(v: T) -> Answer {
     Ok(Json(v).into_response())
 }
 
+// Why not `axum::extract::Query` (serde_urlencoded, i.e. `application/x-www-form-urlencoded`)
+// in place of `param`/`percent_decode`: measured with `Query::<HashMap<String, String>>`
+// (axum 0.8.9) on the unit test's inputs and a few more, it differs where a token can tell:
+// - `t=%ff` (not UTF-8 once decoded): Query gives `"\u{FFFD}"` (lossy), `param` gives `None`
+//   (the unit test asserts `None`);
+// - `token=x+y`: Query gives `"x y"` (form encoding's `+` is a space), `param` gives `"x+y"`,
+//   so a static token holding a `+` would stop matching;
+// - `token=a&token=b`: Query keeps the last (`"b"`), `param` the first (`"a"`);
+// - `tok%65n=k`: Query decodes keys (finds `token`), `param` does not;
+// - a bare `from_ms` (no `=`): Query gives `""` ("must be a whole number of ms"), `param`
+//   gives `None` ("from_ms is missing").
+// Same for `a=1&token=x%2By%3d&b=%zz%4` (bad escapes kept). A `Query<struct>` would also
+// reject with axum's own plain-text 400, not a `ClassError`. So `param` stays.
+
 /// The query parameter `key`, percent-decoded (`None`: absent, or not UTF-8 once decoded).
 fn param(query: &Option<String>, key: &str) -> Option<String> {
     let raw = query
@@ -99,9 +123,12 @@ fn percent_decode(s: &str) -> Option<String> {
     String::from_utf8(out).ok()
 }
 
-impl Ctx {
-    fn caller(&self, headers: &HeaderMap, query: &Option<String>) -> Result<Caller, ClassError> {
-        (self.auth)(headers, param(query, "token").as_deref()).ok_or_else(|| {
+impl FromRequestParts<Ctx> for Caller {
+    type Rejection = ClassError;
+
+    async fn from_request_parts(parts: &mut Parts, cx: &Ctx) -> Result<Self, ClassError> {
+        let query = parts.uri.query().map(str::to_owned);
+        (cx.auth)(&parts.headers, param(&query, "token").as_deref()).ok_or_else(|| {
             ClassError::new(
                 Status::Unauthorized,
                 "unauthorized",
@@ -109,11 +136,18 @@ impl Ctx {
             )
         })
     }
+}
 
-    fn admin(&self, headers: &HeaderMap, query: &Option<String>) -> Result<Caller, ClassError> {
-        let c = self.caller(headers, query)?;
+/// A [`Caller`] with the admin scope: `401` as for any caller, `403 forbidden` for a user's.
+struct Admin(Caller);
+
+impl FromRequestParts<Ctx> for Admin {
+    type Rejection = ClassError;
+
+    async fn from_request_parts(parts: &mut Parts, cx: &Ctx) -> Result<Self, ClassError> {
+        let c = Caller::from_request_parts(parts, cx).await?;
         if c.admin {
-            Ok(c)
+            Ok(Admin(c))
         } else {
             Err(ClassError::new(
                 Status::Forbidden,
@@ -124,20 +158,29 @@ impl Ctx {
     }
 }
 
-/// The body as `T` (unknown fields refused), or why not.
-fn body<T: DeserializeOwned>(b: Result<Bytes, BytesRejection>) -> Result<T, ClassError> {
-    let b = b.map_err(|e| {
-        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-            ClassError::new(
-                Status::TooLarge,
-                "too_large",
-                format!("a body holds at most {BODY_LIMIT} bytes"),
-            )
-        } else {
-            ClassError::bad(e.body_text())
-        }
-    })?;
-    serde_json::from_slice(&b).map_err(|e| ClassError::bad(format!("the body: {e}")))
+/// The body as `T` (unknown fields refused where `T` says so), or why not: `413 too_large`
+/// past [`BODY_LIMIT`], `400 bad_request` for an unreadable body or JSON that is not a `T`.
+struct Checked<T>(T);
+
+impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for Checked<T> {
+    type Rejection = ClassError;
+
+    async fn from_request(req: Request, state: &S) -> Result<Self, ClassError> {
+        let b = Bytes::from_request(req, state).await.map_err(|e| {
+            if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+                ClassError::new(
+                    Status::TooLarge,
+                    "too_large",
+                    format!("a body holds at most {BODY_LIMIT} bytes"),
+                )
+            } else {
+                ClassError::bad(e.body_text())
+            }
+        })?;
+        serde_json::from_slice(&b)
+            .map(Checked)
+            .map_err(|e| ClassError::bad(format!("the body: {e}")))
+    }
 }
 
 /// The class routes over `svc`, callers from `auth`.
@@ -160,13 +203,7 @@ async fn rigs(State(cx): State<Ctx>) -> Answer {
     ok(cx.svc.rigs())
 }
 
-async fn rig_health(
-    State(cx): State<Ctx>,
-    Path(id): Path<String>,
-    headers: HeaderMap,
-    RawQuery(q): RawQuery,
-) -> Answer {
-    cx.caller(&headers, &q)?;
+async fn rig_health(State(cx): State<Ctx>, Path(id): Path<String>, _: Caller) -> Answer {
     ok(cx.svc.health(&id)?)
 }
 
@@ -177,30 +214,20 @@ struct JoinBody {
     rig: Option<String>,
 }
 
-async fn join(
-    State(cx): State<Ctx>,
-    headers: HeaderMap,
-    RawQuery(q): RawQuery,
-    b: Result<Bytes, BytesRejection>,
-) -> Answer {
-    let c = cx.caller(&headers, &q)?;
-    let b: JoinBody = body(b)?;
+async fn join(State(cx): State<Ctx>, c: Caller, Checked(b): Checked<JoinBody>) -> Answer {
     let want = Want::parse(b.kind, b.rig)?;
     ok(cx.svc.join(&c.name, &c.group, &want)?)
 }
 
-async fn standing(State(cx): State<Ctx>, headers: HeaderMap, RawQuery(q): RawQuery) -> Answer {
-    let c = cx.caller(&headers, &q)?;
+async fn standing(State(cx): State<Ctx>, c: Caller) -> Answer {
     ok(cx.svc.standing(&c.name))
 }
 
-async fn leave(State(cx): State<Ctx>, headers: HeaderMap, RawQuery(q): RawQuery) -> Answer {
-    let c = cx.caller(&headers, &q)?;
+async fn leave(State(cx): State<Ctx>, c: Caller) -> Answer {
     ok(cx.svc.leave(&c.name)?)
 }
 
-async fn bookings(State(cx): State<Ctx>, headers: HeaderMap, RawQuery(q): RawQuery) -> Answer {
-    let c = cx.caller(&headers, &q)?;
+async fn bookings(State(cx): State<Ctx>, c: Caller) -> Answer {
     ok(cx.svc.bookings(&c.name, c.admin)?)
 }
 
@@ -212,33 +239,19 @@ struct BookBody {
     start_ms: u64,
 }
 
-async fn book(
-    State(cx): State<Ctx>,
-    headers: HeaderMap,
-    RawQuery(q): RawQuery,
-    b: Result<Bytes, BytesRejection>,
-) -> Answer {
-    let c = cx.caller(&headers, &q)?;
-    let b: BookBody = body(b)?;
+async fn book(State(cx): State<Ctx>, c: Caller, Checked(b): Checked<BookBody>) -> Answer {
     let want = Want::parse(b.kind, b.rig)?;
     ok(cx.svc.book(&c.name, &c.group, &want, b.start_ms)?)
 }
 
-async fn cancel(
-    State(cx): State<Ctx>,
-    Path(id): Path<String>,
-    headers: HeaderMap,
-    RawQuery(q): RawQuery,
-) -> Answer {
-    let c = cx.caller(&headers, &q)?;
+async fn cancel(State(cx): State<Ctx>, Path(id): Path<String>, c: Caller) -> Answer {
     let id: i64 = id
         .parse()
         .map_err(|_| ClassError::bad("a booking id is a number"))?;
     ok(cx.svc.cancel(&c.name, c.admin, id)?)
 }
 
-async fn groups(State(cx): State<Ctx>, headers: HeaderMap, RawQuery(q): RawQuery) -> Answer {
-    cx.admin(&headers, &q)?;
+async fn groups(State(cx): State<Ctx>, _: Admin) -> Answer {
     ok(cx.svc.groups()?)
 }
 
@@ -254,12 +267,9 @@ struct GroupBody {
 
 async fn put_group(
     State(cx): State<Ctx>,
-    headers: HeaderMap,
-    RawQuery(q): RawQuery,
-    b: Result<Bytes, BytesRejection>,
+    Admin(c): Admin,
+    Checked(g): Checked<GroupBody>,
 ) -> Answer {
-    let c = cx.admin(&headers, &q)?;
-    let g: GroupBody = body(b)?;
     let g = Group {
         name: g.name,
         session_s: g.session_s,
@@ -273,10 +283,8 @@ async fn put_group(
 async fn admin_rig(
     State(cx): State<Ctx>,
     Path((id, action)): Path<(String, String)>,
-    headers: HeaderMap,
-    RawQuery(q): RawQuery,
+    Admin(c): Admin,
 ) -> Answer {
-    let c = cx.admin(&headers, &q)?;
     check_id("rig", &id)?;
     let done = |what: &str| ok(serde_json::json!({"rig": id, "done": what}));
     match action.as_str() {
@@ -300,8 +308,7 @@ async fn admin_rig(
     }
 }
 
-async fn usage(State(cx): State<Ctx>, headers: HeaderMap, RawQuery(q): RawQuery) -> Answer {
-    cx.admin(&headers, &q)?;
+async fn usage(State(cx): State<Ctx>, _: Admin, RawQuery(q): RawQuery) -> Answer {
     let num = |key: &str| -> Result<u64, ClassError> {
         param(&q, key)
             .ok_or_else(|| ClassError::bad(format!("{key} is missing")))?
