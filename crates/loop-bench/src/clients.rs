@@ -9,6 +9,7 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio_tungstenite::tungstenite::Message;
 
+/// A client WebSocket.
 pub type Ws =
     tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
 
@@ -44,7 +45,9 @@ pub async fn command(ws: &mut Ws, v: serde_json::Value) -> anyhow::Result<()> {
 /// What a group of viewers received, summed over them.
 #[derive(Default)]
 pub struct Received {
+    /// Text frames.
     pub frames: AtomicU64,
+    /// Their bytes.
     pub bytes: AtomicU64,
     /// `telemetry` frames.
     pub batches: AtomicU64,
@@ -177,5 +180,20 @@ pub async fn foxglove_client(url: &str) -> anyhow::Result<Ws> {
         let sub = json!({"op": "subscribe", "subscriptions": subs});
         ws.send(Message::Text(sub.to_string().into())).await?;
         return Ok(ws);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::seq_range;
+
+    #[test]
+    fn seq_range_of_a_batch() {
+        let t = r#"{"type":"telemetry","run":null,"n":3,"seq":[7,8,9],"t":[0.1,0.2,0.3]}"#;
+        assert_eq!(seq_range(t), Some((7, 9)));
+        assert_eq!(seq_range(r#"{"type":"telemetry","seq":[4]}"#), Some((4, 4)));
+        assert_eq!(seq_range(r#"{"type":"telemetry","seq":[]}"#), None);
+        assert_eq!(seq_range(r#"{"type":"telemetry","seq":[1,2"#), None);
+        assert_eq!(seq_range(r#"{"type":"status"}"#), None);
     }
 }

@@ -11,14 +11,21 @@ pub const TS: Duration = Duration::from_micros(500);
 /// What one phase measured on one rig.
 #[derive(Clone)]
 pub struct Phase {
+    /// Its row's name.
     pub name: String,
+    /// Ticks of the phase (samples sent plus ticks skipped).
     pub ticks: u64,
     /// p50, p99, p99.9.
     pub hist: Vec<Duration>,
+    /// The longest round trip (or wake-up lateness).
     pub max: Duration,
+    /// Missed deadlines (skipped ticks included).
     pub missed: u64,
+    /// Ticks skipped (the gateway fell more than its catch-up window behind).
     pub skipped: u64,
+    /// Wake-ups later than half a period.
     pub late: u64,
+    /// The in-process server threads' CPU time over the phase's samples, us.
     pub cpu_us_per_sample: Option<f64>,
 }
 

@@ -12,6 +12,7 @@ use std::time::Duration;
 /// The pool's rigs, by name.
 pub const RIGS: [&str; 4] = ["sim-1", "sim-2", "sim-3", "sim-4"];
 
+/// Runs `loop-bench pool` and prints its table.
 pub fn run(a: &Args) -> anyhow::Result<()> {
     let secs = a.secs;
     let n = a.viewers;

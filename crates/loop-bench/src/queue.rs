@@ -45,7 +45,7 @@ async fn call(
         )
             .into(),
     )?;
-    let mut s = sock.connect(addr).await?;
+    let mut s = tokio::time::timeout(Duration::from_secs(60), sock.connect(addr)).await??;
     let body = body.map(|b| b.to_string()).unwrap_or_default();
     let req = format!(
         "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {token}\r\n\
@@ -155,6 +155,7 @@ fn states(rigs: &Value) -> String {
         .unwrap_or_default()
 }
 
+/// Runs `loop-bench queue` and prints its tables.
 pub fn run(a: &Args) -> anyhow::Result<()> {
     let (secs, n) = (a.secs, a.users);
     eprintln!(

@@ -27,11 +27,13 @@ pub fn config(tag: &str) -> Config {
 
 /// An in-process server and its runs directory.
 pub struct Server {
+    /// The server.
     pub srv: ServerHandle,
     runs_dir: PathBuf,
 }
 
 impl Server {
+    /// Starts a server with `cfg` on a free loopback port.
     pub fn spawn(cfg: Config) -> anyhow::Result<Self> {
         let runs_dir = cfg.runs_dir.clone();
         let srv = ServerHandle::spawn(cfg, "127.0.0.1:0".parse()?)?;
@@ -43,6 +45,7 @@ impl Server {
         format!("{}?rig={rig}", self.srv.ui_url())
     }
 
+    /// Stops it and removes its runs directory.
     pub fn stop(self) {
         self.srv.stop();
         let _ = std::fs::remove_dir_all(self.runs_dir);

@@ -226,6 +226,7 @@ fn stop(server: Server, gw: sea_gateway::Gateway, expect_run: bool) -> Vec<Strin
     lines
 }
 
+/// Runs `loop-bench scale` and prints its table.
 pub fn run(a: &Args) -> anyhow::Result<()> {
     let secs = a.secs;
     let (many, few) = (

@@ -14,6 +14,7 @@ use tokio_tungstenite::tungstenite::Message;
 
 const RIG: &str = "sim-fig4";
 
+/// Runs `loop-bench` / `loop-bench single` and prints its table.
 pub fn run(a: &Args) -> anyhow::Result<()> {
     let secs = a.secs;
     eprintln!(
