@@ -124,7 +124,7 @@ pub async fn rigs(State(s): State<Arc<AppState>>) -> Json<Vec<serde_json::Value>
 /// [`crate::remote`]): its state is `offline` without a gateway, `in_session` while someone
 /// holds its operator lock or a run is in progress, else `unknown` (no health check has judged
 /// it).
-pub fn rig_entry(r: crate::pool::RigSummary) -> serde_json::Value {
+pub fn rig_entry(r: sea_class::pool::PoolRig) -> serde_json::Value {
     let state = if !r.connected {
         "offline"
     } else if r.holder.is_some() || r.running {

@@ -50,10 +50,6 @@ pub struct Shared {
     pub bus: Option<Arc<sea_bus::Publisher>>,
 }
 
-/// One rig as the REST API and the class service see it (the class crate's record of a rig,
-/// one type for both).
-pub use sea_class::pool::PoolRig as RigSummary;
-
 /// One rig's everything.
 pub struct RigSlot {
     id: OnceLock<String>,
@@ -294,7 +290,7 @@ impl RigSlot {
     }
 
     /// The rig as `GET /api/rigs` lists it (`None` for the vacant slot).
-    pub fn summary(&self) -> Option<RigSummary> {
+    pub fn summary(&self) -> Option<sea_class::pool::PoolRig> {
         let id = self.id()?.to_string();
         let (connected, session, holder, running, drive, live) = {
             let c = self.rig();
@@ -322,7 +318,7 @@ impl RigSlot {
             .ok()
             .and_then(|v| v.as_str().map(str::to_string))
             .unwrap_or_default();
-        Some(RigSummary {
+        Some(sea_class::pool::PoolRig {
             id,
             kind: match info.map(|i| i.kind) {
                 Some(sea_protocol::gateway::RigKind::Hardware) => "hardware".into(),
@@ -602,7 +598,7 @@ impl Pool {
     }
 
     /// `GET /api/rigs`'s list, in id order.
-    pub fn summaries(&self) -> Vec<RigSummary> {
+    pub fn summaries(&self) -> Vec<sea_class::pool::PoolRig> {
         self.rigs().iter().filter_map(|s| s.summary()).collect()
     }
 
