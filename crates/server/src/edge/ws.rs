@@ -181,7 +181,8 @@ impl Drop for Unlink {
 }
 
 /// The answer to a viewer's frame, as a rig server gives it: a ping is acknowledged, a frame
-/// that does not parse is an error with its id, anything else needs an operator.
+/// that does not parse is an error with its id, anything else (a second hello too) needs an
+/// operator.
 pub fn viewer_reply(text: &str) -> Frame {
     match parse::<UiToServer>(text, MAX_UI_FRAME) {
         Err(e) => error_msg(&e, guess_id(text)),
@@ -190,10 +191,6 @@ pub fn viewer_reply(text: &str) -> Frame {
             cmd: "ping".into(),
             message: String::new(),
         }),
-        Ok(UiToServer::Hello(_)) => error_msg(
-            &ProtoError::new(ErrorCode::HelloRequired, "a second hello"),
-            None,
-        ),
         Ok(cmd) => error_msg(
             &ProtoError::new(ErrorCode::Forbidden, "viewers cannot send control commands"),
             cmd.id(),
@@ -298,5 +295,6 @@ mod tests {
             "{arm}"
         );
         assert!(r(r#"{"type":"nope","id":6}"#).contains(r#""id":6"#));
+        assert!(r(r#"{"type":"hello","protocol":1}"#).contains("forbidden"));
     }
 }
