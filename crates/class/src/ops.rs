@@ -206,8 +206,10 @@ impl Service {
     /// Refused when one more session would take the user past the group's total hours.
     pub fn join(&self, user: &str, group: &str, want: &Want) -> Result<Joined, ClassError> {
         let rigs = self.pool.rigs();
-        let now = self.now_ms();
         let mut st = self.lock();
+        // Read under the lock: a place's time orders the queue, so a join acknowledged first
+        // must never be overtaken by one that read the clock earlier but locked later.
+        let now = self.now_ms();
         if let Some(l) = st.live.values().find(|l| l.session.user == user) {
             let rig = &l.session.rig;
             return Err(ClassError::new(
