@@ -405,6 +405,10 @@ fn main() -> anyhow::Result<()> {
             Some(f) => sea_bus::Auth::from_file(f)?,
             None => sea_bus::Auth::from_env()?.unwrap_or_default(),
         };
+        // What an edge names as the server that holds a rig (its presence) and NATS monitoring
+        // shows: where this server is reached.
+        let at = a.public_url.clone().unwrap_or_else(|| a.addr.to_string());
+        bus.name = format!("sea-server {at}");
         cfg.bus = Some(bus);
     }
     if a.edge {

@@ -62,9 +62,11 @@ impl AppState {
         }
         let audit =
             crate::audit_log::spawn(cfg.runs_dir.clone(), cfg.audit_budget_bytes, log.clone());
+        // An edge publishes nothing: its own client only listens (and asks, `crate::edge`).
         let bus = cfg
             .bus
             .clone()
+            .filter(|_| cfg.edge.is_none())
             .map(sea_bus::Publisher::spawn)
             .transpose()?
             .map(Arc::new);

@@ -1,7 +1,7 @@
 //! Edge servers (`--edge`) on a real NATS bus (a `nats-server` on a free loopback port): one rig
 //! server with a sim rig and `--public-url`, two edges in process. A viewer on each edge gets
 //! every telemetry batch of a run (no gap in the samples); an operator on an edge runs fig4 to
-//! completion through the rig's server, whose runs an edge's `/api/runs` redirects to; a forged
+//! completion through the rig's server, whose runs an edge's `/api/runs` answers (proxied); a forged
 //! request on the rig's `cmd` subject is refused and logged; a NATS restart leaves an edge's
 //! viewer fed again. Counts and states only, every wait bounded.
 
@@ -145,6 +145,32 @@ fn body_json(resp: &str) -> Value {
     serde_json::from_str(resp.split("\r\n\r\n").nth(1).unwrap_or("null")).unwrap_or(Value::Null)
 }
 
+/// The status and the body of an HTTP/1.1 answer (a chunked body put together).
+fn body_of(resp: &str) -> (u16, String) {
+    let (head, body) = resp.split_once("\r\n\r\n").unwrap_or((resp, ""));
+    let status = head
+        .split(' ')
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0);
+    let chunked = head
+        .lines()
+        .any(|l| l.eq_ignore_ascii_case("transfer-encoding: chunked"));
+    if !chunked {
+        return (status, body.to_string());
+    }
+    let (mut out, mut rest) = (String::new(), body);
+    while let Some((size, tail)) = rest.split_once("\r\n") {
+        let n = usize::from_str_radix(size.trim(), 16).unwrap_or(0);
+        if n == 0 || tail.len() < n {
+            break;
+        }
+        out.push_str(&tail[..n]);
+        rest = tail[n..].trim_start_matches("\r\n");
+    }
+    (status, out)
+}
+
 /// The sample `seq` column of a telemetry batch.
 fn seqs(batch: &Value) -> Vec<u64> {
     batch["seq"]
@@ -234,22 +260,24 @@ fn an_operator_on_an_edge_runs_fig4_and_its_runs_are_on_the_rig_server() {
             assert!(Instant::now() < deadline, "run {id} not listed: {runs}");
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
-        // The other edge sends run requests to the rig's server.
+        // The other edge answers run requests from the rig's server (proxied, same origin for
+        // the page): the same list, the same file, byte for byte.
         let path = format!("/api/runs?rig={}", lab.rig);
-        let resp = http_get(&lab.edges[1], &path).await;
-        assert!(resp.starts_with("HTTP/1.1 307"), "{resp}");
-        let location = format!("location: {}{path}", lab.public_url);
-        assert!(
-            resp.lines().any(|l| l.eq_ignore_ascii_case(&location)),
-            "{resp}"
+        let (status, list) = body_of(&http_get(&lab.edges[1], &path).await);
+        assert_eq!(status, 200, "{list}");
+        let (_, direct) = body_of(&http_get(&lab.srv, &path).await);
+        assert_eq!(
+            serde_json::from_str::<Value>(&list).unwrap(),
+            serde_json::from_str::<Value>(&direct).unwrap()
         );
         let file = format!("/api/runs/{id}.csv?rig={}", lab.rig);
-        let resp = http_get(&lab.edges[1], &file).await;
-        let location = format!("location: {}{file}", lab.public_url);
-        assert!(
-            resp.lines().any(|l| l.eq_ignore_ascii_case(&location)),
-            "{resp}"
-        );
+        let (status, csv) = body_of(&http_get(&lab.edges[1], &file).await);
+        assert_eq!(status, 200, "{csv}");
+        assert_eq!(csv, body_of(&http_get(&lab.srv, &file).await).1);
+        let bus = body_json(&http_get(&lab.edges[1], "/api/bus").await);
+        assert_eq!(bus["rigs"][0]["url"], json!(lab.public_url), "{bus}");
+        let (status, missing) = body_of(&http_get(&lab.edges[1], "/api/runs/nope.csv").await);
+        assert_eq!(status, 404, "{missing}");
         // ... where the run is.
         let (_, rows) = fetch_csv(&lab.srv, &id).await;
         assert_eq!(rows.len() as u64, lab.experiment.samples());

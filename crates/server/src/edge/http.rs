@@ -1,6 +1,6 @@
 //! The edge's HTTP surface: `/ws/ui` ([`super::ws`]), the REST routes an edge can answer from
-//! the bus (`/api/rigs`, `/api/bus`, `/api/status`), run downloads sent to the rig's server
-//! (307 to its `--public-url`), `/api/health`, `/api/experiments` and the page, with the rig
+//! the bus (`/api/rigs`, `/api/bus`, `/api/status`), run downloads from the rig's server
+//! ([`super::runs`]), `/api/health`, `/api/experiments` and the page, with the rig
 //! server's access rule ([`crate::http::require_viewer`]) and request guard
 //! ([`crate::guard::check_request`]).
 
@@ -8,8 +8,6 @@ use super::Edge;
 use crate::http::{rig_of, AppError};
 use crate::state::AppState;
 use axum::extract::State;
-use axum::http::{header, StatusCode};
-use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::Json;
 use std::sync::Arc;
@@ -22,8 +20,8 @@ pub fn router(edge: Arc<Edge>, state: Arc<AppState>) -> axum::Router {
         .route("/api/status", get(status))
         .route("/api/bus", get(bus))
         .route("/api/rigs", get(rigs))
-        .route("/api/runs", get(runs))
-        .route("/api/runs/{file}", get(runs))
+        .route("/api/runs", get(super::runs::runs))
+        .route("/api/runs/{file}", get(super::runs::runs))
         .route_layer(axum::middleware::from_fn_with_state(
             state.clone(),
             crate::http::require_viewer,
@@ -70,51 +68,4 @@ pub async fn status(
     m.status()
         .map(Json)
         .ok_or_else(|| AppError::NotFound(format!("no status of rig {} heard", m.id)))
-}
-
-/// `GET /api/runs?rig=ID` and `/api/runs/{file}?rig=ID`: 307 to the same path and query on the
-/// server that holds the rig (its presence's `--public-url`), else 404.
-pub async fn runs(State(edge): State<Arc<Edge>>, uri: axum::http::Uri) -> Response {
-    let now = Instant::now();
-    let rig = rig_of(&uri);
-    let m = match rig.as_deref() {
-        Some(id) => edge.mirrors.get(id),
-        None => edge.mirrors.resolve(None, now).ok(),
-    };
-    let Some(m) = m else {
-        let what = rig.map_or("no rig named (?rig=ID)".to_string(), |r| {
-            format!("no rig {r:?} on the bus")
-        });
-        return AppError::NotFound(what).into_response();
-    };
-    let Some(p) = m.presence(now) else {
-        return AppError::NotFound(format!(
-            "rig {} is offline (no presence on the bus): its runs are on its server",
-            m.id
-        ))
-        .into_response();
-    };
-    let Some(base) = p
-        .url
-        .filter(|u| u.starts_with("http://") || u.starts_with("https://"))
-    else {
-        return AppError::NotFound(format!(
-            "rig {}'s server ({}) announced no --public-url: its runs cannot be reached from this edge",
-            m.id, p.server
-        ))
-        .into_response();
-    };
-    let tail = uri.path_and_query().map_or(uri.path(), |pq| pq.as_str());
-    let to = format!("{}{tail}", base.trim_end_matches('/'));
-    match axum::http::HeaderValue::from_str(&to) {
-        Ok(v) => (
-            StatusCode::TEMPORARY_REDIRECT,
-            [(header::LOCATION, v)],
-            Json(serde_json::json!({ "location": to })),
-        )
-            .into_response(),
-        Err(_) => {
-            AppError::NotFound(format!("rig {}'s --public-url is not usable", m.id)).into_response()
-        }
-    }
 }

@@ -22,6 +22,14 @@ pub const MAX_RIGS: usize = 1024;
 /// Event frames buffered per viewer before it counts as lagging (as a rig server's slot).
 pub const EVENTS_CAPACITY: usize = 1024;
 
+/// A mirror's telemetry channel holds at least this many batches: after a NATS outage the rig
+/// server's publisher sends what it queued at once, and a viewer must not be dropped as lagging
+/// for the bus's own burst (it gets that backlog, then the live batches). 1024 batches of 50
+/// samples are 25 s of a 2 kHz rig: a longer outage's backlog still drops the edge's viewers
+/// (they are told `lagged` and reconnect). About 5 KB a batch, held once per rig (a broadcast
+/// channel keeps its last `capacity` values), shared by every viewer.
+pub const BURST: usize = 1024;
+
 /// One rig as the edge knows it from the bus.
 pub struct Mirror {
     /// The rig's id.
@@ -45,7 +53,7 @@ impl Mirror {
     fn new(id: &str, telemetry_capacity: usize) -> Self {
         Self {
             id: id.to_string(),
-            telemetry: broadcast::channel(telemetry_capacity.max(1)).0,
+            telemetry: broadcast::channel(telemetry_capacity.max(BURST)).0,
             events: broadcast::channel(EVENTS_CAPACITY).0,
             seen: Mutex::default(),
         }

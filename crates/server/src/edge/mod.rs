@@ -19,6 +19,7 @@
 pub mod http;
 pub mod mirror;
 mod operator;
+pub mod runs;
 pub mod ws;
 
 use crate::clients::Link;
