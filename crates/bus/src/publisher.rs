@@ -22,8 +22,8 @@ pub struct BusConfig {
     pub lab: String,
     /// Credentials.
     pub auth: Auth,
-    /// Messages the queue holds before it drops (at 200 batches/s per rig, 1024 is about 5 s of
-    /// one rig's telemetry: a NATS restart's worth).
+    /// Messages the queue holds before it drops (a rig at 2 kHz sends 40 batches/s and a status
+    /// every 0.5 s: 1024 is about 25 s of one rig, a NATS restart's worth).
     pub queue: usize,
     /// The connection's name as NATS monitoring shows it.
     pub name: String,
