@@ -114,6 +114,23 @@ pub fn is_credential(state: &AppState, token: Option<&str>) -> bool {
 /// it names (the class service's caller: [`crate::class::caller_of`]).
 pub type Granted = (Role, Option<Claims>, Option<String>);
 
+/// The member of a rig that client `id` with the hello's `declared` name and `granted` becomes:
+/// a signed token names its holder; the name a client declares is only for static tokens
+/// (`client-<id>` without one). For this server's browsers and, through `crate::remote`, an
+/// edge's operators.
+pub fn member(id: u64, declared: Option<&str>, (role, claims, user): Granted) -> Member {
+    let declared = declared.map_or_else(|| format!("client-{id}"), str::to_string);
+    Member {
+        who: ClientRef {
+            id,
+            name: claims.as_ref().map_or(declared, |c| c.name.clone()),
+        },
+        role,
+        token: claims.as_ref().map(|c| (c.jti.clone(), c.exp)),
+        user,
+    }
+}
+
 /// The role of a hello's token, the signed token's claims if it is one, and its user.
 pub fn authorize(state: &AppState, h: &UiHello) -> Result<Granted, ProtoError> {
     if let Some(r) = h.token.as_deref().and_then(|t| state.signed(t)) {
@@ -140,16 +157,13 @@ pub fn authorize(state: &AppState, h: &UiHello) -> Result<Granted, ProtoError> {
     Ok((role, None, user))
 }
 
-async fn run(
-    mut ws: WebSocket,
-    state: Arc<AppState>,
-    slot: Arc<RigSlot>,
-    peer: Option<IpAddr>,
-    ticket: Ticket,
-) {
+/// The connection's first frame as a hello (within 5 s): `None` if the browser went, said
+/// nothing or was evicted meanwhile; `Some(Err)` is the refusal to send. For this server's
+/// browsers and an edge's.
+pub async fn hello(ws: &mut WebSocket, ticket: &Ticket) -> Option<Result<UiHello, ProtoError>> {
     let first = tokio::select! {
         r = tokio::time::timeout(Duration::from_secs(5), ws.recv()) => r,
-        _ = ticket.evicted() => return,
+        _ = ticket.evicted() => return None,
     };
     let first = match first {
         Ok(Some(Ok(Message::Text(t)))) => parse::<UiToServer>(t.as_str(), MAX_UI_FRAME),
@@ -157,15 +171,29 @@ async fn run(
             ErrorCode::HelloRequired,
             "first frame must be a text hello",
         )),
-        _ => return,
+        _ => return None,
     };
-    let hello = match first {
-        Ok(UiToServer::Hello(h)) => h,
-        Ok(_) => {
-            let e = ProtoError::new(ErrorCode::HelloRequired, "first message must be hello");
-            return refuse(ws, &e).await;
-        }
-        Err(e) => return refuse(ws, &e).await,
+    Some(match first {
+        Ok(UiToServer::Hello(h)) => Ok(h),
+        Ok(_) => Err(ProtoError::new(
+            ErrorCode::HelloRequired,
+            "first message must be hello",
+        )),
+        Err(e) => Err(e),
+    })
+}
+
+async fn run(
+    mut ws: WebSocket,
+    state: Arc<AppState>,
+    slot: Arc<RigSlot>,
+    peer: Option<IpAddr>,
+    ticket: Ticket,
+) {
+    let hello = match hello(&mut ws, &ticket).await {
+        None => return,
+        Some(Ok(h)) => h,
+        Some(Err(e)) => return refuse(ws, &e).await,
     };
     let (role, claims, user) = match state.authenticate(peer, "ui", hello.token.is_some(), || {
         authorize(&state, &hello)
@@ -174,23 +202,13 @@ async fn run(
         Err(e) => return refuse(ws, &e).await,
     };
     let id = state.next_client_id();
-    // A signed token names its holder; the name a client declares is only for static tokens.
-    let declared = hello.name.clone().unwrap_or_else(|| format!("client-{id}"));
-    let mut who = ClientRef {
-        id,
-        name: claims.as_ref().map_or(declared, |c| c.name.clone()),
-    };
+    let member = member(id, hello.name.as_deref(), (role, claims, user));
+    let mut who = member.who.clone();
     let kick = Arc::new(crate::clients::Kick::default());
     let (direct_tx, direct_rx) = mpsc::channel::<Frame>(256);
     // Subscribe before the welcome so that nothing published after its status is missed.
     let telemetry_rx = slot.telemetry.subscribe();
     let events_rx = slot.events.subscribe();
-    let member = Member {
-        who: who.clone(),
-        role,
-        token: claims.as_ref().map(|c| (c.jti.clone(), c.exp)),
-        user,
-    };
     let link = Link {
         tx: direct_tx.clone(),
         kick: kick.clone(),

@@ -11,7 +11,7 @@ use axum::extract::ws::{CloseFrame, Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{ConnectInfo, State};
 use axum::response::Response;
 use futures_util::stream::{SplitStream, StreamExt};
-use sea_protocol::ui::{Role, ServerToUi, UiHello, UiToServer};
+use sea_protocol::ui::{Role, ServerToUi, UiToServer};
 use sea_protocol::{parse, ErrorCode, ProtoError, RateLimiter, MAX_TRANSPORT_FRAME, MAX_UI_FRAME};
 use std::net::{IpAddr, SocketAddr};
 use std::sync::atomic::Ordering::Relaxed;
@@ -62,30 +62,6 @@ impl Drop for Counted {
     }
 }
 
-/// Reads the first frame: a hello within 5 s, else the reason (already sent to the browser).
-async fn hello(ws: &mut WebSocket, ticket: &Ticket) -> Option<Result<UiHello, ProtoError>> {
-    let first = tokio::select! {
-        r = tokio::time::timeout(Duration::from_secs(5), ws.recv()) => r,
-        _ = ticket.evicted() => return None,
-    };
-    let first = match first {
-        Ok(Some(Ok(Message::Text(t)))) => parse::<UiToServer>(t.as_str(), MAX_UI_FRAME),
-        Ok(Some(Ok(_))) => Err(ProtoError::new(
-            ErrorCode::HelloRequired,
-            "first frame must be a text hello",
-        )),
-        _ => return None,
-    };
-    Some(match first {
-        Ok(UiToServer::Hello(h)) => Ok(h),
-        Ok(_) => Err(ProtoError::new(
-            ErrorCode::HelloRequired,
-            "first message must be hello",
-        )),
-        Err(e) => Err(e),
-    })
-}
-
 async fn run(
     mut ws: WebSocket,
     edge: Arc<Edge>,
@@ -94,7 +70,7 @@ async fn run(
     ticket: Ticket,
 ) {
     let state = edge.state.clone();
-    let hello = match hello(&mut ws, &ticket).await {
+    let hello = match ws_ui::hello(&mut ws, &ticket).await {
         None => return,
         Some(Ok(h)) => h,
         Some(Err(e)) => return ws_ui::refuse(ws, &e).await,
@@ -116,8 +92,9 @@ async fn run(
     let id = state.next_client_id();
     edge.clients.fetch_add(1, Relaxed);
     let _counted = Counted(edge.clone());
-    let declared = hello.name.clone().unwrap_or_else(|| format!("client-{id}"));
-    let name = claims.as_ref().map_or(declared, |c| c.name.clone());
+    let name = ws_ui::member(id, hello.name.as_deref(), (role, claims, _user))
+        .who
+        .name;
     // Subscribe before the status is taken so that nothing published after it is missed.
     let telemetry_rx = mirror.telemetry.subscribe();
     let events_rx = mirror.events.subscribe();

@@ -4,17 +4,16 @@
 //! [`AppState::authenticate`]): only an operator's is accepted. Every refusal is also an audit
 //! line on the rig (`who` = `<edge>/<client>`, `refused: <code>: <why>`).
 
-use sea_bus::async_nats;
 use super::registry::{direct, Entry, Key};
 use super::Remote;
 use crate::clients::{Kick, Link};
 use crate::config::token_eq;
-use crate::drive::Member;
 use crate::pool::RigSlot;
 use crate::state::AppState;
 use crate::ws_ui;
+use sea_bus::async_nats;
 use sea_bus::remote::{valid_edge_name, Op, Reply, Request, MAX_REQUEST};
-use sea_protocol::ui::{ClientRef, Role, UiHello};
+use sea_protocol::ui::{Role, UiHello};
 use sea_protocol::{ErrorCode, ProtoError, RateLimiter, Validate, PROTOCOL_VERSION};
 use std::sync::Arc;
 use std::time::Instant;
@@ -188,19 +187,10 @@ fn join(
     // A second join for the same connection replaces the first.
     ctx.remote.clients.remove(&key, None);
     let id = ctx.state.next_client_id();
-    let declared = req.name.clone().unwrap_or_else(|| format!("client-{id}"));
-    let mut who = ClientRef {
-        id,
-        name: claims.as_ref().map_or(declared, |c| c.name.clone()),
-    };
+    let member = ws_ui::member(id, req.name.as_deref(), (role, claims, user));
+    let mut who = member.who.clone();
     let kick = Arc::new(Kick::default());
     let (tx, rx) = mpsc::channel(256);
-    let member = Member {
-        who: who.clone(),
-        role,
-        token: claims.as_ref().map(|c| (c.jti.clone(), c.exp)),
-        user,
-    };
     let link = Link {
         tx,
         kick: kick.clone(),
@@ -269,7 +259,10 @@ async fn frame(
         ctx.remote.clients.remove(key, Some(who.id));
         return Err(Refusal {
             cmd: "frame",
-            error: ProtoError::new(ErrorCode::RateLimited, "more than 50 messages/s, 100 refused"),
+            error: ProtoError::new(
+                ErrorCode::RateLimited,
+                "more than 50 messages/s, 100 refused",
+            ),
             id: ws_ui::guess_id(text),
         });
     }
