@@ -43,9 +43,11 @@ pub struct Caller {
     pub admin: bool,
 }
 
-/// The server's token check: the request's headers and its `?token=` (if any) to a caller;
-/// `None` for no token, a bad one, or a viewer's.
-pub type Auth = Arc<dyn Fn(&HeaderMap, Option<&str>) -> Option<Caller> + Send + Sync>;
+/// The server's token check: the request's headers, its `?token=` (if any) and the peer's
+/// address (for the server's failed-authentication throttle) to a caller; `None` for no token,
+/// a bad one, a viewer's, or a peer throttled for failing too often.
+pub type Auth =
+    Arc<dyn Fn(&HeaderMap, Option<&str>, Option<std::net::IpAddr>) -> Option<Caller> + Send + Sync>;
 
 #[derive(Clone)]
 struct Ctx {
@@ -128,7 +130,11 @@ impl FromRequestParts<Ctx> for Caller {
 
     async fn from_request_parts(parts: &mut Parts, cx: &Ctx) -> Result<Self, ClassError> {
         let query = parts.uri.query().map(str::to_owned);
-        (cx.auth)(&parts.headers, param(&query, "token").as_deref()).ok_or_else(|| {
+        let peer = parts
+            .extensions
+            .get::<axum::extract::ConnectInfo<std::net::SocketAddr>>()
+            .map(|c| c.0.ip());
+        (cx.auth)(&parts.headers, param(&query, "token").as_deref(), peer).ok_or_else(|| {
             ClassError::new(
                 Status::Unauthorized,
                 "unauthorized",

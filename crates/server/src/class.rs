@@ -176,10 +176,13 @@ pub fn start(state: &Arc<AppState>, url: &str) -> anyhow::Result<Arc<sea_class::
     ))
 }
 
-/// The class service's `Auth`: the request's bearer token, else its `?token=`.
+/// The class service's `Auth`: the request's bearer token, else its `?token=`, under the
+/// failed-authentication throttle of `/ws/ui` ([`AppState::authenticate`]): a token that is no
+/// credential at all counts as a failure of the peer (a valid viewer's token does not: it is
+/// only not enough), and a throttled peer is refused before its token is looked at.
 pub fn auth(state: &Arc<AppState>) -> sea_class::http::Auth {
     let weak = Arc::downgrade(state);
-    Arc::new(move |headers, query_token| {
+    Arc::new(move |headers, query_token, peer| {
         let s = weak.upgrade()?;
         let bearer = headers
             .get(axum::http::header::AUTHORIZATION)
@@ -187,6 +190,17 @@ pub fn auth(state: &Arc<AppState>) -> sea_class::http::Auth {
             .and_then(|v| v.strip_prefix("Bearer "))
             .map(|t| t.trim().to_string());
         let t = bearer.or_else(|| query_token.map(str::to_string))?;
+        s.authenticate(peer, "class", true, || {
+            if crate::ws_ui::is_credential(&s, Some(&t)) {
+                Ok(())
+            } else {
+                Err(sea_protocol::ProtoError::new(
+                    sea_protocol::ErrorCode::Unauthorized,
+                    "not a token of this lab",
+                ))
+            }
+        })
+        .ok()?;
         caller_of(&s, &t)
     })
 }

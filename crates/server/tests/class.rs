@@ -280,3 +280,55 @@ fn a_rig_with_a_spring_20_percent_softer_is_quarantined() {
     good.shutdown();
     soft.shutdown();
 }
+
+/// Token guessing on the class routes is throttled as on `/ws/ui` (one throttle per address):
+/// after 5 tokens that are no credential, even a user's good token is refused from that
+/// address, and a hello there too; a valid viewer's token is not a failure.
+#[test]
+fn token_guessing_on_the_class_routes_is_throttled() {
+    let _s = serial();
+    let srv = server(|c| {
+        c.token_secret = Some(SECRET.to_vec());
+        c.viewer_token = Some("viewer-secret".into());
+        c.database = Some(format!(
+            "sqlite://{}",
+            c.runs_dir.join("lab.sqlite").display()
+        ));
+    });
+    let alice = user_token("alice");
+    block_on_long(async {
+        for _ in 0..10 {
+            let (code, _) = call(&srv, "GET", "/api/queue", "viewer-secret", None).await;
+            assert_eq!(code, 401, "a viewer is no caller");
+        }
+        let (code, standing) = call(&srv, "GET", "/api/queue", &alice, None).await;
+        assert_eq!(code, 200, "viewers' tokens are no failures: {standing}");
+        let mut codes = Vec::new();
+        for i in 0..8 {
+            codes.push(
+                call(&srv, "GET", "/api/queue", &format!("guess-{i}"), None)
+                    .await
+                    .0,
+            );
+        }
+        assert!(codes.iter().all(|c| *c == 401), "{codes:?}");
+        let (code, body) = call(&srv, "GET", "/api/queue", &alice, None).await;
+        assert_eq!(
+            code, 401,
+            "the right token from a throttled address: {body}"
+        );
+        let mut ui = Ui {
+            ws: Ui::raw(&srv.ui_url()).await,
+            id: 0,
+            next_cmd: 1,
+        };
+        let hello = json!({"type":"hello","protocol":1,"token": srv.operator_token});
+        ui.send_text(hello.to_string()).await;
+        let r = ui.until(|_| true, 30).await;
+        assert_eq!(r["code"], "rate_limited", "{r}");
+    });
+    assert!(
+        srv.state.auth.lock().unwrap().throttled > 0,
+        "the throttle held"
+    );
+}

@@ -164,7 +164,11 @@ impl RigPool for Pool {
 }
 
 /// Tokens: `admin` is an admin; `viewer` is no caller; `NAME` or `NAME@GROUP` a user.
-pub fn auth(headers: &HeaderMap, query: Option<&str>) -> Option<Caller> {
+pub fn auth(
+    headers: &HeaderMap,
+    query: Option<&str>,
+    _peer: Option<std::net::IpAddr>,
+) -> Option<Caller> {
     let token = headers
         .get("authorization")
         .and_then(|v| v.to_str().ok())
