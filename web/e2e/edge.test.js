@@ -3,7 +3,8 @@
 // 127.0.0.1 (edge-lab.js). The page opened from the EDGE: a viewer gets live telemetry from the
 // bus; the operator token takes the lock, arms and runs fig4 through the edge (NATS request/reply
 // to the rig server), the run is recorded on the rig server (its GET /api/runs), and the page's
-// runs list shows it through the edge. Every wait is bounded (60 s); every process is killed at
+// runs list shows it through the edge, with its downloads and its replay (the edge proxies the
+// rig server's /api/runs). Every wait is bounded (60 s); every process is killed at
 // the end, also on failure.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
@@ -23,8 +24,9 @@ const WAIT = 60000;
 // page takes as "a server without the queue", as from a rig server without one (rig-lab.js).
 const queueLess = (u) => /\/api\/queue$/.test(u || '');
 const count = (page) => page.evaluate(() => Number(document.getElementById('rig-samples').dataset.count));
-/** The run this file's operator recorded (test 2), for test 3. */
+/** The run this file's operator recorded (test 2), for test 3, and its samples. */
 let runId = null;
+let runSamples = 0;
 
 test("the edge's GET /api/bus says it is connected to NATS and hears the rig", async () => {
   const b = await getJson(`${lab.edgeUrl}api/bus`);
@@ -106,6 +108,7 @@ test('Rig tab from an edge: the operator takes the lock, arms and runs fig4; the
     200,
   );
   runId = run.id;
+  runSamples = run.samples;
   console.log(`# run ${run.id} (fig4, ${run.samples} samples) recorded on the rig server ${lab.rigUrl}`);
   // The edge's own answer is the rig server's list (proxied: its --public-url is http://; a 307
   // to another origin would be blocked by the page's CSP, connect-src 'self').
@@ -124,7 +127,7 @@ test('Rig tab from an edge: the operator takes the lock, arms and runs fig4; the
   assert.deepEqual(lab.problems, [], 'no console errors or warnings, no HTTP errors');
 });
 
-test("Rig tab from an edge: the page's runs list shows the run, its downloads through the edge", async () => {
+test("Rig tab from an edge: the page's runs list shows the run; its downloads and replay through the edge", async () => {
   assert.ok(runId, 'the operator test recorded a run');
   const mine = [];
   const page = await lab.open('#tab=rig', { expected: queueLess });
@@ -172,6 +175,21 @@ test("Rig tab from an edge: the page's runs list shows the run, its downloads th
   }
   assert.match(files.csv.head, /(^|\n)t,r,q1_meas,/);
   await page.screenshot({ path: `${ART}edge-runs.png`, fullPage: true });
+  // Replayed from the list (the run's .json and .csv read through the edge): all its samples.
+  await page.click(`#rig-runs tr[data-run="${runId}"] .rig-run-replay`);
+  await page.waitForSelector('#replay[data-state="ready"]', { timeout: WAIT });
+  await page.waitForSelector('#rp-pred[data-state="done"]', { timeout: WAIT });
+  assert.equal(await page.evaluate(() => window.seaReplay.rec.rows), runSamples);
+  await page.screenshot({ path: `${ART}edge-replay.png`, fullPage: true });
+  // Not built on an edge (docs/scale.md): a Foxglove endpoint. Said, not checked.
+  const ds = new URL(await page.getAttribute('#rig-foxglove', 'href')).searchParams.get('ds.url');
+  const fox = await getJson(ds.replace(/^ws/, 'http'));
+  console.log(`# the page's Foxglove link names ${ds}: the edge answers its GET with HTTP ${fox.status}`);
   await page.close();
+  // A direct link to the replay, as a viewer of the edge.
+  const viewer = await lab.open(`#replay=${runId}`, { expected: queueLess });
+  await viewer.waitForSelector('#replay[data-state="ready"]', { timeout: WAIT });
+  assert.equal(await viewer.evaluate(() => window.seaReplay.rec.rows), runSamples);
+  await viewer.close();
   assert.deepEqual(lab.problems, [], 'no console errors or warnings, no HTTP errors');
 });
