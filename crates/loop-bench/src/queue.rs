@@ -121,23 +121,24 @@ fn pct(sorted: &[Duration], q: f64) -> Duration {
     sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }
 
-/// Waits (at most 600 s) until every rig has a health verdict; their states.
+/// Waits (at most 300 s) until `n` rigs are listed, each with a health verdict; their states.
 fn until_checked(
     rt: &tokio::runtime::Runtime,
     addr: SocketAddr,
     token: &str,
+    n: usize,
 ) -> anyhow::Result<Value> {
     let t0 = Instant::now();
     loop {
         let (_, rigs) = rt.block_on(call(addr, 0, "GET", "/api/rigs", token, None))?;
-        let checked = rigs.as_array().is_some_and(|a| {
-            a.len() == RIGS.len() && a.iter().all(|r| r["health"]["verdict"].is_string())
-        });
+        let checked = rigs
+            .as_array()
+            .is_some_and(|a| a.len() == n && a.iter().all(|r| r["health"]["verdict"].is_string()));
         if checked {
             return Ok(rigs);
         }
         anyhow::ensure!(
-            t0.elapsed() < Duration::from_secs(600),
+            t0.elapsed() < Duration::from_secs(300),
             "the rigs' health checks did not end: {rigs}"
         );
         std::thread::sleep(Duration::from_millis(500));
@@ -174,15 +175,25 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     ));
     let server = Server::spawn(cfg)?;
     let addr = server.srv.addr;
-    let gws = RIGS
-        .iter()
-        .map(|r| sim_gateway(&server.srv, r, a.transport))
-        .collect::<anyhow::Result<Vec<_>>>()?;
     let tokens: Vec<String> = (0..n)
         .map(|i| user_token(&secret, &format!("u{i:04}")))
         .collect();
-    let rigs = until_checked(&rt, addr, &tokens[0])?;
+    // Reads the rigs' list; never joins.
+    let probe = user_token(&secret, "bench-probe");
+    // One rig at a time: each one's health check (a real-time multisine run and its fits) runs
+    // alone, as on a lab's machine where the rigs came up one by one.
+    let mut gws = Vec::new();
+    let mut rigs = Value::Null;
+    for (k, r) in RIGS.iter().enumerate() {
+        gws.push(sim_gateway(&server.srv, r, a.transport)?);
+        rigs = until_checked(&rt, addr, &probe, k + 1)?;
+    }
     println!("rigs after their health checks: {}", states(&rigs));
+    let in_service = rigs.as_array().map_or(0, |a| {
+        a.iter()
+            .filter(|r| r["state"] == "healthy" || r["state"] == "degraded")
+            .count()
+    }) as u64;
     let stats: Vec<&sea_gateway::Stats> = gws.iter().map(|g| &**g.stats()).collect();
     let named = |what: &str| -> Vec<(String, &sea_gateway::Stats)> {
         RIGS.iter()
@@ -219,8 +230,8 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         .map(|r| r.map(|(_, v)| v).unwrap_or(Value::Null))
         .collect();
     report_order(&users, &finals);
-    report_waits(&users, &finals);
-    let (_, rigs) = rt.block_on(call(addr, 0, "GET", "/api/rigs", &tokens[0], None))?;
+    report_waits(&users, &finals, in_service);
+    let (_, rigs) = rt.block_on(call(addr, 0, "GET", "/api/rigs", &probe, None))?;
     println!("rigs at the end: {}", states(&rigs));
     for r in RIGS {
         report_rig(&server.srv, r, false);
@@ -363,11 +374,13 @@ fn report_order(users: &[User], finals: &[Value]) {
 /// The class service's default session, s (sea-class's `default_session_s`).
 const SESSION_S: u64 = 600;
 
-/// The wait estimates at the join and at the end, next to what a 10-min session gives with the
-/// pool's rigs all just handed out: place p waits ceil(p / rigs) sessions.
-fn report_waits(users: &[User], finals: &[Value]) {
+/// The wait estimates at the join and at the end, next to what 10-min sessions give on the `r`
+/// rigs in service: with them all free at the join, place p waits (p - 1) div r sessions; with
+/// them all just handed out, ceil(p / r) sessions.
+fn report_waits(users: &[User], finals: &[Value], r: u64) {
     let rigs = RIGS.len() as u64;
-    let naive = |p: u64| p.div_ceil(rigs) * SESSION_S;
+    let free = |p: u64| p.saturating_sub(1) / r.max(1) * SESSION_S;
+    let naive = |p: u64| p.div_ceil(r.max(1)) * SESSION_S;
     let mut joined: Vec<(u64, u64)> = users
         .iter()
         .filter_map(|u| u.joined_position.zip(u.joined_wait_s))
@@ -384,12 +397,10 @@ fn report_waits(users: &[User], finals: &[Value]) {
         .filter(|u| u.joined_position.is_some() && u.joined_wait_s.is_none())
         .count();
     println!();
-    println!("wait estimates (s; a place p with {rigs} rigs and {SESSION_S} s sessions all just begun waits ceil(p/{rigs}) x {SESSION_S} s):");
+    println!("wait estimates ({r} of {rigs} rigs in service after their checks, {SESSION_S} s sessions; the server's estimate leaves out show-up time, health checks and early ends):");
     println!();
-    println!(
-        "| place | estimate at the join | estimate at the end | ceil(p/{rigs}) x {SESSION_S} s |"
-    );
-    println!("|---|---|---|---|");
+    println!("| place | estimate at the join | estimate at the end | (p-1) div {r} x {SESSION_S} s (rigs free) | ceil(p/{r}) x {SESSION_S} s (rigs just handed out) |");
+    println!("|---|---|---|---|---|");
     let n = joined.len().max(at_end.len()) as u64;
     let mut places: Vec<u64> = [
         1,
@@ -414,12 +425,13 @@ fn report_waits(users: &[User], finals: &[Value]) {
             })
     };
     for p in places {
+        let h = |s: u64| format!("{s} s ({:.2} h)", s as f64 / 3600.0);
         println!(
-            "| {p} | {} | {} | {} s ({:.2} h) |",
+            "| {p} | {} | {} | {} | {} |",
             find(&joined, p),
             find(&at_end, p),
-            naive(p),
-            naive(p) as f64 / 3600.0
+            h(free(p)),
+            h(naive(p))
         );
     }
     println!();
