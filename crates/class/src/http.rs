@@ -204,13 +204,28 @@ pub fn router(svc: Arc<Service>, auth: Auth) -> Router {
         .with_state(Ctx { svc, auth })
 }
 
+impl Ctx {
+    /// `f` on the service, on a blocking thread: a store write waits for its fsync (about
+    /// 3.5 ms, docs/store.md) under the service's lock, and a lecture's joins at once must not
+    /// hold up the server's async workers, which carry the rigs' loop traffic.
+    async fn off_loop<T: Send + 'static>(
+        &self,
+        f: impl FnOnce(&Service) -> Result<T, ClassError> + Send + 'static,
+    ) -> Result<T, ClassError> {
+        let svc = self.svc.clone();
+        tokio::task::spawn_blocking(move || f(&svc))
+            .await
+            .map_err(|e| ClassError::new(Status::Internal, "internal", format!("{e}")))?
+    }
+}
+
 /// Anyone who may view the server may list the rigs (the server's guard decides that).
 async fn rigs(State(cx): State<Ctx>) -> Answer {
     ok(cx.svc.rigs())
 }
 
 async fn rig_health(State(cx): State<Ctx>, Path(id): Path<String>, _: Caller) -> Answer {
-    ok(cx.svc.health(&id)?)
+    ok(cx.off_loop(move |s| s.health(&id)).await?)
 }
 
 #[derive(Deserialize)]
@@ -222,7 +237,9 @@ struct JoinBody {
 
 async fn join(State(cx): State<Ctx>, c: Caller, Checked(b): Checked<JoinBody>) -> Answer {
     let want = Want::parse(b.kind, b.rig)?;
-    ok(cx.svc.join(&c.name, &c.group, &want)?)
+    ok(cx
+        .off_loop(move |s| s.join(&c.name, &c.group, &want))
+        .await?)
 }
 
 async fn standing(State(cx): State<Ctx>, c: Caller) -> Answer {
@@ -230,11 +247,11 @@ async fn standing(State(cx): State<Ctx>, c: Caller) -> Answer {
 }
 
 async fn leave(State(cx): State<Ctx>, c: Caller) -> Answer {
-    ok(cx.svc.leave(&c.name)?)
+    ok(cx.off_loop(move |s| s.leave(&c.name)).await?)
 }
 
 async fn bookings(State(cx): State<Ctx>, c: Caller) -> Answer {
-    ok(cx.svc.bookings(&c.name, c.admin)?)
+    ok(cx.off_loop(move |s| s.bookings(&c.name, c.admin)).await?)
 }
 
 #[derive(Deserialize)]
@@ -247,18 +264,20 @@ struct BookBody {
 
 async fn book(State(cx): State<Ctx>, c: Caller, Checked(b): Checked<BookBody>) -> Answer {
     let want = Want::parse(b.kind, b.rig)?;
-    ok(cx.svc.book(&c.name, &c.group, &want, b.start_ms)?)
+    ok(cx
+        .off_loop(move |s| s.book(&c.name, &c.group, &want, b.start_ms))
+        .await?)
 }
 
 async fn cancel(State(cx): State<Ctx>, Path(id): Path<String>, c: Caller) -> Answer {
     let id: i64 = id
         .parse()
         .map_err(|_| ClassError::bad("a booking id is a number"))?;
-    ok(cx.svc.cancel(&c.name, c.admin, id)?)
+    ok(cx.off_loop(move |s| s.cancel(&c.name, c.admin, id)).await?)
 }
 
 async fn groups(State(cx): State<Ctx>, _: Admin) -> Answer {
-    ok(cx.svc.groups()?)
+    ok(cx.off_loop(|s| s.groups()).await?)
 }
 
 #[derive(Deserialize)]
@@ -283,7 +302,7 @@ async fn put_group(
         book_ahead_s: g.book_ahead_s,
         total_hours: g.total_hours,
     };
-    ok(cx.svc.put_group(&c.name, g)?)
+    ok(cx.off_loop(move |s| s.put_group(&c.name, g)).await?)
 }
 
 async fn admin_rig(
@@ -292,21 +311,22 @@ async fn admin_rig(
     Admin(c): Admin,
 ) -> Answer {
     check_id("rig", &id)?;
-    let done = |what: &str| ok(serde_json::json!({"rig": id, "done": what}));
+    let rig = id.clone();
+    let done = move |what: &str| ok(serde_json::json!({"rig": rig, "done": what}));
     match action.as_str() {
-        "suspend" => cx
-            .svc
-            .suspend(&c.name, &id, true)
-            .and_then(|()| done("suspended")),
-        "resume" => cx
-            .svc
-            .suspend(&c.name, &id, false)
-            .and_then(|()| done("resumed")),
-        "check" => cx
-            .svc
-            .request_check(&c.name, &id)
-            .and_then(|()| done("check_due")),
-        "reference" => ok(cx.svc.make_reference(&c.name, &id)?),
+        "suspend" => {
+            cx.off_loop(move |s| s.suspend(&c.name, &id, true)).await?;
+            done("suspended")
+        }
+        "resume" => {
+            cx.off_loop(move |s| s.suspend(&c.name, &id, false)).await?;
+            done("resumed")
+        }
+        "check" => {
+            cx.off_loop(move |s| s.request_check(&c.name, &id)).await?;
+            done("check_due")
+        }
+        "reference" => ok(cx.off_loop(move |s| s.make_reference(&c.name, &id)).await?),
         _ => Err(ClassError::not_found(
             "not_found",
             "admin rig actions: suspend, resume, check, reference",
@@ -321,7 +341,8 @@ async fn usage(State(cx): State<Ctx>, _: Admin, RawQuery(q): RawQuery) -> Answer
             .parse()
             .map_err(|_| ClassError::bad(format!("{key} must be a whole number of ms")))
     };
-    ok(cx.svc.usage(num("from_ms")?, num("to_ms")?)?)
+    let (from, to) = (num("from_ms")?, num("to_ms")?);
+    ok(cx.off_loop(move |s| s.usage(from, to)).await?)
 }
 
 #[cfg(test)]

@@ -472,9 +472,10 @@ async fn ticker(svc: Weak<Service>, period: Duration) {
     loop {
         every.tick().await;
         let Some(svc) = svc.upgrade() else { break };
-        // A panic in one tick (a pool method's, say) must not stop the ticking: the next tick
-        // re-derives everything from the pool and the store.
-        let ticked = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| svc.tick()));
+        // On a blocking thread: a tick writes to the store (an fsync each), which must not
+        // hold up the server's async workers. A panic in one tick (a pool method's, say) must
+        // not stop the ticking: the next tick re-derives everything from the pool and the store.
+        let ticked = tokio::task::spawn_blocking(move || svc.tick()).await;
         if ticked.is_err() {
             eprintln!("sea-class: a tick panicked; the next one goes on");
         }
