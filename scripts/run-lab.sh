@@ -41,20 +41,10 @@ esac
 WEB_DIR="${WEB_DIR:-web/dist}"
 RUNS_DIR="${RUNS_DIR:-runs}"
 
-if [[ -z "${SEA_OPERATOR_TOKEN:-}" ]]; then
-  SEA_OPERATOR_TOKEN="$(od -An -tx1 -N16 /dev/urandom | tr -d ' \n')"
-fi
-export SEA_OPERATOR_TOKEN
-# The server requires a gateway token; one shared by both processes (never printed).
-if [[ -z "${SEA_GATEWAY_TOKEN:-}" ]]; then
-  SEA_GATEWAY_TOKEN="$(od -An -tx1 -N16 /dev/urandom | tr -d ' \n')"
-fi
-export SEA_GATEWAY_TOKEN
-
-echo "building sea-server and sea-gateway ($PROFILE)..." >&2
-cargo build --profile "$PROFILE" -p sea-server -p sea-gateway --bin sea-server --bin sea-gateway >&2
-BIN="target/$PROFILE"
-[[ "$PROFILE" == "dev" ]] && BIN="target/debug"
+# shellcheck source=scripts/lab-common.sh
+source scripts/lab-common.sh
+sea_tokens
+sea_build
 
 if [[ ${#CLASS_ARGS[@]} -gt 0 ]]; then
   # The class's users are named by signed tokens: a secret kept with the runs (made once).

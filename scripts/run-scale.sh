@@ -29,19 +29,10 @@ for p in "$NATS_PORT" "$PORT" $EDGE_PORTS; do
   [[ "$p" =~ ^[0-9]{1,5}$ ]] || { echo "not a port: $p" >&2; exit 2; }
 done
 
-if [[ -z "${SEA_OPERATOR_TOKEN:-}" ]]; then
-  SEA_OPERATOR_TOKEN="$(od -An -tx1 -N16 /dev/urandom | tr -d ' \n')"
-fi
-export SEA_OPERATOR_TOKEN
-if [[ -z "${SEA_GATEWAY_TOKEN:-}" ]]; then
-  SEA_GATEWAY_TOKEN="$(od -An -tx1 -N16 /dev/urandom | tr -d ' \n')"
-fi
-export SEA_GATEWAY_TOKEN
-
-echo "building sea-server and sea-gateway ($PROFILE)..." >&2
-cargo build --profile "$PROFILE" -p sea-server -p sea-gateway --bin sea-server --bin sea-gateway >&2
-BIN="target/$PROFILE"
-[[ "$PROFILE" == "dev" ]] && BIN="target/debug"
+# shellcheck source=scripts/lab-common.sh
+source scripts/lab-common.sh
+sea_tokens
+sea_build
 
 pids=()
 cleanup() {
