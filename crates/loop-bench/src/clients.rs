@@ -121,10 +121,16 @@ async fn read_all(mut ws: Ws, rx: Arc<Received>) {
             rx.bytes.fetch_add(t.len() as u64, Relaxed);
             if t.as_str().starts_with(r#"{"type":"telemetry""#) {
                 rx.batches.fetch_add(1, Relaxed);
-                if let Some((first, end)) = seq_range(t.as_str()) {
+                if let Some((first, end, n)) = seq_range(t.as_str()) {
                     if let Some(l) = last.filter(|l| first > l + 1) {
                         rx.gaps.fetch_add(1, Relaxed);
                         rx.lost.fetch_add(first - l - 1, Relaxed);
+                    }
+                    // Inside the batch: its numbers span more than its samples.
+                    let inside = (end + 1).saturating_sub(first).saturating_sub(n);
+                    if inside > 0 {
+                        rx.gaps.fetch_add(1, Relaxed);
+                        rx.lost.fetch_add(inside, Relaxed);
                     }
                     last = Some(end);
                 }
@@ -133,14 +139,20 @@ async fn read_all(mut ws: Ws, rx: Arc<Received>) {
     }
 }
 
-/// The first and last sample number of a telemetry batch, read without parsing the whole
-/// frame (a viewer must keep up with 200 batches/s).
-pub fn seq_range(t: &str) -> Option<(u64, u64)> {
+/// The first and last sample number of a telemetry batch and its sample count `n`, read
+/// without parsing the whole frame (2000 viewers each get 40 batches/s).
+pub fn seq_range(t: &str) -> Option<(u64, u64, u64)> {
+    let at = t.find(r#""n":"#)? + 4;
+    let n = t[at..]
+        .split(|c: char| !c.is_ascii_digit())
+        .next()?
+        .parse()
+        .ok()?;
     let at = t.find(r#""seq":["#)? + 7;
     let list = &t[at..at + t[at..].find(']')?];
     let first = list.split(',').next()?.trim().parse().ok()?;
     let last = list.rsplit(',').next()?.trim().parse().ok()?;
-    Some((first, last))
+    Some((first, last, n))
 }
 
 struct OpenGuard(Arc<Received>);
@@ -190,10 +202,12 @@ mod tests {
     #[test]
     fn seq_range_of_a_batch() {
         let t = r#"{"type":"telemetry","run":null,"n":3,"seq":[7,8,9],"t":[0.1,0.2,0.3]}"#;
-        assert_eq!(seq_range(t), Some((7, 9)));
-        assert_eq!(seq_range(r#"{"type":"telemetry","seq":[4]}"#), Some((4, 4)));
-        assert_eq!(seq_range(r#"{"type":"telemetry","seq":[]}"#), None);
-        assert_eq!(seq_range(r#"{"type":"telemetry","seq":[1,2"#), None);
+        assert_eq!(seq_range(t), Some((7, 9, 3)));
+        let t = r#"{"type":"telemetry","run":"r1","n":2,"seq":[4,2004]}"#;
+        assert_eq!(seq_range(t), Some((4, 2004, 2)));
+        assert_eq!(seq_range(r#"{"type":"telemetry","n":0,"seq":[]}"#), None);
+        assert_eq!(seq_range(r#"{"type":"telemetry","n":2,"seq":[1,2"#), None);
+        assert_eq!(seq_range(r#"{"type":"telemetry","seq":[1,2]}"#), None);
         assert_eq!(seq_range(r#"{"type":"status"}"#), None);
     }
 }

@@ -119,7 +119,7 @@ fn watched(name: &str, stats: &Stats, secs: f64, auds: &[&Audience], edges: &[Pr
 
 /// Scale's table: the loop's columns, the viewers' and the edges'.
 fn print_rows(rows: &[Row]) {
-    println!("| phase | ticks | p50 | p99 | p99.9 | max | missed deadlines | rig server CPU per sample | viewers open / connected | telemetry batches/s per viewer | gaps (samples lost) | MB/s to viewers | edge CPU per loop sample |");
+    println!("| phase | ticks | p50 | p99 | p99.9 | max | missed deadlines | rig server CPU per sample | viewers open / connected | telemetry batches/s per viewer | gaps, all viewers (samples lost) | MB/s to viewers | edge CPU per loop sample |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for Row { phase: p, seen } in rows {
         let cpu = p
@@ -136,7 +136,7 @@ fn print_rows(rows: &[Row]) {
             .filter(|s| !s.edge_cpu.is_empty())
             .map_or("-".to_string(), |s| s.edge_cpu.join(", "));
         println!(
-            "| {} | {} | {} us | {} us | {} us | {:.1} ms | {} ({:.2} %) | {cpu} | {viewers} | {edges} |",
+            "| {} | {} | {} us | {} us | {} us | {:.1} ms | {} ({:.2} %), {} skipped | {cpu} | {viewers} | {edges} |",
             p.name,
             p.ticks,
             p.hist[0].as_micros(),
@@ -145,6 +145,7 @@ fn print_rows(rows: &[Row]) {
             p.max.as_secs_f64() * 1e3,
             p.missed,
             100.0 * p.missed as f64 / p.ticks.max(1) as f64,
+            p.skipped,
         );
     }
 }
@@ -317,7 +318,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         println!("THE EDGE PHASES ARE MISSING: {e:#}");
     }
     println!(
-        "(a rig's telemetry is {} batches/s: {} samples each at 2 kHz. gaps: breaks in a viewer's sample numbers, the rig's skipped ticks included. edge CPU: each edge process's user+system time over the loop's samples)",
+        "(a rig's telemetry is {} batches/s: {} samples each at 2 kHz. gaps: breaks in a viewer's sample numbers, summed over the viewers; ticks the rig's gateway skipped (the missed column) show as gaps to every viewer. edge CPU: each edge process's user+system time over the loop's samples)",
         2000 / sea_protocol::BATCH_LEN,
         sea_protocol::BATCH_LEN
     );
