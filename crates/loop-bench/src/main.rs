@@ -188,6 +188,9 @@ fn main() -> anyhow::Result<()> {
     let a = parse(std::env::args().skip(1))?;
     println!("{}", heading());
     println!();
+    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
+    println!("({cores} cores; 127.0.0.1 only)");
+    println!();
     match a.mode {
         Mode::Single => single::run(&a),
         Mode::Pool => pool::run(&a),

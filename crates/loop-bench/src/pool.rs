@@ -74,6 +74,11 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         2000 / sea_protocol::BATCH_LEN,
         sea_protocol::BATCH_LEN
     );
+    println!(
+        "(the {} sim gateways run in this process: each pacing thread spins the last {} us of each 500 us tick, so on few cores the late wake-ups column is the gateways' contention, which a lab's one gateway per rig does not have)",
+        RIGS.len(),
+        sea_gateway::pacing::SPIN.as_micros()
+    );
     for r in RIGS {
         report_rig(srv, r, true);
     }
