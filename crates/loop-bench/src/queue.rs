@@ -323,10 +323,18 @@ fn report_order(users: &[User], finals: &[Value]) {
         .filter_map(|f| f["queue_len"].as_u64())
         .collect();
     let len_agrees = queue_len.iter().all(|l| *l == waiting.len() as u64);
+    // A join's position is its ticket's rank less the places handed a rig before it: never
+    // more places than were handed out in all.
+    let shift_ok = tickets.iter().enumerate().all(|(rank, (_, i))| {
+        users[*i].joined_position.is_some_and(|p| {
+            p >= 1 && rank as u64 + 1 - p.min(rank as u64 + 1) <= served.len() as u64
+        })
+    });
     println!(
-        "order: {} tickets, {distinct} distinct; join positions: {} distinct, 1..{n_joined} each exactly once: {once}; {exact} equal their ticket's rank, {rank_ok} at or before it (a place handed a rig meanwhile moves the later ones up)",
+        "order: {} tickets, {distinct} distinct; join positions: {} distinct, 1..{n_joined} each exactly once: {once} (a place handed a rig between two joins repeats a position); {exact} equal their ticket's rank, {rank_ok} at or before it, every one at most {} (the places handed a rig) before it: {shift_ok}",
         tickets.len(),
-        join_positions.len()
+        join_positions.len(),
+        served.len()
     );
     let mut end_positions: Vec<u64> = waiting.iter().map(|w| w.1).collect();
     end_positions.sort();
