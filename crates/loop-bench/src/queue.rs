@@ -1,7 +1,9 @@
 //! `loop-bench queue`: the class service's queue under a lecture's users, on a server whose four
-//! sim rigs keep running their loops: `--users` users with signed tokens join `POST /api/queue`
-//! at once and poll `GET /api/queue` once a second; the join latency, the loops' round trip
-//! meanwhile, and whether the places were given first come, first served.
+//! sim rigs keep running their loops (no run: a rig between sessions holds, its gateway still
+//! sends every sample and waits for its command): `--users` users with signed tokens join
+//! `POST /api/queue` at once and poll `GET /api/queue` once a second; the join latency, the
+//! loops' round trip meanwhile, whether the places were given first come, first served, and the
+//! wait estimates.
 
 use crate::phase::{baseline, measure_many, print};
 use crate::pool::RIGS;
