@@ -82,8 +82,9 @@ cat <<MSG
   sea-lab at scale is running (lab $LAB on NATS $NATS_URL)
     rig server:      $RIG_URL/   (sim rig, experiment $EXPERIMENT; runs downloaded here)
 $EDGE_LINES    operator token:  $SEA_OPERATOR_TOKEN
-  The rig is listed on the edges within a few seconds (its presence); open an edge's page with
-  ?rig=ID. Ctrl-C stops them all.
+  The rig is listed on the edges within a few seconds (its presence): open an edge's page at
+  #tab=rig (the Rig tab watches it; the operator token there drives it through that edge).
+  Ctrl-C stops them all.
 
 MSG
 wait -n "${pids[@]}"
