@@ -207,8 +207,7 @@ impl RigSlot {
         let (r, events, status) = {
             let mut c = self.rig();
             let r = f(&mut c);
-            self.online
-                .store(c.rig_info().is_some(), Ordering::Relaxed);
+            self.online.store(c.rig_info().is_some(), Ordering::Relaxed);
             self.deliver(c.take_to_clients());
             let (events, changed) = c.take_events();
             (r, events, changed.then(|| c.status()))

@@ -14,11 +14,11 @@
 pub mod registry;
 pub mod requests;
 
-use sea_bus::async_nats;
 use crate::pool::RigSlot;
 use crate::state::AppState;
 use bytes::Bytes;
 use futures_util::StreamExt;
+use sea_bus::async_nats;
 use sea_bus::remote::{Presence, Reply, PRESENCE_EVERY};
 use sea_bus::Kind;
 use serde::Serialize;
@@ -65,7 +65,11 @@ impl Remote {
 
 /// Starts the edges' side of a rig server (`None`: no `--nats`, or this server is an edge).
 pub fn start(state: &Arc<AppState>) -> Option<Arc<Remote>> {
-    let bus = state.cfg.bus.as_ref().filter(|_| state.cfg.edge.is_none())?;
+    let bus = state
+        .cfg
+        .bus
+        .as_ref()
+        .filter(|_| state.cfg.edge.is_none())?;
     state.bus.as_ref()?;
     let opts = match bus.auth.options() {
         Ok(o) => o,
@@ -210,7 +214,12 @@ async fn reconcile(
         };
         let p = Presence {
             rig: crate::http::rig_entry(summary),
-            server: state.cfg.bus.as_ref().map(|b| b.name.clone()).unwrap_or_default(),
+            server: state
+                .cfg
+                .bus
+                .as_ref()
+                .map(|b| b.name.clone())
+                .unwrap_or_default(),
             url: public.clone(),
         };
         if let Ok(json) = serde_json::to_vec(&p) {

@@ -4,10 +4,10 @@
 //! warnings, a kick) goes out on the rig's `direct` subject ([`direct`]). The map's lock is
 //! never held across an await, and is taken before a slot's, never after.
 
-use sea_bus::async_nats;
 use crate::clients::{Frame, Kick};
 use crate::pool::RigSlot;
 use bytes::Bytes;
+use sea_bus::async_nats;
 use sea_bus::remote::{to_header, CLOSE_HEADER, TO_HEADER};
 use sea_protocol::ui::{ClientRef, Role};
 use sea_protocol::RateLimiter;
