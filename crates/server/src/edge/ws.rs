@@ -1,6 +1,6 @@
 //! `/ws/ui?rig=ID` at an edge: the rig server's hello ([`crate::ws_ui`]), then a viewer fed from
 //! the rig's [`super::mirror::Mirror`] through the rig server's own writer, or (an operator's
-//! token) also a client of the rig's server over NATS ([`super::operator`]).
+//! token) also a client of the rig's server over NATS (`edge/operator.rs`).
 
 use super::Edge;
 use crate::clients::{Frame, Kick, Link};
