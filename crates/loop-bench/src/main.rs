@@ -5,7 +5,7 @@
 //! cargo run --release -p sea-loop-bench -- [single] [--seconds 20] [--viewers 50] [--foxglove 10] [--transport direct|threaded]
 //! cargo run --release -p sea-loop-bench -- pool [--seconds 20] [--viewers 50]
 //! cargo run --release -p sea-loop-bench -- queue [--seconds 20] [--users 500]
-//! cargo run --release -p sea-loop-bench -- scale [--seconds 20] [--viewers 50] [--edge-viewers 500,2000] [--server-bin target/release/sea-server]
+//! cargo run --release -p sea-loop-bench -- scale [--seconds 20] [--viewers 50] [--edge-viewers 500,2000] [--server-bin target/release/sea-server] [--pin]
 //! ```
 //! - `single` (the default): phases, each `--seconds` long: (1) a thread that only paces 2 kHz
 //!   ticks; (2) a raw synchronous gateway client (the transport's floor); (3) server + sim
@@ -19,7 +19,10 @@
 //! - `queue`: a class server (SQLite in a temporary directory) with the pool's sim rigs;
 //!   `--users` users with signed tokens join `POST /api/queue` at once and poll it.
 //! - `scale`: a real `nats-server`, the rig's server in process publishing on it, edge servers
-//!   (`sea-server --edge` child processes) with the viewers.
+//!   (`sea-server --edge` child processes) with the viewers. `--pin` (at least 2 CPUs and
+//!   `taskset`): CPU 0 holds this process (the rig's server, its gateway, the viewers on the
+//!   rig's server), CPU 1 what a deployment puts on other machines: nats-server, the edges and
+//!   their viewers (`loop-bench viewers` child processes, a hidden subcommand, one per edge).
 //!
 //! A deadline is missed when the command of a sample is not back on the gateway's pacing thread
 //! before the next tick, or the tick was skipped. Round trip: measurement handed to the IO
@@ -44,6 +47,8 @@ enum Mode {
     Pool,
     Queue,
     Scale,
+    /// Hidden: scale's edge viewers in their own process.
+    Viewers,
 }
 
 /// The command line.
@@ -66,11 +71,17 @@ pub struct Args {
     pub edge_viewers: usize,
     /// The `sea-server` binary scale starts with `--edge`.
     pub server_bin: PathBuf,
+    /// Scale: this process on CPU 0, NATS, the edges and their viewers on CPU 1.
+    pub pin: bool,
+    /// Viewers: the URL they watch.
+    pub url: String,
+    /// Viewers: how many.
+    pub count: usize,
 }
 
 const USAGE: &str =
     "usage: loop-bench [single|pool|queue|scale] [--seconds S] [--viewers N] [--foxglove N] \
-[--transport direct|threaded] [--users N] [--edge-viewers FIRST,SECOND] [--server-bin PATH]";
+[--transport direct|threaded] [--users N] [--edge-viewers FIRST,SECOND] [--server-bin PATH] [--pin]";
 
 fn value<T: std::str::FromStr>(flag: &str, v: Option<String>) -> anyhow::Result<T>
 where
@@ -102,6 +113,9 @@ fn parse(args: impl IntoIterator<Item = String>) -> anyhow::Result<Args> {
         edge_viewers_first: 500,
         edge_viewers: 2000,
         server_bin: default_server_bin(),
+        pin: false,
+        url: String::new(),
+        count: 0,
     };
     let mut args = args.into_iter().peekable();
     if let Some(m) = args.peek() {
@@ -110,6 +124,7 @@ fn parse(args: impl IntoIterator<Item = String>) -> anyhow::Result<Args> {
             "pool" => Some(Mode::Pool),
             "queue" => Some(Mode::Queue),
             "scale" => Some(Mode::Scale),
+            "viewers" => Some(Mode::Viewers),
             _ => None,
         };
         if let Some(mode) = mode {
@@ -123,6 +138,9 @@ fn parse(args: impl IntoIterator<Item = String>) -> anyhow::Result<Args> {
             "--viewers" => a.viewers = value(&f, args.next())?,
             "--foxglove" => a.foxglove = value(&f, args.next())?,
             "--users" => a.users = value(&f, args.next())?,
+            "--pin" => a.pin = true,
+            "--url" => a.url = value(&f, args.next())?,
+            "--count" => a.count = value(&f, args.next())?,
             "--server-bin" => a.server_bin = PathBuf::from(value::<String>(&f, args.next())?),
             "--edge-viewers" => {
                 let v: String = value(&f, args.next())?;
@@ -158,6 +176,11 @@ fn parse(args: impl IntoIterator<Item = String>) -> anyhow::Result<Args> {
         a.viewers <= 4000 && a.edge_viewers <= 10_000 && a.users <= 10_000,
         "at most 4000 viewers, 10000 edge viewers, 10000 users"
     );
+    anyhow::ensure!(
+        a.mode != Mode::Viewers || (a.url.starts_with("ws://") && a.count <= 10_000),
+        "viewers needs --url ws://... and --count of at most 10000"
+    );
+    anyhow::ensure!(!a.pin || a.mode == Mode::Scale, "--pin is scale's");
     Ok(a)
 }
 
@@ -186,6 +209,10 @@ fn heading() -> String {
 
 fn main() -> anyhow::Result<()> {
     let a = parse(std::env::args().skip(1))?;
+    if a.mode == Mode::Viewers {
+        // Its stdout is the parent's protocol: no heading.
+        return scale::viewers_child(&a);
+    }
     println!("{}", heading());
     println!();
     let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
@@ -196,6 +223,7 @@ fn main() -> anyhow::Result<()> {
         Mode::Pool => pool::run(&a),
         Mode::Queue => queue::run(&a),
         Mode::Scale => scale::run(&a),
+        Mode::Viewers => scale::viewers_child(&a),
     }
 }
 
@@ -216,6 +244,12 @@ mod tests {
         assert_eq!((a.edge_viewers_first, a.edge_viewers), (10, 40));
         let a = p("scale --edge-viewers 40").unwrap();
         assert_eq!((a.edge_viewers_first, a.edge_viewers), (10, 40));
+        assert!(!a.pin);
+        assert!(p("scale --pin").unwrap().pin);
+        assert!(p("pool --pin").is_err());
+        let a = p("viewers --url ws://127.0.0.1:1/ws/ui?rig=r --count 7 --seconds 2").unwrap();
+        assert_eq!((a.mode, a.count, a.secs), (Mode::Viewers, 7, 2.0));
+        assert!(p("viewers --count 7").is_err());
         assert!(p("--seconds").is_err());
         assert!(p("--seconds -1").is_err());
         assert!(p("bogus").is_err());

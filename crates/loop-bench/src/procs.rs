@@ -1,11 +1,26 @@
 //! The bench's child processes: a real `nats-server` and `sea-server --edge` servers, each on a
-//! free loopback port, killed when dropped.
+//! free loopback port, and `loop-bench viewers` clients, all killed when dropped; each optionally
+//! pinned to one CPU (`taskset -c CPU`).
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{Ipv4Addr, SocketAddr, TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
+
+/// `program` to be run on CPU `pin` (`taskset -c CPU program ...`: taskset execs it, so the
+/// child's pid is the program's), or as is without `pin`. Its arguments follow.
+pub fn command(program: impl AsRef<std::ffi::OsStr>, pin: Option<usize>) -> Command {
+    match pin {
+        Some(cpu) => {
+            let mut c = Command::new("taskset");
+            c.arg("-c").arg(cpu.to_string()).arg(program);
+            c
+        }
+        None => Command::new(program),
+    }
+}
 
 /// A child process killed (and reaped) when dropped.
 pub struct Proc {
@@ -61,11 +76,12 @@ fn wait(what: &str, secs: u64, mut f: impl FnMut() -> anyhow::Result<bool>) -> a
 /// A `nats-server` (Debian's package) on a free port: `nats-server -a 127.0.0.1 -p PORT -n NAME`;
 /// returns once the server that greets on the port is this one (by its name). Its URL is the
 /// second value.
-pub fn nats_server() -> anyhow::Result<(Proc, String)> {
+/// With `pin`, on that CPU.
+pub fn nats_server(pin: Option<usize>) -> anyhow::Result<(Proc, String)> {
     for attempt in 0..5 {
         let port = free_port()?;
         let name = format!("sea-loop-bench-{}-{attempt}", std::process::id());
-        let child = Command::new("nats-server")
+        let child = command("nats-server", pin)
             .args(["-a", "127.0.0.1", "-p", &port.to_string(), "-n", &name])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
@@ -100,7 +116,9 @@ fn greets(c: TcpStream, name: &str) -> bool {
 /// An edge server: `SERVER --edge --edge-name NAME --nats URL --nats-lab LAB --addr
 /// 127.0.0.1:PORT --runs-dir TMP --web-dir TMP --quiet` with the rig server's operator token in
 /// its environment; returns it and its address once `GET /api/health` answers 200 (at most 30 s).
+/// With `pin`, on that CPU.
 pub fn edge_server(
+    pin: Option<usize>,
     server_bin: &Path,
     name: &str,
     nats: &str,
@@ -111,7 +129,7 @@ pub fn edge_server(
     let addr = SocketAddr::from((Ipv4Addr::LOCALHOST, port));
     let dir = std::env::temp_dir().join(format!("sea-loop-bench-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
-    let child = Command::new(server_bin)
+    let child = command(server_bin, pin)
         .args([
             "--edge",
             "--edge-name",
@@ -154,4 +172,76 @@ pub fn http_get(addr: SocketAddr, path: &str) -> std::io::Result<String> {
     let mut out = String::new();
     s.read_to_string(&mut out)?;
     Ok(out)
+}
+
+/// A `loop-bench viewers` child (this binary's hidden subcommand): `count` viewers of `url`
+/// in their own process. It prints a `{"ready":..}` line once they are connected, waits for a
+/// line on its stdin ([`Viewers::go`]), counts for `secs` and prints its counts as one JSON
+/// line (crate::scale::viewers_child). Killed when dropped.
+pub struct Viewers {
+    proc: Proc,
+    stdin: Option<ChildStdin>,
+    lines: mpsc::Receiver<String>,
+}
+
+impl Viewers {
+    /// Starts `loop-bench viewers --url URL --count N --seconds S`, on CPU `pin` if given.
+    pub fn spawn(url: &str, count: usize, secs: f64, pin: Option<usize>) -> anyhow::Result<Self> {
+        let exe = std::env::current_exe()?;
+        let mut child = command(&exe, pin)
+            .args(["viewers", "--url", url])
+            .args([
+                "--count",
+                &count.to_string(),
+                "--seconds",
+                &secs.to_string(),
+            ])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .map_err(|e| anyhow::anyhow!("cannot start {} viewers: {e}", exe.display()))?;
+        let stdin = child.stdin.take();
+        let stdout = child.stdout.take();
+        let (tx, lines) = mpsc::channel();
+        if let Some(out) = stdout {
+            std::thread::spawn(move || {
+                for l in BufReader::new(out).lines() {
+                    let Ok(l) = l else { break };
+                    if tx.send(l).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        Ok(Self {
+            proc: Proc { child, dir: None },
+            stdin,
+            lines,
+        })
+    }
+
+    /// Its next stdout line parsed as JSON, waiting at most `within`.
+    pub fn line(&mut self, within: Duration) -> anyhow::Result<serde_json::Value> {
+        let l = self.lines.recv_timeout(within).map_err(|e| {
+            let gone = if self.proc.running() {
+                ""
+            } else {
+                " (it exited)"
+            };
+            anyhow::anyhow!("no line from a viewers process within {within:?}{gone}: {e}")
+        })?;
+        serde_json::from_str(&l).map_err(|e| anyhow::anyhow!("viewers process said {l:.200}: {e}"))
+    }
+
+    /// Tells it to start counting.
+    pub fn go(&mut self) -> anyhow::Result<()> {
+        let s = self
+            .stdin
+            .as_mut()
+            .ok_or_else(|| anyhow::anyhow!("viewers process without stdin"))?;
+        s.write_all(b"go\n")?;
+        s.flush()?;
+        Ok(())
+    }
 }

@@ -1,10 +1,15 @@
 //! `loop-bench scale`: the loop with viewers on the rig's server against viewers on edge servers
 //! fed over NATS (docs/bus.md). One run, one machine: a real `nats-server`, the rig's server in
 //! process, two `sea-server --edge` processes, the viewers in process.
+//!
+//! With `--pin` every phase runs with this process (the rig's server, its gateway, the viewers
+//! on the rig's server) on CPU 0 and what a deployment puts on other machines on CPU 1:
+//! nats-server, the edges, and the edge viewers in `loop-bench viewers` child processes (one
+//! per edge, [`viewers_child`]).
 
 use crate::clients::{viewers, Received};
 use crate::phase::{baseline, measure, Phase};
-use crate::procs::{edge_server, http_get, nats_server, Proc};
+use crate::procs::{edge_server, http_get, nats_server, Proc, Viewers};
 use crate::rig::{bench_experiment, config, rig_lines, sim_gateway, start_run, Server};
 use crate::Args;
 use sea_gateway::Stats;
@@ -81,9 +86,24 @@ struct Row {
     seen: Option<Seen>,
 }
 
+/// How long the viewers settle before a phase counts.
+const SETTLE: Duration = Duration::from_secs(1);
+
+/// Each edge's CPU per loop sample since `e0`.
+fn edge_cpu(edges: &[Proc], e0: Vec<Option<f64>>, samples: u64) -> Vec<String> {
+    edges
+        .iter()
+        .zip(e0)
+        .map(|(e, c0)| match (c0, e.cpu_us()) {
+            (Some(a), Some(b)) => format!("{:.1} us", (b - a) / samples.max(1) as f64),
+            _ => "-".into(),
+        })
+        .collect()
+}
+
 /// A loop phase with `auds` watching (none: no viewer), edges' CPU measured too.
 fn watched(name: &str, stats: &Stats, secs: f64, auds: &[&Audience], edges: &[Proc]) -> Row {
-    std::thread::sleep(Duration::from_secs(1));
+    std::thread::sleep(SETTLE);
     let c0 = Counts::of(auds);
     let e0: Vec<Option<f64>> = edges.iter().map(Proc::cpu_us).collect();
     let s0 = stats.samples.load(Relaxed);
@@ -94,14 +114,7 @@ fn watched(name: &str, stats: &Stats, secs: f64, auds: &[&Audience], edges: &[Pr
     if auds.is_empty() {
         return Row { phase, seen: None };
     }
-    let edge_cpu = edges
-        .iter()
-        .zip(e0)
-        .map(|(e, c0)| match (c0, e.cpu_us()) {
-            (Some(a), Some(b)) => format!("{:.1} us", (b - a) / samples.max(1) as f64),
-            _ => "-".into(),
-        })
-        .collect();
+    let edge_cpu = edge_cpu(edges, e0, samples);
     let seen = Seen {
         viewers: n,
         open: auds.iter().map(|a| a.rx.open.load(Relaxed)).sum(),
@@ -115,6 +128,138 @@ fn watched(name: &str, stats: &Stats, secs: f64, auds: &[&Audience], edges: &[Pr
         phase,
         seen: Some(seen),
     }
+}
+
+/// A loop phase watched by `n` viewers over `urls` in `loop-bench viewers` processes on CPU
+/// `pin` (one per URL, `n` split evenly): they connect, then all count over the same window
+/// as the loop's phase (each settles [`SETTLE`] after the go, as [`watched`] does).
+fn watched_apart(
+    name: &str,
+    stats: &Stats,
+    secs: f64,
+    urls: &[String],
+    n: usize,
+    pin: usize,
+    edges: &[Proc],
+) -> anyhow::Result<Row> {
+    let k = urls.len().max(1);
+    let mut procs = urls
+        .iter()
+        .enumerate()
+        .map(|(i, u)| Viewers::spawn(u, n / k + usize::from(i < n % k), secs, Some(pin)))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let mut connected = 0;
+    for v in &mut procs {
+        let ready = v.line(CONNECT_WITHIN + Duration::from_secs(10))?;
+        connected += ready["connected"].as_u64().unwrap_or(0);
+    }
+    for v in &mut procs {
+        v.go()?;
+    }
+    std::thread::sleep(SETTLE);
+    let e0: Vec<Option<f64>> = edges.iter().map(Proc::cpu_us).collect();
+    let s0 = stats.samples.load(Relaxed);
+    let phase = measure(name, stats, secs);
+    let samples = stats.samples.load(Relaxed) - s0;
+    let edge_cpu = edge_cpu(edges, e0, samples);
+    let (mut c, mut open) = (Counts::default(), 0);
+    for v in &mut procs {
+        let r = v.line(Duration::from_secs_f64(secs) + Duration::from_secs(60))?;
+        let f = |k: &str| r[k].as_u64().unwrap_or(0);
+        c.bytes += f("bytes");
+        c.batches += f("batches");
+        c.gaps += f("gaps");
+        c.lost += f("lost");
+        open += f("open");
+    }
+    let seen = Seen {
+        viewers: connected,
+        open,
+        mb_s: c.bytes as f64 / secs / 1e6,
+        batches_per_viewer_s: c.batches as f64 / secs / connected.max(1) as f64,
+        gaps: c.gaps,
+        lost: c.lost,
+        edge_cpu,
+    };
+    Ok(Row {
+        phase,
+        seen: Some(seen),
+    })
+}
+
+/// `loop-bench viewers --url URL --count N --seconds S` (hidden; scale's `--pin` starts it on
+/// the edges' CPU): connects N viewers to URL on its own runtime and prints
+/// `{"ready":true,"connected":N}`; after a line on stdin (or its end: then it stops) it settles
+/// [`SETTLE`], counts for S seconds and prints one JSON line: viewers connected, still open,
+/// telemetry batches, gaps, samples lost, bytes, seconds. Waits for the go at most
+/// [`CONNECT_WITHIN`].
+pub fn viewers_child(a: &Args) -> anyhow::Result<()> {
+    use std::io::{BufRead, Write};
+    let rt = crate::client_runtime()?;
+    let aud = Audience::connect(&rt, std::slice::from_ref(&a.url), a.count)?;
+    let connected = aud.readers.len();
+    let mut out = std::io::stdout();
+    writeln!(
+        out,
+        "{}",
+        serde_json::json!({"ready": true, "connected": connected})
+    )?;
+    out.flush()?;
+    let (tx, go) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut l = String::new();
+        let n = std::io::stdin().lock().read_line(&mut l).unwrap_or(0);
+        let _ = tx.send(n > 0);
+    });
+    match go.recv_timeout(CONNECT_WITHIN) {
+        Ok(true) => {}
+        _ => anyhow::bail!("viewers: no go from the bench (it closed stdin or took too long)"),
+    }
+    std::thread::sleep(SETTLE);
+    let c0 = Counts::of(&[&aud]);
+    std::thread::sleep(Duration::from_secs_f64(a.secs));
+    let c1 = Counts::of(&[&aud]);
+    let counts = serde_json::json!({
+        "connected": connected,
+        "open": aud.rx.open.load(Relaxed),
+        "batches": c1.batches - c0.batches,
+        "gaps": c1.gaps - c0.gaps,
+        "lost": c1.lost - c0.lost,
+        "bytes": c1.bytes - c0.bytes,
+        "seconds": a.secs,
+    });
+    writeln!(out, "{counts}")?;
+    out.flush()?;
+    aud.close();
+    Ok(())
+}
+
+/// `--pin`: checks `taskset` and at least 2 CPUs, then pins every thread of this process to
+/// CPU 0 (`taskset -a -cp 0 PID`; threads started later inherit it). The CPU the rest goes to.
+fn pin_self() -> anyhow::Result<usize> {
+    let cpus = std::thread::available_parallelism().map_or(0, |n| n.get());
+    anyhow::ensure!(
+        cpus >= 2,
+        "--pin needs at least 2 CPUs (this process may use {cpus})"
+    );
+    let out = std::process::Command::new("taskset")
+        .args(["-a", "-cp", "0", &std::process::id().to_string()])
+        .output()
+        .map_err(|e| {
+            anyhow::anyhow!("--pin needs taskset (util-linux: apt-get install util-linux): {e}")
+        })?;
+    anyhow::ensure!(
+        out.status.success(),
+        "taskset -a -cp 0 {} failed: {}",
+        std::process::id(),
+        String::from_utf8_lossy(&out.stderr).trim()
+    );
+    let now = std::thread::available_parallelism().map_or(0, |n| n.get());
+    anyhow::ensure!(
+        now == 1,
+        "after taskset this process may still use {now} CPUs"
+    );
+    Ok(1)
 }
 
 /// Scale's table: the loop's columns, the viewers' and the edges'.
@@ -235,6 +380,12 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         a.edge_viewers_first,
     );
     check_server_bin(&a.server_bin)?;
+    // Before any thread of the rig's server or the clients' runtime starts.
+    let pin = if a.pin { Some(pin_self()?) } else { None };
+    if pin.is_some() {
+        println!("--pin: CPU 0 holds this process: the rig's server, its sim gateway (and the pacing-only baseline), and the phases' viewers on the rig's server (in process: they share CPU 0 with the loop, as they share the rig's machine today); CPU 1 holds what a deployment puts on other machines: nats-server, the 2 edges and their viewers (`loop-bench viewers` processes, one per edge). Every phase runs so pinned.");
+        println!();
+    }
     eprintln!(
         "loop-bench scale: {secs} s per phase; {} viewers on the rig's server; {few} then {many} viewers over 2 edges ({})",
         a.viewers,
@@ -256,12 +407,21 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         &[],
     ));
     let aud = Audience::connect(&rt, &[server.ui_url(RIG)], a.viewers)?;
-    let name = format!("no NATS: loop, {} viewers on the rig's server", a.viewers);
+    // With --pin the local viewers are in this process: on CPU 0 with the loop.
+    let local = if pin.is_some() {
+        " (in process: CPU 0, with the loop)"
+    } else {
+        ""
+    };
+    let name = format!(
+        "no NATS: loop, {} viewers on the rig's server{local}",
+        a.viewers
+    );
     rows.push(watched(&name, gw.stats(), secs, &[&aud], &[]));
     aud.close();
     let mut notes = stop(server, gw, true);
 
-    let (nats, url) = nats_server()?;
+    let (nats, url) = nats_server(pin)?;
     let (server, gw) = rig_server(a, &rt, Some(&url), 4.0 * secs + 400.0)?;
     let stats = gw.stats().clone();
     rows.push(watched(
@@ -273,7 +433,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     ));
     let aud = Audience::connect(&rt, &[server.ui_url(RIG)], a.viewers)?;
     let name = format!(
-        "(b) NATS publisher: loop, {} viewers on the rig's server",
+        "(b) NATS publisher: loop, {} viewers on the rig's server{local}",
         a.viewers
     );
     rows.push(watched(&name, &stats, secs, &[&aud], &[]));
@@ -284,8 +444,15 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     let mut missing = None;
     for i in 1..=2 {
         let name = format!("e{i}");
-        match edge_server(&a.server_bin, &name, &url, LAB, &server.srv.operator_token)
-            .and_then(|(p, addr)| edge_knows_rig(addr).map(|()| (p, addr)))
+        match edge_server(
+            pin,
+            &a.server_bin,
+            &name,
+            &url,
+            LAB,
+            &server.srv.operator_token,
+        )
+        .and_then(|(p, addr)| edge_knows_rig(addr).map(|()| (p, addr)))
         {
             Ok((p, addr)) => {
                 edges.push(p);
@@ -297,9 +464,18 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             }
         }
     }
-    let edge_phases = match missing {
-        Some(e) => Err(e),
-        None => (|| {
+    let edge_phases = match (missing, pin) {
+        (Some(e), _) => Err(e),
+        (None, Some(cpu)) => (|| {
+            for (tag, n) in [("c", few), ("d", many)] {
+                let name = format!("({tag}) loop, {n} viewers over 2 edges (rig server: NATS only; viewers in 2 processes on CPU {cpu})");
+                rows.push(watched_apart(
+                    &name, &stats, secs, &edge_urls, n, cpu, &edges,
+                )?);
+            }
+            anyhow::Ok(())
+        })(),
+        (None, None) => (|| {
             let c = Audience::connect(&rt, &edge_urls, few)?;
             let name = format!("(c) loop, {few} viewers over 2 edges (rig server: NATS only)");
             rows.push(watched(&name, &stats, secs, &[&c], &edges));
