@@ -44,7 +44,8 @@ fn main() -> anyhow::Result<()> {
 fn open(path: &str) -> anyhow::Result<(DeviceLink, sea_gateway::serial::DeviceInfo)> {
     let spec = SerialSpec::parse(&format!("serial:{path}"))?;
     let mut link = DeviceLink::open(&spec, Arc::new(LinkStats::default()))?;
-    let info = link.handshake(Duration::from_secs(5))?;
+    // A bound for a loaded machine (QEMU starts and answers slower), not a measurement.
+    let info = link.handshake(Duration::from_secs(30))?;
     Ok((link, info))
 }
 

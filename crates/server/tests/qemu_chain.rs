@@ -123,11 +123,14 @@ fn fig4_on_the_qemu_firmware_is_recorded_bit_for_bit_and_a_killed_gateway_faults
         );
     });
     // The firmware's own watchdog switched it off: a host that connects now hears it is latched.
-    std::thread::sleep(Duration::from_secs(1));
+    // (Its 100 ms run on QEMU's clock, which a loaded machine slows; the latched firmware then
+    // sends its black box over QEMU's slow UART before it answers a hello. The waits below are
+    // bounds for a machine under load, not measurements.)
+    std::thread::sleep(Duration::from_secs(2));
     let spec = SerialSpec::parse(&format!("serial:{pty}")).unwrap();
     let mut link = DeviceLink::open(&spec, Arc::new(LinkStats::default())).unwrap();
-    link.handshake(Duration::from_secs(5)).unwrap();
-    let end = Instant::now() + Duration::from_secs(5);
+    link.handshake(Duration::from_secs(30)).unwrap();
+    let end = Instant::now() + Duration::from_secs(30);
     let mut state = None;
     while Instant::now() < end && state.is_none() {
         if let Some(DeviceEvent::Msg(D::State { state: s, .. })) =
