@@ -123,13 +123,24 @@ fn fig4_on_the_qemu_firmware_is_recorded_bit_for_bit_and_a_killed_gateway_faults
         );
     });
     // The firmware's own watchdog switched it off: a host that connects now hears it is latched.
-    // (Its 100 ms run on QEMU's clock, which a loaded machine slows; the latched firmware then
-    // sends its black box over QEMU's slow UART before it answers a hello. The waits below are
-    // bounds for a machine under load, not measurements.)
+    // (Its 100 ms run on QEMU's clock, which a loaded machine slows. A hello can be lost as the
+    // pty is reopened: under four busy loops two full runs of the test command never got an
+    // answer to the first one within 5 s, nor within 30 s; a gateway tries again, and so does
+    // this test, up to six times. The waits are bounds, not measurements.)
     std::thread::sleep(Duration::from_secs(2));
     let spec = SerialSpec::parse(&format!("serial:{pty}")).unwrap();
     let mut link = DeviceLink::open(&spec, Arc::new(LinkStats::default())).unwrap();
-    link.handshake(Duration::from_secs(30)).unwrap();
+    let mut tries = Vec::new();
+    while tries.len() < 6 {
+        match link.handshake(Duration::from_secs(5)) {
+            Ok(_) => break,
+            Err(e) => tries.push(e.to_string()),
+        }
+    }
+    assert!(tries.len() < 6, "no hello from the device: {tries:?}");
+    if !tries.is_empty() {
+        eprintln!("hello after the kill answered at try {}", tries.len() + 1);
+    }
     let end = Instant::now() + Duration::from_secs(30);
     let mut state = None;
     while Instant::now() < end && state.is_none() {
